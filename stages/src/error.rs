@@ -1,0 +1,65 @@
+//! The one error type of the `stages` layer.
+//!
+//! Every variant names what was wrong in the user's terms: the config key and
+//! the value found for bad parameters, the stage and the quantity for numerical
+//! failures. The engine adds the file name when it reports them.
+
+use std::fmt;
+
+/// What went wrong inside a stage computation.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Error {
+    /// A parameter is outside its admissible range.
+    InvalidParameter {
+        /// Dotted config key, e.g. `beam.length_m`.
+        key: String,
+        /// The value as found, rendered for the message.
+        found: String,
+        /// What would have been accepted.
+        expected: String,
+    },
+    /// A numerical procedure could not produce a trustworthy result.
+    Numerical {
+        /// Which computation failed, e.g. `banded Cholesky of K - σM`.
+        what: String,
+        /// Why, with the figures that show it.
+        detail: String,
+    },
+}
+
+impl Error {
+    /// Shorthand for [`Error::InvalidParameter`].
+    pub fn invalid(key: &str, found: impl fmt::Display, expected: impl Into<String>) -> Self {
+        Error::InvalidParameter {
+            key: key.to_owned(),
+            found: found.to_string(),
+            expected: expected.into(),
+        }
+    }
+
+    /// Shorthand for [`Error::Numerical`].
+    pub fn numerical(what: impl Into<String>, detail: impl Into<String>) -> Self {
+        Error::Numerical {
+            what: what.into(),
+            detail: detail.into(),
+        }
+    }
+}
+
+impl fmt::Display for Error {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Error::InvalidParameter {
+                key,
+                found,
+                expected,
+            } => write!(f, "`{key}` = {found}: expected {expected}"),
+            Error::Numerical { what, detail } => write!(f, "{what} failed: {detail}"),
+        }
+    }
+}
+
+impl std::error::Error for Error {}
+
+/// Result alias for stage computations.
+pub type Result<T, E = Error> = std::result::Result<T, E>;

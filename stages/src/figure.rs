@@ -1,0 +1,276 @@
+//! Figures as data: a line chart rendered to SVG text and PNG bytes in memory.
+//!
+//! Stages describe what to draw ([`LineChart`]); [`render`] turns it into
+//! bytes and the engine writes them. Text is drawn with DejaVu Sans, embedded
+//! in the binary (its licence is in `stages/assets/`), so a PNG comes out the
+//! same on a machine with no fonts installed, and nothing in the bytes
+//! depends on the time or the machine: two renders are byte-identical.
+
+use crate::error::{Error, Result};
+use plotters::coord::Shift;
+use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
+use plotters::prelude::*;
+use std::sync::OnceLock;
+
+static DEJAVU_SANS: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+const FAMILY: &str = "sans-serif";
+
+fn register_font() -> Result<()> {
+    static REGISTERED: OnceLock<bool> = OnceLock::new();
+    let ok = *REGISTERED.get_or_init(|| {
+        plotters::style::register_font(FAMILY, FontStyle::Normal, DEJAVU_SANS).is_ok()
+    });
+    if ok {
+        Ok(())
+    } else {
+        Err(Error::numerical(
+            "figure rendering",
+            "the embedded font did not load",
+        ))
+    }
+}
+
+/// One curve of a chart.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Series {
+    pub label: String,
+    pub points: Vec<(f64, f64)>,
+}
+
+/// Scale of the horizontal axis.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Axis {
+    Linear,
+    Log,
+}
+
+/// What to draw: curves on one pair of axes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LineChart {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    pub x_axis: Axis,
+    pub series: Vec<Series>,
+}
+
+/// A rendered figure; `name` is the file stem the engine writes it under.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Figure {
+    pub name: String,
+    pub svg: String,
+    pub png: Vec<u8>,
+}
+
+/// Pixel size of every figure.
+pub const SIZE: (u32, u32) = (960, 640);
+
+/// A colour-blind-safe palette (Okabe & Ito, 2008), cycled.
+const PALETTE: [RGBColor; 8] = [
+    RGBColor(0, 114, 178),
+    RGBColor(213, 94, 0),
+    RGBColor(0, 158, 115),
+    RGBColor(204, 121, 167),
+    RGBColor(86, 180, 233),
+    RGBColor(230, 159, 0),
+    RGBColor(0, 0, 0),
+    RGBColor(240, 228, 66),
+];
+
+fn draw_error<E: std::error::Error + Send + Sync>(e: DrawingAreaErrorKind<E>) -> Error {
+    Error::numerical("figure rendering", e.to_string())
+}
+
+fn bounds(chart: &LineChart) -> Result<((f64, f64), (f64, f64))> {
+    let pts = chart.series.iter().flat_map(|s| s.points.iter());
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for &(x, y) in pts {
+        if !x.is_finite() || !y.is_finite() || (chart.x_axis == Axis::Log && x <= 0.0) {
+            return Err(Error::numerical(
+                format!("figure \"{}\"", chart.title),
+                format!("point ({x}, {y}) cannot be drawn on this axis"),
+            ));
+        }
+        x0 = x0.min(x);
+        x1 = x1.max(x);
+        y0 = y0.min(y);
+        y1 = y1.max(y);
+    }
+    if x0 > x1 {
+        return Err(Error::numerical(
+            format!("figure \"{}\"", chart.title),
+            "no points to draw",
+        ));
+    }
+    if x0 == x1 {
+        (x0, x1) = (x0 - 0.5 * x0.abs().max(1.0), x1 + 0.5 * x1.abs().max(1.0));
+    }
+    let pad = 0.05 * (y1 - y0).max(1e-300 + y1.abs() * 1e-6);
+    Ok(((x0, x1), (y0 - pad, y1 + pad)))
+}
+
+fn draw<DB, X>(
+    root: &DrawingArea<DB, Shift>,
+    chart: &LineChart,
+    x: X,
+    y: (f64, f64),
+) -> std::result::Result<(), DrawingAreaErrorKind<DB::ErrorType>>
+where
+    DB: DrawingBackend,
+    X: AsRangedCoord<Value = f64>,
+    X::CoordDescType: ValueFormatter<f64>,
+{
+    root.fill(&WHITE)?;
+    let mut c = ChartBuilder::on(root)
+        .caption(&chart.title, (FAMILY, 24))
+        .margin(16)
+        .x_label_area_size(48)
+        .y_label_area_size(72)
+        .build_cartesian_2d(x, y.0..y.1)?;
+    c.configure_mesh()
+        .x_desc(&chart.x_label)
+        .y_desc(&chart.y_label)
+        .label_style((FAMILY, 15))
+        .axis_desc_style((FAMILY, 16))
+        .x_label_formatter(&|v| format_tick(*v))
+        .y_label_formatter(&|v| format_tick(*v))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()?;
+    for (i, s) in chart.series.iter().enumerate() {
+        let colour = PALETTE[i % PALETTE.len()];
+        c.draw_series(LineSeries::new(
+            s.points.iter().copied(),
+            colour.stroke_width(2),
+        ))?
+        .label(s.label.clone())
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], colour.stroke_width(2)));
+    }
+    c.configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((FAMILY, 15))
+        .draw()?;
+    root.present()
+}
+
+/// Tick labels short enough not to be clipped: plain below 1e4, else scientific.
+fn format_tick(v: f64) -> String {
+    let a = v.abs();
+    if a == 0.0 {
+        "0".into()
+    } else if (1e-3..1e4).contains(&a) {
+        let s = format!("{v:.3}");
+        s.trim_end_matches('0').trim_end_matches('.').to_owned()
+    } else {
+        format!("{v:.1e}")
+    }
+}
+
+fn render_into<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, chart: &LineChart) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let ((x0, x1), y) = bounds(chart)?;
+    match chart.x_axis {
+        Axis::Linear => draw(&root, chart, x0..x1, y),
+        Axis::Log => draw(&root, chart, (x0..x1).log_scale(), y),
+    }
+    .map_err(draw_error)
+}
+
+/// Renders `chart` to SVG and PNG.
+pub fn render(name: &str, chart: &LineChart) -> Result<Figure> {
+    register_font()?;
+    let mut svg = String::new();
+    render_into(
+        SVGBackend::with_string(&mut svg, SIZE).into_drawing_area(),
+        chart,
+    )?;
+    let (w, h) = SIZE;
+    let mut rgb = vec![0u8; (w * h * 3) as usize];
+    render_into(
+        BitMapBackend::with_buffer(&mut rgb, SIZE).into_drawing_area(),
+        chart,
+    )?;
+    let image = image::RgbImage::from_raw(w, h, rgb)
+        .ok_or_else(|| Error::numerical("PNG encoding", "buffer size mismatch"))?;
+    let mut png = Vec::new();
+    image
+        .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+        .map_err(|e| Error::numerical("PNG encoding", e.to_string()))?;
+    Ok(Figure {
+        name: name.to_owned(),
+        svg,
+        png,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sine_chart(axis: Axis) -> LineChart {
+        LineChart {
+            title: "test".into(),
+            x_label: "x".into(),
+            y_label: "y".into(),
+            x_axis: axis,
+            series: vec![Series {
+                label: "sin".into(),
+                points: (1..100)
+                    .map(|i| (i as f64, (i as f64 / 10.0).sin()))
+                    .collect(),
+            }],
+        }
+    }
+
+    #[test]
+    fn renders_deterministically() {
+        let a = render("a", &sine_chart(Axis::Linear)).unwrap();
+        let b = render("a", &sine_chart(Axis::Linear)).unwrap();
+        assert_eq!(a, b);
+        assert!(a.png.starts_with(b"\x89PNG\r\n\x1a\n"));
+        assert!(a.svg.starts_with("<svg") && a.svg.contains("sin"));
+        assert!(render("l", &sine_chart(Axis::Log)).is_ok());
+    }
+
+    #[test]
+    fn text_is_drawn_with_the_embedded_font() {
+        // With no font the bitmap would hold no text pixels in the title area;
+        // with one, the caption darkens some of them.
+        let fig = render("a", &sine_chart(Axis::Linear)).unwrap();
+        let img = image::load_from_memory(&fig.png).unwrap().to_rgb8();
+        let dark = (0..img.width())
+            .flat_map(|x| (0..40).map(move |y| (x, y)))
+            .filter(|&(x, y)| img.get_pixel(x, y).0.iter().all(|&c| c < 128))
+            .count();
+        assert!(dark > 20, "{dark} dark pixels in the caption band");
+    }
+
+    #[test]
+    fn undrawable_points_are_an_error() {
+        let mut c = sine_chart(Axis::Log);
+        c.series[0].points.push((0.0, 1.0));
+        assert!(
+            render("x", &c)
+                .unwrap_err()
+                .to_string()
+                .contains("cannot be drawn")
+        );
+        c.series[0].points = vec![(1.0, f64::NAN)];
+        assert!(render("x", &c).is_err());
+        c.series.clear();
+        assert!(
+            render("x", &c)
+                .unwrap_err()
+                .to_string()
+                .contains("no points")
+        );
+    }
+}

@@ -1,0 +1,35 @@
+//! The science of the beam pipeline: one module per stage, pure functions
+//! from typed inputs and a config slice to typed outputs.
+//!
+//! Nothing here opens a file, reads the clock or prints: the engine (the
+//! `pipeline` crate) owns all I/O, caching and scheduling, which is what lets
+//! it cache, parallelise and test every stage the same way.
+//!
+//! ```
+//! use stages::fem::{self, BeamConfig, Support};
+//! use stages::modal::{self, ModalConfig};
+//!
+//! let beam = BeamConfig {
+//!     length_m: 0.330, width_m: 0.0508, thickness_m: 0.0015494,
+//!     youngs_modulus_pa: 6.89e10, density_kg_m3: 2730.0,
+//!     elements: 20, root: Support::Clamped, tip: Support::Free,
+//! };
+//! let model = fem::run(&beam)?;
+//! let modes = modal::run(&model, &ModalConfig::default())?;
+//! assert!((modes.omega[0] - 72.55).abs() < 0.01); // rad/s, Euler–Bernoulli
+//! # Ok::<(), stages::Error>(())
+//! ```
+
+// Index loops mirror the formulas they implement (Σᵢ aᵢⱼ xⱼ); iterator
+// chains would hide the indices the comments and papers refer to.
+#![allow(clippy::needless_range_loop)]
+
+pub mod analytic;
+pub mod banded;
+pub mod bspline;
+mod error;
+pub mod fem;
+pub mod figure;
+pub mod modal;
+
+pub use error::{Error, Result};
