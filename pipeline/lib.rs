@@ -1,1 +1,17 @@
+//! The engine of the beam pipeline: configuration, the artifact store, the
+//! stage DAG and its scheduler, and the `pipeline` command line.
+//!
+//! The science lives in the `stages` crate as pure functions; this crate
+//! owns every file the pipeline reads or writes. See the README's
+//! "Architecture" section for the picture.
 
+pub mod artifact;
+pub mod cli;
+pub mod config;
+pub mod engine;
+mod error;
+mod progress;
+pub mod registry;
+pub mod store;
+
+pub use error::{Error, Result};

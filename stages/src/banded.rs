@@ -8,16 +8,47 @@
 
 use crate::error::{Error, Result};
 use faer::Mat;
+use serde::{Deserialize, Serialize};
 
 /// A real symmetric matrix with half-bandwidth `kd`: `a[i][j] = 0` for `|i - j| > kd`.
 ///
 /// Only the lower band is stored, row by row: entry `(i, j)`, `j <= i`, lives at
 /// `data[i * (kd + 1) + (i - j)]`.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "StoredBand")]
 pub struct SymBanded {
     n: usize,
     kd: usize,
     data: Vec<f64>,
+}
+
+/// What a cached [`SymBanded`] is read from, checked before it is trusted.
+#[derive(Deserialize)]
+struct StoredBand {
+    n: usize,
+    kd: usize,
+    data: Vec<f64>,
+}
+
+impl TryFrom<StoredBand> for SymBanded {
+    type Error = String;
+    fn try_from(s: StoredBand) -> std::result::Result<Self, String> {
+        let want = s.n.checked_mul(s.kd + 1);
+        if want != Some(s.data.len()) {
+            return Err(format!(
+                "a band of order {} and half-bandwidth {} needs {:?} values, found {}",
+                s.n,
+                s.kd,
+                want,
+                s.data.len()
+            ));
+        }
+        Ok(SymBanded {
+            n: s.n,
+            kd: s.kd,
+            data: s.data,
+        })
+    }
 }
 
 impl SymBanded {

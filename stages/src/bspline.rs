@@ -21,7 +21,7 @@ pub struct SplineValue {
 }
 
 /// The cubic B-spline basis on a uniform mesh of `[0, length]`.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct CubicBasis {
     length: f64,
     elements: usize,

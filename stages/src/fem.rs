@@ -20,9 +20,6 @@ use crate::bspline::{CubicBasis, SplineValue, local_pieces};
 use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
 
-/// Version of this stage's computation; bump when its results change.
-pub const VERSION: u32 = 1;
-
 /// How one end of the beam is supported.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -88,7 +85,7 @@ pub struct BeamConfig {
 pub const MAX_ELEMENTS: usize = 100_000;
 
 /// A validated beam: the config plus the section properties derived from it.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Beam {
     pub config: BeamConfig,
     /// Bending stiffness `EI = E·w·t³/12`, N·m².
@@ -141,7 +138,7 @@ impl BeamConfig {
 /// Degrees of freedom are ordered along the beam: the root's admissible
 /// combinations of splines 0–2, then splines 3 to N−4 unchanged, then the tip's
 /// combinations of splines N−3 to N−1.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BoundaryTransform {
     splines: usize,
     root: Vec<[i64; 3]>,
@@ -331,7 +328,7 @@ const SIMPSON_TIMES_6: [(f64, f64); 3] = [(0.0, 1.0), (0.5, 4.0), (1.0, 1.0)];
 /// and `K̂ = Tᵀ[∫φᵢ''φⱼ'' du]T` in the element coordinate `u`. `K̂` is exactly
 /// an integer matrix (see [`spline_integrals`]); eigensolvers work on
 /// `(K̂, M̂)` so that no rounding spoils the low modes of a fine mesh.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct FemModel {
     pub beam: Beam,
     pub basis: CubicBasis,

@@ -31,5 +31,7 @@ mod error;
 pub mod fem;
 pub mod figure;
 pub mod modal;
+mod serde_mat;
+pub mod table;
 
 pub use error::{Error, Result};

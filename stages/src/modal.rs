@@ -14,15 +14,15 @@
 //! kept as spline coefficients too, so they, their slopes and curvatures can
 //! be evaluated anywhere along the beam (the piezo forcing of §4 needs slopes).
 
+use crate::analytic;
 use crate::banded::{BandedCholesky, SymBanded, accurate_residual};
 use crate::bspline::SplineValue;
 use crate::error::{Error, Result};
 use crate::fem::FemModel;
+use crate::figure::{Axis, LineChart, Series};
+use crate::table::{Table, Values};
 use faer::{Mat, Side};
 use serde::{Deserialize, Serialize};
-
-/// Version of this stage's computation; bump when its results change.
-pub const VERSION: u32 = 1;
 
 /// Which eigensolver to use.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -351,7 +351,7 @@ pub fn banded_lowest_eigenpairs(k: &SymBanded, m: &SymBanded, count: usize) -> R
 }
 
 /// Result of the `modal` stage.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ModalAnalysis {
     /// Natural frequencies `ωᵢ` in rad/s, ascending. Rigid-body modes are 0.
     pub omega: Vec<f64>,
@@ -359,8 +359,10 @@ pub struct ModalAnalysis {
     /// rigid-body modes).
     pub eigenvalues: Vec<f64>,
     /// Mass-normalised mode shapes over the model's degrees of freedom (columns).
+    #[serde(with = "crate::serde_mat")]
     pub shapes: Mat<f64>,
     /// The same shapes as spline coefficients, `T X` (columns).
+    #[serde(with = "crate::serde_mat")]
     pub spline_coefficients: Mat<f64>,
     /// The solver that produced them.
     pub solver: Solver,
@@ -507,10 +509,85 @@ impl ModalAnalysis {
     }
 }
 
+/// Table I: `mode, omega_rad_s, freq_hz, analytic_rad_s` (the last empty
+/// where the supports have no closed form).
+pub fn frequency_table(model: &FemModel, modes: &ModalAnalysis) -> Table {
+    let n = modes.len();
+    let exact = analytic::natural_frequencies(&model.beam, n);
+    Table::new("frequencies")
+        .with("mode", None, Values::I64((1..=n as i64).collect()))
+        .with(
+            "omega_rad_s",
+            Some("rad/s"),
+            Values::F64(modes.omega.clone()),
+        )
+        .with("freq_hz", Some("Hz"), Values::F64(modes.frequencies_hz()))
+        .with(
+            "analytic_rad_s",
+            Some("rad/s"),
+            Values::OptF64(exact.into_iter().map(Some).collect()),
+        )
+}
+
+/// Samples per element for drawing and tabulating mode shapes.
+const SHAPE_SAMPLES_PER_ELEMENT: usize = 8;
+
+/// The first `count` mode shapes sampled along the beam, each scaled to unit
+/// peak deflection (the data behind Figure 2-4).
+pub fn mode_shape_table(model: &FemModel, modes: &ModalAnalysis, count: usize) -> Table {
+    let l = model.beam.config.length_m;
+    let samples = (SHAPE_SAMPLES_PER_ELEMENT * model.basis.elements()).max(64);
+    let xs: Vec<f64> = (0..=samples)
+        .map(|i| l * i as f64 / samples as f64)
+        .collect();
+    let mut table = Table::new("mode_shapes").with("x_m", Some("m"), Values::F64(xs.clone()));
+    for mode in 0..count.min(modes.len()) {
+        let w: Vec<f64> = xs
+            .iter()
+            .map(|&x| modes.shape_at(model, mode, x).value)
+            .collect();
+        let peak = w.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        let scale = if peak > 0.0 { 1.0 / peak } else { 1.0 };
+        table = table.with(
+            &format!("mode_{}", mode + 1),
+            None,
+            Values::F64(w.iter().map(|v| v * scale).collect()),
+        );
+    }
+    table
+}
+
+/// Figure 2-4: the first mode shapes on one axis, from [`mode_shape_table`].
+pub fn mode_shape_chart(modes: &ModalAnalysis, shapes: &Table) -> LineChart {
+    let Values::F64(xs) = &shapes.columns[0].values else {
+        unreachable!("mode_shape_table starts with x_m")
+    };
+    let hz = modes.frequencies_hz();
+    let series = shapes.columns[1..]
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let Values::F64(w) = &c.values else {
+                unreachable!("mode shapes are floats")
+            };
+            Series {
+                label: format!("mode {} ({:.1} Hz)", i + 1, hz[i]),
+                points: xs.iter().copied().zip(w.iter().copied()).collect(),
+            }
+        })
+        .collect();
+    LineChart {
+        title: format!("First {} mode shapes", shapes.columns.len() - 1),
+        x_label: "x along the beam (m)".into(),
+        y_label: "deflection (unit peak)".into(),
+        x_axis: Axis::Linear,
+        series,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::analytic;
     use crate::fem::tests::paper_beam;
     use crate::fem::{self, Support};
 
@@ -820,6 +897,46 @@ mod tests {
             // The tip is the peak, and it is positive by the sign convention.
             assert!(modes.shape_at(&model, i, 0.330).value > 0.0);
         }
+    }
+
+    #[test]
+    fn tables_and_chart() {
+        let (model, modes) = modal(20, Support::Clamped, Support::Free, Solver::Dense);
+        let freq = frequency_table(&model, &modes);
+        assert_eq!(freq.height(), 21);
+        let names: Vec<_> = freq.columns.iter().map(|c| c.name.as_str()).collect();
+        assert_eq!(names, ["mode", "omega_rad_s", "freq_hz", "analytic_rad_s"]);
+        let shapes = mode_shape_table(&model, &modes, 4);
+        assert_eq!(shapes.columns.len(), 5);
+        // Unit peak, at the tip for a cantilever.
+        for c in &shapes.columns[1..] {
+            let Values::F64(w) = &c.values else { panic!() };
+            assert!((w.last().unwrap() - 1.0).abs() < 1e-12, "{}", c.name);
+            assert_eq!(w[0], 0.0);
+        }
+        let chart = mode_shape_chart(&modes, &shapes);
+        assert_eq!(chart.series.len(), 4);
+        assert!(
+            chart.series[0].label.starts_with("mode 1 (11.5 Hz)"),
+            "{}",
+            chart.series[0].label
+        );
+    }
+
+    #[test]
+    fn results_survive_serialisation() {
+        // The engine caches stage results as JSON; they must come back exact.
+        let (model, modes) = modal(6, Support::Pinned, Support::Free, Solver::Dense);
+        let m2: FemModel = serde_json_roundtrip(&model);
+        assert_eq!(m2.unit_stiffness, model.unit_stiffness);
+        assert_eq!(m2.transform, model.transform);
+        let d2: ModalAnalysis = serde_json_roundtrip(&modes);
+        assert_eq!(d2.omega, modes.omega);
+        assert_eq!(d2.shapes, modes.shapes);
+    }
+
+    fn serde_json_roundtrip<T: Serialize + serde::de::DeserializeOwned>(v: &T) -> T {
+        serde_json::from_str(&serde_json::to_string(v).unwrap()).unwrap()
     }
 
     #[test]

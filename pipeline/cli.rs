@@ -1,0 +1,255 @@
+//! The `pipeline` command line.
+
+use crate::config::LoadedConfig;
+use crate::engine::{Engine, Outcome, RunOptions, StageReport};
+use crate::error::{Error, Result};
+use crate::registry::{STAGES, Stage};
+use clap::{Parser, Subcommand};
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Mutex;
+use std::time::Instant;
+
+/// Batch pipeline for static H∞ control of a cantilevered beam.
+#[derive(Debug, Parser)]
+#[command(name = "pipeline", version, about)]
+pub struct Cli {
+    /// The config file.
+    #[arg(long, global = true, default_value = "configs/default.toml")]
+    pub config: PathBuf,
+    /// Where results and the cache are kept.
+    #[arg(long, global = true, default_value = "results")]
+    pub results: PathBuf,
+    /// The raw lab data (read only).
+    #[arg(long, global = true, default_value = "raw_data")]
+    pub raw: PathBuf,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run stages (`all`, or named ones and what is stale upstream of them).
+    Run {
+        /// Stage names, or `all`.
+        #[arg(required = true)]
+        stages: Vec<String>,
+        /// Recompute the named stages even when they are fresh.
+        #[arg(long)]
+        force: bool,
+        /// Also refresh every stage downstream of the named ones.
+        #[arg(long)]
+        downstream: bool,
+    },
+    /// Show each stage as fresh or stale, and why.
+    Status {
+        #[arg(long)]
+        json: bool,
+    },
+    /// Show the stage graph.
+    Dag {
+        /// Graphviz dot instead of text.
+        #[arg(long)]
+        dot: bool,
+    },
+    /// List the stages with what they read.
+    List {
+        #[arg(long)]
+        json: bool,
+    },
+    /// Remove cache files no stage refers to (never raw data).
+    Clean,
+}
+
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(&cli, &mut std::io::stdout().lock()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn describe(report: &StageReport) -> String {
+    match &report.outcome {
+        Outcome::Fresh => format!("{:<12} fresh", report.stage),
+        Outcome::Computed { seconds, reasons } => {
+            let why: Vec<String> = reasons.iter().map(ToString::to_string).collect();
+            format!(
+                "{:<12} computed in {:>9}  ({})",
+                report.stage,
+                format_seconds(*seconds),
+                why.join("; ")
+            )
+        }
+    }
+}
+
+fn format_seconds(s: f64) -> String {
+    if s < 1.0 {
+        format!("{:.1} ms", s * 1e3)
+    } else {
+        format!("{s:.2} s")
+    }
+}
+
+/// Runs one command, writing its report to `out`.
+pub fn run(cli: &Cli, out: &mut dyn Write) -> Result<()> {
+    let io = |e| Error::io("standard output", "write to", e);
+    match &cli.command {
+        Command::List { json } => return list(STAGES, *json, out),
+        Command::Dag { dot } => return dag(STAGES, *dot, out),
+        _ => {}
+    }
+    let config = LoadedConfig::load(&cli.config)?;
+    let engine = Engine::new(STAGES, &config, &cli.raw, &cli.results)?;
+    match &cli.command {
+        Command::Run {
+            stages,
+            force,
+            downstream,
+        } => {
+            let _lock = engine.store().lock(|dir| {
+                eprintln!(
+                    "another pipeline run is using {}; waiting for it to finish",
+                    dir.display()
+                )
+            })?;
+            let started = Instant::now();
+            let lines = Mutex::new(Vec::new());
+            let observe = |r: &StageReport| {
+                let line = describe(r);
+                // Live progress on stderr; the summary on `out` below.
+                if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+                    eprintln!("{line}");
+                }
+                lines.lock().expect("not poisoned").push(line);
+            };
+            let opts = RunOptions {
+                targets: stages.clone(),
+                force: *force,
+                downstream: *downstream,
+            };
+            let reports = engine.run(&opts, &observe)?;
+            for line in lines.into_inner().expect("not poisoned") {
+                writeln!(out, "{line}").map_err(io)?;
+            }
+            let computed = reports
+                .iter()
+                .filter(|r| matches!(r.outcome, Outcome::Computed { .. }))
+                .count();
+            writeln!(
+                out,
+                "{computed} computed, {} fresh in {}",
+                reports.len() - computed,
+                format_seconds(started.elapsed().as_secs_f64())
+            )
+            .map_err(io)?;
+        }
+        Command::Status { json } => {
+            let status = engine.status();
+            if *json {
+                serde_json::to_writer_pretty(&mut *out, &status).expect("serialisable");
+                writeln!(out).map_err(io)?;
+            } else {
+                for s in status {
+                    if s.fresh {
+                        writeln!(out, "{:<12} fresh", s.stage).map_err(io)?;
+                    } else {
+                        writeln!(out, "{:<12} stale: {}", s.stage, s.reasons.join("; "))
+                            .map_err(io)?;
+                    }
+                }
+            }
+        }
+        Command::Clean => {
+            let _lock = engine.store().lock(|dir| {
+                eprintln!("another pipeline run is using {}; waiting", dir.display())
+            })?;
+            let (files, bytes) = engine.clean()?;
+            writeln!(
+                out,
+                "removed {files} unreferenced cache files ({bytes} bytes)"
+            )
+            .map_err(io)?;
+        }
+        Command::List { .. } | Command::Dag { .. } => unreachable!(),
+    }
+    Ok(())
+}
+
+#[derive(serde::Serialize)]
+struct Listed<'a> {
+    name: &'a str,
+    about: &'a str,
+    upstream: &'a [&'a str],
+    params: &'a [&'a str],
+}
+
+fn list(stages: &[Stage], json: bool, out: &mut dyn Write) -> Result<()> {
+    let io = |e| Error::io("standard output", "write to", e);
+    let order = crate::engine::topological_order(stages)?;
+    let listed: Vec<Listed> = order
+        .iter()
+        .map(|&i| Listed {
+            name: stages[i].name,
+            about: stages[i].about,
+            upstream: stages[i].upstream,
+            params: stages[i].params,
+        })
+        .collect();
+    if json {
+        serde_json::to_writer_pretty(&mut *out, &listed).expect("serialisable");
+        writeln!(out).map_err(io)?;
+    } else {
+        for l in listed {
+            writeln!(out, "{:<12} {}", l.name, l.about).map_err(io)?;
+            let params: Vec<String> = l.params.iter().map(|p| format!("[{p}]")).collect();
+            writeln!(
+                out,
+                "{:<12} upstream: {}; params: {}",
+                "",
+                if l.upstream.is_empty() {
+                    "-".into()
+                } else {
+                    l.upstream.join(", ")
+                },
+                if params.is_empty() {
+                    "-".into()
+                } else {
+                    params.join(" ")
+                },
+            )
+            .map_err(io)?;
+        }
+    }
+    Ok(())
+}
+
+fn dag(stages: &[Stage], dot: bool, out: &mut dyn Write) -> Result<()> {
+    let io = |e| Error::io("standard output", "write to", e);
+    let order = crate::engine::topological_order(stages)?;
+    if dot {
+        writeln!(out, "digraph pipeline {{\n  rankdir=LR;").map_err(io)?;
+        for &i in &order {
+            writeln!(out, "  \"{}\";", stages[i].name).map_err(io)?;
+            for u in stages[i].upstream {
+                writeln!(out, "  \"{u}\" -> \"{}\";", stages[i].name).map_err(io)?;
+            }
+        }
+        writeln!(out, "}}").map_err(io)?;
+    } else {
+        for &i in &order {
+            let s = &stages[i];
+            if s.upstream.is_empty() {
+                writeln!(out, "{}", s.name).map_err(io)?;
+            } else {
+                writeln!(out, "{} <- {}", s.name, s.upstream.join(", ")).map_err(io)?;
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,159 @@
+//! The pipeline's config: one TOML file, one section per concern.
+//!
+//! Unknown keys are errors (`deny_unknown_fields` everywhere), so a typo
+//! such as `lenght_m` is caught instead of silently falling back to a
+//! default. Each stage depends on named sections only; the engine hashes
+//! those sections in canonical form (parsed, defaults filled in, keys
+//! sorted), so reordering keys, reformatting or spelling out a default does
+//! not make anything stale.
+
+use crate::error::{Error, Result};
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+use stages::fem::BeamConfig;
+use stages::modal::ModalConfig;
+use std::path::{Path, PathBuf};
+
+/// The whole config file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    /// The beam: geometry, material, mesh and supports (stage `fem`).
+    pub beam: BeamConfig,
+    /// Modal analysis (stage `modal`).
+    #[serde(default)]
+    pub modal: ModalConfig,
+}
+
+/// A parsed config and where it came from.
+#[derive(Debug, Clone)]
+pub struct LoadedConfig {
+    pub path: PathBuf,
+    pub config: Config,
+    canonical: Value,
+}
+
+impl LoadedConfig {
+    /// Parses `text` as the config file `path`.
+    pub fn parse(path: &Path, text: &str) -> Result<LoadedConfig> {
+        let config: Config = toml::from_str(text).map_err(|e| Error::Config {
+            file: path.to_owned(),
+            message: e.to_string().trim_end().to_owned(),
+        })?;
+        let canonical = serde_json::to_value(&config).map_err(|e| Error::Config {
+            file: path.to_owned(),
+            message: format!("cannot canonicalise: {e}"),
+        })?;
+        Ok(LoadedConfig {
+            path: path.to_owned(),
+            config,
+            canonical,
+        })
+    }
+
+    /// Reads and parses the config file at `path`.
+    pub fn load(path: &Path) -> Result<LoadedConfig> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::Config {
+            file: path.to_owned(),
+            message: format!("cannot read it: {e}"),
+        })?;
+        Self::parse(path, &text)
+    }
+
+    /// The named sections in canonical form, as one JSON object.
+    pub fn sections(&self, names: &[&str]) -> Value {
+        let all = self.canonical.as_object().expect("a config is a table");
+        Value::Object(
+            names
+                .iter()
+                .map(|&n| (n.to_owned(), all.get(n).cloned().unwrap_or(Value::Null)))
+                .collect(),
+        )
+    }
+}
+
+/// Dotted keys whose values differ between two canonical JSON values.
+pub fn changed_keys(old: &Value, new: &Value) -> Vec<String> {
+    fn walk(prefix: &str, old: Option<&Value>, new: Option<&Value>, out: &mut Vec<String>) {
+        match (old, new) {
+            (Some(Value::Object(a)), Some(Value::Object(b))) => {
+                let mut keys: Vec<&String> = a.keys().chain(b.keys()).collect();
+                keys.sort();
+                keys.dedup();
+                for k in keys {
+                    let p = if prefix.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{prefix}.{k}")
+                    };
+                    walk(&p, a.get(k), b.get(k), out);
+                }
+            }
+            (a, b) if a != b => out.push(prefix.to_owned()),
+            _ => {}
+        }
+    }
+    let mut out = Vec::new();
+    walk("", Some(old), Some(new), &mut out);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const BEAM: &str = r#"
+[beam]
+length_m = 0.330
+width_m = 0.0508
+thickness_m = 0.0015494
+youngs_modulus_pa = 6.89e10
+density_kg_m3 = 2730.0
+elements = 20
+root = "clamped"
+tip = "free"
+"#;
+
+    #[test]
+    fn formatting_and_defaults_do_not_change_the_canonical_form() {
+        let a = LoadedConfig::parse(Path::new("a.toml"), BEAM).unwrap();
+        let reordered = BEAM.replace("elements = 20\n", "") + "\n[modal]\nfigure_modes = 4\n";
+        let reordered = reordered.replace("[beam]\n", "[beam]\nelements   =   20 # mesh\n");
+        let b = LoadedConfig::parse(Path::new("b.toml"), &reordered).unwrap();
+        assert_eq!(
+            a.sections(&["beam", "modal"]),
+            b.sections(&["beam", "modal"])
+        );
+    }
+
+    #[test]
+    fn misspelled_keys_are_named() {
+        let bad = BEAM.replace("length_m", "lenght_m");
+        let err = LoadedConfig::parse(Path::new("c.toml"), &bad)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("lenght_m") && err.contains("c.toml") && err.contains("line 3"),
+            "{err}"
+        );
+        let bad = BEAM.replace("\"free\"", "\"fixed\"");
+        let err = LoadedConfig::parse(Path::new("c.toml"), &bad)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("fixed") && err.contains("clamped"), "{err}");
+        let bad = BEAM.to_owned() + "[modl]\nmodes = 3\n";
+        let err = LoadedConfig::parse(Path::new("c.toml"), &bad)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("modl"), "{err}");
+    }
+
+    #[test]
+    fn changed_keys_are_dotted_paths() {
+        let a = serde_json::json!({"beam": {"elements": 20, "length_m": 0.33}, "modal": {"modes": null}});
+        let b =
+            serde_json::json!({"beam": {"elements": 40, "length_m": 0.33}, "modal": {"modes": 5}});
+        assert_eq!(changed_keys(&a, &b), ["beam.elements", "modal.modes"]);
+        assert!(changed_keys(&a, &a).is_empty());
+    }
+}

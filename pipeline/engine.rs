@@ -1,0 +1,596 @@
+//! The engine: orders the stages, decides what is stale and why, runs what
+//! must run (independent stages in parallel), and records it all.
+//!
+//! A stage's cache key is the BLAKE3 hash of its name and version, its
+//! config sections in canonical form, the result hashes of its upstream
+//! stages and the content hashes of its raw files. Modification times play
+//! no part. Because a stage is judged only once its upstream stages have
+//! run, a rerun upstream that produces the same result (a cosmetic change)
+//! leaves everything downstream fresh.
+
+use crate::config::{LoadedConfig, changed_keys};
+use crate::error::{Error, Result};
+use crate::registry::{Context, RawInput, Stage};
+use crate::store::{Hash, Manifest, ObjectProblem, OutputRecord, Store, hash_bytes};
+use rayon::prelude::*;
+use serde::Serialize;
+use std::collections::{BTreeMap, BTreeSet};
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Why a stage is not fresh.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Reason {
+    NeverRun,
+    ManifestUnreadable(String),
+    VersionChanged { from: u32, to: u32 },
+    ParamsChanged(Vec<String>),
+    RawChanged(String),
+    RawAdded(String),
+    RawRemoved(String),
+    RawMissing { key: String, path: String },
+    UpstreamChanged(String),
+    UpstreamStale(String),
+    Corrupted(String),
+    Forced,
+}
+
+impl fmt::Display for Reason {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Reason::NeverRun => write!(f, "never run"),
+            Reason::ManifestUnreadable(m) => write!(f, "its manifest is unreadable ({m})"),
+            Reason::VersionChanged { from, to } => write!(f, "stage version {from} → {to}"),
+            Reason::ParamsChanged(keys) => write!(f, "param changed: {}", keys.join(", ")),
+            Reason::RawChanged(p) => write!(f, "raw file changed: {p}"),
+            Reason::RawAdded(p) => write!(f, "raw file added: {p}"),
+            Reason::RawRemoved(p) => write!(f, "raw file no longer read: {p}"),
+            Reason::RawMissing { key, path } => {
+                write!(f, "raw file missing: {path} (from `{key}`)")
+            }
+            Reason::UpstreamChanged(s) => write!(f, "upstream result changed: {s}"),
+            Reason::UpstreamStale(s) => write!(f, "upstream stage is stale: {s}"),
+            Reason::Corrupted(what) => write!(f, "cache damaged: {what}"),
+            Reason::Forced => write!(f, "forced"),
+        }
+    }
+}
+
+/// A stage's state as `pipeline status` reports it.
+#[derive(Debug, Clone, Serialize)]
+pub struct StageStatus {
+    pub stage: &'static str,
+    pub fresh: bool,
+    pub reasons: Vec<String>,
+}
+
+/// What happened to a stage in a run.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Outcome {
+    Fresh,
+    Computed { seconds: f64, reasons: Vec<Reason> },
+}
+
+#[derive(Debug, Clone)]
+pub struct StageReport {
+    pub stage: &'static str,
+    pub outcome: Outcome,
+}
+
+/// Which stages a run covers.
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions {
+    /// Stage names; empty means all.
+    pub targets: Vec<String>,
+    /// Recompute the named stages even when fresh.
+    pub force: bool,
+    /// Also refresh everything downstream of the named stages.
+    pub downstream: bool,
+}
+
+/// Stage indices in an order where every stage follows its upstream ones.
+/// Unknown upstream names, duplicates and cycles are errors naming the stages.
+pub fn topological_order(stages: &[Stage]) -> Result<Vec<usize>> {
+    let index: BTreeMap<&str, usize> = stages
+        .iter()
+        .enumerate()
+        .map(|(i, s)| (s.name, i))
+        .collect();
+    if index.len() != stages.len() {
+        return Err(Error::Declaration("two stages share a name".into()));
+    }
+    let mut indegree = vec![0; stages.len()];
+    for (i, s) in stages.iter().enumerate() {
+        for u in s.upstream {
+            if !index.contains_key(u) {
+                return Err(Error::Declaration(format!(
+                    "stage `{}` names unknown upstream `{u}`",
+                    s.name
+                )));
+            }
+            indegree[i] += 1;
+        }
+    }
+    let mut ready: Vec<usize> = (0..stages.len()).filter(|&i| indegree[i] == 0).collect();
+    let mut order = Vec::new();
+    while let Some(i) = ready.pop() {
+        order.push(i);
+        for (j, s) in stages.iter().enumerate() {
+            if s.upstream.contains(&stages[i].name) {
+                indegree[j] -= 1;
+                if indegree[j] == 0 {
+                    ready.push(j);
+                }
+            }
+        }
+    }
+    if order.len() < stages.len() {
+        let stuck: Vec<&str> = (0..stages.len())
+            .filter(|&i| indegree[i] > 0)
+            .map(|i| stages[i].name)
+            .collect();
+        return Err(Error::Declaration(format!(
+            "cycle among stages {}",
+            stuck.join(", ")
+        )));
+    }
+    Ok(order)
+}
+
+/// The inputs of one stage, resolved.
+struct Inputs {
+    params: serde_json::Value,
+    upstream: BTreeMap<String, Hash>,
+    raw: BTreeMap<String, Hash>,
+    raw_bytes: BTreeMap<String, Vec<u8>>,
+    missing: Vec<RawInput>,
+}
+
+impl Inputs {
+    fn key(&self, stage: &Stage) -> Hash {
+        let doc = serde_json::json!({
+            "stage": stage.name,
+            "version": stage.version,
+            "params": self.params,
+            "upstream": self.upstream,
+            "raw": self.raw,
+        });
+        hash_bytes(doc.to_string().as_bytes())
+    }
+}
+
+pub struct Engine<'a> {
+    stages: &'a [Stage],
+    config: &'a LoadedConfig,
+    raw_dir: PathBuf,
+    store: Store,
+    order: Vec<usize>,
+}
+
+/// Called as each stage finishes, from the thread that ran it.
+pub type Observer<'a> = &'a (dyn Fn(&StageReport) + Sync);
+
+impl<'a> Engine<'a> {
+    /// An engine over `stages`, reading raw files under `raw_dir` and keeping
+    /// results under `results`. Refuses a results directory inside the raw
+    /// data: nothing may ever be written there.
+    pub fn new(
+        stages: &'a [Stage],
+        config: &'a LoadedConfig,
+        raw_dir: &Path,
+        results: &Path,
+    ) -> Result<Self> {
+        let order = topological_order(stages)?;
+        if let (Ok(raw), Ok(res)) = (raw_dir.canonicalize(), absolute(results))
+            && res.starts_with(&raw)
+        {
+            return Err(Error::Config {
+                file: config.path.clone(),
+                message: format!(
+                    "the results directory {} is inside the raw-data directory {}, \
+                     which the pipeline never writes to",
+                    results.display(),
+                    raw_dir.display()
+                ),
+            });
+        }
+        Ok(Engine {
+            stages,
+            config,
+            raw_dir: raw_dir.to_owned(),
+            store: Store::open(results)?,
+            order,
+        })
+    }
+
+    pub fn store(&self) -> &Store {
+        &self.store
+    }
+
+    /// The stages in execution order.
+    pub fn ordered(&self) -> impl Iterator<Item = &'a Stage> + '_ {
+        self.order.iter().map(|&i| &self.stages[i])
+    }
+
+    fn find(&self, name: &str) -> Result<usize> {
+        self.stages
+            .iter()
+            .position(|s| s.name == name)
+            .ok_or_else(|| Error::UnknownStage {
+                name: name.to_owned(),
+                known: self.stages.iter().map(|s| s.name).collect(),
+            })
+    }
+
+    fn inputs(&self, stage: &Stage, upstream: BTreeMap<String, Hash>) -> Inputs {
+        let mut inputs = Inputs {
+            params: self.config.sections(stage.params),
+            upstream,
+            raw: BTreeMap::new(),
+            raw_bytes: BTreeMap::new(),
+            missing: Vec::new(),
+        };
+        for r in (stage.raw_inputs)(&self.config.config) {
+            match std::fs::read(self.raw_dir.join(&r.path)) {
+                Ok(bytes) => {
+                    inputs.raw.insert(r.path.clone(), hash_bytes(&bytes));
+                    inputs.raw_bytes.insert(r.path, bytes);
+                }
+                Err(_) => inputs.missing.push(r),
+            }
+        }
+        inputs
+    }
+
+    /// Why `stage` with these inputs is not fresh; empty if it is.
+    fn staleness(&self, stage: &Stage, inputs: &Inputs) -> (Vec<Reason>, Option<Manifest>) {
+        let mut reasons: Vec<Reason> = inputs
+            .missing
+            .iter()
+            .map(|r| Reason::RawMissing {
+                key: r.key.clone(),
+                path: r.path.clone(),
+            })
+            .collect();
+        let manifest = match self.store.manifest(stage.name) {
+            Ok(Some(m)) => m,
+            Ok(None) => {
+                reasons.push(Reason::NeverRun);
+                return (reasons, None);
+            }
+            Err(e) => {
+                reasons.push(Reason::ManifestUnreadable(e));
+                return (reasons, None);
+            }
+        };
+        if manifest.key == inputs.key(stage) {
+            let objects = std::iter::once(("result".to_owned(), &manifest.value)).chain(
+                manifest
+                    .outputs
+                    .iter()
+                    .map(|o| (format!("{}/{}", stage.name, o.name), &o.hash)),
+            );
+            for (what, hash) in objects {
+                match self.store.check(hash) {
+                    Ok(()) => {}
+                    Err(ObjectProblem::Missing) => {
+                        reasons.push(Reason::Corrupted(format!("{what} missing")))
+                    }
+                    Err(ObjectProblem::Corrupted) => {
+                        reasons.push(Reason::Corrupted(format!("{what} does not match its hash")))
+                    }
+                }
+            }
+            return (reasons, Some(manifest));
+        }
+        if manifest.version != stage.version {
+            reasons.push(Reason::VersionChanged {
+                from: manifest.version,
+                to: stage.version,
+            });
+        }
+        let keys = changed_keys(&manifest.params, &inputs.params);
+        if !keys.is_empty() {
+            reasons.push(Reason::ParamsChanged(keys));
+        }
+        for (path, hash) in &inputs.raw {
+            match manifest.raw.get(path) {
+                None => reasons.push(Reason::RawAdded(path.clone())),
+                Some(h) if h != hash => reasons.push(Reason::RawChanged(path.clone())),
+                _ => {}
+            }
+        }
+        for path in manifest.raw.keys().filter(|p| !inputs.raw.contains_key(*p)) {
+            if !inputs.missing.iter().any(|m| &m.path == path) {
+                reasons.push(Reason::RawRemoved(path.clone()));
+            }
+        }
+        for (up, hash) in &inputs.upstream {
+            if manifest.upstream.get(up) != Some(hash) {
+                reasons.push(Reason::UpstreamChanged(up.clone()));
+            }
+        }
+        if reasons.is_empty() {
+            // Same inputs by every measure but a different key: the key's
+            // recipe itself changed.
+            reasons.push(Reason::VersionChanged {
+                from: manifest.version,
+                to: stage.version,
+            });
+        }
+        (reasons, Some(manifest))
+    }
+
+    /// Every stage's state, without running anything.
+    pub fn status(&self) -> Vec<StageStatus> {
+        let mut values: BTreeMap<&str, Option<Hash>> = BTreeMap::new();
+        let mut out = Vec::new();
+        for stage in self.ordered() {
+            let mut upstream = BTreeMap::new();
+            let mut stale_up = Vec::new();
+            for &u in stage.upstream {
+                match values.get(u).cloned().flatten() {
+                    Some(h) => {
+                        upstream.insert(u.to_owned(), h);
+                    }
+                    None => stale_up.push(Reason::UpstreamStale(u.to_owned())),
+                }
+            }
+            let reasons = if stale_up.is_empty() {
+                let inputs = self.inputs(stage, upstream);
+                let (reasons, manifest) = self.staleness(stage, &inputs);
+                values.insert(
+                    stage.name,
+                    manifest.filter(|_| reasons.is_empty()).map(|m| m.value),
+                );
+                reasons
+            } else {
+                values.insert(stage.name, None);
+                stale_up
+            };
+            out.push(StageStatus {
+                stage: stage.name,
+                fresh: reasons.is_empty(),
+                reasons: reasons.iter().map(ToString::to_string).collect(),
+            });
+        }
+        out
+    }
+
+    /// The stages a run covers: the targets (with `downstream`, also every
+    /// stage that depends on one) and all their upstream stages. Returns the
+    /// selection and the named targets.
+    fn selection(&self, opts: &RunOptions) -> Result<(BTreeSet<usize>, BTreeSet<usize>)> {
+        let named: BTreeSet<usize> =
+            if opts.targets.is_empty() || opts.targets.iter().any(|t| t == "all") {
+                (0..self.stages.len()).collect()
+            } else {
+                opts.targets
+                    .iter()
+                    .map(|t| self.find(t))
+                    .collect::<Result<_>>()?
+            };
+        let mut selected = named.clone();
+        if opts.downstream {
+            selected.extend((0..self.stages.len()).filter(|&j| self.depends_on_any(j, &named)));
+        }
+        let mut stack: Vec<usize> = selected.iter().copied().collect();
+        while let Some(i) = stack.pop() {
+            for u in self.stages[i].upstream {
+                let j = self.find(u)?;
+                if selected.insert(j) {
+                    stack.push(j);
+                }
+            }
+        }
+        Ok((selected, named))
+    }
+
+    /// Whether stage `i` depends, directly or not, on one of `targets`.
+    fn depends_on_any(&self, i: usize, targets: &BTreeSet<usize>) -> bool {
+        self.stages[i].upstream.iter().any(|u| {
+            self.find(u)
+                .is_ok_and(|j| targets.contains(&j) || self.depends_on_any(j, targets))
+        })
+    }
+
+    /// Runs the selected stages, each as soon as its upstream stages are
+    /// done, independent ones in parallel. `observe` sees each stage as it
+    /// finishes.
+    pub fn run(&self, opts: &RunOptions, observe: Observer) -> Result<Vec<StageReport>> {
+        let (selected, named) = self.selection(opts)?;
+        let mut values: BTreeMap<&'static str, Hash> = BTreeMap::new();
+        let mut reports = Vec::new();
+        let mut pending: Vec<usize> = self
+            .order
+            .iter()
+            .copied()
+            .filter(|i| selected.contains(i))
+            .collect();
+        while !pending.is_empty() {
+            let (ready, rest): (Vec<usize>, Vec<usize>) = pending.iter().partition(|&&i| {
+                self.stages[i]
+                    .upstream
+                    .iter()
+                    .all(|u| values.contains_key(u))
+            });
+            let results: Vec<Result<(StageReport, Hash)>> = ready
+                .par_iter()
+                .map(|&i| {
+                    let forced = opts.force && named.contains(&i);
+                    let r = self.process(&self.stages[i], &values, forced)?;
+                    observe(&r.0);
+                    Ok(r)
+                })
+                .collect();
+            for r in results {
+                let (report, value) = r?;
+                values.insert(report.stage, value);
+                reports.push(report);
+            }
+            pending = rest;
+        }
+        Ok(reports)
+    }
+
+    fn process(
+        &self,
+        stage: &Stage,
+        values: &BTreeMap<&'static str, Hash>,
+        forced: bool,
+    ) -> Result<(StageReport, Hash)> {
+        let upstream: BTreeMap<String, Hash> = stage
+            .upstream
+            .iter()
+            .map(|u| (u.to_string(), values[u].clone()))
+            .collect();
+        let inputs = self.inputs(stage, upstream);
+        if let Some(r) = inputs.missing.first() {
+            return Err(Error::Raw {
+                stage: stage.name,
+                key: r.key.clone(),
+                path: self.raw_dir.join(&r.path),
+                message: "not found or unreadable".into(),
+            });
+        }
+        let (mut reasons, manifest) = self.staleness(stage, &inputs);
+        if forced {
+            reasons.push(Reason::Forced);
+        }
+        if reasons.is_empty() {
+            let manifest = manifest.expect("fresh stages have a manifest");
+            self.store.publish(&manifest)?;
+            let report = StageReport {
+                stage: stage.name,
+                outcome: Outcome::Fresh,
+            };
+            return Ok((report, manifest.value));
+        }
+        let mut upstream_values = BTreeMap::new();
+        for (&u, hash) in stage.upstream.iter().zip(inputs.upstream.values()) {
+            let bytes = self.store.get(hash).map_err(|p| Error::Artifact {
+                stage: stage.name,
+                message: format!("the result of upstream `{u}` is {p:?} in the cache"),
+            })?;
+            upstream_values.insert(u, bytes);
+        }
+        let ctx = Context {
+            stage: stage.name,
+            config: &self.config.config,
+            upstream: upstream_values,
+            raw: inputs.raw_bytes.clone(),
+        };
+        let spinner = crate::progress::Spinner::start(stage.name);
+        let started = Instant::now();
+        let produced = (stage.run)(&ctx);
+        let seconds = started.elapsed().as_secs_f64();
+        drop(spinner);
+        let produced = produced?;
+        let value = self.store.put(&produced.value)?;
+        let mut outputs = Vec::new();
+        for (name, bytes) in &produced.files {
+            outputs.push(OutputRecord {
+                name: name.clone(),
+                hash: self.store.put(bytes)?,
+                bytes: bytes.len() as u64,
+            });
+        }
+        let manifest = Manifest {
+            stage: stage.name.to_owned(),
+            version: stage.version,
+            key: inputs.key(stage),
+            params: inputs.params,
+            upstream: inputs.upstream,
+            raw: inputs.raw,
+            value: value.clone(),
+            outputs,
+            seconds,
+            finished_unix: std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_secs()),
+        };
+        self.store.write_manifest(&manifest)?;
+        self.store.publish(&manifest)?;
+        let report = StageReport {
+            stage: stage.name,
+            outcome: Outcome::Computed { seconds, reasons },
+        };
+        Ok((report, value))
+    }
+
+    /// Removes cache objects no declared stage's manifest refers to, and the
+    /// manifests of stages no longer declared. Returns (files, bytes) freed.
+    pub fn clean(&self) -> Result<(usize, u64)> {
+        let mut keep = std::collections::HashSet::new();
+        for name in self.store.manifests() {
+            if !self.stages.iter().any(|s| s.name == name) {
+                self.store.forget(&name)?;
+                continue;
+            }
+            if let Ok(Some(m)) = self.store.manifest(&name) {
+                keep.insert(m.value.clone());
+                keep.extend(m.outputs.iter().map(|o| o.hash.clone()));
+            }
+        }
+        self.store.collect_garbage(&keep)
+    }
+}
+
+fn absolute(p: &Path) -> std::io::Result<PathBuf> {
+    std::path::absolute(p)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::artifact::Produced;
+    use crate::config::Config;
+
+    fn no_raw(_: &Config) -> Vec<RawInput> {
+        Vec::new()
+    }
+    fn nothing(_: &Context) -> Result<Produced> {
+        Ok(Produced::new(&0))
+    }
+
+    fn toy(name: &'static str, upstream: &'static [&'static str]) -> Stage {
+        Stage {
+            name,
+            version: 1,
+            about: "",
+            upstream,
+            params: &[],
+            raw_inputs: no_raw,
+            run: nothing,
+        }
+    }
+
+    #[test]
+    fn orders_upstream_first() {
+        let stages = [toy("c", &["a", "b"]), toy("b", &["a"]), toy("a", &[])];
+        let order: Vec<&str> = topological_order(&stages)
+            .unwrap()
+            .into_iter()
+            .map(|i| stages[i].name)
+            .collect();
+        assert_eq!(order, ["a", "b", "c"]);
+    }
+
+    #[test]
+    fn cycles_and_unknown_upstreams_are_named() {
+        let cyclic = [
+            toy("a", &["c"]),
+            toy("b", &["a"]),
+            toy("c", &["b"]),
+            toy("d", &[]),
+        ];
+        let err = topological_order(&cyclic).unwrap_err().to_string();
+        assert_eq!(err, "stage declarations: cycle among stages a, b, c");
+        let unknown = [toy("a", &["nope"])];
+        let err = topological_order(&unknown).unwrap_err().to_string();
+        assert!(err.contains("unknown upstream `nope`"), "{err}");
+        let dup = [toy("a", &[]), toy("a", &[])];
+        assert!(topological_order(&dup).is_err());
+    }
+}

@@ -1,0 +1,141 @@
+//! The stages of the pipeline, declared in one place.
+//!
+//! A declaration names the stage, its version (bump it when the stage's
+//! results change for the same inputs), its upstream stages, the config
+//! sections and raw files it reads, and a `run` function from a [`Context`]
+//! to [`Produced`]. `run` only calls into the `stages` crate and packages the
+//! results; the engine does everything else.
+
+use crate::artifact::Produced;
+use crate::config::Config;
+use crate::error::{Error, Result};
+use serde::de::DeserializeOwned;
+use stages::fem::{self, FemModel};
+use stages::figure;
+use stages::modal::{self, ModalAnalysis};
+use std::collections::BTreeMap;
+
+/// A raw file a stage reads: its path under the raw-data directory and the
+/// config key that names it (for error messages).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RawInput {
+    pub key: String,
+    pub path: String,
+}
+
+/// One stage of the DAG.
+pub struct Stage {
+    pub name: &'static str,
+    pub version: u32,
+    pub about: &'static str,
+    pub upstream: &'static [&'static str],
+    /// Top-level config sections the stage depends on.
+    pub params: &'static [&'static str],
+    pub raw_inputs: fn(&Config) -> Vec<RawInput>,
+    pub run: fn(&Context) -> Result<Produced>,
+}
+
+/// What a running stage can see: the config, its upstream results and the
+/// bytes of its raw files (read by the engine).
+pub struct Context<'a> {
+    pub stage: &'static str,
+    pub config: &'a Config,
+    pub(crate) upstream: BTreeMap<&'static str, Vec<u8>>,
+    pub(crate) raw: BTreeMap<String, Vec<u8>>,
+}
+
+impl Context<'_> {
+    /// The typed result of upstream stage `name`.
+    pub fn upstream<T: DeserializeOwned>(&self, name: &str) -> Result<T> {
+        let bytes = self.upstream.get(name).ok_or_else(|| {
+            Error::Declaration(format!(
+                "stage `{}` reads `{name}`, which it does not declare upstream",
+                self.stage
+            ))
+        })?;
+        serde_json::from_slice(bytes).map_err(|e| Error::Artifact {
+            stage: self.stage,
+            message: format!("cannot read the result of `{name}`: {e}"),
+        })
+    }
+
+    /// The bytes of a declared raw file.
+    pub fn raw(&self, path: &str) -> &[u8] {
+        &self.raw[path]
+    }
+
+    /// Attaches this stage's name to a computation error.
+    pub fn check<T>(&self, r: stages::Result<T>) -> Result<T> {
+        r.map_err(|source| Error::Stage {
+            stage: self.stage,
+            source,
+        })
+    }
+}
+
+fn no_raw(_: &Config) -> Vec<RawInput> {
+    Vec::new()
+}
+
+/// Summary of the assembled model, for users and the report.
+#[derive(serde::Serialize)]
+struct FemSummary {
+    elements: usize,
+    splines: usize,
+    dofs: usize,
+    half_bandwidth: usize,
+    rigid_body_modes: usize,
+    bending_stiffness_n_m2: f64,
+    mass_per_length_kg_m: f64,
+    mass_kg: f64,
+}
+
+fn run_fem(ctx: &Context) -> Result<Produced> {
+    let model = ctx.check(fem::run(&ctx.config.beam))?;
+    let summary = FemSummary {
+        elements: model.basis.elements(),
+        splines: model.transform.splines(),
+        dofs: model.dofs(),
+        half_bandwidth: model.stiffness.used_half_bandwidth(),
+        rigid_body_modes: model.rigid_body_modes(),
+        bending_stiffness_n_m2: model.beam.bending_stiffness,
+        mass_per_length_kg_m: model.beam.mass_per_length,
+        mass_kg: model.beam.mass_per_length * model.beam.config.length_m,
+    };
+    Ok(Produced::new(&model).json("summary", &summary))
+}
+
+fn run_modal(ctx: &Context) -> Result<Produced> {
+    let model: FemModel = ctx.upstream("fem")?;
+    let cfg = &ctx.config.modal;
+    let modes: ModalAnalysis = ctx.check(modal::run(&model, cfg))?;
+    let shapes = modal::mode_shape_table(&model, &modes, cfg.figure_modes);
+    let chart = modal::mode_shape_chart(&modes, &shapes);
+    let fig = ctx.check(figure::render("mode_shapes", &chart))?;
+    Produced::new(&modes)
+        .table(&modal::frequency_table(&model, &modes))?
+        .table(&shapes)
+        .map(|p| p.figure(fig))
+}
+
+/// Every stage, in declaration order.
+pub static STAGES: &[Stage] = &[
+    Stage {
+        name: "fem",
+        version: 1,
+        about: "cubic B-spline Galerkin model: mass and stiffness matrices (paper §2)",
+        upstream: &[],
+        params: &["beam"],
+        raw_inputs: no_raw,
+        run: run_fem,
+    },
+    Stage {
+        name: "modal",
+        version: 1,
+        about: "natural frequencies and mode shapes, Table I and Figure 2-4 (paper §3)",
+        upstream: &["fem"],
+        params: &["modal"],
+        raw_inputs: no_raw,
+        run: run_modal,
+    },
+];

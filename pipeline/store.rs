@@ -1,0 +1,322 @@
+//! The artifact store: content-addressed objects and one manifest per stage.
+//!
+//! ```text
+//! results/
+//!   .cache/
+//!     lock                  held by the running `pipeline` (one at a time)
+//!     objects/ab/cdef…      every artifact, named by the BLAKE3 hash of its bytes
+//!     manifests/<stage>.json what the stage's last completed run read and wrote
+//!   <stage>/<file>          the human-facing copies, refreshed from objects
+//! ```
+//!
+//! Every write goes to a temporary file that is renamed into place, and a
+//! stage's manifest is written only after all its objects are: a run killed
+//! at any point leaves either the previous manifest (whose key no longer
+//! matches, so the stage reruns) or none. Objects are checked against their
+//! names when read, so a truncated or edited cache file is never trusted.
+
+use crate::error::{Error, Result};
+use serde::{Deserialize, Serialize};
+use std::collections::{BTreeMap, HashSet};
+use std::fs;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// A BLAKE3 hash as 64 hex digits.
+pub type Hash = String;
+
+pub fn hash_bytes(bytes: &[u8]) -> Hash {
+    blake3::hash(bytes).to_hex().to_string()
+}
+
+/// One published output of a stage.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OutputRecord {
+    /// File name under `results/<stage>/`.
+    pub name: String,
+    pub hash: Hash,
+    pub bytes: u64,
+}
+
+/// What a stage's last completed run read and wrote.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    pub stage: String,
+    pub version: u32,
+    /// The cache key: hash of everything below but the outputs and timings.
+    pub key: Hash,
+    /// The stage's config sections, canonical.
+    pub params: serde_json::Value,
+    /// Upstream stage → hash of its result value.
+    pub upstream: BTreeMap<String, Hash>,
+    /// Raw file (relative to the raw-data directory) → hash of its bytes.
+    pub raw: BTreeMap<String, Hash>,
+    /// Hash of the stage's typed result (what downstream stages read).
+    pub value: Hash,
+    pub outputs: Vec<OutputRecord>,
+    /// Wall time of the computation, seconds.
+    pub seconds: f64,
+    /// When the run finished, seconds since the Unix epoch (provenance only;
+    /// never part of the key).
+    pub finished_unix: u64,
+}
+
+/// Why an object could not be used.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ObjectProblem {
+    Missing,
+    /// Its bytes do not hash to its name: truncated or edited.
+    Corrupted,
+}
+
+pub struct Store {
+    results: PathBuf,
+    cache: PathBuf,
+}
+
+/// Holds the results directory's lock until dropped.
+pub struct Lock {
+    _file: fs::File,
+}
+
+static TMP_COUNTER: AtomicU64 = AtomicU64::new(0);
+
+/// Writes `bytes` to `path` atomically: a temporary file in the same
+/// directory, flushed to disk, then renamed over the target.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let dir = path.parent().expect("artifact paths have a parent");
+    fs::create_dir_all(dir).map_err(|e| Error::io(dir, "create directory", e))?;
+    let n = TMP_COUNTER.fetch_add(1, Ordering::Relaxed);
+    let name = path
+        .file_name()
+        .and_then(|n| n.to_str())
+        .unwrap_or("artifact");
+    let tmp = dir.join(format!(".{name}.tmp-{}-{n}", std::process::id()));
+    let result = (|| {
+        let mut f = fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        fs::rename(&tmp, path)
+    })();
+    if let Err(e) = result {
+        let _ = fs::remove_file(&tmp);
+        return Err(Error::io(path, "write", e));
+    }
+    Ok(())
+}
+
+impl Store {
+    /// The store of the results directory `results` (created if needed).
+    pub fn open(results: &Path) -> Result<Store> {
+        let cache = results.join(".cache");
+        for dir in [cache.join("objects"), cache.join("manifests")] {
+            fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, "create directory", e))?;
+        }
+        Ok(Store {
+            results: results.to_owned(),
+            cache,
+        })
+    }
+
+    pub fn results(&self) -> &Path {
+        &self.results
+    }
+
+    /// Takes the results directory's lock, waiting for another run to
+    /// finish (and saying so) if it holds it.
+    pub fn lock(&self, on_wait: impl FnOnce(&Path)) -> Result<Lock> {
+        let path = self.cache.join("lock");
+        let file = fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&path)
+            .map_err(|e| Error::io(&path, "open", e))?;
+        match file.try_lock() {
+            Ok(()) => {}
+            Err(fs::TryLockError::WouldBlock) => {
+                on_wait(&self.results);
+                file.lock().map_err(|e| Error::Locked {
+                    path: path.clone(),
+                    message: format!("cannot wait for the lock: {e}"),
+                })?;
+            }
+            Err(fs::TryLockError::Error(e)) => {
+                return Err(Error::Locked {
+                    path,
+                    message: format!("cannot lock: {e}"),
+                });
+            }
+        }
+        Ok(Lock { _file: file })
+    }
+
+    fn object_path(&self, hash: &str) -> PathBuf {
+        self.cache.join("objects").join(&hash[..2]).join(&hash[2..])
+    }
+
+    /// Stores `bytes`; returns their hash. Idempotent.
+    pub fn put(&self, bytes: &[u8]) -> Result<Hash> {
+        let hash = hash_bytes(bytes);
+        let path = self.object_path(&hash);
+        if self.check(&hash).is_err() {
+            write_atomic(&path, bytes)?;
+        }
+        Ok(hash)
+    }
+
+    /// The bytes of object `hash`, checked against it.
+    pub fn get(&self, hash: &str) -> std::result::Result<Vec<u8>, ObjectProblem> {
+        let bytes = fs::read(self.object_path(hash)).map_err(|_| ObjectProblem::Missing)?;
+        if hash_bytes(&bytes) == hash {
+            Ok(bytes)
+        } else {
+            Err(ObjectProblem::Corrupted)
+        }
+    }
+
+    /// Whether object `hash` is present and intact.
+    pub fn check(&self, hash: &str) -> std::result::Result<(), ObjectProblem> {
+        if hash.len() != 64 {
+            return Err(ObjectProblem::Missing);
+        }
+        self.get(hash).map(|_| ())
+    }
+
+    fn manifest_path(&self, stage: &str) -> PathBuf {
+        self.cache.join("manifests").join(format!("{stage}.json"))
+    }
+
+    /// The stage's manifest; `Err` with a description if it exists but
+    /// cannot be read (it is then treated as absent).
+    pub fn manifest(&self, stage: &str) -> std::result::Result<Option<Manifest>, String> {
+        let path = self.manifest_path(stage);
+        match fs::read(&path) {
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+            Err(e) => Err(format!("cannot read {}: {e}", path.display())),
+            Ok(bytes) => serde_json::from_slice(&bytes)
+                .map(Some)
+                .map_err(|e| format!("{} is corrupted: {e}", path.display())),
+        }
+    }
+
+    pub fn write_manifest(&self, m: &Manifest) -> Result<()> {
+        let bytes = serde_json::to_vec_pretty(m).expect("manifests serialise");
+        write_atomic(&self.manifest_path(&m.stage), &bytes)
+    }
+
+    /// Makes `results/<stage>/` hold exactly the manifest's outputs, copying
+    /// any that are missing or differ from their objects.
+    pub fn publish(&self, m: &Manifest) -> Result<()> {
+        let dir = self.results.join(&m.stage);
+        for out in &m.outputs {
+            let path = dir.join(&out.name);
+            let current = fs::read(&path).ok().map(|b| hash_bytes(&b));
+            if current.as_deref() != Some(out.hash.as_str()) {
+                let bytes = self.get(&out.hash).map_err(|p| Error::Artifact {
+                    stage: "publish",
+                    message: format!("object for {} is {p:?}", path.display()),
+                })?;
+                write_atomic(&path, &bytes)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Whether the published copies under `results/<stage>/` match.
+    pub fn published(&self, m: &Manifest) -> bool {
+        let dir = self.results.join(&m.stage);
+        m.outputs
+            .iter()
+            .all(|o| fs::read(dir.join(&o.name)).is_ok_and(|b| hash_bytes(&b) == o.hash))
+    }
+
+    /// Names of every stage with a manifest.
+    pub fn manifests(&self) -> Vec<String> {
+        let mut out: Vec<String> = fs::read_dir(self.cache.join("manifests"))
+            .into_iter()
+            .flatten()
+            .flatten()
+            .filter_map(|e| {
+                e.file_name()
+                    .to_str()?
+                    .strip_suffix(".json")
+                    .map(str::to_owned)
+            })
+            .collect();
+        out.sort();
+        out
+    }
+
+    /// Removes every object not in `keep` and every stray temporary file;
+    /// returns how many files and bytes were freed. Never looks outside the
+    /// cache directory.
+    pub fn collect_garbage(&self, keep: &HashSet<Hash>) -> Result<(usize, u64)> {
+        let (mut files, mut bytes) = (0, 0);
+        let objects = self.cache.join("objects");
+        for dir in fs::read_dir(&objects)
+            .map_err(|e| Error::io(&objects, "list", e))?
+            .flatten()
+        {
+            let prefix = dir.file_name().to_string_lossy().into_owned();
+            for entry in fs::read_dir(dir.path()).into_iter().flatten().flatten() {
+                let name = entry.file_name().to_string_lossy().into_owned();
+                if !keep.contains(&format!("{prefix}{name}")) {
+                    bytes += entry.metadata().map(|m| m.len()).unwrap_or(0);
+                    fs::remove_file(entry.path())
+                        .map_err(|e| Error::io(entry.path(), "remove", e))?;
+                    files += 1;
+                }
+            }
+        }
+        Ok((files, bytes))
+    }
+
+    /// Removes a stage's manifest and published outputs (a stage no longer declared).
+    pub fn forget(&self, stage: &str) -> Result<()> {
+        let path = self.manifest_path(stage);
+        fs::remove_file(&path).map_err(|e| Error::io(&path, "remove", e))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn objects_round_trip_and_corruption_is_caught() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(dir.path()).unwrap();
+        let h = store.put(b"modal frequencies").unwrap();
+        assert_eq!(store.get(&h).unwrap(), b"modal frequencies");
+        assert_eq!(store.put(b"modal frequencies").unwrap(), h);
+        fs::write(store.object_path(&h), b"modal frequencie").unwrap();
+        assert_eq!(store.get(&h), Err(ObjectProblem::Corrupted));
+        assert_eq!(store.check(&"0".repeat(64)), Err(ObjectProblem::Missing));
+    }
+
+    #[test]
+    fn garbage_collection_keeps_what_is_referenced() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(dir.path()).unwrap();
+        let keep = store.put(b"keep").unwrap();
+        let drop = store.put(b"drop").unwrap();
+        let (files, bytes) = store
+            .collect_garbage(&HashSet::from([keep.clone()]))
+            .unwrap();
+        assert_eq!((files, bytes), (1, 4));
+        assert!(store.check(&keep).is_ok());
+        assert_eq!(store.check(&drop), Err(ObjectProblem::Missing));
+    }
+
+    #[test]
+    fn atomic_writes_leave_no_temporary_files() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a/b.txt");
+        write_atomic(&path, b"one").unwrap();
+        write_atomic(&path, b"two").unwrap();
+        assert_eq!(fs::read(&path).unwrap(), b"two");
+        assert_eq!(fs::read_dir(dir.path().join("a")).unwrap().count(), 1);
+    }
+}
