@@ -119,14 +119,15 @@ pub fn run(cli: &Cli, out: &mut dyn Write) -> Result<()> {
                 )
             })?;
             let started = Instant::now();
-            let lines = Mutex::new(Vec::new());
+            // Live progress on a terminal's stderr as stages finish; the
+            // summary on `out` afterwards, in stage order, for logs and tools.
+            let live = std::io::IsTerminal::is_terminal(&std::io::stderr());
+            let stderr = Mutex::new(());
             let observe = |r: &StageReport| {
-                let line = describe(r);
-                // Live progress on stderr; the summary on `out` below.
-                if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
-                    eprintln!("{line}");
+                if live {
+                    let _guard = stderr.lock();
+                    eprintln!("{}", describe(r));
                 }
-                lines.lock().expect("not poisoned").push(line);
             };
             let opts = RunOptions {
                 targets: stages.clone(),
@@ -134,8 +135,8 @@ pub fn run(cli: &Cli, out: &mut dyn Write) -> Result<()> {
                 downstream: *downstream,
             };
             let reports = engine.run(&opts, &observe)?;
-            for line in lines.into_inner().expect("not poisoned") {
-                writeln!(out, "{line}").map_err(io)?;
+            for r in &reports {
+                writeln!(out, "{}", describe(r)).map_err(io)?;
             }
             let computed = reports
                 .iter()

@@ -11,6 +11,7 @@ use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use stages::fem::BeamConfig;
+use stages::hammer::HammerConfig;
 use stages::modal::ModalConfig;
 use std::path::{Path, PathBuf};
 
@@ -23,6 +24,9 @@ pub struct Config {
     /// Modal analysis (stage `modal`).
     #[serde(default)]
     pub modal: ModalConfig,
+    /// Impact-hammer records (stage `hammer`), one `[[hammer]]` table each.
+    #[serde(default)]
+    pub hammer: Vec<HammerConfig>,
 }
 
 /// A parsed config and where it came from.
@@ -60,13 +64,20 @@ impl LoadedConfig {
         Self::parse(path, &text)
     }
 
-    /// The named sections in canonical form, as one JSON object.
+    /// The named sections (or dotted keys, such as `beam.length_m`) in
+    /// canonical form, as one JSON object keyed by those names.
     pub fn sections(&self, names: &[&str]) -> Value {
-        let all = self.canonical.as_object().expect("a config is a table");
         Value::Object(
             names
                 .iter()
-                .map(|&n| (n.to_owned(), all.get(n).cloned().unwrap_or(Value::Null)))
+                .map(|&n| {
+                    let v = n
+                        .split('.')
+                        .try_fold(&self.canonical, |v, k| v.get(k))
+                        .cloned()
+                        .unwrap_or(Value::Null);
+                    (n.to_owned(), v)
+                })
                 .collect(),
         )
     }

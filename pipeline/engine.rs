@@ -112,15 +112,17 @@ pub fn topological_order(stages: &[Stage]) -> Result<Vec<usize>> {
             indegree[i] += 1;
         }
     }
-    let mut ready: Vec<usize> = (0..stages.len()).filter(|&i| indegree[i] == 0).collect();
+    // Kahn's algorithm, taking the earliest-declared ready stage first so
+    // the order (and every listing) follows the declarations where it can.
+    let mut ready: BTreeSet<usize> = (0..stages.len()).filter(|&i| indegree[i] == 0).collect();
     let mut order = Vec::new();
-    while let Some(i) = ready.pop() {
+    while let Some(i) = ready.pop_first() {
         order.push(i);
         for (j, s) in stages.iter().enumerate() {
             if s.upstream.contains(&stages[i].name) {
                 indegree[j] -= 1;
                 if indegree[j] == 0 {
-                    ready.push(j);
+                    ready.insert(j);
                 }
             }
         }
@@ -431,6 +433,8 @@ impl<'a> Engine<'a> {
             }
             pending = rest;
         }
+        let position = |r: &StageReport| self.ordered().position(|s| s.name == r.stage);
+        reports.sort_by_key(position);
         Ok(reports)
     }
 

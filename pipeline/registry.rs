@@ -12,6 +12,7 @@ use crate::error::{Error, Result};
 use serde::de::DeserializeOwned;
 use stages::fem::{self, FemModel};
 use stages::figure;
+use stages::hammer;
 use stages::modal::{self, ModalAnalysis};
 use std::collections::BTreeMap;
 
@@ -29,7 +30,8 @@ pub struct Stage {
     pub version: u32,
     pub about: &'static str,
     pub upstream: &'static [&'static str],
-    /// Top-level config sections the stage depends on.
+    /// Config sections (`beam`) or single keys (`beam.length_m`) the stage
+    /// reads: its params, hashed into its cache key.
     pub params: &'static [&'static str],
     pub raw_inputs: fn(&Config) -> Vec<RawInput>,
     pub run: fn(&Context) -> Result<Produced>,
@@ -118,6 +120,68 @@ fn run_modal(ctx: &Context) -> Result<Produced> {
         .map(|p| p.figure(fig))
 }
 
+fn hammer_files(config: &Config) -> Vec<RawInput> {
+    config
+        .hammer
+        .iter()
+        .enumerate()
+        .map(|(i, h)| RawInput {
+            key: format!("hammer[{i}].file"),
+            path: h.file.clone(),
+        })
+        .collect()
+}
+
+/// Summary of one ingested record.
+#[derive(serde::Serialize)]
+struct RecordSummary<'a> {
+    file: &'a str,
+    table: String,
+    samples: usize,
+    interval_s: f64,
+    duration_s: f64,
+    peak_force_n: f64,
+}
+
+fn run_hammer(ctx: &Context) -> Result<Produced> {
+    let entries = &ctx.config.hammer;
+    ctx.check(hammer::validate(entries, ctx.config.beam.length_m))?;
+    let records = entries
+        .iter()
+        .map(|h| ctx.check(hammer::read_csv(h, ctx.raw(&h.file))))
+        .collect::<Result<Vec<_>>>()?;
+    let mut produced = Produced::new(&records);
+    let mut summary = Vec::new();
+    for r in &records {
+        let name = table_name(&r.file);
+        produced = produced.table(&hammer::record_table(&name, r))?;
+        summary.push(RecordSummary {
+            file: &r.file,
+            table: name,
+            samples: r.time_s.len(),
+            interval_s: r.interval_s,
+            duration_s: r.time_s.last().copied().unwrap_or(0.0) - r.start_s,
+            peak_force_n: r.force_n.iter().fold(0.0, |a: f64, f| a.max(f.abs())),
+        });
+    }
+    Ok(produced.json("records", &summary))
+}
+
+/// An output file stem for a raw file: its path with separators and the
+/// extension folded, so `hammer/tip 1.csv` becomes `hammer_tip_1`.
+fn table_name(file: &str) -> String {
+    let stem = file.rsplit_once('.').map_or(file, |(s, _)| s);
+    stem.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
 /// Every stage, in declaration order.
 pub static STAGES: &[Stage] = &[
     Stage {
@@ -137,5 +201,14 @@ pub static STAGES: &[Stage] = &[
         params: &["modal"],
         raw_inputs: no_raw,
         run: run_modal,
+    },
+    Stage {
+        name: "hammer",
+        version: 1,
+        about: "impact-hammer force records from the lab's CSV files (paper §5.3)",
+        upstream: &[],
+        params: &["hammer", "beam.length_m"],
+        raw_inputs: hammer_files,
+        run: run_hammer,
     },
 ];

@@ -175,10 +175,11 @@ impl SymBanded {
 
     /// Banded Cholesky factor `A = L Lᵀ`, `L` with the same bandwidth.
     ///
-    /// A pivot that is not positive, or smaller than `1e-10` of its diagonal
-    /// entry, is reported as an error rather than factored: such a matrix is
-    /// singular to working precision (a free beam's stiffness, say), and the
-    /// caller should shift it.
+    /// A pivot that is not positive is reported as an error: the matrix is
+    /// not positive definite to working precision. (A tiny positive pivot is
+    /// not: the stiffness of a fine cantilever has legitimately small ones,
+    /// so singular matrices such as a free beam's stiffness must be shifted
+    /// by the caller, who knows they are singular.)
     pub fn cholesky(&self) -> Result<BandedCholesky> {
         let (n, kd, w) = (self.n, self.kd, self.kd + 1);
         let mut l = self.data.clone();
@@ -190,7 +191,7 @@ impl SymBanded {
                 d -= ljk * ljk;
             }
             let diag = self.data[j * w];
-            if d.is_nan() || d <= 1e-10 * diag.abs() {
+            if d.is_nan() || d <= 0.0 {
                 return Err(Error::numerical(
                     "banded Cholesky factorisation",
                     format!(

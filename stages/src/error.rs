@@ -18,6 +18,17 @@ pub enum Error {
         /// What would have been accepted.
         expected: String,
     },
+    /// Lab data that cannot be used as it is.
+    Data {
+        /// The file, as the config names it.
+        file: String,
+        /// Where in it: `line 12, column force_N`, `header`, `message 3`…
+        location: String,
+        /// What was found there.
+        found: String,
+        /// What was expected instead.
+        expected: String,
+    },
     /// A numerical procedure could not produce a trustworthy result.
     Numerical {
         /// Which computation failed, e.g. `banded Cholesky of K - σM`.
@@ -33,6 +44,21 @@ impl Error {
         Error::InvalidParameter {
             key: key.to_owned(),
             found: found.to_string(),
+            expected: expected.into(),
+        }
+    }
+
+    /// Shorthand for [`Error::Data`].
+    pub fn data(
+        file: &str,
+        location: impl Into<String>,
+        found: impl Into<String>,
+        expected: impl Into<String>,
+    ) -> Self {
+        Error::Data {
+            file: file.to_owned(),
+            location: location.into(),
+            found: found.into(),
             expected: expected.into(),
         }
     }
@@ -54,6 +80,12 @@ impl fmt::Display for Error {
                 found,
                 expected,
             } => write!(f, "`{key}` = {found}: expected {expected}"),
+            Error::Data {
+                file,
+                location,
+                found,
+                expected,
+            } => write!(f, "{file}, {location}: found {found}, expected {expected}"),
             Error::Numerical { what, detail } => write!(f, "{what} failed: {detail}"),
         }
     }

@@ -79,10 +79,12 @@ pub struct BeamConfig {
     pub tip: Support,
 }
 
-/// Largest mesh accepted: beyond this the banded model still works but
-/// nothing the lab measures needs it, and a typo (an extra zero) should not
-/// allocate gigabytes.
-pub const MAX_ELEMENTS: usize = 100_000;
+/// Largest mesh accepted. The stiffness matrix's condition number grows as
+/// n⁴: near 4000 elements ε·cond(K) approaches 1e-3 and the lowest modes can
+/// no longer be resolved in double precision, even with refined solves (the
+/// banded solver then refuses rather than answer). Nothing the lab measures
+/// needs more than a few hundred elements.
+pub const MAX_ELEMENTS: usize = 3000;
 
 /// A validated beam: the config plus the section properties derived from it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -119,8 +121,9 @@ impl BeamConfig {
                 "beam.elements",
                 self.elements,
                 format!(
-                    "an integer from 3 to {MAX_ELEMENTS} (each end's boundary \
-                     transformation needs three splines of its own)"
+                    "an integer from 3 (each end's boundary transformation needs \
+                     three splines of its own) to {MAX_ELEMENTS} (beyond, double \
+                     precision cannot resolve the lowest modes)"
                 ),
             ));
         }
@@ -599,20 +602,34 @@ pub(crate) mod tests {
                 assert!(model.mass.kd() <= 4, "{root:?}-{tip:?}");
                 assert!(model.mass.cholesky().is_ok());
                 // The stiffness is definite exactly when no rigid-body motion
-                // is admissible.
-                let rigid = matches!(
-                    (root, tip),
-                    (Support::Free, Support::Free)
-                        | (Support::Free, Support::Pinned)
-                        | (Support::Pinned, Support::Free)
-                );
-                assert_eq!(
-                    model.stiffness.cholesky().is_err(),
-                    rigid,
-                    "{root:?}-{tip:?}"
-                );
+                // is admissible; otherwise the motions are exactly its kernel.
+                let rigid = match (root, tip) {
+                    (Support::Free, Support::Free) => 2,
+                    (Support::Free, Support::Pinned) | (Support::Pinned, Support::Free) => 1,
+                    _ => 0,
+                };
+                assert_eq!(model.rigid_body_modes(), rigid, "{root:?}-{tip:?}");
+                if rigid == 0 {
+                    assert!(model.unit_stiffness.cholesky().is_ok(), "{root:?}-{tip:?}");
+                }
             }
         }
+        // Free–free: translation (all coefficients 1) and rotation
+        // (coefficient k at spline k) are annihilated exactly.
+        let ff = run(&paper_beam(12, Support::Free, Support::Free)).unwrap();
+        let n = ff.dofs();
+        let mut y = vec![0.0; n];
+        for q in [vec![1.0; n], (0..n).map(|k| k as f64).collect()] {
+            ff.unit_stiffness.mul_vec(&q, &mut y);
+            assert!(y.iter().all(|&v| v == 0.0), "{y:?}");
+        }
+        // Pinned–free: rotation about the pin. The root's second combination
+        // is −φ₀ + φ₂, the pinned-end rotation, so q = (0, 1, 2, 3, …).
+        let pf = run(&paper_beam(12, Support::Pinned, Support::Free)).unwrap();
+        let q: Vec<f64> = (0..pf.dofs()).map(|k| k as f64).collect();
+        let mut y = vec![0.0; pf.dofs()];
+        pf.unit_stiffness.mul_vec(&q, &mut y);
+        assert!(y.iter().all(|&v| v == 0.0), "{y:?}");
         // The cantilever keeps the spline band: each function meets three
         // neighbours on either side, so the matrix has bandwidth 2·3 + 1 = 7
         // (the paper's "bandwidth of 9" counts the full spline band).

@@ -30,6 +30,7 @@ pub mod bspline;
 mod error;
 pub mod fem;
 pub mod figure;
+pub mod hammer;
 pub mod modal;
 mod serde_mat;
 pub mod table;

@@ -234,9 +234,15 @@ const REFINEMENT_STEPS: usize = 8;
 /// so the low modes of a fine mesh keep all their digits: the Cholesky factor
 /// alone is exact only for a perturbed `K`, which moves `λ₁` by up to ε·n⁴.
 ///
-/// `K` may be singular (free supports): the shift is then moved just below
-/// zero, where no eigenvalue of a positive semi-definite pencil can sit.
-pub fn banded_lowest_eigenpairs(k: &SymBanded, m: &SymBanded, count: usize) -> Result<Eigenpairs> {
+/// `K` may be singular (free supports) if the caller says so with
+/// `singular`: the shift is then moved just below zero, where no eigenvalue
+/// of a positive semi-definite pencil can sit.
+pub fn banded_lowest_eigenpairs(
+    k: &SymBanded,
+    m: &SymBanded,
+    count: usize,
+    singular: bool,
+) -> Result<Eigenpairs> {
     let n = k.n();
     if count == 0 || count > n {
         return Err(Error::numerical(
@@ -253,19 +259,29 @@ pub fn banded_lowest_eigenpairs(k: &SymBanded, m: &SymBanded, count: usize) -> R
             vectors: all.vectors.subcols(0, count).to_owned(),
         });
     }
-    let (sigma, factor) = match k.cholesky() {
-        Ok(f) => (0.0, f),
-        Err(_) => {
-            // Below the lowest flexible mode: for a beam λ₁ is of the order of
-            // (diagonal ratio)·n⁻⁴, so this shift is small against it yet far
-            // enough from the rigid-body modes at 0 to factor stably.
-            let ratio = (0..n)
-                .map(|i| k.get(i, i) / m.get(i, i))
-                .fold(0.0, f64::max);
-            let sigma = -ratio / (n as f64).powi(4);
-            (sigma, k.minus_scaled(sigma, m).cholesky()?)
-        }
+    let sigma = if singular {
+        // Below the lowest flexible mode: for a beam λ₁ is of the order of
+        // (diagonal ratio)·n⁻⁴, so this shift is small against it yet far
+        // enough from the rigid-body modes at 0 to factor stably.
+        let ratio = (0..n)
+            .map(|i| k.get(i, i) / m.get(i, i))
+            .fold(0.0, f64::max);
+        -ratio / (n as f64).powi(4)
+    } else {
+        0.0
     };
+    let shifted = if sigma == 0.0 {
+        k.cholesky()
+    } else {
+        k.minus_scaled(sigma, m).cholesky()
+    };
+    let factor = shifted.map_err(|e| match e {
+        Error::Numerical { detail, .. } => Error::numerical(
+            "factorising K − σM for the subspace iteration",
+            format!("{detail} (is the model restrained as its supports say?)"),
+        ),
+        other => other,
+    })?;
     let solver = ShiftedSolver {
         k,
         m,
@@ -412,7 +428,12 @@ pub fn run(model: &FemModel, config: &ModalConfig) -> Result<ModalAnalysis> {
                 vectors: all.vectors.subcols(0, count).to_owned(),
             }
         }
-        _ => banded_lowest_eigenpairs(&model.unit_stiffness, &model.unit_mass, count)?,
+        _ => banded_lowest_eigenpairs(
+            &model.unit_stiffness,
+            &model.unit_mass,
+            count,
+            model.rigid_body_modes() > 0,
+        )?,
     };
     Ok(ModalAnalysis::new(model, pairs, solver))
 }

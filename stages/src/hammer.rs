@@ -1,0 +1,390 @@
+//! Stage `hammer`: impact-hammer force records read from the lab's CSV files
+//! (paper §5.3: a PCB hammer's force against time, saved by the analyzer).
+//!
+//! A record is a time column, a force column and optionally response
+//! columns (a sensor voltage, an acceleration) recorded with it. The reader
+//! is a pure function from the file's bytes to a typed [`HammerRecord`];
+//! parsing is polars', so a million-sample record reads in a fraction of a
+//! second, and validation is one pass over the parsed columns. Every problem
+//! is reported with the file, the line and the column.
+
+use crate::error::{Error, Result};
+use crate::table::{Table, Values};
+use polars::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::io::Cursor;
+
+/// One `[[hammer]]` entry of the config: a record and what it is.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HammerConfig {
+    /// The CSV file, relative to the raw-data directory.
+    pub file: String,
+    /// Where along the beam the hammer struck, m from the root.
+    pub impact_m: f64,
+    /// Name of the time column (seconds).
+    #[serde(default = "default_time")]
+    pub time_column: String,
+    /// Name of the force column (newtons).
+    #[serde(default = "default_force")]
+    pub force_column: String,
+    /// Response columns recorded with the force, with their units.
+    #[serde(default)]
+    pub responses: Vec<ResponseColumn>,
+    /// Largest accepted deviation of a time step from the mean step, as a
+    /// fraction of it (timestamps are printed with finite digits).
+    #[serde(default = "default_time_tolerance")]
+    pub time_tolerance: f64,
+}
+
+/// A response column of a hammer record.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ResponseColumn {
+    pub column: String,
+    pub unit: String,
+}
+
+fn default_time() -> String {
+    "time_s".into()
+}
+fn default_force() -> String {
+    "force_N".into()
+}
+fn default_time_tolerance() -> f64 {
+    0.01
+}
+
+/// A sampled signal with its unit.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Signal {
+    pub name: String,
+    pub unit: String,
+    pub values: Vec<f64>,
+}
+
+/// A validated hammer record: uniformly sampled, no gaps, in SI units.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HammerRecord {
+    /// The file it came from, as the config names it.
+    pub file: String,
+    pub impact_m: f64,
+    /// Time of the first sample, s.
+    pub start_s: f64,
+    /// Mean sampling interval, s.
+    pub interval_s: f64,
+    pub time_s: Vec<f64>,
+    pub force_n: Vec<f64>,
+    pub responses: Vec<Signal>,
+}
+
+/// The 1-based line of the file holding data row `row` (after the header).
+fn line_of(row: usize) -> usize {
+    row + 2
+}
+
+/// Locates the first cell of `column` that does not parse as a number, for
+/// an error message; the slow path, taken only when polars refused a file.
+fn first_bad_cell(text: &str, column: &str) -> Option<(usize, String)> {
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next()?.split(',').map(str::trim).collect();
+    let c = header.iter().position(|h| *h == column)?;
+    for (i, line) in lines.enumerate() {
+        let cell = line.split(',').nth(c).unwrap_or("").trim();
+        if cell.parse::<f64>().is_err() {
+            return Some((i + 2, cell.to_owned()));
+        }
+    }
+    None
+}
+
+/// Reads one hammer record from its CSV bytes.
+pub fn read_csv(cfg: &HammerConfig, bytes: &[u8]) -> Result<HammerRecord> {
+    let file = cfg.file.as_str();
+    let text = std::str::from_utf8(bytes).map_err(|e| {
+        Error::data(
+            file,
+            format!("byte {}", e.valid_up_to()),
+            "text that is not UTF-8",
+            "a UTF-8 CSV file",
+        )
+    })?;
+    let header: Vec<&str> = text
+        .lines()
+        .next()
+        .unwrap_or("")
+        .split(',')
+        .map(str::trim)
+        .collect();
+    let wanted: Vec<&str> = [cfg.time_column.as_str(), cfg.force_column.as_str()]
+        .into_iter()
+        .chain(cfg.responses.iter().map(|r| r.column.as_str()))
+        .collect();
+    for w in &wanted {
+        if !header.contains(w) {
+            return Err(Error::data(
+                file,
+                "header (line 1)",
+                format!("columns {}", header.join(", ")),
+                format!("a column `{w}`"),
+            ));
+        }
+    }
+    let schema: Schema = wanted
+        .iter()
+        .map(|w| Field::new(PlSmallStr::from(*w), DataType::Float64))
+        .collect();
+    let df = CsvReadOptions::default()
+        .with_has_header(true)
+        .with_schema_overwrite(Some(Arc::new(schema)))
+        .with_columns(Some(wanted.iter().map(|w| PlSmallStr::from(*w)).collect()))
+        .into_reader_with_file_handle(Cursor::new(bytes))
+        .finish()
+        .map_err(|e| {
+            let located = wanted
+                .iter()
+                .find_map(|w| first_bad_cell(text, w).map(|(l, c)| (l, c, *w)));
+            match located {
+                Some((line, cell, column)) => Error::data(
+                    file,
+                    format!("line {line}, column {column}"),
+                    format!("{cell:?}"),
+                    "a number",
+                ),
+                None => Error::data(
+                    file,
+                    "the CSV",
+                    format!("unparsable content ({e})"),
+                    "a CSV table",
+                ),
+            }
+        })?;
+    let column = |name: &str| -> Result<Vec<f64>> {
+        let bad =
+            |e: PolarsError| Error::data(file, format!("column {name}"), e.to_string(), "numbers");
+        let ca = df
+            .column(name)
+            .and_then(|c| c.f64().cloned())
+            .map_err(bad)?;
+        let ca = ca.rechunk().into_owned();
+        let at = |row: usize| format!("line {}, column {name}", line_of(row));
+        if ca.null_count() > 0 {
+            let row = ca.iter().position(|v| v.is_none()).unwrap_or(0);
+            return Err(Error::data(file, at(row), "an empty cell", "a number"));
+        }
+        let values = ca.cont_slice().map_err(bad)?.to_vec();
+        if let Some(row) = values.iter().position(|x| !x.is_finite()) {
+            return Err(Error::data(
+                file,
+                at(row),
+                values[row].to_string(),
+                "a finite number",
+            ));
+        }
+        Ok(values)
+    };
+    let time_s = column(&cfg.time_column)?;
+    let force_n = column(&cfg.force_column)?;
+    let responses = cfg
+        .responses
+        .iter()
+        .map(|r| {
+            Ok(Signal {
+                name: r.column.clone(),
+                unit: r.unit.clone(),
+                values: column(&r.column)?,
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    if time_s.len() < 2 {
+        return Err(Error::data(
+            file,
+            "data",
+            format!("{} rows", time_s.len()),
+            "at least two samples",
+        ));
+    }
+    for i in 1..time_s.len() {
+        if time_s[i] <= time_s[i - 1] {
+            return Err(Error::data(
+                file,
+                format!("line {}, column {}", line_of(i), cfg.time_column),
+                format!(
+                    "time {} s after {} s on the line before",
+                    time_s[i],
+                    time_s[i - 1]
+                ),
+                "strictly increasing time",
+            ));
+        }
+    }
+    let n = time_s.len();
+    let interval_s = (time_s[n - 1] - time_s[0]) / (n - 1) as f64;
+    for i in 1..n {
+        let step = time_s[i] - time_s[i - 1];
+        if (step - interval_s).abs() > cfg.time_tolerance * interval_s {
+            return Err(Error::data(
+                file,
+                format!("line {}, column {}", line_of(i), cfg.time_column),
+                format!("a time step of {step:e} s"),
+                format!(
+                    "uniform sampling at {interval_s:e} s within {} %",
+                    cfg.time_tolerance * 100.0
+                ),
+            ));
+        }
+    }
+    Ok(HammerRecord {
+        file: cfg.file.clone(),
+        impact_m: cfg.impact_m,
+        start_s: time_s[0],
+        interval_s,
+        time_s,
+        force_n,
+        responses,
+    })
+}
+
+/// The record as a table (`time_s`, `force_N`, responses), for Parquet.
+pub fn record_table(name: &str, r: &HammerRecord) -> Table {
+    let mut t = Table::new(name)
+        .with("time_s", Some("s"), Values::F64(r.time_s.clone()))
+        .with("force_N", Some("N"), Values::F64(r.force_n.clone()));
+    for s in &r.responses {
+        t = t.with(&s.name, Some(&s.unit), Values::F64(s.values.clone()));
+    }
+    t
+}
+
+/// Checks the config entries of the records against the beam length.
+pub fn validate(entries: &[HammerConfig], length_m: f64) -> Result<()> {
+    for (i, h) in entries.iter().enumerate() {
+        if !(0.0..=length_m).contains(&h.impact_m) {
+            return Err(Error::invalid(
+                &format!("hammer[{i}].impact_m"),
+                h.impact_m,
+                format!("a point on the beam, 0 to {length_m} m"),
+            ));
+        }
+        if !(h.time_tolerance > 0.0 && h.time_tolerance < 0.5) {
+            return Err(Error::invalid(
+                &format!("hammer[{i}].time_tolerance"),
+                h.time_tolerance,
+                "a fraction between 0 and 0.5",
+            ));
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn cfg() -> HammerConfig {
+        HammerConfig {
+            file: "hammer/h1.csv".into(),
+            impact_m: 0.33,
+            time_column: default_time(),
+            force_column: default_force(),
+            responses: vec![ResponseColumn {
+                column: "sensor_V".into(),
+                unit: "V".into(),
+            }],
+            time_tolerance: default_time_tolerance(),
+        }
+    }
+
+    fn csv(rows: &[(f64, f64, f64)]) -> String {
+        let mut s = String::from("time_s,force_N,sensor_V\n");
+        for (t, f, v) in rows {
+            s.push_str(&format!("{t},{f},{v}\n"));
+        }
+        s
+    }
+
+    fn good() -> Vec<(f64, f64, f64)> {
+        (0..50)
+            .map(|i| {
+                (
+                    i as f64 * 1e-4,
+                    (i as f64 * 0.3).sin() * 100.0,
+                    i as f64 * 0.01,
+                )
+            })
+            .collect()
+    }
+
+    #[test]
+    fn reads_a_record() {
+        let r = read_csv(&cfg(), csv(&good()).as_bytes()).unwrap();
+        assert_eq!(r.time_s.len(), 50);
+        assert!((r.interval_s - 1e-4).abs() < 1e-15);
+        assert_eq!(r.responses[0].values[3], 0.03);
+        let t = record_table("h1", &r);
+        assert_eq!(t.columns.len(), 3);
+    }
+
+    fn err(text: &str) -> String {
+        read_csv(&cfg(), text.as_bytes()).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn problems_name_the_line_and_column() {
+        let mut rows = good();
+        rows[7].0 = rows[6].0;
+        let e = err(&csv(&rows));
+        assert!(
+            e.contains("hammer/h1.csv, line 9, column time_s") && e.contains("strictly increasing"),
+            "{e}"
+        );
+        let mut rows = good();
+        rows[10].0 += 5e-5;
+        let e = err(&csv(&rows));
+        assert!(
+            e.contains("line 12") && e.contains("uniform sampling"),
+            "{e}"
+        );
+        let text = csv(&good()).replace("0.05\n", "\n");
+        let e = err(&text);
+        assert!(
+            e.contains("column sensor_V") && e.contains("an empty cell"),
+            "{e}"
+        );
+        let text = csv(&good()).replacen("0.03\n", "NaN\n", 1);
+        let e = err(&text);
+        assert!(
+            e.contains("line 5, column sensor_V") && e.contains("NaN"),
+            "{e}"
+        );
+        let text = csv(&good()).replacen("0.03\n", "volts\n", 1);
+        let e = err(&text);
+        assert!(
+            e.contains("line 5, column sensor_V") && e.contains("\"volts\""),
+            "{e}"
+        );
+        let e = err("time_s,sensor_V\n0,1\n");
+        assert!(
+            e.contains("header (line 1)") && e.contains("a column `force_N`"),
+            "{e}"
+        );
+        let e = err("time_s,force_N,sensor_V\n0,1,2\n");
+        assert!(e.contains("at least two samples"), "{e}");
+        let e = err("");
+        assert!(e.contains("header"), "{e}");
+    }
+
+    proptest! {
+        #[test]
+        fn arbitrary_bytes_never_panic(bytes in prop::collection::vec(any::<u8>(), 0..400)) {
+            let _ = read_csv(&cfg(), &bytes);
+        }
+
+        #[test]
+        fn arbitrary_text_never_panics(text in "[0-9a-z_,.\\-\n eE]{0,300}") {
+            let with_header = format!("time_s,force_N,sensor_V\n{text}");
+            let _ = read_csv(&cfg(), with_header.as_bytes());
+        }
+    }
+}

@@ -1,0 +1,132 @@
+//! Helpers for the end-to-end tests: a scratch copy of the project's config
+//! and raw data, and the built `pipeline` binary run inside it.
+
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+pub struct Project {
+    pub dir: tempfile::TempDir,
+}
+
+pub struct Run {
+    pub status: i32,
+    pub stdout: String,
+    pub stderr: String,
+}
+
+fn copy_tree(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap().flatten() {
+        let target = to.join(entry.file_name());
+        if entry.file_type().unwrap().is_dir() {
+            copy_tree(&entry.path(), &target);
+        } else {
+            std::fs::copy(entry.path(), &target).unwrap();
+        }
+    }
+}
+
+impl Project {
+    /// A scratch project with the shipped config and raw data.
+    pub fn new() -> Project {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let dir = tempfile::tempdir().unwrap();
+        copy_tree(&root.join("configs"), &dir.path().join("configs"));
+        copy_tree(&root.join("raw_data"), &dir.path().join("raw_data"));
+        Project { dir }
+    }
+
+    pub fn path(&self, rel: &str) -> PathBuf {
+        self.dir.path().join(rel)
+    }
+
+    pub fn read(&self, rel: &str) -> String {
+        std::fs::read_to_string(self.path(rel)).unwrap_or_else(|e| panic!("{rel}: {e}"))
+    }
+
+    pub fn write(&self, rel: &str, text: &str) {
+        let p = self.path(rel);
+        std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+        std::fs::write(p, text).unwrap();
+    }
+
+    /// The default config with `from` replaced by `to` (which must occur).
+    pub fn edit_config(&self, from: &str, to: &str) {
+        let text = self.read("configs/default.toml");
+        assert!(text.contains(from), "config has no {from:?}");
+        self.write("configs/default.toml", &text.replacen(from, to, 1));
+    }
+
+    pub fn command(&self, args: &[&str]) -> Command {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_pipeline"));
+        c.current_dir(self.dir.path()).args(args);
+        c
+    }
+
+    pub fn run(&self, args: &[&str]) -> Run {
+        let Output {
+            status,
+            stdout,
+            stderr,
+        } = self.command(args).output().unwrap();
+        Run {
+            status: status.code().unwrap_or(-1),
+            stdout: String::from_utf8(stdout).unwrap(),
+            stderr: String::from_utf8(stderr).unwrap(),
+        }
+    }
+
+    /// Runs and insists on success.
+    pub fn ok(&self, args: &[&str]) -> String {
+        let r = self.run(args);
+        assert_eq!(
+            r.status, 0,
+            "pipeline {args:?} failed:\n{}{}",
+            r.stdout, r.stderr
+        );
+        r.stdout
+    }
+}
+
+/// Stage lines of a run, as (stage, "fresh" | "computed").
+pub fn outcomes(stdout: &str) -> Vec<(String, String)> {
+    stdout
+        .lines()
+        .filter_map(|l| {
+            let mut w = l.split_whitespace();
+            let (stage, what) = (w.next()?, w.next()?);
+            matches!(what, "fresh" | "computed").then(|| (stage.to_owned(), what.to_owned()))
+        })
+        .collect()
+}
+
+/// The stages a run computed.
+pub fn computed(stdout: &str) -> Vec<String> {
+    outcomes(stdout)
+        .into_iter()
+        .filter(|(_, w)| w == "computed")
+        .map(|(s, _)| s)
+        .collect()
+}
+
+/// Replaces timings in CLI output, for snapshots.
+pub fn without_timings(s: &str) -> String {
+    let mut out = String::new();
+    for line in s.lines() {
+        let mut words: Vec<String> = Vec::new();
+        let mut it = line.split(' ').peekable();
+        while let Some(w) = it.next() {
+            if w.parse::<f64>().is_ok() && matches!(it.peek(), Some(&"ms") | Some(&"s")) {
+                it.next();
+                words.push("[time]".into());
+            } else {
+                words.push(w.to_owned());
+            }
+        }
+        out.push_str(&words.join(" "));
+        out.push('\n');
+    }
+    out
+}

@@ -1,0 +1,356 @@
+//! End to end: the engine's caching, staleness reasons and reliability,
+//! driven through the built binary.
+
+mod common;
+use common::{Project, computed, outcomes, without_timings};
+use std::time::{Duration, Instant};
+
+#[test]
+fn fresh_run_computes_all_and_a_second_run_nothing() {
+    let p = Project::new();
+    let first = p.ok(&["run", "all"]);
+    assert_eq!(computed(&first), ["fem", "modal", "hammer"]);
+    let second = p.ok(&["run", "all"]);
+    assert!(computed(&second).is_empty(), "{second}");
+    assert_eq!(outcomes(&second).len(), 3);
+    insta::assert_snapshot!("second_run", without_timings(&second));
+    insta::assert_snapshot!("status_fresh", p.ok(&["status"]));
+}
+
+#[test]
+fn a_param_edit_recomputes_exactly_its_dependents_and_status_says_why() {
+    let p = Project::new();
+    p.ok(&["run", "all"]);
+    p.edit_config("figure_modes = 4", "figure_modes = 3");
+    insta::assert_snapshot!("status_after_modal_edit", p.ok(&["status"]));
+    assert_eq!(computed(&p.ok(&["run", "all"])), ["modal"]);
+
+    p.edit_config("elements = 20", "elements = 24");
+    let status = p.ok(&["status"]);
+    assert!(
+        status.contains("fem          stale: param changed: beam.elements"),
+        "{status}"
+    );
+    assert!(
+        status.contains("modal        stale: upstream stage is stale: fem"),
+        "{status}"
+    );
+    let run = p.ok(&["run", "all"]);
+    assert_eq!(computed(&run), ["fem", "modal"]);
+    assert!(run.contains("upstream result changed: fem"), "{run}");
+}
+
+#[test]
+fn cosmetic_config_changes_recompute_nothing() {
+    let p = Project::new();
+    p.ok(&["run", "all"]);
+    // Reordered keys, other spacing, comments, a default spelled out.
+    let text = p.read("configs/default.toml");
+    let text = text
+        .replace("elements = 20\n", "")
+        .replace("[beam]\n", "[beam]\nelements    =  20   # mesh\n");
+    p.write("configs/default.toml", &format!("# edited\n{text}"));
+    let run = p.ok(&["run", "all"]);
+    assert!(computed(&run).is_empty(), "{run}");
+}
+
+#[test]
+fn run_one_stage_runs_what_is_stale_upstream_and_force_and_downstream() {
+    let p = Project::new();
+    assert_eq!(computed(&p.ok(&["run", "fem"])), ["fem"]);
+    assert!(!p.path("results/modal").exists());
+    assert_eq!(computed(&p.ok(&["run", "modal"])), ["modal"]);
+    let forced = p.ok(&["run", "fem", "--force"]);
+    assert_eq!(computed(&forced), ["fem"]);
+    assert!(forced.contains("(forced)"), "{forced}");
+    // Forcing fem with --downstream reaches modal, which stays fresh: fem's
+    // recomputed result is identical, so nothing downstream changed.
+    let down = p.ok(&["run", "fem", "--force", "--downstream"]);
+    assert_eq!(
+        outcomes(&down),
+        [
+            ("fem".into(), "computed".into()),
+            ("modal".into(), "fresh".into())
+        ]
+    );
+}
+
+#[test]
+fn corrupted_cache_files_are_detected_and_recomputed() {
+    let p = Project::new();
+    p.ok(&["run", "all"]);
+    let manifest: serde_json::Value =
+        serde_json::from_str(&p.read("results/.cache/manifests/modal.json")).unwrap();
+    let hash = manifest["value"].as_str().unwrap();
+    let object = p.path(&format!(
+        "results/.cache/objects/{}/{}",
+        &hash[..2],
+        &hash[2..]
+    ));
+    let bytes = std::fs::read(&object).unwrap();
+    std::fs::write(&object, &bytes[..bytes.len() / 2]).unwrap();
+    let status = p.ok(&["status"]);
+    assert!(
+        status.contains("modal        stale: cache damaged: result does not match its hash"),
+        "{status}"
+    );
+    assert_eq!(computed(&p.ok(&["run", "all"])), ["modal"]);
+    assert_eq!(
+        std::fs::read(&object).unwrap(),
+        bytes,
+        "the object is rewritten whole"
+    );
+
+    // An edited output and a deleted published copy.
+    let out = manifest["outputs"][0]["hash"].as_str().unwrap();
+    let path = p.path(&format!(
+        "results/.cache/objects/{}/{}",
+        &out[..2],
+        &out[2..]
+    ));
+    std::fs::write(&path, b"edited").unwrap();
+    std::fs::remove_file(p.path("results/modal/mode_shapes.png")).unwrap();
+    let status = p.ok(&["status"]);
+    assert!(
+        status.contains("modal/frequencies.csv does not match its hash"),
+        "{status}"
+    );
+    assert_eq!(computed(&p.ok(&["run", "all"])), ["modal"]);
+    assert!(p.path("results/modal/mode_shapes.png").exists());
+    // A garbled manifest.
+    p.write("results/.cache/manifests/fem.json", "{ not json");
+    assert!(
+        p.ok(&["status"])
+            .contains("fem          stale: its manifest is unreadable")
+    );
+    assert_eq!(computed(&p.ok(&["run", "all"])), ["fem"]);
+}
+
+/// A config slow enough to be caught in the middle of a stage.
+fn slow(p: &Project) {
+    p.edit_config("elements = 20", "elements = 1500");
+    p.edit_config("solver = \"auto\"", "solver = \"dense\"\nmodes = 20");
+}
+
+#[test]
+fn a_run_killed_mid_stage_leaves_nothing_trusted() {
+    let p = Project::new();
+    slow(&p);
+    let mut child = p
+        .command(&["run", "all"])
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let fem_done = p.path("results/.cache/manifests/fem.json");
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while !fem_done.exists() {
+        assert!(Instant::now() < deadline, "fem never finished");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    std::thread::sleep(Duration::from_millis(100));
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    assert!(
+        !p.path("results/.cache/manifests/modal.json").exists(),
+        "modal finished too fast to test"
+    );
+    let status = p.ok(&["status"]);
+    assert!(
+        status.contains("fem          fresh") && status.contains("modal        stale: never run"),
+        "{status}"
+    );
+    assert_eq!(computed(&p.ok(&["run", "all"])), ["modal"]);
+}
+
+#[test]
+fn a_second_run_waits_for_the_first() {
+    let p = Project::new();
+    slow(&p);
+    let first = p
+        .command(&["run", "all"])
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(150));
+    let second = p.run(&["run", "all"]);
+    let first = first.wait_with_output().unwrap();
+    assert!(first.status.success());
+    assert_eq!(second.status, 0, "{}", second.stderr);
+    assert!(
+        second.stderr.contains("another pipeline run is using"),
+        "{}",
+        second.stderr
+    );
+    // The second saw the first's results and had nothing left to do.
+    assert!(computed(&second.stdout).is_empty(), "{}", second.stdout);
+    assert!(p.ok(&["status"]).lines().all(|l| l.ends_with("fresh")));
+}
+
+#[test]
+fn clean_keeps_what_is_referenced_and_never_touches_raw_data() {
+    let p = Project::new();
+    p.ok(&["run", "all"]);
+    p.edit_config("figure_modes = 4", "figure_modes = 2");
+    p.ok(&["run", "all"]);
+    let raw_before = tree(&p.path("raw_data"));
+    let out = p.ok(&["clean"]);
+    assert!(
+        out.starts_with("removed ") && !out.starts_with("removed 0 "),
+        "{out}"
+    );
+    assert!(p.ok(&["status"]).lines().all(|l| l.ends_with("fresh")));
+    assert!(computed(&p.ok(&["run", "all"])).is_empty());
+    assert_eq!(tree(&p.path("raw_data")), raw_before);
+}
+
+/// Every file under `dir` with its bytes.
+fn tree(dir: &std::path::Path) -> Vec<(std::path::PathBuf, Vec<u8>)> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap().flatten() {
+        if e.file_type().unwrap().is_dir() {
+            out.extend(tree(&e.path()));
+        } else {
+            out.push((e.path(), std::fs::read(e.path()).unwrap()));
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn results_inside_raw_data_are_refused() {
+    let p = Project::new();
+    let r = p.run(&["--results", "raw_data/out", "run", "all"]);
+    assert_eq!(r.status, 1);
+    assert!(
+        r.stderr.contains("inside the raw-data directory"),
+        "{}",
+        r.stderr
+    );
+    assert!(!p.path("raw_data/out").exists());
+}
+
+#[test]
+fn bad_input_at_every_entry_point_is_named() {
+    let p = Project::new();
+    let r = p.run(&["run", "modl"]);
+    assert_eq!(r.status, 1);
+    assert_eq!(
+        r.stderr,
+        "error: unknown stage `modl`: expected `all` or one of fem, modal, hammer\n"
+    );
+    let r = p.run(&["--config", "configs/missing.toml", "run", "all"]);
+    assert!(
+        r.stderr
+            .contains("config configs/missing.toml: cannot read it"),
+        "{}",
+        r.stderr
+    );
+    p.write("configs/broken.toml", "[beam\nlength_m = 1");
+    let r = p.run(&["--config", "configs/broken.toml", "status"]);
+    assert!(
+        r.stderr.contains("configs/broken.toml") && r.stderr.contains("line 1"),
+        "{}",
+        r.stderr
+    );
+    p.edit_config("[modal]", "[modal]\nsolvr = \"dense\"");
+    let r = p.run(&["status"]);
+    assert!(r.stderr.contains("unknown field `solvr`"), "{}", r.stderr);
+}
+
+#[test]
+fn listings_and_graph() {
+    let p = Project::new();
+    insta::assert_snapshot!("list", p.ok(&["list"]));
+    insta::assert_snapshot!("dag", p.ok(&["dag"]));
+    insta::assert_snapshot!("dag_dot", p.ok(&["dag", "--dot"]));
+    let list: serde_json::Value = serde_json::from_str(&p.ok(&["list", "--json"])).unwrap();
+    assert_eq!(list[1]["name"], "modal");
+    assert_eq!(list[1]["upstream"][0], "fem");
+    p.ok(&["run", "fem"]);
+    let status: serde_json::Value = serde_json::from_str(&p.ok(&["status", "--json"])).unwrap();
+    assert_eq!(status[0]["fresh"], true);
+    assert_eq!(status[1]["reasons"][0], "never run");
+}
+
+/// A small hammer record: a 1 ms half-sine pulse sampled at 10 kHz.
+fn hammer_csv(peak: f64) -> String {
+    let mut s = String::from("time_s,force_N\n");
+    for i in 0..200 {
+        let t = i as f64 * 1e-4;
+        let f = if (0.005..0.006).contains(&t) {
+            peak * ((t - 0.005) / 0.001 * std::f64::consts::PI).sin()
+        } else {
+            0.0
+        };
+        s.push_str(&format!("{t:.4},{f:.6}\n"));
+    }
+    s
+}
+
+fn with_hammer_record(p: &Project) {
+    p.write("raw_data/hammer/tip.csv", &hammer_csv(120.0));
+    let text = p.read("configs/default.toml");
+    p.write(
+        "configs/default.toml",
+        &format!("{text}\n[[hammer]]\nfile = \"hammer/tip.csv\"\nimpact_m = 0.33\n"),
+    );
+}
+
+#[test]
+fn raw_files_are_judged_by_their_bytes() {
+    let p = Project::new();
+    with_hammer_record(&p);
+    assert_eq!(computed(&p.ok(&["run", "all"])), ["fem", "modal", "hammer"]);
+    assert!(p.path("results/hammer/hammer_tip.parquet").exists());
+    // Rewritten with the same bytes (a new modification time): nothing to do.
+    std::thread::sleep(Duration::from_millis(20));
+    p.write("raw_data/hammer/tip.csv", &hammer_csv(120.0));
+    assert!(computed(&p.ok(&["run", "all"])).is_empty());
+    // New bytes: exactly the stage that reads the file.
+    p.write("raw_data/hammer/tip.csv", &hammer_csv(150.0));
+    let status = p.ok(&["status"]);
+    assert!(
+        status.contains("hammer       stale: raw file changed: hammer/tip.csv"),
+        "{status}"
+    );
+    assert!(status.contains("modal        fresh"), "{status}");
+    assert_eq!(computed(&p.ok(&["run", "all"])), ["hammer"]);
+    let summary: serde_json::Value =
+        serde_json::from_str(&p.read("results/hammer/records.json")).unwrap();
+    assert_eq!(summary[0]["samples"], 200);
+    assert!((summary[0]["peak_force_n"].as_f64().unwrap() - 150.0).abs() < 1e-6);
+    // The beam's length is part of the hammer stage's params; its mesh is not.
+    p.edit_config("elements = 20", "elements = 22");
+    assert_eq!(computed(&p.ok(&["run", "all"])), ["fem", "modal"]);
+}
+
+#[test]
+fn a_missing_raw_file_is_named() {
+    let p = Project::new();
+    with_hammer_record(&p);
+    std::fs::remove_file(p.path("raw_data/hammer/tip.csv")).unwrap();
+    let status = p.ok(&["status"]);
+    assert!(
+        status.contains("raw file missing: hammer/tip.csv (from `hammer[0].file`)"),
+        "{status}"
+    );
+    let r = p.run(&["run", "hammer"]);
+    assert_eq!(r.status, 1);
+    assert!(
+        r.stderr.contains("stage `hammer`: raw file") && r.stderr.contains("hammer[0].file"),
+        "{}",
+        r.stderr
+    );
+    // Bad data in a raw file: the file, line and column.
+    p.write(
+        "raw_data/hammer/tip.csv",
+        &hammer_csv(120.0).replacen("0.0003,", "0.0002,", 1),
+    );
+    let r = p.run(&["run", "hammer"]);
+    assert!(
+        r.stderr.contains("hammer/tip.csv, line 5, column time_s"),
+        "{}",
+        r.stderr
+    );
+}
