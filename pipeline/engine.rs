@@ -472,11 +472,14 @@ impl<'a> Engine<'a> {
             return Ok((report, manifest.value));
         }
         let mut upstream_values = BTreeMap::new();
-        for (&u, hash) in stage.upstream.iter().zip(inputs.upstream.values()) {
-            let bytes = self.store.get(hash).map_err(|p| Error::Artifact {
-                stage: stage.name,
-                message: format!("the result of upstream `{u}` is {p:?} in the cache"),
-            })?;
+        for &u in stage.upstream {
+            let bytes = self
+                .store
+                .get(&inputs.upstream[u])
+                .map_err(|p| Error::Artifact {
+                    stage: stage.name,
+                    message: format!("the result of upstream `{u}` is {p:?} in the cache"),
+                })?;
             upstream_values.insert(u, bytes);
         }
         let ctx = Context {

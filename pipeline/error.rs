@@ -40,8 +40,10 @@ pub enum Error {
         stage: &'static str,
         message: String,
     },
-    /// Another run holds the results directory.
+    /// Another run holds the results directory, or its lock cannot be taken.
     Locked { path: PathBuf, message: String },
+    /// A cache file needed now is missing or damaged.
+    Cache { path: PathBuf, message: String },
 }
 
 impl Error {
@@ -85,7 +87,9 @@ impl fmt::Display for Error {
             } => write!(f, "cannot {action} {}: {source}", path.display()),
             Error::Declaration(message) => write!(f, "stage declarations: {message}"),
             Error::Artifact { stage, message } => write!(f, "stage `{stage}`: {message}"),
-            Error::Locked { path, message } => write!(f, "{}: {message}", path.display()),
+            Error::Locked { path, message } | Error::Cache { path, message } => {
+                write!(f, "{}: {message}", path.display())
+            }
         }
     }
 }

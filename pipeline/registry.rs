@@ -154,7 +154,9 @@ fn run_hammer(ctx: &Context) -> Result<Produced> {
     let mut summary = Vec::new();
     for r in &records {
         let name = table_name(&r.file);
-        produced = produced.table(&hammer::record_table(&name, r))?;
+        produced = produced
+            .table(&hammer::record_table(&name, r))?
+            .recording(&hammer::record_recording(&name, r))?;
         summary.push(RecordSummary {
             file: &r.file,
             table: name,

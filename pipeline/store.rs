@@ -214,9 +214,16 @@ impl Store {
             let path = dir.join(&out.name);
             let current = fs::read(&path).ok().map(|b| hash_bytes(&b));
             if current.as_deref() != Some(out.hash.as_str()) {
-                let bytes = self.get(&out.hash).map_err(|p| Error::Artifact {
-                    stage: "publish",
-                    message: format!("object for {} is {p:?}", path.display()),
+                let bytes = self.get(&out.hash).map_err(|p| Error::Cache {
+                    path: path.clone(),
+                    message: format!(
+                        "its cache object is {}; run `pipeline run {}` again",
+                        match p {
+                            ObjectProblem::Missing => "missing",
+                            ObjectProblem::Corrupted => "corrupted",
+                        },
+                        m.stage
+                    ),
                 })?;
                 write_atomic(&path, &bytes)?;
             }

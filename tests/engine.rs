@@ -303,6 +303,7 @@ fn raw_files_are_judged_by_their_bytes() {
     with_hammer_record(&p);
     assert_eq!(computed(&p.ok(&["run", "all"])), ["fem", "modal", "hammer"]);
     assert!(p.path("results/hammer/hammer_tip.parquet").exists());
+    assert!(p.path("results/hammer/hammer_tip.mcap").exists());
     // Rewritten with the same bytes (a new modification time): nothing to do.
     std::thread::sleep(Duration::from_millis(20));
     p.write("raw_data/hammer/tip.csv", &hammer_csv(120.0));

@@ -3,26 +3,13 @@
 //! 2000 elements is the reference the banded one is measured against.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use stages::fem::{self, BeamConfig, Support};
+use stages::fem::{self, BeamConfig};
 use stages::modal::{self, ModalConfig, Solver};
 use std::hint::black_box;
 
-fn beam(elements: usize) -> BeamConfig {
-    BeamConfig {
-        length_m: 0.330,
-        width_m: 0.0508,
-        thickness_m: 0.0015494,
-        youngs_modulus_pa: 6.89e10,
-        density_kg_m3: 2730.0,
-        elements,
-        root: Support::Clamped,
-        tip: Support::Free,
-    }
-}
-
 fn benches(c: &mut Criterion) {
     let mut g = c.benchmark_group("modal");
-    let m120 = fem::run(&beam(120)).unwrap();
+    let m120 = fem::run(&BeamConfig::paper(120)).unwrap();
     let all = ModalConfig {
         modes: None,
         solver: Solver::Dense,
@@ -31,7 +18,7 @@ fn benches(c: &mut Criterion) {
     g.bench_function("dense_all_modes_120_elements", |b| {
         b.iter(|| modal::run(black_box(&m120), &all).unwrap())
     });
-    let m2000 = fem::run(&beam(2000)).unwrap();
+    let m2000 = fem::run(&BeamConfig::paper(2000)).unwrap();
     let low = |solver| ModalConfig {
         modes: Some(20),
         solver,
@@ -47,7 +34,7 @@ fn benches(c: &mut Criterion) {
     g.finish();
     let mut g = c.benchmark_group("fem");
     g.bench_function("assemble_2000_elements", |b| {
-        b.iter(|| fem::run(black_box(&beam(2000))).unwrap())
+        b.iter(|| fem::run(black_box(&BeamConfig::paper(2000))).unwrap())
     });
     g.finish();
 }

@@ -109,6 +109,21 @@ fn positive(key: &str, v: f64, unit: &str) -> Result<f64> {
 }
 
 impl BeamConfig {
+    /// The paper's aluminium cantilever (§2.5) with `elements` elements:
+    /// L = 0.330 m, w = 0.0508 m, t = 1.5494 mm, E = 68.9 GPa, ρ = 2730 kg/m³.
+    pub fn paper(elements: usize) -> Self {
+        BeamConfig {
+            length_m: 0.330,
+            width_m: 0.0508,
+            thickness_m: 0.0015494,
+            youngs_modulus_pa: 6.89e10,
+            density_kg_m3: 2730.0,
+            elements,
+            root: Support::Clamped,
+            tip: Support::Free,
+        }
+    }
+
     /// Checks every parameter and derives `EI` and `ρA`.
     pub fn validate(&self) -> Result<Beam> {
         positive("beam.length_m", self.length_m, "m")?;
@@ -386,25 +401,23 @@ impl FemModel {
 /// rounded `K̂` would perturb the lowest eigenvalue of an `n`-element beam by
 /// up to ε·n⁴ relative, 1e-4 at 2000 elements.
 pub fn element_integrals() -> ([[f64; 4]; 4], [[f64; 4]; 4]) {
-    let mut me = [[0.0; 4]; 4];
-    for &(u, w) in &GAUSS_4 {
+    let ke6 = products(&SIMPSON_TIMES_6, 2);
+    (products(&GAUSS_4, 0), ke6.map(|row| row.map(|v| v / 6.0)))
+}
+
+/// `Σ_g w_g·φₐ⁽ᵈ⁾(u_g)·φ_b⁽ᵈ⁾(u_g)` over a quadrature rule, for derivative
+/// order `d` (0 values, 2 curvatures) of the four active splines.
+fn products(rule: &[(f64, f64)], d: usize) -> [[f64; 4]; 4] {
+    let mut out = [[0.0; 4]; 4];
+    for &(u, w) in rule {
         let p = local_pieces(u);
         for a in 0..4 {
             for b in 0..4 {
-                me[a][b] += w * p[a][0] * p[b][0];
+                out[a][b] += w * p[a][d] * p[b][d];
             }
         }
     }
-    let mut ke6 = [[0.0; 4]; 4];
-    for &(u, w) in &SIMPSON_TIMES_6 {
-        let p = local_pieces(u);
-        for a in 0..4 {
-            for b in 0..4 {
-                ke6[a][b] += w * p[a][2] * p[b][2];
-            }
-        }
-    }
-    (me, ke6.map(|row| row.map(|v| v / 6.0)))
+    out
 }
 
 /// Assembles `[∫ φᵢ φⱼ du]` and `[∫ φᵢ'' φⱼ'' du]` over all splines
@@ -455,17 +468,12 @@ pub(crate) mod tests {
     use super::*;
     use faer::Mat;
 
-    /// The paper's beam (§2.5).
+    /// The paper's beam (§2.5) on other supports.
     pub(crate) fn paper_beam(elements: usize, root: Support, tip: Support) -> BeamConfig {
         BeamConfig {
-            length_m: 0.330,
-            width_m: 0.0508,
-            thickness_m: 0.0015494,
-            youngs_modulus_pa: 6.89e10,
-            density_kg_m3: 2730.0,
-            elements,
             root,
             tip,
+            ..BeamConfig::paper(elements)
         }
     }
 
@@ -665,15 +673,7 @@ pub(crate) mod tests {
             }
         }
         // Gauss quadrature, as for the mass, agrees with the exact stiffness.
-        let mut kg = [[0.0; 4]; 4];
-        for &(u, w) in &GAUSS_4 {
-            let p = local_pieces(u);
-            for a in 0..4 {
-                for b in 0..4 {
-                    kg[a][b] += w * p[a][2] * p[b][2];
-                }
-            }
-        }
+        let kg = products(&GAUSS_4, 2);
         for a in 0..4 {
             for b in 0..4 {
                 assert!((kg[a][b] - k[a][b]).abs() < 1e-13);

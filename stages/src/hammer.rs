@@ -9,7 +9,7 @@
 //! is reported with the file, the line and the column.
 
 use crate::error::{Error, Result};
-use crate::table::{Table, Values};
+use crate::table::{Channel, Recording, Table, Values};
 use polars::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::io::Cursor;
@@ -254,6 +254,25 @@ pub fn record_table(name: &str, r: &HammerRecord) -> Table {
         t = t.with(&s.name, Some(&s.unit), Values::F64(s.values.clone()));
     }
     t
+}
+
+/// The record as a recording: force and responses against time.
+pub fn record_recording(name: &str, r: &HammerRecord) -> Recording {
+    let force = Channel {
+        name: "force_N".into(),
+        unit: "N".into(),
+        values: r.force_n.clone(),
+    };
+    let responses = r.responses.iter().map(|s| Channel {
+        name: s.name.clone(),
+        unit: s.unit.clone(),
+        values: s.values.clone(),
+    });
+    Recording {
+        name: name.to_owned(),
+        time_s: r.time_s.clone(),
+        channels: std::iter::once(force).chain(responses).collect(),
+    }
 }
 
 /// Checks the config entries of the records against the beam length.

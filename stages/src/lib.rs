@@ -9,11 +9,7 @@
 //! use stages::fem::{self, BeamConfig, Support};
 //! use stages::modal::{self, ModalConfig};
 //!
-//! let beam = BeamConfig {
-//!     length_m: 0.330, width_m: 0.0508, thickness_m: 0.0015494,
-//!     youngs_modulus_pa: 6.89e10, density_kg_m3: 2730.0,
-//!     elements: 20, root: Support::Clamped, tip: Support::Free,
-//! };
+//! let beam = BeamConfig { elements: 20, root: Support::Clamped, ..BeamConfig::paper(20) };
 //! let model = fem::run(&beam)?;
 //! let modes = modal::run(&model, &ModalConfig::default())?;
 //! assert!((modes.omega[0] - 72.55).abs() < 0.01); // rad/s, Euler–Bernoulli

@@ -80,3 +80,21 @@ impl Table {
         self.columns.first().map_or(0, |c| c.values.len())
     }
 }
+
+/// One sampled signal of a [`Recording`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Channel {
+    pub name: String,
+    pub unit: String,
+    pub values: Vec<f64>,
+}
+
+/// Time series sampled together, for the engine to write as an MCAP
+/// recording (one channel per signal, so it opens in Foxglove).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Recording {
+    pub name: String,
+    /// Sample times, s (may start before zero: a pre-trigger).
+    pub time_s: Vec<f64>,
+    pub channels: Vec<Channel>,
+}
