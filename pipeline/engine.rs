@@ -553,6 +553,7 @@ mod tests {
     use super::*;
     use crate::artifact::Produced;
     use crate::config::Config;
+    use std::path::Path;
 
     fn no_raw(_: &Config) -> Vec<RawInput> {
         Vec::new()
@@ -571,6 +572,83 @@ mod tests {
             raw_inputs: no_raw,
             run: nothing,
         }
+    }
+
+    static ARRIVED: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+    /// Waits (up to 10 s) for the other independent stage to arrive: only
+    /// possible if both run at once.
+    fn meet(_: &Context) -> Result<Produced> {
+        use std::sync::atomic::Ordering;
+        ARRIVED.fetch_add(1, Ordering::SeqCst);
+        let deadline = Instant::now() + std::time::Duration::from_secs(10);
+        while ARRIVED.load(Ordering::SeqCst) < 2 && Instant::now() < deadline {
+            std::thread::yield_now();
+        }
+        Ok(Produced::new(&(ARRIVED.load(Ordering::SeqCst) >= 2)))
+    }
+    fn one(_: &Context) -> Result<Produced> {
+        Ok(Produced::new(&1))
+    }
+    fn two(_: &Context) -> Result<Produced> {
+        Ok(Produced::new(&2))
+    }
+    fn pair(ctx: &Context) -> Result<Produced> {
+        let (z, a): (i32, i32) = (ctx.upstream("z")?, ctx.upstream("a")?);
+        Ok(Produced::new(&(z, a)))
+    }
+
+    fn toy_engine<'a>(stages: &'a [Stage], config: &'a LoadedConfig, dir: &Path) -> Engine<'a> {
+        Engine::new(stages, config, &dir.join("raw"), &dir.join("results")).unwrap()
+    }
+
+    fn beam_config() -> LoadedConfig {
+        let text =
+            toml::to_string(&serde_json::json!({"beam": stages::fem::BeamConfig::paper(20)}))
+                .unwrap();
+        LoadedConfig::parse(Path::new("toy.toml"), &text).unwrap()
+    }
+
+    #[test]
+    fn independent_stages_run_at_once_and_upstreams_arrive_by_name() {
+        let stages = [
+            Stage {
+                run: meet,
+                ..toy("left", &[])
+            },
+            Stage {
+                run: meet,
+                ..toy("right", &[])
+            },
+            Stage {
+                run: two,
+                ..toy("z", &[])
+            },
+            Stage {
+                run: one,
+                ..toy("a", &[])
+            },
+            Stage {
+                run: pair,
+                ..toy("both", &["z", "a"])
+            },
+        ];
+        let dir = tempfile::tempdir().unwrap();
+        let config = beam_config();
+        let engine = toy_engine(&stages, &config, dir.path());
+        let reports = engine.run(&RunOptions::default(), &|_| {}).unwrap();
+        assert_eq!(reports.len(), 5);
+        let value = |name: &str| {
+            let m = engine.store().manifest(name).unwrap().unwrap();
+            String::from_utf8(engine.store().get(&m.value).unwrap()).unwrap()
+        };
+        assert_eq!(
+            value("left"),
+            "true",
+            "the two independent stages did not overlap"
+        );
+        assert_eq!(value("right"), "true");
+        assert_eq!(value("both"), "[2,1]");
     }
 
     #[test]
