@@ -8,7 +8,6 @@ use clap::{Parser, Subcommand};
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::Mutex;
 use std::time::Instant;
 
 /// Batch pipeline for static H∞ control of a cantilevered beam.
@@ -121,22 +120,20 @@ pub fn run(cli: &Cli, out: &mut dyn Write) -> Result<()> {
             let started = Instant::now();
             // Live progress on a terminal's stderr as stages finish; the
             // summary on `out` afterwards, in stage order, for logs and tools.
-            let live = std::io::IsTerminal::is_terminal(&std::io::stderr());
-            let stderr = Mutex::new(());
-            let observe = |r: &StageReport| {
-                if live {
-                    let _guard = stderr.lock();
-                    eprintln!("{}", describe(r));
-                }
-            };
+            let observe = |r: &StageReport| crate::progress::announce(&describe(r));
             let opts = RunOptions {
                 targets: stages.clone(),
                 force: *force,
                 downstream: *downstream,
             };
             let reports = engine.run(&opts, &observe)?;
-            for r in &reports {
-                writeln!(out, "{}", describe(r)).map_err(io)?;
+            // At a terminal the stage lines have just been shown live.
+            let shown =
+                crate::progress::live() && std::io::IsTerminal::is_terminal(&std::io::stdout());
+            if !shown {
+                for r in &reports {
+                    writeln!(out, "{}", describe(r)).map_err(io)?;
+                }
             }
             let computed = reports
                 .iter()
@@ -153,8 +150,7 @@ pub fn run(cli: &Cli, out: &mut dyn Write) -> Result<()> {
         Command::Status { json } => {
             let status = engine.status();
             if *json {
-                serde_json::to_writer_pretty(&mut *out, &status).expect("serialisable");
-                writeln!(out).map_err(io)?;
+                writeln!(out, "{}", to_json(&status)).map_err(io)?;
             } else {
                 for s in status {
                     if s.fresh {
@@ -182,6 +178,10 @@ pub fn run(cli: &Cli, out: &mut dyn Write) -> Result<()> {
     Ok(())
 }
 
+fn to_json<T: serde::Serialize>(v: &T) -> String {
+    serde_json::to_string_pretty(v).expect("plain data serialises to JSON")
+}
+
 #[derive(serde::Serialize)]
 struct Listed<'a> {
     name: &'a str,
@@ -203,8 +203,7 @@ fn list(stages: &[Stage], json: bool, out: &mut dyn Write) -> Result<()> {
         })
         .collect();
     if json {
-        serde_json::to_writer_pretty(&mut *out, &listed).expect("serialisable");
-        writeln!(out).map_err(io)?;
+        writeln!(out, "{}", to_json(&listed)).map_err(io)?;
     } else {
         for l in listed {
             writeln!(out, "{:<12} {}", l.name, l.about).map_err(io)?;

@@ -2,9 +2,29 @@
 //! stage that takes more than a moment. When stderr is not a terminal (CI,
 //! a pipe) nothing is drawn and only the one-line summaries appear.
 
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
+use std::sync::OnceLock;
 use std::time::Duration;
+
+/// One set of lines for every spinner, as stages run in parallel.
+fn lines() -> &'static MultiProgress {
+    static LINES: OnceLock<MultiProgress> = OnceLock::new();
+    LINES.get_or_init(MultiProgress::new)
+}
+
+/// Prints a finished stage's line above any running spinners; nothing when
+/// stderr is not a terminal (the summary goes to stdout anyway).
+pub fn live() -> bool {
+    std::io::stderr().is_terminal()
+}
+
+/// Prints `line` on stderr without garbling the spinners, when [`live`].
+pub fn announce(line: &str) {
+    if live() {
+        lines().suspend(|| eprintln!("{line}"));
+    }
+}
 
 /// A spinner shown while a stage runs; cleared when dropped.
 pub struct Spinner(Option<ProgressBar>);
@@ -14,7 +34,7 @@ impl Spinner {
         if !std::io::stderr().is_terminal() {
             return Spinner(None);
         }
-        let bar = ProgressBar::new_spinner();
+        let bar = lines().add(ProgressBar::new_spinner());
         bar.set_style(
             ProgressStyle::with_template("{spinner} {msg} {elapsed}").expect("valid template"),
         );
