@@ -31,5 +31,6 @@ pub mod modal;
 pub mod sdf;
 mod serde_mat;
 pub mod table;
+pub mod uff;
 
 pub use error::{Error, Result};
