@@ -204,28 +204,25 @@ impl<'a> Record<'a> {
         })
     }
 
+    fn array<const N: usize>(&self, off: usize) -> Result<[u8; N]> {
+        let mut out = [0u8; N];
+        out.copy_from_slice(self.need(off, N)?);
+        Ok(out)
+    }
     fn i8(&self, off: usize) -> Result<i8> {
-        Ok(self.need(off, 1)?[0] as i8)
+        Ok(i8::from_be_bytes(self.array(off)?))
     }
     fn i16(&self, off: usize) -> Result<i16> {
-        Ok(i16::from_be_bytes(
-            self.need(off, 2)?.try_into().expect("2 bytes"),
-        ))
+        Ok(i16::from_be_bytes(self.array(off)?))
     }
     fn i32(&self, off: usize) -> Result<i32> {
-        Ok(i32::from_be_bytes(
-            self.need(off, 4)?.try_into().expect("4 bytes"),
-        ))
+        Ok(i32::from_be_bytes(self.array(off)?))
     }
     fn f32(&self, off: usize) -> Result<f32> {
-        Ok(f32::from_be_bytes(
-            self.need(off, 4)?.try_into().expect("4 bytes"),
-        ))
+        Ok(f32::from_be_bytes(self.array(off)?))
     }
     fn f64(&self, off: usize) -> Result<f64> {
-        Ok(f64::from_be_bytes(
-            self.need(off, 8)?.try_into().expect("8 bytes"),
-        ))
+        Ok(f64::from_be_bytes(self.array(off)?))
     }
     /// A fixed-size text field, up to its first NUL, trailing blanks trimmed.
     fn text(&self, off: usize, len: usize) -> Result<String> {
