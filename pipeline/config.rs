@@ -13,6 +13,7 @@ use serde_json::Value;
 use stages::fem::BeamConfig;
 use stages::hammer::HammerConfig;
 use stages::modal::ModalConfig;
+use stages::response::ResponseConfig;
 use std::path::{Path, PathBuf};
 
 /// The whole config file.
@@ -27,6 +28,9 @@ pub struct Config {
     /// Impact-hammer records (stage `hammer`), one `[[hammer]]` table each.
     #[serde(default)]
     pub hammer: Vec<HammerConfig>,
+    /// Analyzer frequency responses (stage `response`), one `[[response]]` each.
+    #[serde(default)]
+    pub response: Vec<ResponseConfig>,
 }
 
 /// A parsed config and where it came from.

@@ -14,6 +14,7 @@ use stages::fem::{self, FemModel};
 use stages::figure;
 use stages::hammer;
 use stages::modal::{self, ModalAnalysis};
+use stages::response;
 use std::collections::BTreeMap;
 
 /// A raw file a stage reads: its path under the raw-data directory and the
@@ -169,6 +170,61 @@ fn run_hammer(ctx: &Context) -> Result<Produced> {
     Ok(produced.json("records", &summary))
 }
 
+fn response_files(config: &Config) -> Vec<RawInput> {
+    config
+        .response
+        .iter()
+        .enumerate()
+        .flat_map(|(i, r)| {
+            r.files().into_iter().map(move |path| RawInput {
+                key: format!("response[{i}].file"),
+                path,
+            })
+        })
+        .collect()
+}
+
+/// Summary of one ingested frequency response.
+#[derive(serde::Serialize)]
+struct ResponseSummary<'a> {
+    file: &'a str,
+    table: String,
+    role: response::Role,
+    gain: Option<f64>,
+    points: usize,
+    first_hz: f64,
+    last_hz: f64,
+    complex: bool,
+    exponential_window_s: Option<f64>,
+}
+
+fn run_response(ctx: &Context) -> Result<Produced> {
+    let responses = ctx
+        .config
+        .response
+        .iter()
+        .map(|r| ctx.check(response::read(r, &|f: &str| ctx.raw(f).to_vec())))
+        .collect::<Result<Vec<_>>>()?;
+    let mut produced = Produced::new(&responses);
+    let mut summary = Vec::new();
+    for r in &responses {
+        let name = table_name(&r.file);
+        produced = produced.table(&response::response_table(&name, r))?;
+        summary.push(ResponseSummary {
+            file: &r.file,
+            table: name,
+            role: r.role,
+            gain: r.gain,
+            points: r.freq_hz.len(),
+            first_hz: r.freq_hz[0],
+            last_hz: *r.freq_hz.last().expect("responses have points"),
+            complex: matches!(r.values, response::ResponseValues::Complex { .. }),
+            exponential_window_s: r.exponential_window_s,
+        });
+    }
+    Ok(produced.json("responses", &summary))
+}
+
 /// An output file stem for a raw file: its path with separators and the
 /// extension folded, so `hammer/tip 1.csv` becomes `hammer_tip_1`.
 fn table_name(file: &str) -> String {
@@ -212,5 +268,14 @@ pub static STAGES: &[Stage] = &[
         params: &["hammer", "beam.length_m"],
         raw_inputs: hammer_files,
         run: run_hammer,
+    },
+    Stage {
+        name: "response",
+        version: 1,
+        about: "analyzer frequency responses: HP SDF, HP ASCII, UFF 58/58b, CSV (paper §7, §9)",
+        upstream: &[],
+        params: &["response"],
+        raw_inputs: response_files,
+        run: run_response,
     },
 ];

@@ -9,10 +9,10 @@ use std::time::{Duration, Instant};
 fn fresh_run_computes_all_and_a_second_run_nothing() {
     let p = Project::new();
     let first = p.ok(&["run", "all"]);
-    assert_eq!(computed(&first), ["fem", "modal", "hammer"]);
+    assert_eq!(computed(&first), ["fem", "modal", "hammer", "response"]);
     let second = p.ok(&["run", "all"]);
     assert!(computed(&second).is_empty(), "{second}");
-    assert_eq!(outcomes(&second).len(), 3);
+    assert_eq!(outcomes(&second).len(), 4);
     insta::assert_snapshot!("second_run", without_timings(&second));
     insta::assert_snapshot!("status_fresh", p.ok(&["status"]));
 }
@@ -237,7 +237,7 @@ fn bad_input_at_every_entry_point_is_named() {
     assert_eq!(r.status, 1);
     assert_eq!(
         r.stderr,
-        "error: unknown stage `modl`: expected `all` or one of fem, modal, hammer\n"
+        "error: unknown stage `modl`: expected `all` or one of fem, modal, hammer, response\n"
     );
     let r = p.run(&["--config", "configs/missing.toml", "run", "all"]);
     assert!(
@@ -301,7 +301,10 @@ fn with_hammer_record(p: &Project) {
 fn raw_files_are_judged_by_their_bytes() {
     let p = Project::new();
     with_hammer_record(&p);
-    assert_eq!(computed(&p.ok(&["run", "all"])), ["fem", "modal", "hammer"]);
+    assert_eq!(
+        computed(&p.ok(&["run", "all"])),
+        ["fem", "modal", "hammer", "response"]
+    );
     assert!(p.path("results/hammer/hammer_tip.parquet").exists());
     assert!(p.path("results/hammer/hammer_tip.mcap").exists());
     // Rewritten with the same bytes (a new modification time): nothing to do.
@@ -354,4 +357,52 @@ fn a_missing_raw_file_is_named() {
         "{}",
         r.stderr
     );
+}
+
+#[test]
+fn analyzer_files_of_every_format_are_ingested() {
+    let p = Project::new();
+    let external = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/external");
+    std::fs::create_dir_all(p.path("raw_data/analyzer")).unwrap();
+    std::fs::copy(
+        external.join("HP35665A.DAT"),
+        p.path("raw_data/analyzer/open.DAT"),
+    )
+    .unwrap();
+    std::fs::copy(
+        external.join("sample_dataset58_psd.uff"),
+        p.path("raw_data/analyzer/psd.uff"),
+    )
+    .unwrap();
+    p.write(
+        "raw_data/analyzer/closed.csv",
+        "freq_hz,mag_db\n10,1.5\n20,-3.0\n",
+    );
+    let text = p.read("configs/default.toml");
+    p.write(
+        "configs/default.toml",
+        &format!(
+            "{text}\n[[response]]\nfile = \"analyzer/open.DAT\"\nrole = \"open_loop\"\n\
+             \n[[response]]\nfile = \"analyzer/psd.uff\"\nrole = \"open_loop\"\n\
+             \n[[response]]\nfile = \"analyzer/closed.csv\"\nrole = \"closed_loop\"\ngain = 0.055268\n"
+        ),
+    );
+    let run = p.ok(&["run", "response"]);
+    assert_eq!(computed(&run), ["response"]);
+    let summary: serde_json::Value =
+        serde_json::from_str(&p.read("results/response/responses.json")).unwrap();
+    assert_eq!(summary[0]["points"], 401);
+    assert_eq!(summary[0]["complex"], true);
+    assert_eq!(summary[1]["points"], 3201);
+    assert_eq!(summary[2]["gain"], 0.055268);
+    let csv = p.read("results/response/analyzer_open.csv");
+    assert!(
+        csv.starts_with("freq_hz,re,im,mag_db\n20.0,"),
+        "{}",
+        &csv[..60]
+    );
+    // A closed-loop entry without its gain is an inventory error.
+    p.edit_config("gain = 0.055268\n", "");
+    let r = p.run(&["run", "response"]);
+    assert!(r.stderr.contains("`response.gain`"), "{}", r.stderr);
 }

@@ -28,6 +28,7 @@ pub mod fem;
 pub mod figure;
 pub mod hammer;
 pub mod modal;
+pub mod response;
 pub mod sdf;
 mod serde_mat;
 pub mod table;

@@ -1,0 +1,575 @@
+//! Stage `response`: analyzer frequency responses, from whichever format the
+//! lab saved, as one typed [`FrequencyResponse`] each.
+//!
+//! Formats: HP SDF ([`crate::sdf`]), UFF 58/58b ([`crate::uff`]), the HP
+//! 35670A ASCII export (a `.TXT` of y values and a `.X` of abscissas, whose
+//! display unit the config must state) and CSV (`freq_hz` with `mag_db`
+//! [`phase_deg`] or `re`, `im`). The inventory in the config says what each
+//! file is: open or closed loop, the gain applied, what a real trace holds.
+
+use crate::error::{Error, Result};
+use crate::table::{Table, Values};
+use crate::{sdf, uff};
+use polars::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::io::Cursor;
+
+/// Whether a measurement was taken with the controller off or on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Role {
+    OpenLoop,
+    ClosedLoop,
+}
+
+/// The file's format; by default from its extension.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Format {
+    Sdf,
+    Uff,
+    HpAscii,
+    Csv,
+}
+
+/// What a real-valued trace holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RealTrace {
+    DbMagnitude,
+    Magnitude,
+    PhaseDeg,
+    Real,
+    Imaginary,
+}
+
+/// One `[[response]]` entry of the config.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ResponseConfig {
+    /// The file, relative to the raw-data directory (for the HP ASCII
+    /// export, the `.TXT`; its `.X` beside it is read too).
+    pub file: String,
+    pub role: Role,
+    /// The feedback gain actually applied during a closed-loop measurement.
+    #[serde(default)]
+    pub gain: Option<f64>,
+    #[serde(default)]
+    pub format: Option<Format>,
+    /// What a real-valued trace holds (required for the HP ASCII export).
+    #[serde(default)]
+    pub holds: Option<RealTrace>,
+    /// Which trace (SDF) or dataset 58 (UFF) of the file, from 0.
+    #[serde(default)]
+    pub trace: usize,
+    /// The measured quantity and its unit, e.g. "sensor V / actuator V".
+    #[serde(default)]
+    pub quantity: Option<String>,
+}
+
+impl ResponseConfig {
+    /// The format, stated or from the extension.
+    pub fn format(&self) -> Result<Format> {
+        if let Some(f) = self.format {
+            return Ok(f);
+        }
+        let ext = self
+            .file
+            .rsplit_once('.')
+            .map(|(_, e)| e.to_ascii_lowercase());
+        match ext.as_deref() {
+            Some("dat" | "sdf") => Ok(Format::Sdf),
+            Some("uff" | "unv") => Ok(Format::Uff),
+            Some("txt") => Ok(Format::HpAscii),
+            Some("csv") => Ok(Format::Csv),
+            _ => Err(Error::invalid(
+                "response.format",
+                format!("absent for {:?}", self.file),
+                "sdf, uff, hp_ascii or csv (or a file ending .dat, .sdf, .uff, .unv, .txt, .csv)",
+            )),
+        }
+    }
+
+    /// The raw files this entry reads.
+    pub fn files(&self) -> Vec<String> {
+        match self.format() {
+            Ok(Format::HpAscii) => vec![self.file.clone(), x_file(&self.file)],
+            _ => vec![self.file.clone()],
+        }
+    }
+}
+
+/// The `.X` file of an HP ASCII export, beside its `.TXT`.
+pub fn x_file(txt: &str) -> String {
+    match txt.rsplit_once('.') {
+        Some((stem, ext)) if ext.chars().all(|c| c.is_ascii_uppercase()) => format!("{stem}.X"),
+        Some((stem, _)) => format!("{stem}.x"),
+        None => format!("{txt}.X"),
+    }
+}
+
+/// The values of a response.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum ResponseValues {
+    Complex { re: Vec<f64>, im: Vec<f64> },
+    Real { holds: RealTrace, values: Vec<f64> },
+}
+
+/// A frequency response as measured.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrequencyResponse {
+    pub file: String,
+    pub role: Role,
+    pub gain: Option<f64>,
+    pub quantity: Option<String>,
+    pub freq_hz: Vec<f64>,
+    pub values: ResponseValues,
+    /// Time constant of an exponential window, s, where the file records one.
+    pub exponential_window_s: Option<f64>,
+}
+
+impl FrequencyResponse {
+    /// Magnitude in dB, where the values determine it.
+    pub fn magnitude_db(&self) -> Option<Vec<f64>> {
+        match &self.values {
+            ResponseValues::Complex { re, im } => Some(
+                re.iter()
+                    .zip(im)
+                    .map(|(r, i)| 10.0 * (r * r + i * i).log10())
+                    .collect(),
+            ),
+            ResponseValues::Real {
+                holds: RealTrace::DbMagnitude,
+                values,
+            } => Some(values.clone()),
+            ResponseValues::Real {
+                holds: RealTrace::Magnitude,
+                values,
+            } => Some(values.iter().map(|m| 20.0 * m.log10()).collect()),
+            ResponseValues::Real { .. } => None,
+        }
+    }
+}
+
+fn real(cfg: &ResponseConfig, what: &str) -> Result<RealTrace> {
+    cfg.holds.ok_or_else(|| {
+        Error::invalid(
+            "response.holds",
+            format!("absent for the real-valued {what} {:?}", cfg.file),
+            "what the trace holds: db_magnitude, magnitude, phase_deg, real or imaginary",
+        )
+    })
+}
+
+/// Reads one numeric column per line (HP ASCII `.TXT` and `.X`).
+fn column_file(file: &str, bytes: &[u8]) -> Result<Vec<f64>> {
+    let text = std::str::from_utf8(bytes).map_err(|e| {
+        Error::data(
+            file,
+            format!("byte {}", e.valid_up_to()),
+            "bytes that are not text",
+            "one number a line",
+        )
+    })?;
+    text.lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| {
+            let v: f64 = l.trim().parse().map_err(|_| {
+                Error::data(
+                    file,
+                    format!("line {}", i + 1),
+                    format!("{:?}", l.trim()),
+                    "a number",
+                )
+            })?;
+            if v.is_finite() {
+                Ok(v)
+            } else {
+                Err(Error::data(
+                    file,
+                    format!("line {}", i + 1),
+                    l.trim().to_owned(),
+                    "a finite number",
+                ))
+            }
+        })
+        .collect()
+}
+
+fn csv_response(file: &str, bytes: &[u8]) -> Result<(Vec<f64>, ResponseValues)> {
+    let df = CsvReadOptions::default()
+        .with_has_header(true)
+        .into_reader_with_file_handle(Cursor::new(bytes))
+        .finish()
+        .map_err(|e| {
+            Error::data(
+                file,
+                "the CSV",
+                format!("unparsable content ({e})"),
+                "a CSV table with a header",
+            )
+        })?;
+    let names: Vec<String> = df
+        .get_column_names()
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    let col = |name: &str| -> Result<Vec<f64>> {
+        let c = df.column(name).map_err(|_| {
+            Error::data(
+                file,
+                "header (line 1)",
+                format!("columns {}", names.join(", ")),
+                format!("a column `{name}`"),
+            )
+        })?;
+        let c = c
+            .cast(&DataType::Float64)
+            .map_err(|e| Error::data(file, format!("column {name}"), e.to_string(), "numbers"))?;
+        let ca = c
+            .f64()
+            .map_err(|e| Error::data(file, format!("column {name}"), e.to_string(), "numbers"))?;
+        ca.iter()
+            .enumerate()
+            .map(|(row, v)| match v {
+                Some(x) if x.is_finite() => Ok(x),
+                Some(x) => Err(Error::data(
+                    file,
+                    format!("line {}, column {name}", row + 2),
+                    x.to_string(),
+                    "a finite number",
+                )),
+                None => Err(Error::data(
+                    file,
+                    format!("line {}, column {name}", row + 2),
+                    "an empty or non-numeric cell",
+                    "a number",
+                )),
+            })
+            .collect()
+    };
+    let freq = col("freq_hz")?;
+    let has = |n: &str| names.iter().any(|c| c == n);
+    let values = if has("re") && has("im") {
+        ResponseValues::Complex {
+            re: col("re")?,
+            im: col("im")?,
+        }
+    } else if has("mag_db") {
+        let db = col("mag_db")?;
+        if has("phase_deg") {
+            let ph = col("phase_deg")?;
+            let (re, im) = db
+                .iter()
+                .zip(&ph)
+                .map(|(d, p)| {
+                    let m = 10f64.powf(d / 20.0);
+                    let r = p.to_radians();
+                    (m * r.cos(), m * r.sin())
+                })
+                .unzip();
+            ResponseValues::Complex { re, im }
+        } else {
+            ResponseValues::Real {
+                holds: RealTrace::DbMagnitude,
+                values: db,
+            }
+        }
+    } else {
+        return Err(Error::data(
+            file,
+            "header (line 1)",
+            format!("columns {}", names.join(", ")),
+            "`freq_hz` with `mag_db` [and `phase_deg`] or with `re` and `im`",
+        ));
+    };
+    Ok((freq, values))
+}
+
+/// Reads one response; `raw` gives the bytes of each of `cfg.files()`.
+pub fn read(cfg: &ResponseConfig, raw: &dyn Fn(&str) -> Vec<u8>) -> Result<FrequencyResponse> {
+    let file = cfg.file.as_str();
+    let pick = |n: usize, what: &str| {
+        Error::invalid(
+            "response.trace",
+            cfg.trace,
+            format!("an index below the {n} {what} in {file:?}"),
+        )
+    };
+    let (freq_hz, values, window) = match cfg.format()? {
+        Format::Sdf => {
+            let f = sdf::read(file, &raw(file))?;
+            let n = f.traces.len();
+            let t = f
+                .traces
+                .into_iter()
+                .nth(cfg.trace)
+                .ok_or_else(|| pick(n, "traces"))?;
+            if t.domain != 0 {
+                return Err(Error::data(
+                    file,
+                    format!("trace {}", cfg.trace),
+                    "a time-domain trace",
+                    "a frequency-domain trace",
+                ));
+            }
+            let values = match t.im {
+                Some(im) => ResponseValues::Complex { re: t.re, im },
+                None => ResponseValues::Real {
+                    holds: real(cfg, "SDF trace")?,
+                    values: t.re,
+                },
+            };
+            (t.x, values, t.exponential_window_s)
+        }
+        Format::Uff => {
+            let fs = uff::read(file, &raw(file))?;
+            let n = fs.len();
+            let f = fs
+                .into_iter()
+                .nth(cfg.trace)
+                .ok_or_else(|| pick(n, "datasets 58"))?;
+            if f.abscissa.data_type == 17 {
+                return Err(Error::data(
+                    file,
+                    format!("dataset 58 at line {}", f.line),
+                    "a time abscissa (type 17)",
+                    "a frequency abscissa",
+                ));
+            }
+            let values = match f.im {
+                Some(im) => ResponseValues::Complex { re: f.re, im },
+                None => ResponseValues::Real {
+                    holds: real(cfg, "UFF function")?,
+                    values: f.re,
+                },
+            };
+            (f.x, values, None)
+        }
+        Format::HpAscii => {
+            let xf = x_file(file);
+            let (y, x) = (column_file(file, &raw(file))?, column_file(&xf, &raw(&xf))?);
+            if x.len() != y.len() {
+                return Err(Error::data(
+                    file,
+                    "the whole file",
+                    format!("{} values against {} in {xf}", y.len(), x.len()),
+                    "one y value for each abscissa",
+                ));
+            }
+            (
+                x,
+                ResponseValues::Real {
+                    holds: real(cfg, "HP ASCII export")?,
+                    values: y,
+                },
+                None,
+            )
+        }
+        Format::Csv => {
+            let (f, v) = csv_response(file, &raw(file))?;
+            (f, v, None)
+        }
+    };
+    if freq_hz.is_empty() {
+        return Err(Error::data(
+            file,
+            "the data",
+            "no points",
+            "at least one frequency",
+        ));
+    }
+    if let Some(k) = (1..freq_hz.len()).find(|&k| freq_hz[k] <= freq_hz[k - 1]) {
+        return Err(Error::data(
+            file,
+            format!("point {k}"),
+            format!("{} Hz after {} Hz", freq_hz[k], freq_hz[k - 1]),
+            "increasing frequencies",
+        ));
+    }
+    if cfg.role == Role::ClosedLoop && cfg.gain.is_none() {
+        return Err(Error::invalid(
+            "response.gain",
+            format!("absent for the closed-loop {file:?}"),
+            "the feedback gain applied during the measurement",
+        ));
+    }
+    Ok(FrequencyResponse {
+        file: cfg.file.clone(),
+        role: cfg.role,
+        gain: cfg.gain,
+        quantity: cfg.quantity.clone(),
+        freq_hz,
+        values,
+        exponential_window_s: window,
+    })
+}
+
+/// The response as a table: `freq_hz` with `re, im` or the real values, and
+/// `mag_db` where it is determined.
+pub fn response_table(name: &str, r: &FrequencyResponse) -> Table {
+    let mut t = Table::new(name).with("freq_hz", Some("Hz"), Values::F64(r.freq_hz.clone()));
+    match &r.values {
+        ResponseValues::Complex { re, im } => {
+            t = t.with("re", None, Values::F64(re.clone())).with(
+                "im",
+                None,
+                Values::F64(im.clone()),
+            );
+        }
+        ResponseValues::Real { holds, values } => {
+            let (name, unit) = match holds {
+                RealTrace::DbMagnitude => ("mag_db", Some("dB")),
+                RealTrace::Magnitude => ("magnitude", None),
+                RealTrace::PhaseDeg => ("phase_deg", Some("deg")),
+                RealTrace::Real => ("re", None),
+                RealTrace::Imaginary => ("im", None),
+            };
+            t = t.with(name, unit, Values::F64(values.clone()));
+        }
+    }
+    if let (Some(db), false) = (
+        r.magnitude_db(),
+        matches!(
+            r.values,
+            ResponseValues::Real {
+                holds: RealTrace::DbMagnitude,
+                ..
+            }
+        ),
+    ) {
+        t = t.with("mag_db", Some("dB"), Values::F64(db));
+    }
+    t
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    static SDF: &[u8] = include_bytes!("../../tests/data/external/HP35665A.DAT");
+    static PSD: &[u8] = include_bytes!("../../tests/data/external/sample_dataset58_psd.uff");
+    static TIME: &[u8] = include_bytes!("../../tests/data/external/binary8byte.uff");
+
+    fn cfg(file: &str) -> ResponseConfig {
+        ResponseConfig {
+            file: file.into(),
+            role: Role::OpenLoop,
+            gain: None,
+            format: None,
+            holds: None,
+            trace: 0,
+            quantity: None,
+        }
+    }
+
+    fn from(files: &[(&str, &[u8])]) -> impl Fn(&str) -> Vec<u8> + use<> {
+        let files: Vec<(String, Vec<u8>)> = files
+            .iter()
+            .map(|(n, b)| (n.to_string(), b.to_vec()))
+            .collect();
+        move |name| {
+            files
+                .iter()
+                .find(|(n, _)| n == name)
+                .map(|(_, b)| b.clone())
+                .unwrap_or_default()
+        }
+    }
+
+    #[test]
+    fn every_format_reads_to_the_same_type() {
+        let r = read(&cfg("open.DAT"), &from(&[("open.DAT", SDF)])).unwrap();
+        assert_eq!(r.freq_hz.len(), 401);
+        let db = r.magnitude_db().unwrap();
+        assert!(db.iter().cloned().fold(f64::MIN, f64::max) > 7.0);
+
+        let psd = read(&cfg("psd.uff"), &from(&[("psd.uff", PSD)])).unwrap();
+        assert_eq!(psd.freq_hz.len(), 3201 - 1 + 1);
+
+        let mut hp = cfg("OPEN.TXT");
+        hp.holds = Some(RealTrace::DbMagnitude);
+        let r = read(
+            &hp,
+            &from(&[
+                ("OPEN.TXT", b"-3.5\r\n7.25\r\n"),
+                ("OPEN.X", b"10\r\n20\r\n"),
+            ]),
+        )
+        .unwrap();
+        assert_eq!(
+            (r.freq_hz.clone(), r.magnitude_db().unwrap()),
+            (vec![10.0, 20.0], vec![-3.5, 7.25])
+        );
+        assert_eq!(hp.files(), ["OPEN.TXT", "OPEN.X"]);
+
+        let r = read(
+            &cfg("a.csv"),
+            &from(&[("a.csv", b"freq_hz,mag_db,phase_deg\n10,20,90\n20,0,180\n")]),
+        )
+        .unwrap();
+        let ResponseValues::Complex { re, im } = &r.values else {
+            panic!()
+        };
+        assert!(
+            (re[0]).abs() < 1e-12 && (im[0] - 10.0).abs() < 1e-12 && (re[1] + 1.0).abs() < 1e-12
+        );
+        let r = read(
+            &cfg("b.csv"),
+            &from(&[("b.csv", b"freq_hz,re,im\n10,3,4\n")]),
+        )
+        .unwrap();
+        assert!((r.magnitude_db().unwrap()[0] - 20.0 * 5f64.log10()).abs() < 1e-12);
+        assert_eq!(response_table("b", &r).columns.len(), 4);
+    }
+
+    #[test]
+    fn inventory_mistakes_are_named() {
+        let e = read(&cfg("t.uff"), &from(&[("t.uff", TIME)]))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("a time abscissa"), "{e}");
+        let e = read(
+            &cfg("OPEN.TXT"),
+            &from(&[("OPEN.TXT", b"1\n"), ("OPEN.X", b"1\n")]),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("response.holds"), "{e}");
+        let mut c = cfg("open.DAT");
+        c.role = Role::ClosedLoop;
+        let e = read(&c, &from(&[("open.DAT", SDF)]))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("response.gain"), "{e}");
+        c.trace = 3;
+        let e = read(&c, &from(&[("open.DAT", SDF)]))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("response.trace") && e.contains("1 traces"),
+            "{e}"
+        );
+        let e = read(&cfg("x.bin"), &from(&[])).unwrap_err().to_string();
+        assert!(e.contains("response.format"), "{e}");
+        let e = read(&cfg("c.csv"), &from(&[("c.csv", b"freq_hz,gain\n1,2\n")]))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("`freq_hz` with `mag_db`"), "{e}");
+        let e = read(
+            &cfg("d.csv"),
+            &from(&[("d.csv", b"freq_hz,mag_db\n2,1\n1,1\n")]),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("increasing frequencies"), "{e}");
+        let e = read(
+            &cfg("e.csv"),
+            &from(&[("e.csv", b"freq_hz,mag_db\n1,\n2,1\n")]),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("line 2, column mag_db"), "{e}");
+    }
+}
