@@ -59,6 +59,19 @@ pub enum Command {
     },
     /// Remove cache files no stage refers to (never raw data).
     Clean,
+    /// Print a lab file's header fields and a summary of its traces.
+    Inspect {
+        /// An HP SDF (.dat, .sdf), UFF (.uff, .unv) or CSV file.
+        file: PathBuf,
+    },
+    /// Turn a lab file into CSV or Parquet (by the output's extension).
+    Convert {
+        input: PathBuf,
+        output: PathBuf,
+        /// Which trace (SDF) or dataset (UFF), from 0.
+        #[arg(long, default_value_t = 0)]
+        trace: usize,
+    },
 }
 
 pub fn main() -> ExitCode {
@@ -101,6 +114,17 @@ pub fn run(cli: &Cli, out: &mut dyn Write) -> Result<()> {
     match &cli.command {
         Command::List { json } => return list(STAGES, *json, out),
         Command::Dag { dot } => return dag(STAGES, *dot, out),
+        Command::Inspect { file } => {
+            return write!(out, "{}", crate::inspect::inspect(file)?).map_err(io);
+        }
+        Command::Convert {
+            input,
+            output,
+            trace,
+        } => {
+            let done = crate::inspect::convert(input, output, *trace, &cli.raw)?;
+            return write!(out, "{done}").map_err(io);
+        }
         _ => {}
     }
     let config = LoadedConfig::load(&cli.config)?;
@@ -173,7 +197,10 @@ pub fn run(cli: &Cli, out: &mut dyn Write) -> Result<()> {
             )
             .map_err(io)?;
         }
-        Command::List { .. } | Command::Dag { .. } => unreachable!(),
+        Command::List { .. }
+        | Command::Dag { .. }
+        | Command::Inspect { .. }
+        | Command::Convert { .. } => unreachable!("handled above"),
     }
     Ok(())
 }

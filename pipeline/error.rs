@@ -44,6 +44,8 @@ pub enum Error {
     Locked { path: PathBuf, message: String },
     /// A cache file needed now is missing or damaged.
     Cache { path: PathBuf, message: String },
+    /// A file named on the command line that cannot be used so.
+    Input { path: PathBuf, message: String },
 }
 
 impl Error {
@@ -87,7 +89,9 @@ impl fmt::Display for Error {
             } => write!(f, "cannot {action} {}: {source}", path.display()),
             Error::Declaration(message) => write!(f, "stage declarations: {message}"),
             Error::Artifact { stage, message } => write!(f, "stage `{stage}`: {message}"),
-            Error::Locked { path, message } | Error::Cache { path, message } => {
+            Error::Locked { path, message }
+            | Error::Cache { path, message }
+            | Error::Input { path, message } => {
                 write!(f, "{}: {message}", path.display())
             }
         }

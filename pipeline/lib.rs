@@ -10,6 +10,7 @@ pub mod cli;
 pub mod config;
 pub mod engine;
 mod error;
+pub mod inspect;
 mod progress;
 pub mod registry;
 pub mod store;

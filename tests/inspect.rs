@@ -1,0 +1,79 @@
+//! End to end: `pipeline inspect` and `pipeline convert` on real instrument files.
+
+mod common;
+use common::Project;
+
+fn external(p: &Project, name: &str) -> String {
+    let from = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/external")
+        .join(name);
+    std::fs::copy(&from, p.path(name)).unwrap();
+    name.to_owned()
+}
+
+#[test]
+fn inspect_shows_what_the_pipeline_will_see() {
+    let p = Project::new();
+    for f in [
+        "HP35665A.DAT",
+        "sample_dataset58_psd.uff",
+        "binary8byte.uff",
+        "time-history-not-all-columns-filled.uff",
+    ] {
+        let name = external(&p, f);
+        insta::assert_snapshot!(f, p.ok(&["inspect", &name]));
+    }
+}
+
+#[test]
+fn convert_writes_csv_and_parquet_and_refuses_raw_data() {
+    let p = Project::new();
+    let sdf = external(&p, "HP35665A.DAT");
+    assert_eq!(
+        p.ok(&["convert", &sdf, "out/trace.csv"]),
+        "wrote 401 rows to out/trace.csv\n"
+    );
+    let csv = p.read("out/trace.csv");
+    assert_eq!(csv.lines().count(), 402);
+    assert!(csv.starts_with("x,re,im\n20.0,"));
+    p.ok(&["convert", &sdf, "out/trace.parquet"]);
+    assert!(
+        std::fs::read(p.path("out/trace.parquet"))
+            .unwrap()
+            .starts_with(b"PAR1")
+    );
+    let uff = external(&p, "binary8byte.uff");
+    assert_eq!(
+        p.ok(&["convert", &uff, "out/t.csv"]),
+        "wrote 250 rows to out/t.csv\n"
+    );
+
+    let r = p.run(&["convert", &sdf, "raw_data/trace.csv"]);
+    assert!(
+        r.stderr.contains("inside the raw-data directory"),
+        "{}",
+        r.stderr
+    );
+    assert!(!p.path("raw_data/trace.csv").exists());
+    let r = p.run(&["convert", &sdf, "out/trace.xlsx"]);
+    assert!(
+        r.stderr.contains("must end .csv or .parquet"),
+        "{}",
+        r.stderr
+    );
+    let r = p.run(&["convert", &sdf, "out/x.csv", "--trace", "2"]);
+    assert!(
+        r.stderr.contains("--trace 2: the file has 1"),
+        "{}",
+        r.stderr
+    );
+    p.write("bad.DAT", "not an SDF file");
+    let r = p.run(&["inspect", "bad.DAT"]);
+    assert_eq!(r.status, 1);
+    assert!(
+        r.stderr
+            .contains("bad.DAT, byte 0: found magic bytes [6e 6f]"),
+        "{}",
+        r.stderr
+    );
+}
