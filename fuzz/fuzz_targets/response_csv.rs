@@ -3,14 +3,6 @@
 use stages::response::{ResponseConfig, Role, read};
 
 libfuzzer_sys::fuzz_target!(|data: &[u8]| {
-    let cfg = ResponseConfig {
-        file: "fuzz.csv".into(),
-        role: Role::OpenLoop,
-        gain: None,
-        format: None,
-        holds: None,
-        trace: 0,
-        quantity: None,
-    };
+    let cfg = ResponseConfig::new("fuzz.csv", Role::OpenLoop);
     let _ = read(&cfg, &|_| data.to_vec());
 });

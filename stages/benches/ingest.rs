@@ -12,7 +12,11 @@ fn record(samples: usize) -> Vec<u8> {
     let mut s = String::from("time_s,force_N,sensor_V\n");
     for i in 0..samples {
         let t = i as f64 * 2e-5;
-        s.push_str(&format!("{t:.5},{:.6},{:.6}\n", (t * 700.0).sin() * 100.0, (t * 300.0).cos()));
+        s.push_str(&format!(
+            "{t:.5},{:.6},{:.6}\n",
+            (t * 700.0).sin() * 100.0,
+            (t * 300.0).cos()
+        ));
     }
     s.into_bytes()
 }
@@ -20,16 +24,17 @@ fn record(samples: usize) -> Vec<u8> {
 fn benches(c: &mut Criterion) {
     let bytes = record(1_000_000);
     let cfg = HammerConfig {
-        file: "bench.csv".into(),
-        impact_m: 0.33,
-        time_column: "time_s".into(),
-        force_column: "force_N".into(),
-        responses: vec![ResponseColumn { column: "sensor_V".into(), unit: "V".into() }],
-        time_tolerance: 0.01,
+        responses: vec![ResponseColumn {
+            column: "sensor_V".into(),
+            unit: "V".into(),
+        }],
+        ..HammerConfig::new("bench.csv", 0.33)
     };
     let mut g = c.benchmark_group("hammer");
     g.sample_size(20);
-    g.bench_function("read_csv_1m_samples", |b| b.iter(|| read_csv(&cfg, black_box(&bytes)).unwrap()));
+    g.bench_function("read_csv_1m_samples", |b| {
+        b.iter(|| read_csv(&cfg, black_box(&bytes)).unwrap())
+    });
     g.bench_function("polars_parse_only_1m_samples", |b| {
         b.iter(|| {
             CsvReadOptions::default()

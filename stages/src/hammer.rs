@@ -37,6 +37,21 @@ pub struct HammerConfig {
     pub time_tolerance: f64,
 }
 
+impl HammerConfig {
+    /// A record in `file`, struck at `impact_m`, with the default column
+    /// names, no response columns and the default time tolerance.
+    pub fn new(file: &str, impact_m: f64) -> Self {
+        HammerConfig {
+            file: file.to_owned(),
+            impact_m,
+            time_column: default_time(),
+            force_column: default_force(),
+            responses: Vec::new(),
+            time_tolerance: default_time_tolerance(),
+        }
+    }
+}
+
 /// A response column of a hammer record.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -303,15 +318,11 @@ mod tests {
 
     fn cfg() -> HammerConfig {
         HammerConfig {
-            file: "hammer/h1.csv".into(),
-            impact_m: 0.33,
-            time_column: default_time(),
-            force_column: default_force(),
             responses: vec![ResponseColumn {
                 column: "sensor_V".into(),
                 unit: "V".into(),
             }],
-            time_tolerance: default_time_tolerance(),
+            ..HammerConfig::new("hammer/h1.csv", 0.33)
         }
     }
 

@@ -68,6 +68,20 @@ pub struct ResponseConfig {
 }
 
 impl ResponseConfig {
+    /// A measurement in `file` with the given role and every optional key
+    /// at its default.
+    pub fn new(file: &str, role: Role) -> Self {
+        ResponseConfig {
+            file: file.to_owned(),
+            role,
+            gain: None,
+            format: None,
+            holds: None,
+            trace: 0,
+            quantity: None,
+        }
+    }
+
     /// The format, stated or from the extension.
     pub fn format(&self) -> Result<Format> {
         if let Some(f) = self.format {
@@ -453,15 +467,7 @@ mod tests {
     static TIME: &[u8] = include_bytes!("../../tests/data/external/binary8byte.uff");
 
     fn cfg(file: &str) -> ResponseConfig {
-        ResponseConfig {
-            file: file.into(),
-            role: Role::OpenLoop,
-            gain: None,
-            format: None,
-            holds: None,
-            trace: 0,
-            quantity: None,
-        }
+        ResponseConfig::new(file, Role::OpenLoop)
     }
 
     fn from(files: &[(&str, &[u8])]) -> impl Fn(&str) -> Vec<u8> + use<> {
