@@ -63,8 +63,16 @@ impl Context<'_> {
     }
 
     /// The bytes of a declared raw file.
+    ///
+    /// # Panics
+    /// If the stage's `raw_inputs` did not declare `path`: a declaration bug.
     pub fn raw(&self, path: &str) -> &[u8] {
-        &self.raw[path]
+        self.raw.get(path).unwrap_or_else(|| {
+            panic!(
+                "stage `{}` reads raw file {path:?}, which its raw_inputs do not declare",
+                self.stage
+            )
+        })
     }
 
     /// Attaches this stage's name to a computation error.
