@@ -157,7 +157,7 @@ fn run_hammer(ctx: &Context) -> Result<Produced> {
     ctx.check(hammer::validate(entries, ctx.config.beam.length_m))?;
     let records = entries
         .iter()
-        .map(|h| ctx.check(hammer::read_csv(h, ctx.raw(&h.file))))
+        .map(|h| ctx.check(hammer::read(h, ctx.raw(&h.file))))
         .collect::<Result<Vec<_>>>()?;
     let mut produced = Produced::new(&records);
     let mut summary = Vec::new();

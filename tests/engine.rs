@@ -330,6 +330,32 @@ fn raw_files_are_judged_by_their_bytes() {
 }
 
 #[test]
+fn mcap_recordings_written_by_the_pipeline_read_back_as_hammer_records() {
+    let p = Project::new();
+    with_hammer_record(&p);
+    p.ok(&["run", "hammer"]);
+    let from_csv = p.read("results/hammer/records.json");
+    std::fs::copy(
+        p.path("results/hammer/hammer_tip.mcap"),
+        p.path("raw_data/hammer/tip.mcap"),
+    )
+    .unwrap();
+    p.edit_config("file = \"hammer/tip.csv\"", "file = \"hammer/tip.mcap\"");
+    p.ok(&["run", "hammer"]);
+    let from_mcap = p.read("results/hammer/records.json");
+    let (a, b): (serde_json::Value, serde_json::Value) = (
+        serde_json::from_str(&from_csv).unwrap(),
+        serde_json::from_str(&from_mcap).unwrap(),
+    );
+    for key in ["samples", "peak_force_n"] {
+        assert_eq!(a[0][key], b[0][key], "{key}");
+    }
+    assert!(
+        (a[0]["interval_s"].as_f64().unwrap() - b[0]["interval_s"].as_f64().unwrap()).abs() < 1e-12
+    );
+}
+
+#[test]
 fn a_missing_raw_file_is_named() {
     let p = Project::new();
     with_hammer_record(&p);

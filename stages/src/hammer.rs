@@ -211,11 +211,25 @@ pub fn read_csv(cfg: &HammerConfig, bytes: &[u8]) -> Result<HammerRecord> {
             })
         })
         .collect::<Result<Vec<_>>>()?;
+    let at = |i: usize| format!("line {}, column {}", line_of(i), cfg.time_column);
+    assemble(cfg, time_s, force_n, responses, &at)
+}
+
+/// Checks the sampling and builds the record; `at(i)` says where sample
+/// `i` is in the file, for errors.
+fn assemble(
+    cfg: &HammerConfig,
+    time_s: Vec<f64>,
+    force_n: Vec<f64>,
+    responses: Vec<Signal>,
+    at: &dyn Fn(usize) -> String,
+) -> Result<HammerRecord> {
+    let file = cfg.file.as_str();
     if time_s.len() < 2 {
         return Err(Error::data(
             file,
             "data",
-            format!("{} rows", time_s.len()),
+            format!("{} samples", time_s.len()),
             "at least two samples",
         ));
     }
@@ -223,12 +237,8 @@ pub fn read_csv(cfg: &HammerConfig, bytes: &[u8]) -> Result<HammerRecord> {
         if time_s[i] <= time_s[i - 1] {
             return Err(Error::data(
                 file,
-                format!("line {}, column {}", line_of(i), cfg.time_column),
-                format!(
-                    "time {} s after {} s on the line before",
-                    time_s[i],
-                    time_s[i - 1]
-                ),
+                at(i),
+                format!("time {} s after {} s before it", time_s[i], time_s[i - 1]),
                 "strictly increasing time",
             ));
         }
@@ -240,7 +250,7 @@ pub fn read_csv(cfg: &HammerConfig, bytes: &[u8]) -> Result<HammerRecord> {
         if (step - interval_s).abs() > cfg.time_tolerance * interval_s {
             return Err(Error::data(
                 file,
-                format!("line {}, column {}", line_of(i), cfg.time_column),
+                at(i),
                 format!("a time step of {step:e} s"),
                 format!(
                     "uniform sampling at {interval_s:e} s within {} %",
@@ -258,6 +268,110 @@ pub fn read_csv(cfg: &HammerConfig, bytes: &[u8]) -> Result<HammerRecord> {
         force_n,
         responses,
     })
+}
+
+/// Reads one hammer record from an MCAP recording: one channel per signal,
+/// topic `/<column>` (`/force_N`, `/sensor_V`, …), JSON messages
+/// `{"value": v}` at their log times, as the pipeline itself writes them.
+/// A channel's `time_offset_s` metadata, if present, shifts its times.
+pub fn read_mcap(cfg: &HammerConfig, bytes: &[u8]) -> Result<HammerRecord> {
+    let file = cfg.file.as_str();
+    if !bytes.starts_with(b"\x89MCAP0\r\n") {
+        let found: Vec<String> = bytes.iter().take(8).map(|b| format!("{b:02x}")).collect();
+        return Err(Error::data(
+            file,
+            "the recording",
+            format!("magic bytes [{}]", found.join(" ")),
+            "an MCAP file (89 4d 43 41 50 30 0d 0a)",
+        ));
+    }
+    let mut topics: std::collections::BTreeMap<String, (f64, Vec<(u64, f64)>)> = Default::default();
+    let stream = mcap::MessageStream::new(bytes)
+        .map_err(|e| Error::data(file, "the recording", e.to_string(), "an MCAP file"))?;
+    for (index, message) in stream.enumerate() {
+        let m = message.map_err(|e| {
+            Error::data(
+                file,
+                format!("message {index}"),
+                e.to_string(),
+                "a readable MCAP message",
+            )
+        })?;
+        let bad = |found: String| {
+            Error::data(
+                file,
+                format!("message {index} on {}", m.channel.topic),
+                found,
+                "JSON {\"value\": <number>}",
+            )
+        };
+        let value = serde_json::from_slice::<serde_json::Value>(&m.data)
+            .ok()
+            .and_then(|v| v.get("value").and_then(serde_json::Value::as_f64))
+            .ok_or_else(|| bad(String::from_utf8_lossy(&m.data).chars().take(60).collect()))?;
+        if !value.is_finite() {
+            return Err(bad(value.to_string()));
+        }
+        let offset = m
+            .channel
+            .metadata
+            .get("time_offset_s")
+            .and_then(|o| o.parse().ok())
+            .unwrap_or(0.0);
+        topics
+            .entry(m.channel.topic.clone())
+            .or_insert((offset, Vec::new()))
+            .1
+            .push((m.log_time, value));
+    }
+    let known: Vec<String> = topics.keys().cloned().collect();
+    let mut take = |column: &str| -> Result<(f64, Vec<(u64, f64)>)> {
+        let topic = format!("/{column}");
+        topics.remove(&topic).ok_or_else(|| {
+            Error::data(
+                file,
+                "the recording",
+                format!("topics {}", known.join(", ")),
+                format!("a topic `{topic}`"),
+            )
+        })
+    };
+    let (offset, force) = take(&cfg.force_column)?;
+    let time_s: Vec<f64> = force
+        .iter()
+        .map(|&(ns, _)| ns as f64 * 1e-9 + offset)
+        .collect();
+    let force_n: Vec<f64> = force.iter().map(|&(_, v)| v).collect();
+    let mut responses = Vec::new();
+    for r in &cfg.responses {
+        let (_, samples) = take(&r.column)?;
+        if let Some(k) = (0..samples.len().max(force.len()))
+            .find(|&k| samples.get(k).map(|s| s.0) != force.get(k).map(|f| f.0))
+        {
+            return Err(Error::data(
+                file,
+                format!("message {k} on /{}", r.column),
+                "a sample at another time than the force's (or a missing one)",
+                "one sample per force sample, at the same time",
+            ));
+        }
+        responses.push(Signal {
+            name: r.column.clone(),
+            unit: r.unit.clone(),
+            values: samples.iter().map(|&(_, v)| v).collect(),
+        });
+    }
+    let at = |i: usize| format!("message {i} on /{}", cfg.force_column);
+    assemble(cfg, time_s, force_n, responses, &at)
+}
+
+/// Reads a record in the format its file name says: `.mcap` or CSV.
+pub fn read(cfg: &HammerConfig, bytes: &[u8]) -> Result<HammerRecord> {
+    if cfg.file.to_ascii_lowercase().ends_with(".mcap") {
+        read_mcap(cfg, bytes)
+    } else {
+        read_csv(cfg, bytes)
+    }
 }
 
 /// The record as a table (`time_s`, `force_N`, responses), for Parquet.
@@ -405,7 +519,86 @@ mod tests {
         assert!(e.contains("header"), "{e}");
     }
 
+    /// A small recording made with the mcap crate: the given topics, each
+    /// sample `(ns, json)`.
+    fn mcap_file(topics: &[(&str, Vec<(u64, &str)>)]) -> Vec<u8> {
+        let mut w = mcap::WriteOptions::new()
+            .compression(None)
+            .create(std::io::Cursor::new(Vec::new()))
+            .unwrap();
+        for (topic, samples) in topics {
+            let id = w
+                .add_channel(0, topic, "json", &Default::default())
+                .unwrap();
+            for (seq, (ns, data)) in samples.iter().enumerate() {
+                let h = mcap::records::MessageHeader {
+                    channel_id: id,
+                    sequence: seq as u32,
+                    log_time: *ns,
+                    publish_time: *ns,
+                };
+                w.write_to_known_channel(&h, data.as_bytes()).unwrap();
+            }
+        }
+        w.finish().unwrap();
+        w.into_inner().into_inner()
+    }
+
+    #[test]
+    fn reads_mcap_recordings_and_names_their_problems() {
+        let mut c = cfg();
+        c.file = "hammer/h1.mcap".into();
+        let samples =
+            |v: &'static str| (0..5u64).map(move |k| (k * 100_000, v)).collect::<Vec<_>>();
+        let good = mcap_file(&[
+            ("/force_N", samples(r#"{"value":2.5}"#)),
+            ("/sensor_V", samples(r#"{"value":-1}"#)),
+        ]);
+        let r = read(&c, &good).unwrap();
+        assert_eq!(r.time_s.len(), 5);
+        assert!((r.interval_s - 1e-4).abs() < 1e-15);
+        assert_eq!((r.force_n[4], r.responses[0].values[0]), (2.5, -1.0));
+
+        let e = read(&c, &mcap_file(&[("/force_N", samples(r#"{"value":2.5}"#))]))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("topics /force_N") && e.contains("a topic `/sensor_V`"),
+            "{e}"
+        );
+        let bad = mcap_file(&[
+            ("/force_N", samples(r#"{"volts":2.5}"#)),
+            ("/sensor_V", samples(r#"{"value":1}"#)),
+        ]);
+        let e = read(&c, &bad).unwrap_err().to_string();
+        assert!(
+            e.contains("message 0 on /force_N") && e.contains("{\"volts\":2.5}"),
+            "{e}"
+        );
+        let mut late = samples(r#"{"value":1}"#);
+        late[3].0 += 1;
+        let e = read(
+            &c,
+            &mcap_file(&[
+                ("/force_N", samples(r#"{"value":2.5}"#)),
+                ("/sensor_V", late),
+            ]),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("message 3 on /sensor_V"), "{e}");
+        let e = read(&c, b"not an mcap").unwrap_err().to_string();
+        assert!(e.contains("hammer/h1.mcap, the recording"), "{e}");
+    }
+
     proptest! {
+        #[test]
+        fn arbitrary_mcap_bytes_never_panic(bytes in prop::collection::vec(any::<u8>(), 0..400)) {
+            let mut c = cfg();
+            c.file = "x.mcap".into();
+            let _ = read(&c, &bytes);
+        }
+
         #[test]
         fn arbitrary_bytes_never_panic(bytes in prop::collection::vec(any::<u8>(), 0..400)) {
             let _ = read_csv(&cfg(), &bytes);
