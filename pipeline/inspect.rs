@@ -51,14 +51,22 @@ fn read(path: &Path) -> Result<Contents> {
 
 fn csv_table(name: &str, bytes: &[u8]) -> Result<Table> {
     use polars::prelude::*;
-    let df = CsvReadOptions::default()
-        .with_has_header(true)
-        .into_reader_with_file_handle(std::io::Cursor::new(bytes))
-        .finish()
-        .map_err(|e| Error::Input {
-            path: name.into(),
-            message: format!("not a CSV table polars can read: {e}"),
-        })?;
+    let stage = |source| Error::Stage {
+        stage: "inspect",
+        source,
+    };
+    stages::csv::check_quotes(name, bytes).map_err(stage)?;
+    let df = stages::csv::parse_guarded(name, || {
+        CsvReadOptions::default()
+            .with_has_header(true)
+            .into_reader_with_file_handle(std::io::Cursor::new(bytes))
+            .finish()
+    })
+    .map_err(stage)?
+    .map_err(|e| Error::Input {
+        path: name.into(),
+        message: format!("not a CSV table polars can read: {e}"),
+    })?;
     let mut t = Table::new("csv");
     for c in df.columns() {
         let values = match c.cast(&DataType::Float64) {

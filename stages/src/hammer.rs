@@ -149,31 +149,34 @@ pub fn read_csv(cfg: &HammerConfig, bytes: &[u8]) -> Result<HammerRecord> {
         .iter()
         .map(|w| Field::new(PlSmallStr::from(*w), DataType::Float64))
         .collect();
-    let df = CsvReadOptions::default()
-        .with_has_header(true)
-        .with_schema_overwrite(Some(Arc::new(schema)))
-        .with_columns(Some(wanted.iter().map(|w| PlSmallStr::from(*w)).collect()))
-        .into_reader_with_file_handle(Cursor::new(bytes))
-        .finish()
-        .map_err(|e| {
-            let located = wanted
-                .iter()
-                .find_map(|w| first_bad_cell(text, w).map(|(l, c)| (l, c, *w)));
-            match located {
-                Some((line, cell, column)) => Error::data(
-                    file,
-                    format!("line {line}, column {column}"),
-                    format!("{cell:?}"),
-                    "a number",
-                ),
-                None => Error::data(
-                    file,
-                    "the CSV",
-                    format!("unparsable content ({e})"),
-                    "a CSV table",
-                ),
-            }
-        })?;
+    crate::csv::check_quotes(file, bytes)?;
+    let df = crate::csv::parse_guarded(file, || {
+        CsvReadOptions::default()
+            .with_has_header(true)
+            .with_schema_overwrite(Some(Arc::new(schema)))
+            .with_columns(Some(wanted.iter().map(|w| PlSmallStr::from(*w)).collect()))
+            .into_reader_with_file_handle(Cursor::new(bytes))
+            .finish()
+    })?
+    .map_err(|e| {
+        let located = wanted
+            .iter()
+            .find_map(|w| first_bad_cell(text, w).map(|(l, c)| (l, c, *w)));
+        match located {
+            Some((line, cell, column)) => Error::data(
+                file,
+                format!("line {line}, column {column}"),
+                format!("{cell:?}"),
+                "a number",
+            ),
+            None => Error::data(
+                file,
+                "the CSV",
+                format!("unparsable content ({e})"),
+                "a CSV table",
+            ),
+        }
+    })?;
     let column = |name: &str| -> Result<Vec<f64>> {
         let bad =
             |e: PolarsError| Error::data(file, format!("column {name}"), e.to_string(), "numbers");
@@ -589,6 +592,15 @@ mod tests {
         assert!(e.contains("message 3 on /sensor_V"), "{e}");
         let e = read(&c, b"not an mcap").unwrap_err().to_string();
         assert!(e.contains("hammer/h1.mcap, the recording"), "{e}");
+    }
+
+    #[test]
+    fn fuzz_finding_an_open_quote_at_the_end() {
+        // cargo-fuzz `hammer_csv` crash: polars panicked on this input.
+        let e = read_csv(&cfg(), b"time_s,fotime_s,force_N,sensor_V\n0,0,\"")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("line 2") && e.contains("never closed"), "{e}");
     }
 
     proptest! {

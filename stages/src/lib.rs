@@ -23,6 +23,7 @@
 pub mod analytic;
 pub mod banded;
 pub mod bspline;
+pub mod csv;
 mod error;
 pub mod fem;
 pub mod figure;

@@ -212,18 +212,21 @@ fn column_file(file: &str, bytes: &[u8]) -> Result<Vec<f64>> {
 }
 
 fn csv_response(file: &str, bytes: &[u8]) -> Result<(Vec<f64>, ResponseValues)> {
-    let df = CsvReadOptions::default()
-        .with_has_header(true)
-        .into_reader_with_file_handle(Cursor::new(bytes))
-        .finish()
-        .map_err(|e| {
-            Error::data(
-                file,
-                "the CSV",
-                format!("unparsable content ({e})"),
-                "a CSV table with a header",
-            )
-        })?;
+    crate::csv::check_quotes(file, bytes)?;
+    let df = crate::csv::parse_guarded(file, || {
+        CsvReadOptions::default()
+            .with_has_header(true)
+            .into_reader_with_file_handle(Cursor::new(bytes))
+            .finish()
+    })?
+    .map_err(|e| {
+        Error::data(
+            file,
+            "the CSV",
+            format!("unparsable content ({e})"),
+            "a CSV table with a header",
+        )
+    })?;
     let names: Vec<String> = df
         .get_column_names()
         .iter()
