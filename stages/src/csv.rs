@@ -1,4 +1,4 @@
-//! Shared guards for the CSV readers (hammer records, frequency responses).
+//! Shared guards for the text readers (hammer records, frequency responses).
 //!
 //! polars 0.55 panics on a quoted field left open at the end of a file
 //! (found by the `hammer_csv` fuzz target: `0,0,"`), so quotes are checked
@@ -7,6 +7,19 @@
 
 use crate::error::{Error, Result};
 use polars::prelude::{DataFrame, PolarsResult};
+
+/// The file's bytes as text, or an error naming the first byte that is not
+/// UTF-8.
+pub fn as_text<'a>(file: &str, bytes: &'a [u8]) -> Result<&'a str> {
+    std::str::from_utf8(bytes).map_err(|e| {
+        Error::data(
+            file,
+            format!("byte {}", e.valid_up_to()),
+            "bytes that are not UTF-8 text",
+            "a text file",
+        )
+    })
+}
 
 /// Refuses a line with an odd number of `"`: an unterminated quoted field.
 pub fn check_quotes(file: &str, bytes: &[u8]) -> Result<()> {

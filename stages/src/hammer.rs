@@ -116,14 +116,7 @@ fn first_bad_cell(text: &str, column: &str) -> Option<(usize, String)> {
 /// Reads one hammer record from its CSV bytes.
 pub fn read_csv(cfg: &HammerConfig, bytes: &[u8]) -> Result<HammerRecord> {
     let file = cfg.file.as_str();
-    let text = std::str::from_utf8(bytes).map_err(|e| {
-        Error::data(
-            file,
-            format!("byte {}", e.valid_up_to()),
-            "text that is not UTF-8",
-            "a UTF-8 CSV file",
-        )
-    })?;
+    let text = crate::csv::as_text(file, bytes)?;
     let header: Vec<&str> = text
         .lines()
         .next()

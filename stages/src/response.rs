@@ -177,14 +177,7 @@ fn real(cfg: &ResponseConfig, what: &str) -> Result<RealTrace> {
 
 /// Reads one numeric column per line (HP ASCII `.TXT` and `.X`).
 fn column_file(file: &str, bytes: &[u8]) -> Result<Vec<f64>> {
-    let text = std::str::from_utf8(bytes).map_err(|e| {
-        Error::data(
-            file,
-            format!("byte {}", e.valid_up_to()),
-            "bytes that are not text",
-            "one number a line",
-        )
-    })?;
+    let text = crate::csv::as_text(file, bytes)?;
     text.lines()
         .enumerate()
         .filter(|(_, l)| !l.trim().is_empty())
