@@ -175,6 +175,23 @@ fn real(cfg: &ResponseConfig, what: &str) -> Result<RealTrace> {
     })
 }
 
+/// Complex values where the file has imaginary parts, else a real trace of
+/// the kind the config says it holds.
+fn values_of(
+    cfg: &ResponseConfig,
+    re: Vec<f64>,
+    im: Option<Vec<f64>>,
+    what: &str,
+) -> Result<ResponseValues> {
+    Ok(match im {
+        Some(im) => ResponseValues::Complex { re, im },
+        None => ResponseValues::Real {
+            holds: real(cfg, what)?,
+            values: re,
+        },
+    })
+}
+
 /// Reads one numeric column per line (HP ASCII `.TXT` and `.X`).
 fn column_file(file: &str, bytes: &[u8]) -> Result<Vec<f64>> {
     let text = crate::csv::as_text(file, bytes)?;
@@ -324,13 +341,7 @@ pub fn read(cfg: &ResponseConfig, raw: &dyn Fn(&str) -> Vec<u8>) -> Result<Frequ
                     "a frequency-domain trace",
                 ));
             }
-            let values = match t.im {
-                Some(im) => ResponseValues::Complex { re: t.re, im },
-                None => ResponseValues::Real {
-                    holds: real(cfg, "SDF trace")?,
-                    values: t.re,
-                },
-            };
+            let values = values_of(cfg, t.re, t.im, "SDF trace")?;
             (t.x, values, t.exponential_window_s)
         }
         Format::Uff => {
@@ -348,13 +359,7 @@ pub fn read(cfg: &ResponseConfig, raw: &dyn Fn(&str) -> Vec<u8>) -> Result<Frequ
                     "a frequency abscissa",
                 ));
             }
-            let values = match f.im {
-                Some(im) => ResponseValues::Complex { re: f.re, im },
-                None => ResponseValues::Real {
-                    holds: real(cfg, "UFF function")?,
-                    values: f.re,
-                },
-            };
+            let values = values_of(cfg, f.re, f.im, "UFF function")?;
             (f.x, values, None)
         }
         Format::HpAscii => {
