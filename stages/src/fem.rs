@@ -299,7 +299,9 @@ impl BoundaryTransform {
     }
 
     /// `Tᵀ A T` for a symmetric banded `A` over the splines, banded again.
-    fn reduce(&self, a: &SymBanded) -> SymBanded {
+    /// `Tᵀ A T`: a banded matrix over the splines reduced to the degrees of
+    /// freedom.
+    pub fn reduce(&self, a: &SymBanded) -> SymBanded {
         let n = self.dofs();
         let cols: Vec<_> = (0..n).map(|q| self.column(q)).collect();
         // A combination spans at most three splines, so entries cannot reach
@@ -383,6 +385,27 @@ impl FemModel {
         2usize.saturating_sub(c.root.constraints().len() + c.tip.constraints().len())
     }
 
+    /// Each degree of freedom's deflection, slope and curvature at `x`: the
+    /// row that turns `q` into the field at that point (`Tᵀ φ(x)`).
+    pub fn dof_values(&self, x: f64) -> Vec<SplineValue> {
+        (0..self.dofs())
+            .map(|q| {
+                let mut v = SplineValue {
+                    value: 0.0,
+                    slope: 0.0,
+                    curvature: 0.0,
+                };
+                for (s, w) in self.transform.column(q) {
+                    let p = self.basis.eval(s, x);
+                    v.value += w * p.value;
+                    v.slope += w * p.slope;
+                    v.curvature += w * p.curvature;
+                }
+                v
+            })
+            .collect()
+    }
+
     /// Deflection (and its derivatives) at `x` of the displacement field with
     /// degrees of freedom `q`.
     pub fn deflection(&self, q: &[f64], x: f64) -> SplineValue {
@@ -433,6 +456,36 @@ pub fn spline_integrals(basis: &CubicBasis) -> (SymBanded, SymBanded) {
             for b in 0..=a {
                 mass.add(e + a, e + b, me[a][b]);
                 stiff.add(e + a, e + b, ke[a][b]);
+            }
+        }
+    }
+    (mass, stiff)
+}
+
+/// `[∫ φᵢ φⱼ dx]` and `[∫ φᵢ'' φⱼ'' dx]` over the splines, on `[from, to]`
+/// only (physical units: m and 1/m³). A span need not fall on nodes: each
+/// element it overlaps is integrated over the overlap, with four-point
+/// Gauss–Legendre, exact for both integrands. This is how a bonded patch's
+/// extra mass and bending stiffness enter a model.
+pub fn span_integrals(basis: &CubicBasis, from: f64, to: f64) -> (SymBanded, SymBanded) {
+    let n = basis.len();
+    let h = basis.element_length();
+    let mut mass = SymBanded::zeros(n, 3);
+    let mut stiff = SymBanded::zeros(n, 3);
+    for e in 0..basis.elements() {
+        let (a, b) = ((e as f64 * h).max(from), ((e + 1) as f64 * h).min(to));
+        if b <= a {
+            continue;
+        }
+        let (ua, ub) = (a / h - e as f64, b / h - e as f64);
+        for &(g, w) in &GAUSS_4 {
+            let p = local_pieces(ua + (ub - ua) * g);
+            let dx = w * (b - a);
+            for i in 0..4 {
+                for j in 0..=i {
+                    mass.add(e + i, e + j, dx * p[i][0] * p[j][0]);
+                    stiff.add(e + i, e + j, dx * p[i][2] * p[j][2] / h.powi(4));
+                }
             }
         }
     }

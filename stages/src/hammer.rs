@@ -370,6 +370,37 @@ pub fn read(cfg: &HammerConfig, bytes: &[u8]) -> Result<HammerRecord> {
     }
 }
 
+/// Encodes a record as the CSV [`read_csv`] reads with `cfg`'s column names:
+/// time in the shortest form that reads back exactly, force to 0.1 mN and
+/// responses to six significant digits, as a data-acquisition export would
+/// print them.
+pub fn write_csv(cfg: &HammerConfig, r: &HammerRecord) -> Result<Vec<u8>> {
+    let n = r.time_s.len();
+    let lengths_agree = r.force_n.len() == n && r.responses.iter().all(|s| s.values.len() == n);
+    if !lengths_agree || r.responses.len() != cfg.responses.len() {
+        return Err(Error::data(
+            &cfg.file,
+            "the record",
+            "signals of different lengths, or responses the config does not name",
+            "one value of each configured signal per sample",
+        ));
+    }
+    let mut out = format!("{},{}", cfg.time_column, cfg.force_column);
+    for c in &cfg.responses {
+        out.push(',');
+        out.push_str(&c.column);
+    }
+    out.push('\n');
+    for k in 0..n {
+        out.push_str(&format!("{},{:.4}", r.time_s[k], r.force_n[k]));
+        for s in &r.responses {
+            out.push_str(&format!(",{:.5E}", s.values[k]));
+        }
+        out.push('\n');
+    }
+    Ok(out.into_bytes())
+}
+
 /// The record as a table (`time_s`, `force_N`, responses), for Parquet.
 pub fn record_table(name: &str, r: &HammerRecord) -> Table {
     let mut t = Table::new(name)
@@ -454,6 +485,28 @@ mod tests {
                 )
             })
             .collect()
+    }
+
+    #[test]
+    fn written_csv_reads_back_to_its_printed_precision() {
+        let rows = good();
+        let r = read_csv(&cfg(), csv(&rows).as_bytes()).unwrap();
+        let bytes = write_csv(&cfg(), &r).unwrap();
+        let back = read_csv(&cfg(), &bytes).unwrap();
+        assert_eq!(back.time_s, r.time_s, "time exactly");
+        for k in 0..rows.len() {
+            assert!((back.force_n[k] - r.force_n[k]).abs() <= 5e-5);
+            let v = r.responses[0].values[k];
+            assert!((back.responses[0].values[k] - v).abs() <= 5e-6 * v.abs());
+        }
+        let mut short = r.clone();
+        short.force_n.pop();
+        assert!(
+            write_csv(&cfg(), &short)
+                .unwrap_err()
+                .to_string()
+                .contains("hammer/h1.csv")
+        );
     }
 
     #[test]

@@ -459,6 +459,66 @@ pub fn response_table(name: &str, r: &FrequencyResponse) -> Table {
     t
 }
 
+/// Encodes a response as the CSV this module reads: `freq_hz,re,im` for
+/// complex values, `freq_hz,mag_db` for a dB magnitude. Numbers are written
+/// in the shortest form that reads back to the same `f64`.
+pub fn write_csv(freq_hz: &[f64], values: &ResponseValues) -> Result<Vec<u8>> {
+    let mut out = String::new();
+    match values {
+        ResponseValues::Complex { re, im }
+            if re.len() == freq_hz.len() && im.len() == freq_hz.len() =>
+        {
+            out.push_str("freq_hz,re,im\n");
+            for k in 0..freq_hz.len() {
+                out.push_str(&format!("{},{},{}\n", freq_hz[k], re[k], im[k]));
+            }
+        }
+        ResponseValues::Real {
+            holds: RealTrace::DbMagnitude,
+            values,
+        } if values.len() == freq_hz.len() => {
+            out.push_str("freq_hz,mag_db\n");
+            for (f, v) in freq_hz.iter().zip(values) {
+                out.push_str(&format!("{f},{v}\n"));
+            }
+        }
+        _ => {
+            return Err(Error::data(
+                "CSV output",
+                "the values",
+                "a real trace other than dB magnitude, or lengths that differ from the frequencies",
+                "complex values or a dB magnitude, one per frequency",
+            ));
+        }
+    }
+    Ok(out.into_bytes())
+}
+
+/// Encodes one displayed trace as the HP 35670A ASCII export: the `.TXT`
+/// (y values) and the `.X` (abscissas), one value a line with CRLF line
+/// ends and seven significant digits, as the instrument prints them.
+pub fn write_hp_ascii(freq_hz: &[f64], y: &[f64]) -> Result<(Vec<u8>, Vec<u8>)> {
+    if freq_hz.len() != y.len() || y.iter().chain(freq_hz).any(|v| !v.is_finite()) {
+        return Err(Error::data(
+            "HP ASCII output",
+            "the values",
+            format!(
+                "{} values for {} frequencies, or a value that is not finite",
+                y.len(),
+                freq_hz.len()
+            ),
+            "one finite value per frequency",
+        ));
+    }
+    let column = |v: &[f64]| {
+        v.iter()
+            .map(|x| format!("{x:.6E}\r\n"))
+            .collect::<String>()
+            .into_bytes()
+    };
+    Ok((column(y), column(freq_hz)))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -483,6 +543,55 @@ mod tests {
                 .map(|(_, b)| b.clone())
                 .unwrap_or_default()
         }
+    }
+
+    #[test]
+    fn written_csv_and_hp_ascii_read_back() {
+        let f: Vec<f64> = (1..=401).map(|k| 2.5 * k as f64).collect();
+        let re: Vec<f64> = f.iter().map(|x| (x / 100.0).sin() / 3.0).collect();
+        let im: Vec<f64> = f.iter().map(|x| -(x / 70.0).cos() * 1e-3).collect();
+        let complex = ResponseValues::Complex { re: re.clone(), im };
+        let csv = write_csv(&f, &complex).unwrap();
+        let back = read(&cfg("a.csv"), &from(&[("a.csv", &csv)])).unwrap();
+        assert_eq!(
+            (back.freq_hz.as_slice(), &back.values),
+            (f.as_slice(), &complex),
+            "exact"
+        );
+        let db = ResponseValues::Real {
+            holds: RealTrace::DbMagnitude,
+            values: re.clone(),
+        };
+        let back = read(
+            &cfg("b.csv"),
+            &from(&[("b.csv", &write_csv(&f, &db).unwrap())]),
+        )
+        .unwrap();
+        assert_eq!(back.values, db);
+        assert!(
+            write_csv(
+                &f,
+                &ResponseValues::Real {
+                    holds: RealTrace::Real,
+                    values: re.clone()
+                }
+            )
+            .is_err()
+        );
+
+        let (txt, x) = write_hp_ascii(&f, &re).unwrap();
+        assert!(txt.ends_with(b"\r\n"));
+        let mut c = cfg("T.TXT");
+        c.holds = Some(RealTrace::DbMagnitude);
+        let back = read(&c, &from(&[("T.TXT", &txt), ("T.X", &x)])).unwrap();
+        let ResponseValues::Real { values, .. } = &back.values else {
+            panic!("real")
+        };
+        for k in 0..f.len() {
+            assert!((back.freq_hz[k] - f[k]).abs() <= 5e-7 * f[k]);
+            assert!((values[k] - re[k]).abs() <= 5e-7 * re[k].abs());
+        }
+        assert!(write_hp_ascii(&f, &re[1..]).is_err());
     }
 
     #[test]

@@ -573,6 +573,297 @@ pub fn read(file: &str, data: &[u8]) -> Result<SdfFile> {
     })
 }
 
+/// How a writer encodes each trace's abscissa.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Abscissa {
+    /// `x_k = x₀ + k·Δx` (an FFT measurement).
+    Linear,
+    /// `x_k = x₀·r^k` (a logarithmic swept sine).
+    Logarithmic,
+    /// Every `x` stored in an XDATA record.
+    Stored,
+}
+
+/// Big-endian record builder for [`write`]: a zeroed record of a stated
+/// size with its type and size already in place.
+struct Out(Vec<u8>);
+
+impl Out {
+    fn record(kind: i16, size: usize) -> Self {
+        let mut b = vec![0u8; size];
+        b[..2].copy_from_slice(&kind.to_be_bytes());
+        b[2..6].copy_from_slice(&(size as i32).to_be_bytes());
+        Out(b)
+    }
+    fn put(&mut self, off: usize, bytes: &[u8]) {
+        self.0[off..off + bytes.len()].copy_from_slice(bytes);
+    }
+    fn i16(&mut self, off: usize, v: i16) {
+        self.put(off, &v.to_be_bytes());
+    }
+    fn i32(&mut self, off: usize, v: i32) {
+        self.put(off, &v.to_be_bytes());
+    }
+    fn f32(&mut self, off: usize, v: f32) {
+        self.put(off, &v.to_be_bytes());
+    }
+    fn f64(&mut self, off: usize, v: f64) {
+        self.put(off, &v.to_be_bytes());
+    }
+    /// A fixed-size text field, NUL-padded; longer text is cut.
+    fn text(&mut self, off: usize, len: usize, v: &str) {
+        let b = v.as_bytes();
+        let n = b.len().min(len);
+        self.put(off, &b[..n]);
+    }
+    fn unit(&mut self, off: usize, u: &Unit) {
+        self.text(off, 10, &u.label);
+        self.f32(off + 10, u.factor);
+        for (i, e) in u.exponents.iter().enumerate() {
+            self.put(off + 14 + i, &e.to_be_bytes());
+        }
+    }
+}
+
+/// Encodes `sdf` as an SDF revision 3 file (the layout the 35670A writes),
+/// values as f64, every trace with one abscissa encoding. Reading the bytes
+/// back with [`read`] gives `sdf` again (abscissas to rounding for the
+/// linear and logarithmic encodings, which store only `x₀` and a step).
+///
+/// Only the fields [`read`] interprets are written; the others are zero.
+/// Fails, naming the trace, when a trace's abscissa does not follow the
+/// requested encoding or the traces do not fit the format (more than
+/// 32767 points, traces of different lengths in one measurement).
+pub fn write(sdf: &SdfFile, abscissa: Abscissa) -> Result<Vec<u8>> {
+    let bad = |t: usize, found: String, expected: &str| {
+        Error::data("SDF output", format!("trace {t}"), found, expected)
+    };
+    let n_traces = sdf.traces.len();
+    let points = sdf.traces.first().map_or(0, |t| t.x.len());
+    if n_traces == 0 || points == 0 {
+        return Err(bad(0, "no points".into(), "at least one trace with points"));
+    }
+    for (i, t) in sdf.traces.iter().enumerate() {
+        let lengths_agree = t.re.len() == points
+            && t.x.len() == points
+            && t.im.as_ref().is_none_or(|im| im.len() == points);
+        if !lengths_agree || points > i16::MAX as usize {
+            return Err(bad(
+                i,
+                format!("{} points", t.x.len()),
+                "the same number of points in every trace and its values, at most 32767",
+            ));
+        }
+        if t.vector
+            .channels
+            .iter()
+            .any(|&c| c >= 0 && c as usize >= sdf.channels.len())
+        {
+            return Err(bad(
+                i,
+                format!("channels {:?}", t.vector.channels),
+                "indices of channels in the file",
+            ));
+        }
+    }
+    // Steps of the linear or logarithmic abscissa, checked against every x.
+    let mut steps = Vec::with_capacity(n_traces);
+    for (i, t) in sdf.traces.iter().enumerate() {
+        let (x0, last, n1) = (t.x[0], t.x[points - 1], (points - 1).max(1) as f64);
+        let (step, resolution) = match abscissa {
+            Abscissa::Linear => ((last - x0) / n1, 0i16),
+            Abscissa::Logarithmic => ((last / x0).powf(1.0 / n1), 1),
+            Abscissa::Stored => (0.0, 2),
+        };
+        let at = |k: usize| match abscissa {
+            Abscissa::Linear => x0 + k as f64 * step,
+            Abscissa::Logarithmic => x0 * step.powi(k as i32),
+            Abscissa::Stored => t.x[k],
+        };
+        let scale = t.x.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        if let Some(k) = (0..points).find(|&k| {
+            let d = (at(k) - t.x[k]).abs();
+            d.is_nan() || d > 1e-9 * scale
+        }) {
+            return Err(bad(
+                i,
+                format!("x[{k}] = {} off the grid ({})", t.x[k], at(k)),
+                "an abscissa that follows the requested encoding",
+            ));
+        }
+        steps.push((step, resolution));
+    }
+    const FILE: usize = 80;
+    const MEAS: usize = 156;
+    const DATA: usize = 148;
+    const VECTOR: usize = 18;
+    const CHANNEL: usize = 212;
+    let stored = abscissa == Abscissa::Stored;
+    let data_at = 2 + FILE + MEAS;
+    let vector_at = data_at + n_traces * DATA;
+    let channel_at = vector_at + n_traces * VECTOR;
+    let xdata_at = channel_at + sdf.channels.len() * CHANNEL;
+    let ydata_at = xdata_at
+        + if stored {
+            n_traces * (6 + 8 * points)
+        } else {
+            0
+        };
+
+    let mut out = b"B\0".to_vec();
+    let f = &sdf.file;
+    let mut r = Out::record(FILE_HDR, FILE);
+    r.i16(6, 3);
+    r.i16(8, f.application);
+    r.i16(10, f.year);
+    r.i16(12, f.month_day);
+    r.i16(14, f.hour_minute);
+    r.text(16, 8, &f.application_version);
+    let counts = [
+        n_traces,
+        n_traces,
+        sdf.channels.len(),
+        0,
+        0,
+        if stored { n_traces } else { 0 },
+    ];
+    for (i, c) in counts.iter().enumerate() {
+        r.i16(24 + 2 * i, *c as i16);
+    }
+    let offsets = [
+        data_at as i32,
+        vector_at as i32,
+        if sdf.channels.is_empty() {
+            -1
+        } else {
+            channel_at as i32
+        },
+        -1,
+        -1,
+        if stored { xdata_at as i32 } else { -1 },
+        ydata_at as i32,
+    ];
+    for (i, o) in offsets.iter().enumerate() {
+        r.i32(36 + 4 * i, *o);
+    }
+    r.i16(64, 0);
+    r.i32(66, -1);
+    r.i16(70, 0);
+    r.i32(72, -1);
+    out.extend(r.0);
+
+    let m = &sdf.measurement;
+    let mut r = Out::record(MEAS_HDR, MEAS);
+    r.i32(18, m.block_size);
+    r.i16(22, i16::from(m.zoom));
+    r.i16(24, 0);
+    r.i16(26, (points - 1) as i16);
+    r.i16(28, m.average_type);
+    r.i32(30, m.average_count);
+    r.text(38, 60, &m.title);
+    r.f64(102, m.center_hz);
+    r.f64(110, m.span_hz);
+    r.f64(118, m.sweep_hz);
+    r.i16(126, m.measurement_type);
+    out.extend(r.0);
+
+    for (i, t) in sdf.traces.iter().enumerate() {
+        let mut r = Out::record(DATA_HDR, DATA);
+        r.text(10, 16, &t.title);
+        r.i16(26, t.domain);
+        r.i16(28, t.data_type);
+        r.i16(30, points as i16);
+        r.i16(32, (points - 1) as i16);
+        r.i16(42, steps[i].1);
+        r.i16(44, if stored { 4 } else { 0 });
+        r.i16(46, 1);
+        r.i16(48, 4);
+        r.i16(50, 1);
+        r.i16(52, i16::from(t.im.is_some()));
+        r.i32(60, i as i32);
+        r.i16(64, 1);
+        r.i16(66, 1);
+        r.unit(68, &t.x_unit);
+        r.unit(92, &t.y_unit);
+        r.f64(114, t.x[0]);
+        r.f64(122, steps[i].0);
+        out.extend(r.0);
+    }
+    for t in &sdf.traces {
+        let mut r = Out::record(VECTOR_HDR, VECTOR);
+        r.i16(10, t.vector.channels[0]);
+        r.i16(12, t.vector.channels[1]);
+        r.i16(14, t.vector.powers[0]);
+        r.i16(16, t.vector.powers[1]);
+        out.extend(r.0);
+    }
+    for c in &sdf.channels {
+        let mut r = Out::record(CHANNEL_HDR, CHANNEL);
+        r.text(10, 30, &c.label);
+        r.text(40, 12, &c.module_id);
+        r.text(52, 12, &c.serial);
+        let w = &c.window;
+        r.i16(64, w.kind);
+        r.i16(66, w.correction_mode);
+        r.f32(68, w.bandwidth);
+        r.f32(72, w.time_constant_s);
+        r.f32(76, w.truncation);
+        r.f32(80, w.wide_band_correction);
+        r.f32(84, w.narrow_band_correction);
+        r.f32(94, c.range);
+        r.i16(104, i16::from(c.overloaded));
+        r.unit(116, &c.engineering_unit);
+        r.f32(138, c.volts_per_unit);
+        r.f64(152, c.scale);
+        r.f64(160, c.offset);
+        out.extend(r.0);
+    }
+    if stored {
+        for t in &sdf.traces {
+            let mut r = Out::record(XDATA, 6 + 8 * points);
+            for (k, x) in t.x.iter().enumerate() {
+                r.f64(6 + 8 * k, *x);
+            }
+            out.extend(r.0);
+        }
+    }
+    let per_trace = |t: &Trace| points * if t.im.is_some() { 2 } else { 1 };
+    let values: usize = sdf.traces.iter().map(per_trace).sum();
+    let mut r = Out::record(YDATA, 6 + 8 * values);
+    let mut at = 6;
+    for (i, t) in sdf.traces.iter().enumerate() {
+        // The reader multiplies by each channel's (correction/volts-per-unit)
+        // to its power; store the values divided by the same factor.
+        let mut eng = 1.0f64;
+        for k in 0..2 {
+            if let Some(c) = usize::try_from(t.vector.channels[k])
+                .ok()
+                .and_then(|c| sdf.channels.get(c))
+            {
+                let per = f64::from(c.window.narrow_band_correction) / f64::from(c.volts_per_unit);
+                eng *= per.powf(f64::from(t.vector.powers[k]) / 48.0);
+            }
+        }
+        if !(eng.is_finite() && eng != 0.0) {
+            return Err(bad(
+                i,
+                format!("an engineering-unit factor {eng}"),
+                "channels with finite, non-zero corrections and volts per unit",
+            ));
+        }
+        for k in 0..points {
+            r.f64(at, t.re[k] / eng);
+            at += 8;
+            if let Some(im) = &t.im {
+                r.f64(at, im[k] / eng);
+                at += 8;
+            }
+        }
+    }
+    out.extend(r.0);
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -698,6 +989,72 @@ mod tests {
         let t = &read("x.dat", &f).unwrap().traces[0];
         assert!(t.im.is_none());
         assert!((t.re[0] - (0.5 - 0.2)).abs() < 1e-12 && (t.re[400] - 0.7).abs() < 1e-12);
+    }
+
+    #[test]
+    fn written_files_read_back_as_written() {
+        let real = read("HP35665A.DAT", HP35665A).unwrap();
+        for abscissa in [Abscissa::Logarithmic, Abscissa::Stored] {
+            let bytes = write(&real, abscissa).unwrap();
+            let back = read("written.dat", &bytes).unwrap();
+            assert_eq!(back.file.revision, 3);
+            assert_eq!(back.channels, real.channels);
+            assert_eq!(back.measurement.title, real.measurement.title);
+            let (a, b) = (&back.traces[0], &real.traces[0]);
+            assert_eq!(
+                (a.title.as_str(), a.vector, a.im.is_some()),
+                (b.title.as_str(), b.vector, true)
+            );
+            for k in 0..b.x.len() {
+                let tol = if abscissa == Abscissa::Stored {
+                    0.0
+                } else {
+                    1e-12 * b.x[k]
+                };
+                assert!((a.x[k] - b.x[k]).abs() <= tol, "x[{k}]");
+                assert!((a.re[k] - b.re[k]).abs() <= 4.0 * f64::EPSILON * b.re[k].abs());
+            }
+        }
+        // A linear grid, real values, several traces and channel scaling.
+        let mut lin = real.clone();
+        lin.channels[0].volts_per_unit = 0.25;
+        let x: Vec<f64> = (0..801).map(|k| 2.5 * k as f64).collect();
+        let t0 = Trace {
+            x: x.clone(),
+            re: x.iter().map(|v| v.sin()).collect(),
+            im: None,
+            ..real.traces[0].clone()
+        };
+        let t1 = Trace {
+            x: x.clone(),
+            re: x.iter().map(|v| v.cos()).collect(),
+            im: Some(x.iter().map(|v| 1e-3 * v).collect()),
+            vector: VectorHeader {
+                channels: [0, -1],
+                powers: [96, 0],
+            },
+            ..real.traces[0].clone()
+        };
+        lin.traces = vec![t0, t1];
+        let back = read("lin.dat", &write(&lin, Abscissa::Linear).unwrap()).unwrap();
+        assert_eq!(back.traces.len(), 2);
+        for (a, b) in back.traces.iter().zip(&lin.traces) {
+            assert_eq!(a.x.len(), 801);
+            assert!(
+                a.x.iter()
+                    .zip(&b.x)
+                    .all(|(p, q)| (p - q).abs() <= 1e-12 * 2000.0)
+            );
+            assert!(
+                a.re.iter()
+                    .zip(&b.re)
+                    .all(|(p, q)| (p - q).abs() <= 4.0 * f64::EPSILON * q.abs().max(1.0))
+            );
+            assert_eq!(a.im.is_some(), b.im.is_some());
+        }
+        // An abscissa that is not linear is refused, not silently resampled.
+        let e = write(&real, Abscissa::Linear).unwrap_err().to_string();
+        assert!(e.contains("trace 0") && e.contains("off the grid"), "{e}");
     }
 
     proptest! {

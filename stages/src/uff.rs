@@ -448,6 +448,160 @@ fn function(
     })
 }
 
+/// `v` in Fortran's `Ew.d` style (`-1.234560000000E+03`), right-aligned
+/// in `width` characters.
+fn fortran_e(v: f64, width: usize, digits: usize) -> String {
+    let s = format!("{v:.digits$E}");
+    let (mantissa, exponent) = s.split_once('E').expect("scientific format");
+    let e: i32 = exponent.parse().expect("an integer exponent");
+    let sign = if e < 0 { '-' } else { '+' };
+    format!("{:>width$}", format!("{mantissa}E{sign}{:02}", e.abs()))
+}
+
+/// Encodes functions as UFF dataset 58 (ASCII) or, where
+/// [`Function::binary`] says so, 58b (little-endian IEEE), one dataset each.
+///
+/// ASCII data use the dataset's fields: `E13.5`, six to a line, for single
+/// precision and `E20.12`, four to a line, for double. The abscissa minimum
+/// and step on header line 7 are written as `E20.12` rather than the
+/// description's `E13.5`, so that a step such as 0.390625 Hz survives a
+/// round trip; readers split the line on blanks, so wider fields are safe.
+/// Reading the bytes back with [`read`] gives the functions again, to the
+/// precision of the text fields for ASCII and exactly for binary.
+pub fn write(functions: &[Function]) -> Result<Vec<u8>> {
+    let mut out = String::new();
+    let mut bytes = Vec::new();
+    for (i, f) in functions.iter().enumerate() {
+        let bad = |found: String, expected: &str| {
+            Error::data("UFF output", format!("function {i}"), found, expected)
+        };
+        let complex = match f.ordinate_type {
+            2 | 4 => false,
+            5 | 6 => true,
+            t => return Err(bad(format!("ordinate type {t}"), "2, 4, 5 or 6")),
+        };
+        let double = matches!(f.ordinate_type, 4 | 6);
+        let n = f.x.len();
+        if n == 0 || f.re.len() != n || f.im.as_ref().map(Vec::len) != complex.then_some(n) {
+            return Err(bad(
+                format!("{n} abscissas, {} values", f.re.len()),
+                "as many values (and imaginary parts, for complex types) as abscissas",
+            ));
+        }
+        let (x_min, dx) = (
+            f.x[0],
+            if n > 1 {
+                (f.x[n - 1] - f.x[0]) / (n - 1) as f64
+            } else {
+                0.0
+            },
+        );
+        if f.even {
+            let scale = f.x.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            if let Some(k) = (0..n).find(|&k| {
+                let d = (x_min + k as f64 * dx - f.x[k]).abs();
+                d.is_nan() || d > 1e-9 * scale
+            }) {
+                return Err(bad(
+                    format!("x[{k}] = {} off the even grid", f.x[k]),
+                    "evenly spaced abscissas, or `even: false`",
+                ));
+            }
+        }
+        let mut values = Vec::with_capacity(n * 3);
+        for k in 0..n {
+            if !f.even {
+                values.push(f.x[k]);
+            }
+            values.push(f.re[k]);
+            if let Some(im) = &f.im {
+                values.push(im[k]);
+            }
+        }
+        if let Some(v) = values.iter().find(|v| !v.is_finite()) {
+            return Err(bad(v.to_string(), "finite values"));
+        }
+        let width = if double { 8 } else { 4 };
+        out.push_str("    -1\n");
+        if f.binary {
+            out.push_str(&format!(
+                "{:>6}{:6}{:6}{:12}{:12}{:6}{:6}{:12}{:12}\n",
+                "58b",
+                1,
+                2,
+                11,
+                values.len() * width,
+                0,
+                0,
+                0,
+                0
+            ));
+        } else {
+            out.push_str("    58\n");
+        }
+        for k in 0..5 {
+            let id = f.ids.get(k).map(String::as_str).filter(|s| !s.is_empty());
+            out.push_str(id.unwrap_or("NONE"));
+            out.push('\n');
+        }
+        let (r, q) = (&f.response, &f.reference);
+        out.push_str(&format!(
+            "{:5}{:10}{:5}{:10} {:<10.10}{:10}{:4} {:<10.10}{:10}{:4}\n",
+            f.function_type,
+            i + 1,
+            0,
+            0,
+            r.0,
+            r.1,
+            r.2,
+            q.0,
+            q.1,
+            q.2
+        ));
+        out.push_str(&format!(
+            "{:10}{:10}{:10}{}{}{}\n",
+            f.ordinate_type,
+            n,
+            i32::from(f.even),
+            fortran_e(x_min, 20, 11),
+            fortran_e(dx, 20, 11),
+            fortran_e(0.0, 20, 11)
+        ));
+        let none = AxisInfo {
+            data_type: 0,
+            label: "NONE".into(),
+            units: "NONE".into(),
+        };
+        for a in [&f.abscissa, &f.numerator, &f.denominator, &none] {
+            out.push_str(&format!(
+                "{:10}{:5}{:5}{:5} {:<20.20} {:<20.20}\n",
+                a.data_type, 0, 0, 0, a.label, a.units
+            ));
+        }
+        if f.binary {
+            bytes.extend(std::mem::take(&mut out).into_bytes());
+            for v in &values {
+                if double {
+                    bytes.extend(v.to_le_bytes());
+                } else {
+                    bytes.extend((*v as f32).to_le_bytes());
+                }
+            }
+        } else {
+            let (per_line, w, d) = if double { (4, 20, 12) } else { (6, 13, 5) };
+            for line in values.chunks(per_line) {
+                for v in line {
+                    out.push_str(&fortran_e(*v, w, d - 1));
+                }
+                out.push('\n');
+            }
+        }
+        out.push_str("    -1\n");
+    }
+    bytes.extend(out.into_bytes());
+    Ok(bytes)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -549,6 +703,91 @@ mod tests {
         assert_eq!(f.len(), 2);
         assert_eq!((f[0].x.len(), f[1].x.len()), (13, 250));
         assert_eq!(f[0].line, 7);
+    }
+
+    #[test]
+    fn written_functions_read_back_as_written() {
+        let real: Vec<Function> = [BINARY, SHORT, PSD]
+            .iter()
+            .flat_map(|b| read("real.uff", b).unwrap())
+            .collect();
+        let mut all = real.clone();
+        // Every layout: each real one in ASCII and binary, single and double.
+        for f in &real {
+            for binary in [false, true] {
+                for double in [false, true] {
+                    let complex = f.im.is_some();
+                    all.push(Function {
+                        binary,
+                        ordinate_type: match (complex, double) {
+                            (false, false) => 2,
+                            (false, true) => 4,
+                            (true, false) => 5,
+                            (true, true) => 6,
+                        },
+                        ..f.clone()
+                    });
+                }
+            }
+        }
+        let bytes = write(&all).unwrap();
+        let back = read("written.uff", &bytes).unwrap();
+        assert_eq!(back.len(), all.len());
+        for (a, b) in back.iter().zip(&all) {
+            assert_eq!(
+                (a.function_type, a.ordinate_type, a.even, a.binary),
+                (b.function_type, b.ordinate_type, b.even, b.binary)
+            );
+            assert_eq!(
+                (&a.ids, &a.response, &a.reference),
+                (&b.ids, &b.response, &b.reference)
+            );
+            assert_eq!(
+                (&a.abscissa, &a.numerator, &a.denominator),
+                (&b.abscissa, &b.numerator, &b.denominator)
+            );
+            // Binary is exact at the stated width; ASCII to its digits.
+            let tol = match (b.binary, matches!(b.ordinate_type, 4 | 6)) {
+                (true, true) => 0.0,
+                (true, false) => 6e-8,
+                (false, true) => 5e-12,
+                (false, false) => 5e-5,
+            };
+            let close = |p: &[f64], q: &[f64]| {
+                let scale = q.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                p.len() == q.len()
+                    && p.iter().zip(q).all(|(u, v)| {
+                        (u - v).abs()
+                            <= tol * v.abs().max(1e-300)
+                                + 1e-12 * scale * f64::from(u8::from(b.even))
+                    })
+            };
+            assert!(
+                close(&a.x, &b.x),
+                "x, type {} binary {}",
+                b.ordinate_type,
+                b.binary
+            );
+            assert!(
+                close(&a.re, &b.re),
+                "re, type {} binary {}",
+                b.ordinate_type,
+                b.binary
+            );
+            assert_eq!(a.im.is_some(), b.im.is_some());
+            if let (Some(p), Some(q)) = (&a.im, &b.im) {
+                assert!(close(p, q));
+            }
+        }
+        let mut bad = real[0].clone();
+        bad.re.pop();
+        assert!(
+            write(&[bad])
+                .unwrap_err()
+                .to_string()
+                .contains("function 0")
+        );
+        assert_eq!(fortran_e(-1234.56, 20, 11), "  -1.23456000000E+03");
     }
 
     proptest! {
