@@ -56,7 +56,7 @@ impl Produced {
 
     /// Adds `<name>.mcap`.
     pub fn recording(mut self, recording: &Recording) -> Result<Self> {
-        let bytes = encode_recording(recording).map_err(|e| Error::Artifact {
+        let bytes = stages::table::encode_mcap(recording).map_err(|e| Error::Artifact {
             stage: "output",
             message: format!("recording {}: {e}", recording.name),
         })?;
@@ -112,89 +112,9 @@ pub fn encode_table(table: &Table) -> PolarsResult<(Vec<u8>, Vec<u8>)> {
     Ok((csv, parquet.into_inner()))
 }
 
-/// JSON schema of every MCAP message: one sample of one signal.
-const SAMPLE_SCHEMA: &str =
-    r#"{"type":"object","properties":{"value":{"type":"number"}},"required":["value"]}"#;
-
-/// An MCAP file with one channel per signal (topic `/<signal>`, JSON
-/// messages `{"value": v}` against a JSON schema, the unit in the channel's
-/// metadata), uncompressed. MCAP times are unsigned nanoseconds, so a
-/// recording that starts before zero is shifted to start at zero and the
-/// shift is kept in each channel's `time_offset_s`.
-pub fn encode_recording(rec: &Recording) -> mcap::McapResult<Vec<u8>> {
-    let mut w = mcap::WriteOptions::new()
-        .compression(None)
-        .profile("")
-        .library("beam-hinf pipeline")
-        .create(Cursor::new(Vec::new()))?;
-    let schema = w.add_schema("Sample", "jsonschema", SAMPLE_SCHEMA.as_bytes())?;
-    let offset = rec.time_s.first().copied().unwrap_or(0.0).min(0.0);
-    let mut ids = Vec::new();
-    for c in &rec.channels {
-        let meta = std::collections::BTreeMap::from([
-            ("unit".to_owned(), c.unit.clone()),
-            ("time_offset_s".to_owned(), offset.to_string()),
-        ]);
-        ids.push(w.add_channel(schema, &format!("/{}", c.name), "json", &meta)?);
-    }
-    for (i, &t) in rec.time_s.iter().enumerate() {
-        let ns = ((t - offset) * 1e9).round() as u64;
-        for (c, &id) in rec.channels.iter().zip(&ids) {
-            let header = mcap::records::MessageHeader {
-                channel_id: id,
-                sequence: i as u32,
-                log_time: ns,
-                publish_time: ns,
-            };
-            let data = format!("{{\"value\":{}}}", c.values[i]);
-            w.write_to_known_channel(&header, data.as_bytes())?;
-        }
-    }
-    w.finish()?;
-    Ok(w.into_inner().into_inner())
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use stages::table::Channel;
-
-    #[test]
-    fn recordings_round_trip_through_mcap() {
-        let rec = Recording {
-            name: "r".into(),
-            time_s: vec![-0.001, 0.0, 0.001],
-            channels: vec![
-                Channel {
-                    name: "force_N".into(),
-                    unit: "N".into(),
-                    values: vec![0.5, 120.0, -3.25],
-                },
-                Channel {
-                    name: "sensor_V".into(),
-                    unit: "V".into(),
-                    values: vec![0.0, 1e-3, 2e-3],
-                },
-            ],
-        };
-        let bytes = encode_recording(&rec).unwrap();
-        assert_eq!(encode_recording(&rec).unwrap(), bytes, "deterministic");
-        let mut seen: Vec<(String, u64, f64)> = Vec::new();
-        for m in mcap::MessageStream::new(&bytes).unwrap() {
-            let m = m.unwrap();
-            let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
-            assert_eq!(m.channel.metadata["time_offset_s"], "-0.001");
-            seen.push((
-                m.channel.topic.clone(),
-                m.log_time,
-                v["value"].as_f64().unwrap(),
-            ));
-        }
-        assert_eq!(seen.len(), 6);
-        assert_eq!(seen[0], ("/force_N".into(), 0, 0.5));
-        assert_eq!(seen[3], ("/sensor_V".into(), 1_000_000, 1e-3));
-        assert_eq!(seen[5], ("/sensor_V".into(), 2_000_000, 2e-3));
-    }
 
     #[test]
     fn tables_encode_with_units_and_empty_cells() {

@@ -64,6 +64,23 @@ pub enum Command {
         /// An HP SDF (.dat, .sdf), UFF (.uff, .unv) or CSV file.
         file: PathBuf,
     },
+    /// Write the virtual lab's synthetic files into the raw-data directory.
+    Synth {
+        /// The truth, by default `virtual_lab/truth.toml` in the raw-data
+        /// directory.
+        #[arg(long)]
+        truth: Option<PathBuf>,
+        /// Compare the files with what would be written; change nothing.
+        #[arg(long)]
+        check: bool,
+        /// Replace files whose contents differ (they may be real data).
+        #[arg(long)]
+        overwrite: bool,
+        /// Print the config entries (`[[hammer]]`, `[[response]]`) that
+        /// describe the files.
+        #[arg(long)]
+        inventory: bool,
+    },
     /// Turn a lab file into CSV or Parquet (by the output's extension).
     Convert {
         input: PathBuf,
@@ -128,6 +145,40 @@ pub fn run(cli: &Cli, out: &mut dyn Write) -> Result<()> {
         _ => {}
     }
     let config = LoadedConfig::load(&cli.config)?;
+    if let Command::Synth {
+        truth,
+        check,
+        overwrite,
+        inventory,
+    } = &cli.command
+    {
+        let truth_path = truth
+            .clone()
+            .unwrap_or_else(|| cli.raw.join(crate::synth::TRUTH));
+        let lab = crate::synth::generate(&crate::synth::load_truth(&truth_path)?, &config)?;
+        if *inventory {
+            return write!(out, "{}", crate::synth::inventory(&lab)).map_err(io);
+        }
+        let outcomes = crate::synth::apply(&lab, &cli.raw, *check, *overwrite)?;
+        write!(out, "{}", crate::synth::report(&lab, &outcomes)).map_err(io)?;
+        let differing: Vec<&str> = outcomes
+            .iter()
+            .filter(|(_, o)| *o == crate::synth::FileOutcome::Differs)
+            .map(|(n, _)| n.as_str())
+            .collect();
+        if !differing.is_empty() {
+            return Err(Error::Input {
+                path: cli.raw.clone(),
+                message: format!(
+                    "{} of {} files differ from what the virtual lab generates: {}",
+                    differing.len(),
+                    outcomes.len(),
+                    differing.join(", ")
+                ),
+            });
+        }
+        return Ok(());
+    }
     let engine = Engine::new(STAGES, &config, &cli.raw, &cli.results)?;
     match &cli.command {
         Command::Run {
@@ -198,6 +249,7 @@ pub fn run(cli: &Cli, out: &mut dyn Write) -> Result<()> {
             .map_err(io)?;
         }
         Command::List { .. }
+        | Command::Synth { .. }
         | Command::Dag { .. }
         | Command::Inspect { .. }
         | Command::Convert { .. } => unreachable!("handled above"),

@@ -10,9 +10,11 @@
 use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
+use stages::dynamics::SensorChain;
 use stages::fem::BeamConfig;
 use stages::hammer::HammerConfig;
 use stages::modal::ModalConfig;
+use stages::piezo::PiezoConfig;
 use stages::response::ResponseConfig;
 use std::path::{Path, PathBuf};
 
@@ -25,6 +27,12 @@ pub struct Config {
     /// Modal analysis (stage `modal`).
     #[serde(default)]
     pub modal: ModalConfig,
+    /// The collocated PZT pairs: material, size and places (paper §4).
+    #[serde(default = "PiezoConfig::pzt5a_at_root")]
+    pub piezo: PiezoConfig,
+    /// What lies between the PZT sensor and the measured signal (§9).
+    #[serde(default)]
+    pub sensor_chain: SensorChain,
     /// Impact-hammer records (stage `hammer`), one `[[hammer]]` table each.
     #[serde(default)]
     pub hammer: Vec<HammerConfig>,

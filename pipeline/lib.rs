@@ -14,5 +14,6 @@ pub mod inspect;
 mod progress;
 pub mod registry;
 pub mod store;
+pub mod synth;
 
 pub use error::{Error, Result};

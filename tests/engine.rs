@@ -159,7 +159,12 @@ fn a_run_killed_mid_stage_leaves_nothing_trusted() {
         status.contains("fem          fresh") && status.contains("modal        stale: never run"),
         "{status}"
     );
-    assert_eq!(computed(&p.ok(&["run", "all"])), ["modal"]);
+    // fem is trusted; modal (and whatever else had not finished) runs again.
+    let rerun = computed(&p.ok(&["run", "all"]));
+    assert!(
+        rerun.contains(&"modal".to_owned()) && !rerun.contains(&"fem".to_owned()),
+        "{rerun:?}"
+    );
 }
 
 #[test]
@@ -288,6 +293,16 @@ fn hammer_csv(peak: f64) -> String {
     s
 }
 
+/// The entry of a stage's JSON summary for one raw file.
+fn entry(json: &str, file: &str) -> serde_json::Value {
+    let all: Vec<serde_json::Value> = serde_json::from_str(json).unwrap();
+    all.into_iter()
+        .find(|e| e["file"] == file)
+        .unwrap_or_else(|| panic!("no entry for {file} in {json}"))
+}
+
+/// Adds a short record of the test's own after the shipped inventory's
+/// three, so it is `hammer[3]`.
 fn with_hammer_record(p: &Project) {
     p.write("raw_data/hammer/tip.csv", &hammer_csv(120.0));
     let text = p.read("configs/default.toml");
@@ -320,10 +335,9 @@ fn raw_files_are_judged_by_their_bytes() {
     );
     assert!(status.contains("modal        fresh"), "{status}");
     assert_eq!(computed(&p.ok(&["run", "all"])), ["hammer"]);
-    let summary: serde_json::Value =
-        serde_json::from_str(&p.read("results/hammer/records.json")).unwrap();
-    assert_eq!(summary[0]["samples"], 200);
-    assert!((summary[0]["peak_force_n"].as_f64().unwrap() - 150.0).abs() < 1e-6);
+    let summary = entry(&p.read("results/hammer/records.json"), "hammer/tip.csv");
+    assert_eq!(summary["samples"], 200);
+    assert!((summary["peak_force_n"].as_f64().unwrap() - 150.0).abs() < 1e-6);
     // The beam's length is part of the hammer stage's params; its mesh is not.
     p.edit_config("elements = 20", "elements = 22");
     assert_eq!(computed(&p.ok(&["run", "all"])), ["fem", "modal"]);
@@ -334,7 +348,7 @@ fn mcap_recordings_written_by_the_pipeline_read_back_as_hammer_records() {
     let p = Project::new();
     with_hammer_record(&p);
     p.ok(&["run", "hammer"]);
-    let from_csv = p.read("results/hammer/records.json");
+    let from_csv = entry(&p.read("results/hammer/records.json"), "hammer/tip.csv");
     std::fs::copy(
         p.path("results/hammer/hammer_tip.mcap"),
         p.path("raw_data/hammer/tip.mcap"),
@@ -342,17 +356,14 @@ fn mcap_recordings_written_by_the_pipeline_read_back_as_hammer_records() {
     .unwrap();
     p.edit_config("file = \"hammer/tip.csv\"", "file = \"hammer/tip.mcap\"");
     p.ok(&["run", "hammer"]);
-    let from_mcap = p.read("results/hammer/records.json");
-    let (a, b): (serde_json::Value, serde_json::Value) = (
-        serde_json::from_str(&from_csv).unwrap(),
-        serde_json::from_str(&from_mcap).unwrap(),
+    let (a, b) = (
+        from_csv,
+        entry(&p.read("results/hammer/records.json"), "hammer/tip.mcap"),
     );
     for key in ["samples", "peak_force_n"] {
-        assert_eq!(a[0][key], b[0][key], "{key}");
+        assert_eq!(a[key], b[key], "{key}");
     }
-    assert!(
-        (a[0]["interval_s"].as_f64().unwrap() - b[0]["interval_s"].as_f64().unwrap()).abs() < 1e-12
-    );
+    assert!((a["interval_s"].as_f64().unwrap() - b["interval_s"].as_f64().unwrap()).abs() < 1e-12);
 }
 
 #[test]
@@ -362,13 +373,13 @@ fn a_missing_raw_file_is_named() {
     std::fs::remove_file(p.path("raw_data/hammer/tip.csv")).unwrap();
     let status = p.ok(&["status"]);
     assert!(
-        status.contains("raw file missing: hammer/tip.csv (from `hammer[0].file`)"),
+        status.contains("raw file missing: hammer/tip.csv (from `hammer[3].file`)"),
         "{status}"
     );
     let r = p.run(&["run", "hammer"]);
     assert_eq!(r.status, 1);
     assert!(
-        r.stderr.contains("stage `hammer`: raw file") && r.stderr.contains("hammer[0].file"),
+        r.stderr.contains("stage `hammer`: raw file") && r.stderr.contains("hammer[3].file"),
         "{}",
         r.stderr
     );
@@ -415,12 +426,14 @@ fn analyzer_files_of_every_format_are_ingested() {
     );
     let run = p.ok(&["run", "response"]);
     assert_eq!(computed(&run), ["response"]);
-    let summary: serde_json::Value =
-        serde_json::from_str(&p.read("results/response/responses.json")).unwrap();
-    assert_eq!(summary[0]["points"], 401);
-    assert_eq!(summary[0]["complex"], true);
-    assert_eq!(summary[1]["points"], 3201);
-    assert_eq!(summary[2]["gain"], 0.055268);
+    let summary = p.read("results/response/responses.json");
+    let open = entry(&summary, "analyzer/open.DAT");
+    assert_eq!(
+        (&open["points"], &open["complex"]),
+        (&401.into(), &true.into())
+    );
+    assert_eq!(entry(&summary, "analyzer/psd.uff")["points"], 3201);
+    assert_eq!(entry(&summary, "analyzer/closed.csv")["gain"], 0.055268);
     let csv = p.read("results/response/analyzer_open.csv");
     assert!(
         csv.starts_with("freq_hz,re,im,mag_db\n20.0,"),

@@ -37,5 +37,6 @@ pub mod sdf;
 mod serde_mat;
 pub mod table;
 pub mod uff;
+pub mod virtual_lab;
 
 pub use error::{Error, Result};

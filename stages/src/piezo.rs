@@ -44,15 +44,15 @@ pub struct PiezoConfig {
 
 impl PiezoConfig {
     /// PZT-5A patches of a size commonly bonded on such beams (46 mm long,
-    /// 38.1 mm wide, 0.267 mm thick): the paper gives no patch data, so
+    /// 31.8 mm wide, 0.127 mm thick): the paper gives no patch data, so
     /// these are the project's stated defaults, with the pair at the root
     /// that §4.2 chose.
     pub fn pzt5a_at_root() -> Self {
         PiezoConfig {
             youngs_modulus_pa: 6.6e10,
             d31_m_per_v: 1.9e-10,
-            width_m: 0.0381,
-            thickness_m: 2.67e-4,
+            width_m: 0.0318,
+            thickness_m: 1.27e-4,
             density_kg_m3: 7800.0,
             pairs: vec![PatchPair {
                 start_m: 0.0,

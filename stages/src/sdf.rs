@@ -626,7 +626,8 @@ impl Out {
 }
 
 /// Encodes `sdf` as an SDF revision 3 file (the layout the 35670A writes),
-/// values as f64, every trace with one abscissa encoding. Reading the bytes
+/// values as f32 (as the analyzers store them) or f64, every trace with one
+/// abscissa encoding. Reading the bytes
 /// back with [`read`] gives `sdf` again (abscissas to rounding for the
 /// linear and logarithmic encodings, which store only `x₀` and a step).
 ///
@@ -634,7 +635,8 @@ impl Out {
 /// Fails, naming the trace, when a trace's abscissa does not follow the
 /// requested encoding or the traces do not fit the format (more than
 /// 32767 points, traces of different lengths in one measurement).
-pub fn write(sdf: &SdfFile, abscissa: Abscissa) -> Result<Vec<u8>> {
+pub fn write(sdf: &SdfFile, abscissa: Abscissa, single_precision: bool) -> Result<Vec<u8>> {
+    let width = if single_precision { 4 } else { 8 };
     let bad = |t: usize, found: String, expected: &str| {
         Error::data("SDF output", format!("trace {t}"), found, expected)
     };
@@ -777,7 +779,7 @@ pub fn write(sdf: &SdfFile, abscissa: Abscissa) -> Result<Vec<u8>> {
         r.i16(42, steps[i].1);
         r.i16(44, if stored { 4 } else { 0 });
         r.i16(46, 1);
-        r.i16(48, 4);
+        r.i16(48, if single_precision { 3 } else { 4 });
         r.i16(50, 1);
         r.i16(52, i16::from(t.im.is_some()));
         r.i32(60, i as i32);
@@ -829,7 +831,7 @@ pub fn write(sdf: &SdfFile, abscissa: Abscissa) -> Result<Vec<u8>> {
     }
     let per_trace = |t: &Trace| points * if t.im.is_some() { 2 } else { 1 };
     let values: usize = sdf.traces.iter().map(per_trace).sum();
-    let mut r = Out::record(YDATA, 6 + 8 * values);
+    let mut r = Out::record(YDATA, 6 + width * values);
     let mut at = 6;
     for (i, t) in sdf.traces.iter().enumerate() {
         // The reader multiplies by each channel's (correction/volts-per-unit)
@@ -851,12 +853,18 @@ pub fn write(sdf: &SdfFile, abscissa: Abscissa) -> Result<Vec<u8>> {
                 "channels with finite, non-zero corrections and volts per unit",
             ));
         }
+        let mut put = |v: f64| {
+            if single_precision {
+                r.f32(at, v as f32);
+            } else {
+                r.f64(at, v);
+            }
+            at += width;
+        };
         for k in 0..points {
-            r.f64(at, t.re[k] / eng);
-            at += 8;
+            put(t.re[k] / eng);
             if let Some(im) = &t.im {
-                r.f64(at, im[k] / eng);
-                at += 8;
+                put(im[k] / eng);
             }
         }
     }
@@ -995,7 +1003,7 @@ mod tests {
     fn written_files_read_back_as_written() {
         let real = read("HP35665A.DAT", HP35665A).unwrap();
         for abscissa in [Abscissa::Logarithmic, Abscissa::Stored] {
-            let bytes = write(&real, abscissa).unwrap();
+            let bytes = write(&real, abscissa, false).unwrap();
             let back = read("written.dat", &bytes).unwrap();
             assert_eq!(back.file.revision, 3);
             assert_eq!(back.channels, real.channels);
@@ -1036,7 +1044,7 @@ mod tests {
             ..real.traces[0].clone()
         };
         lin.traces = vec![t0, t1];
-        let back = read("lin.dat", &write(&lin, Abscissa::Linear).unwrap()).unwrap();
+        let back = read("lin.dat", &write(&lin, Abscissa::Linear, false).unwrap()).unwrap();
         assert_eq!(back.traces.len(), 2);
         for (a, b) in back.traces.iter().zip(&lin.traces) {
             assert_eq!(a.x.len(), 801);
@@ -1052,8 +1060,18 @@ mod tests {
             );
             assert_eq!(a.im.is_some(), b.im.is_some());
         }
+        // Single precision, as the instruments store data: to f32 rounding.
+        let back = read("f32.dat", &write(&real, Abscissa::Stored, true).unwrap()).unwrap();
+        let (a, b) = (&back.traces[0], &real.traces[0]);
+        assert!(
+            a.re.iter()
+                .zip(&b.re)
+                .all(|(p, q)| (p - q).abs() <= 6e-8 * q.abs())
+        );
         // An abscissa that is not linear is refused, not silently resampled.
-        let e = write(&real, Abscissa::Linear).unwrap_err().to_string();
+        let e = write(&real, Abscissa::Linear, false)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("trace 0") && e.contains("off the grid"), "{e}");
     }
 

@@ -1,0 +1,142 @@
+//! The shipped raw data: the virtual lab regenerates it byte for byte, the
+//! default config's inventory describes every file, and `run all` ingests
+//! them all.
+
+mod common;
+
+use common::Project;
+use std::path::Path;
+
+/// Every file under `raw_data/` except the documentation and the truth.
+fn lab_files(root: &Path) -> Vec<String> {
+    fn walk(dir: &Path, root: &Path, out: &mut Vec<String>) {
+        for e in std::fs::read_dir(dir).unwrap().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                walk(&p, root, out);
+            } else {
+                out.push(
+                    p.strip_prefix(root)
+                        .unwrap()
+                        .to_string_lossy()
+                        .replace('\\', "/"),
+                );
+            }
+        }
+    }
+    let mut out = Vec::new();
+    walk(root, root, &mut out);
+    out.retain(|f| f != "README.md" && !f.starts_with("virtual_lab/"));
+    out.sort();
+    out
+}
+
+#[test]
+fn synth_reproduces_the_shipped_raw_data_byte_for_byte() {
+    let p = Project::new();
+    let out = p.ok(&["synth", "--check"]);
+    let files = lab_files(&p.path("raw_data"));
+    assert_eq!(files.len(), 12, "{files:?}");
+    for f in &files {
+        assert!(
+            out.contains(&format!("unchanged  {f}")),
+            "{f} not regenerated:\n{out}"
+        );
+    }
+    // A changed file is reported, not silently rewritten.
+    p.write("raw_data/analyzer/open_loop.csv", "freq_hz,re,im\n1,2,3\n");
+    let r = p.run(&["synth", "--check"]);
+    assert_eq!(r.status, 1);
+    assert!(
+        r.stdout.contains("DIFFERS    analyzer/open_loop.csv"),
+        "{}",
+        r.stdout
+    );
+    assert!(r.stderr.contains("1 of 12 files differ"), "{}", r.stderr);
+    // Without --overwrite a differing file (it may be real data) is kept.
+    let r = p.run(&["synth"]);
+    assert!(
+        r.stderr.contains("open_loop.csv") && r.stderr.contains("--overwrite"),
+        "{}",
+        r.stderr
+    );
+    assert_eq!(
+        p.read("raw_data/analyzer/open_loop.csv"),
+        "freq_hz,re,im\n1,2,3\n"
+    );
+    p.ok(&["synth", "--overwrite"]);
+    p.ok(&["synth", "--check"]);
+}
+
+#[test]
+fn the_default_inventory_describes_every_shipped_file_as_the_lab_made_it() {
+    let p = Project::new();
+    let config: toml::Value = toml::from_str(&p.read("configs/default.toml")).unwrap();
+    let generated: toml::Value = toml::from_str(&p.ok(&["synth", "--inventory"])).unwrap();
+    let mut listed = Vec::new();
+    for kind in ["hammer", "response"] {
+        let (ours, lab) = (
+            config[kind].as_array().unwrap(),
+            generated[kind].as_array().unwrap(),
+        );
+        assert_eq!(ours.len(), lab.len(), "{kind}");
+        for (a, b) in ours.iter().zip(lab) {
+            for key in ["file", "role", "impact_m", "holds"] {
+                assert_eq!(a.get(key), b.get(key), "{kind} {key}");
+            }
+            // The applied gain, as the lab computed it (to rounding of the
+            // design on another machine).
+            let gain = |v: &toml::Value| v.get("gain").and_then(toml::Value::as_float);
+            match (gain(a), gain(b)) {
+                (Some(x), Some(y)) => assert!((x - y).abs() <= 1e-12 * y, "{x} vs {y}"),
+                (x, y) => assert_eq!(x, y),
+            }
+            let file = a["file"].as_str().unwrap().to_owned();
+            if file.ends_with(".TXT") {
+                listed.push(file.replace(".TXT", ".X"));
+            }
+            listed.push(file);
+        }
+    }
+    listed.sort();
+    assert_eq!(listed, lab_files(&p.path("raw_data")));
+}
+
+#[test]
+fn run_all_ingests_every_shipped_file_into_tables_with_units() {
+    let p = Project::new();
+    p.ok(&["run", "all"]);
+    let hammer: Vec<serde_json::Value> =
+        serde_json::from_str(&p.read("results/hammer/records.json")).unwrap();
+    let response: Vec<serde_json::Value> =
+        serde_json::from_str(&p.read("results/response/responses.json")).unwrap();
+    assert_eq!((hammer.len(), response.len()), (3, 8));
+    for e in hammer.iter().chain(&response) {
+        let table = e["table"].as_str().unwrap();
+        let dir = if e.get("role").is_some() {
+            "response"
+        } else {
+            "hammer"
+        };
+        let parquet = std::fs::read(p.path(&format!("results/{dir}/{table}.parquet"))).unwrap();
+        // Units travel in the Parquet key-value metadata.
+        let text = String::from_utf8_lossy(&parquet);
+        assert!(
+            text.contains("\"freq_hz\":\"Hz\"") || text.contains("\"time_s\":\"s\""),
+            "{table}"
+        );
+    }
+    let swept = response
+        .iter()
+        .find(|e| e["file"] == "analyzer/closed_loop_swept.dat")
+        .unwrap();
+    assert_eq!(
+        (&swept["points"], &swept["role"]),
+        (&801.into(), &"closed_loop".into())
+    );
+    let expwin = response
+        .iter()
+        .find(|e| e["file"] == "analyzer/open_loop_expwin.dat")
+        .unwrap();
+    assert_eq!(expwin["exponential_window_s"], 1.0);
+}
