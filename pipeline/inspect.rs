@@ -175,6 +175,12 @@ pub fn inspect(path: &Path) -> Result<String> {
                     f.numerator.label,
                     f.ids.first().map(String::as_str).unwrap_or("")
                 );
+                if let Some([l, fo, t]) = f.si_factors {
+                    let _ = writeln!(
+                        s,
+                        "  values converted to SI by dataset 164: length ÷{l}, force ÷{fo}, temperature ÷{t}"
+                    );
+                }
             }
         }
         Contents::Csv(t) => {

@@ -18,6 +18,9 @@ pub struct AxisInfo {
     /// Specific data type: 17 time, 18 frequency, 8 displacement, 11
     /// velocity, 12 acceleration, 13 excitation force, …
     pub data_type: i32,
+    /// Exponents of length, force and temperature in the axis's unit.
+    #[serde(default)]
+    pub exponents: [i32; 3],
     pub label: String,
     pub units: String,
 }
@@ -45,6 +48,11 @@ pub struct Function {
     pub im: Option<Vec<f64>>,
     /// Whether it came from a binary (58b) dataset.
     pub binary: bool,
+    /// The dataset 164 factors (length, force, temperature) the values
+    /// were divided by to make them SI, where the file has such a dataset
+    /// before this one.
+    #[serde(default)]
+    pub si_factors: Option<[f64; 3]>,
     /// 1-based line of the file where the dataset starts.
     pub line: usize,
 }
@@ -136,8 +144,11 @@ impl Ctx<'_> {
                 .trim()
                 .to_owned()
         };
+        // 3I5 after the I10 type; absent or blank fields are 0.
+        let exponents = [10, 15, 20].map(|a| field(a, a + 5).parse().unwrap_or(0));
         Ok(AxisInfo {
             data_type: data_type as i32,
+            exponents,
             label: field(26, 46),
             units: field(47, 67),
         })
@@ -173,6 +184,8 @@ pub fn read(file: &str, data: &[u8]) -> Result<Vec<Function>> {
     };
     let mut out = Vec::new();
     let mut saw_dataset = false;
+    // The latest dataset 164's factors apply to the functions after it.
+    let mut si_factors = None;
     while let Some((n, l)) = lines.next_line() {
         if !is_delimiter(l) {
             if header_text(l).trim().is_empty() {
@@ -192,13 +205,14 @@ pub fn read(file: &str, data: &[u8]) -> Result<Vec<Function>> {
         let mut tokens = kind.split_whitespace();
         let number = tokens.next().unwrap_or("");
         match number {
-            "58" | "58b" => out.push(function(
-                &ctx,
-                &mut lines,
-                start,
-                number == "58b",
-                tokens.collect(),
-            )?),
+            "58" | "58b" => {
+                let mut f = function(&ctx, &mut lines, start, number == "58b", tokens.collect())?;
+                if let Some(factors) = si_factors {
+                    to_si(&mut f, factors);
+                }
+                out.push(f);
+            }
+            "164" => si_factors = Some(units(&ctx, &mut lines, start)?),
             _ => loop {
                 match lines.next_line() {
                     Some((_, l)) if is_delimiter(l) => break,
@@ -223,6 +237,58 @@ pub fn read(file: &str, data: &[u8]) -> Result<Vec<Function>> {
         ));
     }
     Ok(out)
+}
+
+/// Dataset 164: a units code line, then the length, force and temperature
+/// factors (`3D25.17`), then the temperature offset; returns the factors.
+fn units(ctx: &Ctx, lines: &mut Lines, start: usize) -> Result<[f64; 3]> {
+    header_line(ctx, lines, start, "units code and description")?;
+    let (n, l) = header_line(ctx, lines, start, "unit factors")?;
+    let text = header_text(l);
+    let mut factors = [0.0; 3];
+    let mut tokens = text.split_whitespace();
+    for (i, what) in ["length", "force", "temperature"].iter().enumerate() {
+        let t = tokens.next().ok_or_else(|| {
+            ctx.err(
+                n,
+                format!("{i} factors"),
+                "length, force and temperature factors",
+            )
+        })?;
+        let v = ctx.number(n, t)?;
+        if v <= 0.0 {
+            return Err(ctx.err(n, format!("{what} factor {v}"), "a positive unit factor"));
+        }
+        factors[i] = v;
+    }
+    loop {
+        match lines.next_line() {
+            Some((_, l)) if is_delimiter(l) => return Ok(factors),
+            Some(_) => {}
+            None => return Err(ctx.err(start, "dataset 164 without its closing `-1`", "`-1`")),
+        }
+    }
+}
+
+/// Divides a function's values by the factors of their units
+/// (`length^a·force^b·temperature^c` for an axis with exponents a, b, c):
+/// file units to SI, as dataset 164 defines its factors.
+fn to_si(f: &mut Function, factors: [f64; 3]) {
+    let scale = |a: &AxisInfo| -> f64 {
+        a.exponents
+            .iter()
+            .zip(factors)
+            .map(|(&e, u)| u.powi(e))
+            .product()
+    };
+    let x = scale(&f.abscissa);
+    let y = scale(&f.numerator) / scale(&f.denominator);
+    f.x.iter_mut().for_each(|v| *v /= x);
+    f.re.iter_mut().for_each(|v| *v /= y);
+    if let Some(im) = f.im.as_mut() {
+        im.iter_mut().for_each(|v| *v /= y);
+    }
+    f.si_factors = Some(factors);
 }
 
 fn function(
@@ -445,6 +511,7 @@ fn function(
         im,
         binary,
         line: start,
+        si_factors: None,
     })
 }
 
@@ -569,13 +636,14 @@ pub fn write(functions: &[Function]) -> Result<Vec<u8>> {
         ));
         let none = AxisInfo {
             data_type: 0,
+            exponents: [0; 3],
             label: "NONE".into(),
             units: "NONE".into(),
         };
         for a in [&f.abscissa, &f.numerator, &f.denominator, &none] {
             out.push_str(&format!(
                 "{:10}{:5}{:5}{:5} {:<20.20} {:<20.20}\n",
-                a.data_type, 0, 0, 0, a.label, a.units
+                a.data_type, a.exponents[0], a.exponents[1], a.exponents[2], a.label, a.units
             ));
         }
         if f.binary {
@@ -703,6 +771,37 @@ mod tests {
         assert_eq!(f.len(), 2);
         assert_eq!((f[0].x.len(), f[1].x.len()), (13, 250));
         assert_eq!(f[0].line, 7);
+    }
+
+    #[test]
+    fn dataset_164_factors_turn_file_units_into_si() {
+        // A displacement-per-force FRF (length 1, force −1) in mm/N over Hz,
+        // after a dataset 164 declaring millimetres (1000 per metre).
+        let mut f = read("short.uff", SHORT).unwrap().remove(0);
+        f.numerator.exponents = [1, 0, 0];
+        f.denominator.exponents = [0, 1, 0];
+        f.ordinate_type = 4; // double, so the text keeps every digit
+        let mut bytes = b"    -1\n   164\n         2mm (milli newton)        2\n\
+              1.00000000000000000D+03  1.00000000000000000D+00  1.00000000000000000D+00\n\
+              2.73150000000000000D+02\n    -1\n"
+            .to_vec();
+        bytes.extend(write(std::slice::from_ref(&f)).unwrap());
+        let g = read("mm.uff", &bytes).unwrap().remove(0);
+        assert_eq!(g.si_factors, Some([1000.0, 1.0, 1.0]));
+        assert_eq!(g.numerator.exponents, [1, 0, 0]);
+        for (a, b) in g.re.iter().zip(&f.re) {
+            assert!(
+                (a * 1000.0 - b).abs() <= 1e-12 * b.abs().max(1e-30),
+                "{a} {b}"
+            );
+        }
+        assert_eq!(g.x, f.x, "a time or frequency axis has no length exponent");
+        // A factor that is not positive is refused on its line.
+        let bad = String::from_utf8(bytes)
+            .unwrap()
+            .replacen("1.00000000000000000D+03", "0.0", 1);
+        let e = read("mm.uff", bad.as_bytes()).unwrap_err().to_string();
+        assert!(e.contains("line 4") && e.contains("length factor 0"), "{e}");
     }
 
     #[test]

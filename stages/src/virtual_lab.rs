@@ -831,6 +831,7 @@ fn uff_function(m: &Measurement, freq: &[f64], values: &[c64]) -> uff::Function 
     let binary = m.format == LabFormat::UffBinary;
     let axis = |data_type: i32, label: &str, units: &str| uff::AxisInfo {
         data_type,
+        exponents: [0; 3],
         label: label.into(),
         units: units.into(),
     };
@@ -855,6 +856,7 @@ fn uff_function(m: &Measurement, freq: &[f64], values: &[c64]) -> uff::Function 
         im: Some(values.iter().map(|v| v.im).collect()),
         binary,
         line: 0,
+        si_factors: None,
     }
 }
 
