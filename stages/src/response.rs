@@ -687,5 +687,32 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("line 2, column mag_db"), "{e}");
+        let e = read(
+            &cfg("n.csv"),
+            &from(&[("n.csv", b"freq_hz,re,im\n1,NaN,0\n")]),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("line 2, column re") && e.contains("finite"),
+            "{e}"
+        );
+        // The HP ASCII pair: a bad number, a truncated `.X`.
+        let mut c = cfg("T.TXT");
+        c.holds = Some(RealTrace::DbMagnitude);
+        let e = read(
+            &c,
+            &from(&[
+                ("T.TXT", b"1.0\r\n-2.5E+01\r\nx\r\n"),
+                ("T.X", b"1\n2\n3\n"),
+            ]),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("T.TXT, line 3") && e.contains("a number"), "{e}");
+        let e = read(&c, &from(&[("T.TXT", b"1\n2\n3\n"), ("T.X", b"1\n2\n")]))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("3 values against 2 in T.X"), "{e}");
     }
 }
