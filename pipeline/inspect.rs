@@ -17,6 +17,8 @@ enum Contents {
     Uff(Vec<uff::Function>),
     /// A CSV table as polars parses it (hammer records, responses).
     Csv(Table),
+    /// An MCAP recording's topics (hammer records).
+    Mcap(std::collections::BTreeMap<String, stages::hammer::Topic>),
 }
 
 fn name_of(path: &Path) -> String {
@@ -39,11 +41,14 @@ fn read(path: &Path) -> Result<Contents> {
         "dat" | "sdf" => sdf::read(&name, &bytes).map(Contents::Sdf).map_err(stage),
         "uff" | "unv" => uff::read(&name, &bytes).map(Contents::Uff).map_err(stage),
         "csv" => csv_table(&name, &bytes).map(Contents::Csv),
+        "mcap" => stages::hammer::mcap_topics(&name, &bytes)
+            .map(Contents::Mcap)
+            .map_err(stage),
         _ => Err(Error::Input {
             path: path.to_owned(),
             message: format!(
                 "cannot tell the format from the extension {ext:?}: expected .dat or .sdf (HP SDF), \
-                 .uff or .unv (UFF 58/58b), or .csv"
+                 .uff or .unv (UFF 58/58b), .csv or .mcap (a recording)"
             ),
         }),
     }
@@ -187,6 +192,25 @@ pub fn inspect(path: &Path) -> Result<String> {
             let names: Vec<&str> = t.columns.iter().map(|c| c.name.as_str()).collect();
             let _ = writeln!(s, "CSV: {} rows, columns {}", t.height(), names.join(", "));
         }
+        Contents::Mcap(topics) => {
+            let _ = writeln!(s, "MCAP: {} topic(s)", topics.len());
+            for (name, t) in topics {
+                let times: Vec<f64> = t
+                    .samples
+                    .iter()
+                    .map(|&(ns, _)| ns as f64 * 1e-9 + t.offset_s)
+                    .collect();
+                let values: Vec<f64> = t.samples.iter().map(|&(_, v)| v).collect();
+                let _ = writeln!(
+                    s,
+                    "topic {name}: {} messages, t {} s, values {} {}",
+                    t.samples.len(),
+                    range(&times),
+                    range(&values),
+                    t.unit.as_deref().unwrap_or("(no unit)")
+                );
+            }
+        }
     }
     Ok(s)
 }
@@ -218,6 +242,44 @@ fn table_of(path: &Path, index: usize) -> Result<Table> {
             xy(&f.x, &f.re, f.im.as_ref())
         }
         Contents::Csv(t) => t,
+        Contents::Mcap(topics) => {
+            // One row per sample time; every topic must share the first's.
+            let mut it = topics.iter();
+            let Some((_, first)) = it.next() else {
+                return Err(Error::Input {
+                    path: path.to_owned(),
+                    message: "the recording has no topics".into(),
+                });
+            };
+            let time: Vec<f64> = first
+                .samples
+                .iter()
+                .map(|&(ns, _)| ns as f64 * 1e-9 + first.offset_s)
+                .collect();
+            let mut t = Table::new("converted").with("time_s", Some("s"), Values::F64(time));
+            for (name, topic) in &topics {
+                if topic
+                    .samples
+                    .iter()
+                    .map(|s| s.0)
+                    .ne(first.samples.iter().map(|s| s.0))
+                {
+                    return Err(Error::Input {
+                        path: path.to_owned(),
+                        message: format!(
+                            "topic {name} is sampled at other times than the first topic; a table needs one time column"
+                        ),
+                    });
+                }
+                let values = topic.samples.iter().map(|&(_, v)| v).collect();
+                t = t.with(
+                    name.trim_start_matches('/'),
+                    topic.unit.as_deref(),
+                    Values::F64(values),
+                );
+            }
+            t
+        }
     })
 }
 

@@ -77,3 +77,35 @@ fn convert_writes_csv_and_parquet_and_refuses_raw_data() {
         r.stderr
     );
 }
+
+#[test]
+fn mcap_recordings_are_inspected_and_converted_by_topic() {
+    let p = Project::new();
+    let shown = p.ok(&["inspect", "raw_data/hammer/mid_span_impact.mcap"]);
+    assert!(shown.starts_with("MCAP: 2 topic(s)\n"), "{shown}");
+    assert!(
+        shown.contains("topic /force_N: 5120 messages") && shown.contains(" N\n"),
+        "{shown}"
+    );
+    assert_eq!(
+        p.ok(&[
+            "convert",
+            "raw_data/hammer/mid_span_impact.mcap",
+            "out/h.csv"
+        ]),
+        "wrote 5120 rows to out/h.csv\n"
+    );
+    assert!(
+        p.read("out/h.csv")
+            .starts_with("time_s,force_N,sensor_V\n0.0,")
+    );
+    // A corrupt length is named with its byte, not allocated.
+    let bad = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/fuzz/mcap-oversized-chunk.mcap");
+    let r = p.run(&["inspect", bad.to_str().unwrap()]);
+    assert!(
+        r.stderr.contains("byte 43") && r.stderr.contains("lengths within their records"),
+        "{}",
+        r.stderr
+    );
+}

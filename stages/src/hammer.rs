@@ -266,12 +266,201 @@ fn assemble(
     })
 }
 
-/// Reads one hammer record from an MCAP recording: one channel per signal,
-/// topic `/<column>` (`/force_N`, `/sensor_V`, …), JSON messages
-/// `{"value": v}` at their log times, as the pipeline itself writes them.
-/// A channel's `time_offset_s` metadata, if present, shifts its times.
-pub fn read_mcap(cfg: &HammerConfig, bytes: &[u8]) -> Result<HammerRecord> {
-    let file = cfg.file.as_str();
+/// Checks every length an MCAP reader will trust before the mcap crate
+/// sees the bytes: record lengths against the file, and the string, map and
+/// data lengths inside the records that hold them against their record.
+///
+/// The crate sizes its buffers from those fields before it reads them, so
+/// a corrupt length (fuzzing found one) asks for gigabytes; this walk
+/// refuses such a file instead, naming the byte. Chunks must be
+/// uncompressed (this build of the crate has no codecs) and are walked
+/// record by record too. Layout: the MCAP specification, "Records".
+fn check_mcap_lengths(bytes: &[u8]) -> std::result::Result<(), (usize, String)> {
+    const MAGIC: usize = 8;
+    fn u32_at(b: &[u8], at: usize) -> Option<u32> {
+        Some(u32::from_le_bytes(b.get(at..at + 4)?.try_into().ok()?))
+    }
+    fn u64_at(b: &[u8], at: usize) -> Option<u64> {
+        Some(u64::from_le_bytes(b.get(at..at + 8)?.try_into().ok()?))
+    }
+    /// A body with a cursor; `base` is its offset in the file, for errors.
+    struct Body<'a> {
+        b: &'a [u8],
+        pos: usize,
+        base: usize,
+    }
+    impl Body<'_> {
+        fn bad(&self, what: &str) -> (usize, String) {
+            (
+                self.base + self.pos,
+                format!("a {what} longer than its record"),
+            )
+        }
+        fn skip(&mut self, n: usize) -> std::result::Result<(), (usize, String)> {
+            if self.b.len() - self.pos < n {
+                return Err(self.bad("field"));
+            }
+            self.pos += n;
+            Ok(())
+        }
+        /// A u32-prefixed string or byte field, or (`map`) a u32 byte length
+        /// followed by `entries` (string–string pairs, or fixed-size ones).
+        fn prefixed(&mut self, what: &str) -> std::result::Result<usize, (usize, String)> {
+            let n = u32_at(self.b, self.pos).ok_or_else(|| self.bad(what))? as usize;
+            self.pos += 4;
+            if self.b.len() - self.pos < n {
+                return Err(self.bad(what));
+            }
+            Ok(n)
+        }
+        fn string(&mut self) -> std::result::Result<(), (usize, String)> {
+            let n = self.prefixed("string")?;
+            self.pos += n;
+            Ok(())
+        }
+        fn string_map(&mut self) -> std::result::Result<(), (usize, String)> {
+            let n = self.prefixed("map")?;
+            let end = self.pos + n;
+            let whole = self.b;
+            self.b = &whole[..end];
+            while self.pos < end {
+                self.string()?;
+                self.string()?;
+            }
+            self.b = whole;
+            Ok(())
+        }
+        fn skip_prefixed(&mut self, what: &str) -> std::result::Result<(), (usize, String)> {
+            let n = self.prefixed(what)?;
+            self.pos += n;
+            Ok(())
+        }
+    }
+    fn walk(region: &[u8], base: usize) -> std::result::Result<(), (usize, String)> {
+        let mut at = 0;
+        while at < region.len() {
+            if region.len() - at == MAGIC && base == 0 {
+                return Ok(()); // the closing magic
+            }
+            let op = region[at];
+            let len = u64_at(region, at + 1)
+                .ok_or((base + at, "a record header cut short".to_owned()))?;
+            let start = at + 9;
+            let fits = usize::try_from(len)
+                .ok()
+                .filter(|&l| l <= region.len() - start.min(region.len()));
+            let Some(len) = fits else {
+                return Err((
+                    base + at,
+                    format!(
+                        "a record of {len} bytes with {} left",
+                        region.len().saturating_sub(start)
+                    ),
+                ));
+            };
+            let mut body = Body {
+                b: &region[start..start + len],
+                pos: 0,
+                base: base + start,
+            };
+            match op {
+                0x01 => {
+                    body.string()?;
+                    body.string()?;
+                }
+                0x03 => {
+                    body.skip(2)?;
+                    body.string()?;
+                    body.string()?;
+                    body.skip_prefixed("schema")?;
+                }
+                0x04 => {
+                    body.skip(4)?;
+                    body.string()?;
+                    body.string()?;
+                    body.string_map()?;
+                }
+                0x06 => {
+                    body.skip(16)?;
+                    let uncompressed =
+                        u64_at(body.b, body.pos).ok_or_else(|| body.bad("chunk size"))?;
+                    body.skip(12)?;
+                    let codec = body.prefixed("compression")?;
+                    if codec != 0 {
+                        return Err((body.base + body.pos, "a compressed chunk".to_owned()));
+                    }
+                    let records = u64_at(body.b, body.pos).ok_or_else(|| body.bad("chunk"))?;
+                    body.skip(8)?;
+                    if records != uncompressed || records > (body.b.len() - body.pos) as u64 {
+                        return Err((
+                            body.base + body.pos,
+                            format!(
+                                "a chunk of {records} bytes claiming {uncompressed} uncompressed"
+                            ),
+                        ));
+                    }
+                    walk(
+                        &body.b[body.pos..body.pos + records as usize],
+                        body.base + body.pos,
+                    )?;
+                }
+                0x07 | 0x0B => {
+                    // Message index (u16 channel, then an array); statistics
+                    // (fixed counts, then a u16→u64 map): fixed-size entries.
+                    body.skip(if op == 0x07 { 2 } else { 8 + 2 + 4 * 4 + 8 + 8 })?;
+                    body.skip_prefixed("index")?;
+                }
+                0x08 => {
+                    body.skip(8 * 4)?;
+                    body.skip_prefixed("index map")?;
+                    body.skip(8)?;
+                    body.string()?;
+                }
+                0x09 => {
+                    body.skip(16)?;
+                    body.string()?;
+                    body.string()?;
+                    let n = u64_at(body.b, body.pos).ok_or_else(|| body.bad("attachment"))?;
+                    body.skip(8)?;
+                    if n > (body.b.len() - body.pos) as u64 {
+                        return Err(body.bad("attachment"));
+                    }
+                }
+                0x0A => {
+                    body.skip(40)?;
+                    body.string()?;
+                    body.string()?;
+                }
+                0x0C => {
+                    body.string()?;
+                    body.string_map()?;
+                }
+                0x0D => {
+                    body.skip(16)?;
+                    body.string()?;
+                }
+                _ => {}
+            }
+            at = start + len;
+        }
+        Ok(())
+    }
+    walk(&bytes[MAGIC.min(bytes.len())..], 0).map_err(|(at, m)| (at + MAGIC, m))
+}
+
+/// One topic of an MCAP recording: its samples as (log time ns, value).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Topic {
+    /// The channel's `time_offset_s` metadata (0 when absent).
+    pub offset_s: f64,
+    /// The channel's `unit` metadata, if any.
+    pub unit: Option<String>,
+    pub samples: Vec<(u64, f64)>,
+}
+
+/// Every topic of an MCAP recording of JSON `{"value": v}` messages, as the
+/// pipeline writes them; `file` names it in errors.
+pub fn mcap_topics(file: &str, bytes: &[u8]) -> Result<std::collections::BTreeMap<String, Topic>> {
     if !bytes.starts_with(b"\x89MCAP0\r\n") {
         let found: Vec<String> = bytes.iter().take(8).map(|b| format!("{b:02x}")).collect();
         return Err(Error::data(
@@ -281,7 +470,15 @@ pub fn read_mcap(cfg: &HammerConfig, bytes: &[u8]) -> Result<HammerRecord> {
             "an MCAP file (89 4d 43 41 50 30 0d 0a)",
         ));
     }
-    let mut topics: std::collections::BTreeMap<String, (f64, Vec<(u64, f64)>)> = Default::default();
+    check_mcap_lengths(bytes).map_err(|(at, found)| {
+        Error::data(
+            file,
+            format!("byte {at}"),
+            found,
+            "lengths within their records (an MCAP file, uncompressed as the pipeline writes them)",
+        )
+    })?;
+    let mut topics: std::collections::BTreeMap<String, Topic> = Default::default();
     let stream = mcap::MessageStream::new(bytes)
         .map_err(|e| Error::data(file, "the recording", e.to_string(), "an MCAP file"))?;
     for (index, message) in stream.enumerate() {
@@ -316,21 +513,38 @@ pub fn read_mcap(cfg: &HammerConfig, bytes: &[u8]) -> Result<HammerRecord> {
             .unwrap_or(0.0);
         topics
             .entry(m.channel.topic.clone())
-            .or_insert((offset, Vec::new()))
-            .1
+            .or_insert_with(|| Topic {
+                offset_s: offset,
+                unit: m.channel.metadata.get("unit").cloned(),
+                samples: Vec::new(),
+            })
+            .samples
             .push((m.log_time, value));
     }
+    Ok(topics)
+}
+
+/// Reads one hammer record from an MCAP recording: one channel per signal,
+/// topic `/<column>` (`/force_N`, `/sensor_V`, …), JSON messages
+/// `{"value": v}` at their log times, as the pipeline itself writes them.
+/// A channel's `time_offset_s` metadata, if present, shifts its times.
+pub fn read_mcap(cfg: &HammerConfig, bytes: &[u8]) -> Result<HammerRecord> {
+    let file = cfg.file.as_str();
+    let mut topics = mcap_topics(file, bytes)?;
     let known: Vec<String> = topics.keys().cloned().collect();
     let mut take = |column: &str| -> Result<(f64, Vec<(u64, f64)>)> {
         let topic = format!("/{column}");
-        topics.remove(&topic).ok_or_else(|| {
-            Error::data(
-                file,
-                "the recording",
-                format!("topics {}", known.join(", ")),
-                format!("a topic `{topic}`"),
-            )
-        })
+        topics
+            .remove(&topic)
+            .map(|t| (t.offset_s, t.samples))
+            .ok_or_else(|| {
+                Error::data(
+                    file,
+                    "the recording",
+                    format!("topics {}", known.join(", ")),
+                    format!("a topic `{topic}`"),
+                )
+            })
     };
     let (offset, force) = take(&cfg.force_column)?;
     let time_s: Vec<f64> = force
@@ -647,6 +861,30 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("line 2") && e.contains("never closed"), "{e}");
+    }
+
+    #[test]
+    fn mcap_lengths_past_their_record_are_refused_before_parsing() {
+        // Found by fuzzing: a chunk whose uncompressed size says 2.3 GB made
+        // the mcap crate allocate it before reading anything.
+        let bytes = include_bytes!("../../tests/data/fuzz/mcap-oversized-chunk.mcap");
+        let cfg = HammerConfig::new("h.mcap", 0.1);
+        let e = read_mcap(&cfg, bytes).unwrap_err().to_string();
+        assert!(
+            e.contains("h.mcap, byte ") && e.contains("lengths within their records"),
+            "{e}"
+        );
+        // A string length past its record, in a channel's topic.
+        let good = mcap_file(&[("/force_N", vec![(0, "{\"value\":1}")])]);
+        let at = good
+            .windows(9)
+            .position(|w| w == b"/force_N\0")
+            .or_else(|| good.windows(8).position(|w| w == b"/force_N"))
+            .unwrap();
+        let mut bad = good.clone();
+        bad[at - 4..at].copy_from_slice(&0x7fff_ffffu32.to_le_bytes());
+        let e = read_mcap(&cfg, &bad).unwrap_err().to_string();
+        assert!(e.contains("a string longer than its record"), "{e}");
     }
 
     proptest! {
