@@ -60,7 +60,7 @@ fn csv_table(name: &str, bytes: &[u8]) -> Result<Table> {
         stage: "inspect",
         source,
     };
-    stages::csv::check_quotes(name, bytes).map_err(stage)?;
+    stages::csv::check_fields(name, bytes).map_err(stage)?;
     let df = stages::csv::parse_guarded(name, || {
         CsvReadOptions::default()
             .with_has_header(true)

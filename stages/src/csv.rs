@@ -1,9 +1,12 @@
 //! Shared guards for the text readers (hammer records, frequency responses).
 //!
-//! polars 0.55 panics on a quoted field left open at the end of a file
-//! (found by the `hammer_csv` fuzz target: `0,0,"`), so quotes are checked
-//! here first, and the parse itself runs under `catch_unwind` so that any
-//! other parser panic becomes an error naming the file, never a crash.
+//! polars 0.55 panics on some malformed quoting (found by the `hammer_csv`
+//! fuzz target: a quoted field left open at the end of a file, `0,0,"`, and
+//! a lone quote after text in a field), so every field's quoting is checked
+//! here first against RFC 4180, on one line: lab tables of numbers have no
+//! use for fields that span lines or for control characters. The parse
+//! itself still runs under `catch_unwind`, so that any other parser panic
+//! becomes an error naming the file, never a crash.
 
 use crate::error::{Error, Result};
 use polars::prelude::{DataFrame, PolarsResult};
@@ -21,25 +24,70 @@ pub fn as_text<'a>(file: &str, bytes: &'a [u8]) -> Result<&'a str> {
     })
 }
 
-/// Refuses a line with an odd number of `"`: an unterminated quoted field.
-pub fn check_quotes(file: &str, bytes: &[u8]) -> Result<()> {
-    let mut line = 1;
-    let mut open = false;
-    for &b in bytes {
-        match b {
-            b'"' => open = !open,
-            b'\n' if !open => line += 1,
-            b'\n' => {}
-            _ => {}
+/// Checks every field's quoting: a field is either free of `"` or wholly
+/// quoted (`"…"`, with `""` for a quote inside) and ends on its line; and
+/// no control character other than tab and carriage return appears.
+/// Errors name the line.
+pub fn check_fields(file: &str, bytes: &[u8]) -> Result<()> {
+    let bad = |line: usize, found: &str, expected: &str| {
+        Error::data(file, format!("line {line}"), found, expected)
+    };
+    for (i, raw) in bytes.split(|&b| b == b'\n').enumerate() {
+        let line = i + 1;
+        let text = raw.strip_suffix(b"\r").unwrap_or(raw);
+        if let Some(&c) = text.iter().find(|&&c| c < 0x20 && c != b'\t') {
+            return Err(bad(
+                line,
+                &format!("a control character (byte {c:#04x})"),
+                "text: numbers, names, commas",
+            ));
         }
-    }
-    if open {
-        return Err(Error::data(
-            file,
-            format!("line {line}"),
-            "a quoted field that is never closed",
-            "balanced quotes",
-        ));
+        let mut k = 0;
+        while k <= text.len() {
+            if text.get(k) == Some(&b'"') {
+                // A quoted field: up to the closing quote, which must end it.
+                k += 1;
+                loop {
+                    match (text.get(k), text.get(k + 1)) {
+                        (None, _) => {
+                            return Err(bad(
+                                line,
+                                "a quoted field that is never closed on its line",
+                                "balanced quotes within each field",
+                            ));
+                        }
+                        (Some(b'"'), Some(b'"')) => k += 2,
+                        (Some(b'"'), None | Some(b',')) => {
+                            k += 1;
+                            break;
+                        }
+                        (Some(b'"'), Some(_)) => {
+                            return Err(bad(
+                                line,
+                                "text after a quoted field's closing quote",
+                                "a comma or the line's end after a closing quote",
+                            ));
+                        }
+                        _ => k += 1,
+                    }
+                }
+            } else {
+                let end = text[k..]
+                    .iter()
+                    .position(|&c| c == b',')
+                    .map_or(text.len(), |p| k + p);
+                if text[k..end].contains(&b'"') {
+                    return Err(bad(
+                        line,
+                        "a quote inside an unquoted field",
+                        "quotes only around a whole field",
+                    ));
+                }
+                k = end;
+            }
+            // At a comma (next field) or the end.
+            k += 1;
+        }
     }
     Ok(())
 }
@@ -64,14 +112,42 @@ mod tests {
     use super::*;
 
     #[test]
-    fn open_quotes_are_refused_with_their_line() {
-        let e = check_quotes("x.csv", b"time_s,force_N\n0,0,\"")
+    fn malformed_quoting_is_refused_with_its_line() {
+        let e = check_fields("x.csv", b"time_s,force_N\n0,0,\"")
             .unwrap_err()
             .to_string();
         assert_eq!(
             e,
-            "x.csv, line 2: found a quoted field that is never closed, expected balanced quotes"
+            "x.csv, line 2: found a quoted field that is never closed on its line, expected balanced quotes within each field"
         );
-        assert!(check_quotes("x.csv", b"\"time_s\",\"force_N\"\n0,\"a,\nb\"\n").is_ok());
+        assert!(check_fields("x.csv", b"\"time_s\",\"force \"\"N\"\"\"\r\n0,\"a,b\"\n").is_ok());
+        assert!(check_fields("x.csv", b"a,b\n\n1,2\n").is_ok());
+        // The second fuzzing find: text, then quotes, in one field.
+        let e = check_fields("x.csv", b"t,f\n0,_\"\"0\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("line 2") && e.contains("quote inside an unquoted field"),
+            "{e}"
+        );
+        let e = check_fields("x.csv", b"t,f\n\"0\"1,2\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("after a quoted field"), "{e}");
+        let e = check_fields("x.csv", b"t,f\n0,\x00\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("line 2") && e.contains("control character (byte 0x00)"),
+            "{e}"
+        );
+        // A field may not continue on the next line.
+        assert!(check_fields("x.csv", b"t\n\"a\nb\"\n").is_err());
+    }
+
+    #[test]
+    fn the_fuzzing_finds_are_refused_before_polars_sees_them() {
+        let crash = include_bytes!("../../tests/data/fuzz/hammer-csv-quote-in-field.csv");
+        assert!(check_fields("crash.csv", crash).is_err());
     }
 }

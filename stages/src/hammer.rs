@@ -142,7 +142,7 @@ pub fn read_csv(cfg: &HammerConfig, bytes: &[u8]) -> Result<HammerRecord> {
         .iter()
         .map(|w| Field::new(PlSmallStr::from(*w), DataType::Float64))
         .collect();
-    crate::csv::check_quotes(file, bytes)?;
+    crate::csv::check_fields(file, bytes)?;
     let df = crate::csv::parse_guarded(file, || {
         CsvReadOptions::default()
             .with_has_header(true)

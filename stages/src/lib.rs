@@ -24,6 +24,7 @@ pub mod analytic;
 pub mod banded;
 pub mod bspline;
 pub mod csv;
+pub mod damping;
 pub mod duhamel;
 pub mod dynamics;
 mod error;

@@ -222,7 +222,7 @@ fn column_file(file: &str, bytes: &[u8]) -> Result<Vec<f64>> {
 }
 
 fn csv_response(file: &str, bytes: &[u8]) -> Result<(Vec<f64>, ResponseValues)> {
-    crate::csv::check_quotes(file, bytes)?;
+    crate::csv::check_fields(file, bytes)?;
     let df = crate::csv::parse_guarded(file, || {
         CsvReadOptions::default()
             .with_has_header(true)

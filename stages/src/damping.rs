@@ -1,0 +1,977 @@
+//! Stage `damping`: the Rayleigh coefficients `D = α1·M + α2·K` fitted to
+//! measured open-loop frequency responses (paper §7).
+//!
+//! The model is the collocated PZT loop of §8.1 through the config's sensor
+//! chain: `H(s) = g·B0ᵀ(Ms² + Ds + κK)⁻¹B0·C(s)`, with `C(s)` the chain
+//! (or `s`, an ideal differentiator, when the config has none). The
+//! instrument gain `g` and the stiffness scale `κ` are unknown on a real rig
+//! and are fitted with `α1`, `α2`: a handbook modulus never matches, and a
+//! peak compared at the wrong frequency says nothing about damping. In
+//! modal coordinates each term is `bᵢ²/(s² + (α1 + α2κωᵢ²)s + κωᵢ²)`.
+//!
+//! The objective is the paper's: the RMS of the dB error between measured
+//! and model magnitude. It is taken on the measured bins themselves, at
+//! each resonance found in the data and its neighbours (or over the whole
+//! band), never on interpolated peak maxima. A peak's height is about
+//! `g·bᵢ²/cᵢ`, so heights alone cannot separate the gain from the damping;
+//! the widths and off-resonance levels on the neighbouring bins can. The
+//! parameters are fitted as logarithms, which keeps all four positive, by
+//! argmin's trust-region method on the analytic Jacobian (Gauss–Newton
+//! Hessian `JᵀJ`, Steihaug steps); the start comes from the data
+//! (half-power damping ratios, a line `ζ(ω) = α1/(2ω) + α2ω/2` through them,
+//! levels and frequencies at the peaks). Standard uncertainties come from
+//! the Jacobian at the optimum. An exponential window recorded in a file is
+//! removed by evaluating the model at `s + 1/τ`, which is what the window
+//! does to every mode.
+
+use crate::dynamics::{SensorChain, jw};
+use crate::error::{Error, Result};
+use crate::fem::FemModel;
+use crate::modal::ModalAnalysis;
+use crate::piezo::{self, PiezoConfig};
+use crate::response::FrequencyResponse;
+use argmin::core::{CostFunction, Executor, Gradient, Hessian, State};
+use argmin::solver::trustregion::{Steihaug, TrustRegion};
+use faer::c64;
+use faer::linalg::solvers::DenseSolveCore;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::f64::consts::{LN_10, PI};
+
+/// Which bins the objective compares.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Objective {
+    /// Each measured resonance's bin and its neighbours.
+    #[default]
+    Peaks,
+    /// Every bin in the band.
+    Band,
+}
+
+/// The `[damping]` section.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DampingConfig {
+    /// The open-loop measurements to fit (files as the inventory names
+    /// them); empty: every open-loop measurement.
+    #[serde(default)]
+    pub measurements: Vec<String>,
+    #[serde(default)]
+    pub objective: Objective,
+    /// Bins on each side of a peak's bin (for `peaks`).
+    #[serde(default = "default_neighbours")]
+    pub peak_neighbours: usize,
+    /// Frequency band to use, Hz; default the whole trace.
+    #[serde(default)]
+    pub band_hz: Option<[f64; 2]>,
+    /// How far a peak must rise above the valleys around it to count as a
+    /// resonance, dB.
+    #[serde(default = "default_prominence")]
+    pub min_prominence_db: f64,
+    /// Fit the stiffness scale `κ` too (else κ = 1).
+    #[serde(default = "default_true")]
+    pub fit_stiffness: bool,
+}
+
+fn default_neighbours() -> usize {
+    3
+}
+fn default_prominence() -> f64 {
+    6.0
+}
+fn default_true() -> bool {
+    true
+}
+
+impl Default for DampingConfig {
+    fn default() -> Self {
+        DampingConfig {
+            measurements: Vec::new(),
+            objective: Objective::Peaks,
+            peak_neighbours: default_neighbours(),
+            band_hz: None,
+            min_prominence_db: default_prominence(),
+            fit_stiffness: true,
+        }
+    }
+}
+
+/// The four fitted quantities.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Params {
+    /// 1/s.
+    pub alpha1_per_s: f64,
+    /// s.
+    pub alpha2_s: f64,
+    /// Instrument gain `g`, measured units per model unit.
+    pub gain: f64,
+    /// `κ`: the model's stiffness is `κK` (frequencies `√κ·ωᵢ`).
+    pub stiffness_scale: f64,
+}
+
+impl Params {
+    fn to_log(self) -> Vec<f64> {
+        vec![
+            self.alpha1_per_s.ln(),
+            self.alpha2_s.ln(),
+            self.gain.ln(),
+            self.stiffness_scale.ln(),
+        ]
+    }
+    fn from_log(p: &[f64], fit_stiffness: bool) -> Self {
+        Params {
+            alpha1_per_s: p[0].exp(),
+            alpha2_s: p[1].exp(),
+            gain: p[2].exp(),
+            stiffness_scale: if fit_stiffness { p[3].exp() } else { 1.0 },
+        }
+    }
+}
+
+/// The collocated loop in modal coordinates: each mode's undamped
+/// frequency and its modal input `bᵢ = Xᵢᵀ B0` for the first pair.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LoopModel {
+    /// rad/s.
+    pub omega: Vec<f64>,
+    pub input: Vec<f64>,
+    pub chain: SensorChain,
+}
+
+impl LoopModel {
+    /// The loop of the first PZT pair of `piezo` on `model`, with its modes.
+    pub fn new(
+        model: &FemModel,
+        modes: &ModalAnalysis,
+        piezo: &PiezoConfig,
+        chain: SensorChain,
+    ) -> Result<Self> {
+        chain.validate("sensor_chain")?;
+        let b0 = piezo::forcing(model, piezo)?;
+        let flexible: Vec<usize> = (0..modes.len()).filter(|&i| modes.omega[i] > 0.0).collect();
+        Ok(LoopModel {
+            omega: flexible.iter().map(|&i| modes.omega[i]).collect(),
+            input: flexible
+                .iter()
+                .map(|&i| {
+                    (0..b0.nrows())
+                        .map(|q| modes.shapes[(q, i)] * b0[(q, 0)])
+                        .sum()
+                })
+                .collect(),
+            chain,
+        })
+    }
+
+    /// What follows the modal sum: the chain, or the ideal differentiator.
+    fn output(&self, s: c64) -> c64 {
+        if self.chain.differentiator.is_some() {
+            self.chain.response(s)
+        } else {
+            s * self.chain.response(s)
+        }
+    }
+
+    /// `H(s)` for `params`; `decay` is the exponential window's `1/τ`.
+    pub fn response(&self, p: &Params, f_hz: f64, decay: f64) -> c64 {
+        self.response_and_gradient(p, f_hz, decay).0
+    }
+
+    /// `H` and its derivatives with respect to `ln α1, ln α2, ln g, ln κ`.
+    fn response_and_gradient(&self, p: &Params, f_hz: f64, decay: f64) -> (c64, [c64; 4]) {
+        let s = jw(f_hz) + decay;
+        let k = p.stiffness_scale;
+        let mut sum = c64::new(0.0, 0.0);
+        let mut d = [c64::new(0.0, 0.0); 3];
+        for (w, b) in self.omega.iter().zip(&self.input) {
+            let w2 = w * w;
+            let c = p.alpha1_per_s + p.alpha2_s * k * w2;
+            let r = (s * s + s * c + k * w2).inv();
+            let bb = b * b;
+            let rr = r * r * bb;
+            sum += r * bb;
+            // ∂r/∂c = −r²s and ∂r/∂κ = −r²(ω² + α2ω²s).
+            d[0] -= rr * s * p.alpha1_per_s;
+            d[1] -= rr * s * (p.alpha2_s * k * w2);
+            d[2] -= rr * (s * (p.alpha2_s * w2) + w2) * k;
+        }
+        let out = self.output(s) * p.gain;
+        let h = sum * out;
+        (h, [d[0] * out, d[1] * out, h, d[2] * out])
+    }
+}
+
+/// One measurement prepared for the fit: its magnitude in dB and the
+/// window decay to add to `s`.
+#[derive(Debug, Clone, PartialEq)]
+struct Trace {
+    file: String,
+    freq_hz: Vec<f64>,
+    db: Vec<f64>,
+    decay: f64,
+    peaks: Vec<usize>,
+    /// Bins the objective uses.
+    bins: Vec<usize>,
+}
+
+/// A resonance found in a measurement.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Peak {
+    pub file: String,
+    pub freq_hz: f64,
+    pub level_db: f64,
+    /// The model mode (1-based) whose fitted frequency is nearest.
+    pub mode: usize,
+    /// Damping ratio from the half-power bandwidth, with the exponential
+    /// window's share removed; none where the bins do not resolve it.
+    pub zeta_half_power: Option<f64>,
+    /// `ζ(ω)` of the fitted Rayleigh line at this mode's model frequency.
+    pub zeta_rayleigh: f64,
+}
+
+/// Result of the `damping` stage.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DampingFit {
+    pub params: Params,
+    /// Standard uncertainties, from the Jacobian at the optimum.
+    pub sigma: Params,
+    /// RMS dB error on the bins fitted.
+    pub rms_db: f64,
+    /// RMS dB error over every bin of the band, for comparison.
+    pub rms_db_band: f64,
+    pub bins: usize,
+    pub iterations: u64,
+    pub converged: bool,
+    pub peaks: Vec<Peak>,
+    pub model: LoopModel,
+    pub files: Vec<String>,
+}
+
+/// Local maxima of `db` that rise at least `min_prominence` above the
+/// higher of the two valleys separating them from higher ground.
+pub fn find_peaks(db: &[f64], min_prominence: f64) -> Vec<usize> {
+    let n = db.len();
+    let mut out = Vec::new();
+    for k in 1..n.saturating_sub(1) {
+        if !(db[k] > db[k - 1] && db[k] >= db[k + 1]) {
+            continue;
+        }
+        let valley = |range: &mut dyn Iterator<Item = usize>| {
+            let mut low = db[k];
+            for j in range {
+                if db[j] > db[k] {
+                    break;
+                }
+                low = low.min(db[j]);
+            }
+            low
+        };
+        let left = valley(&mut (0..k).rev());
+        let right = valley(&mut (k + 1..n));
+        if db[k] - left.max(right) >= min_prominence {
+            out.push(k);
+        }
+    }
+    out
+}
+
+/// `ζ ≈ (f₂ − f₁)/(2f₀)` from where the magnitude falls 3 dB below the peak
+/// on either side, interpolated between bins; none when fewer than two bins
+/// lie above the half-power level (the grid does not resolve the peak).
+pub fn half_power_ratio(freq_hz: &[f64], db: &[f64], k: usize) -> Option<f64> {
+    let level = db[k] - 10.0 * 2f64.log10();
+    let cross = |range: &mut dyn Iterator<Item = usize>, step: isize| -> Option<(f64, usize)> {
+        for (inside, j) in range.enumerate() {
+            let next = (j as isize + step) as usize;
+            if db[next] < level {
+                let t = (db[j] - level) / (db[j] - db[next]);
+                return Some((freq_hz[j] + t * (freq_hz[next] - freq_hz[j]), inside));
+            }
+        }
+        None
+    };
+    let (f1, a) = cross(&mut (1..=k).rev(), -1)?;
+    let (f2, b) = cross(&mut (k..freq_hz.len() - 1), 1)?;
+    (a + b >= 2).then(|| (f2 - f1) / (2.0 * freq_hz[k]))
+}
+
+fn prepare(r: &FrequencyResponse, cfg: &DampingConfig) -> Result<Trace> {
+    let file = r.file.clone();
+    let db = r.magnitude_db().ok_or_else(|| {
+        Error::data(
+            &file,
+            "the trace",
+            "a real trace that is not a magnitude",
+            "complex values or a magnitude (linear or dB) to fit",
+        )
+    })?;
+    let (lo, hi) = cfg.band_hz.map_or((f64::MIN, f64::MAX), |[a, b]| (a, b));
+    let keep: Vec<usize> = (0..db.len())
+        .filter(|&k| r.freq_hz[k] > 0.0 && (lo..=hi).contains(&r.freq_hz[k]))
+        .collect();
+    if let Some(&k) = keep.iter().find(|&&k| !db[k].is_finite()) {
+        return Err(Error::data(
+            &file,
+            format!("point {k}"),
+            format!("magnitude {} dB at {} Hz", db[k], r.freq_hz[k]),
+            "a finite, non-zero magnitude",
+        ));
+    }
+    let freq_hz: Vec<f64> = keep.iter().map(|&k| r.freq_hz[k]).collect();
+    let db: Vec<f64> = keep.iter().map(|&k| db[k]).collect();
+    if db.len() < 8 {
+        return Err(Error::data(
+            &file,
+            "the band",
+            format!("{} points", db.len()),
+            "at least 8 points to fit four parameters and see a resonance",
+        ));
+    }
+    let peaks = find_peaks(&db, cfg.min_prominence_db);
+    if peaks.is_empty() {
+        return Err(Error::data(
+            &file,
+            "the band",
+            "no resonance (no peak rises 6 dB or more above its valleys) — a flat trace or a band without modes",
+            format!(
+                "at least one resonance with a prominence of {} dB (damping.min_prominence_db)",
+                cfg.min_prominence_db
+            ),
+        ));
+    }
+    let bins = match cfg.objective {
+        Objective::Band => (0..db.len()).collect(),
+        Objective::Peaks => {
+            let n = cfg.peak_neighbours;
+            let mut b: Vec<usize> = peaks
+                .iter()
+                .flat_map(|&k| k.saturating_sub(n)..=(k + n).min(db.len() - 1))
+                .collect();
+            b.sort_unstable();
+            b.dedup();
+            b
+        }
+    };
+    Ok(Trace {
+        file,
+        freq_hz,
+        db,
+        decay: r.exponential_window_s.map_or(0.0, |t| 1.0 / t),
+        peaks,
+        bins,
+    })
+}
+
+/// The fit's problem for argmin: cost ½Σr² over the chosen bins.
+struct Problem<'a> {
+    model: &'a LoopModel,
+    traces: &'a [Trace],
+    fit_stiffness: bool,
+}
+
+impl Problem<'_> {
+    /// Residuals (dB) and, if asked, their Jacobian rows, over every
+    /// trace's bins; frequencies in parallel.
+    fn residuals(&self, p: &[f64], jacobian: bool) -> (Vec<f64>, Vec<[f64; 4]>) {
+        let params = Params::from_log(p, self.fit_stiffness);
+        let to_db = 20.0 / LN_10;
+        let per: Vec<(f64, [f64; 4])> = self
+            .traces
+            .iter()
+            .flat_map(|t| t.bins.iter().map(move |&k| (t, k)))
+            .collect::<Vec<_>>()
+            .par_iter()
+            .with_min_len(64)
+            .map(|&(t, k)| {
+                let (h, d) = self
+                    .model
+                    .response_and_gradient(&params, t.freq_hz[k], t.decay);
+                let r = 20.0 * h.norm().log10() - t.db[k];
+                let mut row = [0.0; 4];
+                if jacobian {
+                    for i in 0..4 {
+                        row[i] = to_db * (d[i] / h).re;
+                    }
+                    if !self.fit_stiffness {
+                        row[3] = 0.0;
+                    }
+                }
+                (r, row)
+            })
+            .collect();
+        per.into_iter().unzip()
+    }
+}
+
+impl CostFunction for Problem<'_> {
+    type Param = Vec<f64>;
+    type Output = f64;
+    fn cost(&self, p: &Vec<f64>) -> std::result::Result<f64, argmin::core::Error> {
+        let (r, _) = self.residuals(p, false);
+        Ok(0.5 * r.iter().map(|v| v * v).sum::<f64>())
+    }
+}
+
+impl Gradient for Problem<'_> {
+    type Param = Vec<f64>;
+    type Gradient = Vec<f64>;
+    fn gradient(&self, p: &Vec<f64>) -> std::result::Result<Vec<f64>, argmin::core::Error> {
+        let (r, j) = self.residuals(p, true);
+        let mut g = vec![0.0; 4];
+        for (ri, row) in r.iter().zip(&j) {
+            for i in 0..4 {
+                g[i] += ri * row[i];
+            }
+        }
+        Ok(g)
+    }
+}
+
+/// Trust-region iterations per round, and rounds at most.
+const ROUND_ITERATIONS: u64 = 8;
+const MAX_ROUNDS: usize = 25;
+
+impl Hessian for Problem<'_> {
+    type Param = Vec<f64>;
+    type Hessian = Vec<Vec<f64>>;
+    /// The Gauss–Newton Hessian `JᵀJ` (the residuals' curvature is left out,
+    /// as it vanishes at a good fit).
+    fn hessian(&self, p: &Vec<f64>) -> std::result::Result<Vec<Vec<f64>>, argmin::core::Error> {
+        let (_, j) = self.residuals(p, true);
+        let mut h = vec![vec![0.0; 4]; 4];
+        for row in &j {
+            for a in 0..4 {
+                for b in 0..4 {
+                    h[a][b] += row[a] * row[b];
+                }
+            }
+        }
+        // A fixed κ leaves a zero row: give it unit curvature so the step
+        // there is zero rather than undefined.
+        if !self.fit_stiffness {
+            h[3][3] = 1.0;
+        }
+        Ok(h)
+    }
+}
+
+/// The starting point, from the data: the stiffness scale that puts the
+/// strongest model mode under the strongest peak, a Rayleigh line through
+/// the half-power damping ratios, and the gain that matches the levels.
+fn start(model: &LoopModel, traces: &[Trace], fit_stiffness: bool) -> Params {
+    let t0 = &traces[0];
+    let strongest = *t0
+        .peaks
+        .iter()
+        .max_by(|&&a, &&b| t0.db[a].total_cmp(&t0.db[b]))
+        .expect("a peak");
+    let w_peak = 2.0 * PI * t0.freq_hz[strongest];
+    // The model mode that peaks highest within a factor 1.5 of it.
+    let nearest = (0..model.omega.len())
+        .filter(|&i| (model.omega[i] / w_peak).ln().abs() < 1.5f64.ln())
+        .max_by(|&a, &b| {
+            let level = |i: usize| model.input[i].powi(2) / model.omega[i];
+            level(a).total_cmp(&level(b))
+        })
+        .or_else(|| {
+            (0..model.omega.len()).min_by(|&a, &b| {
+                (model.omega[a] / w_peak)
+                    .ln()
+                    .abs()
+                    .total_cmp(&(model.omega[b] / w_peak).ln().abs())
+            })
+        })
+        .unwrap_or(0);
+    let kappa = if fit_stiffness && !model.omega.is_empty() {
+        (w_peak / model.omega[nearest]).powi(2)
+    } else {
+        1.0
+    };
+    // ζ(ω) = α1/(2ω) + α2ω/2 by least squares on the resolved peaks.
+    let mut pts = Vec::new();
+    for t in traces {
+        for &k in &t.peaks {
+            if let Some(z) = half_power_ratio(&t.freq_hz, &t.db, k) {
+                let w = 2.0 * PI * t.freq_hz[k];
+                let z = z - t.decay / w;
+                if z > 0.0 {
+                    pts.push((w, z));
+                }
+            }
+        }
+    }
+    let (mut a1, mut a2) = (0.0, 0.0);
+    if pts.len() >= 2 {
+        let (mut s11, mut s12, mut s22, mut y1, mut y2) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for &(w, z) in &pts {
+            let (u, v) = (0.5 / w, 0.5 * w);
+            s11 += u * u;
+            s12 += u * v;
+            s22 += v * v;
+            y1 += u * z;
+            y2 += v * z;
+        }
+        let det = s11 * s22 - s12 * s12;
+        if det.abs() > 0.0 {
+            a1 = (s22 * y1 - s12 * y2) / det;
+            a2 = (s11 * y2 - s12 * y1) / det;
+        }
+    }
+    let zeta0 = pts.first().map_or(0.01, |p| p.1);
+    // Neither coefficient may start at zero (they are fitted as logarithms):
+    // give a missing one a share of the first peak's damping.
+    let w0 = pts.first().map_or(w_peak, |p| p.0);
+    if a1.is_nan() || a1 <= 0.0 {
+        a1 = 0.1 * zeta0 * 2.0 * w0;
+    }
+    if a2.is_nan() || a2 <= 0.0 {
+        a2 = 0.1 * zeta0 * 2.0 / w0;
+    }
+    let mut p = Params {
+        alpha1_per_s: a1,
+        alpha2_s: a2,
+        gain: 1.0,
+        stiffness_scale: kappa,
+    };
+    // The gain that matches the peaks' levels on average (in dB).
+    let mut offsets = Vec::new();
+    for t in traces {
+        for &k in &t.peaks {
+            let h = model.response(&p, t.freq_hz[k], t.decay).norm();
+            offsets.push(t.db[k] - 20.0 * h.log10());
+        }
+    }
+    offsets.sort_by(f64::total_cmp);
+    p.gain = 10f64.powf(offsets[offsets.len() / 2] / 20.0);
+    p
+}
+
+/// Runs the fit on the measurements named by `cfg` (or all open-loop ones).
+pub fn fit(
+    model: &LoopModel,
+    responses: &[FrequencyResponse],
+    cfg: &DampingConfig,
+) -> Result<DampingFit> {
+    if !(cfg.min_prominence_db.is_finite() && cfg.min_prominence_db > 0.0) {
+        return Err(Error::invalid(
+            "damping.min_prominence_db",
+            cfg.min_prominence_db,
+            "a positive number of dB",
+        ));
+    }
+    if let Some([a, b]) = cfg.band_hz
+        && !(a.is_finite() && b.is_finite() && a < b)
+    {
+        return Err(Error::invalid(
+            "damping.band_hz",
+            format!("[{a}, {b}]"),
+            "[low, high] with low < high, Hz",
+        ));
+    }
+    let chosen: Vec<&FrequencyResponse> = if cfg.measurements.is_empty() {
+        responses
+            .iter()
+            .filter(|r| r.role == crate::response::Role::OpenLoop)
+            .collect()
+    } else {
+        cfg.measurements
+            .iter()
+            .map(|f| {
+                responses.iter().find(|r| &r.file == f).ok_or_else(|| {
+                    Error::invalid(
+                        "damping.measurements",
+                        format!("{f:?}"),
+                        "files listed as [[response]] entries in the config",
+                    )
+                })
+            })
+            .collect::<Result<_>>()?
+    };
+    if chosen.is_empty() {
+        return Err(Error::invalid(
+            "damping.measurements",
+            "no open-loop measurement",
+            "at least one [[response]] with role = \"open_loop\" to fit",
+        ));
+    }
+    if model.omega.is_empty() {
+        return Err(Error::numerical(
+            "damping fit",
+            "the model has no flexible mode",
+        ));
+    }
+    let traces = chosen
+        .iter()
+        .map(|r| prepare(r, cfg))
+        .collect::<Result<Vec<_>>>()?;
+    let problem = Problem {
+        model,
+        traces: &traces,
+        fit_stiffness: cfg.fit_stiffness,
+    };
+    let m: usize = traces.iter().map(|t| t.bins.len()).sum();
+    let p_count = if cfg.fit_stiffness { 4 } else { 3 };
+    if m <= p_count {
+        return Err(Error::data(
+            &traces[0].file,
+            "the bins fitted",
+            format!("{m} bins"),
+            format!(
+                "more bins than the {p_count} parameters (widen damping.peak_neighbours or use objective = \"band\")"
+            ),
+        ));
+    }
+    let x0 = start(model, &traces, cfg.fit_stiffness).to_log();
+    let numerical =
+        |e: argmin::core::Error| Error::numerical("damping fit (trust region)", e.to_string());
+    // Trust-region Gauss–Newton: the Hessian is JᵀJ and each step solves
+    // the model problem by Steihaug's truncated CG. The solver has no
+    // stopping test of its own, so it runs in rounds of a few iterations
+    // until the cost and the parameters stop changing.
+    let mut x = x0;
+    let mut cost = problem.cost(&x).map_err(numerical)?;
+    let (mut iterations, mut converged) = (0u64, false);
+    for _round in 0..MAX_ROUNDS {
+        let solver = TrustRegion::new(Steihaug::new().with_max_iters(20))
+            .with_radius(0.5)
+            .map_err(numerical)?;
+        let result = Executor::new(
+            Problem {
+                model,
+                traces: &traces,
+                fit_stiffness: cfg.fit_stiffness,
+            },
+            solver,
+        )
+        .configure(|state| state.param(x.clone()).max_iters(ROUND_ITERATIONS))
+        .run()
+        .map_err(numerical)?;
+        let state = result.state();
+        iterations += state.get_iter();
+        let next = state.get_best_param().cloned().unwrap_or_else(|| x.clone());
+        let next_cost = problem.cost(&next).map_err(numerical)?;
+        let step = next
+            .iter()
+            .zip(&x)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        let settled =
+            (cost - next_cost).abs() <= 1e-12 * cost.max(f64::MIN_POSITIVE) || step <= 1e-12;
+        if next_cost <= cost {
+            x = next;
+            cost = next_cost;
+        }
+        if settled || cost == 0.0 {
+            converged = true;
+            break;
+        }
+    }
+    let best = x;
+    let params = Params::from_log(&best, cfg.fit_stiffness);
+    let (r, j) = problem.residuals(&best, true);
+    if r.iter().any(|v| !v.is_finite()) {
+        return Err(Error::numerical(
+            "damping fit",
+            "the model's response is not finite at the optimum",
+        ));
+    }
+    let ssr: f64 = r.iter().map(|v| v * v).sum();
+    let rms_db = (ssr / m as f64).sqrt();
+    // Covariance of the log parameters: s²(JᵀJ)⁻¹, s² = SSR/(m − p).
+    let s2 = ssr / (m - p_count) as f64;
+    let jtj = faer::Mat::<f64>::from_fn(p_count, p_count, |a, b| {
+        j.iter().map(|row| row[a] * row[b]).sum()
+    });
+    let sigma_log = match jtj.llt(faer::Side::Lower) {
+        Ok(llt) => {
+            let inv = llt.inverse();
+            (0..4)
+                .map(|i| {
+                    if i < p_count {
+                        (s2 * inv[(i, i)]).max(0.0).sqrt()
+                    } else {
+                        0.0
+                    }
+                })
+                .collect::<Vec<_>>()
+        }
+        Err(_) => {
+            return Err(Error::numerical(
+                "damping fit",
+                "the parameters are not identifiable from these bins (JᵀJ is singular); \
+                 use more bins (damping.peak_neighbours) or the whole band",
+            ));
+        }
+    };
+    let sigma = Params {
+        alpha1_per_s: params.alpha1_per_s * sigma_log[0],
+        alpha2_s: params.alpha2_s * sigma_log[1],
+        gain: params.gain * sigma_log[2],
+        stiffness_scale: params.stiffness_scale * sigma_log[3],
+    };
+    // Every bin of the band, for the baseline a reader compares with.
+    let mut band = Vec::new();
+    for t in &traces {
+        for k in 0..t.db.len() {
+            band.push(
+                20.0 * model
+                    .response(&params, t.freq_hz[k], t.decay)
+                    .norm()
+                    .log10()
+                    - t.db[k],
+            );
+        }
+    }
+    let rms_db_band = (band.iter().map(|v| v * v).sum::<f64>() / band.len() as f64).sqrt();
+    let rayleigh = |w: f64| params.alpha1_per_s / (2.0 * w) + params.alpha2_s * w / 2.0;
+    let mut peaks = Vec::new();
+    for t in &traces {
+        for &k in &t.peaks {
+            let w = 2.0 * PI * t.freq_hz[k];
+            let mode = (0..model.omega.len())
+                .min_by(|&a, &b| {
+                    let d = |i: usize| {
+                        (model.omega[i] * params.stiffness_scale.sqrt() / w)
+                            .ln()
+                            .abs()
+                    };
+                    d(a).total_cmp(&d(b))
+                })
+                .unwrap_or(0);
+            let wm = model.omega[mode] * params.stiffness_scale.sqrt();
+            peaks.push(Peak {
+                file: t.file.clone(),
+                freq_hz: t.freq_hz[k],
+                level_db: t.db[k],
+                mode: mode + 1,
+                zeta_half_power: half_power_ratio(&t.freq_hz, &t.db, k).map(|z| z - t.decay / w),
+                zeta_rayleigh: rayleigh(wm),
+            });
+        }
+    }
+    Ok(DampingFit {
+        params,
+        sigma,
+        rms_db,
+        rms_db_band,
+        bins: m,
+        iterations,
+        converged,
+        peaks,
+        model: model.clone(),
+        files: traces.iter().map(|t| t.file.clone()).collect(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dynamics::{Butterworth, Differentiator};
+    use crate::fem::{self, BeamConfig};
+    use crate::modal::{self, ModalConfig};
+    use crate::response::{ResponseValues, Role};
+
+    fn chain() -> SensorChain {
+        SensorChain {
+            differentiator: Some(Differentiator {
+                gain_s: 0.01,
+                corner_hz: 16_000.0,
+            }),
+            anti_alias: Some(Butterworth {
+                order: 4,
+                cutoff_hz: 5000.0,
+            }),
+        }
+    }
+
+    fn loop_model() -> LoopModel {
+        let m = fem::run(&BeamConfig::paper(20)).unwrap();
+        let modes = modal::run(&m, &ModalConfig::default()).unwrap();
+        LoopModel::new(&m, &modes, &PiezoConfig::pzt5a_at_root(), chain()).unwrap()
+    }
+
+    fn truth() -> Params {
+        Params {
+            alpha1_per_s: 1.5,
+            alpha2_s: 2.0e-6,
+            gain: 150.0,
+            stiffness_scale: 1.04,
+        }
+    }
+
+    /// A swept-sine trace of `model` at `p`, with complex noise of relative
+    /// size `noise` from a fixed linear congruential stream.
+    fn measured(model: &LoopModel, p: &Params, noise: f64, seed: u64) -> FrequencyResponse {
+        let n = 801;
+        let freq: Vec<f64> = (0..n)
+            .map(|k| 5.0 * 1000f64.powf(k as f64 / (n - 1) as f64))
+            .collect();
+        let mut state = seed;
+        let mut normal = || {
+            // Sum of 12 uniforms − 6: a normal good to the 4th moment.
+            (0..12)
+                .map(|_| {
+                    state = state
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    (state >> 11) as f64 / (1u64 << 53) as f64
+                })
+                .sum::<f64>()
+                - 6.0
+        };
+        let h: Vec<c64> = freq
+            .iter()
+            .map(|&f| {
+                model.response(p, f, 0.0)
+                    * (c64::new(normal(), normal()) * (noise / 2f64.sqrt()) + 1.0)
+            })
+            .collect();
+        FrequencyResponse {
+            file: "open.dat".into(),
+            role: Role::OpenLoop,
+            gain: None,
+            quantity: None,
+            freq_hz: freq,
+            values: ResponseValues::Complex {
+                re: h.iter().map(|v| v.re).collect(),
+                im: h.iter().map(|v| v.im).collect(),
+            },
+            exponential_window_s: None,
+        }
+    }
+
+    #[test]
+    fn analytic_gradient_matches_central_differences() {
+        let model = loop_model();
+        let p = truth();
+        for f in [13.0, 80.0, 420.0, 2400.0] {
+            let (_, d) = model.response_and_gradient(&p, f, 0.3);
+            let x = p.to_log();
+            for i in 0..4 {
+                let step = 1e-6;
+                let (mut a, mut b) = (x.clone(), x.clone());
+                a[i] += step;
+                b[i] -= step;
+                let fd = (model.response(&Params::from_log(&a, true), f, 0.3)
+                    - model.response(&Params::from_log(&b, true), f, 0.3))
+                    / (2.0 * step);
+                assert!(
+                    (fd - d[i]).norm() <= 1e-6 * d[i].norm().max(1e-12),
+                    "f={f} i={i}: {fd} vs {}",
+                    d[i]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn noise_free_data_give_back_the_parameters_to_1e_6() {
+        let model = loop_model();
+        let p = truth();
+        let fit = fit(
+            &model,
+            &[measured(&model, &p, 0.0, 1)],
+            &DampingConfig::default(),
+        )
+        .unwrap();
+        let rel = |a: f64, b: f64| (a / b - 1.0).abs();
+        assert!(
+            rel(fit.params.alpha1_per_s, p.alpha1_per_s) < 1e-6,
+            "{:?}",
+            fit.params
+        );
+        assert!(
+            rel(fit.params.alpha2_s, p.alpha2_s) < 1e-6,
+            "{:?}",
+            fit.params
+        );
+        assert!(rel(fit.params.gain, p.gain) < 1e-6, "{:?}", fit.params);
+        assert!(
+            rel(fit.params.stiffness_scale, p.stiffness_scale) < 1e-6,
+            "{:?}",
+            fit.params
+        );
+        assert!(fit.rms_db < 1e-6 && fit.converged, "{} dB", fit.rms_db);
+        assert!(fit.peaks.len() >= 5, "{:?}", fit.peaks);
+    }
+
+    #[test]
+    fn noisy_data_put_the_truth_within_two_standard_uncertainties() {
+        let model = loop_model();
+        let p = truth();
+        let cfg = DampingConfig {
+            objective: Objective::Band,
+            ..DampingConfig::default()
+        };
+        let mut inside = 0;
+        for seed in 1..=5 {
+            let fit = fit(&model, &[measured(&model, &p, 0.01, seed)], &cfg).unwrap();
+            let ok = (fit.params.alpha1_per_s - p.alpha1_per_s).abs()
+                <= 2.0 * fit.sigma.alpha1_per_s
+                && (fit.params.alpha2_s - p.alpha2_s).abs() <= 2.0 * fit.sigma.alpha2_s;
+            inside += usize::from(ok);
+            assert!(fit.sigma.alpha1_per_s > 0.0 && fit.sigma.alpha1_per_s < 0.2 * p.alpha1_per_s);
+        }
+        // Each of α1, α2 lies within 2σ with probability 0.95: both, in at
+        // least four of five runs.
+        assert!(inside >= 4, "{inside} of 5");
+    }
+
+    #[test]
+    fn traces_that_cannot_be_fitted_are_refused_with_a_reason() {
+        let model = loop_model();
+        let mut flat = measured(&model, &truth(), 0.0, 1);
+        flat.values = ResponseValues::Complex {
+            re: vec![1.0; 801],
+            im: vec![0.0; 801],
+        };
+        let e = fit(&model, &[flat.clone()], &DampingConfig::default())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("open.dat") && e.contains("no resonance"), "{e}");
+        // A band between resonances.
+        let cfg = DampingConfig {
+            band_hz: Some([25.0, 60.0]),
+            ..DampingConfig::default()
+        };
+        let e = fit(&model, &[measured(&model, &truth(), 0.0, 1)], &cfg)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("no resonance"), "{e}");
+        // Shorter than the parameters.
+        let mut short = measured(&model, &truth(), 0.0, 1);
+        short.freq_hz.truncate(5);
+        short.values = ResponseValues::Complex {
+            re: vec![1.0, 2.0, 9.0, 2.0, 1.0],
+            im: vec![0.0; 5],
+        };
+        let e = fit(&model, &[short], &DampingConfig::default())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("5 points") && e.contains("at least 8"), "{e}");
+        let e = fit(&model, &[], &DampingConfig::default())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("damping.measurements"), "{e}");
+    }
+
+    #[test]
+    fn peaks_and_half_power_widths_of_a_known_resonance() {
+        // One mode at 100 Hz with ζ = 0.02 on a fine grid.
+        let f: Vec<f64> = (0..4001).map(|k| 50.0 + k as f64 * 0.025).collect();
+        let db: Vec<f64> = f
+            .iter()
+            .map(|&x| {
+                let r = x / 100.0;
+                -10.0 * ((1.0 - r * r).powi(2) + (2.0 * 0.02 * r).powi(2)).log10()
+            })
+            .collect();
+        let peaks = find_peaks(&db, 6.0);
+        assert_eq!(peaks.len(), 1);
+        assert!((f[peaks[0]] - 100.0 * (1.0 - 2.0 * 0.02f64.powi(2)).sqrt()).abs() < 0.02);
+        let z = half_power_ratio(&f, &db, peaks[0]).unwrap();
+        assert!((z - 0.02).abs() < 2e-4, "{z}");
+        assert!(find_peaks(&vec![0.0; 50], 6.0).is_empty());
+    }
+}
