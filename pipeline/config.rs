@@ -10,6 +10,7 @@
 use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
+use stages::damping::DampingConfig;
 use stages::dynamics::SensorChain;
 use stages::fem::BeamConfig;
 use stages::hammer::HammerConfig;
@@ -39,6 +40,9 @@ pub struct Config {
     /// Analyzer frequency responses (stage `response`), one `[[response]]` each.
     #[serde(default)]
     pub response: Vec<ResponseConfig>,
+    /// The Rayleigh damping fit (stage `damping`).
+    #[serde(default)]
+    pub damping: DampingConfig,
 }
 
 /// A parsed config and where it came from.

@@ -10,6 +10,7 @@ use crate::artifact::Produced;
 use crate::config::Config;
 use crate::error::{Error, Result};
 use serde::de::DeserializeOwned;
+use stages::damping::{self, DampingFit, LoopModel};
 use stages::fem::{self, FemModel};
 use stages::figure;
 use stages::hammer;
@@ -233,6 +234,74 @@ fn run_response(ctx: &Context) -> Result<Produced> {
     Ok(produced.json("responses", &summary))
 }
 
+/// Headline numbers of the damping fit, for users and the report.
+#[derive(serde::Serialize)]
+struct DampingSummary<'a> {
+    alpha1_per_s: f64,
+    alpha1_sigma: f64,
+    alpha2_s: f64,
+    alpha2_sigma: f64,
+    gain: f64,
+    gain_sigma: f64,
+    stiffness_scale: f64,
+    stiffness_scale_sigma: f64,
+    rms_db: f64,
+    rms_db_band: f64,
+    bins: usize,
+    iterations: u64,
+    converged: bool,
+    files: &'a [String],
+    peaks: &'a [damping::Peak],
+}
+
+fn run_damping(ctx: &Context) -> Result<Produced> {
+    let model: FemModel = ctx.upstream("fem")?;
+    let modes: ModalAnalysis = ctx.upstream("modal")?;
+    let responses: Vec<response::FrequencyResponse> = ctx.upstream("response")?;
+    let c = ctx.config;
+    let lm = ctx.check(LoopModel::new(
+        &model,
+        &modes,
+        &c.piezo,
+        c.sensor_chain,
+        c.damping.patches_in_model,
+    ))?;
+    let fit: DampingFit = ctx.check(damping::fit(&lm, &responses, &c.damping))?;
+    let tables = ctx.check(damping::fit_tables(&fit, &responses, &c.damping, |f| {
+        format!("fit_{}", table_name(f))
+    }))?;
+    let magnitude = ctx.check(figure::render(
+        "fit_magnitude",
+        &damping::magnitude_chart(&fit, &tables[0]),
+    ))?;
+    let ratios = ctx.check(figure::render(
+        "damping_ratios",
+        &damping::ratio_chart(&fit),
+    ))?;
+    let summary = DampingSummary {
+        alpha1_per_s: fit.params.alpha1_per_s,
+        alpha1_sigma: fit.sigma.alpha1_per_s,
+        alpha2_s: fit.params.alpha2_s,
+        alpha2_sigma: fit.sigma.alpha2_s,
+        gain: fit.params.gain,
+        gain_sigma: fit.sigma.gain,
+        stiffness_scale: fit.params.stiffness_scale,
+        stiffness_scale_sigma: fit.sigma.stiffness_scale,
+        rms_db: fit.rms_db,
+        rms_db_band: fit.rms_db_band,
+        bins: fit.bins,
+        iterations: fit.iterations,
+        converged: fit.converged,
+        files: &fit.files,
+        peaks: &fit.peaks,
+    };
+    let mut produced = Produced::new(&fit).json("damping", &summary);
+    for t in &tables {
+        produced = produced.table(t)?;
+    }
+    Ok(produced.figure(magnitude).figure(ratios))
+}
+
 /// An output file stem for a raw file: its path with separators and the
 /// extension folded, so `hammer/tip 1.csv` becomes `hammer_tip_1`.
 fn table_name(file: &str) -> String {
@@ -285,5 +354,14 @@ pub static STAGES: &[Stage] = &[
         params: &["response"],
         raw_inputs: response_files,
         run: run_response,
+    },
+    Stage {
+        name: "damping",
+        version: 1,
+        about: "Rayleigh damping fitted to the measured open loop, Figure 7-1 (paper §7)",
+        upstream: &["fem", "modal", "response"],
+        params: &["damping", "piezo", "sensor_chain"],
+        raw_inputs: no_raw,
+        run: run_damping,
     },
 ];

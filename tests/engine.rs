@@ -9,10 +9,13 @@ use std::time::{Duration, Instant};
 fn fresh_run_computes_all_and_a_second_run_nothing() {
     let p = Project::new();
     let first = p.ok(&["run", "all"]);
-    assert_eq!(computed(&first), ["fem", "modal", "hammer", "response"]);
+    assert_eq!(
+        computed(&first),
+        ["fem", "modal", "hammer", "response", "damping"]
+    );
     let second = p.ok(&["run", "all"]);
     assert!(computed(&second).is_empty(), "{second}");
-    assert_eq!(outcomes(&second).len(), 4);
+    assert_eq!(outcomes(&second).len(), 5);
     insta::assert_snapshot!("second_run", without_timings(&second));
     insta::assert_snapshot!("status_fresh", p.ok(&["status"]));
 }
@@ -23,6 +26,7 @@ fn a_param_edit_recomputes_exactly_its_dependents_and_status_says_why() {
     p.ok(&["run", "all"]);
     p.edit_config("figure_modes = 4", "figure_modes = 3");
     insta::assert_snapshot!("status_after_modal_edit", p.ok(&["status"]));
+    // modal's result is unchanged (only its figure is), so damping stays fresh.
     assert_eq!(computed(&p.ok(&["run", "all"])), ["modal"]);
 
     p.edit_config("elements = 20", "elements = 24");
@@ -36,7 +40,7 @@ fn a_param_edit_recomputes_exactly_its_dependents_and_status_says_why() {
         "{status}"
     );
     let run = p.ok(&["run", "all"]);
-    assert_eq!(computed(&run), ["fem", "modal"]);
+    assert_eq!(computed(&run), ["fem", "modal", "damping"]);
     assert!(run.contains("upstream result changed: fem"), "{run}");
 }
 
@@ -64,15 +68,20 @@ fn run_one_stage_runs_what_is_stale_upstream_and_force_and_downstream() {
     assert_eq!(computed(&forced), ["fem"]);
     assert!(forced.contains("(forced)"), "{forced}");
     // Forcing fem with --downstream reaches modal, which stays fresh: fem's
-    // recomputed result is identical, so nothing downstream changed.
+    // recomputed result is identical, so nothing downstream changed. It
+    // also reaches damping, never run, which needs response first.
     let down = p.ok(&["run", "fem", "--force", "--downstream"]);
     assert_eq!(
         outcomes(&down),
         [
             ("fem".into(), "computed".into()),
-            ("modal".into(), "fresh".into())
+            ("modal".into(), "fresh".into()),
+            ("response".into(), "computed".into()),
+            ("damping".into(), "computed".into())
         ]
     );
+    let again = p.ok(&["run", "fem", "--force", "--downstream"]);
+    assert_eq!(computed(&again), ["fem"], "{again}");
 }
 
 #[test]
@@ -242,7 +251,7 @@ fn bad_input_at_every_entry_point_is_named() {
     assert_eq!(r.status, 1);
     assert_eq!(
         r.stderr,
-        "error: unknown stage `modl`: expected `all` or one of fem, modal, hammer, response\n"
+        "error: unknown stage `modl`: expected `all` or one of fem, modal, hammer, response, damping\n"
     );
     let r = p.run(&["--config", "configs/missing.toml", "run", "all"]);
     assert!(
@@ -318,7 +327,7 @@ fn raw_files_are_judged_by_their_bytes() {
     with_hammer_record(&p);
     assert_eq!(
         computed(&p.ok(&["run", "all"])),
-        ["fem", "modal", "hammer", "response"]
+        ["fem", "modal", "hammer", "response", "damping"]
     );
     assert!(p.path("results/hammer/hammer_tip.parquet").exists());
     assert!(p.path("results/hammer/hammer_tip.mcap").exists());
@@ -340,7 +349,10 @@ fn raw_files_are_judged_by_their_bytes() {
     assert!((summary["peak_force_n"].as_f64().unwrap() - 150.0).abs() < 1e-6);
     // The beam's length is part of the hammer stage's params; its mesh is not.
     p.edit_config("elements = 20", "elements = 22");
-    assert_eq!(computed(&p.ok(&["run", "all"])), ["fem", "modal"]);
+    assert_eq!(
+        computed(&p.ok(&["run", "all"])),
+        ["fem", "modal", "damping"]
+    );
 }
 
 #[test]

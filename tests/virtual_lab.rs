@@ -140,3 +140,34 @@ fn run_all_ingests_every_shipped_file_into_tables_with_units() {
         .unwrap();
     assert_eq!(expwin["exponential_window_s"], 1.0);
 }
+
+#[test]
+fn the_damping_fit_recovers_the_virtual_labs_rayleigh_coefficients() {
+    // The truth's beam, patches, gains and chain all differ from the
+    // nominal model; the fit must still land within 5 % of the truth's α1
+    // and α2, with the truth inside three of its standard uncertainties.
+    let p = Project::new();
+    p.ok(&["run", "damping"]);
+    let truth: toml::Value = toml::from_str(&p.read("raw_data/virtual_lab/truth.toml")).unwrap();
+    let fit: serde_json::Value =
+        serde_json::from_str(&p.read("results/damping/damping.json")).unwrap();
+    for (key, sigma, truth_key) in [
+        ("alpha1_per_s", "alpha1_sigma", "alpha1_per_s"),
+        ("alpha2_s", "alpha2_sigma", "alpha2_s"),
+    ] {
+        let (got, sd) = (fit[key].as_f64().unwrap(), fit[sigma].as_f64().unwrap());
+        let want = truth["damping"][truth_key].as_float().unwrap();
+        assert!(
+            (got / want - 1.0).abs() < 0.05,
+            "{key}: {got} against the truth's {want}"
+        );
+        assert!(
+            (got - want).abs() < 3.0 * sd,
+            "{key}: {got} ± {sd} against {want}"
+        );
+    }
+    assert!(fit["converged"].as_bool().unwrap());
+    assert!(fit["rms_db"].as_f64().unwrap() < 1.5, "{}", fit["rms_db"]);
+    assert!(p.path("results/damping/fit_magnitude.svg").exists());
+    assert!(p.path("results/damping/damping_ratios.png").exists());
+}

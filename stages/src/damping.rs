@@ -27,9 +27,11 @@
 use crate::dynamics::{SensorChain, jw};
 use crate::error::{Error, Result};
 use crate::fem::FemModel;
+use crate::figure::{Axis, LineChart, Series};
 use crate::modal::ModalAnalysis;
 use crate::piezo::{self, PiezoConfig};
 use crate::response::FrequencyResponse;
+use crate::table::{Table, Values};
 use argmin::core::{CostFunction, Executor, Gradient, Hessian, State};
 use argmin::solver::trustregion::{Steihaug, TrustRegion};
 use faer::c64;
@@ -69,9 +71,33 @@ pub struct DampingConfig {
     /// resonance, dB.
     #[serde(default = "default_prominence")]
     pub min_prominence_db: f64,
-    /// Fit the stiffness scale `κ` too (else κ = 1).
-    #[serde(default = "default_true")]
-    pub fit_stiffness: bool,
+    /// How the model's frequencies follow the measurement.
+    #[serde(default)]
+    pub frequencies: Frequencies,
+    /// Include the bonded pairs' mass and bending stiffness in the model
+    /// (the paper's model leaves them out; on a thin beam they shift mode
+    /// shapes near the patch by several per cent).
+    #[serde(default = "default_patches")]
+    pub patches_in_model: bool,
+}
+
+fn default_patches() -> bool {
+    true
+}
+
+/// How the model's natural frequencies are fitted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Frequencies {
+    /// Each mode with a measured resonance gets its own stiffness factor,
+    /// so every peak is compared at its own frequency; the other modes
+    /// take the factors' geometric mean.
+    #[default]
+    PerMode,
+    /// One stiffness scale `κ` for all modes.
+    Scale,
+    /// The model's frequencies as computed (κ = 1).
+    Fixed,
 }
 
 fn default_neighbours() -> usize {
@@ -79,9 +105,6 @@ fn default_neighbours() -> usize {
 }
 fn default_prominence() -> f64 {
     6.0
-}
-fn default_true() -> bool {
-    true
 }
 
 impl Default for DampingConfig {
@@ -92,13 +115,14 @@ impl Default for DampingConfig {
             peak_neighbours: default_neighbours(),
             band_hz: None,
             min_prominence_db: default_prominence(),
-            fit_stiffness: true,
+            frequencies: Frequencies::PerMode,
+            patches_in_model: true,
         }
     }
 }
 
-/// The four fitted quantities.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+/// The fitted quantities.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Params {
     /// 1/s.
     pub alpha1_per_s: f64,
@@ -106,26 +130,61 @@ pub struct Params {
     pub alpha2_s: f64,
     /// Instrument gain `g`, measured units per model unit.
     pub gain: f64,
-    /// `κ`: the model's stiffness is `κK` (frequencies `√κ·ωᵢ`).
+    /// `κ`: the model's stiffness is `κK` (frequencies `√κ·ωᵢ`); with
+    /// per-mode factors, their geometric mean, which the other modes take.
     pub stiffness_scale: f64,
+    /// Per-mode stiffness factors `(mode index from 0, νⱼ)`: that mode's
+    /// frequency is `√νⱼ·ωᵢ`.
+    #[serde(default)]
+    pub mode_scales: Vec<(usize, f64)>,
 }
 
 impl Params {
-    fn to_log(self) -> Vec<f64> {
-        vec![
-            self.alpha1_per_s.ln(),
-            self.alpha2_s.ln(),
-            self.gain.ln(),
-            self.stiffness_scale.ln(),
-        ]
-    }
-    fn from_log(p: &[f64], fit_stiffness: bool) -> Self {
-        Params {
-            alpha1_per_s: p[0].exp(),
-            alpha2_s: p[1].exp(),
-            gain: p[2].exp(),
-            stiffness_scale: if fit_stiffness { p[3].exp() } else { 1.0 },
+    /// The parameter vector: `ln α1, ln α2, ln g`, then `ln νⱼ` (per mode)
+    /// or `ln κ` (one scale) or nothing (fixed).
+    fn to_log(&self, f: Frequencies) -> Vec<f64> {
+        let mut x = vec![self.alpha1_per_s.ln(), self.alpha2_s.ln(), self.gain.ln()];
+        match f {
+            Frequencies::PerMode => x.extend(self.mode_scales.iter().map(|m| m.1.ln())),
+            Frequencies::Scale => x.push(self.stiffness_scale.ln()),
+            Frequencies::Fixed => {}
         }
+        x
+    }
+
+    /// The inverse of [`Params::to_log`], with the modes of `like`.
+    fn from_log(x: &[f64], f: Frequencies, like: &Params) -> Self {
+        let mode_scales: Vec<(usize, f64)> = match f {
+            Frequencies::PerMode => like
+                .mode_scales
+                .iter()
+                .zip(&x[3..])
+                .map(|(m, v)| (m.0, v.exp()))
+                .collect(),
+            _ => Vec::new(),
+        };
+        let stiffness_scale = match f {
+            Frequencies::PerMode if !mode_scales.is_empty() => {
+                (x[3..].iter().sum::<f64>() / mode_scales.len() as f64).exp()
+            }
+            Frequencies::Scale => x[3].exp(),
+            _ => 1.0,
+        };
+        Params {
+            alpha1_per_s: x[0].exp(),
+            alpha2_s: x[1].exp(),
+            gain: x[2].exp(),
+            stiffness_scale,
+            mode_scales,
+        }
+    }
+
+    /// Mode `i`'s stiffness factor.
+    fn factor(&self, i: usize) -> f64 {
+        self.mode_scales
+            .iter()
+            .find(|m| m.0 == i)
+            .map_or(self.stiffness_scale, |m| m.1)
     }
 }
 
@@ -140,25 +199,30 @@ pub struct LoopModel {
 }
 
 impl LoopModel {
-    /// The loop of the first PZT pair of `piezo` on `model`, with its modes.
+    /// The loop of the first PZT pair of `piezo` on `model`, with its modes;
+    /// with `patches`, the modes of the beam carrying the pairs' mass and
+    /// stiffness (the paper's model leaves them out) instead of `modes`.
     pub fn new(
         model: &FemModel,
         modes: &ModalAnalysis,
         piezo: &PiezoConfig,
         chain: SensorChain,
+        patches: bool,
     ) -> Result<Self> {
         chain.validate("sensor_chain")?;
         let b0 = piezo::forcing(model, piezo)?;
-        let flexible: Vec<usize> = (0..modes.len()).filter(|&i| modes.omega[i] > 0.0).collect();
+        let (omega2, shapes) = if patches {
+            piezo::bonded_modes(model, piezo)?
+        } else {
+            (modes.eigenvalues.clone(), modes.shapes.clone())
+        };
+        let rigid = model.rigid_body_modes();
+        let flexible: Vec<usize> = (rigid..omega2.len()).filter(|&i| omega2[i] > 0.0).collect();
         Ok(LoopModel {
-            omega: flexible.iter().map(|&i| modes.omega[i]).collect(),
+            omega: flexible.iter().map(|&i| omega2[i].sqrt()).collect(),
             input: flexible
                 .iter()
-                .map(|&i| {
-                    (0..b0.nrows())
-                        .map(|q| modes.shapes[(q, i)] * b0[(q, 0)])
-                        .sum()
-                })
+                .map(|&i| (0..b0.nrows()).map(|q| shapes[(q, i)] * b0[(q, 0)]).sum())
                 .collect(),
             chain,
         })
@@ -175,30 +239,56 @@ impl LoopModel {
 
     /// `H(s)` for `params`; `decay` is the exponential window's `1/τ`.
     pub fn response(&self, p: &Params, f_hz: f64, decay: f64) -> c64 {
-        self.response_and_gradient(p, f_hz, decay).0
+        self.response_and_gradient(p, f_hz, decay, Frequencies::Fixed)
+            .0
     }
 
-    /// `H` and its derivatives with respect to `ln α1, ln α2, ln g, ln κ`.
-    fn response_and_gradient(&self, p: &Params, f_hz: f64, decay: f64) -> (c64, [c64; 4]) {
+    /// `H` and its derivatives with respect to the parameter vector of
+    /// [`Params::to_log`] for frequencies `f`.
+    fn response_and_gradient(
+        &self,
+        p: &Params,
+        f_hz: f64,
+        decay: f64,
+        f: Frequencies,
+    ) -> (c64, Vec<c64>) {
         let s = jw(f_hz) + decay;
-        let k = p.stiffness_scale;
-        let mut sum = c64::new(0.0, 0.0);
-        let mut d = [c64::new(0.0, 0.0); 3];
-        for (w, b) in self.omega.iter().zip(&self.input) {
+        let zero = c64::new(0.0, 0.0);
+        let mut sum = zero;
+        let (mut d1, mut d2) = (zero, zero);
+        let extra = match f {
+            Frequencies::PerMode => p.mode_scales.len(),
+            Frequencies::Scale => 1,
+            Frequencies::Fixed => 0,
+        };
+        let mut dk = vec![zero; extra];
+        let share = 1.0 / p.mode_scales.len().max(1) as f64;
+        for (i, (w, b)) in self.omega.iter().zip(&self.input).enumerate() {
             let w2 = w * w;
+            let k = p.factor(i);
             let c = p.alpha1_per_s + p.alpha2_s * k * w2;
             let r = (s * s + s * c + k * w2).inv();
-            let bb = b * b;
-            let rr = r * r * bb;
-            sum += r * bb;
-            // ∂r/∂c = −r²s and ∂r/∂κ = −r²(ω² + α2ω²s).
-            d[0] -= rr * s * p.alpha1_per_s;
-            d[1] -= rr * s * (p.alpha2_s * k * w2);
-            d[2] -= rr * (s * (p.alpha2_s * w2) + w2) * k;
+            let rr = r * r * (b * b);
+            sum += r * (b * b);
+            // ∂r/∂c = −r²s; ∂r/∂(ln k) = −r²(1 + α2s)·kω².
+            d1 -= rr * s * p.alpha1_per_s;
+            d2 -= rr * s * (p.alpha2_s * k * w2);
+            let dlnk = -(rr * (s * p.alpha2_s + 1.0) * (k * w2));
+            match f {
+                Frequencies::PerMode => match p.mode_scales.iter().position(|m| m.0 == i) {
+                    Some(j) => dk[j] += dlnk,
+                    // The geometric mean moves with every factor.
+                    None => dk.iter_mut().for_each(|d| *d += dlnk * share),
+                },
+                Frequencies::Scale => dk[0] += dlnk,
+                Frequencies::Fixed => {}
+            }
         }
         let out = self.output(s) * p.gain;
         let h = sum * out;
-        (h, [d[0] * out, d[1] * out, h, d[2] * out])
+        let mut grad = vec![d1 * out, d2 * out, h];
+        grad.extend(dk.into_iter().map(|d| d * out));
+        (h, grad)
     }
 }
 
@@ -367,16 +457,18 @@ fn prepare(r: &FrequencyResponse, cfg: &DampingConfig) -> Result<Trace> {
 struct Problem<'a> {
     model: &'a LoopModel,
     traces: &'a [Trace],
-    fit_stiffness: bool,
+    frequencies: Frequencies,
+    /// Which modes carry their own factors.
+    like: &'a Params,
 }
 
 impl Problem<'_> {
     /// Residuals (dB) and, if asked, their Jacobian rows, over every
     /// trace's bins; frequencies in parallel.
-    fn residuals(&self, p: &[f64], jacobian: bool) -> (Vec<f64>, Vec<[f64; 4]>) {
-        let params = Params::from_log(p, self.fit_stiffness);
+    fn residuals(&self, x: &[f64], jacobian: bool) -> (Vec<f64>, Vec<Vec<f64>>) {
+        let params = Params::from_log(x, self.frequencies, self.like);
         let to_db = 20.0 / LN_10;
-        let per: Vec<(f64, [f64; 4])> = self
+        let per: Vec<(f64, Vec<f64>)> = self
             .traces
             .iter()
             .flat_map(|t| t.bins.iter().map(move |&k| (t, k)))
@@ -384,23 +476,36 @@ impl Problem<'_> {
             .par_iter()
             .with_min_len(64)
             .map(|&(t, k)| {
-                let (h, d) = self
-                    .model
-                    .response_and_gradient(&params, t.freq_hz[k], t.decay);
+                let (h, d) = self.model.response_and_gradient(
+                    &params,
+                    t.freq_hz[k],
+                    t.decay,
+                    self.frequencies,
+                );
                 let r = 20.0 * h.norm().log10() - t.db[k];
-                let mut row = [0.0; 4];
-                if jacobian {
-                    for i in 0..4 {
-                        row[i] = to_db * (d[i] / h).re;
-                    }
-                    if !self.fit_stiffness {
-                        row[3] = 0.0;
-                    }
-                }
+                let row = if jacobian {
+                    d.iter().map(|di| to_db * (di / h).re).collect()
+                } else {
+                    Vec::new()
+                };
                 (r, row)
             })
             .collect();
         per.into_iter().unzip()
+    }
+
+    fn jtj(&self, x: &[f64]) -> Vec<Vec<f64>> {
+        let (_, j) = self.residuals(x, true);
+        let n = x.len();
+        let mut h = vec![vec![0.0; n]; n];
+        for row in &j {
+            for a in 0..n {
+                for b in 0..n {
+                    h[a][b] += row[a] * row[b];
+                }
+            }
+        }
+        h
     }
 }
 
@@ -418,9 +523,9 @@ impl Gradient for Problem<'_> {
     type Gradient = Vec<f64>;
     fn gradient(&self, p: &Vec<f64>) -> std::result::Result<Vec<f64>, argmin::core::Error> {
         let (r, j) = self.residuals(p, true);
-        let mut g = vec![0.0; 4];
+        let mut g = vec![0.0; p.len()];
         for (ri, row) in r.iter().zip(&j) {
-            for i in 0..4 {
+            for i in 0..p.len() {
                 g[i] += ri * row[i];
             }
         }
@@ -438,28 +543,14 @@ impl Hessian for Problem<'_> {
     /// The Gauss–Newton Hessian `JᵀJ` (the residuals' curvature is left out,
     /// as it vanishes at a good fit).
     fn hessian(&self, p: &Vec<f64>) -> std::result::Result<Vec<Vec<f64>>, argmin::core::Error> {
-        let (_, j) = self.residuals(p, true);
-        let mut h = vec![vec![0.0; 4]; 4];
-        for row in &j {
-            for a in 0..4 {
-                for b in 0..4 {
-                    h[a][b] += row[a] * row[b];
-                }
-            }
-        }
-        // A fixed κ leaves a zero row: give it unit curvature so the step
-        // there is zero rather than undefined.
-        if !self.fit_stiffness {
-            h[3][3] = 1.0;
-        }
-        Ok(h)
+        Ok(self.jtj(p))
     }
 }
 
 /// The starting point, from the data: the stiffness scale that puts the
 /// strongest model mode under the strongest peak, a Rayleigh line through
 /// the half-power damping ratios, and the gain that matches the levels.
-fn start(model: &LoopModel, traces: &[Trace], fit_stiffness: bool) -> Params {
+fn start(model: &LoopModel, traces: &[Trace], frequencies: Frequencies) -> Params {
     let t0 = &traces[0];
     let strongest = *t0
         .peaks
@@ -483,10 +574,39 @@ fn start(model: &LoopModel, traces: &[Trace], fit_stiffness: bool) -> Params {
             })
         })
         .unwrap_or(0);
-    let kappa = if fit_stiffness && !model.omega.is_empty() {
+    let kappa = if frequencies != Frequencies::Fixed {
         (w_peak / model.omega[nearest]).powi(2)
     } else {
         1.0
+    };
+    // Per mode: each peak's own factor, for the mode nearest it (the
+    // stronger peak where two claim one mode).
+    let mut mode_scales: Vec<(usize, f64, f64)> = Vec::new();
+    if frequencies == Frequencies::PerMode {
+        for t in traces {
+            for &k in &t.peaks {
+                let w = 2.0 * PI * t.freq_hz[k];
+                let Some(i) = (0..model.omega.len()).min_by(|&a, &b| {
+                    let d = |i: usize| (kappa.sqrt() * model.omega[i] / w).ln().abs();
+                    d(a).total_cmp(&d(b))
+                }) else {
+                    continue;
+                };
+                let nu = (w / model.omega[i]).powi(2);
+                match mode_scales.iter_mut().find(|m| m.0 == i) {
+                    Some(m) if m.2 >= t.db[k] => {}
+                    Some(m) => *m = (i, nu, t.db[k]),
+                    None => mode_scales.push((i, nu, t.db[k])),
+                }
+            }
+        }
+        mode_scales.sort_by_key(|m| m.0);
+    }
+    let mode_scales: Vec<(usize, f64)> = mode_scales.into_iter().map(|m| (m.0, m.1)).collect();
+    let kappa = if mode_scales.is_empty() {
+        kappa
+    } else {
+        (mode_scales.iter().map(|m| m.1.ln()).sum::<f64>() / mode_scales.len() as f64).exp()
     };
     // ζ(ω) = α1/(2ω) + α2ω/2 by least squares on the resolved peaks.
     let mut pts = Vec::new();
@@ -533,6 +653,7 @@ fn start(model: &LoopModel, traces: &[Trace], fit_stiffness: bool) -> Params {
         alpha2_s: a2,
         gain: 1.0,
         stiffness_scale: kappa,
+        mode_scales,
     };
     // The gain that matches the peaks' levels on average (in dB).
     let mut offsets = Vec::new();
@@ -605,13 +726,16 @@ pub fn fit(
         .iter()
         .map(|r| prepare(r, cfg))
         .collect::<Result<Vec<_>>>()?;
+    let initial = start(model, &traces, cfg.frequencies);
     let problem = Problem {
         model,
         traces: &traces,
-        fit_stiffness: cfg.fit_stiffness,
+        frequencies: cfg.frequencies,
+        like: &initial,
     };
     let m: usize = traces.iter().map(|t| t.bins.len()).sum();
-    let p_count = if cfg.fit_stiffness { 4 } else { 3 };
+    let x0 = initial.to_log(cfg.frequencies);
+    let p_count = x0.len();
     if m <= p_count {
         return Err(Error::data(
             &traces[0].file,
@@ -622,7 +746,6 @@ pub fn fit(
             ),
         ));
     }
-    let x0 = start(model, &traces, cfg.fit_stiffness).to_log();
     let numerical =
         |e: argmin::core::Error| Error::numerical("damping fit (trust region)", e.to_string());
     // Trust-region Gauss–Newton: the Hessian is JᵀJ and each step solves
@@ -640,7 +763,8 @@ pub fn fit(
             Problem {
                 model,
                 traces: &traces,
-                fit_stiffness: cfg.fit_stiffness,
+                frequencies: cfg.frequencies,
+                like: &initial,
             },
             solver,
         )
@@ -668,7 +792,7 @@ pub fn fit(
         }
     }
     let best = x;
-    let params = Params::from_log(&best, cfg.fit_stiffness);
+    let params = Params::from_log(&best, cfg.frequencies, &initial);
     let (r, j) = problem.residuals(&best, true);
     if r.iter().any(|v| !v.is_finite()) {
         return Err(Error::numerical(
@@ -683,32 +807,39 @@ pub fn fit(
     let jtj = faer::Mat::<f64>::from_fn(p_count, p_count, |a, b| {
         j.iter().map(|row| row[a] * row[b]).sum()
     });
-    let sigma_log = match jtj.llt(faer::Side::Lower) {
-        Ok(llt) => {
-            let inv = llt.inverse();
-            (0..4)
-                .map(|i| {
-                    if i < p_count {
-                        (s2 * inv[(i, i)]).max(0.0).sqrt()
-                    } else {
-                        0.0
-                    }
-                })
-                .collect::<Vec<_>>()
+    let Ok(llt) = jtj.llt(faer::Side::Lower) else {
+        return Err(Error::numerical(
+            "damping fit",
+            "the parameters are not identifiable from these bins (JᵀJ is singular); \
+             use more bins (damping.peak_neighbours) or the whole band",
+        ));
+    };
+    let cov = llt.inverse();
+    let sd = |i: usize| (s2 * cov[(i, i)]).max(0.0).sqrt();
+    // κ: ln κ itself, or the mean of the ln νⱼ (variance 1ᵀC1/m²).
+    let sd_kappa = match cfg.frequencies {
+        Frequencies::Scale => sd(3),
+        Frequencies::PerMode if p_count > 3 => {
+            let n = p_count - 3;
+            let total: f64 = (3..p_count)
+                .flat_map(|a| (3..p_count).map(move |b| (a, b)))
+                .map(|(a, b)| cov[(a, b)])
+                .sum();
+            (s2 * total).max(0.0).sqrt() / n as f64
         }
-        Err(_) => {
-            return Err(Error::numerical(
-                "damping fit",
-                "the parameters are not identifiable from these bins (JᵀJ is singular); \
-                 use more bins (damping.peak_neighbours) or the whole band",
-            ));
-        }
+        _ => 0.0,
     };
     let sigma = Params {
-        alpha1_per_s: params.alpha1_per_s * sigma_log[0],
-        alpha2_s: params.alpha2_s * sigma_log[1],
-        gain: params.gain * sigma_log[2],
-        stiffness_scale: params.stiffness_scale * sigma_log[3],
+        alpha1_per_s: params.alpha1_per_s * sd(0),
+        alpha2_s: params.alpha2_s * sd(1),
+        gain: params.gain * sd(2),
+        stiffness_scale: params.stiffness_scale * sd_kappa,
+        mode_scales: params
+            .mode_scales
+            .iter()
+            .enumerate()
+            .map(|(j, m)| (m.0, m.1 * sd(3 + j)))
+            .collect(),
     };
     // Every bin of the band, for the baseline a reader compares with.
     let mut band = Vec::new();
@@ -731,15 +862,11 @@ pub fn fit(
             let w = 2.0 * PI * t.freq_hz[k];
             let mode = (0..model.omega.len())
                 .min_by(|&a, &b| {
-                    let d = |i: usize| {
-                        (model.omega[i] * params.stiffness_scale.sqrt() / w)
-                            .ln()
-                            .abs()
-                    };
+                    let d = |i: usize| (model.omega[i] * params.factor(i).sqrt() / w).ln().abs();
                     d(a).total_cmp(&d(b))
                 })
                 .unwrap_or(0);
-            let wm = model.omega[mode] * params.stiffness_scale.sqrt();
+            let wm = model.omega[mode] * params.factor(mode).sqrt();
             peaks.push(Peak {
                 file: t.file.clone(),
                 freq_hz: t.freq_hz[k],
@@ -762,6 +889,108 @@ pub fn fit(
         model: model.clone(),
         files: traces.iter().map(|t| t.file.clone()).collect(),
     })
+}
+
+/// The fitted model beside each measurement it was fitted to:
+/// `freq_hz, measured_db, model_db, fitted` (whether the bin is in the
+/// objective: 1 or 0), one table per measurement.
+pub fn fit_tables(
+    fit: &DampingFit,
+    responses: &[FrequencyResponse],
+    cfg: &DampingConfig,
+    name: impl Fn(&str) -> String,
+) -> Result<Vec<Table>> {
+    let mut out = Vec::new();
+    for file in &fit.files {
+        let r = responses
+            .iter()
+            .find(|r| &r.file == file)
+            .expect("fitted files are responses");
+        let t = prepare(r, cfg)?;
+        let model: Vec<f64> = t
+            .freq_hz
+            .iter()
+            .map(|&f| 20.0 * fit.model.response(&fit.params, f, t.decay).norm().log10())
+            .collect();
+        let mut fitted = vec![0i64; t.db.len()];
+        t.bins.iter().for_each(|&k| fitted[k] = 1);
+        out.push(
+            Table::new(&name(file))
+                .with("freq_hz", Some("Hz"), Values::F64(t.freq_hz.clone()))
+                .with("measured_db", Some("dB"), Values::F64(t.db.clone()))
+                .with("model_db", Some("dB"), Values::F64(model))
+                .with("fitted", None, Values::I64(fitted)),
+        );
+    }
+    Ok(out)
+}
+
+/// Figure 7-1: measured and fitted magnitude of the first measurement.
+pub fn magnitude_chart(fit: &DampingFit, table: &Table) -> LineChart {
+    let col = |i: usize| match &table.columns[i].values {
+        Values::F64(v) => v.clone(),
+        _ => unreachable!("fit tables hold floats"),
+    };
+    let (f, measured, model) = (col(0), col(1), col(2));
+    LineChart {
+        title: format!(
+            "Open loop: measured and fitted (α1 = {:.4} 1/s, α2 = {:.3e} s, RMS {:.2} dB)",
+            fit.params.alpha1_per_s, fit.params.alpha2_s, fit.rms_db
+        ),
+        x_label: "frequency (Hz)".into(),
+        y_label: "magnitude (dB)".into(),
+        x_axis: Axis::Log,
+        series: vec![
+            Series {
+                label: format!("measured ({})", fit.files[0]),
+                points: f.iter().copied().zip(measured).collect(),
+            },
+            Series {
+                label: "fitted model".into(),
+                points: f.iter().copied().zip(model).collect(),
+            },
+        ],
+    }
+}
+
+/// Damping ratio against frequency: the fitted Rayleigh line and each
+/// resonance's half-power estimate, where two parameters cannot fit all.
+pub fn ratio_chart(fit: &DampingFit) -> LineChart {
+    let measured: Vec<(f64, f64)> = fit
+        .peaks
+        .iter()
+        .filter_map(|p| Some((p.freq_hz, p.zeta_half_power?)))
+        .collect();
+    let (lo, hi) = fit.peaks.iter().fold((f64::MAX, 0.0f64), |(a, b), p| {
+        (a.min(p.freq_hz), b.max(p.freq_hz))
+    });
+    let line = (0..=200)
+        .map(|k| {
+            let f = lo * 0.7 * (hi * 1.4 / (lo * 0.7)).powf(k as f64 / 200.0);
+            let w = 2.0 * PI * f;
+            (
+                f,
+                fit.params.alpha1_per_s / (2.0 * w) + fit.params.alpha2_s * w / 2.0,
+            )
+        })
+        .collect();
+    let mut series = vec![Series {
+        label: "Rayleigh fit ζ(ω) = α1/(2ω) + α2·ω/2".into(),
+        points: line,
+    }];
+    if !measured.is_empty() {
+        series.push(Series {
+            label: "half-power bandwidth, per resonance".into(),
+            points: measured,
+        });
+    }
+    LineChart {
+        title: "Damping ratio per mode".into(),
+        x_label: "frequency (Hz)".into(),
+        y_label: "damping ratio ζ".into(),
+        x_axis: Axis::Log,
+        series,
+    }
 }
 
 #[cfg(test)]
@@ -788,7 +1017,7 @@ mod tests {
     fn loop_model() -> LoopModel {
         let m = fem::run(&BeamConfig::paper(20)).unwrap();
         let modes = modal::run(&m, &ModalConfig::default()).unwrap();
-        LoopModel::new(&m, &modes, &PiezoConfig::pzt5a_at_root(), chain()).unwrap()
+        LoopModel::new(&m, &modes, &PiezoConfig::pzt5a_at_root(), chain(), true).unwrap()
     }
 
     fn truth() -> Params {
@@ -797,6 +1026,7 @@ mod tests {
             alpha2_s: 2.0e-6,
             gain: 150.0,
             stiffness_scale: 1.04,
+            mode_scales: Vec::new(),
         }
     }
 
@@ -844,23 +1074,32 @@ mod tests {
     #[test]
     fn analytic_gradient_matches_central_differences() {
         let model = loop_model();
-        let p = truth();
-        for f in [13.0, 80.0, 420.0, 2400.0] {
-            let (_, d) = model.response_and_gradient(&p, f, 0.3);
-            let x = p.to_log();
-            for i in 0..4 {
-                let step = 1e-6;
-                let (mut a, mut b) = (x.clone(), x.clone());
-                a[i] += step;
-                b[i] -= step;
-                let fd = (model.response(&Params::from_log(&a, true), f, 0.3)
-                    - model.response(&Params::from_log(&b, true), f, 0.3))
-                    / (2.0 * step);
-                assert!(
-                    (fd - d[i]).norm() <= 1e-6 * d[i].norm().max(1e-12),
-                    "f={f} i={i}: {fd} vs {}",
-                    d[i]
-                );
+        let mut per_mode = truth();
+        per_mode.mode_scales = vec![(0, 1.03), (2, 1.05), (4, 1.02)];
+        per_mode.stiffness_scale = (1.03f64 * 1.05 * 1.02).powf(1.0 / 3.0);
+        for (f, p) in [
+            (Frequencies::Scale, truth()),
+            (Frequencies::PerMode, per_mode),
+        ] {
+            let x = p.to_log(f);
+            for hz in [13.0, 80.0, 420.0, 2400.0] {
+                let (_, d) = model.response_and_gradient(&p, hz, 0.3, f);
+                assert_eq!(d.len(), x.len());
+                for i in 0..x.len() {
+                    let step = 1e-6;
+                    let (mut a, mut b) = (x.clone(), x.clone());
+                    a[i] += step;
+                    b[i] -= step;
+                    let fd = (model.response(&Params::from_log(&a, f, &p), hz, 0.3)
+                        - model.response(&Params::from_log(&b, f, &p), hz, 0.3))
+                        / (2.0 * step);
+                    // Central differences are good to O(step²) ≈ 1e-12 relative.
+                    assert!(
+                        (fd - d[i]).norm() <= 1e-6 * d[i].norm().max(1e-12),
+                        "{f:?} {hz} Hz, parameter {i}: {fd} vs {}",
+                        d[i]
+                    );
+                }
             }
         }
     }

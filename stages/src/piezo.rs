@@ -12,6 +12,7 @@
 use crate::banded::SymBanded;
 use crate::error::{Error, Result};
 use crate::fem::{self, FemModel};
+use crate::modal;
 use serde::{Deserialize, Serialize};
 
 /// One pair's place on the beam.
@@ -176,6 +177,52 @@ pub fn added_mass_and_stiffness(
     ))
 }
 
+/// How many of the lowest modes [`bonded_modes`] takes from the banded
+/// solver; it computes twice as many, since the top of its block converges
+/// last.
+const ACCURATE_MODES: usize = 12;
+
+/// Every mode of the beam with its bonded pairs, `(K + ΔK, M + ΔM)`:
+/// ascending `ω²` and mass-normalised shapes.
+///
+/// The dense solver alone loses relative accuracy on low modes as
+/// ε·λmax/λᵢ (1e-5 on a 240-element beam's first mode), so the lowest
+/// [`ACCURATE_MODES`] of a large model come from the banded solver, whose
+/// refined solves keep their digits, and the dense solver supplies the
+/// rest, for which its accuracy is ample.
+pub fn bonded_modes(model: &FemModel, piezo: &PiezoConfig) -> Result<(Vec<f64>, faer::Mat<f64>)> {
+    let (dm, dk) = added_mass_and_stiffness(model, piezo)?;
+    let kd = model.mass.kd().max(dm.kd());
+    let sum = |a: &SymBanded, b: &SymBanded| {
+        let mut out = SymBanded::zeros(a.n(), kd);
+        for i in 0..a.n() {
+            for j in i.saturating_sub(kd)..=i {
+                out.add(i, j, a.get(i, j) + b.get(i, j));
+            }
+        }
+        out
+    };
+    let (m, k) = (sum(&model.mass, &dm), sum(&model.stiffness, &dk));
+    let all = modal::dense_eigenpairs(&k.to_dense(), &m.to_dense())?;
+    let (mut values, mut vectors) = (all.eigenvalues, all.vectors);
+    // On small models the dense solver is accurate enough, and a subspace
+    // block of twice the modes would be most of the space.
+    let n = values.len();
+    if n >= 8 * ACCURATE_MODES {
+        let accurate = modal::banded_lowest_eigenpairs(
+            &k,
+            &m,
+            2 * ACCURATE_MODES,
+            model.rigid_body_modes() > 0,
+        )?;
+        values[..ACCURATE_MODES].copy_from_slice(&accurate.eigenvalues[..ACCURATE_MODES]);
+        vectors
+            .subcols_mut(0, ACCURATE_MODES)
+            .copy_from(accurate.vectors.subcols(0, ACCURATE_MODES));
+    }
+    Ok((values, vectors))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -263,6 +310,41 @@ mod tests {
                 assert!((k1.get(i, j) - k2.get(i, j)).abs() <= 1e-12 * k1.get(i, i).abs());
             }
         }
+    }
+
+    #[test]
+    fn bonded_modes_solve_their_pencil_and_stiffen_the_root() {
+        let m = model(120);
+        let p = PiezoConfig::pzt5a_at_root();
+        let (w2, x) = bonded_modes(&m, &p).unwrap();
+        let (dm, dk) = added_mass_and_stiffness(&m, &p).unwrap();
+        let (mm, kk) = (
+            m.mass.to_dense() + dm.to_dense(),
+            m.stiffness.to_dense() + dk.to_dense(),
+        );
+        for i in [0, 1, 4, 11, 12, 30] {
+            let v = x.col(i);
+            let r = &kk * v - (&mm * v) * w2[i];
+            // Backward error: the residual against ‖K‖‖x‖, the size of its
+            // own rounding (‖Kx‖ would be far smaller for a low mode). The
+            // banded modes stop at the subspace iteration's tolerance, 1e-10;
+            // the dense ones are at rounding, near 1e-15.
+            let scale = kk.norm_l2() * v.norm_l2();
+            let tolerance = if i < ACCURATE_MODES { 1e-10 } else { 1e-13 };
+            assert!(
+                r.norm_l2() <= tolerance * scale,
+                "mode {i}: {}",
+                r.norm_l2() / scale
+            );
+            let mass = (v.transpose() * (&mm * v)).abs();
+            assert!(
+                (mass - 1.0).abs() < 1e-10,
+                "mode {i} mass-normalised: {mass}"
+            );
+        }
+        // A stiff, heavy patch at the clamped root raises the first mode.
+        let bare = modal::run(&m, &modal::ModalConfig::default()).unwrap();
+        assert!(w2[0].sqrt() > bare.omega[0]);
     }
 
     #[test]

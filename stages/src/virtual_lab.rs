@@ -27,7 +27,6 @@
 //! truth's seed and the file's name), so the bytes are reproducible and
 //! adding a file leaves the others unchanged.
 
-use crate::banded::SymBanded;
 use crate::duhamel::RampStep;
 use crate::dynamics::{Mode, RayleighDamping, SensorChain, jw, modal_receptance};
 use crate::error::{Error, Result};
@@ -431,42 +430,6 @@ impl Truth {
     }
 }
 
-/// How many of the lowest truth modes come from the banded solver.
-const ACCURATE_MODES: usize = 24;
-
-/// Eigenpairs of `(K + ΔK, M + ΔM)`, mass-normalised, all of them.
-///
-/// The dense solver alone loses relative accuracy on low modes as
-/// ε·λmax/λᵢ (1e-5 on a 240-element beam's first mode), so the lowest
-/// [`ACCURATE_MODES`] come from the banded solver, whose refined solves keep
-/// their digits, and the dense solver supplies the rest, for which its
-/// accuracy is ample.
-fn eigenpairs(model: &FemModel, extra: Option<&PiezoConfig>) -> Result<(Vec<f64>, faer::Mat<f64>)> {
-    let (mut m, mut k) = (model.mass.clone(), model.stiffness.clone());
-    if let Some(p) = extra {
-        let (dm, dk) = piezo::added_mass_and_stiffness(model, p)?;
-        let kd = m.kd().max(dm.kd());
-        let sum = |a: &SymBanded, b: &SymBanded| {
-            let mut out = SymBanded::zeros(a.n(), kd);
-            for i in 0..a.n() {
-                for j in i.saturating_sub(kd)..=i {
-                    out.add(i, j, a.get(i, j) + b.get(i, j));
-                }
-            }
-            out
-        };
-        m = sum(&m, &dm);
-        k = sum(&k, &dk);
-    }
-    let all = modal::dense_eigenpairs(&k.to_dense(), &m.to_dense())?;
-    let (mut values, mut vectors) = (all.eigenvalues, all.vectors);
-    let low = ACCURATE_MODES.min(values.len());
-    let accurate = modal::banded_lowest_eigenpairs(&k, &m, low, model.rigid_body_modes() > 0)?;
-    values[..low].copy_from_slice(&accurate.eigenvalues);
-    vectors.subcols_mut(0, low).copy_from(&accurate.vectors);
-    Ok((values, vectors))
-}
-
 /// The gain the nominal model prescribes: `γ = (1 − r)·‖T‖∞` and, for one
 /// pair, `G = 1/γ − 1/γ0` with `γ0 = g·Σ bᵢ²/(2ζᵢωᵢ)`, the bound `B0ᵀD⁻¹B0`
 /// in modal coordinates, where `T(s) = g·s·B0ᵀ(Ms² + Ds + K)⁻¹B0` and `g`
@@ -523,7 +486,7 @@ pub fn generate(truth: &Truth, nominal: &Nominal) -> Result<VirtualLab> {
     truth.validate()?;
     let truth_model = fem::run(&truth.beam)?;
     let b0 = piezo::forcing(&truth_model, &truth.piezo)?;
-    let eigen = eigenpairs(&truth_model, Some(&truth.piezo))?;
+    let eigen = piezo::bonded_modes(&truth_model, &truth.piezo)?;
     let plant = Plant::new(
         truth_model,
         eigen,
@@ -1051,7 +1014,7 @@ mod tests {
     fn truth_differs_from_the_nominal_model_as_a_real_beam_does() {
         let t = truth();
         let truth_model = fem::run(&t.beam).unwrap();
-        let (w, _) = eigenpairs(&truth_model, Some(&t.piezo)).unwrap();
+        let (w, _) = piezo::bonded_modes(&truth_model, &t.piezo).unwrap();
         let nominal_model = fem::run(&BeamConfig::paper(20)).unwrap();
         let n = modal::run(&nominal_model, &ModalConfig::default()).unwrap();
         for i in 0..5 {
@@ -1079,7 +1042,7 @@ mod tests {
         let h = h.clone();
         let model = fem::run(&t.beam).unwrap();
         let b0 = piezo::forcing(&model, &t.piezo).unwrap();
-        let eigen = eigenpairs(&model, Some(&t.piezo)).unwrap();
+        let eigen = piezo::bonded_modes(&model, &t.piezo).unwrap();
         let plant = Plant::new(model, eigen, 3, &b0, &t.damping, &t.piezo);
         let sensor = t.instrument.sensor_v_per_rad / plant.moment_per_volt;
         let rec = hammer_record(&plant, &h, sensor, &mut Noise(0));
