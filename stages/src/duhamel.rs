@@ -120,6 +120,9 @@ impl RampStep {
     }
 }
 
+/// States below this are flushed to zero (see [`modal_response`]).
+const TINY: f64 = 1e-280;
+
 /// Displacement and velocity of one mode, from rest, under the modal force
 /// `force` sampled every `h` seconds.
 pub fn modal_response(mode: Mode, h: f64, force: &[f64]) -> (Vec<f64>, Vec<f64>) {
@@ -133,12 +136,103 @@ pub fn modal_response(mode: Mode, h: f64, force: &[f64]) -> (Vec<f64>, Vec<f64>)
         let mut f0 = first;
         for &f1 in &force[1..] {
             s = step.advance(s, f0, f1);
+            // A decayed mode would sink into subnormal numbers, which cost
+            // a hundred times more per operation; below 1e-280 it is zero.
+            for v in &mut s {
+                if v.abs() < TINY {
+                    *v = 0.0;
+                }
+            }
             x.push(s[0]);
             v.push(s[1]);
             f0 = f1;
         }
     }
     (x, v)
+}
+
+/// `Σᵢ wᵢ·xᵢ(t)` and `Σᵢ wᵢ·ẋᵢ(t)` over `modes` from rest under the modal
+/// forces `fᵢ(t) = force(t)` (scale a mode's force into its weight): the
+/// response at one point, without storing any mode's history.
+///
+/// All modes advance together sample by sample, their step matrices laid
+/// out in groups of four, so the inner loop is straight-line arithmetic
+/// the compiler can vectorise: O(modes × samples) time and O(samples)
+/// memory.
+pub fn superposed_response(
+    modes: &[Mode],
+    weights: &[f64],
+    h: f64,
+    force: &[f64],
+) -> (Vec<f64>, Vec<f64>) {
+    const LANES: usize = 4;
+    let m = modes.len().min(weights.len());
+    // Modes in groups of LANES (padded with idle ones of weight 0), so each
+    // lane keeps its own partial sums: no single chain of additions runs
+    // through all modes, and the lanes can go side by side.
+    let groups = m.div_ceil(LANES);
+    let idle = RampStep {
+        phi: [[0.0; 2]; 2],
+        gamma_a: [0.0; 2],
+        gamma_b: [0.0; 2],
+    };
+    let steps: Vec<RampStep> = (0..groups * LANES)
+        .map(|i| {
+            if i < m {
+                RampStep::new(modes[i], h)
+            } else {
+                idle
+            }
+        })
+        .collect();
+    let lanes = |f: fn(&RampStep) -> f64| -> Vec<[f64; LANES]> {
+        (0..groups)
+            .map(|g| std::array::from_fn(|j| f(&steps[g * LANES + j])))
+            .collect()
+    };
+    let (p00, p01) = (lanes(|s| s.phi[0][0]), lanes(|s| s.phi[0][1]));
+    let (p10, p11) = (lanes(|s| s.phi[1][0]), lanes(|s| s.phi[1][1]));
+    let (a0, a1) = (lanes(|s| s.gamma_a[0]), lanes(|s| s.gamma_a[1]));
+    let (b0, b1) = (lanes(|s| s.gamma_b[0]), lanes(|s| s.gamma_b[1]));
+    let w: Vec<[f64; LANES]> = (0..groups)
+        .map(|g| {
+            std::array::from_fn(|j| {
+                if g * LANES + j < m {
+                    weights[g * LANES + j]
+                } else {
+                    0.0
+                }
+            })
+        })
+        .collect();
+    let (mut x, mut v) = (vec![[0.0; LANES]; groups], vec![[0.0; LANES]; groups]);
+    let mut disp = Vec::with_capacity(force.len());
+    let mut vel = Vec::with_capacity(force.len());
+    if force.is_empty() {
+        return (disp, vel);
+    }
+    disp.push(0.0);
+    vel.push(0.0);
+    for k in 1..force.len() {
+        let (f0, rise) = (force[k - 1], force[k] - force[k - 1]);
+        let (mut dsum, mut vsum) = ([0.0; LANES], [0.0; LANES]);
+        for g in 0..groups {
+            for j in 0..LANES {
+                let nx =
+                    p00[g][j] * x[g][j] + p01[g][j] * v[g][j] + a0[g][j] * f0 + b0[g][j] * rise;
+                let nv =
+                    p10[g][j] * x[g][j] + p11[g][j] * v[g][j] + a1[g][j] * f0 + b1[g][j] * rise;
+                // Flush decayed states before they turn subnormal (slow).
+                x[g][j] = if nx.abs() < TINY { 0.0 } else { nx };
+                v[g][j] = if nv.abs() < TINY { 0.0 } else { nv };
+                dsum[j] += w[g][j] * x[g][j];
+                vsum[j] += w[g][j] * v[g][j];
+            }
+        }
+        disp.push(dsum.iter().sum());
+        vel.push(vsum.iter().sum());
+    }
+    (disp, vel)
 }
 
 #[cfg(test)]
@@ -158,6 +252,49 @@ mod tests {
             let r = (z * z - 1.0).sqrt();
             let (s1, s2) = (-w * (z - r), -w * (z + r));
             static_x * (1.0 + (s2 * (s1 * t).exp() - s1 * (s2 * t).exp()) / (s1 - s2))
+        }
+    }
+
+    #[test]
+    fn superposed_response_is_the_weighted_sum_of_each_modes_own() {
+        let h = 1e-4;
+        let force: Vec<f64> = (0..3000)
+            .map(|k| ((k * 13 % 7) as f64 - 3.0) + if k < 12 { 50.0 } else { 0.0 })
+            .collect();
+        let modes = [
+            Mode {
+                omega: 0.0,
+                zeta: 0.0,
+            },
+            Mode {
+                omega: 80.0,
+                zeta: 0.02,
+            },
+            Mode {
+                omega: 900.0,
+                zeta: 1.0,
+            },
+            Mode {
+                omega: 5000.0,
+                zeta: 3.0,
+            },
+        ];
+        let w = [0.3, -1.5, 2.0, 0.7];
+        let (d, v) = superposed_response(&modes, &w, h, &force);
+        let (mut de, mut ve) = (vec![0.0; force.len()], vec![0.0; force.len()]);
+        for (m, wi) in modes.iter().zip(w) {
+            let (x, xd) = modal_response(*m, h, &force);
+            for k in 0..force.len() {
+                de[k] += wi * x[k];
+                ve[k] += wi * xd[k];
+            }
+        }
+        let scale = de.iter().chain(&ve).fold(0.0f64, |a, x| a.max(x.abs()));
+        for k in 0..force.len() {
+            assert!(
+                (d[k] - de[k]).abs() <= 1e-14 * scale && (v[k] - ve[k]).abs() <= 1e-14 * scale,
+                "k={k}"
+            );
         }
     }
 

@@ -580,7 +580,9 @@ pub fn generate(truth: &Truth, nominal: &Nominal) -> Result<VirtualLab> {
                 };
                 let mult = c64::new(noise.normal(), noise.normal()) * (m.noise / 2f64.sqrt());
                 let add = c64::new(noise.normal(), noise.normal()) * (m.floor / 2f64.sqrt());
-                h * (mult + 1.0) + add
+                // The analyzer keeps single precision.
+                let v = h * (mult + 1.0) + add;
+                c64::new(f64::from(v.re as f32), f64::from(v.im as f32))
             })
             .collect();
         let gain = (m.role == Role::ClosedLoop).then_some(design.gain);
@@ -616,6 +618,24 @@ pub fn generate(truth: &Truth, nominal: &Nominal) -> Result<VirtualLab> {
         response: responses,
         design,
     })
+}
+
+/// Input ranges of the acquisition channels (±): the hammer's force and
+/// the PZT sensor's voltage.
+const FORCE_RANGE_N: f64 = 500.0;
+const SENSOR_RANGE_V: f64 = 10.0;
+
+/// A 24-bit converter over `±range`: the value rounded to its step,
+/// clipped at the range's ends. Quantising as an instrument does also
+/// keeps the files' bytes the same wherever they are generated: a
+/// last-bit difference in the simulation (another CPU's vector kernels)
+/// changes a quantised value only if it sits on a step's edge.
+fn adc(v: f64, range: f64) -> f64 {
+    let step = 2.0 * range / f64::from(1u32 << 24);
+    (v / step)
+        .round()
+        .clamp(-(1 << 23) as f64, ((1 << 23) - 1) as f64)
+        * step
 }
 
 /// A hammer record: the pulse (with its second hit) and the sensor's
@@ -659,11 +679,11 @@ fn hammer_record(plant: &Plant, h: &HammerTest, sensor: f64, noise: &mut Noise) 
     }
     let force_n = clean
         .iter()
-        .map(|f| f + h.force_noise_n * noise.normal())
+        .map(|f| adc(f + h.force_noise_n * noise.normal(), FORCE_RANGE_N))
         .collect();
     let sensor_v = response
         .iter()
-        .map(|v| v + h.sensor_noise_v * noise.normal())
+        .map(|v| adc(v + h.sensor_noise_v * noise.normal(), SENSOR_RANGE_V))
         .collect();
     HammerRecord {
         file: h.file.clone(),
@@ -991,7 +1011,9 @@ mod tests {
             let h = direct(r.freq_hz[i]);
             worst = worst.max((c64::new(re[i], im[i]) - h).norm() / h.norm());
         }
-        assert!(worst < 1e-9, "worst relative error {worst}");
+        // The stored trace is single precision: each part rounded to 2⁻²⁴
+        // relative, so the complex value to √2·2⁻²⁴ = 8.4e-8.
+        assert!(worst < 8.5e-8, "worst relative error {worst}");
         // The closed loop is the open loop with the applied gain fed back.
         let cl = lab
             .response
@@ -1006,7 +1028,11 @@ mod tests {
         for i in (0..r.freq_hz.len()).step_by(13) {
             let open = c64::new(re[i], im[i]);
             let expected = open / (open * g + 1.0);
-            assert!((c64::new(cre[i], cim[i]) - expected).norm() <= 1e-12 * expected.norm());
+            // Both traces are stored in single precision (8.4e-8 each), and
+            // the open loop's error passes through 1/(1 + G·H).
+            let through = (open * g + 1.0).inv().norm().max(1.0);
+            let tol = 8.5e-8 * (1.0 + through) * expected.norm();
+            assert!((c64::new(cre[i], cim[i]) - expected).norm() <= tol, "{i}");
         }
     }
 
@@ -1076,7 +1102,9 @@ mod tests {
                 })
                 .sum();
             assert!(
-                (v[k] - expected).abs() <= 1e-6 * peak,
+                // Half a 24-bit step of the ±10 V channel, and the O((ωh)²)
+                // of a tap that lasts 8 samples.
+                (v[k] - expected).abs() <= SENSOR_RANGE_V / f64::from(1u32 << 24) + 1e-6 * peak,
                 "t={}: {} vs {expected}",
                 rec.time_s[k],
                 v[k]

@@ -1,0 +1,116 @@
+//! The damping fit on a 1601-line trace (issue goal: under 100 ms), for
+//! both objectives, and the Duhamel recursion for 21 modes × 1,000,000
+//! samples (goal: under 50 ms), with one model evaluation per bin as the
+//! fit's unit of work.
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use faer::c64;
+use stages::damping::{self, DampingConfig, LoopModel, Objective, Params};
+use stages::dynamics::{Butterworth, Differentiator, Mode, SensorChain};
+use stages::fem::{self, BeamConfig};
+use stages::modal::{self, ModalConfig};
+use stages::piezo::PiezoConfig;
+use stages::response::{FrequencyResponse, ResponseValues, Role};
+use std::hint::black_box;
+
+fn model() -> LoopModel {
+    let m = fem::run(&BeamConfig::paper(20)).unwrap();
+    let modes = modal::run(&m, &ModalConfig::default()).unwrap();
+    let chain = SensorChain {
+        differentiator: Some(Differentiator {
+            gain_s: 0.01,
+            corner_hz: 16_000.0,
+        }),
+        anti_alias: Some(Butterworth {
+            order: 4,
+            cutoff_hz: 5000.0,
+        }),
+    };
+    LoopModel::new(&m, &modes, &PiezoConfig::pzt5a_at_root(), chain, true).unwrap()
+}
+
+/// 1601 log-spaced lines, 5 Hz to 5 kHz, with 1 % complex noise.
+fn trace(model: &LoopModel) -> FrequencyResponse {
+    let p = Params {
+        alpha1_per_s: 1.5,
+        alpha2_s: 2.0e-6,
+        gain: 150.0,
+        stiffness_scale: 1.04,
+        mode_scales: Vec::new(),
+    };
+    let n = 1601;
+    let mut state = 7u64;
+    let mut uniform = || {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    };
+    let freq: Vec<f64> = (0..n)
+        .map(|k| 5.0 * 1000f64.powf(k as f64 / (n - 1) as f64))
+        .collect();
+    let h: Vec<c64> = freq
+        .iter()
+        .map(|&f| model.response(&p, f, 0.0) * (c64::new(uniform(), uniform()) * 0.02 + 1.0))
+        .collect();
+    FrequencyResponse {
+        file: "bench.dat".into(),
+        role: Role::OpenLoop,
+        gain: None,
+        quantity: None,
+        freq_hz: freq,
+        values: ResponseValues::Complex {
+            re: h.iter().map(|v| v.re).collect(),
+            im: h.iter().map(|v| v.im).collect(),
+        },
+        exponential_window_s: None,
+    }
+}
+
+fn benches(c: &mut Criterion) {
+    let m = model();
+    let t = [trace(&m)];
+    let mut g = c.benchmark_group("damping");
+    g.sample_size(20);
+    g.bench_function("fit_1601_lines_peaks", |b| {
+        b.iter(|| damping::fit(black_box(&m), black_box(&t), &DampingConfig::default()).unwrap())
+    });
+    let band = DampingConfig {
+        objective: Objective::Band,
+        ..DampingConfig::default()
+    };
+    g.bench_function("fit_1601_lines_band", |b| {
+        b.iter(|| damping::fit(black_box(&m), black_box(&t), &band).unwrap())
+    });
+    g.finish();
+
+    let mut g = c.benchmark_group("duhamel");
+    g.sample_size(10);
+    let force: Vec<f64> = (0..1_000_000)
+        .map(|k| if (100..130).contains(&k) { 100.0 } else { 0.0 })
+        .collect();
+    let modes: Vec<Mode> = (1..=21)
+        .map(|i| Mode {
+            omega: 70.0 * (i * i) as f64,
+            zeta: 0.01,
+        })
+        .collect();
+    let weights: Vec<f64> = (0..21).map(|i| 1.0 / (1 + i) as f64).collect();
+    g.bench_function("superposed_21_modes_1m_samples", |b| {
+        b.iter(|| stages::duhamel::superposed_response(&modes, &weights, 4e-5, black_box(&force)))
+    });
+    g.bench_function("per_mode_histories_21_modes_1m_samples", |b| {
+        b.iter(|| {
+            let mut tip = 0.0;
+            for mode in &modes {
+                let (x, _) = stages::duhamel::modal_response(*mode, 4e-5, black_box(&force));
+                tip += x[x.len() - 1];
+            }
+            tip
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(group, benches);
+criterion_main!(group);
