@@ -917,6 +917,31 @@ mod tests {
     }
 
     #[test]
+    fn the_double_hit_is_where_the_truth_put_it_and_only_there() {
+        let lab = generate(&quick(), &nominal()).unwrap();
+        let cfg = crate::duhamel::ImpactConfig::default();
+        for (h, test) in lab.hammer.iter().zip(&quick().hammer) {
+            let r = hammer::read(h, &raw(&lab)(&h.file)).unwrap();
+            let i = crate::duhamel::find_impact(&h.file, &r.force_n, &cfg).unwrap();
+            let onset_s = i.onset as f64 * r.interval_s;
+            assert!(
+                (onset_s - test.pre_trigger_s).abs() <= 2.0 * r.interval_s,
+                "{}: {onset_s}",
+                h.file
+            );
+            assert!(!i.overloaded, "{}", h.file);
+            match test.second_hit {
+                Some(s) => {
+                    assert_eq!(i.second_hits.len(), 1, "{}", h.file);
+                    let at = i.second_hits[0].0 as f64 * r.interval_s;
+                    assert!((at - test.pre_trigger_s - s.delay_s).abs() <= 2.0 * r.interval_s);
+                }
+                None => assert!(i.second_hits.is_empty(), "{}: {:?}", h.file, i.second_hits),
+            }
+        }
+    }
+
+    #[test]
     fn files_are_reproducible_and_each_has_its_own_noise_stream() {
         let t = quick();
         let (a, b) = (
