@@ -123,7 +123,10 @@ impl RampStep {
 }
 
 /// States below this are flushed to zero (see [`modal_response`]).
-const TINY: f64 = 1e-280;
+const TINY: f64 = 1e-200;
+
+/// How often [`superposed_response`] flushes decayed states.
+const FLUSH_EVERY: usize = 128;
 
 /// Displacement and velocity of one mode, from rest, under the modal force
 /// `force` sampled every `h` seconds.
@@ -139,7 +142,7 @@ pub fn modal_response(mode: Mode, h: f64, force: &[f64]) -> (Vec<f64>, Vec<f64>)
         for &f1 in &force[1..] {
             s = step.advance(s, f0, f1);
             // A decayed mode would sink into subnormal numbers, which cost
-            // a hundred times more per operation; below 1e-280 it is zero.
+            // a hundred times more per operation; below 1e-200 it is zero.
             for v in &mut s {
                 if v.abs() < TINY {
                     *v = 0.0;
@@ -158,9 +161,9 @@ pub fn modal_response(mode: Mode, h: f64, force: &[f64]) -> (Vec<f64>, Vec<f64>)
 /// response at one point, without storing any mode's history.
 ///
 /// All modes advance together sample by sample, their step matrices laid
-/// out in groups of four, so the inner loop is straight-line arithmetic
-/// the compiler can vectorise: O(modes × samples) time and O(samples)
-/// memory.
+/// out in groups of four with a partial sum each, so the inner loop is
+/// straight-line arithmetic the compiler can vectorise: O(modes × samples)
+/// time and O(samples) memory.
 pub fn superposed_response(
     modes: &[Mode],
     weights: &[f64],
@@ -224,11 +227,25 @@ pub fn superposed_response(
                     p00[g][j] * x[g][j] + p01[g][j] * v[g][j] + a0[g][j] * f0 + b0[g][j] * rise;
                 let nv =
                     p10[g][j] * x[g][j] + p11[g][j] * v[g][j] + a1[g][j] * f0 + b1[g][j] * rise;
-                // Flush decayed states before they turn subnormal (slow).
-                x[g][j] = if nx.abs() < TINY { 0.0 } else { nx };
-                v[g][j] = if nv.abs() < TINY { 0.0 } else { nv };
-                dsum[j] += w[g][j] * x[g][j];
-                vsum[j] += w[g][j] * v[g][j];
+                x[g][j] = nx;
+                v[g][j] = nv;
+                dsum[j] += w[g][j] * nx;
+                vsum[j] += w[g][j] * nv;
+            }
+        }
+        // Flush decayed states before they turn subnormal (slow), every
+        // FLUSH_EVERY samples: off the inner loop, and often enough that a
+        // state passes at most a few steps among the subnormals.
+        if k % FLUSH_EVERY == 0 {
+            for (xg, vg) in x.iter_mut().zip(v.iter_mut()) {
+                for j in 0..LANES {
+                    if xg[j].abs() < TINY {
+                        xg[j] = 0.0;
+                    }
+                    if vg[j].abs() < TINY {
+                        vg[j] = 0.0;
+                    }
+                }
             }
         }
         disp.push(dsum.iter().sum());
