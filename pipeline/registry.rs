@@ -267,12 +267,10 @@ fn run_damping(ctx: &Context) -> Result<Produced> {
         c.damping.patches_in_model,
     ))?;
     let fit: DampingFit = ctx.check(damping::fit(&lm, &responses, &c.damping))?;
-    let tables = ctx.check(damping::fit_tables(&fit, &responses, &c.damping, |f| {
-        format!("fit_{}", table_name(f))
-    }))?;
+    let tables = damping::fit_tables(&fit, |f| format!("fit_{}", table_name(f)));
     let magnitude = ctx.check(figure::render(
         "fit_magnitude",
-        &damping::magnitude_chart(&fit, &tables[0]),
+        &damping::magnitude_chart(&fit),
     ))?;
     let ratios = ctx.check(figure::render(
         "damping_ratios",
@@ -357,7 +355,7 @@ pub static STAGES: &[Stage] = &[
     },
     Stage {
         name: "damping",
-        version: 1,
+        version: 2,
         about: "Rayleigh damping fitted to the measured open loop, Figure 7-1 (paper §7)",
         upstream: &["fem", "modal", "response"],
         params: &["damping", "piezo", "sensor_chain"],

@@ -336,6 +336,19 @@ pub struct DampingFit {
     pub peaks: Vec<Peak>,
     pub model: LoopModel,
     pub files: Vec<String>,
+    /// Each measurement beside the fitted model, bin by bin.
+    pub comparisons: Vec<Comparison>,
+}
+
+/// One fitted measurement and the fitted model on its bins (in the band).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Comparison {
+    pub file: String,
+    pub freq_hz: Vec<f64>,
+    pub measured_db: Vec<f64>,
+    pub model_db: Vec<f64>,
+    /// Whether each bin is in the objective.
+    pub fitted: Vec<bool>,
 }
 
 /// Local maxima of `db` that rise at least `min_prominence` above the
@@ -842,18 +855,28 @@ pub fn fit(
             .collect(),
     };
     // Every bin of the band, for the baseline a reader compares with.
-    let mut band = Vec::new();
-    for t in &traces {
-        for k in 0..t.db.len() {
-            band.push(
-                20.0 * model
-                    .response(&params, t.freq_hz[k], t.decay)
-                    .norm()
-                    .log10()
-                    - t.db[k],
-            );
-        }
-    }
+    let comparisons: Vec<Comparison> = traces
+        .iter()
+        .map(|t| {
+            let mut fitted = vec![false; t.db.len()];
+            t.bins.iter().for_each(|&k| fitted[k] = true);
+            Comparison {
+                file: t.file.clone(),
+                freq_hz: t.freq_hz.clone(),
+                measured_db: t.db.clone(),
+                model_db: t
+                    .freq_hz
+                    .iter()
+                    .map(|&f| 20.0 * model.response(&params, f, t.decay).norm().log10())
+                    .collect(),
+                fitted,
+            }
+        })
+        .collect();
+    let band: Vec<f64> = comparisons
+        .iter()
+        .flat_map(|c| c.model_db.iter().zip(&c.measured_db).map(|(m, d)| m - d))
+        .collect();
     let rms_db_band = (band.iter().map(|v| v * v).sum::<f64>() / band.len() as f64).sqrt();
     let rayleigh = |w: f64| params.alpha1_per_s / (2.0 * w) + params.alpha2_s * w / 2.0;
     let mut peaks = Vec::new();
@@ -888,50 +911,38 @@ pub fn fit(
         peaks,
         model: model.clone(),
         files: traces.iter().map(|t| t.file.clone()).collect(),
+        comparisons,
     })
 }
 
 /// The fitted model beside each measurement it was fitted to:
 /// `freq_hz, measured_db, model_db, fitted` (whether the bin is in the
 /// objective: 1 or 0), one table per measurement.
-pub fn fit_tables(
-    fit: &DampingFit,
-    responses: &[FrequencyResponse],
-    cfg: &DampingConfig,
-    name: impl Fn(&str) -> String,
-) -> Result<Vec<Table>> {
-    let mut out = Vec::new();
-    for file in &fit.files {
-        let r = responses
-            .iter()
-            .find(|r| &r.file == file)
-            .expect("fitted files are responses");
-        let t = prepare(r, cfg)?;
-        let model: Vec<f64> = t
-            .freq_hz
-            .iter()
-            .map(|&f| 20.0 * fit.model.response(&fit.params, f, t.decay).norm().log10())
-            .collect();
-        let mut fitted = vec![0i64; t.db.len()];
-        t.bins.iter().for_each(|&k| fitted[k] = 1);
-        out.push(
-            Table::new(&name(file))
-                .with("freq_hz", Some("Hz"), Values::F64(t.freq_hz.clone()))
-                .with("measured_db", Some("dB"), Values::F64(t.db.clone()))
-                .with("model_db", Some("dB"), Values::F64(model))
-                .with("fitted", None, Values::I64(fitted)),
-        );
-    }
-    Ok(out)
+pub fn fit_tables(fit: &DampingFit, name: impl Fn(&str) -> String) -> Vec<Table> {
+    fit.comparisons
+        .iter()
+        .map(|c| {
+            Table::new(&name(&c.file))
+                .with("freq_hz", Some("Hz"), Values::F64(c.freq_hz.clone()))
+                .with(
+                    "measured_db",
+                    Some("dB"),
+                    Values::F64(c.measured_db.clone()),
+                )
+                .with("model_db", Some("dB"), Values::F64(c.model_db.clone()))
+                .with(
+                    "fitted",
+                    None,
+                    Values::I64(c.fitted.iter().map(|&f| i64::from(f)).collect()),
+                )
+        })
+        .collect()
 }
 
 /// Figure 7-1: measured and fitted magnitude of the first measurement.
-pub fn magnitude_chart(fit: &DampingFit, table: &Table) -> LineChart {
-    let col = |i: usize| match &table.columns[i].values {
-        Values::F64(v) => v.clone(),
-        _ => unreachable!("fit tables hold floats"),
-    };
-    let (f, measured, model) = (col(0), col(1), col(2));
+pub fn magnitude_chart(fit: &DampingFit) -> LineChart {
+    let c = &fit.comparisons[0];
+    let line = |v: &[f64]| c.freq_hz.iter().copied().zip(v.iter().copied()).collect();
     LineChart {
         title: format!(
             "Open loop: measured and fitted (α1 = {:.4} 1/s, α2 = {:.3e} s, RMS {:.2} dB)",
@@ -942,12 +953,12 @@ pub fn magnitude_chart(fit: &DampingFit, table: &Table) -> LineChart {
         x_axis: Axis::Log,
         series: vec![
             Series {
-                label: format!("measured ({})", fit.files[0]),
-                points: f.iter().copied().zip(measured).collect(),
+                label: format!("measured ({})", c.file),
+                points: line(&c.measured_db),
             },
             Series {
                 label: "fitted model".into(),
-                points: f.iter().copied().zip(model).collect(),
+                points: line(&c.model_db),
             },
         ],
     }
