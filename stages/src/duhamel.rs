@@ -20,10 +20,12 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RampStep {
     phi: [[f64; 2]; 2],
-    /// Response to the force at the start of the step.
-    gamma_a: [f64; 2],
-    /// Response to the force's rise over the step.
-    gamma_b: [f64; 2],
+    /// Response to the force at the start of the step, `Γa − Γb` (with
+    /// `Γa` the response to a force held at 1 and `Γb` to one rising from 0
+    /// to 1), and to the force at its end, `Γb`: `f0·Γa + (f1 − f0)·Γb`
+    /// regrouped, one operation less per step.
+    from_start: [f64; 2],
+    from_end: [f64; 2],
 }
 
 /// `exp(X)` of a 4×4 matrix by scaling and squaring a Taylor series: with
@@ -84,8 +86,8 @@ impl RampStep {
             // A rigid-body mode, ẍ = f: the ramp integrates in closed form.
             return RampStep {
                 phi: [[1.0, h], [0.0, 1.0]],
-                gamma_a: [h * h / 2.0, h],
-                gamma_b: [h * h / 6.0, h / 2.0],
+                from_start: [h * h / 3.0, h / 2.0],
+                from_end: [h * h / 6.0, h / 2.0],
             };
         }
         let wh = w * h;
@@ -97,10 +99,11 @@ impl RampStep {
         ]);
         // Back to (x, ẋ) and the force itself: x = y₁, ẋ = ω·y₂, g = f/ω².
         let w2 = w * w;
+        let (gamma_a, gamma_b) = ([e[0][2] / w2, e[1][2] / w], [e[0][3] / w2, e[1][3] / w]);
         RampStep {
             phi: [[e[0][0], e[0][1] / w], [w * e[1][0], e[1][1]]],
-            gamma_a: [e[0][2] / w2, e[1][2] / w],
-            gamma_b: [e[0][3] / w2, e[1][3] / w],
+            from_start: [gamma_a[0] - gamma_b[0], gamma_a[1] - gamma_b[1]],
+            from_end: gamma_b,
         }
     }
 
@@ -108,16 +111,17 @@ impl RampStep {
     /// goes linearly from `f0` to `f1`.
     #[inline]
     pub fn advance(&self, s: [f64; 2], f0: f64, f1: f64) -> [f64; 2] {
-        let rise = f1 - f0;
+        // The same operations in the same order as the superposition
+        // kernel's, so the two agree to the last bit mode by mode.
         [
             self.phi[0][0] * s[0]
                 + self.phi[0][1] * s[1]
-                + self.gamma_a[0] * f0
-                + self.gamma_b[0] * rise,
+                + self.from_start[0] * f0
+                + self.from_end[0] * f1,
             self.phi[1][0] * s[0]
                 + self.phi[1][1] * s[1]
-                + self.gamma_a[1] * f0
-                + self.gamma_b[1] * rise,
+                + self.from_start[1] * f0
+                + self.from_end[1] * f1,
         ]
     }
 }
@@ -160,98 +164,175 @@ pub fn modal_response(mode: Mode, h: f64, force: &[f64]) -> (Vec<f64>, Vec<f64>)
 /// forces `fᵢ(t) = force(t)` (scale a mode's force into its weight): the
 /// response at one point, without storing any mode's history.
 ///
-/// All modes advance together sample by sample, their step matrices laid
-/// out in groups of four with a partial sum each, so the inner loop is
-/// straight-line arithmetic the compiler can vectorise: O(modes × samples)
-/// time and O(samples) memory.
+/// All modes advance together sample by sample, laid out in groups of four
+/// lanes with a partial sum each, so the inner loop is straight-line
+/// arithmetic over whole vector registers: O(modes × samples) time and
+/// O(samples) memory. On x86-64 processors with AVX the same loop is
+/// compiled a second time for 256-bit registers and chosen at run time;
+/// both compute the same operations in the same order (Rust never fuses a
+/// multiply and an add on its own), so the result does not depend on the
+/// processor.
 pub fn superposed_response(
     modes: &[Mode],
     weights: &[f64],
     h: f64,
     force: &[f64],
 ) -> (Vec<f64>, Vec<f64>) {
-    const LANES: usize = 4;
+    let groups = groups(modes, weights, h);
+    let mut disp = vec![0.0; force.len()];
+    let mut vel = vec![0.0; force.len()];
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx") {
+        // SAFETY: the processor supports AVX, checked just above.
+        unsafe { superpose_avx(&groups, force, &mut disp, &mut vel) };
+        return (disp, vel);
+    }
+    superpose(&groups, force, &mut disp, &mut vel);
+    (disp, vel)
+}
+
+const LANES: usize = 4;
+
+/// Four modes' step coefficients and output weights, side by side.
+#[derive(Debug, Clone, Copy, Default)]
+struct Group {
+    p00: [f64; LANES],
+    p01: [f64; LANES],
+    p10: [f64; LANES],
+    p11: [f64; LANES],
+    a0: [f64; LANES],
+    a1: [f64; LANES],
+    b0: [f64; LANES],
+    b1: [f64; LANES],
+    w: [f64; LANES],
+}
+
+/// The step coefficients of `modes` in groups of [`LANES`], padded with
+/// idle modes of weight 0.
+fn groups(modes: &[Mode], weights: &[f64], h: f64) -> Vec<Group> {
     let m = modes.len().min(weights.len());
     // Modes in groups of LANES (padded with idle ones of weight 0), so each
     // lane keeps its own partial sums: no single chain of additions runs
     // through all modes, and the lanes can go side by side.
-    let groups = m.div_ceil(LANES);
-    let idle = RampStep {
-        phi: [[0.0; 2]; 2],
-        gamma_a: [0.0; 2],
-        gamma_b: [0.0; 2],
-    };
-    let steps: Vec<RampStep> = (0..groups * LANES)
-        .map(|i| {
-            if i < m {
-                RampStep::new(modes[i], h)
-            } else {
-                idle
-            }
-        })
-        .collect();
-    let lanes = |f: fn(&RampStep) -> f64| -> Vec<[f64; LANES]> {
-        (0..groups)
-            .map(|g| std::array::from_fn(|j| f(&steps[g * LANES + j])))
-            .collect()
-    };
-    let (p00, p01) = (lanes(|s| s.phi[0][0]), lanes(|s| s.phi[0][1]));
-    let (p10, p11) = (lanes(|s| s.phi[1][0]), lanes(|s| s.phi[1][1]));
-    let (a0, a1) = (lanes(|s| s.gamma_a[0]), lanes(|s| s.gamma_a[1]));
-    let (b0, b1) = (lanes(|s| s.gamma_b[0]), lanes(|s| s.gamma_b[1]));
-    let w: Vec<[f64; LANES]> = (0..groups)
+    (0..m.div_ceil(LANES))
         .map(|g| {
-            std::array::from_fn(|j| {
-                if g * LANES + j < m {
-                    weights[g * LANES + j]
-                } else {
-                    0.0
-                }
-            })
-        })
-        .collect();
-    let (mut x, mut v) = (vec![[0.0; LANES]; groups], vec![[0.0; LANES]; groups]);
-    let mut disp = Vec::with_capacity(force.len());
-    let mut vel = Vec::with_capacity(force.len());
-    if force.is_empty() {
-        return (disp, vel);
-    }
-    disp.push(0.0);
-    vel.push(0.0);
-    for k in 1..force.len() {
-        let (f0, rise) = (force[k - 1], force[k] - force[k - 1]);
-        let (mut dsum, mut vsum) = ([0.0; LANES], [0.0; LANES]);
-        for g in 0..groups {
+            let mut group = Group::default();
             for j in 0..LANES {
-                let nx =
-                    p00[g][j] * x[g][j] + p01[g][j] * v[g][j] + a0[g][j] * f0 + b0[g][j] * rise;
-                let nv =
-                    p10[g][j] * x[g][j] + p11[g][j] * v[g][j] + a1[g][j] * f0 + b1[g][j] * rise;
-                x[g][j] = nx;
-                v[g][j] = nv;
-                dsum[j] += w[g][j] * nx;
-                vsum[j] += w[g][j] * nv;
-            }
-        }
-        // Flush decayed states before they turn subnormal (slow), every
-        // FLUSH_EVERY samples: off the inner loop, and often enough that a
-        // state passes at most a few steps among the subnormals.
-        if k % FLUSH_EVERY == 0 {
-            for (xg, vg) in x.iter_mut().zip(v.iter_mut()) {
-                for j in 0..LANES {
-                    if xg[j].abs() < TINY {
-                        xg[j] = 0.0;
-                    }
-                    if vg[j].abs() < TINY {
-                        vg[j] = 0.0;
-                    }
+                let i = g * LANES + j;
+                if i < m {
+                    let s = RampStep::new(modes[i], h);
+                    group.p00[j] = s.phi[0][0];
+                    group.p01[j] = s.phi[0][1];
+                    group.p10[j] = s.phi[1][0];
+                    group.p11[j] = s.phi[1][1];
+                    group.a0[j] = s.from_start[0];
+                    group.a1[j] = s.from_start[1];
+                    group.b0[j] = s.from_end[0];
+                    group.b1[j] = s.from_end[1];
+                    group.w[j] = weights[i];
                 }
             }
+            group
+        })
+        .collect()
+}
+
+/// [`superpose`] on 256-bit registers, written with intrinsics because the
+/// compiler's own vectorisation of it shuffles lanes and loses half the
+/// speed. Each operation is the scalar loop's, lane for lane and in the
+/// same order.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+fn superpose_avx(groups: &[Group], force: &[f64], disp: &mut [f64], vel: &mut [f64]) {
+    use std::arch::x86_64::{
+        __m256d, _mm256_add_pd, _mm256_loadu_pd, _mm256_mul_pd, _mm256_set1_pd, _mm256_setzero_pd,
+        _mm256_storeu_pd,
+    };
+    // SAFETY (loads and stores): every pointer is to a [f64; 4].
+    let load = |a: &[f64; LANES]| unsafe { _mm256_loadu_pd(a.as_ptr()) };
+    let store = |r: __m256d| {
+        let mut a = [0.0; LANES];
+        unsafe { _mm256_storeu_pd(a.as_mut_ptr(), r) };
+        a
+    };
+    let coefficients: Vec<[__m256d; 9]> = groups
+        .iter()
+        .map(|g| [g.p00, g.p01, g.p10, g.p11, g.a0, g.a1, g.b0, g.b1, g.w].map(|c| load(&c)))
+        .collect();
+    let mut states = vec![[_mm256_setzero_pd(); 2]; groups.len()];
+    let mut k = 1;
+    while k < force.len() {
+        let block = (k + FLUSH_EVERY).min(force.len());
+        for k in k..block {
+            let (f0, f1) = (_mm256_set1_pd(force[k - 1]), _mm256_set1_pd(force[k]));
+            let (mut dsum, mut vsum) = (_mm256_setzero_pd(), _mm256_setzero_pd());
+            for ([p00, p01, p10, p11, a0, a1, b0, b1, w], [x, v]) in
+                coefficients.iter().zip(states.iter_mut())
+            {
+                let nx = _mm256_add_pd(
+                    _mm256_add_pd(
+                        _mm256_add_pd(_mm256_mul_pd(*p00, *x), _mm256_mul_pd(*p01, *v)),
+                        _mm256_mul_pd(*a0, f0),
+                    ),
+                    _mm256_mul_pd(*b0, f1),
+                );
+                let nv = _mm256_add_pd(
+                    _mm256_add_pd(
+                        _mm256_add_pd(_mm256_mul_pd(*p10, *x), _mm256_mul_pd(*p11, *v)),
+                        _mm256_mul_pd(*a1, f0),
+                    ),
+                    _mm256_mul_pd(*b1, f1),
+                );
+                (*x, *v) = (nx, nv);
+                dsum = _mm256_add_pd(dsum, _mm256_mul_pd(*w, nx));
+                vsum = _mm256_add_pd(vsum, _mm256_mul_pd(*w, nv));
+            }
+            let (d, s) = (store(dsum), store(vsum));
+            disp[k] = (d[0] + d[1]) + (d[2] + d[3]);
+            vel[k] = (s[0] + s[1]) + (s[2] + s[3]);
         }
-        disp.push(dsum.iter().sum());
-        vel.push(vsum.iter().sum());
+        for [x, v] in &mut states {
+            let flush = |r: __m256d| load(&store(r).map(|s| if s.abs() < TINY { 0.0 } else { s }));
+            (*x, *v) = (flush(*x), flush(*v));
+        }
+        k = block;
     }
-    (disp, vel)
+}
+
+/// The loop of [`superposed_response`]; `disp` and `vel` come zeroed.
+fn superpose(groups: &[Group], force: &[f64], disp: &mut [f64], vel: &mut [f64]) {
+    let n = groups.len();
+    let (mut x, mut v) = (vec![[0.0; LANES]; n], vec![[0.0; LANES]; n]);
+    let mut k = 1;
+    while k < force.len() {
+        // Decayed states are flushed to zero before they turn subnormal
+        // (a hundred times slower per operation), once per block of
+        // FLUSH_EVERY samples: off the inner loop, and often enough that a
+        // state spends at most a few steps among the subnormals.
+        let block = (k + FLUSH_EVERY).min(force.len());
+        for k in k..block {
+            let (f0, f1) = (force[k - 1], force[k]);
+            let (mut dsum, mut vsum) = ([0.0; LANES], [0.0; LANES]);
+            for ((g, xg), vg) in groups.iter().zip(x.iter_mut()).zip(v.iter_mut()) {
+                for j in 0..LANES {
+                    let nx = g.p00[j] * xg[j] + g.p01[j] * vg[j] + g.a0[j] * f0 + g.b0[j] * f1;
+                    let nv = g.p10[j] * xg[j] + g.p11[j] * vg[j] + g.a1[j] * f0 + g.b1[j] * f1;
+                    xg[j] = nx;
+                    vg[j] = nv;
+                    dsum[j] += g.w[j] * nx;
+                    vsum[j] += g.w[j] * nv;
+                }
+            }
+            disp[k] = (dsum[0] + dsum[1]) + (dsum[2] + dsum[3]);
+            vel[k] = (vsum[0] + vsum[1]) + (vsum[2] + vsum[3]);
+        }
+        for s in x.iter_mut().chain(v.iter_mut()).flatten() {
+            if s.abs() < TINY {
+                *s = 0.0;
+            }
+        }
+        k = block;
+    }
 }
 
 /// How an impact is found in a force record (the paper's Figure 5-3 shows
@@ -516,9 +597,30 @@ mod tests {
         for k in 0..force.len() {
             assert!(
                 (d[k] - de[k]).abs() <= 1e-14 * scale && (v[k] - ve[k]).abs() <= 1e-14 * scale,
-                "k={k}"
+                "k={k}: {:e} {:e}",
+                (d[k] - de[k]).abs() / scale,
+                (v[k] - ve[k]).abs() / scale
             );
         }
+    }
+
+    #[test]
+    fn the_vector_kernel_computes_exactly_what_the_portable_one_does() {
+        let modes: Vec<Mode> = (1..=11)
+            .map(|i| Mode {
+                omega: 60.0 * (i * i) as f64,
+                zeta: 0.004 * i as f64,
+            })
+            .collect();
+        let weights: Vec<f64> = (0..11)
+            .map(|i| (-1.0f64).powi(i) / (1 + i) as f64)
+            .collect();
+        let force: Vec<f64> = (0..1000).map(|k| if k < 9 { 40.0 } else { 0.0 }).collect();
+        let (d, v) = superposed_response(&modes, &weights, 5e-5, &force);
+        let groups = groups(&modes, &weights, 5e-5);
+        let (mut dp, mut vp) = (vec![0.0; 1000], vec![0.0; 1000]);
+        superpose(&groups, &force, &mut dp, &mut vp);
+        assert_eq!((d, v), (dp, vp), "bit for bit");
     }
 
     /// A 1 ms half-sine of `peak` N starting at sample 500 of 5000 at
