@@ -11,6 +11,7 @@ use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use stages::damping::DampingConfig;
+use stages::duhamel::DuhamelConfig;
 use stages::dynamics::SensorChain;
 use stages::fem::BeamConfig;
 use stages::hammer::HammerConfig;
@@ -43,6 +44,9 @@ pub struct Config {
     /// The Rayleigh damping fit (stage `damping`).
     #[serde(default)]
     pub damping: DampingConfig,
+    /// The simulated hammer tests (stage `duhamel`).
+    #[serde(default)]
+    pub duhamel: DuhamelConfig,
 }
 
 /// A parsed config and where it came from.

@@ -11,6 +11,7 @@ use crate::config::Config;
 use crate::error::{Error, Result};
 use serde::de::DeserializeOwned;
 use stages::damping::{self, DampingFit, LoopModel};
+use stages::duhamel::{self, HammerModel, ModalDamping};
 use stages::fem::{self, FemModel};
 use stages::figure;
 use stages::hammer;
@@ -268,9 +269,9 @@ fn run_damping(ctx: &Context) -> Result<Produced> {
     ))?;
     let fit: DampingFit = ctx.check(damping::fit(&lm, &responses, &c.damping))?;
     let tables = damping::fit_tables(&fit, |f| format!("fit_{}", table_name(f)));
-    let magnitude = ctx.check(figure::render(
+    let magnitude = ctx.check(figure::render_panels(
         "fit_magnitude",
-        &damping::magnitude_chart(&fit),
+        &damping::magnitude_charts(&fit),
     ))?;
     let ratios = ctx.check(figure::render(
         "damping_ratios",
@@ -298,6 +299,57 @@ fn run_damping(ctx: &Context) -> Result<Produced> {
         produced = produced.table(t)?;
     }
     Ok(produced.figure(magnitude).figure(ratios))
+}
+
+fn run_duhamel(ctx: &Context) -> Result<Produced> {
+    let model: FemModel = ctx.upstream("fem")?;
+    let modes: ModalAnalysis = ctx.upstream("modal")?;
+    let records: Vec<hammer::HammerRecord> = ctx.upstream("hammer")?;
+    let c = ctx.config;
+    let cfg = &c.duhamel;
+    // The fit's frequencies belong to the modes it was fitted on, so the
+    // simulation takes the same ones: with or without the bonded pairs as
+    // the damping fit does.
+    let (omega, shapes) = ctx.check(stages::piezo::flexible_modes(
+        &model,
+        &modes,
+        &c.piezo,
+        c.damping.patches_in_model,
+    ))?;
+    let fit = match cfg.damping {
+        ModalDamping::Fitted => Some(ctx.upstream::<DampingFit>("damping")?.params),
+        _ => None,
+    };
+    let damped = ctx.check(duhamel::damped_modes(&omega, cfg, fit.as_ref()))?;
+    let hm = ctx.check(HammerModel::new(&model, &shapes, damped, &c.piezo))?;
+    let sims = records
+        .iter()
+        .map(|r| ctx.check(duhamel::simulate(&hm, r, cfg)))
+        .collect::<Result<Vec<_>>>()?;
+    let summary: Vec<duhamel::SimulationSummary> = sims.iter().map(|s| s.summary()).collect();
+    let mut produced = Produced::new(&summary).json("simulations", &summary);
+    for s in &sims {
+        let name = table_name(&s.file);
+        produced = produced
+            .table(&s.table(&format!("sim_{name}")))?
+            .recording(&s.recording(&format!("sim_{name}")))?
+            .table(&s.contribution_table(&format!("modes_{name}")))?;
+        let mut figures = vec![
+            (format!("force_{name}"), s.force_charts()),
+            (format!("tip_{name}"), s.tip_charts(cfg.figure_s)),
+            (
+                format!("modes_{name}"),
+                vec![s.contribution_chart(cfg.figure_s)],
+            ),
+        ];
+        for (column, chart) in s.comparison_charts(cfg.figure_s) {
+            figures.push((format!("{}_{name}", table_name(&column)), vec![chart]));
+        }
+        for (fig, panels) in &figures {
+            produced = produced.figure(ctx.check(figure::render_panels(fig, panels))?);
+        }
+    }
+    Ok(produced)
 }
 
 /// An output file stem for a raw file: its path with separators and the
@@ -355,11 +407,20 @@ pub static STAGES: &[Stage] = &[
     },
     Stage {
         name: "damping",
-        version: 2,
+        version: 3,
         about: "Rayleigh damping fitted to the measured open loop, Figure 7-1 (paper §7)",
         upstream: &["fem", "modal", "response"],
         params: &["damping", "piezo", "sensor_chain"],
         raw_inputs: no_raw,
         run: run_damping,
+    },
+    Stage {
+        name: "duhamel",
+        version: 1,
+        about: "hammer tests simulated by exact Duhamel superposition, Figures 5-2 and 5-3 (paper §5-6)",
+        upstream: &["fem", "modal", "hammer", "damping"],
+        params: &["duhamel", "piezo", "damping.patches_in_model"],
+        raw_inputs: no_raw,
+        run: run_duhamel,
     },
 ];

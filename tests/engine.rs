@@ -11,11 +11,11 @@ fn fresh_run_computes_all_and_a_second_run_nothing() {
     let first = p.ok(&["run", "all"]);
     assert_eq!(
         computed(&first),
-        ["fem", "modal", "hammer", "response", "damping"]
+        ["fem", "modal", "hammer", "response", "damping", "duhamel"]
     );
     let second = p.ok(&["run", "all"]);
     assert!(computed(&second).is_empty(), "{second}");
-    assert_eq!(outcomes(&second).len(), 5);
+    assert_eq!(outcomes(&second).len(), 6);
     insta::assert_snapshot!("second_run", without_timings(&second));
     insta::assert_snapshot!("status_fresh", p.ok(&["status"]));
 }
@@ -40,7 +40,7 @@ fn a_param_edit_recomputes_exactly_its_dependents_and_status_says_why() {
         "{status}"
     );
     let run = p.ok(&["run", "all"]);
-    assert_eq!(computed(&run), ["fem", "modal", "damping"]);
+    assert_eq!(computed(&run), ["fem", "modal", "damping", "duhamel"]);
     assert!(run.contains("upstream result changed: fem"), "{run}");
 }
 
@@ -69,15 +69,18 @@ fn run_one_stage_runs_what_is_stale_upstream_and_force_and_downstream() {
     assert!(forced.contains("(forced)"), "{forced}");
     // Forcing fem with --downstream reaches modal, which stays fresh: fem's
     // recomputed result is identical, so nothing downstream changed. It
-    // also reaches damping, never run, which needs response first.
+    // also reaches damping and duhamel, never run, which need response and
+    // hammer first.
     let down = p.ok(&["run", "fem", "--force", "--downstream"]);
     assert_eq!(
         outcomes(&down),
         [
             ("fem".into(), "computed".into()),
             ("modal".into(), "fresh".into()),
+            ("hammer".into(), "computed".into()),
             ("response".into(), "computed".into()),
-            ("damping".into(), "computed".into())
+            ("damping".into(), "computed".into()),
+            ("duhamel".into(), "computed".into())
         ]
     );
     let again = p.ok(&["run", "fem", "--force", "--downstream"]);
@@ -251,7 +254,7 @@ fn bad_input_at_every_entry_point_is_named() {
     assert_eq!(r.status, 1);
     assert_eq!(
         r.stderr,
-        "error: unknown stage `modl`: expected `all` or one of fem, modal, hammer, response, damping\n"
+        "error: unknown stage `modl`: expected `all` or one of fem, modal, hammer, response, damping, duhamel\n"
     );
     let r = p.run(&["--config", "configs/missing.toml", "run", "all"]);
     assert!(
@@ -327,7 +330,7 @@ fn raw_files_are_judged_by_their_bytes() {
     with_hammer_record(&p);
     assert_eq!(
         computed(&p.ok(&["run", "all"])),
-        ["fem", "modal", "hammer", "response", "damping"]
+        ["fem", "modal", "hammer", "response", "damping", "duhamel"]
     );
     assert!(p.path("results/hammer/hammer_tip.parquet").exists());
     assert!(p.path("results/hammer/hammer_tip.mcap").exists());
@@ -343,7 +346,7 @@ fn raw_files_are_judged_by_their_bytes() {
         "{status}"
     );
     assert!(status.contains("modal        fresh"), "{status}");
-    assert_eq!(computed(&p.ok(&["run", "all"])), ["hammer"]);
+    assert_eq!(computed(&p.ok(&["run", "all"])), ["hammer", "duhamel"]);
     let summary = entry(&p.read("results/hammer/records.json"), "hammer/tip.csv");
     assert_eq!(summary["samples"], 200);
     assert!((summary["peak_force_n"].as_f64().unwrap() - 150.0).abs() < 1e-6);
@@ -351,7 +354,7 @@ fn raw_files_are_judged_by_their_bytes() {
     p.edit_config("elements = 20", "elements = 22");
     assert_eq!(
         computed(&p.ok(&["run", "all"])),
-        ["fem", "modal", "damping"]
+        ["fem", "modal", "damping", "duhamel"]
     );
 }
 

@@ -171,3 +171,72 @@ fn the_damping_fit_recovers_the_virtual_labs_rayleigh_coefficients() {
     assert!(p.path("results/damping/fit_magnitude.svg").exists());
     assert!(p.path("results/damping/damping_ratios.png").exists());
 }
+
+#[test]
+fn simulated_hammer_tests_match_the_virtual_labs_recordings() {
+    // The Duhamel simulation on the fitted model, scaled by its least-squares
+    // sensitivity, against each recorded sensor voltage: the sensitivity
+    // lands near the truth's and the windowed simulation beats the raw one
+    // where the record is clean.
+    let p = Project::new();
+    p.ok(&["run", "duhamel"]);
+    let truth: toml::Value = toml::from_str(&p.read("raw_data/virtual_lab/truth.toml")).unwrap();
+    let volts_per_rad = truth["instrument"]["sensor_v_per_rad"].as_float().unwrap();
+    let sims: serde_json::Value =
+        serde_json::from_str(&p.read("results/duhamel/simulations.json")).unwrap();
+    let sim = |file: &str| {
+        sims.as_array()
+            .unwrap()
+            .iter()
+            .find(|s| s["file"] == file)
+            .unwrap_or_else(|| panic!("{file} not simulated"))
+            .clone()
+    };
+    for file in ["hammer/tip_impact.csv", "hammer/mid_span_impact.mcap"] {
+        let s = sim(file);
+        let c = &s["comparisons"][0];
+        let (scale, error) = (
+            c["windowed"]["scale"].as_f64().unwrap(),
+            c["windowed"]["relative_error"].as_f64().unwrap(),
+        );
+        assert!(
+            (scale / volts_per_rad - 1.0).abs() < 0.02,
+            "{file}: {scale} V/rad"
+        );
+        assert!(error < 0.03, "{file}: {error}");
+        assert_eq!(c["clipped"], 0, "{file}");
+        assert!(s["second_hits"].as_array().unwrap().is_empty(), "{file}");
+        assert!(s["pre_impact_rms_m"].as_f64().unwrap() > 0.0);
+    }
+    let clean = sim("hammer/tip_impact.csv");
+    let c = &clean["comparisons"][0];
+    assert!(
+        c["windowed"]["relative_error"].as_f64().unwrap()
+            < c["raw"]["relative_error"].as_f64().unwrap()
+    );
+    // The careless strike: a second hit 4.5 ms after the first, and a
+    // sensor channel driven onto its rails, whose flat tops are left out.
+    let double = sim("hammer/tip_impact_double_hit.csv");
+    let hits = double["second_hits"].as_array().unwrap();
+    assert_eq!(hits.len(), 1);
+    let delay = hits[0][0].as_f64().unwrap() - double["onset_s"].as_f64().unwrap();
+    assert!((delay - 0.0045).abs() < 2e-4, "{delay}");
+    let c = &double["comparisons"][0];
+    assert!(c["clipped"].as_u64().unwrap() > 100);
+    assert!(c["windowed"]["relative_error"].as_f64().unwrap() < 0.05);
+    for stem in ["force", "tip", "modes", "sensor_V"] {
+        assert!(
+            p.path(&format!("results/duhamel/{stem}_hammer_tip_impact.png"))
+                .exists()
+        );
+    }
+    let inspect = p.ok(&["inspect", "results/duhamel/sim_hammer_tip_impact.mcap"]);
+    for topic in [
+        "/force_window_N",
+        "/sensor_windowed_rad",
+        "/tip_m",
+        "/sensor_V_simulated",
+    ] {
+        assert!(inspect.contains(topic), "{topic}:\n{inspect}");
+    }
+}

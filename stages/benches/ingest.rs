@@ -4,7 +4,7 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use polars::prelude::*;
-use stages::hammer::{HammerConfig, ResponseColumn, read_csv};
+use stages::hammer::{HammerConfig, Measures, ResponseColumn, read_csv};
 use std::hint::black_box;
 use std::io::Cursor;
 
@@ -27,6 +27,7 @@ fn benches(c: &mut Criterion) {
         responses: vec![ResponseColumn {
             column: "sensor_V".into(),
             unit: "V".into(),
+            measures: Measures::Sensor,
         }],
         ..HammerConfig::new("bench.csv", 0.33)
     };

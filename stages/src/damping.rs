@@ -24,7 +24,7 @@
 //! removed by evaluating the model at `s + 1/τ`, which is what the window
 //! does to every mode.
 
-use crate::dynamics::{SensorChain, jw};
+use crate::dynamics::{Mode, SensorChain, jw};
 use crate::error::{Error, Result};
 use crate::fem::FemModel;
 use crate::figure::{Axis, LineChart, Series};
@@ -186,6 +186,25 @@ impl Params {
             .find(|m| m.0 == i)
             .map_or(self.stiffness_scale, |m| m.1)
     }
+
+    /// The fitted modes of a model whose undamped frequencies are `omega`
+    /// (rad/s): each frequency moved by its stiffness factor `k`, to
+    /// `√k·ωᵢ`, and damped by the Rayleigh coefficients, whose modal
+    /// damping `α1 + α2·k·ωᵢ²` gives `ζᵢ = (α1 + α2·k·ωᵢ²)/(2√k·ωᵢ)`.
+    pub fn fitted_modes(&self, omega: &[f64]) -> Vec<Mode> {
+        omega
+            .iter()
+            .enumerate()
+            .map(|(i, &w)| {
+                let k = self.factor(i);
+                let fitted = k.sqrt() * w;
+                Mode {
+                    omega: fitted,
+                    zeta: (self.alpha1_per_s + self.alpha2_s * k * w * w) / (2.0 * fitted),
+                }
+            })
+            .collect()
+    }
 }
 
 /// The collocated loop in modal coordinates: each mode's undamped
@@ -211,19 +230,12 @@ impl LoopModel {
     ) -> Result<Self> {
         chain.validate("sensor_chain")?;
         let b0 = piezo::forcing(model, piezo)?;
-        let (omega2, shapes) = if patches {
-            piezo::bonded_modes(model, piezo)?
-        } else {
-            (modes.eigenvalues.clone(), modes.shapes.clone())
-        };
-        let rigid = model.rigid_body_modes();
-        let flexible: Vec<usize> = (rigid..omega2.len()).filter(|&i| omega2[i] > 0.0).collect();
+        let (omega, shapes) = piezo::flexible_modes(model, modes, piezo, patches)?;
         Ok(LoopModel {
-            omega: flexible.iter().map(|&i| omega2[i].sqrt()).collect(),
-            input: flexible
-                .iter()
-                .map(|&i| (0..b0.nrows()).map(|q| shapes[(q, i)] * b0[(q, 0)]).sum())
+            input: (0..omega.len())
+                .map(|i| (0..b0.nrows()).map(|q| shapes[(q, i)] * b0[(q, 0)]).sum())
                 .collect(),
+            omega,
             chain,
         })
     }
@@ -299,6 +311,8 @@ struct Trace {
     file: String,
     freq_hz: Vec<f64>,
     db: Vec<f64>,
+    /// Where the trace is complex; shown, not fitted.
+    phase_deg: Option<Vec<f64>>,
     decay: f64,
     peaks: Vec<usize>,
     /// Bins the objective uses.
@@ -347,6 +361,10 @@ pub struct Comparison {
     pub freq_hz: Vec<f64>,
     pub measured_db: Vec<f64>,
     pub model_db: Vec<f64>,
+    /// Phases, degrees in (−180, 180]: the measured one where the trace is
+    /// complex.
+    pub measured_phase_deg: Option<Vec<f64>>,
+    pub model_phase_deg: Vec<f64>,
     /// Whether each bin is in the objective.
     pub fitted: Vec<bool>,
 }
@@ -423,6 +441,7 @@ fn prepare(r: &FrequencyResponse, cfg: &DampingConfig) -> Result<Trace> {
     }
     let freq_hz: Vec<f64> = keep.iter().map(|&k| r.freq_hz[k]).collect();
     let db: Vec<f64> = keep.iter().map(|&k| db[k]).collect();
+    let phase_deg = r.phase_deg().map(|p| keep.iter().map(|&k| p[k]).collect());
     if db.len() < 8 {
         return Err(Error::data(
             &file,
@@ -460,6 +479,7 @@ fn prepare(r: &FrequencyResponse, cfg: &DampingConfig) -> Result<Trace> {
         file,
         freq_hz,
         db,
+        phase_deg,
         decay: r.exponential_window_s.map_or(0.0, |t| 1.0 / t),
         peaks,
         bins,
@@ -860,15 +880,18 @@ pub fn fit(
         .map(|t| {
             let mut fitted = vec![false; t.db.len()];
             t.bins.iter().for_each(|&k| fitted[k] = true);
+            let h: Vec<c64> = t
+                .freq_hz
+                .iter()
+                .map(|&f| model.response(&params, f, t.decay))
+                .collect();
             Comparison {
                 file: t.file.clone(),
                 freq_hz: t.freq_hz.clone(),
                 measured_db: t.db.clone(),
-                model_db: t
-                    .freq_hz
-                    .iter()
-                    .map(|&f| 20.0 * model.response(&params, f, t.decay).norm().log10())
-                    .collect(),
+                model_db: h.iter().map(|v| 20.0 * v.norm().log10()).collect(),
+                measured_phase_deg: t.phase_deg.clone(),
+                model_phase_deg: h.iter().map(|v| v.im.atan2(v.re).to_degrees()).collect(),
                 fitted,
             }
         })
@@ -931,6 +954,19 @@ pub fn fit_tables(fit: &DampingFit, name: impl Fn(&str) -> String) -> Vec<Table>
                 )
                 .with("model_db", Some("dB"), Values::F64(c.model_db.clone()))
                 .with(
+                    "measured_phase_deg",
+                    Some("deg"),
+                    Values::OptF64(match &c.measured_phase_deg {
+                        Some(p) => p.iter().map(|&v| Some(v)).collect(),
+                        None => vec![None; c.freq_hz.len()],
+                    }),
+                )
+                .with(
+                    "model_phase_deg",
+                    Some("deg"),
+                    Values::F64(c.model_phase_deg.clone()),
+                )
+                .with(
                     "fitted",
                     None,
                     Values::I64(c.fitted.iter().map(|&f| i64::from(f)).collect()),
@@ -939,11 +975,13 @@ pub fn fit_tables(fit: &DampingFit, name: impl Fn(&str) -> String) -> Vec<Table>
         .collect()
 }
 
-/// Figure 7-1: measured and fitted magnitude of the first measurement.
-pub fn magnitude_chart(fit: &DampingFit) -> LineChart {
+/// Figure 7-1: measured and fitted magnitude of the first measurement,
+/// over its phase where the measurement has one (the paper showed the
+/// magnitude only).
+pub fn magnitude_charts(fit: &DampingFit) -> Vec<LineChart> {
     let c = &fit.comparisons[0];
     let line = |v: &[f64]| c.freq_hz.iter().copied().zip(v.iter().copied()).collect();
-    LineChart {
+    let mut charts = vec![LineChart {
         title: format!(
             "Open loop: measured and fitted (α1 = {:.4} 1/s, α2 = {:.3e} s, RMS {:.2} dB)",
             fit.params.alpha1_per_s, fit.params.alpha2_s, fit.rms_db
@@ -952,16 +990,23 @@ pub fn magnitude_chart(fit: &DampingFit) -> LineChart {
         y_label: "magnitude (dB)".into(),
         x_axis: Axis::Log,
         series: vec![
-            Series {
-                label: format!("measured ({})", c.file),
-                points: line(&c.measured_db),
-            },
-            Series {
-                label: "fitted model".into(),
-                points: line(&c.model_db),
-            },
+            Series::line(&format!("measured ({})", c.file), line(&c.measured_db)),
+            Series::line("fitted model", line(&c.model_db)),
         ],
+    }];
+    if let Some(measured) = &c.measured_phase_deg {
+        charts.push(LineChart {
+            title: "Phase".into(),
+            x_label: "frequency (Hz)".into(),
+            y_label: "phase (deg)".into(),
+            x_axis: Axis::Log,
+            series: vec![
+                Series::line("measured", line(measured)),
+                Series::line("fitted model", line(&c.model_phase_deg)),
+            ],
+        });
     }
+    charts
 }
 
 /// Damping ratio against frequency: the fitted Rayleigh line and each
@@ -985,15 +1030,12 @@ pub fn ratio_chart(fit: &DampingFit) -> LineChart {
             )
         })
         .collect();
-    let mut series = vec![Series {
-        label: "Rayleigh fit ζ(ω) = α1/(2ω) + α2·ω/2".into(),
-        points: line,
-    }];
+    let mut series = vec![Series::line("Rayleigh fit ζ(ω) = α1/(2ω) + α2·ω/2", line)];
     if !measured.is_empty() {
-        series.push(Series {
-            label: "half-power bandwidth, per resonance".into(),
-            points: measured,
-        });
+        series.push(Series::markers(
+            "half-power bandwidth, per resonance",
+            measured,
+        ));
     }
     LineChart {
         title: "Damping ratio per mode".into(),

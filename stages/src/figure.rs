@@ -35,6 +35,74 @@ fn register_font() -> Result<()> {
 pub struct Series {
     pub label: String,
     pub points: Vec<(f64, f64)>,
+    pub style: Style,
+}
+
+/// How a series is drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Style {
+    /// Points joined by a line: a sampled curve.
+    Line,
+    /// Separate points: estimates, one per item.
+    Markers,
+}
+
+impl Series {
+    /// A curve through `points`.
+    pub fn line(label: &str, points: Vec<(f64, f64)>) -> Self {
+        Series {
+            label: label.to_owned(),
+            points,
+            style: Style::Line,
+        }
+    }
+
+    /// Unconnected `points`.
+    pub fn markers(label: &str, points: Vec<(f64, f64)>) -> Self {
+        Series {
+            style: Style::Markers,
+            ..Series::line(label, points)
+        }
+    }
+
+    /// The same series with every `y` multiplied by `factor` (a unit change).
+    pub fn scaled_y(mut self, factor: f64) -> Self {
+        for p in &mut self.points {
+            p.1 *= factor;
+        }
+        self
+    }
+}
+
+/// At most `max` of `points` (x ascending) that draw the same picture: in
+/// each of `max / 2` equal runs, the lowest and the highest point in their
+/// order, so peaks and the envelope of a long record survive. A figure of
+/// a million-sample record stays a few hundred kilobytes.
+pub fn decimate(points: &[(f64, f64)], max: usize) -> Vec<(f64, f64)> {
+    let runs = max / 2;
+    if points.len() <= max || runs == 0 {
+        return points.to_vec();
+    }
+    let mut out = Vec::with_capacity(2 * runs);
+    for r in 0..runs {
+        let run = &points[r * points.len() / runs..(r + 1) * points.len() / runs];
+        let lo = run
+            .iter()
+            .enumerate()
+            .min_by(|a, b| a.1.1.total_cmp(&b.1.1));
+        let hi = run
+            .iter()
+            .enumerate()
+            .max_by(|a, b| a.1.1.total_cmp(&b.1.1));
+        if let (Some((i, &a)), Some((j, &b))) = (lo, hi) {
+            if i <= j {
+                out.extend([a, b]);
+            } else {
+                out.extend([b, a]);
+            }
+        }
+    }
+    out
 }
 
 /// Scale of the horizontal axis.
@@ -143,12 +211,21 @@ where
         .draw()?;
     for (i, s) in chart.series.iter().enumerate() {
         let colour = PALETTE[i % PALETTE.len()];
-        c.draw_series(LineSeries::new(
-            s.points.iter().copied(),
-            colour.stroke_width(2),
-        ))?
-        .label(s.label.clone())
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], colour.stroke_width(2)));
+        match s.style {
+            Style::Line => c
+                .draw_series(LineSeries::new(
+                    s.points.iter().copied(),
+                    colour.stroke_width(2),
+                ))?
+                .label(s.label.clone())
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 24, y)], colour.stroke_width(2))
+                }),
+            Style::Markers => c
+                .draw_series(s.points.iter().map(|&p| Circle::new(p, 5, colour.filled())))?
+                .label(s.label.clone())
+                .legend(move |(x, y)| Circle::new((x + 12, y), 5, colour.filled())),
+        };
     }
     c.configure_series_labels()
         .position(SeriesLabelPosition::UpperRight)
@@ -172,31 +249,50 @@ fn format_tick(v: f64) -> String {
     }
 }
 
-fn render_into<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, chart: &LineChart) -> Result<()>
+fn render_into<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, charts: &[LineChart]) -> Result<()>
 where
     DB::ErrorType: 'static,
 {
-    let ((x0, x1), y) = bounds(chart)?;
-    match chart.x_axis {
-        Axis::Linear => draw(&root, chart, x0..x1, y),
-        Axis::Log => draw(&root, chart, (x0..x1).log_scale(), y),
+    for (area, chart) in root.split_evenly((charts.len(), 1)).iter().zip(charts) {
+        let ((x0, x1), y) = bounds(chart)?;
+        match chart.x_axis {
+            Axis::Linear => draw(area, chart, x0..x1, y),
+            Axis::Log => draw(area, chart, (x0..x1).log_scale(), y),
+        }
+        .map_err(draw_error)?;
     }
-    .map_err(draw_error)
+    Ok(())
 }
 
 /// Renders `chart` to SVG and PNG.
 pub fn render(name: &str, chart: &LineChart) -> Result<Figure> {
+    render_panels(name, std::slice::from_ref(chart))
+}
+
+/// Renders `charts` one above the other (magnitude over phase, say) into
+/// one figure, each panel as tall as two thirds of a single chart.
+pub fn render_panels(name: &str, charts: &[LineChart]) -> Result<Figure> {
     register_font()?;
+    if charts.is_empty() {
+        return Err(Error::numerical(
+            format!("figure {name}"),
+            "no panels to draw",
+        ));
+    }
+    let size = match charts.len() {
+        1 => SIZE,
+        n => (SIZE.0, SIZE.1 * 2 / 3 * n as u32),
+    };
     let mut svg = String::new();
     render_into(
-        SVGBackend::with_string(&mut svg, SIZE).into_drawing_area(),
-        chart,
+        SVGBackend::with_string(&mut svg, size).into_drawing_area(),
+        charts,
     )?;
-    let (w, h) = SIZE;
+    let (w, h) = size;
     let mut rgb = vec![0u8; (w * h * 3) as usize];
     render_into(
-        BitMapBackend::with_buffer(&mut rgb, SIZE).into_drawing_area(),
-        chart,
+        BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area(),
+        charts,
     )?;
     let image = image::RgbImage::from_raw(w, h, rgb)
         .ok_or_else(|| Error::numerical("PNG encoding", "buffer size mismatch"))?;
@@ -221,12 +317,12 @@ mod tests {
             x_label: "x".into(),
             y_label: "y".into(),
             x_axis: axis,
-            series: vec![Series {
-                label: "sin".into(),
-                points: (1..100)
+            series: vec![Series::line(
+                "sin",
+                (1..100)
                     .map(|i| (i as f64, (i as f64 / 10.0).sin()))
                     .collect(),
-            }],
+            )],
         }
     }
 
@@ -251,6 +347,35 @@ mod tests {
             .filter(|&(x, y)| img.get_pixel(x, y).0.iter().all(|&c| c < 128))
             .count();
         assert!(dark > 20, "{dark} dark pixels in the caption band");
+    }
+
+    #[test]
+    fn panels_stack_and_markers_draw() {
+        let mut phase = sine_chart(Axis::Log);
+        phase
+            .series
+            .push(Series::markers("estimates", vec![(2.0, 0.5), (20.0, -0.5)]));
+        let fig = render_panels("two", &[sine_chart(Axis::Log), phase]).unwrap();
+        let img = image::load_from_memory(&fig.png).unwrap();
+        assert_eq!((img.width(), img.height()), (SIZE.0, SIZE.1 * 2 / 3 * 2));
+        assert_eq!(fig.svg.matches("estimates").count(), 1, "one legend entry");
+        // Two markers and the legend's: three circles.
+        assert_eq!(fig.svg.matches("<circle").count(), 3);
+        assert!(render_panels("none", &[]).is_err());
+    }
+
+    #[test]
+    fn decimation_keeps_the_envelope_in_order() {
+        let pts: Vec<(f64, f64)> = (0..100_000)
+            .map(|i| (i as f64, (i as f64 / 700.0).sin() * (1.0 + (i % 3) as f64)))
+            .collect();
+        let d = decimate(&pts, 1000);
+        assert_eq!(d.len(), 1000);
+        assert!(d.windows(2).all(|w| w[0].0 < w[1].0), "x stays ascending");
+        let top = |v: &[(f64, f64)]| v.iter().fold(f64::MIN, |a, p| a.max(p.1));
+        let bottom = |v: &[(f64, f64)]| v.iter().fold(f64::MAX, |a, p| a.min(p.1));
+        assert_eq!((top(&d), bottom(&d)), (top(&pts), bottom(&pts)));
+        assert_eq!(decimate(&pts[..10], 1000), pts[..10].to_vec());
     }
 
     #[test]

@@ -58,6 +58,27 @@ impl HammerConfig {
 pub struct ResponseColumn {
     pub column: String,
     pub unit: String,
+    /// What the column measures, so the Duhamel stage compares it with the
+    /// right simulated signal.
+    #[serde(default)]
+    pub measures: Measures,
+}
+
+/// The simulated signal a recorded response corresponds to, up to the
+/// instrument's scale factor (which the comparison estimates).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Measures {
+    /// The first PZT pair used as a sensor: its voltage follows the slope
+    /// difference `ψ'(r2) − ψ'(r1)` across the pair.
+    #[default]
+    Sensor,
+    /// The rate of that slope difference (a differentiated sensor).
+    SensorRate,
+    /// The tip's deflection (a displacement probe).
+    TipDisplacement,
+    /// The tip's velocity (a laser vibrometer).
+    TipVelocity,
 }
 
 fn default_time() -> String {
@@ -75,6 +96,9 @@ fn default_time_tolerance() -> f64 {
 pub struct Signal {
     pub name: String,
     pub unit: String,
+    /// What it measures, from its config entry.
+    #[serde(default)]
+    pub measures: Measures,
     pub values: Vec<f64>,
 }
 
@@ -203,6 +227,7 @@ pub fn read_csv(cfg: &HammerConfig, bytes: &[u8]) -> Result<HammerRecord> {
             Ok(Signal {
                 name: r.column.clone(),
                 unit: r.unit.clone(),
+                measures: r.measures,
                 values: column(&r.column)?,
             })
         })
@@ -568,6 +593,7 @@ pub fn read_mcap(cfg: &HammerConfig, bytes: &[u8]) -> Result<HammerRecord> {
         responses.push(Signal {
             name: r.column.clone(),
             unit: r.unit.clone(),
+            measures: r.measures,
             values: samples.iter().map(|&(_, v)| v).collect(),
         });
     }
@@ -676,6 +702,7 @@ mod tests {
             responses: vec![ResponseColumn {
                 column: "sensor_V".into(),
                 unit: "V".into(),
+                measures: Measures::Sensor,
             }],
             ..HammerConfig::new("hammer/h1.csv", 0.33)
         }

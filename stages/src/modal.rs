@@ -591,10 +591,10 @@ pub fn mode_shape_chart(modes: &ModalAnalysis, shapes: &Table) -> LineChart {
             let Values::F64(w) = &c.values else {
                 unreachable!("mode shapes are floats")
             };
-            Series {
-                label: format!("mode {} ({:.1} Hz)", i + 1, hz[i]),
-                points: xs.iter().copied().zip(w.iter().copied()).collect(),
-            }
+            Series::line(
+                &format!("mode {} ({:.1} Hz)", i + 1, hz[i]),
+                xs.iter().copied().zip(w.iter().copied()).collect(),
+            )
         })
         .collect();
     LineChart {

@@ -223,6 +223,33 @@ pub fn bonded_modes(model: &FemModel, piezo: &PiezoConfig) -> Result<(Vec<f64>, 
     Ok((values, vectors))
 }
 
+/// The flexible modes a loop or a hammer test is simulated on: with
+/// `patches`, those of the beam carrying the pairs ([`bonded_modes`]),
+/// otherwise the bare beam's `modes` (the paper's model). Rigid-body modes
+/// are left out; returns `ωᵢ` (rad/s) and the mass-normalised shapes as
+/// columns.
+pub fn flexible_modes(
+    model: &FemModel,
+    modes: &modal::ModalAnalysis,
+    piezo: &PiezoConfig,
+    patches: bool,
+) -> Result<(Vec<f64>, faer::Mat<f64>)> {
+    let (omega2, shapes) = if patches {
+        bonded_modes(model, piezo)?
+    } else {
+        (modes.eigenvalues.clone(), modes.shapes.clone())
+    };
+    let rigid = model.rigid_body_modes();
+    let flexible: Vec<usize> = (rigid..omega2.len()).filter(|&i| omega2[i] > 0.0).collect();
+    let columns = faer::Mat::from_fn(shapes.nrows(), flexible.len(), |q, j| {
+        shapes[(q, flexible[j])]
+    });
+    Ok((
+        flexible.iter().map(|&i| omega2[i].sqrt()).collect(),
+        columns,
+    ))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

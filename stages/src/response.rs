@@ -163,6 +163,19 @@ impl FrequencyResponse {
             ResponseValues::Real { .. } => None,
         }
     }
+
+    /// Phase in degrees, (−180, 180], where the values are complex.
+    pub fn phase_deg(&self) -> Option<Vec<f64>> {
+        match &self.values {
+            ResponseValues::Complex { re, im } => Some(
+                re.iter()
+                    .zip(im)
+                    .map(|(r, i)| i.atan2(*r).to_degrees())
+                    .collect(),
+            ),
+            ResponseValues::Real { .. } => None,
+        }
+    }
 }
 
 fn real(cfg: &ResponseConfig, what: &str) -> Result<RealTrace> {

@@ -31,7 +31,7 @@ use crate::duhamel::RampStep;
 use crate::dynamics::{Mode, RayleighDamping, SensorChain, jw, modal_receptance};
 use crate::error::{Error, Result};
 use crate::fem::{self, BeamConfig, FemModel};
-use crate::hammer::{HammerConfig, HammerRecord, ResponseColumn, Signal};
+use crate::hammer::{HammerConfig, HammerRecord, Measures, ResponseColumn, Signal};
 use crate::modal::{self, ModalConfig};
 use crate::piezo::{self, PiezoConfig};
 use crate::response::{self, ResponseValues, Role};
@@ -532,6 +532,7 @@ pub fn generate(truth: &Truth, nominal: &Nominal) -> Result<VirtualLab> {
             responses: vec![ResponseColumn {
                 column: "sensor_V".into(),
                 unit: "V".into(),
+                measures: Measures::Sensor,
             }],
             ..HammerConfig::new(&h.file, h.impact_m)
         };
@@ -695,6 +696,7 @@ fn hammer_record(plant: &Plant, h: &HammerTest, sensor: f64, noise: &mut Noise) 
         responses: vec![Signal {
             name: "sensor_V".into(),
             unit: "V".into(),
+            measures: Measures::Sensor,
             values: sensor_v,
         }],
     }
@@ -883,12 +885,19 @@ mod tests {
 
     #[test]
     fn every_file_is_read_back_by_the_pipeline_readers() {
-        let lab = generate(&quick(), &nominal()).unwrap();
+        let truth = quick();
+        let lab = generate(&truth, &nominal()).unwrap();
         assert_eq!(lab.hammer.len(), 3);
-        for h in &lab.hammer {
+        for (h, test) in lab.hammer.iter().zip(&truth.hammer) {
             let r = hammer::read(h, &raw(&lab)(&h.file)).unwrap();
             assert_eq!(r.responses[0].name, "sensor_V");
-            assert!(r.force_n.iter().cloned().fold(f64::MIN, f64::max) > 50.0);
+            // The sampled pulse's top is within 1 % of the truth's peak.
+            let peak = r.force_n.iter().cloned().fold(f64::MIN, f64::max);
+            assert!(
+                (peak / test.peak_n - 1.0).abs() < 0.01,
+                "{}: {peak}",
+                h.file
+            );
         }
         let formats: std::collections::BTreeSet<_> = lab
             .response
