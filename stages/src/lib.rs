@@ -31,6 +31,7 @@ mod error;
 pub mod fem;
 pub mod figure;
 pub mod hammer;
+pub mod hinf;
 pub mod modal;
 pub mod piezo;
 pub mod response;
