@@ -64,6 +64,12 @@ impl Produced {
         Ok(self)
     }
 
+    /// Adds a file of bytes a stage encoded itself (`.npy`, `.mat`).
+    pub fn file(mut self, name: &str, bytes: Vec<u8>) -> Self {
+        self.files.push((name.to_owned(), bytes));
+        self
+    }
+
     /// Adds `<name>.json`, pretty-printed.
     pub fn json<T: Serialize>(mut self, name: &str, v: &T) -> Self {
         self.files.push((format!("{name}.json"), json_bytes(v)));

@@ -15,6 +15,7 @@ use stages::duhamel::DuhamelConfig;
 use stages::dynamics::SensorChain;
 use stages::fem::BeamConfig;
 use stages::hammer::HammerConfig;
+use stages::hinf::design::GainsConfig;
 use stages::modal::ModalConfig;
 use stages::piezo::PiezoConfig;
 use stages::response::ResponseConfig;
@@ -47,6 +48,9 @@ pub struct Config {
     /// The simulated hammer tests (stage `duhamel`).
     #[serde(default)]
     pub duhamel: DuhamelConfig,
+    /// The static H∞ designs (stage `gains`).
+    #[serde(default)]
+    pub gains: GainsConfig,
 }
 
 /// A parsed config and where it came from.

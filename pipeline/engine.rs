@@ -435,7 +435,33 @@ impl<'a> Engine<'a> {
         }
         let position = |r: &StageReport| self.ordered().position(|s| s.name == r.stage);
         reports.sort_by_key(position);
+        self.write_summary()?;
         Ok(reports)
+    }
+
+    /// `results/summary.json`: each stage's own `summary.json`, as it
+    /// stands in the cache, under the stage's name; the headline numbers of
+    /// a run in one file for scripts and CI. Rewritten after every run.
+    fn write_summary(&self) -> Result<()> {
+        let mut out = serde_json::Map::new();
+        for stage in self.ordered() {
+            let Ok(Some(m)) = self.store.manifest(stage.name) else {
+                continue;
+            };
+            let Some(o) = m.outputs.iter().find(|o| o.name == "summary.json") else {
+                continue;
+            };
+            let Ok(bytes) = self.store.get(&o.hash) else {
+                continue;
+            };
+            if let Ok(v) = serde_json::from_slice(&bytes) {
+                out.insert(stage.name.to_owned(), v);
+            }
+        }
+        let mut bytes = serde_json::to_vec_pretty(&serde_json::Value::Object(out))
+            .expect("JSON values serialise");
+        bytes.push(b'\n');
+        crate::store::write_atomic(&self.store.results().join("summary.json"), &bytes)
     }
 
     fn process(

@@ -15,6 +15,7 @@ use stages::duhamel::{self, HammerModel, ModalDamping};
 use stages::fem::{self, FemModel};
 use stages::figure;
 use stages::hammer;
+use stages::hinf::{ModalLoop, design};
 use stages::modal::{self, ModalAnalysis};
 use stages::response;
 use std::collections::BTreeMap;
@@ -352,6 +353,103 @@ fn run_duhamel(ctx: &Context) -> Result<Produced> {
     Ok(produced)
 }
 
+/// What `results/model/` says about the exported matrices.
+#[derive(serde::Serialize)]
+struct ModelSummary {
+    coordinates: &'static str,
+    units: &'static str,
+    modes: usize,
+    pairs: usize,
+    loop_scale: f64,
+    frequencies_hz: Vec<f64>,
+    damping_ratios: Vec<f64>,
+}
+
+fn run_model(ctx: &Context) -> Result<Produced> {
+    let model: FemModel = ctx.upstream("fem")?;
+    let modes: ModalAnalysis = ctx.upstream("modal")?;
+    let fit: DampingFit = ctx.upstream("damping")?;
+    let c = ctx.config;
+    let (omega, shapes) = ctx.check(stages::piezo::flexible_modes(
+        &model,
+        &modes,
+        &c.piezo,
+        c.damping.patches_in_model,
+    ))?;
+    let b0 = ctx.check(stages::piezo::forcing(&model, &c.piezo))?;
+    let modal_input = shapes.transpose() * &b0;
+    let (l, scale) = ctx.check(design::fitted_loop(
+        &omega,
+        &modal_input,
+        &fit.params,
+        &c.sensor_chain,
+    ))?;
+    let (m, k, d) = l.matrices();
+    let mat = ctx.check(stages::export::mat(
+        "the damped beam loop in modal coordinates and loop units (beam-hinf pipeline)",
+        &[("M", &m), ("K", &k), ("D", &d), ("B0", &l.input)],
+    ))?;
+    let summary = ModelSummary {
+        coordinates: "modal (mass-normalised): M = I, K = diag(ω²), D = diag(2ζω)",
+        units: "B0 in √(loop units): T(s) = B0ᵀ s (M s² + D s + K)⁻¹ B0 is sensor volts (through the differentiator) per drive volt",
+        modes: l.modes.len(),
+        pairs: l.pairs(),
+        loop_scale: scale,
+        frequencies_hz: l
+            .modes
+            .iter()
+            .map(|m| m.omega / (2.0 * std::f64::consts::PI))
+            .collect(),
+        damping_ratios: l.modes.iter().map(|m| m.zeta).collect(),
+    };
+    Ok(Produced::new(&(l.clone(), scale))
+        .file("M.npy", stages::export::npy(&m))
+        .file("K.npy", stages::export::npy(&k))
+        .file("D.npy", stages::export::npy(&d))
+        .file("B0.npy", stages::export::npy(&l.input))
+        .file("model.mat", mat)
+        .json("model", &summary))
+}
+
+fn run_gains(ctx: &Context) -> Result<Produced> {
+    let (l, scale): (ModalLoop, f64) = ctx.upstream("model")?;
+    let gains = ctx.check(design::design(l, scale, &ctx.config.gains))?;
+    let matrices: Vec<_> = gains
+        .designs
+        .iter()
+        .map(|d| {
+            serde_json::json!({
+                "gamma": d.gamma,
+                "request": d.request,
+                "feedback_needed": d.feedback_needed,
+                "gain": (0..d.gain.nrows())
+                    .map(|i| (0..d.gain.ncols()).map(|j| d.gain[(i, j)]).collect::<Vec<_>>())
+                    .collect::<Vec<_>>(),
+                "bound": d.bound,
+                "true_norm": d.true_norm.value,
+                "true_norm_upper": d.true_norm.upper,
+                "reference_norm": d.reference_norm,
+                "peak_rad_s": d.true_norm.peak_rad_s,
+                "tightness": d.true_norm.value / d.bound,
+            })
+        })
+        .collect();
+    let detail = serde_json::json!({
+        "open_loop": {
+            "bound": gains.open_loop_bound,
+            "true_norm": gains.open_loop_norm.value,
+            "reference_norm": gains.open_loop_reference,
+            "peak_rad_s": gains.open_loop_norm.peak_rad_s,
+        },
+        "loop_scale": gains.loop_scale,
+        "designs": matrices,
+    });
+    Ok(Produced::new(&gains)
+        .table(&gains.table())?
+        .json("gains", &detail)
+        .json("summary", &gains.rows()))
+}
+
 /// An output file stem for a raw file: its path with separators and the
 /// extension folded, so `hammer/tip 1.csv` becomes `hammer_tip_1`.
 fn table_name(file: &str) -> String {
@@ -422,5 +520,23 @@ pub static STAGES: &[Stage] = &[
         params: &["duhamel", "piezo", "damping.patches_in_model"],
         raw_inputs: no_raw,
         run: run_duhamel,
+    },
+    Stage {
+        name: "model",
+        version: 1,
+        about: "the damped loop of the fit in modal coordinates, exported as .npy and .mat (paper §8)",
+        upstream: &["fem", "modal", "damping"],
+        params: &["piezo", "sensor_chain", "damping.patches_in_model"],
+        raw_inputs: no_raw,
+        run: run_model,
+    },
+    Stage {
+        name: "gains",
+        version: 1,
+        about: "the H∞ bound, static gains for each γ and the certified true norms (paper §8)",
+        upstream: &["model"],
+        params: &["gains"],
+        raw_inputs: no_raw,
+        run: run_gains,
     },
 ];

@@ -11,11 +11,13 @@ fn fresh_run_computes_all_and_a_second_run_nothing() {
     let first = p.ok(&["run", "all"]);
     assert_eq!(
         computed(&first),
-        ["fem", "modal", "hammer", "response", "damping", "duhamel"]
+        [
+            "fem", "modal", "hammer", "response", "damping", "duhamel", "model", "gains"
+        ]
     );
     let second = p.ok(&["run", "all"]);
     assert!(computed(&second).is_empty(), "{second}");
-    assert_eq!(outcomes(&second).len(), 6);
+    assert_eq!(outcomes(&second).len(), 8);
     insta::assert_snapshot!("second_run", without_timings(&second));
     insta::assert_snapshot!("status_fresh", p.ok(&["status"]));
 }
@@ -40,7 +42,10 @@ fn a_param_edit_recomputes_exactly_its_dependents_and_status_says_why() {
         "{status}"
     );
     let run = p.ok(&["run", "all"]);
-    assert_eq!(computed(&run), ["fem", "modal", "damping", "duhamel"]);
+    assert_eq!(
+        computed(&run),
+        ["fem", "modal", "damping", "duhamel", "model", "gains"]
+    );
     assert!(run.contains("upstream result changed: fem"), "{run}");
 }
 
@@ -80,7 +85,9 @@ fn run_one_stage_runs_what_is_stale_upstream_and_force_and_downstream() {
             ("hammer".into(), "computed".into()),
             ("response".into(), "computed".into()),
             ("damping".into(), "computed".into()),
-            ("duhamel".into(), "computed".into())
+            ("duhamel".into(), "computed".into()),
+            ("model".into(), "computed".into()),
+            ("gains".into(), "computed".into())
         ]
     );
     let again = p.ok(&["run", "fem", "--force", "--downstream"]);
@@ -254,7 +261,7 @@ fn bad_input_at_every_entry_point_is_named() {
     assert_eq!(r.status, 1);
     assert_eq!(
         r.stderr,
-        "error: unknown stage `modl`: expected `all` or one of fem, modal, hammer, response, damping, duhamel\n"
+        "error: unknown stage `modl`: expected `all` or one of fem, modal, hammer, response, damping, duhamel, model, gains\n"
     );
     let r = p.run(&["--config", "configs/missing.toml", "run", "all"]);
     assert!(
@@ -330,7 +337,9 @@ fn raw_files_are_judged_by_their_bytes() {
     with_hammer_record(&p);
     assert_eq!(
         computed(&p.ok(&["run", "all"])),
-        ["fem", "modal", "hammer", "response", "damping", "duhamel"]
+        [
+            "fem", "modal", "hammer", "response", "damping", "duhamel", "model", "gains"
+        ]
     );
     assert!(p.path("results/hammer/hammer_tip.parquet").exists());
     assert!(p.path("results/hammer/hammer_tip.mcap").exists());
@@ -354,7 +363,7 @@ fn raw_files_are_judged_by_their_bytes() {
     p.edit_config("elements = 20", "elements = 22");
     assert_eq!(
         computed(&p.ok(&["run", "all"])),
-        ["fem", "modal", "damping", "duhamel"]
+        ["fem", "modal", "damping", "duhamel", "model", "gains"]
     );
 }
 

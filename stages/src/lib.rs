@@ -28,6 +28,7 @@ pub mod damping;
 pub mod duhamel;
 pub mod dynamics;
 mod error;
+pub mod export;
 pub mod fem;
 pub mod figure;
 pub mod hammer;

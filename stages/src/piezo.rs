@@ -225,9 +225,10 @@ pub fn bonded_modes(model: &FemModel, piezo: &PiezoConfig) -> Result<(Vec<f64>, 
 
 /// The flexible modes a loop or a hammer test is simulated on: with
 /// `patches`, those of the beam carrying the pairs ([`bonded_modes`]),
-/// otherwise the bare beam's `modes` (the paper's model). Rigid-body modes
-/// are left out; returns `ωᵢ` (rad/s) and the mass-normalised shapes as
-/// columns.
+/// otherwise the bare beam's `modes` (the paper's model); as many as the
+/// modal stage kept (`modal.modes`), so a user who truncates the model
+/// truncates every loop built on it. Rigid-body modes are left out;
+/// returns `ωᵢ` (rad/s) and the mass-normalised shapes as columns.
 pub fn flexible_modes(
     model: &FemModel,
     modes: &modal::ModalAnalysis,
@@ -240,7 +241,8 @@ pub fn flexible_modes(
         (modes.eigenvalues.clone(), modes.shapes.clone())
     };
     let rigid = model.rigid_body_modes();
-    let flexible: Vec<usize> = (rigid..omega2.len()).filter(|&i| omega2[i] > 0.0).collect();
+    let kept = modes.eigenvalues.len().min(omega2.len());
+    let flexible: Vec<usize> = (rigid..kept).filter(|&i| omega2[i] > 0.0).collect();
     let columns = faer::Mat::from_fn(shapes.nrows(), flexible.len(), |q, j| {
         shapes[(q, flexible[j])]
     });

@@ -22,6 +22,7 @@
 //! gain is its positive semidefinite part, the smallest dissipative gain
 //! that meets the bound. For `γ ≥ γ0` that is `G = 0`.
 
+pub mod design;
 pub mod norm;
 
 use crate::dynamics::Mode;
@@ -80,6 +81,19 @@ impl ModalLoop {
 
     pub fn pairs(&self) -> usize {
         self.input.ncols()
+    }
+
+    /// `(M, K, D) = (I, diag(ωᵢ²), diag(2ζᵢωᵢ))`, for export.
+    pub fn matrices(&self) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
+        let n = self.modes.len();
+        let k = Mat::from_fn(n, n, |i, j| {
+            if i == j {
+                self.modes[i].omega.powi(2)
+            } else {
+                0.0
+            }
+        });
+        (Mat::identity(n, n), k, self.damping())
     }
 
     /// The modal damping matrix `D = diag(2ζᵢωᵢ)`.

@@ -10,15 +10,18 @@
 //!
 //! [`fast_norm`] uses what the collocated loop is: modal coordinates, a
 //! low-rank static feedback. The closed-loop poles are the roots of
-//! `det(I + G T(s))`, followed from the open-loop poles as the gain grows
-//! from 0 (each step a few Newton iterations on `p×p` matrices); from them
-//! and the null vectors of `I + G T(pₖ)` come the residues of
+//! `Πᵢ(s² + 2ζᵢωᵢs + ωᵢ²)·det(I + G T(s))`, all found at once by the
+//! Aberth–Ehrlich iteration from beside the open-loop poles, each sweep
+//! `O(modes²)` on `p×p` matrices (the dense eigenvalues of the first-order
+//! matrix if it does not settle); from them and the null vectors of
+//! `I + G T(pₖ)` come the residues of
 //! `T_cl(s) = Σₖ Rₖ/(s − pₖ)`. Two identities certify that no pole was
 //! lost or found twice: `Σₖ Rₖ = B0ᵀB0` (the behaviour at infinity) and
 //! `Σₖ Rₖ/pₖ = T_cl(0) = 0`. The residues then bound `σmax(T_cl(jω))` on
-//! any frequency interval (its value at the midpoint plus a Lipschitz
-//! term), and branch and bound over `[0, ∞)` certifies that the largest
-//! value found is the norm to a stated tolerance: no peak can be missed.
+//! any frequency interval (by its value and slope at the midpoint and a
+//! curvature term), and branch and bound over `[0, ∞)` certifies that
+//! the largest value found is the norm to a stated tolerance: no peak can
+//! be missed.
 
 use super::ModalLoop;
 use crate::error::{Error, Result};
@@ -190,23 +193,43 @@ fn unstable(p: c64) -> Error {
     )
 }
 
-/// The modes the pairs move, with their inputs; the others cancel from
-/// every transfer function.
+/// The modes the pairs move, with their inputs. A mode whose largest
+/// possible part in any closed loop, `‖bᵢ‖²/(2ζᵢωᵢ)` (collocated feedback
+/// only damps), is below 1e-13 of the bound `Σ‖bᵢ‖²/(2ζᵢωᵢ)` is left out
+/// (a node of its shape on the patch's edges leaves such rounding
+/// residue), and that amount is added to the certified upper limit.
 struct Reduced {
     omega: Vec<f64>,
     zeta: Vec<f64>,
     /// A row per kept mode.
     b: Vec<Vec<f64>>,
     p: usize,
+    /// The kept modes as a loop of their own.
+    kept: ModalLoop,
+    /// What the left-out modes can add to any norm.
+    dropped: f64,
 }
 
 impl Reduced {
-    fn new(l: &ModalLoop) -> Self {
+    fn new(l: &ModalLoop) -> Result<Self> {
         let p = l.pairs();
-        let rows: Vec<usize> = (0..l.modes.len())
-            .filter(|&i| (0..p).any(|a| l.input[(i, a)] != 0.0))
-            .collect();
-        Reduced {
+        let share = |i: usize| {
+            let m = l.modes[i];
+            let b2: f64 = (0..p).map(|a| l.input[(i, a)].powi(2)).sum();
+            if b2 == 0.0 {
+                0.0
+            } else {
+                b2 / (2.0 * m.zeta * m.omega)
+            }
+        };
+        let total: f64 = (0..l.modes.len()).map(share).sum();
+        let (rows, left): (Vec<usize>, Vec<usize>) =
+            (0..l.modes.len()).partition(|&i| share(i) > 1e-13 * total);
+        let kept = ModalLoop::new(
+            rows.iter().map(|&i| l.modes[i]).collect(),
+            Mat::from_fn(rows.len(), p, |k, a| l.input[(rows[k], a)]),
+        )?;
+        Ok(Reduced {
             omega: rows.iter().map(|&i| l.modes[i].omega).collect(),
             zeta: rows.iter().map(|&i| l.modes[i].zeta).collect(),
             b: rows
@@ -214,7 +237,9 @@ impl Reduced {
                 .map(|&i| (0..p).map(|a| l.input[(i, a)]).collect())
                 .collect(),
             p,
-        }
+            kept,
+            dropped: left.iter().map(|&i| share(i)).sum(),
+        })
     }
 
     /// `T(s)` and `T'(s)`, row-major `p×p`.
@@ -277,40 +302,40 @@ fn small_inverse(m: &[c64], p: usize) -> Option<Vec<c64>> {
     Some(inv)
 }
 
-/// `(I + λ G T(s))` and the Newton step for `det(I + λ G T(s)) = 0`:
-/// `−1/tr((I + λGT)⁻¹ λ G T')`.
-fn newton_step(r: &Reduced, g: &[f64], lambda: f64, s: c64) -> Option<c64> {
+/// `P'/P` at `s` for `P(s) = Πᵢ Δᵢ(s) · det(I + G T(s))`, the closed-loop
+/// characteristic polynomial (`Δᵢ(s) = s² + 2ζᵢωᵢs + ωᵢ²`), without
+/// forming it: `Σᵢ Δᵢ'/Δᵢ + tr((I + GT)⁻¹ G T')` by Jacobi's formula.
+fn log_derivative(r: &Reduced, g: &[f64], s: c64) -> Option<c64> {
     let p = r.p;
+    let mut sum = c64::new(0.0, 0.0);
+    for (&w, &z) in r.omega.iter().zip(&r.zeta) {
+        let q = s * s + s * (2.0 * z * w) + w * w;
+        sum += (s * 2.0 + 2.0 * z * w) / q;
+    }
     let (t, dt) = r.t_and_derivative(s);
     let mut m = vec![c64::new(0.0, 0.0); p * p];
     let mut gdt = vec![c64::new(0.0, 0.0); p * p];
     for a in 0..p {
         for c in 0..p {
             for k in 0..p {
-                m[a * p + c] += t[k * p + c] * (lambda * g[a * p + k]);
-                gdt[a * p + c] += dt[k * p + c] * (lambda * g[a * p + k]);
+                m[a * p + c] += t[k * p + c] * g[a * p + k];
+                gdt[a * p + c] += dt[k * p + c] * g[a * p + k];
             }
         }
         m[a * p + a] += 1.0;
     }
-    if p == 1 {
-        // det = 1 + λgT: the step is −(1 + λgT)/(λgT').
-        return Some(-m[0] / gdt[0]);
-    }
     let inv = small_inverse(&m, p)?;
-    let mut trace = c64::new(0.0, 0.0);
     for a in 0..p {
         for k in 0..p {
-            trace += inv[a * p + k] * gdt[k * p + a];
+            sum += inv[a * p + k] * gdt[k * p + a];
         }
     }
-    Some(-trace.inv())
+    (sum.re.is_finite() && sum.im.is_finite()).then_some(sum)
 }
 
-/// The closed-loop poles, followed from the open-loop ones as the gain
-/// scales from 0 to `g`.
-fn closed_loop_poles(r: &Reduced, g: &[f64]) -> Result<Vec<c64>> {
-    let mut poles: Vec<c64> = Vec::new();
+/// The open-loop poles, two per mode.
+fn open_loop_poles(r: &Reduced) -> Vec<c64> {
+    let mut poles = Vec::with_capacity(2 * r.omega.len());
     for (&w, &z) in r.omega.iter().zip(&r.zeta) {
         if z < 1.0 {
             let wd = w * (1.0 - z * z).sqrt();
@@ -322,91 +347,54 @@ fn closed_loop_poles(r: &Reduced, g: &[f64]) -> Result<Vec<c64>> {
             poles.push(c64::new(-z * w + d, 0.0));
         }
     }
+    poles
+}
+
+/// The closed-loop poles: all roots of `P` at once by the Aberth–Ehrlich
+/// iteration (Aberth, Math. Comp. 27, 1973), started beside the open-loop
+/// poles. Each sweep moves every root by `N/(1 − N Σⱼ 1/(sₖ − sⱼ))` with
+/// `N = P/P'`; the sum keeps roots from converging onto each other, so
+/// clusters and the collisions of a pair turning over-damped cause no
+/// trouble. `None` if it does not settle.
+fn closed_loop_poles(r: &Reduced, g: &[f64]) -> Option<Vec<c64>> {
+    let open = open_loop_poles(r);
     if g.iter().all(|&v| v == 0.0) {
-        return Ok(poles);
+        return Some(open);
     }
-    let converge = |lambda: f64, start: c64| -> Option<c64> {
-        let mut s = start;
-        for _ in 0..30 {
-            let step = newton_step(r, g, lambda, s)?;
+    let count = open.len();
+    // Distinct starts a little off each pole (P is finite there, but
+    // its factors are not).
+    let mut roots: Vec<c64> = open
+        .iter()
+        .enumerate()
+        .map(|(k, &pk)| {
+            let turn = c64::from_polar(
+                1.0,
+                0.7 + 2.0 * std::f64::consts::PI * k as f64 / count as f64,
+            );
+            pk + turn * (0.01 * pk.norm())
+        })
+        .collect();
+    for _ in 0..500 {
+        let mut largest = 0.0f64;
+        for k in 0..count {
+            let n = log_derivative(r, g, roots[k])?.inv();
+            let repulsion: c64 = (0..count)
+                .filter(|&j| j != k)
+                .map(|j| (roots[k] - roots[j]).inv())
+                .sum();
+            let step = n / (1.0 - n * repulsion);
             if !(step.re.is_finite() && step.im.is_finite()) {
                 return None;
             }
-            s += step;
-            if step.norm() <= 1e-14 * s.norm() {
-                return Some(s);
-            }
+            roots[k] -= step;
+            largest = largest.max(step.norm() / roots[k].norm());
         }
-        None
-    };
-    let (mut lambda, mut dl) = (0.0f64, 1e-4f64);
-    let mut previous: Option<(f64, Vec<c64>)> = None;
-    let mut steps = 0;
-    while lambda < 1.0 {
-        steps += 1;
-        if steps > 100_000 || dl < 1e-14 {
-            return Err(Error::numerical(
-                "the closed-loop poles",
-                "the continuation in the gain did not reach the full gain",
-            ));
-        }
-        let next = (lambda + dl).min(1.0);
-        // Predict: the first step from a pole by its residue (1 + λ tr(G R)/(s − p) = 0),
-        // later ones by extrapolating the last two points.
-        let predicted: Vec<c64> = match &previous {
-            Some((l0, p0)) => poles
-                .iter()
-                .zip(p0)
-                .map(|(&s1, &s0)| s1 + (s1 - s0) * ((next - lambda) / (lambda - l0)))
-                .collect(),
-            None => poles
-                .iter()
-                .enumerate()
-                .map(|(k, &pk)| {
-                    // The mode's other pole, and its input's loop gain bᵀGb.
-                    let (mode, other) = (k / 2, poles[k ^ 1]);
-                    let b = &r.b[mode];
-                    let bgb: f64 = (0..r.p)
-                        .flat_map(|a| (0..r.p).map(move |c| (a, c)))
-                        .map(|(a, c)| b[a] * g[a * r.p + c] * b[c])
-                        .sum();
-                    let split = pk - other;
-                    if split.norm() <= 1e-9 * pk.norm() {
-                        // A critically damped mode: Newton from nearby.
-                        pk * (1.0 + 1e-6)
-                    } else {
-                        pk - pk / split * (bgb * next)
-                    }
-                })
-                .collect(),
-        };
-        let corrected: Option<Vec<c64>> = predicted
-            .iter()
-            .zip(&poles)
-            .map(|(&guess, &from)| {
-                let s = converge(next, guess)?;
-                // A step that moves a pole further than a tenth of its
-                // distance to the nearest other pole may have jumped paths.
-                let nearest = poles
-                    .iter()
-                    .filter(|&&q| q != from)
-                    .map(|&q| (q - from).norm())
-                    .fold(f64::INFINITY, f64::min);
-                ((s - from).norm() <= 0.1 * nearest.min(from.norm())).then_some(s)
-            })
-            .collect();
-        match corrected {
-            Some(c) => {
-                previous = Some((lambda, std::mem::replace(&mut poles, c)));
-                lambda = next;
-                dl *= 1.5;
-            }
-            None => {
-                dl *= 0.25;
-            }
+        if largest < 1e-14 {
+            return Some(roots);
         }
     }
-    Ok(poles)
+    None
 }
 
 /// The exact `σmax(T_cl(jω))` by the low-rank closed-loop formula.
@@ -416,7 +404,7 @@ fn closed_loop_sigma(l: &ModalLoop, gain: MatRef<'_, f64>, omega: f64) -> Result
 
 /// The certified norm of `loop_` closed by `gain` (see the module notes).
 pub fn fast_norm(loop_: &ModalLoop, gain: MatRef<'_, f64>) -> Result<Norm> {
-    let r = Reduced::new(loop_);
+    let r = Reduced::new(loop_)?;
     let p = r.p;
     if r.omega.is_empty() {
         return Err(Error::numerical(
@@ -424,30 +412,67 @@ pub fn fast_norm(loop_: &ModalLoop, gain: MatRef<'_, f64>) -> Result<Norm> {
             "the pairs move no mode: the loop's transfer function is zero",
         ));
     }
+    if r.omega.iter().zip(&r.zeta).any(|(w, z)| w * z == 0.0) {
+        return Err(Error::numerical(
+            "the H∞ norm",
+            "an undamped mode the pairs move: the open loop's norm is infinite",
+        ));
+    }
     let g: Vec<f64> = (0..p * p).map(|k| gain[(k / p, k % p)]).collect();
-    let poles = closed_loop_poles(&r, &g)?;
+    // Aberth's roots if they account for the loop, else the dense route:
+    // the kept loop's first-order matrix's eigenvalues.
+    let fast = closed_loop_poles(&r, &g).and_then(|poles| {
+        let residues = residues(&r, &g, &poles).ok()?;
+        Some((poles, residues))
+    });
+    let (poles, residues) = match fast {
+        Some(found) => found,
+        None => {
+            let (a, _, _) = first_order(&r.kept, gain);
+            let poles = a
+                .eigenvalues()
+                .map_err(|e| Error::numerical("the closed-loop poles", format!("{e:?}")))?;
+            let residues = residues(&r, &g, &poles)?;
+            (poles, residues)
+        }
+    };
     if let Some(pk) = poles.iter().find(|pk| pk.re >= 0.0) {
         return Err(unstable(*pk));
     }
-    // Residues Rₖ = pₖ wₖwₖᵀ/nₖ with wₖ = Bᵀvₖ, vₖ = Δ(pₖ)⁻¹ B zₖ and zₖ
-    // the null vector of I + G T(pₖ); kept as (scale, w) for the bound.
+    let mut norm = certify(&r.kept, gain, &poles, &residues)?;
+    norm.upper += r.dropped;
+    Ok(norm)
+}
+
+/// The residues `Rₖ = pₖ wₖwₖᵀ/nₖ` of the closed loop at its poles, with
+/// `wₖ = Bᵀvₖ`, `vₖ = Δ(pₖ)⁻¹ B zₖ` and `zₖ` the null vector of
+/// `I + G T(pₖ)`, kept as `(pₖ/nₖ, wₖ)`; an error unless they satisfy
+/// `Σₖ Rₖ = BᵀB` and `Σₖ Rₖ/pₖ = 0`.
+fn residues(r: &Reduced, g: &[f64], poles: &[c64]) -> Result<Vec<(c64, Vec<c64>)>> {
+    let p = r.p;
     let mut residues: Vec<(c64, Vec<c64>)> = Vec::with_capacity(poles.len());
-    for (k, &pk) in poles.iter().enumerate() {
+    for &pk in poles {
         // A pole the feedback leaves where it was (no gain at all, or a
         // mode the gain does not see) keeps its open-loop residue
-        // `pₖ bbᵀ/(pₖ − p̄ₖ)`, taken from the pair it started in; the
+        // `pₖ bbᵀ/(pₖ − p')`, with `p' = ω²/pₖ` its mode's other pole; the
         // formula below would divide by its zero `Δᵢ(pₖ)`.
-        let (mode, partner) = (k / 2, poles[k ^ 1]);
-        let (om, ze) = (r.omega[mode], r.zeta[mode]);
-        let own = pk * pk + pk * (2.0 * ze * om) + om * om;
-        if own.norm() <= 1e-10 * (om * om) && (pk - partner).norm() > 1e-9 * pk.norm() {
+        let (mode, own) = r
+            .omega
+            .iter()
+            .zip(&r.zeta)
+            .map(|(om, ze)| (pk * pk + pk * (2.0 * ze * om) + om * om).norm() / (om * om))
+            .enumerate()
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .expect("the loop has modes");
+        let partner = r.omega[mode].powi(2) / pk;
+        if own <= 1e-10 && (pk - partner).norm() > 1e-9 * pk.norm() {
             residues.push((
                 pk / (pk - partner),
                 r.b[mode].iter().map(|&b| c64::new(b, 0.0)).collect(),
             ));
             continue;
         }
-        let z = null_vector(&r, &g, pk)?;
+        let z = null_vector(r, g, pk)?;
         let (mut w, mut n_k) = (vec![c64::new(0.0, 0.0); p], c64::new(0.0, 0.0));
         for ((om, ze), b) in r.omega.iter().zip(&r.zeta).zip(&r.b) {
             let bz: c64 = (0..p).map(|a| z[a] * b[a]).sum();
@@ -464,7 +489,6 @@ pub fn fast_norm(loop_: &ModalLoop, gain: MatRef<'_, f64>) -> Result<Norm> {
         }
         residues.push((pk / n_k, w));
     }
-    // The identities: Σ Rₖ = BᵀB and Σ Rₖ/pₖ = 0.
     let btb: Vec<f64> = (0..p * p)
         .map(|k| r.b.iter().map(|b| b[k / p] * b[k % p]).sum())
         .collect();
@@ -486,7 +510,7 @@ pub fn fast_norm(loop_: &ModalLoop, gain: MatRef<'_, f64>) -> Result<Norm> {
         .map(|k| (sum[k] - btb[k]).norm())
         .fold(0.0, f64::max);
     let zero = sum_over.iter().map(|v| v.norm()).fold(0.0, f64::max);
-    if !(off <= 1e-8 * scale && zero <= 1e-8 * size_over) {
+    if poles.len() != 2 * r.omega.len() || !(off <= 1e-8 * scale && zero <= 1e-8 * size_over) {
         return Err(Error::numerical(
             "the fast H∞ norm",
             format!(
@@ -496,11 +520,7 @@ pub fn fast_norm(loop_: &ModalLoop, gain: MatRef<'_, f64>) -> Result<Norm> {
             ),
         ));
     }
-    let weights: Vec<f64> = residues
-        .iter()
-        .map(|(f, w)| f.norm() * w.iter().map(|v| v.norm_sqr()).sum::<f64>())
-        .collect();
-    certify(loop_, gain, &poles, &weights)
+    Ok(residues)
 }
 
 /// A null vector of `I + G T(pₖ)`.
@@ -523,9 +543,23 @@ fn null_vector(r: &Reduced, g: &[f64], pk: c64) -> Result<Vec<c64>> {
     Ok((0..p).map(|a| svd.V()[(a, p - 1)]).collect())
 }
 
-/// Branch and bound over `[0, ∞)` with `σ(ω) ≤ σ(c) + h Σₖ ‖Rₖ‖/(dₖ |jc − pₖ|)`
-/// on `[c − h, c + h]` (`dₖ` the interval's distance to `pₖ`).
-fn certify(l: &ModalLoop, gain: MatRef<'_, f64>, poles: &[c64], weights: &[f64]) -> Result<Norm> {
+/// Branch and bound over `[0, ∞)`. On `[c − h, c + h]`, Taylor's theorem
+/// with the residues gives `σ(ω) ≤ max(σ(T(c) ± h T'(c))) + ½h² Σₖ 2‖Rₖ‖/dₖ³`
+/// (`σ` of an affine function is convex, so its largest value is at an
+/// end; `dₖ` is the interval's distance to `pₖ`, and `2‖Rₖ‖/dₖ³` bounds
+/// that pole's part of `|T''|`). The bound closes on `σ` quadratically in
+/// `h`, so a peak needs intervals only `√tolerance` of its width fine.
+fn certify(
+    l: &ModalLoop,
+    gain: MatRef<'_, f64>,
+    poles: &[c64],
+    residues: &[(c64, Vec<c64>)],
+) -> Result<Norm> {
+    let p = l.pairs();
+    let weights: Vec<f64> = residues
+        .iter()
+        .map(|(f, w)| f.norm() * w.iter().map(|v| v.norm_sqr()).sum::<f64>())
+        .collect();
     let evaluations = std::cell::Cell::new(0usize);
     let sigma = |w: f64| {
         evaluations.set(evaluations.get() + 1);
@@ -545,13 +579,13 @@ fn certify(l: &ModalLoop, gain: MatRef<'_, f64>, poles: &[c64], weights: &[f64])
     {
         let width = poles
             .iter()
-            .filter(|p| (p.im - peak).abs() < 1e-9 * peak.max(1.0))
-            .map(|p| p.re.abs())
-            .fold(0.0, f64::max)
+            .filter(|p| p.im > 0.0)
+            .min_by(|a, b| (a.im - peak).abs().total_cmp(&(b.im - peak).abs()))
+            .map_or(1e-12, |p| p.re.abs())
             .max(1e-12 * peak.max(1.0));
         let (mut a, mut b) = ((peak - 4.0 * width).max(0.0), peak + 4.0 * width);
         let ratio = (5f64.sqrt() - 1.0) / 2.0;
-        for _ in 0..100 {
+        for _ in 0..60 {
             let (c, d) = (b - ratio * (b - a), a + ratio * (b - a));
             if sigma(c)? > sigma(d)? {
                 b = d;
@@ -565,24 +599,37 @@ fn certify(l: &ModalLoop, gain: MatRef<'_, f64>, poles: &[c64], weights: &[f64])
             (best, peak) = (s, w);
         }
     }
-    let bound = |c: f64, h: f64, at_c: f64| -> f64 {
+    let bound = |c: f64, h: f64| -> Result<(f64, f64)> {
+        let t = l.closed_loop(gain, c);
+        evaluations.set(evaluations.get() + 1);
+        let jc = c64::new(0.0, c);
+        let mut slope = Mat::<c64>::zeros(p, p);
+        let mut curvature = 0.0;
         let (lo, hi) = (c - h, c + h);
-        at_c + h * poles
-            .iter()
-            .zip(weights)
-            .map(|(p, wk)| {
-                let gap = if p.im < lo {
-                    lo - p.im
-                } else if p.im > hi {
-                    p.im - hi
-                } else {
-                    0.0
-                };
-                let d = (p.re * p.re + gap * gap).sqrt();
-                let at = (p.re * p.re + (c - p.im).powi(2)).sqrt();
-                wk / (d * at)
-            })
-            .sum::<f64>()
+        for ((pk, (f, w)), wk) in poles.iter().zip(residues).zip(&weights) {
+            let d = jc - pk;
+            // d/dω of Rₖ/(jω − pₖ) is −j Rₖ/(jω − pₖ)².
+            let scale = -c64::new(0.0, 1.0) * *f / (d * d);
+            for a in 0..p {
+                for b in 0..p {
+                    slope[(a, b)] += scale * w[a] * w[b];
+                }
+            }
+            let gap = if pk.im < lo {
+                lo - pk.im
+            } else if pk.im > hi {
+                pk.im - hi
+            } else {
+                0.0
+            };
+            let dist = (pk.re * pk.re + gap * gap).sqrt();
+            curvature += 2.0 * wk / (dist * dist * dist);
+        }
+        let at = sigma_max(t.as_ref())?;
+        let step = Mat::from_fn(p, p, |a, b| slope[(a, b)] * h);
+        let plus = sigma_max((&t + &step).as_ref())?;
+        let minus = sigma_max((&t - &step).as_ref())?;
+        Ok((at, plus.max(minus) + 0.5 * h * h * curvature))
     };
     // The tail [W, ∞): |jω − pₖ| ≥ ω/2 there when W ≥ 2 max|pₖ|.
     let total: f64 = weights.iter().sum();
@@ -606,11 +653,10 @@ fn certify(l: &ModalLoop, gain: MatRef<'_, f64>, poles: &[c64], weights: &[f64])
             continue;
         }
         let (c, h) = (0.5 * (a + b), 0.5 * (b - a));
-        let at_c = sigma(c)?;
+        let (at_c, u) = bound(c, h)?;
         if at_c > best {
             (best, peak) = (at_c, c);
         }
-        let u = bound(c, h, at_c);
         if u <= best * (1.0 + TOLERANCE) {
             upper = upper.max(u);
         } else {
@@ -652,7 +698,10 @@ mod tests {
         let n = reference_norm(a.as_ref(), b.as_ref(), c.as_ref()).unwrap();
         assert!((n.value / 5.000000001e5 - 1.0).abs() < 1e-9, "{n:?}");
         // At ω = 1.414213562 rad/s (√2, the third oscillator).
-        assert!((n.peak_rad_s - std::f64::consts::SQRT_2).abs() < 1e-8, "{n:?}");
+        assert!(
+            (n.peak_rad_s - std::f64::consts::SQRT_2).abs() < 1e-8,
+            "{n:?}"
+        );
         assert!(n.upper >= n.value && n.upper <= n.value * (1.0 + 3.0 * TOLERANCE));
     }
 
