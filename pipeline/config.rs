@@ -15,9 +15,11 @@ use stages::duhamel::DuhamelConfig;
 use stages::dynamics::SensorChain;
 use stages::fem::BeamConfig;
 use stages::hammer::HammerConfig;
+use stages::hinf::closed_loop::ClosedLoopConfig;
 use stages::hinf::design::GainsConfig;
 use stages::modal::ModalConfig;
 use stages::piezo::PiezoConfig;
+use stages::placement::PlacementConfig;
 use stages::response::ResponseConfig;
 use std::path::{Path, PathBuf};
 
@@ -51,6 +53,12 @@ pub struct Config {
     /// The static H∞ designs (stage `gains`).
     #[serde(default)]
     pub gains: GainsConfig,
+    /// The closed-loop responses (stage `closed_loop`).
+    #[serde(default)]
+    pub closed_loop: ClosedLoopConfig,
+    /// The pair's placement sweep (stage `placement`).
+    #[serde(default)]
+    pub placement: PlacementConfig,
 }
 
 /// A parsed config and where it came from.

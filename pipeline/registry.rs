@@ -15,7 +15,7 @@ use stages::duhamel::{self, HammerModel, ModalDamping};
 use stages::fem::{self, FemModel};
 use stages::figure;
 use stages::hammer;
-use stages::hinf::{ModalLoop, design};
+use stages::hinf::{ModalLoop, closed_loop, design};
 use stages::modal::{self, ModalAnalysis};
 use stages::response;
 use std::collections::BTreeMap;
@@ -450,6 +450,66 @@ fn run_gains(ctx: &Context) -> Result<Produced> {
         .json("summary", &gains.rows()))
 }
 
+fn run_closed_loop(ctx: &Context) -> Result<Produced> {
+    let gains: design::Gains = ctx.upstream("gains")?;
+    let c = ctx.config;
+    let loops = ctx.check(closed_loop::closed_loops(
+        &gains,
+        &c.sensor_chain,
+        &c.closed_loop,
+    ))?;
+    let checks: Vec<_> = loops
+        .designs
+        .iter()
+        .map(|d| {
+            serde_json::json!({
+                "gamma": d.gamma,
+                "bound": d.bound,
+                "true_norm": d.true_norm,
+                "through_chain": d.chain,
+            })
+        })
+        .collect();
+    let mut produced = Produced::new(&loops)
+        .table(&loops.table())?
+        .json("closed_loop", &checks)
+        .figure(ctx.check(figure::render("closed_loops", &loops.overview()))?);
+    for (i, d) in loops.designs.iter().enumerate() {
+        let name = format!("closed_loop_gamma_{}", closed_loop::gamma_label(d.gamma));
+        produced = produced.figure(ctx.check(figure::render(&name, &loops.chart(i)))?);
+    }
+    Ok(produced)
+}
+
+fn run_placement(ctx: &Context) -> Result<Produced> {
+    let model: FemModel = ctx.upstream("fem")?;
+    let modes: ModalAnalysis = ctx.upstream("modal")?;
+    let fit: DampingFit = ctx.upstream("damping")?;
+    let damping = stages::dynamics::RayleighDamping {
+        alpha1_per_s: fit.params.alpha1_per_s,
+        alpha2_s: fit.params.alpha2_s,
+    };
+    let c = ctx.config;
+    let p = ctx.check(stages::placement::sweep(
+        &model,
+        &modes,
+        &c.piezo,
+        &damping,
+        &c.placement,
+    ))?;
+    let summary = serde_json::json!({
+        "best_centre_m": p.peaks.first().map(|q| q.0),
+        "peaks": p.peaks.iter().take(5).map(|q| serde_json::json!({"centre_m": q.0, "trace": q.1})).collect::<Vec<_>>(),
+        "modes": p.frequencies_hz.len(),
+        "patch_length_m": p.patch_length_m,
+    });
+    let fig = ctx.check(figure::render("gramian_trace", &p.chart()))?;
+    Ok(Produced::new(&p)
+        .table(&p.table())?
+        .json("placement", &summary)
+        .figure(fig))
+}
+
 /// An output file stem for a raw file: its path with separators and the
 /// extension folded, so `hammer/tip 1.csv` becomes `hammer_tip_1`.
 fn table_name(file: &str) -> String {
@@ -538,5 +598,23 @@ pub static STAGES: &[Stage] = &[
         params: &["gains"],
         raw_inputs: no_raw,
         run: run_gains,
+    },
+    Stage {
+        name: "closed_loop",
+        version: 1,
+        about: "closed-loop responses of every design, ideal and through the sensor chain, Figures 8-1..8-3 (paper §8-9)",
+        upstream: &["gains"],
+        params: &["closed_loop", "sensor_chain"],
+        raw_inputs: no_raw,
+        run: run_closed_loop,
+    },
+    Stage {
+        name: "placement",
+        version: 1,
+        about: "controllability Gramian trace against the pair's centre, Figure 4-1 (paper §4.2)",
+        upstream: &["fem", "modal", "damping"],
+        params: &["placement", "piezo"],
+        raw_inputs: no_raw,
+        run: run_placement,
     },
 ];

@@ -12,12 +12,21 @@ fn fresh_run_computes_all_and_a_second_run_nothing() {
     assert_eq!(
         computed(&first),
         [
-            "fem", "modal", "hammer", "response", "damping", "duhamel", "model", "gains"
+            "fem",
+            "modal",
+            "hammer",
+            "response",
+            "damping",
+            "duhamel",
+            "model",
+            "gains",
+            "closed_loop",
+            "placement"
         ]
     );
     let second = p.ok(&["run", "all"]);
     assert!(computed(&second).is_empty(), "{second}");
-    assert_eq!(outcomes(&second).len(), 8);
+    assert_eq!(outcomes(&second).len(), 10);
     insta::assert_snapshot!("second_run", without_timings(&second));
     insta::assert_snapshot!("status_fresh", p.ok(&["status"]));
 }
@@ -44,7 +53,16 @@ fn a_param_edit_recomputes_exactly_its_dependents_and_status_says_why() {
     let run = p.ok(&["run", "all"]);
     assert_eq!(
         computed(&run),
-        ["fem", "modal", "damping", "duhamel", "model", "gains"]
+        [
+            "fem",
+            "modal",
+            "damping",
+            "duhamel",
+            "model",
+            "gains",
+            "closed_loop",
+            "placement"
+        ]
     );
     assert!(run.contains("upstream result changed: fem"), "{run}");
 }
@@ -87,7 +105,9 @@ fn run_one_stage_runs_what_is_stale_upstream_and_force_and_downstream() {
             ("damping".into(), "computed".into()),
             ("duhamel".into(), "computed".into()),
             ("model".into(), "computed".into()),
-            ("gains".into(), "computed".into())
+            ("gains".into(), "computed".into()),
+            ("closed_loop".into(), "computed".into()),
+            ("placement".into(), "computed".into())
         ]
     );
     let again = p.ok(&["run", "fem", "--force", "--downstream"]);
@@ -261,7 +281,7 @@ fn bad_input_at_every_entry_point_is_named() {
     assert_eq!(r.status, 1);
     assert_eq!(
         r.stderr,
-        "error: unknown stage `modl`: expected `all` or one of fem, modal, hammer, response, damping, duhamel, model, gains\n"
+        "error: unknown stage `modl`: expected `all` or one of fem, modal, hammer, response, damping, duhamel, model, gains, closed_loop, placement\n"
     );
     let r = p.run(&["--config", "configs/missing.toml", "run", "all"]);
     assert!(
@@ -338,7 +358,16 @@ fn raw_files_are_judged_by_their_bytes() {
     assert_eq!(
         computed(&p.ok(&["run", "all"])),
         [
-            "fem", "modal", "hammer", "response", "damping", "duhamel", "model", "gains"
+            "fem",
+            "modal",
+            "hammer",
+            "response",
+            "damping",
+            "duhamel",
+            "model",
+            "gains",
+            "closed_loop",
+            "placement"
         ]
     );
     assert!(p.path("results/hammer/hammer_tip.parquet").exists());
@@ -363,7 +392,16 @@ fn raw_files_are_judged_by_their_bytes() {
     p.edit_config("elements = 20", "elements = 22");
     assert_eq!(
         computed(&p.ok(&["run", "all"])),
-        ["fem", "modal", "damping", "duhamel", "model", "gains"]
+        [
+            "fem",
+            "modal",
+            "damping",
+            "duhamel",
+            "model",
+            "gains",
+            "closed_loop",
+            "placement"
+        ]
     );
 }
 

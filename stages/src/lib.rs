@@ -35,6 +35,7 @@ pub mod hammer;
 pub mod hinf;
 pub mod modal;
 pub mod piezo;
+pub mod placement;
 pub mod response;
 pub mod sdf;
 mod serde_mat;

@@ -1,0 +1,131 @@
+//! The static H∞ stages end to end on the shipped data: the exported model
+//! reproduces the bound, every design sits under its bound, the chain check
+//! and the placement sweep are written, and two pairs give a 2×2 gain.
+
+mod common;
+
+use common::Project;
+
+/// A `.npy` file of `f8` values: its shape and values, row-major.
+fn npy(bytes: &[u8]) -> (usize, usize, Vec<f64>) {
+    assert_eq!(&bytes[..8], b"\x93NUMPY\x01\x00");
+    let len = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
+    let header = std::str::from_utf8(&bytes[10..10 + len]).unwrap();
+    assert!(header.contains("'descr': '<f8'") && header.contains("'fortran_order': False"));
+    let shape: Vec<usize> = header
+        .split("'shape': (")
+        .nth(1)
+        .unwrap()
+        .split(')')
+        .next()
+        .unwrap()
+        .split(',')
+        .filter_map(|v| v.trim().parse().ok())
+        .collect();
+    let values = bytes[10 + len..]
+        .chunks_exact(8)
+        .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
+        .collect();
+    (shape[0], shape[1], values)
+}
+
+#[test]
+fn designs_sit_under_their_bounds_and_the_exported_model_reproduces_them() {
+    let p = Project::new();
+    p.ok(&["run", "all"]);
+    let csv = p.read("results/gains/gains.csv");
+    let mut lines = csv.lines();
+    assert_eq!(lines.next(), Some("gamma,gain,bound,true_norm,peak_rad_s"));
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), 5, "the paper's four γ and the 20 % reduction");
+    for r in &rows {
+        let (gamma, gain, bound, norm) = (r[0], r[1], r[2], r[3]);
+        assert!(gain >= 0.0 && norm <= bound * (1.0 + 1e-9), "{r:?}");
+        if gain > 0.0 {
+            assert!((bound / gamma - 1.0).abs() < 1e-9, "{r:?}");
+        }
+    }
+    // The paper's γ = 0.1: the true norm just under the bound (0.099105
+    // against 0.1 in the paper).
+    let tight = rows.iter().find(|r| r[0] == 0.1).unwrap();
+    assert!(tight[3] / tight[2] > 0.98, "{tight:?}");
+
+    // The same rows under `gains` in results/summary.json.
+    let summary: serde_json::Value = serde_json::from_str(&p.read("results/summary.json")).unwrap();
+    let listed = summary["gains"].as_array().unwrap();
+    assert_eq!(listed.len(), rows.len());
+    for (row, entry) in rows.iter().zip(listed) {
+        for (k, key) in ["gamma", "gain", "bound", "true_norm", "peak_rad_s"]
+            .iter()
+            .enumerate()
+        {
+            let v = entry[key].as_f64().unwrap();
+            assert!((v - row[k]).abs() <= 1e-12 * v.abs().max(1.0), "{key}");
+        }
+    }
+
+    // γ0 = λmax(B0ᵀ D⁻¹ B0) from the exported matrices alone.
+    let read = |f: &str| npy(&std::fs::read(p.path(&format!("results/model/{f}"))).unwrap());
+    let (n, n2, d) = read("D.npy");
+    let (nb, pairs, b0) = read("B0.npy");
+    let (nm, _, m) = read("M.npy");
+    assert_eq!((n, n2, nb, nm, pairs), (n, n, n, n, 1));
+    assert!((0..n).all(|i| m[i * n + i] == 1.0));
+    let gamma0: f64 = (0..n).map(|i| b0[i] * b0[i] / d[i * n + i]).sum();
+    let gains: serde_json::Value =
+        serde_json::from_str(&p.read("results/gains/gains.json")).unwrap();
+    let bound = gains["open_loop"]["bound"].as_f64().unwrap();
+    assert!((gamma0 / bound - 1.0).abs() < 1e-12, "{gamma0} vs {bound}");
+    let mat = std::fs::read(p.path("results/model/model.mat")).unwrap();
+    assert!(mat.starts_with(b"MATLAB 5.0 MAT-file"));
+
+    // Through the real chain every design has a verdict.
+    let checks: serde_json::Value =
+        serde_json::from_str(&p.read("results/closed_loop/closed_loop.json")).unwrap();
+    for c in checks.as_array().unwrap() {
+        let chain = &c["through_chain"];
+        let stable = chain["stable"].as_bool().unwrap();
+        assert_eq!(stable, chain["true_norm"].is_object(), "{c}");
+        assert!(
+            stable || chain["gain_margin"].as_f64().unwrap() < 1.0,
+            "{c}"
+        );
+    }
+    for f in [
+        "results/closed_loop/closed_loop_gamma_0p1.png",
+        "results/closed_loop/closed_loops.svg",
+        "results/closed_loop/responses.parquet",
+        "results/placement/gramian_trace.png",
+        "results/placement/placement.csv",
+    ] {
+        assert!(p.path(f).exists(), "{f}");
+    }
+    let placement: serde_json::Value =
+        serde_json::from_str(&p.read("results/placement/placement.json")).unwrap();
+    assert_eq!(placement["peaks"].as_array().unwrap().len(), 5);
+}
+
+#[test]
+fn a_second_pair_gives_a_two_by_two_gain() {
+    // The paper's second collocated pair, centred at 0.1304 m.
+    let p = Project::new();
+    p.edit_config(
+        "[[piezo.pairs]]\nstart_m = 0.0\nlength_m = 0.046\n",
+        "[[piezo.pairs]]\nstart_m = 0.0\nlength_m = 0.046\n\n[[piezo.pairs]]\nstart_m = 0.1074\nlength_m = 0.046\n",
+    );
+    p.ok(&["run", "gains"]);
+    let gains: serde_json::Value =
+        serde_json::from_str(&p.read("results/gains/gains.json")).unwrap();
+    for d in gains["designs"].as_array().unwrap() {
+        let g = d["gain"].as_array().unwrap();
+        assert_eq!(g.len(), 2, "{d}");
+        assert_eq!(g[0].as_array().unwrap().len(), 2);
+        // Symmetric, and the closed loop meets its bound.
+        assert!((g[0][1].as_f64().unwrap() - g[1][0].as_f64().unwrap()).abs() < 1e-12);
+        assert!(d["true_norm"].as_f64().unwrap() <= d["bound"].as_f64().unwrap() * (1.0 + 1e-9));
+    }
+    let (_, pairs, _) = npy(&std::fs::read(p.path("results/model/B0.npy")).unwrap());
+    assert_eq!(pairs, 2);
+}
