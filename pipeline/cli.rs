@@ -81,6 +81,9 @@ pub enum Command {
         #[arg(long)]
         inventory: bool,
     },
+    /// Print the paper's Tables II and III (bound against true norm, static
+    /// design and verification), timed on this machine.
+    Bench,
     /// Turn a lab file into CSV or Parquet (by the output's extension).
     Convert {
         input: PathBuf,
@@ -130,6 +133,10 @@ pub fn run(cli: &Cli, out: &mut dyn Write) -> Result<()> {
     let io = |e| Error::io("standard output", "write to", e);
     match &cli.command {
         Command::List { json } => return list(STAGES, *json, out),
+        Command::Bench => {
+            let config = LoadedConfig::load(&cli.config)?;
+            return crate::bench::run(&config.config.piezo, out);
+        }
         Command::Dag { dot } => return dag(STAGES, *dot, out),
         Command::Inspect { file } => {
             return write!(out, "{}", crate::inspect::inspect(file)?).map_err(io);
@@ -249,6 +256,7 @@ pub fn run(cli: &Cli, out: &mut dyn Write) -> Result<()> {
             .map_err(io)?;
         }
         Command::List { .. }
+        | Command::Bench
         | Command::Synth { .. }
         | Command::Dag { .. }
         | Command::Inspect { .. }

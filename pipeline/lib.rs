@@ -6,6 +6,7 @@
 //! "Architecture" section for the picture.
 
 pub mod artifact;
+pub mod bench;
 pub mod cli;
 pub mod config;
 pub mod engine;

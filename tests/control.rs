@@ -129,3 +129,42 @@ fn a_second_pair_gives_a_two_by_two_gain() {
     let (_, pairs, _) = npy(&std::fs::read(p.path("results/model/B0.npy")).unwrap());
     assert_eq!(pairs, 2);
 }
+
+#[test]
+fn bench_prints_tables_ii_and_iii_with_agreeing_norms() {
+    let p = Project::new();
+    let out = p.ok(&["bench"]);
+    assert!(
+        out.contains("Table II") && out.contains("Table III"),
+        "{out}"
+    );
+    let value = |label: &str| -> f64 {
+        let line = out
+            .lines()
+            .find(|l| l.contains(label))
+            .unwrap_or_else(|| panic!("{label}:\n{out}"));
+        line.split_whitespace().last().unwrap().parse().unwrap()
+    };
+    let (reference, fast, bound) = (
+        value("true norm, reference"),
+        value("true norm, fast"),
+        value("analytical bound"),
+    );
+    assert!((fast / reference - 1.0).abs() < 1e-6, "{out}");
+    assert!(fast < bound, "{out}");
+    let rows: Vec<&str> = out
+        .lines()
+        .skip_while(|l| !l.trim_start().starts_with("elements"))
+        .skip(1)
+        .collect();
+    assert_eq!(rows.len(), 3, "{out}");
+    for (row, elements) in rows.iter().zip(["20", "60", "120"]) {
+        let cells: Vec<&str> = row.split_whitespace().collect();
+        assert_eq!(cells[0], elements);
+        let (gamma, norm): (f64, f64) = (
+            cells[cells.len() - 3].parse().unwrap(),
+            cells[cells.len() - 1].parse().unwrap(),
+        );
+        assert!(norm <= gamma, "{row}");
+    }
+}

@@ -121,6 +121,30 @@ pub fn fitted_loop(
     Ok((ModalLoop::new(fit.fitted_modes(omega), input)?, scale))
 }
 
+/// The paper's loop on a bare beam of `beam` with stated Rayleigh damping
+/// and the first pair of `piezo`, in model units (every mode of the mesh):
+/// the case Tables II and III time.
+pub fn nominal_loop(
+    beam: &crate::fem::BeamConfig,
+    piezo: &crate::piezo::PiezoConfig,
+    damping: &crate::dynamics::RayleighDamping,
+) -> Result<ModalLoop> {
+    damping.validate("damping")?;
+    let model = crate::fem::run(beam)?;
+    let modes = crate::modal::run(&model, &crate::modal::ModalConfig::default())?;
+    let (omega, shapes) = crate::piezo::flexible_modes(&model, &modes, piezo, false)?;
+    let b0 = crate::piezo::forcing(&model, piezo)?;
+    let input = shapes.transpose() * b0;
+    let modes = omega
+        .iter()
+        .map(|&w| crate::dynamics::Mode {
+            omega: w,
+            zeta: damping.ratio(w),
+        })
+        .collect();
+    ModalLoop::new(modes, input)
+}
+
 /// Checks the config's lists before any work.
 fn requests(cfg: &GainsConfig) -> Result<Vec<Request>> {
     if cfg.gammas.is_empty() && cfg.reductions.is_empty() {

@@ -85,6 +85,11 @@ impl ModalLoop {
         self.input.ncols()
     }
 
+    /// The open loop's gain: `pairs × pairs` zeros.
+    pub fn no_gain(&self) -> Mat<f64> {
+        Mat::zeros(self.pairs(), self.pairs())
+    }
+
     /// `(M, K, D) = (I, diag(ωᵢ²), diag(2ζᵢωᵢ))`, for export.
     pub fn matrices(&self) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
         let n = self.modes.len();

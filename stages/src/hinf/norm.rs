@@ -362,17 +362,40 @@ fn closed_loop_poles(r: &Reduced, g: &[f64]) -> Option<Vec<c64>> {
         return Some(open);
     }
     let count = open.len();
-    // Distinct starts a little off each pole (P is finite there, but
-    // its factors are not).
+    // Start each root where first-order perturbation puts it, a pole p
+    // of mode bᵢ moving by −(bᵢᵀGbᵢ)·p/(p − p') (p' its mode's other
+    // pole), held within a third of the way to the nearest other pole;
+    // and a little off the pole itself, where P's factors are infinite.
     let mut roots: Vec<c64> = open
         .iter()
         .enumerate()
         .map(|(k, &pk)| {
+            let b = &r.b[k / 2];
+            let bgb: f64 = (0..r.p)
+                .flat_map(|a| (0..r.p).map(move |c| (a, c)))
+                .map(|(a, c)| b[a] * g[a * r.p + c] * b[c])
+                .sum();
+            let other = open[k ^ 1];
+            let nearest = open
+                .iter()
+                .enumerate()
+                .filter(|&(j, _)| j != k)
+                .map(|(_, &q)| (q - pk).norm())
+                .fold(f64::INFINITY, f64::min);
+            let reach = nearest / 3.0;
+            let mut step = if (pk - other).norm() > 1e-9 * pk.norm() {
+                -pk / (pk - other) * bgb
+            } else {
+                c64::new(0.0, 0.0)
+            };
+            if step.norm() > reach {
+                step *= reach / step.norm();
+            }
             let turn = c64::from_polar(
                 1.0,
                 0.7 + 2.0 * std::f64::consts::PI * k as f64 / count as f64,
             );
-            pk + turn * (0.01 * pk.norm())
+            pk + step + turn * (1e-6 * pk.norm())
         })
         .collect();
     for _ in 0..500 {

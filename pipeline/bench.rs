@@ -1,0 +1,139 @@
+//! `pipeline bench`: the paper's Tables II and III, measured on this
+//! machine.
+//!
+//! Table II times the true H∞ norm against the analytical bound (8.10) at
+//! 120 elements (the paper: 7.188 s against 0.016 s in MATLAB, 2005);
+//! Table III the static design with its verification at 20, 60 and 120
+//! elements. Each case is the paper's beam, the first PZT pair of the
+//! config and its stated Rayleigh damping (α1 = 1.5 1/s, α2 = 2e-6 s when
+//! no fit is at hand), every mode of the mesh, in model units. Each time
+//! is the median of repeated runs; the criterion benchmarks
+//! (`cargo bench --bench hinf`) measure the same cases with statistics.
+
+use crate::error::{Error, Result};
+use stages::dynamics::RayleighDamping;
+use stages::fem::BeamConfig;
+use stages::hinf::{self, ModalLoop, design, norm};
+use stages::piezo::PiezoConfig;
+use std::io::Write;
+use std::time::Instant;
+
+const DAMPING: RayleighDamping = RayleighDamping {
+    alpha1_per_s: 1.5,
+    alpha2_s: 2.0e-6,
+};
+
+/// The median time of `f` in seconds over enough runs to fill about
+/// `budget` seconds (at least 3, at most 1000), and its last result.
+fn median<T>(budget: f64, mut f: impl FnMut() -> stages::Result<T>) -> Result<(f64, T)> {
+    let stage = |e| Error::Stage {
+        stage: "bench",
+        source: e,
+    };
+    let start = Instant::now();
+    let mut last = f().map_err(stage)?;
+    let first = start.elapsed().as_secs_f64();
+    let runs = ((budget / first.max(1e-9)) as usize).clamp(3, 1000);
+    let mut times = Vec::with_capacity(runs);
+    for _ in 0..runs {
+        let t = Instant::now();
+        last = f().map_err(stage)?;
+        times.push(t.elapsed().as_secs_f64());
+    }
+    times.sort_by(f64::total_cmp);
+    Ok((times[times.len() / 2], last))
+}
+
+fn seconds(s: f64) -> String {
+    if s >= 1.0 {
+        format!("{s:.3} s")
+    } else if s >= 1e-3 {
+        format!("{:.3} ms", s * 1e3)
+    } else {
+        format!("{:.2} µs", s * 1e6)
+    }
+}
+
+fn paper_loop(elements: usize, piezo: &PiezoConfig) -> Result<ModalLoop> {
+    design::nominal_loop(&BeamConfig::paper(elements), piezo, &DAMPING).map_err(|e| Error::Stage {
+        stage: "bench",
+        source: e,
+    })
+}
+
+/// Prints both tables to `out`.
+pub fn run(piezo: &PiezoConfig, out: &mut dyn Write) -> Result<()> {
+    let io = |e| Error::Io {
+        path: "stdout".into(),
+        action: "write",
+        source: e,
+    };
+    let mut first = piezo.clone();
+    first.pairs.truncate(1);
+    let l = paper_loop(120, &first)?;
+    let zero = l.no_gain();
+    let (bound_s, bound) = median(0.2, || hinf::hinf_bound(l.bound_matrix()?.as_ref()))?;
+    let (fast_s, fast) = median(0.5, || norm::fast_norm(&l, zero.as_ref()))?;
+    let (a, b, c) = norm::first_order(&l, zero.as_ref());
+    let (reference_s, reference) = median(1.0, || {
+        norm::reference_norm(a.as_ref(), b.as_ref(), c.as_ref())
+    })?;
+    writeln!(
+        out,
+        "Table II: the H∞ norm at n = 120 elements ({} modes, open loop)",
+        l.modes.len()
+    )
+    .map_err(io)?;
+    writeln!(out, "  {:<36} {:>12} {:>16}", "method", "time", "H∞ norm").map_err(io)?;
+    for (name, t, v) in [
+        (
+            "true norm, reference (level sets)",
+            reference_s,
+            reference.value,
+        ),
+        ("true norm, fast (certified)", fast_s, fast.value),
+        ("analytical bound (8.7)", bound_s, bound),
+    ] {
+        writeln!(out, "  {name:<36} {:>12} {v:>16.9e}", seconds(t)).map_err(io)?;
+    }
+    writeln!(
+        out,
+        "  fast/reference speed-up {:.0}×, bound/reference {:.0}×",
+        reference_s / fast_s,
+        reference_s / bound_s
+    )
+    .map_err(io)?;
+    writeln!(out).map_err(io)?;
+    writeln!(
+        out,
+        "Table III: static design and its verification (γ = half the open loop's norm)"
+    )
+    .map_err(io)?;
+    writeln!(
+        out,
+        "  {:>8} {:>6} {:>12} {:>14} {:>14} {:>14}",
+        "elements", "modes", "time", "γ", "gain", "true norm"
+    )
+    .map_err(io)?;
+    for elements in [20, 60, 120] {
+        let l = paper_loop(elements, &first)?;
+        let open = norm::fast_norm(&l, zero.as_ref()).map_err(|e| Error::Stage {
+            stage: "bench",
+            source: e,
+        })?;
+        let gamma = 0.5 * open.value;
+        let (t, (g, n)) = median(0.5, || {
+            let g = hinf::static_gain(l.damping().as_ref(), l.input.as_ref(), gamma)?;
+            let n = norm::fast_norm(&l, g.as_ref())?;
+            Ok((g[(0, 0)], n.value))
+        })?;
+        writeln!(
+            out,
+            "  {elements:>8} {:>6} {:>12} {gamma:>14.6e} {g:>14.6e} {n:>14.6e}",
+            l.modes.len(),
+            seconds(t)
+        )
+        .map_err(io)?;
+    }
+    Ok(())
+}
