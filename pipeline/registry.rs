@@ -510,6 +510,44 @@ fn run_placement(ctx: &Context) -> Result<Produced> {
         .figure(fig))
 }
 
+fn run_validate(ctx: &Context) -> Result<Produced> {
+    let (l, _scale): (ModalLoop, f64) = ctx.upstream("model")?;
+    let responses: Vec<response::FrequencyResponse> = ctx.upstream("response")?;
+    let c = ctx.config;
+    let v = ctx.check(stages::validate::validate(
+        &l,
+        &c.sensor_chain,
+        &responses,
+        c.gains.reductions.first().copied(),
+    ))?;
+    let summary: Vec<_> = v
+        .measurements
+        .iter()
+        .map(|m| {
+            serde_json::json!({
+                "file": m.file,
+                "role": m.role,
+                "gain": m.gain,
+                "rms_db": m.rms_db,
+                "rms_db_peaks": m.rms_db_peaks,
+                "open_loop_file": m.open_loop_file,
+                "peaks": m.peaks,
+                "hinf_reduction_measured": m.hinf_reduction_measured,
+                "hinf_reduction_predicted": m.hinf_reduction_predicted,
+                "hinf_reduction_asked": (m.role == response::Role::ClosedLoop).then_some(v.reduction_asked).flatten(),
+            })
+        })
+        .collect();
+    let mut produced = Produced::new(&v).json("summary", &summary);
+    for m in &v.measurements {
+        let name = format!("validation_{}", table_name(&m.file));
+        produced = produced
+            .table(&m.table(&name))?
+            .figure(ctx.check(figure::render(&name, &m.chart()))?);
+    }
+    Ok(produced)
+}
+
 /// An output file stem for a raw file: its path with separators and the
 /// extension folded, so `hammer/tip 1.csv` becomes `hammer_tip_1`.
 fn table_name(file: &str) -> String {
@@ -616,5 +654,14 @@ pub static STAGES: &[Stage] = &[
         params: &["placement", "piezo"],
         raw_inputs: no_raw,
         run: run_placement,
+    },
+    Stage {
+        name: "validate",
+        version: 1,
+        about: "the model closed by the applied gain against every measured response, Figures 9-7 and 9-8 (paper §9)",
+        upstream: &["model", "response"],
+        params: &["sensor_chain", "gains.reductions"],
+        raw_inputs: no_raw,
+        run: run_validate,
     },
 ];

@@ -21,12 +21,13 @@ fn fresh_run_computes_all_and_a_second_run_nothing() {
             "model",
             "gains",
             "closed_loop",
-            "placement"
+            "placement",
+            "validate"
         ]
     );
     let second = p.ok(&["run", "all"]);
     assert!(computed(&second).is_empty(), "{second}");
-    assert_eq!(outcomes(&second).len(), 10);
+    assert_eq!(outcomes(&second).len(), 11);
     insta::assert_snapshot!("second_run", without_timings(&second));
     insta::assert_snapshot!("status_fresh", p.ok(&["status"]));
 }
@@ -61,7 +62,8 @@ fn a_param_edit_recomputes_exactly_its_dependents_and_status_says_why() {
             "model",
             "gains",
             "closed_loop",
-            "placement"
+            "placement",
+            "validate"
         ]
     );
     assert!(run.contains("upstream result changed: fem"), "{run}");
@@ -107,7 +109,8 @@ fn run_one_stage_runs_what_is_stale_upstream_and_force_and_downstream() {
             ("model".into(), "computed".into()),
             ("gains".into(), "computed".into()),
             ("closed_loop".into(), "computed".into()),
-            ("placement".into(), "computed".into())
+            ("placement".into(), "computed".into()),
+            ("validate".into(), "computed".into())
         ]
     );
     let again = p.ok(&["run", "fem", "--force", "--downstream"]);
@@ -281,7 +284,7 @@ fn bad_input_at_every_entry_point_is_named() {
     assert_eq!(r.status, 1);
     assert_eq!(
         r.stderr,
-        "error: unknown stage `modl`: expected `all` or one of fem, modal, hammer, response, damping, duhamel, model, gains, closed_loop, placement\n"
+        "error: unknown stage `modl`: expected `all` or one of fem, modal, hammer, response, damping, duhamel, model, gains, closed_loop, placement, validate\n"
     );
     let r = p.run(&["--config", "configs/missing.toml", "run", "all"]);
     assert!(
@@ -367,7 +370,8 @@ fn raw_files_are_judged_by_their_bytes() {
             "model",
             "gains",
             "closed_loop",
-            "placement"
+            "placement",
+            "validate"
         ]
     );
     assert!(p.path("results/hammer/hammer_tip.parquet").exists());
@@ -400,7 +404,8 @@ fn raw_files_are_judged_by_their_bytes() {
             "model",
             "gains",
             "closed_loop",
-            "placement"
+            "placement",
+            "validate"
         ]
     );
 }

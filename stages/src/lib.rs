@@ -41,6 +41,7 @@ pub mod sdf;
 mod serde_mat;
 pub mod table;
 pub mod uff;
+pub mod validate;
 pub mod virtual_lab;
 
 pub use error::{Error, Result};

@@ -85,9 +85,19 @@ pub fn lag(chain: &SensorChain) -> Option<Siso> {
 
 /// `F(jω)`: the chain over its ideal differentiator.
 pub fn lag_response(chain: &SensorChain, omega: f64) -> c64 {
-    let s = c64::new(0.0, omega);
-    let k = chain.differentiator.map_or(1.0, |d| d.gain_s);
-    chain.response(s) / (s * k)
+    lag_at(chain, c64::new(0.0, omega))
+}
+
+/// `F(s)` anywhere in the plane.
+pub fn lag_at(chain: &SensorChain, s: c64) -> c64 {
+    match chain.differentiator {
+        // k·s/(1 + s/ω_c)·B(s) over k·s.
+        Some(d) => chain.response(s) / (s * d.gain_s),
+        // Without a differentiator the loop's s is ideal; only the filter lags.
+        None => chain
+            .anti_alias
+            .map_or(c64::new(1.0, 0.0), |f| f.response(s)),
+    }
 }
 
 /// The loop closed by `gain` through the lag on every pair's sensor:
@@ -222,16 +232,26 @@ pub fn check(l: &ModalLoop, gain: MatRef<'_, f64>, f: &Siso) -> Result<ChainChec
     })
 }
 
-/// `σmax` of the closed loop through the chain at `ω`, by the low-rank
-/// formula `(I + T F G)⁻¹ T F`.
+/// The closed loop through the chain at `jω`, by the low-rank formula
+/// `(I + T F G)⁻¹ T F`.
 pub fn closed_loop_through(
     l: &ModalLoop,
     gain: MatRef<'_, f64>,
     chain: &SensorChain,
     omega: f64,
 ) -> Mat<c64> {
-    let f = lag_response(chain, omega);
-    let t = l.open_loop(omega);
+    closed_loop_through_at(l, gain, chain, c64::new(0.0, omega))
+}
+
+/// The same anywhere in the plane.
+pub fn closed_loop_through_at(
+    l: &ModalLoop,
+    gain: MatRef<'_, f64>,
+    chain: &SensorChain,
+    s: c64,
+) -> Mat<c64> {
+    let f = lag_at(chain, s);
+    let t = l.open_loop_at(s);
     let p = l.pairs();
     let tf = Mat::from_fn(p, p, |a, b| t[(a, b)] * f);
     let g = Mat::from_fn(p, p, |a, b| c64::new(gain[(a, b)], 0.0));

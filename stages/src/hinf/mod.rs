@@ -147,8 +147,13 @@ impl ModalLoop {
 
     /// `T(jω)`, a pair-by-pair matrix.
     pub fn open_loop(&self, omega: f64) -> Mat<c64> {
+        self.open_loop_at(c64::new(0.0, omega))
+    }
+
+    /// `T(s)` anywhere in the plane (an exponential window moves a
+    /// measurement to `s = jω + 1/τ`).
+    pub fn open_loop_at(&self, s: c64) -> Mat<c64> {
         let p = self.pairs();
-        let s = c64::new(0.0, omega);
         let mut t = Mat::<c64>::zeros(p, p);
         for (i, m) in self.modes.iter().enumerate() {
             let r = s * m.receptance(s);
