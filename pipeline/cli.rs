@@ -81,6 +81,17 @@ pub enum Command {
         #[arg(long)]
         inventory: bool,
     },
+    /// Rerun everything from raw data into scratch directories and compare
+    /// with the committed reference: figures byte-identical across two
+    /// runs, numbers within the reference's tolerances.
+    Verify {
+        /// The reference directory.
+        #[arg(long, default_value = "results/reference")]
+        reference: PathBuf,
+        /// Write the reference from this run instead of comparing.
+        #[arg(long)]
+        update: bool,
+    },
     /// Print the paper's Tables II and III (bound against true norm, static
     /// design and verification), timed on this machine.
     Bench,
@@ -133,6 +144,13 @@ pub fn run(cli: &Cli, out: &mut dyn Write) -> Result<()> {
     let io = |e| Error::io("standard output", "write to", e);
     match &cli.command {
         Command::List { json } => return list(STAGES, *json, out),
+        Command::Verify { reference, update } => {
+            return if crate::verify::run(&cli.config, &cli.raw, reference, *update, out)? {
+                Ok(())
+            } else {
+                Err(Error::Verify(reference.join("reference.json")))
+            };
+        }
         Command::Bench => {
             let config = LoadedConfig::load(&cli.config)?;
             return crate::bench::run(&config.config.piezo, out);
@@ -257,6 +275,7 @@ pub fn run(cli: &Cli, out: &mut dyn Write) -> Result<()> {
         }
         Command::List { .. }
         | Command::Bench
+        | Command::Verify { .. }
         | Command::Synth { .. }
         | Command::Dag { .. }
         | Command::Inspect { .. }

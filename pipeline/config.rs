@@ -96,6 +96,14 @@ impl LoadedConfig {
         Self::parse(path, &text)
     }
 
+    /// BLAKE3 of the whole canonical config: what the report's provenance
+    /// names.
+    pub fn hash(&self) -> String {
+        crate::store::hash_bytes(
+            &serde_json::to_vec(&self.canonical).expect("JSON values serialise"),
+        )
+    }
+
     /// The named sections (or dotted keys, such as `beam.length_m`) in
     /// canonical form, as one JSON object keyed by those names.
     pub fn sections(&self, names: &[&str]) -> Value {

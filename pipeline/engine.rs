@@ -19,6 +19,10 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+/// The version of `results/summary.json`'s layout (README, "Summary").
+/// Raise it when a key is renamed or removed; adding keys keeps it.
+pub const SUMMARY_SCHEMA: u32 = 1;
+
 /// Why a stage is not fresh.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Reason {
@@ -439,11 +443,13 @@ impl<'a> Engine<'a> {
         Ok(reports)
     }
 
-    /// `results/summary.json`: each stage's own `summary.json`, as it
+    /// `results/summary.json`: its `schema` version, then each stage's own
+    /// `summary.json`, as it
     /// stands in the cache, under the stage's name; the headline numbers of
     /// a run in one file for scripts and CI. Rewritten after every run.
     fn write_summary(&self) -> Result<()> {
         let mut out = serde_json::Map::new();
+        out.insert("schema".to_owned(), SUMMARY_SCHEMA.into());
         for stage in self.ordered() {
             let Ok(Some(m)) = self.store.manifest(stage.name) else {
                 continue;
@@ -508,11 +514,25 @@ impl<'a> Engine<'a> {
                 })?;
             upstream_values.insert(u, bytes);
         }
+        let provenance = self
+            .ordered()
+            .filter_map(|s| self.store.manifest(s.name).ok().flatten())
+            .map(|m| stages::report::Provenance {
+                stage: m.stage,
+                version: m.version,
+                key: m.key,
+                seconds: m.seconds,
+                finished_unix: m.finished_unix,
+                raw: m.raw.into_iter().collect(),
+            })
+            .collect();
         let ctx = Context {
             stage: stage.name,
             config: &self.config.config,
+            config_hash: self.config.hash(),
             upstream: upstream_values,
             raw: inputs.raw_bytes.clone(),
+            provenance,
         };
         let spinner = crate::progress::Spinner::start(stage.name);
         let started = Instant::now();

@@ -33,6 +33,8 @@ pub enum Error {
         action: &'static str,
         source: std::io::Error,
     },
+    /// `pipeline verify` found differences (printed above the error).
+    Verify(PathBuf),
     /// Stage declarations that cannot be ordered (a cycle, an unknown upstream).
     Declaration(String),
     /// A stage's result could not be encoded or decoded.
@@ -88,6 +90,11 @@ impl fmt::Display for Error {
                 source,
             } => write!(f, "cannot {action} {}: {source}", path.display()),
             Error::Declaration(message) => write!(f, "stage declarations: {message}"),
+            Error::Verify(reference) => write!(
+                f,
+                "the run does not reproduce {} (differences above); if the change is intended, review it and run `pipeline verify --update`",
+                reference.display()
+            ),
             Error::Artifact { stage, message } => write!(f, "stage `{stage}`: {message}"),
             Error::Locked { path, message }
             | Error::Cache { path, message }

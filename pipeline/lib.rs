@@ -16,5 +16,6 @@ mod progress;
 pub mod registry;
 pub mod store;
 pub mod synth;
+pub mod verify;
 
 pub use error::{Error, Result};

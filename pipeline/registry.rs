@@ -46,8 +46,13 @@ pub struct Stage {
 pub struct Context<'a> {
     pub stage: &'static str,
     pub config: &'a Config,
+    /// BLAKE3 of the canonical config.
+    pub config_hash: String,
     pub(crate) upstream: BTreeMap<&'static str, Vec<u8>>,
     pub(crate) raw: BTreeMap<String, Vec<u8>>,
+    /// Every stage's last computation as its manifest records it, in
+    /// declaration order (for the report's provenance).
+    pub(crate) provenance: Vec<stages::report::Provenance>,
 }
 
 impl Context<'_> {
@@ -76,6 +81,11 @@ impl Context<'_> {
                 self.stage
             )
         })
+    }
+
+    /// Where every stage's current result came from.
+    pub fn provenance(&self) -> &[stages::report::Provenance] {
+        &self.provenance
     }
 
     /// Attaches this stage's name to a computation error.
@@ -126,7 +136,14 @@ fn run_modal(ctx: &Context) -> Result<Produced> {
     let shapes = modal::mode_shape_table(&model, &modes, cfg.figure_modes);
     let chart = modal::mode_shape_chart(&modes, &shapes);
     let fig = ctx.check(figure::render("mode_shapes", &chart))?;
+    let summary = serde_json::json!({
+        "modes": modes.len(),
+        "solver": modes.solver,
+        "omega_rad_s": modes.omega,
+        "freq_hz": modes.frequencies_hz(),
+    });
     Produced::new(&modes)
+        .json("summary", &summary)
         .table(&modal::frequency_table(&model, &modes))?
         .table(&shapes)
         .map(|p| p.figure(fig))
@@ -295,7 +312,7 @@ fn run_damping(ctx: &Context) -> Result<Produced> {
         files: &fit.files,
         peaks: &fit.peaks,
     };
-    let mut produced = Produced::new(&fit).json("damping", &summary);
+    let mut produced = Produced::new(&fit).json("summary", &summary);
     for t in &tables {
         produced = produced.table(t)?;
     }
@@ -328,7 +345,8 @@ fn run_duhamel(ctx: &Context) -> Result<Produced> {
         .map(|r| ctx.check(duhamel::simulate(&hm, r, cfg)))
         .collect::<Result<Vec<_>>>()?;
     let summary: Vec<duhamel::SimulationSummary> = sims.iter().map(|s| s.summary()).collect();
-    let mut produced = Produced::new(&summary).json("simulations", &summary);
+    // The full simulations, histories and all, so the report can draw them.
+    let mut produced = Produced::new(&sims).json("simulations", &summary);
     for s in &sims {
         let name = table_name(&s.file);
         produced = produced
@@ -548,6 +566,96 @@ fn run_validate(ctx: &Context) -> Result<Produced> {
     Ok(produced)
 }
 
+/// Times `f` (the median of a few runs) for the report's timing tables.
+fn timed<T>(f: impl Fn() -> stages::Result<T>) -> stages::Result<(f64, T)> {
+    let mut times = Vec::new();
+    let mut last = f()?;
+    for _ in 0..5 {
+        let t = std::time::Instant::now();
+        last = f()?;
+        times.push(t.elapsed().as_secs_f64());
+    }
+    times.sort_by(f64::total_cmp);
+    Ok((times[times.len() / 2], last))
+}
+
+fn run_report(ctx: &Context) -> Result<Produced> {
+    use stages::hinf::norm;
+    use stages::report::{self, ReportInput, Timing};
+    let model: FemModel = ctx.upstream("fem")?;
+    let modes: ModalAnalysis = ctx.upstream("modal")?;
+    let placement: stages::placement::Placement = ctx.upstream("placement")?;
+    let sims: Vec<duhamel::Simulation> = ctx.upstream("duhamel")?;
+    let fit: DampingFit = ctx.upstream("damping")?;
+    let gains: design::Gains = ctx.upstream("gains")?;
+    let loops: closed_loop::ClosedLoops = ctx.upstream("closed_loop")?;
+    let validations: stages::validate::Validations = ctx.upstream("validate")?;
+    let l = &gains.loop_;
+    // Timing is the engine's to measure: the stages never read the clock.
+    let zero = l.no_gain();
+    let (a, b, c) = norm::first_order(l, zero.as_ref());
+    let (t_bound, bound) = ctx.check(timed(|| {
+        stages::hinf::hinf_bound(l.bound_matrix()?.as_ref())
+    }))?;
+    let (t_fast, fast) = ctx.check(timed(|| norm::fast_norm(l, zero.as_ref())))?;
+    let (t_ref, reference) = ctx.check(timed(|| {
+        norm::reference_norm(a.as_ref(), b.as_ref(), c.as_ref())
+    }))?;
+    let norm_timing = vec![
+        Timing {
+            what: format!("true norm, reference ({} modes)", l.modes.len()),
+            seconds: t_ref,
+            value: reference.value,
+        },
+        Timing {
+            what: "true norm, fast (certified)".into(),
+            seconds: t_fast,
+            value: fast.value,
+        },
+        Timing {
+            what: "analytical bound (8.7)".into(),
+            seconds: t_bound,
+            value: bound,
+        },
+    ];
+    let mut design_timing = Vec::new();
+    for d in &gains.designs {
+        let (t, n) = ctx.check(timed(|| {
+            let g = stages::hinf::static_gain(l.damping().as_ref(), l.input.as_ref(), d.gamma)?;
+            norm::fast_norm(l, g.as_ref())
+        }))?;
+        design_timing.push(Timing {
+            what: format!("γ = {}", d.gamma),
+            seconds: t,
+            value: n.value,
+        });
+    }
+    let c = ctx.config;
+    let r = ctx.check(report::build(&ReportInput {
+        config_hash: &ctx.config_hash,
+        model: &model,
+        modes: &modes,
+        figure_modes: c.modal.figure_modes,
+        placement: &placement,
+        simulations: &sims,
+        figure_s: c.duhamel.figure_s,
+        fit: &fit,
+        gains: &gains,
+        loops: &loops,
+        validations: &validations,
+        norm_timing,
+        design_timing,
+        provenance: ctx.provenance().to_vec(),
+    }))?;
+    let mut produced = Produced::new(&r.figures.len())
+        .file("index.html", r.html.into_bytes())
+        .file("report.md", r.markdown.into_bytes());
+    for f in r.figures {
+        produced = produced.file(&format!("figures/{}.svg", f.name), f.svg.into_bytes());
+    }
+    Ok(produced)
+}
+
 /// An output file stem for a raw file: its path with separators and the
 /// extension folded, so `hammer/tip 1.csv` becomes `hammer_tip_1`.
 fn table_name(file: &str) -> String {
@@ -612,7 +720,7 @@ pub static STAGES: &[Stage] = &[
     },
     Stage {
         name: "duhamel",
-        version: 1,
+        version: 2,
         about: "hammer tests simulated by exact Duhamel superposition, Figures 5-2 and 5-3 (paper §5-6)",
         upstream: &["fem", "modal", "hammer", "damping"],
         params: &["duhamel", "piezo", "damping.patches_in_model"],
@@ -663,5 +771,23 @@ pub static STAGES: &[Stage] = &[
         params: &["sensor_chain", "gains.reductions"],
         raw_inputs: no_raw,
         run: run_validate,
+    },
+    Stage {
+        name: "report",
+        version: 1,
+        about: "the validation report: one self-contained HTML page and its Markdown twin",
+        upstream: &[
+            "fem",
+            "modal",
+            "placement",
+            "duhamel",
+            "damping",
+            "gains",
+            "closed_loop",
+            "validate",
+        ],
+        params: &["modal.figure_modes", "duhamel.figure_s"],
+        raw_inputs: no_raw,
+        run: run_report,
     },
 ];

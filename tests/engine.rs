@@ -22,12 +22,13 @@ fn fresh_run_computes_all_and_a_second_run_nothing() {
             "gains",
             "closed_loop",
             "placement",
-            "validate"
+            "validate",
+            "report"
         ]
     );
     let second = p.ok(&["run", "all"]);
     assert!(computed(&second).is_empty(), "{second}");
-    assert_eq!(outcomes(&second).len(), 11);
+    assert_eq!(outcomes(&second).len(), 12);
     insta::assert_snapshot!("second_run", without_timings(&second));
     insta::assert_snapshot!("status_fresh", p.ok(&["status"]));
 }
@@ -38,8 +39,9 @@ fn a_param_edit_recomputes_exactly_its_dependents_and_status_says_why() {
     p.ok(&["run", "all"]);
     p.edit_config("figure_modes = 4", "figure_modes = 3");
     insta::assert_snapshot!("status_after_modal_edit", p.ok(&["status"]));
-    // modal's result is unchanged (only its figure is), so damping stays fresh.
-    assert_eq!(computed(&p.ok(&["run", "all"])), ["modal"]);
+    // modal's result is unchanged (only its figure is), so damping stays
+    // fresh; the report draws the figure too, so it reads the key.
+    assert_eq!(computed(&p.ok(&["run", "all"])), ["modal", "report"]);
 
     p.edit_config("elements = 20", "elements = 24");
     let status = p.ok(&["status"]);
@@ -63,7 +65,8 @@ fn a_param_edit_recomputes_exactly_its_dependents_and_status_says_why() {
             "gains",
             "closed_loop",
             "placement",
-            "validate"
+            "validate",
+            "report"
         ]
     );
     assert!(run.contains("upstream result changed: fem"), "{run}");
@@ -110,7 +113,8 @@ fn run_one_stage_runs_what_is_stale_upstream_and_force_and_downstream() {
             ("gains".into(), "computed".into()),
             ("closed_loop".into(), "computed".into()),
             ("placement".into(), "computed".into()),
-            ("validate".into(), "computed".into())
+            ("validate".into(), "computed".into()),
+            ("report".into(), "computed".into())
         ]
     );
     let again = p.ok(&["run", "fem", "--force", "--downstream"]);
@@ -145,6 +149,7 @@ fn corrupted_cache_files_are_detected_and_recomputed() {
 
     // An edited output and a deleted published copy.
     let out = manifest["outputs"][0]["hash"].as_str().unwrap();
+    let name = manifest["outputs"][0]["name"].as_str().unwrap().to_owned();
     let path = p.path(&format!(
         "results/.cache/objects/{}/{}",
         &out[..2],
@@ -154,7 +159,7 @@ fn corrupted_cache_files_are_detected_and_recomputed() {
     std::fs::remove_file(p.path("results/modal/mode_shapes.png")).unwrap();
     let status = p.ok(&["status"]);
     assert!(
-        status.contains("modal/frequencies.csv does not match its hash"),
+        status.contains(&format!("modal/{name} does not match its hash")),
         "{status}"
     );
     assert_eq!(computed(&p.ok(&["run", "all"])), ["modal"]);
@@ -284,7 +289,7 @@ fn bad_input_at_every_entry_point_is_named() {
     assert_eq!(r.status, 1);
     assert_eq!(
         r.stderr,
-        "error: unknown stage `modl`: expected `all` or one of fem, modal, hammer, response, damping, duhamel, model, gains, closed_loop, placement, validate\n"
+        "error: unknown stage `modl`: expected `all` or one of fem, modal, hammer, response, damping, duhamel, model, gains, closed_loop, placement, validate, report\n"
     );
     let r = p.run(&["--config", "configs/missing.toml", "run", "all"]);
     assert!(
@@ -371,7 +376,8 @@ fn raw_files_are_judged_by_their_bytes() {
             "gains",
             "closed_loop",
             "placement",
-            "validate"
+            "validate",
+            "report"
         ]
     );
     assert!(p.path("results/hammer/hammer_tip.parquet").exists());
@@ -388,7 +394,10 @@ fn raw_files_are_judged_by_their_bytes() {
         "{status}"
     );
     assert!(status.contains("modal        fresh"), "{status}");
-    assert_eq!(computed(&p.ok(&["run", "all"])), ["hammer", "duhamel"]);
+    assert_eq!(
+        computed(&p.ok(&["run", "all"])),
+        ["hammer", "duhamel", "report"]
+    );
     let summary = entry(&p.read("results/hammer/records.json"), "hammer/tip.csv");
     assert_eq!(summary["samples"], 200);
     assert!((summary["peak_force_n"].as_f64().unwrap() - 150.0).abs() < 1e-6);
@@ -405,7 +414,8 @@ fn raw_files_are_judged_by_their_bytes() {
             "gains",
             "closed_loop",
             "placement",
-            "validate"
+            "validate",
+            "report"
         ]
     );
 }

@@ -150,7 +150,7 @@ fn the_damping_fit_recovers_the_virtual_labs_rayleigh_coefficients() {
     p.ok(&["run", "damping"]);
     let truth: toml::Value = toml::from_str(&p.read("raw_data/virtual_lab/truth.toml")).unwrap();
     let fit: serde_json::Value =
-        serde_json::from_str(&p.read("results/damping/damping.json")).unwrap();
+        serde_json::from_str(&p.read("results/damping/summary.json")).unwrap();
     for (key, sigma, truth_key) in [
         ("alpha1_per_s", "alpha1_sigma", "alpha1_per_s"),
         ("alpha2_s", "alpha2_sigma", "alpha2_s"),

@@ -232,8 +232,7 @@ where
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .label_font((FAMILY, 15))
-        .draw()?;
-    root.present()
+        .draw()
 }
 
 /// Tick labels short enough not to be clipped: plain below 1e4, else scientific.
@@ -261,7 +260,8 @@ where
         }
         .map_err(draw_error)?;
     }
-    Ok(())
+    // Once, for the whole figure: the SVG backend closes the document here.
+    root.present().map_err(draw_error)
 }
 
 /// Renders `chart` to SVG and PNG.
@@ -359,6 +359,9 @@ mod tests {
         let img = image::load_from_memory(&fig.png).unwrap();
         assert_eq!((img.width(), img.height()), (SIZE.0, SIZE.1 * 2 / 3 * 2));
         assert_eq!(fig.svg.matches("estimates").count(), 1, "one legend entry");
+        // One document: the panels share the root element.
+        assert_eq!(fig.svg.matches("</svg>").count(), 1);
+        assert!(fig.svg.trim_end().ends_with("</svg>"));
         // Two markers and the legend's: three circles.
         assert_eq!(fig.svg.matches("<circle").count(), 3);
         assert!(render_panels("none", &[]).is_err());

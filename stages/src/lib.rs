@@ -36,6 +36,7 @@ pub mod hinf;
 pub mod modal;
 pub mod piezo;
 pub mod placement;
+pub mod report;
 pub mod response;
 pub mod sdf;
 mod serde_mat;

@@ -550,6 +550,12 @@ pub fn frequency_table(model: &FemModel, modes: &ModalAnalysis) -> Table {
         )
 }
 
+/// Table I of the paper: the 20-element model's natural frequencies, rad/s.
+pub const PAPER_TABLE_I: [f64; 21] = [
+    72.736, 454.66, 1272.9, 2494.5, 4123.8, 6161.6, 8609.4, 11471.0, 14754.0, 18469.0, 22637.0,
+    27289.0, 32473.0, 38249.0, 44684.0, 51806.0, 59513.0, 67410.0, 74640.0, 79898.0, 2.27e5,
+];
+
 /// Samples per element for drawing and tabulating mode shapes.
 const SHAPE_SAMPLES_PER_ELEMENT: usize = 8;
 
@@ -633,11 +639,7 @@ mod tests {
         (a - b).abs() / b.abs()
     }
 
-    /// Table I of the paper, rad/s.
-    const TABLE_I: [f64; 21] = [
-        72.736, 454.66, 1272.9, 2494.5, 4123.8, 6161.6, 8609.4, 11471.0, 14754.0, 18469.0, 22637.0,
-        27289.0, 32473.0, 38249.0, 44684.0, 51806.0, 59513.0, 67410.0, 74640.0, 79898.0, 2.27e5,
-    ];
+    use super::PAPER_TABLE_I as TABLE_I;
 
     #[test]
     fn table_i_reproduced() {
