@@ -379,6 +379,8 @@ struct ModelSummary {
     modes: usize,
     pairs: usize,
     loop_scale: f64,
+    /// γ0 = λmax(B0ᵀD⁻¹B0), loop units.
+    open_loop_bound: f64,
     frequencies_hz: Vec<f64>,
     damping_ratios: Vec<f64>,
 }
@@ -413,6 +415,10 @@ fn run_model(ctx: &Context) -> Result<Produced> {
         modes: l.modes.len(),
         pairs: l.pairs(),
         loop_scale: scale,
+        open_loop_bound: ctx.check(
+            l.bound_matrix()
+                .and_then(|s| stages::hinf::hinf_bound(s.as_ref())),
+        )?,
         frequencies_hz: l
             .modes
             .iter()
@@ -426,7 +432,7 @@ fn run_model(ctx: &Context) -> Result<Produced> {
         .file("D.npy", stages::export::npy(&d))
         .file("B0.npy", stages::export::npy(&l.input))
         .file("model.mat", mat)
-        .json("model", &summary))
+        .json("summary", &summary))
 }
 
 fn run_gains(ctx: &Context) -> Result<Produced> {

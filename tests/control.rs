@@ -78,6 +78,9 @@ fn designs_sit_under_their_bounds_and_the_exported_model_reproduces_them() {
         serde_json::from_str(&p.read("results/gains/gains.json")).unwrap();
     let bound = gains["open_loop"]["bound"].as_f64().unwrap();
     assert!((gamma0 / bound - 1.0).abs() < 1e-12, "{gamma0} vs {bound}");
+    let listed = summary["model"]["open_loop_bound"].as_f64().unwrap();
+    assert!((listed / bound - 1.0).abs() < 1e-12, "{listed} vs {bound}");
+    assert_eq!(summary["schema"], 1);
     let mat = std::fs::read(p.path("results/model/model.mat")).unwrap();
     assert!(mat.starts_with(b"MATLAB 5.0 MAT-file"));
 
