@@ -15,6 +15,7 @@ use stages::dynamics::RayleighDamping;
 use stages::fem::BeamConfig;
 use stages::hinf::{self, ModalLoop, design, norm};
 use stages::piezo::PiezoConfig;
+use stages::report::format_seconds as seconds;
 use std::io::Write;
 use std::time::Instant;
 
@@ -42,16 +43,6 @@ fn median<T>(budget: f64, mut f: impl FnMut() -> stages::Result<T>) -> Result<(f
     }
     times.sort_by(f64::total_cmp);
     Ok((times[times.len() / 2], last))
-}
-
-fn seconds(s: f64) -> String {
-    if s >= 1.0 {
-        format!("{s:.3} s")
-    } else if s >= 1e-3 {
-        format!("{:.3} ms", s * 1e3)
-    } else {
-        format!("{:.2} µs", s * 1e6)
-    }
 }
 
 fn paper_loop(elements: usize, piezo: &PiezoConfig) -> Result<ModalLoop> {

@@ -6,7 +6,7 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use faer::c64;
 use stages::damping::{self, DampingConfig, LoopModel, Objective, Params};
-use stages::dynamics::{Butterworth, Differentiator, Mode, SensorChain};
+use stages::dynamics::{Mode, SensorChain};
 use stages::fem::{self, BeamConfig};
 use stages::modal::{self, ModalConfig};
 use stages::piezo::PiezoConfig;
@@ -16,16 +16,7 @@ use std::hint::black_box;
 fn model() -> LoopModel {
     let m = fem::run(&BeamConfig::paper(20)).unwrap();
     let modes = modal::run(&m, &ModalConfig::default()).unwrap();
-    let chain = SensorChain {
-        differentiator: Some(Differentiator {
-            gain_s: 0.01,
-            corner_hz: 16_000.0,
-        }),
-        anti_alias: Some(Butterworth {
-            order: 4,
-            cutoff_hz: 5000.0,
-        }),
-    };
+    let chain = SensorChain::paper();
     LoopModel::new(&m, &modes, &PiezoConfig::pzt5a_at_root(), chain, true).unwrap()
 }
 

@@ -126,6 +126,22 @@ pub struct SensorChain {
 }
 
 impl SensorChain {
+    /// The paper's §9 chain: a differentiator of gain 0.01 s (Figure 9-1's
+    /// −40 dB) with its corner at 16 kHz, and a fourth-order Butterworth
+    /// anti-alias filter at 5 kHz.
+    pub fn paper() -> Self {
+        SensorChain {
+            differentiator: Some(Differentiator {
+                gain_s: 0.01,
+                corner_hz: 16_000.0,
+            }),
+            anti_alias: Some(Butterworth {
+                order: 4,
+                cutoff_hz: 5000.0,
+            }),
+        }
+    }
+
     /// Checks every parameter; `key` is the config section.
     pub fn validate(&self, key: &str) -> Result<()> {
         if let Some(d) = self.differentiator {

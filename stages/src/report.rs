@@ -424,14 +424,14 @@ pub fn build(r: &ReportInput) -> Result<Report> {
         &["Table II: norm of this study's loop", "time", "value"],
         r.norm_timing
             .iter()
-            .map(|t| vec![t.what.clone(), seconds(t.seconds), g(t.value)])
+            .map(|t| vec![t.what.clone(), format_seconds(t.seconds), g(t.value)])
             .collect(),
     );
     b.table(
         &["Table III: design and verification", "time", "true norm"],
         r.design_timing
             .iter()
-            .map(|t| vec![t.what.clone(), seconds(t.seconds), g(t.value)])
+            .map(|t| vec![t.what.clone(), format_seconds(t.seconds), g(t.value)])
             .collect(),
     );
     b.text("`pipeline bench` times the paper's 120-element case.".into());
@@ -448,7 +448,7 @@ pub fn build(r: &ReportInput) -> Result<Report> {
                     p.version.to_string(),
                     p.key[..16].to_owned(),
                     p.finished_unix.to_string(),
-                    seconds(p.seconds),
+                    format_seconds(p.seconds),
                 ]
             })
             .collect(),
@@ -467,7 +467,8 @@ pub fn build(r: &ReportInput) -> Result<Report> {
     })
 }
 
-fn seconds(s: f64) -> String {
+/// A duration as people read it: seconds, milliseconds or microseconds.
+pub fn format_seconds(s: f64) -> String {
     if s >= 1.0 {
         format!("{s:.3} s")
     } else if s >= 1e-3 {

@@ -288,20 +288,11 @@ impl Validation {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dynamics::{Butterworth, Differentiator, Mode};
+    use crate::dynamics::Mode;
     use crate::response::ResponseValues;
 
     fn chain() -> SensorChain {
-        SensorChain {
-            differentiator: Some(Differentiator {
-                gain_s: 0.01,
-                corner_hz: 16_000.0,
-            }),
-            anti_alias: Some(Butterworth {
-                order: 4,
-                cutoff_hz: 5000.0,
-            }),
-        }
+        SensorChain::paper()
     }
 
     fn loop_() -> ModalLoop {

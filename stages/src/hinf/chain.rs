@@ -190,20 +190,23 @@ pub fn check(l: &ModalLoop, gain: MatRef<'_, f64>, f: &Siso) -> Result<ChainChec
         None
     };
     let zero = (0..gain.nrows()).all(|i| (0..gain.ncols()).all(|j| gain[(i, j)] == 0.0));
-    // Bracket the critical factor, then bisect to 1e-4 relative.
-    let gain_margin = if zero {
-        None
-    } else if !stable {
-        let (mut lo, mut hi) = (0.0, 1.0);
+    // Bracket the critical factor, then bisect to 1e-4 relative: stable
+    // at `lo`, unstable at `hi`.
+    let bisect = |mut lo: f64, mut hi: f64| -> Result<f64> {
         while hi - lo > 1e-4 * hi {
             let mid = 0.5 * (lo + hi);
             if unstable_at(mid)? {
-                hi = mid
+                hi = mid;
             } else {
-                lo = mid
+                lo = mid;
             }
         }
-        Some(hi)
+        Ok(hi)
+    };
+    let gain_margin = if zero {
+        None
+    } else if !stable {
+        Some(bisect(0.0, 1.0)?)
     } else {
         let mut hi = 2.0;
         while hi <= MARGIN_SEARCH && !unstable_at(hi)? {
@@ -212,16 +215,7 @@ pub fn check(l: &ModalLoop, gain: MatRef<'_, f64>, f: &Siso) -> Result<ChainChec
         if hi > MARGIN_SEARCH {
             None
         } else {
-            let mut lo = hi / 2.0;
-            while hi - lo > 1e-4 * hi {
-                let mid = 0.5 * (lo + hi);
-                if unstable_at(mid)? {
-                    hi = mid
-                } else {
-                    lo = mid
-                }
-            }
-            Some(hi)
+            Some(bisect(hi / 2.0, hi)?)
         }
     };
     Ok(ChainCheck {

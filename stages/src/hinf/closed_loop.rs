@@ -264,7 +264,7 @@ impl ClosedLoops {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dynamics::{Butterworth, Differentiator, Mode};
+    use crate::dynamics::Mode;
     use crate::hinf::design::{GainsConfig, design};
 
     #[test]
@@ -290,16 +290,7 @@ mod tests {
             },
         )
         .unwrap();
-        let chain = SensorChain {
-            differentiator: Some(Differentiator {
-                gain_s: 0.01,
-                corner_hz: 16_000.0,
-            }),
-            anti_alias: Some(Butterworth {
-                order: 4,
-                cutoff_hz: 5000.0,
-            }),
-        };
+        let chain = SensorChain::paper();
         let c = closed_loops(&g, &chain, &ClosedLoopConfig::default()).unwrap();
         for d in &c.designs {
             let top = d.db.iter().fold(f64::MIN, |a, &v| a.max(v));
