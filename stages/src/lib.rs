@@ -38,6 +38,7 @@ pub mod piezo;
 pub mod placement;
 pub mod report;
 pub mod response;
+pub mod riccati;
 pub mod sdf;
 mod serde_mat;
 pub mod table;
