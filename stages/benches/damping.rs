@@ -10,7 +10,7 @@ use stages::dynamics::{Mode, SensorChain};
 use stages::fem::{self, BeamConfig};
 use stages::modal::{self, ModalConfig};
 use stages::piezo::PiezoConfig;
-use stages::response::{FrequencyResponse, ResponseValues, Role};
+use stages::response::{FrequencyResponse, Role};
 use std::hint::black_box;
 
 fn model() -> LoopModel {
@@ -44,18 +44,7 @@ fn trace(model: &LoopModel) -> FrequencyResponse {
         .iter()
         .map(|&f| model.response(&p, f, 0.0) * (c64::new(uniform(), uniform()) * 0.02 + 1.0))
         .collect();
-    FrequencyResponse {
-        file: "bench.dat".into(),
-        role: Role::OpenLoop,
-        gain: None,
-        quantity: None,
-        freq_hz: freq,
-        values: ResponseValues::Complex {
-            re: h.iter().map(|v| v.re).collect(),
-            im: h.iter().map(|v| v.im).collect(),
-        },
-        exponential_window_s: None,
-    }
+    FrequencyResponse::complex("bench.dat", Role::OpenLoop, None, freq, &h)
 }
 
 fn benches(c: &mut Criterion) {

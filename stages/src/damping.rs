@@ -1049,22 +1049,12 @@ pub fn ratio_chart(fit: &DampingFit) -> LineChart {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dynamics::{Butterworth, Differentiator};
     use crate::fem::{self, BeamConfig};
     use crate::modal::{self, ModalConfig};
     use crate::response::{ResponseValues, Role};
 
     fn chain() -> SensorChain {
-        SensorChain {
-            differentiator: Some(Differentiator {
-                gain_s: 0.01,
-                corner_hz: 16_000.0,
-            }),
-            anti_alias: Some(Butterworth {
-                order: 4,
-                cutoff_hz: 5000.0,
-            }),
-        }
+        SensorChain::paper()
     }
 
     fn loop_model() -> LoopModel {
@@ -1110,18 +1100,7 @@ mod tests {
                     * (c64::new(normal(), normal()) * (noise / 2f64.sqrt()) + 1.0)
             })
             .collect();
-        FrequencyResponse {
-            file: "open.dat".into(),
-            role: Role::OpenLoop,
-            gain: None,
-            quantity: None,
-            freq_hz: freq,
-            values: ResponseValues::Complex {
-                re: h.iter().map(|v| v.re).collect(),
-                im: h.iter().map(|v| v.im).collect(),
-            },
-            exponential_window_s: None,
-        }
+        FrequencyResponse::complex("open.dat", Role::OpenLoop, None, freq, &h)
     }
 
     #[test]

@@ -143,6 +143,28 @@ pub struct FrequencyResponse {
 }
 
 impl FrequencyResponse {
+    /// A complex trace with no window, as a simulation or a test makes it.
+    pub fn complex(
+        file: &str,
+        role: Role,
+        gain: Option<f64>,
+        freq_hz: Vec<f64>,
+        values: &[faer::c64],
+    ) -> Self {
+        FrequencyResponse {
+            file: file.to_owned(),
+            role,
+            gain,
+            quantity: None,
+            freq_hz,
+            values: ResponseValues::Complex {
+                re: values.iter().map(|v| v.re).collect(),
+                im: values.iter().map(|v| v.im).collect(),
+            },
+            exponential_window_s: None,
+        }
+    }
+
     /// Magnitude in dB, where the values determine it.
     pub fn magnitude_db(&self) -> Option<Vec<f64>> {
         match &self.values {

@@ -289,7 +289,6 @@ impl Validation {
 mod tests {
     use super::*;
     use crate::dynamics::Mode;
-    use crate::response::ResponseValues;
 
     fn chain() -> SensorChain {
         SensorChain::paper()
@@ -322,18 +321,13 @@ mod tests {
                 chain::closed_loop_through(l, g.as_ref(), &chain(), 2.0 * PI * f)[(0, 0)] * scale
             })
             .collect();
-        FrequencyResponse {
-            file: format!("{role:?}.dat"),
+        FrequencyResponse::complex(
+            &format!("{role:?}.dat"),
             role,
-            gain: (role == Role::ClosedLoop).then_some(gain),
-            quantity: None,
-            freq_hz: freq,
-            values: ResponseValues::Complex {
-                re: h.iter().map(|v| v.re).collect(),
-                im: h.iter().map(|v| v.im).collect(),
-            },
-            exponential_window_s: None,
-        }
+            (role == Role::ClosedLoop).then_some(gain),
+            freq,
+            &h,
+        )
     }
 
     #[test]
