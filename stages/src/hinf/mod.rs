@@ -25,6 +25,7 @@
 pub mod chain;
 pub mod closed_loop;
 pub mod design;
+pub mod dynamic;
 pub mod norm;
 
 use crate::dynamics::Mode;
