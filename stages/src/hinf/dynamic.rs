@@ -14,8 +14,10 @@
 //! hold, so the DGKF formulas apply as printed: for a `γ`, the stabilizing
 //! `X ⪰ 0` of `AᵀX + XA − X(B̃₂B̃₂ᵀ − B₁B₁ᵀ/γ²)X + C₁ᵀC₁ = 0`, the
 //! stabilizing `Y ⪰ 0` of its dual, and `ρ(XY) < γ²` give the central
-//! controller. Not yet a stage: the γ-iteration, Figure 8-4 and the
-//! Table III rows are still to come.
+//! controller, and [`optimal`] bisects for the smallest feasible γ. Not
+//! yet a stage: Figure 8-4, the Table III rows and the speed goal (plain
+//! sign iterations on the full 120-element loop are far from 1 s; modal
+//! truncation with a stated error bound is the plan) are still to come.
 
 use super::ModalLoop;
 use super::norm;
@@ -141,6 +143,49 @@ pub fn synthesize(l: &ModalLoop, rho: f64, eps: f64, gamma: f64) -> Result<Contr
     })
 }
 
+/// The optimal γ to within `tolerance` (relative) by bisection on the
+/// synthesis's feasibility, and its controller: the upper end is raised
+/// from the open loop's norm until feasible, the lower end starts at 0.
+pub fn optimal(l: &ModalLoop, rho: f64, eps: f64, tolerance: f64) -> Result<Controller> {
+    if !(tolerance.is_finite() && tolerance > 0.0 && tolerance < 1.0) {
+        return Err(Error::invalid(
+            "dynamic.tolerance",
+            tolerance,
+            "a relative tolerance between 0 and 1",
+        ));
+    }
+    let open = norm::fast_norm(l, l.no_gain().as_ref())?.value;
+    let mut hi = open;
+    let mut best = None;
+    for _ in 0..60 {
+        match synthesize(l, rho, eps, hi) {
+            Ok(k) => {
+                best = Some(k);
+                break;
+            }
+            Err(_) => hi *= 2.0,
+        }
+    }
+    let mut best = best.ok_or_else(|| {
+        Error::numerical(
+            "the H∞ synthesis",
+            format!("no γ up to {hi:e} is feasible: the plant is not stabilizable or detectable"),
+        )
+    })?;
+    let mut lo = 0.0;
+    while hi - lo > tolerance * hi {
+        let mid = 0.5 * (lo + hi);
+        match synthesize(l, rho, eps, mid) {
+            Ok(k) => {
+                hi = mid;
+                best = k;
+            }
+            Err(_) => lo = mid,
+        }
+    }
+    Ok(best)
+}
+
 /// The closed loop of `l` and `k` from the actuator disturbance to the
 /// differentiated sensor: the channel the static design bounds, to compare
 /// the two controllers on.
@@ -231,6 +276,24 @@ mod tests {
                 .unwrap_err()
                 .to_string()
                 .contains("dynamic.rho")
+        );
+    }
+
+    #[test]
+    fn the_gamma_iteration_finds_the_edge_of_feasibility() {
+        let l = loop_();
+        let (rho, eps) = (0.1, 0.1);
+        let k = optimal(&l, rho, eps, 1e-3).unwrap();
+        // Feasible at the γ found, infeasible 1 % below it.
+        assert!(synthesize(&l, rho, eps, k.gamma).is_ok());
+        assert!(synthesize(&l, rho, eps, 0.99 * k.gamma).is_err());
+        let (a, b, c) = generalized(&l, &k, rho, eps);
+        let n = norm::reference_norm(a.as_ref(), b.as_ref(), c.as_ref()).unwrap();
+        assert!(
+            n.value < k.gamma && n.value > 0.9 * k.gamma,
+            "{} vs {}",
+            n.value,
+            k.gamma
         );
     }
 }
