@@ -405,35 +405,25 @@ pub fn simulate(
         || simulate_signals(hm, &at, h, &window_n),
     );
     let from = window_start(&impact, &cfg.impact, h);
-    let contributions: Vec<Vec<f64>> = hm
-        .modes
-        .iter()
-        .take(cfg.shown_modes)
-        .enumerate()
-        .map(|(i, &mode)| {
-            let (x, _) = modal_response(mode, h, &window_n);
-            x.iter().map(|v| v * at[i] * hm.tip[i]).collect()
-        })
-        .collect();
+    // Each mode's history once: its peak for the shares, and for the
+    // lowest `shown_modes` its part of the tip, kept whole.
     let peak = |v: &[f64]| v.iter().fold(0.0f64, |a, x| a.max(x.abs()));
-    let shares = hm
-        .modes
-        .iter()
-        .enumerate()
-        .map(|(i, &mode)| {
-            // A mode's response is scaled by its weight at each output:
-            // one history serves both.
-            let (x, _) = modal_response(mode, h, &window_n);
-            let p = peak(&x) * at[i].abs();
-            ModeShare {
-                mode: i + 1,
-                freq_hz: mode.omega / (2.0 * PI),
-                zeta: mode.zeta,
-                tip_peak_m: p * hm.tip[i].abs(),
-                sensor_peak_rad: p * hm.sensor[i].abs(),
-            }
-        })
-        .collect();
+    let mut contributions = Vec::new();
+    let mut shares = Vec::with_capacity(hm.modes.len());
+    for (i, &mode) in hm.modes.iter().enumerate() {
+        let (x, _) = modal_response(mode, h, &window_n);
+        let p = peak(&x) * at[i].abs();
+        shares.push(ModeShare {
+            mode: i + 1,
+            freq_hz: mode.omega / (2.0 * PI),
+            zeta: mode.zeta,
+            tip_peak_m: p * hm.tip[i].abs(),
+            sensor_peak_rad: p * hm.sensor[i].abs(),
+        });
+        if i < cfg.shown_modes {
+            contributions.push(x.iter().map(|v| v * at[i] * hm.tip[i]).collect());
+        }
+    }
     let mut comparisons = Vec::new();
     let mut measured = Vec::new();
     for s in &record.responses {
