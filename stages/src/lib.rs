@@ -42,6 +42,8 @@ pub mod riccati;
 pub mod sdf;
 mod serde_mat;
 pub mod table;
+#[cfg(test)]
+mod testing;
 pub mod uff;
 pub mod validate;
 pub mod virtual_lab;

@@ -199,13 +199,7 @@ mod tests {
 
     #[test]
     fn random_stabilizable_equations_pass_the_property_checks() {
-        let mut state = 5u64;
-        let mut next = move || {
-            state = state
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut next = crate::testing::uniform(5u64);
         for n in [3, 6, 10] {
             let a = Mat::from_fn(n, n, |_, _| 2.0 * next());
             let b = Mat::from_fn(n, 2, |_, _| next());

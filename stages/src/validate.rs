@@ -288,24 +288,13 @@ impl Validation {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dynamics::Mode;
 
     fn chain() -> SensorChain {
         SensorChain::paper()
     }
 
     fn loop_() -> ModalLoop {
-        let modes = (1..=6)
-            .map(|i| Mode {
-                omega: 2.0 * PI * 12.0 * (i * i) as f64,
-                zeta: 0.01,
-            })
-            .collect();
-        ModalLoop::new(
-            modes,
-            Mat::from_fn(6, 1, |i, _| 30.0 * (1.0 + i as f64).sqrt()),
-        )
-        .unwrap()
+        crate::testing::six_mode_loop(30.0)
     }
 
     /// A measurement made of the model itself, times `scale` (in dB, a

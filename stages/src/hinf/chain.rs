@@ -260,7 +260,7 @@ pub fn closed_loop_through_at(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dynamics::{Butterworth, Differentiator, Mode};
+    use crate::dynamics::{Butterworth, Differentiator};
 
     fn chain() -> SensorChain {
         SensorChain {
@@ -307,17 +307,7 @@ mod tests {
     }
 
     fn loop_() -> ModalLoop {
-        let modes = (1..=6)
-            .map(|i| Mode {
-                omega: 2.0 * PI * 12.0 * (i * i) as f64,
-                zeta: 0.01,
-            })
-            .collect();
-        ModalLoop::new(
-            modes,
-            Mat::from_fn(6, 1, |i, _| 30.0 * (1.0 + i as f64).sqrt()),
-        )
-        .unwrap()
+        crate::testing::six_mode_loop(30.0)
     }
 
     #[test]

@@ -264,22 +264,11 @@ impl ClosedLoops {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dynamics::Mode;
     use crate::hinf::design::{GainsConfig, design};
 
     #[test]
     fn responses_peak_at_the_certified_norm_and_the_chain_is_checked() {
-        let modes = (1..=6)
-            .map(|i| Mode {
-                omega: 2.0 * PI * 12.0 * (i * i) as f64,
-                zeta: 0.01,
-            })
-            .collect();
-        let l = ModalLoop::new(
-            modes,
-            Mat::from_fn(6, 1, |i, _| 3.0 * (1.0 + i as f64).sqrt()),
-        )
-        .unwrap();
+        let l = crate::testing::six_mode_loop(3.0);
         let g = design(
             l,
             1.0,

@@ -309,13 +309,7 @@ mod tests {
 
     /// A deterministic SPD matrix and a full-rank input of the given sizes.
     fn system(n: usize, p: usize, seed: u64) -> (Mat<f64>, Mat<f64>) {
-        let mut state = seed;
-        let mut next = move || {
-            state = state
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut next = crate::testing::uniform(seed);
         let a = Mat::from_fn(n, n, |_, _| next());
         let mut d = &a * a.transpose();
         for i in 0..n {

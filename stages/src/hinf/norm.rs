@@ -729,13 +729,7 @@ mod tests {
     }
 
     fn beam_like(n: usize, p: usize, zeta: f64, seed: u64) -> ModalLoop {
-        let mut state = seed;
-        let mut next = move || {
-            state = state
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut next = crate::testing::uniform(seed);
         let modes = (1..=n)
             .map(|i| Mode {
                 omega: 70.0 * (i * i) as f64 * (1.0 + 0.1 * next()),
