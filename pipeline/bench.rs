@@ -4,7 +4,9 @@
 //! Table II times the true H∞ norm against the analytical bound (8.10) at
 //! 120 elements (the paper: 7.188 s against 0.016 s in MATLAB, 2005);
 //! Table III the static design with its verification at 20, 60 and 120
-//! elements. Each case is the paper's beam, the first PZT pair of the
+//! elements, and the dynamic (DGKF) controller for the same γ with the
+//! default `[dynamic]` settings: its design on the truncated model, the
+//! γ-iteration, and its true norm on the full model. Each case is the paper's beam, the first PZT pair of the
 //! config and its stated Rayleigh damping (α1 = 1.5 1/s, α2 = 2e-6 s when
 //! no fit is at hand), every mode of the mesh, in model units. Each time
 //! is the median of repeated runs; the criterion benchmarks
@@ -13,6 +15,7 @@
 use crate::error::{Error, Result};
 use stages::dynamics::RayleighDamping;
 use stages::fem::BeamConfig;
+use stages::hinf::dynamic::{self, DynamicConfig};
 use stages::hinf::{self, ModalLoop, design, norm};
 use stages::piezo::PiezoConfig;
 use stages::report::format_seconds as seconds;
@@ -106,13 +109,15 @@ pub fn run(piezo: &PiezoConfig, out: &mut dyn Write) -> Result<()> {
         "elements", "modes", "time", "γ", "gain", "true norm"
     )
     .map_err(io)?;
+    let cfg = DynamicConfig::default();
+    let mut dynamic_rows = Vec::new();
     for elements in [20, 60, 120] {
         let l = paper_loop(elements, &first)?;
         let open = norm::fast_norm(&l, zero.as_ref()).map_err(|e| Error::Stage {
             stage: "bench",
             source: e,
         })?;
-        let gamma = 0.5 * open.value;
+        let gamma = (1.0 - stages::hinf::dynamic::DEFAULT_REDUCTION) * open.value;
         let (t, (g, n)) = median(0.5, || {
             let g = hinf::static_gain(l.damping().as_ref(), l.input.as_ref(), gamma)?;
             let n = norm::fast_norm(&l, g.as_ref())?;
@@ -123,6 +128,53 @@ pub fn run(piezo: &PiezoConfig, out: &mut dyn Write) -> Result<()> {
             "  {elements:>8} {:>6} {:>12} {gamma:>14.6e} {g:>14.6e} {n:>14.6e}",
             l.modes.len(),
             seconds(t)
+        )
+        .map_err(io)?;
+        let (rho, eps) = (cfg.rho * open.value, cfg.epsilon * open.value);
+        let (t_design, k) = median(1.0, || {
+            let (design, _) = dynamic::truncate(&l, cfg.modes)?;
+            dynamic::synthesize(&design, rho, eps, gamma)
+        })?;
+        let (t_optimal, best) = median(2.0, || {
+            let (design, _) = dynamic::truncate(&l, cfg.modes)?;
+            dynamic::optimal(&design, rho, eps, cfg.tolerance)
+        })?;
+        let (design, truncation) = dynamic::truncate(&l, cfg.modes).map_err(|e| Error::Stage {
+            stage: "bench",
+            source: e,
+        })?;
+        let (t_verify, certified) = median(1.0, || {
+            dynamic::certify(&l, &design, &truncation, k.clone())
+        })?;
+        dynamic_rows.push((
+            elements, truncation, t, t_design, certified, t_optimal, best.gamma, t_verify,
+        ));
+    }
+    writeln!(out).map_err(io)?;
+    writeln!(
+        out,
+        "Table III: the dynamic (DGKF) controller for the same γ (ρ = ε = {} of the open loop's norm, design model {} modes)",
+        cfg.rho, cfg.modes
+    )
+    .map_err(io)?;
+    writeln!(
+        out,
+        "  {:>8} {:>12} {:>12} {:>14} {:>8} {:>12} {:>14} {:>12}",
+        "elements", "‖G−G_r‖∞", "design", "true norm", "×static", "γ-iteration", "γ*", "full check"
+    )
+    .map_err(io)?;
+    for (elements, truncation, t_static, t_design, certified, t_optimal, star, t_verify) in
+        dynamic_rows
+    {
+        writeln!(
+            out,
+            "  {elements:>8} {:>12.3e} {:>12} {:>14.6e} {:>8.1} {:>12} {star:>14.6e} {:>12}",
+            truncation.dropped_norm,
+            seconds(t_design),
+            certified.true_norm.value,
+            t_design / t_static,
+            seconds(t_optimal),
+            seconds(t_verify),
         )
         .map_err(io)?;
     }

@@ -17,6 +17,7 @@ use stages::fem::BeamConfig;
 use stages::hammer::HammerConfig;
 use stages::hinf::closed_loop::ClosedLoopConfig;
 use stages::hinf::design::GainsConfig;
+use stages::hinf::dynamic::DynamicConfig;
 use stages::modal::ModalConfig;
 use stages::piezo::PiezoConfig;
 use stages::placement::PlacementConfig;
@@ -56,6 +57,9 @@ pub struct Config {
     /// The closed-loop responses (stage `closed_loop`).
     #[serde(default)]
     pub closed_loop: ClosedLoopConfig,
+    /// The dynamic comparison controller (stage `dynamic`).
+    #[serde(default)]
+    pub dynamic: DynamicConfig,
     /// The pair's placement sweep (stage `placement`).
     #[serde(default)]
     pub placement: PlacementConfig,

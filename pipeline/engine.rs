@@ -28,14 +28,21 @@ pub const SUMMARY_SCHEMA: u32 = 1;
 pub enum Reason {
     NeverRun,
     ManifestUnreadable(String),
-    VersionChanged { from: u32, to: u32 },
+    VersionChanged {
+        from: u32,
+        to: u32,
+    },
     ParamsChanged(Vec<String>),
     RawChanged(String),
     RawAdded(String),
     RawRemoved(String),
-    RawMissing { key: String, path: String },
+    RawMissing {
+        key: String,
+        path: String,
+    },
     UpstreamChanged(String),
-    UpstreamStale(String),
+    /// The upstream stages that are stale, in declaration order.
+    UpstreamStale(Vec<String>),
     Corrupted(String),
     Forced,
 }
@@ -54,7 +61,10 @@ impl fmt::Display for Reason {
                 write!(f, "raw file missing: {path} (from `{key}`)")
             }
             Reason::UpstreamChanged(s) => write!(f, "upstream result changed: {s}"),
-            Reason::UpstreamStale(s) => write!(f, "upstream stage is stale: {s}"),
+            Reason::UpstreamStale(s) if s.len() == 1 => {
+                write!(f, "upstream stage is stale: {}", s[0])
+            }
+            Reason::UpstreamStale(s) => write!(f, "upstream stages are stale: {}", s.join(", ")),
             Reason::Corrupted(what) => write!(f, "cache damaged: {what}"),
             Reason::Forced => write!(f, "forced"),
         }
@@ -340,7 +350,7 @@ impl<'a> Engine<'a> {
                     Some(h) => {
                         upstream.insert(u.to_owned(), h);
                     }
-                    None => stale_up.push(Reason::UpstreamStale(u.to_owned())),
+                    None => stale_up.push(u.to_owned()),
                 }
             }
             let reasons = if stale_up.is_empty() {
@@ -353,7 +363,7 @@ impl<'a> Engine<'a> {
                 reasons
             } else {
                 values.insert(stage.name, None);
-                stale_up
+                vec![Reason::UpstreamStale(stale_up)]
             };
             out.push(StageStatus {
                 stage: stage.name,

@@ -15,7 +15,7 @@ use stages::duhamel::{self, HammerModel, ModalDamping};
 use stages::fem::{self, FemModel};
 use stages::figure;
 use stages::hammer;
-use stages::hinf::{ModalLoop, closed_loop, design};
+use stages::hinf::{ModalLoop, closed_loop, design, dynamic};
 use stages::modal::{self, ModalAnalysis};
 use stages::response;
 use std::collections::BTreeMap;
@@ -505,6 +505,62 @@ fn run_closed_loop(ctx: &Context) -> Result<Produced> {
     Ok(produced)
 }
 
+fn run_dynamic(ctx: &Context) -> Result<Produced> {
+    let c = ctx.config;
+    if !c.dynamic.enabled {
+        return Ok(Produced::new(&None::<dynamic::Comparison>)
+            .json("summary", &serde_json::json!({ "enabled": false })));
+    }
+    let gains: design::Gains = ctx.upstream("gains")?;
+    let cmp = ctx.check(dynamic::compare(&gains, &c.dynamic, &c.closed_loop))?;
+    let (k, opt) = (&cmp.suboptimal.controller, &cmp.optimal.controller);
+    let mat = ctx.check(stages::export::mat(
+        "the dynamic H-infinity controllers: x' = AK x + BK y, u = CK x, loop units (beam-hinf pipeline)",
+        &[
+            ("AK", &k.a),
+            ("BK", &k.b),
+            ("CK", &k.c),
+            ("AK_optimal", &opt.a),
+            ("BK_optimal", &opt.b),
+            ("CK_optimal", &opt.c),
+        ],
+    ))?;
+    let design = |d: &dynamic::DynamicDesign| {
+        serde_json::json!({
+            "gamma": d.controller.gamma,
+            "order": d.controller.a.nrows(),
+            "true_norm": d.true_norm.value,
+            "true_norm_upper": d.true_norm.upper,
+            "peak_rad_s": d.true_norm.peak_rad_s,
+            "spillover": d.spillover,
+            "spillover_excluded": d.spillover < 1.0,
+        })
+    };
+    let summary = serde_json::json!({
+        "enabled": true,
+        "gamma": cmp.gamma,
+        "request": cmp.request,
+        "rho": cmp.rho,
+        "epsilon": cmp.epsilon,
+        "design_modes": cmp.truncation.kept,
+        "model_modes": cmp.truncation.of,
+        "dropped_norm": cmp.truncation.dropped_norm,
+        "static": {
+            "gain": cmp.static_gain[(0, 0)],
+            "true_norm": cmp.static_norm.value,
+            "peak_rad_s": cmp.static_norm.peak_rad_s,
+        },
+        "dynamic": design(&cmp.suboptimal),
+        "optimal": design(&cmp.optimal),
+    });
+    let fig = ctx.check(figure::render("dynamic_comparison", &cmp.chart()))?;
+    Ok(Produced::new(&Some(&cmp))
+        .table(&cmp.table())?
+        .json("summary", &summary)
+        .file("controller.mat", mat)
+        .figure(fig))
+}
+
 fn run_placement(ctx: &Context) -> Result<Produced> {
     let model: FemModel = ctx.upstream("fem")?;
     let modes: ModalAnalysis = ctx.upstream("modal")?;
@@ -572,11 +628,14 @@ fn run_validate(ctx: &Context) -> Result<Produced> {
     Ok(produced)
 }
 
-/// Times `f` (the median of a few runs) for the report's timing tables.
+/// Times `f` for the report's timing tables: one warm-up run, then the
+/// median of up to five more, stopping once they have taken a quarter of a
+/// second (the γ-iteration runs once or twice, a bound five times).
 fn timed<T>(f: impl Fn() -> stages::Result<T>) -> stages::Result<(f64, T)> {
     let mut times = Vec::new();
     let mut last = f()?;
-    for _ in 0..5 {
+    let start = std::time::Instant::now();
+    while times.len() < 5 && (times.is_empty() || start.elapsed().as_secs_f64() < 0.25) {
         let t = std::time::Instant::now();
         last = f()?;
         times.push(t.elapsed().as_secs_f64());
@@ -596,6 +655,7 @@ fn run_report(ctx: &Context) -> Result<Produced> {
     let gains: design::Gains = ctx.upstream("gains")?;
     let loops: closed_loop::ClosedLoops = ctx.upstream("closed_loop")?;
     let validations: stages::validate::Validations = ctx.upstream("validate")?;
+    let comparison: Option<dynamic::Comparison> = ctx.upstream("dynamic")?;
     let l = &gains.loop_;
     // Timing is the engine's to measure: the stages never read the clock.
     let zero = l.no_gain();
@@ -637,6 +697,54 @@ fn run_report(ctx: &Context) -> Result<Produced> {
         });
     }
     let c = ctx.config;
+    let mut dynamic_timing = Vec::new();
+    if let Some(cmp) = &comparison {
+        let d = &c.dynamic;
+        let (t_static, n_static) = ctx.check(timed(|| {
+            let g = stages::hinf::static_gain(l.damping().as_ref(), l.input.as_ref(), cmp.gamma)?;
+            norm::fast_norm(l, g.as_ref())
+        }))?;
+        let (t_dynamic, _) = ctx.check(timed(|| {
+            let (design, _) = dynamic::truncate(l, d.modes)?;
+            dynamic::synthesize(&design, cmp.rho, cmp.epsilon, cmp.gamma)
+        }))?;
+        let (t_optimal, k) = ctx.check(timed(|| {
+            let (design, _) = dynamic::truncate(l, d.modes)?;
+            dynamic::optimal(&design, cmp.rho, cmp.epsilon, d.tolerance)
+        }))?;
+        let (t_verify, v) = ctx.check(timed(|| {
+            let (design, t) = dynamic::truncate(l, d.modes)?;
+            dynamic::certify(l, &design, &t, cmp.suboptimal.controller.clone())
+        }))?;
+        dynamic_timing = vec![
+            Timing {
+                what: format!("static design and its certified norm, γ = {:.4}", cmp.gamma),
+                seconds: t_static,
+                value: n_static.value,
+            },
+            Timing {
+                what: format!(
+                    "dynamic design on {} modes (two Riccati equations), γ = {:.4}",
+                    cmp.truncation.kept, cmp.gamma
+                ),
+                seconds: t_dynamic,
+                value: v.true_norm.value,
+            },
+            Timing {
+                what: format!("dynamic γ-iteration to γ* = {:.4}", k.gamma),
+                seconds: t_optimal,
+                value: cmp.optimal.true_norm.value,
+            },
+            Timing {
+                what: format!(
+                    "the dynamic design's true norm on the full {}-mode model",
+                    l.modes.len()
+                ),
+                seconds: t_verify,
+                value: v.true_norm.value,
+            },
+        ];
+    }
     let r = ctx.check(report::build(&ReportInput {
         config_hash: &ctx.config_hash,
         model: &model,
@@ -649,8 +757,10 @@ fn run_report(ctx: &Context) -> Result<Produced> {
         gains: &gains,
         loops: &loops,
         validations: &validations,
+        dynamic: comparison.as_ref(),
         norm_timing,
         design_timing,
+        dynamic_timing,
         provenance: ctx.provenance().to_vec(),
     }))?;
     let mut produced = Produced::new(&r.figures.len())
@@ -761,6 +871,15 @@ pub static STAGES: &[Stage] = &[
         run: run_closed_loop,
     },
     Stage {
+        name: "dynamic",
+        version: 1,
+        about: "the observer-based H∞ controller (DGKF) against the static gain, Figure 8-4 (paper §8.3)",
+        upstream: &["gains"],
+        params: &["dynamic", "closed_loop"],
+        raw_inputs: no_raw,
+        run: run_dynamic,
+    },
+    Stage {
         name: "placement",
         version: 1,
         about: "controllability Gramian trace against the pair's centre, Figure 4-1 (paper §4.2)",
@@ -780,7 +899,7 @@ pub static STAGES: &[Stage] = &[
     },
     Stage {
         name: "report",
-        version: 1,
+        version: 2,
         about: "the validation report: one self-contained HTML page and its Markdown twin",
         upstream: &[
             "fem",
@@ -790,9 +909,10 @@ pub static STAGES: &[Stage] = &[
             "damping",
             "gains",
             "closed_loop",
+            "dynamic",
             "validate",
         ],
-        params: &["modal.figure_modes", "duhamel.figure_s"],
+        params: &["modal.figure_modes", "duhamel.figure_s", "dynamic"],
         raw_inputs: no_raw,
         run: run_report,
     },

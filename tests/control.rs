@@ -155,19 +155,110 @@ fn bench_prints_tables_ii_and_iii_with_agreeing_norms() {
     );
     assert!((fast / reference - 1.0).abs() < 1e-6, "{out}");
     assert!(fast < bound, "{out}");
-    let rows: Vec<&str> = out
-        .lines()
-        .skip_while(|l| !l.trim_start().starts_with("elements"))
-        .skip(1)
-        .collect();
-    assert_eq!(rows.len(), 3, "{out}");
-    for (row, elements) in rows.iter().zip(["20", "60", "120"]) {
-        let cells: Vec<&str> = row.split_whitespace().collect();
-        assert_eq!(cells[0], elements);
-        let (gamma, norm): (f64, f64) = (
-            cells[cells.len() - 3].parse().unwrap(),
-            cells[cells.len() - 1].parse().unwrap(),
-        );
-        assert!(norm <= gamma, "{row}");
+    // The rows under the `elements` header that follows `title`.
+    let rows = |title: &str| -> Vec<Vec<f64>> {
+        out.lines()
+            .skip_while(|l| !l.contains(title))
+            .skip_while(|l| !l.trim_start().starts_with("elements"))
+            .skip(1)
+            .take_while(|l| !l.trim().is_empty())
+            .map(|l| {
+                // Numbers, leaving out times (a number followed by its unit).
+                let cells: Vec<&str> = l.split_whitespace().collect();
+                let is_time = |i: usize| matches!(cells.get(i + 1), Some(&("s" | "ms" | "µs")));
+                cells
+                    .iter()
+                    .enumerate()
+                    .filter(|&(i, _)| !is_time(i))
+                    .filter_map(|(_, c)| c.parse().ok())
+                    .collect()
+            })
+            .collect()
+    };
+    let statics = rows("Table III: static");
+    let dynamics = rows("Table III: the dynamic");
+    assert_eq!((statics.len(), dynamics.len()), (3, 3), "{out}");
+    for (s, d) in statics.iter().zip(&dynamics) {
+        // static: elements, modes, γ, gain, true norm (times are not numbers);
+        // dynamic: elements, ‖G − G_r‖∞, true norm, ×static, γ*.
+        let (elements, gamma, static_norm) = (s[0], s[2], s[4]);
+        assert_eq!(d[0], elements, "{out}");
+        let (dropped, dynamic_norm, star) = (d[1], d[2], d[4]);
+        assert!(static_norm <= gamma, "{out}");
+        // As in the paper's Table III, the dynamic controller does better
+        // than the static gain for the same γ, and its optimum lies lower.
+        assert!(dynamic_norm < static_norm && star < gamma, "{out}");
+        assert!(dropped >= 0.0 && dropped < 0.2 * gamma / 0.5, "{out}");
     }
+}
+
+#[test]
+fn the_dynamic_controller_beats_the_static_gain_on_the_full_model() {
+    let p = Project::new();
+    p.ok(&["run", "all"]);
+    let s: serde_json::Value =
+        serde_json::from_str(&p.read("results/dynamic/summary.json")).unwrap();
+    let f = |path: &[&str]| {
+        path.iter()
+            .fold(&s, |v, k| &v[*k])
+            .as_f64()
+            .unwrap_or_else(|| panic!("{path:?} in {s}"))
+    };
+    let gamma = f(&["gamma"]);
+    let (static_norm, dynamic_norm, star) = (
+        f(&["static", "true_norm"]),
+        f(&["dynamic", "true_norm"]),
+        f(&["optimal", "gamma"]),
+    );
+    assert!(dynamic_norm < static_norm && static_norm < gamma, "{s}");
+    assert!(star < gamma && f(&["optimal", "true_norm"]) < star, "{s}");
+    assert_eq!(s["dynamic"]["spillover_excluded"], true, "{s}");
+    assert_eq!(f(&["design_modes"]), 20.0);
+    // Figure 8-4's curves peak at the certified norms: the grid holds each
+    // peak, so the CSV's maximum is the summary's norm in dB.
+    let csv = p.read("results/dynamic/dynamic_comparison.csv");
+    let mut lines = csv.lines();
+    assert_eq!(
+        lines.next(),
+        Some("freq_hz,open_loop_db,static_db,dynamic_db,dynamic_optimal_db")
+    );
+    let mut top = [f64::MIN; 4];
+    for l in lines {
+        for (t, v) in top.iter_mut().zip(l.split(',').skip(1)) {
+            *t = t.max(v.parse().unwrap());
+        }
+    }
+    for (t, n) in top[1..]
+        .iter()
+        .zip([static_norm, dynamic_norm, f(&["optimal", "true_norm"])])
+    {
+        assert!((t - 20.0 * n.log10()).abs() < 1e-6, "{t} dB against {n}");
+    }
+    let mat = std::fs::read(p.path("results/dynamic/controller.mat")).unwrap();
+    assert!(mat.starts_with(b"MATLAB 5.0 MAT-file"));
+    let report = p.read("results/report/report.md");
+    assert!(report.contains("Figure 8-4") && report.contains("× the time of the static design"));
+
+    // Switched off, the stage records that and the report says so.
+    p.edit_config("[dynamic]\nenabled = true", "[dynamic]\nenabled = false");
+    p.ok(&["run", "all"]);
+    let s: serde_json::Value =
+        serde_json::from_str(&p.read("results/dynamic/summary.json")).unwrap();
+    assert_eq!(s, serde_json::json!({ "enabled": false }));
+    assert!(
+        p.read("results/report/report.md")
+            .contains("dynamic.enabled = false")
+    );
+    // A γ the dynamic design cannot reach names the key and the optimum.
+    p.edit_config(
+        "enabled = false\nreduction = 0.5",
+        "enabled = true\ngamma = 0.01",
+    );
+    let r = p.run(&["run", "dynamic"]);
+    assert_ne!(r.status, 0, "{}", r.stdout);
+    assert!(
+        r.stderr.contains("dynamic.gamma") && r.stderr.contains("γ*"),
+        "{}",
+        r.stderr
+    );
 }

@@ -2,33 +2,17 @@
 //! driven through the built binary.
 
 mod common;
-use common::{Project, computed, outcomes, without_timings};
+use common::{Project, STAGES, computed, outcomes, stages_except, without_timings};
 use std::time::{Duration, Instant};
 
 #[test]
 fn fresh_run_computes_all_and_a_second_run_nothing() {
     let p = Project::new();
     let first = p.ok(&["run", "all"]);
-    assert_eq!(
-        computed(&first),
-        [
-            "fem",
-            "modal",
-            "hammer",
-            "response",
-            "damping",
-            "duhamel",
-            "model",
-            "gains",
-            "closed_loop",
-            "placement",
-            "validate",
-            "report"
-        ]
-    );
+    assert_eq!(computed(&first), STAGES);
     let second = p.ok(&["run", "all"]);
     assert!(computed(&second).is_empty(), "{second}");
-    assert_eq!(outcomes(&second).len(), 12);
+    assert_eq!(outcomes(&second).len(), STAGES.len());
     insta::assert_snapshot!("second_run", without_timings(&second));
     insta::assert_snapshot!("status_fresh", p.ok(&["status"]));
 }
@@ -54,21 +38,7 @@ fn a_param_edit_recomputes_exactly_its_dependents_and_status_says_why() {
         "{status}"
     );
     let run = p.ok(&["run", "all"]);
-    assert_eq!(
-        computed(&run),
-        [
-            "fem",
-            "modal",
-            "damping",
-            "duhamel",
-            "model",
-            "gains",
-            "closed_loop",
-            "placement",
-            "validate",
-            "report"
-        ]
-    );
+    assert_eq!(computed(&run), stages_except(&["hammer", "response"]));
     assert!(run.contains("upstream result changed: fem"), "{run}");
 }
 
@@ -112,6 +82,7 @@ fn run_one_stage_runs_what_is_stale_upstream_and_force_and_downstream() {
             ("model".into(), "computed".into()),
             ("gains".into(), "computed".into()),
             ("closed_loop".into(), "computed".into()),
+            ("dynamic".into(), "computed".into()),
             ("placement".into(), "computed".into()),
             ("validate".into(), "computed".into()),
             ("report".into(), "computed".into())
@@ -289,7 +260,7 @@ fn bad_input_at_every_entry_point_is_named() {
     assert_eq!(r.status, 1);
     assert_eq!(
         r.stderr,
-        "error: unknown stage `modl`: expected `all` or one of fem, modal, hammer, response, damping, duhamel, model, gains, closed_loop, placement, validate, report\n"
+        "error: unknown stage `modl`: expected `all` or one of fem, modal, hammer, response, damping, duhamel, model, gains, closed_loop, dynamic, placement, validate, report\n"
     );
     let r = p.run(&["--config", "configs/missing.toml", "run", "all"]);
     assert!(
@@ -363,23 +334,7 @@ fn with_hammer_record(p: &Project) {
 fn raw_files_are_judged_by_their_bytes() {
     let p = Project::new();
     with_hammer_record(&p);
-    assert_eq!(
-        computed(&p.ok(&["run", "all"])),
-        [
-            "fem",
-            "modal",
-            "hammer",
-            "response",
-            "damping",
-            "duhamel",
-            "model",
-            "gains",
-            "closed_loop",
-            "placement",
-            "validate",
-            "report"
-        ]
-    );
+    assert_eq!(computed(&p.ok(&["run", "all"])), STAGES);
     assert!(p.path("results/hammer/hammer_tip.parquet").exists());
     assert!(p.path("results/hammer/hammer_tip.mcap").exists());
     // Rewritten with the same bytes (a new modification time): nothing to do.
@@ -405,18 +360,7 @@ fn raw_files_are_judged_by_their_bytes() {
     p.edit_config("elements = 20", "elements = 22");
     assert_eq!(
         computed(&p.ok(&["run", "all"])),
-        [
-            "fem",
-            "modal",
-            "damping",
-            "duhamel",
-            "model",
-            "gains",
-            "closed_loop",
-            "placement",
-            "validate",
-            "report"
-        ]
+        stages_except(&["hammer", "response"])
     );
 }
 

@@ -2,13 +2,16 @@
 //! against the true norm at 120 elements (goals: bound under 20 µs, fast
 //! true norm under 5 ms, both at least 100× faster than the reference),
 //! the static design with its verification at 20, 60 and 120 elements
-//! (goal: under 10 ms at 120), and the placement sweep (1000 positions × 5
-//! modes, goal: under 100 ms).
+//! (goal: under 10 ms at 120), the dynamic (DGKF) controller for the same
+//! γ with the default `[dynamic]` settings (goal: under 1 s at 120; the
+//! static design is the reference measured in the same run), and the
+//! placement sweep (1000 positions × 5 modes, goal: under 100 ms).
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use faer::Mat;
 use stages::dynamics::RayleighDamping;
 use stages::fem::{self, BeamConfig};
+use stages::hinf::dynamic::{self, DynamicConfig};
 use stages::hinf::{self, ModalLoop, design, norm};
 use stages::modal::{self, ModalConfig};
 use stages::piezo::PiezoConfig;
@@ -64,6 +67,33 @@ fn benches(c: &mut Criterion) {
         let open = norm::fast_norm(&l, zero.as_ref()).unwrap().value;
         g.bench_function(format!("{elements}_elements"), |b| {
             b.iter(|| design_and_verify(black_box(&l), 0.5 * open))
+        });
+    }
+    g.finish();
+
+    let cfg = DynamicConfig::default();
+    let mut g = c.benchmark_group("table_iii_dynamic_design");
+    g.sample_size(10);
+    for elements in [20, 60, 120] {
+        let l = paper_loop(elements);
+        let open = norm::fast_norm(&l, zero.as_ref()).unwrap().value;
+        let (rho, eps, gamma) = (cfg.rho * open, cfg.epsilon * open, 0.5 * open);
+        g.bench_function(format!("{elements}_elements_at_gamma"), |b| {
+            b.iter(|| {
+                let (design, _) = dynamic::truncate(black_box(&l), cfg.modes).unwrap();
+                dynamic::synthesize(&design, rho, eps, gamma).unwrap()
+            })
+        });
+        g.bench_function(format!("{elements}_elements_gamma_iteration"), |b| {
+            b.iter(|| {
+                let (design, _) = dynamic::truncate(black_box(&l), cfg.modes).unwrap();
+                dynamic::optimal(&design, rho, eps, cfg.tolerance).unwrap()
+            })
+        });
+        let (design, t) = dynamic::truncate(&l, cfg.modes).unwrap();
+        let k = dynamic::synthesize(&design, rho, eps, gamma).unwrap();
+        g.bench_function(format!("{elements}_elements_full_model_check"), |b| {
+            b.iter(|| dynamic::certify(black_box(&l), &design, &t, k.clone()).unwrap())
         });
     }
     g.finish();

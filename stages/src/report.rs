@@ -15,6 +15,7 @@ use crate::fem::FemModel;
 use crate::figure::{self, Figure, LineChart};
 use crate::hinf::closed_loop::ClosedLoops;
 use crate::hinf::design::{Gains, Request};
+use crate::hinf::dynamic::Comparison;
 use crate::modal::{self, ModalAnalysis, PAPER_TABLE_I};
 use crate::placement::Placement;
 use crate::validate::Validations;
@@ -55,9 +56,14 @@ pub struct ReportInput<'a> {
     pub gains: &'a Gains,
     pub loops: &'a ClosedLoops,
     pub validations: &'a Validations,
+    /// The dynamic comparison controller, unless `dynamic.enabled` is off.
+    pub dynamic: Option<&'a Comparison>,
     /// Table II on this study's loop; Table III, one row per design.
     pub norm_timing: Vec<Timing>,
     pub design_timing: Vec<Timing>,
+    /// The static and the dynamic design for the comparison's γ, in that
+    /// order, then the γ-iteration and the full-order verification.
+    pub dynamic_timing: Vec<Timing>,
     pub provenance: Vec<Provenance>,
 }
 
@@ -363,6 +369,69 @@ pub fn build(r: &ReportInput) -> Result<Report> {
         )?;
     }
 
+    b.heading("Static against dynamic H∞ control (§8.3)");
+    match r.dynamic {
+        None => b.text("Not designed: the config sets dynamic.enabled = false.".into()),
+        Some(c) => {
+            let t = &c.truncation;
+            b.text(format!(
+                "The observer-based (DGKF) controller for the generalized plant with the disturbance at the actuator, z = [ẏ; ρu], y = ẏ + εw₂, ρ = {} and ε = {} (loop units; {} and {} of the open loop's norm). Design model: the lowest {} of {} modes; the dropped modes' norm ‖G − G_r‖∞ is {} ({} of the open loop's). Every true norm is of the full model's closed loop.",
+                g(c.rho),
+                g(c.epsilon),
+                g(c.rho / c.open_norm),
+                g(c.epsilon / c.open_norm),
+                t.kept,
+                t.of,
+                g(t.dropped_norm),
+                g(t.dropped_norm / c.open_norm)
+            ));
+            let spill = |s: f64| {
+                if s < 1.0 {
+                    format!("{s:.3} (no spillover possible)")
+                } else {
+                    format!("{s:.3} (not excluded; stable by direct check)")
+                }
+            };
+            b.table(
+                &[
+                    "controller",
+                    "γ",
+                    "order",
+                    "true norm",
+                    "peak (rad/s)",
+                    "small-gain product",
+                ],
+                vec![
+                    vec![
+                        "static gain (8.11)".into(),
+                        g(c.gamma),
+                        "0".into(),
+                        g(c.static_norm.value),
+                        g(c.static_norm.peak_rad_s),
+                        "—".into(),
+                    ],
+                    vec![
+                        "dynamic, central".into(),
+                        g(c.gamma),
+                        c.suboptimal.controller.a.nrows().to_string(),
+                        g(c.suboptimal.true_norm.value),
+                        g(c.suboptimal.true_norm.peak_rad_s),
+                        spill(c.suboptimal.spillover),
+                    ],
+                    vec![
+                        "dynamic, optimal γ*".into(),
+                        g(c.optimal.controller.gamma),
+                        c.optimal.controller.a.nrows().to_string(),
+                        g(c.optimal.true_norm.value),
+                        g(c.optimal.true_norm.peak_rad_s),
+                        spill(c.optimal.spillover),
+                    ],
+                ],
+            );
+            b.figure("dynamic_comparison", "Figure 8-4", &[c.chart()])?;
+        }
+    }
+
     b.heading("Validation (§9)");
     b.table(
         &[
@@ -420,20 +489,31 @@ pub fn build(r: &ReportInput) -> Result<Report> {
     }
 
     b.heading("Timing on this machine (Tables II and III)");
-    b.table(
-        &["Table II: norm of this study's loop", "time", "value"],
-        r.norm_timing
+    let rows = |timing: &[Timing]| {
+        timing
             .iter()
             .map(|t| vec![t.what.clone(), format_seconds(t.seconds), g(t.value)])
-            .collect(),
+            .collect()
+    };
+    b.table(
+        &["Table II: norm of this study's loop", "time", "value"],
+        rows(&r.norm_timing),
     );
     b.table(
         &["Table III: design and verification", "time", "true norm"],
-        r.design_timing
-            .iter()
-            .map(|t| vec![t.what.clone(), format_seconds(t.seconds), g(t.value)])
-            .collect(),
+        rows(&r.design_timing),
     );
+    if let [stat, dynamic, _, verify] = r.dynamic_timing.as_slice() {
+        b.table(
+            &["Table III: static against dynamic", "time", "true norm"],
+            rows(&r.dynamic_timing),
+        );
+        b.text(format!(
+            "The dynamic design takes {:.0}× the time of the static design with its certified norm, {:.0}× with its own full-model check (the paper: 82.652 s against 3.875 s at 120 elements, 21×).",
+            dynamic.seconds / stat.seconds,
+            (dynamic.seconds + verify.seconds) / stat.seconds
+        ));
+    }
     b.text("`pipeline bench` times the paper's 120-element case.".into());
 
     b.heading("Provenance");

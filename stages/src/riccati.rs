@@ -14,8 +14,8 @@
 //! imaginary axis (no stabilizing solution, or a γ too small in H∞
 //! synthesis) is refused with an error, and every solution is checked for
 //! symmetry, its relative residual and the stability of `A − RX`.
-//! This is the first kernel of the dynamic (observer-based) controller of
-//! issue 8; the synthesis itself is not written yet.
+//! The dynamic H∞ synthesis ([`crate::hinf::dynamic`]) solves two of
+//! these per γ.
 
 use crate::error::{Error, Result};
 use faer::linalg::solvers::{DenseSolveCore, SolveLstsq};
@@ -195,6 +195,23 @@ mod tests {
             }
         }
         assert!(s.residual < 1e-14 && s.closed_loop_abscissa < 0.0);
+    }
+
+    #[test]
+    fn carex_example_1_has_its_published_solution() {
+        // Benner, Laub and Mehrmann, "A collection of benchmark examples for
+        // the numerical solution of algebraic Riccati equations I:
+        // continuous-time case" (1995), Example 1: X = [[2, 1], [1, 2]].
+        let a = m(&[&[0.0, 1.0], &[0.0, 0.0]]);
+        let r = m(&[&[0.0, 0.0], &[0.0, 1.0]]);
+        let q = m(&[&[1.0, 0.0], &[0.0, 2.0]]);
+        let s = care("carex 1", a.as_ref(), r.as_ref(), q.as_ref()).unwrap();
+        let want = m(&[&[2.0, 1.0], &[1.0, 2.0]]);
+        for i in 0..2 {
+            for j in 0..2 {
+                assert!((s.x[(i, j)] - want[(i, j)]).abs() < 1e-13, "{:?}", s.x);
+            }
+        }
     }
 
     #[test]

@@ -130,3 +130,29 @@ pub fn without_timings(s: &str) -> String {
     }
     out
 }
+
+/// Every stage in declaration order: the order `run all` reports them in.
+pub const STAGES: &[&str] = &[
+    "fem",
+    "modal",
+    "hammer",
+    "response",
+    "damping",
+    "duhamel",
+    "model",
+    "gains",
+    "closed_loop",
+    "dynamic",
+    "placement",
+    "validate",
+    "report",
+];
+
+/// [`STAGES`] without `skip`, in order.
+pub fn stages_except(skip: &[&str]) -> Vec<&'static str> {
+    STAGES
+        .iter()
+        .copied()
+        .filter(|s| !skip.contains(s))
+        .collect()
+}

@@ -64,7 +64,8 @@ pub struct ClosedLoops {
     pub designs: Vec<DesignResponse>,
 }
 
-fn db(l: &ModalLoop, gain: MatRef<'_, f64>, freq: &[f64]) -> Result<Vec<f64>> {
+/// `20 log₁₀ σmax` of `l` closed by `gain` on `freq` (Hz).
+pub fn db(l: &ModalLoop, gain: MatRef<'_, f64>, freq: &[f64]) -> Result<Vec<f64>> {
     freq.iter()
         .map(|&f| {
             let t = l.closed_loop(gain, 2.0 * PI * f);
@@ -73,7 +74,8 @@ fn db(l: &ModalLoop, gain: MatRef<'_, f64>, freq: &[f64]) -> Result<Vec<f64>> {
         .collect()
 }
 
-fn sigma(t: MatRef<'_, faer::c64>) -> Result<f64> {
+/// `σmax` of a transfer matrix at one frequency.
+pub fn sigma(t: MatRef<'_, faer::c64>) -> Result<f64> {
     if t.nrows() == 1 {
         return Ok(t[(0, 0)].norm());
     }
@@ -96,12 +98,11 @@ fn chain_db(
         .collect()
 }
 
-/// Runs the `closed_loop` stage.
-pub fn closed_loops(
-    g: &Gains,
-    chain_cfg: &SensorChain,
-    cfg: &ClosedLoopConfig,
-) -> Result<ClosedLoops> {
+/// The stage's frequency grid: `cfg.points` log-spaced frequencies in the
+/// band, with every damped natural frequency of `l` and each of `peaks_hz`
+/// that falls inside it, so no resonance or certified peak lies between
+/// points. Shared with the dynamic comparison, so both draw on one grid.
+pub fn grid(l: &ModalLoop, cfg: &ClosedLoopConfig, peaks_hz: &[f64]) -> Result<Vec<f64>> {
     let [lo, hi] = cfg.band_hz;
     if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && hi > lo) {
         return Err(Error::invalid(
@@ -117,7 +118,6 @@ pub fn closed_loops(
             "at least 10",
         ));
     }
-    let l = &g.loop_;
     let mut freq: Vec<f64> = (0..cfg.points)
         .map(|k| lo * (hi / lo).powf(k as f64 / (cfg.points - 1) as f64))
         .collect();
@@ -125,15 +125,27 @@ pub fn closed_loops(
         l.modes
             .iter()
             .map(|m| m.omega * (1.0 - m.zeta * m.zeta).max(0.0).sqrt() / (2.0 * PI))
-            .chain(
-                g.designs
-                    .iter()
-                    .map(|d| d.true_norm.peak_rad_s / (2.0 * PI)),
-            )
+            .chain(peaks_hz.iter().copied())
             .filter(|f| (lo..=hi).contains(f)),
     );
     freq.sort_by(f64::total_cmp);
     freq.dedup();
+    Ok(freq)
+}
+
+/// Runs the `closed_loop` stage.
+pub fn closed_loops(
+    g: &Gains,
+    chain_cfg: &SensorChain,
+    cfg: &ClosedLoopConfig,
+) -> Result<ClosedLoops> {
+    let l = &g.loop_;
+    let peaks: Vec<f64> = g
+        .designs
+        .iter()
+        .map(|d| d.true_norm.peak_rad_s / (2.0 * PI))
+        .collect();
+    let freq = grid(l, cfg, &peaks)?;
     let p = l.pairs();
     let zero = Mat::<f64>::zeros(p, p);
     let lag = chain::lag(chain_cfg);

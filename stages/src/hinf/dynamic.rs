@@ -1,7 +1,7 @@
-//! The dynamic comparison controller of §8.3 (issue 8, in progress): the
-//! standard two-Riccati output-feedback H∞ synthesis (Glover–Doyle 1988;
-//! Doyle, Glover, Khargonekar, Francis, IEEE TAC 34, 1989) for this
-//! generalized plant, in the loop's balanced modal states:
+//! The dynamic comparison controller of §8.3: the standard two-Riccati
+//! output-feedback H∞ synthesis (Glover–Doyle 1988; Doyle, Glover,
+//! Khargonekar, Francis, IEEE TAC 34, 1989) for this generalized plant, in
+//! the loop's balanced modal states:
 //!
 //! ```text
 //! ẋ = A x + B w₁ + B u          (disturbance at the actuator)
@@ -14,25 +14,72 @@
 //! hold, so the DGKF formulas apply as printed: for a `γ`, the stabilizing
 //! `X ⪰ 0` of `AᵀX + XA − X(B̃₂B̃₂ᵀ − B₁B₁ᵀ/γ²)X + C₁ᵀC₁ = 0`, the
 //! stabilizing `Y ⪰ 0` of its dual, and `ρ(XY) < γ²` give the central
-//! controller, and [`optimal`] bisects for the smallest feasible γ. Not
-//! yet a stage: Figure 8-4, the Table III rows and the speed goal (plain
-//! sign iterations on the full 120-element loop are far from 1 s; modal
-//! truncation with a stated error bound is the plan) are still to come.
+//! controller ([`synthesize`]), and [`optimal`] bisects for the smallest
+//! feasible γ.
+//!
+//! Why this works where general-purpose tools stall on the FEM model (the
+//! issue measured python-control/SLICOT failing its rank tests or running
+//! for minutes at 60 elements):
+//!
+//! - **Scaling.** The states are balanced modal coordinates `(Ωq, q̇)`, so
+//!   `A`'s entries are O(ω), not O(ω²), and the weights ρ and ε are given
+//!   relative to the open loop's norm, which makes the problem free of the
+//!   loop's units.
+//! - **Modal truncation with a stated error bound.** The design model keeps
+//!   the lowest modes ([`truncate`]). The dropped part `G − G_r` is itself
+//!   a collocated modal loop, so its H∞ norm is certified by the fast norm
+//!   and stated. The small-gain theorem then says the dropped modes cannot
+//!   destabilise the loop when `‖K(I − G_r K)⁻¹‖∞ ‖G − G_r‖∞ < 1`
+//!   ([`DynamicDesign::spillover`]). Whatever that product, every controller
+//!   is closed around the full model and its true norm computed there.
+//! - **Diagnostics.** The rank conditions of the DGKF theorem hold for
+//!   positive ρ, ε whenever each mode is damped or moved by a pair; a kept
+//!   undamped mode the pairs cannot reach is refused by name. Each Riccati
+//!   solution is checked ([`crate::riccati`]).
 
-use super::ModalLoop;
-use super::norm;
+use super::closed_loop::{ClosedLoopConfig, db, grid, sigma};
+use super::design::{Gains, Request};
+use super::norm::{self, Norm};
+use super::{ModalLoop, static_gain};
 use crate::error::{Error, Result};
+use crate::figure::{Axis, LineChart, Series};
 use crate::riccati::care;
-use faer::linalg::solvers::DenseSolveCore;
-use faer::{Mat, Side};
+use crate::table::{Table, Values};
+use faer::linalg::solvers::{DenseSolveCore, Solve};
+use faer::{Mat, Side, c64};
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
 
-/// A controller `ẋ_K = A_K x_K + B_K y`, `u = C_K x_K`, in the plant's units.
-#[derive(Debug, Clone)]
+/// A controller `ẋ_K = A_K x_K + B_K y`, `u = C_K x_K`, in the plant's
+/// units: `u` adds to the actuator's input, `y` is the sensor signal.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Controller {
+    /// The γ it was synthesized for.
     pub gamma: f64,
+    #[serde(with = "crate::serde_mat")]
     pub a: Mat<f64>,
+    #[serde(with = "crate::serde_mat")]
     pub b: Mat<f64>,
+    #[serde(with = "crate::serde_mat")]
     pub c: Mat<f64>,
+}
+
+impl Controller {
+    /// `K(jω) = C_K (jωI − A_K)⁻¹ B_K`.
+    pub fn at(&self, omega: f64) -> Mat<c64> {
+        let n = self.a.nrows();
+        let m = Mat::from_fn(n, n, |i, j| {
+            let d = if i == j {
+                c64::new(0.0, omega)
+            } else {
+                c64::ZERO
+            };
+            d - c64::new(self.a[(i, j)], 0.0)
+        });
+        let b = Mat::from_fn(n, self.b.ncols(), |i, j| c64::new(self.b[(i, j)], 0.0));
+        let c = Mat::from_fn(self.c.nrows(), n, |i, j| c64::new(self.c[(i, j)], 0.0));
+        c * m.partial_piv_lu().solve(&b)
+    }
 }
 
 fn stack(blocks: &[&[&Mat<f64>]]) -> Mat<f64> {
@@ -69,6 +116,25 @@ pub fn synthesize(l: &ModalLoop, rho: f64, eps: f64, gamma: f64) -> Result<Contr
         }
     }
     let p = l.pairs();
+    // The DGKF rank conditions on the imaginary axis fail exactly for an
+    // undamped mode that no pair moves or sees (B and C = Bᵀ share rows).
+    if let Some((i, m)) = l
+        .modes
+        .iter()
+        .enumerate()
+        .find(|(i, m)| m.zeta == 0.0 && (0..p).all(|j| l.input[(*i, j)] == 0.0))
+    {
+        return Err(Error::numerical(
+            "the H∞ synthesis",
+            format!(
+                "mode {} ({:.2} Hz) is undamped and the pairs neither move nor see it: \
+                 the plant has an uncontrollable, unobservable pole on the imaginary axis \
+                 (give the modes damping, or leave the mode out of the design model)",
+                i + 1,
+                m.omega / (2.0 * PI)
+            ),
+        ));
+    }
     let (a, b, c) = norm::first_order(l, l.no_gain().as_ref());
     let n = a.nrows();
     let zeros_np = Mat::<f64>::zeros(n, p);
@@ -199,6 +265,357 @@ pub fn closed_loop(l: &ModalLoop, k: &Controller) -> (Mat<f64>, Mat<f64>, Mat<f6
     (acl, bcl, ccl)
 }
 
+/// The `[dynamic]` section: the observer-based controller the static
+/// design is compared with (§8.3, Table III, Figure 8-4).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DynamicConfig {
+    /// Whether to design the comparison (on by default).
+    #[serde(default = "default_enabled")]
+    pub enabled: bool,
+    /// The comparison's γ in loop units (the suboptimal controller and the
+    /// static gain are designed for it) …
+    #[serde(default)]
+    pub gamma: Option<f64>,
+    /// … or given as a reduction of the open loop's true norm, as in
+    /// `gains.reductions`. Without either: 0.5, the γ `pipeline bench` uses.
+    #[serde(default)]
+    pub reduction: Option<f64>,
+    /// Control-effort weight ρ in `z = [ẏ; ρu]`, relative to the open
+    /// loop's norm.
+    #[serde(default = "default_weight")]
+    pub rho: f64,
+    /// Sensor-noise weight ε in `y = ẏ + εw₂`, relative to the open loop's
+    /// norm.
+    #[serde(default = "default_weight")]
+    pub epsilon: f64,
+    /// Modes of the design model: the lowest ones (all, when the loop has
+    /// fewer).
+    #[serde(default = "default_modes")]
+    pub modes: usize,
+    /// Relative tolerance of the γ-iteration.
+    #[serde(default = "default_tolerance")]
+    pub tolerance: f64,
+}
+
+fn default_enabled() -> bool {
+    true
+}
+fn default_weight() -> f64 {
+    0.1
+}
+fn default_modes() -> usize {
+    20
+}
+fn default_tolerance() -> f64 {
+    1e-3
+}
+
+/// The reduction used when neither `gamma` nor `reduction` is given.
+pub const DEFAULT_REDUCTION: f64 = 0.5;
+
+impl Default for DynamicConfig {
+    fn default() -> Self {
+        DynamicConfig {
+            enabled: true,
+            gamma: None,
+            reduction: None,
+            rho: default_weight(),
+            epsilon: default_weight(),
+            modes: default_modes(),
+            tolerance: default_tolerance(),
+        }
+    }
+}
+
+impl DynamicConfig {
+    /// The comparison's γ for an open loop of norm `open`.
+    pub fn request(&self) -> Result<Request> {
+        match (self.gamma, self.reduction) {
+            (Some(_), Some(_)) => Err(Error::invalid(
+                "dynamic.gamma",
+                "both dynamic.gamma and dynamic.reduction",
+                "one of them",
+            )),
+            (Some(g), None) if g.is_finite() && g > 0.0 => Ok(Request::Gamma(g)),
+            (Some(g), None) => Err(Error::invalid("dynamic.gamma", g, "a bound γ > 0")),
+            (None, r) => {
+                let r = r.unwrap_or(DEFAULT_REDUCTION);
+                if r.is_finite() && r > 0.0 && r < 1.0 {
+                    Ok(Request::Reduction(r))
+                } else {
+                    Err(Error::invalid(
+                        "dynamic.reduction",
+                        r,
+                        "a fraction of the open-loop norm between 0 and 1 (0.5 for half)",
+                    ))
+                }
+            }
+        }
+    }
+}
+
+/// How the design model was cut from the full one.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Truncation {
+    pub kept: usize,
+    pub of: usize,
+    /// `‖G − G_r‖∞`, the certified upper end of the dropped modes' norm
+    /// (0 when none is dropped).
+    pub dropped_norm: f64,
+}
+
+/// The design model of the lowest `modes` modes of `l`, and the certified
+/// norm of what it leaves out: the dropped modes form a collocated loop of
+/// their own, `G − G_r = Σ bᵢbᵢᵀ s/(s² + 2ζᵢωᵢs + ωᵢ²)`.
+pub fn truncate(l: &ModalLoop, modes: usize) -> Result<(ModalLoop, Truncation)> {
+    if modes == 0 {
+        return Err(Error::invalid(
+            "dynamic.modes",
+            modes,
+            "at least one mode in the design model",
+        ));
+    }
+    let mut order: Vec<usize> = (0..l.modes.len()).collect();
+    order.sort_by(|&i, &j| l.modes[i].omega.total_cmp(&l.modes[j].omega));
+    let pick = |idx: &[usize]| {
+        ModalLoop::new(
+            idx.iter().map(|&i| l.modes[i]).collect(),
+            Mat::from_fn(idx.len(), l.pairs(), |r, c| l.input[(idx[r], c)]),
+        )
+    };
+    let kept = modes.min(order.len());
+    let design = pick(&order[..kept])?;
+    let dropped = &order[kept..];
+    let moved = dropped
+        .iter()
+        .any(|&i| (0..l.pairs()).any(|c| l.input[(i, c)] != 0.0));
+    let dropped_norm = if moved {
+        let d = pick(dropped)?;
+        norm::fast_norm(&d, d.no_gain().as_ref())
+            .map_err(|e| {
+                Error::numerical(
+                    "the modal truncation's error bound",
+                    format!("the dropped modes' norm: {e}"),
+                )
+            })?
+            .upper
+    } else {
+        0.0
+    };
+    Ok((
+        design,
+        Truncation {
+            kept,
+            of: l.modes.len(),
+            dropped_norm,
+        },
+    ))
+}
+
+/// A dynamic controller and what vouches for it on the full model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DynamicDesign {
+    pub controller: Controller,
+    /// The full model's closed loop from the actuator disturbance to the
+    /// differentiated sensor, by the reference (Bruinsma–Steinbuch) method.
+    pub true_norm: Norm,
+    /// `‖K(I − G_r K)⁻¹‖∞ ‖G − G_r‖∞`: below 1, the small-gain theorem
+    /// rules out any destabilising spillover into the dropped modes.
+    pub spillover: f64,
+}
+
+/// `‖K(I − G_r K)⁻¹‖∞`: from a disturbance at the design model's output
+/// to the controller's output, the channel the dropped modes close.
+pub fn spillover_gain(design: &ModalLoop, k: &Controller) -> Result<f64> {
+    let (a, b, c) = norm::first_order(design, design.no_gain().as_ref());
+    let (n, p) = (a.nrows(), design.pairs());
+    let acl = stack(&[&[&a, &(&b * &k.c)], &[&(&k.b * &c), &k.a]]);
+    let bcl = stack(&[&[&Mat::zeros(n, p)], &[&k.b]]);
+    let ccl = stack(&[&[&Mat::zeros(p, n), &k.c]]);
+    Ok(norm::reference_norm(acl.as_ref(), bcl.as_ref(), ccl.as_ref())?.value)
+}
+
+/// Closes `k` around the full model `l` and certifies it there.
+pub fn certify(
+    l: &ModalLoop,
+    design: &ModalLoop,
+    t: &Truncation,
+    k: Controller,
+) -> Result<DynamicDesign> {
+    let spillover = spillover_gain(design, &k)? * t.dropped_norm;
+    let (a, b, c) = closed_loop(l, &k);
+    let true_norm = norm::reference_norm(a.as_ref(), b.as_ref(), c.as_ref()).map_err(|e| {
+        Error::numerical(
+            "the dynamic controller on the full model",
+            format!(
+                "designed on {} of {} modes, it fails there: {e}. The small-gain product is {spillover:.3} \
+                 (≥ 1 does not rule out spillover into the dropped modes): keep more modes \
+                 (dynamic.modes) or raise dynamic.rho / dynamic.epsilon",
+                t.kept, t.of
+            ),
+        )
+    })?;
+    Ok(DynamicDesign {
+        controller: k,
+        true_norm,
+        spillover,
+    })
+}
+
+/// `T(jω) = (I − G K)⁻¹ G` of the full model `l` under `k` (the response
+/// to an actuator disturbance), pair by pair.
+pub fn response(l: &ModalLoop, k: &Controller, omega: f64) -> Mat<c64> {
+    let g = l.open_loop(omega);
+    let mut lhs = -(&g * k.at(omega));
+    for i in 0..l.pairs() {
+        lhs[(i, i)] += 1.0;
+    }
+    lhs.partial_piv_lu().solve(&g)
+}
+
+/// The result of the `dynamic` stage.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Comparison {
+    pub request: Request,
+    /// The comparison's γ, loop units.
+    pub gamma: f64,
+    /// The open loop's certified norm the relative settings refer to.
+    pub open_norm: f64,
+    /// ρ and ε in loop units.
+    pub rho: f64,
+    pub epsilon: f64,
+    pub truncation: Truncation,
+    /// The static gain for the same γ (8.11)/(8.12) and its true norm.
+    #[serde(with = "crate::serde_mat")]
+    pub static_gain: Mat<f64>,
+    pub static_norm: Norm,
+    /// The central controller for `gamma`.
+    pub suboptimal: DynamicDesign,
+    /// The γ-iteration's controller (`optimal.controller.gamma` is γ*).
+    pub optimal: DynamicDesign,
+    pub freq_hz: Vec<f64>,
+    pub open_db: Vec<f64>,
+    pub static_db: Vec<f64>,
+    pub suboptimal_db: Vec<f64>,
+    pub optimal_db: Vec<f64>,
+}
+
+/// Runs the `dynamic` stage on the gains stage's loop.
+pub fn compare(g: &Gains, cfg: &DynamicConfig, grid_cfg: &ClosedLoopConfig) -> Result<Comparison> {
+    let request = cfg.request()?;
+    for (key, v) in [("dynamic.rho", cfg.rho), ("dynamic.epsilon", cfg.epsilon)] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(Error::invalid(
+                key,
+                v,
+                "a positive weight, relative to the open loop's norm",
+            ));
+        }
+    }
+    let l = &g.loop_;
+    let open = g.open_loop_norm.value;
+    let gamma = match request {
+        Request::Gamma(v) => v,
+        Request::Reduction(r) => (1.0 - r) * open,
+    };
+    let (rho, eps) = (cfg.rho * open, cfg.epsilon * open);
+    let (design, truncation) = truncate(l, cfg.modes)?;
+    let best = optimal(&design, rho, eps, cfg.tolerance)?;
+    if gamma < best.gamma {
+        return Err(Error::invalid(
+            "dynamic.gamma",
+            gamma,
+            format!(
+                "at least the optimum γ* = {:.6} of the dynamic design for ρ = {}, ε = {} \
+                 (lower the weights to reach a smaller γ)",
+                best.gamma, cfg.rho, cfg.epsilon
+            ),
+        ));
+    }
+    let at_gamma = synthesize(&design, rho, eps, gamma)?;
+    let suboptimal = certify(l, &design, &truncation, at_gamma)?;
+    let optimal = certify(l, &design, &truncation, best)?;
+    let gain = static_gain(l.damping().as_ref(), l.input.as_ref(), gamma)?;
+    let static_norm = norm::fast_norm(l, gain.as_ref())?;
+    let peaks: Vec<f64> = [&static_norm, &suboptimal.true_norm, &optimal.true_norm]
+        .iter()
+        .map(|n| n.peak_rad_s / (2.0 * PI))
+        .collect();
+    let freq = grid(l, grid_cfg, &peaks)?;
+    let curve = |k: &Controller| -> Result<Vec<f64>> {
+        freq.iter()
+            .map(|&f| Ok(20.0 * sigma(response(l, k, 2.0 * PI * f).as_ref())?.log10()))
+            .collect()
+    };
+    Ok(Comparison {
+        request,
+        gamma,
+        open_norm: open,
+        rho,
+        epsilon: eps,
+        truncation,
+        open_db: db(l, l.no_gain().as_ref(), &freq)?,
+        static_db: db(l, gain.as_ref(), &freq)?,
+        suboptimal_db: curve(&suboptimal.controller)?,
+        optimal_db: curve(&optimal.controller)?,
+        static_gain: gain,
+        static_norm,
+        suboptimal,
+        optimal,
+        freq_hz: freq,
+    })
+}
+
+impl Comparison {
+    /// `freq_hz, open_loop_db, static_db, dynamic_db, dynamic_optimal_db`.
+    pub fn table(&self) -> Table {
+        let col = |v: &[f64]| Values::F64(v.to_vec());
+        Table::new("dynamic_comparison")
+            .with("freq_hz", Some("Hz"), col(&self.freq_hz))
+            .with("open_loop_db", Some("dB"), col(&self.open_db))
+            .with("static_db", Some("dB"), col(&self.static_db))
+            .with("dynamic_db", Some("dB"), col(&self.suboptimal_db))
+            .with("dynamic_optimal_db", Some("dB"), col(&self.optimal_db))
+    }
+
+    /// Figure 8-4: the open loop, the static gain and the dynamic
+    /// controller for one γ, and the γ-iteration's controller.
+    pub fn chart(&self) -> LineChart {
+        let line = |v: &[f64]| {
+            self.freq_hz
+                .iter()
+                .copied()
+                .zip(v.iter().copied())
+                .collect()
+        };
+        let (lo, hi) = (self.freq_hz[0], self.freq_hz[self.freq_hz.len() - 1]);
+        let level = 20.0 * self.gamma.log10();
+        LineChart {
+            title: format!(
+                "Static against dynamic H∞ control, γ = {:.4} (true norms {:.4} and {:.4})",
+                self.gamma, self.static_norm.value, self.suboptimal.true_norm.value
+            ),
+            x_label: "frequency (Hz)".into(),
+            y_label: "magnitude (dB, loop units)".into(),
+            x_axis: Axis::Log,
+            series: vec![
+                Series::line("open loop", line(&self.open_db)),
+                Series::line("static gain", line(&self.static_db)),
+                Series::line("dynamic controller", line(&self.suboptimal_db)),
+                Series::line(
+                    &format!("dynamic, optimal γ* = {:.4}", self.optimal.controller.gamma),
+                    line(&self.optimal_db),
+                ),
+                Series::line(
+                    &format!("γ = {:.4}", self.gamma),
+                    vec![(lo, level), (hi, level)],
+                ),
+            ],
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -295,5 +712,179 @@ mod tests {
             n.value,
             k.gamma
         );
+    }
+
+    fn gains_of(l: ModalLoop) -> Gains {
+        crate::hinf::design::design(
+            l,
+            1.0,
+            &crate::hinf::design::GainsConfig {
+                gammas: vec![],
+                reductions: vec![0.5],
+                verify: Some(true),
+            },
+        )
+        .unwrap()
+    }
+
+    /// σmax of a realization at `omega`, by a complex solve.
+    fn sigma_at(a: &Mat<f64>, b: &Mat<f64>, c: &Mat<f64>, omega: f64) -> f64 {
+        let n = a.nrows();
+        let m = Mat::from_fn(n, n, |i, j| {
+            let d = if i == j {
+                c64::new(0.0, omega)
+            } else {
+                c64::ZERO
+            };
+            d - c64::new(a[(i, j)], 0.0)
+        });
+        let bc = Mat::from_fn(n, b.ncols(), |i, j| c64::new(b[(i, j)], 0.0));
+        let cc = Mat::from_fn(c.nrows(), n, |i, j| c64::new(c[(i, j)], 0.0));
+        sigma((cc * m.partial_piv_lu().solve(&bc)).as_ref()).unwrap()
+    }
+
+    #[test]
+    fn the_truncation_error_is_the_dropped_modes_certified_norm() {
+        let l = crate::testing::six_mode_loop(2.0);
+        let (design, t) = truncate(&l, 3).unwrap();
+        assert_eq!((design.modes.len(), t.kept, t.of), (3, 3, 6));
+        // G − G_r, independently: the full realization minus the kept one
+        // is the dropped modes' realization, whose reference norm must
+        // match the fast, certified one.
+        let dropped =
+            ModalLoop::new(l.modes[3..].to_vec(), l.input.subrows(3, 3).to_owned()).unwrap();
+        let (a, b, c) = norm::first_order(&dropped, dropped.no_gain().as_ref());
+        let reference = norm::reference_norm(a.as_ref(), b.as_ref(), c.as_ref()).unwrap();
+        assert!(
+            (t.dropped_norm / reference.value - 1.0).abs() < 1e-6,
+            "{} vs {}",
+            t.dropped_norm,
+            reference.value
+        );
+        // And the difference of the two transfer functions never exceeds it.
+        for k in 0..400 {
+            let w = 10f64.powf(1.0 + 4.0 * k as f64 / 399.0);
+            let diff = (l.open_loop(w) - design.open_loop(w))[(0, 0)].norm();
+            assert!(diff <= t.dropped_norm * (1.0 + 1e-9), "{w}: {diff}");
+        }
+        let (all, none) = truncate(&l, 50).unwrap();
+        assert_eq!((all.modes.len(), none.dropped_norm), (6, 0.0));
+        assert!(
+            truncate(&l, 0)
+                .unwrap_err()
+                .to_string()
+                .contains("dynamic.modes")
+        );
+    }
+
+    #[test]
+    fn the_closed_loop_response_matches_its_state_space_realization() {
+        let l = crate::testing::six_mode_loop(2.0);
+        let (design, _) = truncate(&l, 4).unwrap();
+        let open = norm::fast_norm(&l, l.no_gain().as_ref()).unwrap().value;
+        let k = synthesize(&design, 0.1 * open, 0.1 * open, 0.5 * open).unwrap();
+        let (a, b, c) = closed_loop(&l, &k);
+        for k_ in 0..50 {
+            let w = 10f64.powf(1.0 + 3.5 * k_ as f64 / 49.0);
+            let fast = sigma(response(&l, &k, w).as_ref()).unwrap();
+            let slow = sigma_at(&a, &b, &c, w);
+            assert!((fast / slow - 1.0).abs() < 1e-10, "{w}: {fast} vs {slow}");
+        }
+        // The spillover gain is the peak of |K(I − G_r K)⁻¹| on the axis.
+        let gain = spillover_gain(&design, &k).unwrap();
+        let mut top = 0.0f64;
+        for k_ in 0..4000 {
+            let w = 10f64.powf(1.0 + 3.5 * k_ as f64 / 3999.0);
+            let g = design.open_loop(w);
+            let kw = k.at(w);
+            let s = (kw[(0, 0)] / (c64::new(1.0, 0.0) - g[(0, 0)] * kw[(0, 0)])).norm();
+            assert!(s <= gain * (1.0 + 1e-7), "{w}: {s} > {gain}");
+            top = top.max(s);
+        }
+        assert!(top > 0.99 * gain, "{top} vs {gain}");
+    }
+
+    #[test]
+    fn the_comparison_beats_the_static_gain_and_certifies_itself() {
+        let g = gains_of(crate::testing::six_mode_loop(2.0));
+        let cfg = DynamicConfig {
+            modes: 4,
+            ..DynamicConfig::default()
+        };
+        let c = compare(&g, &cfg, &ClosedLoopConfig::default()).unwrap();
+        assert!((c.gamma / (0.5 * c.open_norm) - 1.0).abs() < 1e-12);
+        assert_eq!((c.truncation.kept, c.truncation.of), (4, 6));
+        assert!(c.truncation.dropped_norm > 0.0);
+        // γ* is feasible, a γ 1 % below it is not (on the design model).
+        let (design, _) = truncate(&g.loop_, 4).unwrap();
+        let star = c.optimal.controller.gamma;
+        assert!(star < c.gamma);
+        assert!(synthesize(&design, c.rho, c.epsilon, 0.99 * star).is_err());
+        // Both controllers hold on the full model; the dynamic one does
+        // better than the static gain for the same γ, as in Table III.
+        assert!(c.suboptimal.true_norm.value < c.static_norm.value);
+        assert!(c.static_norm.value < c.gamma);
+        // The curves peak at the certified norms (the grid holds the peaks).
+        for (curve, n) in [
+            (&c.static_db, &c.static_norm),
+            (&c.suboptimal_db, &c.suboptimal.true_norm),
+            (&c.optimal_db, &c.optimal.true_norm),
+        ] {
+            let top = curve.iter().fold(f64::MIN, |a, &v| a.max(v));
+            assert!(
+                (top - 20.0 * n.value.log10()).abs() < 1e-5,
+                "{top} vs {}",
+                n.value
+            );
+        }
+        assert_eq!(c.table().columns.len(), 5);
+        assert_eq!(c.chart().series.len(), 5);
+    }
+
+    #[test]
+    fn bad_settings_name_their_keys() {
+        let g = gains_of(crate::testing::six_mode_loop(2.0));
+        let grid = ClosedLoopConfig::default();
+        let err = |cfg: DynamicConfig| compare(&g, &cfg, &grid).unwrap_err().to_string();
+        let both = err(DynamicConfig {
+            gamma: Some(1.0),
+            reduction: Some(0.5),
+            ..DynamicConfig::default()
+        });
+        assert!(
+            both.contains("dynamic.gamma") && both.contains("one of them"),
+            "{both}"
+        );
+        let below = err(DynamicConfig {
+            gamma: Some(1e-3 * g.open_loop_norm.value),
+            ..DynamicConfig::default()
+        });
+        assert!(
+            below.contains("dynamic.gamma") && below.contains("γ*"),
+            "{below}"
+        );
+        assert!(
+            err(DynamicConfig {
+                rho: 0.0,
+                ..DynamicConfig::default()
+            })
+            .contains("dynamic.rho")
+        );
+        assert!(
+            err(DynamicConfig {
+                reduction: Some(1.5),
+                ..DynamicConfig::default()
+            })
+            .contains("dynamic.reduction")
+        );
+    }
+
+    #[test]
+    fn an_undamped_mode_out_of_reach_is_refused_by_name() {
+        let mut l = crate::testing::six_mode_loop(2.0);
+        l.modes[2].zeta = 0.0;
+        l.input[(2, 0)] = 0.0;
+        let e = synthesize(&l, 1.0, 1.0, 10.0).unwrap_err().to_string();
+        assert!(e.contains("mode 3") && e.contains("imaginary axis"), "{e}");
     }
 }
