@@ -887,4 +887,39 @@ mod tests {
         let e = synthesize(&l, 1.0, 1.0, 10.0).unwrap_err().to_string();
         assert!(e.contains("mode 3") && e.contains("imaginary axis"), "{e}");
     }
+
+    #[test]
+    fn the_paper_beam_at_60_elements_synthesizes_at_full_order_too() {
+        // The case where python-control/SLICOT stopped on a rank test or ran
+        // for minutes: 61 modes, ω² over eight decades.
+        let l = crate::hinf::design::nominal_loop(
+            &crate::fem::BeamConfig::paper(60),
+            &crate::piezo::PiezoConfig::pzt5a_at_root(),
+            &crate::dynamics::RayleighDamping {
+                alpha1_per_s: 1.5,
+                alpha2_s: 2.0e-6,
+            },
+        )
+        .unwrap();
+        let open = norm::fast_norm(&l, l.no_gain().as_ref()).unwrap().value;
+        let (rho, eps, gamma) = (0.1 * open, 0.1 * open, 0.5 * open);
+        let full = synthesize(&l, rho, eps, gamma).unwrap();
+        let (a, b, c) = closed_loop(&l, &full);
+        let full_norm = norm::reference_norm(a.as_ref(), b.as_ref(), c.as_ref())
+            .unwrap()
+            .value;
+        assert!(full_norm < gamma, "{full_norm} vs {gamma}");
+        // The 20-mode design loses little against it on the full model.
+        let (design, t) = truncate(&l, 20).unwrap();
+        let reduced = certify(
+            &l,
+            &design,
+            &t,
+            synthesize(&design, rho, eps, gamma).unwrap(),
+        )
+        .unwrap();
+        assert!(reduced.spillover < 1.0, "{}", reduced.spillover);
+        let loss = reduced.true_norm.value / full_norm - 1.0;
+        assert!(loss.abs() < 0.05, "{loss}");
+    }
 }
