@@ -1,5 +1,5 @@
 //! `pipeline bench`: the paper's Tables II and III, measured on this
-//! machine.
+//! machine. (§8.3 of the paper introduces Table II as "Table I".)
 //!
 //! Table II times the true H∞ norm against the analytical bound (8.10) at
 //! 120 elements (the paper: 7.188 s against 0.016 s in MATLAB, 2005);

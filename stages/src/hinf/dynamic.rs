@@ -67,18 +67,7 @@ pub struct Controller {
 impl Controller {
     /// `K(jω) = C_K (jωI − A_K)⁻¹ B_K`.
     pub fn at(&self, omega: f64) -> Mat<c64> {
-        let n = self.a.nrows();
-        let m = Mat::from_fn(n, n, |i, j| {
-            let d = if i == j {
-                c64::new(0.0, omega)
-            } else {
-                c64::ZERO
-            };
-            d - c64::new(self.a[(i, j)], 0.0)
-        });
-        let b = Mat::from_fn(n, self.b.ncols(), |i, j| c64::new(self.b[(i, j)], 0.0));
-        let c = Mat::from_fn(self.c.nrows(), n, |i, j| c64::new(self.c[(i, j)], 0.0));
-        c * m.partial_piv_lu().solve(&b)
+        norm::transfer(self.a.as_ref(), self.b.as_ref(), self.c.as_ref(), omega)
     }
 }
 
@@ -729,18 +718,7 @@ mod tests {
 
     /// σmax of a realization at `omega`, by a complex solve.
     fn sigma_at(a: &Mat<f64>, b: &Mat<f64>, c: &Mat<f64>, omega: f64) -> f64 {
-        let n = a.nrows();
-        let m = Mat::from_fn(n, n, |i, j| {
-            let d = if i == j {
-                c64::new(0.0, omega)
-            } else {
-                c64::ZERO
-            };
-            d - c64::new(a[(i, j)], 0.0)
-        });
-        let bc = Mat::from_fn(n, b.ncols(), |i, j| c64::new(b[(i, j)], 0.0));
-        let cc = Mat::from_fn(c.nrows(), n, |i, j| c64::new(c[(i, j)], 0.0));
-        sigma((cc * m.partial_piv_lu().solve(&bc)).as_ref()).unwrap()
+        sigma(norm::transfer(a.as_ref(), b.as_ref(), c.as_ref(), omega).as_ref()).unwrap()
     }
 
     #[test]

@@ -83,7 +83,12 @@ pub fn first_order(loop_: &ModalLoop, gain: MatRef<'_, f64>) -> (Mat<f64>, Mat<f
 }
 
 /// `C (jωI − A)⁻¹ B` by a complex LU.
-fn transfer(a: MatRef<'_, f64>, b: MatRef<'_, f64>, c: MatRef<'_, f64>, omega: f64) -> Mat<c64> {
+pub(crate) fn transfer(
+    a: MatRef<'_, f64>,
+    b: MatRef<'_, f64>,
+    c: MatRef<'_, f64>,
+    omega: f64,
+) -> Mat<c64> {
     let n = a.nrows();
     let m = Mat::from_fn(n, n, |i, j| {
         let d = if i == j {
