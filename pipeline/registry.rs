@@ -446,9 +446,7 @@ fn run_gains(ctx: &Context) -> Result<Produced> {
                 "gamma": d.gamma,
                 "request": d.request,
                 "feedback_needed": d.feedback_needed,
-                "gain": (0..d.gain.nrows())
-                    .map(|i| (0..d.gain.ncols()).map(|j| d.gain[(i, j)]).collect::<Vec<_>>())
-                    .collect::<Vec<_>>(),
+                "gain": stages::export::rows(&d.gain),
                 "bound": d.bound,
                 "true_norm": d.true_norm.value,
                 "true_norm_upper": d.true_norm.upper,
@@ -546,7 +544,7 @@ fn run_dynamic(ctx: &Context) -> Result<Produced> {
         "model_modes": cmp.truncation.of,
         "dropped_norm": cmp.truncation.dropped_norm,
         "static": {
-            "gain": cmp.static_gain[(0, 0)],
+            "gain": stages::export::rows(&cmp.static_gain),
             "true_norm": cmp.static_norm.value,
             "peak_rad_s": cmp.static_norm.peak_rad_s,
         },

@@ -1,4 +1,4 @@
-//! Matrices for other tools: NumPy `.npy` and MATLAB level-5 `.mat` bytes.
+//! Matrices for other tools: NumPy `.npy` and MATLAB level-5 `.mat` bytes, and rows for JSON.
 //!
 //! `.npy` follows NumPy's format description (version 1.0): the magic
 //! `\x93NUMPY`, the version, a little-endian `u16` header length, a Python
@@ -15,6 +15,13 @@
 
 use crate::error::{Error, Result};
 use faer::Mat;
+
+/// A matrix as rows, `[[g11, g12], [g21, g22]]`, for JSON summaries.
+pub fn rows(m: &Mat<f64>) -> Vec<Vec<f64>> {
+    (0..m.nrows())
+        .map(|i| (0..m.ncols()).map(|j| m[(i, j)]).collect())
+        .collect()
+}
 
 /// The `.npy` bytes of `m`.
 pub fn npy(m: &Mat<f64>) -> Vec<u8> {
