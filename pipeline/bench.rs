@@ -144,7 +144,7 @@ pub fn run(piezo: &PiezoConfig, out: &mut dyn Write) -> Result<()> {
             source: e,
         })?;
         let (t_verify, certified) = median(1.0, || {
-            dynamic::certify(&l, &design, &truncation, k.clone())
+            dynamic::certify(&l, &design, &truncation, k.clone(), None)
         })?;
         dynamic_rows.push((
             elements, truncation, t, t_design, certified, t_optimal, best.gamma, t_verify,

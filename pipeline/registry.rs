@@ -510,7 +510,12 @@ fn run_dynamic(ctx: &Context) -> Result<Produced> {
             .json("summary", &serde_json::json!({ "enabled": false })));
     }
     let gains: design::Gains = ctx.upstream("gains")?;
-    let cmp = ctx.check(dynamic::compare(&gains, &c.dynamic, &c.closed_loop))?;
+    let cmp = ctx.check(dynamic::compare(
+        &gains,
+        &c.dynamic,
+        &c.closed_loop,
+        &c.sensor_chain,
+    ))?;
     let (k, opt) = (&cmp.suboptimal.controller, &cmp.optimal.controller);
     let mat = ctx.check(stages::export::mat(
         "the dynamic H-infinity controllers: x' = AK x + BK y, u = CK x, loop units (beam-hinf pipeline)",
@@ -532,6 +537,7 @@ fn run_dynamic(ctx: &Context) -> Result<Produced> {
             "peak_rad_s": d.true_norm.peak_rad_s,
             "spillover": d.spillover,
             "spillover_excluded": d.spillover < 1.0,
+            "through_chain": d.through_chain,
         })
     };
     let summary = serde_json::json!({
@@ -547,6 +553,7 @@ fn run_dynamic(ctx: &Context) -> Result<Produced> {
             "gain": stages::export::rows(&cmp.static_gain),
             "true_norm": cmp.static_norm.value,
             "peak_rad_s": cmp.static_norm.peak_rad_s,
+            "through_chain": cmp.static_through_chain,
         },
         "dynamic": design(&cmp.suboptimal),
         "optimal": design(&cmp.optimal),
@@ -712,7 +719,7 @@ fn run_report(ctx: &Context) -> Result<Produced> {
         }))?;
         let (t_verify, v) = ctx.check(timed(|| {
             let (design, t) = dynamic::truncate(l, d.modes)?;
-            dynamic::certify(l, &design, &t, cmp.suboptimal.controller.clone())
+            dynamic::certify(l, &design, &t, cmp.suboptimal.controller.clone(), None)
         }))?;
         dynamic_timing = vec![
             Timing {
@@ -870,10 +877,10 @@ pub static STAGES: &[Stage] = &[
     },
     Stage {
         name: "dynamic",
-        version: 1,
+        version: 2,
         about: "the observer-based H∞ controller (DGKF) against the static gain, Figure 8-4 (paper §8.3)",
         upstream: &["gains"],
-        params: &["dynamic", "closed_loop"],
+        params: &["dynamic", "closed_loop", "sensor_chain"],
         raw_inputs: no_raw,
         run: run_dynamic,
     },
@@ -897,7 +904,7 @@ pub static STAGES: &[Stage] = &[
     },
     Stage {
         name: "report",
-        version: 2,
+        version: 3,
         about: "the validation report: one self-contained HTML page and its Markdown twin",
         upstream: &[
             "fem",

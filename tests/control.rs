@@ -213,6 +213,11 @@ fn the_dynamic_controller_beats_the_static_gain_on_the_full_model() {
     assert!(dynamic_norm < static_norm && static_norm < gamma, "{s}");
     assert!(star < gamma && f(&["optimal", "true_norm"]) < star, "{s}");
     assert_eq!(s["dynamic"]["spillover_excluded"], true, "{s}");
+    // Every design is also checked through the shipped config's sensor
+    // chain, like the static gains.
+    for d in ["static", "dynamic", "optimal"] {
+        assert!(s[d]["through_chain"]["stable"].is_boolean(), "{d}: {s}");
+    }
     assert_eq!(f(&["design_modes"]), 20.0);
     // Figure 8-4's curves peak at the certified norms: the grid holds each
     // peak, so the CSV's maximum is the summary's norm in dB.

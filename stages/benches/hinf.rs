@@ -93,7 +93,7 @@ fn benches(c: &mut Criterion) {
         let (design, t) = dynamic::truncate(&l, cfg.modes).unwrap();
         let k = dynamic::synthesize(&design, rho, eps, gamma).unwrap();
         g.bench_function(format!("{elements}_elements_full_model_check"), |b| {
-            b.iter(|| dynamic::certify(black_box(&l), &design, &t, k.clone()).unwrap())
+            b.iter(|| dynamic::certify(black_box(&l), &design, &t, k.clone(), None).unwrap())
         });
     }
     g.finish();

@@ -13,6 +13,7 @@ use crate::duhamel::Simulation;
 use crate::error::Result;
 use crate::fem::FemModel;
 use crate::figure::{self, Figure, LineChart};
+use crate::hinf::chain::ChainCheck;
 use crate::hinf::closed_loop::ClosedLoops;
 use crate::hinf::design::{Gains, Request};
 use crate::hinf::dynamic::Comparison;
@@ -107,6 +108,17 @@ fn base64(bytes: &[u8]) -> String {
         }
     }
     out
+}
+
+/// A design through the real sensor chain, for the tables.
+fn chain_text(check: Option<&ChainCheck>) -> String {
+    check.map_or("—".to_owned(), |c| {
+        let margin = c.gain_margin.map_or("> 1000".to_owned(), g);
+        match &c.true_norm {
+            Some(n) => format!("stable, norm {}, gain margin {margin}", g(n.value)),
+            None => format!("UNSTABLE (gain margin {margin})"),
+        }
+    })
 }
 
 fn g(v: f64) -> String {
@@ -325,13 +337,7 @@ pub fn build(r: &ReportInput) -> Result<Report> {
             .iter()
             .zip(&r.loops.designs)
             .map(|(d, l)| {
-                let chain = l.chain.as_ref().map_or("—".to_owned(), |c| {
-                    let margin = c.gain_margin.map_or("> 1000".to_owned(), g);
-                    match &c.true_norm {
-                        Some(n) => format!("stable, norm {}, gain margin {margin}", g(n.value)),
-                        None => format!("UNSTABLE (gain margin {margin})"),
-                    }
-                });
+                let chain = chain_text(l.chain.as_ref());
                 let gains: Vec<String> = (0..d.gain.nrows())
                     .flat_map(|i| (0..d.gain.ncols()).map(move |j| (i, j)))
                     .map(|(i, j)| g(d.gain[(i, j)]))
@@ -400,6 +406,7 @@ pub fn build(r: &ReportInput) -> Result<Report> {
                     "true norm",
                     "peak (rad/s)",
                     "small-gain product",
+                    "through the chain",
                 ],
                 vec![
                     vec![
@@ -409,6 +416,7 @@ pub fn build(r: &ReportInput) -> Result<Report> {
                         g(c.static_norm.value),
                         g(c.static_norm.peak_rad_s),
                         "—".into(),
+                        chain_text(c.static_through_chain.as_ref()),
                     ],
                     vec![
                         "dynamic, central".into(),
@@ -417,6 +425,7 @@ pub fn build(r: &ReportInput) -> Result<Report> {
                         g(c.suboptimal.true_norm.value),
                         g(c.suboptimal.true_norm.peak_rad_s),
                         spill(c.suboptimal.spillover),
+                        chain_text(c.suboptimal.through_chain.as_ref()),
                     ],
                     vec![
                         "dynamic, optimal γ*".into(),
@@ -425,6 +434,7 @@ pub fn build(r: &ReportInput) -> Result<Report> {
                         g(c.optimal.true_norm.value),
                         g(c.optimal.true_norm.peak_rad_s),
                         spill(c.optimal.spillover),
+                        chain_text(c.optimal.through_chain.as_ref()),
                     ],
                 ],
             );

@@ -167,7 +167,37 @@ pub struct ChainCheck {
 /// How far the gain margin is searched.
 pub const MARGIN_SEARCH: f64 = 1000.0;
 
-fn rightmost(a: MatRef<'_, f64>) -> Result<f64> {
+/// The factor on a controller's output at which its loop goes unstable:
+/// bracketed, then bisected to 1e-4 relative (stable at `lo`, unstable at
+/// `hi`); none when it stays stable up to [`MARGIN_SEARCH`].
+pub fn margin(stable: bool, unstable_at: impl Fn(f64) -> Result<bool>) -> Result<Option<f64>> {
+    let bisect = |mut lo: f64, mut hi: f64| -> Result<f64> {
+        while hi - lo > 1e-4 * hi {
+            let mid = 0.5 * (lo + hi);
+            if unstable_at(mid)? {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        Ok(hi)
+    };
+    if !stable {
+        return Ok(Some(bisect(0.0, 1.0)?));
+    }
+    let mut hi = 2.0;
+    while hi <= MARGIN_SEARCH && !unstable_at(hi)? {
+        hi *= 2.0;
+    }
+    if hi > MARGIN_SEARCH {
+        Ok(None)
+    } else {
+        Ok(Some(bisect(hi / 2.0, hi)?))
+    }
+}
+
+/// The rightmost eigenvalue's real part of a closed loop's `A`.
+pub fn rightmost(a: MatRef<'_, f64>) -> Result<f64> {
     let ev = a
         .eigenvalues()
         .map_err(|e| Error::numerical("the closed loop's poles", format!("{e:?}")))?;
@@ -190,33 +220,10 @@ pub fn check(l: &ModalLoop, gain: MatRef<'_, f64>, f: &Siso) -> Result<ChainChec
         None
     };
     let zero = (0..gain.nrows()).all(|i| (0..gain.ncols()).all(|j| gain[(i, j)] == 0.0));
-    // Bracket the critical factor, then bisect to 1e-4 relative: stable
-    // at `lo`, unstable at `hi`.
-    let bisect = |mut lo: f64, mut hi: f64| -> Result<f64> {
-        while hi - lo > 1e-4 * hi {
-            let mid = 0.5 * (lo + hi);
-            if unstable_at(mid)? {
-                hi = mid;
-            } else {
-                lo = mid;
-            }
-        }
-        Ok(hi)
-    };
     let gain_margin = if zero {
         None
-    } else if !stable {
-        Some(bisect(0.0, 1.0)?)
     } else {
-        let mut hi = 2.0;
-        while hi <= MARGIN_SEARCH && !unstable_at(hi)? {
-            hi *= 2.0;
-        }
-        if hi > MARGIN_SEARCH {
-            None
-        } else {
-            Some(bisect(hi / 2.0, hi)?)
-        }
+        margin(stable, unstable_at)?
     };
     Ok(ChainCheck {
         stable,

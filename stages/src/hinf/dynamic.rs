@@ -37,10 +37,12 @@
 //!   undamped mode the pairs cannot reach is refused by name. Each Riccati
 //!   solution is checked ([`crate::riccati`]).
 
+use super::chain::{self, ChainCheck, Siso};
 use super::closed_loop::{ClosedLoopConfig, db, grid, sigma};
 use super::design::{Gains, Request};
 use super::norm::{self, Norm};
 use super::{ModalLoop, static_gain};
+use crate::dynamics::SensorChain;
 use crate::error::{Error, Result};
 use crate::figure::{Axis, LineChart, Series};
 use crate::riccati::care;
@@ -246,12 +248,55 @@ pub fn optimal(l: &ModalLoop, rho: f64, eps: f64, tolerance: f64) -> Result<Cont
 /// the two controllers on.
 pub fn closed_loop(l: &ModalLoop, k: &Controller) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
     let (a, b, c) = norm::first_order(l, l.no_gain().as_ref());
-    let (n, nk, p) = (a.nrows(), k.a.nrows(), l.pairs());
-    let acl = stack(&[&[&a, &(&b * &k.c)], &[&(&k.b * &c), &k.a]]);
-    let bcl = stack(&[&[&b], &[&Mat::zeros(nk, p)]]);
-    let ccl = stack(&[&[&c, &Mat::zeros(p, nk)]]);
-    debug_assert_eq!(acl.nrows(), n + nk);
+    close(&a, &b, &c, k, 1.0)
+}
+
+/// `k`, its output scaled by `scale`, closed around the plant `(a, b, c)`
+/// (input at the actuators, output the sensors): the realization from the
+/// actuator disturbance to the sensors.
+fn close(
+    a: &Mat<f64>,
+    b: &Mat<f64>,
+    c: &Mat<f64>,
+    k: &Controller,
+    scale: f64,
+) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
+    let (p, nk) = (b.ncols(), k.a.nrows());
+    let drive = b * &k.c * faer::Scale(scale);
+    let acl = stack(&[&[a, &drive], &[&(&k.b * c), &k.a]]);
+    let bcl = stack(&[&[b], &[&Mat::zeros(nk, p)]]);
+    let ccl = stack(&[&[c, &Mat::zeros(p, nk)]]);
     (acl, bcl, ccl)
+}
+
+/// `k` on the rig: closed through the sensor chain's lag `f` on every
+/// pair (which the design, like the static one, ignores), with the same
+/// figures the static gains get: stability, the true norm to the sensors
+/// after the chain, and the gain margin on the controller's output.
+pub fn through_chain(l: &ModalLoop, k: &Controller, f: &Siso) -> Result<ChainCheck> {
+    let (a, b, c) = chain::through_lag(l, l.no_gain().as_ref(), f);
+    let unstable_at = |scale: f64| -> Result<bool> {
+        let (acl, _, _) = close(&a, &b, &c, k, scale);
+        Ok(chain::rightmost(acl.as_ref())? >= 0.0)
+    };
+    let (acl, bcl, ccl) = close(&a, &b, &c, k, 1.0);
+    let rightmost_re = chain::rightmost(acl.as_ref())?;
+    let stable = rightmost_re < 0.0;
+    let true_norm = if stable {
+        Some(norm::reference_norm(
+            acl.as_ref(),
+            bcl.as_ref(),
+            ccl.as_ref(),
+        )?)
+    } else {
+        None
+    };
+    Ok(ChainCheck {
+        stable,
+        rightmost_re,
+        true_norm,
+        gain_margin: chain::margin(stable, unstable_at)?,
+    })
 }
 
 /// The `[dynamic]` section: the observer-based controller the static
@@ -412,6 +457,9 @@ pub struct DynamicDesign {
     /// `‖K(I − G_r K)⁻¹‖∞ ‖G − G_r‖∞`: below 1, the small-gain theorem
     /// rules out any destabilising spillover into the dropped modes.
     pub spillover: f64,
+    /// The full model closed through the real sensor chain, where the
+    /// config has one.
+    pub through_chain: Option<ChainCheck>,
 }
 
 /// `‖K(I − G_r K)⁻¹‖∞`: from a disturbance at the design model's output
@@ -425,12 +473,14 @@ pub fn spillover_gain(design: &ModalLoop, k: &Controller) -> Result<f64> {
     Ok(norm::reference_norm(acl.as_ref(), bcl.as_ref(), ccl.as_ref())?.value)
 }
 
-/// Closes `k` around the full model `l` and certifies it there.
+/// Closes `k` around the full model `l` and certifies it there, and
+/// through the chain's lag `lag` when given.
 pub fn certify(
     l: &ModalLoop,
     design: &ModalLoop,
     t: &Truncation,
     k: Controller,
+    lag: Option<&Siso>,
 ) -> Result<DynamicDesign> {
     let spillover = spillover_gain(design, &k)? * t.dropped_norm;
     let (a, b, c) = closed_loop(l, &k);
@@ -445,10 +495,12 @@ pub fn certify(
             ),
         )
     })?;
+    let through_chain = lag.map(|f| through_chain(l, &k, f)).transpose()?;
     Ok(DynamicDesign {
         controller: k,
         true_norm,
         spillover,
+        through_chain,
     })
 }
 
@@ -479,6 +531,8 @@ pub struct Comparison {
     #[serde(with = "crate::serde_mat")]
     pub static_gain: Mat<f64>,
     pub static_norm: Norm,
+    /// The static gain through the real sensor chain, where there is one.
+    pub static_through_chain: Option<ChainCheck>,
     /// The central controller for `gamma`.
     pub suboptimal: DynamicDesign,
     /// The γ-iteration's controller (`optimal.controller.gamma` is γ*).
@@ -491,7 +545,12 @@ pub struct Comparison {
 }
 
 /// Runs the `dynamic` stage on the gains stage's loop.
-pub fn compare(g: &Gains, cfg: &DynamicConfig, grid_cfg: &ClosedLoopConfig) -> Result<Comparison> {
+pub fn compare(
+    g: &Gains,
+    cfg: &DynamicConfig,
+    grid_cfg: &ClosedLoopConfig,
+    sensor: &SensorChain,
+) -> Result<Comparison> {
     let request = cfg.request()?;
     for (key, v) in [("dynamic.rho", cfg.rho), ("dynamic.epsilon", cfg.epsilon)] {
         if !(v.is_finite() && v > 0.0) {
@@ -523,10 +582,15 @@ pub fn compare(g: &Gains, cfg: &DynamicConfig, grid_cfg: &ClosedLoopConfig) -> R
         ));
     }
     let at_gamma = synthesize(&design, rho, eps, gamma)?;
-    let suboptimal = certify(l, &design, &truncation, at_gamma)?;
-    let optimal = certify(l, &design, &truncation, best)?;
+    let lag = chain::lag(sensor);
+    let suboptimal = certify(l, &design, &truncation, at_gamma, lag.as_ref())?;
+    let optimal = certify(l, &design, &truncation, best, lag.as_ref())?;
     let gain = static_gain(l.damping().as_ref(), l.input.as_ref(), gamma)?;
     let static_norm = norm::fast_norm(l, gain.as_ref())?;
+    let static_through_chain = lag
+        .as_ref()
+        .map(|f| chain::check(l, gain.as_ref(), f))
+        .transpose()?;
     let peaks: Vec<f64> = [&static_norm, &suboptimal.true_norm, &optimal.true_norm]
         .iter()
         .map(|n| n.peak_rad_s / (2.0 * PI))
@@ -550,6 +614,7 @@ pub fn compare(g: &Gains, cfg: &DynamicConfig, grid_cfg: &ClosedLoopConfig) -> R
         optimal_db: curve(&optimal.controller)?,
         static_gain: gain,
         static_norm,
+        static_through_chain,
         suboptimal,
         optimal,
         freq_hz: freq,
@@ -789,7 +854,8 @@ mod tests {
             modes: 4,
             ..DynamicConfig::default()
         };
-        let c = compare(&g, &cfg, &ClosedLoopConfig::default()).unwrap();
+        let chain = SensorChain::paper();
+        let c = compare(&g, &cfg, &ClosedLoopConfig::default(), &chain).unwrap();
         assert!((c.gamma / (0.5 * c.open_norm) - 1.0).abs() < 1e-12);
         assert_eq!((c.truncation.kept, c.truncation.of), (4, 6));
         assert!(c.truncation.dropped_norm > 0.0);
@@ -815,6 +881,25 @@ mod tests {
                 n.value
             );
         }
+        // Through the chain: each design is checked, and the dynamic one's
+        // norm is the peak of F G/(1 − K F G), swept independently.
+        assert!(c.static_through_chain.is_some() && c.optimal.through_chain.is_some());
+        let through = c.suboptimal.through_chain.as_ref().unwrap();
+        assert!(through.stable && through.rightmost_re < 0.0);
+        let norm_through = through.true_norm.as_ref().unwrap().value;
+        let k = &c.suboptimal.controller;
+        let mut top = 0.0f64;
+        for i in 0..20000 {
+            let w = 10f64.powf(1.0 + 4.0 * i as f64 / 19999.0);
+            let fg = g.loop_.open_loop(w)[(0, 0)] * chain::lag_response(&chain, w);
+            let t = (fg / (c64::new(1.0, 0.0) - k.at(w)[(0, 0)] * fg)).norm();
+            assert!(
+                t <= norm_through * (1.0 + 1e-7),
+                "{w}: {t} > {norm_through}"
+            );
+            top = top.max(t);
+        }
+        assert!(top > 0.999 * norm_through, "{top} vs {norm_through}");
         assert_eq!(c.table().columns.len(), 5);
         assert_eq!(c.chart().series.len(), 5);
     }
@@ -823,7 +908,11 @@ mod tests {
     fn bad_settings_name_their_keys() {
         let g = gains_of(crate::testing::six_mode_loop(2.0));
         let grid = ClosedLoopConfig::default();
-        let err = |cfg: DynamicConfig| compare(&g, &cfg, &grid).unwrap_err().to_string();
+        let err = |cfg: DynamicConfig| {
+            compare(&g, &cfg, &grid, &SensorChain::default())
+                .unwrap_err()
+                .to_string()
+        };
         let both = err(DynamicConfig {
             gamma: Some(1.0),
             reduction: Some(0.5),
@@ -894,6 +983,7 @@ mod tests {
             &design,
             &t,
             synthesize(&design, rho, eps, gamma).unwrap(),
+            None,
         )
         .unwrap();
         assert!(reduced.spillover < 1.0, "{}", reduced.spillover);
