@@ -571,15 +571,22 @@ pub fn compare(
     let (design, truncation) = truncate(l, cfg.modes)?;
     let best = optimal(&design, rho, eps, cfg.tolerance)?;
     if gamma < best.gamma {
-        return Err(Error::invalid(
-            "dynamic.gamma",
-            gamma,
-            format!(
-                "at least the optimum γ* = {:.6} of the dynamic design for ρ = {}, ε = {} \
-                 (lower the weights to reach a smaller γ)",
-                best.gamma, cfg.rho, cfg.epsilon
+        let why = format!(
+            "the optimum γ* = {:.6} of the dynamic design for ρ = {}, ε = {} \
+             (lower the weights to reach a smaller γ)",
+            best.gamma, cfg.rho, cfg.epsilon
+        );
+        return Err(match request {
+            Request::Gamma(v) => Error::invalid("dynamic.gamma", v, format!("at least {why}")),
+            Request::Reduction(r) => Error::invalid(
+                "dynamic.reduction",
+                r,
+                format!(
+                    "at most {:.6}, the reduction of {why}",
+                    1.0 - best.gamma / open
+                ),
             ),
-        ));
+        });
     }
     let at_gamma = synthesize(&design, rho, eps, gamma)?;
     let lag = chain::lag(sensor);
@@ -929,6 +936,14 @@ mod tests {
         assert!(
             below.contains("dynamic.gamma") && below.contains("γ*"),
             "{below}"
+        );
+        let too_far = err(DynamicConfig {
+            reduction: Some(0.999),
+            ..DynamicConfig::default()
+        });
+        assert!(
+            too_far.contains("dynamic.reduction") && too_far.contains("at most"),
+            "{too_far}"
         );
         assert!(
             err(DynamicConfig {
