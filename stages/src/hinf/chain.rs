@@ -325,19 +325,7 @@ mod tests {
         let (a, b, c) = through_lag(&l, g.as_ref(), &f);
         for hz in [12.0, 48.0, 300.0, 3000.0] {
             let w = 2.0 * PI * hz;
-            let n = a.nrows();
-            let m = Mat::from_fn(n, n, |i, j| {
-                let d = if i == j {
-                    c64::new(0.0, w)
-                } else {
-                    c64::new(0.0, 0.0)
-                };
-                d - a[(i, j)]
-            });
-            let bc = Mat::from_fn(n, 1, |i, j| c64::new(b[(i, j)], 0.0));
-            let cc = Mat::from_fn(1, n, |i, j| c64::new(c[(i, j)], 0.0));
-            use faer::linalg::solvers::Solve;
-            let full = (cc * m.partial_piv_lu().solve(&bc))[(0, 0)];
+            let full = norm::transfer(a.as_ref(), b.as_ref(), c.as_ref(), w)[(0, 0)];
             let low = closed_loop_through(&l, g.as_ref(), &chain(), w)[(0, 0)];
             assert!(
                 (full - low).norm() <= 1e-9 * low.norm(),
