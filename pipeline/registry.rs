@@ -690,11 +690,13 @@ fn run_report(ctx: &Context) -> Result<Produced> {
         },
     ];
     let mut design_timing = Vec::new();
+    // Table III's static row: the gain and its certified norm.
+    let static_design = |gamma: f64| {
+        let g = stages::hinf::static_gain(l.damping().as_ref(), l.input.as_ref(), gamma)?;
+        norm::fast_norm(l, g.as_ref())
+    };
     for d in &gains.designs {
-        let (t, n) = ctx.check(timed(|| {
-            let g = stages::hinf::static_gain(l.damping().as_ref(), l.input.as_ref(), d.gamma)?;
-            norm::fast_norm(l, g.as_ref())
-        }))?;
+        let (t, n) = ctx.check(timed(|| static_design(d.gamma)))?;
         design_timing.push(Timing {
             what: format!("γ = {}", d.gamma),
             seconds: t,
@@ -705,10 +707,7 @@ fn run_report(ctx: &Context) -> Result<Produced> {
     let mut dynamic_timing = Vec::new();
     if let Some(cmp) = &comparison {
         let d = &c.dynamic;
-        let (t_static, n_static) = ctx.check(timed(|| {
-            let g = stages::hinf::static_gain(l.damping().as_ref(), l.input.as_ref(), cmp.gamma)?;
-            norm::fast_norm(l, g.as_ref())
-        }))?;
+        let (t_static, n_static) = ctx.check(timed(|| static_design(cmp.gamma)))?;
         let (t_dynamic, _) = ctx.check(timed(|| {
             let (design, _) = dynamic::truncate(l, d.modes)?;
             dynamic::synthesize(&design, cmp.rho, cmp.epsilon, cmp.gamma)
