@@ -16,6 +16,10 @@ use std::io::Cursor;
 pub struct Produced {
     pub(crate) value: Vec<u8>,
     pub(crate) files: Vec<(String, Vec<u8>)>,
+    /// What the user must hear about a result that is usable but doubtful
+    /// (a fit that did not converge, a design unstable through the real
+    /// chain); `run --strict` makes them errors.
+    pub(crate) warnings: Vec<String>,
 }
 
 fn json_bytes<T: Serialize>(v: &T) -> Vec<u8> {
@@ -30,7 +34,14 @@ impl Produced {
         Produced {
             value: serde_json::to_vec(value).expect("stage values serialise to JSON"),
             files: Vec::new(),
+            warnings: Vec::new(),
         }
+    }
+
+    /// Adds a warning (shown on every run while the result stands).
+    pub fn warn(mut self, warning: impl Into<String>) -> Self {
+        self.warnings.push(warning.into());
+        self
     }
 
     /// Adds `<name>.csv` and `<name>.parquet`.

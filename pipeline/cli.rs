@@ -40,6 +40,10 @@ pub enum Command {
         /// Also refresh every stage downstream of the named ones.
         #[arg(long)]
         downstream: bool,
+        /// Fail (exit 1) when a stage warns: a fit that did not converge,
+        /// a design unstable through the sensor chain, a failed check.
+        #[arg(long)]
+        strict: bool,
     },
     /// Show each stage as fresh or stale, and why.
     Status {
@@ -61,8 +65,11 @@ pub enum Command {
     Clean,
     /// Print a lab file's header fields and a summary of its traces.
     Inspect {
-        /// An HP SDF (.dat, .sdf), UFF (.uff, .unv) or CSV file.
+        /// An HP SDF (.dat, .sdf), UFF (.uff, .unv), HP ASCII (.TXT with
+        /// its .X), CSV or MCAP file.
         file: PathBuf,
+        #[command(flatten)]
+        how: ReadArgs,
     },
     /// Write the virtual lab's synthetic files into the raw-data directory.
     Synth {
@@ -99,10 +106,43 @@ pub enum Command {
     Convert {
         input: PathBuf,
         output: PathBuf,
-        /// Which trace (SDF) or dataset (UFF), from 0.
-        #[arg(long, default_value_t = 0)]
-        trace: usize,
+        #[command(flatten)]
+        how: ReadArgs,
     },
+}
+
+/// How `inspect` and `convert` read a lab file.
+#[derive(Debug, clap::Args)]
+pub struct ReadArgs {
+    /// The format, when the extension does not say (or says wrong).
+    #[arg(long, value_enum)]
+    format: Option<crate::inspect::LabFormat>,
+    /// What a real-valued trace holds, as a [[response]] entry's `holds`:
+    /// db_magnitude, magnitude, power, phase_deg, real or imaginary.
+    #[arg(long, value_parser = parse_holds)]
+    holds: Option<stages::response::RealTrace>,
+    /// Which trace (SDF) or dataset (UFF), from 0.
+    #[arg(long, default_value_t = 0)]
+    trace: usize,
+}
+
+impl ReadArgs {
+    fn read_as(&self) -> crate::inspect::ReadAs {
+        crate::inspect::ReadAs {
+            format: self.format,
+            holds: self.holds,
+            trace: self.trace,
+        }
+    }
+}
+
+fn parse_holds(s: &str) -> std::result::Result<stages::response::RealTrace, String> {
+    stages::response::RealTrace::from_name(s).ok_or_else(|| {
+        format!(
+            "expected one of {}",
+            stages::response::RealTrace::NAMES.join(", ")
+        )
+    })
 }
 
 pub fn main() -> ExitCode {
@@ -118,7 +158,15 @@ pub fn main() -> ExitCode {
 
 fn describe(report: &StageReport) -> String {
     match &report.outcome {
-        Outcome::Fresh => format!("{:<12} fresh", report.stage),
+        Outcome::Fresh { repaired } if repaired.is_empty() => {
+            format!("{:<12} fresh", report.stage)
+        }
+        Outcome::Fresh { repaired } => format!(
+            "{:<12} fresh; restored results/{}/ from the cache ({})",
+            report.stage,
+            report.stage,
+            crate::engine::listing(repaired)
+        ),
         Outcome::Computed { seconds, reasons } => {
             let why: Vec<String> = reasons.iter().map(ToString::to_string).collect();
             format!(
@@ -143,7 +191,12 @@ fn format_seconds(s: f64) -> String {
 pub fn run(cli: &Cli, out: &mut dyn Write) -> Result<()> {
     let io = |e| Error::io("standard output", "write to", e);
     match &cli.command {
-        Command::List { json } => return list(STAGES, *json, out),
+        Command::List { json } => {
+            // The stages do not depend on the config, but a user listing
+            // them expects to hear that the config they would run is bad.
+            LoadedConfig::load(&cli.config)?;
+            return list(STAGES, *json, out);
+        }
         Command::Verify { reference, update } => {
             return if crate::verify::run(&cli.config, &cli.raw, reference, *update, out)? {
                 Ok(())
@@ -156,15 +209,11 @@ pub fn run(cli: &Cli, out: &mut dyn Write) -> Result<()> {
             return crate::bench::run(&config.config.piezo, out);
         }
         Command::Dag { dot } => return dag(STAGES, *dot, out),
-        Command::Inspect { file } => {
-            return write!(out, "{}", crate::inspect::inspect(file)?).map_err(io);
+        Command::Inspect { file, how } => {
+            return write!(out, "{}", crate::inspect::inspect(file, how.read_as())?).map_err(io);
         }
-        Command::Convert {
-            input,
-            output,
-            trace,
-        } => {
-            let done = crate::inspect::convert(input, output, *trace, &cli.raw)?;
+        Command::Convert { input, output, how } => {
+            let done = crate::inspect::convert(input, output, how.read_as(), &cli.raw)?;
             return write!(out, "{done}").map_err(io);
         }
         _ => {}
@@ -210,6 +259,7 @@ pub fn run(cli: &Cli, out: &mut dyn Write) -> Result<()> {
             stages,
             force,
             downstream,
+            strict,
         } => {
             let _lock = engine.store().lock(|dir| {
                 eprintln!(
@@ -220,7 +270,12 @@ pub fn run(cli: &Cli, out: &mut dyn Write) -> Result<()> {
             let started = Instant::now();
             // Live progress on a terminal's stderr as stages finish; the
             // summary on `out` afterwards, in stage order, for logs and tools.
-            let observe = |r: &StageReport| crate::progress::announce(&describe(r));
+            let observe = |r: &StageReport| {
+                crate::progress::announce(&describe(r));
+                for w in &r.warnings {
+                    crate::progress::warn(&format!("warning: stage `{}`: {w}", r.stage));
+                }
+            };
             let opts = RunOptions {
                 targets: stages.clone(),
                 force: *force,
@@ -246,9 +301,29 @@ pub fn run(cli: &Cli, out: &mut dyn Write) -> Result<()> {
                 format_seconds(started.elapsed().as_secs_f64())
             )
             .map_err(io)?;
+            let warnings: Vec<String> = reports
+                .iter()
+                .flat_map(|r| {
+                    r.warnings
+                        .iter()
+                        .map(move |w| format!("`{}`: {w}", r.stage))
+                })
+                .collect();
+            if *strict && !warnings.is_empty() {
+                return Err(Error::Strict(warnings));
+            }
         }
         Command::Status { json } => {
-            let status = engine.status();
+            let mut status = engine.status();
+            if let Some(problem) = engine.summary_problem() {
+                status.push(crate::engine::StageStatus {
+                    stage: "summary.json",
+                    fresh: false,
+                    reasons: vec![format!(
+                        "results/summary.json {problem}; `pipeline run` rewrites it"
+                    )],
+                });
+            }
             if *json {
                 writeln!(out, "{}", to_json(&status)).map_err(io)?;
             } else {
@@ -269,7 +344,7 @@ pub fn run(cli: &Cli, out: &mut dyn Write) -> Result<()> {
             let (files, bytes) = engine.clean()?;
             writeln!(
                 out,
-                "removed {files} unreferenced cache files ({bytes} bytes)"
+                "removed {files} files no stage refers to ({bytes} bytes)"
             )
             .map_err(io)?;
         }

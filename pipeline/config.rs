@@ -65,6 +65,103 @@ pub struct Config {
     pub placement: PlacementConfig,
 }
 
+impl Config {
+    /// Checks every value the moment the config is read, so `status`,
+    /// `list` and `run` refuse the same configs before any stage runs: each
+    /// section's own ranges, the patches against the beam, and the lab
+    /// inventory's output names (two entries that would publish under one
+    /// name would overwrite each other's results).
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        let sections = || -> stages::Result<()> {
+            let beam = self.beam.validate()?;
+            self.modal.validate()?;
+            self.piezo.validate(beam.config.length_m)?;
+            self.sensor_chain.validate("sensor_chain")?;
+            stages::hammer::validate(&self.hammer, beam.config.length_m)?;
+            for (i, r) in self.response.iter().enumerate() {
+                r.validate(&format!("response[{i}]"))?;
+            }
+            self.damping.validate()?;
+            self.duhamel.validate()?;
+            self.gains.validate()?;
+            self.closed_loop.validate()?;
+            self.dynamic.validate()?;
+            self.placement.validate()
+        };
+        sections().map_err(|e| e.to_string())?;
+        self.check_measurements()?;
+        unique_stems(self.hammer.iter().map(|h| &h.file), "hammer")?;
+        unique_stems(self.response.iter().map(|r| &r.file), "response")?;
+        for (i, h) in self.hammer.iter().enumerate() {
+            unique_stems(
+                h.responses.iter().map(|c| &c.column),
+                &format!("hammer[{i}].responses"),
+            )?;
+        }
+        Ok(())
+    }
+
+    /// `damping.measurements` names files of the inventory.
+    fn check_measurements(&self) -> std::result::Result<(), String> {
+        for (i, f) in self.damping.measurements.iter().enumerate() {
+            if !self.response.iter().any(|r| &r.file == f) {
+                let known: Vec<String> = self
+                    .response
+                    .iter()
+                    .map(|r| format!("{:?}", r.file))
+                    .collect();
+                return Err(format!(
+                    "`damping.measurements[{i}]` = {f:?}: expected a file of a [[response]] \
+                     entry ({})",
+                    if known.is_empty() {
+                        "there are none".to_owned()
+                    } else {
+                        known.join(", ")
+                    }
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The stem under which the results of the lab file `file` are published:
+/// its path with every character but ASCII letters, digits and `-` folded
+/// to `_`, extension included, so `hammer/tip impact.csv` becomes
+/// `hammer_tip_impact_csv` and `tip_impact.mcap` stays apart from
+/// `tip_impact.csv`. Folding is not injective (`a b.csv`, `a_b.csv`):
+/// [`Config::validate`] refuses an inventory where two entries meet.
+pub fn output_stem(file: &str) -> String {
+    file.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
+/// Refuses two names of the list `key` that fold to one output stem.
+fn unique_stems<'a>(
+    names: impl Iterator<Item = &'a String>,
+    key: &str,
+) -> std::result::Result<(), String> {
+    let mut seen: std::collections::BTreeMap<String, (usize, &str)> = Default::default();
+    for (i, name) in names.enumerate() {
+        let stem = output_stem(name);
+        if let Some((j, other)) = seen.insert(stem.clone(), (i, name)) {
+            return Err(format!(
+                "`{key}[{j}]` {other:?} and `{key}[{i}]` {name:?} would both publish \
+                 their results as `{stem}`: expected names that differ in more than \
+                 punctuation (rename one of them)"
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// A parsed config and where it came from.
 #[derive(Debug, Clone)]
 pub struct LoadedConfig {
@@ -79,6 +176,10 @@ impl LoadedConfig {
         let config: Config = toml::from_str(text).map_err(|e| Error::Config {
             file: path.to_owned(),
             message: e.to_string().trim_end().to_owned(),
+        })?;
+        config.validate().map_err(|message| Error::Config {
+            file: path.to_owned(),
+            message,
         })?;
         let canonical = serde_json::to_value(&config).map_err(|e| Error::Config {
             file: path.to_owned(),

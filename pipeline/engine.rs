@@ -11,7 +11,9 @@
 use crate::config::{LoadedConfig, changed_keys};
 use crate::error::{Error, Result};
 use crate::registry::{Context, RawInput, Stage};
-use crate::store::{Hash, Manifest, ObjectProblem, OutputRecord, Store, hash_bytes};
+use crate::store::{
+    Hash, Manifest, ObjectProblem, OutputRecord, PublishProblem, Store, hash_bytes,
+};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::collections::{BTreeMap, BTreeSet};
@@ -44,6 +46,8 @@ pub enum Reason {
     /// The upstream stages that are stale, in declaration order.
     UpstreamStale(Vec<String>),
     Corrupted(String),
+    /// The cache is fresh but `results/<stage>/` is not what it holds.
+    Published(Vec<PublishProblem>),
     Forced,
 }
 
@@ -66,9 +70,24 @@ impl fmt::Display for Reason {
             }
             Reason::UpstreamStale(s) => write!(f, "upstream stages are stale: {}", s.join(", ")),
             Reason::Corrupted(what) => write!(f, "cache damaged: {what}"),
+            Reason::Published(problems) => write!(
+                f,
+                "published copies differ from the cache ({}); `pipeline run` restores them",
+                listing(problems)
+            ),
             Reason::Forced => write!(f, "forced"),
         }
     }
+}
+
+/// The first few of `items`, and how many more there are.
+pub fn listing<T: fmt::Display>(items: &[T]) -> String {
+    const SHOWN: usize = 4;
+    let mut s: Vec<String> = items.iter().take(SHOWN).map(ToString::to_string).collect();
+    if items.len() > SHOWN {
+        s.push(format!("and {} more", items.len() - SHOWN));
+    }
+    s.join(", ")
 }
 
 /// A stage's state as `pipeline status` reports it.
@@ -82,14 +101,22 @@ pub struct StageStatus {
 /// What happened to a stage in a run.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Outcome {
-    Fresh,
-    Computed { seconds: f64, reasons: Vec<Reason> },
+    /// Cached; `repaired` lists the published copies it restored or removed.
+    Fresh {
+        repaired: Vec<PublishProblem>,
+    },
+    Computed {
+        seconds: f64,
+        reasons: Vec<Reason>,
+    },
 }
 
 #[derive(Debug, Clone)]
 pub struct StageReport {
     pub stage: &'static str,
     pub outcome: Outcome,
+    /// The result's warnings, fresh or computed.
+    pub warnings: Vec<String>,
 }
 
 /// Which stages a run covers.
@@ -198,19 +225,10 @@ impl<'a> Engine<'a> {
         results: &Path,
     ) -> Result<Self> {
         let order = topological_order(stages)?;
-        if let (Ok(raw), Ok(res)) = (raw_dir.canonicalize(), absolute(results))
-            && res.starts_with(&raw)
-        {
-            return Err(Error::Config {
-                file: config.path.clone(),
-                message: format!(
-                    "the results directory {} is inside the raw-data directory {}, \
-                     which the pipeline never writes to",
-                    results.display(),
-                    raw_dir.display()
-                ),
-            });
-        }
+        check_apart(raw_dir, results).map_err(|message| Error::Input {
+            path: results.to_owned(),
+            message,
+        })?;
         Ok(Engine {
             stages,
             config,
@@ -355,11 +373,17 @@ impl<'a> Engine<'a> {
             }
             let reasons = if stale_up.is_empty() {
                 let inputs = self.inputs(stage, upstream);
-                let (reasons, manifest) = self.staleness(stage, &inputs);
-                values.insert(
-                    stage.name,
-                    manifest.filter(|_| reasons.is_empty()).map(|m| m.value),
-                );
+                let (mut reasons, manifest) = self.staleness(stage, &inputs);
+                let fresh = manifest.filter(|_| reasons.is_empty());
+                if let Some(m) = &fresh {
+                    // The cached value stands (downstream stages are judged
+                    // on it), but the user reads the published copies.
+                    let problems = self.store.published_problems(m);
+                    if !problems.is_empty() {
+                        reasons.push(Reason::Published(problems));
+                    }
+                }
+                values.insert(stage.name, fresh.map(|m| m.value));
                 reasons
             } else {
                 values.insert(stage.name, None);
@@ -458,6 +482,28 @@ impl<'a> Engine<'a> {
     /// stands in the cache, under the stage's name; the headline numbers of
     /// a run in one file for scripts and CI. Rewritten after every run.
     fn write_summary(&self) -> Result<()> {
+        crate::store::write_atomic(&self.summary_path(), &self.summary_bytes())
+    }
+
+    fn summary_path(&self) -> PathBuf {
+        self.store.results().join("summary.json")
+    }
+
+    /// Whether `results/summary.json` differs from what the cached stages'
+    /// summaries make (a run killed before writing it, a hand edit).
+    pub fn summary_problem(&self) -> Option<String> {
+        let path = self.summary_path();
+        match std::fs::read(&path) {
+            Err(_) if self.store.manifests().is_empty() => None,
+            Err(_) => Some("missing".to_owned()),
+            Ok(bytes) if bytes != self.summary_bytes() => {
+                Some("differs from the stages' cached summaries".to_owned())
+            }
+            Ok(_) => None,
+        }
+    }
+
+    fn summary_bytes(&self) -> Vec<u8> {
         let mut out = serde_json::Map::new();
         out.insert("schema".to_owned(), SUMMARY_SCHEMA.into());
         for stage in self.ordered() {
@@ -477,7 +523,7 @@ impl<'a> Engine<'a> {
         let mut bytes = serde_json::to_vec_pretty(&serde_json::Value::Object(out))
             .expect("JSON values serialise");
         bytes.push(b'\n');
-        crate::store::write_atomic(&self.store.results().join("summary.json"), &bytes)
+        bytes
     }
 
     fn process(
@@ -506,10 +552,11 @@ impl<'a> Engine<'a> {
         }
         if reasons.is_empty() {
             let manifest = manifest.expect("fresh stages have a manifest");
-            self.store.publish(&manifest)?;
+            let repaired = self.store.publish(&manifest)?;
             let report = StageReport {
                 stage: stage.name,
-                outcome: Outcome::Fresh,
+                outcome: Outcome::Fresh { repaired },
+                warnings: manifest.warnings.clone(),
             };
             return Ok((report, manifest.value));
         }
@@ -550,6 +597,7 @@ impl<'a> Engine<'a> {
         let seconds = started.elapsed().as_secs_f64();
         drop(spinner);
         let produced = produced?;
+        check_unique_names(stage.name, &produced.files)?;
         let value = self.store.put(&produced.value)?;
         let mut outputs = Vec::new();
         for (name, bytes) in &produced.files {
@@ -568,6 +616,7 @@ impl<'a> Engine<'a> {
             raw: inputs.raw,
             value: value.clone(),
             outputs,
+            warnings: produced.warnings.clone(),
             seconds,
             finished_unix: std::time::SystemTime::now()
                 .duration_since(std::time::UNIX_EPOCH)
@@ -578,6 +627,7 @@ impl<'a> Engine<'a> {
         let report = StageReport {
             stage: stage.name,
             outcome: Outcome::Computed { seconds, reasons },
+            warnings: produced.warnings,
         };
         Ok((report, value))
     }
@@ -586,6 +636,7 @@ impl<'a> Engine<'a> {
     /// manifests of stages no longer declared. Returns (files, bytes) freed.
     pub fn clean(&self) -> Result<(usize, u64)> {
         let mut keep = std::collections::HashSet::new();
+        let (mut files, mut bytes) = (0, 0);
         for name in self.store.manifests() {
             if !self.stages.iter().any(|s| s.name == name) {
                 self.store.forget(&name)?;
@@ -594,14 +645,114 @@ impl<'a> Engine<'a> {
             if let Ok(Some(m)) = self.store.manifest(&name) {
                 keep.insert(m.value.clone());
                 keep.extend(m.outputs.iter().map(|o| o.hash.clone()));
+                // Outputs of entries since removed, a killed run's
+                // temporary files: whatever no run of the stage wrote.
+                let (f, b) = self.store.prune(&m)?;
+                (files, bytes) = (files + f, bytes + b);
             }
         }
-        self.store.collect_garbage(&keep)
+        for (f, b) in [
+            self.store.collect_garbage(&keep)?,
+            self.store.remove_temporaries()?,
+        ] {
+            (files, bytes) = (files + f, bytes + b);
+        }
+        Ok((files, bytes))
     }
 }
 
-fn absolute(p: &Path) -> std::io::Result<PathBuf> {
-    std::path::absolute(p)
+/// Refuses a stage's outputs when two share a name: one would silently
+/// replace the other.
+fn check_unique_names(stage: &'static str, files: &[(String, Vec<u8>)]) -> Result<()> {
+    let mut seen = BTreeSet::new();
+    for (name, _) in files {
+        if !seen.insert(name.as_str()) {
+            return Err(Error::Artifact {
+                stage,
+                message: format!(
+                    "two of its outputs are named `{name}`; rename the inventory \
+                     entries or columns they come from"
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// `path` with every link resolved, for a path that may not exist yet: the
+/// nearest existing ancestor is canonicalised and the rest is appended
+/// lexically (`..` removes the component before it, as creating the
+/// directories would).
+pub fn resolve(path: &Path) -> std::io::Result<PathBuf> {
+    let absolute = std::path::absolute(path)?;
+    let mut existing = absolute.as_path();
+    let mut rest = Vec::new();
+    let base = loop {
+        match existing.canonicalize() {
+            Ok(base) => break base,
+            Err(_) => {
+                rest.push(existing.file_name().map(ToOwned::to_owned));
+                existing = match existing.parent() {
+                    Some(p) => p,
+                    None => break PathBuf::from("/"),
+                };
+            }
+        }
+    };
+    let mut out = base;
+    for component in rest.into_iter().rev() {
+        match component {
+            Some(name) => out.push(name),
+            // `file_name` is `None` for a trailing `..`.
+            None => {
+                out.pop();
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Refuses a results directory that overlaps the raw data in either
+/// direction, after resolving every link: nothing may be written under
+/// the raw data, and the results must not hold it.
+fn check_apart(raw_dir: &Path, results: &Path) -> std::result::Result<(), String> {
+    let (Ok(raw), Ok(res)) = (resolve(raw_dir), resolve(results)) else {
+        return Ok(());
+    };
+    let overlap = |res: &Path| {
+        if res.starts_with(&raw) {
+            Some("is inside")
+        } else if raw.starts_with(res) {
+            Some("contains")
+        } else {
+            None
+        }
+    };
+    // A directory the engine writes into may itself be a link elsewhere.
+    let mut written = vec![res.clone(), res.join(".cache")];
+    for dir in [res.clone(), res.join(".cache")] {
+        written.extend(
+            std::fs::read_dir(&dir)
+                .into_iter()
+                .flatten()
+                .flatten()
+                .map(|e| e.path()),
+        );
+    }
+    for dir in written {
+        let Ok(target) = resolve(&dir) else { continue };
+        if let Some(how) = overlap(&target) {
+            return Err(format!(
+                "the results directory {} ({}) {how} the raw-data directory {} ({}), \
+                 which the pipeline never writes to; choose results outside it",
+                results.display(),
+                target.display(),
+                raw_dir.display(),
+                raw.display()
+            ));
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]

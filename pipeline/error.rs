@@ -48,6 +48,13 @@ pub enum Error {
     Cache { path: PathBuf, message: String },
     /// A file named on the command line that cannot be used so.
     Input { path: PathBuf, message: String },
+    /// A command that reads a lab file (`inspect`, `convert`) refused it.
+    Command {
+        command: &'static str,
+        source: stages::Error,
+    },
+    /// `run --strict` and the stages warned (each `` `stage`: warning ``).
+    Strict(Vec<String>),
 }
 
 impl Error {
@@ -74,6 +81,7 @@ impl fmt::Display for Error {
                 known.join(", ")
             ),
             Error::Stage { stage, source } => write!(f, "stage `{stage}`: {source}"),
+            Error::Command { command, source } => write!(f, "`pipeline {command}`: {source}"),
             Error::Raw {
                 stage,
                 key,
@@ -90,6 +98,13 @@ impl fmt::Display for Error {
                 source,
             } => write!(f, "cannot {action} {}: {source}", path.display()),
             Error::Declaration(message) => write!(f, "stage declarations: {message}"),
+            Error::Strict(warnings) => write!(
+                f,
+                "--strict: {} warning{} (above): {}",
+                warnings.len(),
+                if warnings.len() == 1 { "" } else { "s" },
+                warnings.join("; ")
+            ),
             Error::Verify(reference) => write!(
                 f,
                 "the run does not reproduce {} (differences above); if the change is intended, review it and run `pipeline verify --update`",
@@ -108,7 +123,7 @@ impl fmt::Display for Error {
 impl std::error::Error for Error {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
-            Error::Stage { source, .. } => Some(source),
+            Error::Stage { source, .. } | Error::Command { source, .. } => Some(source),
             Error::Io { source, .. } => Some(source),
             _ => None,
         }

@@ -7,16 +7,51 @@
 use crate::artifact::encode_table;
 use crate::error::{Error, Result};
 use stages::table::{Table, Values};
-use stages::{sdf, uff};
+use stages::{response, sdf, uff};
 use std::fmt::Write as _;
 use std::path::Path;
 
-/// A lab file, read.
+/// The formats `inspect` and `convert` read (`--format`); by default the
+/// file's extension says, and a CSV's header says whether it is a hammer
+/// record or a frequency response.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum LabFormat {
+    /// HP SDF (`.dat`, `.sdf`).
+    Sdf,
+    /// UFF datasets 58/58b (`.uff`, `.unv`).
+    Uff,
+    /// The HP 35670A ASCII export: a `.TXT` of values and its `.X` twin.
+    #[value(name = "hp_ascii")]
+    HpAscii,
+    /// A frequency-response CSV, as `[[response]]` reads it.
+    #[value(name = "response_csv")]
+    ResponseCsv,
+    /// A hammer record CSV (`time_s`, `force_N` and response columns).
+    #[value(name = "hammer_csv")]
+    HammerCsv,
+    /// An MCAP recording.
+    Mcap,
+}
+
+/// How to read a file: its format and, for a real-valued trace, what it
+/// holds (`--holds`, as the `holds` key of a `[[response]]` entry).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ReadAs {
+    pub format: Option<LabFormat>,
+    pub holds: Option<response::RealTrace>,
+    /// The trace (SDF) or dataset (UFF), from 0.
+    pub trace: usize,
+}
+
+/// A lab file, read by the reader the pipeline's stages use.
 enum Contents {
     Sdf(sdf::SdfFile),
     Uff(Vec<uff::Function>),
-    /// A CSV table as polars parses it (hammer records, responses).
-    Csv(Table),
+    /// A frequency response as the `response` stage reads it (HP ASCII,
+    /// CSV; SDF and UFF traces too when converted).
+    Response(response::FrequencyResponse),
+    /// A hammer record as the `hammer` stage reads it.
+    Record(stages::hammer::HammerRecord),
     /// An MCAP recording's topics (hammer records).
     Mcap(std::collections::BTreeMap<String, stages::hammer::Topic>),
 }
@@ -25,71 +60,159 @@ fn name_of(path: &Path) -> String {
     path.display().to_string()
 }
 
-fn read(path: &Path) -> Result<Contents> {
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, "read", e))?;
-    let name = name_of(path);
-    let ext = path
-        .extension()
+fn extension(path: &Path) -> String {
+    path.extension()
         .and_then(|e| e.to_str())
         .unwrap_or("")
-        .to_ascii_lowercase();
-    let stage = |source| Error::Stage {
-        stage: "inspect",
-        source,
-    };
-    match ext.as_str() {
-        "dat" | "sdf" => sdf::read(&name, &bytes).map(Contents::Sdf).map_err(stage),
-        "uff" | "unv" => uff::read(&name, &bytes).map(Contents::Uff).map_err(stage),
-        "csv" => csv_table(&name, &bytes).map(Contents::Csv),
-        "mcap" => stages::hammer::mcap_topics(&name, &bytes)
-            .map(Contents::Mcap)
-            .map_err(stage),
-        _ => Err(Error::Input {
-            path: path.to_owned(),
-            message: format!(
-                "cannot tell the format from the extension {ext:?}: expected .dat or .sdf (HP SDF), \
-                 .uff or .unv (UFF 58/58b), .csv or .mcap (a recording)"
-            ),
-        }),
-    }
+        .to_ascii_lowercase()
 }
 
-fn csv_table(name: &str, bytes: &[u8]) -> Result<Table> {
-    use polars::prelude::*;
-    let stage = |source| Error::Stage {
-        stage: "inspect",
-        source,
-    };
-    stages::csv::check_fields(name, bytes).map_err(stage)?;
-    let df = stages::csv::parse_guarded(name, || {
-        CsvReadOptions::default()
-            .with_has_header(true)
-            .into_reader_with_file_handle(std::io::Cursor::new(bytes))
-            .finish()
-    })
-    .map_err(stage)?
-    .map_err(|e| Error::Input {
-        path: name.into(),
-        message: format!("not a CSV table polars can read: {e}"),
-    })?;
-    let mut t = Table::new("csv");
-    for c in df.columns() {
-        let values = match c.cast(&DataType::Float64) {
-            Ok(f) => Values::OptF64(f.f64().expect("cast to f64").iter().collect()),
-            Err(_) => Values::Str(
-                c.cast(&DataType::String)
-                    .ok()
-                    .and_then(|s| {
-                        s.str()
-                            .ok()
-                            .map(|s| s.iter().map(|v| v.unwrap_or("").to_owned()).collect())
-                    })
-                    .unwrap_or_default(),
-            ),
-        };
-        t = t.with(c.name(), None, values);
+fn read_bytes(path: &Path) -> Result<Vec<u8>> {
+    std::fs::read(path).map_err(|e| Error::io(path, "read", e))
+}
+
+/// The format `--format` names, or the one the extension (and a CSV's
+/// header) implies.
+fn format_of(path: &Path, bytes: &[u8], stated: Option<LabFormat>) -> Result<LabFormat> {
+    if let Some(f) = stated {
+        return Ok(f);
     }
-    Ok(t)
+    Ok(match extension(path).as_str() {
+        "dat" | "sdf" => LabFormat::Sdf,
+        "uff" | "unv" => LabFormat::Uff,
+        "txt" | "x" => LabFormat::HpAscii,
+        "mcap" => LabFormat::Mcap,
+        "csv" => {
+            let text = String::from_utf8_lossy(bytes);
+            if stages::csv::header(&text).iter().any(|c| c == "freq_hz") {
+                LabFormat::ResponseCsv
+            } else {
+                LabFormat::HammerCsv
+            }
+        }
+        ext => {
+            return Err(Error::Input {
+                path: path.to_owned(),
+                message: format!(
+                    "cannot tell the format from the extension {ext:?}: expected .dat or .sdf \
+                     (HP SDF), .uff or .unv (UFF 58/58b), .txt or .x (HP ASCII export), .csv \
+                     or .mcap; or say which with --format"
+                ),
+            });
+        }
+    })
+}
+
+/// The HP ASCII export's two files: the `.TXT` of values and its `.X`
+/// twin of abscissas, from either one's path.
+fn hp_ascii_pair(path: &Path) -> Result<(std::path::PathBuf, std::path::PathBuf)> {
+    let name = name_of(path);
+    let pair = if extension(path) == "x" {
+        let stem = path.with_extension("");
+        let txt = ["TXT", "txt"]
+            .iter()
+            .map(|e| stem.with_extension(e))
+            .find(|p| p.exists())
+            .ok_or_else(|| Error::Input {
+                path: path.to_owned(),
+                message: "the abscissa file of an HP ASCII export: its values' .TXT twin is \
+                          not beside it"
+                    .into(),
+            })?;
+        (txt, path.to_owned())
+    } else {
+        (
+            path.to_owned(),
+            std::path::PathBuf::from(response::x_file(&name)),
+        )
+    };
+    if !pair.1.exists() {
+        return Err(Error::Input {
+            path: pair.0.clone(),
+            message: format!(
+                "an HP ASCII export needs its abscissas beside it in {}, which is missing",
+                pair.1.display()
+            ),
+        });
+    }
+    Ok(pair)
+}
+
+/// Reads a response with the `response` stage's reader, as an open-loop
+/// `[[response]]` entry of `format` would be read.
+fn read_response(
+    command: &'static str,
+    files: &[(String, Vec<u8>)],
+    format: response::Format,
+    how: ReadAs,
+) -> Result<response::FrequencyResponse> {
+    let mut cfg = response::ResponseConfig::new(&files[0].0, response::Role::OpenLoop);
+    cfg.format = Some(format);
+    cfg.holds = how.holds;
+    cfg.trace = how.trace;
+    let raw = |f: &str| {
+        files
+            .iter()
+            .find(|(n, _)| n == f)
+            .map(|(_, b)| b.clone())
+            .unwrap_or_default()
+    };
+    response::read(&cfg, &raw).map_err(|source| match source {
+        stages::Error::InvalidParameter { key, expected, .. } if key == "response.holds" => {
+            Error::Input {
+                path: files[0].0.clone().into(),
+                message: format!(
+                    "a real-valued trace: say what it holds with --holds ({})",
+                    expected.trim_start_matches("what the trace holds: one of ")
+                ),
+            }
+        }
+        source => Error::Command { command, source },
+    })
+}
+
+fn read(command: &'static str, path: &Path, how: ReadAs) -> Result<Contents> {
+    let bytes = read_bytes(path)?;
+    let name = name_of(path);
+    let failed = |source| Error::Command { command, source };
+    match format_of(path, &bytes, how.format)? {
+        LabFormat::Sdf => sdf::read(&name, &bytes).map(Contents::Sdf).map_err(failed),
+        LabFormat::Uff => uff::read(&name, &bytes).map(Contents::Uff).map_err(failed),
+        LabFormat::HpAscii => {
+            let (txt, x) = hp_ascii_pair(path)?;
+            let files = [
+                (name_of(&txt), read_bytes(&txt)?),
+                (name_of(&x), read_bytes(&x)?),
+            ];
+            read_response(command, &files, response::Format::HpAscii, how).map(Contents::Response)
+        }
+        LabFormat::ResponseCsv => {
+            read_response(command, &[(name, bytes)], response::Format::Csv, how)
+                .map(Contents::Response)
+        }
+        LabFormat::HammerCsv => {
+            // Every column but time and force is a response, so the record
+            // is read with the checks `run` applies (header, numbers,
+            // uniform sampling).
+            let text = String::from_utf8_lossy(&bytes);
+            let mut cfg = stages::hammer::HammerConfig::new(&name, 0.0);
+            cfg.responses = stages::csv::header(&text)
+                .into_iter()
+                .filter(|c| *c != cfg.time_column && *c != cfg.force_column)
+                .map(|column| stages::hammer::ResponseColumn {
+                    column,
+                    unit: String::new(),
+                    measures: Default::default(),
+                })
+                .collect();
+            stages::hammer::read_csv(&cfg, &bytes)
+                .map(Contents::Record)
+                .map_err(failed)
+        }
+        LabFormat::Mcap => stages::hammer::mcap_topics(&name, &bytes)
+            .map(Contents::Mcap)
+            .map_err(failed),
+    }
 }
 
 fn range(x: &[f64]) -> String {
@@ -100,9 +223,9 @@ fn range(x: &[f64]) -> String {
 }
 
 /// The header fields and a summary of each trace, as text.
-pub fn inspect(path: &Path) -> Result<String> {
+pub fn inspect(path: &Path, how: ReadAs) -> Result<String> {
     let mut s = String::new();
-    match read(path)? {
+    match read("inspect", path, how)? {
         Contents::Sdf(f) => {
             let h = &f.file;
             let _ = writeln!(
@@ -188,9 +311,41 @@ pub fn inspect(path: &Path) -> Result<String> {
                 }
             }
         }
-        Contents::Csv(t) => {
-            let names: Vec<&str> = t.columns.iter().map(|c| c.name.as_str()).collect();
-            let _ = writeln!(s, "CSV: {} rows, columns {}", t.height(), names.join(", "));
+        Contents::Response(r) => {
+            let what = match &r.values {
+                response::ResponseValues::Complex { .. } => "complex".to_owned(),
+                response::ResponseValues::Real { holds, .. } => {
+                    format!("real, holding {}", holds.column().0)
+                }
+            };
+            let _ = writeln!(
+                s,
+                "frequency response: {} points, {what}, {} Hz",
+                r.freq_hz.len(),
+                range(&r.freq_hz)
+            );
+            if let Some(db) = r.magnitude_db() {
+                let (lo, hi) = db
+                    .iter()
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
+                        (l.min(*v), h.max(*v))
+                    });
+                let _ = writeln!(s, "magnitude {lo:.2} to {hi:.2} dB");
+            }
+        }
+        Contents::Record(r) => {
+            let names: Vec<&str> = std::iter::once("force_N")
+                .chain(r.responses.iter().map(|c| c.name.as_str()))
+                .collect();
+            let peak = r.force_n.iter().fold(0.0f64, |a, f| a.max(f.abs()));
+            let _ = writeln!(
+                s,
+                "hammer record: {} samples every {:e} s from {} s, columns time_s, {}; peak force {peak} N",
+                r.time_s.len(),
+                r.interval_s,
+                r.start_s,
+                names.join(", ")
+            );
         }
         Contents::Mcap(topics) => {
             let _ = writeln!(s, "MCAP: {} topic(s)", topics.len());
@@ -215,33 +370,69 @@ pub fn inspect(path: &Path) -> Result<String> {
     Ok(s)
 }
 
-/// The table `convert` writes: trace (or dataset) `index` of the file.
-fn table_of(path: &Path, index: usize) -> Result<Table> {
+/// A response as the table `convert` writes: the columns a `[[response]]`
+/// CSV is read from (`freq_hz` with `re`, `im`, or with the column its
+/// real trace is named by), so a converted file can be used as it is.
+fn response_table(r: &response::FrequencyResponse) -> Table {
+    let t = Table::new("converted").with("freq_hz", Some("Hz"), Values::F64(r.freq_hz.clone()));
+    match &r.values {
+        response::ResponseValues::Complex { re, im } => t
+            .with("re", None, Values::F64(re.clone()))
+            .with("im", None, Values::F64(im.clone())),
+        response::ResponseValues::Real { holds, values } => {
+            let (column, unit) = holds.column();
+            t.with(column, unit, Values::F64(values.clone()))
+        }
+    }
+}
+
+/// A time-domain trace as a table: `time_s` and its values.
+fn time_table(x: &[f64], re: &[f64], im: Option<&Vec<f64>>) -> Table {
+    let mut t = Table::new("converted")
+        .with("time_s", Some("s"), Values::F64(x.to_vec()))
+        .with("value", None, Values::F64(re.to_vec()));
+    if let Some(im) = im {
+        t = t.with("value_im", None, Values::F64(im.clone()));
+    }
+    t
+}
+
+/// The table `convert` writes: trace (or dataset) `how.trace` of the file.
+fn table_of(path: &Path, how: ReadAs) -> Result<Table> {
     let pick = |n: usize| Error::Input {
         path: path.to_owned(),
-        message: format!("--trace {index}: the file has {n}"),
+        message: format!("--trace {}: the file has {n}", how.trace),
     };
-    let xy = |x: &[f64], re: &[f64], im: Option<&Vec<f64>>| {
-        let mut t = Table::new("converted")
-            .with("x", None, Values::F64(x.to_vec()))
-            .with("re", None, Values::F64(re.to_vec()));
-        if let Some(im) = im {
-            t = t.with("im", None, Values::F64(im.clone()));
-        }
-        t
+    let as_response = |format| -> Result<Table> {
+        let r = read_response(
+            "convert",
+            &[(name_of(path), read_bytes(path)?)],
+            format,
+            how,
+        )?;
+        Ok(response_table(&r))
     };
-    Ok(match read(path)? {
+    Ok(match read("convert", path, how)? {
         Contents::Sdf(f) => {
             let n = f.traces.len();
-            let tr = f.traces.get(index).ok_or_else(|| pick(n))?;
-            xy(&tr.x, &tr.re, tr.im.as_ref())
+            let tr = f.traces.get(how.trace).ok_or_else(|| pick(n))?;
+            if tr.domain == 0 {
+                as_response(response::Format::Sdf)?
+            } else {
+                time_table(&tr.x, &tr.re, tr.im.as_ref())
+            }
         }
         Contents::Uff(fs) => {
             let n = fs.len();
-            let f = fs.get(index).ok_or_else(|| pick(n))?;
-            xy(&f.x, &f.re, f.im.as_ref())
+            let f = fs.get(how.trace).ok_or_else(|| pick(n))?;
+            if f.abscissa.data_type == 17 {
+                time_table(&f.x, &f.re, f.im.as_ref())
+            } else {
+                as_response(response::Format::Uff)?
+            }
         }
-        Contents::Csv(t) => t,
+        Contents::Response(r) => response_table(&r),
+        Contents::Record(r) => stages::hammer::record_table("converted", &r),
         Contents::Mcap(topics) => {
             // One row per sample time; every topic must share the first's.
             let mut it = topics.iter();
@@ -285,9 +476,11 @@ fn table_of(path: &Path, index: usize) -> Result<Table> {
 
 /// Converts `input` to `output` (`.csv` or `.parquet`), refusing to write
 /// inside the raw-data directory.
-pub fn convert(input: &Path, output: &Path, index: usize, raw_dir: &Path) -> Result<String> {
-    if let (Ok(raw), Ok(out)) = (raw_dir.canonicalize(), std::path::absolute(output))
-        && out.starts_with(&raw)
+pub fn convert(input: &Path, output: &Path, how: ReadAs, raw_dir: &Path) -> Result<String> {
+    if let (Ok(raw), Ok(out)) = (
+        crate::engine::resolve(raw_dir),
+        crate::engine::resolve(output),
+    ) && out.starts_with(&raw)
     {
         return Err(Error::Input {
             path: output.to_owned(),
@@ -297,7 +490,7 @@ pub fn convert(input: &Path, output: &Path, index: usize, raw_dir: &Path) -> Res
             ),
         });
     }
-    let table = table_of(input, index)?;
+    let table = table_of(input, how)?;
     let (csv, parquet) = encode_table(&table).map_err(|e| Error::Artifact {
         stage: "convert",
         message: e.to_string(),

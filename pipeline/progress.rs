@@ -26,6 +26,15 @@ pub fn announce(line: &str) {
     }
 }
 
+/// Prints a warning on stderr, always (at a terminal, above the spinners).
+pub fn warn(line: &str) {
+    if live() {
+        lines().suspend(|| eprintln!("{line}"));
+    } else {
+        eprintln!("{line}");
+    }
+}
+
 /// A spinner shown while a stage runs; cleared when dropped.
 pub struct Spinner(Option<ProgressBar>);
 

@@ -7,7 +7,7 @@
 //! results; the engine does everything else.
 
 use crate::artifact::Produced;
-use crate::config::Config;
+use crate::config::{Config, output_stem};
 use crate::error::{Error, Result};
 use serde::de::DeserializeOwned;
 use stages::damping::{self, DampingFit, LoopModel};
@@ -182,7 +182,7 @@ fn run_hammer(ctx: &Context) -> Result<Produced> {
     let mut produced = Produced::new(&records);
     let mut summary = Vec::new();
     for r in &records {
-        let name = table_name(&r.file);
+        let name = output_stem(&r.file);
         produced = produced
             .table(&hammer::record_table(&name, r))?
             .recording(&hammer::record_recording(&name, r))?;
@@ -236,7 +236,7 @@ fn run_response(ctx: &Context) -> Result<Produced> {
     let mut produced = Produced::new(&responses);
     let mut summary = Vec::new();
     for r in &responses {
-        let name = table_name(&r.file);
+        let name = output_stem(&r.file);
         produced = produced.table(&response::response_table(&name, r))?;
         summary.push(ResponseSummary {
             file: &r.file,
@@ -286,7 +286,7 @@ fn run_damping(ctx: &Context) -> Result<Produced> {
         c.damping.patches_in_model,
     ))?;
     let fit: DampingFit = ctx.check(damping::fit(&lm, &responses, &c.damping))?;
-    let tables = damping::fit_tables(&fit, |f| format!("fit_{}", table_name(f)));
+    let tables = damping::fit_tables(&fit, |f| format!("fit_{}", output_stem(f)));
     let magnitude = ctx.check(figure::render_panels(
         "fit_magnitude",
         &damping::magnitude_charts(&fit),
@@ -313,6 +313,21 @@ fn run_damping(ctx: &Context) -> Result<Produced> {
         peaks: &fit.peaks,
     };
     let mut produced = Produced::new(&fit).json("summary", &summary);
+    if !fit.converged {
+        produced = produced.warn(format!(
+            "the damping fit did not converge in {} iteration{} (damping.max_iterations; \
+             RMS {:.2} dB on {} bins; α1 = {:.4e} ± {:.1e} 1/s, α2 = {:.4e} ± {:.1e} s): \
+             its damping is the last iterate's, not an optimum",
+            fit.iterations,
+            if fit.iterations == 1 { "" } else { "s" },
+            fit.rms_db,
+            fit.bins,
+            fit.params.alpha1_per_s,
+            fit.sigma.alpha1_per_s,
+            fit.params.alpha2_s,
+            fit.sigma.alpha2_s,
+        ));
+    }
     for t in &tables {
         produced = produced.table(t)?;
     }
@@ -348,7 +363,7 @@ fn run_duhamel(ctx: &Context) -> Result<Produced> {
     // The full simulations, histories and all, so the report can draw them.
     let mut produced = Produced::new(&sims).json("simulations", &summary);
     for s in &sims {
-        let name = table_name(&s.file);
+        let name = output_stem(&s.file);
         produced = produced
             .table(&s.table(&format!("sim_{name}")))?
             .recording(&s.recording(&format!("sim_{name}")))?
@@ -362,7 +377,10 @@ fn run_duhamel(ctx: &Context) -> Result<Produced> {
             ),
         ];
         for (column, chart) in s.comparison_charts(cfg.figure_s) {
-            figures.push((format!("{}_{name}", table_name(&column)), vec![chart]));
+            figures.push((
+                format!("response_{}_{name}", output_stem(&column)),
+                vec![chart],
+            ));
         }
         for (fig, panels) in &figures {
             produced = produced.figure(ctx.check(figure::render_panels(fig, panels))?);
@@ -492,7 +510,16 @@ fn run_closed_loop(ctx: &Context) -> Result<Produced> {
             })
         })
         .collect();
-    let mut produced = Produced::new(&loops)
+    let mut produced = Produced::new(&loops);
+    for d in &loops.designs {
+        if let Some(chain) = d.chain.as_ref().filter(|c| !c.stable) {
+            produced = produced.warn(unstable_through_chain(
+                &format!("the static gain for γ = {}", d.gamma),
+                chain,
+            ));
+        }
+    }
+    let mut produced = produced
         .table(&loops.table())?
         .json("closed_loop", &checks)
         .figure(ctx.check(figure::render("closed_loops", &loops.overview()))?);
@@ -559,11 +586,52 @@ fn run_dynamic(ctx: &Context) -> Result<Produced> {
         "optimal": design(&cmp.optimal),
     });
     let fig = ctx.check(figure::render("dynamic_comparison", &cmp.chart()))?;
-    Ok(Produced::new(&Some(&cmp))
+    let mut produced = Produced::new(&Some(&cmp));
+    let checks = [
+        ("the static gain", cmp.static_through_chain.as_ref()),
+        (
+            "the central dynamic controller",
+            cmp.suboptimal.through_chain.as_ref(),
+        ),
+        (
+            "the optimal dynamic controller",
+            cmp.optimal.through_chain.as_ref(),
+        ),
+    ];
+    for (what, chain) in checks {
+        if let Some(chain) = chain.filter(|c| !c.stable) {
+            let what = format!("{what} for γ = {:.4}", cmp.gamma);
+            produced = produced.warn(unstable_through_chain(&what, chain));
+        }
+    }
+    for (what, d) in [("central", &cmp.suboptimal), ("optimal", &cmp.optimal)] {
+        if d.spillover >= 1.0 {
+            produced = produced.warn(format!(
+                "the {what} dynamic controller's spillover product is {:.3} ≥ 1: the \
+                 small-gain test cannot rule out destabilising the {} modes left out of \
+                 its design (raise dynamic.modes)",
+                d.spillover,
+                cmp.truncation.of - cmp.truncation.kept
+            ));
+        }
+    }
+    Ok(produced
         .table(&cmp.table())?
         .json("summary", &summary)
         .file("controller.mat", mat)
         .figure(fig))
+}
+
+/// The warning for a design whose loop through the sensor chain is unstable.
+fn unstable_through_chain(what: &str, chain: &stages::hinf::chain::ChainCheck) -> String {
+    format!(
+        "{what} is unstable through the sensor chain (rightmost pole at {:.4e} 1/s, \
+         gain margin {}): the lab must not apply it",
+        chain.rightmost_re,
+        chain
+            .gain_margin
+            .map_or_else(|| "none".to_owned(), |m| format!("{m:.3}"))
+    )
 }
 
 fn run_placement(ctx: &Context) -> Result<Produced> {
@@ -625,7 +693,7 @@ fn run_validate(ctx: &Context) -> Result<Produced> {
         .collect();
     let mut produced = Produced::new(&v).json("summary", &summary);
     for m in &v.measurements {
-        let name = format!("validation_{}", table_name(&m.file));
+        let name = format!("validation_{}", output_stem(&m.file));
         produced = produced
             .table(&m.table(&name))?
             .figure(ctx.check(figure::render(&name, &m.chart()))?);
@@ -774,21 +842,6 @@ fn run_report(ctx: &Context) -> Result<Produced> {
         produced = produced.file(&format!("figures/{}.svg", f.name), f.svg.into_bytes());
     }
     Ok(produced)
-}
-
-/// An output file stem for a raw file: its path with separators and the
-/// extension folded, so `hammer/tip 1.csv` becomes `hammer_tip_1`.
-fn table_name(file: &str) -> String {
-    let stem = file.rsplit_once('.').map_or(file, |(s, _)| s);
-    stem.chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || c == '-' {
-                c
-            } else {
-                '_'
-            }
-        })
-        .collect()
 }
 
 /// Every stage, in declaration order.

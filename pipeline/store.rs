@@ -55,11 +55,90 @@ pub struct Manifest {
     /// Hash of the stage's typed result (what downstream stages read).
     pub value: Hash,
     pub outputs: Vec<OutputRecord>,
+    /// The run's warnings, repeated whenever the cached result is used.
+    #[serde(default)]
+    pub warnings: Vec<String>,
     /// Wall time of the computation, seconds.
     pub seconds: f64,
     /// When the run finished, seconds since the Unix epoch (provenance only;
     /// never part of the key).
     pub finished_unix: u64,
+}
+
+/// How a published copy under `results/<stage>/` differs from the cache.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum PublishProblem {
+    /// An output of the stage's manifest is not there.
+    Missing(String),
+    /// It is there with other bytes (edited, or a copy cut short).
+    Changed(String),
+    /// A file no run of the stage wrote.
+    Stray(String),
+}
+
+impl PublishProblem {
+    /// The file's name under `results/<stage>/`.
+    pub fn name(&self) -> &str {
+        match self {
+            PublishProblem::Missing(n) | PublishProblem::Changed(n) | PublishProblem::Stray(n) => n,
+        }
+    }
+}
+
+impl std::fmt::Display for PublishProblem {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            PublishProblem::Missing(n) => write!(f, "{n} missing"),
+            PublishProblem::Changed(n) => write!(f, "{n} changed"),
+            PublishProblem::Stray(n) => write!(f, "{n} not written by the stage"),
+        }
+    }
+}
+
+/// Every file below `dir`, as paths relative to it with `/` separators,
+/// sorted; nothing when `dir` does not exist. Walks with an explicit stack
+/// (no recursion), and does not follow links to directories.
+fn files_under(dir: &Path) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut stack = vec![(dir.to_owned(), String::new())];
+    while let Some((path, prefix)) = stack.pop() {
+        for entry in fs::read_dir(&path).into_iter().flatten().flatten() {
+            let name = format!("{prefix}{}", entry.file_name().to_string_lossy());
+            match entry.file_type() {
+                Ok(t) if t.is_dir() => stack.push((entry.path(), format!("{name}/"))),
+                Ok(_) => out.push(name),
+                Err(_) => {}
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// Removes the empty directories below `dir` (left by removed outputs).
+fn remove_empty_dirs(dir: &Path) {
+    let mut dirs = Vec::new();
+    let mut stack = vec![dir.to_owned()];
+    while let Some(path) = stack.pop() {
+        for entry in fs::read_dir(&path).into_iter().flatten().flatten() {
+            if entry.file_type().is_ok_and(|t| t.is_dir()) {
+                stack.push(entry.path());
+                dirs.push(entry.path());
+            }
+        }
+    }
+    // Deepest first; a directory that is not empty stays.
+    for d in dirs.iter().rev() {
+        let _ = fs::remove_dir(d);
+    }
+}
+
+/// Whether `name` is one of [`write_atomic`]'s temporary files.
+fn is_temporary(name: &str) -> bool {
+    name.starts_with('.')
+        && name
+            .rsplit_once(".tmp-")
+            .is_some_and(|(_, id)| id.split('-').all(|n| n.parse::<u64>().is_ok()))
 }
 
 /// Why an object could not be used.
@@ -206,37 +285,83 @@ impl Store {
         write_atomic(&self.manifest_path(&m.stage), &bytes)
     }
 
-    /// Makes `results/<stage>/` hold exactly the manifest's outputs, copying
-    /// any that are missing or differ from their objects.
-    pub fn publish(&self, m: &Manifest) -> Result<()> {
+    /// What differs between `results/<stage>/` and the manifest's outputs:
+    /// copies missing or unlike their objects, and files no run of the
+    /// stage wrote (outputs of entries since removed from the inventory,
+    /// temporary files of a killed run, hand-made files).
+    pub fn published_problems(&self, m: &Manifest) -> Vec<PublishProblem> {
         let dir = self.results.join(&m.stage);
-        for out in &m.outputs {
-            let path = dir.join(&out.name);
-            let current = fs::read(&path).ok().map(|b| hash_bytes(&b));
-            if current.as_deref() != Some(out.hash.as_str()) {
-                let bytes = self.get(&out.hash).map_err(|p| Error::Cache {
-                    path: path.clone(),
-                    message: format!(
-                        "its cache object is {}; run `pipeline run {}` again",
-                        match p {
-                            ObjectProblem::Missing => "missing",
-                            ObjectProblem::Corrupted => "corrupted",
-                        },
-                        m.stage
-                    ),
-                })?;
-                write_atomic(&path, &bytes)?;
-            }
-        }
-        Ok(())
+        let mut problems: Vec<PublishProblem> = m
+            .outputs
+            .iter()
+            .filter_map(|o| match fs::read(dir.join(&o.name)) {
+                Err(_) => Some(PublishProblem::Missing(o.name.clone())),
+                Ok(b) if hash_bytes(&b) != o.hash => Some(PublishProblem::Changed(o.name.clone())),
+                Ok(_) => None,
+            })
+            .collect();
+        let listed: HashSet<&str> = m.outputs.iter().map(|o| o.name.as_str()).collect();
+        problems.extend(
+            files_under(&dir)
+                .into_iter()
+                .filter(|name| !listed.contains(name.as_str()))
+                .map(PublishProblem::Stray),
+        );
+        problems
     }
 
-    /// Whether the published copies under `results/<stage>/` match.
-    pub fn published(&self, m: &Manifest) -> bool {
+    /// Makes `results/<stage>/` hold exactly the manifest's outputs: copies
+    /// those missing or unlike their objects, removes files no run of the
+    /// stage wrote. Returns what it repaired.
+    pub fn publish(&self, m: &Manifest) -> Result<Vec<PublishProblem>> {
+        self.repair(m, self.published_problems(m))
+    }
+
+    /// Removes the files under `results/<stage>/` that no run of the stage
+    /// wrote, leaving its outputs as they are; returns (files, bytes) freed.
+    pub fn prune(&self, m: &Manifest) -> Result<(usize, u64)> {
+        let strays: Vec<PublishProblem> = self
+            .published_problems(m)
+            .into_iter()
+            .filter(|p| matches!(p, PublishProblem::Stray(_)))
+            .collect();
         let dir = self.results.join(&m.stage);
-        m.outputs
+        let bytes = strays
             .iter()
-            .all(|o| fs::read(dir.join(&o.name)).is_ok_and(|b| hash_bytes(&b) == o.hash))
+            .filter_map(|p| fs::metadata(dir.join(p.name())).ok())
+            .map(|md| md.len())
+            .sum();
+        Ok((self.repair(m, strays)?.len(), bytes))
+    }
+
+    fn repair(&self, m: &Manifest, problems: Vec<PublishProblem>) -> Result<Vec<PublishProblem>> {
+        let dir = self.results.join(&m.stage);
+        for problem in &problems {
+            let path = dir.join(problem.name());
+            match problem {
+                PublishProblem::Stray(_) => {
+                    fs::remove_file(&path).map_err(|e| Error::io(&path, "remove", e))?;
+                }
+                PublishProblem::Missing(name) | PublishProblem::Changed(name) => {
+                    let out = m.outputs.iter().find(|o| &o.name == name);
+                    let hash = out.map(|o| o.hash.as_str()).unwrap_or_default();
+                    let bytes = self.get(hash).map_err(|p| Error::Cache {
+                        path: path.clone(),
+                        message: format!(
+                            "its cache object is {}; run `pipeline run {} --force`",
+                            match p {
+                                ObjectProblem::Missing => "missing",
+                                ObjectProblem::Corrupted => "corrupted",
+                            },
+                            m.stage
+                        ),
+                    })?;
+                    write_atomic(&path, &bytes)?;
+                }
+            }
+        }
+        remove_empty_dirs(&dir);
+        Ok(problems)
     }
 
     /// Names of every stage with a manifest.
@@ -280,10 +405,35 @@ impl Store {
         Ok((files, bytes))
     }
 
+    /// Removes the temporary files a killed run left in the results
+    /// directory itself and in the manifests' directory (those of the
+    /// objects' directories go with the unreferenced objects, those of a
+    /// stage's directory with its stray files). Returns (files, bytes).
+    pub fn remove_temporaries(&self) -> Result<(usize, u64)> {
+        let (mut files, mut bytes) = (0, 0);
+        for dir in [self.results.clone(), self.cache.join("manifests")] {
+            for entry in fs::read_dir(&dir).into_iter().flatten().flatten() {
+                let name = entry.file_name().to_string_lossy().into_owned();
+                if is_temporary(&name) && entry.file_type().is_ok_and(|t| t.is_file()) {
+                    bytes += entry.metadata().map(|m| m.len()).unwrap_or(0);
+                    fs::remove_file(entry.path())
+                        .map_err(|e| Error::io(entry.path(), "remove", e))?;
+                    files += 1;
+                }
+            }
+        }
+        Ok((files, bytes))
+    }
+
     /// Removes a stage's manifest and published outputs (a stage no longer declared).
     pub fn forget(&self, stage: &str) -> Result<()> {
         let path = self.manifest_path(stage);
-        fs::remove_file(&path).map_err(|e| Error::io(&path, "remove", e))
+        fs::remove_file(&path).map_err(|e| Error::io(&path, "remove", e))?;
+        let dir = self.results.join(stage);
+        match fs::remove_dir_all(&dir) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(Error::io(&dir, "remove", e)),
+            _ => Ok(()),
+        }
     }
 }
 

@@ -2,17 +2,17 @@
 //! driven through the built binary.
 
 mod common;
-use common::{Project, STAGES, computed, outcomes, stages_except, without_timings};
+use common::{Project, computed, outcomes, stages, stages_except, without_timings};
 use std::time::{Duration, Instant};
 
 #[test]
 fn fresh_run_computes_all_and_a_second_run_nothing() {
     let p = Project::new();
     let first = p.ok(&["run", "all"]);
-    assert_eq!(computed(&first), STAGES);
+    assert_eq!(computed(&first), stages());
     let second = p.ok(&["run", "all"]);
     assert!(computed(&second).is_empty(), "{second}");
-    assert_eq!(outcomes(&second).len(), STAGES.len());
+    assert_eq!(outcomes(&second).len(), stages().len());
     insta::assert_snapshot!("second_run", without_timings(&second));
     insta::assert_snapshot!("status_fresh", p.ok(&["status"]));
 }
@@ -187,26 +187,42 @@ fn a_run_killed_mid_stage_leaves_nothing_trusted() {
 
 #[test]
 fn a_second_run_waits_for_the_first() {
+    // The test holds the results directory's lock itself, as a first run
+    // would, and releases it only once the run has said it is waiting: the
+    // order is observed, not assumed from a delay.
     let p = Project::new();
-    slow(&p);
-    let first = p
-        .command(&["run", "all"])
+    let cache = p.path("results/.cache");
+    std::fs::create_dir_all(&cache).unwrap();
+    let lock = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(cache.join("lock"))
+        .unwrap();
+    lock.lock().unwrap();
+    let mut waiting = p
+        .command(&["run", "fem"])
         .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    std::thread::sleep(Duration::from_millis(150));
-    let second = p.run(&["run", "all"]);
-    let first = first.wait_with_output().unwrap();
-    assert!(first.status.success());
-    assert_eq!(second.status, 0, "{}", second.stderr);
+    let mut stderr = std::io::BufReader::new(waiting.stderr.take().unwrap());
+    let mut line = String::new();
+    std::io::BufRead::read_line(&mut stderr, &mut line).unwrap();
+    assert!(line.contains("another pipeline run is using"), "{line}");
     assert!(
-        second.stderr.contains("another pipeline run is using"),
-        "{}",
-        second.stderr
+        waiting.try_wait().unwrap().is_none(),
+        "the run went on while the lock was held"
     );
-    // The second saw the first's results and had nothing left to do.
-    assert!(computed(&second.stdout).is_empty(), "{}", second.stdout);
-    assert!(p.ok(&["status"]).lines().all(|l| l.ends_with("fresh")));
+    assert!(
+        !p.path("results/.cache/manifests/fem.json").exists(),
+        "the run computed while the lock was held"
+    );
+    drop(lock);
+    let out = waiting.wait_with_output().unwrap();
+    assert!(out.status.success());
+    let stdout = String::from_utf8(out.stdout).unwrap();
+    assert_eq!(computed(&stdout), ["fem"], "{stdout}");
 }
 
 #[test]
@@ -334,9 +350,9 @@ fn with_hammer_record(p: &Project) {
 fn raw_files_are_judged_by_their_bytes() {
     let p = Project::new();
     with_hammer_record(&p);
-    assert_eq!(computed(&p.ok(&["run", "all"])), STAGES);
-    assert!(p.path("results/hammer/hammer_tip.parquet").exists());
-    assert!(p.path("results/hammer/hammer_tip.mcap").exists());
+    assert_eq!(computed(&p.ok(&["run", "all"])), stages());
+    assert!(p.path("results/hammer/hammer_tip_csv.parquet").exists());
+    assert!(p.path("results/hammer/hammer_tip_csv.mcap").exists());
     // Rewritten with the same bytes (a new modification time): nothing to do.
     std::thread::sleep(Duration::from_millis(20));
     p.write("raw_data/hammer/tip.csv", &hammer_csv(120.0));
@@ -371,7 +387,7 @@ fn mcap_recordings_written_by_the_pipeline_read_back_as_hammer_records() {
     p.ok(&["run", "hammer"]);
     let from_csv = entry(&p.read("results/hammer/records.json"), "hammer/tip.csv");
     std::fs::copy(
-        p.path("results/hammer/hammer_tip.mcap"),
+        p.path("results/hammer/hammer_tip_csv.mcap"),
         p.path("raw_data/hammer/tip.mcap"),
     )
     .unwrap();
@@ -455,7 +471,7 @@ fn analyzer_files_of_every_format_are_ingested() {
     );
     assert_eq!(entry(&summary, "analyzer/psd.uff")["points"], 3201);
     assert_eq!(entry(&summary, "analyzer/closed.csv")["gain"], 0.055268);
-    let csv = p.read("results/response/analyzer_open.csv");
+    let csv = p.read("results/response/analyzer_open_DAT.csv");
     assert!(
         csv.starts_with("freq_hz,re,im,mag_db\n20.0,"),
         "{}",
@@ -464,5 +480,5 @@ fn analyzer_files_of_every_format_are_ingested() {
     // A closed-loop entry without its gain is an inventory error.
     p.edit_config("gain = 0.055268\n", "");
     let r = p.run(&["run", "response"]);
-    assert!(r.stderr.contains("`response.gain`"), "{}", r.stderr);
+    assert!(r.stderr.contains("`response[10].gain`"), "{}", r.stderr);
 }

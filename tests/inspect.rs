@@ -35,7 +35,7 @@ fn convert_writes_csv_and_parquet_and_refuses_raw_data() {
     );
     let csv = p.read("out/trace.csv");
     assert_eq!(csv.lines().count(), 402);
-    assert!(csv.starts_with("x,re,im\n20.0,"));
+    assert!(csv.starts_with("freq_hz,re,im\n20.0,"), "{csv:.40}");
     p.ok(&["convert", &sdf, "out/trace.parquet"]);
     assert!(
         std::fs::read(p.path("out/trace.parquet"))

@@ -81,7 +81,7 @@ fn refused(edit: (&str, &str), expect: &[&str]) {
 fn bad_parameters_are_refused_by_key_and_value() {
     refused(
         ("length_m = 0.330", "length_m = -0.33"),
-        &["`beam.length_m` = -0.33", "positive"],
+        &["`beam.length_m` = -0.33", "from 1e-3 to 1e2 m"],
     );
     refused(
         ("thickness_m = 0.0015494", "thickness_m = 0.0"),

@@ -224,13 +224,13 @@ fn simulated_hammer_tests_match_the_virtual_labs_recordings() {
     let c = &double["comparisons"][0];
     assert!(c["clipped"].as_u64().unwrap() > 100);
     assert!(c["windowed"]["relative_error"].as_f64().unwrap() < 0.05);
-    for stem in ["force", "tip", "modes", "sensor_V"] {
+    for stem in ["force", "tip", "modes", "response_sensor_V"] {
         assert!(
-            p.path(&format!("results/duhamel/{stem}_hammer_tip_impact.png"))
+            p.path(&format!("results/duhamel/{stem}_hammer_tip_impact_csv.png"))
                 .exists()
         );
     }
-    let inspect = p.ok(&["inspect", "results/duhamel/sim_hammer_tip_impact.mcap"]);
+    let inspect = p.ok(&["inspect", "results/duhamel/sim_hammer_tip_impact_csv.mcap"]);
     for topic in [
         "/force_window_N",
         "/sensor_windowed_rad",

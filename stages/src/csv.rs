@@ -92,6 +92,62 @@ pub fn check_fields(file: &str, bytes: &[u8]) -> Result<()> {
     Ok(())
 }
 
+/// The header's column names (the first line, split at commas, each
+/// trimmed and unquoted); an empty list for an empty file.
+pub fn header(text: &str) -> Vec<String> {
+    let Some(line) = text.lines().next().filter(|l| !l.trim().is_empty()) else {
+        return Vec::new();
+    };
+    line.split(',')
+        .map(|c| {
+            let c = c.trim();
+            c.strip_prefix('"')
+                .and_then(|c| c.strip_suffix('"'))
+                .map_or_else(|| c.to_owned(), |c| c.replace("\"\"", "\""))
+        })
+        .collect()
+}
+
+fn listed(header: &[String]) -> String {
+    if header.is_empty() {
+        "no header (an empty file)".to_owned()
+    } else {
+        format!("columns {}", header.join(", "))
+    }
+}
+
+/// Refuses a header that names a column twice.
+pub fn check_unique(file: &str, header: &[String]) -> Result<()> {
+    match (1..header.len()).find(|&i| header[..i].contains(&header[i])) {
+        Some(i) => Err(Error::data(
+            file,
+            "header (line 1)",
+            format!("{} with `{}` twice", listed(header), header[i]),
+            "each column named once",
+        )),
+        None => Ok(()),
+    }
+}
+
+/// Refuses a header that names a column twice or a column the reader does
+/// not understand: a misspelt `phase_dge` must not leave a trace without
+/// its phase. `understood` lists what the reader takes, for the message.
+pub fn check_columns(file: &str, header: &[String], understood: &[&str]) -> Result<()> {
+    check_unique(file, header)?;
+    match header.iter().find(|c| !understood.contains(&c.as_str())) {
+        Some(name) => Err(Error::data(
+            file,
+            "header (line 1)",
+            format!(
+                "{} with `{name}`, which is not one it reads",
+                listed(header)
+            ),
+            format!("only the columns {}", understood.join(", ")),
+        )),
+        None => Ok(()),
+    }
+}
+
 /// Runs a polars parse, turning a panic inside it into an error.
 pub fn parse_guarded(
     file: &str,
@@ -143,6 +199,29 @@ mod tests {
         );
         // A field may not continue on the next line.
         assert!(check_fields("x.csv", b"t\n\"a\nb\"\n").is_err());
+    }
+
+    #[test]
+    fn headers_with_repeated_or_unknown_columns_are_refused() {
+        let h = header("\"freq_hz\", mag_db,phase_dge\r\n1,2,3\n");
+        assert_eq!(h, ["freq_hz", "mag_db", "phase_dge"]);
+        let e = check_columns("r.csv", &h, &["freq_hz", "mag_db", "phase_deg"])
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "r.csv, header (line 1): found columns freq_hz, mag_db, phase_dge with \
+             `phase_dge`, which is not one it reads, expected only the columns freq_hz, \
+             mag_db, phase_deg"
+        );
+        let twice = header("t,f,t\n");
+        let e = check_columns("h.csv", &twice, &["t", "f"])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("with `t` twice"), "{e}");
+        assert!(header("").is_empty() && header("\n1,2\n").is_empty());
+        let e = check_unique("e.csv", &[]).and_then(|()| check_columns("e.csv", &[], &["t"]));
+        assert!(e.is_ok(), "an empty header has nothing to refuse here");
     }
 
     #[test]

@@ -79,7 +79,18 @@ pub struct DampingConfig {
     /// shapes near the patch by several per cent).
     #[serde(default = "default_patches")]
     pub patches_in_model: bool,
+    /// The most trust-region iterations the fit may take before it stops,
+    /// converged or not (a fit that stops unconverged says so).
+    #[serde(default = "default_max_iterations")]
+    pub max_iterations: u64,
 }
+
+fn default_max_iterations() -> u64 {
+    ROUND_ITERATIONS * 25
+}
+
+/// The largest `damping.max_iterations` accepted.
+pub const MAX_ITERATIONS: u64 = 100_000;
 
 fn default_patches() -> bool {
     true
@@ -117,6 +128,7 @@ impl Default for DampingConfig {
             min_prominence_db: default_prominence(),
             frequencies: Frequencies::PerMode,
             patches_in_model: true,
+            max_iterations: default_max_iterations(),
         }
     }
 }
@@ -568,7 +580,6 @@ impl Gradient for Problem<'_> {
 
 /// Trust-region iterations per round, and rounds at most.
 const ROUND_ITERATIONS: u64 = 8;
-const MAX_ROUNDS: usize = 25;
 
 impl Hessian for Problem<'_> {
     type Param = Vec<f64>;
@@ -701,28 +712,44 @@ fn start(model: &LoopModel, traces: &[Trace], frequencies: Frequencies) -> Param
     p
 }
 
+impl DampingConfig {
+    /// Checks the section's values on their own (the measurements it names
+    /// are checked against the inventory by the fit).
+    pub fn validate(&self) -> Result<()> {
+        if !(self.min_prominence_db.is_finite() && self.min_prominence_db > 0.0) {
+            return Err(Error::invalid(
+                "damping.min_prominence_db",
+                self.min_prominence_db,
+                "a positive number of dB",
+            ));
+        }
+        if let Some([a, b]) = self.band_hz
+            && !(a.is_finite() && b.is_finite() && a >= 0.0 && a < b)
+        {
+            return Err(Error::invalid(
+                "damping.band_hz",
+                format!("[{a}, {b}]"),
+                "[low, high] with 0 ≤ low < high, Hz",
+            ));
+        }
+        if !(1..=MAX_ITERATIONS).contains(&self.max_iterations) {
+            return Err(Error::invalid(
+                "damping.max_iterations",
+                self.max_iterations,
+                format!("from 1 to {MAX_ITERATIONS}"),
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// Runs the fit on the measurements named by `cfg` (or all open-loop ones).
 pub fn fit(
     model: &LoopModel,
     responses: &[FrequencyResponse],
     cfg: &DampingConfig,
 ) -> Result<DampingFit> {
-    if !(cfg.min_prominence_db.is_finite() && cfg.min_prominence_db > 0.0) {
-        return Err(Error::invalid(
-            "damping.min_prominence_db",
-            cfg.min_prominence_db,
-            "a positive number of dB",
-        ));
-    }
-    if let Some([a, b]) = cfg.band_hz
-        && !(a.is_finite() && b.is_finite() && a < b)
-    {
-        return Err(Error::invalid(
-            "damping.band_hz",
-            format!("[{a}, {b}]"),
-            "[low, high] with low < high, Hz",
-        ));
-    }
+    cfg.validate()?;
     let chosen: Vec<&FrequencyResponse> = if cfg.measurements.is_empty() {
         responses
             .iter()
@@ -788,7 +815,10 @@ pub fn fit(
     let mut x = x0;
     let mut cost = problem.cost(&x).map_err(numerical)?;
     let (mut iterations, mut converged) = (0u64, false);
-    for _round in 0..MAX_ROUNDS {
+    for _round in 0..cfg.max_iterations.div_ceil(ROUND_ITERATIONS) {
+        if iterations >= cfg.max_iterations {
+            break;
+        }
         let solver = TrustRegion::new(Steihaug::new().with_max_iters(20))
             .with_radius(0.5)
             .map_err(numerical)?;
@@ -801,7 +831,10 @@ pub fn fit(
             },
             solver,
         )
-        .configure(|state| state.param(x.clone()).max_iters(ROUND_ITERATIONS))
+        .configure(|state| {
+            let left = cfg.max_iterations - iterations;
+            state.param(x.clone()).max_iters(left.min(ROUND_ITERATIONS))
+        })
         .run()
         .map_err(numerical)?;
         let state = result.state();

@@ -93,5 +93,27 @@ impl fmt::Display for Error {
 
 impl std::error::Error for Error {}
 
+/// Checks that the config value `v` of `key` is finite and within the
+/// physically plausible range `[lo, hi]` (in `unit`), naming the range when
+/// it is not: a value far outside what any lab beam or patch could have is a
+/// typo (a missing exponent, a unit slip), not a model to compute.
+pub fn plausible(key: &str, v: f64, lo: f64, hi: f64, unit: &str) -> Result<f64> {
+    if v.is_finite() && (lo..=hi).contains(&v) {
+        Ok(v)
+    } else {
+        // A slipped exponent prints as 300 digits in plain notation.
+        let found = if v != 0.0 && !(1e-3..1e6).contains(&v.abs()) {
+            format!("{v:e}")
+        } else {
+            v.to_string()
+        };
+        Err(Error::invalid(
+            key,
+            found,
+            format!("a finite value from {lo:e} to {hi:e} {unit} (the physically plausible range)"),
+        ))
+    }
+}
+
 /// Result alias for stage computations.
 pub type Result<T, E = Error> = std::result::Result<T, E>;

@@ -17,7 +17,7 @@
 
 use crate::banded::SymBanded;
 use crate::bspline::{CubicBasis, SplineValue, local_pieces};
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, plausible};
 use serde::{Deserialize, Serialize};
 
 /// How one end of the beam is supported.
@@ -96,18 +96,6 @@ pub struct Beam {
     pub mass_per_length: f64,
 }
 
-fn positive(key: &str, v: f64, unit: &str) -> Result<f64> {
-    if v.is_finite() && v > 0.0 {
-        Ok(v)
-    } else {
-        Err(Error::invalid(
-            key,
-            v,
-            format!("a positive, finite number ({unit})"),
-        ))
-    }
-}
-
 impl BeamConfig {
     /// The paper's aluminium cantilever (§2.5) with `elements` elements:
     /// L = 0.330 m, w = 0.0508 m, t = 1.5494 mm, E = 68.9 GPa, ρ = 2730 kg/m³.
@@ -126,11 +114,20 @@ impl BeamConfig {
 
     /// Checks every parameter and derives `EI` and `ρA`.
     pub fn validate(&self) -> Result<Beam> {
-        positive("beam.length_m", self.length_m, "m")?;
-        let w = positive("beam.width_m", self.width_m, "m")?;
-        let t = positive("beam.thickness_m", self.thickness_m, "m")?;
-        let e = positive("beam.youngs_modulus_pa", self.youngs_modulus_pa, "Pa")?;
-        let rho = positive("beam.density_kg_m3", self.density_kg_m3, "kg/m³")?;
+        // Ranges wide enough for any lab beam (a 1 mm MEMS cantilever to a
+        // 100 m mast; elastomers to diamond; aerogel to osmium), narrow
+        // enough to catch a slipped exponent.
+        plausible("beam.length_m", self.length_m, 1e-3, 100.0, "m")?;
+        let w = plausible("beam.width_m", self.width_m, 1e-5, 10.0, "m")?;
+        let t = plausible("beam.thickness_m", self.thickness_m, 1e-6, 1.0, "m")?;
+        let e = plausible(
+            "beam.youngs_modulus_pa",
+            self.youngs_modulus_pa,
+            1e5,
+            2e12,
+            "Pa",
+        )?;
+        let rho = plausible("beam.density_kg_m3", self.density_kg_m3, 1.0, 25e3, "kg/m³")?;
         if !(3..=MAX_ELEMENTS).contains(&self.elements) {
             return Err(Error::invalid(
                 "beam.elements",

@@ -141,32 +141,34 @@ fn first_bad_cell(text: &str, column: &str) -> Option<(usize, String)> {
 pub fn read_csv(cfg: &HammerConfig, bytes: &[u8]) -> Result<HammerRecord> {
     let file = cfg.file.as_str();
     let text = crate::csv::as_text(file, bytes)?;
-    let header: Vec<&str> = text
-        .lines()
-        .next()
-        .unwrap_or("")
-        .split(',')
-        .map(str::trim)
-        .collect();
+    crate::csv::check_fields(file, bytes)?;
+    let header = crate::csv::header(text);
+    crate::csv::check_unique(file, &header)?;
     let wanted: Vec<&str> = [cfg.time_column.as_str(), cfg.force_column.as_str()]
         .into_iter()
         .chain(cfg.responses.iter().map(|r| r.column.as_str()))
         .collect();
     for w in &wanted {
-        if !header.contains(w) {
+        if !header.iter().any(|h| h == w) {
             return Err(Error::data(
                 file,
                 "header (line 1)",
-                format!("columns {}", header.join(", ")),
-                format!("a column `{w}`"),
+                if header.is_empty() {
+                    "no header (an empty file)".to_owned()
+                } else {
+                    format!("columns {}", header.join(", "))
+                },
+                format!("a column `{w}` (the columns {})", wanted.join(", ")),
             ));
         }
     }
+    // A column the entry does not declare is refused rather than dropped:
+    // it is a response the user forgot to list, or a misspelt one.
+    crate::csv::check_columns(file, &header, &wanted)?;
     let schema: Schema = wanted
         .iter()
         .map(|w| Field::new(PlSmallStr::from(*w), DataType::Float64))
         .collect();
-    crate::csv::check_fields(file, bytes)?;
     let df = crate::csv::parse_guarded(file, || {
         CsvReadOptions::default()
             .with_has_header(true)
@@ -361,7 +363,15 @@ fn check_mcap_lengths(bytes: &[u8]) -> std::result::Result<(), (usize, String)> 
             Ok(())
         }
     }
-    fn walk(region: &[u8], base: usize) -> std::result::Result<(), (usize, String)> {
+    // `in_chunk`: the specification allows every record but a chunk (and
+    // the file's own header and footer) inside a chunk, so a chunk's
+    // records are walked once, never recursively: nesting depth is not the
+    // file's to choose.
+    fn walk(
+        region: &[u8],
+        base: usize,
+        in_chunk: bool,
+    ) -> std::result::Result<(), (usize, String)> {
         let mut at = 0;
         while at < region.len() {
             if region.len() - at == MAGIC && base == 0 {
@@ -405,6 +415,12 @@ fn check_mcap_lengths(bytes: &[u8]) -> std::result::Result<(), (usize, String)> 
                     body.string()?;
                     body.string_map()?;
                 }
+                0x06 if in_chunk => {
+                    return Err((
+                        base + at,
+                        "a chunk inside a chunk (the MCAP specification allows none)".to_owned(),
+                    ));
+                }
                 0x06 => {
                     body.skip(16)?;
                     let uncompressed =
@@ -427,6 +443,7 @@ fn check_mcap_lengths(bytes: &[u8]) -> std::result::Result<(), (usize, String)> 
                     walk(
                         &body.b[body.pos..body.pos + records as usize],
                         body.base + body.pos,
+                        true,
                     )?;
                 }
                 0x07 | 0x0B => {
@@ -470,7 +487,7 @@ fn check_mcap_lengths(bytes: &[u8]) -> std::result::Result<(), (usize, String)> 
         }
         Ok(())
     }
-    walk(&bytes[MAGIC.min(bytes.len())..], 0).map_err(|(at, m)| (at + MAGIC, m))
+    walk(&bytes[MAGIC.min(bytes.len())..], 0, false).map_err(|(at, m)| (at + MAGIC, m))
 }
 
 /// One topic of an MCAP recording: its samples as (log time ns, value).
@@ -912,6 +929,20 @@ mod tests {
         bad[at - 4..at].copy_from_slice(&0x7fff_ffffu32.to_le_bytes());
         let e = read_mcap(&cfg, &bad).unwrap_err().to_string();
         assert!(e.contains("a string longer than its record"), "{e}");
+    }
+
+    #[test]
+    fn nested_chunks_are_refused_without_recursing_into_them() {
+        // 10 000 chunks each inside the one before (490 kB): the walk used
+        // to recurse once per level and overflowed the stack.
+        let bytes = include_bytes!("../../tests/data/fuzz/mcap-nested-chunks.mcap");
+        let e = read_mcap(&HammerConfig::new("deep.mcap", 0.1), bytes)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("deep.mcap, byte ") && e.contains("a chunk inside a chunk"),
+            "{e}"
+        );
     }
 
     proptest! {

@@ -53,6 +53,29 @@ fn default_figure_modes() -> usize {
     4
 }
 
+impl ModalConfig {
+    /// Checks the counts on their own (against the model's size later).
+    pub fn validate(&self) -> Result<()> {
+        if self.modes == Some(0) {
+            return Err(Error::invalid(
+                "modal.modes",
+                0,
+                "at least one mode (or no key, for all of them)",
+            ));
+        }
+        if let Some(m) = self.modes
+            && self.figure_modes > m
+        {
+            return Err(Error::invalid(
+                "modal.figure_modes",
+                self.figure_modes,
+                format!("at most the {m} modes computed (modal.modes)"),
+            ));
+        }
+        Ok(())
+    }
+}
+
 impl Default for ModalConfig {
     fn default() -> Self {
         ModalConfig {

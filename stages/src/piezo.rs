@@ -10,7 +10,7 @@
 //! of each other, which is what makes the loop symmetric (§8.1).
 
 use crate::banded::SymBanded;
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, plausible};
 use crate::fem::{self, FemModel};
 use crate::modal;
 use serde::{Deserialize, Serialize};
@@ -26,8 +26,10 @@ pub struct PatchPair {
 }
 
 /// The `[piezo]` section: the patch material and the pairs bonded on the beam.
+/// Every key left out takes its value from [`PiezoConfig::pzt5a_at_root`],
+/// key by key, so `[[piezo.pairs]]` alone moves the pair and keeps PZT-5A.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default = "PiezoConfig::pzt5a_at_root")]
 pub struct PiezoConfig {
     /// Young's modulus of the ceramic `E_a`, Pa.
     pub youngs_modulus_pa: f64,
@@ -64,16 +66,28 @@ impl PiezoConfig {
 
     /// Checks every parameter against the beam it is bonded to.
     pub fn validate(&self, beam_length_m: f64) -> Result<()> {
-        for (key, v) in [
-            ("piezo.youngs_modulus_pa", self.youngs_modulus_pa),
-            ("piezo.d31_m_per_v", self.d31_m_per_v),
-            ("piezo.width_m", self.width_m),
-            ("piezo.thickness_m", self.thickness_m),
-            ("piezo.density_kg_m3", self.density_kg_m3),
+        // From PVDF films (E ≈ 2 GPa, d31 ≈ 2e-11 m/V) to single-crystal
+        // PMN-PT (d31 ≈ 1e-9 m/V), with room on either side.
+        for (key, v, lo, hi, unit) in [
+            (
+                "piezo.youngs_modulus_pa",
+                self.youngs_modulus_pa,
+                1e8,
+                1e12,
+                "Pa",
+            ),
+            ("piezo.d31_m_per_v", self.d31_m_per_v, 1e-13, 1e-8, "m/V"),
+            ("piezo.width_m", self.width_m, 1e-5, 10.0, "m"),
+            ("piezo.thickness_m", self.thickness_m, 1e-6, 0.1, "m"),
+            (
+                "piezo.density_kg_m3",
+                self.density_kg_m3,
+                1.0,
+                25e3,
+                "kg/m³",
+            ),
         ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(Error::invalid(key, v, "a positive, finite number"));
-            }
+            plausible(key, v, lo, hi, unit)?;
         }
         if self.pairs.is_empty() {
             return Err(Error::invalid(

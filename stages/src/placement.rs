@@ -41,6 +41,30 @@ fn default_positions() -> usize {
     1000
 }
 
+/// Most centres a sweep may take (each is a Gramian of the lowest modes).
+pub const MAX_POSITIONS: usize = 1_000_000;
+
+impl PlacementConfig {
+    /// Checks the counts on their own (the modes against the model later).
+    pub fn validate(&self) -> Result<()> {
+        if self.modes == 0 {
+            return Err(Error::invalid(
+                "placement.modes",
+                self.modes,
+                "at least one flexible mode",
+            ));
+        }
+        if !(3..=MAX_POSITIONS).contains(&self.positions) {
+            return Err(Error::invalid(
+                "placement.positions",
+                self.positions,
+                format!("from 3 to {MAX_POSITIONS}"),
+            ));
+        }
+        Ok(())
+    }
+}
+
 impl Default for PlacementConfig {
     fn default() -> Self {
         PlacementConfig {
@@ -97,13 +121,7 @@ pub fn sweep(
             ),
         ));
     }
-    if cfg.positions < 3 {
-        return Err(Error::invalid(
-            "placement.positions",
-            cfg.positions,
-            "at least 3",
-        ));
-    }
+    cfg.validate()?;
     let chosen = &flexible[..cfg.modes];
     let zeta: Vec<f64> = chosen
         .iter()

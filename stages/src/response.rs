@@ -38,9 +38,61 @@ pub enum Format {
 pub enum RealTrace {
     DbMagnitude,
     Magnitude,
+    /// A power spectrum or squared magnitude (an analyzer's "Pwr Spec",
+    /// V² peak): the magnitude is its square root.
+    Power,
     PhaseDeg,
     Real,
     Imaginary,
+}
+
+impl RealTrace {
+    /// The config and command-line names, in the order of the variants.
+    pub const NAMES: &[&str] = &[
+        "db_magnitude",
+        "magnitude",
+        "power",
+        "phase_deg",
+        "real",
+        "imaginary",
+    ];
+    /// The CSV column that holds each, in the same order.
+    const COLUMNS: &[&str] = &["mag_db", "magnitude", "power", "phase_deg", "re", "im"];
+    const ALL: [RealTrace; 6] = [
+        RealTrace::DbMagnitude,
+        RealTrace::Magnitude,
+        RealTrace::Power,
+        RealTrace::PhaseDeg,
+        RealTrace::Real,
+        RealTrace::Imaginary,
+    ];
+
+    /// The trace a CSV column holds.
+    pub fn from_column(column: &str) -> Option<RealTrace> {
+        Self::COLUMNS
+            .iter()
+            .position(|c| *c == column)
+            .map(|i| Self::ALL[i])
+    }
+
+    /// The CSV column this trace is written as, and its unit.
+    pub fn column(self) -> (&'static str, Option<&'static str>) {
+        let i = Self::ALL.iter().position(|t| *t == self).unwrap_or(0);
+        let unit = match self {
+            RealTrace::DbMagnitude => Some("dB"),
+            RealTrace::PhaseDeg => Some("deg"),
+            _ => None,
+        };
+        (Self::COLUMNS[i], unit)
+    }
+
+    /// The trace named `name` (`db_magnitude`, …), as the config spells it.
+    pub fn from_name(name: &str) -> Option<RealTrace> {
+        Self::NAMES
+            .iter()
+            .position(|n| *n == name)
+            .map(|i| Self::ALL[i])
+    }
 }
 
 /// One `[[response]]` entry of the config.
@@ -101,6 +153,33 @@ impl ResponseConfig {
                 format!("absent for {:?}", self.file),
                 "sdf, uff, hp_ascii or csv (or a file ending .dat, .sdf, .uff, .unv, .txt, .csv)",
             )),
+        }
+    }
+
+    /// Checks the entry's keys on their own; `key` names it (`response[2]`).
+    pub fn validate(&self, key: &str) -> Result<()> {
+        self.format().map_err(|e| match e {
+            Error::InvalidParameter {
+                found, expected, ..
+            } => Error::InvalidParameter {
+                key: format!("{key}.format"),
+                found,
+                expected,
+            },
+            e => e,
+        })?;
+        match (self.role, self.gain) {
+            (Role::ClosedLoop, None) => Err(Error::invalid(
+                &format!("{key}.gain"),
+                format!("absent for the closed-loop {:?}", self.file),
+                "the feedback gain applied during the measurement",
+            )),
+            (_, Some(g)) if !g.is_finite() => Err(Error::invalid(
+                &format!("{key}.gain"),
+                g,
+                "a finite feedback gain",
+            )),
+            _ => Ok(()),
         }
     }
 
@@ -182,6 +261,10 @@ impl FrequencyResponse {
                 holds: RealTrace::Magnitude,
                 values,
             } => Some(values.iter().map(|m| 20.0 * m.log10()).collect()),
+            ResponseValues::Real {
+                holds: RealTrace::Power,
+                values,
+            } => Some(values.iter().map(|p| 10.0 * p.log10()).collect()),
             ResponseValues::Real { .. } => None,
         }
     }
@@ -205,7 +288,10 @@ fn real(cfg: &ResponseConfig, what: &str) -> Result<RealTrace> {
         Error::invalid(
             "response.holds",
             format!("absent for the real-valued {what} {:?}", cfg.file),
-            "what the trace holds: db_magnitude, magnitude, phase_deg, real or imaginary",
+            format!(
+                "what the trace holds: one of {}",
+                RealTrace::NAMES.join(", ")
+            ),
         )
     })
 }
@@ -256,8 +342,37 @@ fn column_file(file: &str, bytes: &[u8]) -> Result<Vec<f64>> {
         .collect()
 }
 
+/// The columns a frequency-response CSV may have.
+const CSV_COLUMNS: &[&str] = &[
+    "freq_hz",
+    "re",
+    "im",
+    "mag_db",
+    "phase_deg",
+    "magnitude",
+    "power",
+];
+
 fn csv_response(file: &str, bytes: &[u8]) -> Result<(Vec<f64>, ResponseValues)> {
     crate::csv::check_fields(file, bytes)?;
+    let text = crate::csv::as_text(file, bytes)?;
+    let header = crate::csv::header(text);
+    crate::csv::check_columns(file, &header, CSV_COLUMNS)?;
+    if !header.iter().any(|c| c == "freq_hz") {
+        return Err(Error::data(
+            file,
+            "header (line 1)",
+            if header.is_empty() {
+                "no header (an empty file)".to_owned()
+            } else {
+                format!("columns {}", header.join(", "))
+            },
+            format!(
+                "a column `freq_hz`, with some of {}",
+                CSV_COLUMNS[1..].join(", ")
+            ),
+        ));
+    }
     let df = crate::csv::parse_guarded(file, || {
         CsvReadOptions::default()
             .with_has_header(true)
@@ -277,6 +392,17 @@ fn csv_response(file: &str, bytes: &[u8]) -> Result<(Vec<f64>, ResponseValues)> 
         .iter()
         .map(|s| s.to_string())
         .collect();
+    let shape = || {
+        Error::data(
+            file,
+            "header (line 1)",
+            format!("columns {}", names.join(", ")),
+            format!(
+                "`freq_hz` with `re` and `im`, with `mag_db` and `phase_deg`, or with one of {}",
+                RealTrace::COLUMNS.join(", ")
+            ),
+        )
+    };
     let col = |name: &str| -> Result<Vec<f64>> {
         let c = df.column(name).map_err(|_| {
             Error::data(
@@ -313,38 +439,38 @@ fn csv_response(file: &str, bytes: &[u8]) -> Result<(Vec<f64>, ResponseValues)> 
     };
     let freq = col("freq_hz")?;
     let has = |n: &str| names.iter().any(|c| c == n);
+    let real = |holds: RealTrace, name: &str| -> Result<ResponseValues> {
+        Ok(ResponseValues::Real {
+            holds,
+            values: col(name)?,
+        })
+    };
     let values = if has("re") && has("im") {
         ResponseValues::Complex {
             re: col("re")?,
             im: col("im")?,
         }
-    } else if has("mag_db") {
-        let db = col("mag_db")?;
-        if has("phase_deg") {
-            let ph = col("phase_deg")?;
-            let (re, im) = db
-                .iter()
-                .zip(&ph)
-                .map(|(d, p)| {
-                    let m = 10f64.powf(d / 20.0);
-                    let r = p.to_radians();
-                    (m * r.cos(), m * r.sin())
-                })
-                .unzip();
-            ResponseValues::Complex { re, im }
-        } else {
-            ResponseValues::Real {
-                holds: RealTrace::DbMagnitude,
-                values: db,
-            }
-        }
+    } else if has("mag_db") && has("phase_deg") {
+        let (db, ph) = (col("mag_db")?, col("phase_deg")?);
+        let (re, im) = db
+            .iter()
+            .zip(&ph)
+            .map(|(d, p)| {
+                let m = 10f64.powf(d / 20.0);
+                let r = p.to_radians();
+                (m * r.cos(), m * r.sin())
+            })
+            .unzip();
+        ResponseValues::Complex { re, im }
+    } else if names.len() == 2 {
+        // One real trace beside the frequencies, named by what it holds.
+        let name = names
+            .iter()
+            .find(|c| *c != "freq_hz")
+            .map_or("", String::as_str);
+        real(RealTrace::from_column(name).ok_or_else(shape)?, name)?
     } else {
-        return Err(Error::data(
-            file,
-            "header (line 1)",
-            format!("columns {}", names.join(", ")),
-            "`freq_hz` with `mag_db` [and `phase_deg`] or with `re` and `im`",
-        ));
+        return Err(shape());
     };
     Ok((freq, values))
 }
@@ -469,13 +595,7 @@ pub fn response_table(name: &str, r: &FrequencyResponse) -> Table {
             );
         }
         ResponseValues::Real { holds, values } => {
-            let (name, unit) = match holds {
-                RealTrace::DbMagnitude => ("mag_db", Some("dB")),
-                RealTrace::Magnitude => ("magnitude", None),
-                RealTrace::PhaseDeg => ("phase_deg", Some("deg")),
-                RealTrace::Real => ("re", None),
-                RealTrace::Imaginary => ("im", None),
-            };
+            let (name, unit) = holds.column();
             t = t.with(name, unit, Values::F64(values.clone()));
         }
     }
@@ -495,24 +615,22 @@ pub fn response_table(name: &str, r: &FrequencyResponse) -> Table {
 }
 
 /// Encodes a response as the CSV this module reads: `freq_hz,re,im` for
-/// complex values, `freq_hz,mag_db` for a dB magnitude. Numbers are written
-/// in the shortest form that reads back to the same `f64`.
+/// complex values, `freq_hz` and the column a real trace is named by
+/// ([`RealTrace::column`]: `mag_db`, `magnitude`, `power`, …) otherwise.
+/// Numbers are written in the shortest form that reads back to the same
+/// `f64`.
 pub fn write_csv(freq_hz: &[f64], values: &ResponseValues) -> Result<Vec<u8>> {
+    let n = freq_hz.len();
     let mut out = String::new();
     match values {
-        ResponseValues::Complex { re, im }
-            if re.len() == freq_hz.len() && im.len() == freq_hz.len() =>
-        {
+        ResponseValues::Complex { re, im } if re.len() == n && im.len() == n => {
             out.push_str("freq_hz,re,im\n");
-            for k in 0..freq_hz.len() {
+            for k in 0..n {
                 out.push_str(&format!("{},{},{}\n", freq_hz[k], re[k], im[k]));
             }
         }
-        ResponseValues::Real {
-            holds: RealTrace::DbMagnitude,
-            values,
-        } if values.len() == freq_hz.len() => {
-            out.push_str("freq_hz,mag_db\n");
+        ResponseValues::Real { holds, values } if values.len() == n => {
+            out.push_str(&format!("freq_hz,{}\n", holds.column().0));
             for (f, v) in freq_hz.iter().zip(values) {
                 out.push_str(&format!("{f},{v}\n"));
             }
@@ -521,8 +639,8 @@ pub fn write_csv(freq_hz: &[f64], values: &ResponseValues) -> Result<Vec<u8>> {
             return Err(Error::data(
                 "CSV output",
                 "the values",
-                "a real trace other than dB magnitude, or lengths that differ from the frequencies",
-                "complex values or a dB magnitude, one per frequency",
+                "lengths that differ from the frequencies",
+                "one value per frequency",
             ));
         }
     }
@@ -603,16 +721,30 @@ mod tests {
         )
         .unwrap();
         assert_eq!(back.values, db);
-        assert!(
-            write_csv(
-                &f,
-                &ResponseValues::Real {
-                    holds: RealTrace::Real,
-                    values: re.clone()
-                }
-            )
-            .is_err()
-        );
+        // Every real trace is written under its own column and reads back
+        // as what it holds (what `pipeline convert` relies on).
+        for (i, name) in RealTrace::NAMES.iter().enumerate() {
+            let holds = RealTrace::from_name(name).unwrap();
+            let trace = ResponseValues::Real {
+                holds,
+                values: re.iter().map(|v| v.abs() + i as f64).collect(),
+            };
+            let file = format!("{name}.csv");
+            let bytes = write_csv(&f, &trace).unwrap();
+            let back = read(&cfg(&file), &from(&[(file.as_str(), bytes.as_slice())])).unwrap();
+            assert_eq!(back.values, trace, "{name}");
+        }
+        assert!(write_csv(&f[1..], &db).is_err());
+        // A power spectrum is a squared magnitude: 10 log10, not 20.
+        let power = FrequencyResponse {
+            values: ResponseValues::Real {
+                holds: RealTrace::Power,
+                values: vec![100.0, 1e-4],
+            },
+            freq_hz: vec![1.0, 2.0],
+            ..back.clone()
+        };
+        assert_eq!(power.magnitude_db().unwrap(), [20.0, -40.0]);
 
         let (txt, x) = write_hp_ascii(&f, &re).unwrap();
         assert!(txt.ends_with(b"\r\n"));
@@ -707,7 +839,17 @@ mod tests {
         let e = read(&cfg("c.csv"), &from(&[("c.csv", b"freq_hz,gain\n1,2\n")]))
             .unwrap_err()
             .to_string();
-        assert!(e.contains("`freq_hz` with `mag_db`"), "{e}");
+        assert!(e.contains("`gain`, which is not one it reads"), "{e}");
+        let e = read(
+            &cfg("c.csv"),
+            &from(&[("c.csv", b"freq_hz,re,mag_db\n1,2,3\n")]),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("`freq_hz` with `re` and `im`, with `mag_db` and"),
+            "{e}"
+        );
         let e = read(
             &cfg("d.csv"),
             &from(&[("d.csv", b"freq_hz,mag_db\n2,1\n1,1\n")]),

@@ -429,7 +429,10 @@ fn function(
             })
             .collect::<Result<_>>()?
     } else {
-        let mut values = Vec::with_capacity(count);
+        // An ASCII value takes at least two bytes (a digit and a space or
+        // line end): reserve no more than the rest of the file can hold,
+        // whatever the header claims.
+        let mut values = Vec::with_capacity(count.min((lines.data.len() - lines.pos) / 2));
         loop {
             let Some((n, l)) = lines.next_line() else {
                 return Err(ctx.err(
@@ -480,8 +483,10 @@ fn function(
             }
         }
     }
-    let (mut x, mut re) = (Vec::with_capacity(points), Vec::with_capacity(points));
-    let mut im = complex.then(|| Vec::with_capacity(points));
+    // The values are read by now: size by them, not by the header.
+    let read = values.len() / per_point;
+    let (mut x, mut re) = (Vec::with_capacity(read), Vec::with_capacity(read));
+    let mut im = complex.then(|| Vec::with_capacity(read));
     for (k, p) in values.chunks_exact(per_point).enumerate() {
         let (xv, rest) = if even {
             (x_min + k as f64 * dx, p)
@@ -760,6 +765,18 @@ mod tests {
         let mut bad = b.into_bytes();
         bad.extend_from_slice(&BINARY[100..]);
         assert!(err(&bad).contains("1999 data bytes"), "{}", err(&bad));
+    }
+
+    #[test]
+    fn a_header_claiming_more_points_than_the_file_holds_is_refused_without_reserving_them() {
+        // 2^24 points declared in 20 kB: the values reserved are bounded by
+        // the bytes left, so this neither allocates gigabytes nor panics.
+        let bytes = include_bytes!("../../tests/data/fuzz/uff-huge-point-count.uff");
+        let e = read("huge.uff", bytes).unwrap_err().to_string();
+        assert!(
+            e.contains("huge.uff") && e.contains("the end of the file after"),
+            "{e}"
+        );
     }
 
     #[test]

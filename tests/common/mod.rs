@@ -132,27 +132,26 @@ pub fn without_timings(s: &str) -> String {
 }
 
 /// Every stage in declaration order: the order `run all` reports them in.
-pub const STAGES: &[&str] = &[
-    "fem",
-    "modal",
-    "hammer",
-    "response",
-    "damping",
-    "duhamel",
-    "model",
-    "gains",
-    "closed_loop",
-    "dynamic",
-    "placement",
-    "validate",
-    "report",
-];
+pub fn stages() -> Vec<&'static str> {
+    pipeline::registry::STAGES.iter().map(|s| s.name).collect()
+}
 
-/// [`STAGES`] without `skip`, in order.
+/// [`stages`] without `skip`, in order.
 pub fn stages_except(skip: &[&str]) -> Vec<&'static str> {
-    STAGES
-        .iter()
-        .copied()
-        .filter(|s| !skip.contains(s))
-        .collect()
+    stages().into_iter().filter(|s| !skip.contains(s)).collect()
+}
+
+impl Run {
+    /// What a user saw, for a snapshot: the exit code, stdout and stderr,
+    /// with the scratch directory and timings filtered out.
+    pub fn transcript(&self, p: &Project) -> String {
+        let dir = p.dir.path().display().to_string();
+        let clean = |s: &str| without_timings(&s.replace(&dir, "[project]"));
+        format!(
+            "exit: {}\n--- stdout\n{}--- stderr\n{}",
+            self.status,
+            clean(&self.stdout),
+            clean(&self.stderr)
+        )
+    }
 }

@@ -67,6 +67,57 @@ impl Default for ImpactConfig {
     }
 }
 
+impl ImpactConfig {
+    /// Checks every fraction, count and span against its range.
+    pub fn validate(&self) -> Result<()> {
+        let cfg = self;
+        for (key, v, ok, expected) in [
+            (
+                "duhamel.impact.onset_fraction",
+                cfg.onset_fraction,
+                cfg.onset_fraction > 0.0 && cfg.onset_fraction < 1.0,
+                "a fraction of the peak between 0 and 1",
+            ),
+            (
+                "duhamel.impact.noise_sigmas",
+                cfg.noise_sigmas,
+                cfg.noise_sigmas > 0.0,
+                "a positive number of noise deviations",
+            ),
+            (
+                "duhamel.impact.second_hit_fraction",
+                cfg.second_hit_fraction,
+                cfg.second_hit_fraction > 0.0 && cfg.second_hit_fraction < 1.0,
+                "a fraction of the peak between 0 and 1",
+            ),
+            (
+                "duhamel.impact.window_pre_s",
+                cfg.window_pre_s,
+                (0.0..=10.0).contains(&cfg.window_pre_s),
+                "a span from 0 to 10 s",
+            ),
+            (
+                "duhamel.impact.window_post_s",
+                cfg.window_post_s,
+                (0.0..=10.0).contains(&cfg.window_post_s),
+                "a span from 0 to 10 s",
+            ),
+        ] {
+            if !(ok && v.is_finite()) {
+                return Err(Error::invalid(key, v, expected));
+            }
+        }
+        if self.clip_run < 2 {
+            return Err(Error::invalid(
+                "duhamel.impact.clip_run",
+                self.clip_run,
+                "at least 2 equal samples",
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// What [`find_impact`] found in a record.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Impact {
@@ -90,41 +141,7 @@ pub struct Impact {
 
 /// Finds the main impact in a force record; `file` names it in errors.
 pub fn find_impact(file: &str, force: &[f64], cfg: &ImpactConfig) -> Result<Impact> {
-    for (key, v, ok) in [
-        (
-            "duhamel.impact.onset_fraction",
-            cfg.onset_fraction,
-            cfg.onset_fraction > 0.0 && cfg.onset_fraction < 1.0,
-        ),
-        (
-            "duhamel.impact.noise_sigmas",
-            cfg.noise_sigmas,
-            cfg.noise_sigmas > 0.0,
-        ),
-        (
-            "duhamel.impact.second_hit_fraction",
-            cfg.second_hit_fraction,
-            cfg.second_hit_fraction > 0.0 && cfg.second_hit_fraction < 1.0,
-        ),
-        (
-            "duhamel.impact.window_pre_s",
-            cfg.window_pre_s,
-            cfg.window_pre_s >= 0.0,
-        ),
-        (
-            "duhamel.impact.window_post_s",
-            cfg.window_post_s,
-            cfg.window_post_s >= 0.0,
-        ),
-    ] {
-        if !(ok && v.is_finite()) {
-            return Err(Error::invalid(
-                key,
-                v,
-                "a value in its range (see the README's config keys)",
-            ));
-        }
-    }
+    cfg.validate()?;
     let median = |mut v: Vec<f64>| {
         v.sort_by(f64::total_cmp);
         v.get(v.len() / 2).copied().unwrap_or(0.0)

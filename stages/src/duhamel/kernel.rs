@@ -410,11 +410,29 @@ mod tests {
             .map(|i| (-1.0f64).powi(i) / (1 + i) as f64)
             .collect();
         let force: Vec<f64> = (0..1000).map(|k| if k < 9 { 40.0 } else { 0.0 }).collect();
-        let (d, v) = superposed_response(&modes, &weights, 5e-5, &force);
         let groups = groups(&modes, &weights, 5e-5);
         let (mut dp, mut vp) = (vec![0.0; 1000], vec![0.0; 1000]);
         superpose(&groups, &force, &mut dp, &mut vp);
-        assert_eq!((d, v), (dp, vp), "bit for bit");
+        // The public entry point must give the portable result whichever
+        // kernel it picks …
+        assert_eq!(
+            superposed_response(&modes, &weights, 5e-5, &force),
+            (dp.clone(), vp.clone())
+        );
+        // … and the vector kernel is called by name, so this compares the
+        // two kernels and not the portable one with itself.
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx") {
+            let (mut da, mut va) = (vec![0.0; 1000], vec![0.0; 1000]);
+            // SAFETY: the processor supports AVX, checked just above.
+            unsafe { superpose_avx(&groups, &force, &mut da, &mut va) };
+            assert_eq!((da, va), (dp, vp), "bit for bit");
+            return;
+        }
+        eprintln!(
+            "skipped: this processor has no AVX, so the vector kernel cannot run; \
+             only the portable kernel was checked"
+        );
     }
 
     #[test]

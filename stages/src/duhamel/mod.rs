@@ -74,6 +74,44 @@ fn default_shown_modes() -> usize {
     4
 }
 
+impl DuhamelConfig {
+    /// Checks the section's values on their own (the mode counts against
+    /// the model when it is known).
+    pub fn validate(&self) -> Result<()> {
+        self.impact.validate()?;
+        if self.modes == Some(0) {
+            return Err(Error::invalid(
+                "duhamel.modes",
+                0,
+                "at least one mode (or no key, for all of them)",
+            ));
+        }
+        if !(self.figure_s.is_finite() && self.figure_s > 0.0) {
+            return Err(Error::invalid(
+                "duhamel.figure_s",
+                self.figure_s,
+                "a positive span, s",
+            ));
+        }
+        match &self.damping {
+            ModalDamping::Rayleigh(r) => r.validate("duhamel.damping.rayleigh"),
+            ModalDamping::Ratios(z) => match z
+                .iter()
+                .enumerate()
+                .find(|(_, v)| !(v.is_finite() && **v >= 0.0))
+            {
+                Some((i, v)) => Err(Error::invalid(
+                    &format!("duhamel.damping.ratios[{i}]"),
+                    v,
+                    "a finite ratio ≥ 0",
+                )),
+                None => Ok(()),
+            },
+            ModalDamping::Fitted | ModalDamping::Undamped => Ok(()),
+        }
+    }
+}
+
 impl Default for DuhamelConfig {
     fn default() -> Self {
         DuhamelConfig {

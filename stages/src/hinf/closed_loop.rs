@@ -98,26 +98,39 @@ fn chain_db(
         .collect()
 }
 
+/// Most points a response grid may have: a million already takes minutes
+/// per design and is far finer than any figure or analyzer.
+pub const MAX_POINTS: usize = 1_000_000;
+
+impl ClosedLoopConfig {
+    /// Checks the band and the number of points.
+    pub fn validate(&self) -> Result<()> {
+        let [lo, hi] = self.band_hz;
+        if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && hi > lo) {
+            return Err(Error::invalid(
+                "closed_loop.band_hz",
+                format!("[{lo}, {hi}]"),
+                "[low, high] with 0 < low < high, Hz",
+            ));
+        }
+        if !(10..=MAX_POINTS).contains(&self.points) {
+            return Err(Error::invalid(
+                "closed_loop.points",
+                self.points,
+                format!("from 10 to {MAX_POINTS}"),
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// The stage's frequency grid: `cfg.points` log-spaced frequencies in the
 /// band, with every damped natural frequency of `l` and each of `peaks_hz`
 /// that falls inside it, so no resonance or certified peak lies between
 /// points. Shared with the dynamic comparison, so both draw on one grid.
 pub fn grid(l: &ModalLoop, cfg: &ClosedLoopConfig, peaks_hz: &[f64]) -> Result<Vec<f64>> {
+    cfg.validate()?;
     let [lo, hi] = cfg.band_hz;
-    if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && hi > lo) {
-        return Err(Error::invalid(
-            "closed_loop.band_hz",
-            format!("[{lo}, {hi}]"),
-            "[low, high] with 0 < low < high, Hz",
-        ));
-    }
-    if cfg.points < 10 {
-        return Err(Error::invalid(
-            "closed_loop.points",
-            cfg.points,
-            "at least 10",
-        ));
-    }
     let mut freq: Vec<f64> = (0..cfg.points)
         .map(|k| lo * (hi / lo).powf(k as f64 / (cfg.points - 1) as f64))
         .collect();

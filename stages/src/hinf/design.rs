@@ -145,6 +145,13 @@ pub fn nominal_loop(
     ModalLoop::new(modes, input)
 }
 
+impl GainsConfig {
+    /// Checks every requested bound and reduction.
+    pub fn validate(&self) -> Result<()> {
+        requests(self).map(|_| ())
+    }
+}
+
 /// Checks the config's lists before any work.
 fn requests(cfg: &GainsConfig) -> Result<Vec<Request>> {
     if cfg.gammas.is_empty() && cfg.reductions.is_empty() {

@@ -363,6 +363,31 @@ impl Default for DynamicConfig {
 }
 
 impl DynamicConfig {
+    /// Checks the comparison's request, weights, design size and tolerance.
+    pub fn validate(&self) -> Result<()> {
+        self.request()?;
+        for (key, v) in [("dynamic.rho", self.rho), ("dynamic.epsilon", self.epsilon)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(Error::invalid(key, v, "a positive, finite number"));
+            }
+        }
+        if self.modes == 0 {
+            return Err(Error::invalid(
+                "dynamic.modes",
+                self.modes,
+                "at least one mode in the design model",
+            ));
+        }
+        if !(self.tolerance.is_finite() && self.tolerance > 0.0 && self.tolerance < 0.5) {
+            return Err(Error::invalid(
+                "dynamic.tolerance",
+                self.tolerance,
+                "a relative tolerance between 0 and 0.5",
+            ));
+        }
+        Ok(())
+    }
+
     /// The comparison's γ for an open loop of norm `open`.
     pub fn request(&self) -> Result<Request> {
         match (self.gamma, self.reduction) {

@@ -1,0 +1,422 @@
+//! End to end: the reliability promises of the README ("Reliability"),
+//! each a defect found by using the pipeline as a new user would. Every
+//! test is named after what it protects.
+
+mod common;
+use common::{Project, computed};
+
+/// The default config with `entry` appended (a `[[hammer]]` or `[[response]]`).
+fn with_entry(p: &Project, entry: &str) {
+    let text = p.read("configs/default.toml");
+    p.write("configs/default.toml", &format!("{text}\n{entry}\n"));
+}
+
+fn fails(p: &Project, args: &[&str]) -> common::Run {
+    let r = p.run(args);
+    assert_eq!(
+        r.status, 1,
+        "{args:?} did not fail:\n{}{}",
+        r.stdout, r.stderr
+    );
+    assert!(!r.stderr.contains("panicked"), "{}", r.stderr);
+    r
+}
+
+#[test]
+fn files_with_the_same_stem_keep_their_own_outputs() {
+    let p = Project::new();
+    let uff = p.ok(&["convert", "raw_data/analyzer/open_loop_fft.uff", "out.csv"]);
+    assert!(uff.starts_with("wrote "), "{uff}");
+    std::fs::copy(
+        p.path("out.csv"),
+        p.path("raw_data/analyzer/open_loop_fft.csv"),
+    )
+    .unwrap();
+    with_entry(
+        &p,
+        "[[response]]\nfile = \"analyzer/open_loop_fft.csv\"\nrole = \"open_loop\"",
+    );
+    p.ok(&["run", "response"]);
+    for stem in ["analyzer_open_loop_fft_uff", "analyzer_open_loop_fft_csv"] {
+        assert!(
+            p.path(&format!("results/response/{stem}.csv")).exists(),
+            "{stem}"
+        );
+    }
+    let summary = p.read("results/response/responses.json");
+    assert!(
+        summary.contains("\"table\": \"analyzer_open_loop_fft_csv\""),
+        "{summary}"
+    );
+}
+
+#[test]
+fn entries_that_would_publish_under_one_name_are_refused_before_anything_runs() {
+    let p = Project::new();
+    std::fs::copy(
+        p.path("raw_data/hammer/tip_impact.csv"),
+        p.path("raw_data/hammer/tip impact.csv"),
+    )
+    .unwrap();
+    with_entry(
+        &p,
+        "[[hammer]]\nfile = \"hammer/tip impact.csv\"\nimpact_m = 0.32\n\
+         responses = [{ column = \"sensor_V\", unit = \"V\" }]",
+    );
+    for args in [&["run", "all"][..], &["status"], &["list"]] {
+        let r = fails(&p, args);
+        insta::assert_snapshot!("same_stem_refused", r.transcript(&p));
+    }
+    assert!(!p.path("results/.cache/manifests/fem.json").exists());
+}
+
+#[test]
+fn status_reports_published_copies_that_differ_and_run_restores_them() {
+    let p = Project::new();
+    p.ok(&["run", "all"]);
+    let table = "results/modal/frequencies.csv";
+    let original = p.read(table);
+    p.write(table, "mode,omega_rad_s\n1,0\n");
+    std::fs::remove_file(p.path("results/modal/mode_shapes.png")).unwrap();
+    p.write("results/modal/.frequencies.csv.tmp-4242-7", "half a copy");
+    p.write("results/summary.json", "{}");
+    let status = p.ok(&["status"]);
+    insta::assert_snapshot!("status_published_differs", status);
+    let run = p.ok(&["run", "all"]);
+    assert!(computed(&run).is_empty(), "{run}");
+    assert!(
+        run.lines()
+            .any(|l| l.starts_with("modal") && l.contains("restored results/modal/")),
+        "{run}"
+    );
+    assert_eq!(p.read(table), original);
+    assert!(p.path("results/modal/mode_shapes.png").exists());
+    assert!(!p.path("results/modal/.frequencies.csv.tmp-4242-7").exists());
+    assert!(p.ok(&["status"]).lines().all(|l| l.ends_with("fresh")));
+}
+
+#[test]
+fn outputs_of_entries_removed_from_the_inventory_are_removed() {
+    let p = Project::new();
+    p.ok(&["run", "response"]);
+    let gone = "results/response/analyzer_open_loop_zoom_uff.csv";
+    assert!(p.path(gone).exists());
+    p.edit_config(
+        "[[response]]\nfile = \"analyzer/open_loop_zoom.uff\"\nrole = \"open_loop\"\n\
+         quantity = \"sensor V / drive V (through the sensor chain)\"\n",
+        "",
+    );
+    p.ok(&["run", "response"]);
+    assert!(!p.path(gone).exists());
+    assert!(
+        p.path("results/response/analyzer_open_loop_fft_uff.csv")
+            .exists()
+    );
+}
+
+#[test]
+fn clean_removes_the_temporary_files_of_a_killed_run() {
+    let p = Project::new();
+    p.ok(&["run", "hammer"]);
+    for tmp in [
+        "results/hammer/.records.json.tmp-99999-3",
+        "results/.summary.json.tmp-99999-4",
+        "results/.cache/manifests/.hammer.json.tmp-99999-5",
+        "results/.cache/objects/ab/.cdef.tmp-99999-6",
+    ] {
+        p.write(tmp, "cut short");
+    }
+    let out = p.ok(&["clean"]);
+    assert!(out.starts_with("removed 4 "), "{out}");
+    for dir in ["results", "results/hammer", "results/.cache/manifests"] {
+        let names: Vec<String> = std::fs::read_dir(p.path(dir))
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        assert!(
+            names.iter().all(|n| !n.contains(".tmp-")),
+            "{dir}: {names:?}"
+        );
+    }
+    assert!(computed(&p.ok(&["run", "hammer"])).is_empty());
+}
+
+#[test]
+fn results_overlapping_the_raw_data_are_refused_by_every_route() {
+    let p = Project::new();
+    std::os::unix::fs::symlink(p.path("raw_data"), p.path("link")).unwrap();
+    std::os::unix::fs::symlink(p.path("raw_data"), p.path("raw_data/inner")).unwrap();
+    for results in ["sub/../raw_data/r", "link/r", "link", "raw_data/inner/r"] {
+        let r = fails(&p, &["--results", results, "run", "fem"]);
+        assert!(
+            r.stderr.contains("the raw-data directory"),
+            "{results}: {}",
+            r.stderr
+        );
+    }
+    // The raw data inside the results, the other way round.
+    let r = fails(
+        &p,
+        &[
+            "--raw",
+            "raw_data/hammer",
+            "--results",
+            "raw_data",
+            "run",
+            "fem",
+        ],
+    );
+    assert!(
+        r.stderr.contains("contains the raw-data directory"),
+        "{}",
+        r.stderr
+    );
+    let raw: Vec<_> = walk(&p.path("raw_data"));
+    assert!(
+        raw.iter()
+            .all(|f| !f.contains(".cache") && !f.ends_with("summary.json")),
+        "{raw:?}"
+    );
+}
+
+fn walk(dir: &std::path::Path) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_owned()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap().flatten() {
+            let t = e.file_type().unwrap();
+            if t.is_dir() {
+                stack.push(e.path());
+            } else if !t.is_symlink() {
+                out.push(e.path().display().to_string());
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn unknown_and_repeated_csv_columns_are_refused_with_the_columns_understood() {
+    let p = Project::new();
+    p.write(
+        "raw_data/analyzer/typo.csv",
+        "freq_hz,mag_db,phase_dge\n10,1,2\n20,3,4\n",
+    );
+    with_entry(
+        &p,
+        "[[response]]\nfile = \"analyzer/typo.csv\"\nrole = \"open_loop\"",
+    );
+    let r = fails(&p, &["run", "response"]);
+    insta::assert_snapshot!("unknown_response_column", r.transcript(&p));
+    let p = Project::new();
+    let csv = p.read("raw_data/hammer/tip_impact.csv");
+    p.write(
+        "raw_data/hammer/tip_impact.csv",
+        &csv.replacen("time_s,force_N,sensor_V", "time_s,force_N,force_N", 1),
+    );
+    let r = fails(&p, &["run", "hammer"]);
+    assert!(r.stderr.contains("with `force_N` twice"), "{}", r.stderr);
+    p.write("raw_data/hammer/tip_impact.csv", "");
+    let r = fails(&p, &["run", "hammer"]);
+    assert!(
+        r.stderr.contains("found no header (an empty file), expected a column `time_s` (the columns time_s, force_N, sensor_V)"),
+        "{}",
+        r.stderr
+    );
+}
+
+#[test]
+fn piezo_defaults_apply_key_by_key() {
+    let p = Project::new();
+    let text = p.read("configs/default.toml");
+    let start = text.find("[piezo]").unwrap();
+    let end = text.find("[[piezo.pairs]]").unwrap();
+    p.write(
+        "configs/default.toml",
+        &format!("{}{}", &text[..start], &text[end..]),
+    );
+    p.ok(&["status"]);
+    p.ok(&["run", "model"]);
+}
+
+#[test]
+fn config_values_are_checked_when_the_config_is_read_by_every_command() {
+    for (from, to) in [
+        ("d31_m_per_v = 1.9e-10", "d31_m_per_v = nan"),
+        ("youngs_modulus_pa = 6.89e10", "youngs_modulus_pa = 1e308"),
+        ("[damping]", "[damping]\nmax_iterations = 0"),
+        ("[duhamel]", "[duhamel]\nimpact = { onset_fraction = 2.0 }"),
+        (
+            "[[piezo.pairs]]\nstart_m = 0.0",
+            "[[piezo.pairs]]\nstart_m = 0.32",
+        ),
+    ] {
+        let p = Project::new();
+        p.edit_config(from, to);
+        let mut seen = Vec::new();
+        for args in [&["status"][..], &["list"], &["run", "fem"]] {
+            seen.push(fails(&p, args).stderr);
+        }
+        assert!(seen.windows(2).all(|w| w[0] == w[1]), "{seen:?}");
+        insta::assert_snapshot!(
+            format!(
+                "config_refused_{}",
+                to.replace(['\n', ' ', '"', '{', '}', '[', ']', '='], "_")
+            ),
+            seen[0]
+        );
+        assert!(!p.path("results/.cache/manifests/fem.json").exists());
+    }
+}
+
+#[test]
+fn a_fit_that_did_not_converge_warns_and_fails_under_strict() {
+    let p = Project::new();
+    p.edit_config("[damping]", "[damping]\nmax_iterations = 1");
+    let r = p.run(&["run", "damping"]);
+    assert_eq!(r.status, 0, "{}", r.stderr);
+    assert!(
+        r.stderr.contains(
+            "warning: stage `damping`: the damping fit did not converge in 1 iteration ("
+        ),
+        "{}",
+        r.stderr
+    );
+    // The cached result warns again, and --strict makes it an error.
+    let r = fails(&p, &["run", "damping", "--strict"]);
+    assert!(r.stdout.contains("damping      fresh"), "{}", r.stdout);
+    assert!(
+        r.stderr.contains("warning: stage `damping`"),
+        "{}",
+        r.stderr
+    );
+    assert!(
+        r.stderr.contains("error: --strict: 1 warning (above)"),
+        "{}",
+        r.stderr
+    );
+}
+
+#[test]
+fn designs_unstable_through_the_sensor_chain_warn() {
+    let p = Project::new();
+    let r = p.run(&["run", "closed_loop"]);
+    assert_eq!(r.status, 0, "{}", r.stderr);
+    insta::assert_snapshot!("closed_loop_warnings", r.transcript(&p));
+}
+
+#[test]
+fn inspect_applies_the_checks_run_applies() {
+    let p = Project::new();
+    let csv = p.read("raw_data/hammer/tip_impact.csv");
+    let mut lines: Vec<&str> = csv.lines().collect();
+    lines.swap(5, 6);
+    p.write("bad_time.csv", &(lines.join("\n") + "\n"));
+    let r = fails(&p, &["inspect", "bad_time.csv"]);
+    assert!(r.stderr.contains("line 7, column time_s"), "{}", r.stderr);
+    assert!(
+        r.stderr.contains("strictly increasing time"),
+        "{}",
+        r.stderr
+    );
+    let r = fails(&p, &["convert", "bad_time.csv", "out.csv"]);
+    assert!(
+        r.stderr.starts_with("error: `pipeline convert`: "),
+        "{}",
+        r.stderr
+    );
+    let ok = p.ok(&["inspect", "raw_data/hammer/tip_impact.csv"]);
+    assert!(ok.starts_with("hammer record: 12800 samples"), "{ok}");
+}
+
+#[test]
+fn inspect_and_convert_read_the_hp_ascii_export() {
+    let p = Project::new();
+    let r = fails(&p, &["inspect", "raw_data/analyzer/OLMAG.TXT"]);
+    assert!(r.stderr.contains("--holds"), "{}", r.stderr);
+    for file in ["raw_data/analyzer/OLMAG.TXT", "raw_data/analyzer/OLMAG.X"] {
+        let out = p.ok(&["inspect", file, "--holds", "db_magnitude"]);
+        assert!(
+            out.starts_with("frequency response: 401 points, real, holding mag_db"),
+            "{out}"
+        );
+    }
+    p.ok(&[
+        "convert",
+        "raw_data/analyzer/OLMAG.X",
+        "olmag.csv",
+        "--holds",
+        "db_magnitude",
+    ]);
+    assert!(p.read("olmag.csv").starts_with("freq_hz,mag_db\n"));
+    // A usage error: clap's exit status 2, as for any malformed command line.
+    let r = p.run(&[
+        "inspect",
+        "raw_data/analyzer/OLMAG.TXT",
+        "--holds",
+        "decibels",
+    ]);
+    assert_eq!(r.status, 2, "{}", r.stderr);
+    assert!(
+        r.stderr.contains("expected one of db_magnitude"),
+        "{}",
+        r.stderr
+    );
+}
+
+#[test]
+fn a_converted_frequency_response_reads_back_as_a_response_entry() {
+    let p = Project::new();
+    p.ok(&[
+        "convert",
+        "raw_data/analyzer/open_loop_swept.dat",
+        "raw_swept.csv",
+    ]);
+    std::fs::copy(
+        p.path("raw_swept.csv"),
+        p.path("raw_data/analyzer/swept.csv"),
+    )
+    .unwrap();
+    with_entry(
+        &p,
+        "[[response]]\nfile = \"analyzer/swept.csv\"\nrole = \"open_loop\"",
+    );
+    p.ok(&["run", "response"]);
+    let summary: serde_json::Value =
+        serde_json::from_str(&p.read("results/response/responses.json")).unwrap();
+    let by_file = |f: &str| {
+        summary
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|e| e["file"] == f)
+            .cloned()
+            .unwrap()
+    };
+    let (a, b) = (
+        by_file("analyzer/open_loop_swept.dat"),
+        by_file("analyzer/swept.csv"),
+    );
+    for key in ["points", "first_hz", "last_hz", "complex"] {
+        assert_eq!(a[key], b[key], "{key}");
+    }
+}
+
+#[test]
+fn a_power_spectrum_is_read_as_a_power() {
+    let p = Project::new();
+    p.write(
+        "raw_data/analyzer/pwr.csv",
+        "freq_hz,power\n10,100\n20,0.01\n",
+    );
+    with_entry(
+        &p,
+        "[[response]]\nfile = \"analyzer/pwr.csv\"\nrole = \"open_loop\"",
+    );
+    p.ok(&["run", "response"]);
+    let table = p.read("results/response/analyzer_pwr_csv.csv");
+    assert_eq!(
+        table,
+        "freq_hz,power,mag_db\n10.0,100.0,20.0\n20.0,0.01,-20.0\n"
+    );
+}
