@@ -363,6 +363,40 @@ fn check_mcap_lengths(bytes: &[u8]) -> std::result::Result<(), (usize, String)> 
             Ok(())
         }
     }
+    /// An LZ4-framed chunk's records, decompressed: never more than LZ4 can
+    /// expand `stored` to (255 bytes a byte), whatever the chunk claims,
+    /// and exactly the size it claims.
+    fn lz4_chunk(
+        stored: &[u8],
+        claimed: u64,
+        at: usize,
+    ) -> std::result::Result<Vec<u8>, (usize, String)> {
+        use std::io::Read as _;
+        let most = 255 * stored.len() as u64 + 64;
+        if claimed > most {
+            return Err((
+                at,
+                format!(
+                    "an lz4 chunk of {} bytes claiming {claimed} uncompressed (at most {most})",
+                    stored.len()
+                ),
+            ));
+        }
+        let mut out = Vec::new();
+        let read =
+            lz4::Decoder::new(stored).and_then(|d| d.take(claimed + 1).read_to_end(&mut out));
+        match read {
+            Ok(_) if out.len() as u64 == claimed => Ok(out),
+            Ok(_) => Err((
+                at,
+                format!(
+                    "an lz4 chunk of {} bytes uncompressed, claiming {claimed}",
+                    out.len()
+                ),
+            )),
+            Err(e) => Err((at, format!("an lz4 chunk that does not decompress ({e})"))),
+        }
+    }
     // `in_chunk`: the specification allows every record but a chunk (and
     // the file's own header and footer) inside a chunk, so a chunk's
     // records are walked once, never recursively: nesting depth is not the
@@ -426,25 +460,37 @@ fn check_mcap_lengths(bytes: &[u8]) -> std::result::Result<(), (usize, String)> 
                     let uncompressed =
                         u64_at(body.b, body.pos).ok_or_else(|| body.bad("chunk size"))?;
                     body.skip(12)?;
-                    let codec = body.prefixed("compression")?;
-                    if codec != 0 {
-                        return Err((body.base + body.pos, "a compressed chunk".to_owned()));
-                    }
+                    let n = body.prefixed("compression")?;
+                    let codec = &body.b[body.pos..body.pos + n];
+                    body.pos += n;
                     let records = u64_at(body.b, body.pos).ok_or_else(|| body.bad("chunk"))?;
                     body.skip(8)?;
-                    if records != uncompressed || records > (body.b.len() - body.pos) as u64 {
-                        return Err((
-                            body.base + body.pos,
-                            format!(
-                                "a chunk of {records} bytes claiming {uncompressed} uncompressed"
-                            ),
-                        ));
+                    let at = body.base + body.pos;
+                    if records > (body.b.len() - body.pos) as u64 {
+                        return Err(body.bad("chunk"));
                     }
-                    walk(
-                        &body.b[body.pos..body.pos + records as usize],
-                        body.base + body.pos,
-                        true,
-                    )?;
+                    let stored = &body.b[body.pos..body.pos + records as usize];
+                    match codec {
+                        b"" if records == uncompressed => walk(stored, at, true)?,
+                        b"lz4" => walk(&lz4_chunk(stored, uncompressed, at)?, at, true)?,
+                        b"" => {
+                            return Err((
+                                at,
+                                format!(
+                                    "an uncompressed chunk of {records} bytes claiming {uncompressed}"
+                                ),
+                            ));
+                        }
+                        other => {
+                            return Err((
+                                at,
+                                format!(
+                                    "a chunk compressed by {:?} (this build reads uncompressed and lz4 chunks)",
+                                    String::from_utf8_lossy(other)
+                                ),
+                            ));
+                        }
+                    }
                 }
                 0x07 | 0x0B => {
                     // Message index (u16 channel, then an array); statistics
@@ -517,7 +563,7 @@ pub fn mcap_topics(file: &str, bytes: &[u8]) -> Result<std::collections::BTreeMa
             file,
             format!("byte {at}"),
             found,
-            "lengths within their records (an MCAP file, uncompressed as the pipeline writes them)",
+            "lengths within their records (an MCAP file with uncompressed or lz4 chunks)",
         )
     })?;
     let mut topics: std::collections::BTreeMap<String, Topic> = Default::default();
@@ -537,39 +583,62 @@ pub fn mcap_topics(file: &str, bytes: &[u8]) -> Result<std::collections::BTreeMa
                 file,
                 format!("message {index} on {}", m.channel.topic),
                 found,
-                "JSON {\"value\": <number>}",
+                "a JSON object of finite numbers ({\"value\": v}, or one per signal)",
             )
         };
-        let value = serde_json::from_slice::<serde_json::Value>(&m.data)
-            .ok()
-            .and_then(|v| v.get("value").and_then(serde_json::Value::as_f64))
-            .ok_or_else(|| bad(String::from_utf8_lossy(&m.data).chars().take(60).collect()))?;
-        if !value.is_finite() {
-            return Err(bad(value.to_string()));
-        }
+        let fields = serde_json::from_slice::<serde_json::Map<String, serde_json::Value>>(&m.data)
+            .map_err(|_| bad(String::from_utf8_lossy(&m.data).chars().take(60).collect()))?;
         let offset = m
             .channel
             .metadata
             .get("time_offset_s")
             .and_then(|o| o.parse().ok())
             .unwrap_or(0.0);
-        topics
-            .entry(m.channel.topic.clone())
-            .or_insert_with(|| Topic {
-                offset_s: offset,
-                unit: m.channel.metadata.get("unit").cloned(),
-                samples: Vec::new(),
-            })
-            .samples
-            .push((m.log_time, value));
+        let units: serde_json::Map<String, serde_json::Value> = m
+            .channel
+            .metadata
+            .get("units")
+            .and_then(|u| serde_json::from_str(u).ok())
+            .unwrap_or_default();
+        // One signal a channel (`{"value": v}` on `/force_N`), or every
+        // signal in one message (`{"force_N": …, "sensor_V": …}`), as
+        // `encode_mcap` writes them now.
+        let single = fields.len() == 1 && fields.contains_key("value");
+        for (key, value) in &fields {
+            let value = value
+                .as_f64()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| bad(format!("{key}: {value}")))?;
+            let (topic, unit) = if single {
+                (
+                    m.channel.topic.clone(),
+                    m.channel.metadata.get("unit").cloned(),
+                )
+            } else {
+                let unit = units.get(key).and_then(|u| u.as_str()).map(str::to_owned);
+                (format!("/{key}"), unit)
+            };
+            topics
+                .entry(topic)
+                .or_insert_with(|| Topic {
+                    offset_s: offset,
+                    unit,
+                    samples: Vec::new(),
+                })
+                .samples
+                .push((m.log_time, value));
+        }
     }
     Ok(topics)
 }
 
-/// Reads one hammer record from an MCAP recording: one channel per signal,
-/// topic `/<column>` (`/force_N`, `/sensor_V`, …), JSON messages
-/// `{"value": v}` at their log times, as the pipeline itself writes them.
-/// A channel's `time_offset_s` metadata, if present, shifts its times.
+/// Reads one hammer record from an MCAP recording, in either of two JSON
+/// layouts: one message per time step with every signal by name
+/// (`{"force_N": …, "sensor_V": …}`, units in the channel's `units`
+/// metadata), as [`crate::table::encode_mcap`] writes them; or one channel
+/// per signal, topic `/<column>`, messages `{"value": v}`. Chunks may be
+/// uncompressed or LZ4. A channel's `time_offset_s` metadata, if present,
+/// shifts its times.
 pub fn read_mcap(cfg: &HammerConfig, bytes: &[u8]) -> Result<HammerRecord> {
     let file = cfg.file.as_str();
     let mut topics = mcap_topics(file, bytes)?;
@@ -874,14 +943,19 @@ mod tests {
             "{e}"
         );
         let bad = mcap_file(&[
-            ("/force_N", samples(r#"{"volts":2.5}"#)),
+            ("/force_N", samples(r#"{"value":"high"}"#)),
             ("/sensor_V", samples(r#"{"value":1}"#)),
         ]);
         let e = read(&c, &bad).unwrap_err().to_string();
         assert!(
-            e.contains("message 0 on /force_N") && e.contains("{\"volts\":2.5}"),
+            e.contains("message 0 on /force_N") && e.contains("value: \"high\""),
             "{e}"
         );
+        // The layout the pipeline writes: every signal in one message.
+        let rec = record_recording("h", &r);
+        let one = read(&c, &crate::table::encode_mcap(&rec).unwrap()).unwrap();
+        assert_eq!(one.force_n, r.force_n);
+        assert_eq!(one.responses[0].values, r.responses[0].values);
         let mut late = samples(r#"{"value":1}"#);
         late[3].0 += 1;
         let e = read(
@@ -929,6 +1003,32 @@ mod tests {
         bad[at - 4..at].copy_from_slice(&0x7fff_ffffu32.to_le_bytes());
         let e = read_mcap(&cfg, &bad).unwrap_err().to_string();
         assert!(e.contains("a string longer than its record"), "{e}");
+    }
+
+    #[test]
+    fn lz4_chunks_claiming_more_than_lz4_can_expand_to_are_refused() {
+        let r = read_csv(&cfg(), csv(&good()).as_bytes()).unwrap();
+        let good = crate::table::encode_mcap(&record_recording("h", &r)).unwrap();
+        // The first chunk follows the magic and the header record.
+        let header_len = u64::from_le_bytes(good[9..17].try_into().unwrap()) as usize;
+        let chunk = 8 + 9 + header_len;
+        assert_eq!(good[chunk], 0x06);
+        let size_at = chunk + 9 + 16;
+        let mut bad = good.clone();
+        bad[size_at..size_at + 8].copy_from_slice(&(1u64 << 40).to_le_bytes());
+        let e = read_mcap(&HammerConfig::new("z.mcap", 0.1), &bad)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("an lz4 chunk of") && e.contains("claiming 1099511627776"),
+            "{e}"
+        );
+        let mut short = good.clone();
+        short[size_at..size_at + 8].copy_from_slice(&1u64.to_le_bytes());
+        let e = read_mcap(&HammerConfig::new("z.mcap", 0.1), &short)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("claiming 1"), "{e}");
     }
 
     #[test]

@@ -99,43 +99,89 @@ pub struct Recording {
     pub channels: Vec<Channel>,
 }
 
-/// JSON schema of every MCAP message: one sample of one signal.
-const SAMPLE_SCHEMA: &str =
-    r#"{"type":"object","properties":{"value":{"type":"number"}},"required":["value"]}"#;
+/// The topic of a recording's one channel.
+pub const MCAP_TOPIC: &str = "/samples";
 
-/// An MCAP file with one channel per signal (topic `/<signal>`, JSON
-/// messages `{"value": v}` against a JSON schema, the unit in the channel's
-/// metadata), uncompressed. MCAP times are unsigned nanoseconds, so a
-/// recording that starts before zero is shifted to start at zero and the
-/// shift is kept in each channel's `time_offset_s`.
+/// A JSON number in the shortest form that reads back to the same `f64`
+/// (`1.2e2`, `-3.25e-1`), as JSON allows it.
+fn json_number(out: &mut String, v: f64) {
+    use std::fmt::Write as _;
+    let _ = write!(out, "{v:e}");
+}
+
+/// An MCAP file of one channel, topic [`MCAP_TOPIC`], with one JSON message
+/// per time step holding every signal by name (`{"force_N":1.2e2,
+/// "sensor_V":1e-3}`) against a JSON schema that names them, the units in
+/// the channel's `units` metadata (a JSON object), in LZ4-compressed chunks:
+/// the layout Foxglove plots as `/samples.force_N`. MCAP times are unsigned
+/// nanoseconds, so a recording that starts before zero is shifted to start
+/// at zero and the shift is kept in the channel's `time_offset_s`.
+/// Non-finite values have no JSON form and are refused.
 pub fn encode_mcap(rec: &Recording) -> mcap::McapResult<Vec<u8>> {
     let mut w = mcap::WriteOptions::new()
-        .compression(None)
+        .compression(Some(mcap::Compression::Lz4))
         .profile("")
         .library("beam-hinf pipeline")
         .create(std::io::Cursor::new(Vec::new()))?;
-    let schema = w.add_schema("Sample", "jsonschema", SAMPLE_SCHEMA.as_bytes())?;
+    let properties: serde_json::Map<String, serde_json::Value> = rec
+        .channels
+        .iter()
+        .map(|c| (c.name.clone(), serde_json::json!({ "type": "number" })))
+        .collect();
+    let names: Vec<&str> = rec.channels.iter().map(|c| c.name.as_str()).collect();
+    let schema_json = serde_json::json!({
+        "type": "object",
+        "properties": properties,
+        "required": names,
+    });
+    let schema = w.add_schema(&rec.name, "jsonschema", schema_json.to_string().as_bytes())?;
     let offset = rec.time_s.first().copied().unwrap_or(0.0).min(0.0);
-    let mut ids = Vec::new();
-    for c in &rec.channels {
-        let meta = std::collections::BTreeMap::from([
-            ("unit".to_owned(), c.unit.clone()),
-            ("time_offset_s".to_owned(), offset.to_string()),
-        ]);
-        ids.push(w.add_channel(schema, &format!("/{}", c.name), "json", &meta)?);
-    }
+    let units: serde_json::Map<String, serde_json::Value> = rec
+        .channels
+        .iter()
+        .map(|c| (c.name.clone(), c.unit.clone().into()))
+        .collect();
+    let meta = std::collections::BTreeMap::from([
+        (
+            "units".to_owned(),
+            serde_json::Value::Object(units).to_string(),
+        ),
+        ("time_offset_s".to_owned(), offset.to_string()),
+    ]);
+    let id = w.add_channel(schema, MCAP_TOPIC, "json", &meta)?;
+    // The keys as JSON strings, quoted and escaped once.
+    let keys: Vec<String> = names
+        .iter()
+        .map(|n| serde_json::Value::from(*n).to_string())
+        .collect();
+    let mut data = String::new();
     for (i, &t) in rec.time_s.iter().enumerate() {
-        let ns = ((t - offset) * 1e9).round() as u64;
-        for (c, &id) in rec.channels.iter().zip(&ids) {
-            let header = mcap::records::MessageHeader {
-                channel_id: id,
-                sequence: i as u32,
-                log_time: ns,
-                publish_time: ns,
-            };
-            let data = format!("{{\"value\":{}}}", c.values[i]);
-            w.write_to_known_channel(&header, data.as_bytes())?;
+        data.clear();
+        data.push('{');
+        for (k, (c, key)) in rec.channels.iter().zip(&keys).enumerate() {
+            let v = c.values[i];
+            if !v.is_finite() {
+                return Err(mcap::McapError::Io(std::io::Error::new(
+                    std::io::ErrorKind::InvalidData,
+                    format!("{} = {v} at sample {i} has no JSON form", c.name),
+                )));
+            }
+            if k > 0 {
+                data.push(',');
+            }
+            data.push_str(key);
+            data.push(':');
+            json_number(&mut data, v);
         }
+        data.push('}');
+        let ns = ((t - offset) * 1e9).round() as u64;
+        let header = mcap::records::MessageHeader {
+            channel_id: id,
+            sequence: i as u32,
+            log_time: ns,
+            publish_time: ns,
+        };
+        w.write_to_known_channel(&header, data.as_bytes())?;
     }
     w.finish()?;
     Ok(w.into_inner().into_inner())
@@ -165,20 +211,33 @@ mod tests {
         };
         let bytes = encode_mcap(&rec).unwrap();
         assert_eq!(encode_mcap(&rec).unwrap(), bytes, "deterministic");
-        let mut seen: Vec<(String, u64, f64)> = Vec::new();
+        let mut seen: Vec<(u64, serde_json::Value)> = Vec::new();
         for m in mcap::MessageStream::new(&bytes).unwrap() {
             let m = m.unwrap();
-            let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+            assert_eq!(m.channel.topic, MCAP_TOPIC);
             assert_eq!(m.channel.metadata["time_offset_s"], "-0.001");
-            seen.push((
-                m.channel.topic.clone(),
-                m.log_time,
-                v["value"].as_f64().unwrap(),
-            ));
+            assert_eq!(
+                m.channel.metadata["units"],
+                r#"{"force_N":"N","sensor_V":"V"}"#
+            );
+            seen.push((m.log_time, serde_json::from_slice(&m.data).unwrap()));
         }
-        assert_eq!(seen.len(), 6);
-        assert_eq!(seen[0], ("/force_N".into(), 0, 0.5));
-        assert_eq!(seen[3], ("/sensor_V".into(), 1_000_000, 1e-3));
-        assert_eq!(seen[5], ("/sensor_V".into(), 2_000_000, 2e-3));
+        assert_eq!(seen.len(), 3, "one message per time step");
+        assert_eq!(
+            seen[0],
+            (0, serde_json::json!({"force_N": 0.5, "sensor_V": 0.0}))
+        );
+        assert_eq!(
+            seen[2],
+            (
+                2_000_000,
+                serde_json::json!({"force_N": -3.25, "sensor_V": 2e-3})
+            )
+        );
+        // Chunks are compressed.
+        assert!(bytes.windows(3).any(|w| w == b"lz4"));
+        let mut bad = rec.clone();
+        bad.channels[0].values[1] = f64::NAN;
+        assert!(encode_mcap(&bad).is_err(), "NaN has no JSON form");
     }
 }
