@@ -112,7 +112,11 @@ fn run_all(project: &Path) -> (f64, u64, u64) {
         std::thread::sleep(std::time::Duration::from_millis(5));
     }
     let seconds = started.elapsed().as_secs_f64();
-    assert!(child.wait().unwrap().success(), "run all failed in {}", project.display());
+    assert!(
+        child.wait().unwrap().success(),
+        "run all failed in {}",
+        project.display()
+    );
     (seconds, peak, disk_bytes(&project.join("results")))
 }
 
@@ -145,9 +149,17 @@ fn main() {
     .unwrap();
     let mb = |b: u64| b as f64 / 1e6;
     let (t0, m0, d0) = run_all(shipped.path());
-    println!("shipped study:        {t0:6.2} s, peak {:7.1} MB, results {:7.1} MB", mb(m0), mb(d0));
+    println!(
+        "shipped study:        {t0:6.2} s, peak {:7.1} MB, results {:7.1} MB",
+        mb(m0),
+        mb(d0)
+    );
     let (t1, m1, d1) = run_all(long.path());
-    println!("with the long record: {t1:6.2} s, peak {:7.1} MB, results {:7.1} MB", mb(m1), mb(d1));
+    println!(
+        "with the long record: {t1:6.2} s, peak {:7.1} MB, results {:7.1} MB",
+        mb(m1),
+        mb(d1)
+    );
     let input = csv.len() as u64;
     println!(
         "the record: {} samples, {:.1} MB; it added {:.1} MB to results/ ({:.2}× its size; goal ≤ 3×) \

@@ -5,21 +5,53 @@
 //! (polars), figures as PNG and SVG, small values as JSON.
 
 use crate::error::{Error, Result};
+use crate::store::{OutputRecord, Store};
 use polars::prelude::*;
 use serde::Serialize;
 use stages::figure::Figure;
 use stages::table::{Recording, Table, Values};
-use std::io::Cursor;
+use std::collections::BTreeSet;
+use std::io::Write;
 
 /// A stage's output: its typed value and its files.
-#[derive(Debug, Clone, Default)]
+///
+/// Made by [`crate::registry::Context::produce`], each file goes into the
+/// artifact store as soon as it is added and only its record stays, so a
+/// stage with large tables holds one encoded file at a time, not all of
+/// them. [`Produced::new`] keeps the files in memory instead (for tests);
+/// the engine stores them when the stage returns.
+#[derive(Default)]
 pub struct Produced {
     pub(crate) value: Vec<u8>,
+    /// Files not yet stored (no store given).
     pub(crate) files: Vec<(String, Vec<u8>)>,
+    /// Files stored already.
+    pub(crate) stored: Vec<OutputRecord>,
+    names: BTreeSet<String>,
+    store: Option<Store>,
+    /// The first failure to encode or store a file, reported by the engine.
+    pub(crate) failure: Option<Error>,
     /// What the user must hear about a result that is usable but doubtful
     /// (a fit that did not converge, a design unstable through the real
     /// chain); `run --strict` makes them errors.
     pub(crate) warnings: Vec<String>,
+}
+
+fn duplicate(name: &str) -> Error {
+    Error::Artifact {
+        stage: "output",
+        message: format!(
+            "two outputs are named `{name}`; rename the inventory entries or columns \
+             they come from"
+        ),
+    }
+}
+
+fn encoding(name: &str, e: PolarsError) -> Error {
+    Error::Artifact {
+        stage: "output",
+        message: format!("table {name}: {e}"),
+    }
 }
 
 fn json_bytes<T: Serialize>(v: &T) -> Vec<u8> {
@@ -29,61 +61,125 @@ fn json_bytes<T: Serialize>(v: &T) -> Vec<u8> {
 }
 
 impl Produced {
-    /// Starts from the stage's typed value.
+    /// Starts from the stage's typed value; files are kept in memory.
     pub fn new<T: Serialize>(value: &T) -> Self {
         Produced {
             value: serde_json::to_vec(value).expect("stage values serialise to JSON"),
-            files: Vec::new(),
-            warnings: Vec::new(),
+            ..Produced::default()
         }
     }
 
-    /// Adds a warning (shown on every run while the result stands).
-    pub fn warn(mut self, warning: impl Into<String>) -> Self {
-        self.warnings.push(warning.into());
-        self
+    /// Starts from the stage's typed value; files go to `store` as added.
+    pub(crate) fn streaming<T: Serialize>(value: &T, store: Store) -> Self {
+        Produced {
+            store: Some(store),
+            ..Produced::new(value)
+        }
     }
 
-    /// Adds `<name>.csv` and `<name>.parquet`.
+    fn fail(&mut self, e: Error) {
+        self.failure.get_or_insert(e);
+    }
+
+    /// Adds one file, refusing a name already used: one would silently
+    /// replace the other.
+    fn push(&mut self, name: String, bytes: Vec<u8>) {
+        if !self.names.insert(name.clone()) {
+            self.fail(duplicate(&name));
+            return;
+        }
+        match &self.store {
+            None => self.files.push((name, bytes)),
+            Some(store) => match store.put(&bytes) {
+                Ok(hash) => self.stored.push(OutputRecord {
+                    name,
+                    hash,
+                    bytes: bytes.len() as u64,
+                }),
+                Err(e) => self.fail(e),
+            },
+        }
+    }
+
+    /// Adds a file that `write` encodes: streamed into the store when there
+    /// is one, so its bytes are never held whole.
+    fn push_encoded(
+        &mut self,
+        name: String,
+        write: impl FnOnce(&mut dyn Write) -> PolarsResult<()>,
+    ) -> Result<()> {
+        let Some(store) = self.store.clone() else {
+            let mut bytes = Vec::new();
+            write(&mut bytes).map_err(|e| encoding(&name, e))?;
+            self.push(name, bytes);
+            return Ok(());
+        };
+        if !self.names.insert(name.clone()) {
+            self.fail(duplicate(&name));
+            return Ok(());
+        }
+        let (hash, bytes) = store.put_streamed(write)?;
+        self.stored.push(OutputRecord { name, hash, bytes });
+        Ok(())
+    }
+
+    /// Adds `<name>.csv` and `<name>.parquet`, encoded one after the other,
+    /// each straight into the store.
     pub fn table(mut self, table: &Table) -> Result<Self> {
-        let (csv, parquet) = encode_table(table).map_err(|e| Error::Artifact {
-            stage: "output",
-            message: format!("table {}: {e}", table.name),
+        let df = to_frame(table).map_err(|e| encoding(&table.name, e))?;
+        self.push_encoded(format!("{}.csv", table.name), |w| {
+            write_csv(&mut df.clone(), w)
         })?;
-        self.files.push((format!("{}.csv", table.name), csv));
-        self.files
-            .push((format!("{}.parquet", table.name), parquet));
+        self.push_encoded(format!("{}.parquet", table.name), |w| {
+            write_parquet(table, &mut df.clone(), w)
+        })?;
         Ok(self)
     }
 
     /// Adds `<name>.png` and `<name>.svg`.
     pub fn figure(mut self, figure: Figure) -> Self {
-        self.files
-            .push((format!("{}.png", figure.name), figure.png));
-        self.files
-            .push((format!("{}.svg", figure.name), figure.svg.into_bytes()));
+        self.push(format!("{}.png", figure.name), figure.png);
+        self.push(format!("{}.svg", figure.name), figure.svg.into_bytes());
         self
     }
 
-    /// Adds `<name>.mcap`.
+    /// Adds `<name>.mcap`, written straight into the store when there is one.
     pub fn recording(mut self, recording: &Recording) -> Result<Self> {
-        let bytes = stages::table::encode_mcap(recording).map_err(|e| Error::Artifact {
+        let name = format!("{}.mcap", recording.name);
+        let failed = |e: mcap::McapError| Error::Artifact {
             stage: "output",
             message: format!("recording {}: {e}", recording.name),
-        })?;
-        self.files.push((format!("{}.mcap", recording.name), bytes));
+        };
+        let Some(store) = self.store.clone() else {
+            let bytes = stages::table::encode_mcap(recording).map_err(failed)?;
+            self.push(name, bytes);
+            return Ok(self);
+        };
+        if !self.names.insert(name.clone()) {
+            self.fail(duplicate(&name));
+            return Ok(self);
+        }
+        let (hash, bytes) =
+            store.put_seekable(|out| stages::table::write_mcap(recording, out).map_err(failed))?;
+        self.stored.push(OutputRecord { name, hash, bytes });
         Ok(self)
     }
 
     /// Adds a file of bytes a stage encoded itself (`.npy`, `.mat`).
     pub fn file(mut self, name: &str, bytes: Vec<u8>) -> Self {
-        self.files.push((name.to_owned(), bytes));
+        self.push(name.to_owned(), bytes);
         self
     }
 
     /// Adds `<name>.json`, pretty-printed.
     pub fn json<T: Serialize>(mut self, name: &str, v: &T) -> Self {
-        self.files.push((format!("{name}.json"), json_bytes(v)));
+        self.push(format!("{name}.json"), json_bytes(v));
+        self
+    }
+
+    /// Adds a warning (shown on every run while the result stands).
+    pub fn warn(mut self, warning: impl Into<String>) -> Self {
+        self.warnings.push(warning.into());
         self
     }
 }
@@ -105,33 +201,59 @@ fn to_frame(table: &Table) -> PolarsResult<DataFrame> {
     DataFrame::new(table.height(), columns)
 }
 
-/// CSV and Parquet bytes of a table. The Parquet file carries the units as
-/// file metadata `units` (a JSON object column → unit), so they travel with
-/// the numbers.
-pub fn encode_table(table: &Table) -> PolarsResult<(Vec<u8>, Vec<u8>)> {
-    let mut df = to_frame(table)?;
-    let mut csv = Vec::new();
-    CsvWriter::new(&mut csv)
-        .include_header(true)
-        .finish(&mut df)?;
+fn write_csv(df: &mut DataFrame, w: &mut dyn Write) -> PolarsResult<()> {
+    CsvWriter::new(w).include_header(true).finish(df)
+}
+
+/// Parquet with the units as file metadata `units` (a JSON object column →
+/// unit), so they travel with the numbers.
+fn write_parquet(table: &Table, df: &mut DataFrame, w: &mut dyn Write) -> PolarsResult<()> {
     let units: serde_json::Map<String, serde_json::Value> = table
         .columns
         .iter()
         .filter_map(|c| Some((c.name.clone(), c.unit.clone()?.into())))
         .collect();
-    let mut parquet = Cursor::new(Vec::new());
-    ParquetWriter::new(&mut parquet)
+    ParquetWriter::new(w)
         .with_key_value_metadata(Some(KeyValueMetadata::from_static(vec![(
             "units".to_owned(),
             serde_json::Value::Object(units).to_string(),
         )])))
-        .finish(&mut df)?;
-    Ok((csv, parquet.into_inner()))
+        .finish(df)?;
+    Ok(())
+}
+
+/// CSV and Parquet bytes of a table.
+pub fn encode_table(table: &Table) -> PolarsResult<(Vec<u8>, Vec<u8>)> {
+    let mut df = to_frame(table)?;
+    let (mut csv, mut parquet) = (Vec::new(), Vec::new());
+    write_csv(&mut df, &mut csv)?;
+    write_parquet(table, &mut df, &mut parquet)?;
+    Ok((csv, parquet))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn two_outputs_of_one_name_are_refused_not_overwritten() {
+        let p = Produced::new(&0)
+            .file("tip.svg", b"one".to_vec())
+            .file("tip.svg", b"two".to_vec());
+        let e = p.failure.expect("refused").to_string();
+        assert!(e.contains("two outputs are named `tip.svg`"), "{e}");
+        assert_eq!(p.files, [("tip.svg".to_owned(), b"one".to_vec())]);
+    }
+
+    #[test]
+    fn streamed_outputs_are_in_the_store_when_added() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(dir.path()).unwrap();
+        let p = Produced::streaming(&0, store.clone()).file("a.txt", b"alpha".to_vec());
+        assert!(p.files.is_empty());
+        assert_eq!(p.stored.len(), 1);
+        assert_eq!(store.get(&p.stored[0].hash).unwrap(), b"alpha");
+    }
 
     #[test]
     fn tables_encode_with_units_and_empty_cells() {
@@ -148,7 +270,7 @@ mod tests {
             String::from_utf8(csv).unwrap(),
             "mode,omega_rad_s,analytic_rad_s\n1,72.5,72.5\n2,454.6,\n"
         );
-        let back = ParquetReader::new(Cursor::new(parquet.clone()))
+        let back = ParquetReader::new(std::io::Cursor::new(parquet.clone()))
             .finish()
             .unwrap();
         assert_eq!(back.shape(), (2, 3));

@@ -43,6 +43,8 @@ pub enum Reason {
         path: String,
     },
     UpstreamChanged(String),
+    /// The files of an upstream stage the stage reads changed.
+    UpstreamFilesChanged(String),
     /// The upstream stages that are stale, in declaration order.
     UpstreamStale(Vec<String>),
     Corrupted(String),
@@ -65,6 +67,7 @@ impl fmt::Display for Reason {
                 write!(f, "raw file missing: {path} (from `{key}`)")
             }
             Reason::UpstreamChanged(s) => write!(f, "upstream result changed: {s}"),
+            Reason::UpstreamFilesChanged(s) => write!(f, "upstream files changed: {s}"),
             Reason::UpstreamStale(s) if s.len() == 1 => {
                 write!(f, "upstream stage is stale: {}", s[0])
             }
@@ -185,12 +188,22 @@ pub fn topological_order(stages: &[Stage]) -> Result<Vec<usize>> {
 struct Inputs {
     params: serde_json::Value,
     upstream: BTreeMap<String, Hash>,
+    /// For each stage of `reads_files`: its files by name, and the digest
+    /// of that list that joins the key.
+    files: BTreeMap<String, (BTreeMap<String, Hash>, Hash)>,
     raw: BTreeMap<String, Hash>,
     raw_bytes: BTreeMap<String, Vec<u8>>,
     missing: Vec<RawInput>,
 }
 
 impl Inputs {
+    fn file_digests(&self) -> BTreeMap<String, Hash> {
+        self.files
+            .iter()
+            .map(|(s, (_, digest))| (s.clone(), digest.clone()))
+            .collect()
+    }
+
     fn key(&self, stage: &Stage) -> Hash {
         let doc = serde_json::json!({
             "stage": stage.name,
@@ -199,6 +212,12 @@ impl Inputs {
             "upstream": self.upstream,
             "raw": self.raw,
         });
+        if self.files.is_empty() {
+            // Keys of stages that read no upstream files stay as they were.
+            return hash_bytes(doc.to_string().as_bytes());
+        }
+        let mut doc = doc;
+        doc["upstream_files"] = serde_json::to_value(self.file_digests()).expect("hashes");
         hash_bytes(doc.to_string().as_bytes())
     }
 }
@@ -258,9 +277,21 @@ impl<'a> Engine<'a> {
     }
 
     fn inputs(&self, stage: &Stage, upstream: BTreeMap<String, Hash>) -> Inputs {
+        let files = stage
+            .reads_files
+            .iter()
+            .filter_map(|&u| {
+                let m = self.store.manifest(u).ok().flatten()?;
+                let names: BTreeMap<String, Hash> =
+                    m.outputs.into_iter().map(|o| (o.name, o.hash)).collect();
+                let digest = hash_bytes(&serde_json::to_vec(&names).expect("hashes"));
+                Some((u.to_owned(), (names, digest)))
+            })
+            .collect();
         let mut inputs = Inputs {
             params: self.config.sections(stage.params),
             upstream,
+            files,
             raw: BTreeMap::new(),
             raw_bytes: BTreeMap::new(),
             missing: Vec::new(),
@@ -343,6 +374,12 @@ impl<'a> Engine<'a> {
         for (up, hash) in &inputs.upstream {
             if manifest.upstream.get(up) != Some(hash) {
                 reasons.push(Reason::UpstreamChanged(up.clone()));
+            }
+        }
+        for (up, digest) in inputs.file_digests() {
+            let changed = manifest.upstream_files.get(&up) != Some(&digest);
+            if changed && !reasons.contains(&Reason::UpstreamChanged(up.clone())) {
+                reasons.push(Reason::UpstreamFilesChanged(up));
             }
         }
         if reasons.is_empty() {
@@ -537,7 +574,7 @@ impl<'a> Engine<'a> {
             .iter()
             .map(|u| (u.to_string(), values[u].clone()))
             .collect();
-        let inputs = self.inputs(stage, upstream);
+        let mut inputs = self.inputs(stage, upstream);
         if let Some(r) = inputs.missing.first() {
             return Err(Error::Raw {
                 stage: stage.name,
@@ -583,12 +620,23 @@ impl<'a> Engine<'a> {
                 raw: m.raw.into_iter().collect(),
             })
             .collect();
+        let files = inputs
+            .files
+            .iter()
+            .flat_map(|(s, (names, _))| {
+                names
+                    .iter()
+                    .map(move |(n, h)| ((s.clone(), n.clone()), h.clone()))
+            })
+            .collect();
         let ctx = Context {
             stage: stage.name,
             config: &self.config.config,
             config_hash: self.config.hash(),
             upstream: upstream_values,
-            raw: inputs.raw_bytes.clone(),
+            files,
+            store: &self.store,
+            raw: std::mem::take(&mut inputs.raw_bytes),
             provenance,
         };
         let spinner = crate::progress::Spinner::start(stage.name);
@@ -596,10 +644,18 @@ impl<'a> Engine<'a> {
         let produced = (stage.run)(&ctx);
         let seconds = started.elapsed().as_secs_f64();
         drop(spinner);
-        let produced = produced?;
-        check_unique_names(stage.name, &produced.files)?;
+        let mut produced = produced?;
+        if let Some(e) = produced.failure.take() {
+            return Err(match e {
+                Error::Artifact { message, .. } => Error::Artifact {
+                    stage: stage.name,
+                    message,
+                },
+                e => e,
+            });
+        }
         let value = self.store.put(&produced.value)?;
-        let mut outputs = Vec::new();
+        let mut outputs = std::mem::take(&mut produced.stored);
         for (name, bytes) in &produced.files {
             outputs.push(OutputRecord {
                 name: name.clone(),
@@ -607,11 +663,13 @@ impl<'a> Engine<'a> {
                 bytes: bytes.len() as u64,
             });
         }
+        let upstream_files = inputs.file_digests();
         let manifest = Manifest {
             stage: stage.name.to_owned(),
             version: stage.version,
             key: inputs.key(stage),
             params: inputs.params,
+            upstream_files,
             upstream: inputs.upstream,
             raw: inputs.raw,
             value: value.clone(),
@@ -622,12 +680,14 @@ impl<'a> Engine<'a> {
                 .duration_since(std::time::UNIX_EPOCH)
                 .map_or(0, |d| d.as_secs()),
         };
+        // The inputs' bytes are not needed to publish: free them first.
+        drop((ctx, produced));
         self.store.write_manifest(&manifest)?;
         self.store.publish(&manifest)?;
         let report = StageReport {
             stage: stage.name,
             outcome: Outcome::Computed { seconds, reasons },
-            warnings: produced.warnings,
+            warnings: manifest.warnings.clone(),
         };
         Ok((report, value))
     }
@@ -659,24 +719,6 @@ impl<'a> Engine<'a> {
         }
         Ok((files, bytes))
     }
-}
-
-/// Refuses a stage's outputs when two share a name: one would silently
-/// replace the other.
-fn check_unique_names(stage: &'static str, files: &[(String, Vec<u8>)]) -> Result<()> {
-    let mut seen = BTreeSet::new();
-    for (name, _) in files {
-        if !seen.insert(name.as_str()) {
-            return Err(Error::Artifact {
-                stage,
-                message: format!(
-                    "two of its outputs are named `{name}`; rename the inventory \
-                     entries or columns they come from"
-                ),
-            });
-        }
-    }
-    Ok(())
 }
 
 /// `path` with every link resolved, for a path that may not exist yet: the
@@ -775,6 +817,7 @@ mod tests {
             version: 1,
             about: "",
             upstream,
+            reads_files: &[],
             params: &[],
             raw_inputs: no_raw,
             run: nothing,
@@ -856,6 +899,68 @@ mod tests {
         );
         assert_eq!(value("right"), "true");
         assert_eq!(value("both"), "[2,1]");
+    }
+
+    static EDITION: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+    /// The same value every time, and a file that changes with `EDITION`.
+    fn figure_maker(_: &Context) -> Result<Produced> {
+        let edition = EDITION.load(std::sync::atomic::Ordering::SeqCst);
+        Ok(Produced::new(&0).file("figure.svg", format!("<svg>{edition}</svg>").into_bytes()))
+    }
+    fn figure_reader(ctx: &Context) -> Result<Produced> {
+        let svg = ctx.file("maker", "figure.svg")?;
+        Ok(Produced::new(&String::from_utf8(svg).unwrap()))
+    }
+
+    #[test]
+    fn a_changed_upstream_file_reaches_the_stages_that_read_it() {
+        let stages = [
+            Stage {
+                run: figure_maker,
+                ..toy("maker", &[])
+            },
+            Stage {
+                run: figure_reader,
+                reads_files: &["maker"],
+                ..toy("reader", &["maker"])
+            },
+            toy("bystander", &["maker"]),
+        ];
+        let dir = tempfile::tempdir().unwrap();
+        let config = beam_config();
+        let engine = toy_engine(&stages, &config, dir.path());
+        engine.run(&RunOptions::default(), &|_| {}).unwrap();
+        EDITION.store(1, std::sync::atomic::Ordering::SeqCst);
+        let forced = RunOptions {
+            targets: vec!["maker".into()],
+            force: true,
+            downstream: true,
+        };
+        let reports = engine.run(&forced, &|_| {}).unwrap();
+        let outcome = |name: &str| {
+            reports
+                .iter()
+                .find(|r| r.stage == name)
+                .map(|r| r.outcome.clone())
+                .unwrap()
+        };
+        // The maker's value did not change: only the stage that reads its
+        // files runs again, and says why.
+        assert_eq!(
+            outcome("reader"),
+            Outcome::Computed {
+                seconds: match outcome("reader") {
+                    Outcome::Computed { seconds, .. } => seconds,
+                    other => panic!("{other:?}"),
+                },
+                reasons: vec![Reason::UpstreamFilesChanged("maker".into())],
+            }
+        );
+        assert!(matches!(outcome("bystander"), Outcome::Fresh { .. }));
+        let m = engine.store().manifest("reader").unwrap().unwrap();
+        let value = engine.store().get(&m.value).unwrap();
+        assert_eq!(value, br#""<svg>1</svg>""#);
     }
 
     #[test]

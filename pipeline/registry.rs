@@ -34,6 +34,10 @@ pub struct Stage {
     pub version: u32,
     pub about: &'static str,
     pub upstream: &'static [&'static str],
+    /// Upstream stages whose published files (not only their values) the
+    /// stage reads through [`Context::file`]: their files' hashes join its
+    /// cache key, so a changed figure upstream reaches it.
+    pub reads_files: &'static [&'static str],
     /// Config sections (`beam`) or single keys (`beam.length_m`) the stage
     /// reads: its params, hashed into its cache key.
     pub params: &'static [&'static str],
@@ -49,6 +53,9 @@ pub struct Context<'a> {
     /// BLAKE3 of the canonical config.
     pub config_hash: String,
     pub(crate) upstream: BTreeMap<&'static str, Vec<u8>>,
+    /// The files of the `reads_files` stages: (stage, name) → object hash.
+    pub(crate) files: BTreeMap<(String, String), crate::store::Hash>,
+    pub(crate) store: &'a crate::store::Store,
     pub(crate) raw: BTreeMap<String, Vec<u8>>,
     /// Every stage's last computation as its manifest records it, in
     /// declaration order (for the report's provenance).
@@ -81,6 +88,31 @@ impl Context<'_> {
                 self.stage
             )
         })
+    }
+
+    /// The bytes of file `name` of upstream stage `stage`, checked against
+    /// its hash; the stage must declare `stage` in `reads_files`.
+    pub fn file(&self, stage: &str, name: &str) -> Result<Vec<u8>> {
+        let hash = self
+            .files
+            .get(&(stage.to_owned(), name.to_owned()))
+            .ok_or_else(|| Error::Artifact {
+                stage: self.stage,
+                message: format!(
+                    "reads `{stage}/{name}`, which `{stage}` did not write or which the \
+                     stage does not declare in reads_files"
+                ),
+            })?;
+        self.store.get(hash).map_err(|p| Error::Artifact {
+            stage: self.stage,
+            message: format!("the file `{stage}/{name}` is {p:?} in the cache"),
+        })
+    }
+
+    /// The stage's output, starting from its typed value: files added to it
+    /// go to the artifact store as they are added.
+    pub fn produce<T: serde::Serialize>(&self, value: &T) -> Produced {
+        Produced::streaming(value, self.store.clone())
     }
 
     /// Where every stage's current result came from.
@@ -126,7 +158,7 @@ fn run_fem(ctx: &Context) -> Result<Produced> {
         mass_per_length_kg_m: model.beam.mass_per_length,
         mass_kg: model.beam.mass_per_length * model.beam.config.length_m,
     };
-    Ok(Produced::new(&model).json("summary", &summary))
+    Ok(ctx.produce(&model).json("summary", &summary))
 }
 
 fn run_modal(ctx: &Context) -> Result<Produced> {
@@ -142,7 +174,7 @@ fn run_modal(ctx: &Context) -> Result<Produced> {
         "omega_rad_s": modes.omega,
         "freq_hz": modes.frequencies_hz(),
     });
-    Produced::new(&modes)
+    ctx.produce(&modes)
         .json("summary", &summary)
         .table(&modal::frequency_table(&model, &modes))?
         .table(&shapes)
@@ -179,7 +211,7 @@ fn run_hammer(ctx: &Context) -> Result<Produced> {
         .iter()
         .map(|h| ctx.check(hammer::read(h, ctx.raw(&h.file))))
         .collect::<Result<Vec<_>>>()?;
-    let mut produced = Produced::new(&records);
+    let mut produced = ctx.produce(&records);
     let mut summary = Vec::new();
     for r in &records {
         let name = output_stem(&r.file);
@@ -233,7 +265,7 @@ fn run_response(ctx: &Context) -> Result<Produced> {
         .iter()
         .map(|r| ctx.check(response::read(r, &|f: &str| ctx.raw(f).to_vec())))
         .collect::<Result<Vec<_>>>()?;
-    let mut produced = Produced::new(&responses);
+    let mut produced = ctx.produce(&responses);
     let mut summary = Vec::new();
     for r in &responses {
         let name = output_stem(&r.file);
@@ -312,7 +344,7 @@ fn run_damping(ctx: &Context) -> Result<Produced> {
         files: &fit.files,
         peaks: &fit.peaks,
     };
-    let mut produced = Produced::new(&fit).json("summary", &summary);
+    let mut produced = ctx.produce(&fit).json("summary", &summary);
     if !fit.converged {
         produced = produced.warn(format!(
             "the damping fit did not converge in {} iteration{} (damping.max_iterations; \
@@ -360,8 +392,9 @@ fn run_duhamel(ctx: &Context) -> Result<Produced> {
         .map(|r| ctx.check(duhamel::simulate(&hm, r, cfg)))
         .collect::<Result<Vec<_>>>()?;
     let summary: Vec<duhamel::SimulationSummary> = sims.iter().map(|s| s.summary()).collect();
-    // The full simulations, histories and all, so the report can draw them.
-    let mut produced = Produced::new(&sims).json("simulations", &summary);
+    // The value is the summaries: the histories are in the tables and the
+    // figures, which the report embeds as they are (`reads_files`).
+    let mut produced = ctx.produce(&summary).json("simulations", &summary);
     for s in &sims {
         let name = output_stem(&s.file);
         produced = produced
@@ -444,7 +477,8 @@ fn run_model(ctx: &Context) -> Result<Produced> {
             .collect(),
         damping_ratios: l.modes.iter().map(|m| m.zeta).collect(),
     };
-    Ok(Produced::new(&(l.clone(), scale))
+    Ok(ctx
+        .produce(&(l.clone(), scale))
         .file("M.npy", stages::export::npy(&m))
         .file("K.npy", stages::export::npy(&k))
         .file("D.npy", stages::export::npy(&d))
@@ -484,7 +518,8 @@ fn run_gains(ctx: &Context) -> Result<Produced> {
         "loop_scale": gains.loop_scale,
         "designs": matrices,
     });
-    Ok(Produced::new(&gains)
+    Ok(ctx
+        .produce(&gains)
         .table(&gains.table())?
         .json("gains", &detail)
         .json("summary", &gains.rows()))
@@ -510,7 +545,7 @@ fn run_closed_loop(ctx: &Context) -> Result<Produced> {
             })
         })
         .collect();
-    let mut produced = Produced::new(&loops);
+    let mut produced = ctx.produce(&loops);
     for d in &loops.designs {
         if let Some(chain) = d.chain.as_ref().filter(|c| !c.stable) {
             produced = produced.warn(unstable_through_chain(
@@ -533,7 +568,8 @@ fn run_closed_loop(ctx: &Context) -> Result<Produced> {
 fn run_dynamic(ctx: &Context) -> Result<Produced> {
     let c = ctx.config;
     if !c.dynamic.enabled {
-        return Ok(Produced::new(&None::<dynamic::Comparison>)
+        return Ok(ctx
+            .produce(&None::<dynamic::Comparison>)
             .json("summary", &serde_json::json!({ "enabled": false })));
     }
     let gains: design::Gains = ctx.upstream("gains")?;
@@ -586,7 +622,7 @@ fn run_dynamic(ctx: &Context) -> Result<Produced> {
         "optimal": design(&cmp.optimal),
     });
     let fig = ctx.check(figure::render("dynamic_comparison", &cmp.chart()))?;
-    let mut produced = Produced::new(&Some(&cmp));
+    let mut produced = ctx.produce(&Some(&cmp));
     let checks = [
         ("the static gain", cmp.static_through_chain.as_ref()),
         (
@@ -620,6 +656,38 @@ fn run_dynamic(ctx: &Context) -> Result<Produced> {
         .json("summary", &summary)
         .file("controller.mat", mat)
         .figure(fig))
+}
+
+/// The `duhamel` stage's figures of each record, for the report: Figures
+/// 5-2 and 5-3 and each recorded response against the simulation, by the
+/// names [`run_duhamel`] gave them.
+fn simulation_figures(
+    ctx: &Context,
+    sims: &[duhamel::SimulationSummary],
+) -> Result<Vec<(String, String, String)>> {
+    let mut figures = Vec::new();
+    for (i, s) in sims.iter().enumerate() {
+        let name = output_stem(&s.file);
+        let mut wanted = vec![
+            (format!("force_{name}"), format!("Figure 5-2: {}", s.file)),
+            (format!("tip_{name}"), format!("Figure 5-3: {}", s.file)),
+        ];
+        for c in &s.comparisons {
+            wanted.push((
+                format!("response_{}_{name}", output_stem(&c.column)),
+                format!("{}: {} measured and simulated", s.file, c.column),
+            ));
+        }
+        for (j, (file, caption)) in wanted.into_iter().enumerate() {
+            let svg = ctx.file("duhamel", &format!("{file}.svg"))?;
+            let svg = String::from_utf8(svg).map_err(|e| Error::Artifact {
+                stage: ctx.stage,
+                message: format!("duhamel/{file}.svg is not UTF-8: {e}"),
+            })?;
+            figures.push((format!("simulation_{i}_{j}"), caption, svg));
+        }
+    }
+    Ok(figures)
 }
 
 /// The warning for a design whose loop through the sensor chain is unstable.
@@ -657,7 +725,8 @@ fn run_placement(ctx: &Context) -> Result<Produced> {
         "patch_length_m": p.patch_length_m,
     });
     let fig = ctx.check(figure::render("gramian_trace", &p.chart()))?;
-    Ok(Produced::new(&p)
+    Ok(ctx
+        .produce(&p)
         .table(&p.table())?
         .json("placement", &summary)
         .figure(fig))
@@ -691,7 +760,7 @@ fn run_validate(ctx: &Context) -> Result<Produced> {
             })
         })
         .collect();
-    let mut produced = Produced::new(&v).json("summary", &summary);
+    let mut produced = ctx.produce(&v).json("summary", &summary);
     for m in &v.measurements {
         let name = format!("validation_{}", output_stem(&m.file));
         produced = produced
@@ -723,7 +792,8 @@ fn run_report(ctx: &Context) -> Result<Produced> {
     let model: FemModel = ctx.upstream("fem")?;
     let modes: ModalAnalysis = ctx.upstream("modal")?;
     let placement: stages::placement::Placement = ctx.upstream("placement")?;
-    let sims: Vec<duhamel::Simulation> = ctx.upstream("duhamel")?;
+    let sims: Vec<duhamel::SimulationSummary> = ctx.upstream("duhamel")?;
+    let simulation_figures = simulation_figures(ctx, &sims)?;
     let fit: DampingFit = ctx.upstream("damping")?;
     let gains: design::Gains = ctx.upstream("gains")?;
     let loops: closed_loop::ClosedLoops = ctx.upstream("closed_loop")?;
@@ -824,7 +894,7 @@ fn run_report(ctx: &Context) -> Result<Produced> {
         figure_modes: c.modal.figure_modes,
         placement: &placement,
         simulations: &sims,
-        figure_s: c.duhamel.figure_s,
+        simulation_figures,
         fit: &fit,
         gains: &gains,
         loops: &loops,
@@ -835,7 +905,8 @@ fn run_report(ctx: &Context) -> Result<Produced> {
         dynamic_timing,
         provenance: ctx.provenance().to_vec(),
     }))?;
-    let mut produced = Produced::new(&r.figures.len())
+    let mut produced = ctx
+        .produce(&r.figures.len())
         .file("index.html", r.html.into_bytes())
         .file("report.md", r.markdown.into_bytes());
     for f in r.figures {
@@ -851,6 +922,7 @@ pub static STAGES: &[Stage] = &[
         version: 1,
         about: "cubic B-spline Galerkin model: mass and stiffness matrices (paper §2)",
         upstream: &[],
+        reads_files: &[],
         params: &["beam"],
         raw_inputs: no_raw,
         run: run_fem,
@@ -860,6 +932,7 @@ pub static STAGES: &[Stage] = &[
         version: 1,
         about: "natural frequencies and mode shapes, Table I and Figure 2-4 (paper §3)",
         upstream: &["fem"],
+        reads_files: &[],
         params: &["modal"],
         raw_inputs: no_raw,
         run: run_modal,
@@ -869,6 +942,7 @@ pub static STAGES: &[Stage] = &[
         version: 1,
         about: "impact-hammer force records from the lab's CSV files (paper §5.3)",
         upstream: &[],
+        reads_files: &[],
         params: &["hammer", "beam.length_m"],
         raw_inputs: hammer_files,
         run: run_hammer,
@@ -878,6 +952,7 @@ pub static STAGES: &[Stage] = &[
         version: 1,
         about: "analyzer frequency responses: HP SDF, HP ASCII, UFF 58/58b, CSV (paper §7, §9)",
         upstream: &[],
+        reads_files: &[],
         params: &["response"],
         raw_inputs: response_files,
         run: run_response,
@@ -887,6 +962,7 @@ pub static STAGES: &[Stage] = &[
         version: 3,
         about: "Rayleigh damping fitted to the measured open loop, Figure 7-1 (paper §7)",
         upstream: &["fem", "modal", "response"],
+        reads_files: &[],
         params: &["damping", "piezo", "sensor_chain"],
         raw_inputs: no_raw,
         run: run_damping,
@@ -896,6 +972,7 @@ pub static STAGES: &[Stage] = &[
         version: 2,
         about: "hammer tests simulated by exact Duhamel superposition, Figures 5-2 and 5-3 (paper §5-6)",
         upstream: &["fem", "modal", "hammer", "damping"],
+        reads_files: &[],
         params: &["duhamel", "piezo", "damping.patches_in_model"],
         raw_inputs: no_raw,
         run: run_duhamel,
@@ -905,6 +982,7 @@ pub static STAGES: &[Stage] = &[
         version: 1,
         about: "the damped loop of the fit in modal coordinates, exported as .npy and .mat (paper §8)",
         upstream: &["fem", "modal", "damping"],
+        reads_files: &[],
         params: &["piezo", "sensor_chain", "damping.patches_in_model"],
         raw_inputs: no_raw,
         run: run_model,
@@ -914,6 +992,7 @@ pub static STAGES: &[Stage] = &[
         version: 1,
         about: "the H∞ bound, static gains for each γ and the certified true norms (paper §8)",
         upstream: &["model"],
+        reads_files: &[],
         params: &["gains"],
         raw_inputs: no_raw,
         run: run_gains,
@@ -923,6 +1002,7 @@ pub static STAGES: &[Stage] = &[
         version: 1,
         about: "closed-loop responses of every design, ideal and through the sensor chain, Figures 8-1..8-3 (paper §8-9)",
         upstream: &["gains"],
+        reads_files: &[],
         params: &["closed_loop", "sensor_chain"],
         raw_inputs: no_raw,
         run: run_closed_loop,
@@ -932,6 +1012,7 @@ pub static STAGES: &[Stage] = &[
         version: 2,
         about: "the observer-based H∞ controller (DGKF) against the static gain, Figure 8-4 (paper §8.3)",
         upstream: &["gains"],
+        reads_files: &[],
         params: &["dynamic", "closed_loop", "sensor_chain"],
         raw_inputs: no_raw,
         run: run_dynamic,
@@ -941,6 +1022,7 @@ pub static STAGES: &[Stage] = &[
         version: 1,
         about: "controllability Gramian trace against the pair's centre, Figure 4-1 (paper §4.2)",
         upstream: &["fem", "modal", "damping"],
+        reads_files: &[],
         params: &["placement", "piezo"],
         raw_inputs: no_raw,
         run: run_placement,
@@ -950,6 +1032,7 @@ pub static STAGES: &[Stage] = &[
         version: 1,
         about: "the model closed by the applied gain against every measured response, Figures 9-7 and 9-8 (paper §9)",
         upstream: &["model", "response"],
+        reads_files: &[],
         params: &["sensor_chain", "gains.reductions"],
         raw_inputs: no_raw,
         run: run_validate,
@@ -969,7 +1052,8 @@ pub static STAGES: &[Stage] = &[
             "dynamic",
             "validate",
         ],
-        params: &["modal.figure_modes", "duhamel.figure_s", "dynamic"],
+        reads_files: &["duhamel"],
+        params: &["modal.figure_modes", "dynamic"],
         raw_inputs: no_raw,
         run: run_report,
     },

@@ -30,6 +30,14 @@ pub fn hash_bytes(bytes: &[u8]) -> Hash {
     blake3::hash(bytes).to_hex().to_string()
 }
 
+/// The hash of the file at `path`, read in pieces: a large artifact is
+/// never held in memory to be checked.
+pub fn hash_file(path: &Path) -> std::io::Result<Hash> {
+    let mut hasher = blake3::Hasher::new();
+    hasher.update_reader(fs::File::open(path)?)?;
+    Ok(hasher.finalize().to_hex().to_string())
+}
+
 /// One published output of a stage.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct OutputRecord {
@@ -50,6 +58,10 @@ pub struct Manifest {
     pub params: serde_json::Value,
     /// Upstream stage → hash of its result value.
     pub upstream: BTreeMap<String, Hash>,
+    /// Upstream stage whose files the stage reads → hash of its file list
+    /// (names and hashes).
+    #[serde(default)]
+    pub upstream_files: BTreeMap<String, Hash>,
     /// Raw file (relative to the raw-data directory) → hash of its bytes.
     pub raw: BTreeMap<String, Hash>,
     /// Hash of the stage's typed result (what downstream stages read).
@@ -149,6 +161,7 @@ pub enum ObjectProblem {
     Corrupted,
 }
 
+#[derive(Debug, Clone)]
 pub struct Store {
     results: PathBuf,
     cache: PathBuf,
@@ -181,6 +194,30 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     if let Err(e) = result {
         let _ = fs::remove_file(&tmp);
         return Err(Error::io(path, "write", e));
+    }
+    Ok(())
+}
+
+/// Copies `from` to `to` as [`write_atomic`] writes: a temporary file in
+/// the target's directory, flushed, then renamed over it; streamed, never
+/// read whole.
+fn copy_atomic(from: &Path, to: &Path) -> Result<()> {
+    let dir = to.parent().expect("artifact paths have a parent");
+    fs::create_dir_all(dir).map_err(|e| Error::io(dir, "create directory", e))?;
+    let n = TMP_COUNTER.fetch_add(1, Ordering::Relaxed);
+    let name = to
+        .file_name()
+        .and_then(|n| n.to_str())
+        .unwrap_or("artifact");
+    let tmp = dir.join(format!(".{name}.tmp-{}-{n}", std::process::id()));
+    let result = (|| {
+        fs::copy(from, &tmp)?;
+        fs::File::open(&tmp)?.sync_all()?;
+        fs::rename(&tmp, to)
+    })();
+    if let Err(e) = result {
+        let _ = fs::remove_file(&tmp);
+        return Err(Error::io(to, "write", e));
     }
     Ok(())
 }
@@ -245,6 +282,103 @@ impl Store {
         Ok(hash)
     }
 
+    /// Stores what `write` writes, streamed to a temporary file while it is
+    /// hashed, so a large artifact is never held in memory whole; returns
+    /// its hash and length. Idempotent, as [`Store::put`].
+    pub fn put_streamed<E: std::fmt::Display>(
+        &self,
+        write: impl FnOnce(&mut dyn Write) -> std::result::Result<(), E>,
+    ) -> Result<(Hash, u64)> {
+        /// Writes through to the file and the hash at once.
+        struct Tee<'a> {
+            file: std::io::BufWriter<&'a fs::File>,
+            hasher: blake3::Hasher,
+            len: u64,
+        }
+        impl Write for Tee<'_> {
+            fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+                let n = self.file.write(buf)?;
+                self.hasher.update(&buf[..n]);
+                self.len += n as u64;
+                Ok(n)
+            }
+            fn flush(&mut self) -> std::io::Result<()> {
+                self.file.flush()
+            }
+        }
+        let dir = self.cache.join("objects");
+        let n = TMP_COUNTER.fetch_add(1, Ordering::Relaxed);
+        let tmp = dir.join(format!(".stream.tmp-{}-{n}", std::process::id()));
+        let file = fs::File::create(&tmp).map_err(|e| Error::io(&tmp, "create", e))?;
+        let mut tee = Tee {
+            file: std::io::BufWriter::new(&file),
+            hasher: blake3::Hasher::new(),
+            len: 0,
+        };
+        let written = write(&mut tee)
+            .map_err(|e| e.to_string())
+            .and_then(|()| tee.file.flush().map_err(|e| e.to_string()));
+        let (hash, len) = (tee.hasher.finalize().to_hex().to_string(), tee.len);
+        drop(tee);
+        let placed = written.and_then(|()| {
+            let path = self.object_path(&hash);
+            if self.check(&hash).is_ok() {
+                return fs::remove_file(&tmp).map_err(|e| e.to_string());
+            }
+            file.sync_all().map_err(|e| e.to_string())?;
+            fs::create_dir_all(path.parent().expect("objects have a directory"))
+                .map_err(|e| e.to_string())?;
+            fs::rename(&tmp, &path).map_err(|e| e.to_string())
+        });
+        match placed {
+            Ok(()) => Ok((hash, len)),
+            Err(message) => {
+                let _ = fs::remove_file(&tmp);
+                Err(Error::Cache {
+                    path: tmp,
+                    message: format!("cannot store an artifact: {message}"),
+                })
+            }
+        }
+    }
+
+    /// Stores what `write` writes into a file it may seek in (an MCAP
+    /// writer goes back to fill in lengths): written to a temporary file,
+    /// then hashed from disk and renamed into place. Returns hash and length.
+    pub fn put_seekable<E: std::fmt::Display>(
+        &self,
+        write: impl FnOnce(&mut std::io::BufWriter<fs::File>) -> std::result::Result<(), E>,
+    ) -> Result<(Hash, u64)> {
+        let dir = self.cache.join("objects");
+        let n = TMP_COUNTER.fetch_add(1, Ordering::Relaxed);
+        let tmp = dir.join(format!(".seekable.tmp-{}-{n}", std::process::id()));
+        let placed = (|| -> std::result::Result<(Hash, u64), String> {
+            let file = fs::File::create(&tmp).map_err(|e| e.to_string())?;
+            let mut out = std::io::BufWriter::new(file);
+            write(&mut out).map_err(|e| e.to_string())?;
+            let file = out.into_inner().map_err(|e| e.to_string())?;
+            file.sync_all().map_err(|e| e.to_string())?;
+            let len = file.metadata().map_err(|e| e.to_string())?.len();
+            let hash = hash_file(&tmp).map_err(|e| e.to_string())?;
+            if self.check(&hash).is_ok() {
+                fs::remove_file(&tmp).map_err(|e| e.to_string())?;
+            } else {
+                let path = self.object_path(&hash);
+                fs::create_dir_all(path.parent().expect("objects have a directory"))
+                    .map_err(|e| e.to_string())?;
+                fs::rename(&tmp, &path).map_err(|e| e.to_string())?;
+            }
+            Ok((hash, len))
+        })();
+        placed.map_err(|message| {
+            let _ = fs::remove_file(&tmp);
+            Error::Cache {
+                path: tmp.clone(),
+                message: format!("cannot store an artifact: {message}"),
+            }
+        })
+    }
+
     /// The bytes of object `hash`, checked against it.
     pub fn get(&self, hash: &str) -> std::result::Result<Vec<u8>, ObjectProblem> {
         let bytes = fs::read(self.object_path(hash)).map_err(|_| ObjectProblem::Missing)?;
@@ -260,7 +394,11 @@ impl Store {
         if hash.len() != 64 {
             return Err(ObjectProblem::Missing);
         }
-        self.get(hash).map(|_| ())
+        match hash_file(&self.object_path(hash)) {
+            Err(_) => Err(ObjectProblem::Missing),
+            Ok(h) if h == hash => Ok(()),
+            Ok(_) => Err(ObjectProblem::Corrupted),
+        }
     }
 
     fn manifest_path(&self, stage: &str) -> PathBuf {
@@ -294,9 +432,9 @@ impl Store {
         let mut problems: Vec<PublishProblem> = m
             .outputs
             .iter()
-            .filter_map(|o| match fs::read(dir.join(&o.name)) {
+            .filter_map(|o| match hash_file(&dir.join(&o.name)) {
                 Err(_) => Some(PublishProblem::Missing(o.name.clone())),
-                Ok(b) if hash_bytes(&b) != o.hash => Some(PublishProblem::Changed(o.name.clone())),
+                Ok(h) if h != o.hash => Some(PublishProblem::Changed(o.name.clone())),
                 Ok(_) => None,
             })
             .collect();
@@ -345,7 +483,7 @@ impl Store {
                 PublishProblem::Missing(name) | PublishProblem::Changed(name) => {
                     let out = m.outputs.iter().find(|o| &o.name == name);
                     let hash = out.map(|o| o.hash.as_str()).unwrap_or_default();
-                    let bytes = self.get(hash).map_err(|p| Error::Cache {
+                    self.check(hash).map_err(|p| Error::Cache {
                         path: path.clone(),
                         message: format!(
                             "its cache object is {}; run `pipeline run {} --force`",
@@ -356,7 +494,7 @@ impl Store {
                             m.stage
                         ),
                     })?;
-                    write_atomic(&path, &bytes)?;
+                    copy_atomic(&self.object_path(hash), &path)?;
                 }
             }
         }

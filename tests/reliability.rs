@@ -65,7 +65,8 @@ fn entries_that_would_publish_under_one_name_are_refused_before_anything_runs() 
     );
     for args in [&["run", "all"][..], &["status"], &["list"]] {
         let r = fails(&p, args);
-        insta::assert_snapshot!("same_stem_refused", r.transcript(&p));
+        p.snapshots()
+            .bind(|| insta::assert_snapshot!("same_stem_refused", r.transcript()));
     }
     assert!(!p.path("results/.cache/manifests/fem.json").exists());
 }
@@ -81,7 +82,8 @@ fn status_reports_published_copies_that_differ_and_run_restores_them() {
     p.write("results/modal/.frequencies.csv.tmp-4242-7", "half a copy");
     p.write("results/summary.json", "{}");
     let status = p.ok(&["status"]);
-    insta::assert_snapshot!("status_published_differs", status);
+    p.snapshots()
+        .bind(|| insta::assert_snapshot!("status_published_differs", status));
     let run = p.ok(&["run", "all"]);
     assert!(computed(&run).is_empty(), "{run}");
     assert!(
@@ -207,7 +209,8 @@ fn unknown_and_repeated_csv_columns_are_refused_with_the_columns_understood() {
         "[[response]]\nfile = \"analyzer/typo.csv\"\nrole = \"open_loop\"",
     );
     let r = fails(&p, &["run", "response"]);
-    insta::assert_snapshot!("unknown_response_column", r.transcript(&p));
+    p.snapshots()
+        .bind(|| insta::assert_snapshot!("unknown_response_column", r.transcript()));
     let p = Project::new();
     let csv = p.read("raw_data/hammer/tip_impact.csv");
     p.write(
@@ -302,7 +305,8 @@ fn designs_unstable_through_the_sensor_chain_warn() {
     let p = Project::new();
     let r = p.run(&["run", "closed_loop"]);
     assert_eq!(r.status, 0, "{}", r.stderr);
-    insta::assert_snapshot!("closed_loop_warnings", r.transcript(&p));
+    p.snapshots()
+        .bind(|| insta::assert_snapshot!("closed_loop_warnings", r.transcript()));
 }
 
 #[test]

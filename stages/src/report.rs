@@ -9,7 +9,7 @@
 //! the browser test reads.
 
 use crate::damping::{self, DampingFit};
-use crate::duhamel::Simulation;
+use crate::duhamel::SimulationSummary;
 use crate::error::Result;
 use crate::fem::FemModel;
 use crate::figure::{self, Figure, LineChart};
@@ -51,8 +51,10 @@ pub struct ReportInput<'a> {
     pub modes: &'a ModalAnalysis,
     pub figure_modes: usize,
     pub placement: &'a Placement,
-    pub simulations: &'a [Simulation],
-    pub figure_s: f64,
+    pub simulations: &'a [SimulationSummary],
+    /// The `duhamel` stage's own figures of each record, as it rendered
+    /// them: (name, caption, SVG), embedded rather than drawn again.
+    pub simulation_figures: Vec<(String, String, String)>,
     pub fit: &'a DampingFit,
     pub gains: &'a Gains,
     pub loops: &'a ClosedLoops,
@@ -152,6 +154,17 @@ impl Builder {
             rows,
         ));
     }
+    /// A figure another stage rendered, as its SVG.
+    fn embed(&mut self, name: &str, caption: &str, svg: &str) {
+        self.figures.push(Figure {
+            name: name.to_owned(),
+            svg: svg.to_owned(),
+            png: Vec::new(),
+        });
+        self.blocks
+            .push(Block::Figure(self.figures.len() - 1, caption.to_owned()));
+    }
+
     fn figure(&mut self, name: &str, caption: &str, charts: &[LineChart]) -> Result<()> {
         self.figures.push(figure::render_panels(name, charts)?);
         self.blocks
@@ -239,8 +252,7 @@ pub fn build(r: &ReportInput) -> Result<Report> {
         ],
         r.simulations
             .iter()
-            .map(|s| {
-                let m = s.summary();
+            .map(|m| {
                 let c = m.comparisons.first();
                 vec![
                     m.file.clone(),
@@ -266,24 +278,8 @@ pub fn build(r: &ReportInput) -> Result<Report> {
             })
             .collect(),
     );
-    for (i, s) in r.simulations.iter().enumerate() {
-        b.figure(
-            &format!("force_{i}"),
-            &format!("Figure 5-2: {}", s.file),
-            &s.force_charts(),
-        )?;
-        b.figure(
-            &format!("tip_{i}"),
-            &format!("Figure 5-3: {}", s.file),
-            &s.tip_charts(r.figure_s),
-        )?;
-        for (j, (_, chart)) in s.comparison_charts(r.figure_s).into_iter().enumerate() {
-            b.figure(
-                &format!("measured_{i}_{j}"),
-                &format!("{}: measured and simulated", s.file),
-                &[chart],
-            )?;
-        }
+    for (name, caption, svg) in &r.simulation_figures {
+        b.embed(name, caption, svg);
     }
 
     let f = r.fit;

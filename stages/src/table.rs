@@ -118,11 +118,22 @@ fn json_number(out: &mut String, v: f64) {
 /// at zero and the shift is kept in the channel's `time_offset_s`.
 /// Non-finite values have no JSON form and are refused.
 pub fn encode_mcap(rec: &Recording) -> mcap::McapResult<Vec<u8>> {
+    let mut out = std::io::Cursor::new(Vec::new());
+    write_mcap(rec, &mut out)?;
+    Ok(out.into_inner())
+}
+
+/// [`encode_mcap`] into `out` (a file, so a long recording is never held
+/// in memory whole).
+pub fn write_mcap<W: std::io::Write + std::io::Seek>(
+    rec: &Recording,
+    out: W,
+) -> mcap::McapResult<()> {
     let mut w = mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Lz4))
         .profile("")
         .library("beam-hinf pipeline")
-        .create(std::io::Cursor::new(Vec::new()))?;
+        .create(out)?;
     let properties: serde_json::Map<String, serde_json::Value> = rec
         .channels
         .iter()
@@ -184,7 +195,7 @@ pub fn encode_mcap(rec: &Recording) -> mcap::McapResult<Vec<u8>> {
         w.write_to_known_channel(&header, data.as_bytes())?;
     }
     w.finish()?;
-    Ok(w.into_inner().into_inner())
+    Ok(())
 }
 
 #[cfg(test)]

@@ -142,16 +142,27 @@ pub fn stages_except(skip: &[&str]) -> Vec<&'static str> {
 }
 
 impl Run {
-    /// What a user saw, for a snapshot: the exit code, stdout and stderr,
-    /// with the scratch directory and timings filtered out.
-    pub fn transcript(&self, p: &Project) -> String {
-        let dir = p.dir.path().display().to_string();
-        let clean = |s: &str| without_timings(&s.replace(&dir, "[project]"));
+    /// What a user saw, for a snapshot: the exit code, stdout and stderr.
+    /// Snapshot it with [`Project::snapshot`], whose filters take out what
+    /// varies between runs.
+    pub fn transcript(&self) -> String {
         format!(
             "exit: {}\n--- stdout\n{}--- stderr\n{}",
-            self.status,
-            clean(&self.stdout),
-            clean(&self.stderr)
+            self.status, self.stdout, self.stderr
         )
+    }
+}
+
+impl Project {
+    /// insta's settings for snapshots of what a user saw here: filters for
+    /// the scratch directory and for timings (`computed in 12.3 ms`, `in
+    /// 1.20 s`). Assert at the test's own line, so the snapshot is filed
+    /// under the test: `p.snapshots().bind(|| insta::assert_snapshot!(…))`.
+    pub fn snapshots(&self) -> insta::Settings {
+        let mut settings = insta::Settings::clone_current();
+        let dir = self.dir.path().display().to_string().replace('.', r"\.");
+        settings.add_filter(&dir, "[project]");
+        settings.add_filter(r"in +[0-9]+(\.[0-9]+)? (ms|s)\b", "in [time]");
+        settings
     }
 }
