@@ -174,23 +174,26 @@ pub struct Lock {
 
 static TMP_COUNTER: AtomicU64 = AtomicU64::new(0);
 
-/// Writes `bytes` to `path` atomically: a temporary file in the same
-/// directory, flushed to disk, then renamed over the target.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+/// A temporary file's path in `dir`, named after `name` and unique to this
+/// process and call: `.<name>.tmp-<pid>-<n>`, what `clean` recognises.
+fn temporary(dir: &Path, name: &str) -> PathBuf {
+    let n = TMP_COUNTER.fetch_add(1, Ordering::Relaxed);
+    dir.join(format!(".{name}.tmp-{}-{n}", std::process::id()))
+}
+
+/// Replaces `path` atomically by what `fill` puts in a temporary file in
+/// the same directory: flushed to disk, then renamed over the target.
+fn replace_atomic(path: &Path, fill: impl FnOnce(&Path) -> std::io::Result<()>) -> Result<()> {
     let dir = path.parent().expect("artifact paths have a parent");
     fs::create_dir_all(dir).map_err(|e| Error::io(dir, "create directory", e))?;
-    let n = TMP_COUNTER.fetch_add(1, Ordering::Relaxed);
     let name = path
         .file_name()
         .and_then(|n| n.to_str())
         .unwrap_or("artifact");
-    let tmp = dir.join(format!(".{name}.tmp-{}-{n}", std::process::id()));
-    let result = (|| {
-        let mut f = fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        fs::rename(&tmp, path)
-    })();
+    let tmp = temporary(dir, name);
+    let result = fill(&tmp)
+        .and_then(|()| fs::File::open(&tmp)?.sync_all())
+        .and_then(|()| fs::rename(&tmp, path));
     if let Err(e) = result {
         let _ = fs::remove_file(&tmp);
         return Err(Error::io(path, "write", e));
@@ -198,28 +201,14 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     Ok(())
 }
 
-/// Copies `from` to `to` as [`write_atomic`] writes: a temporary file in
-/// the target's directory, flushed, then renamed over it; streamed, never
-/// read whole.
+/// Writes `bytes` to `path` atomically.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    replace_atomic(path, |tmp| fs::write(tmp, bytes))
+}
+
+/// Copies `from` to `to` atomically, streamed, never read whole.
 fn copy_atomic(from: &Path, to: &Path) -> Result<()> {
-    let dir = to.parent().expect("artifact paths have a parent");
-    fs::create_dir_all(dir).map_err(|e| Error::io(dir, "create directory", e))?;
-    let n = TMP_COUNTER.fetch_add(1, Ordering::Relaxed);
-    let name = to
-        .file_name()
-        .and_then(|n| n.to_str())
-        .unwrap_or("artifact");
-    let tmp = dir.join(format!(".{name}.tmp-{}-{n}", std::process::id()));
-    let result = (|| {
-        fs::copy(from, &tmp)?;
-        fs::File::open(&tmp)?.sync_all()?;
-        fs::rename(&tmp, to)
-    })();
-    if let Err(e) = result {
-        let _ = fs::remove_file(&tmp);
-        return Err(Error::io(to, "write", e));
-    }
-    Ok(())
+    replace_atomic(to, |tmp| fs::copy(from, tmp).map(|_| ()))
 }
 
 impl Store {
@@ -306,9 +295,7 @@ impl Store {
                 self.file.flush()
             }
         }
-        let dir = self.cache.join("objects");
-        let n = TMP_COUNTER.fetch_add(1, Ordering::Relaxed);
-        let tmp = dir.join(format!(".stream.tmp-{}-{n}", std::process::id()));
+        let tmp = temporary(&self.cache.join("objects"), "stream");
         let file = fs::File::create(&tmp).map_err(|e| Error::io(&tmp, "create", e))?;
         let mut tee = Tee {
             file: std::io::BufWriter::new(&file),
@@ -349,9 +336,7 @@ impl Store {
         &self,
         write: impl FnOnce(&mut std::io::BufWriter<fs::File>) -> std::result::Result<(), E>,
     ) -> Result<(Hash, u64)> {
-        let dir = self.cache.join("objects");
-        let n = TMP_COUNTER.fetch_add(1, Ordering::Relaxed);
-        let tmp = dir.join(format!(".seekable.tmp-{}-{n}", std::process::id()));
+        let tmp = temporary(&self.cache.join("objects"), "seekable");
         let placed = (|| -> std::result::Result<(Hash, u64), String> {
             let file = fs::File::create(&tmp).map_err(|e| e.to_string())?;
             let mut out = std::io::BufWriter::new(file);

@@ -108,12 +108,27 @@ pub fn header(text: &str) -> Vec<String> {
         .collect()
 }
 
-fn listed(header: &[String]) -> String {
+/// A header as error messages show it.
+pub fn listed(header: &[String]) -> String {
     if header.is_empty() {
         "no header (an empty file)".to_owned()
     } else {
         format!("columns {}", header.join(", "))
     }
+}
+
+/// Refuses a header without `column`; `expected` says what the reader
+/// wants, for the message.
+pub fn require_column(file: &str, header: &[String], column: &str, expected: String) -> Result<()> {
+    if header.iter().any(|c| c == column) {
+        return Ok(());
+    }
+    Err(Error::data(
+        file,
+        "header (line 1)",
+        listed(header),
+        expected,
+    ))
 }
 
 /// Refuses a header that names a column twice.

@@ -149,18 +149,12 @@ pub fn read_csv(cfg: &HammerConfig, bytes: &[u8]) -> Result<HammerRecord> {
         .chain(cfg.responses.iter().map(|r| r.column.as_str()))
         .collect();
     for w in &wanted {
-        if !header.iter().any(|h| h == w) {
-            return Err(Error::data(
-                file,
-                "header (line 1)",
-                if header.is_empty() {
-                    "no header (an empty file)".to_owned()
-                } else {
-                    format!("columns {}", header.join(", "))
-                },
-                format!("a column `{w}` (the columns {})", wanted.join(", ")),
-            ));
-        }
+        crate::csv::require_column(
+            file,
+            &header,
+            w,
+            format!("a column `{w}` (the columns {})", wanted.join(", ")),
+        )?;
     }
     // A column the entry does not declare is refused rather than dropped:
     // it is a response the user forgot to list, or a misspelt one.
@@ -510,7 +504,10 @@ fn check_mcap_lengths(bytes: &[u8]) -> std::result::Result<(), (usize, String)> 
                     body.string()?;
                     let n = u64_at(body.b, body.pos).ok_or_else(|| body.bad("attachment"))?;
                     body.skip(8)?;
-                    if n > (body.b.len() - body.pos) as u64 {
+                    // The data and then its u32 CRC (the mcap crate slices
+                    // for the CRC without checking it is there: a fuzzing
+                    // find).
+                    if n.saturating_add(4) > (body.b.len() - body.pos) as u64 {
                         return Err(body.bad("attachment"));
                     }
                 }
@@ -566,6 +563,23 @@ pub fn mcap_topics(file: &str, bytes: &[u8]) -> Result<std::collections::BTreeMa
             "lengths within their records (an MCAP file with uncompressed or lz4 chunks)",
         )
     })?;
+    // The walk above checks every length the crate trusts; a panic inside
+    // the crate on something it missed still becomes an error naming the
+    // file, never a crash.
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| messages(file, bytes))).map_err(
+        |_| {
+            Error::data(
+                file,
+                "the recording",
+                "content the MCAP reader could not handle",
+                "an MCAP file",
+            )
+        },
+    )?
+}
+
+/// Every message of a checked recording, by topic.
+fn messages(file: &str, bytes: &[u8]) -> Result<std::collections::BTreeMap<String, Topic>> {
     let mut topics: std::collections::BTreeMap<String, Topic> = Default::default();
     let stream = mcap::MessageStream::new(bytes)
         .map_err(|e| Error::data(file, "the recording", e.to_string(), "an MCAP file"))?;
@@ -1029,6 +1043,15 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("claiming 1"), "{e}");
+    }
+
+    #[test]
+    fn fuzz_finding_an_attachment_cut_short() {
+        let bytes = include_bytes!("../../tests/data/fuzz/mcap-attachment-crash.mcap");
+        let e = read_mcap(&HammerConfig::new("a.mcap", 0.1), bytes)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("a.mcap"), "{e}");
     }
 
     #[test]

@@ -358,21 +358,15 @@ fn csv_response(file: &str, bytes: &[u8]) -> Result<(Vec<f64>, ResponseValues)> 
     let text = crate::csv::as_text(file, bytes)?;
     let header = crate::csv::header(text);
     crate::csv::check_columns(file, &header, CSV_COLUMNS)?;
-    if !header.iter().any(|c| c == "freq_hz") {
-        return Err(Error::data(
-            file,
-            "header (line 1)",
-            if header.is_empty() {
-                "no header (an empty file)".to_owned()
-            } else {
-                format!("columns {}", header.join(", "))
-            },
-            format!(
-                "a column `freq_hz`, with some of {}",
-                CSV_COLUMNS[1..].join(", ")
-            ),
-        ));
-    }
+    crate::csv::require_column(
+        file,
+        &header,
+        "freq_hz",
+        format!(
+            "a column `freq_hz`, with some of {}",
+            CSV_COLUMNS[1..].join(", ")
+        ),
+    )?;
     let df = crate::csv::parse_guarded(file, || {
         CsvReadOptions::default()
             .with_has_header(true)
