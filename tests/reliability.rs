@@ -156,6 +156,16 @@ fn results_overlapping_the_raw_data_are_refused_by_every_route() {
             r.stderr
         );
     }
+    // A stage's directory inside the results that links into the raw data.
+    std::fs::create_dir_all(p.path("results")).unwrap();
+    std::os::unix::fs::symlink(p.path("raw_data/hammer"), p.path("results/hammer")).unwrap();
+    let r = fails(&p, &["run", "hammer"]);
+    assert!(
+        r.stderr.contains("is inside the raw-data directory"),
+        "{}",
+        r.stderr
+    );
+    std::fs::remove_file(p.path("results/hammer")).unwrap();
     // The raw data inside the results, the other way round.
     let r = fails(
         &p,
