@@ -550,6 +550,20 @@ pub fn read(cfg: &ResponseConfig, raw: &dyn Fn(&str) -> Vec<u8>) -> Result<Frequ
             "at least one frequency",
         ));
     }
+    if let ResponseValues::Real {
+        holds: holds @ (RealTrace::Magnitude | RealTrace::Power),
+        values: v,
+    } = &values
+        && let Some(k) = v.iter().position(|x| !x.is_finite() || *x <= 0.0)
+    {
+        // Its dB is its logarithm: zero or less would be a silent -inf or NaN.
+        return Err(Error::data(
+            file,
+            format!("point {k}"),
+            format!("{} {}", holds.column().0, v[k]),
+            "a positive value",
+        ));
+    }
     if let Some(k) = (1..freq_hz.len()).find(|&k| freq_hz[k] <= freq_hz[k - 1]) {
         return Err(Error::data(
             file,
@@ -739,6 +753,16 @@ mod tests {
             ..back.clone()
         };
         assert_eq!(power.magnitude_db().unwrap(), [20.0, -40.0]);
+        let e = read(
+            &cfg("p.csv"),
+            &from(&[("p.csv", b"freq_hz,power\n1,4\n2,-1e-9\n")]),
+        )
+        .unwrap_err()
+        .to_string();
+        assert_eq!(
+            e,
+            "p.csv, point 1: found power -0.000000001, expected a positive value"
+        );
 
         let (txt, x) = write_hp_ascii(&f, &re).unwrap();
         assert!(txt.ends_with(b"\r\n"));
