@@ -305,6 +305,25 @@ tip = "free"
     }
 
     #[test]
+    fn output_stems_keep_the_extension_and_colliding_entries_are_refused() {
+        assert_eq!(
+            output_stem("hammer/tip impact.csv"),
+            "hammer_tip_impact_csv"
+        );
+        assert_ne!(output_stem("a/x.csv"), output_stem("a/x.mcap"));
+        let names = ["hammer/tip_impact.csv", "hammer/tip_impact.mcap"].map(String::from);
+        assert!(unique_stems(names.iter(), "hammer").is_ok());
+        let names = ["hammer/tip_impact.csv", "hammer/tip impact.csv"].map(String::from);
+        let e = unique_stems(names.iter(), "hammer").unwrap_err();
+        assert!(
+            e.contains(
+                "`hammer[0]` \"hammer/tip_impact.csv\" and `hammer[1]` \"hammer/tip impact.csv\""
+            ),
+            "{e}"
+        );
+    }
+
+    #[test]
     fn changed_keys_are_dotted_paths() {
         let a = serde_json::json!({"beam": {"elements": 20, "length_m": 0.33}, "modal": {"modes": null}});
         let b =

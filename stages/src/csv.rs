@@ -239,6 +239,24 @@ mod tests {
         assert!(e.is_ok(), "an empty header has nothing to refuse here");
     }
 
+    proptest::proptest! {
+        #[test]
+        fn a_header_is_refused_exactly_when_it_repeats_or_strays(
+            names in proptest::collection::vec("[a-c_]{1,3}", 0..6),
+        ) {
+            let text = names.join(",") + "\n1\n";
+            let header = header(&text);
+            proptest::prop_assert_eq!(&header, &names);
+            let repeated = (1..names.len()).any(|i| names[..i].contains(&names[i]));
+            let understood = ["a", "b", "c_"];
+            let stray = names.iter().any(|n| !understood.contains(&n.as_str()));
+            proptest::prop_assert_eq!(
+                check_columns("p.csv", &header, &understood).is_err(),
+                repeated || stray
+            );
+        }
+    }
+
     #[test]
     fn the_fuzzing_finds_are_refused_before_polars_sees_them() {
         let crash = include_bytes!("../../tests/data/fuzz/hammer-csv-quote-in-field.csv");

@@ -1070,6 +1070,39 @@ mod tests {
 
     proptest! {
         #[test]
+        fn recordings_read_back_exactly_from_the_mcap_the_pipeline_writes(
+            values in prop::collection::vec((any::<f64>(), any::<f64>()), 2..40),
+            start in -1.0f64..1.0,
+        ) {
+            // Every finite f64, its shortest `{:e}` text, read back bit for bit.
+            let values: Vec<(f64, f64)> = values
+                .into_iter()
+                .map(|(a, b)| (if a.is_finite() { a } else { 0.5 }, if b.is_finite() { b } else { -2.0 }))
+                .collect();
+            let r = HammerRecord {
+                file: "p.mcap".into(),
+                impact_m: 0.1,
+                start_s: start,
+                interval_s: 1e-4,
+                time_s: (0..values.len()).map(|k| start + k as f64 * 1e-4).collect(),
+                force_n: values.iter().map(|v| v.0).collect(),
+                responses: vec![Signal {
+                    name: "sensor_V".into(),
+                    unit: "V".into(),
+                    measures: Measures::Sensor,
+                    values: values.iter().map(|v| v.1).collect(),
+                }],
+            };
+            let bytes = crate::table::encode_mcap(&record_recording("p", &r)).unwrap();
+            let topics = mcap_topics("p.mcap", &bytes).unwrap();
+            let force: Vec<f64> = topics["/force_N"].samples.iter().map(|s| s.1).collect();
+            let sensor: Vec<f64> = topics["/sensor_V"].samples.iter().map(|s| s.1).collect();
+            prop_assert_eq!(force, r.force_n);
+            prop_assert_eq!(sensor, r.responses[0].values.clone());
+            prop_assert_eq!(topics["/sensor_V"].unit.as_deref(), Some("V"));
+        }
+
+        #[test]
         fn arbitrary_mcap_bytes_never_panic(bytes in prop::collection::vec(any::<u8>(), 0..400)) {
             let mut c = cfg();
             c.file = "x.mcap".into();
