@@ -732,14 +732,11 @@ impl DampingConfig {
                 "[low, high] with 0 ≤ low < high, Hz",
             ));
         }
-        if !(1..=MAX_ITERATIONS).contains(&self.max_iterations) {
-            return Err(Error::invalid(
-                "damping.max_iterations",
-                self.max_iterations,
-                format!("from 1 to {MAX_ITERATIONS}"),
-            ));
-        }
-        Ok(())
+        crate::error::count_in(
+            "damping.max_iterations",
+            self.max_iterations,
+            1..=MAX_ITERATIONS,
+        )
     }
 }
 

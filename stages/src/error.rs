@@ -115,5 +115,22 @@ pub fn plausible(key: &str, v: f64, lo: f64, hi: f64, unit: &str) -> Result<f64>
     }
 }
 
+/// Checks that the count `v` of `key` is within `range`, naming the range
+/// when it is not: counts that size allocations or loops are bounded.
+pub fn count_in<T>(key: &str, v: T, range: std::ops::RangeInclusive<T>) -> Result<()>
+where
+    T: PartialOrd + fmt::Display,
+{
+    if range.contains(&v) {
+        Ok(())
+    } else {
+        Err(Error::invalid(
+            key,
+            &v,
+            format!("from {} to {}", range.start(), range.end()),
+        ))
+    }
+}
+
 /// Result alias for stage computations.
 pub type Result<T, E = Error> = std::result::Result<T, E>;

@@ -54,14 +54,7 @@ impl PlacementConfig {
                 "at least one flexible mode",
             ));
         }
-        if !(3..=MAX_POSITIONS).contains(&self.positions) {
-            return Err(Error::invalid(
-                "placement.positions",
-                self.positions,
-                format!("from 3 to {MAX_POSITIONS}"),
-            ));
-        }
-        Ok(())
+        crate::error::count_in("placement.positions", self.positions, 3..=MAX_POSITIONS)
     }
 }
 

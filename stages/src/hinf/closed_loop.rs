@@ -113,14 +113,7 @@ impl ClosedLoopConfig {
                 "[low, high] with 0 < low < high, Hz",
             ));
         }
-        if !(10..=MAX_POINTS).contains(&self.points) {
-            return Err(Error::invalid(
-                "closed_loop.points",
-                self.points,
-                format!("from 10 to {MAX_POINTS}"),
-            ));
-        }
-        Ok(())
+        crate::error::count_in("closed_loop.points", self.points, 10..=MAX_POINTS)
     }
 }
 
