@@ -2,8 +2,8 @@
 //! stage DAG and its scheduler, and the `pipeline` command line.
 //!
 //! The science lives in the `stages` crate as pure functions; this crate
-//! owns every file the pipeline reads or writes. See the README's
-//! "Architecture" section for the picture.
+//! owns every file the pipeline reads or writes. See `docs/architecture.md`
+//! for the picture.
 
 pub mod artifact;
 pub mod bench;

@@ -1,4 +1,4 @@
-//! End to end: the reliability promises of the README ("Reliability"),
+//! End to end: the reliability promises of `docs/architecture.md` ("Reliability"),
 //! each a defect found by using the pipeline as a new user would. Every
 //! test is named after what it protects.
 
