@@ -11,7 +11,7 @@ use serde::Serialize;
 use stages::figure::Figure;
 use stages::table::{Recording, Table, Values};
 use std::collections::BTreeSet;
-use std::io::Write;
+use std::io::{Cursor, Seek, Write};
 
 /// A stage's output: its typed value and its files.
 ///
@@ -36,6 +36,10 @@ pub struct Produced {
     /// chain); `run --strict` makes them errors.
     pub(crate) warnings: Vec<String>,
 }
+
+/// Where an encoder writes: a file or memory, either of which it may seek in.
+trait WriteSeek: Write + Seek {}
+impl<T: Write + Seek> WriteSeek for T {}
 
 fn duplicate(name: &str) -> Error {
     Error::Artifact {
@@ -101,37 +105,42 @@ impl Produced {
         }
     }
 
-    /// Adds a file that `write` encodes: streamed into the store when there
-    /// is one, so its bytes are never held whole.
-    fn push_encoded(
+    /// Adds a file that `write` encodes: into the store's temporary file
+    /// when there is a store, so its bytes are never held whole; into memory
+    /// otherwise.
+    fn push_written(
         &mut self,
         name: String,
-        write: impl FnOnce(&mut dyn Write) -> PolarsResult<()>,
+        write: impl FnOnce(&mut dyn WriteSeek) -> Result<()>,
     ) -> Result<()> {
-        let Some(store) = self.store.clone() else {
-            let mut bytes = Vec::new();
-            write(&mut bytes).map_err(|e| encoding(&name, e))?;
-            self.push(name, bytes);
-            return Ok(());
-        };
         if !self.names.insert(name.clone()) {
             self.fail(duplicate(&name));
             return Ok(());
         }
-        let (hash, bytes) = store.put_streamed(write)?;
-        self.stored.push(OutputRecord { name, hash, bytes });
+        match self.store.clone() {
+            None => {
+                let mut bytes = Cursor::new(Vec::new());
+                write(&mut bytes)?;
+                self.files.push((name, bytes.into_inner()));
+            }
+            Some(store) => {
+                let (hash, bytes) = store.put_written(|out| write(out))?;
+                self.stored.push(OutputRecord { name, hash, bytes });
+            }
+        }
         Ok(())
     }
 
     /// Adds `<name>.csv` and `<name>.parquet`, encoded one after the other,
     /// each straight into the store.
     pub fn table(mut self, table: &Table) -> Result<Self> {
-        let df = to_frame(table).map_err(|e| encoding(&table.name, e))?;
-        self.push_encoded(format!("{}.csv", table.name), |w| {
-            write_csv(&mut df.clone(), w)
+        let failed = |e| encoding(&table.name, e);
+        let df = to_frame(table).map_err(failed)?;
+        self.push_written(format!("{}.csv", table.name), |w| {
+            write_csv(&mut df.clone(), w).map_err(failed)
         })?;
-        self.push_encoded(format!("{}.parquet", table.name), |w| {
-            write_parquet(table, &mut df.clone(), w)
+        self.push_written(format!("{}.parquet", table.name), |w| {
+            write_parquet(table, &mut df.clone(), w).map_err(failed)
         })?;
         Ok(self)
     }
@@ -145,23 +154,12 @@ impl Produced {
 
     /// Adds `<name>.mcap`, written straight into the store when there is one.
     pub fn recording(mut self, recording: &Recording) -> Result<Self> {
-        let name = format!("{}.mcap", recording.name);
-        let failed = |e: mcap::McapError| Error::Artifact {
-            stage: "output",
-            message: format!("recording {}: {e}", recording.name),
-        };
-        let Some(store) = self.store.clone() else {
-            let bytes = stages::table::encode_mcap(recording).map_err(failed)?;
-            self.push(name, bytes);
-            return Ok(self);
-        };
-        if !self.names.insert(name.clone()) {
-            self.fail(duplicate(&name));
-            return Ok(self);
-        }
-        let (hash, bytes) =
-            store.put_seekable(|out| stages::table::write_mcap(recording, out).map_err(failed))?;
-        self.stored.push(OutputRecord { name, hash, bytes });
+        self.push_written(format!("{}.mcap", recording.name), |out| {
+            stages::table::write_mcap(recording, out).map_err(|e| Error::Artifact {
+                stage: "output",
+                message: format!("recording {}: {e}", recording.name),
+            })
+        })?;
         Ok(self)
     }
 
@@ -270,7 +268,7 @@ mod tests {
             String::from_utf8(csv).unwrap(),
             "mode,omega_rad_s,analytic_rad_s\n1,72.5,72.5\n2,454.6,\n"
         );
-        let back = ParquetReader::new(std::io::Cursor::new(parquet.clone()))
+        let back = ParquetReader::new(Cursor::new(parquet.clone()))
             .finish()
             .unwrap();
         assert_eq!(back.shape(), (2, 3));

@@ -19,7 +19,6 @@ use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, HashSet};
 use std::fs;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -271,72 +270,16 @@ impl Store {
         Ok(hash)
     }
 
-    /// Stores what `write` writes, streamed to a temporary file while it is
-    /// hashed, so a large artifact is never held in memory whole; returns
-    /// its hash and length. Idempotent, as [`Store::put`].
-    pub fn put_streamed<E: std::fmt::Display>(
-        &self,
-        write: impl FnOnce(&mut dyn Write) -> std::result::Result<(), E>,
-    ) -> Result<(Hash, u64)> {
-        /// Writes through to the file and the hash at once.
-        struct Tee<'a> {
-            file: std::io::BufWriter<&'a fs::File>,
-            hasher: blake3::Hasher,
-            len: u64,
-        }
-        impl Write for Tee<'_> {
-            fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
-                let n = self.file.write(buf)?;
-                self.hasher.update(&buf[..n]);
-                self.len += n as u64;
-                Ok(n)
-            }
-            fn flush(&mut self) -> std::io::Result<()> {
-                self.file.flush()
-            }
-        }
-        let tmp = temporary(&self.cache.join("objects"), "stream");
-        let file = fs::File::create(&tmp).map_err(|e| Error::io(&tmp, "create", e))?;
-        let mut tee = Tee {
-            file: std::io::BufWriter::new(&file),
-            hasher: blake3::Hasher::new(),
-            len: 0,
-        };
-        let written = write(&mut tee)
-            .map_err(|e| e.to_string())
-            .and_then(|()| tee.file.flush().map_err(|e| e.to_string()));
-        let (hash, len) = (tee.hasher.finalize().to_hex().to_string(), tee.len);
-        drop(tee);
-        let placed = written.and_then(|()| {
-            let path = self.object_path(&hash);
-            if self.check(&hash).is_ok() {
-                return fs::remove_file(&tmp).map_err(|e| e.to_string());
-            }
-            file.sync_all().map_err(|e| e.to_string())?;
-            fs::create_dir_all(path.parent().expect("objects have a directory"))
-                .map_err(|e| e.to_string())?;
-            fs::rename(&tmp, &path).map_err(|e| e.to_string())
-        });
-        match placed {
-            Ok(()) => Ok((hash, len)),
-            Err(message) => {
-                let _ = fs::remove_file(&tmp);
-                Err(Error::Cache {
-                    path: tmp,
-                    message: format!("cannot store an artifact: {message}"),
-                })
-            }
-        }
-    }
-
-    /// Stores what `write` writes into a file it may seek in (an MCAP
-    /// writer goes back to fill in lengths): written to a temporary file,
-    /// then hashed from disk and renamed into place. Returns hash and length.
-    pub fn put_seekable<E: std::fmt::Display>(
+    /// Stores what `write` writes into a file (one it may seek in: an MCAP
+    /// writer goes back to fill in lengths), so a large artifact is never
+    /// held in memory whole: written to a temporary file, then hashed from
+    /// disk and renamed into place. Idempotent, as [`Store::put`]. Returns
+    /// hash and length.
+    pub fn put_written<E: std::fmt::Display>(
         &self,
         write: impl FnOnce(&mut std::io::BufWriter<fs::File>) -> std::result::Result<(), E>,
     ) -> Result<(Hash, u64)> {
-        let tmp = temporary(&self.cache.join("objects"), "seekable");
+        let tmp = temporary(&self.cache.join("objects"), "written");
         let placed = (|| -> std::result::Result<(Hash, u64), String> {
             let file = fs::File::create(&tmp).map_err(|e| e.to_string())?;
             let mut out = std::io::BufWriter::new(file);
