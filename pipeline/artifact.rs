@@ -145,6 +145,16 @@ impl Produced {
         Ok(self)
     }
 
+    /// Adds `<name>.parquet` alone: a table too long to be useful as CSV.
+    pub fn parquet(mut self, table: &Table) -> Result<Self> {
+        let failed = |e| encoding(&table.name, e);
+        let mut df = to_frame(table).map_err(failed)?;
+        self.push_written(format!("{}.parquet", table.name), |w| {
+            write_parquet(table, &mut df, w).map_err(failed)
+        })?;
+        Ok(self)
+    }
+
     /// Adds `<name>.png` and `<name>.svg`.
     pub fn figure(mut self, figure: Figure) -> Self {
         self.push(format!("{}.png", figure.name), figure.png);
@@ -190,6 +200,7 @@ fn to_frame(table: &Table) -> PolarsResult<DataFrame> {
             let name = PlSmallStr::from(c.name.as_str());
             match &c.values {
                 Values::F64(v) => Column::new(name, v),
+                Values::F32(v) => Column::new(name, v),
                 Values::OptF64(v) => Column::new(name, v),
                 Values::I64(v) => Column::new(name, v),
                 Values::Str(v) => Column::new(name, v),

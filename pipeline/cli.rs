@@ -102,7 +102,8 @@ pub enum Command {
     /// Print the paper's Tables II and III (bound against true norm, static
     /// design and verification), timed on this machine.
     Bench,
-    /// Turn a lab file into CSV or Parquet (by the output's extension).
+    /// Turn a lab file into CSV, Parquet or, for a time record, MCAP (by the
+    /// output's extension).
     Convert {
         input: PathBuf,
         output: PathBuf,

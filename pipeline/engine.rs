@@ -330,21 +330,27 @@ impl<'a> Engine<'a> {
             }
         };
         if manifest.key == inputs.key(stage) {
-            let objects = std::iter::once(("result".to_owned(), &manifest.value)).chain(
-                manifest
-                    .outputs
-                    .iter()
-                    .map(|o| (format!("{}/{}", stage.name, o.name), &o.hash)),
+            // Published copies are links to their objects: a damaged
+            // output is most often a published file edited in place.
+            let objects = std::iter::once(("result".to_owned(), &manifest.value, "")).chain(
+                manifest.outputs.iter().map(|o| {
+                    let what = format!("{}/{}", stage.name, o.name);
+                    (
+                        what,
+                        &o.hash,
+                        " (edited in place? it is linked to results/)",
+                    )
+                }),
             );
-            for (what, hash) in objects {
+            for (what, hash, hint) in objects {
                 match self.store.check(hash) {
                     Ok(()) => {}
                     Err(ObjectProblem::Missing) => {
                         reasons.push(Reason::Corrupted(format!("{what} missing")))
                     }
-                    Err(ObjectProblem::Corrupted) => {
-                        reasons.push(Reason::Corrupted(format!("{what} does not match its hash")))
-                    }
+                    Err(ObjectProblem::Corrupted) => reasons.push(Reason::Corrupted(format!(
+                        "{what} does not match its hash{hint}"
+                    ))),
                 }
             }
             return (reasons, Some(manifest));

@@ -6,7 +6,7 @@
 
 use crate::artifact::encode_table;
 use crate::error::{Error, Result};
-use stages::table::{Table, Values};
+use stages::table::{Recording, Table, Values};
 use stages::{response, sdf, uff};
 use std::fmt::Write as _;
 use std::path::Path;
@@ -474,7 +474,8 @@ fn table_of(path: &Path, how: ReadAs) -> Result<Table> {
     })
 }
 
-/// Converts `input` to `output` (`.csv` or `.parquet`), refusing to write
+/// Converts `input` to `output` (`.csv`, `.parquet`, or `.mcap` for a
+/// time record), refusing to write
 /// inside the raw-data directory.
 pub fn convert(input: &Path, output: &Path, how: ReadAs, raw_dir: &Path) -> Result<String> {
     if let (Ok(raw), Ok(out)) = (
@@ -491,17 +492,28 @@ pub fn convert(input: &Path, output: &Path, how: ReadAs, raw_dir: &Path) -> Resu
         });
     }
     let table = table_of(input, how)?;
-    let (csv, parquet) = encode_table(&table).map_err(|e| Error::Artifact {
+    let failed = |message: String| Error::Artifact {
         stage: "convert",
-        message: e.to_string(),
-    })?;
+        message,
+    };
     let bytes = match output.extension().and_then(|e| e.to_str()) {
-        Some("csv") => csv,
-        Some("parquet") => parquet,
+        Some(ext @ ("csv" | "parquet")) => {
+            let (csv, parquet) = encode_table(&table).map_err(|e| failed(e.to_string()))?;
+            if ext == "csv" { csv } else { parquet }
+        }
+        Some("mcap") => {
+            let recording = Recording::of_time_table(&table).ok_or_else(|| Error::Input {
+                path: input.to_owned(),
+                message: "holds no time record (a first column time_s), so it has no MCAP form; \
+                          convert it to .csv or .parquet"
+                    .into(),
+            })?;
+            stages::table::encode_mcap(&recording).map_err(|e| failed(e.to_string()))?
+        }
         _ => {
             return Err(Error::Input {
                 path: output.to_owned(),
-                message: "the output must end .csv or .parquet".into(),
+                message: "the output must end .csv, .parquet or .mcap (a time record)".into(),
             });
         }
     };

@@ -193,41 +193,23 @@ fn hammer_files(config: &Config) -> Vec<RawInput> {
         .collect()
 }
 
-/// Summary of one ingested record.
-#[derive(serde::Serialize)]
-struct RecordSummary<'a> {
-    file: &'a str,
-    table: String,
-    samples: usize,
-    interval_s: f64,
-    duration_s: f64,
-    peak_force_n: f64,
-}
-
-fn run_hammer(ctx: &Context) -> Result<Produced> {
+/// The records of the inventory, read from the lab's files and validated.
+fn hammer_records(ctx: &Context) -> Result<Vec<hammer::HammerRecord>> {
     let entries = &ctx.config.hammer;
     ctx.check(hammer::validate(entries, ctx.config.beam.length_m))?;
-    let records = entries
+    entries
         .iter()
         .map(|h| ctx.check(hammer::read(h, ctx.raw(&h.file))))
-        .collect::<Result<Vec<_>>>()?;
-    let mut produced = ctx.produce(&records);
-    let mut summary = Vec::new();
-    for r in &records {
-        let name = output_stem(&r.file);
-        produced = produced
-            .table(&hammer::record_table(&name, r))?
-            .recording(&hammer::record_recording(&name, r))?;
-        summary.push(RecordSummary {
-            file: &r.file,
-            table: name,
-            samples: r.time_s.len(),
-            interval_s: r.interval_s,
-            duration_s: r.time_s.last().copied().unwrap_or(0.0) - r.start_s,
-            peak_force_n: r.force_n.iter().fold(0.0, |a: f64, f| a.max(f.abs())),
-        });
-    }
-    Ok(produced.json("records", &summary))
+        .collect()
+}
+
+/// The value is each record's summary, not its samples: those are raw
+/// data already, which `duhamel` reads as this stage does (a million-sample
+/// record is not cached or published again).
+fn run_hammer(ctx: &Context) -> Result<Produced> {
+    let summary: Vec<hammer::RecordSummary> =
+        hammer_records(ctx)?.iter().map(|r| r.summary()).collect();
+    Ok(ctx.produce(&summary).json("records", &summary))
 }
 
 fn response_files(config: &Config) -> Vec<RawInput> {
@@ -369,7 +351,7 @@ fn run_damping(ctx: &Context) -> Result<Produced> {
 fn run_duhamel(ctx: &Context) -> Result<Produced> {
     let model: FemModel = ctx.upstream("fem")?;
     let modes: ModalAnalysis = ctx.upstream("modal")?;
-    let records: Vec<hammer::HammerRecord> = ctx.upstream("hammer")?;
+    let records = hammer_records(ctx)?;
     let c = ctx.config;
     let cfg = &c.duhamel;
     // The fit's frequencies belong to the modes it was fitted on, so the
@@ -391,16 +373,32 @@ fn run_duhamel(ctx: &Context) -> Result<Produced> {
         .iter()
         .map(|r| ctx.check(duhamel::simulate(&hm, r, cfg)))
         .collect::<Result<Vec<_>>>()?;
-    let summary: Vec<duhamel::SimulationSummary> = sims.iter().map(|s| s.summary()).collect();
+    // CSV and MCAP copies up to `duhamel.csv_mcap_max_samples`: a CSV of a
+    // million samples is several times the record and past what
+    // spreadsheets open; Parquet holds every history whole.
+    let every_format = |s: &duhamel::Simulation| s.time_s.len() <= cfg.csv_mcap_max_samples;
+    let summary: Vec<duhamel::SimulationSummary> = sims
+        .iter()
+        .map(|s| duhamel::SimulationSummary {
+            history_files: history_files(&output_stem(&s.file), every_format(s)),
+            ..s.summary()
+        })
+        .collect();
     // The value is the summaries: the histories are in the tables and the
     // figures, which the report embeds as they are (`reads_files`).
     let mut produced = ctx.produce(&summary).json("simulations", &summary);
     for s in &sims {
         let name = output_stem(&s.file);
-        produced = produced
-            .table(&s.table(&format!("sim_{name}")))?
-            .recording(&s.recording(&format!("sim_{name}")))?
-            .table(&s.contribution_table(&format!("modes_{name}")))?;
+        let table = s.table(&format!("sim_{name}"));
+        let modes = s.contribution_table(&format!("modes_{name}"));
+        produced = if every_format(s) {
+            produced
+                .table(&table)?
+                .recording(&s.recording(&table.name))?
+                .table(&modes)?
+        } else {
+            produced.parquet(&table)?.parquet(&modes)?
+        };
         let mut figures = vec![
             (format!("force_{name}"), s.force_charts()),
             (format!("tip_{name}"), s.tip_charts(cfg.figure_s)),
@@ -420,6 +418,24 @@ fn run_duhamel(ctx: &Context) -> Result<Produced> {
         }
     }
     Ok(produced)
+}
+
+/// The files [`run_duhamel`] writes a simulation's histories to: Parquet,
+/// and with `every_format` CSV and MCAP.
+fn history_files(name: &str, every_format: bool) -> Vec<String> {
+    let formats: &[&str] = if every_format {
+        &["parquet", "csv", "mcap"]
+    } else {
+        &["parquet"]
+    };
+    let mut files: Vec<String> = formats.iter().map(|f| format!("sim_{name}.{f}")).collect();
+    files.extend(
+        formats
+            .iter()
+            .filter(|f| **f != "mcap")
+            .map(|f| format!("modes_{name}.{f}")),
+    );
+    files
 }
 
 /// What `results/model/` says about the exported matrices.
@@ -939,7 +955,7 @@ pub static STAGES: &[Stage] = &[
     },
     Stage {
         name: "hammer",
-        version: 1,
+        version: 2,
         about: "impact-hammer force records from the lab's CSV files (paper §5.3)",
         upstream: &[],
         reads_files: &[],
@@ -969,12 +985,18 @@ pub static STAGES: &[Stage] = &[
     },
     Stage {
         name: "duhamel",
-        version: 2,
+        version: 3,
         about: "hammer tests simulated by exact Duhamel superposition, Figures 5-2 and 5-3 (paper §5-6)",
         upstream: &["fem", "modal", "hammer", "damping"],
         reads_files: &[],
-        params: &["duhamel", "piezo", "damping.patches_in_model"],
-        raw_inputs: no_raw,
+        params: &[
+            "duhamel",
+            "hammer",
+            "beam.length_m",
+            "piezo",
+            "damping.patches_in_model",
+        ],
+        raw_inputs: hammer_files,
         run: run_duhamel,
     },
     Stage {

@@ -9,6 +9,15 @@
 //!   <stage>/<file>          the human-facing copies, refreshed from objects
 //! ```
 //!
+//! A published copy is a hard link to its object where the file system
+//! allows (a copy otherwise), so a long record's histories take their room
+//! once, as uv links its cache into environments. The price: editing a
+//! published file in place edits the object too. That is caught like any
+//! damage (the object no longer matches its name, so the stage reruns and
+//! the copy is relinked), never trusted; and objects are made read-only,
+//! so an editor or a shell redirection refuses before it gets that far
+//! (for anyone but root).
+//!
 //! Every write goes to a temporary file that is renamed into place, and a
 //! stage's manifest is written only after all its objects are: a run killed
 //! at any point leaves either the previous manifest (whose key no longer
@@ -205,9 +214,37 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     replace_atomic(path, |tmp| fs::write(tmp, bytes))
 }
 
-/// Copies `from` to `to` atomically, streamed, never read whole.
-fn copy_atomic(from: &Path, to: &Path) -> Result<()> {
-    replace_atomic(to, |tmp| fs::copy(from, tmp).map(|_| ()))
+/// Puts the file `from` at `to` atomically: a hard link where the file
+/// system allows, a streamed copy otherwise.
+fn link_atomic(from: &Path, to: &Path) -> Result<()> {
+    replace_atomic(to, |tmp| {
+        fs::hard_link(from, tmp).or_else(|_| fs::copy(from, tmp).map(|_| ()))
+    })
+}
+
+/// Makes an object read-only: its published links are then read-only too.
+fn read_only(path: &Path) -> Result<()> {
+    let set = || {
+        let mut permissions = fs::metadata(path)?.permissions();
+        permissions.set_readonly(true);
+        fs::set_permissions(path, permissions)
+    };
+    set().map_err(|e| Error::io(path, "make read-only", e))
+}
+
+/// Whether `a` and `b` are one file (a published copy linked to its object).
+#[cfg(unix)]
+fn same_file(a: &Path, b: &Path) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    match (fs::metadata(a), fs::metadata(b)) {
+        (Ok(a), Ok(b)) => (a.dev(), a.ino()) == (b.dev(), b.ino()),
+        _ => false,
+    }
+}
+
+#[cfg(not(unix))]
+fn same_file(_: &Path, _: &Path) -> bool {
+    false
 }
 
 impl Store {
@@ -266,6 +303,7 @@ impl Store {
         let path = self.object_path(&hash);
         if self.check(&hash).is_err() {
             write_atomic(&path, bytes)?;
+            read_only(&path)?;
         }
         Ok(hash)
     }
@@ -295,6 +333,7 @@ impl Store {
                 fs::create_dir_all(path.parent().expect("objects have a directory"))
                     .map_err(|e| e.to_string())?;
                 fs::rename(&tmp, &path).map_err(|e| e.to_string())?;
+                read_only(&path).map_err(|e| e.to_string())?;
             }
             Ok((hash, len))
         })();
@@ -360,10 +399,18 @@ impl Store {
         let mut problems: Vec<PublishProblem> = m
             .outputs
             .iter()
-            .filter_map(|o| match hash_file(&dir.join(&o.name)) {
-                Err(_) => Some(PublishProblem::Missing(o.name.clone())),
-                Ok(h) if h != o.hash => Some(PublishProblem::Changed(o.name.clone())),
-                Ok(_) => None,
+            .filter_map(|o| {
+                let path = dir.join(&o.name);
+                // A link to the object is checked with the object (the
+                // engine checks every output object), not hashed twice.
+                if o.hash.len() == 64 && same_file(&path, &self.object_path(&o.hash)) {
+                    return None;
+                }
+                match hash_file(&path) {
+                    Err(_) => Some(PublishProblem::Missing(o.name.clone())),
+                    Ok(h) if h != o.hash => Some(PublishProblem::Changed(o.name.clone())),
+                    Ok(_) => None,
+                }
             })
             .collect();
         let listed: HashSet<&str> = m.outputs.iter().map(|o| o.name.as_str()).collect();
@@ -422,7 +469,7 @@ impl Store {
                             m.stage
                         ),
                     })?;
-                    copy_atomic(&self.object_path(hash), &path)?;
+                    link_atomic(&self.object_path(hash), &path)?;
                 }
             }
         }

@@ -351,8 +351,10 @@ fn raw_files_are_judged_by_their_bytes() {
     let p = Project::new();
     with_hammer_record(&p);
     assert_eq!(computed(&p.ok(&["run", "all"])), stages());
-    assert!(p.path("results/hammer/hammer_tip_csv.parquet").exists());
-    assert!(p.path("results/hammer/hammer_tip_csv.mcap").exists());
+    assert!(
+        p.path("results/duhamel/sim_hammer_tip_csv.parquet")
+            .exists()
+    );
     // Rewritten with the same bytes (a new modification time): nothing to do.
     std::thread::sleep(Duration::from_millis(20));
     p.write("raw_data/hammer/tip.csv", &hammer_csv(120.0));
@@ -386,21 +388,65 @@ fn mcap_recordings_written_by_the_pipeline_read_back_as_hammer_records() {
     with_hammer_record(&p);
     p.ok(&["run", "hammer"]);
     let from_csv = entry(&p.read("results/hammer/records.json"), "hammer/tip.csv");
-    std::fs::copy(
-        p.path("results/hammer/hammer_tip_csv.mcap"),
-        p.path("raw_data/hammer/tip.mcap"),
-    )
-    .unwrap();
+    p.ok(&["convert", "raw_data/hammer/tip.csv", "tip.mcap"]);
+    std::fs::rename(p.path("tip.mcap"), p.path("raw_data/hammer/tip.mcap")).unwrap();
     p.edit_config("file = \"hammer/tip.csv\"", "file = \"hammer/tip.mcap\"");
     p.ok(&["run", "hammer"]);
     let (a, b) = (
         from_csv,
         entry(&p.read("results/hammer/records.json"), "hammer/tip.mcap"),
     );
-    for key in ["samples", "peak_force_n"] {
+    for key in ["samples", "peak_force_n", "responses"] {
         assert_eq!(a[key], b[key], "{key}");
     }
     assert!((a["interval_s"].as_f64().unwrap() - b["interval_s"].as_f64().unwrap()).abs() < 1e-12);
+}
+
+#[test]
+fn records_longer_than_the_limit_publish_their_histories_in_parquet_only() {
+    let p = Project::new();
+    with_hammer_record(&p);
+    // The test's record has 200 samples, the shipped ones 12,800.
+    p.edit_config("[duhamel]", "[duhamel]\ncsv_mcap_max_samples = 1000");
+    p.ok(&["run", "duhamel"]);
+    let sims = p.read("results/duhamel/simulations.json");
+    let short = entry(&sims, "hammer/tip.csv");
+    let long = entry(&sims, "hammer/tip_impact.csv");
+    assert_eq!(
+        short["history_files"],
+        serde_json::json!([
+            "sim_hammer_tip_csv.parquet",
+            "sim_hammer_tip_csv.csv",
+            "sim_hammer_tip_csv.mcap",
+            "modes_hammer_tip_csv.parquet",
+            "modes_hammer_tip_csv.csv"
+        ])
+    );
+    assert_eq!(
+        long["history_files"],
+        serde_json::json!([
+            "sim_hammer_tip_impact_csv.parquet",
+            "modes_hammer_tip_impact_csv.parquet"
+        ])
+    );
+    for (summary, stem) in [(&short, "hammer_tip_csv"), (&long, "hammer_tip_impact_csv")] {
+        let published: Vec<String> = std::fs::read_dir(p.path("results/duhamel"))
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .filter(|n| {
+                let history = n.starts_with(&format!("sim_{stem}."))
+                    || n.starts_with(&format!("modes_{stem}."));
+                history && !(n.ends_with(".png") || n.ends_with(".svg"))
+            })
+            .collect();
+        let listed = summary["history_files"].as_array().unwrap();
+        assert_eq!(published.len(), listed.len(), "{published:?}");
+        assert!(
+            listed
+                .iter()
+                .all(|f| published.contains(&f.as_str().unwrap().to_owned()))
+        );
+    }
 }
 
 #[test]

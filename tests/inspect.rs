@@ -55,9 +55,17 @@ fn convert_writes_csv_and_parquet_and_refuses_raw_data() {
         r.stderr
     );
     assert!(!p.path("raw_data/trace.csv").exists());
+    // A frequency response has no timeline, so no MCAP form.
+    let r = p.run(&["convert", &sdf, "out/trace.mcap"]);
+    assert!(
+        r.status == 1 && r.stderr.contains("holds no time record"),
+        "{}",
+        r.stderr
+    );
+    assert!(!p.path("out/trace.mcap").exists());
     let r = p.run(&["convert", &sdf, "out/trace.xlsx"]);
     assert!(
-        r.stderr.contains("must end .csv or .parquet"),
+        r.stderr.contains("must end .csv, .parquet or .mcap"),
         "{}",
         r.stderr
     );

@@ -77,6 +77,8 @@ fn status_reports_published_copies_that_differ_and_run_restores_them() {
     p.ok(&["run", "all"]);
     let table = "results/modal/frequencies.csv";
     let original = p.read(table);
+    // Replaced as an editor saves: a new file in the old one's place.
+    std::fs::remove_file(p.path(table)).unwrap();
     p.write(table, "mode,omega_rad_s\n1,0\n");
     std::fs::remove_file(p.path("results/modal/mode_shapes.png")).unwrap();
     p.write("results/modal/.frequencies.csv.tmp-4242-7", "half a copy");
@@ -95,6 +97,55 @@ fn status_reports_published_copies_that_differ_and_run_restores_them() {
     assert!(p.path("results/modal/mode_shapes.png").exists());
     assert!(!p.path("results/modal/.frequencies.csv.tmp-4242-7").exists());
     assert!(p.ok(&["status"]).lines().all(|l| l.ends_with("fresh")));
+}
+
+#[test]
+fn a_published_copy_edited_in_place_is_cache_damage_and_the_stage_reruns() {
+    let p = Project::new();
+    p.ok(&["run", "modal"]);
+    let table = "results/modal/frequencies.csv";
+    let original = p.read(table);
+    // In place, as `>>` appends: the copy is a link, so the object changes.
+    let mut f = std::fs::OpenOptions::new()
+        .append(true)
+        .open(p.path(table))
+        .unwrap();
+    std::io::Write::write_all(&mut f, b"99,0\n").unwrap();
+    drop(f);
+    let status = p.ok(&["status"]);
+    assert!(
+        status.contains(
+            "modal        stale: cache damaged: modal/frequencies.csv does not match its hash \
+             (edited in place? it is linked to results/)"
+        ),
+        "{status}"
+    );
+    assert_eq!(computed(&p.ok(&["run", "modal"])), ["modal"]);
+    assert_eq!(p.read(table), original);
+}
+
+#[cfg(unix)]
+#[test]
+fn published_copies_are_links_to_their_objects_not_second_copies() {
+    use std::os::unix::fs::MetadataExt;
+    let p = Project::new();
+    p.ok(&["run", "duhamel"]);
+    let manifest: serde_json::Value =
+        serde_json::from_str(&p.read("results/.cache/manifests/duhamel.json")).unwrap();
+    let outputs = manifest["outputs"].as_array().unwrap();
+    assert!(!outputs.is_empty());
+    for o in outputs {
+        let (name, hash) = (o["name"].as_str().unwrap(), o["hash"].as_str().unwrap());
+        let object = p.path(&format!(
+            "results/.cache/objects/{}/{}",
+            &hash[..2],
+            &hash[2..]
+        ));
+        let published = std::fs::metadata(p.path(&format!("results/duhamel/{name}"))).unwrap();
+        let object = std::fs::metadata(object).unwrap();
+        assert_eq!(published.ino(), object.ino(), "{name}");
+        assert!(object.permissions().readonly(), "{name}");
+    }
 }
 
 #[test]

@@ -111,19 +111,31 @@ fn run_all_ingests_every_shipped_file_into_tables_with_units() {
     let response: Vec<serde_json::Value> =
         serde_json::from_str(&p.read("results/response/responses.json")).unwrap();
     assert_eq!((hammer.len(), response.len()), (3, 8));
-    for e in hammer.iter().chain(&response) {
-        let table = e["table"].as_str().unwrap();
-        let dir = if e.get("role").is_some() {
-            "response"
-        } else {
-            "hammer"
-        };
-        let parquet = std::fs::read(p.path(&format!("results/{dir}/{table}.parquet"))).unwrap();
+    // Each analyzer file becomes a table of its own; each hammer record's
+    // samples stay in the lab's file and reach results/ with its simulation.
+    let simulations: Vec<serde_json::Value> =
+        serde_json::from_str(&p.read("results/duhamel/simulations.json")).unwrap();
+    let tables = response
+        .iter()
+        .map(|e| format!("response/{}", e["table"].as_str().unwrap()))
+        .chain(simulations.iter().map(|s| {
+            let parquet = s["history_files"][0].as_str().unwrap();
+            format!("duhamel/{}", parquet.trim_end_matches(".parquet"))
+        }));
+    for table in tables {
+        let parquet = std::fs::read(p.path(&format!("results/{table}.parquet"))).unwrap();
         // Units travel in the Parquet key-value metadata.
         let text = String::from_utf8_lossy(&parquet);
         assert!(
             text.contains("\"freq_hz\":\"Hz\"") || text.contains("\"time_s\":\"s\""),
             "{table}"
+        );
+    }
+    for e in &hammer {
+        assert!(e["samples"].as_u64().unwrap() > 1000, "{e}");
+        assert!(
+            e["responses"].as_array().is_some_and(|r| !r.is_empty()),
+            "{e}"
         );
     }
     let swept = response

@@ -117,6 +117,38 @@ pub struct HammerRecord {
     pub responses: Vec<Signal>,
 }
 
+/// What the `hammer` stage says of a validated record: its extent, not its
+/// samples (those stay in the lab's file, which the simulation reads).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RecordSummary {
+    pub file: String,
+    pub impact_m: f64,
+    pub samples: usize,
+    pub interval_s: f64,
+    pub duration_s: f64,
+    pub peak_force_n: f64,
+    /// The recorded responses beside the force: `name [unit]`.
+    pub responses: Vec<String>,
+}
+
+impl HammerRecord {
+    pub fn summary(&self) -> RecordSummary {
+        RecordSummary {
+            file: self.file.clone(),
+            impact_m: self.impact_m,
+            samples: self.time_s.len(),
+            interval_s: self.interval_s,
+            duration_s: self.time_s.last().copied().unwrap_or(self.start_s) - self.start_s,
+            peak_force_n: self.force_n.iter().fold(0.0, |a: f64, f| a.max(f.abs())),
+            responses: self
+                .responses
+                .iter()
+                .map(|r| format!("{} [{}]", r.name, r.unit))
+                .collect(),
+        }
+    }
+}
+
 /// The 1-based line of the file holding data row `row` (after the header).
 fn line_of(row: usize) -> usize {
     row + 2

@@ -9,6 +9,10 @@
 #[derive(Debug, Clone, PartialEq)]
 pub enum Values {
     F64(Vec<f64>),
+    /// Single-precision floats, for computed histories whose seven
+    /// significant digits are far beyond what the model or any sensor
+    /// resolves: half the bytes of a long record's outputs.
+    F32(Vec<f32>),
     /// Floats that may be absent (an empty CSV cell, a Parquet null).
     OptF64(Vec<Option<f64>>),
     I64(Vec<i64>),
@@ -16,9 +20,24 @@ pub enum Values {
 }
 
 impl Values {
+    /// `values` in single precision ([`Values::F32`]), or as they are if
+    /// one would not survive the rounding (beyond f32's range or not
+    /// finite): a column is never turned into infinities. Magnitudes below
+    /// 1.2e-38 (far below anything a beam model resolves in SI units)
+    /// lose their relative precision.
+    pub fn single(values: &[f64]) -> Values {
+        let fits = |v: f64| v.is_finite() && v.abs() <= f64::from(f32::MAX);
+        if values.iter().all(|&v| fits(v)) {
+            Values::F32(values.iter().map(|&v| v as f32).collect())
+        } else {
+            Values::F64(values.to_vec())
+        }
+    }
+
     pub fn len(&self) -> usize {
         match self {
             Values::F64(v) => v.len(),
+            Values::F32(v) => v.len(),
             Values::OptF64(v) => v.len(),
             Values::I64(v) => v.len(),
             Values::Str(v) => v.len(),
@@ -97,6 +116,41 @@ pub struct Recording {
     /// Sample times, s (may start before zero: a pre-trigger).
     pub time_s: Vec<f64>,
     pub channels: Vec<Channel>,
+}
+
+impl Recording {
+    /// The recording of a time table: one channel per float column after
+    /// its first, `time_s`. `None` for any other table (a frequency
+    /// response, a table of labels): those have no timeline.
+    pub fn of_time_table(table: &Table) -> Option<Recording> {
+        let (first, rest) = table.columns.split_first()?;
+        let Values::F64(time_s) = &first.values else {
+            return None;
+        };
+        if first.name != "time_s" {
+            return None;
+        }
+        let channels = rest
+            .iter()
+            .map(|c| {
+                let values = match &c.values {
+                    Values::F64(v) => v.clone(),
+                    Values::F32(v) => v.iter().map(|&x| f64::from(x)).collect(),
+                    _ => return None,
+                };
+                Some(Channel {
+                    name: c.name.clone(),
+                    unit: c.unit.clone().unwrap_or_default(),
+                    values,
+                })
+            })
+            .collect::<Option<Vec<_>>>()?;
+        Some(Recording {
+            name: table.name.clone(),
+            time_s: time_s.clone(),
+            channels,
+        })
+    }
 }
 
 /// The topic of a recording's one channel.
@@ -201,6 +255,16 @@ pub fn write_mcap<W: std::io::Write + std::io::Seek>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn single_precision_never_turns_a_value_into_an_infinity() {
+        let Values::F32(v) = Values::single(&[1.5e-5, -2.0, 0.0]) else {
+            panic!("finite values in range are rounded");
+        };
+        assert_eq!(v, [1.5e-5f32, -2.0, 0.0]);
+        assert_eq!(Values::single(&[1.0, 1e300]), Values::F64(vec![1.0, 1e300]));
+        assert!(matches!(Values::single(&[f64::NAN]), Values::F64(_)));
+    }
 
     #[test]
     fn recordings_round_trip_through_mcap() {

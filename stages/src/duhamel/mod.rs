@@ -31,6 +31,15 @@ use crate::table::{Channel, Recording, Table, Values};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
+/// One history of a simulation's outputs: recorded (kept in double
+/// precision, as read) or simulated.
+struct Signal {
+    name: String,
+    unit: String,
+    values: Vec<f64>,
+    simulated: bool,
+}
+
 /// Where the simulated modes' damping (and frequencies) come from.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
@@ -65,6 +74,14 @@ pub struct DuhamelConfig {
     /// How many of the lowest modes' contributions are tabulated and drawn.
     #[serde(default = "default_shown_modes")]
     pub shown_modes: usize,
+    /// Records up to this many samples also publish their histories as
+    /// CSV and MCAP; longer ones in Parquet only.
+    #[serde(default = "default_csv_mcap_max_samples")]
+    pub csv_mcap_max_samples: usize,
+}
+
+fn default_csv_mcap_max_samples() -> usize {
+    200_000
 }
 
 fn default_figure_s() -> f64 {
@@ -120,6 +137,7 @@ impl Default for DuhamelConfig {
             impact: ImpactConfig::default(),
             figure_s: default_figure_s(),
             shown_modes: default_shown_modes(),
+            csv_mcap_max_samples: default_csv_mcap_max_samples(),
         }
     }
 }
@@ -534,6 +552,9 @@ pub struct SimulationSummary {
     pub pre_impact_rms_m: f64,
     pub shares: Vec<ModeShare>,
     pub comparisons: Vec<Comparison>,
+    /// The files its histories were published in (named by the engine).
+    #[serde(default)]
+    pub history_files: Vec<String>,
 }
 
 impl Simulation {
@@ -561,16 +582,29 @@ impl Simulation {
             },
             shares: self.shares.clone(),
             comparisons: self.comparisons.clone(),
+            history_files: Vec::new(),
         }
     }
 
     /// Every simulated signal with the force and the measurements, sample
     /// by sample, under `name`; scaled simulations of each measured column
     /// sit beside it as `<column>_simulated`.
-    fn signals(&self) -> Vec<(String, String, Vec<f64>)> {
+    fn signals(&self) -> Vec<Signal> {
+        let recorded = |name: &str, unit: &str, v: &[f64]| Signal {
+            name: name.to_owned(),
+            unit: unit.to_owned(),
+            values: v.to_vec(),
+            simulated: false,
+        };
+        let simulated = |name: String, unit: &str, values: Vec<f64>| Signal {
+            name,
+            unit: unit.to_owned(),
+            values,
+            simulated: true,
+        };
         let mut out = vec![
-            ("force_N".into(), "N".into(), self.force_n.clone()),
-            ("force_window_N".into(), "N".into(), self.window_n.clone()),
+            recorded("force_N", "N", &self.force_n),
+            simulated("force_window_N".into(), "N", self.window_n.clone()),
         ];
         for (suffix, s) in [("", &self.raw), ("_windowed", &self.windowed)] {
             for (name, unit, v) in [
@@ -580,30 +614,38 @@ impl Simulation {
                 ("tip_velocity", "m/s", &s.tip_m_s),
             ] {
                 let unit_name = unit.replace('/', "_");
-                out.push((
+                out.push(simulated(
                     format!("{name}{suffix}_{unit_name}"),
-                    unit.into(),
+                    unit,
                     v.clone(),
                 ));
             }
         }
         for ((column, unit, values), c) in self.measured.iter().zip(&self.comparisons) {
-            out.push((column.clone(), unit.clone(), values.clone()));
+            out.push(recorded(column, unit, values));
             let sim = self.windowed.of(c.measures);
-            out.push((
+            out.push(simulated(
                 format!("{column}_simulated"),
-                unit.clone(),
+                unit,
                 sim.iter().map(|v| v * c.windowed.scale).collect(),
             ));
         }
         out
     }
 
-    /// The signals as a table.
+    /// The signals as a table: what was recorded in double precision, as
+    /// read; what was computed in single precision (see [`Values::F32`]).
     pub fn table(&self, name: &str) -> Table {
         self.signals().into_iter().fold(
             Table::new(name).with("time_s", Some("s"), Values::F64(self.time_s.clone())),
-            |t, (c, u, v)| t.with(&c, Some(&u), Values::F64(v)),
+            |t, s| {
+                let values = if s.simulated {
+                    Values::single(&s.values)
+                } else {
+                    Values::F64(s.values)
+                };
+                t.with(&s.name, Some(&s.unit), values)
+            },
         )
     }
 
@@ -615,7 +657,11 @@ impl Simulation {
             channels: self
                 .signals()
                 .into_iter()
-                .map(|(name, unit, values)| Channel { name, unit, values })
+                .map(|s| Channel {
+                    name: s.name,
+                    unit: s.unit,
+                    values: s.values,
+                })
                 .collect(),
         }
     }
@@ -628,7 +674,7 @@ impl Simulation {
                 t.with(
                     &format!("mode_{}_tip_m", i + 1),
                     Some("m"),
-                    Values::F64(v.clone()),
+                    Values::single(v),
                 )
             },
         )
