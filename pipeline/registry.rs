@@ -171,6 +171,7 @@ fn run_modal(ctx: &Context) -> Result<Produced> {
     let summary = serde_json::json!({
         "modes": modes.len(),
         "solver": modes.solver,
+        "polished_by_banded": modes.polished,
         "omega_rad_s": modes.omega,
         "freq_hz": modes.frequencies_hz(),
     });

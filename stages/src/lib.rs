@@ -41,6 +41,7 @@ pub mod response;
 pub mod riccati;
 pub mod sdf;
 mod serde_mat;
+pub mod subspace;
 pub mod table;
 #[cfg(test)]
 mod testing;

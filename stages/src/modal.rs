@@ -5,21 +5,21 @@
 //!
 //! * **dense**: Cholesky `M = L Lᵀ`, the symmetric eigenproblem of
 //!   `L⁻¹ K L⁻ᵀ` with faer, back-substitution. All modes, O(n³); the reference.
-//! * **banded**: shift-invert subspace iteration with Rayleigh–Ritz
-//!   (Bathe & Wilson, *Numerical Methods in Finite Element Analysis*, §9.3),
-//!   working on the band only: a banded Cholesky of `K − σM` and banded
-//!   products. The lowest few modes in O(n·p·(kd + p)) for a block of `p`.
+//! * **banded**: shift-invert subspace iteration with Rayleigh–Ritz on the
+//!   band only ([`crate::subspace`]): the lowest modes in O(n·p·(kd + p))
+//!   per step for a block of `p`.
 //!
 //! Mode shapes are mass-normalised (`Xᵀ M X = I`, `Xᵀ K X = diag ω²`) and are
 //! kept as spline coefficients too, so they, their slopes and curvatures can
 //! be evaluated anywhere along the beam (the piezo forcing of §4 needs slopes).
 
 use crate::analytic;
-use crate::banded::{BandedCholesky, SymBanded, accurate_residual};
 use crate::bspline::SplineValue;
 use crate::error::{Error, Result};
 use crate::fem::FemModel;
 use crate::figure::{Axis, LineChart, Series};
+use crate::subspace;
+pub use crate::subspace::banded_lowest_eigenpairs;
 use crate::table::{Table, Values};
 use faer::{Mat, Side};
 use serde::{Deserialize, Serialize};
@@ -28,7 +28,9 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Solver {
-    /// Dense for small models or when most modes are wanted, banded otherwise.
+    /// Banded when the modes wanted are a small part of the model (a block
+    /// of twice as many fits in it); dense otherwise, with the lowest modes,
+    /// which dense rounding resolves worst, recomputed by the banded solver.
     #[default]
     Auto,
     Dense,
@@ -126,269 +128,6 @@ pub fn dense_eigenpairs(k: &Mat<f64>, m: &Mat<f64>) -> Result<Eigenpairs> {
     })
 }
 
-/// Tolerance on the backward error `‖A⁻¹M x − θ x‖_M / ‖A⁻¹M‖` of a Ritz
-/// pair in the shift-inverted operator, at which a mode counts as converged.
-/// Eigenvalue errors go as its square.
-const SUBSPACE_TOLERANCE: f64 = 1e-10;
-/// The plain iteration hands over to refined solves at this backward error
-/// (or when it stops improving): its own floor is about ε·cond(K − σM).
-const PLAIN_TOLERANCE: f64 = 1e-8;
-/// A residual that stops falling with refined solves is the rounding of the
-/// Rayleigh–Ritz step itself (largest for rigid-body modes, whose shifted
-/// eigenvalues are tiny against the rest of the block); below this level it
-/// is accepted, since eigenvalue errors go as its square.
-const STALL_TOLERANCE: f64 = 1e-9;
-const SUBSPACE_MAX_ITERATIONS: usize = 200;
-
-/// Deterministic start vectors: a fixed pseudo-random sequence (SplitMix64),
-/// so results do not depend on anything but the model.
-fn start_block(n: usize, p: usize) -> Mat<f64> {
-    let mut state: u64 = 0x9E37_79B9_7F4A_7C15;
-    let mut next = move || {
-        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-    };
-    Mat::from_fn(n, p, |_, _| next())
-}
-
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
-}
-
-/// Rescales the columns of `y` to unit `M`-norm and makes them
-/// `M`-orthonormal by Cholesky QR, twice (CholeskyQR2: Yamamoto et al., 2015,
-/// orthogonal to working precision for cond(Y) below about 1e7). `my = M y`
-/// on entry; the same column operations are applied to it and to `b`, so
-/// that `my = M y` and `A y = b` still hold after.
-fn m_orthonormalise(y: &mut Mat<f64>, b: &mut Mat<f64>, my: &mut Mat<f64>) -> Result<()> {
-    let p = y.ncols();
-    // Unit columns first: Y = A⁻¹MX scales mode i by 1/(λᵢ − σ), a spread
-    // that would otherwise count against the Cholesky QR's conditioning.
-    for j in 0..p {
-        let norm = dot(y.col_as_slice(j), my.col_as_slice(j)).sqrt();
-        if !(norm.is_finite() && norm > 0.0) {
-            return Err(Error::numerical(
-                "subspace iteration",
-                format!("column {j} of the iteration block has M-norm {norm:e}"),
-            ));
-        }
-        for z in [&mut *y, &mut *b, &mut *my] {
-            z.col_as_slice_mut(j).iter_mut().for_each(|v| *v /= norm);
-        }
-    }
-    for _ in 0..2 {
-        let gram = y.transpose() * &*my;
-        let gram = Mat::from_fn(p, p, |i, j| 0.5 * (gram[(i, j)] + gram[(j, i)]));
-        let llt = gram
-            .llt(Side::Lower)
-            .map_err(|_| Error::numerical("subspace iteration", "the iteration block lost rank"))?;
-        // Z ← Z L⁻ᵀ, i.e. Zᵀ ← L⁻¹ Zᵀ.
-        for z in [&mut *y, &mut *b, &mut *my] {
-            let mut zt = z.transpose().to_owned();
-            llt.L().solve_lower_triangular_in_place(zt.as_mut());
-            *z = zt.transpose().to_owned();
-        }
-    }
-    Ok(())
-}
-
-/// A banded solve of `(K − σM) y = b` polished by iterative refinement with
-/// double-double residuals on the original matrices, so `y` is accurate to
-/// working precision although `K − σM` is condition ~1/ε (Wilkinson; Demmel,
-/// *Applied Numerical Linear Algebra*, §2.5).
-struct ShiftedSolver<'a> {
-    k: &'a SymBanded,
-    m: &'a SymBanded,
-    sigma: f64,
-    factor: BandedCholesky,
-}
-
-impl ShiftedSolver<'_> {
-    /// `(K − σM)⁻¹ b`; with `refine`, the first `refined` columns are
-    /// polished to working precision.
-    fn solve(&self, b: &Mat<f64>, refined: usize) -> Mat<f64> {
-        let mut y = b.clone();
-        self.factor.solve_mat_in_place(&mut y);
-        let n = b.nrows();
-        let mut r = vec![0.0; n];
-        let shift = [(-self.sigma, self.m)];
-        let terms: Vec<(f64, &SymBanded)> = std::iter::once((1.0, self.k))
-            .chain(shift.into_iter().filter(|_| self.sigma != 0.0))
-            .collect();
-        for j in 0..refined {
-            let mut previous = f64::INFINITY;
-            for _ in 0..REFINEMENT_STEPS {
-                accurate_residual(&terms, y.col_as_slice(j), b.col_as_slice(j), &mut r);
-                self.factor.solve_in_place(&mut r);
-                let yj = y.col_as_slice_mut(j);
-                let (mut dmax, mut ymax) = (0.0f64, 0.0f64);
-                for (yi, ri) in yj.iter_mut().zip(&r) {
-                    *yi += ri;
-                    dmax = dmax.max(ri.abs());
-                    ymax = ymax.max(yi.abs());
-                }
-                // Done at the rounding of y, or once corrections stop shrinking.
-                if dmax <= 2.0 * f64::EPSILON * ymax || dmax > 0.5 * previous {
-                    break;
-                }
-                previous = dmax;
-            }
-        }
-        y
-    }
-}
-
-/// At most this many refinement steps per solve; each gains about
-/// −log₁₀(ε·cond) digits, three or more on any mesh this crate accepts.
-const REFINEMENT_STEPS: usize = 8;
-
-/// The `count` lowest eigenpairs of the banded pencil `(K, M)` by
-/// shift-invert subspace iteration.
-///
-/// Each step solves `(K − σM) Y = M X` and projects onto `Y`. The projected
-/// stiffness is formed as `Yᵀ (M X)`, never as `Yᵀ K Y` (Bathe's form): for
-/// smooth low modes `K Y` is a difference of large numbers. Once the plain
-/// iteration has converged as far as its solves allow, it goes on with
-/// refined solves ([`ShiftedSolver`]) until the residual meets the tolerance,
-/// so the low modes of a fine mesh keep all their digits: the Cholesky factor
-/// alone is exact only for a perturbed `K`, which moves `λ₁` by up to ε·n⁴.
-///
-/// `K` may be singular (free supports) if the caller says so with
-/// `singular`: the shift is then moved just below zero, where no eigenvalue
-/// of a positive semi-definite pencil can sit.
-pub fn banded_lowest_eigenpairs(
-    k: &SymBanded,
-    m: &SymBanded,
-    count: usize,
-    singular: bool,
-) -> Result<Eigenpairs> {
-    let n = k.n();
-    if count == 0 || count > n {
-        return Err(Error::numerical(
-            "subspace iteration",
-            format!("asked for {count} modes of a model with {n} degrees of freedom"),
-        ));
-    }
-    // The usual block size (Bathe): convergence of mode i goes as λᵢ/λ_{p+1}.
-    let p = (2 * count).max(count + 8);
-    if p >= n {
-        let all = dense_eigenpairs(&k.to_dense(), &m.to_dense())?;
-        return Ok(Eigenpairs {
-            eigenvalues: all.eigenvalues[..count].to_vec(),
-            vectors: all.vectors.subcols(0, count).to_owned(),
-        });
-    }
-    let sigma = if singular {
-        // Below the lowest flexible mode: for a beam λ₁ is of the order of
-        // (diagonal ratio)·n⁻⁴, so this shift is small against it yet far
-        // enough from the rigid-body modes at 0 to factor stably.
-        let ratio = (0..n)
-            .map(|i| k.get(i, i) / m.get(i, i))
-            .fold(0.0, f64::max);
-        -ratio / (n as f64).powi(4)
-    } else {
-        0.0
-    };
-    let shifted = if sigma == 0.0 {
-        k.cholesky()
-    } else {
-        k.minus_scaled(sigma, m).cholesky()
-    };
-    let factor = shifted.map_err(|e| match e {
-        Error::Numerical { detail, .. } => Error::numerical(
-            "factorising K − σM for the subspace iteration",
-            format!("{detail} (is the model restrained as its supports say?)"),
-        ),
-        other => other,
-    })?;
-    let solver = ShiftedSolver {
-        k,
-        m,
-        sigma,
-        factor,
-    };
-    let mut x = start_block(n, p);
-    let mut mx = m.mul_mat(&x);
-    let mut lambdas = vec![0.0; p];
-    let mut refine = false;
-    let (mut best, mut since_best) = (f64::INFINITY, 0);
-    for iteration in 0..SUBSPACE_MAX_ITERATIONS {
-        let mut b = mx;
-        // Only the wanted modes need exact solves; the rest of the block
-        // only has to keep spanning the right subspace.
-        let mut y = solver.solve(&b, if refine { count } else { 0 });
-        let mut my = m.mul_mat(&y);
-        if iteration > 0 {
-            // Backward error of the previous Ritz pairs in the inverted
-            // operator: ‖y_i − θ_i x_i‖_M / ‖(K − σM)⁻¹M‖ with θ_i = 1/(λ_i − σ).
-            // (Relative to θ_i instead, mode i could not get below
-            // ε·λᵢ/λ₁: rounding of x_i along the lowest mode is amplified.)
-            let theta_max = 1.0 / (lambdas[0] - sigma);
-            let mut worst: f64 = 0.0;
-            for i in 0..count {
-                let theta = 1.0 / (lambdas[i] - sigma);
-                let (yi, xi) = (y.col_as_slice(i), x.col_as_slice(i));
-                let (myi, mxi) = (my.col_as_slice(i), b.col_as_slice(i));
-                let norm2: f64 = (0..n)
-                    .map(|r| (yi[r] - theta * xi[r]) * (myi[r] - theta * mxi[r]))
-                    .sum();
-                worst = worst.max(norm2.max(0.0).sqrt() / theta_max);
-            }
-            if worst < 0.5 * best {
-                (best, since_best) = (worst, 0);
-            } else {
-                since_best += 1;
-            }
-            let stalled = since_best >= 2;
-            let done =
-                refine && (worst <= SUBSPACE_TOLERANCE || (stalled && best <= STALL_TOLERANCE));
-            if done {
-                return Ok(Eigenpairs {
-                    eigenvalues: lambdas[..count].to_vec(),
-                    vectors: x.subcols(0, count).to_owned(),
-                });
-            }
-            if !refine && (worst <= PLAIN_TOLERANCE || stalled) {
-                (refine, best, since_best) = (true, f64::INFINITY, 0);
-            } else if refine && stalled {
-                return Err(Error::numerical(
-                    "subspace iteration",
-                    format!(
-                        "the residual stalled at {best:.2e}, above {STALL_TOLERANCE:e}, \
-                         after {iteration} iterations"
-                    ),
-                ));
-            }
-        }
-        m_orthonormalise(&mut y, &mut b, &mut my)?;
-        // Yᵀ A Y, formed as Yᵀ B since A Y = B.
-        let ar = y.transpose() * &b;
-        let ar = Mat::from_fn(p, p, |i, j| 0.5 * (ar[(i, j)] + ar[(j, i)]));
-        let evd = ar
-            .self_adjoint_eigen(Side::Lower)
-            .map_err(|e| evd_error("Rayleigh–Ritz eigendecomposition", e))?;
-        x = &y * evd.U();
-        mx = &my * evd.U();
-        lambdas = evd
-            .S()
-            .column_vector()
-            .iter()
-            .map(|mu| mu + sigma)
-            .collect();
-    }
-    Err(Error::numerical(
-        "subspace iteration",
-        format!(
-            "no convergence to {SUBSPACE_TOLERANCE:e} in {SUBSPACE_MAX_ITERATIONS} iterations \
-             for {count} modes of {n}"
-        ),
-    ))
-}
-
 /// Result of the `modal` stage.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ModalAnalysis {
@@ -405,6 +144,10 @@ pub struct ModalAnalysis {
     pub spline_coefficients: Mat<f64>,
     /// The solver that produced them.
     pub solver: Solver,
+    /// Of a dense solution (`auto` with most modes wanted), how many of the
+    /// lowest modes came from the banded solver instead.
+    #[serde(default)]
+    pub polished: usize,
 }
 
 /// Runs the `modal` stage on an assembled model.
@@ -426,11 +169,17 @@ pub fn run(model: &FemModel, config: &ModalConfig) -> Result<ModalAnalysis> {
         ));
     }
     let solver = match config.solver {
-        Solver::Auto if n <= 400 || 4 * count > n => Solver::Dense,
-        Solver::Auto => Solver::Banded,
+        // Banded whenever its block is a small part of the space: it is as
+        // accurate on the lowest modes at any mesh, and the dense solver's
+        // rounding bound on mode i, ε·λmax/λᵢ, grows as n⁴ (2.8e-6 on mode
+        // 1 at 400 elements).
+        Solver::Auto if subspace::block_size(count) < n => Solver::Banded,
+        Solver::Auto => Solver::Dense,
         s => s,
     };
-    let pairs = match solver {
+    let (k, m) = (&model.unit_stiffness, &model.unit_mass);
+    let singular = model.rigid_body_modes() > 0;
+    let (pairs, polished) = match solver {
         Solver::Dense => {
             if n > MAX_DENSE_DOFS {
                 return Err(Error::invalid(
@@ -442,23 +191,24 @@ pub fn run(model: &FemModel, config: &ModalConfig) -> Result<ModalAnalysis> {
                     ),
                 ));
             }
-            let all = dense_eigenpairs(
-                &model.unit_stiffness.to_dense(),
-                &model.unit_mass.to_dense(),
-            )?;
-            Eigenpairs {
-                eigenvalues: all.eigenvalues[..count].to_vec(),
-                vectors: all.vectors.subcols(0, count).to_owned(),
+            if config.solver == Solver::Auto {
+                // Most of the modes wanted: the lowest, which dense
+                // rounding resolves worst, from the banded solver.
+                subspace::dense_polished(k, m, count, singular)?
+            } else {
+                let all = dense_eigenpairs(&k.to_dense(), &m.to_dense())?;
+                let pairs = Eigenpairs {
+                    eigenvalues: all.eigenvalues[..count].to_vec(),
+                    vectors: all.vectors.subcols(0, count).to_owned(),
+                };
+                (pairs, 0)
             }
         }
-        _ => banded_lowest_eigenpairs(
-            &model.unit_stiffness,
-            &model.unit_mass,
-            count,
-            model.rigid_body_modes() > 0,
-        )?,
+        _ => (banded_lowest_eigenpairs(k, m, count, singular)?, 0),
     };
-    Ok(ModalAnalysis::new(model, pairs, solver))
+    let mut modes = ModalAnalysis::new(model, pairs, solver);
+    modes.polished = polished;
+    Ok(modes)
 }
 
 impl ModalAnalysis {
@@ -508,6 +258,7 @@ impl ModalAnalysis {
             shapes: vectors,
             spline_coefficients,
             solver,
+            polished: 0,
         }
     }
 
@@ -640,6 +391,7 @@ mod tests {
     use super::*;
     use crate::fem::tests::paper_beam;
     use crate::fem::{self, Support};
+    use crate::subspace::{STALL_TOLERANCE, SUBSPACE_TOLERANCE};
 
     /// All modes with the dense solver, the lowest eight with the banded one.
     fn modal(
@@ -1014,6 +766,237 @@ mod tests {
         ] {
             let err = run(&model, &cfg).unwrap_err();
             assert!(err.to_string().contains(key), "{err}");
+        }
+    }
+
+    /// Every support combination, root × tip.
+    fn all_supports() -> Vec<(Support, Support)> {
+        use Support::*;
+        let each = [Clamped, Pinned, Free];
+        each.iter()
+            .flat_map(|&r| each.iter().map(move |&t| (r, t)))
+            .collect()
+    }
+
+    /// The smallest eigenvalue of a banded SPD matrix, from above: the
+    /// Rayleigh quotient after inverse iteration (its banded Cholesky), so a
+    /// bound built on it is never looser than the truth.
+    fn smallest_eigenvalue(m: &crate::banded::SymBanded) -> f64 {
+        let factor = m.cholesky().unwrap();
+        let mut x: Vec<f64> = (0..m.n()).map(|i| 1.0 + (i % 7) as f64 * 0.1).collect();
+        for _ in 0..200 {
+            factor.solve_in_place(&mut x);
+            let norm = x.iter().map(|v| v * v).sum::<f64>().sqrt();
+            x.iter_mut().for_each(|v| *v /= norm);
+        }
+        let mut mx = vec![0.0; m.n()];
+        m.mul_vec(&x, &mut mx);
+        x.iter().zip(&mx).map(|(a, b)| a * b).sum()
+    }
+
+    /// The banded solver's `count` lowest modes of one model, checked as a
+    /// solver: ascending; `M`-orthonormal to ε·√n·κ(M); each pair's residual
+    /// ‖Kx − λMx‖ within the solver's acceptance level relative to ‖K‖‖x‖;
+    /// against Euler–Bernoulli theory for the modes the mesh resolves
+    /// (βh ≤ 1: within the h⁴ bound and never below, a Galerkin model being
+    /// stiffer than the beam); and against the dense reference, when given,
+    /// within its own rounding bound ε·‖K‖·‖M⁻¹‖ (Golub & Van Loan, *Matrix
+    /// Computations*, 4th ed., §8.7.2).
+    fn check_banded(model: &FemModel, count: usize, dense: Option<&Eigenpairs>) {
+        let c = &model.beam.config;
+        let case = format!(
+            "{:?}-{:?}, {} elements, {count} modes",
+            c.root, c.tip, c.elements
+        );
+        let (k, m) = (&model.unit_stiffness, &model.unit_mass);
+        let pairs = banded_lowest_eigenpairs(k, m, count, model.rigid_body_modes() > 0)
+            .unwrap_or_else(|e| panic!("{case}: {e}"));
+        let l = &pairs.eigenvalues;
+        assert_eq!(l.len(), count, "{case}");
+        assert!(l.windows(2).all(|w| w[0] <= w[1]), "{case}: not ascending");
+        let x = &pairs.vectors;
+        let (kx, mx) = (k.mul_mat(x), m.mul_mat(x));
+        let gram = x.transpose() * &mx;
+        let off = (&gram - Mat::<f64>::identity(count, count)).norm_max();
+        let m_min = smallest_eigenvalue(m);
+        let m_cond = m.norm_inf() / m_min;
+        let n = k.n() as f64;
+        let orthonormal = 8.0 * f64::EPSILON * n.sqrt() * m_cond;
+        assert!(
+            off <= orthonormal,
+            "{case}: XᵀMX − I = {off:e} > {orthonormal:e}"
+        );
+        let scale = k.norm_inf() * x.norm_max();
+        for j in 0..count {
+            let r = (0..x.nrows())
+                .map(|i| (kx[(i, j)] - l[j] * mx[(i, j)]).abs())
+                .fold(0.0, f64::max);
+            assert!(
+                r <= STALL_TOLERANCE * scale,
+                "{case}: mode {} residual {:e}",
+                j + 1,
+                r / scale
+            );
+        }
+        let modes = ModalAnalysis::new(model, pairs.clone(), Solver::Banded);
+        let exact = analytic::natural_frequencies(&model.beam, count);
+        let beta_l = analytic::beta_l(c.root, c.tip, count);
+        let h_over_l = 1.0 / c.elements as f64;
+        for i in (0..count).filter(|&i| beta_l[i] * h_over_l <= 1.0) {
+            if exact[i] == 0.0 {
+                assert_eq!(modes.omega[i], 0.0, "{case}");
+                continue;
+            }
+            let err = modes.omega[i] / exact[i] - 1.0;
+            // Plus the rounding of ω and of the closed form (a few ε), which
+            // is what is left at 3000 elements, where the mesh's own error
+            // on mode 1 is 6e-15.
+            let bound = (beta_l[i] * h_over_l).powi(4) / 1000.0 + 32.0 * f64::EPSILON;
+            assert!(
+                (-1e-12..=bound).contains(&err),
+                "{case}: mode {} off theory by {err:e}",
+                i + 1
+            );
+        }
+        if let Some(dense) = dense {
+            let reference = f64::EPSILON * k.norm_inf() / m_min;
+            for i in 0..count {
+                let gap = (l[i] - dense.eigenvalues[i]).abs();
+                assert!(
+                    gap <= reference,
+                    "{case}: mode {} {gap:e} from dense (bound {reference:e})",
+                    i + 1
+                );
+            }
+        }
+    }
+
+    /// [`check_banded`] over a grid of meshes × mode counts (up to 200 and
+    /// the model's size) × every support combination, with the dense
+    /// reference up to `dense_up_to` degrees of freedom.
+    fn check_grid(elements: &[usize], counts: &[usize], dense_up_to: usize) {
+        for &e in elements {
+            for (root, tip) in all_supports() {
+                let model = fem::run(&paper_beam(e, root, tip)).unwrap();
+                let n = model.dofs();
+                let dense = (n <= dense_up_to).then(|| {
+                    dense_eigenpairs(
+                        &model.unit_stiffness.to_dense(),
+                        &model.unit_mass.to_dense(),
+                    )
+                    .unwrap()
+                });
+                let mut wanted: Vec<usize> = counts.iter().copied().filter(|&c| c <= n).collect();
+                if n <= 200 {
+                    wanted.push(n);
+                }
+                for count in wanted {
+                    check_banded(&model, count, dense.as_ref());
+                }
+            }
+        }
+    }
+
+    const GRID_COUNTS: [usize; 10] = [1, 2, 3, 5, 8, 13, 30, 60, 100, 200];
+
+    #[test]
+    fn banded_solver_grid_coarse_meshes() {
+        check_grid(&[3, 4, 5, 6, 8, 13, 20, 40], &GRID_COUNTS, usize::MAX);
+    }
+
+    #[test]
+    fn banded_solver_grid_medium_meshes() {
+        check_grid(&[60, 120, 400], &GRID_COUNTS, usize::MAX);
+    }
+
+    #[test]
+    fn banded_solver_grid_1000_elements() {
+        check_grid(&[1000], &[1, 5, 30, 100, 200], usize::MAX);
+    }
+
+    #[test]
+    fn banded_solver_grid_3000_elements() {
+        // The documented maximum; theory only (the dense reference of 6000
+        // degrees of freedom is what the banded solver exists to avoid).
+        check_grid(&[3000], &[1, 30, 200], 0);
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(24))]
+        #[test]
+        fn banded_solver_agrees_with_dense_on_random_meshes(
+            elements in 3usize..250,
+            fraction in 0.0f64..1.0,
+            root in 0usize..3,
+            tip in 0usize..3,
+        ) {
+            let (root, tip) = all_supports()[3 * root + tip];
+            let model = fem::run(&paper_beam(elements, root, tip)).unwrap();
+            let n = model.dofs();
+            let count = 1 + (fraction * (n.min(200) - 1) as f64) as usize;
+            let dense = dense_eigenpairs(&model.unit_stiffness.to_dense(), &model.unit_mass.to_dense()).unwrap();
+            check_banded(&model, count, Some(&dense));
+        }
+    }
+
+    #[test]
+    fn banded_solver_keeps_the_cases_that_lost_rank_or_stalled() {
+        // Issue cases: "the iteration block lost rank" from 25-30 modes on,
+        // and the residual stalled at 1.2e-9 at 500 elements, 20 modes.
+        let cases = [
+            (60, 25),
+            (60, 30),
+            (120, 30),
+            (200, 30),
+            (300, 30),
+            (400, 30),
+            (1000, 30),
+            (2000, 30),
+            (500, 20),
+        ];
+        for (elements, count) in cases {
+            let model = fem::run(&paper_beam(elements, Support::Clamped, Support::Free)).unwrap();
+            let cfg = ModalConfig {
+                modes: Some(count),
+                solver: Solver::Banded,
+                figure_modes: 4,
+            };
+            let modes = run(&model, &cfg).unwrap_or_else(|e| panic!("{elements}/{count}: {e}"));
+            check_against_theory(&model, &modes, count.min(10));
+        }
+    }
+
+    #[test]
+    fn auto_is_accurate_on_the_lowest_modes_at_every_mesh() {
+        // At 399 elements `auto` used to pick the dense solver, 2.8e-6 off
+        // theory on mode 1, where the mesh's own error is 4e-13.
+        let model = fem::run(&paper_beam(399, Support::Clamped, Support::Free)).unwrap();
+        let exact = analytic::natural_frequencies(&model.beam, 5);
+        let beta_l = analytic::beta_l(Support::Clamped, Support::Free, 5);
+        for modes in [Some(20), None] {
+            let cfg = ModalConfig {
+                modes,
+                ..ModalConfig::default()
+            };
+            let got = run(&model, &cfg).unwrap();
+            assert_eq!(
+                got.solver,
+                if modes.is_some() {
+                    Solver::Banded
+                } else {
+                    Solver::Dense
+                }
+            );
+            assert!(modes.is_some() || got.polished > 0);
+            for i in 0..5 {
+                let err = got.omega[i] / exact[i] - 1.0;
+                let bound = (beta_l[i] / 399.0).powi(4) / 1000.0;
+                assert!(
+                    (0.0..=bound).contains(&err),
+                    "{modes:?}: mode {} off theory by {err:e}",
+                    i + 1
+                );
+            }
         }
     }
 }

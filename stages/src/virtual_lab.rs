@@ -503,7 +503,13 @@ pub fn generate(truth: &Truth, nominal: &Nominal) -> Result<VirtualLab> {
 
     let nominal_model = fem::run(&nominal.beam)?;
     let nb0 = piezo::forcing(&nominal_model, &nominal.piezo)?;
-    let ne = modal::run(&nominal_model, &ModalConfig::default())?;
+    // The dense reference, as when the shipped files were made: the lab's
+    // designer is part of what generates them, and `auto` may change.
+    let reference = ModalConfig {
+        solver: modal::Solver::Dense,
+        ..ModalConfig::default()
+    };
+    let ne = modal::run(&nominal_model, &reference)?;
     let design_plant = Plant::new(
         nominal_model,
         (ne.eigenvalues.clone(), ne.shapes.clone()),
