@@ -286,6 +286,7 @@ struct DampingSummary<'a> {
     converged: bool,
     files: &'a [String],
     peaks: &'a [damping::Peak],
+    matching: &'a damping::Matching,
 }
 
 fn run_damping(ctx: &Context) -> Result<Produced> {
@@ -326,6 +327,7 @@ fn run_damping(ctx: &Context) -> Result<Produced> {
         converged: fit.converged,
         files: &fit.files,
         peaks: &fit.peaks,
+        matching: &fit.matching,
     };
     let mut produced = ctx.produce(&fit).json("summary", &summary);
     if !fit.converged {
@@ -341,6 +343,18 @@ fn run_damping(ctx: &Context) -> Result<Produced> {
             fit.sigma.alpha1_per_s,
             fit.params.alpha2_s,
             fit.sigma.alpha2_s,
+        ));
+    }
+    for p in fit.peaks.iter().filter(|p| p.mode.is_none()) {
+        produced = produced.warn(format!(
+            "the peak at {:.4} Hz in {} has no model mode within 25 % of it \
+             (the highest of the {} modes kept is at {:.4} Hz; modal.modes, damping.band_hz): \
+             it is not fitted to a mode",
+            p.freq_hz,
+            p.file,
+            lm.omega.len(),
+            lm.omega.last().copied().unwrap_or(0.0) * fit.params.stiffness_scale.sqrt()
+                / (2.0 * std::f64::consts::PI),
         ));
     }
     for t in &tables {

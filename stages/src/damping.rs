@@ -24,6 +24,7 @@
 //! removed by evaluating the model at `s + 1/τ`, which is what the window
 //! does to every mode.
 
+use crate::assignment::{self, Assignment};
 use crate::dynamics::{Mode, SensorChain, jw};
 use crate::error::{Error, Result};
 use crate::fem::FemModel;
@@ -79,6 +80,11 @@ pub struct DampingConfig {
     /// shapes near the patch by several per cent).
     #[serde(default = "default_patches")]
     pub patches_in_model: bool,
+    /// The model mode (1-based) of each peak of the first measurement, in
+    /// ascending frequency, where the automatic match is ambiguous; by
+    /// default the peaks are matched to the modes as a whole.
+    #[serde(default)]
+    pub peak_modes: Option<Vec<usize>>,
     /// The most trust-region iterations the fit may take before it stops,
     /// converged or not (a fit that stops unconverged says so).
     #[serde(default = "default_max_iterations")]
@@ -128,6 +134,7 @@ impl Default for DampingConfig {
             min_prominence_db: default_prominence(),
             frequencies: Frequencies::PerMode,
             patches_in_model: true,
+            peak_modes: None,
             max_iterations: default_max_iterations(),
         }
     }
@@ -337,13 +344,30 @@ pub struct Peak {
     pub file: String,
     pub freq_hz: f64,
     pub level_db: f64,
-    /// The model mode (1-based) whose fitted frequency is nearest.
-    pub mode: usize,
+    /// The model mode (1-based) whose fitted frequency is nearest, if one
+    /// is within a factor 1.25 (none: no mode kept explains the peak, as
+    /// for a resonance above the highest mode `modal.modes` keeps).
+    pub mode: Option<usize>,
     /// Damping ratio from the half-power bandwidth, with the exponential
     /// window's share removed; none where the bins do not resolve it.
     pub zeta_half_power: Option<f64>,
     /// `ζ(ω)` of the fitted Rayleigh line at this mode's model frequency.
-    pub zeta_rayleigh: f64,
+    pub zeta_rayleigh: Option<f64>,
+}
+
+/// How the peaks of the first measurement were matched to the model's
+/// modes before the fit ([`assignment`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Matching {
+    /// Pinned by `damping.peak_modes`, or matched as a whole.
+    pub pinned: bool,
+    /// The 1-based mode of each peak, in ascending frequency (none: no
+    /// mode within a factor 1.25).
+    pub modes: Vec<Option<usize>>,
+    /// Measured over model frequency, the geometric mean over the matches.
+    pub frequency_scale: f64,
+    /// RMS of the matched peaks' relative frequency errors after the scale.
+    pub spread: f64,
 }
 
 /// Result of the `damping` stage.
@@ -360,6 +384,8 @@ pub struct DampingFit {
     pub iterations: u64,
     pub converged: bool,
     pub peaks: Vec<Peak>,
+    /// How the first measurement's peaks were matched to modes.
+    pub matching: Matching,
     pub model: LoopModel,
     pub files: Vec<String>,
     /// Each measurement beside the fitted model, bin by bin.
@@ -594,53 +620,87 @@ impl Hessian for Problem<'_> {
 /// The starting point, from the data: the stiffness scale that puts the
 /// strongest model mode under the strongest peak, a Rayleigh line through
 /// the half-power damping ratios, and the gain that matches the levels.
-fn start(model: &LoopModel, traces: &[Trace], frequencies: Frequencies) -> Params {
+/// The mode nearest `w` in frequency at scale `scale` (measured over
+/// model), if one is within [`assignment::REACH`].
+fn nearest_mode(model: &LoopModel, scale: f64, w: f64) -> Option<usize> {
+    let d = |i: usize| (scale * model.omega[i] / w).ln().abs();
+    (0..model.omega.len())
+        .min_by(|&a, &b| d(a).total_cmp(&d(b)))
+        .filter(|&i| d(i) <= assignment::REACH.ln())
+}
+
+/// Which mode each peak of the first trace is ([`assignment`]): the
+/// user's `damping.peak_modes`, or the best match of the peaks as a whole.
+fn assign_peaks(model: &LoopModel, t0: &Trace, pinned: Option<&[usize]>) -> Result<Assignment> {
+    let peaks: Vec<f64> = t0.peaks.iter().map(|&k| 2.0 * PI * t0.freq_hz[k]).collect();
+    if let Some(modes) = pinned {
+        return assignment::pinned(&model.omega, &peaks, modes, "damping.peak_modes");
+    }
+    let level: Vec<f64> = (0..model.omega.len())
+        .map(|i| model.input[i].powi(2) / model.omega[i])
+        .collect();
+    assignment::assign(&model.omega, &level, &peaks).ok_or_else(|| {
+        Error::data(
+            &t0.file,
+            "its resonances",
+            format!(
+                "no model mode within a factor {ANCHOR} in frequency of any of its {} peaks \
+                 (the model's modes span {:.4} to {:.4} Hz)",
+                peaks.len(),
+                model.omega[0] / (2.0 * PI),
+                model.omega[model.omega.len() - 1] / (2.0 * PI),
+            ),
+            "a beam config that describes the rig",
+        )
+    })
+}
+
+/// How far apart in frequency a peak and its mode may start ([`assignment`]).
+const ANCHOR: f64 = 3.0;
+
+fn start(
+    model: &LoopModel,
+    traces: &[Trace],
+    frequencies: Frequencies,
+    assigned: &Assignment,
+) -> Params {
     let t0 = &traces[0];
-    let strongest = *t0
+    let w_peak = t0
         .peaks
         .iter()
-        .max_by(|&&a, &&b| t0.db[a].total_cmp(&t0.db[b]))
-        .expect("a peak");
-    let w_peak = 2.0 * PI * t0.freq_hz[strongest];
-    // The model mode that peaks highest within a factor 1.5 of it.
-    let nearest = (0..model.omega.len())
-        .filter(|&i| (model.omega[i] / w_peak).ln().abs() < 1.5f64.ln())
-        .max_by(|&a, &b| {
-            let level = |i: usize| model.input[i].powi(2) / model.omega[i];
-            level(a).total_cmp(&level(b))
-        })
-        .or_else(|| {
-            (0..model.omega.len()).min_by(|&a, &b| {
-                (model.omega[a] / w_peak)
-                    .ln()
-                    .abs()
-                    .total_cmp(&(model.omega[b] / w_peak).ln().abs())
-            })
-        })
-        .unwrap_or(0);
+        .zip(&assigned.modes)
+        .find(|(_, m)| m.is_some())
+        .map_or(2.0 * PI * t0.freq_hz[t0.peaks[0]], |(&k, _)| {
+            2.0 * PI * t0.freq_hz[k]
+        });
     let kappa = if frequencies != Frequencies::Fixed {
-        (w_peak / model.omega[nearest]).powi(2)
+        assigned.scale.powi(2)
     } else {
         1.0
     };
-    // Per mode: each peak's own factor, for the mode nearest it (the
+    // Per mode: each peak's own factor; the first trace's peaks by the
+    // assignment, the others' by the nearest mode within reach (the
     // stronger peak where two claim one mode).
     let mut mode_scales: Vec<(usize, f64, f64)> = Vec::new();
     if frequencies == Frequencies::PerMode {
-        for t in traces {
+        let mut claim = |i: usize, w: f64, db: f64| {
+            let nu = (w / model.omega[i]).powi(2);
+            match mode_scales.iter_mut().find(|m| m.0 == i) {
+                Some(m) if m.2 >= db => {}
+                Some(m) => *m = (i, nu, db),
+                None => mode_scales.push((i, nu, db)),
+            }
+        };
+        for (&k, m) in t0.peaks.iter().zip(&assigned.modes) {
+            if let Some(i) = *m {
+                claim(i, 2.0 * PI * t0.freq_hz[k], t0.db[k]);
+            }
+        }
+        for t in &traces[1..] {
             for &k in &t.peaks {
                 let w = 2.0 * PI * t.freq_hz[k];
-                let Some(i) = (0..model.omega.len()).min_by(|&a, &b| {
-                    let d = |i: usize| (kappa.sqrt() * model.omega[i] / w).ln().abs();
-                    d(a).total_cmp(&d(b))
-                }) else {
-                    continue;
-                };
-                let nu = (w / model.omega[i]).powi(2);
-                match mode_scales.iter_mut().find(|m| m.0 == i) {
-                    Some(m) if m.2 >= t.db[k] => {}
-                    Some(m) => *m = (i, nu, t.db[k]),
-                    None => mode_scales.push((i, nu, t.db[k])),
+                if let Some(i) = nearest_mode(model, kappa.sqrt(), w) {
+                    claim(i, w, t.db[k]);
                 }
             }
         }
@@ -783,7 +843,8 @@ pub fn fit(
         .iter()
         .map(|r| prepare(r, cfg))
         .collect::<Result<Vec<_>>>()?;
-    let initial = start(model, &traces, cfg.frequencies);
+    let assigned = assign_peaks(model, &traces[0], cfg.peak_modes.as_deref())?;
+    let initial = start(model, &traces, cfg.frequencies, &assigned);
     let problem = Problem {
         model,
         traces: &traces,
@@ -936,20 +997,18 @@ pub fn fit(
     for t in &traces {
         for &k in &t.peaks {
             let w = 2.0 * PI * t.freq_hz[k];
+            let fitted = |i: usize| model.omega[i] * params.factor(i).sqrt();
+            let d = |i: usize| (fitted(i) / w).ln().abs();
             let mode = (0..model.omega.len())
-                .min_by(|&a, &b| {
-                    let d = |i: usize| (model.omega[i] * params.factor(i).sqrt() / w).ln().abs();
-                    d(a).total_cmp(&d(b))
-                })
-                .unwrap_or(0);
-            let wm = model.omega[mode] * params.factor(mode).sqrt();
+                .min_by(|&a, &b| d(a).total_cmp(&d(b)))
+                .filter(|&i| d(i) <= assignment::REACH.ln());
             peaks.push(Peak {
                 file: t.file.clone(),
                 freq_hz: t.freq_hz[k],
                 level_db: t.db[k],
-                mode: mode + 1,
+                mode: mode.map(|i| i + 1),
                 zeta_half_power: half_power_ratio(&t.freq_hz, &t.db, k).map(|z| z - t.decay / w),
-                zeta_rayleigh: rayleigh(wm),
+                zeta_rayleigh: mode.map(|i| rayleigh(fitted(i))),
             });
         }
     }
@@ -962,6 +1021,12 @@ pub fn fit(
         iterations,
         converged,
         peaks,
+        matching: Matching {
+            pinned: cfg.peak_modes.is_some(),
+            modes: assigned.modes.iter().map(|m| m.map(|i| i + 1)).collect(),
+            frequency_scale: assigned.scale,
+            spread: assigned.spread.exp_m1(),
+        },
         model: model.clone(),
         files: traces.iter().map(|t| t.file.clone()).collect(),
         comparisons,
@@ -1131,6 +1196,59 @@ mod tests {
             })
             .collect();
         FrequencyResponse::complex("open.dat", Role::OpenLoop, None, freq, &h)
+    }
+
+    #[test]
+    fn peaks_are_matched_to_modes_by_their_pattern_not_the_strongest_one() {
+        // A rig 40 % stiffer than the model, measured from 500 Hz up. Its
+        // strongest peak (mode 9) lies within a factor 1.5 of model modes 9
+        // and 10, and mode 10 has the higher level, so a start anchored
+        // there (as the fit's used to be) took mode 10 and put every other
+        // peak one mode off. Matched as a whole, each peak gets its own
+        // mode and the fit finds the rig's stiffness.
+        let model = loop_model();
+        let kappa = 1.4;
+        let rig = Params {
+            stiffness_scale: kappa,
+            ..truth()
+        };
+        let cfg = DampingConfig {
+            band_hz: Some([500.0, 4000.0]),
+            ..DampingConfig::default()
+        };
+        let trace = measured(&model, &rig, 0.0, 1);
+        let fit = super::fit(&model, std::slice::from_ref(&trace), &cfg).unwrap();
+        // The rig's own mode of each peak: the nearest at its stiffness.
+        let own: Vec<Option<usize>> = fit
+            .peaks
+            .iter()
+            .map(|p| {
+                let w = 2.0 * PI * p.freq_hz;
+                let d = |i: usize| (kappa.sqrt() * model.omega[i] / w).ln().abs();
+                (0..model.omega.len())
+                    .min_by(|&a, &b| d(a).total_cmp(&d(b)))
+                    .map(|i| i + 1)
+            })
+            .collect();
+        assert!(own.len() >= 3 && own.iter().all(Option::is_some), "{own:?}");
+        assert_eq!(fit.matching.modes, own);
+        assert!(!fit.matching.pinned);
+        assert!((fit.matching.frequency_scale / kappa.sqrt() - 1.0).abs() < 0.01);
+        let modes: Vec<Option<usize>> = fit.peaks.iter().map(|p| p.mode).collect();
+        assert_eq!(modes, own);
+        for &(i, nu) in &fit.params.mode_scales {
+            assert!((nu / kappa - 1.0).abs() < 1e-3, "mode {}: {nu}", i + 1);
+        }
+        // Pinned one mode up, the fit does as told and says so.
+        let shifted: Vec<usize> = own.iter().map(|m| m.unwrap() + 1).collect();
+        let pinned = DampingConfig {
+            peak_modes: Some(shifted.clone()),
+            ..cfg
+        };
+        let forced = super::fit(&model, &[trace], &pinned).unwrap();
+        assert!(forced.matching.pinned);
+        let forced_modes: Vec<usize> = forced.matching.modes.iter().map(|m| m.unwrap()).collect();
+        assert_eq!(forced_modes, shifted);
     }
 
     #[test]

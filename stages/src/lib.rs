@@ -21,6 +21,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod analytic;
+pub mod assignment;
 pub mod banded;
 pub mod bspline;
 pub mod csv;

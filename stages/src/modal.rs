@@ -14,6 +14,7 @@
 //! be evaluated anywhere along the beam (the piezo forcing of §4 needs slopes).
 
 use crate::analytic;
+use crate::banded::SymBanded;
 use crate::bspline::SplineValue;
 use crate::error::{Error, Result};
 use crate::fem::FemModel;
@@ -168,7 +169,27 @@ pub fn run(model: &FemModel, config: &ModalConfig) -> Result<ModalAnalysis> {
             format!("at most the {count} modes computed (modal.modes)"),
         ));
     }
-    let solver = match config.solver {
+    let (k, m) = (&model.unit_stiffness, &model.unit_mass);
+    let singular = model.rigid_body_modes() > 0;
+    let (pairs, solver, polished) = lowest_modes(k, m, count, singular, config.solver)?;
+    let mut modes = ModalAnalysis::new(model, pairs, solver);
+    modes.polished = polished;
+    Ok(modes)
+}
+
+/// The `count` lowest eigenpairs of the pencil `(K, M)` by `solver`, with
+/// the solver `auto` resolved to and how many of a dense solution's lowest
+/// modes the banded solver recomputed. One choice for every pencil of the
+/// beam: the modal stage's and the beam's with its bonded pairs.
+pub fn lowest_modes(
+    k: &SymBanded,
+    m: &SymBanded,
+    count: usize,
+    singular: bool,
+    solver: Solver,
+) -> Result<(Eigenpairs, Solver, usize)> {
+    let n = k.n();
+    let resolved = match solver {
         // Banded whenever its block is a small part of the space: it is as
         // accurate on the lowest modes at any mesh, and the dense solver's
         // rounding bound on mode i, ε·λmax/λᵢ, grows as n⁴ (2.8e-6 on mode
@@ -177,38 +198,35 @@ pub fn run(model: &FemModel, config: &ModalConfig) -> Result<ModalAnalysis> {
         Solver::Auto => Solver::Dense,
         s => s,
     };
-    let (k, m) = (&model.unit_stiffness, &model.unit_mass);
-    let singular = model.rigid_body_modes() > 0;
-    let (pairs, polished) = match solver {
-        Solver::Dense => {
-            if n > MAX_DENSE_DOFS {
-                return Err(Error::invalid(
-                    "modal.solver",
-                    "\"dense\"",
-                    format!(
-                        "\"banded\" or \"auto\" for a model of {n} degrees of freedom \
-                         (dense is limited to {MAX_DENSE_DOFS})"
-                    ),
-                ));
-            }
-            if config.solver == Solver::Auto {
-                // Most of the modes wanted: the lowest, which dense
-                // rounding resolves worst, from the banded solver.
-                subspace::dense_polished(k, m, count, singular)?
-            } else {
-                let all = dense_eigenpairs(&k.to_dense(), &m.to_dense())?;
-                let pairs = Eigenpairs {
-                    eigenvalues: all.eigenvalues[..count].to_vec(),
-                    vectors: all.vectors.subcols(0, count).to_owned(),
-                };
-                (pairs, 0)
-            }
-        }
-        _ => (banded_lowest_eigenpairs(k, m, count, singular)?, 0),
+    if resolved == Solver::Banded {
+        return Ok((
+            banded_lowest_eigenpairs(k, m, count, singular)?,
+            resolved,
+            0,
+        ));
+    }
+    if n > MAX_DENSE_DOFS {
+        return Err(Error::invalid(
+            "modal.solver",
+            "\"dense\"",
+            format!(
+                "\"banded\" or \"auto\" for a model of {n} degrees of freedom \
+                 (dense is limited to {MAX_DENSE_DOFS})"
+            ),
+        ));
+    }
+    if solver == Solver::Auto {
+        // Most of the modes wanted: the lowest, which dense rounding
+        // resolves worst, from the banded solver.
+        let (pairs, polished) = subspace::dense_polished(k, m, count, singular)?;
+        return Ok((pairs, resolved, polished));
+    }
+    let all = dense_eigenpairs(&k.to_dense(), &m.to_dense())?;
+    let pairs = Eigenpairs {
+        eigenvalues: all.eigenvalues[..count].to_vec(),
+        vectors: all.vectors.subcols(0, count).to_owned(),
     };
-    let mut modes = ModalAnalysis::new(model, pairs, solver);
-    modes.polished = polished;
-    Ok(modes)
+    Ok((pairs, resolved, 0))
 }
 
 impl ModalAnalysis {

@@ -191,20 +191,16 @@ pub fn added_mass_and_stiffness(
     ))
 }
 
-/// How many of the lowest modes [`bonded_modes`] takes from the banded
-/// solver; it computes twice as many, since the top of its block converges
-/// last.
-const ACCURATE_MODES: usize = 12;
-
-/// Every mode of the beam with its bonded pairs, `(K + ΔK, M + ΔM)`:
-/// ascending `ω²` and mass-normalised shapes.
-///
-/// The dense solver alone loses relative accuracy on low modes as
-/// ε·λmax/λᵢ (1e-5 on a 240-element beam's first mode), so the lowest
-/// [`ACCURATE_MODES`] of a large model come from the banded solver, whose
-/// refined solves keep their digits, and the dense solver supplies the
-/// rest, for which its accuracy is ample.
-pub fn bonded_modes(model: &FemModel, piezo: &PiezoConfig) -> Result<(Vec<f64>, faer::Mat<f64>)> {
+/// The `count` lowest modes of the beam with its bonded pairs,
+/// `(K + ΔK, M + ΔM)`: ascending `ω²` and mass-normalised shapes, by the
+/// same solver choice as the modal stage's `auto` ([`modal::lowest_modes`]):
+/// only the modes kept are computed, and the lowest keep their digits on
+/// any mesh.
+pub fn bonded_modes(
+    model: &FemModel,
+    piezo: &PiezoConfig,
+    count: usize,
+) -> Result<(Vec<f64>, faer::Mat<f64>)> {
     let (dm, dk) = added_mass_and_stiffness(model, piezo)?;
     let kd = model.mass.kd().max(dm.kd());
     let sum = |a: &SymBanded, b: &SymBanded| {
@@ -217,24 +213,10 @@ pub fn bonded_modes(model: &FemModel, piezo: &PiezoConfig) -> Result<(Vec<f64>, 
         out
     };
     let (m, k) = (sum(&model.mass, &dm), sum(&model.stiffness, &dk));
-    let all = modal::dense_eigenpairs(&k.to_dense(), &m.to_dense())?;
-    let (mut values, mut vectors) = (all.eigenvalues, all.vectors);
-    // On small models the dense solver is accurate enough, and a subspace
-    // block of twice the modes would be most of the space.
-    let n = values.len();
-    if n >= 8 * ACCURATE_MODES {
-        let accurate = modal::banded_lowest_eigenpairs(
-            &k,
-            &m,
-            2 * ACCURATE_MODES,
-            model.rigid_body_modes() > 0,
-        )?;
-        values[..ACCURATE_MODES].copy_from_slice(&accurate.eigenvalues[..ACCURATE_MODES]);
-        vectors
-            .subcols_mut(0, ACCURATE_MODES)
-            .copy_from(accurate.vectors.subcols(0, ACCURATE_MODES));
-    }
-    Ok((values, vectors))
+    let count = count.clamp(1, k.n());
+    let singular = model.rigid_body_modes() > 0;
+    let (pairs, _, _) = modal::lowest_modes(&k, &m, count, singular, modal::Solver::Auto)?;
+    Ok((pairs.eigenvalues, pairs.vectors))
 }
 
 /// The flexible modes a loop or a hammer test is simulated on: with
@@ -250,7 +232,7 @@ pub fn flexible_modes(
     patches: bool,
 ) -> Result<(Vec<f64>, faer::Mat<f64>)> {
     let (omega2, shapes) = if patches {
-        bonded_modes(model, piezo)?
+        bonded_modes(model, piezo, modes.eigenvalues.len())?
     } else {
         (modes.eigenvalues.clone(), modes.shapes.clone())
     };
@@ -359,21 +341,31 @@ mod tests {
     fn bonded_modes_solve_their_pencil_and_stiffen_the_root() {
         let m = model(120);
         let p = PiezoConfig::pzt5a_at_root();
-        let (w2, x) = bonded_modes(&m, &p).unwrap();
+        let (w2, x) = bonded_modes(&m, &p, usize::MAX).unwrap();
         let (dm, dk) = added_mass_and_stiffness(&m, &p).unwrap();
         let (mm, kk) = (
             m.mass.to_dense() + dm.to_dense(),
             m.stiffness.to_dense() + dk.to_dense(),
         );
+        // All modes are wanted: dense, the lowest recomputed by the banded
+        // solver as `auto` does for the modal stage.
+        let polished = (0..w2.len())
+            .take_while(|&i| f64::EPSILON * w2[w2.len() - 1] > 1e-10 * w2[i])
+            .count();
+        assert!(polished > 0);
         for i in [0, 1, 4, 11, 12, 30] {
             let v = x.col(i);
             let r = &kk * v - (&mm * v) * w2[i];
             // Backward error: the residual against ‖K‖‖x‖, the size of its
             // own rounding (‖Kx‖ would be far smaller for a low mode). The
-            // banded modes stop at the subspace iteration's tolerance, 1e-10;
-            // the dense ones are at rounding, near 1e-15.
+            // banded modes stop at the subspace iteration's acceptance
+            // level; the dense ones are at rounding, near 1e-15.
             let scale = kk.norm_l2() * v.norm_l2();
-            let tolerance = if i < ACCURATE_MODES { 1e-10 } else { 1e-13 };
+            let tolerance = if i < polished {
+                crate::subspace::STALL_TOLERANCE
+            } else {
+                1e-13
+            };
             assert!(
                 r.norm_l2() <= tolerance * scale,
                 "mode {i}: {}",

@@ -290,6 +290,14 @@ pub fn build(r: &ReportInput) -> Result<Report> {
         g(f.params.gain), g(f.sigma.gain), g(f.params.stiffness_scale), g(f.sigma.stiffness_scale),
         f.rms_db, f.bins, f.rms_db_band, f.iterations, if f.converged { "" } else { " (not converged)" }
     ));
+    let m = &f.matching;
+    b.text(format!(
+        "Peaks matched to modes {} (modes {}): measured frequencies {} × the model's, matched peaks within {:.2} % RMS of that scale.",
+        if m.pinned { "as pinned by damping.peak_modes" } else { "as a whole, by the pattern of their frequencies" },
+        m.modes.iter().map(|v| v.map_or("—".into(), |i| i.to_string())).collect::<Vec<_>>().join(", "),
+        g(m.frequency_scale),
+        100.0 * m.spread,
+    ));
     b.table(
         &["file", "peak (Hz)", "mode", "ζ half-power", "ζ Rayleigh"],
         f.peaks
@@ -298,9 +306,9 @@ pub fn build(r: &ReportInput) -> Result<Report> {
                 vec![
                     p.file.clone(),
                     g(p.freq_hz),
-                    p.mode.to_string(),
+                    p.mode.map_or("none within 25 %".into(), |m| m.to_string()),
                     p.zeta_half_power.map_or("—".into(), g),
-                    g(p.zeta_rayleigh),
+                    p.zeta_rayleigh.map_or("—".into(), g),
                 ]
             })
             .collect(),

@@ -486,7 +486,7 @@ pub fn generate(truth: &Truth, nominal: &Nominal) -> Result<VirtualLab> {
     truth.validate()?;
     let truth_model = fem::run(&truth.beam)?;
     let b0 = piezo::forcing(&truth_model, &truth.piezo)?;
-    let eigen = piezo::bonded_modes(&truth_model, &truth.piezo)?;
+    let eigen = piezo::bonded_modes(&truth_model, &truth.piezo, usize::MAX)?;
     let plant = Plant::new(
         truth_model,
         eigen,
@@ -1080,7 +1080,7 @@ mod tests {
     fn truth_differs_from_the_nominal_model_as_a_real_beam_does() {
         let t = truth();
         let truth_model = fem::run(&t.beam).unwrap();
-        let (w, _) = piezo::bonded_modes(&truth_model, &t.piezo).unwrap();
+        let (w, _) = piezo::bonded_modes(&truth_model, &t.piezo, usize::MAX).unwrap();
         let nominal_model = fem::run(&BeamConfig::paper(20)).unwrap();
         let n = modal::run(&nominal_model, &ModalConfig::default()).unwrap();
         for i in 0..5 {
@@ -1108,7 +1108,7 @@ mod tests {
         let h = h.clone();
         let model = fem::run(&t.beam).unwrap();
         let b0 = piezo::forcing(&model, &t.piezo).unwrap();
-        let eigen = piezo::bonded_modes(&model, &t.piezo).unwrap();
+        let eigen = piezo::bonded_modes(&model, &t.piezo, usize::MAX).unwrap();
         let plant = Plant::new(model, eigen, 3, &b0, &t.damping, &t.piezo);
         let sensor = t.instrument.sensor_v_per_rad / plant.moment_per_volt;
         let rec = hammer_record(&plant, &h, sensor, &mut Noise(0));
