@@ -11,6 +11,7 @@
 //!
 //! `cargo bench --bench long_record` (release profile).
 
+use stages::random::SplitMix64;
 use std::collections::HashSet;
 use std::fmt::Write as _;
 use std::os::unix::fs::MetadataExt;
@@ -21,20 +22,13 @@ use std::time::Instant;
 const SAMPLES: usize = 1_000_000;
 const RATE_HZ: f64 = 25_600.0;
 
-/// A deterministic stream of standard normal deviates (SplitMix64 and
-/// Box–Muller), so every run writes the same file.
-struct Noise(u64);
+/// A deterministic stream of standard normal deviates (Box–Muller on
+/// SplitMix64), so every run writes the same file.
+struct Noise(SplitMix64);
 
 impl Noise {
-    fn uniform(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
     fn normal(&mut self) -> f64 {
-        let (u, v) = (self.uniform().max(1e-300), self.uniform());
+        let (u, v) = (self.0.uniform().max(1e-300), self.0.uniform());
         (-2.0 * u.ln()).sqrt() * (2.0 * std::f64::consts::PI * v).cos()
     }
 }
@@ -42,7 +36,7 @@ impl Noise {
 /// A tip impact 10 ms in and the first mode ringing down, with sensor noise,
 /// printed as a data logger would (six significant digits).
 fn long_record() -> String {
-    let mut noise = Noise(14);
+    let mut noise = Noise(SplitMix64(14));
     let mut csv = String::with_capacity(34 << 20);
     csv.push_str("time_s,force_N,sensor_V\n");
     for k in 0..SAMPLES {

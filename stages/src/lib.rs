@@ -37,6 +37,7 @@ pub mod hinf;
 pub mod modal;
 pub mod piezo;
 pub mod placement;
+pub mod random;
 pub mod report;
 pub mod response;
 pub mod riccati;

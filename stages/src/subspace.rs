@@ -25,6 +25,7 @@
 use crate::banded::{BandedCholesky, SymBanded, accurate_residual};
 use crate::error::{Error, Result};
 use crate::modal::{Eigenpairs, dense_eigenpairs};
+use crate::random::SplitMix64;
 use faer::{Mat, Side};
 
 /// Tolerance on the backward error `‖A⁻¹M x − θ x‖_M / θ` of a Ritz pair
@@ -51,22 +52,13 @@ const NEARLY_ORTHONORMAL: f64 = 1e-8;
 /// −log₁₀(ε·cond) digits, three or more on any mesh this crate accepts.
 const REFINEMENT_STEPS: usize = 8;
 
-/// Deterministic pseudo-random vectors (SplitMix64), so results depend on
-/// nothing but the model, replacements included.
-struct Directions(u64);
+/// Deterministic pseudo-random vectors, so results depend on nothing but
+/// the model, replacements included.
+struct Directions(SplitMix64);
 
 impl Directions {
-    fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-    }
-
     fn block(&mut self, n: usize, p: usize) -> Mat<f64> {
-        Mat::from_fn(n, p, |_, _| self.next())
+        Mat::from_fn(n, p, |_, _| self.0.symmetric())
     }
 }
 
@@ -475,7 +467,7 @@ struct Iteration {
 
 impl Iteration {
     fn start(op: &Operator, n: usize, p: usize) -> Result<Self> {
-        let mut directions = Directions(0x9E37_79B9_7F4A_7C15);
+        let mut directions = Directions(SplitMix64(0x9E37_79B9_7F4A_7C15));
         let mut block = Block::fresh(op.m, directions.block(n, p));
         let locked = Block::empty(n);
         orthonormalise(&mut block, &locked, op.m, &mut directions)?;
@@ -606,7 +598,7 @@ mod tests {
                 m.add(i, i + 1, 0.25);
             }
         }
-        let mut directions = Directions(7);
+        let mut directions = Directions(SplitMix64(7));
         let mut y = directions.block(n, 4);
         for j in [2, 3] {
             for i in 0..n {
