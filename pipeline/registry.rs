@@ -331,10 +331,26 @@ fn run_damping(ctx: &Context) -> Result<Produced> {
     };
     let mut produced = ctx.produce(&fit).json("summary", &summary);
     if !fit.converged {
+        let undetermined = fit.undetermined();
+        let why = if undetermined.is_empty() {
+            "every parameter is determined by the data, so the cap stopped it: \
+             raise damping.max_iterations"
+                .to_owned()
+        } else {
+            let named: Vec<String> = undetermined
+                .iter()
+                .map(|(name, r)| format!("{name} (±{:.0} %)", 100.0 * r))
+                .collect();
+            format!(
+                "the peaks do not determine {}: widen damping.band_hz, fit another \
+                 measurement, or fix the frequencies (damping.frequencies)",
+                named.join(", ")
+            )
+        };
         produced = produced.warn(format!(
             "the damping fit did not converge in {} iteration{} (damping.max_iterations; \
              RMS {:.2} dB on {} bins; α1 = {:.4e} ± {:.1e} 1/s, α2 = {:.4e} ± {:.1e} s): \
-             its damping is the last iterate's, not an optimum",
+             its damping is the last iterate's, not an optimum; {why}",
             fit.iterations,
             if fit.iterations == 1 { "" } else { "s" },
             fit.rms_db,

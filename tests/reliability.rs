@@ -346,6 +346,17 @@ fn a_fit_that_did_not_converge_warns_and_fails_under_strict() {
         "{}",
         r.stderr
     );
+    // And says why it stopped: here the cap, not the data (which name the
+    // parameters they leave undetermined when they are the reason: the
+    // unit test `parameters_the_peaks_do_not_determine_are_named`).
+    assert!(
+        r.stderr.contains(
+            "every parameter is determined by the data, so the cap stopped it: \
+             raise damping.max_iterations"
+        ),
+        "{}",
+        r.stderr
+    );
     // The cached result warns again, and --strict makes it an error.
     let r = fails(&p, &["run", "damping", "--strict"]);
     assert!(r.stdout.contains("damping      fresh"), "{}", r.stdout);

@@ -392,6 +392,36 @@ pub struct DampingFit {
     pub comparisons: Vec<Comparison>,
 }
 
+impl DampingFit {
+    /// The fitted parameters the data leave undetermined: relative
+    /// standard uncertainty above 100 %, largest first. A fit that stopped
+    /// unconverged with none of these was stopped by the iteration cap; with
+    /// some, they are why (the peaks do not pin them down).
+    pub fn undetermined(&self) -> Vec<(String, f64)> {
+        let (p, s) = (&self.params, &self.sigma);
+        let mut out: Vec<(String, f64)> = [
+            ("α1".to_owned(), s.alpha1_per_s / p.alpha1_per_s),
+            ("α2".to_owned(), s.alpha2_s / p.alpha2_s),
+            ("the gain".to_owned(), s.gain / p.gain),
+            (
+                "the stiffness scale".to_owned(),
+                s.stiffness_scale / p.stiffness_scale,
+            ),
+        ]
+        .into_iter()
+        .chain(
+            p.mode_scales
+                .iter()
+                .zip(&s.mode_scales)
+                .map(|(m, e)| (format!("mode {}'s stiffness factor", m.0 + 1), e.1 / m.1)),
+        )
+        .filter(|(_, r)| !(r.is_finite() && *r <= 1.0))
+        .collect();
+        out.sort_by(|a, b| b.1.total_cmp(&a.1));
+        out
+    }
+}
+
 /// One fitted measurement and the fitted model on its bins (in the band).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Comparison {
@@ -1249,6 +1279,37 @@ mod tests {
         assert!(forced.matching.pinned);
         let forced_modes: Vec<usize> = forced.matching.modes.iter().map(|m| m.unwrap()).collect();
         assert_eq!(forced_modes, shifted);
+    }
+
+    #[test]
+    fn parameters_the_peaks_do_not_determine_are_named() {
+        // Peaks from 2 kHz up say almost nothing of α1 (its share of ζ,
+        // α1/(2ω), is a few per cent of α2ω/2 there): with 5 % noise its
+        // uncertainty exceeds its value, and the fit says so.
+        let model = loop_model();
+        let cfg = DampingConfig {
+            band_hz: Some([2000.0, 5000.0]),
+            ..DampingConfig::default()
+        };
+        let fit = super::fit(&model, &[measured(&model, &truth(), 0.05, 3)], &cfg).unwrap();
+        let undetermined = fit.undetermined();
+        assert_eq!(
+            undetermined.first().map(|u| u.0.as_str()),
+            Some("α1"),
+            "{undetermined:?}"
+        );
+        assert!(
+            undetermined.iter().all(|(name, _)| name != "α2"),
+            "{undetermined:?}"
+        );
+        // On the whole band everything is determined.
+        let fit = super::fit(
+            &model,
+            &[measured(&model, &truth(), 0.05, 3)],
+            &DampingConfig::default(),
+        )
+        .unwrap();
+        assert!(fit.undetermined().is_empty(), "{:?}", fit.undetermined());
     }
 
     #[test]
