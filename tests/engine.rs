@@ -105,6 +105,7 @@ fn corrupted_cache_files_are_detected_and_recomputed() {
         &hash[2..]
     ));
     let bytes = std::fs::read(&object).unwrap();
+    p.make_writable(&object);
     std::fs::write(&object, &bytes[..bytes.len() / 2]).unwrap();
     let status = p.ok(&["status"]);
     assert!(
@@ -126,6 +127,7 @@ fn corrupted_cache_files_are_detected_and_recomputed() {
         &out[..2],
         &out[2..]
     ));
+    p.make_writable(&path);
     std::fs::write(&path, b"edited").unwrap();
     std::fs::remove_file(p.path("results/modal/mode_shapes.png")).unwrap();
     let status = p.ok(&["status"]);

@@ -105,7 +105,9 @@ fn a_published_copy_edited_in_place_is_cache_damage_and_the_stage_reruns() {
     p.ok(&["run", "modal"]);
     let table = "results/modal/frequencies.csv";
     let original = p.read(table);
-    // In place, as `>>` appends: the copy is a link, so the object changes.
+    // In place, as `>>` appends once made writable (or as root): the copy
+    // is a link, so the object changes.
+    p.make_writable(&p.path(table));
     let mut f = std::fs::OpenOptions::new()
         .append(true)
         .open(p.path(table))

@@ -52,6 +52,15 @@ impl Project {
         std::fs::write(p, text).unwrap();
     }
 
+    /// Makes a cache object (and so every published copy linked to it)
+    /// writable again, as a user forcing an edit would (`chmod u+w`): the
+    /// store leaves objects read-only, which root, but no one else, may
+    /// ignore.
+    pub fn make_writable(&self, path: &std::path::Path) {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o644)).unwrap();
+    }
+
     /// The default config with `from` replaced by `to` (which must occur).
     pub fn edit_config(&self, from: &str, to: &str) {
         let text = self.read("configs/default.toml");
