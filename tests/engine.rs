@@ -96,14 +96,9 @@ fn run_one_stage_runs_what_is_stale_upstream_and_force_and_downstream() {
 fn corrupted_cache_files_are_detected_and_recomputed() {
     let p = Project::new();
     p.ok(&["run", "all"]);
-    let manifest: serde_json::Value =
-        serde_json::from_str(&p.read("results/.cache/manifests/modal.json")).unwrap();
+    let manifest = p.manifest("modal");
     let hash = manifest["value"].as_str().unwrap();
-    let object = p.path(&format!(
-        "results/.cache/objects/{}/{}",
-        &hash[..2],
-        &hash[2..]
-    ));
+    let object = p.object(hash);
     let bytes = std::fs::read(&object).unwrap();
     p.make_writable(&object);
     std::fs::write(&object, &bytes[..bytes.len() / 2]).unwrap();
@@ -122,11 +117,7 @@ fn corrupted_cache_files_are_detected_and_recomputed() {
     // An edited output and a deleted published copy.
     let out = manifest["outputs"][0]["hash"].as_str().unwrap();
     let name = manifest["outputs"][0]["name"].as_str().unwrap().to_owned();
-    let path = p.path(&format!(
-        "results/.cache/objects/{}/{}",
-        &out[..2],
-        &out[2..]
-    ));
+    let path = p.object(out);
     p.make_writable(&path);
     std::fs::write(&path, b"edited").unwrap();
     std::fs::remove_file(p.path("results/modal/mode_shapes.png")).unwrap();

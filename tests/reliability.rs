@@ -132,19 +132,13 @@ fn published_copies_are_links_to_their_objects_not_second_copies() {
     use std::os::unix::fs::MetadataExt;
     let p = Project::new();
     p.ok(&["run", "duhamel"]);
-    let manifest: serde_json::Value =
-        serde_json::from_str(&p.read("results/.cache/manifests/duhamel.json")).unwrap();
+    let manifest = p.manifest("duhamel");
     let outputs = manifest["outputs"].as_array().unwrap();
     assert!(!outputs.is_empty());
     for o in outputs {
         let (name, hash) = (o["name"].as_str().unwrap(), o["hash"].as_str().unwrap());
-        let object = p.path(&format!(
-            "results/.cache/objects/{}/{}",
-            &hash[..2],
-            &hash[2..]
-        ));
         let published = std::fs::metadata(p.path(&format!("results/duhamel/{name}"))).unwrap();
-        let object = std::fs::metadata(object).unwrap();
+        let object = std::fs::metadata(p.object(hash)).unwrap();
         assert_eq!(published.ino(), object.ino(), "{name}");
         assert!(object.permissions().readonly(), "{name}");
     }

@@ -52,6 +52,21 @@ impl Project {
         std::fs::write(p, text).unwrap();
     }
 
+    /// A stage's manifest, as JSON.
+    pub fn manifest(&self, stage: &str) -> serde_json::Value {
+        let text = self.read(&format!("results/.cache/manifests/{stage}.json"));
+        serde_json::from_str(&text).unwrap()
+    }
+
+    /// The path of the cache object with `hash`.
+    pub fn object(&self, hash: &str) -> PathBuf {
+        self.path(&format!(
+            "results/.cache/objects/{}/{}",
+            &hash[..2],
+            &hash[2..]
+        ))
+    }
+
     /// Makes a cache object (and so every published copy linked to it)
     /// writable again, as a user forcing an edit would (`chmod u+w`): the
     /// store leaves objects read-only, which root, but no one else, may
