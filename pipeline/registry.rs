@@ -287,6 +287,54 @@ struct DampingSummary<'a> {
     files: &'a [String],
     peaks: &'a [damping::Peak],
     matching: &'a damping::Matching,
+    mesh_check: Option<&'a damping::MeshCheck>,
+}
+
+/// The most modes the mesh check solves for: beyond, it would cost more
+/// than the study.
+const MESH_CHECK_MODES: usize = 500;
+
+/// The same fit on a mesh four times as fine (at most the finest accepted),
+/// keeping all modes if the study does (else as many): the cubic splines'
+/// h⁴ convergence leaves it 1/256 of the study's discretisation error, so
+/// what differs is the mesh's share. None when the study's mesh is the
+/// finest already or the check would keep more than [`MESH_CHECK_MODES`].
+fn finer_mesh_fit(
+    ctx: &Context,
+    model: &FemModel,
+    modes: &ModalAnalysis,
+    responses: &[response::FrequencyResponse],
+) -> Result<Option<damping::MeshCheck>> {
+    let c = ctx.config;
+    let elements = (4 * model.beam.config.elements).min(fem::MAX_ELEMENTS);
+    let beam = fem::BeamConfig {
+        elements,
+        ..model.beam.config.clone()
+    };
+    let fine = ctx.check(fem::run(&beam))?;
+    // As the study: all modes if it kept all, else as many.
+    let kept = if modes.len() == model.dofs() {
+        fine.dofs()
+    } else {
+        modes.len()
+    };
+    if elements == model.beam.config.elements || kept > MESH_CHECK_MODES {
+        return Ok(None);
+    }
+    let keep = modal::ModalConfig {
+        modes: Some(kept),
+        ..modal::ModalConfig::default()
+    };
+    let fine_modes = ctx.check(modal::run(&fine, &keep))?;
+    let lm = ctx.check(LoopModel::new(
+        &fine,
+        &fine_modes,
+        &c.piezo,
+        c.sensor_chain,
+        c.damping.patches_in_model,
+    ))?;
+    let fit = ctx.check(damping::fit(&lm, responses, &c.damping))?;
+    Ok(Some(damping::MeshCheck::of(&fit, elements)))
 }
 
 fn run_damping(ctx: &Context) -> Result<Produced> {
@@ -301,7 +349,8 @@ fn run_damping(ctx: &Context) -> Result<Produced> {
         c.sensor_chain,
         c.damping.patches_in_model,
     ))?;
-    let fit: DampingFit = ctx.check(damping::fit(&lm, &responses, &c.damping))?;
+    let mut fit: DampingFit = ctx.check(damping::fit(&lm, &responses, &c.damping))?;
+    fit.mesh_check = finer_mesh_fit(ctx, &model, &modes, &responses)?;
     let tables = damping::fit_tables(&fit, |f| format!("fit_{}", output_stem(f)));
     let magnitude = ctx.check(figure::render_panels(
         "fit_magnitude",
@@ -328,6 +377,7 @@ fn run_damping(ctx: &Context) -> Result<Produced> {
         files: &fit.files,
         peaks: &fit.peaks,
         matching: &fit.matching,
+        mesh_check: fit.mesh_check.as_ref(),
     };
     let mut produced = ctx.produce(&fit).json("summary", &summary);
     if !fit.converged {
@@ -1006,7 +1056,7 @@ pub static STAGES: &[Stage] = &[
     },
     Stage {
         name: "damping",
-        version: 3,
+        version: 4,
         about: "Rayleigh damping fitted to the measured open loop, Figure 7-1 (paper §7)",
         upstream: &["fem", "modal", "response"],
         reads_files: &[],

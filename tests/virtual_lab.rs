@@ -180,6 +180,20 @@ fn the_damping_fit_recovers_the_virtual_labs_rayleigh_coefficients() {
     }
     assert!(fit["converged"].as_bool().unwrap());
     assert!(fit["rms_db"].as_f64().unwrap() < 1.5, "{}", fit["rms_db"]);
+    // The mesh's share of the error: on four times the paper's 20 elements
+    // the band fits better (the coarse mesh's high modes shift the in-band
+    // anti-resonances), and the damping barely moves.
+    let mesh = &fit["mesh_check"];
+    assert_eq!(mesh["elements"], 80);
+    assert!(
+        mesh["rms_db_band"].as_f64().unwrap() < fit["rms_db_band"].as_f64().unwrap(),
+        "{mesh}"
+    );
+    let a2 = fit["alpha2_s"].as_f64().unwrap();
+    assert!(
+        (mesh["alpha2_s"].as_f64().unwrap() / a2 - 1.0).abs() < 0.1,
+        "{mesh}"
+    );
     assert!(p.path("results/damping/fit_magnitude.svg").exists());
     assert!(p.path("results/damping/damping_ratios.png").exists());
 }

@@ -370,6 +370,30 @@ pub struct Matching {
     pub spread: f64,
 }
 
+/// The fit repeated on a mesh four times as fine (or the finest accepted):
+/// what is left of the error there is the damping model's and the data's;
+/// the difference from the study's mesh is the mesh's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MeshCheck {
+    pub elements: usize,
+    pub rms_db: f64,
+    pub rms_db_band: f64,
+    pub alpha1_per_s: f64,
+    pub alpha2_s: f64,
+}
+
+impl MeshCheck {
+    pub fn of(fit: &DampingFit, elements: usize) -> MeshCheck {
+        MeshCheck {
+            elements,
+            rms_db: fit.rms_db,
+            rms_db_band: fit.rms_db_band,
+            alpha1_per_s: fit.params.alpha1_per_s,
+            alpha2_s: fit.params.alpha2_s,
+        }
+    }
+}
+
 /// Result of the `damping` stage.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DampingFit {
@@ -386,6 +410,10 @@ pub struct DampingFit {
     pub peaks: Vec<Peak>,
     /// How the first measurement's peaks were matched to modes.
     pub matching: Matching,
+    /// The same fit on a finer mesh, when one is allowed: the mesh's share
+    /// of the error.
+    #[serde(default)]
+    pub mesh_check: Option<MeshCheck>,
     pub model: LoopModel,
     pub files: Vec<String>,
     /// Each measurement beside the fitted model, bin by bin.
@@ -1057,6 +1085,7 @@ pub fn fit(
             frequency_scale: assigned.scale,
             spread: assigned.spread.exp_m1(),
         },
+        mesh_check: None,
         model: model.clone(),
         files: traces.iter().map(|t| t.file.clone()).collect(),
         comparisons,

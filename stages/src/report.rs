@@ -290,6 +290,13 @@ pub fn build(r: &ReportInput) -> Result<Report> {
         g(f.params.gain), g(f.sigma.gain), g(f.params.stiffness_scale), g(f.sigma.stiffness_scale),
         f.rms_db, f.bins, f.rms_db_band, f.iterations, if f.converged { "" } else { " (not converged)" }
     ));
+    if let Some(mc) = &f.mesh_check {
+        b.text(format!(
+            "The mesh's share: the same fit on {} elements has an RMS error of {:.3} dB on its fitted bins ({:.3} dB over the band) against {:.3} dB ({:.3} dB) here, with α1 = {} 1/s and α2 = {} s; what remains there is the damping model's and the data's.",
+            mc.elements, mc.rms_db, mc.rms_db_band, f.rms_db, f.rms_db_band,
+            g(mc.alpha1_per_s), g(mc.alpha2_s),
+        ));
+    }
     let m = &f.matching;
     b.text(format!(
         "Peaks matched to modes {} (modes {}): measured frequencies {} × the model's, matched peaks within {:.2} % RMS of that scale.",
