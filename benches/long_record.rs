@@ -11,13 +11,12 @@
 //!
 //! `cargo bench --bench long_record` (release profile).
 
+mod common;
+
+use common::{copy_tree, run_all};
 use stages::random::SplitMix64;
-use std::collections::HashSet;
 use std::fmt::Write as _;
-use std::os::unix::fs::MetadataExt;
 use std::path::Path;
-use std::process::{Command, Stdio};
-use std::time::Instant;
 
 const SAMPLES: usize = 1_000_000;
 const RATE_HZ: f64 = 25_600.0;
@@ -54,66 +53,6 @@ fn long_record() -> String {
     csv
 }
 
-fn copy_tree(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap().flatten() {
-        let target = to.join(e.file_name());
-        if e.file_type().unwrap().is_dir() {
-            copy_tree(&e.path(), &target);
-        } else {
-            std::fs::copy(e.path(), &target).unwrap();
-        }
-    }
-}
-
-/// Bytes of every file below `dir`, each inode once.
-fn disk_bytes(dir: &Path) -> u64 {
-    let (mut seen, mut total, mut stack) = (HashSet::new(), 0, vec![dir.to_owned()]);
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
-            let md = e.metadata().unwrap();
-            if md.is_dir() {
-                stack.push(e.path());
-            } else if seen.insert(md.ino()) {
-                total += md.len();
-            }
-        }
-    }
-    total
-}
-
-/// The peak resident memory of process `pid` so far, bytes.
-fn high_water(pid: u32) -> Option<u64> {
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
-    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kib * 1024)
-}
-
-/// `pipeline run all` in `project`: wall seconds, peak memory, results bytes.
-fn run_all(project: &Path) -> (f64, u64, u64) {
-    let started = Instant::now();
-    let mut child = Command::new(env!("CARGO_BIN_EXE_pipeline"))
-        .current_dir(project)
-        .args(["run", "all"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut peak = 0;
-    while child.try_wait().unwrap().is_none() {
-        peak = peak.max(high_water(child.id()).unwrap_or(0));
-        std::thread::sleep(std::time::Duration::from_millis(5));
-    }
-    let seconds = started.elapsed().as_secs_f64();
-    assert!(
-        child.wait().unwrap().success(),
-        "run all failed in {}",
-        project.display()
-    );
-    (seconds, peak, disk_bytes(&project.join("results")))
-}
-
 fn main() {
     // `cargo bench` passes `--bench`; a plain `cargo test` of the benches
     // must not spend a minute here.
@@ -142,13 +81,13 @@ fn main() {
     )
     .unwrap();
     let mb = |b: u64| b as f64 / 1e6;
-    let (t0, m0, d0) = run_all(shipped.path());
+    let (t0, m0, d0) = run_all(shipped.path()).expect("the shipped study runs");
     println!(
         "shipped study:        {t0:6.2} s, peak {:7.1} MB, results {:7.1} MB",
         mb(m0),
         mb(d0)
     );
-    let (t1, m1, d1) = run_all(long.path());
+    let (t1, m1, d1) = run_all(long.path()).expect("the study with the long record runs");
     println!(
         "with the long record: {t1:6.2} s, peak {:7.1} MB, results {:7.1} MB",
         mb(m1),
