@@ -135,14 +135,11 @@ impl Produced {
     /// each straight into the store.
     pub fn table(mut self, table: &Table) -> Result<Self> {
         let failed = |e| encoding(&table.name, e);
-        let df = to_frame(table).map_err(failed)?;
+        let mut df = to_frame(table).map_err(failed)?;
         self.push_written(format!("{}.csv", table.name), |w| {
-            write_csv(&mut df.clone(), w).map_err(failed)
+            write_csv(&mut df, w).map_err(failed)
         })?;
-        self.push_written(format!("{}.parquet", table.name), |w| {
-            write_parquet(table, &mut df.clone(), w).map_err(failed)
-        })?;
-        Ok(self)
+        self.parquet(table)
     }
 
     /// Adds `<name>.parquet` alone: a table too long to be useful as CSV.

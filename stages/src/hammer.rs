@@ -9,7 +9,7 @@
 //! is reported with the file, the line and the column.
 
 use crate::error::{Error, Result};
-use crate::table::{Channel, Recording, Table, Values};
+use crate::table::{Table, Values};
 use polars::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::io::Cursor;
@@ -784,25 +784,6 @@ pub fn record_table(name: &str, r: &HammerRecord) -> Table {
     t
 }
 
-/// The record as a recording: force and responses against time.
-pub fn record_recording(name: &str, r: &HammerRecord) -> Recording {
-    let force = Channel {
-        name: "force_N".into(),
-        unit: "N".into(),
-        values: r.force_n.clone(),
-    };
-    let responses = r.responses.iter().map(|s| Channel {
-        name: s.name.clone(),
-        unit: s.unit.clone(),
-        values: s.values.clone(),
-    });
-    Recording {
-        name: name.to_owned(),
-        time_s: r.time_s.clone(),
-        channels: std::iter::once(force).chain(responses).collect(),
-    }
-}
-
 /// Checks the config entries of the records against the beam length.
 pub fn validate(entries: &[HammerConfig], length_m: f64) -> Result<()> {
     for (i, h) in entries.iter().enumerate() {
@@ -827,6 +808,11 @@ pub fn validate(entries: &[HammerConfig], length_m: f64) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The record as `pipeline convert` writes it to MCAP.
+    fn recording_of(name: &str, r: &HammerRecord) -> crate::table::Recording {
+        crate::table::Recording::of_time_table(&record_table(name, r)).unwrap()
+    }
     use proptest::prelude::*;
 
     fn cfg() -> HammerConfig {
@@ -998,7 +984,7 @@ mod tests {
             "{e}"
         );
         // The layout the pipeline writes: every signal in one message.
-        let rec = record_recording("h", &r);
+        let rec = recording_of("h", &r);
         let one = read(&c, &crate::table::encode_mcap(&rec).unwrap()).unwrap();
         assert_eq!(one.force_n, r.force_n);
         assert_eq!(one.responses[0].values, r.responses[0].values);
@@ -1054,7 +1040,7 @@ mod tests {
     #[test]
     fn lz4_chunks_claiming_more_than_lz4_can_expand_to_are_refused() {
         let r = read_csv(&cfg(), csv(&good()).as_bytes()).unwrap();
-        let good = crate::table::encode_mcap(&record_recording("h", &r)).unwrap();
+        let good = crate::table::encode_mcap(&recording_of("h", &r)).unwrap();
         // The first chunk follows the magic and the header record.
         let header_len = u64::from_le_bytes(good[9..17].try_into().unwrap()) as usize;
         let chunk = 8 + 9 + header_len;
@@ -1125,7 +1111,7 @@ mod tests {
                     values: values.iter().map(|v| v.1).collect(),
                 }],
             };
-            let bytes = crate::table::encode_mcap(&record_recording("p", &r)).unwrap();
+            let bytes = crate::table::encode_mcap(&recording_of("p", &r)).unwrap();
             let topics = mcap_topics("p.mcap", &bytes).unwrap();
             let force: Vec<f64> = topics["/force_N"].samples.iter().map(|s| s.1).collect();
             let sensor: Vec<f64> = topics["/sensor_V"].samples.iter().map(|s| s.1).collect();
