@@ -279,6 +279,10 @@ struct DampingSummary<'a> {
     gain_sigma: f64,
     stiffness_scale: f64,
     stiffness_scale_sigma: f64,
+    /// The upper residual, relative to the model's static compliance (0
+    /// when `damping.upper_residual` is off).
+    upper_residual: f64,
+    upper_residual_sigma: f64,
     rms_db: f64,
     rms_db_band: f64,
     bins: usize,
@@ -369,6 +373,8 @@ fn run_damping(ctx: &Context) -> Result<Produced> {
         gain_sigma: fit.sigma.gain,
         stiffness_scale: fit.params.stiffness_scale,
         stiffness_scale_sigma: fit.sigma.stiffness_scale,
+        upper_residual: fit.params.residual / fit.model.static_compliance(&fit.params),
+        upper_residual_sigma: fit.sigma.residual / fit.model.static_compliance(&fit.params),
         rms_db: fit.rms_db,
         rms_db_band: fit.rms_db_band,
         bins: fit.bins,
@@ -552,13 +558,15 @@ fn run_model(ctx: &Context) -> Result<Produced> {
         &fit.params,
         &c.sensor_chain,
     ))?;
-    let (m, k, d) = l.matrices();
+    // M = I, K and D diagonal: their diagonals are the whole content, and
+    // dense n×n copies would be 216 MB at 3000 elements with every mode.
+    let (k, d) = l.diagonals();
     let mat = ctx.check(stages::export::mat(
         "the damped beam loop in modal coordinates and loop units (beam-hinf pipeline)",
-        &[("M", &m), ("K", &k), ("D", &d), ("B0", &l.input)],
+        &[("K_diag", &k), ("D_diag", &d), ("B0", &l.input)],
     ))?;
     let summary = ModelSummary {
-        coordinates: "modal (mass-normalised): M = I, K = diag(ω²), D = diag(2ζω)",
+        coordinates: "modal (mass-normalised): M = I, K = diag(K_diag) = diag(ω²), D = diag(D_diag) = diag(2ζω)",
         units: "B0 in √(loop units): T(s) = B0ᵀ s (M s² + D s + K)⁻¹ B0 is sensor volts (through the differentiator) per drive volt",
         modes: l.modes.len(),
         pairs: l.pairs(),
@@ -576,9 +584,8 @@ fn run_model(ctx: &Context) -> Result<Produced> {
     };
     Ok(ctx
         .produce(&(l.clone(), scale))
-        .file("M.npy", stages::export::npy(&m))
-        .file("K.npy", stages::export::npy(&k))
-        .file("D.npy", stages::export::npy(&d))
+        .file("K_diag.npy", stages::export::npy(&k))
+        .file("D_diag.npy", stages::export::npy(&d))
         .file("B0.npy", stages::export::npy(&l.input))
         .file("model.mat", mat)
         .json("summary", &summary))
@@ -1056,7 +1063,7 @@ pub static STAGES: &[Stage] = &[
     },
     Stage {
         name: "damping",
-        version: 4,
+        version: 5,
         about: "Rayleigh damping fitted to the measured open loop, Figure 7-1 (paper §7)",
         upstream: &["fem", "modal", "response"],
         reads_files: &[],
@@ -1082,7 +1089,7 @@ pub static STAGES: &[Stage] = &[
     },
     Stage {
         name: "model",
-        version: 1,
+        version: 2,
         about: "the damped loop of the fit in modal coordinates, exported as .npy and .mat (paper §8)",
         upstream: &["fem", "modal", "damping"],
         reads_files: &[],
@@ -1092,7 +1099,7 @@ pub static STAGES: &[Stage] = &[
     },
     Stage {
         name: "gains",
-        version: 1,
+        version: 2,
         about: "the H∞ bound, static gains for each γ and the certified true norms (paper §8)",
         upstream: &["model"],
         reads_files: &[],
@@ -1102,7 +1109,7 @@ pub static STAGES: &[Stage] = &[
     },
     Stage {
         name: "closed_loop",
-        version: 1,
+        version: 2,
         about: "closed-loop responses of every design, ideal and through the sensor chain, Figures 8-1..8-3 (paper §8-9)",
         upstream: &["gains"],
         reads_files: &[],
@@ -1112,7 +1119,7 @@ pub static STAGES: &[Stage] = &[
     },
     Stage {
         name: "dynamic",
-        version: 2,
+        version: 3,
         about: "the observer-based H∞ controller (DGKF) against the static gain, Figure 8-4 (paper §8.3)",
         upstream: &["gains"],
         reads_files: &[],

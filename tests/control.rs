@@ -68,12 +68,15 @@ fn designs_sit_under_their_bounds_and_the_exported_model_reproduces_them() {
 
     // γ0 = λmax(B0ᵀ D⁻¹ B0) from the exported matrices alone.
     let read = |f: &str| npy(&std::fs::read(p.path(&format!("results/model/{f}"))).unwrap());
-    let (n, n2, d) = read("D.npy");
+    let (n, one, d) = read("D_diag.npy");
     let (nb, pairs, b0) = read("B0.npy");
-    let (nm, _, m) = read("M.npy");
-    assert_eq!((n, n2, nb, nm, pairs), (n, n, n, n, 1));
-    assert!((0..n).all(|i| m[i * n + i] == 1.0));
-    let gamma0: f64 = (0..n).map(|i| b0[i] * b0[i] / d[i * n + i]).sum();
+    let (nk, _, k) = read("K_diag.npy");
+    assert_eq!((one, nb, nk, pairs), (1, n, n, 1));
+    assert!(
+        k.windows(2).all(|w| w[0] < w[1]),
+        "K's diagonal is ω², rising"
+    );
+    let gamma0: f64 = (0..n).map(|i| b0[i] * b0[i] / d[i]).sum();
     let gains: serde_json::Value =
         serde_json::from_str(&p.read("results/gains/gains.json")).unwrap();
     let bound = gains["open_loop"]["bound"].as_f64().unwrap();

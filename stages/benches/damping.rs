@@ -28,6 +28,7 @@ fn trace(model: &LoopModel) -> FrequencyResponse {
         gain: 150.0,
         stiffness_scale: 1.04,
         mode_scales: Vec::new(),
+        residual: 0.0,
     };
     let n = 1601;
     let mut state = 7u64;

@@ -89,6 +89,19 @@ pub struct DampingConfig {
     /// converged or not (a fit that stops unconverged says so).
     #[serde(default = "default_max_iterations")]
     pub max_iterations: u64,
+    /// Fit an upper residual beside the modes (LSFD's): a constant in the
+    /// modal sum for what the model's modes above the band get wrong, so
+    /// that a coarse mesh fits the band too ([`Params::residual`]). Off by
+    /// default: on the shipped data at 20 elements it takes the band's RMS
+    /// error from 3.61 to 0.55 dB and α2's error from 4.0 to 0.65 %, but
+    /// α1's from 4.7 to 5.4 %, past the 5 % the virtual lab's test holds
+    /// the default fit to.
+    #[serde(default = "default_upper_residual")]
+    pub upper_residual: bool,
+}
+
+fn default_upper_residual() -> bool {
+    false
 }
 
 fn default_max_iterations() -> u64 {
@@ -136,6 +149,7 @@ impl Default for DampingConfig {
             patches_in_model: true,
             peak_modes: None,
             max_iterations: default_max_iterations(),
+            upper_residual: default_upper_residual(),
         }
     }
 }
@@ -156,45 +170,96 @@ pub struct Params {
     /// frequency is `√νⱼ·ωᵢ`.
     #[serde(default)]
     pub mode_scales: Vec<(usize, f64)>,
+    /// The upper residual `R` (LSFD's): a constant added to the modal sum,
+    /// in its units, standing in for what the model's modes above the band
+    /// get wrong (a coarse mesh's are too stiff, which moves the band's
+    /// anti-resonances). A fitting term only: the design model keeps the
+    /// modes alone, as `sR` would make the loop's norm infinite.
+    #[serde(default)]
+    pub residual: f64,
+}
+
+/// Where each fitted quantity sits in the parameter vector: `ln α1, ln α2,
+/// ln g`, then the stiffness (`ln νⱼ` per mode, `ln κ`, or nothing), then
+/// the residual `R/R₀` when it is fitted (`R₀` the model's static
+/// compliance, so the entry is of order one; `R` may have either sign).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Layout {
+    frequencies: Frequencies,
+    /// Per-mode stiffness factors fitted (with `PerMode`).
+    mode_factors: usize,
+    /// `R₀`, when the residual is fitted.
+    residual_scale: Option<f64>,
+}
+
+impl Layout {
+    const ALPHA1: usize = 0;
+    const ALPHA2: usize = 1;
+    const GAIN: usize = 2;
+
+    /// The stiffness entries.
+    fn stiffness(&self) -> std::ops::Range<usize> {
+        let n = match self.frequencies {
+            Frequencies::PerMode => self.mode_factors,
+            Frequencies::Scale => 1,
+            Frequencies::Fixed => 0,
+        };
+        3..3 + n
+    }
+
+    fn residual(&self) -> Option<usize> {
+        self.residual_scale.map(|_| self.stiffness().end)
+    }
+
+    fn len(&self) -> usize {
+        self.stiffness().end + usize::from(self.residual_scale.is_some())
+    }
 }
 
 impl Params {
-    /// The parameter vector: `ln α1, ln α2, ln g`, then `ln νⱼ` (per mode)
-    /// or `ln κ` (one scale) or nothing (fixed).
-    fn to_log(&self, f: Frequencies) -> Vec<f64> {
+    /// The parameter vector laid out as `layout` says.
+    fn to_log(&self, layout: Layout) -> Vec<f64> {
         let mut x = vec![self.alpha1_per_s.ln(), self.alpha2_s.ln(), self.gain.ln()];
-        match f {
+        match layout.frequencies {
             Frequencies::PerMode => x.extend(self.mode_scales.iter().map(|m| m.1.ln())),
             Frequencies::Scale => x.push(self.stiffness_scale.ln()),
             Frequencies::Fixed => {}
+        }
+        if let Some(r0) = layout.residual_scale {
+            x.push(self.residual / r0);
         }
         x
     }
 
     /// The inverse of [`Params::to_log`], with the modes of `like`.
-    fn from_log(x: &[f64], f: Frequencies, like: &Params) -> Self {
-        let mode_scales: Vec<(usize, f64)> = match f {
+    fn from_log(x: &[f64], layout: Layout, like: &Params) -> Self {
+        let stiffness = &x[layout.stiffness()];
+        let mode_scales: Vec<(usize, f64)> = match layout.frequencies {
             Frequencies::PerMode => like
                 .mode_scales
                 .iter()
-                .zip(&x[3..])
+                .zip(stiffness)
                 .map(|(m, v)| (m.0, v.exp()))
                 .collect(),
             _ => Vec::new(),
         };
-        let stiffness_scale = match f {
+        let stiffness_scale = match layout.frequencies {
             Frequencies::PerMode if !mode_scales.is_empty() => {
-                (x[3..].iter().sum::<f64>() / mode_scales.len() as f64).exp()
+                (stiffness.iter().sum::<f64>() / mode_scales.len() as f64).exp()
             }
-            Frequencies::Scale => x[3].exp(),
+            Frequencies::Scale => stiffness[0].exp(),
             _ => 1.0,
         };
         Params {
-            alpha1_per_s: x[0].exp(),
-            alpha2_s: x[1].exp(),
-            gain: x[2].exp(),
+            alpha1_per_s: x[Layout::ALPHA1].exp(),
+            alpha2_s: x[Layout::ALPHA2].exp(),
+            gain: x[Layout::GAIN].exp(),
             stiffness_scale,
             mode_scales,
+            residual: match (layout.residual(), layout.residual_scale) {
+                (Some(i), Some(r0)) => x[i] * r0,
+                _ => 0.0,
+            },
         }
     }
 
@@ -270,29 +335,40 @@ impl LoopModel {
 
     /// `H(s)` for `params`; `decay` is the exponential window's `1/τ`.
     pub fn response(&self, p: &Params, f_hz: f64, decay: f64) -> c64 {
-        self.response_and_gradient(p, f_hz, decay, Frequencies::Fixed)
-            .0
+        let fixed = Layout {
+            frequencies: Frequencies::Fixed,
+            mode_factors: 0,
+            residual_scale: None,
+        };
+        self.response_and_gradient(p, f_hz, decay, fixed).0
     }
 
-    /// `H` and its derivatives with respect to the parameter vector of
-    /// [`Params::to_log`] for frequencies `f`.
+    /// `R₀ = Σᵢ bᵢ²/(κωᵢ²)`, the model's static compliance at `p`'s scale:
+    /// the size the upper residual is measured in.
+    pub fn static_compliance(&self, p: &Params) -> f64 {
+        self.omega
+            .iter()
+            .zip(&self.input)
+            .enumerate()
+            .map(|(i, (w, b))| b * b / (p.factor(i) * w * w))
+            .sum()
+    }
+
+    /// `H` and its derivatives with respect to the parameter vector laid
+    /// out as `layout` says.
     fn response_and_gradient(
         &self,
         p: &Params,
         f_hz: f64,
         decay: f64,
-        f: Frequencies,
+        layout: Layout,
     ) -> (c64, Vec<c64>) {
+        let f = layout.frequencies;
         let s = jw(f_hz) + decay;
         let zero = c64::new(0.0, 0.0);
-        let mut sum = zero;
+        let mut sum = c64::new(p.residual, 0.0);
         let (mut d1, mut d2) = (zero, zero);
-        let extra = match f {
-            Frequencies::PerMode => p.mode_scales.len(),
-            Frequencies::Scale => 1,
-            Frequencies::Fixed => 0,
-        };
-        let mut dk = vec![zero; extra];
+        let mut dk = vec![zero; layout.stiffness().len()];
         let share = 1.0 / p.mode_scales.len().max(1) as f64;
         for (i, (w, b)) in self.omega.iter().zip(&self.input).enumerate() {
             let w2 = w * w;
@@ -319,6 +395,9 @@ impl LoopModel {
         let h = sum * out;
         let mut grad = vec![d1 * out, d2 * out, h];
         grad.extend(dk.into_iter().map(|d| d * out));
+        if let Some(r0) = layout.residual_scale {
+            grad.push(out * r0);
+        }
         (h, grad)
     }
 }
@@ -586,7 +665,7 @@ fn prepare(r: &FrequencyResponse, cfg: &DampingConfig) -> Result<Trace> {
 struct Problem<'a> {
     model: &'a LoopModel,
     traces: &'a [Trace],
-    frequencies: Frequencies,
+    layout: Layout,
     /// Which modes carry their own factors.
     like: &'a Params,
 }
@@ -595,7 +674,7 @@ impl Problem<'_> {
     /// Residuals (dB) and, if asked, their Jacobian rows, over every
     /// trace's bins; frequencies in parallel.
     fn residuals(&self, x: &[f64], jacobian: bool) -> (Vec<f64>, Vec<Vec<f64>>) {
-        let params = Params::from_log(x, self.frequencies, self.like);
+        let params = Params::from_log(x, self.layout, self.like);
         let to_db = 20.0 / LN_10;
         let per: Vec<(f64, Vec<f64>)> = self
             .traces
@@ -605,12 +684,9 @@ impl Problem<'_> {
             .par_iter()
             .with_min_len(64)
             .map(|&(t, k)| {
-                let (h, d) = self.model.response_and_gradient(
-                    &params,
-                    t.freq_hz[k],
-                    t.decay,
-                    self.frequencies,
-                );
+                let (h, d) =
+                    self.model
+                        .response_and_gradient(&params, t.freq_hz[k], t.decay, self.layout);
                 let r = 20.0 * h.norm().log10() - t.db[k];
                 let row = if jacobian {
                     d.iter().map(|di| to_db * (di / h).re).collect()
@@ -816,6 +892,7 @@ fn start(
         gain: 1.0,
         stiffness_scale: kappa,
         mode_scales,
+        residual: 0.0,
     };
     // The gain that matches the peaks' levels on average (in dB).
     let mut offsets = Vec::new();
@@ -903,15 +980,22 @@ pub fn fit(
         .collect::<Result<Vec<_>>>()?;
     let assigned = assign_peaks(model, &traces[0], cfg.peak_modes.as_deref())?;
     let initial = start(model, &traces, cfg.frequencies, &assigned);
+    let layout = Layout {
+        frequencies: cfg.frequencies,
+        mode_factors: initial.mode_scales.len(),
+        residual_scale: cfg
+            .upper_residual
+            .then(|| model.static_compliance(&initial)),
+    };
     let problem = Problem {
         model,
         traces: &traces,
-        frequencies: cfg.frequencies,
+        layout,
         like: &initial,
     };
     let m: usize = traces.iter().map(|t| t.bins.len()).sum();
-    let x0 = initial.to_log(cfg.frequencies);
-    let p_count = x0.len();
+    let x0 = initial.to_log(layout);
+    let p_count = layout.len();
     if m <= p_count {
         return Err(Error::data(
             &traces[0].file,
@@ -942,7 +1026,7 @@ pub fn fit(
             Problem {
                 model,
                 traces: &traces,
-                frequencies: cfg.frequencies,
+                layout,
                 like: &initial,
             },
             solver,
@@ -962,8 +1046,13 @@ pub fn fit(
             .zip(&x)
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, f64::max);
-        let settled =
-            (cost - next_cost).abs() <= 1e-12 * cost.max(f64::MIN_POSITIVE) || step <= 1e-12;
+        // Only a whole round is evidence: a round cut short by the cap may
+        // have had every step refused (the radius not yet shrunk to fit),
+        // which leaves the parameters where they were without their being
+        // optimal.
+        let whole_round = state.get_iter() >= ROUND_ITERATIONS;
+        let settled = whole_round
+            && ((cost - next_cost).abs() <= 1e-12 * cost.max(f64::MIN_POSITIVE) || step <= 1e-12);
         if next_cost <= cost {
             x = next;
             cost = next_cost;
@@ -974,7 +1063,7 @@ pub fn fit(
         }
     }
     let best = x;
-    let params = Params::from_log(&best, cfg.frequencies, &initial);
+    let params = Params::from_log(&best, layout, &initial);
     let (r, j) = problem.residuals(&best, true);
     if r.iter().any(|v| !v.is_finite()) {
         return Err(Error::numerical(
@@ -999,29 +1088,34 @@ pub fn fit(
     let cov = llt.inverse();
     let sd = |i: usize| (s2 * cov[(i, i)]).max(0.0).sqrt();
     // κ: ln κ itself, or the mean of the ln νⱼ (variance 1ᵀC1/m²).
+    let stiffness = layout.stiffness();
     let sd_kappa = match cfg.frequencies {
-        Frequencies::Scale => sd(3),
-        Frequencies::PerMode if p_count > 3 => {
-            let n = p_count - 3;
-            let total: f64 = (3..p_count)
-                .flat_map(|a| (3..p_count).map(move |b| (a, b)))
+        Frequencies::Scale => sd(stiffness.start),
+        Frequencies::PerMode if !stiffness.is_empty() => {
+            let total: f64 = stiffness
+                .clone()
+                .flat_map(|a| stiffness.clone().map(move |b| (a, b)))
                 .map(|(a, b)| cov[(a, b)])
                 .sum();
-            (s2 * total).max(0.0).sqrt() / n as f64
+            (s2 * total).max(0.0).sqrt() / stiffness.len() as f64
         }
         _ => 0.0,
     };
     let sigma = Params {
-        alpha1_per_s: params.alpha1_per_s * sd(0),
-        alpha2_s: params.alpha2_s * sd(1),
-        gain: params.gain * sd(2),
+        alpha1_per_s: params.alpha1_per_s * sd(Layout::ALPHA1),
+        alpha2_s: params.alpha2_s * sd(Layout::ALPHA2),
+        gain: params.gain * sd(Layout::GAIN),
         stiffness_scale: params.stiffness_scale * sd_kappa,
         mode_scales: params
             .mode_scales
             .iter()
             .enumerate()
-            .map(|(j, m)| (m.0, m.1 * sd(3 + j)))
+            .map(|(j, m)| (m.0, m.1 * sd(stiffness.start + j)))
             .collect(),
+        residual: match (layout.residual(), layout.residual_scale) {
+            (Some(i), Some(r0)) => r0 * sd(i),
+            _ => 0.0,
+        },
     };
     // Every bin of the band, for the baseline a reader compares with.
     let comparisons: Vec<Comparison> = traces
@@ -1224,6 +1318,7 @@ mod tests {
             gain: 150.0,
             stiffness_scale: 1.04,
             mode_scales: Vec::new(),
+            residual: 0.0,
         }
     }
 
@@ -1347,10 +1442,18 @@ mod tests {
         let mut per_mode = truth();
         per_mode.mode_scales = vec![(0, 1.03), (2, 1.05), (4, 1.02)];
         per_mode.stiffness_scale = (1.03f64 * 1.05 * 1.02).powf(1.0 / 3.0);
-        for (f, p) in [
-            (Frequencies::Scale, truth()),
-            (Frequencies::PerMode, per_mode),
+        let mut with_residual = truth();
+        with_residual.residual = 0.3 * model.static_compliance(&with_residual);
+        for (f, p, residual) in [
+            (Frequencies::Scale, truth(), false),
+            (Frequencies::PerMode, per_mode, false),
+            (Frequencies::Scale, with_residual, true),
         ] {
+            let f = Layout {
+                frequencies: f,
+                mode_factors: p.mode_scales.len(),
+                residual_scale: residual.then(|| model.static_compliance(&p)),
+            };
             let x = p.to_log(f);
             for hz in [13.0, 80.0, 420.0, 2400.0] {
                 let (_, d) = model.response_and_gradient(&p, hz, 0.3, f);
@@ -1372,6 +1475,58 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn the_upper_residual_lets_a_coarse_mesh_fit_a_fine_meshs_band() {
+        // The rig is the model at 120 elements; the fit's model has 20.
+        // Without the residual the coarse modes above the band move the
+        // band's anti-resonances; with it the band fits closely.
+        let fine = {
+            let m = fem::run(&BeamConfig::paper(120)).unwrap();
+            let modes = modal::run(&m, &ModalConfig::default()).unwrap();
+            LoopModel::new(&m, &modes, &PiezoConfig::pzt5a_at_root(), chain(), true).unwrap()
+        };
+        let data = [measured(&fine, &truth(), 0.0, 1)];
+        let coarse = loop_model();
+        let run = |objective: Objective, upper_residual: bool| {
+            let cfg = DampingConfig {
+                objective,
+                upper_residual,
+                ..DampingConfig::default()
+            };
+            fit(&coarse, &data, &cfg).unwrap()
+        };
+        // Over the band (anti-resonances in the objective): 2.84 → 0.45 dB,
+        // and α1, α2 off by 65 % and 55 % without, by 8 % and 4 % with.
+        let (without, with) = (run(Objective::Band, false), run(Objective::Band, true));
+        assert!(with.params.residual > 0.0 && with.sigma.residual > 0.0);
+        assert!(
+            with.rms_db_band < 0.25 * without.rms_db_band,
+            "band RMS {} dB with the residual, {} dB without",
+            with.rms_db_band,
+            without.rms_db_band
+        );
+        let off = |f: &DampingFit| {
+            let p = truth();
+            (f.params.alpha1_per_s / p.alpha1_per_s - 1.0)
+                .abs()
+                .max((f.params.alpha2_s / p.alpha2_s - 1.0).abs())
+        };
+        assert!(
+            off(&with) < 0.1 && off(&without) > 0.3,
+            "{} {}",
+            off(&with),
+            off(&without)
+        );
+        // At the peaks (the default objective): 3.45 → 1.68 dB.
+        let (without, with) = (run(Objective::Peaks, false), run(Objective::Peaks, true));
+        assert!(
+            with.rms_db_band < 0.6 * without.rms_db_band,
+            "band RMS {} dB with the residual, {} dB without",
+            with.rms_db_band,
+            without.rms_db_band
+        );
     }
 
     #[test]

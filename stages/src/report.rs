@@ -290,6 +290,13 @@ pub fn build(r: &ReportInput) -> Result<Report> {
         g(f.params.gain), g(f.sigma.gain), g(f.params.stiffness_scale), g(f.sigma.stiffness_scale),
         f.rms_db, f.bins, f.rms_db_band, f.iterations, if f.converged { "" } else { " (not converged)" }
     ));
+    if f.params.residual != 0.0 {
+        let r0 = f.model.static_compliance(&f.params);
+        b.text(format!(
+            "Upper residual (damping.upper_residual, as in LSFD): {} ± {} of the model's static compliance, the modes above the band's error the modes alone cannot fit; the design model keeps the modes only.",
+            g(f.params.residual / r0), g(f.sigma.residual / r0),
+        ));
+    }
     if let Some(mc) = &f.mesh_check {
         b.text(format!(
             "The mesh's share: the same fit on {} elements has an RMS error of {:.3} dB on its fitted bins ({:.3} dB over the band) against {:.3} dB ({:.3} dB) here, with α1 = {} 1/s and α2 = {} s; what remains there is the damping model's and the data's.",

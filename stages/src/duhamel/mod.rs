@@ -1141,6 +1141,7 @@ mod tests {
             gain: 1.0,
             stiffness_scale: 1.04,
             mode_scales: vec![(1, 0.98)],
+            residual: 0.0,
         };
         let modes = damped_modes(&b.omega, &DuhamelConfig::default(), Some(&p)).unwrap();
         for (i, m) in modes.iter().enumerate() {

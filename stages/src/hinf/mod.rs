@@ -91,17 +91,13 @@ impl ModalLoop {
         Mat::zeros(self.pairs(), self.pairs())
     }
 
-    /// `(M, K, D) = (I, diag(ωᵢ²), diag(2ζᵢωᵢ))`, for export.
-    pub fn matrices(&self) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
+    /// The diagonals of `K = diag(ωᵢ²)` and `D = diag(2ζᵢωᵢ)` as columns
+    /// (`M = I`), for export.
+    pub fn diagonals(&self) -> (Mat<f64>, Mat<f64>) {
         let n = self.modes.len();
-        let k = Mat::from_fn(n, n, |i, j| {
-            if i == j {
-                self.modes[i].omega.powi(2)
-            } else {
-                0.0
-            }
-        });
-        (Mat::identity(n, n), k, self.damping())
+        let k = Mat::from_fn(n, 1, |i, _| self.modes[i].omega.powi(2));
+        let d = Mat::from_fn(n, 1, |i, _| 2.0 * self.modes[i].zeta * self.modes[i].omega);
+        (k, d)
     }
 
     /// The modal damping matrix `D = diag(2ζᵢωᵢ)`.

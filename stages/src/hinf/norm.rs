@@ -12,8 +12,7 @@
 //! low-rank static feedback. The closed-loop poles are the roots of
 //! `Πᵢ(s² + 2ζᵢωᵢs + ωᵢ²)·det(I + G T(s))`, all found at once by the
 //! Aberth–Ehrlich iteration from beside the open-loop poles, each sweep
-//! `O(modes²)` on `p×p` matrices (the dense eigenvalues of the first-order
-//! matrix if it does not settle); from them and the null vectors of
+//! `O(modes²)` on `p×p` matrices; from them and the null vectors of
 //! `I + G T(pₖ)` come the residues of
 //! `T_cl(s) = Σₖ Rₖ/(s − pₖ)`. Two identities certify that no pole was
 //! lost or found twice: `Σₖ Rₖ = B0ᵀB0` (the behaviour at infinity) and
@@ -22,6 +21,17 @@
 //! curvature term), and branch and bound over `[0, ∞)` certifies that
 //! the largest value found is the norm to a stated tolerance: no peak can
 //! be missed.
+//!
+//! Where the closed-loop poles cannot be resolved one by one (a fine
+//! mesh's over-damped modes put hundreds of slow poles within 1e-7 of
+//! `−1/α2`, a numerically multiple cluster no root finder separates in
+//! double precision; or the identities fail for any other reason), the
+//! same branch and bound runs on a bound from the open loop's modes, whose
+//! poles are known in closed form (`OpenLoopBound`): second order in the
+//! interval's width like the residue bound, one pass over the modes per
+//! interval, and stability then follows from the loop's structure
+//! (collocated dissipative feedback) rather than from the poles. The dense
+//! eigenvalues are left only for a gain that is not dissipative.
 
 use super::ModalLoop;
 use crate::error::{Error, Result};
@@ -447,29 +457,94 @@ pub fn fast_norm(loop_: &ModalLoop, gain: MatRef<'_, f64>) -> Result<Norm> {
         ));
     }
     let g: Vec<f64> = (0..p * p).map(|k| gain[(k / p, k % p)]).collect();
-    // Aberth's roots if they account for the loop, else the dense route:
-    // the kept loop's first-order matrix's eigenvalues.
-    let fast = closed_loop_poles(&r, &g).and_then(|poles| {
-        let residues = residues(&r, &g, &poles).ok()?;
-        Some((poles, residues))
-    });
-    let (poles, residues) = match fast {
-        Some(found) => found,
+    // Aberth's roots if they account for the loop; else the open loop's
+    // modes bound the closed loop, once it is known to be stable.
+    let fast = (!crowded(&open_loop_poles(&r)))
+        .then(|| closed_loop_poles(&r, &g))
+        .flatten()
+        .and_then(|poles| {
+            let residues = residues(&r, &g, &poles).ok()?;
+            Some((poles, residues))
+        });
+    let mut norm = match fast {
+        Some((poles, residues)) => {
+            if let Some(pk) = poles.iter().find(|pk| pk.re >= 0.0) {
+                return Err(unstable(*pk));
+            }
+            certify(
+                &r.kept,
+                gain,
+                &ResidueBound::new(&r.kept, gain, &poles, &residues),
+            )?
+        }
         None => {
-            let (a, _, _) = first_order(&r.kept, gain);
-            let poles = a
-                .eigenvalues()
-                .map_err(|e| Error::numerical("the closed-loop poles", format!("{e:?}")))?;
-            let residues = residues(&r, &g, &poles)?;
-            (poles, residues)
+            ensure_stable(&r, gain)?;
+            certify(&r.kept, gain, &OpenLoopBound::new(&r, &g)?)?
         }
     };
-    if let Some(pk) = poles.iter().find(|pk| pk.re >= 0.0) {
-        return Err(unstable(*pk));
-    }
-    let mut norm = certify(&r.kept, gain, &poles, &residues)?;
     norm.upper += r.dropped;
     Ok(norm)
+}
+
+/// Whether two open-loop poles lie within [`CROWDED`] of each other,
+/// relative to their size: a numerically multiple cluster (the slow poles
+/// of the over-damped modes of a fine mesh, all near `−1/α2`), which
+/// Aberth's iteration resolves only linearly and, in double precision,
+/// not to the residue identities.
+fn crowded(poles: &[c64]) -> bool {
+    let mut sorted = poles.to_vec();
+    sorted.sort_by(|a, b| a.re.total_cmp(&b.re).then(a.im.total_cmp(&b.im)));
+    sorted
+        .windows(2)
+        .any(|w| (w[1] - w[0]).norm() <= CROWDED * w[0].norm().max(w[1].norm()))
+}
+
+/// Whether `D + B·sym(G)·Bᵀ ≻ 0` follows from `sym(G)`'s lowest eigenvalue
+/// alone (see [`ensure_stable`]).
+fn structurally_stable(r: &Reduced, gain: MatRef<'_, f64>) -> Result<bool> {
+    let p = r.p;
+    let symmetric = Mat::from_fn(p, p, |a, b| 0.5 * (gain[(a, b)] + gain[(b, a)]));
+    let lowest = symmetric
+        .self_adjoint_eigenvalues(faer::Side::Lower)
+        .map_err(|e| Error::numerical("the gain's eigenvalues", format!("{e:?}")))?
+        .first()
+        .copied()
+        .unwrap_or(0.0);
+    let input: f64 = r.b.iter().flatten().map(|v| v * v).sum();
+    let damping = r
+        .omega
+        .iter()
+        .zip(&r.zeta)
+        .map(|(w, z)| 2.0 * z * w)
+        .fold(f64::INFINITY, f64::min);
+    Ok((-lowest).max(0.0) * input < damping)
+}
+
+/// See [`crowded`].
+const CROWDED: f64 = 1e-6;
+
+/// Stability without the poles where it follows from the structure: with
+/// `D ≻ 0` (every mode damped) and `G + Gᵀ ⪰ 0`, the first-order matrix
+/// has `A + Aᵀ = diag(0, −(2D + B(G + Gᵀ)Bᵀ)) ⪯ 0`, and no eigenvector can
+/// sit on the imaginary axis (its velocities would vanish, and with them
+/// its positions): collocated dissipative feedback cannot destabilise.
+/// Any other gain is checked by the dense eigenvalues.
+///
+/// Rounding can leave a semidefinite gain's lowest eigenvalue at −1e-18;
+/// `G + Gᵀ ⪰ −2μI` with `μΣ‖bᵢ‖² < minᵢ 2ζᵢωᵢ` still keeps
+/// `D + B·sym(G)·Bᵀ ≻ 0`, which is all the argument uses.
+fn ensure_stable(r: &Reduced, gain: MatRef<'_, f64>) -> Result<()> {
+    if structurally_stable(r, gain)? {
+        return Ok(());
+    }
+    let (a, _, _) = first_order(&r.kept, gain);
+    let poles = a
+        .eigenvalues()
+        .map_err(|e| Error::numerical("the closed-loop poles", format!("{e:?}")))?;
+    match poles.iter().find(|pk| pk.re >= 0.0) {
+        Some(pk) => Err(unstable(*pk)),
+        None => Ok(()),
+    }
 }
 
 /// The residues `Rₖ = pₖ wₖwₖᵀ/nₖ` of the closed loop at its poles, with
@@ -571,70 +646,77 @@ fn null_vector(r: &Reduced, g: &[f64], pk: c64) -> Result<Vec<c64>> {
     Ok((0..p).map(|a| svd.V()[(a, p - 1)]).collect())
 }
 
-/// Branch and bound over `[0, ∞)`. On `[c − h, c + h]`, Taylor's theorem
-/// with the residues gives `σ(ω) ≤ max(σ(T(c) ± h T'(c))) + ½h² Σₖ 2‖Rₖ‖/dₖ³`
-/// (`σ` of an affine function is convex, so its largest value is at an
-/// end; `dₖ` is the interval's distance to `pₖ`, and `2‖Rₖ‖/dₖ³` bounds
-/// that pole's part of `|T''|`). The bound closes on `σ` quadratically in
-/// `h`, so a peak needs intervals only `√tolerance` of its width fine.
-fn certify(
-    l: &ModalLoop,
-    gain: MatRef<'_, f64>,
-    poles: &[c64],
-    residues: &[(c64, Vec<c64>)],
-) -> Result<Norm> {
-    let p = l.pairs();
-    let weights: Vec<f64> = residues
-        .iter()
-        .map(|(f, w)| f.norm() * w.iter().map(|v| v.norm_sqr()).sum::<f64>())
-        .collect();
-    let evaluations = std::cell::Cell::new(0usize);
-    let sigma = |w: f64| {
-        evaluations.set(evaluations.get() + 1);
-        closed_loop_sigma(l, gain, w)
-    };
-    let top = poles.iter().map(|p| p.norm()).fold(0.0, f64::max);
-    // Good lower values first: at each resonance, polished by golden section.
-    let (mut best, mut peak) = (0.0f64, 0.0);
-    let mut breaks: Vec<f64> = poles.iter().filter(|p| p.im > 0.0).map(|p| p.im).collect();
-    breaks.sort_by(f64::total_cmp);
-    for &w in &breaks {
-        let s = sigma(w)?;
-        if s > best {
-            (best, peak) = (s, w);
-        }
-    }
-    {
-        let width = poles
+/// A way to bound `σmax(T_cl(jω))` on a frequency interval: what the
+/// branch and bound of [`certify`] needs from a representation of the
+/// closed loop.
+trait IntervalBound {
+    /// `σ` at the centre `c` and an upper limit of `σ` on `[c − h, c + h]`
+    /// (infinite when this interval is too wide to say).
+    fn bound(&self, c: f64, h: f64) -> Result<(f64, f64)>;
+    /// Where the loop resonates, with a width for each: the seeds of the
+    /// search and the first edges of its intervals.
+    fn resonances(&self) -> Vec<(f64, f64)>;
+    /// A frequency above which `σ` stays below `level`.
+    fn tail(&self, level: f64) -> Result<f64>;
+}
+
+/// The closed loop by its poles and residues. On `[c − h, c + h]`,
+/// Taylor's theorem gives `σ(ω) ≤ max(σ(T(c) ± h T'(c))) + ½h² Σₖ
+/// 2‖Rₖ‖/dₖ³` (`σ` of an affine function is convex, so its largest value is
+/// at an end; `dₖ` is the interval's distance to `pₖ`, and `2‖Rₖ‖/dₖ³`
+/// bounds that pole's part of `|T''|`). The bound closes on `σ`
+/// quadratically in `h`, so a peak needs intervals only `√tolerance` of
+/// its width fine.
+struct ResidueBound<'a> {
+    l: &'a ModalLoop,
+    gain: MatRef<'a, f64>,
+    poles: &'a [c64],
+    residues: &'a [(c64, Vec<c64>)],
+    /// `|pₖ/nₖ|·‖wₖ‖²`, the size of each residue.
+    weights: Vec<f64>,
+}
+
+impl<'a> ResidueBound<'a> {
+    fn new(
+        l: &'a ModalLoop,
+        gain: MatRef<'a, f64>,
+        poles: &'a [c64],
+        residues: &'a [(c64, Vec<c64>)],
+    ) -> Self {
+        let weights = residues
             .iter()
-            .filter(|p| p.im > 0.0)
-            .min_by(|a, b| (a.im - peak).abs().total_cmp(&(b.im - peak).abs()))
-            .map_or(1e-12, |p| p.re.abs())
-            .max(1e-12 * peak.max(1.0));
-        let (mut a, mut b) = ((peak - 4.0 * width).max(0.0), peak + 4.0 * width);
-        let ratio = (5f64.sqrt() - 1.0) / 2.0;
-        for _ in 0..60 {
-            let (c, d) = (b - ratio * (b - a), a + ratio * (b - a));
-            if sigma(c)? > sigma(d)? {
-                b = d;
-            } else {
-                a = c;
-            }
-        }
-        let w = 0.5 * (a + b);
-        let s = sigma(w)?;
-        if s > best {
-            (best, peak) = (s, w);
+            .map(|(f, w)| f.norm() * w.iter().map(|v| v.norm_sqr()).sum::<f64>())
+            .collect();
+        ResidueBound {
+            l,
+            gain,
+            poles,
+            residues,
+            weights,
         }
     }
-    let bound = |c: f64, h: f64| -> Result<(f64, f64)> {
-        let t = l.closed_loop(gain, c);
-        evaluations.set(evaluations.get() + 1);
+}
+
+/// The distance from `p` to the segment `j[lo, hi]` of the imaginary axis.
+fn distance_to_axis_segment(p: c64, lo: f64, hi: f64) -> f64 {
+    let gap = if p.im < lo {
+        lo - p.im
+    } else if p.im > hi {
+        p.im - hi
+    } else {
+        0.0
+    };
+    p.re.hypot(gap)
+}
+
+impl IntervalBound for ResidueBound<'_> {
+    fn bound(&self, c: f64, h: f64) -> Result<(f64, f64)> {
+        let p = self.l.pairs();
+        let t = self.l.closed_loop(self.gain, c);
         let jc = c64::new(0.0, c);
         let mut slope = Mat::<c64>::zeros(p, p);
         let mut curvature = 0.0;
-        let (lo, hi) = (c - h, c + h);
-        for ((pk, (f, w)), wk) in poles.iter().zip(residues).zip(&weights) {
+        for ((pk, (f, w)), wk) in self.poles.iter().zip(self.residues).zip(&self.weights) {
             let d = jc - pk;
             // d/dω of Rₖ/(jω − pₖ) is −j Rₖ/(jω − pₖ)².
             let scale = -c64::new(0.0, 1.0) * *f / (d * d);
@@ -643,14 +725,7 @@ fn certify(
                     slope[(a, b)] += scale * w[a] * w[b];
                 }
             }
-            let gap = if pk.im < lo {
-                lo - pk.im
-            } else if pk.im > hi {
-                pk.im - hi
-            } else {
-                0.0
-            };
-            let dist = (pk.re * pk.re + gap * gap).sqrt();
+            let dist = distance_to_axis_segment(*pk, c - h, c + h);
             curvature += 2.0 * wk / (dist * dist * dist);
         }
         let at = sigma_max(t.as_ref())?;
@@ -658,22 +733,216 @@ fn certify(
         let plus = sigma_max((&t + &step).as_ref())?;
         let minus = sigma_max((&t - &step).as_ref())?;
         Ok((at, plus.max(minus) + 0.5 * h * h * curvature))
-    };
-    // The tail [W, ∞): |jω − pₖ| ≥ ω/2 there when W ≥ 2 max|pₖ|.
-    let total: f64 = weights.iter().sum();
-    let mut tail = 2.0 * top;
-    while 2.0 * total / tail > best * (1.0 + TOLERANCE) {
-        tail *= 2.0;
-        if !tail.is_finite() {
+    }
+
+    fn resonances(&self) -> Vec<(f64, f64)> {
+        self.poles
+            .iter()
+            .filter(|p| p.im > 0.0)
+            .map(|p| (p.im, p.re.abs()))
+            .collect()
+    }
+
+    /// `|jω − pₖ| ≥ ω/2` above `2 max|pₖ|`, so there `σ ≤ 2Σ‖Rₖ‖/ω`.
+    fn tail(&self, level: f64) -> Result<f64> {
+        let top = self.poles.iter().map(|p| p.norm()).fold(0.0, f64::max);
+        let total: f64 = self.weights.iter().sum();
+        doubling(2.0 * top, |w| 2.0 * total / w <= level)
+    }
+}
+
+/// The first of `start·2ᵏ` where `holds`; an error if none is finite.
+fn doubling(start: f64, holds: impl Fn(f64) -> bool) -> Result<f64> {
+    let mut w = start.max(f64::MIN_POSITIVE);
+    while !holds(w) {
+        w *= 2.0;
+        if !w.is_finite() {
             return Err(Error::numerical(
                 "the fast H∞ norm",
                 "the tail bound does not close",
             ));
         }
     }
+    Ok(w)
+}
+
+/// The closed loop by the open loop's modes, whose poles are known in
+/// closed form, for loops whose closed-loop poles cannot be resolved one
+/// by one: a numerically multiple cluster (the over-damped modes of a
+/// fine mesh, whose slow poles all lie near `−1/α2`) or a pole the root
+/// finder lost. On `[c − h, c + h]` the open loop is
+/// `T(jω) = T₀ + (ω − c)T₀' + E` with `‖E‖ ≤ ½h²K` (`K` a bound of
+/// `‖T''‖` there, mode by mode from the distances to its poles), so
+/// `Δ = T − T₀` has `‖Δ‖ ≤ δ = h‖T₀'‖ + ½h²K`. With `M₀ = I + GT₀`,
+/// `T_cl₀ = T₀M₀⁻¹` and `P = I − T_cl₀G`, the closed loop is exactly
+/// `T_cl = T_cl₀ + PΔM₀⁻¹ − PΔM₀⁻¹GΔ(M₀ + GΔ)⁻¹`, hence
+/// `σ(T_cl(jω)) ≤ max σ(T_cl₀ ± hPT₀'M₀⁻¹) + ‖P‖‖M₀⁻¹‖(½h²K +
+/// δ²‖M₀⁻¹G‖/(1 − δ‖M₀⁻¹G‖))`, quadratic in `h` like the residue bound.
+/// Each interval costs one pass over the modes.
+struct OpenLoopBound<'a> {
+    r: &'a Reduced,
+    g: &'a [f64],
+    /// `Σᵢ‖bᵢ‖²`.
+    total: f64,
+    /// `‖G‖₂`.
+    gain_norm: f64,
+    /// The open-loop poles, two per mode.
+    poles: Vec<c64>,
+}
+
+/// A row-major `p×p` complex matrix as a faer one.
+fn square(v: &[c64], p: usize) -> Mat<c64> {
+    Mat::from_fn(p, p, |a, b| v[a * p + b])
+}
+
+impl<'a> OpenLoopBound<'a> {
+    fn new(r: &'a Reduced, g: &'a [f64]) -> Result<Self> {
+        let p = r.p;
+        let total = r.b.iter().flatten().map(|v| v * v).sum();
+        let gm = Mat::from_fn(p, p, |a, b| c64::new(g[a * p + b], 0.0));
+        Ok(OpenLoopBound {
+            r,
+            g,
+            total,
+            gain_norm: sigma_max(gm.as_ref())?,
+            poles: open_loop_poles(r),
+        })
+    }
+
+    /// `Σᵢ ‖bᵢ‖² sup |tᵢ''|` on `j[lo, hi]`, `tᵢ(s) = s/Δᵢ(s)`: from
+    /// `tᵢ'' = −2(sΔᵢ + (ωᵢ² − s²)Δᵢ')/Δᵢ³`, with `|Δᵢ|` bounded below and
+    /// above by the nearest and farthest distances to its poles.
+    fn curvature(&self, lo: f64, hi: f64) -> f64 {
+        let poles = &self.poles;
+        let far = |q: c64| {
+            (q - c64::new(0.0, lo))
+                .norm()
+                .max((q - c64::new(0.0, hi)).norm())
+        };
+        let mut k = 0.0;
+        for (i, ((w, z), b)) in self
+            .r
+            .omega
+            .iter()
+            .zip(&self.r.zeta)
+            .zip(&self.r.b)
+            .enumerate()
+        {
+            let (p1, p2) = (poles[2 * i], poles[2 * i + 1]);
+            let near = distance_to_axis_segment(p1, lo, hi) * distance_to_axis_segment(p2, lo, hi);
+            let numerator = hi * far(p1) * far(p2) + (w * w + hi * hi) * (2.0 * hi + 2.0 * z * w);
+            let b2: f64 = b.iter().map(|v| v * v).sum();
+            k += b2 * 2.0 * numerator / (near * near * near);
+        }
+        k
+    }
+}
+
+impl IntervalBound for OpenLoopBound<'_> {
+    fn bound(&self, c: f64, h: f64) -> Result<(f64, f64)> {
+        let (r, p) = (self.r, self.r.p);
+        let (t, dt) = r.t_and_derivative(c64::new(0.0, c));
+        let t0 = square(&t, p);
+        // d/dω = j d/ds.
+        let slope = Mat::from_fn(p, p, |a, b| dt[a * p + b] * c64::new(0.0, 1.0));
+        let g = Mat::from_fn(p, p, |a, b| c64::new(self.g[a * p + b], 0.0));
+        let mut m0 = &g * &t0;
+        for a in 0..p {
+            m0[(a, a)] += 1.0;
+        }
+        let m0_inv = m0.partial_piv_lu().solve(Mat::<c64>::identity(p, p));
+        let closed = &t0 * &m0_inv;
+        let mut projector = -(&closed * &g);
+        for a in 0..p {
+            projector[(a, a)] += 1.0;
+        }
+        let at = sigma_max(closed.as_ref())?;
+        let curvature = self.curvature(c - h, c + h);
+        let delta = h * sigma_frobenius(slope.as_ref()) + 0.5 * h * h * curvature;
+        let inv_g = sigma_max((&m0_inv * &g).as_ref())?;
+        let q = delta * inv_g;
+        if q.is_nan() || q >= 1.0 {
+            return Ok((at, f64::INFINITY));
+        }
+        let step = faer::Scale(c64::new(h, 0.0)) * (&projector * &slope * &m0_inv);
+        let linear =
+            sigma_max((&closed + &step).as_ref())?.max(sigma_max((&closed - &step).as_ref())?);
+        let remainder = sigma_max(projector.as_ref())?
+            * sigma_max(m0_inv.as_ref())?
+            * (0.5 * h * h * curvature + delta * delta * inv_g / (1.0 - q));
+        Ok((at, linear + remainder))
+    }
+
+    fn resonances(&self) -> Vec<(f64, f64)> {
+        self.poles
+            .iter()
+            .filter(|p| p.im > 0.0)
+            .map(|p| (p.im, p.re.abs()))
+            .collect()
+    }
+
+    /// Above `2 max|pᵢ|`, `|tᵢ(jω)| ≤ 4/ω`, so `‖T‖ ≤ τ = 4Σ‖bᵢ‖²/ω` and
+    /// `‖T_cl‖ ≤ τ/(1 − ‖G‖τ)`.
+    fn tail(&self, level: f64) -> Result<f64> {
+        let top = self.poles.iter().map(|q| q.norm()).fold(0.0, f64::max);
+        doubling(2.0 * top, |w| {
+            let tau = 4.0 * self.total / w;
+            self.gain_norm * tau < 1.0 && tau / (1.0 - self.gain_norm * tau) <= level
+        })
+    }
+}
+
+/// The Frobenius norm, an upper limit of `σmax`.
+fn sigma_frobenius(m: MatRef<'_, c64>) -> f64 {
+    let mut s = 0.0;
+    for j in 0..m.ncols() {
+        for i in 0..m.nrows() {
+            s += m[(i, j)].norm_sqr();
+        }
+    }
+    s.sqrt()
+}
+
+/// Branch and bound over `[0, ∞)` with `bounds`, after good lower values
+/// from the resonances (the best one polished by golden section): the
+/// largest `σ` found is the norm once every interval's upper limit is
+/// within [`TOLERANCE`] of it, so no peak can be missed.
+fn certify(l: &ModalLoop, gain: MatRef<'_, f64>, bounds: &impl IntervalBound) -> Result<Norm> {
+    let evaluations = std::cell::Cell::new(0usize);
+    let sigma = |w: f64| {
+        evaluations.set(evaluations.get() + 1);
+        closed_loop_sigma(l, gain, w)
+    };
+    let mut resonances = bounds.resonances();
+    resonances.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let (mut best, mut peak) = (0.0f64, 0.0);
+    for &(w, _) in &resonances {
+        let s = sigma(w)?;
+        if s > best {
+            (best, peak) = (s, w);
+        }
+    }
+    let width = resonances
+        .iter()
+        .min_by(|a, b| (a.0 - peak).abs().total_cmp(&(b.0 - peak).abs()))
+        .map_or(1e-12, |r| r.1)
+        .max(1e-12 * peak.max(1.0));
+    let (a, b) = ((peak - 4.0 * width).max(0.0), peak + 4.0 * width);
+    let w = golden_section_max(&sigma, a, b)?;
+    let s = sigma(w)?;
+    if s > best {
+        (best, peak) = (s, w);
+    }
+    let tail = bounds.tail(best * (1.0 + TOLERANCE))?;
+    let mut breaks: Vec<f64> = resonances
+        .iter()
+        .map(|r| r.0)
+        .filter(|&w| w < tail)
+        .collect();
+    breaks.sort_by(f64::total_cmp);
     let mut upper = best;
     let mut edges = vec![0.0];
-    edges.extend(breaks.iter().copied().filter(|&w| w < tail));
+    edges.extend(breaks);
     edges.push(tail);
     let mut stack: Vec<(f64, f64)> = edges.windows(2).map(|e| (e[0], e[1])).collect();
     while let Some((a, b)) = stack.pop() {
@@ -681,7 +950,8 @@ fn certify(
             continue;
         }
         let (c, h) = (0.5 * (a + b), 0.5 * (b - a));
-        let (at_c, u) = bound(c, h)?;
+        let (at_c, u) = bounds.bound(c, h)?;
+        evaluations.set(evaluations.get() + 1);
         if at_c > best {
             (best, peak) = (at_c, c);
         }
@@ -704,6 +974,21 @@ fn certify(
         peak_rad_s: peak,
         evaluations: evaluations.get(),
     })
+}
+
+/// Where `f` peaks on `[a, b]`, by 60 golden-section steps (`f` is taken
+/// unimodal there; a wrong guess only costs a lower starting value).
+fn golden_section_max(f: &impl Fn(f64) -> Result<f64>, mut a: f64, mut b: f64) -> Result<f64> {
+    let ratio = (5f64.sqrt() - 1.0) / 2.0;
+    for _ in 0..60 {
+        let (c, d) = (b - ratio * (b - a), a + ratio * (b - a));
+        if f(c)? > f(d)? {
+            b = d;
+        } else {
+            a = c;
+        }
+    }
+    Ok(0.5 * (a + b))
 }
 
 #[cfg(test)]
@@ -793,6 +1078,106 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// A fine mesh's loop: beam frequencies `ω₁i²`, inputs growing as
+    /// `√ωᵢ` with alternating signs, and Rayleigh damping
+    /// `2ζᵢωᵢ = α1 + α2ωᵢ²` under which every mode above the 7th is
+    /// over-damped, their slow poles crowding `−1/α2` (at 120 modes, two
+    /// lie 1.2e-7 apart, relative to their size).
+    fn rayleigh_beam(n: usize, p: usize) -> ModalLoop {
+        let (alpha1, alpha2) = (2.0, 5e-4);
+        let mut next = crate::testing::uniform(7);
+        let modes: Vec<Mode> = (1..=n)
+            .map(|i| {
+                let omega = 2.0 * std::f64::consts::PI * 12.0 * (i * i) as f64;
+                Mode {
+                    omega,
+                    zeta: (alpha1 + alpha2 * omega * omega) / (2.0 * omega),
+                }
+            })
+            .collect();
+        let input = Mat::from_fn(n, p, |i, a| {
+            let sign = if (i + a) % 2 == 0 { 1.0 } else { -1.0 };
+            sign * 1e-2 * modes[i].omega.sqrt() * (1.0 + 0.3 * next())
+        });
+        ModalLoop::new(modes, input).unwrap()
+    }
+
+    fn gains_for(l: &ModalLoop) -> Vec<Mat<f64>> {
+        let gamma0 = super::super::hinf_bound(l.bound_matrix().unwrap().as_ref()).unwrap();
+        let mut gains = vec![l.no_gain()];
+        for fraction in [0.5, 0.1, 0.02] {
+            gains.push(
+                super::super::static_gain(
+                    l.damping().as_ref(),
+                    l.input.as_ref(),
+                    fraction * gamma0,
+                )
+                .unwrap(),
+            );
+        }
+        gains
+    }
+
+    fn assert_certified(fast: &Norm, reference: &Norm, what: &str) {
+        assert!(
+            (fast.value / reference.value - 1.0).abs() < 1e-6,
+            "{what}: {fast:?} vs {reference:?}"
+        );
+        assert!(
+            fast.upper <= fast.value * (1.0 + 2.0 * TOLERANCE)
+                && fast.upper >= reference.value * (1.0 - 1e-9),
+            "{what}: {fast:?} vs {reference:?}"
+        );
+    }
+
+    #[test]
+    fn the_open_loop_certificate_agrees_with_the_reference() {
+        for (seed, (n, p, zeta)) in [(8, 1, 0.01), (12, 1, 0.002), (10, 2, 0.005), (5, 3, 0.05)]
+            .into_iter()
+            .enumerate()
+        {
+            let l = beam_like(n, p, zeta, seed as u64 + 1);
+            for g in gains_for(&l) {
+                let r = Reduced::new(&l).unwrap();
+                let flat: Vec<f64> = (0..p * p).map(|k| g[(k / p, k % p)]).collect();
+                let bounds = OpenLoopBound::new(&r, &flat).unwrap();
+                let fast = certify(&r.kept, g.as_ref(), &bounds).unwrap();
+                let (a, b, c) = first_order(&l, g.as_ref());
+                let reference = reference_norm(a.as_ref(), b.as_ref(), c.as_ref()).unwrap();
+                assert_certified(&fast, &reference, &format!("n={n} p={p}"));
+            }
+        }
+    }
+
+    #[test]
+    fn a_cluster_of_over_damped_poles_is_certified() {
+        // Regression: at 1000 elements with every mode kept, the slow
+        // poles of the over-damped modes form a numerically multiple
+        // cluster; the roots found for it failed the residue identities
+        // ("a pole was lost"), and so did the dense eigenvalues.
+        for p in [1, 2] {
+            let l = rayleigh_beam(120, p);
+            let r = Reduced::new(&l).unwrap();
+            assert!(crowded(&open_loop_poles(&r)), "the fixture has its cluster");
+            for g in gains_for(&l) {
+                let (fast, reference) = both(&l, &g);
+                assert_certified(&fast, &reference, &format!("120 modes, {p} pairs"));
+            }
+        }
+    }
+
+    #[test]
+    fn a_gain_rounded_below_semidefinite_needs_no_dense_poles() {
+        // A gain whose symmetric part is −1e-18·I, rounding of a
+        // semidefinite one, still certifies the loop stable by structure.
+        let l = beam_like(6, 2, 0.01, 9);
+        let r = Reduced::new(&l).unwrap();
+        let g = Mat::from_fn(2, 2, |a, b| if a == b { -1e-18 } else { 0.0 });
+        assert!(structurally_stable(&r, g.as_ref()).unwrap());
+        let g = Mat::from_fn(2, 2, |a, b| if a == b { -1e3 } else { 0.0 });
+        assert!(!structurally_stable(&r, g.as_ref()).unwrap());
     }
 
     #[test]
