@@ -730,25 +730,40 @@ impl IntervalBound for ResidueBound<'_> {
         }
         let at = sigma_max(t.as_ref())?;
         let step = Mat::from_fn(p, p, |a, b| slope[(a, b)] * h);
-        let plus = sigma_max((&t + &step).as_ref())?;
-        let minus = sigma_max((&t - &step).as_ref())?;
-        Ok((at, plus.max(minus) + 0.5 * h * h * curvature))
+        Ok((at, at_the_ends(&t, &step)? + 0.5 * h * h * curvature))
     }
 
     fn resonances(&self) -> Vec<(f64, f64)> {
-        self.poles
-            .iter()
-            .filter(|p| p.im > 0.0)
-            .map(|p| (p.im, p.re.abs()))
-            .collect()
+        resonances_of(self.poles)
     }
 
     /// `|jω − pₖ| ≥ ω/2` above `2 max|pₖ|`, so there `σ ≤ 2Σ‖Rₖ‖/ω`.
     fn tail(&self, level: f64) -> Result<f64> {
-        let top = self.poles.iter().map(|p| p.norm()).fold(0.0, f64::max);
         let total: f64 = self.weights.iter().sum();
-        doubling(2.0 * top, |w| 2.0 * total / w <= level)
+        doubling(2.0 * largest_modulus(self.poles), |w| {
+            2.0 * total / w <= level
+        })
     }
+}
+
+/// Each pole in the upper half plane as a resonance: its frequency and
+/// its width.
+fn resonances_of(poles: &[c64]) -> Vec<(f64, f64)> {
+    poles
+        .iter()
+        .filter(|p| p.im > 0.0)
+        .map(|p| (p.im, p.re.abs()))
+        .collect()
+}
+
+fn largest_modulus(poles: &[c64]) -> f64 {
+    poles.iter().map(|p| p.norm()).fold(0.0, f64::max)
+}
+
+/// `max σ(T ± S)`: the largest `σ` of the affine `T + tS` on `t ∈ [−1, 1]`
+/// (`σ` of an affine function is convex).
+fn at_the_ends(t: &Mat<c64>, step: &Mat<c64>) -> Result<f64> {
+    Ok(sigma_max((t + step).as_ref())?.max(sigma_max((t - step).as_ref())?))
 }
 
 /// The first of `start·2ᵏ` where `holds`; an error if none is finite.
@@ -865,8 +880,7 @@ impl IntervalBound for OpenLoopBound<'_> {
             return Ok((at, f64::INFINITY));
         }
         let step = faer::Scale(c64::new(h, 0.0)) * (&projector * &slope * &m0_inv);
-        let linear =
-            sigma_max((&closed + &step).as_ref())?.max(sigma_max((&closed - &step).as_ref())?);
+        let linear = at_the_ends(&closed, &step)?;
         let remainder = sigma_max(projector.as_ref())?
             * sigma_max(m0_inv.as_ref())?
             * (0.5 * h * h * curvature + delta * delta * inv_g / (1.0 - q));
@@ -874,18 +888,13 @@ impl IntervalBound for OpenLoopBound<'_> {
     }
 
     fn resonances(&self) -> Vec<(f64, f64)> {
-        self.poles
-            .iter()
-            .filter(|p| p.im > 0.0)
-            .map(|p| (p.im, p.re.abs()))
-            .collect()
+        resonances_of(&self.poles)
     }
 
     /// Above `2 max|pᵢ|`, `|tᵢ(jω)| ≤ 4/ω`, so `‖T‖ ≤ τ = 4Σ‖bᵢ‖²/ω` and
     /// `‖T_cl‖ ≤ τ/(1 − ‖G‖τ)`.
     fn tail(&self, level: f64) -> Result<f64> {
-        let top = self.poles.iter().map(|q| q.norm()).fold(0.0, f64::max);
-        doubling(2.0 * top, |w| {
+        doubling(2.0 * largest_modulus(&self.poles), |w| {
             let tau = 4.0 * self.total / w;
             self.gain_norm * tau < 1.0 && tau / (1.0 - self.gain_norm * tau) <= level
         })
