@@ -1149,7 +1149,7 @@ pub static STAGES: &[Stage] = &[
     },
     Stage {
         name: "report",
-        version: 3,
+        version: 4,
         about: "the validation report: one self-contained HTML page and its Markdown twin",
         upstream: &[
             "fem",

@@ -293,7 +293,7 @@ pub fn build(r: &ReportInput) -> Result<Report> {
     if f.params.residual != 0.0 {
         let r0 = f.model.static_compliance(&f.params);
         b.text(format!(
-            "Upper residual (damping.upper_residual, as in LSFD): {} ± {} of the model's static compliance, the modes above the band's error the modes alone cannot fit; the design model keeps the modes only.",
+            "Upper residual (damping.upper_residual, as in LSFD): R = {} ± {} of the model's static compliance, standing in for what the modes above the band get wrong; the design model keeps the modes only.",
             g(f.params.residual / r0), g(f.sigma.residual / r0),
         ));
     }

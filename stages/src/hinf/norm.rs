@@ -113,6 +113,128 @@ pub(crate) fn transfer(
     cc * m.partial_piv_lu().solve(&bc)
 }
 
+/// `(A, B, C)` with `A` reduced to upper Hessenberg form by an orthogonal
+/// similarity (Householder reflections, `H = QᵀAQ`, `QᵀB`, `CQ`), so that
+/// `C(jωI − A)⁻¹B = CQ(jωI − H)⁻¹QᵀB` costs `O(n²)` per frequency rather
+/// than a dense LU's `O(n³)` (Laub, IEEE Trans. Autom. Control 26, 1981).
+struct HessenbergForm {
+    h: Mat<f64>,
+    b: Mat<f64>,
+    c: Mat<f64>,
+}
+
+impl HessenbergForm {
+    fn new(a: MatRef<'_, f64>, b: MatRef<'_, f64>, c: MatRef<'_, f64>) -> Self {
+        let n = a.nrows();
+        let (mut h, mut b, mut c) = (a.to_owned(), b.to_owned(), c.to_owned());
+        let mut v = vec![0.0; n];
+        for k in 0..n.saturating_sub(2) {
+            // The reflection I − 2vvᵀ that zeroes column k below row k + 1.
+            let norm = (k + 1..n)
+                .map(|i| h[(i, k)] * h[(i, k)])
+                .sum::<f64>()
+                .sqrt();
+            if norm == 0.0 {
+                continue;
+            }
+            let lead = h[(k + 1, k)];
+            let alpha = if lead >= 0.0 { -norm } else { norm };
+            for i in k + 1..n {
+                v[i] = h[(i, k)];
+            }
+            v[k + 1] -= alpha;
+            let vv = (k + 1..n).map(|i| v[i] * v[i]).sum::<f64>();
+            if vv == 0.0 {
+                continue;
+            }
+            let scale = 2.0 / vv;
+            // From the left on H's rows k+1.. and B; from the right on
+            // H's columns k+1.. and C.
+            let left = |m: &mut Mat<f64>, from: usize| {
+                for j in from..m.ncols() {
+                    let d = scale * (k + 1..n).map(|i| v[i] * m[(i, j)]).sum::<f64>();
+                    for i in k + 1..n {
+                        m[(i, j)] -= d * v[i];
+                    }
+                }
+            };
+            left(&mut h, k);
+            left(&mut b, 0);
+            for m in [&mut h, &mut c] {
+                // Column by column: faer's matrices are column-major.
+                let mut d = vec![0.0; m.nrows()];
+                for j in k + 1..n {
+                    for (i, di) in d.iter_mut().enumerate() {
+                        *di += m[(i, j)] * v[j];
+                    }
+                }
+                for j in k + 1..n {
+                    for (i, di) in d.iter().enumerate() {
+                        m[(i, j)] -= scale * di * v[j];
+                    }
+                }
+            }
+            for i in k + 2..n {
+                h[(i, k)] = 0.0;
+            }
+        }
+        HessenbergForm { h, b, c }
+    }
+
+    /// `C(jωI − A)⁻¹B`, by Gaussian elimination on the Hessenberg matrix
+    /// with partial pivoting between neighbouring rows.
+    fn transfer(&self, omega: f64) -> Mat<c64> {
+        let (n, p) = (self.h.nrows(), self.b.ncols());
+        let mut m = Mat::from_fn(n, n, |i, j| {
+            if j + 1 < i {
+                c64::new(0.0, 0.0)
+            } else if i == j {
+                c64::new(-self.h[(i, j)], omega)
+            } else {
+                c64::new(-self.h[(i, j)], 0.0)
+            }
+        });
+        let mut x = Mat::from_fn(n, p, |i, j| c64::new(self.b[(i, j)], 0.0));
+        for k in 0..n.saturating_sub(1) {
+            if m[(k + 1, k)].norm() > m[(k, k)].norm() {
+                for j in k..n {
+                    let t = m[(k, j)];
+                    m[(k, j)] = m[(k + 1, j)];
+                    m[(k + 1, j)] = t;
+                }
+                for j in 0..p {
+                    let t = x[(k, j)];
+                    x[(k, j)] = x[(k + 1, j)];
+                    x[(k + 1, j)] = t;
+                }
+            }
+            let f = m[(k + 1, k)] / m[(k, k)];
+            if f.norm() != 0.0 {
+                for j in k..n {
+                    let t = m[(k, j)];
+                    m[(k + 1, j)] -= f * t;
+                }
+                for j in 0..p {
+                    let t = x[(k, j)];
+                    x[(k + 1, j)] -= f * t;
+                }
+            }
+        }
+        for j in 0..p {
+            for i in (0..n).rev() {
+                let mut v = x[(i, j)];
+                for l in i + 1..n {
+                    v -= m[(i, l)] * x[(l, j)];
+                }
+                x[(i, j)] = v / m[(i, i)];
+            }
+        }
+        Mat::from_fn(self.c.nrows(), p, |r, j| {
+            (0..n).map(|i| x[(i, j)] * self.c[(r, i)]).sum()
+        })
+    }
+}
+
 /// The Bruinsma–Steinbuch iteration on a stable `(A, B, C)` with no
 /// feedthrough; an error names an unstable pole.
 pub fn reference_norm(a: MatRef<'_, f64>, b: MatRef<'_, f64>, c: MatRef<'_, f64>) -> Result<Norm> {
@@ -123,7 +245,8 @@ pub fn reference_norm(a: MatRef<'_, f64>, b: MatRef<'_, f64>, c: MatRef<'_, f64>
     if let Some(p) = poles.iter().find(|p| p.re >= 0.0) {
         return Err(unstable(*p));
     }
-    let sigma = |w: f64| sigma_max(transfer(a, b, c, w).as_ref());
+    let hessenberg = HessenbergForm::new(a, b, c);
+    let sigma = |w: f64| sigma_max(hessenberg.transfer(w).as_ref());
     // The most lightly damped pole: largest |Im λ / (Re λ |λ|)|.
     let lightest = poles
         .iter()
@@ -1004,6 +1127,30 @@ fn golden_section_max(f: &impl Fn(f64) -> Result<f64>, mut a: f64, mut b: f64) -
 mod tests {
     use super::*;
     use crate::dynamics::Mode;
+
+    #[test]
+    fn the_hessenberg_transfer_is_the_dense_one() {
+        let mut next = crate::testing::uniform(5);
+        for (n, p) in [(1, 1), (2, 1), (7, 2), (40, 3)] {
+            let a = Mat::from_fn(n, n, |i, j| next() - if i == j { 3.0 } else { 0.0 });
+            let b = Mat::from_fn(n, p, |_, _| next());
+            let c = Mat::from_fn(p, n, |_, _| next());
+            let form = HessenbergForm::new(a.as_ref(), b.as_ref(), c.as_ref());
+            assert!((0..n).all(|i| (0..i.saturating_sub(1)).all(|j| form.h[(i, j)] == 0.0)));
+            for w in [0.0, 0.3, 2.0, 50.0] {
+                let (fast, dense) = (
+                    form.transfer(w),
+                    transfer(a.as_ref(), b.as_ref(), c.as_ref(), w),
+                );
+                let size = sigma_frobenius(dense.as_ref());
+                let off = sigma_frobenius((&fast - &dense).as_ref());
+                assert!(
+                    off <= 100.0 * n as f64 * f64::EPSILON * size,
+                    "n={n} ω={w}: {off:e} of {size:e}"
+                );
+            }
+        }
+    }
 
     #[test]
     fn slicot_ab13dd_example() {
