@@ -51,10 +51,15 @@ fn high_water(pid: u32) -> Option<u64> {
 /// `pipeline run all` in `project`: wall seconds, peak memory, results
 /// bytes; or, if it fails, its wall seconds and the last line of stderr.
 pub fn run_all(project: &Path) -> Result<(f64, u64, u64), (f64, String)> {
+    run_target(project, "all")
+}
+
+/// `pipeline run <target>` in `project`, measured as [`run_all`].
+pub fn run_target(project: &Path, target: &str) -> Result<(f64, u64, u64), (f64, String)> {
     let started = Instant::now();
     let mut child = Command::new(env!("CARGO_BIN_EXE_pipeline"))
         .current_dir(project)
-        .args(["run", "all"])
+        .args(["run", target])
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()

@@ -14,8 +14,10 @@
 //! each resonance found in the data and its neighbours (or over the whole
 //! band), never on interpolated peak maxima. A peak's height is about
 //! `g·bᵢ²/cᵢ`, so heights alone cannot separate the gain from the damping;
-//! the widths and off-resonance levels on the neighbouring bins can. The
-//! parameters are fitted as logarithms, which keeps all four positive, by
+//! the widths and off-resonance levels on the neighbouring bins can. With
+//! `damping.upper_residual`, a constant `R` beside the modes (LSFD's upper
+//! residual) is fitted as well, linearly, since it may take either sign.
+//! The other parameters are fitted as logarithms, which keeps them positive, by
 //! argmin's trust-region method on the analytic Jacobian (Gauss–Newton
 //! Hessian `JᵀJ`, Steihaug steps); the start comes from the data
 //! (half-power damping ratios, a line `ζ(ω) = α1/(2ω) + α2ω/2` through them,
