@@ -502,6 +502,13 @@ pub struct DampingFit {
 }
 
 impl DampingFit {
+    /// The upper residual and its uncertainty relative to the model's
+    /// static compliance `R₀` (zeros when it was not fitted).
+    pub fn relative_residual(&self) -> (f64, f64) {
+        let r0 = self.model.static_compliance(&self.params);
+        (self.params.residual / r0, self.sigma.residual / r0)
+    }
+
     /// The fitted parameters the data leave undetermined: relative
     /// standard uncertainty above 100 %, largest first. A fit that stopped
     /// unconverged with none of these was stopped by the iteration cap; with

@@ -291,10 +291,10 @@ pub fn build(r: &ReportInput) -> Result<Report> {
         f.rms_db, f.bins, f.rms_db_band, f.iterations, if f.converged { "" } else { " (not converged)" }
     ));
     if f.params.residual != 0.0 {
-        let r0 = f.model.static_compliance(&f.params);
+        let (r, sigma) = f.relative_residual();
         b.text(format!(
             "Upper residual (damping.upper_residual, as in LSFD): R = {} ± {} of the model's static compliance, standing in for what the modes above the band get wrong; the design model keeps the modes only.",
-            g(f.params.residual / r0), g(f.sigma.residual / r0),
+            g(r), g(sigma),
         ));
     }
     if let Some(mc) = &f.mesh_check {

@@ -380,6 +380,11 @@ impl Reduced {
         })
     }
 
+    /// `Σᵢ‖bᵢ‖²` over the kept modes.
+    fn input_energy(&self) -> f64 {
+        self.b.iter().flatten().map(|v| v * v).sum()
+    }
+
     /// `T(s)` and `T'(s)`, row-major `p×p`.
     fn t_and_derivative(&self, s: c64) -> (Vec<c64>, Vec<c64>) {
         let p = self.p;
@@ -633,7 +638,7 @@ fn structurally_stable(r: &Reduced, gain: MatRef<'_, f64>) -> Result<bool> {
         .first()
         .copied()
         .unwrap_or(0.0);
-    let input: f64 = r.b.iter().flatten().map(|v| v * v).sum();
+    let input = r.input_energy();
     let damping = r
         .omega
         .iter()
@@ -936,7 +941,7 @@ fn square(v: &[c64], p: usize) -> Mat<c64> {
 impl<'a> OpenLoopBound<'a> {
     fn new(r: &'a Reduced, g: &'a [f64]) -> Result<Self> {
         let p = r.p;
-        let total = r.b.iter().flatten().map(|v| v * v).sum();
+        let total = r.input_energy();
         let gm = Mat::from_fn(p, p, |a, b| c64::new(g[a * p + b], 0.0));
         Ok(OpenLoopBound {
             r,
