@@ -1,6 +1,6 @@
 //! `pipeline run all` on fine meshes (issue goals: every stage at every
 //! mesh the config accepts; 3000 elements with 50 modes in seconds; time
-//! and peak memory stated); with every mode kept, `run gains` (see below). The shipped study is run first, in the same
+//! and peak memory stated). The shipped study is run first, in the same
 //! process, as the reference; then the shipped config at 1000 and 3000
 //! elements, with 50 modes and with every mode. A run that fails is
 //! reported with its error, not hidden.
@@ -49,15 +49,7 @@ fn main() {
     ] {
         let dir = project(elements, modes);
         let kept = modes.map_or("every mode".to_owned(), |m| format!("{m} modes"));
-        // With every mode kept at these meshes the sensor-chain checks of
-        // `closed_loop` and `dynamic` (dense eigenvalues of 2000+ states,
-        // twenty per design) do not finish in reasonable time yet
-        // (docs/benchmarks.md): those runs stop at `gains`.
-        let target = if modes.is_none() && elements > 20 {
-            "gains"
-        } else {
-            "all"
-        };
+        let target = "all";
         match run_target(dir.path(), target) {
             Ok((s, peak, disk)) => println!(
                 "{elements:5} elements, {kept:>10}, run {target:5}: {s:7.2} s, peak {:7.1} MB, results {:7.1} MB",

@@ -13,12 +13,12 @@
 //! (`cargo bench --bench hinf`) measure the same cases with statistics.
 
 use crate::error::{Error, Result};
+use crate::progress::format_seconds as seconds;
 use stages::dynamics::RayleighDamping;
 use stages::fem::BeamConfig;
 use stages::hinf::dynamic::{self, DynamicConfig};
 use stages::hinf::{self, ModalLoop, design, norm};
 use stages::piezo::PiezoConfig;
-use stages::report::format_seconds as seconds;
 use std::io::Write;
 use std::time::Instant;
 

@@ -173,18 +173,10 @@ fn describe(report: &StageReport) -> String {
             format!(
                 "{:<12} computed in {:>9}  ({})",
                 report.stage,
-                format_seconds(*seconds),
+                crate::progress::format_seconds(*seconds),
                 why.join("; ")
             )
         }
-    }
-}
-
-fn format_seconds(s: f64) -> String {
-    if s < 1.0 {
-        format!("{:.1} ms", s * 1e3)
-    } else {
-        format!("{s:.2} s")
     }
 }
 
@@ -299,7 +291,7 @@ pub fn run(cli: &Cli, out: &mut dyn Write) -> Result<()> {
                 out,
                 "{computed} computed, {} fresh in {}",
                 reports.len() - computed,
-                format_seconds(started.elapsed().as_secs_f64())
+                crate::progress::format_seconds(started.elapsed().as_secs_f64())
             )
             .map_err(io)?;
             let warnings: Vec<String> = reports

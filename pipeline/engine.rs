@@ -621,8 +621,6 @@ impl<'a> Engine<'a> {
                 stage: m.stage,
                 version: m.version,
                 key: m.key,
-                seconds: m.seconds,
-                finished_unix: m.finished_unix,
                 raw: m.raw.into_iter().collect(),
             })
             .collect();

@@ -60,3 +60,15 @@ impl Drop for Spinner {
         }
     }
 }
+
+/// A duration as people read it: seconds above one, else milliseconds
+/// (three decimals below one, so that microseconds still show).
+pub fn format_seconds(s: f64) -> String {
+    if s >= 1.0 {
+        format!("{s:.2} s")
+    } else if s >= 1e-3 {
+        format!("{:.1} ms", s * 1e3)
+    } else {
+        format!("{:.3} ms", s * 1e3)
+    }
+}

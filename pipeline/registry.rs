@@ -797,9 +797,9 @@ fn simulation_figures(
 /// The warning for a design whose loop through the sensor chain is unstable.
 fn unstable_through_chain(what: &str, chain: &stages::hinf::chain::ChainCheck) -> String {
     format!(
-        "{what} is unstable through the sensor chain (rightmost pole at {:.4e} 1/s, \
-         gain margin {}): the lab must not apply it",
-        chain.rightmost_re,
+        "{what} is unstable through the sensor chain ({} closed-loop poles in the right \
+         half plane, gain margin {}): the lab must not apply it",
+        chain.unstable_poles,
         chain
             .gain_margin
             .map_or_else(|| "none".to_owned(), |m| format!("{m:.3}"))
@@ -877,22 +877,8 @@ fn run_validate(ctx: &Context) -> Result<Produced> {
 /// Times `f` for the report's timing tables: one warm-up run, then the
 /// median of up to five more, stopping once they have taken a quarter of a
 /// second (the γ-iteration runs once or twice, a bound five times).
-fn timed<T>(f: impl Fn() -> stages::Result<T>) -> stages::Result<(f64, T)> {
-    let mut times = Vec::new();
-    let mut last = f()?;
-    let start = std::time::Instant::now();
-    while times.len() < 5 && (times.is_empty() || start.elapsed().as_secs_f64() < 0.25) {
-        let t = std::time::Instant::now();
-        last = f()?;
-        times.push(t.elapsed().as_secs_f64());
-    }
-    times.sort_by(f64::total_cmp);
-    Ok((times[times.len() / 2], last))
-}
-
 fn run_report(ctx: &Context) -> Result<Produced> {
-    use stages::hinf::norm;
-    use stages::report::{self, ReportInput, Timing};
+    use stages::report::{self, ReportInput};
     let model: FemModel = ctx.upstream("fem")?;
     let modes: ModalAnalysis = ctx.upstream("modal")?;
     let placement: stages::placement::Placement = ctx.upstream("placement")?;
@@ -903,94 +889,7 @@ fn run_report(ctx: &Context) -> Result<Produced> {
     let loops: closed_loop::ClosedLoops = ctx.upstream("closed_loop")?;
     let validations: stages::validate::Validations = ctx.upstream("validate")?;
     let comparison: Option<dynamic::Comparison> = ctx.upstream("dynamic")?;
-    let l = &gains.loop_;
-    // Timing is the engine's to measure: the stages never read the clock.
-    let zero = l.no_gain();
-    let (a, b, c) = norm::first_order(l, zero.as_ref());
-    let (t_bound, bound) = ctx.check(timed(|| {
-        stages::hinf::hinf_bound(l.bound_matrix()?.as_ref())
-    }))?;
-    let (t_fast, fast) = ctx.check(timed(|| norm::fast_norm(l, zero.as_ref())))?;
-    let (t_ref, reference) = ctx.check(timed(|| {
-        norm::reference_norm(a.as_ref(), b.as_ref(), c.as_ref())
-    }))?;
-    let norm_timing = vec![
-        Timing {
-            what: format!("true norm, reference ({} modes)", l.modes.len()),
-            seconds: t_ref,
-            value: reference.value,
-        },
-        Timing {
-            what: "true norm, fast (certified)".into(),
-            seconds: t_fast,
-            value: fast.value,
-        },
-        Timing {
-            what: "analytical bound (8.7)".into(),
-            seconds: t_bound,
-            value: bound,
-        },
-    ];
-    let mut design_timing = Vec::new();
-    // Table III's static row: the gain and its certified norm.
-    let static_design = |gamma: f64| {
-        let g = stages::hinf::static_gain(l.damping().as_ref(), l.input.as_ref(), gamma)?;
-        norm::fast_norm(l, g.as_ref())
-    };
-    for d in &gains.designs {
-        let (t, n) = ctx.check(timed(|| static_design(d.gamma)))?;
-        design_timing.push(Timing {
-            what: format!("γ = {}", d.gamma),
-            seconds: t,
-            value: n.value,
-        });
-    }
     let c = ctx.config;
-    let mut dynamic_timing = Vec::new();
-    if let Some(cmp) = &comparison {
-        let d = &c.dynamic;
-        let (t_static, n_static) = ctx.check(timed(|| static_design(cmp.gamma)))?;
-        let (t_dynamic, _) = ctx.check(timed(|| {
-            let (design, _) = dynamic::truncate(l, d.modes)?;
-            dynamic::synthesize(&design, cmp.rho, cmp.epsilon, cmp.gamma)
-        }))?;
-        let (t_optimal, k) = ctx.check(timed(|| {
-            let (design, _) = dynamic::truncate(l, d.modes)?;
-            dynamic::optimal(&design, cmp.rho, cmp.epsilon, d.tolerance)
-        }))?;
-        let (t_verify, v) = ctx.check(timed(|| {
-            let (design, t) = dynamic::truncate(l, d.modes)?;
-            dynamic::certify(l, &design, &t, cmp.suboptimal.controller.clone(), None)
-        }))?;
-        dynamic_timing = vec![
-            Timing {
-                what: format!("static design and its certified norm, γ = {:.4}", cmp.gamma),
-                seconds: t_static,
-                value: n_static.value,
-            },
-            Timing {
-                what: format!(
-                    "dynamic design on {} modes (two Riccati equations), γ = {:.4}",
-                    cmp.truncation.kept, cmp.gamma
-                ),
-                seconds: t_dynamic,
-                value: v.true_norm.value,
-            },
-            Timing {
-                what: format!("dynamic γ-iteration to γ* = {:.4}", k.gamma),
-                seconds: t_optimal,
-                value: cmp.optimal.true_norm.value,
-            },
-            Timing {
-                what: format!(
-                    "the dynamic design's true norm on the full {}-mode model",
-                    l.modes.len()
-                ),
-                seconds: t_verify,
-                value: v.true_norm.value,
-            },
-        ];
-    }
     let r = ctx.check(report::build(&ReportInput {
         config_hash: &ctx.config_hash,
         model: &model,
@@ -1004,9 +903,6 @@ fn run_report(ctx: &Context) -> Result<Produced> {
         loops: &loops,
         validations: &validations,
         dynamic: comparison.as_ref(),
-        norm_timing,
-        design_timing,
-        dynamic_timing,
         provenance: ctx.provenance().to_vec(),
     }))?;
     let mut produced = ctx
@@ -1109,7 +1005,7 @@ pub static STAGES: &[Stage] = &[
     },
     Stage {
         name: "closed_loop",
-        version: 2,
+        version: 3,
         about: "closed-loop responses of every design, ideal and through the sensor chain, Figures 8-1..8-3 (paper §8-9)",
         upstream: &["gains"],
         reads_files: &[],
@@ -1119,7 +1015,7 @@ pub static STAGES: &[Stage] = &[
     },
     Stage {
         name: "dynamic",
-        version: 3,
+        version: 4,
         about: "the observer-based H∞ controller (DGKF) against the static gain, Figure 8-4 (paper §8.3)",
         upstream: &["gains"],
         reads_files: &[],
@@ -1149,7 +1045,7 @@ pub static STAGES: &[Stage] = &[
     },
     Stage {
         name: "report",
-        version: 4,
+        version: 5,
         about: "the validation report: one self-contained HTML page and its Markdown twin",
         upstream: &[
             "fem",

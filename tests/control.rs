@@ -245,7 +245,11 @@ fn the_dynamic_controller_beats_the_static_gain_on_the_full_model() {
     let mat = std::fs::read(p.path("results/dynamic/controller.mat")).unwrap();
     assert!(mat.starts_with(b"MATLAB 5.0 MAT-file"));
     let report = p.read("results/report/report.md");
-    assert!(report.contains("Figure 8-4") && report.contains("× the time of the static design"));
+    // Timings are `pipeline bench`'s, so that the report is reproducible.
+    assert!(
+        report.contains("Figure 8-4")
+            && report.contains("`pipeline bench` times Tables II and III")
+    );
 
     // Switched off, the stage records that and the report says so.
     p.edit_config("[dynamic]\nenabled = true", "[dynamic]\nenabled = false");

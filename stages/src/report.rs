@@ -29,19 +29,8 @@ pub struct Provenance {
     pub version: u32,
     /// The stage's cache key (a hash of its params, upstream and raw files).
     pub key: String,
-    pub seconds: f64,
-    /// When it was computed, seconds since the Unix epoch.
-    pub finished_unix: u64,
     /// Raw file → BLAKE3 hash of its bytes.
     pub raw: Vec<(String, String)>,
-}
-
-/// One timed computation for the timing tables.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Timing {
-    pub what: String,
-    pub seconds: f64,
-    pub value: f64,
 }
 
 /// Everything the report shows.
@@ -61,12 +50,6 @@ pub struct ReportInput<'a> {
     pub validations: &'a Validations,
     /// The dynamic comparison controller, unless `dynamic.enabled` is off.
     pub dynamic: Option<&'a Comparison>,
-    /// Table II on this study's loop; Table III, one row per design.
-    pub norm_timing: Vec<Timing>,
-    pub design_timing: Vec<Timing>,
-    /// The static and the dynamic design for the comparison's γ, in that
-    /// order, then the γ-iteration and the full-order verification.
-    pub dynamic_timing: Vec<Timing>,
     pub provenance: Vec<Provenance>,
 }
 
@@ -516,38 +499,18 @@ pub fn build(r: &ReportInput) -> Result<Report> {
         )?;
     }
 
-    b.heading("Timing on this machine (Tables II and III)");
-    let rows = |timing: &[Timing]| {
-        timing
-            .iter()
-            .map(|t| vec![t.what.clone(), format_seconds(t.seconds), g(t.value)])
-            .collect()
-    };
-    b.table(
-        &["Table II: norm of this study's loop", "time", "value"],
-        rows(&r.norm_timing),
+    b.heading("Timing (Tables II and III)");
+    b.text(
+        "The report holds no timings, so that the same study always gives the same report: \
+         `pipeline bench` times Tables II and III on the paper's 120-element case on the \
+         machine at hand, and docs/benchmarks.md records the project's measurements."
+            .into(),
     );
-    b.table(
-        &["Table III: design and verification", "time", "true norm"],
-        rows(&r.design_timing),
-    );
-    if let [stat, dynamic, _, verify] = r.dynamic_timing.as_slice() {
-        b.table(
-            &["Table III: static against dynamic", "time", "true norm"],
-            rows(&r.dynamic_timing),
-        );
-        b.text(format!(
-            "The dynamic design takes {:.0}× the time of the static design with its certified norm, {:.0}× with its own full-model check (the paper: 82.652 s against 3.875 s at 120 elements, 21×).",
-            dynamic.seconds / stat.seconds,
-            (dynamic.seconds + verify.seconds) / stat.seconds
-        ));
-    }
-    b.text("`pipeline bench` times the paper's 120-element case.".into());
 
     b.heading("Provenance");
     b.text(format!("Config (canonical) BLAKE3 {}.", r.config_hash));
     b.table(
-        &["stage", "version", "cache key", "computed (Unix s)", "took"],
+        &["stage", "version", "cache key"],
         r.provenance
             .iter()
             .map(|p| {
@@ -555,8 +518,6 @@ pub fn build(r: &ReportInput) -> Result<Report> {
                     p.stage.clone(),
                     p.version.to_string(),
                     p.key[..16].to_owned(),
-                    p.finished_unix.to_string(),
-                    format_seconds(p.seconds),
                 ]
             })
             .collect(),
@@ -573,17 +534,6 @@ pub fn build(r: &ReportInput) -> Result<Report> {
         markdown: markdown(&b),
         figures: b.figures,
     })
-}
-
-/// A duration as people read it: seconds, milliseconds or microseconds.
-pub fn format_seconds(s: f64) -> String {
-    if s >= 1.0 {
-        format!("{s:.3} s")
-    } else if s >= 1e-3 {
-        format!("{:.3} ms", s * 1e3)
-    } else {
-        format!("{:.2} µs", s * 1e6)
-    }
 }
 
 /// The figures check: every image decoded with a size, else the count.

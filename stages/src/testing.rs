@@ -32,3 +32,40 @@ pub fn six_mode_loop(scale: f64) -> ModalLoop {
     )
     .unwrap()
 }
+
+/// `n` modes near `70·i²` rad/s with damping ratios near `zeta` and
+/// random inputs on `p` pairs.
+pub fn beam_like(n: usize, p: usize, zeta: f64, seed: u64) -> ModalLoop {
+    let mut next = crate::testing::uniform(seed);
+    let modes = (1..=n)
+        .map(|i| Mode {
+            omega: 70.0 * (i * i) as f64 * (1.0 + 0.1 * next()),
+            zeta: zeta * (1.0 + 0.5 * next()),
+        })
+        .collect();
+    ModalLoop::new(modes, Mat::from_fn(n, p, |_, _| next())).unwrap()
+}
+
+/// A fine mesh's loop: beam frequencies `ω₁i²` (12 Hz), inputs growing
+/// as `√ωᵢ` with alternating signs, and Rayleigh damping
+/// `2ζᵢωᵢ = α1 + α2ωᵢ²` (2/s, 5e-4 s) under which every mode above the
+/// 7th is over-damped, their slow poles crowding `−1/α2` (at 120 modes,
+/// two lie 1.2e-7 apart, relative to their size).
+pub fn rayleigh_beam(n: usize, p: usize) -> ModalLoop {
+    let (alpha1, alpha2) = (2.0, 5e-4);
+    let mut next = crate::testing::uniform(7);
+    let modes: Vec<Mode> = (1..=n)
+        .map(|i| {
+            let omega = 2.0 * std::f64::consts::PI * 12.0 * (i * i) as f64;
+            Mode {
+                omega,
+                zeta: (alpha1 + alpha2 * omega * omega) / (2.0 * omega),
+            }
+        })
+        .collect();
+    let input = Mat::from_fn(n, p, |i, a| {
+        let sign = if (i + a) % 2 == 0 { 1.0 } else { -1.0 };
+        sign * 1e-2 * modes[i].omega.sqrt() * (1.0 + 0.3 * next())
+    });
+    ModalLoop::new(modes, input).unwrap()
+}

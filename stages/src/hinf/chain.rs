@@ -10,77 +10,73 @@
 //! reported, so a user sees before the experiment whether the gain is safe.
 
 use super::ModalLoop;
+use super::feedback::{Feedback, LoopThrough};
 use super::norm::{self, Norm};
 use crate::dynamics::SensorChain;
-use crate::error::{Error, Result};
+use crate::error::Result;
 use faer::{Mat, MatRef, c64};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
-/// A single-input single-output realization `(A, b, c)`.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Siso {
-    pub a: Mat<f64>,
-    pub b: Vec<f64>,
-    pub c: Vec<f64>,
+/// The chain's lag as an all-pole function `F(s) = Πⱼ (−qⱼ)/(s − qⱼ)`
+/// (`F(0) = 1`): the differentiator's corner `−ω_c` and the Butterworth
+/// filter's poles `ω_b·exp(jπ(2k + n − 1)/(2n))`. No poles: `F = 1`, the
+/// ideal differentiator the design assumed.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Lag {
+    poles: Vec<c64>,
 }
 
-/// `a` followed by `b`: `b`'s input is `a`'s output.
-fn series(first: Siso, second: Siso) -> Siso {
-    let (n1, n2) = (first.b.len(), second.b.len());
-    let a = Mat::from_fn(n1 + n2, n1 + n2, |i, j| match (i < n1, j < n1) {
-        (true, true) => first.a[(i, j)],
-        (false, false) => second.a[(i - n1, j - n1)],
-        (false, true) => second.b[i - n1] * first.c[j],
-        (true, false) => 0.0,
-    });
-    let mut b = first.b;
-    b.extend(std::iter::repeat_n(0.0, n2));
-    let mut c = vec![0.0; n1];
-    c.extend(second.c);
-    Siso { a, b, c }
-}
-
-/// The chain's lag `F(s)` as a state-space, in balanced states (entries
-/// O(ω)); `None` when the chain has neither a corner nor a filter.
-pub fn lag(chain: &SensorChain) -> Option<Siso> {
-    let mut sections = Vec::new();
-    if let Some(d) = chain.differentiator {
-        let wc = 2.0 * PI * d.corner_hz;
-        sections.push(Siso {
-            a: Mat::from_fn(1, 1, |_, _| -wc),
-            b: vec![wc],
-            c: vec![1.0],
-        });
-    }
-    if let Some(f) = chain.anti_alias {
-        let wb = 2.0 * PI * f.cutoff_hz;
-        let n = f.order;
-        for k in 1..=n.div_ceil(2) {
-            let p = c64::cis(PI * (2.0 * k as f64 + n as f64 - 1.0) / (2.0 * n as f64));
-            if 2 * k - 1 == n {
-                // The real pole −1 of an odd order: ω_b/(s + ω_b).
-                sections.push(Siso {
-                    a: Mat::from_fn(1, 1, |_, _| -wb),
-                    b: vec![wb],
-                    c: vec![1.0],
-                });
-            } else {
-                // ω_b²/(s² − 2Re(p)ω_b s + ω_b²) in states (z, ż/ω_b).
-                sections.push(Siso {
-                    a: Mat::from_fn(2, 2, |i, j| match (i, j) {
-                        (0, 1) => wb,
-                        (1, 0) => -wb,
-                        (1, 1) => 2.0 * p.re * wb,
-                        _ => 0.0,
-                    }),
-                    b: vec![0.0, wb],
-                    c: vec![1.0, 0.0],
-                });
-            }
+impl Lag {
+    /// The chain's lag; `None` when it has neither a corner nor a filter.
+    pub fn of(chain: &SensorChain) -> Option<Lag> {
+        let mut poles = Vec::new();
+        if let Some(d) = chain.differentiator {
+            poles.push(c64::new(-2.0 * PI * d.corner_hz, 0.0));
         }
+        if let Some(f) = chain.anti_alias {
+            let (wb, n) = (2.0 * PI * f.cutoff_hz, f.order as f64);
+            poles.extend(
+                (1..=f.order).map(|k| c64::cis(PI * (2.0 * k as f64 + n - 1.0) / (2.0 * n)) * wb),
+            );
+        }
+        (!poles.is_empty()).then_some(Lag { poles })
     }
-    sections.into_iter().reduce(series)
+
+    /// `F = 1`.
+    pub fn none() -> Lag {
+        Lag::default()
+    }
+
+    pub fn poles(&self) -> &[c64] {
+        &self.poles
+    }
+
+    /// `F(s)` and `F'(s) = −F(s)·Σⱼ 1/(s − qⱼ)`.
+    pub fn value_and_derivative(&self, s: c64) -> (c64, c64) {
+        let f: c64 = self.poles.iter().map(|&q| -q / (s - q)).product();
+        let log: c64 = self.poles.iter().map(|&q| (s - q).inv()).sum();
+        (f, -f * log)
+    }
+
+    /// `sup|F⁽ᵏ⁾|` on `j[lo, hi]`, `k = 0, 1, 2`, from each pole's
+    /// distance `dⱼ` to the segment: `|F| ≤ Π|qⱼ|/dⱼ`, `|F'| ≤ |F|·Σ1/dⱼ`,
+    /// `|F''| ≤ |F|·((Σ1/dⱼ)² + Σ1/dⱼ²)`.
+    pub fn bounds(&self, lo: f64, hi: f64) -> [f64; 3] {
+        let (mut f, mut s1, mut s2) = (1.0, 0.0, 0.0);
+        for &q in &self.poles {
+            let d = norm::distance_to_axis_segment(q, lo, hi);
+            f *= q.norm() / d;
+            s1 += 1.0 / d;
+            s2 += 1.0 / (d * d);
+        }
+        [f, f * s1, f * (s1 * s1 + s2)]
+    }
+
+    /// `maxⱼ |qⱼ|` (0 without poles).
+    pub fn largest_pole(&self) -> f64 {
+        norm::largest_modulus(&self.poles)
+    }
 }
 
 /// `F(jω)`: the chain over its ideal differentiator.
@@ -88,79 +84,23 @@ pub fn lag_response(chain: &SensorChain, omega: f64) -> c64 {
     lag_at(chain, c64::new(0.0, omega))
 }
 
-/// `F(s)` anywhere in the plane.
+/// `F(s)` anywhere in the plane (1 for a chain with neither a corner nor
+/// a filter).
 pub fn lag_at(chain: &SensorChain, s: c64) -> c64 {
-    match chain.differentiator {
-        // k·s/(1 + s/ω_c)·B(s) over k·s.
-        Some(d) => chain.response(s) / (s * d.gain_s),
-        // Without a differentiator the loop's s is ideal; only the filter lags.
-        None => chain
-            .anti_alias
-            .map_or(c64::new(1.0, 0.0), |f| f.response(s)),
-    }
+    Lag::of(chain).map_or(c64::new(1.0, 0.0), |lag| lag.value_and_derivative(s).0)
 }
 
-/// The loop closed by `gain` through the lag on every pair's sensor:
-/// input at the actuators, output after the chain.
-pub fn through_lag(
-    l: &ModalLoop,
-    gain: MatRef<'_, f64>,
-    f: &Siso,
-) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
-    let (ap, bp, cp) = norm::first_order(l, Mat::<f64>::zeros(l.pairs(), l.pairs()).as_ref());
-    let (np, p, nf) = (ap.nrows(), l.pairs(), f.b.len());
-    let n = np + p * nf;
-    // States: plant, then each channel's filter.
-    let mut a = Mat::<f64>::zeros(n, n);
-    for i in 0..np {
-        for j in 0..np {
-            a[(i, j)] = ap[(i, j)];
-        }
-    }
-    for ch in 0..p {
-        let o = np + ch * nf;
-        for i in 0..nf {
-            for j in 0..nf {
-                a[(o + i, o + j)] = f.a[(i, j)];
-            }
-            // The filter's input: the plant's output on this channel.
-            for j in 0..np {
-                a[(o + i, j)] += f.b[i] * cp[(ch, j)];
-            }
-        }
-    }
-    // u = −G y_m: the plant's input from every channel's filter output.
-    for i in 0..np {
-        for ch in 0..p {
-            let o = np + ch * nf;
-            let drive: f64 = (0..p).map(|a_| bp[(i, a_)] * gain[(a_, ch)]).sum();
-            for j in 0..nf {
-                a[(i, o + j)] -= drive * f.c[j];
-            }
-        }
-    }
-    let b = Mat::from_fn(n, p, |i, j| if i < np { bp[(i, j)] } else { 0.0 });
-    let c = Mat::from_fn(p, n, |ch, j| {
-        let o = np + ch * nf;
-        if (o..o + nf).contains(&j) {
-            f.c[j - o]
-        } else {
-            0.0
-        }
-    });
-    (a, b, c)
-}
-
-/// The designed gain through the real chain.
+/// A design through the real chain (or any lag).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ChainCheck {
     pub stable: bool,
-    /// The rightmost closed-loop pole's real part, 1/s.
-    pub rightmost_re: f64,
+    /// Closed-loop poles in the right half plane, counted by the argument
+    /// principle ([`super::feedback`]).
+    pub unstable_poles: usize,
     /// The true norm through the chain, where stable.
     pub true_norm: Option<Norm>,
-    /// The factor on `G` at which the loop through the chain goes
-    /// unstable; none if it stays stable up to `MARGIN_SEARCH`.
+    /// The factor on the feedback's output at which the loop through the
+    /// chain goes unstable; none if it stays stable up to `MARGIN_SEARCH`.
     pub gain_margin: Option<f64>,
 }
 
@@ -196,38 +136,25 @@ pub fn margin(stable: bool, unstable_at: impl Fn(f64) -> Result<bool>) -> Result
     }
 }
 
-/// The rightmost eigenvalue's real part of a closed loop's `A`.
-pub fn rightmost(a: MatRef<'_, f64>) -> Result<f64> {
-    let ev = a
-        .eigenvalues()
-        .map_err(|e| Error::numerical("the closed loop's poles", format!("{e:?}")))?;
-    Ok(ev.iter().map(|l| l.re).fold(f64::NEG_INFINITY, f64::max))
-}
-
-/// Stability, true norm and gain margin of `gain` through the chain's lag.
-pub fn check(l: &ModalLoop, gain: MatRef<'_, f64>, f: &Siso) -> Result<ChainCheck> {
-    let scaled = |k: f64| Mat::from_fn(gain.nrows(), gain.ncols(), |a, b| k * gain[(a, b)]);
-    let unstable_at = |k: f64| -> Result<bool> {
-        let (a, _, _) = through_lag(l, scaled(k).as_ref(), f);
-        Ok(rightmost(a.as_ref())? >= 0.0)
+/// Stability, true norm and gain margin of `l` behind `lag`, closed by
+/// `feedback`, on the full model.
+pub fn check(l: &ModalLoop, feedback: Feedback<'_>, lag: &Lag) -> Result<ChainCheck> {
+    let closed = LoopThrough::new(l, lag, feedback)?;
+    let unstable_poles = closed.unstable_poles()?;
+    let stable = unstable_poles == 0;
+    let true_norm = if stable { Some(closed.norm()?) } else { None };
+    let none = match feedback {
+        Feedback::Gain(g) => (0..g.nrows()).all(|i| (0..g.ncols()).all(|j| g[(i, j)] == 0.0)),
+        Feedback::Controller(_) => false,
     };
-    let (a, b, c) = through_lag(l, gain, f);
-    let right = rightmost(a.as_ref())?;
-    let stable = right < 0.0;
-    let true_norm = if stable {
-        Some(norm::reference_norm(a.as_ref(), b.as_ref(), c.as_ref())?)
-    } else {
-        None
-    };
-    let zero = (0..gain.nrows()).all(|i| (0..gain.ncols()).all(|j| gain[(i, j)] == 0.0));
-    let gain_margin = if zero {
+    let gain_margin = if none {
         None
     } else {
-        margin(stable, unstable_at)?
+        margin(stable, |k| Ok(closed.scaled(k).unstable_poles()? > 0))?
     };
     Ok(ChainCheck {
         stable,
-        rightmost_re: right,
+        unstable_poles,
         true_norm,
         gain_margin,
     })
@@ -268,6 +195,7 @@ pub fn closed_loop_through_at(
 mod tests {
     use super::*;
     use crate::dynamics::{Butterworth, Differentiator};
+    use crate::hinf::dense;
 
     fn chain() -> SensorChain {
         SensorChain {
@@ -282,35 +210,59 @@ mod tests {
         }
     }
 
-    fn transfer(f: &Siso, omega: f64) -> c64 {
-        let n = f.b.len();
-        let m = Mat::from_fn(n, n, |i, j| {
-            let d = if i == j {
-                c64::new(0.0, omega)
-            } else {
-                c64::new(0.0, 0.0)
-            };
-            d - f.a[(i, j)]
-        });
-        let b = Mat::from_fn(n, 1, |i, _| c64::new(f.b[i], 0.0));
-        use faer::linalg::solvers::Solve;
-        let x = m.partial_piv_lu().solve(&b);
-        (0..n).map(|i| x[(i, 0)] * f.c[i]).sum()
+    fn siso_transfer(f: &dense::Siso, omega: f64) -> c64 {
+        let a = f.a.clone();
+        let b = Mat::from_fn(f.b.len(), 1, |i, _| f.b[i]);
+        let c = Mat::from_fn(1, f.c.len(), |_, j| f.c[j]);
+        dense::transfer(&a, &b, &c, omega)[(0, 0)]
     }
 
     #[test]
-    fn the_lag_realization_is_the_chain_over_its_differentiator() {
-        let f = lag(&chain()).unwrap();
-        assert_eq!(f.b.len(), 1 + 5);
+    fn the_all_pole_lag_is_the_chain_over_its_differentiator() {
+        let lag = Lag::of(&chain()).unwrap();
+        let f = dense::realization(&chain()).unwrap();
+        assert_eq!(lag.poles().len(), 1 + 5);
         for hz in [10.0, 1000.0, 5000.0, 20_000.0] {
             let w = 2.0 * PI * hz;
-            let (got, want) = (transfer(&f, w), lag_response(&chain(), w));
+            // k·s/(1 + s/ω_c)·B(s) over the ideal k·s.
+            let s = c64::new(0.0, w);
+            let want = chain().response(s) / (s * 0.01);
+            let (got, slope) = lag.value_and_derivative(c64::new(0.0, w));
             assert!(
-                (got - want).norm() <= 1e-12 * want.norm(),
+                (got - want).norm() <= 1e-13 * want.norm(),
                 "{hz} Hz: {got} vs {want}"
             );
+            let dense = siso_transfer(&f, w);
+            assert!(
+                (dense - want).norm() <= 1e-12 * want.norm(),
+                "{hz} Hz: {dense}"
+            );
+            // The derivative against a central difference (error O(δ²)).
+            let d = 1e-4 * w;
+            let (up, _) = lag.value_and_derivative(c64::new(0.0, w + d));
+            let (down, _) = lag.value_and_derivative(c64::new(0.0, w - d));
+            let numeric = (up - down) / c64::new(0.0, 2.0 * d);
+            assert!((numeric - slope).norm() <= 1e-6 * slope.norm(), "{hz} Hz");
         }
-        assert!(lag(&SensorChain::default()).is_none());
+        assert!(Lag::of(&SensorChain::default()).is_none());
+    }
+
+    #[test]
+    fn the_lag_bounds_hold_on_every_interval() {
+        let lag = Lag::of(&chain()).unwrap();
+        for (lo, hi) in [(0.0, 100.0), (2e4, 4e4), (3e4, 3.2e4), (1e5, 1e7)] {
+            let [f0, f1, f2] = lag.bounds(lo, hi);
+            for k in 0..=50 {
+                let w = lo + (hi - lo) * k as f64 / 50.0;
+                let s = c64::new(0.0, w);
+                let (f, df) = lag.value_and_derivative(s);
+                let h = 1e-4 * (hi - lo) / 50.0;
+                let (_, up) = lag.value_and_derivative(s + c64::new(0.0, h));
+                let (_, down) = lag.value_and_derivative(s - c64::new(0.0, h));
+                let ddf = ((up - down) / c64::new(0.0, 2.0 * h)).norm();
+                assert!(f.norm() <= f0 && df.norm() <= f1 && ddf <= f2 * (1.0 + 1e-6));
+            }
+        }
     }
 
     fn loop_() -> ModalLoop {
@@ -318,18 +270,25 @@ mod tests {
     }
 
     #[test]
-    fn the_state_space_closed_loop_matches_the_low_rank_formula() {
+    fn the_response_through_the_lag_is_the_dense_realization() {
         let l = loop_();
-        let f = lag(&chain()).unwrap();
+        let f = dense::realization(&chain()).unwrap();
+        let lag = Lag::of(&chain()).unwrap();
         let g = Mat::from_fn(1, 1, |_, _| 0.05);
-        let (a, b, c) = through_lag(&l, g.as_ref(), &f);
+        let (a, b, c) = dense::through_lag(&l, g.as_ref(), &f);
+        let closed = LoopThrough::new(&l, &lag, Feedback::Gain(g.as_ref())).unwrap();
         for hz in [12.0, 48.0, 300.0, 3000.0] {
             let w = 2.0 * PI * hz;
-            let full = norm::transfer(a.as_ref(), b.as_ref(), c.as_ref(), w)[(0, 0)];
+            let full = dense::transfer(&a, &b, &c, w)[(0, 0)];
             let low = closed_loop_through(&l, g.as_ref(), &chain(), w)[(0, 0)];
+            let certified = closed.response(w)[(0, 0)];
             assert!(
                 (full - low).norm() <= 1e-9 * low.norm(),
                 "{hz} Hz: {full} vs {low}"
+            );
+            assert!(
+                (certified - low).norm() <= 1e-12 * low.norm(),
+                "{hz} Hz: {certified}"
             );
         }
     }
@@ -337,15 +296,16 @@ mod tests {
     #[test]
     fn a_gain_too_large_for_the_lag_is_found_unstable_with_its_margin() {
         let l = loop_();
-        let f = lag(&chain()).unwrap();
-        let small = check(&l, Mat::from_fn(1, 1, |_, _| 0.01).as_ref(), &f).unwrap();
+        let lag = Lag::of(&chain()).unwrap();
+        let gain = |k: f64| Mat::from_fn(1, 1, |_, _| k);
+        let small = check(&l, Feedback::Gain(gain(0.01).as_ref()), &lag).unwrap();
         assert!(small.stable && small.true_norm.is_some());
         let k = small.gain_margin.expect("a lag limits the gain");
         assert!(k > 1.0);
         // At the margin the loop is on the edge; above it, unstable.
-        let over = check(&l, Mat::from_fn(1, 1, |_, _| 0.01 * k * 1.01).as_ref(), &f).unwrap();
-        assert!(!over.stable && over.true_norm.is_none());
-        let under = check(&l, Mat::from_fn(1, 1, |_, _| 0.01 * k * 0.99).as_ref(), &f).unwrap();
+        let over = check(&l, Feedback::Gain(gain(0.01 * k * 1.01).as_ref()), &lag).unwrap();
+        assert!(!over.stable && over.true_norm.is_none() && over.unstable_poles > 0);
+        let under = check(&l, Feedback::Gain(gain(0.01 * k * 0.99).as_ref()), &lag).unwrap();
         assert!(under.stable);
     }
 }

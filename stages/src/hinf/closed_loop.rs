@@ -3,8 +3,9 @@
 //! sensor chain, with the chain check of each gain.
 
 use super::ModalLoop;
-use super::chain::{self, ChainCheck};
+use super::chain::{self, ChainCheck, Lag};
 use super::design::Gains;
+use super::feedback::Feedback;
 use crate::dynamics::SensorChain;
 use crate::error::{Error, Result};
 use crate::figure::{Axis, LineChart, Series};
@@ -154,7 +155,7 @@ pub fn closed_loops(
     let freq = grid(l, cfg, &peaks)?;
     let p = l.pairs();
     let zero = Mat::<f64>::zeros(p, p);
-    let lag = chain::lag(chain_cfg);
+    let lag = Lag::of(chain_cfg);
     let with_chain = lag.is_some();
     let designs = g
         .designs
@@ -171,7 +172,7 @@ pub fn closed_loops(
                     None
                 },
                 chain: match &lag {
-                    Some(f) => Some(chain::check(l, d.gain.as_ref(), f)?),
+                    Some(f) => Some(chain::check(l, Feedback::Gain(d.gain.as_ref()), f)?),
                     None => None,
                 },
             })

@@ -37,9 +37,10 @@
 //!   undamped mode the pairs cannot reach is refused by name. Each Riccati
 //!   solution is checked ([`crate::riccati`]).
 
-use super::chain::{self, ChainCheck, Siso};
+use super::chain::{self, ChainCheck, Lag};
 use super::closed_loop::{ClosedLoopConfig, db, grid, sigma};
 use super::design::{Gains, Request};
+use super::feedback::{Feedback, LoopThrough};
 use super::norm::{self, Norm};
 use super::{ModalLoop, static_gain};
 use crate::dynamics::SensorChain;
@@ -243,62 +244,6 @@ pub fn optimal(l: &ModalLoop, rho: f64, eps: f64, tolerance: f64) -> Result<Cont
     Ok(best)
 }
 
-/// The closed loop of `l` and `k` from the actuator disturbance to the
-/// differentiated sensor: the channel the static design bounds, to compare
-/// the two controllers on.
-pub fn closed_loop(l: &ModalLoop, k: &Controller) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
-    let (a, b, c) = norm::first_order(l, l.no_gain().as_ref());
-    close(&a, &b, &c, k, 1.0)
-}
-
-/// `k`, its output scaled by `scale`, closed around the plant `(a, b, c)`
-/// (input at the actuators, output the sensors): the realization from the
-/// actuator disturbance to the sensors.
-fn close(
-    a: &Mat<f64>,
-    b: &Mat<f64>,
-    c: &Mat<f64>,
-    k: &Controller,
-    scale: f64,
-) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
-    let (p, nk) = (b.ncols(), k.a.nrows());
-    let drive = b * &k.c * faer::Scale(scale);
-    let acl = stack(&[&[a, &drive], &[&(&k.b * c), &k.a]]);
-    let bcl = stack(&[&[b], &[&Mat::zeros(nk, p)]]);
-    let ccl = stack(&[&[c, &Mat::zeros(p, nk)]]);
-    (acl, bcl, ccl)
-}
-
-/// `k` on the rig: closed through the sensor chain's lag `f` on every
-/// pair (which the design, like the static one, ignores), with the same
-/// figures the static gains get: stability, the true norm to the sensors
-/// after the chain, and the gain margin on the controller's output.
-pub fn through_chain(l: &ModalLoop, k: &Controller, f: &Siso) -> Result<ChainCheck> {
-    let (a, b, c) = chain::through_lag(l, l.no_gain().as_ref(), f);
-    let unstable_at = |scale: f64| -> Result<bool> {
-        let (acl, _, _) = close(&a, &b, &c, k, scale);
-        Ok(chain::rightmost(acl.as_ref())? >= 0.0)
-    };
-    let (acl, bcl, ccl) = close(&a, &b, &c, k, 1.0);
-    let rightmost_re = chain::rightmost(acl.as_ref())?;
-    let stable = rightmost_re < 0.0;
-    let true_norm = if stable {
-        Some(norm::reference_norm(
-            acl.as_ref(),
-            bcl.as_ref(),
-            ccl.as_ref(),
-        )?)
-    } else {
-        None
-    };
-    Ok(ChainCheck {
-        stable,
-        rightmost_re,
-        true_norm,
-        gain_margin: chain::margin(stable, unstable_at)?,
-    })
-}
-
 /// The `[dynamic]` section: the observer-based controller the static
 /// design is compared with (§8.3, Table III, Figure 8-4).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -498,29 +443,40 @@ pub fn spillover_gain(design: &ModalLoop, k: &Controller) -> Result<f64> {
     Ok(norm::reference_norm(acl.as_ref(), bcl.as_ref(), ccl.as_ref())?.value)
 }
 
-/// Closes `k` around the full model `l` and certifies it there, and
-/// through the chain's lag `lag` when given.
+/// Closes `k` around the full model `l` and certifies it there
+/// ([`super::feedback`]: the argument principle for stability, branch and
+/// bound for the norm, `O(modes)` per frequency interval), and through
+/// the chain's lag `lag` when given.
 pub fn certify(
     l: &ModalLoop,
     design: &ModalLoop,
     t: &Truncation,
     k: Controller,
-    lag: Option<&Siso>,
+    lag: Option<&Lag>,
 ) -> Result<DynamicDesign> {
     let spillover = spillover_gain(design, &k)? * t.dropped_norm;
-    let (a, b, c) = closed_loop(l, &k);
-    let true_norm = norm::reference_norm(a.as_ref(), b.as_ref(), c.as_ref()).map_err(|e| {
+    let fails = |why: String| {
         Error::numerical(
             "the dynamic controller on the full model",
             format!(
-                "designed on {} of {} modes, it fails there: {e}. The small-gain product is {spillover:.3} \
+                "designed on {} of {} modes, it fails there: {why}. The small-gain product is {spillover:.3} \
                  (≥ 1 does not rule out spillover into the dropped modes): keep more modes \
                  (dynamic.modes) or raise dynamic.rho / dynamic.epsilon",
                 t.kept, t.of
             ),
         )
-    })?;
-    let through_chain = lag.map(|f| through_chain(l, &k, f)).transpose()?;
+    };
+    let ideal = LoopThrough::new(l, &Lag::none(), Feedback::Controller(&k))?;
+    let unstable = ideal.unstable_poles().map_err(|e| fails(e.to_string()))?;
+    if unstable > 0 {
+        return Err(fails(format!(
+            "{unstable} closed-loop poles in the right half plane"
+        )));
+    }
+    let true_norm = ideal.norm()?;
+    let through_chain = lag
+        .map(|f| chain::check(l, Feedback::Controller(&k), f))
+        .transpose()?;
     Ok(DynamicDesign {
         controller: k,
         true_norm,
@@ -614,14 +570,14 @@ pub fn compare(
         });
     }
     let at_gamma = synthesize(&design, rho, eps, gamma)?;
-    let lag = chain::lag(sensor);
+    let lag = Lag::of(sensor);
     let suboptimal = certify(l, &design, &truncation, at_gamma, lag.as_ref())?;
     let optimal = certify(l, &design, &truncation, best, lag.as_ref())?;
     let gain = static_gain(l.damping().as_ref(), l.input.as_ref(), gamma)?;
     let static_norm = norm::fast_norm(l, gain.as_ref())?;
     let static_through_chain = lag
         .as_ref()
-        .map(|f| chain::check(l, gain.as_ref(), f))
+        .map(|f| chain::check(l, Feedback::Gain(gain.as_ref()), f))
         .transpose()?;
     let peaks: Vec<f64> = [&static_norm, &suboptimal.true_norm, &optimal.true_norm]
         .iter()
@@ -765,7 +721,7 @@ mod tests {
             }
         }
         let k = found.expect("some γ is feasible");
-        let (a, b, c) = closed_loop(&l, &k);
+        let (a, b, c) = crate::hinf::dense::closed_loop(&l, &k);
         let n = norm::reference_norm(a.as_ref(), b.as_ref(), c.as_ref()).unwrap();
         assert!(n.value < k.gamma);
         // Far below the open loop's norm nothing can be done with this
@@ -858,7 +814,7 @@ mod tests {
         let (design, _) = truncate(&l, 4).unwrap();
         let open = norm::fast_norm(&l, l.no_gain().as_ref()).unwrap().value;
         let k = synthesize(&design, 0.1 * open, 0.1 * open, 0.5 * open).unwrap();
-        let (a, b, c) = closed_loop(&l, &k);
+        let (a, b, c) = crate::hinf::dense::closed_loop(&l, &k);
         for k_ in 0..50 {
             let w = 10f64.powf(1.0 + 3.5 * k_ as f64 / 49.0);
             let fast = sigma(response(&l, &k, w).as_ref()).unwrap();
@@ -917,7 +873,7 @@ mod tests {
         // norm is the peak of F G/(1 − K F G), swept independently.
         assert!(c.static_through_chain.is_some() && c.optimal.through_chain.is_some());
         let through = c.suboptimal.through_chain.as_ref().unwrap();
-        assert!(through.stable && through.rightmost_re < 0.0);
+        assert!(through.stable && through.unstable_poles == 0);
         let norm_through = through.true_norm.as_ref().unwrap().value;
         let k = &c.suboptimal.controller;
         let mut top = 0.0f64;
@@ -1011,7 +967,7 @@ mod tests {
         let open = norm::fast_norm(&l, l.no_gain().as_ref()).unwrap().value;
         let (rho, eps, gamma) = (0.1 * open, 0.1 * open, 0.5 * open);
         let full = synthesize(&l, rho, eps, gamma).unwrap();
-        let (a, b, c) = closed_loop(&l, &full);
+        let (a, b, c) = crate::hinf::dense::closed_loop(&l, &full);
         let full_norm = norm::reference_norm(a.as_ref(), b.as_ref(), c.as_ref())
             .unwrap()
             .value;

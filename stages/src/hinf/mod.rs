@@ -24,8 +24,11 @@
 
 pub mod chain;
 pub mod closed_loop;
+#[cfg(test)]
+pub(crate) mod dense;
 pub mod design;
 pub mod dynamic;
+pub mod feedback;
 pub mod norm;
 
 use crate::dynamics::Mode;

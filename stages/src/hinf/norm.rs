@@ -55,7 +55,7 @@ pub struct Norm {
 /// The relative width of `[value, upper]` both methods aim for.
 pub const TOLERANCE: f64 = 1e-7;
 
-fn sigma_max(t: MatRef<'_, c64>) -> Result<f64> {
+pub(crate) fn sigma_max(t: MatRef<'_, c64>) -> Result<f64> {
     if t.nrows() == 1 && t.ncols() == 1 {
         return Ok(t[(0, 0)].norm());
     }
@@ -256,9 +256,14 @@ pub fn reference_norm(a: MatRef<'_, f64>, b: MatRef<'_, f64>, c: MatRef<'_, f64>
         })
         .map_or(0.0, |p| if p.im == 0.0 { p.norm() } else { p.im.abs() });
     let (mut lower, mut peak) = (sigma(0.0)?, 0.0);
-    let at = sigma(lightest)?;
+    let width = poles
+        .iter()
+        .map(|p| p.re.abs())
+        .fold(f64::INFINITY, f64::min)
+        .min(lightest);
+    let (at, w) = polished(&sigma, lightest, width)?;
     if at > lower {
-        (lower, peak) = (at, lightest);
+        (lower, peak) = (at, w);
     }
     if lower == 0.0 {
         return Err(Error::numerical(
@@ -305,6 +310,22 @@ pub fn reference_norm(a: MatRef<'_, f64>, b: MatRef<'_, f64>, c: MatRef<'_, f64>
                 (lower, peak, raised) = (s, w, true);
             }
         }
+        if raised {
+            // Near the top the two crossings of a peak are a numerically
+            // double eigenvalue that rounding pushes off the axis, so the
+            // next level's test cannot be trusted to see them: the best
+            // value is polished within its crossings' spacing first.
+            let gap = imaginary
+                .iter()
+                .map(|w| (w - peak).abs())
+                .filter(|&d| d > 0.0)
+                .fold(f64::INFINITY, f64::min)
+                .min(peak);
+            let (s, w) = polished(&sigma, peak, gap)?;
+            if s > lower {
+                (lower, peak) = (s, w);
+            }
+        }
         if !raised {
             // The crossings were rounding at the peak itself.
             return Ok(Norm {
@@ -319,6 +340,18 @@ pub fn reference_norm(a: MatRef<'_, f64>, b: MatRef<'_, f64>, c: MatRef<'_, f64>
         "the H∞ norm",
         "the level-set iteration did not converge in 60 iterations",
     ))
+}
+
+/// The largest `σ` by golden section on `[w − width, w + width]` (within
+/// `[0, ∞)`), with `σ(w)` itself when that is larger.
+fn polished(sigma: &impl Fn(f64) -> Result<f64>, w: f64, width: f64) -> Result<(f64, f64)> {
+    let at = sigma(w)?;
+    if !(width.is_finite() && width > 0.0) {
+        return Ok((at, w));
+    }
+    let best = golden_section_max(sigma, (w - width).max(0.0), w + width)?;
+    let there = sigma(best)?;
+    Ok(if there > at { (there, best) } else { (at, w) })
 }
 
 fn unstable(p: c64) -> Error {
@@ -336,12 +369,13 @@ fn unstable(p: c64) -> Error {
 /// only damps), is below 1e-13 of the bound `Σ‖bᵢ‖²/(2ζᵢωᵢ)` is left out
 /// (a node of its shape on the patch's edges leaves such rounding
 /// residue), and that amount is added to the certified upper limit.
-struct Reduced {
-    omega: Vec<f64>,
-    zeta: Vec<f64>,
+#[derive(Debug)]
+pub(crate) struct Reduced {
+    pub(crate) omega: Vec<f64>,
+    pub(crate) zeta: Vec<f64>,
     /// A row per kept mode.
-    b: Vec<Vec<f64>>,
-    p: usize,
+    pub(crate) b: Vec<Vec<f64>>,
+    pub(crate) p: usize,
     /// The kept modes as a loop of their own.
     kept: ModalLoop,
     /// What the left-out modes can add to any norm.
@@ -350,6 +384,19 @@ struct Reduced {
 
 impl Reduced {
     fn new(l: &ModalLoop) -> Result<Self> {
+        Self::keeping(l, 1e-13)
+    }
+
+    /// Every mode the pairs move at all: nothing is left out, so nothing
+    /// needs accounting for (the loops of [`super::feedback`], where a
+    /// left-out mode's effect is not simply additive).
+    pub(crate) fn exact(l: &ModalLoop) -> Result<Self> {
+        Self::keeping(l, 0.0)
+    }
+
+    /// The modes whose share of `Σ‖bᵢ‖²/(2ζᵢωᵢ)` is above `threshold`
+    /// of the total (with `0.0`, every mode with a nonzero input).
+    fn keeping(l: &ModalLoop, threshold: f64) -> Result<Self> {
         let p = l.pairs();
         let share = |i: usize| {
             let m = l.modes[i];
@@ -362,7 +409,7 @@ impl Reduced {
         };
         let total: f64 = (0..l.modes.len()).map(share).sum();
         let (rows, left): (Vec<usize>, Vec<usize>) =
-            (0..l.modes.len()).partition(|&i| share(i) > 1e-13 * total);
+            (0..l.modes.len()).partition(|&i| share(i) > threshold * total);
         let kept = ModalLoop::new(
             rows.iter().map(|&i| l.modes[i]).collect(),
             Mat::from_fn(rows.len(), p, |k, a| l.input[(rows[k], a)]),
@@ -381,12 +428,12 @@ impl Reduced {
     }
 
     /// `Σᵢ‖bᵢ‖²` over the kept modes.
-    fn input_energy(&self) -> f64 {
+    pub(crate) fn input_energy(&self) -> f64 {
         self.b.iter().flatten().map(|v| v * v).sum()
     }
 
     /// `T(s)` and `T'(s)`, row-major `p×p`.
-    fn t_and_derivative(&self, s: c64) -> (Vec<c64>, Vec<c64>) {
+    pub(crate) fn t_and_derivative(&self, s: c64) -> (Vec<c64>, Vec<c64>) {
         let p = self.p;
         let (mut t, mut dt) = (
             vec![c64::new(0.0, 0.0); p * p],
@@ -477,7 +524,7 @@ fn log_derivative(r: &Reduced, g: &[f64], s: c64) -> Option<c64> {
 }
 
 /// The open-loop poles, two per mode.
-fn open_loop_poles(r: &Reduced) -> Vec<c64> {
+pub(crate) fn open_loop_poles(r: &Reduced) -> Vec<c64> {
     let mut poles = Vec::with_capacity(2 * r.omega.len());
     for (&w, &z) in r.omega.iter().zip(&r.zeta) {
         if z < 1.0 {
@@ -599,15 +646,11 @@ pub fn fast_norm(loop_: &ModalLoop, gain: MatRef<'_, f64>) -> Result<Norm> {
             if let Some(pk) = poles.iter().find(|pk| pk.re >= 0.0) {
                 return Err(unstable(*pk));
             }
-            certify(
-                &r.kept,
-                gain,
-                &ResidueBound::new(&r.kept, gain, &poles, &residues),
-            )?
+            certify(&ResidueBound::new(&r.kept, gain, &poles, &residues))?
         }
         None => {
             ensure_stable(&r, gain)?;
-            certify(&r.kept, gain, &OpenLoopBound::new(&r, &g)?)?
+            certify(&OpenLoopBound::new(&r, &g)?)?
         }
     };
     norm.upper += r.dropped;
@@ -777,7 +820,9 @@ fn null_vector(r: &Reduced, g: &[f64], pk: c64) -> Result<Vec<c64>> {
 /// A way to bound `σmax(T_cl(jω))` on a frequency interval: what the
 /// branch and bound of [`certify`] needs from a representation of the
 /// closed loop.
-trait IntervalBound {
+pub(crate) trait IntervalBound {
+    /// The exact `σmax(T_cl(jω))`.
+    fn sigma(&self, omega: f64) -> Result<f64>;
     /// `σ` at the centre `c` and an upper limit of `σ` on `[c − h, c + h]`
     /// (infinite when this interval is too wide to say).
     fn bound(&self, c: f64, h: f64) -> Result<(f64, f64)>;
@@ -826,7 +871,7 @@ impl<'a> ResidueBound<'a> {
 }
 
 /// The distance from `p` to the segment `j[lo, hi]` of the imaginary axis.
-fn distance_to_axis_segment(p: c64, lo: f64, hi: f64) -> f64 {
+pub(crate) fn distance_to_axis_segment(p: c64, lo: f64, hi: f64) -> f64 {
     let gap = if p.im < lo {
         lo - p.im
     } else if p.im > hi {
@@ -838,6 +883,10 @@ fn distance_to_axis_segment(p: c64, lo: f64, hi: f64) -> f64 {
 }
 
 impl IntervalBound for ResidueBound<'_> {
+    fn sigma(&self, omega: f64) -> Result<f64> {
+        closed_loop_sigma(self.l, self.gain, omega)
+    }
+
     fn bound(&self, c: f64, h: f64) -> Result<(f64, f64)> {
         let p = self.l.pairs();
         let t = self.l.closed_loop(self.gain, c);
@@ -876,7 +925,7 @@ impl IntervalBound for ResidueBound<'_> {
 
 /// Each pole in the upper half plane as a resonance: its frequency and
 /// its width.
-fn resonances_of(poles: &[c64]) -> Vec<(f64, f64)> {
+pub(crate) fn resonances_of(poles: &[c64]) -> Vec<(f64, f64)> {
     poles
         .iter()
         .filter(|p| p.im > 0.0)
@@ -884,18 +933,18 @@ fn resonances_of(poles: &[c64]) -> Vec<(f64, f64)> {
         .collect()
 }
 
-fn largest_modulus(poles: &[c64]) -> f64 {
+pub(crate) fn largest_modulus(poles: &[c64]) -> f64 {
     poles.iter().map(|p| p.norm()).fold(0.0, f64::max)
 }
 
 /// `max σ(T ± S)`: the largest `σ` of the affine `T + tS` on `t ∈ [−1, 1]`
 /// (`σ` of an affine function is convex).
-fn at_the_ends(t: &Mat<c64>, step: &Mat<c64>) -> Result<f64> {
+pub(crate) fn at_the_ends(t: &Mat<c64>, step: &Mat<c64>) -> Result<f64> {
     Ok(sigma_max((t + step).as_ref())?.max(sigma_max((t - step).as_ref())?))
 }
 
 /// The first of `start·2ᵏ` where `holds`; an error if none is finite.
-fn doubling(start: f64, holds: impl Fn(f64) -> bool) -> Result<f64> {
+pub(crate) fn doubling(start: f64, holds: impl Fn(f64) -> bool) -> Result<f64> {
     let mut w = start.max(f64::MIN_POSITIVE);
     while !holds(w) {
         w *= 2.0;
@@ -927,7 +976,8 @@ struct OpenLoopBound<'a> {
     g: &'a [f64],
     /// `Σᵢ‖bᵢ‖²`.
     total: f64,
-    /// `‖G‖₂`.
+    /// `G` and `‖G‖₂`.
+    gain: Mat<f64>,
     gain_norm: f64,
     /// The open-loop poles, two per mode.
     poles: Vec<c64>,
@@ -947,41 +997,47 @@ impl<'a> OpenLoopBound<'a> {
             r,
             g,
             total,
+            gain: Mat::from_fn(p, p, |a, b| g[a * p + b]),
             gain_norm: sigma_max(gm.as_ref())?,
             poles: open_loop_poles(r),
         })
     }
 
-    /// `Σᵢ ‖bᵢ‖² sup |tᵢ''|` on `j[lo, hi]`, `tᵢ(s) = s/Δᵢ(s)`: from
-    /// `tᵢ'' = −2(sΔᵢ + (ωᵢ² − s²)Δᵢ')/Δᵢ³`, with `|Δᵢ|` bounded below and
-    /// above by the nearest and farthest distances to its poles.
+    /// `Σᵢ ‖bᵢ‖² sup |tᵢ''|` on `j[lo, hi]` ([`mode_bounds`]).
     fn curvature(&self, lo: f64, hi: f64) -> f64 {
-        let poles = &self.poles;
-        let far = |q: c64| {
-            (q - c64::new(0.0, lo))
-                .norm()
-                .max((q - c64::new(0.0, hi)).norm())
-        };
-        let mut k = 0.0;
-        for (i, ((w, z), b)) in self
-            .r
-            .omega
-            .iter()
-            .zip(&self.r.zeta)
-            .zip(&self.r.b)
-            .enumerate()
-        {
-            let (p1, p2) = (poles[2 * i], poles[2 * i + 1]);
-            let near = distance_to_axis_segment(p1, lo, hi) * distance_to_axis_segment(p2, lo, hi);
-            let numerator = hi * far(p1) * far(p2) + (w * w + hi * hi) * (2.0 * hi + 2.0 * z * w);
-            let b2: f64 = b.iter().map(|v| v * v).sum();
-            k += b2 * 2.0 * numerator / (near * near * near);
-        }
-        k
+        mode_bounds(self.r, &self.poles, lo, hi)[2]
     }
 }
 
+/// `Σᵢ ‖bᵢ‖² sup |tᵢ⁽ᵏ⁾|` on `j[lo, hi]` for `k = 0, 1, 2`, with
+/// `tᵢ(s) = s/Δᵢ(s)`, `tᵢ' = (ωᵢ² − s²)/Δᵢ²` and
+/// `tᵢ'' = −2(sΔᵢ + (ωᵢ² − s²)Δᵢ')/Δᵢ³`: `|Δᵢ|` is bounded below and
+/// above by the nearest and farthest distances to its poles (`poles`, two
+/// per mode as [`open_loop_poles`] gives them). One pass over the modes.
+pub(crate) fn mode_bounds(r: &Reduced, poles: &[c64], lo: f64, hi: f64) -> [f64; 3] {
+    let far = |q: c64| {
+        (q - c64::new(0.0, lo))
+            .norm()
+            .max((q - c64::new(0.0, hi)).norm())
+    };
+    let mut sums = [0.0; 3];
+    for (i, ((w, z), b)) in r.omega.iter().zip(&r.zeta).zip(&r.b).enumerate() {
+        let (p1, p2) = (poles[2 * i], poles[2 * i + 1]);
+        let near = distance_to_axis_segment(p1, lo, hi) * distance_to_axis_segment(p2, lo, hi);
+        let b2: f64 = b.iter().map(|v| v * v).sum();
+        let second = hi * far(p1) * far(p2) + (w * w + hi * hi) * (2.0 * hi + 2.0 * z * w);
+        sums[0] += b2 * hi / near;
+        sums[1] += b2 * (w * w + hi * hi) / (near * near);
+        sums[2] += b2 * 2.0 * second / (near * near * near);
+    }
+    sums
+}
+
 impl IntervalBound for OpenLoopBound<'_> {
+    fn sigma(&self, omega: f64) -> Result<f64> {
+        closed_loop_sigma(&self.r.kept, self.gain.as_ref(), omega)
+    }
+
     fn bound(&self, c: f64, h: f64) -> Result<(f64, f64)> {
         let (r, p) = (self.r, self.r.p);
         let (t, dt) = r.t_and_derivative(c64::new(0.0, c));
@@ -1030,7 +1086,7 @@ impl IntervalBound for OpenLoopBound<'_> {
 }
 
 /// The Frobenius norm, an upper limit of `σmax`.
-fn sigma_frobenius(m: MatRef<'_, c64>) -> f64 {
+pub(crate) fn sigma_frobenius(m: MatRef<'_, c64>) -> f64 {
     let mut s = 0.0;
     for j in 0..m.ncols() {
         for i in 0..m.nrows() {
@@ -1044,11 +1100,11 @@ fn sigma_frobenius(m: MatRef<'_, c64>) -> f64 {
 /// from the resonances (the best one polished by golden section): the
 /// largest `σ` found is the norm once every interval's upper limit is
 /// within [`TOLERANCE`] of it, so no peak can be missed.
-fn certify(l: &ModalLoop, gain: MatRef<'_, f64>, bounds: &impl IntervalBound) -> Result<Norm> {
+pub(crate) fn certify(bounds: &impl IntervalBound) -> Result<Norm> {
     let evaluations = std::cell::Cell::new(0usize);
     let sigma = |w: f64| {
         evaluations.set(evaluations.get() + 1);
-        closed_loop_sigma(l, gain, w)
+        bounds.sigma(w)
     };
     let mut resonances = bounds.resonances();
     resonances.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -1131,7 +1187,6 @@ fn golden_section_max(f: &impl Fn(f64) -> Result<f64>, mut a: f64, mut b: f64) -
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dynamics::Mode;
 
     #[test]
     fn the_hessenberg_transfer_is_the_dense_one() {
@@ -1179,17 +1234,6 @@ mod tests {
         assert!(n.upper >= n.value && n.upper <= n.value * (1.0 + 3.0 * TOLERANCE));
     }
 
-    fn beam_like(n: usize, p: usize, zeta: f64, seed: u64) -> ModalLoop {
-        let mut next = crate::testing::uniform(seed);
-        let modes = (1..=n)
-            .map(|i| Mode {
-                omega: 70.0 * (i * i) as f64 * (1.0 + 0.1 * next()),
-                zeta: zeta * (1.0 + 0.5 * next()),
-            })
-            .collect();
-        ModalLoop::new(modes, Mat::from_fn(n, p, |_, _| next())).unwrap()
-    }
-
     fn both(l: &ModalLoop, g: &Mat<f64>) -> (Norm, Norm) {
         let fast = fast_norm(l, g.as_ref()).unwrap();
         let (a, b, c) = first_order(l, g.as_ref());
@@ -1209,7 +1253,7 @@ mod tests {
         .into_iter()
         .enumerate()
         {
-            let l = beam_like(n, p, zeta, seed as u64 + 1);
+            let l = crate::testing::beam_like(n, p, zeta, seed as u64 + 1);
             let gamma0 = super::super::hinf_bound(l.bound_matrix().unwrap().as_ref()).unwrap();
             for fraction in [1.0, 0.5, 0.1] {
                 let g = if fraction == 1.0 {
@@ -1239,30 +1283,6 @@ mod tests {
                 );
             }
         }
-    }
-
-    /// A fine mesh's loop: beam frequencies `ω₁i²`, inputs growing as
-    /// `√ωᵢ` with alternating signs, and Rayleigh damping
-    /// `2ζᵢωᵢ = α1 + α2ωᵢ²` under which every mode above the 7th is
-    /// over-damped, their slow poles crowding `−1/α2` (at 120 modes, two
-    /// lie 1.2e-7 apart, relative to their size).
-    fn rayleigh_beam(n: usize, p: usize) -> ModalLoop {
-        let (alpha1, alpha2) = (2.0, 5e-4);
-        let mut next = crate::testing::uniform(7);
-        let modes: Vec<Mode> = (1..=n)
-            .map(|i| {
-                let omega = 2.0 * std::f64::consts::PI * 12.0 * (i * i) as f64;
-                Mode {
-                    omega,
-                    zeta: (alpha1 + alpha2 * omega * omega) / (2.0 * omega),
-                }
-            })
-            .collect();
-        let input = Mat::from_fn(n, p, |i, a| {
-            let sign = if (i + a) % 2 == 0 { 1.0 } else { -1.0 };
-            sign * 1e-2 * modes[i].omega.sqrt() * (1.0 + 0.3 * next())
-        });
-        ModalLoop::new(modes, input).unwrap()
     }
 
     fn gains_for(l: &ModalLoop) -> Vec<Mat<f64>> {
@@ -1299,12 +1319,12 @@ mod tests {
             .into_iter()
             .enumerate()
         {
-            let l = beam_like(n, p, zeta, seed as u64 + 1);
+            let l = crate::testing::beam_like(n, p, zeta, seed as u64 + 1);
             for g in gains_for(&l) {
                 let r = Reduced::new(&l).unwrap();
                 let flat: Vec<f64> = (0..p * p).map(|k| g[(k / p, k % p)]).collect();
                 let bounds = OpenLoopBound::new(&r, &flat).unwrap();
-                let fast = certify(&r.kept, g.as_ref(), &bounds).unwrap();
+                let fast = certify(&bounds).unwrap();
                 let (a, b, c) = first_order(&l, g.as_ref());
                 let reference = reference_norm(a.as_ref(), b.as_ref(), c.as_ref()).unwrap();
                 assert_certified(&fast, &reference, &format!("n={n} p={p}"));
@@ -1319,7 +1339,7 @@ mod tests {
         // cluster; the roots found for it failed the residue identities
         // ("a pole was lost"), and so did the dense eigenvalues.
         for p in [1, 2] {
-            let l = rayleigh_beam(120, p);
+            let l = crate::testing::rayleigh_beam(120, p);
             let r = Reduced::new(&l).unwrap();
             assert!(crowded(&open_loop_poles(&r)), "the fixture has its cluster");
             for g in gains_for(&l) {
@@ -1333,7 +1353,7 @@ mod tests {
     fn a_gain_rounded_below_semidefinite_needs_no_dense_poles() {
         // A gain whose symmetric part is −1e-18·I, rounding of a
         // semidefinite one, still certifies the loop stable by structure.
-        let l = beam_like(6, 2, 0.01, 9);
+        let l = crate::testing::beam_like(6, 2, 0.01, 9);
         let r = Reduced::new(&l).unwrap();
         let g = Mat::from_fn(2, 2, |a, b| if a == b { -1e-18 } else { 0.0 });
         assert!(structurally_stable(&r, g.as_ref()).unwrap());
@@ -1343,7 +1363,7 @@ mod tests {
 
     #[test]
     fn near_undamped_modes_are_not_missed() {
-        let l = beam_like(10, 1, 1e-6, 42);
+        let l = crate::testing::beam_like(10, 1, 1e-6, 42);
         let (fast, reference) = both(&l, &Mat::zeros(1, 1));
         assert!(
             (fast.value / reference.value - 1.0).abs() < 1e-6,
@@ -1353,7 +1373,7 @@ mod tests {
 
     #[test]
     fn an_unstable_loop_is_a_verdict_not_a_number() {
-        let l = beam_like(4, 1, 0.01, 3);
+        let l = crate::testing::beam_like(4, 1, 0.01, 3);
         // Positive feedback strong enough to undo the damping: D + g·bbᵀ
         // is indefinite.
         let g = Mat::from_fn(1, 1, |_, _| -1000.0);
