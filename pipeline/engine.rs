@@ -14,7 +14,6 @@ use crate::registry::{Context, RawInput, Stage};
 use crate::store::{
     Hash, Manifest, ObjectProblem, OutputRecord, PublishProblem, Store, hash_bytes,
 };
-use rayon::prelude::*;
 use serde::Serialize;
 use std::collections::{BTreeMap, BTreeSet};
 use std::fmt;
@@ -479,40 +478,72 @@ impl<'a> Engine<'a> {
     }
 
     /// Runs the selected stages, each as soon as its upstream stages are
-    /// done, independent ones in parallel. `observe` sees each stage as it
-    /// finishes.
+    /// done (not in waves: a slow stage holds up only what depends on it),
+    /// independent ones in parallel on threads of their own, each free to
+    /// use the rayon pool inside. `observe` sees each stage as it finishes.
+    /// After a failure no new stage starts, the running ones finish (their
+    /// results are cached), and the error of the earliest failed stage in
+    /// declaration order is returned, whatever the timing.
     pub fn run(&self, opts: &RunOptions, observe: Observer) -> Result<Vec<StageReport>> {
         let (selected, named) = self.selection(opts)?;
-        let mut values: BTreeMap<&'static str, Hash> = BTreeMap::new();
-        let mut reports = Vec::new();
         let mut pending: Vec<usize> = self
             .order
             .iter()
             .copied()
             .filter(|i| selected.contains(i))
             .collect();
-        while !pending.is_empty() {
-            let (ready, rest): (Vec<usize>, Vec<usize>) = pending.iter().partition(|&&i| {
-                self.stages[i]
-                    .upstream
-                    .iter()
-                    .all(|u| values.contains_key(u))
-            });
-            let results: Vec<Result<(StageReport, Hash)>> = ready
-                .par_iter()
-                .map(|&i| {
-                    let forced = opts.force && named.contains(&i);
-                    let r = self.process(&self.stages[i], &values, forced)?;
-                    observe(&r.0);
-                    Ok(r)
-                })
-                .collect();
-            for r in results {
-                let (report, value) = r?;
-                values.insert(report.stage, value);
-                reports.push(report);
+        let mut values: BTreeMap<&'static str, Hash> = BTreeMap::new();
+        let mut reports = Vec::new();
+        let mut failures: Vec<(usize, Error)> = Vec::new();
+        let (done, finished) = std::sync::mpsc::channel::<(usize, Result<(StageReport, Hash)>)>();
+        std::thread::scope(|scope| {
+            let mut running = 0usize;
+            loop {
+                if failures.is_empty() {
+                    let (ready, rest): (Vec<usize>, Vec<usize>) = pending.iter().partition(|&&i| {
+                        self.stages[i]
+                            .upstream
+                            .iter()
+                            .all(|u| values.contains_key(u))
+                    });
+                    pending = rest;
+                    for i in ready {
+                        let (done, values) = (done.clone(), values.clone());
+                        let forced = opts.force && named.contains(&i);
+                        running += 1;
+                        scope.spawn(move || {
+                            let r = self.process(&self.stages[i], &values, forced);
+                            if let Ok((report, _)) = &r {
+                                observe(report);
+                            }
+                            // The receiver outlives every sender in this scope.
+                            let _ = done.send((i, r));
+                        });
+                    }
+                }
+                if running == 0 {
+                    break;
+                }
+                let Ok((i, r)) = finished.recv() else { break };
+                running -= 1;
+                match r {
+                    Ok((report, value)) => {
+                        values.insert(report.stage, value);
+                        reports.push(report);
+                    }
+                    Err(e) => failures.push((i, e)),
+                }
             }
-            pending = rest;
+        });
+        let position = |i: usize| self.order.iter().position(|&j| j == i);
+        if let Some((_, e)) = failures.into_iter().min_by_key(|(i, _)| position(*i)) {
+            return Err(e);
+        }
+        if let Some(&i) = pending.first() {
+            return Err(Error::Declaration(format!(
+                "stage `{}` was selected without its upstream stages",
+                self.stages[i].name
+            )));
         }
         let position = |r: &StageReport| self.ordered().position(|s| s.name == r.stage);
         reports.sort_by_key(position);
@@ -843,6 +874,56 @@ mod tests {
     }
     fn one(_: &Context) -> Result<Produced> {
         Ok(Produced::new(&1))
+    }
+
+    static FOLLOWED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+    /// Downstream of a quick stage: marks that it ran.
+    fn follow(_: &Context) -> Result<Produced> {
+        FOLLOWED.store(true, std::sync::atomic::Ordering::SeqCst);
+        Ok(Produced::new(&0))
+    }
+
+    /// Waits (up to 10 s) for the quick stage's follower, which it does not
+    /// depend on: only possible if the follower starts while it runs.
+    fn linger(_: &Context) -> Result<Produced> {
+        let deadline = Instant::now() + std::time::Duration::from_secs(10);
+        while !FOLLOWED.load(std::sync::atomic::Ordering::SeqCst) && Instant::now() < deadline {
+            std::thread::yield_now();
+        }
+        Ok(Produced::new(
+            &FOLLOWED.load(std::sync::atomic::Ordering::SeqCst),
+        ))
+    }
+
+    /// The README's promise: a stage starts as soon as its own upstream is
+    /// done, not when every stage of a "wave" is (a slow `duhamel` once
+    /// held up `gains` and everything after it).
+    #[test]
+    fn a_stage_starts_when_its_upstream_is_done_not_its_wave() {
+        let stages = [
+            toy("quick", &[]),
+            Stage {
+                run: linger,
+                ..toy("slow", &[])
+            },
+            Stage {
+                run: follow,
+                ..toy("follower", &["quick"])
+            },
+        ];
+        let dir = tempfile::tempdir().unwrap();
+        let config = beam_config();
+        let engine = toy_engine(&stages, &config, dir.path());
+        engine.run(&RunOptions::default(), &|_| {}).unwrap();
+        let waited: bool = serde_json::from_slice(
+            &engine
+                .store
+                .get(&engine.store.manifest("slow").unwrap().unwrap().value)
+                .unwrap(),
+        )
+        .unwrap();
+        assert!(waited, "the follower waited for the slow stage");
     }
     fn two(_: &Context) -> Result<Produced> {
         Ok(Produced::new(&2))
