@@ -21,7 +21,7 @@ fn benches(c: &mut Criterion) {
     g.bench_function("cached_run_all_in_process", |b| {
         b.iter(|| engine.run(&all, &|_| {}).unwrap())
     });
-    g.bench_function("status_in_process", |b| b.iter(|| engine.status()));
+    g.bench_function("status_in_process", |b| b.iter(|| engine.status(false)));
     let bin = env!("CARGO_BIN_EXE_pipeline");
     g.bench_function("cached_run_all_binary", |b| {
         b.iter(|| {

@@ -49,6 +49,10 @@ pub enum Command {
     Status {
         #[arg(long)]
         json: bool,
+        /// Hash every artifact instead of trusting unchanged file stats
+        /// (length, modification time, inode) as a run does.
+        #[arg(long)]
+        verify: bool,
     },
     /// Show the stage graph.
     Dag {
@@ -306,8 +310,8 @@ pub fn run(cli: &Cli, out: &mut dyn Write) -> Result<()> {
                 return Err(Error::Strict(warnings));
             }
         }
-        Command::Status { json } => {
-            let mut status = engine.status();
+        Command::Status { json, verify } => {
+            let mut status = engine.status(*verify);
             if let Some(problem) = engine.summary_problem() {
                 status.push(crate::engine::StageStatus {
                     stage: "summary.json",

@@ -191,7 +191,6 @@ struct Inputs {
     /// of that list that joins the key.
     files: BTreeMap<String, (BTreeMap<String, Hash>, Hash)>,
     raw: BTreeMap<String, Hash>,
-    raw_bytes: BTreeMap<String, Vec<u8>>,
     missing: Vec<RawInput>,
 }
 
@@ -292,19 +291,42 @@ impl<'a> Engine<'a> {
             upstream,
             files,
             raw: BTreeMap::new(),
-            raw_bytes: BTreeMap::new(),
             missing: Vec::new(),
         };
+        // Hashed by fingerprint: a fresh stage's raw files are not read.
         for r in (stage.raw_inputs)(&self.config.config) {
-            match std::fs::read(self.raw_dir.join(&r.path)) {
-                Ok(bytes) => {
-                    inputs.raw.insert(r.path.clone(), hash_bytes(&bytes));
-                    inputs.raw_bytes.insert(r.path, bytes);
+            match self.store.file_hash(&self.raw_dir.join(&r.path)) {
+                Ok(hash) => {
+                    inputs.raw.insert(r.path, hash);
                 }
                 Err(_) => inputs.missing.push(r),
             }
         }
         inputs
+    }
+
+    /// The raw files of a stage about to compute, each checked against the
+    /// hash its cache key was made with (a file replaced since then would
+    /// otherwise be computed on under the old file's key).
+    fn raw_bytes(&self, stage: &Stage, inputs: &Inputs) -> Result<BTreeMap<String, Vec<u8>>> {
+        let mut out = BTreeMap::new();
+        for (name, hash) in &inputs.raw {
+            let path = self.raw_dir.join(name);
+            let changed = |message: String| Error::Raw {
+                stage: stage.name,
+                key: name.clone(),
+                path: path.clone(),
+                message,
+            };
+            let bytes = std::fs::read(&path).map_err(|e| changed(format!("unreadable: {e}")))?;
+            if &hash_bytes(&bytes) != hash {
+                return Err(changed(
+                    "changed while the run was reading it; run again".into(),
+                ));
+            }
+            out.insert(name.clone(), bytes);
+        }
+        Ok(out)
     }
 
     /// Why `stage` with these inputs is not fresh; empty if it is.
@@ -398,8 +420,12 @@ impl<'a> Engine<'a> {
         (reasons, Some(manifest))
     }
 
-    /// Every stage's state, without running anything.
-    pub fn status(&self) -> Vec<StageStatus> {
+    /// Every stage's state, without running anything; with `thorough`,
+    /// every artifact is hashed rather than judged by its fingerprint.
+    pub fn status(&self, thorough: bool) -> Vec<StageStatus> {
+        if thorough {
+            self.store.verify_thoroughly();
+        }
         let mut values: BTreeMap<&str, Option<Hash>> = BTreeMap::new();
         let mut out = Vec::new();
         for stage in self.ordered() {
@@ -548,6 +574,7 @@ impl<'a> Engine<'a> {
         let position = |r: &StageReport| self.ordered().position(|s| s.name == r.stage);
         reports.sort_by_key(position);
         self.write_summary()?;
+        self.store.save_fingerprints()?;
         Ok(reports)
     }
 
@@ -611,7 +638,7 @@ impl<'a> Engine<'a> {
             .iter()
             .map(|u| (u.to_string(), values[u].clone()))
             .collect();
-        let mut inputs = self.inputs(stage, upstream);
+        let inputs = self.inputs(stage, upstream);
         if let Some(r) = inputs.missing.first() {
             return Err(Error::Raw {
                 stage: stage.name,
@@ -671,7 +698,7 @@ impl<'a> Engine<'a> {
             upstream: upstream_values,
             files,
             store: &self.store,
-            raw: std::mem::take(&mut inputs.raw_bytes),
+            raw: self.raw_bytes(stage, &inputs)?,
             provenance,
         };
         let spinner = crate::progress::Spinner::start(stage.name);

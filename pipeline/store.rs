@@ -23,13 +23,22 @@
 //! at any point leaves either the previous manifest (whose key no longer
 //! matches, so the stage reruns) or none. Objects are checked against their
 //! names when read, so a truncated or edited cache file is never trusted.
+//!
+//! Deciding that a stage is fresh does not read its objects: as build
+//! tools do, a file whose length, modification time and inode are what
+//! they were when its bytes were last hashed is taken to hold the same
+//! bytes (`.cache/fingerprints.json`), so a cached run costs a `stat` per
+//! artifact whatever the artifacts' sizes. Any change of those re-hashes
+//! the file; reading an object always checks it against its name; and
+//! `pipeline status --verify` hashes everything.
 
 use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, HashSet};
 use std::fs;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
 
 /// A BLAKE3 hash as 64 hex digits.
 pub type Hash = String;
@@ -173,6 +182,42 @@ pub enum ObjectProblem {
 pub struct Store {
     results: PathBuf,
     cache: PathBuf,
+    fingerprints: Arc<Fingerprints>,
+}
+
+/// What a file looked like when its bytes were last hashed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct Fingerprint {
+    len: u64,
+    mtime_ns: i128,
+    inode: u64,
+    hash: Hash,
+}
+
+impl Fingerprint {
+    /// The stat part of `path`'s fingerprint; none where the platform
+    /// gives no inode (every file is then hashed).
+    #[cfg(unix)]
+    fn stat(path: &Path) -> Option<(u64, i128, u64)> {
+        use std::os::unix::fs::MetadataExt;
+        let m = fs::metadata(path).ok()?;
+        let mtime = i128::from(m.mtime()) * 1_000_000_000 + i128::from(m.mtime_nsec());
+        Some((m.len(), mtime, m.ino()))
+    }
+
+    #[cfg(not(unix))]
+    fn stat(_: &Path) -> Option<(u64, i128, u64)> {
+        None
+    }
+}
+
+/// The fingerprints of the results directory's files, by path.
+#[derive(Debug, Default)]
+struct Fingerprints {
+    known: Mutex<BTreeMap<String, Fingerprint>>,
+    changed: AtomicBool,
+    /// Hash every file, trusting no fingerprint (`status --verify`).
+    thorough: AtomicBool,
 }
 
 /// Holds the results directory's lock until dropped.
@@ -254,10 +299,85 @@ impl Store {
         for dir in [cache.join("objects"), cache.join("manifests")] {
             fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, "create directory", e))?;
         }
+        // A missing or unreadable fingerprint file only costs hashing.
+        let known = fs::read(cache.join("fingerprints.json"))
+            .ok()
+            .and_then(|b| serde_json::from_slice(&b).ok())
+            .unwrap_or_default();
         Ok(Store {
             results: results.to_owned(),
             cache,
+            fingerprints: Arc::new(Fingerprints {
+                known: Mutex::new(known),
+                ..Fingerprints::default()
+            }),
         })
+    }
+
+    /// From now on, hash every file instead of trusting fingerprints.
+    pub fn verify_thoroughly(&self) {
+        self.fingerprints.thorough.store(true, Ordering::Relaxed);
+    }
+
+    /// `path`'s BLAKE3 hash: from its fingerprint when its stat is
+    /// unchanged, else by reading it (and fingerprinting it). For the raw
+    /// files as for the store's own.
+    pub fn file_hash(&self, path: &Path) -> std::io::Result<Hash> {
+        let key = path.to_string_lossy().into_owned();
+        let stat = Fingerprint::stat(path);
+        let known = self
+            .fingerprints
+            .known
+            .lock()
+            .expect("no panics under the lock");
+        if !self.fingerprints.thorough.load(Ordering::Relaxed)
+            && let (Some((len, mtime_ns, inode)), Some(f)) = (stat, known.get(&key))
+            && (f.len, f.mtime_ns, f.inode) == (len, mtime_ns, inode)
+        {
+            return Ok(f.hash.clone());
+        }
+        drop(known);
+        let hash = hash_file(path)?;
+        self.remember(path, &hash);
+        Ok(hash)
+    }
+
+    /// Records that `path` (as it stands now) holds bytes hashing to `hash`.
+    fn remember(&self, path: &Path, hash: &str) {
+        if let Some((len, mtime_ns, inode)) = Fingerprint::stat(path) {
+            let f = Fingerprint {
+                len,
+                mtime_ns,
+                inode,
+                hash: hash.to_owned(),
+            };
+            let mut known = self
+                .fingerprints
+                .known
+                .lock()
+                .expect("no panics under the lock");
+            if known.get(&*path.to_string_lossy()) != Some(&f) {
+                known.insert(path.to_string_lossy().into_owned(), f);
+                self.fingerprints.changed.store(true, Ordering::Relaxed);
+            }
+        }
+    }
+
+    /// Writes the fingerprints down when they changed, dropping those of
+    /// files no longer there.
+    pub fn save_fingerprints(&self) -> Result<()> {
+        if !self.fingerprints.changed.swap(false, Ordering::Relaxed) {
+            return Ok(());
+        }
+        let mut known = self
+            .fingerprints
+            .known
+            .lock()
+            .expect("no panics under the lock");
+        known.retain(|path, _| Path::new(path).exists());
+        let bytes = serde_json::to_vec(&*known).expect("fingerprints serialise");
+        drop(known);
+        write_atomic(&self.cache.join("fingerprints.json"), &bytes)
     }
 
     pub fn results(&self) -> &Path {
@@ -304,6 +424,7 @@ impl Store {
         if self.check(&hash).is_err() {
             write_atomic(&path, bytes)?;
             read_only(&path)?;
+            self.remember(&path, &hash);
         }
         Ok(hash)
     }
@@ -334,6 +455,7 @@ impl Store {
                     .map_err(|e| e.to_string())?;
                 fs::rename(&tmp, &path).map_err(|e| e.to_string())?;
                 read_only(&path).map_err(|e| e.to_string())?;
+                self.remember(&path, &hash);
             }
             Ok((hash, len))
         })();
@@ -361,7 +483,7 @@ impl Store {
         if hash.len() != 64 {
             return Err(ObjectProblem::Missing);
         }
-        match hash_file(&self.object_path(hash)) {
+        match self.file_hash(&self.object_path(hash)) {
             Err(_) => Err(ObjectProblem::Missing),
             Ok(h) if h == hash => Ok(()),
             Ok(_) => Err(ObjectProblem::Corrupted),
@@ -406,7 +528,7 @@ impl Store {
                 if o.hash.len() == 64 && same_file(&path, &self.object_path(&o.hash)) {
                     return None;
                 }
-                match hash_file(&path) {
+                match self.file_hash(&path) {
                     Err(_) => Some(PublishProblem::Missing(o.name.clone())),
                     Ok(h) if h != o.hash => Some(PublishProblem::Changed(o.name.clone())),
                     Ok(_) => None,
@@ -564,6 +686,43 @@ mod tests {
         fs::write(store.object_path(&h), b"modal frequencie").unwrap();
         assert_eq!(store.get(&h), Err(ObjectProblem::Corrupted));
         assert_eq!(store.check(&"0".repeat(64)), Err(ObjectProblem::Missing));
+    }
+
+    /// A cached run trusts a file whose stat is unchanged; any write
+    /// changes that, and `status --verify` trusts nothing.
+    #[test]
+    fn an_object_edited_in_place_is_caught_by_its_fingerprint_or_by_verify() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(dir.path()).unwrap();
+        let h = store.put(b"closed-loop poles").unwrap();
+        assert_eq!(store.check(&h), Ok(()));
+        store.save_fingerprints().unwrap();
+        // A fresh store reads the fingerprints back.
+        let store = Store::open(dir.path()).unwrap();
+        assert_eq!(store.check(&h), Ok(()));
+        let path = store.object_path(&h);
+        let when = fs::metadata(&path).unwrap().modified().unwrap();
+        let mut perms = fs::metadata(&path).unwrap().permissions();
+        #[allow(clippy::permissions_set_readonly_false)]
+        perms.set_readonly(false);
+        fs::set_permissions(&path, perms).unwrap();
+        // Same length, new bytes: the modification time moves.
+        fs::write(&path, b"closed-loop zeros").unwrap();
+        assert_eq!(store.check(&h), Err(ObjectProblem::Corrupted));
+        // Same length and the old time put back: the stat looks unchanged,
+        // so only hashing finds it, as a read or `status --verify` does.
+        fs::write(&path, b"closed-loop gains").unwrap();
+        fs::File::options()
+            .write(true)
+            .open(&path)
+            .unwrap()
+            .set_modified(when)
+            .unwrap();
+        let fooled = Store::open(dir.path()).unwrap();
+        assert_eq!(fooled.check(&h), Ok(()), "a stat-equal file is trusted");
+        assert_eq!(fooled.get(&h), Err(ObjectProblem::Corrupted));
+        fooled.verify_thoroughly();
+        assert_eq!(fooled.check(&h), Err(ObjectProblem::Corrupted));
     }
 
     #[test]

@@ -137,6 +137,33 @@ fn corrupted_cache_files_are_detected_and_recomputed() {
     assert_eq!(computed(&p.ok(&["run", "all"])), ["fem"]);
 }
 
+/// A cached run judges artifacts by their file stats (length,
+/// modification time, inode), as build tools do; an edit that keeps all
+/// three is found by `status --verify`, which hashes everything, and by
+/// any stage that reads the object.
+#[test]
+fn status_verify_finds_damage_a_stat_cannot_see() {
+    let p = Project::new();
+    p.ok(&["run", "all"]);
+    let hash = p.manifest("modal")["value"].as_str().unwrap().to_owned();
+    let object = p.object(&hash);
+    let mut bytes = std::fs::read(&object).unwrap();
+    let when = std::fs::metadata(&object).unwrap().modified().unwrap();
+    p.make_writable(&object);
+    // One digit changed in place: the same length and inode.
+    let digit = bytes.iter().position(u8::is_ascii_digit).unwrap();
+    bytes[digit] = if bytes[digit] == b'1' { b'2' } else { b'1' };
+    std::fs::write(&object, &bytes).unwrap();
+    let file = std::fs::File::options().write(true).open(&object).unwrap();
+    file.set_modified(when).unwrap();
+    assert!(!p.ok(&["status"]).contains("modal        stale"));
+    let thorough = p.ok(&["status", "--verify"]);
+    assert!(
+        thorough.contains("modal        stale: cache damaged: result does not match its hash"),
+        "{thorough}"
+    );
+}
+
 /// A config slow enough to be caught in the middle of a stage.
 fn slow(p: &Project) {
     p.edit_config("elements = 20", "elements = 1500");
