@@ -673,7 +673,7 @@ fn run_dynamic(ctx: &Context) -> Result<Produced> {
     let c = ctx.config;
     if !c.dynamic.enabled {
         return Ok(ctx
-            .produce(&None::<dynamic::Comparison>)
+            .produce(&None::<dynamic::ControllerComparison>)
             .json("summary", &serde_json::json!({ "enabled": false })));
     }
     let gains: design::Gains = ctx.upstream("gains")?;
@@ -888,7 +888,7 @@ fn run_report(ctx: &Context) -> Result<Produced> {
     let gains: design::Gains = ctx.upstream("gains")?;
     let loops: closed_loop::ClosedLoops = ctx.upstream("closed_loop")?;
     let validations: stages::validate::Validations = ctx.upstream("validate")?;
-    let comparison: Option<dynamic::Comparison> = ctx.upstream("dynamic")?;
+    let comparison: Option<dynamic::ControllerComparison> = ctx.upstream("dynamic")?;
     let c = ctx.config;
     let r = ctx.check(report::build(&ReportInput {
         config_hash: &ctx.config_hash,

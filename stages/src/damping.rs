@@ -498,7 +498,7 @@ pub struct DampingFit {
     pub model: LoopModel,
     pub files: Vec<String>,
     /// Each measurement beside the fitted model, bin by bin.
-    pub comparisons: Vec<Comparison>,
+    pub comparisons: Vec<TraceFit>,
 }
 
 impl DampingFit {
@@ -540,7 +540,7 @@ impl DampingFit {
 
 /// One fitted measurement and the fitted model on its bins (in the band).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Comparison {
+pub struct TraceFit {
     pub file: String,
     pub freq_hz: Vec<f64>,
     pub measured_db: Vec<f64>,
@@ -1127,7 +1127,7 @@ pub fn fit(
         },
     };
     // Every bin of the band, for the baseline a reader compares with.
-    let comparisons: Vec<Comparison> = traces
+    let comparisons: Vec<TraceFit> = traces
         .iter()
         .map(|t| {
             let mut fitted = vec![false; t.db.len()];
@@ -1137,7 +1137,7 @@ pub fn fit(
                 .iter()
                 .map(|&f| model.response(&params, f, t.decay))
                 .collect();
-            Comparison {
+            TraceFit {
                 file: t.file.clone(),
                 freq_hz: t.freq_hz.clone(),
                 measured_db: t.db.clone(),
@@ -1338,19 +1338,9 @@ mod tests {
         let freq: Vec<f64> = (0..n)
             .map(|k| 5.0 * 1000f64.powf(k as f64 / (n - 1) as f64))
             .collect();
-        let mut state = seed;
-        let mut normal = || {
-            // Sum of 12 uniforms − 6: a normal good to the 4th moment.
-            (0..12)
-                .map(|_| {
-                    state = state
-                        .wrapping_mul(6364136223846793005)
-                        .wrapping_add(1442695040888963407);
-                    (state >> 11) as f64 / (1u64 << 53) as f64
-                })
-                .sum::<f64>()
-                - 6.0
-        };
+        let mut uniform = crate::testing::uniform(seed);
+        // The sum of 12 uniforms on [−½, ½): a normal good to the 4th moment.
+        let mut normal = || (0..12).map(|_| uniform()).sum::<f64>();
         let h: Vec<c64> = freq
             .iter()
             .map(|&f| {

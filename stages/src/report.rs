@@ -16,7 +16,7 @@ use crate::figure::{self, Figure, LineChart};
 use crate::hinf::chain::ChainCheck;
 use crate::hinf::closed_loop::ClosedLoops;
 use crate::hinf::design::{Gains, Request};
-use crate::hinf::dynamic::Comparison;
+use crate::hinf::dynamic::ControllerComparison;
 use crate::modal::{self, ModalAnalysis, PAPER_TABLE_I};
 use crate::placement::Placement;
 use crate::validate::Validations;
@@ -49,7 +49,7 @@ pub struct ReportInput<'a> {
     pub loops: &'a ClosedLoops,
     pub validations: &'a Validations,
     /// The dynamic comparison controller, unless `dynamic.enabled` is off.
-    pub dynamic: Option<&'a Comparison>,
+    pub dynamic: Option<&'a ControllerComparison>,
     pub provenance: Vec<Provenance>,
 }
 

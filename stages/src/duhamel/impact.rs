@@ -266,13 +266,9 @@ mod tests {
     /// 25.6 kHz, on noise of 0.05 N, with an optional second hit.
     fn record(peak: f64, second: Option<(usize, f64)>) -> Vec<f64> {
         let dt = 1.0 / 25_600.0;
-        let mut state = 11u64;
-        let mut uniform = move || {
-            state = state
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((state >> 11) + 1) as f64 / (1u64 << 53) as f64
-        };
+        let mut next = crate::testing::uniform(11);
+        // On (0, 1], so that the logarithm below is finite.
+        let mut uniform = move || 0.5 - next();
         (0..5000)
             .map(|k| {
                 // Gaussian, by Box–Muller: the noise the MAD estimate assumes.

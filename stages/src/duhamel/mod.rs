@@ -326,7 +326,7 @@ pub struct Agreement {
 /// A recorded response against the simulation, over the samples from the
 /// force window's start to the end of the record.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Comparison {
+pub struct RecordComparison {
     pub column: String,
     pub unit: String,
     pub measures: Measures,
@@ -364,7 +364,7 @@ pub struct Simulation {
     /// The lowest modes' contributions to the tip's deflection (windowed), m.
     pub contributions: Vec<Vec<f64>>,
     pub shares: Vec<ModeShare>,
-    pub comparisons: Vec<Comparison>,
+    pub comparisons: Vec<RecordComparison>,
     /// The recorded responses, as compared.
     pub measured: Vec<(String, String, Vec<f64>)>,
 }
@@ -491,7 +491,7 @@ pub fn simulate(
             .iter()
             .map(|r| !r)
             .collect();
-        comparisons.push(Comparison {
+        comparisons.push(RecordComparison {
             column: s.name.clone(),
             unit: s.unit.clone(),
             measures,
@@ -551,7 +551,7 @@ pub struct SimulationSummary {
     /// force; zero when windowed), m: the artefact of the paper's Fig. 5-3.
     pub pre_impact_rms_m: f64,
     pub shares: Vec<ModeShare>,
-    pub comparisons: Vec<Comparison>,
+    pub comparisons: Vec<RecordComparison>,
     /// The files its histories were published in (named by the engine).
     #[serde(default)]
     pub history_files: Vec<String>,

@@ -498,7 +498,7 @@ pub fn response(l: &ModalLoop, k: &Controller, omega: f64) -> Mat<c64> {
 
 /// The result of the `dynamic` stage.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Comparison {
+pub struct ControllerComparison {
     pub request: Request,
     /// The comparison's γ, loop units.
     pub gamma: f64,
@@ -531,7 +531,7 @@ pub fn compare(
     cfg: &DynamicConfig,
     grid_cfg: &ClosedLoopConfig,
     sensor: &SensorChain,
-) -> Result<Comparison> {
+) -> Result<ControllerComparison> {
     let request = cfg.request()?;
     for (key, v) in [("dynamic.rho", cfg.rho), ("dynamic.epsilon", cfg.epsilon)] {
         if !(v.is_finite() && v > 0.0) {
@@ -589,7 +589,7 @@ pub fn compare(
             .map(|&f| Ok(20.0 * sigma(response(l, k, 2.0 * PI * f).as_ref())?.log10()))
             .collect()
     };
-    Ok(Comparison {
+    Ok(ControllerComparison {
         request,
         gamma,
         open_norm: open,
@@ -609,7 +609,7 @@ pub fn compare(
     })
 }
 
-impl Comparison {
+impl ControllerComparison {
     /// `freq_hz, open_loop_db, static_db, dynamic_db, dynamic_optimal_db`.
     pub fn table(&self) -> Table {
         let col = |v: &[f64]| Values::F64(v.to_vec());
