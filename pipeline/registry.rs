@@ -544,14 +544,12 @@ fn run_model(ctx: &Context) -> Result<Produced> {
     let modes: ModalAnalysis = ctx.upstream("modal")?;
     let fit: DampingFit = ctx.upstream("damping")?;
     let c = ctx.config;
-    let (omega, shapes) = ctx.check(stages::piezo::flexible_modes(
+    let (omega, modal_input) = ctx.check(stages::piezo::loop_modes(
         &model,
         &modes,
         &c.piezo,
         c.damping.patches_in_model,
     ))?;
-    let b0 = ctx.check(stages::piezo::forcing(&model, &c.piezo))?;
-    let modal_input = shapes.transpose() * &b0;
     let (l, scale) = ctx.check(design::fitted_loop(
         &omega,
         &modal_input,

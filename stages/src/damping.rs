@@ -315,12 +315,10 @@ impl LoopModel {
         patches: bool,
     ) -> Result<Self> {
         chain.validate("sensor_chain")?;
-        let b0 = piezo::forcing(model, piezo)?;
-        let (omega, shapes) = piezo::flexible_modes(model, modes, piezo, patches)?;
+        let (omega, input) = piezo::loop_modes(model, modes, piezo, patches)?;
         Ok(LoopModel {
-            input: (0..omega.len())
-                .map(|i| (0..b0.nrows()).map(|q| shapes[(q, i)] * b0[(q, 0)]).sum())
-                .collect(),
+            // The first pair's column: the pair the analyzer measured.
+            input: (0..omega.len()).map(|i| input[(i, 0)]).collect(),
             omega,
             chain,
         })

@@ -248,6 +248,27 @@ pub fn flexible_modes(
     ))
 }
 
+/// The modal inputs `B = XᵀB0` of shapes `X` (columns, mass-normalised)
+/// and forcing `B0` (a column per pair): a row per mode, a column per
+/// pair. The one place the collocated loops (the damping fit's, the
+/// static and dynamic designs', the virtual lab's) get their inputs from.
+pub fn modal_input(shapes: faer::MatRef<'_, f64>, b0: faer::MatRef<'_, f64>) -> faer::Mat<f64> {
+    shapes.transpose() * b0
+}
+
+/// The flexible modes of [`flexible_modes`] as the pairs see them: `ωᵢ`
+/// (rad/s) and the modal inputs [`modal_input`] of every pair.
+pub fn loop_modes(
+    model: &FemModel,
+    modes: &modal::ModalAnalysis,
+    piezo: &PiezoConfig,
+    patches: bool,
+) -> Result<(Vec<f64>, faer::Mat<f64>)> {
+    let (omega, shapes) = flexible_modes(model, modes, piezo, patches)?;
+    let b0 = forcing(model, piezo)?;
+    Ok((omega, modal_input(shapes.as_ref(), b0.as_ref())))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -290,9 +290,8 @@ impl Plant {
                 }
             })
             .collect();
-        let input = (0..count)
-            .map(|i| (0..b0.nrows()).map(|q| shapes[(q, i)] * b0[(q, 0)]).sum())
-            .collect();
+        let b = piezo::modal_input(shapes.as_ref(), b0.as_ref());
+        let input = (0..count).map(|i| b[(i, 0)]).collect();
         let moment_per_volt = piezo.moment_per_volt(model.beam.config.thickness_m);
         Plant {
             model,

@@ -132,9 +132,7 @@ pub fn nominal_loop(
     damping.validate("damping")?;
     let model = crate::fem::run(beam)?;
     let modes = crate::modal::run(&model, &crate::modal::ModalConfig::default())?;
-    let (omega, shapes) = crate::piezo::flexible_modes(&model, &modes, piezo, false)?;
-    let b0 = crate::piezo::forcing(&model, piezo)?;
-    let input = shapes.transpose() * b0;
+    let (omega, input) = crate::piezo::loop_modes(&model, &modes, piezo, false)?;
     let modes = omega
         .iter()
         .map(|&w| crate::dynamics::Mode {
