@@ -48,7 +48,7 @@ use crate::error::{Error, Result};
 use crate::figure::{Axis, LineChart, Series};
 use crate::riccati::care;
 use crate::table::{Table, Values};
-use faer::linalg::solvers::{DenseSolveCore, Solve};
+use faer::linalg::solvers::DenseSolveCore;
 use faer::{Mat, Side, c64};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
@@ -485,17 +485,6 @@ pub fn certify(
     })
 }
 
-/// `T(jω) = (I − G K)⁻¹ G` of the full model `l` under `k` (the response
-/// to an actuator disturbance), pair by pair.
-pub fn response(l: &ModalLoop, k: &Controller, omega: f64) -> Mat<c64> {
-    let g = l.open_loop(omega);
-    let mut lhs = -(&g * k.at(omega));
-    for i in 0..l.pairs() {
-        lhs[(i, i)] += 1.0;
-    }
-    lhs.partial_piv_lu().solve(&g)
-}
-
 /// The result of the `dynamic` stage.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ControllerComparison {
@@ -584,9 +573,12 @@ pub fn compare(
         .map(|n| n.peak_rad_s / (2.0 * PI))
         .collect();
     let freq = grid(l, grid_cfg, &peaks)?;
+    // `T(I − KT)⁻¹` of the full model, the controller in its modal form:
+    // O(modes + controller states) per frequency.
     let curve = |k: &Controller| -> Result<Vec<f64>> {
+        let closed = LoopThrough::new(l, &Lag::none(), Feedback::Controller(k))?;
         freq.iter()
-            .map(|&f| Ok(20.0 * sigma(response(l, k, 2.0 * PI * f).as_ref())?.log10()))
+            .map(|&f| Ok(20.0 * sigma(closed.response(2.0 * PI * f).as_ref())?.log10()))
             .collect()
     };
     Ok(ControllerComparison {
@@ -815,9 +807,10 @@ mod tests {
         let open = norm::fast_norm(&l, l.no_gain().as_ref()).unwrap().value;
         let k = synthesize(&design, 0.1 * open, 0.1 * open, 0.5 * open).unwrap();
         let (a, b, c) = crate::hinf::dense::closed_loop(&l, &k);
+        let closed = LoopThrough::new(&l, &Lag::none(), Feedback::Controller(&k)).unwrap();
         for k_ in 0..50 {
             let w = 10f64.powf(1.0 + 3.5 * k_ as f64 / 49.0);
-            let fast = sigma(response(&l, &k, w).as_ref()).unwrap();
+            let fast = sigma(closed.response(w).as_ref()).unwrap();
             let slow = sigma_at(&a, &b, &c, w);
             assert!((fast / slow - 1.0).abs() < 1e-10, "{w}: {fast} vs {slow}");
         }
