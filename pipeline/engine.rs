@@ -581,9 +581,16 @@ impl<'a> Engine<'a> {
     /// `results/summary.json`: its `schema` version, then each stage's own
     /// `summary.json`, as it
     /// stands in the cache, under the stage's name; the headline numbers of
-    /// a run in one file for scripts and CI. Rewritten after every run.
+    /// a run in one file for scripts and CI. Rewritten after a run that
+    /// changes it.
     fn write_summary(&self) -> Result<()> {
-        crate::store::write_atomic(&self.summary_path(), &self.summary_bytes())
+        let (path, bytes) = (self.summary_path(), self.summary_bytes());
+        // Unchanged (a cached run): left alone, which spares the write and
+        // its sync.
+        if std::fs::read(&path).is_ok_and(|old| old == bytes) {
+            return Ok(());
+        }
+        crate::store::write_atomic(&path, &bytes)
     }
 
     fn summary_path(&self) -> PathBuf {

@@ -422,7 +422,7 @@ pub fn truncate(l: &ModalLoop, modes: usize) -> Result<(ModalLoop, Truncation)> 
 pub struct DynamicDesign {
     pub controller: Controller,
     /// The full model's closed loop from the actuator disturbance to the
-    /// differentiated sensor, by the reference (Bruinsma–Steinbuch) method.
+    /// differentiated sensor, certified there ([`super::feedback`]).
     pub true_norm: Norm,
     /// `‖K(I − G_r K)⁻¹‖∞ ‖G − G_r‖∞`: below 1, the small-gain theorem
     /// rules out any destabilising spillover into the dropped modes.

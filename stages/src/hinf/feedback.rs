@@ -223,10 +223,6 @@ struct Piece {
     q: f64,
 }
 
-fn square(v: &[c64], p: usize) -> Mat<c64> {
-    Mat::from_fn(p, p, |a, b| v[a * p + b])
-}
-
 fn plus_identity(mut m: Mat<c64>) -> Mat<c64> {
     for i in 0..m.nrows() {
         m[(i, i)] += 1.0;
@@ -281,7 +277,7 @@ impl LoopThrough {
         let p = self.pairs();
         let (t, dt) = self.plant.t_and_derivative(s);
         let (f, df) = self.lag.value_and_derivative(s);
-        let (t, dt) = (square(&t, p), square(&dt, p));
+        let (t, dt) = (norm::square(&t, p), norm::square(&dt, p));
         let lagged = faer::Scale(f) * &t;
         let slope = faer::Scale(f) * &dt + faer::Scale(df) * &t;
         (lagged, slope)

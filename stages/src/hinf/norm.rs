@@ -984,7 +984,7 @@ struct OpenLoopBound<'a> {
 }
 
 /// A row-major `p×p` complex matrix as a faer one.
-fn square(v: &[c64], p: usize) -> Mat<c64> {
+pub(crate) fn square(v: &[c64], p: usize) -> Mat<c64> {
     Mat::from_fn(p, p, |a, b| v[a * p + b])
 }
 
