@@ -5,9 +5,12 @@
 //! the design took `k·s`. What is left over, `F(s) = 1/(1 + s/ω_c) ·
 //! B(s)`, is a lag that makes the loop no longer externally symmetric, so
 //! the bound guarantees nothing: the closed loop through `F` is checked for
-//! stability, its true norm computed by the reference method, and the gain
-//! margin (how far `G` can be scaled before the loop goes unstable)
-//! reported, so a user sees before the experiment whether the gain is safe.
+//! stability, its true norm certified, and the gain margin (how far `G` can
+//! be scaled before the loop goes unstable) reported, so a user sees before
+//! the experiment whether the gain is safe. The certificates are
+//! [`super::feedback`]'s, on the full model, `O(modes)` per frequency
+//! interval; `hinf::dense` (tests only) is the dense arbiter they are
+//! checked against.
 
 use super::ModalLoop;
 use super::feedback::{Feedback, LoopThrough};
