@@ -13,7 +13,7 @@
 //!
 //! **Bounds on an interval.** On `j[c − h, c + h]` the modes give
 //! `sup‖T⁽ᵏ⁾‖`, `k = 0, 1, 2`, from the distances to their poles
-//! ([`norm::mode_bounds`]); the all-pole lag gives `sup|F⁽ᵏ⁾|` from
+//! (`norm::mode_bounds`); the all-pole lag gives `sup|F⁽ᵏ⁾|` from
 //! `F'/F = −Σ 1/(s − qⱼ)` and `F''/F = (Σ 1/(s − qⱼ))² + Σ 1/(s − qⱼ)²`;
 //! a controller in modal form `Σⱼ Rⱼ/(s − λⱼ)` gives
 //! `‖K⁽ᵏ⁾‖ ≤ k!Σⱼ‖Rⱼ‖/dⱼᵏ⁺¹` the same way. With `M = I + K̃T̃`, `N = M⁻¹`:
@@ -23,7 +23,7 @@
 //!
 //! **The norm.** Taylor's theorem then bounds `σ(H)` on the interval by
 //! its affine part at the ends (`σ` of an affine function is convex) plus
-//! `½h² sup‖H''‖`, and [`norm::certify`]'s branch and bound does the rest,
+//! `½h² sup‖H''‖`, and `norm::certify`'s branch and bound does the rest,
 //! as for the ideal loop.
 //!
 //! **Stability** by the argument principle (Nyquist): with `P` open-loop
