@@ -14,7 +14,8 @@ use crate::damping::find_peaks;
 use crate::dynamics::SensorChain;
 use crate::error::{Error, Result};
 use crate::figure::{Axis, LineChart, Series};
-use crate::hinf::{ModalLoop, chain};
+use crate::hinf::ModalLoop;
+use crate::hinf::chain::{self, Lag};
 use crate::response::{FrequencyResponse, Role};
 use crate::table::{Table, Values};
 use faer::{Mat, c64};
@@ -72,19 +73,13 @@ fn rms(v: impl Iterator<Item = f64>) -> f64 {
     if n == 0 { 0.0 } else { (sum / n as f64).sqrt() }
 }
 
-fn model_db(
-    l: &ModalLoop,
-    gain: f64,
-    chain_cfg: &SensorChain,
-    r: &FrequencyResponse,
-    freq: &[f64],
-) -> Vec<f64> {
+fn model_db(l: &ModalLoop, gain: f64, lag: &Lag, r: &FrequencyResponse, freq: &[f64]) -> Vec<f64> {
     let decay = r.exponential_window_s.map_or(0.0, |t| 1.0 / t);
     let g = Mat::from_fn(l.pairs(), l.pairs(), |a, b| if a == b { gain } else { 0.0 });
     freq.iter()
         .map(|&f| {
             let s = c64::new(decay, 2.0 * PI * f);
-            let t = chain::closed_loop_through_at(l, g.as_ref(), chain_cfg, s);
+            let t = chain::closed_loop_through_at(l, g.as_ref(), lag, s);
             20.0 * t[(0, 0)].norm().log10()
         })
         .collect()
@@ -110,6 +105,8 @@ pub fn validate(
         l.modes.clone(),
         Mat::from_fn(l.modes.len(), 1, |i, _| l.input[(i, 0)]),
     )?;
+    // The chain's lag, computed once for every bin of every measurement.
+    let lag = Lag::of(chain_cfg).unwrap_or_default();
     let mut out = Vec::new();
     // The bins above 0 Hz (a DC line has no magnitude in dB to compare).
     let positive = |r: &FrequencyResponse, v: &[f64]| -> Vec<f64> {
@@ -144,11 +141,11 @@ pub fn validate(
                 )
             })?,
         };
-        let model = model_db(&first, gain, chain_cfg, r, &freq);
+        let model = model_db(&first, gain, &lag, r, &freq);
         let model_open = if gain == 0.0 {
             model.clone()
         } else {
-            model_db(&first, 0.0, chain_cfg, r, &freq)
+            model_db(&first, 0.0, &lag, r, &freq)
         };
         let peaks_at = find_peaks(&measured_db, PROMINENCE_DB);
         let rms_db = rms(measured_db.iter().zip(&model).map(|(m, c)| m - c));
@@ -307,7 +304,8 @@ mod tests {
         let h: Vec<c64> = freq
             .iter()
             .map(|&f| {
-                chain::closed_loop_through(l, g.as_ref(), &chain(), 2.0 * PI * f)[(0, 0)] * scale
+                let lag = Lag::of(&chain()).unwrap();
+                chain::closed_loop_through(l, g.as_ref(), &lag, 2.0 * PI * f)[(0, 0)] * scale
             })
             .collect();
         FrequencyResponse::complex(

@@ -55,9 +55,14 @@ impl Lag {
         &self.poles
     }
 
+    /// `F(s)`: the chain over its ideal differentiator.
+    pub fn value(&self, s: c64) -> c64 {
+        self.poles.iter().map(|&q| -q / (s - q)).product()
+    }
+
     /// `F(s)` and `F'(s) = −F(s)·Σⱼ 1/(s − qⱼ)`.
     pub fn value_and_derivative(&self, s: c64) -> (c64, c64) {
-        let f: c64 = self.poles.iter().map(|&q| -q / (s - q)).product();
+        let f = self.value(s);
         let log: c64 = self.poles.iter().map(|&q| (s - q).inv()).sum();
         (f, -f * log)
     }
@@ -80,17 +85,6 @@ impl Lag {
     pub fn largest_pole(&self) -> f64 {
         norm::largest_modulus(&self.poles)
     }
-}
-
-/// `F(jω)`: the chain over its ideal differentiator.
-pub fn lag_response(chain: &SensorChain, omega: f64) -> c64 {
-    lag_at(chain, c64::new(0.0, omega))
-}
-
-/// `F(s)` anywhere in the plane (1 for a chain with neither a corner nor
-/// a filter).
-pub fn lag_at(chain: &SensorChain, s: c64) -> c64 {
-    Lag::of(chain).map_or(c64::new(1.0, 0.0), |lag| lag.value_and_derivative(s).0)
 }
 
 /// A design through the real chain (or any lag).
@@ -163,25 +157,21 @@ pub fn check(l: &ModalLoop, feedback: Feedback<'_>, lag: &Lag) -> Result<ChainCh
     })
 }
 
-/// The closed loop through the chain at `jω`, by the low-rank formula
+/// The closed loop through the lag at `jω`, by the low-rank formula
 /// `(I + T F G)⁻¹ T F`.
 pub fn closed_loop_through(
     l: &ModalLoop,
     gain: MatRef<'_, f64>,
-    chain: &SensorChain,
+    lag: &Lag,
     omega: f64,
 ) -> Mat<c64> {
-    closed_loop_through_at(l, gain, chain, c64::new(0.0, omega))
+    closed_loop_through_at(l, gain, lag, c64::new(0.0, omega))
 }
 
-/// The same anywhere in the plane.
-pub fn closed_loop_through_at(
-    l: &ModalLoop,
-    gain: MatRef<'_, f64>,
-    chain: &SensorChain,
-    s: c64,
-) -> Mat<c64> {
-    let f = lag_at(chain, s);
+/// The same anywhere in the plane (an exponential window moves a
+/// measurement to `s = jω + 1/τ`).
+pub fn closed_loop_through_at(l: &ModalLoop, gain: MatRef<'_, f64>, lag: &Lag, s: c64) -> Mat<c64> {
+    let f = lag.value(s);
     let t = l.open_loop_at(s);
     let p = l.pairs();
     let tf = Mat::from_fn(p, p, |a, b| t[(a, b)] * f);
@@ -283,7 +273,7 @@ mod tests {
         for hz in [12.0, 48.0, 300.0, 3000.0] {
             let w = 2.0 * PI * hz;
             let full = dense::transfer(&a, &b, &c, w)[(0, 0)];
-            let low = closed_loop_through(&l, g.as_ref(), &chain(), w)[(0, 0)];
+            let low = closed_loop_through(&l, g.as_ref(), &lag, w)[(0, 0)];
             let certified = closed.response(w)[(0, 0)];
             assert!(
                 (full - low).norm() <= 1e-9 * low.norm(),

@@ -85,15 +85,10 @@ pub fn sigma(t: MatRef<'_, faer::c64>) -> Result<f64> {
         .map(|s| s[0])
 }
 
-fn chain_db(
-    l: &ModalLoop,
-    gain: MatRef<'_, f64>,
-    c: &SensorChain,
-    freq: &[f64],
-) -> Result<Vec<f64>> {
+fn chain_db(l: &ModalLoop, gain: MatRef<'_, f64>, lag: &Lag, freq: &[f64]) -> Result<Vec<f64>> {
     freq.iter()
         .map(|&f| {
-            let t = chain::closed_loop_through(l, gain, c, 2.0 * PI * f);
+            let t = chain::closed_loop_through(l, gain, lag, 2.0 * PI * f);
             Ok(20.0 * sigma(t.as_ref())?.log10())
         })
         .collect()
@@ -156,7 +151,6 @@ pub fn closed_loops(
     let p = l.pairs();
     let zero = Mat::<f64>::zeros(p, p);
     let lag = Lag::of(chain_cfg);
-    let with_chain = lag.is_some();
     let designs = g
         .designs
         .iter()
@@ -166,11 +160,10 @@ pub fn closed_loops(
                 bound: d.bound,
                 true_norm: d.true_norm.value,
                 db: db(l, d.gain.as_ref(), &freq)?,
-                through_chain_db: if with_chain {
-                    Some(chain_db(l, d.gain.as_ref(), chain_cfg, &freq)?)
-                } else {
-                    None
-                },
+                through_chain_db: lag
+                    .as_ref()
+                    .map(|f| chain_db(l, d.gain.as_ref(), f, &freq))
+                    .transpose()?,
                 chain: match &lag {
                     Some(f) => Some(chain::check(l, Feedback::Gain(d.gain.as_ref()), f)?),
                     None => None,
@@ -180,11 +173,10 @@ pub fn closed_loops(
         .collect::<Result<Vec<_>>>()?;
     Ok(ClosedLoops {
         open_db: db(l, zero.as_ref(), &freq)?,
-        open_through_chain_db: if with_chain {
-            Some(chain_db(l, zero.as_ref(), chain_cfg, &freq)?)
-        } else {
-            None
-        },
+        open_through_chain_db: lag
+            .as_ref()
+            .map(|f| chain_db(l, zero.as_ref(), f, &freq))
+            .transpose()?,
         freq_hz: freq,
         designs,
     })

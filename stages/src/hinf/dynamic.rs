@@ -872,7 +872,10 @@ mod tests {
         let mut top = 0.0f64;
         for i in 0..20000 {
             let w = 10f64.powf(1.0 + 4.0 * i as f64 / 19999.0);
-            let fg = g.loop_.open_loop(w)[(0, 0)] * chain::lag_response(&chain, w);
+            // The chain over its ideal differentiator, from the chain itself.
+            let s = c64::new(0.0, w);
+            let lag = chain.response(s) / (s * chain.differentiator.unwrap().gain_s);
+            let fg = g.loop_.open_loop(w)[(0, 0)] * lag;
             let t = (fg / (c64::new(1.0, 0.0) - k.at(w)[(0, 0)] * fg)).norm();
             assert!(
                 t <= norm_through * (1.0 + 1e-7),
