@@ -8,8 +8,8 @@ use crate::error::{Error, Result};
 use crate::store::{OutputRecord, Store};
 use polars::prelude::*;
 use serde::Serialize;
-use stages::figure::Figure;
-use stages::table::{Recording, Table, Values};
+use stages::output::figure::Figure;
+use stages::output::table::{Recording, Table, Values};
 use std::collections::BTreeSet;
 use std::io::{Cursor, Seek, Write};
 
@@ -162,10 +162,12 @@ impl Produced {
     /// Adds `<name>.mcap`, written straight into the store when there is one.
     pub fn recording(mut self, recording: &Recording) -> Result<Self> {
         self.push_written(format!("{}.mcap", recording.name), |out| {
-            stages::table::write_mcap(recording, out).map_err(|e| Error::Artifact {
-                stage: "output",
-                message: format!("recording {}: {e}", recording.name),
-            })
+            stages::output::table::write_mcap(recording, mcap::Compression::Zstd, out).map_err(
+                |e| Error::Artifact {
+                    stage: "output",
+                    message: format!("recording {}: {e}", recording.name),
+                },
+            )
         })?;
         Ok(self)
     }
@@ -237,6 +239,15 @@ pub fn encode_table(table: &Table) -> PolarsResult<(Vec<u8>, Vec<u8>)> {
     Ok((csv, parquet))
 }
 
+/// A published Parquet table as the CSV the stages would have written
+/// beside it (`pipeline convert`, for histories published in Parquet only).
+pub fn parquet_to_csv(parquet: &[u8]) -> PolarsResult<Vec<u8>> {
+    let mut df = ParquetReader::new(Cursor::new(parquet)).finish()?;
+    let mut csv = Vec::new();
+    write_csv(&mut df, &mut csv)?;
+    Ok(csv)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -272,6 +283,7 @@ mod tests {
                 Values::OptF64(vec![Some(72.5), None]),
             );
         let (csv, parquet) = encode_table(&t).unwrap();
+        let csv_of = |t: &Table| encode_table(t).unwrap().0;
         assert_eq!(
             String::from_utf8(csv).unwrap(),
             "mode,omega_rad_s,analytic_rad_s\n1,72.5,72.5\n2,454.6,\n"
@@ -284,5 +296,6 @@ mod tests {
         assert!(text.contains(r#"{"analytic_rad_s":"rad/s","omega_rad_s":"rad/s"}"#));
         // Deterministic: the cache relies on equal bytes for equal tables.
         assert_eq!(encode_table(&t).unwrap().1, parquet);
+        assert_eq!(parquet_to_csv(&parquet).unwrap(), csv_of(&t));
     }
 }

@@ -107,7 +107,7 @@ pub enum Command {
     /// design and verification), timed on this machine.
     Bench,
     /// Turn a lab file into CSV, Parquet or, for a time record, MCAP (by the
-    /// output's extension).
+    /// output's extension); or a published Parquet table into CSV.
     Convert {
         input: PathBuf,
         output: PathBuf,
@@ -125,7 +125,7 @@ pub struct ReadArgs {
     /// What a real-valued trace holds, as a [[response]] entry's `holds`:
     /// db_magnitude, magnitude, power, phase_deg, real or imaginary.
     #[arg(long, value_parser = parse_holds)]
-    holds: Option<stages::response::RealTrace>,
+    holds: Option<stages::formats::response::RealTrace>,
     /// Which trace (SDF) or dataset (UFF), from 0.
     #[arg(long, default_value_t = 0)]
     trace: usize,
@@ -141,11 +141,11 @@ impl ReadArgs {
     }
 }
 
-fn parse_holds(s: &str) -> std::result::Result<stages::response::RealTrace, String> {
-    stages::response::RealTrace::from_name(s).ok_or_else(|| {
+fn parse_holds(s: &str) -> std::result::Result<stages::formats::response::RealTrace, String> {
+    stages::formats::response::RealTrace::from_name(s).ok_or_else(|| {
         format!(
             "expected one of {}",
-            stages::response::RealTrace::NAMES.join(", ")
+            stages::formats::response::RealTrace::NAMES.join(", ")
         )
     })
 }

@@ -10,18 +10,19 @@
 use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
-use stages::damping::DampingConfig;
-use stages::duhamel::DuhamelConfig;
+use stages::beam::fem::BeamConfig;
+use stages::beam::modal::ModalConfig;
+use stages::beam::piezo::PiezoConfig;
+use stages::control::hinf::closed_loop::ClosedLoopConfig;
+use stages::control::hinf::design::GainsConfig;
+use stages::control::hinf::dynamic::DynamicConfig;
+use stages::control::placement::PlacementConfig;
 use stages::dynamics::SensorChain;
-use stages::fem::BeamConfig;
-use stages::hammer::HammerConfig;
-use stages::hinf::closed_loop::ClosedLoopConfig;
-use stages::hinf::design::GainsConfig;
-use stages::hinf::dynamic::DynamicConfig;
-use stages::modal::ModalConfig;
-use stages::piezo::PiezoConfig;
-use stages::placement::PlacementConfig;
-use stages::response::ResponseConfig;
+use stages::dynamics::duhamel::DuhamelConfig;
+use stages::fitting::damping::DampingConfig;
+use stages::formats::hammer::HammerConfig;
+use stages::formats::response::ResponseConfig;
+use stages::output::names::output_stem;
 use std::path::{Path, PathBuf};
 
 /// The whole config file.
@@ -77,7 +78,7 @@ impl Config {
             self.modal.validate()?;
             self.piezo.validate(beam.config.length_m)?;
             self.sensor_chain.validate("sensor_chain")?;
-            stages::hammer::validate(&self.hammer, beam.config.length_m)?;
+            stages::formats::hammer::validate(&self.hammer, beam.config.length_m)?;
             for (i, r) in self.response.iter().enumerate() {
                 r.validate(&format!("response[{i}]"))?;
             }
@@ -123,24 +124,6 @@ impl Config {
         }
         Ok(())
     }
-}
-
-/// The stem under which the results of the lab file `file` are published:
-/// its path with every character but ASCII letters, digits and `-` folded
-/// to `_`, extension included, so `hammer/tip impact.csv` becomes
-/// `hammer_tip_impact_csv` and `tip_impact.mcap` stays apart from
-/// `tip_impact.csv`. Folding is not injective (`a b.csv`, `a_b.csv`):
-/// [`Config::validate`] refuses an inventory where two entries meet.
-pub fn output_stem(file: &str) -> String {
-    file.chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || c == '-' {
-                c
-            } else {
-                '_'
-            }
-        })
-        .collect()
 }
 
 /// Refuses two names of the list `key` that fold to one output stem.
@@ -305,12 +288,7 @@ tip = "free"
     }
 
     #[test]
-    fn output_stems_keep_the_extension_and_colliding_entries_are_refused() {
-        assert_eq!(
-            output_stem("hammer/tip impact.csv"),
-            "hammer_tip_impact_csv"
-        );
-        assert_ne!(output_stem("a/x.csv"), output_stem("a/x.mcap"));
+    fn entries_whose_output_stems_collide_are_refused() {
         let names = ["hammer/tip_impact.csv", "hammer/tip_impact.mcap"].map(String::from);
         assert!(unique_stems(names.iter(), "hammer").is_ok());
         let names = ["hammer/tip_impact.csv", "hammer/tip impact.csv"].map(String::from);

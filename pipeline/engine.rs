@@ -682,7 +682,7 @@ impl<'a> Engine<'a> {
         let provenance = self
             .ordered()
             .filter_map(|s| self.store.manifest(s.name).ok().flatten())
-            .map(|m| stages::report::Provenance {
+            .map(|m| stages::output::report::Provenance {
                 stage: m.stage,
                 version: m.version,
                 key: m.key,
@@ -973,7 +973,7 @@ mod tests {
 
     fn beam_config() -> LoadedConfig {
         let text =
-            toml::to_string(&serde_json::json!({"beam": stages::fem::BeamConfig::paper(20)}))
+            toml::to_string(&serde_json::json!({"beam": stages::beam::fem::BeamConfig::paper(20)}))
                 .unwrap();
         LoadedConfig::parse(Path::new("toy.toml"), &text).unwrap()
     }

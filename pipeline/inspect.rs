@@ -6,8 +6,8 @@
 
 use crate::artifact::encode_table;
 use crate::error::{Error, Result};
-use stages::table::{Recording, Table, Values};
-use stages::{response, sdf, uff};
+use stages::formats::{response, sdf, uff};
+use stages::output::table::{Recording, Table, Values};
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -51,9 +51,9 @@ enum Contents {
     /// CSV; SDF and UFF traces too when converted).
     Response(response::FrequencyResponse),
     /// A hammer record as the `hammer` stage reads it.
-    Record(stages::hammer::HammerRecord),
+    Record(stages::formats::hammer::HammerRecord),
     /// An MCAP recording's topics (hammer records).
-    Mcap(std::collections::BTreeMap<String, stages::hammer::Topic>),
+    Mcap(std::collections::BTreeMap<String, stages::formats::hammer::Topic>),
 }
 
 fn name_of(path: &Path) -> String {
@@ -84,7 +84,10 @@ fn format_of(path: &Path, bytes: &[u8], stated: Option<LabFormat>) -> Result<Lab
         "mcap" => LabFormat::Mcap,
         "csv" => {
             let text = String::from_utf8_lossy(bytes);
-            if stages::csv::header(&text).iter().any(|c| c == "freq_hz") {
+            if stages::formats::csv::header(&text)
+                .iter()
+                .any(|c| c == "freq_hz")
+            {
                 LabFormat::ResponseCsv
             } else {
                 LabFormat::HammerCsv
@@ -195,21 +198,21 @@ fn read(command: &'static str, path: &Path, how: ReadAs) -> Result<Contents> {
             // is read with the checks `run` applies (header, numbers,
             // uniform sampling).
             let text = String::from_utf8_lossy(&bytes);
-            let mut cfg = stages::hammer::HammerConfig::new(&name, 0.0);
-            cfg.responses = stages::csv::header(&text)
+            let mut cfg = stages::formats::hammer::HammerConfig::new(&name, 0.0);
+            cfg.responses = stages::formats::csv::header(&text)
                 .into_iter()
                 .filter(|c| *c != cfg.time_column && *c != cfg.force_column)
-                .map(|column| stages::hammer::ResponseColumn {
+                .map(|column| stages::formats::hammer::ResponseColumn {
                     column,
                     unit: String::new(),
                     measures: Default::default(),
                 })
                 .collect();
-            stages::hammer::read_csv(&cfg, &bytes)
+            stages::formats::hammer::read_csv(&cfg, &bytes)
                 .map(Contents::Record)
                 .map_err(failed)
         }
-        LabFormat::Mcap => stages::hammer::mcap_topics(&name, &bytes)
+        LabFormat::Mcap => stages::formats::hammer::mcap_topics(&name, &bytes)
             .map(Contents::Mcap)
             .map_err(failed),
     }
@@ -432,7 +435,7 @@ fn table_of(path: &Path, how: ReadAs) -> Result<Table> {
             }
         }
         Contents::Response(r) => response_table(&r),
-        Contents::Record(r) => stages::hammer::record_table("converted", &r),
+        Contents::Record(r) => stages::formats::hammer::record_table("converted", &r),
         Contents::Mcap(topics) => {
             // One row per sample time; every topic must share the first's.
             let mut it = topics.iter();
@@ -477,6 +480,34 @@ fn table_of(path: &Path, how: ReadAs) -> Result<Table> {
 /// Converts `input` to `output` (`.csv`, `.parquet`, or `.mcap` for a
 /// time record), refusing to write
 /// inside the raw-data directory.
+/// A table the pipeline published in Parquet (a long simulation's
+/// histories) as CSV.
+fn convert_parquet(input: &Path, output: &Path) -> Result<String> {
+    if extension(output) != "csv" {
+        return Err(Error::Input {
+            path: output.to_owned(),
+            message: "a Parquet table converts to .csv only".into(),
+        });
+    }
+    let bytes = read_bytes(input)?;
+    let unreadable = |why: String| Error::Input {
+        path: input.to_owned(),
+        message: format!("is not a readable Parquet table: {why}"),
+    };
+    // Polars' own checks come first; a panic on what they miss is still
+    // an error naming the file.
+    let csv = std::panic::catch_unwind(|| crate::artifact::parquet_to_csv(&bytes))
+        .map_err(|_| unreadable("the reader gave up on its content".into()))?
+        .map_err(|e| unreadable(e.to_string()))?;
+    crate::store::write_atomic(output, &csv)?;
+    let rows = csv
+        .iter()
+        .filter(|&&b| b == b'\n')
+        .count()
+        .saturating_sub(1);
+    Ok(format!("wrote {rows} rows to {}\n", output.display()))
+}
+
 pub fn convert(input: &Path, output: &Path, how: ReadAs, raw_dir: &Path) -> Result<String> {
     if let (Ok(raw), Ok(out)) = (
         crate::engine::resolve(raw_dir),
@@ -491,11 +522,14 @@ pub fn convert(input: &Path, output: &Path, how: ReadAs, raw_dir: &Path) -> Resu
             ),
         });
     }
-    let table = table_of(input, how)?;
     let failed = |message: String| Error::Artifact {
         stage: "convert",
         message,
     };
+    if extension(input) == "parquet" {
+        return convert_parquet(input, output);
+    }
+    let table = table_of(input, how)?;
     let bytes = match output.extension().and_then(|e| e.to_str()) {
         Some(ext @ ("csv" | "parquet")) => {
             let (csv, parquet) = encode_table(&table).map_err(|e| failed(e.to_string()))?;
@@ -508,7 +542,8 @@ pub fn convert(input: &Path, output: &Path, how: ReadAs, raw_dir: &Path) -> Resu
                           convert it to .csv or .parquet"
                     .into(),
             })?;
-            stages::table::encode_mcap(&recording).map_err(|e| failed(e.to_string()))?
+            stages::output::table::encode_mcap(&recording, mcap::Compression::Zstd)
+                .map_err(|e| failed(e.to_string()))?
         }
         _ => {
             return Err(Error::Input {

@@ -7,17 +7,19 @@
 //! results; the engine does everything else.
 
 use crate::artifact::Produced;
-use crate::config::{Config, output_stem};
+use crate::config::Config;
 use crate::error::{Error, Result};
 use serde::de::DeserializeOwned;
-use stages::damping::{self, DampingFit, LoopModel};
-use stages::duhamel::{self, HammerModel, ModalDamping};
-use stages::fem::{self, FemModel};
-use stages::figure;
-use stages::hammer;
-use stages::hinf::{ModalLoop, closed_loop, design, dynamic};
-use stages::modal::{self, ModalAnalysis};
-use stages::response;
+use stages::beam::fem::{self, FemModel};
+use stages::beam::modal::{self, ModalAnalysis};
+use stages::control::hinf::{ModalLoop, closed_loop, design, dynamic};
+use stages::dynamics::duhamel::{self, HammerModel, ModalDamping};
+use stages::fitting::damping::{self, DampingFit, LoopModel};
+use stages::formats::hammer;
+use stages::formats::response;
+use stages::output::figure;
+use stages::output::names::{self, output_stem};
+use stages::output::table::Recording;
 use std::collections::BTreeMap;
 
 /// A raw file a stage reads: its path under the raw-data directory and the
@@ -59,7 +61,7 @@ pub struct Context<'a> {
     pub(crate) raw: BTreeMap<String, Vec<u8>>,
     /// Every stage's last computation as its manifest records it, in
     /// declaration order (for the report's provenance).
-    pub(crate) provenance: Vec<stages::report::Provenance>,
+    pub(crate) provenance: Vec<stages::output::report::Provenance>,
 }
 
 impl Context<'_> {
@@ -116,7 +118,7 @@ impl Context<'_> {
     }
 
     /// Where every stage's current result came from.
-    pub fn provenance(&self) -> &[stages::report::Provenance] {
+    pub fn provenance(&self) -> &[stages::output::report::Provenance] {
         &self.provenance
     }
 
@@ -167,7 +169,7 @@ fn run_modal(ctx: &Context) -> Result<Produced> {
     let modes: ModalAnalysis = ctx.check(modal::run(&model, cfg))?;
     let shapes = modal::mode_shape_table(&model, &modes, cfg.figure_modes);
     let chart = modal::mode_shape_chart(&modes, &shapes);
-    let fig = ctx.check(figure::render("mode_shapes", &chart))?;
+    let fig = ctx.check(figure::render(names::MODE_SHAPES, &chart))?;
     let summary = serde_json::json!({
         "modes": modes.len(),
         "solver": modes.solver,
@@ -355,13 +357,13 @@ fn run_damping(ctx: &Context) -> Result<Produced> {
     ))?;
     let mut fit: DampingFit = ctx.check(damping::fit(&lm, &responses, &c.damping))?;
     fit.mesh_check = finer_mesh_fit(ctx, &model, &modes, &responses)?;
-    let tables = damping::fit_tables(&fit, |f| format!("fit_{}", output_stem(f)));
+    let tables = damping::fit_tables(&fit, names::fit);
     let magnitude = ctx.check(figure::render_panels(
-        "fit_magnitude",
+        names::FIT_MAGNITUDE,
         &damping::magnitude_charts(&fit),
     ))?;
     let ratios = ctx.check(figure::render(
-        "damping_ratios",
+        names::DAMPING_RATIOS,
         &damping::ratio_chart(&fit),
     ))?;
     let summary = DampingSummary {
@@ -444,7 +446,7 @@ fn run_duhamel(ctx: &Context) -> Result<Produced> {
     // The fit's frequencies belong to the modes it was fitted on, so the
     // simulation takes the same ones: with or without the bonded pairs as
     // the damping fit does.
-    let (omega, shapes) = ctx.check(stages::piezo::flexible_modes(
+    let (omega, shapes) = ctx.check(stages::beam::piezo::flexible_modes(
         &model,
         &modes,
         &c.piezo,
@@ -460,14 +462,18 @@ fn run_duhamel(ctx: &Context) -> Result<Produced> {
         .iter()
         .map(|r| ctx.check(duhamel::simulate(&hm, r, cfg)))
         .collect::<Result<Vec<_>>>()?;
-    // CSV and MCAP copies up to `duhamel.csv_mcap_max_samples`: a CSV of a
-    // million samples is several times the record and past what
-    // spreadsheets open; Parquet holds every history whole.
-    let every_format = |s: &duhamel::Simulation| s.time_s.len() <= cfg.csv_mcap_max_samples;
+    // MCAP (and, with `duhamel.history_csv`, CSV) copies up to
+    // `duhamel.csv_mcap_max_samples`: a CSV of a million samples is several
+    // times the record and past what spreadsheets open; Parquet holds every
+    // history whole.
+    let formats = |s: &duhamel::Simulation| HistoryFormats {
+        mcap: s.time_s.len() <= cfg.csv_mcap_max_samples,
+        csv: cfg.history_csv && s.time_s.len() <= cfg.csv_mcap_max_samples,
+    };
     let summary: Vec<duhamel::SimulationSummary> = sims
         .iter()
         .map(|s| duhamel::SimulationSummary {
-            history_files: history_files(&output_stem(&s.file), every_format(s)),
+            history_files: formats(s).files(&s.file),
             ..s.summary()
         })
         .collect();
@@ -475,30 +481,31 @@ fn run_duhamel(ctx: &Context) -> Result<Produced> {
     // figures, which the report embeds as they are (`reads_files`).
     let mut produced = ctx.produce(&summary).json("simulations", &summary);
     for s in &sims {
-        let name = output_stem(&s.file);
-        let table = s.table(&format!("sim_{name}"));
-        let modes = s.contribution_table(&format!("modes_{name}"));
-        produced = if every_format(s) {
-            produced
-                .table(&table)?
-                .recording(&s.recording(&table.name))?
-                .table(&modes)?
+        let table = s.table(&names::simulation(&s.file));
+        let modes = s.contribution_table(&names::modal_contributions(&s.file));
+        let formats = formats(s);
+        produced = if formats.csv {
+            produced.table(&table)?.table(&modes)?
         } else {
             produced.parquet(&table)?.parquet(&modes)?
         };
+        if formats.mcap {
+            let recording = Recording::of_time_table(&table).ok_or_else(|| Error::Artifact {
+                stage: ctx.stage,
+                message: format!("{} is not a time table", table.name),
+            })?;
+            produced = produced.recording(&recording)?;
+        }
         let mut figures = vec![
-            (format!("force_{name}"), s.force_charts()),
-            (format!("tip_{name}"), s.tip_charts(cfg.figure_s)),
+            (names::force(&s.file), s.force_charts()),
+            (names::tip(&s.file), s.tip_charts(cfg.figure_s)),
             (
-                format!("modes_{name}"),
+                names::modal_contributions(&s.file),
                 vec![s.contribution_chart(cfg.figure_s)],
             ),
         ];
         for (column, chart) in s.comparison_charts(cfg.figure_s) {
-            figures.push((
-                format!("response_{}_{name}", output_stem(&column)),
-                vec![chart],
-            ));
+            figures.push((names::recorded_response(&column, &s.file), vec![chart]));
         }
         for (fig, panels) in &figures {
             produced = produced.figure(ctx.check(figure::render_panels(fig, panels))?);
@@ -507,22 +514,26 @@ fn run_duhamel(ctx: &Context) -> Result<Produced> {
     Ok(produced)
 }
 
-/// The files [`run_duhamel`] writes a simulation's histories to: Parquet,
-/// and with `every_format` CSV and MCAP.
-fn history_files(name: &str, every_format: bool) -> Vec<String> {
-    let formats: &[&str] = if every_format {
-        &["parquet", "csv", "mcap"]
-    } else {
-        &["parquet"]
-    };
-    let mut files: Vec<String> = formats.iter().map(|f| format!("sim_{name}.{f}")).collect();
-    files.extend(
-        formats
-            .iter()
-            .filter(|f| **f != "mcap")
-            .map(|f| format!("modes_{name}.{f}")),
-    );
-    files
+/// Which copies beside Parquet [`run_duhamel`] writes of a simulation's
+/// histories.
+struct HistoryFormats {
+    mcap: bool,
+    csv: bool,
+}
+
+impl HistoryFormats {
+    /// The files the histories of the record `file` are written to.
+    fn files(&self, file: &str) -> Vec<String> {
+        let (sim, modes) = (names::simulation(file), names::modal_contributions(file));
+        let mut files = vec![format!("{sim}.parquet"), format!("{modes}.parquet")];
+        if self.csv {
+            files.extend([format!("{sim}.csv"), format!("{modes}.csv")]);
+        }
+        if self.mcap {
+            files.push(format!("{sim}.mcap"));
+        }
+        files
+    }
 }
 
 /// What `results/model/` says about the exported matrices.
@@ -544,7 +555,7 @@ fn run_model(ctx: &Context) -> Result<Produced> {
     let modes: ModalAnalysis = ctx.upstream("modal")?;
     let fit: DampingFit = ctx.upstream("damping")?;
     let c = ctx.config;
-    let (omega, modal_input) = ctx.check(stages::piezo::loop_modes(
+    let (omega, modal_input) = ctx.check(stages::beam::piezo::loop_modes(
         &model,
         &modes,
         &c.piezo,
@@ -559,7 +570,7 @@ fn run_model(ctx: &Context) -> Result<Produced> {
     // M = I, K and D diagonal: their diagonals are the whole content, and
     // dense n×n copies would be 216 MB at 3000 elements with every mode.
     let (k, d) = l.diagonals();
-    let mat = ctx.check(stages::export::mat(
+    let mat = ctx.check(stages::output::export::mat(
         "the damped beam loop in modal coordinates and loop units (beam-hinf pipeline)",
         &[("K_diag", &k), ("D_diag", &d), ("B0", &l.input)],
     ))?;
@@ -571,7 +582,7 @@ fn run_model(ctx: &Context) -> Result<Produced> {
         loop_scale: scale,
         open_loop_bound: ctx.check(
             l.bound_matrix()
-                .and_then(|s| stages::hinf::hinf_bound(s.as_ref())),
+                .and_then(|s| stages::control::hinf::hinf_bound(s.as_ref())),
         )?,
         frequencies_hz: l
             .modes
@@ -582,9 +593,9 @@ fn run_model(ctx: &Context) -> Result<Produced> {
     };
     Ok(ctx
         .produce(&(l.clone(), scale))
-        .file("K_diag.npy", stages::export::npy(&k))
-        .file("D_diag.npy", stages::export::npy(&d))
-        .file("B0.npy", stages::export::npy(&l.input))
+        .file("K_diag.npy", stages::output::export::npy(&k))
+        .file("D_diag.npy", stages::output::export::npy(&d))
+        .file("B0.npy", stages::output::export::npy(&l.input))
         .file("model.mat", mat)
         .json("summary", &summary))
 }
@@ -600,7 +611,7 @@ fn run_gains(ctx: &Context) -> Result<Produced> {
                 "gamma": d.gamma,
                 "request": d.request,
                 "feedback_needed": d.feedback_needed,
-                "gain": stages::export::rows(&d.gain),
+                "gain": stages::output::export::rows(&d.gain),
                 "bound": d.bound,
                 "true_norm": d.true_norm.value,
                 "true_norm_upper": d.true_norm.upper,
@@ -659,9 +670,9 @@ fn run_closed_loop(ctx: &Context) -> Result<Produced> {
     let mut produced = produced
         .table(&loops.table())?
         .json("closed_loop", &checks)
-        .figure(ctx.check(figure::render("closed_loops", &loops.overview()))?);
+        .figure(ctx.check(figure::render(names::CLOSED_LOOPS, &loops.overview()))?);
     for (i, d) in loops.designs.iter().enumerate() {
-        let name = format!("closed_loop_gamma_{}", closed_loop::gamma_label(d.gamma));
+        let name = names::closed_loop(d.gamma);
         produced = produced.figure(ctx.check(figure::render(&name, &loops.chart(i)))?);
     }
     Ok(produced)
@@ -682,7 +693,7 @@ fn run_dynamic(ctx: &Context) -> Result<Produced> {
         &c.sensor_chain,
     ))?;
     let (k, opt) = (&cmp.suboptimal.controller, &cmp.optimal.controller);
-    let mat = ctx.check(stages::export::mat(
+    let mat = ctx.check(stages::output::export::mat(
         "the dynamic H-infinity controllers: x' = AK x + BK y, u = CK x, loop units (beam-hinf pipeline)",
         &[
             ("AK", &k.a),
@@ -715,7 +726,7 @@ fn run_dynamic(ctx: &Context) -> Result<Produced> {
         "model_modes": cmp.truncation.of,
         "dropped_norm": cmp.truncation.dropped_norm,
         "static": {
-            "gain": stages::export::rows(&cmp.static_gain),
+            "gain": stages::output::export::rows(&cmp.static_gain),
             "true_norm": cmp.static_norm.value,
             "peak_rad_s": cmp.static_norm.peak_rad_s,
             "through_chain": cmp.static_through_chain,
@@ -723,7 +734,7 @@ fn run_dynamic(ctx: &Context) -> Result<Produced> {
         "dynamic": design(&cmp.suboptimal),
         "optimal": design(&cmp.optimal),
     });
-    let fig = ctx.check(figure::render("dynamic_comparison", &cmp.chart()))?;
+    let fig = ctx.check(figure::render(names::DYNAMIC_COMPARISON, &cmp.chart()))?;
     let mut produced = ctx.produce(&Some(&cmp));
     let checks = [
         ("the static gain", cmp.static_through_chain.as_ref()),
@@ -760,40 +771,8 @@ fn run_dynamic(ctx: &Context) -> Result<Produced> {
         .figure(fig))
 }
 
-/// The `duhamel` stage's figures of each record, for the report: Figures
-/// 5-2 and 5-3 and each recorded response against the simulation, by the
-/// names [`run_duhamel`] gave them.
-fn simulation_figures(
-    ctx: &Context,
-    sims: &[duhamel::SimulationSummary],
-) -> Result<Vec<(String, String, String)>> {
-    let mut figures = Vec::new();
-    for (i, s) in sims.iter().enumerate() {
-        let name = output_stem(&s.file);
-        let mut wanted = vec![
-            (format!("force_{name}"), format!("Figure 5-2: {}", s.file)),
-            (format!("tip_{name}"), format!("Figure 5-3: {}", s.file)),
-        ];
-        for c in &s.comparisons {
-            wanted.push((
-                format!("response_{}_{name}", output_stem(&c.column)),
-                format!("{}: {} measured and simulated", s.file, c.column),
-            ));
-        }
-        for (j, (file, caption)) in wanted.into_iter().enumerate() {
-            let svg = ctx.file("duhamel", &format!("{file}.svg"))?;
-            let svg = String::from_utf8(svg).map_err(|e| Error::Artifact {
-                stage: ctx.stage,
-                message: format!("duhamel/{file}.svg is not UTF-8: {e}"),
-            })?;
-            figures.push((format!("simulation_{i}_{j}"), caption, svg));
-        }
-    }
-    Ok(figures)
-}
-
 /// The warning for a design whose loop through the sensor chain is unstable.
-fn unstable_through_chain(what: &str, chain: &stages::hinf::chain::ChainCheck) -> String {
+fn unstable_through_chain(what: &str, chain: &stages::control::hinf::chain::ChainCheck) -> String {
     format!(
         "{what} is unstable through the sensor chain ({} closed-loop poles in the right \
          half plane, gain margin {}): the lab must not apply it",
@@ -813,7 +792,7 @@ fn run_placement(ctx: &Context) -> Result<Produced> {
         alpha2_s: fit.params.alpha2_s,
     };
     let c = ctx.config;
-    let p = ctx.check(stages::placement::sweep(
+    let p = ctx.check(stages::control::placement::sweep(
         &model,
         &modes,
         &c.piezo,
@@ -826,7 +805,7 @@ fn run_placement(ctx: &Context) -> Result<Produced> {
         "modes": p.frequencies_hz.len(),
         "patch_length_m": p.patch_length_m,
     });
-    let fig = ctx.check(figure::render("gramian_trace", &p.chart()))?;
+    let fig = ctx.check(figure::render(names::GRAMIAN_TRACE, &p.chart()))?;
     Ok(ctx
         .produce(&p)
         .table(&p.table())?
@@ -838,7 +817,7 @@ fn run_validate(ctx: &Context) -> Result<Produced> {
     let (l, _scale): (ModalLoop, f64) = ctx.upstream("model")?;
     let responses: Vec<response::FrequencyResponse> = ctx.upstream("response")?;
     let c = ctx.config;
-    let v = ctx.check(stages::validate::validate(
+    let v = ctx.check(stages::fitting::validate::validate(
         &l,
         &c.sensor_chain,
         &responses,
@@ -864,7 +843,7 @@ fn run_validate(ctx: &Context) -> Result<Produced> {
         .collect();
     let mut produced = ctx.produce(&v).json("summary", &summary);
     for m in &v.measurements {
-        let name = format!("validation_{}", output_stem(&m.file));
+        let name = names::validation(&m.file);
         produced = produced
             .table(&m.table(&name))?
             .figure(ctx.check(figure::render(&name, &m.chart()))?);
@@ -872,30 +851,42 @@ fn run_validate(ctx: &Context) -> Result<Produced> {
     Ok(produced)
 }
 
-/// Times `f` for the report's timing tables: one warm-up run, then the
-/// median of up to five more, stopping once they have taken a quarter of a
-/// second (the γ-iteration runs once or twice, a bound five times).
+/// The SVG figures of the stages the report reads files of, as they
+/// published them.
+fn stage_figures(ctx: &Context) -> Result<stages::output::report::StageFigures> {
+    let mut figures = stages::output::report::StageFigures::default();
+    for (stage, file) in ctx.files.keys() {
+        let Some(name) = file.strip_suffix(".svg") else {
+            continue;
+        };
+        let svg = String::from_utf8(ctx.file(stage, file)?).map_err(|e| Error::Artifact {
+            stage: ctx.stage,
+            message: format!("{stage}/{file} is not UTF-8: {e}"),
+        })?;
+        figures.insert(stage, name, svg);
+    }
+    Ok(figures)
+}
+
 fn run_report(ctx: &Context) -> Result<Produced> {
-    use stages::report::{self, ReportInput};
+    use stages::output::report::{self, ReportInput};
     let model: FemModel = ctx.upstream("fem")?;
     let modes: ModalAnalysis = ctx.upstream("modal")?;
-    let placement: stages::placement::Placement = ctx.upstream("placement")?;
+    let placement: stages::control::placement::Placement = ctx.upstream("placement")?;
     let sims: Vec<duhamel::SimulationSummary> = ctx.upstream("duhamel")?;
-    let simulation_figures = simulation_figures(ctx, &sims)?;
+    let figures = stage_figures(ctx)?;
     let fit: DampingFit = ctx.upstream("damping")?;
     let gains: design::Gains = ctx.upstream("gains")?;
     let loops: closed_loop::ClosedLoops = ctx.upstream("closed_loop")?;
-    let validations: stages::validate::Validations = ctx.upstream("validate")?;
+    let validations: stages::fitting::validate::Validations = ctx.upstream("validate")?;
     let comparison: Option<dynamic::ControllerComparison> = ctx.upstream("dynamic")?;
-    let c = ctx.config;
     let r = ctx.check(report::build(&ReportInput {
         config_hash: &ctx.config_hash,
         model: &model,
         modes: &modes,
-        figure_modes: c.modal.figure_modes,
         placement: &placement,
         simulations: &sims,
-        simulation_figures,
+        figures: &figures,
         fit: &fit,
         gains: &gains,
         loops: &loops,
@@ -908,7 +899,7 @@ fn run_report(ctx: &Context) -> Result<Produced> {
         .file("index.html", r.html.into_bytes())
         .file("report.md", r.markdown.into_bytes());
     for f in r.figures {
-        produced = produced.file(&format!("figures/{}.svg", f.name), f.svg.into_bytes());
+        produced = produced.file(&format!("figures/{}.svg", f.file), f.svg.into_bytes());
     }
     Ok(produced)
 }
@@ -927,7 +918,7 @@ pub static STAGES: &[Stage] = &[
     },
     Stage {
         name: "modal",
-        version: 1,
+        version: 2,
         about: "natural frequencies and mode shapes, Table I and Figure 2-4 (paper §3)",
         upstream: &["fem"],
         reads_files: &[],
@@ -957,7 +948,7 @@ pub static STAGES: &[Stage] = &[
     },
     Stage {
         name: "damping",
-        version: 5,
+        version: 6,
         about: "Rayleigh damping fitted to the measured open loop, Figure 7-1 (paper §7)",
         upstream: &["fem", "modal", "response"],
         reads_files: &[],
@@ -967,7 +958,7 @@ pub static STAGES: &[Stage] = &[
     },
     Stage {
         name: "duhamel",
-        version: 3,
+        version: 4,
         about: "hammer tests simulated by exact Duhamel superposition, Figures 5-2 and 5-3 (paper §5-6)",
         upstream: &["fem", "modal", "hammer", "damping"],
         reads_files: &[],
@@ -1003,7 +994,7 @@ pub static STAGES: &[Stage] = &[
     },
     Stage {
         name: "closed_loop",
-        version: 3,
+        version: 4,
         about: "closed-loop responses of every design, ideal and through the sensor chain, Figures 8-1..8-3 (paper §8-9)",
         upstream: &["gains"],
         reads_files: &[],
@@ -1013,7 +1004,7 @@ pub static STAGES: &[Stage] = &[
     },
     Stage {
         name: "dynamic",
-        version: 4,
+        version: 5,
         about: "the observer-based H∞ controller (DGKF) against the static gain, Figure 8-4 (paper §8.3)",
         upstream: &["gains"],
         reads_files: &[],
@@ -1023,7 +1014,7 @@ pub static STAGES: &[Stage] = &[
     },
     Stage {
         name: "placement",
-        version: 1,
+        version: 2,
         about: "controllability Gramian trace against the pair's centre, Figure 4-1 (paper §4.2)",
         upstream: &["fem", "modal", "damping"],
         reads_files: &[],
@@ -1033,7 +1024,7 @@ pub static STAGES: &[Stage] = &[
     },
     Stage {
         name: "validate",
-        version: 1,
+        version: 2,
         about: "the model closed by the applied gain against every measured response, Figures 9-7 and 9-8 (paper §9)",
         upstream: &["model", "response"],
         reads_files: &[],
@@ -1043,7 +1034,7 @@ pub static STAGES: &[Stage] = &[
     },
     Stage {
         name: "report",
-        version: 5,
+        version: 6,
         about: "the validation report: one self-contained HTML page and its Markdown twin",
         upstream: &[
             "fem",
@@ -1056,8 +1047,17 @@ pub static STAGES: &[Stage] = &[
             "dynamic",
             "validate",
         ],
-        reads_files: &["duhamel"],
-        params: &["modal.figure_modes", "dynamic"],
+        // Every figure the report shows, as the stages rendered it.
+        reads_files: &[
+            "modal",
+            "placement",
+            "duhamel",
+            "damping",
+            "closed_loop",
+            "dynamic",
+            "validate",
+        ],
+        params: &[],
         raw_inputs: no_raw,
         run: run_report,
     },

@@ -1,14 +1,14 @@
 //! `pipeline synth`: writes the virtual lab's files into the raw-data
 //! directory, or checks that the files there are what it would write.
 //!
-//! The computation is [`stages::virtual_lab::generate`]; this module reads
+//! The computation is [`stages::lab::virtual_lab::generate`]; this module reads
 //! the truth and the config, and owns the one place where the project
 //! writes raw data. It never replaces a file that differs from what the
 //! truth generates unless told to: that file may be a real measurement.
 
 use crate::config::LoadedConfig;
 use crate::error::{Error, Result};
-use stages::virtual_lab::{self, Nominal, Truth, VirtualLab};
+use stages::lab::virtual_lab::{self, Nominal, Truth, VirtualLab};
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -89,8 +89,8 @@ pub fn apply(
 pub fn inventory(lab: &VirtualLab) -> String {
     #[derive(serde::Serialize)]
     struct Inventory<'a> {
-        hammer: &'a [stages::hammer::HammerConfig],
-        response: &'a [stages::response::ResponseConfig],
+        hammer: &'a [stages::formats::hammer::HammerConfig],
+        response: &'a [stages::formats::response::ResponseConfig],
     }
     toml::to_string(&Inventory {
         hammer: &lab.hammer,

@@ -66,16 +66,16 @@ fn files(dir: &Path) -> Result<Vec<String>> {
     Ok(out)
 }
 
-/// Row count and statistics of each numeric column of a CSV table.
+/// Row count and statistics of each numeric column of a table, from its
+/// Parquet file: every table has one (a CSV beside it is optional).
 fn table_fingerprint(path: &Path) -> Result<Value> {
     let bad = |message: String| Error::Artifact {
         stage: "verify",
         message: format!("{}: {message}", path.display()),
     };
-    let df = CsvReadOptions::default()
-        .with_has_header(true)
-        .try_into_reader_with_file_path(Some(path.to_owned()))
-        .and_then(|r| r.finish())
+    let file = std::fs::File::open(path).map_err(io(path, "read"))?;
+    let df = ParquetReader::new(file)
+        .finish()
         .map_err(|e| bad(e.to_string()))?;
     let mut columns = Map::new();
     for c in df.columns() {
@@ -119,7 +119,7 @@ fn fingerprint(results: &Path) -> Result<Value> {
     })?;
     let mut tables = Map::new();
     for f in files(results)? {
-        if f.ends_with(".csv") {
+        if f.ends_with(".parquet") {
             tables.insert(f.clone(), table_fingerprint(&results.join(&f))?);
         }
     }

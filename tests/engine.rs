@@ -2,7 +2,7 @@
 //! driven through the built binary.
 
 mod common;
-use common::{Project, computed, outcomes, stages, stages_except, without_timings};
+use common::{Project, computed, outcomes, stages, stages_except};
 use std::time::{Duration, Instant};
 
 #[test]
@@ -10,10 +10,11 @@ fn fresh_run_computes_all_and_a_second_run_nothing() {
     let p = Project::new();
     let first = p.ok(&["run", "all"]);
     assert_eq!(computed(&first), stages());
-    let second = p.ok(&["run", "all"]);
-    assert!(computed(&second).is_empty(), "{second}");
-    assert_eq!(outcomes(&second).len(), stages().len());
-    insta::assert_snapshot!("second_run", without_timings(&second));
+    let second = p.run(&["run", "all"]);
+    assert!(computed(&second.stdout).is_empty(), "{}", second.stdout);
+    assert_eq!(outcomes(&second.stdout).len(), stages().len());
+    p.snapshots()
+        .bind(|| insta::assert_snapshot!("second_run", second.transcript()));
     insta::assert_snapshot!("status_fresh", p.ok(&["status"]));
 }
 
@@ -24,7 +25,7 @@ fn a_param_edit_recomputes_exactly_its_dependents_and_status_says_why() {
     p.edit_config("figure_modes = 4", "figure_modes = 3");
     insta::assert_snapshot!("status_after_modal_edit", p.ok(&["status"]));
     // modal's result is unchanged (only its figure is), so damping stays
-    // fresh; the report draws the figure too, so it reads the key.
+    // fresh; the report embeds modal's figure, so the new one reaches it.
     assert_eq!(computed(&p.ok(&["run", "all"])), ["modal", "report"]);
 
     p.edit_config("elements = 20", "elements = 24");
@@ -423,11 +424,49 @@ fn mcap_recordings_written_by_the_pipeline_read_back_as_hammer_records() {
 }
 
 #[test]
+fn histories_are_published_in_parquet_and_mcap_and_convert_to_the_csv_asked_for() {
+    let p = Project::new();
+    with_hammer_record(&p);
+    p.ok(&["run", "duhamel"]);
+    let sims = p.read("results/duhamel/simulations.json");
+    assert_eq!(
+        entry(&sims, "hammer/tip.csv")["history_files"],
+        serde_json::json!([
+            "sim_hammer_tip_csv.parquet",
+            "modes_hammer_tip_csv.parquet",
+            "sim_hammer_tip_csv.mcap"
+        ])
+    );
+    p.ok(&[
+        "convert",
+        "results/duhamel/sim_hammer_tip_csv.parquet",
+        "converted.csv",
+    ]);
+    p.edit_config("[duhamel]", "[duhamel]\nhistory_csv = true");
+    p.ok(&["run", "duhamel"]);
+    assert_eq!(
+        p.read("converted.csv"),
+        p.read("results/duhamel/sim_hammer_tip_csv.csv"),
+        "the CSV convert writes is the one the stage writes"
+    );
+    let r = p.run(&[
+        "convert",
+        "results/duhamel/sim_hammer_tip_csv.parquet",
+        "x.mcap",
+    ]);
+    assert_eq!(r.status, 1);
+    assert!(r.stderr.contains("converts to .csv only"), "{}", r.stderr);
+}
+
+#[test]
 fn records_longer_than_the_limit_publish_their_histories_in_parquet_only() {
     let p = Project::new();
     with_hammer_record(&p);
     // The test's record has 200 samples, the shipped ones 12,800.
-    p.edit_config("[duhamel]", "[duhamel]\ncsv_mcap_max_samples = 1000");
+    p.edit_config(
+        "[duhamel]",
+        "[duhamel]\ncsv_mcap_max_samples = 1000\nhistory_csv = true",
+    );
     p.ok(&["run", "duhamel"]);
     let sims = p.read("results/duhamel/simulations.json");
     let short = entry(&sims, "hammer/tip.csv");
@@ -436,10 +475,10 @@ fn records_longer_than_the_limit_publish_their_histories_in_parquet_only() {
         short["history_files"],
         serde_json::json!([
             "sim_hammer_tip_csv.parquet",
-            "sim_hammer_tip_csv.csv",
-            "sim_hammer_tip_csv.mcap",
             "modes_hammer_tip_csv.parquet",
-            "modes_hammer_tip_csv.csv"
+            "sim_hammer_tip_csv.csv",
+            "modes_hammer_tip_csv.csv",
+            "sim_hammer_tip_csv.mcap"
         ])
     );
     assert_eq!(

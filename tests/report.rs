@@ -146,8 +146,8 @@ fn the_browser_check_catches_a_broken_figure_and_a_console_error() {
     let good = p.read("results/report/index.html");
     let bad = good
         .replacen(
-            "src=\"data:image/svg+xml;base64,",
-            "src=\"data:image/svg+xml;base64,AAAA",
+            "src=\"data:image/svg+xml,<svg",
+            "src=\"data:image/svg+xml,<svgbroken",
             1,
         )
         .replacen("<script>", "<script>console.error('deliberate');\n", 1);

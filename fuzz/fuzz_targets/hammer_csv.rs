@@ -1,6 +1,6 @@
 //! The hammer-record CSV reader on arbitrary bytes.
 #![no_main]
-use stages::hammer::{HammerConfig, ResponseColumn, read_csv};
+use stages::formats::hammer::{HammerConfig, ResponseColumn, read_csv};
 
 libfuzzer_sys::fuzz_target!(|data: &[u8]| {
     let cfg = HammerConfig {

@@ -1,6 +1,6 @@
 //! The hammer-record MCAP reader on arbitrary bytes.
 #![no_main]
-use stages::hammer::{HammerConfig, ResponseColumn, read_mcap};
+use stages::formats::hammer::{HammerConfig, ResponseColumn, read_mcap};
 
 libfuzzer_sys::fuzz_target!(|data: &[u8]| {
     let cfg = HammerConfig {

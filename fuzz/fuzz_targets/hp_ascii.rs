@@ -2,7 +2,7 @@
 //! abscissas) on arbitrary bytes: the first byte says where the `.TXT`
 //! ends and the `.X` begins.
 #![no_main]
-use stages::response::{RealTrace, ResponseConfig, Role, read};
+use stages::formats::response::{RealTrace, ResponseConfig, Role, read};
 
 libfuzzer_sys::fuzz_target!(|data: &[u8]| {
     let Some((&split, rest)) = data.split_first() else {

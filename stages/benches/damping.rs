@@ -5,12 +5,12 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use faer::c64;
-use stages::damping::{self, DampingConfig, LoopModel, Objective, Params};
+use stages::beam::fem::{self, BeamConfig};
+use stages::beam::modal::{self, ModalConfig};
+use stages::beam::piezo::PiezoConfig;
 use stages::dynamics::{Mode, SensorChain};
-use stages::fem::{self, BeamConfig};
-use stages::modal::{self, ModalConfig};
-use stages::piezo::PiezoConfig;
-use stages::response::{FrequencyResponse, Role};
+use stages::fitting::damping::{self, DampingConfig, LoopModel, Objective, Params};
+use stages::formats::response::{FrequencyResponse, Role};
 use std::hint::black_box;
 
 fn model() -> LoopModel {
@@ -78,13 +78,21 @@ fn benches(c: &mut Criterion) {
         .collect();
     let weights: Vec<f64> = (0..21).map(|i| 1.0 / (1 + i) as f64).collect();
     g.bench_function("superposed_21_modes_1m_samples", |b| {
-        b.iter(|| stages::duhamel::superposed_response(&modes, &weights, 4e-5, black_box(&force)))
+        b.iter(|| {
+            stages::dynamics::duhamel::superposed_response(
+                &modes,
+                &weights,
+                4e-5,
+                black_box(&force),
+            )
+        })
     });
     g.bench_function("per_mode_histories_21_modes_1m_samples", |b| {
         b.iter(|| {
             let mut tip = 0.0;
             for mode in &modes {
-                let (x, _) = stages::duhamel::modal_response(*mode, 4e-5, black_box(&force));
+                let (x, _) =
+                    stages::dynamics::duhamel::modal_response(*mode, 4e-5, black_box(&force));
                 tip += x[x.len() - 1];
             }
             tip

@@ -6,16 +6,16 @@
 //! γ with the default `[dynamic]` settings (goal: under 1 s at 120; the
 //! static design is the reference measured in the same run), and the
 //! placement sweep (1000 positions × 5 modes, goal: under 100 ms). The
-//! cases are `stages::hinf::cases`, the ones `pipeline bench` times.
+//! cases are `stages::control::hinf::cases`, the ones `pipeline bench` times.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use stages::fem::{self, BeamConfig};
-use stages::hinf::cases::{DAMPING, DesignCase, NormCase, TABLE_III_ELEMENTS};
-use stages::hinf::dynamic::DynamicConfig;
-use stages::hinf::{self, norm};
-use stages::modal::{self, ModalConfig};
-use stages::piezo::PiezoConfig;
-use stages::placement::{self, PlacementConfig};
+use stages::beam::fem::{self, BeamConfig};
+use stages::beam::modal::{self, ModalConfig};
+use stages::beam::piezo::PiezoConfig;
+use stages::control::hinf::cases::{DAMPING, DesignCase, NormCase, TABLE_III_ELEMENTS};
+use stages::control::hinf::dynamic::DynamicConfig;
+use stages::control::hinf::{self, norm};
+use stages::control::placement::{self, PlacementConfig};
 use std::hint::black_box;
 
 fn benches(c: &mut Criterion) {

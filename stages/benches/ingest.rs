@@ -4,7 +4,7 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use polars::prelude::*;
-use stages::hammer::{HammerConfig, Measures, ResponseColumn, read_csv};
+use stages::formats::hammer::{HammerConfig, Measures, ResponseColumn, read_csv};
 use std::hint::black_box;
 use std::io::Cursor;
 

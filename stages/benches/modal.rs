@@ -6,8 +6,8 @@
 //! the lowest are recomputed by the banded solver.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use stages::fem::{self, BeamConfig};
-use stages::modal::{self, ModalConfig, Solver};
+use stages::beam::fem::{self, BeamConfig};
+use stages::beam::modal::{self, ModalConfig, Solver};
 use std::hint::black_box;
 
 fn benches(c: &mut Criterion) {

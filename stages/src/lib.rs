@@ -1,13 +1,18 @@
-//! The science of the beam pipeline: one module per stage, pure functions
-//! from typed inputs and a config slice to typed outputs.
+//! The science of the beam pipeline: pure functions from typed inputs and
+//! a config slice to typed outputs, grouped by concern so the tree reads as
+//! the design: [`formats`] (the lab's files), [`beam`] (model, modes,
+//! piezo forcing), [`dynamics`] (damping, sensor chain, hammer simulation),
+//! [`fitting`] (damping fit, validation), [`control`] (H∞ bound, gains,
+//! norms, dynamic controller, placement), [`output`] (tables, figures,
+//! report) and [`lab`] (the virtual lab).
 //!
 //! Nothing here opens a file, reads the clock or prints: the engine (the
 //! `pipeline` crate) owns all I/O, caching and scheduling, which is what lets
 //! it cache, parallelise and test every stage the same way.
 //!
 //! ```
-//! use stages::fem::{self, BeamConfig, Support};
-//! use stages::modal::{self, ModalConfig};
+//! use stages::beam::fem::{self, BeamConfig, Support};
+//! use stages::beam::modal::{self, ModalConfig};
 //!
 //! let beam = BeamConfig { elements: 20, root: Support::Clamped, ..BeamConfig::paper(20) };
 //! let model = fem::run(&beam)?;
@@ -20,35 +25,15 @@
 // chains would hide the indices the comments and papers refer to.
 #![allow(clippy::needless_range_loop)]
 
-pub mod analytic;
-pub mod assignment;
-pub mod banded;
-pub mod bspline;
-pub mod csv;
-pub mod damping;
-pub mod duhamel;
+pub mod beam;
+pub mod control;
 pub mod dynamics;
 mod error;
-pub mod export;
-pub mod fem;
-pub mod figure;
-pub mod hammer;
-pub mod hinf;
-pub mod modal;
-pub mod piezo;
-pub mod placement;
-pub mod random;
-pub mod report;
-pub mod response;
-pub mod riccati;
-pub mod sdf;
-mod serde_mat;
-pub mod subspace;
-pub mod table;
+pub mod fitting;
+pub mod formats;
+pub mod lab;
+pub mod output;
 #[cfg(test)]
 mod testing;
-pub mod uff;
-pub mod validate;
-pub mod virtual_lab;
 
 pub use error::{Error, Result};

@@ -1,7 +1,7 @@
 //! Fixtures the unit tests of several modules share.
 
+use crate::control::hinf::ModalLoop;
 use crate::dynamics::Mode;
-use crate::hinf::ModalLoop;
 use faer::Mat;
 use std::f64::consts::PI;
 

@@ -135,26 +135,6 @@ pub fn computed(stdout: &str) -> Vec<String> {
         .collect()
 }
 
-/// Replaces timings in CLI output, for snapshots.
-pub fn without_timings(s: &str) -> String {
-    let mut out = String::new();
-    for line in s.lines() {
-        let mut words: Vec<String> = Vec::new();
-        let mut it = line.split(' ').peekable();
-        while let Some(w) = it.next() {
-            if w.parse::<f64>().is_ok() && matches!(it.peek(), Some(&"ms") | Some(&"s")) {
-                it.next();
-                words.push("[time]".into());
-            } else {
-                words.push(w.to_owned());
-            }
-        }
-        out.push_str(&words.join(" "));
-        out.push('\n');
-    }
-    out
-}
-
 /// Every stage in declaration order: the order `run all` reports them in.
 pub fn stages() -> Vec<&'static str> {
     pipeline::registry::STAGES.iter().map(|s| s.name).collect()

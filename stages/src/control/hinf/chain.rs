@@ -1,0 +1,304 @@
+//! The designed gain on the rig: the loop closed through the real sensor
+//! chain (§9) instead of the ideal differentiator the design assumed.
+//!
+//! The chain is `k·s/(1 + s/ω_c)` times a Butterworth anti-alias filter;
+//! the design took `k·s`. What is left over, `F(s) = 1/(1 + s/ω_c) ·
+//! B(s)`, is a lag that makes the loop no longer externally symmetric, so
+//! the bound guarantees nothing: the closed loop through `F` is checked for
+//! stability, its true norm certified, and the gain margin (how far `G` can
+//! be scaled before the loop goes unstable) reported, so a user sees before
+//! the experiment whether the gain is safe. The certificates are
+//! [`super::feedback`]'s, on the full model, `O(modes)` per frequency
+//! interval; `hinf::dense` (tests only) is the dense arbiter they are
+//! checked against.
+
+use super::ModalLoop;
+use super::feedback::{Feedback, LoopThrough};
+use super::norm::{self, Norm};
+use crate::dynamics::SensorChain;
+use crate::error::Result;
+use faer::{Mat, MatRef, c64};
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+
+/// The chain's lag as an all-pole function `F(s) = Πⱼ (−qⱼ)/(s − qⱼ)`
+/// (`F(0) = 1`): the differentiator's corner `−ω_c` and the Butterworth
+/// filter's poles `ω_b·exp(jπ(2k + n − 1)/(2n))`. No poles: `F = 1`, the
+/// ideal differentiator the design assumed.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Lag {
+    poles: Vec<c64>,
+}
+
+impl Lag {
+    /// The chain's lag; `None` when it has neither a corner nor a filter.
+    pub fn of(chain: &SensorChain) -> Option<Lag> {
+        let mut poles = Vec::new();
+        if let Some(d) = chain.differentiator {
+            poles.push(c64::new(-2.0 * PI * d.corner_hz, 0.0));
+        }
+        if let Some(f) = chain.anti_alias {
+            let (wb, n) = (2.0 * PI * f.cutoff_hz, f.order as f64);
+            poles.extend(
+                (1..=f.order).map(|k| c64::cis(PI * (2.0 * k as f64 + n - 1.0) / (2.0 * n)) * wb),
+            );
+        }
+        (!poles.is_empty()).then_some(Lag { poles })
+    }
+
+    /// `F = 1`.
+    pub fn none() -> Lag {
+        Lag::default()
+    }
+
+    pub fn poles(&self) -> &[c64] {
+        &self.poles
+    }
+
+    /// `F(s)`: the chain over its ideal differentiator.
+    pub fn value(&self, s: c64) -> c64 {
+        self.poles.iter().map(|&q| -q / (s - q)).product()
+    }
+
+    /// `F(s)` and `F'(s) = −F(s)·Σⱼ 1/(s − qⱼ)`.
+    pub fn value_and_derivative(&self, s: c64) -> (c64, c64) {
+        let f = self.value(s);
+        let log: c64 = self.poles.iter().map(|&q| (s - q).inv()).sum();
+        (f, -f * log)
+    }
+
+    /// `sup|F⁽ᵏ⁾|` on `j[lo, hi]`, `k = 0, 1, 2`, from each pole's
+    /// distance `dⱼ` to the segment: `|F| ≤ Π|qⱼ|/dⱼ`, `|F'| ≤ |F|·Σ1/dⱼ`,
+    /// `|F''| ≤ |F|·((Σ1/dⱼ)² + Σ1/dⱼ²)`.
+    pub fn bounds(&self, lo: f64, hi: f64) -> [f64; 3] {
+        let (mut f, mut s1, mut s2) = (1.0, 0.0, 0.0);
+        for &q in &self.poles {
+            let d = norm::distance_to_axis_segment(q, lo, hi);
+            f *= q.norm() / d;
+            s1 += 1.0 / d;
+            s2 += 1.0 / (d * d);
+        }
+        [f, f * s1, f * (s1 * s1 + s2)]
+    }
+
+    /// `maxⱼ |qⱼ|` (0 without poles).
+    pub fn largest_pole(&self) -> f64 {
+        norm::largest_modulus(&self.poles)
+    }
+}
+
+/// A design through the real chain (or any lag).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ChainCheck {
+    pub stable: bool,
+    /// Closed-loop poles in the right half plane, counted by the argument
+    /// principle ([`super::feedback`]).
+    pub unstable_poles: usize,
+    /// The true norm through the chain, where stable.
+    pub true_norm: Option<Norm>,
+    /// The factor on the feedback's output at which the loop through the
+    /// chain goes unstable; none if it stays stable up to `MARGIN_SEARCH`.
+    pub gain_margin: Option<f64>,
+}
+
+/// How far the gain margin is searched.
+pub const MARGIN_SEARCH: f64 = 1000.0;
+
+/// The factor on a controller's output at which its loop goes unstable:
+/// bracketed, then bisected to 1e-4 relative (stable at `lo`, unstable at
+/// `hi`); none when it stays stable up to [`MARGIN_SEARCH`].
+pub fn margin(stable: bool, unstable_at: impl Fn(f64) -> Result<bool>) -> Result<Option<f64>> {
+    let bisect = |mut lo: f64, mut hi: f64| -> Result<f64> {
+        while hi - lo > 1e-4 * hi {
+            let mid = 0.5 * (lo + hi);
+            if unstable_at(mid)? {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        Ok(hi)
+    };
+    if !stable {
+        return Ok(Some(bisect(0.0, 1.0)?));
+    }
+    let mut hi = 2.0;
+    while hi <= MARGIN_SEARCH && !unstable_at(hi)? {
+        hi *= 2.0;
+    }
+    if hi > MARGIN_SEARCH {
+        Ok(None)
+    } else {
+        Ok(Some(bisect(hi / 2.0, hi)?))
+    }
+}
+
+/// Stability, true norm and gain margin of `l` behind `lag`, closed by
+/// `feedback`, on the full model.
+pub fn check(l: &ModalLoop, feedback: Feedback<'_>, lag: &Lag) -> Result<ChainCheck> {
+    let closed = LoopThrough::new(l, lag, feedback)?;
+    let unstable_poles = closed.unstable_poles()?;
+    let stable = unstable_poles == 0;
+    let true_norm = if stable { Some(closed.norm()?) } else { None };
+    let none = match feedback {
+        Feedback::Gain(g) => (0..g.nrows()).all(|i| (0..g.ncols()).all(|j| g[(i, j)] == 0.0)),
+        Feedback::Controller(_) => false,
+    };
+    let gain_margin = if none {
+        None
+    } else {
+        margin(stable, |k| Ok(closed.scaled(k).unstable_poles()? > 0))?
+    };
+    Ok(ChainCheck {
+        stable,
+        unstable_poles,
+        true_norm,
+        gain_margin,
+    })
+}
+
+/// The closed loop through the lag at `jω`, by the low-rank formula
+/// `(I + T F G)⁻¹ T F`.
+pub fn closed_loop_through(
+    l: &ModalLoop,
+    gain: MatRef<'_, f64>,
+    lag: &Lag,
+    omega: f64,
+) -> Mat<c64> {
+    closed_loop_through_at(l, gain, lag, c64::new(0.0, omega))
+}
+
+/// The same anywhere in the plane (an exponential window moves a
+/// measurement to `s = jω + 1/τ`).
+pub fn closed_loop_through_at(l: &ModalLoop, gain: MatRef<'_, f64>, lag: &Lag, s: c64) -> Mat<c64> {
+    let f = lag.value(s);
+    let t = l.open_loop_at(s);
+    let p = l.pairs();
+    let tf = Mat::from_fn(p, p, |a, b| t[(a, b)] * f);
+    let g = Mat::from_fn(p, p, |a, b| c64::new(gain[(a, b)], 0.0));
+    let mut lhs = &tf * &g;
+    for a in 0..p {
+        lhs[(a, a)] += 1.0;
+    }
+    use faer::linalg::solvers::Solve;
+    lhs.partial_piv_lu().solve(&tf)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::hinf::dense;
+    use crate::dynamics::{Butterworth, Differentiator};
+
+    fn chain() -> SensorChain {
+        SensorChain {
+            differentiator: Some(Differentiator {
+                gain_s: 0.01,
+                corner_hz: 16_000.0,
+            }),
+            anti_alias: Some(Butterworth {
+                order: 5,
+                cutoff_hz: 5000.0,
+            }),
+        }
+    }
+
+    fn siso_transfer(f: &dense::Siso, omega: f64) -> c64 {
+        let a = f.a.clone();
+        let b = Mat::from_fn(f.b.len(), 1, |i, _| f.b[i]);
+        let c = Mat::from_fn(1, f.c.len(), |_, j| f.c[j]);
+        dense::transfer(&a, &b, &c, omega)[(0, 0)]
+    }
+
+    #[test]
+    fn the_all_pole_lag_is_the_chain_over_its_differentiator() {
+        let lag = Lag::of(&chain()).unwrap();
+        let f = dense::realization(&chain()).unwrap();
+        assert_eq!(lag.poles().len(), 1 + 5);
+        for hz in [10.0, 1000.0, 5000.0, 20_000.0] {
+            let w = 2.0 * PI * hz;
+            // k·s/(1 + s/ω_c)·B(s) over the ideal k·s.
+            let s = c64::new(0.0, w);
+            let want = chain().response(s) / (s * 0.01);
+            let (got, slope) = lag.value_and_derivative(c64::new(0.0, w));
+            assert!(
+                (got - want).norm() <= 1e-13 * want.norm(),
+                "{hz} Hz: {got} vs {want}"
+            );
+            let dense = siso_transfer(&f, w);
+            assert!(
+                (dense - want).norm() <= 1e-12 * want.norm(),
+                "{hz} Hz: {dense}"
+            );
+            // The derivative against a central difference (error O(δ²)).
+            let d = 1e-4 * w;
+            let (up, _) = lag.value_and_derivative(c64::new(0.0, w + d));
+            let (down, _) = lag.value_and_derivative(c64::new(0.0, w - d));
+            let numeric = (up - down) / c64::new(0.0, 2.0 * d);
+            assert!((numeric - slope).norm() <= 1e-6 * slope.norm(), "{hz} Hz");
+        }
+        assert!(Lag::of(&SensorChain::default()).is_none());
+    }
+
+    #[test]
+    fn the_lag_bounds_hold_on_every_interval() {
+        let lag = Lag::of(&chain()).unwrap();
+        for (lo, hi) in [(0.0, 100.0), (2e4, 4e4), (3e4, 3.2e4), (1e5, 1e7)] {
+            let [f0, f1, f2] = lag.bounds(lo, hi);
+            for k in 0..=50 {
+                let w = lo + (hi - lo) * k as f64 / 50.0;
+                let s = c64::new(0.0, w);
+                let (f, df) = lag.value_and_derivative(s);
+                let h = 1e-4 * (hi - lo) / 50.0;
+                let (_, up) = lag.value_and_derivative(s + c64::new(0.0, h));
+                let (_, down) = lag.value_and_derivative(s - c64::new(0.0, h));
+                let ddf = ((up - down) / c64::new(0.0, 2.0 * h)).norm();
+                assert!(f.norm() <= f0 && df.norm() <= f1 && ddf <= f2 * (1.0 + 1e-6));
+            }
+        }
+    }
+
+    fn loop_() -> ModalLoop {
+        crate::testing::six_mode_loop(30.0)
+    }
+
+    #[test]
+    fn the_response_through_the_lag_is_the_dense_realization() {
+        let l = loop_();
+        let f = dense::realization(&chain()).unwrap();
+        let lag = Lag::of(&chain()).unwrap();
+        let g = Mat::from_fn(1, 1, |_, _| 0.05);
+        let (a, b, c) = dense::through_lag(&l, g.as_ref(), &f);
+        let closed = LoopThrough::new(&l, &lag, Feedback::Gain(g.as_ref())).unwrap();
+        for hz in [12.0, 48.0, 300.0, 3000.0] {
+            let w = 2.0 * PI * hz;
+            let full = dense::transfer(&a, &b, &c, w)[(0, 0)];
+            let low = closed_loop_through(&l, g.as_ref(), &lag, w)[(0, 0)];
+            let certified = closed.response(w)[(0, 0)];
+            assert!(
+                (full - low).norm() <= 1e-9 * low.norm(),
+                "{hz} Hz: {full} vs {low}"
+            );
+            assert!(
+                (certified - low).norm() <= 1e-12 * low.norm(),
+                "{hz} Hz: {certified}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_gain_too_large_for_the_lag_is_found_unstable_with_its_margin() {
+        let l = loop_();
+        let lag = Lag::of(&chain()).unwrap();
+        let gain = |k: f64| Mat::from_fn(1, 1, |_, _| k);
+        let small = check(&l, Feedback::Gain(gain(0.01).as_ref()), &lag).unwrap();
+        assert!(small.stable && small.true_norm.is_some());
+        let k = small.gain_margin.expect("a lag limits the gain");
+        assert!(k > 1.0);
+        // At the margin the loop is on the edge; above it, unstable.
+        let over = check(&l, Feedback::Gain(gain(0.01 * k * 1.01).as_ref()), &lag).unwrap();
+        assert!(!over.stable && over.true_norm.is_none() && over.unstable_poles > 0);
+        let under = check(&l, Feedback::Gain(gain(0.01 * k * 0.99).as_ref()), &lag).unwrap();
+        assert!(under.stable);
+    }
+}

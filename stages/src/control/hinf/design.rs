@@ -1,0 +1,380 @@
+//! The `gains` stage: the damped loop from the damping fit, its bound and
+//! true norm, and a static gain for each requested `γ`, each certified by
+//! the closed loop's true norm.
+//!
+//! The loop is designed in the units the lab measures it in (sensor volts
+//! through the differentiator per drive volt), as §9 did: the model's
+//! `T(s)` times the fitted instrument gain and the differentiator's gain.
+//! So `γ` values, the gains and the norms are all in those units, and a
+//! gain is what the lab sets on its controller.
+
+use super::norm::{self, Norm};
+use super::{ModalLoop, closed_loop_bound, hinf_bound, static_gain};
+use crate::dynamics::SensorChain;
+use crate::error::{Error, Result};
+use crate::fitting::damping::Params;
+use crate::output::table::{Table, Values};
+use faer::Mat;
+use serde::{Deserialize, Serialize};
+
+/// The `[gains]` section.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GainsConfig {
+    /// Closed-loop bounds `γ`, in loop units.
+    #[serde(default = "default_gammas")]
+    pub gammas: Vec<f64>,
+    /// Closed-loop bounds as reductions of the open loop's true norm:
+    /// 0.2 asks for `γ = 0.8·‖T‖∞` (§9.1).
+    #[serde(default = "default_reductions")]
+    pub reductions: Vec<f64>,
+    /// Also compute every norm by the reference (Bruinsma–Steinbuch)
+    /// method and fail if the two disagree; by default when the loop has
+    /// at most 200 modes.
+    #[serde(default)]
+    pub verify: Option<bool>,
+}
+
+/// The paper's cases: Figures 8-1..8-3 and Table III.
+fn default_gammas() -> Vec<f64> {
+    vec![10.0, 1.0, 0.1, 1.5]
+}
+fn default_reductions() -> Vec<f64> {
+    vec![0.2]
+}
+
+impl Default for GainsConfig {
+    fn default() -> Self {
+        GainsConfig {
+            gammas: default_gammas(),
+            reductions: default_reductions(),
+            verify: None,
+        }
+    }
+}
+
+/// How a `γ` was asked for.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Request {
+    Gamma(f64),
+    Reduction(f64),
+}
+
+/// One design: the gain for a `γ` and what certifies it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Design {
+    pub request: Request,
+    pub gamma: f64,
+    /// `G`, pairs × pairs, loop units (drive volts per sensor volt).
+    #[serde(with = "crate::output::serde_mat")]
+    pub gain: Mat<f64>,
+    /// False when the open loop already meets `γ` (`γ ≥ γ0`): `G = 0`.
+    pub feedback_needed: bool,
+    /// The closed loop's analytical bound (8.10): `γ`, or `γ0` without feedback.
+    pub bound: f64,
+    /// Its true norm, certified.
+    pub true_norm: Norm,
+    /// The reference method's value, where computed.
+    pub reference_norm: Option<f64>,
+}
+
+/// The result of the `gains` stage.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Gains {
+    /// The damped loop in modal coordinates and loop units.
+    pub loop_: ModalLoop,
+    /// Loop units per model unit: the fitted instrument gain times the
+    /// differentiator's gain.
+    pub loop_scale: f64,
+    /// `γ0 = λmax(B0ᵀ D⁻¹ B0)`, the open loop's bound.
+    pub open_loop_bound: f64,
+    pub open_loop_norm: Norm,
+    pub open_loop_reference: Option<f64>,
+    pub designs: Vec<Design>,
+}
+
+/// The damped loop of the fit in loop units: the fitted modes, and the
+/// modal inputs `Xᵀ B0` of every pair scaled by `√(loop scale)` (the loop
+/// is quadratic in them).
+pub fn fitted_loop(
+    omega: &[f64],
+    modal_input: &Mat<f64>,
+    fit: &Params,
+    chain: &SensorChain,
+) -> Result<(ModalLoop, f64)> {
+    let k = chain.differentiator.map_or(1.0, |d| d.gain_s);
+    let scale = fit.gain * k;
+    if !(scale.is_finite() && scale > 0.0) {
+        return Err(Error::numerical(
+            "the loop's units",
+            format!(
+                "fitted gain {} × differentiator gain {k}: expected a positive scale",
+                fit.gain
+            ),
+        ));
+    }
+    let root = scale.sqrt();
+    let input = Mat::from_fn(modal_input.nrows(), modal_input.ncols(), |i, j| {
+        root * modal_input[(i, j)]
+    });
+    Ok((ModalLoop::new(fit.fitted_modes(omega), input)?, scale))
+}
+
+/// The paper's loop on a bare beam of `beam` with stated Rayleigh damping
+/// and the first pair of `piezo`, in model units (every mode of the mesh):
+/// the case Tables II and III time.
+pub fn nominal_loop(
+    beam: &crate::beam::fem::BeamConfig,
+    piezo: &crate::beam::piezo::PiezoConfig,
+    damping: &crate::dynamics::RayleighDamping,
+) -> Result<ModalLoop> {
+    damping.validate("damping")?;
+    let model = crate::beam::fem::run(beam)?;
+    let modes = crate::beam::modal::run(&model, &crate::beam::modal::ModalConfig::default())?;
+    let (omega, input) = crate::beam::piezo::loop_modes(&model, &modes, piezo, false)?;
+    let modes = omega
+        .iter()
+        .map(|&w| crate::dynamics::Mode {
+            omega: w,
+            zeta: damping.ratio(w),
+        })
+        .collect();
+    ModalLoop::new(modes, input)
+}
+
+impl GainsConfig {
+    /// Checks every requested bound and reduction.
+    pub fn validate(&self) -> Result<()> {
+        requests(self).map(|_| ())
+    }
+}
+
+/// Checks the config's lists before any work.
+fn requests(cfg: &GainsConfig) -> Result<Vec<Request>> {
+    if cfg.gammas.is_empty() && cfg.reductions.is_empty() {
+        return Err(Error::invalid(
+            "gains.gammas",
+            "an empty list (and no gains.reductions)",
+            "at least one closed-loop bound γ to design for",
+        ));
+    }
+    for (i, &g) in cfg.gammas.iter().enumerate() {
+        if !(g.is_finite() && g > 0.0) {
+            return Err(Error::invalid(
+                &format!("gains.gammas[{i}]"),
+                g,
+                "a bound γ > 0",
+            ));
+        }
+    }
+    for (i, &r) in cfg.reductions.iter().enumerate() {
+        if !(r.is_finite() && r > 0.0 && r < 1.0) {
+            return Err(Error::invalid(
+                &format!("gains.reductions[{i}]"),
+                r,
+                "a fraction of the open-loop norm between 0 and 1 (0.2 for 20 %)",
+            ));
+        }
+    }
+    Ok(cfg
+        .gammas
+        .iter()
+        .map(|&g| Request::Gamma(g))
+        .chain(cfg.reductions.iter().map(|&r| Request::Reduction(r)))
+        .collect())
+}
+
+/// The true norm of `l` under `gain` by the fast method, and by the
+/// reference when `verify`; a disagreement beyond 1e-6 is an error.
+fn certified_norm(l: &ModalLoop, gain: &Mat<f64>, verify: bool) -> Result<(Norm, Option<f64>)> {
+    let fast = norm::fast_norm(l, gain.as_ref())?;
+    if !verify {
+        return Ok((fast, None));
+    }
+    let (a, b, c) = norm::first_order(l, gain.as_ref());
+    let reference = norm::reference_norm(a.as_ref(), b.as_ref(), c.as_ref())?;
+    if (fast.value / reference.value - 1.0).abs() > 1e-6 {
+        return Err(Error::numerical(
+            "the H∞ norm",
+            format!(
+                "the fast method gives {} at {} rad/s, the reference {} at {} rad/s",
+                fast.value, fast.peak_rad_s, reference.value, reference.peak_rad_s
+            ),
+        ));
+    }
+    Ok((fast, Some(reference.value)))
+}
+
+/// Runs the `gains` stage on the fitted loop.
+pub fn design(l: ModalLoop, loop_scale: f64, cfg: &GainsConfig) -> Result<Gains> {
+    let requests = requests(cfg)?;
+    let verify = cfg.verify.unwrap_or(l.modes.len() <= 200);
+    let p = l.pairs();
+    let s = l.bound_matrix()?;
+    let gamma0 = hinf_bound(s.as_ref())?;
+    let (open, open_ref) = certified_norm(&l, &Mat::zeros(p, p), verify)?;
+    let d = l.damping();
+    let designs = requests
+        .iter()
+        .map(|&request| {
+            let gamma = match request {
+                Request::Gamma(g) => g,
+                Request::Reduction(r) => (1.0 - r) * open.value,
+            };
+            let gain = static_gain(d.as_ref(), l.input.as_ref(), gamma)?;
+            let feedback_needed = (0..p).any(|a| (0..p).any(|b| gain[(a, b)] != 0.0));
+            let bound = closed_loop_bound(d.as_ref(), l.input.as_ref(), gain.as_ref())?;
+            let (true_norm, reference_norm) = certified_norm(&l, &gain, verify)?;
+            if true_norm.value > bound * (1.0 + 1e-9) {
+                return Err(Error::numerical(
+                    "the H∞ bound",
+                    format!(
+                        "the closed loop's true norm {} exceeds its bound {bound} for γ = {gamma}: \
+                         the loop is not externally symmetric",
+                        true_norm.value
+                    ),
+                ));
+            }
+            Ok(Design {
+                request,
+                gamma,
+                gain,
+                feedback_needed,
+                bound,
+                true_norm,
+                reference_norm,
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok(Gains {
+        loop_: l,
+        loop_scale,
+        open_loop_bound: gamma0,
+        open_loop_norm: open,
+        open_loop_reference: open_ref,
+        designs,
+    })
+}
+
+/// One row per design, the columns users take elsewhere.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GainRow {
+    pub gamma: f64,
+    /// The gain for one pair; for several, the largest eigenvalue of `G`
+    /// (the matrix is in `gains.json`).
+    pub gain: f64,
+    pub bound: f64,
+    pub true_norm: f64,
+    pub peak_rad_s: f64,
+}
+
+impl Gains {
+    pub fn rows(&self) -> Vec<GainRow> {
+        self.designs
+            .iter()
+            .map(|d| GainRow {
+                gamma: d.gamma,
+                gain: if d.gain.nrows() == 1 {
+                    d.gain[(0, 0)]
+                } else {
+                    d.gain
+                        .self_adjoint_eigenvalues(faer::Side::Lower)
+                        .ok()
+                        .and_then(|v| v.last().copied())
+                        .unwrap_or(f64::NAN)
+                },
+                bound: d.bound,
+                true_norm: d.true_norm.value,
+                peak_rad_s: d.true_norm.peak_rad_s,
+            })
+            .collect()
+    }
+
+    /// `gains.csv`: `gamma,gain,bound,true_norm,peak_rad_s`.
+    pub fn table(&self) -> Table {
+        let rows = self.rows();
+        let col = |f: fn(&GainRow) -> f64| Values::F64(rows.iter().map(f).collect());
+        Table::new("gains")
+            .with("gamma", None, col(|r| r.gamma))
+            .with("gain", None, col(|r| r.gain))
+            .with("bound", None, col(|r| r.bound))
+            .with("true_norm", None, col(|r| r.true_norm))
+            .with("peak_rad_s", Some("rad/s"), col(|r| r.peak_rad_s))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dynamics::Mode;
+
+    fn loop_() -> ModalLoop {
+        let modes = (1..=9)
+            .map(|i| Mode {
+                omega: 72.0 * (i * i) as f64,
+                zeta: 0.01,
+            })
+            .collect();
+        ModalLoop::new(
+            modes,
+            Mat::from_fn(9, 1, |i, _| 0.2 * (1.0 + i as f64).sqrt()),
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn each_design_meets_its_bound_and_the_open_loop_needs_none_above_gamma0() {
+        let g = design(
+            loop_(),
+            1.0,
+            &GainsConfig {
+                gammas: vec![1e6, 0.05, 0.005],
+                reductions: vec![0.2],
+                verify: Some(true),
+            },
+        )
+        .unwrap();
+        assert!(g.open_loop_norm.value <= g.open_loop_bound);
+        let first = &g.designs[0];
+        assert!(!first.feedback_needed && first.gain[(0, 0)] == 0.0);
+        assert!((first.bound / g.open_loop_bound - 1.0).abs() < 1e-12);
+        for d in &g.designs[1..] {
+            assert!(d.feedback_needed);
+            assert!((d.bound / d.gamma - 1.0).abs() < 1e-11);
+            assert!(d.true_norm.value <= d.gamma);
+            let r = d.reference_norm.unwrap();
+            assert!((d.true_norm.value / r - 1.0).abs() < 1e-6);
+        }
+        let twenty = g.designs.last().unwrap();
+        assert!((twenty.gamma / g.open_loop_norm.value - 0.8).abs() < 1e-15);
+        assert_eq!(g.table().height(), 4);
+    }
+
+    #[test]
+    fn bad_lists_are_refused_by_key() {
+        let e = |cfg: GainsConfig| design(loop_(), 1.0, &cfg).unwrap_err().to_string();
+        assert!(
+            e(GainsConfig {
+                gammas: vec![],
+                reductions: vec![],
+                verify: None
+            })
+            .contains("gains.gammas")
+        );
+        assert!(
+            e(GainsConfig {
+                gammas: vec![1.0, -2.0],
+                ..GainsConfig::default()
+            })
+            .contains("gains.gammas[1]")
+        );
+        assert!(
+            e(GainsConfig {
+                reductions: vec![1.5],
+                ..GainsConfig::default()
+            })
+            .contains("gains.reductions[0]")
+        );
+    }
+}

@@ -1,0 +1,993 @@
+//! The dynamic comparison controller of §8.3: the standard two-Riccati
+//! output-feedback H∞ synthesis (Glover–Doyle 1988; Doyle, Glover,
+//! Khargonekar, Francis, IEEE TAC 34, 1989) for this generalized plant, in
+//! the loop's balanced modal states:
+//!
+//! ```text
+//! ẋ = A x + B w₁ + B u          (disturbance at the actuator)
+//! z = [C x; ρ u]                (the differentiated sensor, control effort)
+//! y = C x + ε w₂                (the sensor signal with noise)
+//! ```
+//!
+//! with `C = Bᵀ` on the velocities. Scaling `u` by `ρ` and `y` by `ε`
+//! makes `D₁₂ = [0; I]` and `D₂₁ = [0, I]`, and `D₁₂ᵀC₁ = 0`, `B₁D₂₁ᵀ = 0`
+//! hold, so the DGKF formulas apply as printed: for a `γ`, the stabilizing
+//! `X ⪰ 0` of `AᵀX + XA − X(B̃₂B̃₂ᵀ − B₁B₁ᵀ/γ²)X + C₁ᵀC₁ = 0`, the
+//! stabilizing `Y ⪰ 0` of its dual, and `ρ(XY) < γ²` give the central
+//! controller ([`synthesize`]), and [`optimal`] bisects for the smallest
+//! feasible γ.
+//!
+//! Why this works where general-purpose tools stall on the FEM model (the
+//! issue measured python-control/SLICOT failing its rank tests or running
+//! for minutes at 60 elements):
+//!
+//! - **Scaling.** The states are balanced modal coordinates `(Ωq, q̇)`, so
+//!   `A`'s entries are O(ω), not O(ω²), and the weights ρ and ε are given
+//!   relative to the open loop's norm, which makes the problem free of the
+//!   loop's units.
+//! - **Modal truncation with a stated error bound.** The design model keeps
+//!   the lowest modes ([`truncate`]). The dropped part `G − G_r` is itself
+//!   a collocated modal loop, so its H∞ norm is certified by the fast norm
+//!   and stated. The small-gain theorem then says the dropped modes cannot
+//!   destabilise the loop when `‖K(I − G_r K)⁻¹‖∞ ‖G − G_r‖∞ < 1`
+//!   ([`DynamicDesign::spillover`]). Whatever that product, every controller
+//!   is closed around the full model and its true norm computed there.
+//! - **Diagnostics.** The rank conditions of the DGKF theorem hold for
+//!   positive ρ, ε whenever each mode is damped or moved by a pair; a kept
+//!   undamped mode the pairs cannot reach is refused by name. Each Riccati
+//!   solution is checked ([`crate::control::riccati`]).
+
+use super::chain::{self, ChainCheck, Lag};
+use super::closed_loop::{ClosedLoopConfig, db, grid, sigma};
+use super::design::{Gains, Request};
+use super::feedback::{Feedback, LoopThrough};
+use super::norm::{self, Norm};
+use super::{ModalLoop, static_gain};
+use crate::control::riccati::care;
+use crate::dynamics::SensorChain;
+use crate::error::{Error, Result};
+use crate::output::figure::{Axis, LineChart, Series};
+use crate::output::table::{Table, Values};
+use faer::linalg::solvers::DenseSolveCore;
+use faer::{Mat, Side, c64};
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+
+/// A controller `ẋ_K = A_K x_K + B_K y`, `u = C_K x_K`, in the plant's
+/// units: `u` adds to the actuator's input, `y` is the sensor signal.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Controller {
+    /// The γ it was synthesized for.
+    pub gamma: f64,
+    #[serde(with = "crate::output::serde_mat")]
+    pub a: Mat<f64>,
+    #[serde(with = "crate::output::serde_mat")]
+    pub b: Mat<f64>,
+    #[serde(with = "crate::output::serde_mat")]
+    pub c: Mat<f64>,
+}
+
+impl Controller {
+    /// `K(jω) = C_K (jωI − A_K)⁻¹ B_K`.
+    pub fn at(&self, omega: f64) -> Mat<c64> {
+        norm::transfer(self.a.as_ref(), self.b.as_ref(), self.c.as_ref(), omega)
+    }
+}
+
+fn stack(blocks: &[&[&Mat<f64>]]) -> Mat<f64> {
+    let rows: Vec<usize> = blocks.iter().map(|r| r[0].nrows()).collect();
+    let cols: Vec<usize> = blocks[0].iter().map(|b| b.ncols()).collect();
+    let (n, m) = (rows.iter().sum(), cols.iter().sum());
+    let mut out = Mat::zeros(n, m);
+    let mut r0 = 0;
+    for (bi, row) in blocks.iter().enumerate() {
+        let mut c0 = 0;
+        for (bj, b) in row.iter().enumerate() {
+            for i in 0..rows[bi] {
+                for j in 0..cols[bj] {
+                    out[(r0 + i, c0 + j)] = b[(i, j)];
+                }
+            }
+            c0 += cols[bj];
+        }
+        r0 += rows[bi];
+    }
+    out
+}
+
+/// The central controller for `gamma`, or an error saying which condition
+/// fails (then `gamma` is below what this plant allows).
+pub fn synthesize(l: &ModalLoop, rho: f64, eps: f64, gamma: f64) -> Result<Controller> {
+    for (key, v) in [
+        ("dynamic.rho", rho),
+        ("dynamic.epsilon", eps),
+        ("dynamic.gamma", gamma),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(Error::invalid(key, v, "a positive, finite number"));
+        }
+    }
+    let p = l.pairs();
+    // The DGKF rank conditions on the imaginary axis fail exactly for an
+    // undamped mode that no pair moves or sees (B and C = Bᵀ share rows).
+    if let Some((i, m)) = l
+        .modes
+        .iter()
+        .enumerate()
+        .find(|(i, m)| m.zeta == 0.0 && (0..p).all(|j| l.input[(*i, j)] == 0.0))
+    {
+        return Err(Error::numerical(
+            "the H∞ synthesis",
+            format!(
+                "mode {} ({:.2} Hz) is undamped and the pairs neither move nor see it: \
+                 the plant has an uncontrollable, unobservable pole on the imaginary axis \
+                 (give the modes damping, or leave the mode out of the design model)",
+                i + 1,
+                m.omega / (2.0 * PI)
+            ),
+        ));
+    }
+    let (a, b, c) = norm::first_order(l, l.no_gain().as_ref());
+    let n = a.nrows();
+    let zeros_np = Mat::<f64>::zeros(n, p);
+    let b1 = stack(&[&[&b, &zeros_np]]);
+    let b2 = Mat::from_fn(n, p, |i, j| b[(i, j)] / rho);
+    let c2 = Mat::from_fn(p, n, |i, j| c[(i, j)] / eps);
+    let g2 = 1.0 / (gamma * gamma);
+    let (b1b1, ctc) = (&b1 * b1.transpose(), c.transpose() * &c);
+    let x = care(
+        "the H∞ synthesis's X Riccati equation",
+        a.as_ref(),
+        (&b2 * b2.transpose() - &b1b1 * faer::Scale(g2)).as_ref(),
+        ctc.as_ref(),
+    )?
+    .x;
+    let y = care(
+        "the H∞ synthesis's Y Riccati equation",
+        a.transpose(),
+        (c2.transpose() * &c2 - &ctc * faer::Scale(g2)).as_ref(),
+        b1b1.as_ref(),
+    )?
+    .x;
+    let min_eig = |m: &Mat<f64>, what: &str| -> Result<()> {
+        let ev = m
+            .self_adjoint_eigenvalues(Side::Lower)
+            .map_err(|e| Error::numerical(what, format!("{e:?}")))?;
+        let top = ev.last().copied().unwrap_or(0.0).abs();
+        if ev[0] < -1e-9 * top.max(1e-300) {
+            return Err(Error::numerical(
+                "the H∞ synthesis",
+                format!(
+                    "{what} is not positive semidefinite (eigenvalue {:e}): γ = {gamma} is too small",
+                    ev[0]
+                ),
+            ));
+        }
+        Ok(())
+    };
+    min_eig(&x, "X")?;
+    min_eig(&y, "Y")?;
+    let coupling = (&x * &y)
+        .eigenvalues()
+        .map_err(|e| Error::numerical("ρ(XY)", format!("{e:?}")))?
+        .iter()
+        .map(|v| v.norm())
+        .fold(0.0, f64::max);
+    if coupling >= gamma * gamma {
+        return Err(Error::numerical(
+            "the H∞ synthesis",
+            format!(
+                "ρ(XY) = {coupling:e} ≥ γ² = {:e}: γ = {gamma} is too small",
+                gamma * gamma
+            ),
+        ));
+    }
+    let f = -(b2.transpose() * &x);
+    let lgain = -(&y * c2.transpose());
+    let mut i_minus = -(&y * &x) * faer::Scale(g2);
+    for i in 0..n {
+        i_minus[(i, i)] += 1.0;
+    }
+    let z = i_minus.partial_piv_lu().inverse();
+    let ak = &a + &b1b1 * &x * faer::Scale(g2) + &b2 * &f + &z * &lgain * &c2;
+    // Back to the plant's units: u = ũ/ρ, ỹ = y/ε.
+    let bk = -(&z * &lgain) * faer::Scale(1.0 / eps);
+    let ck = &f * faer::Scale(1.0 / rho);
+    Ok(Controller {
+        gamma,
+        a: ak,
+        b: bk,
+        c: ck,
+    })
+}
+
+/// The optimal γ to within `tolerance` (relative) by bisection on the
+/// synthesis's feasibility, and its controller: the upper end is raised
+/// from the open loop's norm until feasible, the lower end starts at 0.
+pub fn optimal(l: &ModalLoop, rho: f64, eps: f64, tolerance: f64) -> Result<Controller> {
+    if !(tolerance.is_finite() && tolerance > 0.0 && tolerance < 1.0) {
+        return Err(Error::invalid(
+            "dynamic.tolerance",
+            tolerance,
+            "a relative tolerance between 0 and 1",
+        ));
+    }
+    let open = norm::fast_norm(l, l.no_gain().as_ref())?.value;
+    let mut hi = open;
+    let mut best = None;
+    for _ in 0..60 {
+        match synthesize(l, rho, eps, hi) {
+            Ok(k) => {
+                best = Some(k);
+                break;
+            }
+            Err(_) => hi *= 2.0,
+        }
+    }
+    let mut best = best.ok_or_else(|| {
+        Error::numerical(
+            "the H∞ synthesis",
+            format!("no γ up to {hi:e} is feasible: the plant is not stabilizable or detectable"),
+        )
+    })?;
+    let mut lo = 0.0;
+    while hi - lo > tolerance * hi {
+        let mid = 0.5 * (lo + hi);
+        match synthesize(l, rho, eps, mid) {
+            Ok(k) => {
+                hi = mid;
+                best = k;
+            }
+            Err(_) => lo = mid,
+        }
+    }
+    Ok(best)
+}
+
+/// The `[dynamic]` section: the observer-based controller the static
+/// design is compared with (§8.3, Table III, Figure 8-4).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DynamicConfig {
+    /// Whether to design the comparison (on by default).
+    #[serde(default = "default_enabled")]
+    pub enabled: bool,
+    /// The comparison's γ in loop units (the suboptimal controller and the
+    /// static gain are designed for it) …
+    #[serde(default)]
+    pub gamma: Option<f64>,
+    /// … or given as a reduction of the open loop's true norm, as in
+    /// `gains.reductions`. Without either: 0.5, the γ `pipeline bench` uses.
+    #[serde(default)]
+    pub reduction: Option<f64>,
+    /// Control-effort weight ρ in `z = [ẏ; ρu]`, relative to the open
+    /// loop's norm.
+    #[serde(default = "default_weight")]
+    pub rho: f64,
+    /// Sensor-noise weight ε in `y = ẏ + εw₂`, relative to the open loop's
+    /// norm.
+    #[serde(default = "default_weight")]
+    pub epsilon: f64,
+    /// Modes of the design model: the lowest ones (all, when the loop has
+    /// fewer).
+    #[serde(default = "default_modes")]
+    pub modes: usize,
+    /// Relative tolerance of the γ-iteration.
+    #[serde(default = "default_tolerance")]
+    pub tolerance: f64,
+}
+
+fn default_enabled() -> bool {
+    true
+}
+fn default_weight() -> f64 {
+    0.1
+}
+fn default_modes() -> usize {
+    20
+}
+fn default_tolerance() -> f64 {
+    1e-3
+}
+
+/// The reduction used when neither `gamma` nor `reduction` is given.
+pub const DEFAULT_REDUCTION: f64 = 0.5;
+
+impl Default for DynamicConfig {
+    fn default() -> Self {
+        DynamicConfig {
+            enabled: true,
+            gamma: None,
+            reduction: None,
+            rho: default_weight(),
+            epsilon: default_weight(),
+            modes: default_modes(),
+            tolerance: default_tolerance(),
+        }
+    }
+}
+
+impl DynamicConfig {
+    /// Checks the comparison's request, weights, design size and tolerance.
+    pub fn validate(&self) -> Result<()> {
+        self.request()?;
+        for (key, v) in [("dynamic.rho", self.rho), ("dynamic.epsilon", self.epsilon)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(Error::invalid(key, v, "a positive, finite number"));
+            }
+        }
+        if self.modes == 0 {
+            return Err(Error::invalid(
+                "dynamic.modes",
+                self.modes,
+                "at least one mode in the design model",
+            ));
+        }
+        if !(self.tolerance.is_finite() && self.tolerance > 0.0 && self.tolerance < 0.5) {
+            return Err(Error::invalid(
+                "dynamic.tolerance",
+                self.tolerance,
+                "a relative tolerance between 0 and 0.5",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The comparison's γ for an open loop of norm `open`.
+    pub fn request(&self) -> Result<Request> {
+        match (self.gamma, self.reduction) {
+            (Some(_), Some(_)) => Err(Error::invalid(
+                "dynamic.gamma",
+                "both dynamic.gamma and dynamic.reduction",
+                "one of them",
+            )),
+            (Some(g), None) if g.is_finite() && g > 0.0 => Ok(Request::Gamma(g)),
+            (Some(g), None) => Err(Error::invalid("dynamic.gamma", g, "a bound γ > 0")),
+            (None, r) => {
+                let r = r.unwrap_or(DEFAULT_REDUCTION);
+                if r.is_finite() && r > 0.0 && r < 1.0 {
+                    Ok(Request::Reduction(r))
+                } else {
+                    Err(Error::invalid(
+                        "dynamic.reduction",
+                        r,
+                        "a fraction of the open-loop norm between 0 and 1 (0.5 for half)",
+                    ))
+                }
+            }
+        }
+    }
+}
+
+/// How the design model was cut from the full one.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Truncation {
+    pub kept: usize,
+    pub of: usize,
+    /// `‖G − G_r‖∞`, the certified upper end of the dropped modes' norm
+    /// (0 when none is dropped).
+    pub dropped_norm: f64,
+}
+
+/// The design model of the lowest `modes` modes of `l`, and the certified
+/// norm of what it leaves out: the dropped modes form a collocated loop of
+/// their own, `G − G_r = Σ bᵢbᵢᵀ s/(s² + 2ζᵢωᵢs + ωᵢ²)`.
+pub fn truncate(l: &ModalLoop, modes: usize) -> Result<(ModalLoop, Truncation)> {
+    if modes == 0 {
+        return Err(Error::invalid(
+            "dynamic.modes",
+            modes,
+            "at least one mode in the design model",
+        ));
+    }
+    let mut order: Vec<usize> = (0..l.modes.len()).collect();
+    order.sort_by(|&i, &j| l.modes[i].omega.total_cmp(&l.modes[j].omega));
+    let pick = |idx: &[usize]| {
+        ModalLoop::new(
+            idx.iter().map(|&i| l.modes[i]).collect(),
+            Mat::from_fn(idx.len(), l.pairs(), |r, c| l.input[(idx[r], c)]),
+        )
+    };
+    let kept = modes.min(order.len());
+    let design = pick(&order[..kept])?;
+    let dropped = &order[kept..];
+    let moved = dropped
+        .iter()
+        .any(|&i| (0..l.pairs()).any(|c| l.input[(i, c)] != 0.0));
+    let dropped_norm = if moved {
+        let d = pick(dropped)?;
+        norm::fast_norm(&d, d.no_gain().as_ref())
+            .map_err(|e| {
+                Error::numerical(
+                    "the modal truncation's error bound",
+                    format!("the dropped modes' norm: {e}"),
+                )
+            })?
+            .upper
+    } else {
+        0.0
+    };
+    Ok((
+        design,
+        Truncation {
+            kept,
+            of: l.modes.len(),
+            dropped_norm,
+        },
+    ))
+}
+
+/// A dynamic controller and what vouches for it on the full model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DynamicDesign {
+    pub controller: Controller,
+    /// The full model's closed loop from the actuator disturbance to the
+    /// differentiated sensor, certified there ([`super::feedback`]).
+    pub true_norm: Norm,
+    /// `‖K(I − G_r K)⁻¹‖∞ ‖G − G_r‖∞`: below 1, the small-gain theorem
+    /// rules out any destabilising spillover into the dropped modes.
+    pub spillover: f64,
+    /// The full model closed through the real sensor chain, where the
+    /// config has one.
+    pub through_chain: Option<ChainCheck>,
+}
+
+/// `‖K(I − G_r K)⁻¹‖∞`: from a disturbance at the design model's output
+/// to the controller's output, the channel the dropped modes close.
+pub fn spillover_gain(design: &ModalLoop, k: &Controller) -> Result<f64> {
+    let (a, b, c) = norm::first_order(design, design.no_gain().as_ref());
+    let (n, p) = (a.nrows(), design.pairs());
+    let acl = stack(&[&[&a, &(&b * &k.c)], &[&(&k.b * &c), &k.a]]);
+    let bcl = stack(&[&[&Mat::zeros(n, p)], &[&k.b]]);
+    let ccl = stack(&[&[&Mat::zeros(p, n), &k.c]]);
+    Ok(norm::reference_norm(acl.as_ref(), bcl.as_ref(), ccl.as_ref())?.value)
+}
+
+/// Closes `k` around the full model `l` and certifies it there
+/// ([`super::feedback`]: the argument principle for stability, branch and
+/// bound for the norm, `O(modes)` per frequency interval), and through
+/// the chain's lag `lag` when given.
+pub fn certify(
+    l: &ModalLoop,
+    design: &ModalLoop,
+    t: &Truncation,
+    k: Controller,
+    lag: Option<&Lag>,
+) -> Result<DynamicDesign> {
+    let spillover = spillover_gain(design, &k)? * t.dropped_norm;
+    let fails = |why: String| {
+        Error::numerical(
+            "the dynamic controller on the full model",
+            format!(
+                "designed on {} of {} modes, it fails there: {why}. The small-gain product is {spillover:.3} \
+                 (≥ 1 does not rule out spillover into the dropped modes): keep more modes \
+                 (dynamic.modes) or raise dynamic.rho / dynamic.epsilon",
+                t.kept, t.of
+            ),
+        )
+    };
+    let ideal = LoopThrough::new(l, &Lag::none(), Feedback::Controller(&k))?;
+    let unstable = ideal.unstable_poles().map_err(|e| fails(e.to_string()))?;
+    if unstable > 0 {
+        return Err(fails(format!(
+            "{unstable} closed-loop poles in the right half plane"
+        )));
+    }
+    let true_norm = ideal.norm()?;
+    let through_chain = lag
+        .map(|f| chain::check(l, Feedback::Controller(&k), f))
+        .transpose()?;
+    Ok(DynamicDesign {
+        controller: k,
+        true_norm,
+        spillover,
+        through_chain,
+    })
+}
+
+/// The result of the `dynamic` stage.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ControllerComparison {
+    pub request: Request,
+    /// The comparison's γ, loop units.
+    pub gamma: f64,
+    /// The open loop's certified norm the relative settings refer to.
+    pub open_norm: f64,
+    /// ρ and ε in loop units.
+    pub rho: f64,
+    pub epsilon: f64,
+    pub truncation: Truncation,
+    /// The static gain for the same γ (8.11)/(8.12) and its true norm.
+    #[serde(with = "crate::output::serde_mat")]
+    pub static_gain: Mat<f64>,
+    pub static_norm: Norm,
+    /// The static gain through the real sensor chain, where there is one.
+    pub static_through_chain: Option<ChainCheck>,
+    /// The central controller for `gamma`.
+    pub suboptimal: DynamicDesign,
+    /// The γ-iteration's controller (`optimal.controller.gamma` is γ*).
+    pub optimal: DynamicDesign,
+    /// The curves are the stage's table and figure (Figure 8-4); its
+    /// value, what downstream stages read, leaves them out (they come back
+    /// empty).
+    #[serde(skip_serializing, default)]
+    pub freq_hz: Vec<f64>,
+    #[serde(skip_serializing, default)]
+    pub open_db: Vec<f64>,
+    #[serde(skip_serializing, default)]
+    pub static_db: Vec<f64>,
+    #[serde(skip_serializing, default)]
+    pub suboptimal_db: Vec<f64>,
+    #[serde(skip_serializing, default)]
+    pub optimal_db: Vec<f64>,
+}
+
+/// Runs the `dynamic` stage on the gains stage's loop.
+pub fn compare(
+    g: &Gains,
+    cfg: &DynamicConfig,
+    grid_cfg: &ClosedLoopConfig,
+    sensor: &SensorChain,
+) -> Result<ControllerComparison> {
+    let request = cfg.request()?;
+    for (key, v) in [("dynamic.rho", cfg.rho), ("dynamic.epsilon", cfg.epsilon)] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(Error::invalid(
+                key,
+                v,
+                "a positive weight, relative to the open loop's norm",
+            ));
+        }
+    }
+    let l = &g.loop_;
+    let open = g.open_loop_norm.value;
+    let gamma = match request {
+        Request::Gamma(v) => v,
+        Request::Reduction(r) => (1.0 - r) * open,
+    };
+    let (rho, eps) = (cfg.rho * open, cfg.epsilon * open);
+    let (design, truncation) = truncate(l, cfg.modes)?;
+    let best = optimal(&design, rho, eps, cfg.tolerance)?;
+    if gamma < best.gamma {
+        let why = format!(
+            "the optimum γ* = {:.6} of the dynamic design for ρ = {}, ε = {} \
+             (lower the weights to reach a smaller γ)",
+            best.gamma, cfg.rho, cfg.epsilon
+        );
+        return Err(match request {
+            Request::Gamma(v) => Error::invalid("dynamic.gamma", v, format!("at least {why}")),
+            Request::Reduction(r) => Error::invalid(
+                "dynamic.reduction",
+                r,
+                format!(
+                    "at most {:.6}, the reduction of {why}",
+                    1.0 - best.gamma / open
+                ),
+            ),
+        });
+    }
+    let at_gamma = synthesize(&design, rho, eps, gamma)?;
+    let lag = Lag::of(sensor);
+    let suboptimal = certify(l, &design, &truncation, at_gamma, lag.as_ref())?;
+    let optimal = certify(l, &design, &truncation, best, lag.as_ref())?;
+    let gain = static_gain(l.damping().as_ref(), l.input.as_ref(), gamma)?;
+    let static_norm = norm::fast_norm(l, gain.as_ref())?;
+    let static_through_chain = lag
+        .as_ref()
+        .map(|f| chain::check(l, Feedback::Gain(gain.as_ref()), f))
+        .transpose()?;
+    let peaks: Vec<f64> = [&static_norm, &suboptimal.true_norm, &optimal.true_norm]
+        .iter()
+        .map(|n| n.peak_rad_s / (2.0 * PI))
+        .collect();
+    let freq = grid(l, grid_cfg, &peaks)?;
+    // `T(I − KT)⁻¹` of the full model, the controller in its modal form:
+    // O(modes + controller states) per frequency.
+    let curve = |k: &Controller| -> Result<Vec<f64>> {
+        let closed = LoopThrough::new(l, &Lag::none(), Feedback::Controller(k))?;
+        freq.iter()
+            .map(|&f| Ok(20.0 * sigma(closed.response(2.0 * PI * f).as_ref())?.log10()))
+            .collect()
+    };
+    Ok(ControllerComparison {
+        request,
+        gamma,
+        open_norm: open,
+        rho,
+        epsilon: eps,
+        truncation,
+        open_db: db(l, l.no_gain().as_ref(), &freq)?,
+        static_db: db(l, gain.as_ref(), &freq)?,
+        suboptimal_db: curve(&suboptimal.controller)?,
+        optimal_db: curve(&optimal.controller)?,
+        static_gain: gain,
+        static_norm,
+        static_through_chain,
+        suboptimal,
+        optimal,
+        freq_hz: freq,
+    })
+}
+
+impl ControllerComparison {
+    /// `freq_hz, open_loop_db, static_db, dynamic_db, dynamic_optimal_db`.
+    pub fn table(&self) -> Table {
+        let col = |v: &[f64]| Values::F64(v.to_vec());
+        Table::new("dynamic_comparison")
+            .with("freq_hz", Some("Hz"), col(&self.freq_hz))
+            .with("open_loop_db", Some("dB"), col(&self.open_db))
+            .with("static_db", Some("dB"), col(&self.static_db))
+            .with("dynamic_db", Some("dB"), col(&self.suboptimal_db))
+            .with("dynamic_optimal_db", Some("dB"), col(&self.optimal_db))
+    }
+
+    /// Figure 8-4: the open loop, the static gain and the dynamic
+    /// controller for one γ, and the γ-iteration's controller.
+    pub fn chart(&self) -> LineChart {
+        let line = |v: &[f64]| {
+            self.freq_hz
+                .iter()
+                .copied()
+                .zip(v.iter().copied())
+                .collect()
+        };
+        let (lo, hi) = (self.freq_hz[0], self.freq_hz[self.freq_hz.len() - 1]);
+        let level = 20.0 * self.gamma.log10();
+        LineChart {
+            title: format!(
+                "Static against dynamic H∞ control, γ = {:.4} (true norms {:.4} and {:.4})",
+                self.gamma, self.static_norm.value, self.suboptimal.true_norm.value
+            ),
+            x_label: "frequency (Hz)".into(),
+            y_label: "magnitude (dB, loop units)".into(),
+            x_axis: Axis::Log,
+            series: vec![
+                Series::line("open loop", line(&self.open_db)),
+                Series::line("static gain", line(&self.static_db)),
+                Series::line("dynamic controller", line(&self.suboptimal_db)),
+                Series::line(
+                    &format!("dynamic, optimal γ* = {:.4}", self.optimal.controller.gamma),
+                    line(&self.optimal_db),
+                ),
+                Series::line(
+                    &format!("γ = {:.4}", self.gamma),
+                    vec![(lo, level), (hi, level)],
+                ),
+            ],
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dynamics::Mode;
+
+    fn loop_() -> ModalLoop {
+        let modes = (1..=4)
+            .map(|i| Mode {
+                omega: 10.0 * (i * i) as f64,
+                zeta: 0.02,
+            })
+            .collect();
+        ModalLoop::new(modes, Mat::from_fn(4, 1, |i, _| 2.0 + i as f64)).unwrap()
+    }
+
+    /// The generalized closed loop, w = [w₁; w₂] → z = [C x; ρ u].
+    fn generalized(
+        l: &ModalLoop,
+        k: &Controller,
+        rho: f64,
+        eps: f64,
+    ) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
+        let (a, b, c) = norm::first_order(l, l.no_gain().as_ref());
+        let (nk, p) = (k.a.nrows(), l.pairs());
+        let acl = stack(&[&[&a, &(&b * &k.c)], &[&(&k.b * &c), &k.a]]);
+        let n = a.nrows();
+        let bcl = stack(&[
+            &[&b, &Mat::zeros(n, p)],
+            &[&Mat::zeros(nk, p), &(&k.b * faer::Scale(eps))],
+        ]);
+        let ccl = stack(&[
+            &[&c, &Mat::zeros(p, nk)],
+            &[&Mat::zeros(p, n), &(&k.c * faer::Scale(rho))],
+        ]);
+        (acl, bcl, ccl)
+    }
+
+    #[test]
+    fn the_central_controller_meets_its_gamma_and_a_too_small_gamma_is_refused() {
+        let l = loop_();
+        let (rho, eps) = (0.1, 0.1);
+        let open = norm::fast_norm(&l, l.no_gain().as_ref()).unwrap().value;
+        let mut found = None;
+        for gamma in [4.0 * open, 2.0 * open, open, 0.5 * open] {
+            match synthesize(&l, rho, eps, gamma) {
+                Ok(k) => {
+                    // The generalized closed loop is stable and below γ:
+                    // what the theorem promises, checked independently.
+                    let (a, b, c) = generalized(&l, &k, rho, eps);
+                    let n = norm::reference_norm(a.as_ref(), b.as_ref(), c.as_ref()).unwrap();
+                    assert!(n.value < gamma, "γ = {gamma}: {}", n.value);
+                    found = Some(k);
+                }
+                Err(e) => {
+                    let msg = e.to_string();
+                    assert!(
+                        msg.contains("too small") || msg.contains("Riccati"),
+                        "{msg}"
+                    );
+                }
+            }
+        }
+        let k = found.expect("some γ is feasible");
+        let (a, b, c) = crate::control::hinf::dense::closed_loop(&l, &k);
+        let n = norm::reference_norm(a.as_ref(), b.as_ref(), c.as_ref()).unwrap();
+        assert!(n.value < k.gamma);
+        // Far below the open loop's norm nothing can be done with this
+        // much control penalty.
+        let e = synthesize(&l, rho, eps, 1e-6 * open)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("too small") || e.contains("Riccati"), "{e}");
+        assert!(
+            synthesize(&l, -1.0, eps, open)
+                .unwrap_err()
+                .to_string()
+                .contains("dynamic.rho")
+        );
+    }
+
+    #[test]
+    fn the_gamma_iteration_finds_the_edge_of_feasibility() {
+        let l = loop_();
+        let (rho, eps) = (0.1, 0.1);
+        let k = optimal(&l, rho, eps, 1e-3).unwrap();
+        // Feasible at the γ found, infeasible 1 % below it.
+        assert!(synthesize(&l, rho, eps, k.gamma).is_ok());
+        assert!(synthesize(&l, rho, eps, 0.99 * k.gamma).is_err());
+        let (a, b, c) = generalized(&l, &k, rho, eps);
+        let n = norm::reference_norm(a.as_ref(), b.as_ref(), c.as_ref()).unwrap();
+        assert!(
+            n.value < k.gamma && n.value > 0.9 * k.gamma,
+            "{} vs {}",
+            n.value,
+            k.gamma
+        );
+    }
+
+    fn gains_of(l: ModalLoop) -> Gains {
+        crate::control::hinf::design::design(
+            l,
+            1.0,
+            &crate::control::hinf::design::GainsConfig {
+                gammas: vec![],
+                reductions: vec![0.5],
+                verify: Some(true),
+            },
+        )
+        .unwrap()
+    }
+
+    /// σmax of a realization at `omega`, by a complex solve.
+    fn sigma_at(a: &Mat<f64>, b: &Mat<f64>, c: &Mat<f64>, omega: f64) -> f64 {
+        sigma(norm::transfer(a.as_ref(), b.as_ref(), c.as_ref(), omega).as_ref()).unwrap()
+    }
+
+    #[test]
+    fn the_truncation_error_is_the_dropped_modes_certified_norm() {
+        let l = crate::testing::six_mode_loop(2.0);
+        let (design, t) = truncate(&l, 3).unwrap();
+        assert_eq!((design.modes.len(), t.kept, t.of), (3, 3, 6));
+        // G − G_r, independently: the full realization minus the kept one
+        // is the dropped modes' realization, whose reference norm must
+        // match the fast, certified one.
+        let dropped =
+            ModalLoop::new(l.modes[3..].to_vec(), l.input.subrows(3, 3).to_owned()).unwrap();
+        let (a, b, c) = norm::first_order(&dropped, dropped.no_gain().as_ref());
+        let reference = norm::reference_norm(a.as_ref(), b.as_ref(), c.as_ref()).unwrap();
+        assert!(
+            (t.dropped_norm / reference.value - 1.0).abs() < 1e-6,
+            "{} vs {}",
+            t.dropped_norm,
+            reference.value
+        );
+        // And the difference of the two transfer functions never exceeds it.
+        for k in 0..400 {
+            let w = 10f64.powf(1.0 + 4.0 * k as f64 / 399.0);
+            let diff = (l.open_loop(w) - design.open_loop(w))[(0, 0)].norm();
+            assert!(diff <= t.dropped_norm * (1.0 + 1e-9), "{w}: {diff}");
+        }
+        let (all, none) = truncate(&l, 50).unwrap();
+        assert_eq!((all.modes.len(), none.dropped_norm), (6, 0.0));
+        assert!(
+            truncate(&l, 0)
+                .unwrap_err()
+                .to_string()
+                .contains("dynamic.modes")
+        );
+    }
+
+    #[test]
+    fn the_closed_loop_response_matches_its_state_space_realization() {
+        let l = crate::testing::six_mode_loop(2.0);
+        let (design, _) = truncate(&l, 4).unwrap();
+        let open = norm::fast_norm(&l, l.no_gain().as_ref()).unwrap().value;
+        let k = synthesize(&design, 0.1 * open, 0.1 * open, 0.5 * open).unwrap();
+        let (a, b, c) = crate::control::hinf::dense::closed_loop(&l, &k);
+        let closed = LoopThrough::new(&l, &Lag::none(), Feedback::Controller(&k)).unwrap();
+        for k_ in 0..50 {
+            let w = 10f64.powf(1.0 + 3.5 * k_ as f64 / 49.0);
+            let fast = sigma(closed.response(w).as_ref()).unwrap();
+            let slow = sigma_at(&a, &b, &c, w);
+            assert!((fast / slow - 1.0).abs() < 1e-10, "{w}: {fast} vs {slow}");
+        }
+        // The spillover gain is the peak of |K(I − G_r K)⁻¹| on the axis.
+        let gain = spillover_gain(&design, &k).unwrap();
+        let mut top = 0.0f64;
+        for k_ in 0..4000 {
+            let w = 10f64.powf(1.0 + 3.5 * k_ as f64 / 3999.0);
+            let g = design.open_loop(w);
+            let kw = k.at(w);
+            let s = (kw[(0, 0)] / (c64::new(1.0, 0.0) - g[(0, 0)] * kw[(0, 0)])).norm();
+            assert!(s <= gain * (1.0 + 1e-7), "{w}: {s} > {gain}");
+            top = top.max(s);
+        }
+        assert!(top > 0.99 * gain, "{top} vs {gain}");
+    }
+
+    #[test]
+    fn the_comparison_beats_the_static_gain_and_certifies_itself() {
+        let g = gains_of(crate::testing::six_mode_loop(2.0));
+        let cfg = DynamicConfig {
+            modes: 4,
+            ..DynamicConfig::default()
+        };
+        let chain = SensorChain::paper();
+        let c = compare(&g, &cfg, &ClosedLoopConfig::default(), &chain).unwrap();
+        assert!((c.gamma / (0.5 * c.open_norm) - 1.0).abs() < 1e-12);
+        assert_eq!((c.truncation.kept, c.truncation.of), (4, 6));
+        assert!(c.truncation.dropped_norm > 0.0);
+        // γ* is feasible, a γ 1 % below it is not (on the design model).
+        let (design, _) = truncate(&g.loop_, 4).unwrap();
+        let star = c.optimal.controller.gamma;
+        assert!(star < c.gamma);
+        assert!(synthesize(&design, c.rho, c.epsilon, 0.99 * star).is_err());
+        // Both controllers hold on the full model; the dynamic one does
+        // better than the static gain for the same γ, as in Table III.
+        assert!(c.suboptimal.true_norm.value < c.static_norm.value);
+        assert!(c.static_norm.value < c.gamma);
+        // The curves peak at the certified norms (the grid holds the peaks).
+        for (curve, n) in [
+            (&c.static_db, &c.static_norm),
+            (&c.suboptimal_db, &c.suboptimal.true_norm),
+            (&c.optimal_db, &c.optimal.true_norm),
+        ] {
+            let top = curve.iter().fold(f64::MIN, |a, &v| a.max(v));
+            assert!(
+                (top - 20.0 * n.value.log10()).abs() < 1e-5,
+                "{top} vs {}",
+                n.value
+            );
+        }
+        // Through the chain: each design is checked, and the dynamic one's
+        // norm is the peak of F G/(1 − K F G), swept independently.
+        assert!(c.static_through_chain.is_some() && c.optimal.through_chain.is_some());
+        let through = c.suboptimal.through_chain.as_ref().unwrap();
+        assert!(through.stable && through.unstable_poles == 0);
+        let norm_through = through.true_norm.as_ref().unwrap().value;
+        let k = &c.suboptimal.controller;
+        let mut top = 0.0f64;
+        for i in 0..20000 {
+            let w = 10f64.powf(1.0 + 4.0 * i as f64 / 19999.0);
+            // The chain over its ideal differentiator, from the chain itself.
+            let s = c64::new(0.0, w);
+            let lag = chain.response(s) / (s * chain.differentiator.unwrap().gain_s);
+            let fg = g.loop_.open_loop(w)[(0, 0)] * lag;
+            let t = (fg / (c64::new(1.0, 0.0) - k.at(w)[(0, 0)] * fg)).norm();
+            assert!(
+                t <= norm_through * (1.0 + 1e-7),
+                "{w}: {t} > {norm_through}"
+            );
+            top = top.max(t);
+        }
+        assert!(top > 0.999 * norm_through, "{top} vs {norm_through}");
+        assert_eq!(c.table().columns.len(), 5);
+        assert_eq!(c.chart().series.len(), 5);
+    }
+
+    #[test]
+    fn bad_settings_name_their_keys() {
+        let g = gains_of(crate::testing::six_mode_loop(2.0));
+        let grid = ClosedLoopConfig::default();
+        let err = |cfg: DynamicConfig| {
+            compare(&g, &cfg, &grid, &SensorChain::default())
+                .unwrap_err()
+                .to_string()
+        };
+        let both = err(DynamicConfig {
+            gamma: Some(1.0),
+            reduction: Some(0.5),
+            ..DynamicConfig::default()
+        });
+        assert!(
+            both.contains("dynamic.gamma") && both.contains("one of them"),
+            "{both}"
+        );
+        let below = err(DynamicConfig {
+            gamma: Some(1e-3 * g.open_loop_norm.value),
+            ..DynamicConfig::default()
+        });
+        assert!(
+            below.contains("dynamic.gamma") && below.contains("γ*"),
+            "{below}"
+        );
+        let too_far = err(DynamicConfig {
+            reduction: Some(0.999),
+            ..DynamicConfig::default()
+        });
+        assert!(
+            too_far.contains("dynamic.reduction") && too_far.contains("at most"),
+            "{too_far}"
+        );
+        assert!(
+            err(DynamicConfig {
+                rho: 0.0,
+                ..DynamicConfig::default()
+            })
+            .contains("dynamic.rho")
+        );
+        assert!(
+            err(DynamicConfig {
+                reduction: Some(1.5),
+                ..DynamicConfig::default()
+            })
+            .contains("dynamic.reduction")
+        );
+    }
+
+    #[test]
+    fn an_undamped_mode_out_of_reach_is_refused_by_name() {
+        let mut l = crate::testing::six_mode_loop(2.0);
+        l.modes[2].zeta = 0.0;
+        l.input[(2, 0)] = 0.0;
+        let e = synthesize(&l, 1.0, 1.0, 10.0).unwrap_err().to_string();
+        assert!(e.contains("mode 3") && e.contains("imaginary axis"), "{e}");
+    }
+
+    #[test]
+    fn the_paper_beam_at_60_elements_synthesizes_at_full_order_too() {
+        // The case where python-control/SLICOT stopped on a rank test or ran
+        // for minutes: 61 modes, ω² over eight decades.
+        let l = crate::control::hinf::design::nominal_loop(
+            &crate::beam::fem::BeamConfig::paper(60),
+            &crate::beam::piezo::PiezoConfig::pzt5a_at_root(),
+            &crate::dynamics::RayleighDamping {
+                alpha1_per_s: 1.5,
+                alpha2_s: 2.0e-6,
+            },
+        )
+        .unwrap();
+        let open = norm::fast_norm(&l, l.no_gain().as_ref()).unwrap().value;
+        let (rho, eps, gamma) = (0.1 * open, 0.1 * open, 0.5 * open);
+        let full = synthesize(&l, rho, eps, gamma).unwrap();
+        let (a, b, c) = crate::control::hinf::dense::closed_loop(&l, &full);
+        let full_norm = norm::reference_norm(a.as_ref(), b.as_ref(), c.as_ref())
+            .unwrap()
+            .value;
+        assert!(full_norm < gamma, "{full_norm} vs {gamma}");
+        // The 20-mode design loses little against it on the full model.
+        let (design, t) = truncate(&l, 20).unwrap();
+        let reduced = certify(
+            &l,
+            &design,
+            &t,
+            synthesize(&design, rho, eps, gamma).unwrap(),
+            None,
+        )
+        .unwrap();
+        assert!(reduced.spillover < 1.0, "{}", reduced.spillover);
+        let loss = reduced.true_norm.value / full_norm - 1.0;
+        assert!(loss.abs() < 0.05, "{loss}");
+    }
+}

@@ -1,0 +1,677 @@
+//! The loops the analytical bound does not cover, certified on the full
+//! model: the collocated modal plant `T(s)` behind a scalar lag `F(s)`
+//! (the sensor chain's, §9; `F = 1` for the ideal differentiator), closed
+//! by a static gain or by a dynamic controller.
+//!
+//! With `T̃ = F·T` and the feedback written `u = −K̃(s) y` (`K̃ = G` for a
+//! gain, `−K` for a controller that adds `K y` to the actuators), the
+//! closed loop from an actuator disturbance to the measured signal is
+//! `H = T̃ (I + K̃ T̃)⁻¹`. Nothing here forms a state-space matrix of the
+//! model: every quantity is a sum over the modes at one frequency, so a
+//! mesh's thousands of modes cost `O(modes)` per frequency interval, not
+//! the `O(modes³)` of dense eigenvalues.
+//!
+//! **Bounds on an interval.** On `j[c − h, c + h]` the modes give
+//! `sup‖T⁽ᵏ⁾‖`, `k = 0, 1, 2`, from the distances to their poles
+//! (`norm::mode_bounds`); the all-pole lag gives `sup|F⁽ᵏ⁾|` from
+//! `F'/F = −Σ 1/(s − qⱼ)` and `F''/F = (Σ 1/(s − qⱼ))² + Σ 1/(s − qⱼ)²`;
+//! a controller in modal form `Σⱼ Rⱼ/(s − λⱼ)` gives
+//! `‖K⁽ᵏ⁾‖ ≤ k!Σⱼ‖Rⱼ‖/dⱼᵏ⁺¹` the same way. With `M = I + K̃T̃`, `N = M⁻¹`:
+//! `‖M − M₀‖ ≤ h·sup‖M'‖`, so `‖N‖ ≤ ‖N₀‖/(1 − q)` with
+//! `q = h‖N₀‖ sup‖M'‖`, and `H'' = T̃''N + 2T̃'N' + T̃N''` with
+//! `N' = −NM'N`, `N'' = −NM''N + 2NM'NM'N` bounds the curvature.
+//!
+//! **The norm.** Taylor's theorem then bounds `σ(H)` on the interval by
+//! its affine part at the ends (`σ` of an affine function is convex) plus
+//! `½h² sup‖H''‖`, and `norm::certify`'s branch and bound does the rest,
+//! as for the ideal loop.
+//!
+//! **Stability** by the argument principle (Nyquist): with `P` open-loop
+//! poles in the right half plane (the controller's; the modes and the lag
+//! are stable), the closed loop has `Z = P − Δarg/π` there, `Δarg` the
+//! change of `arg det M(jω)` over `ω ∈ [0, ∞)` (`M(0) = I` because the
+//! velocity output has `T(0) = 0`; the negative axis mirrors it). On an
+//! interval `det M = det M₀ · det(I + N₀(M − M₀))` and each eigenvalue of
+//! the second factor lies within `q` of 1, so the argument moves by at most
+//! `p·asin q` from the centre's; with that below `π/2` on every interval,
+//! consecutive centres' arguments differ by less than `π` and the
+//! principal difference is the true one. Above a frequency where
+//! `‖K̃T̃‖ ≤ sin(0.45π/p)` for good, the argument stays near zero. The
+//! count is exact, not a tolerance; the dense eigenvalues of the tests
+//! check it.
+
+use super::ModalLoop;
+use super::chain::Lag;
+use super::dynamic::Controller;
+use super::norm::{self, IntervalBound, Norm, Reduced};
+use crate::error::{Error, Result};
+use faer::linalg::solvers::Solve;
+use faer::{Mat, MatRef, c64};
+use std::f64::consts::PI;
+use std::sync::Arc;
+
+/// What closes the loop.
+#[derive(Debug, Clone, Copy)]
+pub enum Feedback<'a> {
+    /// `u = −G y`.
+    Gain(MatRef<'a, f64>),
+    /// `u = K(s) y`, `K = C(sI − A)⁻¹B`.
+    Controller(&'a Controller),
+}
+
+/// The feedback with what its bounds need, computed once. A controller
+/// is kept in its modal form `K(s) = Σⱼ Rⱼ/(s − λⱼ)` (`A = VΛV⁻¹`,
+/// `Rⱼ = C vⱼ wⱼᵀ B`), checked against its resolvent when built, so that
+/// each frequency costs `O(states·p²)` and its bounds follow from the
+/// distances to its poles like the modes'.
+#[derive(Debug, Clone)]
+enum Compensator {
+    Gain {
+        gain: Mat<f64>,
+        norm: f64,
+    },
+    Controller {
+        poles: Vec<c64>,
+        /// `Rⱼ`, row-major `p×p`, and `‖Rⱼ‖_F`.
+        residues: Vec<Vec<c64>>,
+        sizes: Vec<f64>,
+        p: usize,
+    },
+}
+
+/// How closely the modal form must reproduce the controller's resolvent
+/// `C(sI − A)⁻¹B`, relative: a controller whose `A` is too close to
+/// defective for its eigenvectors to carry it is refused, not trusted.
+const MODAL_FORM: f64 = 1e-9;
+
+fn complex(m: MatRef<'_, f64>) -> Mat<c64> {
+    Mat::from_fn(m.nrows(), m.ncols(), |i, j| c64::new(m[(i, j)], 0.0))
+}
+
+impl Compensator {
+    fn new(feedback: Feedback<'_>) -> Result<Self> {
+        Ok(match feedback {
+            Feedback::Gain(g) => Compensator::Gain {
+                gain: g.to_owned(),
+                norm: norm::sigma_max(complex(g).as_ref())?,
+            },
+            Feedback::Controller(k) => Self::modal(k)?,
+        })
+    }
+
+    fn modal(k: &Controller) -> Result<Self> {
+        let failed = |e: String| Error::numerical("the controller's modal form", e);
+        let eigen = k.a.eigen().map_err(|e| failed(format!("{e:?}")))?;
+        let (v, lambda) = (eigen.U(), eigen.S().column_vector());
+        let n = v.nrows();
+        let w = v.partial_piv_lu().solve(Mat::<c64>::identity(n, n));
+        let (cv, wb) = (complex(k.c.as_ref()) * v, &w * complex(k.b.as_ref()));
+        let p = k.b.ncols();
+        let residues: Vec<Vec<c64>> = (0..n)
+            .map(|j| {
+                (0..p * p)
+                    .map(|e| cv[(e / p, j)] * wb[(j, e % p)])
+                    .collect()
+            })
+            .collect();
+        let sizes = residues
+            .iter()
+            .map(|r| r.iter().map(|x| x.norm_sqr()).sum::<f64>().sqrt())
+            .collect();
+        let poles: Vec<c64> = (0..n).map(|j| lambda[j]).collect();
+        let modal = Compensator::Controller {
+            poles,
+            residues,
+            sizes,
+            p,
+        };
+        let reach = norm::largest_modulus(modal.poles()).max(1.0);
+        for s in [0.1, 1.0, 10.0].map(|f| c64::new(0.0, f * reach)) {
+            let shifted = Mat::from_fn(n, n, |i, j| {
+                let diagonal = if i == j { s } else { c64::new(0.0, 0.0) };
+                diagonal - k.a[(i, j)]
+            });
+            let direct =
+                complex(k.c.as_ref()) * shifted.partial_piv_lu().solve(complex(k.b.as_ref()));
+            // `at` gives K̃ = −K.
+            let (via, _, _) = modal.at(s, 0.0, 1.0);
+            let off = norm::sigma_frobenius((&via + &direct).as_ref());
+            let size = norm::sigma_frobenius(direct.as_ref());
+            if off.is_nan() || off > MODAL_FORM * size {
+                return Err(failed(format!(
+                    "its eigenvectors reproduce K(s) only to {:.1e} (relative) at {:.4e} rad/s: \
+                     A is numerically defective",
+                    off / size,
+                    s.im
+                )));
+            }
+        }
+        Ok(modal)
+    }
+
+    /// `K̃(s)`, `dK̃/ds` and `sup‖K̃⁽ᵏ⁾‖` on `[s − jh, s + jh]`, `k = 0..2`:
+    /// `K̃ = −K` for a controller, with `‖K⁽ᵏ⁾‖ ≤ k!Σⱼ‖Rⱼ‖/dⱼᵏ⁺¹`.
+    fn at(&self, s: c64, h: f64, scale: f64) -> (Mat<c64>, Mat<c64>, [f64; 3]) {
+        match self {
+            Compensator::Gain { gain, norm } => {
+                let p = gain.nrows();
+                let k = Mat::from_fn(p, p, |i, j| c64::new(scale * gain[(i, j)], 0.0));
+                (k, Mat::zeros(p, p), [scale * norm, 0.0, 0.0])
+            }
+            Compensator::Controller {
+                poles,
+                residues,
+                sizes,
+                p,
+            } => {
+                let p = *p;
+                let (mut k, mut dk) = (Mat::<c64>::zeros(p, p), Mat::<c64>::zeros(p, p));
+                let mut bounds = [0.0; 3];
+                let (lo, hi) = ((s.im - h).max(0.0), s.im + h);
+                for ((&q, r), &size) in poles.iter().zip(residues).zip(sizes) {
+                    let inv = (s - q).inv();
+                    for e in 0..p * p {
+                        k[(e / p, e % p)] -= r[e] * inv * scale;
+                        dk[(e / p, e % p)] += r[e] * inv * inv * scale;
+                    }
+                    let d = norm::distance_to_axis_segment(q, lo, hi);
+                    bounds[0] += scale * size / d;
+                    bounds[1] += scale * size / (d * d);
+                    bounds[2] += 2.0 * scale * size / (d * d * d);
+                }
+                (k, dk, bounds)
+            }
+        }
+    }
+
+    /// An upper limit of `‖K̃(jω)‖` for every `ω ≥ w ≥ 2 maxⱼ|λⱼ|`.
+    fn beyond(&self, w: f64, scale: f64) -> f64 {
+        match self {
+            Compensator::Gain { norm, .. } => scale * norm,
+            Compensator::Controller { sizes, .. } => 2.0 * scale * sizes.iter().sum::<f64>() / w,
+        }
+    }
+
+    fn poles(&self) -> &[c64] {
+        match self {
+            Compensator::Gain { .. } => &[],
+            Compensator::Controller { poles, .. } => poles,
+        }
+    }
+}
+
+/// A modal plant behind a lag, closed by a feedback whose output is
+/// scaled by `scale` (1 as designed; the gain margin varies it).
+#[derive(Debug, Clone)]
+pub struct LoopThrough {
+    /// Shared by the scaled copies of the gain-margin search.
+    plant: Arc<Reduced>,
+    plant_poles: Arc<Vec<c64>>,
+    lag: Lag,
+    feedback: Compensator,
+    scale: f64,
+}
+
+/// What one interval `[c − h, c + h]` gives.
+struct Piece {
+    /// `σ(H(jc))` and an upper limit of `σ(H)` on the interval.
+    sigma: f64,
+    upper: f64,
+    /// `det M(jc)`, and `q`: `det M` keeps within `p·asin q` of its
+    /// argument on the interval (none when `q ≥ 1`).
+    det: c64,
+    q: f64,
+}
+
+fn plus_identity(mut m: Mat<c64>) -> Mat<c64> {
+    for i in 0..m.nrows() {
+        m[(i, i)] += 1.0;
+    }
+    m
+}
+
+impl LoopThrough {
+    /// `l` behind `lag`, closed by `feedback`.
+    pub fn new(l: &ModalLoop, lag: &Lag, feedback: Feedback<'_>) -> Result<Self> {
+        let plant = Reduced::exact(l)?;
+        if plant.omega.is_empty() {
+            return Err(Error::numerical(
+                "the closed loop",
+                "the pairs move no mode: the loop's transfer function is zero",
+            ));
+        }
+        if plant
+            .omega
+            .iter()
+            .zip(&plant.zeta)
+            .any(|(w, z)| w * z == 0.0)
+        {
+            return Err(Error::numerical(
+                "the closed loop",
+                "an undamped mode the pairs move: a pole on the imaginary axis",
+            ));
+        }
+        Ok(LoopThrough {
+            plant_poles: Arc::new(norm::open_loop_poles(&plant)),
+            plant: Arc::new(plant),
+            lag: lag.clone(),
+            feedback: Compensator::new(feedback)?,
+            scale: 1.0,
+        })
+    }
+
+    /// The same loop with the feedback's output scaled by `scale`.
+    pub fn scaled(&self, scale: f64) -> Self {
+        LoopThrough {
+            scale,
+            ..self.clone()
+        }
+    }
+
+    fn pairs(&self) -> usize {
+        self.plant.p
+    }
+
+    /// `T̃(s)` and `dT̃/ds`.
+    fn plant_at(&self, s: c64) -> (Mat<c64>, Mat<c64>) {
+        let p = self.pairs();
+        let (t, dt) = self.plant.t_and_derivative(s);
+        let (f, df) = self.lag.value_and_derivative(s);
+        let (t, dt) = (norm::square(&t, p), norm::square(&dt, p));
+        let lagged = faer::Scale(f) * &t;
+        let slope = faer::Scale(f) * &dt + faer::Scale(df) * &t;
+        (lagged, slope)
+    }
+
+    /// `H(jω)`, exactly.
+    pub fn response(&self, omega: f64) -> Mat<c64> {
+        let s = c64::new(0.0, omega);
+        let (t, _) = self.plant_at(s);
+        let (k, _, _) = self.feedback.at(s, 0.0, self.scale);
+        let m = plus_identity(&k * &t);
+        // H = T̃ M⁻¹ = (M⁻ᵀ T̃ᵀ)ᵀ.
+        m.transpose()
+            .partial_piv_lu()
+            .solve(t.transpose())
+            .transpose()
+            .to_owned()
+    }
+
+    fn piece(&self, c: f64, h: f64) -> Result<Piece> {
+        let p = self.pairs();
+        let s = c64::new(0.0, c);
+        let (t, dt) = self.plant_at(s);
+        let (k, dk, [k0, k1, k2]) = self.feedback.at(s, h, self.scale);
+        let m = plus_identity(&k * &t);
+        let det = m.as_ref().determinant();
+        let n = m.partial_piv_lu().solve(Mat::<c64>::identity(p, p));
+        let n0 = norm::sigma_frobenius(n.as_ref());
+        let closed = &t * &n;
+        let dm = &dk * &t + &k * &dt;
+        let slope = &dt * &n - &closed * &dm * &n;
+        let sigma = norm::sigma_max(closed.as_ref())?;
+        let (lo, hi) = ((c - h).max(0.0), c + h);
+        let [p0, p1, p2] = norm::mode_bounds(&self.plant, &self.plant_poles, lo, hi);
+        let [f0, f1, f2] = self.lag.bounds(lo, hi);
+        let (t0, t1, t2) = (
+            f0 * p0,
+            f1 * p0 + f0 * p1,
+            f2 * p0 + 2.0 * f1 * p1 + f0 * p2,
+        );
+        let (m1, m2) = (k1 * t0 + k0 * t1, k2 * t0 + 2.0 * k1 * t1 + k0 * t2);
+        let q = h * n0 * m1;
+        if q.is_nan() || q >= 1.0 || !n0.is_finite() || det.norm() == 0.0 {
+            return Ok(Piece {
+                sigma,
+                upper: f64::INFINITY,
+                det,
+                q: f64::INFINITY,
+            });
+        }
+        let nb = n0 / (1.0 - q);
+        let curvature =
+            t2 * nb + 2.0 * t1 * nb * nb * m1 + t0 * nb * nb * (m2 + 2.0 * nb * m1 * m1);
+        // d/dω = j d/ds.
+        let step = faer::Scale(c64::new(0.0, h)) * &slope;
+        let upper = norm::at_the_ends(&closed, &step)? + 0.5 * h * h * curvature;
+        Ok(Piece {
+            sigma,
+            upper,
+            det,
+            q,
+        })
+    }
+
+    /// A frequency from which on every term's bound decays: above twice
+    /// every pole's modulus.
+    fn settled(&self) -> f64 {
+        2.0 * norm::largest_modulus(&self.plant_poles)
+            .max(self.lag.largest_pole())
+            .max(norm::largest_modulus(self.feedback.poles()))
+    }
+
+    /// Upper limits of `‖T̃(jω)‖` and `‖K̃(jω)‖` for every `ω ≥ w ≥ settled`:
+    /// there `|tᵢ| ≤ 4/ω` and `|F| ≤ 1`.
+    fn beyond(&self, w: f64) -> (f64, f64) {
+        (
+            4.0 * self.plant.input_energy() / w,
+            self.feedback.beyond(w, self.scale),
+        )
+    }
+
+    /// The resonances of the plant, the lag and the controller.
+    fn seeds(&self) -> Vec<(f64, f64)> {
+        let mut all = norm::resonances_of(&self.plant_poles);
+        all.extend(norm::resonances_of(self.lag.poles()));
+        all.extend(norm::resonances_of(self.feedback.poles()));
+        all
+    }
+
+    /// The closed loop's poles in the right half plane, by the argument
+    /// principle (see the module notes); an error when a pole sits on the
+    /// imaginary axis or the controller has one there.
+    pub fn unstable_poles(&self) -> Result<usize> {
+        let poles = self.feedback.poles();
+        if let Some(q) = poles.iter().find(|q| q.re.abs() <= 1e-12 * q.norm()) {
+            return Err(Error::numerical(
+                "the loop's stability",
+                format!("the controller has a pole on the imaginary axis ({q:.4e})"),
+            ));
+        }
+        let open_unstable = poles.iter().filter(|q| q.re > 0.0).count();
+        let p = self.pairs();
+        let quiet = (0.45 * PI / p as f64).sin();
+        let top = norm::doubling(self.settled(), |w| {
+            let (t, k) = self.beyond(w);
+            k * t <= quiet
+        })?;
+        let change = self.argument_change(top)?;
+        let turns = change / (2.0 * PI);
+        let whole = turns.round();
+        if (turns - whole).abs() > 0.25 {
+            return Err(Error::numerical(
+                "the loop's stability",
+                format!(
+                    "the argument of det(I + K̃T̃) changed by {turns:.3} turns, not a whole number"
+                ),
+            ));
+        }
+        let z = open_unstable as f64 - 2.0 * whole;
+        if z < 0.0 {
+            return Err(Error::numerical(
+                "the loop's stability",
+                format!("the argument principle counts {z} unstable poles"),
+            ));
+        }
+        Ok(z as usize)
+    }
+
+    /// `Δarg det M(jω)` over `[0, ∞)`, interval by interval from the left.
+    fn argument_change(&self, top: f64) -> Result<f64> {
+        let p = self.pairs() as f64;
+        let mut edges: Vec<f64> = self
+            .seeds()
+            .into_iter()
+            .map(|r| r.0)
+            .filter(|&w| w > 0.0 && w < top)
+            .collect();
+        edges.push(0.0);
+        edges.push(top);
+        edges.sort_by(f64::total_cmp);
+        edges.dedup();
+        // Popped leftmost first.
+        let mut stack: Vec<(f64, f64)> = edges.windows(2).rev().map(|e| (e[0], e[1])).collect();
+        let (mut previous, mut change) = (c64::new(1.0, 0.0), 0.0);
+        let mut pieces = 0usize;
+        while let Some((a, b)) = stack.pop() {
+            let (c, h) = (0.5 * (a + b), 0.5 * (b - a));
+            let piece = self.piece(c, h)?;
+            pieces += 1;
+            if piece.q < 1.0 && p * piece.q.asin() < 0.45 * PI {
+                change += (piece.det / previous).arg();
+                previous = piece.det;
+            } else if h <= 1e-13 * c || pieces > 5_000_000 {
+                return Err(Error::numerical(
+                    "the loop's stability",
+                    format!(
+                        "det(I + K̃T̃) vanishes near {:.6} Hz: a closed-loop pole on the \
+                         imaginary axis (the loop is on the edge of stability)",
+                        c / (2.0 * PI)
+                    ),
+                ));
+            } else {
+                stack.push((c, b));
+                stack.push((a, c));
+            }
+        }
+        Ok(change + (c64::new(1.0, 0.0) / previous).arg())
+    }
+
+    /// The certified H∞ norm of a stable loop.
+    pub fn norm(&self) -> Result<Norm> {
+        norm::certify(self)
+    }
+}
+
+impl IntervalBound for LoopThrough {
+    fn sigma(&self, omega: f64) -> Result<f64> {
+        norm::sigma_max(self.response(omega).as_ref())
+    }
+
+    fn bound(&self, c: f64, h: f64) -> Result<(f64, f64)> {
+        let piece = self.piece(c, h)?;
+        Ok((piece.sigma, piece.upper))
+    }
+
+    fn resonances(&self) -> Vec<(f64, f64)> {
+        self.seeds()
+    }
+
+    /// `‖H‖ ≤ ‖T̃‖/(1 − ‖K̃‖‖T̃‖)`.
+    fn tail(&self, level: f64) -> Result<f64> {
+        norm::doubling(self.settled(), |w| {
+            let (t, k) = self.beyond(w);
+            k * t < 1.0 && t / (1.0 - k * t) <= level
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::hinf::dense;
+    use crate::dynamics::SensorChain;
+    use crate::testing::{beam_like, rayleigh_beam, six_mode_loop};
+
+    fn paper_lag() -> (Lag, dense::Siso) {
+        let chain = SensorChain::paper();
+        (
+            Lag::of(&chain).unwrap(),
+            dense::realization(&chain).unwrap(),
+        )
+    }
+
+    /// The loop's dense realization: plant, lag states, feedback.
+    fn dense_loop(
+        l: &ModalLoop,
+        lag: Option<&dense::Siso>,
+        feedback: Feedback<'_>,
+    ) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
+        let p = l.pairs();
+        let zero = Mat::<f64>::zeros(p, p);
+        let gain = match feedback {
+            Feedback::Gain(g) => g,
+            Feedback::Controller(_) => zero.as_ref(),
+        };
+        let (a, b, c) = match lag {
+            Some(f) => dense::through_lag(l, gain, f),
+            None => norm::first_order(l, gain),
+        };
+        match feedback {
+            Feedback::Gain(_) => (a, b, c),
+            Feedback::Controller(k) => dense::close(&a, &b, &c, k, 1.0),
+        }
+    }
+
+    /// The certified loop against the dense one: the same number of
+    /// unstable poles and, when stable, the reference's norm inside the
+    /// certified interval, which is [`norm::TOLERANCE`] wide.
+    fn agrees(
+        l: &ModalLoop,
+        lag: Option<(&Lag, &dense::Siso)>,
+        feedback: Feedback<'_>,
+        what: &str,
+    ) -> usize {
+        let none = Lag::none();
+        let certified = LoopThrough::new(l, lag.map_or(&none, |x| x.0), feedback).unwrap();
+        let (a, b, c) = dense_loop(l, lag.map(|x| x.1), feedback);
+        let (unstable, rightmost) = dense::unstable(a.as_ref());
+        assert!(
+            rightmost.abs() > 1e-9,
+            "{what}: a pole on the axis, no verdict to compare"
+        );
+        let counted = certified.unstable_poles().unwrap();
+        assert_eq!(counted, unstable, "{what}: rightmost pole {rightmost}");
+        if unstable == 0 {
+            let (fast, reference) = (certified.norm().unwrap(), dense::reference(&a, &b, &c));
+            assert!(
+                fast.value <= reference.upper * (1.0 + 1e-12)
+                    && reference.value <= fast.upper * (1.0 + 1e-12)
+                    && fast.upper <= fast.value * (1.0 + 2.0 * norm::TOLERANCE),
+                "{what}: {fast:?} vs {reference:?}"
+            );
+        }
+        unstable
+    }
+
+    #[test]
+    fn gains_through_the_lag_agree_with_the_dense_loop() {
+        let (lag, siso) = paper_lag();
+        let l = six_mode_loop(30.0);
+        let mut unstable = 0;
+        for k in [0.0, 1e-3, 0.01, 0.05, 0.2, 1.0, 5.0] {
+            let g = Mat::from_fn(1, 1, |_, _| k);
+            unstable += agrees(
+                &l,
+                Some((&lag, &siso)),
+                Feedback::Gain(g.as_ref()),
+                &format!("k = {k}"),
+            );
+        }
+        assert!(unstable > 0, "the sweep reaches unstable gains");
+    }
+
+    #[test]
+    fn two_pair_gains_through_the_lag_agree_with_the_dense_loop() {
+        let (lag, siso) = paper_lag();
+        let mut next = crate::testing::uniform(11);
+        let mut unstable = 0;
+        for seed in 0..6 {
+            let l = beam_like(8, 2, 0.02, seed);
+            let scale = 10f64.powf(-2.0 + 4.0 * (next() + 0.5));
+            // Not symmetric, not definite: nothing structural to lean on.
+            let g = Mat::from_fn(2, 2, |_, _| scale * next());
+            unstable += agrees(
+                &l,
+                Some((&lag, &siso)),
+                Feedback::Gain(g.as_ref()),
+                &format!("seed {seed}"),
+            );
+        }
+        let _ = unstable;
+    }
+
+    #[test]
+    fn an_over_damped_cluster_through_the_lag_agrees_with_the_dense_loop() {
+        let (lag, siso) = paper_lag();
+        let l = rayleigh_beam(120, 1);
+        for k in [0.01, 0.1, 1.0] {
+            let g = Mat::from_fn(1, 1, |_, _| k);
+            agrees(
+                &l,
+                Some((&lag, &siso)),
+                Feedback::Gain(g.as_ref()),
+                &format!("k = {k}"),
+            );
+        }
+    }
+
+    /// A two-state controller `K(s) = κ·(s + z)/((s − a)(s + b))`: with
+    /// `a > 0` it is itself unstable, which the count must include.
+    fn controller(kappa: f64, a: f64, b: f64, z: f64) -> Controller {
+        Controller {
+            gamma: 0.0,
+            a: Mat::from_fn(2, 2, |i, j| match (i, j) {
+                (0, 1) => 1.0,
+                (1, 0) => a * b,
+                (1, 1) => a - b,
+                _ => 0.0,
+            }),
+            b: Mat::from_fn(2, 1, |i, _| if i == 1 { 1.0 } else { 0.0 }),
+            c: Mat::from_fn(1, 2, |_, j| if j == 0 { kappa * z } else { kappa }),
+        }
+    }
+
+    #[test]
+    fn dynamic_controllers_agree_with_the_dense_loop_ideal_and_through_the_lag() {
+        let (lag, siso) = paper_lag();
+        let l = six_mode_loop(3.0);
+        let mut unstable = 0;
+        for (kappa, a, b, z) in [
+            (-50.0, -200.0, 2000.0, 300.0),
+            (-500.0, -200.0, 2000.0, 300.0),
+            (200.0, -100.0, 5000.0, 50.0),
+            (-50.0, 40.0, 3000.0, 100.0),
+            (-5e4, 40.0, 3000.0, 100.0),
+        ] {
+            let k = controller(kappa, a, b, z);
+            let what = format!("K = {kappa}(s + {z})/((s − {a})(s + {b}))");
+            unstable += agrees(
+                &l,
+                None,
+                Feedback::Controller(&k),
+                &format!("{what}, ideal"),
+            );
+            unstable += agrees(
+                &l,
+                Some((&lag, &siso)),
+                Feedback::Controller(&k),
+                &format!("{what}, lag"),
+            );
+        }
+        assert!(unstable > 0, "the cases include unstable loops");
+    }
+
+    /// The reference once stopped at the pole's frequency, 4e-6 below this
+    /// loop's peak 0.007 rad/s away: the peak's two crossings were a
+    /// numerically double eigenvalue rounding had pushed off the axis.
+    #[test]
+    fn the_reference_does_not_stop_below_a_peak_beside_the_pole() {
+        let l = six_mode_loop(3.0);
+        let k = controller(-500.0, -200.0, 2000.0, 300.0);
+        let (a, b, c) = dense::closed_loop(&l, &k);
+        let reference = dense::reference(&a, &b, &c);
+        let above_the_pole = dense::transfer(&a, &b, &c, 75.63356525867972)[(0, 0)].norm();
+        assert!(
+            reference.upper >= above_the_pole,
+            "{reference:?} < {above_the_pole}"
+        );
+    }
+
+    #[test]
+    fn the_gain_margin_is_where_the_dense_loop_turns_unstable() {
+        let (lag, siso) = paper_lag();
+        let l = six_mode_loop(30.0);
+        let g = Mat::from_fn(1, 1, |_, _| 0.01);
+        let check = super::super::chain::check(&l, Feedback::Gain(g.as_ref()), &lag).unwrap();
+        let dense_margin = super::super::chain::margin(true, |k| {
+            let gk = Mat::from_fn(1, 1, |_, _| 0.01 * k);
+            let (a, _, _) = dense::through_lag(&l, gk.as_ref(), &siso);
+            Ok(dense::unstable(a.as_ref()).0 > 0)
+        })
+        .unwrap();
+        let (got, want) = (check.gain_margin.unwrap(), dense_margin.unwrap());
+        // Both bisect to 1e-4 relative.
+        assert!((got / want - 1.0).abs() <= 2e-4, "{got} vs {want}");
+    }
+}

@@ -1,0 +1,382 @@
+//! The `placement` stage: where on the beam a PZT pair controls the lowest
+//! modes best (paper §4.2, Figure 4-1), by the trace of the controllability
+//! Gramian against the pair's centre.
+//!
+//! For the modal state `(qᵢ, q̇ᵢ)` of a damped mode, `Aᵢ = [[0, 1], [−ωᵢ²,
+//! −2ζᵢωᵢ]]` and `Bᵢ = [0, bᵢ]ᵀ` with `bᵢ = C_a[φᵢ'(r2) − φᵢ'(r1)]`, the
+//! Lyapunov equation `AᵢPᵢ + PᵢAᵢᵀ + BᵢBᵢᵀ = 0` has the exact solution
+//! `Pᵢ = bᵢ² diag(1/(4ζᵢωᵢ³), 1/(4ζᵢωᵢ))`. The modes' joint state matrix is
+//! block diagonal, so the diagonal blocks of the joint Gramian are these
+//! `Pᵢ` and its trace is their sum: no coupled solve is needed. (The
+//! undamped model has no finite Gramian: `ζ = 0` divides by zero, so the
+//! damping comes from the fit.) The tests check the closed form by its
+//! residual and against a dense Kronecker solve of the coupled equation.
+
+use crate::beam::fem::FemModel;
+use crate::beam::modal::ModalAnalysis;
+use crate::beam::piezo::PiezoConfig;
+use crate::dynamics::RayleighDamping;
+use crate::error::{Error, Result};
+use crate::output::figure::{Axis, LineChart, Series};
+use crate::output::table::{Table, Values};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// The `[placement]` section.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlacementConfig {
+    /// How many of the lowest flexible modes the trace sums.
+    #[serde(default = "default_modes")]
+    pub modes: usize,
+    /// Equally spaced centres along the beam.
+    #[serde(default = "default_positions")]
+    pub positions: usize,
+}
+
+fn default_modes() -> usize {
+    5
+}
+fn default_positions() -> usize {
+    1000
+}
+
+/// Most centres a sweep may take (each is a Gramian of the lowest modes).
+pub const MAX_POSITIONS: usize = 1_000_000;
+
+impl PlacementConfig {
+    /// Checks the counts on their own (the modes against the model later).
+    pub fn validate(&self) -> Result<()> {
+        if self.modes == 0 {
+            return Err(Error::invalid(
+                "placement.modes",
+                self.modes,
+                "at least one flexible mode",
+            ));
+        }
+        crate::error::count_in("placement.positions", self.positions, 3..=MAX_POSITIONS)
+    }
+}
+
+impl Default for PlacementConfig {
+    fn default() -> Self {
+        PlacementConfig {
+            modes: default_modes(),
+            positions: default_positions(),
+        }
+    }
+}
+
+/// `Pᵢ` of one mode: `[P_qq, P_vv]` (the off-diagonal terms are zero).
+pub fn modal_gramian(omega: f64, zeta: f64, b: f64) -> [f64; 2] {
+    [
+        b * b / (4.0 * zeta * omega.powi(3)),
+        b * b / (4.0 * zeta * omega),
+    ]
+}
+
+/// The result of the sweep.
+///
+/// The curves are the stage's table and figure; its value, what
+/// downstream stages read, leaves them out (they come back empty).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Placement {
+    /// The pair's centre, m.
+    #[serde(skip_serializing, default)]
+    pub centre_m: Vec<f64>,
+    /// Each mode's trace at each centre (a row per mode).
+    #[serde(skip_serializing, default)]
+    pub per_mode: Vec<Vec<f64>>,
+    #[serde(skip_serializing, default)]
+    pub total: Vec<f64>,
+    pub frequencies_hz: Vec<f64>,
+    /// The best centre and the next local maxima, best first: (m, trace).
+    pub peaks: Vec<(f64, f64)>,
+    pub patch_length_m: f64,
+}
+
+/// Sweeps the first pair of `piezo` (its length and material) along the
+/// bare beam of `model`, damped by `damping`.
+pub fn sweep(
+    model: &FemModel,
+    modes: &ModalAnalysis,
+    piezo: &PiezoConfig,
+    damping: &RayleighDamping,
+    cfg: &PlacementConfig,
+) -> Result<Placement> {
+    piezo.validate(model.beam.config.length_m)?;
+    damping.validate("damping")?;
+    let rigid = model.rigid_body_modes();
+    let flexible: Vec<usize> = (rigid..modes.omega.len())
+        .filter(|&i| modes.omega[i] > 0.0)
+        .collect();
+    if cfg.modes == 0 || cfg.modes > flexible.len() {
+        return Err(Error::invalid(
+            "placement.modes",
+            cfg.modes,
+            format!(
+                "between 1 and the model's {} flexible modes",
+                flexible.len()
+            ),
+        ));
+    }
+    cfg.validate()?;
+    let chosen = &flexible[..cfg.modes];
+    let zeta: Vec<f64> = chosen
+        .iter()
+        .map(|&i| damping.ratio(modes.omega[i]))
+        .collect();
+    if let Some(z) = zeta.iter().find(|z| !(z.is_finite() && **z > 0.0)) {
+        return Err(Error::numerical(
+            "the placement sweep",
+            format!("a damping ratio of {z}: the Gramian needs every mode damped"),
+        ));
+    }
+    let length = model.beam.config.length_m;
+    let patch = piezo.pairs[0].length_m;
+    let ca = piezo.moment_per_volt(model.beam.config.thickness_m);
+    let (lo, hi) = (patch / 2.0, length - patch / 2.0);
+    let centres: Vec<f64> = (0..cfg.positions)
+        .map(|k| lo + (hi - lo) * k as f64 / (cfg.positions - 1) as f64)
+        .collect();
+    let columns: Vec<Vec<f64>> = centres
+        .par_iter()
+        .map(|&c| {
+            chosen
+                .iter()
+                .zip(&zeta)
+                .map(|(&i, &z)| {
+                    let b = ca
+                        * (modes.shape_at(model, i, c + patch / 2.0).slope
+                            - modes.shape_at(model, i, c - patch / 2.0).slope);
+                    let [pq, pv] = modal_gramian(modes.omega[i], z, b);
+                    pq + pv
+                })
+                .collect()
+        })
+        .collect();
+    let per_mode: Vec<Vec<f64>> = (0..cfg.modes)
+        .map(|m| columns.iter().map(|c| c[m]).collect())
+        .collect();
+    let total: Vec<f64> = columns.iter().map(|c| c.iter().sum()).collect();
+    let mut peaks: Vec<(f64, f64)> = (0..total.len())
+        .filter(|&k| {
+            let left = k == 0 || total[k] > total[k - 1];
+            let right = k + 1 == total.len() || total[k] >= total[k + 1];
+            left && right
+        })
+        .map(|k| (centres[k], total[k]))
+        .collect();
+    peaks.sort_by(|a, b| b.1.total_cmp(&a.1));
+    Ok(Placement {
+        centre_m: centres,
+        per_mode,
+        total,
+        frequencies_hz: chosen
+            .iter()
+            .map(|&i| modes.omega[i] / (2.0 * std::f64::consts::PI))
+            .collect(),
+        peaks,
+        patch_length_m: patch,
+    })
+}
+
+impl Placement {
+    /// `centre_m, mode_<i>, total`.
+    pub fn table(&self) -> Table {
+        let mut t =
+            Table::new("placement").with("centre_m", Some("m"), Values::F64(self.centre_m.clone()));
+        for (i, v) in self.per_mode.iter().enumerate() {
+            t = t.with(&format!("mode_{}", i + 1), None, Values::F64(v.clone()));
+        }
+        t.with("total", None, Values::F64(self.total.clone()))
+    }
+
+    /// Figure 4-1: the trace against the centre, each mode and the sum.
+    pub fn chart(&self) -> LineChart {
+        let line = |v: &[f64]| {
+            self.centre_m
+                .iter()
+                .copied()
+                .zip(v.iter().copied())
+                .collect()
+        };
+        let mut series: Vec<Series> = self
+            .per_mode
+            .iter()
+            .zip(&self.frequencies_hz)
+            .enumerate()
+            .map(|(i, (v, f))| Series::line(&format!("mode {} ({f:.1} Hz)", i + 1), line(v)))
+            .collect();
+        series.push(Series::line("sum", line(&self.total)));
+        series.push(Series::markers(
+            "local maxima of the sum",
+            self.peaks.iter().take(5).copied().collect(),
+        ));
+        LineChart {
+            title: format!(
+                "Controllability Gramian trace against the pair's centre ({:.0} mm patches)",
+                1e3 * self.patch_length_m
+            ),
+            x_label: "patch centre (m)".into(),
+            y_label: "trace of the Gramian".into(),
+            x_axis: Axis::Linear,
+            series,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::beam::fem::{self, BeamConfig};
+    use crate::beam::modal::{self, ModalConfig};
+    use faer::Mat;
+    use faer::linalg::solvers::Solve;
+
+    #[test]
+    fn the_closed_form_solves_the_lyapunov_equation() {
+        for (w, z, b) in [(72.0, 0.01, 0.3), (4000.0, 0.2, 2.0), (1.0, 0.9, 1.0)] {
+            let [pq, pv] = modal_gramian(w, z, b);
+            // A P + P Aᵀ + B Bᵀ with A = [[0, 1], [−ω², −2ζω]], P = diag,
+            // B = [0, b]ᵀ, entry by entry.
+            let a = [[0.0, 1.0], [-w * w, -2.0 * z * w]];
+            let pm = [[pq, 0.0], [0.0, pv]];
+            let bb = [[0.0, 0.0], [0.0, b * b]];
+            let r: Vec<Vec<f64>> = (0..2)
+                .map(|i| {
+                    (0..2)
+                        .map(|j| {
+                            (0..2)
+                                .map(|k| a[i][k] * pm[k][j] + pm[i][k] * a[j][k])
+                                .sum::<f64>()
+                                + bb[i][j]
+                        })
+                        .collect()
+                })
+                .collect();
+            let scale = b * b;
+            for row in &r {
+                for v in row {
+                    assert!(v.abs() <= 1e-14 * scale, "{r:?}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_joint_gramians_trace_is_the_sum_of_the_modal_ones() {
+        // Three damped modes solved together by the Kronecker form
+        // (I⊗A + A⊗I) vec P = −vec(BBᵀ), an independent dense solve.
+        let modes = [(70.0, 0.02, 0.4), (440.0, 0.01, -0.7), (1230.0, 0.015, 0.2)];
+        let n = 2 * modes.len();
+        let mut a = Mat::<f64>::zeros(n, n);
+        let mut b = vec![0.0; n];
+        for (k, &(w, z, bk)) in modes.iter().enumerate() {
+            a[(2 * k, 2 * k + 1)] = 1.0;
+            a[(2 * k + 1, 2 * k)] = -w * w;
+            a[(2 * k + 1, 2 * k + 1)] = -2.0 * z * w;
+            b[2 * k + 1] = bk;
+        }
+        let big = Mat::from_fn(n * n, n * n, |r, c| {
+            let (i, j) = (r % n, r / n);
+            let (k, l) = (c % n, c / n);
+            let mut v = 0.0;
+            if j == l {
+                v += a[(i, k)];
+            }
+            if i == k {
+                v += a[(j, l)];
+            }
+            v
+        });
+        let rhs = Mat::from_fn(n * n, 1, |r, _| -b[r % n] * b[r / n]);
+        let p = big.partial_piv_lu().solve(&rhs);
+        let trace: f64 = (0..n).map(|i| p[(i * n + i, 0)]).sum();
+        let closed: f64 = modes
+            .iter()
+            .map(|&(w, z, bk)| modal_gramian(w, z, bk).iter().sum::<f64>())
+            .sum();
+        assert!((trace / closed - 1.0).abs() < 1e-9, "{trace} vs {closed}");
+    }
+
+    #[test]
+    fn the_root_controls_the_first_modes_best_and_bad_settings_are_named() {
+        let model = fem::run(&BeamConfig::paper(20)).unwrap();
+        let modes = modal::run(&model, &ModalConfig::default()).unwrap();
+        let damping = RayleighDamping {
+            alpha1_per_s: 1.5,
+            alpha2_s: 2e-6,
+        };
+        let p = sweep(
+            &model,
+            &modes,
+            &PiezoConfig::pzt5a_at_root(),
+            &damping,
+            &PlacementConfig {
+                modes: 5,
+                positions: 200,
+            },
+        )
+        .unwrap();
+        // A clamped root has mode 1's largest curvature: its best centre
+        // is the first one. The sum has a local maximum there too, and one
+        // within 5 mm of 0.1304 m, the two places §4.2 chose.
+        let m1 = &p.per_mode[0];
+        let best = (0..m1.len())
+            .max_by(|&a, &b| m1[a].total_cmp(&m1[b]))
+            .unwrap();
+        assert_eq!(best, 0);
+        assert!(
+            p.peaks.iter().any(|q| q.0 == p.centre_m[0]),
+            "{:?}",
+            p.peaks
+        );
+        assert!(
+            p.peaks.iter().any(|q| (q.0 - 0.1304).abs() < 5e-3),
+            "{:?}",
+            p.peaks
+        );
+        assert!(p.peaks.len() > 1);
+        assert_eq!(p.table().columns.len(), 1 + 5 + 1);
+        let e = |cfg: PlacementConfig| {
+            sweep(
+                &model,
+                &modes,
+                &PiezoConfig::pzt5a_at_root(),
+                &damping,
+                &cfg,
+            )
+            .unwrap_err()
+            .to_string()
+        };
+        assert!(
+            e(PlacementConfig {
+                modes: 0,
+                positions: 10
+            })
+            .contains("placement.modes")
+        );
+        assert!(
+            e(PlacementConfig {
+                modes: 3,
+                positions: 1
+            })
+            .contains("placement.positions")
+        );
+        let undamped = RayleighDamping {
+            alpha1_per_s: 0.0,
+            alpha2_s: 0.0,
+        };
+        let msg = sweep(
+            &model,
+            &modes,
+            &PiezoConfig::pzt5a_at_root(),
+            &undamped,
+            &PlacementConfig::default(),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(msg.contains("damped"), "{msg}");
+    }
+}

@@ -1,0 +1,249 @@
+//! The continuous algebraic Riccati equation `AᵀX + XA − XRX + Q = 0`
+//! (`R`, `Q` symmetric), solved for its stabilizing solution through the
+//! stable invariant subspace of the Hamiltonian `H = [[A, −R], [−Q, −Aᵀ]]`.
+//!
+//! The subspace comes from the matrix sign function, by Newton's iteration
+//! `Z ← (cZ + (cZ)⁻¹)/2` with Byers' determinant scaling `c = |det Z|^(−1/2n)`
+//! (Byers, *Solving the algebraic Riccati equation with the matrix sign
+//! function*, Linear Algebra Appl. 85, 1987): with `S = sign(H)`, the
+//! stabilizing `X` solves `[S₁₂; S₂₂ + I] X = −[S₁₁ + I; S₂₁]`, taken in
+//! the least-squares sense. The iteration needs no Schur form (faer's is
+//! not public) and converges quadratically once scaled.
+//!
+//! Nothing is trusted unchecked: an `H` with eigenvalues on or near the
+//! imaginary axis (no stabilizing solution, or a γ too small in H∞
+//! synthesis) is refused with an error, and every solution is checked for
+//! symmetry, its relative residual and the stability of `A − RX`.
+//! The dynamic H∞ synthesis ([`crate::control::hinf::dynamic`]) solves two of
+//! these per γ.
+
+use crate::error::{Error, Result};
+use faer::linalg::solvers::{DenseSolveCore, SolveLstsq};
+use faer::{Mat, MatRef};
+
+/// Relative residual an accepted solution must reach.
+pub const RESIDUAL: f64 = 1e-9;
+
+/// A stabilizing solution and the figures that vouch for it.
+#[derive(Debug, Clone)]
+pub struct Solution {
+    pub x: Mat<f64>,
+    /// `‖AᵀX + XA − XRX + Q‖_F` over the sum of its terms' norms.
+    pub residual: f64,
+    /// The largest real part among the eigenvalues of `A − RX` (< 0).
+    pub closed_loop_abscissa: f64,
+    pub iterations: usize,
+}
+
+fn frobenius(m: MatRef<'_, f64>) -> f64 {
+    m.norm_l2()
+}
+
+/// The stabilizing solution of `AᵀX + XA − XRX + Q = 0`; `what` names the
+/// equation in errors.
+pub fn care(
+    what: &str,
+    a: MatRef<'_, f64>,
+    r: MatRef<'_, f64>,
+    q: MatRef<'_, f64>,
+) -> Result<Solution> {
+    let n = a.nrows();
+    if a.ncols() != n || r.nrows() != n || r.ncols() != n || q.nrows() != n || q.ncols() != n {
+        return Err(Error::numerical(
+            what,
+            "A, R and Q must be square and of one size",
+        ));
+    }
+    let fail = |detail: String| Error::numerical(what, detail);
+    let mut z = Mat::from_fn(2 * n, 2 * n, |i, j| match (i < n, j < n) {
+        (true, true) => a[(i, j)],
+        (true, false) => -r[(i, j - n)],
+        (false, true) => -q[(i - n, j)],
+        (false, false) => -a[(j - n, i - n)],
+    });
+    let mut iterations = 0;
+    loop {
+        iterations += 1;
+        if iterations > 100 {
+            return Err(fail(
+                "the sign iteration did not converge: the Hamiltonian has eigenvalues on or near the imaginary axis (no stabilizing solution)".into(),
+            ));
+        }
+        let lu = z.partial_piv_lu();
+        let u = lu.U();
+        let log_det: f64 = (0..2 * n).map(|i| u[(i, i)].abs().ln()).sum();
+        if !log_det.is_finite() {
+            return Err(fail(
+                "the Hamiltonian is singular: it has an eigenvalue at zero, on the imaginary axis (no stabilizing solution)".into(),
+            ));
+        }
+        let c = (-log_det / (2 * n) as f64).exp();
+        let inverse = lu.inverse();
+        let next = Mat::from_fn(2 * n, 2 * n, |i, j| {
+            0.5 * (c * z[(i, j)] + inverse[(i, j)] / c)
+        });
+        let change = frobenius((&next - &z).as_ref()) / frobenius(next.as_ref());
+        z = next;
+        if !change.is_finite() {
+            return Err(fail(
+                "the sign iteration diverged: the Hamiltonian has eigenvalues on or near the imaginary axis (no stabilizing solution)".into(),
+            ));
+        }
+        if change < 1e-13 {
+            break;
+        }
+    }
+    // sign(H)² = I, to the iteration's accuracy: eigenvalues near the axis
+    // leave it far off.
+    let mut square = &z * &z;
+    for i in 0..2 * n {
+        square[(i, i)] -= 1.0;
+    }
+    if frobenius(square.as_ref()) > 1e-6 * (2 * n) as f64 {
+        return Err(fail(
+            "sign(H)² is not the identity: the Hamiltonian has eigenvalues near the imaginary axis"
+                .into(),
+        ));
+    }
+    let lhs = Mat::from_fn(2 * n, n, |i, j| {
+        if i < n {
+            z[(i, n + j)]
+        } else {
+            z[(i, n + j)] + if i - n == j { 1.0 } else { 0.0 }
+        }
+    });
+    let rhs = Mat::from_fn(2 * n, n, |i, j| {
+        -(z[(i, j)] + if i == j { 1.0 } else { 0.0 })
+    });
+    let x = lhs.qr().solve_lstsq(&rhs);
+    let x = Mat::from_fn(n, n, |i, j| 0.5 * (x[(i, j)] + x[(j, i)]));
+    let (ax, xr) = (a.transpose() * &x, &x * r);
+    let xrx = &xr * &x;
+    let res = &ax + ax.transpose() - &xrx + q;
+    let scale = 2.0 * frobenius(ax.as_ref()) + frobenius(xrx.as_ref()) + frobenius(q);
+    let residual = frobenius(res.as_ref()) / scale.max(f64::MIN_POSITIVE);
+    // A NaN residual is refused too.
+    if residual.is_nan() || residual > RESIDUAL {
+        return Err(fail(format!(
+            "the solution's relative residual is {residual:.1e} (accepted: {RESIDUAL:.0e})"
+        )));
+    }
+    let closed = a - r * &x;
+    let abscissa = closed
+        .eigenvalues()
+        .map_err(|e| fail(format!("{e:?}")))?
+        .iter()
+        .map(|l| l.re)
+        .fold(f64::NEG_INFINITY, f64::max);
+    if abscissa >= 0.0 {
+        return Err(fail(format!(
+            "the solution does not stabilize A − RX (an eigenvalue with real part {abscissa:e})"
+        )));
+    }
+    Ok(Solution {
+        x,
+        residual,
+        closed_loop_abscissa: abscissa,
+        iterations,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn m(rows: &[&[f64]]) -> Mat<f64> {
+        Mat::from_fn(rows.len(), rows[0].len(), |i, j| rows[i][j])
+    }
+
+    #[test]
+    fn scalar_equation_has_its_closed_form() {
+        // 2ax − rx² + q = 0: x = (a + √(a² + rq))/r, stabilizing.
+        for (a, r, q) in [
+            (1.0, 1.0, 1.0),
+            (-3.0, 0.5, 2.0),
+            (0.0, 2.0, 8.0),
+            (5.0, 1e-2, 1e-3),
+        ] {
+            let s = care(
+                "test",
+                m(&[&[a]]).as_ref(),
+                m(&[&[r]]).as_ref(),
+                m(&[&[q]]).as_ref(),
+            )
+            .unwrap();
+            let want = (a + (a * a + r * q).sqrt()) / r;
+            assert!(
+                (s.x[(0, 0)] / want - 1.0).abs() < 1e-12,
+                "{a} {r} {q}: {} vs {want}",
+                s.x[(0, 0)]
+            );
+        }
+    }
+
+    #[test]
+    fn the_double_integrators_lqr_solution() {
+        // A = [[0, 1], [0, 0]], B = [0, 1]ᵀ, Q = I, R = BBᵀ: X = [[√3, 1], [1, √3]].
+        let a = m(&[&[0.0, 1.0], &[0.0, 0.0]]);
+        let r = m(&[&[0.0, 0.0], &[0.0, 1.0]]);
+        let q = m(&[&[1.0, 0.0], &[0.0, 1.0]]);
+        let s = care("lqr", a.as_ref(), r.as_ref(), q.as_ref()).unwrap();
+        let want = m(&[&[3f64.sqrt(), 1.0], &[1.0, 3f64.sqrt()]]);
+        for i in 0..2 {
+            for j in 0..2 {
+                assert!((s.x[(i, j)] - want[(i, j)]).abs() < 1e-12, "{:?}", s.x);
+            }
+        }
+        assert!(s.residual < 1e-14 && s.closed_loop_abscissa < 0.0);
+    }
+
+    #[test]
+    fn carex_example_1_has_its_published_solution() {
+        // Benner, Laub and Mehrmann, "A collection of benchmark examples for
+        // the numerical solution of algebraic Riccati equations I:
+        // continuous-time case" (1995), Example 1: X = [[2, 1], [1, 2]].
+        let a = m(&[&[0.0, 1.0], &[0.0, 0.0]]);
+        let r = m(&[&[0.0, 0.0], &[0.0, 1.0]]);
+        let q = m(&[&[1.0, 0.0], &[0.0, 2.0]]);
+        let s = care("carex 1", a.as_ref(), r.as_ref(), q.as_ref()).unwrap();
+        let want = m(&[&[2.0, 1.0], &[1.0, 2.0]]);
+        for i in 0..2 {
+            for j in 0..2 {
+                assert!((s.x[(i, j)] - want[(i, j)]).abs() < 1e-13, "{:?}", s.x);
+            }
+        }
+    }
+
+    #[test]
+    fn random_stabilizable_equations_pass_the_property_checks() {
+        let mut next = crate::testing::uniform(5u64);
+        for n in [3, 6, 10] {
+            let a = Mat::from_fn(n, n, |_, _| 2.0 * next());
+            let b = Mat::from_fn(n, 2, |_, _| next());
+            let c = Mat::from_fn(2, n, |_, _| next());
+            let (r, q) = (
+                &b * b.transpose(),
+                c.transpose() * &c + Mat::<f64>::identity(n, n) * faer::Scale(1e-2),
+            );
+            let s = care("random", a.as_ref(), r.as_ref(), q.as_ref()).unwrap();
+            assert!(s.residual <= RESIDUAL && s.closed_loop_abscissa < 0.0);
+            // X is positive semidefinite for Q ⪰ 0.
+            let ev = s.x.self_adjoint_eigenvalues(faer::Side::Lower).unwrap();
+            assert!(ev[0] > -1e-10 * ev[n - 1], "{ev:?}");
+        }
+    }
+
+    #[test]
+    fn imaginary_axis_eigenvalues_are_refused() {
+        // An undamped oscillator that nothing can act on: H has ±j.
+        let a = m(&[&[0.0, 1.0], &[-1.0, 0.0]]);
+        let zero = Mat::<f64>::zeros(2, 2);
+        let e = care("oscillator", a.as_ref(), zero.as_ref(), zero.as_ref())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("oscillator") && e.contains("imaginary axis"),
+            "{e}"
+        );
+    }
+}

@@ -1,0 +1,269 @@
+//! Damped modal dynamics shared by the stages that simulate or fit the
+//! beam: Rayleigh damping per mode, frequency responses in modal
+//! coordinates, and the analog sensor chain of the paper's rig (§9).
+//!
+//! With Rayleigh damping `D = α1·M + α2·K` the mass-normalised undamped
+//! modes also diagonalise `D`: mode `i` has `2ζᵢωᵢ = α1 + α2·ωᵢ²` (paper eq.
+//! 6.1; its ζᵢ formula carries spurious `mᵢ`, `kᵢ` factors, which are 1 and
+//! ωᵢ² for mass-normalised modes). A frequency response is then a sum of
+//! second-order terms, exact for the model and cheap for any grid.
+
+pub mod duhamel;
+
+use crate::error::{Error, Result};
+use faer::c64;
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+
+/// `D = α1·M + α2·K`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RayleighDamping {
+    /// Mass-proportional coefficient `α1`, 1/s.
+    pub alpha1_per_s: f64,
+    /// Stiffness-proportional coefficient `α2`, s.
+    pub alpha2_s: f64,
+}
+
+impl RayleighDamping {
+    /// Refuses negative or non-finite coefficients (they would make `D`
+    /// indefinite and the model unstable), naming `key`.
+    pub fn validate(&self, key: &str) -> Result<()> {
+        for (name, v) in [
+            ("alpha1_per_s", self.alpha1_per_s),
+            ("alpha2_s", self.alpha2_s),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(Error::invalid(
+                    &format!("{key}.{name}"),
+                    v,
+                    "a finite coefficient ≥ 0",
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// `ζ(ω) = α1/(2ω) + α2·ω/2`.
+    pub fn ratio(&self, omega: f64) -> f64 {
+        self.alpha1_per_s / (2.0 * omega) + self.alpha2_s * omega / 2.0
+    }
+}
+
+/// One flexible mode: natural frequency and damping ratio.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Mode {
+    /// rad/s, > 0.
+    pub omega: f64,
+    /// ≥ 0; 1 and above are critically and over-damped, not unstable.
+    pub zeta: f64,
+}
+
+impl Mode {
+    /// `1/(s² + 2ζωs + ω²)`: the mode's receptance per unit modal force.
+    pub fn receptance(&self, s: c64) -> c64 {
+        (s * s + s * (2.0 * self.zeta * self.omega) + self.omega * self.omega).inv()
+    }
+}
+
+/// `Σᵢ cᵢ·bᵢ/(s² + 2ζᵢωᵢs + ωᵢ²)`: the displacement response of an output
+/// with modal row `c` to an input with modal column `b`.
+pub fn modal_receptance(modes: &[Mode], input: &[f64], output: &[f64], s: c64) -> c64 {
+    modes
+        .iter()
+        .zip(input.iter().zip(output))
+        .map(|(m, (b, c))| m.receptance(s) * (b * c))
+        .sum()
+}
+
+/// `s = jω` for a frequency in Hz.
+pub fn jw(freq_hz: f64) -> c64 {
+    c64::new(0.0, 2.0 * PI * freq_hz)
+}
+
+/// The differentiator that makes the loop externally symmetric (§8.1,
+/// Figure 9-1): `k·s/(1 + s/ω_c)`. An op-amp differentiator needs the
+/// corner `ω_c` to stay stable; above it the output stops rising.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Differentiator {
+    /// `k`, s: the gain at 1 rad/s (Figure 9-1's "−40 dB" is k = 0.01 s).
+    pub gain_s: f64,
+    /// `ω_c/2π`, Hz.
+    pub corner_hz: f64,
+}
+
+/// An analog Butterworth low-pass (the anti-alias filter of §9).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Butterworth {
+    pub order: u32,
+    pub cutoff_hz: f64,
+}
+
+impl Butterworth {
+    /// `1/Πₖ(s/ω_c − pₖ)` with the left-half-plane poles
+    /// `pₖ = exp(jπ(2k + n − 1)/(2n))`, `k = 1..n`.
+    pub fn response(&self, s: c64) -> c64 {
+        let n = self.order as f64;
+        let x = s / (2.0 * PI * self.cutoff_hz);
+        (1..=self.order)
+            .map(|k| {
+                let p = c64::cis(PI * (2.0 * k as f64 + n - 1.0) / (2.0 * n));
+                (x - p).inv()
+            })
+            .product()
+    }
+}
+
+/// What lies between the PZT sensor and the measured (and fed-back)
+/// signal: a differentiator and an anti-alias filter, either optional.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorChain {
+    #[serde(default)]
+    pub differentiator: Option<Differentiator>,
+    #[serde(default)]
+    pub anti_alias: Option<Butterworth>,
+}
+
+impl SensorChain {
+    /// The paper's §9 chain: a differentiator of gain 0.01 s (Figure 9-1's
+    /// −40 dB) with its corner at 16 kHz, and a fourth-order Butterworth
+    /// anti-alias filter at 5 kHz.
+    pub fn paper() -> Self {
+        SensorChain {
+            differentiator: Some(Differentiator {
+                gain_s: 0.01,
+                corner_hz: 16_000.0,
+            }),
+            anti_alias: Some(Butterworth {
+                order: 4,
+                cutoff_hz: 5000.0,
+            }),
+        }
+    }
+
+    /// Checks every parameter; `key` is the config section.
+    pub fn validate(&self, key: &str) -> Result<()> {
+        if let Some(d) = self.differentiator {
+            for (name, v) in [("gain_s", d.gain_s), ("corner_hz", d.corner_hz)] {
+                if !(v.is_finite() && v > 0.0) {
+                    return Err(Error::invalid(
+                        &format!("{key}.differentiator.{name}"),
+                        v,
+                        "a positive, finite number",
+                    ));
+                }
+            }
+        }
+        if let Some(f) = self.anti_alias {
+            if !(1..=12).contains(&f.order) {
+                return Err(Error::invalid(
+                    &format!("{key}.anti_alias.order"),
+                    f.order,
+                    "a filter order from 1 to 12",
+                ));
+            }
+            if !(f.cutoff_hz.is_finite() && f.cutoff_hz > 0.0) {
+                return Err(Error::invalid(
+                    &format!("{key}.anti_alias.cutoff_hz"),
+                    f.cutoff_hz,
+                    "a positive, finite frequency",
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The chain's transfer function at `s`.
+    pub fn response(&self, s: c64) -> c64 {
+        let mut h = c64::new(1.0, 0.0);
+        if let Some(d) = self.differentiator {
+            h *= s * d.gain_s / (s / (2.0 * PI * d.corner_hz) + 1.0);
+        }
+        if let Some(f) = self.anti_alias {
+            h *= f.response(s);
+        }
+        h
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn butterworth_is_maximally_flat_with_half_power_at_cutoff() {
+        for order in 1..=8 {
+            let f = Butterworth {
+                order,
+                cutoff_hz: 5000.0,
+            };
+            // |H(jω)|² = 1/(1 + (ω/ω_c)^(2n)), exactly.
+            for hz in [0.0, 100.0, 2500.0, 5000.0, 7000.0, 20_000.0] {
+                let expected = 1.0 / (1.0 + (hz / 5000.0f64).powi(2 * order as i32));
+                let got = f.response(jw(hz)).norm_sqr();
+                assert!(
+                    (got - expected).abs() <= 1e-13,
+                    "n={order} {hz} Hz: {got} vs {expected}"
+                );
+            }
+            assert!((f.response(jw(0.0)) - c64::new(1.0, 0.0)).norm() < 1e-14);
+        }
+        // Second order: phase −90° at the cutoff.
+        let f = Butterworth {
+            order: 2,
+            cutoff_hz: 5000.0,
+        };
+        assert!((f.response(jw(5000.0)).arg() + PI / 2.0).abs() < 1e-13);
+    }
+
+    #[test]
+    fn differentiator_is_k_s_well_below_its_corner() {
+        let chain = SensorChain {
+            differentiator: Some(Differentiator {
+                gain_s: 0.01,
+                corner_hz: 20_000.0,
+            }),
+            anti_alias: None,
+        };
+        let h = chain.response(jw(10.0));
+        let ideal = jw(10.0) * 0.01;
+        assert!(
+            (h / ideal - 1.0).norm() < 6e-4,
+            "10 Hz is 1/2000 of the corner"
+        );
+        // At the corner, −3 dB and 45° short of the ideal +90°.
+        let h = chain.response(jw(20_000.0)) / (jw(20_000.0) * 0.01);
+        assert!((h.norm() - 0.5f64.sqrt()).abs() < 1e-14);
+        assert!((h.arg() + PI / 4.0).abs() < 1e-14);
+    }
+
+    #[test]
+    fn modal_receptance_peaks_at_resonance_with_one_over_2_zeta_omega_squared() {
+        let m = Mode {
+            omega: 100.0,
+            zeta: 0.01,
+        };
+        let r = modal_receptance(&[m], &[2.0], &[3.0], c64::new(0.0, 100.0));
+        // At s = jω: 1/(2jζω²), times b·c = 6.
+        let expected = c64::new(0.0, -6.0 / (2.0 * 0.01 * 1e4));
+        assert!((r - expected).norm() < 1e-15);
+        let d = RayleighDamping {
+            alpha1_per_s: 2.0,
+            alpha2_s: 1e-5,
+        };
+        assert!((d.ratio(100.0) - (0.01 + 5e-4)).abs() < 1e-16);
+        assert!(
+            RayleighDamping {
+                alpha1_per_s: -1.0,
+                alpha2_s: 0.0
+            }
+            .validate("damping")
+            .unwrap_err()
+            .to_string()
+            .contains("damping.alpha1_per_s")
+        );
+    }
+}

@@ -1,0 +1,1638 @@
+//! Stage `damping`: the Rayleigh coefficients `D = α1·M + α2·K` fitted to
+//! measured open-loop frequency responses (paper §7).
+//!
+//! The model is the collocated PZT loop of §8.1 through the config's sensor
+//! chain: `H(s) = g·B0ᵀ(Ms² + Ds + κK)⁻¹B0·C(s)`, with `C(s)` the chain
+//! (or `s`, an ideal differentiator, when the config has none). The
+//! instrument gain `g` and the stiffness scale `κ` are unknown on a real rig
+//! and are fitted with `α1`, `α2`: a handbook modulus never matches, and a
+//! peak compared at the wrong frequency says nothing about damping. In
+//! modal coordinates each term is `bᵢ²/(s² + (α1 + α2κωᵢ²)s + κωᵢ²)`.
+//!
+//! The objective is the paper's: the RMS of the dB error between measured
+//! and model magnitude. It is taken on the measured bins themselves, at
+//! each resonance found in the data and its neighbours (or over the whole
+//! band), never on interpolated peak maxima. A peak's height is about
+//! `g·bᵢ²/cᵢ`, so heights alone cannot separate the gain from the damping;
+//! the widths and off-resonance levels on the neighbouring bins can. With
+//! `damping.upper_residual`, a constant `R` beside the modes (LSFD's upper
+//! residual) is fitted as well, linearly, since it may take either sign.
+//! The other parameters are fitted as logarithms, which keeps them positive, by
+//! argmin's trust-region method on the analytic Jacobian (Gauss–Newton
+//! Hessian `JᵀJ`, Steihaug steps); the start comes from the data
+//! (half-power damping ratios, a line `ζ(ω) = α1/(2ω) + α2ω/2` through them,
+//! levels and frequencies at the peaks). Standard uncertainties come from
+//! the Jacobian at the optimum. An exponential window recorded in a file is
+//! removed by evaluating the model at `s + 1/τ`, which is what the window
+//! does to every mode.
+
+use crate::beam::fem::FemModel;
+use crate::beam::modal::ModalAnalysis;
+use crate::beam::piezo::{self, PiezoConfig};
+use crate::dynamics::{Mode, SensorChain, jw};
+use crate::error::{Error, Result};
+use crate::fitting::assignment::{self, Assignment};
+use crate::formats::response::FrequencyResponse;
+use crate::output::figure::{Axis, LineChart, Series};
+use crate::output::table::{Table, Values};
+use argmin::core::{CostFunction, Executor, Gradient, Hessian, State};
+use argmin::solver::trustregion::{Steihaug, TrustRegion};
+use faer::c64;
+use faer::linalg::solvers::DenseSolveCore;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::f64::consts::{LN_10, PI};
+
+/// Which bins the objective compares.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Objective {
+    /// Each measured resonance's bin and its neighbours.
+    #[default]
+    Peaks,
+    /// Every bin in the band.
+    Band,
+}
+
+/// The `[damping]` section.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DampingConfig {
+    /// The open-loop measurements to fit (files as the inventory names
+    /// them); empty: every open-loop measurement.
+    #[serde(default)]
+    pub measurements: Vec<String>,
+    #[serde(default)]
+    pub objective: Objective,
+    /// Bins on each side of a peak's bin (for `peaks`).
+    #[serde(default = "default_neighbours")]
+    pub peak_neighbours: usize,
+    /// Frequency band to use, Hz; default the whole trace.
+    #[serde(default)]
+    pub band_hz: Option<[f64; 2]>,
+    /// How far a peak must rise above the valleys around it to count as a
+    /// resonance, dB.
+    #[serde(default = "default_prominence")]
+    pub min_prominence_db: f64,
+    /// How the model's frequencies follow the measurement.
+    #[serde(default)]
+    pub frequencies: Frequencies,
+    /// Include the bonded pairs' mass and bending stiffness in the model
+    /// (the paper's model leaves them out; on a thin beam they shift mode
+    /// shapes near the patch by several per cent).
+    #[serde(default = "default_patches")]
+    pub patches_in_model: bool,
+    /// The model mode (1-based) of each peak of the first measurement, in
+    /// ascending frequency, where the automatic match is ambiguous; by
+    /// default the peaks are matched to the modes as a whole.
+    #[serde(default)]
+    pub peak_modes: Option<Vec<usize>>,
+    /// The most trust-region iterations the fit may take before it stops,
+    /// converged or not (a fit that stops unconverged says so).
+    #[serde(default = "default_max_iterations")]
+    pub max_iterations: u64,
+    /// Fit an upper residual beside the modes (LSFD's): a constant in the
+    /// modal sum for what the model's modes above the band get wrong, so
+    /// that a coarse mesh fits the band too ([`Params::residual`]). Off by
+    /// default: on the shipped data at 20 elements it takes the band's RMS
+    /// error from 3.61 to 0.55 dB and α2's error from 4.0 to 0.65 %, but
+    /// α1's from 4.7 to 5.4 %, past the 5 % the virtual lab's test holds
+    /// the default fit to.
+    #[serde(default = "default_upper_residual")]
+    pub upper_residual: bool,
+}
+
+fn default_upper_residual() -> bool {
+    false
+}
+
+fn default_max_iterations() -> u64 {
+    ROUND_ITERATIONS * 25
+}
+
+/// The largest `damping.max_iterations` accepted.
+pub const MAX_ITERATIONS: u64 = 100_000;
+
+fn default_patches() -> bool {
+    true
+}
+
+/// How the model's natural frequencies are fitted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Frequencies {
+    /// Each mode with a measured resonance gets its own stiffness factor,
+    /// so every peak is compared at its own frequency; the other modes
+    /// take the factors' geometric mean.
+    #[default]
+    PerMode,
+    /// One stiffness scale `κ` for all modes.
+    Scale,
+    /// The model's frequencies as computed (κ = 1).
+    Fixed,
+}
+
+fn default_neighbours() -> usize {
+    3
+}
+fn default_prominence() -> f64 {
+    6.0
+}
+
+impl Default for DampingConfig {
+    fn default() -> Self {
+        DampingConfig {
+            measurements: Vec::new(),
+            objective: Objective::Peaks,
+            peak_neighbours: default_neighbours(),
+            band_hz: None,
+            min_prominence_db: default_prominence(),
+            frequencies: Frequencies::PerMode,
+            patches_in_model: true,
+            peak_modes: None,
+            max_iterations: default_max_iterations(),
+            upper_residual: default_upper_residual(),
+        }
+    }
+}
+
+/// The fitted quantities.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Params {
+    /// 1/s.
+    pub alpha1_per_s: f64,
+    /// s.
+    pub alpha2_s: f64,
+    /// Instrument gain `g`, measured units per model unit.
+    pub gain: f64,
+    /// `κ`: the model's stiffness is `κK` (frequencies `√κ·ωᵢ`); with
+    /// per-mode factors, their geometric mean, which the other modes take.
+    pub stiffness_scale: f64,
+    /// Per-mode stiffness factors `(mode index from 0, νⱼ)`: that mode's
+    /// frequency is `√νⱼ·ωᵢ`.
+    #[serde(default)]
+    pub mode_scales: Vec<(usize, f64)>,
+    /// The upper residual `R` (LSFD's): a constant added to the modal sum,
+    /// in its units, standing in for what the model's modes above the band
+    /// get wrong (a coarse mesh's are too stiff, which moves the band's
+    /// anti-resonances). A fitting term only: the design model keeps the
+    /// modes alone, as `sR` would make the loop's norm infinite.
+    #[serde(default)]
+    pub residual: f64,
+}
+
+/// Where each fitted quantity sits in the parameter vector: `ln α1, ln α2,
+/// ln g`, then the stiffness (`ln νⱼ` per mode, `ln κ`, or nothing), then
+/// the residual `R/R₀` when it is fitted (`R₀` the model's static
+/// compliance, so the entry is of order one; `R` may have either sign).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Layout {
+    frequencies: Frequencies,
+    /// Per-mode stiffness factors fitted (with `PerMode`).
+    mode_factors: usize,
+    /// `R₀`, when the residual is fitted.
+    residual_scale: Option<f64>,
+}
+
+impl Layout {
+    const ALPHA1: usize = 0;
+    const ALPHA2: usize = 1;
+    const GAIN: usize = 2;
+
+    /// The stiffness entries.
+    fn stiffness(&self) -> std::ops::Range<usize> {
+        let n = match self.frequencies {
+            Frequencies::PerMode => self.mode_factors,
+            Frequencies::Scale => 1,
+            Frequencies::Fixed => 0,
+        };
+        3..3 + n
+    }
+
+    fn residual(&self) -> Option<usize> {
+        self.residual_scale.map(|_| self.stiffness().end)
+    }
+
+    fn len(&self) -> usize {
+        self.stiffness().end + usize::from(self.residual_scale.is_some())
+    }
+}
+
+impl Params {
+    /// The parameter vector laid out as `layout` says.
+    fn to_log(&self, layout: Layout) -> Vec<f64> {
+        let mut x = vec![self.alpha1_per_s.ln(), self.alpha2_s.ln(), self.gain.ln()];
+        match layout.frequencies {
+            Frequencies::PerMode => x.extend(self.mode_scales.iter().map(|m| m.1.ln())),
+            Frequencies::Scale => x.push(self.stiffness_scale.ln()),
+            Frequencies::Fixed => {}
+        }
+        if let Some(r0) = layout.residual_scale {
+            x.push(self.residual / r0);
+        }
+        x
+    }
+
+    /// The inverse of [`Params::to_log`], with the modes of `like`.
+    fn from_log(x: &[f64], layout: Layout, like: &Params) -> Self {
+        let stiffness = &x[layout.stiffness()];
+        let mode_scales: Vec<(usize, f64)> = match layout.frequencies {
+            Frequencies::PerMode => like
+                .mode_scales
+                .iter()
+                .zip(stiffness)
+                .map(|(m, v)| (m.0, v.exp()))
+                .collect(),
+            _ => Vec::new(),
+        };
+        let stiffness_scale = match layout.frequencies {
+            Frequencies::PerMode if !mode_scales.is_empty() => {
+                (stiffness.iter().sum::<f64>() / mode_scales.len() as f64).exp()
+            }
+            Frequencies::Scale => stiffness[0].exp(),
+            _ => 1.0,
+        };
+        Params {
+            alpha1_per_s: x[Layout::ALPHA1].exp(),
+            alpha2_s: x[Layout::ALPHA2].exp(),
+            gain: x[Layout::GAIN].exp(),
+            stiffness_scale,
+            mode_scales,
+            residual: match (layout.residual(), layout.residual_scale) {
+                (Some(i), Some(r0)) => x[i] * r0,
+                _ => 0.0,
+            },
+        }
+    }
+
+    /// Mode `i`'s stiffness factor.
+    fn factor(&self, i: usize) -> f64 {
+        self.mode_scales
+            .iter()
+            .find(|m| m.0 == i)
+            .map_or(self.stiffness_scale, |m| m.1)
+    }
+
+    /// The fitted modes of a model whose undamped frequencies are `omega`
+    /// (rad/s): each frequency moved by its stiffness factor `k`, to
+    /// `√k·ωᵢ`, and damped by the Rayleigh coefficients, whose modal
+    /// damping `α1 + α2·k·ωᵢ²` gives `ζᵢ = (α1 + α2·k·ωᵢ²)/(2√k·ωᵢ)`.
+    pub fn fitted_modes(&self, omega: &[f64]) -> Vec<Mode> {
+        omega
+            .iter()
+            .enumerate()
+            .map(|(i, &w)| {
+                let k = self.factor(i);
+                let fitted = k.sqrt() * w;
+                Mode {
+                    omega: fitted,
+                    zeta: (self.alpha1_per_s + self.alpha2_s * k * w * w) / (2.0 * fitted),
+                }
+            })
+            .collect()
+    }
+}
+
+/// The collocated loop in modal coordinates: each mode's undamped
+/// frequency and its modal input `bᵢ = Xᵢᵀ B0` for the first pair.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LoopModel {
+    /// rad/s.
+    pub omega: Vec<f64>,
+    pub input: Vec<f64>,
+    pub chain: SensorChain,
+}
+
+impl LoopModel {
+    /// The loop of the first PZT pair of `piezo` on `model`, with its modes;
+    /// with `patches`, the modes of the beam carrying the pairs' mass and
+    /// stiffness (the paper's model leaves them out) instead of `modes`.
+    pub fn new(
+        model: &FemModel,
+        modes: &ModalAnalysis,
+        piezo: &PiezoConfig,
+        chain: SensorChain,
+        patches: bool,
+    ) -> Result<Self> {
+        chain.validate("sensor_chain")?;
+        let (omega, input) = piezo::loop_modes(model, modes, piezo, patches)?;
+        Ok(LoopModel {
+            // The first pair's column: the pair the analyzer measured.
+            input: (0..omega.len()).map(|i| input[(i, 0)]).collect(),
+            omega,
+            chain,
+        })
+    }
+
+    /// What follows the modal sum: the chain, or the ideal differentiator.
+    fn output(&self, s: c64) -> c64 {
+        if self.chain.differentiator.is_some() {
+            self.chain.response(s)
+        } else {
+            s * self.chain.response(s)
+        }
+    }
+
+    /// `H(s)` for `params`; `decay` is the exponential window's `1/τ`.
+    pub fn response(&self, p: &Params, f_hz: f64, decay: f64) -> c64 {
+        let fixed = Layout {
+            frequencies: Frequencies::Fixed,
+            mode_factors: 0,
+            residual_scale: None,
+        };
+        self.response_and_gradient(p, f_hz, decay, fixed).0
+    }
+
+    /// `R₀ = Σᵢ bᵢ²/(κωᵢ²)`, the model's static compliance at `p`'s scale:
+    /// the size the upper residual is measured in.
+    pub fn static_compliance(&self, p: &Params) -> f64 {
+        self.omega
+            .iter()
+            .zip(&self.input)
+            .enumerate()
+            .map(|(i, (w, b))| b * b / (p.factor(i) * w * w))
+            .sum()
+    }
+
+    /// `H` and its derivatives with respect to the parameter vector laid
+    /// out as `layout` says.
+    fn response_and_gradient(
+        &self,
+        p: &Params,
+        f_hz: f64,
+        decay: f64,
+        layout: Layout,
+    ) -> (c64, Vec<c64>) {
+        let f = layout.frequencies;
+        let s = jw(f_hz) + decay;
+        let zero = c64::new(0.0, 0.0);
+        let mut sum = c64::new(p.residual, 0.0);
+        let (mut d1, mut d2) = (zero, zero);
+        let mut dk = vec![zero; layout.stiffness().len()];
+        let share = 1.0 / p.mode_scales.len().max(1) as f64;
+        for (i, (w, b)) in self.omega.iter().zip(&self.input).enumerate() {
+            let w2 = w * w;
+            let k = p.factor(i);
+            let c = p.alpha1_per_s + p.alpha2_s * k * w2;
+            let r = (s * s + s * c + k * w2).inv();
+            let rr = r * r * (b * b);
+            sum += r * (b * b);
+            // ∂r/∂c = −r²s; ∂r/∂(ln k) = −r²(1 + α2s)·kω².
+            d1 -= rr * s * p.alpha1_per_s;
+            d2 -= rr * s * (p.alpha2_s * k * w2);
+            let dlnk = -(rr * (s * p.alpha2_s + 1.0) * (k * w2));
+            match f {
+                Frequencies::PerMode => match p.mode_scales.iter().position(|m| m.0 == i) {
+                    Some(j) => dk[j] += dlnk,
+                    // The geometric mean moves with every factor.
+                    None => dk.iter_mut().for_each(|d| *d += dlnk * share),
+                },
+                Frequencies::Scale => dk[0] += dlnk,
+                Frequencies::Fixed => {}
+            }
+        }
+        let out = self.output(s) * p.gain;
+        let h = sum * out;
+        let mut grad = vec![d1 * out, d2 * out, h];
+        grad.extend(dk.into_iter().map(|d| d * out));
+        if let Some(r0) = layout.residual_scale {
+            grad.push(out * r0);
+        }
+        (h, grad)
+    }
+}
+
+/// One measurement prepared for the fit: its magnitude in dB and the
+/// window decay to add to `s`.
+#[derive(Debug, Clone, PartialEq)]
+struct Trace {
+    file: String,
+    freq_hz: Vec<f64>,
+    db: Vec<f64>,
+    /// Where the trace is complex; shown, not fitted.
+    phase_deg: Option<Vec<f64>>,
+    decay: f64,
+    peaks: Vec<usize>,
+    /// Bins the objective uses.
+    bins: Vec<usize>,
+}
+
+/// A resonance found in a measurement.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Peak {
+    pub file: String,
+    pub freq_hz: f64,
+    pub level_db: f64,
+    /// The model mode (1-based) whose fitted frequency is nearest, if one
+    /// is within a factor 1.25 (none: no mode kept explains the peak, as
+    /// for a resonance above the highest mode `modal.modes` keeps).
+    pub mode: Option<usize>,
+    /// Damping ratio from the half-power bandwidth, with the exponential
+    /// window's share removed; none where the bins do not resolve it.
+    pub zeta_half_power: Option<f64>,
+    /// `ζ(ω)` of the fitted Rayleigh line at this mode's model frequency.
+    pub zeta_rayleigh: Option<f64>,
+}
+
+/// How the peaks of the first measurement were matched to the model's
+/// modes before the fit ([`assignment`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Matching {
+    /// Pinned by `damping.peak_modes`, or matched as a whole.
+    pub pinned: bool,
+    /// The 1-based mode of each peak, in ascending frequency (none: no
+    /// mode within a factor 1.25).
+    pub modes: Vec<Option<usize>>,
+    /// Measured over model frequency, the geometric mean over the matches.
+    pub frequency_scale: f64,
+    /// RMS of the matched peaks' relative frequency errors after the scale.
+    pub spread: f64,
+}
+
+/// The fit repeated on a mesh four times as fine (or the finest accepted):
+/// what is left of the error there is the damping model's and the data's;
+/// the difference from the study's mesh is the mesh's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MeshCheck {
+    pub elements: usize,
+    pub rms_db: f64,
+    pub rms_db_band: f64,
+    pub alpha1_per_s: f64,
+    pub alpha2_s: f64,
+}
+
+impl MeshCheck {
+    pub fn of(fit: &DampingFit, elements: usize) -> MeshCheck {
+        MeshCheck {
+            elements,
+            rms_db: fit.rms_db,
+            rms_db_band: fit.rms_db_band,
+            alpha1_per_s: fit.params.alpha1_per_s,
+            alpha2_s: fit.params.alpha2_s,
+        }
+    }
+}
+
+/// Result of the `damping` stage.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DampingFit {
+    pub params: Params,
+    /// Standard uncertainties, from the Jacobian at the optimum.
+    pub sigma: Params,
+    /// RMS dB error on the bins fitted.
+    pub rms_db: f64,
+    /// RMS dB error over every bin of the band, for comparison.
+    pub rms_db_band: f64,
+    pub bins: usize,
+    pub iterations: u64,
+    pub converged: bool,
+    pub peaks: Vec<Peak>,
+    /// How the first measurement's peaks were matched to modes.
+    pub matching: Matching,
+    /// The same fit on a finer mesh, when one is allowed: the mesh's share
+    /// of the error.
+    #[serde(default)]
+    pub mesh_check: Option<MeshCheck>,
+    pub model: LoopModel,
+    pub files: Vec<String>,
+    /// Each measurement beside the fitted model, bin by bin.
+    pub comparisons: Vec<TraceFit>,
+}
+
+impl DampingFit {
+    /// The upper residual and its uncertainty relative to the model's
+    /// static compliance `R₀` (zeros when it was not fitted).
+    pub fn relative_residual(&self) -> (f64, f64) {
+        let r0 = self.model.static_compliance(&self.params);
+        (self.params.residual / r0, self.sigma.residual / r0)
+    }
+
+    /// The fitted parameters the data leave undetermined: relative
+    /// standard uncertainty above 100 %, largest first. A fit that stopped
+    /// unconverged with none of these was stopped by the iteration cap; with
+    /// some, they are why (the peaks do not pin them down).
+    pub fn undetermined(&self) -> Vec<(String, f64)> {
+        let (p, s) = (&self.params, &self.sigma);
+        let mut out: Vec<(String, f64)> = [
+            ("α1".to_owned(), s.alpha1_per_s / p.alpha1_per_s),
+            ("α2".to_owned(), s.alpha2_s / p.alpha2_s),
+            ("the gain".to_owned(), s.gain / p.gain),
+            (
+                "the stiffness scale".to_owned(),
+                s.stiffness_scale / p.stiffness_scale,
+            ),
+        ]
+        .into_iter()
+        .chain(
+            p.mode_scales
+                .iter()
+                .zip(&s.mode_scales)
+                .map(|(m, e)| (format!("mode {}'s stiffness factor", m.0 + 1), e.1 / m.1)),
+        )
+        .filter(|(_, r)| !(r.is_finite() && *r <= 1.0))
+        .collect();
+        out.sort_by(|a, b| b.1.total_cmp(&a.1));
+        out
+    }
+}
+
+/// One fitted measurement and the fitted model on its bins (in the band).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TraceFit {
+    pub file: String,
+    pub freq_hz: Vec<f64>,
+    pub measured_db: Vec<f64>,
+    pub model_db: Vec<f64>,
+    /// Phases, degrees in (−180, 180]: the measured one where the trace is
+    /// complex.
+    pub measured_phase_deg: Option<Vec<f64>>,
+    pub model_phase_deg: Vec<f64>,
+    /// Whether each bin is in the objective.
+    pub fitted: Vec<bool>,
+}
+
+/// Local maxima of `db` that rise at least `min_prominence` above the
+/// higher of the two valleys separating them from higher ground.
+pub fn find_peaks(db: &[f64], min_prominence: f64) -> Vec<usize> {
+    let n = db.len();
+    let mut out = Vec::new();
+    for k in 1..n.saturating_sub(1) {
+        if !(db[k] > db[k - 1] && db[k] >= db[k + 1]) {
+            continue;
+        }
+        let valley = |range: &mut dyn Iterator<Item = usize>| {
+            let mut low = db[k];
+            for j in range {
+                if db[j] > db[k] {
+                    break;
+                }
+                low = low.min(db[j]);
+            }
+            low
+        };
+        let left = valley(&mut (0..k).rev());
+        let right = valley(&mut (k + 1..n));
+        if db[k] - left.max(right) >= min_prominence {
+            out.push(k);
+        }
+    }
+    out
+}
+
+/// `ζ ≈ (f₂ − f₁)/(2f₀)` from where the magnitude falls 3 dB below the peak
+/// on either side, interpolated between bins; none when fewer than two bins
+/// lie above the half-power level (the grid does not resolve the peak).
+pub fn half_power_ratio(freq_hz: &[f64], db: &[f64], k: usize) -> Option<f64> {
+    let level = db[k] - 10.0 * 2f64.log10();
+    let cross = |range: &mut dyn Iterator<Item = usize>, step: isize| -> Option<(f64, usize)> {
+        for (inside, j) in range.enumerate() {
+            let next = (j as isize + step) as usize;
+            if db[next] < level {
+                let t = (db[j] - level) / (db[j] - db[next]);
+                return Some((freq_hz[j] + t * (freq_hz[next] - freq_hz[j]), inside));
+            }
+        }
+        None
+    };
+    let (f1, a) = cross(&mut (1..=k).rev(), -1)?;
+    let (f2, b) = cross(&mut (k..freq_hz.len() - 1), 1)?;
+    (a + b >= 2).then(|| (f2 - f1) / (2.0 * freq_hz[k]))
+}
+
+fn prepare(r: &FrequencyResponse, cfg: &DampingConfig) -> Result<Trace> {
+    let file = r.file.clone();
+    let db = r.magnitude_db().ok_or_else(|| {
+        Error::data(
+            &file,
+            "the trace",
+            "a real trace that is not a magnitude",
+            "complex values or a magnitude (linear or dB) to fit",
+        )
+    })?;
+    let (lo, hi) = cfg.band_hz.map_or((f64::MIN, f64::MAX), |[a, b]| (a, b));
+    let keep: Vec<usize> = (0..db.len())
+        .filter(|&k| r.freq_hz[k] > 0.0 && (lo..=hi).contains(&r.freq_hz[k]))
+        .collect();
+    if let Some(&k) = keep.iter().find(|&&k| !db[k].is_finite()) {
+        return Err(Error::data(
+            &file,
+            format!("point {k}"),
+            format!("magnitude {} dB at {} Hz", db[k], r.freq_hz[k]),
+            "a finite, non-zero magnitude",
+        ));
+    }
+    let freq_hz: Vec<f64> = keep.iter().map(|&k| r.freq_hz[k]).collect();
+    let db: Vec<f64> = keep.iter().map(|&k| db[k]).collect();
+    let phase_deg = r.phase_deg().map(|p| keep.iter().map(|&k| p[k]).collect());
+    if db.len() < 8 {
+        return Err(Error::data(
+            &file,
+            "the band",
+            format!("{} points", db.len()),
+            "at least 8 points to fit four parameters and see a resonance",
+        ));
+    }
+    let peaks = find_peaks(&db, cfg.min_prominence_db);
+    if peaks.is_empty() {
+        return Err(Error::data(
+            &file,
+            "the band",
+            "no resonance (no peak rises 6 dB or more above its valleys) — a flat trace or a band without modes",
+            format!(
+                "at least one resonance with a prominence of {} dB (damping.min_prominence_db)",
+                cfg.min_prominence_db
+            ),
+        ));
+    }
+    let bins = match cfg.objective {
+        Objective::Band => (0..db.len()).collect(),
+        Objective::Peaks => {
+            let n = cfg.peak_neighbours;
+            let mut b: Vec<usize> = peaks
+                .iter()
+                .flat_map(|&k| k.saturating_sub(n)..=(k + n).min(db.len() - 1))
+                .collect();
+            b.sort_unstable();
+            b.dedup();
+            b
+        }
+    };
+    Ok(Trace {
+        file,
+        freq_hz,
+        db,
+        phase_deg,
+        decay: r.exponential_window_s.map_or(0.0, |t| 1.0 / t),
+        peaks,
+        bins,
+    })
+}
+
+/// The fit's problem for argmin: cost ½Σr² over the chosen bins.
+struct Problem<'a> {
+    model: &'a LoopModel,
+    traces: &'a [Trace],
+    layout: Layout,
+    /// Which modes carry their own factors.
+    like: &'a Params,
+}
+
+impl Problem<'_> {
+    /// Residuals (dB) and, if asked, their Jacobian rows, over every
+    /// trace's bins; frequencies in parallel.
+    fn residuals(&self, x: &[f64], jacobian: bool) -> (Vec<f64>, Vec<Vec<f64>>) {
+        let params = Params::from_log(x, self.layout, self.like);
+        let to_db = 20.0 / LN_10;
+        let per: Vec<(f64, Vec<f64>)> = self
+            .traces
+            .iter()
+            .flat_map(|t| t.bins.iter().map(move |&k| (t, k)))
+            .collect::<Vec<_>>()
+            .par_iter()
+            .with_min_len(64)
+            .map(|&(t, k)| {
+                let (h, d) =
+                    self.model
+                        .response_and_gradient(&params, t.freq_hz[k], t.decay, self.layout);
+                let r = 20.0 * h.norm().log10() - t.db[k];
+                let row = if jacobian {
+                    d.iter().map(|di| to_db * (di / h).re).collect()
+                } else {
+                    Vec::new()
+                };
+                (r, row)
+            })
+            .collect();
+        per.into_iter().unzip()
+    }
+
+    fn jtj(&self, x: &[f64]) -> Vec<Vec<f64>> {
+        let (_, j) = self.residuals(x, true);
+        let n = x.len();
+        let mut h = vec![vec![0.0; n]; n];
+        for row in &j {
+            for a in 0..n {
+                for b in 0..n {
+                    h[a][b] += row[a] * row[b];
+                }
+            }
+        }
+        h
+    }
+}
+
+impl CostFunction for Problem<'_> {
+    type Param = Vec<f64>;
+    type Output = f64;
+    fn cost(&self, p: &Vec<f64>) -> std::result::Result<f64, argmin::core::Error> {
+        let (r, _) = self.residuals(p, false);
+        Ok(0.5 * r.iter().map(|v| v * v).sum::<f64>())
+    }
+}
+
+impl Gradient for Problem<'_> {
+    type Param = Vec<f64>;
+    type Gradient = Vec<f64>;
+    fn gradient(&self, p: &Vec<f64>) -> std::result::Result<Vec<f64>, argmin::core::Error> {
+        let (r, j) = self.residuals(p, true);
+        let mut g = vec![0.0; p.len()];
+        for (ri, row) in r.iter().zip(&j) {
+            for i in 0..p.len() {
+                g[i] += ri * row[i];
+            }
+        }
+        Ok(g)
+    }
+}
+
+/// Trust-region iterations per round, and rounds at most.
+const ROUND_ITERATIONS: u64 = 8;
+
+impl Hessian for Problem<'_> {
+    type Param = Vec<f64>;
+    type Hessian = Vec<Vec<f64>>;
+    /// The Gauss–Newton Hessian `JᵀJ` (the residuals' curvature is left out,
+    /// as it vanishes at a good fit).
+    fn hessian(&self, p: &Vec<f64>) -> std::result::Result<Vec<Vec<f64>>, argmin::core::Error> {
+        Ok(self.jtj(p))
+    }
+}
+
+/// The starting point, from the data: the stiffness scale that puts the
+/// strongest model mode under the strongest peak, a Rayleigh line through
+/// the half-power damping ratios, and the gain that matches the levels.
+/// The mode nearest `w` in frequency at scale `scale` (measured over
+/// model), if one is within [`assignment::REACH`].
+fn nearest_mode(model: &LoopModel, scale: f64, w: f64) -> Option<usize> {
+    let d = |i: usize| (scale * model.omega[i] / w).ln().abs();
+    (0..model.omega.len())
+        .min_by(|&a, &b| d(a).total_cmp(&d(b)))
+        .filter(|&i| d(i) <= assignment::REACH.ln())
+}
+
+/// Which mode each peak of the first trace is ([`assignment`]): the
+/// user's `damping.peak_modes`, or the best match of the peaks as a whole.
+fn assign_peaks(model: &LoopModel, t0: &Trace, pinned: Option<&[usize]>) -> Result<Assignment> {
+    let peaks: Vec<f64> = t0.peaks.iter().map(|&k| 2.0 * PI * t0.freq_hz[k]).collect();
+    if let Some(modes) = pinned {
+        return assignment::pinned(&model.omega, &peaks, modes, "damping.peak_modes");
+    }
+    let level: Vec<f64> = (0..model.omega.len())
+        .map(|i| model.input[i].powi(2) / model.omega[i])
+        .collect();
+    assignment::assign(&model.omega, &level, &peaks).ok_or_else(|| {
+        Error::data(
+            &t0.file,
+            "its resonances",
+            format!(
+                "no model mode within a factor {ANCHOR} in frequency of any of its {} peaks \
+                 (the model's modes span {:.4} to {:.4} Hz)",
+                peaks.len(),
+                model.omega[0] / (2.0 * PI),
+                model.omega[model.omega.len() - 1] / (2.0 * PI),
+            ),
+            "a beam config that describes the rig",
+        )
+    })
+}
+
+/// How far apart in frequency a peak and its mode may start ([`assignment`]).
+const ANCHOR: f64 = 3.0;
+
+fn start(
+    model: &LoopModel,
+    traces: &[Trace],
+    frequencies: Frequencies,
+    assigned: &Assignment,
+) -> Params {
+    let t0 = &traces[0];
+    let w_peak = t0
+        .peaks
+        .iter()
+        .zip(&assigned.modes)
+        .find(|(_, m)| m.is_some())
+        .map_or(2.0 * PI * t0.freq_hz[t0.peaks[0]], |(&k, _)| {
+            2.0 * PI * t0.freq_hz[k]
+        });
+    let kappa = if frequencies != Frequencies::Fixed {
+        assigned.scale.powi(2)
+    } else {
+        1.0
+    };
+    // Per mode: each peak's own factor; the first trace's peaks by the
+    // assignment, the others' by the nearest mode within reach (the
+    // stronger peak where two claim one mode).
+    let mut mode_scales: Vec<(usize, f64, f64)> = Vec::new();
+    if frequencies == Frequencies::PerMode {
+        let mut claim = |i: usize, w: f64, db: f64| {
+            let nu = (w / model.omega[i]).powi(2);
+            match mode_scales.iter_mut().find(|m| m.0 == i) {
+                Some(m) if m.2 >= db => {}
+                Some(m) => *m = (i, nu, db),
+                None => mode_scales.push((i, nu, db)),
+            }
+        };
+        for (&k, m) in t0.peaks.iter().zip(&assigned.modes) {
+            if let Some(i) = *m {
+                claim(i, 2.0 * PI * t0.freq_hz[k], t0.db[k]);
+            }
+        }
+        for t in &traces[1..] {
+            for &k in &t.peaks {
+                let w = 2.0 * PI * t.freq_hz[k];
+                if let Some(i) = nearest_mode(model, kappa.sqrt(), w) {
+                    claim(i, w, t.db[k]);
+                }
+            }
+        }
+        mode_scales.sort_by_key(|m| m.0);
+    }
+    let mode_scales: Vec<(usize, f64)> = mode_scales.into_iter().map(|m| (m.0, m.1)).collect();
+    let kappa = if mode_scales.is_empty() {
+        kappa
+    } else {
+        (mode_scales.iter().map(|m| m.1.ln()).sum::<f64>() / mode_scales.len() as f64).exp()
+    };
+    // ζ(ω) = α1/(2ω) + α2ω/2 by least squares on the resolved peaks.
+    let mut pts = Vec::new();
+    for t in traces {
+        for &k in &t.peaks {
+            if let Some(z) = half_power_ratio(&t.freq_hz, &t.db, k) {
+                let w = 2.0 * PI * t.freq_hz[k];
+                let z = z - t.decay / w;
+                if z > 0.0 {
+                    pts.push((w, z));
+                }
+            }
+        }
+    }
+    let (mut a1, mut a2) = (0.0, 0.0);
+    if pts.len() >= 2 {
+        let (mut s11, mut s12, mut s22, mut y1, mut y2) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for &(w, z) in &pts {
+            let (u, v) = (0.5 / w, 0.5 * w);
+            s11 += u * u;
+            s12 += u * v;
+            s22 += v * v;
+            y1 += u * z;
+            y2 += v * z;
+        }
+        let det = s11 * s22 - s12 * s12;
+        if det.abs() > 0.0 {
+            a1 = (s22 * y1 - s12 * y2) / det;
+            a2 = (s11 * y2 - s12 * y1) / det;
+        }
+    }
+    let zeta0 = pts.first().map_or(0.01, |p| p.1);
+    // Neither coefficient may start at zero (they are fitted as logarithms):
+    // give a missing one a share of the first peak's damping.
+    let w0 = pts.first().map_or(w_peak, |p| p.0);
+    if a1.is_nan() || a1 <= 0.0 {
+        a1 = 0.1 * zeta0 * 2.0 * w0;
+    }
+    if a2.is_nan() || a2 <= 0.0 {
+        a2 = 0.1 * zeta0 * 2.0 / w0;
+    }
+    let mut p = Params {
+        alpha1_per_s: a1,
+        alpha2_s: a2,
+        gain: 1.0,
+        stiffness_scale: kappa,
+        mode_scales,
+        residual: 0.0,
+    };
+    // The gain that matches the peaks' levels on average (in dB).
+    let mut offsets = Vec::new();
+    for t in traces {
+        for &k in &t.peaks {
+            let h = model.response(&p, t.freq_hz[k], t.decay).norm();
+            offsets.push(t.db[k] - 20.0 * h.log10());
+        }
+    }
+    offsets.sort_by(f64::total_cmp);
+    p.gain = 10f64.powf(offsets[offsets.len() / 2] / 20.0);
+    p
+}
+
+impl DampingConfig {
+    /// Checks the section's values on their own (the measurements it names
+    /// are checked against the inventory by the fit).
+    pub fn validate(&self) -> Result<()> {
+        if !(self.min_prominence_db.is_finite() && self.min_prominence_db > 0.0) {
+            return Err(Error::invalid(
+                "damping.min_prominence_db",
+                self.min_prominence_db,
+                "a positive number of dB",
+            ));
+        }
+        if let Some([a, b]) = self.band_hz
+            && !(a.is_finite() && b.is_finite() && a >= 0.0 && a < b)
+        {
+            return Err(Error::invalid(
+                "damping.band_hz",
+                format!("[{a}, {b}]"),
+                "[low, high] with 0 ≤ low < high, Hz",
+            ));
+        }
+        crate::error::count_in(
+            "damping.max_iterations",
+            self.max_iterations,
+            1..=MAX_ITERATIONS,
+        )
+    }
+}
+
+/// Runs the fit on the measurements named by `cfg` (or all open-loop ones).
+pub fn fit(
+    model: &LoopModel,
+    responses: &[FrequencyResponse],
+    cfg: &DampingConfig,
+) -> Result<DampingFit> {
+    cfg.validate()?;
+    let chosen: Vec<&FrequencyResponse> = if cfg.measurements.is_empty() {
+        responses
+            .iter()
+            .filter(|r| r.role == crate::formats::response::Role::OpenLoop)
+            .collect()
+    } else {
+        cfg.measurements
+            .iter()
+            .map(|f| {
+                responses.iter().find(|r| &r.file == f).ok_or_else(|| {
+                    Error::invalid(
+                        "damping.measurements",
+                        format!("{f:?}"),
+                        "files listed as [[response]] entries in the config",
+                    )
+                })
+            })
+            .collect::<Result<_>>()?
+    };
+    if chosen.is_empty() {
+        return Err(Error::invalid(
+            "damping.measurements",
+            "no open-loop measurement",
+            "at least one [[response]] with role = \"open_loop\" to fit",
+        ));
+    }
+    if model.omega.is_empty() {
+        return Err(Error::numerical(
+            "damping fit",
+            "the model has no flexible mode",
+        ));
+    }
+    let traces = chosen
+        .iter()
+        .map(|r| prepare(r, cfg))
+        .collect::<Result<Vec<_>>>()?;
+    let assigned = assign_peaks(model, &traces[0], cfg.peak_modes.as_deref())?;
+    let initial = start(model, &traces, cfg.frequencies, &assigned);
+    let layout = Layout {
+        frequencies: cfg.frequencies,
+        mode_factors: initial.mode_scales.len(),
+        residual_scale: cfg
+            .upper_residual
+            .then(|| model.static_compliance(&initial)),
+    };
+    let problem = Problem {
+        model,
+        traces: &traces,
+        layout,
+        like: &initial,
+    };
+    let m: usize = traces.iter().map(|t| t.bins.len()).sum();
+    let x0 = initial.to_log(layout);
+    let p_count = layout.len();
+    if m <= p_count {
+        return Err(Error::data(
+            &traces[0].file,
+            "the bins fitted",
+            format!("{m} bins"),
+            format!(
+                "more bins than the {p_count} parameters (widen damping.peak_neighbours or use objective = \"band\")"
+            ),
+        ));
+    }
+    let numerical =
+        |e: argmin::core::Error| Error::numerical("damping fit (trust region)", e.to_string());
+    // Trust-region Gauss–Newton: the Hessian is JᵀJ and each step solves
+    // the model problem by Steihaug's truncated CG. The solver has no
+    // stopping test of its own, so it runs in rounds of a few iterations
+    // until the cost and the parameters stop changing.
+    let mut x = x0;
+    let mut cost = problem.cost(&x).map_err(numerical)?;
+    let (mut iterations, mut converged) = (0u64, false);
+    for _round in 0..cfg.max_iterations.div_ceil(ROUND_ITERATIONS) {
+        if iterations >= cfg.max_iterations {
+            break;
+        }
+        let solver = TrustRegion::new(Steihaug::new().with_max_iters(20))
+            .with_radius(0.5)
+            .map_err(numerical)?;
+        let result = Executor::new(
+            Problem {
+                model,
+                traces: &traces,
+                layout,
+                like: &initial,
+            },
+            solver,
+        )
+        .configure(|state| {
+            let left = cfg.max_iterations - iterations;
+            state.param(x.clone()).max_iters(left.min(ROUND_ITERATIONS))
+        })
+        .run()
+        .map_err(numerical)?;
+        let state = result.state();
+        iterations += state.get_iter();
+        let next = state.get_best_param().cloned().unwrap_or_else(|| x.clone());
+        let next_cost = problem.cost(&next).map_err(numerical)?;
+        let step = next
+            .iter()
+            .zip(&x)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        // Only a whole round is evidence: a round cut short by the cap may
+        // have had every step refused (the radius not yet shrunk to fit),
+        // which leaves the parameters where they were without their being
+        // optimal.
+        let whole_round = state.get_iter() >= ROUND_ITERATIONS;
+        let settled = whole_round
+            && ((cost - next_cost).abs() <= 1e-12 * cost.max(f64::MIN_POSITIVE) || step <= 1e-12);
+        if next_cost <= cost {
+            x = next;
+            cost = next_cost;
+        }
+        if settled || cost == 0.0 {
+            converged = true;
+            break;
+        }
+    }
+    let best = x;
+    let params = Params::from_log(&best, layout, &initial);
+    let (r, j) = problem.residuals(&best, true);
+    if r.iter().any(|v| !v.is_finite()) {
+        return Err(Error::numerical(
+            "damping fit",
+            "the model's response is not finite at the optimum",
+        ));
+    }
+    let ssr: f64 = r.iter().map(|v| v * v).sum();
+    let rms_db = (ssr / m as f64).sqrt();
+    // Covariance of the log parameters: s²(JᵀJ)⁻¹, s² = SSR/(m − p).
+    let s2 = ssr / (m - p_count) as f64;
+    let jtj = faer::Mat::<f64>::from_fn(p_count, p_count, |a, b| {
+        j.iter().map(|row| row[a] * row[b]).sum()
+    });
+    let Ok(llt) = jtj.llt(faer::Side::Lower) else {
+        return Err(Error::numerical(
+            "damping fit",
+            "the parameters are not identifiable from these bins (JᵀJ is singular); \
+             use more bins (damping.peak_neighbours) or the whole band",
+        ));
+    };
+    let cov = llt.inverse();
+    let sd = |i: usize| (s2 * cov[(i, i)]).max(0.0).sqrt();
+    // κ: ln κ itself, or the mean of the ln νⱼ (variance 1ᵀC1/m²).
+    let stiffness = layout.stiffness();
+    let sd_kappa = match cfg.frequencies {
+        Frequencies::Scale => sd(stiffness.start),
+        Frequencies::PerMode if !stiffness.is_empty() => {
+            let total: f64 = stiffness
+                .clone()
+                .flat_map(|a| stiffness.clone().map(move |b| (a, b)))
+                .map(|(a, b)| cov[(a, b)])
+                .sum();
+            (s2 * total).max(0.0).sqrt() / stiffness.len() as f64
+        }
+        _ => 0.0,
+    };
+    let sigma = Params {
+        alpha1_per_s: params.alpha1_per_s * sd(Layout::ALPHA1),
+        alpha2_s: params.alpha2_s * sd(Layout::ALPHA2),
+        gain: params.gain * sd(Layout::GAIN),
+        stiffness_scale: params.stiffness_scale * sd_kappa,
+        mode_scales: params
+            .mode_scales
+            .iter()
+            .enumerate()
+            .map(|(j, m)| (m.0, m.1 * sd(stiffness.start + j)))
+            .collect(),
+        residual: match (layout.residual(), layout.residual_scale) {
+            (Some(i), Some(r0)) => r0 * sd(i),
+            _ => 0.0,
+        },
+    };
+    // Every bin of the band, for the baseline a reader compares with.
+    let comparisons: Vec<TraceFit> = traces
+        .iter()
+        .map(|t| {
+            let mut fitted = vec![false; t.db.len()];
+            t.bins.iter().for_each(|&k| fitted[k] = true);
+            let h: Vec<c64> = t
+                .freq_hz
+                .iter()
+                .map(|&f| model.response(&params, f, t.decay))
+                .collect();
+            TraceFit {
+                file: t.file.clone(),
+                freq_hz: t.freq_hz.clone(),
+                measured_db: t.db.clone(),
+                model_db: h.iter().map(|v| 20.0 * v.norm().log10()).collect(),
+                measured_phase_deg: t.phase_deg.clone(),
+                model_phase_deg: h.iter().map(|v| v.im.atan2(v.re).to_degrees()).collect(),
+                fitted,
+            }
+        })
+        .collect();
+    let band: Vec<f64> = comparisons
+        .iter()
+        .flat_map(|c| c.model_db.iter().zip(&c.measured_db).map(|(m, d)| m - d))
+        .collect();
+    let rms_db_band = (band.iter().map(|v| v * v).sum::<f64>() / band.len() as f64).sqrt();
+    let rayleigh = |w: f64| params.alpha1_per_s / (2.0 * w) + params.alpha2_s * w / 2.0;
+    let mut peaks = Vec::new();
+    for t in &traces {
+        for &k in &t.peaks {
+            let w = 2.0 * PI * t.freq_hz[k];
+            let fitted = |i: usize| model.omega[i] * params.factor(i).sqrt();
+            let d = |i: usize| (fitted(i) / w).ln().abs();
+            let mode = (0..model.omega.len())
+                .min_by(|&a, &b| d(a).total_cmp(&d(b)))
+                .filter(|&i| d(i) <= assignment::REACH.ln());
+            peaks.push(Peak {
+                file: t.file.clone(),
+                freq_hz: t.freq_hz[k],
+                level_db: t.db[k],
+                mode: mode.map(|i| i + 1),
+                zeta_half_power: half_power_ratio(&t.freq_hz, &t.db, k).map(|z| z - t.decay / w),
+                zeta_rayleigh: mode.map(|i| rayleigh(fitted(i))),
+            });
+        }
+    }
+    Ok(DampingFit {
+        params,
+        sigma,
+        rms_db,
+        rms_db_band,
+        bins: m,
+        iterations,
+        converged,
+        peaks,
+        matching: Matching {
+            pinned: cfg.peak_modes.is_some(),
+            modes: assigned.modes.iter().map(|m| m.map(|i| i + 1)).collect(),
+            frequency_scale: assigned.scale,
+            spread: assigned.spread.exp_m1(),
+        },
+        mesh_check: None,
+        model: model.clone(),
+        files: traces.iter().map(|t| t.file.clone()).collect(),
+        comparisons,
+    })
+}
+
+/// The fitted model beside each measurement it was fitted to:
+/// `freq_hz, measured_db, model_db, fitted` (whether the bin is in the
+/// objective: 1 or 0), one table per measurement.
+pub fn fit_tables(fit: &DampingFit, name: impl Fn(&str) -> String) -> Vec<Table> {
+    fit.comparisons
+        .iter()
+        .map(|c| {
+            Table::new(&name(&c.file))
+                .with("freq_hz", Some("Hz"), Values::F64(c.freq_hz.clone()))
+                .with(
+                    "measured_db",
+                    Some("dB"),
+                    Values::F64(c.measured_db.clone()),
+                )
+                .with("model_db", Some("dB"), Values::F64(c.model_db.clone()))
+                .with(
+                    "measured_phase_deg",
+                    Some("deg"),
+                    Values::OptF64(match &c.measured_phase_deg {
+                        Some(p) => p.iter().map(|&v| Some(v)).collect(),
+                        None => vec![None; c.freq_hz.len()],
+                    }),
+                )
+                .with(
+                    "model_phase_deg",
+                    Some("deg"),
+                    Values::F64(c.model_phase_deg.clone()),
+                )
+                .with(
+                    "fitted",
+                    None,
+                    Values::I64(c.fitted.iter().map(|&f| i64::from(f)).collect()),
+                )
+        })
+        .collect()
+}
+
+/// Figure 7-1: measured and fitted magnitude of the first measurement,
+/// over its phase where the measurement has one (the paper showed the
+/// magnitude only).
+pub fn magnitude_charts(fit: &DampingFit) -> Vec<LineChart> {
+    let c = &fit.comparisons[0];
+    let line = |v: &[f64]| c.freq_hz.iter().copied().zip(v.iter().copied()).collect();
+    let mut charts = vec![LineChart {
+        title: format!(
+            "Open loop: measured and fitted (α1 = {:.4} 1/s, α2 = {:.3e} s, RMS {:.2} dB)",
+            fit.params.alpha1_per_s, fit.params.alpha2_s, fit.rms_db
+        ),
+        x_label: "frequency (Hz)".into(),
+        y_label: "magnitude (dB)".into(),
+        x_axis: Axis::Log,
+        series: vec![
+            Series::line(&format!("measured ({})", c.file), line(&c.measured_db)),
+            Series::line("fitted model", line(&c.model_db)),
+        ],
+    }];
+    if let Some(measured) = &c.measured_phase_deg {
+        charts.push(LineChart {
+            title: "Phase".into(),
+            x_label: "frequency (Hz)".into(),
+            y_label: "phase (deg)".into(),
+            x_axis: Axis::Log,
+            series: vec![
+                Series::line("measured", line(measured)),
+                Series::line("fitted model", line(&c.model_phase_deg)),
+            ],
+        });
+    }
+    charts
+}
+
+/// Damping ratio against frequency: the fitted Rayleigh line and each
+/// resonance's half-power estimate, where two parameters cannot fit all.
+pub fn ratio_chart(fit: &DampingFit) -> LineChart {
+    let measured: Vec<(f64, f64)> = fit
+        .peaks
+        .iter()
+        .filter_map(|p| Some((p.freq_hz, p.zeta_half_power?)))
+        .collect();
+    let (lo, hi) = fit.peaks.iter().fold((f64::MAX, 0.0f64), |(a, b), p| {
+        (a.min(p.freq_hz), b.max(p.freq_hz))
+    });
+    let line = (0..=200)
+        .map(|k| {
+            let f = lo * 0.7 * (hi * 1.4 / (lo * 0.7)).powf(k as f64 / 200.0);
+            let w = 2.0 * PI * f;
+            (
+                f,
+                fit.params.alpha1_per_s / (2.0 * w) + fit.params.alpha2_s * w / 2.0,
+            )
+        })
+        .collect();
+    let mut series = vec![Series::line("Rayleigh fit ζ(ω) = α1/(2ω) + α2·ω/2", line)];
+    if !measured.is_empty() {
+        series.push(Series::markers(
+            "half-power bandwidth, per resonance",
+            measured,
+        ));
+    }
+    LineChart {
+        title: "Damping ratio per mode".into(),
+        x_label: "frequency (Hz)".into(),
+        y_label: "damping ratio ζ".into(),
+        x_axis: Axis::Log,
+        series,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::beam::fem::{self, BeamConfig};
+    use crate::beam::modal::{self, ModalConfig};
+    use crate::formats::response::{ResponseValues, Role};
+
+    fn chain() -> SensorChain {
+        SensorChain::paper()
+    }
+
+    fn loop_model() -> LoopModel {
+        let m = fem::run(&BeamConfig::paper(20)).unwrap();
+        let modes = modal::run(&m, &ModalConfig::default()).unwrap();
+        LoopModel::new(&m, &modes, &PiezoConfig::pzt5a_at_root(), chain(), true).unwrap()
+    }
+
+    fn truth() -> Params {
+        Params {
+            alpha1_per_s: 1.5,
+            alpha2_s: 2.0e-6,
+            gain: 150.0,
+            stiffness_scale: 1.04,
+            mode_scales: Vec::new(),
+            residual: 0.0,
+        }
+    }
+
+    /// A swept-sine trace of `model` at `p`, with complex noise of relative
+    /// size `noise` from a fixed linear congruential stream.
+    fn measured(model: &LoopModel, p: &Params, noise: f64, seed: u64) -> FrequencyResponse {
+        let n = 801;
+        let freq: Vec<f64> = (0..n)
+            .map(|k| 5.0 * 1000f64.powf(k as f64 / (n - 1) as f64))
+            .collect();
+        let mut uniform = crate::testing::uniform(seed);
+        // The sum of 12 uniforms on [−½, ½): a normal good to the 4th moment.
+        let mut normal = || (0..12).map(|_| uniform()).sum::<f64>();
+        let h: Vec<c64> = freq
+            .iter()
+            .map(|&f| {
+                model.response(p, f, 0.0)
+                    * (c64::new(normal(), normal()) * (noise / 2f64.sqrt()) + 1.0)
+            })
+            .collect();
+        FrequencyResponse::complex("open.dat", Role::OpenLoop, None, freq, &h)
+    }
+
+    #[test]
+    fn peaks_are_matched_to_modes_by_their_pattern_not_the_strongest_one() {
+        // A rig 40 % stiffer than the model, measured from 500 Hz up. Its
+        // strongest peak (mode 9) lies within a factor 1.5 of model modes 9
+        // and 10, and mode 10 has the higher level, so a start anchored
+        // there (as the fit's used to be) took mode 10 and put every other
+        // peak one mode off. Matched as a whole, each peak gets its own
+        // mode and the fit finds the rig's stiffness.
+        let model = loop_model();
+        let kappa = 1.4;
+        let rig = Params {
+            stiffness_scale: kappa,
+            ..truth()
+        };
+        let cfg = DampingConfig {
+            band_hz: Some([500.0, 4000.0]),
+            ..DampingConfig::default()
+        };
+        let trace = measured(&model, &rig, 0.0, 1);
+        let fit = super::fit(&model, std::slice::from_ref(&trace), &cfg).unwrap();
+        // The rig's own mode of each peak: the nearest at its stiffness.
+        let own: Vec<Option<usize>> = fit
+            .peaks
+            .iter()
+            .map(|p| {
+                let w = 2.0 * PI * p.freq_hz;
+                let d = |i: usize| (kappa.sqrt() * model.omega[i] / w).ln().abs();
+                (0..model.omega.len())
+                    .min_by(|&a, &b| d(a).total_cmp(&d(b)))
+                    .map(|i| i + 1)
+            })
+            .collect();
+        assert!(own.len() >= 3 && own.iter().all(Option::is_some), "{own:?}");
+        assert_eq!(fit.matching.modes, own);
+        assert!(!fit.matching.pinned);
+        assert!((fit.matching.frequency_scale / kappa.sqrt() - 1.0).abs() < 0.01);
+        let modes: Vec<Option<usize>> = fit.peaks.iter().map(|p| p.mode).collect();
+        assert_eq!(modes, own);
+        for &(i, nu) in &fit.params.mode_scales {
+            assert!((nu / kappa - 1.0).abs() < 1e-3, "mode {}: {nu}", i + 1);
+        }
+        // Pinned one mode up, the fit does as told and says so.
+        let shifted: Vec<usize> = own.iter().map(|m| m.unwrap() + 1).collect();
+        let pinned = DampingConfig {
+            peak_modes: Some(shifted.clone()),
+            ..cfg
+        };
+        let forced = super::fit(&model, &[trace], &pinned).unwrap();
+        assert!(forced.matching.pinned);
+        let forced_modes: Vec<usize> = forced.matching.modes.iter().map(|m| m.unwrap()).collect();
+        assert_eq!(forced_modes, shifted);
+    }
+
+    #[test]
+    fn parameters_the_peaks_do_not_determine_are_named() {
+        // Peaks from 2 kHz up say almost nothing of α1 (its share of ζ,
+        // α1/(2ω), is a few per cent of α2ω/2 there): with 5 % noise its
+        // uncertainty exceeds its value, and the fit says so.
+        let model = loop_model();
+        let cfg = DampingConfig {
+            band_hz: Some([2000.0, 5000.0]),
+            ..DampingConfig::default()
+        };
+        let fit = super::fit(&model, &[measured(&model, &truth(), 0.05, 3)], &cfg).unwrap();
+        let undetermined = fit.undetermined();
+        assert_eq!(
+            undetermined.first().map(|u| u.0.as_str()),
+            Some("α1"),
+            "{undetermined:?}"
+        );
+        assert!(
+            undetermined.iter().all(|(name, _)| name != "α2"),
+            "{undetermined:?}"
+        );
+        // On the whole band everything is determined.
+        let fit = super::fit(
+            &model,
+            &[measured(&model, &truth(), 0.05, 3)],
+            &DampingConfig::default(),
+        )
+        .unwrap();
+        assert!(fit.undetermined().is_empty(), "{:?}", fit.undetermined());
+    }
+
+    #[test]
+    fn analytic_gradient_matches_central_differences() {
+        let model = loop_model();
+        let mut per_mode = truth();
+        per_mode.mode_scales = vec![(0, 1.03), (2, 1.05), (4, 1.02)];
+        per_mode.stiffness_scale = (1.03f64 * 1.05 * 1.02).powf(1.0 / 3.0);
+        let mut with_residual = truth();
+        with_residual.residual = 0.3 * model.static_compliance(&with_residual);
+        for (f, p, residual) in [
+            (Frequencies::Scale, truth(), false),
+            (Frequencies::PerMode, per_mode, false),
+            (Frequencies::Scale, with_residual, true),
+        ] {
+            let f = Layout {
+                frequencies: f,
+                mode_factors: p.mode_scales.len(),
+                residual_scale: residual.then(|| model.static_compliance(&p)),
+            };
+            let x = p.to_log(f);
+            for hz in [13.0, 80.0, 420.0, 2400.0] {
+                let (_, d) = model.response_and_gradient(&p, hz, 0.3, f);
+                assert_eq!(d.len(), x.len());
+                for i in 0..x.len() {
+                    let step = 1e-6;
+                    let (mut a, mut b) = (x.clone(), x.clone());
+                    a[i] += step;
+                    b[i] -= step;
+                    let fd = (model.response(&Params::from_log(&a, f, &p), hz, 0.3)
+                        - model.response(&Params::from_log(&b, f, &p), hz, 0.3))
+                        / (2.0 * step);
+                    // Central differences are good to O(step²) ≈ 1e-12 relative.
+                    assert!(
+                        (fd - d[i]).norm() <= 1e-6 * d[i].norm().max(1e-12),
+                        "{f:?} {hz} Hz, parameter {i}: {fd} vs {}",
+                        d[i]
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_upper_residual_lets_a_coarse_mesh_fit_a_fine_meshs_band() {
+        // The rig is the model at 120 elements; the fit's model has 20.
+        // Without the residual the coarse modes above the band move the
+        // band's anti-resonances; with it the band fits closely.
+        let fine = {
+            let m = fem::run(&BeamConfig::paper(120)).unwrap();
+            let modes = modal::run(&m, &ModalConfig::default()).unwrap();
+            LoopModel::new(&m, &modes, &PiezoConfig::pzt5a_at_root(), chain(), true).unwrap()
+        };
+        let data = [measured(&fine, &truth(), 0.0, 1)];
+        let coarse = loop_model();
+        let run = |objective: Objective, upper_residual: bool| {
+            let cfg = DampingConfig {
+                objective,
+                upper_residual,
+                ..DampingConfig::default()
+            };
+            fit(&coarse, &data, &cfg).unwrap()
+        };
+        // Over the band (anti-resonances in the objective): 2.84 → 0.45 dB,
+        // and α1, α2 off by 65 % and 55 % without, by 8 % and 4 % with.
+        let (without, with) = (run(Objective::Band, false), run(Objective::Band, true));
+        assert!(with.params.residual > 0.0 && with.sigma.residual > 0.0);
+        assert!(
+            with.rms_db_band < 0.25 * without.rms_db_band,
+            "band RMS {} dB with the residual, {} dB without",
+            with.rms_db_band,
+            without.rms_db_band
+        );
+        let off = |f: &DampingFit| {
+            let p = truth();
+            (f.params.alpha1_per_s / p.alpha1_per_s - 1.0)
+                .abs()
+                .max((f.params.alpha2_s / p.alpha2_s - 1.0).abs())
+        };
+        assert!(
+            off(&with) < 0.1 && off(&without) > 0.3,
+            "{} {}",
+            off(&with),
+            off(&without)
+        );
+        // At the peaks (the default objective): 3.45 → 1.68 dB.
+        let (without, with) = (run(Objective::Peaks, false), run(Objective::Peaks, true));
+        assert!(
+            with.rms_db_band < 0.6 * without.rms_db_band,
+            "band RMS {} dB with the residual, {} dB without",
+            with.rms_db_band,
+            without.rms_db_band
+        );
+    }
+
+    #[test]
+    fn noise_free_data_give_back_the_parameters_to_1e_6() {
+        let model = loop_model();
+        let p = truth();
+        let fit = fit(
+            &model,
+            &[measured(&model, &p, 0.0, 1)],
+            &DampingConfig::default(),
+        )
+        .unwrap();
+        let rel = |a: f64, b: f64| (a / b - 1.0).abs();
+        assert!(
+            rel(fit.params.alpha1_per_s, p.alpha1_per_s) < 1e-6,
+            "{:?}",
+            fit.params
+        );
+        assert!(
+            rel(fit.params.alpha2_s, p.alpha2_s) < 1e-6,
+            "{:?}",
+            fit.params
+        );
+        assert!(rel(fit.params.gain, p.gain) < 1e-6, "{:?}", fit.params);
+        assert!(
+            rel(fit.params.stiffness_scale, p.stiffness_scale) < 1e-6,
+            "{:?}",
+            fit.params
+        );
+        assert!(fit.rms_db < 1e-6 && fit.converged, "{} dB", fit.rms_db);
+        assert!(fit.peaks.len() >= 5, "{:?}", fit.peaks);
+    }
+
+    #[test]
+    fn noisy_data_put_the_truth_within_two_standard_uncertainties() {
+        let model = loop_model();
+        let p = truth();
+        let cfg = DampingConfig {
+            objective: Objective::Band,
+            ..DampingConfig::default()
+        };
+        let mut inside = 0;
+        for seed in 1..=5 {
+            let fit = fit(&model, &[measured(&model, &p, 0.01, seed)], &cfg).unwrap();
+            let ok = (fit.params.alpha1_per_s - p.alpha1_per_s).abs()
+                <= 2.0 * fit.sigma.alpha1_per_s
+                && (fit.params.alpha2_s - p.alpha2_s).abs() <= 2.0 * fit.sigma.alpha2_s;
+            inside += usize::from(ok);
+            assert!(fit.sigma.alpha1_per_s > 0.0 && fit.sigma.alpha1_per_s < 0.2 * p.alpha1_per_s);
+        }
+        // Each of α1, α2 lies within 2σ with probability 0.95: both, in at
+        // least four of five runs.
+        assert!(inside >= 4, "{inside} of 5");
+    }
+
+    #[test]
+    fn traces_that_cannot_be_fitted_are_refused_with_a_reason() {
+        let model = loop_model();
+        let mut flat = measured(&model, &truth(), 0.0, 1);
+        flat.values = ResponseValues::Complex {
+            re: vec![1.0; 801],
+            im: vec![0.0; 801],
+        };
+        let e = fit(&model, &[flat.clone()], &DampingConfig::default())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("open.dat") && e.contains("no resonance"), "{e}");
+        // A band between resonances.
+        let cfg = DampingConfig {
+            band_hz: Some([25.0, 60.0]),
+            ..DampingConfig::default()
+        };
+        let e = fit(&model, &[measured(&model, &truth(), 0.0, 1)], &cfg)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("no resonance"), "{e}");
+        // Shorter than the parameters.
+        let mut short = measured(&model, &truth(), 0.0, 1);
+        short.freq_hz.truncate(5);
+        short.values = ResponseValues::Complex {
+            re: vec![1.0, 2.0, 9.0, 2.0, 1.0],
+            im: vec![0.0; 5],
+        };
+        let e = fit(&model, &[short], &DampingConfig::default())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("5 points") && e.contains("at least 8"), "{e}");
+        let e = fit(&model, &[], &DampingConfig::default())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("damping.measurements"), "{e}");
+    }
+
+    #[test]
+    fn peaks_and_half_power_widths_of_a_known_resonance() {
+        // One mode at 100 Hz with ζ = 0.02 on a fine grid.
+        let f: Vec<f64> = (0..4001).map(|k| 50.0 + k as f64 * 0.025).collect();
+        let db: Vec<f64> = f
+            .iter()
+            .map(|&x| {
+                let r = x / 100.0;
+                -10.0 * ((1.0 - r * r).powi(2) + (2.0 * 0.02 * r).powi(2)).log10()
+            })
+            .collect();
+        let peaks = find_peaks(&db, 6.0);
+        assert_eq!(peaks.len(), 1);
+        assert!((f[peaks[0]] - 100.0 * (1.0 - 2.0 * 0.02f64.powi(2)).sqrt()).abs() < 0.02);
+        let z = half_power_ratio(&f, &db, peaks[0]).unwrap();
+        assert!((z - 0.02).abs() < 2e-4, "{z}");
+        assert!(find_peaks(&vec![0.0; 50], 6.0).is_empty());
+    }
+}

@@ -1,0 +1,1173 @@
+//! Stage `hammer`: impact-hammer force records read from the lab's CSV files
+//! (paper §5.3: a PCB hammer's force against time, saved by the analyzer).
+//!
+//! A record is a time column, a force column and optionally response
+//! columns (a sensor voltage, an acceleration) recorded with it. The reader
+//! is a pure function from the file's bytes to a typed [`HammerRecord`];
+//! parsing is polars', so a million-sample record reads in a fraction of a
+//! second, and validation is one pass over the parsed columns. Every problem
+//! is reported with the file, the line and the column.
+
+use crate::error::{Error, Result};
+use crate::output::table::{Table, Values};
+use polars::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::io::Cursor;
+
+/// One `[[hammer]]` entry of the config: a record and what it is.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HammerConfig {
+    /// The CSV file, relative to the raw-data directory.
+    pub file: String,
+    /// Where along the beam the hammer struck, m from the root.
+    pub impact_m: f64,
+    /// Name of the time column (seconds).
+    #[serde(default = "default_time")]
+    pub time_column: String,
+    /// Name of the force column (newtons).
+    #[serde(default = "default_force")]
+    pub force_column: String,
+    /// Response columns recorded with the force, with their units.
+    #[serde(default)]
+    pub responses: Vec<ResponseColumn>,
+    /// Largest accepted deviation of a time step from the mean step, as a
+    /// fraction of it (timestamps are printed with finite digits).
+    #[serde(default = "default_time_tolerance")]
+    pub time_tolerance: f64,
+}
+
+impl HammerConfig {
+    /// A record in `file`, struck at `impact_m`, with the default column
+    /// names, no response columns and the default time tolerance.
+    pub fn new(file: &str, impact_m: f64) -> Self {
+        HammerConfig {
+            file: file.to_owned(),
+            impact_m,
+            time_column: default_time(),
+            force_column: default_force(),
+            responses: Vec::new(),
+            time_tolerance: default_time_tolerance(),
+        }
+    }
+}
+
+/// A response column of a hammer record.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ResponseColumn {
+    pub column: String,
+    pub unit: String,
+    /// What the column measures, so the Duhamel stage compares it with the
+    /// right simulated signal.
+    #[serde(default)]
+    pub measures: Measures,
+}
+
+/// The simulated signal a recorded response corresponds to, up to the
+/// instrument's scale factor (which the comparison estimates).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Measures {
+    /// The first PZT pair used as a sensor: its voltage follows the slope
+    /// difference `ψ'(r2) − ψ'(r1)` across the pair.
+    #[default]
+    Sensor,
+    /// The rate of that slope difference (a differentiated sensor).
+    SensorRate,
+    /// The tip's deflection (a displacement probe).
+    TipDisplacement,
+    /// The tip's velocity (a laser vibrometer).
+    TipVelocity,
+}
+
+fn default_time() -> String {
+    "time_s".into()
+}
+fn default_force() -> String {
+    "force_N".into()
+}
+fn default_time_tolerance() -> f64 {
+    0.01
+}
+
+/// A sampled signal with its unit.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Signal {
+    pub name: String,
+    pub unit: String,
+    /// What it measures, from its config entry.
+    #[serde(default)]
+    pub measures: Measures,
+    pub values: Vec<f64>,
+}
+
+/// A validated hammer record: uniformly sampled, no gaps, in SI units.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HammerRecord {
+    /// The file it came from, as the config names it.
+    pub file: String,
+    pub impact_m: f64,
+    /// Time of the first sample, s.
+    pub start_s: f64,
+    /// Mean sampling interval, s.
+    pub interval_s: f64,
+    pub time_s: Vec<f64>,
+    pub force_n: Vec<f64>,
+    pub responses: Vec<Signal>,
+}
+
+/// What the `hammer` stage says of a validated record: its extent, not its
+/// samples (those stay in the lab's file, which the simulation reads).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RecordSummary {
+    pub file: String,
+    pub impact_m: f64,
+    pub samples: usize,
+    pub interval_s: f64,
+    pub duration_s: f64,
+    pub peak_force_n: f64,
+    /// The recorded responses beside the force: `name [unit]`.
+    pub responses: Vec<String>,
+}
+
+impl HammerRecord {
+    pub fn summary(&self) -> RecordSummary {
+        RecordSummary {
+            file: self.file.clone(),
+            impact_m: self.impact_m,
+            samples: self.time_s.len(),
+            interval_s: self.interval_s,
+            duration_s: self.time_s.last().copied().unwrap_or(self.start_s) - self.start_s,
+            peak_force_n: self.force_n.iter().fold(0.0, |a: f64, f| a.max(f.abs())),
+            responses: self
+                .responses
+                .iter()
+                .map(|r| format!("{} [{}]", r.name, r.unit))
+                .collect(),
+        }
+    }
+}
+
+/// The 1-based line of the file holding data row `row` (after the header).
+fn line_of(row: usize) -> usize {
+    row + 2
+}
+
+/// Locates the first cell of `column` that does not parse as a number, for
+/// an error message; the slow path, taken only when polars refused a file.
+fn first_bad_cell(text: &str, column: &str) -> Option<(usize, String)> {
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next()?.split(',').map(str::trim).collect();
+    let c = header.iter().position(|h| *h == column)?;
+    for (i, line) in lines.enumerate() {
+        let cell = line.split(',').nth(c).unwrap_or("").trim();
+        if cell.parse::<f64>().is_err() {
+            return Some((i + 2, cell.to_owned()));
+        }
+    }
+    None
+}
+
+/// Reads one hammer record from its CSV bytes.
+pub fn read_csv(cfg: &HammerConfig, bytes: &[u8]) -> Result<HammerRecord> {
+    let file = cfg.file.as_str();
+    let text = crate::formats::csv::as_text(file, bytes)?;
+    crate::formats::csv::check_fields(file, bytes)?;
+    let header = crate::formats::csv::header(text);
+    crate::formats::csv::check_unique(file, &header)?;
+    let wanted: Vec<&str> = [cfg.time_column.as_str(), cfg.force_column.as_str()]
+        .into_iter()
+        .chain(cfg.responses.iter().map(|r| r.column.as_str()))
+        .collect();
+    for w in &wanted {
+        crate::formats::csv::require_column(
+            file,
+            &header,
+            w,
+            format!("a column `{w}` (the columns {})", wanted.join(", ")),
+        )?;
+    }
+    // A column the entry does not declare is refused rather than dropped:
+    // it is a response the user forgot to list, or a misspelt one.
+    crate::formats::csv::check_columns(file, &header, &wanted)?;
+    let schema: Schema = wanted
+        .iter()
+        .map(|w| Field::new(PlSmallStr::from(*w), DataType::Float64))
+        .collect();
+    let df = crate::formats::csv::parse_guarded(file, || {
+        CsvReadOptions::default()
+            .with_has_header(true)
+            .with_schema_overwrite(Some(Arc::new(schema)))
+            .with_columns(Some(wanted.iter().map(|w| PlSmallStr::from(*w)).collect()))
+            .into_reader_with_file_handle(Cursor::new(bytes))
+            .finish()
+    })?
+    .map_err(|e| {
+        let located = wanted
+            .iter()
+            .find_map(|w| first_bad_cell(text, w).map(|(l, c)| (l, c, *w)));
+        match located {
+            Some((line, cell, column)) => Error::data(
+                file,
+                format!("line {line}, column {column}"),
+                format!("{cell:?}"),
+                "a number",
+            ),
+            None => Error::data(
+                file,
+                "the CSV",
+                format!("unparsable content ({e})"),
+                "a CSV table",
+            ),
+        }
+    })?;
+    let column = |name: &str| -> Result<Vec<f64>> {
+        let bad =
+            |e: PolarsError| Error::data(file, format!("column {name}"), e.to_string(), "numbers");
+        let ca = df
+            .column(name)
+            .and_then(|c| c.f64().cloned())
+            .map_err(bad)?;
+        let ca = ca.rechunk().into_owned();
+        let at = |row: usize| format!("line {}, column {name}", line_of(row));
+        if ca.null_count() > 0 {
+            let row = ca.iter().position(|v| v.is_none()).unwrap_or(0);
+            return Err(Error::data(file, at(row), "an empty cell", "a number"));
+        }
+        let values = ca.cont_slice().map_err(bad)?.to_vec();
+        if let Some(row) = values.iter().position(|x| !x.is_finite()) {
+            return Err(Error::data(
+                file,
+                at(row),
+                values[row].to_string(),
+                "a finite number",
+            ));
+        }
+        Ok(values)
+    };
+    let time_s = column(&cfg.time_column)?;
+    let force_n = column(&cfg.force_column)?;
+    let responses = cfg
+        .responses
+        .iter()
+        .map(|r| {
+            Ok(Signal {
+                name: r.column.clone(),
+                unit: r.unit.clone(),
+                measures: r.measures,
+                values: column(&r.column)?,
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let at = |i: usize| format!("line {}, column {}", line_of(i), cfg.time_column);
+    assemble(cfg, time_s, force_n, responses, &at)
+}
+
+/// Checks the sampling and builds the record; `at(i)` says where sample
+/// `i` is in the file, for errors.
+fn assemble(
+    cfg: &HammerConfig,
+    time_s: Vec<f64>,
+    force_n: Vec<f64>,
+    responses: Vec<Signal>,
+    at: &dyn Fn(usize) -> String,
+) -> Result<HammerRecord> {
+    let file = cfg.file.as_str();
+    if time_s.len() < 2 {
+        return Err(Error::data(
+            file,
+            "data",
+            format!("{} samples", time_s.len()),
+            "at least two samples",
+        ));
+    }
+    for i in 1..time_s.len() {
+        if time_s[i] <= time_s[i - 1] {
+            return Err(Error::data(
+                file,
+                at(i),
+                format!("time {} s after {} s before it", time_s[i], time_s[i - 1]),
+                "strictly increasing time",
+            ));
+        }
+    }
+    let n = time_s.len();
+    let interval_s = (time_s[n - 1] - time_s[0]) / (n - 1) as f64;
+    for i in 1..n {
+        let step = time_s[i] - time_s[i - 1];
+        if (step - interval_s).abs() > cfg.time_tolerance * interval_s {
+            return Err(Error::data(
+                file,
+                at(i),
+                format!("a time step of {step:e} s"),
+                format!(
+                    "uniform sampling at {interval_s:e} s within {} %",
+                    cfg.time_tolerance * 100.0
+                ),
+            ));
+        }
+    }
+    Ok(HammerRecord {
+        file: cfg.file.clone(),
+        impact_m: cfg.impact_m,
+        start_s: time_s[0],
+        interval_s,
+        time_s,
+        force_n,
+        responses,
+    })
+}
+
+/// Checks every length an MCAP reader will trust before the mcap crate
+/// sees the bytes: record lengths against the file, and the string, map and
+/// data lengths inside the records that hold them against their record.
+///
+/// The crate sizes its buffers from those fields before it reads them, so
+/// a corrupt length (fuzzing found one) asks for gigabytes; this walk
+/// refuses such a file instead, naming the byte. Chunks may be
+/// uncompressed, LZ4 or Zstandard; they are decompressed here, bounded, and
+/// walked record by record too. Layout: the MCAP specification, "Records".
+fn check_mcap_lengths(bytes: &[u8]) -> std::result::Result<(), (usize, String)> {
+    const MAGIC: usize = 8;
+    fn u32_at(b: &[u8], at: usize) -> Option<u32> {
+        Some(u32::from_le_bytes(b.get(at..at + 4)?.try_into().ok()?))
+    }
+    fn u64_at(b: &[u8], at: usize) -> Option<u64> {
+        Some(u64::from_le_bytes(b.get(at..at + 8)?.try_into().ok()?))
+    }
+    /// A body with a cursor; `base` is its offset in the file, for errors.
+    struct Body<'a> {
+        b: &'a [u8],
+        pos: usize,
+        base: usize,
+    }
+    impl Body<'_> {
+        fn bad(&self, what: &str) -> (usize, String) {
+            (
+                self.base + self.pos,
+                format!("a {what} longer than its record"),
+            )
+        }
+        fn skip(&mut self, n: usize) -> std::result::Result<(), (usize, String)> {
+            if self.b.len() - self.pos < n {
+                return Err(self.bad("field"));
+            }
+            self.pos += n;
+            Ok(())
+        }
+        /// A u32-prefixed string or byte field, or (`map`) a u32 byte length
+        /// followed by `entries` (string–string pairs, or fixed-size ones).
+        fn prefixed(&mut self, what: &str) -> std::result::Result<usize, (usize, String)> {
+            let n = u32_at(self.b, self.pos).ok_or_else(|| self.bad(what))? as usize;
+            self.pos += 4;
+            if self.b.len() - self.pos < n {
+                return Err(self.bad(what));
+            }
+            Ok(n)
+        }
+        fn string(&mut self) -> std::result::Result<(), (usize, String)> {
+            let n = self.prefixed("string")?;
+            self.pos += n;
+            Ok(())
+        }
+        fn string_map(&mut self) -> std::result::Result<(), (usize, String)> {
+            let n = self.prefixed("map")?;
+            let end = self.pos + n;
+            let whole = self.b;
+            self.b = &whole[..end];
+            while self.pos < end {
+                self.string()?;
+                self.string()?;
+            }
+            self.b = whole;
+            Ok(())
+        }
+        fn skip_prefixed(&mut self, what: &str) -> std::result::Result<(), (usize, String)> {
+            let n = self.prefixed(what)?;
+            self.pos += n;
+            Ok(())
+        }
+    }
+    /// A compressed chunk's records, decompressed: exactly the size it
+    /// claims, read as a stream that stops one byte past it, and never
+    /// more than the codec can expand `stored` to, whatever the chunk
+    /// claims: 255 bytes a byte for LZ4, 32768 for Zstandard (a 128 KiB
+    /// block from a 4-byte RLE block).
+    fn decompressed_chunk(
+        codec: &str,
+        stored: &[u8],
+        claimed: u64,
+        at: usize,
+    ) -> std::result::Result<Vec<u8>, (usize, String)> {
+        use std::io::Read as _;
+        let most = match codec {
+            "lz4" => 255 * stored.len() as u64 + 64,
+            _ => 32_768 * stored.len() as u64,
+        };
+        if claimed > most {
+            return Err((
+                at,
+                format!(
+                    "a {codec} chunk: {} bytes claiming {claimed} uncompressed (at most {most})",
+                    stored.len()
+                ),
+            ));
+        }
+        let mut out = Vec::new();
+        let read = match codec {
+            "lz4" => {
+                lz4::Decoder::new(stored).and_then(|d| d.take(claimed + 1).read_to_end(&mut out))
+            }
+            _ => zstd::Decoder::new(stored).and_then(|d| d.take(claimed + 1).read_to_end(&mut out)),
+        };
+        match read {
+            Ok(_) if out.len() as u64 == claimed => Ok(out),
+            Ok(_) => Err((
+                at,
+                format!(
+                    "a {codec} chunk: {} bytes uncompressed, claiming {claimed}",
+                    out.len()
+                ),
+            )),
+            Err(e) => Err((
+                at,
+                format!("a {codec} chunk that does not decompress ({e})"),
+            )),
+        }
+    }
+    // `in_chunk`: the specification allows every record but a chunk (and
+    // the file's own header and footer) inside a chunk, so a chunk's
+    // records are walked once, never recursively: nesting depth is not the
+    // file's to choose.
+    fn walk(
+        region: &[u8],
+        base: usize,
+        in_chunk: bool,
+    ) -> std::result::Result<(), (usize, String)> {
+        let mut at = 0;
+        while at < region.len() {
+            if region.len() - at == MAGIC && base == 0 {
+                return Ok(()); // the closing magic
+            }
+            let op = region[at];
+            let len = u64_at(region, at + 1)
+                .ok_or((base + at, "a record header cut short".to_owned()))?;
+            let start = at + 9;
+            let fits = usize::try_from(len)
+                .ok()
+                .filter(|&l| l <= region.len() - start.min(region.len()));
+            let Some(len) = fits else {
+                return Err((
+                    base + at,
+                    format!(
+                        "a record of {len} bytes with {} left",
+                        region.len().saturating_sub(start)
+                    ),
+                ));
+            };
+            let mut body = Body {
+                b: &region[start..start + len],
+                pos: 0,
+                base: base + start,
+            };
+            match op {
+                0x01 => {
+                    body.string()?;
+                    body.string()?;
+                }
+                0x03 => {
+                    body.skip(2)?;
+                    body.string()?;
+                    body.string()?;
+                    body.skip_prefixed("schema")?;
+                }
+                0x04 => {
+                    body.skip(4)?;
+                    body.string()?;
+                    body.string()?;
+                    body.string_map()?;
+                }
+                0x06 if in_chunk => {
+                    return Err((
+                        base + at,
+                        "a chunk inside a chunk (the MCAP specification allows none)".to_owned(),
+                    ));
+                }
+                0x06 => {
+                    body.skip(16)?;
+                    let uncompressed =
+                        u64_at(body.b, body.pos).ok_or_else(|| body.bad("chunk size"))?;
+                    body.skip(12)?;
+                    let n = body.prefixed("compression")?;
+                    let codec = &body.b[body.pos..body.pos + n];
+                    body.pos += n;
+                    let records = u64_at(body.b, body.pos).ok_or_else(|| body.bad("chunk"))?;
+                    body.skip(8)?;
+                    let at = body.base + body.pos;
+                    if records > (body.b.len() - body.pos) as u64 {
+                        return Err(body.bad("chunk"));
+                    }
+                    let stored = &body.b[body.pos..body.pos + records as usize];
+                    match codec {
+                        b"" if records == uncompressed => walk(stored, at, true)?,
+                        b"lz4" | b"zstd" => {
+                            let codec = if codec == b"lz4" { "lz4" } else { "zstd" };
+                            let records = decompressed_chunk(codec, stored, uncompressed, at)?;
+                            walk(&records, at, true)?
+                        }
+                        b"" => {
+                            return Err((
+                                at,
+                                format!(
+                                    "an uncompressed chunk of {records} bytes claiming {uncompressed}"
+                                ),
+                            ));
+                        }
+                        other => {
+                            return Err((
+                                at,
+                                format!(
+                                    "a chunk compressed by {:?} (this build reads uncompressed, lz4 and zstd chunks)",
+                                    String::from_utf8_lossy(other)
+                                ),
+                            ));
+                        }
+                    }
+                }
+                0x07 | 0x0B => {
+                    // Message index (u16 channel, then an array); statistics
+                    // (fixed counts, then a u16→u64 map): fixed-size entries.
+                    body.skip(if op == 0x07 { 2 } else { 8 + 2 + 4 * 4 + 8 + 8 })?;
+                    body.skip_prefixed("index")?;
+                }
+                0x08 => {
+                    body.skip(8 * 4)?;
+                    body.skip_prefixed("index map")?;
+                    body.skip(8)?;
+                    body.string()?;
+                }
+                0x09 => {
+                    body.skip(16)?;
+                    body.string()?;
+                    body.string()?;
+                    let n = u64_at(body.b, body.pos).ok_or_else(|| body.bad("attachment"))?;
+                    body.skip(8)?;
+                    // The data and then its u32 CRC (the mcap crate slices
+                    // for the CRC without checking it is there: a fuzzing
+                    // find).
+                    if n.saturating_add(4) > (body.b.len() - body.pos) as u64 {
+                        return Err(body.bad("attachment"));
+                    }
+                }
+                0x0A => {
+                    body.skip(40)?;
+                    body.string()?;
+                    body.string()?;
+                }
+                0x0C => {
+                    body.string()?;
+                    body.string_map()?;
+                }
+                0x0D => {
+                    body.skip(16)?;
+                    body.string()?;
+                }
+                _ => {}
+            }
+            at = start + len;
+        }
+        Ok(())
+    }
+    walk(&bytes[MAGIC.min(bytes.len())..], 0, false).map_err(|(at, m)| (at + MAGIC, m))
+}
+
+/// One topic of an MCAP recording: its samples as (log time ns, value).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Topic {
+    /// The channel's `time_offset_s` metadata (0 when absent).
+    pub offset_s: f64,
+    /// The channel's `unit` metadata, if any.
+    pub unit: Option<String>,
+    pub samples: Vec<(u64, f64)>,
+}
+
+/// Every topic of an MCAP recording of JSON `{"value": v}` messages, as the
+/// pipeline writes them; `file` names it in errors.
+pub fn mcap_topics(file: &str, bytes: &[u8]) -> Result<std::collections::BTreeMap<String, Topic>> {
+    if !bytes.starts_with(b"\x89MCAP0\r\n") {
+        let found: Vec<String> = bytes.iter().take(8).map(|b| format!("{b:02x}")).collect();
+        return Err(Error::data(
+            file,
+            "the recording",
+            format!("magic bytes [{}]", found.join(" ")),
+            "an MCAP file (89 4d 43 41 50 30 0d 0a)",
+        ));
+    }
+    check_mcap_lengths(bytes).map_err(|(at, found)| {
+        Error::data(
+            file,
+            format!("byte {at}"),
+            found,
+            "lengths within their records (an MCAP file with uncompressed or lz4 chunks)",
+        )
+    })?;
+    // The walk above checks every length the crate trusts; a panic inside
+    // the crate on something it missed still becomes an error naming the
+    // file, never a crash.
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| messages(file, bytes))).map_err(
+        |_| {
+            Error::data(
+                file,
+                "the recording",
+                "content the MCAP reader could not handle",
+                "an MCAP file",
+            )
+        },
+    )?
+}
+
+/// Every message of a checked recording, by topic.
+fn messages(file: &str, bytes: &[u8]) -> Result<std::collections::BTreeMap<String, Topic>> {
+    let mut topics: std::collections::BTreeMap<String, Topic> = Default::default();
+    let stream = mcap::MessageStream::new(bytes)
+        .map_err(|e| Error::data(file, "the recording", e.to_string(), "an MCAP file"))?;
+    for (index, message) in stream.enumerate() {
+        let m = message.map_err(|e| {
+            Error::data(
+                file,
+                format!("message {index}"),
+                e.to_string(),
+                "a readable MCAP message",
+            )
+        })?;
+        let bad = |found: String| {
+            Error::data(
+                file,
+                format!("message {index} on {}", m.channel.topic),
+                found,
+                "a JSON object of finite numbers ({\"value\": v}, or one per signal)",
+            )
+        };
+        let fields = serde_json::from_slice::<serde_json::Map<String, serde_json::Value>>(&m.data)
+            .map_err(|_| bad(String::from_utf8_lossy(&m.data).chars().take(60).collect()))?;
+        let offset = m
+            .channel
+            .metadata
+            .get("time_offset_s")
+            .and_then(|o| o.parse().ok())
+            .unwrap_or(0.0);
+        let units: serde_json::Map<String, serde_json::Value> = m
+            .channel
+            .metadata
+            .get("units")
+            .and_then(|u| serde_json::from_str(u).ok())
+            .unwrap_or_default();
+        // One signal a channel (`{"value": v}` on `/force_N`), or every
+        // signal in one message (`{"force_N": …, "sensor_V": …}`), as
+        // `encode_mcap` writes them now.
+        let single = fields.len() == 1 && fields.contains_key("value");
+        for (key, value) in &fields {
+            let value = value
+                .as_f64()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| bad(format!("{key}: {value}")))?;
+            let (topic, unit) = if single {
+                (
+                    m.channel.topic.clone(),
+                    m.channel.metadata.get("unit").cloned(),
+                )
+            } else {
+                let unit = units.get(key).and_then(|u| u.as_str()).map(str::to_owned);
+                (format!("/{key}"), unit)
+            };
+            topics
+                .entry(topic)
+                .or_insert_with(|| Topic {
+                    offset_s: offset,
+                    unit,
+                    samples: Vec::new(),
+                })
+                .samples
+                .push((m.log_time, value));
+        }
+    }
+    Ok(topics)
+}
+
+/// Reads one hammer record from an MCAP recording, in either of two JSON
+/// layouts: one message per time step with every signal by name
+/// (`{"force_N": …, "sensor_V": …}`, units in the channel's `units`
+/// metadata), as [`crate::output::table::encode_mcap`] writes them; or one channel
+/// per signal, topic `/<column>`, messages `{"value": v}`. Chunks may be
+/// uncompressed, LZ4 or Zstandard. A channel's `time_offset_s` metadata, if present,
+/// shifts its times.
+pub fn read_mcap(cfg: &HammerConfig, bytes: &[u8]) -> Result<HammerRecord> {
+    let file = cfg.file.as_str();
+    let mut topics = mcap_topics(file, bytes)?;
+    let known: Vec<String> = topics.keys().cloned().collect();
+    let mut take = |column: &str| -> Result<(f64, Vec<(u64, f64)>)> {
+        let topic = format!("/{column}");
+        topics
+            .remove(&topic)
+            .map(|t| (t.offset_s, t.samples))
+            .ok_or_else(|| {
+                Error::data(
+                    file,
+                    "the recording",
+                    format!("topics {}", known.join(", ")),
+                    format!("a topic `{topic}`"),
+                )
+            })
+    };
+    let (offset, force) = take(&cfg.force_column)?;
+    let time_s: Vec<f64> = force
+        .iter()
+        .map(|&(ns, _)| ns as f64 * 1e-9 + offset)
+        .collect();
+    let force_n: Vec<f64> = force.iter().map(|&(_, v)| v).collect();
+    let mut responses = Vec::new();
+    for r in &cfg.responses {
+        let (_, samples) = take(&r.column)?;
+        if let Some(k) = (0..samples.len().max(force.len()))
+            .find(|&k| samples.get(k).map(|s| s.0) != force.get(k).map(|f| f.0))
+        {
+            return Err(Error::data(
+                file,
+                format!("message {k} on /{}", r.column),
+                "a sample at another time than the force's (or a missing one)",
+                "one sample per force sample, at the same time",
+            ));
+        }
+        responses.push(Signal {
+            name: r.column.clone(),
+            unit: r.unit.clone(),
+            measures: r.measures,
+            values: samples.iter().map(|&(_, v)| v).collect(),
+        });
+    }
+    let at = |i: usize| format!("message {i} on /{}", cfg.force_column);
+    assemble(cfg, time_s, force_n, responses, &at)
+}
+
+/// Reads a record in the format its file name says: `.mcap` or CSV.
+pub fn read(cfg: &HammerConfig, bytes: &[u8]) -> Result<HammerRecord> {
+    if cfg.file.to_ascii_lowercase().ends_with(".mcap") {
+        read_mcap(cfg, bytes)
+    } else {
+        read_csv(cfg, bytes)
+    }
+}
+
+/// Encodes a record as the CSV [`read_csv`] reads with `cfg`'s column names:
+/// time in the shortest form that reads back exactly, force to 0.1 mN and
+/// responses to six significant digits, as a data-acquisition export would
+/// print them.
+pub fn write_csv(cfg: &HammerConfig, r: &HammerRecord) -> Result<Vec<u8>> {
+    let n = r.time_s.len();
+    let lengths_agree = r.force_n.len() == n && r.responses.iter().all(|s| s.values.len() == n);
+    if !lengths_agree || r.responses.len() != cfg.responses.len() {
+        return Err(Error::data(
+            &cfg.file,
+            "the record",
+            "signals of different lengths, or responses the config does not name",
+            "one value of each configured signal per sample",
+        ));
+    }
+    let mut out = format!("{},{}", cfg.time_column, cfg.force_column);
+    for c in &cfg.responses {
+        out.push(',');
+        out.push_str(&c.column);
+    }
+    out.push('\n');
+    for k in 0..n {
+        out.push_str(&format!("{},{:.4}", r.time_s[k], r.force_n[k]));
+        for s in &r.responses {
+            out.push_str(&format!(",{:.5E}", s.values[k]));
+        }
+        out.push('\n');
+    }
+    Ok(out.into_bytes())
+}
+
+/// The record as a table (`time_s`, `force_N`, responses), for Parquet.
+pub fn record_table(name: &str, r: &HammerRecord) -> Table {
+    let mut t = Table::new(name)
+        .with("time_s", Some("s"), Values::F64(r.time_s.clone()))
+        .with("force_N", Some("N"), Values::F64(r.force_n.clone()));
+    for s in &r.responses {
+        t = t.with(&s.name, Some(&s.unit), Values::F64(s.values.clone()));
+    }
+    t
+}
+
+/// Checks the config entries of the records against the beam length.
+pub fn validate(entries: &[HammerConfig], length_m: f64) -> Result<()> {
+    for (i, h) in entries.iter().enumerate() {
+        if !(0.0..=length_m).contains(&h.impact_m) {
+            return Err(Error::invalid(
+                &format!("hammer[{i}].impact_m"),
+                h.impact_m,
+                format!("a point on the beam, 0 to {length_m} m"),
+            ));
+        }
+        if !(h.time_tolerance > 0.0 && h.time_tolerance < 0.5) {
+            return Err(Error::invalid(
+                &format!("hammer[{i}].time_tolerance"),
+                h.time_tolerance,
+                "a fraction between 0 and 0.5",
+            ));
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The record as `pipeline convert` writes it to MCAP.
+    fn recording_of(name: &str, r: &HammerRecord) -> crate::output::table::Recording {
+        crate::output::table::Recording::of_time_table(&record_table(name, r)).unwrap()
+    }
+    use proptest::prelude::*;
+
+    fn cfg() -> HammerConfig {
+        HammerConfig {
+            responses: vec![ResponseColumn {
+                column: "sensor_V".into(),
+                unit: "V".into(),
+                measures: Measures::Sensor,
+            }],
+            ..HammerConfig::new("hammer/h1.csv", 0.33)
+        }
+    }
+
+    fn csv(rows: &[(f64, f64, f64)]) -> String {
+        let mut s = String::from("time_s,force_N,sensor_V\n");
+        for (t, f, v) in rows {
+            s.push_str(&format!("{t},{f},{v}\n"));
+        }
+        s
+    }
+
+    fn good() -> Vec<(f64, f64, f64)> {
+        (0..50)
+            .map(|i| {
+                (
+                    i as f64 * 1e-4,
+                    (i as f64 * 0.3).sin() * 100.0,
+                    i as f64 * 0.01,
+                )
+            })
+            .collect()
+    }
+
+    #[test]
+    fn written_csv_reads_back_to_its_printed_precision() {
+        let rows = good();
+        let r = read_csv(&cfg(), csv(&rows).as_bytes()).unwrap();
+        let bytes = write_csv(&cfg(), &r).unwrap();
+        let back = read_csv(&cfg(), &bytes).unwrap();
+        assert_eq!(back.time_s, r.time_s, "time exactly");
+        for k in 0..rows.len() {
+            assert!((back.force_n[k] - r.force_n[k]).abs() <= 5e-5);
+            let v = r.responses[0].values[k];
+            assert!((back.responses[0].values[k] - v).abs() <= 5e-6 * v.abs());
+        }
+        let mut short = r.clone();
+        short.force_n.pop();
+        assert!(
+            write_csv(&cfg(), &short)
+                .unwrap_err()
+                .to_string()
+                .contains("hammer/h1.csv")
+        );
+    }
+
+    #[test]
+    fn reads_a_record() {
+        let r = read_csv(&cfg(), csv(&good()).as_bytes()).unwrap();
+        assert_eq!(r.time_s.len(), 50);
+        assert!((r.interval_s - 1e-4).abs() < 1e-15);
+        assert_eq!(r.responses[0].values[3], 0.03);
+        let t = record_table("h1", &r);
+        assert_eq!(t.columns.len(), 3);
+    }
+
+    fn err(text: &str) -> String {
+        read_csv(&cfg(), text.as_bytes()).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn problems_name_the_line_and_column() {
+        let mut rows = good();
+        rows[7].0 = rows[6].0;
+        let e = err(&csv(&rows));
+        assert!(
+            e.contains("hammer/h1.csv, line 9, column time_s") && e.contains("strictly increasing"),
+            "{e}"
+        );
+        let mut rows = good();
+        rows[10].0 += 5e-5;
+        let e = err(&csv(&rows));
+        assert!(
+            e.contains("line 12") && e.contains("uniform sampling"),
+            "{e}"
+        );
+        let text = csv(&good()).replace("0.05\n", "\n");
+        let e = err(&text);
+        assert!(
+            e.contains("column sensor_V") && e.contains("an empty cell"),
+            "{e}"
+        );
+        let text = csv(&good()).replacen("0.03\n", "NaN\n", 1);
+        let e = err(&text);
+        assert!(
+            e.contains("line 5, column sensor_V") && e.contains("NaN"),
+            "{e}"
+        );
+        let text = csv(&good()).replacen("0.03\n", "volts\n", 1);
+        let e = err(&text);
+        assert!(
+            e.contains("line 5, column sensor_V") && e.contains("\"volts\""),
+            "{e}"
+        );
+        let e = err("time_s,sensor_V\n0,1\n");
+        assert!(
+            e.contains("header (line 1)") && e.contains("a column `force_N`"),
+            "{e}"
+        );
+        let e = err("time_s,force_N,sensor_V\n0,1,2\n");
+        assert!(e.contains("at least two samples"), "{e}");
+        let e = err("");
+        assert!(e.contains("header"), "{e}");
+    }
+
+    /// A small recording made with the mcap crate: the given topics, each
+    /// sample `(ns, json)`.
+    fn mcap_file(topics: &[(&str, Vec<(u64, &str)>)]) -> Vec<u8> {
+        let mut w = mcap::WriteOptions::new()
+            .compression(None)
+            .create(std::io::Cursor::new(Vec::new()))
+            .unwrap();
+        for (topic, samples) in topics {
+            let id = w
+                .add_channel(0, topic, "json", &Default::default())
+                .unwrap();
+            for (seq, (ns, data)) in samples.iter().enumerate() {
+                let h = mcap::records::MessageHeader {
+                    channel_id: id,
+                    sequence: seq as u32,
+                    log_time: *ns,
+                    publish_time: *ns,
+                };
+                w.write_to_known_channel(&h, data.as_bytes()).unwrap();
+            }
+        }
+        w.finish().unwrap();
+        w.into_inner().into_inner()
+    }
+
+    #[test]
+    fn reads_mcap_recordings_and_names_their_problems() {
+        let mut c = cfg();
+        c.file = "hammer/h1.mcap".into();
+        let samples =
+            |v: &'static str| (0..5u64).map(move |k| (k * 100_000, v)).collect::<Vec<_>>();
+        let good = mcap_file(&[
+            ("/force_N", samples(r#"{"value":2.5}"#)),
+            ("/sensor_V", samples(r#"{"value":-1}"#)),
+        ]);
+        let r = read(&c, &good).unwrap();
+        assert_eq!(r.time_s.len(), 5);
+        assert!((r.interval_s - 1e-4).abs() < 1e-15);
+        assert_eq!((r.force_n[4], r.responses[0].values[0]), (2.5, -1.0));
+
+        let e = read(&c, &mcap_file(&[("/force_N", samples(r#"{"value":2.5}"#))]))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("topics /force_N") && e.contains("a topic `/sensor_V`"),
+            "{e}"
+        );
+        let bad = mcap_file(&[
+            ("/force_N", samples(r#"{"value":"high"}"#)),
+            ("/sensor_V", samples(r#"{"value":1}"#)),
+        ]);
+        let e = read(&c, &bad).unwrap_err().to_string();
+        assert!(
+            e.contains("message 0 on /force_N") && e.contains("value: \"high\""),
+            "{e}"
+        );
+        // The layout the pipeline writes: every signal in one message.
+        let rec = recording_of("h", &r);
+        let one = read(
+            &c,
+            &crate::output::table::encode_mcap(&rec, mcap::Compression::Lz4).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(one.force_n, r.force_n);
+        assert_eq!(one.responses[0].values, r.responses[0].values);
+        let mut late = samples(r#"{"value":1}"#);
+        late[3].0 += 1;
+        let e = read(
+            &c,
+            &mcap_file(&[
+                ("/force_N", samples(r#"{"value":2.5}"#)),
+                ("/sensor_V", late),
+            ]),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("message 3 on /sensor_V"), "{e}");
+        let e = read(&c, b"not an mcap").unwrap_err().to_string();
+        assert!(e.contains("hammer/h1.mcap, the recording"), "{e}");
+    }
+
+    #[test]
+    fn fuzz_finding_an_open_quote_at_the_end() {
+        // cargo-fuzz `hammer_csv` crash: polars panicked on this input.
+        let e = read_csv(&cfg(), b"time_s,fotime_s,force_N,sensor_V\n0,0,\"")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("line 2") && e.contains("never closed"), "{e}");
+    }
+
+    #[test]
+    fn mcap_lengths_past_their_record_are_refused_before_parsing() {
+        // Found by fuzzing: a chunk whose uncompressed size says 2.3 GB made
+        // the mcap crate allocate it before reading anything.
+        let bytes = include_bytes!("../../../tests/data/fuzz/mcap-oversized-chunk.mcap");
+        let cfg = HammerConfig::new("h.mcap", 0.1);
+        let e = read_mcap(&cfg, bytes).unwrap_err().to_string();
+        assert!(
+            e.contains("h.mcap, byte ") && e.contains("lengths within their records"),
+            "{e}"
+        );
+        // A string length past its record, in a channel's topic.
+        let good = mcap_file(&[("/force_N", vec![(0, "{\"value\":1}")])]);
+        let at = good
+            .windows(9)
+            .position(|w| w == b"/force_N\0")
+            .or_else(|| good.windows(8).position(|w| w == b"/force_N"))
+            .unwrap();
+        let mut bad = good.clone();
+        bad[at - 4..at].copy_from_slice(&0x7fff_ffffu32.to_le_bytes());
+        let e = read_mcap(&cfg, &bad).unwrap_err().to_string();
+        assert!(e.contains("a string longer than its record"), "{e}");
+    }
+
+    #[test]
+    fn chunks_claiming_more_than_their_codec_can_expand_to_are_refused() {
+        for (compression, codec) in [
+            (mcap::Compression::Lz4, "lz4"),
+            (mcap::Compression::Zstd, "zstd"),
+        ] {
+            chunk_claiming_too_much_is_refused(compression, codec);
+        }
+    }
+
+    fn chunk_claiming_too_much_is_refused(compression: mcap::Compression, codec: &str) {
+        let r = read_csv(&cfg(), csv(&good()).as_bytes()).unwrap();
+        let good = crate::output::table::encode_mcap(&recording_of("h", &r), compression).unwrap();
+        // The first chunk follows the magic and the header record.
+        let header_len = u64::from_le_bytes(good[9..17].try_into().unwrap()) as usize;
+        let chunk = 8 + 9 + header_len;
+        assert_eq!(good[chunk], 0x06);
+        let size_at = chunk + 9 + 16;
+        let mut bad = good.clone();
+        bad[size_at..size_at + 8].copy_from_slice(&(1u64 << 40).to_le_bytes());
+        let e = read_mcap(&HammerConfig::new("z.mcap", 0.1), &bad)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains(&format!("a {codec} chunk: ")) && e.contains("claiming 1099511627776"),
+            "{e}"
+        );
+        let mut short = good.clone();
+        short[size_at..size_at + 8].copy_from_slice(&1u64.to_le_bytes());
+        let e = read_mcap(&HammerConfig::new("z.mcap", 0.1), &short)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("claiming 1"), "{e}");
+    }
+
+    #[test]
+    fn fuzz_finding_an_attachment_cut_short() {
+        let bytes = include_bytes!("../../../tests/data/fuzz/mcap-attachment-crash.mcap");
+        let e = read_mcap(&HammerConfig::new("a.mcap", 0.1), bytes)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("a.mcap"), "{e}");
+    }
+
+    #[test]
+    fn nested_chunks_are_refused_without_recursing_into_them() {
+        // 10 000 chunks each inside the one before (490 kB): the walk used
+        // to recurse once per level and overflowed the stack.
+        let bytes = include_bytes!("../../../tests/data/fuzz/mcap-nested-chunks.mcap");
+        let e = read_mcap(&HammerConfig::new("deep.mcap", 0.1), bytes)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("deep.mcap, byte ") && e.contains("a chunk inside a chunk"),
+            "{e}"
+        );
+    }
+
+    proptest! {
+        #[test]
+        fn recordings_read_back_exactly_from_the_mcap_the_pipeline_writes(
+            values in prop::collection::vec((any::<f64>(), any::<f64>()), 2..40),
+            start in -1.0f64..1.0,
+            zstd in any::<bool>(),
+        ) {
+            let compression = if zstd { mcap::Compression::Zstd } else { mcap::Compression::Lz4 };
+            // Every finite f64, its shortest `{:e}` text, read back bit for bit.
+            let values: Vec<(f64, f64)> = values
+                .into_iter()
+                .map(|(a, b)| (if a.is_finite() { a } else { 0.5 }, if b.is_finite() { b } else { -2.0 }))
+                .collect();
+            let r = HammerRecord {
+                file: "p.mcap".into(),
+                impact_m: 0.1,
+                start_s: start,
+                interval_s: 1e-4,
+                time_s: (0..values.len()).map(|k| start + k as f64 * 1e-4).collect(),
+                force_n: values.iter().map(|v| v.0).collect(),
+                responses: vec![Signal {
+                    name: "sensor_V".into(),
+                    unit: "V".into(),
+                    measures: Measures::Sensor,
+                    values: values.iter().map(|v| v.1).collect(),
+                }],
+            };
+            let bytes = crate::output::table::encode_mcap(&recording_of("p", &r), compression).unwrap();
+            let topics = mcap_topics("p.mcap", &bytes).unwrap();
+            let force: Vec<f64> = topics["/force_N"].samples.iter().map(|s| s.1).collect();
+            let sensor: Vec<f64> = topics["/sensor_V"].samples.iter().map(|s| s.1).collect();
+            prop_assert_eq!(force, r.force_n);
+            prop_assert_eq!(sensor, r.responses[0].values.clone());
+            prop_assert_eq!(topics["/sensor_V"].unit.as_deref(), Some("V"));
+        }
+
+        #[test]
+        fn arbitrary_mcap_bytes_never_panic(bytes in prop::collection::vec(any::<u8>(), 0..400)) {
+            let mut c = cfg();
+            c.file = "x.mcap".into();
+            let _ = read(&c, &bytes);
+        }
+
+        #[test]
+        fn arbitrary_bytes_never_panic(bytes in prop::collection::vec(any::<u8>(), 0..400)) {
+            let _ = read_csv(&cfg(), &bytes);
+        }
+
+        #[test]
+        fn arbitrary_text_never_panics(text in "[0-9a-z_,.\\-\n eE]{0,300}") {
+            let with_header = format!("time_s,force_N,sensor_V\n{text}");
+            let _ = read_csv(&cfg(), with_header.as_bytes());
+        }
+    }
+}

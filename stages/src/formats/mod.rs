@@ -1,0 +1,9 @@
+//! The lab's file formats: analyzer frequency responses (HP SDF, HP ASCII
+//! export, UFF 58/58b, CSV) and hammer records (CSV, MCAP), each read into
+//! typed values with every problem named by file, line and field.
+
+pub mod csv;
+pub mod hammer;
+pub mod response;
+pub mod sdf;
+pub mod uff;

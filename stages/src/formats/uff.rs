@@ -1,0 +1,926 @@
+//! Reader for Universal File Format datasets 58 (ASCII) and 58b (binary):
+//! function records such as frequency responses and time histories.
+//!
+//! Layout from the I-DEAS Universal File Format dataset descriptions, as
+//! summarised in the project's formats reference. A file is a sequence of
+//! datasets, each between two lines reading `-1`; datasets other than 58
+//! are skipped. Headers are read as UTF-8 where valid and Latin-1 otherwise
+//! (some instruments write `²` and `µ` as single bytes), data as whitespace-separated numbers (tolerating short
+//! last lines) or, for 58b, as raw IEEE values of the stated byte order.
+//! Every problem is an error naming the file, the line and what was expected.
+
+use crate::error::{Error, Result};
+use serde::{Deserialize, Serialize};
+
+/// One axis of a function: lines 8–11 of the header.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AxisInfo {
+    /// Specific data type: 17 time, 18 frequency, 8 displacement, 11
+    /// velocity, 12 acceleration, 13 excitation force, …
+    pub data_type: i32,
+    /// Exponents of length, force and temperature in the axis's unit.
+    #[serde(default)]
+    pub exponents: [i32; 3],
+    pub label: String,
+    pub units: String,
+}
+
+/// A dataset 58 function.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Function {
+    /// The five ID lines.
+    pub ids: Vec<String>,
+    /// 0 general, 1 time response, 2 auto spectrum, 3 cross spectrum,
+    /// 4 frequency response function, 5 transmissibility, 6 coherence, 9 PSD, …
+    pub function_type: i32,
+    /// Response entity, node and direction; reference likewise.
+    pub response: (String, i32, i32),
+    pub reference: (String, i32, i32),
+    /// 2 real single, 4 real double, 5 complex single, 6 complex double.
+    pub ordinate_type: i32,
+    /// Whether the abscissa is evenly spaced (else stored with the data).
+    pub even: bool,
+    pub abscissa: AxisInfo,
+    pub numerator: AxisInfo,
+    pub denominator: AxisInfo,
+    pub x: Vec<f64>,
+    pub re: Vec<f64>,
+    pub im: Option<Vec<f64>>,
+    /// Whether it came from a binary (58b) dataset.
+    pub binary: bool,
+    /// The dataset 164 factors (length, force, temperature) the values
+    /// were divided by to make them SI, where the file has such a dataset
+    /// before this one.
+    #[serde(default)]
+    pub si_factors: Option<[f64; 3]>,
+    /// 1-based line of the file where the dataset starts.
+    pub line: usize,
+}
+
+/// Splits `data` into lines, keeping each line's byte range (without the
+/// line break and a trailing carriage return).
+struct Lines<'a> {
+    data: &'a [u8],
+    pos: usize,
+    line: usize,
+}
+
+impl<'a> Lines<'a> {
+    fn next_line(&mut self) -> Option<(usize, &'a [u8])> {
+        if self.pos >= self.data.len() {
+            return None;
+        }
+        let rest = &self.data[self.pos..];
+        let end = rest.iter().position(|&b| b == b'\n').unwrap_or(rest.len());
+        let mut line = &rest[..end];
+        if line.last() == Some(&b'\r') {
+            line = &line[..line.len() - 1];
+        }
+        self.pos += (end + 1).min(rest.len());
+        self.line += 1;
+        Some((self.line, line))
+    }
+}
+
+/// Header text: UTF-8 where it is valid (catman writes `m/s²` so), else
+/// Latin-1, one character a byte (other writers put `²` in one byte).
+fn header_text(bytes: &[u8]) -> String {
+    match std::str::from_utf8(bytes) {
+        Ok(s) => s.to_owned(),
+        Err(_) => bytes.iter().map(|&b| b as char).collect(),
+    }
+}
+
+fn is_delimiter(line: &[u8]) -> bool {
+    header_text(line).trim() == "-1"
+}
+
+/// Largest point count accepted from a header (a corrupt count must not
+/// allocate gigabytes).
+const MAX_POINTS: usize = 1 << 24;
+
+struct Ctx<'a> {
+    file: &'a str,
+}
+
+impl Ctx<'_> {
+    fn err(&self, line: usize, found: impl Into<String>, expected: impl Into<String>) -> Error {
+        Error::data(self.file, format!("line {line}"), found, expected)
+    }
+
+    fn ints<const N: usize>(&self, line: usize, text: &str, what: &str) -> Result<[i64; N]> {
+        let mut out = [0i64; N];
+        let mut tokens = text.split_whitespace();
+        for (i, o) in out.iter_mut().enumerate() {
+            let t = tokens.next().ok_or_else(|| {
+                self.err(line, format!("{i} fields"), format!("{N} {what} fields"))
+            })?;
+            *o = t
+                .parse()
+                .map_err(|_| self.err(line, format!("{t:?}"), format!("an integer ({what})")))?;
+        }
+        Ok(out)
+    }
+
+    fn number(&self, line: usize, t: &str) -> Result<f64> {
+        // Some writers use Fortran's D exponent.
+        let v: f64 = t
+            .replace(['D', 'd'], "E")
+            .parse()
+            .map_err(|_| self.err(line, format!("{t:?}"), "a number"))?;
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(self.err(line, t.to_owned(), "a finite number"))
+        }
+    }
+
+    fn axis(&self, line: usize, raw: &[u8]) -> Result<AxisInfo> {
+        let text = header_text(raw);
+        let [data_type] = self.ints::<1>(line, &text, "specific data type")?;
+        let field = |a: usize, b: usize| {
+            text.get(a..b.min(text.len()))
+                .unwrap_or("")
+                .trim()
+                .to_owned()
+        };
+        // 3I5 after the I10 type; absent or blank fields are 0.
+        let exponents = [10, 15, 20].map(|a| field(a, a + 5).parse().unwrap_or(0));
+        Ok(AxisInfo {
+            data_type: data_type as i32,
+            exponents,
+            label: field(26, 46),
+            units: field(47, 67),
+        })
+    }
+}
+
+fn header_line<'a>(
+    ctx: &Ctx,
+    lines: &mut Lines<'a>,
+    start: usize,
+    what: &str,
+) -> Result<(usize, &'a [u8])> {
+    match lines.next_line() {
+        Some((n, l)) if is_delimiter(l) => {
+            Err(ctx.err(n, "the end of the dataset", format!("header line: {what}")))
+        }
+        Some(x) => Ok(x),
+        None => Err(ctx.err(
+            start,
+            "the end of the file",
+            format!("the dataset's header line: {what}"),
+        )),
+    }
+}
+
+/// Reads every dataset 58/58b function in a UFF file.
+pub fn read(file: &str, data: &[u8]) -> Result<Vec<Function>> {
+    let ctx = Ctx { file };
+    let mut lines = Lines {
+        data,
+        pos: 0,
+        line: 0,
+    };
+    let mut out = Vec::new();
+    let mut saw_dataset = false;
+    // The latest dataset 164's factors apply to the functions after it.
+    let mut si_factors = None;
+    while let Some((n, l)) = lines.next_line() {
+        if !is_delimiter(l) {
+            if header_text(l).trim().is_empty() {
+                continue;
+            }
+            return Err(ctx.err(
+                n,
+                format!("{:?}", header_text(l).trim()),
+                "`-1`, the start of a dataset",
+            ));
+        }
+        let Some((start, kind_line)) = lines.next_line() else {
+            break;
+        };
+        saw_dataset = true;
+        let kind = header_text(kind_line);
+        let mut tokens = kind.split_whitespace();
+        let number = tokens.next().unwrap_or("");
+        match number {
+            "58" | "58b" => {
+                let mut f = function(&ctx, &mut lines, start, number == "58b", tokens.collect())?;
+                if let Some(factors) = si_factors {
+                    to_si(&mut f, factors);
+                }
+                out.push(f);
+            }
+            "164" => si_factors = Some(units(&ctx, &mut lines, start)?),
+            _ => loop {
+                match lines.next_line() {
+                    Some((_, l)) if is_delimiter(l) => break,
+                    Some(_) => {}
+                    None => {
+                        return Err(ctx.err(
+                            start,
+                            format!("dataset {number} without its closing `-1`"),
+                            "`-1`",
+                        ));
+                    }
+                }
+            },
+        }
+    }
+    if !saw_dataset {
+        return Err(Error::data(
+            file,
+            "line 1",
+            "no dataset",
+            "a UFF file: datasets between lines `-1`",
+        ));
+    }
+    Ok(out)
+}
+
+/// Dataset 164: a units code line, then the length, force and temperature
+/// factors (`3D25.17`), then the temperature offset; returns the factors.
+fn units(ctx: &Ctx, lines: &mut Lines, start: usize) -> Result<[f64; 3]> {
+    header_line(ctx, lines, start, "units code and description")?;
+    let (n, l) = header_line(ctx, lines, start, "unit factors")?;
+    let text = header_text(l);
+    let mut factors = [0.0; 3];
+    let mut tokens = text.split_whitespace();
+    for (i, what) in ["length", "force", "temperature"].iter().enumerate() {
+        let t = tokens.next().ok_or_else(|| {
+            ctx.err(
+                n,
+                format!("{i} factors"),
+                "length, force and temperature factors",
+            )
+        })?;
+        let v = ctx.number(n, t)?;
+        if v <= 0.0 {
+            return Err(ctx.err(n, format!("{what} factor {v}"), "a positive unit factor"));
+        }
+        factors[i] = v;
+    }
+    loop {
+        match lines.next_line() {
+            Some((_, l)) if is_delimiter(l) => return Ok(factors),
+            Some(_) => {}
+            None => return Err(ctx.err(start, "dataset 164 without its closing `-1`", "`-1`")),
+        }
+    }
+}
+
+/// Divides a function's values by the factors of their units
+/// (`length^a·force^b·temperature^c` for an axis with exponents a, b, c):
+/// file units to SI, as dataset 164 defines its factors.
+fn to_si(f: &mut Function, factors: [f64; 3]) {
+    let scale = |a: &AxisInfo| -> f64 {
+        a.exponents
+            .iter()
+            .zip(factors)
+            .map(|(&e, u)| u.powi(e))
+            .product()
+    };
+    let x = scale(&f.abscissa);
+    let y = scale(&f.numerator) / scale(&f.denominator);
+    f.x.iter_mut().for_each(|v| *v /= x);
+    f.re.iter_mut().for_each(|v| *v /= y);
+    if let Some(im) = f.im.as_mut() {
+        im.iter_mut().for_each(|v| *v /= y);
+    }
+    f.si_factors = Some(factors);
+}
+
+fn function(
+    ctx: &Ctx,
+    lines: &mut Lines,
+    start: usize,
+    binary: bool,
+    kind: Vec<&str>,
+) -> Result<Function> {
+    let mut ids = Vec::new();
+    for i in 0..5 {
+        let (_, l) = header_line(ctx, lines, start, &format!("ID line {}", i + 1))?;
+        ids.push(header_text(l).trim().to_owned());
+    }
+    let (n6, l6) = header_line(ctx, lines, start, "function identification")?;
+    let t6 = header_text(l6);
+    let [function_type] = ctx.ints::<1>(n6, &t6, "function type")?;
+    // I5,I10,I5,I10,1X,A10,I10,I4,1X,A10,I10,I4
+    let field = |a: usize, b: usize| t6.get(a..b.min(t6.len())).unwrap_or("").trim().to_owned();
+    let int = |a: usize, b: usize| field(a, b).parse::<i32>().unwrap_or(0);
+    let response = (field(31, 41), int(41, 51), int(51, 55));
+    let reference = (field(56, 66), int(66, 76), int(76, 80));
+    let (n7, l7) = header_line(ctx, lines, start, "data characteristics")?;
+    let t7 = header_text(l7);
+    let [ordinate_type, points, spacing] =
+        ctx.ints::<3>(n7, &t7, "ordinate type, points, spacing")?;
+    let floats: Vec<&str> = t7.split_whitespace().skip(3).collect();
+    if floats.len() < 2 {
+        return Err(ctx.err(
+            n7,
+            t7.trim().to_owned(),
+            "abscissa minimum and increment after the three integers",
+        ));
+    }
+    let (x_min, dx) = (ctx.number(n7, floats[0])?, ctx.number(n7, floats[1])?);
+    let complex = match ordinate_type {
+        2 | 4 => false,
+        5 | 6 => true,
+        t => {
+            return Err(ctx.err(
+                n7,
+                format!("ordinate data type {t}"),
+                "2, 4 (real) or 5, 6 (complex)",
+            ));
+        }
+    };
+    let double = matches!(ordinate_type, 4 | 6);
+    let even = match spacing {
+        1 => true,
+        0 => false,
+        s => {
+            return Err(ctx.err(
+                n7,
+                format!("abscissa spacing {s}"),
+                "1 (even) or 0 (uneven)",
+            ));
+        }
+    };
+    let points = usize::try_from(points)
+        .ok()
+        .filter(|&p| (1..=MAX_POINTS).contains(&p))
+        .ok_or_else(|| {
+            ctx.err(
+                n7,
+                format!("{points} points"),
+                format!("1 to {MAX_POINTS} points"),
+            )
+        })?;
+    let mut axes = Vec::new();
+    for what in [
+        "abscissa",
+        "ordinate numerator",
+        "ordinate denominator",
+        "z axis",
+    ] {
+        let (n, l) = header_line(ctx, lines, start, &format!("{what} characteristics"))?;
+        axes.push(ctx.axis(n, l)?);
+    }
+    let per_point = usize::from(complex) + 1 + usize::from(!even);
+    let count = points * per_point;
+    let values: Vec<f64> = if binary {
+        // `58b byteorder fpformat nlines nbytes 0 0 0 0`
+        let header = |i: usize| kind.get(i).and_then(|t| t.parse::<i64>().ok());
+        let (order, format, nbytes) = (header(0), header(1), header(3));
+        let little = match order {
+            Some(1) => true,
+            Some(2) => false,
+            o => {
+                return Err(ctx.err(
+                    start,
+                    format!("byte order {o:?}"),
+                    "1 (little-endian) or 2 (big-endian)",
+                ));
+            }
+        };
+        if format != Some(2) {
+            return Err(ctx.err(
+                start,
+                format!("floating-point format {format:?}"),
+                "2 (IEEE 754)",
+            ));
+        }
+        let width = if double { 8 } else { 4 };
+        let nbytes = nbytes.and_then(|b| usize::try_from(b).ok()).unwrap_or(0);
+        if nbytes != count * width {
+            return Err(ctx.err(
+                start,
+                format!("{nbytes} data bytes"),
+                format!("{} for {points} points", count * width),
+            ));
+        }
+        let end = lines
+            .pos
+            .checked_add(nbytes)
+            .filter(|&e| e <= lines.data.len());
+        let Some(end) = end else {
+            return Err(ctx.err(
+                start,
+                format!("{} bytes left in the file", lines.data.len() - lines.pos),
+                format!("{nbytes} bytes of binary data"),
+            ));
+        };
+        let raw = &lines.data[lines.pos..end];
+        lines.pos = end;
+        raw.chunks_exact(width)
+            .map(|c| {
+                let v = match (width, little) {
+                    (8, true) => f64::from_le_bytes(c.try_into().expect("8 bytes")),
+                    (8, false) => f64::from_be_bytes(c.try_into().expect("8 bytes")),
+                    (_, true) => f64::from(f32::from_le_bytes(c.try_into().expect("4 bytes"))),
+                    (_, false) => f64::from(f32::from_be_bytes(c.try_into().expect("4 bytes"))),
+                };
+                if v.is_finite() {
+                    Ok(v)
+                } else {
+                    Err(ctx.err(start, v.to_string(), "finite binary data"))
+                }
+            })
+            .collect::<Result<_>>()?
+    } else {
+        // An ASCII value takes at least two bytes (a digit and a space or
+        // line end): reserve no more than the rest of the file can hold,
+        // whatever the header claims.
+        let mut values = Vec::with_capacity(count.min((lines.data.len() - lines.pos) / 2));
+        loop {
+            let Some((n, l)) = lines.next_line() else {
+                return Err(ctx.err(
+                    start,
+                    format!(
+                        "the end of the file after {} of {count} values",
+                        values.len()
+                    ),
+                    "the dataset's closing `-1`",
+                ));
+            };
+            if is_delimiter(l) {
+                break;
+            }
+            for t in header_text(l).split_whitespace() {
+                values.push(ctx.number(n, t)?);
+            }
+            if values.len() > count {
+                return Err(ctx.err(
+                    n,
+                    format!("more than {count} values"),
+                    format!("{points} points"),
+                ));
+            }
+        }
+        if values.len() != count {
+            return Err(ctx.err(
+                lines.line,
+                format!("{} values", values.len()),
+                format!("{count} for {points} points"),
+            ));
+        }
+        values
+    };
+    if binary {
+        // The binary block is followed by the closing `-1`.
+        match lines.next_line() {
+            Some((_, l)) if is_delimiter(l) => {}
+            Some((n, l)) => {
+                return Err(ctx.err(
+                    n,
+                    format!("{:?}", header_text(l).trim()),
+                    "`-1` after the binary data",
+                ));
+            }
+            None => {
+                return Err(ctx.err(start, "the end of the file", "`-1` after the binary data"));
+            }
+        }
+    }
+    // The values are read by now: size by them, not by the header.
+    let read = values.len() / per_point;
+    let (mut x, mut re) = (Vec::with_capacity(read), Vec::with_capacity(read));
+    let mut im = complex.then(|| Vec::with_capacity(read));
+    for (k, p) in values.chunks_exact(per_point).enumerate() {
+        let (xv, rest) = if even {
+            (x_min + k as f64 * dx, p)
+        } else {
+            (p[0], &p[1..])
+        };
+        x.push(xv);
+        re.push(rest[0]);
+        if let Some(im) = im.as_mut() {
+            im.push(rest[1]);
+        }
+    }
+    let [abscissa, numerator, denominator, _z] =
+        <[AxisInfo; 4]>::try_from(axes).expect("four axes");
+    Ok(Function {
+        ids,
+        function_type: function_type as i32,
+        response,
+        reference,
+        ordinate_type: ordinate_type as i32,
+        even,
+        abscissa,
+        numerator,
+        denominator,
+        x,
+        re,
+        im,
+        binary,
+        line: start,
+        si_factors: None,
+    })
+}
+
+/// `v` in Fortran's `Ew.d` style (`-1.234560000000E+03`), right-aligned
+/// in `width` characters.
+fn fortran_e(v: f64, width: usize, digits: usize) -> String {
+    let s = format!("{v:.digits$E}");
+    let (mantissa, exponent) = s.split_once('E').expect("scientific format");
+    let e: i32 = exponent.parse().expect("an integer exponent");
+    let sign = if e < 0 { '-' } else { '+' };
+    format!("{:>width$}", format!("{mantissa}E{sign}{:02}", e.abs()))
+}
+
+/// Encodes functions as UFF dataset 58 (ASCII) or, where
+/// [`Function::binary`] says so, 58b (little-endian IEEE), one dataset each.
+///
+/// ASCII data use the dataset's fields: `E13.5`, six to a line, for single
+/// precision and `E20.12`, four to a line, for double. The abscissa minimum
+/// and step on header line 7 are written as `E20.12` rather than the
+/// description's `E13.5`, so that a step such as 0.390625 Hz survives a
+/// round trip; readers split the line on blanks, so wider fields are safe.
+/// Reading the bytes back with [`read`] gives the functions again, to the
+/// precision of the text fields for ASCII and exactly for binary.
+pub fn write(functions: &[Function]) -> Result<Vec<u8>> {
+    let mut out = String::new();
+    let mut bytes = Vec::new();
+    for (i, f) in functions.iter().enumerate() {
+        let bad = |found: String, expected: &str| {
+            Error::data("UFF output", format!("function {i}"), found, expected)
+        };
+        let complex = match f.ordinate_type {
+            2 | 4 => false,
+            5 | 6 => true,
+            t => return Err(bad(format!("ordinate type {t}"), "2, 4, 5 or 6")),
+        };
+        let double = matches!(f.ordinate_type, 4 | 6);
+        let n = f.x.len();
+        if n == 0 || f.re.len() != n || f.im.as_ref().map(Vec::len) != complex.then_some(n) {
+            return Err(bad(
+                format!("{n} abscissas, {} values", f.re.len()),
+                "as many values (and imaginary parts, for complex types) as abscissas",
+            ));
+        }
+        let (x_min, dx) = (
+            f.x[0],
+            if n > 1 {
+                (f.x[n - 1] - f.x[0]) / (n - 1) as f64
+            } else {
+                0.0
+            },
+        );
+        if f.even {
+            let scale = f.x.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            if let Some(k) = (0..n).find(|&k| {
+                let d = (x_min + k as f64 * dx - f.x[k]).abs();
+                d.is_nan() || d > 1e-9 * scale
+            }) {
+                return Err(bad(
+                    format!("x[{k}] = {} off the even grid", f.x[k]),
+                    "evenly spaced abscissas, or `even: false`",
+                ));
+            }
+        }
+        let mut values = Vec::with_capacity(n * 3);
+        for k in 0..n {
+            if !f.even {
+                values.push(f.x[k]);
+            }
+            values.push(f.re[k]);
+            if let Some(im) = &f.im {
+                values.push(im[k]);
+            }
+        }
+        if let Some(v) = values.iter().find(|v| !v.is_finite()) {
+            return Err(bad(v.to_string(), "finite values"));
+        }
+        let width = if double { 8 } else { 4 };
+        out.push_str("    -1\n");
+        if f.binary {
+            out.push_str(&format!(
+                "{:>6}{:6}{:6}{:12}{:12}{:6}{:6}{:12}{:12}\n",
+                "58b",
+                1,
+                2,
+                11,
+                values.len() * width,
+                0,
+                0,
+                0,
+                0
+            ));
+        } else {
+            out.push_str("    58\n");
+        }
+        for k in 0..5 {
+            let id = f.ids.get(k).map(String::as_str).filter(|s| !s.is_empty());
+            out.push_str(id.unwrap_or("NONE"));
+            out.push('\n');
+        }
+        let (r, q) = (&f.response, &f.reference);
+        out.push_str(&format!(
+            "{:5}{:10}{:5}{:10} {:<10.10}{:10}{:4} {:<10.10}{:10}{:4}\n",
+            f.function_type,
+            i + 1,
+            0,
+            0,
+            r.0,
+            r.1,
+            r.2,
+            q.0,
+            q.1,
+            q.2
+        ));
+        out.push_str(&format!(
+            "{:10}{:10}{:10}{}{}{}\n",
+            f.ordinate_type,
+            n,
+            i32::from(f.even),
+            fortran_e(x_min, 20, 11),
+            fortran_e(dx, 20, 11),
+            fortran_e(0.0, 20, 11)
+        ));
+        let none = AxisInfo {
+            data_type: 0,
+            exponents: [0; 3],
+            label: "NONE".into(),
+            units: "NONE".into(),
+        };
+        for a in [&f.abscissa, &f.numerator, &f.denominator, &none] {
+            out.push_str(&format!(
+                "{:10}{:5}{:5}{:5} {:<20.20} {:<20.20}\n",
+                a.data_type, a.exponents[0], a.exponents[1], a.exponents[2], a.label, a.units
+            ));
+        }
+        if f.binary {
+            bytes.extend(std::mem::take(&mut out).into_bytes());
+            for v in &values {
+                if double {
+                    bytes.extend(v.to_le_bytes());
+                } else {
+                    bytes.extend((*v as f32).to_le_bytes());
+                }
+            }
+        } else {
+            let (per_line, w, d) = if double { (4, 20, 12) } else { (6, 13, 5) };
+            for line in values.chunks(per_line) {
+                for v in line {
+                    out.push_str(&fortran_e(*v, w, d - 1));
+                }
+                out.push('\n');
+            }
+        }
+        out.push_str("    -1\n");
+    }
+    bytes.extend(out.into_bytes());
+    Ok(bytes)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    static BINARY: &[u8] = include_bytes!("../../../tests/data/external/binary8byte.uff");
+    static SHORT: &[u8] =
+        include_bytes!("../../../tests/data/external/time-history-not-all-columns-filled.uff");
+    static PSD: &[u8] = include_bytes!("../../../tests/data/external/sample_dataset58_psd.uff");
+
+    #[test]
+    fn binary_double_time_response() {
+        let f = read("binary8byte.uff", BINARY).unwrap();
+        assert_eq!(f.len(), 1);
+        let f = &f[0];
+        assert!(f.binary && f.even && f.im.is_none());
+        assert_eq!((f.function_type, f.ordinate_type, f.x.len()), (1, 4, 250));
+        assert!((f.x[1] - 0.01).abs() < 1e-15 && (f.x[249] - 2.49).abs() < 1e-12);
+        assert_eq!(f.abscissa.data_type, 17);
+        assert_eq!(
+            (f.numerator.label.as_str(), f.numerator.units.as_str()),
+            ("acc (g)", "g")
+        );
+        // A 5 Hz unit sine, sin(2π·5·t) at t = 0.01 k, to the writer's own
+        // rounding (the samples hold single-precision values: 7.4e-6 at most).
+        for (t, y) in f.x.iter().zip(&f.re) {
+            assert!(
+                (y - (2.0 * std::f64::consts::PI * 5.0 * t).sin()).abs() < 1e-5,
+                "{t}: {y}"
+            );
+        }
+    }
+
+    #[test]
+    fn ascii_record_with_a_short_last_line() {
+        let f = &read("short.uff", SHORT).unwrap()[0];
+        assert!(!f.binary && f.even);
+        assert_eq!((f.ordinate_type, f.x.len()), (2, 13));
+        assert!((f.x[12] - 12.0 * 5e-5).abs() < 1e-15);
+        assert_eq!((f.re[0], f.re[12]), (-3.81956, -5.84096));
+        assert_eq!(f.numerator.units, "m/s²", "UTF-8 in the file's own header");
+    }
+
+    #[test]
+    fn uneven_complex_psd() {
+        let f = &read("psd.uff", PSD).unwrap()[0];
+        assert_eq!((f.function_type, f.ordinate_type, f.x.len()), (9, 5, 3201));
+        assert!(!f.even);
+        assert_eq!((f.x[1], f.re[1]), (1.0, 1.255863e-06));
+        assert_eq!(f.x[3200], 3200.0);
+        assert_eq!(f.im.as_ref().unwrap()[3200], 0.0);
+        assert_eq!(f.numerator.units, "g\u{b2}/Hz", "a Latin-1 ² read as ²");
+        assert_eq!(f.ids[0], "Power Spectral Density (PSD)");
+    }
+
+    fn err(bytes: &[u8]) -> String {
+        read("x.uff", bytes).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn malformed_files_are_refused_with_the_line() {
+        assert!(err(b"").contains("no dataset"));
+        assert!(err(b"hello\n").contains("line 1: found \"hello\""));
+        let text = String::from_utf8_lossy(SHORT).into_owned();
+        let e = err(text.replacen("-3.56616E+00", "-3.5x616E+00", 1).as_bytes());
+        assert!(
+            e.contains("line 14") && e.contains("\"-3.5x616E+00\""),
+            "{e}"
+        );
+        let e = err(text.replacen(" -5.84096E+00", "", 1).as_bytes());
+        assert!(
+            e.contains("12 values") && e.contains("13 for 13 points"),
+            "{e}"
+        );
+        let e = err(&SHORT[..SHORT.len() - 90]);
+        assert!(e.contains("the end of the file after"), "{e}");
+        let e = err(text
+            .replacen("         2        13", "         7        13", 1)
+            .as_bytes());
+        assert!(
+            e.contains("line 9") && e.contains("ordinate data type 7"),
+            "{e}"
+        );
+        // Binary: size past the end, and a wrong byte count.
+        let e = err(&BINARY[..1500]);
+        assert!(e.contains("bytes of binary data"), "{e}");
+        let b = String::from_utf8_lossy(&BINARY[..100]).replacen("2000", "1999", 1);
+        let mut bad = b.into_bytes();
+        bad.extend_from_slice(&BINARY[100..]);
+        assert!(err(&bad).contains("1999 data bytes"), "{}", err(&bad));
+    }
+
+    #[test]
+    fn a_header_claiming_more_points_than_the_file_holds_is_refused_without_reserving_them() {
+        // 2^24 points declared in 20 kB: the values reserved are bounded by
+        // the bytes left, so this neither allocates gigabytes nor panics.
+        let bytes = include_bytes!("../../../tests/data/fuzz/uff-huge-point-count.uff");
+        let e = read("huge.uff", bytes).unwrap_err().to_string();
+        assert!(
+            e.contains("huge.uff") && e.contains("the end of the file after"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn other_datasets_are_skipped_and_many_are_read() {
+        let mut two = b"    -1\n   151\nmodel\nNONE\n    -1\n".to_vec();
+        two.extend_from_slice(SHORT);
+        two.extend_from_slice(BINARY);
+        let f = read("two.uff", &two).unwrap();
+        assert_eq!(f.len(), 2);
+        assert_eq!((f[0].x.len(), f[1].x.len()), (13, 250));
+        assert_eq!(f[0].line, 7);
+    }
+
+    #[test]
+    fn dataset_164_factors_turn_file_units_into_si() {
+        // A displacement-per-force FRF (length 1, force −1) in mm/N over Hz,
+        // after a dataset 164 declaring millimetres (1000 per metre).
+        let mut f = read("short.uff", SHORT).unwrap().remove(0);
+        f.numerator.exponents = [1, 0, 0];
+        f.denominator.exponents = [0, 1, 0];
+        f.ordinate_type = 4; // double, so the text keeps every digit
+        let mut bytes = b"    -1\n   164\n         2mm (milli newton)        2\n\
+              1.00000000000000000D+03  1.00000000000000000D+00  1.00000000000000000D+00\n\
+              2.73150000000000000D+02\n    -1\n"
+            .to_vec();
+        bytes.extend(write(std::slice::from_ref(&f)).unwrap());
+        let g = read("mm.uff", &bytes).unwrap().remove(0);
+        assert_eq!(g.si_factors, Some([1000.0, 1.0, 1.0]));
+        assert_eq!(g.numerator.exponents, [1, 0, 0]);
+        for (a, b) in g.re.iter().zip(&f.re) {
+            assert!(
+                (a * 1000.0 - b).abs() <= 1e-12 * b.abs().max(1e-30),
+                "{a} {b}"
+            );
+        }
+        assert_eq!(g.x, f.x, "a time or frequency axis has no length exponent");
+        // A factor that is not positive is refused on its line.
+        let bad = String::from_utf8(bytes)
+            .unwrap()
+            .replacen("1.00000000000000000D+03", "0.0", 1);
+        let e = read("mm.uff", bad.as_bytes()).unwrap_err().to_string();
+        assert!(e.contains("line 4") && e.contains("length factor 0"), "{e}");
+    }
+
+    #[test]
+    fn written_functions_read_back_as_written() {
+        let real: Vec<Function> = [BINARY, SHORT, PSD]
+            .iter()
+            .flat_map(|b| read("real.uff", b).unwrap())
+            .collect();
+        let mut all = real.clone();
+        // Every layout: each real one in ASCII and binary, single and double.
+        for f in &real {
+            for binary in [false, true] {
+                for double in [false, true] {
+                    let complex = f.im.is_some();
+                    all.push(Function {
+                        binary,
+                        ordinate_type: match (complex, double) {
+                            (false, false) => 2,
+                            (false, true) => 4,
+                            (true, false) => 5,
+                            (true, true) => 6,
+                        },
+                        ..f.clone()
+                    });
+                }
+            }
+        }
+        let bytes = write(&all).unwrap();
+        let back = read("written.uff", &bytes).unwrap();
+        assert_eq!(back.len(), all.len());
+        for (a, b) in back.iter().zip(&all) {
+            assert_eq!(
+                (a.function_type, a.ordinate_type, a.even, a.binary),
+                (b.function_type, b.ordinate_type, b.even, b.binary)
+            );
+            assert_eq!(
+                (&a.ids, &a.response, &a.reference),
+                (&b.ids, &b.response, &b.reference)
+            );
+            assert_eq!(
+                (&a.abscissa, &a.numerator, &a.denominator),
+                (&b.abscissa, &b.numerator, &b.denominator)
+            );
+            // Binary is exact at the stated width; ASCII to its digits.
+            let tol = match (b.binary, matches!(b.ordinate_type, 4 | 6)) {
+                (true, true) => 0.0,
+                (true, false) => 6e-8,
+                (false, true) => 5e-12,
+                (false, false) => 5e-5,
+            };
+            let close = |p: &[f64], q: &[f64]| {
+                let scale = q.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                p.len() == q.len()
+                    && p.iter().zip(q).all(|(u, v)| {
+                        (u - v).abs()
+                            <= tol * v.abs().max(1e-300)
+                                + 1e-12 * scale * f64::from(u8::from(b.even))
+                    })
+            };
+            assert!(
+                close(&a.x, &b.x),
+                "x, type {} binary {}",
+                b.ordinate_type,
+                b.binary
+            );
+            assert!(
+                close(&a.re, &b.re),
+                "re, type {} binary {}",
+                b.ordinate_type,
+                b.binary
+            );
+            assert_eq!(a.im.is_some(), b.im.is_some());
+            if let (Some(p), Some(q)) = (&a.im, &b.im) {
+                assert!(close(p, q));
+            }
+        }
+        let mut bad = real[0].clone();
+        bad.re.pop();
+        assert!(
+            write(&[bad])
+                .unwrap_err()
+                .to_string()
+                .contains("function 0")
+        );
+        assert_eq!(fortran_e(-1234.56, 20, 11), "  -1.23456000000E+03");
+    }
+
+    proptest! {
+        #[test]
+        fn arbitrary_bytes_never_panic(bytes in prop::collection::vec(any::<u8>(), 0..600)) {
+            let _ = read("x.uff", &bytes);
+        }
+
+        #[test]
+        fn corrupted_real_files_never_panic(at in 0usize..1373, value in any::<u8>(), cut in 0usize..1373) {
+            let mut b = SHORT.to_vec();
+            b[at] = value;
+            b.truncate(cut.max(at + 1));
+            let _ = read("x.uff", &b);
+            let mut b = BINARY.to_vec();
+            b[at] = value;
+            let _ = read("x.uff", &b);
+        }
+    }
+}

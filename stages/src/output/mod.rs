@@ -1,0 +1,9 @@
+//! What the stages publish: tables, figures, matrices for other tools, the
+//! report, and the names the files go under.
+
+pub mod export;
+pub mod figure;
+pub mod names;
+pub mod report;
+pub(crate) mod serde_mat;
+pub mod table;

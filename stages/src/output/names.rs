@@ -1,0 +1,91 @@
+//! The names the stages' files are published under, in one place: the
+//! registry writes files by these names and the report finds the stages'
+//! figures by them, so the two cannot drift apart.
+
+use crate::control::hinf::closed_loop::gamma_label;
+
+/// The stem under which the results of the lab file `file` are published:
+/// its path with every character but ASCII letters, digits and `-` folded
+/// to `_`, extension included, so `hammer/tip impact.csv` becomes
+/// `hammer_tip_impact_csv` and `tip_impact.mcap` stays apart from
+/// `tip_impact.csv`. Folding is not injective (`a b.csv`, `a_b.csv`): the
+/// config's validation refuses an inventory where two entries meet.
+pub fn output_stem(file: &str) -> String {
+    file.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
+/// `modal`: Figure 2-4.
+pub const MODE_SHAPES: &str = "mode_shapes";
+/// `placement`: Figure 4-1.
+pub const GRAMIAN_TRACE: &str = "gramian_trace";
+/// `damping`: Figure 7-1, magnitude over phase.
+pub const FIT_MAGNITUDE: &str = "fit_magnitude";
+/// `damping`: each mode's damping ratio.
+pub const DAMPING_RATIOS: &str = "damping_ratios";
+/// `closed_loop`: every design beside the open loop.
+pub const CLOSED_LOOPS: &str = "closed_loops";
+/// `dynamic`: Figure 8-4.
+pub const DYNAMIC_COMPARISON: &str = "dynamic_comparison";
+
+/// `closed_loop`: one design's figure (Figures 8-1..8-3).
+pub fn closed_loop(gamma: f64) -> String {
+    format!("closed_loop_gamma_{}", gamma_label(gamma))
+}
+
+/// `damping`: the fit against one measurement, as a table.
+pub fn fit(file: &str) -> String {
+    format!("fit_{}", output_stem(file))
+}
+
+/// `validate`: one measurement against the prediction (Figures 9-7, 9-8).
+pub fn validation(file: &str) -> String {
+    format!("validation_{}", output_stem(file))
+}
+
+/// `duhamel`: a hammer record's histories, as a table and a recording.
+pub fn simulation(file: &str) -> String {
+    format!("sim_{}", output_stem(file))
+}
+
+/// `duhamel`: a record's modal contributions, as a table and a figure.
+pub fn modal_contributions(file: &str) -> String {
+    format!("modes_{}", output_stem(file))
+}
+
+/// `duhamel`: a record's force, raw and windowed (Figure 5-2).
+pub fn force(file: &str) -> String {
+    format!("force_{}", output_stem(file))
+}
+
+/// `duhamel`: a record's tip response (Figure 5-3).
+pub fn tip(file: &str) -> String {
+    format!("tip_{}", output_stem(file))
+}
+
+/// `duhamel`: a recorded response column against the simulation.
+pub fn recorded_response(column: &str, file: &str) -> String {
+    format!("response_{}_{}", output_stem(column), output_stem(file))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn output_stems_keep_the_extension() {
+        assert_eq!(
+            output_stem("hammer/tip impact.csv"),
+            "hammer_tip_impact_csv"
+        );
+        assert_ne!(output_stem("a/x.csv"), output_stem("a/x.mcap"));
+        assert_eq!(closed_loop(0.5), "closed_loop_gamma_0p5");
+    }
+}

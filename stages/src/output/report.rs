@@ -1,0 +1,665 @@
+//! The `report` stage: one self-contained HTML page (figures inlined as SVG
+//! data, no network needed to view it) and its Markdown twin, from the
+//! typed results of every stage before it.
+//!
+//! The figures are the stages' own, embedded as they published them (the
+//! engine hands their SVG over as [`StageFigures`]), so the report draws
+//! nothing and never reads a file. The page
+//! checks its own figures when it loads and records the outcome on its
+//! `<body>` (`data-figures="ok 17"` or `"broken 2 of 17"`), which is what
+//! the browser test reads.
+
+use crate::beam::fem::FemModel;
+use crate::beam::modal::{ModalAnalysis, PAPER_TABLE_I};
+use crate::control::hinf::chain::ChainCheck;
+use crate::control::hinf::closed_loop::ClosedLoops;
+use crate::control::hinf::design::{Gains, Request};
+use crate::control::hinf::dynamic::ControllerComparison;
+use crate::control::placement::Placement;
+use crate::dynamics::duhamel::SimulationSummary;
+use crate::error::{Error, Result};
+use crate::fitting::damping::DampingFit;
+use crate::fitting::validate::Validations;
+use crate::output::names;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// Where one stage's result came from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Provenance {
+    pub stage: String,
+    pub version: u32,
+    /// The stage's cache key (a hash of its params, upstream and raw files).
+    pub key: String,
+    /// Raw file → BLAKE3 hash of its bytes.
+    pub raw: Vec<(String, String)>,
+}
+
+/// Everything the report shows.
+pub struct ReportInput<'a> {
+    pub config_hash: &'a str,
+    pub model: &'a FemModel,
+    pub modes: &'a ModalAnalysis,
+    pub placement: &'a Placement,
+    pub simulations: &'a [SimulationSummary],
+    /// The stages' figures, embedded as they rendered them.
+    pub figures: &'a StageFigures,
+    pub fit: &'a DampingFit,
+    pub gains: &'a Gains,
+    pub loops: &'a ClosedLoops,
+    pub validations: &'a Validations,
+    /// The dynamic comparison controller, unless `dynamic.enabled` is off.
+    pub dynamic: Option<&'a ControllerComparison>,
+    pub provenance: Vec<Provenance>,
+}
+
+enum Block {
+    Heading(String),
+    Text(String),
+    Table(Vec<String>, Vec<Vec<String>>),
+    Figure(usize, String),
+}
+
+/// The SVG figures the stages published, by stage and name (without the
+/// extension).
+#[derive(Debug, Default)]
+pub struct StageFigures(BTreeMap<(String, String), String>);
+
+impl StageFigures {
+    pub fn insert(&mut self, stage: &str, name: &str, svg: String) {
+        self.0.insert((stage.to_owned(), name.to_owned()), svg);
+    }
+
+    fn get(&self, stage: &str, name: &str) -> Result<&str> {
+        self.0
+            .get(&(stage.to_owned(), name.to_owned()))
+            .map(String::as_str)
+            .ok_or_else(|| {
+                Error::data(
+                    &format!("{stage}/{name}.svg"),
+                    "the stage's figures",
+                    "no such figure",
+                    "a figure the stage publishes",
+                )
+            })
+    }
+}
+
+/// A figure as the report publishes it for the Markdown twin:
+/// `figures/<file>.svg`.
+pub struct ReportFigure {
+    pub file: String,
+    pub svg: String,
+}
+
+/// The rendered report.
+pub struct Report {
+    pub html: String,
+    pub markdown: String,
+    pub figures: Vec<ReportFigure>,
+}
+
+fn escape(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+/// An SVG as the body of a `data:` URL inside a double-quoted attribute:
+/// the characters that would end the attribute, start a character
+/// reference, or mean something to the URL (`%`, `#`) percent-encoded, and
+/// the rest as it is. A fifth smaller than Base64, and the markup stays
+/// readable in the page's source.
+fn svg_data_uri(svg: &str) -> String {
+    let mut out = String::with_capacity(svg.len() + svg.len() / 8 + 32);
+    out.push_str("data:image/svg+xml,");
+    for c in svg.chars() {
+        match c {
+            '%' => out.push_str("%25"),
+            '#' => out.push_str("%23"),
+            '"' => out.push_str("%22"),
+            '&' => out.push_str("%26"),
+            '\n' => out.push_str("%0A"),
+            c => out.push(c),
+        }
+    }
+    out
+}
+
+/// A design through the real sensor chain, for the tables.
+fn chain_text(check: Option<&ChainCheck>) -> String {
+    check.map_or("—".to_owned(), |c| {
+        let margin = c.gain_margin.map_or("> 1000".to_owned(), g);
+        match &c.true_norm {
+            Some(n) => format!("stable, norm {}, gain margin {margin}", g(n.value)),
+            None => format!("UNSTABLE (gain margin {margin})"),
+        }
+    })
+}
+
+fn g(v: f64) -> String {
+    if v == 0.0 {
+        "0".into()
+    } else if (1e-3..1e5).contains(&v.abs()) {
+        format!("{v:.6}")
+            .trim_end_matches('0')
+            .trim_end_matches('.')
+            .to_owned()
+    } else {
+        format!("{v:.6e}")
+    }
+}
+
+struct Builder<'a> {
+    blocks: Vec<Block>,
+    figures: Vec<ReportFigure>,
+    published: &'a StageFigures,
+}
+
+impl Builder<'_> {
+    fn heading(&mut self, s: &str) {
+        self.blocks.push(Block::Heading(s.to_owned()));
+    }
+    fn text(&mut self, s: String) {
+        self.blocks.push(Block::Text(s));
+    }
+    fn table(&mut self, head: &[&str], rows: Vec<Vec<String>>) {
+        self.blocks.push(Block::Table(
+            head.iter().map(|s| s.to_string()).collect(),
+            rows,
+        ));
+    }
+    /// The figure `stage` published as `name`, under `caption`.
+    fn figure(&mut self, stage: &str, name: &str, caption: &str) -> Result<()> {
+        let svg = self.published.get(stage, name)?.to_owned();
+        self.figures.push(ReportFigure {
+            file: name.to_owned(),
+            svg,
+        });
+        self.blocks
+            .push(Block::Figure(self.figures.len() - 1, caption.to_owned()));
+        Ok(())
+    }
+}
+
+/// Builds the report.
+pub fn build(r: &ReportInput) -> Result<Report> {
+    let mut b = Builder {
+        blocks: Vec::new(),
+        figures: Vec::new(),
+        published: r.figures,
+    };
+    let beam = &r.model.beam.config;
+    b.heading("The model (§2–3)");
+    b.text(format!(
+        "A {} m × {} m × {} m beam, E = {} Pa, ρ = {} kg/m³, {} cubic B-spline elements, {} degrees of freedom.",
+        beam.length_m, beam.width_m, beam.thickness_m, beam.youngs_modulus_pa, beam.density_kg_m3,
+        r.model.basis.elements(), r.model.dofs()
+    ));
+    let exact = crate::beam::analytic::natural_frequencies(&r.model.beam, r.modes.len());
+    let paper_applies = r.model.basis.elements() == 20;
+    b.table(
+        &[
+            "mode",
+            "ω (rad/s)",
+            "Euler–Bernoulli (rad/s)",
+            "error",
+            "paper Table I (rad/s)",
+        ],
+        r.modes
+            .omega
+            .iter()
+            .enumerate()
+            .map(|(i, &w)| {
+                vec![
+                    (i + 1).to_string(),
+                    g(w),
+                    g(exact[i]),
+                    format!("{:+.2e}", w / exact[i] - 1.0),
+                    if paper_applies {
+                        PAPER_TABLE_I.get(i).map_or(String::new(), |&p| g(p))
+                    } else {
+                        String::new()
+                    },
+                ]
+            })
+            .collect(),
+    );
+    b.figure("modal", names::MODE_SHAPES, "Figure 2-4: mode shapes")?;
+
+    b.heading("Placement (§4.2)");
+    b.text(format!(
+        "Trace of the controllability Gramian of the lowest {} modes against the centre of a {:.0} mm pair. Best centres: {}.",
+        r.placement.frequencies_hz.len(),
+        1e3 * r.placement.patch_length_m,
+        r.placement
+            .peaks
+            .iter()
+            .take(5)
+            .map(|p| format!("{:.4} m", p.0))
+            .collect::<Vec<_>>()
+            .join(", ")
+    ));
+    b.figure("placement", names::GRAMIAN_TRACE, "Figure 4-1")?;
+
+    b.heading("Hammer tests (§5–6)");
+    b.table(
+        &[
+            "record",
+            "onset (s)",
+            "peak (N)",
+            "second hits",
+            "overloaded",
+            "tip peak, raw / windowed (mm)",
+            "before the impact, RMS (mm)",
+            "sensitivity (V/rad)",
+            "error, raw / windowed",
+        ],
+        r.simulations
+            .iter()
+            .map(|m| {
+                let c = m.comparisons.first();
+                vec![
+                    m.file.clone(),
+                    g(m.onset_s),
+                    g(m.peak_force_n),
+                    m.second_hits.len().to_string(),
+                    m.overloaded.to_string(),
+                    format!(
+                        "{} / {}",
+                        g(1e3 * m.tip_peak_m),
+                        g(1e3 * m.tip_peak_windowed_m)
+                    ),
+                    g(1e3 * m.pre_impact_rms_m),
+                    c.map_or(String::new(), |c| g(c.windowed.scale)),
+                    c.map_or(String::new(), |c| {
+                        format!(
+                            "{:.2} % / {:.2} %",
+                            100.0 * c.raw.relative_error,
+                            100.0 * c.windowed.relative_error
+                        )
+                    }),
+                ]
+            })
+            .collect(),
+    );
+    for s in r.simulations {
+        b.figure(
+            "duhamel",
+            &names::force(&s.file),
+            &format!("Figure 5-2: {}", s.file),
+        )?;
+        b.figure(
+            "duhamel",
+            &names::tip(&s.file),
+            &format!("Figure 5-3: {}", s.file),
+        )?;
+        for c in &s.comparisons {
+            b.figure(
+                "duhamel",
+                &names::recorded_response(&c.column, &s.file),
+                &format!("{}: {} measured and simulated", s.file, c.column),
+            )?;
+        }
+    }
+
+    let f = r.fit;
+    b.heading("Damping fit (§7)");
+    b.text(format!(
+        "α1 = {} ± {} 1/s, α2 = {} ± {} s, instrument gain {} ± {}, stiffness scale {} ± {}; RMS error {:.3} dB on the {} fitted bins ({:.3} dB over the band; the paper: 5.03 dB), {} iterations{}.",
+        g(f.params.alpha1_per_s), g(f.sigma.alpha1_per_s), g(f.params.alpha2_s), g(f.sigma.alpha2_s),
+        g(f.params.gain), g(f.sigma.gain), g(f.params.stiffness_scale), g(f.sigma.stiffness_scale),
+        f.rms_db, f.bins, f.rms_db_band, f.iterations, if f.converged { "" } else { " (not converged)" }
+    ));
+    if f.params.residual != 0.0 {
+        let (r, sigma) = f.relative_residual();
+        b.text(format!(
+            "Upper residual (damping.upper_residual, as in LSFD): R = {} ± {} of the model's static compliance, standing in for what the modes above the band get wrong; the design model keeps the modes only.",
+            g(r), g(sigma),
+        ));
+    }
+    if let Some(mc) = &f.mesh_check {
+        b.text(format!(
+            "The mesh's share: the same fit on {} elements has an RMS error of {:.3} dB on its fitted bins ({:.3} dB over the band) against {:.3} dB ({:.3} dB) here, with α1 = {} 1/s and α2 = {} s; what remains there is the damping model's and the data's.",
+            mc.elements, mc.rms_db, mc.rms_db_band, f.rms_db, f.rms_db_band,
+            g(mc.alpha1_per_s), g(mc.alpha2_s),
+        ));
+    }
+    let m = &f.matching;
+    b.text(format!(
+        "Peaks matched to modes {} (modes {}): measured frequencies {} × the model's, matched peaks within {:.2} % RMS of that scale.",
+        if m.pinned { "as pinned by damping.peak_modes" } else { "as a whole, by the pattern of their frequencies" },
+        m.modes.iter().map(|v| v.map_or("—".into(), |i| i.to_string())).collect::<Vec<_>>().join(", "),
+        g(m.frequency_scale),
+        100.0 * m.spread,
+    ));
+    b.table(
+        &["file", "peak (Hz)", "mode", "ζ half-power", "ζ Rayleigh"],
+        f.peaks
+            .iter()
+            .map(|p| {
+                vec![
+                    p.file.clone(),
+                    g(p.freq_hz),
+                    p.mode.map_or("none within 25 %".into(), |m| m.to_string()),
+                    p.zeta_half_power.map_or("—".into(), g),
+                    p.zeta_rayleigh.map_or("—".into(), g),
+                ]
+            })
+            .collect(),
+    );
+    b.figure("damping", names::FIT_MAGNITUDE, "Figure 7-1")?;
+    b.figure("damping", names::DAMPING_RATIOS, "Damping ratio per mode")?;
+
+    let gs = r.gains;
+    b.heading("Static H∞ gains (§8)");
+    b.text(format!(
+        "Loop units: sensor volts through the differentiator per drive volt (model × {}). Open loop: bound γ0 = {}, true norm {} at {} rad/s.",
+        g(gs.loop_scale), g(gs.open_loop_bound), g(gs.open_loop_norm.value), g(gs.open_loop_norm.peak_rad_s)
+    ));
+    b.table(
+        &[
+            "γ",
+            "asked as",
+            "G",
+            "bound",
+            "true norm",
+            "true/bound",
+            "peak (rad/s)",
+            "through the chain",
+        ],
+        gs.designs
+            .iter()
+            .zip(&r.loops.designs)
+            .map(|(d, l)| {
+                let chain = chain_text(l.chain.as_ref());
+                let gains: Vec<String> = (0..d.gain.nrows())
+                    .flat_map(|i| (0..d.gain.ncols()).map(move |j| (i, j)))
+                    .map(|(i, j)| g(d.gain[(i, j)]))
+                    .collect();
+                vec![
+                    g(d.gamma),
+                    match d.request {
+                        Request::Gamma(_) => "γ".into(),
+                        Request::Reduction(x) => format!("{:.0} % reduction", 100.0 * x),
+                    },
+                    if d.feedback_needed {
+                        gains.join(" ")
+                    } else {
+                        "0 (none needed)".into()
+                    },
+                    g(d.bound),
+                    g(d.true_norm.value),
+                    format!("{:.4}", d.true_norm.value / d.bound),
+                    g(d.true_norm.peak_rad_s),
+                    chain,
+                ]
+            })
+            .collect(),
+    );
+    b.figure("closed_loop", names::CLOSED_LOOPS, "Open and closed loops")?;
+    for d in &r.loops.designs {
+        b.figure(
+            "closed_loop",
+            &names::closed_loop(d.gamma),
+            "Figures 8-1..8-3",
+        )?;
+    }
+
+    b.heading("Static against dynamic H∞ control (§8.3)");
+    match r.dynamic {
+        None => b.text("Not designed: the config sets dynamic.enabled = false.".into()),
+        Some(c) => {
+            let t = &c.truncation;
+            b.text(format!(
+                "The observer-based (DGKF) controller for the generalized plant with the disturbance at the actuator, z = [ẏ; ρu], y = ẏ + εw₂, ρ = {} and ε = {} (loop units; {} and {} of the open loop's norm). Design model: the lowest {} of {} modes; the dropped modes' norm ‖G − G_r‖∞ is {} ({} of the open loop's). Every true norm is of the full model's closed loop.",
+                g(c.rho),
+                g(c.epsilon),
+                g(c.rho / c.open_norm),
+                g(c.epsilon / c.open_norm),
+                t.kept,
+                t.of,
+                g(t.dropped_norm),
+                g(t.dropped_norm / c.open_norm)
+            ));
+            let spill = |s: f64| {
+                if s < 1.0 {
+                    format!("{s:.3} (no spillover possible)")
+                } else {
+                    format!("{s:.3} (not excluded; stable by direct check)")
+                }
+            };
+            b.table(
+                &[
+                    "controller",
+                    "γ",
+                    "order",
+                    "true norm",
+                    "peak (rad/s)",
+                    "small-gain product",
+                    "through the chain",
+                ],
+                vec![
+                    vec![
+                        "static gain (8.11)".into(),
+                        g(c.gamma),
+                        "0".into(),
+                        g(c.static_norm.value),
+                        g(c.static_norm.peak_rad_s),
+                        "—".into(),
+                        chain_text(c.static_through_chain.as_ref()),
+                    ],
+                    vec![
+                        "dynamic, central".into(),
+                        g(c.gamma),
+                        c.suboptimal.controller.a.nrows().to_string(),
+                        g(c.suboptimal.true_norm.value),
+                        g(c.suboptimal.true_norm.peak_rad_s),
+                        spill(c.suboptimal.spillover),
+                        chain_text(c.suboptimal.through_chain.as_ref()),
+                    ],
+                    vec![
+                        "dynamic, optimal γ*".into(),
+                        g(c.optimal.controller.gamma),
+                        c.optimal.controller.a.nrows().to_string(),
+                        g(c.optimal.true_norm.value),
+                        g(c.optimal.true_norm.peak_rad_s),
+                        spill(c.optimal.spillover),
+                        chain_text(c.optimal.through_chain.as_ref()),
+                    ],
+                ],
+            );
+            b.figure("dynamic", names::DYNAMIC_COMPARISON, "Figure 8-4")?;
+        }
+    }
+
+    b.heading("Validation (§9)");
+    b.table(
+        &[
+            "measurement",
+            "G applied",
+            "RMS dB (band)",
+            "RMS dB (peaks)",
+            "H∞ reduction measured",
+            "predicted",
+            "asked",
+        ],
+        r.validations
+            .measurements
+            .iter()
+            .map(|m| {
+                let pct =
+                    |v: Option<f64>| v.map_or("—".into(), |x| format!("{:.1} %", 100.0 * x));
+                vec![
+                    m.file.clone(),
+                    m.gain.map_or("open loop".into(), g),
+                    format!("{:.3}", m.rms_db),
+                    format!("{:.3}", m.rms_db_peaks),
+                    pct(m.hinf_reduction_measured),
+                    pct(m.hinf_reduction_predicted),
+                    if m.gain.is_some() {
+                        pct(r.validations.reduction_asked)
+                    } else {
+                        "—".into()
+                    },
+                ]
+            })
+            .collect(),
+    );
+    for m in r.validations.measurements.iter() {
+        if !m.peaks.is_empty() {
+            b.table(
+                &["peak (Hz)", "reduction measured (dB)", "predicted (dB)"],
+                m.peaks
+                    .iter()
+                    .map(|p| {
+                        vec![
+                            g(p.freq_hz),
+                            format!("{:.2}", p.measured_db),
+                            format!("{:.2}", p.predicted_db),
+                        ]
+                    })
+                    .collect(),
+            );
+        }
+        b.figure(
+            "validate",
+            &names::validation(&m.file),
+            "Figures 9-7 and 9-8",
+        )?;
+    }
+
+    b.heading("Timing (Tables II and III)");
+    b.text(
+        "The report holds no timings, so that the same study always gives the same report: \
+         `pipeline bench` times Tables II and III on the paper's 120-element case on the \
+         machine at hand, and docs/benchmarks.md records the project's measurements."
+            .into(),
+    );
+
+    b.heading("Provenance");
+    b.text(format!("Config (canonical) BLAKE3 {}.", r.config_hash));
+    b.table(
+        &["stage", "version", "cache key"],
+        r.provenance
+            .iter()
+            .map(|p| {
+                vec![
+                    p.stage.clone(),
+                    p.version.to_string(),
+                    p.key[..16].to_owned(),
+                ]
+            })
+            .collect(),
+    );
+    let mut raw: Vec<(String, String)> = r.provenance.iter().flat_map(|p| p.raw.clone()).collect();
+    raw.sort();
+    raw.dedup();
+    b.table(
+        &["raw file", "BLAKE3"],
+        raw.into_iter().map(|(f, h)| vec![f, h]).collect(),
+    );
+    Ok(Report {
+        html: html(&b),
+        markdown: markdown(&b),
+        figures: b.figures,
+    })
+}
+
+/// The figures check: every image decoded with a size, else the count.
+const CHECK: &str = "window.addEventListener('load', function () {\n  var imgs = document.images, broken = [];\n  for (var i = 0; i < imgs.length; i++) { if (!imgs[i].complete || imgs[i].naturalWidth === 0) broken.push(imgs[i].alt); }\n  document.body.setAttribute('data-figures', broken.length ? 'broken ' + broken.length + ' of ' + imgs.length + ': ' + broken.join('; ') : 'ok ' + imgs.length);\n});";
+
+fn html(b: &Builder) -> String {
+    let mut out = String::from(
+        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>Static H∞ control of a cantilevered beam: report</title>\n<style>\nbody { font-family: sans-serif; max-width: 72rem; margin: 2rem auto; padding: 0 1rem; }\ntable { border-collapse: collapse; margin: 1rem 0; font-size: 0.9rem; }\nth, td { border: 1px solid #bbb; padding: 0.2rem 0.5rem; text-align: right; }\nth { background: #eee; }\nfigure { margin: 1rem 0; }\nimg { max-width: 100%; }\n</style>\n</head>\n<body data-figures=\"unchecked\">\n<h1>Static H∞ control of a cantilevered beam: report</h1>\n",
+    );
+    for block in &b.blocks {
+        match block {
+            Block::Heading(s) => out.push_str(&format!("<h2>{}</h2>\n", escape(s))),
+            Block::Text(s) => out.push_str(&format!("<p>{}</p>\n", escape(s))),
+            Block::Table(head, rows) => {
+                out.push_str("<table>\n<tr>");
+                for h in head {
+                    out.push_str(&format!("<th>{}</th>", escape(h)));
+                }
+                out.push_str("</tr>\n");
+                for r in rows {
+                    out.push_str("<tr>");
+                    for c in r {
+                        out.push_str(&format!("<td>{}</td>", escape(c)));
+                    }
+                    out.push_str("</tr>\n");
+                }
+                out.push_str("</table>\n");
+            }
+            Block::Figure(i, caption) => {
+                let f = &b.figures[*i];
+                out.push_str(&format!(
+                    "<figure><img alt=\"{}\" src=\"{}\"><figcaption>{}</figcaption></figure>\n",
+                    escape(caption),
+                    svg_data_uri(&f.svg),
+                    escape(caption)
+                ));
+            }
+        }
+    }
+    out.push_str(&format!("<script>\n{CHECK}\n</script>\n</body>\n</html>\n"));
+    out
+}
+
+fn markdown(b: &Builder) -> String {
+    let mut out = String::from("# Static H∞ control of a cantilevered beam: report\n\n");
+    let cell = |s: &str| s.replace('|', "\\|");
+    for block in &b.blocks {
+        match block {
+            Block::Heading(s) => out.push_str(&format!("## {s}\n\n")),
+            Block::Text(s) => out.push_str(&format!("{s}\n\n")),
+            Block::Table(head, rows) => {
+                out.push_str(&format!(
+                    "| {} |\n",
+                    head.iter().map(|h| cell(h)).collect::<Vec<_>>().join(" | ")
+                ));
+                out.push_str(&format!("|{}\n", "---|".repeat(head.len())));
+                for r in rows {
+                    out.push_str(&format!(
+                        "| {} |\n",
+                        r.iter().map(|c| cell(c)).collect::<Vec<_>>().join(" | ")
+                    ));
+                }
+                out.push('\n');
+            }
+            Block::Figure(i, caption) => {
+                out.push_str(&format!(
+                    "![{caption}](figures/{}.svg)\n\n",
+                    b.figures[*i].file
+                ));
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn svg_data_uris_keep_the_attribute_and_the_url_intact() {
+        let svg = "<svg a=\"1\">\n<text>50 % &amp; #2 γ</text></svg>";
+        let uri = svg_data_uri(svg);
+        assert_eq!(
+            uri,
+            "data:image/svg+xml,<svg a=%221%22>%0A<text>50 %25 %26amp; %232 γ</text></svg>"
+        );
+        assert!(!uri.contains('"') && !uri.contains('&') && !uri.contains('#'));
+    }
+
+    #[test]
+    fn text_is_escaped() {
+        assert_eq!(
+            escape("a < b & \"c\" > d"),
+            "a &lt; b &amp; &quot;c&quot; &gt; d"
+        );
+    }
+}
