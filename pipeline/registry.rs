@@ -12,9 +12,10 @@ use crate::error::{Error, Result};
 use serde::de::DeserializeOwned;
 use stages::beam::fem::{self, FemModel};
 use stages::beam::modal::{self, ModalAnalysis};
-use stages::control::hinf::{ModalLoop, closed_loop, design, dynamic};
+use stages::control::hinf::{closed_loop, design, dynamic};
+use stages::dynamics::ModalLoop;
 use stages::dynamics::duhamel::{self, HammerModel, ModalDamping};
-use stages::fitting::damping::{self, DampingFit, LoopModel};
+use stages::fitting::damping::{self, DampingFit};
 use stages::formats::hammer;
 use stages::formats::response;
 use stages::output::figure;
@@ -332,14 +333,13 @@ fn finer_mesh_fit(
         ..modal::ModalConfig::default()
     };
     let fine_modes = ctx.check(modal::run(&fine, &keep))?;
-    let lm = ctx.check(LoopModel::new(
+    let plant = ctx.check(stages::beam::piezo::collocated_loop(
         &fine,
         &fine_modes,
         &c.piezo,
-        c.sensor_chain,
         c.damping.patches_in_model,
     ))?;
-    let fit = ctx.check(damping::fit(&lm, responses, &c.damping))?;
+    let fit = ctx.check(damping::fit(&plant, &c.sensor_chain, responses, &c.damping))?;
     Ok(Some(damping::MeshCheck::of(&fit, elements)))
 }
 
@@ -348,14 +348,18 @@ fn run_damping(ctx: &Context) -> Result<Produced> {
     let modes: ModalAnalysis = ctx.upstream("modal")?;
     let responses: Vec<response::FrequencyResponse> = ctx.upstream("response")?;
     let c = ctx.config;
-    let lm = ctx.check(LoopModel::new(
+    let plant = ctx.check(stages::beam::piezo::collocated_loop(
         &model,
         &modes,
         &c.piezo,
-        c.sensor_chain,
         c.damping.patches_in_model,
     ))?;
-    let mut fit: DampingFit = ctx.check(damping::fit(&lm, &responses, &c.damping))?;
+    let mut fit: DampingFit = ctx.check(damping::fit(
+        &plant,
+        &c.sensor_chain,
+        &responses,
+        &c.damping,
+    ))?;
     fit.mesh_check = finer_mesh_fit(ctx, &model, &modes, &responses)?;
     let tables = damping::fit_tables(&fit, names::fit);
     let magnitude = ctx.check(figure::render_panels(
@@ -426,8 +430,8 @@ fn run_damping(ctx: &Context) -> Result<Produced> {
              it is not fitted to a mode",
             p.freq_hz,
             p.file,
-            lm.omega.len(),
-            lm.omega.last().copied().unwrap_or(0.0) * fit.params.stiffness_scale.sqrt()
+            plant.modes.len(),
+            plant.modes.last().map_or(0.0, |m| m.omega) * fit.params.stiffness_scale.sqrt()
                 / (2.0 * std::f64::consts::PI),
         ));
     }
@@ -551,21 +555,11 @@ struct ModelSummary {
 }
 
 fn run_model(ctx: &Context) -> Result<Produced> {
-    let model: FemModel = ctx.upstream("fem")?;
-    let modes: ModalAnalysis = ctx.upstream("modal")?;
     let fit: DampingFit = ctx.upstream("damping")?;
-    let c = ctx.config;
-    let (omega, modal_input) = ctx.check(stages::beam::piezo::loop_modes(
-        &model,
-        &modes,
-        &c.piezo,
-        c.damping.patches_in_model,
-    ))?;
     let (l, scale) = ctx.check(design::fitted_loop(
-        &omega,
-        &modal_input,
+        &fit.plant,
         &fit.params,
-        &c.sensor_chain,
+        &ctx.config.sensor_chain,
     ))?;
     // M = I, K and D diagonal: their diagonals are the whole content, and
     // dense n×n copies would be 216 MB at 3000 elements with every mode.
@@ -948,7 +942,7 @@ pub static STAGES: &[Stage] = &[
     },
     Stage {
         name: "damping",
-        version: 6,
+        version: 7,
         about: "Rayleigh damping fitted to the measured open loop, Figure 7-1 (paper §7)",
         upstream: &["fem", "modal", "response"],
         reads_files: &[],
@@ -976,9 +970,9 @@ pub static STAGES: &[Stage] = &[
         name: "model",
         version: 2,
         about: "the damped loop of the fit in modal coordinates, exported as .npy and .mat (paper §8)",
-        upstream: &["fem", "modal", "damping"],
+        upstream: &["damping"],
         reads_files: &[],
-        params: &["piezo", "sensor_chain", "damping.patches_in_model"],
+        params: &["sensor_chain"],
         raw_inputs: no_raw,
         run: run_model,
     },

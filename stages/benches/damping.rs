@@ -7,21 +7,20 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use faer::c64;
 use stages::beam::fem::{self, BeamConfig};
 use stages::beam::modal::{self, ModalConfig};
-use stages::beam::piezo::PiezoConfig;
-use stages::dynamics::{Mode, SensorChain};
-use stages::fitting::damping::{self, DampingConfig, LoopModel, Objective, Params};
+use stages::beam::piezo::{self, PiezoConfig};
+use stages::dynamics::{ModalLoop, Mode, SensorChain};
+use stages::fitting::damping::{self, DampingConfig, Objective, Params};
 use stages::formats::response::{FrequencyResponse, Role};
 use std::hint::black_box;
 
-fn model() -> LoopModel {
+fn model() -> ModalLoop {
     let m = fem::run(&BeamConfig::paper(20)).unwrap();
     let modes = modal::run(&m, &ModalConfig::default()).unwrap();
-    let chain = SensorChain::paper();
-    LoopModel::new(&m, &modes, &PiezoConfig::pzt5a_at_root(), chain, true).unwrap()
+    piezo::collocated_loop(&m, &modes, &PiezoConfig::pzt5a_at_root(), true).unwrap()
 }
 
 /// 1601 log-spaced lines, 5 Hz to 5 kHz, with 1 % complex noise.
-fn trace(model: &LoopModel) -> FrequencyResponse {
+fn trace(model: &ModalLoop, chain: &SensorChain) -> FrequencyResponse {
     let p = Params {
         alpha1_per_s: 1.5,
         alpha2_s: 2.0e-6,
@@ -43,25 +42,36 @@ fn trace(model: &LoopModel) -> FrequencyResponse {
         .collect();
     let h: Vec<c64> = freq
         .iter()
-        .map(|&f| model.response(&p, f, 0.0) * (c64::new(uniform(), uniform()) * 0.02 + 1.0))
+        .map(|&f| {
+            damping::response(model, chain, &p, f, 0.0)
+                * (c64::new(uniform(), uniform()) * 0.02 + 1.0)
+        })
         .collect();
     FrequencyResponse::complex("bench.dat", Role::OpenLoop, None, freq, &h)
 }
 
 fn benches(c: &mut Criterion) {
-    let m = model();
-    let t = [trace(&m)];
+    let (m, chain) = (model(), SensorChain::paper());
+    let t = [trace(&m, &chain)];
     let mut g = c.benchmark_group("damping");
     g.sample_size(20);
     g.bench_function("fit_1601_lines_peaks", |b| {
-        b.iter(|| damping::fit(black_box(&m), black_box(&t), &DampingConfig::default()).unwrap())
+        b.iter(|| {
+            damping::fit(
+                black_box(&m),
+                &chain,
+                black_box(&t),
+                &DampingConfig::default(),
+            )
+            .unwrap()
+        })
     });
     let band = DampingConfig {
         objective: Objective::Band,
         ..DampingConfig::default()
     };
     g.bench_function("fit_1601_lines_band", |b| {
-        b.iter(|| damping::fit(black_box(&m), black_box(&t), &band).unwrap())
+        b.iter(|| damping::fit(black_box(&m), &chain, black_box(&t), &band).unwrap())
     });
     g.finish();
 

@@ -1,6 +1,6 @@
 //! Fixtures the unit tests of several modules share.
 
-use crate::control::hinf::ModalLoop;
+use crate::dynamics::ModalLoop;
 use crate::dynamics::Mode;
 use faer::Mat;
 use std::f64::consts::PI;

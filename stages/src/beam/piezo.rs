@@ -12,6 +12,7 @@
 use crate::beam::banded::SymBanded;
 use crate::beam::fem::{self, FemModel};
 use crate::beam::modal;
+use crate::dynamics::ModalLoop;
 use crate::error::{Error, Result, plausible};
 use serde::{Deserialize, Serialize};
 
@@ -248,25 +249,18 @@ pub fn flexible_modes(
     ))
 }
 
-/// The modal inputs `B = XᵀB0` of shapes `X` (columns, mass-normalised)
-/// and forcing `B0` (a column per pair): a row per mode, a column per
-/// pair. The one place the collocated loops (the damping fit's, the
-/// static and dynamic designs', the virtual lab's) get their inputs from.
-pub fn modal_input(shapes: faer::MatRef<'_, f64>, b0: faer::MatRef<'_, f64>) -> faer::Mat<f64> {
-    shapes.transpose() * b0
-}
-
-/// The flexible modes of [`flexible_modes`] as the pairs see them: `ωᵢ`
-/// (rad/s) and the modal inputs [`modal_input`] of every pair.
-pub fn loop_modes(
+/// The collocated loop of [`flexible_modes`] under every pair of `piezo`,
+/// undamped (whoever uses it supplies the damping: the fit, the design's
+/// Rayleigh coefficients, the virtual lab's truth).
+pub fn collocated_loop(
     model: &FemModel,
     modes: &modal::ModalAnalysis,
     piezo: &PiezoConfig,
     patches: bool,
-) -> Result<(Vec<f64>, faer::Mat<f64>)> {
+) -> Result<ModalLoop> {
     let (omega, shapes) = flexible_modes(model, modes, piezo, patches)?;
     let b0 = forcing(model, piezo)?;
-    Ok((omega, modal_input(shapes.as_ref(), b0.as_ref())))
+    ModalLoop::of_shapes(&omega, shapes.as_ref(), b0.as_ref(), |_| 0.0)
 }
 
 #[cfg(test)]

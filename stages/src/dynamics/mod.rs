@@ -9,6 +9,9 @@
 //! second-order terms, exact for the model and cheap for any grid.
 
 pub mod duhamel;
+pub mod modal_loop;
+
+pub use modal_loop::ModalLoop;
 
 use crate::error::{Error, Result};
 use faer::c64;
@@ -64,16 +67,6 @@ impl Mode {
     pub fn receptance(&self, s: c64) -> c64 {
         (s * s + s * (2.0 * self.zeta * self.omega) + self.omega * self.omega).inv()
     }
-}
-
-/// `Σᵢ cᵢ·bᵢ/(s² + 2ζᵢωᵢs + ωᵢ²)`: the displacement response of an output
-/// with modal row `c` to an input with modal column `b`.
-pub fn modal_receptance(modes: &[Mode], input: &[f64], output: &[f64], s: c64) -> c64 {
-    modes
-        .iter()
-        .zip(input.iter().zip(output))
-        .map(|(m, (b, c))| m.receptance(s) * (b * c))
-        .sum()
 }
 
 /// `s = jω` for a frequency in Hz.
@@ -241,15 +234,7 @@ mod tests {
     }
 
     #[test]
-    fn modal_receptance_peaks_at_resonance_with_one_over_2_zeta_omega_squared() {
-        let m = Mode {
-            omega: 100.0,
-            zeta: 0.01,
-        };
-        let r = modal_receptance(&[m], &[2.0], &[3.0], c64::new(0.0, 100.0));
-        // At s = jω: 1/(2jζω²), times b·c = 6.
-        let expected = c64::new(0.0, -6.0 / (2.0 * 0.01 * 1e4));
-        assert!((r - expected).norm() < 1e-15);
+    fn rayleigh_ratios_are_alpha1_over_2_omega_plus_alpha2_omega_over_2() {
         let d = RayleighDamping {
             alpha1_per_s: 2.0,
             alpha2_s: 1e-5,

@@ -26,10 +26,7 @@
 //! removed by evaluating the model at `s + 1/τ`, which is what the window
 //! does to every mode.
 
-use crate::beam::fem::FemModel;
-use crate::beam::modal::ModalAnalysis;
-use crate::beam::piezo::{self, PiezoConfig};
-use crate::dynamics::{Mode, SensorChain, jw};
+use crate::dynamics::{ModalLoop, Mode, SensorChain, jw};
 use crate::error::{Error, Result};
 use crate::fitting::assignment::{self, Assignment};
 use crate::formats::response::FrequencyResponse;
@@ -293,113 +290,89 @@ impl Params {
     }
 }
 
-/// The collocated loop in modal coordinates: each mode's undamped
-/// frequency and its modal input `bᵢ = Xᵢᵀ B0` for the first pair.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct LoopModel {
-    /// rad/s.
-    pub omega: Vec<f64>,
-    pub input: Vec<f64>,
-    pub chain: SensorChain,
+/// The fit's loop: the first pair's column of the collocated loop on the
+/// model's undamped modes (the pair the analyzer measured).
+fn first_pair(plant: &ModalLoop, i: usize) -> f64 {
+    plant.input[(i, 0)]
 }
 
-impl LoopModel {
-    /// The loop of the first PZT pair of `piezo` on `model`, with its modes;
-    /// with `patches`, the modes of the beam carrying the pairs' mass and
-    /// stiffness (the paper's model leaves them out) instead of `modes`.
-    pub fn new(
-        model: &FemModel,
-        modes: &ModalAnalysis,
-        piezo: &PiezoConfig,
-        chain: SensorChain,
-        patches: bool,
-    ) -> Result<Self> {
-        chain.validate("sensor_chain")?;
-        let (omega, input) = piezo::loop_modes(model, modes, piezo, patches)?;
-        Ok(LoopModel {
-            // The first pair's column: the pair the analyzer measured.
-            input: (0..omega.len()).map(|i| input[(i, 0)]).collect(),
-            omega,
-            chain,
-        })
+/// What follows the modal sum: the chain, or the ideal differentiator.
+fn chain_output(chain: &SensorChain, s: c64) -> c64 {
+    if chain.differentiator.is_some() {
+        chain.response(s)
+    } else {
+        s * chain.response(s)
     }
+}
 
-    /// What follows the modal sum: the chain, or the ideal differentiator.
-    fn output(&self, s: c64) -> c64 {
-        if self.chain.differentiator.is_some() {
-            self.chain.response(s)
-        } else {
-            s * self.chain.response(s)
+/// `H(s)` of `plant` (undamped modes; `params` supplies frequencies and
+/// damping) through `chain`; `decay` is the exponential window's `1/τ`.
+pub fn response(plant: &ModalLoop, chain: &SensorChain, p: &Params, f_hz: f64, decay: f64) -> c64 {
+    let fixed = Layout {
+        frequencies: Frequencies::Fixed,
+        mode_factors: 0,
+        residual_scale: None,
+    };
+    response_and_gradient(plant, chain, p, f_hz, decay, fixed).0
+}
+
+/// `R₀ = Σᵢ bᵢ²/(κωᵢ²)`, the model's static compliance at `p`'s scale:
+/// the size the upper residual is measured in.
+pub fn static_compliance(plant: &ModalLoop, p: &Params) -> f64 {
+    plant
+        .modes
+        .iter()
+        .enumerate()
+        .map(|(i, m)| first_pair(plant, i).powi(2) / (p.factor(i) * m.omega * m.omega))
+        .sum()
+}
+
+/// `H` and its derivatives with respect to the parameter vector laid out
+/// as `layout` says.
+fn response_and_gradient(
+    plant: &ModalLoop,
+    chain: &SensorChain,
+    p: &Params,
+    f_hz: f64,
+    decay: f64,
+    layout: Layout,
+) -> (c64, Vec<c64>) {
+    let f = layout.frequencies;
+    let s = jw(f_hz) + decay;
+    let zero = c64::new(0.0, 0.0);
+    let mut sum = c64::new(p.residual, 0.0);
+    let (mut d1, mut d2) = (zero, zero);
+    let mut dk = vec![zero; layout.stiffness().len()];
+    let share = 1.0 / p.mode_scales.len().max(1) as f64;
+    for (i, m) in plant.modes.iter().enumerate() {
+        let (w2, b) = (m.omega * m.omega, first_pair(plant, i));
+        let k = p.factor(i);
+        let c = p.alpha1_per_s + p.alpha2_s * k * w2;
+        let r = (s * s + s * c + k * w2).inv();
+        let rr = r * r * (b * b);
+        sum += r * (b * b);
+        // ∂r/∂c = −r²s; ∂r/∂(ln k) = −r²(1 + α2s)·kω².
+        d1 -= rr * s * p.alpha1_per_s;
+        d2 -= rr * s * (p.alpha2_s * k * w2);
+        let dlnk = -(rr * (s * p.alpha2_s + 1.0) * (k * w2));
+        match f {
+            Frequencies::PerMode => match p.mode_scales.iter().position(|m| m.0 == i) {
+                Some(j) => dk[j] += dlnk,
+                // The geometric mean moves with every factor.
+                None => dk.iter_mut().for_each(|d| *d += dlnk * share),
+            },
+            Frequencies::Scale => dk[0] += dlnk,
+            Frequencies::Fixed => {}
         }
     }
-
-    /// `H(s)` for `params`; `decay` is the exponential window's `1/τ`.
-    pub fn response(&self, p: &Params, f_hz: f64, decay: f64) -> c64 {
-        let fixed = Layout {
-            frequencies: Frequencies::Fixed,
-            mode_factors: 0,
-            residual_scale: None,
-        };
-        self.response_and_gradient(p, f_hz, decay, fixed).0
+    let out = chain_output(chain, s) * p.gain;
+    let h = sum * out;
+    let mut grad = vec![d1 * out, d2 * out, h];
+    grad.extend(dk.into_iter().map(|d| d * out));
+    if let Some(r0) = layout.residual_scale {
+        grad.push(out * r0);
     }
-
-    /// `R₀ = Σᵢ bᵢ²/(κωᵢ²)`, the model's static compliance at `p`'s scale:
-    /// the size the upper residual is measured in.
-    pub fn static_compliance(&self, p: &Params) -> f64 {
-        self.omega
-            .iter()
-            .zip(&self.input)
-            .enumerate()
-            .map(|(i, (w, b))| b * b / (p.factor(i) * w * w))
-            .sum()
-    }
-
-    /// `H` and its derivatives with respect to the parameter vector laid
-    /// out as `layout` says.
-    fn response_and_gradient(
-        &self,
-        p: &Params,
-        f_hz: f64,
-        decay: f64,
-        layout: Layout,
-    ) -> (c64, Vec<c64>) {
-        let f = layout.frequencies;
-        let s = jw(f_hz) + decay;
-        let zero = c64::new(0.0, 0.0);
-        let mut sum = c64::new(p.residual, 0.0);
-        let (mut d1, mut d2) = (zero, zero);
-        let mut dk = vec![zero; layout.stiffness().len()];
-        let share = 1.0 / p.mode_scales.len().max(1) as f64;
-        for (i, (w, b)) in self.omega.iter().zip(&self.input).enumerate() {
-            let w2 = w * w;
-            let k = p.factor(i);
-            let c = p.alpha1_per_s + p.alpha2_s * k * w2;
-            let r = (s * s + s * c + k * w2).inv();
-            let rr = r * r * (b * b);
-            sum += r * (b * b);
-            // ∂r/∂c = −r²s; ∂r/∂(ln k) = −r²(1 + α2s)·kω².
-            d1 -= rr * s * p.alpha1_per_s;
-            d2 -= rr * s * (p.alpha2_s * k * w2);
-            let dlnk = -(rr * (s * p.alpha2_s + 1.0) * (k * w2));
-            match f {
-                Frequencies::PerMode => match p.mode_scales.iter().position(|m| m.0 == i) {
-                    Some(j) => dk[j] += dlnk,
-                    // The geometric mean moves with every factor.
-                    None => dk.iter_mut().for_each(|d| *d += dlnk * share),
-                },
-                Frequencies::Scale => dk[0] += dlnk,
-                Frequencies::Fixed => {}
-            }
-        }
-        let out = self.output(s) * p.gain;
-        let h = sum * out;
-        let mut grad = vec![d1 * out, d2 * out, h];
-        grad.extend(dk.into_iter().map(|d| d * out));
-        if let Some(r0) = layout.residual_scale {
-            grad.push(out * r0);
-        }
-        (h, grad)
-    }
+    (h, grad)
 }
 
 /// One measurement prepared for the fit: its magnitude in dB and the
@@ -493,7 +466,9 @@ pub struct DampingFit {
     /// of the error.
     #[serde(default)]
     pub mesh_check: Option<MeshCheck>,
-    pub model: LoopModel,
+    /// The loop the fit was made on: the model's undamped modes under
+    /// every pair (the model stage damps it with the fitted parameters).
+    pub plant: ModalLoop,
     pub files: Vec<String>,
     /// Each measurement beside the fitted model, bin by bin.
     pub comparisons: Vec<TraceFit>,
@@ -503,7 +478,7 @@ impl DampingFit {
     /// The upper residual and its uncertainty relative to the model's
     /// static compliance `R₀` (zeros when it was not fitted).
     pub fn relative_residual(&self) -> (f64, f64) {
-        let r0 = self.model.static_compliance(&self.params);
+        let r0 = static_compliance(&self.plant, &self.params);
         (self.params.residual / r0, self.sigma.residual / r0)
     }
 
@@ -670,7 +645,8 @@ fn prepare(r: &FrequencyResponse, cfg: &DampingConfig) -> Result<Trace> {
 
 /// The fit's problem for argmin: cost ½Σr² over the chosen bins.
 struct Problem<'a> {
-    model: &'a LoopModel,
+    plant: &'a ModalLoop,
+    chain: &'a SensorChain,
     traces: &'a [Trace],
     layout: Layout,
     /// Which modes carry their own factors.
@@ -691,9 +667,14 @@ impl Problem<'_> {
             .par_iter()
             .with_min_len(64)
             .map(|&(t, k)| {
-                let (h, d) =
-                    self.model
-                        .response_and_gradient(&params, t.freq_hz[k], t.decay, self.layout);
+                let (h, d) = response_and_gradient(
+                    self.plant,
+                    self.chain,
+                    &params,
+                    t.freq_hz[k],
+                    t.decay,
+                    self.layout,
+                );
                 let r = 20.0 * h.norm().log10() - t.db[k];
                 let row = if jacobian {
                     d.iter().map(|di| to_db * (di / h).re).collect()
@@ -763,24 +744,25 @@ impl Hessian for Problem<'_> {
 /// the half-power damping ratios, and the gain that matches the levels.
 /// The mode nearest `w` in frequency at scale `scale` (measured over
 /// model), if one is within [`assignment::REACH`].
-fn nearest_mode(model: &LoopModel, scale: f64, w: f64) -> Option<usize> {
-    let d = |i: usize| (scale * model.omega[i] / w).ln().abs();
-    (0..model.omega.len())
+fn nearest_mode(plant: &ModalLoop, scale: f64, w: f64) -> Option<usize> {
+    let d = |i: usize| (scale * plant.modes[i].omega / w).ln().abs();
+    (0..plant.modes.len())
         .min_by(|&a, &b| d(a).total_cmp(&d(b)))
         .filter(|&i| d(i) <= assignment::REACH.ln())
 }
 
 /// Which mode each peak of the first trace is ([`assignment`]): the
 /// user's `damping.peak_modes`, or the best match of the peaks as a whole.
-fn assign_peaks(model: &LoopModel, t0: &Trace, pinned: Option<&[usize]>) -> Result<Assignment> {
+fn assign_peaks(plant: &ModalLoop, t0: &Trace, pinned: Option<&[usize]>) -> Result<Assignment> {
     let peaks: Vec<f64> = t0.peaks.iter().map(|&k| 2.0 * PI * t0.freq_hz[k]).collect();
+    let omega = plant.frequencies();
     if let Some(modes) = pinned {
-        return assignment::pinned(&model.omega, &peaks, modes, "damping.peak_modes");
+        return assignment::pinned(&omega, &peaks, modes, "damping.peak_modes");
     }
-    let level: Vec<f64> = (0..model.omega.len())
-        .map(|i| model.input[i].powi(2) / model.omega[i])
+    let level: Vec<f64> = (0..omega.len())
+        .map(|i| first_pair(plant, i).powi(2) / omega[i])
         .collect();
-    assignment::assign(&model.omega, &level, &peaks).ok_or_else(|| {
+    assignment::assign(&omega, &level, &peaks).ok_or_else(|| {
         Error::data(
             &t0.file,
             "its resonances",
@@ -788,8 +770,8 @@ fn assign_peaks(model: &LoopModel, t0: &Trace, pinned: Option<&[usize]>) -> Resu
                 "no model mode within a factor {ANCHOR} in frequency of any of its {} peaks \
                  (the model's modes span {:.4} to {:.4} Hz)",
                 peaks.len(),
-                model.omega[0] / (2.0 * PI),
-                model.omega[model.omega.len() - 1] / (2.0 * PI),
+                omega[0] / (2.0 * PI),
+                omega[omega.len() - 1] / (2.0 * PI),
             ),
             "a beam config that describes the rig",
         )
@@ -800,7 +782,8 @@ fn assign_peaks(model: &LoopModel, t0: &Trace, pinned: Option<&[usize]>) -> Resu
 const ANCHOR: f64 = 3.0;
 
 fn start(
-    model: &LoopModel,
+    plant: &ModalLoop,
+    chain: &SensorChain,
     traces: &[Trace],
     frequencies: Frequencies,
     assigned: &Assignment,
@@ -825,7 +808,7 @@ fn start(
     let mut mode_scales: Vec<(usize, f64, f64)> = Vec::new();
     if frequencies == Frequencies::PerMode {
         let mut claim = |i: usize, w: f64, db: f64| {
-            let nu = (w / model.omega[i]).powi(2);
+            let nu = (w / plant.modes[i].omega).powi(2);
             match mode_scales.iter_mut().find(|m| m.0 == i) {
                 Some(m) if m.2 >= db => {}
                 Some(m) => *m = (i, nu, db),
@@ -840,7 +823,7 @@ fn start(
         for t in &traces[1..] {
             for &k in &t.peaks {
                 let w = 2.0 * PI * t.freq_hz[k];
-                if let Some(i) = nearest_mode(model, kappa.sqrt(), w) {
+                if let Some(i) = nearest_mode(plant, kappa.sqrt(), w) {
                     claim(i, w, t.db[k]);
                 }
             }
@@ -905,7 +888,7 @@ fn start(
     let mut offsets = Vec::new();
     for t in traces {
         for &k in &t.peaks {
-            let h = model.response(&p, t.freq_hz[k], t.decay).norm();
+            let h = response(plant, chain, &p, t.freq_hz[k], t.decay).norm();
             offsets.push(t.db[k] - 20.0 * h.log10());
         }
     }
@@ -944,11 +927,13 @@ impl DampingConfig {
 
 /// Runs the fit on the measurements named by `cfg` (or all open-loop ones).
 pub fn fit(
-    model: &LoopModel,
+    plant: &ModalLoop,
+    chain: &SensorChain,
     responses: &[FrequencyResponse],
     cfg: &DampingConfig,
 ) -> Result<DampingFit> {
     cfg.validate()?;
+    chain.validate("sensor_chain")?;
     let chosen: Vec<&FrequencyResponse> = if cfg.measurements.is_empty() {
         responses
             .iter()
@@ -975,7 +960,7 @@ pub fn fit(
             "at least one [[response]] with role = \"open_loop\" to fit",
         ));
     }
-    if model.omega.is_empty() {
+    if plant.modes.is_empty() {
         return Err(Error::numerical(
             "damping fit",
             "the model has no flexible mode",
@@ -985,17 +970,18 @@ pub fn fit(
         .iter()
         .map(|r| prepare(r, cfg))
         .collect::<Result<Vec<_>>>()?;
-    let assigned = assign_peaks(model, &traces[0], cfg.peak_modes.as_deref())?;
-    let initial = start(model, &traces, cfg.frequencies, &assigned);
+    let assigned = assign_peaks(plant, &traces[0], cfg.peak_modes.as_deref())?;
+    let initial = start(plant, chain, &traces, cfg.frequencies, &assigned);
     let layout = Layout {
         frequencies: cfg.frequencies,
         mode_factors: initial.mode_scales.len(),
         residual_scale: cfg
             .upper_residual
-            .then(|| model.static_compliance(&initial)),
+            .then(|| static_compliance(plant, &initial)),
     };
     let problem = Problem {
-        model,
+        plant,
+        chain,
         traces: &traces,
         layout,
         like: &initial,
@@ -1031,7 +1017,8 @@ pub fn fit(
             .map_err(numerical)?;
         let result = Executor::new(
             Problem {
-                model,
+                plant,
+                chain,
                 traces: &traces,
                 layout,
                 like: &initial,
@@ -1133,7 +1120,7 @@ pub fn fit(
             let h: Vec<c64> = t
                 .freq_hz
                 .iter()
-                .map(|&f| model.response(&params, f, t.decay))
+                .map(|&f| response(plant, chain, &params, f, t.decay))
                 .collect();
             TraceFit {
                 file: t.file.clone(),
@@ -1156,9 +1143,9 @@ pub fn fit(
     for t in &traces {
         for &k in &t.peaks {
             let w = 2.0 * PI * t.freq_hz[k];
-            let fitted = |i: usize| model.omega[i] * params.factor(i).sqrt();
+            let fitted = |i: usize| plant.modes[i].omega * params.factor(i).sqrt();
             let d = |i: usize| (fitted(i) / w).ln().abs();
-            let mode = (0..model.omega.len())
+            let mode = (0..plant.modes.len())
                 .min_by(|&a, &b| d(a).total_cmp(&d(b)))
                 .filter(|&i| d(i) <= assignment::REACH.ln());
             peaks.push(Peak {
@@ -1187,7 +1174,7 @@ pub fn fit(
             spread: assigned.spread.exp_m1(),
         },
         mesh_check: None,
-        model: model.clone(),
+        plant: plant.clone(),
         files: traces.iter().map(|t| t.file.clone()).collect(),
         comparisons,
     })
@@ -1306,16 +1293,17 @@ mod tests {
     use super::*;
     use crate::beam::fem::{self, BeamConfig};
     use crate::beam::modal::{self, ModalConfig};
+    use crate::beam::piezo::{self, PiezoConfig};
     use crate::formats::response::{ResponseValues, Role};
 
     fn chain() -> SensorChain {
         SensorChain::paper()
     }
 
-    fn loop_model() -> LoopModel {
+    fn loop_model() -> ModalLoop {
         let m = fem::run(&BeamConfig::paper(20)).unwrap();
         let modes = modal::run(&m, &ModalConfig::default()).unwrap();
-        LoopModel::new(&m, &modes, &PiezoConfig::pzt5a_at_root(), chain(), true).unwrap()
+        piezo::collocated_loop(&m, &modes, &PiezoConfig::pzt5a_at_root(), true).unwrap()
     }
 
     fn truth() -> Params {
@@ -1331,7 +1319,7 @@ mod tests {
 
     /// A swept-sine trace of `model` at `p`, with complex noise of relative
     /// size `noise` from a fixed linear congruential stream.
-    fn measured(model: &LoopModel, p: &Params, noise: f64, seed: u64) -> FrequencyResponse {
+    fn measured(model: &ModalLoop, p: &Params, noise: f64, seed: u64) -> FrequencyResponse {
         let n = 801;
         let freq: Vec<f64> = (0..n)
             .map(|k| 5.0 * 1000f64.powf(k as f64 / (n - 1) as f64))
@@ -1342,7 +1330,7 @@ mod tests {
         let h: Vec<c64> = freq
             .iter()
             .map(|&f| {
-                model.response(p, f, 0.0)
+                response(model, &chain(), p, f, 0.0)
                     * (c64::new(normal(), normal()) * (noise / 2f64.sqrt()) + 1.0)
             })
             .collect();
@@ -1368,15 +1356,15 @@ mod tests {
             ..DampingConfig::default()
         };
         let trace = measured(&model, &rig, 0.0, 1);
-        let fit = super::fit(&model, std::slice::from_ref(&trace), &cfg).unwrap();
+        let fit = super::fit(&model, &chain(), std::slice::from_ref(&trace), &cfg).unwrap();
         // The rig's own mode of each peak: the nearest at its stiffness.
         let own: Vec<Option<usize>> = fit
             .peaks
             .iter()
             .map(|p| {
                 let w = 2.0 * PI * p.freq_hz;
-                let d = |i: usize| (kappa.sqrt() * model.omega[i] / w).ln().abs();
-                (0..model.omega.len())
+                let d = |i: usize| (kappa.sqrt() * model.modes[i].omega / w).ln().abs();
+                (0..model.modes.len())
                     .min_by(|&a, &b| d(a).total_cmp(&d(b)))
                     .map(|i| i + 1)
             })
@@ -1396,7 +1384,7 @@ mod tests {
             peak_modes: Some(shifted.clone()),
             ..cfg
         };
-        let forced = super::fit(&model, &[trace], &pinned).unwrap();
+        let forced = super::fit(&model, &chain(), &[trace], &pinned).unwrap();
         assert!(forced.matching.pinned);
         let forced_modes: Vec<usize> = forced.matching.modes.iter().map(|m| m.unwrap()).collect();
         assert_eq!(forced_modes, shifted);
@@ -1412,7 +1400,13 @@ mod tests {
             band_hz: Some([2000.0, 5000.0]),
             ..DampingConfig::default()
         };
-        let fit = super::fit(&model, &[measured(&model, &truth(), 0.05, 3)], &cfg).unwrap();
+        let fit = super::fit(
+            &model,
+            &chain(),
+            &[measured(&model, &truth(), 0.05, 3)],
+            &cfg,
+        )
+        .unwrap();
         let undetermined = fit.undetermined();
         assert_eq!(
             undetermined.first().map(|u| u.0.as_str()),
@@ -1426,6 +1420,7 @@ mod tests {
         // On the whole band everything is determined.
         let fit = super::fit(
             &model,
+            &chain(),
             &[measured(&model, &truth(), 0.05, 3)],
             &DampingConfig::default(),
         )
@@ -1440,7 +1435,7 @@ mod tests {
         per_mode.mode_scales = vec![(0, 1.03), (2, 1.05), (4, 1.02)];
         per_mode.stiffness_scale = (1.03f64 * 1.05 * 1.02).powf(1.0 / 3.0);
         let mut with_residual = truth();
-        with_residual.residual = 0.3 * model.static_compliance(&with_residual);
+        with_residual.residual = 0.3 * static_compliance(&model, &with_residual);
         for (f, p, residual) in [
             (Frequencies::Scale, truth(), false),
             (Frequencies::PerMode, per_mode, false),
@@ -1449,19 +1444,19 @@ mod tests {
             let f = Layout {
                 frequencies: f,
                 mode_factors: p.mode_scales.len(),
-                residual_scale: residual.then(|| model.static_compliance(&p)),
+                residual_scale: residual.then(|| static_compliance(&model, &p)),
             };
             let x = p.to_log(f);
             for hz in [13.0, 80.0, 420.0, 2400.0] {
-                let (_, d) = model.response_and_gradient(&p, hz, 0.3, f);
+                let (_, d) = response_and_gradient(&model, &chain(), &p, hz, 0.3, f);
                 assert_eq!(d.len(), x.len());
                 for i in 0..x.len() {
                     let step = 1e-6;
                     let (mut a, mut b) = (x.clone(), x.clone());
                     a[i] += step;
                     b[i] -= step;
-                    let fd = (model.response(&Params::from_log(&a, f, &p), hz, 0.3)
-                        - model.response(&Params::from_log(&b, f, &p), hz, 0.3))
+                    let fd = (response(&model, &chain(), &Params::from_log(&a, f, &p), hz, 0.3)
+                        - response(&model, &chain(), &Params::from_log(&b, f, &p), hz, 0.3))
                         / (2.0 * step);
                     // Central differences are good to O(step²) ≈ 1e-12 relative.
                     assert!(
@@ -1482,7 +1477,7 @@ mod tests {
         let fine = {
             let m = fem::run(&BeamConfig::paper(120)).unwrap();
             let modes = modal::run(&m, &ModalConfig::default()).unwrap();
-            LoopModel::new(&m, &modes, &PiezoConfig::pzt5a_at_root(), chain(), true).unwrap()
+            piezo::collocated_loop(&m, &modes, &PiezoConfig::pzt5a_at_root(), true).unwrap()
         };
         let data = [measured(&fine, &truth(), 0.0, 1)];
         let coarse = loop_model();
@@ -1492,7 +1487,7 @@ mod tests {
                 upper_residual,
                 ..DampingConfig::default()
             };
-            fit(&coarse, &data, &cfg).unwrap()
+            fit(&coarse, &chain(), &data, &cfg).unwrap()
         };
         // Over the band (anti-resonances in the objective): 2.84 → 0.45 dB,
         // and α1, α2 off by 65 % and 55 % without, by 8 % and 4 % with.
@@ -1532,6 +1527,7 @@ mod tests {
         let p = truth();
         let fit = fit(
             &model,
+            &chain(),
             &[measured(&model, &p, 0.0, 1)],
             &DampingConfig::default(),
         )
@@ -1567,7 +1563,7 @@ mod tests {
         };
         let mut inside = 0;
         for seed in 1..=5 {
-            let fit = fit(&model, &[measured(&model, &p, 0.01, seed)], &cfg).unwrap();
+            let fit = fit(&model, &chain(), &[measured(&model, &p, 0.01, seed)], &cfg).unwrap();
             let ok = (fit.params.alpha1_per_s - p.alpha1_per_s).abs()
                 <= 2.0 * fit.sigma.alpha1_per_s
                 && (fit.params.alpha2_s - p.alpha2_s).abs() <= 2.0 * fit.sigma.alpha2_s;
@@ -1587,7 +1583,7 @@ mod tests {
             re: vec![1.0; 801],
             im: vec![0.0; 801],
         };
-        let e = fit(&model, &[flat.clone()], &DampingConfig::default())
+        let e = fit(&model, &chain(), &[flat.clone()], &DampingConfig::default())
             .unwrap_err()
             .to_string();
         assert!(e.contains("open.dat") && e.contains("no resonance"), "{e}");
@@ -1596,9 +1592,14 @@ mod tests {
             band_hz: Some([25.0, 60.0]),
             ..DampingConfig::default()
         };
-        let e = fit(&model, &[measured(&model, &truth(), 0.0, 1)], &cfg)
-            .unwrap_err()
-            .to_string();
+        let e = fit(
+            &model,
+            &chain(),
+            &[measured(&model, &truth(), 0.0, 1)],
+            &cfg,
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("no resonance"), "{e}");
         // Shorter than the parameters.
         let mut short = measured(&model, &truth(), 0.0, 1);
@@ -1607,11 +1608,11 @@ mod tests {
             re: vec![1.0, 2.0, 9.0, 2.0, 1.0],
             im: vec![0.0; 5],
         };
-        let e = fit(&model, &[short], &DampingConfig::default())
+        let e = fit(&model, &chain(), &[short], &DampingConfig::default())
             .unwrap_err()
             .to_string();
         assert!(e.contains("5 points") && e.contains("at least 8"), "{e}");
-        let e = fit(&model, &[], &DampingConfig::default())
+        let e = fit(&model, &chain(), &[], &DampingConfig::default())
             .unwrap_err()
             .to_string();
         assert!(e.contains("damping.measurements"), "{e}");

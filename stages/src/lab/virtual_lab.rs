@@ -31,7 +31,7 @@ use crate::beam::fem::{self, BeamConfig, FemModel};
 use crate::beam::modal::{self, ModalConfig};
 use crate::beam::piezo::{self, PiezoConfig};
 use crate::dynamics::duhamel::RampStep;
-use crate::dynamics::{Mode, RayleighDamping, SensorChain, jw, modal_receptance};
+use crate::dynamics::{ModalLoop, Mode, RayleighDamping, SensorChain, jw};
 use crate::error::{Error, Result};
 use crate::formats::hammer::{HammerConfig, HammerRecord, Measures, ResponseColumn, Signal};
 use crate::formats::response::{self, ResponseValues, Role};
@@ -256,14 +256,13 @@ impl Noise {
     }
 }
 
-/// A beam's flexible modes as the measured loop sees them: frequency and
-/// damping, the pair's modal input `bᵢ = Xᵢᵀ B0`, and the mass-normalised
+/// The lab's beam: its collocated loop (frequency and damping of each
+/// mode, the pairs' modal inputs `bᵢ = Xᵢᵀ B0`), and the mass-normalised
 /// shapes for point forces.
 struct Plant {
     model: FemModel,
     shapes: faer::Mat<f64>,
-    modes: Vec<Mode>,
-    input: Vec<f64>,
+    collocated: ModalLoop,
     /// `C_a`, N·m/V.
     moment_per_volt: f64,
 }
@@ -276,42 +275,44 @@ impl Plant {
         b0: &faer::Mat<f64>,
         damping: &RayleighDamping,
         piezo: &PiezoConfig,
-    ) -> Self {
+    ) -> Result<Self> {
         let (eigenvalues, shapes) = eigen;
         let count = count.min(eigenvalues.len());
         let shapes = shapes.subcols(0, count).to_owned();
-        let modes = eigenvalues[..count]
+        let omega: Vec<f64> = eigenvalues[..count]
             .iter()
-            .map(|&l| {
-                let omega = l.max(0.0).sqrt();
-                Mode {
-                    omega,
-                    zeta: damping.ratio(omega),
-                }
-            })
+            .map(|&l| l.max(0.0).sqrt())
             .collect();
-        let b = piezo::modal_input(shapes.as_ref(), b0.as_ref());
-        let input = (0..count).map(|i| b[(i, 0)]).collect();
+        let collocated =
+            ModalLoop::of_shapes(&omega, shapes.as_ref(), b0.as_ref(), |w| damping.ratio(w))?;
         let moment_per_volt = piezo.moment_per_volt(model.beam.config.thickness_m);
-        Plant {
+        Ok(Plant {
             model,
             shapes,
-            modes,
-            input,
+            collocated,
             moment_per_volt,
-        }
+        })
+    }
+
+    fn modes(&self) -> &[Mode] {
+        &self.collocated.modes
+    }
+
+    /// The first pair's modal input to mode `i`.
+    fn input(&self, i: usize) -> f64 {
+        self.collocated.input[(i, 0)]
     }
 
     /// `B0ᵀ (Ms² + Ds + K)⁻¹ B0`, N·m/V per N/V: slope difference per volt
     /// on the actuator, times `C_a`.
     fn collocated(&self, s: c64) -> c64 {
-        modal_receptance(&self.modes, &self.input, &self.input, s)
+        self.collocated.receptance(s, 0, 0)
     }
 
     /// Each mode's shape at `x`.
     fn shape_at(&self, x: f64) -> Vec<f64> {
         let row = self.model.dof_values(x);
-        (0..self.modes.len())
+        (0..self.modes().len())
             .map(|i| {
                 (0..row.len())
                     .map(|q| row[q].value * self.shapes[(q, i)])
@@ -435,16 +436,11 @@ impl Truth {
 /// is the loop's instrument gain (amplifier, sensor and differentiator).
 fn designed_gain(plant: &Plant, loop_gain: f64, reduction: f64) -> Result<DesignedGain> {
     let t = |w: f64| (plant.collocated(c64::new(0.0, w)) * c64::new(0.0, w) * loop_gain).norm();
-    let bound: f64 = plant
-        .modes
-        .iter()
-        .zip(&plant.input)
-        .map(|(m, b)| loop_gain * b * b / (2.0 * m.zeta * m.omega))
-        .sum();
+    let bound = loop_gain * plant.collocated.bound_matrix()?[(0, 0)];
     // |T| peaks within a few half-power bandwidths of a resonance: scan
     // each and polish the best point by golden section.
     let mut norm = 0.0f64;
-    for m in &plant.modes {
+    for m in plant.modes() {
         let half = 5.0 * m.zeta.max(1e-4) * m.omega;
         let (lo, hi) = ((m.omega - half).max(1e-3 * m.omega), m.omega + half);
         let grid = |k: usize| lo + (hi - lo) * k as f64 / 400.0;
@@ -493,7 +489,7 @@ pub fn generate(truth: &Truth, nominal: &Nominal) -> Result<VirtualLab> {
         &b0,
         &truth.damping,
         &truth.piezo,
-    );
+    )?;
     let inst = truth.instrument;
     // Sensor volts per N·m/V of `B0ᵀq`, and the whole analyzer-to-analyzer gain.
     let sensor = inst.sensor_v_per_rad / plant.moment_per_volt;
@@ -516,7 +512,7 @@ pub fn generate(truth: &Truth, nominal: &Nominal) -> Result<VirtualLab> {
         &nb0,
         &truth.damping,
         &nominal.piezo,
-    );
+    )?;
     // The designer knows the loop gain from the open-loop fit; in the
     // nominal model's units it is the amplifier and sensor gain over the
     // nominal C_a, times the differentiator's k.
@@ -677,9 +673,9 @@ fn hammer_record(plant: &Plant, h: &HammerTest, sensor: f64, noise: &mut Noise) 
         .collect();
     let at = plant.shape_at(h.impact_m);
     let mut response = vec![0.0; n];
-    for (i, mode) in plant.modes.iter().enumerate() {
+    for (i, mode) in plant.modes().iter().enumerate() {
         let step = RampStep::new(*mode, dt);
-        let scale = at[i] * plant.input[i] * sensor;
+        let scale = at[i] * plant.input(i) * sensor;
         let mut s = [0.0, 0.0];
         // The mode's response to the force itself, scaled by how much the
         // impact point moves it and how much the sensor sees it.
@@ -1113,7 +1109,7 @@ mod tests {
         let model = fem::run(&t.beam).unwrap();
         let b0 = piezo::forcing(&model, &t.piezo).unwrap();
         let eigen = piezo::bonded_modes(&model, &t.piezo, usize::MAX).unwrap();
-        let plant = Plant::new(model, eigen, 3, &b0, &t.damping, &t.piezo);
+        let plant = Plant::new(model, eigen, 3, &b0, &t.damping, &t.piezo).unwrap();
         let sensor = t.instrument.sensor_v_per_rad / plant.moment_per_volt;
         let rec = hammer_record(&plant, &h, sensor, &mut Noise(0));
         let dt = 1.0 / h.sample_rate_hz;
@@ -1135,12 +1131,12 @@ mod tests {
         for k in (rec.time_s.len() / 4..rec.time_s.len()).step_by(5003) {
             let tau = rec.time_s[k] - centroid;
             let expected: f64 = plant
-                .modes
+                .modes()
                 .iter()
                 .enumerate()
                 .map(|(i, m)| {
                     let wd = m.omega * (1.0 - m.zeta * m.zeta).sqrt();
-                    sensor * plant.input[i] * area * at[i] / wd
+                    sensor * plant.input(i) * area * at[i] / wd
                         * (-m.zeta * m.omega * tau).exp()
                         * (wd * tau).sin()
                 })
@@ -1175,7 +1171,8 @@ mod tests {
             &b0,
             &t.damping,
             &nominal().piezo,
-        );
+        )
+        .unwrap();
         let g = t.instrument.amplifier_gain * t.instrument.sensor_v_per_rad / plant.moment_per_volt
             * t.sensor_chain.differentiator.unwrap().gain_s;
         let mut worst = 0.0f64;

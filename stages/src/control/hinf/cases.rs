@@ -14,9 +14,10 @@
 
 use super::dynamic::{self, Controller, DynamicConfig, DynamicDesign, Truncation};
 use super::norm::{self, Norm};
-use super::{ModalLoop, design, hinf_bound, static_gain};
+use super::{design, hinf_bound, static_gain};
 use crate::beam::fem::BeamConfig;
 use crate::beam::piezo::PiezoConfig;
+use crate::dynamics::ModalLoop;
 use crate::dynamics::RayleighDamping;
 use crate::error::Result;
 use faer::Mat;

@@ -12,9 +12,9 @@
 //! interval; `hinf::dense` (tests only) is the dense arbiter they are
 //! checked against.
 
-use super::ModalLoop;
 use super::feedback::{Feedback, LoopThrough};
 use super::norm::{self, Norm};
+use crate::dynamics::ModalLoop;
 use crate::dynamics::SensorChain;
 use crate::error::Result;
 use faer::{Mat, MatRef, c64};

@@ -3,9 +3,9 @@
 //! model formed, poles by dense eigenvalues, norms by the reference
 //! method. Slow on fine meshes, which is why the stages do not use them.
 
-use super::ModalLoop;
 use super::dynamic::Controller;
 use super::norm;
+use crate::dynamics::ModalLoop;
 use crate::dynamics::SensorChain;
 use faer::{Mat, MatRef, c64};
 use std::f64::consts::PI;

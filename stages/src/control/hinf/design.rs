@@ -9,7 +9,8 @@
 //! gain is what the lab sets on its controller.
 
 use super::norm::{self, Norm};
-use super::{ModalLoop, closed_loop_bound, hinf_bound, static_gain};
+use super::{closed_loop_bound, hinf_bound, static_gain};
+use crate::dynamics::ModalLoop;
 use crate::dynamics::SensorChain;
 use crate::error::{Error, Result};
 use crate::fitting::damping::Params;
@@ -94,12 +95,11 @@ pub struct Gains {
     pub designs: Vec<Design>,
 }
 
-/// The damped loop of the fit in loop units: the fitted modes, and the
-/// modal inputs `Xᵀ B0` of every pair scaled by `√(loop scale)` (the loop
-/// is quadratic in them).
+/// The damped loop of the fit in loop units: the fit's loop (undamped
+/// modes) on the fitted modes, its inputs scaled by `√(loop scale)` (the
+/// loop is quadratic in them).
 pub fn fitted_loop(
-    omega: &[f64],
-    modal_input: &Mat<f64>,
+    undamped: &ModalLoop,
     fit: &Params,
     chain: &SensorChain,
 ) -> Result<(ModalLoop, f64)> {
@@ -114,11 +114,8 @@ pub fn fitted_loop(
             ),
         ));
     }
-    let root = scale.sqrt();
-    let input = Mat::from_fn(modal_input.nrows(), modal_input.ncols(), |i, j| {
-        root * modal_input[(i, j)]
-    });
-    Ok((ModalLoop::new(fit.fitted_modes(omega), input)?, scale))
+    let fitted = undamped.with_modes(fit.fitted_modes(&undamped.frequencies()))?;
+    Ok((fitted.scaled(scale.sqrt())?, scale))
 }
 
 /// The paper's loop on a bare beam of `beam` with stated Rayleigh damping
@@ -132,15 +129,16 @@ pub fn nominal_loop(
     damping.validate("damping")?;
     let model = crate::beam::fem::run(beam)?;
     let modes = crate::beam::modal::run(&model, &crate::beam::modal::ModalConfig::default())?;
-    let (omega, input) = crate::beam::piezo::loop_modes(&model, &modes, piezo, false)?;
-    let modes = omega
+    let undamped = crate::beam::piezo::collocated_loop(&model, &modes, piezo, false)?;
+    let modes = undamped
+        .frequencies()
         .iter()
         .map(|&w| crate::dynamics::Mode {
             omega: w,
             zeta: damping.ratio(w),
         })
         .collect();
-    ModalLoop::new(modes, input)
+    undamped.with_modes(modes)
 }
 
 impl GainsConfig {

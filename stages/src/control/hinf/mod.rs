@@ -32,158 +32,9 @@ pub mod dynamic;
 pub mod feedback;
 pub mod norm;
 
-use crate::dynamics::Mode;
 use crate::error::{Error, Result};
 use faer::linalg::solvers::Solve;
-use faer::{Mat, MatRef, Side, c64};
-use serde::{Deserialize, Serialize};
-
-/// A collocated velocity-output loop in modal coordinates: `M = I`,
-/// `K = diag(ωᵢ²)`, `D = diag(2ζᵢωᵢ)`, inputs `B = Xᵀ B0` (a row per
-/// mode, a column per pair), so that `T(s) = Σᵢ bᵢbᵢᵀ s/(s² + 2ζᵢωᵢs + ωᵢ²)`.
-/// With every mode of the model kept, this is the model itself, and its
-/// `B0ᵀ D⁻¹ B0` is exact.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ModalLoop {
-    pub modes: Vec<Mode>,
-    #[serde(with = "crate::output::serde_mat")]
-    pub input: Mat<f64>,
-}
-
-impl ModalLoop {
-    /// Checks sizes and values; `what` names the loop in errors.
-    pub fn new(modes: Vec<Mode>, input: Mat<f64>) -> Result<Self> {
-        if input.nrows() != modes.len() || input.ncols() == 0 {
-            return Err(Error::numerical(
-                "the collocated loop",
-                format!(
-                    "{} modes against an input matrix of {}×{}",
-                    modes.len(),
-                    input.nrows(),
-                    input.ncols()
-                ),
-            ));
-        }
-        if let Some((i, m)) = modes.iter().enumerate().find(|(_, m)| {
-            !(m.omega.is_finite() && m.omega > 0.0 && m.zeta.is_finite() && m.zeta >= 0.0)
-        }) {
-            return Err(Error::numerical(
-                "the collocated loop",
-                format!(
-                    "mode {} has ω = {} rad/s, ζ = {}: expected ω > 0 and ζ ≥ 0",
-                    i + 1,
-                    m.omega,
-                    m.zeta
-                ),
-            ));
-        }
-        if (0..input.nrows()).any(|i| (0..input.ncols()).any(|j| !input[(i, j)].is_finite())) {
-            return Err(Error::numerical(
-                "the collocated loop",
-                "a modal input is not finite",
-            ));
-        }
-        Ok(ModalLoop { modes, input })
-    }
-
-    pub fn pairs(&self) -> usize {
-        self.input.ncols()
-    }
-
-    /// The open loop's gain: `pairs × pairs` zeros.
-    pub fn no_gain(&self) -> Mat<f64> {
-        Mat::zeros(self.pairs(), self.pairs())
-    }
-
-    /// The diagonals of `K = diag(ωᵢ²)` and `D = diag(2ζᵢωᵢ)` as columns
-    /// (`M = I`), for export.
-    pub fn diagonals(&self) -> (Mat<f64>, Mat<f64>) {
-        let n = self.modes.len();
-        let k = Mat::from_fn(n, 1, |i, _| self.modes[i].omega.powi(2));
-        let d = Mat::from_fn(n, 1, |i, _| 2.0 * self.modes[i].zeta * self.modes[i].omega);
-        (k, d)
-    }
-
-    /// The modal damping matrix `D = diag(2ζᵢωᵢ)`.
-    pub fn damping(&self) -> Mat<f64> {
-        let n = self.modes.len();
-        Mat::from_fn(n, n, |i, j| {
-            if i == j {
-                2.0 * self.modes[i].zeta * self.modes[i].omega
-            } else {
-                0.0
-            }
-        })
-    }
-
-    /// `S = B0ᵀ D⁻¹ B0`; an error when a mode the pairs move has no
-    /// damping (the undamped model has no bound: its norm is infinite).
-    pub fn bound_matrix(&self) -> Result<Mat<f64>> {
-        let p = self.pairs();
-        let mut s = Mat::zeros(p, p);
-        for (i, m) in self.modes.iter().enumerate() {
-            let c = 2.0 * m.zeta * m.omega;
-            let moved = (0..p).any(|a| self.input[(i, a)] != 0.0);
-            if moved && c == 0.0 {
-                return Err(Error::numerical(
-                    "the H∞ bound",
-                    format!(
-                        "the damping matrix is singular: mode {} ({:.2} Hz) is undamped; \
-                         the bound needs the damped model (fit damping or give ratios)",
-                        i + 1,
-                        m.omega / (2.0 * std::f64::consts::PI)
-                    ),
-                ));
-            }
-            if moved {
-                for a in 0..p {
-                    for b in 0..p {
-                        s[(a, b)] += self.input[(i, a)] * self.input[(i, b)] / c;
-                    }
-                }
-            }
-        }
-        Ok(s)
-    }
-
-    /// `T(jω)`, a pair-by-pair matrix.
-    pub fn open_loop(&self, omega: f64) -> Mat<c64> {
-        self.open_loop_at(c64::new(0.0, omega))
-    }
-
-    /// `T(s)` anywhere in the plane (an exponential window moves a
-    /// measurement to `s = jω + 1/τ`).
-    pub fn open_loop_at(&self, s: c64) -> Mat<c64> {
-        let p = self.pairs();
-        let mut t = Mat::<c64>::zeros(p, p);
-        for (i, m) in self.modes.iter().enumerate() {
-            let r = s * m.receptance(s);
-            for a in 0..p {
-                for b in 0..p {
-                    t[(a, b)] += r * (self.input[(i, a)] * self.input[(i, b)]);
-                }
-            }
-        }
-        t
-    }
-
-    /// The closed loop under `u = −G y + w`: `(I + T G)⁻¹ T` at `jω`, which
-    /// is `B0ᵀ s (M s² + (D + B0 G B0ᵀ) s + K)⁻¹ B0` without an `n×n` solve.
-    pub fn closed_loop(&self, gain: MatRef<'_, f64>, omega: f64) -> Mat<c64> {
-        let t = self.open_loop(omega);
-        let p = self.pairs();
-        if p == 1 {
-            let g = gain[(0, 0)];
-            return Mat::from_fn(1, 1, |_, _| t[(0, 0)] / (t[(0, 0)] * g + 1.0));
-        }
-        let g = Mat::from_fn(p, p, |a, b| c64::new(gain[(a, b)], 0.0));
-        let mut lhs = &t * &g;
-        for a in 0..p {
-            lhs[(a, a)] += 1.0;
-        }
-        lhs.partial_piv_lu().solve(&t)
-    }
-}
+use faer::{Mat, MatRef, Side};
 
 /// `λmax` of a symmetric matrix.
 fn largest_eigenvalue(s: MatRef<'_, f64>) -> Result<f64> {
@@ -305,6 +156,8 @@ fn positive_part(g: MatRef<'_, f64>) -> Result<Mat<f64>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::dynamics::{ModalLoop, Mode};
+    use faer::c64;
     use faer::linalg::solvers::DenseSolveCore;
 
     /// A deterministic SPD matrix and a full-rank input of the given sizes.

@@ -33,7 +33,7 @@
 //! (collocated dissipative feedback) rather than from the poles. The dense
 //! eigenvalues are left only for a gain that is not dissipative.
 
-use super::ModalLoop;
+use crate::dynamics::ModalLoop;
 use crate::error::{Error, Result};
 use faer::linalg::solvers::Solve;
 use faer::{Mat, MatRef, c64};
