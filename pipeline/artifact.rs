@@ -184,6 +184,28 @@ impl Produced {
         self
     }
 
+    /// Adds each of `warnings`, as [`Produced::warn`] does one.
+    pub fn warnings(self, warnings: impl IntoIterator<Item = String>) -> Self {
+        warnings.into_iter().fold(self, |p, w| p.warn(w))
+    }
+
+    /// Every table of `tables`, as [`Produced::table`] writes one.
+    pub fn tables(self, tables: &[Table]) -> Result<Self> {
+        tables.iter().try_fold(self, |p, t| p.table(t))
+    }
+
+    /// Every table of `tables` as Parquet alone, as [`Produced::parquet`].
+    pub fn parquets(self, tables: &[Table]) -> Result<Self> {
+        tables.iter().try_fold(self, |p, t| p.parquet(t))
+    }
+
+    /// Every `(name, bytes)` of `files`, as [`Produced::file`] adds one.
+    pub fn files(self, files: impl IntoIterator<Item = (String, Vec<u8>)>) -> Self {
+        files
+            .into_iter()
+            .fold(self, |p, (name, bytes)| p.file(&name, bytes))
+    }
+
     /// Adds a warning (shown on every run while the result stands).
     pub fn warn(mut self, warning: impl Into<String>) -> Self {
         self.warnings.push(warning.into());

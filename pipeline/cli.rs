@@ -3,7 +3,8 @@
 use crate::config::LoadedConfig;
 use crate::engine::{Engine, Outcome, RunOptions, StageReport};
 use crate::error::{Error, Result};
-use crate::registry::{STAGES, Stage};
+use crate::registry::STAGES;
+use crate::stage::Stage;
 use clap::{Parser, Subcommand};
 use std::io::Write;
 use std::path::PathBuf;

@@ -8,6 +8,7 @@
 //! not make anything stale.
 
 use crate::error::{Error, Result};
+use crate::stage::RawInput;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use stages::beam::fem::BeamConfig;
@@ -67,6 +68,22 @@ pub struct Config {
 }
 
 impl Config {
+    /// The lab files of the `[[hammer]]` entries, for the stages that read them.
+    pub fn hammer_files(&self) -> Vec<RawInput> {
+        let file = |(i, h): (usize, &HammerConfig)| RawInput::new(i, "hammer", &h.file);
+        self.hammer.iter().enumerate().map(file).collect()
+    }
+
+    /// The analyzer files of the `[[response]]` entries (an entry may name
+    /// several, one per trace).
+    pub fn response_files(&self) -> Vec<RawInput> {
+        let files = |(i, r): (usize, &ResponseConfig)| {
+            let each = move |f: String| RawInput::new(i, "response", &f);
+            r.files().into_iter().map(each)
+        };
+        self.response.iter().enumerate().flat_map(files).collect()
+    }
+
     /// Checks every value the moment the config is read, so `status`,
     /// `list` and `run` refuse the same configs before any stage runs: each
     /// section's own ranges, the patches against the beam, and the lab

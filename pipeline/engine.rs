@@ -10,7 +10,7 @@
 
 use crate::config::{LoadedConfig, changed_keys};
 use crate::error::{Error, Result};
-use crate::registry::{Context, RawInput, Stage};
+use crate::stage::{Context, RawInput, Stage};
 use crate::store::{
     Hash, Manifest, ObjectProblem, OutputRecord, PublishProblem, Store, hash_bytes,
 };
@@ -700,7 +700,7 @@ impl<'a> Engine<'a> {
             .collect();
         let ctx = Context {
             stage: stage.name,
-            config: &self.config.config,
+            params: inputs.params.clone(),
             config_hash: self.config.hash(),
             upstream: upstream_values,
             files,
@@ -870,27 +870,14 @@ fn check_apart(raw_dir: &Path, results: &Path) -> std::result::Result<(), String
 mod tests {
     use super::*;
     use crate::artifact::Produced;
-    use crate::config::Config;
     use std::path::Path;
 
-    fn no_raw(_: &Config) -> Vec<RawInput> {
-        Vec::new()
-    }
     fn nothing(_: &Context) -> Result<Produced> {
         Ok(Produced::new(&0))
     }
 
     fn toy(name: &'static str, upstream: &'static [&'static str]) -> Stage {
-        Stage {
-            name,
-            version: 1,
-            about: "",
-            upstream,
-            reads_files: &[],
-            params: &[],
-            raw_inputs: no_raw,
-            run: nothing,
-        }
+        Stage::new(name, 1, nothing).upstream(upstream)
     }
 
     static ARRIVED: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
@@ -963,8 +950,40 @@ mod tests {
         Ok(Produced::new(&2))
     }
     fn pair(ctx: &Context) -> Result<Produced> {
-        let (z, a): (i32, i32) = (ctx.upstream("z")?, ctx.upstream("a")?);
+        use crate::stage::Upstream;
+        let (z, a) = (
+            ctx.get(Upstream::<i32>::new("z"))?,
+            ctx.get(Upstream::<i32>::new("a"))?,
+        );
         Ok(Produced::new(&(z, a)))
+    }
+
+    /// Reads `beam.elements` whether declared or not.
+    fn elements(ctx: &Context) -> Result<Produced> {
+        Ok(Produced::new(&ctx.param::<usize>("beam.elements")?))
+    }
+
+    /// A key a stage forgot to declare would be a silently stale cache: it
+    /// is an error instead, and a declared key reads the hashed value.
+    #[test]
+    fn a_stage_reads_only_the_config_it_declares() {
+        let stages = [
+            Stage::new("declared", 1, elements).params(&["beam.elements"]),
+            Stage::new("undeclared", 1, elements).params(&["beam.length_m"]),
+        ];
+        let dir = tempfile::tempdir().unwrap();
+        let config = beam_config();
+        let engine = toy_engine(&stages, &config, dir.path());
+        let e = engine.run(&RunOptions::default(), &|_| {}).unwrap_err();
+        assert!(
+            e.to_string().contains(
+                "stage `undeclared` reads config `beam.elements`, which its params do not declare"
+            ),
+            "{e}"
+        );
+        let value = engine.store.manifest("declared").unwrap().unwrap().value;
+        let elements: usize = serde_json::from_slice(&engine.store.get(&value).unwrap()).unwrap();
+        assert_eq!(elements, 20);
     }
 
     fn toy_engine<'a>(stages: &'a [Stage], config: &'a LoadedConfig, dir: &Path) -> Engine<'a> {

@@ -14,6 +14,7 @@ mod error;
 pub mod inspect;
 mod progress;
 pub mod registry;
+pub mod stage;
 pub mod store;
 pub mod synth;
 pub mod verify;

@@ -364,7 +364,34 @@ pub struct FemModel {
     pub stiffness_scale: f64,
 }
 
+/// What the `fem` stage reports of the assembled model.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ModelSummary {
+    pub elements: usize,
+    pub splines: usize,
+    pub dofs: usize,
+    pub half_bandwidth: usize,
+    pub rigid_body_modes: usize,
+    pub bending_stiffness_n_m2: f64,
+    pub mass_per_length_kg_m: f64,
+    pub mass_kg: f64,
+}
+
 impl FemModel {
+    /// The model's sizes and the beam's section properties.
+    pub fn summary(&self) -> ModelSummary {
+        ModelSummary {
+            elements: self.basis.elements(),
+            splines: self.transform.splines(),
+            dofs: self.dofs(),
+            half_bandwidth: self.stiffness.used_half_bandwidth(),
+            rigid_body_modes: self.rigid_body_modes(),
+            bending_stiffness_n_m2: self.beam.bending_stiffness,
+            mass_per_length_kg_m: self.beam.mass_per_length,
+            mass_kg: self.beam.mass_per_length * self.beam.config.length_m,
+        }
+    }
+
     /// Number of degrees of freedom.
     pub fn dofs(&self) -> usize {
         self.transform.dofs()

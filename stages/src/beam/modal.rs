@@ -229,7 +229,28 @@ pub fn lowest_modes(
     Ok((pairs, resolved, 0))
 }
 
+/// What the `modal` stage reports: the frequencies and how they were solved.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ModalSummary {
+    pub modes: usize,
+    pub solver: Solver,
+    pub polished_by_banded: usize,
+    pub omega_rad_s: Vec<f64>,
+    pub freq_hz: Vec<f64>,
+}
+
 impl ModalAnalysis {
+    /// The frequencies and the solver's choice.
+    pub fn summary(&self) -> ModalSummary {
+        ModalSummary {
+            modes: self.len(),
+            solver: self.solver,
+            polished_by_banded: self.polished,
+            omega_rad_s: self.omega.clone(),
+            freq_hz: self.frequencies_hz(),
+        }
+    }
+
     /// Scales eigenpairs of the unit pencil `(K̂, M̂)` to physical units:
     /// `ω² = (EI/(ρA h⁴))·μ`, and `M`-normalised `x = x̂/√(ρA h)`.
     fn new(model: &FemModel, pairs: Eigenpairs, solver: Solver) -> Self {

@@ -181,7 +181,38 @@ pub fn sweep(
     })
 }
 
+/// The `placement` stage's summary: the best centre and the next local
+/// maxima.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PlacementSummary {
+    pub best_centre_m: Option<f64>,
+    pub peaks: Vec<CentrePeak>,
+    pub modes: usize,
+    pub patch_length_m: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct CentrePeak {
+    pub centre_m: f64,
+    pub trace: f64,
+}
+
 impl Placement {
+    /// The best centre and up to four more local maxima.
+    pub fn summary(&self) -> PlacementSummary {
+        PlacementSummary {
+            best_centre_m: self.peaks.first().map(|q| q.0),
+            peaks: self
+                .peaks
+                .iter()
+                .take(5)
+                .map(|&(centre_m, trace)| CentrePeak { centre_m, trace })
+                .collect(),
+            modes: self.frequencies_hz.len(),
+            patch_length_m: self.patch_length_m,
+        }
+    }
+
     /// `centre_m, mode_<i>, total`.
     pub fn table(&self) -> Table {
         let mut t =

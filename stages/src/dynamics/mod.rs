@@ -29,6 +29,14 @@ pub struct RayleighDamping {
 }
 
 impl RayleighDamping {
+    /// The Rayleigh coefficients of a damping fit.
+    pub fn of(fit: &crate::fitting::damping::Params) -> Self {
+        RayleighDamping {
+            alpha1_per_s: fit.alpha1_per_s,
+            alpha2_s: fit.alpha2_s,
+        }
+    }
+
     /// Refuses negative or non-finite coefficients (they would make `D`
     /// indefinite and the model unstable), naming `key`.
     pub fn validate(&self, key: &str) -> Result<()> {

@@ -3,4 +3,5 @@
 
 pub mod assignment;
 pub mod damping;
+pub mod study;
 pub mod validate;

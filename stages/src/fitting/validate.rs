@@ -72,6 +72,44 @@ pub struct Validations {
     pub reduction_asked: Option<f64>,
 }
 
+/// One measurement in the `validate` stage's summary.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ValidationSummary<'a> {
+    pub file: &'a str,
+    pub role: Role,
+    pub gain: Option<f64>,
+    pub rms_db: f64,
+    pub rms_db_peaks: f64,
+    pub open_loop_file: Option<&'a str>,
+    pub peaks: &'a [PeakReduction],
+    pub hinf_reduction_measured: Option<f64>,
+    pub hinf_reduction_predicted: Option<f64>,
+    /// The reduction the design asked for (closed loops).
+    pub hinf_reduction_asked: Option<f64>,
+}
+
+impl Validations {
+    pub fn summary(&self) -> Vec<ValidationSummary<'_>> {
+        self.measurements
+            .iter()
+            .map(|m| ValidationSummary {
+                file: &m.file,
+                role: m.role,
+                gain: m.gain,
+                rms_db: m.rms_db,
+                rms_db_peaks: m.rms_db_peaks,
+                open_loop_file: m.open_loop_file.as_deref(),
+                peaks: &m.peaks,
+                hinf_reduction_measured: m.hinf_reduction_measured,
+                hinf_reduction_predicted: m.hinf_reduction_predicted,
+                hinf_reduction_asked: (m.role == Role::ClosedLoop)
+                    .then_some(self.reduction_asked)
+                    .flatten(),
+            })
+            .collect()
+    }
+}
+
 fn rms(v: impl Iterator<Item = f64>) -> f64 {
     let (mut sum, mut n) = (0.0, 0usize);
     for x in v {

@@ -221,7 +221,37 @@ pub struct FrequencyResponse {
     pub exponential_window_s: Option<f64>,
 }
 
+/// What the `response` stage reports of one ingested response.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ResponseSummary {
+    pub file: String,
+    /// The stem of its published table.
+    pub table: String,
+    pub role: Role,
+    pub gain: Option<f64>,
+    pub points: usize,
+    pub first_hz: f64,
+    pub last_hz: f64,
+    pub complex: bool,
+    pub exponential_window_s: Option<f64>,
+}
+
 impl FrequencyResponse {
+    /// Its size, band and kind, and the name of its table.
+    pub fn summary(&self) -> ResponseSummary {
+        ResponseSummary {
+            file: self.file.clone(),
+            table: crate::output::names::output_stem(&self.file),
+            role: self.role,
+            gain: self.gain,
+            points: self.freq_hz.len(),
+            first_hz: self.freq_hz.first().copied().unwrap_or(f64::NAN),
+            last_hz: self.freq_hz.last().copied().unwrap_or(f64::NAN),
+            complex: matches!(self.values, ResponseValues::Complex { .. }),
+            exponential_window_s: self.exponential_window_s,
+        }
+    }
+
     /// A complex trace with no window, as a simulation or a test makes it.
     pub fn complex(
         file: &str,

@@ -99,6 +99,20 @@ pub struct Report {
     pub figures: Vec<ReportFigure>,
 }
 
+impl Report {
+    /// The published files: `index.html`, `report.md` and every figure
+    /// under `figures/`.
+    pub fn files(self) -> Vec<(String, Vec<u8>)> {
+        let mut files = vec![
+            ("index.html".to_owned(), self.html.into_bytes()),
+            ("report.md".to_owned(), self.markdown.into_bytes()),
+        ];
+        let figures = self.figures.into_iter();
+        files.extend(figures.map(|f| (format!("figures/{}.svg", f.file), f.svg.into_bytes())));
+        files
+    }
+}
+
 fn escape(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")

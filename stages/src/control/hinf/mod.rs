@@ -31,6 +31,7 @@ pub mod design;
 pub mod dynamic;
 pub mod feedback;
 pub mod norm;
+pub mod summary;
 
 use crate::error::{Error, Result};
 use faer::linalg::solvers::Solve;

@@ -836,6 +836,142 @@ impl Simulation {
     }
 }
 
+/// The beam the records were taken on: its model and modes, the pairs,
+/// and whether the modes are the bonded beam's (`damping.patches_in_model`,
+/// as the damping fit's are).
+pub struct Beam<'a> {
+    pub model: &'a FemModel,
+    pub modes: &'a crate::beam::modal::ModalAnalysis,
+    pub piezo: &'a PiezoConfig,
+    pub patches: bool,
+}
+
+/// The simulations of every record on the flexible modes of `beam` (those
+/// the damping fit was made on), damped as `cfg.damping` says (`fit` for
+/// the fitted damping).
+pub fn simulate_records(
+    beam: &Beam,
+    cfg: &DuhamelConfig,
+    fit: Option<&Params>,
+    records: &[HammerRecord],
+) -> Result<Vec<Simulation>> {
+    let flexible =
+        crate::beam::piezo::flexible_modes(beam.model, beam.modes, beam.piezo, beam.patches);
+    let (omega, shapes) = flexible?;
+    let damped = damped_modes(&omega, cfg, fit)?;
+    let hm = HammerModel::new(beam.model, &shapes, damped, beam.piezo)?;
+    records.iter().map(|r| simulate(&hm, r, cfg)).collect()
+}
+
+/// Which copies beside Parquet a simulation's histories are published in:
+/// MCAP (and, with `duhamel.history_csv`, CSV) up to
+/// `duhamel.csv_mcap_max_samples`, since a CSV of a million samples is
+/// several times the record and past what spreadsheets open; Parquet holds
+/// every history whole.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct HistoryFormats {
+    pub mcap: bool,
+    pub csv: bool,
+}
+
+impl HistoryFormats {
+    pub fn of(sim: &Simulation, cfg: &DuhamelConfig) -> Self {
+        let small = sim.time_s.len() <= cfg.csv_mcap_max_samples;
+        HistoryFormats {
+            mcap: small,
+            csv: cfg.history_csv && small,
+        }
+    }
+
+    /// The files the histories of the record `file` are written to.
+    pub fn files(&self, file: &str) -> Vec<String> {
+        use crate::output::names;
+        let (sim, modes) = (names::simulation(file), names::modal_contributions(file));
+        let mut files = vec![format!("{sim}.parquet"), format!("{modes}.parquet")];
+        if self.csv {
+            files.extend([format!("{sim}.csv"), format!("{modes}.csv")]);
+        }
+        if self.mcap {
+            files.push(format!("{sim}.mcap"));
+        }
+        files
+    }
+}
+
+/// What the `duhamel` stage publishes of one simulation.
+pub struct SimulationOutputs {
+    /// Tables published as CSV and Parquet.
+    pub tables: Vec<Table>,
+    /// Tables published as Parquet alone (too long for CSV).
+    pub parquet: Vec<Table>,
+    pub recording: Option<crate::output::table::Recording>,
+    /// Figures by published name, each a stack of panels.
+    pub figures: Vec<(String, Vec<LineChart>)>,
+}
+
+impl Simulation {
+    /// Its histories in the formats [`HistoryFormats`] picks, and its
+    /// figures.
+    pub fn outputs(&self, cfg: &DuhamelConfig) -> Result<SimulationOutputs> {
+        use crate::output::names;
+        let formats = HistoryFormats::of(self, cfg);
+        let histories = self.table(&names::simulation(&self.file));
+        let recording = match formats.mcap {
+            true => Some(
+                crate::output::table::Recording::of_time_table(&histories).ok_or_else(|| {
+                    Error::numerical(
+                        "the MCAP recording",
+                        format!("{} is not a time table", histories.name),
+                    )
+                })?,
+            ),
+            false => None,
+        };
+        let tables = vec![
+            histories,
+            self.contribution_table(&names::modal_contributions(&self.file)),
+        ];
+        let (tables, parquet) = if formats.csv {
+            (tables, Vec::new())
+        } else {
+            (Vec::new(), tables)
+        };
+        Ok(SimulationOutputs {
+            tables,
+            parquet,
+            recording,
+            figures: self.figures(cfg.figure_s),
+        })
+    }
+
+    /// The stage's summary of it, with the files its histories are in.
+    pub fn published_summary(&self, cfg: &DuhamelConfig) -> SimulationSummary {
+        SimulationSummary {
+            history_files: HistoryFormats::of(self, cfg).files(&self.file),
+            ..self.summary()
+        }
+    }
+
+    /// Every figure of the simulation, by published name: force, tip,
+    /// modal contributions, and each measured response against the model.
+    pub fn figures(&self, figure_s: f64) -> Vec<(String, Vec<LineChart>)> {
+        use crate::output::names;
+        let file = &self.file;
+        let mut figures = vec![
+            (names::force(file), self.force_charts()),
+            (names::tip(file), self.tip_charts(figure_s)),
+            (
+                names::modal_contributions(file),
+                vec![self.contribution_chart(figure_s)],
+            ),
+        ];
+        for (column, chart) in self.comparison_charts(figure_s) {
+            figures.push((names::recorded_response(&column, file), vec![chart]));
+        }
+        figures
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

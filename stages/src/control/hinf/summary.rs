@@ -1,0 +1,281 @@
+//! What the control stages report (their `summary.json` and detail files)
+//! and warn about, as types beside the computations: `model` (the exported
+//! loop), `gains`, `closed_loop` and `dynamic`.
+
+use super::chain::ChainCheck;
+use super::closed_loop::ClosedLoops;
+use super::design::{Design, Gains, Request};
+use super::dynamic::{ControllerComparison, DynamicDesign};
+use super::hinf_bound;
+use crate::dynamics::ModalLoop;
+use crate::error::Result;
+use crate::output::export::rows;
+use faer::Mat;
+use serde::Serialize;
+
+/// What `results/model/` says about the exported matrices.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LoopExport {
+    pub coordinates: &'static str,
+    pub units: &'static str,
+    pub modes: usize,
+    pub pairs: usize,
+    pub loop_scale: f64,
+    /// γ0 = λmax(B0ᵀD⁻¹B0), loop units.
+    pub open_loop_bound: f64,
+    pub frequencies_hz: Vec<f64>,
+    pub damping_ratios: Vec<f64>,
+}
+
+impl LoopExport {
+    pub fn of(l: &ModalLoop, loop_scale: f64) -> Result<Self> {
+        Ok(LoopExport {
+            coordinates: "modal (mass-normalised): M = I, K = diag(K_diag) = diag(ω²), D = diag(D_diag) = diag(2ζω)",
+            units: "B0 in √(loop units): T(s) = B0ᵀ s (M s² + D s + K)⁻¹ B0 is sensor volts (through the differentiator) per drive volt",
+            modes: l.modes.len(),
+            pairs: l.pairs(),
+            loop_scale,
+            open_loop_bound: hinf_bound(l.bound_matrix()?.as_ref())?,
+            frequencies_hz: l
+                .modes
+                .iter()
+                .map(|m| m.omega / std::f64::consts::TAU)
+                .collect(),
+            damping_ratios: l.modes.iter().map(|m| m.zeta).collect(),
+        })
+    }
+}
+
+/// `gains.json`: the open loop and every design in full.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct GainsDetail {
+    pub open_loop: OpenLoopDetail,
+    pub loop_scale: f64,
+    pub designs: Vec<DesignDetail>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct OpenLoopDetail {
+    pub bound: f64,
+    pub true_norm: f64,
+    pub reference_norm: Option<f64>,
+    pub peak_rad_s: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DesignDetail {
+    pub gamma: f64,
+    pub request: Request,
+    pub feedback_needed: bool,
+    /// `G`, row by row.
+    pub gain: Vec<Vec<f64>>,
+    pub bound: f64,
+    pub true_norm: f64,
+    pub true_norm_upper: f64,
+    pub reference_norm: Option<f64>,
+    pub peak_rad_s: f64,
+    /// True norm over bound.
+    pub tightness: f64,
+}
+
+impl DesignDetail {
+    fn of(d: &Design) -> Self {
+        DesignDetail {
+            gamma: d.gamma,
+            request: d.request,
+            feedback_needed: d.feedback_needed,
+            gain: rows(&d.gain),
+            bound: d.bound,
+            true_norm: d.true_norm.value,
+            true_norm_upper: d.true_norm.upper,
+            reference_norm: d.reference_norm,
+            peak_rad_s: d.true_norm.peak_rad_s,
+            tightness: d.true_norm.value / d.bound,
+        }
+    }
+}
+
+impl Gains {
+    pub fn detail(&self) -> GainsDetail {
+        GainsDetail {
+            open_loop: OpenLoopDetail {
+                bound: self.open_loop_bound,
+                true_norm: self.open_loop_norm.value,
+                reference_norm: self.open_loop_reference,
+                peak_rad_s: self.open_loop_norm.peak_rad_s,
+            },
+            loop_scale: self.loop_scale,
+            designs: self.designs.iter().map(DesignDetail::of).collect(),
+        }
+    }
+}
+
+/// One design's checks in `closed_loop.json`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ClosedLoopCheck<'a> {
+    pub gamma: f64,
+    pub bound: f64,
+    pub true_norm: f64,
+    pub through_chain: Option<&'a ChainCheck>,
+}
+
+impl ClosedLoops {
+    pub fn checks(&self) -> Vec<ClosedLoopCheck<'_>> {
+        self.designs
+            .iter()
+            .map(|d| ClosedLoopCheck {
+                gamma: d.gamma,
+                bound: d.bound,
+                true_norm: d.true_norm,
+                through_chain: d.chain.as_ref(),
+            })
+            .collect()
+    }
+
+    /// A warning for every static gain unstable through the chain.
+    pub fn warnings(&self) -> Vec<String> {
+        self.designs
+            .iter()
+            .filter_map(|d| {
+                let chain = d.chain.as_ref().filter(|c| !c.stable)?;
+                Some(chain.unstable_warning(&format!("the static gain for γ = {}", d.gamma)))
+            })
+            .collect()
+    }
+}
+
+impl ChainCheck {
+    /// The warning for a design whose loop through the chain is unstable.
+    pub fn unstable_warning(&self, what: &str) -> String {
+        format!(
+            "{what} is unstable through the sensor chain ({} closed-loop poles in the right \
+             half plane, gain margin {}): the lab must not apply it",
+            self.unstable_poles,
+            self.gain_margin
+                .map_or_else(|| "none".to_owned(), |m| format!("{m:.3}"))
+        )
+    }
+}
+
+/// The `dynamic` stage's summary.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ComparisonSummary<'a> {
+    pub enabled: bool,
+    pub gamma: f64,
+    pub request: Request,
+    pub rho: f64,
+    pub epsilon: f64,
+    pub design_modes: usize,
+    pub model_modes: usize,
+    pub dropped_norm: f64,
+    #[serde(rename = "static")]
+    pub static_gain: StaticSummary<'a>,
+    pub dynamic: DynamicSummary<'a>,
+    pub optimal: DynamicSummary<'a>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StaticSummary<'a> {
+    pub gain: Vec<Vec<f64>>,
+    pub true_norm: f64,
+    pub peak_rad_s: f64,
+    pub through_chain: Option<&'a ChainCheck>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DynamicSummary<'a> {
+    pub gamma: f64,
+    pub order: usize,
+    pub true_norm: f64,
+    pub true_norm_upper: f64,
+    pub peak_rad_s: f64,
+    pub spillover: f64,
+    pub spillover_excluded: bool,
+    pub through_chain: Option<&'a ChainCheck>,
+}
+
+impl<'a> DynamicSummary<'a> {
+    fn of(d: &'a DynamicDesign) -> Self {
+        DynamicSummary {
+            gamma: d.controller.gamma,
+            order: d.controller.a.nrows(),
+            true_norm: d.true_norm.value,
+            true_norm_upper: d.true_norm.upper,
+            peak_rad_s: d.true_norm.peak_rad_s,
+            spillover: d.spillover,
+            spillover_excluded: d.spillover < 1.0,
+            through_chain: d.through_chain.as_ref(),
+        }
+    }
+}
+
+impl ControllerComparison {
+    pub fn summary(&self) -> ComparisonSummary<'_> {
+        ComparisonSummary {
+            enabled: true,
+            gamma: self.gamma,
+            request: self.request,
+            rho: self.rho,
+            epsilon: self.epsilon,
+            design_modes: self.truncation.kept,
+            model_modes: self.truncation.of,
+            dropped_norm: self.truncation.dropped_norm,
+            static_gain: StaticSummary {
+                gain: rows(&self.static_gain),
+                true_norm: self.static_norm.value,
+                peak_rad_s: self.static_norm.peak_rad_s,
+                through_chain: self.static_through_chain.as_ref(),
+            },
+            dynamic: DynamicSummary::of(&self.suboptimal),
+            optimal: DynamicSummary::of(&self.optimal),
+        }
+    }
+
+    /// `controller.mat`'s matrices: both controllers' `(A_K, B_K, C_K)`.
+    pub fn matrices(&self) -> [(&'static str, &Mat<f64>); 6] {
+        let (k, opt) = (&self.suboptimal.controller, &self.optimal.controller);
+        [
+            ("AK", &k.a),
+            ("BK", &k.b),
+            ("CK", &k.c),
+            ("AK_optimal", &opt.a),
+            ("BK_optimal", &opt.b),
+            ("CK_optimal", &opt.c),
+        ]
+    }
+
+    /// Every design unstable through the chain, and every controller whose
+    /// spillover the small-gain test cannot rule out.
+    pub fn warnings(&self) -> Vec<String> {
+        let checks = [
+            ("the static gain", self.static_through_chain.as_ref()),
+            (
+                "the central dynamic controller",
+                self.suboptimal.through_chain.as_ref(),
+            ),
+            (
+                "the optimal dynamic controller",
+                self.optimal.through_chain.as_ref(),
+            ),
+        ];
+        let mut out: Vec<String> = checks
+            .into_iter()
+            .filter_map(|(what, chain)| {
+                let chain = chain.filter(|c| !c.stable)?;
+                Some(chain.unstable_warning(&format!("{what} for γ = {:.4}", self.gamma)))
+            })
+            .collect();
+        for (what, d) in [("central", &self.suboptimal), ("optimal", &self.optimal)] {
+            if d.spillover >= 1.0 {
+                out.push(format!(
+                    "the {what} dynamic controller's spillover product is {:.3} ≥ 1: the \
+                     small-gain test cannot rule out destabilising the {} modes left out of \
+                     its design (raise dynamic.modes)",
+                    d.spillover,
+                    self.truncation.of - self.truncation.kept
+                ));
+            }
+        }
+        out
+    }
+}

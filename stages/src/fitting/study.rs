@@ -1,0 +1,194 @@
+//! The damping stage on a beam: the fit on the study's modes, the same fit
+//! on a mesh four times as fine (the mesh's share of the error), and what
+//! the stage reports of it (summary and warnings).
+
+use crate::beam::fem::{self, FemModel};
+use crate::beam::modal::{self, ModalAnalysis};
+use crate::beam::piezo::{self, PiezoConfig};
+use crate::dynamics::SensorChain;
+use crate::error::Result;
+use crate::fitting::damping::{self, DampingConfig, DampingFit, Matching, MeshCheck, Peak};
+use crate::formats::response::FrequencyResponse;
+use serde::Serialize;
+
+/// The most modes the mesh check solves for: beyond, it would cost more
+/// than the study.
+pub const MESH_CHECK_MODES: usize = 500;
+
+/// The fit of `responses` on the collocated loop of `model`'s `modes`, with
+/// its mesh check.
+pub fn fit(
+    model: &FemModel,
+    modes: &ModalAnalysis,
+    piezo: &PiezoConfig,
+    chain: &SensorChain,
+    cfg: &DampingConfig,
+    responses: &[FrequencyResponse],
+) -> Result<DampingFit> {
+    let rig = Rig { piezo, chain, cfg };
+    let plant = piezo::collocated_loop(model, modes, piezo, cfg.patches_in_model)?;
+    let mut fit = damping::fit(&plant, chain, responses, cfg)?;
+    fit.mesh_check = finer_mesh_fit(model, modes, &rig, responses)?;
+    Ok(fit)
+}
+
+/// What the fit needs besides the beam and the measurements.
+struct Rig<'a> {
+    piezo: &'a PiezoConfig,
+    chain: &'a SensorChain,
+    cfg: &'a DampingConfig,
+}
+
+/// The same fit on a mesh four times as fine (at most the finest accepted),
+/// keeping all modes if the study does (else as many): the cubic splines'
+/// h⁴ convergence leaves it 1/256 of the study's discretisation error, so
+/// what differs is the mesh's share. None when the study's mesh is the
+/// finest already or the check would keep more than [`MESH_CHECK_MODES`].
+fn finer_mesh_fit(
+    model: &FemModel,
+    modes: &ModalAnalysis,
+    rig: &Rig,
+    responses: &[FrequencyResponse],
+) -> Result<Option<MeshCheck>> {
+    let elements = (4 * model.beam.config.elements).min(fem::MAX_ELEMENTS);
+    let beam = fem::BeamConfig {
+        elements,
+        ..model.beam.config.clone()
+    };
+    let fine = fem::run(&beam)?;
+    // As the study: all modes if it kept all, else as many.
+    let kept = if modes.len() == model.dofs() {
+        fine.dofs()
+    } else {
+        modes.len()
+    };
+    if elements == model.beam.config.elements || kept > MESH_CHECK_MODES {
+        return Ok(None);
+    }
+    let keep = modal::ModalConfig {
+        modes: Some(kept),
+        ..modal::ModalConfig::default()
+    };
+    let fine_modes = modal::run(&fine, &keep)?;
+    let plant = piezo::collocated_loop(&fine, &fine_modes, rig.piezo, rig.cfg.patches_in_model)?;
+    let fit = damping::fit(&plant, rig.chain, responses, rig.cfg)?;
+    Ok(Some(MeshCheck::of(&fit, elements)))
+}
+
+/// Headline numbers of the damping fit, for users and the report.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FitSummary<'a> {
+    pub alpha1_per_s: f64,
+    pub alpha1_sigma: f64,
+    pub alpha2_s: f64,
+    pub alpha2_sigma: f64,
+    pub gain: f64,
+    pub gain_sigma: f64,
+    pub stiffness_scale: f64,
+    pub stiffness_scale_sigma: f64,
+    /// The upper residual, relative to the model's static compliance (0
+    /// when `damping.upper_residual` is off).
+    pub upper_residual: f64,
+    pub upper_residual_sigma: f64,
+    pub rms_db: f64,
+    pub rms_db_band: f64,
+    pub bins: usize,
+    pub iterations: u64,
+    pub converged: bool,
+    pub files: &'a [String],
+    pub peaks: &'a [Peak],
+    pub matching: &'a Matching,
+    pub mesh_check: Option<&'a MeshCheck>,
+}
+
+impl DampingFit {
+    /// The stage's summary.
+    pub fn summary(&self) -> FitSummary<'_> {
+        let (p, s) = (&self.params, &self.sigma);
+        let (residual, residual_sigma) = self.relative_residual();
+        FitSummary {
+            alpha1_per_s: p.alpha1_per_s,
+            alpha1_sigma: s.alpha1_per_s,
+            alpha2_s: p.alpha2_s,
+            alpha2_sigma: s.alpha2_s,
+            gain: p.gain,
+            gain_sigma: s.gain,
+            stiffness_scale: p.stiffness_scale,
+            stiffness_scale_sigma: s.stiffness_scale,
+            upper_residual: residual,
+            upper_residual_sigma: residual_sigma,
+            rms_db: self.rms_db,
+            rms_db_band: self.rms_db_band,
+            bins: self.bins,
+            iterations: self.iterations,
+            converged: self.converged,
+            files: &self.files,
+            peaks: &self.peaks,
+            matching: &self.matching,
+            mesh_check: self.mesh_check.as_ref(),
+        }
+    }
+
+    /// What a user must hear about the fit: that it stopped unconverged
+    /// (and why), and every peak no model mode explains.
+    pub fn warnings(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        if !self.converged {
+            out.push(self.unconverged_warning());
+        }
+        let hz = |m: Option<&crate::dynamics::Mode>| {
+            m.map_or(0.0, |m| m.omega) * self.params.stiffness_scale.sqrt() / std::f64::consts::TAU
+        };
+        let (lowest, highest) = (hz(self.plant.modes.first()), hz(self.plant.modes.last()));
+        for p in self.peaks.iter().filter(|p| p.mode.is_none()) {
+            // The end of the model's range the peak is beyond.
+            let (end, at) = if p.freq_hz < lowest {
+                ("lowest", lowest)
+            } else {
+                ("highest", highest)
+            };
+            out.push(format!(
+                "the peak at {:.4} Hz in {} has no model mode within 25 % of it \
+                 (the {end} of the {} modes kept is at {at:.4} Hz; modal.modes, \
+                 damping.band_hz): it is not fitted to a mode",
+                p.freq_hz,
+                p.file,
+                self.plant.modes.len(),
+            ));
+        }
+        out
+    }
+
+    fn unconverged_warning(&self) -> String {
+        let undetermined = self.undetermined();
+        let why = if undetermined.is_empty() {
+            "every parameter is determined by the data, so the cap stopped it: \
+             raise damping.max_iterations"
+                .to_owned()
+        } else {
+            let named: Vec<String> = undetermined
+                .iter()
+                .map(|(name, r)| format!("{name} (±{:.0} %)", 100.0 * r))
+                .collect();
+            format!(
+                "the peaks do not determine {}: widen damping.band_hz, fit another \
+                 measurement, or fix the frequencies (damping.frequencies)",
+                named.join(", ")
+            )
+        };
+        let (p, s) = (&self.params, &self.sigma);
+        format!(
+            "the damping fit did not converge in {} iteration{} (damping.max_iterations; \
+             RMS {:.2} dB on {} bins; α1 = {:.4e} ± {:.1e} 1/s, α2 = {:.4e} ± {:.1e} s): \
+             its damping is the last iterate's, not an optimum; {why}",
+            self.iterations,
+            if self.iterations == 1 { "" } else { "s" },
+            self.rms_db,
+            self.bins,
+            p.alpha1_per_s,
+            s.alpha1_per_s,
+            p.alpha2_s,
+            s.alpha2_s,
+        )
+    }
+}
