@@ -189,6 +189,11 @@ impl Produced {
         warnings.into_iter().fold(self, |p, w| p.warn(w))
     }
 
+    /// Every figure of `figures`, as [`Produced::figure`] adds one.
+    pub fn figures(self, figures: Vec<Figure>) -> Self {
+        figures.into_iter().fold(self, |p, f| p.figure(f))
+    }
+
     /// Every table of `tables`, as [`Produced::table`] writes one.
     pub fn tables(self, tables: &[Table]) -> Result<Self> {
         tables.iter().try_fold(self, |p, t| p.table(t))

@@ -88,12 +88,11 @@ fn run_damping(ctx: &Context) -> Result<Produced> {
     let (piezo, chain) = (ctx.param("piezo")?, ctx.param("sensor_chain")?);
     let cfg = ctx.param("damping")?;
     let fit = ctx.check(study::fit(&model, &modes, &piezo, &chain, &cfg, &responses))?;
-    let magnitude = ctx.figure(names::FIT_MAGNITUDE, &damping::magnitude_charts(&fit))?;
-    let ratios = ctx.figure(names::DAMPING_RATIOS, &[damping::ratio_chart(&fit)])?;
+    let figures = ctx.figures_of(fit.figures())?;
     let produced = ctx.produce(&fit).json("summary", &fit.summary());
     let produced = produced.warnings(fit.warnings());
     let produced = produced.tables(&damping::fit_tables(&fit, names::fit))?;
-    Ok(produced.figure(magnitude).figure(ratios))
+    Ok(produced.figures(figures))
 }
 
 fn run_duhamel(ctx: &Context) -> Result<Produced> {
@@ -115,17 +114,16 @@ fn run_duhamel(ctx: &Context) -> Result<Produced> {
     // figures, which the report embeds as they are (`reads_files`).
     let summary: Vec<_> = sims.iter().map(|s| s.published_summary(&cfg)).collect();
     let mut produced = ctx.produce(&summary).json("simulations", &summary);
+    let mut figures = Vec::new();
     for s in &sims {
         let out = ctx.check(s.outputs(&cfg))?;
         produced = produced.tables(&out.tables)?.parquets(&out.parquet)?;
         if let Some(recording) = &out.recording {
             produced = produced.recording(recording)?;
         }
-        for (name, panels) in out.figures {
-            produced = produced.figure(ctx.figure(&name, &panels)?);
-        }
+        figures.extend(out.figures);
     }
-    Ok(produced)
+    Ok(produced.figures(ctx.figures_of(figures)?))
 }
 
 fn run_model(ctx: &Context) -> Result<Produced> {
@@ -156,12 +154,13 @@ fn run_closed_loop(ctx: &Context) -> Result<Produced> {
     let (gains, chain) = (ctx.get(GAINS)?, ctx.param("sensor_chain")?);
     let cfg = ctx.param("closed_loop")?;
     let loops = ctx.check(closed_loop::closed_loops(&gains, &chain, &cfg))?;
-    let overview = ctx.figure(names::CLOSED_LOOPS, &[loops.overview()])?;
+    let mut figures = vec![(names::CLOSED_LOOPS.to_owned(), vec![loops.overview()])];
+    let each = loops.designs.iter().enumerate();
+    figures.extend(each.map(|(i, d)| (names::closed_loop(d.gamma), vec![loops.chart(i)])));
     let produced = ctx.produce(&loops).warnings(loops.warnings());
-    let mut produced = produced.table(&loops.table())?.figure(overview);
-    for (i, d) in loops.designs.iter().enumerate() {
-        produced = produced.figure(ctx.figure(&names::closed_loop(d.gamma), &[loops.chart(i)])?);
-    }
+    let produced = produced
+        .table(&loops.table())?
+        .figures(ctx.figures_of(figures)?);
     Ok(produced.json("closed_loop", &loops.checks()))
 }
 
@@ -202,20 +201,22 @@ fn run_placement(ctx: &Context) -> Result<Produced> {
 
 fn run_validate(ctx: &Context) -> Result<Produced> {
     let ((l, _scale), responses) = (ctx.get(MODEL)?, ctx.get(RESPONSE)?);
-    let (chain, reductions) = (
-        ctx.param("sensor_chain")?,
-        ctx.param::<Vec<f64>>("gains.reductions")?,
-    );
+    let chain = ctx.param("sensor_chain")?;
+    let reductions: Vec<f64> = ctx.param("gains.reductions")?;
     let v = validate::validate(&l, &chain, &responses, reductions.first().copied());
     let v = ctx.check(v)?;
-    let mut produced = ctx.produce(&v).json("summary", &v.summary());
-    for m in &v.measurements {
-        let name = names::validation(&m.file);
-        produced = produced
-            .table(&m.table(&name))?
-            .figure(ctx.figure(&name, &[m.chart()])?);
-    }
-    Ok(produced)
+    let each = v
+        .measurements
+        .iter()
+        .map(|m| (names::validation(&m.file), m));
+    let (tables, figures): (Vec<_>, Vec<_>) = each
+        .map(|(name, m)| (m.table(&name), (name, vec![m.chart()])))
+        .unzip();
+    let produced = ctx
+        .produce(&v)
+        .json("summary", &v.summary())
+        .tables(&tables)?;
+    Ok(produced.figures(ctx.figures_of(figures)?))
 }
 
 fn run_report(ctx: &Context) -> Result<Produced> {

@@ -11,6 +11,7 @@ use crate::artifact::Produced;
 use crate::config::Config;
 use crate::error::{Error, Result};
 use serde::de::DeserializeOwned;
+use stages::output::figure::{Figure, LineChart};
 use std::collections::BTreeMap;
 use std::marker::PhantomData;
 
@@ -226,12 +227,19 @@ impl Context<'_> {
     }
 
     /// `panels` rendered one above the other as the figure `name`.
-    pub fn figure(
-        &self,
-        name: &str,
-        panels: &[stages::output::figure::LineChart],
-    ) -> Result<stages::output::figure::Figure> {
+    pub fn figure(&self, name: &str, panels: &[LineChart]) -> Result<Figure> {
         self.check(stages::output::figure::render_panels(name, panels))
+    }
+
+    /// Every `(name, panels)` of `figures` rendered as [`Context::figure`]
+    /// does, in parallel: rendering is most of a figure-heavy stage's time,
+    /// and the stage is often the last one running.
+    pub fn figures_of(&self, figures: Vec<(String, Vec<LineChart>)>) -> Result<Vec<Figure>> {
+        use rayon::prelude::*;
+        figures
+            .into_par_iter()
+            .map(|(name, panels)| self.figure(&name, &panels))
+            .collect()
     }
 
     /// An error of this stage about its artifacts.

@@ -9,6 +9,8 @@ use crate::dynamics::SensorChain;
 use crate::error::Result;
 use crate::fitting::damping::{self, DampingConfig, DampingFit, Matching, MeshCheck, Peak};
 use crate::formats::response::FrequencyResponse;
+use crate::output::figure::LineChart;
+use crate::output::names;
 use serde::Serialize;
 
 /// The most modes the mesh check solves for: beyond, it would cost more
@@ -127,6 +129,21 @@ impl DampingFit {
             matching: &self.matching,
             mesh_check: self.mesh_check.as_ref(),
         }
+    }
+
+    /// The stage's figures by published name: the fit over each
+    /// measurement, and the damping ratios.
+    pub fn figures(&self) -> Vec<(String, Vec<LineChart>)> {
+        vec![
+            (
+                names::FIT_MAGNITUDE.to_owned(),
+                damping::magnitude_charts(self),
+            ),
+            (
+                names::DAMPING_RATIOS.to_owned(),
+                vec![damping::ratio_chart(self)],
+            ),
+        ]
     }
 
     /// What a user must hear about the fit: that it stopped unconverged

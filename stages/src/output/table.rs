@@ -162,15 +162,15 @@ impl Recording {
 pub const MCAP_TOPIC: &str = "/samples";
 
 /// A JSON number in the shortest form that reads back to the same `f64`
-/// (`1.2e2`, `-3.25e-1`), or with `single` to the same `f32`, as JSON
-/// allows it.
+/// (`120.0`, `-0.325`, `1.5e-7`), or with `single` to the same `f32`, as
+/// JSON allows it (ryu's shortest round trip; the value is finite).
 fn json_number(out: &mut String, v: f64, single: bool) {
-    use std::fmt::Write as _;
-    let _ = if single {
-        write!(out, "{:e}", v as f32)
+    let mut buffer = ryu::Buffer::new();
+    out.push_str(if single {
+        buffer.format_finite(v as f32)
     } else {
-        write!(out, "{v:e}")
-    };
+        buffer.format_finite(v)
+    });
 }
 
 /// An MCAP file of one channel, topic [`MCAP_TOPIC`], with one JSON message
@@ -240,7 +240,8 @@ pub fn write_mcap<W: std::io::Write + std::io::Seek>(
         data.push('{');
         for (k, (c, key)) in rec.channels.iter().zip(&keys).enumerate() {
             let v = c.values[i];
-            if !v.is_finite() {
+            // A single-precision channel's value must be finite as f32 too.
+            if !v.is_finite() || (c.single && !(v as f32).is_finite()) {
                 return Err(mcap::McapError::Io(std::io::Error::new(
                     std::io::ErrorKind::InvalidData,
                     format!("{} = {v} at sample {i} has no JSON form", c.name),

@@ -133,6 +133,84 @@ pub fn margin(stable: bool, unstable_at: impl Fn(f64) -> Result<bool>) -> Result
     }
 }
 
+/// How far either side of a critical gain the two confirming counts are
+/// taken: the margin's relative precision.
+const CONFIRM: f64 = 1e-6;
+
+/// The gain margin of `closed`: for one pair at a crossing of the
+/// negative real axis by the loop gain ([`critical_gains`]), confirmed by
+/// two counts (stable just below it, unstable just above). A stable loop
+/// takes the lowest such crossing above 1, an unstable one the highest
+/// below 1 under which it is stable (a conditionally stable loop crosses
+/// several times). Where nothing is confirmed, and for several pairs, by
+/// [`margin`]'s bisection.
+fn gain_margin(closed: &LoopThrough, stable: bool) -> Result<Option<f64>> {
+    let unstable_at = |k: f64| Ok(closed.scaled(k).unstable_poles()? > 0);
+    if closed.pairs() == 1 {
+        let gains = critical_gains(closed)?;
+        let candidates: Vec<f64> = if stable {
+            gains
+                .into_iter()
+                .filter(|&k| k > 1.0 && k <= MARGIN_SEARCH)
+                .collect()
+        } else {
+            gains.into_iter().rev().filter(|&k| k < 1.0).collect()
+        };
+        let mut missed = false;
+        for k in candidates {
+            let stable_below = !unstable_at(k * (1.0 - CONFIRM))?;
+            if stable && !stable_below {
+                // A crossing the grid missed: the bisection decides.
+                missed = true;
+                break;
+            }
+            if stable_below && unstable_at(k * (1.0 + CONFIRM))? {
+                return Ok(Some(k));
+            }
+        }
+        // No crossing destabilises it up to the search's end: one count
+        // there confirms.
+        if stable && !missed && !unstable_at(MARGIN_SEARCH)? {
+            return Ok(None);
+        }
+    }
+    margin(stable, unstable_at)
+}
+
+/// The scales `k` at which `1 + k·L(jω)` vanishes for some `ω > 0`, `L`
+/// the one-pair loop gain: where `L` crosses the negative real axis,
+/// `k = −1/L` (closed-loop poles cross the imaginary axis only there).
+/// Found as sign changes of `Im L` on [`LoopThrough::phase_grid`], refined
+/// by bisection; ascending.
+fn critical_gains(closed: &LoopThrough) -> Result<Vec<f64>> {
+    let l = |w: f64| closed.loop_gain(w)[(0, 0)];
+    let grid = closed.phase_grid(1.0 / MARGIN_SEARCH)?;
+    let mut gains = Vec::new();
+    let mut previous = (grid[0], l(grid[0]));
+    for &w in &grid[1..] {
+        let here = l(w);
+        let crosses = (previous.1.im < 0.0) != (here.im < 0.0);
+        if crosses && (previous.1.re < 0.0 || here.re < 0.0) {
+            let (mut a, mut b, below) = (previous.0, w, previous.1.im < 0.0);
+            while b - a > 4.0 * f64::EPSILON * b {
+                let mid = 0.5 * (a + b);
+                if (l(mid).im < 0.0) == below {
+                    a = mid;
+                } else {
+                    b = mid;
+                }
+            }
+            let at = l(0.5 * (a + b));
+            if at.re < 0.0 && at.re.is_finite() {
+                gains.push(-1.0 / at.re);
+            }
+        }
+        previous = (w, here);
+    }
+    gains.sort_by(f64::total_cmp);
+    Ok(gains)
+}
+
 /// Stability, true norm and gain margin of `l` behind `lag`, closed by
 /// `feedback`, on the full model.
 pub fn check(l: &ModalLoop, feedback: Feedback<'_>, lag: &Lag) -> Result<ChainCheck> {
@@ -147,7 +225,7 @@ pub fn check(l: &ModalLoop, feedback: Feedback<'_>, lag: &Lag) -> Result<ChainCh
     let gain_margin = if none {
         None
     } else {
-        margin(stable, |k| Ok(closed.scaled(k).unstable_poles()? > 0))?
+        gain_margin(&closed, stable)?
     };
     Ok(ChainCheck {
         stable,
@@ -300,5 +378,29 @@ mod tests {
         assert!(!over.stable && over.true_norm.is_none() && over.unstable_poles > 0);
         let under = check(&l, Feedback::Gain(gain(0.01 * k * 0.99).as_ref()), &lag).unwrap();
         assert!(under.stable);
+    }
+
+    /// The margin at a confirmed crossing is the one the bisection on the
+    /// count brackets, for stable loops and for unstable ones (the
+    /// crossing is exact; the bisection stops within 1e-4).
+    #[test]
+    fn the_crossing_margin_is_the_one_the_bisection_brackets() {
+        let l = loop_();
+        let lag = Lag::of(&chain()).unwrap();
+        for k in [0.003, 0.01, 0.2, 1.0, 5.0] {
+            let g = Mat::from_fn(1, 1, |_, _| k);
+            let closed = LoopThrough::new(&l, &lag, Feedback::Gain(g.as_ref())).unwrap();
+            let stable = closed.unstable_poles().unwrap() == 0;
+            let crossing = gain_margin(&closed, stable).unwrap();
+            let unstable_at = |k: f64| Ok(closed.scaled(k).unstable_poles()? > 0);
+            let bisected = margin(stable, unstable_at).unwrap();
+            match (crossing, bisected) {
+                (Some(a), Some(b)) => assert!(
+                    a <= b && b - a <= 1e-4 * b,
+                    "gain {k}: crossing {a}, bisection {b}"
+                ),
+                (a, b) => assert_eq!(a, b, "gain {k}"),
+            }
+        }
     }
 }

@@ -11,6 +11,7 @@ use crate::error::{Error, Result};
 use crate::output::figure::{Axis, LineChart, Series};
 use crate::output::table::{Table, Values};
 use faer::{Mat, MatRef};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
@@ -160,9 +161,10 @@ pub fn closed_loops(
     let p = l.pairs();
     let zero = Mat::<f64>::zeros(p, p);
     let lag = Lag::of(chain_cfg);
+    // Each design's curves and chain check are independent: in parallel.
     let designs = g
         .designs
-        .iter()
+        .par_iter()
         .map(|d| {
             Ok(DesignResponse {
                 gamma: d.gamma,

@@ -569,8 +569,12 @@ pub fn compare(
     }
     let at_gamma = synthesize(&design, rho, eps, gamma)?;
     let lag = Lag::of(sensor);
-    let suboptimal = certify(l, &design, &truncation, at_gamma, lag.as_ref())?;
-    let optimal = certify(l, &design, &truncation, best, lag.as_ref())?;
+    // The two controllers' certificates are independent: in parallel.
+    let (suboptimal, optimal) = rayon::join(
+        || certify(l, &design, &truncation, at_gamma, lag.as_ref()),
+        || certify(l, &design, &truncation, best, lag.as_ref()),
+    );
+    let (suboptimal, optimal) = (suboptimal?, optimal?);
     let gain = static_gain(l.damping().as_ref(), l.input.as_ref(), gamma)?;
     let static_norm = norm::fast_norm(l, gain.as_ref())?;
     let static_through_chain = lag

@@ -268,8 +268,52 @@ impl LoopThrough {
         }
     }
 
-    fn pairs(&self) -> usize {
+    pub(crate) fn pairs(&self) -> usize {
         self.plant.p
+    }
+
+    /// `K̃(jω)T̃(jω)`, the loop gain at the feedback's scale: the loop goes
+    /// unstable at a scale `k` only where `det(I + k·K̃T̃(jω))` vanishes.
+    pub fn loop_gain(&self, omega: f64) -> Mat<c64> {
+        let s = c64::new(0.0, omega);
+        let (t, _) = self.plant_at(s);
+        let (k, _, _) = self.feedback.at(s, 0.0, self.scale);
+        &k * &t
+    }
+
+    /// Frequencies that resolve the loop gain's phase: a logarithmic grid up
+    /// to where `‖K̃T̃‖` stays below `small` for good (a first-order lag's
+    /// phase moves by under 1° per step), and around every resonance of the
+    /// plant, the lag and the controller a grid in steps of half its
+    /// half-power half-bandwidth over the ±6 half-bandwidths its phase
+    /// swings over.
+    pub(crate) fn phase_grid(&self, small: f64) -> Result<Vec<f64>> {
+        let top = norm::doubling(self.settled(), |w| {
+            let (t, k) = self.beyond(w);
+            k * t <= small
+        })?;
+        let seeds = self.seeds();
+        let lowest = seeds
+            .iter()
+            .map(|r| r.0)
+            .filter(|&w| w > 0.0)
+            .fold(top, f64::min);
+        let bottom = 1e-4 * lowest;
+        const LOG_POINTS: usize = 1000;
+        let ratio = (top / bottom).ln() / (LOG_POINTS - 1) as f64;
+        let mut grid: Vec<f64> = (0..LOG_POINTS)
+            .map(|i| bottom * (ratio * i as f64).exp())
+            .collect();
+        for (w, d) in seeds {
+            grid.extend(
+                (-12..=12)
+                    .map(|t| w + 0.5 * f64::from(t) * d)
+                    .filter(|&v| v > 0.0),
+            );
+        }
+        grid.sort_by(f64::total_cmp);
+        grid.dedup();
+        Ok(grid)
     }
 
     /// `T̃(s)` and `dT̃/ds`.
