@@ -13,9 +13,11 @@ fn fresh_run_computes_all_and_a_second_run_nothing() {
     let second = p.run(&["run", "all"]);
     assert!(computed(&second.stdout).is_empty(), "{}", second.stdout);
     assert_eq!(outcomes(&second.stdout).len(), stages().len());
-    p.snapshots()
-        .bind(|| insta::assert_snapshot!("second_run", second.transcript()));
-    insta::assert_snapshot!("status_fresh", p.ok(&["status"]));
+    let status = p.run(&["status"]);
+    p.snapshots().bind(|| {
+        insta::assert_snapshot!("second_run", second.transcript());
+        insta::assert_snapshot!("status_fresh", status.transcript());
+    });
 }
 
 #[test]
@@ -23,7 +25,9 @@ fn a_param_edit_recomputes_exactly_its_dependents_and_status_says_why() {
     let p = Project::new();
     p.ok(&["run", "all"]);
     p.edit_config("figure_modes = 4", "figure_modes = 3");
-    insta::assert_snapshot!("status_after_modal_edit", p.ok(&["status"]));
+    let status = p.run(&["status"]);
+    p.snapshots()
+        .bind(|| insta::assert_snapshot!("status_after_modal_edit", status.transcript()));
     // modal's result is unchanged (only its figure is), so damping stays
     // fresh; the report embeds modal's figure, so the new one reaches it.
     assert_eq!(computed(&p.ok(&["run", "all"])), ["modal", "report"]);
@@ -321,9 +325,12 @@ fn bad_input_at_every_entry_point_is_named() {
 #[test]
 fn listings_and_graph() {
     let p = Project::new();
-    insta::assert_snapshot!("list", p.ok(&["list"]));
-    insta::assert_snapshot!("dag", p.ok(&["dag"]));
-    insta::assert_snapshot!("dag_dot", p.ok(&["dag", "--dot"]));
+    let [list, dag, dot] = [&["list"][..], &["dag"], &["dag", "--dot"]].map(|a| p.run(a));
+    p.snapshots().bind(|| {
+        insta::assert_snapshot!("list", list.transcript());
+        insta::assert_snapshot!("dag", dag.transcript());
+        insta::assert_snapshot!("dag_dot", dot.transcript());
+    });
     let list: serde_json::Value = serde_json::from_str(&p.ok(&["list", "--json"])).unwrap();
     assert_eq!(list[1]["name"], "modal");
     assert_eq!(list[1]["upstream"][0], "fem");
