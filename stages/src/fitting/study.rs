@@ -28,9 +28,16 @@ pub fn fit(
     responses: &[FrequencyResponse],
 ) -> Result<DampingFit> {
     let rig = Rig { piezo, chain, cfg };
-    let plant = piezo::collocated_loop(model, modes, piezo, cfg.patches_in_model)?;
-    let mut fit = damping::fit(&plant, chain, responses, cfg)?;
-    fit.mesh_check = finer_mesh_fit(model, modes, &rig, responses)?;
+    // The check is independent of the study's fit: both at once.
+    let (fit, check) = rayon::join(
+        || {
+            let plant = piezo::collocated_loop(model, modes, piezo, cfg.patches_in_model)?;
+            damping::fit(&plant, chain, responses, cfg)
+        },
+        || finer_mesh_fit(model, modes, &rig, responses),
+    );
+    let mut fit = fit?;
+    fit.mesh_check = check?;
     Ok(fit)
 }
 

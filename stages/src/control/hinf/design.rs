@@ -16,6 +16,7 @@ use crate::error::{Error, Result};
 use crate::fitting::damping::Params;
 use crate::output::table::{Table, Values};
 use faer::Mat;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// The `[gains]` section.
@@ -213,8 +214,9 @@ pub fn design(l: ModalLoop, loop_scale: f64, cfg: &GainsConfig) -> Result<Gains>
     let gamma0 = hinf_bound(s.as_ref())?;
     let (open, open_ref) = certified_norm(&l, &Mat::zeros(p, p), verify)?;
     let d = l.damping();
+    // Each design is certified on its own: in parallel.
     let designs = requests
-        .iter()
+        .par_iter()
         .map(|&request| {
             let gamma = match request {
                 Request::Gamma(g) => g,
