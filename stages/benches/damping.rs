@@ -64,14 +64,14 @@ fn benches(c: &mut Criterion) {
                 &DampingConfig::default(),
             )
             .unwrap()
-        })
+        });
     });
     let band = DampingConfig {
         objective: Objective::Band,
         ..DampingConfig::default()
     };
     g.bench_function("fit_1601_lines_band", |b| {
-        b.iter(|| damping::fit(black_box(&m), &chain, black_box(&t), &band).unwrap())
+        b.iter(|| damping::fit(black_box(&m), &chain, black_box(&t), &band).unwrap());
     });
     g.finish();
 
@@ -95,7 +95,7 @@ fn benches(c: &mut Criterion) {
                 4e-5,
                 black_box(&force),
             )
-        })
+        });
     });
     g.bench_function("per_mode_histories_21_modes_1m_samples", |b| {
         b.iter(|| {
@@ -106,7 +106,7 @@ fn benches(c: &mut Criterion) {
                 tip += x[x.len() - 1];
             }
             tip
-        })
+        });
     });
     g.finish();
 }

@@ -27,14 +27,14 @@ fn benches(c: &mut Criterion) {
     let mut g = c.benchmark_group("table_ii_120_elements");
     g.bench_function("bound", |b| b.iter(|| black_box(&case).bound().unwrap()));
     g.bench_function("fast_norm_open_loop", |b| {
-        b.iter(|| black_box(&case).fast_norm().unwrap())
+        b.iter(|| black_box(&case).fast_norm().unwrap());
     });
     g.bench_function("fast_norm_closed_loop", |b| {
-        b.iter(|| norm::fast_norm(black_box(l), gain.as_ref()).unwrap())
+        b.iter(|| norm::fast_norm(black_box(l), gain.as_ref()).unwrap());
     });
     g.sample_size(10);
     g.bench_function("reference_norm_open_loop", |b| {
-        b.iter(|| black_box(&case).reference_norm().unwrap())
+        b.iter(|| black_box(&case).reference_norm().unwrap());
     });
     g.finish();
 
@@ -46,7 +46,7 @@ fn benches(c: &mut Criterion) {
     let mut g = c.benchmark_group("table_iii_static_design");
     for case in &cases {
         g.bench_function(format!("{}_elements", case.elements), |b| {
-            b.iter(|| black_box(case).static_design().unwrap())
+            b.iter(|| black_box(case).static_design().unwrap());
         });
     }
     g.finish();
@@ -56,14 +56,14 @@ fn benches(c: &mut Criterion) {
     for case in &cases {
         let e = case.elements;
         g.bench_function(format!("{e}_elements_at_gamma"), |b| {
-            b.iter(|| black_box(case).dynamic_design().unwrap())
+            b.iter(|| black_box(case).dynamic_design().unwrap());
         });
         g.bench_function(format!("{e}_elements_gamma_iteration"), |b| {
-            b.iter(|| black_box(case).gamma_iteration().unwrap())
+            b.iter(|| black_box(case).gamma_iteration().unwrap());
         });
         let k = case.dynamic_design().unwrap();
         g.bench_function(format!("{e}_elements_full_model_check"), |b| {
-            b.iter(|| black_box(case).full_model_check(&k).unwrap())
+            b.iter(|| black_box(case).full_model_check(&k).unwrap());
         });
     }
     g.finish();
@@ -81,7 +81,7 @@ fn benches(c: &mut Criterion) {
                 &PlacementConfig::default(),
             )
             .unwrap()
-        })
+        });
     });
     g.finish();
 }

@@ -34,7 +34,7 @@ fn benches(c: &mut Criterion) {
     let mut g = c.benchmark_group("hammer");
     g.sample_size(20);
     g.bench_function("read_csv_1m_samples", |b| {
-        b.iter(|| read_csv(&cfg, black_box(&bytes)).unwrap())
+        b.iter(|| read_csv(&cfg, black_box(&bytes)).unwrap());
     });
     g.bench_function("polars_parse_only_1m_samples", |b| {
         b.iter(|| {
@@ -43,7 +43,7 @@ fn benches(c: &mut Criterion) {
                 .into_reader_with_file_handle(Cursor::new(black_box(&bytes)))
                 .finish()
                 .unwrap()
-        })
+        });
     });
     g.finish();
 }

@@ -19,7 +19,7 @@ fn benches(c: &mut Criterion) {
         figure_modes: 4,
     };
     g.bench_function("dense_all_modes_120_elements", |b| {
-        b.iter(|| modal::run(black_box(&m120), &all).unwrap())
+        b.iter(|| modal::run(black_box(&m120), &all).unwrap());
     });
     let m2000 = fem::run(&BeamConfig::paper(2000)).unwrap();
     let low = |solver| ModalConfig {
@@ -28,11 +28,11 @@ fn benches(c: &mut Criterion) {
         figure_modes: 4,
     };
     g.bench_function("banded_20_modes_2000_elements", |b| {
-        b.iter(|| modal::run(black_box(&m2000), &low(Solver::Banded)).unwrap())
+        b.iter(|| modal::run(black_box(&m2000), &low(Solver::Banded)).unwrap());
     });
     g.sample_size(10);
     g.bench_function("dense_20_modes_2000_elements", |b| {
-        b.iter(|| modal::run(black_box(&m2000), &low(Solver::Dense)).unwrap())
+        b.iter(|| modal::run(black_box(&m2000), &low(Solver::Dense)).unwrap());
     });
     let m1000 = fem::run(&BeamConfig::paper(1000)).unwrap();
     let m3000 = fem::run(&BeamConfig::paper(3000)).unwrap();
@@ -42,19 +42,19 @@ fn benches(c: &mut Criterion) {
         figure_modes: 4,
     };
     g.bench_function("banded_30_modes_1000_elements", |b| {
-        b.iter(|| modal::run(black_box(&m1000), &banded(30)).unwrap())
+        b.iter(|| modal::run(black_box(&m1000), &banded(30)).unwrap());
     });
     g.bench_function("banded_200_modes_3000_elements", |b| {
-        b.iter(|| modal::run(black_box(&m3000), &banded(200)).unwrap())
+        b.iter(|| modal::run(black_box(&m3000), &banded(200)).unwrap());
     });
     let m399 = fem::run(&BeamConfig::paper(399)).unwrap();
     g.bench_function("auto_all_modes_399_elements", |b| {
-        b.iter(|| modal::run(black_box(&m399), &ModalConfig::default()).unwrap())
+        b.iter(|| modal::run(black_box(&m399), &ModalConfig::default()).unwrap());
     });
     g.finish();
     let mut g = c.benchmark_group("fem");
     g.bench_function("assemble_2000_elements", |b| {
-        b.iter(|| fem::run(black_box(&BeamConfig::paper(2000))).unwrap())
+        b.iter(|| fem::run(black_box(&BeamConfig::paper(2000))).unwrap());
     });
     g.finish();
 }

@@ -514,7 +514,7 @@ fn check_mcap_lengths(bytes: &[u8]) -> std::result::Result<(), (usize, String)> 
                         b"lz4" | b"zstd" => {
                             let codec = if codec == b"lz4" { "lz4" } else { "zstd" };
                             let records = decompressed_chunk(codec, stored, uncompressed, at)?;
-                            walk(&records, at, true)?
+                            walk(&records, at, true)?;
                         }
                         b"" => {
                             return Err((

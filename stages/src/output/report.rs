@@ -521,7 +521,7 @@ pub fn build(r: &ReportInput) -> Result<Report> {
             })
             .collect(),
     );
-    for m in r.validations.measurements.iter() {
+    for m in &r.validations.measurements {
         if !m.peaks.is_empty() {
             b.table(
                 &["peak (Hz)", "reduction measured (dB)", "predicted (dB)"],

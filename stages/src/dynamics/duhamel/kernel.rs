@@ -246,10 +246,15 @@ fn superpose_avx(groups: &[Group], force: &[f64], disp: &mut [f64], vel: &mut [f
         __m256d, _mm256_add_pd, _mm256_loadu_pd, _mm256_mul_pd, _mm256_set1_pd, _mm256_setzero_pd,
         _mm256_storeu_pd,
     };
-    // SAFETY (loads and stores): every pointer is to a [f64; 4].
-    let load = |a: &[f64; LANES]| unsafe { _mm256_loadu_pd(a.as_ptr()) };
+    let load = |a: &[f64; LANES]| {
+        // SAFETY: the pointer is to a [f64; 4], the 32 bytes an unaligned
+        // load reads.
+        unsafe { _mm256_loadu_pd(a.as_ptr()) }
+    };
     let store = |r: __m256d| {
         let mut a = [0.0; LANES];
+        // SAFETY: the pointer is to a [f64; 4], the 32 bytes an unaligned
+        // store writes.
         unsafe { _mm256_storeu_pd(a.as_mut_ptr(), r) };
         a
     };
