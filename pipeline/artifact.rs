@@ -15,7 +15,7 @@ use std::io::{Cursor, Seek, Write};
 
 /// A stage's output: its typed value and its files.
 ///
-/// Made by [`crate::registry::Context::produce`], each file goes into the
+/// Made by [`crate::stage::Context::produce`], each file goes into the
 /// artifact store as soon as it is added and only its record stays, so a
 /// stage with large tables holds one encoded file at a time, not all of
 /// them. [`Produced::new`] keeps the files in memory instead (for tests);

@@ -18,7 +18,7 @@
 //!   the lowest modes' large `1/(λ − σ)`, whose rounding otherwise sets a
 //!   floor of ε·λᵢ/λ₁ under the higher modes' residuals.
 //! * **Refined solves** once the plain iteration has converged as far as its
-//!   solves allow ([`Operator::solve`]): the low modes of a fine mesh keep
+//!   solves allow (`Operator::solve`): the low modes of a fine mesh keep
 //!   all their digits, where a plain Cholesky factor is exact only for a
 //!   perturbed `K` (an error up to ε·n⁴ on λ₁).
 
@@ -367,7 +367,7 @@ pub fn banded_lowest_eigenpairs(
 const DENSE_ACCURACY: f64 = 1e-10;
 
 /// The `count` lowest eigenpairs by the dense solver, the lowest of them
-/// whose rounding bound ε·λmax/λᵢ exceeds [`DENSE_ACCURACY`] recomputed by
+/// whose rounding bound ε·λmax/λᵢ exceeds `DENSE_ACCURACY` recomputed by
 /// subspace iteration, as many as a block leaves room for; with how many.
 /// (The modes kept from the dense solution are `M`-orthogonal to the
 /// recomputed ones to their own accuracy, ε·λmax/λⱼ.)

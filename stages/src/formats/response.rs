@@ -4,7 +4,7 @@
 //! Formats: HP SDF ([`crate::formats::sdf`]), UFF 58/58b ([`crate::formats::uff`]), the HP
 //! 35670A ASCII export (a `.TXT` of y values and a `.X` of abscissas, whose
 //! display unit the config must state) and CSV (`freq_hz` with `mag_db`
-//! [`phase_deg`] or `re`, `im`). The inventory in the config says what each
+//! `phase_deg` or `re`, `im`). The inventory in the config says what each
 //! file is: open or closed loop, the gain applied, what a real trace holds.
 
 use crate::error::{Error, Result};

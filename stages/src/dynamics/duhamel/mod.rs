@@ -5,12 +5,12 @@
 //! An impact `F(t)` at `x = a` forces mode `i` with `φᵢ(a)·F(t)` (eq.
 //! 5.1–5.3, mass-normalised shapes), so a point's response is
 //! `Σᵢ cᵢ·φᵢ(a)·ηᵢ(t)` with `cᵢ` the mode's value there and `ηᵢ` its
-//! response to `F` ([`kernel`], exact for a piecewise-linear force). The
+//! response to `F` (`kernel`, exact for a piecewise-linear force). The
 //! sensor is the first pair's slope difference `ψ'(r2) − ψ'(r1)` (rad),
 //! which its voltage follows (§4.1); the tip is the deflection at `x = L`.
 //!
 //! Each record is simulated twice: with the force as recorded, and with
-//! the force window of [`impact`], which zeroes the hammer noise before
+//! the force window of `impact`, which zeroes the hammer noise before
 //! the impact and after the pulse. The paper's Figure 5-3 shows the first
 //! kind's artefact: response before the impact.
 
