@@ -30,13 +30,9 @@ fn trace(model: &ModalLoop, chain: &SensorChain) -> FrequencyResponse {
         residual: 0.0,
     };
     let n = 1601;
-    let mut state = 7u64;
-    let mut uniform = || {
-        state = state
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-    };
+    // Uniform on [−½, ½) from the project's deterministic generator.
+    let mut noise = stages::lab::random::SplitMix64(7);
+    let mut uniform = || 0.5 * noise.symmetric();
     let freq: Vec<f64> = (0..n)
         .map(|k| 5.0 * 1000f64.powf(k as f64 / (n - 1) as f64))
         .collect();
