@@ -142,39 +142,48 @@ const CONFIRM: f64 = 1e-6;
 /// two counts (stable just below it, unstable just above). A stable loop
 /// takes the lowest such crossing above 1, an unstable one the highest
 /// below 1 under which it is stable (a conditionally stable loop crosses
-/// several times). Where nothing is confirmed, and for several pairs, by
-/// [`margin`]'s bisection.
+/// several times). Where nothing is confirmed or a count fails there,
+/// and for several pairs, by [`margin`]'s bisection.
 fn gain_margin(closed: &LoopThrough, stable: bool) -> Result<Option<f64>> {
     let unstable_at = |k: f64| Ok(closed.scaled(k).unstable_poles()? > 0);
-    if closed.pairs() == 1 {
-        let gains = critical_gains(closed)?;
-        let candidates: Vec<f64> = if stable {
-            gains
-                .into_iter()
-                .filter(|&k| k > 1.0 && k <= MARGIN_SEARCH)
-                .collect()
-        } else {
-            gains.into_iter().rev().filter(|&k| k < 1.0).collect()
-        };
-        let mut missed = false;
-        for k in candidates {
-            let stable_below = !unstable_at(k * (1.0 - CONFIRM))?;
-            if stable && !stable_below {
-                // A crossing the grid missed: the bisection decides.
-                missed = true;
-                break;
-            }
-            if stable_below && unstable_at(k * (1.0 + CONFIRM))? {
-                return Ok(Some(k));
-            }
-        }
-        // No crossing destabilises it up to the search's end: one count
-        // there confirms.
-        if stable && !missed && !unstable_at(MARGIN_SEARCH)? {
-            return Ok(None);
-        }
+    // A count that fails near a crossing (a pole too close to the axis)
+    // leaves the margin to the bisection, which reports its own failure.
+    if closed.pairs() == 1
+        && let Ok(Some(decided)) = crossing_margin(closed, stable, &unstable_at)
+    {
+        return Ok(decided);
     }
     margin(stable, unstable_at)
+}
+
+/// The margin at a confirmed crossing (`Some(Some(k))`), or no margin up
+/// to [`MARGIN_SEARCH`] (`Some(None)`); `None` when the crossings decide
+/// nothing.
+fn crossing_margin(
+    closed: &LoopThrough,
+    stable: bool,
+    unstable_at: &impl Fn(f64) -> Result<bool>,
+) -> Result<Option<Option<f64>>> {
+    let gains = critical_gains(closed)?;
+    let candidates: Vec<f64> = if stable {
+        let within = |k: &f64| *k > 1.0 && *k <= MARGIN_SEARCH;
+        gains.into_iter().filter(within).collect()
+    } else {
+        gains.into_iter().rev().filter(|&k| k < 1.0).collect()
+    };
+    for k in candidates {
+        let stable_below = !unstable_at(k * (1.0 - CONFIRM))?;
+        if stable && !stable_below {
+            // A crossing the grid missed: the bisection decides.
+            return Ok(None);
+        }
+        if stable_below && unstable_at(k * (1.0 + CONFIRM))? {
+            return Ok(Some(Some(k)));
+        }
+    }
+    // No crossing destabilises it up to the search's end: one count there
+    // confirms.
+    Ok((stable && !unstable_at(MARGIN_SEARCH)?).then_some(None))
 }
 
 /// The scales `k` at which `1 + k·L(jω)` vanishes for some `ω > 0`, `L`
