@@ -235,7 +235,8 @@ fn temporary(dir: &Path, name: &str) -> PathBuf {
 }
 
 /// Replaces `path` atomically by what `fill` puts in a temporary file in
-/// the same directory: flushed to disk, then renamed over the target.
+/// the same directory (durably: `fill` syncs what it wrote), renamed over
+/// the target.
 fn replace_atomic(path: &Path, fill: impl FnOnce(&Path) -> std::io::Result<()>) -> Result<()> {
     let dir = path.parent().expect("artifact paths have a parent");
     fs::create_dir_all(dir).map_err(|e| Error::io(dir, "create directory", e))?;
@@ -244,9 +245,7 @@ fn replace_atomic(path: &Path, fill: impl FnOnce(&Path) -> std::io::Result<()>) 
         .and_then(|n| n.to_str())
         .unwrap_or("artifact");
     let tmp = temporary(dir, name);
-    let result = fill(&tmp)
-        .and_then(|()| fs::File::open(&tmp)?.sync_all())
-        .and_then(|()| fs::rename(&tmp, path));
+    let result = fill(&tmp).and_then(|()| fs::rename(&tmp, path));
     if let Err(e) = result {
         let _ = fs::remove_file(&tmp);
         return Err(Error::io(path, "write", e));
@@ -254,16 +253,25 @@ fn replace_atomic(path: &Path, fill: impl FnOnce(&Path) -> std::io::Result<()>) 
     Ok(())
 }
 
-/// Writes `bytes` to `path` atomically.
+/// Writes `bytes` to `path` atomically and durably.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    replace_atomic(path, |tmp| fs::write(tmp, bytes))
+    replace_atomic(path, |tmp| {
+        let mut file = fs::File::create(tmp)?;
+        std::io::Write::write_all(&mut file, bytes)?;
+        file.sync_all()
+    })
 }
 
 /// Puts the file `from` at `to` atomically: a hard link where the file
-/// system allows, a streamed copy otherwise.
+/// system allows (the object's bytes were synced when it was stored, so
+/// the link has nothing to sync), a streamed and synced copy otherwise.
 fn link_atomic(from: &Path, to: &Path) -> Result<()> {
-    replace_atomic(to, |tmp| {
-        fs::hard_link(from, tmp).or_else(|_| fs::copy(from, tmp).map(|_| ()))
+    replace_atomic(to, |tmp| match fs::hard_link(from, tmp) {
+        Ok(()) => Ok(()),
+        Err(_) => {
+            fs::copy(from, tmp)?;
+            fs::File::open(tmp)?.sync_all()
+        }
     })
 }
 

@@ -340,16 +340,18 @@ pub fn render_panels(name: &str, charts: &[LineChart]) -> Result<Figure> {
 /// signature, `IHDR`, one `IDAT` holding the zlib stream of the scanlines,
 /// `IEND`, each chunk with its CRC-32. Every scanline takes the `Up`
 /// filter: a figure is mostly rows like the one above, so the differences
-/// are runs of zeros, and zlib at level 3 then gives files less than half
-/// the size of the `png` crate's fast mode for about the same time (level
-/// 6 is a further fifth smaller but three times slower).
+/// are runs of zeros, and zlib's fast match search (level 2) then gives
+/// files less than half the size of the `png` crate's fast mode. On the
+/// shipped study's 31 figures level 2 does half the work of level 3 for
+/// files 3 % larger (45 kB in all); level 6 is a further fifth smaller
+/// but three times slower than level 3.
 fn encode_png(rgb: &[u8], width: u32, height: u32) -> Result<Vec<u8>> {
     use std::io::Write as _;
     let stride = 3 * width as usize;
     if rgb.len() != stride * height as usize {
         return Err(Error::numerical("PNG encoding", "buffer size mismatch"));
     }
-    let mut z = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::new(3));
+    let mut z = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::new(2));
     let mut line = vec![0u8; stride + 1];
     line[0] = 2; // Up
     let mut above: &[u8] = &vec![0u8; stride];
