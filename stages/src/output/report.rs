@@ -197,13 +197,31 @@ impl Builder<'_> {
     }
 }
 
-/// Builds the report.
+/// Builds the report: its sections in the paper's order.
 pub fn build(r: &ReportInput) -> Result<Report> {
     let mut b = Builder {
         blocks: Vec::new(),
         figures: Vec::new(),
         published: r.figures,
     };
+    model(&mut b, r)?;
+    placement(&mut b, r)?;
+    hammer_tests(&mut b, r)?;
+    damping_fit(&mut b, r)?;
+    static_gains(&mut b, r)?;
+    dynamic_comparison(&mut b, r)?;
+    validation(&mut b, r)?;
+    timing(&mut b);
+    provenance(&mut b, r);
+    Ok(Report {
+        html: html(&b),
+        markdown: markdown(&b),
+        figures: b.figures,
+    })
+}
+
+/// §2–3: the beam, its discretisation and Table I against Euler–Bernoulli.
+fn model(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
     let beam = &r.model.beam.config;
     b.heading("The model (§2–3)");
     b.text(format!(
@@ -241,7 +259,11 @@ pub fn build(r: &ReportInput) -> Result<Report> {
             .collect(),
     );
     b.figure("modal", names::MODE_SHAPES, "Figure 2-4: mode shapes")?;
+    Ok(())
+}
 
+/// §4.2: the Gramian trace along the beam.
+fn placement(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
     b.heading("Placement (§4.2)");
     b.text(format!(
         "Trace of the controllability Gramian of the lowest {} modes against the centre of a {:.0} mm pair. Best centres: {}.",
@@ -256,7 +278,11 @@ pub fn build(r: &ReportInput) -> Result<Report> {
             .join(", ")
     ));
     b.figure("placement", names::GRAMIAN_TRACE, "Figure 4-1")?;
+    Ok(())
+}
 
+/// §5–6: each hammer record, simulated and compared.
+fn hammer_tests(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
     b.heading("Hammer tests (§5–6)");
     b.table(
         &[
@@ -317,7 +343,11 @@ pub fn build(r: &ReportInput) -> Result<Report> {
             )?;
         }
     }
+    Ok(())
+}
 
+/// §7: the fitted Rayleigh damping, its peaks and figures.
+fn damping_fit(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
     let f = r.fit;
     b.heading("Damping fit (§7)");
     b.text(format!(
@@ -365,7 +395,11 @@ pub fn build(r: &ReportInput) -> Result<Report> {
     );
     b.figure("damping", names::FIT_MAGNITUDE, "Figure 7-1")?;
     b.figure("damping", names::DAMPING_RATIOS, "Damping ratio per mode")?;
+    Ok(())
+}
 
+/// §8: the bound, the static gains and their true norms.
+fn static_gains(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
     let gs = r.gains;
     b.heading("Static H∞ gains (§8)");
     b.text(format!(
@@ -420,7 +454,11 @@ pub fn build(r: &ReportInput) -> Result<Report> {
             "Figures 8-1..8-3",
         )?;
     }
+    Ok(())
+}
 
+/// §8.3: the static gain beside the dynamic controllers.
+fn dynamic_comparison(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
     b.heading("Static against dynamic H∞ control (§8.3)");
     match r.dynamic {
         None => b.text("Not designed: the config sets dynamic.enabled = false.".into()),
@@ -487,7 +525,11 @@ pub fn build(r: &ReportInput) -> Result<Report> {
             b.figure("dynamic", names::DYNAMIC_COMPARISON, "Figure 8-4")?;
         }
     }
+    Ok(())
+}
 
+/// §9: the measured closed loops against the model.
+fn validation(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
     b.heading("Validation (§9)");
     b.table(
         &[
@@ -543,7 +585,11 @@ pub fn build(r: &ReportInput) -> Result<Report> {
             "Figures 9-7 and 9-8",
         )?;
     }
+    Ok(())
+}
 
+/// Why the report holds no timings.
+fn timing(b: &mut Builder<'_>) {
     b.heading("Timing (Tables II and III)");
     b.text(
         "The report holds no timings, so that the same study always gives the same report: \
@@ -551,7 +597,10 @@ pub fn build(r: &ReportInput) -> Result<Report> {
          machine at hand, and docs/benchmarks.md records the project's measurements."
             .into(),
     );
+}
 
+/// The config, stage keys and raw files the report was made from.
+fn provenance(b: &mut Builder<'_>, r: &ReportInput) {
     b.heading("Provenance");
     b.text(format!("Config (canonical) BLAKE3 {}.", r.config_hash));
     b.table(
@@ -574,11 +623,6 @@ pub fn build(r: &ReportInput) -> Result<Report> {
         &["raw file", "BLAKE3"],
         raw.into_iter().map(|(f, h)| vec![f, h]).collect(),
     );
-    Ok(Report {
-        html: html(&b),
-        markdown: markdown(&b),
-        figures: b.figures,
-    })
 }
 
 /// The figures check: every image decoded with a size, else the count.
