@@ -185,176 +185,204 @@ fn describe(report: &StageReport) -> String {
     }
 }
 
+/// Where a command's report goes wrong: standard output refused a write.
+fn io(e: std::io::Error) -> Error {
+    Error::io("standard output", "write to", e)
+}
+
 /// Runs one command, writing its report to `out`.
 pub fn run(cli: &Cli, out: &mut dyn Write) -> Result<()> {
-    let io = |e| Error::io("standard output", "write to", e);
     match &cli.command {
         Command::List { json } => {
             // The stages do not depend on the config, but a user listing
             // them expects to hear that the config they would run is bad.
             LoadedConfig::load(&cli.config)?;
-            return list(STAGES, *json, out);
+            list(STAGES, *json, out)
         }
         Command::Verify { reference, update } => {
-            return if crate::verify::run(&cli.config, &cli.raw, reference, *update, out)? {
+            if crate::verify::run(&cli.config, &cli.raw, reference, *update, out)? {
                 Ok(())
             } else {
                 Err(Error::Verify(reference.join("reference.json")))
-            };
+            }
         }
         Command::Bench => {
             let config = LoadedConfig::load(&cli.config)?;
-            return crate::bench::run(&config.config.piezo, out);
+            crate::bench::run(&config.config.piezo, out)
         }
-        Command::Dag { dot } => return dag(STAGES, *dot, out),
+        Command::Dag { dot } => dag(STAGES, *dot, out),
         Command::Inspect { file, how } => {
-            return write!(out, "{}", crate::inspect::inspect(file, how.read_as())?).map_err(io);
+            write!(out, "{}", crate::inspect::inspect(file, how.read_as())?).map_err(io)
         }
         Command::Convert { input, output, how } => {
             let done = crate::inspect::convert(input, output, how.read_as(), &cli.raw)?;
-            return write!(out, "{done}").map_err(io);
+            write!(out, "{done}").map_err(io)
         }
-        _ => {}
-    }
-    let config = LoadedConfig::load(&cli.config)?;
-    if let Command::Synth {
-        truth,
-        check,
-        overwrite,
-        inventory,
-    } = &cli.command
-    {
-        let truth_path = truth
-            .clone()
-            .unwrap_or_else(|| cli.raw.join(crate::synth::TRUTH));
-        let lab = crate::synth::generate(&crate::synth::load_truth(&truth_path)?, &config)?;
-        if *inventory {
-            return write!(out, "{}", crate::synth::inventory(&lab)).map_err(io);
+        Command::Synth {
+            truth,
+            check,
+            overwrite,
+            inventory,
+        } => {
+            let truth = truth
+                .clone()
+                .unwrap_or_else(|| cli.raw.join(crate::synth::TRUTH));
+            let how = SynthOptions {
+                check: *check,
+                overwrite: *overwrite,
+                inventory: *inventory,
+            };
+            synth(cli, &truth, how, out)
         }
-        let outcomes = crate::synth::apply(&lab, &cli.raw, *check, *overwrite)?;
-        write!(out, "{}", crate::synth::report(&lab, &outcomes)).map_err(io)?;
-        let differing: Vec<&str> = outcomes
-            .iter()
-            .filter(|(_, o)| *o == crate::synth::FileOutcome::Differs)
-            .map(|(n, _)| n.as_str())
-            .collect();
-        if !differing.is_empty() {
-            return Err(Error::Input {
-                path: cli.raw.clone(),
-                message: format!(
-                    "{} of {} files differ from what the virtual lab generates: {}",
-                    differing.len(),
-                    outcomes.len(),
-                    differing.join(", ")
-                ),
-            });
-        }
-        return Ok(());
-    }
-    let engine = Engine::new(STAGES, &config, &cli.raw, &cli.results)?;
-    match &cli.command {
         Command::Run {
             stages,
             force,
             downstream,
             strict,
         } => {
-            let _lock = engine.store().lock(|dir| {
-                eprintln!(
-                    "another pipeline run is using {}; waiting for it to finish",
-                    dir.display()
-                )
-            })?;
-            let started = Instant::now();
-            // Live progress on a terminal's stderr as stages finish; the
-            // summary on `out` afterwards, in stage order, for logs and tools.
-            let observe = |r: &StageReport| {
-                crate::progress::announce(&describe(r));
-                for w in &r.warnings {
-                    crate::progress::warn(&format!("warning: stage `{}`: {w}", r.stage));
-                }
-            };
             let opts = RunOptions {
                 targets: stages.clone(),
                 force: *force,
                 downstream: *downstream,
             };
-            let reports = engine.run(&opts, &observe)?;
-            // At a terminal the stage lines have just been shown live.
-            let shown =
-                crate::progress::live() && std::io::IsTerminal::is_terminal(&std::io::stdout());
-            if !shown {
-                for r in &reports {
-                    writeln!(out, "{}", describe(r)).map_err(io)?;
-                }
-            }
-            let computed = reports
+            with_engine(cli, |e| run_stages(e, &opts, *strict, out))
+        }
+        Command::Status { json, verify } => with_engine(cli, |e| status(e, *json, *verify, out)),
+        Command::Clean => with_engine(cli, |e| clean(e, out)),
+    }
+}
+
+/// Runs `command` on the engine over the CLI's config, raw data and
+/// results.
+fn with_engine(cli: &Cli, command: impl FnOnce(&Engine) -> Result<()>) -> Result<()> {
+    let config = LoadedConfig::load(&cli.config)?;
+    command(&Engine::new(STAGES, &config, &cli.raw, &cli.results)?)
+}
+
+/// What `pipeline synth` was asked to do with the virtual lab's files.
+struct SynthOptions {
+    check: bool,
+    overwrite: bool,
+    inventory: bool,
+}
+
+/// `pipeline synth`: the virtual lab's files from `truth`, written (or
+/// checked, or listed); an error names the files that differ.
+fn synth(cli: &Cli, truth: &std::path::Path, how: SynthOptions, out: &mut dyn Write) -> Result<()> {
+    let config = LoadedConfig::load(&cli.config)?;
+    let lab = crate::synth::generate(&crate::synth::load_truth(truth)?, &config)?;
+    if how.inventory {
+        return write!(out, "{}", crate::synth::inventory(&lab)).map_err(io);
+    }
+    let outcomes = crate::synth::apply(&lab, &cli.raw, how.check, how.overwrite)?;
+    write!(out, "{}", crate::synth::report(&lab, &outcomes)).map_err(io)?;
+    let differing: Vec<&str> = outcomes
+        .iter()
+        .filter(|(_, o)| *o == crate::synth::FileOutcome::Differs)
+        .map(|(n, _)| n.as_str())
+        .collect();
+    if differing.is_empty() {
+        return Ok(());
+    }
+    Err(Error::Input {
+        path: cli.raw.clone(),
+        message: format!(
+            "{} of {} files differ from what the virtual lab generates: {}",
+            differing.len(),
+            outcomes.len(),
+            differing.join(", ")
+        ),
+    })
+}
+
+/// `pipeline run`: the stages under the results lock, live progress and
+/// warnings on stderr, the summary on `out`; with `strict`, warnings fail.
+fn run_stages(engine: &Engine, opts: &RunOptions, strict: bool, out: &mut dyn Write) -> Result<()> {
+    let _lock = engine.store().lock(|dir| {
+        eprintln!(
+            "another pipeline run is using {}; waiting for it to finish",
+            dir.display()
+        )
+    })?;
+    let started = Instant::now();
+    // Live progress on a terminal's stderr as stages finish; the
+    // summary on `out` afterwards, in stage order, for logs and tools.
+    let observe = |r: &StageReport| {
+        crate::progress::announce(&describe(r));
+        for w in &r.warnings {
+            crate::progress::warn(&format!("warning: stage `{}`: {w}", r.stage));
+        }
+    };
+    let reports = engine.run(opts, &observe)?;
+    // At a terminal the stage lines have just been shown live.
+    let shown = crate::progress::live() && std::io::IsTerminal::is_terminal(&std::io::stdout());
+    if !shown {
+        for r in &reports {
+            writeln!(out, "{}", describe(r)).map_err(io)?;
+        }
+    }
+    let computed = reports
+        .iter()
+        .filter(|r| matches!(r.outcome, Outcome::Computed { .. }))
+        .count();
+    writeln!(
+        out,
+        "{computed} computed, {} fresh in {}",
+        reports.len() - computed,
+        crate::progress::format_seconds(started.elapsed().as_secs_f64())
+    )
+    .map_err(io)?;
+    let warnings: Vec<String> = reports
+        .iter()
+        .flat_map(|r| {
+            r.warnings
                 .iter()
-                .filter(|r| matches!(r.outcome, Outcome::Computed { .. }))
-                .count();
-            writeln!(
-                out,
-                "{computed} computed, {} fresh in {}",
-                reports.len() - computed,
-                crate::progress::format_seconds(started.elapsed().as_secs_f64())
-            )
-            .map_err(io)?;
-            let warnings: Vec<String> = reports
-                .iter()
-                .flat_map(|r| {
-                    r.warnings
-                        .iter()
-                        .map(move |w| format!("`{}`: {w}", r.stage))
-                })
-                .collect();
-            if *strict && !warnings.is_empty() {
-                return Err(Error::Strict(warnings));
-            }
-        }
-        Command::Status { json, verify } => {
-            let mut status = engine.status(*verify);
-            if let Some(problem) = engine.summary_problem() {
-                status.push(crate::engine::StageStatus {
-                    stage: "summary.json",
-                    fresh: false,
-                    reasons: vec![format!(
-                        "results/summary.json {problem}; `pipeline run` rewrites it"
-                    )],
-                });
-            }
-            if *json {
-                writeln!(out, "{}", to_json(&status)).map_err(io)?;
-            } else {
-                for s in status {
-                    if s.fresh {
-                        writeln!(out, "{:<12} fresh", s.stage).map_err(io)?;
-                    } else {
-                        writeln!(out, "{:<12} stale: {}", s.stage, s.reasons.join("; "))
-                            .map_err(io)?;
-                    }
-                }
-            }
-        }
-        Command::Clean => {
-            let _lock = engine.store().lock(|dir| {
-                eprintln!("another pipeline run is using {}; waiting", dir.display())
-            })?;
-            let (files, bytes) = engine.clean()?;
-            writeln!(
-                out,
-                "removed {files} files no stage refers to ({bytes} bytes)"
-            )
-            .map_err(io)?;
-        }
-        Command::List { .. }
-        | Command::Bench
-        | Command::Verify { .. }
-        | Command::Synth { .. }
-        | Command::Dag { .. }
-        | Command::Inspect { .. }
-        | Command::Convert { .. } => unreachable!("handled above"),
+                .map(move |w| format!("`{}`: {w}", r.stage))
+        })
+        .collect();
+    if strict && !warnings.is_empty() {
+        return Err(Error::Strict(warnings));
     }
     Ok(())
+}
+
+/// `pipeline status`: each stage fresh or stale with its reasons, and
+/// `results/summary.json` when it disagrees with the cache.
+fn status(engine: &Engine, json: bool, verify: bool, out: &mut dyn Write) -> Result<()> {
+    let mut status = engine.status(verify);
+    if let Some(problem) = engine.summary_problem() {
+        status.push(crate::engine::StageStatus {
+            stage: "summary.json",
+            fresh: false,
+            reasons: vec![format!(
+                "results/summary.json {problem}; `pipeline run` rewrites it"
+            )],
+        });
+    }
+    if json {
+        return writeln!(out, "{}", to_json(&status)).map_err(io);
+    }
+    for s in status {
+        if s.fresh {
+            writeln!(out, "{:<12} fresh", s.stage).map_err(io)?;
+        } else {
+            writeln!(out, "{:<12} stale: {}", s.stage, s.reasons.join("; ")).map_err(io)?;
+        }
+    }
+    Ok(())
+}
+
+/// `pipeline clean`: the cache's unreferenced files, under the lock.
+fn clean(engine: &Engine, out: &mut dyn Write) -> Result<()> {
+    let _lock = engine
+        .store()
+        .lock(|dir| eprintln!("another pipeline run is using {}; waiting", dir.display()))?;
+    let (files, bytes) = engine.clean()?;
+    writeln!(
+        out,
+        "removed {files} files no stage refers to ({bytes} bytes)"
+    )
+    .map_err(io)
 }
 
 fn to_json<T: serde::Serialize>(v: &T) -> String {
