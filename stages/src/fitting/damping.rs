@@ -643,7 +643,9 @@ fn prepare(r: &FrequencyResponse, cfg: &DampingConfig) -> Result<Trace> {
     })
 }
 
-/// The fit's problem for argmin: cost ½Σr² over the chosen bins.
+/// The fit's problem for argmin: cost ½Σr² over the chosen bins. A few
+/// references: each round of the solver takes its own copy.
+#[derive(Clone, Copy)]
 struct Problem<'a> {
     plant: &'a ModalLoop,
     chain: &'a SensorChain,
@@ -934,32 +936,7 @@ pub fn fit(
 ) -> Result<DampingFit> {
     cfg.validate()?;
     chain.validate("sensor_chain")?;
-    let chosen: Vec<&FrequencyResponse> = if cfg.measurements.is_empty() {
-        responses
-            .iter()
-            .filter(|r| r.role == crate::formats::response::Role::OpenLoop)
-            .collect()
-    } else {
-        cfg.measurements
-            .iter()
-            .map(|f| {
-                responses.iter().find(|r| &r.file == f).ok_or_else(|| {
-                    Error::invalid(
-                        "damping.measurements",
-                        format!("{f:?}"),
-                        "files listed as [[response]] entries in the config",
-                    )
-                })
-            })
-            .collect::<Result<_>>()?
-    };
-    if chosen.is_empty() {
-        return Err(Error::invalid(
-            "damping.measurements",
-            "no open-loop measurement",
-            "at least one [[response]] with role = \"open_loop\" to fit",
-        ));
-    }
+    let chosen = chosen_measurements(responses, cfg)?;
     if plant.modes.is_empty() {
         return Err(Error::numerical(
             "damping fit",
@@ -987,50 +964,114 @@ pub fn fit(
         like: &initial,
     };
     let m: usize = traces.iter().map(|t| t.bins.len()).sum();
-    let x0 = initial.to_log(layout);
-    let p_count = layout.len();
-    if m <= p_count {
+    if m <= layout.len() {
         return Err(Error::data(
             &traces[0].file,
             "the bins fitted",
             format!("{m} bins"),
             format!(
-                "more bins than the {p_count} parameters (widen damping.peak_neighbours or use objective = \"band\")"
+                "more bins than the {} parameters (widen damping.peak_neighbours or use objective = \"band\")",
+                layout.len()
             ),
         ));
     }
+    let minimum = minimise(problem, initial.to_log(layout), cfg.max_iterations)?;
+    let params = Params::from_log(&minimum.x, layout, &initial);
+    let (sigma, rms_db) = uncertainties(&problem, &minimum.x, &params, m)?;
+    let comparisons = trace_fits(plant, chain, &traces, &params);
+    let band: Vec<f64> = comparisons
+        .iter()
+        .flat_map(|c| c.model_db.iter().zip(&c.measured_db).map(|(m, d)| m - d))
+        .collect();
+    let rms_db_band = (band.iter().map(|v| v * v).sum::<f64>() / band.len() as f64).sqrt();
+    Ok(DampingFit {
+        peaks: fitted_peaks(plant, &traces, &params),
+        params,
+        sigma,
+        rms_db,
+        rms_db_band,
+        bins: m,
+        iterations: minimum.iterations,
+        converged: minimum.converged,
+        matching: Matching {
+            pinned: cfg.peak_modes.is_some(),
+            modes: assigned.modes.iter().map(|m| m.map(|i| i + 1)).collect(),
+            frequency_scale: assigned.scale,
+            spread: assigned.spread.exp_m1(),
+        },
+        mesh_check: None,
+        plant: plant.clone(),
+        files: traces.iter().map(|t| t.file.clone()).collect(),
+        comparisons,
+    })
+}
+
+/// The measurements `cfg` names (every open-loop one when it names none).
+fn chosen_measurements<'r>(
+    responses: &'r [FrequencyResponse],
+    cfg: &DampingConfig,
+) -> Result<Vec<&'r FrequencyResponse>> {
+    let chosen: Vec<&FrequencyResponse> = if cfg.measurements.is_empty() {
+        responses
+            .iter()
+            .filter(|r| r.role == crate::formats::response::Role::OpenLoop)
+            .collect()
+    } else {
+        cfg.measurements
+            .iter()
+            .map(|f| {
+                responses.iter().find(|r| &r.file == f).ok_or_else(|| {
+                    Error::invalid(
+                        "damping.measurements",
+                        format!("{f:?}"),
+                        "files listed as [[response]] entries in the config",
+                    )
+                })
+            })
+            .collect::<Result<_>>()?
+    };
+    if chosen.is_empty() {
+        return Err(Error::invalid(
+            "damping.measurements",
+            "no open-loop measurement",
+            "at least one [[response]] with role = \"open_loop\" to fit",
+        ));
+    }
+    Ok(chosen)
+}
+
+/// Where the solver stopped: the log parameters, its iterations, and
+/// whether the cost and the parameters had stopped changing.
+struct Minimum {
+    x: Vec<f64>,
+    iterations: u64,
+    converged: bool,
+}
+
+/// Trust-region Gauss–Newton from `x0`: the Hessian is JᵀJ and each step
+/// solves the model problem by Steihaug's truncated CG. The solver has no
+/// stopping test of its own, so it runs in rounds of a few iterations
+/// until the cost and the parameters stop changing, or `max_iterations`.
+fn minimise(problem: Problem<'_>, x0: Vec<f64>, max_iterations: u64) -> Result<Minimum> {
     let numerical =
         |e: argmin::core::Error| Error::numerical("damping fit (trust region)", e.to_string());
-    // Trust-region Gauss–Newton: the Hessian is JᵀJ and each step solves
-    // the model problem by Steihaug's truncated CG. The solver has no
-    // stopping test of its own, so it runs in rounds of a few iterations
-    // until the cost and the parameters stop changing.
     let mut x = x0;
     let mut cost = problem.cost(&x).map_err(numerical)?;
     let (mut iterations, mut converged) = (0u64, false);
-    for _round in 0..cfg.max_iterations.div_ceil(ROUND_ITERATIONS) {
-        if iterations >= cfg.max_iterations {
+    for _round in 0..max_iterations.div_ceil(ROUND_ITERATIONS) {
+        if iterations >= max_iterations {
             break;
         }
         let solver = TrustRegion::new(Steihaug::new().with_max_iters(20))
             .with_radius(0.5)
             .map_err(numerical)?;
-        let result = Executor::new(
-            Problem {
-                plant,
-                chain,
-                traces: &traces,
-                layout,
-                like: &initial,
-            },
-            solver,
-        )
-        .configure(|state| {
-            let left = cfg.max_iterations - iterations;
-            state.param(x.clone()).max_iters(left.min(ROUND_ITERATIONS))
-        })
-        .run()
-        .map_err(numerical)?;
+        let result = Executor::new(problem, solver)
+            .configure(|state| {
+                let left = max_iterations - iterations;
+                state.param(x.clone()).max_iters(left.min(ROUND_ITERATIONS))
+            })
+            .run()
+            .map_err(numerical)?;
         let state = result.state();
         iterations += state.get_iter();
         let next = state.get_best_param().cloned().unwrap_or_else(|| x.clone());
@@ -1056,9 +1097,26 @@ pub fn fit(
             break;
         }
     }
-    let best = x;
-    let params = Params::from_log(&best, layout, &initial);
-    let (r, j) = problem.residuals(&best, true);
+    Ok(Minimum {
+        x,
+        iterations,
+        converged,
+    })
+}
+
+/// The standard deviations of the fitted quantities at the optimum `best`
+/// (`params` its physical values) from the covariance of the log
+/// parameters, s²(JᵀJ)⁻¹ with s² = SSR/(m − p), and the RMS error in dB
+/// over the `m` fitted bins.
+fn uncertainties(
+    problem: &Problem<'_>,
+    best: &[f64],
+    params: &Params,
+    m: usize,
+) -> Result<(Params, f64)> {
+    let layout = problem.layout;
+    let p_count = layout.len();
+    let (r, j) = problem.residuals(best, true);
     if r.iter().any(|v| !v.is_finite()) {
         return Err(Error::numerical(
             "damping fit",
@@ -1067,7 +1125,6 @@ pub fn fit(
     }
     let ssr: f64 = r.iter().map(|v| v * v).sum();
     let rms_db = (ssr / m as f64).sqrt();
-    // Covariance of the log parameters: s²(JᵀJ)⁻¹, s² = SSR/(m − p).
     let s2 = ssr / (m - p_count) as f64;
     let jtj = faer::Mat::<f64>::from_fn(p_count, p_count, |a, b| {
         j.iter().map(|row| row[a] * row[b]).sum()
@@ -1083,7 +1140,7 @@ pub fn fit(
     let sd = |i: usize| (s2 * cov[(i, i)]).max(0.0).sqrt();
     // κ: ln κ itself, or the mean of the ln νⱼ (variance 1ᵀC1/m²).
     let stiffness = layout.stiffness();
-    let sd_kappa = match cfg.frequencies {
+    let sd_kappa = match layout.frequencies {
         Frequencies::Scale => sd(stiffness.start),
         Frequencies::PerMode if !stiffness.is_empty() => {
             let total: f64 = stiffness
@@ -1111,8 +1168,18 @@ pub fn fit(
             _ => 0.0,
         },
     };
-    // Every bin of the band, for the baseline a reader compares with.
-    let comparisons: Vec<TraceFit> = traces
+    Ok((sigma, rms_db))
+}
+
+/// The fitted model beside each measurement over every bin of its band,
+/// for the baseline a reader compares with.
+fn trace_fits(
+    plant: &ModalLoop,
+    chain: &SensorChain,
+    traces: &[Trace],
+    params: &Params,
+) -> Vec<TraceFit> {
+    traces
         .iter()
         .map(|t| {
             let mut fitted = vec![false; t.db.len()];
@@ -1120,7 +1187,7 @@ pub fn fit(
             let h: Vec<c64> = t
                 .freq_hz
                 .iter()
-                .map(|&f| response(plant, chain, &params, f, t.decay))
+                .map(|&f| response(plant, chain, params, f, t.decay))
                 .collect();
             TraceFit {
                 file: t.file.clone(),
@@ -1132,18 +1199,19 @@ pub fn fit(
                 fitted,
             }
         })
-        .collect();
-    let band: Vec<f64> = comparisons
-        .iter()
-        .flat_map(|c| c.model_db.iter().zip(&c.measured_db).map(|(m, d)| m - d))
-        .collect();
-    let rms_db_band = (band.iter().map(|v| v * v).sum::<f64>() / band.len() as f64).sqrt();
+        .collect()
+}
+
+/// Each measured peak with the fitted mode nearest it (within reach), its
+/// half-power damping ratio (the exponential window's share removed) and
+/// the fitted Rayleigh ratio of that mode.
+fn fitted_peaks(plant: &ModalLoop, traces: &[Trace], params: &Params) -> Vec<Peak> {
     let rayleigh = |w: f64| params.alpha1_per_s / (2.0 * w) + params.alpha2_s * w / 2.0;
+    let fitted = |i: usize| plant.modes[i].omega * params.factor(i).sqrt();
     let mut peaks = Vec::new();
-    for t in &traces {
+    for t in traces {
         for &k in &t.peaks {
             let w = 2.0 * PI * t.freq_hz[k];
-            let fitted = |i: usize| plant.modes[i].omega * params.factor(i).sqrt();
             let d = |i: usize| (fitted(i) / w).ln().abs();
             let mode = (0..plant.modes.len())
                 .min_by(|&a, &b| d(a).total_cmp(&d(b)))
@@ -1158,26 +1226,7 @@ pub fn fit(
             });
         }
     }
-    Ok(DampingFit {
-        params,
-        sigma,
-        rms_db,
-        rms_db_band,
-        bins: m,
-        iterations,
-        converged,
-        peaks,
-        matching: Matching {
-            pinned: cfg.peak_modes.is_some(),
-            modes: assigned.modes.iter().map(|m| m.map(|i| i + 1)).collect(),
-            frequency_scale: assigned.scale,
-            spread: assigned.spread.exp_m1(),
-        },
-        mesh_check: None,
-        plant: plant.clone(),
-        files: traces.iter().map(|t| t.file.clone()).collect(),
-        comparisons,
-    })
+    peaks
 }
 
 /// The fitted model beside each measurement it was fitted to:
