@@ -291,6 +291,36 @@ fn to_si(f: &mut Function, factors: [f64; 3]) {
     f.si_factors = Some(factors);
 }
 
+/// A dataset 58's header, records 1–11: what its values are and how they
+/// are laid out.
+struct Header {
+    ids: Vec<String>,
+    function_type: i64,
+    response: (String, i32, i32),
+    reference: (String, i32, i32),
+    ordinate_type: i64,
+    /// Complex ordinates (types 5, 6), else real (2, 4).
+    complex: bool,
+    /// Double precision (types 4, 6).
+    double: bool,
+    /// Even abscissa spacing: `x_min + k dx`; else each point carries its x.
+    even: bool,
+    x_min: f64,
+    dx: f64,
+    points: usize,
+    /// Abscissa, ordinate numerator, ordinate denominator, z axis.
+    axes: [AxisInfo; 4],
+}
+
+impl Header {
+    /// Values a point takes in the data block.
+    fn per_point(&self) -> usize {
+        usize::from(self.complex) + 1 + usize::from(!self.even)
+    }
+}
+
+/// One dataset 58 or 58b from its first header record on (`start` the
+/// line of its `58` marker, `kind` the marker's further fields).
 fn function(
     ctx: &Ctx,
     lines: &mut Lines,
@@ -298,6 +328,52 @@ fn function(
     binary: bool,
     kind: Vec<&str>,
 ) -> Result<Function> {
+    let h = function_header(ctx, lines, start)?;
+    let count = h.points * h.per_point();
+    let values = if binary {
+        binary_values(ctx, lines, start, &kind, count, &h)?
+    } else {
+        ascii_values(ctx, lines, start, count, h.points)?
+    };
+    // The values are read by now: size by them, not by the header.
+    let read = values.len() / h.per_point();
+    let (mut x, mut re) = (Vec::with_capacity(read), Vec::with_capacity(read));
+    let mut im = h.complex.then(|| Vec::with_capacity(read));
+    for (k, p) in values.chunks_exact(h.per_point()).enumerate() {
+        let (xv, rest) = if h.even {
+            (h.x_min + k as f64 * h.dx, p)
+        } else {
+            (p[0], &p[1..])
+        };
+        x.push(xv);
+        re.push(rest[0]);
+        if let Some(im) = im.as_mut() {
+            im.push(rest[1]);
+        }
+    }
+    let [abscissa, numerator, denominator, _z] = h.axes;
+    Ok(Function {
+        ids: h.ids,
+        function_type: h.function_type as i32,
+        response: h.response,
+        reference: h.reference,
+        ordinate_type: h.ordinate_type as i32,
+        even: h.even,
+        abscissa,
+        numerator,
+        denominator,
+        x,
+        re,
+        im,
+        binary,
+        line: start,
+        si_factors: None,
+    })
+}
+
+/// Records 1–11: five ID lines, the function identification, the data
+/// characteristics, and the four axes.
+fn function_header(ctx: &Ctx, lines: &mut Lines, start: usize) -> Result<Header> {
     let mut ids = Vec::new();
     for i in 0..5 {
         let (_, l) = header_line(ctx, lines, start, &format!("ID line {}", i + 1))?;
@@ -335,7 +411,6 @@ fn function(
             ));
         }
     };
-    let double = matches!(ordinate_type, 4 | 6);
     let even = match spacing {
         1 => true,
         0 => false,
@@ -367,157 +442,147 @@ fn function(
         let (n, l) = header_line(ctx, lines, start, &format!("{what} characteristics"))?;
         axes.push(ctx.axis(n, l)?);
     }
-    let per_point = usize::from(complex) + 1 + usize::from(!even);
-    let count = points * per_point;
-    let values: Vec<f64> = if binary {
-        // `58b byteorder fpformat nlines nbytes 0 0 0 0`
-        let header = |i: usize| kind.get(i).and_then(|t| t.parse::<i64>().ok());
-        let (order, format, nbytes) = (header(0), header(1), header(3));
-        let little = match order {
-            Some(1) => true,
-            Some(2) => false,
-            o => {
-                return Err(ctx.err(
-                    start,
-                    format!("byte order {o:?}"),
-                    "1 (little-endian) or 2 (big-endian)",
-                ));
-            }
-        };
-        if format != Some(2) {
-            return Err(ctx.err(
-                start,
-                format!("floating-point format {format:?}"),
-                "2 (IEEE 754)",
-            ));
-        }
-        let width = if double { 8 } else { 4 };
-        let nbytes = nbytes.and_then(|b| usize::try_from(b).ok()).unwrap_or(0);
-        if nbytes != count * width {
-            return Err(ctx.err(
-                start,
-                format!("{nbytes} data bytes"),
-                format!("{} for {points} points", count * width),
-            ));
-        }
-        let end = lines
-            .pos
-            .checked_add(nbytes)
-            .filter(|&e| e <= lines.data.len());
-        let Some(end) = end else {
-            return Err(ctx.err(
-                start,
-                format!("{} bytes left in the file", lines.data.len() - lines.pos),
-                format!("{nbytes} bytes of binary data"),
-            ));
-        };
-        let raw = &lines.data[lines.pos..end];
-        lines.pos = end;
-        raw.chunks_exact(width)
-            .map(|c| {
-                let v = match (width, little) {
-                    (8, true) => f64::from_le_bytes(c.try_into().expect("8 bytes")),
-                    (8, false) => f64::from_be_bytes(c.try_into().expect("8 bytes")),
-                    (_, true) => f64::from(f32::from_le_bytes(c.try_into().expect("4 bytes"))),
-                    (_, false) => f64::from(f32::from_be_bytes(c.try_into().expect("4 bytes"))),
-                };
-                if v.is_finite() {
-                    Ok(v)
-                } else {
-                    Err(ctx.err(start, v.to_string(), "finite binary data"))
-                }
-            })
-            .collect::<Result<_>>()?
-    } else {
-        // An ASCII value takes at least two bytes (a digit and a space or
-        // line end): reserve no more than the rest of the file can hold,
-        // whatever the header claims.
-        let mut values = Vec::with_capacity(count.min((lines.data.len() - lines.pos) / 2));
-        loop {
-            let Some((n, l)) = lines.next_line() else {
-                return Err(ctx.err(
-                    start,
-                    format!(
-                        "the end of the file after {} of {count} values",
-                        values.len()
-                    ),
-                    "the dataset's closing `-1`",
-                ));
-            };
-            if is_delimiter(l) {
-                break;
-            }
-            for t in header_text(l).split_whitespace() {
-                values.push(ctx.number(n, t)?);
-            }
-            if values.len() > count {
-                return Err(ctx.err(
-                    n,
-                    format!("more than {count} values"),
-                    format!("{points} points"),
-                ));
-            }
-        }
-        if values.len() != count {
-            return Err(ctx.err(
-                lines.line,
-                format!("{} values", values.len()),
-                format!("{count} for {points} points"),
-            ));
-        }
-        values
-    };
-    if binary {
-        // The binary block is followed by the closing `-1`.
-        match lines.next_line() {
-            Some((_, l)) if is_delimiter(l) => {}
-            Some((n, l)) => {
-                return Err(ctx.err(
-                    n,
-                    format!("{:?}", header_text(l).trim()),
-                    "`-1` after the binary data",
-                ));
-            }
-            None => {
-                return Err(ctx.err(start, "the end of the file", "`-1` after the binary data"));
-            }
-        }
-    }
-    // The values are read by now: size by them, not by the header.
-    let read = values.len() / per_point;
-    let (mut x, mut re) = (Vec::with_capacity(read), Vec::with_capacity(read));
-    let mut im = complex.then(|| Vec::with_capacity(read));
-    for (k, p) in values.chunks_exact(per_point).enumerate() {
-        let (xv, rest) = if even {
-            (x_min + k as f64 * dx, p)
-        } else {
-            (p[0], &p[1..])
-        };
-        x.push(xv);
-        re.push(rest[0]);
-        if let Some(im) = im.as_mut() {
-            im.push(rest[1]);
-        }
-    }
-    let [abscissa, numerator, denominator, _z] =
-        <[AxisInfo; 4]>::try_from(axes).expect("four axes");
-    Ok(Function {
+    Ok(Header {
         ids,
-        function_type: function_type as i32,
+        function_type,
         response,
         reference,
-        ordinate_type: ordinate_type as i32,
+        ordinate_type,
+        complex,
+        double: matches!(ordinate_type, 4 | 6),
         even,
-        abscissa,
-        numerator,
-        denominator,
-        x,
-        re,
-        im,
-        binary,
-        line: start,
-        si_factors: None,
+        x_min,
+        dx,
+        points,
+        axes: <[AxisInfo; 4]>::try_from(axes).expect("four axes"),
     })
+}
+
+/// A 58b dataset's binary block, as its marker line describes it
+/// (`58b byteorder fpformat nlines nbytes 0 0 0 0`), and the closing `-1`
+/// after it: exactly `count` finite values.
+fn binary_values(
+    ctx: &Ctx,
+    lines: &mut Lines,
+    start: usize,
+    kind: &[&str],
+    count: usize,
+    h: &Header,
+) -> Result<Vec<f64>> {
+    let field = |i: usize| kind.get(i).and_then(|t| t.parse::<i64>().ok());
+    let (order, format, nbytes) = (field(0), field(1), field(3));
+    let little = match order {
+        Some(1) => true,
+        Some(2) => false,
+        o => {
+            return Err(ctx.err(
+                start,
+                format!("byte order {o:?}"),
+                "1 (little-endian) or 2 (big-endian)",
+            ));
+        }
+    };
+    if format != Some(2) {
+        return Err(ctx.err(
+            start,
+            format!("floating-point format {format:?}"),
+            "2 (IEEE 754)",
+        ));
+    }
+    let width = if h.double { 8 } else { 4 };
+    let nbytes = nbytes.and_then(|b| usize::try_from(b).ok()).unwrap_or(0);
+    if nbytes != count * width {
+        return Err(ctx.err(
+            start,
+            format!("{nbytes} data bytes"),
+            format!("{} for {} points", count * width, h.points),
+        ));
+    }
+    let end = lines
+        .pos
+        .checked_add(nbytes)
+        .filter(|&e| e <= lines.data.len());
+    let Some(end) = end else {
+        return Err(ctx.err(
+            start,
+            format!("{} bytes left in the file", lines.data.len() - lines.pos),
+            format!("{nbytes} bytes of binary data"),
+        ));
+    };
+    let raw = &lines.data[lines.pos..end];
+    lines.pos = end;
+    let values = raw
+        .chunks_exact(width)
+        .map(|c| {
+            let v = match (width, little) {
+                (8, true) => f64::from_le_bytes(c.try_into().expect("8 bytes")),
+                (8, false) => f64::from_be_bytes(c.try_into().expect("8 bytes")),
+                (_, true) => f64::from(f32::from_le_bytes(c.try_into().expect("4 bytes"))),
+                (_, false) => f64::from(f32::from_be_bytes(c.try_into().expect("4 bytes"))),
+            };
+            if v.is_finite() {
+                Ok(v)
+            } else {
+                Err(ctx.err(start, v.to_string(), "finite binary data"))
+            }
+        })
+        .collect::<Result<_>>()?;
+    match lines.next_line() {
+        Some((_, l)) if is_delimiter(l) => Ok(values),
+        Some((n, l)) => Err(ctx.err(
+            n,
+            format!("{:?}", header_text(l).trim()),
+            "`-1` after the binary data",
+        )),
+        None => Err(ctx.err(start, "the end of the file", "`-1` after the binary data")),
+    }
+}
+
+/// A 58 dataset's ASCII values up to its closing `-1`: exactly `count`.
+fn ascii_values(
+    ctx: &Ctx,
+    lines: &mut Lines,
+    start: usize,
+    count: usize,
+    points: usize,
+) -> Result<Vec<f64>> {
+    // An ASCII value takes at least two bytes (a digit and a space or
+    // line end): reserve no more than the rest of the file can hold,
+    // whatever the header claims.
+    let mut values = Vec::with_capacity(count.min((lines.data.len() - lines.pos) / 2));
+    loop {
+        let Some((n, l)) = lines.next_line() else {
+            return Err(ctx.err(
+                start,
+                format!(
+                    "the end of the file after {} of {count} values",
+                    values.len()
+                ),
+                "the dataset's closing `-1`",
+            ));
+        };
+        if is_delimiter(l) {
+            break;
+        }
+        for t in header_text(l).split_whitespace() {
+            values.push(ctx.number(n, t)?);
+        }
+        if values.len() > count {
+            return Err(ctx.err(
+                n,
+                format!("more than {count} values"),
+                format!("{points} points"),
+            ));
+        }
+    }
+    if values.len() != count {
+        return Err(ctx.err(
+            lines.line,
+            format!("{} values", values.len()),
+            format!("{count} for {points} points"),
+        ));
+    }
+    Ok(values)
 }
 
 /// `v` in Fortran's `Ew.d` style (`-1.234560000000E+03`), right-aligned
