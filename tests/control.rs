@@ -44,7 +44,7 @@ fn designs_sit_under_their_bounds_and_the_exported_model_reproduces_them() {
         let (gamma, gain, bound, norm) = (r[0], r[1], r[2], r[3]);
         assert!(gain >= 0.0 && norm <= bound * (1.0 + 1e-9), "{r:?}");
         if gain > 0.0 {
-            assert!((bound / gamma - 1.0).abs() < 1e-9, "{r:?}");
+            stages::assert_close!(bound, gamma, rel = 1e-9, "{r:?}");
         }
     }
     // The paper's γ = 0.1: the true norm just under the bound (0.099105
@@ -62,7 +62,7 @@ fn designs_sit_under_their_bounds_and_the_exported_model_reproduces_them() {
             .enumerate()
         {
             let v = entry[key].as_f64().unwrap();
-            assert!((v - row[k]).abs() <= 1e-12 * v.abs().max(1.0), "{key}");
+            stages::assert_close!(v, row[k], abs = 1e-12 * v.abs().max(1.0), "{key}");
         }
     }
 
@@ -80,9 +80,9 @@ fn designs_sit_under_their_bounds_and_the_exported_model_reproduces_them() {
     let gains: serde_json::Value =
         serde_json::from_str(&p.read("results/gains/gains.json")).unwrap();
     let bound = gains["open_loop"]["bound"].as_f64().unwrap();
-    assert!((gamma0 / bound - 1.0).abs() < 1e-12, "{gamma0} vs {bound}");
+    stages::assert_close!(gamma0, bound, rel = 1e-12, "{gamma0} vs {bound}");
     let listed = summary["model"]["open_loop_bound"].as_f64().unwrap();
-    assert!((listed / bound - 1.0).abs() < 1e-12, "{listed} vs {bound}");
+    stages::assert_close!(listed, bound, rel = 1e-12, "{listed} vs {bound}");
     assert_eq!(summary["schema"], 1);
     let mat = std::fs::read(p.path("results/model/model.mat")).unwrap();
     assert!(mat.starts_with(b"MATLAB 5.0 MAT-file"));
@@ -129,7 +129,11 @@ fn a_second_pair_gives_a_two_by_two_gain() {
         assert_eq!(g.len(), 2, "{d}");
         assert_eq!(g[0].as_array().unwrap().len(), 2);
         // Symmetric, and the closed loop meets its bound.
-        assert!((g[0][1].as_f64().unwrap() - g[1][0].as_f64().unwrap()).abs() < 1e-12);
+        stages::assert_close!(
+            g[0][1].as_f64().unwrap(),
+            g[1][0].as_f64().unwrap(),
+            abs = 1e-12
+        );
         assert!(d["true_norm"].as_f64().unwrap() <= d["bound"].as_f64().unwrap() * (1.0 + 1e-9));
     }
     let (_, pairs, _) = npy(&std::fs::read(p.path("results/model/B0.npy")).unwrap());
@@ -156,7 +160,7 @@ fn bench_prints_tables_ii_and_iii_with_agreeing_norms() {
         value("true norm, fast"),
         value("analytical bound"),
     );
-    assert!((fast / reference - 1.0).abs() < 1e-6, "{out}");
+    stages::assert_close!(fast, reference, rel = 1e-6, "{out}");
     assert!(fast < bound, "{out}");
     // The rows under the `elements` header that follows `title`.
     let rows = |title: &str| -> Vec<Vec<f64>> {
@@ -240,7 +244,7 @@ fn the_dynamic_controller_beats_the_static_gain_on_the_full_model() {
         .iter()
         .zip([static_norm, dynamic_norm, f(&["optimal", "true_norm"])])
     {
-        assert!((t - 20.0 * n.log10()).abs() < 1e-6, "{t} dB against {n}");
+        stages::assert_close!(t, 20.0 * n.log10(), abs = 1e-6, "{t} dB against {n}");
     }
     let mat = std::fs::read(p.path("results/dynamic/controller.mat")).unwrap();
     assert!(mat.starts_with(b"MATLAB 5.0 MAT-file"));

@@ -401,7 +401,7 @@ fn raw_files_are_judged_by_their_bytes() {
     );
     let summary = entry(&p.read("results/hammer/records.json"), "hammer/tip.csv");
     assert_eq!(summary["samples"], 200);
-    assert!((summary["peak_force_n"].as_f64().unwrap() - 150.0).abs() < 1e-6);
+    stages::assert_close!(summary["peak_force_n"].as_f64().unwrap(), 150.0, abs = 1e-6);
     // The beam's length is part of the hammer stage's params; its mesh is not.
     p.edit_config("elements = 20", "elements = 22");
     assert_eq!(
@@ -427,7 +427,11 @@ fn mcap_recordings_written_by_the_pipeline_read_back_as_hammer_records() {
     for key in ["samples", "peak_force_n", "responses"] {
         assert_eq!(a[key], b[key], "{key}");
     }
-    assert!((a["interval_s"].as_f64().unwrap() - b["interval_s"].as_f64().unwrap()).abs() < 1e-12);
+    stages::assert_close!(
+        a["interval_s"].as_f64().unwrap(),
+        b["interval_s"].as_f64().unwrap(),
+        abs = 1e-12
+    );
 }
 
 #[test]

@@ -27,13 +27,12 @@ fn run_modal_writes_table_i_and_the_mode_shape_figure() {
     for (i, row) in rows.iter().enumerate() {
         assert_eq!(row[0], (i + 1) as f64);
         let tol = if i < 20 { 3e-3 } else { 1.5e-2 };
-        assert!(
-            (row[1] / TABLE_I[i] - 1.0).abs() < tol,
-            "mode {}: {}",
-            i + 1,
-            row[1]
+        stages::assert_close!(row[1], TABLE_I[i], rel = tol, "mode {}: {}", i + 1, row[1]);
+        stages::assert_close!(
+            row[2],
+            row[1] / (2.0 * std::f64::consts::PI),
+            abs = 1e-9 * row[2]
         );
-        assert!((row[2] - row[1] / (2.0 * std::f64::consts::PI)).abs() < 1e-9 * row[2]);
     }
     // Mode 1 against Euler–Bernoulli theory, both columns.
     assert!((rows[0][1] - 72.5478).abs() < 1e-3 && (rows[0][3] - 72.5478).abs() < 1e-3);

@@ -88,7 +88,7 @@ fn the_default_inventory_describes_every_shipped_file_as_the_lab_made_it() {
             // design on another machine).
             let gain = |v: &toml::Value| v.get("gain").and_then(toml::Value::as_float);
             match (gain(a), gain(b)) {
-                (Some(x), Some(y)) => assert!((x - y).abs() <= 1e-12 * y, "{x} vs {y}"),
+                (Some(x), Some(y)) => stages::assert_close!(x, y, abs = 1e-12 * y, "{x} vs {y}"),
                 (x, y) => assert_eq!(x, y),
             }
             let file = a["file"].as_str().unwrap().to_owned();
@@ -169,12 +169,16 @@ fn the_damping_fit_recovers_the_virtual_labs_rayleigh_coefficients() {
     ] {
         let (got, sd) = (fit[key].as_f64().unwrap(), fit[sigma].as_f64().unwrap());
         let want = truth["damping"][truth_key].as_float().unwrap();
-        assert!(
-            (got / want - 1.0).abs() < 0.05,
+        stages::assert_close!(
+            got,
+            want,
+            rel = 0.05,
             "{key}: {got} against the truth's {want}"
         );
-        assert!(
-            (got - want).abs() < 3.0 * sd,
+        stages::assert_close!(
+            got,
+            want,
+            abs = 3.0 * sd,
             "{key}: {got} ± {sd} against {want}"
         );
     }
@@ -190,10 +194,7 @@ fn the_damping_fit_recovers_the_virtual_labs_rayleigh_coefficients() {
         "{mesh}"
     );
     let a2 = fit["alpha2_s"].as_f64().unwrap();
-    assert!(
-        (mesh["alpha2_s"].as_f64().unwrap() / a2 - 1.0).abs() < 0.1,
-        "{mesh}"
-    );
+    stages::assert_close!(mesh["alpha2_s"].as_f64().unwrap(), a2, rel = 0.1, "{mesh}");
     assert!(p.path("results/damping/fit_magnitude.svg").exists());
     assert!(p.path("results/damping/damping_ratios.png").exists());
 }
@@ -225,10 +226,7 @@ fn simulated_hammer_tests_match_the_virtual_labs_recordings() {
             c["windowed"]["scale"].as_f64().unwrap(),
             c["windowed"]["relative_error"].as_f64().unwrap(),
         );
-        assert!(
-            (scale / volts_per_rad - 1.0).abs() < 0.02,
-            "{file}: {scale} V/rad"
-        );
+        stages::assert_close!(scale, volts_per_rad, rel = 0.02, "{file}: {scale} V/rad");
         assert!(error < 0.03, "{file}: {error}");
         assert_eq!(c["clipped"], 0, "{file}");
         assert!(s["second_hits"].as_array().unwrap().is_empty(), "{file}");
@@ -246,7 +244,7 @@ fn simulated_hammer_tests_match_the_virtual_labs_recordings() {
     let hits = double["second_hits"].as_array().unwrap();
     assert_eq!(hits.len(), 1);
     let delay = hits[0][0].as_f64().unwrap() - double["onset_s"].as_f64().unwrap();
-    assert!((delay - 0.0045).abs() < 2e-4, "{delay}");
+    stages::assert_close!(delay, 0.0045, abs = 2e-4, "{delay}");
     let c = &double["comparisons"][0];
     assert!(c["clipped"].as_u64().unwrap() > 100);
     assert!(c["windowed"]["relative_error"].as_f64().unwrap() < 0.05);

@@ -17,7 +17,7 @@
 //! let beam = BeamConfig { elements: 20, root: Support::Clamped, ..BeamConfig::paper(20) };
 //! let model = fem::run(&beam)?;
 //! let modes = modal::run(&model, &ModalConfig::default())?;
-//! assert!((modes.omega[0] - 72.55).abs() < 0.01); // rad/s, Euler–Bernoulli
+//! stages::assert_close!(modes.omega[0], 72.55, abs = 0.01); // rad/s, Euler–Bernoulli
 //! # Ok::<(), stages::Error>(())
 //! ```
 
@@ -35,5 +35,6 @@ pub mod lab;
 pub mod output;
 #[cfg(test)]
 mod testing;
+pub mod tolerance;
 
 pub use error::{Error, Result};

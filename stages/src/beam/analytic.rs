@@ -104,12 +104,12 @@ mod tests {
         for (a, b, want) in cases {
             let got = beta_l(a, b, want.len());
             for (g, w) in got.iter().zip(want) {
-                assert!((g - w).abs() < 1e-7, "{a:?}-{b:?}: {got:?}");
+                crate::assert_close!(g, w, abs = 1e-7, "{a:?}-{b:?}: {got:?}");
             }
         }
         let pp = beta_l(Pinned, Pinned, 5);
         for (n, b) in pp.iter().enumerate() {
-            assert!((b - (n + 1) as f64 * std::f64::consts::PI).abs() < 1e-12);
+            crate::assert_close!(b, (n + 1) as f64 * std::f64::consts::PI, abs = 1e-12);
         }
     }
 
@@ -117,6 +117,10 @@ mod tests {
     fn high_roots_approach_their_asymptotes() {
         let cf = beta_l(Clamped, Free, 30);
         let n = 30.0;
-        assert!((cf[29] - (2.0 * n - 1.0) * std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+        crate::assert_close!(
+            cf[29],
+            (2.0 * n - 1.0) * std::f64::consts::FRAC_PI_2,
+            abs = 1e-12
+        );
     }
 }

@@ -176,7 +176,7 @@ mod tests {
                 let xc = (k as f64 - 1.0) * h;
                 let got = basis.eval(k, x).value;
                 let want = paper_spline(x, xc, h);
-                assert!((got - want).abs() < 1e-12, "k={k} x={x}: {got} vs {want}");
+                crate::assert_close!(got, want, abs = 1e-12, "k={k} x={x}: {got} vs {want}");
             }
         }
     }
@@ -187,9 +187,9 @@ mod tests {
         let h = basis.element_length();
         for k in 1..basis.len() - 1 {
             let xc = (k as f64 - 1.0) * h;
-            assert!((basis.eval(k, xc).value - 4.0).abs() < 1e-14);
+            crate::assert_close!(basis.eval(k, xc).value, 4.0, abs = 1e-14);
             if xc + h <= 2.0 {
-                assert!((basis.eval(k, xc + h).value - 1.0).abs() < 1e-14);
+                crate::assert_close!(basis.eval(k, xc + h).value, 1.0, abs = 1e-14);
             }
         }
         // Scaled B-splines sum to 6 and their derivatives to 0 everywhere.
@@ -199,7 +199,7 @@ mod tests {
             let sum: f64 = vals.iter().map(|s| s.value).sum();
             let dsum: f64 = vals.iter().map(|s| s.slope).sum();
             let ddsum: f64 = vals.iter().map(|s| s.curvature).sum();
-            assert!((sum - 6.0).abs() < 1e-13);
+            crate::assert_close!(sum, 6.0, abs = 1e-13);
             assert!(dsum.abs() < 1e-12 && ddsum.abs() < 1e-10);
         }
     }
@@ -215,8 +215,8 @@ mod tests {
                 let s = basis.eval(k, x);
                 let fd1 = (basis.eval(k, x + d).value - basis.eval(k, x - d).value) / (2.0 * d);
                 let fd2 = (basis.eval(k, x + d).slope - basis.eval(k, x - d).slope) / (2.0 * d);
-                assert!((s.slope - fd1).abs() < 1e-6 * (1.0 + s.slope.abs()));
-                assert!((s.curvature - fd2).abs() < 1e-5 * (1.0 + s.curvature.abs()));
+                crate::assert_close!(s.slope, fd1, abs = 1e-6 * (1.0 + s.slope.abs()));
+                crate::assert_close!(s.curvature, fd2, abs = 1e-5 * (1.0 + s.curvature.abs()));
             }
         }
     }
@@ -231,6 +231,6 @@ mod tests {
         let v: Vec<_> = (0..3).map(|k| basis.eval(k, 0.0)).collect();
         assert_eq!([v[0].value, v[1].value, v[2].value], [1.0, 4.0, 1.0]);
         assert!((v[0].slope + 3.0 / h).abs() < 1e-12 && v[1].slope.abs() < 1e-12);
-        assert!((v[2].slope - 3.0 / h).abs() < 1e-12);
+        crate::assert_close!(v[2].slope, 3.0 / h, abs = 1e-12);
     }
 }

@@ -641,7 +641,7 @@ pub(crate) mod tests {
         let s = c[1];
         let want = [-2.0, 1.0, -2.0];
         for i in 0..3 {
-            assert!((c[i] / s - want[i]).abs() < 1e-14, "{c:?}");
+            crate::assert_close!(c[i] / s, want[i], abs = 1e-14, "{c:?}");
         }
         assert_eq!(t.dofs(), basis.len() - 2);
         // A free tip keeps all three tip splines.
@@ -742,8 +742,10 @@ pub(crate) mod tests {
         for a in 0..4 {
             for b in 0..4 {
                 let exact = m140[a][b] / 140.0;
-                assert!(
-                    (me[a][b] - exact).abs() <= 4.0 * f64::EPSILON * exact,
+                crate::assert_close!(
+                    me[a][b],
+                    exact,
+                    abs = 4.0 * f64::EPSILON * exact,
                     "M {a}{b}"
                 );
                 assert_eq!(ke[a][b], k[a][b], "K {a}{b}: exact, not merely close");
@@ -753,7 +755,7 @@ pub(crate) mod tests {
         let kg = products(&GAUSS_4, 2);
         for a in 0..4 {
             for b in 0..4 {
-                assert!((kg[a][b] - k[a][b]).abs() < 1e-13);
+                crate::assert_close!(kg[a][b], k[a][b], abs = 1e-13);
             }
         }
     }
@@ -766,7 +768,7 @@ pub(crate) mod tests {
         let ones = vec![1.0; basis.len()];
         let mut y = vec![0.0; basis.len()];
         m.mul_vec(&ones, &mut y);
-        assert!((y.iter().sum::<f64>() - 36.0 * 17.0).abs() < 1e-12);
+        crate::assert_close!(y.iter().sum::<f64>(), 36.0 * 17.0, abs = 1e-12);
         // A constant (or linear) field has no curvature: exactly in the kernel of K̂.
         k.mul_vec(&ones, &mut y);
         assert!(y.iter().all(|&v| v == 0.0));
@@ -775,8 +777,10 @@ pub(crate) mod tests {
         assert!(y.iter().all(|&v| v == 0.0), "{y:?}");
         // Physical mass of the constrained model: ρA·h·M̂.
         let model = run(&paper_beam(17, Support::Free, Support::Free)).unwrap();
-        assert!(
-            (model.mass.get(5, 4) - model.mass_scale * model.unit_mass.get(5, 4)).abs() < 1e-18
+        crate::assert_close!(
+            model.mass.get(5, 4),
+            model.mass_scale * model.unit_mass.get(5, 4),
+            abs = 1e-18
         );
     }
 

@@ -468,7 +468,7 @@ mod tests {
             );
         }
         // The paper's mode 1 is 0.25 % above Euler–Bernoulli theory; ours is not.
-        assert!((modes.omega[0] - 72.55).abs() < 0.01, "{}", modes.omega[0]);
+        crate::assert_close!(modes.omega[0], 72.55, abs = 0.01, "{}", modes.omega[0]);
     }
 
     /// Discretisation error of mode `i` measured against theory, and the
@@ -547,8 +547,10 @@ mod tests {
                 let beta_h = beta_l[mode] / meshes[k] as f64;
                 if beta_h <= 0.6 && w[1][mode] > 1e-8 {
                     let order = (w[0][mode] / w[1][mode]).log2();
-                    assert!(
-                        (order - 4.0).abs() < 0.1,
+                    crate::assert_close!(
+                        order,
+                        4.0,
+                        abs = 0.1,
                         "mode {}: order {order} ({errors:?})",
                         mode + 1
                     );
@@ -660,8 +662,10 @@ mod tests {
             let lambda_max = all.eigenvalues.last().unwrap() * model.eigenvalue_scale();
             for i in 0..count {
                 let (a, b) = (banded.eigenvalues[i], dense.eigenvalues[i]);
-                assert!(
-                    (a - b).abs() <= f64::EPSILON * lambda_max,
+                crate::assert_close!(
+                    a,
+                    b,
+                    abs = f64::EPSILON * lambda_max,
                     "{root:?}-{tip:?} {i}: {a} vs {b}"
                 );
                 // Rigid-body modes share an eigenvalue: their vectors are
@@ -748,7 +752,7 @@ mod tests {
         // Unit peak, at the tip for a cantilever.
         for c in &shapes.columns[1..] {
             let Values::F64(w) = &c.values else { panic!() };
-            assert!((w.last().unwrap() - 1.0).abs() < 1e-12, "{}", c.name);
+            crate::assert_close!(w.last().unwrap(), 1.0, abs = 1e-12, "{}", c.name);
             assert_eq!(w[0], 0.0);
         }
         let chart = mode_shape_chart(&modes, &shapes);

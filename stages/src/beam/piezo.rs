@@ -291,8 +291,10 @@ mod tests {
             let rhs = ca
                 * (m.deflection(&q, pair.start_m + pair.length_m).slope
                     - m.deflection(&q, pair.start_m).slope);
-            assert!(
-                (lhs - rhs).abs() <= 1e-13 * rhs.abs().max(1e-12),
+            crate::assert_close!(
+                lhs,
+                rhs,
+                abs = 1e-13 * rhs.abs().max(1e-12),
                 "{lhs} vs {rhs}"
             );
         }
@@ -316,8 +318,12 @@ mod tests {
         for i in 0..m.dofs() {
             for j in 0..=i {
                 let (em, ek) = (rm * m.mass.get(i, j), rk * m.stiffness.get(i, j));
-                assert!((dm.get(i, j) - em).abs() <= 1e-12 * m.mass.get(i, i).abs());
-                assert!((dk.get(i, j) - ek).abs() <= 1e-11 * rk * m.stiffness.get(i, i).abs());
+                crate::assert_close!(dm.get(i, j), em, abs = 1e-12 * m.mass.get(i, i).abs());
+                crate::assert_close!(
+                    dk.get(i, j),
+                    ek,
+                    abs = 1e-11 * rk * m.stiffness.get(i, i).abs()
+                );
             }
         }
         // Two halves of a patch add up to the whole, wherever the cut falls
@@ -346,8 +352,8 @@ mod tests {
         let (m2, k2) = added_mass_and_stiffness(&m, &halves).unwrap();
         for i in 0..m.dofs() {
             for j in i.saturating_sub(3)..=i {
-                assert!((m1.get(i, j) - m2.get(i, j)).abs() <= 1e-12 * m1.get(i, i).abs());
-                assert!((k1.get(i, j) - k2.get(i, j)).abs() <= 1e-12 * k1.get(i, i).abs());
+                crate::assert_close!(m1.get(i, j), m2.get(i, j), abs = 1e-12 * m1.get(i, i).abs());
+                crate::assert_close!(k1.get(i, j), k2.get(i, j), abs = 1e-12 * k1.get(i, i).abs());
             }
         }
     }
@@ -387,10 +393,7 @@ mod tests {
                 r.norm_l2() / scale
             );
             let mass = (v.transpose() * (&mm * v)).abs();
-            assert!(
-                (mass - 1.0).abs() < 1e-10,
-                "mode {i} mass-normalised: {mass}"
-            );
+            crate::assert_close!(mass, 1.0, abs = 1e-10, "mode {i} mass-normalised: {mass}");
         }
         // A stiff, heavy patch at the clamped root raises the first mode.
         let bare = modal::run(&m, &modal::ModalConfig::default()).unwrap();

@@ -328,7 +328,7 @@ mod tests {
             .iter()
             .map(|&(w, z, bk)| modal_gramian(w, z, bk).iter().sum::<f64>())
             .sum();
-        assert!((trace / closed - 1.0).abs() < 1e-9, "{trace} vs {closed}");
+        crate::assert_close!(trace, closed, rel = 1e-9, "{trace} vs {closed}");
     }
 
     #[test]

@@ -173,8 +173,10 @@ mod tests {
             )
             .unwrap();
             let want = (a + (a * a + r * q).sqrt()) / r;
-            assert!(
-                (s.x[(0, 0)] / want - 1.0).abs() < 1e-12,
+            crate::assert_close!(
+                s.x[(0, 0)],
+                want,
+                rel = 1e-12,
                 "{a} {r} {q}: {} vs {want}",
                 s.x[(0, 0)]
             );
@@ -191,7 +193,7 @@ mod tests {
         let want = m(&[&[3f64.sqrt(), 1.0], &[1.0, 3f64.sqrt()]]);
         for i in 0..2 {
             for j in 0..2 {
-                assert!((s.x[(i, j)] - want[(i, j)]).abs() < 1e-12, "{:?}", s.x);
+                crate::assert_close!(s.x[(i, j)], want[(i, j)], abs = 1e-12, "{:?}", s.x);
             }
         }
         assert!(s.residual < 1e-14 && s.closed_loop_abscissa < 0.0);
@@ -209,7 +211,7 @@ mod tests {
         let want = m(&[&[2.0, 1.0], &[1.0, 2.0]]);
         for i in 0..2 {
             for j in 0..2 {
-                assert!((s.x[(i, j)] - want[(i, j)]).abs() < 1e-13, "{:?}", s.x);
+                crate::assert_close!(s.x[(i, j)], want[(i, j)], abs = 1e-13, "{:?}", s.x);
             }
         }
     }

@@ -205,8 +205,10 @@ mod tests {
             for hz in [0.0, 100.0, 2500.0, 5000.0, 7000.0, 20_000.0] {
                 let expected = 1.0 / (1.0 + (hz / 5000.0f64).powi(2 * order as i32));
                 let got = f.response(jw(hz)).norm_sqr();
-                assert!(
-                    (got - expected).abs() <= 1e-13,
+                crate::assert_close!(
+                    got,
+                    expected,
+                    abs = 1e-13,
                     "n={order} {hz} Hz: {got} vs {expected}"
                 );
             }
@@ -237,7 +239,7 @@ mod tests {
         );
         // At the corner, −3 dB and 45° short of the ideal +90°.
         let h = chain.response(jw(20_000.0)) / (jw(20_000.0) * 0.01);
-        assert!((h.norm() - 0.5f64.sqrt()).abs() < 1e-14);
+        crate::assert_close!(h.norm(), 0.5f64.sqrt(), abs = 1e-14);
         assert!((h.arg() + PI / 4.0).abs() < 1e-14);
     }
 
@@ -247,7 +249,7 @@ mod tests {
             alpha1_per_s: 2.0,
             alpha2_s: 1e-5,
         };
-        assert!((d.ratio(100.0) - (0.01 + 5e-4)).abs() < 1e-16);
+        crate::assert_close!(d.ratio(100.0), (0.01 + 5e-4), abs = 1e-16);
         assert!(
             RayleighDamping {
                 alpha1_per_s: -1.0,

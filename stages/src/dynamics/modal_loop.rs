@@ -247,7 +247,7 @@ mod tests {
         let l = ModalLoop::of_shapes(&[10.0, 20.0], x.as_ref(), b0.as_ref(), |w| 1.0 / w).unwrap();
         for i in 0..2 {
             let b: f64 = (0..3).map(|q| x[(q, i)] * b0[(q, 0)]).sum();
-            assert!((l.input[(i, 0)] - b).abs() <= 4.0 * f64::EPSILON * b.abs());
+            crate::assert_close!(l.input[(i, 0)], b, abs = 4.0 * f64::EPSILON * b.abs());
         }
         assert_eq!(l.modes[1].zeta, 0.05);
         assert_eq!(l.frequencies(), vec![10.0, 20.0]);

@@ -239,7 +239,7 @@ mod tests {
         let peaks: Vec<f64> = omega[1..5].iter().map(|w| w * 0.92).collect();
         let a = assign(&omega, &level, &peaks).unwrap();
         assert_eq!(a.modes, [Some(1), Some(2), Some(3), Some(4)]);
-        assert!((a.scale - 0.92).abs() < 1e-12, "{}", a.scale);
+        crate::assert_close!(a.scale, 0.92, abs = 1e-12, "{}", a.scale);
         assert!(a.spread < 1e-12);
     }
 

@@ -1421,11 +1421,11 @@ mod tests {
         assert!(own.len() >= 3 && own.iter().all(Option::is_some), "{own:?}");
         assert_eq!(fit.matching.modes, own);
         assert!(!fit.matching.pinned);
-        assert!((fit.matching.frequency_scale / kappa.sqrt() - 1.0).abs() < 0.01);
+        crate::assert_close!(fit.matching.frequency_scale, kappa.sqrt(), rel = 0.01);
         let modes: Vec<Option<usize>> = fit.peaks.iter().map(|p| p.mode).collect();
         assert_eq!(modes, own);
         for &(i, nu) in &fit.params.mode_scales {
-            assert!((nu / kappa - 1.0).abs() < 1e-3, "mode {}: {nu}", i + 1);
+            crate::assert_close!(nu, kappa, rel = 1e-3, "mode {}: {nu}", i + 1);
         }
         // Pinned one mode up, the fit does as told and says so.
         let shifted: Vec<usize> = own.iter().map(|m| m.unwrap() + 1).collect();
@@ -1680,9 +1680,13 @@ mod tests {
             .collect();
         let peaks = find_peaks(&db, 6.0);
         assert_eq!(peaks.len(), 1);
-        assert!((f[peaks[0]] - 100.0 * (1.0 - 2.0 * 0.02f64.powi(2)).sqrt()).abs() < 0.02);
+        crate::assert_close!(
+            f[peaks[0]],
+            100.0 * (1.0 - 2.0 * 0.02f64.powi(2)).sqrt(),
+            abs = 0.02
+        );
         let z = half_power_ratio(&f, &db, peaks[0]).unwrap();
-        assert!((z - 0.02).abs() < 2e-4, "{z}");
+        crate::assert_close!(z, 0.02, abs = 2e-4, "{z}");
         assert!(find_peaks(&vec![0.0; 50], 6.0).is_empty());
     }
 }

@@ -379,7 +379,7 @@ mod tests {
         assert_eq!(cl.open_loop_file.as_deref(), Some("OpenLoop.dat"));
         assert!(!cl.peaks.is_empty());
         for p in &cl.peaks {
-            assert!((p.measured_db - p.predicted_db).abs() < 1e-9, "{p:?}");
+            crate::assert_close!(p.measured_db, p.predicted_db, abs = 1e-9, "{p:?}");
         }
         let (m, p) = (
             cl.hinf_reduction_measured.unwrap(),
@@ -389,7 +389,7 @@ mod tests {
         // A measurement 2× the model: 6.02 dB everywhere.
         let off = [measured(&l, Role::OpenLoop, 0.0, 2.0)];
         let v = validate(&l, &chain(), &off, None).unwrap();
-        assert!((v.measurements[0].rms_db - 20.0 * 2f64.log10()).abs() < 1e-9);
+        crate::assert_close!(v.measurements[0].rms_db, 20.0 * 2f64.log10(), abs = 1e-9);
     }
 
     #[test]

@@ -608,9 +608,9 @@ mod tests {
         let back = read_csv(&cfg(), &bytes).unwrap();
         assert_eq!(back.time_s, r.time_s, "time exactly");
         for k in 0..rows.len() {
-            assert!((back.force_n[k] - r.force_n[k]).abs() <= 5e-5);
+            crate::assert_close!(back.force_n[k], r.force_n[k], abs = 5e-5);
             let v = r.responses[0].values[k];
-            assert!((back.responses[0].values[k] - v).abs() <= 5e-6 * v.abs());
+            crate::assert_close!(back.responses[0].values[k], v, abs = 5e-6 * v.abs());
         }
         let mut short = r.clone();
         short.force_n.pop();
@@ -626,7 +626,7 @@ mod tests {
     fn reads_a_record() {
         let r = read_csv(&cfg(), csv(&good()).as_bytes()).unwrap();
         assert_eq!(r.time_s.len(), 50);
-        assert!((r.interval_s - 1e-4).abs() < 1e-15);
+        crate::assert_close!(r.interval_s, 1e-4, abs = 1e-15);
         assert_eq!(r.responses[0].values[3], 0.03);
         let t = record_table("h1", &r);
         assert_eq!(t.columns.len(), 3);
@@ -718,7 +718,7 @@ mod tests {
         ]);
         let r = read(&c, &good).unwrap();
         assert_eq!(r.time_s.len(), 5);
-        assert!((r.interval_s - 1e-4).abs() < 1e-15);
+        crate::assert_close!(r.interval_s, 1e-4, abs = 1e-15);
         assert_eq!((r.force_n[4], r.responses[0].values[0]), (2.5, -1.0));
 
         let e = read(&c, &mcap_file(&[("/force_N", samples(r#"{"value":2.5}"#))]))

@@ -803,8 +803,8 @@ mod tests {
             panic!("real")
         };
         for k in 0..f.len() {
-            assert!((back.freq_hz[k] - f[k]).abs() <= 5e-7 * f[k]);
-            assert!((values[k] - re[k]).abs() <= 5e-7 * re[k].abs());
+            crate::assert_close!(back.freq_hz[k], f[k], abs = 5e-7 * f[k]);
+            crate::assert_close!(values[k], re[k], abs = 5e-7 * re[k].abs());
         }
         assert!(write_hp_ascii(&f, &re[1..]).is_err());
     }
@@ -843,15 +843,19 @@ mod tests {
         let ResponseValues::Complex { re, im } = &r.values else {
             panic!()
         };
-        assert!(
-            (re[0]).abs() < 1e-12 && (im[0] - 10.0).abs() < 1e-12 && (re[1] + 1.0).abs() < 1e-12
-        );
+        crate::assert_close!(re[0], 0.0, abs = 1e-12);
+        crate::assert_close!(im[0], 10.0, abs = 1e-12);
+        crate::assert_close!(re[1], -1.0, abs = 1e-12);
         let r = read(
             &cfg("b.csv"),
             &from(&[("b.csv", b"freq_hz,re,im\n10,3,4\n")]),
         )
         .unwrap();
-        assert!((r.magnitude_db().unwrap()[0] - 20.0 * 5f64.log10()).abs() < 1e-12);
+        crate::assert_close!(
+            r.magnitude_db().unwrap()[0],
+            20.0 * 5f64.log10(),
+            abs = 1e-12
+        );
         assert_eq!(response_table("b", &r).columns.len(), 4);
     }
 

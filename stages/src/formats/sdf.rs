@@ -931,7 +931,7 @@ mod tests {
         let im = t.im.as_ref().unwrap();
         assert_eq!((t.re.len(), im.len()), (401, 401));
         assert_eq!(t.x[0], 20.0);
-        assert!((t.x[400] / 20_000.0 - 1.0).abs() < 1e-9, "{}", t.x[400]);
+        crate::assert_close!(t.x[400], 20_000.0, rel = 1e-9, "{}", t.x[400]);
         // "A band-pass shaped response, peak about +7.4 dB near 1 kHz."
         let db: Vec<f64> =
             t.re.iter()
@@ -942,7 +942,7 @@ mod tests {
             .iter()
             .enumerate()
             .fold((0, f64::MIN), |a, (k, &v)| if v > a.1 { (k, v) } else { a });
-        assert!((peak - 7.4).abs() < 0.2, "peak {peak} dB");
+        crate::assert_close!(peak, 7.4, abs = 0.2, "peak {peak} dB");
         assert!((600.0..1600.0).contains(&t.x[k]), "peak at {} Hz", t.x[k]);
         assert!(db[0] < peak - 10.0 && db[400] < peak - 10.0, "band-pass");
         assert_eq!(t.exponential_window_s, None);
@@ -1019,8 +1019,8 @@ mod tests {
                 } else {
                     1e-12 * b.x[k]
                 };
-                assert!((a.x[k] - b.x[k]).abs() <= tol, "x[{k}]");
-                assert!((a.re[k] - b.re[k]).abs() <= 4.0 * f64::EPSILON * b.re[k].abs());
+                crate::assert_close!(a.x[k], b.x[k], abs = tol, "x[{k}]");
+                crate::assert_close!(a.re[k], b.re[k], abs = 4.0 * f64::EPSILON * b.re[k].abs());
             }
         }
         // A linear grid, real values, several traces and channel scaling.

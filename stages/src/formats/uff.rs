@@ -766,8 +766,10 @@ mod tests {
         // A 5 Hz unit sine, sin(2π·5·t) at t = 0.01 k, to the writer's own
         // rounding (the samples hold single-precision values: 7.4e-6 at most).
         for (t, y) in f.x.iter().zip(&f.re) {
-            assert!(
-                (y - (2.0 * std::f64::consts::PI * 5.0 * t).sin()).abs() < 1e-5,
+            crate::assert_close!(
+                y,
+                (2.0 * std::f64::consts::PI * 5.0 * t).sin(),
+                abs = 1e-5,
                 "{t}: {y}"
             );
         }
@@ -778,7 +780,7 @@ mod tests {
         let f = &read("short.uff", SHORT).unwrap()[0];
         assert!(!f.binary && f.even);
         assert_eq!((f.ordinate_type, f.x.len()), (2, 13));
-        assert!((f.x[12] - 12.0 * 5e-5).abs() < 1e-15);
+        crate::assert_close!(f.x[12], 12.0 * 5e-5, abs = 1e-15);
         assert_eq!((f.re[0], f.re[12]), (-3.81956, -5.84096));
         assert_eq!(f.numerator.units, "m/s²", "UTF-8 in the file's own header");
     }
@@ -872,10 +874,7 @@ mod tests {
         assert_eq!(g.si_factors, Some([1000.0, 1.0, 1.0]));
         assert_eq!(g.numerator.exponents, [1, 0, 0]);
         for (a, b) in g.re.iter().zip(&f.re) {
-            assert!(
-                (a * 1000.0 - b).abs() <= 1e-12 * b.abs().max(1e-30),
-                "{a} {b}"
-            );
+            crate::assert_close!(a * 1000.0, b, abs = 1e-12 * b.abs().max(1e-30), "{a} {b}");
         }
         assert_eq!(g.x, f.x, "a time or frequency axis has no length exponent");
         // A factor that is not positive is refused on its line.

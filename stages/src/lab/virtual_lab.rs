@@ -899,11 +899,7 @@ mod tests {
             assert_eq!(r.responses[0].name, "sensor_V");
             // The sampled pulse's top is within 1 % of the truth's peak.
             let peak = r.force_n.iter().cloned().fold(f64::MIN, f64::max);
-            assert!(
-                (peak / test.peak_n - 1.0).abs() < 0.01,
-                "{}: {peak}",
-                h.file
-            );
+            crate::assert_close!(peak, test.peak_n, rel = 0.01, "{}: {peak}", h.file);
         }
         let formats: std::collections::BTreeSet<_> = lab
             .response
@@ -939,8 +935,10 @@ mod tests {
             let r = hammer::read(h, &raw(&lab)(&h.file)).unwrap();
             let i = crate::dynamics::duhamel::find_impact(&h.file, &r.force_n, &cfg).unwrap();
             let onset_s = i.onset as f64 * r.interval_s;
-            assert!(
-                (onset_s - test.pre_trigger_s).abs() <= 2.0 * r.interval_s,
+            crate::assert_close!(
+                onset_s,
+                test.pre_trigger_s,
+                abs = 2.0 * r.interval_s,
                 "{}: {onset_s}",
                 h.file
             );
@@ -1159,8 +1157,12 @@ mod tests {
         let lab = generate(&quick(), &nominal()).unwrap();
         let d = lab.design;
         assert!(d.open_loop_norm <= d.open_loop_bound, "the bound bounds");
-        assert!((d.gamma - 0.8 * d.open_loop_norm).abs() <= 1e-12 * d.gamma);
-        assert!((d.gain - (1.0 / d.gamma - 1.0 / d.open_loop_bound)).abs() <= 1e-15);
+        crate::assert_close!(d.gamma, 0.8 * d.open_loop_norm, abs = 1e-12 * d.gamma);
+        crate::assert_close!(
+            d.gain,
+            (1.0 / d.gamma - 1.0 / d.open_loop_bound),
+            abs = 1e-15
+        );
         let model = fem::run(&nominal().beam).unwrap();
         let b0 = piezo::forcing(&model, &nominal().piezo).unwrap();
         let e = modal::run(&model, &ModalConfig::default()).unwrap();

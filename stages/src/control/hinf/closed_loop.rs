@@ -306,7 +306,7 @@ mod tests {
         for d in &c.designs {
             let top = d.db.iter().fold(f64::MIN, |a, &v| a.max(v));
             // The grid holds the peak frequency, so its top is the norm.
-            assert!((top - 20.0 * d.true_norm.log10()).abs() < 1e-6, "{top}");
+            crate::assert_close!(top, 20.0 * d.true_norm.log10(), abs = 1e-6, "{top}");
             assert!(d.chain.as_ref().unwrap().stable);
         }
         assert_eq!(c.table().columns.len(), 2 + 1 + 2 * c.designs.len());

@@ -338,16 +338,16 @@ mod tests {
         assert!(g.open_loop_norm.value <= g.open_loop_bound);
         let first = &g.designs[0];
         assert!(!first.feedback_needed && first.gain[(0, 0)] == 0.0);
-        assert!((first.bound / g.open_loop_bound - 1.0).abs() < 1e-12);
+        crate::assert_close!(first.bound, g.open_loop_bound, rel = 1e-12);
         for d in &g.designs[1..] {
             assert!(d.feedback_needed);
-            assert!((d.bound / d.gamma - 1.0).abs() < 1e-11);
+            crate::assert_close!(d.bound, d.gamma, rel = 1e-11);
             assert!(d.true_norm.value <= d.gamma);
             let r = d.reference_norm.unwrap();
-            assert!((d.true_norm.value / r - 1.0).abs() < 1e-6);
+            crate::assert_close!(d.true_norm.value, r, rel = 1e-6);
         }
         let twenty = g.designs.last().unwrap();
-        assert!((twenty.gamma / g.open_loop_norm.value - 0.8).abs() < 1e-15);
+        crate::assert_close!(twenty.gamma / g.open_loop_norm.value, 0.8, abs = 1e-15);
         assert_eq!(g.table().height(), 4);
     }
 

@@ -791,8 +791,10 @@ mod tests {
             ModalLoop::new(l.modes[3..].to_vec(), l.input.subrows(3, 3).to_owned()).unwrap();
         let (a, b, c) = norm::first_order(&dropped, dropped.no_gain().as_ref());
         let reference = norm::reference_norm(a.as_ref(), b.as_ref(), c.as_ref()).unwrap();
-        assert!(
-            (t.dropped_norm / reference.value - 1.0).abs() < 1e-6,
+        crate::assert_close!(
+            t.dropped_norm,
+            reference.value,
+            rel = 1e-6,
             "{} vs {}",
             t.dropped_norm,
             reference.value
@@ -825,7 +827,7 @@ mod tests {
             let w = 10f64.powf(1.0 + 3.5 * k_ as f64 / 49.0);
             let fast = sigma(closed.response(w).as_ref()).unwrap();
             let slow = sigma_at(&a, &b, &c, w);
-            assert!((fast / slow - 1.0).abs() < 1e-10, "{w}: {fast} vs {slow}");
+            crate::assert_close!(fast, slow, rel = 1e-10, "{w}: {fast} vs {slow}");
         }
         // The spillover gain is the peak of |K(I − G_r K)⁻¹| on the axis.
         let gain = spillover_gain(&design, &k).unwrap();
@@ -850,7 +852,7 @@ mod tests {
         };
         let chain = SensorChain::paper();
         let c = compare(&g, &cfg, &ClosedLoopConfig::default(), &chain).unwrap();
-        assert!((c.gamma / (0.5 * c.open_norm) - 1.0).abs() < 1e-12);
+        crate::assert_close!(c.gamma, (0.5 * c.open_norm), rel = 1e-12);
         assert_eq!((c.truncation.kept, c.truncation.of), (4, 6));
         assert!(c.truncation.dropped_norm > 0.0);
         // γ* is feasible, a γ 1 % below it is not (on the design model).
@@ -869,8 +871,10 @@ mod tests {
             (&c.optimal_db, &c.optimal.true_norm),
         ] {
             let top = curve.iter().fold(f64::MIN, |a, &v| a.max(v));
-            assert!(
-                (top - 20.0 * n.value.log10()).abs() < 1e-5,
+            crate::assert_close!(
+                top,
+                20.0 * n.value.log10(),
+                abs = 1e-5,
                 "{top} vs {}",
                 n.value
             );

@@ -716,6 +716,6 @@ mod tests {
         .unwrap();
         let (got, want) = (check.gain_margin.unwrap(), dense_margin.unwrap());
         // Both bisect to 1e-4 relative.
-        assert!((got / want - 1.0).abs() <= 2e-4, "{got} vs {want}");
+        crate::assert_close!(got, want, rel = 2e-4, "{got} vs {want}");
     }
 }

@@ -201,10 +201,7 @@ mod tests {
             assert!(err < 1e-11, "n={n} p={p}: {err}");
             // And the closed loop's bound is γ, to rounding.
             let bound = closed_loop_bound(d.as_ref(), b.as_ref(), g.as_ref()).unwrap();
-            assert!(
-                (bound / gamma - 1.0).abs() < 1e-11,
-                "n={n} p={p}: {bound} vs {gamma}"
-            );
+            crate::assert_close!(bound, gamma, rel = 1e-11, "n={n} p={p}: {bound} vs {gamma}");
         }
     }
 
@@ -215,7 +212,7 @@ mod tests {
         for gamma in [0.01 * gamma0, 0.5 * gamma0, 0.999 * gamma0] {
             let g = static_gain(d.as_ref(), b.as_ref(), gamma).unwrap()[(0, 0)];
             let want = 1.0 / gamma - 1.0 / gamma0;
-            assert!((g / want - 1.0).abs() < 1e-11, "{g} vs {want}");
+            crate::assert_close!(g, want, rel = 1e-11, "{g} vs {want}");
         }
         // At or above γ0 the open loop already meets the bound.
         for gamma in [gamma0 * (1.0 + 1e-9), 10.0 * gamma0] {
@@ -236,7 +233,7 @@ mod tests {
         let gev = g.self_adjoint_eigenvalues(Side::Lower).unwrap();
         assert!(gev[0].abs() < 1e-12 * gev[1] && gev[1] > 0.0, "{gev:?}");
         let bound = closed_loop_bound(d.as_ref(), b.as_ref(), g.as_ref()).unwrap();
-        assert!((bound / gamma - 1.0).abs() < 1e-11, "{bound} vs {gamma}");
+        crate::assert_close!(bound, gamma, rel = 1e-11, "{bound} vs {gamma}");
     }
 
     #[test]

@@ -1225,12 +1225,9 @@ mod tests {
         let b = Mat::from_fn(6, 1, |i, _| if i % 2 == 0 { 1.0 } else { 0.0 });
         let c = b.transpose().to_owned();
         let n = reference_norm(a.as_ref(), b.as_ref(), c.as_ref()).unwrap();
-        assert!((n.value / 5.000000001e5 - 1.0).abs() < 1e-9, "{n:?}");
+        crate::assert_close!(n.value, 5.000000001e5, rel = 1e-9, "{n:?}");
         // At ω = 1.414213562 rad/s (√2, the third oscillator).
-        assert!(
-            (n.peak_rad_s - std::f64::consts::SQRT_2).abs() < 1e-8,
-            "{n:?}"
-        );
+        crate::assert_close!(n.peak_rad_s, std::f64::consts::SQRT_2, abs = 1e-8, "{n:?}");
         assert!(n.upper >= n.value && n.upper <= n.value * (1.0 + 3.0 * TOLERANCE));
     }
 
@@ -1267,8 +1264,10 @@ mod tests {
                     .unwrap()
                 };
                 let (fast, reference) = both(&l, &g);
-                assert!(
-                    (fast.value / reference.value - 1.0).abs() < 1e-6,
+                crate::assert_close!(
+                    fast.value,
+                    reference.value,
+                    rel = 1e-6,
                     "n={n} p={p} γ/γ0={fraction}: {fast:?} vs {reference:?}"
                 );
                 assert!(
@@ -1302,8 +1301,10 @@ mod tests {
     }
 
     fn assert_certified(fast: &Norm, reference: &Norm, what: &str) {
-        assert!(
-            (fast.value / reference.value - 1.0).abs() < 1e-6,
+        crate::assert_close!(
+            fast.value,
+            reference.value,
+            rel = 1e-6,
             "{what}: {fast:?} vs {reference:?}"
         );
         assert!(
@@ -1365,8 +1366,10 @@ mod tests {
     fn near_undamped_modes_are_not_missed() {
         let l = crate::testing::beam_like(10, 1, 1e-6, 42);
         let (fast, reference) = both(&l, &Mat::zeros(1, 1));
-        assert!(
-            (fast.value / reference.value - 1.0).abs() < 1e-6,
+        crate::assert_close!(
+            fast.value,
+            reference.value,
+            rel = 1e-6,
             "{fast:?} vs {reference:?}"
         );
     }

@@ -296,13 +296,12 @@ mod tests {
         // crosses it within a sample of its start and end.
         assert!((500..=502).contains(&i.onset), "{i:?}");
         assert!((523..=526).contains(&i.end), "{i:?}");
-        assert!((i.noise_n - 0.05).abs() < 0.01, "{}", i.noise_n);
+        crate::assert_close!(i.noise_n, 0.05, abs = 0.01, "{}", i.noise_n);
         assert!(i.second_hits.is_empty() && !i.overloaded);
         let i = find_impact("h.csv", &record(120.0, Some((640, 30.0))), &cfg).unwrap();
         assert_eq!(i.second_hits.len(), 1, "{i:?}");
-        assert!(
-            (640..=642).contains(&i.second_hits[0].0) && (i.second_hits[0].1 - 30.0).abs() < 0.5
-        );
+        assert!((640..=642).contains(&i.second_hits[0].0), "{i:?}");
+        crate::assert_close!(i.second_hits[0].1, 30.0, abs = 0.5);
         let clipped: Vec<f64> = record(300.0, None).iter().map(|f| f.min(250.0)).collect();
         assert!(find_impact("h.csv", &clipped, &cfg).unwrap().overloaded);
         let e = find_impact("h.csv", &record(0.0, None), &cfg)
@@ -350,8 +349,10 @@ mod tests {
         // The impulse the window keeps is the two pulses', 2·peak·T/π each,
         // to the noise it still holds.
         let area: f64 = w.iter().sum::<f64>() * dt;
-        assert!(
-            (area - 2.0 * (120.0 + 30.0) * 1e-3 / std::f64::consts::PI).abs() < 2e-4,
+        crate::assert_close!(
+            area,
+            2.0 * (120.0 + 30.0) * 1e-3 / std::f64::consts::PI,
+            abs = 2e-4,
             "{area}"
         );
         // Without a second hit, the window closes after the first pulse.

@@ -449,8 +449,10 @@ mod tests {
             let (x, _) = modal_response(Mode { omega: w, zeta: z }, h, &force);
             for (k, xk) in x.iter().enumerate().step_by(97) {
                 let e = step_closed_form(w, z, k as f64 * h);
-                assert!(
-                    (xk - e).abs() <= 1e-12 / (w * w),
+                crate::assert_close!(
+                    xk,
+                    e,
+                    abs = 1e-12 / (w * w),
                     "ζ={z} t={}: {xk} vs {e}",
                     k as f64 * h
                 );
@@ -471,7 +473,7 @@ mod tests {
             let t = (k - 1) as f64 * h; // the pulse's centroid is sample 1
             let e = (-z * w * t).exp() * (wd * t).sin() / wd;
             // The pulse's width (2h) shifts the answer by O((ωh)²).
-            assert!((x[k] - e).abs() <= 1e-7 / wd, "t={t}: {} vs {e}", x[k]);
+            crate::assert_close!(x[k], e, abs = 1e-7 / wd, "t={t}: {} vs {e}", x[k]);
         }
     }
 
@@ -519,7 +521,7 @@ mod tests {
         let scale = x.iter().fold(0.0f64, |a, v| a.max(v.abs()));
         for k in [5, 17, 60, 150, 399] {
             let e = convolution(w, z, h, &force, k);
-            assert!((x[k] - e).abs() <= 1e-9 * scale, "k={k}: {} vs {e}", x[k]);
+            crate::assert_close!(x[k], e, abs = 1e-9 * scale, "k={k}: {} vs {e}", x[k]);
         }
     }
 

@@ -1087,9 +1087,11 @@ mod tests {
                 .deflection(&q[k], pair.start_m + pair.length_m)
                 .slope
                 - b.model.deflection(&q[k], pair.start_m).slope;
-            assert!((sim.windowed.tip_m[k] - tip).abs() <= 1e-12 * peak, "k={k}");
-            assert!(
-                (sim.windowed.sensor_rad[k] - slope).abs() <= 1e-12 * peak_sensor,
+            crate::assert_close!(sim.windowed.tip_m[k], tip, abs = 1e-12 * peak, "k={k}");
+            crate::assert_close!(
+                sim.windowed.sensor_rad[k],
+                slope,
+                abs = 1e-12 * peak_sensor,
                 "k={k}"
             );
         }
@@ -1106,7 +1108,7 @@ mod tests {
         assert_eq!(all.contributions.len(), 6);
         for k in (0..n).step_by(89) {
             let sum: f64 = all.contributions.iter().map(|c| c[k]).sum();
-            assert!((sum - sim.windowed.tip_m[k]).abs() <= 1e-12 * peak, "k={k}");
+            crate::assert_close!(sum, sim.windowed.tip_m[k], abs = 1e-12 * peak, "k={k}");
         }
     }
 
@@ -1126,9 +1128,9 @@ mod tests {
         );
         let from = window_start(&sim.impact, &cfg.impact, 1.0 / 25_600.0);
         assert!(sim.windowed.tip_m[..from].iter().all(|&v| v == 0.0));
-        assert!((s.onset_s - 0.01).abs() < 2.0 / 25_600.0, "{}", s.onset_s);
+        crate::assert_close!(s.onset_s, 0.01, abs = 2.0 / 25_600.0, "{}", s.onset_s);
         // The pulse dominates: the two simulations agree to the noise's share.
-        assert!((s.tip_peak_m / s.tip_peak_windowed_m - 1.0).abs() < 0.05);
+        crate::assert_close!(s.tip_peak_m, s.tip_peak_windowed_m, rel = 0.05);
     }
 
     #[test]
@@ -1159,7 +1161,7 @@ mod tests {
         );
         let sim = simulate(&hm, &r, &cfg).unwrap();
         let c = &sim.comparisons[0];
-        assert!((c.windowed.scale / 150.0 - 1.0).abs() < 1e-12, "{c:?}");
+        crate::assert_close!(c.windowed.scale, 150.0, rel = 1e-12, "{c:?}");
         assert!(c.windowed.relative_error < 1e-10 && (c.windowed.correlation - 1.0).abs() < 1e-12);
         assert!(c.raw.relative_error > c.windowed.relative_error);
         assert_eq!(c.clipped, 0);
@@ -1178,7 +1180,7 @@ mod tests {
             .for_each(|v| *v = v.clamp(-top, top));
         let c = &simulate(&hm, &clipped, &cfg).unwrap().comparisons[0];
         assert!(c.clipped > 10, "{c:?}");
-        assert!((c.windowed.scale / 150.0 - 1.0).abs() < 1e-12, "{c:?}");
+        crate::assert_close!(c.windowed.scale, 150.0, rel = 1e-12, "{c:?}");
         let t = sim.table("sim");
         assert!(t.columns.iter().any(|c| c.name == "sensor_V_simulated"));
         let rec = Recording::of_time_table(&t).expect("a time table");
@@ -1271,10 +1273,10 @@ mod tests {
         for (i, m) in modes.iter().enumerate() {
             let k: f64 = if i == 1 { 0.98 } else { 1.04 };
             let w = k.sqrt() * b.omega[i];
-            assert!((m.omega / w - 1.0).abs() < 1e-15);
+            crate::assert_close!(m.omega, w, rel = 1e-15);
             // The modal damping α1 + α2·kω² is 2ζω of the fitted mode.
             let c = 1.5 + 2e-6 * k * b.omega[i].powi(2);
-            assert!((2.0 * m.zeta * m.omega / c - 1.0).abs() < 1e-14);
+            crate::assert_close!(2.0 * m.zeta * m.omega, c, rel = 1e-14);
         }
     }
 }
