@@ -72,8 +72,14 @@ fn read_bytes(path: &Path) -> Result<Vec<u8>> {
 }
 
 /// The format `--format` names, or the one the extension (and a CSV's
-/// header) implies.
-fn format_of(path: &Path, bytes: &[u8], stated: Option<LabFormat>) -> Result<LabFormat> {
+/// header) implies; `command` (`inspect`, `convert`) says what else the
+/// command reads when the extension is none of the lab's.
+fn format_of(
+    command: &str,
+    path: &Path,
+    bytes: &[u8],
+    stated: Option<LabFormat>,
+) -> Result<LabFormat> {
     if let Some(f) = stated {
         return Ok(f);
     }
@@ -94,12 +100,17 @@ fn format_of(path: &Path, bytes: &[u8], stated: Option<LabFormat>) -> Result<Lab
             }
         }
         ext => {
+            let parquet = if command == "convert" {
+                ", .mcap, or .parquet (a table the pipeline published)"
+            } else {
+                " or .mcap"
+            };
             return Err(Error::Input {
                 path: path.to_owned(),
                 message: format!(
                     "cannot tell the format from the extension {ext:?}: expected .dat or .sdf \
-                     (HP SDF), .uff or .unv (UFF 58/58b), .txt or .x (HP ASCII export), .csv \
-                     or .mcap; or say which with --format"
+                     (HP SDF), .uff or .unv (UFF 58/58b), .txt or .x (HP ASCII export), \
+                     .csv{parquet}; or say which with --format"
                 ),
             });
         }
@@ -178,7 +189,7 @@ fn read(command: &'static str, path: &Path, how: ReadAs) -> Result<Contents> {
     let bytes = read_bytes(path)?;
     let name = name_of(path);
     let failed = |source| Error::Command { command, source };
-    match format_of(path, &bytes, how.format)? {
+    match format_of(command, path, &bytes, how.format)? {
         LabFormat::Sdf => sdf::read(&name, &bytes).map(Contents::Sdf).map_err(failed),
         LabFormat::Uff => uff::read(&name, &bytes).map(Contents::Uff).map_err(failed),
         LabFormat::HpAscii => {
@@ -477,9 +488,6 @@ fn table_of(path: &Path, how: ReadAs) -> Result<Table> {
     })
 }
 
-/// Converts `input` to `output` (`.csv`, `.parquet`, or `.mcap` for a
-/// time record), refusing to write
-/// inside the raw-data directory.
 /// A table the pipeline published in Parquet (a long simulation's
 /// histories) as CSV.
 fn convert_parquet(input: &Path, output: &Path) -> Result<String> {
@@ -508,6 +516,9 @@ fn convert_parquet(input: &Path, output: &Path) -> Result<String> {
     Ok(format!("wrote {rows} rows to {}\n", output.display()))
 }
 
+/// Converts `input` (a lab file, or a table the pipeline published in
+/// Parquet) to `output` (`.csv`, `.parquet`, or `.mcap` for a time
+/// record), refusing to write inside the raw-data directory.
 pub fn convert(input: &Path, output: &Path, how: ReadAs, raw_dir: &Path) -> Result<String> {
     if let (Ok(raw), Ok(out)) = (
         crate::engine::resolve(raw_dir),

@@ -117,3 +117,17 @@ fn mcap_recordings_are_inspected_and_converted_by_topic() {
         r.stderr
     );
 }
+
+#[test]
+fn an_unknown_extension_is_refused_naming_what_each_command_reads() {
+    let p = Project::new();
+    p.write("trace.xyz", "20.0,1.0\n");
+    let inspect = p.run(&["inspect", "trace.xyz"]);
+    let convert = p.run(&["convert", "trace.xyz", "out/trace.csv"]);
+    p.snapshots().bind(|| {
+        insta::assert_snapshot!("inspect_unknown_extension", inspect.transcript());
+        // `convert` also reads the pipeline's Parquet tables, and says so.
+        insta::assert_snapshot!("convert_unknown_extension", convert.transcript());
+    });
+    assert!(!p.path("out/trace.csv").exists());
+}
