@@ -35,7 +35,8 @@ fn run_modal_writes_table_i_and_the_mode_shape_figure() {
         );
     }
     // Mode 1 against Euler–Bernoulli theory, both columns.
-    assert!((rows[0][1] - 72.5478).abs() < 1e-3 && (rows[0][3] - 72.5478).abs() < 1e-3);
+    stages::assert_close!(rows[0][1], 72.5478, abs = 1e-3);
+    stages::assert_close!(rows[0][3], 72.5478, abs = 1e-3);
     let png = std::fs::read(p.path("results/modal/mode_shapes.png")).unwrap();
     assert!(png.starts_with(b"\x89PNG\r\n\x1a\n"));
     let svg = p.read("results/modal/mode_shapes.svg");

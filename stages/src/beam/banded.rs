@@ -411,7 +411,9 @@ mod tests {
         // Two terms: (A - 0.5 A) y = b/2.
         let half: Vec<f64> = b.iter().map(|v| v / 2.0).collect();
         accurate_residual(&[(1.0, &a), (-0.5, &a)], &y, &half, &mut r);
-        assert!(r.iter().all(|&v| v.abs() < 1e-7), "{r:?}");
+        for v in &r {
+            crate::assert_close!(v, 0.0, abs = 1e-7, "{r:?}");
+        }
     }
 
     #[test]

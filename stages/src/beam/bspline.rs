@@ -200,7 +200,8 @@ mod tests {
             let dsum: f64 = vals.iter().map(|s| s.slope).sum();
             let ddsum: f64 = vals.iter().map(|s| s.curvature).sum();
             crate::assert_close!(sum, 6.0, abs = 1e-13);
-            assert!(dsum.abs() < 1e-12 && ddsum.abs() < 1e-10);
+            crate::assert_close!(dsum, 0.0, abs = 1e-12);
+            crate::assert_close!(ddsum, 0.0, abs = 1e-10);
         }
     }
 
@@ -230,7 +231,8 @@ mod tests {
         let h = basis.element_length();
         let v: Vec<_> = (0..3).map(|k| basis.eval(k, 0.0)).collect();
         assert_eq!([v[0].value, v[1].value, v[2].value], [1.0, 4.0, 1.0]);
-        assert!((v[0].slope + 3.0 / h).abs() < 1e-12 && v[1].slope.abs() < 1e-12);
+        crate::assert_close!(v[0].slope, -3.0 / h, abs = 1e-12);
+        crate::assert_close!(v[1].slope, 0.0, abs = 1e-12);
         crate::assert_close!(v[2].slope, 3.0 / h, abs = 1e-12);
     }
 }

@@ -661,7 +661,12 @@ pub(crate) mod tests {
                         let d = model.deflection(&unit, x);
                         let h = model.basis.element_length();
                         if support != Support::Free {
-                            assert!(d.value.abs() < 1e-14, "{support:?} q={q}: {d:?}");
+                            crate::assert_close!(
+                                d.value,
+                                0.0,
+                                abs = 1e-14,
+                                "{support:?} q={q}: {d:?}"
+                            );
                         }
                         if support == Support::Clamped {
                             assert!(d.slope.abs() * h < 1e-14, "{support:?} q={q}: {d:?}");

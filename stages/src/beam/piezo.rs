@@ -299,7 +299,9 @@ mod tests {
             );
         }
         // A clamped root has no slope: the root pair sees only r2.
-        assert!(m.dof_values(0.0).iter().all(|v| v.slope.abs() < 1e-12));
+        for v in m.dof_values(0.0) {
+            crate::assert_close!(v.slope, 0.0, abs = 1e-12);
+        }
     }
 
     #[test]

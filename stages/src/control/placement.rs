@@ -289,7 +289,7 @@ mod tests {
             let scale = b * b;
             for row in &r {
                 for v in row {
-                    assert!(v.abs() <= 1e-14 * scale, "{r:?}");
+                    crate::assert_close!(v, 0.0, abs = 1e-14 * scale, "{r:?}");
                 }
             }
         }

@@ -219,7 +219,7 @@ mod tests {
             order: 2,
             cutoff_hz: 5000.0,
         };
-        assert!((f.response(jw(5000.0)).arg() + PI / 2.0).abs() < 1e-13);
+        crate::assert_close!(f.response(jw(5000.0)).arg(), -PI / 2.0, abs = 1e-13);
     }
 
     #[test]
@@ -240,7 +240,7 @@ mod tests {
         // At the corner, −3 dB and 45° short of the ideal +90°.
         let h = chain.response(jw(20_000.0)) / (jw(20_000.0) * 0.01);
         crate::assert_close!(h.norm(), 0.5f64.sqrt(), abs = 1e-14);
-        assert!((h.arg() + PI / 4.0).abs() < 1e-14);
+        crate::assert_close!(h.arg(), -PI / 4.0, abs = 1e-14);
     }
 
     #[test]

@@ -385,7 +385,8 @@ mod tests {
             cl.hinf_reduction_measured.unwrap(),
             cl.hinf_reduction_predicted.unwrap(),
         );
-        assert!((m - p).abs() < 1e-9 && m > 0.0, "{m} {p}");
+        assert!(m > 0.0, "{m} {p}");
+        crate::assert_close!(m, p, abs = 1e-9);
         // A measurement 2× the model: 6.02 dB everywhere.
         let off = [measured(&l, Role::OpenLoop, 0.0, 2.0)];
         let v = validate(&l, &chain(), &off, None).unwrap();

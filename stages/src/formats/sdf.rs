@@ -996,7 +996,8 @@ mod tests {
         }
         let t = &read("x.dat", &f).unwrap().traces[0];
         assert!(t.im.is_none());
-        assert!((t.re[0] - (0.5 - 0.2)).abs() < 1e-12 && (t.re[400] - 0.7).abs() < 1e-12);
+        crate::assert_close!(t.re[0], 0.5 - 0.2, abs = 1e-12);
+        crate::assert_close!(t.re[400], 0.7, abs = 1e-12);
     }
 
     #[test]

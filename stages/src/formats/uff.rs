@@ -757,7 +757,8 @@ mod tests {
         let f = &f[0];
         assert!(f.binary && f.even && f.im.is_none());
         assert_eq!((f.function_type, f.ordinate_type, f.x.len()), (1, 4, 250));
-        assert!((f.x[1] - 0.01).abs() < 1e-15 && (f.x[249] - 2.49).abs() < 1e-12);
+        crate::assert_close!(f.x[1], 0.01, abs = 1e-15);
+        crate::assert_close!(f.x[249], 2.49, abs = 1e-12);
         assert_eq!(f.abscissa.data_type, 17);
         assert_eq!(
             (f.numerator.label.as_str(), f.numerator.units.as_str()),

@@ -947,7 +947,11 @@ mod tests {
                 Some(s) => {
                     assert_eq!(i.second_hits.len(), 1, "{}", h.file);
                     let at = i.second_hits[0].0 as f64 * r.interval_s;
-                    assert!((at - test.pre_trigger_s - s.delay_s).abs() <= 2.0 * r.interval_s);
+                    crate::assert_close!(
+                        at,
+                        test.pre_trigger_s + s.delay_s,
+                        abs = 2.0 * r.interval_s
+                    );
                 }
                 None => assert!(i.second_hits.is_empty(), "{}: {:?}", h.file, i.second_hits),
             }

@@ -997,6 +997,6 @@ mod tests {
         .unwrap();
         assert!(reduced.spillover < 1.0, "{}", reduced.spillover);
         let loss = reduced.true_norm.value / full_norm - 1.0;
-        assert!(loss.abs() < 0.05, "{loss}");
+        crate::assert_close!(loss, 0.0, abs = 0.05);
     }
 }

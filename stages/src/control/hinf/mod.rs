@@ -231,7 +231,8 @@ mod tests {
         let gamma = (ev[0] * ev[1]).sqrt();
         let g = static_gain(d.as_ref(), b.as_ref(), gamma).unwrap();
         let gev = g.self_adjoint_eigenvalues(Side::Lower).unwrap();
-        assert!(gev[0].abs() < 1e-12 * gev[1] && gev[1] > 0.0, "{gev:?}");
+        assert!(gev[1] > 0.0, "{gev:?}");
+        crate::assert_close!(gev[0], 0.0, abs = 1e-12 * gev[1], "{gev:?}");
         let bound = closed_loop_bound(d.as_ref(), b.as_ref(), g.as_ref()).unwrap();
         crate::assert_close!(bound, gamma, rel = 1e-11, "{bound} vs {gamma}");
     }

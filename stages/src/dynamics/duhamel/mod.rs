@@ -1162,7 +1162,8 @@ mod tests {
         let sim = simulate(&hm, &r, &cfg).unwrap();
         let c = &sim.comparisons[0];
         crate::assert_close!(c.windowed.scale, 150.0, rel = 1e-12, "{c:?}");
-        assert!(c.windowed.relative_error < 1e-10 && (c.windowed.correlation - 1.0).abs() < 1e-12);
+        assert!(c.windowed.relative_error < 1e-10, "{c:?}");
+        crate::assert_close!(c.windowed.correlation, 1.0, abs = 1e-12);
         assert!(c.raw.relative_error > c.windowed.relative_error);
         assert_eq!(c.clipped, 0);
         // The same measurement through a converter that overloads at 60 %
