@@ -147,7 +147,7 @@ fn chain_text(check: Option<&ChainCheck>) -> String {
         let margin = c.gain_margin.map_or("> 1000".to_owned(), g);
         match &c.true_norm {
             Some(n) => format!("stable, norm {}, gain margin {margin}", g(n.value)),
-            None => format!("UNSTABLE (gain margin {margin})"),
+            None => format!("UNSTABLE ({})", c.stable_below()),
         }
     })
 }

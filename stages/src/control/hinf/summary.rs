@@ -149,11 +149,21 @@ impl ChainCheck {
     pub fn unstable_warning(&self, what: &str) -> String {
         format!(
             "{what} is unstable through the sensor chain ({} closed-loop poles in the right \
-             half plane, gain margin {}): the lab must not apply it",
+             half plane; {}): the lab must not apply it",
             self.unstable_poles,
-            self.gain_margin
-                .map_or_else(|| "none".to_owned(), |m| format!("{m:.3}"))
+            self.stable_below()
         )
+    }
+
+    /// For an unstable loop, the scale on its gain under which it would be
+    /// stable, said as a reader acts on it (the margin of an unstable loop
+    /// is below 1: not a margin to spare but a cut to make).
+    pub fn stable_below(&self) -> String {
+        match self.gain_margin {
+            Some(m) if m >= 1e-3 => format!("stable only with the gain scaled below {m:.3}"),
+            Some(m) => format!("stable only with the gain scaled below {m:.1e}"),
+            None => "no scale of the gain searched is stable".to_owned(),
+        }
     }
 }
 
@@ -277,5 +287,34 @@ impl ControllerComparison {
             }
         }
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn unstable(gain_margin: Option<f64>) -> ChainCheck {
+        ChainCheck {
+            stable: false,
+            unstable_poles: 2,
+            true_norm: None,
+            gain_margin,
+        }
+    }
+
+    #[test]
+    fn an_unstable_loop_says_how_far_to_scale_its_gain_down() {
+        let w = unstable(Some(0.8581)).unstable_warning("the gain");
+        assert!(
+            w.contains("2 closed-loop poles in the right half plane; stable only with the gain scaled below 0.858"),
+            "{w}"
+        );
+    }
+
+    #[test]
+    fn a_tiny_stable_scale_is_not_printed_as_zero() {
+        let said = unstable(Some(2.4e-5)).stable_below();
+        assert_eq!(said, "stable only with the gain scaled below 2.4e-5");
     }
 }
