@@ -1049,26 +1049,20 @@ mod tests {
         assert_eq!(back.traces.len(), 2);
         for (a, b) in back.traces.iter().zip(&lin.traces) {
             assert_eq!(a.x.len(), 801);
-            assert!(
-                a.x.iter()
-                    .zip(&b.x)
-                    .all(|(p, q)| (p - q).abs() <= 1e-12 * 2000.0)
-            );
-            assert!(
-                a.re.iter()
-                    .zip(&b.re)
-                    .all(|(p, q)| (p - q).abs() <= 4.0 * f64::EPSILON * q.abs().max(1.0))
-            );
+            for (p, q) in a.x.iter().zip(&b.x) {
+                crate::assert_close!(p, q, abs = 1e-12 * 2000.0);
+            }
+            for (p, q) in a.re.iter().zip(&b.re) {
+                crate::assert_close!(p, q, eps_n = 4, scale = q.abs().max(1.0));
+            }
             assert_eq!(a.im.is_some(), b.im.is_some());
         }
         // Single precision, as the instruments store data: to f32 rounding.
         let back = read("f32.dat", &write(&real, Abscissa::Stored, true).unwrap()).unwrap();
         let (a, b) = (&back.traces[0], &real.traces[0]);
-        assert!(
-            a.re.iter()
-                .zip(&b.re)
-                .all(|(p, q)| (p - q).abs() <= 6e-8 * q.abs())
-        );
+        for (p, q) in a.re.iter().zip(&b.re) {
+            crate::assert_close!(p, q, rel = 6e-8);
+        }
         // An abscissa that is not linear is refused, not silently resampled.
         let e = write(&real, Abscissa::Linear, false)
             .unwrap_err()

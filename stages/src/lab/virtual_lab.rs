@@ -1143,13 +1143,14 @@ mod tests {
                         * (wd * tau).sin()
                 })
                 .sum();
-            assert!(
-                // Half a 24-bit step of the ±10 V channel, and the O((ωh)²)
-                // of a tap that lasts 8 samples.
-                (v[k] - expected).abs() <= SENSOR_RANGE_V / f64::from(1u32 << 24) + 1e-6 * peak,
-                "t={}: {} vs {expected}",
-                rec.time_s[k],
-                v[k]
+            // Half a 24-bit step of the ±10 V channel, and the O((ωh)²) of a
+            // tap that lasts 8 samples.
+            crate::assert_close!(
+                v[k],
+                expected,
+                abs = SENSOR_RANGE_V / f64::from(1u32 << 24) + 1e-6 * peak,
+                "t={}",
+                rec.time_s[k]
             );
         }
     }

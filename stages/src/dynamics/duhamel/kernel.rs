@@ -394,12 +394,8 @@ mod tests {
         }
         let scale = de.iter().chain(&ve).fold(0.0f64, |a, x| a.max(x.abs()));
         for k in 0..force.len() {
-            assert!(
-                (d[k] - de[k]).abs() <= 1e-14 * scale && (v[k] - ve[k]).abs() <= 1e-14 * scale,
-                "k={k}: {:e} {:e}",
-                (d[k] - de[k]).abs() / scale,
-                (v[k] - ve[k]).abs() / scale
-            );
+            crate::assert_close!(d[k], de[k], abs = 1e-14 * scale, "k={k}");
+            crate::assert_close!(v[k], ve[k], abs = 1e-14 * scale, "k={k}");
         }
     }
 
