@@ -55,6 +55,9 @@ pub enum Command {
         #[arg(long)]
         verify: bool,
     },
+    /// Print the JSON Schema of results/summary.json, derived from the
+    /// stages' summary types.
+    Schema,
     /// Show the stage graph.
     Dag {
         /// Graphviz dot instead of text.
@@ -211,6 +214,7 @@ pub fn run(cli: &Cli, out: &mut dyn Write) -> Result<()> {
             crate::bench::run(&config.config.piezo, out)
         }
         Command::Dag { dot } => dag(STAGES, *dot, out),
+        Command::Schema => write!(out, "{}", crate::summary::schema()).map_err(io),
         Command::Inspect { file, how } => {
             write!(out, "{}", crate::inspect::inspect(file, how.read_as())?).map_err(io)
         }

@@ -20,9 +20,7 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// The version of `results/summary.json`'s layout (README, "Summary").
-/// Raise it when a key is renamed or removed; adding keys keeps it.
-pub const SUMMARY_SCHEMA: u32 = 1;
+pub use crate::summary::SUMMARY_SCHEMA;
 
 /// Why a stage is not fresh.
 #[derive(Debug, Clone, PartialEq)]

@@ -16,6 +16,7 @@ mod progress;
 pub mod registry;
 pub mod stage;
 pub mod store;
+pub mod summary;
 pub mod synth;
 pub mod verify;
 

@@ -365,7 +365,7 @@ pub struct FemModel {
 }
 
 /// What the `fem` stage reports of the assembled model.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct ModelSummary {
     pub elements: usize,
     pub splines: usize,

@@ -26,7 +26,9 @@ use faer::{Mat, Side};
 use serde::{Deserialize, Serialize};
 
 /// Which eigensolver to use.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum Solver {
     /// Banded when the modes wanted are a small part of the model (a block
@@ -230,7 +232,7 @@ pub fn lowest_modes(
 }
 
 /// What the `modal` stage reports: the frequencies and how they were solved.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct ModalSummary {
     pub modes: usize,
     pub solver: Solver,

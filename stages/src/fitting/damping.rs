@@ -391,7 +391,7 @@ struct Trace {
 }
 
 /// A resonance found in a measurement.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Peak {
     pub file: String,
     pub freq_hz: f64,
@@ -409,7 +409,7 @@ pub struct Peak {
 
 /// How the peaks of the first measurement were matched to the model's
 /// modes before the fit ([`assignment`]).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Matching {
     /// Pinned by `damping.peak_modes`, or matched as a whole.
     pub pinned: bool,
@@ -425,7 +425,7 @@ pub struct Matching {
 /// The fit repeated on a mesh four times as fine (or the finest accepted):
 /// what is left of the error there is the damping model's and the data's;
 /// the difference from the study's mesh is the mesh's.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct MeshCheck {
     pub elements: usize,
     pub rms_db: f64,

@@ -85,7 +85,7 @@ fn finer_mesh_fit(
 }
 
 /// Headline numbers of the damping fit, for users and the report.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct FitSummary<'a> {
     pub alpha1_per_s: f64,
     pub alpha1_sigma: f64,

@@ -26,7 +26,7 @@ use std::f64::consts::PI;
 const PROMINENCE_DB: f64 = 6.0;
 
 /// A peak's measured and predicted reduction by the feedback.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct PeakReduction {
     pub freq_hz: f64,
     pub measured_db: f64,
@@ -73,7 +73,7 @@ pub struct Validations {
 }
 
 /// One measurement in the `validate` stage's summary.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct ValidationSummary<'a> {
     pub file: &'a str,
     pub role: Role,

@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use std::io::Cursor;
 
 /// Whether a measurement was taken with the controller off or on.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Role {
     OpenLoop,

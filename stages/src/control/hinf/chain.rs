@@ -88,7 +88,7 @@ impl Lag {
 }
 
 /// A design through the real chain (or any lag).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct ChainCheck {
     pub stable: bool,
     /// Closed-loop poles in the right half plane, counted by the argument

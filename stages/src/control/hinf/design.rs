@@ -56,7 +56,7 @@ impl Default for GainsConfig {
 }
 
 /// How a `γ` was asked for.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Request {
     Gamma(f64),
@@ -258,7 +258,7 @@ pub fn design(l: ModalLoop, loop_scale: f64, cfg: &GainsConfig) -> Result<Gains>
 }
 
 /// One row per design, the columns users take elsewhere.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct GainRow {
     pub gamma: f64,
     /// The gain for one pair; for several, the largest eigenvalue of `G`

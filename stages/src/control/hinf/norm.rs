@@ -40,7 +40,7 @@ use faer::{Mat, MatRef, c64};
 use serde::{Deserialize, Serialize};
 
 /// An H∞ norm and where it peaks.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Norm {
     /// The largest `σmax(T(jω))` found.
     pub value: f64,

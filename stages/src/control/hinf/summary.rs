@@ -14,7 +14,7 @@ use faer::Mat;
 use serde::Serialize;
 
 /// What `results/model/` says about the exported matrices.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct LoopExport {
     pub coordinates: &'static str,
     pub units: &'static str,
@@ -168,7 +168,7 @@ impl ChainCheck {
 }
 
 /// The `dynamic` stage's summary.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct ComparisonSummary<'a> {
     pub enabled: bool,
     pub gamma: f64,
@@ -184,7 +184,7 @@ pub struct ComparisonSummary<'a> {
     pub optimal: DynamicSummary<'a>,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct StaticSummary<'a> {
     pub gain: Vec<Vec<f64>>,
     pub true_norm: f64,
@@ -192,7 +192,7 @@ pub struct StaticSummary<'a> {
     pub through_chain: Option<&'a ChainCheck>,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct DynamicSummary<'a> {
     pub gamma: f64,
     pub order: usize,

@@ -1,0 +1,63 @@
+//! The layout of `results/summary.json`, as a type: each stage's summary
+//! type under the stage's name, so that the file's JSON Schema
+//! (`pipeline schema`) is derived from the same types the stages
+//! serialise, and cannot drift from them.
+
+use schemars::JsonSchema;
+use stages::beam::fem::ModelSummary;
+use stages::beam::modal::ModalSummary;
+use stages::control::hinf::design::GainRow;
+use stages::control::hinf::summary::{ComparisonSummary, LoopExport};
+use stages::fitting::study::FitSummary;
+use stages::fitting::validate::ValidationSummary;
+
+/// The version of `results/summary.json`'s layout (README, "Summary").
+/// Raise it when a key is renamed or removed; adding keys keeps it.
+pub const SUMMARY_SCHEMA: u32 = 1;
+
+/// `results/summary.json`: the layout's version, then the summary of each
+/// stage that writes one, under the stage's name; a stage that has not
+/// run is absent.
+#[derive(JsonSchema)]
+#[schemars(title = "results/summary.json")]
+#[allow(dead_code)] // a layout to derive the schema from, never built
+struct SummaryFile {
+    /// The layout's version (raised when a key is renamed or removed).
+    schema: u32,
+    #[serde(default)]
+    fem: Option<ModelSummary>,
+    #[serde(default)]
+    modal: Option<ModalSummary>,
+    #[serde(default)]
+    damping: Option<FitSummary<'static>>,
+    #[serde(default)]
+    model: Option<LoopExport>,
+    /// One row per design.
+    #[serde(default)]
+    gains: Option<Vec<GainRow>>,
+    #[serde(default)]
+    dynamic: Option<DynamicEntry>,
+    /// One entry per measurement.
+    #[serde(default)]
+    validate: Option<Vec<ValidationSummary<'static>>>,
+}
+
+/// The `dynamic` stage's summary, or `{"enabled": false}` when the config
+/// switches the comparison off.
+#[derive(JsonSchema)]
+#[serde(untagged)]
+#[allow(dead_code)]
+enum DynamicEntry {
+    Designed(Box<ComparisonSummary<'static>>),
+    Disabled { enabled: bool },
+}
+
+/// The JSON Schema (draft 2020-12) of `results/summary.json` at
+/// [`SUMMARY_SCHEMA`], pretty-printed.
+pub fn schema() -> String {
+    let mut s = schemars::schema_for!(SummaryFile).to_value();
+    s["$comment"] = format!("results/summary.json, layout version {SUMMARY_SCHEMA}").into();
+    let mut text = serde_json::to_string_pretty(&s).expect("schemas serialise");
+    text.push('\n');
+    text
+}
