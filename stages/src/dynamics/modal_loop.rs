@@ -204,19 +204,24 @@ impl ModalLoop {
     /// The closed loop under `u = −G y + w`: `(I + T G)⁻¹ T` at `jω`, which
     /// is `B0ᵀ s (M s² + (D + B0 G B0ᵀ) s + K)⁻¹ B0` without an `n×n` solve.
     pub fn closed_loop(&self, gain: MatRef<'_, f64>, omega: f64) -> Mat<c64> {
-        let t = self.open_loop(omega);
-        let p = self.pairs();
-        if p == 1 {
-            let g = gain[(0, 0)];
-            return Mat::from_fn(1, 1, |_, _| t[(0, 0)] / (t[(0, 0)] * g + 1.0));
-        }
-        let g = Mat::from_fn(p, p, |a, b| c64::new(gain[(a, b)], 0.0));
-        let mut lhs = &t * &g;
-        for a in 0..p {
-            lhs[(a, a)] += 1.0;
-        }
-        lhs.partial_piv_lu().solve(&t)
+        closed_by(&self.open_loop(omega), gain)
     }
+}
+
+/// `(I + T G)⁻¹ T`: the `p×p` transfer `t` closed by the static gain `G`
+/// (`u = −G y + w`), by a division for one pair.
+pub fn closed_by(t: &Mat<c64>, gain: MatRef<'_, f64>) -> Mat<c64> {
+    let p = t.nrows();
+    if p == 1 {
+        let g = gain[(0, 0)];
+        return Mat::from_fn(1, 1, |_, _| t[(0, 0)] / (t[(0, 0)] * g + 1.0));
+    }
+    let g = Mat::from_fn(p, p, |a, b| c64::new(gain[(a, b)], 0.0));
+    let mut lhs = t * &g;
+    for a in 0..p {
+        lhs[(a, a)] += 1.0;
+    }
+    lhs.partial_piv_lu().solve(t)
 }
 
 #[cfg(test)]

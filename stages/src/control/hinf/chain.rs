@@ -262,13 +262,7 @@ pub fn closed_loop_through_at(l: &ModalLoop, gain: MatRef<'_, f64>, lag: &Lag, s
     let t = l.open_loop_at(s);
     let p = l.pairs();
     let tf = Mat::from_fn(p, p, |a, b| t[(a, b)] * f);
-    let g = Mat::from_fn(p, p, |a, b| c64::new(gain[(a, b)], 0.0));
-    let mut lhs = &tf * &g;
-    for a in 0..p {
-        lhs[(a, a)] += 1.0;
-    }
-    use faer::linalg::solvers::Solve;
-    lhs.partial_piv_lu().solve(&tf)
+    crate::dynamics::modal_loop::closed_by(&tf, gain)
 }
 
 #[cfg(test)]
