@@ -653,12 +653,50 @@ struct Problem<'a> {
     layout: Layout,
     /// Which modes carry their own factors.
     like: &'a Params,
+    /// The last point evaluated, shared by the copies.
+    last: &'a LastEvaluation,
 }
 
+/// The residuals (dB) and their Jacobian rows at one point. The trust
+/// region asks for the cost of a trial step and then, once the step is
+/// taken, for the gradient and the Hessian at the same point: keeping the
+/// last point's evaluation makes that one pass over the bins, not three,
+/// with the same numbers.
+struct Evaluation {
+    x: Vec<f64>,
+    residuals: Vec<f64>,
+    jacobian: Vec<Vec<f64>>,
+}
+
+type LastEvaluation = std::sync::Mutex<Option<std::sync::Arc<Evaluation>>>;
+
 impl Problem<'_> {
-    /// Residuals (dB) and, if asked, their Jacobian rows, over every
-    /// trace's bins; frequencies in parallel.
-    fn residuals(&self, x: &[f64], jacobian: bool) -> (Vec<f64>, Vec<Vec<f64>>) {
+    /// The residuals and Jacobian at `x`, from [`Problem::last`] when `x`
+    /// is the point evaluated last.
+    fn at(&self, x: &[f64]) -> std::sync::Arc<Evaluation> {
+        // A poisoned lock only means another copy panicked mid-update:
+        // the entry is then recomputed, never trusted.
+        let mut last = self.last.lock().unwrap_or_else(|e| {
+            let mut guard = e.into_inner();
+            *guard = None;
+            guard
+        });
+        if let Some(e) = last.as_ref().filter(|e| e.x == x) {
+            return e.clone();
+        }
+        let (residuals, jacobian) = self.residuals(x);
+        let e = std::sync::Arc::new(Evaluation {
+            x: x.to_vec(),
+            residuals,
+            jacobian,
+        });
+        *last = Some(e.clone());
+        e
+    }
+
+    /// Residuals (dB) and their Jacobian rows over every trace's bins;
+    /// frequencies in parallel.
+    fn residuals(&self, x: &[f64]) -> (Vec<f64>, Vec<Vec<f64>>) {
         let params = Params::from_log(x, self.layout, self.like);
         let to_db = 20.0 / LN_10;
         let per: Vec<(f64, Vec<f64>)> = self
@@ -678,11 +716,7 @@ impl Problem<'_> {
                     self.layout,
                 );
                 let r = 20.0 * h.norm().log10() - t.db[k];
-                let row = if jacobian {
-                    d.iter().map(|di| to_db * (di / h).re).collect()
-                } else {
-                    Vec::new()
-                };
+                let row = d.iter().map(|di| to_db * (di / h).re).collect();
                 (r, row)
             })
             .collect();
@@ -690,10 +724,10 @@ impl Problem<'_> {
     }
 
     fn jtj(&self, x: &[f64]) -> Vec<Vec<f64>> {
-        let (_, j) = self.residuals(x, true);
+        let e = self.at(x);
         let n = x.len();
         let mut h = vec![vec![0.0; n]; n];
-        for row in &j {
+        for row in &e.jacobian {
             for a in 0..n {
                 for b in 0..n {
                     h[a][b] += row[a] * row[b];
@@ -708,8 +742,8 @@ impl CostFunction for Problem<'_> {
     type Param = Vec<f64>;
     type Output = f64;
     fn cost(&self, p: &Vec<f64>) -> std::result::Result<f64, argmin::core::Error> {
-        let (r, _) = self.residuals(p, false);
-        Ok(0.5 * r.iter().map(|v| v * v).sum::<f64>())
+        let e = self.at(p);
+        Ok(0.5 * e.residuals.iter().map(|v| v * v).sum::<f64>())
     }
 }
 
@@ -717,9 +751,9 @@ impl Gradient for Problem<'_> {
     type Param = Vec<f64>;
     type Gradient = Vec<f64>;
     fn gradient(&self, p: &Vec<f64>) -> std::result::Result<Vec<f64>, argmin::core::Error> {
-        let (r, j) = self.residuals(p, true);
+        let e = self.at(p);
         let mut g = vec![0.0; p.len()];
-        for (ri, row) in r.iter().zip(&j) {
+        for (ri, row) in e.residuals.iter().zip(&e.jacobian) {
             for i in 0..p.len() {
                 g[i] += ri * row[i];
             }
@@ -956,12 +990,14 @@ pub fn fit(
             .upper_residual
             .then(|| static_compliance(plant, &initial)),
     };
+    let last = LastEvaluation::default();
     let problem = Problem {
         plant,
         chain,
         traces: &traces,
         layout,
         like: &initial,
+        last: &last,
     };
     let m: usize = traces.iter().map(|t| t.bins.len()).sum();
     if m <= layout.len() {
@@ -1116,7 +1152,7 @@ fn uncertainties(
 ) -> Result<(Params, f64)> {
     let layout = problem.layout;
     let p_count = layout.len();
-    let (r, j) = problem.residuals(best, true);
+    let (r, j) = problem.residuals(best);
     if r.iter().any(|v| !v.is_finite()) {
         return Err(Error::numerical(
             "damping fit",
