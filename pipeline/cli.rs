@@ -311,13 +311,32 @@ fn run_stages(engine: &Engine, opts: &RunOptions, strict: bool, out: &mut dyn Wr
     let started = Instant::now();
     // Live progress on a terminal's stderr as stages finish; the
     // summary on `out` afterwards, in stage order, for logs and tools.
+    // Off a terminal the warnings wait too and come in stage order, so
+    // that a log does not depend on which stage finished first; they are
+    // printed whether or not the run then fails.
+    let live = crate::progress::live();
+    let held = std::sync::Mutex::new(Vec::new());
     let observe = |r: &StageReport| {
         crate::progress::announce(&describe(r));
-        for w in &r.warnings {
-            crate::progress::warn(&format!("warning: stage `{}`: {w}", r.stage));
+        let lines = r
+            .warnings
+            .iter()
+            .map(|w| format!("warning: stage `{}`: {w}", r.stage));
+        if live {
+            lines.for_each(|line| crate::progress::warn(&line));
+        } else {
+            let order = STAGES.iter().position(|s| s.name == r.stage);
+            let mut held = held.lock().unwrap_or_else(|e| e.into_inner());
+            held.extend(lines.map(|line| (order, line)));
         }
     };
-    let reports = engine.run(opts, &observe)?;
+    let reports = engine.run(opts, &observe);
+    let mut held = held.into_inner().unwrap_or_else(|e| e.into_inner());
+    // A stable sort: one stage's warnings keep their order.
+    held.sort_by_key(|(order, _)| *order);
+    held.iter()
+        .for_each(|(_, line)| crate::progress::warn(line));
+    let reports = reports?;
     // At a terminal the stage lines have just been shown live.
     let shown = crate::progress::live() && std::io::IsTerminal::is_terminal(&std::io::stdout());
     if !shown {

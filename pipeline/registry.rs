@@ -172,12 +172,9 @@ fn run_dynamic(ctx: &Context) -> Result<Produced> {
             .produce(&None::<ControllerComparison>)
             .json("summary", &disabled));
     }
-    let (gains, loops, chain) = (
-        ctx.get(GAINS)?,
-        ctx.param("closed_loop")?,
-        ctx.param("sensor_chain")?,
-    );
-    let cmp = ctx.check(dynamic::compare(&gains, &cfg, &loops, &chain))?;
+    let ((l, _scale), loops) = (ctx.get(MODEL)?, ctx.param("closed_loop")?);
+    let chain = ctx.param("sensor_chain")?;
+    let cmp = ctx.check(dynamic::compare(&l, &cfg, &loops, &chain))?;
     let about = "the dynamic H-infinity controllers: x' = AK x + BK y, u = CK x, loop units \
                  (beam-hinf pipeline)";
     let mat = ctx.check(export::mat(about, &cmp.matrices()))?;
@@ -276,9 +273,9 @@ pub static STAGES: &[Stage] = &[
         .about("closed-loop responses of every design, ideal and through the sensor chain, Figures 8-1..8-3 (paper §8-9)")
         .upstream(&[GAINS.name])
         .params(&["closed_loop", "sensor_chain"]),
-    Stage::new(DYNAMIC.name, 5, run_dynamic)
+    Stage::new(DYNAMIC.name, 6, run_dynamic)
         .about("the observer-based H∞ controller (DGKF) against the static gain, Figure 8-4 (paper §8.3)")
-        .upstream(&[GAINS.name])
+        .upstream(&[MODEL.name])
         .params(&["dynamic", "closed_loop", "sensor_chain"]),
     Stage::new(PLACEMENT.name, 2, run_placement)
         .about("controllability Gramian trace against the pair's centre, Figure 4-1 (paper §4.2)")

@@ -20,6 +20,32 @@ fn fresh_run_computes_all_and_a_second_run_nothing() {
     });
 }
 
+/// Several stages of the shipped study warn (`closed_loop` and `dynamic`)
+/// and finish in whatever order the scheduler gives: off a terminal their
+/// warnings still come in stage order, the same in a cold run and in a
+/// cached one.
+#[test]
+fn warnings_come_in_stage_order_whichever_stage_finishes_first() {
+    let p = Project::new();
+    let cold = p.run(&["run", "all"]);
+    assert_eq!(cold.status, 0, "{}", cold.stderr);
+    let warned: Vec<&str> = cold
+        .stderr
+        .lines()
+        .filter_map(|l| l.strip_prefix("warning: stage `")?.split('`').next())
+        .collect();
+    assert!(
+        warned.contains(&"closed_loop") && warned.contains(&"dynamic"),
+        "{warned:?}"
+    );
+    let order = |name: &str| stages().iter().position(|s| *s == name).unwrap();
+    assert!(
+        warned.windows(2).all(|w| order(w[0]) <= order(w[1])),
+        "{warned:?}"
+    );
+    assert_eq!(p.run(&["run", "all"]).stderr, cold.stderr);
+}
+
 #[test]
 fn a_param_edit_recomputes_exactly_its_dependents_and_status_says_why() {
     let p = Project::new();

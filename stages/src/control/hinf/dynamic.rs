@@ -14,8 +14,8 @@
 //! hold, so the DGKF formulas apply as printed: for a `γ`, the stabilizing
 //! `X ⪰ 0` of `AᵀX + XA − X(B̃₂B̃₂ᵀ − B₁B₁ᵀ/γ²)X + C₁ᵀC₁ = 0`, the
 //! stabilizing `Y ⪰ 0` of its dual, and `ρ(XY) < γ²` give the central
-//! controller ([`synthesize`]), and [`optimal`] bisects for the smallest
-//! feasible γ.
+//! controller ([`synthesize`]), and [`optimal`] closes a bracket on the
+//! smallest feasible γ, in fewer syntheses than bisection.
 //!
 //! Why this works where general-purpose tools stall on the FEM model (the
 //! issue measured python-control/SLICOT failing its rank tests or running
@@ -39,7 +39,7 @@
 
 use super::chain::{self, ChainCheck, Lag};
 use super::closed_loop::{ClosedLoopConfig, db, grid, sigma};
-use super::design::{Gains, Request};
+use super::design::Request;
 use super::feedback::{Feedback, LoopThrough};
 use super::norm::{self, Norm};
 use super::static_gain;
@@ -99,112 +99,251 @@ fn stack(blocks: &[&[&Mat<f64>]]) -> Mat<f64> {
 /// The central controller for `gamma`, or an error saying which condition
 /// fails (then `gamma` is below what this plant allows).
 pub fn synthesize(l: &ModalLoop, rho: f64, eps: f64, gamma: f64) -> Result<Controller> {
-    for (key, v) in [
-        ("dynamic.rho", rho),
-        ("dynamic.epsilon", eps),
-        ("dynamic.gamma", gamma),
-    ] {
-        if !(v.is_finite() && v > 0.0) {
-            return Err(Error::invalid(key, v, "a positive, finite number"));
+    match Plant::new(l, rho, eps)?.probe(gamma)? {
+        Probe::Feasible(k, _) => Ok(k),
+        Probe::Infeasible(why, _) => Err(why),
+    }
+}
+
+/// The generalized plant for one loop and one pair of weights: what every
+/// γ of the iteration shares.
+struct Plant {
+    a: Mat<f64>,
+    /// `B₁B₁ᵀ` and `C₁ᵀC₁` (= `CᵀC`, the differentiated sensor).
+    b1b1: Mat<f64>,
+    ctc: Mat<f64>,
+    /// `B̃₂ = B/ρ`, `C̃₂ = C/ε`.
+    b2: Mat<f64>,
+    c2: Mat<f64>,
+    rho: f64,
+    eps: f64,
+}
+
+/// What one γ gives.
+enum Probe {
+    /// The central controller, and `ρ(XY)/γ²` (< 1).
+    Feasible(Controller, f64),
+    /// Why γ is too small, and `ρ(XY)/γ²` (≥ 1) when `X` and `Y` exist,
+    /// which the γ-iteration interpolates.
+    Infeasible(Error, Option<f64>),
+}
+
+impl Plant {
+    fn new(l: &ModalLoop, rho: f64, eps: f64) -> Result<Self> {
+        for (key, v) in [("dynamic.rho", rho), ("dynamic.epsilon", eps)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(Error::invalid(key, v, "a positive, finite number"));
+            }
+        }
+        refuse_unreachable_undamped(l)?;
+        let (a, b, c) = norm::first_order(l, l.no_gain().as_ref());
+        let (n, p) = (a.nrows(), l.pairs());
+        let b1 = stack(&[&[&b, &Mat::<f64>::zeros(n, p)]]);
+        Ok(Plant {
+            b1b1: &b1 * b1.transpose(),
+            ctc: c.transpose() * &c,
+            b2: Mat::from_fn(n, p, |i, j| b[(i, j)] / rho),
+            c2: Mat::from_fn(p, n, |i, j| c[(i, j)] / eps),
+            a,
+            rho,
+            eps,
+        })
+    }
+
+    /// The DGKF conditions at `gamma`, in the order they are cheapest to
+    /// fail: `X ⪰ 0`, then `Y ⪰ 0`, then `ρ(XY) < γ²`.
+    fn probe(&self, gamma: f64) -> Result<Probe> {
+        if !(gamma.is_finite() && gamma > 0.0) {
+            return Err(Error::invalid(
+                "dynamic.gamma",
+                gamma,
+                "a positive, finite number",
+            ));
+        }
+        let g2 = 1.0 / (gamma * gamma);
+        let x = care(
+            "the H∞ synthesis's X Riccati equation",
+            self.a.as_ref(),
+            (&self.b2 * self.b2.transpose() - &self.b1b1 * faer::Scale(g2)).as_ref(),
+            self.ctc.as_ref(),
+        );
+        let x = match x.and_then(|s| semidefinite(s.x, "X", gamma)) {
+            Ok(x) => x,
+            Err(e) => return Ok(Probe::Infeasible(e, None)),
+        };
+        let y = care(
+            "the H∞ synthesis's Y Riccati equation",
+            self.a.transpose(),
+            (self.c2.transpose() * &self.c2 - &self.ctc * faer::Scale(g2)).as_ref(),
+            self.b1b1.as_ref(),
+        );
+        let y = match y.and_then(|s| semidefinite(s.x, "Y", gamma)) {
+            Ok(y) => y,
+            Err(e) => return Ok(Probe::Infeasible(e, None)),
+        };
+        let coupling = (&x * &y)
+            .eigenvalues()
+            .map_err(|e| Error::numerical("ρ(XY)", format!("{e:?}")))?
+            .iter()
+            .map(|v| v.norm())
+            .fold(0.0, f64::max);
+        let ratio = coupling * g2;
+        if ratio >= 1.0 {
+            let why = Error::numerical(
+                "the H∞ synthesis",
+                format!(
+                    "ρ(XY) = {coupling:e} ≥ γ² = {:e}: γ = {gamma} is too small",
+                    gamma * gamma
+                ),
+            );
+            return Ok(Probe::Infeasible(why, Some(ratio)));
+        }
+        Ok(Probe::Feasible(self.central(&x, &y, gamma), ratio))
+    }
+
+    /// The central controller from the two solutions (DGKF's formulas).
+    fn central(&self, x: &Mat<f64>, y: &Mat<f64>, gamma: f64) -> Controller {
+        let (n, g2) = (self.a.nrows(), 1.0 / (gamma * gamma));
+        let f = -(self.b2.transpose() * x);
+        let lgain = -(y * self.c2.transpose());
+        let mut i_minus = -(y * x) * faer::Scale(g2);
+        for i in 0..n {
+            i_minus[(i, i)] += 1.0;
+        }
+        let z = i_minus.partial_piv_lu().inverse();
+        let ak =
+            &self.a + &self.b1b1 * x * faer::Scale(g2) + &self.b2 * &f + &z * &lgain * &self.c2;
+        // Back to the plant's units: u = ũ/ρ, ỹ = y/ε.
+        Controller {
+            gamma,
+            a: ak,
+            b: -(&z * &lgain) * faer::Scale(1.0 / self.eps),
+            c: &f * faer::Scale(1.0 / self.rho),
         }
     }
+}
+
+/// The DGKF rank conditions on the imaginary axis fail exactly for an
+/// undamped mode that no pair moves or sees (B and C = Bᵀ share rows).
+fn refuse_unreachable_undamped(l: &ModalLoop) -> Result<()> {
     let p = l.pairs();
-    // The DGKF rank conditions on the imaginary axis fail exactly for an
-    // undamped mode that no pair moves or sees (B and C = Bᵀ share rows).
-    if let Some((i, m)) = l
+    let Some((i, m)) = l
         .modes
         .iter()
         .enumerate()
         .find(|(i, m)| m.zeta == 0.0 && (0..p).all(|j| l.input[(*i, j)] == 0.0))
-    {
-        return Err(Error::numerical(
-            "the H∞ synthesis",
-            format!(
-                "mode {} ({:.2} Hz) is undamped and the pairs neither move nor see it: \
-                 the plant has an uncontrollable, unobservable pole on the imaginary axis \
-                 (give the modes damping, or leave the mode out of the design model)",
-                i + 1,
-                m.omega / (2.0 * PI)
-            ),
-        ));
-    }
-    let (a, b, c) = norm::first_order(l, l.no_gain().as_ref());
-    let n = a.nrows();
-    let zeros_np = Mat::<f64>::zeros(n, p);
-    let b1 = stack(&[&[&b, &zeros_np]]);
-    let b2 = Mat::from_fn(n, p, |i, j| b[(i, j)] / rho);
-    let c2 = Mat::from_fn(p, n, |i, j| c[(i, j)] / eps);
-    let g2 = 1.0 / (gamma * gamma);
-    let (b1b1, ctc) = (&b1 * b1.transpose(), c.transpose() * &c);
-    let x = care(
-        "the H∞ synthesis's X Riccati equation",
-        a.as_ref(),
-        (&b2 * b2.transpose() - &b1b1 * faer::Scale(g2)).as_ref(),
-        ctc.as_ref(),
-    )?
-    .x;
-    let y = care(
-        "the H∞ synthesis's Y Riccati equation",
-        a.transpose(),
-        (c2.transpose() * &c2 - &ctc * faer::Scale(g2)).as_ref(),
-        b1b1.as_ref(),
-    )?
-    .x;
-    let min_eig = |m: &Mat<f64>, what: &str| -> Result<()> {
-        let ev = m
-            .self_adjoint_eigenvalues(Side::Lower)
-            .map_err(|e| Error::numerical(what, format!("{e:?}")))?;
-        let top = ev.last().copied().unwrap_or(0.0).abs();
-        if ev[0] < -1e-9 * top.max(1e-300) {
-            return Err(Error::numerical(
-                "the H∞ synthesis",
-                format!(
-                    "{what} is not positive semidefinite (eigenvalue {:e}): γ = {gamma} is too small",
-                    ev[0]
-                ),
-            ));
-        }
-        Ok(())
+    else {
+        return Ok(());
     };
-    min_eig(&x, "X")?;
-    min_eig(&y, "Y")?;
-    let coupling = (&x * &y)
-        .eigenvalues()
-        .map_err(|e| Error::numerical("ρ(XY)", format!("{e:?}")))?
-        .iter()
-        .map(|v| v.norm())
-        .fold(0.0, f64::max);
-    if coupling >= gamma * gamma {
-        return Err(Error::numerical(
-            "the H∞ synthesis",
-            format!(
-                "ρ(XY) = {coupling:e} ≥ γ² = {:e}: γ = {gamma} is too small",
-                gamma * gamma
-            ),
-        ));
-    }
-    let f = -(b2.transpose() * &x);
-    let lgain = -(&y * c2.transpose());
-    let mut i_minus = -(&y * &x) * faer::Scale(g2);
-    for i in 0..n {
-        i_minus[(i, i)] += 1.0;
-    }
-    let z = i_minus.partial_piv_lu().inverse();
-    let ak = &a + &b1b1 * &x * faer::Scale(g2) + &b2 * &f + &z * &lgain * &c2;
-    // Back to the plant's units: u = ũ/ρ, ỹ = y/ε.
-    let bk = -(&z * &lgain) * faer::Scale(1.0 / eps);
-    let ck = &f * faer::Scale(1.0 / rho);
-    Ok(Controller {
-        gamma,
-        a: ak,
-        b: bk,
-        c: ck,
-    })
+    Err(Error::numerical(
+        "the H∞ synthesis",
+        format!(
+            "mode {} ({:.2} Hz) is undamped and the pairs neither move nor see it: \
+             the plant has an uncontrollable, unobservable pole on the imaginary axis \
+             (give the modes damping, or leave the mode out of the design model)",
+            i + 1,
+            m.omega / (2.0 * PI)
+        ),
+    ))
 }
 
-/// The optimal γ to within `tolerance` (relative) by bisection on the
-/// synthesis's feasibility, and its controller: the upper end is raised
-/// from the open loop's norm until feasible, the lower end starts at 0.
+/// `m` when it is positive semidefinite (to rounding), else why `gamma`
+/// is too small.
+fn semidefinite(m: Mat<f64>, what: &str, gamma: f64) -> Result<Mat<f64>> {
+    let ev = m
+        .self_adjoint_eigenvalues(Side::Lower)
+        .map_err(|e| Error::numerical(what, format!("{e:?}")))?;
+    let top = ev.last().copied().unwrap_or(0.0).abs();
+    if ev[0] < -1e-9 * top.max(1e-300) {
+        return Err(Error::numerical(
+            "the H∞ synthesis",
+            format!(
+                "{what} is not positive semidefinite (eigenvalue {:e}): γ = {gamma} is too small",
+                ev[0]
+            ),
+        ));
+    }
+    Ok(m)
+}
+
+/// The γ-iteration's bracket: `lo` infeasible (0 at first), `hi`
+/// feasible, with `ln(ρ(XY)/γ²)` at each end where it is known. That
+/// logarithm falls through zero at the optimum when the coupling
+/// condition is the one that binds, so the next γ is the Illinois
+/// variant of regula falsi on it (Dowell and Jarratt, BIT 11, 1971),
+/// kept half a tolerance inside the bracket; without a value at `lo` (no
+/// `X` or `Y` there), or when two steps in a row failed to halve the
+/// bracket, it is the midpoint. Each step still closes the bracket on the
+/// side the probe falls, so it ends as bisection would, in fewer steps.
+#[derive(Debug, Clone, PartialEq)]
+struct Bracket {
+    lo: f64,
+    lo_log: Option<f64>,
+    hi: f64,
+    hi_log: f64,
+    /// Which end the last probe moved (`true`: `hi`), for Illinois.
+    moved_hi: Option<bool>,
+    stalls: usize,
+}
+
+impl Bracket {
+    fn new(hi: f64, hi_ratio: f64) -> Self {
+        Bracket {
+            lo: 0.0,
+            lo_log: None,
+            hi,
+            hi_log: hi_ratio.ln(),
+            moved_hi: None,
+            stalls: 0,
+        }
+    }
+
+    fn closed(&self, tolerance: f64) -> bool {
+        self.hi - self.lo <= tolerance * self.hi
+    }
+
+    fn next(&self, tolerance: f64) -> f64 {
+        let (width, mid) = (self.hi - self.lo, 0.5 * (self.lo + self.hi));
+        let margin = 0.5 * tolerance * self.hi;
+        match self.lo_log {
+            Some(lo_log) if lo_log.is_finite() && self.hi_log.is_finite() && self.stalls < 2 => {
+                if 2.0 * margin >= width {
+                    return mid;
+                }
+                let t = lo_log / (lo_log - self.hi_log);
+                (self.lo + t * width).clamp(self.lo + margin, self.hi - margin)
+            }
+            _ => mid,
+        }
+    }
+
+    fn record(&mut self, gamma: f64, feasible: bool, ratio: Option<f64>) {
+        let before = self.hi - self.lo;
+        let again = self.moved_hi == Some(feasible);
+        if feasible {
+            (self.hi, self.hi_log) = (gamma, ratio.map_or(f64::NEG_INFINITY, f64::ln));
+            if again {
+                self.lo_log = self.lo_log.map(|v| 0.5 * v);
+            }
+        } else {
+            (self.lo, self.lo_log) = (gamma, ratio.map(f64::ln));
+            if again {
+                self.hi_log *= 0.5;
+            }
+        }
+        self.moved_hi = Some(feasible);
+        let halved = self.hi - self.lo <= 0.5 * before;
+        self.stalls = if halved || self.stalls >= 2 {
+            0
+        } else {
+            self.stalls + 1
+        };
+    }
+}
+
+/// The optimal γ to within `tolerance` (relative) and its controller: the
+/// upper end is raised from the open loop's norm until feasible, the lower
+/// end starts at 0, and a `Bracket` closes in on the edge of feasibility.
 pub fn optimal(l: &ModalLoop, rho: f64, eps: f64, tolerance: f64) -> Result<Controller> {
     if !(tolerance.is_finite() && tolerance > 0.0 && tolerance < 1.0) {
         return Err(Error::invalid(
@@ -213,33 +352,33 @@ pub fn optimal(l: &ModalLoop, rho: f64, eps: f64, tolerance: f64) -> Result<Cont
             "a relative tolerance between 0 and 1",
         ));
     }
-    let open = norm::fast_norm(l, l.no_gain().as_ref())?.value;
-    let mut hi = open;
-    let mut best = None;
+    let plant = Plant::new(l, rho, eps)?;
+    let mut hi = norm::fast_norm(l, l.no_gain().as_ref())?.value;
+    let mut found = None;
     for _ in 0..60 {
-        match synthesize(l, rho, eps, hi) {
-            Ok(k) => {
-                best = Some(k);
+        match plant.probe(hi)? {
+            Probe::Feasible(k, ratio) => {
+                found = Some((k, ratio));
                 break;
             }
-            Err(_) => hi *= 2.0,
+            Probe::Infeasible(..) => hi *= 2.0,
         }
     }
-    let mut best = best.ok_or_else(|| {
+    let (mut best, ratio) = found.ok_or_else(|| {
         Error::numerical(
             "the H∞ synthesis",
             format!("no γ up to {hi:e} is feasible: the plant is not stabilizable or detectable"),
         )
     })?;
-    let mut lo = 0.0;
-    while hi - lo > tolerance * hi {
-        let mid = 0.5 * (lo + hi);
-        match synthesize(l, rho, eps, mid) {
-            Ok(k) => {
-                hi = mid;
+    let mut bracket = Bracket::new(hi, ratio);
+    while !bracket.closed(tolerance) {
+        let gamma = bracket.next(tolerance);
+        match plant.probe(gamma)? {
+            Probe::Feasible(k, ratio) => {
+                bracket.record(gamma, true, Some(ratio));
                 best = k;
             }
-            Err(_) => lo = mid,
+            Probe::Infeasible(_, ratio) => bracket.record(gamma, false, ratio),
         }
     }
     Ok(best)
@@ -523,9 +662,11 @@ pub struct ControllerComparison {
     pub optimal_db: Vec<f64>,
 }
 
-/// Runs the `dynamic` stage on the gains stage's loop.
+/// Runs the `dynamic` stage on the fitted loop `l` (the model stage's):
+/// it needs neither the static designs nor their certificates, so it
+/// starts as soon as the loop exists.
 pub fn compare(
-    g: &Gains,
+    l: &ModalLoop,
     cfg: &DynamicConfig,
     grid_cfg: &ClosedLoopConfig,
     sensor: &SensorChain,
@@ -540,8 +681,9 @@ pub fn compare(
             ));
         }
     }
-    let l = &g.loop_;
-    let open = g.open_loop_norm.value;
+    // The gains stage's `open_loop_norm`: the same function of the same
+    // loop, so the same number.
+    let open = norm::fast_norm(l, l.no_gain().as_ref())?.value;
     let gamma = match request {
         Request::Gamma(v) => v,
         Request::Reduction(r) => (1.0 - r) * open,
@@ -743,6 +885,61 @@ mod tests {
         );
     }
 
+    /// The γ-iteration's loop on a model of the conditions: feasible above
+    /// `star`, with `ρ(XY)/γ²` from `ratio` where it is known. Returns the
+    /// final bracket and the number of probes.
+    fn close_in(
+        star: f64,
+        hi: f64,
+        tolerance: f64,
+        ratio: impl Fn(f64) -> Option<f64>,
+    ) -> (Bracket, usize) {
+        let mut bracket = Bracket::new(hi, ratio(hi).unwrap());
+        let mut probes = 0;
+        while !bracket.closed(tolerance) {
+            let gamma = bracket.next(tolerance);
+            assert!(
+                bracket.lo < gamma && gamma < bracket.hi,
+                "{gamma} outside {bracket:?}"
+            );
+            bracket.record(gamma, gamma > star, ratio(gamma));
+            probes += 1;
+            assert!(probes < 200, "no end: {bracket:?}");
+        }
+        (bracket, probes)
+    }
+
+    #[test]
+    fn the_gamma_bracket_closes_on_the_optimum_in_fewer_steps_than_bisection() {
+        let tolerance = 1e-3;
+        // Bisection from [0, hi] to a relative width of 1e-3 at γ* = hi/7.6
+        // takes ⌈log₂(7.6/1e-3)⌉ = 13 probes.
+        for (star, power) in [(1.845, 3.0), (1.845, 1.0), (0.02, 6.0), (13.9, 2.0)] {
+            let ratio = |g: f64| Some((star / g).powf(power));
+            let (b, probes) = close_in(star, 14.0, tolerance, ratio);
+            assert!(b.lo <= star && star < b.hi && b.closed(tolerance), "{b:?}");
+            let bisection = ((14.0 / star) / tolerance).log2().ceil() as usize;
+            assert!(probes < bisection, "{probes} probes, bisection {bisection}");
+        }
+    }
+
+    #[test]
+    fn the_gamma_bracket_bisects_where_the_coupling_is_unknown() {
+        // Below γ* no X exists (the X condition binds): no value to
+        // interpolate, so every step is the midpoint, and still closes.
+        let (star, hi, tolerance) = (2.0, 16.0, 1e-4);
+        let ratio = |g: f64| (g > star).then_some(0.5 * (star / g).powi(2));
+        let (b, probes) = close_in(star, hi, tolerance, ratio);
+        assert!(b.lo <= star && star < b.hi && b.closed(tolerance), "{b:?}");
+        assert!(probes <= ((hi / star) / tolerance).log2().ceil() as usize + 1);
+        // A coupling that is zero (X or Y vanishes) has no logarithm
+        // either; the bracket still closes.
+        let (b, _) = close_in(star, hi, tolerance, |g| {
+            Some(if g > star { 0.0 } else { 2.0 })
+        });
+        assert!(b.lo <= star && star < b.hi && b.closed(tolerance), "{b:?}");
+    }
+
     #[test]
     fn the_gamma_iteration_finds_the_edge_of_feasibility() {
         let l = loop_();
@@ -761,7 +958,7 @@ mod tests {
         );
     }
 
-    fn gains_of(l: ModalLoop) -> Gains {
+    fn gains_of(l: ModalLoop) -> crate::control::hinf::design::Gains {
         crate::control::hinf::design::design(
             l,
             1.0,
@@ -851,7 +1048,7 @@ mod tests {
             ..DynamicConfig::default()
         };
         let chain = SensorChain::paper();
-        let c = compare(&g, &cfg, &ClosedLoopConfig::default(), &chain).unwrap();
+        let c = compare(&g.loop_, &cfg, &ClosedLoopConfig::default(), &chain).unwrap();
         crate::assert_close!(c.gamma, (0.5 * c.open_norm), rel = 1e-12);
         assert_eq!((c.truncation.kept, c.truncation.of), (4, 6));
         assert!(c.truncation.dropped_norm > 0.0);
@@ -906,11 +1103,43 @@ mod tests {
     }
 
     #[test]
+    fn the_optimums_chain_warning_names_its_own_gamma() {
+        let g = gains_of(crate::testing::six_mode_loop(2.0));
+        let cfg = DynamicConfig {
+            modes: 4,
+            ..DynamicConfig::default()
+        };
+        let chain = SensorChain::paper();
+        let mut c = compare(&g.loop_, &cfg, &ClosedLoopConfig::default(), &chain).unwrap();
+        let unstable = ChainCheck {
+            stable: false,
+            unstable_poles: 4,
+            true_norm: None,
+            gain_margin: Some(0.5),
+        };
+        c.optimal.through_chain = Some(unstable);
+        let warnings = c.warnings();
+        let star = format!(
+            "the optimal dynamic controller (γ* = {:.4})",
+            c.optimal.controller.gamma
+        );
+        assert!(
+            warnings.iter().any(|w| w.starts_with(&star)),
+            "{warnings:?}"
+        );
+        assert!(
+            !warnings
+                .iter()
+                .any(|w| w.contains("optimal dynamic controller for γ"))
+        );
+    }
+
+    #[test]
     fn bad_settings_name_their_keys() {
         let g = gains_of(crate::testing::six_mode_loop(2.0));
         let grid = ClosedLoopConfig::default();
         let err = |cfg: DynamicConfig| {
-            compare(&g, &cfg, &grid, &SensorChain::default())
+            compare(&g.loop_, &cfg, &grid, &SensorChain::default())
                 .unwrap_err()
                 .to_string()
         };

@@ -1169,16 +1169,27 @@ pub(crate) fn certify(bounds: &impl IntervalBound) -> Result<Norm> {
     })
 }
 
-/// Where `f` peaks on `[a, b]`, by 60 golden-section steps (`f` is taken
-/// unimodal there; a wrong guess only costs a lower starting value).
+/// Where `f` peaks on `[a, b]` by golden section (`f` is taken unimodal
+/// there; a wrong guess only costs a lower starting value). Each step
+/// keeps one of its two probes for the next, so a step costs one
+/// evaluation; the search ends when the bracket is down to the resolution
+/// of its midpoint, or after 60 steps (a bracket 3·10⁻¹³ of its width).
 fn golden_section_max(f: &impl Fn(f64) -> Result<f64>, mut a: f64, mut b: f64) -> Result<f64> {
     let ratio = (5f64.sqrt() - 1.0) / 2.0;
+    let (mut c, mut d) = (b - ratio * (b - a), a + ratio * (b - a));
+    let (mut fc, mut fd) = (f(c)?, f(d)?);
     for _ in 0..60 {
-        let (c, d) = (b - ratio * (b - a), a + ratio * (b - a));
-        if f(c)? > f(d)? {
-            b = d;
+        if b - a <= 4.0 * f64::EPSILON * (0.5 * (a + b)).abs() {
+            break;
+        }
+        if fc > fd {
+            (b, d, fd) = (d, c, fc);
+            c = b - ratio * (b - a);
+            fc = f(c)?;
         } else {
-            a = c;
+            (a, c, fc) = (c, d, fd);
+            d = a + ratio * (b - a);
+            fd = f(d)?;
         }
     }
     Ok(0.5 * (a + b))
@@ -1187,6 +1198,23 @@ fn golden_section_max(f: &impl Fn(f64) -> Result<f64>, mut a: f64, mut b: f64) -
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn golden_section_finds_a_resonance_peak_with_one_evaluation_per_step() {
+        // |1/(1 − x² + 2jζx)| peaks at x = √(1 − 2ζ²), to the square root of
+        // the rounding a flat top allows.
+        for zeta in [0.3, 1e-2, 1e-4] {
+            let calls = std::cell::Cell::new(0);
+            let f = |x: f64| {
+                calls.set(calls.get() + 1);
+                Ok(1.0 / ((1.0 - x * x).powi(2) + (2.0 * zeta * x).powi(2)).sqrt())
+            };
+            let want = (1.0 - 2.0 * zeta * zeta).sqrt();
+            let got = golden_section_max(&f, want - 3.0 * zeta, want + 2.0 * zeta).unwrap();
+            crate::assert_close!(got, want, abs = 4.0 * f64::EPSILON.sqrt() * zeta);
+            assert!(calls.get() <= 62, "{} evaluations", calls.get());
+        }
+    }
 
     #[test]
     fn the_hessenberg_transfer_is_the_dense_one() {

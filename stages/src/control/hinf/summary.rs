@@ -257,23 +257,26 @@ impl ControllerComparison {
     /// Every design unstable through the chain, and every controller whose
     /// spillover the small-gain test cannot rule out.
     pub fn warnings(&self) -> Vec<String> {
+        // Each design is named with the γ it was made for: the comparison's
+        // for the static gain and the central controller, γ* for the optimum.
+        let (gamma, star) = (self.gamma, self.optimal.controller.gamma);
         let checks = [
-            ("the static gain", self.static_through_chain.as_ref()),
             (
-                "the central dynamic controller",
+                format!("the static gain for γ = {gamma:.4}"),
+                self.static_through_chain.as_ref(),
+            ),
+            (
+                format!("the central dynamic controller for γ = {gamma:.4}"),
                 self.suboptimal.through_chain.as_ref(),
             ),
             (
-                "the optimal dynamic controller",
+                format!("the optimal dynamic controller (γ* = {star:.4})"),
                 self.optimal.through_chain.as_ref(),
             ),
         ];
         let mut out: Vec<String> = checks
             .into_iter()
-            .filter_map(|(what, chain)| {
-                let chain = chain.filter(|c| !c.stable)?;
-                Some(chain.unstable_warning(&format!("{what} for γ = {:.4}", self.gamma)))
-            })
+            .filter_map(|(what, chain)| Some(chain.filter(|c| !c.stable)?.unstable_warning(&what)))
             .collect();
         for (what, d) in [("central", &self.suboptimal), ("optimal", &self.optimal)] {
             if d.spillover >= 1.0 {
