@@ -695,7 +695,11 @@ impl Problem<'_> {
     }
 
     /// Residuals (dB) and their Jacobian rows over every trace's bins;
-    /// frequencies in parallel.
+    /// frequencies in parallel, at least 16 bins a task (a bin costs one
+    /// pass over the modes, microseconds): the shipped study's 77 bins are
+    /// five tasks, so the mesh check's fit, four times the modes, takes
+    /// both cores once the study's own fit is done (at 64 a task, 77 bins
+    /// were one).
     fn residuals(&self, x: &[f64]) -> (Vec<f64>, Vec<Vec<f64>>) {
         let params = Params::from_log(x, self.layout, self.like);
         let to_db = 20.0 / LN_10;
@@ -705,7 +709,7 @@ impl Problem<'_> {
             .flat_map(|t| t.bins.iter().map(move |&k| (t, k)))
             .collect::<Vec<_>>()
             .par_iter()
-            .with_min_len(64)
+            .with_min_len(16)
             .map(|&(t, k)| {
                 let (h, d) = response_and_gradient(
                     self.plant,

@@ -1040,20 +1040,27 @@ mod tests {
         assert!(top > 0.99 * gain, "{top} vs {gain}");
     }
 
-    #[test]
-    fn the_comparison_beats_the_static_gain_and_certifies_itself() {
-        let g = gains_of(crate::testing::six_mode_loop(2.0));
+    /// The comparison on six modes, four of them in the design model,
+    /// through the paper's sensor chain.
+    fn six_mode_comparison() -> (ModalLoop, SensorChain, ControllerComparison) {
+        let l = crate::testing::six_mode_loop(2.0);
         let cfg = DynamicConfig {
             modes: 4,
             ..DynamicConfig::default()
         };
         let chain = SensorChain::paper();
-        let c = compare(&g.loop_, &cfg, &ClosedLoopConfig::default(), &chain).unwrap();
+        let c = compare(&l, &cfg, &ClosedLoopConfig::default(), &chain).unwrap();
+        (l, chain, c)
+    }
+
+    #[test]
+    fn the_comparison_beats_the_static_gain_and_certifies_itself() {
+        let (l, chain, c) = six_mode_comparison();
         crate::assert_close!(c.gamma, (0.5 * c.open_norm), rel = 1e-12);
         assert_eq!((c.truncation.kept, c.truncation.of), (4, 6));
         assert!(c.truncation.dropped_norm > 0.0);
         // γ* is feasible, a γ 1 % below it is not (on the design model).
-        let (design, _) = truncate(&g.loop_, 4).unwrap();
+        let (design, _) = truncate(&l, 4).unwrap();
         let star = c.optimal.controller.gamma;
         assert!(star < c.gamma);
         assert!(synthesize(&design, c.rho, c.epsilon, 0.99 * star).is_err());
@@ -1089,7 +1096,7 @@ mod tests {
             // The chain over its ideal differentiator, from the chain itself.
             let s = c64::new(0.0, w);
             let lag = chain.response(s) / (s * chain.differentiator.unwrap().gain_s);
-            let fg = g.loop_.open_loop(w)[(0, 0)] * lag;
+            let fg = l.open_loop(w)[(0, 0)] * lag;
             let t = (fg / (c64::new(1.0, 0.0) - k.at(w)[(0, 0)] * fg)).norm();
             assert!(
                 t <= norm_through * (1.0 + 1e-7),
@@ -1104,13 +1111,7 @@ mod tests {
 
     #[test]
     fn the_optimums_chain_warning_names_its_own_gamma() {
-        let g = gains_of(crate::testing::six_mode_loop(2.0));
-        let cfg = DynamicConfig {
-            modes: 4,
-            ..DynamicConfig::default()
-        };
-        let chain = SensorChain::paper();
-        let mut c = compare(&g.loop_, &cfg, &ClosedLoopConfig::default(), &chain).unwrap();
+        let (_, _, mut c) = six_mode_comparison();
         let unstable = ChainCheck {
             stable: false,
             unstable_poles: 4,
