@@ -186,28 +186,60 @@ pub struct Store {
 }
 
 /// What a file looked like when its bytes were last hashed.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 struct Fingerprint {
     len: u64,
     mtime_ns: i128,
     inode: u64,
+    /// The device (0 in fingerprints written before it was kept, which
+    /// then match no file and are taken again).
+    #[serde(default)]
+    dev: u64,
     hash: Hash,
+    /// Whether this process has seen the file so: a stat taken under the
+    /// results lock, not one from an earlier run.
+    #[serde(skip)]
+    current: bool,
 }
 
-impl Fingerprint {
-    /// The stat part of `path`'s fingerprint; none where the platform
-    /// gives no inode (every file is then hashed).
+/// A file's stat as a fingerprint keeps it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Stat {
+    len: u64,
+    mtime_ns: i128,
+    inode: u64,
+    dev: u64,
+}
+
+impl Stat {
+    /// `path`'s stat; none where the platform gives no inode (every file
+    /// is then hashed).
     #[cfg(unix)]
-    fn stat(path: &Path) -> Option<(u64, i128, u64)> {
+    fn of(path: &Path) -> Option<Stat> {
         use std::os::unix::fs::MetadataExt;
         let m = fs::metadata(path).ok()?;
-        let mtime = i128::from(m.mtime()) * 1_000_000_000 + i128::from(m.mtime_nsec());
-        Some((m.len(), mtime, m.ino()))
+        Some(Stat {
+            len: m.len(),
+            mtime_ns: i128::from(m.mtime()) * 1_000_000_000 + i128::from(m.mtime_nsec()),
+            inode: m.ino(),
+            dev: m.dev(),
+        })
     }
 
     #[cfg(not(unix))]
-    fn stat(_: &Path) -> Option<(u64, i128, u64)> {
+    fn of(_: &Path) -> Option<Stat> {
         None
+    }
+}
+
+impl Fingerprint {
+    fn stat(&self) -> Stat {
+        Stat {
+            len: self.len,
+            mtime_ns: self.mtime_ns,
+            inode: self.inode,
+            dev: self.dev,
+        }
     }
 }
 
@@ -332,16 +364,17 @@ impl Store {
     /// files as for the store's own.
     pub fn file_hash(&self, path: &Path) -> std::io::Result<Hash> {
         let key = path.to_string_lossy().into_owned();
-        let stat = Fingerprint::stat(path);
-        let known = self
+        let stat = Stat::of(path);
+        let mut known = self
             .fingerprints
             .known
             .lock()
             .expect("no panics under the lock");
         if !self.fingerprints.thorough.load(Ordering::Relaxed)
-            && let (Some((len, mtime_ns, inode)), Some(f)) = (stat, known.get(&key))
-            && (f.len, f.mtime_ns, f.inode) == (len, mtime_ns, inode)
+            && let (Some(stat), Some(f)) = (stat, known.get_mut(&key))
+            && f.stat() == stat
         {
+            f.current = true;
             return Ok(f.hash.clone());
         }
         drop(known);
@@ -352,22 +385,50 @@ impl Store {
 
     /// Records that `path` (as it stands now) holds bytes hashing to `hash`.
     fn remember(&self, path: &Path, hash: &str) {
-        if let Some((len, mtime_ns, inode)) = Fingerprint::stat(path) {
+        if let Some(stat) = Stat::of(path) {
             let f = Fingerprint {
-                len,
-                mtime_ns,
-                inode,
+                len: stat.len,
+                mtime_ns: stat.mtime_ns,
+                inode: stat.inode,
+                dev: stat.dev,
                 hash: hash.to_owned(),
+                current: true,
             };
             let mut known = self
                 .fingerprints
                 .known
                 .lock()
                 .expect("no panics under the lock");
-            if known.get(&*path.to_string_lossy()) != Some(&f) {
-                known.insert(path.to_string_lossy().into_owned(), f);
+            let key = path.to_string_lossy();
+            let same = known
+                .get(&*key)
+                .is_some_and(|k| k.stat() == stat && k.hash == hash);
+            known.insert(key.into_owned(), f);
+            if !same {
                 self.fingerprints.changed.store(true, Ordering::Relaxed);
             }
+        }
+    }
+
+    /// Whether `path` is a hard link to object `hash`: one stat of `path`
+    /// against the object's fingerprint when this run has seen the object
+    /// (the engine checks every output object before publishing it), else
+    /// a stat of both.
+    fn linked_to_object(&self, path: &Path, hash: &str) -> bool {
+        let object = self.object_path(hash);
+        let seen = {
+            let known = self
+                .fingerprints
+                .known
+                .lock()
+                .expect("no panics under the lock");
+            let f = known.get(&*object.to_string_lossy());
+            f.filter(|f| f.current).map(Fingerprint::stat)
+        };
+        match (seen, Stat::of(path)) {
+            (Some(o), Some(p)) => (o.dev, o.inode) == (p.dev, p.inode),
+            (None, Some(_)) => same_file(path, &object),
+            (_, None) => false,
         }
     }
 
@@ -533,7 +594,7 @@ impl Store {
                 let path = dir.join(&o.name);
                 // A link to the object is checked with the object (the
                 // engine checks every output object), not hashed twice.
-                if o.hash.len() == 64 && same_file(&path, &self.object_path(&o.hash)) {
+                if o.hash.len() == 64 && self.linked_to_object(&path, &o.hash) {
                     return None;
                 }
                 match self.file_hash(&path) {
@@ -731,6 +792,37 @@ mod tests {
         assert_eq!(fooled.get(&h), Err(ObjectProblem::Corrupted));
         fooled.verify_thoroughly();
         assert_eq!(fooled.check(&h), Err(ObjectProblem::Corrupted));
+    }
+
+    /// Publishing checks a hard link against its object's fingerprint
+    /// from this run (one stat); a copy, even of the same bytes, is not a
+    /// link, and an object this run has not seen is stat'ed itself.
+    #[cfg(unix)]
+    #[test]
+    fn a_published_link_is_known_by_its_objects_fingerprint_and_a_copy_is_not() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(dir.path()).unwrap();
+        let h = store.put(b"gain margins").unwrap();
+        let (link, copy) = (dir.path().join("link.json"), dir.path().join("copy.json"));
+        fs::hard_link(store.object_path(&h), &link).unwrap();
+        fs::write(&copy, b"gain margins").unwrap();
+        assert!(store.linked_to_object(&link, &h) && !store.linked_to_object(&copy, &h));
+        store.save_fingerprints().unwrap();
+        // A new run has seen nothing yet: the same answers by two stats.
+        let store = Store::open(dir.path()).unwrap();
+        let seen = |s: &Store| {
+            s.fingerprints
+                .known
+                .lock()
+                .unwrap()
+                .values()
+                .any(|f| f.current)
+        };
+        assert!(!seen(&store));
+        assert!(store.linked_to_object(&link, &h) && !store.linked_to_object(&copy, &h));
+        assert_eq!(store.check(&h), Ok(()));
+        assert!(seen(&store) && store.linked_to_object(&link, &h));
+        assert!(!store.linked_to_object(&dir.path().join("gone.json"), &h));
     }
 
     #[test]
