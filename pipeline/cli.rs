@@ -51,7 +51,7 @@ pub enum Command {
         #[arg(long)]
         json: bool,
         /// Hash every artifact instead of trusting unchanged file stats
-        /// (length, modification time, inode) as a run does.
+        /// (length, modification time, inode, device) as a run does.
         #[arg(long)]
         verify: bool,
     },
