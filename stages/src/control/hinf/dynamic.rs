@@ -311,6 +311,9 @@ impl Bracket {
                     return mid;
                 }
                 let t = lo_log / (lo_log - self.hi_log);
+                if !t.is_finite() {
+                    return mid;
+                }
                 (self.lo + t * width).clamp(self.lo + margin, self.hi - margin)
             }
             _ => mid,
@@ -354,6 +357,12 @@ pub fn optimal(l: &ModalLoop, rho: f64, eps: f64, tolerance: f64) -> Result<Cont
     }
     let plant = Plant::new(l, rho, eps)?;
     let mut hi = norm::fast_norm(l, l.no_gain().as_ref())?.value;
+    if !(hi.is_finite() && hi > 0.0) {
+        return Err(Error::numerical(
+            "the H∞ synthesis",
+            format!("the open loop's norm is {hi}: no γ-iteration starts from it"),
+        ));
+    }
     let mut found = None;
     for _ in 0..60 {
         match plant.probe(hi)? {
@@ -932,12 +941,29 @@ mod tests {
         let (b, probes) = close_in(star, hi, tolerance, ratio);
         assert!(b.lo <= star && star < b.hi && b.closed(tolerance), "{b:?}");
         assert!(probes <= ((hi / star) / tolerance).log2().ceil() as usize + 1);
+        // Ends whose logarithms meet (a ratio of exactly 1 below, a
+        // feasible end halved to −0 above) give no chord: the midpoint.
+        let mut flat = Bracket::new(4.0, 0.5);
+        flat.record(1.0, false, Some(1.0));
+        flat.hi_log = -0.0;
+        assert_eq!(flat.next(1e-3), 2.5);
         // A coupling that is zero (X or Y vanishes) has no logarithm
         // either; the bracket still closes.
         let (b, _) = close_in(star, hi, tolerance, |g| {
             Some(if g > star { 0.0 } else { 2.0 })
         });
         assert!(b.lo <= star && star < b.hi && b.closed(tolerance), "{b:?}");
+    }
+
+    #[test]
+    fn a_loop_the_pairs_do_not_reach_has_no_gamma_iteration() {
+        let l = loop_();
+        let deaf = ModalLoop::new(l.modes.clone(), Mat::zeros(l.modes.len(), l.pairs())).unwrap();
+        let e = optimal(&deaf, 0.1, 0.1, 1e-3).unwrap_err().to_string();
+        assert!(
+            e.contains("move no mode") && !e.contains("dynamic.gamma"),
+            "{e}"
+        );
     }
 
     #[test]
