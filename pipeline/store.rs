@@ -25,8 +25,8 @@
 //! names when read, so a truncated or edited cache file is never trusted.
 //!
 //! Deciding that a stage is fresh does not read its objects: as build
-//! tools do, a file whose length, modification time and inode are what
-//! they were when its bytes were last hashed is taken to hold the same
+//! tools do, a file whose length, modification time, inode and device are
+//! what they were when its bytes were last hashed is taken to hold the same
 //! bytes (`.cache/fingerprints.json`), so a cached run costs a `stat` per
 //! artifact whatever the artifacts' sizes. Any change of those re-hashes
 //! the file; reading an object always checks it against its name; and
@@ -188,13 +188,7 @@ pub struct Store {
 /// What a file looked like when its bytes were last hashed.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct Fingerprint {
-    len: u64,
-    mtime_ns: i128,
-    inode: u64,
-    /// The device (0 in fingerprints written before it was kept, which
-    /// then match no file and are taken again).
-    #[serde(default)]
-    dev: u64,
+    stat: Stat,
     hash: Hash,
     /// Whether this process has seen the file so: a stat taken under the
     /// results lock, not one from an earlier run.
@@ -203,7 +197,7 @@ struct Fingerprint {
 }
 
 /// A file's stat as a fingerprint keeps it.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 struct Stat {
     len: u64,
     mtime_ns: i128,
@@ -229,17 +223,6 @@ impl Stat {
     #[cfg(not(unix))]
     fn of(_: &Path) -> Option<Stat> {
         None
-    }
-}
-
-impl Fingerprint {
-    fn stat(&self) -> Stat {
-        Stat {
-            len: self.len,
-            mtime_ns: self.mtime_ns,
-            inode: self.inode,
-            dev: self.dev,
-        }
     }
 }
 
@@ -372,7 +355,7 @@ impl Store {
             .expect("no panics under the lock");
         if !self.fingerprints.thorough.load(Ordering::Relaxed)
             && let (Some(stat), Some(f)) = (stat, known.get_mut(&key))
-            && f.stat() == stat
+            && f.stat == stat
         {
             f.current = true;
             return Ok(f.hash.clone());
@@ -387,10 +370,7 @@ impl Store {
     fn remember(&self, path: &Path, hash: &str) {
         if let Some(stat) = Stat::of(path) {
             let f = Fingerprint {
-                len: stat.len,
-                mtime_ns: stat.mtime_ns,
-                inode: stat.inode,
-                dev: stat.dev,
+                stat,
                 hash: hash.to_owned(),
                 current: true,
             };
@@ -402,7 +382,7 @@ impl Store {
             let key = path.to_string_lossy();
             let same = known
                 .get(&*key)
-                .is_some_and(|k| k.stat() == stat && k.hash == hash);
+                .is_some_and(|k| k.stat == stat && k.hash == hash);
             known.insert(key.into_owned(), f);
             if !same {
                 self.fingerprints.changed.store(true, Ordering::Relaxed);
@@ -423,7 +403,7 @@ impl Store {
                 .lock()
                 .expect("no panics under the lock");
             let f = known.get(&*object.to_string_lossy());
-            f.filter(|f| f.current).map(Fingerprint::stat)
+            f.filter(|f| f.current).map(|f| f.stat)
         };
         match (seen, Stat::of(path)) {
             (Some(o), Some(p)) => (o.dev, o.inode) == (p.dev, p.inode),
