@@ -674,15 +674,10 @@ impl Problem<'_> {
     /// The residuals and Jacobian at `x`, from [`Problem::last`] when `x`
     /// is the point evaluated last.
     fn at(&self, x: &[f64]) -> std::sync::Arc<Evaluation> {
-        // A poisoned lock only means another copy panicked mid-update:
-        // the entry is then recomputed, never trusted.
-        let mut last = self.last.lock().unwrap_or_else(|e| {
-            let mut guard = e.into_inner();
-            *guard = None;
-            guard
-        });
-        if let Some(e) = last.as_ref().filter(|e| e.x == x) {
-            return e.clone();
+        // The lock is not held while the bins are evaluated in parallel.
+        let kept = self.last_slot().as_ref().filter(|e| e.x == x).cloned();
+        if let Some(e) = kept {
+            return e;
         }
         let (residuals, jacobian) = self.residuals(x);
         let e = std::sync::Arc::new(Evaluation {
@@ -690,8 +685,18 @@ impl Problem<'_> {
             residuals,
             jacobian,
         });
-        *last = Some(e.clone());
+        *self.last_slot() = Some(e.clone());
         e
+    }
+
+    /// The last evaluation's slot. A poisoned lock only means another copy
+    /// panicked mid-update: the entry is dropped, never trusted.
+    fn last_slot(&self) -> std::sync::MutexGuard<'_, Option<std::sync::Arc<Evaluation>>> {
+        self.last.lock().unwrap_or_else(|e| {
+            let mut guard = e.into_inner();
+            *guard = None;
+            guard
+        })
     }
 
     /// Residuals (dB) and their Jacobian rows over every trace's bins;
