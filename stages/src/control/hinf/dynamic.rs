@@ -298,8 +298,11 @@ impl Bracket {
         }
     }
 
+    /// Within `tolerance` of `hi`, or down to adjacent numbers: a tolerance
+    /// finer than `f64` resolves ends there, where no probe fits between.
     fn closed(&self, tolerance: f64) -> bool {
-        self.hi - self.lo <= tolerance * self.hi
+        let mid = 0.5 * (self.lo + self.hi);
+        self.hi - self.lo <= tolerance * self.hi || mid <= self.lo || mid >= self.hi
     }
 
     fn next(&self, tolerance: f64) -> f64 {
@@ -311,10 +314,13 @@ impl Bracket {
                     return mid;
                 }
                 let t = lo_log / (lo_log - self.hi_log);
-                if !t.is_finite() {
-                    return mid;
+                let at = (self.lo + t * width).clamp(self.lo + margin, self.hi - margin);
+                // No chord (a NaN `t`), or a margin below the ends' spacing.
+                if at > self.lo && at < self.hi {
+                    at
+                } else {
+                    mid
                 }
-                (self.lo + t * width).clamp(self.lo + margin, self.hi - margin)
             }
             _ => mid,
         }
@@ -929,6 +935,18 @@ mod tests {
             assert!(b.lo <= star && star < b.hi && b.closed(tolerance), "{b:?}");
             let bisection = ((14.0 / star) / tolerance).log2().ceil() as usize;
             assert!(probes < bisection, "{probes} probes, bisection {bisection}");
+        }
+    }
+
+    #[test]
+    fn a_tolerance_finer_than_f64_ends_at_adjacent_numbers() {
+        for tolerance in [1e-17, f64::MIN_POSITIVE] {
+            let (b, probes) = close_in(1.845, 14.0, tolerance, |g| Some((1.845 / g).powi(3)));
+            assert!(b.lo <= 1.845 && 1.845 < b.hi, "{b:?}");
+            assert!(
+                b.hi - b.lo <= 2.0 * f64::EPSILON * b.hi,
+                "{b:?} after {probes}"
+            );
         }
     }
 
