@@ -31,6 +31,7 @@ pub mod dynamics;
 mod error;
 pub mod fitting;
 pub mod formats;
+pub mod hammer;
 pub mod lab;
 pub mod output;
 #[cfg(test)]

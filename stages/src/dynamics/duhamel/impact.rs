@@ -235,6 +235,22 @@ pub fn rail_samples(values: &[f64], run: usize) -> Vec<bool> {
     out
 }
 
+/// The first and last sample the force window keeps, in a record of
+/// `samples` samples.
+pub fn force_window_span(
+    impact: &Impact,
+    cfg: &ImpactConfig,
+    interval_s: f64,
+    samples: usize,
+) -> (usize, usize) {
+    let pre = (cfg.window_pre_s / interval_s).round() as usize;
+    let post = (cfg.window_post_s / interval_s).round() as usize;
+    (
+        impact.onset.saturating_sub(pre),
+        (impact.hits_end + post).min(samples.saturating_sub(1)),
+    )
+}
+
 /// The force window of an impact test: the record with everything outside
 /// `[onset − pre, hits_end + post]` set to zero, so hammer noise before the
 /// impact and after the pulses is not simulated as force. A second hit is
@@ -245,12 +261,7 @@ pub fn force_window(
     cfg: &ImpactConfig,
     interval_s: f64,
 ) -> Vec<f64> {
-    let pre = (cfg.window_pre_s / interval_s).round() as usize;
-    let post = (cfg.window_post_s / interval_s).round() as usize;
-    let (a, b) = (
-        impact.onset.saturating_sub(pre),
-        (impact.hits_end + post).min(force.len().saturating_sub(1)),
-    );
+    let (a, b) = force_window_span(impact, cfg, interval_s, force.len());
     force
         .iter()
         .enumerate()

@@ -14,7 +14,7 @@
 //! the impact and after the pulse. The paper's Figure 5-3 shows the first
 //! kind's artefact: response before the impact.
 
-mod impact;
+pub mod impact;
 mod kernel;
 
 pub use impact::{Impact, ImpactConfig, find_impact, force_window, rail_samples};
