@@ -11,7 +11,7 @@
 pub mod duhamel;
 pub mod modal_loop;
 
-pub use modal_loop::ModalLoop;
+pub use modal_loop::{ModalLoop, Motion, PointPath};
 
 use crate::error::{Error, Result};
 use faer::c64;

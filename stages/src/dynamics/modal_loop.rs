@@ -107,13 +107,18 @@ impl ModalLoop {
                 ),
             ));
         }
+        // A rigid-body mode (a free end's) is ω = 0; it has no damping
+        // ratio, and is taken undamped: its receptance is 1/s².
+        let rigid = |m: &Mode| m.omega == 0.0 && m.zeta == 0.0;
         if let Some((i, m)) = modes.iter().enumerate().find(|(_, m)| {
-            !(m.omega.is_finite() && m.omega > 0.0 && m.zeta.is_finite() && m.zeta >= 0.0)
+            !(rigid(m)
+                || m.omega.is_finite() && m.omega > 0.0 && m.zeta.is_finite() && m.zeta >= 0.0)
         }) {
             return Err(Error::numerical(
                 "the collocated loop",
                 format!(
-                    "mode {} has ω = {} rad/s, ζ = {}: expected ω > 0 and ζ ≥ 0",
+                    "mode {} has ω = {} rad/s, ζ = {}: expected ω > 0 and ζ ≥ 0, \
+                     or ω = ζ = 0 for a rigid-body mode",
                     i + 1,
                     m.omega,
                     m.zeta
@@ -208,6 +213,79 @@ impl ModalLoop {
     }
 }
 
+/// What a point sensor reads of the beam's motion, and so which FRF a
+/// hammer test at that point measures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Motion {
+    /// A displacement probe: receptance, m/N.
+    Displacement,
+    /// A laser vibrometer: mobility, m/(s·N).
+    Velocity,
+    /// An accelerometer: accelerance, m/(s²·N).
+    Acceleration,
+}
+
+impl Motion {
+    /// `k` of the `sᵏ` that turns a receptance into this motion's FRF.
+    pub fn power(self) -> i32 {
+        match self {
+            Motion::Displacement => 0,
+            Motion::Velocity => 1,
+            Motion::Acceleration => 2,
+        }
+    }
+
+    /// The FRF's name and unit.
+    pub fn frf(self) -> (&'static str, &'static str) {
+        match self {
+            Motion::Displacement => ("receptance", "m/N"),
+            Motion::Velocity => ("mobility", "m/(s·N)"),
+            Motion::Acceleration => ("accelerance", "m/(s²·N)"),
+        }
+    }
+}
+
+/// A hammer test's path through the beam: a point force at `x_a` and a
+/// point sensor at `x_s`, as the mass-normalised shapes' values there (a
+/// value per mode of the loop). It is the loop's one more input column
+/// and one more output row; the modes are the loop's own.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PointPath {
+    /// `φᵢ(x_a)`.
+    pub force: Vec<f64>,
+    /// `φᵢ(x_s)`.
+    pub sensor: Vec<f64>,
+    pub motion: Motion,
+}
+
+impl ModalLoop {
+    /// `H(s) = Σᵢ φᵢ(x_s)φᵢ(x_a)·sᵏ/(s² + 2ζᵢωᵢs + ωᵢ²)`: the point-force
+    /// FRF of `path` on this loop's modes; an error when the path's values
+    /// are not one per mode.
+    pub fn point_frf(&self, path: &PointPath, s: c64) -> Result<c64> {
+        let n = self.modes.len();
+        if path.force.len() != n || path.sensor.len() != n {
+            return Err(Error::numerical(
+                "the point-force FRF",
+                format!(
+                    "{} modes against {} force and {} sensor values",
+                    n,
+                    path.force.len(),
+                    path.sensor.len()
+                ),
+            ));
+        }
+        let receptance: c64 = self
+            .modes
+            .iter()
+            .zip(path.force.iter().zip(&path.sensor))
+            .map(|(m, (a, x))| m.receptance(s) * (a * x))
+            .sum();
+        Ok(receptance * s.powi(path.motion.power()))
+    }
+}
+
 /// `(I + T G)⁻¹ T`: the `p×p` transfer `t` closed by the static gain `G`
 /// (`u = −G y + w`), by a division for one pair.
 pub fn closed_by(t: &Mat<c64>, gain: MatRef<'_, f64>) -> Mat<c64> {
@@ -243,6 +321,53 @@ mod tests {
         let t = l.open_loop(100.0);
         assert!((t[(1, 0)] - c64::new(0.0, 100.0) * expected).norm() <= 1e-13);
         assert_eq!(t[(0, 1)], t[(1, 0)]);
+    }
+
+    #[test]
+    fn a_point_force_frf_is_the_modal_sum_times_s_to_the_motions_power() {
+        // One flexible mode and one rigid-body mode: at s = jω the
+        // receptance is φφ/(ω₁² − ω² + 2jζω₁ω) + φφ/(−ω²), and the
+        // mobility and accelerance are jω and −ω² times it.
+        let modes = vec![
+            Mode {
+                omega: 0.0,
+                zeta: 0.0,
+            },
+            Mode {
+                omega: 100.0,
+                zeta: 0.02,
+            },
+        ];
+        let l = ModalLoop::new(modes, Mat::from_fn(2, 1, |i, _| i as f64)).unwrap();
+        let path = |motion| PointPath {
+            force: vec![0.5, 2.0],
+            sensor: vec![0.5, -1.5],
+            motion,
+        };
+        let w = 80.0;
+        let s = c64::new(0.0, w);
+        let receptance = c64::new(1e4 - w * w, 2.0 * 0.02 * 100.0 * w).inv() * -3.0
+            + c64::new(-1.0 / (w * w), 0.0) * 0.25;
+        for (motion, factor) in [
+            (Motion::Displacement, c64::new(1.0, 0.0)),
+            (Motion::Velocity, s),
+            (Motion::Acceleration, s * s),
+        ] {
+            let h = l.point_frf(&path(motion), s).unwrap();
+            let want = receptance * factor;
+            crate::assert_close!((h - want).norm(), 0.0, eps_n = 8, scale = want.norm());
+        }
+        let short = PointPath {
+            force: vec![1.0],
+            ..path(Motion::Velocity)
+        };
+        assert!(l.point_frf(&short, s).is_err());
+        // A rigid-body mode must be undamped: ω = 0 with a ratio is refused.
+        let damped_rigid = vec![Mode {
+            omega: 0.0,
+            zeta: 0.1,
+        }];
+        assert!(ModalLoop::new(damped_rigid, Mat::zeros(1, 1)).is_err());
     }
 
     #[test]

@@ -3,5 +3,6 @@
 
 pub mod assignment;
 pub mod damping;
+pub mod identification;
 pub mod study;
 pub mod validate;

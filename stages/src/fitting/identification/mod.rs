@@ -1,0 +1,243 @@
+//! Modal identification from measured FRFs, without a beam model: pLSCF
+//! poles over a range of model orders ([`plscf`]), the stabilisation
+//! diagram and the automatic choice of physical poles
+//! ([`stabilisation`]), then modal constants and residual terms by least
+//! squares in the frequency domain ([`lsfd`]).
+//!
+//! The FRFs may come from the hammer stage or an analyzer; with an
+//! exponential window (time constant `τ`), every identified pole is moved
+//! back by `1/τ` (`λ = λ_w + 1/τ`, see [`crate::hammer`]) before its
+//! damping is reported, and the modal constants are fitted on the
+//! windowed frequency axis, so neither carries the window's damping.
+
+pub mod lsfd;
+pub mod plscf;
+pub mod stabilisation;
+
+use crate::error::{Error, Result};
+use faer::c64;
+pub use plscf::FrfMatrix;
+use serde::{Deserialize, Serialize};
+pub use stabilisation::{DiagramPole, Stability, StabilityCriteria};
+
+/// The `[identification]` section.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IdentificationConfig {
+    /// The band fitted, Hz; by default every line above 0 Hz.
+    #[serde(default)]
+    pub band_hz: Option<[f64; 2]>,
+    /// The highest model order of the diagram (orders 1 … this).
+    #[serde(default = "default_max_order")]
+    pub max_order: usize,
+    #[serde(default)]
+    pub stability: StabilityCriteria,
+}
+
+fn default_max_order() -> usize {
+    40
+}
+
+impl Default for IdentificationConfig {
+    fn default() -> Self {
+        IdentificationConfig {
+            band_hz: None,
+            max_order: default_max_order(),
+            stability: StabilityCriteria::default(),
+        }
+    }
+}
+
+/// Largest model order the config accepts: the normal equations grow as
+/// its square and the companion matrix as its square too.
+pub const MAX_ORDER: usize = 200;
+
+impl IdentificationConfig {
+    pub fn validate(&self) -> Result<()> {
+        crate::error::count_in("identification.max_order", self.max_order, 2..=MAX_ORDER)?;
+        if let Some([lo, hi]) = self.band_hz
+            && !(lo.is_finite() && hi.is_finite() && lo >= 0.0 && hi > lo)
+        {
+            return Err(Error::invalid(
+                "identification.band_hz",
+                format!("[{lo}, {hi}]"),
+                "[low, high] in Hz with 0 ≤ low < high",
+            ));
+        }
+        let s = &self.stability;
+        for (key, v, ok) in [
+            (
+                "frequency",
+                s.frequency,
+                s.frequency > 0.0 && s.frequency < 0.5,
+            ),
+            ("damping", s.damping, s.damping > 0.0 && s.damping < 1.0),
+            ("mac", s.mac, s.mac > 0.0 && s.mac <= 1.0),
+            (
+                "cluster_share",
+                s.cluster_share,
+                s.cluster_share > 0.0 && s.cluster_share <= 1.0,
+            ),
+            (
+                "max_damping_ratio",
+                s.max_damping_ratio,
+                s.max_damping_ratio > 0.0 && s.max_damping_ratio < 1.0,
+            ),
+        ] {
+            if !(ok && v.is_finite()) {
+                return Err(Error::invalid(
+                    &format!("identification.stability.{key}"),
+                    v,
+                    "a fraction between 0 and 1 (frequency below 0.5)",
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// One identified mode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct IdentifiedMode {
+    pub frequency_hz: f64,
+    /// Without the exponential window's share.
+    pub damping_ratio: f64,
+    /// Modal constants `Aᵢ` over the outputs, for the first input: the
+    /// shape times its value at the reference, `φ(x_o)φ(x_ref)`.
+    pub constants_re: Vec<f64>,
+    pub constants_im: Vec<f64>,
+}
+
+impl IdentifiedMode {
+    pub fn constants(&self) -> Vec<c64> {
+        self.constants_re
+            .iter()
+            .zip(&self.constants_im)
+            .map(|(r, i)| c64::new(*r, *i))
+            .collect()
+    }
+}
+
+/// What identification found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Identification {
+    pub modes: Vec<IdentifiedMode>,
+    pub diagram: Vec<DiagramPole>,
+    pub fit: lsfd::ModalFit,
+    /// The lines fitted, Hz.
+    pub band_hz: [f64; 2],
+    /// The window's `1/τ`, 1/s (0 without one).
+    pub shift_per_s: f64,
+}
+
+/// Identifies the modes of `frfs` (their power of `s` is `power`: 0
+/// receptance, 1 mobility, 2 accelerance), measured under an exponential
+/// window of `window_s` if any.
+pub fn identify(
+    frfs: &FrfMatrix,
+    power: i32,
+    window_s: Option<f64>,
+    cfg: &IdentificationConfig,
+) -> Result<Identification> {
+    cfg.validate()?;
+    let band = in_band(frfs, cfg.band_hz)?;
+    let shift = window_s.map_or(0.0, |tau| 1.0 / tau);
+    let sums = plscf::LagSums::new(&band, cfg.max_order)?;
+    let mut orders = Vec::with_capacity(cfg.max_order);
+    for n in 1..=cfg.max_order {
+        let mut poles = sums.poles(n)?;
+        for p in &mut poles {
+            p.lambda += shift;
+        }
+        // The window moved every pole left by 1/τ; one it leaves in the
+        // right half plane was not a decaying mode.
+        poles.retain(|p| p.lambda.re < 0.0);
+        orders.push((n, poles));
+    }
+    let labels = stabilisation::label(&orders, &cfg.stability);
+    let diagram = diagram(&orders, &labels);
+    let physical = stabilisation::select(&orders, &labels, &cfg.stability);
+    let lambdas: Vec<c64> = physical.iter().map(|p| p.lambda).collect();
+    let fit = lsfd::fit(&band, &lambdas, power, shift)?;
+    let modes = (0..lambdas.len())
+        .map(|i| {
+            let a: Vec<c64> = (0..band.outputs)
+                .map(|o| fit.modal_constant(o, 0, i))
+                .collect();
+            IdentifiedMode {
+                frequency_hz: physical[i].frequency_hz(),
+                damping_ratio: physical[i].damping_ratio(),
+                constants_re: a.iter().map(|z| z.re).collect(),
+                constants_im: a.iter().map(|z| z.im).collect(),
+            }
+        })
+        .collect();
+    let f = &band.freq_hz;
+    Ok(Identification {
+        modes,
+        diagram,
+        fit,
+        band_hz: [f[0], f[f.len() - 1]],
+        shift_per_s: shift,
+    })
+}
+
+fn diagram(orders: &[(usize, Vec<plscf::Pole>)], labels: &[Vec<Stability>]) -> Vec<DiagramPole> {
+    orders
+        .iter()
+        .zip(labels)
+        .flat_map(|((order, poles), l)| {
+            poles.iter().zip(l).map(|(p, s)| DiagramPole {
+                order: *order,
+                frequency_hz: p.frequency_hz(),
+                damping_ratio: p.damping_ratio(),
+                stability: *s,
+            })
+        })
+        .collect()
+}
+
+/// The lines of `frfs` inside `band` (every line above 0 Hz by default).
+fn in_band(frfs: &FrfMatrix, band: Option<[f64; 2]>) -> Result<FrfMatrix> {
+    let [lo, hi] = band.unwrap_or([f64::MIN_POSITIVE, f64::INFINITY]);
+    let per_line = frfs.outputs * frfs.inputs;
+    let keep: Vec<usize> = (0..frfs.freq_hz.len())
+        .filter(|&k| (lo..=hi).contains(&frfs.freq_hz[k]) && frfs.freq_hz[k] > 0.0)
+        .collect();
+    if keep.len() < 8 {
+        return Err(Error::invalid(
+            "identification.band_hz",
+            format!("{} lines between {lo} and {hi} Hz", keep.len()),
+            "a band holding at least 8 of the FRFs' lines",
+        ));
+    }
+    Ok(FrfMatrix {
+        freq_hz: keep.iter().map(|&k| frfs.freq_hz[k]).collect(),
+        outputs: frfs.outputs,
+        inputs: frfs.inputs,
+        values: keep
+            .iter()
+            .flat_map(|&k| {
+                frfs.values[k * per_line..(k + 1) * per_line]
+                    .iter()
+                    .copied()
+            })
+            .collect(),
+    })
+}
+
+/// The modal assurance criterion `|aᴴb|²/((aᴴa)(bᴴb))`: 1 for shapes
+/// that differ by a (complex) factor, 0 for orthogonal ones; 0 when
+/// either is zero.
+pub fn mac(a: &[c64], b: &[c64]) -> f64 {
+    let dot: c64 = a.iter().zip(b).map(|(x, y)| x.conj() * y).sum();
+    let na: f64 = a.iter().map(|x| x.norm_sqr()).sum();
+    let nb: f64 = b.iter().map(|x| x.norm_sqr()).sum();
+    if na == 0.0 || nb == 0.0 {
+        return 0.0;
+    }
+    dot.norm_sqr() / (na * nb)
+}
+
+#[cfg(test)]
+mod tests;

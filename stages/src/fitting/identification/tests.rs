@@ -1,0 +1,259 @@
+use super::*;
+use crate::dynamics::{ModalLoop, Mode, Motion, PointPath};
+use faer::Mat;
+use std::f64::consts::PI;
+
+/// Four modes in the band and, if `above`, one above it; six points, the
+/// reference at the first. Shapes are a cantilever's in spirit: values that change
+/// sign more often for the higher modes.
+struct Truth {
+    beam: ModalLoop,
+    shapes: Vec<Vec<f64>>,
+}
+
+const POINTS: usize = 6;
+
+fn truth(above: bool) -> Truth {
+    let table = [
+        (38.0, 0.012),
+        (241.0, 0.008),
+        (672.0, 0.006),
+        (1318.0, 0.01),
+        (3500.0, 0.01),
+    ];
+    let modes: Vec<Mode> = table[..if above { 5 } else { 4 }]
+        .iter()
+        .map(|&(hz, zeta)| Mode {
+            omega: 2.0 * PI * hz,
+            zeta,
+        })
+        .collect();
+    let shapes = (0..modes.len())
+        .map(|i| {
+            (0..POINTS)
+                .map(|o| {
+                    let x = (o as f64 + 1.0) / POINTS as f64;
+                    (((2 * i + 1) as f64) * PI * x / 2.0).sin() + 0.2 * x
+                })
+                .collect()
+        })
+        .collect();
+    let n = modes.len();
+    Truth {
+        beam: ModalLoop::new(modes, Mat::from_fn(n, 1, |_, _| 1.0)).unwrap(),
+        shapes,
+    }
+}
+
+impl Truth {
+    fn path(&self, o: usize) -> PointPath {
+        PointPath {
+            force: self.shapes.iter().map(|s| s[0]).collect(),
+            sensor: self.shapes.iter().map(|s| s[o]).collect(),
+            motion: Motion::Acceleration,
+        }
+    }
+
+    /// Accelerances on 4000 lines to 2 kHz at `jω + shift`, with complex
+    /// noise of `noise` times each value's magnitude.
+    fn frfs(&self, shift: f64, noise: f64, seed: u64) -> FrfMatrix {
+        let freq_hz: Vec<f64> = (1..=4000).map(|k| 0.5 * k as f64).collect();
+        let mut next = crate::testing::uniform(seed);
+        let mut values = Vec::with_capacity(freq_hz.len() * POINTS);
+        for &f in &freq_hz {
+            for o in 0..POINTS {
+                let s = c64::new(shift, 2.0 * PI * f);
+                let h = self.beam.point_frf(&self.path(o), s).unwrap();
+                values.push(h * c64::new(1.0 + noise * 1.7 * next(), noise * 1.7 * next()));
+            }
+        }
+        FrfMatrix {
+            freq_hz,
+            outputs: POINTS,
+            inputs: 1,
+            values,
+        }
+    }
+}
+
+fn check(found: &Identification, truth: &Truth, freq_rel: f64, zeta_rel: f64, mac_min: f64) {
+    assert_eq!(found.modes.len(), 4, "{:?}", found.modes);
+    for (m, want) in found.modes.iter().zip(&truth.beam.modes) {
+        let f = want.omega / (2.0 * PI);
+        crate::assert_close!(m.frequency_hz, f, rel = freq_rel, "{f} Hz");
+        crate::assert_close!(m.damping_ratio, want.zeta, rel = zeta_rel, "{f} Hz");
+    }
+    for (i, m) in found.modes.iter().enumerate() {
+        let want: Vec<c64> = (0..POINTS)
+            .map(|o| c64::new(truth.shapes[i][o] * truth.shapes[i][0], 0.0))
+            .collect();
+        let mac = mac(&m.constants(), &want);
+        assert!(mac >= mac_min, "mode {i}: MAC {mac}");
+    }
+}
+
+#[test]
+fn exact_frfs_give_the_true_poles_and_modal_constants() {
+    // Without a mode outside the band the model is exact, and so are the
+    // poles and constants, to rounding in normal equations (which square
+    // the basis' condition; the 38 Hz mode, 2 % of the band, is the most
+    // sensitive: 2.5e-8 here). Beyond order 8 noise-free data leave the
+    // equations rank-deficient, which rounding resolves: the damping
+    // ratios, and with them the constants, are exact to 1e-5 (2.4e-6 and
+    // 1.3e-6 here).
+    let t = truth(false);
+    let found = identify(
+        &t.frfs(0.0, 0.0, 1),
+        2,
+        None,
+        &IdentificationConfig::default(),
+    )
+    .unwrap();
+    check(&found, &t, 1e-7, 1e-5, 1.0 - 1e-10);
+    for (i, m) in found.modes.iter().enumerate() {
+        for (o, a) in m.constants().iter().enumerate() {
+            let want = t.shapes[i][o] * t.shapes[i][0];
+            crate::assert_close!((a - want).norm(), 0.0, abs = 1e-5 * t.shapes[i][0].powi(2));
+        }
+    }
+}
+
+#[test]
+fn residual_terms_stand_in_for_the_mode_above_the_band() {
+    // The 3.5 kHz mode's receptance changes by (2/3.5)² ≈ 33 % over the
+    // band, so the constant upper residual only approximates it: the
+    // poles stay exact, the constants take a small share of that error
+    // (MAC within 1e-6), and the synthesised FRF matches to 1e-3 of its
+    // peak (worst near 2 kHz).
+    let t = truth(true);
+    let data = t.frfs(0.0, 0.0, 1);
+    let found = identify(&data, 2, None, &IdentificationConfig::default()).unwrap();
+    check(&found, &t, 1e-7, 1e-5, 1.0 - 1e-6);
+    assert_synthesis_matches(&found, &data, 0.0);
+}
+
+/// Every FRF's synthesis within 1e-3 of its peak at every line.
+fn assert_synthesis_matches(found: &Identification, data: &FrfMatrix, shift: f64) {
+    for o in 0..data.outputs {
+        let peak = (0..data.freq_hz.len())
+            .map(|k| data.at(k, o, 0).norm())
+            .fold(0.0, f64::max);
+        for (k, &f) in data.freq_hz.iter().enumerate() {
+            let got = found.fit.synthesise(o, 0, f, shift);
+            crate::assert_close!(
+                (got - data.at(k, o, 0)).norm(),
+                0.0,
+                abs = 1e-3 * peak,
+                "{f} Hz"
+            );
+        }
+    }
+}
+
+#[test]
+fn noisy_frfs_give_frequencies_within_a_thousandth_and_damping_within_five_percent() {
+    let t = truth(true);
+    let found = identify(
+        &t.frfs(0.0, 0.02, 2),
+        2,
+        None,
+        &IdentificationConfig::default(),
+    )
+    .unwrap();
+    check(&found, &t, 1e-3, 0.05, 0.999);
+}
+
+#[test]
+fn the_exponential_windows_damping_is_taken_back_out() {
+    // Measured at jω + 1/τ with τ = 0.25 s: 4/s more decay, which at the
+    // first mode is 1.4 times its own damping.
+    let t = truth(true);
+    let data = t.frfs(4.0, 0.0, 3);
+    let found = identify(&data, 2, Some(0.25), &IdentificationConfig::default()).unwrap();
+    check(&found, &t, 1e-7, 1e-5, 1.0 - 1e-6);
+    assert_synthesis_matches(&found, &data, 4.0);
+}
+
+#[test]
+fn the_diagram_holds_every_order_and_marks_the_modes_stable() {
+    let t = truth(true);
+    let found = identify(
+        &t.frfs(0.0, 0.0, 1),
+        2,
+        None,
+        &IdentificationConfig::default(),
+    )
+    .unwrap();
+    // Order 1 has one real root and no mode; every order after it has poles.
+    let orders: std::collections::BTreeSet<usize> = found.diagram.iter().map(|p| p.order).collect();
+    assert_eq!(orders, (2..=40).collect());
+    // From order 16 on, every true mode has a stable pole at every order
+    // (the 38 Hz mode, at 2 % of the band, is the last to settle: 15).
+    for mode in &t.beam.modes[..4] {
+        let f = mode.omega / (2.0 * PI);
+        for n in 16..=40 {
+            assert!(
+                found.diagram.iter().any(|p| p.order == n
+                    && p.stability == Stability::Stable
+                    && (p.frequency_hz - f).abs() < 1e-4 * f),
+                "{f} Hz at order {n}"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_careless_config_is_refused_by_key() {
+    let t = truth(true);
+    let data = t.frfs(0.0, 0.0, 1);
+    for (cfg, key) in [
+        (
+            IdentificationConfig {
+                max_order: 100_000,
+                ..IdentificationConfig::default()
+            },
+            "identification.max_order",
+        ),
+        (
+            IdentificationConfig {
+                band_hz: Some([500.0, 100.0]),
+                ..IdentificationConfig::default()
+            },
+            "identification.band_hz",
+        ),
+        (
+            IdentificationConfig {
+                band_hz: Some([5000.0, 6000.0]),
+                ..IdentificationConfig::default()
+            },
+            "identification.band_hz",
+        ),
+        (
+            IdentificationConfig {
+                stability: StabilityCriteria {
+                    mac: 1.5,
+                    ..StabilityCriteria::default()
+                },
+                ..IdentificationConfig::default()
+            },
+            "identification.stability.mac",
+        ),
+    ] {
+        let e = identify(&data, 2, None, &cfg).unwrap_err().to_string();
+        assert!(e.contains(key), "{e}");
+    }
+    let mut broken = data.clone();
+    broken.values[17] = c64::new(f64::NAN, 0.0);
+    let e = identify(&broken, 2, None, &IdentificationConfig::default()).unwrap_err();
+    assert!(e.to_string().contains("not finite"), "{e}");
+}
+
+#[test]
+fn mac_is_one_for_scaled_shapes_and_zero_for_orthogonal_ones() {
+    let a = [c64::new(1.0, 0.0), c64::new(-2.0, 0.0)];
+    let b: Vec<c64> = a.iter().map(|x| x * c64::new(0.3, -4.0)).collect();
+    crate::assert_close!(mac(&a, &b), 1.0, eps_n = 8, scale = 1.0);
+    let c = [c64::new(2.0, 0.0), c64::new(1.0, 0.0)];
+    crate::assert_close!(mac(&a, &c), 0.0, abs = 1e-15);
+    assert_eq!(mac(&a, &[c64::new(0.0, 0.0); 2]), 0.0);
+}
