@@ -4,6 +4,7 @@
 
 pub mod csv;
 pub mod hammer;
+pub mod lvm;
 pub mod mcap_layout;
 pub mod response;
 pub mod sdf;

@@ -1,0 +1,503 @@
+//! LabVIEW Measurement Files (`.lvm`): the text files LabVIEW's "Write to
+//! Measurement File" saves, read after NI's *Specification for the
+//! LabVIEW Measurement File* (writer version 2). No Rust crate reads them.
+//!
+//! A file header (`LabVIEW Measurement` … `***End_of_Header***`) sets the
+//! field separator (`Separator`: Tab or Comma), the decimal separator
+//! (`Decimal_Separator`: `.` or `,`, as a European LabVIEW writes), whether
+//! every segment has its own header (`Multi_Headings`) and the X columns
+//! (`X_Columns`: `No`, the time follows from `X0` and `Delta_X`; `One`, a
+//! shared column; `Multi`, one per channel). Segments follow, each with a
+//! header (`Channels`, `Samples`, `Y_Unit_Label`, `X0`, `Delta_X`, …), a
+//! row of column names and the data, with an optional trailing comment
+//! field per row. A hammer test saved with several triggers holds one
+//! segment per hit.
+//!
+//! Labels are decoded as UTF-8 when they are, and as Latin-1 otherwise
+//! (LabVIEW writes the system code page). A segment whose header declares
+//! more samples than it holds is a truncated file and is refused; nothing
+//! is allocated from a declared count.
+
+use crate::error::{Error, Result};
+use serde::{Deserialize, Serialize};
+
+/// One channel of a segment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LvmChannel {
+    pub name: String,
+    pub unit: String,
+    /// Time of the first sample and the interval, s, from the header.
+    pub x0: f64,
+    pub delta_x: f64,
+    /// The X column's values, where the file has X columns.
+    pub x: Option<Vec<f64>>,
+    pub values: Vec<f64>,
+}
+
+/// One segment: every channel of one acquisition (a hit of a hammer test).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LvmSegment {
+    /// The line of the file its data start on, from 1.
+    pub line: usize,
+    pub channels: Vec<LvmChannel>,
+}
+
+/// A parsed `.lvm` file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LvmFile {
+    pub segments: Vec<LvmSegment>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum XColumns {
+    No,
+    One,
+    Multi,
+}
+
+/// The file header's settings.
+struct Layout {
+    separator: char,
+    decimal_comma: bool,
+    multi_headings: bool,
+    x_columns: XColumns,
+}
+
+/// The per-channel fields of a segment header.
+#[derive(Clone, Default)]
+struct SegmentHeader {
+    samples: Vec<Option<usize>>,
+    units: Vec<String>,
+    x0: Vec<f64>,
+    delta_x: Vec<f64>,
+    names: Vec<String>,
+}
+
+const END: &str = "***End_of_Header***";
+
+/// Parses `bytes`, naming `file` in errors.
+pub fn read(file: &str, bytes: &[u8]) -> Result<LvmFile> {
+    let text = decode(bytes);
+    let lines: Vec<&str> = text.lines().collect();
+    let first = lines.first().copied().unwrap_or("");
+    if !first.starts_with("LabVIEW Measurement") {
+        return Err(Error::data(
+            file,
+            "line 1",
+            format!("{:?}", truncate(first)),
+            "\"LabVIEW Measurement\", the first line of a LabVIEW measurement file",
+        ));
+    }
+    let (layout, mut at) = file_header(file, &lines)?;
+    let mut segments = Vec::new();
+    let mut header = SegmentHeader::default();
+    loop {
+        while at < lines.len() && lines[at].trim().is_empty() {
+            at += 1;
+        }
+        if at >= lines.len() {
+            break;
+        }
+        let starts_header = !looks_numeric(&fields(lines[at], &layout)[..], &layout);
+        if starts_header {
+            let (h, next) = segment_header(file, &lines, at, &layout)?;
+            header = h;
+            at = next;
+        } else if segments.is_empty() {
+            return Err(Error::data(
+                file,
+                format!("line {}", at + 1),
+                "data before any segment header",
+                "a segment header (Channels, Samples, …, ***End_of_Header***)",
+            ));
+        }
+        let (segment, next) = segment_data(file, &lines, at, &layout, &header, starts_header)?;
+        segments.push(segment);
+        at = next;
+    }
+    if segments.is_empty() {
+        return Err(Error::data(
+            file,
+            "the file",
+            "a header and no segment",
+            "at least one segment of data",
+        ));
+    }
+    Ok(LvmFile { segments })
+}
+
+/// UTF-8 when it is, else Latin-1 (every byte its own code point).
+fn decode(bytes: &[u8]) -> String {
+    match std::str::from_utf8(bytes) {
+        Ok(s) => s.to_owned(),
+        Err(_) => bytes.iter().map(|&b| char::from(b)).collect(),
+    }
+}
+
+fn truncate(s: &str) -> String {
+    s.chars().take(60).collect()
+}
+
+fn fields<'a>(line: &'a str, layout: &Layout) -> Vec<&'a str> {
+    line.split(layout.separator).collect()
+}
+
+fn file_header(file: &str, lines: &[&str]) -> Result<(Layout, usize)> {
+    // The first line's separator is the file's: "LabVIEW Measurement\t".
+    let separator = if lines[0].contains(',') && !lines[0].contains('\t') {
+        ','
+    } else {
+        '\t'
+    };
+    let mut layout = Layout {
+        separator,
+        decimal_comma: false,
+        multi_headings: false,
+        x_columns: XColumns::One,
+    };
+    for (i, line) in lines.iter().enumerate().skip(1) {
+        let f = fields(line, &layout);
+        let (key, value) = (f[0].trim(), f.get(1).map_or("", |v| v.trim()));
+        let bad = |expected: &str| {
+            Error::data(
+                file,
+                format!("line {}", i + 1),
+                format!("{key} {value:?}"),
+                expected.to_owned(),
+            )
+        };
+        match key {
+            END => return Ok((layout, i + 1)),
+            "Separator" => {
+                layout.separator = match value {
+                    "Tab" => '\t',
+                    "Comma" => ',',
+                    _ => return Err(bad("Separator Tab or Comma")),
+                }
+            }
+            "Decimal_Separator" => {
+                layout.decimal_comma = match value {
+                    "." => false,
+                    "," => true,
+                    _ => return Err(bad("Decimal_Separator . or ,")),
+                }
+            }
+            "Multi_Headings" => layout.multi_headings = value == "Yes",
+            "X_Columns" => {
+                layout.x_columns = match value {
+                    "No" => XColumns::No,
+                    "One" => XColumns::One,
+                    "Multi" => XColumns::Multi,
+                    _ => return Err(bad("X_Columns No, One or Multi")),
+                }
+            }
+            _ => {}
+        }
+    }
+    Err(Error::data(
+        file,
+        "the file header",
+        format!("no {END} in {} lines", lines.len()),
+        "a header ending in ***End_of_Header***",
+    ))
+}
+
+/// Whether a row is data rather than a header line: header lines start
+/// with a key, data rows with their X value (or, without X columns, with
+/// an empty field). A data row's values are checked when they are read.
+fn looks_numeric(f: &[&str], layout: &Layout) -> bool {
+    match layout.x_columns {
+        XColumns::No => f.first().is_some_and(|v| v.trim().is_empty()) && f.len() > 1,
+        _ => f.first().is_some_and(|v| number(v, layout).is_some()),
+    }
+}
+
+fn number(field: &str, layout: &Layout) -> Option<f64> {
+    let t = field.trim();
+    let v = if layout.decimal_comma {
+        t.replace(',', ".").parse::<f64>()
+    } else {
+        t.parse::<f64>()
+    };
+    v.ok().filter(|v| v.is_finite())
+}
+
+/// The column of channel `c`'s values (and of its X, with `Multi`).
+fn value_column(c: usize, layout: &Layout) -> usize {
+    match layout.x_columns {
+        XColumns::No | XColumns::One => 1 + c,
+        XColumns::Multi => 2 * c + 1,
+    }
+}
+
+fn segment_header(
+    file: &str,
+    lines: &[&str],
+    start: usize,
+    layout: &Layout,
+) -> Result<(SegmentHeader, usize)> {
+    let mut h = SegmentHeader::default();
+    let mut channels = None;
+    for (i, line) in lines.iter().enumerate().skip(start) {
+        let f = fields(line, layout);
+        let key = f[0].trim();
+        let per_channel = |n: usize| -> Vec<&str> {
+            (0..n)
+                .map(|c| f.get(value_column(c, layout)).map_or("", |v| v.trim()))
+                .collect()
+        };
+        let where_ = || format!("line {}", i + 1);
+        if key == END {
+            let count = channels.unwrap_or(0);
+            // The row of column names follows the header.
+            let names_line = lines
+                .get(i + 1)
+                .map(|l| fields(l, layout))
+                .unwrap_or_default();
+            let blank = lines.get(i + 1).is_none_or(|l| l.trim().is_empty());
+            let named = !blank && !looks_numeric(&names_line, layout);
+            h.names = (0..count)
+                .map(|c| {
+                    let name = if named {
+                        names_line
+                            .get(value_column(c, layout))
+                            .map_or("", |v| v.trim())
+                    } else {
+                        ""
+                    };
+                    if name.is_empty() {
+                        format!("channel {}", c + 1)
+                    } else {
+                        name.to_owned()
+                    }
+                })
+                .collect();
+            return Ok((h, if named { i + 2 } else { i + 1 }));
+        }
+        match key {
+            "Channels" => {
+                let n = f
+                    .get(1)
+                    .and_then(|v| v.trim().parse::<usize>().ok())
+                    .filter(|&n| n > 0);
+                // At most one channel per field the line could hold.
+                let Some(n) = n.filter(|&n| n <= line.len()) else {
+                    return Err(Error::data(
+                        file,
+                        where_(),
+                        format!("Channels {:?}", f.get(1).unwrap_or(&"")),
+                        "a positive channel count",
+                    ));
+                };
+                channels = Some(n);
+            }
+            "Samples" | "Y_Unit_Label" | "X0" | "Delta_X" => {
+                let Some(n) = channels else {
+                    return Err(Error::data(
+                        file,
+                        where_(),
+                        format!("{key} before Channels"),
+                        "Channels first in a segment header",
+                    ));
+                };
+                let v = per_channel(n);
+                match key {
+                    "Samples" => h.samples = v.iter().map(|s| s.parse().ok()).collect(),
+                    "Y_Unit_Label" => h.units = v.iter().map(|s| (*s).to_owned()).collect(),
+                    _ => {
+                        let parsed: Option<Vec<f64>> =
+                            v.iter().map(|s| number(s, layout)).collect();
+                        let Some(parsed) = parsed else {
+                            return Err(Error::data(
+                                file,
+                                where_(),
+                                format!("{key} {v:?}"),
+                                "a number per channel",
+                            ));
+                        };
+                        if key == "X0" {
+                            h.x0 = parsed;
+                        } else {
+                            h.delta_x = parsed;
+                        }
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+    Err(Error::data(
+        file,
+        format!("the segment header at line {}", start + 1),
+        "no ***End_of_Header***",
+        "a segment header ending in ***End_of_Header***",
+    ))
+}
+
+/// The rows of one segment, from `start` to the first blank line, header
+/// line or the end of the file.
+fn segment_data(
+    file: &str,
+    lines: &[&str],
+    start: usize,
+    layout: &Layout,
+    h: &SegmentHeader,
+    with_header: bool,
+) -> Result<(LvmSegment, usize)> {
+    let n = h.names.len();
+    let mut values = vec![Vec::new(); n];
+    let mut xs = vec![Vec::new(); n];
+    let mut at = start;
+    while at < lines.len() && !lines[at].trim().is_empty() {
+        let f = fields(lines[at], layout);
+        if !looks_numeric(&f, layout) {
+            break;
+        }
+        for c in 0..n {
+            let col = value_column(c, layout);
+            let parse = |col: usize| {
+                f.get(col).and_then(|v| number(v, layout)).ok_or_else(|| {
+                    Error::data(
+                        file,
+                        format!("line {}, column {}", at + 1, col + 1),
+                        format!("{:?}", truncate(f.get(col).unwrap_or(&""))),
+                        format!("a number for channel {:?}", h.names[c]),
+                    )
+                })
+            };
+            values[c].push(parse(col)?);
+            match layout.x_columns {
+                XColumns::No => {}
+                XColumns::One => xs[c].push(parse(0)?),
+                XColumns::Multi => xs[c].push(parse(col - 1)?),
+            }
+        }
+        at += 1;
+    }
+    let rows = values.first().map_or(0, Vec::len);
+    // Without a header per segment, later segments append rows under the
+    // first header, whose count is then only the first write's.
+    let declared = h.samples.iter().flatten().find(|&&s| s != rows);
+    if let (true, Some(declared)) = (with_header && layout.multi_headings, declared) {
+        return Err(Error::data(
+            file,
+            format!("the segment at line {}", start + 1),
+            format!("{rows} rows where its header declares {declared} samples (a truncated file?)"),
+            "as many rows as the header's Samples",
+        ));
+    }
+    let channels = (0..n)
+        .map(|c| LvmChannel {
+            name: h.names[c].clone(),
+            unit: h.units.get(c).cloned().unwrap_or_default(),
+            x0: h.x0.get(c).copied().unwrap_or(0.0),
+            delta_x: h.delta_x.get(c).copied().unwrap_or(f64::NAN),
+            x: (layout.x_columns != XColumns::No).then(|| std::mem::take(&mut xs[c])),
+            values: std::mem::take(&mut values[c]),
+        })
+        .collect();
+    Ok((
+        LvmSegment {
+            line: start + 1,
+            channels,
+        },
+        at,
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    static SHORT: &[u8] = include_bytes!("../../../tests/data/external/short.lvm");
+    static COMMENTS: &[u8] = include_bytes!("../../../tests/data/external/with_comments.lvm");
+    static CUT: &[u8] = include_bytes!("../../../tests/data/external/multi_time_column.lvm");
+
+    #[test]
+    fn a_real_impact_test_with_comma_decimals_reads_with_its_time_base() {
+        let f = read("short.lvm", SHORT).unwrap();
+        assert_eq!(f.segments.len(), 1);
+        let ch = &f.segments[0].channels;
+        assert_eq!(ch.len(), 2);
+        assert_eq!(
+            (ch[0].name.as_str(), ch[0].unit.as_str()),
+            ("Excitation (Trigger)", "Newtons")
+        );
+        assert_eq!(
+            (ch[1].name.as_str(), ch[1].unit.as_str()),
+            ("Response (Trigger)", "m/s^2")
+        );
+        assert_eq!(ch[0].delta_x, 3.90625e-5);
+        assert_eq!(ch[0].x0, 0.0);
+        assert!(ch[0].x.is_none());
+        assert_eq!(ch[0].values.len(), 10);
+        assert_eq!(ch[0].values[0], 0.914018);
+        assert_eq!(ch[1].values[9], 1.212775);
+    }
+
+    #[test]
+    fn latin1_labels_comments_and_an_x_column_read() {
+        let f = read("with_comments.lvm", COMMENTS).unwrap();
+        let ch = &f.segments[0].channels;
+        assert_eq!(ch.len(), 3);
+        assert_eq!(ch[1].unit, "°C");
+        assert_eq!(ch[0].name, "Pressão ABS. (MPa)");
+        assert_eq!(ch[2].values[1], 89.8214);
+        let x = ch[0].x.as_ref().unwrap();
+        assert_eq!((x[0], x[1]), (0.0, 0.328878));
+        assert_eq!(x.len(), ch[0].values.len());
+    }
+
+    #[test]
+    fn a_truncated_file_is_refused_with_its_declared_and_found_counts() {
+        let e = read("multi_time_column.lvm", CUT).unwrap_err().to_string();
+        assert!(
+            e.contains("multi_time_column.lvm") && e.contains("3 rows") && e.contains("51200"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn several_segments_are_several_hits() {
+        let one = "Channels\t1\t\nSamples\t2\t\nY_Unit_Label\tN\t\nX0\t0\t\nDelta_X\t0.5\t\n***End_of_Header***\t\t\nX_Value\tforce\tComment\n\t1.5\n\t2.5\n";
+        let text = format!(
+            "LabVIEW Measurement\t\nMulti_Headings\tYes\nX_Columns\tNo\n***End_of_Header***\t\n\t\n{one}\n{one}"
+        );
+        let f = read("two.lvm", text.as_bytes()).unwrap();
+        assert_eq!(f.segments.len(), 2);
+        assert_eq!(f.segments[1].channels[0].values, [1.5, 2.5]);
+        assert_eq!(f.segments[1].channels[0].name, "force");
+    }
+
+    #[test]
+    fn careless_files_are_refused_by_line() {
+        let e = read("x.lvm", b"time,force\n0,1\n").unwrap_err().to_string();
+        assert!(e.contains("x.lvm") && e.contains("line 1"), "{e}");
+        let e = read("x.lvm", b"LabVIEW Measurement\t\nSeparator\tTab\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("End_of_Header"), "{e}");
+        let bad = String::from_utf8_lossy(SHORT).replace("0,616905", "0,61x905");
+        let e = read("short.lvm", bad.as_bytes()).unwrap_err().to_string();
+        assert!(
+            e.contains("line 26, column 2") && e.contains("Excitation"),
+            "{e}"
+        );
+        let huge = String::from_utf8_lossy(SHORT).replace("Channels\t2", "Channels\t99999999999");
+        assert!(read("short.lvm", huge.as_bytes()).is_err());
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn no_input_panics(bytes in proptest::collection::vec(proptest::num::u8::ANY, 0..600)) {
+            let mut text = b"LabVIEW Measurement\t\n".to_vec();
+            text.extend(bytes);
+            let _ = read("fuzz.lvm", &text);
+        }
+
+        #[test]
+        fn any_cut_of_a_real_file_reads_or_is_refused(cut in 0usize..SHORT.len()) {
+            let _ = read("short.lvm", &SHORT[..cut]);
+        }
+    }
+}
