@@ -21,8 +21,10 @@ use stages::control::placement::PlacementConfig;
 use stages::dynamics::SensorChain;
 use stages::dynamics::duhamel::DuhamelConfig;
 use stages::fitting::damping::DampingConfig;
-use stages::formats::hammer::HammerConfig;
+use stages::fitting::identification::IdentificationConfig;
+use stages::formats::hammer::{HammerConfig, HammerPoint};
 use stages::formats::response::ResponseConfig;
+use stages::hammer::FrfConfig;
 use stages::output::names::output_stem;
 use std::path::{Path, PathBuf};
 
@@ -44,6 +46,16 @@ pub struct Config {
     /// Impact-hammer records (stage `hammer`), one `[[hammer]]` table each.
     #[serde(default)]
     pub hammer: Vec<HammerConfig>,
+    /// Impact tests measured point by point (stage `frf`), one
+    /// `[[hammer_point]]` each: every hit at one place.
+    #[serde(default)]
+    pub hammer_point: Vec<HammerPoint>,
+    /// How hammer records become FRFs (stage `frf`).
+    #[serde(default)]
+    pub frf: FrfConfig,
+    /// Modal identification from the hammer FRFs (stage `modal_id`).
+    #[serde(default)]
+    pub modal_id: IdentificationConfig,
     /// Analyzer frequency responses (stage `response`), one `[[response]]` each.
     #[serde(default)]
     pub response: Vec<ResponseConfig>,
@@ -74,6 +86,15 @@ impl Config {
         self.hammer.iter().enumerate().map(file).collect()
     }
 
+    /// The record files of the `[[hammer_point]]` entries.
+    pub fn hammer_point_files(&self) -> Vec<RawInput> {
+        let mut out = Vec::new();
+        for (i, p) in self.hammer_point.iter().enumerate() {
+            out.extend(p.files.iter().map(|f| RawInput::new(i, "hammer_point", f)));
+        }
+        out
+    }
+
     /// The analyzer files of the `[[response]]` entries (an entry may name
     /// several, one per trace).
     pub fn response_files(&self) -> Vec<RawInput> {
@@ -96,6 +117,9 @@ impl Config {
             self.piezo.validate(beam.config.length_m)?;
             self.sensor_chain.validate("sensor_chain")?;
             stages::formats::hammer::validate(&self.hammer, beam.config.length_m)?;
+            stages::formats::hammer::validate_points(&self.hammer_point, beam.config.length_m)?;
+            self.frf.validate()?;
+            self.modal_id.validate()?;
             for (i, r) in self.response.iter().enumerate() {
                 r.validate(&format!("response[{i}]"))?;
             }
@@ -110,6 +134,13 @@ impl Config {
         self.check_measurements()?;
         unique_stems(self.hammer.iter().map(|h| &h.file), "hammer")?;
         unique_stems(self.response.iter().map(|r| &r.file), "response")?;
+        unique_stems(self.hammer_point.iter().map(|p| &p.name), "hammer_point")?;
+        for (i, p) in self.hammer_point.iter().enumerate() {
+            unique_stems(
+                p.responses.iter().map(|c| &c.column),
+                &format!("hammer_point[{i}].responses"),
+            )?;
+        }
         for (i, h) in self.hammer.iter().enumerate() {
             unique_stems(
                 h.responses.iter().map(|c| &c.column),

@@ -217,6 +217,7 @@ fn read(command: &'static str, path: &Path, how: ReadAs) -> Result<Contents> {
                     column,
                     unit: String::new(),
                     measures: Default::default(),
+                    at_m: None,
                 })
                 .collect();
             stages::formats::hammer::read_csv(&cfg, &bytes)

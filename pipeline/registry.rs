@@ -21,15 +21,20 @@ use stages::control::placement::{self, Placement};
 use stages::dynamics::duhamel::{self, ModalDamping, SimulationSummary};
 use stages::dynamics::{ModalLoop, RayleighDamping};
 use stages::fitting::damping::{self, DampingFit};
+use stages::fitting::identification::measured::IdentificationSummary;
+use stages::fitting::identification::{self as ident, IdentificationConfig};
 use stages::fitting::study;
 use stages::fitting::validate::{self, Validations};
 use stages::formats::{hammer, response};
+use stages::hammer::{self as impact_test, PointFrfs};
 use stages::output::{export, names, report};
 
 const FEM: Upstream<FemModel> = Upstream::new("fem");
 const MODAL: Upstream<ModalAnalysis> = Upstream::new("modal");
 const HAMMER: Upstream<Vec<hammer::RecordSummary>> = Upstream::new("hammer");
 const RESPONSE: Upstream<Vec<response::FrequencyResponse>> = Upstream::new("response");
+const FRF: Upstream<Vec<PointFrfs>> = Upstream::new("frf");
+const MODAL_ID: Upstream<Option<IdentificationSummary>> = Upstream::new("modal_id");
 const DAMPING: Upstream<DampingFit> = Upstream::new("damping");
 const DUHAMEL: Upstream<Vec<SimulationSummary>> = Upstream::new("duhamel");
 const MODEL: Upstream<(ModalLoop, f64)> = Upstream::new("model");
@@ -81,6 +86,63 @@ fn run_response(ctx: &Context) -> Result<Produced> {
     let tables: Vec<_> = summary.iter().zip(&responses).map(table).collect();
     let produced = ctx.produce(&responses).json("responses", &summary);
     produced.tables(&tables)
+}
+
+/// Every `[[hammer_point]]`'s FRFs, from all of its hits.
+fn run_frf(ctx: &Context) -> Result<Produced> {
+    let points: Vec<hammer::HammerPoint> = ctx.param("hammer_point")?;
+    let (cfg, impact) = (ctx.param("frf")?, ctx.param("duhamel.impact")?);
+    let mut estimates = Vec::with_capacity(points.len());
+    for p in &points {
+        let mut hits = Vec::new();
+        for file in &p.files {
+            let entry = p.hit(file);
+            hits.extend(ctx.check(hammer::read_hits(&entry, ctx.raw(file)))?);
+        }
+        estimates.push(ctx.check(impact_test::estimate(&p.name, &hits, &cfg, &impact))?);
+    }
+    let summary: Vec<_> = estimates.iter().map(PointFrfs::summary).collect();
+    let tables: Vec<_> = estimates.iter().map(impact_test::output::table).collect();
+    let mut produced = ctx
+        .produce(&estimates)
+        .json("summary", &summary)
+        .tables(&tables)?;
+    let mut figures = Vec::new();
+    for e in &estimates {
+        let functions = impact_test::output::uff_functions(e);
+        let uff = ctx.check(stages::formats::uff::write(&functions))?;
+        produced = produced.file(&format!("{}.uff", names::frf(&e.point)), uff);
+        produced = produced.warnings(e.warnings());
+        figures.push((names::frf(&e.point), impact_test::output::charts(e)));
+    }
+    Ok(produced.figures(ctx.figures_of(figures)?))
+}
+
+/// The modes of the hammer FRFs, without a beam model.
+fn run_modal_id(ctx: &Context) -> Result<Produced> {
+    let points = ctx.get(FRF)?;
+    let cfg: IdentificationConfig = ctx.param("modal_id")?;
+    if points.is_empty() {
+        let none = serde_json::json!({ "points": [], "modes": [] });
+        return Ok(ctx
+            .produce(&None::<IdentificationSummary>)
+            .json("summary", &none));
+    }
+    let (found, frfs) = ctx.check(ident::measured::identify_points(&points, &cfg))?;
+    let summary = found.summary(&points, &cfg);
+    let tables = [found.modes_table(&points), found.diagram_table()];
+    let figures = vec![
+        (
+            names::STABILISATION.to_owned(),
+            found.stabilisation_charts(&frfs),
+        ),
+        (
+            names::SYNTHESIS.to_owned(),
+            found.synthesis_charts(&frfs, &points),
+        ),
+    ];
+    let produced = ctx.produce(&Some(&summary)).json("summary", &summary);
+    Ok(produced.tables(&tables)?.figures(ctx.figures_of(figures)?))
 }
 
 fn run_damping(ctx: &Context) -> Result<Produced> {
@@ -229,6 +291,8 @@ fn run_report(ctx: &Context) -> Result<Produced> {
         loops: &ctx.get(CLOSED_LOOP)?,
         validations: &ctx.get(VALIDATE)?,
         dynamic: ctx.get(DYNAMIC)?.as_ref(),
+        hammer_frfs: &ctx.get(FRF)?,
+        identified: ctx.get(MODAL_ID)?.as_ref(),
         provenance: ctx.provenance().to_vec(),
     }))?;
     let count = r.figures.len();
@@ -252,6 +316,14 @@ pub static STAGES: &[Stage] = &[
         .about("analyzer frequency responses: HP SDF, HP ASCII, UFF 58/58b, CSV (paper §7, §9)")
         .params(&["response"])
         .raw_inputs(Config::response_files),
+    Stage::new(FRF.name, 1, run_frf)
+        .about("FRFs (H1, H2 or Hv) and coherence from impact-hammer records, every hit screened")
+        .params(&["hammer_point", "frf", "duhamel.impact", "beam.length_m"])
+        .raw_inputs(Config::hammer_point_files),
+    Stage::new(MODAL_ID.name, 1, run_modal_id)
+        .about("modes of the hammer FRFs without a beam model: pLSCF stabilisation diagram, LSFD")
+        .upstream(&[FRF.name])
+        .params(&["modal_id"]),
     Stage::new(DAMPING.name, 7, run_damping)
         .about("Rayleigh damping fitted to the measured open loop, Figure 7-1 (paper §7)")
         .upstream(&[FEM.name, MODAL.name, RESPONSE.name])
@@ -285,15 +357,15 @@ pub static STAGES: &[Stage] = &[
         .about("the model closed by the applied gain against every measured response, Figures 9-7 and 9-8 (paper §9)")
         .upstream(&[MODEL.name, RESPONSE.name])
         .params(&["sensor_chain", "gains.reductions"]),
-    Stage::new("report", 6, run_report)
+    Stage::new("report", 7, run_report)
         .about("the validation report: one self-contained HTML page and its Markdown twin")
         .upstream(&[
-            FEM.name, MODAL.name, PLACEMENT.name, DUHAMEL.name, DAMPING.name,
-            GAINS.name, CLOSED_LOOP.name, DYNAMIC.name, VALIDATE.name,
+            FEM.name, MODAL.name, PLACEMENT.name, DUHAMEL.name, FRF.name, MODAL_ID.name,
+            DAMPING.name, GAINS.name, CLOSED_LOOP.name, DYNAMIC.name, VALIDATE.name,
         ])
         // Every figure the report shows, as the stages rendered it.
         .reads_files(&[
-            MODAL.name, PLACEMENT.name, DUHAMEL.name, DAMPING.name,
-            CLOSED_LOOP.name, DYNAMIC.name, VALIDATE.name,
+            MODAL.name, PLACEMENT.name, DUHAMEL.name, FRF.name, MODAL_ID.name,
+            DAMPING.name, CLOSED_LOOP.name, DYNAMIC.name, VALIDATE.name,
         ]),
 ];

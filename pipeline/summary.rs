@@ -8,8 +8,10 @@ use stages::beam::fem::ModelSummary;
 use stages::beam::modal::ModalSummary;
 use stages::control::hinf::design::GainRow;
 use stages::control::hinf::summary::{ComparisonSummary, LoopExport};
+use stages::fitting::identification::measured::{IdentificationSummary, ModeRow};
 use stages::fitting::study::FitSummary;
 use stages::fitting::validate::ValidationSummary;
+use stages::hammer::output::PointSummary;
 
 /// The version of `results/summary.json`'s layout (README, "Summary").
 /// Raise it when a key is renamed or removed; adding keys keeps it.
@@ -28,6 +30,11 @@ struct SummaryFile {
     fem: Option<ModelSummary>,
     #[serde(default)]
     modal: Option<ModalSummary>,
+    /// One entry per `[[hammer_point]]`.
+    #[serde(default)]
+    frf: Option<Vec<PointSummary>>,
+    #[serde(default)]
+    modal_id: Option<ModalIdEntry>,
     #[serde(default)]
     damping: Option<FitSummary<'static>>,
     #[serde(default)]
@@ -50,6 +57,19 @@ struct SummaryFile {
 enum DynamicEntry {
     Designed(Box<ComparisonSummary<'static>>),
     Disabled { enabled: bool },
+}
+
+/// The `modal_id` stage's summary, or no points and no modes when the
+/// config has no `[[hammer_point]]`.
+#[derive(JsonSchema)]
+#[serde(untagged)]
+#[allow(dead_code)]
+enum ModalIdEntry {
+    Identified(Box<IdentificationSummary>),
+    NoPoints {
+        points: Vec<String>,
+        modes: Vec<ModeRow>,
+    },
 }
 
 /// The JSON Schema (draft 2020-12) of `results/summary.json` at

@@ -84,16 +84,19 @@ pub fn apply(
     Ok(done)
 }
 
-/// The `[[hammer]]` and `[[response]]` entries describing the lab's files,
+/// The `[[hammer]]`, `[[hammer_point]]` and `[[response]]` entries
+/// describing the lab's files,
 /// as TOML for the config.
 pub fn inventory(lab: &VirtualLab) -> String {
     #[derive(serde::Serialize)]
     struct Inventory<'a> {
         hammer: &'a [stages::formats::hammer::HammerConfig],
+        hammer_point: &'a [stages::formats::hammer::HammerPoint],
         response: &'a [stages::formats::response::ResponseConfig],
     }
     toml::to_string(&Inventory {
         hammer: &lab.hammer,
+        hammer_point: &lab.hammer_point,
         response: &lab.response,
     })
     .expect("plain data serialises to TOML")

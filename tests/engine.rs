@@ -69,7 +69,8 @@ fn a_param_edit_recomputes_exactly_its_dependents_and_status_says_why() {
         "{status}"
     );
     let run = p.ok(&["run", "all"]);
-    assert_eq!(computed(&run), stages_except(&["hammer", "response"]));
+    let model_free = ["hammer", "response", "frf", "modal_id"];
+    assert_eq!(computed(&run), stages_except(&model_free));
     assert!(run.contains("upstream result changed: fem"), "{run}");
 }
 
@@ -99,7 +100,7 @@ fn run_one_stage_runs_what_is_stale_upstream_and_force_and_downstream() {
     // Forcing fem with --downstream reaches modal, which stays fresh: fem's
     // recomputed result is identical, so nothing downstream changed. It
     // also reaches damping and duhamel, never run, which need response and
-    // hammer first.
+    // hammer first, and the report, which needs frf and modal_id.
     let down = p.ok(&["run", "fem", "--force", "--downstream"]);
     assert_eq!(
         outcomes(&down),
@@ -108,6 +109,8 @@ fn run_one_stage_runs_what_is_stale_upstream_and_force_and_downstream() {
             ("modal".into(), "fresh".into()),
             ("hammer".into(), "computed".into()),
             ("response".into(), "computed".into()),
+            ("frf".into(), "computed".into()),
+            ("modal_id".into(), "computed".into()),
             ("damping".into(), "computed".into()),
             ("duhamel".into(), "computed".into()),
             ("model".into(), "computed".into()),
@@ -327,7 +330,7 @@ fn bad_input_at_every_entry_point_is_named() {
     assert_eq!(r.status, 1);
     assert_eq!(
         r.stderr,
-        "error: unknown stage `modl`: expected `all` or one of fem, modal, hammer, response, damping, duhamel, model, gains, closed_loop, dynamic, placement, validate, report\n"
+        "error: unknown stage `modl`: expected `all` or one of fem, modal, hammer, response, frf, modal_id, damping, duhamel, model, gains, closed_loop, dynamic, placement, validate, report\n"
     );
     let r = p.run(&["--config", "configs/missing.toml", "run", "all"]);
     assert!(
@@ -428,11 +431,12 @@ fn raw_files_are_judged_by_their_bytes() {
     let summary = entry(&p.read("results/hammer/records.json"), "hammer/tip.csv");
     assert_eq!(summary["samples"], 200);
     stages::assert_close!(summary["peak_force_n"].as_f64().unwrap(), 150.0, abs = 1e-6);
-    // The beam's length is part of the hammer stage's params; its mesh is not.
+    // The beam's length is part of the hammer stages' params; its mesh is
+    // not, and the hammer FRFs and their identification need no model.
     p.edit_config("elements = 20", "elements = 22");
     assert_eq!(
         computed(&p.ok(&["run", "all"])),
-        stages_except(&["hammer", "response"])
+        stages_except(&["hammer", "response", "frf", "modal_id"])
     );
 }
 

@@ -36,7 +36,7 @@ fn synth_reproduces_the_shipped_raw_data_byte_for_byte() {
     let p = Project::new();
     let out = p.ok(&["synth", "--check"]);
     let files = lab_files(&p.path("raw_data"));
-    assert_eq!(files.len(), 12, "{files:?}");
+    assert_eq!(files.len(), 20, "{files:?}");
     for f in &files {
         assert!(
             out.contains(&format!("unchanged  {f}")),
@@ -52,7 +52,7 @@ fn synth_reproduces_the_shipped_raw_data_byte_for_byte() {
         "{}",
         r.stdout
     );
-    assert!(r.stderr.contains("1 of 12 files differ"), "{}", r.stderr);
+    assert!(r.stderr.contains("1 of 20 files differ"), "{}", r.stderr);
     // Without --overwrite a differing file (it may be real data) is kept.
     let r = p.run(&["synth"]);
     assert!(
@@ -96,6 +96,20 @@ fn the_default_inventory_describes_every_shipped_file_as_the_lab_made_it() {
                 listed.push(file.replace(".TXT", ".X"));
             }
             listed.push(file);
+        }
+    }
+    // The roving test's points: the same names, places, files and channels.
+    let (ours, lab) = (
+        config["hammer_point"].as_array().unwrap(),
+        generated["hammer_point"].as_array().unwrap(),
+    );
+    assert_eq!(ours.len(), lab.len());
+    for (a, b) in ours.iter().zip(lab) {
+        for key in ["name", "impact_m", "files", "responses"] {
+            assert_eq!(a.get(key), b.get(key), "hammer_point {key}");
+        }
+        for f in a["files"].as_array().unwrap() {
+            listed.push(f.as_str().unwrap().to_owned());
         }
     }
     listed.sort();
@@ -262,5 +276,101 @@ fn simulated_hammer_tests_match_the_virtual_labs_recordings() {
         "/sensor_V_simulated",
     ] {
         assert!(inspect.contains(topic), "{topic}:\n{inspect}");
+    }
+}
+
+/// The columns of a published CSV table, by header name.
+fn csv_columns(text: &str) -> std::collections::BTreeMap<String, Vec<f64>> {
+    let mut lines = text.lines();
+    let header: Vec<String> = lines
+        .next()
+        .unwrap()
+        .split(',')
+        .map(|h| h.split(" [").next().unwrap().to_owned())
+        .collect();
+    let mut columns: std::collections::BTreeMap<String, Vec<f64>> =
+        header.iter().map(|h| (h.clone(), Vec::new())).collect();
+    for line in lines {
+        for (h, v) in header.iter().zip(line.split(',')) {
+            columns.get_mut(h).unwrap().push(v.parse().unwrap());
+        }
+    }
+    columns
+}
+
+#[test]
+fn the_roving_tests_frfs_and_modes_match_the_truth() {
+    let p = Project::new();
+    let out = p.run(&["run", "modal_id"]);
+    assert_eq!(out.status, 0, "{}", out.stderr);
+    // Screening caught the bounce and the overload, and only those.
+    assert!(
+        out.stderr
+            .contains("p2: roving/p2_hit3.csv left out of the average (double hit")
+    );
+    assert!(
+        out.stderr
+            .contains("p3: roving/p3.lvm (segment 2) left out of the average (response overload")
+    );
+    assert_eq!(out.stderr.matches("left out").count(), 2, "{}", out.stderr);
+    let truth: stages::lab::virtual_lab::Truth =
+        toml::from_str(&p.read("raw_data/virtual_lab/truth.toml")).unwrap();
+    let exact = stages::lab::virtual_lab::roving_truth(&truth)
+        .unwrap()
+        .unwrap();
+
+    // Identified modes: frequencies within 0.1 %, damping within 5 %, the
+    // exponential window's share taken out.
+    let summary: serde_json::Value =
+        serde_json::from_str(&p.read("results/modal_id/summary.json")).unwrap();
+    let found = summary["modes"].as_array().unwrap();
+    let band: Vec<_> = exact
+        .beam
+        .modes
+        .iter()
+        .filter(|m| m.omega < 2.0 * std::f64::consts::PI * 600.0)
+        .collect();
+    assert_eq!(found.len(), band.len(), "{summary}");
+    for (m, want) in found.iter().zip(band) {
+        let f = want.omega / (2.0 * std::f64::consts::PI);
+        stages::assert_close!(m["frequency_hz"].as_f64().unwrap(), f, rel = 1e-3, "{f} Hz");
+        stages::assert_close!(
+            m["damping_ratio"].as_f64().unwrap(),
+            want.zeta,
+            rel = 0.05,
+            "{f} Hz"
+        );
+    }
+
+    // H1 at every point within its coherence-predicted error of the exact
+    // accelerance at jω + 1/τ as 2048 Hz records carry it: the 95 %
+    // confidence circle holds the truth at 90 % of the lines at least
+    // (neighbouring lines of windowed records are not independent, so the
+    // share scatters more than 1200 independent lines' would).
+    let frf: serde_json::Value = serde_json::from_str(&p.read("results/frf/summary.json")).unwrap();
+    for (k, point) in frf.as_array().unwrap().iter().enumerate() {
+        let name = point["point"].as_str().unwrap();
+        let averages = point["accepted"].as_u64().unwrap() as usize;
+        let c = csv_columns(&p.read(&format!("results/frf/frf_{name}.csv")));
+        let (mut inside, mut lines, mut radii) = (0, 0, Vec::new());
+        let (re, im) = (&c["accel_m_s2_re"], &c["accel_m_s2_im"]);
+        let gamma2 = &c["accel_m_s2_coherence"];
+        for (i, &f) in c["freq_hz"].iter().enumerate().skip(1) {
+            let s = faer::c64::new(1.0 / 0.25, 2.0 * std::f64::consts::PI * f);
+            let want = exact.sampled_accelerance(k, s, 1.0 / 2048.0);
+            let got = faer::c64::new(re[i], im[i]);
+            let radius = stages::hammer::spectra::confidence_radius(gamma2[i], averages, 0.05);
+            inside += usize::from((got - want).norm() <= radius * got.norm());
+            radii.push(radius);
+            lines += 1;
+        }
+        let share = inside as f64 / lines as f64;
+        // And the prediction is not vacuous: the circles are small.
+        radii.sort_by(f64::total_cmp);
+        let median = radii[radii.len() / 2];
+        assert!(
+            share >= 0.9 && median < 1e-2,
+            "{name}: {share} of {lines} lines, median radius {median}"
+        );
     }
 }

@@ -28,6 +28,7 @@ fn benches(c: &mut Criterion) {
             column: "sensor_V".into(),
             unit: "V".into(),
             measures: Measures::Sensor,
+            at_m: None,
         }],
         ..HammerConfig::new("bench.csv", 0.33)
     };

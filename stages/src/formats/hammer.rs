@@ -52,6 +52,75 @@ impl HammerConfig {
     }
 }
 
+/// One `[[hammer_point]]` entry: every hit of an impact test at one place
+/// (a roving hammer's point, or a fixed one), in one or more files. Each
+/// file is read as a [`HammerConfig`] record would be; an `.lvm` file
+/// gives one hit per segment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HammerPoint {
+    /// The point's name in outputs and the report (`p3`, `tip`).
+    pub name: String,
+    /// Where the hammer struck, m from the root.
+    pub impact_m: f64,
+    /// The record files, relative to the raw-data directory.
+    pub files: Vec<String>,
+    #[serde(default = "default_time")]
+    pub time_column: String,
+    #[serde(default = "default_force")]
+    pub force_column: String,
+    /// The responses recorded with the force (point sensors, usually).
+    pub responses: Vec<ResponseColumn>,
+    #[serde(default = "default_time_tolerance")]
+    pub time_tolerance: f64,
+}
+
+impl HammerPoint {
+    /// The record entry `file` of this point is read with.
+    pub fn hit(&self, file: &str) -> HammerConfig {
+        HammerConfig {
+            file: file.to_owned(),
+            impact_m: self.impact_m,
+            time_column: self.time_column.clone(),
+            force_column: self.force_column.clone(),
+            responses: self.responses.clone(),
+            time_tolerance: self.time_tolerance,
+        }
+    }
+}
+
+/// Checks the `[[hammer_point]]` entries: names unique, files and
+/// responses given, places on the beam.
+pub fn validate_points(points: &[HammerPoint], length_m: f64) -> Result<()> {
+    let hits: Vec<HammerConfig> = points.iter().map(|p| p.hit("")).collect();
+    for (i, p) in points.iter().enumerate() {
+        let key = |f: &str| format!("hammer_point[{i}].{f}");
+        if p.files.is_empty() {
+            return Err(Error::invalid(
+                &key("files"),
+                "[]",
+                "at least one record file",
+            ));
+        }
+        if p.responses.is_empty() {
+            return Err(Error::invalid(
+                &key("responses"),
+                "[]",
+                "at least one response channel",
+            ));
+        }
+        if let Some(j) = points[..i].iter().position(|q| q.name == p.name) {
+            return Err(Error::invalid(
+                &key("name"),
+                format!("{:?}", p.name),
+                format!("a name no other point has (hammer_point[{j}] has it)"),
+            ));
+        }
+        validate_entry(&hits[i], &format!("hammer_point[{i}]"), length_m)?;
+    }
+    Ok(())
+}
+
 /// A response column of a hammer record.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -59,9 +128,13 @@ pub struct ResponseColumn {
     pub column: String,
     pub unit: String,
     /// What the column measures, so the Duhamel stage compares it with the
-    /// right simulated signal.
+    /// right simulated signal and the FRF stage knows its motion.
     #[serde(default)]
     pub measures: Measures,
+    /// Where a point sensor (`displacement`, `velocity`, `acceleration`)
+    /// sits, m from the root; required for those, refused for the others.
+    #[serde(default)]
+    pub at_m: Option<f64>,
 }
 
 /// The simulated signal a recorded response corresponds to, up to the
@@ -79,6 +152,36 @@ pub enum Measures {
     TipDisplacement,
     /// The tip's velocity (a laser vibrometer).
     TipVelocity,
+    /// The deflection at the column's `at_m` (a displacement probe there).
+    Displacement,
+    /// The velocity at `at_m` (a laser vibrometer's spot).
+    Velocity,
+    /// The acceleration at `at_m` (an accelerometer).
+    Acceleration,
+}
+
+impl Measures {
+    /// The power of `s` between a displacement-like signal and this one:
+    /// 0 for a deflection or the sensor's slope, 1 for their rates, 2 for
+    /// an acceleration.
+    pub fn power(self) -> i32 {
+        match self {
+            Measures::Sensor | Measures::TipDisplacement | Measures::Displacement => 0,
+            Measures::SensorRate | Measures::TipVelocity | Measures::Velocity => 1,
+            Measures::Acceleration => 2,
+        }
+    }
+
+    /// The point motion this measures, for a point sensor.
+    pub fn motion(self) -> Option<crate::dynamics::Motion> {
+        use crate::dynamics::Motion;
+        match self {
+            Measures::Displacement => Some(Motion::Displacement),
+            Measures::Velocity => Some(Motion::Velocity),
+            Measures::Acceleration => Some(Motion::Acceleration),
+            _ => None,
+        }
+    }
 }
 
 fn default_time() -> String {
@@ -99,6 +202,9 @@ pub struct Signal {
     /// What it measures, from its config entry.
     #[serde(default)]
     pub measures: Measures,
+    /// Where a point sensor sits, m from the root.
+    #[serde(default)]
+    pub at_m: Option<f64>,
     pub values: Vec<f64>,
 }
 
@@ -256,6 +362,7 @@ pub fn read_csv(cfg: &HammerConfig, bytes: &[u8]) -> Result<HammerRecord> {
                 name: r.column.clone(),
                 unit: r.unit.clone(),
                 measures: r.measures,
+                at_m: r.at_m,
                 values: column(&r.column)?,
             })
         })
@@ -480,6 +587,7 @@ pub fn read_mcap(cfg: &HammerConfig, bytes: &[u8]) -> Result<HammerRecord> {
             name: r.column.clone(),
             unit: r.unit.clone(),
             measures: r.measures,
+            at_m: r.at_m,
             values: samples.iter().map(|&(_, v)| v).collect(),
         });
     }
@@ -487,13 +595,103 @@ pub fn read_mcap(cfg: &HammerConfig, bytes: &[u8]) -> Result<HammerRecord> {
     assemble(cfg, time_s, force_n, responses, &at)
 }
 
-/// Reads a record in the format its file name says: `.mcap` or CSV.
+/// Reads a record in the format its file name says: `.mcap`, `.lvm` (a
+/// file of one segment) or CSV.
 pub fn read(cfg: &HammerConfig, bytes: &[u8]) -> Result<HammerRecord> {
-    if cfg.file.to_ascii_lowercase().ends_with(".mcap") {
+    let name = cfg.file.to_ascii_lowercase();
+    if name.ends_with(".mcap") {
         read_mcap(cfg, bytes)
+    } else if name.ends_with(".lvm") {
+        let mut hits = read_lvm(cfg, bytes)?;
+        match hits.len() {
+            1 => Ok(hits.remove(0)),
+            n => Err(Error::data(
+                &cfg.file,
+                "the file",
+                format!("{n} segments"),
+                "one segment per [[hammer]] record (a file of several hits belongs to a \
+                 [[hammer_point]])",
+            )),
+        }
     } else {
         read_csv(cfg, bytes)
     }
+}
+
+/// Every hit in a record file: one for CSV and MCAP, one per segment of a
+/// LabVIEW measurement file (a triggered acquisition writes a segment a
+/// hit).
+pub fn read_hits(cfg: &HammerConfig, bytes: &[u8]) -> Result<Vec<HammerRecord>> {
+    if cfg.file.to_ascii_lowercase().ends_with(".lvm") {
+        read_lvm(cfg, bytes)
+    } else {
+        read(cfg, bytes).map(|r| vec![r])
+    }
+}
+
+/// The segments of an `.lvm` file as records: the force and response
+/// channels by name, time from the X column or from `X0` and `Delta_X`
+/// (`time_column` does not apply).
+fn read_lvm(cfg: &HammerConfig, bytes: &[u8]) -> Result<Vec<HammerRecord>> {
+    let parsed = crate::formats::lvm::read(&cfg.file, bytes)?;
+    let several = parsed.segments.len() > 1;
+    let hit = |(k, seg): (usize, &crate::formats::lvm::LvmSegment)| {
+        let place = format!("the segment at line {}", seg.line);
+        let names: Vec<&str> = seg.channels.iter().map(|c| c.name.as_str()).collect();
+        let find = |column: &str| {
+            seg.channels
+                .iter()
+                .find(|c| c.name == column)
+                .ok_or_else(|| {
+                    Error::data(
+                        &cfg.file,
+                        place.clone(),
+                        format!("channels {}", names.join(", ")),
+                        format!("a channel `{column}`"),
+                    )
+                })
+        };
+        let force = find(&cfg.force_column)?;
+        let time_s = match &force.x {
+            Some(x) => x.clone(),
+            None if force.delta_x.is_finite() && force.delta_x > 0.0 => (0..force.values.len())
+                .map(|i| force.x0 + i as f64 * force.delta_x)
+                .collect(),
+            None => {
+                return Err(Error::data(
+                    &cfg.file,
+                    place,
+                    format!("Delta_X {}", force.delta_x),
+                    "a positive sampling interval (or X columns)",
+                ));
+            }
+        };
+        let responses = cfg
+            .responses
+            .iter()
+            .map(|r| {
+                find(&r.column).map(|c| Signal {
+                    name: r.column.clone(),
+                    unit: r.unit.clone(),
+                    measures: r.measures,
+                    at_m: r.at_m,
+                    values: c.values.clone(),
+                })
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let file = if several {
+            format!("{} (segment {})", cfg.file, k + 1)
+        } else {
+            cfg.file.clone()
+        };
+        let one = HammerConfig {
+            file,
+            ..cfg.clone()
+        };
+        let at = |i: usize| format!("line {}", seg.line + i);
+        assemble(&one, time_s, force.values.clone(), responses, &at)
+    };
+    parsed.segments.iter().enumerate().map(hit).collect()
 }
 
 /// Encodes a record as the CSV [`read_csv`] reads with `cfg`'s column names:
@@ -541,19 +739,58 @@ pub fn record_table(name: &str, r: &HammerRecord) -> Table {
 /// Checks the config entries of the records against the beam length.
 pub fn validate(entries: &[HammerConfig], length_m: f64) -> Result<()> {
     for (i, h) in entries.iter().enumerate() {
-        if !(0.0..=length_m).contains(&h.impact_m) {
-            return Err(Error::invalid(
-                &format!("hammer[{i}].impact_m"),
-                h.impact_m,
-                format!("a point on the beam, 0 to {length_m} m"),
-            ));
-        }
-        if !(h.time_tolerance > 0.0 && h.time_tolerance < 0.5) {
-            return Err(Error::invalid(
-                &format!("hammer[{i}].time_tolerance"),
-                h.time_tolerance,
-                "a fraction between 0 and 0.5",
-            ));
+        validate_entry(h, &format!("hammer[{i}]"), length_m)?;
+    }
+    Ok(())
+}
+
+/// Checks one record entry; `key` names it (`hammer[2]`).
+fn validate_entry(h: &HammerConfig, key: &str, length_m: f64) -> Result<()> {
+    if !(0.0..=length_m).contains(&h.impact_m) {
+        return Err(Error::invalid(
+            &format!("{key}.impact_m"),
+            h.impact_m,
+            format!("a point on the beam, 0 to {length_m} m"),
+        ));
+    }
+    if !(h.time_tolerance > 0.0 && h.time_tolerance < 0.5) {
+        return Err(Error::invalid(
+            &format!("{key}.time_tolerance"),
+            h.time_tolerance,
+            "a fraction between 0 and 0.5",
+        ));
+    }
+    validate_columns(&h.responses, key, length_m)
+}
+
+/// Checks that every point sensor says where it is, on the beam, and no
+/// other column does; `key` names the entry.
+pub fn validate_columns(columns: &[ResponseColumn], key: &str, length_m: f64) -> Result<()> {
+    for (j, c) in columns.iter().enumerate() {
+        let key = format!("{key}.responses[{j}].at_m");
+        match (c.measures.motion(), c.at_m) {
+            (Some(_), None) => {
+                return Err(Error::invalid(
+                    &key,
+                    "absent",
+                    format!("where the {:?} sensor sits, 0 to {length_m} m", c.measures),
+                ));
+            }
+            (Some(_), Some(x)) if !(0.0..=length_m).contains(&x) => {
+                return Err(Error::invalid(
+                    &key,
+                    x,
+                    format!("a point on the beam, 0 to {length_m} m"),
+                ));
+            }
+            (None, Some(x)) => {
+                return Err(Error::invalid(
+                    &key,
+                    x,
+                    "no position: only displacement, velocity and acceleration sensors take one",
+                ));
+            }
+            _ => {}
         }
     }
     Ok(())
@@ -575,6 +812,7 @@ mod tests {
                 column: "sensor_V".into(),
                 unit: "V".into(),
                 measures: Measures::Sensor,
+                at_m: None,
             }],
             ..HammerConfig::new("hammer/h1.csv", 0.33)
         }
@@ -598,6 +836,40 @@ mod tests {
                 )
             })
             .collect()
+    }
+
+    #[test]
+    fn a_real_lvm_impact_test_reads_as_a_record_with_its_time_base() {
+        let bytes = include_bytes!("../../../tests/data/external/short.lvm");
+        let cfg = HammerConfig {
+            force_column: "Excitation (Trigger)".into(),
+            responses: vec![ResponseColumn {
+                column: "Response (Trigger)".into(),
+                unit: "m/s^2".into(),
+                measures: Measures::Acceleration,
+                at_m: Some(0.4),
+            }],
+            ..HammerConfig::new("short.lvm", 0.1)
+        };
+        let r = read(&cfg, bytes).unwrap();
+        assert_eq!(r.force_n.len(), 10);
+        crate::assert_close!(
+            r.interval_s,
+            1.0 / 25_600.0,
+            eps_n = 16,
+            scale = r.interval_s
+        );
+        assert_eq!(r.responses[0].values[0], 1.204792);
+        assert_eq!(r.responses[0].at_m, Some(0.4));
+        let missing = HammerConfig {
+            force_column: "force".into(),
+            ..cfg
+        };
+        let e = read(&missing, bytes).unwrap_err().to_string();
+        assert!(
+            e.contains("Excitation (Trigger)") && e.contains("`force`"),
+            "{e}"
+        );
     }
 
     #[test]
@@ -877,6 +1149,7 @@ mod tests {
                     name: "sensor_V".into(),
                     unit: "V".into(),
                     measures: Measures::Sensor,
+                    at_m: None,
                     values: values.iter().map(|v| v.1).collect(),
                 }],
             };

@@ -405,6 +405,71 @@ fn segment_data(
     ))
 }
 
+/// Encodes segments as a LabVIEW measurement file the way LabVIEW's
+/// "Write to Measurement File" does with one header per segment and no X
+/// columns (time from `X0` and `Delta_X`): tab-separated, with the decimal
+/// separator given, values to `digits` significant digits (17 read back
+/// exactly; an acquisition writes 6 or 7). Every segment must hold
+/// channels of one length; [`read`] gives them back.
+pub fn write(segments: &[LvmSegment], decimal_comma: bool, digits: usize) -> Result<Vec<u8>> {
+    let decimals = digits.clamp(1, 17) - 1;
+    let number = |v: f64| {
+        let s = format!("{v:.decimals$E}");
+        if decimal_comma {
+            s.replace('.', ",")
+        } else {
+            s
+        }
+    };
+    let mut out = String::from(
+        "LabVIEW Measurement\t\nWriter_Version\t2\nReader_Version\t2\nSeparator\tTab\n",
+    );
+    out.push_str(&format!(
+        "Decimal_Separator\t{}\nMulti_Headings\tYes\nX_Columns\tNo\n***End_of_Header***\t\n\t\n",
+        if decimal_comma { ',' } else { '.' }
+    ));
+    for (k, seg) in segments.iter().enumerate() {
+        let n = seg.channels.first().map_or(0, |c| c.values.len());
+        if seg.channels.is_empty() || seg.channels.iter().any(|c| c.values.len() != n) {
+            return Err(Error::data(
+                "LVM output",
+                format!("segment {}", k + 1),
+                "no channels, or channels of different lengths",
+                "channels of one length",
+            ));
+        }
+        let row = |key: &str, f: &dyn Fn(&LvmChannel) -> String| {
+            let cells: Vec<String> = seg.channels.iter().map(f).collect();
+            format!("{key}\t{}\t\n", cells.join("\t"))
+        };
+        out.push_str(&format!("Channels\t{}\t\n", seg.channels.len()));
+        out.push_str(&row("Samples", &|_| n.to_string()));
+        out.push_str(&row("Y_Unit_Label", &|c| c.unit.clone()));
+        out.push_str(&row("X_Dimension", &|_| "Time".into()));
+        // The time base in full: a Delta_X of 4.8828125e-4 (2048 Hz) cut
+        // to seven digits would move every line of a long record.
+        let exact = |v: f64| {
+            let s = format!("{v:e}");
+            if decimal_comma {
+                s.replace('.', ",")
+            } else {
+                s
+            }
+        };
+        out.push_str(&row("X0", &|c| exact(c.x0)));
+        out.push_str(&row("Delta_X", &|c| exact(c.delta_x)));
+        out.push_str("***End_of_Header***\t\n");
+        let names: Vec<&str> = seg.channels.iter().map(|c| c.name.as_str()).collect();
+        out.push_str(&format!("X_Value\t{}\tComment\n", names.join("\t")));
+        for i in 0..n {
+            let cells: Vec<String> = seg.channels.iter().map(|c| number(c.values[i])).collect();
+            out.push_str(&format!("\t{}\n", cells.join("\t")));
+        }
+        out.push('\n');
+    }
+    Ok(out.into_bytes())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -485,6 +550,48 @@ mod tests {
         );
         let huge = String::from_utf8_lossy(SHORT).replace("Channels\t2", "Channels\t99999999999");
         assert!(read("short.lvm", huge.as_bytes()).is_err());
+    }
+
+    #[test]
+    fn written_segments_read_back_exactly_with_either_decimal_separator() {
+        let segment = |k: usize| LvmSegment {
+            line: 0,
+            channels: vec![
+                LvmChannel {
+                    name: "force".into(),
+                    unit: "N".into(),
+                    x0: 0.0,
+                    delta_x: 1.0 / 2048.0,
+                    x: None,
+                    values: (0..50)
+                        .map(|i| (i as f64 * 0.37 + k as f64).sin() * 1e3 / 7.0)
+                        .collect(),
+                },
+                LvmChannel {
+                    name: "accel".into(),
+                    unit: "m/s^2".into(),
+                    x0: 0.0,
+                    delta_x: 1.0 / 2048.0,
+                    x: None,
+                    values: (0..50).map(|i| -(i as f64).powi(3) * 1e-7).collect(),
+                },
+            ],
+        };
+        let segments = vec![segment(0), segment(1), segment(2)];
+        for comma in [false, true] {
+            let bytes = write(&segments, comma, 17).unwrap();
+            let back = read("w.lvm", &bytes).unwrap();
+            assert_eq!(back.segments.len(), 3);
+            for (a, b) in back.segments.iter().zip(&segments) {
+                assert_eq!(a.channels.len(), 2);
+                for (x, y) in a.channels.iter().zip(&b.channels) {
+                    assert_eq!(
+                        (&x.name, &x.unit, x.delta_x, &x.values),
+                        (&y.name, &y.unit, y.delta_x, &y.values)
+                    );
+                }
+            }
+        }
     }
 
     proptest::proptest! {

@@ -17,6 +17,7 @@
 //! ([`FrequencyResponse::exponential_window_s`]) so that identification and
 //! the damping fit take it back out (`λ = λ_w + 1/τ`).
 
+pub mod output;
 pub mod screening;
 pub mod spectra;
 
@@ -42,6 +43,11 @@ pub struct FrfConfig {
     /// A hit's force peak must be this many times its noise deviation.
     #[serde(default = "default_min_peak_to_noise")]
     pub min_peak_to_noise: f64,
+    /// Lines above this frequency are not kept, Hz; all up to Nyquist by
+    /// default. A hammer's force falls off above a few kHz, and so does
+    /// what its FRFs are worth.
+    #[serde(default)]
+    pub max_hz: Option<f64>,
 }
 
 fn default_min_peak_to_noise() -> f64 {
@@ -54,6 +60,7 @@ impl Default for FrfConfig {
             estimator: Estimator::default(),
             exponential_window_s: None,
             min_peak_to_noise: default_min_peak_to_noise(),
+            max_hz: None,
         }
     }
 }
@@ -67,6 +74,15 @@ impl FrfConfig {
                 "frf.exponential_window_s",
                 tau,
                 "a positive time constant in seconds",
+            ));
+        }
+        if let Some(f) = self.max_hz
+            && !(f.is_finite() && f > 0.0)
+        {
+            return Err(Error::invalid(
+                "frf.max_hz",
+                f,
+                "a positive frequency in Hz",
             ));
         }
         if !(self.min_peak_to_noise.is_finite() && self.min_peak_to_noise >= 1.0) {
@@ -93,6 +109,10 @@ pub struct HammerFrf {
     pub averages: usize,
     pub impact_m: f64,
     pub channel: String,
+    /// What the channel measures (and so the FRF's power of `s`).
+    pub measures: crate::formats::hammer::Measures,
+    /// Where its sensor sits, for a point sensor.
+    pub at_m: Option<f64>,
 }
 
 /// Every response's FRF at one point, and what screening said of each hit.
@@ -155,7 +175,24 @@ pub fn estimate(
     if accepted == 0 {
         return Err(no_hit_accepted(point, &screenings));
     }
-    let freq_hz = transform.frequencies();
+    let mut freq_hz = transform.frequencies();
+    let kept = cfg
+        .max_hz
+        .map_or(freq_hz.len(), |f| freq_hz.partition_point(|&x| x <= f));
+    if kept < 2 {
+        return Err(Error::invalid(
+            "frf.max_hz",
+            cfg.max_hz.unwrap_or(0.0),
+            format!(
+                "a frequency above the first line, {} Hz",
+                freq_hz.get(1).copied().unwrap_or(0.0)
+            ),
+        ));
+    }
+    freq_hz.truncate(kept);
+    for g in &mut spectra {
+        g.truncate(kept);
+    }
     let frfs = first
         .responses
         .iter()
@@ -177,6 +214,8 @@ pub fn estimate(
             averages: g.averages,
             impact_m: first.impact_m,
             channel: signal.name.clone(),
+            measures: signal.measures,
+            at_m: signal.at_m,
         })
         .collect();
     Ok(PointFrfs {
@@ -347,6 +386,7 @@ mod tests {
                 name: "tip".into(),
                 unit: "m".into(),
                 measures: Measures::TipDisplacement,
+                at_m: None,
                 values: x.iter().map(|x| x + noise.1 * gauss()).collect(),
             }],
         }

@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 use std::fmt;
 
 /// Why a hit was left out of the average.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(tag = "reason", rename_all = "snake_case")]
 pub enum Rejection {
     /// No pulse clears the noise (what [`impact::find_impact`] said).
@@ -52,7 +52,7 @@ impl fmt::Display for Rejection {
 }
 
 /// What screening found in one hit.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct HitScreening {
     /// The record, as its reader names it (a file, or a file's segment).
     pub record: String,

@@ -129,6 +129,13 @@ impl CrossSpectra {
         }
     }
 
+    /// Keeps the first `lines` lines.
+    pub fn truncate(&mut self, lines: usize) {
+        self.gff.truncate(lines);
+        self.gxx.truncate(lines);
+        self.gfx.truncate(lines);
+    }
+
     /// Adds one hit's transforms (linear averaging: the ratios are taken
     /// after every hit is in).
     pub fn add(&mut self, t: &Transform, force: &[c64], response: &[c64]) {

@@ -33,7 +33,9 @@ use crate::beam::piezo::{self, PiezoConfig};
 use crate::dynamics::duhamel::RampStep;
 use crate::dynamics::{ModalLoop, Mode, RayleighDamping, SensorChain, jw};
 use crate::error::{Error, Result};
-use crate::formats::hammer::{HammerConfig, HammerRecord, Measures, ResponseColumn, Signal};
+use crate::formats::hammer::{
+    HammerConfig, HammerPoint, HammerRecord, Measures, ResponseColumn, Signal,
+};
 use crate::formats::response::{self, ResponseValues, Role};
 use crate::formats::{sdf, uff};
 use crate::output::table::{Channel, Recording, encode_mcap};
@@ -61,8 +63,61 @@ pub struct Truth {
     pub design: Design,
     #[serde(default)]
     pub hammer: Vec<HammerTest>,
+    /// A roving-hammer test read by an accelerometer, if any.
+    #[serde(default)]
+    pub roving: Option<RovingTest>,
     #[serde(default)]
     pub response: Vec<Measurement>,
+}
+
+/// A roving-hammer test: every point struck `hits` times, the response
+/// read by one accelerometer, as a lab measures FRFs for modal analysis.
+/// Hit `k` of a point strikes with `peak_n·(0.8 + 0.1·k)`, as no two
+/// strikes are alike.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RovingTest {
+    /// Where the accelerometer sits, m from the root.
+    pub accelerometer_m: f64,
+    pub sample_rate_hz: f64,
+    pub duration_s: f64,
+    pub pre_trigger_s: f64,
+    pub pulse_s: f64,
+    pub peak_n: f64,
+    pub hits: usize,
+    pub force_noise_n: f64,
+    pub accel_noise_m_s2: f64,
+    /// The accelerometer channel's input range (±): a hit beyond it clips.
+    pub accel_range_m_s2: f64,
+    pub points: Vec<RovingPoint>,
+}
+
+/// One point of a roving-hammer test.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RovingPoint {
+    pub name: String,
+    pub impact_m: f64,
+    /// `.lvm`: one file, a segment per hit (LabVIEW's triggered logging,
+    /// comma decimals). `.csv`: a file per hit, `_hit<k>` before the
+    /// extension.
+    pub file: String,
+    /// This hit (from 1) bounces.
+    #[serde(default)]
+    pub double_hit: Option<RovingDoubleHit>,
+    /// This hit (from 1) strikes twenty times harder and overloads the
+    /// accelerometer.
+    #[serde(default)]
+    pub overload_hit: Option<usize>,
+}
+
+/// Which hit of a point bounces, and how.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RovingDoubleHit {
+    pub hit: usize,
+    pub delay_s: f64,
+    pub fraction: f64,
 }
 
 /// Gains between the analyzer and the beam that no model knows a priori.
@@ -217,6 +272,7 @@ pub struct DesignedGain {
 pub struct VirtualLab {
     pub files: Vec<(String, Vec<u8>)>,
     pub hammer: Vec<HammerConfig>,
+    pub hammer_point: Vec<HammerPoint>,
     pub response: Vec<response::ResponseConfig>,
     pub design: DesignedGain,
 }
@@ -395,6 +451,9 @@ impl Truth {
                 "at least four samples of contact",
             )?;
         }
+        if let Some(r) = &self.roving {
+            self.validate_roving(r)?;
+        }
         for (k, m) in self.response.iter().enumerate() {
             let key = |f: &str| format!("response[{k}].{f}");
             check(&key("noise"), m.noise, m.noise >= 0.0, "a number ≥ 0")?;
@@ -424,6 +483,65 @@ impl Truth {
                     format!("{:?}", m.format),
                     "an SDF measurement (the only format that records the window)",
                 ));
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Truth {
+    fn validate_roving(&self, r: &RovingTest) -> Result<()> {
+        for (f, v) in [
+            ("sample_rate_hz", r.sample_rate_hz),
+            ("duration_s", r.duration_s),
+            ("pulse_s", r.pulse_s),
+            ("peak_n", r.peak_n),
+            ("accel_range_m_s2", r.accel_range_m_s2),
+        ] {
+            check(&format!("roving.{f}"), v, v > 0.0, "a positive number")?;
+        }
+        for (f, v) in [
+            ("pre_trigger_s", r.pre_trigger_s),
+            ("force_noise_n", r.force_noise_n),
+            ("accel_noise_m_s2", r.accel_noise_m_s2),
+        ] {
+            check(&format!("roving.{f}"), v, v >= 0.0, "a number ≥ 0")?;
+        }
+        let samples = r.duration_s * r.sample_rate_hz;
+        check(
+            "roving.duration_s",
+            r.duration_s,
+            (16.0..=2e7).contains(&samples),
+            "16 to 2e7 samples",
+        )?;
+        check(
+            "roving.pulse_s",
+            r.pulse_s,
+            r.pulse_s * r.sample_rate_hz >= 4.0,
+            "at least four samples of contact",
+        )?;
+        let on_beam = |x: f64| (0.0..=self.beam.length_m).contains(&x);
+        check(
+            "roving.accelerometer_m",
+            r.accelerometer_m,
+            on_beam(r.accelerometer_m),
+            "a point on the beam",
+        )?;
+        crate::error::count_in("roving.hits", r.hits, 1..=100)?;
+        for (k, p) in r.points.iter().enumerate() {
+            check(
+                &format!("roving.points[{k}].impact_m"),
+                p.impact_m,
+                on_beam(p.impact_m),
+                "a point on the beam",
+            )?;
+            let hits = p
+                .double_hit
+                .map(|d| d.hit)
+                .into_iter()
+                .chain(p.overload_hit);
+            for h in hits {
+                crate::error::count_in(&format!("roving.points[{k}] hit"), h, 1..=r.hits)?;
             }
         }
         Ok(())
@@ -476,20 +594,25 @@ fn designed_gain(plant: &Plant, loop_gain: f64, reduction: f64) -> Result<Design
     })
 }
 
-/// Runs the virtual lab.
-pub fn generate(truth: &Truth, nominal: &Nominal) -> Result<VirtualLab> {
+/// The truth beam with its bonded pairs, damped, after checking the truth.
+fn truth_plant(truth: &Truth) -> Result<Plant> {
     truth.validate()?;
     let truth_model = fem::run(&truth.beam)?;
     let b0 = piezo::forcing(&truth_model, &truth.piezo)?;
     let eigen = piezo::bonded_modes(&truth_model, &truth.piezo, usize::MAX)?;
-    let plant = Plant::new(
+    Plant::new(
         truth_model,
         eigen,
         truth.modes.unwrap_or(usize::MAX),
         &b0,
         &truth.damping,
         &truth.piezo,
-    )?;
+    )
+}
+
+/// Runs the virtual lab.
+pub fn generate(truth: &Truth, nominal: &Nominal) -> Result<VirtualLab> {
+    let plant = truth_plant(truth)?;
     let inst = truth.instrument;
     // Sensor volts per N·m/V of `B0ᵀq`, and the whole analyzer-to-analyzer gain.
     let sensor = inst.sensor_v_per_rad / plant.moment_per_volt;
@@ -534,6 +657,7 @@ pub fn generate(truth: &Truth, nominal: &Nominal) -> Result<VirtualLab> {
                 column: "sensor_V".into(),
                 unit: "V".into(),
                 measures: Measures::Sensor,
+                at_m: None,
             }],
             ..HammerConfig::new(&h.file, h.impact_m)
         };
@@ -619,12 +743,213 @@ pub fn generate(truth: &Truth, nominal: &Nominal) -> Result<VirtualLab> {
         }
         responses.push(cfg);
     }
+    let mut hammer_point = Vec::new();
+    if let Some(r) = &truth.roving {
+        for p in &r.points {
+            let (entry, written) = roving_point(&plant, r, p, truth.seed)?;
+            files.extend(written);
+            hammer_point.push(entry);
+        }
+    }
     Ok(VirtualLab {
         files,
         hammer,
+        hammer_point,
         response: responses,
         design,
     })
+}
+
+/// The accelerometer channel of a roving test.
+const ACCEL: &str = "accel_m_s2";
+
+/// The roving test as the truth has it, to check what the pipeline
+/// estimates from its files: the truth beam's loop restricted to the modes
+/// the accelerometer's anti-alias filter passes (below 0.45 of the sampling
+/// rate), and each point's path from hammer to accelerometer on it.
+pub struct RovingTruth {
+    pub beam: ModalLoop,
+    pub paths: Vec<crate::dynamics::PointPath>,
+}
+
+impl RovingTruth {
+    /// Point `k`'s accelerance at `s`, m/s² per N.
+    pub fn accelerance(&self, k: usize, s: c64) -> Result<c64> {
+        self.beam.point_frf(&self.paths[k], s)
+    }
+
+    /// What the records of point `k` sampled every `interval_s` carry at
+    /// `s`: the accelerance through the straight-line hold the simulation
+    /// integrates the sampled force with (the kernel's
+    /// [`RampStep::transfer`] at `z = e^{s·Δt}`), from the modal equations
+    /// `η̈ = F − 2ζωη̇ − ω²η`. It is [`Self::accelerance`] as `fΔt → 0`;
+    /// at 600 Hz sampled at 2048 Hz it is a quarter below it, so an FRF
+    /// estimated from the records is checked against this.
+    pub fn sampled_accelerance(&self, k: usize, s: c64, interval_s: f64) -> c64 {
+        let z = (s * interval_s).exp();
+        let path = &self.paths[k];
+        self.beam
+            .modes
+            .iter()
+            .zip(path.force.iter().zip(&path.sensor))
+            .map(|(m, (a, x))| {
+                let [disp, vel] = RampStep::new(*m, interval_s).transfer(z);
+                let accel = -vel * (2.0 * m.zeta * m.omega) - disp * (m.omega * m.omega) + 1.0;
+                accel * (a * x)
+            })
+            .sum()
+    }
+}
+
+/// The truth of `truth`'s roving test, if it has one.
+pub fn roving_truth(truth: &Truth) -> Result<Option<RovingTruth>> {
+    let Some(r) = &truth.roving else {
+        return Ok(None);
+    };
+    let plant = truth_plant(truth)?;
+    Ok(Some(roving_paths(&plant, r)?))
+}
+
+fn roving_paths(plant: &Plant, r: &RovingTest) -> Result<RovingTruth> {
+    let kept = plant
+        .modes()
+        .iter()
+        .take_while(|m| m.omega < 2.0 * PI * 0.45 * r.sample_rate_hz)
+        .count();
+    let beam = ModalLoop::new(
+        plant.modes()[..kept].to_vec(),
+        plant.collocated.input.subrows(0, kept).to_owned(),
+    )?;
+    let sensor = plant.shape_at(r.accelerometer_m);
+    let paths = r
+        .points
+        .iter()
+        .map(|p| crate::dynamics::PointPath {
+            force: plant.shape_at(p.impact_m)[..kept].to_vec(),
+            sensor: sensor[..kept].to_vec(),
+            motion: crate::dynamics::Motion::Acceleration,
+        })
+        .collect();
+    Ok(RovingTruth { beam, paths })
+}
+
+/// Files to write: name and bytes.
+type Files = Vec<(String, Vec<u8>)>;
+
+/// One roving point's hits, as the files the lab saves and the
+/// `[[hammer_point]]` entry that reads them.
+fn roving_point(
+    plant: &Plant,
+    r: &RovingTest,
+    p: &RovingPoint,
+    seed: u64,
+) -> Result<(HammerPoint, Files)> {
+    let mut noise = Noise::for_file(seed, &p.file);
+    let dt = 1.0 / r.sample_rate_hz;
+    let n = (r.duration_s * r.sample_rate_hz).round() as usize;
+    let seen = roving_paths(plant, r)?;
+    let k = r.points.iter().position(|q| q == p).unwrap_or(0);
+    let path = &seen.paths[k];
+    let weights: Vec<f64> = path
+        .force
+        .iter()
+        .zip(&path.sensor)
+        .map(|(a, s)| a * s)
+        .collect();
+    let mut hits = Vec::with_capacity(r.hits);
+    for k in 1..=r.hits {
+        let overload = p.overload_hit == Some(k);
+        let peak = r.peak_n * (0.8 + 0.1 * k as f64) * if overload { 20.0 } else { 1.0 };
+        let bounce = p.double_hit.filter(|d| d.hit == k);
+        let pulse = |t: f64, start: f64, peak: f64| contact_force(t - start, r.pulse_s, peak);
+        let clean: Vec<f64> = (0..n)
+            .map(|i| {
+                let t = i as f64 * dt;
+                pulse(t, r.pre_trigger_s, peak)
+                    + bounce.map_or(0.0, |b| {
+                        pulse(t, r.pre_trigger_s + b.delay_s, peak * b.fraction)
+                    })
+            })
+            .collect();
+        let accel = crate::dynamics::duhamel::point_motion(
+            &seen.beam.modes,
+            &weights,
+            crate::dynamics::Motion::Acceleration,
+            dt,
+            &clean,
+        );
+        let force: Vec<f64> = clean
+            .iter()
+            .map(|f| adc(f + r.force_noise_n * noise.normal(), FORCE_RANGE_N))
+            .collect();
+        let accel: Vec<f64> = accel
+            .iter()
+            .map(|a| adc(a + r.accel_noise_m_s2 * noise.normal(), r.accel_range_m_s2))
+            .collect();
+        hits.push((force, accel));
+    }
+    let response = ResponseColumn {
+        column: ACCEL.into(),
+        unit: "m/s^2".into(),
+        measures: Measures::Acceleration,
+        at_m: Some(r.accelerometer_m),
+    };
+    let entry = |files: Vec<String>| HammerPoint {
+        name: p.name.clone(),
+        impact_m: p.impact_m,
+        files,
+        time_column: "time_s".into(),
+        force_column: "force_N".into(),
+        responses: vec![response.clone()],
+        time_tolerance: 0.01,
+    };
+    if p.file.to_ascii_lowercase().ends_with(".lvm") {
+        let channel = |name: &str, unit: &str, values: Vec<f64>| crate::formats::lvm::LvmChannel {
+            name: name.into(),
+            unit: unit.into(),
+            x0: 0.0,
+            delta_x: dt,
+            x: None,
+            values,
+        };
+        let segments: Vec<_> = hits
+            .into_iter()
+            .map(|(f, a)| crate::formats::lvm::LvmSegment {
+                line: 0,
+                channels: vec![channel("force_N", "N", f), channel(ACCEL, "m/s^2", a)],
+            })
+            .collect();
+        // Seven significant digits, as an acquisition prints them.
+        let bytes = crate::formats::lvm::write(&segments, true, 7)?;
+        return Ok((entry(vec![p.file.clone()]), vec![(p.file.clone(), bytes)]));
+    }
+    let (stem, ext) = p.file.rsplit_once('.').unwrap_or((&p.file, "csv"));
+    let mut written = Vec::new();
+    for (k, (force, accel)) in hits.into_iter().enumerate() {
+        let file = format!("{stem}_hit{}.{ext}", k + 1);
+        let cfg = entry(vec![]).hit(&file);
+        let record = HammerRecord {
+            file: file.clone(),
+            impact_m: p.impact_m,
+            start_s: 0.0,
+            interval_s: dt,
+            time_s: (0..n).map(|i| i as f64 * dt).collect(),
+            force_n: force,
+            responses: vec![Signal {
+                name: ACCEL.into(),
+                unit: "m/s^2".into(),
+                measures: Measures::Acceleration,
+                at_m: Some(r.accelerometer_m),
+                values: accel,
+            }],
+        };
+        written.push((
+            file.clone(),
+            crate::formats::hammer::write_csv(&cfg, &record)?,
+        ));
+    }
+    let files = written.iter().map(|(f, _)| f.clone()).collect();
+    Ok((entry(files), written))
 }
 
 /// Input ranges of the acquisition channels (±): the hammer's force and
@@ -645,22 +970,24 @@ fn adc(v: f64, range: f64) -> f64 {
         * step
 }
 
+/// A hammer tip's contact force `t` after contact, for a pulse of width
+/// `pulse_s`: a half-sine that rises a little faster than it falls.
+fn contact_force(t: f64, pulse_s: f64, peak: f64) -> f64 {
+    let u = t / pulse_s;
+    if (0.0..=1.0).contains(&u) {
+        peak * (PI * u.powf(0.85)).sin()
+    } else {
+        0.0
+    }
+}
+
 /// A hammer record: the pulse (with its second hit) and the sensor's
 /// response to it, each with its channel noise.
 fn hammer_record(plant: &Plant, h: &HammerTest, sensor: f64, noise: &mut Noise) -> HammerRecord {
     let dt = 1.0 / h.sample_rate_hz;
     let n = (h.duration_s * h.sample_rate_hz).round() as usize;
     let time_s: Vec<f64> = (0..n).map(|k| k as f64 * dt).collect();
-    // A half-sine that rises a little faster than it falls, as a hammer
-    // tip's contact force does.
-    let pulse = |t: f64, start: f64, peak: f64| {
-        let u = (t - start) / h.pulse_s;
-        if (0.0..=1.0).contains(&u) {
-            peak * (PI * u.powf(0.85)).sin()
-        } else {
-            0.0
-        }
-    };
+    let pulse = |t: f64, start: f64, peak: f64| contact_force(t - start, h.pulse_s, peak);
     let clean: Vec<f64> = time_s
         .iter()
         .map(|&t| {
@@ -703,6 +1030,7 @@ fn hammer_record(plant: &Plant, h: &HammerTest, sensor: f64, noise: &mut Noise) 
             name: "sensor_V".into(),
             unit: "V".into(),
             measures: Measures::Sensor,
+            at_m: None,
             values: sensor_v,
         }],
     }

@@ -34,6 +34,15 @@ pub const DAMPING_RATIOS: &str = "damping_ratios";
 pub const CLOSED_LOOPS: &str = "closed_loops";
 /// `dynamic`: Figure 8-4.
 pub const DYNAMIC_COMPARISON: &str = "dynamic_comparison";
+/// `identification`: the stabilisation diagram over the FRFs' sum.
+pub const STABILISATION: &str = "stabilisation";
+/// `identification`: the synthesised FRFs over the measured ones.
+pub const SYNTHESIS: &str = "synthesis";
+
+/// `frf`: a measurement point's table, UFF file and figure.
+pub fn frf(point: &str) -> String {
+    format!("frf_{}", output_stem(point))
+}
 
 /// `closed_loop`: one design's figure (Figures 8-1..8-3).
 pub fn closed_loop(gamma: f64) -> String {

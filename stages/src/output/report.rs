@@ -50,6 +50,10 @@ pub struct ReportInput<'a> {
     pub validations: &'a Validations,
     /// The dynamic comparison controller, unless `dynamic.enabled` is off.
     pub dynamic: Option<&'a ControllerComparison>,
+    /// Every `[[hammer_point]]`'s FRFs.
+    pub hammer_frfs: &'a [crate::hammer::PointFrfs],
+    /// Their identified modes, when there are points.
+    pub identified: Option<&'a crate::fitting::identification::measured::IdentificationSummary>,
     pub provenance: Vec<Provenance>,
 }
 
@@ -207,6 +211,7 @@ pub fn build(r: &ReportInput) -> Result<Report> {
     model(&mut b, r)?;
     placement(&mut b, r)?;
     hammer_tests(&mut b, r)?;
+    hammer_frfs(&mut b, r)?;
     damping_fit(&mut b, r)?;
     static_gains(&mut b, r)?;
     dynamic_comparison(&mut b, r)?;
@@ -342,6 +347,88 @@ fn hammer_tests(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
                 &format!("{}: {} measured and simulated", s.file, c.column),
             )?;
         }
+    }
+    Ok(())
+}
+
+/// Hammer FRFs point by point, with each hit's screening, and the modes
+/// identified from them without the model.
+fn hammer_frfs(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
+    if r.hammer_frfs.is_empty() {
+        return Ok(());
+    }
+    b.heading("Hammer FRFs and modal identification");
+    b.table(
+        &[
+            "point",
+            "force at (m)",
+            "hits",
+            "averaged",
+            "left out",
+            "lowest / median γ²",
+        ],
+        r.hammer_frfs
+            .iter()
+            .map(|p| {
+                let s = p.summary();
+                let out: Vec<String> = p
+                    .hits
+                    .iter()
+                    .filter(|h| !h.accepted)
+                    .map(|h| {
+                        let why: Vec<String> = h.rejections.iter().map(|r| r.to_string()).collect();
+                        format!("{}: {}", h.record, why.join("; "))
+                    })
+                    .collect();
+                let gamma: Vec<String> = s
+                    .coherence
+                    .iter()
+                    .map(|(_, lo, med)| format!("{lo:.3} / {med:.4}"))
+                    .collect();
+                vec![
+                    s.point.clone(),
+                    g(s.impact_m),
+                    s.hits.to_string(),
+                    s.accepted.to_string(),
+                    if out.is_empty() {
+                        "—".into()
+                    } else {
+                        out.join("; ")
+                    },
+                    gamma.join(", "),
+                ]
+            })
+            .collect(),
+    );
+    for p in r.hammer_frfs {
+        b.figure(
+            "frf",
+            &names::frf(&p.point),
+            &format!("{}: magnitude, phase and coherence", p.point),
+        )?;
+    }
+    if let Some(id) = r.identified {
+        b.text(format!(
+            "pLSCF over orders 1–{} on {}–{} Hz, with the exponential window's {} 1/s taken out of every damping ratio; no beam model is used.",
+            id.max_order, g(id.band_hz[0]), g(id.band_hz[1]), g(id.window_decay_per_s)
+        ));
+        b.table(
+            &["mode", "frequency (Hz)", "damping ratio"],
+            id.modes
+                .iter()
+                .map(|m| vec![m.mode.to_string(), g(m.frequency_hz), g(m.damping_ratio)])
+                .collect(),
+        );
+        b.figure(
+            "modal_id",
+            names::STABILISATION,
+            "Stabilisation diagram over the FRFs' sum",
+        )?;
+        b.figure(
+            "modal_id",
+            names::SYNTHESIS,
+            "Synthesised (LSFD) over measured FRFs",
+        )?;
     }
     Ok(())
 }

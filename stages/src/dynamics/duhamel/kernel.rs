@@ -13,6 +13,7 @@
 //! each step costs a handful of flops: O(modes × samples).
 
 use crate::dynamics::Mode;
+use faer::c64;
 
 /// One mode's exact one-step map for piecewise-linear forcing at step `h`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -121,6 +122,27 @@ impl RampStep {
                 + self.from_start[1] * f0
                 + self.from_end[1] * f1,
         ]
+    }
+}
+
+impl RampStep {
+    /// The map's transfer from force samples to the state at `z`:
+    /// `(zI − Φ)⁻¹ (Γa − Γb + zΓb)`, i.e. what `advance` does to a sampled
+    /// force, in the frequency domain. At `z = e^{sh}` it is the record-
+    /// to-record transfer a simulated test has: the mode's receptance
+    /// `1/(s² + 2ζωs + ω²)` (and `s` times it) as `h → 0`, and at finite
+    /// `h` the receptance seen through the straight-line hold between
+    /// samples (a `sinc²` and its aliases).
+    pub fn transfer(&self, z: c64) -> [c64; 2] {
+        let p = &self.phi;
+        let (a, b) = (z - p[0][0], -p[0][1]);
+        let (c, d) = (-p[1][0], z - p[1][1]);
+        let r = [
+            self.from_start[0] + self.from_end[0] * z,
+            self.from_start[1] + self.from_end[1] * z,
+        ];
+        let det = a * d - b * c;
+        [(d * r[0] - b * r[1]) / det, (a * r[1] - c * r[0]) / det]
     }
 }
 
@@ -341,6 +363,48 @@ fn superpose(groups: &[Group], force: &[f64], disp: &mut [f64], vel: &mut [f64])
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_sampled_transfer_tends_to_the_receptance_and_matches_the_recursion() {
+        let mode = Mode {
+            omega: 2.0 * std::f64::consts::PI * 40.0,
+            zeta: 0.02,
+        };
+        // Fine sampling: the receptance and its rate, to O((ωh)²).
+        let h = 1e-5;
+        let step = RampStep::new(mode, h);
+        let s = c64::new(3.0, 2.0 * std::f64::consts::PI * 55.0);
+        let [x, v] = step.transfer((s * h).exp());
+        let r = mode.receptance(s);
+        crate::assert_close!((x - r).norm(), 0.0, abs = 1e-6 * r.norm());
+        crate::assert_close!((v - s * r).norm(), 0.0, abs = 1e-6 * (s * r).norm());
+        // Coarse sampling: the transfer is the recursion's own. Driven by
+        // f_k = z^k, the state settles to transfer(z)·z^k.
+        let h = 1.0 / 300.0;
+        let step = RampStep::new(mode, h);
+        let z = c64::cis(2.0 * std::f64::consts::PI * 90.0 * h) * 0.999;
+        let want = step.transfer(z);
+        let (mut state, mut zk) = ([c64::new(0.0, 0.0); 2], c64::new(1.0, 0.0));
+        for _ in 0..20_000 {
+            let next = zk * z;
+            let p = &step.phi;
+            state = [
+                state[0] * p[0][0]
+                    + state[1] * p[0][1]
+                    + zk * step.from_start[0]
+                    + next * step.from_end[0],
+                state[0] * p[1][0]
+                    + state[1] * p[1][1]
+                    + zk * step.from_start[1]
+                    + next * step.from_end[1],
+            ];
+            zk = next;
+        }
+        for i in 0..2 {
+            let settled = state[i] / zk;
+            crate::assert_close!((settled - want[i]).norm(), 0.0, abs = 1e-9 * want[i].norm());
+        }
+    }
 
     /// Unit-step response of `ẍ + 2ζωẋ + ω²x = 1` from rest, in closed form
     /// for each damping regime.

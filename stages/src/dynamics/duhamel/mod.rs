@@ -22,10 +22,10 @@ pub use kernel::{RampStep, modal_response, superposed_response};
 
 use crate::beam::fem::FemModel;
 use crate::beam::piezo::PiezoConfig;
-use crate::dynamics::{Mode, RayleighDamping};
+use crate::dynamics::{Mode, Motion, RayleighDamping};
 use crate::error::{Error, Result};
 use crate::fitting::damping::Params;
-use crate::formats::hammer::{HammerRecord, Measures};
+use crate::formats::hammer::{self, HammerRecord, Measures};
 use crate::output::figure::{Axis, LineChart, Series};
 use crate::output::table::{Table, Values};
 use serde::{Deserialize, Serialize};
@@ -295,15 +295,23 @@ pub struct Signals {
     /// Tip deflection, m, and velocity, m/s.
     pub tip_m: Vec<f64>,
     pub tip_m_s: Vec<f64>,
+    /// The motion of each point sensor of the record, by response column
+    /// (empty for the columns that are not point sensors).
+    #[serde(default)]
+    pub points: Vec<Vec<f64>>,
 }
 
 impl Signals {
-    fn of(&self, measures: Measures) -> &[f64] {
+    /// The simulated signal response column `column` measures.
+    fn of(&self, measures: Measures, column: usize) -> &[f64] {
         match measures {
             Measures::Sensor => &self.sensor_rad,
             Measures::SensorRate => &self.sensor_rad_s,
             Measures::TipDisplacement => &self.tip_m,
             Measures::TipVelocity => &self.tip_m_s,
+            Measures::Displacement | Measures::Velocity | Measures::Acceleration => {
+                self.points.get(column).map_or(&[][..], Vec::as_slice)
+            }
         }
     }
 }
@@ -313,8 +321,9 @@ fn model_unit(measures: Measures) -> &'static str {
     match measures {
         Measures::Sensor => "rad",
         Measures::SensorRate => "rad/s",
-        Measures::TipDisplacement => "m",
-        Measures::TipVelocity => "m/s",
+        Measures::TipDisplacement | Measures::Displacement => "m",
+        Measures::TipVelocity | Measures::Velocity => "m/s",
+        Measures::Acceleration => "m/s²",
     }
 }
 
@@ -376,17 +385,58 @@ pub struct Simulation {
     pub measured: Vec<(String, String, Vec<f64>)>,
 }
 
-fn simulate_signals(hm: &HammerModel, at: &[f64], h: f64, force: &[f64]) -> Signals {
+fn simulate_signals(
+    hm: &HammerModel,
+    at: &[f64],
+    h: f64,
+    force: &[f64],
+    columns: &[hammer::Signal],
+) -> Signals {
     let weights = |c: &[f64]| -> Vec<f64> { c.iter().zip(at).map(|(c, a)| c * a).collect() };
     let ((sensor_rad, sensor_rad_s), (tip_m, tip_m_s)) = rayon::join(
         || superposed_response(&hm.modes, &weights(&hm.sensor), h, force),
         || superposed_response(&hm.modes, &weights(&hm.tip), h, force),
     );
+    let points = columns
+        .iter()
+        .map(|c| match (c.measures.motion(), c.at_m) {
+            (Some(motion), Some(x)) => {
+                point_motion(&hm.modes, &weights(&hm.at(x)), motion, h, force)
+            }
+            _ => Vec::new(),
+        })
+        .collect();
     Signals {
         sensor_rad,
         sensor_rad_s,
         tip_m,
         tip_m_s,
+        points,
+    }
+}
+
+/// `Σᵢ wᵢ ηᵢ(t)` (or its first or second derivative) for modal weights
+/// `wᵢ = φᵢ(x_a)φᵢ(x_s)`. The acceleration follows from each mode's own
+/// equation, `η̈ᵢ = F − 2ζᵢωᵢη̇ᵢ − ωᵢ²ηᵢ`, as two more superpositions
+/// (weights `2ζᵢωᵢwᵢ` on the velocities, `ωᵢ²wᵢ` on the displacements),
+/// exact like the others.
+pub fn point_motion(modes: &[Mode], w: &[f64], motion: Motion, h: f64, force: &[f64]) -> Vec<f64> {
+    match motion {
+        Motion::Displacement => superposed_response(modes, w, h, force).0,
+        Motion::Velocity => superposed_response(modes, w, h, force).1,
+        Motion::Acceleration => {
+            let scaled = |f: &dyn Fn(&Mode) -> f64| -> Vec<f64> {
+                modes.iter().zip(w).map(|(m, w)| f(m) * w).collect()
+            };
+            let damping = scaled(&|m| 2.0 * m.zeta * m.omega);
+            let stiffness = scaled(&|m| m.omega * m.omega);
+            let (_, v) = superposed_response(modes, &damping, h, force);
+            let (x, _) = superposed_response(modes, &stiffness, h, force);
+            let direct: f64 = w.iter().sum();
+            (0..force.len())
+                .map(|k| direct * force[k] - v[k] - x[k])
+                .collect()
+        }
     }
 }
 
@@ -464,8 +514,8 @@ pub fn simulate(
         ));
     }
     let (raw, windowed) = rayon::join(
-        || simulate_signals(hm, &at, h, &record.force_n),
-        || simulate_signals(hm, &at, h, &window_n),
+        || simulate_signals(hm, &at, h, &record.force_n, &record.responses),
+        || simulate_signals(hm, &at, h, &window_n, &record.responses),
     );
     let from = window_start(&impact, &cfg.impact, h);
     // Each mode's history once: its peak for the shares, and for the
@@ -489,7 +539,7 @@ pub fn simulate(
     }
     let mut comparisons = Vec::new();
     let mut measured = Vec::new();
-    for s in &record.responses {
+    for (column, s) in record.responses.iter().enumerate() {
         let measures = s.measures;
         let m = &s.values[from..];
         // An overloaded channel's flat tops are the converter's limits,
@@ -504,12 +554,18 @@ pub fn simulate(
             measures,
             from,
             clipped: keep.iter().filter(|k| !**k).count(),
-            raw: agreement(&record.file, &s.name, m, &raw.of(measures)[from..], &keep)?,
+            raw: agreement(
+                &record.file,
+                &s.name,
+                m,
+                &raw.of(measures, column)[from..],
+                &keep,
+            )?,
             windowed: agreement(
                 &record.file,
                 &s.name,
                 m,
-                &windowed.of(measures)[from..],
+                &windowed.of(measures, column)[from..],
                 &keep,
             )?,
         });
@@ -628,9 +684,10 @@ impl Simulation {
                 ));
             }
         }
-        for ((column, unit, values), c) in self.measured.iter().zip(&self.comparisons) {
+        let columns = self.measured.iter().zip(&self.comparisons).enumerate();
+        for (k, ((column, unit, values), c)) in columns {
             out.push(recorded(column, unit, values));
-            let sim = self.windowed.of(c.measures);
+            let sim = self.windowed.of(c.measures, k);
             out.push(simulated(
                 format!("{column}_simulated"),
                 unit,
@@ -806,11 +863,12 @@ impl Simulation {
         self.measured
             .iter()
             .zip(&self.comparisons)
-            .map(|((column, unit, values), c)| {
+            .enumerate()
+            .map(|(k, ((column, unit, values), c))| {
                 let (a, b) = (self.time_s[c.from], self.time_s[c.from] + figure_s);
                 let sim: Vec<f64> = self
                     .windowed
-                    .of(c.measures)
+                    .of(c.measures, k)
                     .iter()
                     .map(|v| v * c.windowed.scale)
                     .collect();
@@ -975,6 +1033,47 @@ impl Simulation {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_point_acceleration_is_the_derivative_of_its_velocity() {
+        // Two modes under a 1 ms sin² pulse: the acceleration from the
+        // modal equations against the exact velocity. The kernel takes the
+        // force as straight between samples, so the acceleration is too
+        // (its direct term is the force), and the velocity's central
+        // difference is the trapezoid mean (a[k−1] + 2a[k] + a[k+1])/4,
+        // exact for the direct term and within h²ω²/12 ≈ 1.1e-4 for the
+        // 300 Hz mode.
+        let modes = [
+            Mode {
+                omega: 2.0 * PI * 40.0,
+                zeta: 0.02,
+            },
+            Mode {
+                omega: 2.0 * PI * 300.0,
+                zeta: 0.01,
+            },
+        ];
+        let (w, h) = ([0.7, -0.4], 1.0 / 51_200.0);
+        let force: Vec<f64> = (0..4096)
+            .map(|k| {
+                let u = (k as f64 * h - 0.005) / 1e-3;
+                if (0.0..=1.0).contains(&u) {
+                    50.0 * (PI * u).sin().powi(2)
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let a = point_motion(&modes, &w, Motion::Acceleration, h, &force);
+        let v = point_motion(&modes, &w, Motion::Velocity, h, &force);
+        let peak = a.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        for k in 1..force.len() - 1 {
+            let derivative = (v[k + 1] - v[k - 1]) / (2.0 * h);
+            let mean = (a[k - 1] + 2.0 * a[k] + a[k + 1]) / 4.0;
+            crate::assert_close!(mean, derivative, abs = 2e-4 * peak, "sample {k}");
+        }
+        assert_eq!(point_motion(&modes, &w, Motion::Velocity, h, &force), v);
+    }
     use crate::beam::fem::{self, BeamConfig};
     use crate::beam::modal::{self, ModalConfig};
     use crate::beam::piezo;
@@ -1156,6 +1255,7 @@ mod tests {
                 name: "sensor_V".into(),
                 unit: "V".into(),
                 measures: Measures::Sensor,
+                at_m: None,
                 values: volts,
             }],
         );
@@ -1229,6 +1329,7 @@ mod tests {
                 name: "sensor_V".into(),
                 unit: "V".into(),
                 measures: Measures::Sensor,
+                at_m: None,
                 values: vec![0.0; 6400],
             }],
         );
@@ -1246,6 +1347,7 @@ mod tests {
                     name: "sensor_V".into(),
                     unit: "V".into(),
                     measures: Measures::Sensor,
+                    at_m: None,
                     values: vec![1.0; 6400],
                 }],
             ),

@@ -11,6 +11,7 @@
 //! windowed frequency axis, so neither carries the window's damping.
 
 pub mod lsfd;
+pub mod measured;
 pub mod plscf;
 pub mod stabilisation;
 
@@ -20,7 +21,7 @@ pub use plscf::FrfMatrix;
 use serde::{Deserialize, Serialize};
 pub use stabilisation::{DiagramPole, Stability, StabilityCriteria};
 
-/// The `[identification]` section.
+/// The `[modal_id]` section.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct IdentificationConfig {
@@ -54,12 +55,12 @@ pub const MAX_ORDER: usize = 200;
 
 impl IdentificationConfig {
     pub fn validate(&self) -> Result<()> {
-        crate::error::count_in("identification.max_order", self.max_order, 2..=MAX_ORDER)?;
+        crate::error::count_in("modal_id.max_order", self.max_order, 2..=MAX_ORDER)?;
         if let Some([lo, hi]) = self.band_hz
             && !(lo.is_finite() && hi.is_finite() && lo >= 0.0 && hi > lo)
         {
             return Err(Error::invalid(
-                "identification.band_hz",
+                "modal_id.band_hz",
                 format!("[{lo}, {hi}]"),
                 "[low, high] in Hz with 0 ≤ low < high",
             ));
@@ -86,7 +87,7 @@ impl IdentificationConfig {
         ] {
             if !(ok && v.is_finite()) {
                 return Err(Error::invalid(
-                    &format!("identification.stability.{key}"),
+                    &format!("modal_id.stability.{key}"),
                     v,
                     "a fraction between 0 and 1 (frequency below 0.5)",
                 ));
@@ -206,7 +207,7 @@ fn in_band(frfs: &FrfMatrix, band: Option<[f64; 2]>) -> Result<FrfMatrix> {
         .collect();
     if keep.len() < 8 {
         return Err(Error::invalid(
-            "identification.band_hz",
+            "modal_id.band_hz",
             format!("{} lines between {lo} and {hi} Hz", keep.len()),
             "a band holding at least 8 of the FRFs' lines",
         ));

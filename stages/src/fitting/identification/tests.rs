@@ -212,21 +212,21 @@ fn a_careless_config_is_refused_by_key() {
                 max_order: 100_000,
                 ..IdentificationConfig::default()
             },
-            "identification.max_order",
+            "modal_id.max_order",
         ),
         (
             IdentificationConfig {
                 band_hz: Some([500.0, 100.0]),
                 ..IdentificationConfig::default()
             },
-            "identification.band_hz",
+            "modal_id.band_hz",
         ),
         (
             IdentificationConfig {
                 band_hz: Some([5000.0, 6000.0]),
                 ..IdentificationConfig::default()
             },
-            "identification.band_hz",
+            "modal_id.band_hz",
         ),
         (
             IdentificationConfig {
@@ -236,7 +236,7 @@ fn a_careless_config_is_refused_by_key() {
                 },
                 ..IdentificationConfig::default()
             },
-            "identification.stability.mac",
+            "modal_id.stability.mac",
         ),
     ] {
         let e = identify(&data, 2, None, &cfg).unwrap_err().to_string();

@@ -1,0 +1,285 @@
+//! Identification of a hammer test's FRFs, as the `identification` stage
+//! runs it, and what it publishes: tables of the modes and the diagram,
+//! the stabilisation diagram over the FRFs' sum, and the synthesised FRFs
+//! over the measured ones.
+//!
+//! A roving-hammer test forces each point in turn and reads fixed
+//! sensors. By reciprocity (`H_sa = H_as`) that is a test with the
+//! sensors as references and the points as outputs, so the FRF matrix has
+//! a row per point and a column per response channel; with several
+//! channels the estimate is polyreference.
+
+use super::{FrfMatrix, Identification, IdentificationConfig, Stability, identify};
+use crate::error::{Error, Result};
+use crate::formats::response::ResponseValues;
+use crate::hammer::PointFrfs;
+use crate::output::figure::{Axis, LineChart, Series};
+use crate::output::table::{Table, Values};
+use faer::c64;
+use serde::{Deserialize, Serialize};
+
+/// The FRF matrix of every point's FRFs (rows: points; columns: channels),
+/// their common power of `s` and window.
+pub fn frf_matrix(points: &[PointFrfs]) -> Result<(FrfMatrix, i32, Option<f64>)> {
+    let Some(first) = points.first().and_then(|p| p.frfs.first()) else {
+        return Err(Error::numerical(
+            "modal identification",
+            "no hammer FRFs to identify",
+        ));
+    };
+    let (freq_hz, power, window) = (
+        first.response.freq_hz.clone(),
+        first.measures.power(),
+        first.response.exponential_window_s,
+    );
+    let channels: Vec<&str> = points[0].frfs.iter().map(|f| f.channel.as_str()).collect();
+    for p in points {
+        let names: Vec<&str> = p.frfs.iter().map(|f| f.channel.as_str()).collect();
+        // Lines of files whose time base was printed to a few digits (an
+        // LVM's Delta_X) differ in their last digits; 1e-6 is the same line.
+        let same_lines = |f: &[f64]| {
+            let top = freq_hz.last().copied().unwrap_or(0.0);
+            f.len() == freq_hz.len()
+                && f.iter()
+                    .zip(&freq_hz)
+                    .all(|(a, b)| (a - b).abs() <= 1e-6 * top)
+        };
+        let alike = p.frfs.iter().all(|f| {
+            same_lines(&f.response.freq_hz)
+                && f.measures.power() == power
+                && f.response.exponential_window_s == window
+        });
+        if names != channels || !alike {
+            return Err(Error::data(
+                &p.point,
+                "its FRFs",
+                format!(
+                    "channels {names:?}, {} lines to {} Hz, {:?}, window {:?}",
+                    p.frfs[0].response.freq_hz.len(),
+                    p.frfs[0].response.freq_hz.last().copied().unwrap_or(0.0),
+                    p.frfs[0].measures,
+                    p.frfs[0].response.exponential_window_s
+                ),
+                format!(
+                    "the first point's channels {channels:?}, lines, motion and window, so that \
+                     every point's FRFs can be identified together"
+                ),
+            ));
+        }
+    }
+    let inputs = channels.len();
+    let mut values = Vec::with_capacity(freq_hz.len() * points.len() * inputs);
+    for k in 0..freq_hz.len() {
+        for p in points {
+            for f in &p.frfs {
+                let ResponseValues::Complex { re, im } = &f.response.values else {
+                    return Err(Error::numerical(
+                        "modal identification",
+                        "a real-valued FRF",
+                    ));
+                };
+                values.push(c64::new(re[k], im[k]));
+            }
+        }
+    }
+    let m = FrfMatrix {
+        freq_hz,
+        outputs: points.len(),
+        inputs,
+        values,
+    };
+    Ok((m, power, window))
+}
+
+/// Identifies the modes of every point's FRFs together.
+pub fn identify_points(
+    points: &[PointFrfs],
+    cfg: &IdentificationConfig,
+) -> Result<(Identification, FrfMatrix)> {
+    let (m, power, window) = frf_matrix(points)?;
+    Ok((identify(&m, power, window, cfg)?, m))
+}
+
+/// One identified mode as the summary and table give it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct ModeRow {
+    pub mode: usize,
+    pub frequency_hz: f64,
+    pub damping_ratio: f64,
+}
+
+/// What the stage reports.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct IdentificationSummary {
+    pub points: Vec<String>,
+    pub channels: usize,
+    pub band_hz: [f64; 2],
+    pub max_order: usize,
+    /// The window's decay taken out of every damping ratio, 1/s.
+    pub window_decay_per_s: f64,
+    pub modes: Vec<ModeRow>,
+}
+
+impl Identification {
+    pub fn summary(
+        &self,
+        points: &[PointFrfs],
+        cfg: &IdentificationConfig,
+    ) -> IdentificationSummary {
+        IdentificationSummary {
+            points: points.iter().map(|p| p.point.clone()).collect(),
+            channels: self.fit.inputs,
+            band_hz: self.band_hz,
+            max_order: cfg.max_order,
+            window_decay_per_s: self.shift_per_s,
+            modes: self
+                .modes
+                .iter()
+                .enumerate()
+                .map(|(i, m)| ModeRow {
+                    mode: i + 1,
+                    frequency_hz: m.frequency_hz,
+                    damping_ratio: m.damping_ratio,
+                })
+                .collect(),
+        }
+    }
+
+    /// `mode`, `frequency_hz`, `damping_ratio` and the modal constant at
+    /// every point for the first reference.
+    pub fn modes_table(&self, points: &[PointFrfs]) -> Table {
+        let n = self.modes.len();
+        let mut t = Table::new("identified_modes")
+            .with(
+                "mode",
+                None,
+                Values::F64((1..=n).map(|i| i as f64).collect()),
+            )
+            .with(
+                "frequency_hz",
+                Some("Hz"),
+                Values::F64(self.modes.iter().map(|m| m.frequency_hz).collect()),
+            )
+            .with(
+                "damping_ratio",
+                None,
+                Values::F64(self.modes.iter().map(|m| m.damping_ratio).collect()),
+            );
+        for (o, p) in points.iter().enumerate() {
+            let name = crate::output::names::output_stem(&p.point);
+            t = t
+                .with(
+                    &format!("{name}_re"),
+                    None,
+                    Values::F64(self.modes.iter().map(|m| m.constants_re[o]).collect()),
+                )
+                .with(
+                    &format!("{name}_im"),
+                    None,
+                    Values::F64(self.modes.iter().map(|m| m.constants_im[o]).collect()),
+                );
+        }
+        t
+    }
+
+    /// Every pole of the diagram: order, frequency, damping, stability.
+    pub fn diagram_table(&self) -> Table {
+        let d = &self.diagram;
+        Table::new("stabilisation")
+            .with(
+                "order",
+                None,
+                Values::F64(d.iter().map(|p| p.order as f64).collect()),
+            )
+            .with(
+                "frequency_hz",
+                Some("Hz"),
+                Values::F64(d.iter().map(|p| p.frequency_hz).collect()),
+            )
+            .with(
+                "damping_ratio",
+                None,
+                Values::F64(d.iter().map(|p| p.damping_ratio).collect()),
+            )
+            .with(
+                "stable",
+                None,
+                Values::F64(d.iter().map(|p| f64::from(p.stability as u8)).collect()),
+            )
+    }
+
+    /// The stabilisation diagram over the sum of the FRFs' magnitudes.
+    pub fn stabilisation_charts(&self, m: &FrfMatrix) -> Vec<LineChart> {
+        let sum: Vec<(f64, f64)> = (0..m.freq_hz.len())
+            .map(|k| {
+                let s: f64 = (0..m.outputs)
+                    .flat_map(|o| (0..m.inputs).map(move |j| (o, j)))
+                    .map(|(o, j)| m.at(k, o, j).norm())
+                    .sum();
+                (m.freq_hz[k], 20.0 * s.log10())
+            })
+            .collect();
+        let of = |s: Stability| -> Vec<(f64, f64)> {
+            self.diagram
+                .iter()
+                .filter(|p| p.stability == s && p.frequency_hz <= self.band_hz[1])
+                .map(|p| (p.frequency_hz, p.order as f64))
+                .collect()
+        };
+        let mut modes: Vec<(f64, f64)> =
+            self.modes.iter().map(|md| (md.frequency_hz, 0.0)).collect();
+        modes.sort_by(|a, b| a.0.total_cmp(&b.0));
+        vec![
+            LineChart {
+                title: "sum of the FRFs' magnitudes".into(),
+                x_label: "frequency (Hz)".into(),
+                y_label: "Σ|H| (dB)".into(),
+                x_axis: Axis::Linear,
+                series: vec![Series::line("Σ|H|", sum)],
+            },
+            LineChart {
+                title: format!("stabilisation diagram: {} modes selected", self.modes.len()),
+                x_label: "frequency (Hz)".into(),
+                y_label: "model order".into(),
+                x_axis: Axis::Linear,
+                series: vec![
+                    Series::markers("new", of(Stability::New)),
+                    Series::markers("stable frequency", of(Stability::Frequency)),
+                    Series::markers("stable frequency, damping", of(Stability::Damping)),
+                    Series::markers("stable (f, ζ, shape)", of(Stability::Stable)),
+                    Series::markers("selected", modes),
+                ],
+            },
+        ]
+    }
+
+    /// The synthesised FRF over the measured one at every point, first
+    /// reference, magnitude in dB.
+    pub fn synthesis_charts(&self, m: &FrfMatrix, points: &[PointFrfs]) -> Vec<LineChart> {
+        (0..m.outputs)
+            .map(|o| {
+                let db = |z: c64| 20.0 * z.norm().log10();
+                let [lo, hi] = self.band_hz;
+                let lines =
+                    || (0..m.freq_hz.len()).filter(move |&k| (lo..=hi).contains(&m.freq_hz[k]));
+                let measured = lines().map(|k| (m.freq_hz[k], db(m.at(k, o, 0)))).collect();
+                let fitted = lines()
+                    .map(|k| {
+                        let f = m.freq_hz[k];
+                        (f, db(self.fit.synthesise(o, 0, f, self.shift_per_s)))
+                    })
+                    .collect();
+                LineChart {
+                    title: format!("{}: measured and synthesised", points[o].point),
+                    x_label: "frequency (Hz)".into(),
+                    y_label: "|H| (dB)".into(),
+                    x_axis: Axis::Linear,
+                    series: vec![
+                        Series::line("measured", measured),
+                        Series::line("synthesised (LSFD)", fitted),
+                    ],
+                }
+            })
+            .collect()
+    }
+}

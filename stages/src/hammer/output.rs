@@ -1,0 +1,233 @@
+//! What the `frf` stage publishes of a measurement point: a table of every
+//! FRF with its coherence, the same as UFF dataset 58 (function type 4,
+//! and type 6 for the coherence) so that other modal tools read them, a
+//! figure of magnitude, phase and coherence, and a summary with every
+//! hit's screening.
+
+use super::{HitScreening, PointFrfs};
+use crate::formats::response::ResponseValues;
+use crate::formats::uff;
+use crate::output::figure::{Axis, LineChart, Series};
+use crate::output::names::output_stem;
+use crate::output::table::{Table, Values};
+use serde::Serialize;
+
+fn re_im(values: &ResponseValues) -> (&[f64], &[f64]) {
+    match values {
+        ResponseValues::Complex { re, im } => (re, im),
+        // Estimates are always complex; a real trace has no place here.
+        ResponseValues::Real { values, .. } => (values, &[]),
+    }
+}
+
+/// `freq_hz`, then `<channel>_re`, `_im` and `_coherence` per response.
+pub fn table(p: &PointFrfs) -> Table {
+    let freq = p
+        .frfs
+        .first()
+        .map_or_else(Vec::new, |f| f.response.freq_hz.clone());
+    let mut t = Table::new(&crate::output::names::frf(&p.point)).with(
+        "freq_hz",
+        Some("Hz"),
+        Values::F64(freq),
+    );
+    for f in &p.frfs {
+        let (re, im) = re_im(&f.response.values);
+        let unit = f.response.quantity.as_deref();
+        let name = output_stem(&f.channel);
+        t = t
+            .with(&format!("{name}_re"), unit, Values::F64(re.to_vec()))
+            .with(&format!("{name}_im"), unit, Values::F64(im.to_vec()))
+            .with(
+                &format!("{name}_coherence"),
+                None,
+                Values::F64(f.coherence.clone()),
+            );
+    }
+    t
+}
+
+/// Every FRF of the point and its coherence as UFF 58 functions.
+pub fn uff_functions(p: &PointFrfs) -> Vec<uff::Function> {
+    let axis = |data_type: i32, label: &str, units: &str| uff::AxisInfo {
+        data_type,
+        exponents: [0; 3],
+        label: label.into(),
+        units: units.into(),
+    };
+    let mut out = Vec::new();
+    for f in &p.frfs {
+        let (re, im) = re_im(&f.response.values);
+        let unit = f.response.quantity.clone().unwrap_or_default();
+        let ids = |what: &str| {
+            vec![
+                format!("{}: {} {what}", p.point, f.channel),
+                format!(
+                    "{} of {} hits, force at {} m",
+                    f.estimator.name(),
+                    f.averages,
+                    p.impact_m
+                ),
+                "NONE".into(),
+                "NONE".into(),
+                "NONE".into(),
+            ]
+        };
+        let function = |function_type: i32,
+                        ordinate_type: i32,
+                        ids: Vec<String>,
+                        im: Option<Vec<f64>>,
+                        re: &[f64],
+                        units: &str| uff::Function {
+            ids,
+            function_type,
+            response: (f.channel.clone(), 2, 1),
+            reference: (p.point.clone(), 1, 1),
+            ordinate_type,
+            even: true,
+            abscissa: axis(18, "Frequency", "Hz"),
+            numerator: axis(0, &f.channel, units),
+            denominator: axis(13, "Force", "N"),
+            x: f.response.freq_hz.clone(),
+            re: re.to_vec(),
+            im,
+            binary: false,
+            si_factors: None,
+            line: 0,
+        };
+        out.push(function(4, 6, ids("FRF"), Some(im.to_vec()), re, &unit));
+        out.push(function(6, 4, ids("coherence"), None, &f.coherence, ""));
+    }
+    out
+}
+
+/// Magnitude (dB), phase and coherence of every FRF of the point.
+pub fn charts(p: &PointFrfs) -> Vec<LineChart> {
+    let chart = |what: &str, y_label: &str, series: Vec<Series>| LineChart {
+        title: format!("{} (force at {} m): {what}", p.point, p.impact_m),
+        x_label: "frequency (Hz)".into(),
+        y_label: y_label.into(),
+        x_axis: Axis::Linear,
+        series,
+    };
+    let per_frf = |value: &dyn Fn(f64, f64, usize) -> f64| -> Vec<Series> {
+        p.frfs
+            .iter()
+            .map(|f| {
+                let (re, im) = re_im(&f.response.values);
+                let points = (1..f.response.freq_hz.len())
+                    .map(|k| {
+                        (
+                            f.response.freq_hz[k],
+                            value(re[k], im.get(k).copied().unwrap_or(0.0), k),
+                        )
+                    })
+                    .collect();
+                Series::line(&f.channel, points)
+            })
+            .collect()
+    };
+    let unit = p
+        .frfs
+        .first()
+        .and_then(|f| f.response.quantity.clone())
+        .unwrap_or_default();
+    let coherence: Vec<Series> = p
+        .frfs
+        .iter()
+        .map(|f| {
+            let points = (1..f.coherence.len())
+                .map(|k| (f.response.freq_hz[k], f.coherence[k]))
+                .collect();
+            Series::line(&f.channel, points)
+        })
+        .collect();
+    vec![
+        chart(
+            "magnitude",
+            &format!("|H| (dB re 1 {unit})"),
+            per_frf(&|r, i, _| 10.0 * (r * r + i * i).log10()),
+        ),
+        chart(
+            "phase",
+            "phase (deg)",
+            per_frf(&|r, i, _| i.atan2(r).to_degrees()),
+        ),
+        chart("coherence", "γ²", coherence),
+    ]
+}
+
+/// What the summary says of a point.
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
+pub struct PointSummary {
+    pub point: String,
+    pub impact_m: f64,
+    /// The stem of its table, UFF file and figure.
+    pub outputs: String,
+    pub hits: usize,
+    pub accepted: usize,
+    pub lines: usize,
+    pub last_hz: f64,
+    pub exponential_window_s: Option<f64>,
+    /// Per response: the lowest coherence in the band, and its median.
+    pub coherence: Vec<(String, f64, f64)>,
+    pub screening: Vec<HitScreening>,
+}
+
+impl PointFrfs {
+    pub fn summary(&self) -> PointSummary {
+        let coherence = self
+            .frfs
+            .iter()
+            .map(|f| {
+                let mut c: Vec<f64> = f.coherence[1..].to_vec();
+                c.sort_by(f64::total_cmp);
+                let (low, median) = (
+                    c.first().copied().unwrap_or(0.0),
+                    c.get(c.len() / 2).copied().unwrap_or(0.0),
+                );
+                (f.channel.clone(), low, median)
+            })
+            .collect();
+        let first = self.frfs.first();
+        PointSummary {
+            point: self.point.clone(),
+            impact_m: self.impact_m,
+            outputs: crate::output::names::frf(&self.point),
+            hits: self.hits.len(),
+            accepted: self.hits.iter().filter(|h| h.accepted).count(),
+            lines: first.map_or(0, |f| f.response.freq_hz.len()),
+            last_hz: first
+                .and_then(|f| f.response.freq_hz.last().copied())
+                .unwrap_or(0.0),
+            exponential_window_s: first.and_then(|f| f.response.exponential_window_s),
+            coherence,
+            screening: self.hits.clone(),
+        }
+    }
+
+    /// A warning per rejected hit and per undecayed record.
+    pub fn warnings(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        for h in &self.hits {
+            if !h.accepted {
+                let why: Vec<String> = h.rejections.iter().map(|r| r.to_string()).collect();
+                out.push(format!(
+                    "{}: {} left out of the average ({})",
+                    self.point,
+                    h.record,
+                    why.join("; ")
+                ));
+            }
+            if !h.undecayed.is_empty() {
+                out.push(format!(
+                    "{}: {}: {} still ringing at the record's end (leakage); set frf.exponential_window_s",
+                    self.point,
+                    h.record,
+                    h.undecayed.join(", ")
+                ));
+            }
+        }
+        out
+    }
+}
