@@ -31,6 +31,8 @@ pub enum LabFormat {
     HammerCsv,
     /// An MCAP recording.
     Mcap,
+    /// A LabVIEW measurement file (`.lvm`): one segment per acquisition.
+    Lvm,
 }
 
 /// How to read a file: its format and, for a real-valued trace, what it
@@ -54,6 +56,8 @@ enum Contents {
     Record(stages::formats::hammer::HammerRecord),
     /// An MCAP recording's topics (hammer records).
     Mcap(std::collections::BTreeMap<String, stages::formats::hammer::Topic>),
+    /// A LabVIEW measurement file's segments.
+    Lvm(stages::formats::lvm::LvmFile),
 }
 
 fn name_of(path: &Path) -> String {
@@ -88,6 +92,7 @@ fn format_of(
         "uff" | "unv" => LabFormat::Uff,
         "txt" | "x" => LabFormat::HpAscii,
         "mcap" => LabFormat::Mcap,
+        "lvm" => LabFormat::Lvm,
         "csv" => {
             let text = String::from_utf8_lossy(bytes);
             if stages::formats::csv::header(&text)
@@ -110,7 +115,7 @@ fn format_of(
                 message: format!(
                     "cannot tell the format from the extension {ext:?}: expected .dat or .sdf \
                      (HP SDF), .uff or .unv (UFF 58/58b), .txt or .x (HP ASCII export), \
-                     .csv{parquet}; or say which with --format"
+                     .lvm (LabVIEW), .csv{parquet}; or say which with --format"
                 ),
             });
         }
@@ -227,6 +232,9 @@ fn read(command: &'static str, path: &Path, how: ReadAs) -> Result<Contents> {
         LabFormat::Mcap => stages::formats::hammer::mcap_topics(&name, &bytes)
             .map(Contents::Mcap)
             .map_err(failed),
+        LabFormat::Lvm => stages::formats::lvm::read(&name, &bytes)
+            .map(Contents::Lvm)
+            .map_err(failed),
     }
 }
 
@@ -297,6 +305,32 @@ pub fn inspect(path: &Path, how: ReadAs) -> Result<String> {
                     t.vector.channels,
                     t.vector.powers
                 );
+            }
+        }
+        Contents::Lvm(f) => {
+            let _ = writeln!(
+                s,
+                "LabVIEW measurement file: {} segment(s)",
+                f.segments.len()
+            );
+            for (i, seg) in f.segments.iter().enumerate() {
+                let _ = writeln!(s, "segment {i} (data from line {}):", seg.line);
+                for c in &seg.channels {
+                    let _ = writeln!(
+                        s,
+                        "  {:?} [{}]: {} samples, x0 {} s, Δx {} s{}",
+                        c.name,
+                        c.unit,
+                        c.values.len(),
+                        c.x0,
+                        c.delta_x,
+                        if c.x.is_some() {
+                            ", with its X column"
+                        } else {
+                            ""
+                        }
+                    );
+                }
             }
         }
         Contents::Uff(fs) => {
@@ -401,6 +435,22 @@ fn response_table(r: &response::FrequencyResponse) -> Table {
     }
 }
 
+/// An LVM segment as a table: `time_s` (the first channel's X column, or
+/// its `X0` and `Delta_X`) and every channel by name.
+fn lvm_table(seg: &stages::formats::lvm::LvmSegment) -> Table {
+    let first = &seg.channels[0];
+    let time = first.x.clone().unwrap_or_else(|| {
+        (0..first.values.len())
+            .map(|k| first.x0 + k as f64 * first.delta_x)
+            .collect()
+    });
+    let mut t = Table::new("converted").with("time_s", Some("s"), Values::F64(time));
+    for c in &seg.channels {
+        t = t.with(&c.name, Some(&c.unit), Values::F64(c.values.clone()));
+    }
+    t
+}
+
 /// A time-domain trace as a table: `time_s` and its values.
 fn time_table(x: &[f64], re: &[f64], im: Option<&Vec<f64>>) -> Table {
     let mut t = Table::new("converted")
@@ -448,6 +498,11 @@ fn table_of(path: &Path, how: ReadAs) -> Result<Table> {
         }
         Contents::Response(r) => response_table(&r),
         Contents::Record(r) => stages::formats::hammer::record_table("converted", &r),
+        Contents::Lvm(f) => {
+            let n = f.segments.len();
+            let seg = f.segments.get(how.trace).ok_or_else(|| pick(n))?;
+            lvm_table(seg)
+        }
         Contents::Mcap(topics) => {
             // One row per sample time; every topic must share the first's.
             let mut it = topics.iter();

@@ -19,6 +19,8 @@ fn inspect_shows_what_the_pipeline_will_see() {
         "sample_dataset58_psd.uff",
         "binary8byte.uff",
         "time-history-not-all-columns-filled.uff",
+        "short.lvm",
+        "with_comments.lvm",
     ] {
         let name = external(&p, f);
         insta::assert_snapshot!(f, p.ok(&["inspect", &name]));
@@ -130,4 +132,27 @@ fn an_unknown_extension_is_refused_naming_what_each_command_reads() {
         insta::assert_snapshot!("convert_unknown_extension", convert.transcript());
     });
     assert!(!p.path("out/trace.csv").exists());
+}
+
+#[test]
+fn lvm_segments_convert_to_time_tables_and_a_truncated_file_is_named() {
+    let p = Project::new();
+    let lvm = external(&p, "short.lvm");
+    assert_eq!(
+        p.ok(&["convert", &lvm, "out/short.csv"]),
+        "wrote 10 rows to out/short.csv\n"
+    );
+    let csv = p.read("out/short.csv");
+    assert!(
+        csv.starts_with("time_s,Excitation (Trigger),Response (Trigger)\n0.0,0.914018,1.204792\n"),
+        "{csv:.120}"
+    );
+    let cut = external(&p, "multi_time_column.lvm");
+    let r = p.run(&["inspect", &cut]);
+    assert_eq!(r.status, 1);
+    assert!(
+        r.stderr.contains("multi_time_column.lvm") && r.stderr.contains("declares 51200 samples"),
+        "{}",
+        r.stderr
+    );
 }

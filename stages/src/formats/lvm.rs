@@ -248,7 +248,14 @@ fn segment_header(
         };
         let where_ = || format!("line {}", i + 1);
         if key == END {
-            let count = channels.unwrap_or(0);
+            let Some(count) = channels else {
+                return Err(Error::data(
+                    file,
+                    format!("the segment header at line {}", start + 1),
+                    "no Channels line",
+                    "a segment header that says how many channels follow",
+                ));
+            };
             // The row of column names follows the header.
             let names_line = lines
                 .get(i + 1)
@@ -550,6 +557,11 @@ mod tests {
         );
         let huge = String::from_utf8_lossy(SHORT).replace("Channels\t2", "Channels\t99999999999");
         assert!(read("short.lvm", huge.as_bytes()).is_err());
+        let headless = String::from_utf8_lossy(SHORT).replace("Channels\t2", "Comment\t2");
+        let e = read("short.lvm", headless.as_bytes())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("Channels"), "{e}");
     }
 
     #[test]

@@ -142,9 +142,15 @@ pub struct Impact {
 /// Finds the main impact in a force record; `file` names it in errors.
 pub fn find_impact(file: &str, force: &[f64], cfg: &ImpactConfig) -> Result<Impact> {
     cfg.validate()?;
+    // The element a sort would put at len/2, by selection: O(n), where
+    // sorting a 1 s record at 25.6 kHz twice a hit was most of the FRF
+    // stage's time.
     let median = |mut v: Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        v.get(v.len() / 2).copied().unwrap_or(0.0)
+        if v.is_empty() {
+            return 0.0;
+        }
+        let mid = v.len() / 2;
+        *v.select_nth_unstable_by(mid, f64::total_cmp).1
     };
     let centre = median(force.to_vec());
     let noise_n = 1.4826 * median(force.iter().map(|f| (f - centre).abs()).collect());
