@@ -142,6 +142,19 @@ pub fn identify(
 ) -> Result<Identification> {
     cfg.validate()?;
     let band = in_band(frfs, cfg.band_hz)?;
+    // Order n fits n + 1 coefficients per input to every line: fewer lines
+    // than that leave the equations without a solution.
+    if band.freq_hz.len() < 2 * (cfg.max_order + 1) {
+        return Err(Error::invalid(
+            "modal_id.max_order",
+            cfg.max_order,
+            format!(
+                "an order the band's {} lines can support: at most {}",
+                band.freq_hz.len(),
+                band.freq_hz.len() / 2 - 1
+            ),
+        ));
+    }
     let shift = window_s.map_or(0.0, |tau| 1.0 / tau);
     let sums = plscf::LagSums::new(&band, cfg.max_order)?;
     let mut orders = Vec::with_capacity(cfg.max_order);

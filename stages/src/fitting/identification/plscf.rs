@@ -196,7 +196,11 @@ impl LagSums {
             m += &t - s.transpose() * &r_inv_s;
             betas.push(r_inv_s);
         }
-        let alpha = denominator(&m, n, ni)?;
+        // A singular order (noise-free data past the true order can make
+        // one) has no poles; the diagram goes on with the next.
+        let Some(alpha) = denominator(&m, n, ni) else {
+            return Ok(Vec::new());
+        };
         let companion = companion(&alpha, n, ni);
         let eigen = companion.eigen().map_err(|e| {
             Error::numerical(
@@ -258,8 +262,9 @@ impl LagSums {
     }
 }
 
-/// `α` (`(n+1)·inputs × inputs`) with `α_n = I`: `α_low = −M_aa⁻¹ M_ab`.
-fn denominator(m: &Mat<f64>, n: usize, ni: usize) -> Result<Mat<f64>> {
+/// `α` (`(n+1)·inputs × inputs`) with `α_n = I`: `α_low = −M_aa⁻¹ M_ab`;
+/// none when the equations are singular.
+fn denominator(m: &Mat<f64>, n: usize, ni: usize) -> Option<Mat<f64>> {
     let low = n * ni;
     let m_aa = m.submatrix(0, 0, low, low).to_owned();
     let m_ab = m.submatrix(0, low, low, ni).to_owned();
@@ -273,13 +278,8 @@ fn denominator(m: &Mat<f64>, n: usize, ni: usize) -> Result<Mat<f64>> {
     for j in 0..ni {
         alpha[(low + j, j)] = 1.0;
     }
-    if (0..low).any(|i| (0..ni).any(|j| !alpha[(i, j)].is_finite())) {
-        return Err(Error::numerical(
-            "modal identification",
-            format!("order {n}: the reduced normal equations are singular"),
-        ));
-    }
-    Ok(alpha)
+    let finite = (0..low).all(|i| (0..ni).all(|j| alpha[(i, j)].is_finite()));
+    finite.then_some(alpha)
 }
 
 /// The block companion matrix of `A(z) = Σᵣ zʳαᵣ`, `α_n = I`: identity

@@ -242,6 +242,16 @@ fn a_careless_config_is_refused_by_key() {
         let e = identify(&data, 2, None, &cfg).unwrap_err().to_string();
         assert!(e.contains(key), "{e}");
     }
+    // A band too narrow for the order asked.
+    let narrow = IdentificationConfig {
+        band_hz: Some([100.0, 110.0]),
+        ..IdentificationConfig::default()
+    };
+    let e = identify(&data, 2, None, &narrow).unwrap_err().to_string();
+    assert!(
+        e.contains("modal_id.max_order") && e.contains("21 lines"),
+        "{e}"
+    );
     let mut broken = data.clone();
     broken.values[17] = c64::new(f64::NAN, 0.0);
     let e = identify(&broken, 2, None, &IdentificationConfig::default()).unwrap_err();
