@@ -2,7 +2,8 @@
 //! a config slice to typed outputs, grouped by concern so the tree reads as
 //! the design: [`formats`] (the lab's files), [`beam`] (model, modes,
 //! piezo forcing), [`dynamics`] (damping, sensor chain, hammer simulation),
-//! [`fitting`] (damping fit, validation), [`control`] (H∞ bound, gains,
+//! [`hammer`] (FRFs from hammer records), [`fitting`] (damping fit,
+//! validation, modal identification), [`control`] (H∞ bound, gains,
 //! norms, dynamic controller, placement), [`output`] (tables, figures,
 //! report) and [`lab`] (the virtual lab).
 //!

@@ -1,5 +1,5 @@
 //! The lab's file formats: analyzer frequency responses (HP SDF, HP ASCII
-//! export, UFF 58/58b, CSV) and hammer records (CSV, MCAP), each read into
+//! export, UFF 58/58b, CSV) and hammer records (CSV, MCAP, LabVIEW LVM), each read into
 //! typed values with every problem named by file, line and field.
 
 pub mod csv;
