@@ -412,11 +412,50 @@ fn hammer_frfs(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
             "pLSCF over orders 1–{} on {}–{} Hz, with the exponential window's {} 1/s taken out of every damping ratio; no beam model is used.",
             id.max_order, g(id.band_hz[0]), g(id.band_hz[1]), g(id.window_decay_per_s)
         ));
+        // Beside each mode, the nearest of the damping fit's modes (the
+        // model's frequencies moved by the fitted stiffness factors, damped
+        // by the fitted Rayleigh coefficients) and the same mode of the
+        // Galerkin model as it stands.
+        let model_hz = r.fit.plant.frequencies();
+        let fitted = r.fit.params.fitted_modes(&model_hz);
+        let two_pi = 2.0 * std::f64::consts::PI;
         b.table(
-            &["mode", "frequency (Hz)", "damping ratio"],
+            &[
+                "mode",
+                "identified (Hz)",
+                "identified ζ",
+                "fit's mode",
+                "fit (Hz)",
+                "fit's Rayleigh ζ",
+                "model (Hz)",
+            ],
             id.modes
                 .iter()
-                .map(|m| vec![m.mode.to_string(), g(m.frequency_hz), g(m.damping_ratio)])
+                .map(|m| {
+                    let nearest = fitted.iter().enumerate().min_by(|a, b| {
+                        let d =
+                            |x: &crate::dynamics::Mode| (x.omega / two_pi - m.frequency_hz).abs();
+                        d(a.1).total_cmp(&d(b.1))
+                    });
+                    let near = nearest
+                        .filter(|(_, f)| (f.omega / two_pi / m.frequency_hz - 1.0).abs() < 0.25);
+                    let mut row = vec![m.mode.to_string(), g(m.frequency_hz), g(m.damping_ratio)];
+                    match near {
+                        Some((i, f)) => row.extend([
+                            (i + 1).to_string(),
+                            g(f.omega / two_pi),
+                            g(f.zeta),
+                            g(model_hz[i] / two_pi),
+                        ]),
+                        None => row.extend([
+                            "none within 25 %".into(),
+                            "—".into(),
+                            "—".into(),
+                            "—".into(),
+                        ]),
+                    }
+                    row
+                })
                 .collect(),
         );
         b.figure(
