@@ -92,7 +92,6 @@ impl HammerPoint {
 /// Checks the `[[hammer_point]]` entries: names unique, files and
 /// responses given, places on the beam.
 pub fn validate_points(points: &[HammerPoint], length_m: f64) -> Result<()> {
-    let hits: Vec<HammerConfig> = points.iter().map(|p| p.hit("")).collect();
     for (i, p) in points.iter().enumerate() {
         let key = |f: &str| format!("hammer_point[{i}].{f}");
         if p.files.is_empty() {
@@ -116,7 +115,7 @@ pub fn validate_points(points: &[HammerPoint], length_m: f64) -> Result<()> {
                 format!("a name no other point has (hammer_point[{j}] has it)"),
             ));
         }
-        validate_entry(&hits[i], &format!("hammer_point[{i}]"), length_m)?;
+        validate_entry(&p.hit(""), &format!("hammer_point[{i}]"), length_m)?;
     }
     Ok(())
 }

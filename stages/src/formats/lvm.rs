@@ -420,14 +420,7 @@ fn segment_data(
 /// channels of one length; [`read`] gives them back.
 pub fn write(segments: &[LvmSegment], decimal_comma: bool, digits: usize) -> Result<Vec<u8>> {
     let decimals = digits.clamp(1, 17) - 1;
-    let number = |v: f64| {
-        let s = format!("{v:.decimals$E}");
-        if decimal_comma {
-            s.replace('.', ",")
-        } else {
-            s
-        }
-    };
+    let number = |v: f64| localised(format!("{v:.decimals$E}"), decimal_comma);
     let mut out = String::from(
         "LabVIEW Measurement\t\nWriter_Version\t2\nReader_Version\t2\nSeparator\tTab\n",
     );
@@ -455,14 +448,7 @@ pub fn write(segments: &[LvmSegment], decimal_comma: bool, digits: usize) -> Res
         out.push_str(&row("X_Dimension", &|_| "Time".into()));
         // The time base in full: a Delta_X of 4.8828125e-4 (2048 Hz) cut
         // to seven digits would move every line of a long record.
-        let exact = |v: f64| {
-            let s = format!("{v:e}");
-            if decimal_comma {
-                s.replace('.', ",")
-            } else {
-                s
-            }
-        };
+        let exact = |v: f64| localised(format!("{v:e}"), decimal_comma);
         out.push_str(&row("X0", &|c| exact(c.x0)));
         out.push_str(&row("Delta_X", &|c| exact(c.delta_x)));
         out.push_str("***End_of_Header***\t\n");
@@ -475,6 +461,15 @@ pub fn write(segments: &[LvmSegment], decimal_comma: bool, digits: usize) -> Res
         out.push('\n');
     }
     Ok(out.into_bytes())
+}
+
+/// A printed number with the file's decimal separator.
+fn localised(printed: String, decimal_comma: bool) -> String {
+    if decimal_comma {
+        printed.replace('.', ",")
+    } else {
+        printed
+    }
 }
 
 #[cfg(test)]

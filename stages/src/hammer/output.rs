@@ -12,11 +12,13 @@ use crate::output::names::output_stem;
 use crate::output::table::{Table, Values};
 use serde::Serialize;
 
-fn re_im(values: &ResponseValues) -> (&[f64], &[f64]) {
+/// Real and imaginary parts. Estimates are always complex; a real trace
+/// (which no estimate makes) reads as its values with no imaginary part,
+/// so every column keeps the lines' length.
+fn re_im(values: &ResponseValues) -> (Vec<f64>, Vec<f64>) {
     match values {
-        ResponseValues::Complex { re, im } => (re, im),
-        // Estimates are always complex; a real trace has no place here.
-        ResponseValues::Real { values, .. } => (values, &[]),
+        ResponseValues::Complex { re, im } => (re.clone(), im.clone()),
+        ResponseValues::Real { values, .. } => (values.clone(), vec![0.0; values.len()]),
     }
 }
 
@@ -36,8 +38,8 @@ pub fn table(p: &PointFrfs) -> Table {
         let unit = f.response.quantity.as_deref();
         let name = output_stem(&f.channel);
         t = t
-            .with(&format!("{name}_re"), unit, Values::F64(re.to_vec()))
-            .with(&format!("{name}_im"), unit, Values::F64(im.to_vec()))
+            .with(&format!("{name}_re"), unit, Values::F64(re))
+            .with(&format!("{name}_im"), unit, Values::F64(im))
             .with(
                 &format!("{name}_coherence"),
                 None,
@@ -95,7 +97,7 @@ pub fn uff_functions(p: &PointFrfs) -> Vec<uff::Function> {
             si_factors: None,
             line: 0,
         };
-        out.push(function(4, 6, ids("FRF"), Some(im.to_vec()), re, &unit));
+        out.push(function(4, 6, ids("FRF"), Some(im), &re, &unit));
         out.push(function(6, 4, ids("coherence"), None, &f.coherence, ""));
     }
     out

@@ -745,8 +745,9 @@ pub fn generate(truth: &Truth, nominal: &Nominal) -> Result<VirtualLab> {
     }
     let mut hammer_point = Vec::new();
     if let Some(r) = &truth.roving {
-        for p in &r.points {
-            let (entry, written) = roving_point(&plant, r, p, truth.seed)?;
+        let seen = roving_paths(&plant, r)?;
+        for (p, path) in r.points.iter().zip(&seen.paths) {
+            let (entry, written) = roving_point(&seen.beam.modes, path, r, p, truth.seed)?;
             files.extend(written);
             hammer_point.push(entry);
         }
@@ -838,8 +839,10 @@ type Files = Vec<(String, Vec<u8>)>;
 
 /// One roving point's hits, as the files the lab saves and the
 /// `[[hammer_point]]` entry that reads them.
+/// `modes` are those the accelerometer sees and `path` the point's.
 fn roving_point(
-    plant: &Plant,
+    modes: &[Mode],
+    path: &crate::dynamics::PointPath,
     r: &RovingTest,
     p: &RovingPoint,
     seed: u64,
@@ -847,9 +850,6 @@ fn roving_point(
     let mut noise = Noise::for_file(seed, &p.file);
     let dt = 1.0 / r.sample_rate_hz;
     let n = (r.duration_s * r.sample_rate_hz).round() as usize;
-    let seen = roving_paths(plant, r)?;
-    let k = r.points.iter().position(|q| q == p).unwrap_or(0);
-    let path = &seen.paths[k];
     let weights: Vec<f64> = path
         .force
         .iter()
@@ -872,7 +872,7 @@ fn roving_point(
             })
             .collect();
         let accel = crate::dynamics::duhamel::point_motion(
-            &seen.beam.modes,
+            modes,
             &weights,
             crate::dynamics::Motion::Acceleration,
             dt,
