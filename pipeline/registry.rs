@@ -316,7 +316,7 @@ pub static STAGES: &[Stage] = &[
         .about("analyzer frequency responses: HP SDF, HP ASCII, UFF 58/58b, CSV (paper §7, §9)")
         .params(&["response"])
         .raw_inputs(Config::response_files),
-    Stage::new(FRF.name, 1, run_frf)
+    Stage::new(FRF.name, 2, run_frf)
         .about("FRFs (H1, H2 or Hv) and coherence from impact-hammer records, every hit screened")
         .params(&["hammer_point", "frf", "duhamel.impact", "beam.length_m"])
         .raw_inputs(Config::hammer_point_files),
@@ -328,7 +328,7 @@ pub static STAGES: &[Stage] = &[
         .about("Rayleigh damping fitted to the measured open loop, Figure 7-1 (paper §7)")
         .upstream(&[FEM.name, MODAL.name, RESPONSE.name])
         .params(&["damping", "piezo", "sensor_chain"]),
-    Stage::new(DUHAMEL.name, 4, run_duhamel)
+    Stage::new(DUHAMEL.name, 5, run_duhamel)
         .about("hammer tests simulated by exact Duhamel superposition, Figures 5-2 and 5-3 (paper §5-6)")
         .upstream(&[FEM.name, MODAL.name, HAMMER.name, DAMPING.name])
         .params(&["duhamel", "hammer", "beam.length_m", "piezo", "damping.patches_in_model"])

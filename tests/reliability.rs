@@ -305,7 +305,7 @@ fn config_values_are_checked_when_the_config_is_read_by_every_command() {
         ("d31_m_per_v = 1.9e-10", "d31_m_per_v = nan"),
         ("youngs_modulus_pa = 6.89e10", "youngs_modulus_pa = 1e308"),
         ("[damping]", "[damping]\nmax_iterations = 0"),
-        ("[duhamel]", "[duhamel]\nimpact = { onset_fraction = 2.0 }"),
+        ("[duhamel.impact]", "[duhamel.impact]\nonset_fraction = 2.0"),
         (
             "[[piezo.pairs]]\nstart_m = 0.0",
             "[[piezo.pairs]]\nstart_m = 0.32",

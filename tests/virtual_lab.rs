@@ -343,7 +343,7 @@ fn the_roving_tests_frfs_and_modes_match_the_truth() {
     }
 
     // H1 at every point within its coherence-predicted error of the exact
-    // accelerance at jω + 1/τ as 2048 Hz records carry it: the 95 %
+    // accelerance at jω + 1/τ: the 95 %
     // confidence circle holds the truth at 90 % of the lines at least
     // (neighbouring lines of windowed records are not independent, so the
     // share scatters more than 1200 independent lines' would).
@@ -357,7 +357,7 @@ fn the_roving_tests_frfs_and_modes_match_the_truth() {
         let gamma2 = &c["accel_m_s2_coherence"];
         for (i, &f) in c["freq_hz"].iter().enumerate().skip(1) {
             let s = faer::c64::new(1.0 / 0.25, 2.0 * std::f64::consts::PI * f);
-            let want = exact.sampled_accelerance(k, s, 1.0 / 2048.0);
+            let want = exact.accelerance(k, s).unwrap();
             let got = faer::c64::new(re[i], im[i]);
             let radius = stages::hammer::spectra::confidence_radius(gamma2[i], averages, 0.05);
             inside += usize::from((got - want).norm() <= radius * got.norm());

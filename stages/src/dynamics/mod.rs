@@ -103,17 +103,63 @@ pub struct Butterworth {
 }
 
 impl Butterworth {
-    /// `1/Πₖ(s/ω_c − pₖ)` with the left-half-plane poles
-    /// `pₖ = exp(jπ(2k + n − 1)/(2n))`, `k = 1..n`.
-    pub fn response(&self, s: c64) -> c64 {
-        let n = self.order as f64;
-        let x = s / (2.0 * PI * self.cutoff_hz);
+    /// The left-half-plane poles `ω_c·exp(jπ(2k + n − 1)/(2n))`,
+    /// `k = 1..n`, rad/s: conjugates side by side, the real one (odd `n`)
+    /// in the middle.
+    pub fn poles(&self) -> Vec<c64> {
+        let (wc, n) = (2.0 * PI * self.cutoff_hz, self.order as f64);
         (1..=self.order)
-            .map(|k| {
-                let p = c64::cis(PI * (2.0 * k as f64 + n - 1.0) / (2.0 * n));
-                (x - p).inv()
-            })
-            .product()
+            .map(|k| c64::cis(PI * (2.0 * k as f64 + n - 1.0) / (2.0 * n)) * wc)
+            .collect()
+    }
+
+    /// `Πₖ ω_c/(s − pₖ)` over [`Butterworth::poles`] (unit gain at DC).
+    pub fn response(&self, s: c64) -> c64 {
+        let wc = 2.0 * PI * self.cutoff_hz;
+        self.poles().iter().map(|&p| (s - p).inv() * wc).product()
+    }
+
+    /// `signal`, sampled every `h` seconds, through this filter made
+    /// digital by the bilinear transform prewarped at the cutoff (so the
+    /// half-power point stays there): one second-order section per
+    /// conjugate pair, a first-order one for the real pole, run causally
+    /// from rest. Well below the sampling rate it is the analog filter.
+    pub fn filtered(&self, h: f64, signal: &[f64]) -> Vec<f64> {
+        let wc = 2.0 * PI * self.cutoff_hz;
+        let k = wc / (wc * h / 2.0).tan();
+        let mut out = signal.to_vec();
+        // The real pole's imaginary part is rounding (`cis(π)`'s 1e-16).
+        let real = |p: &c64| p.im.abs() <= 1e-12 * wc;
+        for p in self.poles().iter().filter(|p| p.im > 0.0 || real(p)) {
+            // The section's `ω_c²/(s² − 2Re(p)s + ω_c²)` (or `ω_c/(s + ω_c)`)
+            // with `s = k(1 − z⁻¹)/(1 + z⁻¹)`.
+            let (b, a) = if !real(p) {
+                let (a2, a1, a0) = (k * k, -2.0 * p.re * k, wc * wc);
+                let d = a2 + a1 + a0;
+                (
+                    [a0 / d, 2.0 * a0 / d, a0 / d],
+                    [2.0 * (a0 - a2) / d, (a2 - a1 + a0) / d],
+                )
+            } else {
+                let d = k + wc;
+                ([wc / d, wc / d, 0.0], [(wc - k) / d, 0.0])
+            };
+            section(&mut out, b, a);
+        }
+        out
+    }
+}
+
+/// `y[n] = b₀x[n] + b₁x[n−1] + b₂x[n−2] − a₁y[n−1] − a₂y[n−2]` in place,
+/// from rest (transposed direct form II).
+fn section(x: &mut [f64], b: [f64; 3], a: [f64; 2]) {
+    let (mut s1, mut s2) = (0.0, 0.0);
+    for v in x.iter_mut() {
+        let input = *v;
+        let y = b[0] * input + s1;
+        s1 = b[1] * input - a[0] * y + s2;
+        s2 = b[2] * input - a[1] * y;
+        *v = y;
     }
 }
 
@@ -220,6 +266,51 @@ mod tests {
             cutoff_hz: 5000.0,
         };
         crate::assert_close!(f.response(jw(5000.0)).arg(), -PI / 2.0, abs = 1e-13);
+    }
+
+    #[test]
+    fn the_digital_butterworth_is_the_analog_one_at_steady_state() {
+        // A sine through the filter, after its transient, has the gain and
+        // phase of the bilinear image of the analog filter: at frequency
+        // `f`, the analog response at the prewarped `f_a = tan(πfh)·f_c /
+        // tan(πf_c·h)`; exactly the analog response at DC and the cutoff.
+        let h = 1.0 / 65_536.0;
+        for order in [1, 2, 5, 8] {
+            let f = Butterworth {
+                order,
+                cutoff_hz: 921.6,
+            };
+            for hz in [0.0, 300.0, 921.6, 1500.0] {
+                let n = 32_768;
+                let w = 2.0 * PI * hz;
+                let x: Vec<f64> = (0..n).map(|i| (w * i as f64 * h).cos()).collect();
+                let y = f.filtered(h, &x);
+                let warped = (PI * hz * h).tan() * f.cutoff_hz / (PI * f.cutoff_hz * h).tan();
+                let want = f.response(jw(warped));
+                // The last cycle's projection on e^{jωt} (a whole number of
+                // samples at DC; the transient has decayed by e^{−40}).
+                let span = if hz == 0.0 {
+                    64
+                } else {
+                    (1.0 / (hz * h)).round() as usize * 8
+                };
+                let got: c64 = (n - span..n)
+                    .map(|i| c64::cis(-w * i as f64 * h) * y[i])
+                    .sum::<c64>()
+                    * (if hz == 0.0 { 1.0 } else { 2.0 } / span as f64);
+                // The projection over a span that is not a whole number of
+                // periods leaks O(1/(ω·span·h)) of the conjugate.
+                let leak = if hz == 0.0 {
+                    0.0
+                } else {
+                    1.0 / (w * span as f64 * h)
+                };
+                assert!(
+                    (got - want).norm() <= 1e-9 + leak * want.norm(),
+                    "n={order} {hz} Hz: {got} vs {want}"
+                );
+            }
+        }
     }
 
     #[test]

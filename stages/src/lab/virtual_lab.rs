@@ -765,9 +765,11 @@ pub fn generate(truth: &Truth, nominal: &Nominal) -> Result<VirtualLab> {
 const ACCEL: &str = "accel_m_s2";
 
 /// The roving test as the truth has it, to check what the pipeline
-/// estimates from its files: the truth beam's loop restricted to the modes
-/// the accelerometer's anti-alias filter passes (below 0.45 of the sampling
-/// rate), and each point's path from hammer to accelerometer on it.
+/// estimates from its files: the truth beam's loop on the modes the
+/// simulation's fine grid resolves (below 0.45 of its rate, 32 times the
+/// sampling rate; the anti-alias filter, the same on both channels, takes
+/// the higher ones' lines out but leaves their static share in the band,
+/// as on a real beam), and each point's path from hammer to accelerometer.
 pub struct RovingTruth {
     pub beam: ModalLoop,
     pub paths: Vec<crate::dynamics::PointPath>,
@@ -777,28 +779,6 @@ impl RovingTruth {
     /// Point `k`'s accelerance at `s`, m/s² per N.
     pub fn accelerance(&self, k: usize, s: c64) -> Result<c64> {
         self.beam.point_frf(&self.paths[k], s)
-    }
-
-    /// What the records of point `k` sampled every `interval_s` carry at
-    /// `s`: the accelerance through the straight-line hold the simulation
-    /// integrates the sampled force with (the kernel's
-    /// [`RampStep::transfer`] at `z = e^{s·Δt}`), from the modal equations
-    /// `η̈ = F − 2ζωη̇ − ω²η`. It is [`Self::accelerance`] as `fΔt → 0`;
-    /// at 600 Hz sampled at 2048 Hz it is a quarter below it, so an FRF
-    /// estimated from the records is checked against this.
-    pub fn sampled_accelerance(&self, k: usize, s: c64, interval_s: f64) -> c64 {
-        let z = (s * interval_s).exp();
-        let path = &self.paths[k];
-        self.beam
-            .modes
-            .iter()
-            .zip(path.force.iter().zip(&path.sensor))
-            .map(|(m, (a, x))| {
-                let [disp, vel] = RampStep::new(*m, interval_s).transfer(z);
-                let accel = -vel * (2.0 * m.zeta * m.omega) - disp * (m.omega * m.omega) + 1.0;
-                accel * (a * x)
-            })
-            .sum()
     }
 }
 
@@ -815,7 +795,7 @@ fn roving_paths(plant: &Plant, r: &RovingTest) -> Result<RovingTruth> {
     let kept = plant
         .modes()
         .iter()
-        .take_while(|m| m.omega < 2.0 * PI * 0.45 * r.sample_rate_hz)
+        .take_while(|m| m.omega < 2.0 * PI * 0.45 * r.sample_rate_hz * OVERSAMPLING as f64)
         .count();
     let beam = ModalLoop::new(
         plant.modes()[..kept].to_vec(),
@@ -832,6 +812,22 @@ fn roving_paths(plant: &Plant, r: &RovingTest) -> Result<RovingTruth> {
         })
         .collect();
     Ok(RovingTruth { beam, paths })
+}
+
+/// How many steps of the roving test's simulation make one sample.
+const OVERSAMPLING: usize = 32;
+
+/// The roving test's anti-alias filter, on force and acceleration alike:
+/// twelve poles at 0.35 of the sampling rate, 73 dB down at `fs − 600 Hz`,
+/// the highest line that folds onto the band. The same filter on both
+/// channels cancels in an FRF, so the truth's FRF is the beam's alone; an
+/// eight-pole filter at 0.45 `fs` is only 31 dB down there, which leaves
+/// 0.5 % of folded response at 600 Hz.
+fn anti_alias(r: &RovingTest) -> crate::dynamics::Butterworth {
+    crate::dynamics::Butterworth {
+        order: 12,
+        cutoff_hz: 0.35 * r.sample_rate_hz,
+    }
 }
 
 /// Files to write: name and bytes.
@@ -862,22 +858,35 @@ fn roving_point(
         let peak = r.peak_n * (0.8 + 0.1 * k as f64) * if overload { 20.0 } else { 1.0 };
         let bounce = p.double_hit.filter(|d| d.hit == k);
         let pulse = |t: f64, start: f64, peak: f64| contact_force(t - start, r.pulse_s, peak);
-        let clean: Vec<f64> = (0..n)
-            .map(|i| {
-                let t = i as f64 * dt;
-                pulse(t, r.pre_trigger_s, peak)
-                    + bounce.map_or(0.0, |b| {
-                        pulse(t, r.pre_trigger_s + b.delay_s, peak * b.fraction)
-                    })
-            })
+        let force_at = |t: f64| {
+            pulse(t, r.pre_trigger_s, peak)
+                + bounce.map_or(0.0, |b| {
+                    pulse(t, r.pre_trigger_s + b.delay_s, peak * b.fraction)
+                })
+        };
+        // The beam answers the continuous force, not one straight between
+        // the converter's samples: simulated on a grid OVERSAMPLING times
+        // as fine, the straight-line hold's loss `sinc²(fΔt/OVERSAMPLING)`
+        // is 3e-4 at 600 Hz sampled at 2048 Hz (a quarter on the samples'
+        // own grid). Both channels then pass the same anti-alias filter
+        // before they are sampled, as in any analyzer: without it the
+        // pulse's spectrum above Nyquist folds into the force's band (8 %
+        // of the FRF at 400 Hz for a 3 ms tip at 2048 Hz).
+        let h = dt / OVERSAMPLING as f64;
+        let fine: Vec<f64> = (0..n * OVERSAMPLING)
+            .map(|i| force_at(i as f64 * h))
             .collect();
-        let accel = crate::dynamics::duhamel::point_motion(
-            modes,
-            &weights,
-            crate::dynamics::Motion::Acceleration,
-            dt,
-            &clean,
-        );
+        let motion = crate::dynamics::Motion::Acceleration;
+        let accel = crate::dynamics::duhamel::point_motion(modes, &weights, motion, h, &fine);
+        let filter = anti_alias(r);
+        let sampled = |x: &[f64]| -> Vec<f64> {
+            filter
+                .filtered(h, x)
+                .into_iter()
+                .step_by(OVERSAMPLING)
+                .collect()
+        };
+        let (clean, accel) = (sampled(&fine), sampled(&accel));
         let force: Vec<f64> = clean
             .iter()
             .map(|f| adc(f + r.force_noise_n * noise.normal(), FORCE_RANGE_N))

@@ -38,10 +38,7 @@ impl Lag {
             poles.push(c64::new(-2.0 * PI * d.corner_hz, 0.0));
         }
         if let Some(f) = chain.anti_alias {
-            let (wb, n) = (2.0 * PI * f.cutoff_hz, f.order as f64);
-            poles.extend(
-                (1..=f.order).map(|k| c64::cis(PI * (2.0 * k as f64 + n - 1.0) / (2.0 * n)) * wb),
-            );
+            poles.extend(f.poles());
         }
         (!poles.is_empty()).then_some(Lag { poles })
     }

@@ -249,8 +249,12 @@ pub fn force_window_span(
     interval_s: f64,
     samples: usize,
 ) -> (usize, usize) {
-    let pre = (cfg.window_pre_s / interval_s).round() as usize;
-    let post = (cfg.window_post_s / interval_s).round() as usize;
+    // At least as long as asked: rounded, 0.2 ms at 2048 Hz would be no
+    // sample at all, and the window would cut the first rising sample of
+    // a pulse that a sampled (and anti-alias filtered) record starts
+    // below the onset threshold. The 1e-9 keeps an exact multiple exact.
+    let samples_in = |t: f64| (t / interval_s - 1e-9).ceil().max(0.0) as usize;
+    let (pre, post) = (samples_in(cfg.window_pre_s), samples_in(cfg.window_post_s));
     (
         impact.onset.saturating_sub(pre),
         (impact.hits_end + post).min(samples.saturating_sub(1)),
@@ -352,16 +356,39 @@ mod tests {
     }
 
     #[test]
+    fn a_window_margin_shorter_than_a_sample_still_keeps_a_sample() {
+        // At 2048 Hz the default 0.2 ms before the onset is 0.41 samples:
+        // rounded it was none, and the window cut a pulse's first rising
+        // sample below the onset threshold. An exact multiple stays exact.
+        let i = Impact {
+            onset: 100,
+            hits_end: 104,
+            ..find_impact("h.csv", &record(120.0, None), &ImpactConfig::default()).unwrap()
+        };
+        let cfg = ImpactConfig::default();
+        assert_eq!(force_window_span(&i, &cfg, 1.0 / 2048.0, 4096), (99, 106));
+        let exact = ImpactConfig {
+            window_pre_s: 2e-3,
+            window_post_s: 1e-3,
+            ..cfg
+        };
+        assert_eq!(force_window_span(&i, &exact, 1e-3, 4096), (98, 105));
+    }
+
+    #[test]
     fn the_force_window_keeps_the_pulse_and_zeroes_the_noise() {
         let cfg = ImpactConfig::default();
         let f = record(120.0, Some((640, 30.0)));
         let i = find_impact("h.csv", &f, &cfg).unwrap();
         let dt = 1.0 / 25_600.0;
         let w = force_window(&f, &i, &cfg, dt);
-        let pre = (cfg.window_pre_s / dt).round() as usize;
-        assert!(w[..i.onset - pre].iter().all(|&v| v == 0.0));
-        let post = (cfg.window_post_s / dt).round() as usize;
-        assert!(w[i.hits_end + post + 1..].iter().all(|&v| v == 0.0));
+        // At least the spans asked, in whole samples: 0.2 ms and 0.5 ms at
+        // 25.6 kHz are 5.12 and 12.8 samples, so 6 and 13.
+        let (from, to) = force_window_span(&i, &cfg, dt, f.len());
+        assert_eq!((i.onset - from, to - i.hits_end), (6, 13));
+        assert!(w[..from].iter().all(|&v| v == 0.0));
+        assert!(w[to + 1..].iter().all(|&v| v == 0.0));
+        assert_eq!(&w[from..=to], &f[from..=to]);
         assert_eq!(&w[i.onset..=i.hits_end], &f[i.onset..=i.hits_end]);
         // The impulse the window keeps is the two pulses', 2·peak·T/π each,
         // to the noise it still holds.

@@ -589,9 +589,7 @@ pub fn simulate(
 
 /// The first sample the force window keeps.
 fn window_start(impact: &Impact, cfg: &ImpactConfig, h: f64) -> usize {
-    impact
-        .onset
-        .saturating_sub((cfg.window_pre_s / h).round() as usize)
+    impact::force_window_span(impact, cfg, h, impact.onset + 1).0
 }
 
 /// What users and the report need of a simulation, without its histories.
