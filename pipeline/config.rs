@@ -150,18 +150,28 @@ impl Config {
         Ok(())
     }
 
-    /// `damping.measurements` names files of the inventory.
+    /// `damping.measurements` names files of the inventory or hammer FRFs
+    /// to a point sensor.
     fn check_measurements(&self) -> std::result::Result<(), String> {
+        let length_m = self.beam.length_m;
+        let hammer_frfs = self.hammer_point.iter().flat_map(|p| {
+            p.responses
+                .iter()
+                .filter(move |c| c.measures.point_sensor(c.at_m, length_m).is_some())
+                .map(|c| stages::hammer::frf_name(&p.name, &c.column))
+        });
+        let names: Vec<String> = self
+            .response
+            .iter()
+            .map(|r| r.file.clone())
+            .chain(hammer_frfs)
+            .collect();
         for (i, f) in self.damping.measurements.iter().enumerate() {
-            if !self.response.iter().any(|r| &r.file == f) {
-                let known: Vec<String> = self
-                    .response
-                    .iter()
-                    .map(|r| format!("{:?}", r.file))
-                    .collect();
+            if !names.contains(f) {
+                let known: Vec<String> = names.iter().map(|n| format!("{n:?}")).collect();
                 return Err(format!(
                     "`damping.measurements[{i}]` = {f:?}: expected a file of a [[response]] \
-                     entry ({})",
+                     entry or a hammer FRF to a point sensor ({})",
                     if known.is_empty() {
                         "there are none".to_owned()
                     } else {

@@ -149,7 +149,13 @@ fn run_damping(ctx: &Context) -> Result<Produced> {
     let (model, modes, responses) = (ctx.get(FEM)?, ctx.get(MODAL)?, ctx.get(RESPONSE)?);
     let (piezo, chain) = (ctx.param("piezo")?, ctx.param("sensor_chain")?);
     let cfg = ctx.param("damping")?;
-    let fit = ctx.check(study::fit(&model, &modes, &piezo, &chain, &cfg, &responses))?;
+    let hammer: Vec<_> = ctx.get(FRF)?.into_iter().flat_map(|p| p.frfs).collect();
+    let rig = study::Rig {
+        piezo: &piezo,
+        chain: &chain,
+        cfg: &cfg,
+    };
+    let fit = ctx.check(study::fit(&model, &modes, &rig, &responses, &hammer))?;
     let figures = ctx.figures_of(fit.figures())?;
     let produced = ctx.produce(&fit).json("summary", &fit.summary());
     let produced = produced.warnings(fit.warnings());
@@ -324,9 +330,9 @@ pub static STAGES: &[Stage] = &[
         .about("modes of the hammer FRFs without a beam model: pLSCF stabilisation diagram, LSFD")
         .upstream(&[FRF.name])
         .params(&["modal_id"]),
-    Stage::new(DAMPING.name, 7, run_damping)
-        .about("Rayleigh damping fitted to the measured open loop, Figure 7-1 (paper §7)")
-        .upstream(&[FEM.name, MODAL.name, RESPONSE.name])
+    Stage::new(DAMPING.name, 8, run_damping)
+        .about("Rayleigh damping fitted to the measured open loop and hammer FRFs, Figure 7-1 (paper §7)")
+        .upstream(&[FEM.name, MODAL.name, RESPONSE.name, FRF.name])
         .params(&["damping", "piezo", "sensor_chain"]),
     Stage::new(DUHAMEL.name, 5, run_duhamel)
         .about("hammer tests simulated by exact Duhamel superposition, Figures 5-2 and 5-3 (paper §5-6)")
@@ -357,7 +363,7 @@ pub static STAGES: &[Stage] = &[
         .about("the model closed by the applied gain against every measured response, Figures 9-7 and 9-8 (paper §9)")
         .upstream(&[MODEL.name, RESPONSE.name])
         .params(&["sensor_chain", "gains.reductions"]),
-    Stage::new("report", 8, run_report)
+    Stage::new("report", 9, run_report)
         .about("the validation report: one self-contained HTML page and its Markdown twin")
         .upstream(&[
             FEM.name, MODAL.name, PLACEMENT.name, DUHAMEL.name, FRF.name, MODAL_ID.name,

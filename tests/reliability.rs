@@ -361,8 +361,10 @@ fn a_fit_that_did_not_converge_warns_and_fails_under_strict() {
         "{}",
         r.stderr
     );
+    // With the two hits the roving test's FRFs leave out (the frf stage is
+    // upstream of the fit, for its hammer FRFs).
     assert!(
-        r.stderr.contains("error: --strict: 1 warning (above)"),
+        r.stderr.contains("error: --strict: 3 warnings (above)"),
         "{}",
         r.stderr
     );

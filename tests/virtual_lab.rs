@@ -299,6 +299,50 @@ fn csv_columns(text: &str) -> std::collections::BTreeMap<String, Vec<f64>> {
 }
 
 #[test]
+fn the_damping_fit_from_hammer_frfs_agrees_with_the_analyzers() {
+    // The roving test's four accelerances alone, fitted on the same model
+    // as the analyzer's loop FRF: α1 and α2 agree within twice their
+    // combined standard uncertainty (measured: 0.35 and 1.95 of it), and
+    // both fits lie within 5 % of the truth. The hammer fit's own σ counts
+    // the noise, not the model's error (its α2 is 2.4 % off at σ 0.3 %),
+    // so the check is against the analyzer's as the issue asks, not the
+    // truth's.
+    let p = Project::new();
+    let summary = |p: &Project| -> serde_json::Value {
+        p.ok(&["run", "damping"]);
+        serde_json::from_str(&p.read("results/damping/summary.json")).unwrap()
+    };
+    let analyzer = summary(&p);
+    let hammer_frfs = ["p1", "p2", "p3", "p4"].map(|n| format!("\"{n}: accel_m_s2\""));
+    p.edit_config(
+        r#"measurements = ["analyzer/open_loop_swept.dat"]"#,
+        &format!("measurements = [{}]", hammer_frfs.join(", ")),
+    );
+    let hammer = summary(&p);
+    assert_eq!(hammer["files"].as_array().unwrap().len(), 4, "{hammer}");
+    let truth: toml::Value = toml::from_str(&p.read("raw_data/virtual_lab/truth.toml")).unwrap();
+    for (key, sigma) in [
+        ("alpha1_per_s", "alpha1_sigma"),
+        ("alpha2_s", "alpha2_sigma"),
+    ] {
+        let value = |f: &serde_json::Value| (f[key].as_f64().unwrap(), f[sigma].as_f64().unwrap());
+        let ((a, sa), (h, sh)) = (value(&analyzer), value(&hammer));
+        assert!(
+            (a - h).abs() <= 2.0 * sa.hypot(sh),
+            "{key}: analyzer {a} ± {sa}, hammer {h} ± {sh}"
+        );
+        let want = truth["damping"][key].as_float().unwrap();
+        stages::assert_close!(h, want, rel = 0.05, "{key}: hammer {h}, truth {want}");
+    }
+    // Calibrated sensors on a model whose mass is 1 % off the truth's: the
+    // hammer gain is near 1, and the loop gain, not seen, is not fitted.
+    let gain = hammer["hammer_gain"].as_f64().unwrap();
+    stages::assert_close!(gain, 1.0, rel = 0.02, "{hammer}");
+    assert_eq!(hammer["gain_sigma"], 0.0);
+    assert!(hammer["converged"].as_bool().unwrap());
+}
+
+#[test]
 fn the_roving_tests_frfs_and_modes_match_the_truth() {
     let p = Project::new();
     let out = p.run(&["run", "modal_id"]);

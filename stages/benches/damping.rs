@@ -25,6 +25,7 @@ fn trace(model: &ModalLoop, chain: &SensorChain) -> FrequencyResponse {
         alpha1_per_s: 1.5,
         alpha2_s: 2.0e-6,
         gain: 150.0,
+        point_gain: None,
         stiffness_scale: 1.04,
         mode_scales: Vec::new(),
         residual: 0.0,
@@ -48,7 +49,8 @@ fn trace(model: &ModalLoop, chain: &SensorChain) -> FrequencyResponse {
 
 fn benches(c: &mut Criterion) {
     let (m, chain) = (model(), SensorChain::paper());
-    let t = [trace(&m, &chain)];
+    let trace = trace(&m, &chain);
+    let t = [damping::Measured::through_loop(&trace)];
     let mut g = c.benchmark_group("damping");
     g.sample_size(20);
     g.bench_function("fit_1601_lines_peaks", |b| {

@@ -430,6 +430,16 @@ impl FemModel {
             .collect()
     }
 
+    /// Each column of `shapes` (a field over the degrees of freedom)'s
+    /// deflection at `x`: the mode shapes' values a point force or a point
+    /// sensor there sees.
+    pub fn field_at(&self, shapes: faer::MatRef<'_, f64>, x: f64) -> Vec<f64> {
+        let row = self.dof_values(x);
+        (0..shapes.ncols())
+            .map(|i| (0..row.len()).map(|q| row[q].value * shapes[(q, i)]).sum())
+            .collect()
+    }
+
     /// Deflection (and its derivatives) at `x` of the displacement field with
     /// degrees of freedom `q`.
     pub fn deflection(&self, q: &[f64], x: f64) -> SplineValue {

@@ -232,21 +232,41 @@ pub fn flexible_modes(
     piezo: &PiezoConfig,
     patches: bool,
 ) -> Result<(Vec<f64>, faer::Mat<f64>)> {
+    kept_modes(model, modes, piezo, patches, false)
+}
+
+/// [`flexible_modes`], followed with `rigid` by the rigid-body modes the
+/// supports admit, at ω = 0 exactly.
+fn kept_modes(
+    model: &FemModel,
+    modes: &modal::ModalAnalysis,
+    piezo: &PiezoConfig,
+    patches: bool,
+    rigid: bool,
+) -> Result<(Vec<f64>, faer::Mat<f64>)> {
     let (omega2, shapes) = if patches {
         bonded_modes(model, piezo, modes.eigenvalues.len())?
     } else {
         (modes.eigenvalues.clone(), modes.shapes.clone())
     };
-    let rigid = model.rigid_body_modes();
+    let rigid_modes = model.rigid_body_modes();
     let kept = modes.eigenvalues.len().min(omega2.len());
-    let flexible: Vec<usize> = (rigid..kept).filter(|&i| omega2[i] > 0.0).collect();
-    let columns = faer::Mat::from_fn(shapes.nrows(), flexible.len(), |q, j| {
-        shapes[(q, flexible[j])]
-    });
-    Ok((
-        flexible.iter().map(|&i| omega2[i].sqrt()).collect(),
-        columns,
-    ))
+    let mut chosen: Vec<usize> = (rigid_modes..kept).filter(|&i| omega2[i] > 0.0).collect();
+    let flexible = chosen.len();
+    if rigid {
+        chosen.extend(0..rigid_modes.min(kept));
+    }
+    let columns = faer::Mat::from_fn(shapes.nrows(), chosen.len(), |q, j| shapes[(q, chosen[j])]);
+    let omega = (0..chosen.len())
+        .map(|j| {
+            if j < flexible {
+                omega2[chosen[j]].sqrt()
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    Ok((omega, columns))
 }
 
 /// The collocated loop of [`flexible_modes`] under every pair of `piezo`,
@@ -261,6 +281,22 @@ pub fn collocated_loop(
     let (omega, shapes) = flexible_modes(model, modes, piezo, patches)?;
     let b0 = forcing(model, piezo)?;
     ModalLoop::of_shapes(&omega, shapes.as_ref(), b0.as_ref(), |_| 0.0)
+}
+
+/// The damping fit's loop: [`collocated_loop`]'s flexible modes followed
+/// by the rigid-body modes the supports admit (ω = 0; the pairs, which act
+/// on curvature, do not move them), and every mode's mass-normalised shape
+/// as a column in the same order, for the point paths of hammer tests.
+pub fn fit_loop(
+    model: &FemModel,
+    modes: &modal::ModalAnalysis,
+    piezo: &PiezoConfig,
+    patches: bool,
+) -> Result<(ModalLoop, faer::Mat<f64>)> {
+    let (omega, shapes) = kept_modes(model, modes, piezo, patches, true)?;
+    let b0 = forcing(model, piezo)?;
+    let plant = ModalLoop::of_shapes(&omega, shapes.as_ref(), b0.as_ref(), |_| 0.0)?;
+    Ok((plant, shapes))
 }
 
 #[cfg(test)]

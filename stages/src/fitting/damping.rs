@@ -25,8 +25,18 @@
 //! the Jacobian at the optimum. An exponential window recorded in a file is
 //! removed by evaluating the model at `s + 1/τ`, which is what the window
 //! does to every mode.
+//!
+//! Hammer FRFs (a point force to a point sensor, [`Path::Point`]) are
+//! fitted by the same objective on the same modes, alone or with the loop's:
+//! each term is `φᵢ(x_a)φᵢ(x_s)·sᵏ/(s² + (α1 + α2νᵢωᵢ²)s + νᵢωᵢ²)` in
+//! physical units, times one hammer gain `g_h` for them all (the sensors'
+//! calibration and the model's mass, near 1 on a calibrated rig). One set
+//! of Rayleigh coefficients and stiffness factors serves every path. A
+//! free end's rigid-body modes (ω = 0, listed after the flexible ones) are
+//! kept for hammer paths, undamped: a Rayleigh `α1` on them would be a real
+//! pole at `−α1`, which a suspended specimen's mass line does not show.
 
-use crate::dynamics::{ModalLoop, Mode, SensorChain, jw};
+use crate::dynamics::{ModalLoop, Mode, PointPath, SensorChain, jw};
 use crate::error::{Error, Result};
 use crate::fitting::assignment::{self, Assignment};
 use crate::formats::response::FrequencyResponse;
@@ -55,8 +65,9 @@ pub enum Objective {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DampingConfig {
-    /// The open-loop measurements to fit (files as the inventory names
-    /// them); empty: every open-loop measurement.
+    /// The open-loop measurements to fit: files as the inventory names
+    /// them, and hammer FRFs to a point sensor as `<point>: <channel>`;
+    /// empty: every open-loop measurement of either kind.
     #[serde(default)]
     pub measurements: Vec<String>,
     #[serde(default)]
@@ -160,8 +171,13 @@ pub struct Params {
     pub alpha1_per_s: f64,
     /// s.
     pub alpha2_s: f64,
-    /// Instrument gain `g`, measured units per model unit.
+    /// Instrument gain `g` of the loop, measured units per model unit; 1
+    /// (the model's own coupling, not fitted) when no loop FRF is fitted.
     pub gain: f64,
+    /// The hammer gain `g_h`: hammer FRFs over the model's point FRFs (both
+    /// physical), when hammer FRFs are fitted.
+    #[serde(default)]
+    pub point_gain: Option<f64>,
     /// `κ`: the model's stiffness is `κK` (frequencies `√κ·ωᵢ`); with
     /// per-mode factors, their geometric mean, which the other modes take.
     pub stiffness_scale: f64,
@@ -178,23 +194,69 @@ pub struct Params {
     pub residual: f64,
 }
 
-/// Where each fitted quantity sits in the parameter vector: `ln α1, ln α2,
-/// ln g`, then the stiffness (`ln νⱼ` per mode, `ln κ`, or nothing), then
-/// the residual `R/R₀` when it is fitted (`R₀` the model's static
-/// compliance, so the entry is of order one; `R` may have either sign).
+/// The path a measured FRF runs through the beam: what the fit compares
+/// it with.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Path {
+    /// The first pair's collocated loop through the sensor chain (an
+    /// analyzer's piezo-to-piezo measurement), up to the loop gain `g`.
+    Loop,
+    /// A point force to a point sensor (a hammer test) on the fit's modes,
+    /// up to the hammer gain `g_h`.
+    Point(PointPath),
+}
+
+/// A measurement the fit may use, with its path.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Measured<'a> {
+    pub response: &'a FrequencyResponse,
+    pub path: Path,
+}
+
+impl<'a> Measured<'a> {
+    /// An analyzer's loop measurement.
+    pub fn through_loop(response: &'a FrequencyResponse) -> Self {
+        Measured {
+            response,
+            path: Path::Loop,
+        }
+    }
+}
+
+/// Which gain a trace is measured through, and its modal weights' power
+/// of `s` for a point path.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Kind {
+    Loop,
+    Point(i32),
+}
+
+/// Where each fitted quantity sits in the parameter vector: `ln α1, ln α2`,
+/// the gains fitted (`ln g` with loop FRFs, `ln g_h` with hammer FRFs),
+/// then the stiffness (`ln νⱼ` per mode, `ln κ`, or nothing), then the
+/// residual `R/R₀` when it is fitted (`R₀` the model's static compliance,
+/// so the entry is of order one; `R` may have either sign).
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Layout {
+    /// The loop gain and the hammer gain: each fitted when a trace of its
+    /// kind is (the other is not determined by the data).
+    gains: [bool; 2],
     frequencies: Frequencies,
     /// Per-mode stiffness factors fitted (with `PerMode`).
     mode_factors: usize,
-    /// `R₀`, when the residual is fitted.
+    /// `R₀`, when the residual is fitted (loop traces only).
     residual_scale: Option<f64>,
 }
 
 impl Layout {
     const ALPHA1: usize = 0;
     const ALPHA2: usize = 1;
-    const GAIN: usize = 2;
+
+    /// The entry of the gain `kind` is measured through, when fitted.
+    fn gain(&self, kind: Kind) -> Option<usize> {
+        let slot = usize::from(kind != Kind::Loop);
+        self.gains[slot].then(|| 2 + usize::from(slot == 1 && self.gains[0]))
+    }
 
     /// The stiffness entries.
     fn stiffness(&self) -> std::ops::Range<usize> {
@@ -203,7 +265,8 @@ impl Layout {
             Frequencies::Scale => 1,
             Frequencies::Fixed => 0,
         };
-        3..3 + n
+        let start = 2 + self.gains.iter().filter(|&&g| g).count();
+        start..start + n
     }
 
     fn residual(&self) -> Option<usize> {
@@ -218,7 +281,13 @@ impl Layout {
 impl Params {
     /// The parameter vector laid out as `layout` says.
     fn to_log(&self, layout: Layout) -> Vec<f64> {
-        let mut x = vec![self.alpha1_per_s.ln(), self.alpha2_s.ln(), self.gain.ln()];
+        let mut x = vec![self.alpha1_per_s.ln(), self.alpha2_s.ln()];
+        if layout.gains[0] {
+            x.push(self.gain.ln());
+        }
+        if layout.gains[1] {
+            x.push(self.point_gain.unwrap_or(1.0).ln());
+        }
         match layout.frequencies {
             Frequencies::PerMode => x.extend(self.mode_scales.iter().map(|m| m.1.ln())),
             Frequencies::Scale => x.push(self.stiffness_scale.ln()),
@@ -252,7 +321,11 @@ impl Params {
         Params {
             alpha1_per_s: x[Layout::ALPHA1].exp(),
             alpha2_s: x[Layout::ALPHA2].exp(),
-            gain: x[Layout::GAIN].exp(),
+            gain: layout.gain(Kind::Loop).map_or(like.gain, |i| x[i].exp()),
+            point_gain: match layout.gain(Kind::Point(0)) {
+                Some(i) => Some(x[i].exp()),
+                None => like.point_gain,
+            },
             stiffness_scale,
             mode_scales,
             residual: match (layout.residual(), layout.residual_scale) {
@@ -273,12 +346,19 @@ impl Params {
     /// The fitted modes of a model whose undamped frequencies are `omega`
     /// (rad/s): each frequency moved by its stiffness factor `k`, to
     /// `√k·ωᵢ`, and damped by the Rayleigh coefficients, whose modal
-    /// damping `α1 + α2·k·ωᵢ²` gives `ζᵢ = (α1 + α2·k·ωᵢ²)/(2√k·ωᵢ)`.
+    /// damping `α1 + α2·k·ωᵢ²` gives `ζᵢ = (α1 + α2·k·ωᵢ²)/(2√k·ωᵢ)`. A
+    /// rigid-body mode (ω = 0) stays undamped, as the fit has it.
     pub fn fitted_modes(&self, omega: &[f64]) -> Vec<Mode> {
         omega
             .iter()
             .enumerate()
             .map(|(i, &w)| {
+                if w == 0.0 {
+                    return Mode {
+                        omega: 0.0,
+                        zeta: 0.0,
+                    };
+                }
                 let k = self.factor(i);
                 let fitted = k.sqrt() * w;
                 Mode {
@@ -290,10 +370,13 @@ impl Params {
     }
 }
 
-/// The fit's loop: the first pair's column of the collocated loop on the
-/// model's undamped modes (the pair the analyzer measured).
-fn first_pair(plant: &ModalLoop, i: usize) -> f64 {
-    plant.input[(i, 0)]
+/// The loop's modal weights `bᵢ²`: the first pair's column of the
+/// collocated loop on the model's undamped modes (the pair the analyzer
+/// measured), squared.
+fn loop_weights(plant: &ModalLoop) -> Vec<f64> {
+    (0..plant.modes.len())
+        .map(|i| plant.input[(i, 0)].powi(2))
+        .collect()
 }
 
 /// What follows the modal sum: the chain, or the ideal differentiator.
@@ -305,34 +388,41 @@ fn chain_output(chain: &SensorChain, s: c64) -> c64 {
     }
 }
 
-/// `H(s)` of `plant` (undamped modes; `params` supplies frequencies and
-/// damping) through `chain`; `decay` is the exponential window's `1/τ`.
+/// The loop's `H(s)` on `plant` (undamped modes; `params` supplies
+/// frequencies and damping) through `chain`; `decay` is the exponential
+/// window's `1/τ`.
 pub fn response(plant: &ModalLoop, chain: &SensorChain, p: &Params, f_hz: f64, decay: f64) -> c64 {
+    let weights = loop_weights(plant);
     let fixed = Layout {
+        gains: [false; 2],
         frequencies: Frequencies::Fixed,
         mode_factors: 0,
         residual_scale: None,
     };
-    response_and_gradient(plant, chain, p, f_hz, decay, fixed).0
+    let path = (Kind::Loop, weights.as_slice());
+    response_and_gradient(plant, chain, p, path, f_hz, decay, fixed).0
 }
 
-/// `R₀ = Σᵢ bᵢ²/(κωᵢ²)`, the model's static compliance at `p`'s scale:
-/// the size the upper residual is measured in.
+/// `R₀ = Σᵢ bᵢ²/(κωᵢ²)` over the flexible modes, the model's static
+/// compliance at `p`'s scale: the size the upper residual is measured in.
 pub fn static_compliance(plant: &ModalLoop, p: &Params) -> f64 {
+    let weights = loop_weights(plant);
     plant
         .modes
         .iter()
         .enumerate()
-        .map(|(i, m)| first_pair(plant, i).powi(2) / (p.factor(i) * m.omega * m.omega))
+        .filter(|(_, m)| m.omega > 0.0)
+        .map(|(i, m)| weights[i] / (p.factor(i) * m.omega * m.omega))
         .sum()
 }
 
-/// `H` and its derivatives with respect to the parameter vector laid out
-/// as `layout` says.
+/// `H` of a trace (its kind and modal weights) and its derivatives with
+/// respect to the parameter vector laid out as `layout` says.
 fn response_and_gradient(
     plant: &ModalLoop,
     chain: &SensorChain,
     p: &Params,
+    (kind, weights): (Kind, &[f64]),
     f_hz: f64,
     decay: f64,
     layout: Layout,
@@ -340,17 +430,23 @@ fn response_and_gradient(
     let f = layout.frequencies;
     let s = jw(f_hz) + decay;
     let zero = c64::new(0.0, 0.0);
-    let mut sum = c64::new(p.residual, 0.0);
+    // The residual stands in for the loop's modes above the band.
+    let mut sum = c64::new(if kind == Kind::Loop { p.residual } else { 0.0 }, 0.0);
     let (mut d1, mut d2) = (zero, zero);
     let mut dk = vec![zero; layout.stiffness().len()];
     let share = 1.0 / p.mode_scales.len().max(1) as f64;
     for (i, m) in plant.modes.iter().enumerate() {
-        let (w2, b) = (m.omega * m.omega, first_pair(plant, i));
+        let (w2, b) = (m.omega * m.omega, weights[i]);
+        if w2 == 0.0 {
+            // A rigid-body mode: undamped, no stiffness to scale.
+            sum += (s * s).inv() * b;
+            continue;
+        }
         let k = p.factor(i);
         let c = p.alpha1_per_s + p.alpha2_s * k * w2;
         let r = (s * s + s * c + k * w2).inv();
-        let rr = r * r * (b * b);
-        sum += r * (b * b);
+        let rr = r * r * b;
+        sum += r * b;
         // ∂r/∂c = −r²s; ∂r/∂(ln k) = −r²(1 + α2s)·kω².
         d1 -= rr * s * p.alpha1_per_s;
         d2 -= rr * s * (p.alpha2_s * k * w2);
@@ -365,12 +461,22 @@ fn response_and_gradient(
             Frequencies::Fixed => {}
         }
     }
-    let out = chain_output(chain, s) * p.gain;
+    let out = match kind {
+        Kind::Loop => chain_output(chain, s) * p.gain,
+        Kind::Point(power) => s.powi(power) * p.point_gain.unwrap_or(1.0),
+    };
     let h = sum * out;
-    let mut grad = vec![d1 * out, d2 * out, h];
-    grad.extend(dk.into_iter().map(|d| d * out));
-    if let Some(r0) = layout.residual_scale {
-        grad.push(out * r0);
+    let mut grad = vec![zero; layout.len()];
+    grad[Layout::ALPHA1] = d1 * out;
+    grad[Layout::ALPHA2] = d2 * out;
+    if let Some(g) = layout.gain(kind) {
+        grad[g] = h;
+    }
+    for (j, d) in layout.stiffness().zip(dk) {
+        grad[j] = d * out;
+    }
+    if let (Some(i), Some(r0), Kind::Loop) = (layout.residual(), layout.residual_scale, kind) {
+        grad[i] = out * r0;
     }
     (h, grad)
 }
@@ -380,6 +486,9 @@ fn response_and_gradient(
 #[derive(Debug, Clone, PartialEq)]
 struct Trace {
     file: String,
+    kind: Kind,
+    /// Per mode of the fit's loop: `bᵢ²` or `φᵢ(x_a)φᵢ(x_s)`.
+    weights: Vec<f64>,
     freq_hz: Vec<f64>,
     db: Vec<f64>,
     /// Where the trace is complex; shown, not fitted.
@@ -493,6 +602,10 @@ impl DampingFit {
             ("α2".to_owned(), s.alpha2_s / p.alpha2_s),
             ("the gain".to_owned(), s.gain / p.gain),
             (
+                "the hammer gain".to_owned(),
+                s.point_gain.unwrap_or(0.0) / p.point_gain.unwrap_or(1.0),
+            ),
+            (
                 "the stiffness scale".to_owned(),
                 s.stiffness_scale / p.stiffness_scale,
             ),
@@ -574,8 +687,27 @@ pub fn half_power_ratio(freq_hz: &[f64], db: &[f64], k: usize) -> Option<f64> {
     (a + b >= 2).then(|| (f2 - f1) / (2.0 * freq_hz[k]))
 }
 
-fn prepare(r: &FrequencyResponse, cfg: &DampingConfig) -> Result<Trace> {
+fn prepare(m: &Measured, plant: &ModalLoop, cfg: &DampingConfig) -> Result<Trace> {
+    let r = m.response;
     let file = r.file.clone();
+    let (kind, weights) = match &m.path {
+        Path::Loop => (Kind::Loop, loop_weights(plant)),
+        Path::Point(path) => {
+            if path.force.len() != plant.modes.len() || path.sensor.len() != plant.modes.len() {
+                return Err(Error::numerical(
+                    "damping fit",
+                    format!(
+                        "{file}'s point path has {} force and {} sensor values for {} modes",
+                        path.force.len(),
+                        path.sensor.len(),
+                        plant.modes.len()
+                    ),
+                ));
+            }
+            let weights = path.force.iter().zip(&path.sensor).map(|(a, x)| a * x);
+            (Kind::Point(path.motion.power()), weights.collect())
+        }
+    };
     let db = r.magnitude_db().ok_or_else(|| {
         Error::data(
             &file,
@@ -634,6 +766,8 @@ fn prepare(r: &FrequencyResponse, cfg: &DampingConfig) -> Result<Trace> {
     };
     Ok(Trace {
         file,
+        kind,
+        weights,
         freq_hz,
         db,
         phase_deg,
@@ -720,6 +854,7 @@ impl Problem<'_> {
                     self.plant,
                     self.chain,
                     &params,
+                    (t.kind, &t.weights),
                     t.freq_hz[k],
                     t.decay,
                     self.layout,
@@ -800,12 +935,23 @@ fn nearest_mode(plant: &ModalLoop, scale: f64, w: f64) -> Option<usize> {
 /// user's `damping.peak_modes`, or the best match of the peaks as a whole.
 fn assign_peaks(plant: &ModalLoop, t0: &Trace, pinned: Option<&[usize]>) -> Result<Assignment> {
     let peaks: Vec<f64> = t0.peaks.iter().map(|&k| 2.0 * PI * t0.freq_hz[k]).collect();
-    let omega = plant.frequencies();
+    // The flexible modes (the rigid ones follow them and have no peak).
+    let omega: Vec<f64> = plant
+        .frequencies()
+        .into_iter()
+        .filter(|&w| w > 0.0)
+        .collect();
     if let Some(modes) = pinned {
         return assignment::pinned(&omega, &peaks, modes, "damping.peak_modes");
     }
+    // A resonance's height, `|wᵢ|ωᵢᵏ/(2ζᵢωᵢ²)`, with ζ alike: the loop's
+    // output is a velocity (k = 1).
+    let power = match t0.kind {
+        Kind::Loop => 1,
+        Kind::Point(k) => k,
+    };
     let level: Vec<f64> = (0..omega.len())
-        .map(|i| first_pair(plant, i).powi(2) / omega[i])
+        .map(|i| t0.weights[i].abs() * omega[i].powi(power - 2))
         .collect();
     assignment::assign(&omega, &level, &peaks).ok_or_else(|| {
         Error::data(
@@ -925,21 +1071,44 @@ fn start(
         alpha1_per_s: a1,
         alpha2_s: a2,
         gain: 1.0,
+        point_gain: traces.iter().any(|t| t.kind != Kind::Loop).then_some(1.0),
         stiffness_scale: kappa,
         mode_scales,
         residual: 0.0,
     };
-    // The gain that matches the peaks' levels on average (in dB).
-    let mut offsets = Vec::new();
-    for t in traces {
-        for &k in &t.peaks {
-            let h = response(plant, chain, &p, t.freq_hz[k], t.decay).norm();
-            offsets.push(t.db[k] - 20.0 * h.log10());
+    // Each gain as matches its traces' peak levels on average (in dB).
+    let level = |loop_traces: bool| {
+        let mut offsets = Vec::new();
+        for t in traces
+            .iter()
+            .filter(|t| (t.kind == Kind::Loop) == loop_traces)
+        {
+            for &k in &t.peaks {
+                let h = trace_response(plant, chain, &p, t, t.freq_hz[k]).norm();
+                offsets.push(t.db[k] - 20.0 * h.log10());
+            }
         }
-    }
-    offsets.sort_by(f64::total_cmp);
-    p.gain = 10f64.powf(offsets[offsets.len() / 2] / 20.0);
+        offsets.sort_by(f64::total_cmp);
+        offsets
+            .get(offsets.len() / 2)
+            .map(|db| 10f64.powf(db / 20.0))
+    };
+    let (loop_gain, point_gain) = (level(true), level(false));
+    p.gain = loop_gain.unwrap_or(1.0);
+    p.point_gain = point_gain;
     p
+}
+
+/// A trace's model response at `f_hz` at `p`.
+fn trace_response(plant: &ModalLoop, chain: &SensorChain, p: &Params, t: &Trace, f_hz: f64) -> c64 {
+    let fixed = Layout {
+        gains: [false; 2],
+        frequencies: Frequencies::Fixed,
+        mode_factors: 0,
+        residual_scale: None,
+    };
+    let path = (t.kind, t.weights.as_slice());
+    response_and_gradient(plant, chain, p, path, f_hz, t.decay, fixed).0
 }
 
 impl DampingConfig {
@@ -970,33 +1139,38 @@ impl DampingConfig {
     }
 }
 
-/// Runs the fit on the measurements named by `cfg` (or all open-loop ones).
+/// Runs the fit on the measurements named by `cfg` (or every open-loop
+/// one, analyzer's and hammer's alike). `plant` is the model's undamped
+/// loop: its flexible modes, then any rigid-body modes (ω = 0), which only
+/// hammer paths see; point paths give a value per mode of it.
 pub fn fit(
     plant: &ModalLoop,
     chain: &SensorChain,
-    responses: &[FrequencyResponse],
+    measured: &[Measured],
     cfg: &DampingConfig,
 ) -> Result<DampingFit> {
     cfg.validate()?;
     chain.validate("sensor_chain")?;
-    let chosen = chosen_measurements(responses, cfg)?;
-    if plant.modes.is_empty() {
+    let chosen = chosen_measurements(measured, cfg)?;
+    let flexible = plant.modes.iter().take_while(|m| m.omega > 0.0).count();
+    if flexible == 0 || plant.modes[flexible..].iter().any(|m| m.omega > 0.0) {
         return Err(Error::numerical(
             "damping fit",
-            "the model has no flexible mode",
+            "the model has no flexible mode, or a rigid-body mode before a flexible one",
         ));
     }
     let traces = chosen
         .iter()
-        .map(|r| prepare(r, cfg))
+        .map(|m| prepare(m, plant, cfg))
         .collect::<Result<Vec<_>>>()?;
     let assigned = assign_peaks(plant, &traces[0], cfg.peak_modes.as_deref())?;
     let initial = start(plant, chain, &traces, cfg.frequencies, &assigned);
+    let has_loop = traces.iter().any(|t| t.kind == Kind::Loop);
     let layout = Layout {
+        gains: [has_loop, initial.point_gain.is_some()],
         frequencies: cfg.frequencies,
         mode_factors: initial.mode_scales.len(),
-        residual_scale: cfg
-            .upper_residual
+        residual_scale: (cfg.upper_residual && has_loop)
             .then(|| static_compliance(plant, &initial)),
     };
     let last = LastEvaluation::default();
@@ -1045,33 +1219,40 @@ pub fn fit(
             spread: assigned.spread.exp_m1(),
         },
         mesh_check: None,
-        plant: plant.clone(),
+        plant: ModalLoop::new(
+            plant.modes[..flexible].to_vec(),
+            plant.input.subrows(0, flexible).to_owned(),
+        )?,
         files: traces.iter().map(|t| t.file.clone()).collect(),
         comparisons,
     })
 }
 
 /// The measurements `cfg` names (every open-loop one when it names none).
-fn chosen_measurements<'r>(
-    responses: &'r [FrequencyResponse],
+fn chosen_measurements<'m, 'r>(
+    measured: &'m [Measured<'r>],
     cfg: &DampingConfig,
-) -> Result<Vec<&'r FrequencyResponse>> {
-    let chosen: Vec<&FrequencyResponse> = if cfg.measurements.is_empty() {
-        responses
+) -> Result<Vec<&'m Measured<'r>>> {
+    let chosen: Vec<&Measured> = if cfg.measurements.is_empty() {
+        measured
             .iter()
-            .filter(|r| r.role == crate::formats::response::Role::OpenLoop)
+            .filter(|m| m.response.role == crate::formats::response::Role::OpenLoop)
             .collect()
     } else {
         cfg.measurements
             .iter()
             .map(|f| {
-                responses.iter().find(|r| &r.file == f).ok_or_else(|| {
-                    Error::invalid(
-                        "damping.measurements",
-                        format!("{f:?}"),
-                        "files listed as [[response]] entries in the config",
-                    )
-                })
+                measured
+                    .iter()
+                    .find(|m| &m.response.file == f)
+                    .ok_or_else(|| {
+                        Error::invalid(
+                            "damping.measurements",
+                            format!("{f:?}"),
+                            "files listed as [[response]] entries, or hammer FRFs to a \
+                         point sensor named `<point>: <channel>`",
+                        )
+                    })
             })
             .collect::<Result<_>>()?
     };
@@ -1079,7 +1260,8 @@ fn chosen_measurements<'r>(
         return Err(Error::invalid(
             "damping.measurements",
             "no open-loop measurement",
-            "at least one [[response]] with role = \"open_loop\" to fit",
+            "at least one [[response]] with role = \"open_loop\", or a [[hammer_point]] \
+             with a point sensor, to fit",
         ));
     }
     Ok(chosen)
@@ -1200,7 +1382,10 @@ fn uncertainties(
     let sigma = Params {
         alpha1_per_s: params.alpha1_per_s * sd(Layout::ALPHA1),
         alpha2_s: params.alpha2_s * sd(Layout::ALPHA2),
-        gain: params.gain * sd(Layout::GAIN),
+        gain: layout.gain(Kind::Loop).map_or(0.0, |i| params.gain * sd(i)),
+        point_gain: layout
+            .gain(Kind::Point(0))
+            .map(|i| params.point_gain.unwrap_or(1.0) * sd(i)),
         stiffness_scale: params.stiffness_scale * sd_kappa,
         mode_scales: params
             .mode_scales
@@ -1232,7 +1417,7 @@ fn trace_fits(
             let h: Vec<c64> = t
                 .freq_hz
                 .iter()
-                .map(|&f| response(plant, chain, params, f, t.decay))
+                .map(|&f| trace_response(plant, chain, params, t, f))
                 .collect();
             TraceFit {
                 file: t.file.clone(),
@@ -1405,6 +1590,7 @@ mod tests {
             alpha1_per_s: 1.5,
             alpha2_s: 2.0e-6,
             gain: 150.0,
+            point_gain: None,
             stiffness_scale: 1.04,
             mode_scales: Vec::new(),
             residual: 0.0,
@@ -1450,7 +1636,7 @@ mod tests {
             ..DampingConfig::default()
         };
         let trace = measured(&model, &rig, 0.0, 1);
-        let fit = super::fit(&model, &chain(), std::slice::from_ref(&trace), &cfg).unwrap();
+        let fit = super::fit(&model, &chain(), &[Measured::through_loop(&trace)], &cfg).unwrap();
         // The rig's own mode of each peak: the nearest at its stiffness.
         let own: Vec<Option<usize>> = fit
             .peaks
@@ -1478,7 +1664,8 @@ mod tests {
             peak_modes: Some(shifted.clone()),
             ..cfg
         };
-        let forced = super::fit(&model, &chain(), &[trace], &pinned).unwrap();
+        let forced =
+            super::fit(&model, &chain(), &[Measured::through_loop(&trace)], &pinned).unwrap();
         assert!(forced.matching.pinned);
         let forced_modes: Vec<usize> = forced.matching.modes.iter().map(|m| m.unwrap()).collect();
         assert_eq!(forced_modes, shifted);
@@ -1497,7 +1684,7 @@ mod tests {
         let fit = super::fit(
             &model,
             &chain(),
-            &[measured(&model, &truth(), 0.05, 3)],
+            &[Measured::through_loop(&measured(&model, &truth(), 0.05, 3))],
             &cfg,
         )
         .unwrap();
@@ -1515,7 +1702,7 @@ mod tests {
         let fit = super::fit(
             &model,
             &chain(),
-            &[measured(&model, &truth(), 0.05, 3)],
+            &[Measured::through_loop(&measured(&model, &truth(), 0.05, 3))],
             &DampingConfig::default(),
         )
         .unwrap();
@@ -1536,13 +1723,16 @@ mod tests {
             (Frequencies::Scale, with_residual, true),
         ] {
             let f = Layout {
+                gains: [true, false],
                 frequencies: f,
                 mode_factors: p.mode_scales.len(),
                 residual_scale: residual.then(|| static_compliance(&model, &p)),
             };
             let x = p.to_log(f);
+            let weights = loop_weights(&model);
             for hz in [13.0, 80.0, 420.0, 2400.0] {
-                let (_, d) = response_and_gradient(&model, &chain(), &p, hz, 0.3, f);
+                let path = (Kind::Loop, weights.as_slice());
+                let (_, d) = response_and_gradient(&model, &chain(), &p, path, hz, 0.3, f);
                 assert_eq!(d.len(), x.len());
                 for i in 0..x.len() {
                     let step = 1e-6;
@@ -1581,7 +1771,7 @@ mod tests {
                 upper_residual,
                 ..DampingConfig::default()
             };
-            fit(&coarse, &chain(), &data, &cfg).unwrap()
+            fit(&coarse, &chain(), &[Measured::through_loop(&data[0])], &cfg).unwrap()
         };
         // Over the band (anti-resonances in the objective): 2.84 → 0.45 dB,
         // and α1, α2 off by 65 % and 55 % without, by 8 % and 4 % with.
@@ -1622,7 +1812,7 @@ mod tests {
         let fit = fit(
             &model,
             &chain(),
-            &[measured(&model, &p, 0.0, 1)],
+            &[Measured::through_loop(&measured(&model, &p, 0.0, 1))],
             &DampingConfig::default(),
         )
         .unwrap();
@@ -1657,7 +1847,13 @@ mod tests {
         };
         let mut inside = 0;
         for seed in 1..=5 {
-            let fit = fit(&model, &chain(), &[measured(&model, &p, 0.01, seed)], &cfg).unwrap();
+            let fit = fit(
+                &model,
+                &chain(),
+                &[Measured::through_loop(&measured(&model, &p, 0.01, seed))],
+                &cfg,
+            )
+            .unwrap();
             let ok = (fit.params.alpha1_per_s - p.alpha1_per_s).abs()
                 <= 2.0 * fit.sigma.alpha1_per_s
                 && (fit.params.alpha2_s - p.alpha2_s).abs() <= 2.0 * fit.sigma.alpha2_s;
@@ -1677,9 +1873,14 @@ mod tests {
             re: vec![1.0; 801],
             im: vec![0.0; 801],
         };
-        let e = fit(&model, &chain(), &[flat.clone()], &DampingConfig::default())
-            .unwrap_err()
-            .to_string();
+        let e = fit(
+            &model,
+            &chain(),
+            &[Measured::through_loop(&flat)],
+            &DampingConfig::default(),
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("open.dat") && e.contains("no resonance"), "{e}");
         // A band between resonances.
         let cfg = DampingConfig {
@@ -1689,7 +1890,7 @@ mod tests {
         let e = fit(
             &model,
             &chain(),
-            &[measured(&model, &truth(), 0.0, 1)],
+            &[Measured::through_loop(&measured(&model, &truth(), 0.0, 1))],
             &cfg,
         )
         .unwrap_err()
@@ -1702,9 +1903,14 @@ mod tests {
             re: vec![1.0, 2.0, 9.0, 2.0, 1.0],
             im: vec![0.0; 5],
         };
-        let e = fit(&model, &chain(), &[short], &DampingConfig::default())
-            .unwrap_err()
-            .to_string();
+        let e = fit(
+            &model,
+            &chain(),
+            &[Measured::through_loop(&short)],
+            &DampingConfig::default(),
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("5 points") && e.contains("at least 8"), "{e}");
         let e = fit(&model, &chain(), &[], &DampingConfig::default())
             .unwrap_err()
@@ -1733,5 +1939,184 @@ mod tests {
         let z = half_power_ratio(&f, &db, peaks[0]).unwrap();
         crate::assert_close!(z, 0.02, abs = 2e-4, "{z}");
         assert!(find_peaks(&vec![0.0; 50], 6.0).is_empty());
+    }
+
+    /// A beam on `root`–free supports, its fit loop (rigid modes last) and
+    /// the mode shapes.
+    fn beam_on(root: fem::Support) -> (fem::FemModel, ModalLoop, faer::Mat<f64>) {
+        let m = fem::run(&BeamConfig {
+            root,
+            ..BeamConfig::paper(20)
+        })
+        .unwrap();
+        let modes = modal::run(&m, &ModalConfig::default()).unwrap();
+        let (plant, shapes) =
+            piezo::fit_loop(&m, &modes, &PiezoConfig::pzt5a_at_root(), true).unwrap();
+        (m, plant, shapes)
+    }
+
+    /// The accelerance from `x_a` to `x_s` of `plant` damped as `p` says,
+    /// times `p`'s hammer gain, by the loop type's own point FRF (an
+    /// implementation independent of the fit's), on 1200 lines to 600 Hz.
+    fn hammer_frf(
+        plant: &ModalLoop,
+        path: &PointPath,
+        p: &Params,
+        name: &str,
+    ) -> FrequencyResponse {
+        let damped = plant
+            .with_modes(p.fitted_modes(&plant.frequencies()))
+            .unwrap();
+        let freq: Vec<f64> = (1..=2400).map(|k| 0.25 * k as f64).collect();
+        let h: Vec<c64> = freq
+            .iter()
+            .map(|&f| damped.point_frf(path, jw(f)).unwrap() * p.point_gain.unwrap())
+            .collect();
+        FrequencyResponse::complex(name, Role::OpenLoop, None, freq, &h)
+    }
+
+    fn point_path(m: &fem::FemModel, shapes: &faer::Mat<f64>, at: f64) -> PointPath {
+        PointPath {
+            force: m.field_at(shapes.as_ref(), at),
+            sensor: m.field_at(shapes.as_ref(), 0.30),
+            motion: crate::dynamics::Motion::Acceleration,
+        }
+    }
+
+    #[test]
+    fn hammer_frfs_alone_give_back_the_parameters_on_a_clamped_and_a_free_beam() {
+        // Noise-free accelerances at three points, every mode with its own
+        // stiffness factor. On the free–free beam the two rigid-body modes
+        // (the mass line the accelerance tends to at low frequency) are in
+        // the data and the model alike.
+        for root in [fem::Support::Clamped, fem::Support::Free] {
+            let (m, plant, shapes) = beam_on(root);
+            let rigid = plant.modes.iter().filter(|md| md.omega == 0.0).count();
+            assert_eq!(rigid, if root == fem::Support::Free { 2 } else { 0 });
+            let rig = Params {
+                point_gain: Some(0.97),
+                ..truth()
+            };
+            let data: Vec<(FrequencyResponse, PointPath)> = [0.08, 0.16, 0.32]
+                .iter()
+                .map(|&x| {
+                    let path = point_path(&m, &shapes, x);
+                    (
+                        hammer_frf(&plant, &path, &rig, &format!("p{x}: accel")),
+                        path,
+                    )
+                })
+                .collect();
+            let measured: Vec<Measured> = data
+                .iter()
+                .map(|(r, path)| Measured {
+                    response: r,
+                    path: Path::Point(path.clone()),
+                })
+                .collect();
+            let fit = fit(&plant, &chain(), &measured, &DampingConfig::default()).unwrap();
+            let rel = |a: f64, b: f64| (a / b - 1.0).abs();
+            let p = &fit.params;
+            assert!(
+                fit.converged && fit.rms_db < 1e-6,
+                "{root:?}: {} dB",
+                fit.rms_db
+            );
+            assert!(
+                rel(p.alpha1_per_s, rig.alpha1_per_s) < 1e-6,
+                "{root:?}: {p:?}"
+            );
+            assert!(rel(p.alpha2_s, rig.alpha2_s) < 1e-6, "{root:?}: {p:?}");
+            assert!(rel(p.point_gain.unwrap(), 0.97) < 1e-6, "{root:?}: {p:?}");
+            for &(i, nu) in &p.mode_scales {
+                assert!(
+                    rel(nu, rig.stiffness_scale) < 1e-6,
+                    "{root:?} mode {i}: {nu}"
+                );
+            }
+            // The loop gain is not fitted without a loop FRF, and the plant
+            // the fit hands on is the flexible one.
+            assert_eq!((p.gain, fit.sigma.gain), (1.0, 0.0));
+            assert!(fit.plant.modes.iter().all(|md| md.omega > 0.0));
+            assert_eq!(fit.plant.modes.len(), plant.modes.len() - rigid);
+        }
+    }
+
+    #[test]
+    fn loop_and_hammer_frfs_fit_one_set_of_coefficients_with_a_gain_each() {
+        let (m, plant, shapes) = beam_on(fem::Support::Clamped);
+        let rig = Params {
+            point_gain: Some(1.02),
+            ..truth()
+        };
+        let analyzer = measured(&plant, &rig, 0.0, 1);
+        let path = point_path(&m, &shapes, 0.16);
+        let hammer = hammer_frf(&plant, &path, &rig, "p2: accel");
+        let both = [
+            Measured::through_loop(&analyzer),
+            Measured {
+                response: &hammer,
+                path: Path::Point(path),
+            },
+        ];
+        let fit = fit(&plant, &chain(), &both, &DampingConfig::default()).unwrap();
+        let (p, s) = (&fit.params, &fit.sigma);
+        let rel = |a: f64, b: f64| (a / b - 1.0).abs();
+        assert!(fit.converged && fit.rms_db < 1e-6, "{} dB", fit.rms_db);
+        assert!(rel(p.alpha1_per_s, rig.alpha1_per_s) < 1e-6, "{p:?}");
+        assert!(rel(p.alpha2_s, rig.alpha2_s) < 1e-6, "{p:?}");
+        assert!(rel(p.gain, rig.gain) < 1e-6 && rel(p.point_gain.unwrap(), 1.02) < 1e-6);
+        assert!(s.gain > 0.0 && s.point_gain.is_some());
+        assert_eq!(fit.files, ["open.dat", "p2: accel"]);
+    }
+
+    #[test]
+    fn the_gradient_of_a_point_path_matches_central_differences() {
+        // Rigid-body modes included: they carry no parameter.
+        let (m, plant, shapes) = beam_on(fem::Support::Free);
+        let path = point_path(&m, &shapes, 0.16);
+        let weights: Vec<f64> = path
+            .force
+            .iter()
+            .zip(&path.sensor)
+            .map(|(a, b)| a * b)
+            .collect();
+        let mut p = truth();
+        p.point_gain = Some(0.9);
+        p.mode_scales = vec![(0, 1.03), (2, 1.05)];
+        p.stiffness_scale = (1.03f64 * 1.05).sqrt();
+        let layout = Layout {
+            gains: [false, true],
+            frequencies: Frequencies::PerMode,
+            mode_factors: 2,
+            residual_scale: None,
+        };
+        let x = p.to_log(layout);
+        let kind = Kind::Point(2);
+        let h_at = |x: &[f64], hz: f64| {
+            let q = Params::from_log(x, layout, &p);
+            response_and_gradient(&plant, &chain(), &q, (kind, &weights), hz, 0.3, layout).0
+        };
+        for hz in [13.0, 80.0, 420.0] {
+            let (h, d) =
+                response_and_gradient(&plant, &chain(), &p, (kind, &weights), hz, 0.3, layout);
+            assert_eq!(d.len(), x.len());
+            for i in 0..x.len() {
+                let step = 1e-6;
+                let (mut a, mut b) = (x.clone(), x.clone());
+                a[i] += step;
+                b[i] -= step;
+                let fd = (h_at(&a, hz) - h_at(&b, hz)) / (2.0 * step);
+                // Truncation O(step²) relative to the derivative, and the
+                // rounding of two values of size |h| over 2·step: α2 moves
+                // a 13 Hz resonance by 1e-5 of it.
+                let rounding = 8.0 * f64::EPSILON * h.norm() / step;
+                assert!(
+                    (fd - d[i]).norm() <= 1e-6 * d[i].norm() + rounding,
+                    "{hz} Hz, parameter {i}: {fd} vs {}",
+                    d[i]
+                );
+            }
+        }
     }
 }

@@ -1,14 +1,19 @@
 //! The damping stage on a beam: the fit on the study's modes, the same fit
 //! on a mesh four times as fine (the mesh's share of the error), and what
-//! the stage reports of it (summary and warnings).
+//! the stage reports of it (summary and warnings). The analyzer's FRFs are
+//! the loop's; each hammer FRF to a point sensor gets its path from the
+//! mode shapes of the mesh it is fitted on.
 
 use crate::beam::fem::{self, FemModel};
 use crate::beam::modal::{self, ModalAnalysis};
 use crate::beam::piezo::{self, PiezoConfig};
-use crate::dynamics::SensorChain;
+use crate::dynamics::{PointPath, SensorChain};
 use crate::error::Result;
-use crate::fitting::damping::{self, DampingConfig, DampingFit, Matching, MeshCheck, Peak};
+use crate::fitting::damping::{
+    self, DampingConfig, DampingFit, Matching, Measured, MeshCheck, Path, Peak,
+};
 use crate::formats::response::FrequencyResponse;
+use crate::hammer::HammerFrf;
 use crate::output::figure::LineChart;
 use crate::output::names;
 use serde::Serialize;
@@ -17,24 +22,20 @@ use serde::Serialize;
 /// than the study.
 pub const MESH_CHECK_MODES: usize = 500;
 
-/// The fit of `responses` on the collocated loop of `model`'s `modes`, with
-/// its mesh check.
+/// The fit of the analyzer's `responses` and the `hammer` FRFs on the
+/// modes of `model`, with its mesh check.
 pub fn fit(
     model: &FemModel,
     modes: &ModalAnalysis,
-    piezo: &PiezoConfig,
-    chain: &SensorChain,
-    cfg: &DampingConfig,
+    rig: &Rig,
     responses: &[FrequencyResponse],
+    hammer: &[HammerFrf],
 ) -> Result<DampingFit> {
-    let rig = Rig { piezo, chain, cfg };
+    let data = Data { responses, hammer };
     // The check is independent of the study's fit: both at once.
     let (fit, check) = rayon::join(
-        || {
-            let plant = piezo::collocated_loop(model, modes, piezo, cfg.patches_in_model)?;
-            damping::fit(&plant, chain, responses, cfg)
-        },
-        || finer_mesh_fit(model, modes, &rig, responses),
+        || fit_on(model, modes, rig, &data),
+        || finer_mesh_fit(model, modes, rig, &data),
     );
     let mut fit = fit?;
     fit.mesh_check = check?;
@@ -42,10 +43,52 @@ pub fn fit(
 }
 
 /// What the fit needs besides the beam and the measurements.
-struct Rig<'a> {
-    piezo: &'a PiezoConfig,
-    chain: &'a SensorChain,
-    cfg: &'a DampingConfig,
+pub struct Rig<'a> {
+    pub piezo: &'a PiezoConfig,
+    pub chain: &'a SensorChain,
+    pub cfg: &'a DampingConfig,
+}
+
+/// The measurements offered to the fit.
+struct Data<'a> {
+    responses: &'a [FrequencyResponse],
+    hammer: &'a [HammerFrf],
+}
+
+/// The fit on `modes` of `model`.
+fn fit_on(model: &FemModel, modes: &ModalAnalysis, rig: &Rig, data: &Data) -> Result<DampingFit> {
+    let (plant, shapes) = piezo::fit_loop(model, modes, rig.piezo, rig.cfg.patches_in_model)?;
+    let measured = measurements(model, shapes.as_ref(), data);
+    damping::fit(&plant, rig.chain, &measured, rig.cfg)
+}
+
+/// Every measurement the fit may use: each analyzer FRF through the loop,
+/// each hammer FRF to a point sensor along its path on `shapes` (the fit
+/// loop's modes, in its order). Hammer FRFs to the pair's sensor are not a
+/// path the fit models and are left out.
+fn measurements<'a>(
+    model: &FemModel,
+    shapes: faer::MatRef<'_, f64>,
+    data: &Data<'a>,
+) -> Vec<Measured<'a>> {
+    let length = model.beam.config.length_m;
+    let points = data.hammer.iter().filter_map(|h| {
+        let (motion, at_m) = h.measures.point_sensor(h.at_m, length)?;
+        let path = PointPath {
+            force: model.field_at(shapes, h.impact_m),
+            sensor: model.field_at(shapes, at_m),
+            motion,
+        };
+        Some(Measured {
+            response: &h.response,
+            path: Path::Point(path),
+        })
+    });
+    data.responses
+        .iter()
+        .map(Measured::through_loop)
+        .chain(points)
+        .collect()
 }
 
 /// The same fit on a mesh four times as fine (at most the finest accepted),
@@ -57,7 +100,7 @@ fn finer_mesh_fit(
     model: &FemModel,
     modes: &ModalAnalysis,
     rig: &Rig,
-    responses: &[FrequencyResponse],
+    data: &Data,
 ) -> Result<Option<MeshCheck>> {
     let elements = (4 * model.beam.config.elements).min(fem::MAX_ELEMENTS);
     let beam = fem::BeamConfig {
@@ -79,8 +122,7 @@ fn finer_mesh_fit(
         ..modal::ModalConfig::default()
     };
     let fine_modes = modal::run(&fine, &keep)?;
-    let plant = piezo::collocated_loop(&fine, &fine_modes, rig.piezo, rig.cfg.patches_in_model)?;
-    let fit = damping::fit(&plant, rig.chain, responses, rig.cfg)?;
+    let fit = fit_on(&fine, &fine_modes, rig, data)?;
     Ok(Some(MeshCheck::of(&fit, elements)))
 }
 
@@ -91,8 +133,13 @@ pub struct FitSummary<'a> {
     pub alpha1_sigma: f64,
     pub alpha2_s: f64,
     pub alpha2_sigma: f64,
+    /// The loop gain (1, not fitted, when no loop FRF is: `gain_sigma` 0).
     pub gain: f64,
     pub gain_sigma: f64,
+    /// The hammer gain, when hammer FRFs are fitted: their level over the
+    /// model's point FRFs (sensor calibration and the model's mass).
+    pub hammer_gain: Option<f64>,
+    pub hammer_gain_sigma: Option<f64>,
     pub stiffness_scale: f64,
     pub stiffness_scale_sigma: f64,
     /// The upper residual, relative to the model's static compliance (0
@@ -122,6 +169,8 @@ impl DampingFit {
             alpha2_sigma: s.alpha2_s,
             gain: p.gain,
             gain_sigma: s.gain,
+            hammer_gain: p.point_gain,
+            hammer_gain_sigma: s.point_gain,
             stiffness_scale: p.stiffness_scale,
             stiffness_scale_sigma: s.stiffness_scale,
             upper_residual: residual,
@@ -159,6 +208,14 @@ impl DampingFit {
         let mut out = Vec::new();
         if !self.converged {
             out.push(self.unconverged_warning());
+        }
+        if self.params.point_gain.is_some() && self.sigma.gain == 0.0 {
+            out.push(
+                "no loop FRF is fitted (only hammer FRFs): the loop's gain is the model's \
+                 own coupling (1), not a measured one, and the designs downstream are in \
+                 the model's units; add an analyzer's open-loop FRF to damping.measurements"
+                    .to_owned(),
+            );
         }
         let hz = |m: Option<&crate::dynamics::Mode>| {
             m.map_or(0.0, |m| m.omega) * self.params.stiffness_scale.sqrt() / std::f64::consts::TAU

@@ -172,6 +172,22 @@ impl Measures {
     }
 
     /// The point motion this measures, for a point sensor.
+    /// What a point sensor reading this reads, and where (`at_m`, or the
+    /// tip of a beam `length_m` long): the path of a hammer FRF the damping
+    /// fit can model. None for the pair's sensor.
+    pub fn point_sensor(
+        self,
+        at_m: Option<f64>,
+        length_m: f64,
+    ) -> Option<(crate::dynamics::Motion, f64)> {
+        use crate::dynamics::Motion;
+        match self {
+            Measures::TipDisplacement => Some((Motion::Displacement, length_m)),
+            Measures::TipVelocity => Some((Motion::Velocity, length_m)),
+            m => Some((m.motion()?, at_m?)),
+        }
+    }
+
     pub fn motion(self) -> Option<crate::dynamics::Motion> {
         use crate::dynamics::Motion;
         match self {

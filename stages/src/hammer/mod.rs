@@ -124,6 +124,12 @@ pub struct PointFrfs {
     pub hits: Vec<HitScreening>,
 }
 
+/// The name of the FRF of `point`'s channel `channel`, which the damping
+/// fit's `damping.measurements` knows it by.
+pub fn frf_name(point: &str, channel: &str) -> String {
+    format!("{point}: {channel}")
+}
+
 /// Estimates the FRFs of `point` from its hits (one record each, every
 /// record with the same channels, length and sampling).
 pub fn estimate(
@@ -202,7 +208,7 @@ pub fn estimate(
                 quantity: Some(format!("{} / N", signal.unit)),
                 exponential_window_s: cfg.exponential_window_s,
                 ..FrequencyResponse::complex(
-                    &format!("{point}: {}", signal.name),
+                    &frf_name(point, &signal.name),
                     Role::OpenLoop,
                     None,
                     freq_hz.clone(),

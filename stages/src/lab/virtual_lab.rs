@@ -367,14 +367,8 @@ impl Plant {
 
     /// Each mode's shape at `x`.
     fn shape_at(&self, x: f64) -> Vec<f64> {
-        let row = self.model.dof_values(x);
-        (0..self.modes().len())
-            .map(|i| {
-                (0..row.len())
-                    .map(|q| row[q].value * self.shapes[(q, i)])
-                    .sum()
-            })
-            .collect()
+        let kept = self.shapes.as_ref().subcols(0, self.modes().len());
+        self.model.field_at(kept, x)
     }
 }
 

@@ -482,6 +482,12 @@ fn damping_fit(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
         g(f.params.gain), g(f.sigma.gain), g(f.params.stiffness_scale), g(f.sigma.stiffness_scale),
         f.rms_db, f.bins, f.rms_db_band, f.iterations, if f.converged { "" } else { " (not converged)" }
     ));
+    if let (Some(gh), Some(sigma)) = (f.params.point_gain, f.sigma.point_gain) {
+        b.text(format!(
+            "Hammer FRFs are fitted with the loop's coefficients: their gain over the model's point FRFs is {} ± {} (1 on a calibrated rig whose model has the right mass).",
+            g(gh), g(sigma),
+        ));
+    }
     if f.params.residual != 0.0 {
         let (r, sigma) = f.relative_residual();
         b.text(format!(

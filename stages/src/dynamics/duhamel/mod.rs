@@ -275,14 +275,8 @@ impl<'a> HammerModel<'a> {
     /// Each mode's deflection at `x`, m per unit modal coordinate: the
     /// modal force of a unit impact there.
     pub fn at(&self, x: f64) -> Vec<f64> {
-        let row = self.model.dof_values(x);
-        (0..self.modes.len())
-            .map(|i| {
-                (0..self.shapes.nrows())
-                    .map(|q| self.shapes[(q, i)] * row[q].value)
-                    .sum()
-            })
-            .collect()
+        let kept = self.shapes.as_ref().subcols(0, self.modes.len());
+        self.model.field_at(kept, x)
     }
 }
 
@@ -1366,6 +1360,7 @@ mod tests {
             alpha1_per_s: 1.5,
             alpha2_s: 2e-6,
             gain: 1.0,
+            point_gain: None,
             stiffness_scale: 1.04,
             mode_scales: vec![(1, 0.98)],
             residual: 0.0,
