@@ -20,6 +20,7 @@ use stages::control::hinf::summary::LoopExport;
 use stages::control::placement::{self, Placement};
 use stages::dynamics::duhamel::{self, ModalDamping, SimulationSummary};
 use stages::dynamics::{ModalLoop, RayleighDamping};
+use stages::fitting::correlation::{self, Correlation};
 use stages::fitting::damping::{self, DampingFit};
 use stages::fitting::identification::measured::IdentificationSummary;
 use stages::fitting::identification::{self as ident, IdentificationConfig};
@@ -36,6 +37,7 @@ const RESPONSE: Upstream<Vec<response::FrequencyResponse>> = Upstream::new("resp
 const FRF: Upstream<Vec<PointFrfs>> = Upstream::new("frf");
 const MODAL_ID: Upstream<Option<IdentificationSummary>> = Upstream::new("modal_id");
 const DAMPING: Upstream<DampingFit> = Upstream::new("damping");
+const CORRELATION: Upstream<Option<Correlation>> = Upstream::new("correlation");
 const DUHAMEL: Upstream<Vec<SimulationSummary>> = Upstream::new("duhamel");
 const MODEL: Upstream<(ModalLoop, f64)> = Upstream::new("model");
 const GAINS: Upstream<Gains> = Upstream::new("gains");
@@ -161,6 +163,31 @@ fn run_damping(ctx: &Context) -> Result<Produced> {
     let produced = produced.warnings(fit.warnings());
     let produced = produced.tables(&damping::fit_tables(&fit, names::fit))?;
     Ok(produced.figures(figures))
+}
+
+/// The identified modes against the model's: pairs, MAC and the fit's
+/// frequencies and ratios beside them.
+fn run_correlation(ctx: &Context) -> Result<Produced> {
+    let Some(id) = ctx.get(MODAL_ID)? else {
+        let none = serde_json::json!({ "points": [], "pairs": [] });
+        return Ok(ctx.produce(&None::<Correlation>).json("summary", &none));
+    };
+    let (model, modes, fit) = (ctx.get(FEM)?, ctx.get(MODAL)?, ctx.get(DAMPING)?);
+    let beam = correlation::Beam {
+        model: &model,
+        modes: &modes,
+        piezo: &ctx.param("piezo")?,
+        patches: ctx.param("damping.patches_in_model")?,
+    };
+    let c = ctx.check(correlation::correlate(&id, &beam, &fit.params))?;
+    let mut produced = ctx.produce(&Some(&c)).json("summary", &c);
+    produced = produced.warnings(c.warnings());
+    produced = produced.tables(&[c.pairs_table(), c.mac_table()])?;
+    if let Some(chart) = c.mac_chart() {
+        let figure = ctx.check(stages::output::figure::render_matrix(names::MAC, &chart))?;
+        produced = produced.figure(figure);
+    }
+    Ok(produced)
 }
 
 fn run_duhamel(ctx: &Context) -> Result<Produced> {
@@ -299,6 +326,7 @@ fn run_report(ctx: &Context) -> Result<Produced> {
         dynamic: ctx.get(DYNAMIC)?.as_ref(),
         hammer_frfs: &ctx.get(FRF)?,
         identified: ctx.get(MODAL_ID)?.as_ref(),
+        correlation: ctx.get(CORRELATION)?.as_ref(),
         provenance: ctx.provenance().to_vec(),
     }))?;
     let count = r.figures.len();
@@ -326,7 +354,7 @@ pub static STAGES: &[Stage] = &[
         .about("FRFs (H1, H2 or Hv) and coherence from impact-hammer records, every hit screened")
         .params(&["hammer_point", "frf", "duhamel.impact", "beam.length_m"])
         .raw_inputs(Config::hammer_point_files),
-    Stage::new(MODAL_ID.name, 1, run_modal_id)
+    Stage::new(MODAL_ID.name, 2, run_modal_id)
         .about("modes of the hammer FRFs without a beam model: pLSCF stabilisation diagram, LSFD")
         .upstream(&[FRF.name])
         .params(&["modal_id"]),
@@ -334,6 +362,10 @@ pub static STAGES: &[Stage] = &[
         .about("Rayleigh damping fitted to the measured open loop and hammer FRFs, Figure 7-1 (paper §7)")
         .upstream(&[FEM.name, MODAL.name, RESPONSE.name, FRF.name])
         .params(&["damping", "piezo", "sensor_chain"]),
+    Stage::new(CORRELATION.name, 1, run_correlation)
+        .about("identified modes against the model's: pairs by frequency and MAC over the points, with the fit's frequencies and ratios")
+        .upstream(&[MODAL_ID.name, FEM.name, MODAL.name, DAMPING.name])
+        .params(&["piezo", "damping.patches_in_model"]),
     Stage::new(DUHAMEL.name, 5, run_duhamel)
         .about("hammer tests simulated by exact Duhamel superposition, Figures 5-2 and 5-3 (paper §5-6)")
         .upstream(&[FEM.name, MODAL.name, HAMMER.name, DAMPING.name])
@@ -363,15 +395,16 @@ pub static STAGES: &[Stage] = &[
         .about("the model closed by the applied gain against every measured response, Figures 9-7 and 9-8 (paper §9)")
         .upstream(&[MODEL.name, RESPONSE.name])
         .params(&["sensor_chain", "gains.reductions"]),
-    Stage::new("report", 9, run_report)
+    Stage::new("report", 10, run_report)
         .about("the validation report: one self-contained HTML page and its Markdown twin")
         .upstream(&[
             FEM.name, MODAL.name, PLACEMENT.name, DUHAMEL.name, FRF.name, MODAL_ID.name,
-            DAMPING.name, GAINS.name, CLOSED_LOOP.name, DYNAMIC.name, VALIDATE.name,
+            CORRELATION.name, DAMPING.name, GAINS.name, CLOSED_LOOP.name, DYNAMIC.name,
+            VALIDATE.name,
         ])
         // Every figure the report shows, as the stages rendered it.
         .reads_files(&[
             MODAL.name, PLACEMENT.name, DUHAMEL.name, FRF.name, MODAL_ID.name,
-            DAMPING.name, CLOSED_LOOP.name, DYNAMIC.name, VALIDATE.name,
+            CORRELATION.name, DAMPING.name, CLOSED_LOOP.name, DYNAMIC.name, VALIDATE.name,
         ]),
 ];

@@ -8,6 +8,7 @@ use stages::beam::fem::ModelSummary;
 use stages::beam::modal::ModalSummary;
 use stages::control::hinf::design::GainRow;
 use stages::control::hinf::summary::{ComparisonSummary, LoopExport};
+use stages::fitting::correlation::{Correlation, ModePair};
 use stages::fitting::identification::measured::{IdentificationSummary, ModeRow};
 use stages::fitting::study::FitSummary;
 use stages::fitting::validate::ValidationSummary;
@@ -37,6 +38,8 @@ struct SummaryFile {
     modal_id: Option<ModalIdEntry>,
     #[serde(default)]
     damping: Option<FitSummary<'static>>,
+    #[serde(default)]
+    correlation: Option<CorrelationEntry>,
     #[serde(default)]
     model: Option<LoopExport>,
     /// One row per design.
@@ -69,6 +72,19 @@ enum ModalIdEntry {
     NoPoints {
         points: Vec<String>,
         modes: Vec<ModeRow>,
+    },
+}
+
+/// The `correlation` stage's summary, or no points and no pairs when the
+/// config has no `[[hammer_point]]`.
+#[derive(JsonSchema)]
+#[serde(untagged)]
+#[allow(dead_code)]
+enum CorrelationEntry {
+    Correlated(Box<Correlation>),
+    NoPoints {
+        points: Vec<String>,
+        pairs: Vec<ModePair>,
     },
 }
 

@@ -112,6 +112,7 @@ fn run_one_stage_runs_what_is_stale_upstream_and_force_and_downstream() {
             ("frf".into(), "computed".into()),
             ("modal_id".into(), "computed".into()),
             ("damping".into(), "computed".into()),
+            ("correlation".into(), "computed".into()),
             ("duhamel".into(), "computed".into()),
             ("model".into(), "computed".into()),
             ("gains".into(), "computed".into()),
@@ -330,7 +331,7 @@ fn bad_input_at_every_entry_point_is_named() {
     assert_eq!(r.status, 1);
     assert_eq!(
         r.stderr,
-        "error: unknown stage `modl`: expected `all` or one of fem, modal, hammer, response, frf, modal_id, damping, duhamel, model, gains, closed_loop, dynamic, placement, validate, report\n"
+        "error: unknown stage `modl`: expected `all` or one of fem, modal, hammer, response, frf, modal_id, damping, correlation, duhamel, model, gains, closed_loop, dynamic, placement, validate, report\n"
     );
     let r = p.run(&["--config", "configs/missing.toml", "run", "all"]);
     assert!(

@@ -118,7 +118,16 @@ fn the_shipped_studys_summary_conforms_to_the_schema_of_its_types() {
     let summary: Value = serde_json::from_str(&p.read("results/summary.json")).unwrap();
     assert_eq!(check(&summary, &schema), Vec::<String>::new());
     for stage in [
-        "fem", "modal", "damping", "model", "gains", "dynamic", "validate",
+        "fem",
+        "modal",
+        "frf",
+        "modal_id",
+        "damping",
+        "correlation",
+        "model",
+        "gains",
+        "dynamic",
+        "validate",
     ] {
         assert!(
             summary.get(stage).is_some(),

@@ -343,6 +343,40 @@ fn the_damping_fit_from_hammer_frfs_agrees_with_the_analyzers() {
 }
 
 #[test]
+fn the_identified_modes_pair_with_the_models_by_shape() {
+    // The roving test's four identified modes against the nominal model
+    // (20 elements, the truth's 240): each pairs with its own mode, the
+    // shapes' MAC over the four points above 0.999 (measured: 0.99984 and
+    // up), every other entry of the matrix below 0.7 (mode 5, above the
+    // band, is the nearest: 0.65), and the fit's frequency within 0.1 %.
+    let p = Project::new();
+    p.ok(&["run", "correlation"]);
+    let c: serde_json::Value =
+        serde_json::from_str(&p.read("results/correlation/summary.json")).unwrap();
+    let pairs = c["pairs"].as_array().unwrap();
+    assert_eq!(pairs.len(), 4, "{c}");
+    for (i, pair) in pairs.iter().enumerate() {
+        assert_eq!(pair["model_mode"], i + 1, "{pair}");
+        assert!(pair["mac"].as_f64().unwrap() > 0.999, "{pair}");
+        let (found, fitted) = (
+            pair["frequency_hz"].as_f64().unwrap(),
+            pair["fitted_hz"].as_f64().unwrap(),
+        );
+        stages::assert_close!(fitted, found, rel = 1e-3, "{pair}");
+    }
+    let mac = c["mac"].as_array().unwrap();
+    for (i, row) in mac.iter().enumerate() {
+        for (j, v) in row.as_array().unwrap().iter().enumerate() {
+            if i != j {
+                assert!(v.as_f64().unwrap() < 0.7, "MAC[{i}][{j}] = {v}");
+            }
+        }
+    }
+    assert!(p.path("results/correlation/mac.svg").exists());
+    assert!(p.path("results/correlation/mode_pairs.csv").exists());
+}
+
+#[test]
 fn the_roving_tests_frfs_and_modes_match_the_truth() {
     let p = Project::new();
     let out = p.run(&["run", "modal_id"]);

@@ -10,6 +10,7 @@ use crate::error::{Error, Result};
 use plotters::coord::Shift;
 use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::sync::OnceLock;
 
 static DEJAVU_SANS: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
@@ -295,6 +296,104 @@ where
     }
     // Once, for the whole figure: the SVG backend closes the document here.
     root.present().map_err(draw_error)
+}
+
+/// A matrix of values in [0, 1] as shaded cells with their values (a MAC
+/// matrix): a row per `rows` label, bottom up, a column per `columns` label.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MatrixChart {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    pub columns: Vec<String>,
+    pub rows: Vec<String>,
+    /// `values[row][column]`.
+    pub values: Vec<Vec<f64>>,
+}
+
+fn draw_matrix<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    m: &MatrixChart,
+) -> std::result::Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    use plotters::coord::ranged1d::SegmentValue::{CenterOf, Exact};
+    root.fill(&WHITE)?;
+    let (nc, nr) = (m.columns.len() as i32, m.rows.len() as i32);
+    let mut c = ChartBuilder::on(root)
+        .caption(&m.title, (FAMILY, 24))
+        .margin(16)
+        .x_label_area_size(48)
+        .y_label_area_size(72)
+        // A segmented `a..b` has a segment for each of a..=b.
+        .build_cartesian_2d((0..nc - 1).into_segmented(), (0..nr - 1).into_segmented())?;
+    let label = |names: &[String], v: &plotters::coord::ranged1d::SegmentValue<i32>| match v {
+        CenterOf(i) => names.get(*i as usize).cloned().unwrap_or_default(),
+        _ => String::new(),
+    };
+    c.configure_mesh()
+        .disable_mesh()
+        .x_desc(&m.x_label)
+        .y_desc(&m.y_label)
+        .label_style((FAMILY, 15))
+        .axis_desc_style((FAMILY, 16))
+        .x_label_formatter(&|v| label(&m.columns, v))
+        .y_label_formatter(&|v| label(&m.rows, v))
+        .draw()?;
+    let cells = (0..nr).flat_map(|r| (0..nc).map(move |col| (r, col)));
+    let value = |r: i32, col: i32| m.values[r as usize][col as usize].clamp(0.0, 1.0);
+    // White at 0 to the palette's first colour at 1.
+    let shade = |v: f64| {
+        let RGBColor(r, g, b) = PALETTE[0];
+        let mix = |t: u8| (255.0 + v * (f64::from(t) - 255.0)).round() as u8;
+        RGBColor(mix(r), mix(g), mix(b))
+    };
+    c.draw_series(cells.clone().map(|(r, col)| {
+        let corners = [(Exact(col), Exact(r)), (Exact(col + 1), Exact(r + 1))];
+        Rectangle::new(corners, shade(value(r, col)).filled())
+    }))?;
+    c.draw_series(cells.map(|(r, col)| {
+        let v = value(r, col);
+        let ink: &'static RGBColor = if v > 0.6 { &WHITE } else { &BLACK };
+        let style = TextStyle::from((FAMILY, 15).into_font())
+            .color(ink)
+            .pos(Pos::new(HPos::Center, VPos::Center));
+        Text::new(format!("{v:.2}"), (CenterOf(col), CenterOf(r)), style)
+    }))?;
+    Ok(())
+}
+
+/// Renders a matrix chart to SVG and PNG.
+pub fn render_matrix(name: &str, chart: &MatrixChart) -> Result<Figure> {
+    register_font()?;
+    let well_formed = !chart.columns.is_empty()
+        && chart.values.len() == chart.rows.len()
+        && chart
+            .values
+            .iter()
+            .all(|r| r.len() == chart.columns.len() && r.iter().all(|v| v.is_finite()));
+    if chart.rows.is_empty() || !well_formed {
+        return Err(Error::numerical(
+            format!("figure {name}"),
+            "a matrix without cells, or one whose values do not match its labels",
+        ));
+    }
+    let mut svg = String::new();
+    let svg_root = SVGBackend::with_string(&mut svg, SIZE).into_drawing_area();
+    draw_matrix(&svg_root, chart).map_err(draw_error)?;
+    svg_root.present().map_err(draw_error)?;
+    drop(svg_root);
+    let (w, h) = SIZE;
+    let mut rgb = vec![0u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, SIZE).into_drawing_area();
+        draw_matrix(&root, chart).map_err(draw_error)?;
+        root.present().map_err(draw_error)?;
+    }
+    let png = encode_png(&rgb, w, h)?;
+    Ok(Figure {
+        name: name.to_owned(),
+        svg,
+        png,
+    })
 }
 
 /// Renders `chart` to SVG and PNG.

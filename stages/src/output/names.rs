@@ -54,6 +54,9 @@ pub fn fit(file: &str) -> String {
     format!("fit_{}", output_stem(file))
 }
 
+/// `correlation`: the MAC matrix of the identified modes against the model's.
+pub const MAC: &str = "mac";
+
 /// `validate`: one measurement against the prediction (Figures 9-7, 9-8).
 pub fn validation(file: &str) -> String {
     format!("validation_{}", output_stem(file))

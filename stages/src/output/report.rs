@@ -54,6 +54,8 @@ pub struct ReportInput<'a> {
     pub hammer_frfs: &'a [crate::hammer::PointFrfs],
     /// Their identified modes, when there are points.
     pub identified: Option<&'a crate::fitting::identification::measured::IdentificationSummary>,
+    /// The identified modes against the model's, when both ran.
+    pub correlation: Option<&'a crate::fitting::correlation::Correlation>,
     pub provenance: Vec<Provenance>,
 }
 
@@ -412,52 +414,7 @@ fn hammer_frfs(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
             "pLSCF over orders 1–{} on {}–{} Hz, with the exponential window's {} 1/s taken out of every damping ratio; no beam model is used.",
             id.max_order, g(id.band_hz[0]), g(id.band_hz[1]), g(id.window_decay_per_s)
         ));
-        // Beside each mode, the nearest of the damping fit's modes (the
-        // model's frequencies moved by the fitted stiffness factors, damped
-        // by the fitted Rayleigh coefficients) and the same mode of the
-        // Galerkin model as it stands.
-        let model_hz = r.fit.plant.frequencies();
-        let fitted = r.fit.params.fitted_modes(&model_hz);
-        let two_pi = 2.0 * std::f64::consts::PI;
-        b.table(
-            &[
-                "mode",
-                "identified (Hz)",
-                "identified ζ",
-                "fit's mode",
-                "fit (Hz)",
-                "fit's Rayleigh ζ",
-                "model (Hz)",
-            ],
-            id.modes
-                .iter()
-                .map(|m| {
-                    let nearest = fitted.iter().enumerate().min_by(|a, b| {
-                        let d =
-                            |x: &crate::dynamics::Mode| (x.omega / two_pi - m.frequency_hz).abs();
-                        d(a.1).total_cmp(&d(b.1))
-                    });
-                    let near = nearest
-                        .filter(|(_, f)| (f.omega / two_pi / m.frequency_hz - 1.0).abs() < 0.25);
-                    let mut row = vec![m.mode.to_string(), g(m.frequency_hz), g(m.damping_ratio)];
-                    match near {
-                        Some((i, f)) => row.extend([
-                            (i + 1).to_string(),
-                            g(f.omega / two_pi),
-                            g(f.zeta),
-                            g(model_hz[i] / two_pi),
-                        ]),
-                        None => row.extend([
-                            "none within 25 %".into(),
-                            "—".into(),
-                            "—".into(),
-                            "—".into(),
-                        ]),
-                    }
-                    row
-                })
-                .collect(),
-        );
+        identified_beside_model(b, id, r.correlation)?;
         b.figure(
             "modal_id",
             names::STABILISATION,
@@ -467,6 +424,72 @@ fn hammer_frfs(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
             "modal_id",
             names::SYNTHESIS,
             "Synthesised (LSFD) over measured FRFs",
+        )?;
+    }
+    Ok(())
+}
+
+/// Each identified mode beside the model mode it pairs with (stage
+/// `correlation`): their shapes' MAC, the Galerkin model's frequency and
+/// the damping fit's; or why there is no model to compare with.
+fn identified_beside_model(
+    b: &mut Builder<'_>,
+    id: &crate::fitting::identification::measured::IdentificationSummary,
+    correlation: Option<&crate::fitting::correlation::Correlation>,
+) -> Result<()> {
+    let Some(c) = correlation else {
+        b.table(
+            &["mode", "identified (Hz)", "identified ζ"],
+            id.modes
+                .iter()
+                .map(|m| {
+                    vec![
+                        m.mode.to_string(),
+                        g(m.found.frequency_hz),
+                        g(m.found.damping_ratio),
+                    ]
+                })
+                .collect(),
+        );
+        return Ok(());
+    };
+    let opt = |v: Option<f64>| v.map_or("—".to_owned(), g);
+    b.table(
+        &[
+            "mode",
+            "identified (Hz)",
+            "identified ζ",
+            "model mode",
+            "MAC",
+            "model (Hz)",
+            "fit (Hz)",
+            "fit's Rayleigh ζ",
+        ],
+        c.pairs
+            .iter()
+            .map(|p| {
+                vec![
+                    p.identified.to_string(),
+                    g(p.frequency_hz),
+                    g(p.damping_ratio),
+                    p.model_mode
+                        .map_or("none within 25 %".to_owned(), |m| m.to_string()),
+                    opt(p.mac),
+                    opt(p.model_hz),
+                    opt(p.fitted_hz),
+                    opt(p.fitted_zeta),
+                ]
+            })
+            .collect(),
+    );
+    if !c.mac.is_empty() {
+        b.figure(
+            "correlation",
+            names::MAC,
+            &format!(
+                "MAC of the identified shapes against the model's over the {} points",
+                c.points.len()
+            ),
         )?;
     }
     Ok(())

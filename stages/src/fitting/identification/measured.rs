@@ -9,7 +9,7 @@
 //! a row per point and a column per response channel; with several
 //! channels the estimate is polyreference.
 
-use super::{FrfMatrix, Identification, IdentificationConfig, Stability, identify};
+use super::{FrfMatrix, Identification, IdentificationConfig, IdentifiedMode, Stability, identify};
 use crate::error::{Error, Result};
 use crate::formats::response::ResponseValues;
 use crate::hammer::PointFrfs;
@@ -104,14 +104,17 @@ pub fn identify_points(
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct ModeRow {
     pub mode: usize,
-    pub frequency_hz: f64,
-    pub damping_ratio: f64,
+    /// Its frequency, damping ratio and modal constants over the points.
+    #[serde(flatten)]
+    pub found: IdentifiedMode,
 }
 
 /// What the stage reports.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct IdentificationSummary {
     pub points: Vec<String>,
+    /// Where each point was struck, m from the root.
+    pub impact_m: Vec<f64>,
     pub channels: usize,
     pub band_hz: [f64; 2],
     pub max_order: usize,
@@ -128,6 +131,7 @@ impl Identification {
     ) -> IdentificationSummary {
         IdentificationSummary {
             points: points.iter().map(|p| p.point.clone()).collect(),
+            impact_m: points.iter().map(|p| p.impact_m).collect(),
             channels: self.fit.inputs,
             band_hz: self.band_hz,
             max_order: cfg.max_order,
@@ -138,8 +142,7 @@ impl Identification {
                 .enumerate()
                 .map(|(i, m)| ModeRow {
                     mode: i + 1,
-                    frequency_hz: m.frequency_hz,
-                    damping_ratio: m.damping_ratio,
+                    found: m.clone(),
                 })
                 .collect(),
         }

@@ -98,7 +98,7 @@ impl IdentificationConfig {
 }
 
 /// One identified mode.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct IdentifiedMode {
     pub frequency_hz: f64,
     /// Without the exponential window's share.
