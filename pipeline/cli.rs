@@ -299,6 +299,40 @@ fn synth(cli: &Cli, truth: &std::path::Path, how: SynthOptions, out: &mut dyn Wr
     })
 }
 
+/// A run that failed: what finished before it stopped (their lines, in
+/// stage order, unless a terminal showed them live) and which stages did
+/// not run, so that a user sees which results stand (a model-free
+/// identification, say) and which need the failed stage; then `e`.
+fn stopped(
+    engine: &Engine,
+    opts: &RunOptions,
+    mut finished: Vec<(Option<usize>, &'static str, String)>,
+    e: Error,
+    out: &mut dyn Write,
+) -> Error {
+    finished.sort_by_key(|(order, _, _)| *order);
+    let shown = crate::progress::live() && std::io::IsTerminal::is_terminal(&std::io::stdout());
+    let mut lines: Vec<String> = if shown {
+        Vec::new()
+    } else {
+        finished.iter().map(|(_, _, line)| line.clone()).collect()
+    };
+    let not_run: Vec<&str> = engine
+        .selected(opts)
+        .unwrap_or_default()
+        .into_iter()
+        .filter(|s| !finished.iter().any(|(_, done, _)| done == s))
+        .collect();
+    lines.push(format!(
+        "not run: {} (see the error below)",
+        not_run.join(", ")
+    ));
+    // The error matters more than its context: a failed write here is
+    // left to the error's own report.
+    let _ = lines.iter().try_for_each(|l| writeln!(out, "{l}"));
+    e
+}
+
 /// `pipeline run`: the stages under the results lock, live progress and
 /// warnings on stderr, the summary on `out`; with `strict`, warnings fail.
 fn run_stages(engine: &Engine, opts: &RunOptions, strict: bool, out: &mut dyn Write) -> Result<()> {
@@ -316,8 +350,12 @@ fn run_stages(engine: &Engine, opts: &RunOptions, strict: bool, out: &mut dyn Wr
     // printed whether or not the run then fails.
     let live = crate::progress::live();
     let held = std::sync::Mutex::new(Vec::new());
+    let finished = std::sync::Mutex::new(Vec::new());
     let observe = |r: &StageReport| {
         crate::progress::announce(&describe(r));
+        let order = STAGES.iter().position(|s| s.name == r.stage);
+        let mut done = finished.lock().unwrap_or_else(|e| e.into_inner());
+        done.push((order, r.stage, describe(r)));
         let lines = r
             .warnings
             .iter()
@@ -336,7 +374,11 @@ fn run_stages(engine: &Engine, opts: &RunOptions, strict: bool, out: &mut dyn Wr
     held.sort_by_key(|(order, _)| *order);
     held.iter()
         .for_each(|(_, line)| crate::progress::warn(line));
-    let reports = reports?;
+    let finished = finished.into_inner().unwrap_or_else(|e| e.into_inner());
+    let reports = match reports {
+        Ok(reports) => reports,
+        Err(e) => return Err(stopped(engine, opts, finished, e, out)),
+    };
     // At a terminal the stage lines have just been shown live.
     let shown = crate::progress::live() && std::io::IsTerminal::is_terminal(&std::io::stdout());
     if !shown {

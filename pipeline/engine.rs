@@ -262,6 +262,13 @@ impl<'a> Engine<'a> {
         self.order.iter().map(|&i| &self.stages[i])
     }
 
+    /// The names of the stages a run of `opts` covers, in stage order.
+    pub fn selected(&self, opts: &RunOptions) -> Result<Vec<&'static str>> {
+        let (selected, _) = self.selection(opts)?;
+        let names = self.order.iter().filter(|i| selected.contains(i));
+        Ok(names.map(|&i| self.stages[i].name).collect())
+    }
+
     fn find(&self, name: &str) -> Result<usize> {
         self.stages
             .iter()

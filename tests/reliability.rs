@@ -494,3 +494,32 @@ fn a_power_spectrum_is_read_as_a_power() {
         "freq_hz,power,mag_db\n10.0,100.0,20.0\n20.0,0.01,-20.0\n"
     );
 }
+
+#[test]
+fn a_failed_stage_leaves_the_results_that_stand_and_names_what_did_not_run() {
+    // A damping band with no resonance: the model-free stages (the hammer
+    // FRFs and their identification) finish and say so; every stage that
+    // needs the fit is named as not run, above the error.
+    let p = Project::new();
+    p.edit_config("[damping]", "[damping]\nband_hz = [25.0, 60.0]");
+    let r = fails(&p, &["run", "all"]);
+    for stage in ["fem", "modal", "frf", "modal_id"] {
+        assert!(
+            r.stdout
+                .lines()
+                .any(|l| l.starts_with(stage) && l.contains("computed")),
+            "{stage}: {}",
+            r.stdout
+        );
+    }
+    assert!(
+        r.stdout.contains(
+            "not run: damping, correlation, duhamel, model, gains, closed_loop, dynamic, \
+             placement, validate, report (see the error below)"
+        ),
+        "{}",
+        r.stdout
+    );
+    assert!(r.stderr.contains("error: stage `damping`"), "{}", r.stderr);
+    assert!(p.path("results/modal_id/summary.json").exists());
+}

@@ -1728,27 +1728,43 @@ mod tests {
                 mode_factors: p.mode_scales.len(),
                 residual_scale: residual.then(|| static_compliance(&model, &p)),
             };
-            let x = p.to_log(f);
             let weights = loop_weights(&model);
-            for hz in [13.0, 80.0, 420.0, 2400.0] {
-                let path = (Kind::Loop, weights.as_slice());
-                let (_, d) = response_and_gradient(&model, &chain(), &p, path, hz, 0.3, f);
-                assert_eq!(d.len(), x.len());
-                for i in 0..x.len() {
-                    let step = 1e-6;
-                    let (mut a, mut b) = (x.clone(), x.clone());
-                    a[i] += step;
-                    b[i] -= step;
-                    let fd = (response(&model, &chain(), &Params::from_log(&a, f, &p), hz, 0.3)
-                        - response(&model, &chain(), &Params::from_log(&b, f, &p), hz, 0.3))
-                        / (2.0 * step);
-                    // Central differences are good to O(step²) ≈ 1e-12 relative.
-                    assert!(
-                        (fd - d[i]).norm() <= 1e-6 * d[i].norm().max(1e-12),
-                        "{f:?} {hz} Hz, parameter {i}: {fd} vs {}",
-                        d[i]
-                    );
-                }
+            let path = (Kind::Loop, weights.as_slice());
+            assert_gradient(&model, &p, path, f, &[13.0, 80.0, 420.0, 2400.0]);
+        }
+    }
+
+    /// The analytic gradient of a trace's response against central
+    /// differences at each of `freqs`: to their truncation, O(step²)
+    /// relative to the derivative, plus the rounding of two values of size
+    /// |h| over 2·step (α2 moves a 13 Hz resonance by 1e-5 of it).
+    fn assert_gradient(
+        plant: &ModalLoop,
+        p: &Params,
+        path: (Kind, &[f64]),
+        layout: Layout,
+        freqs: &[f64],
+    ) {
+        let x = p.to_log(layout);
+        let h_at = |x: &[f64], hz: f64| {
+            let q = Params::from_log(x, layout, p);
+            response_and_gradient(plant, &chain(), &q, path, hz, 0.3, layout).0
+        };
+        for &hz in freqs {
+            let (h, d) = response_and_gradient(plant, &chain(), p, path, hz, 0.3, layout);
+            assert_eq!(d.len(), x.len());
+            for i in 0..x.len() {
+                let step = 1e-6;
+                let (mut a, mut b) = (x.clone(), x.clone());
+                a[i] += step;
+                b[i] -= step;
+                let fd = (h_at(&a, hz) - h_at(&b, hz)) / (2.0 * step);
+                let rounding = 8.0 * f64::EPSILON * h.norm() / step;
+                assert!(
+                    (fd - d[i]).norm() <= 1e-6 * d[i].norm() + rounding,
+                    "{layout:?} {hz} Hz, parameter {i}: {fd} vs {}",
+                    d[i]
+                );
             }
         }
     }
@@ -1868,33 +1884,23 @@ mod tests {
     #[test]
     fn traces_that_cannot_be_fitted_are_refused_with_a_reason() {
         let model = loop_model();
+        let refused = |t: &FrequencyResponse, cfg: &DampingConfig| {
+            let only = [Measured::through_loop(t)];
+            fit(&model, &chain(), &only, cfg).unwrap_err().to_string()
+        };
         let mut flat = measured(&model, &truth(), 0.0, 1);
         flat.values = ResponseValues::Complex {
             re: vec![1.0; 801],
             im: vec![0.0; 801],
         };
-        let e = fit(
-            &model,
-            &chain(),
-            &[Measured::through_loop(&flat)],
-            &DampingConfig::default(),
-        )
-        .unwrap_err()
-        .to_string();
+        let e = refused(&flat, &DampingConfig::default());
         assert!(e.contains("open.dat") && e.contains("no resonance"), "{e}");
         // A band between resonances.
         let cfg = DampingConfig {
             band_hz: Some([25.0, 60.0]),
             ..DampingConfig::default()
         };
-        let e = fit(
-            &model,
-            &chain(),
-            &[Measured::through_loop(&measured(&model, &truth(), 0.0, 1))],
-            &cfg,
-        )
-        .unwrap_err()
-        .to_string();
+        let e = refused(&measured(&model, &truth(), 0.0, 1), &cfg);
         assert!(e.contains("no resonance"), "{e}");
         // Shorter than the parameters.
         let mut short = measured(&model, &truth(), 0.0, 1);
@@ -1903,14 +1909,7 @@ mod tests {
             re: vec![1.0, 2.0, 9.0, 2.0, 1.0],
             im: vec![0.0; 5],
         };
-        let e = fit(
-            &model,
-            &chain(),
-            &[Measured::through_loop(&short)],
-            &DampingConfig::default(),
-        )
-        .unwrap_err()
-        .to_string();
+        let e = refused(&short, &DampingConfig::default());
         assert!(e.contains("5 points") && e.contains("at least 8"), "{e}");
         let e = fit(&model, &chain(), &[], &DampingConfig::default())
             .unwrap_err()
@@ -2091,32 +2090,12 @@ mod tests {
             mode_factors: 2,
             residual_scale: None,
         };
-        let x = p.to_log(layout);
-        let kind = Kind::Point(2);
-        let h_at = |x: &[f64], hz: f64| {
-            let q = Params::from_log(x, layout, &p);
-            response_and_gradient(&plant, &chain(), &q, (kind, &weights), hz, 0.3, layout).0
-        };
-        for hz in [13.0, 80.0, 420.0] {
-            let (h, d) =
-                response_and_gradient(&plant, &chain(), &p, (kind, &weights), hz, 0.3, layout);
-            assert_eq!(d.len(), x.len());
-            for i in 0..x.len() {
-                let step = 1e-6;
-                let (mut a, mut b) = (x.clone(), x.clone());
-                a[i] += step;
-                b[i] -= step;
-                let fd = (h_at(&a, hz) - h_at(&b, hz)) / (2.0 * step);
-                // Truncation O(step²) relative to the derivative, and the
-                // rounding of two values of size |h| over 2·step: α2 moves
-                // a 13 Hz resonance by 1e-5 of it.
-                let rounding = 8.0 * f64::EPSILON * h.norm() / step;
-                assert!(
-                    (fd - d[i]).norm() <= 1e-6 * d[i].norm() + rounding,
-                    "{hz} Hz, parameter {i}: {fd} vs {}",
-                    d[i]
-                );
-            }
-        }
+        assert_gradient(
+            &plant,
+            &p,
+            (Kind::Point(2), &weights),
+            layout,
+            &[13.0, 80.0, 420.0],
+        );
     }
 }
