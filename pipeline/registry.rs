@@ -350,11 +350,11 @@ pub static STAGES: &[Stage] = &[
         .about("analyzer frequency responses: HP SDF, HP ASCII, UFF 58/58b, CSV (paper §7, §9)")
         .params(&["response"])
         .raw_inputs(Config::response_files),
-    Stage::new(FRF.name, 2, run_frf)
+    Stage::new(FRF.name, 3, run_frf)
         .about("FRFs (H1, H2 or Hv) and coherence from impact-hammer records, every hit screened")
         .params(&["hammer_point", "frf", "duhamel.impact", "beam.length_m"])
         .raw_inputs(Config::hammer_point_files),
-    Stage::new(MODAL_ID.name, 2, run_modal_id)
+    Stage::new(MODAL_ID.name, 3, run_modal_id)
         .about("modes of the hammer FRFs without a beam model: pLSCF stabilisation diagram, LSFD")
         .upstream(&[FRF.name])
         .params(&["modal_id"]),

@@ -120,6 +120,12 @@ pub struct HammerFrf {
 pub struct PointFrfs {
     pub point: String,
     pub impact_m: f64,
+    /// The hammer's usable band at this point, Hz: up to the first line
+    /// where the averaged force spectrum has fallen 20 dB below its peak
+    /// (the last line if it never does). Above it the FRFs are the noise's
+    /// more than the beam's.
+    #[serde(default)]
+    pub force_band_hz: f64,
     pub frfs: Vec<HammerFrf>,
     pub hits: Vec<HitScreening>,
 }
@@ -199,6 +205,7 @@ pub fn estimate(
     for g in &mut spectra {
         g.truncate(kept);
     }
+    let force_band_hz = force_band(&freq_hz, &spectra[0].gff);
     let frfs = first
         .responses
         .iter()
@@ -227,9 +234,21 @@ pub fn estimate(
     Ok(PointFrfs {
         point: point.to_owned(),
         impact_m: first.impact_m,
+        force_band_hz,
         frfs,
         hits: screenings,
     })
+}
+
+/// How far the force excites: up to the first line (after DC) where the
+/// force's auto-spectrum `gff` is 20 dB below its peak, or the last line.
+/// Impact-testing practice: a tip is chosen so that its spectrum falls no
+/// more than 10–20 dB over the band of interest.
+pub fn force_band(freq_hz: &[f64], gff: &[f64]) -> f64 {
+    let peak = gff.iter().copied().fold(0.0, f64::max);
+    let end = (1..gff.len()).find(|&k| gff[k] < 0.01 * peak);
+    let last = freq_hz.len().saturating_sub(1);
+    end.map_or(freq_hz.get(last).copied().unwrap_or(0.0), |k| freq_hz[k])
 }
 
 /// The first hit, once every hit is known to share its channels, length
@@ -396,6 +415,21 @@ mod tests {
                 values: x.iter().map(|x| x + noise.1 * gauss()).collect(),
             }],
         }
+    }
+
+    #[test]
+    fn the_force_band_ends_20_db_below_the_peak() {
+        // gff = 1/(1 + (f/100)⁴) on 1 Hz lines falls below 1 % of its peak
+        // past f = 100·99^¼ = 315.4 Hz: the band ends at the 316 Hz line.
+        let f: Vec<f64> = (0..2000).map(f64::from).collect();
+        let gff: Vec<f64> = f
+            .iter()
+            .map(|x| 1.0 / (1.0 + (x / 100.0).powi(4)))
+            .collect();
+        assert_eq!(force_band(&f, &gff), 316.0);
+        // A spectrum that never falls that far: every line.
+        assert_eq!(force_band(&f, &vec![2.0; f.len()]), 1999.0);
+        assert_eq!(force_band(&[], &[]), 0.0);
     }
 
     fn windowed_cfg() -> FrfConfig {

@@ -170,6 +170,8 @@ pub struct PointSummary {
     pub accepted: usize,
     pub lines: usize,
     pub last_hz: f64,
+    /// The hammer's usable band, Hz ([`PointFrfs::force_band_hz`]).
+    pub force_band_hz: f64,
     pub exponential_window_s: Option<f64>,
     /// Per response: the lowest coherence in the band, and its median.
     pub coherence: Vec<(String, f64, f64)>,
@@ -202,6 +204,7 @@ impl PointFrfs {
             last_hz: first
                 .and_then(|f| f.response.freq_hz.last().copied())
                 .unwrap_or(0.0),
+            force_band_hz: self.force_band_hz,
             exponential_window_s: first.and_then(|f| f.response.exponential_window_s),
             coherence,
             screening: self.hits.clone(),

@@ -91,13 +91,24 @@ pub fn frf_matrix(points: &[PointFrfs]) -> Result<(FrfMatrix, i32, Option<f64>)>
     Ok((m, power, window))
 }
 
-/// Identifies the modes of every point's FRFs together.
+/// Identifies the modes of every point's FRFs together: over
+/// `modal_id.band_hz`, or by default up to the narrowest of the points'
+/// force bands ([`PointFrfs::force_band_hz`]), where the hammer still
+/// excites the beam.
 pub fn identify_points(
     points: &[PointFrfs],
     cfg: &IdentificationConfig,
 ) -> Result<(Identification, FrfMatrix)> {
     let (m, power, window) = frf_matrix(points)?;
-    Ok((identify(&m, power, window, cfg)?, m))
+    let top = points
+        .iter()
+        .map(|p| p.force_band_hz)
+        .fold(f64::INFINITY, f64::min);
+    let cfg = IdentificationConfig {
+        band_hz: cfg.band_hz.or(Some([0.0, top])),
+        ..cfg.clone()
+    };
+    Ok((identify(&m, power, window, &cfg)?, m))
 }
 
 /// One identified mode as the summary and table give it.
