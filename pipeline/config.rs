@@ -11,7 +11,7 @@ use crate::error::{Error, Result};
 use crate::stage::RawInput;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
-use stages::beam::fem::BeamConfig;
+use stages::beam::fem::BeamSection;
 use stages::beam::modal::ModalConfig;
 use stages::beam::piezo::PiezoConfig;
 use stages::control::hinf::closed_loop::ClosedLoopConfig;
@@ -32,8 +32,9 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Config {
-    /// The beam: geometry, material, mesh and supports (stage `fem`).
-    pub beam: BeamConfig,
+    /// The beam: geometry, material, mesh and supports (stage `fem`); the
+    /// length alone for a hammer test's FRFs and identification.
+    pub beam: BeamSection,
     /// Modal analysis (stage `modal`).
     #[serde(default)]
     pub modal: ModalConfig,
@@ -112,12 +113,12 @@ impl Config {
     /// name would overwrite each other's results).
     pub fn validate(&self) -> std::result::Result<(), String> {
         let sections = || -> stages::Result<()> {
-            let beam = self.beam.validate()?;
+            let length_m = self.beam.validate()?;
             self.modal.validate()?;
-            self.piezo.validate(beam.config.length_m)?;
+            self.piezo.validate(length_m)?;
             self.sensor_chain.validate("sensor_chain")?;
-            stages::formats::hammer::validate(&self.hammer, beam.config.length_m)?;
-            stages::formats::hammer::validate_points(&self.hammer_point, beam.config.length_m)?;
+            stages::formats::hammer::validate(&self.hammer, length_m)?;
+            stages::formats::hammer::validate_points(&self.hammer_point, length_m)?;
             self.frf.validate()?;
             self.modal_id.validate()?;
             for (i, r) in self.response.iter().enumerate() {

@@ -530,7 +530,11 @@ impl<'a> Engine<'a> {
         std::thread::scope(|scope| {
             let mut running = 0usize;
             loop {
-                if failures.is_empty() {
+                // After a failure the stages that do not need the failed
+                // one still run (the hammer FRFs and their identification
+                // when the model cannot be built); those that do stay
+                // pending, as their upstream never arrives.
+                {
                     let (ready, rest): (Vec<usize>, Vec<usize>) = pending.iter().partition(|&&i| {
                         self.stages[i]
                             .upstream

@@ -47,7 +47,8 @@ const PLACEMENT: Upstream<Placement> = Upstream::new("placement");
 const VALIDATE: Upstream<Validations> = Upstream::new("validate");
 
 fn run_fem(ctx: &Context) -> Result<Produced> {
-    let model = ctx.check(fem::run(&ctx.param("beam")?))?;
+    let section: fem::BeamSection = ctx.param("beam")?;
+    let model = ctx.check(section.model().and_then(|beam| fem::run(&beam)))?;
     Ok(ctx.produce(&model).json("summary", &model.summary()))
 }
 

@@ -29,14 +29,16 @@ pub fn load_truth(path: &Path) -> Result<Truth> {
 
 /// Generates the lab from `truth` and the design model of `config`.
 pub fn generate(truth: &Truth, config: &LoadedConfig) -> Result<VirtualLab> {
-    let nominal = Nominal {
-        beam: config.config.beam.clone(),
-        piezo: config.config.piezo.clone(),
-    };
-    virtual_lab::generate(truth, &nominal).map_err(|source| Error::Stage {
+    let stage = |source| Error::Stage {
         stage: "synth",
         source,
-    })
+    };
+    let nominal = Nominal {
+        // The lab's closed loop is designed on the config's model.
+        beam: config.config.beam.model().map_err(stage)?,
+        piezo: config.config.piezo.clone(),
+    };
+    virtual_lab::generate(truth, &nominal).map_err(stage)
 }
 
 /// What a synth run did to each file.

@@ -523,3 +523,48 @@ fn a_failed_stage_leaves_the_results_that_stand_and_names_what_did_not_run() {
     assert!(r.stderr.contains("error: stage `damping`"), "{}", r.stderr);
     assert!(p.path("results/modal_id/summary.json").exists());
 }
+
+#[test]
+fn a_beam_known_only_by_its_length_still_gets_its_hammer_frfs_and_modes() {
+    // A lab's first impact test: a rough length and the records. The FRFs
+    // and the model-free identification run; the model names the key it
+    // lacks, and every stage that needs it is listed as not run.
+    let p = Project::new();
+    let text = p.read("configs/default.toml");
+    let points: String = text
+        .split("\n[[")
+        .filter(|t| t.starts_with("hammer_point]]"))
+        .map(|t| format!("\n[[{}\n", t.split("\n\n").next().unwrap()))
+        .collect();
+    let config = format!(
+        "[beam]\nlength_m = 0.35\n\n[frf]\nexponential_window_s = 0.25\nmax_hz = 600.0\n{points}"
+    );
+    p.write("configs/default.toml", &config);
+    let r = fails(&p, &["run", "all"]);
+    for stage in ["frf", "modal_id"] {
+        assert!(
+            r.stdout
+                .lines()
+                .any(|l| l.starts_with(stage) && l.contains("computed")),
+            "{stage}: {}\n{config}",
+            r.stdout
+        );
+    }
+    assert!(
+        r.stdout
+            .contains("not run: fem, modal, damping, correlation,"),
+        "{}",
+        r.stdout
+    );
+    assert!(
+        r.stderr.contains(
+            "error: stage `fem`: `beam.width_m` = not set: expected the beam's width, m: the \
+             beam model (stage fem and every stage that needs it) cannot run without it"
+        ),
+        "{}",
+        r.stderr
+    );
+    let found: serde_json::Value =
+        serde_json::from_str(&p.read("results/modal_id/summary.json")).unwrap();
+    assert_eq!(found["modes"].as_array().unwrap().len(), 4, "{found}");
+}

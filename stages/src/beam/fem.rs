@@ -79,6 +79,92 @@ pub struct BeamConfig {
     pub tip: Support,
 }
 
+/// The `[beam]` section as a config may hold it: the length, which every
+/// stage that places a point on the beam needs, and the model's other keys,
+/// which a lab's first hammer test may not know yet. The FRFs and their
+/// identification run on the length alone; the model ([`BeamSection::model`])
+/// names the first key it lacks.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BeamSection {
+    pub length_m: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub width_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub thickness_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub youngs_modulus_pa: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub density_kg_m3: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub elements: Option<usize>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub root: Option<Support>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tip: Option<Support>,
+}
+
+impl BeamSection {
+    /// The model's config, or the first key it lacks, by name.
+    pub fn model(&self) -> Result<BeamConfig> {
+        fn set<T: Copy>(key: &str, what: &str, v: Option<T>) -> Result<T> {
+            v.ok_or_else(|| {
+                Error::invalid(
+                    key,
+                    "not set",
+                    format!(
+                        "{what}: the beam model (stage fem and every stage that needs it) \
+                         cannot run without it; the hammer FRFs and their identification \
+                         need only beam.length_m"
+                    ),
+                )
+            })
+        }
+        Ok(BeamConfig {
+            length_m: self.length_m,
+            width_m: set("beam.width_m", "the beam's width, m", self.width_m)?,
+            thickness_m: set("beam.thickness_m", "its thickness, m", self.thickness_m)?,
+            youngs_modulus_pa: set(
+                "beam.youngs_modulus_pa",
+                "its Young's modulus, Pa",
+                self.youngs_modulus_pa,
+            )?,
+            density_kg_m3: set(
+                "beam.density_kg_m3",
+                "its density, kg/m³",
+                self.density_kg_m3,
+            )?,
+            elements: set("beam.elements", "the number of elements", self.elements)?,
+            root: set("beam.root", "the support at x = 0", self.root)?,
+            tip: set("beam.tip", "the support at x = L", self.tip)?,
+        })
+    }
+
+    /// Checks what is set: the whole model when every key is, else the
+    /// length alone (the model names what is missing when it runs).
+    pub fn validate(&self) -> Result<f64> {
+        match self.model() {
+            Ok(beam) => Ok(beam.validate()?.config.length_m),
+            Err(_) => plausible("beam.length_m", self.length_m, 1e-3, 100.0, "m"),
+        }
+    }
+}
+
+impl From<BeamConfig> for BeamSection {
+    fn from(b: BeamConfig) -> Self {
+        BeamSection {
+            length_m: b.length_m,
+            width_m: Some(b.width_m),
+            thickness_m: Some(b.thickness_m),
+            youngs_modulus_pa: Some(b.youngs_modulus_pa),
+            density_kg_m3: Some(b.density_kg_m3),
+            elements: Some(b.elements),
+            root: Some(b.root),
+            tip: Some(b.tip),
+        }
+    }
+}
+
 /// Largest mesh accepted. The stiffness matrix's condition number grows as
 /// n⁴: near 4000 elements ε·cond(K) approaches 1e-3 and the lowest modes can
 /// no longer be resolved in double precision, even with refined solves (the
