@@ -359,7 +359,7 @@ pub static STAGES: &[Stage] = &[
         .about("modes of the hammer FRFs without a beam model: pLSCF stabilisation diagram, LSFD")
         .upstream(&[FRF.name])
         .params(&["modal_id"]),
-    Stage::new(DAMPING.name, 8, run_damping)
+    Stage::new(DAMPING.name, 9, run_damping)
         .about("Rayleigh damping fitted to the measured open loop and hammer FRFs, Figure 7-1 (paper §7)")
         .upstream(&[FEM.name, MODAL.name, RESPONSE.name, FRF.name])
         .params(&["damping", "piezo", "sensor_chain"]),

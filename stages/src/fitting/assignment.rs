@@ -34,7 +34,7 @@ const SKIPPED: f64 = 0.0091; // (ln 1.1)²
 const UNMATCHED: f64 = 0.0498; // (ln 1.25)²
 /// A mode whose level `bᵢ²/ωᵢ` is below this fraction of the largest is one
 /// the loop barely shows.
-const VISIBLE: f64 = 1e-2;
+pub(crate) const VISIBLE: f64 = 1e-2;
 /// The widest stiffness mismatch tried: anchors pair a peak with a mode
 /// within this factor in frequency.
 const ANCHOR_REACH: f64 = 3.0;

@@ -529,6 +529,12 @@ pub struct Matching {
     pub frequency_scale: f64,
     /// RMS of the matched peaks' relative frequency errors after the scale.
     pub spread: f64,
+    /// Model modes (1-based) the measurement should show, inside its band
+    /// at the fit's frequencies and not on a node, that no peak was matched
+    /// to: a sign that the peaks went to the wrong modes, or that the beam
+    /// config does not describe the rig.
+    #[serde(default)]
+    pub passed_over: Vec<usize>,
 }
 
 /// The fit repeated on a mesh four times as fine (or the finest accepted):
@@ -944,15 +950,7 @@ fn assign_peaks(plant: &ModalLoop, t0: &Trace, pinned: Option<&[usize]>) -> Resu
     if let Some(modes) = pinned {
         return assignment::pinned(&omega, &peaks, modes, "damping.peak_modes");
     }
-    // A resonance's height, `|wᵢ|ωᵢᵏ/(2ζᵢωᵢ²)`, with ζ alike: the loop's
-    // output is a velocity (k = 1).
-    let power = match t0.kind {
-        Kind::Loop => 1,
-        Kind::Point(k) => k,
-    };
-    let level: Vec<f64> = (0..omega.len())
-        .map(|i| t0.weights[i].abs() * omega[i].powi(power - 2))
-        .collect();
+    let level = levels(t0, &omega);
     assignment::assign(&omega, &level, &peaks).ok_or_else(|| {
         Error::data(
             &t0.file,
@@ -967,6 +965,41 @@ fn assign_peaks(plant: &ModalLoop, t0: &Trace, pinned: Option<&[usize]>) -> Resu
             "a beam config that describes the rig",
         )
     })
+}
+
+/// How strongly a trace shows each of the modes `omega`: a resonance's
+/// height, `|wᵢ|ωᵢᵏ/(2ζᵢωᵢ²)` with ζ alike (the loop's output is a
+/// velocity, k = 1).
+fn levels(t: &Trace, omega: &[f64]) -> Vec<f64> {
+    let power = match t.kind {
+        Kind::Loop => 1,
+        Kind::Point(k) => k,
+    };
+    (0..omega.len())
+        .map(|i| t.weights[i].abs() * omega[i].powi(power - 2))
+        .collect()
+}
+
+/// The flexible modes `t` should show in its band at `p`'s frequencies
+/// (not on a node: [`assignment::VISIBLE`]) that no peak was matched to.
+fn passed_over(plant: &ModalLoop, t: &Trace, assigned: &Assignment, p: &Params) -> Vec<usize> {
+    let omega: Vec<f64> = plant
+        .frequencies()
+        .into_iter()
+        .filter(|&w| w > 0.0)
+        .collect();
+    let level = levels(t, &omega);
+    let top = level.iter().copied().fold(0.0, f64::max);
+    let (lo, hi) = (t.freq_hz[0], t.freq_hz[t.freq_hz.len() - 1]);
+    (0..omega.len())
+        .filter(|&i| {
+            let hz = p.factor(i).sqrt() * omega[i] / (2.0 * PI);
+            level[i] >= assignment::VISIBLE * top
+                && (lo..=hi).contains(&hz)
+                && !assigned.modes.contains(&Some(i))
+        })
+        .map(|i| i + 1)
+        .collect()
 }
 
 /// How far apart in frequency a peak and its mode may start ([`assignment`]).
@@ -1203,6 +1236,7 @@ pub fn fit(
         .flat_map(|c| c.model_db.iter().zip(&c.measured_db).map(|(m, d)| m - d))
         .collect();
     let rms_db_band = (band.iter().map(|v| v * v).sum::<f64>() / band.len() as f64).sqrt();
+    let passed_over = passed_over(plant, &traces[0], &assigned, &params);
     Ok(DampingFit {
         peaks: fitted_peaks(plant, &traces, &params),
         params,
@@ -1217,6 +1251,7 @@ pub fn fit(
             modes: assigned.modes.iter().map(|m| m.map(|i| i + 1)).collect(),
             frequency_scale: assigned.scale,
             spread: assigned.spread.exp_m1(),
+            passed_over,
         },
         mesh_check: None,
         plant: ModalLoop::new(
@@ -1669,6 +1704,19 @@ mod tests {
         assert!(forced.matching.pinned);
         let forced_modes: Vec<usize> = forced.matching.modes.iter().map(|m| m.unwrap()).collect();
         assert_eq!(forced_modes, shifted);
+        // Matched as a whole nothing in the band is passed over; pinned one
+        // mode up, a peak's own mode is (in the band the gap the shift
+        // leaves), and the fit names it.
+        assert!(fit.matching.passed_over.is_empty(), "{:?}", fit.matching);
+        assert!(
+            forced
+                .matching
+                .passed_over
+                .iter()
+                .any(|m| own.contains(&Some(*m))),
+            "{:?}",
+            forced.matching
+        );
     }
 
     #[test]

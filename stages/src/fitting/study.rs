@@ -209,6 +209,22 @@ impl DampingFit {
         if !self.converged {
             out.push(self.unconverged_warning());
         }
+        if !self.matching.passed_over.is_empty() {
+            let modes: Vec<String> = self
+                .matching
+                .passed_over
+                .iter()
+                .map(|m| m.to_string())
+                .collect();
+            out.push(format!(
+                "model modes {} lie in {}'s band at the fit's frequencies and should show, but no \
+                 peak was matched to them: the peaks may sit on the wrong modes, or the beam \
+                 config does not describe the rig (compare the correlation stage's MAC, or pin \
+                 damping.peak_modes)",
+                modes.join(", "),
+                self.files[0],
+            ));
+        }
         if self.params.point_gain.is_some() && self.sigma.gain == 0.0 {
             out.push(
                 "no loop FRF is fitted (only hammer FRFs): the loop's gain is the model's \
