@@ -299,6 +299,12 @@ fn synth(cli: &Cli, truth: &std::path::Path, how: SynthOptions, out: &mut dyn Wr
     })
 }
 
+/// Whether a terminal has shown the stage lines live, so that the summary
+/// on stdout leaves them out.
+fn stage_lines_shown_live() -> bool {
+    crate::progress::live() && std::io::IsTerminal::is_terminal(&std::io::stdout())
+}
+
 /// A run that failed: what finished before it stopped (their lines, in
 /// stage order, unless a terminal showed them live) and which stages did
 /// not run, so that a user sees which results stand (a model-free
@@ -311,7 +317,7 @@ fn stopped(
     out: &mut dyn Write,
 ) -> Error {
     finished.sort_by_key(|(order, _, _)| *order);
-    let shown = crate::progress::live() && std::io::IsTerminal::is_terminal(&std::io::stdout());
+    let shown = stage_lines_shown_live();
     let mut lines: Vec<String> = if shown {
         Vec::new()
     } else {
@@ -380,7 +386,7 @@ fn run_stages(engine: &Engine, opts: &RunOptions, strict: bool, out: &mut dyn Wr
         Err(e) => return Err(stopped(engine, opts, finished, e, out)),
     };
     // At a terminal the stage lines have just been shown live.
-    let shown = crate::progress::live() && std::io::IsTerminal::is_terminal(&std::io::stdout());
+    let shown = stage_lines_shown_live();
     if !shown {
         for r in &reports {
             writeln!(out, "{}", describe(r)).map_err(io)?;

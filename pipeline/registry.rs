@@ -13,6 +13,7 @@ use crate::error::Result;
 use crate::stage::{Context, Stage, Upstream};
 use stages::beam::fem::{self, FemModel};
 use stages::beam::modal::{self, ModalAnalysis};
+use stages::beam::piezo;
 use stages::control::hinf::closed_loop::{self, ClosedLoops};
 use stages::control::hinf::design::{self, Gains};
 use stages::control::hinf::dynamic::{self, ControllerComparison};
@@ -174,7 +175,7 @@ fn run_correlation(ctx: &Context) -> Result<Produced> {
         return Ok(ctx.produce(&None::<Correlation>).json("summary", &none));
     };
     let (model, modes, fit) = (ctx.get(FEM)?, ctx.get(MODAL)?, ctx.get(DAMPING)?);
-    let beam = correlation::Beam {
+    let beam = piezo::Beam {
         model: &model,
         modes: &modes,
         piezo: &ctx.param("piezo")?,
@@ -198,7 +199,7 @@ fn run_duhamel(ctx: &Context) -> Result<Produced> {
     let fit = fitted.then(|| ctx.get(DAMPING)).transpose()?;
     // The fit's frequencies belong to the modes it was fitted on, so the
     // simulation takes the same ones (with or without the bonded pairs).
-    let beam = duhamel::Beam {
+    let beam = piezo::Beam {
         model: &model,
         modes: &modes,
         piezo: &ctx.param("piezo")?,

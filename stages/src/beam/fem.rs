@@ -140,28 +140,24 @@ impl BeamSection {
         })
     }
 
-    /// Checks what is set: the whole model when every key is, else the
-    /// length alone (the model names what is missing when it runs).
+    /// Checks every key that is set against its range, as the model would
+    /// (the keys not set are checked by name when the model is built), and
+    /// returns the length.
     pub fn validate(&self) -> Result<f64> {
-        match self.model() {
-            Ok(beam) => Ok(beam.validate()?.config.length_m),
-            Err(_) => plausible("beam.length_m", self.length_m, 1e-3, 100.0, "m"),
-        }
-    }
-}
-
-impl From<BeamConfig> for BeamSection {
-    fn from(b: BeamConfig) -> Self {
-        BeamSection {
-            length_m: b.length_m,
-            width_m: Some(b.width_m),
-            thickness_m: Some(b.thickness_m),
-            youngs_modulus_pa: Some(b.youngs_modulus_pa),
-            density_kg_m3: Some(b.density_kg_m3),
-            elements: Some(b.elements),
-            root: Some(b.root),
-            tip: Some(b.tip),
-        }
+        // The paper's beam only stands in for the keys not set, so that
+        // one check covers every combination; nothing is built from it.
+        let paper = BeamConfig::paper(20);
+        let given = BeamConfig {
+            length_m: self.length_m,
+            width_m: self.width_m.unwrap_or(paper.width_m),
+            thickness_m: self.thickness_m.unwrap_or(paper.thickness_m),
+            youngs_modulus_pa: self.youngs_modulus_pa.unwrap_or(paper.youngs_modulus_pa),
+            density_kg_m3: self.density_kg_m3.unwrap_or(paper.density_kg_m3),
+            elements: self.elements.unwrap_or(paper.elements),
+            root: self.root.unwrap_or(paper.root),
+            tip: self.tip.unwrap_or(paper.tip),
+        };
+        Ok(given.validate()?.config.length_m)
     }
 }
 
@@ -640,6 +636,22 @@ pub fn run(config: &BeamConfig) -> Result<FemModel> {
 pub(crate) mod tests {
     use super::*;
     use faer::Mat;
+
+    #[test]
+    fn a_section_with_only_the_length_is_checked_key_by_key() {
+        let rough: BeamSection = toml::from_str("length_m = 0.35").unwrap();
+        assert_eq!(rough.validate().unwrap(), 0.35);
+        let e = rough.model().unwrap_err().to_string();
+        assert!(e.contains("beam.width_m") && e.contains("not set"), "{e}");
+        // A key that is set is held to its range, with the others unset.
+        let careless: BeamSection = toml::from_str("length_m = 0.35\nwidth_m = -0.02").unwrap();
+        let e = careless.validate().unwrap_err().to_string();
+        assert!(e.contains("beam.width_m") && e.contains("-0.02"), "{e}");
+        // Whole, it is the model's own config.
+        let paper = BeamConfig::paper(20);
+        let whole: BeamSection = toml::from_str(&toml::to_string(&paper).unwrap()).unwrap();
+        assert_eq!(whole.model().unwrap(), paper);
+    }
 
     /// The paper's beam (§2.5) on other supports.
     pub(crate) fn paper_beam(elements: usize, root: Support, tip: Support) -> BeamConfig {

@@ -283,6 +283,16 @@ pub fn collocated_loop(
     ModalLoop::of_shapes(&omega, shapes.as_ref(), b0.as_ref(), |_| 0.0)
 }
 
+/// The beam the loops and hammer paths are built on: its model and modes,
+/// the pairs, and whether the modes are the bonded beam's
+/// (`damping.patches_in_model`, as the damping fit's are).
+pub struct Beam<'a> {
+    pub model: &'a FemModel,
+    pub modes: &'a modal::ModalAnalysis,
+    pub piezo: &'a PiezoConfig,
+    pub patches: bool,
+}
+
 /// The damping fit's loop: [`collocated_loop`]'s flexible modes followed
 /// by the rigid-body modes the supports admit (ω = 0; the pairs, which act
 /// on curvature, do not move them), and every mode's mass-normalised shape

@@ -16,9 +16,7 @@
 //! (moved by its stiffness factor) and its Rayleigh ratio. With one point
 //! there is no shape to compare, and pairs are by frequency alone.
 
-use crate::beam::fem::FemModel;
-use crate::beam::modal::ModalAnalysis;
-use crate::beam::piezo::{self, PiezoConfig};
+use crate::beam::piezo::{self, Beam};
 use crate::error::{Error, Result};
 use crate::fitting::assignment;
 use crate::fitting::damping::Params;
@@ -71,15 +69,6 @@ struct ModelModes {
     fitted_zeta: Vec<f64>,
     /// Per mode, its values at the points.
     shapes: Vec<Vec<f64>>,
-}
-
-/// The beam the damping fit was made on: its model, modes, pairs and
-/// whether the pairs are in the model (`damping.patches_in_model`).
-pub struct Beam<'a> {
-    pub model: &'a FemModel,
-    pub modes: &'a ModalAnalysis,
-    pub piezo: &'a PiezoConfig,
-    pub patches: bool,
 }
 
 fn model_modes(beam: &Beam, fit: &Params, impact_m: &[f64]) -> Result<ModelModes> {
@@ -268,8 +257,10 @@ impl Correlation {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::beam::fem::{self, BeamConfig};
+    use crate::beam::fem::{self, BeamConfig, FemModel};
+    use crate::beam::modal::ModalAnalysis;
     use crate::beam::modal::{self, ModalConfig};
+    use crate::beam::piezo::PiezoConfig;
     use crate::fitting::identification::IdentifiedMode;
     use crate::fitting::identification::measured::ModeRow;
     use faer::c64;

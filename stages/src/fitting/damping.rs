@@ -251,6 +251,13 @@ struct Layout {
 impl Layout {
     const ALPHA1: usize = 0;
     const ALPHA2: usize = 1;
+    /// No parameter at all: for the response's value alone.
+    const VALUE: Layout = Layout {
+        gains: [false; 2],
+        frequencies: Frequencies::Fixed,
+        mode_factors: 0,
+        residual_scale: None,
+    };
 
     /// The entry of the gain `kind` is measured through, when fitted.
     fn gain(&self, kind: Kind) -> Option<usize> {
@@ -393,14 +400,8 @@ fn chain_output(chain: &SensorChain, s: c64) -> c64 {
 /// window's `1/τ`.
 pub fn response(plant: &ModalLoop, chain: &SensorChain, p: &Params, f_hz: f64, decay: f64) -> c64 {
     let weights = loop_weights(plant);
-    let fixed = Layout {
-        gains: [false; 2],
-        frequencies: Frequencies::Fixed,
-        mode_factors: 0,
-        residual_scale: None,
-    };
     let path = (Kind::Loop, weights.as_slice());
-    response_and_gradient(plant, chain, p, path, f_hz, decay, fixed).0
+    response_and_gradient(plant, chain, p, path, f_hz, decay, Layout::VALUE).0
 }
 
 /// `R₀ = Σᵢ bᵢ²/(κωᵢ²)` over the flexible modes, the model's static
@@ -1134,14 +1135,8 @@ fn start(
 
 /// A trace's model response at `f_hz` at `p`.
 fn trace_response(plant: &ModalLoop, chain: &SensorChain, p: &Params, t: &Trace, f_hz: f64) -> c64 {
-    let fixed = Layout {
-        gains: [false; 2],
-        frequencies: Frequencies::Fixed,
-        mode_factors: 0,
-        residual_scale: None,
-    };
     let path = (t.kind, t.weights.as_slice());
-    response_and_gradient(plant, chain, p, path, f_hz, t.decay, fixed).0
+    response_and_gradient(plant, chain, p, path, f_hz, t.decay, Layout::VALUE).0
 }
 
 impl DampingConfig {

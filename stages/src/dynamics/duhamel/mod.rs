@@ -886,21 +886,11 @@ impl Simulation {
     }
 }
 
-/// The beam the records were taken on: its model and modes, the pairs,
-/// and whether the modes are the bonded beam's (`damping.patches_in_model`,
-/// as the damping fit's are).
-pub struct Beam<'a> {
-    pub model: &'a FemModel,
-    pub modes: &'a crate::beam::modal::ModalAnalysis,
-    pub piezo: &'a PiezoConfig,
-    pub patches: bool,
-}
-
 /// The simulations of every record on the flexible modes of `beam` (those
 /// the damping fit was made on), damped as `cfg.damping` says (`fit` for
 /// the fitted damping).
 pub fn simulate_records(
-    beam: &Beam,
+    beam: &crate::beam::piezo::Beam,
     cfg: &DuhamelConfig,
     fit: Option<&Params>,
     records: &[HammerRecord],
