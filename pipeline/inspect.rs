@@ -6,7 +6,7 @@
 
 use crate::artifact::encode_table;
 use crate::error::{Error, Result};
-use stages::formats::{response, sdf, uff};
+use stages::formats::{mat, response, sdf, tdms, uff};
 use stages::output::table::{Recording, Table, Values};
 use std::fmt::Write as _;
 use std::path::Path;
@@ -33,6 +33,10 @@ pub enum LabFormat {
     Mcap,
     /// A LabVIEW measurement file (`.lvm`): one segment per acquisition.
     Lvm,
+    /// An NI TDMS file (`.tdms`): groups of channels.
+    Tdms,
+    /// A MATLAB MAT-file, level 5 (`.mat`): numeric arrays by name.
+    Mat,
 }
 
 /// How to read a file: its format and, for a real-valued trace, what it
@@ -58,6 +62,8 @@ enum Contents {
     Mcap(std::collections::BTreeMap<String, stages::formats::hammer::Topic>),
     /// A LabVIEW measurement file's segments.
     Lvm(stages::formats::lvm::LvmFile),
+    Tdms(tdms::TdmsFile),
+    Mat(mat::MatFile),
 }
 
 fn name_of(path: &Path) -> String {
@@ -93,6 +99,8 @@ fn format_of(
         "txt" | "x" => LabFormat::HpAscii,
         "mcap" => LabFormat::Mcap,
         "lvm" => LabFormat::Lvm,
+        "tdms" => LabFormat::Tdms,
+        "mat" => LabFormat::Mat,
         "csv" => {
             let text = String::from_utf8_lossy(bytes);
             if stages::formats::csv::header(&text)
@@ -115,7 +123,8 @@ fn format_of(
                 message: format!(
                     "cannot tell the format from the extension {ext:?}: expected .dat or .sdf \
                      (HP SDF), .uff or .unv (UFF 58/58b), .txt or .x (HP ASCII export), \
-                     .lvm (LabVIEW), .csv{parquet}; or say which with --format"
+                     .lvm (LabVIEW), .tdms (NI TDMS), .mat (MATLAB), .csv{parquet}; or say \
+                     which with --format"
                 ),
             });
         }
@@ -235,6 +244,10 @@ fn read(command: &'static str, path: &Path, how: ReadAs) -> Result<Contents> {
         LabFormat::Lvm => stages::formats::lvm::read(&name, &bytes)
             .map(Contents::Lvm)
             .map_err(failed),
+        LabFormat::Tdms => tdms::read(&name, &bytes)
+            .map(Contents::Tdms)
+            .map_err(failed),
+        LabFormat::Mat => mat::read(&name, &bytes).map(Contents::Mat).map_err(failed),
     }
 }
 
@@ -333,6 +346,8 @@ pub fn inspect(path: &Path, how: ReadAs) -> Result<String> {
                 }
             }
         }
+        Contents::Tdms(f) => describe_tdms(&mut s, &f),
+        Contents::Mat(f) => describe_mat(&mut s, &f),
         Contents::Uff(fs) => {
             let _ = writeln!(s, "UFF: {} function dataset(s) 58", fs.len());
             for (i, f) in fs.iter().enumerate() {
@@ -435,6 +450,160 @@ fn response_table(r: &response::FrequencyResponse) -> Table {
     }
 }
 
+fn describe_tdms(s: &mut String, f: &tdms::TdmsFile) {
+    let _ = writeln!(
+        s,
+        "NI TDMS: {} segment(s), {} group(s)",
+        f.segments,
+        f.groups.len()
+    );
+    for (name, value) in &f.properties {
+        let _ = writeln!(s, "  {name}: {value}");
+    }
+    for (i, g) in f.groups.iter().enumerate() {
+        let _ = writeln!(s, "group {i} {:?}:", g.name);
+        for (name, value) in &g.properties {
+            let _ = writeln!(s, "    {name}: {value}");
+        }
+        for c in &g.channels {
+            let unit = match c.property("unit_string") {
+                Some(tdms::PropertyValue::Text(u)) => u.as_str(),
+                _ => "",
+            };
+            let timing = c
+                .number("wf_increment")
+                .map_or(String::new(), |dt| format!(", Δt {dt} s"));
+            let _ = writeln!(
+                s,
+                "  {:?} [{unit}]: {} {} values{timing}",
+                c.name,
+                c.values.len(),
+                c.data_type
+            );
+        }
+    }
+}
+
+fn describe_mat(s: &mut String, f: &mat::MatFile) {
+    let _ = writeln!(s, "MATLAB MAT-file (level 5): {}", f.description);
+    for v in &f.variables {
+        let dims: Vec<String> = v.dims.iter().map(|d| d.to_string()).collect();
+        let (complex, text) = match &v.values {
+            mat::MatValues::Numeric { im: Some(_), .. } => ("complex ", String::new()),
+            mat::MatValues::Numeric { .. } => ("", String::new()),
+            mat::MatValues::Text(t) => ("", format!(" {t:?}")),
+        };
+        let _ = writeln!(
+            s,
+            "  {}: {} {complex}{}{text}",
+            v.name,
+            dims.join(" × "),
+            v.class
+        );
+    }
+    for (name, class) in &f.skipped {
+        let _ = writeln!(
+            s,
+            "  {name}: {class} (not read: only numeric and text arrays are)"
+        );
+    }
+}
+
+/// A TDMS group as a table: `time_s` (the first channel's waveform timing)
+/// and every numeric channel by name, all of one length.
+fn tdms_table(path: &Path, g: &tdms::TdmsGroup) -> Result<Table> {
+    let columns: Vec<(&tdms::TdmsChannel, &Vec<f64>)> = g
+        .channels
+        .iter()
+        .filter_map(|c| match &c.values {
+            tdms::ChannelValues::Real(v) => Some((c, v)),
+            _ => None,
+        })
+        .collect();
+    let bad = |message: String| Error::Input {
+        path: path.to_owned(),
+        message,
+    };
+    let Some(&(first, values)) = columns.first() else {
+        return Err(bad(format!("group {:?} has no numeric channel", g.name)));
+    };
+    if let Some((c, v)) = columns.iter().find(|(_, v)| v.len() != values.len()) {
+        return Err(bad(format!(
+            "group {:?}: channel {:?} has {} values and {:?} {}; a table needs one length",
+            g.name,
+            c.name,
+            v.len(),
+            first.name,
+            values.len()
+        )));
+    }
+    let mut t = Table::new("converted");
+    if let Some(dt) = first.number("wf_increment") {
+        let t0 = first.number("wf_start_offset").unwrap_or(0.0);
+        let time = (0..values.len()).map(|k| t0 + k as f64 * dt).collect();
+        t = t.with("time_s", Some("s"), Values::F64(time));
+    }
+    for (c, v) in columns {
+        let unit = match c.property("unit_string") {
+            Some(tdms::PropertyValue::Text(u)) if !u.is_empty() => Some(u.as_str()),
+            _ => None,
+        };
+        t = t.with(&c.name, unit, Values::F64(v.clone()));
+    }
+    Ok(t)
+}
+
+/// A MAT-file's numeric arrays with as many rows as the first one of
+/// more than one row, a column each (`force_N_2` for a matrix's second,
+/// `frf_re` and `frf_im` for a complex one); a row vector counts as a
+/// column.
+fn mat_table(path: &Path, f: &mat::MatFile) -> Result<Table> {
+    let shape = |v: &mat::MatVariable| match v.rows_cols() {
+        Some((1, n)) => Some((n, 1)),
+        rc => rc,
+    };
+    let numeric = |v: &&mat::MatVariable| matches!(v.values, mat::MatValues::Numeric { .. });
+    let Some(rows) = f
+        .variables
+        .iter()
+        .filter(numeric)
+        .filter_map(shape)
+        .map(|(r, _)| r)
+        .find(|&r| r > 1)
+    else {
+        return Err(Error::Input {
+            path: path.to_owned(),
+            message: "has no numeric vector or matrix to tabulate".into(),
+        });
+    };
+    let mut t = Table::new("converted");
+    for v in &f.variables {
+        let (mat::MatValues::Numeric { re, im }, Some((r, cols))) = (&v.values, shape(v)) else {
+            continue;
+        };
+        if r != rows {
+            continue;
+        }
+        for k in 0..cols {
+            let name = if cols == 1 {
+                v.name.clone()
+            } else {
+                format!("{}_{}", v.name, k + 1)
+            };
+            let part = |x: &Vec<f64>| Values::F64(x[k * rows..(k + 1) * rows].to_vec());
+            t = match im {
+                Some(im) => t.with(&format!("{name}_re"), None, part(re)).with(
+                    &format!("{name}_im"),
+                    None,
+                    part(im),
+                ),
+                None => t.with(&name, None, part(re)),
+            };
+        }
+    }
+    Ok(t)
+}
+
 /// An LVM segment as a table: `time_s` (the first channel's X column, or
 /// its `X0` and `Delta_X`) and every channel by name.
 fn lvm_table(seg: &stages::formats::lvm::LvmSegment) -> Table {
@@ -503,6 +672,11 @@ fn table_of(path: &Path, how: ReadAs) -> Result<Table> {
             let seg = f.segments.get(how.trace).ok_or_else(|| pick(n))?;
             lvm_table(seg)
         }
+        Contents::Tdms(f) => {
+            let n = f.groups.len();
+            tdms_table(path, f.groups.get(how.trace).ok_or_else(|| pick(n))?)?
+        }
+        Contents::Mat(f) => mat_table(path, &f)?,
         Contents::Mcap(topics) => {
             // One row per sample time; every topic must share the first's.
             let mut it = topics.iter();

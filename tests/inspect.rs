@@ -4,8 +4,14 @@ mod common;
 use common::Project;
 
 fn external(p: &Project, name: &str) -> String {
+    test_data(p, "external", name)
+}
+
+/// Copies `tests/data/<dir>/<name>` into the project.
+fn test_data(p: &Project, dir: &str, name: &str) -> String {
     let from = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/data/external")
+        .join("tests/data")
+        .join(dir)
         .join(name);
     std::fs::copy(&from, p.path(name)).unwrap();
     name.to_owned()
@@ -21,9 +27,52 @@ fn inspect_shows_what_the_pipeline_will_see() {
         "time-history-not-all-columns-filled.uff",
         "short.lvm",
         "with_comments.lvm",
+        "Digital_Input.tdms",
+        "IncrementalMetaInformationExample_step6.tdms",
     ] {
         let name = external(&p, f);
         insta::assert_snapshot!(f, p.ok(&["inspect", &name]));
+    }
+    let mat = test_data(&p, "mat", "scipy_v7_compressed.mat");
+    insta::assert_snapshot!("scipy_v7_compressed.mat", p.ok(&["inspect", &mat]));
+}
+
+#[test]
+fn tdms_groups_and_mat_arrays_convert_to_tables_and_damage_is_named() {
+    let p = Project::new();
+    let tdms = external(&p, "Digital_Input.tdms");
+    assert_eq!(
+        p.ok(&["convert", "--trace", "2", &tdms, "out/level2.csv"]),
+        "wrote 8 rows to out/level2.csv\n"
+    );
+    let csv = p.read("out/level2.csv");
+    assert!(
+        csv.starts_with("time_s,Dev1_port3_line7 - line 0\n0.0,0.0\n1.25,1.0\n"),
+        "{csv:.120}"
+    );
+    let mat = test_data(&p, "mat", "scipy_v5.mat");
+    assert_eq!(
+        p.ok(&["convert", &mat, "out/arrays.csv"]),
+        "wrote 6 rows to out/arrays.csv\n"
+    );
+    let csv = p.read("out/arrays.csv");
+    assert!(
+        csv.starts_with("time_s,force_N_1,force_N_2,force_N_3,accel_m_s2_1,"),
+        "{csv:.120}"
+    );
+    // Cut files: the reader names the file and the byte it ran out at.
+    for (name, bytes) in [
+        ("cut.tdms", &p.read_bytes(&tdms)[..5000]),
+        ("cut.mat", &p.read_bytes(&mat)[..700]),
+    ] {
+        std::fs::write(p.path(name), bytes).unwrap();
+        let r = p.run(&["inspect", name]);
+        assert_eq!(r.status, 1, "{}", r.stderr);
+        assert!(
+            r.stderr.contains(&format!("{name}, byte")) && r.stderr.contains("truncated"),
+            "{}",
+            r.stderr
+        );
     }
 }
 

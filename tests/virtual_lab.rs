@@ -386,10 +386,9 @@ fn the_roving_tests_frfs_and_modes_match_the_truth() {
         out.stderr
             .contains("p2: roving/p2_hit3.csv left out of the average (double hit")
     );
-    assert!(
-        out.stderr
-            .contains("p3: roving/p3.lvm (segment 2) left out of the average (response overload")
-    );
+    assert!(out.stderr.contains(
+        "p3: roving/p3.tdms (group \"hit 2\") left out of the average (response overload"
+    ));
     assert_eq!(out.stderr.matches("left out").count(), 2, "{}", out.stderr);
     let truth: stages::lab::virtual_lab::Truth =
         toml::from_str(&p.read("raw_data/virtual_lab/truth.toml")).unwrap();

@@ -610,38 +610,153 @@ pub fn read_mcap(cfg: &HammerConfig, bytes: &[u8]) -> Result<HammerRecord> {
     assemble(cfg, time_s, force_n, responses, &at)
 }
 
-/// Reads a record in the format its file name says: `.mcap`, `.lvm` (a
-/// file of one segment) or CSV.
+/// Reads a record in the format its file name says: `.mcap`, CSV, or a
+/// file that may hold several hits (`.lvm`, `.tdms`) holding one.
 pub fn read(cfg: &HammerConfig, bytes: &[u8]) -> Result<HammerRecord> {
     let name = cfg.file.to_ascii_lowercase();
     if name.ends_with(".mcap") {
-        read_mcap(cfg, bytes)
-    } else if name.ends_with(".lvm") {
-        let mut hits = read_lvm(cfg, bytes)?;
-        match hits.len() {
-            1 => Ok(hits.remove(0)),
-            n => Err(Error::data(
-                &cfg.file,
-                "the file",
-                format!("{n} segments"),
-                "one segment per [[hammer]] record (a file of several hits belongs to a \
-                 [[hammer_point]])",
-            )),
-        }
-    } else {
-        read_csv(cfg, bytes)
+        return read_mcap(cfg, bytes);
+    }
+    if ![".lvm", ".tdms", ".mat"].iter().any(|e| name.ends_with(e)) {
+        return read_csv(cfg, bytes);
+    }
+    let mut hits = read_hits(cfg, bytes)?;
+    match hits.len() {
+        1 => Ok(hits.remove(0)),
+        n => Err(Error::data(
+            &cfg.file,
+            "the file",
+            format!("{n} hits (segments, groups or columns)"),
+            "one hit per [[hammer]] record (a file of several hits belongs to a \
+             [[hammer_point]])",
+        )),
     }
 }
 
 /// Every hit in a record file: one for CSV and MCAP, one per segment of a
 /// LabVIEW measurement file (a triggered acquisition writes a segment a
-/// hit).
+/// hit), one per group of a TDMS file that holds the force channel, one
+/// per column of a MAT-file's force array.
 pub fn read_hits(cfg: &HammerConfig, bytes: &[u8]) -> Result<Vec<HammerRecord>> {
-    if cfg.file.to_ascii_lowercase().ends_with(".lvm") {
+    let name = cfg.file.to_ascii_lowercase();
+    if name.ends_with(".lvm") {
         read_lvm(cfg, bytes)
+    } else if name.ends_with(".tdms") {
+        read_tdms(cfg, bytes)
+    } else if name.ends_with(".mat") {
+        read_mat(cfg, bytes)
     } else {
         read(cfg, bytes).map(|r| vec![r])
     }
+}
+
+/// The hits of a TDMS file: every group with a channel named
+/// `force_column` is one (LabVIEW logs a triggered acquisition as a group
+/// per trigger), except the decimated copies SignalExpress adds for its
+/// viewer (`DecimationLevel` above 0). Time is the group's `time_column`
+/// channel if it has one, else the force channel's waveform timing
+/// (`wf_increment`, `wf_start_offset`).
+fn read_tdms(cfg: &HammerConfig, bytes: &[u8]) -> Result<Vec<HammerRecord>> {
+    use crate::formats::tdms::{self, ChannelValues, PropertyValue};
+    let parsed = tdms::read(&cfg.file, bytes)?;
+    let decimated = |g: &tdms::TdmsGroup| matches!(g.property("DecimationLevel"), Some(PropertyValue::Number(l)) if *l > 0.0);
+    let groups: Vec<&tdms::TdmsGroup> = parsed
+        .groups
+        .iter()
+        .filter(|g| !decimated(g) && g.channels.iter().any(|c| c.name == cfg.force_column))
+        .collect();
+    if groups.is_empty() {
+        let names: Vec<String> = parsed
+            .groups
+            .iter()
+            .flat_map(|g| {
+                g.channels
+                    .iter()
+                    .map(move |c| format!("{}/{}", g.name, c.name))
+            })
+            .collect();
+        return Err(Error::data(
+            &cfg.file,
+            "the file",
+            format!("channels {}", names.join(", ")),
+            format!("a group with a channel `{}`", cfg.force_column),
+        ));
+    }
+    let several = groups.len() > 1;
+    let hit = |g: &tdms::TdmsGroup| {
+        let place = format!("group {:?}", g.name);
+        let find = |column: &str| -> Result<(&tdms::TdmsChannel, Vec<f64>)> {
+            let ch = g
+                .channels
+                .iter()
+                .find(|c| c.name == column)
+                .ok_or_else(|| {
+                    let names: Vec<&str> = g.channels.iter().map(|c| c.name.as_str()).collect();
+                    Error::data(
+                        &cfg.file,
+                        place.clone(),
+                        format!("channels {}", names.join(", ")),
+                        format!("a channel `{column}`"),
+                    )
+                })?;
+            match &ch.values {
+                ChannelValues::Real(v) => Ok((ch, v.clone())),
+                _ => Err(Error::data(
+                    &cfg.file,
+                    format!("{place}, channel {column:?}"),
+                    format!("{} values", ch.data_type),
+                    "numeric samples",
+                )),
+            }
+        };
+        let (force, force_n) = find(&cfg.force_column)?;
+        let time_s = if g.channels.iter().any(|c| c.name == cfg.time_column) {
+            find(&cfg.time_column)?.1
+        } else {
+            match force.number("wf_increment") {
+                Some(dt) if dt.is_finite() && dt > 0.0 => {
+                    let t0 = force.number("wf_start_offset").unwrap_or(0.0);
+                    (0..force_n.len()).map(|i| t0 + i as f64 * dt).collect()
+                }
+                found => {
+                    return Err(Error::data(
+                        &cfg.file,
+                        format!("{place}, channel {:?}", cfg.force_column),
+                        format!(
+                            "wf_increment {found:?} and no channel `{}`",
+                            cfg.time_column
+                        ),
+                        "a positive wf_increment (s) or a time channel",
+                    ));
+                }
+            }
+        };
+        let responses = cfg
+            .responses
+            .iter()
+            .map(|r| {
+                find(&r.column).map(|(_, values)| Signal {
+                    name: r.column.clone(),
+                    unit: r.unit.clone(),
+                    measures: r.measures,
+                    at_m: r.at_m,
+                    values,
+                })
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let file = if several {
+            format!("{} ({place})", cfg.file)
+        } else {
+            cfg.file.clone()
+        };
+        let one = HammerConfig {
+            file,
+            ..cfg.clone()
+        };
+        let at = |i: usize| format!("{place}, sample {i}");
+        assemble(&one, time_s, force_n, responses, &at)
+    };
+    groups.into_iter().map(hit).collect()
 }
 
 /// The segments of an `.lvm` file as records: the force and response
@@ -738,6 +853,190 @@ pub fn write_csv(cfg: &HammerConfig, r: &HammerRecord) -> Result<Vec<u8>> {
         out.push('\n');
     }
     Ok(out.into_bytes())
+}
+
+/// The hits of a MAT-file: the variables `force_column` and each
+/// response's `column` are arrays of samples × hits (a vector is one hit),
+/// all of one shape; `time_column` is a vector of one time per sample, or
+/// a scalar, the sampling interval in seconds.
+fn read_mat(cfg: &HammerConfig, bytes: &[u8]) -> Result<Vec<HammerRecord>> {
+    use crate::formats::mat::{self, MatValues};
+    let parsed = mat::read(&cfg.file, bytes)?;
+    let array = |name: &str| -> Result<(Vec<f64>, usize, usize)> {
+        let missing = || {
+            Error::data(
+                &cfg.file,
+                "the file",
+                format!("variables {}", parsed.names().join(", ")),
+                format!("a variable `{name}`"),
+            )
+        };
+        let v = parsed.variable(name).ok_or_else(missing)?;
+        let (rows, cols) = match (v.rows_cols(), &v.values) {
+            (Some((1, n)), MatValues::Numeric { im: None, .. }) => (n, 1),
+            (Some(rc), MatValues::Numeric { im: None, .. }) => rc,
+            _ => {
+                return Err(Error::data(
+                    &cfg.file,
+                    format!("variable {name:?}"),
+                    format!("a {} array of dimensions {:?}", v.class, v.dims),
+                    "a real vector, or a matrix of samples × hits",
+                ));
+            }
+        };
+        let MatValues::Numeric { re, .. } = &v.values else {
+            return Err(missing());
+        };
+        Ok((re.clone(), rows, cols))
+    };
+    let (force, samples, hits) = array(&cfg.force_column)?;
+    let (time, t_rows, _) = array(&cfg.time_column)?;
+    let time_s: Vec<f64> = match time.as_slice() {
+        [dt] if dt.is_finite() && *dt > 0.0 => (0..samples).map(|i| i as f64 * dt).collect(),
+        _ if t_rows == samples && time.len() == samples => time,
+        _ => {
+            return Err(Error::data(
+                &cfg.file,
+                format!("variable {:?}", cfg.time_column),
+                format!("{} values for {samples} samples", time.len()),
+                "one time per sample, or the sampling interval (a positive scalar, s)",
+            ));
+        }
+    };
+    let mut responses = Vec::new();
+    for r in &cfg.responses {
+        let (values, rows, cols) = array(&r.column)?;
+        if (rows, cols) != (samples, hits) {
+            return Err(Error::data(
+                &cfg.file,
+                format!("variable {:?}", r.column),
+                format!("{rows} × {cols}"),
+                format!("the shape of `{}`, {samples} × {hits}", cfg.force_column),
+            ));
+        }
+        responses.push((r, values));
+    }
+    (0..hits)
+        .map(|k| {
+            let column = |v: &[f64]| v[k * samples..(k + 1) * samples].to_vec();
+            let signals = responses
+                .iter()
+                .map(|(r, values)| Signal {
+                    name: r.column.clone(),
+                    unit: r.unit.clone(),
+                    measures: r.measures,
+                    at_m: r.at_m,
+                    values: column(values),
+                })
+                .collect();
+            let one = HammerConfig {
+                file: if hits > 1 {
+                    format!("{} (column {})", cfg.file, k + 1)
+                } else {
+                    cfg.file.clone()
+                },
+                ..cfg.clone()
+            };
+            let at = |i: usize| format!("column {}, row {}", k + 1, i + 1);
+            assemble(&one, time_s.clone(), column(&force), signals, &at)
+        })
+        .collect()
+}
+
+/// Encodes hits of one length and interval as a MAT-file [`read_hits`]
+/// reads with `cfg`'s names: `time_column` a vector, the force and each
+/// response a matrix of samples × hits, as a MATLAB script saves them
+/// (`save -v7`, compressed).
+pub fn write_mat(cfg: &HammerConfig, hits: &[HammerRecord]) -> Result<Vec<u8>> {
+    use crate::formats::mat::{self, MatValues, MatVariable};
+    let Some(first) = hits.first() else {
+        return Err(Error::data(
+            &cfg.file,
+            "the record",
+            "no hits",
+            "at least one hit",
+        ));
+    };
+    let n = first.time_s.len();
+    if hits.iter().any(|h| h.time_s != first.time_s) {
+        return Err(Error::data(
+            &cfg.file,
+            "the record",
+            "hits of different times",
+            "hits sampled at the same times",
+        ));
+    }
+    let matrix = |name: &str, columns: Vec<&[f64]>| MatVariable {
+        name: name.to_owned(),
+        class: "double".into(),
+        dims: vec![n, columns.len()],
+        values: MatValues::Numeric {
+            re: columns.concat(),
+            im: None,
+        },
+    };
+    let mut vars = vec![
+        matrix(&cfg.time_column, vec![&first.time_s]),
+        matrix(
+            &cfg.force_column,
+            hits.iter().map(|h| &h.force_n[..]).collect(),
+        ),
+    ];
+    for (i, r) in first.responses.iter().enumerate() {
+        let columns = hits
+            .iter()
+            .map(|h| h.responses.get(i).map_or(&[][..], |s| &s.values[..]));
+        vars.push(matrix(&r.name, columns.collect()));
+    }
+    if vars.iter().any(|v| match &v.values {
+        MatValues::Numeric { re, .. } => re.len() != v.dims[0] * v.dims[1],
+        MatValues::Text(_) => true,
+    }) {
+        return Err(Error::data(
+            &cfg.file,
+            "the record",
+            "signals of different lengths",
+            "one value of each signal per sample",
+        ));
+    }
+    mat::write(&vars, true)
+}
+
+/// Encodes hits as a TDMS file [`read_hits`] reads with `cfg`'s force
+/// column: a group a hit (`hit 1`, …), each channel a waveform of doubles
+/// with its unit (`unit_string`) and timing (`wf_increment`,
+/// `wf_start_offset`), as LabVIEW's triggered logging saves them.
+pub fn write_tdms(cfg: &HammerConfig, hits: &[HammerRecord]) -> Result<Vec<u8>> {
+    use crate::formats::tdms::{self, ChannelValues, PropertyValue as P, TdmsChannel, TdmsGroup};
+    let channel = |r: &HammerRecord, name: &str, unit: &str, values: &[f64]| TdmsChannel {
+        name: name.to_owned(),
+        data_type: "DoubleFloat".into(),
+        properties: vec![
+            ("unit_string".into(), P::Text(unit.to_owned())),
+            ("wf_increment".into(), P::Number(r.interval_s)),
+            ("wf_start_offset".into(), P::Number(r.start_s)),
+            ("wf_samples".into(), P::Number(values.len() as f64)),
+        ],
+        values: ChannelValues::Real(values.to_vec()),
+    };
+    let groups: Vec<TdmsGroup> = hits
+        .iter()
+        .enumerate()
+        .map(|(k, r)| {
+            let mut channels = vec![channel(r, &cfg.force_column, "N", &r.force_n)];
+            channels.extend(
+                r.responses
+                    .iter()
+                    .map(|s| channel(r, &s.name, &s.unit, &s.values)),
+            );
+            TdmsGroup {
+                name: format!("hit {}", k + 1),
+                properties: Vec::new(),
+                channels,
+            }
+        })
+        .collect();
+    tdms::write(&[("name".into(), P::Text(cfg.file.clone()))], &groups)
 }
 
 /// The record as a table (`time_s`, `force_N`, responses), for Parquet.
@@ -885,6 +1184,113 @@ mod tests {
             e.contains("Excitation (Trigger)") && e.contains("`force`"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn tdms_hits_are_the_groups_with_the_force_channel_timed_by_their_waveform() {
+        let rows = good();
+        let r = read_csv(&cfg(), csv(&rows).as_bytes()).unwrap();
+        let tdms_cfg = HammerConfig {
+            file: "hits.tdms".into(),
+            ..cfg()
+        };
+        let mut bytes = write_tdms(&tdms_cfg, &[r.clone(), r.clone()]).unwrap();
+        let hits = read_hits(&tdms_cfg, &bytes).unwrap();
+        assert_eq!(hits.len(), 2);
+        assert_eq!(hits[1].file, "hits.tdms (group \"hit 2\")");
+        assert_eq!(hits[0].force_n, r.force_n);
+        assert_eq!(hits[0].responses[0].values, r.responses[0].values);
+        crate::assert_close!(
+            hits[0].interval_s,
+            r.interval_s,
+            eps_n = 4,
+            scale = r.interval_s
+        );
+        let e = read(&tdms_cfg, &bytes).unwrap_err().to_string();
+        assert!(
+            e.contains("2 hits") && e.contains("[[hammer_point]]"),
+            "{e}"
+        );
+        // A group named for a decimation level is a viewer's copy, not a hit.
+        bytes = {
+            use crate::formats::tdms::{self, PropertyValue};
+            let mut f = tdms::read("hits.tdms", &bytes).unwrap();
+            f.groups[1].properties = vec![("DecimationLevel".into(), PropertyValue::Number(1.0))];
+            tdms::write(&f.properties, &f.groups).unwrap()
+        };
+        assert_eq!(read_hits(&tdms_cfg, &bytes).unwrap().len(), 1);
+        let missing = HammerConfig {
+            force_column: "force".into(),
+            ..tdms_cfg
+        };
+        let e = read(&missing, &bytes).unwrap_err().to_string();
+        assert!(e.contains("hit 1/force_N") && e.contains("`force`"), "{e}");
+    }
+
+    #[test]
+    fn mat_hits_are_the_columns_of_the_force_array() {
+        let rows = good();
+        let r = read_csv(&cfg(), csv(&rows).as_bytes()).unwrap();
+        let mat_cfg = HammerConfig {
+            file: "hits.mat".into(),
+            ..cfg()
+        };
+        let mut second = r.clone();
+        second.force_n.iter_mut().for_each(|f| *f *= 2.0);
+        let bytes = write_mat(&mat_cfg, &[r.clone(), second.clone()]).unwrap();
+        let hits = read_hits(&mat_cfg, &bytes).unwrap();
+        assert_eq!(hits.len(), 2);
+        assert_eq!(hits[1].file, "hits.mat (column 2)");
+        assert_eq!(hits[1].force_n, second.force_n);
+        assert_eq!(hits[0].time_s, r.time_s);
+        assert_eq!(hits[0].responses[0].values, r.responses[0].values);
+        let missing = HammerConfig {
+            force_column: "force".into(),
+            ..mat_cfg.clone()
+        };
+        let e = read(&missing, &bytes).unwrap_err().to_string();
+        assert!(
+            e.contains("variables time_s, force_N") && e.contains("`force`"),
+            "{e}"
+        );
+        // A scalar time is the sampling interval.
+        use crate::formats::mat::{self, MatValues};
+        let mut f = mat::read("hits.mat", &bytes).unwrap();
+        f.variables[0].dims = vec![1, 1];
+        f.variables[0].values = MatValues::Numeric {
+            re: vec![r.interval_s],
+            im: None,
+        };
+        let scalar = mat::write(&f.variables, false).unwrap();
+        let hits = read_hits(&mat_cfg, &scalar).unwrap();
+        assert_eq!(hits[1].time_s[3], 3.0 * r.interval_s);
+    }
+
+    #[test]
+    fn a_scipy_saved_record_reads_with_a_scalar_sampling_interval_or_a_time_vector() {
+        let bytes = include_bytes!("../../../tests/data/mat/scipy_v7_compressed.mat");
+        let response = ResponseColumn {
+            column: "accel_m_s2".into(),
+            unit: "m/s^2".into(),
+            measures: Measures::Acceleration,
+            at_m: Some(0.3),
+        };
+        let cfg = HammerConfig {
+            responses: vec![response],
+            time_tolerance: 1e-9,
+            ..HammerConfig::new("scipy.mat", 0.1)
+        };
+        let hits = read_hits(&cfg, bytes).unwrap();
+        assert_eq!(hits.len(), 3);
+        assert_eq!(hits[2].force_n[1], -10.5);
+        assert_eq!(hits[1].responses[0].values[0], 2.0);
+        assert_eq!(hits[0].interval_s, 1.0 / 2048.0);
+        let wrong = HammerConfig {
+            time_column: "freq_hz".into(),
+            ..cfg
+        };
+        let e = read_hits(&wrong, bytes).unwrap_err().to_string();
+        assert!(e.contains("3 values for 6 samples"), "{e}");
     }
 
     #[test]

@@ -77,7 +77,7 @@ const END: &str = "***End_of_Header***";
 
 /// Parses `bytes`, naming `file` in errors.
 pub fn read(file: &str, bytes: &[u8]) -> Result<LvmFile> {
-    let text = decode(bytes);
+    let text = crate::formats::bytes::text(bytes);
     let lines: Vec<&str> = text.lines().collect();
     let first = lines.first().copied().unwrap_or("");
     if !first.starts_with("LabVIEW Measurement") {
@@ -124,14 +124,6 @@ pub fn read(file: &str, bytes: &[u8]) -> Result<LvmFile> {
         ));
     }
     Ok(LvmFile { segments })
-}
-
-/// UTF-8 when it is, else Latin-1 (every byte its own code point).
-fn decode(bytes: &[u8]) -> String {
-    match std::str::from_utf8(bytes) {
-        Ok(s) => s.to_owned(),
-        Err(_) => bytes.iter().map(|&b| char::from(b)).collect(),
-    }
 }
 
 fn truncate(s: &str) -> String {

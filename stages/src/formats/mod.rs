@@ -2,10 +2,13 @@
 //! export, UFF 58/58b, CSV) and hammer records (CSV, MCAP, LabVIEW LVM), each read into
 //! typed values with every problem named by file, line and field.
 
+pub mod bytes;
 pub mod csv;
 pub mod hammer;
 pub mod lvm;
+pub mod mat;
 pub mod mcap_layout;
 pub mod response;
 pub mod sdf;
+pub mod tdms;
 pub mod uff;

@@ -30,6 +30,9 @@ pub enum Format {
     Uff,
     HpAscii,
     Csv,
+    /// A MATLAB MAT-file (level 5): a frequency vector and a response
+    /// array, by variable name.
+    Mat,
 }
 
 /// What a real-valued trace holds.
@@ -117,6 +120,38 @@ pub struct ResponseConfig {
     /// The measured quantity and its unit, e.g. "sensor V / actuator V".
     #[serde(default)]
     pub quantity: Option<String>,
+    /// MAT-files: the variables of the frequencies (Hz) and of the
+    /// response (a vector, or a matrix of frequencies × traces whose
+    /// column `trace` is taken).
+    #[serde(default)]
+    pub variables: Option<MatVariables>,
+}
+
+/// The variable names a MAT-file response is read from.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MatVariables {
+    #[serde(default = "default_freq_variable")]
+    pub frequency: String,
+    #[serde(default = "default_response_variable")]
+    pub response: String,
+}
+
+fn default_freq_variable() -> String {
+    "freq_hz".into()
+}
+
+fn default_response_variable() -> String {
+    "frf".into()
+}
+
+impl Default for MatVariables {
+    fn default() -> Self {
+        MatVariables {
+            frequency: default_freq_variable(),
+            response: default_response_variable(),
+        }
+    }
 }
 
 impl ResponseConfig {
@@ -131,6 +166,7 @@ impl ResponseConfig {
             holds: None,
             trace: 0,
             quantity: None,
+            variables: None,
         }
     }
 
@@ -148,10 +184,12 @@ impl ResponseConfig {
             Some("uff" | "unv") => Ok(Format::Uff),
             Some("txt") => Ok(Format::HpAscii),
             Some("csv") => Ok(Format::Csv),
+            Some("mat") => Ok(Format::Mat),
             _ => Err(Error::invalid(
                 "response.format",
                 format!("absent for {:?}", self.file),
-                "sdf, uff, hp_ascii or csv (or a file ending .dat, .sdf, .uff, .unv, .txt, .csv)",
+                "sdf, uff, hp_ascii, csv or mat (or a file ending .dat, .sdf, .uff, .unv, .txt, \
+                 .csv, .mat)",
             )),
         }
     }
@@ -168,6 +206,13 @@ impl ResponseConfig {
             },
             e => e,
         })?;
+        if self.variables.is_some() && self.format()? != Format::Mat {
+            return Err(Error::invalid(
+                &format!("{key}.variables"),
+                format!("given for {:?}", self.file),
+                "no variables: they name a MAT-file's arrays, and this file is not one",
+            ));
+        }
         match (self.role, self.gain) {
             (Role::ClosedLoop, None) => Err(Error::invalid(
                 &format!("{key}.gain"),
@@ -499,6 +544,67 @@ fn csv_response(file: &str, bytes: &[u8]) -> Result<(Vec<f64>, ResponseValues)> 
     Ok((freq, values))
 }
 
+/// A MAT-file's frequencies and column `cfg.trace` of its response.
+fn mat_response(cfg: &ResponseConfig, bytes: &[u8]) -> Result<(Vec<f64>, ResponseValues)> {
+    use crate::formats::mat::{self, MatValues};
+    let file = cfg.file.as_str();
+    let names = cfg.variables.clone().unwrap_or_default();
+    let parsed = mat::read(file, bytes)?;
+    let get = |name: &str| {
+        let v = parsed.variable(name).ok_or_else(|| {
+            Error::data(
+                file,
+                "the file",
+                format!("variables {}", parsed.names().join(", ")),
+                format!("a variable `{name}` (response.variables names them)"),
+            )
+        })?;
+        match (&v.values, v.rows_cols()) {
+            (MatValues::Numeric { re, im }, Some((r, c))) => Ok((re, im, r, c)),
+            _ => Err(Error::data(
+                file,
+                format!("variable {name:?}"),
+                format!("a {} array of dimensions {:?}", v.class, v.dims),
+                "a numeric vector or matrix",
+            )),
+        }
+    };
+    let (freq, _, fr, fc) = get(&names.frequency)?;
+    let n = freq.len();
+    if fr.min(fc) > 1 {
+        return Err(Error::data(
+            file,
+            format!("variable {:?}", names.frequency),
+            format!("a {fr} × {fc} matrix"),
+            "a vector of frequencies, Hz",
+        ));
+    }
+    let (re, im, rows, cols) = get(&names.response)?;
+    // A vector either way round is one trace; a matrix has a trace a column.
+    let traces = if rows.min(cols) == 1 { 1 } else { cols };
+    if re.len() != n * traces {
+        return Err(Error::data(
+            file,
+            format!("variable {:?}", names.response),
+            format!("{rows} × {cols}"),
+            format!("{n} values (one per frequency), or a {n} × traces matrix"),
+        ));
+    }
+    if cfg.trace >= traces {
+        return Err(Error::invalid(
+            "response.trace",
+            cfg.trace,
+            format!(
+                "a column below the {traces} of {:?} in {file:?}",
+                names.response
+            ),
+        ));
+    }
+    let column = |v: &[f64]| v[cfg.trace * n..(cfg.trace + 1) * n].to_vec();
+    let values = values_of(cfg, column(re), im.as_deref().map(column), "MAT-file array")?;
+    Ok((freq.clone(), values))
+}
+
 /// Reads one response; `raw` gives the bytes of each of `cfg.files()`.
 pub fn read(cfg: &ResponseConfig, raw: &dyn Fn(&str) -> Vec<u8>) -> Result<FrequencyResponse> {
     let file = cfg.file.as_str();
@@ -569,6 +675,10 @@ pub fn read(cfg: &ResponseConfig, raw: &dyn Fn(&str) -> Vec<u8>) -> Result<Frequ
         }
         Format::Csv => {
             let (f, v) = csv_response(file, &raw(file))?;
+            (f, v, None)
+        }
+        Format::Mat => {
+            let (f, v) = mat_response(cfg, &raw(file))?;
             (f, v, None)
         }
     };
@@ -734,6 +844,45 @@ mod tests {
                 .map(|(_, b)| b.clone())
                 .unwrap_or_default()
         }
+    }
+
+    #[test]
+    fn a_mat_file_response_is_its_named_vectors_or_a_column_of_a_matrix() {
+        let bytes = include_bytes!("../../../tests/data/mat/scipy_v5.mat").to_vec();
+        let c = ResponseConfig::new("scipy.mat", Role::OpenLoop);
+        let r = read(&c, &|_| bytes.clone()).unwrap();
+        assert_eq!(r.freq_hz, [10.0, 20.0, 40.0]);
+        let ResponseValues::Complex { re, im } = &r.values else {
+            panic!("{:?}", r.values)
+        };
+        assert_eq!((re[1], im[2]), (-0.5, -1e-4));
+        // force_N is 6 × 3 against time_s's 6: column 2 of three traces.
+        let picked = ResponseConfig {
+            variables: Some(MatVariables {
+                frequency: "time_s".into(),
+                response: "force_N".into(),
+            }),
+            holds: Some(RealTrace::Real),
+            trace: 2,
+            ..c.clone()
+        };
+        let r = read(&picked, &|_| bytes.clone()).unwrap();
+        let ResponseValues::Real { values, .. } = &r.values else {
+            panic!("{:?}", r.values)
+        };
+        assert_eq!(values[1], -10.5);
+        let e = read(&ResponseConfig { trace: 3, ..picked }, &|_| bytes.clone())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("below the 3"), "{e}");
+        let e = ResponseConfig {
+            variables: Some(MatVariables::default()),
+            ..ResponseConfig::new("a.csv", Role::OpenLoop)
+        }
+        .validate("response[1]")
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("response[1].variables"), "{e}");
     }
 
     #[test]

@@ -99,7 +99,8 @@ pub struct RovingPoint {
     pub name: String,
     pub impact_m: f64,
     /// `.lvm`: one file, a segment per hit (LabVIEW's triggered logging,
-    /// comma decimals). `.csv`: a file per hit, `_hit<k>` before the
+    /// comma decimals). `.tdms`: one file, a group per hit. `.mat`: one
+    /// file, a column per hit. `.csv`: a file per hit, `_hit<k>` before the
     /// extension.
     pub file: String,
     /// This hit (from 1) bounces.
@@ -523,6 +524,14 @@ impl Truth {
         )?;
         crate::error::count_in("roving.hits", r.hits, 1..=100)?;
         for (k, p) in r.points.iter().enumerate() {
+            let ext = p.file.rsplit_once('.').map(|(_, e)| e.to_ascii_lowercase());
+            if !matches!(ext.as_deref(), Some("lvm" | "tdms" | "mat" | "csv")) {
+                return Err(Error::invalid(
+                    &format!("roving.points[{k}].file"),
+                    format!("{:?}", p.file),
+                    "a file ending .lvm, .tdms, .mat or .csv",
+                ));
+            }
             check(
                 &format!("roving.points[{k}].impact_m"),
                 p.impact_m,
@@ -926,30 +935,39 @@ fn roving_point(
         let bytes = crate::formats::lvm::write(&segments, true, 7)?;
         return Ok((entry(vec![p.file.clone()]), vec![(p.file.clone(), bytes)]));
     }
+    let record = |file: &str, (force, accel): (Vec<f64>, Vec<f64>)| HammerRecord {
+        file: file.to_owned(),
+        impact_m: p.impact_m,
+        start_s: 0.0,
+        interval_s: dt,
+        time_s: (0..n).map(|i| i as f64 * dt).collect(),
+        force_n: force,
+        responses: vec![Signal {
+            name: ACCEL.into(),
+            unit: "m/s^2".into(),
+            measures: Measures::Acceleration,
+            at_m: Some(r.accelerometer_m),
+            values: accel,
+        }],
+    };
+    let name = p.file.to_ascii_lowercase();
+    if name.ends_with(".tdms") || name.ends_with(".mat") {
+        let records: Vec<HammerRecord> = hits.into_iter().map(|h| record(&p.file, h)).collect();
+        let cfg = entry(vec![]).hit(&p.file);
+        let bytes = if name.ends_with(".tdms") {
+            crate::formats::hammer::write_tdms(&cfg, &records)?
+        } else {
+            crate::formats::hammer::write_mat(&cfg, &records)?
+        };
+        return Ok((entry(vec![p.file.clone()]), vec![(p.file.clone(), bytes)]));
+    }
     let (stem, ext) = p.file.rsplit_once('.').unwrap_or((&p.file, "csv"));
     let mut written = Vec::new();
-    for (k, (force, accel)) in hits.into_iter().enumerate() {
+    for (k, hit) in hits.into_iter().enumerate() {
         let file = format!("{stem}_hit{}.{ext}", k + 1);
         let cfg = entry(vec![]).hit(&file);
-        let record = HammerRecord {
-            file: file.clone(),
-            impact_m: p.impact_m,
-            start_s: 0.0,
-            interval_s: dt,
-            time_s: (0..n).map(|i| i as f64 * dt).collect(),
-            force_n: force,
-            responses: vec![Signal {
-                name: ACCEL.into(),
-                unit: "m/s^2".into(),
-                measures: Measures::Acceleration,
-                at_m: Some(r.accelerometer_m),
-                values: accel,
-            }],
-        };
-        written.push((
-            file.clone(),
-            crate::formats::hammer::write_csv(&cfg, &record)?,
-        ));
+        let bytes = crate::formats::hammer::write_csv(&cfg, &record(&file, hit))?;
+        written.push((file, bytes));
     }
     let files = written.iter().map(|(f, _)| f.clone()).collect();
     Ok((entry(files), written))

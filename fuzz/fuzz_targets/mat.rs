@@ -1,0 +1,6 @@
+//! The MAT-file reader on arbitrary bytes: it must return, never panic, hang
+//! or allocate what a header declares.
+#![no_main]
+libfuzzer_sys::fuzz_target!(|data: &[u8]| {
+    let _ = stages::formats::mat::read("fuzz.mat", data);
+});
