@@ -96,21 +96,26 @@ fn run_response(ctx: &Context) -> Result<Produced> {
 fn run_frf(ctx: &Context) -> Result<Produced> {
     let points: Vec<hammer::HammerPoint> = ctx.param("hammer_point")?;
     let (cfg, impact) = (ctx.param("frf")?, ctx.param("duhamel.impact")?);
-    let mut estimates = Vec::with_capacity(points.len());
+    let mut recorded = Vec::with_capacity(points.len());
     for p in &points {
         let mut hits = Vec::new();
         for file in &p.files {
             let entry = p.hit(file);
             hits.extend(ctx.check(hammer::read_hits(&entry, ctx.raw(file)))?);
         }
-        estimates.push(ctx.check(impact_test::estimate(&p.name, &hits, &cfg, &impact))?);
+        recorded.push((p.name.clone(), hits));
     }
+    let (estimates, auto_tau) =
+        ctx.check(impact_test::estimate_points(&recorded, &cfg, &impact))?;
     let summary: Vec<_> = estimates.iter().map(PointFrfs::summary).collect();
     let tables: Vec<_> = estimates.iter().map(impact_test::output::table).collect();
     let mut produced = ctx
         .produce(&estimates)
         .json("summary", &summary)
         .tables(&tables)?;
+    if let Some(tau) = auto_tau {
+        produced = produced.warnings(vec![impact_test::output::auto_window_warning(tau)]);
+    }
     let mut figures = Vec::new();
     for e in &estimates {
         let functions = impact_test::output::uff_functions(e);
@@ -146,6 +151,7 @@ fn run_modal_id(ctx: &Context) -> Result<Produced> {
         ),
     ];
     let produced = ctx.produce(&Some(&summary)).json("summary", &summary);
+    let produced = produced.warnings(summary.warnings());
     Ok(produced.tables(&tables)?.figures(ctx.figures_of(figures)?))
 }
 
@@ -352,11 +358,11 @@ pub static STAGES: &[Stage] = &[
         .about("analyzer frequency responses: HP SDF, HP ASCII, UFF 58/58b, CSV (paper §7, §9)")
         .params(&["response"])
         .raw_inputs(Config::response_files),
-    Stage::new(FRF.name, 3, run_frf)
+    Stage::new(FRF.name, 4, run_frf)
         .about("FRFs (H1, H2 or Hv) and coherence from impact-hammer records, every hit screened")
         .params(&["hammer_point", "frf", "duhamel.impact", "beam.length_m"])
         .raw_inputs(Config::hammer_point_files),
-    Stage::new(MODAL_ID.name, 3, run_modal_id)
+    Stage::new(MODAL_ID.name, 4, run_modal_id)
         .about("modes of the hammer FRFs without a beam model: pLSCF stabilisation diagram, LSFD")
         .upstream(&[FRF.name])
         .params(&["modal_id"]),

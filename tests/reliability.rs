@@ -525,20 +525,31 @@ fn a_failed_stage_leaves_the_results_that_stand_and_names_what_did_not_run() {
 }
 
 #[test]
-fn a_beam_known_only_by_its_length_still_gets_its_hammer_frfs_and_modes() {
-    // A lab's first impact test: a rough length and the records. The FRFs
-    // and the model-free identification run; the model names the key it
-    // lacks, and every stage that needs it is listed as not run.
+fn a_first_impact_test_at_25_6_khz_gets_its_frfs_and_modes_with_only_a_length() {
+    // A lab's first impact test as it comes: force and acceleration at
+    // 25.6 kHz, 1 s per hit, five hits a point, ringing past the record's
+    // end, and a beam known only by a rough length; nothing set for the
+    // FRFs or the identification. The FRFs (with the automatic window)
+    // and the model-free identification run and find the four modes in
+    // the force's band and nothing at its edge; the model names the key
+    // it lacks, and every stage that needs it is listed as not run.
     let p = Project::new();
+    let truth_file = "raw_data/virtual_lab/truth.toml";
+    let truth = p.read(truth_file);
+    let rig = "sample_rate_hz = 2048.0\nduration_s = 2.0\n";
+    assert!(truth.contains(rig), "the roving test's sampling moved");
+    p.write(
+        truth_file,
+        &truth.replacen(rig, "sample_rate_hz = 25600.0\nduration_s = 1.0\n", 1),
+    );
+    p.ok(&["synth", "--overwrite"]);
     let text = p.read("configs/default.toml");
     let points: String = text
         .split("\n[[")
         .filter(|t| t.starts_with("hammer_point]]"))
         .map(|t| format!("\n[[{}\n", t.split("\n\n").next().unwrap()))
         .collect();
-    let config = format!(
-        "[beam]\nlength_m = 0.35\n\n[frf]\nexponential_window_s = 0.25\nmax_hz = 600.0\n{points}"
-    );
+    let config = format!("[beam]\nlength_m = 0.35\n{points}");
     p.write("configs/default.toml", &config);
     let r = fails(&p, &["run", "all"]);
     for stage in ["frf", "modal_id"] {
@@ -564,7 +575,35 @@ fn a_beam_known_only_by_its_length_still_gets_its_hammer_frfs_and_modes() {
         "{}",
         r.stderr
     );
+    assert!(
+        r.stderr
+            .contains("every point's FRFs are estimated with an exponential window"),
+        "{}",
+        r.stderr
+    );
+    let truth: stages::lab::virtual_lab::Truth = toml::from_str(&p.read(truth_file)).unwrap();
+    let exact = stages::lab::virtual_lab::roving_truth(&truth)
+        .unwrap()
+        .unwrap();
     let found: serde_json::Value =
         serde_json::from_str(&p.read("results/modal_id/summary.json")).unwrap();
-    assert_eq!(found["modes"].as_array().unwrap().len(), 4, "{found}");
+    let modes = found["modes"].as_array().unwrap();
+    let top = found["band_hz"][1].as_f64().unwrap();
+    let band: Vec<_> = exact
+        .beam
+        .modes
+        .iter()
+        .filter(|m| m.omega < 2.0 * std::f64::consts::PI * top)
+        .collect();
+    assert_eq!((modes.len(), band.len()), (4, 4), "{found}");
+    for (m, want) in modes.iter().zip(band) {
+        let f = want.omega / (2.0 * std::f64::consts::PI);
+        stages::assert_close!(m["frequency_hz"].as_f64().unwrap(), f, rel = 1e-3, "{f} Hz");
+        stages::assert_close!(
+            m["damping_ratio"].as_f64().unwrap(),
+            want.zeta,
+            rel = 0.05,
+            "{f} Hz"
+        );
+    }
 }

@@ -302,7 +302,7 @@ fn csv_columns(text: &str) -> std::collections::BTreeMap<String, Vec<f64>> {
 fn the_damping_fit_from_hammer_frfs_agrees_with_the_analyzers() {
     // The roving test's four accelerances alone, fitted on the same model
     // as the analyzer's loop FRF: α1 and α2 agree within twice their
-    // combined standard uncertainty (measured: 0.35 and 1.95 of it), and
+    // combined standard uncertainty (measured: 0.32 and 1.99 of it), and
     // both fits lie within 5 % of the truth. The hammer fit's own σ counts
     // the noise, not the model's error (its α2 is 2.4 % off at σ 0.3 %),
     // so the check is against the analyzer's as the issue asks, not the

@@ -102,7 +102,7 @@ fn frfs() -> FrfMatrix {
 fn benches(c: &mut Criterion) {
     let records = hits();
     let cfg = FrfConfig {
-        exponential_window_s: Some(0.2),
+        exponential_window_s: hammer::WindowChoice::Seconds(0.2),
         ..FrfConfig::default()
     };
     let impact = ImpactConfig::default();

@@ -347,6 +347,7 @@ mod tests {
             max_order: 40,
             window_decay_per_s: 0.0,
             modes,
+            at_band_edges: Vec::new(),
         }
     }
 

@@ -36,10 +36,12 @@ use spectra::{CrossSpectra, Transform};
 pub struct FrfConfig {
     #[serde(default)]
     pub estimator: Estimator,
-    /// Time constant `τ` of the exponential window on both channels, s;
-    /// none by default. Set it when responses ring past the record's end.
+    /// The exponential window on both channels: a time constant `τ` in
+    /// seconds, `"off"`, or `"auto"` (the default): none while every
+    /// response dies out within its record, else the window that ends at
+    /// 1 % ([`AUTO_WINDOW_END`]) on the shortest record, at every point.
     #[serde(default)]
-    pub exponential_window_s: Option<f64>,
+    pub exponential_window_s: WindowChoice,
     /// A hit's force peak must be this many times its noise deviation.
     #[serde(default = "default_min_peak_to_noise")]
     pub min_peak_to_noise: f64,
@@ -58,16 +60,70 @@ impl Default for FrfConfig {
     fn default() -> Self {
         FrfConfig {
             estimator: Estimator::default(),
-            exponential_window_s: None,
+            exponential_window_s: WindowChoice::Auto,
             min_peak_to_noise: default_min_peak_to_noise(),
             max_hz: None,
         }
     }
 }
 
+/// What `frf.exponential_window_s` asks for.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum WindowChoice {
+    /// No window unless a response rings past its record's end.
+    #[default]
+    Auto,
+    Off,
+    /// A time constant, s.
+    Seconds(f64),
+}
+
+impl WindowChoice {
+    fn seconds(self) -> Option<f64> {
+        match self {
+            WindowChoice::Seconds(tau) => Some(tau),
+            _ => None,
+        }
+    }
+}
+
+impl Serialize for WindowChoice {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        match self {
+            WindowChoice::Auto => s.serialize_str("auto"),
+            WindowChoice::Off => s.serialize_str("off"),
+            WindowChoice::Seconds(tau) => s.serialize_f64(*tau),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for WindowChoice {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Raw {
+            Seconds(f64),
+            Word(String),
+        }
+        match Raw::deserialize(d)? {
+            Raw::Seconds(tau) => Ok(WindowChoice::Seconds(tau)),
+            Raw::Word(w) if w == "auto" => Ok(WindowChoice::Auto),
+            Raw::Word(w) if w == "off" => Ok(WindowChoice::Off),
+            Raw::Word(w) => Err(serde::de::Error::custom(format!(
+                "{w:?}: expected a time constant in seconds, \"auto\" or \"off\""
+            ))),
+        }
+    }
+}
+
+/// Where the automatic window ends: at 1 % (`e^{−T/τ} = 0.01`) at the
+/// shortest record's end, the usual end value of modal analyzers'
+/// exponential windows.
+pub const AUTO_WINDOW_END: f64 = 0.01;
+
 impl FrfConfig {
     pub fn validate(&self) -> Result<()> {
-        if let Some(tau) = self.exponential_window_s
+        if let Some(tau) = self.exponential_window_s.seconds()
             && !(tau.is_finite() && tau > 0.0)
         {
             return Err(Error::invalid(
@@ -151,6 +207,7 @@ pub fn estimate(
     let lines = transform.frequencies().len();
     let mut spectra = vec![CrossSpectra::new(lines); channels];
     let mut screenings = Vec::with_capacity(hits.len());
+    let tau = cfg.exponential_window_s.seconds();
     for hit in hits {
         let channels: Vec<(&str, &[f64])> = hit
             .responses
@@ -169,7 +226,8 @@ pub fn estimate(
         if let (true, Some(found)) = (screening.accepted, screened.impact) {
             let (start, _) =
                 impact::force_window_span(&found, impact_cfg, hit.interval_s, hit.force_n.len());
-            let window = exponential(hit.force_n.len(), start, hit.interval_s, cfg);
+            let window = exponential(hit.force_n.len(), start, hit.interval_s, tau);
+            screening.window_span_s = (hit.force_n.len() - start) as f64 * hit.interval_s;
             let force = impact::force_window(&hit.force_n, &found, impact_cfg, hit.interval_s);
             let force = transform.spectrum(&windowed(&force, &window));
             for (c, signal) in hit.responses.iter().enumerate() {
@@ -213,7 +271,7 @@ pub fn estimate(
         .map(|(signal, g)| HammerFrf {
             response: FrequencyResponse {
                 quantity: Some(format!("{} / N", signal.unit)),
-                exponential_window_s: cfg.exponential_window_s,
+                exponential_window_s: tau,
                 ..FrequencyResponse::complex(
                     &frf_name(point, &signal.name),
                     Role::OpenLoop,
@@ -238,6 +296,43 @@ pub fn estimate(
         frfs,
         hits: screenings,
     })
+}
+
+/// Every point's FRFs, with `frf.exponential_window_s` resolved across
+/// the points: `"auto"` estimates without a window and, if any accepted
+/// response rings past its record's end, again with the window ending at
+/// [`AUTO_WINDOW_END`] on the shortest span from a force window's start to
+/// its record's end. One `τ` for every point, since the identification
+/// takes one `1/τ` out of poles common to all of them. Returns the
+/// estimates and the `τ` the automatic choice applied, if it did.
+pub fn estimate_points(
+    points: &[(String, Vec<HammerRecord>)],
+    cfg: &FrfConfig,
+    impact_cfg: &ImpactConfig,
+) -> Result<(Vec<PointFrfs>, Option<f64>)> {
+    let each = |cfg: &FrfConfig| {
+        points
+            .iter()
+            .map(|(name, hits)| estimate(name, hits, cfg, impact_cfg))
+            .collect::<Result<Vec<_>>>()
+    };
+    let plain = each(cfg)?;
+    if cfg.exponential_window_s != WindowChoice::Auto {
+        return Ok((plain, None));
+    }
+    let accepted = || plain.iter().flat_map(|p| &p.hits).filter(|h| h.accepted);
+    if accepted().all(|h| h.undecayed.is_empty()) {
+        return Ok((plain, None));
+    }
+    let span = accepted()
+        .map(|h| h.window_span_s)
+        .fold(f64::INFINITY, f64::min);
+    let tau = span / (1.0 / AUTO_WINDOW_END).ln();
+    let windowed = FrfConfig {
+        exponential_window_s: WindowChoice::Seconds(tau),
+        ..cfg.clone()
+    };
+    Ok((each(&windowed)?, Some(tau)))
 }
 
 /// How far the force excites: up to the first line (after DC) where the
@@ -320,8 +415,8 @@ fn no_hit_accepted(point: &str, screenings: &[HitScreening]) -> Error {
 
 /// `e^{−(t − t₀)/τ}` from sample `start` on, 1 before it (and 1
 /// throughout without a window).
-fn exponential(samples: usize, start: usize, interval_s: f64, cfg: &FrfConfig) -> Vec<f64> {
-    match cfg.exponential_window_s {
+fn exponential(samples: usize, start: usize, interval_s: f64, tau: Option<f64>) -> Vec<f64> {
+    match tau {
         None => vec![1.0; samples],
         Some(tau) => (0..samples)
             .map(|k| (-(k.saturating_sub(start) as f64) * interval_s / tau).exp())
@@ -434,9 +529,71 @@ mod tests {
 
     fn windowed_cfg() -> FrfConfig {
         FrfConfig {
-            exponential_window_s: Some(0.2),
+            exponential_window_s: WindowChoice::Seconds(0.2),
             ..FrfConfig::default()
         }
+    }
+
+    #[test]
+    fn the_automatic_window_applies_only_when_a_record_rings_and_then_everywhere() {
+        let full = hit("full", 100.0, None, (0.0, 0.0), 1);
+        let mut short = full.clone();
+        let cut = full.time_s.len() * 3 / 10;
+        short.time_s.truncate(cut);
+        short.force_n.truncate(cut);
+        short.responses[0].values.truncate(cut);
+        let impact = ImpactConfig::default();
+        let auto = FrfConfig::default();
+        // Every record dies out: no window.
+        let decaying = [("a".to_string(), vec![full.clone()])];
+        let (plain, tau) = estimate_points(&decaying, &auto, &impact).unwrap();
+        assert_eq!(tau, None);
+        assert_eq!(plain[0].frfs[0].response.exponential_window_s, None);
+        // One rings at its end: one window, ending at 1 % on the shortest.
+        let points = [
+            ("a".to_string(), vec![full]),
+            ("b".to_string(), vec![short]),
+        ];
+        let (out, tau) = estimate_points(&points, &auto, &impact).unwrap();
+        let span = out[1].hits[0].window_span_s;
+        assert!(span > 0.2 && span < 0.3, "{span}");
+        let tau = tau.expect("a window for a ringing record");
+        crate::assert_close!((-span / tau).exp(), AUTO_WINDOW_END, rel = 1e-12);
+        for p in &out {
+            assert_eq!(p.frfs[0].response.exponential_window_s, Some(tau));
+            assert!(p.hits[0].undecayed.is_empty(), "{}", p.point);
+        }
+        // Switched off, the ringing is only reported.
+        let off = FrfConfig {
+            exponential_window_s: WindowChoice::Off,
+            ..FrfConfig::default()
+        };
+        let (out, tau) = estimate_points(&points, &off, &impact).unwrap();
+        assert_eq!(tau, None);
+        assert_eq!(out[1].hits[0].undecayed, ["tip"]);
+    }
+
+    #[test]
+    fn the_window_key_takes_seconds_auto_or_off_and_names_anything_else() {
+        let parse = |v: &str| toml::from_str::<FrfConfig>(&format!("exponential_window_s = {v}"));
+        assert_eq!(
+            parse("0.25").unwrap().exponential_window_s,
+            WindowChoice::Seconds(0.25)
+        );
+        assert_eq!(
+            parse("1").unwrap().exponential_window_s,
+            WindowChoice::Seconds(1.0)
+        );
+        assert_eq!(
+            parse("\"off\"").unwrap().exponential_window_s,
+            WindowChoice::Off
+        );
+        assert_eq!(
+            parse("\"auto\"").unwrap().exponential_window_s,
+            WindowChoice::Auto
+        );
+        let e = parse("\"on\"").unwrap_err().to_string();
+        assert!(e.contains("\"auto\" or \"off\""), "{e}");
     }
 
     #[test]
@@ -448,7 +605,7 @@ mod tests {
         // thousandth of its peak) is 1e-4 of |H| at most.
         let record = hit("clean", 100.0, None, (0.0, 0.0), 1);
         let cfg = FrfConfig {
-            exponential_window_s: Some(0.1),
+            exponential_window_s: WindowChoice::Seconds(0.1),
             ..FrfConfig::default()
         };
         let out = estimate("p1", &[record], &cfg, &ImpactConfig::default()).unwrap();
@@ -563,7 +720,7 @@ mod tests {
         assert!(e.contains("b") && e.contains("25599 samples"), "{e}");
         assert!(estimate("p3", &[], &FrfConfig::default(), &ImpactConfig::default()).is_err());
         let bad = FrfConfig {
-            exponential_window_s: Some(-1.0),
+            exponential_window_s: WindowChoice::Seconds(-1.0),
             ..FrfConfig::default()
         };
         let a = hit("a", 90.0, None, (1e-3, 1e-9), 5);

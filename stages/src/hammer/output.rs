@@ -211,7 +211,8 @@ impl PointFrfs {
         }
     }
 
-    /// A warning per rejected hit and per undecayed record.
+    /// A warning per rejected hit, and one for the point's hits whose
+    /// responses ring past the record's end.
     pub fn warnings(&self) -> Vec<String> {
         let mut out = Vec::new();
         for h in &self.hits {
@@ -224,15 +225,33 @@ impl PointFrfs {
                     why.join("; ")
                 ));
             }
-            if !h.undecayed.is_empty() {
-                out.push(format!(
-                    "{}: {}: {} still ringing at the record's end (leakage); set frf.exponential_window_s",
-                    self.point,
-                    h.record,
-                    h.undecayed.join(", ")
-                ));
-            }
+        }
+        let ringing: Vec<&HitScreening> = self
+            .hits
+            .iter()
+            .filter(|h| !h.undecayed.is_empty())
+            .collect();
+        if let Some(first) = ringing.first() {
+            out.push(format!(
+                "{}: {} still ringing at the record's end in {} of {} hits (leakage smears the \
+                 FRF near resonances); set frf.exponential_window_s to \"auto\" or a time \
+                 constant",
+                self.point,
+                first.undecayed.join(", "),
+                ringing.len(),
+                self.hits.len()
+            ));
         }
         out
     }
+}
+
+/// The warning that the automatic exponential window was applied.
+pub fn auto_window_warning(tau_s: f64) -> String {
+    format!(
+        "responses ring past their records' end: every point's FRFs are estimated with an \
+         exponential window of τ = {tau_s:.4} s (1 % at the shortest record's end), whose \
+         added damping modal_id and the damping fit take back out; set \
+         frf.exponential_window_s to choose τ, or to \"off\""
+    )
 }

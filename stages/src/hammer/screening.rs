@@ -65,6 +65,10 @@ pub struct HitScreening {
     /// Response channels whose windowed record has not decayed by its end
     /// (leakage): accepted, but the FRF is smeared near resonances.
     pub undecayed: Vec<String>,
+    /// From the force window's start to the record's end, s (0 for a
+    /// rejected hit): the span an exponential window acts over.
+    #[serde(default)]
+    pub window_span_s: f64,
 }
 
 /// A hit's screening and, when it has one, its impact.
@@ -123,6 +127,7 @@ pub fn screen(
             peak_n,
             noise_n,
             undecayed: Vec::new(),
+            window_span_s: 0.0,
         },
         impact: found.ok(),
     }

@@ -132,6 +132,36 @@ pub struct IdentificationSummary {
     /// The window's decay taken out of every damping ratio, 1/s.
     pub window_decay_per_s: f64,
     pub modes: Vec<ModeRow>,
+    /// Stable poles left out because the band cuts off their resonance.
+    #[serde(default)]
+    pub at_band_edges: Vec<EdgePole>,
+}
+
+/// A stable pole at the band's edge, not taken for a mode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct EdgePole {
+    pub frequency_hz: f64,
+    /// Without the exponential window's share.
+    pub damping_ratio: f64,
+}
+
+impl IdentificationSummary {
+    /// One warning per stable pole left out at the band's edges.
+    pub fn warnings(&self) -> Vec<String> {
+        let [lo, hi] = self.band_hz;
+        self.at_band_edges
+            .iter()
+            .map(|p| {
+                format!(
+                    "a stable pole at {:.2} Hz (damping ratio {:.3}) is not taken for a mode: \
+                     the fitted band, {lo:.1} to {hi:.1} Hz, cuts off its resonance (at a band's \
+                     edge such poles stand for the rolled-off force or the modes beyond); to \
+                     identify a mode there, widen the band (frf.max_hz, modal_id.band_hz)",
+                    p.frequency_hz, p.damping_ratio
+                )
+            })
+            .collect()
+    }
 }
 
 impl Identification {
@@ -154,6 +184,14 @@ impl Identification {
                 .map(|(i, m)| ModeRow {
                     mode: i + 1,
                     found: m.clone(),
+                })
+                .collect(),
+            at_band_edges: self
+                .at_band_edges
+                .iter()
+                .map(|p| EdgePole {
+                    frequency_hz: p.frequency_hz(),
+                    damping_ratio: p.damping_ratio(),
                 })
                 .collect(),
         }

@@ -129,6 +129,10 @@ pub struct Identification {
     pub band_hz: [f64; 2],
     /// The window's `1/τ`, 1/s (0 without one).
     pub shift_per_s: f64,
+    /// Stable clusters not taken for modes because the band cuts off
+    /// their resonance (see [`stabilisation::resonance_inside`]); `fit`
+    /// holds them after the modes.
+    pub at_band_edges: Vec<plscf::Pole>,
 }
 
 /// Identifies the modes of `frfs` (their power of `s` is `power`: 0
@@ -170,10 +174,19 @@ pub fn identify(
     }
     let labels = stabilisation::label(&orders, &cfg.stability);
     let diagram = diagram(&orders, &labels);
-    let physical = stabilisation::select(&orders, &labels, &cfg.stability);
-    let lambdas: Vec<c64> = physical.iter().map(|p| p.lambda).collect();
+    let f = &band.freq_hz;
+    let band_hz = [f[0], f[f.len() - 1]];
+    let (physical, at_edges): (Vec<_>, Vec<_>) =
+        stabilisation::select(&orders, &labels, &cfg.stability)
+            .into_iter()
+            .partition(|p| stabilisation::resonance_inside(p, band_hz, shift));
+    // The edge poles stay in the least-squares fit, as the computational
+    // poles they are: the FRFs hold the flank they stand for, which the
+    // constant residuals cannot, and without them it leaks into the
+    // modes' constants.
+    let lambdas: Vec<c64> = physical.iter().chain(&at_edges).map(|p| p.lambda).collect();
     let fit = lsfd::fit(&band, &lambdas, power, shift)?;
-    let modes = (0..lambdas.len())
+    let modes = (0..physical.len())
         .map(|i| {
             let a: Vec<c64> = (0..band.outputs)
                 .map(|o| fit.modal_constant(o, 0, i))
@@ -186,13 +199,13 @@ pub fn identify(
             }
         })
         .collect();
-    let f = &band.freq_hz;
     Ok(Identification {
         modes,
         diagram,
         fit,
-        band_hz: [f[0], f[f.len() - 1]],
+        band_hz,
         shift_per_s: shift,
+        at_band_edges: at_edges,
     })
 }
 

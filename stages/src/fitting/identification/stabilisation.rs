@@ -8,7 +8,11 @@
 //! poles are therefore clustered by frequency, and a cluster that holds
 //! poles from enough orders is a mode: its representative is the member
 //! of median frequency (a pole some order actually computed, so its
-//! frequency, damping and shape belong together).
+//! frequency, damping and shape belong together). A mode is kept only
+//! when the band holds its resonance ([`resonance_inside`]): at a band's
+//! edge, where the force spectrum rolls off and the out-of-band modes'
+//! influence bends the data, pLSCF finds stable poles that stand for the
+//! edge rather than for a mode.
 
 use super::mac;
 use super::plscf::Pole;
@@ -172,4 +176,20 @@ pub fn select(
         start = end;
     }
     modes
+}
+
+/// Whether the band `[lo, hi]` Hz holds `pole`'s resonance: its
+/// half-power band `Im λ ± σ` (`σ` the decay rate the FRFs show, the
+/// exponential window's `decay_per_s` included) between the band's
+/// edges. A stable pole whose resonance the band cuts off cannot be
+/// told from the edge effects (rolled-off force, the residual of the
+/// modes beyond): the FRFs show only a flank of it.
+pub fn resonance_inside(pole: &Pole, band_hz: [f64; 2], decay_per_s: f64) -> bool {
+    let sigma = -pole.lambda.re + decay_per_s;
+    let to_hz = 1.0 / (2.0 * std::f64::consts::PI);
+    let (low, high) = (
+        (pole.lambda.im - sigma) * to_hz,
+        (pole.lambda.im + sigma) * to_hz,
+    );
+    low >= band_hz[0] && high <= band_hz[1]
 }

@@ -14,14 +14,20 @@ struct Truth {
 const POINTS: usize = 6;
 
 fn truth(above: bool) -> Truth {
-    let table = [
+    truth_with(above.then_some((3500.0, 0.01)))
+}
+
+/// The four modes in the band and a `fifth` (frequency in Hz, damping
+/// ratio), if given.
+fn truth_with(fifth: Option<(f64, f64)>) -> Truth {
+    let mut table = vec![
         (38.0, 0.012),
         (241.0, 0.008),
         (672.0, 0.006),
         (1318.0, 0.01),
-        (3500.0, 0.01),
     ];
-    let modes: Vec<Mode> = table[..if above { 5 } else { 4 }]
+    table.extend(fifth);
+    let modes: Vec<Mode> = table
         .iter()
         .map(|&(hz, zeta)| Mode {
             omega: 2.0 * PI * hz,
@@ -130,6 +136,46 @@ fn residual_terms_stand_in_for_the_mode_above_the_band() {
     let found = identify(&data, 2, None, &IdentificationConfig::default()).unwrap();
     check(&found, &t, 1e-7, 1e-5, 1.0 - 1e-6);
     assert_synthesis_matches(&found, &data, 0.0);
+}
+
+#[test]
+fn a_mode_the_band_edge_cuts_off_is_left_out_and_named() {
+    // A fifth mode at 1995 Hz, damping 2 %: its half-power band, 1955 to
+    // 2035 Hz, runs past the band's last line (2000 Hz), so the FRFs show
+    // one flank of it, which a band edge's effects mimic (25.6 kHz hammer
+    // records gave a stable ζ = 0.04 pole just above the force's
+    // −20 dB line). Even from exact data its pole comes out 6 Hz off
+    // (2001.2 Hz: the band's top is the pLSCF basis' Nyquist line), where
+    // the modes inside are exact to 1e-7. The four stay modes; the fifth
+    // is named, and kept in the least-squares fit as a computational
+    // pole (without it the flank leaks into the constants: MAC 0.991 for
+    // mode 1); its error leaves them within a MAC of 1e-4 (1.3e-5 at
+    // worst here, mode 2).
+    let t = truth_with(Some((1995.0, 0.02)));
+    let data = t.frfs(0.0, 0.0, 1);
+    let found = identify(&data, 2, None, &IdentificationConfig::default()).unwrap();
+    assert_eq!(found.at_band_edges.len(), 1, "{:?}", found.at_band_edges);
+    crate::assert_close!(found.at_band_edges[0].frequency_hz(), 1995.0, rel = 0.01);
+    let four = Truth {
+        beam: ModalLoop::new(t.beam.modes[..4].to_vec(), Mat::from_fn(4, 1, |_, _| 1.0)).unwrap(),
+        shapes: t.shapes[..4].to_vec(),
+    };
+    check(&found, &four, 1e-6, 1e-4, 1.0 - 1e-4);
+    // Every mode inside holds its half-power band within the band.
+    for m in &t.beam.modes[..4] {
+        let pole = plscf::Pole {
+            lambda: c64::new(-m.zeta * m.omega, m.omega * (1.0 - m.zeta * m.zeta).sqrt()),
+            shape: vec![],
+            participation: vec![],
+        };
+        assert!(stabilisation::resonance_inside(&pole, found.band_hz, 0.0));
+        // The window's decay widens the resonance the FRFs show.
+        assert!(!stabilisation::resonance_inside(
+            &pole,
+            found.band_hz,
+            m.omega
+        ));
+    }
 }
 
 /// Every FRF's synthesis within 1e-3 of its peak at every line.
