@@ -53,7 +53,8 @@ pub struct DesignResponse {
     /// `20 log₁₀ σmax(T_cl(jω))`.
     #[serde(skip_serializing, default)]
     pub db: Vec<f64>,
-    /// The same through the real chain's lag, where the config has one.
+    /// The same through the real chain's lag, where the config has one
+    /// and the loop through it is stable.
     #[serde(skip_serializing, default)]
     pub through_chain_db: Option<Vec<f64>>,
     pub chain: Option<ChainCheck>,
@@ -166,19 +167,23 @@ pub fn closed_loops(
         .designs
         .par_iter()
         .map(|d| {
+            let chain = match &lag {
+                Some(f) => Some(chain::check(l, Feedback::Gain(d.gain.as_ref()), f)?),
+                None => None,
+            };
+            // An unstable loop has no steady state: its frequency response
+            // through the chain is not drawn, as if one existed.
+            let through_chain_db = match (&lag, &chain) {
+                (Some(f), Some(c)) if c.stable => Some(chain_db(l, d.gain.as_ref(), f, &freq)?),
+                _ => None,
+            };
             Ok(DesignResponse {
                 gamma: d.gamma,
                 bound: d.bound,
                 true_norm: d.true_norm.value,
                 db: db(l, d.gain.as_ref(), &freq)?,
-                through_chain_db: lag
-                    .as_ref()
-                    .map(|f| chain_db(l, d.gain.as_ref(), f, &freq))
-                    .transpose()?,
-                chain: match &lag {
-                    Some(f) => Some(chain::check(l, Feedback::Gain(d.gain.as_ref()), f)?),
-                    None => None,
-                },
+                through_chain_db,
+                chain,
             })
         })
         .collect::<Result<Vec<_>>>()?;
@@ -255,11 +260,24 @@ impl ClosedLoops {
             &format!("γ = {}", d.gamma),
             vec![(lo, level), (hi, level)],
         ));
-        LineChart {
-            title: format!(
+        // The title is all the width there is: an unstable loop's says so
+        // in place of the ideal loop's norm (which the report's table has).
+        let title = match &d.chain {
+            Some(c) if !c.stable => format!(
+                "Closed loop for γ = {}: UNSTABLE through the sensor chain ({})",
+                d.gamma,
+                c.gain_margin
+                    .map_or("no gain scale stable".to_owned(), |m| format!(
+                        "stable below ×{m:.3}"
+                    ))
+            ),
+            _ => format!(
                 "Closed loop for γ = {} (true norm {:.6}, bound {:.6})",
                 d.gamma, d.true_norm, d.bound
             ),
+        };
+        LineChart {
+            title,
             x_label: "frequency (Hz)".into(),
             y_label: "magnitude (dB, loop units)".into(),
             x_axis: Axis::Log,
@@ -323,5 +341,47 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("closed_loop.band_hz"), "{e}");
+    }
+
+    #[test]
+    fn an_unstable_loop_through_the_chain_is_named_not_drawn() {
+        // A high gain destabilises the loop through the chain's lag: its
+        // figure says so and draws no steady-state response through it,
+        // while a stable design beside it keeps its curve.
+        let l = crate::testing::six_mode_loop(3.0);
+        let g = design(
+            l,
+            1.0,
+            &GainsConfig {
+                gammas: vec![50.0, 1e-3],
+                reductions: vec![],
+                verify: Some(true),
+            },
+        )
+        .unwrap();
+        let c = closed_loops(&g, &SensorChain::paper(), &ClosedLoopConfig::default()).unwrap();
+        let [stable, unstable] = [0, 1].map(|i| &c.designs[i]);
+        assert!(stable.chain.as_ref().unwrap().stable && stable.through_chain_db.is_some());
+        assert!(
+            !unstable.chain.as_ref().unwrap().stable,
+            "{:?}",
+            unstable.chain
+        );
+        assert!(unstable.through_chain_db.is_none());
+        let chart = c.chart(1);
+        assert!(
+            chart
+                .title
+                .contains("UNSTABLE through the sensor chain (stable below ×"),
+            "{}",
+            chart.title
+        );
+        assert!(
+            !chart
+                .series
+                .iter()
+                .any(|s| s.label.contains("through the sensor chain"))
+        );
+        assert_eq!(c.table().columns.len(), 2 + 1 + 2 + 1);
     }
 }
