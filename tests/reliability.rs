@@ -587,23 +587,7 @@ fn a_first_impact_test_at_25_6_khz_gets_its_frfs_and_modes_with_only_a_length() 
         .unwrap();
     let found: serde_json::Value =
         serde_json::from_str(&p.read("results/modal_id/summary.json")).unwrap();
-    let modes = found["modes"].as_array().unwrap();
+    assert_eq!(found["modes"].as_array().unwrap().len(), 4, "{found}");
     let top = found["band_hz"][1].as_f64().unwrap();
-    let band: Vec<_> = exact
-        .beam
-        .modes
-        .iter()
-        .filter(|m| m.omega < 2.0 * std::f64::consts::PI * top)
-        .collect();
-    assert_eq!((modes.len(), band.len()), (4, 4), "{found}");
-    for (m, want) in modes.iter().zip(band) {
-        let f = want.omega / (2.0 * std::f64::consts::PI);
-        stages::assert_close!(m["frequency_hz"].as_f64().unwrap(), f, rel = 1e-3, "{f} Hz");
-        stages::assert_close!(
-            m["damping_ratio"].as_f64().unwrap(),
-            want.zeta,
-            rel = 0.05,
-            "{f} Hz"
-        );
-    }
+    common::assert_modes_match(&found, &exact.beam.modes, top);
 }

@@ -400,24 +400,7 @@ fn the_roving_tests_frfs_and_modes_match_the_truth() {
     // exponential window's share taken out.
     let summary: serde_json::Value =
         serde_json::from_str(&p.read("results/modal_id/summary.json")).unwrap();
-    let found = summary["modes"].as_array().unwrap();
-    let band: Vec<_> = exact
-        .beam
-        .modes
-        .iter()
-        .filter(|m| m.omega < 2.0 * std::f64::consts::PI * 600.0)
-        .collect();
-    assert_eq!(found.len(), band.len(), "{summary}");
-    for (m, want) in found.iter().zip(band) {
-        let f = want.omega / (2.0 * std::f64::consts::PI);
-        stages::assert_close!(m["frequency_hz"].as_f64().unwrap(), f, rel = 1e-3, "{f} Hz");
-        stages::assert_close!(
-            m["damping_ratio"].as_f64().unwrap(),
-            want.zeta,
-            rel = 0.05,
-            "{f} Hz"
-        );
-    }
+    common::assert_modes_match(&summary, &exact.beam.modes, 600.0);
 
     // H1 at every point within its coherence-predicted error of the exact
     // accelerance at jω + 1/τ: the 95 %

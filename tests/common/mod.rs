@@ -174,3 +174,29 @@ impl Project {
         settings
     }
 }
+
+/// The identified modes of a `modal_id` summary against the truth's
+/// `modes` in its band: as many, frequencies within 0.1 % and damping
+/// ratios within 5 % (the criteria).
+pub fn assert_modes_match(
+    summary: &serde_json::Value,
+    modes: &[stages::dynamics::Mode],
+    top_hz: f64,
+) {
+    let found = summary["modes"].as_array().unwrap();
+    let band: Vec<_> = modes
+        .iter()
+        .filter(|m| m.omega < 2.0 * std::f64::consts::PI * top_hz)
+        .collect();
+    assert_eq!(found.len(), band.len(), "{summary}");
+    for (m, want) in found.iter().zip(band) {
+        let f = want.omega / (2.0 * std::f64::consts::PI);
+        stages::assert_close!(m["frequency_hz"].as_f64().unwrap(), f, rel = 1e-3, "{f} Hz");
+        stages::assert_close!(
+            m["damping_ratio"].as_f64().unwrap(),
+            want.zeta,
+            rel = 0.05,
+            "{f} Hz"
+        );
+    }
+}

@@ -999,7 +999,7 @@ pub fn write_mat(cfg: &HammerConfig, hits: &[HammerRecord]) -> Result<Vec<u8>> {
             "one value of each signal per sample",
         ));
     }
-    mat::write(&vars, true)
+    mat::write("written by the beam pipeline", &vars, true)
 }
 
 /// Encodes hits as a TDMS file [`read_hits`] reads with `cfg`'s force
@@ -1261,7 +1261,7 @@ mod tests {
             re: vec![r.interval_s],
             im: None,
         };
-        let scalar = mat::write(&f.variables, false).unwrap();
+        let scalar = mat::write("a scalar interval", &f.variables, false).unwrap();
         let hits = read_hits(&mat_cfg, &scalar).unwrap();
         assert_eq!(hits[1].time_s[3], 3.0 * r.interval_s);
     }

@@ -83,17 +83,17 @@ impl MatFile {
 }
 
 const HEADER: usize = 128;
-const MI_INT8: u32 = 1;
+pub(crate) const MI_INT8: u32 = 1;
 const MI_UINT8: u32 = 2;
 const MI_INT16: u32 = 3;
 const MI_UINT16: u32 = 4;
-const MI_INT32: u32 = 5;
-const MI_UINT32: u32 = 6;
+pub(crate) const MI_INT32: u32 = 5;
+pub(crate) const MI_UINT32: u32 = 6;
 const MI_SINGLE: u32 = 7;
-const MI_DOUBLE: u32 = 9;
+pub(crate) const MI_DOUBLE: u32 = 9;
 const MI_INT64: u32 = 12;
 const MI_UINT64: u32 = 13;
-const MI_MATRIX: u32 = 14;
+pub(crate) const MI_MATRIX: u32 = 14;
 const MI_COMPRESSED: u32 = 15;
 const MI_UTF8: u32 = 16;
 const MI_UTF16: u32 = 17;
@@ -388,10 +388,12 @@ fn chars(kind: u32, raw: &[u8], codes: &[f64]) -> String {
 }
 
 /// A file of double (or complex double) arrays, as `save -v7` writes them
-/// (`compress`) or `-v6` (not), little-endian.
-pub fn write(variables: &[MatVariable], compress: bool) -> Result<Vec<u8>> {
+/// (`compress`) or `-v6` (not), little-endian; `description` goes in the
+/// header's text (116 bytes at most).
+pub fn write(description: &str, variables: &[MatVariable], compress: bool) -> Result<Vec<u8>> {
     let mut out = Vec::with_capacity(HEADER);
-    let mut text = b"MATLAB 5.0 MAT-file, written by the beam pipeline".to_vec();
+    let mut text = format!("MATLAB 5.0 MAT-file, {description}").into_bytes();
+    text.truncate(116);
     text.resize(116, b' ');
     out.extend(text);
     out.extend([0u8; 8]);
@@ -556,7 +558,11 @@ mod tests {
             },
         ];
         for compress in [false, true] {
-            let f = read("w.mat", &write(&vars, compress).unwrap()).unwrap();
+            let f = read(
+                "w.mat",
+                &write("written by a test", &vars, compress).unwrap(),
+            )
+            .unwrap();
             assert_eq!(f.variables, vars, "compressed {compress}");
         }
     }

@@ -11,9 +11,11 @@
 //! endian mark `IM`), then one `miMATRIX` element per variable holding its
 //! array flags (`mxDOUBLE_CLASS`), dimensions, name and real part, each
 //! sub-element padded to 8 bytes; values column by column. Uncompressed, so
-//! MATLAB, Octave and SciPy all read it.
+//! MATLAB, Octave and SciPy all read it; written by the one MAT-file
+//! writer, [`crate::formats::mat::write`].
 
 use crate::error::{Error, Result};
+use crate::formats::mat::{MatValues, MatVariable};
 use faer::Mat;
 
 /// A matrix as rows, `[[g11, g12], [g21, g22]]`, for JSON summaries.
@@ -47,32 +49,11 @@ pub fn npy(m: &Mat<f64>) -> Vec<u8> {
     out
 }
 
-const MI_INT8: u32 = 1;
-const MI_INT32: u32 = 5;
-const MI_UINT32: u32 = 6;
-const MI_DOUBLE: u32 = 9;
-const MI_MATRIX: u32 = 14;
-const MX_DOUBLE_CLASS: u32 = 6;
-
-fn element(out: &mut Vec<u8>, kind: u32, data: &[u8]) {
-    out.extend_from_slice(&kind.to_le_bytes());
-    out.extend_from_slice(&(data.len() as u32).to_le_bytes());
-    out.extend_from_slice(data);
-    out.resize(out.len().next_multiple_of(8), 0);
-}
-
-/// The `.mat` bytes of the named matrices; `description` goes in the
-/// header's text. Names must be MATLAB identifiers.
+/// The `.mat` bytes (level 5, uncompressed) of the named matrices;
+/// `description` goes in the header's text. Names must be MATLAB
+/// identifiers. One writer for every MAT-file: [`crate::formats::mat`]'s.
 pub fn mat(description: &str, variables: &[(&str, &Mat<f64>)]) -> Result<Vec<u8>> {
-    let mut out = Vec::new();
-    let mut text = format!("MATLAB 5.0 MAT-file, {description}");
-    text.truncate(116);
-    let mut head = text.into_bytes();
-    head.resize(116, b' ');
-    out.extend_from_slice(&head);
-    out.extend_from_slice(&[0; 8]);
-    out.extend_from_slice(&0x0100u16.to_le_bytes());
-    out.extend_from_slice(b"IM");
+    let mut vars = Vec::with_capacity(variables.len());
     for (name, m) in variables {
         let valid = name.chars().next().is_some_and(|c| c.is_ascii_alphabetic())
             && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
@@ -83,29 +64,26 @@ pub fn mat(description: &str, variables: &[(&str, &Mat<f64>)]) -> Result<Vec<u8>
                 format!("{name:?} is not a MATLAB variable name"),
             ));
         }
-        let mut body = Vec::new();
-        let mut flags = MX_DOUBLE_CLASS.to_le_bytes().to_vec();
-        flags.extend_from_slice(&[0; 4]);
-        element(&mut body, MI_UINT32, &flags);
-        let mut dims = (m.nrows() as i32).to_le_bytes().to_vec();
-        dims.extend_from_slice(&(m.ncols() as i32).to_le_bytes());
-        element(&mut body, MI_INT32, &dims);
-        element(&mut body, MI_INT8, name.as_bytes());
-        let mut values = Vec::with_capacity(8 * m.nrows() * m.ncols());
-        for j in 0..m.ncols() {
-            for i in 0..m.nrows() {
-                values.extend_from_slice(&m[(i, j)].to_le_bytes());
-            }
-        }
-        element(&mut body, MI_DOUBLE, &values);
-        element(&mut out, MI_MATRIX, &body);
+        let re = (0..m.ncols())
+            .flat_map(|j| (0..m.nrows()).map(move |i| m[(i, j)]))
+            .collect();
+        vars.push(MatVariable {
+            name: (*name).to_owned(),
+            class: "double".to_owned(),
+            dims: vec![m.nrows(), m.ncols()],
+            values: MatValues::Numeric { re, im: None },
+        });
     }
-    Ok(out)
+    crate::formats::mat::write(description, &vars, false)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::formats::mat::{MI_DOUBLE, MI_INT8, MI_INT32, MI_MATRIX, MI_UINT32};
+
+    /// `mxDOUBLE_CLASS` in the array flags.
+    const MX_DOUBLE_CLASS: u32 = 6;
 
     fn sample() -> Mat<f64> {
         Mat::from_fn(2, 3, |i, j| (10 * i + j) as f64 + 0.5)
@@ -160,5 +138,8 @@ mod tests {
         assert_eq!(values, [0.5, 10.5, 1.5, 11.5, 2.5, 12.5]);
         assert_eq!(size, 56 + 48);
         assert!(mat("x", &[("1bad", &m)]).is_err());
+        // And the reader takes it back.
+        let back = crate::formats::mat::read("B0.mat", &b).unwrap();
+        assert_eq!(back.variables[0].dims, [2, 3]);
     }
 }
