@@ -262,9 +262,164 @@ pub fn closed_loop_through_at(l: &ModalLoop, gain: MatRef<'_, f64>, lag: &Lag, s
     crate::dynamics::modal_loop::closed_by(&tf, gain)
 }
 
+/// A design's gain rescaled for the real chain: the scale `k` on `G`
+/// whose loop through the chain has the least true norm among those that
+/// keep the required gain margin.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct ChainSafe {
+    /// The factor on the designed gain.
+    pub scale: f64,
+    /// The rescaled loop's gain margin through the chain (none: stable
+    /// up to [`MARGIN_SEARCH`]).
+    pub gain_margin: Option<f64>,
+    /// Its certified true norm through the chain.
+    pub true_norm: Norm,
+    /// `1 − ‖T‖/‖T_open‖`, both through the chain.
+    pub reduction: f64,
+}
+
+/// Scales tried across `(0, k_max]` before the refinement.
+const SCALE_GRID: usize = 12;
+
+/// The chain-safe rescaling of `gain` ([`ChainSafe`]), given its check
+/// `designed` through `lag`: scales `k ≤ m/required` keep a margin of at least
+/// `required` when the loop is stable on `(0, m)` (`m` the check's
+/// margin), so the least norm is sought there, on a log grid of
+/// [`SCALE_GRID`] scales down to a thousandth, then by golden section
+/// about the best; the chosen scale is then checked in full, and halved
+/// until its margin holds (a conditionally stable loop). `None` for a
+/// zero gain or one no scale makes stable. `open_norm` is the open
+/// loop's true norm through the chain, for the reduction.
+pub fn chain_safe(
+    l: &ModalLoop,
+    gain: MatRef<'_, f64>,
+    lag: &Lag,
+    designed: &ChainCheck,
+    required: f64,
+    open_norm: f64,
+) -> Result<Option<ChainSafe>> {
+    let top = match designed.gain_margin {
+        Some(m) => m / required,
+        None if designed.stable => MARGIN_SEARCH / required,
+        None => return Ok(None),
+    };
+    let closed = LoopThrough::new(l, lag, Feedback::Gain(gain))?;
+    let norm_at = |k: f64| -> Result<f64> {
+        let at = closed.scaled(k);
+        Ok(if at.unstable_poles()? > 0 {
+            f64::INFINITY
+        } else {
+            at.norm()?.value
+        })
+    };
+    let ln = |k: f64| k.ln();
+    let (lo, hi) = (ln(top * 1e-3), ln(top));
+    let grid: Vec<f64> = (0..SCALE_GRID)
+        .map(|i| (lo + (hi - lo) * i as f64 / (SCALE_GRID - 1) as f64).exp())
+        .collect();
+    let values = grid
+        .iter()
+        .map(|&k| norm_at(k))
+        .collect::<Result<Vec<_>>>()?;
+    let best = (0..SCALE_GRID)
+        .min_by(|&a, &b| values[a].total_cmp(&values[b]))
+        .unwrap_or(SCALE_GRID - 1);
+    let (mut a, mut b) = (
+        ln(grid[best.saturating_sub(1)]),
+        ln(grid[(best + 1).min(SCALE_GRID - 1)]),
+    );
+    let phi = 0.5 * (5f64.sqrt() - 1.0);
+    // Golden section in ln k to a thousandth of the scale.
+    while b - a > 1e-3 {
+        let (c, d) = (b - phi * (b - a), a + phi * (b - a));
+        if norm_at(c.exp())? <= norm_at(d.exp())? {
+            b = d;
+        } else {
+            a = c;
+        }
+    }
+    let mut scale = [grid[best], (0.5 * (a + b)).exp()]
+        .into_iter()
+        .map(|k| Ok((norm_at(k)?, k)))
+        .collect::<Result<Vec<_>>>()?
+        .into_iter()
+        .min_by(|x, y| x.0.total_cmp(&y.0))
+        .map_or(top, |(_, k)| k);
+    for _ in 0..40 {
+        let scaled: Mat<f64> =
+            Mat::from_fn(gain.nrows(), gain.ncols(), |i, j| scale * gain[(i, j)]);
+        let full = check(l, Feedback::Gain(scaled.as_ref()), lag)?;
+        let margin_holds = full
+            .gain_margin
+            .is_none_or(|m| m >= required * (1.0 - 1e-3));
+        if let (true, true, Some(norm)) = (full.stable, margin_holds, full.true_norm) {
+            return Ok(Some(ChainSafe {
+                scale,
+                gain_margin: full.gain_margin,
+                reduction: 1.0 - norm.value / open_norm,
+                true_norm: norm,
+            }));
+        }
+        scale *= 0.5;
+    }
+    Ok(None)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_chain_safe_scale_keeps_its_margin_at_the_least_norm_a_scan_finds() {
+        // An unstable high gain and a stable low one on the paper's chain:
+        // each rescaled design keeps a margin of 2, by a full check of its
+        // own, and no scale of a 60-point scan that keeps that margin has
+        // a lower true norm (beyond the certificate's and the search's
+        // 1e-3).
+        use crate::control::hinf::design::{GainsConfig, design};
+        let l = crate::testing::six_mode_loop(3.0);
+        let g = design(
+            l,
+            1.0,
+            &GainsConfig {
+                gammas: vec![50.0, 1e-3],
+                reductions: vec![],
+                verify: Some(true),
+            },
+        )
+        .unwrap();
+        let lag = Lag::of(&SensorChain::paper()).unwrap();
+        let l = &g.loop_;
+        let zero = Mat::<f64>::zeros(1, 1);
+        let open = check(l, Feedback::Gain(zero.as_ref()), &lag).unwrap();
+        let open = open.true_norm.unwrap().value;
+        for d in &g.designs {
+            let designed = check(l, Feedback::Gain(d.gain.as_ref()), &lag).unwrap();
+            let safe = chain_safe(l, d.gain.as_ref(), &lag, &designed, 2.0, open)
+                .unwrap()
+                .expect("a stable scale");
+            let scaled =
+                |k: f64| Mat::from_fn(d.gain.nrows(), d.gain.ncols(), |i, j| k * d.gain[(i, j)]);
+            let own = check(l, Feedback::Gain(scaled(safe.scale).as_ref()), &lag).unwrap();
+            assert!(
+                own.stable && own.gain_margin.is_none_or(|m| m >= 2.0 * (1.0 - 1e-3)),
+                "{own:?}"
+            );
+            let top = designed.gain_margin.unwrap_or(MARGIN_SEARCH) / 2.0;
+            let scan = (1..=60).map(|i| top * 1e-3f64.powf(1.0 - i as f64 / 60.0));
+            for k in scan {
+                let c = check(l, Feedback::Gain(scaled(k).as_ref()), &lag).unwrap();
+                if c.stable && c.gain_margin.is_none_or(|m| m >= 2.0) {
+                    let n = c.true_norm.unwrap().value;
+                    assert!(
+                        safe.true_norm.value <= n * (1.0 + 1e-3),
+                        "γ = {}: scale {k} gives {n}, safe {safe:?}",
+                        d.gamma
+                    );
+                }
+            }
+        }
+    }
     use crate::control::hinf::dense;
     use crate::dynamics::{Butterworth, Differentiator};
 

@@ -2,7 +2,7 @@
 //! open loop (Figures 8-1..8-3 and 9-8), ideal and through the real
 //! sensor chain, with the chain check of each gain.
 
-use super::chain::{self, ChainCheck, Lag};
+use super::chain::{self, ChainCheck, ChainSafe, Lag};
 use super::design::Gains;
 use super::feedback::Feedback;
 use crate::dynamics::ModalLoop;
@@ -26,6 +26,13 @@ pub struct ClosedLoopConfig {
     /// band is added so no resonance falls between points.
     #[serde(default = "default_points")]
     pub points: usize,
+    /// The gain margin through the chain a chain-safe design keeps.
+    #[serde(default = "default_required_margin")]
+    pub required_gain_margin: f64,
+}
+
+fn default_required_margin() -> f64 {
+    2.0
 }
 
 fn default_band() -> [f64; 2] {
@@ -40,6 +47,7 @@ impl Default for ClosedLoopConfig {
         ClosedLoopConfig {
             band_hz: default_band(),
             points: default_points(),
+            required_gain_margin: default_required_margin(),
         }
     }
 }
@@ -58,6 +66,10 @@ pub struct DesignResponse {
     #[serde(skip_serializing, default)]
     pub through_chain_db: Option<Vec<f64>>,
     pub chain: Option<ChainCheck>,
+    /// The gain rescaled to keep `closed_loop.required_gain_margin`
+    /// through the chain at the least true norm there.
+    #[serde(default)]
+    pub chain_safe: Option<ChainSafe>,
 }
 
 /// The result of the `closed_loop` stage.
@@ -120,6 +132,14 @@ impl ClosedLoopConfig {
                 "[low, high] with 0 < low < high, Hz",
             ));
         }
+        let m = self.required_gain_margin;
+        if !(m.is_finite() && m > 1.0 && m <= 100.0) {
+            return Err(Error::invalid(
+                "closed_loop.required_gain_margin",
+                m,
+                "a factor above 1 (2 = 6 dB) and at most 100",
+            ));
+        }
         crate::error::count_in("closed_loop.points", self.points, 10..=MAX_POINTS)
     }
 }
@@ -162,6 +182,12 @@ pub fn closed_loops(
     let p = l.pairs();
     let zero = Mat::<f64>::zeros(p, p);
     let lag = Lag::of(chain_cfg);
+    let open_norm = match &lag {
+        Some(f) => chain::check(l, Feedback::Gain(zero.as_ref()), f)?
+            .true_norm
+            .map(|n| n.value),
+        None => None,
+    };
     // Each design's curves and chain check are independent: in parallel.
     let designs = g
         .designs
@@ -184,9 +210,21 @@ pub fn closed_loops(
                 db: db(l, d.gain.as_ref(), &freq)?,
                 through_chain_db,
                 chain,
+                chain_safe: None,
             })
         })
         .collect::<Result<Vec<_>>>()?;
+    let mut designs = designs;
+    if let (Some(f), Some(open)) = (&lag, open_norm) {
+        chain_safe_designs(
+            l,
+            &g.designs,
+            &mut designs,
+            f,
+            cfg.required_gain_margin,
+            open,
+        )?;
+    }
     Ok(ClosedLoops {
         open_db: db(l, zero.as_ref(), &freq)?,
         open_through_chain_db: lag
@@ -196,6 +234,47 @@ pub fn closed_loops(
         freq_hz: freq,
         designs,
     })
+}
+
+/// Each design's chain-safe rescaling. Gains along one direction (every
+/// design of a one-pair loop) have one: the search runs over the same
+/// physical gains for each, so it runs once per direction and the others
+/// take its result with their own scale.
+fn chain_safe_designs(
+    l: &ModalLoop,
+    gains: &[super::design::Design],
+    out: &mut [DesignResponse],
+    lag: &Lag,
+    required: f64,
+    open: f64,
+) -> Result<()> {
+    let unit = |g: &Mat<f64>| {
+        let n = g.norm_l2();
+        (n, Mat::from_fn(g.nrows(), g.ncols(), |i, j| g[(i, j)] / n))
+    };
+    let mut done: Vec<(Mat<f64>, f64, Option<ChainSafe>)> = Vec::new();
+    for (d, r) in gains.iter().zip(out.iter_mut()) {
+        let (size, direction) = unit(&d.gain);
+        let Some(c) = &r.chain else { continue };
+        if size == 0.0 || !size.is_finite() {
+            continue;
+        }
+        let same = done
+            .iter()
+            .find(|(u, _, _)| (u - &direction).norm_max() <= 1e-12);
+        r.chain_safe = match same {
+            Some((_, their_size, safe)) => safe.clone().map(|s| ChainSafe {
+                scale: s.scale * their_size / size,
+                ..s
+            }),
+            None => {
+                let safe = chain::chain_safe(l, d.gain.as_ref(), lag, c, required, open)?;
+                done.push((direction, size, safe.clone()));
+                safe
+            }
+        };
+    }
+    Ok(())
 }
 
 /// A file-name-safe label of `γ`: `0.1` → `0p1`.
@@ -336,6 +415,7 @@ mod tests {
             &ClosedLoopConfig {
                 band_hz: [5.0, 1.0],
                 points: 100,
+                ..ClosedLoopConfig::default()
             },
         )
         .unwrap_err()

@@ -2,7 +2,7 @@
 //! and warn about, as types beside the computations: `model` (the exported
 //! loop), `gains`, `closed_loop` and `dynamic`.
 
-use super::chain::ChainCheck;
+use super::chain::{ChainCheck, ChainSafe};
 use super::closed_loop::ClosedLoops;
 use super::design::{Design, Gains, Request};
 use super::dynamic::{ControllerComparison, DynamicDesign};
@@ -117,6 +117,8 @@ pub struct ClosedLoopCheck<'a> {
     pub bound: f64,
     pub true_norm: f64,
     pub through_chain: Option<&'a ChainCheck>,
+    /// The gain rescaled for the chain's required margin.
+    pub chain_safe: Option<&'a ChainSafe>,
 }
 
 impl ClosedLoops {
@@ -128,6 +130,7 @@ impl ClosedLoops {
                 bound: d.bound,
                 true_norm: d.true_norm,
                 through_chain: d.chain.as_ref(),
+                chain_safe: d.chain_safe.as_ref(),
             })
             .collect()
     }
@@ -138,7 +141,19 @@ impl ClosedLoops {
             .iter()
             .filter_map(|d| {
                 let chain = d.chain.as_ref().filter(|c| !c.stable)?;
-                Some(chain.unstable_warning(&format!("the static gain for γ = {}", d.gamma)))
+                let warning =
+                    chain.unstable_warning(&format!("the static gain for γ = {}", d.gamma));
+                Some(match &d.chain_safe {
+                    Some(safe) => format!(
+                        "{warning}; scaled by {:.4} it keeps a gain margin of {} through the \
+                         chain with a true norm of {:.6} there (`chain_safe` in closed_loop.json)",
+                        safe.scale,
+                        safe.gain_margin
+                            .map_or("over 1000".to_owned(), |m| format!("{m:.3}")),
+                        safe.true_norm.value
+                    ),
+                    None => warning,
+                })
             })
             .collect()
     }
