@@ -17,6 +17,19 @@ pub fn uniform(seed: u64) -> impl FnMut() -> f64 {
     }
 }
 
+/// Verified static designs for `gammas` on [`six_mode_loop`]`(3.0)`, at
+/// a bound of 1 on the loop scale: 50 is stable through the paper's
+/// chain, 1e-3 is not.
+pub fn six_mode_designs(gammas: &[f64]) -> crate::control::hinf::design::Gains {
+    use crate::control::hinf::design::{GainsConfig, design};
+    let cfg = GainsConfig {
+        gammas: gammas.to_vec(),
+        reductions: vec![],
+        verify: Some(true),
+    };
+    design(six_mode_loop(3.0), 1.0, &cfg).expect("the six-mode designs")
+}
+
 /// Six beam-like modes (12 Hz·i², ζ = 0.01) and one pair whose inputs grow
 /// as `scale·√i`.
 pub fn six_mode_loop(scale: f64) -> ModalLoop {

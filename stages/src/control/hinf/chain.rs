@@ -376,18 +376,7 @@ mod tests {
         // own, and no scale of a 60-point scan that keeps that margin has
         // a lower true norm (beyond the certificate's and the search's
         // 1e-3).
-        use crate::control::hinf::design::{GainsConfig, design};
-        let l = crate::testing::six_mode_loop(3.0);
-        let g = design(
-            l,
-            1.0,
-            &GainsConfig {
-                gammas: vec![50.0, 1e-3],
-                reductions: vec![],
-                verify: Some(true),
-            },
-        )
-        .unwrap();
+        let g = crate::testing::six_mode_designs(&[50.0, 1e-3]);
         let lag = Lag::of(&SensorChain::paper()).unwrap();
         let l = &g.loop_;
         let zero = Mat::<f64>::zeros(1, 1);

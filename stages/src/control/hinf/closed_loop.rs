@@ -428,17 +428,7 @@ mod tests {
         // A high gain destabilises the loop through the chain's lag: its
         // figure says so and draws no steady-state response through it,
         // while a stable design beside it keeps its curve.
-        let l = crate::testing::six_mode_loop(3.0);
-        let g = design(
-            l,
-            1.0,
-            &GainsConfig {
-                gammas: vec![50.0, 1e-3],
-                reductions: vec![],
-                verify: Some(true),
-            },
-        )
-        .unwrap();
+        let g = crate::testing::six_mode_designs(&[50.0, 1e-3]);
         let c = closed_loops(&g, &SensorChain::paper(), &ClosedLoopConfig::default()).unwrap();
         let [stable, unstable] = [0, 1].map(|i| &c.designs[i]);
         assert!(stable.chain.as_ref().unwrap().stable && stable.through_chain_db.is_some());
