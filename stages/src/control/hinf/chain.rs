@@ -262,6 +262,47 @@ pub fn closed_loop_through_at(l: &ModalLoop, gain: MatRef<'_, f64>, lag: &Lag, s
     crate::dynamics::modal_loop::closed_by(&tf, gain)
 }
 
+/// The scale in `[top/1000, top]` of least `norm_at`: the best of a log
+/// grid of [`SCALE_GRID`] scales, refined by golden section in `ln k`
+/// between its neighbours to a thousandth (one new evaluation a step).
+fn least_norm_scale(norm_at: impl Fn(f64) -> Result<f64>, top: f64) -> Result<f64> {
+    let (lo, hi) = (top.ln() - 1e3f64.ln(), top.ln());
+    let grid: Vec<f64> = (0..SCALE_GRID)
+        .map(|i| lo + (hi - lo) * i as f64 / (SCALE_GRID - 1) as f64)
+        .collect();
+    let values = grid
+        .iter()
+        .map(|&x| norm_at(x.exp()))
+        .collect::<Result<Vec<_>>>()?;
+    let best = (0..SCALE_GRID)
+        .min_by(|&a, &b| values[a].total_cmp(&values[b]))
+        .unwrap_or(SCALE_GRID - 1);
+    let (mut a, mut b) = (
+        grid[best.saturating_sub(1)],
+        grid[(best + 1).min(SCALE_GRID - 1)],
+    );
+    let phi = 0.5 * (5f64.sqrt() - 1.0);
+    let (mut c, mut d) = (b - phi * (b - a), a + phi * (b - a));
+    let (mut fc, mut fd) = (norm_at(c.exp())?, norm_at(d.exp())?);
+    while b - a > 1e-3 {
+        if fc <= fd {
+            (b, d, fd) = (d, c, fc);
+            c = b - phi * (b - a);
+            fc = norm_at(c.exp())?;
+        } else {
+            (a, c, fc) = (c, d, fd);
+            d = a + phi * (b - a);
+            fd = norm_at(d.exp())?;
+        }
+    }
+    let refined = if fc <= fd { (fc, c) } else { (fd, d) };
+    let (_, x) = [(values[best], grid[best]), refined]
+        .into_iter()
+        .min_by(|p, q| p.0.total_cmp(&q.0))
+        .unwrap_or(refined);
+    Ok(x.exp())
+}
+
 /// A design's gain rescaled for the real chain: the scale `k` on `G`
 /// whose loop through the chain has the least true norm among those that
 /// keep the required gain margin.
@@ -312,39 +353,7 @@ pub fn chain_safe(
             at.norm()?.value
         })
     };
-    let ln = |k: f64| k.ln();
-    let (lo, hi) = (ln(top * 1e-3), ln(top));
-    let grid: Vec<f64> = (0..SCALE_GRID)
-        .map(|i| (lo + (hi - lo) * i as f64 / (SCALE_GRID - 1) as f64).exp())
-        .collect();
-    let values = grid
-        .iter()
-        .map(|&k| norm_at(k))
-        .collect::<Result<Vec<_>>>()?;
-    let best = (0..SCALE_GRID)
-        .min_by(|&a, &b| values[a].total_cmp(&values[b]))
-        .unwrap_or(SCALE_GRID - 1);
-    let (mut a, mut b) = (
-        ln(grid[best.saturating_sub(1)]),
-        ln(grid[(best + 1).min(SCALE_GRID - 1)]),
-    );
-    let phi = 0.5 * (5f64.sqrt() - 1.0);
-    // Golden section in ln k to a thousandth of the scale.
-    while b - a > 1e-3 {
-        let (c, d) = (b - phi * (b - a), a + phi * (b - a));
-        if norm_at(c.exp())? <= norm_at(d.exp())? {
-            b = d;
-        } else {
-            a = c;
-        }
-    }
-    let mut scale = [grid[best], (0.5 * (a + b)).exp()]
-        .into_iter()
-        .map(|k| Ok((norm_at(k)?, k)))
-        .collect::<Result<Vec<_>>>()?
-        .into_iter()
-        .min_by(|x, y| x.0.total_cmp(&y.0))
-        .map_or(top, |(_, k)| k);
+    let mut scale = least_norm_scale(norm_at, top)?;
     for _ in 0..40 {
         let scaled: Mat<f64> =
             Mat::from_fn(gain.nrows(), gain.ncols(), |i, j| scale * gain[(i, j)]);

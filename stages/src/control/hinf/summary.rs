@@ -145,18 +145,25 @@ impl ClosedLoops {
                     chain.unstable_warning(&format!("the static gain for γ = {}", d.gamma));
                 Some(match &d.chain_safe {
                     Some(safe) => format!(
-                        "{warning}; scaled by {:.4} it keeps a gain margin of {} through the \
-                         chain with a true norm of {:.6} there (`chain_safe` in closed_loop.json)",
-                        safe.scale,
+                        "{warning}; scaled by {} it keeps a gain margin of {} through the \
+                         chain with a true norm of {} there (`chain_safe` in closed_loop.json)",
+                        significant(safe.scale, 3),
                         safe.gain_margin
                             .map_or("over 1000".to_owned(), |m| format!("{m:.3}")),
-                        safe.true_norm.value
+                        significant(safe.true_norm.value, 4)
                     ),
                     None => warning,
                 })
             })
             .collect()
     }
+}
+
+/// `x` to `digits` significant figures: the chain-safe search finds its
+/// scale to a thousandth, so more figures would be noise.
+fn significant(x: f64, digits: i32) -> String {
+    let decimals = (digits - 1 - x.abs().log10().floor() as i32).max(0);
+    format!("{x:.*}", decimals as usize)
 }
 
 impl ChainCheck {
