@@ -264,7 +264,7 @@ fn run_closed_loop(ctx: &Context) -> Result<Produced> {
     let produced = produced
         .table(&loops.table())?
         .figures(ctx.figures_of(figures)?);
-    Ok(produced.json("closed_loop", &loops.checks()))
+    Ok(produced.json("summary", &loops.checks()))
 }
 
 fn run_dynamic(ctx: &Context) -> Result<Produced> {
@@ -387,11 +387,11 @@ pub static STAGES: &[Stage] = &[
         .about("the H∞ bound, static gains for each γ and the certified true norms (paper §8)")
         .upstream(&[MODEL.name])
         .params(&["gains"]),
-    Stage::new(CLOSED_LOOP.name, 6, run_closed_loop)
+    Stage::new(CLOSED_LOOP.name, 7, run_closed_loop)
         .about("closed-loop responses of every design, ideal and through the sensor chain, Figures 8-1..8-3 (paper §8-9)")
         .upstream(&[GAINS.name])
         .params(&["closed_loop", "sensor_chain"]),
-    Stage::new(DYNAMIC.name, 6, run_dynamic)
+    Stage::new(DYNAMIC.name, 7, run_dynamic)
         .about("the observer-based H∞ controller (DGKF) against the static gain, Figure 8-4 (paper §8.3)")
         .upstream(&[MODEL.name])
         .params(&["dynamic", "closed_loop", "sensor_chain"]),
@@ -403,7 +403,7 @@ pub static STAGES: &[Stage] = &[
         .about("the model closed by the applied gain against every measured response, Figures 9-7 and 9-8 (paper §9)")
         .upstream(&[MODEL.name, RESPONSE.name])
         .params(&["sensor_chain", "gains.reductions"]),
-    Stage::new("report", 10, run_report)
+    Stage::new("report", 11, run_report)
         .about("the validation report: one self-contained HTML page and its Markdown twin")
         .upstream(&[
             FEM.name, MODAL.name, PLACEMENT.name, DUHAMEL.name, FRF.name, MODAL_ID.name,

@@ -7,7 +7,7 @@ use schemars::JsonSchema;
 use stages::beam::fem::ModelSummary;
 use stages::beam::modal::ModalSummary;
 use stages::control::hinf::design::GainRow;
-use stages::control::hinf::summary::{ComparisonSummary, LoopExport};
+use stages::control::hinf::summary::{ClosedLoopCheck, ComparisonSummary, LoopExport};
 use stages::fitting::correlation::{Correlation, ModePair};
 use stages::fitting::identification::measured::{IdentificationSummary, ModeRow};
 use stages::fitting::study::FitSummary;
@@ -45,6 +45,10 @@ struct SummaryFile {
     /// One row per design.
     #[serde(default)]
     gains: Option<Vec<GainRow>>,
+    /// One entry per design: its loop through the sensor chain and its
+    /// chain-safe rescaling.
+    #[serde(default)]
+    closed_loop: Option<Vec<ClosedLoopCheck<'static>>>,
     #[serde(default)]
     dynamic: Option<DynamicEntry>,
     /// One entry per measurement.

@@ -87,9 +87,12 @@ fn designs_sit_under_their_bounds_and_the_exported_model_reproduces_them() {
     let mat = std::fs::read(p.path("results/model/model.mat")).unwrap();
     assert!(mat.starts_with(b"MATLAB 5.0 MAT-file"));
 
-    // Through the real chain every design has a verdict.
+    // Through the real chain every design has a verdict, and a chain-safe
+    // rescaling that keeps the default margins (6 dB, 30°) at a lower norm
+    // than the open loop's there.
     let checks: serde_json::Value =
-        serde_json::from_str(&p.read("results/closed_loop/closed_loop.json")).unwrap();
+        serde_json::from_str(&p.read("results/closed_loop/summary.json")).unwrap();
+    assert_eq!(checks, summary["closed_loop"]);
     for c in checks.as_array().unwrap() {
         let chain = &c["through_chain"];
         let stable = chain["stable"].as_bool().unwrap();
@@ -98,6 +101,20 @@ fn designs_sit_under_their_bounds_and_the_exported_model_reproduces_them() {
             stable || chain["gain_margin"].as_f64().unwrap() < 1.0,
             "{c}"
         );
+        let safe = &c["chain_safe"];
+        assert!(
+            safe["gain_margin"]
+                .as_f64()
+                .is_none_or(|m| m >= 2.0 * (1.0 - 1e-3)),
+            "{c}"
+        );
+        assert!(
+            safe["phase_margin_deg"]
+                .as_f64()
+                .is_none_or(|m| m >= 30.0 - 1e-3),
+            "{c}"
+        );
+        assert!(safe["reduction"].as_f64().unwrap() > 0.0, "{c}");
     }
     for f in [
         "results/closed_loop/closed_loop_gamma_0p1.png",

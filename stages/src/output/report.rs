@@ -13,8 +13,9 @@ use crate::beam::fem::FemModel;
 use crate::beam::modal::{ModalAnalysis, PAPER_TABLE_I};
 use crate::control::hinf::chain::ChainCheck;
 use crate::control::hinf::closed_loop::ClosedLoops;
-use crate::control::hinf::design::{Gains, Request};
+use crate::control::hinf::design::{Design, Gains, Request};
 use crate::control::hinf::dynamic::ControllerComparison;
+use crate::control::hinf::summary::margins;
 use crate::control::placement::Placement;
 use crate::dynamics::duhamel::SimulationSummary;
 use crate::error::{Error, Result};
@@ -149,12 +150,13 @@ fn svg_data_uri(svg: &str) -> String {
 
 /// A design through the real sensor chain, for the tables.
 fn chain_text(check: Option<&ChainCheck>) -> String {
-    check.map_or("—".to_owned(), |c| {
-        let margin = c.gain_margin.map_or("> 1000".to_owned(), g);
-        match &c.true_norm {
-            Some(n) => format!("stable, norm {}, gain margin {margin}", g(n.value)),
-            None => format!("UNSTABLE ({})", c.stable_below()),
-        }
+    check.map_or("—".to_owned(), |c| match &c.true_norm {
+        Some(n) => format!(
+            "stable, norm {}, {}",
+            g(n.value),
+            margins(c.gain_margin, c.phase_margin_deg)
+        ),
+        None => format!("UNSTABLE ({})", c.stable_below()),
     })
 }
 
@@ -577,10 +579,6 @@ fn static_gains(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
             .zip(&r.loops.designs)
             .map(|(d, l)| {
                 let chain = chain_text(l.chain.as_ref());
-                let gains: Vec<String> = (0..d.gain.nrows())
-                    .flat_map(|i| (0..d.gain.ncols()).map(move |j| (i, j)))
-                    .map(|(i, j)| g(d.gain[(i, j)]))
-                    .collect();
                 vec![
                     g(d.gamma),
                     match d.request {
@@ -588,7 +586,7 @@ fn static_gains(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
                         Request::Reduction(x) => format!("{:.0} % reduction", 100.0 * x),
                     },
                     if d.feedback_needed {
-                        gains.join(" ")
+                        gain_entries(d, 1.0)
                     } else {
                         "0 (none needed)".into()
                     },
@@ -601,6 +599,7 @@ fn static_gains(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
             })
             .collect(),
     );
+    chain_safe_table(b, r);
     b.figure("closed_loop", names::CLOSED_LOOPS, "Open and closed loops")?;
     for d in &r.loops.designs {
         b.figure(
@@ -610,6 +609,76 @@ fn static_gains(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
         )?;
     }
     Ok(())
+}
+
+/// A design's gain times `scale`, its entries row by row.
+fn gain_entries(d: &Design, scale: f64) -> String {
+    let entries: Vec<String> = (0..d.gain.nrows())
+        .flat_map(|i| (0..d.gain.ncols()).map(move |j| (i, j)))
+        .map(|(i, j)| g(scale * d.gain[(i, j)]))
+        .collect();
+    entries.join(" ")
+}
+
+/// What each design's direction achieves through the real chain: the
+/// rescaled gain of least true norm there that keeps the required margins.
+fn chain_safe_table(b: &mut Builder<'_>, r: &ReportInput) {
+    let Some(open) = r.loops.designs.iter().find_map(|d| d.chain_safe.as_ref()) else {
+        return;
+    };
+    let open_norm = open.true_norm.value / (1.0 - open.reduction);
+    let req = r.loops.required;
+    b.text(format!(
+        "Through the sensor chain (open loop's true norm there {}), each design's gain rescaled to the least true norm that keeps a gain margin of {} and a phase margin of {}°: what a lab can apply.",
+        g(open_norm),
+        g(req.gain),
+        g(req.phase_deg)
+    ));
+    let row = |(d, l): (&Design, &crate::control::hinf::closed_loop::DesignResponse)| {
+        let asked = match d.request {
+            Request::Gamma(_) => format!("γ = {}", g(d.gamma)),
+            Request::Reduction(x) => format!("{:.0} % reduction (γ = {})", 100.0 * x, g(d.gamma)),
+        };
+        match &l.chain_safe {
+            _ if !d.feedback_needed => {
+                let mut none = vec![asked, "—".into(), "0 (none needed)".into()];
+                none.extend(["—", "—", "—"].map(String::from));
+                none
+            }
+            Some(s) => vec![
+                asked,
+                g(s.scale),
+                gain_entries(d, s.scale),
+                g(s.true_norm.value),
+                format!("{:.1} %", 100.0 * s.reduction),
+                margins(s.gain_margin, s.phase_margin_deg),
+            ],
+            None => vec![
+                asked,
+                "—".into(),
+                "—".into(),
+                "—".into(),
+                "—".into(),
+                "no scale keeps the margins".into(),
+            ],
+        }
+    };
+    b.table(
+        &[
+            "design",
+            "scale on G",
+            "G applied",
+            "true norm through the chain",
+            "reduction",
+            "margins",
+        ],
+        r.gains
+            .designs
+            .iter()
+            .zip(&r.loops.designs)
+            .map(row)
+            .collect(),
+    );
 }
 
 /// §8.3: the static gain beside the dynamic controllers.

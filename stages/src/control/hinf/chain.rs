@@ -96,6 +96,11 @@ pub struct ChainCheck {
     /// The factor on the feedback's output at which the loop through the
     /// chain goes unstable; none if it stays stable up to `MARGIN_SEARCH`.
     pub gain_margin: Option<f64>,
+    /// The phase lag, in degrees, that would take a stable loop to the
+    /// edge of stability ([`phase_margin`]); none for an unstable loop and
+    /// for one whose loop gain never reaches 1 (no lag destabilises it).
+    #[serde(default)]
+    pub phase_margin_deg: Option<f64>,
 }
 
 /// How far the gain margin is searched.
@@ -217,8 +222,60 @@ fn critical_gains(closed: &LoopThrough) -> Result<Vec<f64>> {
     Ok(gains)
 }
 
-/// Stability, true norm and gain margin of `l` behind `lag`, closed by
-/// `feedback`, on the full model.
+/// The characteristic loci of the loop gain at `ω`: the eigenvalues of
+/// `K̃T̃(jω)`, largest modulus first.
+fn loci(closed: &LoopThrough, omega: f64) -> Result<Vec<c64>> {
+    let l = closed.loop_gain(omega);
+    let mut loci = if l.nrows() == 1 {
+        vec![l[(0, 0)]]
+    } else {
+        l.eigenvalues()
+            .map_err(|e| crate::error::Error::numerical("the phase margin", format!("{e:?}")))?
+    };
+    loci.sort_by(|a, b| b.norm().total_cmp(&a.norm()));
+    Ok(loci)
+}
+
+/// The phase margin in degrees: where a characteristic locus `λ(jω)` of
+/// the loop gain crosses the unit circle, the angle `180° − |arg λ|` by
+/// which it misses the critical point −1 (the loop closes as
+/// `(I + K̃T̃)⁻¹`); the least over every crossing. For one pair it is the
+/// textbook margin; for several it is the characteristic-loci one (a
+/// common phase lag on every channel). `None` when no locus reaches
+/// modulus 1. The `i`-th largest modulus is continuous in `ω`, so each
+/// of its crossings of 1 is bracketed on [`LoopThrough::phase_grid`]
+/// (which goes on until `‖K̃T̃‖` stays below ½) and bisected.
+pub(crate) fn phase_margin(closed: &LoopThrough) -> Result<Option<f64>> {
+    let grid = closed.phase_grid(0.5)?;
+    let outside = |l: &[c64], i: usize| l[i].norm() >= 1.0;
+    let mut least: Option<f64> = None;
+    let mut previous = (grid[0], loci(closed, grid[0])?);
+    for &w in &grid[1..] {
+        let here = loci(closed, w)?;
+        for i in 0..here.len() {
+            if outside(&previous.1, i) == outside(&here, i) {
+                continue;
+            }
+            let (mut a, mut b, above) = (previous.0, w, outside(&previous.1, i));
+            while b - a > 4.0 * f64::EPSILON * b {
+                let mid = 0.5 * (a + b);
+                if outside(&loci(closed, mid)?, i) == above {
+                    a = mid;
+                } else {
+                    b = mid;
+                }
+            }
+            let lambda = loci(closed, 0.5 * (a + b))?[i];
+            let margin = 180.0 - lambda.arg().abs().to_degrees();
+            least = Some(least.map_or(margin, |m: f64| m.min(margin)));
+        }
+        previous = (w, here);
+    }
+    Ok(least)
+}
+
+/// Stability, true norm, gain and phase margins of `l` behind `lag`,
+/// closed by `feedback`, on the full model.
 pub fn check(l: &ModalLoop, feedback: Feedback<'_>, lag: &Lag) -> Result<ChainCheck> {
     let closed = LoopThrough::new(l, lag, feedback)?;
     let unstable_poles = closed.unstable_poles()?;
@@ -228,16 +285,18 @@ pub fn check(l: &ModalLoop, feedback: Feedback<'_>, lag: &Lag) -> Result<ChainCh
         Feedback::Gain(g) => (0..g.nrows()).all(|i| (0..g.ncols()).all(|j| g[(i, j)] == 0.0)),
         Feedback::Controller(_) => false,
     };
-    let gain_margin = if none {
-        None
+    let (gain_margin, phase_margin_deg) = if none {
+        (None, None)
     } else {
-        gain_margin(&closed, stable)?
+        let phase = if stable { phase_margin(&closed)? } else { None };
+        (gain_margin(&closed, stable)?, phase)
     };
     Ok(ChainCheck {
         stable,
         unstable_poles,
         true_norm,
         gain_margin,
+        phase_margin_deg,
     })
 }
 
@@ -305,7 +364,7 @@ fn least_norm_scale(norm_at: impl Fn(f64) -> Result<f64>, top: f64) -> Result<f6
 
 /// A design's gain rescaled for the real chain: the scale `k` on `G`
 /// whose loop through the chain has the least true norm among those that
-/// keep the required gain margin.
+/// keep the required margins.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct ChainSafe {
     /// The factor on the designed gain.
@@ -313,58 +372,79 @@ pub struct ChainSafe {
     /// The rescaled loop's gain margin through the chain (none: stable
     /// up to [`MARGIN_SEARCH`]).
     pub gain_margin: Option<f64>,
+    /// Its phase margin through the chain, degrees (none: its loop gain
+    /// never reaches 1).
+    #[serde(default)]
+    pub phase_margin_deg: Option<f64>,
     /// Its certified true norm through the chain.
     pub true_norm: Norm,
     /// `1 − ‖T‖/‖T_open‖`, both through the chain.
     pub reduction: f64,
 }
 
+/// The margins a chain-safe design keeps through the chain.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Required {
+    /// A factor above 1 (2 = 6 dB).
+    pub gain: f64,
+    /// Degrees, in `[0, 90)`.
+    pub phase_deg: f64,
+}
+
+impl Required {
+    /// Whether a stable loop's margins hold, to the searches' resolution
+    /// (the gain margin is bisected to 1e-4, the scale found to 1e-3).
+    fn hold(&self, gain_margin: Option<f64>, phase_margin_deg: Option<f64>) -> bool {
+        gain_margin.is_none_or(|m| m >= self.gain * (1.0 - 1e-3))
+            && phase_margin_deg.is_none_or(|p| p >= self.phase_deg - 1e-3)
+    }
+}
+
 /// Scales tried across `(0, k_max]` before the refinement.
 const SCALE_GRID: usize = 12;
 
 /// The chain-safe rescaling of `gain` ([`ChainSafe`]), given its check
-/// `designed` through `lag`: scales `k ≤ m/required` keep a margin of at least
-/// `required` when the loop is stable on `(0, m)` (`m` the check's
-/// margin), so the least norm is sought there, on a log grid of
-/// [`SCALE_GRID`] scales down to a thousandth, then by golden section
-/// about the best; the chosen scale is then checked in full, and halved
-/// until its margin holds (a conditionally stable loop). `None` for a
-/// zero gain or one no scale makes stable. `open_norm` is the open
-/// loop's true norm through the chain, for the reduction.
+/// `designed` through `lag`: scales `k ≤ m/required.gain` keep the gain
+/// margin when the loop is stable on `(0, m)` (`m` the check's margin),
+/// so the least norm is sought there, on a log grid of [`SCALE_GRID`]
+/// scales down to a thousandth, then by golden section about the best;
+/// a scale whose phase margin falls short counts as infinitely bad. The
+/// chosen scale is then checked in full, and halved until both margins
+/// hold (a conditionally stable loop). `None` for a zero gain or one no
+/// scale makes stable. `open_norm` is the open loop's true norm through
+/// the chain, for the reduction.
 pub fn chain_safe(
     l: &ModalLoop,
     gain: MatRef<'_, f64>,
     lag: &Lag,
     designed: &ChainCheck,
-    required: f64,
+    required: Required,
     open_norm: f64,
 ) -> Result<Option<ChainSafe>> {
     let top = match designed.gain_margin {
-        Some(m) => m / required,
-        None if designed.stable => MARGIN_SEARCH / required,
+        Some(m) => m / required.gain,
+        None if designed.stable => MARGIN_SEARCH / required.gain,
         None => return Ok(None),
     };
     let closed = LoopThrough::new(l, lag, Feedback::Gain(gain))?;
     let norm_at = |k: f64| -> Result<f64> {
         let at = closed.scaled(k);
-        Ok(if at.unstable_poles()? > 0 {
-            f64::INFINITY
-        } else {
-            at.norm()?.value
-        })
+        if at.unstable_poles()? > 0 || !required.hold(None, phase_margin(&at)?) {
+            return Ok(f64::INFINITY);
+        }
+        Ok(at.norm()?.value)
     };
     let mut scale = least_norm_scale(norm_at, top)?;
     for _ in 0..40 {
         let scaled: Mat<f64> =
             Mat::from_fn(gain.nrows(), gain.ncols(), |i, j| scale * gain[(i, j)]);
         let full = check(l, Feedback::Gain(scaled.as_ref()), lag)?;
-        let margin_holds = full
-            .gain_margin
-            .is_none_or(|m| m >= required * (1.0 - 1e-3));
-        if let (true, true, Some(norm)) = (full.stable, margin_holds, full.true_norm) {
+        let holds = required.hold(full.gain_margin, full.phase_margin_deg);
+        if let (true, true, Some(norm)) = (full.stable, holds, full.true_norm) {
             return Ok(Some(ChainSafe {
                 scale,
                 gain_margin: full.gain_margin,
+                phase_margin_deg: full.phase_margin_deg,
                 reduction: 1.0 - norm.value / open_norm,
                 true_norm: norm,
             }));
@@ -377,6 +457,11 @@ pub fn chain_safe(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    const REQUIRED: Required = Required {
+        gain: 2.0,
+        phase_deg: 30.0,
+    };
 
     #[test]
     fn the_chain_safe_scale_keeps_its_margin_at_the_least_norm_a_scan_finds() {
@@ -393,21 +478,27 @@ mod tests {
         let open = open.true_norm.unwrap().value;
         for d in &g.designs {
             let designed = check(l, Feedback::Gain(d.gain.as_ref()), &lag).unwrap();
-            let safe = chain_safe(l, d.gain.as_ref(), &lag, &designed, 2.0, open)
+            let safe = chain_safe(l, d.gain.as_ref(), &lag, &designed, REQUIRED, open)
                 .unwrap()
                 .expect("a stable scale");
             let scaled =
                 |k: f64| Mat::from_fn(d.gain.nrows(), d.gain.ncols(), |i, j| k * d.gain[(i, j)]);
             let own = check(l, Feedback::Gain(scaled(safe.scale).as_ref()), &lag).unwrap();
             assert!(
-                own.stable && own.gain_margin.is_none_or(|m| m >= 2.0 * (1.0 - 1e-3)),
+                own.stable && REQUIRED.hold(own.gain_margin, own.phase_margin_deg),
                 "{own:?}"
+            );
+            assert_eq!(
+                (own.gain_margin, own.phase_margin_deg),
+                (safe.gain_margin, safe.phase_margin_deg)
             );
             let top = designed.gain_margin.unwrap_or(MARGIN_SEARCH) / 2.0;
             let scan = (1..=60).map(|i| top * 1e-3f64.powf(1.0 - i as f64 / 60.0));
             for k in scan {
                 let c = check(l, Feedback::Gain(scaled(k).as_ref()), &lag).unwrap();
-                if c.stable && c.gain_margin.is_none_or(|m| m >= 2.0) {
+                let margins = c.gain_margin.is_none_or(|m| m >= 2.0)
+                    && c.phase_margin_deg.is_none_or(|p| p >= 30.0);
+                if c.stable && margins {
                     let n = c.true_norm.unwrap().value;
                     assert!(
                         safe.true_norm.value <= n * (1.0 + 1e-3),
@@ -531,6 +622,68 @@ mod tests {
         assert!(!over.stable && over.true_norm.is_none() && over.unstable_poles > 0);
         let under = check(&l, Feedback::Gain(gain(0.01 * k * 0.99).as_ref()), &lag).unwrap();
         assert!(under.stable);
+    }
+
+    /// One pair: the margin against the loop gain evaluated afresh (the
+    /// modal loop's transfer times the chain's own response over its
+    /// ideal differentiator), its crossings of `|L| = 1` found on a log
+    /// grid of 4e5 points and interpolated: 180° − |arg L| there, to
+    /// 1e-3° (the interpolation's error is second order in the step).
+    #[test]
+    fn the_phase_margin_is_the_angle_to_minus_one_where_the_loop_gain_is_one() {
+        let (l, chain) = (loop_(), chain());
+        let lag = Lag::of(&chain).unwrap();
+        let mut crossed = 0;
+        for k in [0.003, 0.01, 0.05, 0.2] {
+            let g = Mat::from_fn(1, 1, |_, _| k);
+            let closed = LoopThrough::new(&l, &lag, Feedback::Gain(g.as_ref())).unwrap();
+            let got = phase_margin(&closed).unwrap();
+            let loop_gain = |w: f64| {
+                let s = c64::new(0.0, w);
+                l.open_loop_at(s)[(0, 0)] * chain.response(s) / (s * 0.01) * k
+            };
+            let n = 400_000;
+            let w = |i: usize| 2.0 * PI * 0.1 * 1e7f64.powf(i as f64 / n as f64);
+            let mut want: Option<f64> = None;
+            let mut previous = (w(0), loop_gain(w(0)).norm() - 1.0);
+            for i in 1..=n {
+                let here = (w(i), loop_gain(w(i)).norm() - 1.0);
+                if (previous.1 < 0.0) != (here.1 < 0.0) {
+                    let t = previous.1 / (previous.1 - here.1);
+                    let at = previous.0 + t * (here.0 - previous.0);
+                    let margin = 180.0 - loop_gain(at).arg().abs().to_degrees();
+                    want = Some(want.map_or(margin, |m: f64| m.min(margin)));
+                }
+                previous = here;
+            }
+            match (got, want) {
+                (Some(a), Some(b)) => {
+                    crossed += 1;
+                    assert!((a - b).abs() <= 1e-3, "gain {k}: {a}° vs {b}°");
+                }
+                (a, b) => assert_eq!(a, b, "gain {k}"),
+            }
+        }
+        assert!(crossed >= 2, "the gains must reach |L| = 1");
+    }
+
+    /// Without a lag a collocated loop is positive real: every locus of
+    /// `G·T(jω)` (`G` symmetric positive definite) lies in the closed right
+    /// half plane, so wherever it reaches 1 the margin is at least 90°, for
+    /// one pair and for several.
+    #[test]
+    fn a_lag_free_collocated_loop_keeps_ninety_degrees() {
+        for (l, g) in [
+            (loop_(), Mat::from_fn(1, 1, |_, _| 5.0)),
+            (
+                crate::testing::beam_like(8, 2, 0.02, 3),
+                Mat::from_fn(2, 2, |i, j| if i == j { 40.0 } else { 10.0 }),
+            ),
+        ] {
+            let closed = LoopThrough::new(&l, &Lag::none(), Feedback::Gain(g.as_ref())).unwrap();
+            let margin = phase_margin(&closed).unwrap().expect("a crossing");
+            assert!(margin >= 90.0 - 1e-9, "{margin}°");
+        }
     }
 
     /// The margin at a confirmed crossing is the one the bisection on the

@@ -29,10 +29,21 @@ pub struct ClosedLoopConfig {
     /// The gain margin through the chain a chain-safe design keeps.
     #[serde(default = "default_required_margin")]
     pub required_gain_margin: f64,
+    /// The phase margin through the chain a chain-safe design keeps,
+    /// degrees.
+    #[serde(default = "default_required_phase")]
+    pub required_phase_margin_deg: f64,
 }
 
 fn default_required_margin() -> f64 {
     2.0
+}
+
+/// 30°: with the 6 dB of gain, the classic minimum for a loop closed on
+/// a model (e.g. Skogestad & Postlethwaite, *Multivariable Feedback
+/// Control*, §2.4.3: GM > 2 and PM > 30°).
+fn default_required_phase() -> f64 {
+    30.0
 }
 
 fn default_band() -> [f64; 2] {
@@ -48,6 +59,7 @@ impl Default for ClosedLoopConfig {
             band_hz: default_band(),
             points: default_points(),
             required_gain_margin: default_required_margin(),
+            required_phase_margin_deg: default_required_phase(),
         }
     }
 }
@@ -86,6 +98,8 @@ pub struct ClosedLoops {
     #[serde(skip_serializing, default)]
     pub open_through_chain_db: Option<Vec<f64>>,
     pub designs: Vec<DesignResponse>,
+    /// The margins the chain-safe designs keep.
+    pub required: chain::Required,
 }
 
 /// `20 log₁₀ σmax` of `l` closed by `gain` on `freq` (Hz).
@@ -140,7 +154,23 @@ impl ClosedLoopConfig {
                 "a factor above 1 (2 = 6 dB) and at most 100",
             ));
         }
+        let phase = self.required_phase_margin_deg;
+        if !(phase.is_finite() && (0.0..90.0).contains(&phase)) {
+            return Err(Error::invalid(
+                "closed_loop.required_phase_margin_deg",
+                phase,
+                "degrees in [0, 90) (a collocated loop's lag-free margin is 90°)",
+            ));
+        }
         crate::error::count_in("closed_loop.points", self.points, 10..=MAX_POINTS)
+    }
+
+    /// The margins a chain-safe design keeps.
+    pub fn required(&self) -> chain::Required {
+        chain::Required {
+            gain: self.required_gain_margin,
+            phase_deg: self.required_phase_margin_deg,
+        }
     }
 }
 
@@ -216,14 +246,7 @@ pub fn closed_loops(
         .collect::<Result<Vec<_>>>()?;
     let mut designs = designs;
     if let (Some(f), Some(open)) = (&lag, open_norm) {
-        chain_safe_designs(
-            l,
-            &g.designs,
-            &mut designs,
-            f,
-            cfg.required_gain_margin,
-            open,
-        )?;
+        chain_safe_designs(l, &g.designs, &mut designs, f, cfg.required(), open)?;
     }
     Ok(ClosedLoops {
         open_db: db(l, zero.as_ref(), &freq)?,
@@ -233,6 +256,7 @@ pub fn closed_loops(
             .transpose()?,
         freq_hz: freq,
         designs,
+        required: cfg.required(),
     })
 }
 
@@ -245,7 +269,7 @@ fn chain_safe_designs(
     gains: &[super::design::Design],
     out: &mut [DesignResponse],
     lag: &Lag,
-    required: f64,
+    required: chain::Required,
     open: f64,
 ) -> Result<()> {
     let unit = |g: &Mat<f64>| {

@@ -1161,6 +1161,7 @@ mod tests {
             unstable_poles: 4,
             true_norm: None,
             gain_margin: Some(0.5),
+            phase_margin_deg: None,
         };
         c.optimal.through_chain = Some(unstable);
         let warnings = c.warnings();

@@ -110,8 +110,8 @@ impl Gains {
     }
 }
 
-/// One design's checks in `closed_loop.json`.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// One design's checks: `closed_loop` in `results/summary.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct ClosedLoopCheck<'a> {
     pub gamma: f64,
     pub bound: f64,
@@ -145,11 +145,10 @@ impl ClosedLoops {
                     chain.unstable_warning(&format!("the static gain for γ = {}", d.gamma));
                 Some(match &d.chain_safe {
                     Some(safe) => format!(
-                        "{warning}; scaled by {} it keeps a gain margin of {} through the \
-                         chain with a true norm of {} there (`chain_safe` in closed_loop.json)",
+                        "{warning}; scaled by {} it keeps {} through the chain with a true \
+                         norm of {} there (`closed_loop[].chain_safe` in results/summary.json)",
                         significant(safe.scale, 3),
-                        safe.gain_margin
-                            .map_or("over 1000".to_owned(), |m| format!("{m:.3}")),
+                        margins(safe.gain_margin, safe.phase_margin_deg),
                         significant(safe.true_norm.value, 4)
                     ),
                     None => warning,
@@ -157,6 +156,16 @@ impl ClosedLoops {
             })
             .collect()
     }
+}
+
+/// A stable loop's margins through the chain, as the warnings and the
+/// report say them: "gain margin 3.156, phase margin 61.2°".
+pub fn margins(gain: Option<f64>, phase_deg: Option<f64>) -> String {
+    let gain = gain.map_or("over 1000".to_owned(), |m| format!("{m:.3}"));
+    let phase = phase_deg.map_or("unbounded (loop gain below 1)".to_owned(), |p| {
+        format!("{p:.1}°")
+    });
+    format!("gain margin {gain}, phase margin {phase}")
 }
 
 /// `x` to `digits` significant figures: the chain-safe search finds its
@@ -325,6 +334,7 @@ mod tests {
             unstable_poles: 2,
             true_norm: None,
             gain_margin,
+            phase_margin_deg: None,
         }
     }
 
