@@ -14,8 +14,9 @@
 use crate::error::{Error, Result};
 use crate::progress::format_seconds as seconds;
 use stages::beam::piezo::PiezoConfig;
-use stages::control::hinf::cases::{DesignCase, NormCase, TABLE_II_ELEMENTS, TABLE_III_ELEMENTS};
-use stages::control::hinf::dynamic::DynamicConfig;
+use stages::control::hinf::cases::{
+    self, DesignCase, NormCase, TABLE_II_ELEMENTS, TABLE_III_ELEMENTS,
+};
 use std::io::Write;
 use std::time::Instant;
 
@@ -91,7 +92,7 @@ pub fn run(piezo: &PiezoConfig, out: &mut dyn Write) -> Result<()> {
         "elements", "modes", "time", "γ", "gain", "true norm"
     )
     .map_err(io)?;
-    let cfg = DynamicConfig::default();
+    let cfg = cases::table_iii_config();
     let mut dynamic_rows = Vec::new();
     for elements in TABLE_III_ELEMENTS {
         let case = DesignCase::new(elements, piezo, &cfg).map_err(stage)?;
@@ -111,34 +112,43 @@ pub fn run(piezo: &PiezoConfig, out: &mut dyn Write) -> Result<()> {
         let (t_verify, certified) = median(1.0, || case.full_model_check(&k))?;
         dynamic_rows.push((
             elements,
+            case.truncation.kept,
             case.truncation.dropped_norm,
             t,
             t_design,
             certified,
             t_optimal,
-            best.gamma,
+            best.gamma_star,
             t_verify,
         ));
     }
     writeln!(out).map_err(io)?;
     writeln!(
         out,
-        "Table III: the dynamic (DGKF) controller for the same γ (ρ = ε = {} of the open loop's norm, design model {} modes)",
+        "Table III: the dynamic (DGKF) controller for the same γ (ρ = ε = {} of the open loop's norm, dynamic.modes = {})",
         cfg.rho, cfg.modes
     )
     .map_err(io)?;
     writeln!(
         out,
-        "  {:>8} {:>12} {:>12} {:>14} {:>8} {:>12} {:>14} {:>12}",
-        "elements", "‖G−G_r‖∞", "design", "true norm", "×static", "γ-iteration", "γ*", "full check"
+        "  {:>8} {:>6} {:>12} {:>12} {:>14} {:>8} {:>12} {:>14} {:>12}",
+        "elements",
+        "kept",
+        "‖G−G_r‖∞",
+        "design",
+        "true norm",
+        "×static",
+        "γ-iteration",
+        "γ*",
+        "full check"
     )
     .map_err(io)?;
-    for (elements, dropped, t_static, t_design, certified, t_optimal, star, t_verify) in
+    for (elements, kept, dropped, t_static, t_design, certified, t_optimal, star, t_verify) in
         dynamic_rows
     {
         writeln!(
             out,
-            "  {elements:>8} {dropped:>12.3e} {:>12} {:>14.6e} {:>8.1} {:>12} {star:>14.6e} {:>12}",
+            "  {elements:>8} {kept:>6} {dropped:>12.3e} {:>12} {:>14.6e} {:>8.1} {:>12} {star:>14.6e} {:>12}",
             seconds(t_design),
             certified.true_norm.value,
             t_design / t_static,

@@ -260,6 +260,7 @@ fn run_closed_loop(ctx: &Context) -> Result<Produced> {
     let mut figures = vec![(names::CLOSED_LOOPS.to_owned(), vec![loops.overview()])];
     let each = loops.designs.iter().enumerate();
     figures.extend(each.map(|(i, d)| (names::closed_loop(d.gamma), vec![loops.chart(i)])));
+    figures.extend(loops.trade_off_charts());
     let produced = ctx.produce(&loops).warnings(loops.warnings());
     let produced = produced
         .table(&loops.table())?
@@ -281,12 +282,18 @@ fn run_dynamic(ctx: &Context) -> Result<Produced> {
     let about = "the dynamic H-infinity controllers: x' = AK x + BK y, u = CK x, loop units \
                  (beam-hinf pipeline)";
     let mat = ctx.check(export::mat(about, &cmp.matrices()))?;
-    let fig = ctx.figure(names::DYNAMIC_COMPARISON, &[cmp.chart()])?;
+    let mut figures = vec![(names::DYNAMIC_COMPARISON.to_owned(), vec![cmp.chart()])];
+    let trade_offs = cmp.trade_off_charts();
+    if !trade_offs.is_empty() {
+        figures.push((names::DYNAMIC_TRADE_OFF.to_owned(), trade_offs));
+    }
     let produced = ctx.produce(&Some(&cmp)).warnings(cmp.warnings());
     let produced = produced
         .table(&cmp.table())?
         .json("summary", &cmp.summary());
-    Ok(produced.file("controller.mat", mat).figure(fig))
+    Ok(produced
+        .file("controller.mat", mat)
+        .figures(ctx.figures_of(figures)?))
 }
 
 fn run_placement(ctx: &Context) -> Result<Produced> {
@@ -294,9 +301,17 @@ fn run_placement(ctx: &Context) -> Result<Produced> {
     let damping = RayleighDamping::of(&fit.params);
     let (piezo, cfg) = (ctx.param("piezo")?, ctx.param("placement")?);
     let p = ctx.check(placement::sweep(&model, &modes, &piezo, &damping, &cfg))?;
-    let fig = ctx.figure(names::GRAMIAN_TRACE, &[p.chart()])?;
+    let figures = vec![
+        (names::GRAMIAN_TRACE.to_owned(), vec![p.chart()]),
+        (
+            names::PLACEMENT_MEASURES.to_owned(),
+            vec![p.measures_chart()],
+        ),
+    ];
     let produced = ctx.produce(&p).table(&p.table())?;
-    Ok(produced.json("placement", &p.summary()).figure(fig))
+    Ok(produced
+        .json("placement", &p.summary())
+        .figures(ctx.figures_of(figures)?))
 }
 
 fn run_validate(ctx: &Context) -> Result<Produced> {
@@ -387,15 +402,15 @@ pub static STAGES: &[Stage] = &[
         .about("the H∞ bound, static gains for each γ and the certified true norms (paper §8)")
         .upstream(&[MODEL.name])
         .params(&["gains"]),
-    Stage::new(CLOSED_LOOP.name, 7, run_closed_loop)
+    Stage::new(CLOSED_LOOP.name, 8, run_closed_loop)
         .about("closed-loop responses of every design, ideal and through the sensor chain, Figures 8-1..8-3 (paper §8-9)")
         .upstream(&[GAINS.name])
         .params(&["closed_loop", "sensor_chain"]),
-    Stage::new(DYNAMIC.name, 7, run_dynamic)
+    Stage::new(DYNAMIC.name, 9, run_dynamic)
         .about("the observer-based H∞ controller (DGKF) against the static gain, Figure 8-4 (paper §8.3)")
         .upstream(&[MODEL.name])
         .params(&["dynamic", "closed_loop", "sensor_chain"]),
-    Stage::new(PLACEMENT.name, 2, run_placement)
+    Stage::new(PLACEMENT.name, 3, run_placement)
         .about("controllability Gramian trace against the pair's centre, Figure 4-1 (paper §4.2)")
         .upstream(&[FEM.name, MODAL.name, DAMPING.name])
         .params(&["placement", "piezo"]),
@@ -403,7 +418,7 @@ pub static STAGES: &[Stage] = &[
         .about("the model closed by the applied gain against every measured response, Figures 9-7 and 9-8 (paper §9)")
         .upstream(&[MODEL.name, RESPONSE.name])
         .params(&["sensor_chain", "gains.reductions"]),
-    Stage::new("report", 11, run_report)
+    Stage::new("report", 14, run_report)
         .about("the validation report: one self-contained HTML page and its Markdown twin")
         .upstream(&[
             FEM.name, MODAL.name, PLACEMENT.name, DUHAMEL.name, FRF.name, MODAL_ID.name,

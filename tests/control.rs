@@ -120,14 +120,28 @@ fn designs_sit_under_their_bounds_and_the_exported_model_reproduces_them() {
         "results/closed_loop/closed_loop_gamma_0p1.png",
         "results/closed_loop/closed_loops.svg",
         "results/closed_loop/responses.parquet",
+        "results/closed_loop/chain_trade_off.svg",
         "results/placement/gramian_trace.png",
+        "results/placement/placement_measures.svg",
         "results/placement/placement.csv",
     ] {
         assert!(p.path(f).exists(), "{f}");
     }
+    // Figure 4-1 by the displacement trace: the root pair best, the next
+    // local maximum where the paper put its second pair (0.1304 m).
     let placement: serde_json::Value =
         serde_json::from_str(&p.read("results/placement/placement.json")).unwrap();
-    assert_eq!(placement["peaks"].as_array().unwrap().len(), 5);
+    assert_eq!(placement["measure"], "displacement");
+    let peaks = placement["peaks"].as_array().unwrap();
+    let centre = |k: usize| peaks[k]["centre_m"].as_f64().unwrap();
+    assert!(
+        centre(0) < 0.024 && (centre(1) - 0.1304).abs() < 5e-3,
+        "{placement}"
+    );
+    assert!(
+        placement["second_pair"]["centre_m"].as_f64().is_some(),
+        "{placement}"
+    );
 }
 
 #[test]
@@ -204,10 +218,10 @@ fn bench_prints_tables_ii_and_iii_with_agreeing_norms() {
     assert_eq!((statics.len(), dynamics.len()), (3, 3), "{out}");
     for (s, d) in statics.iter().zip(&dynamics) {
         // static: elements, modes, γ, gain, true norm (times are not numbers);
-        // dynamic: elements, ‖G − G_r‖∞, true norm, ×static, γ*.
+        // dynamic: elements, kept, ‖G − G_r‖∞, true norm, ×static, γ*.
         let (elements, gamma, static_norm) = (s[0], s[2], s[4]);
-        assert_eq!(d[0], elements, "{out}");
-        let (dropped, dynamic_norm, star) = (d[1], d[2], d[4]);
+        assert_eq!((d[0], d[1]), (elements, 20.0), "{out}");
+        let (dropped, dynamic_norm, star) = (d[2], d[3], d[5]);
         assert!(static_norm <= gamma, "{out}");
         // As in the paper's Table III, the dynamic controller does better
         // than the static gain for the same γ, and its optimum lies lower.
@@ -232,17 +246,26 @@ fn the_dynamic_controller_beats_the_static_gain_on_the_full_model() {
     let (static_norm, dynamic_norm, star) = (
         f(&["static", "true_norm"]),
         f(&["dynamic", "true_norm"]),
-        f(&["optimal", "gamma"]),
+        f(&["gamma_star"]),
     );
     assert!(dynamic_norm < static_norm && static_norm < gamma, "{s}");
-    assert!(star < gamma && f(&["optimal", "true_norm"]) < star, "{s}");
+    // The reported optimum is designed 1 % above γ* (`optimal_margin`).
+    let above = f(&["optimal", "gamma"]);
+    stages::assert_close!(above, 1.01 * star, rel = 1e-15);
+    assert!(star < gamma && f(&["optimal", "true_norm"]) < above, "{s}");
+    assert!(f(&["optimal", "conditioning"]) >= 1.0, "{s}");
     assert_eq!(s["dynamic"]["spillover_excluded"], true, "{s}");
     // Every design is also checked through the shipped config's sensor
     // chain, like the static gains.
     for d in ["static", "dynamic", "optimal"] {
         assert!(s[d]["through_chain"]["stable"].is_boolean(), "{d}: {s}");
     }
-    assert_eq!(f(&["design_modes"]), 20.0);
+    // `"auto"`: 4 and 8 modes leave spillover possible, 16 rule it out.
+    assert_eq!(
+        (f(&["design_modes"]), &s["requested_modes"]),
+        (16.0, &serde_json::Value::Null)
+    );
+    assert_eq!(s["optimal"]["spillover_excluded"], true, "{s}");
     // Figure 8-4's curves peak at the certified norms: the grid holds each
     // peak, so the CSV's maximum is the summary's norm in dB.
     let csv = p.read("results/dynamic/dynamic_comparison.csv");

@@ -20,13 +20,15 @@ fn fresh_run_computes_all_and_a_second_run_nothing() {
     });
 }
 
-/// Several stages of the shipped study warn (`closed_loop` and `dynamic`)
-/// and finish in whatever order the scheduler gives: off a terminal their
-/// warnings still come in stage order, the same in a cold run and in a
-/// cached one.
+/// Several stages warn and finish in whatever order the scheduler gives
+/// (`closed_loop` and `dynamic` are independent; the latter warns about
+/// its optimum when it is designed at γ* itself, with no margin): off a
+/// terminal their warnings still come in stage order, the same in a cold
+/// run and in a cached one.
 #[test]
 fn warnings_come_in_stage_order_whichever_stage_finishes_first() {
     let p = Project::new();
+    p.edit_config("optimal_margin = 0.01", "optimal_margin = 0.0");
     let cold = p.run(&["run", "all"]);
     assert_eq!(cold.status, 0, "{}", cold.stderr);
     let warned: Vec<&str> = cold

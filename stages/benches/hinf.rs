@@ -5,17 +5,22 @@
 //! (goal: under 10 ms at 120), the dynamic (DGKF) controller for the same
 //! γ with the default `[dynamic]` settings (goal: under 1 s at 120; the
 //! static design is the reference measured in the same run), and the
-//! placement sweep (1000 positions × 5 modes, goal: under 100 ms). The
-//! cases are `stages::control::hinf::cases`, the ones `pipeline bench` times.
+//! placement sweep (1000 positions × 5 modes, goal: under 100 ms), and the
+//! chain-safe rescaling of a gain through the paper's sensor chain at 120
+//! elements, against one chain check of that gain (stability, certified
+//! norm, gain and phase margins) in the same run. The cases are
+//! `stages::control::hinf::cases`, the ones `pipeline bench` times.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use stages::beam::fem::{self, BeamConfig};
 use stages::beam::modal::{self, ModalConfig};
 use stages::beam::piezo::PiezoConfig;
-use stages::control::hinf::cases::{DAMPING, DesignCase, NormCase, TABLE_III_ELEMENTS};
-use stages::control::hinf::dynamic::DynamicConfig;
+use stages::control::hinf::cases::{self, DAMPING, DesignCase, NormCase, TABLE_III_ELEMENTS};
+use stages::control::hinf::chain::{self, Lag, Required};
+use stages::control::hinf::feedback::Feedback;
 use stages::control::hinf::{self, norm};
 use stages::control::placement::{self, PlacementConfig};
+use stages::dynamics::SensorChain;
 use std::hint::black_box;
 
 fn benches(c: &mut Criterion) {
@@ -38,7 +43,7 @@ fn benches(c: &mut Criterion) {
     });
     g.finish();
 
-    let cfg = DynamicConfig::default();
+    let cfg = cases::table_iii_config();
     let cases: Vec<DesignCase> = TABLE_III_ELEMENTS
         .iter()
         .map(|&e| DesignCase::new(e, &piezo, &cfg).unwrap())
@@ -68,6 +73,8 @@ fn benches(c: &mut Criterion) {
     }
     g.finish();
 
+    chain_safe(c, l, &gain);
+
     let model = fem::run(&BeamConfig::paper(20)).unwrap();
     let modes = modal::run(&model, &ModalConfig::default()).unwrap();
     let mut g = c.benchmark_group("placement");
@@ -81,6 +88,32 @@ fn benches(c: &mut Criterion) {
                 &PlacementConfig::default(),
             )
             .unwrap()
+        });
+    });
+    g.finish();
+}
+
+/// The chain-safe search at 120 elements (the gain for half the open
+/// loop's norm, through the paper's chain), and one check of that gain,
+/// the search's unit of work, as the reference.
+fn chain_safe(c: &mut Criterion, l: &stages::dynamics::ModalLoop, gain: &faer::Mat<f64>) {
+    let lag = Lag::of(&SensorChain::paper()).unwrap();
+    let zero = l.no_gain();
+    let open = chain::check(l, Feedback::Gain(zero.as_ref()), &lag).unwrap();
+    let open = open.true_norm.unwrap().value;
+    let required = Required {
+        gain: 2.0,
+        phase_deg: 30.0,
+    };
+    let designed = chain::check(l, Feedback::Gain(gain.as_ref()), &lag).unwrap();
+    let mut g = c.benchmark_group("chain_safe_120_elements");
+    g.sample_size(10);
+    g.bench_function("one_chain_check", |b| {
+        b.iter(|| chain::check(l, Feedback::Gain(black_box(gain).as_ref()), &lag).unwrap());
+    });
+    g.bench_function("chain_safe_search", |b| {
+        b.iter(|| {
+            chain::chain_safe(l, black_box(gain).as_ref(), &lag, &designed, required, open).unwrap()
         });
     });
     g.finish();

@@ -1,5 +1,5 @@
 //! The `placement` stage: where on the beam a PZT pair controls the lowest
-//! modes best (paper §4.2, Figure 4-1), by the trace of the controllability
+//! modes best (paper §4.2, Figure 4-1), by a trace of the controllability
 //! Gramian against the pair's centre.
 //!
 //! For the modal state `(qᵢ, q̇ᵢ)` of a damped mode, `Aᵢ = [[0, 1], [−ωᵢ²,
@@ -11,6 +11,24 @@
 //! undamped model has no finite Gramian: `ζ = 0` divides by zero, so the
 //! damping comes from the fit.) The tests check the closed form by its
 //! residual and against a dense Kronecker solve of the coupled equation.
+//!
+//! Which states the trace weighs is a choice ([`Measure`]): the paper's
+//! Figure 4-1 (root best, 0.130 m next) is the displacement block
+//! `Σ bᵢ²/(4ζᵢωᵢ³)`; the full `(q, q̇)` trace adds `Σ bᵢ²/(4ζᵢωᵢ)`, which
+//! outweighs it for every mode above 1 rad/s and moves the best centre
+//! to mid-span. Because `P_vv = ω²P_qq` for every mode (the stationary
+//! response to white noise has equal mean kinetic and potential energy),
+//! the energy-weighted trace `tr(diag(ω², 1)·P)` is twice the velocity
+//! one: the same curve.
+//!
+//! The trace is additive over pairs (each pair adds its own `bᵢ²` to the
+//! diagonal blocks), so the best centre for a second pair given the first
+//! is the best centre of the same curve whose patch does not overlap the
+//! first's ([`Placement::second_pair`]). For a pair at the root that is
+//! right beside it (0.069 m on the paper's beam), not the next local
+//! maximum the paper chose (0.130 m, [`Placement::peaks`]): the trace
+//! does not reward a second pair for controlling what the first controls
+//! poorly. Both are reported.
 
 use crate::beam::fem::FemModel;
 use crate::beam::modal::ModalAnalysis;
@@ -32,6 +50,59 @@ pub struct PlacementConfig {
     /// Equally spaced centres along the beam.
     #[serde(default = "default_positions")]
     pub positions: usize,
+    /// Which states the trace weighs.
+    #[serde(default)]
+    pub measure: Measure,
+}
+
+/// The states a Gramian trace weighs, per mode from `Pᵢ = diag(P_qq, P_vv)`.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum Measure {
+    /// `P_qq = b²/(4ζω³)`: the modal displacements, which the low modes
+    /// dominate; reproduces the paper's Figure 4-1. For suppressing tip
+    /// motion, the usual aim with a cantilever.
+    #[default]
+    Displacement,
+    /// `P_vv = b²/(4ζω)`: the modal velocities, what a velocity
+    /// (differentiated) sensor sees; weighs the higher modes more.
+    Velocity,
+    /// `P_qq + P_vv`, the trace of the `(q, q̇)` Gramian: mixes units
+    /// (s² against 1), so the velocities dominate above 1 rad/s.
+    Full,
+    /// `ω²P_qq + P_vv`: the modal energy `½(ω²q² + q̇²)`; equal to twice
+    /// the velocity trace (equipartition), listed so that is seen.
+    Energy,
+}
+
+impl Measure {
+    pub const ALL: [Measure; 4] = [
+        Measure::Displacement,
+        Measure::Velocity,
+        Measure::Full,
+        Measure::Energy,
+    ];
+
+    /// The weighted trace of one mode's Gramian `[P_qq, P_vv]`.
+    pub fn of(self, omega: f64, [pq, pv]: [f64; 2]) -> f64 {
+        match self {
+            Measure::Displacement => pq,
+            Measure::Velocity => pv,
+            Measure::Full => pq + pv,
+            Measure::Energy => omega * omega * pq + pv,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Measure::Displacement => "displacement",
+            Measure::Velocity => "velocity",
+            Measure::Full => "full",
+            Measure::Energy => "energy",
+        }
+    }
 }
 
 fn default_modes() -> usize {
@@ -63,6 +134,7 @@ impl Default for PlacementConfig {
         PlacementConfig {
             modes: default_modes(),
             positions: default_positions(),
+            measure: Measure::default(),
         }
     }
 }
@@ -89,10 +161,20 @@ pub struct Placement {
     pub per_mode: Vec<Vec<f64>>,
     #[serde(skip_serializing, default)]
     pub total: Vec<f64>,
+    /// Every measure's sum over the modes at each centre, for the figure
+    /// that sets them side by side.
+    #[serde(skip_serializing, default)]
+    pub every_measure: Vec<(Measure, Vec<f64>)>,
+    pub measure: Measure,
     pub frequencies_hz: Vec<f64>,
     /// The best centre and the next local maxima, best first: (m, trace).
     pub peaks: Vec<(f64, f64)>,
     pub patch_length_m: f64,
+    /// The centre of the config's first pair, m.
+    pub first_centre_m: f64,
+    /// The best centre for a second pair beside the first (no overlap),
+    /// by the additive trace: (m, trace).
+    pub second_pair: Option<(f64, f64)>,
 }
 
 /// Sweeps the first pair of `piezo` (its length and material) along the
@@ -139,7 +221,7 @@ pub fn sweep(
     let centres: Vec<f64> = (0..cfg.positions)
         .map(|k| lo + (hi - lo) * k as f64 / (cfg.positions - 1) as f64)
         .collect();
-    let columns: Vec<Vec<f64>> = centres
+    let gramians: Vec<Vec<[f64; 2]>> = centres
         .par_iter()
         .map(|&c| {
             chosen
@@ -149,46 +231,81 @@ pub fn sweep(
                     let b = ca
                         * (modes.shape_at(model, i, c + patch / 2.0).slope
                             - modes.shape_at(model, i, c - patch / 2.0).slope);
-                    let [pq, pv] = modal_gramian(modes.omega[i], z, b);
-                    pq + pv
+                    modal_gramian(modes.omega[i], z, b)
                 })
                 .collect()
         })
         .collect();
+    let omega: Vec<f64> = chosen.iter().map(|&i| modes.omega[i]).collect();
+    let summed = |m: Measure| -> Vec<f64> {
+        let of = |g: &Vec<[f64; 2]>| omega.iter().zip(g).map(|(&w, &p)| m.of(w, p)).sum();
+        gramians.iter().map(of).collect()
+    };
     let per_mode: Vec<Vec<f64>> = (0..cfg.modes)
-        .map(|m| columns.iter().map(|c| c[m]).collect())
-        .collect();
-    let total: Vec<f64> = columns.iter().map(|c| c.iter().sum()).collect();
-    let mut peaks: Vec<(f64, f64)> = (0..total.len())
-        .filter(|&k| {
-            let left = k == 0 || total[k] > total[k - 1];
-            let right = k + 1 == total.len() || total[k] >= total[k + 1];
-            left && right
+        .map(|k| {
+            gramians
+                .iter()
+                .map(|g| cfg.measure.of(omega[k], g[k]))
+                .collect()
         })
-        .map(|k| (centres[k], total[k]))
         .collect();
-    peaks.sort_by(|a, b| b.1.total_cmp(&a.1));
+    let total = summed(cfg.measure);
+    let first_centre_m = piezo.pairs[0].start_m + patch / 2.0;
     Ok(Placement {
+        peaks: local_maxima(&centres, &total),
+        second_pair: beside(&centres, &total, first_centre_m, patch),
+        every_measure: Measure::ALL.iter().map(|&m| (m, summed(m))).collect(),
         centre_m: centres,
         per_mode,
         total,
-        frequencies_hz: chosen
+        measure: cfg.measure,
+        frequencies_hz: omega
             .iter()
-            .map(|&i| modes.omega[i] / (2.0 * std::f64::consts::PI))
+            .map(|w| w / (2.0 * std::f64::consts::PI))
             .collect(),
-        peaks,
         patch_length_m: patch,
+        first_centre_m,
     })
+}
+
+/// The local maxima of `values` over `centres`, largest first.
+fn local_maxima(centres: &[f64], values: &[f64]) -> Vec<(f64, f64)> {
+    let mut peaks: Vec<(f64, f64)> = (0..values.len())
+        .filter(|&k| {
+            let left = k == 0 || values[k] > values[k - 1];
+            let right = k + 1 == values.len() || values[k] >= values[k + 1];
+            left && right
+        })
+        .map(|k| (centres[k], values[k]))
+        .collect();
+    peaks.sort_by(|a, b| b.1.total_cmp(&a.1));
+    peaks
+}
+
+/// The best centre whose patch (length `patch`) does not overlap one
+/// centred at `first`: the trace is additive over pairs, so this is the
+/// second pair that adds most to the first's.
+fn beside(centres: &[f64], values: &[f64], first: f64, patch: f64) -> Option<(f64, f64)> {
+    centres
+        .iter()
+        .zip(values)
+        .filter(|&(&c, _)| (c - first).abs() >= patch * (1.0 - 1e-12))
+        .map(|(&c, &v)| (c, v))
+        .max_by(|a, b| a.1.total_cmp(&b.1))
 }
 
 /// The `placement` stage's summary: the best centre and the next local
 /// maxima.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PlacementSummary {
+    pub measure: Measure,
     pub best_centre_m: Option<f64>,
     pub peaks: Vec<CentrePeak>,
     pub modes: usize,
     pub patch_length_m: f64,
+    /// Beside the config's first pair (centred at `first_centre_m`).
+    pub first_centre_m: f64,
+    pub second_pair: Option<CentrePeak>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -201,6 +318,11 @@ impl Placement {
     /// The best centre and up to four more local maxima.
     pub fn summary(&self) -> PlacementSummary {
         PlacementSummary {
+            measure: self.measure,
+            first_centre_m: self.first_centre_m,
+            second_pair: self
+                .second_pair
+                .map(|(centre_m, trace)| CentrePeak { centre_m, trace }),
             best_centre_m: self.peaks.first().map(|q| q.0),
             peaks: self
                 .peaks
@@ -246,11 +368,32 @@ impl Placement {
         ));
         LineChart {
             title: format!(
-                "Controllability Gramian trace against the pair's centre ({:.0} mm patches)",
+                "Controllability Gramian trace ({}) against the pair's centre ({:.0} mm patches)",
+                self.measure.name(),
                 1e3 * self.patch_length_m
             ),
             x_label: "patch centre (m)".into(),
-            y_label: "trace of the Gramian".into(),
+            y_label: format!("trace of the Gramian, {}", self.measure.name()),
+            x_axis: Axis::Linear,
+            series,
+        }
+    }
+
+    /// Every measure's sum, each over its own largest value, side by side.
+    pub fn measures_chart(&self) -> LineChart {
+        let series = self
+            .every_measure
+            .iter()
+            .map(|(m, v)| {
+                let top = v.iter().fold(0.0f64, |a, &b| a.max(b));
+                let points = self.centre_m.iter().zip(v).map(|(&c, &x)| (c, x / top));
+                Series::line(m.name(), points.collect())
+            })
+            .collect();
+        LineChart {
+            title: "Gramian traces against the pair's centre, each over its largest".into(),
+            x_label: "patch centre (m)".into(),
+            y_label: "trace / its largest value".into(),
             x_axis: Axis::Linear,
             series,
         }
@@ -331,6 +474,78 @@ mod tests {
         crate::assert_close!(trace, closed, rel = 1e-9, "{trace} vs {closed}");
     }
 
+    /// Figure 4-1 as the paper drew it: by the displacement block the root
+    /// is best and the next local maximum lies near 0.130 m (the paper's
+    /// second pair is centred at 0.1304 m), over the damping the issue
+    /// measured (α1 0.5–5 1/s, α2 1–5e-6 s: 0.12–0.13 m along the
+    /// diagonal of that range, not at its other corners). The additive
+    /// trace puts a second pair right beside a root pair instead. The full
+    /// trace peaks away from the root; the energy trace is twice the
+    /// velocity one.
+    #[test]
+    fn the_displacement_trace_reproduces_figure_4_1_and_places_the_second_pair() {
+        let model = fem::run(&BeamConfig::paper(20)).unwrap();
+        let modes = modal::run(&model, &ModalConfig::default()).unwrap();
+        let run = |alpha1_per_s: f64, alpha2_s: f64, measure: Measure| {
+            let damping = RayleighDamping {
+                alpha1_per_s,
+                alpha2_s,
+            };
+            let cfg = PlacementConfig {
+                positions: 1000,
+                measure,
+                ..PlacementConfig::default()
+            };
+            sweep(
+                &model,
+                &modes,
+                &PiezoConfig::pzt5a_at_root(),
+                &damping,
+                &cfg,
+            )
+            .unwrap()
+        };
+        // Not at the two other corners: at (0.5, 5e-6) mode 1 dominates the
+        // sum so far that it has no second local maximum, and at (5, 1e-6)
+        // the next one moves in to 0.068 m, against the root pair's edge.
+        for (a1, a2) in [(1.5, 2e-6), (0.5, 1e-6), (5.0, 5e-6)] {
+            let p = run(a1, a2, Measure::Displacement);
+            assert_eq!(
+                p.peaks[0].0, p.centre_m[0],
+                "α = ({a1}, {a2}): {:?}",
+                p.peaks
+            );
+            let next = p.peaks[1].0;
+            assert!((0.12..=0.135).contains(&next), "α = ({a1}, {a2}): {next}");
+            // Beside the root pair: the first centre clear of its patch.
+            let step = p.centre_m[1] - p.centre_m[0];
+            let (beside, _) = p.second_pair.unwrap();
+            let clear = p.first_centre_m + p.patch_length_m;
+            assert!(
+                beside >= clear && beside < clear + step,
+                "{beside} vs {clear}"
+            );
+        }
+        let paper = run(1.5, 2e-6, Measure::Displacement);
+        crate::assert_close!(paper.first_centre_m, 0.023, rel = 1e-12);
+        assert!(
+            (paper.peaks[1].0 - 0.1304).abs() < 5e-3,
+            "{:?}",
+            paper.peaks
+        );
+        let full = run(1.5, 2e-6, Measure::Full);
+        assert!(full.peaks[0].0 > 0.2, "{:?}", full.peaks);
+        let totals = |m: Measure| &paper.every_measure.iter().find(|e| e.0 == m).unwrap().1;
+        for (e, v) in totals(Measure::Energy)
+            .iter()
+            .zip(totals(Measure::Velocity))
+        {
+            crate::assert_close!(*e, 2.0 * v, rel = 1e-12);
+        }
+        assert_eq!(totals(Measure::Displacement), &paper.total);
+        assert_eq!(paper.measures_chart().series.len(), 4);
+    }
+
     #[test]
     fn the_root_controls_the_first_modes_best_and_bad_settings_are_named() {
         let model = fem::run(&BeamConfig::paper(20)).unwrap();
@@ -347,6 +562,7 @@ mod tests {
             &PlacementConfig {
                 modes: 5,
                 positions: 200,
+                measure: Measure::Full,
             },
         )
         .unwrap();
@@ -384,14 +600,16 @@ mod tests {
         assert!(
             e(PlacementConfig {
                 modes: 0,
-                positions: 10
+                positions: 10,
+                ..PlacementConfig::default()
             })
             .contains("placement.modes")
         );
         assert!(
             e(PlacementConfig {
                 modes: 3,
-                positions: 1
+                positions: 1,
+                ..PlacementConfig::default()
             })
             .contains("placement.positions")
         );

@@ -26,6 +26,18 @@ pub fn output_stem(file: &str) -> String {
 pub const MODE_SHAPES: &str = "mode_shapes";
 /// `placement`: Figure 4-1.
 pub const GRAMIAN_TRACE: &str = "gramian_trace";
+/// `closed_loop`: the norm through the chain against the gain, the first
+/// (or only) gain direction's; the others get a number.
+pub fn trade_off(index: usize) -> String {
+    match index {
+        0 => "chain_trade_off".to_owned(),
+        i => format!("chain_trade_off_{}", i + 1),
+    }
+}
+/// `dynamic`: the same for the dynamic controllers.
+pub const DYNAMIC_TRADE_OFF: &str = "dynamic_chain_trade_off";
+/// `placement`: every trace measure side by side.
+pub const PLACEMENT_MEASURES: &str = "placement_measures";
 /// `damping`: Figure 7-1, magnitude over phase.
 pub const FIT_MAGNITUDE: &str = "fit_magnitude";
 /// `damping`: each mode's damping ratio.

@@ -14,7 +14,7 @@ use crate::beam::modal::{ModalAnalysis, PAPER_TABLE_I};
 use crate::control::hinf::chain::ChainCheck;
 use crate::control::hinf::closed_loop::ClosedLoops;
 use crate::control::hinf::design::{Design, Gains, Request};
-use crate::control::hinf::dynamic::ControllerComparison;
+use crate::control::hinf::dynamic::{ControllerComparison, DesignOrder, DynamicDesign};
 use crate::control::hinf::summary::margins;
 use crate::control::placement::Placement;
 use crate::dynamics::duhamel::SimulationSummary;
@@ -75,6 +75,10 @@ pub struct StageFigures(BTreeMap<(String, String), String>);
 impl StageFigures {
     pub fn insert(&mut self, stage: &str, name: &str, svg: String) {
         self.0.insert((stage.to_owned(), name.to_owned()), svg);
+    }
+
+    fn has(&self, stage: &str, name: &str) -> bool {
+        self.0.contains_key(&(stage.to_owned(), name.to_owned()))
     }
 
     fn get(&self, stage: &str, name: &str) -> Result<&str> {
@@ -273,20 +277,32 @@ fn model(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
 
 /// §4.2: the Gramian trace along the beam.
 fn placement(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
+    let p = r.placement;
     b.heading("Placement (§4.2)");
+    let second = p.second_pair.map_or(String::new(), |(c, _)| {
+        format!(
+            " By this additive trace a second pair adds most right beside the first (centred at {:.4} m), at {c:.4} m; the paper chose the next local maximum instead.",
+            p.first_centre_m
+        )
+    });
     b.text(format!(
-        "Trace of the controllability Gramian of the lowest {} modes against the centre of a {:.0} mm pair. Best centres: {}.",
-        r.placement.frequencies_hz.len(),
-        1e3 * r.placement.patch_length_m,
-        r.placement
-            .peaks
+        "Trace of the controllability Gramian ({} states, `placement.measure`) of the lowest {} modes against the centre of a {:.0} mm pair. Best centres: {}.{second}",
+        p.measure.name(),
+        p.frequencies_hz.len(),
+        1e3 * p.patch_length_m,
+        p.peaks
             .iter()
             .take(5)
-            .map(|p| format!("{:.4} m", p.0))
+            .map(|q| format!("{:.4} m", q.0))
             .collect::<Vec<_>>()
             .join(", ")
     ));
     b.figure("placement", names::GRAMIAN_TRACE, "Figure 4-1")?;
+    b.figure(
+        "placement",
+        names::PLACEMENT_MEASURES,
+        "Every measure, each over its largest value: displacement (Figure 4-1), velocity, the full (q, q̇) trace and the energy-weighted one (twice the velocity trace)",
+    )?;
     Ok(())
 }
 
@@ -600,6 +616,16 @@ fn static_gains(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
             .collect(),
     );
     chain_safe_table(b, r);
+    // One trade-off figure per gain direction, numbered from the first.
+    let mut i = 0;
+    while b.published.has("closed_loop", &names::trade_off(i)) {
+        b.figure(
+            "closed_loop",
+            &names::trade_off(i),
+            "The static gain through the sensor chain: true norm against the gain applied, with the margin limits and the chain-safe choice",
+        )?;
+        i += 1;
+    }
     b.figure("closed_loop", names::CLOSED_LOOPS, "Open and closed loops")?;
     for d in &r.loops.designs {
         b.figure(
@@ -689,15 +715,28 @@ fn dynamic_comparison(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
         Some(c) => {
             let t = &c.truncation;
             b.text(format!(
-                "The observer-based (DGKF) controller for the generalized plant with the disturbance at the actuator, z = [ẏ; ρu], y = ẏ + εw₂, ρ = {} and ε = {} (loop units; {} and {} of the open loop's norm). Design model: the lowest {} of {} modes; the dropped modes' norm ‖G − G_r‖∞ is {} ({} of the open loop's). Every true norm is of the full model's closed loop.",
+                "The observer-based (DGKF) controller for the generalized plant with the disturbance at the actuator, z = [ẏ; ρu], y = ẏ + εw₂, ρ = {} and ε = {} (loop units; {} and {} of the open loop's norm). Design model: the lowest {} of {} modes{}; the dropped modes' norm ‖G − G_r‖∞ is {} ({} of the open loop's). The γ-iteration's optimum is γ* = {}; {} Every true norm is of the full model's closed loop.",
                 g(c.rho),
                 g(c.epsilon),
                 g(c.rho / c.open_norm),
                 g(c.epsilon / c.open_norm),
                 t.kept,
                 t.of,
+                match c.order {
+                    DesignOrder::Auto => " (the fewest whose small-gain products are below 1)",
+                    DesignOrder::Modes(_) => "",
+                },
                 g(t.dropped_norm),
-                g(t.dropped_norm / c.open_norm)
+                g(t.dropped_norm / c.open_norm),
+                g(c.gamma_star),
+                if c.optimal_margin > 0.0 {
+                    format!(
+                        "the optimal controller is designed {} % above it, where I − YX/γ² is better conditioned than at γ* (conditioning: the condition number of that matrix).",
+                        g(100.0 * c.optimal_margin)
+                    )
+                } else {
+                    "the optimal controller is the iteration's own, at γ*, where I − YX/γ² is nearly singular (conditioning: its condition number).".to_owned()
+                },
             ));
             let spill = |s: f64| {
                 if s < 1.0 {
@@ -705,6 +744,21 @@ fn dynamic_comparison(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
                 } else {
                     format!("{s:.3} (not excluded; stable by direct check)")
                 }
+            };
+            let dynamic_row = |name: String, d: &DynamicDesign| {
+                vec![
+                    name,
+                    g(d.controller.gamma),
+                    d.controller.a.nrows().to_string(),
+                    g(d.true_norm.value),
+                    g(d.true_norm.peak_rad_s),
+                    spill(d.spillover),
+                    match d.controller.conditioning {
+                        k if k < 1e4 => format!("{k:.1}"),
+                        k => format!("{k:.2e}"),
+                    },
+                    chain_text(d.through_chain.as_ref()),
+                ]
             };
             b.table(
                 &[
@@ -714,6 +768,7 @@ fn dynamic_comparison(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
                     "true norm",
                     "peak (rad/s)",
                     "small-gain product",
+                    "conditioning",
                     "through the chain",
                 ],
                 vec![
@@ -724,29 +779,24 @@ fn dynamic_comparison(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
                         g(c.static_norm.value),
                         g(c.static_norm.peak_rad_s),
                         "—".into(),
+                        "—".into(),
                         chain_text(c.static_through_chain.as_ref()),
                     ],
-                    vec![
-                        "dynamic, central".into(),
-                        g(c.gamma),
-                        c.suboptimal.controller.a.nrows().to_string(),
-                        g(c.suboptimal.true_norm.value),
-                        g(c.suboptimal.true_norm.peak_rad_s),
-                        spill(c.suboptimal.spillover),
-                        chain_text(c.suboptimal.through_chain.as_ref()),
-                    ],
-                    vec![
-                        "dynamic, optimal γ*".into(),
-                        g(c.optimal.controller.gamma),
-                        c.optimal.controller.a.nrows().to_string(),
-                        g(c.optimal.true_norm.value),
-                        g(c.optimal.true_norm.peak_rad_s),
-                        spill(c.optimal.spillover),
-                        chain_text(c.optimal.through_chain.as_ref()),
-                    ],
+                    dynamic_row("dynamic, central".into(), &c.suboptimal),
+                    dynamic_row(
+                        format!("dynamic, optimal ({})", c.optimum_label()),
+                        &c.optimal,
+                    ),
                 ],
             );
             b.figure("dynamic", names::DYNAMIC_COMPARISON, "Figure 8-4")?;
+            if b.published.has("dynamic", names::DYNAMIC_TRADE_OFF) {
+                b.figure(
+                    "dynamic",
+                    names::DYNAMIC_TRADE_OFF,
+                    "The dynamic controllers through the sensor chain: true norm against a scale on their output, with the margin limits",
+                )?;
+            }
         }
     }
     Ok(())

@@ -12,7 +12,7 @@
 //! norm at each of [`TABLE_III_ELEMENTS`], statically (the gain and its
 //! certified norm) and dynamically with the given `[dynamic]` settings.
 
-use super::dynamic::{self, Controller, DynamicConfig, DynamicDesign, Truncation};
+use super::dynamic::{self, Controller, DynamicConfig, DynamicDesign, Optimum, Truncation};
 use super::norm::{self, Norm};
 use super::{design, hinf_bound, static_gain};
 use crate::beam::fem::BeamConfig;
@@ -33,6 +33,19 @@ pub const TABLE_II_ELEMENTS: usize = 120;
 
 /// The meshes of Table III.
 pub const TABLE_III_ELEMENTS: [usize; 3] = [20, 60, 120];
+
+/// Table III's design model: a fixed 20 lowest modes at every mesh, so
+/// the design's cost compares across meshes (`"auto"`, the stage's
+/// default, would keep a different number at each).
+pub const TABLE_III_ORDER: dynamic::DesignOrder = dynamic::DesignOrder::Modes(20);
+
+/// The `[dynamic]` settings of Table III: the defaults, at [`TABLE_III_ORDER`].
+pub fn table_iii_config() -> DynamicConfig {
+    DynamicConfig {
+        modes: TABLE_III_ORDER,
+        ..DynamicConfig::default()
+    }
+}
 
 /// The paper's beam at `elements`, driven and sensed by `piezo`'s first pair.
 pub fn paper_loop(elements: usize, piezo: &PiezoConfig) -> Result<ModalLoop> {
@@ -97,15 +110,18 @@ impl DesignCase {
     pub fn new(elements: usize, piezo: &PiezoConfig, cfg: &DynamicConfig) -> Result<Self> {
         let loop_ = paper_loop(elements, piezo)?;
         let open = norm::fast_norm(&loop_, loop_.no_gain().as_ref())?.value;
-        let (design, truncation) = dynamic::truncate(&loop_, cfg.modes)?;
+        let gamma = (1.0 - dynamic::DEFAULT_REDUCTION) * open;
+        let (rho, epsilon) = (cfg.rho * open, cfg.epsilon * open);
+        // `"auto"` is resolved once here, untimed: the cases time one design.
+        let (design, truncation) = dynamic::design_model(&loop_, cfg, [gamma, rho, epsilon, open])?;
         Ok(DesignCase {
             design,
             truncation,
             elements,
             open,
-            gamma: (1.0 - dynamic::DEFAULT_REDUCTION) * open,
-            rho: cfg.rho * open,
-            epsilon: cfg.epsilon * open,
+            gamma,
+            rho,
+            epsilon,
             cfg: cfg.clone(),
             loop_,
         })
@@ -122,18 +138,28 @@ impl DesignCase {
     /// The central DGKF controller for `γ`, the truncation (with its
     /// certified error) included.
     pub fn dynamic_design(&self) -> Result<Controller> {
-        let (design, _) = dynamic::truncate(&self.loop_, self.cfg.modes)?;
+        let (design, _) = dynamic::truncate(&self.loop_, self.truncation.kept)?;
         dynamic::synthesize(&design, self.rho, self.epsilon, self.gamma)
     }
 
-    /// The γ-iteration to `γ*`, the truncation included.
-    pub fn gamma_iteration(&self) -> Result<Controller> {
-        let (design, _) = dynamic::truncate(&self.loop_, self.cfg.modes)?;
-        dynamic::optimal(&design, self.rho, self.epsilon, self.cfg.tolerance)
+    /// The γ-iteration to `γ*` and the controller above it, the
+    /// truncation included.
+    pub fn gamma_iteration(&self) -> Result<Optimum> {
+        let (design, _) = dynamic::truncate(&self.loop_, self.truncation.kept)?;
+        let cfg = &self.cfg;
+        dynamic::optimal(
+            &design,
+            self.rho,
+            self.epsilon,
+            cfg.tolerance,
+            cfg.optimal_margin,
+        )
     }
 
-    /// `k` closed around the full model and certified there.
+    /// `k` closed around the full model and certified there, its
+    /// small-gain product included.
     pub fn full_model_check(&self, k: &Controller) -> Result<DynamicDesign> {
-        dynamic::certify(&self.loop_, &self.design, &self.truncation, k.clone(), None)
+        let spillover = dynamic::spillover_product(&self.design, &self.truncation, k)?;
+        dynamic::certify(&self.loop_, &self.truncation, k.clone(), spillover, None)
     }
 }

@@ -454,6 +454,139 @@ pub fn chain_safe(
     Ok(None)
 }
 
+/// The true norm through the chain along one feedback's direction: the
+/// feedback's output scaled by each of `scale`, and where the loop holds.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct TradeOff {
+    /// Scales on the designed feedback, ascending.
+    pub scale: Vec<f64>,
+    /// The certified true norm through the chain at each; none where the
+    /// loop is unstable.
+    pub norm: Vec<Option<f64>>,
+    /// The phase margin at each stable scale, degrees (none: the loop
+    /// gain stays below 1).
+    pub phase_margin_deg: Vec<Option<f64>>,
+    /// The scale at which the loop goes unstable (the design's gain
+    /// margin), if it does up to [`MARGIN_SEARCH`].
+    pub unstable_at: Option<f64>,
+}
+
+/// Scales the trade-off curve takes.
+pub const TRADE_OFF_POINTS: usize = 32;
+
+/// The trade-off of `feedback` through `lag` ([`TradeOff`]), given its
+/// check `designed`: [`TRADE_OFF_POINTS`] log-spaced scales from a
+/// thousandth of the largest stable one to just below it (to 10× the
+/// design when nothing destabilises it). `None` when no scale was found
+/// stable.
+pub fn trade_off(
+    l: &ModalLoop,
+    feedback: Feedback<'_>,
+    lag: &Lag,
+    designed: &ChainCheck,
+) -> Result<Option<TradeOff>> {
+    let top = match designed.gain_margin {
+        Some(m) => m * (1.0 - 1e-3),
+        None if designed.stable => 10.0,
+        None => return Ok(None),
+    };
+    let closed = LoopThrough::new(l, lag, feedback)?;
+    let scale: Vec<f64> = (0..TRADE_OFF_POINTS)
+        .map(|i| top * 1e-3f64.powf(1.0 - i as f64 / (TRADE_OFF_POINTS - 1) as f64))
+        .collect();
+    let mut out = TradeOff {
+        unstable_at: designed.gain_margin,
+        ..TradeOff::default()
+    };
+    for &k in &scale {
+        let at = closed.scaled(k);
+        let (norm, phase) = if at.unstable_poles()? > 0 {
+            (None, None)
+        } else {
+            (Some(at.norm()?.value), phase_margin(&at)?)
+        };
+        out.norm.push(norm);
+        out.phase_margin_deg.push(phase);
+    }
+    out.scale = scale;
+    Ok(Some(out))
+}
+
+/// How a trade-off figure is labelled and what it marks.
+pub struct TradeOffMarks<'a> {
+    pub title: String,
+    /// The x axis: `unit × scale` (1: the scale itself).
+    pub x_label: &'a str,
+    pub unit: f64,
+    pub required: Required,
+    /// The open loop's true norm through the chain.
+    pub open_norm: f64,
+    /// The chain-safe scale and its norm, when there is one.
+    pub chosen: Option<(f64, f64)>,
+}
+
+impl TradeOff {
+    /// The achieved norm against the scale (log), the open loop's, the
+    /// gain-margin limit and the edge of stability as vertical lines, the
+    /// scales short of the phase margin, the design and the chain-safe
+    /// choice.
+    pub fn chart(&self, marks: &TradeOffMarks<'_>) -> crate::output::figure::LineChart {
+        use crate::output::figure::{Axis, LineChart, Series};
+        let x = |k: f64| marks.unit * k;
+        // Near the edge of stability the norm grows without bound: the
+        // figure shows up to twice the open loop's, where the choice lies.
+        let hi = 2.0 * marks.open_norm;
+        let stable: Vec<(f64, f64)> = self
+            .scale
+            .iter()
+            .zip(&self.norm)
+            .filter_map(|(&k, n)| Some((x(k), (*n)?)))
+            .filter(|p| p.1 <= hi)
+            .collect();
+        let (first, last) = (x(self.scale[0]), x(self.scale[self.scale.len() - 1]));
+        let vertical = |k: f64| vec![(x(k), 0.0), (x(k), hi)];
+        let mut series = vec![
+            Series::line("true norm through the chain", stable),
+            Series::line(
+                "open loop through the chain",
+                vec![(first, marks.open_norm), (last, marks.open_norm)],
+            ),
+        ];
+        if let Some(m) = self.unstable_at {
+            let gain = marks.required.gain;
+            series.push(Series::line(
+                &format!("gain margin {gain} kept below here"),
+                vertical(m / gain),
+            ));
+            series.push(Series::line("unstable above here", vertical(m)));
+        }
+        let short: Vec<(f64, f64)> = self
+            .scale
+            .iter()
+            .zip(&self.norm)
+            .zip(&self.phase_margin_deg)
+            .filter_map(|((&k, n), p)| {
+                let short = p.is_some_and(|p| p < marks.required.phase_deg);
+                short.then_some((x(k), (*n)?)).filter(|q| q.1 <= hi)
+            })
+            .collect();
+        if !short.is_empty() {
+            let label = format!("phase margin below {}°", marks.required.phase_deg);
+            series.push(Series::markers(&label, short));
+        }
+        if let Some((k, n)) = marks.chosen {
+            series.push(Series::markers("chain-safe choice", vec![(x(k), n)]));
+        }
+        LineChart {
+            title: marks.title.clone(),
+            x_label: marks.x_label.to_owned(),
+            y_label: "true norm through the chain (loop units)".into(),
+            x_axis: Axis::Log,
+            series,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -622,6 +755,44 @@ mod tests {
         assert!(!over.stable && over.true_norm.is_none() && over.unstable_poles > 0);
         let under = check(&l, Feedback::Gain(gain(0.01 * k * 0.99).as_ref()), &lag).unwrap();
         assert!(under.stable);
+    }
+
+    /// Each point of the trade-off is the scaled gain checked afresh (a
+    /// loop of its own, built from the scaled matrix): the same verdict,
+    /// norm (within the two certificates' 1e-7) and phase margin; every
+    /// scale lies below the edge of stability.
+    #[test]
+    fn the_trade_off_is_the_scaled_gain_checked_afresh() {
+        let g = crate::testing::six_mode_designs(&[50.0, 1e-3]);
+        let lag = Lag::of(&SensorChain::paper()).unwrap();
+        let l = &g.loop_;
+        for d in &g.designs {
+            let designed = check(l, Feedback::Gain(d.gain.as_ref()), &lag).unwrap();
+            let t = trade_off(l, Feedback::Gain(d.gain.as_ref()), &lag, &designed)
+                .unwrap()
+                .expect("a stable scale");
+            assert_eq!(t.scale.len(), TRADE_OFF_POINTS);
+            assert!(t.scale.windows(2).all(|w| w[0] < w[1]));
+            if let Some(m) = t.unstable_at {
+                assert!(t.scale.iter().all(|&k| k < m), "{m}");
+            }
+            for i in (0..TRADE_OFF_POINTS).step_by(6) {
+                let k = t.scale[i];
+                let scaled = Mat::from_fn(1, 1, |_, _| k * d.gain[(0, 0)]);
+                let c = check(l, Feedback::Gain(scaled.as_ref()), &lag).unwrap();
+                assert_eq!(c.stable, t.norm[i].is_some(), "scale {k}");
+                if let (Some(n), Some(want)) = (t.norm[i], c.true_norm) {
+                    crate::assert_close!(n, want.value, rel = 2e-7, "scale {k}");
+                    assert_eq!(
+                        t.phase_margin_deg[i].is_some(),
+                        c.phase_margin_deg.is_some()
+                    );
+                    if let (Some(a), Some(b)) = (t.phase_margin_deg[i], c.phase_margin_deg) {
+                        crate::assert_close!(a, b, abs = 1e-9, "scale {k}");
+                    }
+                }
+            }
+        }
     }
 
     /// One pair: the margin against the loop gain evaluated afresh (the

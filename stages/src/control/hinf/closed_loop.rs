@@ -68,6 +68,9 @@ impl Default for ClosedLoopConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DesignResponse {
     pub gamma: f64,
+    /// `‖G‖` of the designed gain.
+    #[serde(skip)]
+    pub gain_norm: f64,
     pub bound: f64,
     pub true_norm: f64,
     /// `20 log₁₀ σmax(T_cl(jω))`.
@@ -82,6 +85,10 @@ pub struct DesignResponse {
     /// through the chain at the least true norm there.
     #[serde(default)]
     pub chain_safe: Option<ChainSafe>,
+    /// The norm through the chain along this gain's direction, for the
+    /// first design of each direction (the figure's curve).
+    #[serde(skip)]
+    pub trade_off: Option<chain::TradeOff>,
 }
 
 /// The result of the `closed_loop` stage.
@@ -235,12 +242,14 @@ pub fn closed_loops(
             };
             Ok(DesignResponse {
                 gamma: d.gamma,
+                gain_norm: d.gain.norm_l2(),
                 bound: d.bound,
                 true_norm: d.true_norm.value,
                 db: db(l, d.gain.as_ref(), &freq)?,
                 through_chain_db,
                 chain,
                 chain_safe: None,
+                trade_off: None,
             })
         })
         .collect::<Result<Vec<_>>>()?;
@@ -293,6 +302,7 @@ fn chain_safe_designs(
             }),
             None => {
                 let safe = chain::chain_safe(l, d.gain.as_ref(), lag, c, required, open)?;
+                r.trade_off = chain::trade_off(l, Feedback::Gain(d.gain.as_ref()), lag, c)?;
                 done.push((direction, size, safe.clone()));
                 safe
             }
@@ -386,6 +396,44 @@ impl ClosedLoops {
             x_axis: Axis::Log,
             series,
         }
+    }
+
+    /// The norm through the chain against the gain applied, one figure
+    /// per gain direction (one for a single pair: every design lies on
+    /// it), with the margin limits and the chain-safe choice.
+    pub fn trade_off_charts(&self) -> Vec<(String, Vec<LineChart>)> {
+        let open = self.designs.iter().find_map(|d| d.chain_safe.as_ref());
+        let Some(open) = open.map(|s| s.true_norm.value / (1.0 - s.reduction)) else {
+            return Vec::new();
+        };
+        let each: Vec<_> = self
+            .designs
+            .iter()
+            .filter(|d| d.trade_off.is_some())
+            .collect();
+        let several = each.len() > 1;
+        each.into_iter()
+            .enumerate()
+            .filter_map(|(i, d)| {
+                let t = d.trade_off.as_ref()?;
+                let direction = if several {
+                    format!(" (the direction of γ = {})", d.gamma)
+                } else {
+                    String::new()
+                };
+                let marks = chain::TradeOffMarks {
+                    title: format!(
+                        "Static gain through the sensor chain: true norm against the gain{direction}"
+                    ),
+                    x_label: "gain applied, ‖G‖ (loop units)",
+                    unit: d.gain_norm,
+                    required: self.required,
+                    open_norm: open,
+                    chosen: d.chain_safe.as_ref().map(|s| (s.scale, s.true_norm.value)),
+                };
+                Some((crate::output::names::trade_off(i), vec![t.chart(&marks)]))
+            })
+            .collect()
     }
 
     /// Every design at once.

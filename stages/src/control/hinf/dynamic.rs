@@ -66,6 +66,10 @@ pub struct Controller {
     pub b: Mat<f64>,
     #[serde(with = "crate::output::serde_mat")]
     pub c: Mat<f64>,
+    /// The 2-norm condition number of `I − YX/γ²`, which the central
+    /// formula inverts: it grows without bound as `γ` comes down to `γ*`,
+    /// where `ρ(XY) → γ²`, and says how many digits the controller lost.
+    pub conditioning: f64,
 }
 
 impl Controller {
@@ -198,11 +202,11 @@ impl Plant {
             );
             return Ok(Probe::Infeasible(why, Some(ratio)));
         }
-        Ok(Probe::Feasible(self.central(&x, &y, gamma), ratio))
+        Ok(Probe::Feasible(self.central(&x, &y, gamma)?, ratio))
     }
 
     /// The central controller from the two solutions (DGKF's formulas).
-    fn central(&self, x: &Mat<f64>, y: &Mat<f64>, gamma: f64) -> Controller {
+    fn central(&self, x: &Mat<f64>, y: &Mat<f64>, gamma: f64) -> Result<Controller> {
         let (n, g2) = (self.a.nrows(), 1.0 / (gamma * gamma));
         let f = -(self.b2.transpose() * x);
         let lgain = -(y * self.c2.transpose());
@@ -210,16 +214,21 @@ impl Plant {
         for i in 0..n {
             i_minus[(i, i)] += 1.0;
         }
+        let sv = i_minus
+            .singular_values()
+            .map_err(|e| Error::numerical("the controller's conditioning", format!("{e:?}")))?;
+        let conditioning = sv[0] / sv[sv.len() - 1];
         let z = i_minus.partial_piv_lu().inverse();
         let ak =
             &self.a + &self.b1b1 * x * faer::Scale(g2) + &self.b2 * &f + &z * &lgain * &self.c2;
         // Back to the plant's units: u = ũ/ρ, ỹ = y/ε.
-        Controller {
+        Ok(Controller {
             gamma,
             a: ak,
             b: -(&z * &lgain) * faer::Scale(1.0 / self.eps),
             c: &f * faer::Scale(1.0 / self.rho),
-        }
+            conditioning,
+        })
     }
 }
 
@@ -350,10 +359,31 @@ impl Bracket {
     }
 }
 
-/// The optimal γ to within `tolerance` (relative) and its controller: the
-/// upper end is raised from the open loop's norm until feasible, the lower
-/// end starts at 0, and a `Bracket` closes in on the edge of feasibility.
-pub fn optimal(l: &ModalLoop, rho: f64, eps: f64, tolerance: f64) -> Result<Controller> {
+/// The γ-iteration's result: the optimum and the controller designed a
+/// stated margin above it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Optimum {
+    /// The smallest feasible γ, to the iteration's tolerance (the upper
+    /// end of its bracket).
+    pub gamma_star: f64,
+    /// The central controller at `γ*·(1 + margin)`.
+    pub controller: Controller,
+}
+
+/// The optimal γ to within `tolerance` (relative), and the central
+/// controller at `γ*·(1 + margin)`: the upper end is raised from the open
+/// loop's norm until feasible, the lower end starts at 0, and a `Bracket`
+/// closes in on the edge of feasibility.
+///
+/// Why a margin: at the bracket's end `I − YX/γ²` is nearly singular
+/// (`Controller::conditioning`), so the controller there, and its norm on
+/// the full model, depend on where the bracket happened to stop (on the
+/// shipped loop 1.380 at one tolerance against 1.018 and 1.120 for
+/// SLICOT's central controllers at 1.0001·γ* and 1.00001·γ*). A fixed
+/// relative margin makes it a function of the loop and the weights alone,
+/// to the tolerance's effect on γ*. With a margin of 0 it is the
+/// bracket's own controller, as before.
+pub fn optimal(l: &ModalLoop, rho: f64, eps: f64, tolerance: f64, margin: f64) -> Result<Optimum> {
     if !(tolerance.is_finite() && tolerance > 0.0 && tolerance < 1.0) {
         return Err(Error::invalid(
             "dynamic.tolerance",
@@ -361,7 +391,34 @@ pub fn optimal(l: &ModalLoop, rho: f64, eps: f64, tolerance: f64) -> Result<Cont
             "a relative tolerance between 0 and 1",
         ));
     }
+    if !(margin.is_finite() && (0.0..=1.0).contains(&margin)) {
+        return Err(Error::invalid(
+            "dynamic.optimal_margin",
+            margin,
+            "a relative margin above γ* from 0 to 1 (0.01 for 1 %)",
+        ));
+    }
     let plant = Plant::new(l, rho, eps)?;
+    let (gamma_star, at_edge) = gamma_iteration(&plant, l, tolerance)?;
+    if margin == 0.0 {
+        return Ok(Optimum {
+            gamma_star,
+            controller: at_edge,
+        });
+    }
+    // Feasibility is monotone in γ: above a feasible γ every γ is.
+    let controller = match plant.probe(gamma_star * (1.0 + margin))? {
+        Probe::Feasible(k, _) => k,
+        Probe::Infeasible(why, _) => return Err(why),
+    };
+    Ok(Optimum {
+        gamma_star,
+        controller,
+    })
+}
+
+/// `γ*` to `tolerance` and the central controller there.
+fn gamma_iteration(plant: &Plant, l: &ModalLoop, tolerance: f64) -> Result<(f64, Controller)> {
     let mut hi = norm::fast_norm(l, l.no_gain().as_ref())?.value;
     if !(hi.is_finite() && hi > 0.0) {
         return Err(Error::numerical(
@@ -396,7 +453,7 @@ pub fn optimal(l: &ModalLoop, rho: f64, eps: f64, tolerance: f64) -> Result<Cont
             Probe::Infeasible(_, ratio) => bracket.record(gamma, false, ratio),
         }
     }
-    Ok(best)
+    Ok((best.gamma, best))
 }
 
 /// The `[dynamic]` section: the observer-based controller the static
@@ -424,12 +481,67 @@ pub struct DynamicConfig {
     #[serde(default = "default_weight")]
     pub epsilon: f64,
     /// Modes of the design model: the lowest ones (all, when the loop has
-    /// fewer).
-    #[serde(default = "default_modes")]
-    pub modes: usize,
+    /// fewer), or `"auto"` ([`DesignOrder`]).
+    #[serde(default)]
+    pub modes: DesignOrder,
     /// Relative tolerance of the γ-iteration.
     #[serde(default = "default_tolerance")]
     pub tolerance: f64,
+    /// The reported optimum is designed at `γ*·(1 + optimal_margin)`
+    /// ([`optimal`]); γ* itself is reported beside it.
+    #[serde(default = "default_optimal_margin")]
+    pub optimal_margin: f64,
+}
+
+/// What `dynamic.modes` asks for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum DesignOrder {
+    /// The fewest lowest modes, doubling from [`AUTO_FIRST_ORDER`], whose
+    /// controllers (at γ and above γ*) have a small-gain product below 1:
+    /// no spillover into the dropped modes can destabilise them.
+    #[default]
+    Auto,
+    /// This many lowest modes.
+    Modes(usize),
+}
+
+impl std::fmt::Display for DesignOrder {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            DesignOrder::Auto => f.write_str("auto"),
+            DesignOrder::Modes(n) => write!(f, "{n}"),
+        }
+    }
+}
+
+/// Where the automatic order starts.
+pub const AUTO_FIRST_ORDER: usize = 4;
+
+impl Serialize for DesignOrder {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        match self {
+            DesignOrder::Auto => s.serialize_str("auto"),
+            DesignOrder::Modes(n) => s.serialize_u64(*n as u64),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for DesignOrder {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Raw {
+            Modes(usize),
+            Word(String),
+        }
+        match Raw::deserialize(d)? {
+            Raw::Modes(n) => Ok(DesignOrder::Modes(n)),
+            Raw::Word(w) if w == "auto" => Ok(DesignOrder::Auto),
+            Raw::Word(w) => Err(serde::de::Error::custom(format!(
+                "{w:?}: expected a number of modes or \"auto\""
+            ))),
+        }
+    }
 }
 
 fn default_enabled() -> bool {
@@ -438,8 +550,8 @@ fn default_enabled() -> bool {
 fn default_weight() -> f64 {
     0.1
 }
-fn default_modes() -> usize {
-    20
+fn default_optimal_margin() -> f64 {
+    0.01
 }
 fn default_tolerance() -> f64 {
     1e-3
@@ -456,8 +568,9 @@ impl Default for DynamicConfig {
             reduction: None,
             rho: default_weight(),
             epsilon: default_weight(),
-            modes: default_modes(),
+            modes: DesignOrder::Auto,
             tolerance: default_tolerance(),
+            optimal_margin: default_optimal_margin(),
         }
     }
 }
@@ -471,11 +584,19 @@ impl DynamicConfig {
                 return Err(Error::invalid(key, v, "a positive, finite number"));
             }
         }
-        if self.modes == 0 {
+        if self.modes == DesignOrder::Modes(0) {
             return Err(Error::invalid(
                 "dynamic.modes",
-                self.modes,
-                "at least one mode in the design model",
+                0,
+                "at least one mode in the design model, or \"auto\"",
+            ));
+        }
+        let m = self.optimal_margin;
+        if !(m.is_finite() && (0.0..=1.0).contains(&m)) {
+            return Err(Error::invalid(
+                "dynamic.optimal_margin",
+                m,
+                "a relative margin above γ* from 0 to 1 (0.01 for 1 %)",
             ));
         }
         if !(self.tolerance.is_finite() && self.tolerance > 0.0 && self.tolerance < 0.5) {
@@ -587,6 +708,14 @@ pub struct DynamicDesign {
     pub through_chain: Option<ChainCheck>,
 }
 
+/// `‖K(I − G_r K)⁻¹‖∞ ‖G − G_r‖∞` (0 when nothing is dropped).
+pub fn spillover_product(design: &ModalLoop, t: &Truncation, k: &Controller) -> Result<f64> {
+    if t.dropped_norm == 0.0 {
+        return Ok(0.0);
+    }
+    Ok(spillover_gain(design, k)? * t.dropped_norm)
+}
+
 /// `‖K(I − G_r K)⁻¹‖∞`: from a disturbance at the design model's output
 /// to the controller's output, the channel the dropped modes close.
 pub fn spillover_gain(design: &ModalLoop, k: &Controller) -> Result<f64> {
@@ -601,15 +730,15 @@ pub fn spillover_gain(design: &ModalLoop, k: &Controller) -> Result<f64> {
 /// Closes `k` around the full model `l` and certifies it there
 /// ([`super::feedback`]: the argument principle for stability, branch and
 /// bound for the norm, `O(modes)` per frequency interval), and through
-/// the chain's lag `lag` when given.
+/// the chain's lag `lag` when given. `spillover` is its small-gain product
+/// ([`spillover_product`]), said if the full model fails.
 pub fn certify(
     l: &ModalLoop,
-    design: &ModalLoop,
     t: &Truncation,
     k: Controller,
+    spillover: f64,
     lag: Option<&Lag>,
 ) -> Result<DynamicDesign> {
-    let spillover = spillover_gain(design, &k)? * t.dropped_norm;
     let fails = |why: String| {
         Error::numerical(
             "the dynamic controller on the full model",
@@ -660,8 +789,13 @@ pub struct ControllerComparison {
     pub static_through_chain: Option<ChainCheck>,
     /// The central controller for `gamma`.
     pub suboptimal: DynamicDesign,
-    /// The γ-iteration's controller (`optimal.controller.gamma` is γ*).
+    /// The central controller at `γ*·(1 + optimal_margin)`.
     pub optimal: DynamicDesign,
+    /// The γ-iteration's optimum, to `dynamic.tolerance`.
+    pub gamma_star: f64,
+    pub optimal_margin: f64,
+    /// The design order asked for (`truncation.kept` is the one used).
+    pub order: DesignOrder,
     /// The curves are the stage's table and figure (Figure 8-4); its
     /// value, what downstream stages read, leaves them out (they come back
     /// empty).
@@ -675,6 +809,15 @@ pub struct ControllerComparison {
     pub suboptimal_db: Vec<f64>,
     #[serde(skip_serializing, default)]
     pub optimal_db: Vec<f64>,
+    /// Each controller's norm through the chain against a scale on its
+    /// output (central, then optimal), and the open loop's norm there:
+    /// the trade-off figure's curves.
+    #[serde(skip)]
+    pub trade_offs: Vec<chain::TradeOff>,
+    #[serde(skip)]
+    pub open_through_chain: Option<f64>,
+    #[serde(skip)]
+    pub required: Option<chain::Required>,
 }
 
 /// Runs the `dynamic` stage on the fitted loop `l` (the model stage's):
@@ -704,34 +847,41 @@ pub fn compare(
         Request::Reduction(r) => (1.0 - r) * open,
     };
     let (rho, eps) = (cfg.rho * open, cfg.epsilon * open);
-    let (design, truncation) = truncate(l, cfg.modes)?;
-    let best = optimal(&design, rho, eps, cfg.tolerance)?;
-    if gamma < best.gamma {
-        let why = format!(
-            "the optimum γ* = {:.6} of the dynamic design for ρ = {}, ε = {} \
-             (lower the weights to reach a smaller γ)",
-            best.gamma, cfg.rho, cfg.epsilon
-        );
-        return Err(match request {
-            Request::Gamma(v) => Error::invalid("dynamic.gamma", v, format!("at least {why}")),
-            Request::Reduction(r) => Error::invalid(
-                "dynamic.reduction",
-                r,
-                format!(
-                    "at most {:.6}, the reduction of {why}",
-                    1.0 - best.gamma / open
-                ),
-            ),
-        });
-    }
-    let at_gamma = synthesize(&design, rho, eps, gamma)?;
+    let want = Want {
+        request,
+        gamma,
+        rho,
+        eps,
+        open,
+    };
+    let designed = design_order(l, cfg, &want)?;
     let lag = Lag::of(sensor);
+    let Designed {
+        truncation,
+        at_gamma,
+        optimum,
+        spillover,
+        ..
+    } = designed;
+    let gamma_star = optimum.gamma_star;
     // The two controllers' certificates are independent: in parallel.
     let (suboptimal, optimal) = rayon::join(
-        || certify(l, &design, &truncation, at_gamma, lag.as_ref()),
-        || certify(l, &design, &truncation, best, lag.as_ref()),
+        || certify(l, &truncation, at_gamma, spillover[0], lag.as_ref()),
+        || {
+            certify(
+                l,
+                &truncation,
+                optimum.controller,
+                spillover[1],
+                lag.as_ref(),
+            )
+        },
     );
     let (suboptimal, optimal) = (suboptimal?, optimal?);
+    let (trade_offs, open_through_chain) = match &lag {
+        Some(f) => dynamic_trade_offs(l, f, [&suboptimal, &optimal])?,
+        None => (Vec::new(), None),
+    };
     let gain = static_gain(l.damping().as_ref(), l.input.as_ref(), gamma)?;
     let static_norm = norm::fast_norm(l, gain.as_ref())?;
     let static_through_chain = lag
@@ -767,7 +917,137 @@ pub fn compare(
         static_through_chain,
         suboptimal,
         optimal,
+        gamma_star,
+        optimal_margin: cfg.optimal_margin,
+        order: cfg.modes,
         freq_hz: freq,
+        trade_offs,
+        open_through_chain,
+        required: Some(grid_cfg.required()),
+    })
+}
+
+/// Both controllers' trade-offs through the chain (in parallel) and the
+/// open loop's norm there.
+fn dynamic_trade_offs(
+    l: &ModalLoop,
+    lag: &Lag,
+    designs: [&DynamicDesign; 2],
+) -> Result<(Vec<chain::TradeOff>, Option<f64>)> {
+    let one = |d: &DynamicDesign| match &d.through_chain {
+        Some(c) => chain::trade_off(l, Feedback::Controller(&d.controller), lag, c),
+        None => Ok(None),
+    };
+    let (a, b) = rayon::join(|| one(designs[0]), || one(designs[1]));
+    let curves = [a?, b?].into_iter().flatten().collect();
+    let zero = l.no_gain();
+    let open = chain::check(l, Feedback::Gain(zero.as_ref()), lag)?;
+    Ok((curves, open.true_norm.map(|n| n.value)))
+}
+
+/// What the comparison asks of a design model, in loop units.
+struct Want {
+    request: Request,
+    gamma: f64,
+    rho: f64,
+    eps: f64,
+    open: f64,
+}
+
+/// A design model and its two controllers.
+struct Designed {
+    design: ModalLoop,
+    truncation: Truncation,
+    /// The central controller at the comparison's γ.
+    at_gamma: Controller,
+    optimum: Optimum,
+    /// Their small-gain products.
+    spillover: [f64; 2],
+}
+
+impl Designed {
+    fn spillover_excluded(&self) -> bool {
+        self.spillover.iter().all(|&s| s < 1.0)
+    }
+}
+
+/// The design model `cfg.modes` asks for: a count as given; `"auto"`
+/// doubles the lowest modes kept from [`AUTO_FIRST_ORDER`] until both
+/// controllers' small-gain products are below 1 (with every mode kept
+/// nothing is dropped and the product is 0, so it ends).
+fn design_order(l: &ModalLoop, cfg: &DynamicConfig, want: &Want) -> Result<Designed> {
+    let all = l.modes.len();
+    let mut modes = match cfg.modes {
+        DesignOrder::Modes(n) => return design_on(l, n, cfg, want),
+        DesignOrder::Auto => AUTO_FIRST_ORDER.min(all),
+    };
+    loop {
+        let designed = design_on(l, modes, cfg, want)?;
+        if designed.spillover_excluded() || modes >= all {
+            return Ok(designed);
+        }
+        modes = (2 * modes).min(all);
+    }
+}
+
+/// The design model `cfg.modes` gives for `gamma` (loop units, as `rho`
+/// and `eps`), for the benchmarks' cases.
+pub(crate) fn design_model(
+    l: &ModalLoop,
+    cfg: &DynamicConfig,
+    [gamma, rho, eps, open]: [f64; 4],
+) -> Result<(ModalLoop, Truncation)> {
+    let want = Want {
+        request: Request::Gamma(gamma),
+        gamma,
+        rho,
+        eps,
+        open,
+    };
+    let d = design_order(l, cfg, &want)?;
+    Ok((d.design, d.truncation))
+}
+
+/// γ* on the lowest `modes` modes, the check that the comparison's γ is
+/// reachable there, and both controllers with their small-gain products.
+fn design_on(l: &ModalLoop, modes: usize, cfg: &DynamicConfig, want: &Want) -> Result<Designed> {
+    let (design, truncation) = truncate(l, modes)?;
+    let optimum = optimal(
+        &design,
+        want.rho,
+        want.eps,
+        cfg.tolerance,
+        cfg.optimal_margin,
+    )?;
+    if want.gamma < optimum.gamma_star {
+        let why = format!(
+            "the optimum γ* = {:.6} of the dynamic design for ρ = {}, ε = {} \
+             (lower the weights to reach a smaller γ)",
+            optimum.gamma_star, cfg.rho, cfg.epsilon
+        );
+        return Err(match want.request {
+            Request::Gamma(v) => Error::invalid("dynamic.gamma", v, format!("at least {why}")),
+            Request::Reduction(r) => Error::invalid(
+                "dynamic.reduction",
+                r,
+                format!(
+                    "at most {:.6}, the reduction of {why}",
+                    1.0 - optimum.gamma_star / want.open
+                ),
+            ),
+        });
+    }
+    let at_gamma = synthesize(&design, want.rho, want.eps, want.gamma)?;
+    let spillover = [
+        spillover_product(&design, &truncation, &at_gamma)?,
+        spillover_product(&design, &truncation, &optimum.controller)?,
+    ];
+    Ok(Designed {
+        design,
+        truncation,
+        at_gamma,
+        optimum,
+        spillover,
     })
 }
 
@@ -781,6 +1061,32 @@ impl ControllerComparison {
             .with("static_db", Some("dB"), col(&self.static_db))
             .with("dynamic_db", Some("dB"), col(&self.suboptimal_db))
             .with("dynamic_optimal_db", Some("dB"), col(&self.optimal_db))
+    }
+
+    /// The dynamic controllers' norm through the chain against a scale on
+    /// their output, one panel each, with the margin limits.
+    pub fn trade_off_charts(&self) -> Vec<LineChart> {
+        let (Some(open), Some(required)) = (self.open_through_chain, self.required) else {
+            return Vec::new();
+        };
+        let names = [
+            format!("central dynamic controller, γ = {:.4}", self.gamma),
+            format!("optimal dynamic controller ({})", self.optimum_label()),
+        ];
+        self.trade_offs
+            .iter()
+            .zip(names)
+            .map(|(t, name)| {
+                t.chart(&chain::TradeOffMarks {
+                    title: format!("Through the sensor chain: {name}"),
+                    x_label: "scale on the controller's output",
+                    unit: 1.0,
+                    required,
+                    open_norm: open,
+                    chosen: None,
+                })
+            })
+            .collect()
     }
 
     /// Figure 8-4: the open loop, the static gain and the dynamic
@@ -808,7 +1114,7 @@ impl ControllerComparison {
                 Series::line("static gain", line(&self.static_db)),
                 Series::line("dynamic controller", line(&self.suboptimal_db)),
                 Series::line(
-                    &format!("dynamic, optimal γ* = {:.4}", self.optimal.controller.gamma),
+                    &format!("dynamic, optimal ({})", self.optimum_label()),
                     line(&self.optimal_db),
                 ),
                 Series::line(
@@ -977,7 +1283,9 @@ mod tests {
     fn a_loop_the_pairs_do_not_reach_has_no_gamma_iteration() {
         let l = loop_();
         let deaf = ModalLoop::new(l.modes.clone(), Mat::zeros(l.modes.len(), l.pairs())).unwrap();
-        let e = optimal(&deaf, 0.1, 0.1, 1e-3).unwrap_err().to_string();
+        let e = optimal(&deaf, 0.1, 0.1, 1e-3, 0.01)
+            .unwrap_err()
+            .to_string();
         assert!(
             e.contains("move no mode") && !e.contains("dynamic.gamma"),
             "{e}"
@@ -988,7 +1296,9 @@ mod tests {
     fn the_gamma_iteration_finds_the_edge_of_feasibility() {
         let l = loop_();
         let (rho, eps) = (0.1, 0.1);
-        let k = optimal(&l, rho, eps, 1e-3).unwrap();
+        let found = optimal(&l, rho, eps, 1e-3, 0.0).unwrap();
+        let k = found.controller;
+        assert_eq!(k.gamma, found.gamma_star);
         // Feasible at the γ found, infeasible 1 % below it.
         assert!(synthesize(&l, rho, eps, k.gamma).is_ok());
         assert!(synthesize(&l, rho, eps, 0.99 * k.gamma).is_err());
@@ -999,6 +1309,40 @@ mod tests {
             "{} vs {}",
             n.value,
             k.gamma
+        );
+    }
+
+    /// At the edge of feasibility `I − YX/γ²` is nearly singular and the
+    /// controller depends on where the bracket stopped; a margin of 1 %
+    /// above γ* makes the design a function of the loop: two tolerances
+    /// three decades apart move γ* by less than the coarser one, and the
+    /// closed loop's norm by no more than that (times the norm's
+    /// sensitivity to γ there, below 1).
+    #[test]
+    fn the_optimum_is_designed_a_stated_margin_above_gamma_star() {
+        let l = loop_();
+        let (rho, eps) = (0.1, 0.1);
+        let norm_of = |k: &Controller| {
+            let (a, b, c) = generalized(&l, k, rho, eps);
+            norm::reference_norm(a.as_ref(), b.as_ref(), c.as_ref())
+                .unwrap()
+                .value
+        };
+        let edge = optimal(&l, rho, eps, 1e-6, 0.0).unwrap();
+        let [coarse, fine] = [1e-3, 1e-6].map(|tol| optimal(&l, rho, eps, tol, 0.01).unwrap());
+        for o in [&coarse, &fine] {
+            crate::assert_close!(o.controller.gamma, 1.01 * o.gamma_star, rel = 1e-15);
+            assert!(norm_of(&o.controller) < o.controller.gamma);
+        }
+        let star = fine.gamma_star;
+        assert!((coarse.gamma_star - star).abs() <= 1e-3 * star);
+        let (nc, nf) = (norm_of(&coarse.controller), norm_of(&fine.controller));
+        assert!((nc - nf).abs() <= 1e-3 * nf, "{nc} vs {nf}");
+        assert!(
+            edge.controller.conditioning > 10.0 * fine.controller.conditioning,
+            "{} vs {}",
+            edge.controller.conditioning,
+            fine.controller.conditioning
         );
     }
 
@@ -1089,12 +1433,50 @@ mod tests {
     fn six_mode_comparison() -> (ModalLoop, SensorChain, ControllerComparison) {
         let l = crate::testing::six_mode_loop(2.0);
         let cfg = DynamicConfig {
-            modes: 4,
+            modes: DesignOrder::Modes(4),
             ..DynamicConfig::default()
         };
         let chain = SensorChain::paper();
         let c = compare(&l, &cfg, &ClosedLoopConfig::default(), &chain).unwrap();
         (l, chain, c)
+    }
+
+    /// `"auto"` keeps the first of 4, 8, 16, … lowest modes (all at the
+    /// latest) whose two controllers both have a small-gain product below
+    /// 1; the doubling before it does not.
+    #[test]
+    fn the_automatic_order_is_the_first_doubling_that_rules_out_spillover() {
+        let cfg = DynamicConfig::default();
+        assert_eq!(cfg.modes, DesignOrder::Auto);
+        for l in [
+            crate::testing::six_mode_loop(2.0),
+            crate::testing::rayleigh_beam(40, 1),
+        ] {
+            let open = norm::fast_norm(&l, l.no_gain().as_ref()).unwrap().value;
+            let want = Want {
+                request: Request::Reduction(0.5),
+                gamma: 0.5 * open,
+                rho: 0.1 * open,
+                eps: 0.1 * open,
+                open,
+            };
+            let chosen = design_order(&l, &cfg, &want).unwrap();
+            let kept = chosen.truncation.kept;
+            assert!(chosen.spillover_excluded(), "{:?}", chosen.spillover);
+            if kept > AUTO_FIRST_ORDER {
+                let mut previous = AUTO_FIRST_ORDER;
+                while 2 * previous < kept {
+                    previous *= 2;
+                }
+                let before = design_on(&l, previous, &cfg, &want).unwrap();
+                assert!(
+                    !before.spillover_excluded(),
+                    "{kept}: {:?}",
+                    before.spillover
+                );
+            }
+            assert!(kept == l.modes.len() || kept.is_power_of_two(), "{kept}");
+        }
     }
 
     #[test]
@@ -1103,10 +1485,12 @@ mod tests {
         crate::assert_close!(c.gamma, (0.5 * c.open_norm), rel = 1e-12);
         assert_eq!((c.truncation.kept, c.truncation.of), (4, 6));
         assert!(c.truncation.dropped_norm > 0.0);
-        // γ* is feasible, a γ 1 % below it is not (on the design model).
+        // γ* is feasible, a γ 1 % below it is not (on the design model);
+        // the reported optimum is designed 1 % above it.
         let (design, _) = truncate(&l, 4).unwrap();
-        let star = c.optimal.controller.gamma;
+        let star = c.gamma_star;
         assert!(star < c.gamma);
+        crate::assert_close!(c.optimal.controller.gamma, 1.01 * star, rel = 1e-15);
         assert!(synthesize(&design, c.rho, c.epsilon, 0.99 * star).is_err());
         // Both controllers hold on the full model; the dynamic one does
         // better than the static gain for the same γ, as in Table III.
@@ -1166,8 +1550,8 @@ mod tests {
         c.optimal.through_chain = Some(unstable);
         let warnings = c.warnings();
         let star = format!(
-            "the optimal dynamic controller (γ* = {:.4})",
-            c.optimal.controller.gamma
+            "the optimal dynamic controller (γ = {:.4}, 1 % above γ* = {:.4})",
+            c.optimal.controller.gamma, c.gamma_star
         );
         assert!(
             warnings.iter().any(|w| w.starts_with(&star)),
@@ -1262,14 +1646,9 @@ mod tests {
         assert!(full_norm < gamma, "{full_norm} vs {gamma}");
         // The 20-mode design loses little against it on the full model.
         let (design, t) = truncate(&l, 20).unwrap();
-        let reduced = certify(
-            &l,
-            &design,
-            &t,
-            synthesize(&design, rho, eps, gamma).unwrap(),
-            None,
-        )
-        .unwrap();
+        let k = synthesize(&design, rho, eps, gamma).unwrap();
+        let spillover = spillover_product(&design, &t, &k).unwrap();
+        let reduced = certify(&l, &t, k, spillover, None).unwrap();
         assert!(reduced.spillover < 1.0, "{}", reduced.spillover);
         let loss = reduced.true_norm.value / full_norm - 1.0;
         crate::assert_close!(loss, 0.0, abs = 0.05);

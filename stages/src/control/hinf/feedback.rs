@@ -653,6 +653,7 @@ mod tests {
             }),
             b: Mat::from_fn(2, 1, |i, _| if i == 1 { 1.0 } else { 0.0 }),
             c: Mat::from_fn(1, 2, |_, j| if j == 0 { kappa * z } else { kappa }),
+            conditioning: 1.0,
         }
     }
 

@@ -5,7 +5,7 @@
 use super::chain::{ChainCheck, ChainSafe};
 use super::closed_loop::ClosedLoops;
 use super::design::{Design, Gains, Request};
-use super::dynamic::{ControllerComparison, DynamicDesign};
+use super::dynamic::{ControllerComparison, DesignOrder, DynamicDesign};
 use super::hinf_bound;
 use crate::dynamics::ModalLoop;
 use crate::error::Result;
@@ -168,6 +168,14 @@ pub fn margins(gain: Option<f64>, phase_deg: Option<f64>) -> String {
     format!("gain margin {gain}, phase margin {phase}")
 }
 
+/// A decimal without trailing zeros: "1.00" → "1", "2.50" → "2.5".
+fn trimmed(mut s: String) -> String {
+    if s.contains('.') {
+        s.truncate(s.trim_end_matches('0').trim_end_matches('.').len());
+    }
+    s
+}
+
 /// `x` to `digits` significant figures: the chain-safe search finds its
 /// scale to a thousandth, so more figures would be noise.
 fn significant(x: f64, digits: i32) -> String {
@@ -207,7 +215,13 @@ pub struct ComparisonSummary<'a> {
     pub rho: f64,
     pub epsilon: f64,
     pub design_modes: usize,
+    /// `dynamic.modes` as asked: a count, or none for `"auto"`.
+    pub requested_modes: Option<usize>,
     pub model_modes: usize,
+    /// The γ-iteration's optimum; `optimal.gamma` is
+    /// `γ*·(1 + optimal_margin)`, where that controller is designed.
+    pub gamma_star: f64,
+    pub optimal_margin: f64,
     pub dropped_norm: f64,
     #[serde(rename = "static")]
     pub static_gain: StaticSummary<'a>,
@@ -232,6 +246,8 @@ pub struct DynamicSummary<'a> {
     pub peak_rad_s: f64,
     pub spillover: f64,
     pub spillover_excluded: bool,
+    /// The condition number of `I − YX/γ²` its formula inverted.
+    pub conditioning: f64,
     pub through_chain: Option<&'a ChainCheck>,
 }
 
@@ -245,6 +261,7 @@ impl<'a> DynamicSummary<'a> {
             peak_rad_s: d.true_norm.peak_rad_s,
             spillover: d.spillover,
             spillover_excluded: d.spillover < 1.0,
+            conditioning: d.controller.conditioning,
             through_chain: d.through_chain.as_ref(),
         }
     }
@@ -259,7 +276,13 @@ impl ControllerComparison {
             rho: self.rho,
             epsilon: self.epsilon,
             design_modes: self.truncation.kept,
+            requested_modes: match self.order {
+                DesignOrder::Auto => None,
+                DesignOrder::Modes(n) => Some(n),
+            },
             model_modes: self.truncation.of,
+            gamma_star: self.gamma_star,
+            optimal_margin: self.optimal_margin,
             dropped_norm: self.truncation.dropped_norm,
             static_gain: StaticSummary {
                 gain: rows(&self.static_gain),
@@ -270,6 +293,20 @@ impl ControllerComparison {
             dynamic: DynamicSummary::of(&self.suboptimal),
             optimal: DynamicSummary::of(&self.optimal),
         }
+    }
+
+    /// "γ = 1.8646, 1 % above γ* = 1.8461": where the reported optimum
+    /// was designed (`optimal`'s margin), for warnings and figures.
+    pub fn optimum_label(&self) -> String {
+        if self.optimal_margin == 0.0 {
+            return format!("γ* = {:.4}", self.gamma_star);
+        }
+        format!(
+            "γ = {:.4}, {} % above γ* = {:.4}",
+            self.optimal.controller.gamma,
+            trimmed(significant(100.0 * self.optimal_margin, 3)),
+            self.gamma_star
+        )
     }
 
     /// `controller.mat`'s matrices: both controllers' `(A_K, B_K, C_K)`.
@@ -290,7 +327,7 @@ impl ControllerComparison {
     pub fn warnings(&self) -> Vec<String> {
         // Each design is named with the γ it was made for: the comparison's
         // for the static gain and the central controller, γ* for the optimum.
-        let (gamma, star) = (self.gamma, self.optimal.controller.gamma);
+        let gamma = self.gamma;
         let checks = [
             (
                 format!("the static gain for γ = {gamma:.4}"),
@@ -301,7 +338,7 @@ impl ControllerComparison {
                 self.suboptimal.through_chain.as_ref(),
             ),
             (
-                format!("the optimal dynamic controller (γ* = {star:.4})"),
+                format!("the optimal dynamic controller ({})", self.optimum_label()),
                 self.optimal.through_chain.as_ref(),
             ),
         ];
