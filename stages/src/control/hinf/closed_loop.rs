@@ -269,10 +269,11 @@ pub fn closed_loops(
     })
 }
 
-/// Each design's chain-safe rescaling. Gains along one direction (every
-/// design of a one-pair loop) have one: the search runs over the same
-/// physical gains for each, so it runs once per direction and the others
-/// take its result with their own scale.
+/// Each design's chain-safe rescaling and trade-off. Gains along one
+/// direction (every design of a one-pair loop) have one: the search runs
+/// over the same physical gains for each, so it runs once per direction,
+/// the directions in parallel, and the others take its result with their
+/// own scale.
 fn chain_safe_designs(
     l: &ModalLoop,
     gains: &[super::design::Design],
@@ -285,28 +286,40 @@ fn chain_safe_designs(
         let n = g.norm_l2();
         (n, Mat::from_fn(g.nrows(), g.ncols(), |i, j| g[(i, j)] / n))
     };
-    let mut done: Vec<(Mat<f64>, f64, Option<ChainSafe>)> = Vec::new();
-    for (d, r) in gains.iter().zip(out.iter_mut()) {
-        let (size, direction) = unit(&d.gain);
-        let Some(c) = &r.chain else { continue };
-        if size == 0.0 || !size.is_finite() {
-            continue;
-        }
-        let same = done
-            .iter()
-            .find(|(u, _, _)| (u - &direction).norm_max() <= 1e-12);
-        r.chain_safe = match same {
-            Some((_, their_size, safe)) => safe.clone().map(|s| ChainSafe {
-                scale: s.scale * their_size / size,
-                ..s
-            }),
-            None => {
-                let safe = chain::chain_safe(l, d.gain.as_ref(), lag, c, required, open)?;
-                r.trade_off = chain::trade_off(l, Feedback::Gain(d.gain.as_ref()), lag, c)?;
-                done.push((direction, size, safe.clone()));
-                safe
+    let units: Vec<(f64, Mat<f64>)> = gains.iter().map(|d| unit(&d.gain)).collect();
+    let searched = |i: usize| {
+        let size = units[i].0;
+        out[i].chain.is_some() && size != 0.0 && size.is_finite()
+    };
+    // The first searched design along each design's direction.
+    let first: Vec<Option<usize>> = (0..gains.len())
+        .map(|i| {
+            let same = |j: &usize| (&units[*j].1 - &units[i].1).norm_max() <= 1e-12;
+            searched(i)
+                .then(|| (0..=i).filter(|&j| searched(j)).find(same))
+                .flatten()
+        })
+        .collect();
+    let leaders: Vec<usize> = (0..gains.len()).filter(|&i| first[i] == Some(i)).collect();
+    let found = leaders
+        .par_iter()
+        .map(|&i| {
+            let (g, c) = (gains[i].gain.as_ref(), out[i].chain.as_ref());
+            let c = c.ok_or_else(|| Error::numerical("the chain-safe search", "no chain check"))?;
+            let safe = chain::chain_safe(l, g, lag, c, required, open)?;
+            Ok((i, safe, chain::trade_off(l, Feedback::Gain(g), lag, c)?))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    for (i, safe, trade_off) in found {
+        out[i].trade_off = trade_off;
+        for (k, r) in out.iter_mut().enumerate() {
+            if first[k] == Some(i) {
+                r.chain_safe = safe.clone().map(|s| ChainSafe {
+                    scale: s.scale * units[i].0 / units[k].0,
+                    ..s
+                });
             }
-        };
+        }
     }
     Ok(())
 }
@@ -525,5 +538,24 @@ mod tests {
                 .any(|s| s.label.contains("through the sensor chain"))
         );
         assert_eq!(c.table().columns.len(), 2 + 1 + 2 + 1);
+        // γ = 50 needs no feedback: nothing to rescale, no curve.
+        assert!(stable.chain_safe.is_none() && stable.trade_off.is_none());
+        assert!(unstable.chain_safe.is_some() && unstable.trade_off.is_some());
+    }
+
+    #[test]
+    fn designs_along_one_direction_share_one_search_and_one_curve() {
+        // Two nonzero one-pair gains: both land on one physical gain, and
+        // the first design's trade-off curve is the one drawn.
+        let g = crate::testing::six_mode_designs(&[0.5, 1e-3]);
+        let c = closed_loops(&g, &SensorChain::paper(), &ClosedLoopConfig::default()).unwrap();
+        let applied: Vec<f64> = c
+            .designs
+            .iter()
+            .map(|d| d.chain_safe.as_ref().unwrap().scale * d.gain_norm)
+            .collect();
+        crate::assert_close!(applied[0], applied[1], rel = 1e-12);
+        assert!(c.designs[0].trade_off.is_some() && c.designs[1].trade_off.is_none());
+        assert_eq!(c.trade_off_charts().len(), 1);
     }
 }
