@@ -408,6 +408,16 @@ mod tests {
     use faer::Mat;
     use faer::linalg::solvers::Solve;
 
+    /// The sweep of the paper's root pair along `model`.
+    fn sweep_root(
+        model: &FemModel,
+        modes: &ModalAnalysis,
+        damping: &RayleighDamping,
+        cfg: &PlacementConfig,
+    ) -> Result<Placement> {
+        sweep(model, modes, &PiezoConfig::pzt5a_at_root(), damping, cfg)
+    }
+
     #[test]
     fn the_closed_form_solves_the_lyapunov_equation() {
         for (w, z, b) in [(72.0, 0.01, 0.3), (4000.0, 0.2, 2.0), (1.0, 0.9, 1.0)] {
@@ -496,14 +506,7 @@ mod tests {
                 measure,
                 ..PlacementConfig::default()
             };
-            sweep(
-                &model,
-                &modes,
-                &PiezoConfig::pzt5a_at_root(),
-                &damping,
-                &cfg,
-            )
-            .unwrap()
+            sweep_root(&model, &modes, &damping, &cfg).unwrap()
         };
         // Not at the two other corners: at (0.5, 5e-6) mode 1 dominates the
         // sum so far that it has no second local maximum, and at (5, 1e-6)
@@ -554,18 +557,12 @@ mod tests {
             alpha1_per_s: 1.5,
             alpha2_s: 2e-6,
         };
-        let p = sweep(
-            &model,
-            &modes,
-            &PiezoConfig::pzt5a_at_root(),
-            &damping,
-            &PlacementConfig {
-                modes: 5,
-                positions: 200,
-                measure: Measure::Full,
-            },
-        )
-        .unwrap();
+        let cfg = PlacementConfig {
+            modes: 5,
+            positions: 200,
+            measure: Measure::Full,
+        };
+        let p = sweep_root(&model, &modes, &damping, &cfg).unwrap();
         // A clamped root has mode 1's largest curvature: its best centre
         // is the first one. The sum has a local maximum there too, and one
         // within 5 mm of 0.1304 m, the two places §4.2 chose.
@@ -587,15 +584,8 @@ mod tests {
         assert!(p.peaks.len() > 1);
         assert_eq!(p.table().columns.len(), 1 + 5 + 1);
         let e = |cfg: PlacementConfig| {
-            sweep(
-                &model,
-                &modes,
-                &PiezoConfig::pzt5a_at_root(),
-                &damping,
-                &cfg,
-            )
-            .unwrap_err()
-            .to_string()
+            let failed = sweep_root(&model, &modes, &damping, &cfg);
+            failed.unwrap_err().to_string()
         };
         assert!(
             e(PlacementConfig {
@@ -617,15 +607,9 @@ mod tests {
             alpha1_per_s: 0.0,
             alpha2_s: 0.0,
         };
-        let msg = sweep(
-            &model,
-            &modes,
-            &PiezoConfig::pzt5a_at_root(),
-            &undamped,
-            &PlacementConfig::default(),
-        )
-        .unwrap_err()
-        .to_string();
+        let msg = sweep_root(&model, &modes, &undamped, &PlacementConfig::default())
+            .unwrap_err()
+            .to_string();
         assert!(msg.contains("damped"), "{msg}");
     }
 }
