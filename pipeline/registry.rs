@@ -402,7 +402,7 @@ pub static STAGES: &[Stage] = &[
         .about("the H∞ bound, static gains for each γ and the certified true norms (paper §8)")
         .upstream(&[MODEL.name])
         .params(&["gains"]),
-    Stage::new(CLOSED_LOOP.name, 8, run_closed_loop)
+    Stage::new(CLOSED_LOOP.name, 9, run_closed_loop)
         .about("closed-loop responses of every design, ideal and through the sensor chain, Figures 8-1..8-3 (paper §8-9)")
         .upstream(&[GAINS.name])
         .params(&["closed_loop", "sensor_chain"]),

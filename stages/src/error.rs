@@ -134,3 +134,33 @@ where
 
 /// Result alias for stage computations.
 pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// A config value that is either a number or one of a few words (`"auto"`,
+/// `"off"`): the number becomes `number(n)`, a word its entry of `words`,
+/// anything else an error naming what was found and `expected`.
+pub(crate) fn number_or_word<'de, D, N, T>(
+    d: D,
+    number: impl FnOnce(N) -> T,
+    words: &[(&str, T)],
+    expected: &str,
+) -> std::result::Result<T, D::Error>
+where
+    D: serde::Deserializer<'de>,
+    N: serde::Deserialize<'de>,
+    T: Copy,
+{
+    #[derive(serde::Deserialize)]
+    #[serde(untagged)]
+    enum Raw<N> {
+        Number(N),
+        Word(String),
+    }
+    match <Raw<N> as serde::Deserialize>::deserialize(d)? {
+        Raw::Number(n) => Ok(number(n)),
+        Raw::Word(w) => words
+            .iter()
+            .find(|(word, _)| *word == w)
+            .map(|&(_, value)| value)
+            .ok_or_else(|| serde::de::Error::custom(format!("{w:?}: expected {expected}"))),
+    }
+}

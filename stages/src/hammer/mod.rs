@@ -99,20 +99,9 @@ impl Serialize for WindowChoice {
 
 impl<'de> Deserialize<'de> for WindowChoice {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
-        #[derive(Deserialize)]
-        #[serde(untagged)]
-        enum Raw {
-            Seconds(f64),
-            Word(String),
-        }
-        match Raw::deserialize(d)? {
-            Raw::Seconds(tau) => Ok(WindowChoice::Seconds(tau)),
-            Raw::Word(w) if w == "auto" => Ok(WindowChoice::Auto),
-            Raw::Word(w) if w == "off" => Ok(WindowChoice::Off),
-            Raw::Word(w) => Err(serde::de::Error::custom(format!(
-                "{w:?}: expected a time constant in seconds, \"auto\" or \"off\""
-            ))),
-        }
+        let words = [("auto", WindowChoice::Auto), ("off", WindowChoice::Off)];
+        let expected = "a time constant in seconds, \"auto\" or \"off\"";
+        crate::error::number_or_word(d, WindowChoice::Seconds, &words, expected)
     }
 }
 

@@ -649,10 +649,10 @@ fn gain_entries(d: &Design, scale: f64) -> String {
 /// What each design's direction achieves through the real chain: the
 /// rescaled gain of least true norm there that keeps the required margins.
 fn chain_safe_table(b: &mut Builder<'_>, r: &ReportInput) {
-    let Some(open) = r.loops.designs.iter().find_map(|d| d.chain_safe.as_ref()) else {
+    let searched = r.loops.designs.iter().any(|d| d.chain_safe.is_some());
+    let Some(open_norm) = r.loops.open_through_chain_norm.filter(|_| searched) else {
         return;
     };
-    let open_norm = open.true_norm.value / (1.0 - open.reduction);
     let req = r.loops.required;
     b.text(format!(
         "Through the sensor chain (open loop's true norm there {}), each design's gain rescaled to the least true norm that keeps a gain margin of {} and a phase margin of {}°: what a lab can apply.",

@@ -107,6 +107,9 @@ pub struct ClosedLoops {
     pub designs: Vec<DesignResponse>,
     /// The margins the chain-safe designs keep.
     pub required: chain::Required,
+    /// The open loop's certified true norm through the chain, where the
+    /// config has one and that loop is stable.
+    pub open_through_chain_norm: Option<f64>,
 }
 
 /// `20 log₁₀ σmax` of `l` closed by `gain` on `freq` (Hz).
@@ -266,6 +269,7 @@ pub fn closed_loops(
         freq_hz: freq,
         designs,
         required: cfg.required(),
+        open_through_chain_norm: open_norm,
     })
 }
 
@@ -415,8 +419,7 @@ impl ClosedLoops {
     /// per gain direction (one for a single pair: every design lies on
     /// it), with the margin limits and the chain-safe choice.
     pub fn trade_off_charts(&self) -> Vec<(String, Vec<LineChart>)> {
-        let open = self.designs.iter().find_map(|d| d.chain_safe.as_ref());
-        let Some(open) = open.map(|s| s.true_norm.value / (1.0 - s.reduction)) else {
+        let Some(open) = self.open_through_chain_norm else {
             return Vec::new();
         };
         let each: Vec<_> = self

@@ -528,19 +528,9 @@ impl Serialize for DesignOrder {
 
 impl<'de> Deserialize<'de> for DesignOrder {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
-        #[derive(Deserialize)]
-        #[serde(untagged)]
-        enum Raw {
-            Modes(usize),
-            Word(String),
-        }
-        match Raw::deserialize(d)? {
-            Raw::Modes(n) => Ok(DesignOrder::Modes(n)),
-            Raw::Word(w) if w == "auto" => Ok(DesignOrder::Auto),
-            Raw::Word(w) => Err(serde::de::Error::custom(format!(
-                "{w:?}: expected a number of modes or \"auto\""
-            ))),
-        }
+        let words = [("auto", DesignOrder::Auto)];
+        let expected = "a number of modes or \"auto\"";
+        crate::error::number_or_word(d, DesignOrder::Modes, &words, expected)
     }
 }
 
@@ -1439,6 +1429,19 @@ mod tests {
         let chain = SensorChain::paper();
         let c = compare(&l, &cfg, &ClosedLoopConfig::default(), &chain).unwrap();
         (l, chain, c)
+    }
+
+    #[test]
+    fn the_design_order_is_a_count_or_auto_and_nothing_else() {
+        let parse = |v: &str| toml::from_str::<DynamicConfig>(&format!("modes = {v}"));
+        assert_eq!(parse("12").unwrap().modes, DesignOrder::Modes(12));
+        assert_eq!(parse("\"auto\"").unwrap().modes, DesignOrder::Auto);
+        let e = parse("\"all\"").unwrap_err().to_string();
+        assert!(
+            e.contains("\"all\": expected a number of modes or \"auto\""),
+            "{e}"
+        );
+        assert!(parse("-3").is_err());
     }
 
     /// `"auto"` keeps the first of 4, 8, 16, … lowest modes (all at the
