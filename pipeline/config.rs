@@ -15,8 +15,10 @@ use stages::beam::fem::BeamSection;
 use stages::beam::modal::ModalConfig;
 use stages::beam::piezo::PiezoConfig;
 use stages::control::hinf::closed_loop::ClosedLoopConfig;
-use stages::control::hinf::design::GainsConfig;
+use stages::control::hinf::design::{GainsConfig, ModelConfig};
+use stages::control::hinf::discrete::ExportConfig;
 use stages::control::hinf::dynamic::DynamicConfig;
+use stages::control::hinf::uncertainty::UncertaintyConfig;
 use stages::control::placement::PlacementConfig;
 use stages::dynamics::SensorChain;
 use stages::dynamics::duhamel::DuhamelConfig;
@@ -66,6 +68,9 @@ pub struct Config {
     /// The simulated hammer tests (stage `duhamel`).
     #[serde(default)]
     pub duhamel: DuhamelConfig,
+    /// The design loop's damping: fitted, or assumed (stage `model`).
+    #[serde(default)]
+    pub model: ModelConfig,
     /// The static H∞ designs (stage `gains`).
     #[serde(default)]
     pub gains: GainsConfig,
@@ -78,6 +83,13 @@ pub struct Config {
     /// The pair's placement sweep (stage `placement`).
     #[serde(default)]
     pub placement: PlacementConfig,
+    /// The designs on loops sampled from the fit's uncertainties (stage
+    /// `uncertainty`).
+    #[serde(default)]
+    pub uncertainty: UncertaintyConfig,
+    /// The designs for a real-time target (stage `export`).
+    #[serde(default)]
+    pub export: ExportConfig,
 }
 
 impl Config {
@@ -126,10 +138,13 @@ impl Config {
             }
             self.damping.validate()?;
             self.duhamel.validate()?;
+            self.model.validate()?;
             self.gains.validate()?;
             self.closed_loop.validate()?;
             self.dynamic.validate()?;
-            self.placement.validate()
+            self.placement.validate()?;
+            self.uncertainty.validate()?;
+            self.export.validate()
         };
         sections().map_err(|e| e.to_string())?;
         self.check_measurements()?;

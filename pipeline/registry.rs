@@ -16,11 +16,13 @@ use stages::beam::modal::{self, ModalAnalysis};
 use stages::beam::piezo;
 use stages::control::hinf::closed_loop::{self, ClosedLoops};
 use stages::control::hinf::design::{self, Gains};
-use stages::control::hinf::dynamic::{self, ControllerComparison};
+use stages::control::hinf::discrete::{self, ExportConfig, ExportSummary, Exported};
+use stages::control::hinf::dynamic::{self, DynamicStudy};
 use stages::control::hinf::summary::LoopExport;
+use stages::control::hinf::uncertainty::{self, Candidate, Uncertainty, UncertaintyConfig};
 use stages::control::placement::{self, Placement};
-use stages::dynamics::duhamel::{self, ModalDamping, SimulationSummary};
-use stages::dynamics::{ModalLoop, RayleighDamping};
+use stages::dynamics::duhamel::{self, SimulationSummary};
+use stages::dynamics::{ModalDamping, ModalLoop, RayleighDamping};
 use stages::fitting::correlation::{self, Correlation};
 use stages::fitting::damping::{self, DampingFit};
 use stages::fitting::identification::measured::IdentificationSummary;
@@ -37,15 +39,17 @@ const HAMMER: Upstream<Vec<hammer::RecordSummary>> = Upstream::new("hammer");
 const RESPONSE: Upstream<Vec<response::FrequencyResponse>> = Upstream::new("response");
 const FRF: Upstream<Vec<PointFrfs>> = Upstream::new("frf");
 const MODAL_ID: Upstream<Option<IdentificationSummary>> = Upstream::new("modal_id");
-const DAMPING: Upstream<DampingFit> = Upstream::new("damping");
+const DAMPING: Upstream<Option<DampingFit>> = Upstream::new("damping");
 const CORRELATION: Upstream<Option<Correlation>> = Upstream::new("correlation");
 const DUHAMEL: Upstream<Vec<SimulationSummary>> = Upstream::new("duhamel");
 const MODEL: Upstream<(ModalLoop, f64)> = Upstream::new("model");
 const GAINS: Upstream<Gains> = Upstream::new("gains");
 const CLOSED_LOOP: Upstream<ClosedLoops> = Upstream::new("closed_loop");
-const DYNAMIC: Upstream<Option<ControllerComparison>> = Upstream::new("dynamic");
+const DYNAMIC: Upstream<Option<DynamicStudy>> = Upstream::new("dynamic");
 const PLACEMENT: Upstream<Placement> = Upstream::new("placement");
 const VALIDATE: Upstream<Validations> = Upstream::new("validate");
+const UNCERTAINTY: Upstream<Option<Uncertainty>> = Upstream::new("uncertainty");
+const EXPORT: Upstream<ExportSummary> = Upstream::new("export");
 
 fn run_fem(ctx: &Context) -> Result<Produced> {
     let section: fem::BeamSection = ctx.param("beam")?;
@@ -165,9 +169,12 @@ fn run_damping(ctx: &Context) -> Result<Produced> {
         chain: &chain,
         cfg: &cfg,
     };
-    let fit = ctx.check(study::fit(&model, &modes, &rig, &responses, &hammer))?;
+    let Some(fit) = ctx.check(study::fit(&model, &modes, &rig, &responses, &hammer))? else {
+        let none = serde_json::json!({ "fitted": false });
+        return Ok(ctx.produce(&None::<DampingFit>).json("summary", &none));
+    };
     let figures = ctx.figures_of(fit.figures())?;
-    let produced = ctx.produce(&fit).json("summary", &fit.summary());
+    let produced = ctx.produce(&Some(&fit)).json("summary", &fit.summary());
     let produced = produced.warnings(fit.warnings());
     let produced = produced.tables(&damping::fit_tables(&fit, names::fit))?;
     Ok(produced.figures(figures))
@@ -180,7 +187,14 @@ fn run_correlation(ctx: &Context) -> Result<Produced> {
         let none = serde_json::json!({ "points": [], "pairs": [] });
         return Ok(ctx.produce(&None::<Correlation>).json("summary", &none));
     };
-    let (model, modes, fit) = (ctx.get(FEM)?, ctx.get(MODAL)?, ctx.get(DAMPING)?);
+    let (model, modes) = (ctx.get(FEM)?, ctx.get(MODAL)?);
+    let Some(fit) = ctx.get(DAMPING)? else {
+        return Err(ctx.error(
+            "the hammer FRFs were identified, but the damping stage fitted nothing to \
+             compare them with: the points need a point sensor (`measures` and `at_m`)"
+                .to_owned(),
+        ));
+    };
     let beam = piezo::Beam {
         model: &model,
         modes: &modes,
@@ -201,8 +215,7 @@ fn run_correlation(ctx: &Context) -> Result<Produced> {
 fn run_duhamel(ctx: &Context) -> Result<Produced> {
     let (model, modes, records) = (ctx.get(FEM)?, ctx.get(MODAL)?, hammer_records(ctx)?);
     let cfg: duhamel::DuhamelConfig = ctx.param("duhamel")?;
-    let fitted = cfg.damping == ModalDamping::Fitted;
-    let fit = fitted.then(|| ctx.get(DAMPING)).transpose()?;
+    let fit = ctx.get(DAMPING)?;
     // The fit's frequencies belong to the modes it was fitted on, so the
     // simulation takes the same ones (with or without the bonded pairs).
     let beam = piezo::Beam {
@@ -211,7 +224,8 @@ fn run_duhamel(ctx: &Context) -> Result<Produced> {
         piezo: &ctx.param("piezo")?,
         patches: ctx.param("damping.patches_in_model")?,
     };
-    let sims = duhamel::simulate_records(&beam, &cfg, fit.as_ref().map(|f| &f.params), &records);
+    let params = fit.as_ref().map(|f| &f.params);
+    let sims = duhamel::simulate_records(&beam, &cfg, params, &records);
     let sims = ctx.check(sims)?;
     // The value is the summaries: the histories are in the tables and the
     // figures, which the report embeds as they are (`reads_files`).
@@ -231,7 +245,19 @@ fn run_duhamel(ctx: &Context) -> Result<Produced> {
 
 fn run_model(ctx: &Context) -> Result<Produced> {
     let (fit, chain) = (ctx.get(DAMPING)?, ctx.param("sensor_chain")?);
-    let (l, scale) = ctx.check(design::fitted_loop(&fit.plant, &fit.params, &chain))?;
+    let cfg: design::ModelConfig = ctx.param("model")?;
+    // The fit's loop when the design takes its damping; otherwise the same
+    // loop built afresh, so a design needs no measurement at all.
+    let undamped = match (&cfg.damping, &fit) {
+        (ModalDamping::Fitted, Some(fit)) => fit.plant.clone(),
+        _ => {
+            let (model, modes) = (ctx.get(FEM)?, ctx.get(MODAL)?);
+            let (piezo, patches) = (ctx.param("piezo")?, ctx.param("damping.patches_in_model")?);
+            ctx.check(piezo::collocated_loop(&model, &modes, &piezo, patches))?
+        }
+    };
+    let params = fit.as_ref().map(|f| &f.params);
+    let (l, scale) = ctx.check(design::design_loop(&undamped, &cfg, params, &chain))?;
     // M = I, K and D diagonal: their diagonals are the whole content, and
     // dense n×n copies would be 216 MB at 3000 elements with every mode.
     let (k, d) = l.diagonals();
@@ -273,12 +299,13 @@ fn run_dynamic(ctx: &Context) -> Result<Produced> {
     if !cfg.enabled {
         let disabled = serde_json::json!({ "enabled": false });
         return Ok(ctx
-            .produce(&None::<ControllerComparison>)
+            .produce(&None::<DynamicStudy>)
             .json("summary", &disabled));
     }
     let ((l, _scale), loops) = (ctx.get(MODEL)?, ctx.param("closed_loop")?);
     let chain = ctx.param("sensor_chain")?;
-    let cmp = ctx.check(dynamic::compare(&l, &cfg, &loops, &chain))?;
+    let study = ctx.check(dynamic::study(&l, &cfg, &loops, &chain))?;
+    let cmp = &study.comparison;
     let about = "the dynamic H-infinity controllers: x' = AK x + BK y, u = CK x, loop units \
                  (beam-hinf pipeline)";
     let mat = ctx.check(export::mat(about, &cmp.matrices()))?;
@@ -287,18 +314,128 @@ fn run_dynamic(ctx: &Context) -> Result<Produced> {
     if !trade_offs.is_empty() {
         figures.push((names::DYNAMIC_TRADE_OFF.to_owned(), trade_offs));
     }
-    let produced = ctx.produce(&Some(&cmp)).warnings(cmp.warnings());
+    let produced = ctx.produce(&Some(&study)).warnings(cmp.warnings());
     let produced = produced
         .table(&cmp.table())?
-        .json("summary", &cmp.summary());
+        .json("summary", &study.summary());
     Ok(produced
         .file("controller.mat", mat)
         .figures(ctx.figures_of(figures)?))
 }
 
+/// Every design applied to loops sampled from the fit's uncertainties:
+/// the static gains, their chain-safe rescalings (one per distinct gain)
+/// and the dynamic controllers. Nothing to sample without a fit the
+/// design uses, or with `uncertainty.samples = 0`.
+fn run_uncertainty(ctx: &Context) -> Result<Produced> {
+    let cfg: UncertaintyConfig = ctx.param("uncertainty")?;
+    let model: design::ModelConfig = ctx.param("model")?;
+    let fit = ctx.get(DAMPING)?;
+    let fit = fit.filter(|_| model.damping == ModalDamping::Fitted && cfg.samples > 0);
+    let Some(fit) = fit else {
+        let none = serde_json::json!({ "sampled": false });
+        return Ok(ctx.produce(&None::<Uncertainty>).json("summary", &none));
+    };
+    let (gains, loops, dynamic) = (ctx.get(GAINS)?, ctx.get(CLOSED_LOOP)?, ctx.get(DYNAMIC)?);
+    let chain_safe = loops.chain_safe_gains(&gains);
+    let mut candidates: Vec<Candidate> = gains
+        .designs
+        .iter()
+        .filter(|d| d.feedback_needed)
+        .map(|d| Candidate::Gain(format!("static, {}", d.label()), &d.gain))
+        .collect();
+    candidates.extend(
+        chain_safe
+            .iter()
+            .map(|(name, g)| Candidate::Gain(name.clone(), g)),
+    );
+    let controllers = dynamic.iter().flat_map(|d| d.comparison.controllers());
+    candidates.extend(controllers.map(|(name, k)| Candidate::Controller(name.into(), k)));
+    let chain = ctx.param("sensor_chain")?;
+    let fitted = (&fit.params, &fit.sigma);
+    let u = ctx.check(uncertainty::propagate(
+        &fit.plant,
+        fitted,
+        &chain,
+        &candidates,
+        &cfg,
+    ))?;
+    let figure = ctx.figure(names::UNCERTAINTY, &[u.chart()])?;
+    let produced = ctx.produce(&Some(&u)).warnings(u.warnings());
+    let produced = produced.table(&u.table())?.json("summary", &u);
+    Ok(produced.figure(figure))
+}
+
+/// Every design for a real-time target: the static gains and their
+/// chain-safe rescalings as they are, the dynamic controllers by Tustin's
+/// rule, with what the sampling delay does to each loop.
+fn run_export(ctx: &Context) -> Result<Produced> {
+    let cfg: ExportConfig = ctx.param("export")?;
+    let ((l, _), gains, loops) = (ctx.get(MODEL)?, ctx.get(GAINS)?, ctx.get(CLOSED_LOOP)?);
+    let (dynamic, chain) = (ctx.get(DYNAMIC)?, ctx.param("sensor_chain")?);
+    let required = ctx.param::<closed_loop::ClosedLoopConfig>("closed_loop")?;
+    let chain_safe = loops.chain_safe_gains(&gains);
+    let mut exported: Vec<Exported> = gains
+        .designs
+        .iter()
+        .map(|d| Exported::Gain(format!("static, {}", d.label()), &d.gain))
+        .collect();
+    exported.extend(chain_safe.iter().map(|(n, g)| Exported::Gain(n.clone(), g)));
+    let controllers = dynamic.iter().flat_map(|d| d.comparison.controllers());
+    let mut sampled = Vec::new();
+    for (name, k) in controllers {
+        if let Some(s) = ctx.check(discrete::sampled(&l, k, &chain, &cfg))? {
+            sampled.push((name.to_owned(), s));
+        }
+    }
+    exported.extend(
+        sampled
+            .iter()
+            .map(|(n, s)| Exported::Controller(n.clone(), &s.controller)),
+    );
+    let about = "Every design of the beam-hinf pipeline for a real-time target";
+    let header = discrete::c_header(about, cfg.sample_rate_hz, l.pairs(), &exported);
+    let warnings: Vec<String> = sampled
+        .iter()
+        .flat_map(|(n, s)| s.warnings(n, required.required_phase_margin_deg))
+        .collect();
+    let summary = ExportSummary {
+        sample_rate_hz: cfg.sample_rate_hz,
+        delay_samples: discrete::DELAY_SAMPLES,
+        gains: exported
+            .iter()
+            .filter_map(|e| match e {
+                Exported::Gain(n, _) => Some(n.clone()),
+                Exported::Controller(..) => None,
+            })
+            .collect(),
+        dynamic: sampled.iter().map(|(n, s)| s.summary(n)).collect(),
+    };
+    let detail = serde_json::json!({
+        "sample_rate_hz": cfg.sample_rate_hz,
+        "static": exported.iter().filter_map(|e| match e {
+            Exported::Gain(n, g) => Some(serde_json::json!({ "design": n, "gain": export::rows(g) })),
+            Exported::Controller(..) => None,
+        }).collect::<Vec<_>>(),
+        "dynamic": sampled.iter().map(|(n, s)| serde_json::json!({ "design": n, "controller": s.controller })).collect::<Vec<_>>(),
+    });
+    let produced = ctx.produce(&summary).warnings(warnings);
+    Ok(produced
+        .file("controllers.h", header.into_bytes())
+        .json("controllers", &detail)
+        .json("summary", &summary))
+}
+
 fn run_placement(ctx: &Context) -> Result<Produced> {
     let (model, modes, fit) = (ctx.get(FEM)?, ctx.get(MODAL)?, ctx.get(DAMPING)?);
-    let damping = RayleighDamping::of(&fit.params);
+    // The design's damping on the bare beam: the fit's Rayleigh
+    // coefficients (not its updated frequencies), or the assumed one.
+    let damping = match (ctx.param::<design::ModelConfig>("model")?.damping, fit) {
+        (ModalDamping::Fitted, Some(fit)) => {
+            ModalDamping::Rayleigh(RayleighDamping::of(&fit.params))
+        }
+        (assumed, _) => assumed,
+    };
     let (piezo, cfg) = (ctx.param("piezo")?, ctx.param("placement")?);
     let p = ctx.check(placement::sweep(&model, &modes, &piezo, &damping, &cfg))?;
     let figures = vec![
@@ -335,6 +472,7 @@ fn run_validate(ctx: &Context) -> Result<Produced> {
 }
 
 fn run_report(ctx: &Context) -> Result<Produced> {
+    let model_cfg: design::ModelConfig = ctx.param("model")?;
     let r = ctx.check(report::build(&report::ReportInput {
         config_hash: &ctx.config_hash,
         model: &ctx.get(FEM)?,
@@ -342,10 +480,14 @@ fn run_report(ctx: &Context) -> Result<Produced> {
         placement: &ctx.get(PLACEMENT)?,
         simulations: &ctx.get(DUHAMEL)?,
         figures: &ctx.figures()?,
-        fit: &ctx.get(DAMPING)?,
+        fit: ctx.get(DAMPING)?.as_ref(),
+        damping: &model_cfg.damping,
+        model_gain: model_cfg.gain.unwrap_or(1.0),
         gains: &ctx.get(GAINS)?,
         loops: &ctx.get(CLOSED_LOOP)?,
         validations: &ctx.get(VALIDATE)?,
+        uncertainty: ctx.get(UNCERTAINTY)?.as_ref(),
+        export: &ctx.get(EXPORT)?,
         dynamic: ctx.get(DYNAMIC)?.as_ref(),
         hammer_frfs: &ctx.get(FRF)?,
         identified: ctx.get(MODAL_ID)?.as_ref(),
@@ -394,10 +536,10 @@ pub static STAGES: &[Stage] = &[
         .upstream(&[FEM.name, MODAL.name, HAMMER.name, DAMPING.name])
         .params(&["duhamel", "hammer", "beam.length_m", "piezo", "damping.patches_in_model"])
         .raw_inputs(Config::hammer_files),
-    Stage::new(MODEL.name, 2, run_model)
-        .about("the damped loop of the fit in modal coordinates, exported as .npy and .mat (paper §8)")
-        .upstream(&[DAMPING.name])
-        .params(&["sensor_chain"]),
+    Stage::new(MODEL.name, 3, run_model)
+        .about("the damped loop, fitted or on assumed damping, in modal coordinates, exported as .npy and .mat (paper §8)")
+        .upstream(&[FEM.name, MODAL.name, DAMPING.name])
+        .params(&["model", "sensor_chain", "piezo", "damping.patches_in_model"]),
     Stage::new(GAINS.name, 2, run_gains)
         .about("the H∞ bound, static gains for each γ and the certified true norms (paper §8)")
         .upstream(&[MODEL.name])
@@ -410,24 +552,34 @@ pub static STAGES: &[Stage] = &[
         .about("the observer-based H∞ controller (DGKF) against the static gain, Figure 8-4 (paper §8.3)")
         .upstream(&[MODEL.name])
         .params(&["dynamic", "closed_loop", "sensor_chain"]),
+    Stage::new(UNCERTAINTY.name, 1, run_uncertainty)
+        .about("every design on loops sampled from the fit's uncertainties: P(stable) and the norm's spread through the chain")
+        .upstream(&[DAMPING.name, GAINS.name, CLOSED_LOOP.name, DYNAMIC.name])
+        .params(&["uncertainty", "model", "sensor_chain"]),
+    Stage::new(EXPORT.name, 1, run_export)
+        .about("every design for a real-time target: gains, and the dynamic controllers by Tustin's rule as second-order sections, in a C header and JSON")
+        .upstream(&[MODEL.name, GAINS.name, CLOSED_LOOP.name, DYNAMIC.name])
+        .params(&["export", "sensor_chain", "closed_loop"]),
     Stage::new(PLACEMENT.name, 3, run_placement)
         .about("controllability Gramian trace against the pair's centre, Figure 4-1 (paper §4.2)")
         .upstream(&[FEM.name, MODAL.name, DAMPING.name])
-        .params(&["placement", "piezo"]),
+        .params(&["placement", "piezo", "model"]),
     Stage::new(VALIDATE.name, 2, run_validate)
         .about("the model closed by the applied gain against every measured response, Figures 9-7 and 9-8 (paper §9)")
         .upstream(&[MODEL.name, RESPONSE.name])
         .params(&["sensor_chain", "gains.reductions"]),
-    Stage::new("report", 14, run_report)
+    Stage::new("report", 15, run_report)
         .about("the validation report: one self-contained HTML page and its Markdown twin")
         .upstream(&[
             FEM.name, MODAL.name, PLACEMENT.name, DUHAMEL.name, FRF.name, MODAL_ID.name,
             CORRELATION.name, DAMPING.name, GAINS.name, CLOSED_LOOP.name, DYNAMIC.name,
-            VALIDATE.name,
+            VALIDATE.name, UNCERTAINTY.name, EXPORT.name,
         ])
+        .params(&["model"])
         // Every figure the report shows, as the stages rendered it.
         .reads_files(&[
             MODAL.name, PLACEMENT.name, DUHAMEL.name, FRF.name, MODAL_ID.name,
             CORRELATION.name, DAMPING.name, CLOSED_LOOP.name, DYNAMIC.name, VALIDATE.name,
+            UNCERTAINTY.name,
         ]),
 ];

@@ -7,7 +7,9 @@ use schemars::JsonSchema;
 use stages::beam::fem::ModelSummary;
 use stages::beam::modal::ModalSummary;
 use stages::control::hinf::design::GainRow;
-use stages::control::hinf::summary::{ClosedLoopCheck, ComparisonSummary, LoopExport};
+use stages::control::hinf::discrete::ExportSummary;
+use stages::control::hinf::summary::{ClosedLoopCheck, LoopExport, StudySummary};
+use stages::control::hinf::uncertainty::Uncertainty;
 use stages::fitting::correlation::{Correlation, ModePair};
 use stages::fitting::identification::measured::{IdentificationSummary, ModeRow};
 use stages::fitting::study::FitSummary;
@@ -37,7 +39,7 @@ struct SummaryFile {
     #[serde(default)]
     modal_id: Option<ModalIdEntry>,
     #[serde(default)]
-    damping: Option<FitSummary<'static>>,
+    damping: Option<DampingEntry>,
     #[serde(default)]
     correlation: Option<CorrelationEntry>,
     #[serde(default)]
@@ -54,6 +56,10 @@ struct SummaryFile {
     /// One entry per measurement.
     #[serde(default)]
     validate: Option<Vec<ValidationSummary<'static>>>,
+    #[serde(default)]
+    uncertainty: Option<UncertaintyEntry>,
+    #[serde(default)]
+    export: Option<ExportSummary>,
 }
 
 /// The `dynamic` stage's summary, or `{"enabled": false}` when the config
@@ -62,8 +68,28 @@ struct SummaryFile {
 #[serde(untagged)]
 #[allow(dead_code)]
 enum DynamicEntry {
-    Designed(Box<ComparisonSummary<'static>>),
+    Designed(Box<StudySummary<'static>>),
     Disabled { enabled: bool },
+}
+
+/// The `damping` stage's summary, or `{"fitted": false}` when the lab's
+/// data offer nothing to fit (a design on assumed damping, `model.damping`).
+#[derive(JsonSchema)]
+#[serde(untagged)]
+#[allow(dead_code)]
+enum DampingEntry {
+    Fitted(Box<FitSummary<'static>>),
+    NothingToFit { fitted: bool },
+}
+
+/// The `uncertainty` stage's summary, or `{"sampled": false}` without a
+/// fit the design uses, or with `uncertainty.samples = 0`.
+#[derive(JsonSchema)]
+#[serde(untagged)]
+#[allow(dead_code)]
+enum UncertaintyEntry {
+    Sampled(Box<Uncertainty>),
+    NotSampled { sampled: bool },
 }
 
 /// The `modal_id` stage's summary, or no points and no modes when the

@@ -318,3 +318,47 @@ fn the_dynamic_controller_beats_the_static_gain_on_the_full_model() {
         r.stderr
     );
 }
+
+/// Issue 18: a design before any measurement. The shipped lab-less config
+/// runs from an empty raw-data directory through every stage, the damping
+/// it assumes is the model's, and its gains meet their reductions.
+#[test]
+fn a_config_with_no_lab_files_designs_on_assumed_damping() {
+    let p = Project::new();
+    std::fs::remove_dir_all(p.path("raw_data")).unwrap();
+    std::fs::create_dir(p.path("raw_data")).unwrap();
+    let args = ["--config", "configs/assumed_damping.toml", "run", "all"];
+    let computed = common::computed(&p.ok(&args));
+    for stage in ["model", "gains", "closed_loop", "dynamic", "report"] {
+        assert!(computed.iter().any(|s| s == stage), "{stage}: {computed:?}");
+    }
+    let summary: serde_json::Value = serde_json::from_str(&p.read("results/summary.json")).unwrap();
+    assert_eq!(summary["damping"]["fitted"], false);
+    // Rayleigh damping as stated, on the model's frequencies.
+    let model = &summary["model"];
+    let (f, z) = (&model["frequencies_hz"], &model["damping_ratios"]);
+    for i in 0..model["modes"].as_u64().unwrap() as usize {
+        let w = std::f64::consts::TAU * f[i].as_f64().unwrap();
+        let rayleigh = 1.5 / (2.0 * w) + 2e-6 * w / 2.0;
+        let zeta = z[i].as_f64().unwrap();
+        assert!(
+            (zeta / rayleigh - 1.0).abs() < 1e-12,
+            "mode {i}: {zeta} against {rayleigh}"
+        );
+    }
+    let rows = summary["gains"].as_array().unwrap();
+    let open = rows[0]["gamma"].as_f64().unwrap() / 0.8;
+    for (row, reduction) in rows.iter().zip([0.2, 0.5, 0.8]) {
+        let gamma = row["gamma"].as_f64().unwrap();
+        assert!((gamma / ((1.0 - reduction) * open) - 1.0).abs() < 1e-12);
+        assert!(row["true_norm"].as_f64().unwrap() <= gamma);
+    }
+    assert!(
+        summary["dynamic"]["optimal"].is_object(),
+        "{}",
+        summary["dynamic"]
+    );
+    let report = p.read("results/report/report.md");
+    assert!(report.contains("designed on assumed damping"), "{report}");
+    assert!(!report.contains("## Hammer tests"));
+}

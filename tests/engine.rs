@@ -120,6 +120,8 @@ fn run_one_stage_runs_what_is_stale_upstream_and_force_and_downstream() {
             ("gains".into(), "computed".into()),
             ("closed_loop".into(), "computed".into()),
             ("dynamic".into(), "computed".into()),
+            ("uncertainty".into(), "computed".into()),
+            ("export".into(), "computed".into()),
             ("placement".into(), "computed".into()),
             ("validate".into(), "computed".into()),
             ("report".into(), "computed".into())
@@ -333,7 +335,7 @@ fn bad_input_at_every_entry_point_is_named() {
     assert_eq!(r.status, 1);
     assert_eq!(
         r.stderr,
-        "error: unknown stage `modl`: expected `all` or one of fem, modal, hammer, response, frf, modal_id, damping, correlation, duhamel, model, gains, closed_loop, dynamic, placement, validate, report\n"
+        "error: unknown stage `modl`: expected `all` or one of fem, modal, hammer, response, frf, modal_id, damping, correlation, duhamel, model, gains, closed_loop, dynamic, uncertainty, export, placement, validate, report\n"
     );
     let r = p.run(&["--config", "configs/missing.toml", "run", "all"]);
     assert!(

@@ -138,17 +138,15 @@ fn the_shipped_studys_summary_conforms_to_the_schema_of_its_types() {
     // The check can fail: a renamed key, a key no type declares, a wrong
     // type are each caught.
     let mut renamed = summary.clone();
-    let fit = renamed["damping"].as_object_mut().unwrap();
-    let alpha = fit.remove("alpha1_per_s").unwrap();
-    fit.insert("alpha_1".into(), alpha);
+    let model = renamed["model"].as_object_mut().unwrap();
+    let scale = model.remove("loop_scale").unwrap();
+    model.insert("scale".into(), scale);
     let found = check(&renamed, &schema);
     assert!(
-        found
-            .iter()
-            .any(|v| v.contains("`alpha1_per_s` is missing"))
+        found.iter().any(|v| v.contains("`loop_scale` is missing"))
             && found
                 .iter()
-                .any(|v| v.contains("`alpha_1` is not in the schema")),
+                .any(|v| v.contains("`scale` is not in the schema")),
         "{found:?}"
     );
     let mut retyped = summary.clone();
@@ -170,5 +168,15 @@ fn a_switched_off_comparison_conforms_too() {
     let schema: Value = serde_json::from_str(&p.ok(&["schema"])).unwrap();
     let summary: Value = serde_json::from_str(&p.read("results/summary.json")).unwrap();
     assert_eq!(summary["dynamic"], serde_json::json!({ "enabled": false }));
+    assert_eq!(check(&summary, &schema), Vec::<String>::new());
+}
+
+#[test]
+fn a_design_without_lab_data_conforms_too() {
+    let p = Project::new();
+    p.ok(&["--config", "configs/assumed_damping.toml", "run", "all"]);
+    let schema: Value = serde_json::from_str(&p.ok(&["schema"])).unwrap();
+    let summary: Value = serde_json::from_str(&p.read("results/summary.json")).unwrap();
+    assert_eq!(summary["damping"], serde_json::json!({ "fitted": false }));
     assert_eq!(check(&summary, &schema), Vec::<String>::new());
 }

@@ -20,7 +20,7 @@ use stages::control::hinf::chain::{self, Lag, Required};
 use stages::control::hinf::feedback::Feedback;
 use stages::control::hinf::{self, norm};
 use stages::control::placement::{self, PlacementConfig};
-use stages::dynamics::SensorChain;
+use stages::dynamics::{ModalDamping, SensorChain};
 use std::hint::black_box;
 
 fn benches(c: &mut Criterion) {
@@ -84,7 +84,7 @@ fn benches(c: &mut Criterion) {
                 &model,
                 &modes,
                 &piezo,
-                &DAMPING,
+                &ModalDamping::Rayleigh(DAMPING),
                 &PlacementConfig::default(),
             )
             .unwrap()

@@ -33,7 +33,7 @@
 use crate::beam::fem::FemModel;
 use crate::beam::modal::ModalAnalysis;
 use crate::beam::piezo::PiezoConfig;
-use crate::dynamics::RayleighDamping;
+use crate::dynamics::ModalDamping;
 use crate::error::{Error, Result};
 use crate::output::figure::{Axis, LineChart, Series};
 use crate::output::table::{Table, Values};
@@ -178,16 +178,17 @@ pub struct Placement {
 }
 
 /// Sweeps the first pair of `piezo` (its length and material) along the
-/// bare beam of `model`, damped by `damping`.
+/// bare beam of `model`, damped by `damping` (the design's damping:
+/// assumed, or the fit's Rayleigh coefficients; ratios per flexible mode,
+/// lowest first).
 pub fn sweep(
     model: &FemModel,
     modes: &ModalAnalysis,
     piezo: &PiezoConfig,
-    damping: &RayleighDamping,
+    damping: &ModalDamping,
     cfg: &PlacementConfig,
 ) -> Result<Placement> {
     piezo.validate(model.beam.config.length_m)?;
-    damping.validate("damping")?;
     let rigid = model.rigid_body_modes();
     let flexible: Vec<usize> = (rigid..modes.omega.len())
         .filter(|&i| modes.omega[i] > 0.0)
@@ -204,10 +205,9 @@ pub fn sweep(
     }
     cfg.validate()?;
     let chosen = &flexible[..cfg.modes];
-    let zeta: Vec<f64> = chosen
-        .iter()
-        .map(|&i| damping.ratio(modes.omega[i]))
-        .collect();
+    let omega: Vec<f64> = chosen.iter().map(|&i| modes.omega[i]).collect();
+    let damped = damping.modes("model.damping", &omega, None)?;
+    let zeta: Vec<f64> = damped.iter().map(|m| m.zeta).collect();
     if let Some(z) = zeta.iter().find(|z| !(z.is_finite() && **z > 0.0)) {
         return Err(Error::numerical(
             "the placement sweep",
@@ -405,6 +405,7 @@ mod tests {
     use super::*;
     use crate::beam::fem::{self, BeamConfig};
     use crate::beam::modal::{self, ModalConfig};
+    use crate::dynamics::RayleighDamping;
     use faer::Mat;
     use faer::linalg::solvers::Solve;
 
@@ -415,7 +416,8 @@ mod tests {
         damping: &RayleighDamping,
         cfg: &PlacementConfig,
     ) -> Result<Placement> {
-        sweep(model, modes, &PiezoConfig::pzt5a_at_root(), damping, cfg)
+        let damping = ModalDamping::Rayleigh(*damping);
+        sweep(model, modes, &PiezoConfig::pzt5a_at_root(), &damping, cfg)
     }
 
     #[test]

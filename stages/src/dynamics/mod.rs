@@ -61,6 +61,101 @@ impl RayleighDamping {
     }
 }
 
+/// Where a model's modal damping (and, when fitted, its frequencies) come
+/// from: the damping stage's fit of the lab's data, or an assumption the
+/// config states, so a loop can be designed before any measurement (the
+/// paper's §8.3 designs on assumed damping).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum ModalDamping {
+    /// The damping stage's fit: its Rayleigh coefficients and its updated
+    /// frequencies (stiffness factors), so the model rings at the measured
+    /// resonances.
+    #[default]
+    Fitted,
+    /// No damping at all: the model's frequencies, `ζ = 0`.
+    Undamped,
+    /// Given Rayleigh coefficients on the model's frequencies.
+    Rayleigh(RayleighDamping),
+    /// Given modal damping ratios, one per mode, lowest first.
+    Ratios(Vec<f64>),
+}
+
+impl ModalDamping {
+    /// Checks the values on their own, naming `key` (`duhamel.damping`).
+    pub fn validate(&self, key: &str) -> Result<()> {
+        match self {
+            ModalDamping::Rayleigh(r) => r.validate(&format!("{key}.rayleigh")),
+            ModalDamping::Ratios(z) => match z
+                .iter()
+                .enumerate()
+                .find(|(_, v)| !(v.is_finite() && **v >= 0.0))
+            {
+                Some((i, v)) => Err(Error::invalid(
+                    &format!("{key}.ratios[{i}]"),
+                    v,
+                    "a finite ratio ≥ 0",
+                )),
+                None => Ok(()),
+            },
+            ModalDamping::Fitted | ModalDamping::Undamped => Ok(()),
+        }
+    }
+
+    /// The modes of the natural frequencies `omega` (rad/s, lowest first)
+    /// damped as this says; `fit` is the damping stage's result, which
+    /// [`ModalDamping::Fitted`] needs. Errors name `key`.
+    pub fn modes(
+        &self,
+        key: &str,
+        omega: &[f64],
+        fit: Option<&crate::fitting::damping::Params>,
+    ) -> Result<Vec<Mode>> {
+        self.validate(key)?;
+        let with = |zeta: &dyn Fn(usize, f64) -> f64| -> Vec<Mode> {
+            let each = omega.iter().enumerate();
+            each.map(|(i, &w)| Mode {
+                omega: w,
+                zeta: zeta(i, w),
+            })
+            .collect()
+        };
+        let modes = match self {
+            ModalDamping::Fitted => fit
+                .ok_or_else(|| {
+                    Error::invalid(
+                        key,
+                        "\"fitted\"",
+                        "a damping fit to take the damping from; the damping stage fitted \
+                         nothing (no open-loop [[response]], no hammer FRF to a point sensor): \
+                         give Rayleigh coefficients or ratios",
+                    )
+                })?
+                .fitted_modes(omega),
+            ModalDamping::Undamped => with(&|_, _| 0.0),
+            ModalDamping::Rayleigh(r) => with(&|_, w| r.ratio(w)),
+            ModalDamping::Ratios(z) if z.len() < omega.len() => {
+                return Err(Error::invalid(
+                    &format!("{key}.ratios"),
+                    format!("{} ratios", z.len()),
+                    format!("one per mode ({}), lowest first", omega.len()),
+                ));
+            }
+            ModalDamping::Ratios(z) => with(&|i, _| z[i]),
+        };
+        match modes
+            .iter()
+            .find(|m| !(m.omega.is_finite() && m.zeta.is_finite()))
+        {
+            Some(m) => Err(Error::numerical(
+                "the damped modes",
+                format!("a mode with ω = {} rad/s, ζ = {}", m.omega, m.zeta),
+            )),
+            None => Ok(modes),
+        }
+    }
+}
+
 /// One flexible mode: natural frequency and damping ratio.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Mode {

@@ -1924,6 +1924,53 @@ mod tests {
         assert!(inside >= 4, "{inside} of 5");
     }
 
+    /// Issue 18: the fit's standard uncertainties are honest before the
+    /// `uncertainty` stage propagates them. Over 40 seeded noisy traces
+    /// (1 % complex noise) the z-scores `ln(p̂/p)/(σ/p̂)` of α1, α2, the
+    /// gain and κ (the fit's own log scale), 160 in all, must have an RMS
+    /// within [0.78, 1.22] and 68.3 % of them within ±1: four of their
+    /// standard errors each, `1/√(2n)` for the RMS and `√(0.683·0.317/n)`
+    /// for the share (0.056 and 0.037 at n = 160), so σ's inflated by √2
+    /// (RMS 0.71) or deflated by it (1.41) fail, on both objectives.
+    #[test]
+    fn the_fits_uncertainties_are_calibrated_over_many_noisy_traces() {
+        let model = loop_model();
+        let p = truth();
+        for objective in [Objective::Band, Objective::Peaks] {
+            let cfg = DampingConfig {
+                objective,
+                frequencies: Frequencies::Scale,
+                ..DampingConfig::default()
+            };
+            let mut z = Vec::new();
+            for seed in 1..=40 {
+                let trace = measured(&model, &p, 0.01, 100 + seed);
+                let f = fit(&model, &chain(), &[Measured::through_loop(&trace)], &cfg).unwrap();
+                let (fitted, sigma) = (&f.params, &f.sigma);
+                for (found, truth, sd) in [
+                    (fitted.alpha1_per_s, p.alpha1_per_s, sigma.alpha1_per_s),
+                    (fitted.alpha2_s, p.alpha2_s, sigma.alpha2_s),
+                    (fitted.gain, p.gain, sigma.gain),
+                    (
+                        fitted.stiffness_scale,
+                        p.stiffness_scale,
+                        sigma.stiffness_scale,
+                    ),
+                ] {
+                    z.push((found / truth).ln() / (sd / found));
+                }
+            }
+            let n = z.len() as f64;
+            let rms = (z.iter().map(|v| v * v).sum::<f64>() / n).sqrt();
+            let within = z.iter().filter(|v| v.abs() <= 1.0).count() as f64 / n;
+            assert!((0.78..=1.22).contains(&rms), "{objective:?}: RMS z = {rms}");
+            assert!(
+                (0.54..=0.83).contains(&within),
+                "{objective:?}: {within} within ±1σ"
+            );
+        }
+    }
+
     #[test]
     fn traces_that_cannot_be_fitted_are_refused_with_a_reason() {
         let model = loop_model();

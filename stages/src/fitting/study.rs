@@ -23,14 +23,18 @@ use serde::Serialize;
 pub const MESH_CHECK_MODES: usize = 500;
 
 /// The fit of the analyzer's `responses` and the `hammer` FRFs on the
-/// modes of `model`, with its mesh check.
+/// modes of `model`, with its mesh check; None when there is nothing to
+/// fit and `damping.measurements` names nothing.
 pub fn fit(
     model: &FemModel,
     modes: &ModalAnalysis,
     rig: &Rig,
     responses: &[FrequencyResponse],
     hammer: &[HammerFrf],
-) -> Result<DampingFit> {
+) -> Result<Option<DampingFit>> {
+    if rig.cfg.measurements.is_empty() && !anything_to_fit(model, responses, hammer) {
+        return Ok(None);
+    }
     let data = Data { responses, hammer };
     // The check is independent of the study's fit: both at once.
     let (fit, check) = rayon::join(
@@ -39,7 +43,24 @@ pub fn fit(
     );
     let mut fit = fit?;
     fit.mesh_check = check?;
-    Ok(fit)
+    Ok(Some(fit))
+}
+
+/// Whether the lab's data offer the fit anything: an analyzer open loop
+/// or a hammer FRF to a point sensor. Without, and without
+/// `damping.measurements`, there is nothing to fit, which is no error:
+/// the loop can still be designed on assumed damping (`model.damping`).
+fn anything_to_fit(
+    model: &FemModel,
+    responses: &[FrequencyResponse],
+    hammer: &[HammerFrf],
+) -> bool {
+    let length = model.beam.config.length_m;
+    let open_loop = |r: &FrequencyResponse| r.role == crate::formats::response::Role::OpenLoop;
+    responses.iter().any(open_loop)
+        || hammer
+            .iter()
+            .any(|h| h.measures.point_sensor(h.at_m, length).is_some())
 }
 
 /// What the fit needs besides the beam and the measurements.

@@ -247,7 +247,9 @@ pub fn validate(
         }
         out.push(v);
     }
-    if out.is_empty() {
+    // No measurement yet is no error (a design on assumed damping comes
+    // before the lab's); measurements none of which has a magnitude are.
+    if out.is_empty() && !responses.is_empty() {
         return Err(Error::invalid(
             "response",
             "no measurement with a magnitude",

@@ -36,6 +36,8 @@ pub fn trade_off(index: usize) -> String {
 }
 /// `dynamic`: the same for the dynamic controllers.
 pub const DYNAMIC_TRADE_OFF: &str = "dynamic_chain_trade_off";
+/// The `uncertainty` stage's distribution of each design's norm.
+pub const UNCERTAINTY: &str = "uncertainty";
 /// `placement`: every trace measure side by side.
 pub const PLACEMENT_MEASURES: &str = "placement_measures";
 /// `damping`: Figure 7-1, magnitude over phase.

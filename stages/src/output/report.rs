@@ -14,7 +14,9 @@ use crate::beam::modal::{ModalAnalysis, PAPER_TABLE_I};
 use crate::control::hinf::chain::ChainCheck;
 use crate::control::hinf::closed_loop::ClosedLoops;
 use crate::control::hinf::design::{Design, Gains, Request};
-use crate::control::hinf::dynamic::{ControllerComparison, DesignOrder, DynamicDesign};
+use crate::control::hinf::dynamic::{
+    self, ControllerComparison, DesignOrder, DynamicDesign, DynamicStudy, PaperCase,
+};
 use crate::control::hinf::summary::margins;
 use crate::control::placement::Placement;
 use crate::dynamics::duhamel::SimulationSummary;
@@ -45,12 +47,21 @@ pub struct ReportInput<'a> {
     pub simulations: &'a [SimulationSummary],
     /// The stages' figures, embedded as they rendered them.
     pub figures: &'a StageFigures,
-    pub fit: &'a DampingFit,
+    /// The damping stage's fit, when the lab's data offered one.
+    pub fit: Option<&'a DampingFit>,
+    /// Where the design loop's damping came from (`model.damping`).
+    pub damping: &'a crate::dynamics::ModalDamping,
+    /// The instrument gain an assumed design takes (`model.gain`, or 1).
+    pub model_gain: f64,
     pub gains: &'a Gains,
     pub loops: &'a ClosedLoops,
     pub validations: &'a Validations,
+    /// Every design for a real-time target.
+    pub export: &'a crate::control::hinf::discrete::ExportSummary,
+    /// Every design on loops sampled from the fit's uncertainties.
+    pub uncertainty: Option<&'a crate::control::hinf::uncertainty::Uncertainty>,
     /// The dynamic comparison controller, unless `dynamic.enabled` is off.
-    pub dynamic: Option<&'a ControllerComparison>,
+    pub dynamic: Option<&'a DynamicStudy>,
     /// Every `[[hammer_point]]`'s FRFs.
     pub hammer_frfs: &'a [crate::hammer::PointFrfs],
     /// Their identified modes, when there are points.
@@ -223,6 +234,8 @@ pub fn build(r: &ReportInput) -> Result<Report> {
     damping_fit(&mut b, r)?;
     static_gains(&mut b, r)?;
     dynamic_comparison(&mut b, r)?;
+    uncertainty(&mut b, r)?;
+    real_time(&mut b, r);
     validation(&mut b, r)?;
     timing(&mut b);
     provenance(&mut b, r);
@@ -308,6 +321,9 @@ fn placement(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
 
 /// §5–6: each hammer record, simulated and compared.
 fn hammer_tests(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
+    if r.simulations.is_empty() {
+        return Ok(());
+    }
     b.heading("Hammer tests (§5–6)");
     b.table(
         &[
@@ -513,10 +529,20 @@ fn identified_beside_model(
     Ok(())
 }
 
-/// §7: the fitted Rayleigh damping, its peaks and figures.
+/// §7: the fitted Rayleigh damping, its peaks and figures, and the
+/// damping the design assumes instead, when it does.
 fn damping_fit(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
-    let f = r.fit;
     b.heading("Damping fit (§7)");
+    if let Some(assumed) = assumed_damping(r.damping) {
+        b.text(format!(
+            "The loop is designed on assumed damping (`model.damping`, as the paper's §8.3 does): {assumed}, on the model's own frequencies, with an instrument gain of {} (`model.gain`).{}",
+            g(r.model_gain),
+            if r.fit.is_some() { " The fit below is shown for comparison; the design does not use it." } else { " No measurement was fitted: the inventory has none yet." }
+        ));
+    }
+    let Some(f) = r.fit else {
+        return Ok(());
+    };
     b.text(format!(
         "α1 = {} ± {} 1/s, α2 = {} ± {} s, instrument gain {} ± {}, stiffness scale {} ± {}; RMS error {:.3} dB on the {} fitted bins ({:.3} dB over the band; the paper: 5.03 dB), {} iterations{}.",
         g(f.params.alpha1_per_s), g(f.sigma.alpha1_per_s), g(f.params.alpha2_s), g(f.sigma.alpha2_s),
@@ -571,12 +597,36 @@ fn damping_fit(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
     Ok(())
 }
 
+/// What an assumed `model.damping` says, for the report; None when the
+/// damping is the fit's.
+fn assumed_damping(d: &crate::dynamics::ModalDamping) -> Option<String> {
+    use crate::dynamics::ModalDamping;
+    match d {
+        ModalDamping::Fitted => None,
+        ModalDamping::Undamped => Some("none".to_owned()),
+        ModalDamping::Rayleigh(r) => Some(format!(
+            "Rayleigh, α1 = {} 1/s, α2 = {} s",
+            g(r.alpha1_per_s),
+            g(r.alpha2_s)
+        )),
+        ModalDamping::Ratios(z) => Some(format!(
+            "modal damping ratios {}",
+            z.iter().map(|&v| g(v)).collect::<Vec<_>>().join(", ")
+        )),
+    }
+}
+
 /// §8: the bound, the static gains and their true norms.
 fn static_gains(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
     let gs = r.gains;
     b.heading("Static H∞ gains (§8)");
     b.text(format!(
-        "Loop units: sensor volts through the differentiator per drive volt (model × {}). Open loop: bound γ0 = {}, true norm {} at {} rad/s.",
+        "Loop units: {} (model × {}). Open loop: bound γ0 = {}, true norm {} at {} rad/s.",
+        if assumed_damping(r.damping).is_some() {
+            "the model's sensor output through the differentiator per drive volt, times `model.gain`"
+        } else {
+            "sensor volts through the differentiator per drive volt"
+        },
         g(gs.loop_scale), g(gs.open_loop_bound), g(gs.open_loop_norm.value), g(gs.open_loop_norm.peak_rad_s)
     ));
     b.table(
@@ -710,101 +760,236 @@ fn chain_safe_table(b: &mut Builder<'_>, r: &ReportInput) {
 /// §8.3: the static gain beside the dynamic controllers.
 fn dynamic_comparison(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
     b.heading("Static against dynamic H∞ control (§8.3)");
-    match r.dynamic {
-        None => b.text("Not designed: the config sets dynamic.enabled = false.".into()),
-        Some(c) => {
-            let t = &c.truncation;
+    let Some(study) = r.dynamic else {
+        b.text("Not designed: the config sets dynamic.enabled = false.".into());
+        return Ok(());
+    };
+    comparison(b, &study.comparison);
+    b.figure("dynamic", names::DYNAMIC_COMPARISON, "Figure 8-4")?;
+    if b.published.has("dynamic", names::DYNAMIC_TRADE_OFF) {
+        b.figure(
+            "dynamic",
+            names::DYNAMIC_TRADE_OFF,
+            "The dynamic controllers through the sensor chain: true norm against a scale on their output, with the margin limits",
+        )?;
+    }
+    match &study.paper {
+        None => {}
+        Some(PaperCase::Designed(c)) => {
             b.text(format!(
-                "The observer-based (DGKF) controller for the generalized plant with the disturbance at the actuator, z = [ẏ; ρu], y = ẏ + εw₂, ρ = {} and ε = {} (loop units; {} and {} of the open loop's norm). Design model: the lowest {} of {} modes{}; the dropped modes' norm ‖G − G_r‖∞ is {} ({} of the open loop's). The γ-iteration's optimum is γ* = {}; {} Every true norm is of the full model's closed loop.",
-                g(c.rho),
-                g(c.epsilon),
-                g(c.rho / c.open_norm),
-                g(c.epsilon / c.open_norm),
-                t.kept,
-                t.of,
-                match c.order {
-                    DesignOrder::Auto => " (the fewest whose small-gain products are below 1)",
-                    DesignOrder::Modes(_) => "",
-                },
-                g(t.dropped_norm),
-                g(t.dropped_norm / c.open_norm),
-                g(c.gamma_star),
-                if c.optimal_margin > 0.0 {
-                    format!(
-                        "the optimal controller is designed {} % above it, where I − YX/γ² is better conditioned than at γ* (conditioning: the condition number of that matrix).",
-                        g(100.0 * c.optimal_margin)
-                    )
-                } else {
-                    "the optimal controller is the iteration's own, at γ*, where I − YX/γ² is nearly singular (conditioning: its condition number).".to_owned()
-                },
+                "The paper's own comparison (Table III, Figure 8-4), at its γ = {} with ρ = ε = {} of the open loop's norm (the weights at which this loop admits that γ), beside the configured one above:",
+                g(dynamic::PAPER_GAMMA), g(dynamic::PAPER_WEIGHT)
             ));
-            let spill = |s: f64| {
-                if s < 1.0 {
-                    format!("{s:.3} (no spillover possible)")
-                } else {
-                    format!("{s:.3} (not excluded; stable by direct check)")
-                }
-            };
-            let dynamic_row = |name: String, d: &DynamicDesign| {
-                vec![
-                    name,
-                    g(d.controller.gamma),
-                    d.controller.a.nrows().to_string(),
-                    g(d.true_norm.value),
-                    g(d.true_norm.peak_rad_s),
-                    spill(d.spillover),
-                    match d.controller.conditioning {
-                        k if k < 1e4 => format!("{k:.1}"),
-                        k => format!("{k:.2e}"),
-                    },
-                    chain_text(d.through_chain.as_ref()),
-                ]
-            };
-            b.table(
-                &[
-                    "controller",
-                    "γ",
-                    "order",
-                    "true norm",
-                    "peak (rad/s)",
-                    "small-gain product",
-                    "conditioning",
-                    "through the chain",
-                ],
-                vec![
-                    vec![
-                        "static gain (8.11)".into(),
-                        g(c.gamma),
-                        "0".into(),
-                        g(c.static_norm.value),
-                        g(c.static_norm.peak_rad_s),
-                        "—".into(),
-                        "—".into(),
-                        chain_text(c.static_through_chain.as_ref()),
-                    ],
-                    dynamic_row("dynamic, central".into(), &c.suboptimal),
-                    dynamic_row(
-                        format!("dynamic, optimal ({})", c.optimum_label()),
-                        &c.optimal,
-                    ),
-                ],
-            );
-            b.figure("dynamic", names::DYNAMIC_COMPARISON, "Figure 8-4")?;
-            if b.published.has("dynamic", names::DYNAMIC_TRADE_OFF) {
-                b.figure(
-                    "dynamic",
-                    names::DYNAMIC_TRADE_OFF,
-                    "The dynamic controllers through the sensor chain: true norm against a scale on their output, with the margin limits",
-                )?;
-            }
+            comparison(b, c);
         }
+        Some(PaperCase::Refused(why)) => b.text(format!(
+            "The paper's own comparison (γ = {}, ρ = ε = {} of the open loop's norm) is refused on this loop: {why}",
+            g(dynamic::PAPER_GAMMA), g(dynamic::PAPER_WEIGHT)
+        )),
     }
     Ok(())
+}
+
+/// One comparison's settings and its table of controllers.
+fn comparison(b: &mut Builder<'_>, c: &ControllerComparison) {
+    let t = &c.truncation;
+    b.text(format!(
+        "The observer-based (DGKF) controller for the generalized plant with the disturbance at the actuator, z = [ẏ; ρu], y = ẏ + εw₂, ρ = {} and ε = {} (loop units; {} and {} of the open loop's norm). Design model: the lowest {} of {} modes{}; the dropped modes' norm ‖G − G_r‖∞ is {} ({} of the open loop's). The γ-iteration's optimum is γ* = {}; {} Every true norm is of the full model's closed loop.",
+        g(c.rho),
+        g(c.epsilon),
+        g(c.rho / c.open_norm),
+        g(c.epsilon / c.open_norm),
+        t.kept,
+        t.of,
+        match c.order {
+            DesignOrder::Auto => " (the fewest whose small-gain products are below 1)",
+            DesignOrder::Modes(_) => "",
+        },
+        g(t.dropped_norm),
+        g(t.dropped_norm / c.open_norm),
+        g(c.gamma_star),
+        if c.optimal_margin > 0.0 {
+            format!(
+                "the optimal controller is designed {} % above it, where I − YX/γ² is better conditioned than at γ* (conditioning: the condition number of that matrix).",
+                g(100.0 * c.optimal_margin)
+            )
+        } else {
+            "the optimal controller is the iteration's own, at γ*, where I − YX/γ² is nearly singular (conditioning: its condition number).".to_owned()
+        },
+    ));
+    let spill = |s: f64| {
+        if s < 1.0 {
+            format!("{s:.3} (no spillover possible)")
+        } else {
+            format!("{s:.3} (not excluded; stable by direct check)")
+        }
+    };
+    let dynamic_row = |name: String, d: &DynamicDesign| {
+        vec![
+            name,
+            g(d.controller.gamma),
+            d.controller.a.nrows().to_string(),
+            g(d.true_norm.value),
+            g(d.true_norm.peak_rad_s),
+            spill(d.spillover),
+            match d.controller.conditioning {
+                k if k < 1e4 => format!("{k:.1}"),
+                k => format!("{k:.2e}"),
+            },
+            chain_text(d.through_chain.as_ref()),
+        ]
+    };
+    b.table(
+        &[
+            "controller",
+            "γ",
+            "order",
+            "true norm",
+            "peak (rad/s)",
+            "small-gain product",
+            "conditioning",
+            "through the chain",
+        ],
+        vec![
+            vec![
+                "static gain (8.11)".into(),
+                g(c.gamma),
+                "0".into(),
+                g(c.static_norm.value),
+                g(c.static_norm.peak_rad_s),
+                "—".into(),
+                "—".into(),
+                chain_text(c.static_through_chain.as_ref()),
+            ],
+            dynamic_row("dynamic, central".into(), &c.suboptimal),
+            dynamic_row(
+                format!("dynamic, optimal ({})", c.optimum_label()),
+                &c.optimal,
+            ),
+        ]
+        .into_iter()
+        .chain(c.chain_aware.as_ref().map(|a| {
+            vec![
+                format!(
+                    "dynamic, designed through the chain ({} % above its γ* = {})",
+                    g(100.0 * c.optimal_margin),
+                    g(a.gamma_star)
+                ),
+                g(a.controller.gamma),
+                a.controller.a.nrows().to_string(),
+                "—".into(),
+                "—".into(),
+                "—".into(),
+                format!("{:.1}", a.controller.conditioning),
+                chain_text(Some(&a.through_chain)),
+            ]
+        }))
+        .collect(),
+    );
+}
+
+/// Every design on loops sampled from the fit's uncertainties.
+fn uncertainty(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
+    let Some(u) = r.uncertainty else {
+        return Ok(());
+    };
+    b.heading("Under the fit's uncertainty");
+    b.text(format!(
+        "Each design applied unchanged to {} loops drawn from the damping fit's standard uncertainties (α1, α2, the instrument gain and the frequency factors, each lognormal and independent; seed {}), through the sensor chain. A design stable on the nominal loop but in fewer than {} % of the samples is stable on the nominal model only.",
+        u.samples, u.seed, g(100.0 * u.min_probability)
+    ));
+    let opt = |v: Option<f64>| v.map_or("—".to_owned(), g);
+    b.table(
+        &[
+            "design",
+            "nominal norm",
+            "P(stable)",
+            "median norm",
+            "95th percentile",
+            "",
+        ],
+        u.designs
+            .iter()
+            .map(|d| {
+                vec![
+                    d.design.clone(),
+                    d.nominal_norm.map_or("unstable".to_owned(), g),
+                    format!("{:.1} %", 100.0 * d.probability_stable),
+                    opt(d.median_norm),
+                    opt(d.p95_norm),
+                    if d.nominal_only {
+                        "**stable on the nominal model only**".to_owned()
+                    } else {
+                        String::new()
+                    },
+                ]
+            })
+            .collect(),
+    );
+    b.figure(
+        "uncertainty",
+        names::UNCERTAINTY,
+        "The true norm through the chain over the sampled loops: the share of the samples stable at or below each norm",
+    )
+}
+
+/// The designs at the real-time target's sample rate.
+fn real_time(b: &mut Builder<'_>, r: &ReportInput) {
+    let e = r.export;
+    b.heading("On a real-time target");
+    b.text(format!(
+        "`export/controllers.h` (C arrays, no code) and `export/controllers.json` hold every design at {} Hz (`export.sample_rate_hz`): the {} static gains as they are, and each dynamic controller discretised by Tustin's rule prewarped at its loop's gain crossover, as parallel second-order sections. Sampling delays the loop by {} samples (the hold's half and one of computation); the loop is closed again with that delay.",
+        g(e.sample_rate_hz), e.gains.len(), g(e.delay_samples)
+    ));
+    if e.dynamic.is_empty() {
+        return;
+    }
+    let opt =
+        |v: Option<f64>, unit: &str| v.map_or("—".to_owned(), |x| format!("{}{unit}", g(x)));
+    b.table(
+        &[
+            "controller",
+            "crossover (Hz)",
+            "sections",
+            "departure below a tenth of it",
+            "delay's phase there",
+            "phase margin, continuous → sampled",
+            "gain margin, sampled",
+            "true norm, sampled",
+        ],
+        e.dynamic
+            .iter()
+            .map(|d| {
+                vec![
+                    d.design.clone(),
+                    g(d.prewarp_hz),
+                    d.sections.to_string(),
+                    format!("{:.2} %", 100.0 * d.low_frequency_error),
+                    format!("{:.1}°", d.delay_phase_deg),
+                    format!(
+                        "{} → {}",
+                        opt(d.continuous_phase_margin_deg, "°"),
+                        if d.stable_with_delay {
+                            opt(d.phase_margin_with_delay_deg, "°")
+                        } else {
+                            "unstable".to_owned()
+                        }
+                    ),
+                    opt(d.gain_margin_with_delay, ""),
+                    opt(d.true_norm_with_delay, ""),
+                ]
+            })
+            .collect(),
+    );
 }
 
 /// §9: the measured closed loops against the model.
 fn validation(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
     b.heading("Validation (§9)");
+    if r.validations.measurements.is_empty() {
+        b.text("No analyzer response in the inventory: nothing measured to validate the model against yet.".to_owned());
+        return Ok(());
+    }
     b.table(
         &[
             "measurement",

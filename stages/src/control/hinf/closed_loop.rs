@@ -328,15 +328,41 @@ fn chain_safe_designs(
     Ok(())
 }
 
-/// A file-name-safe label of `γ`: `0.1` → `0p1`.
+/// A file-name-safe label of `γ`: `0.1` → `0p1`, `1.4239e-6` →
+/// `1p4239e-6`. Six decimals, or seven significant figures below 1e-3,
+/// where six decimals would give a loop in the model's own units (γ of
+/// order 1e-6) one label for every design.
 pub fn gamma_label(gamma: f64) -> String {
-    format!("{gamma:.6}")
-        .trim_end_matches('0')
-        .trim_end_matches('.')
-        .replace('.', "p")
+    let trim = |s: &str| s.trim_end_matches('0').trim_end_matches('.').to_owned();
+    let text = if gamma != 0.0 && gamma.abs() < 1e-3 {
+        let scientific = format!("{gamma:.6e}");
+        let (mantissa, exponent) = scientific.split_once('e').unwrap_or((&scientific, "0"));
+        format!("{}e{exponent}", trim(mantissa))
+    } else {
+        trim(&format!("{gamma:.6}"))
+    };
+    text.replace('.', "p")
 }
 
 impl ClosedLoops {
+    /// The chain-safe rescalings of `gains`' designs, one per distinct gain
+    /// (one pair's designs all rescale to the same gain), named by the
+    /// designs they serve.
+    pub fn chain_safe_gains(&self, gains: &Gains) -> Vec<(String, Mat<f64>)> {
+        let mut distinct: Vec<(Vec<String>, Mat<f64>)> = Vec::new();
+        for (d, l) in gains.designs.iter().zip(&self.designs) {
+            let Some(safe) = &l.chain_safe else { continue };
+            let g = &d.gain * faer::Scale(safe.scale);
+            let same = |h: &Mat<f64>| (h - &g).norm_max() <= 1e-12 * g.norm_max();
+            match distinct.iter_mut().find(|(_, h)| same(h)) {
+                Some((names, _)) => names.push(d.label()),
+                None => distinct.push((vec![d.label()], g)),
+            }
+        }
+        let name = |names: &[String]| format!("chain-safe, for {}", names.join("; "));
+        distinct.into_iter().map(|(n, g)| (name(&n), g)).collect()
+    }
+
     /// `freq_hz, open_loop_db[, open_loop_chain_db], gamma_<γ>_db[, …_chain_db]`.
     pub fn table(&self) -> Table {
         let mut t = Table::new("responses")
@@ -497,6 +523,9 @@ mod tests {
         assert_eq!(c.table().columns.len(), 2 + 1 + 2 * c.designs.len());
         assert_eq!(gamma_label(0.1), "0p1");
         assert_eq!(gamma_label(10.0), "10");
+        assert_eq!(gamma_label(0.0), "0");
+        assert_eq!(gamma_label(1.4239e-6), "1p4239e-6");
+        assert_ne!(gamma_label(1.4239e-6), gamma_label(1.1391e-6));
         let e = closed_loops(
             &g,
             &chain,

@@ -1,5 +1,5 @@
-//! The `gains` stage: the damped loop from the damping fit, its bound and
-//! true norm, and a static gain for each requested `γ`, each certified by
+//! The `model` and `gains` stages: the damped loop (from the damping fit,
+//! or on assumed damping), its bound and true norm, and a static gain for each requested `γ`, each certified by
 //! the closed loop's true norm.
 //!
 //! The loop is designed in the units the lab measures it in (sensor volts
@@ -10,8 +10,8 @@
 
 use super::norm::{self, Norm};
 use super::{closed_loop_bound, hinf_bound, static_gain};
-use crate::dynamics::ModalLoop;
 use crate::dynamics::SensorChain;
+use crate::dynamics::{ModalDamping, ModalLoop};
 use crate::error::{Error, Result};
 use crate::fitting::damping::Params;
 use crate::output::table::{Table, Values};
@@ -96,27 +96,81 @@ pub struct Gains {
     pub designs: Vec<Design>,
 }
 
-/// The damped loop of the fit in loop units: the fit's loop (undamped
-/// modes) on the fitted modes, its inputs scaled by `√(loop scale)` (the
-/// loop is quadratic in them).
-pub fn fitted_loop(
+/// The `[model]` section: where the design loop's damping comes from.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelConfig {
+    /// The damping stage's fit (the default), or assumed Rayleigh
+    /// coefficients or ratios, to design before any measurement.
+    #[serde(default)]
+    pub damping: ModalDamping,
+    /// The instrument gain an assumed design takes, measured units per
+    /// model unit (a sensor's stated calibration); without it the loop is
+    /// in the model's own units. A fitted design takes the fit's gain.
+    #[serde(default)]
+    pub gain: Option<f64>,
+}
+
+impl ModelConfig {
+    /// Checks the section's values on their own.
+    pub fn validate(&self) -> Result<()> {
+        self.damping.validate("model.damping")?;
+        match self.gain {
+            Some(_) if self.damping == ModalDamping::Fitted => Err(Error::invalid(
+                "model.gain",
+                "a gain with fitted damping",
+                "no key: a fitted design takes the fit's instrument gain",
+            )),
+            Some(g) if !(g.is_finite() && g > 0.0) => {
+                Err(Error::invalid("model.gain", g, "a positive gain"))
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
+/// The design loop in loop units: `undamped` (the model's loop under
+/// every pair, undamped modes) damped as `cfg` says, its inputs scaled by
+/// `√(loop scale)` (the loop is quadratic in them). Fitted, the loop takes
+/// the fit's frequencies and its instrument gain; assumed, the model's
+/// frequencies and `model.gain` (1, the model's own units, by default).
+pub fn design_loop(
     undamped: &ModalLoop,
-    fit: &Params,
+    cfg: &ModelConfig,
+    fit: Option<&Params>,
     chain: &SensorChain,
 ) -> Result<(ModalLoop, f64)> {
+    cfg.validate()?;
+    if cfg.damping == ModalDamping::Undamped {
+        return Err(Error::invalid(
+            "model.damping",
+            "\"undamped\"",
+            "\"fitted\", Rayleigh coefficients or ratios: an undamped loop has no finite H∞ norm",
+        ));
+    }
+    let modes = cfg
+        .damping
+        .modes("model.damping", &undamped.frequencies(), fit)?;
+    if let Some((i, m)) = modes.iter().enumerate().find(|(_, m)| m.zeta <= 0.0) {
+        return Err(Error::invalid(
+            "model.damping",
+            format!("ζ = {} on mode {}", m.zeta, i + 1),
+            "every mode damped (ζ > 0): an undamped mode has no finite H∞ norm",
+        ));
+    }
+    let gain = match (&cfg.damping, fit) {
+        (ModalDamping::Fitted, Some(f)) => f.gain,
+        _ => cfg.gain.unwrap_or(1.0),
+    };
     let k = chain.differentiator.map_or(1.0, |d| d.gain_s);
-    let scale = fit.gain * k;
+    let scale = gain * k;
     if !(scale.is_finite() && scale > 0.0) {
         return Err(Error::numerical(
             "the loop's units",
-            format!(
-                "fitted gain {} × differentiator gain {k}: expected a positive scale",
-                fit.gain
-            ),
+            format!("instrument gain {gain} × differentiator gain {k}: expected a positive scale"),
         ));
     }
-    let fitted = undamped.with_modes(fit.fitted_modes(&undamped.frequencies()))?;
-    Ok((fitted.scaled(scale.sqrt())?, scale))
+    Ok((undamped.with_modes(modes)?.scaled(scale.sqrt())?, scale))
 }
 
 /// The paper's loop on a bare beam of `beam` with stated Rayleigh damping
@@ -308,6 +362,56 @@ impl Gains {
 mod tests {
     use super::*;
     use crate::dynamics::Mode;
+
+    /// Issue 18: a design on assumed damping is the model's loop with the
+    /// stated ratios and gain, and what cannot be designed on is refused
+    /// by key.
+    #[test]
+    fn an_assumed_design_loop_is_the_model_damped_as_stated() {
+        use crate::dynamics::RayleighDamping;
+        let undamped = loop_()
+            .with_modes(
+                loop_()
+                    .modes
+                    .iter()
+                    .map(|m| Mode { zeta: 0.0, ..*m })
+                    .collect(),
+            )
+            .unwrap();
+        let rayleigh = RayleighDamping {
+            alpha1_per_s: 1.5,
+            alpha2_s: 2e-6,
+        };
+        let cfg = ModelConfig {
+            damping: ModalDamping::Rayleigh(rayleigh),
+            gain: Some(4.0),
+        };
+        let chain = SensorChain::paper();
+        let (l, scale) = design_loop(&undamped, &cfg, None, &chain).unwrap();
+        assert_eq!(scale, 4.0 * 0.01);
+        for (i, (m, u)) in l.modes.iter().zip(&undamped.modes).enumerate() {
+            assert_eq!(m.omega, u.omega);
+            crate::assert_close!(m.zeta, rayleigh.ratio(u.omega), rel = 4.0 * f64::EPSILON);
+            let b = undamped.input[(i, 0)] * scale.sqrt();
+            crate::assert_close!(l.input[(i, 0)], b, rel = 4.0 * f64::EPSILON);
+        }
+        let refused = |damping: ModalDamping, gain: Option<f64>| {
+            let cfg = ModelConfig { damping, gain };
+            design_loop(&undamped, &cfg, None, &chain)
+                .unwrap_err()
+                .to_string()
+        };
+        assert!(refused(ModalDamping::Undamped, None).contains("no finite H∞ norm"));
+        assert!(
+            refused(ModalDamping::Ratios(vec![0.01; 3]), None).contains("model.damping.ratios")
+        );
+        let mut ratios = vec![0.01; 9];
+        ratios[4] = 0.0;
+        assert!(refused(ModalDamping::Ratios(ratios), None).contains("on mode 5"));
+        assert!(refused(ModalDamping::Fitted, None).contains("a damping fit"));
+        assert!(refused(ModalDamping::Fitted, Some(2.0)).contains("model.gain"));
+        assert!(refused(ModalDamping::Rayleigh(rayleigh), Some(-1.0)).contains("model.gain"));
+    }
 
     fn loop_() -> ModalLoop {
         let modes = (1..=9)

@@ -154,6 +154,36 @@ impl Plant {
         })
     }
 
+    /// The generalized plant with the sensor chain inside it: the loop's
+    /// states followed by the chain's (`lag`, one copy per pair), the
+    /// disturbance still at the actuator, and both the measured output
+    /// and the performance output the signal after the chain, as the lab
+    /// measures it and as every "through the chain" norm is taken.
+    fn through(l: &ModalLoop, lag: &Lag, rho: f64, eps: f64) -> Result<Self> {
+        let ideal = Plant::new(l, rho, eps)?;
+        let (_, b, c) = norm::first_order(l, l.no_gain().as_ref());
+        let (af, bf, cf) = lag_state_space(lag, l.pairs());
+        let (n, nf, p) = (b.nrows(), af.nrows(), l.pairs());
+        let drive = &bf * &c;
+        let a = Mat::from_fn(n + nf, n + nf, |i, j| match (i < n, j < n) {
+            (true, true) => ideal.a[(i, j)],
+            (false, false) => af[(i - n, j - n)],
+            (false, true) => drive[(i - n, j)],
+            (true, false) => 0.0,
+        });
+        let b = Mat::from_fn(n + nf, p, |i, j| if i < n { b[(i, j)] } else { 0.0 });
+        let measured = Mat::from_fn(p, n + nf, |i, j| if j < n { 0.0 } else { cf[(i, j - n)] });
+        Ok(Plant {
+            b1b1: &b * b.transpose(),
+            ctc: measured.transpose() * &measured,
+            b2: &b * faer::Scale(1.0 / rho),
+            c2: &measured * faer::Scale(1.0 / eps),
+            a,
+            rho,
+            eps,
+        })
+    }
+
     /// The DGKF conditions at `gamma`, in the order they are cheapest to
     /// fail: `X ⪰ 0`, then `Y ⪰ 0`, then `ρ(XY) < γ²`.
     fn probe(&self, gamma: f64) -> Result<Probe> {
@@ -399,7 +429,14 @@ pub fn optimal(l: &ModalLoop, rho: f64, eps: f64, tolerance: f64, margin: f64) -
         ));
     }
     let plant = Plant::new(l, rho, eps)?;
-    let (gamma_star, at_edge) = gamma_iteration(&plant, l, tolerance)?;
+    let open = norm::fast_norm(l, l.no_gain().as_ref())?.value;
+    optimum_of(&plant, open, tolerance, margin)
+}
+
+/// The γ-iteration on `plant` from `start` up, and the controller
+/// `margin` above its optimum.
+fn optimum_of(plant: &Plant, start: f64, tolerance: f64, margin: f64) -> Result<Optimum> {
+    let (gamma_star, at_edge) = gamma_iteration(plant, start, tolerance)?;
     if margin == 0.0 {
         return Ok(Optimum {
             gamma_star,
@@ -418,8 +455,8 @@ pub fn optimal(l: &ModalLoop, rho: f64, eps: f64, tolerance: f64, margin: f64) -
 }
 
 /// `γ*` to `tolerance` and the central controller there.
-fn gamma_iteration(plant: &Plant, l: &ModalLoop, tolerance: f64) -> Result<(f64, Controller)> {
-    let mut hi = norm::fast_norm(l, l.no_gain().as_ref())?.value;
+fn gamma_iteration(plant: &Plant, start: f64, tolerance: f64) -> Result<(f64, Controller)> {
+    let mut hi = start;
     if !(hi.is_finite() && hi > 0.0) {
         return Err(Error::numerical(
             "the H∞ synthesis",
@@ -454,6 +491,100 @@ fn gamma_iteration(plant: &Plant, l: &ModalLoop, tolerance: f64) -> Result<(f64,
         }
     }
     Ok((best.gamma, best))
+}
+
+/// `lag` as a real state space for `pairs` channels, each its own copy:
+/// its sections in cascade, a real pole `r` as `−r/(s − r)` and a pair
+/// `q, q̄` as `ω²/(s² − 2 Re q·s + ω²)` (`ω = |q|`) in the scaled states
+/// `(y, ẏ/ω)`, whose entries are of order ω rather than ω²; unit gain at
+/// DC, as the lag.
+fn lag_state_space(lag: &Lag, pairs: usize) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
+    let real = |q: &c64| q.im.abs() <= 1e-12 * q.norm();
+    // Each real pole, and each pair once (by its upper member).
+    let sections: Vec<c64> = lag
+        .poles()
+        .iter()
+        .filter(|q| real(q) || q.im > 0.0)
+        .copied()
+        .collect();
+    let nf: usize = sections.iter().map(|q| if real(q) { 1 } else { 2 }).sum();
+    let (mut a, mut b) = (Mat::<f64>::zeros(nf, nf), vec![0.0; nf]);
+    let (mut start, mut previous) = (0, None);
+    for q in &sections {
+        let input = if real(q) {
+            a[(start, start)] = q.re;
+            vec![-q.re]
+        } else {
+            let w = q.norm();
+            a[(start, start + 1)] = w;
+            a[(start + 1, start)] = -w;
+            a[(start + 1, start + 1)] = 2.0 * q.re;
+            vec![0.0, w]
+        };
+        // The first section reads the channel's input, each next one the
+        // output (first state) of the one before.
+        for (k, g) in input.iter().enumerate() {
+            match previous {
+                None => b[start + k] = *g,
+                Some(out) => a[(start + k, out)] = *g,
+            }
+        }
+        previous = Some(start);
+        start += input.len();
+    }
+    let out = previous.unwrap_or(0);
+    let af = Mat::from_fn(nf * pairs, nf * pairs, |i, j| {
+        if i / nf == j / nf {
+            a[(i % nf, j % nf)]
+        } else {
+            0.0
+        }
+    });
+    let bf = Mat::from_fn(
+        nf * pairs,
+        pairs,
+        |i, j| if i / nf == j { b[i % nf] } else { 0.0 },
+    );
+    let cf = Mat::from_fn(pairs, nf * pairs, |i, j| {
+        if j / nf == i && j % nf == out {
+            1.0
+        } else {
+            0.0
+        }
+    });
+    (af, bf, cf)
+}
+
+/// A controller designed with the sensor chain in the plant, and its loop
+/// through the chain on the full model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ChainAware {
+    /// The optimum of the γ-iteration on the augmented plant (the norm
+    /// taken after the chain).
+    pub gamma_star: f64,
+    /// The central controller `dynamic.optimal_margin` above it.
+    pub controller: Controller,
+    pub through_chain: ChainCheck,
+}
+
+/// The central controller `margin` above the optimum of the loop `l`
+/// behind `lag` ([`Plant::through`]), checked through the chain on
+/// `full`, the whole model.
+pub fn chain_aware(
+    l: &ModalLoop,
+    full: &ModalLoop,
+    lag: &Lag,
+    [rho, eps, tolerance, margin]: [f64; 4],
+) -> Result<ChainAware> {
+    let plant = Plant::through(l, lag, rho, eps)?;
+    let open = norm::fast_norm(l, l.no_gain().as_ref())?.value;
+    let optimum = optimum_of(&plant, open, tolerance, margin)?;
+    let through_chain = chain::check(full, Feedback::Controller(&optimum.controller), lag)?;
+    Ok(ChainAware {
+        gamma_star: optimum.gamma_star,
+        controller: optimum.controller,
+        through_chain,
+    })
 }
 
 /// The `[dynamic]` section: the observer-based controller the static
@@ -491,6 +622,65 @@ pub struct DynamicConfig {
     /// ([`optimal`]); γ* itself is reported beside it.
     #[serde(default = "default_optimal_margin")]
     pub optimal_margin: f64,
+    /// Also design the paper's own comparison ([`PAPER_GAMMA`],
+    /// [`PAPER_WEIGHT`]), beside the configured one.
+    #[serde(default = "default_enabled")]
+    pub paper: bool,
+}
+
+/// The paper's comparison (§8.3, Table III, Figure 8-4): γ = 1.5 in the
+/// lab's units …
+pub const PAPER_GAMMA: f64 = 1.5;
+/// … with ρ = ε = 0.05 of the open loop's norm, the weights at which the
+/// shipped loop admits that γ (at the default 0.1 its γ* is 1.85).
+pub const PAPER_WEIGHT: f64 = 0.05;
+
+/// The `dynamic` stage's result: the configured comparison and, when
+/// asked, the paper's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DynamicStudy {
+    pub comparison: ControllerComparison,
+    #[serde(default)]
+    pub paper: Option<PaperCase>,
+}
+
+/// The paper's comparison on this loop, or why the loop refuses it (γ =
+/// 1.5 below its γ*, or meaningless in another loop's units).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PaperCase {
+    Designed(Box<ControllerComparison>),
+    Refused(String),
+}
+
+/// The configured comparison and, with `dynamic.paper`, the paper's own,
+/// whose refusal is a result, not an error.
+pub fn study(
+    l: &ModalLoop,
+    cfg: &DynamicConfig,
+    grid_cfg: &ClosedLoopConfig,
+    sensor: &SensorChain,
+) -> Result<DynamicStudy> {
+    let paper_cfg = DynamicConfig {
+        gamma: Some(PAPER_GAMMA),
+        reduction: None,
+        rho: PAPER_WEIGHT,
+        epsilon: PAPER_WEIGHT,
+        ..cfg.clone()
+    };
+    let wanted = cfg.paper && paper_cfg != *cfg;
+    let (comparison, paper) = rayon::join(
+        || compare(l, cfg, grid_cfg, sensor),
+        || wanted.then(|| compare(l, &paper_cfg, grid_cfg, sensor)),
+    );
+    let paper = paper.map(|r| match r {
+        Ok(c) => PaperCase::Designed(Box::new(c)),
+        Err(e) => PaperCase::Refused(e.to_string()),
+    });
+    Ok(DynamicStudy {
+        comparison: comparison?,
+        paper,
+    })
 }
 
 /// What `dynamic.modes` asks for.
@@ -561,6 +751,7 @@ impl Default for DynamicConfig {
             modes: DesignOrder::Auto,
             tolerance: default_tolerance(),
             optimal_margin: default_optimal_margin(),
+            paper: true,
         }
     }
 }
@@ -808,6 +999,10 @@ pub struct ControllerComparison {
     pub open_through_chain: Option<f64>,
     #[serde(skip)]
     pub required: Option<chain::Required>,
+    /// The controller designed with the chain in the plant, where the
+    /// config has a chain.
+    #[serde(default)]
+    pub chain_aware: Option<ChainAware>,
 }
 
 /// Runs the `dynamic` stage on the fitted loop `l` (the model stage's):
@@ -847,27 +1042,38 @@ pub fn compare(
     let designed = design_order(l, cfg, &want)?;
     let lag = Lag::of(sensor);
     let Designed {
+        design,
         truncation,
         at_gamma,
         optimum,
         spillover,
-        ..
     } = designed;
     let gamma_star = optimum.gamma_star;
-    // The two controllers' certificates are independent: in parallel.
-    let (suboptimal, optimal) = rayon::join(
-        || certify(l, &truncation, at_gamma, spillover[0], lag.as_ref()),
+    // The certificates, and the design with the chain in the plant (on the
+    // same design model), are independent: in parallel.
+    let settings = [rho, eps, cfg.tolerance, cfg.optimal_margin];
+    let ((suboptimal, optimal), chain_aware) = rayon::join(
         || {
-            certify(
-                l,
-                &truncation,
-                optimum.controller,
-                spillover[1],
-                lag.as_ref(),
+            rayon::join(
+                || certify(l, &truncation, at_gamma, spillover[0], lag.as_ref()),
+                || {
+                    certify(
+                        l,
+                        &truncation,
+                        optimum.controller,
+                        spillover[1],
+                        lag.as_ref(),
+                    )
+                },
             )
         },
+        || {
+            lag.as_ref()
+                .map(|f| chain_aware(&design, l, f, settings))
+                .transpose()
+        },
     );
-    let (suboptimal, optimal) = (suboptimal?, optimal?);
+    let (suboptimal, optimal, chain_aware) = (suboptimal?, optimal?, chain_aware?);
     let (trade_offs, open_through_chain) = match &lag {
         Some(f) => dynamic_trade_offs(l, f, [&suboptimal, &optimal])?,
         None => (Vec::new(), None),
@@ -914,6 +1120,7 @@ pub fn compare(
         trade_offs,
         open_through_chain,
         required: Some(grid_cfg.required()),
+        chain_aware,
     })
 }
 
@@ -1151,6 +1358,64 @@ mod tests {
             &[&Mat::zeros(p, n), &(&k.c * faer::Scale(rho))],
         ]);
         (acl, bcl, ccl)
+    }
+
+    /// A chain slow enough to matter on [`loop_`]'s modes (1.6–25 Hz): a
+    /// differentiator corner at 60 Hz and a second-order filter at 30 Hz.
+    fn slow_chain() -> SensorChain {
+        SensorChain {
+            differentiator: Some(crate::dynamics::Differentiator {
+                gain_s: 0.01,
+                corner_hz: 60.0,
+            }),
+            anti_alias: Some(crate::dynamics::Butterworth {
+                order: 3,
+                cutoff_hz: 30.0,
+            }),
+        }
+    }
+
+    #[test]
+    fn the_lags_state_space_is_the_lag() {
+        for chain in [slow_chain(), SensorChain::paper()] {
+            let lag = Lag::of(&chain).unwrap();
+            let (a, b, c) = lag_state_space(&lag, 2);
+            for w in [0.0, 30.0, 300.0, 3e3, 3e4, 3e5] {
+                let f = norm::transfer(a.as_ref(), b.as_ref(), c.as_ref(), w);
+                let want = lag.value(c64::new(0.0, w));
+                for (i, j) in [(0, 0), (1, 1)] {
+                    let err = (f[(i, j)] - want).norm() / want.norm();
+                    assert!(
+                        err < 64.0 * f64::EPSILON * a.nrows() as f64,
+                        "ω = {w}: {err}"
+                    );
+                }
+                assert_eq!(f[(0, 1)].norm(), 0.0, "the pairs' copies do not couple");
+            }
+        }
+    }
+
+    /// Issue 18: a controller designed with the chain in the plant meets
+    /// its γ through the chain, which the DGKF theorem promises for the
+    /// augmented plant's closed loop (the channel the chain check measures
+    /// is one block of it), while the controller designed on the ideal
+    /// loop is not bound by anything there.
+    #[test]
+    fn a_controller_designed_through_the_chain_meets_its_gamma_there() {
+        let l = loop_();
+        let lag = Lag::of(&slow_chain()).unwrap();
+        let open = norm::fast_norm(&l, l.no_gain().as_ref()).unwrap().value;
+        let a = chain_aware(&l, &l, &lag, [0.1 * open, 0.1 * open, 1e-4, 0.01]).unwrap();
+        let check = &a.through_chain;
+        assert!(check.stable, "{check:?}");
+        let through = check.true_norm.as_ref().unwrap().value;
+        assert!(
+            through < a.controller.gamma,
+            "{through} against γ = {}",
+            a.controller.gamma
+        );
+        crate::assert_close!(a.controller.gamma, 1.01 * a.gamma_star, rel = 1e-12);
+        assert_eq!(a.controller.a.nrows(), 2 * l.modes.len() + 4);
     }
 
     #[test]

@@ -84,6 +84,26 @@ enum Compensator {
 /// defective for its eigenvectors to carry it is refused, not trusted.
 const MODAL_FORM: f64 = 1e-9;
 
+/// `K(s) = Σⱼ Rⱼ/(s − λⱼ)`: the poles `λⱼ` of `A_K = VΛV⁻¹` and their
+/// residues `Rⱼ = C vⱼ wⱼᵀ B`, each p×p row-major.
+pub(crate) fn modal_form(k: &Controller) -> Result<(Vec<c64>, Vec<Vec<c64>>)> {
+    let failed = |e: String| Error::numerical("the controller's modal form", e);
+    let eigen = k.a.eigen().map_err(|e| failed(format!("{e:?}")))?;
+    let (v, lambda) = (eigen.U(), eigen.S().column_vector());
+    let n = v.nrows();
+    let w = v.partial_piv_lu().solve(Mat::<c64>::identity(n, n));
+    let (cv, wb) = (complex(k.c.as_ref()) * v, &w * complex(k.b.as_ref()));
+    let p = k.b.ncols();
+    let residues: Vec<Vec<c64>> = (0..n)
+        .map(|j| {
+            (0..p * p)
+                .map(|e| cv[(e / p, j)] * wb[(j, e % p)])
+                .collect()
+        })
+        .collect();
+    Ok(((0..n).map(|j| lambda[j]).collect(), residues))
+}
+
 fn complex(m: MatRef<'_, f64>) -> Mat<c64> {
     Mat::from_fn(m.nrows(), m.ncols(), |i, j| c64::new(m[(i, j)], 0.0))
 }
@@ -101,24 +121,12 @@ impl Compensator {
 
     fn modal(k: &Controller) -> Result<Self> {
         let failed = |e: String| Error::numerical("the controller's modal form", e);
-        let eigen = k.a.eigen().map_err(|e| failed(format!("{e:?}")))?;
-        let (v, lambda) = (eigen.U(), eigen.S().column_vector());
-        let n = v.nrows();
-        let w = v.partial_piv_lu().solve(Mat::<c64>::identity(n, n));
-        let (cv, wb) = (complex(k.c.as_ref()) * v, &w * complex(k.b.as_ref()));
-        let p = k.b.ncols();
-        let residues: Vec<Vec<c64>> = (0..n)
-            .map(|j| {
-                (0..p * p)
-                    .map(|e| cv[(e / p, j)] * wb[(j, e % p)])
-                    .collect()
-            })
-            .collect();
+        let (poles, residues) = modal_form(k)?;
+        let (n, p) = (poles.len(), k.b.ncols());
         let sizes = residues
             .iter()
             .map(|r| r.iter().map(|x| x.norm_sqr()).sum::<f64>().sqrt())
             .collect();
-        let poles: Vec<c64> = (0..n).map(|j| lambda[j]).collect();
         let modal = Compensator::Controller {
             poles,
             residues,

@@ -28,10 +28,12 @@ pub mod closed_loop;
 #[cfg(test)]
 pub(crate) mod dense;
 pub mod design;
+pub mod discrete;
 pub mod dynamic;
 pub mod feedback;
 pub mod norm;
 pub mod summary;
+pub mod uncertainty;
 
 use crate::error::{Error, Result};
 use faer::linalg::solvers::Solve;

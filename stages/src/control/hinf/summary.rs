@@ -5,7 +5,9 @@
 use super::chain::{ChainCheck, ChainSafe};
 use super::closed_loop::ClosedLoops;
 use super::design::{Design, Gains, Request};
-use super::dynamic::{ControllerComparison, DesignOrder, DynamicDesign};
+use super::dynamic::{
+    Controller, ControllerComparison, DesignOrder, DynamicDesign, DynamicStudy, PaperCase,
+};
 use super::hinf_bound;
 use crate::dynamics::ModalLoop;
 use crate::error::Result;
@@ -176,6 +178,30 @@ fn trimmed(mut s: String) -> String {
     s
 }
 
+/// A γ in a label: four decimals, or four figures for a loop in the
+/// model's own units (γ of order 1e-7), where decimals would print zeros.
+pub fn short(x: f64) -> String {
+    if x != 0.0 && x.abs() < 1e-3 {
+        format!("{x:.3e}")
+    } else {
+        format!("{x:.4}")
+    }
+}
+
+impl Design {
+    /// What the design was asked as: `γ = 1.0000`, `20 % reduction (γ = 11.2079)`.
+    pub fn label(&self) -> String {
+        match self.request {
+            Request::Gamma(_) => format!("γ = {}", trimmed(short(self.gamma))),
+            Request::Reduction(x) => format!(
+                "{} % reduction (γ = {})",
+                trimmed(significant(100.0 * x, 3)),
+                trimmed(short(self.gamma))
+            ),
+        }
+    }
+}
+
 /// `x` to `digits` significant figures: the chain-safe search finds its
 /// scale to a thousandth, so more figures would be noise.
 fn significant(x: f64, digits: i32) -> String {
@@ -227,6 +253,20 @@ pub struct ComparisonSummary<'a> {
     pub static_gain: StaticSummary<'a>,
     pub dynamic: DynamicSummary<'a>,
     pub optimal: DynamicSummary<'a>,
+    /// The controller designed with the chain in the plant (null without
+    /// a chain).
+    pub chain_aware: Option<ChainAwareSummary<'a>>,
+}
+
+/// The chain-aware controller: where it was designed and its loop
+/// through the chain on the full model.
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
+pub struct ChainAwareSummary<'a> {
+    pub gamma_star: f64,
+    pub gamma: f64,
+    pub order: usize,
+    pub conditioning: f64,
+    pub through_chain: &'a ChainCheck,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
@@ -267,7 +307,49 @@ impl<'a> DynamicSummary<'a> {
     }
 }
 
+/// The `dynamic` stage's summary: the configured comparison's keys, and
+/// the paper's comparison under `paper` (null when not asked for).
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
+pub struct StudySummary<'a> {
+    #[serde(flatten)]
+    pub comparison: ComparisonSummary<'a>,
+    pub paper: Option<PaperSummary<'a>>,
+}
+
+/// The paper's comparison, or why the loop refuses it.
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
+#[serde(untagged)]
+pub enum PaperSummary<'a> {
+    Designed(Box<ComparisonSummary<'a>>),
+    Refused { refused: &'a str },
+}
+
+impl DynamicStudy {
+    pub fn summary(&self) -> StudySummary<'_> {
+        StudySummary {
+            comparison: self.comparison.summary(),
+            paper: self.paper.as_ref().map(|p| match p {
+                PaperCase::Designed(c) => PaperSummary::Designed(Box::new(c.summary())),
+                PaperCase::Refused(why) => PaperSummary::Refused { refused: why },
+            }),
+        }
+    }
+}
+
 impl ControllerComparison {
+    /// Every dynamic controller, named: the central one at γ, the optimum
+    /// and, with a chain, the one designed through it.
+    pub fn controllers(&self) -> Vec<(&'static str, &Controller)> {
+        let mut all = vec![
+            ("dynamic, central", &self.suboptimal.controller),
+            ("dynamic, optimal", &self.optimal.controller),
+        ];
+        if let Some(a) = &self.chain_aware {
+            all.push(("dynamic, designed through the chain", &a.controller));
+        }
+        all
+    }
+
     pub fn summary(&self) -> ComparisonSummary<'_> {
         ComparisonSummary {
             enabled: true,
@@ -292,6 +374,13 @@ impl ControllerComparison {
             },
             dynamic: DynamicSummary::of(&self.suboptimal),
             optimal: DynamicSummary::of(&self.optimal),
+            chain_aware: self.chain_aware.as_ref().map(|c| ChainAwareSummary {
+                gamma_star: c.gamma_star,
+                gamma: c.controller.gamma,
+                order: c.controller.a.nrows(),
+                conditioning: c.controller.conditioning,
+                through_chain: &c.through_chain,
+            }),
         }
     }
 
@@ -299,13 +388,13 @@ impl ControllerComparison {
     /// was designed (`optimal`'s margin), for warnings and figures.
     pub fn optimum_label(&self) -> String {
         if self.optimal_margin == 0.0 {
-            return format!("γ* = {:.4}", self.gamma_star);
+            return format!("γ* = {}", short(self.gamma_star));
         }
         format!(
-            "γ = {:.4}, {} % above γ* = {:.4}",
-            self.optimal.controller.gamma,
+            "γ = {}, {} % above γ* = {}",
+            short(self.optimal.controller.gamma),
             trimmed(significant(100.0 * self.optimal_margin, 3)),
-            self.gamma_star
+            short(self.gamma_star)
         )
     }
 

@@ -22,7 +22,7 @@ pub use kernel::{RampStep, modal_response, superposed_response};
 
 use crate::beam::fem::FemModel;
 use crate::beam::piezo::PiezoConfig;
-use crate::dynamics::{Mode, Motion, RayleighDamping};
+use crate::dynamics::{ModalDamping, Mode, Motion};
 use crate::error::{Error, Result};
 use crate::fitting::damping::Params;
 use crate::formats::hammer::{self, HammerRecord, Measures};
@@ -38,23 +38,6 @@ struct Signal {
     unit: String,
     values: Vec<f64>,
     simulated: bool,
-}
-
-/// Where the simulated modes' damping (and frequencies) come from.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case", deny_unknown_fields)]
-pub enum ModalDamping {
-    /// The damping stage's fit: its Rayleigh coefficients and its updated
-    /// frequencies (stiffness factors), so the simulation rings at the
-    /// measured resonances.
-    #[default]
-    Fitted,
-    /// No damping at all: the model's frequencies, `ζ = 0`.
-    Undamped,
-    /// Given Rayleigh coefficients on the model's frequencies.
-    Rayleigh(RayleighDamping),
-    /// Given modal damping ratios, one per simulated mode, lowest first.
-    Ratios(Vec<f64>),
 }
 
 /// The `[duhamel]` section.
@@ -116,22 +99,7 @@ impl DuhamelConfig {
                 "a positive span, s",
             ));
         }
-        match &self.damping {
-            ModalDamping::Rayleigh(r) => r.validate("duhamel.damping.rayleigh"),
-            ModalDamping::Ratios(z) => match z
-                .iter()
-                .enumerate()
-                .find(|(_, v)| !(v.is_finite() && **v >= 0.0))
-            {
-                Some((i, v)) => Err(Error::invalid(
-                    &format!("duhamel.damping.ratios[{i}]"),
-                    v,
-                    "a finite ratio ≥ 0",
-                )),
-                None => Ok(()),
-            },
-            ModalDamping::Fitted | ModalDamping::Undamped => Ok(()),
-        }
+        self.damping.validate("duhamel.damping")
     }
 }
 
@@ -161,70 +129,16 @@ pub fn damped_modes(omega: &[f64], cfg: &DuhamelConfig, fit: Option<&Params>) ->
             format!("between 1 and the model's {} flexible modes", omega.len()),
         ));
     }
-    let omega = &omega[..count];
-    let modes = match &cfg.damping {
-        ModalDamping::Fitted => fit
-            .ok_or_else(|| {
-                Error::invalid(
-                    "duhamel.damping",
-                    "\"fitted\"",
-                    "a damping fit to take the damping from (the damping stage's result)",
-                )
-            })?
-            .fitted_modes(omega),
-        ModalDamping::Undamped => omega
-            .iter()
-            .map(|&w| Mode {
-                omega: w,
-                zeta: 0.0,
-            })
-            .collect(),
-        ModalDamping::Rayleigh(r) => {
-            r.validate("duhamel.damping.rayleigh")?;
-            omega
-                .iter()
-                .map(|&w| Mode {
-                    omega: w,
-                    zeta: r.ratio(w),
-                })
-                .collect()
-        }
-        ModalDamping::Ratios(z) => {
-            if z.len() < count {
-                return Err(Error::invalid(
-                    "duhamel.damping.ratios",
-                    format!("{} ratios", z.len()),
-                    format!("one per simulated mode ({count}); or set duhamel.modes"),
-                ));
-            }
-            if let Some((i, v)) = z
-                .iter()
-                .enumerate()
-                .find(|(_, v)| !(v.is_finite() && **v >= 0.0))
-            {
-                return Err(Error::invalid(
-                    &format!("duhamel.damping.ratios[{i}]"),
-                    v,
-                    "a finite ratio ≥ 0",
-                ));
-            }
-            omega
-                .iter()
-                .zip(z)
-                .map(|(&w, &zeta)| Mode { omega: w, zeta })
-                .collect()
-        }
-    };
-    if let Some(m) = modes
-        .iter()
-        .find(|m| !(m.omega.is_finite() && m.zeta.is_finite()))
+    if let ModalDamping::Ratios(z) = &cfg.damping
+        && z.len() < count
     {
-        return Err(Error::numerical(
-            "the simulated modes",
-            format!("a mode with ω = {} rad/s, ζ = {}", m.omega, m.zeta),
+        return Err(Error::invalid(
+            "duhamel.damping.ratios",
+            format!("{} ratios", z.len()),
+            format!("one per simulated mode ({count}); or set duhamel.modes"),
         ));
     }
-    Ok(modes)
+    cfg.damping.modes("duhamel.damping", &omega[..count], fit)
 }
 
 /// The beam as a hammer test sees it: its damped modes and each mode's
@@ -895,6 +809,12 @@ pub fn simulate_records(
     fit: Option<&Params>,
     records: &[HammerRecord],
 ) -> Result<Vec<Simulation>> {
+    cfg.validate()?;
+    if records.is_empty() {
+        // Nothing to simulate, so no damping to find (a fitted one may not
+        // exist when the lab has measured nothing yet).
+        return Ok(Vec::new());
+    }
     let flexible =
         crate::beam::piezo::flexible_modes(beam.model, beam.modes, beam.piezo, beam.patches);
     let (omega, shapes) = flexible?;
@@ -1015,6 +935,7 @@ impl Simulation {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::dynamics::RayleighDamping;
 
     #[test]
     fn a_point_acceleration_is_the_derivative_of_its_velocity() {

@@ -1,0 +1,522 @@
+//! The `export` stage's computation: every design for a real-time target
+//! at the sample rate `export.sample_rate_hz`. A static gain is exported
+//! as it is; a dynamic controller is discretised by Tustin's rule with
+//! prewarping at the loop's gain crossover, as parallel second-order
+//! sections.
+//!
+//! Tustin's rule substitutes `s = c(z − 1)/(z + 1)` with
+//! `c = ω_p/tan(ω_p T/2)`, so the discrete response at `ω_p` is exactly
+//! the continuous one there (Franklin, Powell & Workman, *Digital Control
+//! of Dynamic Systems*, §6.3). On the controller's modal form
+//! `K(s) = Σⱼ Rⱼ/(s − pⱼ)` the substitution is exact term by term:
+//!
+//! `Rⱼ/(s − pⱼ) = Rⱼ/(c − pⱼ) + [2c·Rⱼ/(c − pⱼ)²]/(z − λⱼ)`,
+//! `λⱼ = (c + pⱼ)/(c − pⱼ)`,
+//!
+//! so `K_d(z) = D + Σⱼ R̃ⱼ/(z − λⱼ)`, and each conjugate pair of terms is
+//! one real second-order section `(b₁z⁻¹ + b₂z⁻²)/(1 + a₁z⁻¹ + a₂z⁻²)`
+//! with `b₁ = 2 Re R̃`, `b₂ = −2 Re(R̃ λ̄)`, `a₁ = −2 Re λ`, `a₂ = |λ|²`;
+//! a real pole is a first-order section (`b₂ = a₂ = 0`). Parallel sections
+//! keep each pole's accuracy on its own, where a cascade of a high-order
+//! polynomial would not.
+//!
+//! The loop is checked with the delay sampling adds: the hold's half
+//! sample and one sample of computation, `1.5 T`, whose phase at the
+//! crossover is stated beside the margin it eats into, and which closes
+//! the loop once more (as a fourth-order lag of the same delay) for its
+//! stability and true norm through the chain. That check closes the
+//! continuous controller behind the delay; the discretisation's own error,
+//! Tustin's frequency warp, is stated apart as the largest departure of
+//! `K_d` from `K` below a tenth of the crossover. A modal controller's
+//! lightly damped poles make it large unless the rate is high: the warp
+//! moves a pole at `ω` by about `(ωT)²/12` of itself, which against a
+//! damping ratio `ζ` is a shift of `(ωT)²/(12ζ)` half-bandwidths.
+
+use super::chain::{self, Lag};
+use super::dynamic::Controller;
+use super::feedback::{Feedback, LoopThrough, modal_form};
+use crate::dynamics::{ModalLoop, SensorChain};
+use crate::error::{Error, Result};
+use faer::{Mat, c64};
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+
+/// The `[export]` section.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExportConfig {
+    /// The real-time target's sample rate, Hz.
+    #[serde(default = "default_sample_rate_hz")]
+    pub sample_rate_hz: f64,
+}
+
+/// 20 kHz: four times the anti-alias filter's 5 kHz corner, a common
+/// rate for a DSP board's control loop.
+fn default_sample_rate_hz() -> f64 {
+    20_000.0
+}
+
+impl Default for ExportConfig {
+    fn default() -> Self {
+        ExportConfig {
+            sample_rate_hz: default_sample_rate_hz(),
+        }
+    }
+}
+
+/// Sections of the delay's all-pole stand-in.
+const DELAY_ORDER: usize = 4;
+/// The discrete controller's largest departure from the continuous one
+/// below a tenth of the crossover that passes without a warning.
+pub const LOW_FREQUENCY_TOLERANCE: f64 = 0.05;
+/// The delay sampling adds, in samples: the hold's half and one of
+/// computation.
+pub const DELAY_SAMPLES: f64 = 1.5;
+
+impl ExportConfig {
+    pub fn validate(&self) -> Result<()> {
+        let fs = self.sample_rate_hz;
+        if !(fs.is_finite() && fs > 0.0) {
+            return Err(Error::invalid(
+                "export.sample_rate_hz",
+                fs,
+                "a positive sample rate, Hz",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// One second-order section, `(b₀ + b₁z⁻¹ + b₂z⁻²)/(1 + a₁z⁻¹ + a₂z⁻²)`,
+/// stored as `[b₀, b₁, b₂, 1, a₁, a₂]` (MATLAB's and SciPy's `sos` row).
+pub type Section = [f64; 6];
+
+/// A controller at a sample rate: for each channel (output `i`, input
+/// `j`, row-major) its feedthrough and its parallel sections.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct DiscreteController {
+    pub sample_rate_hz: f64,
+    /// The prewarping frequency: the loop's gain crossover, Hz.
+    pub prewarp_hz: f64,
+    pub pairs: usize,
+    /// `D[i][j]`.
+    pub feedthrough: Vec<Vec<f64>>,
+    /// `sections[i][j]`: channel `(i, j)`'s parallel sections.
+    pub sections: Vec<Vec<Vec<Section>>>,
+}
+
+impl DiscreteController {
+    /// `K_d(e^{jωT})`, from the sections.
+    pub fn at(&self, omega: f64) -> Mat<c64> {
+        let z1 = c64::cis(-omega / self.sample_rate_hz);
+        let z2 = z1 * z1;
+        let p = self.pairs;
+        Mat::from_fn(p, p, |i, j| {
+            let each = self.sections[i][j]
+                .iter()
+                .map(|s| (z1 * s[1] + z2 * s[2] + s[0]) / (z1 * s[4] + z2 * s[5] + 1.0));
+            each.fold(c64::new(self.feedthrough[i][j], 0.0), |a, v| a + v)
+        })
+    }
+
+    /// The poles' largest modulus: below 1 for a stable controller.
+    pub fn spectral_radius(&self) -> f64 {
+        let radius = |s: &Section| {
+            // Roots of z² + a₁z + a₂ (a first-order section: z + a₁).
+            let disc = c64::new(s[4] * s[4] - 4.0 * s[5], 0.0).sqrt();
+            let (r1, r2) = ((-disc - s[4]) / 2.0, (disc - s[4]) / 2.0);
+            r1.norm().max(r2.norm())
+        };
+        let all = self.sections.iter().flatten().flatten();
+        all.map(radius).fold(0.0, f64::max)
+    }
+}
+
+/// `k` discretised at `fs` Hz by Tustin's rule prewarped at `prewarp`
+/// rad/s (which must lie below the Nyquist frequency).
+pub fn tustin(k: &Controller, fs: f64, prewarp: f64) -> Result<DiscreteController> {
+    let nyquist = PI * fs;
+    if !(prewarp > 0.0 && prewarp < nyquist) {
+        return Err(Error::invalid(
+            "export.sample_rate_hz",
+            fs,
+            format!(
+                "a Nyquist frequency above the crossover, {:.1} Hz",
+                prewarp / (2.0 * PI)
+            ),
+        ));
+    }
+    let c = prewarp / (prewarp / (2.0 * fs)).tan();
+    let (poles, residues) = modal_form(k)?;
+    let p = k.b.ncols();
+    let mut feedthrough = vec![vec![0.0; p]; p];
+    let mut sections = vec![vec![Vec::new(); p]; p];
+    for (&q, r) in poles.iter().zip(&residues) {
+        let lambda = (q + c) / (c64::new(c, 0.0) - q);
+        let real = q.im.abs() <= 1e-9 * q.norm();
+        if !real && q.im < 0.0 {
+            continue; // its conjugate's section holds it
+        }
+        for e in 0..p * p {
+            let (i, j) = (e / p, e % p);
+            let direct = r[e] / (c64::new(c, 0.0) - q);
+            let rt = r[e] * (2.0 * c) / ((c64::new(c, 0.0) - q) * (c64::new(c, 0.0) - q));
+            if real {
+                feedthrough[i][j] += direct.re;
+                sections[i][j].push([0.0, rt.re, 0.0, 1.0, -lambda.re, 0.0]);
+            } else {
+                feedthrough[i][j] += 2.0 * direct.re;
+                let b2 = -2.0 * (rt * lambda.conj()).re;
+                let a = [-2.0 * lambda.re, lambda.norm_sqr()];
+                sections[i][j].push([0.0, 2.0 * rt.re, b2, 1.0, a[0], a[1]]);
+            }
+        }
+    }
+    Ok(DiscreteController {
+        sample_rate_hz: fs,
+        prewarp_hz: prewarp / (2.0 * PI),
+        pairs: p,
+        feedthrough,
+        sections,
+    })
+}
+
+/// The gain crossover of `l` closed by `feedback` through `lag`: the
+/// highest frequency where the loop gain's largest singular value falls
+/// through 1, on the chain module's phase grid; none when it never
+/// reaches 1.
+pub fn crossover(l: &ModalLoop, k: &Controller, lag: &Lag) -> Result<Option<f64>> {
+    let grid = LoopThrough::new(l, lag, Feedback::Controller(k))?.phase_grid(0.5)?;
+    let gain = |w: f64| {
+        let t = l.open_loop_at(c64::new(0.0, w));
+        let f = lag.value(c64::new(0.0, w));
+        let kt = k.at(w) * Mat::from_fn(t.nrows(), t.ncols(), |a, b| t[(a, b)] * f);
+        super::closed_loop::sigma(kt.as_ref()).unwrap_or(0.0)
+    };
+    let mut highest = None;
+    let Some(&first) = grid.first() else {
+        return Ok(None);
+    };
+    let mut previous = (first, 0.0);
+    previous.1 = gain(previous.0);
+    for &w in &grid[1..] {
+        let here = gain(w);
+        if previous.1 >= 1.0 && here < 1.0 {
+            // Bisect the crossing to 1e-9 relative.
+            let (mut lo, mut hi) = (previous.0, w);
+            while hi - lo > 1e-9 * hi {
+                let mid = 0.5 * (lo + hi);
+                if gain(mid) >= 1.0 { lo = mid } else { hi = mid }
+            }
+            highest = Some(0.5 * (lo + hi));
+        }
+        previous = (w, here);
+    }
+    Ok(highest)
+}
+
+/// What sampling does to a dynamic design's loop through the chain.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct SampledCheck {
+    pub controller: DiscreteController,
+    /// The largest difference `σ(K_d − K)` up to a tenth of the crossover
+    /// over the largest `σ(K)` there, and `σ(K_d − K)/σ(K)` at the
+    /// crossover itself (0 by prewarping, to rounding).
+    pub low_frequency_error: f64,
+    pub crossover_error: f64,
+    /// The phase the sampling delay (`DELAY_SAMPLES`) costs at the
+    /// crossover, degrees.
+    pub delay_phase_deg: f64,
+    /// The loop through the chain with that delay.
+    pub with_delay: chain::ChainCheck,
+    /// The same loop without it (the continuous design).
+    pub continuous: chain::ChainCheck,
+}
+
+/// `k` at `cfg`'s sample rate and what it does to the loop through the
+/// chain; none when the loop gain never reaches 1 (nothing to prewarp
+/// at, and no delay can destabilise it).
+pub fn sampled(
+    l: &ModalLoop,
+    k: &Controller,
+    sensor_chain: &SensorChain,
+    cfg: &ExportConfig,
+) -> Result<Option<SampledCheck>> {
+    cfg.validate()?;
+    let lag = Lag::of(sensor_chain).unwrap_or_default();
+    let Some(wc) = crossover(l, k, &lag)? else {
+        return Ok(None);
+    };
+    let fs = cfg.sample_rate_hz;
+    let controller = tustin(k, fs, wc)?;
+    let size = |m: &Mat<c64>| super::closed_loop::sigma(m.as_ref()).unwrap_or(f64::INFINITY);
+    let difference = |w: f64| {
+        let (kd, kc) = (controller.at(w), k.at(w));
+        size(&Mat::from_fn(kd.nrows(), kd.ncols(), |a, b| {
+            kd[(a, b)] - kc[(a, b)]
+        }))
+    };
+    // Relative to the controller's largest response on the band: a
+    // pointwise ratio would be dominated by the controller's notches.
+    let low: Vec<f64> = (1..=400).map(|i| wc / 10.0 * i as f64 / 400.0).collect();
+    let peak = low.iter().map(|&w| size(&k.at(w))).fold(0.0, f64::max);
+    let low_frequency_error = low.iter().map(|&w| difference(w)).fold(0.0, f64::max) / peak;
+    let tau = DELAY_SAMPLES / fs;
+    let delayed = lag.with_delay(tau, DELAY_ORDER);
+    Ok(Some(SampledCheck {
+        low_frequency_error,
+        crossover_error: difference(wc) / size(&k.at(wc)),
+        delay_phase_deg: (wc * tau).to_degrees(),
+        with_delay: chain::check(l, Feedback::Controller(k), &delayed)?,
+        continuous: chain::check(l, Feedback::Controller(k), &lag)?,
+        controller,
+    }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `K(s) = C(sI − A)⁻¹B` of a lightly damped second-order controller
+    /// plus a real pole, one pair.
+    fn controller() -> Controller {
+        let a = Mat::from_fn(3, 3, |i, j| match (i, j) {
+            (0, 1) => 1.0,
+            (1, 0) => -(400.0f64).powi(2),
+            (1, 1) => -2.0 * 0.05 * 400.0,
+            (2, 2) => -900.0,
+            _ => 0.0,
+        });
+        Controller {
+            gamma: 1.0,
+            a,
+            b: Mat::from_fn(3, 1, |i, _| [0.0, 1.0, 2.0][i]),
+            c: Mat::from_fn(1, 3, |_, j| [3e4, 50.0, 700.0][j]),
+            conditioning: 1.0,
+        }
+    }
+
+    /// Issue 18: the discrete controller against the continuous one. At
+    /// low frequency Tustin's rule is `K(jω̃)` at `ω̃ = c·tan(ωT/2) =
+    /// ω(1 + O((ωT)²))`, so the error falls with the square of the sample
+    /// period; at the prewarping frequency it is exact.
+    #[test]
+    fn the_discrete_controller_is_the_continuous_one_at_low_frequency() {
+        let k = controller();
+        let wp = 2.0 * PI * 150.0;
+        for fs in [5e3, 2e4, 8e4] {
+            let d = tustin(&k, fs, wp).unwrap();
+            let at = |w: f64| (d.at(w)[(0, 0)] - k.at(w)[(0, 0)]).norm() / k.at(w)[(0, 0)].norm();
+            assert!(
+                at(wp) < 1e-10,
+                "fs = {fs}: {} at the prewarping frequency",
+                at(wp)
+            );
+            // The frequency warp, against the closed form of the map.
+            let w = 2.0 * PI * 40.0;
+            let c = wp / (wp / (2.0 * fs)).tan();
+            let warped = c * (w / (2.0 * fs)).tan();
+            let expected =
+                (d.at(w)[(0, 0)] - k.at(warped)[(0, 0)]).norm() / k.at(warped)[(0, 0)].norm();
+            assert!(expected < 1e-10, "fs = {fs}: {expected}");
+            assert!(
+                at(w) < 40.0 * (w / fs).powi(2),
+                "fs = {fs}: {} at 40 Hz",
+                at(w)
+            );
+            assert!(d.spectral_radius() < 1.0);
+        }
+    }
+
+    #[test]
+    fn a_sample_rate_below_the_crossover_is_refused() {
+        let e = tustin(&controller(), 100.0, 2.0 * PI * 150.0)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("export.sample_rate_hz"), "{e}");
+        let bad = ExportConfig {
+            sample_rate_hz: -1.0,
+        };
+        assert!(
+            bad.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("export.sample_rate_hz")
+        );
+    }
+}
+
+/// One exported design: its name, what it is, and its coefficients.
+pub enum Exported<'a> {
+    /// `u = −G y`.
+    Gain(String, &'a Mat<f64>),
+    /// `u = K_d(z) y`.
+    Controller(String, &'a DiscreteController),
+}
+
+/// A C identifier from a design's place in the export: `static_2`.
+fn ident(prefix: &str, i: usize) -> String {
+    format!("beam_hinf_{prefix}_{i}")
+}
+
+fn c_number(v: f64) -> String {
+    // 17 significant digits: a double read back is the same double.
+    format!("{v:.16e}")
+}
+
+fn c_row(values: impl Iterator<Item = f64>) -> String {
+    let v: Vec<String> = values.map(c_number).collect();
+    format!("{{{}}}", v.join(", "))
+}
+
+/// A C99 header with every design (`static const double` arrays, no
+/// code), for a DSP board or a microcontroller's control loop: static
+/// gains `G[i][j]` (`u = −G y`) and, per dynamic controller, its
+/// feedthrough `D[i][j]` and each channel's parallel sections
+/// `[b0, b1, b2, 1, a1, a2]` (`u = K_d(z) y`). `about` opens the header's
+/// comment.
+pub fn c_header(about: &str, fs: f64, pairs: usize, designs: &[Exported<'_>]) -> String {
+    let mut h = format!(
+        "/* {about}\n * y: sensor volts through the differentiator, u: drive volts, one per pair.\n \
+         * Sections are [b0, b1, b2, 1, a1, a2] of (b0 + b1 z^-1 + b2 z^-2)/(1 + a1 z^-1 + a2 z^-2),\n \
+         * in parallel: u_i = sum_j (D[i][j] y_j + sum of channel (i, j)'s sections applied to y_j). */\n\
+         #ifndef BEAM_HINF_CONTROLLERS_H\n#define BEAM_HINF_CONTROLLERS_H\n\n\
+         #define BEAM_HINF_SAMPLE_RATE_HZ {}\n#define BEAM_HINF_PAIRS {pairs}\n",
+        c_number(fs)
+    );
+    let (mut statics, mut dynamics) = (0, 0);
+    for d in designs {
+        match d {
+            Exported::Gain(name, g) => {
+                let rows: Vec<String> = (0..g.nrows())
+                    .map(|i| c_row((0..g.ncols()).map(|j| g[(i, j)])))
+                    .collect();
+                h += &format!(
+                    "\n/* {name}: u = -G y */\nstatic const double {}[{pairs}][{pairs}] = {{{}}};\n",
+                    ident("static", statics),
+                    rows.join(", ")
+                );
+                statics += 1;
+            }
+            Exported::Controller(name, k) => {
+                let id = ident("dynamic", dynamics);
+                let rows: Vec<String> = k
+                    .feedthrough
+                    .iter()
+                    .map(|r| c_row(r.iter().copied()))
+                    .collect();
+                h += &format!(
+                    "\n/* {name}: u = K(z) y, Tustin prewarped at {:.3} Hz */\nstatic const double {id}_d[{pairs}][{pairs}] = {{{}}};\n",
+                    k.prewarp_hz,
+                    rows.join(", ")
+                );
+                for (i, row) in k.sections.iter().enumerate() {
+                    for (j, channel) in row.iter().enumerate() {
+                        let sos: Vec<String> =
+                            channel.iter().map(|s| c_row(s.iter().copied())).collect();
+                        h += &format!(
+                            "#define {}_SECTIONS_{i}_{j} {}\nstatic const double {id}_sos_{i}_{j}[{}][6] = {{\n  {}\n}};\n",
+                            id.to_uppercase(),
+                            channel.len(),
+                            channel.len().max(1),
+                            if sos.is_empty() {
+                                c_row([0.0; 6].into_iter())
+                            } else {
+                                sos.join(",\n  ")
+                            }
+                        );
+                    }
+                }
+                dynamics += 1;
+            }
+        }
+    }
+    h + "\n#endif\n"
+}
+
+/// A dynamic controller's line in the `export` stage's summary.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct SampledSummary {
+    pub design: String,
+    pub prewarp_hz: f64,
+    pub sections: usize,
+    pub low_frequency_error: f64,
+    pub crossover_error: f64,
+    pub delay_phase_deg: f64,
+    pub continuous_phase_margin_deg: Option<f64>,
+    pub stable_with_delay: bool,
+    pub phase_margin_with_delay_deg: Option<f64>,
+    pub gain_margin_with_delay: Option<f64>,
+    pub true_norm_with_delay: Option<f64>,
+}
+
+/// The `export` stage's summary.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct ExportSummary {
+    pub sample_rate_hz: f64,
+    pub delay_samples: f64,
+    /// The static gains exported, by name.
+    pub gains: Vec<String>,
+    pub dynamic: Vec<SampledSummary>,
+}
+
+impl SampledCheck {
+    pub fn summary(&self, design: &str) -> SampledSummary {
+        let sections = self
+            .controller
+            .sections
+            .iter()
+            .flatten()
+            .map(Vec::len)
+            .sum();
+        SampledSummary {
+            design: design.to_owned(),
+            prewarp_hz: self.controller.prewarp_hz,
+            sections,
+            low_frequency_error: self.low_frequency_error,
+            crossover_error: self.crossover_error,
+            delay_phase_deg: self.delay_phase_deg,
+            continuous_phase_margin_deg: self.continuous.phase_margin_deg,
+            stable_with_delay: self.with_delay.stable,
+            phase_margin_with_delay_deg: self.with_delay.phase_margin_deg,
+            gain_margin_with_delay: self.with_delay.gain_margin,
+            true_norm_with_delay: self.with_delay.true_norm.as_ref().map(|n| n.value),
+        }
+    }
+
+    /// Warnings: the sampled loop unstable, or short of `required_deg` of
+    /// phase margin; the discrete controller far from the continuous one.
+    pub fn warnings(&self, design: &str, required_deg: f64) -> Vec<String> {
+        let mut out = Vec::from_iter(self.margin_warning(design, required_deg));
+        if self.low_frequency_error > LOW_FREQUENCY_TOLERANCE {
+            out.push(format!(
+                "{design} discretised at {} Hz (export.sample_rate_hz) departs from the continuous \
+                 controller by {:.1} % of its largest response below a tenth of the crossover: \
+                 Tustin's frequency warp moves its lightly damped poles; sample faster",
+                self.controller.sample_rate_hz,
+                100.0 * self.low_frequency_error
+            ));
+        }
+        out
+    }
+
+    fn margin_warning(&self, design: &str, required_deg: f64) -> Option<String> {
+        let fs = self.controller.sample_rate_hz;
+        if !self.with_delay.stable {
+            return Some(format!(
+                "{design} is unstable through the chain at {fs} Hz (export.sample_rate_hz): the \
+                 sampling delay costs {:.1}° at the {:.1} Hz crossover; sample faster",
+                self.delay_phase_deg, self.controller.prewarp_hz
+            ));
+        }
+        let margin = self.with_delay.phase_margin_deg?;
+        (margin < required_deg).then(|| {
+            format!(
+                "{design} keeps a phase margin of {margin:.1}° through the chain at {fs} Hz \
+                 (export.sample_rate_hz), below the {required_deg}° required: the sampling delay \
+                 costs {:.1}° at the {:.1} Hz crossover",
+                self.delay_phase_deg, self.controller.prewarp_hz
+            )
+        })
+    }
+}

@@ -1,0 +1,535 @@
+//! The `uncertainty` stage: every design applied, unchanged, to loops
+//! sampled from the damping fit's standard uncertainties (Monte Carlo,
+//! seeded, in parallel), through the real sensor chain: how likely each is
+//! to stay stable, and how its true norm spreads.
+//!
+//! The fit estimates its parameters in logarithms and reports `σ = p̂·s`,
+//! `s` the standard deviation of `ln p` from the Jacobian at the optimum.
+//! So each fitted parameter (α1, α2, the instrument gain, the stiffness
+//! scale and each per-mode stiffness factor) is drawn lognormal,
+//! `ln p ~ N(ln p̂, (σ/p̂)²)`, which keeps it positive as the fit does. The
+//! draws are independent: the fit reports standard uncertainties, not
+//! their covariance, so correlations between the coefficients (α1 and α2
+//! trade off on a narrow band) are not propagated, which widens the
+//! spread rather than narrows it.
+//!
+//! A design that is stable on the nominal loop but in fewer than
+//! `uncertainty.min_probability` of the samples is flagged: it is stable
+//! on the nominal model only.
+
+use super::chain::Lag;
+use super::design::{self, ModelConfig};
+use super::dynamic::Controller;
+use super::feedback::{Feedback, LoopThrough};
+use crate::dynamics::{ModalLoop, SensorChain};
+use crate::error::{Error, Result};
+use crate::fitting::damping::Params;
+use crate::lab::random::SplitMix64;
+use crate::output::figure::{Axis, LineChart, Series};
+use crate::output::table::{Table, Values};
+use faer::Mat;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// The `[uncertainty]` section.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UncertaintyConfig {
+    /// Sampled loops; 0 switches the stage off.
+    #[serde(default = "default_samples")]
+    pub samples: usize,
+    /// The seed of the draws: the same seed, the same samples.
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+    /// A design stable on the nominal loop but in fewer of the samples
+    /// than this is flagged as stable on the nominal model only.
+    #[serde(default = "default_min_probability")]
+    pub min_probability: f64,
+}
+
+/// 200: the 95th percentile within about ±1.5 percentile points (its
+/// binomial standard error), at about 3 s on the shipped study; the
+/// benchmark times 1000.
+fn default_samples() -> usize {
+    200
+}
+fn default_seed() -> u64 {
+    1
+}
+fn default_min_probability() -> f64 {
+    0.95
+}
+
+/// The most samples accepted: a million loops take hours, and the
+/// percentiles are at their sampling error well before.
+pub const MAX_SAMPLES: usize = 100_000;
+
+impl Default for UncertaintyConfig {
+    fn default() -> Self {
+        UncertaintyConfig {
+            samples: default_samples(),
+            seed: default_seed(),
+            min_probability: default_min_probability(),
+        }
+    }
+}
+
+impl UncertaintyConfig {
+    /// Checks the section's values on their own.
+    pub fn validate(&self) -> Result<()> {
+        if self.samples > MAX_SAMPLES {
+            return Err(Error::invalid(
+                "uncertainty.samples",
+                self.samples,
+                format!("at most {MAX_SAMPLES} samples (0 switches the stage off)"),
+            ));
+        }
+        if !(self.min_probability > 0.0 && self.min_probability <= 1.0) {
+            return Err(Error::invalid(
+                "uncertainty.min_probability",
+                self.min_probability,
+                "a probability in (0, 1]",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// One design to propagate: what it is called and its feedback.
+pub enum Candidate<'a> {
+    Gain(String, &'a Mat<f64>),
+    Controller(String, &'a Controller),
+}
+
+impl Candidate<'_> {
+    fn name(&self) -> &str {
+        match self {
+            Candidate::Gain(n, _) | Candidate::Controller(n, _) => n,
+        }
+    }
+
+    fn feedback(&self) -> Feedback<'_> {
+        match self {
+            Candidate::Gain(_, g) => Feedback::Gain(g.as_ref()),
+            Candidate::Controller(_, k) => Feedback::Controller(k),
+        }
+    }
+}
+
+/// One design over the samples.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct Spread {
+    pub design: String,
+    /// On the nominal (fitted) loop through the chain: stable, and its
+    /// true norm there.
+    pub nominal_stable: bool,
+    pub nominal_norm: Option<f64>,
+    /// The share of the samples whose loop through the chain is stable.
+    pub probability_stable: f64,
+    /// The true norm's median and 95th percentile over the stable
+    /// samples (none when no sample is stable).
+    pub median_norm: Option<f64>,
+    pub p95_norm: Option<f64>,
+    /// Stable on the nominal loop, but in fewer than
+    /// `uncertainty.min_probability` of the samples.
+    pub nominal_only: bool,
+    /// The stable samples' norms, ascending (the figure's curve).
+    #[serde(skip)]
+    pub norms: Vec<f64>,
+}
+
+/// The result of the `uncertainty` stage.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct Uncertainty {
+    pub samples: usize,
+    pub seed: u64,
+    pub min_probability: f64,
+    pub designs: Vec<Spread>,
+}
+
+/// A standard normal draw (Box–Muller, the cosine branch).
+fn normal(rng: &mut SplitMix64) -> f64 {
+    let u = 1.0 - rng.uniform(); // in (0, 1]: the logarithm stays finite
+    let v = rng.uniform();
+    (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+}
+
+/// `p` drawn lognormal about itself with standard uncertainty `sigma`;
+/// unchanged when either is not positive (a parameter not fitted).
+fn lognormal(p: f64, sigma: f64, rng: &mut SplitMix64) -> f64 {
+    if p > 0.0 && sigma > 0.0 {
+        p * (sigma / p * normal(rng)).exp()
+    } else {
+        p
+    }
+}
+
+/// One sample of the fit's parameters.
+pub fn sample(params: &Params, sigma: &Params, rng: &mut SplitMix64) -> Params {
+    let mut p = params.clone();
+    p.alpha1_per_s = lognormal(params.alpha1_per_s, sigma.alpha1_per_s, rng);
+    p.alpha2_s = lognormal(params.alpha2_s, sigma.alpha2_s, rng);
+    p.gain = lognormal(params.gain, sigma.gain, rng);
+    p.stiffness_scale = lognormal(params.stiffness_scale, sigma.stiffness_scale, rng);
+    for (m, s) in p.mode_scales.iter_mut().zip(&sigma.mode_scales) {
+        m.1 = lognormal(m.1, s.1, rng);
+    }
+    p
+}
+
+/// The stream of sample `i`: its own seed, so that a sample does not
+/// depend on how the samples are split between threads.
+fn stream(seed: u64, i: usize) -> SplitMix64 {
+    let mut mix = SplitMix64(seed ^ (i as u64).wrapping_mul(0xD1B5_4A32_D192_ED03));
+    SplitMix64(mix.next_u64())
+}
+
+/// Stability through `lag` and, where stable, the true norm.
+fn through(l: &ModalLoop, lag: &Lag, feedback: Feedback<'_>) -> Result<Option<f64>> {
+    let closed = LoopThrough::new(l, lag, feedback)?;
+    if closed.unstable_poles()? > 0 {
+        return Ok(None);
+    }
+    Ok(Some(closed.norm()?.value))
+}
+
+/// Each candidate on the nominal loop of `params` and on `cfg.samples`
+/// loops drawn from `sigma`; `plant` is the fit's undamped loop.
+pub fn propagate(
+    plant: &ModalLoop,
+    fitted: (&Params, &Params),
+    chain: &SensorChain,
+    candidates: &[Candidate<'_>],
+    cfg: &UncertaintyConfig,
+) -> Result<Uncertainty> {
+    cfg.validate()?;
+    let (params, sigma) = fitted;
+    let lag = Lag::of(chain).unwrap_or_default();
+    let fitted_loop =
+        |p: &Params| design::design_loop(plant, &ModelConfig::default(), Some(p), chain);
+    let on = |l: &ModalLoop| -> Result<Vec<Option<f64>>> {
+        candidates
+            .iter()
+            .map(|c| through(l, &lag, c.feedback()))
+            .collect()
+    };
+    let nominal = on(&fitted_loop(params)?.0)?;
+    let sampled: Vec<Vec<Option<f64>>> = (0..cfg.samples)
+        .into_par_iter()
+        .map(|i| on(&fitted_loop(&sample(params, sigma, &mut stream(cfg.seed, i)))?.0))
+        .collect::<Result<_>>()?;
+    let designs = candidates
+        .iter()
+        .enumerate()
+        .map(|(j, c)| spread(c.name(), nominal[j], sampled.iter().map(|s| s[j]), cfg))
+        .collect();
+    Ok(Uncertainty {
+        samples: cfg.samples,
+        seed: cfg.seed,
+        min_probability: cfg.min_probability,
+        designs,
+    })
+}
+
+/// One design's statistics from its nominal result and its samples'.
+fn spread(
+    name: &str,
+    nominal: Option<f64>,
+    samples: impl Iterator<Item = Option<f64>>,
+    cfg: &UncertaintyConfig,
+) -> Spread {
+    let (mut norms, mut count) = (Vec::new(), 0usize);
+    for s in samples {
+        count += 1;
+        norms.extend(s);
+    }
+    norms.sort_by(f64::total_cmp);
+    let probability_stable = if count == 0 {
+        0.0
+    } else {
+        norms.len() as f64 / count as f64
+    };
+    Spread {
+        design: name.to_owned(),
+        nominal_stable: nominal.is_some(),
+        nominal_norm: nominal,
+        probability_stable,
+        median_norm: quantile(&norms, 0.5),
+        p95_norm: quantile(&norms, 0.95),
+        nominal_only: nominal.is_some() && probability_stable < cfg.min_probability,
+        norms,
+    }
+}
+
+/// The `q`-quantile of ascending `sorted`, linear between order
+/// statistics (Hyndman & Fan's type 7, the default of R and NumPy).
+pub fn quantile(sorted: &[f64], q: f64) -> Option<f64> {
+    let last = sorted.len().checked_sub(1)?;
+    let h = q * last as f64;
+    let (lo, frac) = (h.floor() as usize, h - h.floor());
+    let hi = (lo + 1).min(last);
+    Some(sorted[lo] + frac * (sorted[hi] - sorted[lo]))
+}
+
+impl Uncertainty {
+    /// `design, nominal_stable, nominal_norm, probability_stable,
+    /// median_norm, p95_norm, nominal_only`.
+    pub fn table(&self) -> Table {
+        let d = &self.designs;
+        let optional = |f: fn(&Spread) -> Option<f64>| Values::OptF64(d.iter().map(f).collect());
+        let flag =
+            |f: fn(&Spread) -> bool| Values::I64(d.iter().map(|s| i64::from(f(s))).collect());
+        Table::new("uncertainty")
+            .with(
+                "design",
+                None,
+                Values::Str(d.iter().map(|s| s.design.clone()).collect()),
+            )
+            .with("nominal_stable", None, flag(|s| s.nominal_stable))
+            .with("nominal_norm", None, optional(|s| s.nominal_norm))
+            .with(
+                "probability_stable",
+                None,
+                Values::F64(d.iter().map(|s| s.probability_stable).collect()),
+            )
+            .with("median_norm", None, optional(|s| s.median_norm))
+            .with("p95_norm", None, optional(|s| s.p95_norm))
+            .with("nominal_only", None, flag(|s| s.nominal_only))
+    }
+
+    /// Each design's empirical distribution of the true norm through the
+    /// chain: the share of all samples at or below each norm, so a curve
+    /// that levels off below 1 leaves the rest unstable.
+    pub fn chart(&self) -> LineChart {
+        let n = self.samples.max(1) as f64;
+        let series = self
+            .designs
+            .iter()
+            .filter(|d| !d.norms.is_empty())
+            .map(|d| {
+                let points = d.norms.iter().enumerate();
+                let points = points.map(|(k, &v)| (v, (k + 1) as f64 / n)).collect();
+                Series::line(&d.design, points)
+            })
+            .collect();
+        LineChart {
+            title: format!(
+                "True norm through the chain over {} loops sampled from the fit's uncertainties",
+                self.samples
+            ),
+            x_label: "true norm through the chain (loop units)".into(),
+            y_label: "share of the samples stable at or below it".into(),
+            x_axis: Axis::Log,
+            series,
+        }
+    }
+
+    /// A warning for each design stable on the nominal model only.
+    pub fn warnings(&self) -> Vec<String> {
+        self.designs
+            .iter()
+            .filter(|d| d.nominal_only)
+            .map(|d| {
+                format!(
+                    "{} is stable through the chain on the nominal model only: {:.1} % of {} \
+                     loops sampled from the fit's uncertainties are stable (below \
+                     uncertainty.min_probability = {})",
+                    d.design,
+                    100.0 * d.probability_stable,
+                    self.samples,
+                    self.min_probability
+                )
+            })
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dynamics::Mode;
+
+    /// `Φ(x)` by its Taylor series `½ + φ(x)·Σ x^(2k+1)/(2k+1)!!`, which
+    /// converges for every `x` (to 1e-16 within 80 terms for |x| < 4).
+    fn normal_cdf(x: f64) -> f64 {
+        let (mut term, mut sum) = (x, x);
+        for k in 1..80 {
+            term *= x * x / (2 * k + 1) as f64;
+            sum += term;
+        }
+        0.5 + sum * (-x * x / 2.0).exp() / std::f64::consts::TAU.sqrt()
+    }
+
+    /// The standard normal's `q`-quantile, by bisection on [`normal_cdf`].
+    fn normal_quantile(q: f64) -> f64 {
+        let (mut lo, mut hi) = (-8.0, 8.0);
+        for _ in 0..100 {
+            let mid = 0.5 * (lo + hi);
+            if normal_cdf(mid) < q {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        0.5 * (lo + hi)
+    }
+
+    /// One mode, undamped in the plant, damped by α1 alone: with a static
+    /// gain `G` its closed loop is `b²s/(s² + (α1 + G b²)s + ω²)`, stable
+    /// iff `α1 + G b² > 0`, of norm `b²/(α1 + G b²)`.
+    fn one_mode(b: f64) -> ModalLoop {
+        let mode = Mode {
+            omega: 300.0,
+            zeta: 0.0,
+        };
+        ModalLoop::new(vec![mode], Mat::from_fn(1, 1, |_, _| b)).unwrap()
+    }
+
+    fn fitted(alpha1: f64, relative_sigma: f64) -> (Params, Params) {
+        let params = Params {
+            alpha1_per_s: alpha1,
+            alpha2_s: 0.0,
+            gain: 1.0,
+            point_gain: None,
+            stiffness_scale: 1.0,
+            mode_scales: Vec::new(),
+            residual: 0.0,
+        };
+        let sigma = Params {
+            alpha1_per_s: relative_sigma * alpha1,
+            gain: 0.0,
+            stiffness_scale: 0.0,
+            ..params.clone()
+        };
+        (params, sigma)
+    }
+
+    /// Issue 18: the Monte Carlo against the one-mode loop's closed forms.
+    /// With α1 lognormal, `ln α1 ~ N(ln μ, s²)`, the norm falls as α1 rises:
+    /// its median is the norm at `α1 = μ`, its 95th percentile the norm at
+    /// `α1 = μ·exp(s·z₀.₀₅)`, and a gain `G = −μ/(2b²)` is stable with
+    /// probability `Φ(ln 2 / s)`. Each estimate must lie within four of its
+    /// standard errors: `√(q(1−q)/n)/φ(z_q)` for a quantile in `z`, and
+    /// `√(p(1−p)/n)` for the probability.
+    #[test]
+    fn the_monte_carlo_matches_the_one_mode_closed_forms() {
+        let (b, mu, s, n) = (2.0, 6.0, 0.5, 4000);
+        let plant = one_mode(b);
+        let (params, sigma) = fitted(mu, s);
+        let chain = SensorChain {
+            differentiator: None,
+            anti_alias: None,
+        };
+        let (damping, destabilising) = (
+            Mat::from_fn(1, 1, |_, _| 1.5),
+            Mat::from_fn(1, 1, |_, _| -mu / (2.0 * b * b)),
+        );
+        let candidates = [
+            Candidate::Gain("G = 1.5".into(), &damping),
+            Candidate::Gain("G < 0".into(), &destabilising),
+        ];
+        let cfg = UncertaintyConfig {
+            samples: n,
+            seed: 7,
+            min_probability: 0.95,
+        };
+        let u = propagate(&plant, (&params, &sigma), &chain, &candidates, &cfg).unwrap();
+        let norm = |alpha1: f64, g: f64| b * b / (alpha1 + g * b * b);
+        let phi = |z: f64| (-z * z / 2.0).exp() / std::f64::consts::TAU.sqrt();
+        for (d, g) in u.designs.iter().zip([1.5, -mu / (2.0 * b * b)]) {
+            crate::assert_close!(d.nominal_norm.unwrap(), norm(mu, g), rel = 1e-9);
+            for (q, found) in [(0.5, d.median_norm), (0.95, d.p95_norm)] {
+                // The norm's q-quantile is α1's (1 − q)-quantile, among the
+                // stable samples (α1 above the threshold, for the second).
+                let stable = if g < 0.0 {
+                    normal_cdf(std::f64::consts::LN_2 / s)
+                } else {
+                    1.0
+                };
+                let q_alpha = 1.0 - q * stable;
+                let z = normal_quantile(q_alpha);
+                let se = (q * (1.0 - q) / (stable * n as f64)).sqrt() * stable / phi(z);
+                let (lo, hi) = (
+                    norm(mu * (s * (z + 4.0 * se)).exp(), g),
+                    norm(mu * (s * (z - 4.0 * se)).exp(), g),
+                );
+                let found = found.unwrap();
+                assert!(
+                    lo <= found && found <= hi,
+                    "{}: q = {q}: {found} outside [{lo}, {hi}]",
+                    d.design
+                );
+            }
+        }
+        assert_eq!(u.designs[0].probability_stable, 1.0);
+        let p = normal_cdf(std::f64::consts::LN_2 / s);
+        let found = u.designs[1].probability_stable;
+        assert!(
+            (found - p).abs() < 4.0 * (p * (1.0 - p) / n as f64).sqrt(),
+            "{found} against {p}"
+        );
+        assert!(u.designs[1].nominal_only && !u.designs[0].nominal_only);
+        assert_eq!(u.warnings().len(), 1);
+    }
+
+    #[test]
+    fn the_samples_depend_on_the_seed_alone() {
+        let plant = one_mode(2.0);
+        let (params, sigma) = fitted(6.0, 0.5);
+        let chain = SensorChain::paper();
+        let g = Mat::from_fn(1, 1, |_, _| 1.5);
+        let run = |seed: u64, threads: usize| {
+            let cfg = UncertaintyConfig {
+                samples: 64,
+                seed,
+                ..UncertaintyConfig::default()
+            };
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let candidates = [Candidate::Gain("G".into(), &g)];
+            pool.install(|| {
+                propagate(&plant, (&params, &sigma), &chain, &candidates, &cfg).unwrap()
+            })
+        };
+        assert_eq!(run(3, 1), run(3, 2));
+        assert_ne!(run(3, 1), run(4, 1));
+    }
+
+    #[test]
+    fn quantiles_interpolate_between_order_statistics() {
+        let v = [1.0, 2.0, 4.0, 8.0, 16.0];
+        assert_eq!(quantile(&v, 0.5), Some(4.0));
+        assert_eq!(quantile(&v, 0.0), Some(1.0));
+        assert_eq!(quantile(&v, 1.0), Some(16.0));
+        assert_eq!(quantile(&v, 0.875), Some(12.0));
+        assert_eq!(quantile(&[], 0.5), None);
+    }
+
+    #[test]
+    fn bad_settings_are_named() {
+        let too_many = UncertaintyConfig {
+            samples: MAX_SAMPLES + 1,
+            ..UncertaintyConfig::default()
+        };
+        assert!(
+            too_many
+                .validate()
+                .unwrap_err()
+                .to_string()
+                .contains("uncertainty.samples")
+        );
+        let never = UncertaintyConfig {
+            min_probability: 0.0,
+            ..UncertaintyConfig::default()
+        };
+        assert!(
+            never
+                .validate()
+                .unwrap_err()
+                .to_string()
+                .contains("uncertainty.min_probability")
+        );
+    }
+}
