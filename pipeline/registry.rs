@@ -16,7 +16,7 @@ use stages::beam::modal::{self, ModalAnalysis};
 use stages::beam::piezo;
 use stages::control::hinf::closed_loop::{self, ClosedLoops};
 use stages::control::hinf::design::{self, Gains};
-use stages::control::hinf::discrete::{self, ExportConfig, ExportSummary, Exported};
+use stages::control::hinf::discrete::{self, ExportConfig, ExportSummary};
 use stages::control::hinf::dynamic::{self, DynamicStudy};
 use stages::control::hinf::summary::LoopExport;
 use stages::control::hinf::uncertainty::{self, Candidate, Uncertainty, UncertaintyConfig};
@@ -338,19 +338,8 @@ fn run_uncertainty(ctx: &Context) -> Result<Produced> {
     };
     let (gains, loops, dynamic) = (ctx.get(GAINS)?, ctx.get(CLOSED_LOOP)?, ctx.get(DYNAMIC)?);
     let chain_safe = loops.chain_safe_gains(&gains);
-    let mut candidates: Vec<Candidate> = gains
-        .designs
-        .iter()
-        .filter(|d| d.feedback_needed)
-        .map(|d| Candidate::Gain(format!("static, {}", d.label()), &d.gain))
-        .collect();
-    candidates.extend(
-        chain_safe
-            .iter()
-            .map(|(name, g)| Candidate::Gain(name.clone(), g)),
-    );
-    let controllers = dynamic.iter().flat_map(|d| d.comparison.controllers());
-    candidates.extend(controllers.map(|(name, k)| Candidate::Controller(name.into(), k)));
+    let comparison = dynamic.as_ref().map(|d| &d.comparison);
+    let candidates = uncertainty::applicable(&gains, &chain_safe, comparison);
     let chain = ctx.param("sensor_chain")?;
     let fitted = (&fit.params, &fit.sigma);
     let u = ctx.check(uncertainty::propagate(
@@ -375,26 +364,18 @@ fn run_export(ctx: &Context) -> Result<Produced> {
     let (dynamic, chain) = (ctx.get(DYNAMIC)?, ctx.param("sensor_chain")?);
     let required = ctx.param::<closed_loop::ClosedLoopConfig>("closed_loop")?;
     let chain_safe = loops.chain_safe_gains(&gains);
-    let mut exported: Vec<Exported> = gains
-        .designs
-        .iter()
-        .map(|d| Exported::Gain(format!("static, {}", d.label()), &d.gain))
-        .collect();
-    exported.extend(chain_safe.iter().map(|(n, g)| Exported::Gain(n.clone(), g)));
-    let controllers = dynamic.iter().flat_map(|d| d.comparison.controllers());
-    let mut sampled = Vec::new();
-    for (name, k) in controllers {
-        if let Some(s) = ctx.check(discrete::sampled(&l, k, &chain, &cfg))? {
-            sampled.push((name.to_owned(), s));
+    let comparison = dynamic.as_ref().map(|d| &d.comparison);
+    let (mut gain_list, mut sampled) = (Vec::new(), Vec::new());
+    for c in uncertainty::applicable(&gains, &chain_safe, comparison) {
+        match c {
+            Candidate::Gain(name, g) => gain_list.push((name, g)),
+            Candidate::Controller(name, k) => {
+                sampled.push((name, ctx.check(discrete::sampled(&l, k, &chain, &cfg))?));
+            }
         }
     }
-    exported.extend(
-        sampled
-            .iter()
-            .map(|(n, s)| Exported::Controller(n.clone(), &s.controller)),
-    );
     let about = "Every design of the beam-hinf pipeline for a real-time target";
-    let header = discrete::c_header(about, cfg.sample_rate_hz, l.pairs(), &exported);
+    let header = discrete::c_header(about, cfg.sample_rate_hz, l.pairs(), &gain_list, &sampled);
     let warnings: Vec<String> = sampled
         .iter()
         .flat_map(|(n, s)| s.warnings(n, required.required_phase_margin_deg))
@@ -402,23 +383,10 @@ fn run_export(ctx: &Context) -> Result<Produced> {
     let summary = ExportSummary {
         sample_rate_hz: cfg.sample_rate_hz,
         delay_samples: discrete::DELAY_SAMPLES,
-        gains: exported
-            .iter()
-            .filter_map(|e| match e {
-                Exported::Gain(n, _) => Some(n.clone()),
-                Exported::Controller(..) => None,
-            })
-            .collect(),
+        gains: gain_list.iter().map(|(n, _)| n.clone()).collect(),
         dynamic: sampled.iter().map(|(n, s)| s.summary(n)).collect(),
     };
-    let detail = serde_json::json!({
-        "sample_rate_hz": cfg.sample_rate_hz,
-        "static": exported.iter().filter_map(|e| match e {
-            Exported::Gain(n, g) => Some(serde_json::json!({ "design": n, "gain": export::rows(g) })),
-            Exported::Controller(..) => None,
-        }).collect::<Vec<_>>(),
-        "dynamic": sampled.iter().map(|(n, s)| serde_json::json!({ "design": n, "controller": s.controller })).collect::<Vec<_>>(),
-    });
+    let detail = discrete::ExportDetail::of(cfg.sample_rate_hz, &gain_list, &sampled);
     let produced = ctx.produce(&summary).warnings(warnings);
     Ok(produced
         .file("controllers.h", header.into_bytes())
@@ -548,7 +516,7 @@ pub static STAGES: &[Stage] = &[
         .about("closed-loop responses of every design, ideal and through the sensor chain, Figures 8-1..8-3 (paper §8-9)")
         .upstream(&[GAINS.name])
         .params(&["closed_loop", "sensor_chain"]),
-    Stage::new(DYNAMIC.name, 9, run_dynamic)
+    Stage::new(DYNAMIC.name, 10, run_dynamic)
         .about("the observer-based H∞ controller (DGKF) against the static gain, Figure 8-4 (paper §8.3)")
         .upstream(&[MODEL.name])
         .params(&["dynamic", "closed_loop", "sensor_chain"]),
@@ -556,7 +524,7 @@ pub static STAGES: &[Stage] = &[
         .about("every design on loops sampled from the fit's uncertainties: P(stable) and the norm's spread through the chain")
         .upstream(&[DAMPING.name, GAINS.name, CLOSED_LOOP.name, DYNAMIC.name])
         .params(&["uncertainty", "model", "sensor_chain"]),
-    Stage::new(EXPORT.name, 1, run_export)
+    Stage::new(EXPORT.name, 2, run_export)
         .about("every design for a real-time target: gains, and the dynamic controllers by Tustin's rule as second-order sections, in a C header and JSON")
         .upstream(&[MODEL.name, GAINS.name, CLOSED_LOOP.name, DYNAMIC.name])
         .params(&["export", "sensor_chain", "closed_loop"]),

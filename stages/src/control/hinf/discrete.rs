@@ -96,7 +96,8 @@ pub type Section = [f64; 6];
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct DiscreteController {
     pub sample_rate_hz: f64,
-    /// The prewarping frequency: the loop's gain crossover, Hz.
+    /// The prewarping frequency, Hz: the loop's gain crossover, or where
+    /// its loop gain peaks when it never reaches 1.
     pub prewarp_hz: f64,
     pub pairs: usize,
     /// `D[i][j]`.
@@ -181,11 +182,11 @@ pub fn tustin(k: &Controller, fs: f64, prewarp: f64) -> Result<DiscreteControlle
     })
 }
 
-/// The gain crossover of `l` closed by `feedback` through `lag`: the
-/// highest frequency where the loop gain's largest singular value falls
-/// through 1, on the chain module's phase grid; none when it never
-/// reaches 1.
-pub fn crossover(l: &ModalLoop, k: &Controller, lag: &Lag) -> Result<Option<f64>> {
+/// Where to prewarp: the gain crossover of `l` closed by `k` through
+/// `lag` (the highest frequency where the loop gain's largest singular
+/// value falls through 1, on the loop's phase grid), or where the loop
+/// gain peaks when it never reaches 1.
+pub fn prewarp_frequency(l: &ModalLoop, k: &Controller, lag: &Lag) -> Result<f64> {
     let grid = LoopThrough::new(l, lag, Feedback::Controller(k))?.phase_grid(0.5)?;
     let gain = |w: f64| {
         let t = l.open_loop_at(c64::new(0.0, w));
@@ -195,10 +196,13 @@ pub fn crossover(l: &ModalLoop, k: &Controller, lag: &Lag) -> Result<Option<f64>
     };
     let mut highest = None;
     let Some(&first) = grid.first() else {
-        return Ok(None);
+        return Err(Error::numerical(
+            "the loop's crossover",
+            "an empty frequency grid",
+        ));
     };
-    let mut previous = (first, 0.0);
-    previous.1 = gain(previous.0);
+    let mut previous = (first, gain(first));
+    let mut peak = previous;
     for &w in &grid[1..] {
         let here = gain(w);
         if previous.1 >= 1.0 && here < 1.0 {
@@ -211,8 +215,11 @@ pub fn crossover(l: &ModalLoop, k: &Controller, lag: &Lag) -> Result<Option<f64>
             highest = Some(0.5 * (lo + hi));
         }
         previous = (w, here);
+        if here > peak.1 {
+            peak = previous;
+        }
     }
-    Ok(highest)
+    Ok(highest.unwrap_or(peak.0))
 }
 
 /// What sampling does to a dynamic design's loop through the chain.
@@ -234,19 +241,16 @@ pub struct SampledCheck {
 }
 
 /// `k` at `cfg`'s sample rate and what it does to the loop through the
-/// chain; none when the loop gain never reaches 1 (nothing to prewarp
-/// at, and no delay can destabilise it).
+/// chain.
 pub fn sampled(
     l: &ModalLoop,
     k: &Controller,
     sensor_chain: &SensorChain,
     cfg: &ExportConfig,
-) -> Result<Option<SampledCheck>> {
+) -> Result<SampledCheck> {
     cfg.validate()?;
     let lag = Lag::of(sensor_chain).unwrap_or_default();
-    let Some(wc) = crossover(l, k, &lag)? else {
-        return Ok(None);
-    };
+    let wc = prewarp_frequency(l, k, &lag)?;
     let fs = cfg.sample_rate_hz;
     let controller = tustin(k, fs, wc)?;
     let size = |m: &Mat<c64>| super::closed_loop::sigma(m.as_ref()).unwrap_or(f64::INFINITY);
@@ -263,14 +267,14 @@ pub fn sampled(
     let low_frequency_error = low.iter().map(|&w| difference(w)).fold(0.0, f64::max) / peak;
     let tau = DELAY_SAMPLES / fs;
     let delayed = lag.with_delay(tau, DELAY_ORDER);
-    Ok(Some(SampledCheck {
+    Ok(SampledCheck {
         low_frequency_error,
         crossover_error: difference(wc) / size(&k.at(wc)),
         delay_phase_deg: (wc * tau).to_degrees(),
         with_delay: chain::check(l, Feedback::Controller(k), &delayed)?,
         continuous: chain::check(l, Feedback::Controller(k), &lag)?,
         controller,
-    }))
+    })
 }
 
 #[cfg(test)]
@@ -328,6 +332,63 @@ mod tests {
         }
     }
 
+    /// One mode at 60 Hz, the pair's loop of [`controller`]'s scale.
+    fn one_mode() -> ModalLoop {
+        let mode = crate::dynamics::Mode {
+            omega: 2.0 * PI * 60.0,
+            zeta: 0.01,
+        };
+        ModalLoop::new(vec![mode], Mat::from_fn(1, 1, |_, _| 3.0)).unwrap()
+    }
+
+    /// A controller whose loop gain never reaches 1 is still exported,
+    /// prewarped where its loop gain peaks; and sampling four times faster
+    /// cuts the low-frequency departure by about sixteen, Tustin's warp
+    /// being second order in the sample period.
+    #[test]
+    fn every_controller_is_exported_and_faster_sampling_departs_less() {
+        let (l, chain) = (one_mode(), SensorChain::paper());
+        let mut quiet = controller();
+        quiet.c = &quiet.c * faer::Scale(1e-9);
+        let at = |k: &Controller, fs: f64| {
+            sampled(&l, k, &chain, &ExportConfig { sample_rate_hz: fs }).unwrap()
+        };
+        let q = at(&quiet, 2e4);
+        assert!(q.with_delay.stable && q.controller.prewarp_hz.is_finite());
+        let (slow, fast) = (at(&controller(), 2e4), at(&controller(), 8e4));
+        assert_eq!(slow.controller.prewarp_hz, fast.controller.prewarp_hz);
+        let ratio = slow.low_frequency_error / fast.low_frequency_error;
+        assert!((12.0..20.0).contains(&ratio), "{ratio}");
+        assert!(
+            (fast.delay_phase_deg * 4.0 - slow.delay_phase_deg).abs() < 1e-9 * slow.delay_phase_deg
+        );
+    }
+
+    /// The header holds every design under its own name, each number
+    /// reading back as the same double.
+    #[test]
+    fn the_header_names_every_design_and_keeps_every_digit() {
+        let (l, chain) = (one_mode(), SensorChain::paper());
+        let s = sampled(&l, &controller(), &chain, &ExportConfig::default()).unwrap();
+        let g = Mat::from_fn(1, 1, |_, _| 0.1 + 1e-17);
+        let h = c_header(
+            "test",
+            2e4,
+            1,
+            &[("static, γ = 1".into(), &g)],
+            &[("dynamic, central".into(), s.clone())],
+        );
+        assert!(h.contains("static const double beam_hinf_static_0[1][1]"));
+        assert!(
+            h.contains("#define BEAM_HINF_DYNAMIC_0_SECTIONS_0_0 2\n"),
+            "{h}"
+        );
+        assert!(h.trim_end().ends_with("#endif"));
+        let first = s.controller.sections[0][0][0][1];
+        assert_eq!(c_number(first).parse::<f64>().unwrap(), first);
+        assert_eq!(c_number(g[(0, 0)]).parse::<f64>().unwrap(), g[(0, 0)]);
+    }
+
     #[test]
     fn a_sample_rate_below_the_crossover_is_refused() {
         let e = tustin(&controller(), 100.0, 2.0 * PI * 150.0)
@@ -346,12 +407,52 @@ mod tests {
     }
 }
 
-/// One exported design: its name, what it is, and its coefficients.
-pub enum Exported<'a> {
-    /// `u = −G y`.
-    Gain(String, &'a Mat<f64>),
-    /// `u = K_d(z) y`.
-    Controller(String, &'a DiscreteController),
+/// `controllers.json`: the same numbers as the C header.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ExportDetail<'a> {
+    pub sample_rate_hz: f64,
+    #[serde(rename = "static")]
+    pub gains: Vec<ExportedGain<'a>>,
+    pub dynamic: Vec<ExportedController<'a>>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ExportedGain<'a> {
+    pub design: &'a str,
+    /// `G[i][j]`, `u = −G y`.
+    pub gain: Vec<Vec<f64>>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ExportedController<'a> {
+    pub design: &'a str,
+    pub controller: &'a DiscreteController,
+}
+
+impl<'a> ExportDetail<'a> {
+    pub fn of(
+        fs: f64,
+        gains: &'a [(String, &Mat<f64>)],
+        sampled: &'a [(String, SampledCheck)],
+    ) -> Self {
+        ExportDetail {
+            sample_rate_hz: fs,
+            gains: gains
+                .iter()
+                .map(|(n, g)| ExportedGain {
+                    design: n,
+                    gain: crate::output::export::rows(g),
+                })
+                .collect(),
+            dynamic: sampled
+                .iter()
+                .map(|(n, s)| ExportedController {
+                    design: n,
+                    controller: &s.controller,
+                })
+                .collect(),
+        }
+    }
 }
 
 /// A C identifier from a design's place in the export: `static_2`.
@@ -375,7 +476,13 @@ fn c_row(values: impl Iterator<Item = f64>) -> String {
 /// feedthrough `D[i][j]` and each channel's parallel sections
 /// `[b0, b1, b2, 1, a1, a2]` (`u = K_d(z) y`). `about` opens the header's
 /// comment.
-pub fn c_header(about: &str, fs: f64, pairs: usize, designs: &[Exported<'_>]) -> String {
+pub fn c_header(
+    about: &str,
+    fs: f64,
+    pairs: usize,
+    gains: &[(String, &Mat<f64>)],
+    sampled: &[(String, SampledCheck)],
+) -> String {
     let mut h = format!(
         "/* {about}\n * y: sensor volts through the differentiator, u: drive volts, one per pair.\n \
          * Sections are [b0, b1, b2, 1, a1, a2] of (b0 + b1 z^-1 + b2 z^-2)/(1 + a1 z^-1 + a2 z^-2),\n \
@@ -384,54 +491,53 @@ pub fn c_header(about: &str, fs: f64, pairs: usize, designs: &[Exported<'_>]) ->
          #define BEAM_HINF_SAMPLE_RATE_HZ {}\n#define BEAM_HINF_PAIRS {pairs}\n",
         c_number(fs)
     );
-    let (mut statics, mut dynamics) = (0, 0);
-    for d in designs {
-        match d {
-            Exported::Gain(name, g) => {
-                let rows: Vec<String> = (0..g.nrows())
-                    .map(|i| c_row((0..g.ncols()).map(|j| g[(i, j)])))
-                    .collect();
-                h += &format!(
-                    "\n/* {name}: u = -G y */\nstatic const double {}[{pairs}][{pairs}] = {{{}}};\n",
-                    ident("static", statics),
-                    rows.join(", ")
-                );
-                statics += 1;
-            }
-            Exported::Controller(name, k) => {
-                let id = ident("dynamic", dynamics);
-                let rows: Vec<String> = k
-                    .feedthrough
-                    .iter()
-                    .map(|r| c_row(r.iter().copied()))
-                    .collect();
-                h += &format!(
-                    "\n/* {name}: u = K(z) y, Tustin prewarped at {:.3} Hz */\nstatic const double {id}_d[{pairs}][{pairs}] = {{{}}};\n",
-                    k.prewarp_hz,
-                    rows.join(", ")
-                );
-                for (i, row) in k.sections.iter().enumerate() {
-                    for (j, channel) in row.iter().enumerate() {
-                        let sos: Vec<String> =
-                            channel.iter().map(|s| c_row(s.iter().copied())).collect();
-                        h += &format!(
-                            "#define {}_SECTIONS_{i}_{j} {}\nstatic const double {id}_sos_{i}_{j}[{}][6] = {{\n  {}\n}};\n",
-                            id.to_uppercase(),
-                            channel.len(),
-                            channel.len().max(1),
-                            if sos.is_empty() {
-                                c_row([0.0; 6].into_iter())
-                            } else {
-                                sos.join(",\n  ")
-                            }
-                        );
-                    }
-                }
-                dynamics += 1;
-            }
-        }
+    for (i, (name, g)) in gains.iter().enumerate() {
+        let rows: Vec<String> = (0..g.nrows())
+            .map(|r| c_row((0..g.ncols()).map(|c| g[(r, c)])))
+            .collect();
+        h += &format!(
+            "\n/* {name}: u = -G y */\nstatic const double {}[{pairs}][{pairs}] = {{{}}};\n",
+            ident("static", i),
+            rows.join(", ")
+        );
+    }
+    for (i, (name, s)) in sampled.iter().enumerate() {
+        h += &c_controller(&ident("dynamic", i), name, &s.controller);
     }
     h + "\n#endif\n"
+}
+
+/// One discrete controller's arrays: its feedthrough, then each
+/// channel's section count and sections (one zero row when it has none:
+/// C has no empty arrays).
+fn c_controller(id: &str, name: &str, k: &DiscreteController) -> String {
+    let p = k.pairs;
+    let rows: Vec<String> = k
+        .feedthrough
+        .iter()
+        .map(|r| c_row(r.iter().copied()))
+        .collect();
+    let mut h = format!(
+        "\n/* {name}: u = K(z) y, Tustin prewarped at {:.3} Hz */\nstatic const double {id}_d[{p}][{p}] = {{{}}};\n",
+        k.prewarp_hz,
+        rows.join(", ")
+    );
+    for (i, row) in k.sections.iter().enumerate() {
+        for (j, channel) in row.iter().enumerate() {
+            let mut sos: Vec<String> = channel.iter().map(|s| c_row(s.iter().copied())).collect();
+            if sos.is_empty() {
+                sos.push(c_row([0.0; 6].into_iter()));
+            }
+            h += &format!(
+                "#define {}_SECTIONS_{i}_{j} {}\nstatic const double {id}_sos_{i}_{j}[{}][6] = {{\n  {}\n}};\n",
+                id.to_uppercase(),
+                channel.len(),
+                sos.len(),
+                sos.join(",\n  ")
+            );
+        }
+    }
+    h
 }
 
 /// A dynamic controller's line in the `export` stage's summary.

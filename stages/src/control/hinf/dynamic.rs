@@ -669,13 +669,28 @@ pub fn study(
         ..cfg.clone()
     };
     let wanted = cfg.paper && paper_cfg != *cfg;
+    let open = norm::fast_norm(l, l.no_gain().as_ref())?.value;
     let (comparison, paper) = rayon::join(
         || compare(l, cfg, grid_cfg, sensor),
-        || wanted.then(|| compare(l, &paper_cfg, grid_cfg, sensor)),
+        || {
+            // A loop whose open norm is already below 1.5 is not in the
+            // paper's units (a design in the model's own): nothing to show.
+            let units = (PAPER_GAMMA < open).then_some(()).ok_or_else(|| {
+                format!(
+                    "its open loop's norm, {open:.4e}, is below the paper's γ = {PAPER_GAMMA}: \
+                     the loop is not in the paper's units (the lab's sensor volts)"
+                )
+            });
+            wanted.then(|| {
+                units.and_then(|()| {
+                    compare(l, &paper_cfg, grid_cfg, sensor).map_err(|e| e.to_string())
+                })
+            })
+        },
     );
     let paper = paper.map(|r| match r {
         Ok(c) => PaperCase::Designed(Box::new(c)),
-        Err(e) => PaperCase::Refused(e.to_string()),
+        Err(why) => PaperCase::Refused(why),
     });
     Ok(DynamicStudy {
         comparison: comparison?,

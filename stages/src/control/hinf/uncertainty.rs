@@ -95,7 +95,26 @@ impl UncertaintyConfig {
     }
 }
 
-/// One design to propagate: what it is called and its feedback.
+/// Every design a lab may apply, named: each static gain that feeds
+/// back, the chain-safe rescalings (`ClosedLoops::chain_safe_gains`) and
+/// the dynamic controllers. The `uncertainty` and `export` stages take
+/// the same list.
+pub fn applicable<'a>(
+    gains: &'a super::design::Gains,
+    chain_safe: &'a [(String, Mat<f64>)],
+    dynamic: Option<&'a super::dynamic::ControllerComparison>,
+) -> Vec<Candidate<'a>> {
+    let fed_back = gains.designs.iter().filter(|d| d.feedback_needed);
+    let statics = fed_back.map(|d| Candidate::Gain(format!("static, {}", d.label()), &d.gain));
+    let safe = chain_safe
+        .iter()
+        .map(|(n, g)| Candidate::Gain(n.clone(), g));
+    let controllers = dynamic.into_iter().flat_map(|c| c.controllers());
+    let dynamic = controllers.map(|(n, k)| Candidate::Controller(n.to_owned(), k));
+    statics.chain(safe).chain(dynamic).collect()
+}
+
+/// One design a lab may apply: what it is called and its feedback.
 pub enum Candidate<'a> {
     Gain(String, &'a Mat<f64>),
     Controller(String, &'a Controller),
