@@ -25,6 +25,14 @@ impl SplitMix64 {
     pub fn symmetric(&mut self) -> f64 {
         self.uniform() * 2.0 - 1.0
     }
+
+    /// Standard normal, by Box–Muller (the cosine branch); the first draw
+    /// is taken on (0, 1] so that its logarithm stays finite.
+    pub fn normal(&mut self) -> f64 {
+        let u = 1.0 - self.uniform();
+        let v = self.uniform();
+        (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+    }
 }
 
 #[cfg(test)]
@@ -40,5 +48,28 @@ mod tests {
         assert_eq!(r.next_u64(), 0x6E78_9E6A_A1B9_65F4);
         let u = SplitMix64(7).uniform();
         assert!((0.0..1.0).contains(&u));
+    }
+
+    /// The normal draws' first four moments, each within four of its
+    /// standard errors over 10⁵ draws (√(m₂ₖ − mₖ²)/√n: 1, √2, √15, √96).
+    #[test]
+    fn normal_draws_have_the_standard_normals_moments() {
+        let mut r = SplitMix64(11);
+        let n = 100_000;
+        let x: Vec<f64> = (0..n).map(|_| r.normal()).collect();
+        let moment = |k: i32| x.iter().map(|v| v.powi(k)).sum::<f64>() / n as f64;
+        for (k, want, sd) in [
+            (1, 0.0, 1.0),
+            (2, 1.0, 2f64.sqrt()),
+            (3, 0.0, 15f64.sqrt()),
+            (4, 3.0, 96f64.sqrt()),
+        ] {
+            let found = moment(k);
+            assert!(
+                (found - want).abs() < 4.0 * sd / (n as f64).sqrt(),
+                "moment {k}: {found}"
+            );
+        }
+        assert!(x.iter().all(|v| v.is_finite()));
     }
 }

@@ -141,13 +141,6 @@ pub fn design_loop(
     chain: &SensorChain,
 ) -> Result<(ModalLoop, f64)> {
     cfg.validate()?;
-    if cfg.damping == ModalDamping::Undamped {
-        return Err(Error::invalid(
-            "model.damping",
-            "\"undamped\"",
-            "\"fitted\", Rayleigh coefficients or ratios: an undamped loop has no finite H∞ norm",
-        ));
-    }
     let modes = cfg
         .damping
         .modes("model.damping", &undamped.frequencies(), fit)?;

@@ -166,18 +166,11 @@ pub struct Uncertainty {
     pub designs: Vec<Spread>,
 }
 
-/// A standard normal draw (Box–Muller, the cosine branch).
-fn normal(rng: &mut SplitMix64) -> f64 {
-    let u = 1.0 - rng.uniform(); // in (0, 1]: the logarithm stays finite
-    let v = rng.uniform();
-    (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
-}
-
 /// `p` drawn lognormal about itself with standard uncertainty `sigma`;
 /// unchanged when either is not positive (a parameter not fitted).
 fn lognormal(p: f64, sigma: f64, rng: &mut SplitMix64) -> f64 {
     if p > 0.0 && sigma > 0.0 {
-        p * (sigma / p * normal(rng)).exp()
+        p * (sigma / p * rng.normal()).exp()
     } else {
         p
     }
