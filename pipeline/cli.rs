@@ -110,6 +110,42 @@ pub enum Command {
     /// Print the paper's Tables II and III (bound against true norm, static
     /// design and verification), timed on this machine.
     Bench,
+    /// Run the pipeline at every point of a sweep file (config keys on a
+    /// grid or drawn at random), sharing the results' cache; then write
+    /// the table and report under `results/sweeps/<name>/`.
+    Sweep {
+        /// The sweep file (TOML: `[grid]`, `[monte_carlo]`; docs/sweep.md).
+        file: PathBuf,
+        /// Run only share I of N of the points (another machine runs the
+        /// others over the same results directory); no table.
+        #[arg(long, conflicts_with = "gather")]
+        shard: Option<crate::sweep::Shard>,
+        /// Build the table and report from every shard's records.
+        #[arg(long)]
+        gather: bool,
+        /// Points at once (default: the machine's cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Write a Slurm job array (a task per shard) and a gather job that
+        /// waits for it, under `results/sweeps/<name>/slurm/`.
+        #[arg(long, conflicts_with_all = ["shard", "gather"])]
+        slurm: bool,
+        /// With --slurm: submit both with `sbatch`.
+        #[arg(long, requires = "slurm")]
+        submit: bool,
+        /// With --slurm: array tasks (shards).
+        #[arg(long, default_value_t = 8, requires = "slurm")]
+        shards: usize,
+        /// With --slurm: at most this many tasks at once.
+        #[arg(long, requires = "slurm")]
+        throttle: Option<usize>,
+        /// With --slurm: CPUs per task.
+        #[arg(long, default_value_t = 2, requires = "slurm")]
+        cpus: usize,
+        /// With --slurm: the partition to run on.
+        #[arg(long, requires = "slurm")]
+        partition: Option<String>,
+    },
     /// Turn a lab file into CSV, Parquet or, for a time record, MCAP (by the
     /// output's extension); or a published Parquet table into CSV.
     Convert {
@@ -167,10 +203,14 @@ pub fn main() -> ExitCode {
 
 fn describe(report: &StageReport) -> String {
     match &report.outcome {
-        Outcome::Fresh { repaired } if repaired.is_empty() => {
+        Outcome::Fresh { repaired, recalled } if repaired.is_empty() && !recalled => {
             format!("{:<12} fresh", report.stage)
         }
-        Outcome::Fresh { repaired } => format!(
+        Outcome::Fresh { recalled: true, .. } => format!(
+            "{:<12} fresh; cached by an earlier run with these inputs",
+            report.stage
+        ),
+        Outcome::Fresh { repaired, .. } => format!(
             "{:<12} fresh; restored results/{}/ from the cache ({})",
             report.stage,
             report.stage,
@@ -250,6 +290,33 @@ pub fn run(cli: &Cli, out: &mut dyn Write) -> Result<()> {
                 downstream: *downstream,
             };
             with_engine(cli, |e| run_stages(e, &opts, *strict, out))
+        }
+        Command::Sweep {
+            file,
+            shard,
+            gather,
+            jobs,
+            slurm,
+            submit,
+            shards,
+            throttle,
+            cpus,
+            partition,
+        } => {
+            let cluster = slurm.then(|| crate::sweep::ClusterOptions {
+                shards: *shards,
+                throttle: *throttle,
+                cpus: *cpus,
+                partition: partition.clone(),
+                submit: *submit,
+            });
+            let opts = crate::sweep::SweepOptions {
+                shard: *shard,
+                gather: *gather,
+                jobs: *jobs,
+                cluster,
+            };
+            crate::sweep::command(file, &cli.config, &cli.raw, &cli.results, &opts, out)
         }
         Command::Status { json, verify } => with_engine(cli, |e| status(e, *json, *verify, out)),
         Command::Clean => with_engine(cli, |e| clean(e, out)),
@@ -363,7 +430,7 @@ fn run_stages(engine: &Engine, opts: &RunOptions, strict: bool, out: &mut dyn Wr
         let mut done = finished.lock().unwrap_or_else(|e| e.into_inner());
         done.push((order, r.stage, describe(r)));
         let lines = r
-            .warnings
+            .warnings()
             .iter()
             .map(|w| format!("warning: stage `{}`: {w}", r.stage));
         if live {
@@ -406,7 +473,7 @@ fn run_stages(engine: &Engine, opts: &RunOptions, strict: bool, out: &mut dyn Wr
     let warnings: Vec<String> = reports
         .iter()
         .flat_map(|r| {
-            r.warnings
+            r.warnings()
                 .iter()
                 .map(move |w| format!("`{}`: {w}", r.stage))
         })
@@ -445,10 +512,13 @@ fn status(engine: &Engine, json: bool, verify: bool, out: &mut dyn Write) -> Res
 
 /// `pipeline clean`: the cache's unreferenced files, under the lock.
 fn clean(engine: &Engine, out: &mut dyn Write) -> Result<()> {
-    let _lock = engine
-        .store()
-        .lock(|dir| eprintln!("another pipeline run is using {}; waiting", dir.display()))?;
-    let (files, bytes) = engine.clean()?;
+    let _lock = engine.store().lock_all(|dir| {
+        eprintln!(
+            "another pipeline run or sweep is using {}; waiting",
+            dir.display()
+        )
+    })?;
+    let (files, bytes) = engine.clean(&crate::sweep::referenced(engine.store().results()))?;
     writeln!(
         out,
         "removed {files} files no stage refers to ({bytes} bytes)"

@@ -234,6 +234,23 @@ impl LoadedConfig {
             file: path.to_owned(),
             message: e.to_string().trim_end().to_owned(),
         })?;
+        Self::checked(path, config)
+    }
+
+    /// The config a TOML table holds (a sweep's point: a config file with
+    /// keys replaced), checked as a file is.
+    pub fn from_table(path: &Path, table: toml::Table) -> Result<LoadedConfig> {
+        let config: Config =
+            toml::Value::Table(table)
+                .try_into()
+                .map_err(|e: toml::de::Error| Error::Config {
+                    file: path.to_owned(),
+                    message: e.to_string().trim_end().to_owned(),
+                })?;
+        Self::checked(path, config)
+    }
+
+    fn checked(path: &Path, config: Config) -> Result<LoadedConfig> {
         config.validate().map_err(|message| Error::Config {
             file: path.to_owned(),
             message,

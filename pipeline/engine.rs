@@ -18,6 +18,7 @@ use serde::Serialize;
 use std::collections::{BTreeMap, BTreeSet};
 use std::fmt;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Instant;
 
 pub use crate::summary::SUMMARY_SCHEMA;
@@ -47,6 +48,9 @@ pub enum Reason {
     Corrupted(String),
     /// The cache is fresh but `results/<stage>/` is not what it holds.
     Published(Vec<PublishProblem>),
+    /// The cache holds the result (an earlier run or a sweep point had
+    /// these inputs), but `results/<stage>/` shows another.
+    Recalled,
     Forced,
 }
 
@@ -75,6 +79,10 @@ impl fmt::Display for Reason {
                 "published copies differ from the cache ({}); `pipeline run` restores them",
                 listing(problems)
             ),
+            Reason::Recalled => write!(
+                f,
+                "cached by an earlier run with these inputs; `pipeline run` publishes it"
+            ),
             Reason::Forced => write!(f, "forced"),
         }
     }
@@ -101,9 +109,12 @@ pub struct StageStatus {
 /// What happened to a stage in a run.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Outcome {
-    /// Cached; `repaired` lists the published copies it restored or removed.
+    /// Cached; `repaired` lists the published copies it restored or removed,
+    /// and `recalled` says the result was computed by an earlier run (or a
+    /// sweep point) with these inputs rather than the last run published.
     Fresh {
         repaired: Vec<PublishProblem>,
+        recalled: bool,
     },
     Computed {
         seconds: f64,
@@ -115,9 +126,19 @@ pub enum Outcome {
 pub struct StageReport {
     pub stage: &'static str,
     pub outcome: Outcome,
-    /// The result's warnings, fresh or computed.
-    pub warnings: Vec<String>,
+    /// The computation the stage's result is, fresh or computed.
+    pub manifest: Arc<Manifest>,
 }
+
+impl StageReport {
+    /// The result's warnings, fresh or computed.
+    pub fn warnings(&self) -> &[String] {
+        &self.manifest.warnings
+    }
+}
+
+/// The manifests of the stages a run has resolved so far, by stage.
+type Resolved = BTreeMap<&'static str, Arc<Manifest>>;
 
 /// Which stages a run covers.
 #[derive(Debug, Clone, Default)]
@@ -224,6 +245,21 @@ pub struct Engine<'a> {
     raw_dir: PathBuf,
     store: Store,
     order: Vec<usize>,
+    /// Whether runs publish `results/<stage>/`, the per-stage manifests and
+    /// `results/summary.json` (a run), or only fill the cache (a sweep's
+    /// point, which many processes run at once).
+    publish: bool,
+}
+
+/// What the engine concluded about a stage's inputs.
+struct Judgement {
+    /// Why the stage must be computed; empty when it is fresh.
+    reasons: Vec<Reason>,
+    /// When fresh, the computation to take; else the one it last published
+    /// (which the reasons compare with), if any.
+    manifest: Option<Manifest>,
+    /// Fresh by a computation other than the one `results/<stage>/` holds.
+    recalled: bool,
 }
 
 /// Called as each stage finishes, from the thread that ran it.
@@ -250,6 +286,26 @@ impl<'a> Engine<'a> {
             raw_dir: raw_dir.to_owned(),
             store: Store::open(results)?,
             order,
+            publish: true,
+        })
+    }
+
+    /// An engine for one point of a sweep: it reads and fills `store`'s
+    /// cache (shared with the sweep's other points and shards) and
+    /// publishes nothing. The caller has checked the directories apart.
+    pub fn for_sweep_point(
+        stages: &'a [Stage],
+        config: &'a LoadedConfig,
+        raw_dir: &Path,
+        store: Store,
+    ) -> Result<Self> {
+        Ok(Engine {
+            stages,
+            config,
+            raw_dir: raw_dir.to_owned(),
+            store,
+            order: topological_order(stages)?,
+            publish: false,
         })
     }
 
@@ -279,14 +335,23 @@ impl<'a> Engine<'a> {
             })
     }
 
-    fn inputs(&self, stage: &Stage, upstream: BTreeMap<String, Hash>) -> Inputs {
+    /// The inputs of `stage`, whose upstream stages `resolved` holds.
+    fn inputs(&self, stage: &Stage, resolved: &Resolved) -> Inputs {
+        let upstream = stage
+            .upstream
+            .iter()
+            .map(|&u| (u.to_owned(), resolved[u].value.clone()))
+            .collect();
         let files = stage
             .reads_files
             .iter()
             .filter_map(|&u| {
-                let m = self.store.manifest(u).ok().flatten()?;
-                let names: BTreeMap<String, Hash> =
-                    m.outputs.into_iter().map(|o| (o.name, o.hash)).collect();
+                let m = resolved.get(u)?;
+                let names: BTreeMap<String, Hash> = m
+                    .outputs
+                    .iter()
+                    .map(|o| (o.name.clone(), o.hash.clone()))
+                    .collect();
                 let digest = hash_bytes(&serde_json::to_vec(&names).expect("hashes"));
                 Some((u.to_owned(), (names, digest)))
             })
@@ -334,8 +399,11 @@ impl<'a> Engine<'a> {
         Ok(out)
     }
 
-    /// Why `stage` with these inputs is not fresh; empty if it is.
-    fn staleness(&self, stage: &Stage, inputs: &Inputs) -> (Vec<Reason>, Option<Manifest>) {
+    /// Whether `stage` with these inputs is fresh, and if not, why: fresh
+    /// when the manifest it last published has their key, or when the cache
+    /// holds a computation under that key (an earlier run's, a sweep
+    /// point's), its objects intact.
+    fn staleness(&self, stage: &Stage, inputs: &Inputs) -> Judgement {
         let mut reasons: Vec<Reason> = inputs
             .missing
             .iter()
@@ -344,43 +412,91 @@ impl<'a> Engine<'a> {
                 path: r.path.clone(),
             })
             .collect();
-        let manifest = match self.store.manifest(stage.name) {
+        let key = inputs.key(stage);
+        let published = if self.publish {
+            self.store.manifest(stage.name)
+        } else {
+            Ok(None)
+        };
+        if let Ok(Some(m)) = &published
+            && m.key == key
+        {
+            reasons.extend(self.damage(stage, m));
+            let manifest = published.ok().flatten();
+            return Judgement {
+                reasons,
+                manifest,
+                recalled: false,
+            };
+        }
+        if let Some(m) = self.store.recall(&key)
+            && self.damage(stage, &m).is_empty()
+        {
+            return Judgement {
+                reasons,
+                manifest: Some(m),
+                recalled: true,
+            };
+        }
+        let manifest = match published {
             Ok(Some(m)) => m,
             Ok(None) => {
                 reasons.push(Reason::NeverRun);
-                return (reasons, None);
+                return Judgement {
+                    reasons,
+                    manifest: None,
+                    recalled: false,
+                };
             }
             Err(e) => {
                 reasons.push(Reason::ManifestUnreadable(e));
-                return (reasons, None);
+                return Judgement {
+                    reasons,
+                    manifest: None,
+                    recalled: false,
+                };
             }
         };
-        if manifest.key == inputs.key(stage) {
-            // Published copies are links to their objects: a damaged
-            // output is most often a published file edited in place.
-            let objects = std::iter::once(("result".to_owned(), &manifest.value, "")).chain(
-                manifest.outputs.iter().map(|o| {
-                    let what = format!("{}/{}", stage.name, o.name);
-                    (
-                        what,
-                        &o.hash,
-                        " (edited in place? it is linked to results/)",
-                    )
-                }),
-            );
-            for (what, hash, hint) in objects {
-                match self.store.check(hash) {
-                    Ok(()) => {}
-                    Err(ObjectProblem::Missing) => {
-                        reasons.push(Reason::Corrupted(format!("{what} missing")))
-                    }
-                    Err(ObjectProblem::Corrupted) => reasons.push(Reason::Corrupted(format!(
-                        "{what} does not match its hash{hint}"
-                    ))),
-                }
-            }
-            return (reasons, Some(manifest));
+        reasons.extend(self.changes(stage, inputs, &manifest));
+        Judgement {
+            reasons,
+            manifest: Some(manifest),
+            recalled: false,
         }
+    }
+
+    /// The objects of computation `m` that are missing or damaged.
+    fn damage(&self, stage: &Stage, m: &Manifest) -> Vec<Reason> {
+        // Published copies are links to their objects: a damaged output is
+        // most often a published file edited in place.
+        let objects =
+            std::iter::once(("result".to_owned(), &m.value, "")).chain(m.outputs.iter().map(|o| {
+                let what = format!("{}/{}", stage.name, o.name);
+                (
+                    what,
+                    &o.hash,
+                    " (edited in place? it is linked to results/)",
+                )
+            }));
+        let mut reasons = Vec::new();
+        for (what, hash, hint) in objects {
+            match self.store.check(hash) {
+                Ok(()) => {}
+                Err(ObjectProblem::Missing) => {
+                    reasons.push(Reason::Corrupted(format!("{what} missing")));
+                }
+                Err(ObjectProblem::Corrupted) => reasons.push(Reason::Corrupted(format!(
+                    "{what} does not match its hash{hint}"
+                ))),
+            }
+        }
+        reasons
+    }
+
+    /// What differs between `inputs` and those of `manifest`, the stage's
+    /// last published computation.
+    fn changes(&self, stage: &Stage, inputs: &Inputs, manifest: &Manifest) -> Vec<Reason> {
+        let mut reasons = Vec::new();
         if manifest.version != stage.version {
             reasons.push(Reason::VersionChanged {
                 from: manifest.version,
@@ -422,7 +538,7 @@ impl<'a> Engine<'a> {
                 to: stage.version,
             });
         }
-        (reasons, Some(manifest))
+        reasons
     }
 
     /// Every stage's state, without running anything; with `thorough`,
@@ -431,35 +547,33 @@ impl<'a> Engine<'a> {
         if thorough {
             self.store.verify_thoroughly();
         }
-        let mut values: BTreeMap<&str, Option<Hash>> = BTreeMap::new();
+        let mut fresh: Resolved = BTreeMap::new();
         let mut out = Vec::new();
         for stage in self.ordered() {
-            let mut upstream = BTreeMap::new();
-            let mut stale_up = Vec::new();
-            for &u in stage.upstream {
-                match values.get(u).cloned().flatten() {
-                    Some(h) => {
-                        upstream.insert(u.to_owned(), h);
-                    }
-                    None => stale_up.push(u.to_owned()),
-                }
-            }
+            let stale_up: Vec<String> = stage
+                .upstream
+                .iter()
+                .filter(|u| !fresh.contains_key(*u))
+                .map(|u| u.to_string())
+                .collect();
             let reasons = if stale_up.is_empty() {
-                let inputs = self.inputs(stage, upstream);
-                let (mut reasons, manifest) = self.staleness(stage, &inputs);
-                let fresh = manifest.filter(|_| reasons.is_empty());
-                if let Some(m) = &fresh {
+                let inputs = self.inputs(stage, &fresh);
+                let mut judged = self.staleness(stage, &inputs);
+                if let Some(m) = judged.manifest.filter(|_| judged.reasons.is_empty()) {
                     // The cached value stands (downstream stages are judged
                     // on it), but the user reads the published copies.
-                    let problems = self.store.published_problems(m);
-                    if !problems.is_empty() {
-                        reasons.push(Reason::Published(problems));
+                    if judged.recalled {
+                        judged.reasons.push(Reason::Recalled);
+                    } else {
+                        let problems = self.store.published_problems(&m);
+                        if !problems.is_empty() {
+                            judged.reasons.push(Reason::Published(problems));
+                        }
                     }
+                    fresh.insert(stage.name, Arc::new(m));
                 }
-                values.insert(stage.name, fresh.map(|m| m.value));
-                reasons
+                judged.reasons
             } else {
-                values.insert(stage.name, None);
                 vec![Reason::UpstreamStale(stale_up)]
             };
             out.push(StageStatus {
@@ -523,10 +637,10 @@ impl<'a> Engine<'a> {
             .copied()
             .filter(|i| selected.contains(i))
             .collect();
-        let mut values: BTreeMap<&'static str, Hash> = BTreeMap::new();
+        let mut resolved: Resolved = BTreeMap::new();
         let mut reports = Vec::new();
         let mut failures: Vec<(usize, Error)> = Vec::new();
-        let (done, finished) = std::sync::mpsc::channel::<(usize, Result<(StageReport, Hash)>)>();
+        let (done, finished) = std::sync::mpsc::channel::<(usize, Result<StageReport>)>();
         std::thread::scope(|scope| {
             let mut running = 0usize;
             loop {
@@ -539,16 +653,16 @@ impl<'a> Engine<'a> {
                         self.stages[i]
                             .upstream
                             .iter()
-                            .all(|u| values.contains_key(u))
+                            .all(|u| resolved.contains_key(u))
                     });
                     pending = rest;
                     for i in ready {
-                        let (done, values) = (done.clone(), values.clone());
+                        let (done, resolved) = (done.clone(), resolved.clone());
                         let forced = opts.force && named.contains(&i);
                         running += 1;
                         scope.spawn(move || {
-                            let r = self.process(&self.stages[i], &values, forced);
-                            if let Ok((report, _)) = &r {
+                            let r = self.process(&self.stages[i], &resolved, forced);
+                            if let Ok(report) = &r {
                                 observe(report);
                             }
                             // The receiver outlives every sender in this scope.
@@ -562,8 +676,8 @@ impl<'a> Engine<'a> {
                 let Ok((i, r)) = finished.recv() else { break };
                 running -= 1;
                 match r {
-                    Ok((report, value)) => {
-                        values.insert(report.stage, value);
+                    Ok(report) => {
+                        resolved.insert(report.stage, report.manifest.clone());
                         reports.push(report);
                     }
                     Err(e) => failures.push((i, e)),
@@ -582,8 +696,12 @@ impl<'a> Engine<'a> {
         }
         let position = |r: &StageReport| self.ordered().position(|s| s.name == r.stage);
         reports.sort_by_key(position);
-        self.write_summary()?;
-        self.store.save_fingerprints()?;
+        // A sweep point leaves the fingerprints to the sweep, which writes
+        // them once for all its points.
+        if self.publish {
+            self.write_summary()?;
+            self.store.save_fingerprints()?;
+        }
         Ok(reports)
     }
 
@@ -621,10 +739,30 @@ impl<'a> Engine<'a> {
     }
 
     fn summary_bytes(&self) -> Vec<u8> {
+        let published: Vec<Manifest> = self
+            .ordered()
+            .filter_map(|s| self.store.manifest(s.name).ok().flatten())
+            .collect();
+        let mut bytes = serde_json::to_vec_pretty(&self.summary_of(published.iter()))
+            .expect("JSON values serialise");
+        bytes.push(b'\n');
+        bytes
+    }
+
+    /// The summary of a run made of the computations `manifests`: its
+    /// `schema` version, then each stage's own `summary.json` under the
+    /// stage's name, in stage order (what `results/summary.json` holds, and
+    /// what a sweep takes each point's outputs from).
+    pub fn summary_of<'m>(
+        &self,
+        manifests: impl Iterator<Item = &'m Manifest>,
+    ) -> serde_json::Value {
+        let by_stage: BTreeMap<&str, &Manifest> =
+            manifests.map(|m| (m.stage.as_str(), m)).collect();
         let mut out = serde_json::Map::new();
         out.insert("schema".to_owned(), SUMMARY_SCHEMA.into());
         for stage in self.ordered() {
-            let Ok(Some(m)) = self.store.manifest(stage.name) else {
+            let Some(m) = by_stage.get(stage.name) else {
                 continue;
             };
             let Some(o) = m.outputs.iter().find(|o| o.name == "summary.json") else {
@@ -637,24 +775,11 @@ impl<'a> Engine<'a> {
                 out.insert(stage.name.to_owned(), v);
             }
         }
-        let mut bytes = serde_json::to_vec_pretty(&serde_json::Value::Object(out))
-            .expect("JSON values serialise");
-        bytes.push(b'\n');
-        bytes
+        serde_json::Value::Object(out)
     }
 
-    fn process(
-        &self,
-        stage: &Stage,
-        values: &BTreeMap<&'static str, Hash>,
-        forced: bool,
-    ) -> Result<(StageReport, Hash)> {
-        let upstream: BTreeMap<String, Hash> = stage
-            .upstream
-            .iter()
-            .map(|u| (u.to_string(), values[u].clone()))
-            .collect();
-        let inputs = self.inputs(stage, upstream);
+    fn process(&self, stage: &Stage, resolved: &Resolved, forced: bool) -> Result<StageReport> {
+        let inputs = self.inputs(stage, resolved);
         if let Some(r) = inputs.missing.first() {
             return Err(Error::Raw {
                 stage: stage.name,
@@ -663,19 +788,35 @@ impl<'a> Engine<'a> {
                 message: "not found or unreadable".into(),
             });
         }
-        let (mut reasons, manifest) = self.staleness(stage, &inputs);
+        let mut judged = self.staleness(stage, &inputs);
+        // Another thread of this process (another sweep point) computing
+        // the same key is waited for, and its result taken.
+        let claim = self.store.claim(&inputs.key(stage));
+        if claim.waited && !judged.reasons.is_empty() {
+            judged = self.staleness(stage, &inputs);
+        }
+        let Judgement {
+            mut reasons,
+            manifest,
+            recalled,
+        } = judged;
         if forced {
             reasons.push(Reason::Forced);
         }
         if reasons.is_empty() {
             let manifest = manifest.expect("fresh stages have a manifest");
-            let repaired = self.store.publish(&manifest)?;
-            let report = StageReport {
+            let mut repaired = Vec::new();
+            if self.publish {
+                if recalled {
+                    self.store.write_manifest(&manifest)?;
+                }
+                repaired = self.store.publish(&manifest)?;
+            }
+            return Ok(StageReport {
                 stage: stage.name,
-                outcome: Outcome::Fresh { repaired },
-                warnings: manifest.warnings.clone(),
-            };
-            return Ok((report, manifest.value));
+                outcome: Outcome::Fresh { repaired, recalled },
+                manifest: Arc::new(manifest),
+            });
         }
         let mut upstream_values = BTreeMap::new();
         for &u in stage.upstream {
@@ -688,14 +829,16 @@ impl<'a> Engine<'a> {
                 })?;
             upstream_values.insert(u, bytes);
         }
+        // The computations this run resolved, which are all of the
+        // report's (every stage is upstream of it).
         let provenance = self
             .ordered()
-            .filter_map(|s| self.store.manifest(s.name).ok().flatten())
+            .filter_map(|s| resolved.get(s.name))
             .map(|m| stages::output::report::Provenance {
-                stage: m.stage,
+                stage: m.stage.clone(),
                 version: m.version,
-                key: m.key,
-                raw: m.raw.into_iter().collect(),
+                key: m.key.clone(),
+                raw: m.raw.clone().into_iter().collect(),
             })
             .collect();
         let files = inputs
@@ -717,7 +860,9 @@ impl<'a> Engine<'a> {
             raw: self.raw_bytes(stage, &inputs)?,
             provenance,
         };
-        let spinner = crate::progress::Spinner::start(stage.name);
+        let spinner = self
+            .publish
+            .then(|| crate::progress::Spinner::start(stage.name));
         let started = Instant::now();
         let produced = (stage.run)(&ctx);
         let seconds = started.elapsed().as_secs_f64();
@@ -760,33 +905,51 @@ impl<'a> Engine<'a> {
         };
         // The inputs' bytes are not needed to publish: free them first.
         drop((ctx, produced));
-        self.store.write_manifest(&manifest)?;
-        self.store.publish(&manifest)?;
-        let report = StageReport {
+        self.store.remember_key(&manifest)?;
+        if self.publish {
+            self.store.write_manifest(&manifest)?;
+            self.store.publish(&manifest)?;
+        }
+        Ok(StageReport {
             stage: stage.name,
             outcome: Outcome::Computed { seconds, reasons },
-            warnings: manifest.warnings.clone(),
-        };
-        Ok((report, value))
+            manifest: Arc::new(manifest),
+        })
     }
 
-    /// Removes cache objects no declared stage's manifest refers to, and the
-    /// manifests of stages no longer declared. Returns (files, bytes) freed.
-    pub fn clean(&self) -> Result<(usize, u64)> {
-        let mut keep = std::collections::HashSet::new();
+    /// Removes what neither the published results nor the sweeps (their
+    /// points' computations by key, and their summaries' objects) refer to: recorded computations,
+    /// their objects, and the manifests of stages no longer declared.
+    /// Returns (files, bytes) freed.
+    pub fn clean(
+        &self,
+        (sweep_keys, sweep_objects): &(BTreeSet<Hash>, BTreeSet<Hash>),
+    ) -> Result<(usize, u64)> {
+        let mut keep: std::collections::HashSet<Hash> = sweep_objects.iter().cloned().collect();
+        let mut keep_keys = sweep_keys.clone();
         let (mut files, mut bytes) = (0, 0);
+        for m in sweep_keys.iter().filter_map(|k| self.store.recall(k)) {
+            keep.insert(m.value.clone());
+            keep.extend(m.outputs.iter().map(|o| o.hash.clone()));
+        }
         for name in self.store.manifests() {
             if !self.stages.iter().any(|s| s.name == name) {
                 self.store.forget(&name)?;
                 continue;
             }
             if let Ok(Some(m)) = self.store.manifest(&name) {
+                keep_keys.insert(m.key.clone());
                 keep.insert(m.value.clone());
                 keep.extend(m.outputs.iter().map(|o| o.hash.clone()));
                 // Outputs of entries since removed, a killed run's
                 // temporary files: whatever no run of the stage wrote.
                 let (f, b) = self.store.prune(&m)?;
                 (files, bytes) = (files + f, bytes + b);
+            }
+        }
+        for key in self.store.keys() {
+            if !keep_keys.contains(&key) {
+                (files, bytes) = (files + 1, bytes + self.store.forget_key(&key)?);
             }
         }
         for (f, b) in [
@@ -835,7 +998,7 @@ pub fn resolve(path: &Path) -> std::io::Result<PathBuf> {
 /// Refuses a results directory that overlaps the raw data in either
 /// direction, after resolving every link: nothing may be written under
 /// the raw data, and the results must not hold it.
-fn check_apart(raw_dir: &Path, results: &Path) -> std::result::Result<(), String> {
+pub(crate) fn check_apart(raw_dir: &Path, results: &Path) -> std::result::Result<(), String> {
     let (Ok(raw), Ok(res)) = (resolve(raw_dir), resolve(results)) else {
         return Ok(());
     };

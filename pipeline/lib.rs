@@ -17,6 +17,7 @@ pub mod registry;
 pub mod stage;
 pub mod store;
 pub mod summary;
+pub mod sweep;
 pub mod synth;
 pub mod verify;
 

@@ -332,10 +332,20 @@ fn run_uncertainty(ctx: &Context) -> Result<Produced> {
     let model: design::ModelConfig = ctx.param("model")?;
     let fit = ctx.get(DAMPING)?;
     let fit = fit.filter(|_| model.damping == ModalDamping::Fitted && cfg.samples > 0);
+    let none = serde_json::json!({ "sampled": false });
     let Some(fit) = fit else {
-        let none = serde_json::json!({ "sampled": false });
         return Ok(ctx.produce(&None::<Uncertainty>).json("summary", &none));
     };
+    if !fit.converged {
+        // Its Jacobian is not taken at an optimum: σ's from it describe
+        // nothing the loop could be drawn from.
+        return Ok(ctx
+            .produce(&None::<Uncertainty>)
+            .json("summary", &none)
+            .warn(
+                "the damping fit did not converge, so its uncertainties describe no optimum:                  no loops sampled (see the damping stage's warning)",
+            ));
+    }
     let (gains, loops, dynamic) = (ctx.get(GAINS)?, ctx.get(CLOSED_LOOP)?, ctx.get(DYNAMIC)?);
     let chain_safe = loops.chain_safe_gains(&gains);
     let comparison = dynamic.as_ref().map(|d| &d.comparison);
@@ -520,7 +530,7 @@ pub static STAGES: &[Stage] = &[
         .about("the observer-based H∞ controller (DGKF) against the static gain, Figure 8-4 (paper §8.3)")
         .upstream(&[MODEL.name])
         .params(&["dynamic", "closed_loop", "sensor_chain"]),
-    Stage::new(UNCERTAINTY.name, 1, run_uncertainty)
+    Stage::new(UNCERTAINTY.name, 2, run_uncertainty)
         .about("every design on loops sampled from the fit's uncertainties: P(stable) and the norm's spread through the chain")
         .upstream(&[DAMPING.name, GAINS.name, CLOSED_LOOP.name, DYNAMIC.name])
         .params(&["uncertainty", "model", "sensor_chain"]),

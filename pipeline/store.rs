@@ -1,13 +1,27 @@
-//! The artifact store: content-addressed objects and one manifest per stage.
+//! The artifact store: content-addressed objects, every computation's
+//! manifest by its cache key, and one manifest per stage for what is
+//! published.
 //!
 //! ```text
 //! results/
 //!   .cache/
-//!     lock                  held by the running `pipeline` (one at a time)
+//!     lock                  held by the running `pipeline run` (one at a time)
+//!     cache.lock            shared by every run and sweep shard, taken
+//!                           alone by `clean`
 //!     objects/ab/cdef…      every artifact, named by the BLAKE3 hash of its bytes
-//!     manifests/<stage>.json what the stage's last completed run read and wrote
+//!     keys/ab/cdef….json    the manifest of every computation, by its cache key
+//!     manifests/<stage>.json what results/<stage>/ holds: the stage's last run
 //!   <stage>/<file>          the human-facing copies, refreshed from objects
 //! ```
+//!
+//! The objects and the keys are what a stage's freshness is decided on: a
+//! computation whose key is known is never repeated, whichever run or
+//! sweep point made it, so many processes (the shards of a sweep, on a
+//! shared file system) can fill one cache at once. Both are written by
+//! atomic renames of content that a key determines, so two writers of one
+//! entry write the same thing and neither can see half of it; no lock
+//! serialises them. Only publishing (`results/<stage>/`, the per-stage
+//! manifests) belongs to one run at a time.
 //!
 //! A published copy is a hard link to its object where the file system
 //! allows (a copy otherwise), so a long record's histories take their room
@@ -183,6 +197,33 @@ pub struct Store {
     results: PathBuf,
     cache: PathBuf,
     fingerprints: Arc<Fingerprints>,
+    claims: Arc<Claims>,
+}
+
+/// The cache keys being computed by this process's threads (the points of
+/// a sweep, which share upstream stages): a second thread with the same
+/// key waits for the first instead of computing it too.
+#[derive(Debug, Default)]
+struct Claims {
+    keys: Mutex<HashSet<Hash>>,
+    released: std::sync::Condvar,
+}
+
+/// A claim on a cache key, released when dropped.
+pub struct Claim {
+    claims: Arc<Claims>,
+    key: Hash,
+    /// Whether another thread held the key first (and so may have
+    /// computed it meanwhile).
+    pub waited: bool,
+}
+
+impl Drop for Claim {
+    fn drop(&mut self) {
+        let mut keys = self.claims.keys.lock().unwrap_or_else(|e| e.into_inner());
+        keys.remove(&self.key);
+        self.claims.released.notify_all();
+    }
 }
 
 /// What a file looked like when its bytes were last hashed.
@@ -235,9 +276,16 @@ struct Fingerprints {
     thorough: AtomicBool,
 }
 
-/// Holds the results directory's lock until dropped.
+/// Holds the locks it took until dropped.
 pub struct Lock {
-    _file: fs::File,
+    _files: Vec<fs::File>,
+}
+
+/// How a lock is held.
+#[derive(Clone, Copy)]
+enum Hold {
+    Alone,
+    Shared,
 }
 
 static TMP_COUNTER: AtomicU64 = AtomicU64::new(0);
@@ -319,7 +367,11 @@ impl Store {
     /// The store of the results directory `results` (created if needed).
     pub fn open(results: &Path) -> Result<Store> {
         let cache = results.join(".cache");
-        for dir in [cache.join("objects"), cache.join("manifests")] {
+        for dir in [
+            cache.join("objects"),
+            cache.join("manifests"),
+            cache.join("keys"),
+        ] {
             fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, "create directory", e))?;
         }
         // A missing or unreadable fingerprint file only costs hashing.
@@ -334,7 +386,29 @@ impl Store {
                 known: Mutex::new(known),
                 ..Fingerprints::default()
             }),
+            claims: Arc::default(),
         })
+    }
+
+    /// Claims `key` for this thread, waiting while another thread of this
+    /// process holds it.
+    pub fn claim(&self, key: &str) -> Claim {
+        let mut keys = self.claims.keys.lock().unwrap_or_else(|e| e.into_inner());
+        let mut waited = false;
+        while keys.contains(key) {
+            waited = true;
+            keys = self
+                .claims
+                .released
+                .wait(keys)
+                .unwrap_or_else(|e| e.into_inner());
+        }
+        keys.insert(key.to_owned());
+        Claim {
+            claims: self.claims.clone(),
+            key: key.to_owned(),
+            waited,
+        }
     }
 
     /// From now on, hash every file instead of trusting fingerprints.
@@ -433,21 +507,54 @@ impl Store {
         &self.results
     }
 
-    /// Takes the results directory's lock, waiting for another run to
-    /// finish (and saying so) if it holds it.
+    /// Takes the results directory's lock (the published results and the
+    /// per-stage manifests), waiting for another run to finish (and saying
+    /// so) if it holds it; and the cache's lock, shared.
     pub fn lock(&self, on_wait: impl FnOnce(&Path)) -> Result<Lock> {
-        let path = self.cache.join("lock");
+        let publishing = self.take_lock("lock", Hold::Alone, on_wait)?;
+        let cache = self.lock_cache(|_| {})?;
+        Ok(Lock {
+            _files: publishing._files.into_iter().chain(cache._files).collect(),
+        })
+    }
+
+    /// The cache's lock, shared with every other run and sweep shard: held
+    /// so that `clean` (which takes it alone) cannot remove what they are
+    /// writing.
+    pub fn lock_cache(&self, on_wait: impl FnOnce(&Path)) -> Result<Lock> {
+        self.take_lock("cache.lock", Hold::Shared, on_wait)
+    }
+
+    /// Every lock at once, for `clean`: no run, no shard.
+    pub fn lock_all(&self, on_wait: impl Fn(&Path)) -> Result<Lock> {
+        let publishing = self.take_lock("lock", Hold::Alone, &on_wait)?;
+        let cache = self.take_lock("cache.lock", Hold::Alone, &on_wait)?;
+        Ok(Lock {
+            _files: publishing._files.into_iter().chain(cache._files).collect(),
+        })
+    }
+
+    fn take_lock(&self, name: &str, hold: Hold, on_wait: impl FnOnce(&Path)) -> Result<Lock> {
+        let path = self.cache.join(name);
         let file = fs::OpenOptions::new()
             .create(true)
             .truncate(false)
             .write(true)
             .open(&path)
             .map_err(|e| Error::io(&path, "open", e))?;
-        match file.try_lock() {
+        let tried = match hold {
+            Hold::Alone => file.try_lock(),
+            Hold::Shared => file.try_lock_shared(),
+        };
+        match tried {
             Ok(()) => {}
             Err(fs::TryLockError::WouldBlock) => {
                 on_wait(&self.results);
-                file.lock().map_err(|e| Error::Locked {
+                let waited = match hold {
+                    Hold::Alone => file.lock(),
+                    Hold::Shared => file.lock_shared(),
+                };
+                waited.map_err(|e| Error::Locked {
                     path: path.clone(),
                     message: format!("cannot wait for the lock: {e}"),
                 })?;
@@ -459,7 +566,7 @@ impl Store {
                 });
             }
         }
-        Ok(Lock { _file: file })
+        Ok(Lock { _files: vec![file] })
     }
 
     fn object_path(&self, hash: &str) -> PathBuf {
@@ -559,6 +666,67 @@ impl Store {
     pub fn write_manifest(&self, m: &Manifest) -> Result<()> {
         let bytes = serde_json::to_vec_pretty(m).expect("manifests serialise");
         write_atomic(&self.manifest_path(&m.stage), &bytes)
+    }
+
+    fn key_path(&self, key: &str) -> Option<PathBuf> {
+        let hex = key.len() == 64 && key.bytes().all(|b| b.is_ascii_hexdigit());
+        hex.then(|| {
+            let dir = self.cache.join("keys").join(&key[..2]);
+            dir.join(format!("{}.json", &key[2..]))
+        })
+    }
+
+    /// Records a computation under its cache key, so that any later run or
+    /// sweep point with the same inputs takes its result.
+    pub fn remember_key(&self, m: &Manifest) -> Result<()> {
+        let path = self.key_path(&m.key).ok_or_else(|| Error::Cache {
+            path: self.cache.join("keys"),
+            message: format!("{:?} is not a cache key", m.key),
+        })?;
+        write_atomic(&path, &serde_json::to_vec(m).expect("manifests serialise"))
+    }
+
+    /// The computation recorded under `key`, if any (one that cannot be
+    /// read counts as none: it is computed again and rewritten).
+    pub fn recall(&self, key: &str) -> Option<Manifest> {
+        let bytes = fs::read(self.key_path(key)?).ok()?;
+        serde_json::from_slice::<Manifest>(&bytes)
+            .ok()
+            .filter(|m| m.key == key)
+    }
+
+    /// The cache keys with a recorded computation.
+    pub fn keys(&self) -> Vec<Hash> {
+        let mut out = Vec::new();
+        for dir in fs::read_dir(self.cache.join("keys"))
+            .into_iter()
+            .flatten()
+            .flatten()
+        {
+            let prefix = dir.file_name().to_string_lossy().into_owned();
+            for entry in fs::read_dir(dir.path()).into_iter().flatten().flatten() {
+                let name = entry.file_name().to_string_lossy().into_owned();
+                if let Some(rest) = name.strip_suffix(".json") {
+                    out.push(format!("{prefix}{rest}"));
+                }
+            }
+        }
+        out.sort();
+        out
+    }
+
+    /// Forgets the computation recorded under `key`; returns the bytes freed.
+    pub fn forget_key(&self, key: &str) -> Result<u64> {
+        let Some(path) = self.key_path(key) else {
+            return Ok(0);
+        };
+        let bytes = fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
+        match fs::remove_file(&path) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                Err(Error::io(&path, "remove", e))
+            }
+            _ => Ok(bytes),
+        }
     }
 
     /// What differs between `results/<stage>/` and the manifest's outputs:
@@ -690,12 +858,18 @@ impl Store {
     }
 
     /// Removes the temporary files a killed run left in the results
-    /// directory itself and in the manifests' directory (those of the
+    /// directory itself and in the manifests' and keys' directories (those of the
     /// objects' directories go with the unreferenced objects, those of a
     /// stage's directory with its stray files). Returns (files, bytes).
     pub fn remove_temporaries(&self) -> Result<(usize, u64)> {
         let (mut files, mut bytes) = (0, 0);
-        for dir in [self.results.clone(), self.cache.join("manifests")] {
+        let key_dirs = fs::read_dir(self.cache.join("keys"))
+            .into_iter()
+            .flatten()
+            .flatten()
+            .map(|e| e.path());
+        let dirs = [self.results.clone(), self.cache.join("manifests")];
+        for dir in dirs.into_iter().chain(key_dirs) {
             for entry in fs::read_dir(&dir).into_iter().flatten().flatten() {
                 let name = entry.file_name().to_string_lossy().into_owned();
                 if is_temporary(&name) && entry.file_type().is_ok_and(|t| t.is_file()) {

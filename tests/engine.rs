@@ -76,6 +76,37 @@ fn a_param_edit_recomputes_exactly_its_dependents_and_status_says_why() {
     assert!(run.contains("upstream result changed: fem"), "{run}");
 }
 
+/// A config changed and changed back takes every result from the cache:
+/// each computation is recorded under its key, whichever run made it, and
+/// `status` says the published copies are another run's until `run`
+/// publishes them.
+#[test]
+fn a_config_changed_back_recomputes_nothing() {
+    let p = Project::new();
+    p.ok(&["run", "all"]);
+    p.edit_config("gammas = [10.0, 1.0, 0.1, 1.5]", "gammas = [10.0]");
+    assert!(!computed(&p.ok(&["run", "all"])).is_empty());
+    p.edit_config("gammas = [10.0]", "gammas = [10.0, 1.0, 0.1, 1.5]");
+    let status = p.ok(&["status"]);
+    assert!(
+        status.contains(
+            "gains        stale: cached by an earlier run with these inputs; `pipeline run` \
+             publishes it"
+        ),
+        "{status}"
+    );
+    let run = p.ok(&["run", "all"]);
+    assert!(computed(&run).is_empty(), "{run}");
+    assert!(
+        run.contains("gains        fresh; cached by an earlier run with these inputs"),
+        "{run}"
+    );
+    let summary: serde_json::Value = serde_json::from_str(&p.read("results/summary.json")).unwrap();
+    assert_eq!(summary["gains"].as_array().unwrap().len(), 5);
+    assert!(computed(&p.ok(&["run", "all"])).is_empty());
+    assert!(p.ok(&["status"]).lines().all(|l| l.ends_with("fresh")));
+}
+
 #[test]
 fn cosmetic_config_changes_recompute_nothing() {
     let p = Project::new();
@@ -167,13 +198,28 @@ fn corrupted_cache_files_are_detected_and_recomputed() {
     );
     assert_eq!(computed(&p.ok(&["run", "all"])), ["modal"]);
     assert!(p.path("results/modal/mode_shapes.png").exists());
-    // A garbled manifest.
+    // A garbled manifest: the computation is still recorded under its key,
+    // and the run publishes it again without computing.
+    let key = p.manifest("fem")["key"].as_str().unwrap().to_owned();
     p.write("results/.cache/manifests/fem.json", "{ not json");
+    let status = p.ok(&["status"]);
     assert!(
-        p.ok(&["status"])
-            .contains("fem          stale: its manifest is unreadable")
+        status.contains("fem          stale: cached by an earlier run with these inputs"),
+        "{status}"
+    );
+    assert!(computed(&p.ok(&["run", "all"])).is_empty());
+    assert_eq!(p.manifest("fem")["key"], key.as_str());
+    // Its key's record garbled too: computed again.
+    let record = format!("results/.cache/keys/{}/{}.json", &key[..2], &key[2..]);
+    p.write(&record, "{ not json");
+    p.write("results/.cache/manifests/fem.json", "{ not json");
+    let status = p.ok(&["status"]);
+    assert!(
+        status.contains("fem          stale: its manifest is unreadable"),
+        "{status}"
     );
     assert_eq!(computed(&p.ok(&["run", "all"])), ["fem"]);
+    assert!(p.read(&record).contains(&key));
 }
 
 /// A cached run judges artifacts by their file stats (length,

@@ -171,6 +171,7 @@ impl Project {
         let dir = self.dir.path().display().to_string().replace('.', r"\.");
         settings.add_filter(&dir, "[project]");
         settings.add_filter(r"in +[0-9]+(\.[0-9]+)? (ms|s)\b", "in [time]");
+        settings.add_filter(r"about [0-9]+(\.[0-9]+)? (ms|s) left", "about [time] left");
         settings
     }
 }

@@ -8,6 +8,15 @@
 pub struct SplitMix64(pub u64);
 
 impl SplitMix64 {
+    /// Stream `index` of the family `seed`: seeded by one step of the
+    /// generator from the seed and the index, so that neighbouring
+    /// indices' streams are unrelated, and each draw of a Monte Carlo can
+    /// be made on its own (in any order, on any thread or machine).
+    pub fn stream(seed: u64, index: u64) -> SplitMix64 {
+        let mut mix = SplitMix64(seed ^ index.wrapping_mul(0xD1B5_4A32_D192_ED03));
+        SplitMix64(mix.next_u64())
+    }
+
     pub fn next_u64(&mut self) -> u64 {
         self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
         let mut z = self.0;

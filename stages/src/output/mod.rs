@@ -6,4 +6,5 @@ pub mod figure;
 pub mod names;
 pub mod report;
 pub(crate) mod serde_mat;
+pub mod sweep;
 pub mod table;

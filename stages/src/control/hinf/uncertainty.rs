@@ -176,24 +176,42 @@ fn lognormal(p: f64, sigma: f64, rng: &mut SplitMix64) -> f64 {
     }
 }
 
-/// One sample of the fit's parameters.
-pub fn sample(params: &Params, sigma: &Params, rng: &mut SplitMix64) -> Params {
+/// One sample of the fit's parameters; an error when one comes out beyond
+/// the floating-point range (an uncertainty hundreds of times its value:
+/// a fit that identifies nothing of that parameter).
+pub fn sample(params: &Params, sigma: &Params, rng: &mut SplitMix64) -> Result<Params> {
     let mut p = params.clone();
-    p.alpha1_per_s = lognormal(params.alpha1_per_s, sigma.alpha1_per_s, rng);
-    p.alpha2_s = lognormal(params.alpha2_s, sigma.alpha2_s, rng);
-    p.gain = lognormal(params.gain, sigma.gain, rng);
-    p.stiffness_scale = lognormal(params.stiffness_scale, sigma.stiffness_scale, rng);
-    for (m, s) in p.mode_scales.iter_mut().zip(&sigma.mode_scales) {
-        m.1 = lognormal(m.1, s.1, rng);
+    let mut draws = vec![
+        ("α1", &mut p.alpha1_per_s, sigma.alpha1_per_s),
+        ("α2", &mut p.alpha2_s, sigma.alpha2_s),
+        ("the instrument gain", &mut p.gain, sigma.gain),
+        (
+            "the stiffness scale",
+            &mut p.stiffness_scale,
+            sigma.stiffness_scale,
+        ),
+    ];
+    let modes = p.mode_scales.iter_mut().zip(&sigma.mode_scales);
+    draws.extend(modes.map(|(m, s)| ("a mode's stiffness factor", &mut m.1, s.1)));
+    for (name, value, sd) in draws {
+        let drawn = lognormal(*value, sd, rng);
+        if !drawn.is_finite() {
+            return Err(Error::numerical(
+                "uncertainty",
+                format!(
+                    "{name} = {value:e} with standard uncertainty {sd:e} was drawn as {drawn}:                      the fit leaves it unidentified, so no loop can be sampled from it"
+                ),
+            ));
+        }
+        *value = drawn;
     }
-    p
+    Ok(p)
 }
 
 /// The stream of sample `i`: its own seed, so that a sample does not
 /// depend on how the samples are split between threads.
 fn stream(seed: u64, i: usize) -> SplitMix64 {
-    let mut mix = SplitMix64(seed ^ (i as u64).wrapping_mul(0xD1B5_4A32_D192_ED03));
-    SplitMix64(mix.next_u64())
+    SplitMix64::stream(seed, i as u64)
 }
 
 /// Stability through `lag` and, where stable, the true norm.
@@ -228,7 +246,7 @@ pub fn propagate(
     let nominal = on(&fitted_loop(params)?.0)?;
     let sampled: Vec<Vec<Option<f64>>> = (0..cfg.samples)
         .into_par_iter()
-        .map(|i| on(&fitted_loop(&sample(params, sigma, &mut stream(cfg.seed, i)))?.0))
+        .map(|i| on(&fitted_loop(&sample(params, sigma, &mut stream(cfg.seed, i))?)?.0))
         .collect::<Result<_>>()?;
     let designs = candidates
         .iter()
