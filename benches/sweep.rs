@@ -18,7 +18,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
 /// Points per measured batch.
-const BATCH: usize = 4;
+const BATCH: usize = 2;
 
 fn du(dir: &Path) -> u64 {
     let mut total = 0;

@@ -144,6 +144,24 @@ fn a_failed_point_is_listed_with_its_error_and_the_others_finish() {
 }
 
 #[test]
+fn a_sweep_file_with_another_ones_name_does_not_overwrite_its_results() {
+    let p = project_with(GRID);
+    p.write("configs/other/grid.toml", GRID);
+    p.ok(&["sweep", "configs/sweeps/grid.toml"]);
+    let before = table(&p, "results");
+    let r = p.run(&["sweep", "configs/other/grid.toml"]);
+    assert_eq!(r.status, 1, "{}{}", r.stdout, r.stderr);
+    assert!(
+        r.stderr.contains("holds the sweep of")
+            && r.stderr.contains("configs/sweeps/grid.toml")
+            && r.stderr.contains("rename"),
+        "{}",
+        r.stderr
+    );
+    assert_eq!(table(&p, "results"), before);
+}
+
+#[test]
 fn clean_keeps_what_a_sweep_refers_to() {
     let p = project_with(GRID);
     p.ok(&["sweep", "configs/sweeps/grid.toml"]);

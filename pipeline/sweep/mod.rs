@@ -147,13 +147,42 @@ impl<'p> Sweep<'p> {
         let hashes = (0..plan.len())
             .map(|i| plan.config(i).map(|c| c.hash()))
             .collect::<Result<Vec<_>>>()?;
-        Ok(Sweep {
+        let sweep = Sweep {
             plan,
             store: Store::open(results)?,
             raw: raw.to_owned(),
             dir: results.join("sweeps").join(&plan.name),
             hashes,
-        })
+        };
+        sweep.claim_directory()?;
+        Ok(sweep)
+    }
+
+    /// Marks `sweeps/<name>/` as this sweep file's, refusing one that
+    /// another file of the same name holds: the two would overwrite each
+    /// other's table and report.
+    fn claim_directory(&self) -> Result<()> {
+        let marker = self.dir.join("sweep.json");
+        let file = std::path::absolute(&self.plan.file)
+            .map_err(|e| Error::io(&self.plan.file, "resolve", e))?;
+        let ours = serde_json::json!({ "file": file });
+        match std::fs::read(&marker) {
+            Ok(bytes) => {
+                let theirs: serde_json::Value = serde_json::from_slice(&bytes).unwrap_or_default();
+                if theirs != ours {
+                    return Err(Error::Input {
+                        path: self.plan.file.clone(),
+                        message: format!(
+                            "{} holds the sweep of {}, another file of the same name: rename                              one of them (the directory is named after the file), or remove                              the directory",
+                            self.dir.display(),
+                            theirs["file"].as_str().unwrap_or("an unreadable marker")
+                        ),
+                    });
+                }
+                Ok(())
+            }
+            Err(_) => write_atomic(&marker, ours.to_string().as_bytes()),
+        }
     }
 
     pub fn dir(&self) -> &Path {

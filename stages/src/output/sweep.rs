@@ -334,8 +334,20 @@ fn spread(values: &mut [f64]) -> Option<[f64; 5]> {
     Some([values[0], median, values[values.len() - 1], mean, sd])
 }
 
+/// Seven significant figures, in scientific notation outside
+/// [1e-3, 1e6) (a Rayleigh α2 of 2e-6 s is not `0.000002`).
 fn fmt(x: f64) -> String {
-    format!("{x:.6}")
+    if x == 0.0 || (1e-3..1e6).contains(&x.abs()) {
+        let magnitude = if x == 0.0 {
+            0
+        } else {
+            x.abs().log10().floor() as i32
+        };
+        let decimals = (6 - magnitude).max(0) as usize;
+        format!("{x:.decimals$}")
+    } else {
+        format!("{x:.6e}")
+    }
 }
 
 /// The report page: the counts, the best point, each output's spread, the
@@ -505,6 +517,16 @@ mod tests {
         let h = headline(&summary(false));
         assert_eq!(get(&h, "design1.stable_through_chain"), Some(0.0));
         assert_eq!(get(&h, "design1.norm_through_chain"), None);
+    }
+
+    #[test]
+    fn report_numbers_keep_seven_figures_at_every_scale() {
+        assert_eq!(fmt(2.0799691e-6), "2.079969e-6");
+        assert_eq!(fmt(11.546337389), "11.54634");
+        assert_eq!(fmt(44.798873061), "44.79887");
+        assert_eq!(fmt(0.0266), "0.02660000");
+        assert_eq!(fmt(8355038.17), "8.355038e6");
+        assert_eq!(fmt(0.0), "0.000000");
     }
 
     #[test]

@@ -177,8 +177,8 @@ fn lognormal(p: f64, sigma: f64, rng: &mut SplitMix64) -> f64 {
 }
 
 /// One sample of the fit's parameters; an error when one comes out beyond
-/// the floating-point range (an uncertainty hundreds of times its value:
-/// a fit that identifies nothing of that parameter).
+/// the floating-point range, infinite or zero (an uncertainty hundreds of
+/// times its value: a fit that identifies nothing of that parameter).
 pub fn sample(params: &Params, sigma: &Params, rng: &mut SplitMix64) -> Result<Params> {
     let mut p = params.clone();
     let mut draws = vec![
@@ -195,7 +195,10 @@ pub fn sample(params: &Params, sigma: &Params, rng: &mut SplitMix64) -> Result<P
     draws.extend(modes.map(|(m, s)| ("a mode's stiffness factor", &mut m.1, s.1)));
     for (name, value, sd) in draws {
         let drawn = lognormal(*value, sd, rng);
-        if !drawn.is_finite() {
+        // A lognormal draw of a positive value is positive and finite
+        // unless its exponent left the floating-point range either way.
+        let drawn_from_positive = *value > 0.0 && sd > 0.0;
+        if !drawn.is_finite() || (drawn_from_positive && drawn <= 0.0) {
             return Err(Error::numerical(
                 "uncertainty",
                 format!(
@@ -432,6 +435,32 @@ mod tests {
             ..params.clone()
         };
         (params, sigma)
+    }
+
+    /// Found by a sweep over the pair's length: a fit that identifies
+    /// nothing of a parameter reports a σ hundreds of times its value, and
+    /// the lognormal draw overflowed into a loop with ω = inf. The draw is
+    /// refused instead, naming the parameter.
+    #[test]
+    fn an_unidentified_parameter_is_named_not_drawn_as_infinity() {
+        let (params, sigma) = fitted(1.5, 1e3);
+        let mut rng = SplitMix64(1);
+        let drawn: Vec<Result<Params>> =
+            (0..64).map(|_| sample(&params, &sigma, &mut rng)).collect();
+        let e = drawn
+            .iter()
+            .find_map(|d| d.as_ref().err())
+            .expect("an overflow in 64 draws");
+        assert!(
+            e.to_string()
+                .contains("α1 = 1.5e0 with standard uncertainty 1.5e3"),
+            "{e}"
+        );
+        for d in drawn.iter().flatten() {
+            assert!(d.alpha1_per_s.is_finite() && d.alpha1_per_s > 0.0);
+        }
+        let (params, sigma) = fitted(1.5, 0.1);
+        assert!((0..1000).all(|_| sample(&params, &sigma, &mut rng).is_ok()));
     }
 
     /// Issue 18: the Monte Carlo against the one-mode loop's closed forms.
