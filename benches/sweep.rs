@@ -101,11 +101,14 @@ fn benches(c: &mut Criterion) {
             );
             let done = batches.load(Ordering::Relaxed);
             let added = du(&results) as f64 - before.load(Ordering::Relaxed) as f64;
-            eprintln!(
-                "{elements} elements, {kind}: {:.2} MB of cache per point over {} points",
-                added / (done * BATCH) as f64 / 1e6,
-                done * BATCH
-            );
+            // Nothing to report for a benchmark left out by a filter.
+            if done > 0 {
+                eprintln!(
+                    "{elements} elements, {kind}: {:.2} MB of cache per point over {} points",
+                    added / (done * BATCH) as f64 / 1e6,
+                    done * BATCH
+                );
+            }
             g.bench_function(
                 format!("{elements}_elements_{kind}_{BATCH}_cached_points"),
                 |b| {

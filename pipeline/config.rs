@@ -329,10 +329,11 @@ pub fn changed_keys(old: &Value, new: &Value) -> Vec<String> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    const BEAM: &str = r#"
+    /// The paper's beam, the one section a config must have.
+    pub(crate) const BEAM: &str = r#"
 [beam]
 length_m = 0.330
 width_m = 0.0508

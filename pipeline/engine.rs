@@ -6,7 +6,10 @@
 //! stages and the content hashes of its raw files. Modification times play
 //! no part. Because a stage is judged only once its upstream stages have
 //! run, a rerun upstream that produces the same result (a cosmetic change)
-//! leaves everything downstream fresh.
+//! leaves everything downstream fresh. The store records every computation
+//! under its key, so a stage is fresh whenever its key has been computed
+//! before, by this run's config or another's, or by a sweep's point (an
+//! engine that fills the cache and publishes nothing).
 
 use crate::config::{LoadedConfig, changed_keys};
 use crate::error::{Error, Result};

@@ -492,25 +492,17 @@ fn set(
 mod tests {
     use super::*;
 
-    const BASE: &str = r#"
-[beam]
-length_m = 0.330
-width_m = 0.0508
-thickness_m = 0.0015494
-youngs_modulus_pa = 6.89e10
-density_kg_m3 = 2730.0
-elements = 20
-root = "clamped"
-tip = "free"
-
-[[piezo.pairs]]
-start_m = 0.0
-length_m = 0.046
-"#;
+    /// The paper's beam with one pair at the root.
+    fn base() -> String {
+        format!(
+            "{}\n[[piezo.pairs]]\nstart_m = 0.0\nlength_m = 0.046\n",
+            crate::config::tests::BEAM
+        )
+    }
 
     fn plan(sweep: &str) -> Result<Plan> {
         let file: SweepFile = toml::from_str(sweep).unwrap();
-        let base: toml::Table = toml::from_str(BASE).unwrap();
+        let base: toml::Table = toml::from_str(&base()).unwrap();
         Plan::build(Path::new("s.toml"), "s", "base.toml".into(), base, file)
     }
 
