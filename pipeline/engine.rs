@@ -842,6 +842,7 @@ impl<'a> Engine<'a> {
                 version: m.version,
                 key: m.key.clone(),
                 raw: m.raw.clone().into_iter().collect(),
+                warnings: m.warnings.clone(),
             })
             .collect();
         let files = inputs

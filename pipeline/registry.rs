@@ -481,7 +481,7 @@ pub static STAGES: &[Stage] = &[
     Stage::new(FEM.name, 1, run_fem)
         .about("cubic B-spline Galerkin model: mass and stiffness matrices (paper §2)")
         .params(&["beam"]),
-    Stage::new(MODAL.name, 2, run_modal)
+    Stage::new(MODAL.name, 3, run_modal)
         .about("natural frequencies and mode shapes, Table I and Figure 2-4 (paper §3)")
         .upstream(&[FEM.name])
         .params(&["modal"]),
@@ -493,23 +493,23 @@ pub static STAGES: &[Stage] = &[
         .about("analyzer frequency responses: HP SDF, HP ASCII, UFF 58/58b, CSV (paper §7, §9)")
         .params(&["response"])
         .raw_inputs(Config::response_files),
-    Stage::new(FRF.name, 4, run_frf)
+    Stage::new(FRF.name, 5, run_frf)
         .about("FRFs (H1, H2 or Hv) and coherence from impact-hammer records, every hit screened")
         .params(&["hammer_point", "frf", "duhamel.impact", "beam.length_m"])
         .raw_inputs(Config::hammer_point_files),
-    Stage::new(MODAL_ID.name, 4, run_modal_id)
+    Stage::new(MODAL_ID.name, 5, run_modal_id)
         .about("modes of the hammer FRFs without a beam model: pLSCF stabilisation diagram, LSFD")
         .upstream(&[FRF.name])
         .params(&["modal_id"]),
-    Stage::new(DAMPING.name, 9, run_damping)
+    Stage::new(DAMPING.name, 10, run_damping)
         .about("Rayleigh damping fitted to the measured open loop and hammer FRFs, Figure 7-1 (paper §7)")
         .upstream(&[FEM.name, MODAL.name, RESPONSE.name, FRF.name])
         .params(&["damping", "piezo", "sensor_chain"]),
-    Stage::new(CORRELATION.name, 1, run_correlation)
+    Stage::new(CORRELATION.name, 2, run_correlation)
         .about("identified modes against the model's: pairs by frequency and MAC over the points, with the fit's frequencies and ratios")
         .upstream(&[MODAL_ID.name, FEM.name, MODAL.name, DAMPING.name])
         .params(&["piezo", "damping.patches_in_model"]),
-    Stage::new(DUHAMEL.name, 5, run_duhamel)
+    Stage::new(DUHAMEL.name, 6, run_duhamel)
         .about("hammer tests simulated by exact Duhamel superposition, Figures 5-2 and 5-3 (paper §5-6)")
         .upstream(&[FEM.name, MODAL.name, HAMMER.name, DAMPING.name])
         .params(&["duhamel", "hammer", "beam.length_m", "piezo", "damping.patches_in_model"])
@@ -522,15 +522,15 @@ pub static STAGES: &[Stage] = &[
         .about("the H∞ bound, static gains for each γ and the certified true norms (paper §8)")
         .upstream(&[MODEL.name])
         .params(&["gains"]),
-    Stage::new(CLOSED_LOOP.name, 9, run_closed_loop)
+    Stage::new(CLOSED_LOOP.name, 10, run_closed_loop)
         .about("closed-loop responses of every design, ideal and through the sensor chain, Figures 8-1..8-3 (paper §8-9)")
         .upstream(&[GAINS.name])
         .params(&["closed_loop", "sensor_chain"]),
-    Stage::new(DYNAMIC.name, 10, run_dynamic)
+    Stage::new(DYNAMIC.name, 11, run_dynamic)
         .about("the observer-based H∞ controller (DGKF) against the static gain, Figure 8-4 (paper §8.3)")
         .upstream(&[MODEL.name])
         .params(&["dynamic", "closed_loop", "sensor_chain"]),
-    Stage::new(UNCERTAINTY.name, 2, run_uncertainty)
+    Stage::new(UNCERTAINTY.name, 3, run_uncertainty)
         .about("every design on loops sampled from the fit's uncertainties: P(stable) and the norm's spread through the chain")
         .upstream(&[DAMPING.name, GAINS.name, CLOSED_LOOP.name, DYNAMIC.name])
         .params(&["uncertainty", "model", "sensor_chain"]),
@@ -538,15 +538,15 @@ pub static STAGES: &[Stage] = &[
         .about("every design for a real-time target: gains, and the dynamic controllers by Tustin's rule as second-order sections, in a C header and JSON")
         .upstream(&[MODEL.name, GAINS.name, CLOSED_LOOP.name, DYNAMIC.name])
         .params(&["export", "sensor_chain", "closed_loop"]),
-    Stage::new(PLACEMENT.name, 3, run_placement)
+    Stage::new(PLACEMENT.name, 4, run_placement)
         .about("controllability Gramian trace against the pair's centre, Figure 4-1 (paper §4.2)")
         .upstream(&[FEM.name, MODAL.name, DAMPING.name])
         .params(&["placement", "piezo", "model"]),
-    Stage::new(VALIDATE.name, 2, run_validate)
+    Stage::new(VALIDATE.name, 3, run_validate)
         .about("the model closed by the applied gain against every measured response, Figures 9-7 and 9-8 (paper §9)")
         .upstream(&[MODEL.name, RESPONSE.name])
         .params(&["sensor_chain", "gains.reductions"]),
-    Stage::new("report", 15, run_report)
+    Stage::new("report", 16, run_report)
         .about("the validation report: one self-contained HTML page and its Markdown twin")
         .upstream(&[
             FEM.name, MODAL.name, PLACEMENT.name, DUHAMEL.name, FRF.name, MODAL_ID.name,

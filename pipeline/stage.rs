@@ -209,19 +209,30 @@ impl Context<'_> {
         &self.provenance
     }
 
-    /// The SVG figures of the stages in `reads_files`, as they published
-    /// them.
+    /// The figures of the stages in `reads_files`, as they published
+    /// them: each `<name>.svg` with its `.chart.json` (when it has
+    /// curves), `.print.png` and `.pdf`.
     pub fn figures(&self) -> Result<stages::output::report::StageFigures> {
         let mut figures = stages::output::report::StageFigures::default();
+        let text = |stage: &str, file: &str| {
+            String::from_utf8(self.file(stage, file)?).map_err(|e| Error::Artifact {
+                stage: self.stage,
+                message: format!("{stage}/{file} is not UTF-8: {e}"),
+            })
+        };
         for (stage, file) in self.files.keys() {
             let Some(name) = file.strip_suffix(".svg") else {
                 continue;
             };
-            let svg = String::from_utf8(self.file(stage, file)?).map_err(|e| Error::Artifact {
-                stage: self.stage,
-                message: format!("{stage}/{file} is not UTF-8: {e}"),
-            })?;
-            figures.insert(stage, name, svg);
+            let chart = format!("{name}.chart.json");
+            let has = |f: &str| self.files.contains_key(&(stage.clone(), f.to_owned()));
+            let figure = stages::output::report::StageFigure {
+                svg: text(stage, file)?,
+                chart: has(&chart).then(|| text(stage, &chart)).transpose()?,
+                print_png: self.file(stage, &format!("{name}.print.png"))?,
+                pdf: self.file(stage, &format!("{name}.pdf"))?,
+            };
+            figures.insert(stage, name, figure);
         }
         Ok(figures)
     }

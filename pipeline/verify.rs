@@ -2,7 +2,7 @@
 //! the committed reference (`results/reference/reference.json`).
 //!
 //! It runs every stage twice into scratch results directories. The two
-//! runs' figures (every `.png` and `.svg`) must be byte-identical: the
+//! runs' figures (every `.png`, `.svg`, `.pdf` and `.chart.json`) must be byte-identical: the
 //! rendering is deterministic, the font embedded, no time in the bytes.
 //! The first run's `summary.json` and the data behind every figure (each
 //! numeric column of every published CSV table, as its row count, minimum,
@@ -239,7 +239,11 @@ pub fn run(
         let mut ok = true;
         let figures: Vec<String> = files(&a)?
             .into_iter()
-            .filter(|f| f.ends_with(".png") || f.ends_with(".svg"))
+            .filter(|f| {
+                [".png", ".svg", ".pdf", ".chart.json"]
+                    .iter()
+                    .any(|e| f.ends_with(e))
+            })
             .collect();
         let mut identical = 0;
         for f in &figures {

@@ -587,7 +587,11 @@ fn records_longer_than_the_limit_publish_their_histories_in_parquet_only() {
             .filter(|n| {
                 let history = n.starts_with(&format!("sim_{stem}."))
                     || n.starts_with(&format!("modes_{stem}."));
-                history && !(n.ends_with(".png") || n.ends_with(".svg"))
+                // A figure's forms: .png, .print.png, .svg, .pdf, .chart.json.
+                let figure = [".png", ".svg", ".pdf", ".chart.json"]
+                    .iter()
+                    .any(|e| n.ends_with(e));
+                history && !figure
             })
             .collect();
         let listed = summary["history_files"].as_array().unwrap();

@@ -39,8 +39,22 @@ fn run_modal_writes_table_i_and_the_mode_shape_figure() {
     stages::assert_close!(rows[0][3], 72.5478, abs = 1e-3);
     let png = std::fs::read(p.path("results/modal/mode_shapes.png")).unwrap();
     assert!(png.starts_with(b"\x89PNG\r\n\x1a\n"));
+    let curves = p.read("results/modal/mode_shapes.chart.json");
+    assert!(
+        curves.contains("mode 4 (397.1 Hz)"),
+        "the legend names the modes"
+    );
     let svg = p.read("results/modal/mode_shapes.svg");
-    assert!(svg.contains("mode 4 (397.1 Hz)"), "legend names the modes");
+    assert!(
+        !svg.contains("<text") && svg.contains("<use href=\"#g"),
+        "text as outlines"
+    );
+    assert!(
+        p.read_bytes("results/modal/mode_shapes.pdf")
+            .starts_with(b"%PDF-")
+    );
+    let print = p.read_bytes("results/modal/mode_shapes.print.png");
+    assert!(print.starts_with(b"\x89PNG\r\n\x1a\n"));
     assert!(p.path("results/modal/frequencies.parquet").exists());
     assert!(p.path("results/modal/mode_shapes.csv").exists());
 }
@@ -53,6 +67,9 @@ fn figures_are_byte_identical_across_runs() {
     for f in [
         "mode_shapes.png",
         "mode_shapes.svg",
+        "mode_shapes.print.png",
+        "mode_shapes.pdf",
+        "mode_shapes.chart.json",
         "frequencies.parquet",
         "frequencies.csv",
     ] {

@@ -7,16 +7,17 @@
 //! depends on the time or the machine: two renders are byte-identical.
 
 use crate::error::{Error, Result};
+use crate::output::vector::Vector;
 use plotters::coord::Shift;
 use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::sync::OnceLock;
 
-static DEJAVU_SANS: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
-const FAMILY: &str = "sans-serif";
+pub(crate) static DEJAVU_SANS: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
+pub(crate) const FAMILY: &str = "sans-serif";
 
-fn register_font() -> Result<()> {
+pub(crate) fn register_font() -> Result<()> {
     static REGISTERED: OnceLock<bool> = OnceLock::new();
     let ok = *REGISTERED.get_or_init(|| {
         plotters::style::register_font(FAMILY, FontStyle::Normal, DEJAVU_SANS).is_ok()
@@ -156,12 +157,40 @@ pub struct LineChart {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Figure {
     pub name: String,
+    /// For screens: the [`SIZE`] layout, text as glyph outlines.
     pub svg: String,
+    /// The same picture as [`Figure::svg`], in pixels.
     pub png: Vec<u8>,
+    /// For print: the [`PRINT`] layout at 300 dpi.
+    pub print_png: Vec<u8>,
+    /// The print layout as a vector PDF a LaTeX document can include.
+    pub pdf: Vec<u8>,
+    /// The curves as drawn, for the report's interactive figures (JSON,
+    /// see [`chart_json`]); none for a matrix.
+    pub chart: Option<String>,
 }
 
-/// Pixel size of every figure.
+/// Pixel size of every figure on screen.
 pub const SIZE: (u32, u32) = (960, 640);
+
+/// The print layout: a single column (3.5 in) at 300 dpi. Text, lines and
+/// margins are [`PRINT_SCALE`] times their screen sizes on a canvas
+/// [`PRINT_SCALE`] times 540 × 360: a column is narrower than a screen, so
+/// the print layout gives the curves less room and the text more, and
+/// its labels come out at 7 pt.
+pub const PRINT: (u32, u32) = (1050, 700);
+const PRINT_SCALE: f64 = 1050.0 / 540.0;
+/// The column width of the PDF, in points.
+pub const PRINT_WIDTH_PT: f64 = 252.0;
+
+/// Height of a figure of `panels` stacked panels, each two thirds of a
+/// single chart.
+fn stacked((w, h): (u32, u32), panels: usize) -> (u32, u32) {
+    match panels {
+        1 => (w, h),
+        n => (w, h * 2 / 3 * n as u32),
+    }
+}
 
 /// A colour-blind-safe palette (Okabe & Ito, 2008), cycled.
 const PALETTE: [RGBColor; 8] = [
@@ -212,11 +241,88 @@ fn bounds(chart: &LineChart) -> Result<((f64, f64), (f64, f64))> {
     Ok(((x0, x1), (y0 - pad, y1 + pad)))
 }
 
+/// Pixel sizes of one layout, `scale` times the screen's.
+#[derive(Debug, Clone, Copy)]
+struct Layout {
+    scale: f64,
+}
+
+impl Layout {
+    const SCREEN: Layout = Layout { scale: 1.0 };
+    const PRINT: Layout = Layout { scale: PRINT_SCALE };
+
+    fn px(self, v: f64) -> u32 {
+        (v * self.scale).round() as u32
+    }
+
+    fn font(self, v: f64) -> f64 {
+        v * self.scale
+    }
+}
+
+/// The title's lines and font size: one line at 24 px when it fits the
+/// width, else the largest size down to 15 px at which it wraps into two
+/// lines, else three lines at 15 px (sizes at the screen's scale).
+fn title_lines(title: &str, width: u32, l: Layout) -> (Vec<String>, f64) {
+    let room = f64::from(width) - 2.0 * f64::from(l.px(16.0));
+    let wide = |text: &str, size: f64| {
+        (FAMILY, size)
+            .into_font()
+            .box_size(text)
+            .map_or(0.0, |(w, _)| f64::from(w))
+    };
+    let wrap = |size: f64| {
+        let mut lines: Vec<String> = Vec::new();
+        for word in title.split(' ') {
+            match lines.last_mut() {
+                Some(line) if wide(&format!("{line} {word}"), size) <= room => {
+                    line.push(' ');
+                    line.push_str(word);
+                }
+                _ => lines.push(word.to_owned()),
+            }
+        }
+        lines
+    };
+    let (full, least) = (l.font(24.0), l.font(15.0));
+    if wide(title, full) <= room {
+        return (vec![title.to_owned()], full);
+    }
+    let mut size = full;
+    while size > least {
+        let lines = wrap(size);
+        if lines.len() <= 2 {
+            return (lines, size);
+        }
+        size = (size - l.font(1.0)).max(least);
+    }
+    (wrap(least), least)
+}
+
+/// Draws the title centred at the top of `root`; returns the area below.
+fn draw_title<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    l: Layout,
+) -> std::result::Result<DrawingArea<DB, Shift>, DrawingAreaErrorKind<DB::ErrorType>> {
+    let (w, _) = root.dim_in_pixel();
+    let (lines, size) = title_lines(title, w, l);
+    let style = TextStyle::from((FAMILY, size).into_font()).pos(Pos::new(HPos::Center, VPos::Top));
+    let top = l.px(16.0) as i32;
+    let step = (size * 1.2).round() as i32;
+    for (i, line) in lines.iter().enumerate() {
+        root.draw_text(line, &style, ((w / 2) as i32, top + i as i32 * step))?;
+    }
+    let used = top + lines.len() as i32 * step;
+    Ok(root.split_vertically(used).1)
+}
+
 fn draw<DB, X>(
     root: &DrawingArea<DB, Shift>,
     chart: &LineChart,
     x: X,
     y: (f64, f64),
+    l: Layout,
 ) -> std::result::Result<(), DrawingAreaErrorKind<DB::ErrorType>>
 where
     DB: DrawingBackend,
@@ -224,55 +330,143 @@ where
     X::CoordDescType: ValueFormatter<f64>,
 {
     root.fill(&WHITE)?;
-    let mut c = ChartBuilder::on(root)
-        .caption(&chart.title, (FAMILY, 24))
-        .margin(16)
-        .x_label_area_size(48)
-        .y_label_area_size(72)
+    let area = draw_title(root, &chart.title, l)?;
+    let legend = Legend::lay_out(chart, area.dim_in_pixel().0, l);
+    let (plot, band) = area.split_vertically(area.dim_in_pixel().1 as i32 - legend.height);
+    let mut c = ChartBuilder::on(&plot)
+        .margin(l.px(16.0))
+        .margin_top(l.px(8.0))
+        .margin_bottom(l.px(4.0))
+        .x_label_area_size(l.px(48.0))
+        .y_label_area_size(l.px(72.0))
         .build_cartesian_2d(x, y.0..y.1)?;
+    let x_span = x_span(chart);
+    // Labels at least two text heights apart: a stacked panel
+    // at print size has room for a few only.
+    let (plot_w, plot_h) = c.plotting_area().dim_in_pixel();
+    let room = |px: u32, per: f64| ((f64::from(px) / (per * l.font(15.0))) as usize).clamp(3, 10);
     c.configure_mesh()
+        .y_labels(room(plot_h, 2.0))
+        .x_labels(room(plot_w, 5.0))
         .x_desc(&chart.x_label)
         .y_desc(&chart.y_label)
-        .label_style((FAMILY, 15))
-        .axis_desc_style((FAMILY, 16))
-        .x_label_formatter(&|v| format_tick(*v))
-        .y_label_formatter(&|v| format_tick(*v))
+        .label_style((FAMILY, l.font(15.0)))
+        .axis_desc_style((FAMILY, l.font(16.0)))
+        .x_label_formatter(&|v| format_tick(*v, x_span))
+        .y_label_formatter(&|v| format_tick(*v, y.1 - y.0))
         .light_line_style(RGBColor(235, 235, 235))
         // A light line at most every quarter of a label step: plotters'
         // default of ten made a third of every SVG's bytes and a grid too
         // fine to read.
         .max_light_lines(4)
         .draw()?;
+    let stroke = l.px(2.0).max(1);
     for (i, s) in chart.series.iter().enumerate() {
         let colour = PALETTE[i % PALETTE.len()];
         match s.style {
-            Style::Line => c
-                .draw_series(LineSeries::new(
-                    decimate(&s.points, chart.x_axis, SIZE.0 as usize),
-                    colour.stroke_width(2),
-                ))?
-                .label(s.label.clone())
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 24, y)], colour.stroke_width(2))
-                }),
-            Style::Markers => c
-                .draw_series(s.points.iter().map(|&p| Circle::new(p, 5, colour.filled())))?
-                .label(s.label.clone())
-                .legend(move |(x, y)| Circle::new((x + 12, y), 5, colour.filled())),
+            Style::Line => c.draw_series(LineSeries::new(
+                decimate(&s.points, chart.x_axis, SIZE.0 as usize),
+                colour.stroke_width(stroke),
+            ))?,
+            Style::Markers => c.draw_series(
+                s.points
+                    .iter()
+                    .map(|&p| Circle::new(p, l.px(5.0), colour.filled())),
+            )?,
         };
     }
-    c.configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font((FAMILY, 15))
-        .draw()
+    legend.draw(&band, chart, l)
 }
 
-/// Tick labels short enough not to be clipped: plain below 1e4, else scientific.
-fn format_tick(v: f64) -> String {
+/// The legend, in a band under the plot rather than on it: on a chart
+/// whose curves fill every corner (Figures 4-1 and 8-4) a legend inside
+/// the axes covers traces or peaks wherever it goes. Entries flow left
+/// to right in rows, each a key (the line or marker) and its label.
+struct Legend {
+    /// Each entry's (row, x offset).
+    places: Vec<(i32, i32)>,
+    height: i32,
+}
+
+impl Legend {
+    fn font(l: Layout) -> FontDesc<'static> {
+        (FAMILY, l.font(14.0)).into_font()
+    }
+
+    fn line(l: Layout) -> i32 {
+        (l.font(14.0) * 1.5).round() as i32
+    }
+
+    fn lay_out(chart: &LineChart, width: u32, l: Layout) -> Legend {
+        let font = Legend::font(l);
+        let (left, key, gap) = (l.px(88.0) as i32, l.px(34.0) as i32, l.px(22.0) as i32);
+        let right = width as i32 - l.px(16.0) as i32;
+        let (mut row, mut at) = (0, left);
+        let mut places = Vec::with_capacity(chart.series.len());
+        for s in &chart.series {
+            let w = key + font.box_size(&s.label).map_or(0, |(w, _)| w as i32);
+            if at > left && at + w > right {
+                row += 1;
+                at = left;
+            }
+            places.push((row, at));
+            at += w + gap;
+        }
+        // A single curve needs no key: the title says what it is.
+        if chart.series.len() < 2 {
+            places.clear();
+        }
+        let rows = if places.is_empty() { 0 } else { row + 1 };
+        Legend {
+            places,
+            height: rows * Legend::line(l) + if rows > 0 { l.px(8.0) as i32 } else { 0 },
+        }
+    }
+
+    fn draw<DB: DrawingBackend>(
+        &self,
+        band: &DrawingArea<DB, Shift>,
+        chart: &LineChart,
+        l: Layout,
+    ) -> std::result::Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+        let style = TextStyle::from(Legend::font(l)).pos(Pos::new(HPos::Left, VPos::Center));
+        let (stroke, key) = (l.px(2.0).max(1), l.px(24.0) as i32);
+        for (i, (s, &(row, x))) in chart.series.iter().zip(&self.places).enumerate() {
+            let colour = PALETTE[i % PALETTE.len()];
+            let y = row * Legend::line(l) + Legend::line(l) / 2;
+            match s.style {
+                Style::Line => band.draw(&PathElement::new(
+                    vec![(x, y), (x + key, y)],
+                    colour.stroke_width(stroke),
+                ))?,
+                Style::Markers => {
+                    band.draw(&Circle::new((x + key / 2, y), l.px(5.0), colour.filled()))?;
+                }
+            }
+            band.draw_text(&s.label, &style, (x + key + l.px(8.0) as i32, y))?;
+        }
+        Ok(())
+    }
+}
+
+/// The x range of the points, for the tick labels.
+fn x_span(chart: &LineChart) -> f64 {
+    let xs = chart
+        .series
+        .iter()
+        .flat_map(|s| s.points.iter().map(|p| p.0));
+    let (lo, hi) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+        (a.min(x), b.max(x))
+    });
+    hi - lo
+}
+
+/// Tick labels short enough not to be clipped: plain below 1e4, else
+/// scientific. A value within 1e-9 of the axis' `span` of zero is zero: the
+/// ticks are sums of steps, and the one at zero lands at ±1e-17 or so.
+fn format_tick(v: f64, span: f64) -> String {
     let a = v.abs();
-    if a == 0.0 {
+    if a == 0.0 || a <= 1e-9 * span.abs() {
         "0".into()
     } else if (1e-3..1e4).contains(&a) {
         let s = format!("{v:.3}");
@@ -282,15 +476,19 @@ fn format_tick(v: f64) -> String {
     }
 }
 
-fn render_into<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, charts: &[LineChart]) -> Result<()>
+fn render_into<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    charts: &[LineChart],
+    l: Layout,
+) -> Result<()>
 where
     DB::ErrorType: 'static,
 {
     for (area, chart) in root.split_evenly((charts.len(), 1)).iter().zip(charts) {
         let ((x0, x1), y) = bounds(chart)?;
         match chart.x_axis {
-            Axis::Linear => draw(area, chart, x0..x1, y),
-            Axis::Log => draw(area, chart, (x0..x1).log_scale(), y),
+            Axis::Linear => draw(area, chart, x0..x1, y, l),
+            Axis::Log => draw(area, chart, (x0..x1).log_scale(), y, l),
         }
         .map_err(draw_error)?;
     }
@@ -314,15 +512,17 @@ pub struct MatrixChart {
 fn draw_matrix<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     m: &MatrixChart,
+    l: Layout,
 ) -> std::result::Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     use plotters::coord::ranged1d::SegmentValue::{CenterOf, Exact};
     root.fill(&WHITE)?;
+    let area = draw_title(root, &m.title, l)?;
     let (nc, nr) = (m.columns.len() as i32, m.rows.len() as i32);
-    let mut c = ChartBuilder::on(root)
-        .caption(&m.title, (FAMILY, 24))
-        .margin(16)
-        .x_label_area_size(48)
-        .y_label_area_size(72)
+    let mut c = ChartBuilder::on(&area)
+        .margin(l.px(16.0))
+        .margin_top(l.px(8.0))
+        .x_label_area_size(l.px(48.0))
+        .y_label_area_size(l.px(72.0))
         // A segmented `a..b` has a segment for each of a..=b.
         .build_cartesian_2d((0..nc - 1).into_segmented(), (0..nr - 1).into_segmented())?;
     let label = |names: &[String], v: &plotters::coord::ranged1d::SegmentValue<i32>| match v {
@@ -333,8 +533,8 @@ fn draw_matrix<DB: DrawingBackend>(
         .disable_mesh()
         .x_desc(&m.x_label)
         .y_desc(&m.y_label)
-        .label_style((FAMILY, 15))
-        .axis_desc_style((FAMILY, 16))
+        .label_style((FAMILY, l.font(15.0)))
+        .axis_desc_style((FAMILY, l.font(16.0)))
         .x_label_formatter(&|v| label(&m.columns, v))
         .y_label_formatter(&|v| label(&m.rows, v))
         .draw()?;
@@ -353,7 +553,7 @@ fn draw_matrix<DB: DrawingBackend>(
     c.draw_series(cells.map(|(r, col)| {
         let v = value(r, col);
         let ink: &'static RGBColor = if v > 0.6 { &WHITE } else { &BLACK };
-        let style = TextStyle::from((FAMILY, 15).into_font())
+        let style = TextStyle::from((FAMILY, l.font(15.0)).into_font())
             .color(ink)
             .pos(Pos::new(HPos::Center, VPos::Center));
         Text::new(format!("{v:.2}"), (CenterOf(col), CenterOf(r)), style)
@@ -361,9 +561,8 @@ fn draw_matrix<DB: DrawingBackend>(
     Ok(())
 }
 
-/// Renders a matrix chart to SVG and PNG.
+/// Renders a matrix chart in every form a [`Figure`] holds.
 pub fn render_matrix(name: &str, chart: &MatrixChart) -> Result<Figure> {
-    register_font()?;
     let well_formed = !chart.columns.is_empty()
         && chart.values.len() == chart.rows.len()
         && chart
@@ -376,27 +575,19 @@ pub fn render_matrix(name: &str, chart: &MatrixChart) -> Result<Figure> {
             "a matrix without cells, or one whose values do not match its labels",
         ));
     }
-    let mut svg = String::new();
-    let svg_root = SVGBackend::with_string(&mut svg, SIZE).into_drawing_area();
-    draw_matrix(&svg_root, chart).map_err(draw_error)?;
-    svg_root.present().map_err(draw_error)?;
-    drop(svg_root);
-    let (w, h) = SIZE;
-    let mut rgb = vec![0u8; (w * h * 3) as usize];
-    {
-        let root = BitMapBackend::with_buffer(&mut rgb, SIZE).into_drawing_area();
-        draw_matrix(&root, chart).map_err(draw_error)?;
-        root.present().map_err(draw_error)?;
-    }
-    let png = encode_png(&rgb, w, h)?;
-    Ok(Figure {
-        name: name.to_owned(),
-        svg,
-        png,
-    })
+    let mut figure = render_forms(name, 1, &mut |target| match target {
+        Target::Vector(root, l) => draw_matrix(&root, chart, l)
+            .and_then(|()| root.present())
+            .map_err(draw_error),
+        Target::Bitmap(root, l) => draw_matrix(&root, chart, l)
+            .and_then(|()| root.present())
+            .map_err(draw_error),
+    })?;
+    figure.chart = None;
+    Ok(figure)
 }
 
-/// Renders `chart` to SVG and PNG.
+/// Renders `chart` in every form a [`Figure`] holds.
 pub fn render(name: &str, chart: &LineChart) -> Result<Figure> {
     render_panels(name, std::slice::from_ref(chart))
 }
@@ -404,33 +595,136 @@ pub fn render(name: &str, chart: &LineChart) -> Result<Figure> {
 /// Renders `charts` one above the other (magnitude over phase, say) into
 /// one figure, each panel as tall as two thirds of a single chart.
 pub fn render_panels(name: &str, charts: &[LineChart]) -> Result<Figure> {
-    register_font()?;
     if charts.is_empty() {
         return Err(Error::numerical(
             format!("figure {name}"),
             "no panels to draw",
         ));
     }
-    let size = match charts.len() {
-        1 => SIZE,
-        n => (SIZE.0, SIZE.1 * 2 / 3 * n as u32),
+    let mut figure = render_forms(name, charts.len(), &mut |target| match target {
+        Target::Vector(root, l) => render_into(root, charts, l),
+        Target::Bitmap(root, l) => render_into(root, charts, l),
+    })?;
+    figure.chart = Some(chart_json(charts));
+    Ok(figure)
+}
+
+/// The curves of `charts` as the figure draws them, for a browser to
+/// redraw: `{"panels": [{"title", "x_label", "y_label", "x_log",
+/// "series": [{"label", "markers", "x", "y"}]}], "xs": [[…]]}`, where a
+/// series' `x` is an index into `xs` (curves on one grid share it) and
+/// every number keeps six significant figures. A line is decimated as
+/// [`decimate`] draws it, so its peaks are the figure's.
+pub fn chart_json(charts: &[LineChart]) -> String {
+    let mut xs: Vec<Vec<f64>> = Vec::new();
+    let mut out = String::from("{\"panels\":[");
+    for (p, chart) in charts.iter().enumerate() {
+        if p > 0 {
+            out.push(',');
+        }
+        out.push_str(&format!(
+            "{{\"title\":{},\"x_label\":{},\"y_label\":{},\"x_log\":{},\"series\":[",
+            json_string(&chart.title),
+            json_string(&chart.x_label),
+            json_string(&chart.y_label),
+            chart.x_axis == Axis::Log
+        ));
+        for (k, s) in chart.series.iter().enumerate() {
+            let points = match s.style {
+                Style::Line => decimate(&s.points, chart.x_axis, SIZE.0 as usize),
+                Style::Markers => s.points.clone(),
+            };
+            let x: Vec<f64> = points.iter().map(|p| six_figures(p.0)).collect();
+            let index = xs.iter().position(|v| *v == x).unwrap_or_else(|| {
+                xs.push(x);
+                xs.len() - 1
+            });
+            if k > 0 {
+                out.push(',');
+            }
+            out.push_str(&format!(
+                "{{\"label\":{},\"markers\":{},\"x\":{index},\"y\":",
+                json_string(&s.label),
+                s.style == Style::Markers
+            ));
+            json_numbers(&mut out, points.iter().map(|p| p.1));
+            out.push('}');
+        }
+        out.push_str("]}");
+    }
+    out.push_str("],\"xs\":[");
+    for (k, x) in xs.iter().enumerate() {
+        if k > 0 {
+            out.push(',');
+        }
+        json_numbers(&mut out, x.iter().copied());
+    }
+    out.push_str("]}");
+    out
+}
+
+fn json_string(s: &str) -> String {
+    serde_json::Value::String(s.to_owned()).to_string()
+}
+
+fn six_figures(v: f64) -> f64 {
+    format!("{v:.5e}").parse().unwrap_or(v)
+}
+
+/// `[a,b,…]`, each at six significant figures in the shortest form.
+fn json_numbers(out: &mut String, values: impl Iterator<Item = f64>) {
+    let mut buf = ryu::Buffer::new();
+    out.push('[');
+    for (k, v) in values.enumerate() {
+        if k > 0 {
+            out.push(',');
+        }
+        let s = buf.format_finite(six_figures(v));
+        out.push_str(s.strip_suffix(".0").unwrap_or(s));
+    }
+    out.push(']');
+}
+
+/// Where one form of a figure is drawn, in which layout.
+enum Target<'a, 'b> {
+    Vector(DrawingArea<&'a mut Vector, Shift>, Layout),
+    Bitmap(DrawingArea<BitMapBackend<'b>, Shift>, Layout),
+}
+
+/// The four forms of one figure of `panels` panels: SVG and PNG of the
+/// screen layout, PNG and PDF of the print layout.
+fn render_forms(
+    name: &str,
+    panels: usize,
+    paint: &mut dyn FnMut(Target<'_, '_>) -> Result<()>,
+) -> Result<Figure> {
+    register_font()?;
+    let vector = |size: (u32, u32),
+                  l: Layout,
+                  paint: &mut dyn FnMut(Target<'_, '_>) -> Result<()>| {
+        let mut v = Vector::new(size, DEJAVU_SANS)
+            .map_err(|_| Error::numerical("figure rendering", "the embedded font did not load"))?;
+        paint(Target::Vector((&mut v).into_drawing_area(), l))?;
+        Ok::<_, Error>(v)
     };
-    let mut svg = String::new();
-    render_into(
-        SVGBackend::with_string(&mut svg, size).into_drawing_area(),
-        charts,
-    )?;
-    let (w, h) = size;
-    let mut rgb = vec![0u8; (w * h * 3) as usize];
-    render_into(
-        BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area(),
-        charts,
-    )?;
-    let png = encode_png(&rgb, w, h)?;
+    let bitmap =
+        |size: (u32, u32), l: Layout, paint: &mut dyn FnMut(Target<'_, '_>) -> Result<()>| {
+            let (w, h) = size;
+            let mut rgb = vec![0u8; (w * h * 3) as usize];
+            paint(Target::Bitmap(
+                BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area(),
+                l,
+            ))?;
+            encode_png(&rgb, w, h)
+        };
+    let (screen, print) = (stacked(SIZE, panels), stacked(PRINT, panels));
     Ok(Figure {
         name: name.to_owned(),
-        svg,
-        png,
+        svg: vector(screen, Layout::SCREEN, paint)?.svg(),
+        png: bitmap(screen, Layout::SCREEN, paint)?,
+        print_png: bitmap(print, Layout::PRINT, paint)?,
+        pdf: vector(print, Layout::PRINT, paint)?.pdf(PRINT_WIDTH_PT),
+        chart: None,
     })
 }
 
@@ -520,7 +814,7 @@ mod tests {
         let b = render("a", &sine_chart(Axis::Linear)).unwrap();
         assert_eq!(a, b);
         assert!(a.png.starts_with(b"\x89PNG\r\n\x1a\n"));
-        assert!(a.svg.starts_with("<svg") && a.svg.contains("sin"));
+        assert!(a.svg.starts_with("<svg") && a.svg.contains("<use href=\"#g"));
         assert!(render("l", &sine_chart(Axis::Log)).is_ok());
     }
 
@@ -546,7 +840,11 @@ mod tests {
         let fig = render_panels("two", &[sine_chart(Axis::Log), phase]).unwrap();
         let img = image::load_from_memory(&fig.png).unwrap();
         assert_eq!((img.width(), img.height()), (SIZE.0, SIZE.1 * 2 / 3 * 2));
-        assert_eq!(fig.svg.matches("estimates").count(), 1, "one legend entry");
+        assert_eq!(
+            fig.chart.unwrap().matches("estimates").count(),
+            1,
+            "one series"
+        );
         // One document: the panels share the root element.
         assert_eq!(fig.svg.matches("</svg>").count(), 1);
         assert!(fig.svg.trim_end().ends_with("</svg>"));
@@ -594,6 +892,111 @@ mod tests {
             .map(|k| d.iter().filter(|p| p.0.log10().floor() as i32 == k).count())
             .collect();
         assert_eq!(per_decade, [200, 200, 200], "{per_decade:?}");
+    }
+
+    #[test]
+    fn a_tick_at_zero_reads_zero() {
+        // Ticks are sums of steps: the one at zero lands a rounding off it.
+        assert_eq!(format_tick(-5.551115123125783e-17, 2.0), "0");
+        assert_eq!(format_tick(6.938893903907228e-18, 0.05), "0");
+        // A value that is small on its own axis is not zero.
+        assert_eq!(format_tick(2e-12, 1e-9), "2.0e-12");
+        assert_eq!(format_tick(-0.25, 2.0), "-0.25");
+        assert_eq!(format_tick(12500.0, 1e5), "1.2e4");
+    }
+
+    #[test]
+    fn long_titles_wrap_to_the_width_and_short_ones_keep_their_size() {
+        register_font().unwrap();
+        let long = "Controllability Gramian trace (displacement) against the pair's centre (46 mm patches)";
+        for (l, width) in [(Layout::SCREEN, SIZE.0), (Layout::PRINT, PRINT.0)] {
+            let room = f64::from(width) - 2.0 * f64::from(l.px(16.0));
+            let (lines, size) = title_lines(long, width, l);
+            assert!(
+                lines.len() <= 2 && size >= l.font(15.0),
+                "{lines:?} at {size}"
+            );
+            assert_eq!(lines.join(" "), long);
+            for line in &lines {
+                let (w, _) = (FAMILY, size).into_font().box_size(line).unwrap();
+                assert!(f64::from(w) <= room, "{line}: {w} > {room}");
+            }
+            assert_eq!(
+                title_lines("Mode shapes", width, l),
+                (vec!["Mode shapes".to_owned()], l.font(24.0))
+            );
+        }
+    }
+
+    #[test]
+    fn the_legend_flows_in_rows_under_the_plot() {
+        register_font().unwrap();
+        let mut c = sine_chart(Axis::Linear);
+        assert_eq!(
+            Legend::lay_out(&c, SIZE.0, Layout::SCREEN).height,
+            0,
+            "one curve, no key"
+        );
+        for k in 0..6 {
+            c.series.push(Series::line(
+                &format!("a rather long label for curve {k}"),
+                vec![(1.0, 0.0), (2.0, 1.0)],
+            ));
+        }
+        let l = Legend::lay_out(&c, SIZE.0, Layout::SCREEN);
+        let rows = l.places.iter().map(|p| p.0).max().unwrap() + 1;
+        assert!(
+            rows >= 2 && l.height >= rows * Legend::line(Layout::SCREEN),
+            "{rows} rows"
+        );
+        // Each row starts at the left and stays inside the width.
+        let font = Legend::font(Layout::SCREEN);
+        for (s, &(row, x)) in c.series.iter().zip(&l.places) {
+            let w = font.box_size(&s.label).unwrap().0 as i32;
+            assert!(x + w < SIZE.0 as i32, "{row}: {x} + {w}");
+        }
+    }
+
+    #[test]
+    fn chart_json_shares_a_grid_and_keeps_six_figures() {
+        let mut c = sine_chart(Axis::Log);
+        let x: Vec<(f64, f64)> = c.series[0]
+            .points
+            .iter()
+            .map(|p| (p.0, 2.0 * p.1))
+            .collect();
+        c.series.push(Series::line("twice", x));
+        c.series
+            .push(Series::markers("one", vec![(1234.5678, 1.0 / 3.0)]));
+        let v: serde_json::Value = serde_json::from_str(&chart_json(&[c])).unwrap();
+        let series = v["panels"][0]["series"].as_array().unwrap();
+        assert_eq!(v["panels"][0]["x_log"], true);
+        assert_eq!(
+            (series[0]["x"].as_u64(), series[1]["x"].as_u64()),
+            (Some(0), Some(0))
+        );
+        assert_eq!(
+            v["xs"].as_array().unwrap().len(),
+            2,
+            "the markers have their own x"
+        );
+        assert_eq!(series[2]["markers"], true);
+        assert_eq!(v["xs"][1][0], 1234.57);
+        assert_eq!(series[2]["y"][0], 0.333333);
+        assert_eq!(series[1]["y"].as_array().unwrap().len(), 99);
+    }
+
+    #[test]
+    fn every_form_of_a_figure_is_drawn() {
+        let f = render_panels("two", &[sine_chart(Axis::Log), sine_chart(Axis::Linear)]).unwrap();
+        let print = image::load_from_memory(&f.print_png).unwrap();
+        assert_eq!((print.width(), print.height()), stacked(PRINT, 2));
+        assert!(f.pdf.starts_with(b"%PDF-1.4") && f.pdf.ends_with(b"%%EOF\n"));
+        assert!(
+            !f.svg.contains("<text"),
+            "text is outlines, not the viewer's fonts"
+        );
+        assert!(f.chart.is_some());
     }
 
     #[test]

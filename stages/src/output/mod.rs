@@ -8,3 +8,4 @@ pub mod report;
 pub(crate) mod serde_mat;
 pub mod sweep;
 pub mod table;
+pub mod vector;

@@ -25,6 +25,12 @@ use crate::fitting::damping::DampingFit;
 use crate::fitting::validate::Validations;
 use crate::output::names;
 use serde::{Deserialize, Serialize};
+
+mod glance;
+mod page;
+
+use glance::Glance;
+pub(crate) use page::escape;
 use std::collections::BTreeMap;
 
 /// Where one stage's result came from.
@@ -36,6 +42,8 @@ pub struct Provenance {
     pub key: String,
     /// Raw file → BLAKE3 hash of its bytes.
     pub raw: Vec<(String, String)>,
+    /// What the stage warned of when it computed this result.
+    pub warnings: Vec<String>,
 }
 
 /// Everything the report shows.
@@ -72,30 +80,42 @@ pub struct ReportInput<'a> {
 }
 
 enum Block {
-    Heading(String),
+    /// A section: its anchor and its title.
+    Heading(&'static str, String),
     Text(String),
     Table(Vec<String>, Vec<Vec<String>>),
-    Figure(usize, String),
+    Figure(usize),
+    Glance(Glance),
 }
 
-/// The SVG figures the stages published, by stage and name (without the
+/// One figure as a stage published it: the screen SVG, the curves when
+/// it has any, and the print forms.
+#[derive(Debug, Clone, Default)]
+pub struct StageFigure {
+    pub svg: String,
+    /// The curves as JSON ([`crate::output::figure::chart_json`]).
+    pub chart: Option<String>,
+    pub print_png: Vec<u8>,
+    pub pdf: Vec<u8>,
+}
+
+/// The figures the stages published, by stage and name (without the
 /// extension).
 #[derive(Debug, Default)]
-pub struct StageFigures(BTreeMap<(String, String), String>);
+pub struct StageFigures(BTreeMap<(String, String), StageFigure>);
 
 impl StageFigures {
-    pub fn insert(&mut self, stage: &str, name: &str, svg: String) {
-        self.0.insert((stage.to_owned(), name.to_owned()), svg);
+    pub fn insert(&mut self, stage: &str, name: &str, figure: StageFigure) {
+        self.0.insert((stage.to_owned(), name.to_owned()), figure);
     }
 
     fn has(&self, stage: &str, name: &str) -> bool {
         self.0.contains_key(&(stage.to_owned(), name.to_owned()))
     }
 
-    fn get(&self, stage: &str, name: &str) -> Result<&str> {
+    fn get(&self, stage: &str, name: &str) -> Result<&StageFigure> {
         self.0
             .get(&(stage.to_owned(), name.to_owned()))
-            .map(String::as_str)
             .ok_or_else(|| {
                 Error::data(
                     &format!("{stage}/{name}.svg"),
@@ -107,11 +127,19 @@ impl StageFigures {
     }
 }
 
-/// A figure as the report publishes it for the Markdown twin:
-/// `figures/<file>.svg`.
+/// A figure as the report shows it: its number, caption and anchor, and
+/// its files under `figures/` (`<file>.svg`, `.print.png`, `.pdf`).
 pub struct ReportFigure {
     pub file: String,
-    pub svg: String,
+    /// "Figure 8-1" where the paper has the figure, a letter after it
+    /// when several figures are the paper's one, "Figure R-3" otherwise.
+    pub number: String,
+    pub caption: String,
+    /// The `id` in the page: the file's name with hyphens.
+    pub anchor: String,
+    /// The paper's number, before numbering.
+    paper: Option<String>,
+    pub forms: StageFigure,
 }
 
 /// The rendered report.
@@ -129,38 +157,14 @@ impl Report {
             ("index.html".to_owned(), self.html.into_bytes()),
             ("report.md".to_owned(), self.markdown.into_bytes()),
         ];
-        let figures = self.figures.into_iter();
-        files.extend(figures.map(|f| (format!("figures/{}.svg", f.file), f.svg.into_bytes())));
+        for f in self.figures {
+            let stem = format!("figures/{}", f.file);
+            files.push((format!("{stem}.svg"), f.forms.svg.into_bytes()));
+            files.push((format!("{stem}.print.png"), f.forms.print_png));
+            files.push((format!("{stem}.pdf"), f.forms.pdf));
+        }
         files
     }
-}
-
-pub(crate) fn escape(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-        .replace('"', "&quot;")
-}
-
-/// An SVG as the body of a `data:` URL inside a double-quoted attribute:
-/// the characters that would end the attribute, start a character
-/// reference, or mean something to the URL (`%`, `#`) percent-encoded, and
-/// the rest as it is. A fifth smaller than Base64, and the markup stays
-/// readable in the page's source.
-fn svg_data_uri(svg: &str) -> String {
-    let mut out = String::with_capacity(svg.len() + svg.len() / 8 + 32);
-    out.push_str("data:image/svg+xml,");
-    for c in svg.chars() {
-        match c {
-            '%' => out.push_str("%25"),
-            '#' => out.push_str("%23"),
-            '"' => out.push_str("%22"),
-            '&' => out.push_str("%26"),
-            '\n' => out.push_str("%0A"),
-            c => out.push(c),
-        }
-    }
-    out
 }
 
 /// A design through the real sensor chain, for the tables.
@@ -195,8 +199,8 @@ struct Builder<'a> {
 }
 
 impl Builder<'_> {
-    fn heading(&mut self, s: &str) {
-        self.blocks.push(Block::Heading(s.to_owned()));
+    fn heading(&mut self, id: &'static str, s: &str) {
+        self.blocks.push(Block::Heading(id, s.to_owned()));
     }
     fn text(&mut self, s: String) {
         self.blocks.push(Block::Text(s));
@@ -207,20 +211,86 @@ impl Builder<'_> {
             rows,
         ));
     }
-    /// The figure `stage` published as `name`, under `caption`.
-    fn figure(&mut self, stage: &str, name: &str, caption: &str) -> Result<()> {
-        let svg = self.published.get(stage, name)?.to_owned();
+    /// The figure `stage` published as `name`, under `caption`; `paper`
+    /// is the paper's figure number when the figure is one of the paper's.
+    fn figure(
+        &mut self,
+        stage: &str,
+        name: &str,
+        paper: Option<&str>,
+        caption: &str,
+    ) -> Result<()> {
+        let forms = self.published.get(stage, name)?.clone();
         self.figures.push(ReportFigure {
             file: name.to_owned(),
-            svg,
+            number: String::new(),
+            caption: caption.to_owned(),
+            anchor: anchor(name),
+            paper: paper.map(str::to_owned),
+            forms,
         });
-        self.blocks
-            .push(Block::Figure(self.figures.len() - 1, caption.to_owned()));
+        self.blocks.push(Block::Figure(self.figures.len() - 1));
         Ok(())
+    }
+
+    /// Numbers every figure: the paper's number where it has one (with a
+    /// letter when several figures share it: three hammer records are
+    /// three Figures 5-2), "R-1", "R-2", … in order for the rest.
+    fn number_figures(&mut self) {
+        let mut shared: BTreeMap<String, usize> = BTreeMap::new();
+        for f in &self.figures {
+            if let Some(p) = &f.paper {
+                *shared.entry(p.clone()).or_default() += 1;
+            }
+        }
+        let mut seen: BTreeMap<String, usize> = BTreeMap::new();
+        let mut own = 0;
+        for f in &mut self.figures {
+            f.number = match &f.paper {
+                Some(p) if shared[p] > 1 => {
+                    let k = seen.entry(p.clone()).or_default();
+                    *k += 1;
+                    format!("Figure {p}{}", letter(*k))
+                }
+                Some(p) => format!("Figure {p}"),
+                None => {
+                    own += 1;
+                    format!("Figure R-{own}")
+                }
+            };
+        }
     }
 }
 
-/// Builds the report: its sections in the paper's order.
+/// a, b, …, z, aa, ab, …: the k-th (from 1) figure of a shared number.
+fn letter(k: usize) -> String {
+    let mut k = k;
+    let mut out = Vec::new();
+    while k > 0 {
+        k -= 1;
+        out.push(b'a' + (k % 26) as u8);
+        k /= 26;
+    }
+    out.reverse();
+    String::from_utf8(out).unwrap_or_default()
+}
+
+/// A page anchor for a file stem: `closed_loop_gamma_1` is
+/// `#closed-loop-gamma-1`.
+fn anchor(stem: &str) -> String {
+    stem.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() {
+                c.to_ascii_lowercase()
+            } else {
+                '-'
+            }
+        })
+        .collect()
+}
+
+/// Builds the report: the answer first (the glance), then its sections
+/// in the paper's order.
 pub fn build(r: &ReportInput) -> Result<Report> {
     let mut b = Builder {
         blocks: Vec::new(),
@@ -239,9 +309,12 @@ pub fn build(r: &ReportInput) -> Result<Report> {
     validation(&mut b, r)?;
     timing(&mut b);
     provenance(&mut b, r);
+    b.number_figures();
+    let glance = glance::glance(r, &b);
+    b.blocks.insert(0, Block::Glance(glance));
     Ok(Report {
-        html: html(&b),
-        markdown: markdown(&b),
+        html: page::html(&b),
+        markdown: page::markdown(&b),
         figures: b.figures,
     })
 }
@@ -249,7 +322,7 @@ pub fn build(r: &ReportInput) -> Result<Report> {
 /// §2–3: the beam, its discretisation and Table I against Euler–Bernoulli.
 fn model(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
     let beam = &r.model.beam.config;
-    b.heading("The model (§2–3)");
+    b.heading("model", "The model (§2–3)");
     b.text(format!(
         "A {} m × {} m × {} m beam, E = {} Pa, ρ = {} kg/m³, {} cubic B-spline elements, {} degrees of freedom.",
         beam.length_m, beam.width_m, beam.thickness_m, beam.youngs_modulus_pa, beam.density_kg_m3,
@@ -284,14 +357,14 @@ fn model(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
             })
             .collect(),
     );
-    b.figure("modal", names::MODE_SHAPES, "Figure 2-4: mode shapes")?;
+    b.figure("modal", names::MODE_SHAPES, Some("2-4"), "Mode shapes")?;
     Ok(())
 }
 
 /// §4.2: the Gramian trace along the beam.
 fn placement(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
     let p = r.placement;
-    b.heading("Placement (§4.2)");
+    b.heading("placement", "Placement (§4.2)");
     let second = p.second_pair.map_or(String::new(), |(c, _)| {
         format!(
             " By this additive trace a second pair adds most right beside the first (centred at {:.4} m), at {c:.4} m; the paper chose the next local maximum instead.",
@@ -310,10 +383,16 @@ fn placement(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
             .collect::<Vec<_>>()
             .join(", ")
     ));
-    b.figure("placement", names::GRAMIAN_TRACE, "Figure 4-1")?;
+    b.figure(
+        "placement",
+        names::GRAMIAN_TRACE,
+        Some("4-1"),
+        "Trace of the Gramian against the centre of the pair",
+    )?;
     b.figure(
         "placement",
         names::PLACEMENT_MEASURES,
+        None,
         "Every measure, each over its largest value: displacement (Figure 4-1), velocity, the full (q, q̇) trace and the energy-weighted one (twice the velocity trace)",
     )?;
     Ok(())
@@ -324,7 +403,7 @@ fn hammer_tests(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
     if r.simulations.is_empty() {
         return Ok(());
     }
-    b.heading("Hammer tests (§5–6)");
+    b.heading("hammer-tests", "Hammer tests (§5–6)");
     b.table(
         &[
             "record",
@@ -369,17 +448,20 @@ fn hammer_tests(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
         b.figure(
             "duhamel",
             &names::force(&s.file),
-            &format!("Figure 5-2: {}", s.file),
+            Some("5-2"),
+            &format!("Force from the hammer: {}", s.file),
         )?;
         b.figure(
             "duhamel",
             &names::tip(&s.file),
-            &format!("Figure 5-3: {}", s.file),
+            Some("5-3"),
+            &format!("Simulated tip response: {}", s.file),
         )?;
         for c in &s.comparisons {
             b.figure(
                 "duhamel",
                 &names::recorded_response(&c.column, &s.file),
+                None,
                 &format!("{}: {} measured and simulated", s.file, c.column),
             )?;
         }
@@ -393,7 +475,7 @@ fn hammer_frfs(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
     if r.hammer_frfs.is_empty() {
         return Ok(());
     }
-    b.heading("Hammer FRFs and modal identification");
+    b.heading("hammer-frfs", "Hammer FRFs and modal identification");
     b.table(
         &[
             "point",
@@ -440,6 +522,7 @@ fn hammer_frfs(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
         b.figure(
             "frf",
             &names::frf(&p.point),
+            None,
             &format!("{}: magnitude, phase and coherence", p.point),
         )?;
     }
@@ -452,11 +535,13 @@ fn hammer_frfs(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
         b.figure(
             "modal_id",
             names::STABILISATION,
+            None,
             "Stabilisation diagram over the FRFs' sum",
         )?;
         b.figure(
             "modal_id",
             names::SYNTHESIS,
+            None,
             "Synthesised (LSFD) over measured FRFs",
         )?;
     }
@@ -520,6 +605,7 @@ fn identified_beside_model(
         b.figure(
             "correlation",
             names::MAC,
+            None,
             &format!(
                 "MAC of the identified shapes against the model's over the {} points",
                 c.points.len()
@@ -532,7 +618,7 @@ fn identified_beside_model(
 /// §7: the fitted Rayleigh damping, its peaks and figures, and the
 /// damping the design assumes instead, when it does.
 fn damping_fit(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
-    b.heading("Damping fit (§7)");
+    b.heading("damping-fit", "Damping fit (§7)");
     if let Some(assumed) = assumed_damping(r.damping) {
         b.text(format!(
             "The loop is designed on assumed damping (`model.damping`, as the paper's §8.3 does): {assumed}, on the model's own frequencies, with an instrument gain of {} (`model.gain`).{}",
@@ -592,8 +678,18 @@ fn damping_fit(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
             })
             .collect(),
     );
-    b.figure("damping", names::FIT_MAGNITUDE, "Figure 7-1")?;
-    b.figure("damping", names::DAMPING_RATIOS, "Damping ratio per mode")?;
+    b.figure(
+        "damping",
+        names::FIT_MAGNITUDE,
+        Some("7-1"),
+        "Measured and computed frequency response",
+    )?;
+    b.figure(
+        "damping",
+        names::DAMPING_RATIOS,
+        None,
+        "Damping ratio per mode",
+    )?;
     Ok(())
 }
 
@@ -619,7 +715,7 @@ fn assumed_damping(d: &crate::dynamics::ModalDamping) -> Option<String> {
 /// §8: the bound, the static gains and their true norms.
 fn static_gains(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
     let gs = r.gains;
-    b.heading("Static H∞ gains (§8)");
+    b.heading("static-gains", "Static H∞ gains (§8)");
     b.text(format!(
         "Loop units: {} (model × {}). Open loop: bound γ0 = {}, true norm {} at {} rad/s.",
         if assumed_damping(r.damping).is_some() {
@@ -672,19 +768,36 @@ fn static_gains(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
         b.figure(
             "closed_loop",
             &names::trade_off(i),
+            None,
             "The static gain through the sensor chain: true norm against the gain applied, with the margin limits and the chain-safe choice",
         )?;
         i += 1;
     }
-    b.figure("closed_loop", names::CLOSED_LOOPS, "Open and closed loops")?;
+    b.figure(
+        "closed_loop",
+        names::CLOSED_LOOPS,
+        None,
+        "Open and closed loops",
+    )?;
     for d in &r.loops.designs {
         b.figure(
             "closed_loop",
             &names::closed_loop(d.gamma),
-            "Figures 8-1..8-3",
+            paper_closed_loop(d.gamma),
+            &format!("Closed-loop frequency response, γ = {}", g(d.gamma)),
         )?;
     }
     Ok(())
+}
+
+/// The paper's number for a closed loop at `gamma`: its Figures 8-1 to
+/// 8-3 are γ = 10, 1 and 0.1 (§8.3's text; the caption of 8-3 says 0.01,
+/// a slip: Table II's bound for that design is 0.1).
+fn paper_closed_loop(gamma: f64) -> Option<&'static str> {
+    [(10.0, "8-1"), (1.0, "8-2"), (0.1, "8-3")]
+        .into_iter()
+        .find(|&(p, _)| (gamma - p).abs() <= 1e-9 * p)
+        .map(|(_, n)| n)
 }
 
 /// A design's gain times `scale`, its entries row by row.
@@ -759,17 +872,26 @@ fn chain_safe_table(b: &mut Builder<'_>, r: &ReportInput) {
 
 /// §8.3: the static gain beside the dynamic controllers.
 fn dynamic_comparison(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
-    b.heading("Static against dynamic H∞ control (§8.3)");
+    b.heading(
+        "dynamic-comparison",
+        "Static against dynamic H∞ control (§8.3)",
+    );
     let Some(study) = r.dynamic else {
         b.text("Not designed: the config sets dynamic.enabled = false.".into());
         return Ok(());
     };
     comparison(b, &study.comparison);
-    b.figure("dynamic", names::DYNAMIC_COMPARISON, "Figure 8-4")?;
+    b.figure(
+        "dynamic",
+        names::DYNAMIC_COMPARISON,
+        Some("8-4"),
+        "Magnitude with the dynamic and the static controllers",
+    )?;
     if b.published.has("dynamic", names::DYNAMIC_TRADE_OFF) {
         b.figure(
             "dynamic",
             names::DYNAMIC_TRADE_OFF,
+            None,
             "The dynamic controllers through the sensor chain: true norm against a scale on their output, with the margin limits",
         )?;
     }
@@ -893,7 +1015,7 @@ fn uncertainty(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
     let Some(u) = r.uncertainty else {
         return Ok(());
     };
-    b.heading("Under the fit's uncertainty");
+    b.heading("uncertainty", "Under the fit's uncertainty");
     b.text(format!(
         "Each design applied unchanged to {} loops drawn from the damping fit's standard uncertainties (α1, α2, the instrument gain and the frequency factors, each lognormal and independent; seed {}), through the sensor chain. A design stable on the nominal loop but in fewer than {} % of the samples is stable on the nominal model only.",
         u.samples, u.seed, g(100.0 * u.min_probability)
@@ -929,6 +1051,7 @@ fn uncertainty(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
     b.figure(
         "uncertainty",
         names::UNCERTAINTY,
+        None,
         "The true norm through the chain over the sampled loops: the share of the samples stable at or below each norm",
     )
 }
@@ -936,7 +1059,7 @@ fn uncertainty(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
 /// The designs at the real-time target's sample rate.
 fn real_time(b: &mut Builder<'_>, r: &ReportInput) {
     let e = r.export;
-    b.heading("On a real-time target");
+    b.heading("real-time", "On a real-time target");
     b.text(format!(
         "`export/controllers.h` (C arrays, no code) and `export/controllers.json` hold every design at {} Hz (`export.sample_rate_hz`): the {} static gains as they are, and each dynamic controller discretised by Tustin's rule prewarped at its loop's gain crossover, as parallel second-order sections. Sampling delays the loop by {} samples (the hold's half and one of computation); the loop is closed again with that delay.",
         g(e.sample_rate_hz), e.gains.len(), g(e.delay_samples)
@@ -985,7 +1108,7 @@ fn real_time(b: &mut Builder<'_>, r: &ReportInput) {
 
 /// §9: the measured closed loops against the model.
 fn validation(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
-    b.heading("Validation (§9)");
+    b.heading("validation", "Validation (§9)");
     if r.validations.measurements.is_empty() {
         b.text("No analyzer response in the inventory: nothing measured to validate the model against yet.".to_owned());
         return Ok(());
@@ -1041,7 +1164,14 @@ fn validation(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
         b.figure(
             "validate",
             &names::validation(&m.file),
-            "Figures 9-7 and 9-8",
+            // The paper's 9-7 (measured) and 9-8 (computed) in one; its
+            // text calls the measured one 9-6, a slip (9-6 is a photograph).
+            m.gain.map(|_| "9-7"),
+            &if m.gain.is_some() {
+                format!("{}: open and closed loop, measured and computed (the paper's Figures 9-7 and 9-8 in one)", m.file)
+            } else {
+                format!("{}: open loop, measured and computed", m.file)
+            },
         )?;
     }
     Ok(())
@@ -1049,7 +1179,7 @@ fn validation(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
 
 /// Why the report holds no timings.
 fn timing(b: &mut Builder<'_>) {
-    b.heading("Timing (Tables II and III)");
+    b.heading("timing", "Timing (Tables II and III)");
     b.text(
         "The report holds no timings, so that the same study always gives the same report: \
          `pipeline bench` times Tables II and III on the paper's 120-element case on the \
@@ -1060,7 +1190,7 @@ fn timing(b: &mut Builder<'_>) {
 
 /// The config, stage keys and raw files the report was made from.
 fn provenance(b: &mut Builder<'_>, r: &ReportInput) {
-    b.heading("Provenance");
+    b.heading("provenance", "Provenance");
     b.text(format!("Config (canonical) BLAKE3 {}.", r.config_hash));
     b.table(
         &["stage", "version", "cache key"],
@@ -1084,99 +1214,43 @@ fn provenance(b: &mut Builder<'_>, r: &ReportInput) {
     );
 }
 
-/// The figures check: every image decoded with a size, else the count.
-const CHECK: &str = "window.addEventListener('load', function () {\n  var imgs = document.images, broken = [];\n  for (var i = 0; i < imgs.length; i++) { if (!imgs[i].complete || imgs[i].naturalWidth === 0) broken.push(imgs[i].alt); }\n  document.body.setAttribute('data-figures', broken.length ? 'broken ' + broken.length + ' of ' + imgs.length + ': ' + broken.join('; ') : 'ok ' + imgs.length);\n});";
-
-fn html(b: &Builder) -> String {
-    let mut out = String::from(
-        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>Static H∞ control of a cantilevered beam: report</title>\n<style>\nbody { font-family: sans-serif; max-width: 72rem; margin: 2rem auto; padding: 0 1rem; }\ntable { border-collapse: collapse; margin: 1rem 0; font-size: 0.9rem; }\nth, td { border: 1px solid #bbb; padding: 0.2rem 0.5rem; text-align: right; }\nth { background: #eee; }\nfigure { margin: 1rem 0; }\nimg { max-width: 100%; }\n</style>\n</head>\n<body data-figures=\"unchecked\">\n<h1>Static H∞ control of a cantilevered beam: report</h1>\n",
-    );
-    for block in &b.blocks {
-        match block {
-            Block::Heading(s) => out.push_str(&format!("<h2>{}</h2>\n", escape(s))),
-            Block::Text(s) => out.push_str(&format!("<p>{}</p>\n", escape(s))),
-            Block::Table(head, rows) => {
-                out.push_str("<table>\n<tr>");
-                for h in head {
-                    out.push_str(&format!("<th>{}</th>", escape(h)));
-                }
-                out.push_str("</tr>\n");
-                for r in rows {
-                    out.push_str("<tr>");
-                    for c in r {
-                        out.push_str(&format!("<td>{}</td>", escape(c)));
-                    }
-                    out.push_str("</tr>\n");
-                }
-                out.push_str("</table>\n");
-            }
-            Block::Figure(i, caption) => {
-                let f = &b.figures[*i];
-                out.push_str(&format!(
-                    "<figure><img alt=\"{}\" src=\"{}\"><figcaption>{}</figcaption></figure>\n",
-                    escape(caption),
-                    svg_data_uri(&f.svg),
-                    escape(caption)
-                ));
-            }
-        }
-    }
-    out.push_str(&format!("<script>\n{CHECK}\n</script>\n</body>\n</html>\n"));
-    out
-}
-
-fn markdown(b: &Builder) -> String {
-    let mut out = String::from("# Static H∞ control of a cantilevered beam: report\n\n");
-    let cell = |s: &str| s.replace('|', "\\|");
-    for block in &b.blocks {
-        match block {
-            Block::Heading(s) => out.push_str(&format!("## {s}\n\n")),
-            Block::Text(s) => out.push_str(&format!("{s}\n\n")),
-            Block::Table(head, rows) => {
-                out.push_str(&format!(
-                    "| {} |\n",
-                    head.iter().map(|h| cell(h)).collect::<Vec<_>>().join(" | ")
-                ));
-                out.push_str(&format!("|{}\n", "---|".repeat(head.len())));
-                for r in rows {
-                    out.push_str(&format!(
-                        "| {} |\n",
-                        r.iter().map(|c| cell(c)).collect::<Vec<_>>().join(" | ")
-                    ));
-                }
-                out.push('\n');
-            }
-            Block::Figure(i, caption) => {
-                out.push_str(&format!(
-                    "![{caption}](figures/{}.svg)\n\n",
-                    b.figures[*i].file
-                ));
-            }
-        }
-    }
-    out
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
-    fn svg_data_uris_keep_the_attribute_and_the_url_intact() {
-        let svg = "<svg a=\"1\">\n<text>50 % &amp; #2 γ</text></svg>";
-        let uri = svg_data_uri(svg);
+    fn figures_take_the_papers_numbers_and_are_unique() {
+        let mut published = StageFigures::default();
+        for name in ["force_a", "force_b", "closed_loop_gamma_1", "mac", "extra"] {
+            published.insert("s", name, StageFigure::default());
+        }
+        let mut b = Builder {
+            blocks: Vec::new(),
+            figures: Vec::new(),
+            published: &published,
+        };
+        b.figure("s", "force_a", Some("5-2"), "a").unwrap();
+        b.figure("s", "mac", None, "mac").unwrap();
+        b.figure("s", "force_b", Some("5-2"), "b").unwrap();
+        b.figure("s", "closed_loop_gamma_1", paper_closed_loop(1.0), "γ = 1")
+            .unwrap();
+        b.figure("s", "extra", None, "extra").unwrap();
+        assert!(b.figure("s", "absent", None, "x").is_err());
+        b.number_figures();
+        let numbers: Vec<&str> = b.figures.iter().map(|f| f.number.as_str()).collect();
         assert_eq!(
-            uri,
-            "data:image/svg+xml,<svg a=%221%22>%0A<text>50 %25 %26amp; %232 γ</text></svg>"
+            numbers,
+            [
+                "Figure 5-2a",
+                "Figure R-1",
+                "Figure 5-2b",
+                "Figure 8-2",
+                "Figure R-2"
+            ]
         );
-        assert!(!uri.contains('"') && !uri.contains('&') && !uri.contains('#'));
-    }
-
-    #[test]
-    fn text_is_escaped() {
-        assert_eq!(
-            escape("a < b & \"c\" > d"),
-            "a &lt; b &amp; &quot;c&quot; &gt; d"
-        );
+        assert_eq!(b.figures[3].anchor, "closed-loop-gamma-1");
+        assert_eq!(paper_closed_loop(0.1), Some("8-3"));
+        assert_eq!(paper_closed_loop(1.5), None);
+        assert_eq!([letter(1), letter(26), letter(27)], ["a", "z", "aa"]);
     }
 }

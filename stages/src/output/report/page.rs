@@ -1,0 +1,341 @@
+//! The report's two renderings of one list of blocks: the HTML page and
+//! its Markdown twin.
+//!
+//! The page is one file that needs no network: its style and script are
+//! inlined ([`STYLE`], [`SCRIPT`]), every figure is its SVG as a `data:`
+//! URL, and each figure with curves carries them as JSON beside it. With
+//! scripts on, the script draws those curves as an interactive chart
+//! (zoom, pan, hover readout, traces toggled from the legend, reset) in
+//! place of the picture; with scripts off, or for the Markdown twin, the
+//! SVG is the figure. A table of contents stays in view on a wide screen;
+//! every section and figure has an anchor (`#closed-loop-gamma-1`).
+
+use super::glance::Glance;
+use super::{Block, Builder, ReportFigure};
+
+/// The page's style sheet.
+const STYLE: &str = include_str!("page.css");
+/// The page's script: the figures check and the interactive charts.
+const SCRIPT: &str = include_str!("page.js");
+const TITLE: &str = "Static H∞ control of a cantilevered beam: report";
+
+pub(crate) fn escape(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+/// An SVG as the body of a `data:` URL inside a double-quoted attribute:
+/// the characters that would end the attribute, start a character
+/// reference, or mean something to the URL (`%`, `#`) percent-encoded, and
+/// the rest as it is. A fifth smaller than Base64, and the markup stays
+/// readable in the page's source.
+fn svg_data_uri(svg: &str) -> String {
+    let mut out = String::with_capacity(svg.len() + svg.len() / 8 + 32);
+    out.push_str("data:image/svg+xml,");
+    for c in svg.chars() {
+        match c {
+            '%' => out.push_str("%25"),
+            '#' => out.push_str("%23"),
+            '"' => out.push_str("%22"),
+            '&' => out.push_str("%26"),
+            '\n' => out.push_str("%0A"),
+            c => out.push(c),
+        }
+    }
+    out
+}
+
+/// `data` as a zlib stream (RFC 1950): the curves' JSON is two thirds
+/// digits, and deflated to a third it keeps the page under its 3 MB. The
+/// browser inflates it with its own `DecompressionStream`.
+fn zlib(data: &[u8]) -> Vec<u8> {
+    use std::io::Write as _;
+    let mut z = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::new(9));
+    // Writing to a Vec cannot fail.
+    let _ = z.write_all(data);
+    z.finish().unwrap_or_default()
+}
+
+/// Base64 with padding (RFC 4648 §4), for bytes inside the page's text.
+fn base64(data: &[u8]) -> String {
+    const ALPHABET: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    let mut out = String::with_capacity(data.len().div_ceil(3) * 4);
+    for chunk in data.chunks(3) {
+        let b = [
+            chunk[0],
+            *chunk.get(1).unwrap_or(&0),
+            *chunk.get(2).unwrap_or(&0),
+        ];
+        let n = u32::from(b[0]) << 16 | u32::from(b[1]) << 8 | u32::from(b[2]);
+        for k in 0..4 {
+            if k <= chunk.len() {
+                out.push(ALPHABET[(n >> (18 - 6 * k) & 63) as usize] as char);
+            } else {
+                out.push('=');
+            }
+        }
+    }
+    out
+}
+
+/// The sections in order, each with its figures: the table of contents.
+fn contents(b: &Builder) -> String {
+    let mut out = String::from(
+        "<nav id=\"contents\" aria-label=\"Contents\">\n<p class=\"toc-title\">Contents</p>\n<ol>\n<li><a href=\"#summary\">At a glance</a></li>\n",
+    );
+    let mut open = false;
+    for block in &b.blocks {
+        match block {
+            Block::Heading(id, title) => {
+                if open {
+                    out.push_str("</ol></li>\n");
+                }
+                out.push_str(&format!("<li><a href=\"#{id}\">{}</a><ol>", escape(title)));
+                open = true;
+            }
+            Block::Figure(i) => {
+                let f = &b.figures[*i];
+                out.push_str(&format!(
+                    "<li><a href=\"#{}\" title=\"{}\">{}</a></li>",
+                    f.anchor,
+                    escape(&f.caption),
+                    escape(&f.number)
+                ));
+            }
+            _ => {}
+        }
+    }
+    if open {
+        out.push_str("</ol></li>\n");
+    }
+    out.push_str("</ol>\n</nav>\n");
+    out
+}
+
+fn table_html(out: &mut String, head: &[String], rows: &[Vec<String>]) {
+    out.push_str("<div class=\"scroll\"><table>\n<tr>");
+    for h in head {
+        out.push_str(&format!("<th>{}</th>", escape(h)));
+    }
+    out.push_str("</tr>\n");
+    for r in rows {
+        out.push_str("<tr>");
+        for c in r {
+            out.push_str(&format!("<td>{}</td>", escape(c)));
+        }
+        out.push_str("</tr>\n");
+    }
+    out.push_str("</table></div>\n");
+}
+
+fn glance_html(out: &mut String, g: &Glance) {
+    out.push_str("<section id=\"summary\">\n<h2>At a glance</h2>\n<dl class=\"facts\">\n");
+    for f in &g.facts {
+        out.push_str(&format!(
+            "<dt><a href=\"{}\">{}</a></dt><dd>{}</dd>\n",
+            f.href,
+            escape(f.label),
+            escape(&f.value)
+        ));
+    }
+    out.push_str("</dl>\n<div class=\"scroll\"><table class=\"designs\">\n<tr>");
+    for h in &g.head {
+        out.push_str(&format!("<th>{}</th>", escape(h)));
+    }
+    out.push_str("</tr>\n");
+    for (cells, href) in &g.designs {
+        out.push_str("<tr>");
+        for (k, c) in cells.iter().enumerate() {
+            if k == 0 {
+                out.push_str(&format!("<td><a href=\"{href}\">{}</a></td>", escape(c)));
+            } else {
+                out.push_str(&format!("<td>{}</td>", escape(c)));
+            }
+        }
+        out.push_str("</tr>\n");
+    }
+    out.push_str("</table></div>\n");
+    if g.warnings.is_empty() {
+        out.push_str("<p class=\"ok\">No warnings.</p>\n");
+    } else {
+        out.push_str("<ul class=\"warnings\">\n");
+        for (w, href) in &g.warnings {
+            out.push_str(&format!("<li><a href=\"{href}\">{}</a></li>\n", escape(w)));
+        }
+        out.push_str("</ul>\n");
+    }
+    out.push_str("</section>\n");
+}
+
+fn figure_html(out: &mut String, f: &ReportFigure) {
+    let label = format!("{}: {}", f.number, f.caption);
+    out.push_str(&format!(
+        "<figure id=\"{}\"><img alt=\"{}\" src=\"{}\">",
+        f.anchor,
+        escape(&label),
+        svg_data_uri(&f.forms.svg)
+    ));
+    if let Some(chart) = &f.forms.chart {
+        out.push_str(&format!(
+            "<script type=\"application/zlib+base64\" class=\"chart-data\">{}</script>",
+            base64(&zlib(chart.as_bytes()))
+        ));
+    }
+    out.push_str(&format!(
+        "<figcaption><a class=\"number\" href=\"#{}\">{}</a>: {} <span class=\"files\"><a href=\"figures/{file}.pdf\">PDF</a> · <a href=\"figures/{file}.print.png\">PNG, 300 dpi</a> · <a href=\"figures/{file}.svg\">SVG</a></span></figcaption></figure>\n",
+        f.anchor,
+        escape(&f.number),
+        escape(&f.caption),
+        file = f.file
+    ));
+}
+
+pub(crate) fn html(b: &Builder) -> String {
+    let mut out = format!(
+        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n<title>{TITLE}</title>\n<style>\n{STYLE}</style>\n</head>\n<body data-figures=\"unchecked\">\n<div class=\"page\">\n"
+    );
+    out.push_str(&contents(b));
+    out.push_str(&format!("<main>\n<h1>{TITLE}</h1>\n"));
+    let mut open = false;
+    for block in &b.blocks {
+        match block {
+            Block::Glance(g) => glance_html(&mut out, g),
+            Block::Heading(id, s) => {
+                if open {
+                    out.push_str("</section>\n");
+                }
+                out.push_str(&format!(
+                    "<section id=\"{id}\">\n<h2><a href=\"#{id}\">{}</a></h2>\n",
+                    escape(s)
+                ));
+                open = true;
+            }
+            Block::Text(s) => out.push_str(&format!("<p>{}</p>\n", escape(s))),
+            Block::Table(head, rows) => table_html(&mut out, head, rows),
+            Block::Figure(i) => figure_html(&mut out, &b.figures[*i]),
+        }
+    }
+    if open {
+        out.push_str("</section>\n");
+    }
+    out.push_str(&format!(
+        "</main>\n</div>\n<script>\n{SCRIPT}</script>\n</body>\n</html>\n"
+    ));
+    out
+}
+
+fn cell(s: &str) -> String {
+    s.replace('|', "\\|")
+}
+
+fn table_markdown(out: &mut String, head: &[&str], rows: impl Iterator<Item = Vec<String>>) {
+    out.push_str(&format!(
+        "| {} |\n",
+        head.iter().map(|h| cell(h)).collect::<Vec<_>>().join(" | ")
+    ));
+    out.push_str(&format!("|{}\n", "---|".repeat(head.len())));
+    for r in rows {
+        out.push_str(&format!(
+            "| {} |\n",
+            r.iter().map(|c| cell(c)).collect::<Vec<_>>().join(" | ")
+        ));
+    }
+    out.push('\n');
+}
+
+pub(crate) fn markdown(b: &Builder) -> String {
+    let mut out = format!("# {TITLE}\n\n");
+    for block in &b.blocks {
+        match block {
+            Block::Glance(g) => {
+                out.push_str("## At a glance\n\n");
+                for f in &g.facts {
+                    out.push_str(&format!("- **{}**: {}\n", f.label, f.value));
+                }
+                out.push('\n');
+                table_markdown(&mut out, &g.head, g.designs.iter().map(|(c, _)| c.clone()));
+                for (w, _) in &g.warnings {
+                    out.push_str(&format!("- **Warning**: {w}\n"));
+                }
+                if !g.warnings.is_empty() {
+                    out.push('\n');
+                }
+            }
+            Block::Heading(_, s) => out.push_str(&format!("## {s}\n\n")),
+            Block::Text(s) => out.push_str(&format!("{s}\n\n")),
+            Block::Table(head, rows) => {
+                let head: Vec<&str> = head.iter().map(String::as_str).collect();
+                table_markdown(&mut out, &head, rows.iter().cloned());
+            }
+            Block::Figure(i) => {
+                let f = &b.figures[*i];
+                out.push_str(&format!(
+                    "![{}: {}](figures/{}.svg)\n\n*{}: {}* ([PDF](figures/{file}.pdf), [PNG, 300 dpi](figures/{file}.print.png))\n\n",
+                    f.number,
+                    f.caption,
+                    f.file,
+                    f.number,
+                    f.caption,
+                    file = f.file
+                ));
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn svg_data_uris_keep_the_attribute_and_the_url_intact() {
+        let svg = "<svg a=\"1\">\n<text>50 % &amp; #2 γ</text></svg>";
+        let uri = svg_data_uri(svg);
+        assert_eq!(
+            uri,
+            "data:image/svg+xml,<svg a=%221%22>%0A<text>50 %25 %26amp; %232 γ</text></svg>"
+        );
+        assert!(!uri.contains('"') && !uri.contains('&') && !uri.contains('#'));
+    }
+
+    #[test]
+    fn base64_is_rfc_4648() {
+        // The RFC's own test vectors (§10).
+        let cases = [
+            ("", ""),
+            ("f", "Zg=="),
+            ("fo", "Zm8="),
+            ("foo", "Zm9v"),
+            ("foob", "Zm9vYg=="),
+            ("fooba", "Zm9vYmE="),
+            ("foobar", "Zm9vYmFy"),
+        ];
+        for (plain, coded) in cases {
+            assert_eq!(base64(plain.as_bytes()), coded, "{plain}");
+        }
+    }
+
+    #[test]
+    fn chart_data_inflates_to_the_json() {
+        use std::io::Read as _;
+        let json = r#"{"panels":[],"xs":[[1,2,3]]}"#.repeat(50);
+        let z = zlib(json.as_bytes());
+        assert!(z.len() < json.len() / 4);
+        let mut back = String::new();
+        flate2::read::ZlibDecoder::new(&z[..])
+            .read_to_string(&mut back)
+            .unwrap();
+        assert_eq!(back, json);
+    }
+
+    #[test]
+    fn text_is_escaped() {
+        assert_eq!(
+            escape("a < b & \"c\" > d"),
+            "a &lt; b &amp; &quot;c&quot; &gt; d"
+        );
+    }
+}
