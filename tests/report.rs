@@ -302,6 +302,48 @@ fn the_report_is_driven_as_a_user_would_at_a_laptop_and_a_phone_width() {
     }
 }
 
+/// Chromium's screenshot of `page` in a window `width` wide and 16,000
+/// pixels tall (most of the page, in one picture).
+fn screenshot(page: &Path, width: u32) -> image::RgbImage {
+    let shot = page.with_extension(format!("{width}.png"));
+    let size = format!("--window-size={width},16000");
+    let target = format!("--screenshot={}", shot.display());
+    render_with(page, &["--hide-scrollbars", &size, &target]);
+    image::open(&shot).unwrap().to_rgb8()
+}
+
+#[test]
+fn screenshots_at_a_laptop_and_a_phone_width_keep_to_the_window() {
+    let p = Project::new();
+    p.ok(&["run", "report"]);
+    let page = p.path("results/report/index.html");
+    for width in [1366, 390] {
+        let shot = screenshot(&page, width);
+        assert_eq!(shot.width(), width);
+        // The page keeps a margin of 1 rem on either side: anything drawn
+        // in the outer 12 pixels overflowed the layout.
+        let inked = |x: u32| {
+            (0..shot.height())
+                .filter(|&y| shot.get_pixel(x, y).0.iter().any(|&c| c < 250))
+                .count()
+        };
+        let edges: Vec<(u32, usize)> = (0..12)
+            .chain(width - 12..width)
+            .map(|x| (x, inked(x)))
+            .filter(|e| e.1 > 0)
+            .collect();
+        assert!(
+            edges.is_empty(),
+            "at {width} px, columns drawn on: {edges:?}"
+        );
+        // And the picture is the page: text and figures all the way down.
+        let bands = (0..8).filter(|k| {
+            (k * 2000..(k + 1) * 2000).any(|y| (0..width).any(|x| shot.get_pixel(x, y).0[0] < 100))
+        });
+        assert_eq!(bands.count(), 8, "at {width} px, a blank stretch");
+    }
+}
+
 #[test]
 fn every_figure_still_renders_with_scripts_off() {
     let p = Project::new();

@@ -11,13 +11,13 @@
     var range = svg.getAttribute('data-x-range').split(' ').map(Number);
     var log = svg.getAttribute('data-x-log') === 'true';
     var f = log ? Math.log10 : function (v) { return v; };
-    var box = svg.getBoundingClientRect(), k = box.width / 960;
+    var box = svg.getBoundingClientRect(), k = box.width / svg.viewBox.baseVal.width;
     var t = (f(value) - f(range[0])) / (f(range[1]) - f(range[0]));
     return box.left + k * (plot[0] + t * plot[2]);
   }
   function clientY(svg) {
     var plot = svg.getAttribute('data-plot').split(' ').map(Number);
-    var box = svg.getBoundingClientRect(), k = box.height / 420;
+    var box = svg.getBoundingClientRect(), k = box.height / svg.viewBox.baseVal.height;
     return box.top + k * (plot[1] + plot[3] / 2);
   }
 

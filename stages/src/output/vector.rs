@@ -95,6 +95,16 @@ enum PathOp {
     Cubic(f32, f32, f32, f32, f32, f32),
 }
 
+impl PathOp {
+    /// Where the pen is after this step.
+    fn end(self) -> (f32, f32) {
+        match self {
+            PathOp::Move(x, y) | PathOp::Line(x, y) | PathOp::Quad(_, _, x, y) => (x, y),
+            PathOp::Cubic(_, _, _, _, x, y) => (x, y),
+        }
+    }
+}
+
 /// The centre of a pixel: plotters' bitmap backend draws a one-pixel line
 /// through pixel (x, y), which is the area [x, x+1] × [y, y+1].
 fn centre(p: BackendCoord) -> (f64, f64) {
@@ -134,11 +144,7 @@ impl Vector {
                 if end != Some(start) {
                     ops.push(PathOp::Move(start.0, start.1));
                 }
-                end = Some(match op {
-                    PathOp::Line(x, y) | PathOp::Quad(_, _, x, y) => (x, y),
-                    PathOp::Cubic(_, _, _, _, x, y) => (x, y),
-                    PathOp::Move(x, y) => (x, y),
-                });
+                end = Some(op.end());
                 ops.push(op);
             }
             ops
@@ -774,10 +780,7 @@ fn pdf_path(out: &mut String, ops: &[PathOp]) {
             ),
             PathOp::Cubic(a, b, c, d, x, y) => writeln!(out, "{a} {b} {c} {d} {x} {y} c"),
         };
-        at = match *op {
-            PathOp::Move(x, y) | PathOp::Line(x, y) | PathOp::Quad(_, _, x, y) => (x, y),
-            PathOp::Cubic(_, _, _, _, x, y) => (x, y),
-        };
+        at = op.end();
     }
 }
 
@@ -840,12 +843,7 @@ mod tests {
             for g in glyphs {
                 let m = g.map;
                 for op in &v.outlines[&g.glyph] {
-                    let (x, y) = match *op {
-                        PathOp::Move(x, y) | PathOp::Line(x, y) | PathOp::Quad(_, _, x, y) => {
-                            (x, y)
-                        }
-                        PathOp::Cubic(_, _, _, _, x, y) => (x, y),
-                    };
+                    let (x, y) = op.end();
                     let (x, y) = (f64::from(x), f64::from(y));
                     let (px, py) = (m[0] * x + m[2] * y + m[4], m[1] * x + m[3] * y + m[5]);
                     b = (b.0.min(px), b.1.min(py), b.2.max(px), b.3.max(py));

@@ -12,7 +12,7 @@
   'use strict';
   var NS = 'http://www.w3.org/2000/svg';
   var PALETTE = ['#0072B2', '#D55E00', '#009E73', '#CC79A7', '#56B4E9', '#E69F00', '#000000', '#F0E442'];
-  var W = 960, PANEL_H = 420, M = { left: 78, right: 28, top: 34, bottom: 52 };
+  var M = { left: 78, right: 28, top: 34, bottom: 52 };
 
   function el(tag, attrs, parent) {
     var e = document.createElementNS(NS, tag);
@@ -47,8 +47,14 @@
   function linearTicks(lo, hi) {
     var raw = (hi - lo) / 6, p = Math.pow(10, Math.floor(Math.log10(raw)));
     var step = [1, 2, 5, 10].map(function (m) { return m * p; }).find(function (s) { return s >= raw; });
-    var out = [];
-    for (var v = Math.ceil(lo / step) * step; v <= hi + 1e-9 * step; v += step) out.push(v);
+    var out = [], first = Math.ceil(lo / step) * step;
+    // By index, not by adding steps: far out on an axis a step can be
+    // below the values' resolution, and adding it would never get past hi.
+    for (var i = 0; i < 20 && isFinite(first); i++) {
+      var v = first + i * step;
+      if (v > hi + 1e-9 * step) break;
+      out.push(v);
+    }
     return out;
   }
 
@@ -65,7 +71,7 @@
     return out;
   }
 
-  function Panel(chart, spec, xs, index, panels) {
+  function Panel(chart, spec, xs, index) {
     this.chart = chart;
     this.spec = spec;
     this.log = spec.x_log;
@@ -94,6 +100,7 @@
       });
     });
     this.readout = html('div', 'readout', box, '\u00a0');
+    var W = chart.width, PANEL_H = chart.height;
     this.svg = el('svg', { viewBox: '0 0 ' + W + ' ' + PANEL_H, role: 'img',
                            'aria-label': spec.title, 'data-panel': String(index) }, box);
     this.plot = { left: M.left, top: M.top, width: W - M.left - M.right, height: PANEL_H - M.top - M.bottom };
@@ -197,7 +204,8 @@
   // The panel's coordinates of a pointer event, in viewBox units.
   Panel.prototype.local = function (e) {
     var b = this.svg.getBoundingClientRect();
-    return { x: (e.clientX - b.left) * W / b.width, y: (e.clientY - b.top) * PANEL_H / b.height };
+    var c = this.chart;
+    return { x: (e.clientX - b.left) * c.width / b.width, y: (e.clientY - b.top) * c.height / b.height };
   };
   Panel.prototype.ax = function (px) {
     var r = this.chart.x;
@@ -250,7 +258,10 @@
         self.y = [y + (self.y[0] - y) * f, y + (self.y[1] - y) * f];
       } else {
         var a = self.ax(p.x), r = chart.x;
-        chart.x = [a + (r[0] - a) * f, a + (r[1] - a) * f];
+        // No closer than a millionth of the value: the curves hold six figures.
+        if (f > 1 || (r[1] - r[0]) * f > 1e-6 * Math.max(Math.abs(a), 1e-300)) {
+          chart.x = [a + (r[0] - a) * f, a + (r[1] - a) * f];
+        }
       }
       chart.draw();
       self.hover(p);
@@ -280,8 +291,13 @@
     this.svg.addEventListener('dblclick', function () { chart.reset(); });
   };
 
-  function Chart(figure, data, id) {
+  // A chart as wide in its own units as it is on the screen, from 480 to
+  // 960: on a phone its text stays readable instead of shrinking with a
+  // 960-unit drawing.
+  function Chart(data, id, width) {
     this.id = id;
+    this.width = Math.round(Math.max(480, Math.min(960, width || 960)));
+    this.height = Math.round(this.width * 0.44);
     this.root = html('div', 'chart');
     var tools = html('div', 'tools', this.root);
     var reset = html('button', 'reset', tools, 'Reset');
@@ -289,7 +305,7 @@
     tools.appendChild(document.createTextNode(' wheel: zoom · shift + wheel: zoom y · drag: pan · double-click: reset · legend: show or hide a trace'));
     var self = this;
     reset.addEventListener('click', function () { self.reset(); });
-    this.panels = data.panels.map(function (p, i) { return new Panel(self, p, data.xs, i, data.panels.length); });
+    this.panels = data.panels.map(function (p, i) { return new Panel(self, p, data.xs, i); });
     this.full = this.panels[0].full.x.slice();
     this.panels.forEach(function (p) {
       self.full[0] = Math.min(self.full[0], p.full.x[0]);
@@ -322,7 +338,7 @@
       var data = f.querySelector('script.chart-data'), img = f.querySelector('img');
       if (!data || !img) return;
       pending.push(curves(data).then(function (spec) {
-        var chart = new Chart(f, spec, i);
+        var chart = new Chart(spec, i, f.clientWidth);
         f.insertBefore(chart.root, img);
         img.hidden = true;
         made++;

@@ -194,10 +194,10 @@ fn figure_html(out: &mut String, f: &ReportFigure) {
 
 pub(crate) fn html(b: &Builder) -> String {
     let mut out = format!(
-        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n<title>{TITLE}</title>\n<style>\n{STYLE}</style>\n</head>\n<body data-figures=\"unchecked\">\n<div class=\"page\">\n"
+        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n<title>{TITLE}</title>\n<style>\n{STYLE}</style>\n</head>\n<body data-figures=\"unchecked\">\n<header class=\"top\"><h1>{TITLE}</h1></header>\n<div class=\"page\">\n"
     );
     out.push_str(&contents(b));
-    out.push_str(&format!("<main>\n<h1>{TITLE}</h1>\n"));
+    out.push_str("<main>\n");
     let mut open = false;
     for block in &b.blocks {
         match block {
