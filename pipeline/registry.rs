@@ -546,7 +546,7 @@ pub static STAGES: &[Stage] = &[
         .about("the model closed by the applied gain against every measured response, Figures 9-7 and 9-8 (paper §9)")
         .upstream(&[MODEL.name, RESPONSE.name])
         .params(&["sensor_chain", "gains.reductions"]),
-    Stage::new("report", 16, run_report)
+    Stage::new("report", 17, run_report)
         .about("the validation report: one self-contained HTML page and its Markdown twin")
         .upstream(&[
             FEM.name, MODAL.name, PLACEMENT.name, DUHAMEL.name, FRF.name, MODAL_ID.name,

@@ -191,6 +191,32 @@ fn the_browser_check_catches_a_broken_figure_and_a_console_error() {
     );
 }
 
+/// Every `href="#…"` of `html` with no element of that `id`.
+fn dangling_links(html: &str) -> Vec<String> {
+    html.split("href=\"#")
+        .skip(1)
+        .filter_map(|s| s.split('"').next())
+        .filter(|id| !html.contains(&format!("id=\"{id}\"")))
+        .map(str::to_owned)
+        .collect()
+}
+
+#[test]
+fn every_link_in_the_page_has_its_target_with_lab_data_and_without() {
+    // The assumed-damping study has no hammer records and no measurement:
+    // sections the shipped study has are absent, and nothing may link there.
+    let p = Project::new();
+    p.ok(&["run", "report"]);
+    let shipped = p.read("results/report/index.html");
+    assert!(shipped.matches("href=\"#").count() > 60);
+    assert_eq!(dangling_links(&shipped), Vec::<String>::new());
+    let q = Project::new();
+    q.ok(&["--config", "configs/assumed_damping.toml", "run", "report"]);
+    let assumed = q.read("results/report/index.html");
+    assert!(!assumed.contains("id=\"hammer-tests\""));
+    assert_eq!(dangling_links(&assumed), Vec::<String>::new());
+}
+
 /// The report with `tests/browser/drive.js` appended, its blanks filled
 /// with the γ = 1 design's certified peak from `summary.json`; returns
 /// the page and the peak (Hz, dB).

@@ -28,9 +28,11 @@ pub(crate) struct Glance {
     pub warnings: Vec<(String, String)>,
 }
 
-/// The section a stage's results are reported in.
-fn section_of(stage: &str) -> &'static str {
-    match stage {
+/// The section a stage's results are reported in, when the report has it
+/// (a study without hammer records has no hammer section), else the
+/// provenance, which lists every stage.
+fn section_of(stage: &str, b: &Builder<'_>) -> &'static str {
+    let id = match stage {
         "fem" | "modal" => "model",
         "placement" => "placement",
         "hammer" | "duhamel" => "hammer-tests",
@@ -42,7 +44,12 @@ fn section_of(stage: &str) -> &'static str {
         "export" => "real-time",
         "validate" => "validation",
         _ => "provenance",
-    }
+    };
+    let present = b
+        .blocks
+        .iter()
+        .any(|block| matches!(block, super::Block::Heading(h, _) if *h == id));
+    if present { id } else { "provenance" }
 }
 
 pub(crate) fn glance(r: &ReportInput, b: &Builder<'_>) -> Glance {
@@ -68,7 +75,7 @@ pub(crate) fn glance(r: &ReportInput, b: &Builder<'_>) -> Glance {
             p.warnings.iter().map(|w| {
                 (
                     format!("{}: {w}", p.stage),
-                    format!("#{}", section_of(&p.stage)),
+                    format!("#{}", section_of(&p.stage, b)),
                 )
             })
         })
@@ -209,5 +216,28 @@ fn figure_href(b: &Builder<'_>, stem: &str) -> String {
         format!("#{a}")
     } else {
         "#static-gains".into()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::output::report::{Block, StageFigures};
+
+    #[test]
+    fn a_warning_links_to_its_section_only_when_the_report_has_it() {
+        let published = StageFigures::default();
+        let mut b = Builder {
+            blocks: vec![Block::Heading("model", "The model".into())],
+            figures: Vec::new(),
+            published: &published,
+        };
+        // No hammer records: no hammer section to link a duhamel warning to.
+        assert_eq!(section_of("duhamel", &b), "provenance");
+        assert_eq!(section_of("modal", &b), "model");
+        b.blocks
+            .push(Block::Heading("hammer-tests", "Hammer tests".into()));
+        assert_eq!(section_of("duhamel", &b), "hammer-tests");
+        assert_eq!(section_of("no such stage", &b), "provenance");
     }
 }
