@@ -81,6 +81,17 @@ fn a_sweep_shares_stages_between_points_and_a_rerun_computes_nothing() {
         p.read("results/sweeps/grid/index.html")
             .contains("6 points, 6 done")
     );
+    // Its figures in every form, as a stage publishes them.
+    let figures: Vec<String> = std::fs::read_dir(p.path("results/sweeps/grid/figures"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    for extension in [".svg", ".png", ".print.png", ".pdf"] {
+        assert!(
+            figures.iter().any(|f| f.ends_with(extension)),
+            "{figures:?}"
+        );
+    }
 }
 
 #[test]

@@ -399,8 +399,17 @@ impl<'p> Sweep<'p> {
             }
             _ => {}
         }
+        // Every form the figure was drawn in, as a stage publishes it.
         for f in &report.figures {
-            write_atomic(&figures.join(format!("{}.svg", f.name)), f.svg.as_bytes())?;
+            let forms: [(&str, &[u8]); 4] = [
+                ("svg", f.svg.as_bytes()),
+                ("png", &f.png),
+                ("print.png", &f.print_png),
+                ("pdf", &f.pdf),
+            ];
+            for (extension, bytes) in forms {
+                write_atomic(&figures.join(format!("{}.{extension}", f.name)), bytes)?;
+            }
         }
         write_atomic(&self.dir.join("index.html"), report.html.as_bytes())
     }
