@@ -78,7 +78,7 @@ fn benches(c: &mut Criterion) {
             let run = |n: usize| {
                 let file = batch_file(dir.path(), kind, n);
                 let plan = Plan::load(&file, &dir.path().join("base.toml")).unwrap();
-                let sweep = Sweep::open(&plan, &raw, &results).unwrap();
+                let sweep = Sweep::open(&plan, &raw, &results, 0..plan.len()).unwrap();
                 let tally = sweep.run(0..plan.len(), 2, &|_, _| {}).unwrap();
                 assert!(tally.failed.is_empty(), "{:?}", tally.failed);
                 tally

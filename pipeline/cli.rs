@@ -24,6 +24,11 @@ pub struct Cli {
     /// The raw lab data (read only).
     #[arg(long, global = true, default_value = "raw_data")]
     pub raw: PathBuf,
+    /// How much one lab file may decode to, MiB: inflated bytes and
+    /// values across its variables, chunks and segments (a file past it
+    /// is refused, naming the budget).
+    #[arg(long, global = true, default_value_t = 1024, value_parser = clap::value_parser!(u64).range(1..=1 << 20))]
+    pub max_decoded_mib: u64,
     #[command(subcommand)]
     pub command: Command,
 }
@@ -235,6 +240,7 @@ fn io(e: std::io::Error) -> Error {
 
 /// Runs one command, writing its report to `out`.
 pub fn run(cli: &Cli, out: &mut dyn Write) -> Result<()> {
+    stages::formats::budget::set_limit(cli.max_decoded_mib << 20);
     match &cli.command {
         Command::List { json } => {
             // The stages do not depend on the config, but a user listing
@@ -494,6 +500,34 @@ fn status(engine: &Engine, json: bool, verify: bool, out: &mut dyn Write) -> Res
             fresh: false,
             reasons: vec![format!(
                 "results/summary.json {problem}; `pipeline run` rewrites it"
+            )],
+        });
+    }
+    // Those in a stage's own directory are that stage's stray files, listed
+    // on its line already.
+    let results = engine.store().results();
+    let temporaries: Vec<_> = engine
+        .store()
+        .temporaries()
+        .into_iter()
+        .filter(|t| {
+            let top = t
+                .strip_prefix(results)
+                .ok()
+                .and_then(|r| r.components().next());
+            let top = top.map(|c| c.as_os_str().to_string_lossy().into_owned());
+            !STAGES.iter().any(|s| top.as_deref() == Some(s.name))
+        })
+        .collect();
+    if let Some(first) = temporaries.first() {
+        status.push(crate::engine::StageStatus {
+            stage: "cache",
+            fresh: false,
+            reasons: vec![format!(
+                "{} temporary file(s) of a killed or running run, such as {}; `pipeline \
+                 clean` removes them",
+                temporaries.len(),
+                first.display()
             )],
         });
     }

@@ -146,6 +146,9 @@ impl Config {
             self.uncertainty.validate()?;
             self.export.validate()
         };
+        // First: a path outside the raw data is refused before anything
+        // else is said about the file (its format, its name).
+        self.check_lab_paths()?;
         sections().map_err(|e| e.to_string())?;
         self.check_measurements()?;
         unique_stems(self.hammer.iter().map(|h| &h.file), "hammer")?;
@@ -162,6 +165,31 @@ impl Config {
                 h.responses.iter().map(|c| &c.column),
                 &format!("hammer[{i}].responses"),
             )?;
+        }
+        Ok(())
+    }
+
+    /// Every lab file is named relative to the raw-data directory and stays
+    /// inside it: no absolute path, no `..` (links inside the raw data are
+    /// resolved and checked when the file is read).
+    fn check_lab_paths(&self) -> std::result::Result<(), String> {
+        use std::path::Component;
+        let files = self.hammer_files().into_iter();
+        let files = files
+            .chain(self.hammer_point_files())
+            .chain(self.response_files());
+        for r in files {
+            let path = std::path::Path::new(&r.path);
+            let inside = path
+                .components()
+                .all(|c| matches!(c, Component::Normal(_) | Component::CurDir));
+            if r.path.is_empty() || !inside || path.components().next().is_none() {
+                return Err(format!(
+                    "`{}` = {:?}: expected a path relative to the raw-data directory and \
+                     inside it (such as \"hammer/tip.csv\"; no leading `/`, no `..`)",
+                    r.key, r.path
+                ));
+            }
         }
         Ok(())
     }

@@ -39,9 +39,12 @@ pub enum Reason {
     RawChanged(String),
     RawAdded(String),
     RawRemoved(String),
+    /// A declared raw file that cannot be read: `why` is `missing`, or
+    /// why it was refused (outside the raw data, not a regular file).
     RawMissing {
         key: String,
         path: String,
+        why: String,
     },
     UpstreamChanged(String),
     /// The files of an upstream stage the stage reads changed.
@@ -67,8 +70,11 @@ impl fmt::Display for Reason {
             Reason::RawChanged(p) => write!(f, "raw file changed: {p}"),
             Reason::RawAdded(p) => write!(f, "raw file added: {p}"),
             Reason::RawRemoved(p) => write!(f, "raw file no longer read: {p}"),
-            Reason::RawMissing { key, path } => {
+            Reason::RawMissing { key, path, why } if why == MISSING => {
                 write!(f, "raw file missing: {path} (from `{key}`)")
+            }
+            Reason::RawMissing { key, path, why } => {
+                write!(f, "raw file refused: {path} (from `{key}`): {why}")
             }
             Reason::UpstreamChanged(s) => write!(f, "upstream result changed: {s}"),
             Reason::UpstreamFilesChanged(s) => write!(f, "upstream files changed: {s}"),
@@ -213,8 +219,13 @@ struct Inputs {
     /// of that list that joins the key.
     files: BTreeMap<String, (BTreeMap<String, Hash>, Hash)>,
     raw: BTreeMap<String, Hash>,
-    missing: Vec<RawInput>,
+    /// Declared raw files that cannot be read, and why ([`MISSING`] or a
+    /// refusal).
+    missing: Vec<(RawInput, String)>,
 }
+
+/// Why a raw file that is not there cannot be read.
+const MISSING: &str = "missing";
 
 impl Inputs {
     fn file_digests(&self) -> BTreeMap<String, Hash> {
@@ -338,6 +349,35 @@ impl<'a> Engine<'a> {
             })
     }
 
+    /// The raw file `name` (relative to the raw-data directory), every link
+    /// resolved: refused unless it lies inside the raw-data directory, as
+    /// resolved, and is a regular file (a device or FIFO would hang or
+    /// never end). Its metadata is read, never its contents.
+    fn raw_file(&self, name: &str) -> std::result::Result<PathBuf, String> {
+        let root = resolve(&self.raw_dir)
+            .map_err(|e| format!("the raw-data directory cannot be resolved: {e}"))?;
+        let path = match self.raw_dir.join(name).canonicalize() {
+            Ok(path) => path,
+            Err(_) => return Err(MISSING.into()),
+        };
+        if !path.starts_with(&root) {
+            return Err(format!(
+                "it resolves to {} outside the raw-data directory {}; expected a file inside \
+                 it (copy the file there)",
+                path.display(),
+                root.display()
+            ));
+        }
+        let kind = std::fs::metadata(&path).map_err(|_| MISSING.to_owned())?;
+        if !kind.is_file() {
+            return Err(format!(
+                "found a {}, expected a regular file",
+                file_kind(&kind.file_type())
+            ));
+        }
+        Ok(path)
+    }
+
     /// The inputs of `stage`, whose upstream stages `resolved` holds.
     fn inputs(&self, stage: &Stage, resolved: &Resolved) -> Inputs {
         let upstream = stage
@@ -368,11 +408,14 @@ impl<'a> Engine<'a> {
         };
         // Hashed by fingerprint: a fresh stage's raw files are not read.
         for r in (stage.raw_inputs)(&self.config.config) {
-            match self.store.file_hash(&self.raw_dir.join(&r.path)) {
-                Ok(hash) => {
-                    inputs.raw.insert(r.path, hash);
-                }
-                Err(_) => inputs.missing.push(r),
+            match self.raw_file(&r.path) {
+                Ok(path) => match self.store.file_hash(&path) {
+                    Ok(hash) => {
+                        inputs.raw.insert(r.path, hash);
+                    }
+                    Err(_) => inputs.missing.push((r, MISSING.into())),
+                },
+                Err(why) => inputs.missing.push((r, why)),
             }
         }
         inputs
@@ -391,7 +434,9 @@ impl<'a> Engine<'a> {
                 path: path.clone(),
                 message,
             };
-            let bytes = std::fs::read(&path).map_err(|e| changed(format!("unreadable: {e}")))?;
+            let resolved = self.raw_file(name).map_err(changed)?;
+            let bytes =
+                std::fs::read(&resolved).map_err(|e| changed(format!("unreadable: {e}")))?;
             if &hash_bytes(&bytes) != hash {
                 return Err(changed(
                     "changed while the run was reading it; run again".into(),
@@ -410,9 +455,10 @@ impl<'a> Engine<'a> {
         let mut reasons: Vec<Reason> = inputs
             .missing
             .iter()
-            .map(|r| Reason::RawMissing {
+            .map(|(r, why)| Reason::RawMissing {
                 key: r.key.clone(),
                 path: r.path.clone(),
+                why: why.clone(),
             })
             .collect();
         let key = inputs.key(stage);
@@ -518,7 +564,7 @@ impl<'a> Engine<'a> {
             }
         }
         for path in manifest.raw.keys().filter(|p| !inputs.raw.contains_key(*p)) {
-            if !inputs.missing.iter().any(|m| &m.path == path) {
+            if !inputs.missing.iter().any(|(m, _)| &m.path == path) {
                 reasons.push(Reason::RawRemoved(path.clone()));
             }
         }
@@ -720,7 +766,7 @@ impl<'a> Engine<'a> {
         if std::fs::read(&path).is_ok_and(|old| old == bytes) {
             return Ok(());
         }
-        crate::store::write_atomic(&path, &bytes)
+        self.store.write(&path, &bytes)
     }
 
     fn summary_path(&self) -> PathBuf {
@@ -783,12 +829,16 @@ impl<'a> Engine<'a> {
 
     fn process(&self, stage: &Stage, resolved: &Resolved, forced: bool) -> Result<StageReport> {
         let inputs = self.inputs(stage, resolved);
-        if let Some(r) = inputs.missing.first() {
+        if let Some((r, why)) = inputs.missing.first() {
             return Err(Error::Raw {
                 stage: stage.name,
                 key: r.key.clone(),
                 path: self.raw_dir.join(&r.path),
-                message: "not found or unreadable".into(),
+                message: if why == MISSING {
+                    "not found or unreadable".into()
+                } else {
+                    why.clone()
+                },
             });
         }
         let mut judged = self.staleness(stage, &inputs);
@@ -997,6 +1047,28 @@ pub fn resolve(path: &Path) -> std::io::Result<PathBuf> {
         }
     }
     Ok(out)
+}
+
+/// What a file that is not a regular file is, for a message.
+fn file_kind(t: &std::fs::FileType) -> &'static str {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::FileTypeExt;
+        if t.is_fifo() {
+            return "FIFO (named pipe)";
+        }
+        if t.is_char_device() || t.is_block_device() {
+            return "device";
+        }
+        if t.is_socket() {
+            return "socket";
+        }
+    }
+    if t.is_dir() {
+        "directory"
+    } else {
+        "special file"
+    }
 }
 
 /// Refuses a results directory that overlaps the raw data in either

@@ -720,7 +720,7 @@ fn table_of(path: &Path, how: ReadAs) -> Result<Table> {
 
 /// A table the pipeline published in Parquet (a long simulation's
 /// histories) as CSV.
-fn convert_parquet(input: &Path, output: &Path) -> Result<String> {
+fn convert_parquet(fence: &crate::fence::Fence, input: &Path, output: &Path) -> Result<String> {
     if extension(output) != "csv" {
         return Err(Error::Input {
             path: output.to_owned(),
@@ -737,7 +737,7 @@ fn convert_parquet(input: &Path, output: &Path) -> Result<String> {
     let csv = std::panic::catch_unwind(|| crate::artifact::parquet_to_csv(&bytes))
         .map_err(|_| unreadable("the reader gave up on its content".into()))?
         .map_err(|e| unreadable(e.to_string()))?;
-    crate::store::write_atomic(output, &csv)?;
+    crate::store::write_atomic(fence, output, &csv)?;
     let rows = csv
         .iter()
         .filter(|&&b| b == b'\n')
@@ -750,25 +750,14 @@ fn convert_parquet(input: &Path, output: &Path) -> Result<String> {
 /// Parquet) to `output` (`.csv`, `.parquet`, or `.mcap` for a time
 /// record), refusing to write inside the raw-data directory.
 pub fn convert(input: &Path, output: &Path, how: ReadAs, raw_dir: &Path) -> Result<String> {
-    if let (Ok(raw), Ok(out)) = (
-        crate::engine::resolve(raw_dir),
-        crate::engine::resolve(output),
-    ) && out.starts_with(&raw)
-    {
-        return Err(Error::Input {
-            path: output.to_owned(),
-            message: format!(
-                "is inside the raw-data directory {}, which the pipeline never writes to",
-                raw_dir.display()
-            ),
-        });
-    }
+    let fence = crate::fence::Fence::all_but(raw_dir)?;
+    fence.check(output)?;
     let failed = |message: String| Error::Artifact {
         stage: "convert",
         message,
     };
     if extension(input) == "parquet" {
-        return convert_parquet(input, output);
+        return convert_parquet(&fence, input, output);
     }
     let table = table_of(input, how)?;
     let bytes = match output.extension().and_then(|e| e.to_str()) {
@@ -793,7 +782,7 @@ pub fn convert(input: &Path, output: &Path, how: ReadAs, raw_dir: &Path) -> Resu
             });
         }
     };
-    crate::store::write_atomic(output, &bytes)?;
+    crate::store::write_atomic(&fence, output, &bytes)?;
     Ok(format!(
         "wrote {} rows to {}\n",
         table.height(),

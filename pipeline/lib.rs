@@ -11,6 +11,7 @@ pub mod cli;
 pub mod config;
 pub mod engine;
 mod error;
+pub mod fence;
 pub mod inspect;
 mod progress;
 pub mod registry;

@@ -47,6 +47,7 @@
 //! `pipeline status --verify` hashes everything.
 
 use crate::error::{Error, Result};
+use crate::fence::Fence;
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, HashSet};
 use std::fs;
@@ -195,6 +196,8 @@ pub enum ObjectProblem {
 #[derive(Debug, Clone)]
 pub struct Store {
     results: PathBuf,
+    /// Every write and removal of the store is checked against it.
+    fence: Fence,
     cache: PathBuf,
     fingerprints: Arc<Fingerprints>,
     claims: Arc<Claims>,
@@ -300,7 +303,14 @@ fn temporary(dir: &Path, name: &str) -> PathBuf {
 /// Replaces `path` atomically by what `fill` puts in a temporary file in
 /// the same directory (durably: `fill` syncs what it wrote), renamed over
 /// the target.
-fn replace_atomic(path: &Path, fill: impl FnOnce(&Path) -> std::io::Result<()>) -> Result<()> {
+fn replace_atomic(
+    fence: &Fence,
+    path: &Path,
+    fill: impl FnOnce(&Path) -> std::io::Result<()>,
+) -> Result<()> {
+    // Before anything is created: `create_dir_all` through a link would
+    // make directories at its target.
+    fence.check(path)?;
     let dir = path.parent().expect("artifact paths have a parent");
     fs::create_dir_all(dir).map_err(|e| Error::io(dir, "create directory", e))?;
     let name = path
@@ -316,9 +326,9 @@ fn replace_atomic(path: &Path, fill: impl FnOnce(&Path) -> std::io::Result<()>) 
     Ok(())
 }
 
-/// Writes `bytes` to `path` atomically and durably.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    replace_atomic(path, |tmp| {
+/// Writes `bytes` to `path` atomically and durably, if `fence` lets it.
+pub fn write_atomic(fence: &Fence, path: &Path, bytes: &[u8]) -> Result<()> {
+    replace_atomic(fence, path, |tmp| {
         let mut file = fs::File::create(tmp)?;
         std::io::Write::write_all(&mut file, bytes)?;
         file.sync_all()
@@ -328,8 +338,8 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 /// Puts the file `from` at `to` atomically: a hard link where the file
 /// system allows (the object's bytes were synced when it was stored, so
 /// the link has nothing to sync), a streamed and synced copy otherwise.
-fn link_atomic(from: &Path, to: &Path) -> Result<()> {
-    replace_atomic(to, |tmp| match fs::hard_link(from, tmp) {
+fn link_atomic(fence: &Fence, from: &Path, to: &Path) -> Result<()> {
+    replace_atomic(fence, to, |tmp| match fs::hard_link(from, tmp) {
         Ok(()) => Ok(()),
         Err(_) => {
             fs::copy(from, tmp)?;
@@ -364,14 +374,26 @@ fn same_file(_: &Path, _: &Path) -> bool {
 }
 
 impl Store {
+    /// What the store's writes are confined to: the results directory.
+    pub fn fence(&self) -> &Fence {
+        &self.fence
+    }
+
+    /// Writes `bytes` to `path` (inside the results directory) atomically.
+    pub fn write(&self, path: &Path, bytes: &[u8]) -> Result<()> {
+        write_atomic(&self.fence, path, bytes)
+    }
+
     /// The store of the results directory `results` (created if needed).
     pub fn open(results: &Path) -> Result<Store> {
+        let fence = Fence::around(results)?;
         let cache = results.join(".cache");
         for dir in [
             cache.join("objects"),
             cache.join("manifests"),
             cache.join("keys"),
         ] {
+            fence.check(&dir.join("."))?;
             fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, "create directory", e))?;
         }
         // A missing or unreadable fingerprint file only costs hashing.
@@ -381,6 +403,7 @@ impl Store {
             .unwrap_or_default();
         Ok(Store {
             results: results.to_owned(),
+            fence,
             cache,
             fingerprints: Arc::new(Fingerprints {
                 known: Mutex::new(known),
@@ -500,7 +523,7 @@ impl Store {
         known.retain(|path, _| Path::new(path).exists());
         let bytes = serde_json::to_vec(&*known).expect("fingerprints serialise");
         drop(known);
-        write_atomic(&self.cache.join("fingerprints.json"), &bytes)
+        write_atomic(&self.fence, &self.cache.join("fingerprints.json"), &bytes)
     }
 
     pub fn results(&self) -> &Path {
@@ -578,7 +601,7 @@ impl Store {
         let hash = hash_bytes(bytes);
         let path = self.object_path(&hash);
         if self.check(&hash).is_err() {
-            write_atomic(&path, bytes)?;
+            write_atomic(&self.fence, &path, bytes)?;
             read_only(&path)?;
             self.remember(&path, &hash);
         }
@@ -595,6 +618,7 @@ impl Store {
         write: impl FnOnce(&mut std::io::BufWriter<fs::File>) -> std::result::Result<(), E>,
     ) -> Result<(Hash, u64)> {
         let tmp = temporary(&self.cache.join("objects"), "written");
+        self.fence.check(&tmp)?;
         let placed = (|| -> std::result::Result<(Hash, u64), String> {
             let file = fs::File::create(&tmp).map_err(|e| e.to_string())?;
             let mut out = std::io::BufWriter::new(file);
@@ -607,6 +631,7 @@ impl Store {
                 fs::remove_file(&tmp).map_err(|e| e.to_string())?;
             } else {
                 let path = self.object_path(&hash);
+                self.fence.check(&path).map_err(|e| e.to_string())?;
                 fs::create_dir_all(path.parent().expect("objects have a directory"))
                     .map_err(|e| e.to_string())?;
                 fs::rename(&tmp, &path).map_err(|e| e.to_string())?;
@@ -665,7 +690,7 @@ impl Store {
 
     pub fn write_manifest(&self, m: &Manifest) -> Result<()> {
         let bytes = serde_json::to_vec_pretty(m).expect("manifests serialise");
-        write_atomic(&self.manifest_path(&m.stage), &bytes)
+        write_atomic(&self.fence, &self.manifest_path(&m.stage), &bytes)
     }
 
     fn key_path(&self, key: &str) -> Option<PathBuf> {
@@ -683,7 +708,11 @@ impl Store {
             path: self.cache.join("keys"),
             message: format!("{:?} is not a cache key", m.key),
         })?;
-        write_atomic(&path, &serde_json::to_vec(m).expect("manifests serialise"))
+        write_atomic(
+            &self.fence,
+            &path,
+            &serde_json::to_vec(m).expect("manifests serialise"),
+        )
     }
 
     /// The computation recorded under `key`, if any (one that cannot be
@@ -721,12 +750,11 @@ impl Store {
             return Ok(0);
         };
         let bytes = fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
-        match fs::remove_file(&path) {
-            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
-                Err(Error::io(&path, "remove", e))
-            }
-            _ => Ok(bytes),
+        if !path.exists() {
+            return Ok(0);
         }
+        self.fence.remove_file(&path)?;
+        Ok(bytes)
     }
 
     /// What differs between `results/<stage>/` and the manifest's outputs:
@@ -791,9 +819,7 @@ impl Store {
         for problem in &problems {
             let path = dir.join(problem.name());
             match problem {
-                PublishProblem::Stray(_) => {
-                    fs::remove_file(&path).map_err(|e| Error::io(&path, "remove", e))?;
-                }
+                PublishProblem::Stray(_) => self.fence.remove_file(&path)?,
                 PublishProblem::Missing(name) | PublishProblem::Changed(name) => {
                     let out = m.outputs.iter().find(|o| &o.name == name);
                     let hash = out.map(|o| o.hash.as_str()).unwrap_or_default();
@@ -808,7 +834,7 @@ impl Store {
                             m.stage
                         ),
                     })?;
-                    link_atomic(&self.object_path(hash), &path)?;
+                    link_atomic(&self.fence, &self.object_path(hash), &path)?;
                 }
             }
         }
@@ -848,8 +874,7 @@ impl Store {
                 let name = entry.file_name().to_string_lossy().into_owned();
                 if !keep.contains(&format!("{prefix}{name}")) {
                     bytes += entry.metadata().map(|m| m.len()).unwrap_or(0);
-                    fs::remove_file(entry.path())
-                        .map_err(|e| Error::io(entry.path(), "remove", e))?;
+                    self.fence.remove_file(&entry.path())?;
                     files += 1;
                 }
             }
@@ -857,41 +882,47 @@ impl Store {
         Ok((files, bytes))
     }
 
-    /// Removes the temporary files a killed run left in the results
-    /// directory itself and in the manifests' and keys' directories (those of the
-    /// objects' directories go with the unreferenced objects, those of a
-    /// stage's directory with its stray files). Returns (files, bytes).
+    /// Removes the temporary files a killed run left anywhere in the
+    /// results directory: beside the objects (a streamed artifact's
+    /// `.written.tmp-…`), the manifests, the keys, the published copies
+    /// and the sweeps' records. Walks with a stack of its own, never
+    /// following a link, so neither the tree's depth nor a link out of it
+    /// reaches anything outside. Returns (files, bytes).
     pub fn remove_temporaries(&self) -> Result<(usize, u64)> {
         let (mut files, mut bytes) = (0, 0);
-        let key_dirs = fs::read_dir(self.cache.join("keys"))
-            .into_iter()
-            .flatten()
-            .flatten()
-            .map(|e| e.path());
-        let dirs = [self.results.clone(), self.cache.join("manifests")];
-        for dir in dirs.into_iter().chain(key_dirs) {
+        for path in self.temporaries() {
+            bytes += fs::symlink_metadata(&path).map(|m| m.len()).unwrap_or(0);
+            self.fence.remove_file(&path)?;
+            files += 1;
+        }
+        Ok((files, bytes))
+    }
+
+    /// Every temporary file of [`write_atomic`] or [`Store::put_written`]
+    /// below the results directory, sorted.
+    pub fn temporaries(&self) -> Vec<PathBuf> {
+        let mut found = Vec::new();
+        let mut dirs = vec![self.results.clone()];
+        while let Some(dir) = dirs.pop() {
             for entry in fs::read_dir(&dir).into_iter().flatten().flatten() {
-                let name = entry.file_name().to_string_lossy().into_owned();
-                if is_temporary(&name) && entry.file_type().is_ok_and(|t| t.is_file()) {
-                    bytes += entry.metadata().map(|m| m.len()).unwrap_or(0);
-                    fs::remove_file(entry.path())
-                        .map_err(|e| Error::io(entry.path(), "remove", e))?;
-                    files += 1;
+                let Ok(kind) = entry.file_type() else {
+                    continue;
+                };
+                if kind.is_dir() {
+                    dirs.push(entry.path());
+                } else if kind.is_file() && is_temporary(&entry.file_name().to_string_lossy()) {
+                    found.push(entry.path());
                 }
             }
         }
-        Ok((files, bytes))
+        found.sort();
+        found
     }
 
     /// Removes a stage's manifest and published outputs (a stage no longer declared).
     pub fn forget(&self, stage: &str) -> Result<()> {
-        let path = self.manifest_path(stage);
-        fs::remove_file(&path).map_err(|e| Error::io(&path, "remove", e))?;
-        let dir = self.results.join(stage);
-        match fs::remove_dir_all(&dir) {
-            Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(Error::io(&dir, "remove", e)),
-            _ => Ok(()),
-        }
+        self.fence.remove_file(&self.manifest_path(stage))?;
+        self.fence.remove_dir_all(&self.results.join(stage))
     }
 }
 
@@ -997,8 +1028,9 @@ mod tests {
     fn atomic_writes_leave_no_temporary_files() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("a/b.txt");
-        write_atomic(&path, b"one").unwrap();
-        write_atomic(&path, b"two").unwrap();
+        let fence = Fence::around(dir.path()).unwrap();
+        write_atomic(&fence, &path, b"one").unwrap();
+        write_atomic(&fence, &path, b"two").unwrap();
         assert_eq!(fs::read(&path).unwrap(), b"two");
         assert_eq!(fs::read_dir(dir.path().join("a")).unwrap().count(), 1);
     }

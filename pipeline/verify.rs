@@ -279,7 +279,7 @@ pub fn run(
             });
             let mut bytes = serde_json::to_vec_pretty(&doc).expect("JSON values serialise");
             bytes.push(b'\n');
-            crate::store::write_atomic(&file, &bytes)?;
+            crate::store::write_atomic(&crate::fence::Fence::all_but(raw)?, &file, &bytes)?;
             writeln!(out, "reference written to {}", file.display()).map_err(w)?;
             return Ok(ok);
         }

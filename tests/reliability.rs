@@ -172,12 +172,29 @@ fn clean_removes_the_temporary_files_of_a_killed_run() {
         "results/.summary.json.tmp-99999-4",
         "results/.cache/manifests/.hammer.json.tmp-99999-5",
         "results/.cache/objects/ab/.cdef.tmp-99999-6",
+        // A streamed artifact's, beside the objects' directories, and a
+        // sweep point's record.
+        "results/.cache/objects/.written.tmp-99999-7",
+        "results/sweeps/grid/points/.0000003.json.tmp-99999-8",
     ] {
         p.write(tmp, "cut short");
     }
+    let status = p.ok(&["status"]);
+    // The one in results/hammer/ is on hammer's line, as a stray file.
+    assert!(
+        status.contains("cache        stale: 5 temporary file(s)"),
+        "{status}"
+    );
     let out = p.ok(&["clean"]);
-    assert!(out.starts_with("removed 4 "), "{out}");
-    for dir in ["results", "results/hammer", "results/.cache/manifests"] {
+    assert!(out.starts_with("removed 6 "), "{out}");
+    assert!(!p.ok(&["status"]).contains("temporary"));
+    for dir in [
+        "results",
+        "results/hammer",
+        "results/.cache/manifests",
+        "results/.cache/objects",
+        "results/sweeps/grid/points",
+    ] {
         let names: Vec<String> = std::fs::read_dir(p.path(dir))
             .unwrap()
             .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
@@ -590,4 +607,386 @@ fn a_first_impact_test_at_25_6_khz_gets_its_frfs_and_modes_with_only_a_length() 
     assert_eq!(found["modes"].as_array().unwrap().len(), 4, "{found}");
     let top = found["band_hz"][1].as_f64().unwrap();
     common::assert_modes_match(&found, &exact.beam.modes, top);
+}
+
+// Issue 36: hostile or careless input, each item's regression test.
+
+/// A tiny sweep over the assumed-damping config (no lab files).
+const SMALL_SWEEP: &str = r#"
+base = "../assumed_damping.toml"
+stages = ["gains"]
+
+[grid]
+"gains.reductions" = [[0.2], [0.5]]
+"#;
+
+/// Runs `script` under bash with every simple command recorded (as bash
+/// holds it, NUL-terminated) and none executed: bash's `extdebug` skips a
+/// command whose DEBUG trap fails. Returns the commands.
+fn commands_of(p: &Project, script: &std::path::Path) -> Vec<String> {
+    let log = p.path("commands.log");
+    let _ = std::fs::remove_file(&log);
+    let status = std::process::Command::new("bash")
+        .arg("-c")
+        .arg(
+            r#"record() {
+  [[ $BASH_COMMAND == 'source "$1"' ]] && return 0
+  printf '%s\0' "$BASH_COMMAND" >> "$LOG"
+  return 1
+}
+shopt -s extdebug
+trap record DEBUG
+source "$1""#,
+        )
+        .arg("recorder")
+        .arg(script)
+        .env("LOG", &log)
+        .env("SLURM_ARRAY_TASK_ID", "0")
+        .current_dir(p.dir.path())
+        .status()
+        .unwrap();
+    assert!(status.success(), "{status}");
+    let text = std::fs::read_to_string(&log).unwrap_or_default();
+    text.split_terminator('\0').map(str::to_owned).collect()
+}
+
+/// The values of a script's `#SBATCH` lines as sbatch reads them (Slurm's
+/// `_get_argument`: a space outside quotes ends a value, escaped or not; a
+/// backslash escapes the next character; quotes group; an unquoted `#`
+/// ends the line), and where the first command starts.
+fn sbatch_options(script: &str) -> (Vec<String>, usize) {
+    let mut options = Vec::new();
+    for (i, line) in script.lines().enumerate() {
+        let Some(rest) = line.strip_prefix("#SBATCH ") else {
+            if line.starts_with('#') {
+                continue;
+            }
+            return (options, i);
+        };
+        let (mut value, mut escaped, mut quote) = (String::new(), false, None);
+        for c in rest.chars() {
+            if quote.is_none() && c == ' ' {
+                break;
+            }
+            match (c, quote) {
+                _ if escaped => {
+                    escaped = false;
+                    value.push(c);
+                }
+                ('\\', _) => escaped = true,
+                (q, Some(open)) if q == open => quote = None,
+                (_, Some(_)) => value.push(c),
+                ('"' | '\'', None) => quote = Some(c),
+                ('#', None) => break,
+                _ => value.push(c),
+            }
+        }
+        options.push(value);
+    }
+    (options, usize::MAX)
+}
+
+#[test]
+fn generated_slurm_scripts_run_no_command_hidden_in_a_name() {
+    let p = Project::new();
+    let sweep = "configs/sweeps/a\ntouch owned\n.toml";
+    p.write(sweep, SMALL_SWEEP);
+    let results = "res it's %a #1 $(touch owned2)";
+    let out = p.ok(&[
+        "--results",
+        results,
+        "sweep",
+        sweep,
+        "--slurm",
+        "--shards",
+        "2",
+    ]);
+    assert!(out.contains("sbatch --dependency=afterany:"), "{out}");
+    let sweeps = p.path(results).join("sweeps");
+    let name = std::fs::read_dir(&sweeps)
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .file_name();
+    let dir = sweeps.join(name).join("slurm");
+    for (script, log) in [("shards.sh", "shard-%a.log"), ("gather.sh", "gather.log")] {
+        let path = dir.join(script);
+        let text = std::fs::read_to_string(&path).unwrap();
+        // Every option before the first command, the log path whole.
+        let (options, first_command) = sbatch_options(&text);
+        assert!(first_command < text.lines().count(), "{text}");
+        let want = format!(
+            "--output={}/{}",
+            dir.display().to_string().replace('%', "%%"),
+            log
+        );
+        assert!(options.contains(&want), "{options:?}\n{want}");
+        if script == "shards.sh" {
+            assert!(options.contains(&"--array=0-1".to_owned()), "{options:?}");
+        }
+        // Run under a recording shell: exactly the script's own commands.
+        let commands = commands_of(&p, &path);
+        assert_eq!(commands.len(), 2, "{commands:?}");
+        assert_eq!(commands[0], "set -euo pipefail");
+        // The sweep file's name, newlines and all, inside one quoted word.
+        let file = p.path(sweep).display().to_string();
+        assert!(commands[1].starts_with("exec '"), "{commands:?}");
+        assert!(
+            commands[1].contains(&format!(" sweep '{file}'")),
+            "{commands:?}"
+        );
+    }
+    assert!(!p.path("owned").exists() && !p.path("owned2").exists());
+
+    // What an #SBATCH line cannot hold is refused, naming the option.
+    let r = fails(
+        &p,
+        &[
+            "--results",
+            "r2",
+            "sweep",
+            sweep,
+            "--slurm",
+            "--shards",
+            "2",
+            "--partition",
+            "x\ntouch owned\n#",
+        ],
+    );
+    assert!(
+        r.stderr.contains("--partition") && r.stderr.contains("'\\n'"),
+        "{}",
+        r.stderr
+    );
+    let r = fails(
+        &p,
+        &[
+            "--results",
+            "r\n3",
+            "sweep",
+            sweep,
+            "--slurm",
+            "--shards",
+            "2",
+        ],
+    );
+    assert!(
+        r.stderr.contains("--results") && r.stderr.contains("#SBATCH"),
+        "{}",
+        r.stderr
+    );
+    assert!(!p.path("owned").exists());
+}
+
+/// Every file below `dir` with its bytes, links not followed.
+fn snapshot(dir: &std::path::Path) -> Vec<(String, Vec<u8>)> {
+    let mut files: Vec<_> = walk(dir)
+        .into_iter()
+        .map(|f| {
+            let bytes = std::fs::read(&f).unwrap();
+            (f, bytes)
+        })
+        .collect();
+    files.sort();
+    files
+}
+
+#[test]
+fn links_below_the_results_directory_carry_no_write_into_the_raw_data() {
+    let p = Project::new();
+    let raw = snapshot(&p.path("raw_data"));
+    // A sweep's directory, two levels down, linked into the raw data.
+    std::fs::create_dir_all(p.path("results/sweeps")).unwrap();
+    std::os::unix::fs::symlink(p.path("raw_data/analyzer"), p.path("results/sweeps/small"))
+        .unwrap();
+    p.write("configs/sweeps/small.toml", SMALL_SWEEP);
+    let r = fails(&p, &["sweep", "configs/sweeps/small.toml"]);
+    assert!(r.stderr.contains("remove the link"), "{}", r.stderr);
+    // A stage's subdirectory, the report's figures, linked likewise; the
+    // stages before it run and publish as usual.
+    std::fs::remove_file(p.path("results/sweeps/small")).unwrap();
+    let config = ["--config", "configs/assumed_damping.toml"];
+    p.ok(&[&config[..], &["run", "report"]].concat());
+    std::fs::remove_dir_all(p.path("results/report/figures")).unwrap();
+    std::os::unix::fs::symlink(
+        p.path("raw_data/analyzer"),
+        p.path("results/report/figures"),
+    )
+    .unwrap();
+    let r = fails(&p, &[&config[..], &["run", "report", "--force"]].concat());
+    assert!(
+        r.stderr.contains("results/report/figures") && r.stderr.contains("remove the link"),
+        "{}",
+        r.stderr
+    );
+    assert!(snapshot(&p.path("raw_data")) == raw, "the raw data changed");
+}
+
+#[test]
+fn lab_files_are_read_only_from_inside_the_raw_data() {
+    let p = Project::new();
+    let entry = |file: &str| format!("[[response]]\nfile = \"{file}\"\nrole = \"open_loop\"");
+    // Named outside it: refused when the config is read, by every command.
+    for file in [
+        "/etc/passwd",
+        "../configs/default.toml",
+        "analyzer/../../x.csv",
+        "/dev/zero",
+    ] {
+        let q = Project::new();
+        with_entry(&q, &entry(file));
+        let r = fails(&q, &["status"]);
+        assert!(
+            r.stderr.contains("response[") && r.stderr.contains("inside it"),
+            "{file}: {}",
+            r.stderr
+        );
+        assert!(!r.stderr.contains("root:"), "{}", r.stderr);
+    }
+    // A link inside it that leads out, and a FIFO: refused when read,
+    // without reading them (the FIFO would block, /dev/zero never end).
+    std::os::unix::fs::symlink("/etc/passwd", p.path("raw_data/analyzer/passwd.csv")).unwrap();
+    std::os::unix::fs::symlink("/dev/zero", p.path("raw_data/analyzer/zero.csv")).unwrap();
+    for (file, why) in [
+        ("analyzer/passwd.csv", "outside the raw-data directory"),
+        ("analyzer/zero.csv", "outside the raw-data directory"),
+        ("analyzer/pipe.csv", "FIFO"),
+    ] {
+        let q = Project::new();
+        if file.ends_with("pipe.csv") {
+            let made = std::process::Command::new("mkfifo")
+                .arg(q.path("raw_data").join(file))
+                .status()
+                .unwrap();
+            assert!(made.success());
+        } else {
+            std::fs::rename(p.path("raw_data").join(file), q.path("raw_data").join(file)).unwrap();
+        }
+        with_entry(&q, &entry(file));
+        let status = q.ok(&["status"]);
+        assert!(
+            status.contains("raw file refused") && status.contains(why),
+            "{status}"
+        );
+        let r = fails(&q, &["run", "response"]);
+        assert!(r.stderr.contains(why), "{}", r.stderr);
+        assert!(!r.stderr.contains("root:"), "{}", r.stderr);
+    }
+}
+
+#[test]
+fn the_markdown_report_keeps_what_it_did_not_write_as_text() {
+    let p = Project::new();
+    // A lab file whose name is markup, measured as the shipped closed loop.
+    let hostile = "<img src=x onerror=alert(1)> [a](javascript:b)";
+    std::fs::copy(
+        p.path("raw_data/analyzer/closed_loop_swept.dat"),
+        p.path(&format!("raw_data/analyzer/{hostile}.dat")),
+    )
+    .unwrap();
+    with_entry(
+        &p,
+        &format!(
+            "[[response]]\nfile = \"analyzer/{hostile}.dat\"\nrole = \"closed_loop\"\n\
+             gain = 0.054485142086300564"
+        ),
+    );
+    p.ok(&["run", "report"]);
+    let md = p.read("results/report/report.md");
+    assert!(
+        md.contains("\\<img src=x onerror=alert(1)\\>"),
+        "the file's name is not in report.md"
+    );
+    let raw_html = md
+        .match_indices("<img")
+        .any(|(i, _)| !md[..i].ends_with('\\'));
+    assert!(!raw_html, "raw HTML in report.md");
+    assert!(!md.contains("[a](javascript"), "a live link in report.md");
+    let html = p.read("results/report/index.html");
+    assert!(!html.contains("<img src=x"), "raw HTML in index.html");
+}
+
+#[test]
+fn values_the_config_accepts_do_not_fail_later() {
+    // γ far above any norm: a short label, on every rerun.
+    let p = Project::new();
+    let config = "configs/assumed_damping.toml";
+    let text = p.read(config);
+    let designs = "gammas = []\nreductions = [0.2, 0.5, 0.8]\n";
+    assert!(text.contains(designs), "{text}");
+    p.write(
+        config,
+        &text.replacen(designs, "gammas = [1e308]\nreductions = []\n", 1),
+    );
+    for _ in 0..2 {
+        p.ok(&["--config", config, "run", "closed_loop"]);
+    }
+    assert!(
+        p.path("results/closed_loop/closed_loop_gamma_1e308.svg")
+            .exists()
+    );
+    // A sample rate no target has: refused when the config is read.
+    let q = Project::new();
+    q.edit_config("sample_rate_hz = 20000.0", "sample_rate_hz = 1e308");
+    let r = fails(&q, &["status"]);
+    assert!(
+        r.stderr.contains("export.sample_rate_hz") && r.stderr.contains("1e7"),
+        "{}",
+        r.stderr
+    );
+    // A negative frequency in a response file: refused naming the point.
+    let q = Project::new();
+    q.write(
+        "raw_data/analyzer/negative.csv",
+        "freq_hz,re,im\n-5,1,0\n10,1,0\n",
+    );
+    with_entry(
+        &q,
+        "[[response]]\nfile = \"analyzer/negative.csv\"\nrole = \"open_loop\"",
+    );
+    let r = fails(&q, &["run", "response"]);
+    assert!(
+        r.stderr.contains("point 0") && r.stderr.contains("-5 Hz"),
+        "{}",
+        r.stderr
+    );
+}
+
+#[test]
+fn sweep_bookkeeping_names_one_file_one_way() {
+    let p = Project::new();
+    p.write("configs/sweeps/small.toml", SMALL_SWEEP);
+    p.ok(&["sweep", "configs/sweeps/small.toml", "--shard", "0/2"]);
+    // The same file by another path is the same sweep.
+    p.ok(&[
+        "sweep",
+        "configs/sweeps/../sweeps/small.toml",
+        "--shard",
+        "1/2",
+    ]);
+    // Another file of that name is refused, in one readable sentence.
+    p.write("configs/other/small.toml", SMALL_SWEEP);
+    let r = fails(&p, &["sweep", "configs/other/small.toml"]);
+    assert!(
+        r.stderr
+            .contains("another file of the same name: rename one"),
+        "{}",
+        r.stderr
+    );
+    assert!(!r.stderr.contains("  "), "{}", r.stderr);
+    // More shards than points: an empty share says so.
+    let out = p.ok(&["sweep", "configs/sweeps/small.toml", "--shard", "0/3"]);
+    assert!(out.starts_with("no points of 2:"), "{out}");
+    // A range end that is not a number is named as such.
+    p.write(
+        "configs/sweeps/nan.toml",
+        "base = \"../assumed_damping.toml\"\n[grid]\n\"beam.thickness_m\" = { from = nan, to = 0.002, count = 3 }\n",
+    );
+    let r = fails(&p, &["sweep", "configs/sweeps/nan.toml"]);
+    assert!(
+        r.stderr.contains("finite ends, found from = NaN"),
+        "{}",
+        r.stderr
+    );
 }

@@ -318,8 +318,13 @@ fn a_slurm_job_array_gathers_the_same_table_as_a_local_run() {
     let p = project_with(GRID);
     p.ok(&["--results", "local", "sweep", "configs/sweeps/grid.toml"]);
     let slurm = Slurm::start();
+    // A results path sbatch must read back from the scripts' escaped
+    // `#SBATCH --output` (a space, a quote and a `%`).
+    let results = "slurm results, it's 100%";
     let submit = p
         .command(&[
+            "--results",
+            results,
             "sweep",
             "configs/sweeps/grid.toml",
             "--slurm",
@@ -355,8 +360,11 @@ fn a_slurm_job_array_gathers_the_same_table_as_a_local_run() {
         .status()
         .unwrap();
     assert!(waited.success());
-    let log = p.read("results/sweeps/grid/slurm/gather.log");
+    let log = p.read(&format!("{results}/sweeps/grid/slurm/gather.log"));
     assert!(log.contains("table of 4 points (0 failed)"), "{log}");
-    assert!(p.path("results/sweeps/grid/slurm/shard-1.log").exists());
-    assert_eq!(table(&p, "results"), table(&p, "local"));
+    assert!(
+        p.path(&format!("{results}/sweeps/grid/slurm/shard-1.log"))
+            .exists()
+    );
+    assert_eq!(table(&p, results), table(&p, "local"));
 }

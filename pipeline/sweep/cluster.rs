@@ -36,40 +36,96 @@ pub struct Paths<'a> {
     pub results: &'a Path,
 }
 
-/// `s` quoted for a POSIX shell.
+/// `s` quoted for a POSIX shell: one word, whatever it holds (a newline
+/// included), since nothing but `'` ends a single-quoted string.
 fn quote(s: &str) -> String {
     format!("'{}'", s.replace('\'', r"'\''"))
 }
 
-fn absolute(p: &Path) -> Result<String> {
-    std::path::absolute(p)
-        .map(|p| quote(&p.to_string_lossy()))
-        .map_err(|e| Error::io(p, "resolve", e))
+/// `s` as one value of an `#SBATCH` line. sbatch reads those lines itself,
+/// not through a shell (Slurm's `src/sbatch/opt.c`, `_get_argument`): a
+/// value ends at the first space outside quotes, even an escaped one; a
+/// backslash escapes the next character, inside quotes too; an unquoted
+/// `#` starts a comment; the line's end ends it all. So the value is put in
+/// double quotes with `\` and `"` escaped, `%` (a file-name pattern in
+/// `--output`) is doubled where asked, and a control character, which no
+/// quoting carries over a line end, is refused.
+fn sbatch_value(what: &str, s: &str, pattern: bool) -> Result<String> {
+    if let Some(c) = s.chars().find(|c| c.is_control()) {
+        return Err(Error::Input {
+            path: PathBuf::from(what),
+            message: format!(
+                "found {c:?} in {s:?}, which an #SBATCH line cannot hold; expected a value \
+                 without control characters (newlines, tabs)"
+            ),
+        });
+    }
+    let mut out = String::with_capacity(s.len() + 2);
+    out.push('"');
+    for c in s.chars() {
+        match c {
+            '"' | '\\' => {
+                out.push('\\');
+                out.push(c);
+            }
+            '%' if pattern => out.push_str("%%"),
+            _ => out.push(c),
+        }
+    }
+    out.push('"');
+    Ok(out)
+}
+
+/// `s` for a comment line of a script: control characters written as
+/// escapes, so the comment stays one line.
+fn comment(s: &str) -> String {
+    s.chars()
+        .flat_map(|c| {
+            if c.is_control() {
+                c.escape_default().collect::<Vec<_>>()
+            } else {
+                vec![c]
+            }
+        })
+        .collect()
+}
+
+fn absolute(p: &Path) -> Result<PathBuf> {
+    std::path::absolute(p).map_err(|e| Error::io(p, "resolve", e))
+}
+
+/// `p` made absolute and quoted for the shell.
+fn shell_path(p: &Path) -> Result<String> {
+    Ok(quote(&absolute(p)?.to_string_lossy()))
 }
 
 /// The `pipeline … sweep <file>` command line every script runs.
 fn command(paths: &Paths) -> Result<String> {
     let exe = std::env::current_exe().map_err(|e| Error::io("the pipeline binary", "locate", e))?;
     Ok(format!(
-        "{} --config {} --raw {} --results {} sweep {}",
-        absolute(&exe)?,
-        absolute(paths.base)?,
-        absolute(paths.raw)?,
-        absolute(paths.results)?,
-        absolute(paths.sweep_file)?
+        "{} --max-decoded-mib {} --config {} --raw {} --results {} sweep {}",
+        shell_path(&exe)?,
+        stages::formats::budget::limit() >> 20,
+        shell_path(paths.base)?,
+        shell_path(paths.raw)?,
+        shell_path(paths.results)?,
+        shell_path(paths.sweep_file)?
     ))
 }
 
-/// The job array's and the gather job's scripts.
+/// The job array's and the gather job's scripts. Every `#SBATCH` line comes
+/// before the first command, as sbatch stops reading them there.
 fn scripts(sweep: &Sweep, paths: &Paths, o: &ClusterOptions) -> Result<(String, String)> {
-    let name = &sweep.plan.name;
-    let logs = sweep.dir.join("slurm");
-    let logs = absolute(&logs)?;
-    let partition = o
-        .partition
-        .as_ref()
-        .map(|p| format!("#SBATCH --partition={p}\n"))
-        .unwrap_or_default();
+    let name = sbatch_value("the sweep's name", &sweep.plan.name, false)?;
+    let logs = absolute(&sweep.dir.join("slurm"))?;
+    let logs = sbatch_value("--results", &logs.to_string_lossy(), true)?;
+    let partition = match &o.partition {
+        Some(p) => format!(
+            "#SBATCH --partition={}\n",
+            sbatch_value("--partition", p, false)?
+        ),
+        None => String::new(),
+    };
     let throttle = o.throttle.map(|k| format!("%{k}")).unwrap_or_default();
     let run = command(paths)?;
     let header = |job: &str, log: &str, extra: &str| {
@@ -79,13 +135,12 @@ fn scripts(sweep: &Sweep, paths: &Paths, o: &ClusterOptions) -> Result<(String, 
              shards.\n\
              #SBATCH --job-name={job}\n\
              #SBATCH --cpus-per-task={cpus}\n\
-             {partition}{extra}#SBATCH --output={logs_unquoted}/{log}\n\
+             {partition}{extra}#SBATCH --output={logs}/{log}\n\
              set -euo pipefail\n",
-            file = sweep.plan.file.display(),
+            file = comment(&sweep.plan.file.display().to_string()),
             points = sweep.plan.len(),
             shards = o.shards,
             cpus = o.cpus,
-            logs_unquoted = logs.trim_matches('\''),
         )
     };
     let shards = header(
@@ -143,8 +198,8 @@ pub fn slurm(sweep: &Sweep, paths: &Paths, o: &ClusterOptions, out: &mut dyn Wri
     let (shards, gather) = scripts(sweep, paths, o)?;
     let dir = sweep.dir.join("slurm");
     let (shards_path, gather_path) = (dir.join("shards.sh"), dir.join("gather.sh"));
-    crate::store::write_atomic(&shards_path, shards.as_bytes())?;
-    crate::store::write_atomic(&gather_path, gather.as_bytes())?;
+    sweep.store.write(&shards_path, shards.as_bytes())?;
+    sweep.store.write(&gather_path, gather.as_bytes())?;
     writeln!(
         out,
         "wrote {} and {}",
@@ -156,9 +211,9 @@ pub fn slurm(sweep: &Sweep, paths: &Paths, o: &ClusterOptions, out: &mut dyn Wri
         return writeln!(
             out,
             "submit both (the gather after every shard) with:\n  \
-             sbatch --dependency=afterany:$(sbatch --parsable {}) {}",
-            shards_path.display(),
-            gather_path.display()
+             sbatch --dependency=afterany:\"$(sbatch --parsable {})\" {}",
+            quote(&shards_path.to_string_lossy()),
+            quote(&gather_path.to_string_lossy())
         )
         .map_err(io);
     }

@@ -30,7 +30,7 @@ pub mod plan;
 use crate::engine::{Engine, Outcome, RunOptions};
 use crate::error::{Error, Result};
 use crate::registry::STAGES;
-use crate::store::{Hash, Store, write_atomic};
+use crate::store::{Hash, Store};
 use plan::Plan;
 use serde::{Deserialize, Serialize};
 use stages::output::sweep::{self as output, Point, Swept};
@@ -123,15 +123,22 @@ pub struct Sweep<'p> {
     store: Store,
     raw: PathBuf,
     dir: PathBuf,
-    /// Each point's config hash, from the validation of every point.
-    hashes: Vec<Hash>,
+    /// The config hash of each point validated when the sweep was opened.
+    hashes: BTreeMap<usize, Hash>,
 }
 
 impl<'p> Sweep<'p> {
-    /// Opens the sweep `plan` over `results`, validating every point
-    /// first: an invalid point (by index and key) stops it before anything
-    /// runs.
-    pub fn open(plan: &'p Plan, raw: &Path, results: &Path) -> Result<Sweep<'p>> {
+    /// Opens the sweep `plan` over `results`, validating the points of
+    /// `checked` first (those it will run): an invalid point (by index and
+    /// key) stops it before anything runs. A shard checks its own share,
+    /// `--slurm` none (each shard checks its share before it runs a point),
+    /// and `--gather` each point as it reads its record.
+    pub fn open(
+        plan: &'p Plan,
+        raw: &Path,
+        results: &Path,
+        checked: std::ops::Range<usize>,
+    ) -> Result<Sweep<'p>> {
         crate::engine::check_apart(raw, results).map_err(|message| Error::Input {
             path: results.to_owned(),
             message,
@@ -144,9 +151,9 @@ impl<'p> Sweep<'p> {
                 });
             }
         }
-        let hashes = (0..plan.len())
-            .map(|i| plan.config(i).map(|c| c.hash()))
-            .collect::<Result<Vec<_>>>()?;
+        let hashes = checked
+            .map(|i| plan.config(i).map(|c| (i, c.hash())))
+            .collect::<Result<BTreeMap<_, _>>>()?;
         let sweep = Sweep {
             plan,
             store: Store::open(results)?,
@@ -163,26 +170,33 @@ impl<'p> Sweep<'p> {
     /// other's table and report.
     fn claim_directory(&self) -> Result<()> {
         let marker = self.dir.join("sweep.json");
-        let file = std::path::absolute(&self.plan.file)
+        // Resolved, links and `..` included: `configs/sweeps/../sweeps/a.toml`
+        // is `configs/sweeps/a.toml`.
+        let file = crate::engine::resolve(&self.plan.file)
             .map_err(|e| Error::io(&self.plan.file, "resolve", e))?;
         let ours = serde_json::json!({ "file": file });
-        match std::fs::read(&marker) {
-            Ok(bytes) => {
-                let theirs: serde_json::Value = serde_json::from_slice(&bytes).unwrap_or_default();
-                if theirs != ours {
-                    return Err(Error::Input {
-                        path: self.plan.file.clone(),
-                        message: format!(
-                            "{} holds the sweep of {}, another file of the same name: rename                              one of them (the directory is named after the file), or remove                              the directory",
-                            self.dir.display(),
-                            theirs["file"].as_str().unwrap_or("an unreadable marker")
-                        ),
-                    });
-                }
-                Ok(())
-            }
-            Err(_) => write_atomic(&marker, ours.to_string().as_bytes()),
+        let theirs = match std::fs::read(&marker) {
+            Ok(bytes) => serde_json::from_slice::<serde_json::Value>(&bytes).unwrap_or_default(),
+            Err(_) => return self.store.write(&marker, ours.to_string().as_bytes()),
+        };
+        // A marker written before paths were resolved holds the absolute,
+        // unresolved path: resolved now, it is compared alike.
+        let theirs_file = theirs["file"].as_str().map(Path::new);
+        let same = theirs_file
+            .and_then(|f| crate::engine::resolve(f).ok())
+            .is_some_and(|f| f == file);
+        if same {
+            return Ok(());
         }
+        Err(Error::Input {
+            path: self.plan.file.clone(),
+            message: format!(
+                "{} holds the sweep of {}, another file of the same name: rename one of them \
+                 (the directory is named after the file), or remove the directory",
+                self.dir.display(),
+                theirs_file.map_or("an unreadable marker".into(), |f| f.display().to_string())
+            ),
+        })
     }
 
     pub fn dir(&self) -> &Path {
@@ -247,7 +261,7 @@ impl<'p> Sweep<'p> {
             outcome,
         };
         let bytes = serde_json::to_vec_pretty(&record).expect("records serialise");
-        write_atomic(&self.record_path(i), &bytes)?;
+        self.store.write(&self.record_path(i), &bytes)?;
         Ok((record, computed))
     }
 
@@ -305,20 +319,39 @@ impl<'p> Sweep<'p> {
         Ok(tally)
     }
 
+    /// Point `i`'s config hash: from the opening's validation, or built now.
+    fn hash(&self, i: usize) -> Result<Hash> {
+        match self.hashes.get(&i) {
+            Some(h) => Ok(h.clone()),
+            None => self.plan.config(i).map(|c| c.hash()),
+        }
+    }
+
     /// Point `i`'s record, if it is this plan's point.
-    fn record(&self, i: usize) -> Option<Record> {
-        let bytes = std::fs::read(self.record_path(i)).ok()?;
-        let r: Record = serde_json::from_slice(&bytes).ok()?;
-        (r.index == i && r.config == self.hashes[i]).then_some(r)
+    fn record(&self, i: usize) -> Result<Option<Record>> {
+        let Ok(bytes) = std::fs::read(self.record_path(i)) else {
+            return Ok(None);
+        };
+        let Ok(r) = serde_json::from_slice::<Record>(&bytes) else {
+            return Ok(None);
+        };
+        Ok((r.index == i && r.config == self.hash(i)?).then_some(r))
     }
 
     /// The table and report from every point's record and summary, once
     /// all are there; else an error naming the points missing.
     pub fn gather(&self) -> Result<Gathered> {
-        let mut points = Vec::with_capacity(self.plan.len());
+        use rayon::prelude::*;
+        // Each point's config is built to match its record: in parallel,
+        // as it is most of a large gather's time.
+        let found: Vec<Option<Point>> = (0..self.plan.len())
+            .into_par_iter()
+            .map(|i| Ok(self.record(i)?.and_then(|r| self.point(&r))))
+            .collect::<Result<_>>()?;
+        let mut points = Vec::with_capacity(found.len());
         let mut missing = Vec::new();
-        for i in 0..self.plan.len() {
-            match self.record(i).and_then(|r| self.point(&r)) {
+        for (i, p) in found.into_iter().enumerate() {
+            match p {
                 Some(p) => points.push(p),
                 None => missing.push(i),
             }
@@ -377,8 +410,9 @@ impl<'p> Sweep<'p> {
                 stage: "sweep",
                 message: format!("cannot encode the sweep's table: {e}"),
             })?;
-        write_atomic(&self.dir.join("table.csv"), &csv)?;
-        write_atomic(&self.dir.join("table.parquet"), &parquet)?;
+        self.store.write(&self.dir.join("table.csv"), &csv)?;
+        self.store
+            .write(&self.dir.join("table.parquet"), &parquet)?;
         let input = output::ReportInput {
             name: &self.plan.name,
             sweep_file: &self.plan.file.to_string_lossy(),
@@ -393,12 +427,7 @@ impl<'p> Sweep<'p> {
         })?;
         let figures = self.dir.join("figures");
         // The figures of an earlier gather (other keys) go.
-        match std::fs::remove_dir_all(&figures) {
-            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
-                return Err(Error::io(&figures, "remove", e));
-            }
-            _ => {}
-        }
+        self.store.fence().remove_dir_all(&figures)?;
         // Every form the figure was drawn in, as a stage publishes it.
         for f in &report.figures {
             let forms: [(&str, &[u8]); 4] = [
@@ -408,10 +437,12 @@ impl<'p> Sweep<'p> {
                 ("pdf", &f.pdf),
             ];
             for (extension, bytes) in forms {
-                write_atomic(&figures.join(format!("{}.{extension}", f.name)), bytes)?;
+                self.store
+                    .write(&figures.join(format!("{}.{extension}", f.name)), bytes)?;
             }
         }
-        write_atomic(&self.dir.join("index.html"), report.html.as_bytes())
+        self.store
+            .write(&self.dir.join("index.html"), report.html.as_bytes())
     }
 }
 
@@ -531,7 +562,13 @@ pub fn command(
 ) -> Result<()> {
     let io = |e| Error::io("standard output", "write to", e);
     let plan = Plan::load(file, base)?;
-    let sweep = Sweep::open(&plan, raw, results)?;
+    let checked = match (&opts.cluster, opts.shard) {
+        _ if opts.gather => 0..0,
+        (Some(_), _) => 0..0,
+        (None, Some(s)) => s.points(plan.len()),
+        (None, None) => 0..plan.len(),
+    };
+    let sweep = Sweep::open(&plan, raw, results, checked)?;
     if let Some(cluster) = &opts.cluster {
         let paths = cluster::Paths {
             sweep_file: file,
@@ -548,11 +585,16 @@ pub fn command(
         });
         let started = Instant::now();
         let tally = sweep.run(range.clone(), jobs, &progress_reporter(started))?;
+        // An empty share (more shards than points) says so, rather than
+        // "points 0–0".
+        let which = if range.is_empty() {
+            "no points".to_owned()
+        } else {
+            format!("points {}–{}", range.start, range.end - 1)
+        };
         writeln!(
             out,
-            "points {}–{} of {}: {} computed, {} cached, {} failed in {}",
-            range.start,
-            range.end.saturating_sub(1),
+            "{which} of {}: {} computed, {} cached, {} failed in {}",
             plan.len(),
             tally.computed,
             tally.cached,

@@ -326,9 +326,14 @@ fn range_values(r: &Range) -> std::result::Result<Vec<toml::Value>, String> {
     let (Some(from), Some(to)) = (as_number(&r.from), as_number(&r.to)) else {
         return Err("expected numbers for `from` and `to`".into());
     };
-    if !(1..=MAX_POINTS).contains(&r.count) || !from.is_finite() || !to.is_finite() {
+    if !from.is_finite() || !to.is_finite() {
         return Err(format!(
-            "expected finite ends and 1 ≤ count ≤ {MAX_POINTS}, found count = {}",
+            "expected finite ends, found from = {from}, to = {to}"
+        ));
+    }
+    if !(1..=MAX_POINTS).contains(&r.count) {
+        return Err(format!(
+            "expected 1 ≤ count ≤ {MAX_POINTS}, found count = {}",
             r.count
         ));
     }

@@ -37,6 +37,10 @@ pub mod lab;
 pub mod output;
 #[cfg(test)]
 mod testing;
+
+#[cfg(test)]
+#[global_allocator]
+static ALLOCATOR: testing::allocation::Counting = testing::allocation::Counting;
 pub mod tolerance;
 
 pub use error::{Error, Result};

@@ -82,3 +82,63 @@ pub fn rayleigh_beam(n: usize, p: usize) -> ModalLoop {
     });
     ModalLoop::new(modes, input).unwrap()
 }
+
+/// The test binary's allocator: the system's, counting the bytes each
+/// thread holds, so a test can measure the peak a reader reaches
+/// ([`peak_allocation`]), as the input budget's property tests do.
+pub mod allocation {
+    use std::alloc::{GlobalAlloc, Layout, System};
+    use std::cell::Cell;
+
+    pub struct Counting;
+
+    thread_local! {
+        static LIVE: Cell<isize> = const { Cell::new(0) };
+        static PEAK: Cell<isize> = const { Cell::new(0) };
+    }
+
+    fn add(bytes: isize) {
+        // `try_with`: a thread being torn down has no counters left.
+        let _ = LIVE.try_with(|live| {
+            let now = live.get() + bytes;
+            live.set(now);
+            let _ = PEAK.try_with(|peak| peak.set(peak.get().max(now)));
+        });
+    }
+
+    // SAFETY: every call is forwarded to `System` unchanged; the counters
+    // are thread-local cells that never allocate.
+    unsafe impl GlobalAlloc for Counting {
+        unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+            add(layout.size() as isize);
+            // SAFETY: the caller's contract is `System`'s.
+            unsafe { System.alloc(layout) }
+        }
+
+        unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+            add(-(layout.size() as isize));
+            // SAFETY: as above.
+            unsafe { System.dealloc(ptr, layout) }
+        }
+
+        unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new: usize) -> *mut u8 {
+            // Counted as the new block's allocation before the old one's
+            // release: the peak a copying reallocation reaches.
+            add(new as isize);
+            // SAFETY: as above.
+            let out = unsafe { System.realloc(ptr, layout, new) };
+            add(-(layout.size() as isize));
+            out
+        }
+    }
+
+    /// `f`'s result and the most bytes this thread held at once during
+    /// it, beyond what it held before.
+    pub fn peak_allocation<R>(f: impl FnOnce() -> R) -> (R, usize) {
+        let start = LIVE.with(Cell::get);
+        PEAK.with(|p| p.set(start));
+        let r = f();
+        let peak = PEAK.with(Cell::get);
+        (r, (peak - start).max(0) as usize)
+    }
+}

@@ -46,6 +46,9 @@ pub struct PiezoConfig {
     pub pairs: Vec<PatchPair>,
 }
 
+/// The most patch pairs a config may list.
+pub const MAX_PAIRS: usize = 8;
+
 impl PiezoConfig {
     /// PZT-5A patches of a size commonly bonded on such beams (46 mm long,
     /// 31.8 mm wide, 0.127 mm thick): the paper gives no patch data, so
@@ -66,6 +69,10 @@ impl PiezoConfig {
     }
 
     /// Checks every parameter against the beam it is bonded to.
+    ///
+    /// At most [`MAX_PAIRS`] pairs: the certificates' interval bounds loosen
+    /// with the loop's size, and past a few pairs a design's certified norm
+    /// costs seconds to minutes instead of milliseconds.
     pub fn validate(&self, beam_length_m: f64) -> Result<()> {
         // From PVDF films (E ≈ 2 GPa, d31 ≈ 2e-11 m/V) to single-crystal
         // PMN-PT (d31 ≈ 1e-9 m/V), with room on either side.
@@ -90,11 +97,14 @@ impl PiezoConfig {
         ] {
             plausible(key, v, lo, hi, unit)?;
         }
-        if self.pairs.is_empty() {
+        if self.pairs.is_empty() || self.pairs.len() > MAX_PAIRS {
             return Err(Error::invalid(
                 "piezo.pairs",
-                "an empty list",
-                "at least one patch pair",
+                format!("{} pairs", self.pairs.len()),
+                format!(
+                    "1 to {MAX_PAIRS} patch pairs (each design, norm and margin works on a \
+                     pairs × pairs loop at every frequency; a bench has a few)"
+                ),
             ));
         }
         for (i, p) in self.pairs.iter().enumerate() {
@@ -446,6 +456,20 @@ mod tests {
         // A stiff, heavy patch at the clamped root raises the first mode.
         let bare = modal::run(&m, &modal::ModalConfig::default()).unwrap();
         assert!(w2[0].sqrt() > bare.omega[0]);
+    }
+
+    #[test]
+    fn more_pairs_than_a_design_can_afford_are_refused_by_key() {
+        let mut cfg = PiezoConfig::pzt5a_at_root();
+        let pair = cfg.pairs[0].clone();
+        cfg.pairs = vec![pair; MAX_PAIRS + 1];
+        let e = cfg.validate(0.33).unwrap_err().to_string();
+        assert!(
+            e.contains("piezo.pairs") && e.contains("1 to 8 patch pairs"),
+            "{e}"
+        );
+        cfg.pairs.clear();
+        assert!(cfg.validate(0.33).is_err());
     }
 
     #[test]

@@ -32,6 +32,11 @@ pub fn check_fields(file: &str, bytes: &[u8]) -> Result<()> {
     let bad = |line: usize, found: &str, expected: &str| {
         Error::data(file, format!("line {line}"), found, expected)
     };
+    // What the parser will hold: a value per field (a comma or a line end
+    // each), charged to the file's budget before it parses.
+    let fields = bytes.iter().filter(|&&b| b == b',' || b == b'\n').count() + 1;
+    crate::formats::budget::Budget::for_file(file)
+        .values(2 * fields, || format!("{fields} fields"))?;
     for (i, raw) in bytes.split(|&b| b == b'\n').enumerate() {
         let line = i + 1;
         let text = raw.strip_suffix(b"\r").unwrap_or(raw);
@@ -113,9 +118,22 @@ pub fn listed(header: &[String]) -> String {
     if header.is_empty() {
         "no header (an empty file)".to_owned()
     } else {
-        format!("columns {}", header.join(", "))
+        format!("columns {}", names(header))
     }
 }
+
+/// At most [`NAMED`] of `names`, comma-separated, and how many more: a
+/// message about a file of 2000 channels names a few, not all.
+pub fn names<S: AsRef<str>>(names: &[S]) -> String {
+    let shown: Vec<&str> = names.iter().take(NAMED).map(AsRef::as_ref).collect();
+    match names.len().saturating_sub(NAMED) {
+        0 => shown.join(", "),
+        more => format!("{} and {more} more", shown.join(", ")),
+    }
+}
+
+/// How many names a message lists.
+pub const NAMED: usize = 12;
 
 /// Refuses a header without `column`; `expected` says what the reader
 /// wants, for the message.

@@ -9,6 +9,7 @@
 //! is reported with the file, the line and the column.
 
 use crate::error::{Error, Result};
+use crate::formats::budget::Budget;
 use crate::output::table::{Table, Values};
 use polars::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -454,6 +455,16 @@ pub struct Topic {
 /// Every topic of an MCAP recording of JSON `{"value": v}` messages, as the
 /// pipeline writes them; `file` names it in errors.
 pub fn mcap_topics(file: &str, bytes: &[u8]) -> Result<std::collections::BTreeMap<String, Topic>> {
+    mcap_topics_within(file, bytes, &Budget::for_file(file))
+}
+
+/// [`mcap_topics`] within `budget`: the chunks' uncompressed bytes and 16
+/// bytes per sample (its time and value) count against it.
+pub fn mcap_topics_within(
+    file: &str,
+    bytes: &[u8],
+    budget: &Budget,
+) -> Result<std::collections::BTreeMap<String, Topic>> {
     if !bytes.starts_with(b"\x89MCAP0\r\n") {
         let found: Vec<String> = bytes.iter().take(8).map(|b| format!("{b:02x}")).collect();
         return Err(Error::data(
@@ -463,31 +474,37 @@ pub fn mcap_topics(file: &str, bytes: &[u8]) -> Result<std::collections::BTreeMa
             "an MCAP file (89 4d 43 41 50 30 0d 0a)",
         ));
     }
-    super::mcap_layout::check_lengths(bytes).map_err(|(at, found)| {
+    super::mcap_layout::check_lengths(bytes, budget).map_err(|(at, found)| {
         Error::data(
             file,
             format!("byte {at}"),
             found,
-            "lengths within their records (an MCAP file with uncompressed or lz4 chunks)",
+            "lengths within their records and the input budget (an MCAP file of \
+             uncompressed, lz4 or zstd chunks)",
         )
     })?;
     // The walk above checks every length the crate trusts; a panic inside
     // the crate on something it missed still becomes an error naming the
     // file, never a crash.
-    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| messages(file, bytes))).map_err(
-        |_| {
-            Error::data(
-                file,
-                "the recording",
-                "content the MCAP reader could not handle",
-                "an MCAP file",
-            )
-        },
-    )?
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        messages(file, bytes, budget)
+    }))
+    .map_err(|_| {
+        Error::data(
+            file,
+            "the recording",
+            "content the MCAP reader could not handle",
+            "an MCAP file",
+        )
+    })?
 }
 
 /// Every message of a checked recording, by topic.
-fn messages(file: &str, bytes: &[u8]) -> Result<std::collections::BTreeMap<String, Topic>> {
+fn messages(
+    file: &str,
+    bytes: &[u8],
+    budget: &Budget,
+) -> Result<std::collections::BTreeMap<String, Topic>> {
     let mut topics: std::collections::BTreeMap<String, Topic> = Default::default();
     let stream = mcap::MessageStream::new(bytes)
         .map_err(|e| Error::data(file, "the recording", e.to_string(), "an MCAP file"))?;
@@ -526,6 +543,8 @@ fn messages(file: &str, bytes: &[u8]) -> Result<std::collections::BTreeMap<Strin
         // signal in one message (`{"force_N": …, "sensor_V": …}`), as
         // `encode_mcap` writes them now.
         let single = fields.len() == 1 && fields.contains_key("value");
+        // A time and a value per sample, in vectors grown by pushing.
+        budget.pushed(2 * fields.len(), || format!("message {index}'s samples"))?;
         for (key, value) in &fields {
             let value = value
                 .as_f64()
@@ -678,7 +697,7 @@ fn read_tdms(cfg: &HammerConfig, bytes: &[u8]) -> Result<Vec<HammerRecord>> {
         return Err(Error::data(
             &cfg.file,
             "the file",
-            format!("channels {}", names.join(", ")),
+            format!("channels {}", crate::formats::csv::names(&names)),
             format!("a group with a channel `{}`", cfg.force_column),
         ));
     }
@@ -695,7 +714,7 @@ fn read_tdms(cfg: &HammerConfig, bytes: &[u8]) -> Result<Vec<HammerRecord>> {
                     Error::data(
                         &cfg.file,
                         place.clone(),
-                        format!("channels {}", names.join(", ")),
+                        format!("channels {}", crate::formats::csv::names(&names)),
                         format!("a channel `{column}`"),
                     )
                 })?;
@@ -776,7 +795,7 @@ fn read_lvm(cfg: &HammerConfig, bytes: &[u8]) -> Result<Vec<HammerRecord>> {
                     Error::data(
                         &cfg.file,
                         place.clone(),
-                        format!("channels {}", names.join(", ")),
+                        format!("channels {}", crate::formats::csv::names(&names)),
                         format!("a channel `{column}`"),
                     )
                 })
@@ -1486,6 +1505,52 @@ mod tests {
         bad[at - 4..at].copy_from_slice(&0x7fff_ffffu32.to_le_bytes());
         let e = read_mcap(&cfg, &bad).unwrap_err().to_string();
         assert!(e.contains("a string longer than its record"), "{e}");
+    }
+
+    /// A recording of `n` samples of silence, compressed by Zstandard: a
+    /// few bytes a sample in the file, many once decompressed and read.
+    fn silent_mcap(n: usize) -> Vec<u8> {
+        let rows: Vec<(f64, f64, f64)> = (0..n).map(|i| (i as f64 * 1e-4, 0.0, 0.0)).collect();
+        let r = read_csv(&cfg(), csv(&rows).as_bytes()).unwrap();
+        crate::output::table::encode_mcap(&recording_of("h", &r), mcap::Compression::Zstd).unwrap()
+    }
+
+    #[test]
+    fn an_mcap_whose_chunks_decompress_past_the_budget_is_refused() {
+        let bytes = silent_mcap(20_000);
+        let small = Budget::with_limit("z.mcap", 1 << 18);
+        let e = mcap_topics_within("z.mcap", &bytes, &small)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("input budget") && e.contains("zstd chunk"),
+            "{e}"
+        );
+        let ample = Budget::with_limit("z.mcap", 1 << 26);
+        assert_eq!(
+            mcap_topics_within("z.mcap", &bytes, &ample).unwrap().len(),
+            2
+        );
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(12))]
+        /// However far its chunks decompress, a recording of `b` bytes
+        /// never makes the reader hold more than its budget (a slack of 32
+        /// bytes per byte read and 1 MiB for the reader's bookkeeping).
+        #[test]
+        fn an_mcap_never_holds_more_than_its_budget(
+            n in 1usize..40_000,
+            limit in (1u64 << 18)..(8 << 20),
+        ) {
+            let bytes = silent_mcap(n);
+            let budget = Budget::with_limit("z.mcap", limit);
+            let (_, peak) = crate::testing::allocation::peak_allocation(|| {
+                mcap_topics_within("z.mcap", &bytes, &budget)
+            });
+            let slack = 32 * bytes.len() + (1 << 20);
+            prop_assert!(peak <= limit as usize + slack, "{peak} bytes held, budget {limit}");
+        }
     }
 
     #[test]

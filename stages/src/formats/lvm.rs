@@ -16,9 +16,12 @@
 //! Labels are decoded as UTF-8 when they are, and as Latin-1 otherwise
 //! (LabVIEW writes the system code page). A segment whose header declares
 //! more samples than it holds is a truncated file and is refused; nothing
-//! is allocated from a declared count.
+//! is allocated from a declared count, what is built (lines, channels,
+//! values) is charged to the file's [`Budget`], and every line is split
+//! once per use, so the time is linear in the file.
 
 use crate::error::{Error, Result};
+use crate::formats::budget::Budget;
 use serde::{Deserialize, Serialize};
 
 /// One channel of a segment.
@@ -75,10 +78,22 @@ struct SegmentHeader {
 
 const END: &str = "***End_of_Header***";
 
-/// Parses `bytes`, naming `file` in errors.
+/// Parses `bytes`, naming `file` in errors, within the process's budget.
 pub fn read(file: &str, bytes: &[u8]) -> Result<LvmFile> {
+    read_within(file, bytes, &Budget::for_file(file))
+}
+
+/// What a channel costs besides its values (its struct, and its vectors'
+/// least allocation), charged per channel and segment.
+const CHANNEL_BYTES: u64 = std::mem::size_of::<LvmChannel>() as u64 + 64;
+
+/// Parses `bytes` within `budget`.
+pub fn read_within(file: &str, bytes: &[u8], budget: &Budget) -> Result<LvmFile> {
     let text = crate::formats::bytes::text(bytes);
+    budget.charge(text.len() as u64, || "its text".into())?;
     let lines: Vec<&str> = text.lines().collect();
+    // The lines' slices, in a vector grown as they were found.
+    budget.charge(32 * lines.len() as u64, || format!("{} lines", lines.len()))?;
     let first = lines.first().copied().unwrap_or("");
     if !first.starts_with("LabVIEW Measurement") {
         return Err(Error::data(
@@ -111,7 +126,8 @@ pub fn read(file: &str, bytes: &[u8]) -> Result<LvmFile> {
                 "a segment header (Channels, Samples, …, ***End_of_Header***)",
             ));
         }
-        let (segment, next) = segment_data(file, &lines, at, &layout, &header, starts_header)?;
+        let (segment, next) =
+            segment_data(file, &lines, at, &layout, &header, starts_header, budget)?;
         segments.push(segment);
         at = next;
     }
@@ -233,9 +249,12 @@ fn segment_header(
     for (i, line) in lines.iter().enumerate().skip(start) {
         let f = fields(line, layout);
         let key = f[0].trim();
+        // The fields the line has, up to `n`: a short line costs its own
+        // length, not the channel count (a line per channel of a
+        // 100 000-channel header would be quadratic).
         let per_channel = |n: usize| -> Vec<&str> {
             (0..n)
-                .map(|c| f.get(value_column(c, layout)).map_or("", |v| v.trim()))
+                .map_while(|c| f.get(value_column(c, layout)).map(|v| v.trim()))
                 .collect()
         };
         let where_ = || format!("line {}", i + 1);
@@ -306,6 +325,7 @@ fn segment_header(
                     _ => {
                         let parsed: Option<Vec<f64>> =
                             v.iter().map(|s| number(s, layout)).collect();
+                        let parsed = parsed.filter(|p| p.len() == n);
                         let Some(parsed) = parsed else {
                             return Err(Error::data(
                                 file,
@@ -342,8 +362,18 @@ fn segment_data(
     layout: &Layout,
     h: &SegmentHeader,
     with_header: bool,
+    budget: &Budget,
 ) -> Result<(LvmSegment, usize)> {
     let n = h.names.len();
+    let named: u64 = h.names.iter().map(|s| s.len() as u64).sum();
+    budget.charge(n as u64 * CHANNEL_BYTES + named, || {
+        format!("the {n} channels of the segment at line {}", start + 1)
+    })?;
+    let per_row = n * if layout.x_columns == XColumns::No {
+        1
+    } else {
+        2
+    };
     let mut values = vec![Vec::new(); n];
     let mut xs = vec![Vec::new(); n];
     let mut at = start;
@@ -352,6 +382,7 @@ fn segment_data(
         if !looks_numeric(&f, layout) {
             break;
         }
+        budget.pushed(per_row, || format!("line {}", at + 1))?;
         for c in 0..n {
             let col = value_column(c, layout);
             let parse = |col: usize| {
@@ -526,6 +557,81 @@ mod tests {
         assert_eq!(f.segments.len(), 2);
         assert_eq!(f.segments[1].channels[0].values, [1.5, 2.5]);
         assert_eq!(f.segments[1].channels[0].name, "force");
+    }
+
+    /// `segments` one-row segments of `channels` channels under one header
+    /// (no header per segment, no X column): a few bytes a channel in the
+    /// file, a channel struct each once read.
+    fn one_row_segments(segments: usize, channels: usize) -> Vec<u8> {
+        let mut text = String::from(
+            "LabVIEW Measurement\t\nMulti_Headings\tNo\nX_Columns\tNo\n***End_of_Header***\t\n\n",
+        );
+        // A field per channel on the Channels line, as LabVIEW writes it.
+        let fields = "\t".repeat(channels);
+        text.push_str(&format!(
+            "Channels\t{channels}{fields}\n***End_of_Header***\t\n"
+        ));
+        let row: String = "\t0".repeat(channels) + "\n";
+        for _ in 0..segments {
+            text.push_str(&row);
+            text.push('\n');
+        }
+        text.into_bytes()
+    }
+
+    #[test]
+    fn many_channels_in_many_segments_are_refused_at_the_budget() {
+        let bytes = one_row_segments(300, 200);
+        let small = Budget::with_limit("wide.lvm", 1 << 20);
+        let e = read_within("wide.lvm", &bytes, &small)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("input budget") && e.contains("channels of the segment"),
+            "{e}"
+        );
+        let f = read("wide.lvm", &bytes).unwrap();
+        assert_eq!((f.segments.len(), f.segments[0].channels.len()), (300, 200));
+    }
+
+    /// A header line per channel count used to rebuild a vector of every
+    /// channel: a 100 000-channel header with many short lines was
+    /// quadratic.
+    #[test]
+    fn short_header_lines_under_a_wide_channel_count_read_in_linear_time() {
+        let channels = 50_000;
+        let mut text =
+            String::from("LabVIEW Measurement\t\nX_Columns\tNo\n***End_of_Header***\t\n");
+        text.push_str(&format!("Channels\t{channels}{}\n", "\t".repeat(channels)));
+        for _ in 0..50_000 {
+            text.push_str("Samples\t1\n");
+        }
+        text.push_str("***End_of_Header***\t\n");
+        let f = read("tall.lvm", text.as_bytes()).unwrap();
+        let read_channels = &f.segments[0].channels;
+        assert_eq!(read_channels.len(), channels);
+        assert!(read_channels.iter().all(|c| c.values.is_empty()));
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(16))]
+        /// Whatever its shape, a file of `b` bytes never makes the reader
+        /// hold more than its budget (a slack of 32 bytes per byte read and
+        /// 1 MiB for the reader's bookkeeping).
+        #[test]
+        fn a_file_never_holds_more_than_its_budget(
+            segments in 1usize..400,
+            channels in 1usize..400,
+            limit in (1u64 << 16)..(4 << 20),
+        ) {
+            let bytes = one_row_segments(segments, channels);
+            let budget = Budget::with_limit("w.lvm", limit);
+            let (_, peak) = crate::testing::allocation::peak_allocation(|| {
+                read_within("w.lvm", &bytes, &budget)
+            });
+            let slack = 32 * bytes.len() + (1 << 20);
+            proptest::prop_assert!(peak <= limit as usize + slack, "{} bytes held, budget {}", peak, limit);
+        }
     }
 
     #[test]

@@ -19,18 +19,16 @@
 //! (0.5) describes itself as alpha and `matrw`'s structs and sparse arrays
 //! bring more than is needed; the format is small and fully specified.
 //!
-//! Nothing is allocated from a declared size before its bytes are there;
-//! an inflated element is capped at [`MAX_INFLATED`] bytes, so a
-//! compression bomb is an error, not an exhausted machine.
+//! Nothing is allocated from a declared size before its bytes are there,
+//! and the inflated bytes and decoded values of all variables together
+//! are charged to the file's [`Budget`]: a compression bomb (or a file of
+//! many small ones) is an error, not an exhausted machine.
 
 use crate::error::{Error, Result};
+use crate::formats::budget::Budget;
 use crate::formats::bytes::{ByteCursor, text};
 use serde::{Deserialize, Serialize};
 use std::io::Read;
-
-/// The largest inflated size of one compressed variable: 1 GiB, a record
-/// of 130 million doubles.
-pub const MAX_INFLATED: u64 = 1 << 30;
 
 /// A variable's values, column-major as MATLAB stores them.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -107,8 +105,13 @@ const CHAR_CLASS: u32 = 4;
 const FLAG_COMPLEX: u32 = 0x0800;
 const FLAG_LOGICAL: u32 = 0x0200;
 
-/// Parses `bytes`, naming `file` in errors.
+/// Parses `bytes`, naming `file` in errors, within the process's budget.
 pub fn read(file: &str, bytes: &[u8]) -> Result<MatFile> {
+    read_within(file, bytes, &Budget::for_file(file))
+}
+
+/// Parses `bytes` within `budget`.
+pub fn read_within(file: &str, bytes: &[u8], budget: &Budget) -> Result<MatFile> {
     let mut c = ByteCursor::new(file, bytes);
     let description = header(&mut c)?;
     let mut out = MatFile {
@@ -127,10 +130,11 @@ pub fn read(file: &str, bytes: &[u8]) -> Result<MatFile> {
                     format!("the variable at byte {at}"),
                     c.big_endian,
                 ),
+                budget,
                 &mut out,
             )?,
             MI_COMPRESSED => {
-                let inflated = inflate(&c, data, at, MAX_INFLATED)?;
+                let inflated = inflate(&c, data, at, budget)?;
                 let mut z = ByteCursor::within(
                     file,
                     &inflated,
@@ -147,6 +151,7 @@ pub fn read(file: &str, bytes: &[u8]) -> Result<MatFile> {
                 let origin = format!("the compressed variable at byte {at}");
                 variable(
                     &mut ByteCursor::within(file, inner, origin, c.big_endian),
+                    budget,
                     &mut out,
                 )?;
             }
@@ -237,33 +242,38 @@ fn element<'a>(c: &mut ByteCursor<'a>) -> Result<(u32, &'a [u8])> {
     Ok((first, data))
 }
 
-/// A zlib stream's inflated bytes, at most `cap` of them.
-fn inflate(c: &ByteCursor, data: &[u8], at: usize, cap: u64) -> Result<Vec<u8>> {
-    let mut out = Vec::new();
-    flate2::read::ZlibDecoder::new(data)
-        .take(cap + 1)
-        .read_to_end(&mut out)
-        .map_err(|e| {
-            Error::data(
-                c.file(),
-                c.place(at),
-                format!("a compressed variable that does not inflate ({e})"),
-                "a zlib stream (a truncated or damaged file?)",
-            )
-        })?;
-    if out.len() as u64 > cap {
-        return Err(Error::data(
+/// A zlib stream's inflated bytes, charged to `budget`. Inflated twice:
+/// once into nothing, to learn the size (stopping one byte past what the
+/// budget has left), then into a buffer of exactly that size, so that
+/// what is held never exceeds what was charged (a growing buffer would
+/// ask for up to twice as much).
+fn inflate(c: &ByteCursor, data: &[u8], at: usize, budget: &Budget) -> Result<Vec<u8>> {
+    let damaged = |e: std::io::Error| {
+        Error::data(
             c.file(),
             c.place(at),
-            format!("a compressed variable inflating beyond {cap} bytes"),
-            format!("a variable of at most {cap} bytes"),
-        ));
-    }
+            format!("a compressed variable that does not inflate ({e})"),
+            "a zlib stream (a truncated or damaged file?)",
+        )
+    };
+    let size = std::io::copy(
+        &mut flate2::read::ZlibDecoder::new(data).take(budget.remaining().saturating_add(1)),
+        &mut std::io::sink(),
+    )
+    .map_err(damaged)?;
+    budget.charge(size, || {
+        format!("the compressed variable at byte {at}, inflating to {size} bytes or more,")
+    })?;
+    let mut out = Vec::with_capacity(size as usize);
+    flate2::read::ZlibDecoder::new(data)
+        .take(size)
+        .read_to_end(&mut out)
+        .map_err(damaged)?;
     Ok(out)
 }
 
 /// An `miMATRIX` element's content, into `out`.
-fn variable(c: &mut ByteCursor, out: &mut MatFile) -> Result<()> {
+fn variable(c: &mut ByteCursor, budget: &Budget, out: &mut MatFile) -> Result<()> {
     let (kind, flags) = element(c)?;
     if kind != MI_UINT32 || flags.len() != 8 {
         return Err(c.error(
@@ -276,7 +286,7 @@ fn variable(c: &mut ByteCursor, out: &mut MatFile) -> Result<()> {
     let class_code = word & 0xFF;
     let class = CLASSES.get(class_code as usize).copied().unwrap_or("");
     let (kind, dim_bytes) = element(c)?;
-    let dims: Vec<usize> = numbers(c, kind, dim_bytes)?
+    let dims: Vec<usize> = numbers(c, kind, dim_bytes, budget)?
         .into_iter()
         .map(|d| if d >= 0.0 { d as usize } else { usize::MAX })
         .collect();
@@ -300,7 +310,7 @@ fn variable(c: &mut ByteCursor, out: &mut MatFile) -> Result<()> {
     }
     let count = dims.iter().try_fold(1usize, |n, &d| n.checked_mul(d));
     let (kind, real) = element(c)?;
-    let re = numbers(c, kind, real)?;
+    let re = numbers(c, kind, real, budget)?;
     if count != Some(re.len()) && !(class_code == CHAR_CLASS && kind == MI_UTF8) {
         return Err(c.error(
             format!("{} values for dimensions {dims:?}", re.len()),
@@ -308,11 +318,13 @@ fn variable(c: &mut ByteCursor, out: &mut MatFile) -> Result<()> {
         ));
     }
     let values = if class_code == CHAR_CLASS {
+        // Its UTF-16 units and its text, besides the codes.
+        budget.values(re.len(), || format!("a character array of {}", re.len()))?;
         MatValues::Text(chars(kind, real, &re))
     } else {
         let im = if word & FLAG_COMPLEX != 0 {
             let (kind, imag) = element(c)?;
-            let im = numbers(c, kind, imag)?;
+            let im = numbers(c, kind, imag, budget)?;
             if im.len() != re.len() {
                 return Err(c.error(
                     format!("{} imaginary values for {} real", im.len(), re.len()),
@@ -339,8 +351,9 @@ fn variable(c: &mut ByteCursor, out: &mut MatFile) -> Result<()> {
     Ok(())
 }
 
-/// A numeric element's values as `f64`.
-fn numbers(c: &ByteCursor, kind: u32, data: &[u8]) -> Result<Vec<f64>> {
+/// A numeric element's values as `f64`, charged to `budget` before they
+/// are decoded.
+fn numbers(c: &ByteCursor, kind: u32, data: &[u8], budget: &Budget) -> Result<Vec<f64>> {
     let size = match kind {
         MI_INT8 | MI_UINT8 | MI_UTF8 => 1,
         MI_INT16 | MI_UINT16 | MI_UTF16 => 2,
@@ -359,23 +372,25 @@ fn numbers(c: &ByteCursor, kind: u32, data: &[u8]) -> Result<Vec<f64>> {
             "a whole number of values",
         ));
     }
+    let count = data.len() / size;
+    budget.values(count, || format!("{count} values {}", c.place(c.pos())))?;
     let mut v = ByteCursor::within(c.file(), data, String::new(), c.big_endian);
-    (0..data.len() / size)
-        .map(|_| {
-            Ok(match kind {
-                MI_INT8 => v.i8()?.into(),
-                MI_UINT8 | MI_UTF8 => v.u8()?.into(),
-                MI_INT16 => v.i16()?.into(),
-                MI_UINT16 | MI_UTF16 => v.u16()?.into(),
-                MI_INT32 => v.i32()?.into(),
-                MI_UINT32 | MI_UTF32 => v.u32()?.into(),
-                MI_SINGLE => v.f32()?.into(),
-                MI_INT64 => v.i64()? as f64,
-                MI_UINT64 => v.u64()? as f64,
-                _ => v.f64()?,
-            })
-        })
-        .collect()
+    let mut out = Vec::with_capacity(count);
+    for _ in 0..count {
+        out.push(match kind {
+            MI_INT8 => v.i8()?.into(),
+            MI_UINT8 | MI_UTF8 => v.u8()?.into(),
+            MI_INT16 => v.i16()?.into(),
+            MI_UINT16 | MI_UTF16 => v.u16()?.into(),
+            MI_INT32 => v.i32()?.into(),
+            MI_UINT32 | MI_UTF32 => v.u32()?.into(),
+            MI_SINGLE => v.f32()?.into(),
+            MI_INT64 => v.i64()? as f64,
+            MI_UINT64 => v.u64()? as f64,
+            _ => v.f64()?,
+        });
+    }
+    Ok(out)
 }
 
 /// A character array's text (column-major, so a single row reads in order).
@@ -596,24 +611,87 @@ mod tests {
     }
 
     #[test]
-    fn a_compression_bomb_stops_at_the_cap() {
+    fn a_compression_bomb_stops_at_the_budget() {
         // A megabyte of zeros from about a kilobyte: refused under a
-        // smaller cap, while inflating (never held whole).
+        // smaller budget, while inflating (never held whole).
         let zeros = vec![0u8; 1 << 20];
         let mut z = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::best());
         std::io::Write::write_all(&mut z, &zeros).unwrap();
         let zipped = z.finish().unwrap();
         assert!(zipped.len() < 2000);
         let c = ByteCursor::new("bomb.mat", &[]);
-        let e = inflate(&c, &zipped, 128, 1 << 16).unwrap_err().to_string();
+        let small = Budget::with_limit("bomb.mat", 1 << 16);
+        let e = inflate(&c, &zipped, 128, &small).unwrap_err().to_string();
         assert!(
-            e.contains("bomb.mat, byte 128") && e.contains("beyond 65536 bytes"),
+            e.contains("bomb.mat, the file") && e.contains("compressed variable at byte 128"),
             "{e}"
         );
+        let enough = Budget::with_limit("bomb.mat", 1 << 20);
         assert_eq!(
-            inflate(&c, &zipped, 128, 1 << 20).map(|v| v.len()),
+            inflate(&c, &zipped, 128, &enough).map(|v| v.len()),
             Ok(1 << 20)
         );
+        assert_eq!(enough.remaining(), 0);
+    }
+
+    /// `k` compressed variables of `n` zeros each, as `save -v7` writes them.
+    fn many_bombs(k: usize, n: usize) -> Vec<u8> {
+        let vars: Vec<MatVariable> = (0..k)
+            .map(|i| MatVariable {
+                name: format!("x{i}"),
+                class: "double".into(),
+                dims: vec![n, 1],
+                values: MatValues::Numeric {
+                    re: vec![0.0; n],
+                    im: None,
+                },
+            })
+            .collect();
+        write("bombs", &vars, true).unwrap()
+    }
+
+    #[test]
+    fn variables_each_under_the_budget_are_refused_together() {
+        // Each variable alone fits; the file does not (the 261 KB file of
+        // the issue inflated to 2.4 GB this way).
+        let bytes = many_bombs(8, 1 << 15);
+        let budget = Budget::with_limit("bombs.mat", 1 << 20);
+        let e = read_within("bombs.mat", &bytes, &budget)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("input budget per file"), "{e}");
+        let one = Budget::with_limit("bombs.mat", 1 << 20);
+        assert!(read_within("bombs.mat", &many_bombs(1, 1 << 15), &one).is_ok());
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(24))]
+        /// A file of `n` bytes never makes the reader hold more than its
+        /// budget, whatever it inflates to (a slack of 32 bytes per byte
+        /// read and 1 MiB for the reader's own bookkeeping).
+        #[test]
+        fn a_file_never_holds_more_than_its_budget(
+            k in 1usize..12,
+            n in 1usize..200_000,
+            limit in (1u64 << 18)..(4 << 20),
+        ) {
+            let bytes = many_bombs(k, n);
+            let budget = Budget::with_limit("b.mat", limit);
+            let (read, peak) = crate::testing::allocation::peak_allocation(|| {
+                read_within("b.mat", &bytes, &budget)
+            });
+            let slack = 32 * bytes.len() + (1 << 20);
+            prop_assert!(peak <= limit as usize + slack, "{peak} bytes held, budget {limit}");
+            // Each variable inflates to 8n bytes and its headers (under
+            // 100), and decodes to 8n more.
+            let (least, most) = ((k * 16 * n) as u64, (k * (16 * n + 200)) as u64);
+            if least > limit {
+                prop_assert!(read.is_err());
+            }
+            if most <= limit {
+                prop_assert!(read.is_ok(), "{:?}", read.err());
+            }
+        }
     }
 
     proptest! {

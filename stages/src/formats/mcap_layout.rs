@@ -11,6 +11,8 @@
 //! strings and byte arrays u32-prefixed, maps and arrays u32-byte-length
 //! prefixed).
 
+use crate::formats::budget::Budget;
+
 /// Where a check failed (a byte offset in the file) and what was found.
 pub type Failure = (usize, String);
 type Checked<T = ()> = std::result::Result<T, Failure>;
@@ -37,9 +39,11 @@ mod op {
     pub const METADATA_INDEX: u8 = 0x0D;
 }
 
-/// Checks every length in the MCAP file `bytes` (see the module notes).
-pub fn check_lengths(bytes: &[u8]) -> Checked {
-    walk(&bytes[MAGIC.min(bytes.len())..], 0, false).map_err(|(at, m)| (at + MAGIC, m))
+/// Checks every length in the MCAP file `bytes` (see the module notes),
+/// charging every chunk's uncompressed size to `budget` before it is
+/// decompressed.
+pub fn check_lengths(bytes: &[u8], budget: &Budget) -> Checked {
+    walk(&bytes[MAGIC.min(bytes.len())..], 0, false, budget).map_err(|(at, m)| (at + MAGIC, m))
 }
 
 fn u32_at(b: &[u8], at: usize) -> Option<u32> {
@@ -127,7 +131,7 @@ impl Body<'_> {
 /// specification allows every record but a chunk (and the file's own
 /// header and footer) inside a chunk, so a chunk's records are walked
 /// once, never recursively: nesting depth is not the file's to choose.
-fn walk(region: &[u8], base: usize, in_chunk: bool) -> Checked {
+fn walk(region: &[u8], base: usize, in_chunk: bool, budget: &Budget) -> Checked {
     let mut at = 0;
     while at < region.len() {
         if region.len() - at == MAGIC && base == 0 {
@@ -160,14 +164,14 @@ fn walk(region: &[u8], base: usize, in_chunk: bool) -> Checked {
                 "a chunk inside a chunk (the MCAP specification allows none)".to_owned(),
             ));
         }
-        record(op, &mut body)?;
+        record(op, &mut body, budget)?;
         at = start + len;
     }
     Ok(())
 }
 
 /// The length fields of one record's body, by its opcode.
-fn record(opcode: u8, body: &mut Body<'_>) -> Checked {
+fn record(opcode: u8, body: &mut Body<'_>, budget: &Budget) -> Checked {
     match opcode {
         // profile, library
         op::HEADER => {
@@ -188,7 +192,7 @@ fn record(opcode: u8, body: &mut Body<'_>) -> Checked {
             body.string()?;
             body.string_map()
         }
-        op::CHUNK => chunk(body),
+        op::CHUNK => chunk(body, budget),
         // channel id u16, then an array of fixed-size entries
         op::MESSAGE_INDEX => {
             body.skip(2)?;
@@ -230,7 +234,7 @@ fn record(opcode: u8, body: &mut Body<'_>) -> Checked {
 /// A chunk: start and end times, its records' uncompressed size and CRC,
 /// the compression, and the stored records, which are decompressed
 /// (bounded) and walked.
-fn chunk(body: &mut Body<'_>) -> Checked {
+fn chunk(body: &mut Body<'_>, budget: &Budget) -> Checked {
     body.skip(16)?;
     let uncompressed = body.u64("chunk size")?;
     body.skip(4)?;
@@ -244,13 +248,23 @@ fn chunk(body: &mut Body<'_>) -> Checked {
     }
     let stored = &body.b[body.pos..body.pos + records as usize];
     match codec {
-        b"" if records == uncompressed => walk(stored, at, true),
+        b"" if records == uncompressed => walk(stored, at, true, budget),
         b"" => Err((
             at,
             format!("an uncompressed chunk of {records} bytes claiming {uncompressed}"),
         )),
-        b"lz4" => walk(&decompressed("lz4", stored, uncompressed, at)?, at, true),
-        b"zstd" => walk(&decompressed("zstd", stored, uncompressed, at)?, at, true),
+        b"lz4" => walk(
+            &decompressed("lz4", stored, uncompressed, at, budget)?,
+            at,
+            true,
+            budget,
+        ),
+        b"zstd" => walk(
+            &decompressed("zstd", stored, uncompressed, at, budget)?,
+            at,
+            true,
+            budget,
+        ),
         other => Err((
             at,
             format!(
@@ -280,7 +294,13 @@ fn attachment(body: &mut Body<'_>) -> Checked {
 /// than the codec can expand `stored` to, whatever the chunk claims: 255
 /// bytes a byte for LZ4, 32768 for Zstandard (a 128 KiB block from a
 /// 4-byte RLE block).
-fn decompressed(codec: &str, stored: &[u8], claimed: u64, at: usize) -> Checked<Vec<u8>> {
+fn decompressed(
+    codec: &str,
+    stored: &[u8],
+    claimed: u64,
+    at: usize,
+    budget: &Budget,
+) -> Checked<Vec<u8>> {
     use std::io::Read as _;
     let most = match codec {
         "lz4" => 255 * stored.len() as u64 + 64,
@@ -295,7 +315,16 @@ fn decompressed(codec: &str, stored: &[u8], claimed: u64, at: usize) -> Checked<
             ),
         ));
     }
-    let mut out = Vec::new();
+    // Charged before anything is decompressed, all chunks together (the
+    // crate holds each chunk's records again, one chunk at a time), and
+    // held in exactly the size charged.
+    budget.try_charge(claimed).map_err(|why| {
+        (
+            at,
+            format!("a {codec} chunk of {claimed} bytes uncompressed, {why}"),
+        )
+    })?;
+    let mut out = Vec::with_capacity(claimed as usize);
     let read = match codec {
         "lz4" => lz4::Decoder::new(stored).and_then(|d| d.take(claimed + 1).read_to_end(&mut out)),
         _ => zstd::Decoder::new(stored).and_then(|d| d.take(claimed + 1).read_to_end(&mut out)),

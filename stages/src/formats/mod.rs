@@ -2,6 +2,7 @@
 //! export, UFF 58/58b, CSV) and hammer records (CSV, MCAP, LabVIEW LVM), each read into
 //! typed values with every problem named by file, line and field.
 
+pub mod budget;
 pub mod bytes;
 pub mod csv;
 pub mod hammer;

@@ -704,6 +704,16 @@ pub fn read(cfg: &ResponseConfig, raw: &dyn Fn(&str) -> Vec<u8>) -> Result<Frequ
             "a positive value",
         ));
     }
+    // A frequency response is measured at 0 Hz or above; a negative or
+    // non-finite line is a column mix-up or a damaged file, never data.
+    if let Some(k) = freq_hz.iter().position(|f| !(f.is_finite() && *f >= 0.0)) {
+        return Err(Error::data(
+            file,
+            format!("point {k}"),
+            format!("frequency {} Hz", freq_hz[k]),
+            "a finite frequency of 0 Hz or more",
+        ));
+    }
     if let Some(k) = (1..freq_hz.len()).find(|&k| freq_hz[k] <= freq_hz[k - 1]) {
         return Err(Error::data(
             file,

@@ -297,6 +297,9 @@ pub fn read(file: &str, data: &[u8]) -> Result<SdfFile> {
             "an SDF file, which starts with `B\\0`",
         ));
     }
+    // Values decode only from bytes present, and count against the
+    // file's budget as every reader's do.
+    let budget = crate::formats::budget::Budget::for_file(file);
     let fh = Record::at(file, data, 2, "FILE_HDR", FILE_HDR)?;
     let counts = RecordCounts {
         data: fh.i16(24)?,
@@ -521,6 +524,9 @@ pub fn read(file: &str, data: &[u8]) -> Result<SdfFile> {
                 };
                 Ok((offset + scale * raw) * eng)
             };
+            budget.values(points * (1 + usize::from(complex)), || {
+                format!("{points} points of a trace")
+            })?;
             let mut re = Vec::with_capacity(points);
             let mut im = complex.then(|| Vec::with_capacity(points));
             for p in 0..points {

@@ -23,9 +23,15 @@
 //! DAQmx raw data (format-changing scalers) are refused with a message:
 //! they need the scaling information of the DAQmx task, and the
 //! acquisition can save scaled values instead. Nothing is allocated from a
-//! declared count: values are decoded only from bytes that are present.
+//! declared count: values are decoded only from bytes that are present,
+//! and charged to the file's [`Budget`] with every visit of a channel in
+//! a segment's raw data (an object list carried into many small segments
+//! is work without bytes). Objects, their properties, the segment's
+//! list and the groups are found by index, so the time is linear in the
+//! file however many there are.
 
 use crate::error::{Error, Result};
+use crate::formats::budget::Budget;
 use crate::formats::bytes::{ByteCursor, text};
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
@@ -263,6 +269,8 @@ impl RawIndex {
 struct Object {
     path: String,
     properties: Vec<(String, PropertyValue)>,
+    /// Each property's place in `properties`, by name.
+    property_at: HashMap<String, usize>,
     data_type: Option<DataType>,
     last_index: Option<RawIndex>,
     values: Option<ChannelValues>,
@@ -311,10 +319,24 @@ struct State {
     /// The segment's objects in raw-data order, with their index in it
     /// (`None`: no data in this segment).
     list: Vec<(usize, Option<RawIndex>)>,
+    /// Each listed object's place in `list`.
+    list_at: HashMap<usize, usize>,
 }
 
-/// Parses `bytes`, naming `file` in errors.
+impl State {
+    fn clear_list(&mut self) {
+        self.list.clear();
+        self.list_at.clear();
+    }
+}
+
+/// Parses `bytes`, naming `file` in errors, within the process's budget.
 pub fn read(file: &str, bytes: &[u8]) -> Result<TdmsFile> {
+    read_within(file, bytes, &Budget::for_file(file))
+}
+
+/// Parses `bytes` within `budget`.
+pub fn read_within(file: &str, bytes: &[u8], budget: &Budget) -> Result<TdmsFile> {
     let mut state = State::default();
     let mut c = ByteCursor::new(file, bytes);
     let mut segments = 0;
@@ -325,7 +347,7 @@ pub fn read(file: &str, bytes: &[u8]) -> Result<TdmsFile> {
         ));
     }
     while c.remaining() > 0 {
-        segment(&mut c, &mut state)?;
+        segment(&mut c, &mut state, budget)?;
         segments += 1;
     }
     if segments == 0 {
@@ -335,7 +357,7 @@ pub fn read(file: &str, bytes: &[u8]) -> Result<TdmsFile> {
 }
 
 /// Reads the segment at the cursor and leaves the cursor after it.
-fn segment(c: &mut ByteCursor, state: &mut State) -> Result<()> {
+fn segment(c: &mut ByteCursor, state: &mut State, budget: &Budget) -> Result<()> {
     let start = c.pos();
     c.big_endian = false;
     if c.remaining() < LEAD_IN {
@@ -396,12 +418,12 @@ fn segment(c: &mut ByteCursor, state: &mut State) -> Result<()> {
         meta.seek(body)?;
         meta_data(&mut meta, state, toc & TOC_NEW_OBJ_LIST != 0)?;
     } else if toc & TOC_NEW_OBJ_LIST != 0 {
-        state.list.clear();
+        state.clear_list();
     }
     if toc & TOC_RAW_DATA != 0 {
         let mut data = ByteCursor::within(c.file(), &c.bytes()[..end], String::new(), c.big_endian);
         data.seek(raw_start)?;
-        raw_data(&mut data, state, toc & TOC_INTERLEAVED != 0)?;
+        raw_data(&mut data, state, toc & TOC_INTERLEAVED != 0, budget)?;
     }
     c.seek(end)
 }
@@ -425,7 +447,7 @@ fn string(c: &mut ByteCursor) -> Result<String> {
 
 fn meta_data(c: &mut ByteCursor, state: &mut State, new_list: bool) -> Result<()> {
     if new_list {
-        state.list.clear();
+        state.clear_list();
     }
     let count = c.u32()?;
     for _ in 0..count {
@@ -436,9 +458,12 @@ fn meta_data(c: &mut ByteCursor, state: &mut State, new_list: bool) -> Result<()
         let props = properties(c)?;
         let obj = &mut state.objects[id];
         for (name, value) in props {
-            match obj.properties.iter_mut().find(|(n, _)| *n == name) {
-                Some(slot) => slot.1 = value,
-                None => obj.properties.push((name, value)),
+            match obj.property_at.get(&name) {
+                Some(&i) => obj.properties[i].1 = value,
+                None => {
+                    obj.property_at.insert(name.clone(), obj.properties.len());
+                    obj.properties.push((name, value));
+                }
             }
         }
         if let Some(ix) = index {
@@ -456,9 +481,12 @@ fn meta_data(c: &mut ByteCursor, state: &mut State, new_list: bool) -> Result<()
             obj.data_type = Some(ix.data_type);
             obj.last_index = Some(ix);
         }
-        match state.list.iter_mut().find(|(o, _)| *o == id) {
-            Some(entry) => entry.1 = index,
-            None if index.is_some() => state.list.push((id, index)),
+        match state.list_at.get(&id) {
+            Some(&i) => state.list[i].1 = index,
+            None if index.is_some() => {
+                state.list_at.insert(id, state.list.len());
+                state.list.push((id, index));
+            }
             None => {}
         }
     }
@@ -608,7 +636,19 @@ fn scalar(c: &mut ByteCursor, t: DataType) -> Result<Value> {
     })
 }
 
-fn raw_data(c: &mut ByteCursor, state: &mut State, interleaved: bool) -> Result<()> {
+fn raw_data(
+    c: &mut ByteCursor,
+    state: &mut State,
+    interleaved: bool,
+    budget: &Budget,
+) -> Result<()> {
+    let at = c.pos();
+    budget.steps(state.list.len(), || {
+        format!(
+            "the {} objects listed for the raw data at byte {at}",
+            state.list.len()
+        )
+    })?;
     let active: Vec<(usize, RawIndex)> = state
         .list
         .iter()
@@ -632,12 +672,19 @@ fn raw_data(c: &mut ByteCursor, state: &mut State, interleaved: bool) -> Result<
         return Ok(());
     }
     if interleaved {
-        return interleaved_data(c, state, &active);
+        return interleaved_data(c, state, &active, budget);
     }
     while c.remaining() > 0 {
         let before = c.pos();
+        budget.steps(active.len(), || {
+            format!("a chunk of raw data at byte {before}")
+        })?;
         for &(o, ix) in &active {
-            for v in channel_chunk(c, ix, &state.objects[o].path)? {
+            let values = channel_chunk(c, ix, &state.objects[o].path)?;
+            budget.pushed(values.len(), || {
+                format!("{} values of {}", values.len(), state.objects[o].path)
+            })?;
+            for v in values {
                 state.objects[o].push(v);
             }
         }
@@ -693,6 +740,7 @@ fn interleaved_data(
     c: &mut ByteCursor,
     state: &mut State,
     active: &[(usize, RawIndex)],
+    budget: &Budget,
 ) -> Result<()> {
     let mut row = 0usize;
     for (o, ix) in active {
@@ -705,6 +753,11 @@ fn interleaved_data(
                 ));
             }
         }
+    }
+    if let Some(rows) = c.remaining().checked_div(row) {
+        budget.pushed(rows * active.len(), || {
+            format!("{rows} interleaved rows of {} channels", active.len())
+        })?;
     }
     while c.remaining() >= row {
         for &(o, ix) in active {
@@ -765,23 +818,26 @@ fn assemble(state: State, segments: usize) -> TdmsFile {
         groups: Vec::new(),
         segments,
     };
+    let mut group_at = HashMap::new();
     for obj in state.objects {
         let Some(names) = path_names(&obj.path) else {
             continue;
         };
         match names.as_slice() {
             [] => out.properties = obj.properties,
-            [g] => group_mut(&mut out.groups, g).properties = obj.properties,
+            [g] => group_mut(&mut out.groups, &mut group_at, g).properties = obj.properties,
             [g, ch] => {
                 let values = obj
                     .values
                     .unwrap_or_else(|| ChannelValues::Real(Vec::new()));
-                group_mut(&mut out.groups, g).channels.push(TdmsChannel {
-                    name: ch.clone(),
-                    data_type: obj.data_type.map_or("Void".into(), DataType::name),
-                    properties: obj.properties,
-                    values,
-                });
+                group_mut(&mut out.groups, &mut group_at, g)
+                    .channels
+                    .push(TdmsChannel {
+                        name: ch.clone(),
+                        data_type: obj.data_type.map_or("Void".into(), DataType::name),
+                        properties: obj.properties,
+                        values,
+                    });
             }
             _ => {}
         }
@@ -789,18 +845,21 @@ fn assemble(state: State, segments: usize) -> TdmsFile {
     out
 }
 
-fn group_mut<'a>(groups: &'a mut Vec<TdmsGroup>, name: &str) -> &'a mut TdmsGroup {
-    let i = match groups.iter().position(|g| g.name == name) {
-        Some(i) => i,
-        None => {
-            groups.push(TdmsGroup {
-                name: name.to_owned(),
-                properties: Vec::new(),
-                channels: Vec::new(),
-            });
-            groups.len() - 1
-        }
-    };
+/// The group `name`, added in the order groups first appear; `at` finds
+/// each group's place.
+fn group_mut<'a>(
+    groups: &'a mut Vec<TdmsGroup>,
+    at: &mut HashMap<String, usize>,
+    name: &str,
+) -> &'a mut TdmsGroup {
+    let i = *at.entry(name.to_owned()).or_insert_with(|| {
+        groups.push(TdmsGroup {
+            name: name.to_owned(),
+            properties: Vec::new(),
+            channels: Vec::new(),
+        });
+        groups.len() - 1
+    });
     &mut groups[i]
 }
 
@@ -1118,6 +1177,67 @@ mod tests {
         bad[28..32].copy_from_slice(&u32::MAX.to_le_bytes());
         let e = read("x.tdms", &bad).unwrap_err().to_string();
         assert!(e.contains("more bytes") || e.contains("bytes, "), "{e}");
+    }
+
+    /// Files that once took minutes for their size (a lookup per object,
+    /// property or group that scanned all before it) read in one pass.
+    #[test]
+    fn many_groups_properties_and_channels_read_in_linear_time() {
+        let n = 40_000;
+        let props: Vec<(String, PropertyValue)> = (0..n)
+            .map(|i| (format!("p{i}"), PropertyValue::Number(i as f64)))
+            .collect();
+        let groups: Vec<TdmsGroup> = (0..n)
+            .map(|i| TdmsGroup {
+                name: format!("g{i}"),
+                properties: Vec::new(),
+                channels: Vec::new(),
+            })
+            .collect();
+        let f = read("many.tdms", &write(&props, &groups).unwrap()).unwrap();
+        assert_eq!((f.properties.len(), f.groups.len()), (n, n));
+        assert_eq!(f.properties[n - 1].1, PropertyValue::Number((n - 1) as f64));
+        let mut s = Segment::new(META_RAW_NEW);
+        for i in 0..n {
+            s.object(&format!("/'g'/'c{i}'"), Some((0x0A, 1)), 0);
+        }
+        s.raw.extend((0..n).flat_map(|i| (i as f64).to_le_bytes()));
+        let f = read("wide.tdms", &s.bytes(n as u32, 0, false)).unwrap();
+        assert_eq!(f.groups[0].channels.len(), n);
+        assert_eq!(real(&f.groups[0].channels[n - 1]), [(n - 1) as f64]);
+    }
+
+    /// An object list carried into segment after segment of almost no
+    /// data is work without bytes: charged as steps, refused at the budget.
+    #[test]
+    fn a_long_object_list_carried_into_tiny_segments_is_refused_at_the_budget() {
+        let n = 2_000;
+        let mut first = Segment::new(META_RAW_NEW);
+        for i in 0..n {
+            first.object(&format!("/'g'/'c{i}'"), Some((0x0A, 1)), 0);
+        }
+        first.raw.extend((0..n).flat_map(|_| 0f64.to_le_bytes()));
+        let mut bytes = first.bytes(n as u32, 0, false);
+        let mut tiny = Segment::new(TOC_RAW_DATA);
+        tiny.raw.push(0);
+        // No meta data: the list of the first segment holds; one byte of
+        // raw data, less than one value.
+        let one = tiny.bytes(0, 0, false);
+        for _ in 0..2_000 {
+            bytes.extend(&one);
+        }
+        let budget = Budget::with_limit("carried.tdms", 1 << 20);
+        let e = read_within("carried.tdms", &bytes, &budget)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("of raw data at byte") && e.contains("input budget"),
+            "{e}"
+        );
+        // Within an ample budget the same file reads (a byte is no value).
+        let ample = Budget::with_limit("carried.tdms", 1 << 30);
+        let f = read_within("carried.tdms", &bytes, &ample).unwrap();
+        assert_eq!(f.segments, 2_001);
     }
 
     #[test]

@@ -177,6 +177,7 @@ fn header_line<'a>(
 /// Reads every dataset 58/58b function in a UFF file.
 pub fn read(file: &str, data: &[u8]) -> Result<Vec<Function>> {
     let ctx = Ctx { file };
+    let budget = crate::formats::budget::Budget::for_file(file);
     let mut lines = Lines {
         data,
         pos: 0,
@@ -207,6 +208,11 @@ pub fn read(file: &str, data: &[u8]) -> Result<Vec<Function>> {
         match number {
             "58" | "58b" => {
                 let mut f = function(&ctx, &mut lines, start, number == "58b", tokens.collect())?;
+                // The values and their abscissa, as held from here on.
+                let held = f.x.len() * if f.im.is_some() { 3 } else { 2 };
+                budget.values(held, || {
+                    format!("the {} points of the dataset at line {start}", f.x.len())
+                })?;
                 if let Some(factors) = si_factors {
                     to_si(&mut f, factors);
                 }

@@ -331,10 +331,12 @@ fn chain_safe_designs(
 /// A file-name-safe label of `γ`: `0.1` → `0p1`, `1.4239e-6` →
 /// `1p4239e-6`. Six decimals, or seven significant figures below 1e-3,
 /// where six decimals would give a loop in the model's own units (γ of
-/// order 1e-6) one label for every design.
+/// order 1e-6) one label for every design, and from 1e7 up.
 pub fn gamma_label(gamma: f64) -> String {
     let trim = |s: &str| s.trim_end_matches('0').trim_end_matches('.').to_owned();
-    let text = if gamma != 0.0 && gamma.abs() < 1e-3 {
+    // Scientific outside 1e-3..1e7, so that a label (a file name) stays
+    // short at any γ the config accepts: 1e308 is `1e308`, not 309 digits.
+    let text = if gamma != 0.0 && !(1e-3..1e7).contains(&gamma.abs()) {
         let scientific = format!("{gamma:.6e}");
         let (mantissa, exponent) = scientific.split_once('e').unwrap_or((&scientific, "0"));
         format!("{}e{exponent}", trim(mantissa))
@@ -525,6 +527,10 @@ mod tests {
         assert_eq!(gamma_label(10.0), "10");
         assert_eq!(gamma_label(0.0), "0");
         assert_eq!(gamma_label(1.4239e-6), "1p4239e-6");
+        // A γ far above any open-loop norm still names a short file.
+        assert_eq!(gamma_label(1e308), "1e308");
+        assert_eq!(gamma_label(2.5e7), "2p5e7");
+        assert_eq!(gamma_label(1e6), "1000000");
         assert_ne!(gamma_label(1.4239e-6), gamma_label(1.1391e-6));
         let e = closed_loops(
             &g,

@@ -73,14 +73,20 @@ pub const LOW_FREQUENCY_TOLERANCE: f64 = 0.05;
 /// computation.
 pub const DELAY_SAMPLES: f64 = 1.5;
 
+/// The fastest target accepted: 10 MHz.
+pub const MAX_SAMPLE_RATE_HZ: f64 = 1e7;
+
 impl ExportConfig {
     pub fn validate(&self) -> Result<()> {
         let fs = self.sample_rate_hz;
-        if !(fs.is_finite() && fs > 0.0) {
+        // Above 10 MHz no DSP board closes a loop, and the sampled poles
+        // e^(sT) of the beam's modes round to 1 (at 1e308 Hz the check
+        // failed with "a pole on the imaginary axis").
+        if !(fs.is_finite() && (1.0..=MAX_SAMPLE_RATE_HZ).contains(&fs)) {
             return Err(Error::invalid(
                 "export.sample_rate_hz",
                 fs,
-                "a positive sample rate, Hz",
+                format!("a sample rate from 1 Hz to {MAX_SAMPLE_RATE_HZ:e} Hz"),
             ));
         }
         Ok(())

@@ -1096,6 +1096,10 @@ pub(crate) fn sigma_frobenius(m: MatRef<'_, c64>) -> f64 {
     s.sqrt()
 }
 
+/// How many evaluations the certificate may spend per resonance of the
+/// loop before it gives up with a reason.
+const EVALUATIONS_PER_RESONANCE: usize = 20_000;
+
 /// Branch and bound over `[0, ∞)` with `bounds`, after good lower values
 /// from the resonances (the best one polished by golden section): the
 /// largest `σ` found is the norm once every interval's upper limit is
@@ -1138,6 +1142,10 @@ pub(crate) fn certify(bounds: &impl IntervalBound) -> Result<Norm> {
     edges.extend(breaks);
     edges.push(tail);
     let mut stack: Vec<(f64, f64)> = edges.windows(2).map(|e| (e[0], e[1])).collect();
+    // A loop whose bounds close needs a few dozen intervals a resonance
+    // (`√tolerance` of its width, halved): far more says they will not,
+    // and is said at once instead of after minutes.
+    let limit = EVALUATIONS_PER_RESONANCE * (resonances.len() + 10);
     while let Some((a, b)) = stack.pop() {
         if b - a <= 1e-15 * b {
             continue;
@@ -1154,10 +1162,16 @@ pub(crate) fn certify(bounds: &impl IntervalBound) -> Result<Norm> {
             stack.push((a, c));
             stack.push((c, b));
         }
-        if evaluations.get() > 5_000_000 {
+        if evaluations.get() > limit {
             return Err(Error::numerical(
                 "the fast H∞ norm",
-                "the certificate did not close within 5 million evaluations",
+                format!(
+                    "the certificate did not close within {limit} evaluations \
+                     ({EVALUATIONS_PER_RESONANCE} per resonance): on [{a:.6e}, {b:.6e}] rad/s \
+                     its bound is still {u:.6e} against the largest σ found, {best:.6e}; the \
+                     interval bounds of this loop are too loose to certify (too many inputs, \
+                     or modes too close)"
+                ),
             ));
         }
     }
@@ -1238,6 +1252,40 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// Interval bounds that never tighten (2 against a σ of 1 everywhere):
+    /// the certificate must give up with its reason after its allowance of
+    /// evaluations, not run for minutes as it did at 5 million.
+    struct NeverCloses;
+
+    impl IntervalBound for NeverCloses {
+        fn sigma(&self, _: f64) -> Result<f64> {
+            Ok(1.0)
+        }
+        fn bound(&self, _: f64, _: f64) -> Result<(f64, f64)> {
+            Ok((1.0, 2.0))
+        }
+        fn resonances(&self) -> Vec<(f64, f64)> {
+            vec![(1.0, 0.1), (3.0, 0.1)]
+        }
+        fn tail(&self, _: f64) -> Result<f64> {
+            Ok(10.0)
+        }
+    }
+
+    #[test]
+    fn a_certificate_that_cannot_close_fails_fast_with_its_reason() {
+        let e = certify(&NeverCloses).unwrap_err().to_string();
+        let limit = EVALUATIONS_PER_RESONANCE * 12;
+        assert!(
+            e.contains(&format!("did not close within {limit} evaluations")),
+            "{e}"
+        );
+        assert!(
+            e.contains("its bound is still 2.000000e0 against the largest σ found, 1.000000e0"),
+            "{e}"
+        );
     }
 
     #[test]

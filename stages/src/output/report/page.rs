@@ -226,8 +226,31 @@ pub(crate) fn html(b: &Builder) -> String {
     out
 }
 
+/// `s` in Markdown with nothing in it that a renderer would turn into
+/// markup that acts: raw HTML and entities (`<`, `>`, `&`), links and
+/// images (`[`, `]`, `!`), table cells (`|`) and headings (`#`) escaped
+/// with a backslash, as CommonMark allows for any ASCII punctuation (spec
+/// §2.4), and line breaks folded. So a lab file's name or a quantity's text,
+/// which the report did not write, stays text. Code spans and emphasis,
+/// which the report's own text uses and which cannot carry HTML or a link
+/// once those are escaped, are left as written.
+fn md(s: &str) -> String {
+    let mut out = String::with_capacity(s.len() + 8);
+    for c in s.chars() {
+        match c {
+            '\\' | '[' | ']' | '<' | '>' | '|' | '!' | '&' | '#' => {
+                out.push('\\');
+                out.push(c);
+            }
+            '\n' | '\r' => out.push(' '),
+            _ => out.push(c),
+        }
+    }
+    out
+}
+
 fn cell(s: &str) -> String {
-    s.replace('|', "\\|")
+    md(s)
 }
 
 fn table_markdown(out: &mut String, head: &[&str], rows: impl Iterator<Item = Vec<String>>) {
@@ -252,19 +275,19 @@ pub(crate) fn markdown(b: &Builder) -> String {
             Block::Glance(g) => {
                 out.push_str("## At a glance\n\n");
                 for f in &g.facts {
-                    out.push_str(&format!("- **{}**: {}\n", f.label, f.value));
+                    out.push_str(&format!("- **{}**: {}\n", md(f.label), md(&f.value)));
                 }
                 out.push('\n');
                 table_markdown(&mut out, &g.head, g.designs.iter().map(|(c, _)| c.clone()));
                 for (w, _) in &g.warnings {
-                    out.push_str(&format!("- **Warning**: {w}\n"));
+                    out.push_str(&format!("- **Warning**: {}\n", md(w)));
                 }
                 if !g.warnings.is_empty() {
                     out.push('\n');
                 }
             }
-            Block::Heading(_, s) => out.push_str(&format!("## {s}\n\n")),
-            Block::Text(s) => out.push_str(&format!("{s}\n\n")),
+            Block::Heading(_, s) => out.push_str(&format!("## {}\n\n", md(s))),
+            Block::Text(s) => out.push_str(&format!("{}\n\n", md(s))),
             Block::Table(head, rows) => {
                 let head: Vec<&str> = head.iter().map(String::as_str).collect();
                 table_markdown(&mut out, &head, rows.iter().cloned());
@@ -273,11 +296,11 @@ pub(crate) fn markdown(b: &Builder) -> String {
                 let f = &b.figures[*i];
                 out.push_str(&format!(
                     "![{}: {}](figures/{}.svg)\n\n*{}: {}* ([PDF](figures/{file}.pdf), [PNG, 300 dpi](figures/{file}.print.png))\n\n",
-                    f.number,
-                    f.caption,
+                    md(&f.number),
+                    md(&f.caption),
                     f.file,
-                    f.number,
-                    f.caption,
+                    md(&f.number),
+                    md(&f.caption),
                     file = f.file
                 ));
             }
@@ -329,6 +352,21 @@ mod tests {
             .read_to_string(&mut back)
             .unwrap();
         assert_eq!(back, json);
+    }
+
+    #[test]
+    fn markdown_keeps_what_the_report_did_not_write_as_text() {
+        let hostile = "<img src=x onerror=alert(1)> ![i](j) [b](c) &amp; |e|\n# f \\<g";
+        let text = md(hostile);
+        assert_eq!(
+            text,
+            "\\<img src=x onerror=alert(1)\\> \\!\\[i\\](j) \\[b\\](c) \\&amp; \\|e\\| \\# f \\\\\\<g"
+        );
+        // The report's own code spans and emphasis stay.
+        assert_eq!(
+            md("`pipeline bench` **stable**"),
+            "`pipeline bench` **stable**"
+        );
     }
 
     #[test]
