@@ -77,7 +77,17 @@ fn extension(path: &Path) -> String {
         .to_ascii_lowercase()
 }
 
+/// A lab file's bytes; a device, FIFO or directory is refused before it is
+/// opened (`/dev/zero` never ends, a FIFO blocks).
 fn read_bytes(path: &Path) -> Result<Vec<u8>> {
+    let kind = std::fs::metadata(path).map_err(|e| Error::io(path, "read", e))?;
+    if !kind.is_file() {
+        return Err(Error::Input {
+            path: path.to_owned(),
+            message: "is not a regular file (a device, FIFO or directory); expected a lab file"
+                .into(),
+        });
+    }
     std::fs::read(path).map_err(|e| Error::io(path, "read", e))
 }
 

@@ -844,6 +844,9 @@ fn lab_files_are_read_only_from_inside_the_raw_data() {
         );
         assert!(!r.stderr.contains("root:"), "{}", r.stderr);
     }
+    // inspect and convert read what the user names, but not a device.
+    let r = fails(&p, &["inspect", "/dev/zero"]);
+    assert!(r.stderr.contains("not a regular file"), "{}", r.stderr);
     // A link inside it that leads out, and a FIFO: refused when read,
     // without reading them (the FIFO would block, /dev/zero never end).
     std::os::unix::fs::symlink("/etc/passwd", p.path("raw_data/analyzer/passwd.csv")).unwrap();

@@ -132,6 +132,27 @@ pub mod allocation {
         }
     }
 
+    /// `read` of a file of `len` bytes within a budget of `limit`: its
+    /// result, and whether the most it held at once stayed within the
+    /// budget and a slack of 32 bytes per byte of the file and 1 MiB for
+    /// the reader's own bookkeeping (or the bytes it held, if not).
+    pub fn read_within_budget<R>(
+        len: usize,
+        limit: u64,
+        read: impl FnOnce() -> R,
+    ) -> (R, Result<(), String>) {
+        let (r, peak) = peak_allocation(read);
+        let allowed = limit as usize + 32 * len + (1 << 20);
+        let held = if peak <= allowed {
+            Ok(())
+        } else {
+            Err(format!(
+                "{peak} bytes held from a {len}-byte file, budget {limit}"
+            ))
+        };
+        (r, held)
+    }
+
     /// `f`'s result and the most bytes this thread held at once during
     /// it, beyond what it held before.
     pub fn peak_allocation<R>(f: impl FnOnce() -> R) -> (R, usize) {

@@ -1545,11 +1545,10 @@ mod tests {
         ) {
             let bytes = silent_mcap(n);
             let budget = Budget::with_limit("z.mcap", limit);
-            let (_, peak) = crate::testing::allocation::peak_allocation(|| {
+            let (_, held) = crate::testing::allocation::read_within_budget(bytes.len(), limit, || {
                 mcap_topics_within("z.mcap", &bytes, &budget)
             });
-            let slack = 32 * bytes.len() + (1 << 20);
-            prop_assert!(peak <= limit as usize + slack, "{peak} bytes held, budget {limit}");
+            prop_assert!(held.is_ok(), "{:?}", held);
         }
     }
 

@@ -626,11 +626,10 @@ mod tests {
         ) {
             let bytes = one_row_segments(segments, channels);
             let budget = Budget::with_limit("w.lvm", limit);
-            let (_, peak) = crate::testing::allocation::peak_allocation(|| {
+            let (_, held) = crate::testing::allocation::read_within_budget(bytes.len(), limit, || {
                 read_within("w.lvm", &bytes, &budget)
             });
-            let slack = 32 * bytes.len() + (1 << 20);
-            proptest::prop_assert!(peak <= limit as usize + slack, "{} bytes held, budget {}", peak, limit);
+            proptest::prop_assert!(held.is_ok(), "{:?}", held);
         }
     }
 

@@ -677,11 +677,10 @@ mod tests {
         ) {
             let bytes = many_bombs(k, n);
             let budget = Budget::with_limit("b.mat", limit);
-            let (read, peak) = crate::testing::allocation::peak_allocation(|| {
+            let (read, held) = crate::testing::allocation::read_within_budget(bytes.len(), limit, || {
                 read_within("b.mat", &bytes, &budget)
             });
-            let slack = 32 * bytes.len() + (1 << 20);
-            prop_assert!(peak <= limit as usize + slack, "{peak} bytes held, budget {limit}");
+            prop_assert!(held.is_ok(), "{:?}", held);
             // Each variable inflates to 8n bytes and its headers (under
             // 100), and decodes to 8n more.
             let (least, most) = ((k * 16 * n) as u64, (k * (16 * n + 200)) as u64);

@@ -1211,21 +1211,9 @@ mod tests {
     /// data is work without bytes: charged as steps, refused at the budget.
     #[test]
     fn a_long_object_list_carried_into_tiny_segments_is_refused_at_the_budget() {
-        let n = 2_000;
-        let mut first = Segment::new(META_RAW_NEW);
-        for i in 0..n {
-            first.object(&format!("/'g'/'c{i}'"), Some((0x0A, 1)), 0);
-        }
-        first.raw.extend((0..n).flat_map(|_| 0f64.to_le_bytes()));
-        let mut bytes = first.bytes(n as u32, 0, false);
-        let mut tiny = Segment::new(TOC_RAW_DATA);
-        tiny.raw.push(0);
-        // No meta data: the list of the first segment holds; one byte of
-        // raw data, less than one value.
-        let one = tiny.bytes(0, 0, false);
-        for _ in 0..2_000 {
-            bytes.extend(&one);
-        }
+        // No meta data after the first segment: its list holds; one byte
+        // of raw data each, less than one value.
+        let bytes = carried(2_000, 2_000);
         let budget = Budget::with_limit("carried.tdms", 1 << 20);
         let e = read_within("carried.tdms", &bytes, &budget)
             .unwrap_err()
@@ -1238,6 +1226,43 @@ mod tests {
         let ample = Budget::with_limit("carried.tdms", 1 << 30);
         let f = read_within("carried.tdms", &bytes, &ample).unwrap();
         assert_eq!(f.segments, 2_001);
+    }
+
+    /// `n` channels of one double each, then `tiny` segments of one byte
+    /// of raw data under the same list.
+    fn carried(n: usize, tiny: usize) -> Vec<u8> {
+        let mut first = Segment::new(META_RAW_NEW);
+        for i in 0..n {
+            first.object(&format!("/'g'/'c{i}'"), Some((0x0A, 1)), 0);
+        }
+        first.raw.extend((0..n).flat_map(|_| 0f64.to_le_bytes()));
+        let mut bytes = first.bytes(n as u32, 0, false);
+        let mut one = Segment::new(TOC_RAW_DATA);
+        one.raw.push(0);
+        let one = one.bytes(0, 0, false);
+        for _ in 0..tiny {
+            bytes.extend(&one);
+        }
+        bytes
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(16))]
+        /// Whatever its list and segments, a file never makes the reader
+        /// hold more than its budget (see `read_within_budget`'s slack).
+        #[test]
+        fn a_file_never_holds_more_than_its_budget(
+            n in 1usize..3_000,
+            tiny in 0usize..3_000,
+            limit in (1u64 << 16)..(4 << 20),
+        ) {
+            let bytes = carried(n, tiny);
+            let budget = Budget::with_limit("c.tdms", limit);
+            let (_, held) = crate::testing::allocation::read_within_budget(bytes.len(), limit, || {
+                read_within("c.tdms", &bytes, &budget)
+            });
+            prop_assert!(held.is_ok(), "{:?}", held);
+        }
     }
 
     #[test]
