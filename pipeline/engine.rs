@@ -257,6 +257,9 @@ pub struct Engine<'a> {
     stages: &'a [Stage],
     config: &'a LoadedConfig,
     raw_dir: PathBuf,
+    /// The raw-data directory with every link resolved, once: what each
+    /// raw file must resolve inside ([`Engine::raw_file`]).
+    raw_root: std::io::Result<PathBuf>,
     store: Store,
     order: Vec<usize>,
     /// Whether runs publish `results/<stage>/`, the per-stage manifests and
@@ -298,6 +301,7 @@ impl<'a> Engine<'a> {
             stages,
             config,
             raw_dir: raw_dir.to_owned(),
+            raw_root: resolve(raw_dir),
             store: Store::open(results)?,
             order,
             publish: true,
@@ -317,6 +321,7 @@ impl<'a> Engine<'a> {
             stages,
             config,
             raw_dir: raw_dir.to_owned(),
+            raw_root: resolve(raw_dir),
             store,
             order: topological_order(stages)?,
             publish: false,
@@ -354,13 +359,15 @@ impl<'a> Engine<'a> {
     /// resolved, and is a regular file (a device or FIFO would hang or
     /// never end). Its metadata is read, never its contents.
     fn raw_file(&self, name: &str) -> std::result::Result<PathBuf, String> {
-        let root = resolve(&self.raw_dir)
+        let root = self
+            .raw_root
+            .as_ref()
             .map_err(|e| format!("the raw-data directory cannot be resolved: {e}"))?;
         let path = match self.raw_dir.join(name).canonicalize() {
             Ok(path) => path,
             Err(_) => return Err(MISSING.into()),
         };
-        if !path.starts_with(&root) {
+        if !path.starts_with(root) {
             return Err(format!(
                 "it resolves to {} outside the raw-data directory {}; expected a file inside \
                  it (copy the file there)",
