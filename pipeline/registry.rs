@@ -35,6 +35,7 @@ use stages::output::{export, names, report};
 
 const FEM: Upstream<FemModel> = Upstream::new("fem");
 const MODAL: Upstream<ModalAnalysis> = Upstream::new("modal");
+const BONDED: Upstream<Option<piezo::BondedModes>> = Upstream::new("bonded");
 const HAMMER: Upstream<Vec<hammer::RecordSummary>> = Upstream::new("hammer");
 const RESPONSE: Upstream<Vec<response::FrequencyResponse>> = Upstream::new("response");
 const FRF: Upstream<Vec<PointFrfs>> = Upstream::new("frf");
@@ -66,6 +67,16 @@ fn run_modal(ctx: &Context) -> Result<Produced> {
     let tables = [modal::frequency_table(&model, &modes), shapes];
     let produced = ctx.produce(&modes).json("summary", &modes.summary());
     Ok(produced.tables(&tables)?.figure(fig))
+}
+
+/// The bonded beam's modes when the loops are built on them
+/// (`damping.patches_in_model`), once for every stage that does.
+fn run_bonded(ctx: &Context) -> Result<Produced> {
+    let (model, modes, piezo) = (ctx.get(FEM)?, ctx.get(MODAL)?, ctx.param("piezo")?);
+    let patches = ctx.param("damping.patches_in_model")?;
+    let bonded = ctx.check(piezo::BondedModes::when(patches, &model, &modes, &piezo))?;
+    let summary = piezo::BondedSummary::of(bonded.as_ref());
+    Ok(ctx.produce(&bonded).json("summary", &summary))
 }
 
 /// The records of the inventory, read from the lab's files and validated.
@@ -162,14 +173,14 @@ fn run_modal_id(ctx: &Context) -> Result<Produced> {
 fn run_damping(ctx: &Context) -> Result<Produced> {
     let (model, modes, responses) = (ctx.get(FEM)?, ctx.get(MODAL)?, ctx.get(RESPONSE)?);
     let (piezo, chain) = (ctx.param("piezo")?, ctx.param("sensor_chain")?);
-    let cfg = ctx.param("damping")?;
+    let (cfg, bonded) = (ctx.param("damping")?, ctx.get(BONDED)?);
     let hammer: Vec<_> = ctx.get(FRF)?.into_iter().flat_map(|p| p.frfs).collect();
     let rig = study::Rig {
-        piezo: &piezo,
         chain: &chain,
         cfg: &cfg,
     };
-    let Some(fit) = ctx.check(study::fit(&model, &modes, &rig, &responses, &hammer))? else {
+    let beam = piezo::Beam::new(&model, &modes, &piezo, bonded.as_ref());
+    let Some(fit) = ctx.check(study::fit(&beam, &rig, &responses, &hammer))? else {
         let none = serde_json::json!({ "fitted": false });
         return Ok(ctx.produce(&None::<DampingFit>).json("summary", &none));
     };
@@ -187,7 +198,7 @@ fn run_correlation(ctx: &Context) -> Result<Produced> {
         let none = serde_json::json!({ "points": [], "pairs": [] });
         return Ok(ctx.produce(&None::<Correlation>).json("summary", &none));
     };
-    let (model, modes) = (ctx.get(FEM)?, ctx.get(MODAL)?);
+    let (model, modes, bonded) = (ctx.get(FEM)?, ctx.get(MODAL)?, ctx.get(BONDED)?);
     let Some(fit) = ctx.get(DAMPING)? else {
         return Err(ctx.error(
             "the hammer FRFs were identified, but the damping stage fitted nothing to \
@@ -195,12 +206,8 @@ fn run_correlation(ctx: &Context) -> Result<Produced> {
                 .to_owned(),
         ));
     };
-    let beam = piezo::Beam {
-        model: &model,
-        modes: &modes,
-        piezo: &ctx.param("piezo")?,
-        patches: ctx.param("damping.patches_in_model")?,
-    };
+    let piezo = ctx.param("piezo")?;
+    let beam = piezo::Beam::new(&model, &modes, &piezo, bonded.as_ref());
     let c = ctx.check(correlation::correlate(&id, &beam, &fit.params))?;
     let mut produced = ctx.produce(&Some(&c)).json("summary", &c);
     produced = produced.warnings(c.warnings());
@@ -215,15 +222,10 @@ fn run_correlation(ctx: &Context) -> Result<Produced> {
 fn run_duhamel(ctx: &Context) -> Result<Produced> {
     let (model, modes, records) = (ctx.get(FEM)?, ctx.get(MODAL)?, hammer_records(ctx)?);
     let cfg: duhamel::DuhamelConfig = ctx.param("duhamel")?;
-    let fit = ctx.get(DAMPING)?;
+    let (fit, bonded, piezo) = (ctx.get(DAMPING)?, ctx.get(BONDED)?, ctx.param("piezo")?);
     // The fit's frequencies belong to the modes it was fitted on, so the
     // simulation takes the same ones (with or without the bonded pairs).
-    let beam = piezo::Beam {
-        model: &model,
-        modes: &modes,
-        piezo: &ctx.param("piezo")?,
-        patches: ctx.param("damping.patches_in_model")?,
-    };
+    let beam = piezo::Beam::new(&model, &modes, &piezo, bonded.as_ref());
     let params = fit.as_ref().map(|f| &f.params);
     let sims = duhamel::simulate_records(&beam, &cfg, params, &records);
     let sims = ctx.check(sims)?;
@@ -251,9 +253,9 @@ fn run_model(ctx: &Context) -> Result<Produced> {
     let undamped = match (&cfg.damping, &fit) {
         (ModalDamping::Fitted, Some(fit)) => fit.plant.clone(),
         _ => {
-            let (model, modes) = (ctx.get(FEM)?, ctx.get(MODAL)?);
-            let (piezo, patches) = (ctx.param("piezo")?, ctx.param("damping.patches_in_model")?);
-            ctx.check(piezo::collocated_loop(&model, &modes, &piezo, patches))?
+            let (model, modes, bonded) = (ctx.get(FEM)?, ctx.get(MODAL)?, ctx.get(BONDED)?);
+            let piezo = ctx.param("piezo")?;
+            ctx.check(piezo::Beam::new(&model, &modes, &piezo, bonded.as_ref()).collocated_loop())?
         }
     };
     let params = fit.as_ref().map(|f| &f.params);
@@ -485,6 +487,10 @@ pub static STAGES: &[Stage] = &[
         .about("natural frequencies and mode shapes, Table I and Figure 2-4 (paper §3)")
         .upstream(&[FEM.name])
         .params(&["modal"]),
+    Stage::new(BONDED.name, 1, run_bonded)
+        .about("modes of the beam with its bonded pairs' mass and stiffness, which the fit, the simulations and the loops use (damping.patches_in_model)")
+        .upstream(&[FEM.name, MODAL.name])
+        .params(&["piezo", "damping.patches_in_model"]),
     Stage::new(HAMMER.name, 2, run_hammer)
         .about("impact-hammer force records from the lab's CSV files (paper §5.3)")
         .params(&["hammer", "beam.length_m"])
@@ -501,23 +507,23 @@ pub static STAGES: &[Stage] = &[
         .about("modes of the hammer FRFs without a beam model: pLSCF stabilisation diagram, LSFD")
         .upstream(&[FRF.name])
         .params(&["modal_id"]),
-    Stage::new(DAMPING.name, 10, run_damping)
+    Stage::new(DAMPING.name, 11, run_damping)
         .about("Rayleigh damping fitted to the measured open loop and hammer FRFs, Figure 7-1 (paper §7)")
-        .upstream(&[FEM.name, MODAL.name, RESPONSE.name, FRF.name])
+        .upstream(&[FEM.name, MODAL.name, BONDED.name, RESPONSE.name, FRF.name])
         .params(&["damping", "piezo", "sensor_chain"]),
-    Stage::new(CORRELATION.name, 2, run_correlation)
+    Stage::new(CORRELATION.name, 3, run_correlation)
         .about("identified modes against the model's: pairs by frequency and MAC over the points, with the fit's frequencies and ratios")
-        .upstream(&[MODAL_ID.name, FEM.name, MODAL.name, DAMPING.name])
-        .params(&["piezo", "damping.patches_in_model"]),
-    Stage::new(DUHAMEL.name, 6, run_duhamel)
+        .upstream(&[MODAL_ID.name, FEM.name, MODAL.name, BONDED.name, DAMPING.name])
+        .params(&["piezo"]),
+    Stage::new(DUHAMEL.name, 7, run_duhamel)
         .about("hammer tests simulated by exact Duhamel superposition, Figures 5-2 and 5-3 (paper §5-6)")
-        .upstream(&[FEM.name, MODAL.name, HAMMER.name, DAMPING.name])
-        .params(&["duhamel", "hammer", "beam.length_m", "piezo", "damping.patches_in_model"])
+        .upstream(&[FEM.name, MODAL.name, BONDED.name, HAMMER.name, DAMPING.name])
+        .params(&["duhamel", "hammer", "beam.length_m", "piezo"])
         .raw_inputs(Config::hammer_files),
-    Stage::new(MODEL.name, 3, run_model)
+    Stage::new(MODEL.name, 4, run_model)
         .about("the damped loop, fitted or on assumed damping, in modal coordinates, exported as .npy and .mat (paper §8)")
-        .upstream(&[FEM.name, MODAL.name, DAMPING.name])
-        .params(&["model", "sensor_chain", "piezo", "damping.patches_in_model"]),
+        .upstream(&[FEM.name, MODAL.name, BONDED.name, DAMPING.name])
+        .params(&["model", "sensor_chain", "piezo"]),
     Stage::new(GAINS.name, 2, run_gains)
         .about("the H∞ bound, static gains for each γ and the certified true norms (paper §8)")
         .upstream(&[MODEL.name])

@@ -6,6 +6,7 @@
 use schemars::JsonSchema;
 use stages::beam::fem::ModelSummary;
 use stages::beam::modal::ModalSummary;
+use stages::beam::piezo::BondedSummary;
 use stages::control::hinf::design::GainRow;
 use stages::control::hinf::discrete::ExportSummary;
 use stages::control::hinf::summary::{ClosedLoopCheck, LoopExport, StudySummary};
@@ -33,6 +34,8 @@ struct SummaryFile {
     fem: Option<ModelSummary>,
     #[serde(default)]
     modal: Option<ModalSummary>,
+    #[serde(default)]
+    bonded: Option<BondedSummary>,
     /// One entry per `[[hammer_point]]`.
     #[serde(default)]
     frf: Option<Vec<PointSummary>>,

@@ -132,14 +132,15 @@ fn run_one_stage_runs_what_is_stale_upstream_and_force_and_downstream() {
     assert!(forced.contains("(forced)"), "{forced}");
     // Forcing fem with --downstream reaches modal, which stays fresh: fem's
     // recomputed result is identical, so nothing downstream changed. It
-    // also reaches damping and duhamel, never run, which need response and
-    // hammer first, and the report, which needs frf and modal_id.
+    // also reaches bonded, damping and duhamel, never run (the last two need response and
+    // hammer first), and the report, which needs frf and modal_id.
     let down = p.ok(&["run", "fem", "--force", "--downstream"]);
     assert_eq!(
         outcomes(&down),
         [
             ("fem".into(), "computed".into()),
             ("modal".into(), "fresh".into()),
+            ("bonded".into(), "computed".into()),
             ("hammer".into(), "computed".into()),
             ("response".into(), "computed".into()),
             ("frf".into(), "computed".into()),
@@ -381,7 +382,7 @@ fn bad_input_at_every_entry_point_is_named() {
     assert_eq!(r.status, 1);
     assert_eq!(
         r.stderr,
-        "error: unknown stage `modl`: expected `all` or one of fem, modal, hammer, response, frf, modal_id, damping, correlation, duhamel, model, gains, closed_loop, dynamic, uncertainty, export, placement, validate, report\n"
+        "error: unknown stage `modl`: expected `all` or one of fem, modal, bonded, hammer, response, frf, modal_id, damping, correlation, duhamel, model, gains, closed_loop, dynamic, uncertainty, export, placement, validate, report\n"
     );
     let r = p.run(&["--config", "configs/missing.toml", "run", "all"]);
     assert!(

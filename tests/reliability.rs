@@ -580,7 +580,7 @@ fn a_first_impact_test_at_25_6_khz_gets_its_frfs_and_modes_with_only_a_length() 
     }
     assert!(
         r.stdout
-            .contains("not run: fem, modal, damping, correlation,"),
+            .contains("not run: fem, modal, bonded, damping, correlation,"),
         "{}",
         r.stdout
     );

@@ -49,9 +49,9 @@ fn a_sweep_shares_stages_between_points_and_a_rerun_computes_nothing() {
         out.contains("points 0–3 of 4: 4 computed, 0 cached, 0 failed"),
         "{out}"
     );
-    // The empty response and frf stages once; fem, modal, damping and
-    // model once per beam; gains once per point.
-    assert_eq!(keys_in_cache(&p, "results"), 2 + 2 * 4 + 4);
+    // The empty response and frf stages once; fem, modal, bonded, damping
+    // and model once per beam; gains once per point.
+    assert_eq!(keys_in_cache(&p, "results"), 2 + 2 * 5 + 4);
     let first = table(&p, "results");
     let csv = String::from_utf8(first.0.clone()).unwrap();
     let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
@@ -76,7 +76,7 @@ fn a_sweep_shares_stages_between_points_and_a_rerun_computes_nothing() {
     );
     let more = p.ok(&["sweep", "configs/sweeps/grid.toml"]);
     assert!(more.contains("2 computed, 4 cached"), "{more}");
-    assert_eq!(keys_in_cache(&p, "results"), 2 + 2 * 4 + 6);
+    assert_eq!(keys_in_cache(&p, "results"), 2 + 2 * 5 + 6);
     assert!(
         p.read("results/sweeps/grid/index.html")
             .contains("6 points, 6 done")

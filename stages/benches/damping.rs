@@ -16,7 +16,15 @@ use std::hint::black_box;
 fn model() -> ModalLoop {
     let m = fem::run(&BeamConfig::paper(20)).unwrap();
     let modes = modal::run(&m, &ModalConfig::default()).unwrap();
-    piezo::collocated_loop(&m, &modes, &PiezoConfig::pzt5a_at_root(), true).unwrap()
+    let piezo = PiezoConfig::pzt5a_at_root();
+    let bonded = piezo::BondedModes::of(&m, &modes, &piezo).unwrap();
+    let beam = piezo::Beam {
+        model: &m,
+        modes: &modes,
+        piezo: &piezo,
+        bonded: Some(&bonded),
+    };
+    beam.collocated_loop().unwrap()
 }
 
 /// 1601 log-spaced lines, 5 Hz to 5 kHz, with 1 % complex noise.

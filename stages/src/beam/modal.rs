@@ -112,23 +112,42 @@ pub fn dense_eigenpairs(k: &Mat<f64>, m: &Mat<f64>) -> Result<Eigenpairs> {
         .llt(Side::Lower)
         .map_err(|e| evd_error("Cholesky factorisation of the mass matrix", e))?;
     let l = llt.L();
-    // C = L⁻¹ K L⁻ᵀ, by two triangular solves.
+    // C = L⁻¹ K L⁻ᵀ, by two triangular solves with a transpose between
+    // (K is symmetric), all in one n×n buffer: at 3000 elements each copy
+    // would be 72 MB more at the stage's peak.
     let mut c = k.clone();
     l.solve_lower_triangular_in_place(c.as_mut());
-    let mut c = c.transpose().to_owned();
+    transpose_in_place(&mut c);
     l.solve_lower_triangular_in_place(c.as_mut());
-    let c = Mat::from_fn(c.nrows(), c.ncols(), |i, j| 0.5 * (c[(i, j)] + c[(j, i)]));
+    for j in 0..c.ncols() {
+        for i in j + 1..c.nrows() {
+            let mean = 0.5 * (c[(i, j)] + c[(j, i)]);
+            (c[(i, j)], c[(j, i)]) = (mean, mean);
+        }
+    }
     let evd = c
         .self_adjoint_eigen(Side::Lower)
         .map_err(|e| evd_error("symmetric eigendecomposition", e))?;
+    drop(c);
     let mut vectors = evd.U().to_owned();
+    let eigenvalues = evd.S().column_vector().iter().copied().collect();
+    drop(evd);
     l.transpose()
         .solve_upper_triangular_in_place(vectors.as_mut());
-    let eigenvalues = evd.S().column_vector().iter().copied().collect();
     Ok(Eigenpairs {
         eigenvalues,
         vectors,
     })
+}
+
+/// `c ← cᵀ` for a square `c`.
+fn transpose_in_place(c: &mut Mat<f64>) {
+    for j in 0..c.ncols() {
+        for i in j + 1..c.nrows() {
+            let (a, b) = (c[(i, j)], c[(j, i)]);
+            (c[(i, j)], c[(j, i)]) = (b, a);
+        }
+    }
 }
 
 /// Result of the `modal` stage.

@@ -230,93 +230,147 @@ pub fn bonded_modes(
     Ok((pairs.eigenvalues, pairs.vectors))
 }
 
-/// The flexible modes a loop or a hammer test is simulated on: with
-/// `patches`, those of the beam carrying the pairs ([`bonded_modes`]),
-/// otherwise the bare beam's `modes` (the paper's model); as many as the
-/// modal stage kept (`modal.modes`), so a user who truncates the model
-/// truncates every loop built on it. Rigid-body modes are left out;
-/// returns `ωᵢ` (rad/s) and the mass-normalised shapes as columns.
-pub fn flexible_modes(
-    model: &FemModel,
-    modes: &modal::ModalAnalysis,
-    piezo: &PiezoConfig,
-    patches: bool,
-) -> Result<(Vec<f64>, faer::Mat<f64>)> {
-    kept_modes(model, modes, piezo, patches, false)
+/// The modes of the beam carrying its pairs ([`bonded_modes`]), as many
+/// as the modal stage kept: the `bonded` stage's value, computed once for
+/// every stage that builds on them (`damping.patches_in_model`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BondedModes {
+    /// `ω²` in rad²/s², ascending.
+    pub eigenvalues: Vec<f64>,
+    /// Mass-normalised shapes over the model's degrees of freedom (columns).
+    #[serde(with = "crate::output::serde_mat")]
+    pub shapes: faer::Mat<f64>,
 }
 
-/// [`flexible_modes`], followed with `rigid` by the rigid-body modes the
-/// supports admit, at ω = 0 exactly.
-fn kept_modes(
-    model: &FemModel,
-    modes: &modal::ModalAnalysis,
-    piezo: &PiezoConfig,
-    patches: bool,
-    rigid: bool,
-) -> Result<(Vec<f64>, faer::Mat<f64>)> {
-    let (omega2, shapes) = if patches {
-        bonded_modes(model, piezo, modes.eigenvalues.len())?
-    } else {
-        (modes.eigenvalues.clone(), modes.shapes.clone())
-    };
-    let rigid_modes = model.rigid_body_modes();
-    let kept = modes.eigenvalues.len().min(omega2.len());
-    let mut chosen: Vec<usize> = (rigid_modes..kept).filter(|&i| omega2[i] > 0.0).collect();
-    let flexible = chosen.len();
-    if rigid {
-        chosen.extend(0..rigid_modes.min(kept));
+/// What the `bonded` stage reports: whether the loops are built on the
+/// bonded beam, and its natural frequencies when they are.
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
+pub struct BondedSummary {
+    pub bonded: bool,
+    /// Ascending, rigid-body modes at 0; empty without the pairs in the
+    /// model.
+    pub freq_hz: Vec<f64>,
+}
+
+impl BondedSummary {
+    /// The summary of the stage's value.
+    pub fn of(bonded: Option<&BondedModes>) -> Self {
+        let hz = |w2: &f64| w2.max(0.0).sqrt() / std::f64::consts::TAU;
+        BondedSummary {
+            bonded: bonded.is_some(),
+            freq_hz: bonded.map_or_else(Vec::new, |b| b.eigenvalues.iter().map(hz).collect()),
+        }
     }
-    let columns = faer::Mat::from_fn(shapes.nrows(), chosen.len(), |q, j| shapes[(q, chosen[j])]);
-    let omega = (0..chosen.len())
-        .map(|j| {
-            if j < flexible {
-                omega2[chosen[j]].sqrt()
-            } else {
-                0.0
-            }
-        })
-        .collect();
-    Ok((omega, columns))
 }
 
-/// The collocated loop of [`flexible_modes`] under every pair of `piezo`,
-/// undamped (whoever uses it supplies the damping: the fit, the design's
-/// Rayleigh coefficients, the virtual lab's truth).
-pub fn collocated_loop(
-    model: &FemModel,
-    modes: &modal::ModalAnalysis,
-    piezo: &PiezoConfig,
-    patches: bool,
-) -> Result<ModalLoop> {
-    let (omega, shapes) = flexible_modes(model, modes, piezo, patches)?;
-    let b0 = forcing(model, piezo)?;
-    ModalLoop::of_shapes(&omega, shapes.as_ref(), b0.as_ref(), |_| 0.0)
+impl BondedModes {
+    /// The `bonded` stage: the bonded beam's modes when the pairs are in
+    /// the model (`damping.patches_in_model`), else none (the bare beam's
+    /// are the ones to use).
+    pub fn when(
+        patches_in_model: bool,
+        model: &FemModel,
+        modes: &modal::ModalAnalysis,
+        piezo: &PiezoConfig,
+    ) -> Result<Option<Self>> {
+        patches_in_model
+            .then(|| Self::of(model, modes, piezo))
+            .transpose()
+    }
+
+    /// The bonded beam's modes, as many as `modes` holds.
+    pub fn of(model: &FemModel, modes: &modal::ModalAnalysis, piezo: &PiezoConfig) -> Result<Self> {
+        let (eigenvalues, shapes) = bonded_modes(model, piezo, modes.eigenvalues.len())?;
+        Ok(BondedModes {
+            eigenvalues,
+            shapes,
+        })
+    }
 }
 
 /// The beam the loops and hammer paths are built on: its model and modes,
-/// the pairs, and whether the modes are the bonded beam's
-/// (`damping.patches_in_model`, as the damping fit's are).
+/// the pairs, and the bonded beam's modes when those are the ones to use
+/// (`damping.patches_in_model`, as the damping fit's are); without, the
+/// bare beam's modes (the paper's model).
 pub struct Beam<'a> {
     pub model: &'a FemModel,
     pub modes: &'a modal::ModalAnalysis,
     pub piezo: &'a PiezoConfig,
-    pub patches: bool,
+    pub bonded: Option<&'a BondedModes>,
 }
 
-/// The damping fit's loop: [`collocated_loop`]'s flexible modes followed
-/// by the rigid-body modes the supports admit (ω = 0; the pairs, which act
-/// on curvature, do not move them), and every mode's mass-normalised shape
-/// as a column in the same order, for the point paths of hammer tests.
-pub fn fit_loop(
-    model: &FemModel,
-    modes: &modal::ModalAnalysis,
-    piezo: &PiezoConfig,
-    patches: bool,
-) -> Result<(ModalLoop, faer::Mat<f64>)> {
-    let (omega, shapes) = kept_modes(model, modes, piezo, patches, true)?;
-    let b0 = forcing(model, piezo)?;
-    let plant = ModalLoop::of_shapes(&omega, shapes.as_ref(), b0.as_ref(), |_| 0.0)?;
-    Ok((plant, shapes))
+impl<'a> Beam<'a> {
+    pub fn new(
+        model: &'a FemModel,
+        modes: &'a modal::ModalAnalysis,
+        piezo: &'a PiezoConfig,
+        bonded: Option<&'a BondedModes>,
+    ) -> Self {
+        Beam {
+            model,
+            modes,
+            piezo,
+            bonded,
+        }
+    }
+
+    /// The flexible modes a loop or a hammer test is simulated on, as
+    /// many as the modal stage kept (`modal.modes`), so a user who
+    /// truncates the model truncates every loop built on it. Rigid-body
+    /// modes are left out; returns `ωᵢ` (rad/s) and the mass-normalised
+    /// shapes as columns.
+    pub fn flexible_modes(&self) -> (Vec<f64>, faer::Mat<f64>) {
+        self.kept_modes(false)
+    }
+
+    /// [`Beam::flexible_modes`], followed with `rigid` by the rigid-body
+    /// modes the supports admit, at ω = 0 exactly.
+    fn kept_modes(&self, rigid: bool) -> (Vec<f64>, faer::Mat<f64>) {
+        let (omega2, shapes) = match self.bonded {
+            Some(b) => (&b.eigenvalues, &b.shapes),
+            None => (&self.modes.eigenvalues, &self.modes.shapes),
+        };
+        let rigid_modes = self.model.rigid_body_modes();
+        let kept = self.modes.eigenvalues.len().min(omega2.len());
+        let mut chosen: Vec<usize> = (rigid_modes..kept).filter(|&i| omega2[i] > 0.0).collect();
+        let flexible = chosen.len();
+        if rigid {
+            chosen.extend(0..rigid_modes.min(kept));
+        }
+        let columns =
+            faer::Mat::from_fn(shapes.nrows(), chosen.len(), |q, j| shapes[(q, chosen[j])]);
+        let omega = (0..chosen.len())
+            .map(|j| {
+                if j < flexible {
+                    omega2[chosen[j]].sqrt()
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        (omega, columns)
+    }
+
+    /// The collocated loop of [`Beam::flexible_modes`] under every pair,
+    /// undamped (whoever uses it supplies the damping: the fit, the
+    /// design's Rayleigh coefficients, the virtual lab's truth).
+    pub fn collocated_loop(&self) -> Result<ModalLoop> {
+        let (omega, shapes) = self.flexible_modes();
+        let b0 = forcing(self.model, self.piezo)?;
+        ModalLoop::of_shapes(&omega, shapes.as_ref(), b0.as_ref(), |_| 0.0)
+    }
+
+    /// The damping fit's loop: [`Beam::collocated_loop`]'s flexible modes
+    /// followed by the rigid-body modes the supports admit (ω = 0; the
+    /// pairs, which act on curvature, do not move them), and every mode's
+    /// mass-normalised shape as a column in the same order, for the point
+    /// paths of hammer tests.
+    pub fn fit_loop(&self) -> Result<(ModalLoop, faer::Mat<f64>)> {
+        let (omega, shapes) = self.kept_modes(true);
+        let b0 = forcing(self.model, self.piezo)?;
+        let plant = ModalLoop::of_shapes(&omega, shapes.as_ref(), b0.as_ref(), |_| 0.0)?;
+        Ok((plant, shapes))
+    }
 }
 
 #[cfg(test)]
@@ -414,6 +468,33 @@ mod tests {
                 crate::assert_close!(k1.get(i, j), k2.get(i, j), abs = 1e-12 * k1.get(i, i).abs());
             }
         }
+    }
+
+    #[test]
+    fn a_beam_builds_its_loops_on_the_bonded_modes_when_it_has_them() {
+        let m = model(20);
+        let p = PiezoConfig::pzt5a_at_root();
+        let modes = modal::run(&m, &modal::ModalConfig::default()).unwrap();
+        let bonded = BondedModes::of(&m, &modes, &p).unwrap();
+        assert_eq!(bonded.eigenvalues.len(), modes.eigenvalues.len());
+        let on = |bonded| Beam {
+            model: &m,
+            modes: &modes,
+            piezo: &p,
+            bonded,
+        };
+        let (bare, with) = (on(None), on(Some(&bonded)));
+        let (w_bare, _) = bare.flexible_modes();
+        let (w_with, shapes) = with.flexible_modes();
+        for (i, w) in w_with.iter().enumerate() {
+            assert_eq!(*w, bonded.eigenvalues[i].sqrt());
+            assert_eq!(shapes.col(i), bonded.shapes.col(i));
+            assert_eq!(w_bare[i], modes.omega[i]);
+        }
+        // The pairs stiffen the root more than they load it.
+        assert!(w_with[0] > w_bare[0]);
+        let l = with.collocated_loop().unwrap();
+        assert_eq!(l.frequencies(), w_with);
     }
 
     #[test]

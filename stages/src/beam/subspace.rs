@@ -377,12 +377,14 @@ pub fn dense_polished(
     count: usize,
     singular: bool,
 ) -> Result<(Eigenpairs, usize)> {
-    let all = dense_eigenpairs(&k.to_dense(), &m.to_dense())?;
-    let mut pairs = Eigenpairs {
-        eigenvalues: all.eigenvalues[..count].to_vec(),
-        vectors: all.vectors.subcols(0, count).to_owned(),
-    };
+    let mut all = dense_eigenpairs(&k.to_dense(), &m.to_dense())?;
     let lambda_max = all.eigenvalues.last().copied().unwrap_or(0.0);
+    all.eigenvalues.truncate(count);
+    // Every mode (the usual case here) moves the vectors instead of copying.
+    if count < all.vectors.ncols() {
+        all.vectors = all.vectors.subcols(0, count).to_owned();
+    }
+    let mut pairs = all;
     let inaccurate = pairs
         .eigenvalues
         .iter()

@@ -16,7 +16,7 @@
 //! (moved by its stiffness factor) and its Rayleigh ratio. With one point
 //! there is no shape to compare, and pairs are by frequency alone.
 
-use crate::beam::piezo::{self, Beam};
+use crate::beam::piezo::Beam;
 use crate::error::{Error, Result};
 use crate::fitting::assignment;
 use crate::fitting::damping::Params;
@@ -72,7 +72,7 @@ struct ModelModes {
 }
 
 fn model_modes(beam: &Beam, fit: &Params, impact_m: &[f64]) -> Result<ModelModes> {
-    let (plant, shapes) = piezo::fit_loop(beam.model, beam.modes, beam.piezo, beam.patches)?;
+    let (plant, shapes) = beam.fit_loop()?;
     let model = beam.model;
     // The fit's own modes (the same model, pairs and order, so its
     // stiffness factors index them alike); the rigid ones follow.
@@ -260,7 +260,7 @@ mod tests {
     use crate::beam::fem::{self, BeamConfig, FemModel};
     use crate::beam::modal::ModalAnalysis;
     use crate::beam::modal::{self, ModalConfig};
-    use crate::beam::piezo::PiezoConfig;
+    use crate::beam::piezo::{BondedModes, PiezoConfig};
     use crate::fitting::identification::IdentifiedMode;
     use crate::fitting::identification::measured::ModeRow;
     use faer::c64;
@@ -285,16 +285,30 @@ mod tests {
         model: FemModel,
         modes: ModalAnalysis,
         piezo: PiezoConfig,
+        bonded: BondedModes,
+    }
+
+    impl Rig {
+        fn beam(&self) -> Beam<'_> {
+            Beam {
+                model: &self.model,
+                modes: &self.modes,
+                piezo: &self.piezo,
+                bonded: Some(&self.bonded),
+            }
+        }
     }
 
     fn rig() -> Rig {
         let model = fem::run(&BeamConfig::paper(20)).unwrap();
         let modes = modal::run(&model, &ModalConfig::default()).unwrap();
         let piezo = PiezoConfig::pzt5a_at_root();
+        let bonded = BondedModes::of(&model, &modes, &piezo).unwrap();
         Rig {
             model,
             modes,
             piezo,
+            bonded,
         }
     }
 
@@ -314,12 +328,7 @@ mod tests {
     /// (0-based) at `points`: their fitted frequencies 0.5 % off, and
     /// constants `c·φ(x_p)φ(x_s)` with an arbitrary complex `c`.
     fn identified(r: &Rig, chosen: &[usize], points: &[f64]) -> IdentificationSummary {
-        let beam = Beam {
-            model: &r.model,
-            modes: &r.modes,
-            piezo: &r.piezo,
-            patches: true,
-        };
+        let beam = r.beam();
         let m = model_modes(&beam, &params(), points).unwrap();
         let sensor = model_modes(&beam, &params(), &[0.30]).unwrap();
         let modes = chosen
@@ -352,13 +361,7 @@ mod tests {
     }
 
     fn correlated(r: &Rig, id: &IdentificationSummary) -> Correlation {
-        let beam = Beam {
-            model: &r.model,
-            modes: &r.modes,
-            piezo: &r.piezo,
-            patches: true,
-        };
-        correlate(id, &beam, &params()).unwrap()
+        correlate(id, &r.beam(), &params()).unwrap()
     }
 
     #[test]

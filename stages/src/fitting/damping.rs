@@ -1609,10 +1609,26 @@ mod tests {
         SensorChain::paper()
     }
 
+    /// `f` of the beam `m` with its pairs bonded, as the stages build it.
+    fn on_bonded<R>(m: &fem::FemModel, f: impl FnOnce(&piezo::Beam) -> R) -> R {
+        let modes = modal::run(m, &ModalConfig::default()).unwrap();
+        let piezo = PiezoConfig::pzt5a_at_root();
+        let bonded = piezo::BondedModes::of(m, &modes, &piezo).unwrap();
+        f(&piezo::Beam {
+            model: m,
+            modes: &modes,
+            piezo: &piezo,
+            bonded: Some(&bonded),
+        })
+    }
+
+    /// The collocated loop of `m` with its pairs bonded.
+    fn bonded_loop(m: &fem::FemModel) -> ModalLoop {
+        on_bonded(m, |b| b.collocated_loop().unwrap())
+    }
+
     fn loop_model() -> ModalLoop {
-        let m = fem::run(&BeamConfig::paper(20)).unwrap();
-        let modes = modal::run(&m, &ModalConfig::default()).unwrap();
-        piezo::collocated_loop(&m, &modes, &PiezoConfig::pzt5a_at_root(), true).unwrap()
+        bonded_loop(&fem::run(&BeamConfig::paper(20)).unwrap())
     }
 
     fn truth() -> Params {
@@ -1817,11 +1833,7 @@ mod tests {
         // The rig is the model at 120 elements; the fit's model has 20.
         // Without the residual the coarse modes above the band move the
         // band's anti-resonances; with it the band fits closely.
-        let fine = {
-            let m = fem::run(&BeamConfig::paper(120)).unwrap();
-            let modes = modal::run(&m, &ModalConfig::default()).unwrap();
-            piezo::collocated_loop(&m, &modes, &PiezoConfig::pzt5a_at_root(), true).unwrap()
-        };
+        let fine = bonded_loop(&fem::run(&BeamConfig::paper(120)).unwrap());
         let data = [measured(&fine, &truth(), 0.0, 1)];
         let coarse = loop_model();
         let run = |objective: Objective, upper_residual: bool| {
@@ -2038,9 +2050,7 @@ mod tests {
             ..BeamConfig::paper(20)
         })
         .unwrap();
-        let modes = modal::run(&m, &ModalConfig::default()).unwrap();
-        let (plant, shapes) =
-            piezo::fit_loop(&m, &modes, &PiezoConfig::pzt5a_at_root(), true).unwrap();
+        let (plant, shapes) = on_bonded(&m, |b| b.fit_loop().unwrap());
         (m, plant, shapes)
     }
 

@@ -5,8 +5,8 @@
 //! mode shapes of the mesh it is fitted on.
 
 use crate::beam::fem::{self, FemModel};
-use crate::beam::modal::{self, ModalAnalysis};
-use crate::beam::piezo::{self, PiezoConfig};
+use crate::beam::modal;
+use crate::beam::piezo::{Beam, BondedModes};
 use crate::dynamics::{PointPath, SensorChain};
 use crate::error::Result;
 use crate::fitting::damping::{
@@ -23,23 +23,22 @@ use serde::Serialize;
 pub const MESH_CHECK_MODES: usize = 500;
 
 /// The fit of the analyzer's `responses` and the `hammer` FRFs on the
-/// modes of `model`, with its mesh check; None when there is nothing to
+/// modes of `beam`, with its mesh check; None when there is nothing to
 /// fit and `damping.measurements` names nothing.
 pub fn fit(
-    model: &FemModel,
-    modes: &ModalAnalysis,
+    beam: &Beam,
     rig: &Rig,
     responses: &[FrequencyResponse],
     hammer: &[HammerFrf],
 ) -> Result<Option<DampingFit>> {
-    if rig.cfg.measurements.is_empty() && !anything_to_fit(model, responses, hammer) {
+    if rig.cfg.measurements.is_empty() && !anything_to_fit(beam.model, responses, hammer) {
         return Ok(None);
     }
     let data = Data { responses, hammer };
     // The check is independent of the study's fit: both at once.
     let (fit, check) = rayon::join(
-        || fit_on(model, modes, rig, &data),
-        || finer_mesh_fit(model, modes, rig, &data),
+        || fit_on(beam, rig, &data),
+        || finer_mesh_fit(beam, rig, &data),
     );
     let mut fit = fit?;
     fit.mesh_check = check?;
@@ -65,7 +64,6 @@ fn anything_to_fit(
 
 /// What the fit needs besides the beam and the measurements.
 pub struct Rig<'a> {
-    pub piezo: &'a PiezoConfig,
     pub chain: &'a SensorChain,
     pub cfg: &'a DampingConfig,
 }
@@ -76,10 +74,10 @@ struct Data<'a> {
     hammer: &'a [HammerFrf],
 }
 
-/// The fit on `modes` of `model`.
-fn fit_on(model: &FemModel, modes: &ModalAnalysis, rig: &Rig, data: &Data) -> Result<DampingFit> {
-    let (plant, shapes) = piezo::fit_loop(model, modes, rig.piezo, rig.cfg.patches_in_model)?;
-    let measured = measurements(model, shapes.as_ref(), data);
+/// The fit on the modes of `beam`.
+fn fit_on(beam: &Beam, rig: &Rig, data: &Data) -> Result<DampingFit> {
+    let (plant, shapes) = beam.fit_loop()?;
+    let measured = measurements(beam.model, shapes.as_ref(), data);
     damping::fit(&plant, rig.chain, &measured, rig.cfg)
 }
 
@@ -117,18 +115,14 @@ fn measurements<'a>(
 /// h⁴ convergence leaves it 1/256 of the study's discretisation error, so
 /// what differs is the mesh's share. None when the study's mesh is the
 /// finest already or the check would keep more than [`MESH_CHECK_MODES`].
-fn finer_mesh_fit(
-    model: &FemModel,
-    modes: &ModalAnalysis,
-    rig: &Rig,
-    data: &Data,
-) -> Result<Option<MeshCheck>> {
+fn finer_mesh_fit(beam: &Beam, rig: &Rig, data: &Data) -> Result<Option<MeshCheck>> {
+    let (model, modes) = (beam.model, beam.modes);
     let elements = (4 * model.beam.config.elements).min(fem::MAX_ELEMENTS);
-    let beam = fem::BeamConfig {
+    let config = fem::BeamConfig {
         elements,
         ..model.beam.config.clone()
     };
-    let fine = fem::run(&beam)?;
+    let fine = fem::run(&config)?;
     // As the study: all modes if it kept all, else as many.
     let kept = if modes.len() == model.dofs() {
         fine.dofs()
@@ -143,7 +137,10 @@ fn finer_mesh_fit(
         ..modal::ModalConfig::default()
     };
     let fine_modes = modal::run(&fine, &keep)?;
-    let fit = fit_on(&fine, &fine_modes, rig, data)?;
+    // The study's kind of modes: bonded when its are.
+    let bonded = BondedModes::when(beam.bonded.is_some(), &fine, &fine_modes, beam.piezo)?;
+    let fine_beam = Beam::new(&fine, &fine_modes, beam.piezo, bonded.as_ref());
+    let fit = fit_on(&fine_beam, rig, data)?;
     Ok(Some(MeshCheck::of(&fit, elements)))
 }
 

@@ -1,6 +1,7 @@
 //! What the stages publish: tables, figures, matrices for other tools, the
 //! report, and the names the files go under.
 
+pub mod base64;
 pub mod export;
 pub mod figure;
 pub mod names;

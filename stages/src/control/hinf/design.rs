@@ -9,7 +9,7 @@
 //! gain is what the lab sets on its controller.
 
 use super::norm::{self, Norm};
-use super::{closed_loop_bound, hinf_bound, static_gain};
+use super::{hinf_bound, modal_closed_loop_bound, modal_static_gain};
 use crate::dynamics::SensorChain;
 use crate::dynamics::{ModalDamping, ModalLoop};
 use crate::error::{Error, Result};
@@ -177,7 +177,13 @@ pub fn nominal_loop(
     damping.validate("damping")?;
     let model = crate::beam::fem::run(beam)?;
     let modes = crate::beam::modal::run(&model, &crate::beam::modal::ModalConfig::default())?;
-    let undamped = crate::beam::piezo::collocated_loop(&model, &modes, piezo, false)?;
+    let beam = crate::beam::piezo::Beam {
+        model: &model,
+        modes: &modes,
+        piezo,
+        bonded: None,
+    };
+    let undamped = beam.collocated_loop()?;
     let modes = undamped
         .frequencies()
         .iter()
@@ -260,7 +266,6 @@ pub fn design(l: ModalLoop, loop_scale: f64, cfg: &GainsConfig) -> Result<Gains>
     let s = l.bound_matrix()?;
     let gamma0 = hinf_bound(s.as_ref())?;
     let (open, open_ref) = certified_norm(&l, &Mat::zeros(p, p), verify)?;
-    let d = l.damping();
     // Each design is certified on its own: in parallel.
     let designs = requests
         .par_iter()
@@ -269,9 +274,9 @@ pub fn design(l: ModalLoop, loop_scale: f64, cfg: &GainsConfig) -> Result<Gains>
                 Request::Gamma(g) => g,
                 Request::Reduction(r) => (1.0 - r) * open.value,
             };
-            let gain = static_gain(d.as_ref(), l.input.as_ref(), gamma)?;
+            let gain = modal_static_gain(&l, gamma)?;
             let feedback_needed = (0..p).any(|a| (0..p).any(|b| gain[(a, b)] != 0.0));
-            let bound = closed_loop_bound(d.as_ref(), l.input.as_ref(), gain.as_ref())?;
+            let bound = modal_closed_loop_bound(&l, gain.as_ref())?;
             let (true_norm, reference_norm) = certified_norm(&l, &gain, verify)?;
             if true_norm.value > bound * (1.0 + 1e-9) {
                 return Err(Error::numerical(

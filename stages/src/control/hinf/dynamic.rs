@@ -41,8 +41,8 @@ use super::chain::{self, ChainCheck, Lag};
 use super::closed_loop::{ClosedLoopConfig, db, grid, sigma};
 use super::design::Request;
 use super::feedback::{Feedback, LoopThrough};
+use super::modal_static_gain;
 use super::norm::{self, Norm};
-use super::static_gain;
 use crate::control::riccati::care;
 use crate::dynamics::ModalLoop;
 use crate::dynamics::SensorChain;
@@ -414,6 +414,19 @@ pub struct Optimum {
 /// to the tolerance's effect on γ*. With a margin of 0 it is the
 /// bracket's own controller, as before.
 pub fn optimal(l: &ModalLoop, rho: f64, eps: f64, tolerance: f64, margin: f64) -> Result<Optimum> {
+    optimal_near(l, [rho, eps, tolerance, margin], None)
+}
+
+/// [`optimal`] with `guess`, a γ expected near the optimum (a smaller
+/// design model's γ*), probed first: when the optimum is within the
+/// tolerance of it, the iteration ends in two probes instead of a dozen.
+/// The bracket it starts is the same kind of bracket, so the result is the
+/// optimum to `tolerance` whatever the guess.
+fn optimal_near(
+    l: &ModalLoop,
+    [rho, eps, tolerance, margin]: [f64; 4],
+    guess: Option<f64>,
+) -> Result<Optimum> {
     if !(tolerance.is_finite() && tolerance > 0.0 && tolerance < 1.0) {
         return Err(Error::invalid(
             "dynamic.tolerance",
@@ -430,13 +443,17 @@ pub fn optimal(l: &ModalLoop, rho: f64, eps: f64, tolerance: f64, margin: f64) -
     }
     let plant = Plant::new(l, rho, eps)?;
     let open = norm::fast_norm(l, l.no_gain().as_ref())?.value;
-    optimum_of(&plant, open, tolerance, margin)
+    optimum_of(&plant, [open, tolerance, margin], guess)
 }
 
-/// The γ-iteration on `plant` from `start` up, and the controller
-/// `margin` above its optimum.
-fn optimum_of(plant: &Plant, start: f64, tolerance: f64, margin: f64) -> Result<Optimum> {
-    let (gamma_star, at_edge) = gamma_iteration(plant, start, tolerance)?;
+/// The γ-iteration on `plant` from `start` up (or from `guess`), and the
+/// controller `margin` above its optimum.
+fn optimum_of(
+    plant: &Plant,
+    [start, tolerance, margin]: [f64; 3],
+    guess: Option<f64>,
+) -> Result<Optimum> {
+    let (gamma_star, at_edge) = gamma_iteration(plant, start, tolerance, guess)?;
     if margin == 0.0 {
         return Ok(Optimum {
             gamma_star,
@@ -455,42 +472,92 @@ fn optimum_of(plant: &Plant, start: f64, tolerance: f64, margin: f64) -> Result<
 }
 
 /// `γ*` to `tolerance` and the central controller there.
-fn gamma_iteration(plant: &Plant, start: f64, tolerance: f64) -> Result<(f64, Controller)> {
-    let mut hi = start;
-    if !(hi.is_finite() && hi > 0.0) {
+fn gamma_iteration(
+    plant: &Plant,
+    start: f64,
+    tolerance: f64,
+    guess: Option<f64>,
+) -> Result<(f64, Controller)> {
+    if !(start.is_finite() && start > 0.0) {
         return Err(Error::numerical(
             "the H∞ synthesis",
-            format!("the open loop's norm is {hi}: no γ-iteration starts from it"),
+            format!("the open loop's norm is {start}: no γ-iteration starts from it"),
         ));
     }
-    let mut found = None;
-    for _ in 0..60 {
-        match plant.probe(hi)? {
-            Probe::Feasible(k, ratio) => {
-                found = Some((k, ratio));
-                break;
+    // Half a tolerance either side of the guess: both probes falling as
+    // expected close the bracket at once.
+    let near = guess
+        .filter(|g| g.is_finite() && *g > 0.0)
+        .map(|g| [g * (1.0 + 0.5 * tolerance), g * (1.0 - 0.5 * tolerance)]);
+    let mut below = None;
+    let first = match near {
+        Some([above, _]) => match plant.probe(above)? {
+            Probe::Feasible(k, ratio) => Some((above, k, ratio)),
+            Probe::Infeasible(_, ratio) => {
+                below = Some((above, ratio));
+                None
             }
-            Probe::Infeasible(..) => hi *= 2.0,
+        },
+        None => None,
+    };
+    let (hi, mut best, ratio) = match first {
+        Some(found) => found,
+        None => {
+            // Above an infeasible guess when it lies past `start`.
+            let from = match below {
+                Some((b, _)) if b >= start => 2.0 * b,
+                _ => start,
+            };
+            first_feasible(plant, from)?
         }
-    }
-    let (mut best, ratio) = found.ok_or_else(|| {
-        Error::numerical(
-            "the H∞ synthesis",
-            format!("no γ up to {hi:e} is feasible: the plant is not stabilizable or detectable"),
-        )
-    })?;
+    };
     let mut bracket = Bracket::new(hi, ratio);
-    while !bracket.closed(tolerance) {
-        let gamma = bracket.next(tolerance);
-        match plant.probe(gamma)? {
-            Probe::Feasible(k, ratio) => {
-                bracket.record(gamma, true, Some(ratio));
+    match (below, near) {
+        (Some((gamma, ratio)), _) => bracket.record(gamma, false, ratio),
+        (None, Some([_, under])) => {
+            if let Some(k) = probe_into(plant, &mut bracket, under)? {
                 best = k;
             }
-            Probe::Infeasible(_, ratio) => bracket.record(gamma, false, ratio),
+        }
+        (None, None) => {}
+    }
+    while !bracket.closed(tolerance) {
+        let gamma = bracket.next(tolerance);
+        if let Some(k) = probe_into(plant, &mut bracket, gamma)? {
+            best = k;
         }
     }
     Ok((best.gamma, best))
+}
+
+/// The first feasible γ doubling from `from`, its controller and ratio.
+fn first_feasible(plant: &Plant, from: f64) -> Result<(f64, Controller, f64)> {
+    let mut hi = from;
+    for _ in 0..60 {
+        match plant.probe(hi)? {
+            Probe::Feasible(k, ratio) => return Ok((hi, k, ratio)),
+            Probe::Infeasible(..) => hi *= 2.0,
+        }
+    }
+    Err(Error::numerical(
+        "the H∞ synthesis",
+        format!("no γ up to {hi:e} is feasible: the plant is not stabilizable or detectable"),
+    ))
+}
+
+/// Probes `gamma` and records it in `bracket`; the controller when
+/// feasible.
+fn probe_into(plant: &Plant, bracket: &mut Bracket, gamma: f64) -> Result<Option<Controller>> {
+    Ok(match plant.probe(gamma)? {
+        Probe::Feasible(k, ratio) => {
+            bracket.record(gamma, true, Some(ratio));
+            Some(k)
+        }
+        Probe::Infeasible(_, ratio) => {
+            bracket.record(gamma, false, ratio);
+            None
+        }
+    })
 }
 
 /// `lag` as a real state space for `pairs` channels, each its own copy:
@@ -569,16 +636,18 @@ pub struct ChainAware {
 
 /// The central controller `margin` above the optimum of the loop `l`
 /// behind `lag` ([`Plant::through`]), checked through the chain on
-/// `full`, the whole model.
+/// `full`, the whole model; `guess` (the ideal plant's γ*) is probed
+/// first, as in [`optimal`].
 pub fn chain_aware(
     l: &ModalLoop,
     full: &ModalLoop,
     lag: &Lag,
     [rho, eps, tolerance, margin]: [f64; 4],
+    guess: Option<f64>,
 ) -> Result<ChainAware> {
     let plant = Plant::through(l, lag, rho, eps)?;
     let open = norm::fast_norm(l, l.no_gain().as_ref())?.value;
-    let optimum = optimum_of(&plant, open, tolerance, margin)?;
+    let optimum = optimum_of(&plant, [open, tolerance, margin], guess)?;
     let through_chain = chain::check(full, Feedback::Controller(&optimum.controller), lag)?;
     Ok(ChainAware {
         gamma_star: optimum.gamma_star,
@@ -914,7 +983,19 @@ pub fn spillover_product(design: &ModalLoop, t: &Truncation, k: &Controller) -> 
 
 /// `‖K(I − G_r K)⁻¹‖∞`: from a disturbance at the design model's output
 /// to the controller's output, the channel the dropped modes close.
+/// Certified on the modal design model like every closed loop of
+/// [`super::feedback`] (`O(modes)` per interval; the dense level-set
+/// iteration on its `4·modes` states, [`spillover_gain_dense`], took most
+/// of a fine mesh's design and is the tests' reference).
 pub fn spillover_gain(design: &ModalLoop, k: &Controller) -> Result<f64> {
+    let closed = LoopThrough::new(design, &Lag::none(), Feedback::Controller(k))?;
+    Ok(closed.feedback_channel().norm()?.value)
+}
+
+/// [`spillover_gain`] by the dense reference norm of the closed loop's
+/// first-order realization.
+#[cfg(test)]
+fn spillover_gain_dense(design: &ModalLoop, k: &Controller) -> Result<f64> {
     let (a, b, c) = norm::first_order(design, design.no_gain().as_ref());
     let (n, p) = (a.nrows(), design.pairs());
     let acl = stack(&[&[&a, &(&b * &k.c)], &[&(&k.b * &c), &k.a]]);
@@ -1084,7 +1165,7 @@ pub fn compare(
         },
         || {
             lag.as_ref()
-                .map(|f| chain_aware(&design, l, f, settings))
+                .map(|f| chain_aware(&design, l, f, settings, Some(gamma_star)))
                 .transpose()
         },
     );
@@ -1093,7 +1174,7 @@ pub fn compare(
         Some(f) => dynamic_trade_offs(l, f, [&suboptimal, &optimal])?,
         None => (Vec::new(), None),
     };
-    let gain = static_gain(l.damping().as_ref(), l.input.as_ref(), gamma)?;
+    let gain = modal_static_gain(l, gamma)?;
     let static_norm = norm::fast_norm(l, gain.as_ref())?;
     let static_through_chain = lag
         .as_ref()
@@ -1187,17 +1268,21 @@ impl Designed {
 /// doubles the lowest modes kept from [`AUTO_FIRST_ORDER`] until both
 /// controllers' small-gain products are below 1 (with every mode kept
 /// nothing is dropped and the product is 0, so it ends).
+/// Each order's γ-iteration starts from the one before's γ*, which more
+/// modes move little.
 fn design_order(l: &ModalLoop, cfg: &DynamicConfig, want: &Want) -> Result<Designed> {
     let all = l.modes.len();
     let mut modes = match cfg.modes {
-        DesignOrder::Modes(n) => return design_on(l, n, cfg, want),
+        DesignOrder::Modes(n) => return design_on(l, n, cfg, want, None),
         DesignOrder::Auto => AUTO_FIRST_ORDER.min(all),
     };
+    let mut guess = None;
     loop {
-        let designed = design_on(l, modes, cfg, want)?;
+        let designed = design_on(l, modes, cfg, want, guess)?;
         if designed.spillover_excluded() || modes >= all {
             return Ok(designed);
         }
+        guess = Some(designed.optimum.gamma_star);
         modes = (2 * modes).min(all);
     }
 }
@@ -1222,15 +1307,16 @@ pub(crate) fn design_model(
 
 /// γ* on the lowest `modes` modes, the check that the comparison's γ is
 /// reachable there, and both controllers with their small-gain products.
-fn design_on(l: &ModalLoop, modes: usize, cfg: &DynamicConfig, want: &Want) -> Result<Designed> {
+fn design_on(
+    l: &ModalLoop,
+    modes: usize,
+    cfg: &DynamicConfig,
+    want: &Want,
+    guess: Option<f64>,
+) -> Result<Designed> {
     let (design, truncation) = truncate(l, modes)?;
-    let optimum = optimal(
-        &design,
-        want.rho,
-        want.eps,
-        cfg.tolerance,
-        cfg.optimal_margin,
-    )?;
+    let settings = [want.rho, want.eps, cfg.tolerance, cfg.optimal_margin];
+    let optimum = optimal_near(&design, settings, guess)?;
     if want.gamma < optimum.gamma_star {
         let why = format!(
             "the optimum γ* = {:.6} of the dynamic design for ρ = {}, ε = {} \
@@ -1420,7 +1506,7 @@ mod tests {
         let l = loop_();
         let lag = Lag::of(&slow_chain()).unwrap();
         let open = norm::fast_norm(&l, l.no_gain().as_ref()).unwrap().value;
-        let a = chain_aware(&l, &l, &lag, [0.1 * open, 0.1 * open, 1e-4, 0.01]).unwrap();
+        let a = chain_aware(&l, &l, &lag, [0.1 * open, 0.1 * open, 1e-4, 0.01], None).unwrap();
         let check = &a.through_chain;
         assert!(check.stable, "{check:?}");
         let through = check.true_norm.as_ref().unwrap().value;
@@ -1582,6 +1668,24 @@ mod tests {
         );
     }
 
+    /// A guess changes where the bracket starts, not what it closes on:
+    /// from a guess at the optimum, far below it or far above it, γ* is
+    /// the cold iteration's to the tolerance (feasible there, infeasible a
+    /// tolerance below).
+    #[test]
+    fn a_guessed_optimum_is_the_cold_iterations_to_its_tolerance() {
+        let l = loop_();
+        let (rho, eps, tol) = (0.1, 0.1, 1e-4);
+        let cold = optimal(&l, rho, eps, tol, 0.0).unwrap().gamma_star;
+        for guess in [cold, 0.1 * cold, 10.0 * cold] {
+            let warm = optimal_near(&l, [rho, eps, tol, 0.0], Some(guess)).unwrap();
+            let star = warm.gamma_star;
+            assert!((star - cold).abs() <= tol * cold, "{star} vs {cold}");
+            assert!(synthesize(&l, rho, eps, star).is_ok());
+            assert!(synthesize(&l, rho, eps, star * (1.0 - tol)).is_err());
+        }
+    }
+
     /// At the edge of feasibility `I − YX/γ²` is nearly singular and the
     /// controller depends on where the bracket stopped; a margin of 1 %
     /// above γ* makes the design a function of the loop: two tolerances
@@ -1698,6 +1802,26 @@ mod tests {
         assert!(top > 0.99 * gain, "{top} vs {gain}");
     }
 
+    /// The certified spillover gain (the feedback channel of the modal
+    /// loop) is the dense level-set norm of the closed loop's realization,
+    /// to the certificate's tolerance, on a lightly damped and a Rayleigh
+    /// damped design model.
+    #[test]
+    fn spillover_gain_is_the_dense_reference_norm() {
+        for (l, kept) in [
+            (crate::testing::six_mode_loop(2.0), 4),
+            (crate::testing::rayleigh_beam(40, 1), 12),
+            (crate::testing::beam_like(10, 2, 0.02, 9), 6),
+        ] {
+            let (design, _) = truncate(&l, kept).unwrap();
+            let open = norm::fast_norm(&l, l.no_gain().as_ref()).unwrap().value;
+            let k = synthesize(&design, 0.1 * open, 0.1 * open, 0.5 * open).unwrap();
+            let fast = spillover_gain(&design, &k).unwrap();
+            let dense = spillover_gain_dense(&design, &k).unwrap();
+            crate::assert_close!(fast, dense, rel = 2.0 * norm::TOLERANCE, "{kept} modes");
+        }
+    }
+
     /// The comparison on six modes, four of them in the design model,
     /// through the paper's sensor chain.
     fn six_mode_comparison() -> (ModalLoop, SensorChain, ControllerComparison) {
@@ -1751,7 +1875,7 @@ mod tests {
                 while 2 * previous < kept {
                     previous *= 2;
                 }
-                let before = design_on(&l, previous, &cfg, &want).unwrap();
+                let before = design_on(&l, previous, &cfg, &want, None).unwrap();
                 assert!(
                     !before.spillover_excluded(),
                     "{kept}: {:?}",

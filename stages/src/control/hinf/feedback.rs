@@ -9,7 +9,11 @@
 //! `H = T̃ (I + K̃ T̃)⁻¹`. Nothing here forms a state-space matrix of the
 //! model: every quantity is a sum over the modes at one frequency, so a
 //! mesh's thousands of modes cost `O(modes)` per frequency interval, not
-//! the `O(modes³)` of dense eigenvalues.
+//! the `O(modes³)` of dense eigenvalues; the modes far above the interval
+//! are summed at once (`far_modes`), so below the over-damped modes'
+//! slow poles an interval costs the resonant modes only. The same bounds
+//! certify the feedback channel `NK̃` (`LoopThrough::feedback_channel`),
+//! the small-gain test's factor.
 //!
 //! **Bounds on an interval.** On `j[c − h, c + h]` the modes give
 //! `sup‖T⁽ᵏ⁾‖`, `k = 0, 1, 2`, from the distances to their poles
@@ -218,6 +222,19 @@ pub struct LoopThrough {
     lag: Lag,
     feedback: Compensator,
     scale: f64,
+    channel: Channel,
+}
+
+/// Which transfer of the closed loop the norm and the response are of.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Channel {
+    /// `H = T̃N`, `N = (I + K̃T̃)⁻¹`: from an actuator disturbance to the
+    /// measured signal.
+    Plant,
+    /// `NK̃`: from a disturbance at the measured signal to the feedback's
+    /// output, `−K(I − T̃K)⁻¹` for a controller; the channel a dynamic
+    /// design's dropped modes close ([`LoopThrough::feedback_channel`]).
+    Feedback,
 }
 
 /// What one interval `[c − h, c + h]` gives.
@@ -241,6 +258,17 @@ fn plus_identity(mut m: Mat<c64>) -> Mat<c64> {
 impl LoopThrough {
     /// `l` behind `lag`, closed by `feedback`.
     pub fn new(l: &ModalLoop, lag: &Lag, feedback: Feedback<'_>) -> Result<Self> {
+        Self::closing(l, lag.clone(), Compensator::new(feedback)?)
+    }
+
+    /// The same lag and feedback around another plant (a Monte Carlo's
+    /// sampled loops): the controller's modal form, an eigendecomposition
+    /// checked against its resolvent, is not computed again.
+    pub fn around(&self, l: &ModalLoop) -> Result<Self> {
+        Ok(Self::closing(l, self.lag.clone(), self.feedback.clone())?.scaled(self.scale))
+    }
+
+    fn closing(l: &ModalLoop, lag: Lag, feedback: Compensator) -> Result<Self> {
         let plant = Reduced::exact(l)?;
         if plant.omega.is_empty() {
             return Err(Error::numerical(
@@ -262,10 +290,21 @@ impl LoopThrough {
         Ok(LoopThrough {
             plant_poles: Arc::new(norm::open_loop_poles(&plant)),
             plant: Arc::new(plant),
-            lag: lag.clone(),
-            feedback: Compensator::new(feedback)?,
+            lag,
+            feedback,
             scale: 1.0,
+            channel: Channel::Plant,
         })
+    }
+
+    /// The same loop seen from a disturbance at the measured signal to the
+    /// feedback's output, `N K̃`: its [`Self::norm`] is the small-gain
+    /// test's `‖K(I − T̃K)⁻¹‖∞`, certified like the plant channel's.
+    pub fn feedback_channel(&self) -> Self {
+        LoopThrough {
+            channel: Channel::Feedback,
+            ..self.clone()
+        }
     }
 
     /// The same loop with the feedback's output scaled by `scale`.
@@ -341,12 +380,16 @@ impl LoopThrough {
         let (t, _) = self.plant_at(s);
         let (k, _, _) = self.feedback.at(s, 0.0, self.scale);
         let m = plus_identity(&k * &t);
-        // H = T̃ M⁻¹ = (M⁻ᵀ T̃ᵀ)ᵀ.
-        m.transpose()
-            .partial_piv_lu()
-            .solve(t.transpose())
-            .transpose()
-            .to_owned()
+        match self.channel {
+            // H = T̃ M⁻¹ = (M⁻ᵀ T̃ᵀ)ᵀ.
+            Channel::Plant => m
+                .transpose()
+                .partial_piv_lu()
+                .solve(t.transpose())
+                .transpose()
+                .to_owned(),
+            Channel::Feedback => m.partial_piv_lu().solve(&k),
+        }
     }
 
     fn piece(&self, c: f64, h: f64) -> Result<Piece> {
@@ -358,9 +401,20 @@ impl LoopThrough {
         let det = m.as_ref().determinant();
         let n = m.partial_piv_lu().solve(Mat::<c64>::identity(p, p));
         let n0 = norm::sigma_frobenius(n.as_ref());
-        let closed = &t * &n;
         let dm = &dk * &t + &k * &dt;
-        let slope = &dt * &n - &closed * &dm * &n;
+        // N' = −N M' N.
+        let (closed, slope) = match self.channel {
+            Channel::Plant => {
+                let closed = &t * &n;
+                let slope = &dt * &n - &closed * &dm * &n;
+                (closed, slope)
+            }
+            Channel::Feedback => {
+                let closed = &n * &k;
+                let slope = &n * &dk - &n * &dm * &closed;
+                (closed, slope)
+            }
+        };
         let sigma = norm::sigma_max(closed.as_ref())?;
         let (lo, hi) = ((c - h).max(0.0), c + h);
         let [p0, p1, p2] = norm::mode_bounds(&self.plant, &self.plant_poles, lo, hi);
@@ -381,8 +435,13 @@ impl LoopThrough {
             });
         }
         let nb = n0 / (1.0 - q);
-        let curvature =
-            t2 * nb + 2.0 * t1 * nb * nb * m1 + t0 * nb * nb * (m2 + 2.0 * nb * m1 * m1);
+        // ‖N‖ ≤ nb, ‖N'‖ ≤ nb²m1, ‖N''‖ ≤ nb²(m2 + 2nb·m1²), with
+        // (T̃N)'' = T̃''N + 2T̃'N' + T̃N'' and (NK̃)'' = N''K̃ + 2N'K̃' + NK̃''.
+        let (n1, n2) = (nb * nb * m1, nb * nb * (m2 + 2.0 * nb * m1 * m1));
+        let curvature = match self.channel {
+            Channel::Plant => t2 * nb + 2.0 * t1 * n1 + t0 * n2,
+            Channel::Feedback => n2 * k0 + 2.0 * n1 * k1 + nb * k2,
+        };
         // d/dω = j d/ds.
         let step = faer::Scale(c64::new(0.0, h)) * &slope;
         let upper = norm::at_the_ends(&closed, &step)? + 0.5 * h * h * curvature;
@@ -467,6 +526,11 @@ impl LoopThrough {
             .map(|r| r.0)
             .filter(|&w| w > 0.0 && w < top)
             .collect();
+        let highest = edges
+            .iter()
+            .copied()
+            .fold(None, |m: Option<f64>, w| Some(m.map_or(w, |m| m.max(w))));
+        edges.extend(norm::octaves(highest, top));
         edges.push(0.0);
         edges.push(top);
         edges.sort_by(f64::total_cmp);
@@ -519,11 +583,15 @@ impl IntervalBound for LoopThrough {
         self.seeds()
     }
 
-    /// `‖H‖ ≤ ‖T̃‖/(1 − ‖K̃‖‖T̃‖)`.
+    /// `‖H‖ ≤ ‖T̃‖/(1 − ‖K̃‖‖T̃‖)`, `‖NK̃‖ ≤ ‖K̃‖/(1 − ‖K̃‖‖T̃‖)`.
     fn tail(&self, level: f64) -> Result<f64> {
         norm::doubling(self.settled(), |w| {
             let (t, k) = self.beyond(w);
-            k * t < 1.0 && t / (1.0 - k * t) <= level
+            let size = match self.channel {
+                Channel::Plant => t,
+                Channel::Feedback => k,
+            };
+            k * t < 1.0 && size / (1.0 - k * t) <= level
         })
     }
 }

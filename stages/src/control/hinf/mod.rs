@@ -30,11 +30,13 @@ pub(crate) mod dense;
 pub mod design;
 pub mod discrete;
 pub mod dynamic;
+mod far_modes;
 pub mod feedback;
 pub mod norm;
 pub mod summary;
 pub mod uncertainty;
 
+use crate::dynamics::ModalLoop;
 use crate::error::{Error, Result};
 use faer::linalg::solvers::Solve;
 use faer::{Mat, MatRef, Side};
@@ -139,6 +141,83 @@ pub fn static_gain(d: MatRef<'_, f64>, b0: MatRef<'_, f64>, gamma: f64) -> Resul
         &pinv * bracket * pinv.transpose()
     };
     positive_part(target.as_ref())
+}
+
+/// [`static_gain`] on a modal loop, where `D = diag(2ζᵢωᵢ)` is diagonal:
+/// the same gain, `O(modes·pairs²)` instead of the `O(modes³)` of (8.12)'s
+/// dense SVD and products (which a 3000-element model cannot afford).
+///
+/// With `S = B0ᵀD⁻¹B0 = VΛVᵀ`, `I/γ − S⁻¹ = V(I/γ − Λ⁻¹)Vᵀ` shares `S`'s
+/// eigenvectors, so its positive semidefinite part is
+/// `V max(1/γ − 1/λₖ, 0) Vᵀ`: a `pairs × pairs` eigenproblem. The tests
+/// check it against (8.12) as printed. Pairs that act alike (`S`
+/// numerically singular, `λmin ≤ 10⁻¹²λmax`) are refused as (8.12)
+/// refuses a rank-deficient `B0`.
+pub fn modal_static_gain(l: &ModalLoop, gamma: f64) -> Result<Mat<f64>> {
+    if !(gamma.is_finite() && gamma > 0.0) {
+        return Err(Error::invalid(
+            "gains.gammas",
+            gamma,
+            "a closed-loop bound γ > 0",
+        ));
+    }
+    let s = l.bound_matrix()?;
+    let p = s.nrows();
+    let evd = s
+        .self_adjoint_eigen(Side::Lower)
+        .map_err(|e| Error::numerical("the bound matrix's eigenvalues", format!("{e:?}")))?;
+    let (lambda, v) = (evd.S().column_vector(), evd.U());
+    let largest = lambda[p - 1];
+    let threshold = SINGULAR_BOUND_MATRIX * largest;
+    if lambda[0].partial_cmp(&threshold) != Some(std::cmp::Ordering::Greater) {
+        let values: Vec<f64> = lambda.iter().copied().collect();
+        return Err(Error::numerical(
+            "the static gain",
+            format!(
+                "B0ᵀD⁻¹B0 is singular (eigenvalues {values:?}): two pairs act alike, or one moves no mode"
+            ),
+        ));
+    }
+    let g: Vec<f64> = lambda
+        .iter()
+        .map(|&l| (1.0 / gamma - 1.0 / l).max(0.0))
+        .collect();
+    Ok(Mat::from_fn(p, p, |a, b| {
+        (0..p).map(|k| g[k] * v[(a, k)] * v[(b, k)]).sum()
+    }))
+}
+
+/// `λmin/λmax` of `B0ᵀD⁻¹B0` at or below which the pairs count as acting
+/// alike: `B0`'s weighted singular values a million apart.
+const SINGULAR_BOUND_MATRIX: f64 = 1e-12;
+
+/// [`closed_loop_bound`] on a modal loop, `O(modes·pairs²)`, by a route
+/// independent of [`modal_static_gain`]'s: with `S = LLᵀ` (Cholesky), the
+/// Woodbury identity gives `B0ᵀ(D + B0GB0ᵀ)⁻¹B0 = L(I + LᵀGL)⁻¹Lᵀ`, and
+/// `D + B0GB0ᵀ` is positive definite exactly when `I + LᵀGL` is (the
+/// nonzero eigenvalues of `D^{-½}B0GB0ᵀD^{-½}` are those of `LᵀGL`).
+pub fn modal_closed_loop_bound(l: &ModalLoop, gain: MatRef<'_, f64>) -> Result<f64> {
+    let s = l.bound_matrix()?;
+    let lost = || {
+        Error::numerical(
+            "the closed-loop bound",
+            "D + B0·G·B0ᵀ is not positive definite: the loop lost its damping",
+        )
+    };
+    let chol = s.llt(Side::Lower).map_err(|_| lost())?;
+    let low = chol.L().to_owned();
+    let mut w = low.transpose() * gain * &low;
+    for a in 0..w.nrows() {
+        w[(a, a)] += 1.0;
+    }
+    let w = Mat::from_fn(w.nrows(), w.ncols(), |a, b| 0.5 * (w[(a, b)] + w[(b, a)]));
+    let x = w
+        .llt(Side::Lower)
+        .map_err(|_| lost())?
+        .solve(low.transpose());
+    let m = &low * x;
+    let m = Mat::from_fn(m.nrows(), m.ncols(), |a, b| 0.5 * (m[(a, b)] + m[(b, a)]));
+    largest_eigenvalue(m.as_ref())
 }
 
 /// The positive semidefinite part `V max(Λ, 0) Vᵀ` of a symmetric matrix.
@@ -277,6 +356,59 @@ mod tests {
                     );
                 }
             }
+        }
+    }
+
+    /// The modal gain and bound (`O(modes·pairs²)`) against (8.12) and
+    /// the bound as printed, on dense `D = diag(2ζω)`: equal to rounding,
+    /// below, between and above the eigenvalues of `S`.
+    #[test]
+    fn modal_static_gain_is_eq_8_12_on_a_diagonal_damping() {
+        for (n, p) in [(12, 1), (20, 2), (30, 3), (3, 3)] {
+            let l = crate::testing::beam_like(n, p, 0.02, 5 + n as u64);
+            let (d, b) = (l.damping(), l.input.clone());
+            let ev = l
+                .bound_matrix()
+                .unwrap()
+                .self_adjoint_eigenvalues(Side::Lower)
+                .unwrap();
+            for gamma in [0.5 * ev[0], (ev[0] * ev[p - 1]).sqrt(), 2.0 * ev[p - 1]] {
+                let dense = static_gain(d.as_ref(), b.as_ref(), gamma).unwrap();
+                let modal = modal_static_gain(&l, gamma).unwrap();
+                let scale = max_abs(dense.as_ref()).max(1.0 / gamma);
+                let off = max_abs((&modal - &dense).as_ref());
+                crate::assert_close!(
+                    off,
+                    0.0,
+                    eps_n = n * n,
+                    scale = scale,
+                    "n={n} p={p} γ={gamma}"
+                );
+                let want = closed_loop_bound(d.as_ref(), b.as_ref(), modal.as_ref()).unwrap();
+                let got = modal_closed_loop_bound(&l, modal.as_ref()).unwrap();
+                crate::assert_close!(
+                    got,
+                    want,
+                    eps_n = n * n,
+                    scale = want,
+                    "n={n} p={p} γ={gamma}"
+                );
+                // The bound met: γ, or S's own largest eigenvalue above it.
+                crate::assert_close!(got, gamma.min(ev[p - 1]), eps_n = n * n, scale = got);
+            }
+        }
+    }
+
+    #[test]
+    fn modal_static_gain_refuses_pairs_that_act_alike() {
+        let l = crate::testing::beam_like(8, 1, 0.02, 3);
+        let twin = Mat::from_fn(8, 2, |i, _| l.input[(i, 0)]);
+        let l = ModalLoop::new(l.modes.clone(), twin).unwrap();
+        let e = modal_static_gain(&l, 1.0).unwrap_err().to_string();
+        assert!(e.contains("two pairs act alike"), "{e}");
+        for gamma in [0.0, -1.0, f64::NAN] {
+            let e = modal_static_gain(&l, gamma).unwrap_err().to_string();
+            assert!(e.contains("gains.gammas"), "{e}");
         }
     }
 

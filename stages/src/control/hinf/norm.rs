@@ -33,6 +33,7 @@
 //! (collocated dissipative feedback) rather than from the poles. The dense
 //! eigenvalues are left only for a gain that is not dissipative.
 
+use super::far_modes::FarModes;
 use crate::dynamics::ModalLoop;
 use crate::error::{Error, Result};
 use faer::linalg::solvers::Solve;
@@ -380,6 +381,8 @@ pub(crate) struct Reduced {
     kept: ModalLoop,
     /// What the left-out modes can add to any norm.
     dropped: f64,
+    /// The kept modes far above a frequency, summed at once.
+    pub(crate) far: FarModes,
 }
 
 impl Reduced {
@@ -414,16 +417,21 @@ impl Reduced {
             rows.iter().map(|&i| l.modes[i]).collect(),
             Mat::from_fn(rows.len(), p, |k, a| l.input[(rows[k], a)]),
         )?;
+        let omega: Vec<f64> = rows.iter().map(|&i| l.modes[i].omega).collect();
+        let zeta: Vec<f64> = rows.iter().map(|&i| l.modes[i].zeta).collect();
+        let b: Vec<Vec<f64>> = rows
+            .iter()
+            .map(|&i| (0..p).map(|a| l.input[(i, a)]).collect())
+            .collect();
+        let far = FarModes::new(&omega, &zeta, &b, &poles_of(&omega, &zeta), p);
         Ok(Reduced {
-            omega: rows.iter().map(|&i| l.modes[i].omega).collect(),
-            zeta: rows.iter().map(|&i| l.modes[i].zeta).collect(),
-            b: rows
-                .iter()
-                .map(|&i| (0..p).map(|a| l.input[(i, a)]).collect())
-                .collect(),
+            omega,
+            zeta,
+            b,
             p,
             kept,
             dropped: left.iter().map(|&i| share(i)).sum(),
+            far,
         })
     }
 
@@ -439,7 +447,10 @@ impl Reduced {
             vec![c64::new(0.0, 0.0); p * p],
             vec![c64::new(0.0, 0.0); p * p],
         );
-        for ((w, z), b) in self.omega.iter().zip(&self.zeta).zip(&self.b) {
+        // The modes near `s` one by one, those far above it by their series.
+        let split = self.far.split(s.norm());
+        for &i in &self.far.order[..split] {
+            let (w, z, b) = (self.omega[i], self.zeta[i], &self.b[i]);
             let q = s * s + s * (2.0 * z * w) + w * w;
             let r = q.inv();
             let (f, df) = (s * r, (c64::new(w * w, 0.0) - s * s) * r * r);
@@ -451,6 +462,7 @@ impl Reduced {
                 }
             }
         }
+        self.far.add_value(split, s, &mut t, &mut dt);
         (t, dt)
     }
 }
@@ -525,8 +537,13 @@ fn log_derivative(r: &Reduced, g: &[f64], s: c64) -> Option<c64> {
 
 /// The open-loop poles, two per mode.
 pub(crate) fn open_loop_poles(r: &Reduced) -> Vec<c64> {
-    let mut poles = Vec::with_capacity(2 * r.omega.len());
-    for (&w, &z) in r.omega.iter().zip(&r.zeta) {
+    poles_of(&r.omega, &r.zeta)
+}
+
+/// The poles of modes `(ωᵢ, ζᵢ)`, two per mode.
+fn poles_of(omega: &[f64], zeta: &[f64]) -> Vec<c64> {
+    let mut poles = Vec::with_capacity(2 * omega.len());
+    for (&w, &z) in omega.iter().zip(zeta) {
         if z < 1.0 {
             let wd = w * (1.0 - z * z).sqrt();
             poles.push(c64::new(-z * w, wd));
@@ -879,7 +896,20 @@ pub(crate) fn distance_to_axis_segment(p: c64, lo: f64, hi: f64) -> f64 {
     } else {
         0.0
     };
-    p.re.hypot(gap)
+    modulus(p.re, gap)
+}
+
+/// `√(x² + y²)` by the square root where the squares neither overflow nor
+/// lose digits to underflow, by `hypot` elsewhere: the same value to an
+/// ulp, without `hypot`'s scaling, which dominated the interval bounds of
+/// fine meshes (a third of a 3000-element run).
+pub(crate) fn modulus(x: f64, y: f64) -> f64 {
+    let squared = x * x + y * y;
+    if (1e-290..=1e290).contains(&squared) {
+        squared.sqrt()
+    } else {
+        x.hypot(y)
+    }
 }
 
 impl IntervalBound for ResidueBound<'_> {
@@ -935,6 +965,23 @@ pub(crate) fn resonances_of(poles: &[c64]) -> Vec<(f64, f64)> {
 
 pub(crate) fn largest_modulus(poles: &[c64]) -> f64 {
     poles.iter().map(|p| p.norm()).fold(0.0, f64::max)
+}
+
+/// Edges an octave apart above the highest resonance `from` and below
+/// `to`: there a loop changes over octaves, not over a resonance's width,
+/// and halving `[from, to]` linearly (to spans ten decades on a fine mesh)
+/// spends dozens of intervals on the way down to a width that resolves it.
+/// At most 2100 edges (the ratio of two finite doubles).
+pub(crate) fn octaves(from: Option<f64>, to: f64) -> Vec<f64> {
+    let mut edges = Vec::new();
+    let Some(mut w) = from.filter(|&w| w > 0.0) else {
+        return edges;
+    };
+    while 2.0 * w < to {
+        w *= 2.0;
+        edges.push(w);
+    }
+    edges
 }
 
 /// `max σ(T ± S)`: the largest `σ` of the affine `T + tS` on `t ∈ [−1, 1]`
@@ -1013,22 +1060,23 @@ impl<'a> OpenLoopBound<'a> {
 /// `tᵢ(s) = s/Δᵢ(s)`, `tᵢ' = (ωᵢ² − s²)/Δᵢ²` and
 /// `tᵢ'' = −2(sΔᵢ + (ωᵢ² − s²)Δᵢ')/Δᵢ³`: `|Δᵢ|` is bounded below and
 /// above by the nearest and farthest distances to its poles (`poles`, two
-/// per mode as [`open_loop_poles`] gives them). One pass over the modes.
+/// per mode as [`open_loop_poles`] gives them). One pass over the modes
+/// near the segment; those far above it come from [`FarModes`]' sums.
 pub(crate) fn mode_bounds(r: &Reduced, poles: &[c64], lo: f64, hi: f64) -> [f64; 3] {
-    let far = |q: c64| {
-        (q - c64::new(0.0, lo))
-            .norm()
-            .max((q - c64::new(0.0, hi)).norm())
-    };
-    let mut sums = [0.0; 3];
-    for (i, ((w, z), b)) in r.omega.iter().zip(&r.zeta).zip(&r.b).enumerate() {
+    let far = |q: c64| modulus(q.re, q.im - lo).max(modulus(q.re, q.im - hi));
+    // The modes near the segment one by one, those far above it at once.
+    let split = r.far.split(hi);
+    let mut sums = r.far.bounds(split, hi);
+    for &i in &r.far.order[..split] {
+        let (w, z, b) = (r.omega[i], r.zeta[i], &r.b[i]);
         let (p1, p2) = (poles[2 * i], poles[2 * i + 1]);
         let near = distance_to_axis_segment(p1, lo, hi) * distance_to_axis_segment(p2, lo, hi);
         let b2: f64 = b.iter().map(|v| v * v).sum();
         let second = hi * far(p1) * far(p2) + (w * w + hi * hi) * (2.0 * hi + 2.0 * z * w);
-        sums[0] += b2 * hi / near;
-        sums[1] += b2 * (w * w + hi * hi) / (near * near);
-        sums[2] += b2 * 2.0 * second / (near * near * near);
+        let inv = 1.0 / near;
+        sums[0] += b2 * hi * inv;
+        sums[1] += b2 * (w * w + hi * hi) * inv * inv;
+        sums[2] += b2 * 2.0 * second * inv * inv * inv;
     }
     sums
 }
@@ -1139,8 +1187,10 @@ pub(crate) fn certify(bounds: &impl IntervalBound) -> Result<Norm> {
     breaks.sort_by(f64::total_cmp);
     let mut upper = best;
     let mut edges = vec![0.0];
+    edges.extend(octaves(breaks.last().copied(), tail));
     edges.extend(breaks);
     edges.push(tail);
+    edges.sort_by(f64::total_cmp);
     let mut stack: Vec<(f64, f64)> = edges.windows(2).map(|e| (e[0], e[1])).collect();
     // A loop whose bounds close needs a few dozen intervals a resonance
     // (`√tolerance` of its width, halved): far more says they will not,

@@ -217,9 +217,8 @@ fn stream(seed: u64, i: usize) -> SplitMix64 {
     SplitMix64::stream(seed, i as u64)
 }
 
-/// Stability through `lag` and, where stable, the true norm.
-fn through(l: &ModalLoop, lag: &Lag, feedback: Feedback<'_>) -> Result<Option<f64>> {
-    let closed = LoopThrough::new(l, lag, feedback)?;
+/// Stability of a loop through the chain and, where stable, its true norm.
+fn stable_norm(closed: &LoopThrough) -> Result<Option<f64>> {
     if closed.unstable_poles()? > 0 {
         return Ok(None);
     }
@@ -240,13 +239,16 @@ pub fn propagate(
     let lag = Lag::of(chain).unwrap_or_default();
     let fitted_loop =
         |p: &Params| design::design_loop(plant, &ModelConfig::default(), Some(p), chain);
+    let nominal_loop = fitted_loop(params)?.0;
+    // Each design's feedback prepared once, on the nominal loop.
+    let closed: Vec<LoopThrough> = candidates
+        .iter()
+        .map(|c| LoopThrough::new(&nominal_loop, &lag, c.feedback()))
+        .collect::<Result<_>>()?;
+    let nominal: Vec<Option<f64>> = closed.iter().map(stable_norm).collect::<Result<_>>()?;
     let on = |l: &ModalLoop| -> Result<Vec<Option<f64>>> {
-        candidates
-            .iter()
-            .map(|c| through(l, &lag, c.feedback()))
-            .collect()
+        closed.iter().map(|c| stable_norm(&c.around(l)?)).collect()
     };
-    let nominal = on(&fitted_loop(params)?.0)?;
     let sampled: Vec<Vec<Option<f64>>> = (0..cfg.samples)
         .into_par_iter()
         .map(|i| on(&fitted_loop(&sample(params, sigma, &mut stream(cfg.seed, i))?)?.0))

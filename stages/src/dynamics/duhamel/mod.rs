@@ -815,9 +815,7 @@ pub fn simulate_records(
         // exist when the lab has measured nothing yet).
         return Ok(Vec::new());
     }
-    let flexible =
-        crate::beam::piezo::flexible_modes(beam.model, beam.modes, beam.piezo, beam.patches);
-    let (omega, shapes) = flexible?;
+    let (omega, shapes) = beam.flexible_modes();
     let damped = damped_modes(&omega, cfg, fit)?;
     let hm = HammerModel::new(beam.model, &shapes, damped, beam.piezo)?;
     records.iter().map(|r| simulate(&hm, r, cfg)).collect()
@@ -1006,8 +1004,13 @@ mod tests {
     fn beam() -> Beam {
         let model = fem::run(&BeamConfig::paper(20)).unwrap();
         let modes = modal::run(&model, &ModalConfig::default()).unwrap();
-        let (omega, shapes) =
-            piezo::flexible_modes(&model, &modes, &PiezoConfig::pzt5a_at_root(), false).unwrap();
+        let bare = piezo::Beam {
+            model: &model,
+            modes: &modes,
+            piezo: &PiezoConfig::pzt5a_at_root(),
+            bonded: None,
+        };
+        let (omega, shapes) = bare.flexible_modes();
         Beam {
             model,
             omega,

@@ -12,6 +12,7 @@
 
 use super::glance::Glance;
 use super::{Block, Builder, ReportFigure};
+use crate::output::base64::encode as base64;
 
 /// The page's style sheet.
 const STYLE: &str = include_str!("page.css");
@@ -56,28 +57,6 @@ fn zlib(data: &[u8]) -> Vec<u8> {
     // Writing to a Vec cannot fail.
     let _ = z.write_all(data);
     z.finish().unwrap_or_default()
-}
-
-/// Base64 with padding (RFC 4648 §4), for bytes inside the page's text.
-fn base64(data: &[u8]) -> String {
-    const ALPHABET: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-    let mut out = String::with_capacity(data.len().div_ceil(3) * 4);
-    for chunk in data.chunks(3) {
-        let b = [
-            chunk[0],
-            *chunk.get(1).unwrap_or(&0),
-            *chunk.get(2).unwrap_or(&0),
-        ];
-        let n = u32::from(b[0]) << 16 | u32::from(b[1]) << 8 | u32::from(b[2]);
-        for k in 0..4 {
-            if k <= chunk.len() {
-                out.push(ALPHABET[(n >> (18 - 6 * k) & 63) as usize] as char);
-            } else {
-                out.push('=');
-            }
-        }
-    }
-    out
 }
 
 /// The sections in order, each with its figures: the table of contents.
@@ -322,23 +301,6 @@ mod tests {
             "data:image/svg+xml,<svg a=%221%22>%0A<text>50 %25 %26amp; %232 γ</text></svg>"
         );
         assert!(!uri.contains('"') && !uri.contains('&') && !uri.contains('#'));
-    }
-
-    #[test]
-    fn base64_is_rfc_4648() {
-        // The RFC's own test vectors (§10).
-        let cases = [
-            ("", ""),
-            ("f", "Zg=="),
-            ("fo", "Zm8="),
-            ("foo", "Zm9v"),
-            ("foob", "Zm9vYg=="),
-            ("fooba", "Zm9vYmE="),
-            ("foobar", "Zm9vYmFy"),
-        ];
-        for (plain, coded) in cases {
-            assert_eq!(base64(plain.as_bytes()), coded, "{plain}");
-        }
     }
 
     #[test]
