@@ -266,6 +266,17 @@ pub struct Engine<'a> {
     /// `results/summary.json` (a run), or only fill the cache (a sweep's
     /// point, which many processes run at once).
     publish: bool,
+    /// How many stages may run at once ([`Engine::run`]).
+    stages_at_once: usize,
+}
+
+/// One stage per core, and two on a single core: more would not finish
+/// sooner, but each running stage holds its inputs and work space (on a
+/// fine mesh four stages reading every mode shape at once passed 1.5 GB);
+/// two keep a stage that waits on another process's claim from idling the
+/// machine.
+fn stages_at_once() -> usize {
+    std::thread::available_parallelism().map_or(2, |n| n.get().max(2))
 }
 
 /// What the engine concluded about a stage's inputs.
@@ -305,6 +316,7 @@ impl<'a> Engine<'a> {
             store: Store::open(results)?,
             order,
             publish: true,
+            stages_at_once: stages_at_once(),
         })
     }
 
@@ -325,6 +337,7 @@ impl<'a> Engine<'a> {
             store,
             order: topological_order(stages)?,
             publish: false,
+            stages_at_once: stages_at_once(),
         })
     }
 
@@ -678,10 +691,31 @@ impl<'a> Engine<'a> {
         })
     }
 
+    /// For each stage, how many stages the longest chain of its dependants
+    /// holds: the scheduler's priority, so the stages on the way to the
+    /// most work start first.
+    fn chain_lengths(&self) -> Vec<usize> {
+        let mut below = vec![0usize; self.stages.len()];
+        // `order` is topological: every dependant of a stage follows it.
+        for &j in self.order.iter().rev() {
+            let name = self.stages[j].name;
+            below[j] = (0..self.stages.len())
+                .filter(|&k| self.stages[k].upstream.contains(&name))
+                .map(|k| below[k] + 1)
+                .max()
+                .unwrap_or(0);
+        }
+        below
+    }
+
     /// Runs the selected stages, each as soon as its upstream stages are
     /// done (not in waves: a slow stage holds up only what depends on it),
     /// independent ones in parallel on threads of their own, each free to
-    /// use the rayon pool inside. `observe` sees each stage as it finishes.
+    /// use the rayon pool inside, at most one per core at a time
+    /// ([`stages_at_once`]). Of the stages ready, the one with the longest
+    /// chain of stages below it starts first ([`Engine::chain_lengths`]),
+    /// ties in declaration order. `observe` sees each stage as it
+    /// finishes.
     /// After a failure no new stage starts, the running ones finish (their
     /// results are cached), and the error of the earliest failed stage in
     /// declaration order is returned, whatever the timing.
@@ -697,6 +731,7 @@ impl<'a> Engine<'a> {
         let mut reports = Vec::new();
         let mut failures: Vec<(usize, Error)> = Vec::new();
         let (done, finished) = std::sync::mpsc::channel::<(usize, Result<StageReport>)>();
+        let priority = self.chain_lengths();
         std::thread::scope(|scope| {
             let mut running = 0usize;
             loop {
@@ -704,27 +739,34 @@ impl<'a> Engine<'a> {
                 // one still run (the hammer FRFs and their identification
                 // when the model cannot be built); those that do stay
                 // pending, as their upstream never arrives.
-                {
-                    let (ready, rest): (Vec<usize>, Vec<usize>) = pending.iter().partition(|&&i| {
-                        self.stages[i]
-                            .upstream
-                            .iter()
-                            .all(|u| resolved.contains_key(u))
+                while running < self.stages_at_once {
+                    let ready = pending
+                        .iter()
+                        .enumerate()
+                        .filter(|&(_, &i)| {
+                            self.stages[i]
+                                .upstream
+                                .iter()
+                                .all(|u| resolved.contains_key(u))
+                        })
+                        // The first of the longest chains, in declaration
+                        // order (`max_by_key` keeps the last maximum).
+                        .rev()
+                        .max_by_key(|&(_, &i)| priority[i])
+                        .map(|(at, _)| at);
+                    let Some(at) = ready else { break };
+                    let i = pending.remove(at);
+                    let (done, resolved) = (done.clone(), resolved.clone());
+                    let forced = opts.force && named.contains(&i);
+                    running += 1;
+                    scope.spawn(move || {
+                        let r = self.process(&self.stages[i], &resolved, forced);
+                        if let Ok(report) = &r {
+                            observe(report);
+                        }
+                        // The receiver outlives every sender in this scope.
+                        let _ = done.send((i, r));
                     });
-                    pending = rest;
-                    for i in ready {
-                        let (done, resolved) = (done.clone(), resolved.clone());
-                        let forced = opts.force && named.contains(&i);
-                        running += 1;
-                        scope.spawn(move || {
-                            let r = self.process(&self.stages[i], &resolved, forced);
-                            if let Ok(report) = &r {
-                                observe(report);
-                            }
-                            // The receiver outlives every sender in this scope.
-                            let _ = done.send((i, r));
-                        });
-                    }
                 }
                 if running == 0 {
                     break;
@@ -878,16 +920,16 @@ impl<'a> Engine<'a> {
                 manifest: Arc::new(manifest),
             });
         }
-        let mut upstream_values = BTreeMap::new();
+        // Checked before the stage runs, so a damaged upstream object is
+        // named before any work; read again, and decoded, when the stage
+        // asks for it (`Context::get`).
         for &u in stage.upstream {
-            let bytes = self
-                .store
-                .get(&inputs.upstream[u])
+            self.store
+                .check(&inputs.upstream[u])
                 .map_err(|p| Error::Artifact {
                     stage: stage.name,
                     message: format!("the result of upstream `{u}` is {p:?} in the cache"),
                 })?;
-            upstream_values.insert(u, bytes);
         }
         // The computations this run resolved, which are all of the
         // report's (every stage is upstream of it).
@@ -915,7 +957,11 @@ impl<'a> Engine<'a> {
             stage: stage.name,
             params: inputs.params.clone(),
             config_hash: self.config.hash(),
-            upstream: upstream_values,
+            upstream: stage
+                .upstream
+                .iter()
+                .map(|&u| (u, inputs.upstream[u].clone()))
+                .collect(),
             files,
             store: &self.store,
             raw: self.raw_bytes(stage, &inputs)?,
@@ -1201,6 +1247,39 @@ mod tests {
         .unwrap();
         assert!(waited, "the follower waited for the slow stage");
     }
+    static STARTED: std::sync::Mutex<Vec<&'static str>> = std::sync::Mutex::new(Vec::new());
+
+    fn started(ctx: &Context) -> Result<Produced> {
+        STARTED.lock().unwrap().push(ctx.stage);
+        Ok(Produced::new(&0))
+    }
+
+    /// The scheduler's two promises, seen one stage at a time, where the
+    /// order of starts is deterministic: no more stages at once than it
+    /// allows (else `a` and `b` would start together, in either order),
+    /// and of the ready ones the head of the longest chain first (`b`,
+    /// then `c`), ties in declaration order (`a` before `d`).
+    #[test]
+    fn the_stage_heading_the_longest_chain_starts_first_and_no_more_run_than_allowed() {
+        let stage = |name, upstream| Stage {
+            run: started,
+            ..toy(name, upstream)
+        };
+        let stages = [
+            stage("a", &[]),
+            stage("b", &[]),
+            stage("c", &["b"]),
+            stage("d", &["c"]),
+        ];
+        let dir = tempfile::tempdir().unwrap();
+        let config = beam_config();
+        let mut engine = toy_engine(&stages, &config, dir.path());
+        assert_eq!(engine.chain_lengths(), [0, 2, 1, 0]);
+        engine.stages_at_once = 1;
+        engine.run(&RunOptions::default(), &|_| {}).unwrap();
+        assert_eq!(*STARTED.lock().unwrap(), ["b", "c", "a", "d"]);
+    }
+
     fn two(_: &Context) -> Result<Produced> {
         Ok(Produced::new(&2))
     }

@@ -483,7 +483,7 @@ pub static STAGES: &[Stage] = &[
     Stage::new(FEM.name, 1, run_fem)
         .about("cubic B-spline Galerkin model: mass and stiffness matrices (paper §2)")
         .params(&["beam"]),
-    Stage::new(MODAL.name, 3, run_modal)
+    Stage::new(MODAL.name, 4, run_modal)
         .about("natural frequencies and mode shapes, Table I and Figure 2-4 (paper §3)")
         .upstream(&[FEM.name])
         .params(&["modal"]),

@@ -124,7 +124,11 @@ pub struct Context<'a> {
     pub(crate) params: serde_json::Value,
     /// BLAKE3 of the canonical config.
     pub config_hash: String,
-    pub(crate) upstream: BTreeMap<&'static str, Vec<u8>>,
+    /// Each upstream stage's value by its object hash: read from the store
+    /// when a stage asks for it and dropped once decoded, so a stage does
+    /// not hold the bytes of a large upstream value (every mode shape of a
+    /// fine mesh) beside the decoded value for its whole run.
+    pub(crate) upstream: BTreeMap<&'static str, crate::store::Hash>,
     /// The files of the `reads_files` stages: (stage, name) → object hash.
     pub(crate) files: BTreeMap<(String, String), crate::store::Hash>,
     pub(crate) store: &'a crate::store::Store,
@@ -154,13 +158,17 @@ impl Context<'_> {
     /// The typed result of an upstream stage.
     pub fn get<T: DeserializeOwned>(&self, key: Upstream<T>) -> Result<T> {
         let name = key.name;
-        let bytes = self.upstream.get(name).ok_or_else(|| {
+        let hash = self.upstream.get(name).ok_or_else(|| {
             Error::Declaration(format!(
                 "stage `{}` reads `{name}`, which it does not declare upstream",
                 self.stage
             ))
         })?;
-        serde_json::from_slice(bytes).map_err(|e| Error::Artifact {
+        let bytes = self.store.get(hash).map_err(|p| Error::Artifact {
+            stage: self.stage,
+            message: format!("the result of upstream `{name}` is {p:?} in the cache"),
+        })?;
+        serde_json::from_slice(&bytes).map_err(|e| Error::Artifact {
             stage: self.stage,
             message: format!("cannot read the result of `{name}`: {e}"),
         })

@@ -158,12 +158,14 @@ pub struct ModalAnalysis {
     /// Eigenvalues `ωᵢ²` as computed (may be a rounding error below 0 for
     /// rigid-body modes).
     pub eigenvalues: Vec<f64>,
-    /// Mass-normalised mode shapes over the model's degrees of freedom (columns).
+    /// Mass-normalised mode shapes over the model's degrees of freedom
+    /// (columns). Their spline coefficients `T X` are not stored beside
+    /// them: `T` is the identity but for a few rows at each support, so
+    /// [`ModalAnalysis::spline_coefficients`] makes a mode's in `O(dofs)`,
+    /// and a second `n × n` matrix in the value would double what every
+    /// stage downstream reads and holds (72 MB at 3000 elements).
     #[serde(with = "crate::output::serde_mat")]
     pub shapes: Mat<f64>,
-    /// The same shapes as spline coefficients, `T X` (columns).
-    #[serde(with = "crate::output::serde_mat")]
-    pub spline_coefficients: Mat<f64>,
     /// The solver that produced them.
     pub solver: Solver,
     /// Of a dense solution (`auto` with most modes wanted), how many of the
@@ -278,9 +280,10 @@ impl ModalAnalysis {
         let scale = model.eigenvalue_scale();
         let eigenvalues: Vec<f64> = pairs.eigenvalues.iter().map(|mu| mu * scale).collect();
         let norm = model.mass_scale.sqrt().recip();
-        let mut vectors = Mat::from_fn(pairs.vectors.nrows(), pairs.vectors.ncols(), |i, j| {
-            pairs.vectors[(i, j)] * norm
-        });
+        // In place: at every mode of a fine mesh the vectors are the
+        // stage's largest allocation.
+        let mut vectors = pairs.vectors;
+        vectors *= faer::Scale(norm);
         // The supports say how many rigid-body modes there are; their
         // computed eigenvalues are rounding around 0.
         let rigid = model.rigid_body_modes();
@@ -294,9 +297,8 @@ impl ModalAnalysis {
         // positive curvature there. The largest entry would not do: symmetric
         // modes of a symmetric beam have two, equal to rounding.
         let l = model.beam.config.length_m;
-        let mut spline_coefficients = Mat::zeros(model.transform.splines(), vectors.ncols());
         for j in 0..vectors.ncols() {
-            let mut c = model.transform.to_splines(vectors.col_as_slice(j));
+            let c = model.transform.to_splines(vectors.col_as_slice(j));
             let scale = c.iter().fold(0.0f64, |a, v| a.max(v.abs()));
             let tip = model.basis.combine(&c, l);
             let sign = [tip.value, tip.slope * l, tip.curvature * l * l]
@@ -304,19 +306,16 @@ impl ModalAnalysis {
                 .find(|v| v.abs() > 1e-6 * scale)
                 .map_or(1.0, f64::signum);
             if sign < 0.0 {
-                c.iter_mut().for_each(|v| *v = -*v);
                 vectors
                     .col_as_slice_mut(j)
                     .iter_mut()
                     .for_each(|v| *v = -*v);
             }
-            spline_coefficients.col_as_slice_mut(j).copy_from_slice(&c);
         }
         ModalAnalysis {
             omega,
             eigenvalues,
             shapes: vectors,
-            spline_coefficients,
             solver,
             polished: 0,
         }
@@ -339,11 +338,19 @@ impl ModalAnalysis {
             .collect()
     }
 
-    /// Mass-normalised mode `mode` (0-based) at `x`: deflection, slope, curvature.
+    /// Mass-normalised mode `mode` (0-based) as spline coefficients, `T x`:
+    /// what [`crate::beam::bspline`]'s `combine` evaluates anywhere along
+    /// the beam. `O(dofs)`; take it once for a mode sampled at many points.
+    pub fn spline_coefficients(&self, model: &FemModel, mode: usize) -> Vec<f64> {
+        model.transform.to_splines(self.shapes.col_as_slice(mode))
+    }
+
+    /// Mass-normalised mode `mode` (0-based) at one point `x`: deflection,
+    /// slope, curvature.
     pub fn shape_at(&self, model: &FemModel, mode: usize, x: f64) -> SplineValue {
         model
             .basis
-            .combine(self.spline_coefficients.col_as_slice(mode), x)
+            .combine(&self.spline_coefficients(model, mode), x)
     }
 
     /// Generalised mass and stiffness of mode `mode` scaled to unit peak
@@ -352,11 +359,11 @@ impl ModalAnalysis {
     pub fn unit_peak_modal_mass(&self, model: &FemModel, mode: usize) -> (f64, f64) {
         let l = model.beam.config.length_m;
         let samples = 16 * model.basis.elements();
+        let c = self.spline_coefficients(model, mode);
         let peak = (0..=samples)
             .map(|i| {
-                self.shape_at(model, mode, l * i as f64 / samples as f64)
-                    .value
-                    .abs()
+                let x = l * i as f64 / samples as f64;
+                model.basis.combine(&c, x).value.abs()
             })
             .fold(0.0, f64::max);
         let m = 1.0 / (peak * peak);
@@ -403,9 +410,10 @@ pub fn mode_shape_table(model: &FemModel, modes: &ModalAnalysis, count: usize) -
         .collect();
     let mut table = Table::new("mode_shapes").with("x_m", Some("m"), Values::F64(xs.clone()));
     for mode in 0..count.min(modes.len()) {
+        let c = modes.spline_coefficients(model, mode);
         let w: Vec<f64> = xs
             .iter()
-            .map(|&x| modes.shape_at(model, mode, x).value)
+            .map(|&x| model.basis.combine(&c, x).value)
             .collect();
         let peak = w.iter().fold(0.0f64, |a, v| a.max(v.abs()));
         let scale = if peak > 0.0 { 1.0 / peak } else { 1.0 };
@@ -758,6 +766,36 @@ mod tests {
             assert!(rel(k / m, modes.eigenvalues[i]) < 1e-14);
             // The tip is the peak, and it is positive by the sign convention.
             assert!(modes.shape_at(&model, i, 0.330).value > 0.0);
+        }
+    }
+
+    /// Every downstream stage reads and decodes the modal value: at every
+    /// mode it is the shapes' `n × n` matrix, once (a second copy as spline
+    /// coefficients doubled it), and the spline coefficients made from it
+    /// evaluate each mode where the basis does.
+    #[test]
+    fn the_modal_value_holds_each_shape_once() {
+        let (model, modes) = modal(40, Support::Clamped, Support::Free, Solver::Dense);
+        let bytes = serde_json::to_vec(&modes).unwrap();
+        let n = modes.shapes.nrows() * modes.shapes.ncols();
+        // One matrix as base64 of its f64: 8·4/3 bytes a value.
+        let one_matrix = n * 8 * 4 / 3;
+        assert!(
+            bytes.len() < one_matrix + one_matrix / 4,
+            "{} bytes for {n} values",
+            bytes.len()
+        );
+        let back: ModalAnalysis = serde_json::from_slice(&bytes).unwrap();
+        for (mode, x) in [(0, 0.330), (3, 0.1), (17, 0.2718)] {
+            let c = back.spline_coefficients(&model, mode);
+            let expected = model.transform.to_dense() * modes.shapes.col(mode);
+            // A support's rows sum a few terms, in another order here.
+            let rounding = 4.0 * f64::EPSILON * modes.shapes.col(mode).norm_max();
+            for (i, v) in c.iter().enumerate() {
+                crate::assert_close!(*v, expected[i], abs = rounding, "coefficient {i}");
+            }
+            let at = back.shape_at(&model, mode, x).value;
+            crate::assert_close!(at, model.basis.combine(&c, x).value, abs = 0.0);
         }
     }
 

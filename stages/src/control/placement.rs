@@ -221,16 +221,20 @@ pub fn sweep(
     let centres: Vec<f64> = (0..cfg.positions)
         .map(|k| lo + (hi - lo) * k as f64 / (cfg.positions - 1) as f64)
         .collect();
+    let coefficients: Vec<Vec<f64>> = chosen
+        .iter()
+        .map(|&i| modes.spline_coefficients(model, i))
+        .collect();
+    let slope = |c: &[f64], x: f64| model.basis.combine(c, x).slope;
     let gramians: Vec<Vec<[f64; 2]>> = centres
         .par_iter()
         .map(|&c| {
             chosen
                 .iter()
+                .zip(&coefficients)
                 .zip(&zeta)
-                .map(|(&i, &z)| {
-                    let b = ca
-                        * (modes.shape_at(model, i, c + patch / 2.0).slope
-                            - modes.shape_at(model, i, c - patch / 2.0).slope);
+                .map(|((&i, s), &z)| {
+                    let b = ca * (slope(s, c + patch / 2.0) - slope(s, c - patch / 2.0));
                     modal_gramian(modes.omega[i], z, b)
                 })
                 .collect()
