@@ -106,16 +106,20 @@ fn evd_error(what: &str, e: impl std::fmt::Debug) -> Error {
     Error::numerical(what, format!("{e:?}"))
 }
 
-/// All eigenpairs of the dense pencil `(K, M)`, `M` symmetric positive definite.
-pub fn dense_eigenpairs(k: &Mat<f64>, m: &Mat<f64>) -> Result<Eigenpairs> {
+/// All eigenpairs of the dense pencil `(K, M)`, `M` symmetric positive
+/// definite. Both are taken by value: `M` is dropped once factored and
+/// `K` becomes the transformed matrix, so neither is alive beside the
+/// eigendecomposition (at 3000 elements each is 72 MB of the stage's peak).
+pub fn dense_eigenpairs(k: Mat<f64>, m: Mat<f64>) -> Result<Eigenpairs> {
     let llt = m
         .llt(Side::Lower)
         .map_err(|e| evd_error("Cholesky factorisation of the mass matrix", e))?;
+    drop(m);
     let l = llt.L();
     // C = L⁻¹ K L⁻ᵀ, by two triangular solves with a transpose between
     // (K is symmetric), all in one n×n buffer: at 3000 elements each copy
     // would be 72 MB more at the stage's peak.
-    let mut c = k.clone();
+    let mut c = k;
     l.solve_lower_triangular_in_place(c.as_mut());
     transpose_in_place(&mut c);
     l.solve_lower_triangular_in_place(c.as_mut());
@@ -244,7 +248,7 @@ pub fn lowest_modes(
         let (pairs, polished) = subspace::dense_polished(k, m, count, singular)?;
         return Ok((pairs, resolved, polished));
     }
-    let all = dense_eigenpairs(&k.to_dense(), &m.to_dense())?;
+    let all = dense_eigenpairs(k.to_dense(), m.to_dense())?;
     let pairs = Eigenpairs {
         eigenvalues: all.eigenvalues[..count].to_vec(),
         vectors: all.vectors.subcols(0, count).to_owned(),
@@ -683,11 +687,8 @@ mod tests {
             // The dense reference is backward stable: its eigenvalues are
             // exact for a pencil within ε·‖·‖, which moves any of them by up
             // to ε·λ_max. That, not the banded solver, bounds the agreement.
-            let all = dense_eigenpairs(
-                &model.unit_stiffness.to_dense(),
-                &model.unit_mass.to_dense(),
-            )
-            .unwrap();
+            let all = dense_eigenpairs(model.unit_stiffness.to_dense(), model.unit_mass.to_dense())
+                .unwrap();
             let lambda_max = all.eigenvalues.last().unwrap() * model.eigenvalue_scale();
             for i in 0..count {
                 let (a, b) = (banded.eigenvalues[i], dense.eigenvalues[i]);
@@ -982,11 +983,8 @@ mod tests {
                 let model = fem::run(&paper_beam(e, root, tip)).unwrap();
                 let n = model.dofs();
                 let dense = (n <= dense_up_to).then(|| {
-                    dense_eigenpairs(
-                        &model.unit_stiffness.to_dense(),
-                        &model.unit_mass.to_dense(),
-                    )
-                    .unwrap()
+                    dense_eigenpairs(model.unit_stiffness.to_dense(), model.unit_mass.to_dense())
+                        .unwrap()
                 });
                 let mut wanted: Vec<usize> = counts.iter().copied().filter(|&c| c <= n).collect();
                 if n <= 200 {
@@ -1036,7 +1034,7 @@ mod tests {
             let model = fem::run(&paper_beam(elements, root, tip)).unwrap();
             let n = model.dofs();
             let count = 1 + (fraction * (n.min(200) - 1) as f64) as usize;
-            let dense = dense_eigenpairs(&model.unit_stiffness.to_dense(), &model.unit_mass.to_dense()).unwrap();
+            let dense = dense_eigenpairs(model.unit_stiffness.to_dense(), model.unit_mass.to_dense()).unwrap();
             check_banded(&model, count, Some(&dense));
         }
     }

@@ -377,7 +377,7 @@ pub fn dense_polished(
     count: usize,
     singular: bool,
 ) -> Result<(Eigenpairs, usize)> {
-    let mut all = dense_eigenpairs(&k.to_dense(), &m.to_dense())?;
+    let mut all = dense_eigenpairs(k.to_dense(), m.to_dense())?;
     let lambda_max = all.eigenvalues.last().copied().unwrap_or(0.0);
     all.eigenvalues.truncate(count);
     // Every mode (the usual case here) moves the vectors instead of copying.
