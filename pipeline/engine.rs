@@ -716,9 +716,10 @@ impl<'a> Engine<'a> {
     /// chain of stages below it starts first ([`Engine::chain_lengths`]),
     /// ties in declaration order. `observe` sees each stage as it
     /// finishes.
-    /// After a failure no new stage starts, the running ones finish (their
-    /// results are cached), and the error of the earliest failed stage in
-    /// declaration order is returned, whatever the timing.
+    /// After a failure the stages that do not need the failed one still
+    /// run (their results are cached), those that do never start, and the
+    /// error of the earliest failed stage in declaration order is returned,
+    /// whatever the timing.
     pub fn run(&self, opts: &RunOptions, observe: Observer) -> Result<Vec<StageReport>> {
         let (selected, named) = self.selection(opts)?;
         let mut pending: Vec<usize> = self
