@@ -11,14 +11,19 @@ use crate::artifact::Produced;
 use crate::config::Config;
 use crate::error::Result;
 use crate::stage::{Context, Stage, Upstream};
+use rayon::prelude::*;
 use stages::beam::fem::{self, FemModel};
 use stages::beam::modal::{self, ModalAnalysis};
 use stages::beam::piezo;
+use stages::control::hinf::chain::Lag;
 use stages::control::hinf::closed_loop::{self, ClosedLoops};
 use stages::control::hinf::design::{self, Gains};
-use stages::control::hinf::discrete::{self, ExportConfig, ExportSummary};
-use stages::control::hinf::dynamic::{self, DynamicStudy};
+use stages::control::hinf::discrete::{
+    self, ExportConfig, ExportSummary, GainSummary, SampledCheck,
+};
+use stages::control::hinf::dynamic::{self, DynamicStudy, PaperCase};
 use stages::control::hinf::summary::LoopExport;
+use stages::control::hinf::target::SampledPlant;
 use stages::control::hinf::uncertainty::{self, Candidate, Uncertainty, UncertaintyConfig};
 use stages::control::placement::{self, Placement};
 use stages::dynamics::duhamel::{self, SimulationSummary};
@@ -316,7 +321,18 @@ fn run_dynamic(ctx: &Context) -> Result<Produced> {
     if !trade_offs.is_empty() {
         figures.push((names::DYNAMIC_TRADE_OFF.to_owned(), trade_offs));
     }
-    let produced = ctx.produce(&Some(&study)).warnings(cmp.warnings());
+    // The paper's case is handed out too (its controllers, on the target
+    // by the export stage): its warnings are the study's.
+    let mut warnings = cmp.warnings();
+    if let Some(PaperCase::Designed(paper)) = &study.paper {
+        let case = format!(
+            "the paper's case (γ = {}, ρ = ε = {} of the open loop's norm)",
+            dynamic::PAPER_GAMMA,
+            dynamic::PAPER_WEIGHT
+        );
+        warnings.extend(paper.warnings().into_iter().map(|w| format!("{case}: {w}")));
+    }
+    let produced = ctx.produce(&Some(&study)).warnings(warnings);
     let produced = produced
         .table(&cmp.table())?
         .json("summary", &study.summary());
@@ -345,7 +361,8 @@ fn run_uncertainty(ctx: &Context) -> Result<Produced> {
             .produce(&None::<Uncertainty>)
             .json("summary", &none)
             .warn(
-                "the damping fit did not converge, so its uncertainties describe no optimum:                  no loops sampled (see the damping stage's warning)",
+                "the damping fit did not converge, so its uncertainties describe no optimum: \
+                 no loops sampled (see the damping stage's warning)",
             ));
     }
     let (gains, loops, dynamic) = (ctx.get(GAINS)?, ctx.get(CLOSED_LOOP)?, ctx.get(DYNAMIC)?);
@@ -368,34 +385,67 @@ fn run_uncertainty(ctx: &Context) -> Result<Produced> {
 }
 
 /// Every design for a real-time target: the static gains and their
-/// chain-safe rescalings as they are, the dynamic controllers by Tustin's
-/// rule, with what the sampling delay does to each loop.
+/// chain-safe rescalings as they are, the dynamic controllers (the
+/// paper's case's too) by Tustin's rule; each checked on the target, the
+/// plant and the chain sampled at its rate with its computation delay.
 fn run_export(ctx: &Context) -> Result<Produced> {
     let cfg: ExportConfig = ctx.param("export")?;
     let ((l, _), gains, loops) = (ctx.get(MODEL)?, ctx.get(GAINS)?, ctx.get(CLOSED_LOOP)?);
     let (dynamic, chain) = (ctx.get(DYNAMIC)?, ctx.param("sensor_chain")?);
-    let required = ctx.param::<closed_loop::ClosedLoopConfig>("closed_loop")?;
+    let required = ctx
+        .param::<closed_loop::ClosedLoopConfig>("closed_loop")?
+        .required();
     let chain_safe = loops.chain_safe_gains(&gains);
     let comparison = dynamic.as_ref().map(|d| &d.comparison);
-    let (mut gain_list, mut sampled) = (Vec::new(), Vec::new());
+    let (mut gain_list, mut controllers) = (Vec::new(), Vec::new());
     for c in uncertainty::applicable(&gains, &chain_safe, comparison) {
         match c {
             Candidate::Gain(name, g) => gain_list.push((name, g)),
-            Candidate::Controller(name, k) => {
-                sampled.push((name, ctx.check(discrete::sampled(&l, k, &chain, &cfg))?));
-            }
+            Candidate::Controller(name, k) => controllers.push((name, k)),
         }
     }
+    if let Some(PaperCase::Designed(paper)) = dynamic.as_ref().and_then(|d| d.paper.as_ref()) {
+        let named = paper.controllers().into_iter();
+        controllers.extend(named.map(|(n, k)| (format!("paper's case, {n}"), k)));
+    }
+    let lag = Lag::of(&chain).unwrap_or_default();
+    let plant = ctx.check(SampledPlant::new(&l, &lag, cfg.sample_rate_hz))?;
+    let gain_checks: Vec<_> = gain_list
+        .par_iter()
+        .map(|(_, g)| discrete::gain_on_target(&plant, g, &cfg))
+        .collect();
+    let sampled: Vec<_> = controllers
+        .par_iter()
+        .map(|(_, k)| discrete::sampled(&l, k, &plant, &lag, &cfg))
+        .collect();
+    let gain_checks = gain_checks.into_iter().map(|c| ctx.check(c));
+    let gain_summary: Vec<GainSummary> = gain_list
+        .iter()
+        .zip(gain_checks)
+        .map(|((n, _), t)| {
+            Ok(GainSummary {
+                design: n.clone(),
+                target: t?,
+            })
+        })
+        .collect::<Result<_>>()?;
+    let sampled: Vec<(String, SampledCheck)> = controllers
+        .iter()
+        .zip(sampled)
+        .map(|((n, _), s)| Ok((n.clone(), ctx.check(s)?)))
+        .collect::<Result<_>>()?;
     let about = "Every design of the beam-hinf pipeline for a real-time target";
     let header = discrete::c_header(about, cfg.sample_rate_hz, l.pairs(), &gain_list, &sampled);
-    let warnings: Vec<String> = sampled
+    let gain_warnings = gain_summary
         .iter()
-        .flat_map(|(n, s)| s.warnings(n, required.required_phase_margin_deg))
+        .filter_map(|g| g.target.shortfall(&g.design, &required));
+    let warnings: Vec<String> = gain_warnings
+        .chain(sampled.iter().flat_map(|(n, s)| s.warnings(n, &required)))
         .collect();
     let summary = ExportSummary {
         sample_rate_hz: cfg.sample_rate_hz,
-        delay_samples: discrete::DELAY_SAMPLES,
-        gains: gain_list.iter().map(|(n, _)| n.clone()).collect(),
+        delay_samples: cfg.delay_samples,
+        gains: gain_summary,
         dynamic: sampled.iter().map(|(n, s)| s.summary(n)).collect(),
     };
     let detail = discrete::ExportDetail::of(cfg.sample_rate_hz, &gain_list, &sampled);
@@ -532,15 +582,15 @@ pub static STAGES: &[Stage] = &[
         .about("closed-loop responses of every design, ideal and through the sensor chain, Figures 8-1..8-3 (paper §8-9)")
         .upstream(&[GAINS.name])
         .params(&["closed_loop", "sensor_chain"]),
-    Stage::new(DYNAMIC.name, 11, run_dynamic)
+    Stage::new(DYNAMIC.name, 12, run_dynamic)
         .about("the observer-based H∞ controller (DGKF) against the static gain, Figure 8-4 (paper §8.3)")
         .upstream(&[MODEL.name])
         .params(&["dynamic", "closed_loop", "sensor_chain"]),
-    Stage::new(UNCERTAINTY.name, 3, run_uncertainty)
+    Stage::new(UNCERTAINTY.name, 4, run_uncertainty)
         .about("every design on loops sampled from the fit's uncertainties: P(stable) and the norm's spread through the chain")
         .upstream(&[DAMPING.name, GAINS.name, CLOSED_LOOP.name, DYNAMIC.name])
         .params(&["uncertainty", "model", "sensor_chain"]),
-    Stage::new(EXPORT.name, 2, run_export)
+    Stage::new(EXPORT.name, 3, run_export)
         .about("every design for a real-time target: gains, and the dynamic controllers by Tustin's rule as second-order sections, in a C header and JSON")
         .upstream(&[MODEL.name, GAINS.name, CLOSED_LOOP.name, DYNAMIC.name])
         .params(&["export", "sensor_chain", "closed_loop"]),
@@ -552,7 +602,7 @@ pub static STAGES: &[Stage] = &[
         .about("the model closed by the applied gain against every measured response, Figures 9-7 and 9-8 (paper §9)")
         .upstream(&[MODEL.name, RESPONSE.name])
         .params(&["sensor_chain", "gains.reductions"]),
-    Stage::new("report", 17, run_report)
+    Stage::new("report", 18, run_report)
         .about("the validation report: one self-contained HTML page and its Markdown twin")
         .upstream(&[
             FEM.name, MODAL.name, PLACEMENT.name, DUHAMEL.name, FRF.name, MODAL_ID.name,

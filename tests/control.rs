@@ -362,3 +362,80 @@ fn a_config_with_no_lab_files_designs_on_assumed_damping() {
     assert!(report.contains("designed on assumed damping"), "{report}");
     assert!(!report.contains("## Hammer tests"));
 }
+
+/// Issue 37: every design handed out is checked on the sampled loop, the
+/// paper's case included. On the shipped study the optimum keeps a 7°
+/// phase margin there (the old delay proxy read 66°), the paper's optimum
+/// is unstable through the chain (the dynamic stage forwarded only the
+/// configured comparison's warnings, so `--strict` passed a study whose
+/// only unstable design was that one), and the glance marks both.
+#[test]
+fn every_design_is_checked_on_the_target_and_the_paper_case_warns() {
+    let p = Project::new();
+    let r = p.run(&["run", "export"]);
+    assert_eq!(r.status, 0, "{}", r.stderr);
+    assert!(
+        r.stderr.contains(
+            "warning: stage `dynamic`: the paper's case (γ = 1.5, ρ = ε = 0.05 of the open \
+             loop's norm): the optimal dynamic controller"
+        ),
+        "{}",
+        r.stderr
+    );
+    assert!(
+        r.stderr.contains(
+            "warning: stage `export`: paper's case, dynamic, optimal is unstable on the target at \
+             20000 Hz (export.sample_rate_hz) with 1 sample(s) of computation delay"
+        ),
+        "{}",
+        r.stderr
+    );
+    let s: serde_json::Value =
+        serde_json::from_str(&p.read("results/export/summary.json")).unwrap();
+    let on_target = |design: &str| {
+        let all = s["gains"].as_array().unwrap().iter();
+        let all = all.chain(s["dynamic"].as_array().unwrap());
+        let found = all.clone().find(|d| d["design"] == design);
+        found.unwrap_or_else(|| panic!("{design} in {s}"))["target"].clone()
+    };
+    let optimal = on_target("dynamic, optimal");
+    assert_eq!(optimal["stable"], true, "{optimal}");
+    let pm = optimal["phase_margin_deg"].as_f64().unwrap();
+    assert!((5.0..10.0).contains(&pm), "{optimal}");
+    // A static gain that feeds back is checked there too: γ = 1.5's is
+    // unstable once sampled with a sample of delay.
+    assert_eq!(on_target("static, γ = 1.5")["stable"], false, "{s}");
+    assert_eq!(s["delay_samples"], 1, "{s}");
+    // Without the delay the same gain margins grow: the delay is in the loop.
+    let central = on_target("dynamic, central")["gain_margin"]
+        .as_f64()
+        .unwrap();
+    p.edit_config("delay_samples = 1", "delay_samples = 0");
+    p.ok(&["run", "export"]);
+    let s: serde_json::Value =
+        serde_json::from_str(&p.read("results/export/summary.json")).unwrap();
+    let without = s["dynamic"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|d| d["design"] == "dynamic, central");
+    let without = without.unwrap()["target"]["gain_margin"].as_f64().unwrap();
+    assert!(without > central, "{without} against {central}");
+}
+
+/// The glance says which designs keep their margins on the target.
+#[test]
+fn the_glance_marks_designs_short_on_the_target() {
+    let p = Project::new();
+    p.ok(&["run", "all"]);
+    let html = p.read("results/report/index.html");
+    assert!(html.contains("on the target"), "no column");
+    assert!(
+        html.contains("SHORT of the required margins"),
+        "no design marked short"
+    );
+    assert!(
+        html.contains("UNSTABLE (4 poles outside the unit circle)"),
+        "no unstable design"
+    );
+}

@@ -8,7 +8,9 @@
 //! placement sweep (1000 positions × 5 modes, goal: under 100 ms), and the
 //! chain-safe rescaling of a gain through the paper's sensor chain at 120
 //! elements, against one chain check of that gain (stability, certified
-//! norm, gain and phase margins) in the same run. The cases are
+//! norm, gain and phase margins) in the same run; and one design checked
+//! on the real-time target at 20 and 120 elements (goal: under 5 ms at
+//! 120) beside the continuous chain check of it. The cases are
 //! `stages::control::hinf::cases`, the ones `pipeline bench` times.
 
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -17,7 +19,9 @@ use stages::beam::modal::{self, ModalConfig};
 use stages::beam::piezo::PiezoConfig;
 use stages::control::hinf::cases::{self, DAMPING, DesignCase, NormCase, TABLE_III_ELEMENTS};
 use stages::control::hinf::chain::{self, Lag, Required};
+use stages::control::hinf::discrete;
 use stages::control::hinf::feedback::Feedback;
+use stages::control::hinf::target::{self, OnTarget, SampledPlant};
 use stages::control::hinf::{self, norm};
 use stages::control::placement::{self, PlacementConfig};
 use stages::dynamics::{ModalDamping, SensorChain};
@@ -74,6 +78,7 @@ fn benches(c: &mut Criterion) {
     g.finish();
 
     chain_safe(c, l, &gain);
+    target_check(c, &cases);
 
     let model = fem::run(&BeamConfig::paper(20)).unwrap();
     let modes = modal::run(&model, &ModalConfig::default()).unwrap();
@@ -116,6 +121,40 @@ fn chain_safe(c: &mut Criterion, l: &stages::dynamics::ModalLoop, gain: &faer::M
             chain::chain_safe(l, black_box(gain).as_ref(), &lag, &designed, required, open).unwrap()
         });
     });
+    g.finish();
+}
+
+/// Issue 37: one design checked on the target (the whole model and the
+/// paper's chain under the zero-order hold at 20 kHz, one sample of
+/// delay, the discrete controller's sections: stability, margins, norm) at
+/// 20 and 120 elements (goal: under 5 ms at 120), for Table III's static
+/// gain and dynamic controller; the reference in the same run is the
+/// continuous check of the same controller through the chain.
+fn target_check(c: &mut Criterion, cases: &[DesignCase]) {
+    let lag = Lag::of(&SensorChain::paper()).unwrap();
+    let fs = 20_000.0;
+    let mut g = c.benchmark_group("target_check");
+    g.sample_size(10);
+    for case in cases.iter().filter(|c| c.elements != 60) {
+        let (l, e) = (&case.loop_, case.elements);
+        let (gain, _) = case.static_design().unwrap();
+        let k = case.dynamic_design().unwrap();
+        let wc = discrete::prewarp_frequency(l, &k, &lag).unwrap();
+        let kd = discrete::tustin(&k, fs, wc).unwrap();
+        g.bench_function(format!("{e}_elements_sampled_plant"), |b| {
+            b.iter(|| SampledPlant::new(black_box(l), &lag, fs).unwrap());
+        });
+        let plant = SampledPlant::new(l, &lag, fs).unwrap();
+        g.bench_function(format!("{e}_elements_static_gain"), |b| {
+            b.iter(|| target::check(&plant, OnTarget::Gain(black_box(&gain).as_ref()), 1).unwrap());
+        });
+        g.bench_function(format!("{e}_elements_dynamic_controller"), |b| {
+            b.iter(|| target::check(&plant, OnTarget::Controller(black_box(&kd)), 1).unwrap());
+        });
+        g.bench_function(format!("{e}_elements_continuous_chain_check"), |b| {
+            b.iter(|| chain::check(l, Feedback::Controller(black_box(&k)), &lag).unwrap());
+        });
+    }
     g.finish();
 }
 

@@ -9,6 +9,7 @@
 //! second-order terms, exact for the model and cheap for any grid.
 
 pub mod duhamel;
+pub mod exponential;
 pub mod modal_loop;
 
 pub use modal_loop::{ModalLoop, Motion, PointPath};

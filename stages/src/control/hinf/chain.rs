@@ -88,6 +88,68 @@ impl Lag {
         [f, f * s1, f * (s1 * s1 + s2)]
     }
 
+    /// The lag as a real state space for `pairs` channels, each its own copy:
+    /// its sections in cascade, a real pole `r` as `−r/(s − r)` and a pair
+    /// `q, q̄` as `ω²/(s² − 2 Re q·s + ω²)` (`ω = |q|`) in the scaled states
+    /// `(y, ẏ/ω)`, whose entries are of order ω rather than ω²; unit gain at
+    /// DC, as the lag.
+    pub(crate) fn state_space(&self, pairs: usize) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
+        let real = |q: &c64| q.im.abs() <= 1e-12 * q.norm();
+        // Each real pole, and each pair once (by its upper member).
+        let sections: Vec<c64> = self
+            .poles()
+            .iter()
+            .filter(|q| real(q) || q.im > 0.0)
+            .copied()
+            .collect();
+        let nf: usize = sections.iter().map(|q| if real(q) { 1 } else { 2 }).sum();
+        let (mut a, mut b) = (Mat::<f64>::zeros(nf, nf), vec![0.0; nf]);
+        let (mut start, mut previous) = (0, None);
+        for q in &sections {
+            let input = if real(q) {
+                a[(start, start)] = q.re;
+                vec![-q.re]
+            } else {
+                let w = q.norm();
+                a[(start, start + 1)] = w;
+                a[(start + 1, start)] = -w;
+                a[(start + 1, start + 1)] = 2.0 * q.re;
+                vec![0.0, w]
+            };
+            // The first section reads the channel's input, each next one the
+            // output (first state) of the one before.
+            for (k, g) in input.iter().enumerate() {
+                match previous {
+                    None => b[start + k] = *g,
+                    Some(out) => a[(start + k, out)] = *g,
+                }
+            }
+            previous = Some(start);
+            start += input.len();
+        }
+        let out = previous.unwrap_or(0);
+        let af = Mat::from_fn(nf * pairs, nf * pairs, |i, j| {
+            if i / nf == j / nf {
+                a[(i % nf, j % nf)]
+            } else {
+                0.0
+            }
+        });
+        let bf = Mat::from_fn(
+            nf * pairs,
+            pairs,
+            |i, j| if i / nf == j { b[i % nf] } else { 0.0 },
+        );
+        let cf = Mat::from_fn(pairs, nf * pairs, |i, j| {
+            if j / nf == i && j % nf == out {
+                1.0
+            } else {
+                0.0
+            }
+        });
+        (af, bf, cf)
+    }
+
     /// `maxⱼ |qⱼ|` (0 without poles).
     pub fn largest_pole(&self) -> f64 {
         norm::largest_modulus(&self.poles)
@@ -111,6 +173,40 @@ pub struct ChainCheck {
     /// for one whose loop gain never reaches 1 (no lag destabilises it).
     #[serde(default)]
     pub phase_margin_deg: Option<f64>,
+}
+
+/// A loop whose stability and margins are read off its loop gain along a
+/// frequency line: the continuous loop on `jω` ([`LoopThrough`], `x = ω`),
+/// the sampled one on the unit circle (`super::target`, `x = ωT`). The
+/// margin searches below take either.
+pub(crate) trait Nyquist {
+    fn pairs(&self) -> usize;
+    /// The loop gain `K̃T̃` at `x` (the loop closes as `(I + K̃T̃)⁻¹`).
+    fn loop_gain(&self, x: f64) -> Mat<c64>;
+    /// Points of the line, ascending, that resolve the loop gain's phase;
+    /// past the last, `‖K̃T̃‖` stays below `small` (or the line ends).
+    fn phase_grid(&self, small: f64) -> Result<Vec<f64>>;
+    /// Whether the loop with the feedback's output scaled by `scale` has
+    /// unstable closed-loop poles.
+    fn unstable_at(&self, scale: f64) -> Result<bool>;
+}
+
+impl Nyquist for LoopThrough {
+    fn pairs(&self) -> usize {
+        LoopThrough::pairs(self)
+    }
+
+    fn loop_gain(&self, omega: f64) -> Mat<c64> {
+        LoopThrough::loop_gain(self, omega)
+    }
+
+    fn phase_grid(&self, small: f64) -> Result<Vec<f64>> {
+        LoopThrough::phase_grid(self, small)
+    }
+
+    fn unstable_at(&self, scale: f64) -> Result<bool> {
+        Ok(self.scaled(scale).unstable_poles()? > 0)
+    }
 }
 
 /// How far the gain margin is searched.
@@ -156,8 +252,8 @@ const CONFIRM: f64 = 1e-6;
 /// below 1 under which it is stable (a conditionally stable loop crosses
 /// several times). Where nothing is confirmed or a count fails there,
 /// and for several pairs, by [`margin`]'s bisection.
-fn gain_margin(closed: &LoopThrough, stable: bool) -> Result<Option<f64>> {
-    let unstable_at = |k: f64| Ok(closed.scaled(k).unstable_poles()? > 0);
+pub(crate) fn gain_margin(closed: &impl Nyquist, stable: bool) -> Result<Option<f64>> {
+    let unstable_at = |k: f64| closed.unstable_at(k);
     // A count that fails near a crossing (a pole too close to the axis)
     // leaves the margin to the bisection, which reports its own failure.
     if closed.pairs() == 1
@@ -172,7 +268,7 @@ fn gain_margin(closed: &LoopThrough, stable: bool) -> Result<Option<f64>> {
 /// to [`MARGIN_SEARCH`] (`Some(None)`); `None` when the crossings decide
 /// nothing.
 fn crossing_margin(
-    closed: &LoopThrough,
+    closed: &impl Nyquist,
     stable: bool,
     unstable_at: &impl Fn(f64) -> Result<bool>,
 ) -> Result<Option<Option<f64>>> {
@@ -202,8 +298,9 @@ fn crossing_margin(
 /// the one-pair loop gain: where `L` crosses the negative real axis,
 /// `k = −1/L` (closed-loop poles cross the imaginary axis only there).
 /// Found as sign changes of `Im L` on [`LoopThrough::phase_grid`], refined
-/// by bisection; ascending.
-fn critical_gains(closed: &LoopThrough) -> Result<Vec<f64>> {
+/// by bisection, and the grid's last point where `L` is real there (the
+/// unit circle's Nyquist end, `z = −1`); ascending.
+fn critical_gains(closed: &impl Nyquist) -> Result<Vec<f64>> {
     let l = |w: f64| closed.loop_gain(w)[(0, 0)];
     let grid = closed.phase_grid(1.0 / MARGIN_SEARCH)?;
     let mut gains = Vec::new();
@@ -212,29 +309,48 @@ fn critical_gains(closed: &LoopThrough) -> Result<Vec<f64>> {
         let here = l(w);
         let crosses = (previous.1.im < 0.0) != (here.im < 0.0);
         if crosses && (previous.1.re < 0.0 || here.re < 0.0) {
-            let (mut a, mut b, below) = (previous.0, w, previous.1.im < 0.0);
-            while b - a > 4.0 * f64::EPSILON * b {
-                let mid = 0.5 * (a + b);
-                if (l(mid).im < 0.0) == below {
-                    a = mid;
-                } else {
-                    b = mid;
-                }
-            }
-            let at = l(0.5 * (a + b));
+            let below = previous.1.im < 0.0;
+            let at = l(bisect(previous.0, w, |x| (l(x).im < 0.0) == below));
             if at.re < 0.0 && at.re.is_finite() {
                 gains.push(-1.0 / at.re);
             }
         }
         previous = (w, here);
     }
+    let (_, last) = previous;
+    if last.im.abs() <= 1e-12 * last.norm() && last.re < 0.0 {
+        gains.push(-1.0 / last.re);
+    }
     gains.sort_by(f64::total_cmp);
     Ok(gains)
 }
 
+/// The point where `left_side` turns false on `[a, b]` (true at `a`,
+/// false at `b`), bisected to a few ulps of `b`; at most 1100 halvings,
+/// which reach the subnormals from any double (a crossing at 0, as on the
+/// unit circle at `z = 1`, would otherwise halve forever there, where an
+/// ulp is no longer small beside the number).
+fn bisect(mut a: f64, mut b: f64, mut left_side: impl FnMut(f64) -> bool) -> f64 {
+    for _ in 0..1100 {
+        if b - a <= 4.0 * f64::EPSILON * b.abs() {
+            break;
+        }
+        let mid = 0.5 * (a + b);
+        if mid <= a || mid >= b {
+            break;
+        }
+        if left_side(mid) {
+            a = mid;
+        } else {
+            b = mid;
+        }
+    }
+    0.5 * (a + b)
+}
+
 /// The characteristic loci of the loop gain at `ω`: the eigenvalues of
 /// `K̃T̃(jω)`, largest modulus first.
-fn loci(closed: &LoopThrough, omega: f64) -> Result<Vec<c64>> {
+fn loci(closed: &impl Nyquist, omega: f64) -> Result<Vec<c64>> {
     let l = closed.loop_gain(omega);
     let mut loci = if l.nrows() == 1 {
         vec![l[(0, 0)]]
@@ -255,7 +371,7 @@ fn loci(closed: &LoopThrough, omega: f64) -> Result<Vec<c64>> {
 /// modulus 1. The `i`-th largest modulus is continuous in `ω`, so each
 /// of its crossings of 1 is bracketed on [`LoopThrough::phase_grid`]
 /// (which goes on until `‖K̃T̃‖` stays below ½) and bisected.
-pub(crate) fn phase_margin(closed: &LoopThrough) -> Result<Option<f64>> {
+pub(crate) fn phase_margin(closed: &impl Nyquist) -> Result<Option<f64>> {
     let grid = closed.phase_grid(0.5)?;
     let outside = |l: &[c64], i: usize| l[i].norm() >= 1.0;
     let mut least: Option<f64> = None;
@@ -266,16 +382,19 @@ pub(crate) fn phase_margin(closed: &LoopThrough) -> Result<Option<f64>> {
             if outside(&previous.1, i) == outside(&here, i) {
                 continue;
             }
-            let (mut a, mut b, above) = (previous.0, w, outside(&previous.1, i));
-            while b - a > 4.0 * f64::EPSILON * b {
-                let mid = 0.5 * (a + b);
-                if outside(&loci(closed, mid)?, i) == above {
-                    a = mid;
-                } else {
-                    b = mid;
+            let above = outside(&previous.1, i);
+            let mut failed = None;
+            let at = bisect(previous.0, w, |x| match loci(closed, x) {
+                Ok(l) => outside(&l, i) == above,
+                Err(e) => {
+                    failed = Some(e);
+                    true
                 }
+            });
+            if let Some(e) = failed {
+                return Err(e);
             }
-            let lambda = loci(closed, 0.5 * (a + b))?[i];
+            let lambda = loci(closed, at)?[i];
             let margin = 180.0 - lambda.arg().abs().to_degrees();
             least = Some(least.map_or(margin, |m: f64| m.min(margin)));
         }
@@ -404,7 +523,7 @@ pub struct Required {
 impl Required {
     /// Whether a stable loop's margins hold, to the searches' resolution
     /// (the gain margin is bisected to 1e-4, the scale found to 1e-3).
-    fn hold(&self, gain_margin: Option<f64>, phase_margin_deg: Option<f64>) -> bool {
+    pub(crate) fn hold(&self, gain_margin: Option<f64>, phase_margin_deg: Option<f64>) -> bool {
         gain_margin.is_none_or(|m| m >= self.gain * (1.0 - 1e-3))
             && phase_margin_deg.is_none_or(|p| p >= self.phase_deg - 1e-3)
     }
@@ -600,6 +719,17 @@ impl TradeOff {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A sign change at 0 (the unit circle's `z = 1`, where the loop gain
+    /// is real) halved into the subnormals, where an ulp is the whole
+    /// number: the target check hung there.
+    #[test]
+    fn a_crossing_at_zero_frequency_is_bisected_to_an_end() {
+        assert_eq!(bisect(0.0, 1.0, |_| false), 0.0);
+        let root = bisect(0.0, 3.0, |x| x < 2.0_f64.sqrt());
+        crate::assert_close!(root, 2.0_f64.sqrt(), eps_n = 8, scale = 3.0);
+        assert!(bisect(0.0, 5e-324, |_| true) <= 5e-324);
+    }
 
     const REQUIRED: Required = Required {
         gain: 2.0,

@@ -175,3 +175,147 @@ pub fn reference(a: &Mat<f64>, b: &Mat<f64>, c: &Mat<f64>) -> norm::Norm {
 pub fn transfer(a: &Mat<f64>, b: &Mat<f64>, c: &Mat<f64>, omega: f64) -> Mat<c64> {
     norm::transfer(a.as_ref(), b.as_ref(), c.as_ref(), omega)
 }
+
+/// `(a, b)` held over `period` and sampled: `(Φ, Γ)` from one exponential
+/// of the whole realization's Van Loan matrix (the target check takes one
+/// per mode instead).
+pub fn held(a: &Mat<f64>, b: &Mat<f64>, period: f64) -> (Mat<f64>, Mat<f64>) {
+    let (n, p) = (a.nrows(), b.ncols());
+    let x = Mat::from_fn(n + p, n + p, |i, j| match (i < n, j < n) {
+        (true, true) => a[(i, j)] * period,
+        (true, false) => b[(i, j - n)] * period,
+        _ => 0.0,
+    });
+    let e = crate::dynamics::exponential::expm(&x);
+    (
+        Mat::from_fn(n, n, |i, j| e[(i, j)]),
+        Mat::from_fn(n, p, |i, j| e[(i, n + j)]),
+    )
+}
+
+/// A discrete controller's sections as one state space `(A, B, C, D)`,
+/// `u = K_d(z) y`: each section in transposed direct form II (states
+/// `s₁, s₂`: `y = b₀x + s₁`, `s₁⁺ = (b₁ − a₁b₀)x − a₁s₁ + s₂`,
+/// `s₂⁺ = (b₂ − a₂b₀)x − a₂s₁`), channel `(i, j)`'s reading `y_j` and
+/// adding to `u_i`.
+pub fn sections(k: &super::discrete::DiscreteController) -> [Mat<f64>; 4] {
+    let p = k.pairs;
+    let all: Vec<(usize, usize, [f64; 6])> = (0..p)
+        .flat_map(|i| (0..p).flat_map(move |j| k.sections[i][j].iter().map(move |s| (i, j, *s))))
+        .collect();
+    let n = 2 * all.len();
+    let (mut a, mut b, mut c) = (
+        Mat::<f64>::zeros(n, n),
+        Mat::<f64>::zeros(n, p),
+        Mat::<f64>::zeros(p, n),
+    );
+    let mut d = Mat::from_fn(p, p, |i, j| k.feedthrough[i][j]);
+    for (m, (i, j, s)) in all.iter().enumerate() {
+        let [b0, b1, b2, _, a1, a2] = *s;
+        let o = 2 * m;
+        a[(o, o)] = -a1;
+        a[(o, o + 1)] = 1.0;
+        a[(o + 1, o)] = -a2;
+        b[(o, *j)] = b1 - a1 * b0;
+        b[(o + 1, *j)] = b2 - a2 * b0;
+        c[(*i, o)] = 1.0;
+        d[(*i, *j)] += b0;
+    }
+    [a, b, c, d]
+}
+
+/// The sampled plant `(Φ, Γ, C)` closed by `v = scale·(C_k x_k + D_k y)`
+/// (a controller `[A_k, B_k, C_k, D_k]`), the drive `u = v` delayed by
+/// `delay` samples: the closed loop's state matrix.
+pub fn sampled_loop(
+    (phi, gamma, c): (&Mat<f64>, &Mat<f64>, &Mat<f64>),
+    [ak, bk, ck, dk]: &[Mat<f64>; 4],
+    delay: usize,
+    scale: f64,
+) -> Mat<f64> {
+    let (n, nk, p) = (phi.nrows(), ak.nrows(), gamma.ncols());
+    let total = n + nk + delay * p;
+    let mut m = Mat::<f64>::zeros(total, total);
+    // v as a row block over the states: scale·(D_k C x + C_k x_k).
+    let dc = dk * c;
+    let v = Mat::from_fn(p, total, |i, j| {
+        scale
+            * if j < n {
+                dc[(i, j)]
+            } else if j < n + nk {
+                ck[(i, j - n)]
+            } else {
+                0.0
+            }
+    });
+    // u: v itself, or the delay line's last stage.
+    let u = if delay == 0 {
+        v.clone()
+    } else {
+        let last = n + nk + (delay - 1) * p;
+        Mat::from_fn(p, total, |i, j| if j == last + i { 1.0 } else { 0.0 })
+    };
+    let gu = gamma * &u;
+    let bkc = bk * c;
+    for i in 0..n {
+        for j in 0..total {
+            m[(i, j)] = gu[(i, j)] + if j < n { phi[(i, j)] } else { 0.0 };
+        }
+    }
+    for i in 0..nk {
+        for j in 0..n {
+            m[(n + i, j)] = bkc[(i, j)];
+        }
+        for j in 0..nk {
+            m[(n + i, n + j)] = ak[(i, j)];
+        }
+    }
+    for stage in 0..delay {
+        let o = n + nk + stage * p;
+        for i in 0..p {
+            if stage == 0 {
+                for j in 0..total {
+                    m[(o + i, j)] = v[(i, j)];
+                }
+            } else {
+                m[(o + i, o - p + i)] = 1.0;
+            }
+        }
+    }
+    m
+}
+
+/// Eigenvalues outside the unit circle, and the spectral radius.
+pub fn outside(m: &Mat<f64>) -> (usize, f64) {
+    let ev = m.eigenvalues().unwrap();
+    (
+        ev.iter().filter(|l| l.norm() > 1.0).count(),
+        ev.iter().map(|l| l.norm()).fold(0.0, f64::max),
+    )
+}
+
+/// `C(zI − A)⁻¹B + D` at `z`.
+pub fn discrete_transfer(
+    a: &Mat<f64>,
+    b: &Mat<f64>,
+    c: &Mat<f64>,
+    d: &Mat<f64>,
+    z: c64,
+) -> Mat<c64> {
+    use faer::linalg::solvers::Solve;
+    let n = a.nrows();
+    let lhs = Mat::from_fn(n, n, |i, j| {
+        let e = c64::new(-a[(i, j)], 0.0);
+        if i == j { e + z } else { e }
+    });
+    let rhs = Mat::from_fn(n, b.ncols(), |i, j| c64::new(b[(i, j)], 0.0));
+    let x = lhs.partial_piv_lu().solve(rhs);
+    let cc = Mat::from_fn(c.nrows(), n, |i, j| c64::new(c[(i, j)], 0.0));
+    let mut out = cc * x;
+    for i in 0..out.nrows() {
+        for j in 0..out.ncols() {
+            out[(i, j)] += d[(i, j)];
+        }
+    }
+    out
+}

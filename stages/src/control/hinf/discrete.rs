@@ -20,22 +20,25 @@
 //! keep each pole's accuracy on its own, where a cascade of a high-order
 //! polynomial would not.
 //!
-//! The loop is checked with the delay sampling adds: the hold's half
-//! sample and one sample of computation, `1.5 T`, whose phase at the
-//! crossover is stated beside the margin it eats into, and which closes
-//! the loop once more (as a fourth-order lag of the same delay) for its
-//! stability and true norm through the chain. That check closes the
-//! continuous controller behind the delay; the discretisation's own error,
-//! Tustin's frequency warp, is stated apart as the largest departure of
-//! `K_d` from `K` below a tenth of the crossover. A modal controller's
-//! lightly damped poles make it large unless the rate is high: the warp
-//! moves a pole at `ω` by about `(ωT)²/12` of itself, which against a
-//! damping ratio `ζ` is a shift of `(ωT)²/(12ζ)` half-bandwidths.
+//! Every design is then checked on the target itself (`super::target`):
+//! the whole modal plant and the chain sampled by the zero-order hold,
+//! `export.delay_samples` samples of computation delay, and the discrete
+//! controller with exactly the coefficients the header holds. (An earlier
+//! check closed the *continuous* controller behind a four-pole lag
+//! standing for 1.5 samples: the lag's magnitude hid crossovers near the
+//! Nyquist frequency and Tustin's warp was not in the loop at all, so a
+//! 7° margin read as 66°.) Tustin's frequency warp is also stated apart,
+//! as the largest departure of `K_d` from `K` below a tenth of the
+//! crossover: a modal controller's lightly damped poles make it large
+//! unless the rate is high, the warp moving a pole at `ω` by about
+//! `(ωT)²/12` of itself, which against a damping ratio `ζ` is a shift of
+//! `(ωT)²/(12ζ)` half-bandwidths.
 
-use super::chain::{self, Lag};
+use super::chain::{self, Lag, Required};
 use super::dynamic::Controller;
 use super::feedback::{Feedback, LoopThrough, modal_form};
-use crate::dynamics::{ModalLoop, SensorChain};
+use super::target::{self, OnTarget, SampledPlant, TargetCheck};
+use crate::dynamics::ModalLoop;
 use crate::error::{Error, Result};
 use faer::{Mat, c64};
 use serde::{Deserialize, Serialize};
@@ -48,6 +51,16 @@ pub struct ExportConfig {
     /// The real-time target's sample rate, Hz.
     #[serde(default = "default_sample_rate_hz")]
     pub sample_rate_hz: f64,
+    /// Samples between a measurement and the drive computed from it: 1
+    /// when the drive is written at the next sample tick, 0 when it is
+    /// written as soon as it is computed (and the computation is short
+    /// beside the period).
+    #[serde(default = "default_delay_samples")]
+    pub delay_samples: usize,
+}
+
+fn default_delay_samples() -> usize {
+    1
 }
 
 /// 20 kHz: four times the anti-alias filter's 5 kHz corner, a common
@@ -60,18 +73,16 @@ impl Default for ExportConfig {
     fn default() -> Self {
         ExportConfig {
             sample_rate_hz: default_sample_rate_hz(),
+            delay_samples: default_delay_samples(),
         }
     }
 }
 
-/// Sections of the delay's all-pole stand-in.
-const DELAY_ORDER: usize = 4;
 /// The discrete controller's largest departure from the continuous one
 /// below a tenth of the crossover that passes without a warning.
 pub const LOW_FREQUENCY_TOLERANCE: f64 = 0.05;
-/// The delay sampling adds, in samples: the hold's half and one of
-/// computation.
-pub const DELAY_SAMPLES: f64 = 1.5;
+/// The longest computation delay accepted, samples.
+pub const MAX_DELAY_SAMPLES: usize = 1000;
 
 /// The fastest target accepted: 10 MHz.
 pub const MAX_SAMPLE_RATE_HZ: f64 = 1e7;
@@ -87,6 +98,13 @@ impl ExportConfig {
                 "export.sample_rate_hz",
                 fs,
                 format!("a sample rate from 1 Hz to {MAX_SAMPLE_RATE_HZ:e} Hz"),
+            ));
+        }
+        if self.delay_samples > MAX_DELAY_SAMPLES {
+            return Err(Error::invalid(
+                "export.delay_samples",
+                self.delay_samples,
+                format!("a computation delay of at most {MAX_DELAY_SAMPLES} samples"),
             ));
         }
         Ok(())
@@ -128,14 +146,36 @@ impl DiscreteController {
 
     /// The poles' largest modulus: below 1 for a stable controller.
     pub fn spectral_radius(&self) -> f64 {
-        let radius = |s: &Section| {
-            // Roots of z² + a₁z + a₂ (a first-order section: z + a₁).
-            let disc = c64::new(s[4] * s[4] - 4.0 * s[5], 0.0).sqrt();
-            let (r1, r2) = ((-disc - s[4]) / 2.0, (disc - s[4]) / 2.0);
-            r1.norm().max(r2.norm())
+        self.poles().iter().map(|q| q.norm()).fold(0.0, f64::max)
+    }
+
+    /// The controller's poles, one of each conjugate pair (the upper), from
+    /// its first channel's sections: every channel holds every pole
+    /// ([`tustin`] writes a section per pole into each).
+    pub fn poles(&self) -> Vec<c64> {
+        let Some(first) = self.sections.first().and_then(|row| row.first()) else {
+            return Vec::new();
         };
-        let all = self.sections.iter().flatten().flatten();
-        all.map(radius).fold(0.0, f64::max)
+        first.iter().flat_map(section_poles).collect()
+    }
+}
+
+/// The roots of a section's `z² + a₁z + a₂` (a first-order section's
+/// `z + a₁`), the upper one of a complex pair.
+fn section_poles(s: &Section) -> Vec<c64> {
+    let (a1, a2) = (s[4], s[5]);
+    if a2 == 0.0 {
+        return vec![c64::new(-a1, 0.0)];
+    }
+    let disc = a1 * a1 - 4.0 * a2;
+    if disc < 0.0 {
+        vec![c64::new(-a1 / 2.0, (-disc).sqrt() / 2.0)]
+    } else {
+        let r = disc.sqrt();
+        vec![
+            c64::new((-a1 - r) / 2.0, 0.0),
+            c64::new((r - a1) / 2.0, 0.0),
+        ]
     }
 }
 
@@ -237,26 +277,26 @@ pub struct SampledCheck {
     /// crossover itself (0 by prewarping, to rounding).
     pub low_frequency_error: f64,
     pub crossover_error: f64,
-    /// The phase the sampling delay (`DELAY_SAMPLES`) costs at the
-    /// crossover, degrees.
+    /// The phase the hold's half sample and the computation delay cost at
+    /// the crossover, degrees.
     pub delay_phase_deg: f64,
-    /// The loop through the chain with that delay.
-    pub with_delay: chain::ChainCheck,
-    /// The same loop without it (the continuous design).
+    /// The exported controller on the target ([`target::check`]).
+    pub target: TargetCheck,
+    /// The continuous design through the chain.
     pub continuous: chain::ChainCheck,
 }
 
-/// `k` at `cfg`'s sample rate and what it does to the loop through the
-/// chain.
+/// `k` at `cfg`'s sample rate, and its loop on the target `plant` (`l`
+/// behind `lag`, sampled at that rate) and, continuous, through `lag`.
 pub fn sampled(
     l: &ModalLoop,
     k: &Controller,
-    sensor_chain: &SensorChain,
+    plant: &SampledPlant,
+    lag: &Lag,
     cfg: &ExportConfig,
 ) -> Result<SampledCheck> {
     cfg.validate()?;
-    let lag = Lag::of(sensor_chain).unwrap_or_default();
-    let wc = prewarp_frequency(l, k, &lag)?;
+    let wc = prewarp_frequency(l, k, lag)?;
     let fs = cfg.sample_rate_hz;
     let controller = tustin(k, fs, wc)?;
     let size = |m: &Mat<c64>| super::closed_loop::sigma(m.as_ref()).unwrap_or(f64::INFINITY);
@@ -271,21 +311,30 @@ pub fn sampled(
     let low: Vec<f64> = (1..=400).map(|i| wc / 10.0 * i as f64 / 400.0).collect();
     let peak = low.iter().map(|&w| size(&k.at(w))).fold(0.0, f64::max);
     let low_frequency_error = low.iter().map(|&w| difference(w)).fold(0.0, f64::max) / peak;
-    let tau = DELAY_SAMPLES / fs;
-    let delayed = lag.with_delay(tau, DELAY_ORDER);
+    let lag_samples = cfg.delay_samples as f64 + 0.5;
     Ok(SampledCheck {
         low_frequency_error,
         crossover_error: difference(wc) / size(&k.at(wc)),
-        delay_phase_deg: (wc * tau).to_degrees(),
-        with_delay: chain::check(l, Feedback::Controller(k), &delayed)?,
-        continuous: chain::check(l, Feedback::Controller(k), &lag)?,
+        delay_phase_deg: (wc * lag_samples / fs).to_degrees(),
+        target: target::check(plant, OnTarget::Controller(&controller), cfg.delay_samples)?,
+        continuous: chain::check(l, Feedback::Controller(k), lag)?,
         controller,
     })
+}
+
+/// A static gain on the target, as exported.
+pub fn gain_on_target(
+    plant: &SampledPlant,
+    gain: &Mat<f64>,
+    cfg: &ExportConfig,
+) -> Result<TargetCheck> {
+    target::check(plant, OnTarget::Gain(gain.as_ref()), cfg.delay_samples)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::dynamics::SensorChain;
 
     /// `K(s) = C(sI − A)⁻¹B` of a lightly damped second-order controller
     /// plus a real pole, one pair.
@@ -356,11 +405,17 @@ mod tests {
         let (l, chain) = (one_mode(), SensorChain::paper());
         let mut quiet = controller();
         quiet.c = &quiet.c * faer::Scale(1e-9);
+        let lag = Lag::of(&chain).unwrap_or_default();
         let at = |k: &Controller, fs: f64| {
-            sampled(&l, k, &chain, &ExportConfig { sample_rate_hz: fs }).unwrap()
+            let cfg = ExportConfig {
+                sample_rate_hz: fs,
+                ..ExportConfig::default()
+            };
+            let plant = SampledPlant::new(&l, &lag, fs).unwrap();
+            sampled(&l, k, &plant, &lag, &cfg).unwrap()
         };
         let q = at(&quiet, 2e4);
-        assert!(q.with_delay.stable && q.controller.prewarp_hz.is_finite());
+        assert!(q.target.stable && q.controller.prewarp_hz.is_finite());
         let (slow, fast) = (at(&controller(), 2e4), at(&controller(), 8e4));
         assert_eq!(slow.controller.prewarp_hz, fast.controller.prewarp_hz);
         let ratio = slow.low_frequency_error / fast.low_frequency_error;
@@ -374,8 +429,10 @@ mod tests {
     /// reading back as the same double.
     #[test]
     fn the_header_names_every_design_and_keeps_every_digit() {
-        let (l, chain) = (one_mode(), SensorChain::paper());
-        let s = sampled(&l, &controller(), &chain, &ExportConfig::default()).unwrap();
+        let (l, lag) = (one_mode(), Lag::of(&SensorChain::paper()).unwrap());
+        let cfg = ExportConfig::default();
+        let plant = SampledPlant::new(&l, &lag, cfg.sample_rate_hz).unwrap();
+        let s = sampled(&l, &controller(), &plant, &lag, &cfg).unwrap();
         let g = Mat::from_fn(1, 1, |_, _| 0.1 + 1e-17);
         let h = c_header(
             "test",
@@ -403,6 +460,7 @@ mod tests {
         assert!(e.contains("export.sample_rate_hz"), "{e}");
         let bad = ExportConfig {
             sample_rate_hz: -1.0,
+            ..ExportConfig::default()
         };
         assert!(
             bad.validate()
@@ -556,20 +614,37 @@ pub struct SampledSummary {
     pub crossover_error: f64,
     pub delay_phase_deg: f64,
     pub continuous_phase_margin_deg: Option<f64>,
-    pub stable_with_delay: bool,
-    pub phase_margin_with_delay_deg: Option<f64>,
-    pub gain_margin_with_delay: Option<f64>,
-    pub true_norm_with_delay: Option<f64>,
+    pub continuous_gain_margin: Option<f64>,
+    pub target: TargetCheck,
+}
+
+/// A static gain's line in the `export` stage's summary.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct GainSummary {
+    pub design: String,
+    pub target: TargetCheck,
 }
 
 /// The `export` stage's summary.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct ExportSummary {
     pub sample_rate_hz: f64,
-    pub delay_samples: f64,
-    /// The static gains exported, by name.
-    pub gains: Vec<String>,
+    pub delay_samples: usize,
+    /// The static gains exported, each on the target.
+    pub gains: Vec<GainSummary>,
     pub dynamic: Vec<SampledSummary>,
+}
+
+impl ExportSummary {
+    /// A design's check on the target, by its name in the export.
+    pub fn on_target(&self, design: &str) -> Option<&TargetCheck> {
+        let gains = self.gains.iter().map(|g| (&g.design, &g.target));
+        let dynamic = self.dynamic.iter().map(|d| (&d.design, &d.target));
+        gains
+            .chain(dynamic)
+            .find(|(n, _)| *n == design)
+            .map(|(_, t)| t)
+    }
 }
 
 impl SampledCheck {
@@ -589,17 +664,15 @@ impl SampledCheck {
             crossover_error: self.crossover_error,
             delay_phase_deg: self.delay_phase_deg,
             continuous_phase_margin_deg: self.continuous.phase_margin_deg,
-            stable_with_delay: self.with_delay.stable,
-            phase_margin_with_delay_deg: self.with_delay.phase_margin_deg,
-            gain_margin_with_delay: self.with_delay.gain_margin,
-            true_norm_with_delay: self.with_delay.true_norm.as_ref().map(|n| n.value),
+            continuous_gain_margin: self.continuous.gain_margin,
+            target: self.target.clone(),
         }
     }
 
-    /// Warnings: the sampled loop unstable, or short of `required_deg` of
-    /// phase margin; the discrete controller far from the continuous one.
-    pub fn warnings(&self, design: &str, required_deg: f64) -> Vec<String> {
-        let mut out = Vec::from_iter(self.margin_warning(design, required_deg));
+    /// Warnings: the loop on the target unstable or short of the required
+    /// margins; the discrete controller far from the continuous one.
+    pub fn warnings(&self, design: &str, required: &Required) -> Vec<String> {
+        let mut out = Vec::from_iter(self.target.shortfall(design, required));
         if self.low_frequency_error > LOW_FREQUENCY_TOLERANCE {
             out.push(format!(
                 "{design} discretised at {} Hz (export.sample_rate_hz) departs from the continuous \
@@ -610,25 +683,5 @@ impl SampledCheck {
             ));
         }
         out
-    }
-
-    fn margin_warning(&self, design: &str, required_deg: f64) -> Option<String> {
-        let fs = self.controller.sample_rate_hz;
-        if !self.with_delay.stable {
-            return Some(format!(
-                "{design} is unstable through the chain at {fs} Hz (export.sample_rate_hz): the \
-                 sampling delay costs {:.1}° at the {:.1} Hz crossover; sample faster",
-                self.delay_phase_deg, self.controller.prewarp_hz
-            ));
-        }
-        let margin = self.with_delay.phase_margin_deg?;
-        (margin < required_deg).then(|| {
-            format!(
-                "{design} keeps a phase margin of {margin:.1}° through the chain at {fs} Hz \
-                 (export.sample_rate_hz), below the {required_deg}° required: the sampling delay \
-                 costs {:.1}° at the {:.1} Hz crossover",
-                self.delay_phase_deg, self.controller.prewarp_hz
-            )
-        })
     }
 }

@@ -162,7 +162,7 @@ impl Plant {
     fn through(l: &ModalLoop, lag: &Lag, rho: f64, eps: f64) -> Result<Self> {
         let ideal = Plant::new(l, rho, eps)?;
         let (_, b, c) = norm::first_order(l, l.no_gain().as_ref());
-        let (af, bf, cf) = lag_state_space(lag, l.pairs());
+        let (af, bf, cf) = lag.state_space(l.pairs());
         let (n, nf, p) = (b.nrows(), af.nrows(), l.pairs());
         let drive = &bf * &c;
         let a = Mat::from_fn(n + nf, n + nf, |i, j| match (i < n, j < n) {
@@ -558,68 +558,6 @@ fn probe_into(plant: &Plant, bracket: &mut Bracket, gamma: f64) -> Result<Option
             None
         }
     })
-}
-
-/// `lag` as a real state space for `pairs` channels, each its own copy:
-/// its sections in cascade, a real pole `r` as `−r/(s − r)` and a pair
-/// `q, q̄` as `ω²/(s² − 2 Re q·s + ω²)` (`ω = |q|`) in the scaled states
-/// `(y, ẏ/ω)`, whose entries are of order ω rather than ω²; unit gain at
-/// DC, as the lag.
-fn lag_state_space(lag: &Lag, pairs: usize) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
-    let real = |q: &c64| q.im.abs() <= 1e-12 * q.norm();
-    // Each real pole, and each pair once (by its upper member).
-    let sections: Vec<c64> = lag
-        .poles()
-        .iter()
-        .filter(|q| real(q) || q.im > 0.0)
-        .copied()
-        .collect();
-    let nf: usize = sections.iter().map(|q| if real(q) { 1 } else { 2 }).sum();
-    let (mut a, mut b) = (Mat::<f64>::zeros(nf, nf), vec![0.0; nf]);
-    let (mut start, mut previous) = (0, None);
-    for q in &sections {
-        let input = if real(q) {
-            a[(start, start)] = q.re;
-            vec![-q.re]
-        } else {
-            let w = q.norm();
-            a[(start, start + 1)] = w;
-            a[(start + 1, start)] = -w;
-            a[(start + 1, start + 1)] = 2.0 * q.re;
-            vec![0.0, w]
-        };
-        // The first section reads the channel's input, each next one the
-        // output (first state) of the one before.
-        for (k, g) in input.iter().enumerate() {
-            match previous {
-                None => b[start + k] = *g,
-                Some(out) => a[(start + k, out)] = *g,
-            }
-        }
-        previous = Some(start);
-        start += input.len();
-    }
-    let out = previous.unwrap_or(0);
-    let af = Mat::from_fn(nf * pairs, nf * pairs, |i, j| {
-        if i / nf == j / nf {
-            a[(i % nf, j % nf)]
-        } else {
-            0.0
-        }
-    });
-    let bf = Mat::from_fn(
-        nf * pairs,
-        pairs,
-        |i, j| if i / nf == j { b[i % nf] } else { 0.0 },
-    );
-    let cf = Mat::from_fn(pairs, nf * pairs, |i, j| {
-        if j / nf == i && j % nf == out {
-            1.0
-        } else {
-            0.0
-        }
-    });
-    (af, bf, cf)
 }
 
 /// A controller designed with the sensor chain in the plant, and its loop
@@ -1480,7 +1418,7 @@ mod tests {
     fn the_lags_state_space_is_the_lag() {
         for chain in [slow_chain(), SensorChain::paper()] {
             let lag = Lag::of(&chain).unwrap();
-            let (a, b, c) = lag_state_space(&lag, 2);
+            let (a, b, c) = lag.state_space(2);
             for w in [0.0, 30.0, 300.0, 3e3, 3e4, 3e5] {
                 let f = norm::transfer(a.as_ref(), b.as_ref(), c.as_ref(), w);
                 let want = lag.value(c64::new(0.0, w));

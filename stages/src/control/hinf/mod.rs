@@ -34,6 +34,7 @@ mod far_modes;
 pub mod feedback;
 pub mod norm;
 pub mod summary;
+pub mod target;
 pub mod uncertainty;
 
 use crate::dynamics::ModalLoop;

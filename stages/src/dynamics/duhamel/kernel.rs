@@ -13,7 +13,8 @@
 //! each step costs a handful of flops: O(modes × samples).
 
 use crate::dynamics::Mode;
-use faer::c64;
+use crate::dynamics::exponential::expm;
+use faer::{Mat, c64};
 
 /// One mode's exact one-step map for piecewise-linear forcing at step `h`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -27,49 +28,10 @@ pub struct RampStep {
     from_end: [f64; 2],
 }
 
-/// `exp(X)` of a 4×4 matrix by scaling and squaring a Taylor series: with
-/// the norm scaled below ½, 20 terms reach a truncation error under 1e-25.
+/// `exp(X)` of the 4×4 block matrix ([`crate::dynamics::exponential`]).
 fn expm4(x: [[f64; 4]; 4]) -> [[f64; 4]; 4] {
-    let norm = x
-        .iter()
-        .map(|r| r.iter().map(|v| v.abs()).sum::<f64>())
-        .fold(0.0, f64::max);
-    let squarings = if norm > 0.5 {
-        (norm / 0.5).log2().ceil() as i32
-    } else {
-        0
-    };
-    let scale = 0.5f64.powi(squarings);
-    let a = x.map(|r| r.map(|v| v * scale));
-    let mul = |p: &[[f64; 4]; 4], q: &[[f64; 4]; 4]| {
-        let mut out = [[0.0; 4]; 4];
-        for i in 0..4 {
-            for k in 0..4 {
-                for j in 0..4 {
-                    out[i][j] += p[i][k] * q[k][j];
-                }
-            }
-        }
-        out
-    };
-    let mut term = [[0.0; 4]; 4];
-    let mut sum = [[0.0; 4]; 4];
-    for i in 0..4 {
-        term[i][i] = 1.0;
-        sum[i][i] = 1.0;
-    }
-    for n in 1..=20 {
-        term = mul(&term, &a).map(|r| r.map(|v| v / n as f64));
-        for i in 0..4 {
-            for j in 0..4 {
-                sum[i][j] += term[i][j];
-            }
-        }
-    }
-    for _ in 0..squarings {
-        sum = mul(&sum, &sum);
-    }
-    sum
+    let e = expm(&Mat::from_fn(4, 4, |i, j| x[i][j]));
+    std::array::from_fn(|i| std::array::from_fn(|j| e[(i, j)]))
 }
 
 impl RampStep {

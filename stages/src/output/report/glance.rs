@@ -8,7 +8,9 @@
 //! figure that has the detail.
 
 use super::{Builder, ReportInput, anchor, chain_text, g, gain_entries};
+use crate::control::hinf::chain::Required;
 use crate::control::hinf::design::Request;
+use crate::control::hinf::target::TargetCheck;
 use crate::output::names;
 
 /// One headline number and where its detail is.
@@ -88,6 +90,7 @@ pub(crate) fn glance(r: &ReportInput, b: &Builder<'_>) -> Glance {
             "certified norm",
             "reduction",
             "through the sensor chain",
+            "on the target",
         ],
         designs,
         warnings,
@@ -140,8 +143,9 @@ fn validation_fact(r: &ReportInput, facts: &mut Vec<Fact>) {
 fn designs(r: &ReportInput, b: &Builder<'_>) -> Vec<(Vec<String>, String)> {
     let open = r.gains.open_loop_norm.value;
     let reduction = |norm: f64| format!("{:.1} %", 100.0 * (1.0 - norm / open));
+    let target = |design: &str| target_text(r.export.on_target(design), &r.loops.required);
     let mut rows = Vec::new();
-    let mut safe: Vec<(String, Vec<String>, _)> = Vec::new();
+    let mut safe: Vec<(String, Vec<(String, String)>, _)> = Vec::new();
     for (d, l) in r.gains.designs.iter().zip(&r.loops.designs) {
         let name = match d.request {
             Request::Gamma(_) => format!("static, γ = {}", g(d.gamma)),
@@ -155,6 +159,11 @@ fn designs(r: &ReportInput, b: &Builder<'_>) -> Vec<(Vec<String>, String)> {
         } else {
             "0 (none needed)".into()
         };
+        let target = if d.feedback_needed {
+            target(&format!("static, {}", d.label()))
+        } else {
+            "—".into()
+        };
         rows.push((
             vec![
                 name.clone(),
@@ -162,21 +171,25 @@ fn designs(r: &ReportInput, b: &Builder<'_>) -> Vec<(Vec<String>, String)> {
                 g(d.true_norm.value),
                 reduction(d.true_norm.value),
                 chain_text(l.chain.as_ref()),
+                target,
             ],
             href,
         ));
         if let Some(s) = l.chain_safe.as_ref().filter(|_| d.feedback_needed) {
             let gain = gain_entries(d, s.scale);
             match safe.iter_mut().find(|(g, _, _)| *g == gain) {
-                Some((_, from, _)) => from.push(g(d.gamma)),
-                None => safe.push((gain, vec![g(d.gamma)], s)),
+                Some((_, from, _)) => from.push((g(d.gamma), d.label())),
+                None => safe.push((gain, vec![(g(d.gamma), d.label())], s)),
             }
         }
     }
     for (gain, from, s) in safe {
+        let (gammas, labels): (Vec<_>, Vec<_>) = from.into_iter().unzip();
+        // The export's name for it (`ClosedLoops::chain_safe_gains`).
+        let exported = format!("chain-safe, for {}", labels.join("; "));
         rows.push((
             vec![
-                format!("chain-safe: the gain of γ = {} rescaled", from.join(", ")),
+                format!("chain-safe: the gain of γ = {} rescaled", gammas.join(", ")),
                 gain,
                 "—".into(),
                 format!("{:.1} % through the chain", 100.0 * s.reduction),
@@ -185,6 +198,7 @@ fn designs(r: &ReportInput, b: &Builder<'_>) -> Vec<(Vec<String>, String)> {
                     g(s.true_norm.value),
                     crate::control::hinf::summary::margins(s.gain_margin, s.phase_margin_deg)
                 ),
+                target(&exported),
             ],
             "#static-gains".into(),
         ));
@@ -201,11 +215,32 @@ fn designs(r: &ReportInput, b: &Builder<'_>) -> Vec<(Vec<String>, String)> {
                 g(c.optimal.true_norm.value),
                 reduction(c.optimal.true_norm.value),
                 chain_text(c.optimal.through_chain.as_ref()),
+                target("dynamic, optimal"),
             ],
             figure_href(b, names::DYNAMIC_COMPARISON),
         ));
     }
     rows
+}
+
+/// A design on the real-time target: its margins there, and whether they
+/// fall short of the required ones (then it is not to be applied).
+fn target_text(check: Option<&TargetCheck>, required: &Required) -> String {
+    let Some(t) = check else {
+        return "—".into();
+    };
+    if !t.stable {
+        return format!(
+            "UNSTABLE ({} poles outside the unit circle)",
+            t.unstable_poles
+        );
+    }
+    let margins = crate::control::hinf::summary::margins(t.gain_margin, t.phase_margin_deg);
+    if t.holds(required) {
+        format!("stable, {margins}")
+    } else {
+        format!("SHORT of the required margins: {margins}")
+    }
 }
 
 /// The anchor of figure `stem` when the report shows it, else of its

@@ -18,6 +18,7 @@ use crate::control::hinf::dynamic::{
     self, ControllerComparison, DesignOrder, DynamicDesign, DynamicStudy, PaperCase,
 };
 use crate::control::hinf::summary::margins;
+use crate::control::hinf::target::TargetCheck;
 use crate::control::placement::Placement;
 use crate::dynamics::duhamel::SimulationSummary;
 use crate::error::{Error, Result};
@@ -1056,53 +1057,73 @@ fn uncertainty(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
     )
 }
 
-/// The designs at the real-time target's sample rate.
+/// The designs at the real-time target's sample rate, each checked there.
 fn real_time(b: &mut Builder<'_>, r: &ReportInput) {
     let e = r.export;
     b.heading("real-time", "On a real-time target");
     b.text(format!(
-        "`export/controllers.h` (C arrays, no code) and `export/controllers.json` hold every design at {} Hz (`export.sample_rate_hz`): the {} static gains as they are, and each dynamic controller discretised by Tustin's rule prewarped at its loop's gain crossover, as parallel second-order sections. Sampling delays the loop by {} samples (the hold's half and one of computation); the loop is closed again with that delay.",
-        g(e.sample_rate_hz), e.gains.len(), g(e.delay_samples)
+        "`export/controllers.h` (C arrays, no code) and `export/controllers.json` hold every design at {} Hz (`export.sample_rate_hz`): the {} static gains as they are, and each dynamic controller discretised by Tustin's rule prewarped at its loop's gain crossover, as parallel second-order sections. Each is checked on the target: the whole modal plant and the sensor chain sampled by the zero-order hold, the drive {} sample(s) after the measurement it is computed from (`export.delay_samples`), closed by exactly the exported coefficients. Between samples nothing is checked.",
+        g(e.sample_rate_hz), e.gains.len(), e.delay_samples
     ));
-    if e.dynamic.is_empty() {
-        return;
-    }
     let opt =
         |v: Option<f64>, unit: &str| v.map_or("—".to_owned(), |x| format!("{}{unit}", g(x)));
+    let on_target = |t: &TargetCheck| {
+        if t.stable {
+            [
+                opt(t.gain_margin, ""),
+                opt(t.phase_margin_deg, "°"),
+                opt(t.norm, ""),
+            ]
+        } else {
+            [
+                format!("UNSTABLE ({} poles)", t.unstable_poles),
+                "—".into(),
+                "—".into(),
+            ]
+        }
+    };
+    let mut rows: Vec<Vec<String>> = e
+        .gains
+        .iter()
+        .map(|s| {
+            let mut row = vec![
+                s.design.clone(),
+                "—".into(),
+                "—".into(),
+                "—".into(),
+                "—".into(),
+            ];
+            row.extend(on_target(&s.target));
+            row
+        })
+        .collect();
+    rows.extend(e.dynamic.iter().map(|d| {
+        let mut row = vec![
+            d.design.clone(),
+            g(d.prewarp_hz),
+            format!("{:.2} %", 100.0 * d.low_frequency_error),
+            format!("{:.1}°", d.delay_phase_deg),
+            format!(
+                "{}, {}",
+                opt(d.continuous_gain_margin, ""),
+                opt(d.continuous_phase_margin_deg, "°")
+            ),
+        ];
+        row.extend(on_target(&d.target));
+        row
+    }));
     b.table(
         &[
-            "controller",
+            "design",
             "crossover (Hz)",
-            "sections",
             "departure below a tenth of it",
-            "delay's phase there",
-            "phase margin, continuous → sampled",
-            "gain margin, sampled",
-            "true norm, sampled",
+            "hold and delay's phase there",
+            "margins, continuous through the chain (gain, phase)",
+            "gain margin on the target",
+            "phase margin on the target",
+            "norm on the target",
         ],
-        e.dynamic
-            .iter()
-            .map(|d| {
-                vec![
-                    d.design.clone(),
-                    g(d.prewarp_hz),
-                    d.sections.to_string(),
-                    format!("{:.2} %", 100.0 * d.low_frequency_error),
-                    format!("{:.1}°", d.delay_phase_deg),
-                    format!(
-                        "{} → {}",
-                        opt(d.continuous_phase_margin_deg, "°"),
-                        if d.stable_with_delay {
-                            opt(d.phase_margin_with_delay_deg, "°")
-                        } else {
-                            "unstable".to_owned()
-                        }
-                    ),
-                    opt(d.gain_margin_with_delay, ""),
-                    opt(d.true_norm_with_delay, ""),
-                ]
-            })
-            .collect(),
+        rows,
     );
 }
 
