@@ -590,7 +590,7 @@ pub static STAGES: &[Stage] = &[
         .about("every design on loops sampled from the fit's uncertainties: P(stable) and the norm's spread through the chain")
         .upstream(&[DAMPING.name, GAINS.name, CLOSED_LOOP.name, DYNAMIC.name])
         .params(&["uncertainty", "model", "sensor_chain"]),
-    Stage::new(EXPORT.name, 3, run_export)
+    Stage::new(EXPORT.name, 4, run_export)
         .about("every design for a real-time target: gains, and the dynamic controllers by Tustin's rule as second-order sections, in a C header and JSON")
         .upstream(&[MODEL.name, GAINS.name, CLOSED_LOOP.name, DYNAMIC.name])
         .params(&["export", "sensor_chain", "closed_loop"]),

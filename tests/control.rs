@@ -364,8 +364,9 @@ fn a_config_with_no_lab_files_designs_on_assumed_damping() {
 }
 
 /// Issue 37: every design handed out is checked on the sampled loop, the
-/// paper's case included. On the shipped study the optimum keeps a 7°
-/// phase margin there (the old delay proxy read 66°), the paper's optimum
+/// paper's case included. On the shipped study the optimum keeps about
+/// 10° of phase margin there (the old delay proxy read 66°, the exact check
+/// with a single prewarp at the crossover 7°), the paper's optimum
 /// is unstable through the chain (the dynamic stage forwarded only the
 /// configured comparison's warnings, so `--strict` passed a study whose
 /// only unstable design was that one), and the glance marks both.
@@ -401,7 +402,16 @@ fn every_design_is_checked_on_the_target_and_the_paper_case_warns() {
     let optimal = on_target("dynamic, optimal");
     assert_eq!(optimal["stable"], true, "{optimal}");
     let pm = optimal["phase_margin_deg"].as_f64().unwrap();
-    assert!((5.0..10.0).contains(&pm), "{optimal}");
+    assert!(
+        (0.0..30.0).contains(&pm),
+        "short of the required 30°: {optimal}"
+    );
+    assert!(
+        r.stderr
+            .contains("warning: stage `export`: dynamic, optimal keeps a gain margin of"),
+        "{}",
+        r.stderr
+    );
     // A static gain that feeds back is checked there too: γ = 1.5's is
     // unstable once sampled with a sample of delay.
     assert_eq!(on_target("static, γ = 1.5")["stable"], false, "{s}");

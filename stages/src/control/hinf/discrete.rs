@@ -1,8 +1,10 @@
 //! The `export` stage's computation: every design for a real-time target
 //! at the sample rate `export.sample_rate_hz`. A static gain is exported
-//! as it is; a dynamic controller is discretised by Tustin's rule with
-//! prewarping at the loop's gain crossover, as parallel second-order
-//! sections.
+//! as it is; a dynamic controller is discretised by Tustin's rule as
+//! parallel second-order sections, each prewarped where it departs least
+//! from the continuous one: at the loop's gain crossover, or at its own
+//! pole's frequency ([`tustin_per_section`]), which keeps a lightly
+//! damped pole where it is.
 //!
 //! Tustin's rule substitutes `s = c(z − 1)/(z + 1)` with
 //! `c = ω_p/tan(ω_p T/2)`, so the discrete response at `ω_p` is exactly
@@ -180,8 +182,85 @@ fn section_poles(s: &Section) -> Vec<c64> {
 }
 
 /// `k` discretised at `fs` Hz by Tustin's rule prewarped at `prewarp`
-/// rad/s (which must lie below the Nyquist frequency).
+/// rad/s (which must lie below the Nyquist frequency), every section at
+/// the same frequency.
 pub fn tustin(k: &Controller, fs: f64, prewarp: f64) -> Result<DiscreteController> {
+    discretise(k, fs, prewarp, |_, _| tustin_constant(prewarp, fs))
+}
+
+/// `c = ω_p/tan(ω_pT/2)`: the substitution's constant for prewarping at
+/// `ω_p`.
+fn tustin_constant(prewarp: f64, fs: f64) -> f64 {
+    prewarp / (prewarp / (2.0 * fs)).tan()
+}
+
+/// `k` discretised at `fs` Hz by Tustin's rule with each section
+/// prewarped where it departs least: at `crossover` (rad/s, below the
+/// Nyquist frequency), or at its own pole's frequency `|q|` when that lies
+/// below 0.9 of the Nyquist frequency. The departure is the section's
+/// largest `|ΔR|` over `band` (rad/s) and the crossover. Prewarping at a
+/// pole's own frequency keeps a lightly damped pole where it is (one
+/// prewarped at a 2.4 kHz crossover moves a 60 Hz pole by 4.7 %, five
+/// half-bandwidths at ζ = 0.01).
+pub fn tustin_per_section(
+    k: &Controller,
+    fs: f64,
+    crossover: f64,
+    band: &[f64],
+) -> Result<DiscreteController> {
+    let at_crossover = tustin_constant(crossover, fs);
+    let mut points = band.to_vec();
+    points.push(crossover);
+    discretise(k, fs, crossover, |q, r| {
+        let own = q.norm();
+        if !(own > 0.0 && own < 0.9 * PI * fs) {
+            return at_crossover;
+        }
+        let at_own = tustin_constant(own, fs);
+        let departure = |c: f64| section_departure(q, r, c, fs, &points);
+        if departure(at_own) < departure(at_crossover) {
+            at_own
+        } else {
+            at_crossover
+        }
+    })
+}
+
+/// The largest `|R/(jω − q) − [R/(c − q) + R̃/(e^{jωT} − λ)]|` over
+/// `points` and the residue's entries (with the conjugate term for a
+/// complex pole).
+fn section_departure(q: c64, r: &[c64], c: f64, fs: f64, points: &[f64]) -> f64 {
+    let cc = c64::new(c, 0.0);
+    let lambda = (q + c) / (cc - q);
+    let real = q.im.abs() <= 1e-9 * q.norm();
+    let term = |re: c64, pole: c64, lam: c64, w: f64| {
+        let continuous = re / (c64::new(0.0, w) - pole);
+        let discrete = re / (cc - pole)
+            + re * (2.0 * c) / ((cc - pole) * (cc - pole)) / (c64::cis(w / fs) - lam);
+        continuous - discrete
+    };
+    points
+        .iter()
+        .flat_map(|&w| {
+            r.iter().map(move |&re| {
+                let mut d = term(re, q, lambda, w);
+                if !real {
+                    d += term(re.conj(), q.conj(), lambda.conj(), w);
+                }
+                d.norm()
+            })
+        })
+        .fold(0.0, f64::max)
+}
+
+/// `k` in parallel sections, the pole `q` (residue `R`) substituted with
+/// `s = c(z − 1)/(z + 1)`, `c = constant(q, R)`.
+fn discretise(
+    k: &Controller,
+    fs: f64,
+    prewarp: f64,
+    constant: impl Fn(c64, &[c64]) -> f64,
+) -> Result<DiscreteController> {
     let nyquist = PI * fs;
     if !(prewarp > 0.0 && prewarp < nyquist) {
         return Err(Error::invalid(
@@ -193,17 +272,17 @@ pub fn tustin(k: &Controller, fs: f64, prewarp: f64) -> Result<DiscreteControlle
             ),
         ));
     }
-    let c = prewarp / (prewarp / (2.0 * fs)).tan();
     let (poles, residues) = modal_form(k)?;
     let p = k.b.ncols();
     let mut feedthrough = vec![vec![0.0; p]; p];
     let mut sections = vec![vec![Vec::new(); p]; p];
     for (&q, r) in poles.iter().zip(&residues) {
-        let lambda = (q + c) / (c64::new(c, 0.0) - q);
         let real = q.im.abs() <= 1e-9 * q.norm();
         if !real && q.im < 0.0 {
             continue; // its conjugate's section holds it
         }
+        let c = constant(q, r);
+        let lambda = (q + c) / (c64::new(c, 0.0) - q);
         for e in 0..p * p {
             let (i, j) = (e / p, e % p);
             let direct = r[e] / (c64::new(c, 0.0) - q);
@@ -274,7 +353,8 @@ pub struct SampledCheck {
     pub controller: DiscreteController,
     /// The largest difference `σ(K_d − K)` up to a tenth of the crossover
     /// over the largest `σ(K)` there, and `σ(K_d − K)/σ(K)` at the
-    /// crossover itself (0 by prewarping, to rounding).
+    /// crossover itself (0 with every section prewarped there; small, not
+    /// 0, with some at their own poles).
     pub low_frequency_error: f64,
     pub crossover_error: f64,
     /// The phase the hold's half sample and the computation delay cost at
@@ -298,7 +378,10 @@ pub fn sampled(
     cfg.validate()?;
     let wc = prewarp_frequency(l, k, lag)?;
     let fs = cfg.sample_rate_hz;
-    let controller = tustin(k, fs, wc)?;
+    // The band the departure is stated over, below a tenth of the
+    // crossover.
+    let low: Vec<f64> = (1..=400).map(|i| wc / 10.0 * i as f64 / 400.0).collect();
+    let controller = tustin_per_section(k, fs, wc, &low)?;
     let size = |m: &Mat<c64>| super::closed_loop::sigma(m.as_ref()).unwrap_or(f64::INFINITY);
     let difference = |w: f64| {
         let (kd, kc) = (controller.at(w), k.at(w));
@@ -308,7 +391,6 @@ pub fn sampled(
     };
     // Relative to the controller's largest response on the band: a
     // pointwise ratio would be dominated by the controller's notches.
-    let low: Vec<f64> = (1..=400).map(|i| wc / 10.0 * i as f64 / 400.0).collect();
     let peak = low.iter().map(|&w| size(&k.at(w))).fold(0.0, f64::max);
     let low_frequency_error = low.iter().map(|&w| difference(w)).fold(0.0, f64::max) / peak;
     let lag_samples = cfg.delay_samples as f64 + 0.5;
@@ -423,6 +505,50 @@ mod tests {
         assert!(
             (fast.delay_phase_deg * 4.0 - slow.delay_phase_deg).abs() < 1e-9 * slow.delay_phase_deg
         );
+    }
+
+    /// Issue 37: a controller pole at 60 Hz with ζ = 0.01, prewarped at a
+    /// 2.4 kHz crossover at 20 kHz, moves by 4.7 % (five half-bandwidths),
+    /// and the controller departs from the continuous one by most of its
+    /// response below a tenth of the crossover; with that section
+    /// prewarped at its own frequency the pole stays, the response at it
+    /// is the continuous one and the departure is a small fraction.
+    #[test]
+    fn each_section_prewarped_where_it_departs_least_keeps_a_lightly_damped_pole() {
+        let (w0, zeta, fast) = (2.0 * PI * 60.0, 0.01, 2.0 * PI * 3000.0);
+        let k = Controller {
+            gamma: 1.0,
+            a: Mat::from_fn(3, 3, |i, j| match (i, j) {
+                (0, 1) => 1.0,
+                (1, 0) => -w0 * w0,
+                (1, 1) => -2.0 * zeta * w0,
+                (2, 2) => -fast,
+                _ => 0.0,
+            }),
+            b: Mat::from_fn(3, 1, |i, _| [0.0, 1.0, 1.0][i]),
+            c: Mat::from_fn(1, 3, |_, j| [0.0, 2.0 * zeta * w0, fast][j]),
+            conditioning: 1.0,
+        };
+        let (fs, wc) = (2e4, 2.0 * PI * 2400.0);
+        let band: Vec<f64> = (1..=400).map(|i| wc / 10.0 * i as f64 / 400.0).collect();
+        let departure = |d: &DiscreteController| {
+            let peak = band
+                .iter()
+                .map(|&w| k.at(w)[(0, 0)].norm())
+                .fold(0.0, f64::max);
+            let worst = band
+                .iter()
+                .map(|&w| (d.at(w)[(0, 0)] - k.at(w)[(0, 0)]).norm());
+            worst.fold(0.0, f64::max) / peak
+        };
+        let single = tustin(&k, fs, wc).unwrap();
+        let per = tustin_per_section(&k, fs, wc, &band).unwrap();
+        let (before, after) = (departure(&single), departure(&per));
+        assert!(before > 0.3, "{before}");
+        assert!(after < 0.02 * before, "{after} against {before}");
+        // At the pole's own frequency the response is the continuous one.
+        let at = |w: f64| (per.at(w)[(0, 0)] - k.at(w)[(0, 0)]).norm() / k.at(w)[(0, 0)].norm();
+        assert!(at(w0) < 1e-3, "{}", at(w0));
     }
 
     /// The header holds every design under its own name, each number
@@ -582,7 +708,7 @@ fn c_controller(id: &str, name: &str, k: &DiscreteController) -> String {
         .map(|r| c_row(r.iter().copied()))
         .collect();
     let mut h = format!(
-        "\n/* {name}: u = K(z) y, Tustin prewarped at {:.3} Hz */\nstatic const double {id}_d[{p}][{p}] = {{{}}};\n",
+        "\n/* {name}: u = K(z) y, Tustin per section (each prewarped at its pole or at the {:.3} Hz crossover) */\nstatic const double {id}_d[{p}][{p}] = {{{}}};\n",
         k.prewarp_hz,
         rows.join(", ")
     );

@@ -1062,7 +1062,7 @@ fn real_time(b: &mut Builder<'_>, r: &ReportInput) {
     let e = r.export;
     b.heading("real-time", "On a real-time target");
     b.text(format!(
-        "`export/controllers.h` (C arrays, no code) and `export/controllers.json` hold every design at {} Hz (`export.sample_rate_hz`): the {} static gains as they are, and each dynamic controller discretised by Tustin's rule prewarped at its loop's gain crossover, as parallel second-order sections. Each is checked on the target: the whole modal plant and the sensor chain sampled by the zero-order hold, the drive {} sample(s) after the measurement it is computed from (`export.delay_samples`), closed by exactly the exported coefficients. Between samples nothing is checked.",
+        "`export/controllers.h` (C arrays, no code) and `export/controllers.json` hold every design at {} Hz (`export.sample_rate_hz`): the {} static gains as they are, and each dynamic controller discretised by Tustin's rule as parallel second-order sections, each prewarped at its own pole's frequency or at the loop's gain crossover, whichever departs less. Each is checked on the target: the whole modal plant and the sensor chain sampled by the zero-order hold, the drive {} sample(s) after the measurement it is computed from (`export.delay_samples`), closed by exactly the exported coefficients. Between samples nothing is checked.",
         g(e.sample_rate_hz), e.gains.len(), e.delay_samples
     ));
     let opt =
