@@ -43,16 +43,6 @@ impl Lag {
         (!poles.is_empty()).then_some(Lag { poles })
     }
 
-    /// This lag followed by a delay `tau`, as `n` equal real poles at
-    /// `−n/τ`: `1/(1 + sτ/n)ⁿ`, whose phase is the delay's to first order
-    /// in `ωτ` and lags it less above (an all-pole stand-in, as the lag
-    /// holds poles only).
-    pub fn with_delay(&self, tau: f64, n: usize) -> Lag {
-        let mut poles = self.poles.clone();
-        poles.extend(std::iter::repeat_n(c64::new(-(n as f64) / tau, 0.0), n));
-        Lag { poles }
-    }
-
     /// `F = 1`.
     pub fn none() -> Lag {
         Lag::default()
