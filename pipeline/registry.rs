@@ -18,10 +18,9 @@ use stages::beam::piezo;
 use stages::control::hinf::chain::Lag;
 use stages::control::hinf::closed_loop::{self, ClosedLoops};
 use stages::control::hinf::design::{self, Gains};
-use stages::control::hinf::discrete::{
-    self, ExportConfig, ExportSummary, GainSummary, SampledCheck,
-};
+use stages::control::hinf::discrete::{self, ExportConfig, ExportSummary, SampledCheck};
 use stages::control::hinf::dynamic::{self, DynamicStudy, PaperCase};
+use stages::control::hinf::hold::Hold;
 use stages::control::hinf::summary::LoopExport;
 use stages::control::hinf::target::SampledPlant;
 use stages::control::hinf::uncertainty::{self, Candidate, Uncertainty, UncertaintyConfig};
@@ -310,8 +309,10 @@ fn run_dynamic(ctx: &Context) -> Result<Produced> {
             .json("summary", &disabled));
     }
     let ((l, _scale), loops) = (ctx.get(MODEL)?, ctx.param("closed_loop")?);
-    let chain = ctx.param("sensor_chain")?;
-    let study = ctx.check(dynamic::study(&l, &cfg, &loops, &chain))?;
+    let (chain, target): (_, ExportConfig) = (ctx.param("sensor_chain")?, ctx.param("export")?);
+    // The design through the chain takes the target's hold and delay too.
+    let hold = ctx.check(Hold::new(target.sample_rate_hz, target.delay_samples))?;
+    let study = ctx.check(dynamic::study(&l, &cfg, &loops, (&chain, Some(&hold))))?;
     let cmp = &study.comparison;
     let about = "the dynamic H-infinity controllers: x' = AK x + BK y, u = CK x, loop units \
                  (beam-hinf pipeline)";
@@ -400,7 +401,7 @@ fn run_export(ctx: &Context) -> Result<Produced> {
     let (mut gain_list, mut controllers) = (Vec::new(), Vec::new());
     for c in uncertainty::applicable(&gains, &chain_safe, comparison) {
         match c {
-            Candidate::Gain(name, g) => gain_list.push((name, g)),
+            Candidate::Gain(name, g) => gain_list.push((name, g.clone())),
             Candidate::Controller(name, k) => controllers.push((name, k)),
         }
     }
@@ -410,45 +411,38 @@ fn run_export(ctx: &Context) -> Result<Produced> {
     }
     let lag = Lag::of(&chain).unwrap_or_default();
     let plant = ctx.check(SampledPlant::new(&l, &lag, cfg.sample_rate_hz))?;
-    let gain_checks: Vec<_> = gain_list
-        .par_iter()
-        .map(|(_, g)| discrete::gain_on_target(&plant, g, &cfg))
-        .collect();
-    let sampled: Vec<_> = controllers
-        .par_iter()
-        .map(|(_, k)| discrete::sampled(&l, k, &plant, &lag, &cfg))
-        .collect();
-    let gain_checks = gain_checks.into_iter().map(|c| ctx.check(c));
-    let gain_summary: Vec<GainSummary> = gain_list
-        .iter()
-        .zip(gain_checks)
-        .map(|((n, _), t)| {
-            Ok(GainSummary {
-                design: n.clone(),
-                target: t?,
-            })
-        })
-        .collect::<Result<_>>()?;
+    let labelled = loops.chain_safe_labelled(&gains);
+    let (on_target, sampled) = rayon::join(
+        || discrete::gains_on_target(&plant, gain_list, &labelled, &cfg, required),
+        || {
+            let each = controllers.par_iter();
+            each.map(|(_, k)| discrete::sampled(&l, k, &plant, &lag, &cfg))
+                .collect::<Vec<_>>()
+        },
+    );
+    let on_target = ctx.check(on_target)?;
     let sampled: Vec<(String, SampledCheck)> = controllers
         .iter()
         .zip(sampled)
         .map(|((n, _), s)| Ok((n.clone(), ctx.check(s)?)))
         .collect::<Result<_>>()?;
+    let gain_list = &on_target.gains;
     let about = "Every design of the beam-hinf pipeline for a real-time target";
-    let header = discrete::c_header(about, cfg.sample_rate_hz, l.pairs(), &gain_list, &sampled);
-    let gain_warnings = gain_summary
+    let header = discrete::c_header(about, cfg.sample_rate_hz, l.pairs(), gain_list, &sampled);
+    let dynamic_warnings = sampled.iter().flat_map(|(n, s)| s.warnings(n, &required));
+    let warnings: Vec<String> = on_target
+        .warnings
         .iter()
-        .filter_map(|g| g.target.shortfall(&g.design, &required));
-    let warnings: Vec<String> = gain_warnings
-        .chain(sampled.iter().flat_map(|(n, s)| s.warnings(n, &required)))
+        .cloned()
+        .chain(dynamic_warnings)
         .collect();
     let summary = ExportSummary {
         sample_rate_hz: cfg.sample_rate_hz,
         delay_samples: cfg.delay_samples,
-        gains: gain_summary,
+        gains: on_target.summary.clone(),
         dynamic: sampled.iter().map(|(n, s)| s.summary(n)).collect(),
     };
-    let detail = discrete::ExportDetail::of(cfg.sample_rate_hz, &gain_list, &sampled);
+    let detail = discrete::ExportDetail::of(cfg.sample_rate_hz, gain_list, &sampled);
     let produced = ctx.produce(&summary).warnings(warnings);
     Ok(produced
         .file("controllers.h", header.into_bytes())
@@ -582,16 +576,16 @@ pub static STAGES: &[Stage] = &[
         .about("closed-loop responses of every design, ideal and through the sensor chain, Figures 8-1..8-3 (paper §8-9)")
         .upstream(&[GAINS.name])
         .params(&["closed_loop", "sensor_chain"]),
-    Stage::new(DYNAMIC.name, 12, run_dynamic)
+    Stage::new(DYNAMIC.name, 13, run_dynamic)
         .about("the observer-based H∞ controller (DGKF) against the static gain, Figure 8-4 (paper §8.3)")
         .upstream(&[MODEL.name])
-        .params(&["dynamic", "closed_loop", "sensor_chain"]),
+        .params(&["dynamic", "closed_loop", "sensor_chain", "export"]),
     Stage::new(UNCERTAINTY.name, 4, run_uncertainty)
         .about("every design on loops sampled from the fit's uncertainties: P(stable) and the norm's spread through the chain")
         .upstream(&[DAMPING.name, GAINS.name, CLOSED_LOOP.name, DYNAMIC.name])
         .params(&["uncertainty", "model", "sensor_chain"]),
-    Stage::new(EXPORT.name, 4, run_export)
-        .about("every design for a real-time target: gains, and the dynamic controllers by Tustin's rule as second-order sections, in a C header and JSON")
+    Stage::new(EXPORT.name, 5, run_export)
+        .about("every design for a real-time target, each checked on the sampled loop it runs in: gains (with the chain-safe one rescaled to keep its margins there), and the dynamic controllers by Tustin's rule as second-order sections, in a C header and JSON")
         .upstream(&[MODEL.name, GAINS.name, CLOSED_LOOP.name, DYNAMIC.name])
         .params(&["export", "sensor_chain", "closed_loop"]),
     Stage::new(PLACEMENT.name, 4, run_placement)
@@ -602,7 +596,7 @@ pub static STAGES: &[Stage] = &[
         .about("the model closed by the applied gain against every measured response, Figures 9-7 and 9-8 (paper §9)")
         .upstream(&[MODEL.name, RESPONSE.name])
         .params(&["sensor_chain", "gains.reductions"]),
-    Stage::new("report", 18, run_report)
+    Stage::new("report", 19, run_report)
         .about("the validation report: one self-contained HTML page and its Markdown twin")
         .upstream(&[
             FEM.name, MODAL.name, PLACEMENT.name, DUHAMEL.name, FRF.name, MODAL_ID.name,

@@ -449,3 +449,50 @@ fn the_glance_marks_designs_short_on_the_target() {
         "no unstable design"
     );
 }
+
+/// Issue 37: the chain-safe gain of the shipped study keeps a gain
+/// margin of only 1.55 on the target (one sample of delay); its
+/// target-safe rescaling keeps the required margins there, is in the
+/// header and the summary (with its factor on the chain-safe gain), and
+/// has its own row in the glance, marked stable.
+#[test]
+fn the_target_safe_gain_keeps_the_required_margins_on_the_target() {
+    let p = Project::new();
+    p.ok(&["run", "all"]);
+    let s: serde_json::Value =
+        serde_json::from_str(&p.read("results/export/summary.json")).unwrap();
+    let gains = s["gains"].as_array().unwrap();
+    let rescaled: Vec<_> = gains.iter().filter(|g| !g["rescales"].is_null()).collect();
+    assert!(!rescaled.is_empty(), "{s}");
+    for g in rescaled {
+        let (name, t) = (g["design"].as_str().unwrap(), &g["target"]);
+        assert!(name.starts_with("target-safe, for "), "{g}");
+        let from = g["rescales"]["design"].as_str().unwrap();
+        assert!(gains.iter().any(|c| c["design"] == from), "{from} in {s}");
+        let scale = g["rescales"]["scale"].as_f64().unwrap();
+        assert!(
+            scale > 0.0 && scale < 1.0,
+            "a shorter gain than the chain-safe: {g}"
+        );
+        assert_eq!(t["stable"], true, "{g}");
+        assert!(
+            t["gain_margin"].as_f64().unwrap() >= 2.0 * (1.0 - 1e-3),
+            "{g}"
+        );
+        assert!(
+            t["phase_margin_deg"]
+                .as_f64()
+                .is_none_or(|pm| pm >= 30.0 - 1e-3),
+            "{g}"
+        );
+        assert!(
+            p.read("results/export/controllers.h")
+                .contains(&format!("/* {name}"))
+        );
+    }
+    let report = p.read("results/report/report.md");
+    assert!(
+        report.contains("| target-safe: the chain-safe gain × "),
+        "{report}"
+    );
+}

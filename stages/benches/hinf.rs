@@ -8,7 +8,8 @@
 //! placement sweep (1000 positions × 5 modes, goal: under 100 ms), and the
 //! chain-safe rescaling of a gain through the paper's sensor chain at 120
 //! elements, against one chain check of that gain (stability, certified
-//! norm, gain and phase margins) in the same run; and one design checked
+//! norm, gain and phase margins) and the target-safe search (the same
+//! search on the sampled loop) in the same run; and one design checked
 //! on the real-time target at 20 and 120 elements (goal: under 5 ms at
 //! 120) beside the continuous chain check of it. The cases are
 //! `stages::control::hinf::cases`, the ones `pipeline bench` times.
@@ -119,6 +120,15 @@ fn chain_safe(c: &mut Criterion, l: &stages::dynamics::ModalLoop, gain: &faer::M
     g.bench_function("chain_safe_search", |b| {
         b.iter(|| {
             chain::chain_safe(l, black_box(gain).as_ref(), &lag, &designed, required, open).unwrap()
+        });
+    });
+    // Issue 37: the same search on the target (20 kHz, one sample of
+    // delay), beside today's chain-safe search in the same run.
+    let plant = SampledPlant::new(l, &lag, 20_000.0).unwrap();
+    let on_target = target::check(&plant, OnTarget::Gain(gain.as_ref()), 1).unwrap();
+    g.bench_function("target_safe_search", |b| {
+        b.iter(|| {
+            target::target_safe(&plant, black_box(gain).as_ref(), 1, &on_target, required).unwrap()
         });
     });
     g.finish();

@@ -540,10 +540,8 @@ pub fn chain_safe(
     required: Required,
     open_norm: f64,
 ) -> Result<Option<ChainSafe>> {
-    let top = match designed.gain_margin {
-        Some(m) => m / required.gain,
-        None if designed.stable => MARGIN_SEARCH / required.gain,
-        None => return Ok(None),
+    let Some(top) = safe_search_top(designed.gain_margin, designed.stable, required) else {
+        return Ok(None);
     };
     let closed = LoopThrough::new(l, lag, Feedback::Gain(gain))?;
     let norm_at = |k: f64| -> Result<f64> {
@@ -553,20 +551,55 @@ pub fn chain_safe(
         }
         Ok(at.norm()?.value)
     };
-    let mut scale = least_norm_scale(norm_at, top)?;
-    for _ in 0..40 {
+    let confirmed = |scale: f64| -> Result<Option<ChainSafe>> {
         let scaled: Mat<f64> =
             Mat::from_fn(gain.nrows(), gain.ncols(), |i, j| scale * gain[(i, j)]);
         let full = check(l, Feedback::Gain(scaled.as_ref()), lag)?;
         let holds = required.hold(full.gain_margin, full.phase_margin_deg);
-        if let (true, true, Some(norm)) = (full.stable, holds, full.true_norm) {
-            return Ok(Some(ChainSafe {
+        Ok(match (full.stable, holds, full.true_norm) {
+            (true, true, Some(norm)) => Some(ChainSafe {
                 scale,
                 gain_margin: full.gain_margin,
                 phase_margin_deg: full.phase_margin_deg,
                 reduction: 1.0 - norm.value / open_norm,
                 true_norm: norm,
-            }));
+            }),
+            _ => None,
+        })
+    };
+    safe_scale(top, norm_at, confirmed)
+}
+
+/// The largest scale a safe search tries on a feedback whose loop has
+/// `gain_margin` (`stable` at scale 1): scales `k ≤ m/required.gain` keep
+/// the gain margin when the loop is stable on `(0, m)`. `None` when no
+/// scale up to [`MARGIN_SEARCH`] is known stable.
+pub(crate) fn safe_search_top(
+    gain_margin: Option<f64>,
+    stable: bool,
+    required: Required,
+) -> Option<f64> {
+    match gain_margin {
+        Some(m) => Some(m / required.gain),
+        None if stable => Some(MARGIN_SEARCH / required.gain),
+        None => None,
+    }
+}
+
+/// The search both safe rescalings share (through the chain, and on the
+/// target): the scale in `(0, top]` of least `norm_at` (infinite where a
+/// margin falls short), then `confirmed` by a full check, halved until
+/// that check holds (a conditionally stable loop); `None` when forty
+/// halvings do not.
+pub(crate) fn safe_scale<T>(
+    top: f64,
+    norm_at: impl Fn(f64) -> Result<f64>,
+    confirmed: impl Fn(f64) -> Result<Option<T>>,
+) -> Result<Option<T>> {
+    let mut scale = least_norm_scale(norm_at, top)?;
+    for _ in 0..40 {
+        if let Some(found) = confirmed(scale)? {
+            return Ok(Some(found));
         }
         scale *= 0.5;
     }

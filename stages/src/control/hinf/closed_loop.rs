@@ -346,11 +346,29 @@ pub fn gamma_label(gamma: f64) -> String {
     text.replace('.', "p")
 }
 
+/// What a gain rescaled through the real chain is called.
+pub const CHAIN_SAFE: &str = "chain-safe";
+/// What a gain rescaled on the real-time target is called.
+pub const TARGET_SAFE: &str = "target-safe";
+
+/// A rescaled gain's name in the export: `chain-safe, for γ = 1; γ = 2`.
+pub fn safe_gain_name(kind: &str, labels: &[String]) -> String {
+    format!("{kind}, for {}", labels.join("; "))
+}
+
 impl ClosedLoops {
     /// The chain-safe rescalings of `gains`' designs, one per distinct gain
     /// (one pair's designs all rescale to the same gain), named by the
     /// designs they serve.
     pub fn chain_safe_gains(&self, gains: &Gains) -> Vec<(String, Mat<f64>)> {
+        let named = self.chain_safe_labelled(gains).into_iter();
+        named
+            .map(|(labels, g)| (safe_gain_name(CHAIN_SAFE, &labels), g))
+            .collect()
+    }
+
+    /// The same, each with the labels of the designs it serves.
+    pub fn chain_safe_labelled(&self, gains: &Gains) -> Vec<(Vec<String>, Mat<f64>)> {
         let mut distinct: Vec<(Vec<String>, Mat<f64>)> = Vec::new();
         for (d, l) in gains.designs.iter().zip(&self.designs) {
             let Some(safe) = &l.chain_safe else { continue };
@@ -361,8 +379,7 @@ impl ClosedLoops {
                 None => distinct.push((vec![d.label()], g)),
             }
         }
-        let name = |names: &[String]| format!("chain-safe, for {}", names.join("; "));
-        distinct.into_iter().map(|(n, g)| (name(&n), g)).collect()
+        distinct
     }
 
     /// `freq_hz, open_loop_db[, open_loop_chain_db], gamma_<γ>_db[, …_chain_db]`.

@@ -37,12 +37,14 @@
 //! `(ωT)²/(12ζ)` half-bandwidths.
 
 use super::chain::{self, Lag, Required};
+use super::closed_loop::{CHAIN_SAFE, TARGET_SAFE, safe_gain_name};
 use super::dynamic::Controller;
 use super::feedback::{Feedback, LoopThrough, modal_form};
 use super::target::{self, OnTarget, SampledPlant, TargetCheck};
 use crate::dynamics::ModalLoop;
 use crate::error::{Error, Result};
 use faer::{Mat, c64};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
@@ -404,13 +406,81 @@ pub fn sampled(
     })
 }
 
-/// A static gain on the target, as exported.
-pub fn gain_on_target(
+/// The static gains for the target, each checked there.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TargetGains {
+    /// What the header holds: the gains handed in, then the target-safe
+    /// ones.
+    pub gains: Vec<(String, Mat<f64>)>,
+    /// Their checks, in the same order.
+    pub summary: Vec<GainSummary>,
+    /// The gains short of the required margins on the target, and the
+    /// chain-safe gains no scale keeps there.
+    pub warnings: Vec<String>,
+}
+
+/// The static gains on the target: each of `gains` checked there, then
+/// the target-safe rescaling (`target::target_safe`) of each chain-safe
+/// gain of `chain_safe` (the labels of the designs it serves, and the
+/// gain; it is among `gains` under its `chain-safe, for …` name), named
+/// `target-safe, for …` after them: the gain to apply where the
+/// chain-safe one falls short on the target.
+pub fn gains_on_target(
     plant: &SampledPlant,
-    gain: &Mat<f64>,
+    mut gains: Vec<(String, Mat<f64>)>,
+    chain_safe: &[(Vec<String>, Mat<f64>)],
     cfg: &ExportConfig,
-) -> Result<TargetCheck> {
-    target::check(plant, OnTarget::Gain(gain.as_ref()), cfg.delay_samples)
+    required: Required,
+) -> Result<TargetGains> {
+    let delay = cfg.delay_samples;
+    let mut summary = gains
+        .par_iter()
+        .map(|(name, g)| {
+            Ok(GainSummary {
+                design: name.clone(),
+                target: target::check(plant, OnTarget::Gain(g.as_ref()), delay)?,
+                rescales: None,
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let mut warnings: Vec<String> = summary
+        .iter()
+        .filter_map(|g| g.target.shortfall(&g.design, &required))
+        .collect();
+    let searched = chain_safe
+        .par_iter()
+        .filter_map(|(labels, g)| {
+            let from = safe_gain_name(CHAIN_SAFE, labels);
+            let designed = summary.iter().find(|c| c.design == from)?;
+            let found = target::target_safe(plant, g.as_ref(), delay, &designed.target, required);
+            Some(found.map(|f| (labels, g, from, f)))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    for (labels, g, from, found) in searched {
+        let Some(safe) = found else {
+            warnings.push(format!(
+                "no scale of {from} keeps the required margins on the target at {} Hz with {} \
+                 sample(s) of delay: no target-safe gain for it",
+                cfg.sample_rate_hz, delay
+            ));
+            continue;
+        };
+        let name = safe_gain_name(TARGET_SAFE, labels);
+        gains.push((name.clone(), g * faer::Scale(safe.scale)));
+        summary.push(GainSummary {
+            design: name,
+            target: safe.target,
+            rescales: Some(Rescaling {
+                design: from,
+                scale: safe.scale,
+            }),
+        });
+    }
+    Ok(TargetGains {
+        gains,
+        summary,
+        warnings,
+    })
 }
 
 #[cfg(test)]
@@ -564,7 +634,7 @@ mod tests {
             "test",
             2e4,
             1,
-            &[("static, γ = 1".into(), &g)],
+            &[("static, γ = 1".into(), g.clone())],
             &[("dynamic, central".into(), s.clone())],
         );
         assert!(h.contains("static const double beam_hinf_static_0[1][1]"));
@@ -622,7 +692,7 @@ pub struct ExportedController<'a> {
 impl<'a> ExportDetail<'a> {
     pub fn of(
         fs: f64,
-        gains: &'a [(String, &Mat<f64>)],
+        gains: &'a [(String, Mat<f64>)],
         sampled: &'a [(String, SampledCheck)],
     ) -> Self {
         ExportDetail {
@@ -670,7 +740,7 @@ pub fn c_header(
     about: &str,
     fs: f64,
     pairs: usize,
-    gains: &[(String, &Mat<f64>)],
+    gains: &[(String, Mat<f64>)],
     sampled: &[(String, SampledCheck)],
 ) -> String {
     let mut h = format!(
@@ -749,6 +819,16 @@ pub struct SampledSummary {
 pub struct GainSummary {
     pub design: String,
     pub target: TargetCheck,
+    /// For a target-safe gain: the exported gain it rescales, and by what.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rescales: Option<Rescaling>,
+}
+
+/// A gain exported as another one scaled.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct Rescaling {
+    pub design: String,
+    pub scale: f64,
 }
 
 /// The `export` stage's summary.

@@ -41,6 +41,7 @@ use super::chain::{self, ChainCheck, Lag};
 use super::closed_loop::{ClosedLoopConfig, db, grid, sigma};
 use super::design::Request;
 use super::feedback::{Feedback, LoopThrough};
+use super::hold::{HeldFor, Hold};
 use super::modal_static_gain;
 use super::norm::{self, Norm};
 use crate::control::riccati::care;
@@ -158,24 +159,57 @@ impl Plant {
     /// states followed by the chain's (`lag`, one copy per pair), the
     /// disturbance still at the actuator, and both the measured output
     /// and the performance output the signal after the chain, as the lab
-    /// measures it and as every "through the chain" norm is taken.
-    fn through(l: &ModalLoop, lag: &Lag, rho: f64, eps: f64) -> Result<Self> {
+    /// measures it and as every "through the chain" norm is taken. With
+    /// a `hold`, the target's hold and computation delay as its all-pass
+    /// (`super::hold`) follow the chain on the measured output only (the
+    /// controller reads the signal late; the performance is the signal
+    /// itself), their states last.
+    fn through(l: &ModalLoop, lag: &Lag, hold: Option<&Hold>, rho: f64, eps: f64) -> Result<Self> {
         let ideal = Plant::new(l, rho, eps)?;
         let (_, b, c) = norm::first_order(l, l.no_gain().as_ref());
         let (af, bf, cf) = lag.state_space(l.pairs());
-        let (n, nf, p) = (b.nrows(), af.nrows(), l.pairs());
+        let p = l.pairs();
+        let [ah, bh, ch, dh] = match hold {
+            Some(h) => h.state_space(p),
+            None => [
+                Mat::zeros(0, 0),
+                Mat::zeros(0, p),
+                Mat::zeros(p, 0),
+                Mat::identity(p, p),
+            ],
+        };
+        let (n, nf, nh) = (b.nrows(), af.nrows(), ah.nrows());
+        let total = n + nf + nh;
         let drive = &bf * &c;
-        let a = Mat::from_fn(n + nf, n + nf, |i, j| match (i < n, j < n) {
-            (true, true) => ideal.a[(i, j)],
-            (false, false) => af[(i - n, j - n)],
-            (false, true) => drive[(i - n, j)],
-            (true, false) => 0.0,
+        let into_hold = &bh * &cf;
+        let a = Mat::from_fn(total, total, |i, j| {
+            let part = |k: usize| usize::from(k >= n) + usize::from(k >= n + nf);
+            match (part(i), part(j)) {
+                (0, 0) => ideal.a[(i, j)],
+                (1, 0) => drive[(i - n, j)],
+                (1, 1) => af[(i - n, j - n)],
+                (2, 1) => into_hold[(i - n - nf, j - n)],
+                (2, 2) => ah[(i - n - nf, j - n - nf)],
+                _ => 0.0,
+            }
         });
-        let b = Mat::from_fn(n + nf, p, |i, j| if i < n { b[(i, j)] } else { 0.0 });
-        let measured = Mat::from_fn(p, n + nf, |i, j| if j < n { 0.0 } else { cf[(i, j - n)] });
+        let b = Mat::from_fn(total, p, |i, j| if i < n { b[(i, j)] } else { 0.0 });
+        let after_chain = Mat::from_fn(p, total, |i, j| {
+            if (n..n + nf).contains(&j) {
+                cf[(i, j - n)]
+            } else {
+                0.0
+            }
+        });
+        let late = &dh * &cf;
+        let measured = Mat::from_fn(p, total, |i, j| match j {
+            j if j < n => 0.0,
+            j if j < n + nf => late[(i, j - n)],
+            j => ch[(i, j - n - nf)],
+        });
         Ok(Plant {
             b1b1: &b * b.transpose(),
-            ctc: measured.transpose() * &measured,
+            ctc: after_chain.transpose() * &after_chain,
             b2: &b * faer::Scale(1.0 / rho),
             c2: &measured * faer::Scale(1.0 / eps),
             a,
@@ -570,6 +604,10 @@ pub struct ChainAware {
     /// The central controller `dynamic.optimal_margin` above it.
     pub controller: Controller,
     pub through_chain: ChainCheck,
+    /// The target whose hold and computation delay the design took
+    /// (`super::hold`), where `[export]` names one.
+    #[serde(default)]
+    pub held_for: Option<HeldFor>,
 }
 
 /// The central controller `margin` above the optimum of the loop `l`
@@ -579,11 +617,11 @@ pub struct ChainAware {
 pub fn chain_aware(
     l: &ModalLoop,
     full: &ModalLoop,
-    lag: &Lag,
+    (lag, hold): (&Lag, Option<&Hold>),
     [rho, eps, tolerance, margin]: [f64; 4],
     guess: Option<f64>,
 ) -> Result<ChainAware> {
-    let plant = Plant::through(l, lag, rho, eps)?;
+    let plant = Plant::through(l, lag, hold, rho, eps)?;
     let open = norm::fast_norm(l, l.no_gain().as_ref())?.value;
     let optimum = optimum_of(&plant, [open, tolerance, margin], guess)?;
     let through_chain = chain::check(full, Feedback::Controller(&optimum.controller), lag)?;
@@ -591,6 +629,7 @@ pub fn chain_aware(
         gamma_star: optimum.gamma_star,
         controller: optimum.controller,
         through_chain,
+        held_for: hold.map(|h| h.target),
     })
 }
 
@@ -666,7 +705,7 @@ pub fn study(
     l: &ModalLoop,
     cfg: &DynamicConfig,
     grid_cfg: &ClosedLoopConfig,
-    sensor: &SensorChain,
+    (sensor, hold): (&SensorChain, Option<&Hold>),
 ) -> Result<DynamicStudy> {
     let paper_cfg = DynamicConfig {
         gamma: Some(PAPER_GAMMA),
@@ -678,7 +717,7 @@ pub fn study(
     let wanted = cfg.paper && paper_cfg != *cfg;
     let open = norm::fast_norm(l, l.no_gain().as_ref())?.value;
     let (comparison, paper) = rayon::join(
-        || compare(l, cfg, grid_cfg, sensor),
+        || compare(l, cfg, grid_cfg, (sensor, hold)),
         || {
             // A loop whose open norm is already below 1.5 is not in the
             // paper's units (a design in the model's own): nothing to show.
@@ -690,7 +729,7 @@ pub fn study(
             });
             wanted.then(|| {
                 units.and_then(|()| {
-                    compare(l, &paper_cfg, grid_cfg, sensor).map_err(|e| e.to_string())
+                    compare(l, &paper_cfg, grid_cfg, (sensor, hold)).map_err(|e| e.to_string())
                 })
             })
         },
@@ -1046,7 +1085,7 @@ pub fn compare(
     l: &ModalLoop,
     cfg: &DynamicConfig,
     grid_cfg: &ClosedLoopConfig,
-    sensor: &SensorChain,
+    (sensor, hold): (&SensorChain, Option<&Hold>),
 ) -> Result<ControllerComparison> {
     let request = cfg.request()?;
     for (key, v) in [("dynamic.rho", cfg.rho), ("dynamic.epsilon", cfg.epsilon)] {
@@ -1103,7 +1142,7 @@ pub fn compare(
         },
         || {
             lag.as_ref()
-                .map(|f| chain_aware(&design, l, f, settings, Some(gamma_star)))
+                .map(|f| chain_aware(&design, l, (f, hold), settings, Some(gamma_star)))
                 .transpose()
         },
     );
@@ -1444,7 +1483,14 @@ mod tests {
         let l = loop_();
         let lag = Lag::of(&slow_chain()).unwrap();
         let open = norm::fast_norm(&l, l.no_gain().as_ref()).unwrap().value;
-        let a = chain_aware(&l, &l, &lag, [0.1 * open, 0.1 * open, 1e-4, 0.01], None).unwrap();
+        let a = chain_aware(
+            &l,
+            &l,
+            (&lag, None),
+            [0.1 * open, 0.1 * open, 1e-4, 0.01],
+            None,
+        )
+        .unwrap();
         let check = &a.through_chain;
         assert!(check.stable, "{check:?}");
         let through = check.true_norm.as_ref().unwrap().value;
@@ -1769,7 +1815,7 @@ mod tests {
             ..DynamicConfig::default()
         };
         let chain = SensorChain::paper();
-        let c = compare(&l, &cfg, &ClosedLoopConfig::default(), &chain).unwrap();
+        let c = compare(&l, &cfg, &ClosedLoopConfig::default(), (&chain, None)).unwrap();
         (l, chain, c)
     }
 
@@ -1914,7 +1960,7 @@ mod tests {
         let g = gains_of(crate::testing::six_mode_loop(2.0));
         let grid = ClosedLoopConfig::default();
         let err = |cfg: DynamicConfig| {
-            compare(&g.loop_, &cfg, &grid, &SensorChain::default())
+            compare(&g.loop_, &cfg, &grid, (&SensorChain::default(), None))
                 .unwrap_err()
                 .to_string()
         };

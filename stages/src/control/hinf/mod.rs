@@ -32,6 +32,7 @@ pub mod discrete;
 pub mod dynamic;
 mod far_modes;
 pub mod feedback;
+pub mod hold;
 pub mod norm;
 pub mod summary;
 pub mod target;

@@ -267,6 +267,8 @@ pub struct ChainAwareSummary<'a> {
     pub order: usize,
     pub conditioning: f64,
     pub through_chain: &'a ChainCheck,
+    /// The target whose hold and computation delay it was designed with.
+    pub held_for: Option<super::hold::HeldFor>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
@@ -380,6 +382,7 @@ impl ControllerComparison {
                 order: c.controller.a.nrows(),
                 conditioning: c.controller.conditioning,
                 through_chain: &c.through_chain,
+                held_for: c.held_for,
             }),
         }
     }

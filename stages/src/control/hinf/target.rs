@@ -50,6 +50,13 @@
 //! grid, refined by golden section about its peaks: the discrete H∞ norm
 //! from a held disturbance at the actuators to the sampled measurement.
 //!
+//! **Cost.** `P_d` on the plant's fine grid is computed once, with the
+//! plant; every pass of every check (the count, the margins' scans, the
+//! norm's) reads it there, and sums over the modes only where it refines
+//! (the bisections, the golden sections, the count's halvings). The
+//! searches for a target-safe gain, dozens of checks of one plant, cost
+//! little more than one.
+//!
 //! **What it does not cover**: what happens between samples (a mode
 //! excited at a multiple of the sample rate and seen only between them),
 //! the converters' quantisation and the arithmetic of the target (the
@@ -93,6 +100,40 @@ pub struct SampledPlant {
     chain_step: Mat<f64>,
     chain_out: Vec<f64>,
     chain_poles: Vec<c64>,
+    /// `P_d(e^{jθ})` on the plant's fine grid ([`angles`] with
+    /// [`FINE_GRID`]), ascending in `θ`: every pass of every check over
+    /// that grid (the count, the margins, the norm) reads it, so a check
+    /// evaluates the sum over the modes only where it refines.
+    on_grid: Vec<(f64, Mat<c64>)>,
+}
+
+/// The fine grid every pass of a check takes: `512` uniform angles and,
+/// about each pole within a tenth of the circle, six of its distances to
+/// the circle either side.
+const FINE_GRID: (usize, i32) = (512, 6);
+
+/// Angles on `[0, π]` that resolve a loop with `poles`: a uniform grid
+/// of `uniform` intervals and, about every pole within a tenth of the
+/// circle, points half its distance to the circle apart over `reach`
+/// distances either side; ascending, without repeats.
+fn angles(uniform: usize, reach: i32, poles: impl Iterator<Item = c64>) -> Vec<f64> {
+    let mut grid: Vec<f64> = (0..=uniform)
+        .map(|i| PI * i as f64 / uniform as f64)
+        .collect();
+    for q in poles {
+        let (angle, gap) = (q.arg().abs(), (1.0 - q.norm()).abs());
+        if gap < 0.1 {
+            let step = 0.5 * gap.max(1e-12);
+            grid.extend(
+                (-2 * reach..=2 * reach)
+                    .map(|t| angle + step * f64::from(t))
+                    .filter(|a| (0.0..=PI).contains(a)),
+            );
+        }
+    }
+    grid.sort_by(f64::total_cmp);
+    grid.dedup();
+    grid
 }
 
 impl SampledPlant {
@@ -135,14 +176,30 @@ impl SampledPlant {
             ));
         }
         let chain_step = expm(&Mat::from_fn(nf, nf, |r, c| af[(r, c)] * period));
-        Ok(SampledPlant {
+        let mut plant = SampledPlant {
             sample_rate_hz,
             pairs,
             modes,
             chain_step,
             chain_out: (0..nf).map(|c| cf[(0, c)]).collect(),
             chain_poles: lag.poles().iter().map(|q| (*q * period).exp()).collect(),
-        })
+            on_grid: Vec::new(),
+        };
+        let grid = angles(FINE_GRID.0, FINE_GRID.1, plant.poles());
+        plant.on_grid = grid
+            .into_iter()
+            .map(|t| (t, plant.at(c64::cis(t))))
+            .collect();
+        Ok(plant)
+    }
+
+    /// `P_d(e^{jθ})`, read from the fine grid where `θ` is one of its
+    /// angles.
+    fn at_angle(&self, theta: f64) -> Mat<c64> {
+        match self.on_grid.binary_search_by(|(t, _)| t.total_cmp(&theta)) {
+            Ok(i) => self.on_grid[i].1.clone(),
+            Err(_) => self.at(c64::cis(theta)),
+        }
     }
 
     pub fn sample_rate_hz(&self) -> f64 {
@@ -348,10 +405,9 @@ const MAX_PIECES: usize = 2_000_000;
 impl SampledLoop<'_> {
     /// `(P_d, K̃_d z⁻ᵈ·scale)` at `e^{jθ}`.
     fn parts(&self, theta: f64) -> (Mat<c64>, Mat<c64>) {
-        let z = c64::cis(theta);
         let delay = c64::cis(-theta * self.delay as f64) * self.scale;
         let k = self.feedback.at(theta, self.plant.sample_rate_hz);
-        (self.plant.at(z), faer::Scale(delay) * &k)
+        (self.plant.at_angle(theta), faer::Scale(delay) * &k)
     }
 
     fn determinant(&self, theta: f64) -> c64 {
@@ -366,28 +422,16 @@ impl SampledLoop<'_> {
         m.as_ref().determinant()
     }
 
-    /// Angles on `[0, π]` that resolve the loop's phase: a uniform grid and,
-    /// about every pole within a tenth of the circle, points half its
-    /// distance to the circle apart over six distances either side.
-    fn grid(&self, uniform: usize, reach: i32) -> Vec<f64> {
-        let mut grid: Vec<f64> = (0..=uniform)
-            .map(|i| PI * i as f64 / uniform as f64)
-            .collect();
-        let feedback = self.feedback.poles();
-        for q in self.plant.poles().chain(feedback) {
-            let (angle, gap) = (q.arg().abs(), (1.0 - q.norm()).abs());
-            if gap < 0.1 {
-                let step = 0.5 * gap.max(1e-12);
-                grid.extend(
-                    (-2 * reach..=2 * reach)
-                        .map(|t| angle + step * f64::from(t))
-                        .filter(|a| (0.0..=PI).contains(a)),
-                );
-            }
-        }
-        grid.sort_by(f64::total_cmp);
-        grid.dedup();
-        grid
+    /// The fine grid ([`FINE_GRID`]) of the plant's and the feedback's
+    /// poles: the plant's own grid where the feedback adds no pole near
+    /// the circle.
+    fn grid(&self) -> Vec<f64> {
+        let (uniform, reach) = FINE_GRID;
+        angles(
+            uniform,
+            reach,
+            self.plant.poles().chain(self.feedback.poles()),
+        )
     }
 
     /// The closed loop's poles outside the unit circle (module notes).
@@ -427,7 +471,7 @@ impl SampledLoop<'_> {
 
     /// `Δarg det(I + L(e^{jθ}))` over `[0, π]`.
     fn argument_change(&self) -> Result<f64> {
-        let edges = self.grid(64, 3);
+        let edges = self.grid();
         let values: Vec<c64> = edges.iter().map(|&t| self.determinant(t)).collect();
         // Popped leftmost first: (a, b, f(b)).
         let mut stack: Vec<(f64, f64, c64)> = (1..edges.len())
@@ -478,7 +522,7 @@ impl SampledLoop<'_> {
     /// The largest `σ` on the grid, refined by golden section between the
     /// neighbours of its three highest local peaks; `(value, θ)`.
     fn norm(&self) -> Result<(f64, f64)> {
-        let grid = self.grid(512, 6);
+        let grid = self.grid();
         let values = grid
             .iter()
             .map(|&t| self.sigma(t))
@@ -535,7 +579,7 @@ impl Nyquist for SampledLoop<'_> {
 
     /// The whole upper half circle, finely.
     fn phase_grid(&self, _small: f64) -> Result<Vec<f64>> {
-        Ok(self.grid(512, 6))
+        Ok(self.grid())
     }
 
     fn unstable_at(&self, scale: f64) -> Result<bool> {
@@ -653,6 +697,54 @@ pub fn check(plant: &SampledPlant, feedback: OnTarget<'_>, delay: usize) -> Resu
         norm,
         peak_hz,
     })
+}
+
+/// A gain rescaled for the target: the factor on it whose sampled loop
+/// has the least discrete norm among those that keep the required
+/// margins there, and that loop's check.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct TargetSafe {
+    pub scale: f64,
+    pub target: TargetCheck,
+}
+
+/// The target-safe rescaling of `gain` ([`TargetSafe`]), given its check
+/// `designed` on the target: the chain-safe search (`chain::chain_safe`)
+/// on the sampled loop, the discrete norm in place of the true norm
+/// through the chain. `None` for a gain no scale makes stable there with
+/// the required margins.
+pub fn target_safe(
+    plant: &SampledPlant,
+    gain: MatRef<'_, f64>,
+    delay: usize,
+    designed: &TargetCheck,
+    required: Required,
+) -> Result<Option<TargetSafe>> {
+    let top = chain::safe_search_top(designed.gain_margin, designed.stable, required);
+    let Some(top) = top.filter(|_| !OnTarget::Gain(gain).is_zero()) else {
+        return Ok(None);
+    };
+    let norm_at = |k: f64| -> Result<f64> {
+        let at = SampledLoop {
+            plant,
+            feedback: OnTarget::Gain(gain),
+            delay,
+            scale: k,
+        };
+        if at.unstable_poles()? > 0 || !required.hold(None, chain::phase_margin(&at)?) {
+            return Ok(f64::INFINITY);
+        }
+        Ok(at.norm()?.0)
+    };
+    let confirmed = |scale: f64| -> Result<Option<TargetSafe>> {
+        let scaled = gain * faer::Scale(scale);
+        let full = check(plant, OnTarget::Gain(scaled.as_ref()), delay)?;
+        Ok(full.holds(&required).then_some(TargetSafe {
+            scale,
+            target: full,
+        }))
+    };
+    chain::safe_scale(top, norm_at, confirmed)
 }
 
 #[cfg(test)]
@@ -913,6 +1005,48 @@ mod tests {
                 match (fast.phase_margin_deg, dense_phase_margin(loop_gain)) {
                     (Some(got), Some(want)) => crate::assert_close!(got, want, abs = 1e-6),
                     (got, want) => assert_eq!(got, want),
+                }
+            }
+        }
+    }
+
+    /// An unstable gain and a stable one on one pair, one sample of
+    /// delay: each target-safe rescaling is stable on the dense sampled
+    /// loop with a gain margin of 2 there (to the dense bisection's
+    /// 1e-4), and no scale of a 40-point scan that keeps the required
+    /// margins on the target has a lower norm there (beyond the
+    /// search's 1e-3).
+    #[test]
+    fn the_target_safe_scale_keeps_its_margin_at_the_least_norm_a_scan_finds() {
+        let (l, chain) = (beam(1), SensorChain::paper());
+        let lag = Lag::of(&chain).unwrap();
+        let plant = SampledPlant::new(&l, &lag, FS).unwrap();
+        let (phi, gamma, c) = dense_sampled(&l, &chain);
+        let required = Required {
+            gain: 2.0,
+            phase_deg: 30.0,
+        };
+        for value in [3.0, 3e-3] {
+            let g = gain(1, value);
+            let designed = check(&plant, OnTarget::Gain(g.as_ref()), 1).unwrap();
+            let safe = target_safe(&plant, g.as_ref(), 1, &designed, required)
+                .unwrap()
+                .expect("a scale that holds");
+            assert!(safe.target.holds(&required), "{safe:?}");
+            let scaled = &g * faer::Scale(safe.scale);
+            let realization = as_feedback(&scaled);
+            let closed = |k: f64| dense::sampled_loop((&phi, &gamma, &c), &realization, 1, k);
+            assert!(dense_gain_margin(closed) >= 2.0 * (1.0 - 1e-4), "{safe:?}");
+            let top = designed.gain_margin.unwrap() / 2.0;
+            for i in 1..=40 {
+                let k = top * 1e-3f64.powf(1.0 - f64::from(i) / 40.0);
+                let at = check(&plant, OnTarget::Gain((&g * faer::Scale(k)).as_ref()), 1).unwrap();
+                if at.holds(&required) {
+                    let norm = at.norm.unwrap();
+                    assert!(
+                        safe.target.norm.unwrap() <= norm * (1.0 + 1e-3),
+                        "gain {value}: scale {k} gives {norm}, safe {safe:?}"
+                    );
                 }
             }
         }

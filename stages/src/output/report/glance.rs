@@ -9,6 +9,7 @@
 
 use super::{Builder, ReportInput, anchor, chain_text, g, gain_entries};
 use crate::control::hinf::chain::Required;
+use crate::control::hinf::closed_loop::{CHAIN_SAFE, TARGET_SAFE, safe_gain_name};
 use crate::control::hinf::design::Request;
 use crate::control::hinf::target::TargetCheck;
 use crate::output::names;
@@ -145,7 +146,7 @@ fn designs(r: &ReportInput, b: &Builder<'_>) -> Vec<(Vec<String>, String)> {
     let reduction = |norm: f64| format!("{:.1} %", 100.0 * (1.0 - norm / open));
     let target = |design: &str| target_text(r.export.on_target(design), &r.loops.required);
     let mut rows = Vec::new();
-    let mut safe: Vec<(String, Vec<(String, String)>, _)> = Vec::new();
+    let mut safe: Vec<(String, Vec<(String, String)>, _, _)> = Vec::new();
     for (d, l) in r.gains.designs.iter().zip(&r.loops.designs) {
         let name = match d.request {
             Request::Gamma(_) => format!("static, γ = {}", g(d.gamma)),
@@ -177,16 +178,20 @@ fn designs(r: &ReportInput, b: &Builder<'_>) -> Vec<(Vec<String>, String)> {
         ));
         if let Some(s) = l.chain_safe.as_ref().filter(|_| d.feedback_needed) {
             let gain = gain_entries(d, s.scale);
-            match safe.iter_mut().find(|(g, _, _)| *g == gain) {
-                Some((_, from, _)) => from.push((g(d.gamma), d.label())),
-                None => safe.push((gain, vec![(g(d.gamma), d.label())], s)),
+            match safe.iter_mut().find(|(g, _, _, _)| *g == gain) {
+                Some((_, from, _, _)) => from.push((g(d.gamma), d.label())),
+                None => safe.push((gain, vec![(g(d.gamma), d.label())], s, d)),
             }
         }
     }
-    for (gain, from, s) in safe {
+    for (gain, from, s, d) in safe {
         let (gammas, labels): (Vec<_>, Vec<_>) = from.into_iter().unzip();
-        // The export's name for it (`ClosedLoops::chain_safe_gains`).
-        let exported = format!("chain-safe, for {}", labels.join("; "));
+        // The export's names for it and its rescaling on the target
+        // (`ClosedLoops::chain_safe_gains`, `discrete::gains_on_target`).
+        let exported = safe_gain_name(CHAIN_SAFE, &labels);
+        let on_target = safe_gain_name(TARGET_SAFE, &labels);
+        let rescaled = r.export.gains.iter().find(|t| t.design == on_target);
+        let rescaled = rescaled.and_then(|t| t.rescales.as_ref().map(|by| (by.scale, &t.target)));
         rows.push((
             vec![
                 format!("chain-safe: the gain of γ = {} rescaled", gammas.join(", ")),
@@ -202,6 +207,19 @@ fn designs(r: &ReportInput, b: &Builder<'_>) -> Vec<(Vec<String>, String)> {
             ],
             "#static-gains".into(),
         ));
+        if let Some((scale, check)) = rescaled {
+            rows.push((
+                vec![
+                    format!("target-safe: the chain-safe gain × {}", g(scale)),
+                    gain_entries(d, s.scale * scale),
+                    "—".into(),
+                    "—".into(),
+                    "—".into(),
+                    target_text(Some(check), &r.loops.required),
+                ],
+                "#real-time".into(),
+            ));
+        }
     }
     if let Some(study) = r.dynamic {
         let c = &study.comparison;

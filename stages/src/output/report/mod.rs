@@ -994,7 +994,13 @@ fn comparison(b: &mut Builder<'_>, c: &ControllerComparison) {
         .chain(c.chain_aware.as_ref().map(|a| {
             vec![
                 format!(
-                    "dynamic, designed through the chain ({} % above its γ* = {})",
+                    "dynamic, designed through the chain{} ({} % above its γ* = {})",
+                    a.held_for.map_or(String::new(), |h| format!(
+                        " and the target's hold and {} sample(s) of delay at {} Hz (Padé order {})",
+                        h.delay_samples,
+                        g(h.sample_rate_hz),
+                        h.pade_order
+                    )),
                     g(100.0 * c.optimal_margin),
                     g(a.gamma_star)
                 ),
@@ -1062,7 +1068,7 @@ fn real_time(b: &mut Builder<'_>, r: &ReportInput) {
     let e = r.export;
     b.heading("real-time", "On a real-time target");
     b.text(format!(
-        "`export/controllers.h` (C arrays, no code) and `export/controllers.json` hold every design at {} Hz (`export.sample_rate_hz`): the {} static gains as they are, and each dynamic controller discretised by Tustin's rule as parallel second-order sections, each prewarped at its own pole's frequency or at the loop's gain crossover, whichever departs less. Each is checked on the target: the whole modal plant and the sensor chain sampled by the zero-order hold, the drive {} sample(s) after the measurement it is computed from (`export.delay_samples`), closed by exactly the exported coefficients. Between samples nothing is checked.",
+        "`export/controllers.h` (C arrays, no code) and `export/controllers.json` hold every design at {} Hz (`export.sample_rate_hz`): the {} static gains (each chain-safe gain followed by its target-safe rescaling: the scale on it of least norm on the target among those that keep the required margins there), and each dynamic controller discretised by Tustin's rule as parallel second-order sections, each prewarped at its own pole's frequency or at the loop's gain crossover, whichever departs less. Each is checked on the target: the whole modal plant and the sensor chain sampled by the zero-order hold, the drive {} sample(s) after the measurement it is computed from (`export.delay_samples`), closed by exactly the exported coefficients. Between samples nothing is checked.",
         g(e.sample_rate_hz), e.gains.len(), e.delay_samples
     ));
     let opt =
