@@ -39,7 +39,7 @@
 use super::chain::{self, Lag, Required};
 use super::closed_loop::{CHAIN_SAFE, TARGET_SAFE, safe_gain_name};
 use super::dynamic::Controller;
-use super::feedback::{Feedback, LoopThrough, modal_form};
+use super::feedback::{Feedback, LoopThrough, ModalController};
 use super::target::{self, OnTarget, SampledPlant, TargetCheck};
 use crate::dynamics::ModalLoop;
 use crate::error::{Error, Result};
@@ -274,8 +274,7 @@ fn discretise(
             ),
         ));
     }
-    let (poles, residues) = modal_form(k)?;
-    let p = k.b.ncols();
+    let ModalController { poles, residues, p } = ModalController::new(k)?;
     let mut feedthrough = vec![vec![0.0; p]; p];
     let mut sections = vec![vec![Vec::new(); p]; p];
     for (&q, r) in poles.iter().zip(&residues) {
@@ -315,10 +314,11 @@ fn discretise(
 /// gain peaks when it never reaches 1.
 pub fn prewarp_frequency(l: &ModalLoop, k: &Controller, lag: &Lag) -> Result<f64> {
     let grid = LoopThrough::new(l, lag, Feedback::Controller(k))?.phase_grid(0.5)?;
+    let form = ModalController::new(k)?;
     let gain = |w: f64| {
         let t = l.open_loop_at(c64::new(0.0, w));
         let f = lag.value(c64::new(0.0, w));
-        let kt = k.at(w) * Mat::from_fn(t.nrows(), t.ncols(), |a, b| t[(a, b)] * f);
+        let kt = form.on_axis(w) * Mat::from_fn(t.nrows(), t.ncols(), |a, b| t[(a, b)] * f);
         super::closed_loop::sigma(kt.as_ref()).unwrap_or(0.0)
     };
     let mut highest = None;
@@ -384,21 +384,25 @@ pub fn sampled(
     // crossover.
     let low: Vec<f64> = (1..=400).map(|i| wc / 10.0 * i as f64 / 400.0).collect();
     let controller = tustin_per_section(k, fs, wc, &low)?;
+    let form = ModalController::new(k)?;
     let size = |m: &Mat<c64>| super::closed_loop::sigma(m.as_ref()).unwrap_or(f64::INFINITY);
     let difference = |w: f64| {
-        let (kd, kc) = (controller.at(w), k.at(w));
+        let (kd, kc) = (controller.at(w), form.on_axis(w));
         size(&Mat::from_fn(kd.nrows(), kd.ncols(), |a, b| {
             kd[(a, b)] - kc[(a, b)]
         }))
     };
     // Relative to the controller's largest response on the band: a
     // pointwise ratio would be dominated by the controller's notches.
-    let peak = low.iter().map(|&w| size(&k.at(w))).fold(0.0, f64::max);
+    let peak = low
+        .iter()
+        .map(|&w| size(&form.on_axis(w)))
+        .fold(0.0, f64::max);
     let low_frequency_error = low.iter().map(|&w| difference(w)).fold(0.0, f64::max) / peak;
     let lag_samples = cfg.delay_samples as f64 + 0.5;
     Ok(SampledCheck {
         low_frequency_error,
-        crossover_error: difference(wc) / size(&k.at(wc)),
+        crossover_error: difference(wc) / size(&form.on_axis(wc)),
         delay_phase_deg: (wc * lag_samples / fs).to_degrees(),
         target: target::check(plant, OnTarget::Controller(&controller), cfg.delay_samples)?,
         continuous: chain::check(l, Feedback::Controller(k), lag)?,

@@ -64,10 +64,9 @@ pub enum Feedback<'a> {
 }
 
 /// The feedback with what its bounds need, computed once. A controller
-/// is kept in its modal form `K(s) = Σⱼ Rⱼ/(s − λⱼ)` (`A = VΛV⁻¹`,
-/// `Rⱼ = C vⱼ wⱼᵀ B`), checked against its resolvent when built, so that
-/// each frequency costs `O(states·p²)` and its bounds follow from the
-/// distances to its poles like the modes'.
+/// is kept in its [`ModalController`] form, so that each frequency costs
+/// `O(states·p²)` and its bounds follow from the distances to its poles
+/// like the modes'.
 #[derive(Debug, Clone)]
 enum Compensator {
     Gain {
@@ -75,11 +74,9 @@ enum Compensator {
         norm: f64,
     },
     Controller {
-        poles: Vec<c64>,
-        /// `Rⱼ`, row-major `p×p`, and `‖Rⱼ‖_F`.
-        residues: Vec<Vec<c64>>,
+        form: ModalController,
+        /// `‖Rⱼ‖_F`, pole by pole.
         sizes: Vec<f64>,
-        p: usize,
     },
 }
 
@@ -88,24 +85,77 @@ enum Compensator {
 /// defective for its eigenvectors to carry it is refused, not trusted.
 const MODAL_FORM: f64 = 1e-9;
 
-/// `K(s) = Σⱼ Rⱼ/(s − λⱼ)`: the poles `λⱼ` of `A_K = VΛV⁻¹` and their
-/// residues `Rⱼ = C vⱼ wⱼᵀ B`, each p×p row-major.
-pub(crate) fn modal_form(k: &Controller) -> Result<(Vec<c64>, Vec<Vec<c64>>)> {
-    let failed = |e: String| Error::numerical("the controller's modal form", e);
-    let eigen = k.a.eigen().map_err(|e| failed(format!("{e:?}")))?;
-    let (v, lambda) = (eigen.U(), eigen.S().column_vector());
-    let n = v.nrows();
-    let w = v.partial_piv_lu().solve(Mat::<c64>::identity(n, n));
-    let (cv, wb) = (complex(k.c.as_ref()) * v, &w * complex(k.b.as_ref()));
-    let p = k.b.ncols();
-    let residues: Vec<Vec<c64>> = (0..n)
-        .map(|j| {
-            (0..p * p)
-                .map(|e| cv[(e / p, j)] * wb[(j, e % p)])
-                .collect()
-        })
-        .collect();
-    Ok(((0..n).map(|j| lambda[j]).collect(), residues))
+/// A controller as `K(s) = Σⱼ Rⱼ/(s − λⱼ)`: the poles `λⱼ` of
+/// `A_K = VΛV⁻¹` and their residues `Rⱼ = C vⱼ wⱼᵀ B`, each `p×p`
+/// row-major. One eigen-decomposition when built, then `O(states·p²)`
+/// per frequency, where the resolvent costs a dense factorisation each
+/// time (`O(states³)`: at the 3000-element mesh's 500-state controllers,
+/// minutes over the export's few thousand frequencies). Checked against
+/// the resolvent when built.
+#[derive(Debug, Clone)]
+pub struct ModalController {
+    pub(crate) poles: Vec<c64>,
+    pub(crate) residues: Vec<Vec<c64>>,
+    pub(crate) p: usize,
+}
+
+impl ModalController {
+    /// `k`'s modal form, refused when it does not reproduce
+    /// `C(sI − A)⁻¹B` to [`MODAL_FORM`] at a tenth of, at and ten times
+    /// its largest pole's modulus.
+    pub fn new(k: &Controller) -> Result<Self> {
+        let failed = |e: String| Error::numerical("the controller's modal form", e);
+        let eigen = k.a.eigen().map_err(|e| failed(format!("{e:?}")))?;
+        let (v, lambda) = (eigen.U(), eigen.S().column_vector());
+        let n = v.nrows();
+        let w = v.partial_piv_lu().solve(Mat::<c64>::identity(n, n));
+        let (cv, wb) = (complex(k.c.as_ref()) * v, &w * complex(k.b.as_ref()));
+        let p = k.b.ncols();
+        let residues: Vec<Vec<c64>> = (0..n)
+            .map(|j| {
+                (0..p * p)
+                    .map(|e| cv[(e / p, j)] * wb[(j, e % p)])
+                    .collect()
+            })
+            .collect();
+        let form = ModalController {
+            poles: (0..n).map(|j| lambda[j]).collect(),
+            residues,
+            p,
+        };
+        let reach = norm::largest_modulus(&form.poles).max(1.0);
+        for omega in [0.1, 1.0, 10.0].map(|f| f * reach) {
+            let direct = k.at(omega);
+            let off = norm::sigma_frobenius((&form.on_axis(omega) - &direct).as_ref());
+            let size = norm::sigma_frobenius(direct.as_ref());
+            if off.is_nan() || off > MODAL_FORM * size {
+                return Err(failed(format!(
+                    "its eigenvectors reproduce K(s) only to {:.1e} (relative) at {omega:.4e} rad/s: \
+                     A is numerically defective",
+                    off / size,
+                )));
+            }
+        }
+        Ok(form)
+    }
+
+    /// `K(s)`.
+    pub fn at(&self, s: c64) -> Mat<c64> {
+        let p = self.p;
+        let mut k = Mat::<c64>::zeros(p, p);
+        for (&q, r) in self.poles.iter().zip(&self.residues) {
+            let inv = (s - q).inv();
+            for e in 0..p * p {
+                k[(e / p, e % p)] += r[e] * inv;
+            }
+        }
+        k
+    }
+
+    /// `K(jω)`.
+    pub fn on_axis(&self, omega: f64) -> Mat<c64> {
+        self.at(c64::new(0.0, omega))
+    }
 }
 
 fn complex(m: MatRef<'_, f64>) -> Mat<c64> {
@@ -119,46 +169,16 @@ impl Compensator {
                 gain: g.to_owned(),
                 norm: norm::sigma_max(complex(g).as_ref())?,
             },
-            Feedback::Controller(k) => Self::modal(k)?,
-        })
-    }
-
-    fn modal(k: &Controller) -> Result<Self> {
-        let failed = |e: String| Error::numerical("the controller's modal form", e);
-        let (poles, residues) = modal_form(k)?;
-        let (n, p) = (poles.len(), k.b.ncols());
-        let sizes = residues
-            .iter()
-            .map(|r| r.iter().map(|x| x.norm_sqr()).sum::<f64>().sqrt())
-            .collect();
-        let modal = Compensator::Controller {
-            poles,
-            residues,
-            sizes,
-            p,
-        };
-        let reach = norm::largest_modulus(modal.poles()).max(1.0);
-        for s in [0.1, 1.0, 10.0].map(|f| c64::new(0.0, f * reach)) {
-            let shifted = Mat::from_fn(n, n, |i, j| {
-                let diagonal = if i == j { s } else { c64::new(0.0, 0.0) };
-                diagonal - k.a[(i, j)]
-            });
-            let direct =
-                complex(k.c.as_ref()) * shifted.partial_piv_lu().solve(complex(k.b.as_ref()));
-            // `at` gives K̃ = −K.
-            let (via, _, _) = modal.at(s, 0.0, 1.0);
-            let off = norm::sigma_frobenius((&via + &direct).as_ref());
-            let size = norm::sigma_frobenius(direct.as_ref());
-            if off.is_nan() || off > MODAL_FORM * size {
-                return Err(failed(format!(
-                    "its eigenvectors reproduce K(s) only to {:.1e} (relative) at {:.4e} rad/s: \
-                     A is numerically defective",
-                    off / size,
-                    s.im
-                )));
+            Feedback::Controller(k) => {
+                let form = ModalController::new(k)?;
+                let sizes = form
+                    .residues
+                    .iter()
+                    .map(|r| r.iter().map(|x| x.norm_sqr()).sum::<f64>().sqrt())
+                    .collect();
+                Compensator::Controller { form, sizes }
             }
-        }
-        Ok(modal)
+        })
     }
 
     /// `K̃(s)`, `dK̃/ds` and `sup‖K̃⁽ᵏ⁾‖` on `[s − jh, s + jh]`, `k = 0..2`:
@@ -170,13 +190,8 @@ impl Compensator {
                 let k = Mat::from_fn(p, p, |i, j| c64::new(scale * gain[(i, j)], 0.0));
                 (k, Mat::zeros(p, p), [scale * norm, 0.0, 0.0])
             }
-            Compensator::Controller {
-                poles,
-                residues,
-                sizes,
-                p,
-            } => {
-                let p = *p;
+            Compensator::Controller { form, sizes } => {
+                let (poles, residues, p) = (&form.poles, &form.residues, form.p);
                 let (mut k, mut dk) = (Mat::<c64>::zeros(p, p), Mat::<c64>::zeros(p, p));
                 let mut bounds = [0.0; 3];
                 let (lo, hi) = ((s.im - h).max(0.0), s.im + h);
@@ -207,7 +222,7 @@ impl Compensator {
     fn poles(&self) -> &[c64] {
         match self {
             Compensator::Gain { .. } => &[],
-            Compensator::Controller { poles, .. } => poles,
+            Compensator::Controller { form, .. } => &form.poles,
         }
     }
 }
@@ -731,6 +746,41 @@ mod tests {
             c: Mat::from_fn(1, 2, |_, j| if j == 0 { kappa * z } else { kappa }),
             conditioning: 1.0,
         }
+    }
+
+    #[test]
+    fn the_modal_controller_is_the_closed_form_transfer_at_every_frequency() {
+        for (kappa, a, b, z) in [(-50.0, -200.0, 2000.0, 300.0), (200.0, 40.0, 3000.0, 100.0)] {
+            let form = ModalController::new(&controller(kappa, a, b, z)).unwrap();
+            for w in (0..=60).map(|i| 10f64.powf(i as f64 / 10.0)) {
+                let s = c64::new(0.0, w);
+                let want = kappa * (s + z) / ((s - a) * (s + b));
+                // Rounding grows with the terms summed, not their sum.
+                let terms: f64 = (form.poles.iter().zip(&form.residues))
+                    .map(|(&q, r)| r[0].norm() / (s - q).norm())
+                    .sum();
+                let got = form.on_axis(w)[(0, 0)];
+                crate::assert_close!((got - want).norm(), 0.0, eps_n = 64, scale = terms);
+            }
+        }
+    }
+
+    #[test]
+    fn a_defective_controller_is_refused_by_its_modal_form() {
+        // A Jordan block: one eigenvector for a double pole.
+        let k = Controller {
+            gamma: 0.0,
+            a: Mat::from_fn(2, 2, |i, j| match (i, j) {
+                (0, 0) | (1, 1) => -100.0,
+                (0, 1) => 1.0,
+                _ => 0.0,
+            }),
+            b: Mat::from_fn(2, 1, |i, _| if i == 1 { 1.0 } else { 0.0 }),
+            c: Mat::from_fn(1, 2, |_, j| if j == 0 { 1.0 } else { 0.0 }),
+            conditioning: 1.0,
+        };
+        let e = ModalController::new(&k).unwrap_err().to_string();
+        assert!(e.contains("numerically defective"), "{e}");
     }
 
     #[test]
