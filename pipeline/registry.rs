@@ -11,19 +11,16 @@ use crate::artifact::Produced;
 use crate::config::Config;
 use crate::error::Result;
 use crate::stage::{Context, Stage, Upstream};
-use rayon::prelude::*;
 use stages::beam::fem::{self, FemModel};
 use stages::beam::modal::{self, ModalAnalysis};
 use stages::beam::piezo;
-use stages::control::hinf::chain::Lag;
 use stages::control::hinf::closed_loop::{self, ClosedLoops};
 use stages::control::hinf::design::{self, Gains};
-use stages::control::hinf::discrete::{self, ExportConfig, ExportSummary, SampledCheck};
+use stages::control::hinf::discrete::{self, ExportConfig, ExportSummary};
 use stages::control::hinf::dynamic::{self, DynamicStudy, PaperCase};
 use stages::control::hinf::hold::Hold;
 use stages::control::hinf::summary::LoopExport;
-use stages::control::hinf::target::SampledPlant;
-use stages::control::hinf::uncertainty::{self, Candidate, Uncertainty, UncertaintyConfig};
+use stages::control::hinf::uncertainty::{self, Uncertainty, UncertaintyConfig};
 use stages::control::placement::{self, Placement};
 use stages::dynamics::duhamel::{self, SimulationSummary};
 use stages::dynamics::{ModalDamping, ModalLoop, RayleighDamping};
@@ -385,69 +382,28 @@ fn run_uncertainty(ctx: &Context) -> Result<Produced> {
     Ok(produced.figure(figure))
 }
 
-/// Every design for a real-time target: the static gains and their
-/// chain-safe rescalings as they are, the dynamic controllers (the
-/// paper's case's too) by Tustin's rule; each checked on the target, the
-/// plant and the chain sampled at its rate with its computation delay.
+/// Every design for a real-time target (`discrete::export`).
 fn run_export(ctx: &Context) -> Result<Produced> {
     let cfg: ExportConfig = ctx.param("export")?;
     let ((l, _), gains, loops) = (ctx.get(MODEL)?, ctx.get(GAINS)?, ctx.get(CLOSED_LOOP)?);
     let (dynamic, chain) = (ctx.get(DYNAMIC)?, ctx.param("sensor_chain")?);
-    let required = ctx
-        .param::<closed_loop::ClosedLoopConfig>("closed_loop")?
-        .required();
-    let chain_safe = loops.chain_safe_gains(&gains);
-    let comparison = dynamic.as_ref().map(|d| &d.comparison);
-    let (mut gain_list, mut controllers) = (Vec::new(), Vec::new());
-    for c in uncertainty::applicable(&gains, &chain_safe, comparison) {
-        match c {
-            Candidate::Gain(name, g) => gain_list.push((name, g.clone())),
-            Candidate::Controller(name, k) => controllers.push((name, k)),
-        }
-    }
-    if let Some(PaperCase::Designed(paper)) = dynamic.as_ref().and_then(|d| d.paper.as_ref()) {
-        let named = paper.controllers().into_iter();
-        controllers.extend(named.map(|(n, k)| (format!("paper's case, {n}"), k)));
-    }
-    let lag = Lag::of(&chain).unwrap_or_default();
-    let plant = ctx.check(SampledPlant::new(&l, &lag, cfg.sample_rate_hz))?;
-    let labelled = loops.chain_safe_labelled(&gains);
-    let (on_target, sampled) = rayon::join(
-        || discrete::gains_on_target(&plant, gain_list, &labelled, &cfg, required),
-        || {
-            let each = controllers.par_iter();
-            each.map(|(_, k)| discrete::sampled(&l, k, &plant, &lag, &cfg))
-                .collect::<Vec<_>>()
-        },
-    );
-    let on_target = ctx.check(on_target)?;
-    let sampled: Vec<(String, SampledCheck)> = controllers
-        .iter()
-        .zip(sampled)
-        .map(|((n, _), s)| Ok((n.clone(), ctx.check(s)?)))
-        .collect::<Result<_>>()?;
-    let gain_list = &on_target.gains;
-    let about = "Every design of the beam-hinf pipeline for a real-time target";
-    let header = discrete::c_header(about, cfg.sample_rate_hz, l.pairs(), gain_list, &sampled);
-    let dynamic_warnings = sampled.iter().flat_map(|(n, s)| s.warnings(n, &required));
-    let warnings: Vec<String> = on_target
-        .warnings
-        .iter()
-        .cloned()
-        .chain(dynamic_warnings)
-        .collect();
-    let summary = ExportSummary {
-        sample_rate_hz: cfg.sample_rate_hz,
-        delay_samples: cfg.delay_samples,
-        gains: on_target.summary.clone(),
-        dynamic: sampled.iter().map(|(n, s)| s.summary(n)).collect(),
-    };
-    let detail = discrete::ExportDetail::of(cfg.sample_rate_hz, gain_list, &sampled);
-    let produced = ctx.produce(&summary).warnings(warnings);
+    let loops_cfg: closed_loop::ClosedLoopConfig = ctx.param("closed_loop")?;
+    let exported = ctx.check(discrete::export(&discrete::ExportInputs {
+        l: &l,
+        gains: &gains,
+        loops: &loops,
+        dynamic: dynamic.as_ref(),
+        chain: &chain,
+        cfg: &cfg,
+        required: loops_cfg.required(),
+    }))?;
+    let header = exported.header("Every design of the beam-hinf pipeline for a real-time target");
+    let produced = ctx.produce(&exported.summary);
     Ok(produced
+        .warnings(exported.warnings.clone())
         .file("controllers.h", header.into_bytes())
-        .json("controllers", &detail)
-        .json("summary", &summary))
+        .json("controllers", &exported.detail())
+        .json("summary", &exported.summary))
 }
 
 fn run_placement(ctx: &Context) -> Result<Produced> {

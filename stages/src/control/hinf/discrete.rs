@@ -37,11 +37,14 @@
 //! `(ωT)²/(12ζ)` half-bandwidths.
 
 use super::chain::{self, Lag, Required};
-use super::closed_loop::{CHAIN_SAFE, TARGET_SAFE, safe_gain_name};
-use super::dynamic::Controller;
+use super::closed_loop::{CHAIN_SAFE, ClosedLoops, TARGET_SAFE, safe_gain_name};
+use super::design::Gains;
+use super::dynamic::{Controller, DynamicStudy, PaperCase};
 use super::feedback::{Feedback, LoopThrough, ModalController};
 use super::target::{self, OnTarget, SampledPlant, TargetCheck};
+use super::uncertainty::{self, Candidate};
 use crate::dynamics::ModalLoop;
+use crate::dynamics::SensorChain;
 use crate::error::{Error, Result};
 use faer::{Mat, c64};
 use rayon::prelude::*;
@@ -669,6 +672,102 @@ mod tests {
                 .contains("export.sample_rate_hz")
         );
     }
+}
+
+/// What the `export` stage computes from its inputs.
+pub struct ExportInputs<'a> {
+    pub l: &'a ModalLoop,
+    pub gains: &'a Gains,
+    pub loops: &'a ClosedLoops,
+    pub dynamic: Option<&'a DynamicStudy>,
+    pub chain: &'a SensorChain,
+    pub cfg: &'a ExportConfig,
+    pub required: Required,
+}
+
+/// Every design for the target, each checked there.
+pub struct Exported {
+    /// The gains in the header: the applicable ones, then the
+    /// target-safe rescalings.
+    pub gains: Vec<(String, Mat<f64>)>,
+    /// The dynamic controllers (the paper's case's too), discretised and
+    /// checked.
+    pub sampled: Vec<(String, SampledCheck)>,
+    pub summary: ExportSummary,
+    pub warnings: Vec<String>,
+    /// The loop's actuator–sensor pairs.
+    pub pairs: usize,
+}
+
+impl Exported {
+    /// `controllers.h`.
+    pub fn header(&self, about: &str) -> String {
+        let fs = self.summary.sample_rate_hz;
+        c_header(about, fs, self.pairs, &self.gains, &self.sampled)
+    }
+
+    /// `controllers.json`.
+    pub fn detail(&self) -> ExportDetail<'_> {
+        ExportDetail::of(self.summary.sample_rate_hz, &self.gains, &self.sampled)
+    }
+}
+
+/// The `export` stage: the applicable static gains and their chain-safe
+/// rescalings as they are, the dynamic controllers (the paper's case's
+/// too) by Tustin's rule per section; each checked on the target, the
+/// plant and the chain sampled at its rate with its computation delay,
+/// and the chain-safe gains rescaled for it.
+pub fn export(i: &ExportInputs<'_>) -> Result<Exported> {
+    let (l, cfg) = (i.l, i.cfg);
+    let chain_safe = i.loops.chain_safe_gains(i.gains);
+    let comparison = i.dynamic.map(|d| &d.comparison);
+    let (mut gains, mut controllers) = (Vec::new(), Vec::new());
+    for c in uncertainty::applicable(i.gains, &chain_safe, comparison) {
+        match c {
+            Candidate::Gain(name, g) => gains.push((name, g.clone())),
+            Candidate::Controller(name, k) => controllers.push((name, k)),
+        }
+    }
+    if let Some(PaperCase::Designed(paper)) = i.dynamic.and_then(|d| d.paper.as_ref()) {
+        let named = paper.controllers().into_iter();
+        controllers.extend(named.map(|(n, k)| (format!("paper's case, {n}"), k)));
+    }
+    let lag = Lag::of(i.chain).unwrap_or_default();
+    let plant = SampledPlant::new(l, &lag, cfg.sample_rate_hz)?;
+    let labelled = i.loops.chain_safe_labelled(i.gains);
+    let (on_target, sampled) = rayon::join(
+        || gains_on_target(&plant, gains, &labelled, cfg, i.required),
+        || {
+            let each = controllers.par_iter();
+            each.map(|(_, k)| sampled(l, k, &plant, &lag, cfg))
+                .collect::<Vec<_>>()
+        },
+    );
+    let on_target = on_target?;
+    let sampled: Vec<(String, SampledCheck)> = controllers
+        .iter()
+        .zip(sampled)
+        .map(|((n, _), s)| Ok((n.clone(), s?)))
+        .collect::<Result<_>>()?;
+    let dynamic_warnings = sampled.iter().flat_map(|(n, s)| s.warnings(n, &i.required));
+    let warnings = on_target
+        .warnings
+        .into_iter()
+        .chain(dynamic_warnings)
+        .collect();
+    let summary = ExportSummary {
+        sample_rate_hz: cfg.sample_rate_hz,
+        delay_samples: cfg.delay_samples,
+        gains: on_target.summary,
+        dynamic: sampled.iter().map(|(n, s)| s.summary(n)).collect(),
+    };
+    Ok(Exported {
+        gains: on_target.gains,
+        sampled,
+        summary,
+        warnings,
+        pairs: l.pairs(),
+    })
 }
 
 /// `controllers.json`: the same numbers as the C header.
