@@ -101,6 +101,17 @@ pub fn recorded_response(column: &str, file: &str) -> String {
     format!("response_{}_{}", output_stem(column), output_stem(file))
 }
 
+/// What a gain rescaled through the real chain is called.
+pub const CHAIN_SAFE: &str = "chain-safe";
+/// What a gain rescaled on the real-time target is called.
+pub const TARGET_SAFE: &str = "target-safe";
+
+/// A rescaled gain's name in the export and the report:
+/// `chain-safe, for γ = 1; γ = 2`.
+pub fn safe_gain_name(kind: &str, labels: &[String]) -> String {
+    format!("{kind}, for {}", labels.join("; "))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

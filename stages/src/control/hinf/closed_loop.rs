@@ -9,6 +9,7 @@ use crate::dynamics::ModalLoop;
 use crate::dynamics::SensorChain;
 use crate::error::{Error, Result};
 use crate::output::figure::{Axis, LineChart, Series};
+use crate::output::names::{CHAIN_SAFE, safe_gain_name};
 use crate::output::table::{Table, Values};
 use faer::{Mat, MatRef};
 use rayon::prelude::*;
@@ -344,16 +345,6 @@ pub fn gamma_label(gamma: f64) -> String {
         trim(&format!("{gamma:.6}"))
     };
     text.replace('.', "p")
-}
-
-/// What a gain rescaled through the real chain is called.
-pub const CHAIN_SAFE: &str = "chain-safe";
-/// What a gain rescaled on the real-time target is called.
-pub const TARGET_SAFE: &str = "target-safe";
-
-/// A rescaled gain's name in the export: `chain-safe, for γ = 1; γ = 2`.
-pub fn safe_gain_name(kind: &str, labels: &[String]) -> String {
-    format!("{kind}, for {}", labels.join("; "))
 }
 
 impl ClosedLoops {

@@ -37,7 +37,7 @@
 //! `(ωT)²/(12ζ)` half-bandwidths.
 
 use super::chain::{self, Lag, Required};
-use super::closed_loop::{CHAIN_SAFE, ClosedLoops, TARGET_SAFE, safe_gain_name};
+use super::closed_loop::ClosedLoops;
 use super::design::Gains;
 use super::dynamic::{Controller, DynamicStudy, PaperCase};
 use super::feedback::{Feedback, LoopThrough, ModalController};
@@ -46,6 +46,7 @@ use super::uncertainty::{self, Candidate};
 use crate::dynamics::ModalLoop;
 use crate::dynamics::SensorChain;
 use crate::error::{Error, Result};
+use crate::output::names::{CHAIN_SAFE, TARGET_SAFE, safe_gain_name};
 use faer::{Mat, c64};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};

@@ -9,10 +9,10 @@
 
 use super::{Builder, ReportInput, anchor, chain_text, g, gain_entries};
 use crate::control::hinf::chain::Required;
-use crate::control::hinf::closed_loop::{CHAIN_SAFE, TARGET_SAFE, safe_gain_name};
 use crate::control::hinf::design::Request;
 use crate::control::hinf::target::TargetCheck;
 use crate::output::names;
+use crate::output::names::{CHAIN_SAFE, TARGET_SAFE, safe_gain_name};
 
 /// One headline number and where its detail is.
 pub(crate) struct Fact {
