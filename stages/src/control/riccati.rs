@@ -39,6 +39,68 @@ fn frobenius(m: MatRef<'_, f64>) -> f64 {
     m.norm_l2()
 }
 
+/// The sign iteration stops at this relative change, or one step after the
+/// change has fallen below [`QUADRATIC`] and then below [`SETTLED`].
+const CONVERGED: f64 = 1e-13;
+/// The change below which the iteration is taken to be in its quadratic
+/// phase: the next change is then about this one squared.
+const QUADRATIC: f64 = 1e-4;
+/// In the quadratic phase, a change this small leaves the iterate within
+/// about its square (below 1e-18) of the sign: one more step would only
+/// confirm it, at the cost of a whole step (an LU and an inverse of `2n`).
+const SETTLED: f64 = 1e-9;
+
+/// `sign(H)` by the scaled Newton iteration, and the number of steps.
+///
+/// `sign(H)² = I` is checked without a product: with
+/// `Z₊ = (cZ + (cZ)⁻¹)/2` and `D = cZ − (cZ)⁻¹ = 2(cZ − Z₊)`, the step's
+/// two terms commute, so `Z₊² − I = D²/4` exactly and
+/// `‖Z₊² − I‖ ≤ ‖cZ − Z₊‖²` (Frobenius norms), which costs `O(n²)`
+/// where the square would cost a step.
+fn sign(mut z: Mat<f64>, fail: &dyn Fn(String) -> Error) -> Result<(Mat<f64>, usize)> {
+    let size = z.nrows();
+    let mut previous = f64::INFINITY;
+    for iterations in 1..=100 {
+        let lu = z.partial_piv_lu();
+        let u = lu.U();
+        let log_det: f64 = (0..size).map(|i| u[(i, i)].abs().ln()).sum();
+        if !log_det.is_finite() {
+            return Err(fail(
+                "the Hamiltonian is singular: it has an eigenvalue at zero, on the imaginary axis (no stabilizing solution)".into(),
+            ));
+        }
+        let c = (-log_det / size as f64).exp();
+        let inverse = lu.inverse();
+        let next = Mat::from_fn(size, size, |i, j| {
+            0.5 * (c * z[(i, j)] + inverse[(i, j)] / c)
+        });
+        let norm = frobenius(next.as_ref());
+        let change = frobenius((&next - &z).as_ref()) / norm;
+        let off_square = frobenius((&z * faer::Scale(c) - &next).as_ref()).powi(2);
+        z = next;
+        if !change.is_finite() {
+            return Err(fail(
+                "the sign iteration diverged: the Hamiltonian has eigenvalues on or near the imaginary axis (no stabilizing solution)".into(),
+            ));
+        }
+        if change < CONVERGED || (previous < QUADRATIC && change < SETTLED) {
+            // sign(H)² = I to the iteration's accuracy: eigenvalues near
+            // the axis leave it far off.
+            if off_square > 1e-6 * size as f64 {
+                return Err(fail(
+                    "sign(H)² is not the identity: the Hamiltonian has eigenvalues near the imaginary axis"
+                        .into(),
+                ));
+            }
+            return Ok((z, iterations));
+        }
+        previous = change;
+    }
+    Err(fail(
+        "the sign iteration did not converge: the Hamiltonian has eigenvalues on or near the imaginary axis (no stabilizing solution)".into(),
+    ))
+}
+
 /// The stabilizing solution of `AᵀX + XA − XRX + Q = 0`; `what` names the
 /// equation in errors.
 pub fn care(
@@ -55,56 +117,13 @@ pub fn care(
         ));
     }
     let fail = |detail: String| Error::numerical(what, detail);
-    let mut z = Mat::from_fn(2 * n, 2 * n, |i, j| match (i < n, j < n) {
+    let z = Mat::from_fn(2 * n, 2 * n, |i, j| match (i < n, j < n) {
         (true, true) => a[(i, j)],
         (true, false) => -r[(i, j - n)],
         (false, true) => -q[(i - n, j)],
         (false, false) => -a[(j - n, i - n)],
     });
-    let mut iterations = 0;
-    loop {
-        iterations += 1;
-        if iterations > 100 {
-            return Err(fail(
-                "the sign iteration did not converge: the Hamiltonian has eigenvalues on or near the imaginary axis (no stabilizing solution)".into(),
-            ));
-        }
-        let lu = z.partial_piv_lu();
-        let u = lu.U();
-        let log_det: f64 = (0..2 * n).map(|i| u[(i, i)].abs().ln()).sum();
-        if !log_det.is_finite() {
-            return Err(fail(
-                "the Hamiltonian is singular: it has an eigenvalue at zero, on the imaginary axis (no stabilizing solution)".into(),
-            ));
-        }
-        let c = (-log_det / (2 * n) as f64).exp();
-        let inverse = lu.inverse();
-        let next = Mat::from_fn(2 * n, 2 * n, |i, j| {
-            0.5 * (c * z[(i, j)] + inverse[(i, j)] / c)
-        });
-        let change = frobenius((&next - &z).as_ref()) / frobenius(next.as_ref());
-        z = next;
-        if !change.is_finite() {
-            return Err(fail(
-                "the sign iteration diverged: the Hamiltonian has eigenvalues on or near the imaginary axis (no stabilizing solution)".into(),
-            ));
-        }
-        if change < 1e-13 {
-            break;
-        }
-    }
-    // sign(H)² = I, to the iteration's accuracy: eigenvalues near the axis
-    // leave it far off.
-    let mut square = &z * &z;
-    for i in 0..2 * n {
-        square[(i, i)] -= 1.0;
-    }
-    if frobenius(square.as_ref()) > 1e-6 * (2 * n) as f64 {
-        return Err(fail(
-            "sign(H)² is not the identity: the Hamiltonian has eigenvalues near the imaginary axis"
-                .into(),
-        ));
-    }
+    let (z, iterations) = sign(z, &fail)?;
     let lhs = Mat::from_fn(2 * n, n, |i, j| {
         if i < n {
             z[(i, n + j)]
@@ -197,6 +216,49 @@ mod tests {
             }
         }
         assert!(s.residual < 1e-14 && s.closed_loop_abscissa < 0.0);
+    }
+
+    #[test]
+    fn the_sign_of_a_similar_diagonal_is_its_closed_form() {
+        // sign(T D T⁻¹) = T sign(D) T⁻¹: eigenvalues from 1e-3 to 1e3 on
+        // both sides of the axis, as a lightly damped plant's spread them,
+        // so that the iteration takes its linear phase before it stops
+        // early in the quadratic one.
+        let n = 8;
+        let mut next = crate::testing::uniform(11u64);
+        let t = Mat::from_fn(n, n, |i, j| f64::from(u8::from(i == j)) + 0.3 * next());
+        let t_inv = t.partial_piv_lu().inverse();
+        let d = |sign: bool| {
+            Mat::from_fn(n, n, |i, j| {
+                let l = 10f64.powf(-3.0 + 6.0 * i as f64 / (n - 1) as f64);
+                let s = if i % 2 == 0 { 1.0 } else { -1.0 };
+                if i != j {
+                    0.0
+                } else if sign {
+                    s
+                } else {
+                    s * l
+                }
+            })
+        };
+        let h = &t * d(false) * &t_inv;
+        let want = &t * d(true) * &t_inv;
+        let (got, steps) = sign(h, &|d| Error::numerical("test", d)).unwrap();
+        assert!(steps < 100);
+        // The sign is as well conditioned as the eigenvector basis: ε·n
+        // relative to ‖sign‖·κ(T) for each step's inverse (rounding adds
+        // up over the steps; the reference's own is one more).
+        let scale = want.norm_l2() * t.norm_l2() * t_inv.norm_l2();
+        for i in 0..n {
+            for j in 0..n {
+                crate::assert_close!(
+                    got[(i, j)],
+                    want[(i, j)],
+                    eps_n = (steps + 1) * n,
+                    scale = scale
+                );
+            }
+        }
     }
 
     #[test]
