@@ -41,7 +41,7 @@ use super::closed_loop::ClosedLoops;
 use super::design::Gains;
 use super::dynamic::{Controller, DynamicStudy, PaperCase};
 use super::feedback::{Feedback, LoopThrough, ModalController};
-use super::target::{self, OnTarget, SampledPlant, TargetCheck};
+use super::target::{self, OnTarget, SampledPlant, SampledPlantDetail, TargetCheck};
 use super::uncertainty::{self, Candidate};
 use crate::dynamics::ModalLoop;
 use crate::dynamics::SensorChain;
@@ -698,6 +698,8 @@ pub struct Exported {
     pub warnings: Vec<String>,
     /// The loop's actuator–sensor pairs.
     pub pairs: usize,
+    /// The plant every check closed its loop on (`sampled_plant.json`).
+    pub plant: SampledPlantDetail,
 }
 
 impl Exported {
@@ -768,6 +770,7 @@ pub fn export(i: &ExportInputs<'_>) -> Result<Exported> {
         summary,
         warnings,
         pairs: l.pairs(),
+        plant: plant.detail(cfg.delay_samples),
     })
 }
 

@@ -268,6 +268,73 @@ impl SampledPlant {
     }
 }
 
+/// The sampled plant as `sampled_plant.json` holds it: the loop every
+/// target check closed, for a lab's own simulation of the target (the C
+/// harness of the tests closes it with `controllers.h`). Each mode `i`
+/// with its states `m = (ωq, q̇)` and one chain state `x_f` per pair `j`
+/// (the chain's order `n_f`, none without a chain) step as
+///
+/// `m[k+1] = Φ_m m[k] + Γ_m (bᵢ·u[k])`,
+/// `x_f,j[k+1] = Φ_f x_f,j[k] + Σᵢ bᵢⱼ (F m[k] + Γ_f (bᵢ·u[k]))`,
+/// `y_j[k] = c_f x_f,j[k]` (`Σᵢ bᵢⱼ q̇ᵢ[k]` without a chain),
+///
+/// `u[k]` the drive held over the period, and the loop closes with
+/// `delay_samples` samples of computation between `y` and `u`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SampledPlantDetail {
+    pub sample_rate_hz: f64,
+    pub delay_samples: usize,
+    pub pairs: usize,
+    /// `Φ_f`, row by row (empty without a chain).
+    pub chain_step: Vec<Vec<f64>>,
+    /// `c_f`.
+    pub chain_output: Vec<f64>,
+    /// The modes the pairs move or see (the others are not in the loop).
+    pub modes: Vec<HeldModeDetail>,
+}
+
+/// One mode of [`SampledPlantDetail`].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct HeldModeDetail {
+    /// `bᵢ`, one entry per pair.
+    pub input: Vec<f64>,
+    /// `Φ_m`, row by row.
+    pub step: [[f64; 2]; 2],
+    /// `Γ_m`.
+    pub held: [f64; 2],
+    /// `F`, one row of two per chain state.
+    pub into_chain: Vec<[f64; 2]>,
+    /// `Γ_f`.
+    pub held_chain: Vec<f64>,
+}
+
+impl SampledPlant {
+    /// What `sampled_plant.json` holds, with the loop's computation delay.
+    pub fn detail(&self, delay_samples: usize) -> SampledPlantDetail {
+        let nf = self.chain_out.len();
+        SampledPlantDetail {
+            sample_rate_hz: self.sample_rate_hz,
+            delay_samples,
+            pairs: self.pairs,
+            chain_step: (0..nf)
+                .map(|r| (0..nf).map(|c| self.chain_step[(r, c)]).collect())
+                .collect(),
+            chain_output: self.chain_out.clone(),
+            modes: self
+                .modes
+                .iter()
+                .map(|m| HeldModeDetail {
+                    input: m.input.clone(),
+                    step: m.step,
+                    held: m.held,
+                    into_chain: m.into_chain.clone(),
+                    held_chain: m.held_chain.clone(),
+                })
+                .collect(),
+        }
+    }
+}
+
 /// `x` with `A x = b` in place of `b`, `A` row-major `n×n` (`n` the
 /// chain's order, a handful of states): Gaussian elimination with partial
 /// pivoting, without a library's dispatch for a matrix this small. `zI −
