@@ -127,8 +127,9 @@ fn compile_and_run(dir: &std::path::Path, source: &str) -> String {
     String::from_utf8(ran.stdout).unwrap()
 }
 
-#[test]
-fn the_header_compiles_and_its_controllers_run_as_the_exported_ones() {
+/// The shipped study's export: the project, `controllers.json`, and a
+/// directory holding `controllers.h` for a harness.
+fn exported() -> (Project, serde_json::Value, tempfile::TempDir) {
     let p = Project::new();
     p.ok(&["run", "export"]);
     let detail: serde_json::Value =
@@ -139,6 +140,12 @@ fn the_header_compiles_and_its_controllers_run_as_the_exported_ones() {
         dir.path().join("controllers.h"),
     )
     .unwrap();
+    (p, detail, dir)
+}
+
+#[test]
+fn the_header_compiles_and_its_controllers_run_as_the_exported_ones() {
+    let (_project, detail, dir) = exported();
     let out = compile_and_run(dir.path(), &harness(&detail));
     let mut responses = std::collections::BTreeMap::<(usize, usize, usize, usize), Vec<f64>>::new();
     let mut gains = 0;
@@ -475,18 +482,9 @@ fn feedback_at(design: &serde_json::Value, dynamic: bool, z: c64) -> Mat<c64> {
 
 #[test]
 fn the_header_closes_the_sampled_plant_as_the_check_models_it() {
-    let p = Project::new();
-    p.ok(&["run", "export"]);
-    let detail: serde_json::Value =
-        serde_json::from_str(&p.read("results/export/controllers.json")).unwrap();
+    let (p, detail, dir) = exported();
     let plant: serde_json::Value =
         serde_json::from_str(&p.read("results/export/sampled_plant.json")).unwrap();
-    let dir = tempfile::tempdir().unwrap();
-    std::fs::copy(
-        p.path("results/export/controllers.h"),
-        dir.path().join("controllers.h"),
-    )
-    .unwrap();
     std::fs::write(dir.path().join("plant.h"), plant_header(&plant)).unwrap();
     let out = compile_and_run(dir.path(), &loop_harness(&detail));
     // (design kind, index, hit pair) → the measured responses y[n].

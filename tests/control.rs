@@ -369,7 +369,8 @@ fn a_config_with_no_lab_files_designs_on_assumed_damping() {
 /// with a single prewarp at the crossover 7°), the paper's optimum
 /// is unstable through the chain (the dynamic stage forwarded only the
 /// configured comparison's warnings, so `--strict` passed a study whose
-/// only unstable design was that one), and the glance marks both.
+/// only unstable design was that one), and the glance marks both;
+/// `--strict` fails on either.
 #[test]
 fn every_design_is_checked_on_the_target_and_the_paper_case_warns() {
     let p = Project::new();
@@ -391,6 +392,19 @@ fn every_design_is_checked_on_the_target_and_the_paper_case_warns() {
         "{}",
         r.stderr
     );
+    // Whichever stage warns, `--strict` fails on it, from the cache too.
+    let strict = p.run(&["run", "export", "--strict"]);
+    assert_ne!(strict.status, 0, "{}", strict.stderr);
+    for warned in [
+        "`dynamic`: the paper's case",
+        "`export`: paper's case, dynamic, optimal is unstable on the target",
+    ] {
+        assert!(
+            strict.stderr.contains(warned),
+            "--strict does not name {warned}: {}",
+            strict.stderr
+        );
+    }
     let s: serde_json::Value =
         serde_json::from_str(&p.read("results/export/summary.json")).unwrap();
     let on_target = |design: &str| {

@@ -50,13 +50,40 @@ const QUADRATIC: f64 = 1e-4;
 /// confirm it, at the cost of a whole step (an LU and an inverse of `2n`).
 const SETTLED: f64 = 1e-9;
 
-/// `sign(H)` by the scaled Newton iteration, and the number of steps.
-///
-/// `sign(H)² = I` is checked without a product: with
-/// `Z₊ = (cZ + (cZ)⁻¹)/2` and `D = cZ − (cZ)⁻¹ = 2(cZ − Z₊)`, the step's
-/// two terms commute, so `Z₊² − I = D²/4` exactly and
-/// `‖Z₊² − I‖ ≤ ‖cZ − Z₊‖²` (Frobenius norms), which costs `O(n²)`
-/// where the square would cost a step.
+/// `‖Z² − I‖_F` estimated from [`PROBES`] sign vectors `v` (Hutchinson:
+/// for independent ±1 entries, `E‖(Z² − I)v‖² = ‖Z² − I‖_F²`), at
+/// `O(n²)` where the square would cost a whole step. A bound from the
+/// step itself (`Z₊² − I = (Z − Z₊)²` unscaled) is exact but carries
+/// `‖Z‖²`, which a lightly damped plant's non-normal sign makes 1e14: it
+/// refused solutions the square accepts.
+fn off_square(z: MatRef<'_, f64>) -> f64 {
+    let n = z.nrows();
+    let total: f64 = (0..PROBES)
+        .map(|k| {
+            let v = Mat::from_fn(n, 1, |i, _| probe_sign(i, k));
+            let w = z * (z * &v) - &v;
+            frobenius(w.as_ref()).powi(2)
+        })
+        .sum();
+    (total / PROBES as f64).sqrt()
+}
+
+/// The probe vectors of [`off_square`].
+const PROBES: usize = 4;
+
+/// Entry `i` of probe `k`: ±1 from the top bit of a multiplicative hash
+/// (Knuth's golden-ratio constant), fixed so that a run is reproducible.
+fn probe_sign(i: usize, k: usize) -> f64 {
+    let h = ((i as u64) ^ ((k as u64) << 40)).wrapping_add(1);
+    if h.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 63 == 1 {
+        1.0
+    } else {
+        -1.0
+    }
+}
+
+/// `sign(H)` by the scaled Newton iteration, and the number of steps;
+/// `sign(H)² = I` is checked by [`off_square`].
 fn sign(mut z: Mat<f64>, fail: &dyn Fn(String) -> Error) -> Result<(Mat<f64>, usize)> {
     let size = z.nrows();
     let mut previous = f64::INFINITY;
@@ -69,14 +96,19 @@ fn sign(mut z: Mat<f64>, fail: &dyn Fn(String) -> Error) -> Result<(Mat<f64>, us
                 "the Hamiltonian is singular: it has an eigenvalue at zero, on the imaginary axis (no stabilizing solution)".into(),
             ));
         }
-        let c = (-log_det / size as f64).exp();
+        // Unscaled once quadratic (Higham, *Functions of Matrices*, §5.5):
+        // the scale is about 1 there and only slows the last steps.
+        let c = if previous < QUADRATIC {
+            1.0
+        } else {
+            (-log_det / size as f64).exp()
+        };
         let inverse = lu.inverse();
         let next = Mat::from_fn(size, size, |i, j| {
             0.5 * (c * z[(i, j)] + inverse[(i, j)] / c)
         });
         let norm = frobenius(next.as_ref());
         let change = frobenius((&next - &z).as_ref()) / norm;
-        let off_square = frobenius((&z * faer::Scale(c) - &next).as_ref()).powi(2);
         z = next;
         if !change.is_finite() {
             return Err(fail(
@@ -86,7 +118,7 @@ fn sign(mut z: Mat<f64>, fail: &dyn Fn(String) -> Error) -> Result<(Mat<f64>, us
         if change < CONVERGED || (previous < QUADRATIC && change < SETTLED) {
             // sign(H)² = I to the iteration's accuracy: eigenvalues near
             // the axis leave it far off.
-            if off_square > 1e-6 * size as f64 {
+            if off_square(z.as_ref()) > 1e-6 * size as f64 {
                 return Err(fail(
                     "sign(H)² is not the identity: the Hamiltonian has eigenvalues near the imaginary axis"
                         .into(),
@@ -258,6 +290,25 @@ mod tests {
                     scale = scale
                 );
             }
+        }
+    }
+
+    #[test]
+    fn the_square_check_estimates_the_frobenius_norm() {
+        // Hutchinson's estimate against ‖Z² − I‖_F itself, for matrices
+        // near a sign and far from one.
+        let mut next = crate::testing::uniform(3u64);
+        for (n, off) in [(6, 1e-8), (40, 1e-3), (120, 0.5)] {
+            let z = Mat::from_fn(n, n, |i, j| f64::from(u8::from(i == j)) + off * next());
+            let mut square = &z * &z;
+            for i in 0..n {
+                square[(i, i)] -= 1.0;
+            }
+            let (exact, estimate) = (frobenius(square.as_ref()), off_square(z.as_ref()));
+            assert!(
+                (exact / 3.0..3.0 * exact).contains(&estimate),
+                "n = {n}: {estimate:e} against {exact:e}"
+            );
         }
     }
 
