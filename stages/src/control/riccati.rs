@@ -54,7 +54,7 @@ const SETTLED: f64 = 1e-9;
 /// for independent ±1 entries, `E‖(Z² − I)v‖² = ‖Z² − I‖_F²`), at
 /// `O(n²)` where the square would cost a whole step. A bound from the
 /// step itself (`Z₊² − I = (Z − Z₊)²` unscaled) is exact but carries
-/// `‖Z‖²`, which a lightly damped plant's non-normal sign makes 1e14: it
+/// `‖Z‖²`, which the assumed-damping design's non-normal sign makes 4e14: it
 /// refused solutions the square accepts.
 fn off_square(z: MatRef<'_, f64>) -> f64 {
     let n = z.nrows();
