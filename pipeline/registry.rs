@@ -403,7 +403,7 @@ fn run_export(ctx: &Context) -> Result<Produced> {
         .warnings(exported.warnings.clone())
         .file("controllers.h", header.into_bytes())
         .json("controllers", &exported.detail())
-        .json("sampled_plant", &exported.plant)
+        .json("sampled_plant", &exported.plant_detail())
         .json("summary", &exported.summary))
 }
 

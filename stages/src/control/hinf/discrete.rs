@@ -698,8 +698,8 @@ pub struct Exported {
     pub warnings: Vec<String>,
     /// The loop's actuator–sensor pairs.
     pub pairs: usize,
-    /// The plant every check closed its loop on (`sampled_plant.json`).
-    pub plant: SampledPlantDetail,
+    /// The plant every check closed its loop on.
+    pub plant: SampledPlant,
 }
 
 impl Exported {
@@ -707,6 +707,11 @@ impl Exported {
     pub fn header(&self, about: &str) -> String {
         let fs = self.summary.sample_rate_hz;
         c_header(about, fs, self.pairs, &self.gains, &self.sampled)
+    }
+
+    /// `sampled_plant.json`.
+    pub fn plant_detail(&self) -> SampledPlantDetail<'_> {
+        self.plant.detail(self.summary.delay_samples)
     }
 
     /// `controllers.json`.
@@ -770,7 +775,7 @@ pub fn export(i: &ExportInputs<'_>) -> Result<Exported> {
         summary,
         warnings,
         pairs: l.pairs(),
-        plant: plant.detail(cfg.delay_samples),
+        plant,
     })
 }
 

@@ -73,9 +73,9 @@ use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
 /// One mode under the hold: its own one-period map and what it puts into
-/// the chain.
-#[derive(Debug, Clone)]
-struct HeldMode {
+/// the chain (serialized as a mode of [`SampledPlantDetail`]).
+#[derive(Debug, Clone, Serialize)]
+pub struct HeldMode {
     /// `Φ_m` on `(ωq, q̇)`.
     step: [[f64; 2]; 2],
     /// `Γ_m`: the states after a period of unit modal force.
@@ -86,6 +86,7 @@ struct HeldMode {
     /// `bᵢ`, one entry per pair.
     input: Vec<f64>,
     /// The sampled poles `e^{pT}` of the mode (its upper one).
+    #[serde(skip)]
     pole: c64,
 }
 
@@ -280,37 +281,24 @@ impl SampledPlant {
 ///
 /// `u[k]` the drive held over the period, and the loop closes with
 /// `delay_samples` samples of computation between `y` and `u`.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct SampledPlantDetail {
+#[derive(Debug, Clone, Serialize)]
+pub struct SampledPlantDetail<'a> {
     pub sample_rate_hz: f64,
     pub delay_samples: usize,
     pub pairs: usize,
     /// `Φ_f`, row by row (empty without a chain).
     pub chain_step: Vec<Vec<f64>>,
     /// `c_f`.
-    pub chain_output: Vec<f64>,
-    /// The modes the pairs move or see (the others are not in the loop).
-    pub modes: Vec<HeldModeDetail>,
-}
-
-/// One mode of [`SampledPlantDetail`].
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct HeldModeDetail {
-    /// `bᵢ`, one entry per pair.
-    pub input: Vec<f64>,
-    /// `Φ_m`, row by row.
-    pub step: [[f64; 2]; 2],
-    /// `Γ_m`.
-    pub held: [f64; 2],
-    /// `F`, one row of two per chain state.
-    pub into_chain: Vec<[f64; 2]>,
-    /// `Γ_f`.
-    pub held_chain: Vec<f64>,
+    pub chain_output: &'a [f64],
+    /// The modes the pairs move or see (the others are not in the loop):
+    /// `input` (`bᵢ`), `step` (`Φ_m`), `held` (`Γ_m`), `into_chain`
+    /// (`F`, a row of two per chain state) and `held_chain` (`Γ_f`).
+    pub modes: &'a [HeldMode],
 }
 
 impl SampledPlant {
     /// What `sampled_plant.json` holds, with the loop's computation delay.
-    pub fn detail(&self, delay_samples: usize) -> SampledPlantDetail {
+    pub fn detail(&self, delay_samples: usize) -> SampledPlantDetail<'_> {
         let nf = self.chain_out.len();
         SampledPlantDetail {
             sample_rate_hz: self.sample_rate_hz,
@@ -319,18 +307,8 @@ impl SampledPlant {
             chain_step: (0..nf)
                 .map(|r| (0..nf).map(|c| self.chain_step[(r, c)]).collect())
                 .collect(),
-            chain_output: self.chain_out.clone(),
-            modes: self
-                .modes
-                .iter()
-                .map(|m| HeldModeDetail {
-                    input: m.input.clone(),
-                    step: m.step,
-                    held: m.held,
-                    into_chain: m.into_chain.clone(),
-                    held_chain: m.held_chain.clone(),
-                })
-                .collect(),
+            chain_output: &self.chain_out,
+            modes: &self.modes,
         }
     }
 }
