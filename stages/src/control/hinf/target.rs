@@ -434,13 +434,56 @@ impl OnTarget<'_> {
 }
 
 /// The sampled loop: the plant, the feedback, the delay and a scale on
-/// the feedback's output.
+/// the feedback's output, with both parts on the loop's fine grid.
 #[derive(Clone, Copy)]
 struct SampledLoop<'a> {
     plant: &'a SampledPlant,
     feedback: OnTarget<'a>,
+    grid: &'a LoopGrid,
     delay: usize,
     scale: f64,
+}
+
+/// `P_d` and `K̃_d` (unscaled, undelayed) on the fine grid of the plant's
+/// and the feedback's poles, computed once for a feedback: every pass of
+/// its check (the count, each of the gain margin's scaled counts, the
+/// phase margin's and the norm's scans) and of a target-safe search over
+/// its scales reads them here, where a controller's own poles would
+/// otherwise send each pass back to the sum over the modes.
+struct LoopGrid {
+    angles: Vec<f64>,
+    plant: Vec<Mat<c64>>,
+    feedback: Vec<Mat<c64>>,
+}
+
+impl LoopGrid {
+    fn new(plant: &SampledPlant, feedback: OnTarget<'_>) -> Self {
+        let (uniform, reach) = FINE_GRID;
+        let angles = angles(uniform, reach, plant.poles().chain(feedback.poles()));
+        let fs = plant.sample_rate_hz;
+        LoopGrid {
+            plant: angles.iter().map(|&t| plant.at_angle(t)).collect(),
+            feedback: angles.iter().map(|&t| feedback.at(t, fs)).collect(),
+            angles,
+        }
+    }
+}
+
+impl<'a> SampledLoop<'a> {
+    fn new(
+        plant: &'a SampledPlant,
+        feedback: OnTarget<'a>,
+        grid: &'a LoopGrid,
+        delay: usize,
+    ) -> Self {
+        SampledLoop {
+            plant,
+            feedback,
+            grid,
+            delay,
+            scale: 1.0,
+        }
+    }
 }
 
 /// Intervals the argument may take before the count gives up (a loop on
@@ -450,9 +493,15 @@ const MAX_PIECES: usize = 2_000_000;
 impl SampledLoop<'_> {
     /// `(P_d, K̃_d z⁻ᵈ·scale)` at `e^{jθ}`.
     fn parts(&self, theta: f64) -> (Mat<c64>, Mat<c64>) {
-        let delay = c64::cis(-theta * self.delay as f64) * self.scale;
-        let k = self.feedback.at(theta, self.plant.sample_rate_hz);
-        (self.plant.at_angle(theta), faer::Scale(delay) * &k)
+        let delay = faer::Scale(c64::cis(-theta * self.delay as f64) * self.scale);
+        let g = self.grid;
+        match g.angles.binary_search_by(|t| t.total_cmp(&theta)) {
+            Ok(i) => (g.plant[i].clone(), delay * &g.feedback[i]),
+            Err(_) => {
+                let k = self.feedback.at(theta, self.plant.sample_rate_hz);
+                (self.plant.at(c64::cis(theta)), delay * &k)
+            }
+        }
     }
 
     fn determinant(&self, theta: f64) -> c64 {
@@ -468,15 +517,9 @@ impl SampledLoop<'_> {
     }
 
     /// The fine grid ([`FINE_GRID`]) of the plant's and the feedback's
-    /// poles: the plant's own grid where the feedback adds no pole near
-    /// the circle.
-    fn grid(&self) -> Vec<f64> {
-        let (uniform, reach) = FINE_GRID;
-        angles(
-            uniform,
-            reach,
-            self.plant.poles().chain(self.feedback.poles()),
-        )
+    /// poles.
+    fn grid(&self) -> &[f64] {
+        &self.grid.angles
     }
 
     /// The closed loop's poles outside the unit circle (module notes).
@@ -624,7 +667,7 @@ impl Nyquist for SampledLoop<'_> {
 
     /// The whole upper half circle, finely.
     fn phase_grid(&self, _small: f64) -> Result<Vec<f64>> {
-        Ok(self.grid())
+        Ok(self.grid().to_vec())
     }
 
     fn unstable_at(&self, scale: f64) -> Result<bool> {
@@ -708,12 +751,8 @@ pub fn check(plant: &SampledPlant, feedback: OnTarget<'_>, delay: usize) -> Resu
             ),
         ));
     }
-    let closed = SampledLoop {
-        plant,
-        feedback,
-        delay,
-        scale: 1.0,
-    };
+    let grid = LoopGrid::new(plant, feedback);
+    let closed = SampledLoop::new(plant, feedback, &grid, delay);
     let unstable_poles = closed.unstable_poles()?;
     let stable = unstable_poles == 0;
     let (gain_margin, phase_margin_deg) = if feedback.is_zero() {
@@ -769,12 +808,11 @@ pub fn target_safe(
     let Some(top) = top.filter(|_| !OnTarget::Gain(gain).is_zero()) else {
         return Ok(None);
     };
+    let grid = LoopGrid::new(plant, OnTarget::Gain(gain));
     let norm_at = |k: f64| -> Result<f64> {
         let at = SampledLoop {
-            plant,
-            feedback: OnTarget::Gain(gain),
-            delay,
             scale: k,
+            ..SampledLoop::new(plant, OnTarget::Gain(gain), &grid, delay)
         };
         if at.unstable_poles()? > 0 || !required.hold(None, chain::phase_margin(&at)?) {
             return Ok(f64::INFINITY);
