@@ -299,8 +299,10 @@ fn critical_gains(closed: &impl Nyquist) -> Result<Vec<f64>> {
         let here = l(w);
         let crosses = (previous.1.im < 0.0) != (here.im < 0.0);
         if crosses && (previous.1.re < 0.0 || here.re < 0.0) {
-            let below = previous.1.im < 0.0;
-            let at = l(bisect(previous.0, w, |x| (l(x).im < 0.0) == below));
+            // Positive on the side of `previous`.
+            let side = if previous.1.im < 0.0 { -1.0 } else { 1.0 };
+            let ends = [(previous.0, side * previous.1.im), (w, side * here.im)];
+            let at = l(sign_change(ends, |x| side * l(x).im));
             if at.re < 0.0 && at.re.is_finite() {
                 gains.push(-1.0 / at.re);
             }
@@ -315,12 +317,21 @@ fn critical_gains(closed: &impl Nyquist) -> Result<Vec<f64>> {
     Ok(gains)
 }
 
-/// The point where `left_side` turns false on `[a, b]` (true at `a`,
-/// false at `b`), bisected to a few ulps of `b`; at most 1100 halvings,
-/// which reach the subnormals from any double (a crossing at 0, as on the
-/// unit circle at `z = 1`, would otherwise halve forever there, where an
-/// ulp is no longer small beside the number).
-fn bisect(mut a: f64, mut b: f64, mut left_side: impl FnMut(f64) -> bool) -> f64 {
+/// Where `g` changes sign on `[a, b]`, given `g(a) > 0 ≥ g(b)`, to a few
+/// ulps of `b`, at most 1100 steps (which reach the subnormals from any
+/// double: a crossing at 0, as on the unit circle at `z = 1`, would
+/// otherwise halve forever there, where an ulp is no longer small beside
+/// the number). Found by the Illinois variant of regula falsi (Dowell and Jarratt, BIT 11, 1971)
+/// where the loop's functions are smooth, and by halving where three
+/// steps since the bracket last halved have not halved it again (or the
+/// chord leaves it): about a dozen steps on a smooth simple crossing,
+/// where bisection takes some 50, and at most about three times
+/// bisection's steps (a triple root) where the chord does not help.
+fn sign_change(ends: [(f64, f64); 2], mut g: impl FnMut(f64) -> f64) -> f64 {
+    let [(mut a, mut ga), (mut b, mut gb)] = ends;
+    // Which end the last step moved (`true`: `a`); the bracket's width
+    // when last halved, and the steps since.
+    let (mut moved_a, mut halved, mut stalls) = (None, b - a, 0);
     for _ in 0..1100 {
         if b - a <= 4.0 * f64::EPSILON * b.abs() {
             break;
@@ -329,10 +340,30 @@ fn bisect(mut a: f64, mut b: f64, mut left_side: impl FnMut(f64) -> bool) -> f64
         if mid <= a || mid >= b {
             break;
         }
-        if left_side(mid) {
-            a = mid;
+        let chord = a + ga / (ga - gb) * (b - a);
+        let x = if stalls < 3 && chord > a && chord < b {
+            chord
         } else {
-            b = mid;
+            mid
+        };
+        let gx = g(x);
+        if gx > 0.0 {
+            (a, ga) = (x, gx);
+            if moved_a == Some(true) {
+                gb *= 0.5;
+            }
+            moved_a = Some(true);
+        } else {
+            (b, gb) = (x, gx);
+            if moved_a == Some(false) {
+                ga *= 0.5;
+            }
+            moved_a = Some(false);
+        }
+        if b - a <= 0.5 * halved {
+            (halved, stalls) = (b - a, 0);
+        } else {
+            stalls += 1;
         }
     }
     0.5 * (a + b)
@@ -372,13 +403,18 @@ pub(crate) fn phase_margin(closed: &impl Nyquist) -> Result<Option<f64>> {
             if outside(&previous.1, i) == outside(&here, i) {
                 continue;
             }
-            let above = outside(&previous.1, i);
+            // `|λᵢ| − 1`, positive on the side of `previous`.
+            let side = if outside(&previous.1, i) { 1.0 } else { -1.0 };
             let mut failed = None;
-            let at = bisect(previous.0, w, |x| match loci(closed, x) {
-                Ok(l) => outside(&l, i) == above,
+            let ends = [
+                (previous.0, side * (previous.1[i].norm() - 1.0)),
+                (w, side * (here[i].norm() - 1.0)),
+            ];
+            let at = sign_change(ends, |x| match loci(closed, x) {
+                Ok(l) => side * (l[i].norm() - 1.0),
                 Err(e) => {
                     failed = Some(e);
-                    true
+                    1.0
                 }
             });
             if let Some(e) = failed {
@@ -747,11 +783,39 @@ mod tests {
     /// is real) halved into the subnormals, where an ulp is the whole
     /// number: the target check hung there.
     #[test]
-    fn a_crossing_at_zero_frequency_is_bisected_to_an_end() {
-        assert_eq!(bisect(0.0, 1.0, |_| false), 0.0);
-        let root = bisect(0.0, 3.0, |x| x < 2.0_f64.sqrt());
+    fn a_crossing_at_zero_frequency_is_found_at_an_end() {
+        assert!(sign_change([(0.0, 1.0), (1.0, -1.0)], |_| -1.0) <= 5e-324);
+        assert!(sign_change([(0.0, 1.0), (5e-324, -1.0)], |_| 1.0) <= 5e-324);
+    }
+
+    /// A smooth crossing in a dozen steps, to a few ulps; a jump (a sign
+    /// test, all that bisection used) and a triple root in at most about
+    /// three times bisection's 52 steps.
+    #[test]
+    fn sign_changes_are_found_fast_where_smooth_and_surely_where_not() {
+        let mut steps = 0;
+        let root = sign_change([(0.0, 2.0), (3.0, -7.0)], |x| {
+            steps += 1;
+            2.0 - x * x
+        });
         crate::assert_close!(root, 2.0_f64.sqrt(), eps_n = 8, scale = 3.0);
-        assert!(bisect(0.0, 5e-324, |_| true) <= 5e-324);
+        assert!(steps <= 12, "{steps} steps");
+        let (mut steps, jump) = (0, 1.0 / 3.0);
+        let root = sign_change([(0.0, 1.0), (1.0, -1.0)], |x| {
+            steps += 1;
+            if x < jump { 1.0 } else { -1.0 }
+        });
+        crate::assert_close!(root, jump, eps_n = 8, scale = 1.0);
+        assert!(steps <= 3 * 52, "{steps} steps");
+        let mut steps = 0;
+        let root = sign_change([(0.0, 0.027), (1.0, -0.343)], |x| {
+            steps += 1;
+            (0.3 - x).powi(3)
+        });
+        // A triple root is flat: its place is known to the cube root of
+        // the rounding of g, about 1e-5 here.
+        crate::assert_close!(root, 0.3, abs = 1e-5);
+        assert!(steps <= 3 * 53, "{steps} steps");
     }
 
     const REQUIRED: Required = Required {
