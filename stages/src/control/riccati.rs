@@ -20,6 +20,7 @@
 use crate::error::{Error, Result};
 use faer::linalg::solvers::{DenseSolveCore, SolveLstsq};
 use faer::{Mat, MatRef};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Relative residual an accepted solution must reach.
 pub const RESIDUAL: f64 = 1e-9;
@@ -83,18 +84,26 @@ fn probe_sign(i: usize, k: usize) -> f64 {
 }
 
 /// `sign(H)` by the scaled Newton iteration, and the number of steps;
-/// `sign(H)² = I` is checked by [`off_square`].
-fn sign(mut z: Mat<f64>, fail: &dyn Fn(String) -> Error) -> Result<(Mat<f64>, usize)> {
+/// `sign(H)² = I` is checked by [`off_square`]. `None` once `abandon` is
+/// raised (looked at before each step).
+fn sign(
+    mut z: Mat<f64>,
+    fail: &dyn Fn(String) -> Error,
+    abandon: &AtomicBool,
+) -> Option<Result<(Mat<f64>, usize)>> {
     let size = z.nrows();
     let mut previous = f64::INFINITY;
     for iterations in 1..=100 {
+        if abandon.load(Ordering::Relaxed) {
+            return None;
+        }
         let lu = z.partial_piv_lu();
         let u = lu.U();
         let log_det: f64 = (0..size).map(|i| u[(i, i)].abs().ln()).sum();
         if !log_det.is_finite() {
-            return Err(fail(
+            return Some(Err(fail(
                 "the Hamiltonian is singular: it has an eigenvalue at zero, on the imaginary axis (no stabilizing solution)".into(),
-            ));
+            )));
         }
         // Unscaled once quadratic (Higham, *Functions of Matrices*, §5.5):
         // the scale is about 1 there and only slows the last steps.
@@ -111,26 +120,26 @@ fn sign(mut z: Mat<f64>, fail: &dyn Fn(String) -> Error) -> Result<(Mat<f64>, us
         let change = frobenius((&next - &z).as_ref()) / norm;
         z = next;
         if !change.is_finite() {
-            return Err(fail(
+            return Some(Err(fail(
                 "the sign iteration diverged: the Hamiltonian has eigenvalues on or near the imaginary axis (no stabilizing solution)".into(),
-            ));
+            )));
         }
         if change < CONVERGED || (previous < QUADRATIC && change < SETTLED) {
             // sign(H)² = I to the iteration's accuracy: eigenvalues near
             // the axis leave it far off.
             if off_square(z.as_ref()) > 1e-6 * size as f64 {
-                return Err(fail(
+                return Some(Err(fail(
                     "sign(H)² is not the identity: the Hamiltonian has eigenvalues near the imaginary axis"
                         .into(),
-                ));
+                )));
             }
-            return Ok((z, iterations));
+            return Some(Ok((z, iterations)));
         }
         previous = change;
     }
-    Err(fail(
+    Some(Err(fail(
         "the sign iteration did not converge: the Hamiltonian has eigenvalues on or near the imaginary axis (no stabilizing solution)".into(),
-    ))
+    )))
 }
 
 /// The stabilizing solution of `AᵀX + XA − XRX + Q = 0`; `what` names the
@@ -141,21 +150,46 @@ pub fn care(
     r: MatRef<'_, f64>,
     q: MatRef<'_, f64>,
 ) -> Result<Solution> {
+    let never = AtomicBool::new(false);
+    // Never raised, so never abandoned.
+    care_unless(what, (a, r, q), &never)
+        .unwrap_or_else(|| Err(Error::numerical(what, "abandoned without being asked to")))
+}
+
+/// [`care`], given up (`None`) as soon as `abandon` is raised: for a solve
+/// run beside another whose failure alone decides (the H∞ synthesis's `Y`
+/// beside its `X`). Raised before it starts, it costs nothing.
+pub fn care_unless(
+    what: &str,
+    (a, r, q): (MatRef<'_, f64>, MatRef<'_, f64>, MatRef<'_, f64>),
+    abandon: &AtomicBool,
+) -> Option<Result<Solution>> {
     let n = a.nrows();
     if a.ncols() != n || r.nrows() != n || r.ncols() != n || q.nrows() != n || q.ncols() != n {
-        return Err(Error::numerical(
+        return Some(Err(Error::numerical(
             what,
             "A, R and Q must be square and of one size",
-        ));
+        )));
     }
     let fail = |detail: String| Error::numerical(what, detail);
-    let z = Mat::from_fn(2 * n, 2 * n, |i, j| match (i < n, j < n) {
+    let h = Mat::from_fn(2 * n, 2 * n, |i, j| match (i < n, j < n) {
         (true, true) => a[(i, j)],
         (true, false) => -r[(i, j - n)],
         (false, true) => -q[(i - n, j)],
         (false, false) => -a[(j - n, i - n)],
     });
-    let (z, iterations) = sign(z, &fail)?;
+    let signed = sign(h, &fail, abandon)?;
+    Some(signed.and_then(|(z, iterations)| stabilizing(&fail, (a, r, q), &z, iterations)))
+}
+
+/// The stabilizing solution from `z = sign(H)`, checked.
+fn stabilizing(
+    fail: &dyn Fn(String) -> Error,
+    (a, r, q): (MatRef<'_, f64>, MatRef<'_, f64>, MatRef<'_, f64>),
+    z: &Mat<f64>,
+    iterations: usize,
+) -> Result<Solution> {
+    let n = a.nrows();
     let lhs = Mat::from_fn(2 * n, n, |i, j| {
         if i < n {
             z[(i, n + j)]
@@ -275,7 +309,10 @@ mod tests {
         };
         let h = &t * d(false) * &t_inv;
         let want = &t * d(true) * &t_inv;
-        let (got, steps) = sign(h, &|d| Error::numerical("test", d)).unwrap();
+        let never = AtomicBool::new(false);
+        let (got, steps) = sign(h, &|d| Error::numerical("test", d), &never)
+            .unwrap()
+            .unwrap();
         assert!(steps < 100);
         // The sign is as well conditioned as the eigenvector basis: ε·n
         // relative to ‖sign‖·κ(T) for each step's inverse (rounding adds
@@ -310,6 +347,20 @@ mod tests {
                 "n = {n}: {estimate:e} against {exact:e}"
             );
         }
+    }
+
+    #[test]
+    fn an_abandoned_solve_stops_and_an_unraised_one_is_care() {
+        let a = m(&[&[0.0, 1.0], &[-4.0, -0.1]]);
+        let (r, q) = (m(&[&[0.0, 0.0], &[0.0, 1.0]]), Mat::<f64>::identity(2, 2));
+        let equation = (a.as_ref(), r.as_ref(), q.as_ref());
+        let raised = AtomicBool::new(true);
+        assert!(care_unless("raised", equation, &raised).is_none());
+        let never = AtomicBool::new(false);
+        let beside = care_unless("never", equation, &never).unwrap().unwrap();
+        let alone = care("never", a.as_ref(), r.as_ref(), q.as_ref()).unwrap();
+        assert_eq!(beside.x, alone.x);
+        assert_eq!(beside.iterations, alone.iterations);
     }
 
     #[test]

@@ -44,7 +44,7 @@ use super::feedback::{Feedback, LoopThrough};
 use super::hold::{HeldFor, Hold};
 use super::modal_static_gain;
 use super::norm::{self, Norm};
-use crate::control::riccati::care;
+use crate::control::riccati::{care, care_unless};
 use crate::dynamics::ModalLoop;
 use crate::dynamics::SensorChain;
 use crate::error::{Error, Result};
@@ -54,6 +54,7 @@ use faer::linalg::solvers::DenseSolveCore;
 use faer::{Mat, Side, c64};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// A controller `ẋ_K = A_K x_K + B_K y`, `u = C_K x_K`, in the plant's
 /// units: `u` adds to the actuator's input, `y` is the sensor signal.
@@ -229,23 +230,41 @@ impl Plant {
             ));
         }
         let g2 = 1.0 / (gamma * gamma);
-        let x = care(
-            "the H∞ synthesis's X Riccati equation",
-            self.a.as_ref(),
-            (&self.b2 * self.b2.transpose() - &self.b1b1 * faer::Scale(g2)).as_ref(),
-            self.ctc.as_ref(),
+        // X and Y are independent: side by side when a core is free. Y is
+        // abandoned once X fails (at no cost when it has not started), so a
+        // probe never does more work than one after the other would.
+        let abandon = AtomicBool::new(false);
+        let r_x = &self.b2 * self.b2.transpose() - &self.b1b1 * faer::Scale(g2);
+        let r_y = self.c2.transpose() * &self.c2 - &self.ctc * faer::Scale(g2);
+        let (x, y) = rayon::join(
+            || {
+                let what = "the H∞ synthesis's X Riccati equation";
+                let x = care(what, self.a.as_ref(), r_x.as_ref(), self.ctc.as_ref())
+                    .and_then(|s| semidefinite(s.x, "X", gamma));
+                if x.is_err() {
+                    abandon.store(true, Ordering::Relaxed);
+                }
+                x
+            },
+            || {
+                let what = "the H∞ synthesis's Y Riccati equation";
+                let equation = (self.a.transpose(), r_y.as_ref(), self.b1b1.as_ref());
+                care_unless(what, equation, &abandon)
+                    .map(|y| y.and_then(|s| semidefinite(s.x, "Y", gamma)))
+            },
         );
-        let x = match x.and_then(|s| semidefinite(s.x, "X", gamma)) {
+        let x = match x {
             Ok(x) => x,
             Err(e) => return Ok(Probe::Infeasible(e, None)),
         };
-        let y = care(
-            "the H∞ synthesis's Y Riccati equation",
-            self.a.transpose(),
-            (self.c2.transpose() * &self.c2 - &self.ctc * faer::Scale(g2)).as_ref(),
-            self.b1b1.as_ref(),
-        );
-        let y = match y.and_then(|s| semidefinite(s.x, "Y", gamma)) {
+        // Only X's failure abandons Y, and X stands.
+        let Some(y) = y else {
+            return Err(Error::numerical(
+                "the H∞ synthesis",
+                "Y abandoned beside a solved X",
+            ));
+        };
+        let y = match y {
             Ok(y) => y,
             Err(e) => return Ok(Probe::Infeasible(e, None)),
         };
@@ -551,6 +570,17 @@ fn gamma_iteration(
         (None, Some([_, under])) => {
             if let Some(k) = probe_into(plant, &mut bracket, under)? {
                 best = k;
+                // γ* moved down with the modes, usually by less than the
+                // tolerance: a first stride of two closes on one midpoint.
+                // Strides widen (×8) before falling back on bisection from 0.
+                let mut stride = 2.0 * tolerance;
+                while bracket.lo == 0.0 && stride < 0.5 {
+                    let gamma = under * (1.0 - stride);
+                    if let Some(k) = probe_into(plant, &mut bracket, gamma)? {
+                        best = k;
+                    }
+                    stride *= 8.0;
+                }
             }
         }
         (None, None) => {}
@@ -1147,16 +1177,26 @@ pub fn compare(
         },
     );
     let (suboptimal, optimal, chain_aware) = (suboptimal?, optimal?, chain_aware?);
-    let (trade_offs, open_through_chain) = match &lag {
-        Some(f) => dynamic_trade_offs(l, f, [&suboptimal, &optimal])?,
-        None => (Vec::new(), None),
-    };
     let gain = modal_static_gain(l, gamma)?;
-    let static_norm = norm::fast_norm(l, gain.as_ref())?;
-    let static_through_chain = lag
-        .as_ref()
-        .map(|f| chain::check(l, Feedback::Gain(gain.as_ref()), f))
-        .transpose()?;
+    // The trade-offs and the static gain's figures are independent too.
+    let ((trade_offs, static_norm), static_through_chain) = rayon::join(
+        || {
+            rayon::join(
+                || match &lag {
+                    Some(f) => dynamic_trade_offs(l, f, [&suboptimal, &optimal]),
+                    None => Ok((Vec::new(), None)),
+                },
+                || norm::fast_norm(l, gain.as_ref()),
+            )
+        },
+        || {
+            lag.as_ref()
+                .map(|f| chain::check(l, Feedback::Gain(gain.as_ref()), f))
+                .transpose()
+        },
+    );
+    let ((trade_offs, open_through_chain), static_norm) = (trade_offs?, static_norm?);
+    let static_through_chain = static_through_chain?;
     let peaks: Vec<f64> = [&static_norm, &suboptimal.true_norm, &optimal.true_norm]
         .iter()
         .map(|n| n.peak_rad_s / (2.0 * PI))
@@ -1197,8 +1237,8 @@ pub fn compare(
     })
 }
 
-/// Both controllers' trade-offs through the chain (in parallel) and the
-/// open loop's norm there.
+/// Both controllers' trade-offs through the chain and the open loop's norm
+/// there, all three in parallel.
 fn dynamic_trade_offs(
     l: &ModalLoop,
     lag: &Lag,
@@ -1208,11 +1248,13 @@ fn dynamic_trade_offs(
         Some(c) => chain::trade_off(l, Feedback::Controller(&d.controller), lag, c),
         None => Ok(None),
     };
-    let (a, b) = rayon::join(|| one(designs[0]), || one(designs[1]));
-    let curves = [a?, b?].into_iter().flatten().collect();
     let zero = l.no_gain();
-    let open = chain::check(l, Feedback::Gain(zero.as_ref()), lag)?;
-    Ok((curves, open.true_norm.map(|n| n.value)))
+    let ((a, b), open) = rayon::join(
+        || rayon::join(|| one(designs[0]), || one(designs[1])),
+        || chain::check(l, Feedback::Gain(zero.as_ref()), lag),
+    );
+    let curves = [a?, b?].into_iter().flatten().collect();
+    Ok((curves, open?.true_norm.map(|n| n.value)))
 }
 
 /// What the comparison asks of a design model, in loop units.
