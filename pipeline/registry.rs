@@ -73,9 +73,13 @@ fn run_modal(ctx: &Context) -> Result<Produced> {
 /// The bonded beam's modes when the loops are built on them
 /// (`damping.patches_in_model`), once for every stage that does.
 fn run_bonded(ctx: &Context) -> Result<Produced> {
-    let (model, modes, piezo) = (ctx.get(FEM)?, ctx.get(MODAL)?, ctx.param("piezo")?);
-    let patches = ctx.param("damping.patches_in_model")?;
-    let bonded = ctx.check(piezo::BondedModes::when(patches, &model, &modes, &piezo))?;
+    let (model, piezo) = (ctx.get(FEM)?, ctx.param("piezo")?);
+    let (patches, kept) = (
+        ctx.param("damping.patches_in_model")?,
+        ctx.param("modal.modes")?,
+    );
+    let count = modal::kept(kept, &model);
+    let bonded = ctx.check(piezo::BondedModes::when(patches, &model, count, &piezo))?;
     let summary = piezo::BondedSummary::of(bonded.as_ref());
     Ok(ctx.produce(&bonded).json("summary", &summary))
 }
@@ -490,8 +494,8 @@ pub static STAGES: &[Stage] = &[
         .params(&["modal"]),
     Stage::new(BONDED.name, 1, run_bonded)
         .about("modes of the beam with its bonded pairs' mass and stiffness, which the fit, the simulations and the loops use (damping.patches_in_model)")
-        .upstream(&[FEM.name, MODAL.name])
-        .params(&["piezo", "damping.patches_in_model"]),
+        .upstream(&[FEM.name])
+        .params(&["piezo", "damping.patches_in_model", "modal.modes"]),
     Stage::new(HAMMER.name, 2, run_hammer)
         .about("impact-hammer force records from the lab's CSV files (paper §5.3)")
         .params(&["hammer", "beam.length_m"])

@@ -17,7 +17,7 @@ fn model() -> ModalLoop {
     let m = fem::run(&BeamConfig::paper(20)).unwrap();
     let modes = modal::run(&m, &ModalConfig::default()).unwrap();
     let piezo = PiezoConfig::pzt5a_at_root();
-    let bonded = piezo::BondedModes::of(&m, &modes, &piezo).unwrap();
+    let bonded = piezo::BondedModes::of(&m, modes.eigenvalues.len(), &piezo).unwrap();
     let beam = piezo::Beam {
         model: &m,
         modes: &modes,

@@ -179,9 +179,16 @@ pub struct ModalAnalysis {
 }
 
 /// Runs the `modal` stage on an assembled model.
+/// How many modes `modal.modes` keeps of `model`: all of them when absent.
+/// The one rule for the modal stage and the bonded beam's modes, which
+/// are computed beside it (not after it) from the same count.
+pub fn kept(modes: Option<usize>, model: &FemModel) -> usize {
+    modes.unwrap_or(model.dofs())
+}
+
 pub fn run(model: &FemModel, config: &ModalConfig) -> Result<ModalAnalysis> {
     let n = model.dofs();
-    let count = config.modes.unwrap_or(n);
+    let count = kept(config.modes, model);
     if count == 0 || count > n {
         return Err(Error::invalid(
             "modal.modes",

@@ -270,17 +270,18 @@ impl BondedModes {
     pub fn when(
         patches_in_model: bool,
         model: &FemModel,
-        modes: &modal::ModalAnalysis,
+        count: usize,
         piezo: &PiezoConfig,
     ) -> Result<Option<Self>> {
         patches_in_model
-            .then(|| Self::of(model, modes, piezo))
+            .then(|| Self::of(model, count, piezo))
             .transpose()
     }
 
-    /// The bonded beam's modes, as many as `modes` holds.
-    pub fn of(model: &FemModel, modes: &modal::ModalAnalysis, piezo: &PiezoConfig) -> Result<Self> {
-        let (eigenvalues, shapes) = bonded_modes(model, piezo, modes.eigenvalues.len())?;
+    /// The bonded beam's `count` lowest modes: as many as the modal stage
+    /// keeps ([`modal::kept`]).
+    pub fn of(model: &FemModel, count: usize, piezo: &PiezoConfig) -> Result<Self> {
+        let (eigenvalues, shapes) = bonded_modes(model, piezo, count)?;
         Ok(BondedModes {
             eigenvalues,
             shapes,
@@ -475,7 +476,7 @@ mod tests {
         let m = model(20);
         let p = PiezoConfig::pzt5a_at_root();
         let modes = modal::run(&m, &modal::ModalConfig::default()).unwrap();
-        let bonded = BondedModes::of(&m, &modes, &p).unwrap();
+        let bonded = BondedModes::of(&m, modes.eigenvalues.len(), &p).unwrap();
         assert_eq!(bonded.eigenvalues.len(), modes.eigenvalues.len());
         let on = |bonded| Beam {
             model: &m,

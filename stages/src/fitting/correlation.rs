@@ -303,7 +303,7 @@ mod tests {
         let model = fem::run(&BeamConfig::paper(20)).unwrap();
         let modes = modal::run(&model, &ModalConfig::default()).unwrap();
         let piezo = PiezoConfig::pzt5a_at_root();
-        let bonded = BondedModes::of(&model, &modes, &piezo).unwrap();
+        let bonded = BondedModes::of(&model, modes.eigenvalues.len(), &piezo).unwrap();
         Rig {
             model,
             modes,

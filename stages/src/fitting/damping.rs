@@ -1613,7 +1613,7 @@ mod tests {
     fn on_bonded<R>(m: &fem::FemModel, f: impl FnOnce(&piezo::Beam) -> R) -> R {
         let modes = modal::run(m, &ModalConfig::default()).unwrap();
         let piezo = PiezoConfig::pzt5a_at_root();
-        let bonded = piezo::BondedModes::of(m, &modes, &piezo).unwrap();
+        let bonded = piezo::BondedModes::of(m, modes.eigenvalues.len(), &piezo).unwrap();
         f(&piezo::Beam {
             model: m,
             modes: &modes,

@@ -138,7 +138,12 @@ fn finer_mesh_fit(beam: &Beam, rig: &Rig, data: &Data) -> Result<Option<MeshChec
     };
     let fine_modes = modal::run(&fine, &keep)?;
     // The study's kind of modes: bonded when its are.
-    let bonded = BondedModes::when(beam.bonded.is_some(), &fine, &fine_modes, beam.piezo)?;
+    let bonded = BondedModes::when(
+        beam.bonded.is_some(),
+        &fine,
+        fine_modes.eigenvalues.len(),
+        beam.piezo,
+    )?;
     let fine_beam = Beam::new(&fine, &fine_modes, beam.piezo, bonded.as_ref());
     let fit = fit_on(&fine_beam, rig, data)?;
     Ok(Some(MeshCheck::of(&fit, elements)))
