@@ -211,7 +211,8 @@ impl Compensator {
         }
     }
 
-    /// An upper limit of `‖K̃(jω)‖` for every `ω ≥ w ≥ 2 maxⱼ|λⱼ|`.
+    /// An upper limit of `‖K̃(jω)‖` for every `ω ≥ w` from
+    /// [`norm::clear_of`] the poles `λⱼ` on.
     fn beyond(&self, w: f64, scale: f64) -> f64 {
         match self {
             Compensator::Gain { norm, .. } => scale * norm,
@@ -468,12 +469,13 @@ impl LoopThrough {
         })
     }
 
-    /// A frequency from which on every term's bound decays: above twice
-    /// every pole's modulus.
+    /// A frequency from which on every term's bound decays: every pole of
+    /// the plant and the controller at least `ω/2` from `jω`
+    /// ([`norm::clear_of`]), and above twice the lag's largest pole.
     fn settled(&self) -> f64 {
-        2.0 * norm::largest_modulus(&self.plant_poles)
-            .max(self.lag.largest_pole())
-            .max(norm::largest_modulus(self.feedback.poles()))
+        norm::clear_of(&self.plant_poles)
+            .max(2.0 * self.lag.largest_pole())
+            .max(norm::clear_of(self.feedback.poles()))
     }
 
     /// Upper limits of `‖T̃(jω)‖` and `‖K̃(jω)‖` for every `ω ≥ w ≥ settled`:

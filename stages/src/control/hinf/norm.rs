@@ -944,12 +944,11 @@ impl IntervalBound for ResidueBound<'_> {
         resonances_of(self.poles)
     }
 
-    /// `|jω − pₖ| ≥ ω/2` above `2 max|pₖ|`, so there `σ ≤ 2Σ‖Rₖ‖/ω`.
+    /// `|jω − pₖ| ≥ ω/2` above [`clear_of`] the poles, so there
+    /// `σ ≤ 2Σ‖Rₖ‖/ω`.
     fn tail(&self, level: f64) -> Result<f64> {
         let total: f64 = self.weights.iter().sum();
-        doubling(2.0 * largest_modulus(self.poles), |w| {
-            2.0 * total / w <= level
-        })
+        doubling(clear_of(self.poles), |w| 2.0 * total / w <= level)
     }
 }
 
@@ -961,6 +960,18 @@ pub(crate) fn resonances_of(poles: &[c64]) -> Vec<(f64, f64)> {
         .filter(|p| p.im > 0.0)
         .map(|p| (p.im, p.re.abs()))
         .collect()
+}
+
+/// The frequency from which every pole of `poles` lies at least `ω/2`
+/// from `jω`: `2 max|Im pₖ|`, since `|jω − pₖ| ≥ |ω − Im pₖ| ≥ ω/2` there.
+/// The tails' bounds (`|tᵢ| ≤ 4/ω`, `|Rₖ/(jω − pₖ)| ≤ 2|Rₖ|/ω`) hold
+/// from it. A real pole is that far at every frequency, so the over-damped
+/// modes of a fine mesh, whose fast poles reach 10¹³ rad/s, do not raise
+/// it: with the largest modulus instead, every certificate of a
+/// 3000-element loop ran its octaves up to 10¹⁴ rad/s, each interval there
+/// summing every mode.
+pub(crate) fn clear_of(poles: &[c64]) -> f64 {
+    2.0 * poles.iter().map(|p| p.im.abs()).fold(0.0, f64::max)
 }
 
 pub(crate) fn largest_modulus(poles: &[c64]) -> f64 {
@@ -1123,10 +1134,10 @@ impl IntervalBound for OpenLoopBound<'_> {
         resonances_of(&self.poles)
     }
 
-    /// Above `2 max|pᵢ|`, `|tᵢ(jω)| ≤ 4/ω`, so `‖T‖ ≤ τ = 4Σ‖bᵢ‖²/ω` and
-    /// `‖T_cl‖ ≤ τ/(1 − ‖G‖τ)`.
+    /// Above [`clear_of`] the poles, `|tᵢ(jω)| ≤ 4/ω`, so
+    /// `‖T‖ ≤ τ = 4Σ‖bᵢ‖²/ω` and `‖T_cl‖ ≤ τ/(1 − ‖G‖τ)`.
     fn tail(&self, level: f64) -> Result<f64> {
-        doubling(2.0 * largest_modulus(&self.poles), |w| {
+        doubling(clear_of(&self.poles), |w| {
             let tau = 4.0 * self.total / w;
             self.gain_norm * tau < 1.0 && tau / (1.0 - self.gain_norm * tau) <= level
         })
@@ -1474,6 +1485,34 @@ mod tests {
                 assert_certified(&fast, &reference, &format!("120 modes, {p} pairs"));
             }
         }
+    }
+
+    #[test]
+    fn the_tails_start_where_every_pole_is_half_a_frequency_away() {
+        // Regression: the tails started at twice the largest modulus, which
+        // the fast poles of over-damped modes put at 1e14 rad/s on a
+        // 3000-element loop; every certificate ran its octaves up to there.
+        let poles = [
+            c64::new(-1e13, 0.0),
+            c64::new(-5.0, 0.0),
+            c64::new(-0.1, 300.0),
+            c64::new(-0.1, -300.0),
+            c64::new(-3.0, -1e4),
+            c64::new(2.0, 7e3),
+        ];
+        let from = clear_of(&poles);
+        assert_eq!(from, 2e4);
+        for k in 0..400 {
+            let w = from * 1.1f64.powi(k);
+            let nearest = poles
+                .iter()
+                .map(|p| (c64::new(0.0, w) - p).norm())
+                .fold(f64::INFINITY, f64::min);
+            assert!(nearest >= 0.5 * w, "ω = {w:e}: {nearest:e}");
+        }
+        let l = crate::testing::rayleigh_beam(120, 1);
+        let poles = open_loop_poles(&Reduced::new(&l).unwrap());
+        assert!(clear_of(&poles) < 1e-3 * largest_modulus(&poles));
     }
 
     #[test]
