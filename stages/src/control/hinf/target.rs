@@ -88,6 +88,54 @@ pub struct HeldMode {
     /// The sampled poles `e^{pT}` of the mode (its upper one).
     #[serde(skip)]
     pole: c64,
+    /// What the chain's row `k` reads of the mode, `(αₖz + βₖ)/Δ(z) + γₖ`
+    /// with `Δ(z) = det(zI − Φ_m)` ([`HeldMode::reads`]); without a chain
+    /// one row, the mode's `q̇`.
+    #[serde(skip)]
+    reads: Vec<[f64; 3]>,
+}
+
+impl HeldMode {
+    /// What the chain reads of this mode at `z` under unit modal force,
+    /// `reader` being `c_f(zI − Φ_f)⁻¹` (`[1]` without a chain), from
+    /// [`HeldMode::reads`]: one reciprocal and three products a row.
+    fn read(&self, z: c64, reader: &[c64]) -> c64 {
+        let [[s00, s01], [s10, s11]] = self.step;
+        // det(zI − Φ_m) factored: near z = 1 a slow mode's expanded
+        // polynomial would cancel to a few digits.
+        let det = (z - s00) * (z - s11) - s01 * s10;
+        let zero = c64::new(0.0, 0.0);
+        let (mut a, mut b, mut g) = (zero, zero, zero);
+        for (v, [alpha, beta, gamma]) in reader.iter().zip(&self.reads) {
+            a += v * *alpha;
+            b += v * *beta;
+            g += v * *gamma;
+        }
+        let numerator = z * a + b;
+        // numerator/det with one division.
+        let scale = 1.0 / det.norm_sqr();
+        numerator * det.conj() * scale + g
+    }
+
+    /// `Fₖ(zI − Φ_m)⁻¹Γ_m + Γ_f,k` for each row `Fₖ` of `F` (or `(0, 1)`,
+    /// the rate itself, without a chain) in closed form: with
+    /// `adj(zI − Φ) = [[z − φ₁₁, φ₀₁], [φ₁₀, z − φ₀₀]]`, the numerator is
+    /// `z(f₀h₀ + f₁h₁) + f₀(φ₀₁h₁ − φ₁₁h₀) + f₁(φ₁₀h₀ − φ₀₀h₁)`. So a
+    /// value costs one reciprocal a mode and three products a row.
+    fn reads(&self) -> Vec<[f64; 3]> {
+        let ([[s00, s01], [s10, s11]], [h0, h1]) = (self.step, self.held);
+        let row = |[f0, f1]: [f64; 2], g: f64| {
+            let alpha = f0 * h0 + f1 * h1;
+            let beta = f0 * (s01 * h1 - s11 * h0) + f1 * (s10 * h0 - s00 * h1);
+            [alpha, beta, g]
+        };
+        if self.into_chain.is_empty() {
+            return vec![row([0.0, 1.0], 0.0)];
+        }
+        (self.into_chain.iter().zip(&self.held_chain))
+            .map(|(f, &g)| row(*f, g))
+            .collect()
+    }
 }
 
 /// The plant and the chain under a zero-order hold at one sample rate.
@@ -214,27 +262,22 @@ impl SampledPlant {
     /// `P_d(z)`, pair by pair.
     pub fn at(&self, z: c64) -> Mat<c64> {
         let p = self.pairs;
-        let reader = self.chain_reader(z);
+        let reader = self
+            .chain_reader(z)
+            .unwrap_or_else(|| vec![c64::new(1.0, 0.0)]);
+        if p == 1 {
+            // One pair: a sum of numbers (most loops, and the hot path).
+            let total: c64 = (self.modes.iter())
+                .map(|m| m.read(z, &reader) * (m.input[0] * m.input[0]))
+                .sum();
+            return Mat::from_fn(1, 1, |_, _| total);
+        }
         let mut out = Mat::<c64>::zeros(p, p);
         for m in &self.modes {
-            let s = &m.step;
-            let (a, b, c, d) = (z - s[0][0], -s[0][1], -s[1][0], z - s[1][1]);
-            let det = a * d - b * c;
-            let r = [
-                (d * m.held[0] - b * m.held[1]) / det,
-                (a * m.held[1] - c * m.held[0]) / det,
-            ];
-            let g = match &reader {
-                None => r[1],
-                Some(v) => v
-                    .iter()
-                    .zip(m.into_chain.iter().zip(&m.held_chain))
-                    .map(|(vk, (f, h))| *vk * (r[0] * f[0] + r[1] * f[1] + *h))
-                    .sum(),
-            };
+            let read = m.read(z, &reader);
             for i in 0..p {
                 for j in 0..p {
-                    out[(i, j)] += g * (m.input[i] * m.input[j]);
+                    out[(i, j)] += read * (m.input[i] * m.input[j]);
                 }
             }
         }
@@ -384,14 +427,17 @@ fn held_mode(
     // p = ω(−ζ ± √(ζ² − 1)), the upper (or the slower real) one.
     let root = c64::new(zeta * zeta - 1.0, 0.0).sqrt();
     let pole = ((c64::new(-zeta, 0.0) + root) * (omega * period)).exp();
-    Ok(HeldMode {
+    let mut mode = HeldMode {
         step: [[e[(0, 0)], e[(0, 1)]], [e[(1, 0)], e[(1, 1)]]],
         held: [e[(0, u)], e[(1, u)]],
         into_chain: (0..nf).map(|r| [e[(2 + r, 0)], e[(2 + r, 1)]]).collect(),
         held_chain: (0..nf).map(|r| e[(2 + r, u)]).collect(),
         input,
         pole,
-    })
+        reads: Vec::new(),
+    };
+    mode.reads = mode.reads();
+    Ok(mode)
 }
 
 /// What closes the loop on the target.
@@ -453,19 +499,33 @@ struct SampledLoop<'a> {
 struct LoopGrid {
     angles: Vec<f64>,
     plant: Vec<Mat<c64>>,
-    feedback: Vec<Mat<c64>>,
+    /// `z⁻ᵈK̃_d P_d` there, unscaled: what every count and margin reads,
+    /// so that a pass over the grid multiplies no matrices (and, for one
+    /// pair, allocates none and takes no sine).
+    loop_gain: Vec<Mat<c64>>,
 }
 
 impl LoopGrid {
-    fn new(plant: &SampledPlant, feedback: OnTarget<'_>) -> Self {
+    fn new(plant: &SampledPlant, feedback: OnTarget<'_>, delay: usize) -> Self {
         let (uniform, reach) = FINE_GRID;
         let angles = angles(uniform, reach, plant.poles().chain(feedback.poles()));
         let fs = plant.sample_rate_hz;
+        let plant: Vec<Mat<c64>> = angles.iter().map(|&t| plant.at_angle(t)).collect();
+        let loop_gain = angles
+            .iter()
+            .zip(&plant)
+            .map(|(&t, p)| faer::Scale(c64::cis(-t * delay as f64)) * (feedback.at(t, fs) * p))
+            .collect();
         LoopGrid {
-            plant: angles.iter().map(|&t| plant.at_angle(t)).collect(),
-            feedback: angles.iter().map(|&t| feedback.at(t, fs)).collect(),
             angles,
+            plant,
+            loop_gain,
         }
+    }
+
+    /// The index of `theta` when it is one of the grid's angles.
+    fn index(&self, theta: f64) -> Option<usize> {
+        self.angles.binary_search_by(|t| t.total_cmp(&theta)).ok()
     }
 }
 
@@ -491,27 +551,46 @@ impl<'a> SampledLoop<'a> {
 const MAX_PIECES: usize = 2_000_000;
 
 impl SampledLoop<'_> {
-    /// `(P_d, K̃_d z⁻ᵈ·scale)` at `e^{jθ}`.
+    /// `z⁻ᵈ·scale` at `z = e^{jθ}`: the delay and the scale on `K̃_d`.
+    fn factor(&self, theta: f64) -> c64 {
+        c64::cis(-theta * self.delay as f64) * self.scale
+    }
+
+    /// `(P_d, K̃_d z⁻ᵈ·scale · P_d)` at `e^{jθ}`: the plant and the loop
+    /// gain, read from the grid on it (where the delay is in already).
     fn parts(&self, theta: f64) -> (Mat<c64>, Mat<c64>) {
-        let delay = faer::Scale(c64::cis(-theta * self.delay as f64) * self.scale);
         let g = self.grid;
-        match g.angles.binary_search_by(|t| t.total_cmp(&theta)) {
-            Ok(i) => (g.plant[i].clone(), delay * &g.feedback[i]),
-            Err(_) => {
+        match g.index(theta) {
+            Some(i) => (
+                g.plant[i].clone(),
+                faer::Scale(c64::new(self.scale, 0.0)) * &g.loop_gain[i],
+            ),
+            None => {
                 let k = self.feedback.at(theta, self.plant.sample_rate_hz);
-                (self.plant.at(c64::cis(theta)), delay * &k)
+                let p = self.plant.at(c64::cis(theta));
+                let l = faer::Scale(self.factor(theta)) * (&k * &p);
+                (p, l)
             }
         }
     }
 
+    /// For one pair on the grid, `(P_d, L)` as numbers: no matrices made.
+    fn scalar_parts(&self, theta: f64) -> Option<(c64, c64)> {
+        let g = self.grid;
+        let i = g.index(theta).filter(|_| self.plant.pairs == 1)?;
+        Some((g.plant[i][(0, 0)], g.loop_gain[i][(0, 0)] * self.scale))
+    }
+
     fn determinant(&self, theta: f64) -> c64 {
-        let (p, k) = self.parts(theta);
-        if p.nrows() == 1 {
-            return k[(0, 0)] * p[(0, 0)] + 1.0;
+        if let Some((_, l)) = self.scalar_parts(theta) {
+            return l + 1.0;
         }
-        let mut m = &k * &p;
+        let (_, mut m) = self.parts(theta);
         for i in 0..m.nrows() {
             m[(i, i)] += 1.0;
+        }
+        if m.nrows() == 1 {
+            return m[(0, 0)];
         }
         m.as_ref().determinant()
     }
@@ -569,7 +648,9 @@ impl SampledLoop<'_> {
         let (mut previous, mut change, mut pieces) = (values[0], 0.0, 0usize);
         while let Some((a, b, fb)) = stack.pop() {
             pieces += 1;
-            let settled = (fb - previous).norm() <= 0.5 * fb.norm().min(previous.norm());
+            // |fb − previous| ≤ ½ min(|fb|, |previous|), squared: no square roots.
+            let settled =
+                (fb - previous).norm_sqr() <= 0.25 * fb.norm_sqr().min(previous.norm_sqr());
             if settled {
                 change += (fb / previous).arg();
                 previous = fb;
@@ -594,11 +675,13 @@ impl SampledLoop<'_> {
 
     /// `σ(P_d (I + L)⁻¹)` at `e^{jθ}`.
     fn sigma(&self, theta: f64) -> Result<f64> {
-        let (p, k) = self.parts(theta);
-        if p.nrows() == 1 {
-            return Ok((p[(0, 0)] / (k[(0, 0)] * p[(0, 0)] + 1.0)).norm());
+        if let Some((p, l)) = self.scalar_parts(theta) {
+            return Ok((p / (l + 1.0)).norm());
         }
-        let mut m = &k * &p;
+        let (p, mut m) = self.parts(theta);
+        if p.nrows() == 1 {
+            return Ok((p[(0, 0)] / (m[(0, 0)] + 1.0)).norm());
+        }
         for i in 0..m.nrows() {
             m[(i, i)] += 1.0;
         }
@@ -661,8 +744,7 @@ impl Nyquist for SampledLoop<'_> {
     }
 
     fn loop_gain(&self, theta: f64) -> Mat<c64> {
-        let (p, k) = self.parts(theta);
-        &k * &p
+        self.parts(theta).1
     }
 
     /// The whole upper half circle, finely.
@@ -751,7 +833,7 @@ pub fn check(plant: &SampledPlant, feedback: OnTarget<'_>, delay: usize) -> Resu
             ),
         ));
     }
-    let grid = LoopGrid::new(plant, feedback);
+    let grid = LoopGrid::new(plant, feedback, delay);
     let closed = SampledLoop::new(plant, feedback, &grid, delay);
     let unstable_poles = closed.unstable_poles()?;
     let stable = unstable_poles == 0;
@@ -808,7 +890,7 @@ pub fn target_safe(
     let Some(top) = top.filter(|_| !OnTarget::Gain(gain).is_zero()) else {
         return Ok(None);
     };
-    let grid = LoopGrid::new(plant, OnTarget::Gain(gain));
+    let grid = LoopGrid::new(plant, OnTarget::Gain(gain), delay);
     let norm_at = |k: f64| -> Result<f64> {
         let at = SampledLoop {
             scale: k,
