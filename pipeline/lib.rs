@@ -15,6 +15,7 @@ pub mod fence;
 pub mod inspect;
 mod progress;
 pub mod registry;
+mod run;
 pub mod stage;
 pub mod store;
 pub mod summary;
