@@ -937,7 +937,7 @@ impl<'a> Engine<'a> {
         let provenance = self
             .ordered()
             .filter_map(|s| resolved.get(s.name))
-            .map(|m| stages::output::report::Provenance {
+            .map(|m| stages::report::Provenance {
                 stage: m.stage.clone(),
                 version: m.version,
                 key: m.key.clone(),

@@ -135,7 +135,7 @@ pub struct Context<'a> {
     pub(crate) raw: BTreeMap<String, Vec<u8>>,
     /// Every stage's last computation as its manifest records it, in
     /// declaration order (for the report's provenance).
-    pub(crate) provenance: Vec<stages::output::report::Provenance>,
+    pub(crate) provenance: Vec<stages::report::Provenance>,
 }
 
 impl Context<'_> {
@@ -213,15 +213,15 @@ impl Context<'_> {
     }
 
     /// Where every stage's current result came from.
-    pub fn provenance(&self) -> &[stages::output::report::Provenance] {
+    pub fn provenance(&self) -> &[stages::report::Provenance] {
         &self.provenance
     }
 
     /// The figures of the stages in `reads_files`, as they published
     /// them: each `<name>.svg` with its `.chart.json` (when it has
     /// curves), `.print.png` and `.pdf`.
-    pub fn figures(&self) -> Result<stages::output::report::StageFigures> {
-        let mut figures = stages::output::report::StageFigures::default();
+    pub fn figures(&self) -> Result<stages::report::StageFigures> {
+        let mut figures = stages::report::StageFigures::default();
         let text = |stage: &str, file: &str| {
             String::from_utf8(self.file(stage, file)?).map_err(|e| Error::Artifact {
                 stage: self.stage,
@@ -234,7 +234,7 @@ impl Context<'_> {
             };
             let chart = format!("{name}.chart.json");
             let has = |f: &str| self.files.contains_key(&(stage.clone(), f.to_owned()));
-            let figure = stages::output::report::StageFigure {
+            let figure = stages::report::StageFigure {
                 svg: text(stage, file)?,
                 chart: has(&chart).then(|| text(stage, &chart)).transpose()?,
                 print_png: self.file(stage, &format!("{name}.print.png"))?,

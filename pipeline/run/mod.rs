@@ -48,7 +48,9 @@ mod prelude {
     pub(crate) use stages::fitting::identification::{self as ident, IdentificationConfig};
     pub(crate) use stages::fitting::study;
     pub(crate) use stages::fitting::validate;
+    pub(crate) use stages::formats::export;
     pub(crate) use stages::formats::{hammer, response};
     pub(crate) use stages::hammer::{self as impact_test, PointFrfs};
-    pub(crate) use stages::output::{export, names, report};
+    pub(crate) use stages::output::names;
+    pub(crate) use stages::report;
 }

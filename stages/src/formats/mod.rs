@@ -5,6 +5,7 @@
 pub mod budget;
 pub mod bytes;
 pub mod csv;
+pub mod export;
 pub mod hammer;
 pub mod lvm;
 pub mod mat;

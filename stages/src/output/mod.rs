@@ -1,11 +1,9 @@
-//! What the stages publish: tables, figures, matrices for other tools, the
-//! report, and the names the files go under.
+//! What the stages publish: tables, figures, the names the files go under.
 
 pub mod base64;
-pub mod export;
 pub mod figure;
+pub(crate) mod html;
 pub mod names;
-pub mod report;
 pub(crate) mod serde_mat;
 pub mod sweep;
 pub mod table;

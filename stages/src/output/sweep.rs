@@ -6,7 +6,7 @@
 //! Pure: the engine runs the points and writes the files.
 
 use super::figure::{self, Axis, Figure, LineChart, Series};
-use super::report::escape;
+use super::html::escape;
 use super::table::{Table, Values};
 use crate::Result;
 use serde_json::Value;

@@ -813,7 +813,7 @@ impl<'a> ExportDetail<'a> {
                 .iter()
                 .map(|(n, g)| ExportedGain {
                     design: n,
-                    gain: crate::output::export::rows(g),
+                    gain: crate::formats::export::rows(g),
                 })
                 .collect(),
             dynamic: sampled

@@ -11,7 +11,7 @@ use super::dynamic::{
 use super::hinf_bound;
 use crate::dynamics::ModalLoop;
 use crate::error::Result;
-use crate::output::export::rows;
+use crate::formats::export::rows;
 use faer::Mat;
 use serde::Serialize;
 

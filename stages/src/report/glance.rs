@@ -275,7 +275,7 @@ fn figure_href(b: &Builder<'_>, stem: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::output::report::{Block, StageFigures};
+    use crate::report::{Block, StageFigures};
 
     #[test]
     fn a_warning_links_to_its_section_only_when_the_report_has_it() {

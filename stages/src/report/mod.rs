@@ -31,7 +31,6 @@ mod glance;
 mod page;
 
 use glance::Glance;
-pub(crate) use page::escape;
 use std::collections::BTreeMap;
 
 /// Where one stage's result came from.

@@ -13,19 +13,13 @@
 use super::glance::Glance;
 use super::{Block, Builder, ReportFigure};
 use crate::output::base64::encode as base64;
+use crate::output::html::escape;
 
 /// The page's style sheet.
 const STYLE: &str = include_str!("page.css");
 /// The page's script: the figures check and the interactive charts.
 const SCRIPT: &str = include_str!("page.js");
 const TITLE: &str = "Static H∞ control of a cantilevered beam: report";
-
-pub(crate) fn escape(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-        .replace('"', "&quot;")
-}
 
 /// An SVG as the body of a `data:` URL inside a double-quoted attribute:
 /// the characters that would end the attribute, start a character
