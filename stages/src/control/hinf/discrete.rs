@@ -141,15 +141,18 @@ pub struct DiscreteController {
 impl DiscreteController {
     /// `K_d(e^{jωT})`, from the sections.
     pub fn at(&self, omega: f64) -> Mat<c64> {
+        let p = self.pairs;
+        Mat::from_fn(p, p, |i, j| self.entry_at(omega, i, j))
+    }
+
+    /// Entry `(i, j)` of [`DiscreteController::at`].
+    pub fn entry_at(&self, omega: f64, i: usize, j: usize) -> c64 {
         let z1 = c64::cis(-omega / self.sample_rate_hz);
         let z2 = z1 * z1;
-        let p = self.pairs;
-        Mat::from_fn(p, p, |i, j| {
-            let each = self.sections[i][j]
-                .iter()
-                .map(|s| (z1 * s[1] + z2 * s[2] + s[0]) / (z1 * s[4] + z2 * s[5] + 1.0));
-            each.fold(c64::new(self.feedthrough[i][j], 0.0), |a, v| a + v)
-        })
+        let each = self.sections[i][j]
+            .iter()
+            .map(|s| (z1 * s[1] + z2 * s[2] + s[0]) / (z1 * s[4] + z2 * s[5] + 1.0));
+        each.fold(c64::new(self.feedthrough[i][j], 0.0), |a, v| a + v)
     }
 
     /// The poles' largest modulus: below 1 for a stable controller.

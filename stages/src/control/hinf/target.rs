@@ -55,7 +55,9 @@
 //! norm's) reads it there, and sums over the modes only where it refines
 //! (the bisections, the golden sections, the count's halvings). The
 //! searches for a target-safe gain, dozens of checks of one plant, cost
-//! little more than one.
+//! little more than one. Where the sum is taken it runs over the modes as
+//! columns ([`ModeSums`]), the part that does not depend on `z` summed
+//! once; a loop of one pair is read as numbers, without matrices.
 //!
 //! **What it does not cover**: what happens between samples (a mode
 //! excited at a multiple of the sample rate and seen only between them),
@@ -88,40 +90,15 @@ pub struct HeldMode {
     /// The sampled poles `e^{pT}` of the mode (its upper one).
     #[serde(skip)]
     pole: c64,
-    /// What the chain's row `k` reads of the mode, `(αₖz + βₖ)/Δ(z) + γₖ`
-    /// with `Δ(z) = det(zI − Φ_m)` ([`HeldMode::reads`]); without a chain
-    /// one row, the mode's `q̇`.
-    #[serde(skip)]
-    reads: Vec<[f64; 3]>,
 }
 
 impl HeldMode {
-    /// What the chain reads of this mode at `z` under unit modal force,
-    /// `reader` being `c_f(zI − Φ_f)⁻¹` (`[1]` without a chain), from
-    /// [`HeldMode::reads`]: one reciprocal and three products a row.
-    fn read(&self, z: c64, reader: &[c64]) -> c64 {
-        let [[s00, s01], [s10, s11]] = self.step;
-        // det(zI − Φ_m) factored: near z = 1 a slow mode's expanded
-        // polynomial would cancel to a few digits.
-        let det = (z - s00) * (z - s11) - s01 * s10;
-        let zero = c64::new(0.0, 0.0);
-        let (mut a, mut b, mut g) = (zero, zero, zero);
-        for (v, [alpha, beta, gamma]) in reader.iter().zip(&self.reads) {
-            a += v * *alpha;
-            b += v * *beta;
-            g += v * *gamma;
-        }
-        let numerator = z * a + b;
-        // numerator/det with one division.
-        let scale = 1.0 / det.norm_sqr();
-        numerator * det.conj() * scale + g
-    }
-
-    /// `Fₖ(zI − Φ_m)⁻¹Γ_m + Γ_f,k` for each row `Fₖ` of `F` (or `(0, 1)`,
-    /// the rate itself, without a chain) in closed form: with
-    /// `adj(zI − Φ) = [[z − φ₁₁, φ₀₁], [φ₁₀, z − φ₀₀]]`, the numerator is
-    /// `z(f₀h₀ + f₁h₁) + f₀(φ₀₁h₁ − φ₁₁h₀) + f₁(φ₁₀h₀ − φ₀₀h₁)`. So a
-    /// value costs one reciprocal a mode and three products a row.
+    /// What the chain's row `k` reads of the mode under unit modal force,
+    /// `Fₖ(zI − Φ_m)⁻¹Γ_m + Γ_f,k = (αₖz + βₖ)/Δ(z) + γₖ` with `Δ(z) =
+    /// det(zI − Φ_m)`, for each row `Fₖ` of `F` (or `(0, 1)`, the rate
+    /// itself, without a chain): with `adj(zI − Φ) = [[z − φ₁₁, φ₀₁],
+    /// [φ₁₀, z − φ₀₀]]`, the numerator is `z(f₀h₀ + f₁h₁) + f₀(φ₀₁h₁ −
+    /// φ₁₁h₀) + f₁(φ₁₀h₀ − φ₀₀h₁)`; `[αₖ, βₖ, γₖ]` row by row.
     fn reads(&self) -> Vec<[f64; 3]> {
         let ([[s00, s01], [s10, s11]], [h0, h1]) = (self.step, self.held);
         let row = |[f0, f1]: [f64; 2], g: f64| {
@@ -144,6 +121,8 @@ pub struct SampledPlant {
     sample_rate_hz: f64,
     pairs: usize,
     modes: Vec<HeldMode>,
+    /// The same modes laid out for the sum `P_d(z)` over them.
+    sums: ModeSums,
     /// `Φ_f` and `c_f` of one pair's chain (`n_f = 0`: no chain, the
     /// measurement is `q̇` itself).
     chain_step: Mat<f64>,
@@ -183,6 +162,125 @@ fn angles(uniform: usize, reach: i32, poles: impl Iterator<Item = c64>) -> Vec<f
     grid.sort_by(f64::total_cmp);
     grid.dedup();
     grid
+}
+
+/// The held modes as the sum `P_d(z) = Σₖ vₖ(z)·[Σᵢ bᵢbᵢᵀ (αᵢₖz + βᵢₖ)/Δᵢ(z)
+/// + Σᵢ bᵢbᵢᵀ γᵢₖ]` reads them ([`HeldMode::reads`], `v = c_f(zI − Φ_f)⁻¹`):
+/// column by column over the modes, so that the numerators are built row
+/// by row in loops the compiler vectorizes, and the `γ` part, the same
+/// at every `z`, summed once.
+#[derive(Debug, Clone)]
+struct ModeSums {
+    /// `Φ_m`'s entries mode by mode: `φ₀₀`, `φ₁₁` and `φ₀₁φ₁₀`.
+    diagonal: [Vec<f64>; 2],
+    cross: Vec<f64>,
+    /// `αᵢₖ` and `βᵢₖ`, the chain's row `k` after row `k − 1`, modes along.
+    alpha: Vec<f64>,
+    beta: Vec<f64>,
+    /// `bᵢ`, pair `j`'s column after `j − 1`'s, modes along.
+    input: Vec<f64>,
+    pairs: usize,
+    /// `Σᵢ bᵢbᵢᵀ γᵢₖ`, row `k` after `k − 1`, each `p×p` row-major.
+    direct: Vec<f64>,
+}
+
+impl ModeSums {
+    fn new(modes: &[HeldMode], pairs: usize) -> Self {
+        let reads: Vec<Vec<[f64; 3]>> = modes.iter().map(HeldMode::reads).collect();
+        let rows = reads.first().map_or(0, Vec::len);
+        let column = |k: usize, part: usize| reads.iter().map(move |r| r[k][part]);
+        let mut direct = vec![0.0; rows * pairs * pairs];
+        for (m, r) in modes.iter().zip(&reads) {
+            for (k, [_, _, gamma]) in r.iter().enumerate() {
+                for i in 0..pairs {
+                    for j in 0..pairs {
+                        direct[(k * pairs + i) * pairs + j] += gamma * m.input[i] * m.input[j];
+                    }
+                }
+            }
+        }
+        ModeSums {
+            diagonal: [0, 1].map(|d| modes.iter().map(|m| m.step[d][d]).collect()),
+            cross: modes.iter().map(|m| m.step[0][1] * m.step[1][0]).collect(),
+            alpha: (0..rows).flat_map(|k| column(k, 0)).collect(),
+            beta: (0..rows).flat_map(|k| column(k, 1)).collect(),
+            input: (0..pairs)
+                .flat_map(|j| modes.iter().map(move |m| m.input[j]))
+                .collect(),
+            pairs,
+            direct,
+        }
+    }
+
+    fn modes(&self) -> usize {
+        self.cross.len()
+    }
+
+    /// Each mode's `(αz + β)·v / Δ(z)` summed over the chain's rows, as
+    /// real and imaginary parts.
+    fn reads(&self, z: c64, reader: &[c64]) -> (Vec<f64>, Vec<f64>) {
+        let n = self.modes();
+        let (mut re, mut im) = (vec![0.0; n], vec![0.0; n]);
+        for (k, v) in reader.iter().enumerate() {
+            let u = z * v;
+            let (alpha, beta) = (&self.alpha[k * n..][..n], &self.beta[k * n..][..n]);
+            for (((re, im), a), b) in re.iter_mut().zip(&mut im).zip(alpha).zip(beta) {
+                *re += u.re * a + v.re * b;
+                *im += u.im * a + v.im * b;
+            }
+        }
+        let [d0, d1] = &self.diagonal;
+        for ((((re, im), d0), d1), cross) in
+            re.iter_mut().zip(&mut im).zip(d0).zip(d1).zip(&self.cross)
+        {
+            // Δ = (z − φ₀₀)(z − φ₁₁) − φ₀₁φ₁₀, factored: near z = 1 a slow
+            // mode's expanded polynomial would cancel to a few digits.
+            let (x0, x1) = (z.re - d0, z.re - d1);
+            let det_re = x0 * x1 - z.im * z.im - cross;
+            let det_im = z.im * (x0 + x1);
+            // numerator/Δ with one division: numerator·Δ̄/|Δ|².
+            let scale = 1.0 / (det_re * det_re + det_im * det_im);
+            let (n_re, n_im) = (*re, *im);
+            *re = (n_re * det_re + n_im * det_im) * scale;
+            *im = (n_im * det_re - n_re * det_im) * scale;
+        }
+        (re, im)
+    }
+
+    /// The direct part `Σₖ vₖ Σᵢ bᵢbᵢᵀγᵢₖ`, entry `(i, j)` of `p×p`.
+    fn direct(&self, reader: &[c64], i: usize, j: usize) -> c64 {
+        (reader.iter().enumerate())
+            .map(|(k, v)| v * self.direct[(k * self.pairs + i) * self.pairs + j])
+            .sum()
+    }
+
+    /// `P_d(z)` for one pair.
+    fn scalar(&self, z: c64, reader: &[c64]) -> c64 {
+        let (re, im) = self.reads(z, reader);
+        let weight = &self.input;
+        let (mut sum_re, mut sum_im) = (0.0, 0.0);
+        for ((re, im), b) in re.iter().zip(&im).zip(weight) {
+            let w = b * b;
+            sum_re += w * re;
+            sum_im += w * im;
+        }
+        c64::new(sum_re, sum_im) + self.direct(reader, 0, 0)
+    }
+
+    /// `P_d(z)`, `p×p`.
+    fn matrix(&self, z: c64, reader: &[c64]) -> Mat<c64> {
+        let (n, p) = (self.modes(), self.pairs);
+        let (re, im) = self.reads(z, reader);
+        Mat::from_fn(p, p, |i, j| {
+            let (bi, bj) = (&self.input[i * n..][..n], &self.input[j * n..][..n]);
+            let (mut sum_re, mut sum_im) = (0.0, 0.0);
+            for (((re, im), bi), bj) in re.iter().zip(&im).zip(bi).zip(bj) {
+                sum_re += bi * bj * re;
+                sum_im += bi * bj * im;
+            }
+            c64::new(sum_re, sum_im) + self.direct(reader, i, j)
+        })
+    }
 }
 
 impl SampledPlant {
@@ -228,6 +326,7 @@ impl SampledPlant {
         let mut plant = SampledPlant {
             sample_rate_hz,
             pairs,
+            sums: ModeSums::new(&modes, pairs),
             modes,
             chain_step,
             chain_out: (0..nf).map(|c| cf[(0, c)]).collect(),
@@ -262,26 +361,23 @@ impl SampledPlant {
     /// `P_d(z)`, pair by pair.
     pub fn at(&self, z: c64) -> Mat<c64> {
         let p = self.pairs;
-        let reader = self
-            .chain_reader(z)
-            .unwrap_or_else(|| vec![c64::new(1.0, 0.0)]);
+        let reader = self.reader(z);
         if p == 1 {
-            // One pair: a sum of numbers (most loops, and the hot path).
-            let total: c64 = (self.modes.iter())
-                .map(|m| m.read(z, &reader) * (m.input[0] * m.input[0]))
-                .sum();
-            return Mat::from_fn(1, 1, |_, _| total);
+            return Mat::from_fn(1, 1, |_, _| self.sums.scalar(z, &reader));
         }
-        let mut out = Mat::<c64>::zeros(p, p);
-        for m in &self.modes {
-            let read = m.read(z, &reader);
-            for i in 0..p {
-                for j in 0..p {
-                    out[(i, j)] += read * (m.input[i] * m.input[j]);
-                }
-            }
-        }
-        out
+        self.sums.matrix(z, &reader)
+    }
+
+    /// `P_d(z)` of a loop of one pair, as a number.
+    fn scalar_at(&self, z: c64) -> c64 {
+        debug_assert_eq!(self.pairs, 1);
+        self.sums.scalar(z, &self.reader(z))
+    }
+
+    /// `c_f(zI − Φ_f)⁻¹`, or `[1]` without a chain (the rate itself).
+    fn reader(&self, z: c64) -> Vec<c64> {
+        self.chain_reader(z)
+            .unwrap_or_else(|| vec![c64::new(1.0, 0.0)])
     }
 
     /// `c_f(zI − Φ_f)⁻¹`, none without a chain.
@@ -427,17 +523,14 @@ fn held_mode(
     // p = ω(−ζ ± √(ζ² − 1)), the upper (or the slower real) one.
     let root = c64::new(zeta * zeta - 1.0, 0.0).sqrt();
     let pole = ((c64::new(-zeta, 0.0) + root) * (omega * period)).exp();
-    let mut mode = HeldMode {
+    Ok(HeldMode {
         step: [[e[(0, 0)], e[(0, 1)]], [e[(1, 0)], e[(1, 1)]]],
         held: [e[(0, u)], e[(1, u)]],
         into_chain: (0..nf).map(|r| [e[(2 + r, 0)], e[(2 + r, 1)]]).collect(),
         held_chain: (0..nf).map(|r| e[(2 + r, u)]).collect(),
         input,
         pole,
-        reads: Vec::new(),
-    };
-    mode.reads = mode.reads();
-    Ok(mode)
+    })
 }
 
 /// What closes the loop on the target.
@@ -460,6 +553,14 @@ impl OnTarget<'_> {
                 let kd = k.at(theta * fs);
                 Mat::from_fn(kd.nrows(), kd.ncols(), |i, j| -kd[(i, j)])
             }
+        }
+    }
+
+    /// `K̃_d(e^{jθ})` of one pair, as a number.
+    fn scalar_at(&self, theta: f64, fs: f64) -> c64 {
+        match self {
+            OnTarget::Gain(g) => c64::new(g[(0, 0)], 0.0),
+            OnTarget::Controller(k) => -k.entry_at(theta * fs, 0, 0),
         }
     }
 
@@ -514,7 +615,14 @@ impl LoopGrid {
         let loop_gain = angles
             .iter()
             .zip(&plant)
-            .map(|(&t, p)| faer::Scale(c64::cis(-t * delay as f64)) * (feedback.at(t, fs) * p))
+            .map(|(&t, p)| {
+                let delay = c64::cis(-t * delay as f64);
+                if p.nrows() == 1 {
+                    let l = delay * feedback.scalar_at(t, fs) * p[(0, 0)];
+                    return Mat::from_fn(1, 1, |_, _| l);
+                }
+                faer::Scale(delay) * (feedback.at(t, fs) * p)
+            })
             .collect();
         LoopGrid {
             angles,
@@ -574,11 +682,19 @@ impl SampledLoop<'_> {
         }
     }
 
-    /// For one pair on the grid, `(P_d, L)` as numbers: no matrices made.
+    /// For one pair, `(P_d, L)` as numbers (read from the grid on it):
+    /// no matrices made.
     fn scalar_parts(&self, theta: f64) -> Option<(c64, c64)> {
+        if self.plant.pairs != 1 {
+            return None;
+        }
         let g = self.grid;
-        let i = g.index(theta).filter(|_| self.plant.pairs == 1)?;
-        Some((g.plant[i][(0, 0)], g.loop_gain[i][(0, 0)] * self.scale))
+        if let Some(i) = g.index(theta) {
+            return Some((g.plant[i][(0, 0)], g.loop_gain[i][(0, 0)] * self.scale));
+        }
+        let k = self.feedback.scalar_at(theta, self.plant.sample_rate_hz);
+        let p = self.plant.scalar_at(c64::cis(theta));
+        Some((p, self.factor(theta) * k * p))
     }
 
     fn determinant(&self, theta: f64) -> c64 {
@@ -588,9 +704,6 @@ impl SampledLoop<'_> {
         let (_, mut m) = self.parts(theta);
         for i in 0..m.nrows() {
             m[(i, i)] += 1.0;
-        }
-        if m.nrows() == 1 {
-            return m[(0, 0)];
         }
         m.as_ref().determinant()
     }
@@ -679,9 +792,6 @@ impl SampledLoop<'_> {
             return Ok((p / (l + 1.0)).norm());
         }
         let (p, mut m) = self.parts(theta);
-        if p.nrows() == 1 {
-            return Ok((p[(0, 0)] / (m[(0, 0)] + 1.0)).norm());
-        }
         for i in 0..m.nrows() {
             m[(i, i)] += 1.0;
         }
@@ -744,6 +854,9 @@ impl Nyquist for SampledLoop<'_> {
     }
 
     fn loop_gain(&self, theta: f64) -> Mat<c64> {
+        if let Some((_, l)) = self.scalar_parts(theta) {
+            return Mat::from_fn(1, 1, |_, _| l);
+        }
         self.parts(theta).1
     }
 
