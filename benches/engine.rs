@@ -19,7 +19,7 @@ fn benches(c: &mut Criterion) {
     engine.run(&all, &|_| {}).unwrap();
     let mut g = c.benchmark_group("engine");
     g.bench_function("cached_run_all_in_process", |b| {
-        b.iter(|| engine.run(&all, &|_| {}).unwrap())
+        b.iter(|| engine.run(&all, &|_| {}).unwrap());
     });
     g.bench_function("status_in_process", |b| b.iter(|| engine.status(false)));
     let bin = env!("CARGO_BIN_EXE_pipeline");
@@ -33,7 +33,7 @@ fn benches(c: &mut Criterion) {
                 .output()
                 .unwrap();
             assert!(out.status.success());
-        })
+        });
     });
     g.finish();
 }

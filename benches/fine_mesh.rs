@@ -57,7 +57,7 @@ fn main() {
                 mb(disk)
             ),
             Err((s, error)) => {
-                println!("{elements:5} elements, {kept:>10}: fails after {s:.1} s: {error}")
+                println!("{elements:5} elements, {kept:>10}: fails after {s:.1} s: {error}");
             }
         }
     }

@@ -14,7 +14,7 @@
 mod common;
 
 use common::{copy_tree, run_all};
-use stages::lab::random::SplitMix64;
+use stages::random::SplitMix64;
 use std::fmt::Write as _;
 use std::path::Path;
 

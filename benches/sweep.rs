@@ -96,7 +96,7 @@ fn benches(c: &mut Criterion) {
                             assert_eq!(t.computed, BATCH);
                         }
                         started.elapsed()
-                    })
+                    });
                 },
             );
             let done = batches.load(Ordering::Relaxed);
@@ -115,7 +115,7 @@ fn benches(c: &mut Criterion) {
                     b.iter(|| {
                         let t = run(0);
                         assert_eq!(t.cached, BATCH);
-                    })
+                    });
                 },
             );
         }

@@ -40,7 +40,7 @@ fn benches(c: &mut Criterion) {
             downstream: false,
         };
         g.bench_function(format!("{samples}_samples"), |b| {
-            b.iter(|| engine.run(&forced, &|_| {}).unwrap())
+            b.iter(|| engine.run(&forced, &|_| {}).unwrap());
         });
     }
     g.finish();

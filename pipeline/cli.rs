@@ -419,7 +419,7 @@ fn run_stages(engine: &Engine, opts: &RunOptions, strict: bool, out: &mut dyn Wr
         eprintln!(
             "another pipeline run is using {}; waiting for it to finish",
             dir.display()
-        )
+        );
     })?;
     let started = Instant::now();
     // Live progress on a terminal's stderr as stages finish; the
@@ -550,7 +550,7 @@ fn clean(engine: &Engine, out: &mut dyn Write) -> Result<()> {
         eprintln!(
             "another pipeline run or sweep is using {}; waiting",
             dir.display()
-        )
+        );
     })?;
     let (files, bytes) = engine.clean(&crate::sweep::referenced(engine.store().results()))?;
     writeln!(

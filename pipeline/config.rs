@@ -201,7 +201,9 @@ impl Config {
         let hammer_frfs = self.hammer_point.iter().flat_map(|p| {
             p.responses
                 .iter()
-                .filter(move |c| c.measures.point_sensor(c.at_m, length_m).is_some())
+                .filter(move |c| {
+                    stages::dynamics::Motion::point_sensor(c.measures, c.at_m, length_m).is_some()
+                })
                 .map(|c| stages::hammer::frf_name(&p.name, &c.column))
         });
         let names: Vec<String> = self

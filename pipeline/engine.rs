@@ -1,8 +1,9 @@
 //! The engine: orders the stages, decides what is stale and why, runs what
 //! must run (independent stages in parallel), and records it all.
 //!
-//! A stage's cache key is the BLAKE3 hash of its name and version, its
-//! config sections in canonical form, the result hashes of its upstream
+//! A stage's cache key is the BLAKE3 hash of its name and version, the
+//! hash of the code it runs ([`crate::sources`]), its config sections in
+//! canonical form, the result hashes of its upstream
 //! stages and the content hashes of its raw files. Modification times play
 //! no part. Because a stage is judged only once its upstream stages have
 //! run, a rerun upstream that produces the same result (a cosmetic change)
@@ -222,10 +223,24 @@ struct Inputs {
     /// Declared raw files that cannot be read, and why ([`MISSING`] or a
     /// refusal).
     missing: Vec<(RawInput, String)>,
+    /// For a stage that prints the run ([`Stage::prints_run`]): the
+    /// config's hash and the run's provenance, as it will print them.
+    run: Option<serde_json::Value>,
 }
 
 /// Why a raw file that is not there cannot be read.
 const MISSING: &str = "missing";
+
+// `STAGE_SOURCES`, from `build.rs`.
+include!(concat!(env!("OUT_DIR"), "/stage_sources.rs"));
+
+/// The hash of the code `stage` runs, as `build.rs` found it; none for a
+/// stage without a file under `pipeline/run/` (the engine's own tests').
+fn code_hash(stage: &str) -> Option<String> {
+    (STAGE_SOURCES.iter())
+        .find(|(name, _)| *name == stage)
+        .map(|(_, hash)| format!("{hash:016x}"))
+}
 
 impl Inputs {
     fn file_digests(&self) -> BTreeMap<String, Hash> {
@@ -236,18 +251,25 @@ impl Inputs {
     }
 
     fn key(&self, stage: &Stage) -> Hash {
-        let doc = serde_json::json!({
+        let mut doc = serde_json::json!({
             "stage": stage.name,
             "version": stage.version,
             "params": self.params,
             "upstream": self.upstream,
             "raw": self.raw,
         });
+        if let Some(code) = code_hash(stage.name) {
+            doc["code"] = code.into();
+        }
+        if let Some(run) = &self.run {
+            // What the report prints of the run: the config's hash and
+            // each stage's computation.
+            doc["run"] = run.clone();
+        }
         if self.files.is_empty() {
             // Keys of stages that read no upstream files stay as they were.
             return hash_bytes(doc.to_string().as_bytes());
         }
-        let mut doc = doc;
         doc["upstream_files"] = serde_json::to_value(self.file_digests()).expect("hashes");
         hash_bytes(doc.to_string().as_bytes())
     }
@@ -398,6 +420,21 @@ impl<'a> Engine<'a> {
         Ok(path)
     }
 
+    /// The computations this run resolved, which are all of the report's
+    /// (every stage is upstream of it).
+    fn provenance(&self, resolved: &Resolved) -> Vec<stages::report::Provenance> {
+        self.ordered()
+            .filter_map(|s| resolved.get(s.name))
+            .map(|m| stages::report::Provenance {
+                stage: m.stage.clone(),
+                version: m.version,
+                key: m.key.clone(),
+                raw: m.raw.clone().into_iter().collect(),
+                warnings: m.warnings.clone(),
+            })
+            .collect()
+    }
+
     /// The inputs of `stage`, whose upstream stages `resolved` holds.
     fn inputs(&self, stage: &Stage, resolved: &Resolved) -> Inputs {
         let upstream = stage
@@ -419,12 +456,19 @@ impl<'a> Engine<'a> {
                 Some((u.to_owned(), (names, digest)))
             })
             .collect();
+        let run = stage.prints_run.then(|| {
+            serde_json::json!({
+                "config_hash": self.config.hash(),
+                "provenance": self.provenance(resolved),
+            })
+        });
         let mut inputs = Inputs {
             params: self.config.sections(stage.params),
             upstream,
             files,
             raw: BTreeMap::new(),
             missing: Vec::new(),
+            run,
         };
         // Hashed by fingerprint: a fresh stage's raw files are not read.
         for r in (stage.raw_inputs)(&self.config.config) {
@@ -932,19 +976,7 @@ impl<'a> Engine<'a> {
                     message: format!("the result of upstream `{u}` is {p:?} in the cache"),
                 })?;
         }
-        // The computations this run resolved, which are all of the
-        // report's (every stage is upstream of it).
-        let provenance = self
-            .ordered()
-            .filter_map(|s| resolved.get(s.name))
-            .map(|m| stages::report::Provenance {
-                stage: m.stage.clone(),
-                version: m.version,
-                key: m.key.clone(),
-                raw: m.raw.clone().into_iter().collect(),
-                warnings: m.warnings.clone(),
-            })
-            .collect();
+        let provenance = self.provenance(resolved);
         let files = inputs
             .files
             .iter()
@@ -1330,6 +1362,34 @@ mod tests {
             toml::to_string(&serde_json::json!({"beam": stages::beam::fem::BeamConfig::paper(20)}))
                 .unwrap();
         LoadedConfig::parse(Path::new("toy.toml"), &text).unwrap()
+    }
+
+    /// The report prints the config's hash and every stage's computation:
+    /// a config change that leaves every upstream result as it was (here a
+    /// section no stage reads) must still make it stale, where it once
+    /// stayed fresh showing the old hash.
+    #[test]
+    fn a_config_change_reaches_a_stage_that_prints_the_run() {
+        let stages = [
+            toy("upstream", &[]),
+            toy("printer", &["upstream"]).prints_run(),
+        ];
+        let dir = tempfile::tempdir().unwrap();
+        let first = beam_config();
+        toy_engine(&stages, &first, dir.path())
+            .run(&RunOptions::default(), &|_| {})
+            .unwrap();
+        let text =
+            toml::to_string(&serde_json::json!({"beam": stages::beam::fem::BeamConfig::paper(21)}))
+                .unwrap();
+        let second = LoadedConfig::parse(Path::new("toy.toml"), &text).unwrap();
+        assert_ne!(first.hash(), second.hash());
+        let status = toy_engine(&stages, &second, dir.path()).status(false);
+        let fresh: Vec<(&str, bool)> = status.iter().map(|s| (s.stage, s.fresh)).collect();
+        assert_eq!(fresh, [("upstream", true), ("printer", false)]);
+        // And the same config again finds its own computation.
+        let status = toy_engine(&stages, &first, dir.path()).status(false);
+        assert!(status.iter().all(|s| s.fresh), "{status:?}");
     }
 
     #[test]

@@ -16,6 +16,7 @@ pub mod inspect;
 mod progress;
 pub mod registry;
 mod run;
+pub mod sources;
 pub mod stage;
 pub mod store;
 pub mod summary;

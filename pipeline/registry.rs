@@ -19,12 +19,12 @@ use stages::control::hinf::discrete::ExportSummary;
 use stages::control::hinf::dynamic::DynamicStudy;
 use stages::control::hinf::uncertainty::Uncertainty;
 use stages::control::placement::Placement;
+use stages::control::validate::Validations;
 use stages::dynamics::ModalLoop;
 use stages::dynamics::duhamel::SimulationSummary;
 use stages::fitting::correlation::Correlation;
 use stages::fitting::damping::DampingFit;
 use stages::fitting::identification::measured::IdentificationSummary;
-use stages::fitting::validate::Validations;
 use stages::formats::{hammer, response};
 use stages::hammer::PointFrfs;
 
@@ -129,6 +129,7 @@ pub static STAGES: &[Stage] = &[
             VALIDATE.name, UNCERTAINTY.name, EXPORT.name,
         ])
         .params(&["model"])
+        .prints_run()
         // Every figure the report shows, as the stages rendered it.
         .reads_files(&[
             MODAL.name, PLACEMENT.name, DUHAMEL.name, FRF.name, MODAL_ID.name,

@@ -47,6 +47,10 @@ pub struct Stage {
     /// Config sections (`beam`) or single keys (`beam.length_m`) the stage
     /// reads: its params, hashed into its cache key.
     pub params: &'static [&'static str],
+    /// Whether the stage prints the run itself (the config's hash and
+    /// every stage's computation, as the report does): those then join
+    /// its cache key.
+    pub prints_run: bool,
     pub raw_inputs: fn(&Config) -> Vec<RawInput>,
     pub run: fn(&Context) -> Result<Produced>,
 }
@@ -66,6 +70,7 @@ impl Stage {
             upstream: &[],
             reads_files: &[],
             params: &[],
+            prints_run: false,
             raw_inputs: no_raw,
             run,
         }
@@ -83,6 +88,11 @@ impl Stage {
 
     pub const fn reads_files(mut self, stages: &'static [&'static str]) -> Self {
         self.reads_files = stages;
+        self
+    }
+
+    pub const fn prints_run(mut self) -> Self {
+        self.prints_run = true;
         self
     }
 

@@ -11,10 +11,10 @@ use stages::control::hinf::design::GainRow;
 use stages::control::hinf::discrete::ExportSummary;
 use stages::control::hinf::summary::{ClosedLoopCheck, LoopExport, StudySummary};
 use stages::control::hinf::uncertainty::Uncertainty;
+use stages::control::validate::ValidationSummary;
 use stages::fitting::correlation::{Correlation, ModePair};
 use stages::fitting::identification::measured::{IdentificationSummary, ModeRow};
 use stages::fitting::study::FitSummary;
-use stages::fitting::validate::ValidationSummary;
 use stages::hammer::output::PointSummary;
 
 /// The version of `results/summary.json`'s layout (README, "Summary").

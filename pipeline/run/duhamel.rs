@@ -11,7 +11,7 @@ pub(crate) fn run_duhamel(ctx: &Context) -> Result<Produced> {
     // The fit's frequencies belong to the modes it was fitted on, so the
     // simulation takes the same ones (with or without the bonded pairs).
     let beam = piezo::Beam::new(&model, &modes, &piezo, bonded.as_ref());
-    let params = fit.as_ref().map(|f| &f.params);
+    let params = fit.as_ref().map(|f| &f.params as &dyn FittedModes);
     let sims = duhamel::simulate_records(&beam, &cfg, params, &records);
     let sims = ctx.check(sims)?;
     // The value is the summaries: the histories are in the tables and the

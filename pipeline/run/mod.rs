@@ -40,14 +40,14 @@ mod prelude {
     pub(crate) use stages::control::hinf::summary::LoopExport;
     pub(crate) use stages::control::hinf::uncertainty::{self, Uncertainty, UncertaintyConfig};
     pub(crate) use stages::control::placement;
+    pub(crate) use stages::control::validate;
     pub(crate) use stages::dynamics::duhamel;
-    pub(crate) use stages::dynamics::{ModalDamping, RayleighDamping};
+    pub(crate) use stages::dynamics::{FittedModes, ModalDamping, ModalLoop};
     pub(crate) use stages::fitting::correlation::{self, Correlation};
     pub(crate) use stages::fitting::damping::{self, DampingFit};
     pub(crate) use stages::fitting::identification::measured::IdentificationSummary;
     pub(crate) use stages::fitting::identification::{self as ident, IdentificationConfig};
     pub(crate) use stages::fitting::study;
-    pub(crate) use stages::fitting::validate;
     pub(crate) use stages::formats::export;
     pub(crate) use stages::formats::{hammer, response};
     pub(crate) use stages::hammer::{self as impact_test, PointFrfs};

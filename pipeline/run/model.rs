@@ -13,7 +13,12 @@ pub(crate) fn run_model(ctx: &Context) -> Result<Produced> {
         _ => {
             let (model, modes, bonded) = (ctx.get(FEM)?, ctx.get(MODAL)?, ctx.get(BONDED)?);
             let piezo = ctx.param("piezo")?;
-            ctx.check(piezo::Beam::new(&model, &modes, &piezo, bonded.as_ref()).collocated_loop())?
+            ctx.check(ModalLoop::collocated(&piezo::Beam::new(
+                &model,
+                &modes,
+                &piezo,
+                bonded.as_ref(),
+            )))?
         }
     };
     let params = fit.as_ref().map(|f| &f.params);

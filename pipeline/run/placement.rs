@@ -8,9 +8,7 @@ pub(crate) fn run_placement(ctx: &Context) -> Result<Produced> {
     // The design's damping on the bare beam: the fit's Rayleigh
     // coefficients (not its updated frequencies), or the assumed one.
     let damping = match (ctx.param::<design::ModelConfig>("model")?.damping, fit) {
-        (ModalDamping::Fitted, Some(fit)) => {
-            ModalDamping::Rayleigh(RayleighDamping::of(&fit.params))
-        }
+        (ModalDamping::Fitted, Some(fit)) => ModalDamping::Rayleigh(fit.params.rayleigh()),
         (assumed, _) => assumed,
     };
     let (piezo, cfg) = (ctx.param("piezo")?, ctx.param("placement")?);

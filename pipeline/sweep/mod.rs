@@ -33,7 +33,7 @@ use crate::registry::STAGES;
 use crate::store::{Hash, Store};
 use plan::Plan;
 use serde::{Deserialize, Serialize};
-use stages::output::sweep::{self as output, Point, Swept};
+use stages::report::sweep::{self as output, Point, Swept};
 use std::collections::{BTreeMap, BTreeSet};
 use std::io::Write;
 use std::path::{Path, PathBuf};

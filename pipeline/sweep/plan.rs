@@ -29,7 +29,7 @@
 use crate::config::LoadedConfig;
 use crate::error::{Error, Result};
 use serde::Deserialize;
-use stages::lab::random::SplitMix64;
+use stages::random::SplitMix64;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 

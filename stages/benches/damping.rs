@@ -24,7 +24,7 @@ fn model() -> ModalLoop {
         piezo: &piezo,
         bonded: Some(&bonded),
     };
-    beam.collocated_loop().unwrap()
+    ModalLoop::collocated(&beam).unwrap()
 }
 
 /// 1601 log-spaced lines, 5 Hz to 5 kHz, with 1 % complex noise.
@@ -40,7 +40,7 @@ fn trace(model: &ModalLoop, chain: &SensorChain) -> FrequencyResponse {
     };
     let n = 1601;
     // Uniform on [−½, ½) from the project's deterministic generator.
-    let mut noise = stages::lab::random::SplitMix64(7);
+    let mut noise = stages::random::SplitMix64(7);
     let mut uniform = || 0.5 * noise.symmetric();
     let freq: Vec<f64> = (0..n)
         .map(|k| 5.0 * 1000f64.powf(k as f64 / (n - 1) as f64))

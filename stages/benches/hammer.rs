@@ -37,7 +37,7 @@ fn hits() -> Vec<HammerRecord> {
     let (n, dt) = (RATE_HZ as usize, 1.0 / RATE_HZ);
     let modes = modes();
     let weights = [1.0, -0.8, 0.6, -0.5, 0.4];
-    let mut noise = stages::lab::random::SplitMix64(11);
+    let mut noise = stages::random::SplitMix64(11);
     (0..10)
         .map(|h| {
             let force: Vec<f64> = (0..n)
@@ -77,7 +77,7 @@ fn frfs() -> FrfMatrix {
     let n = modes.len();
     let beam = ModalLoop::new(modes, faer::Mat::from_fn(n, 1, |_, _| 1.0)).unwrap();
     let shape = |i: usize, o: usize| ((2 * i + 1) as f64 * PI * (o as f64 + 1.0) / 8.0).sin();
-    let mut noise = stages::lab::random::SplitMix64(5);
+    let mut noise = stages::random::SplitMix64(5);
     let freq_hz: Vec<f64> = (1..=4000).map(|k| 0.25 * k as f64).collect();
     let mut values = Vec::new();
     for &f in &freq_hz {

@@ -35,6 +35,7 @@ pub mod formats;
 pub mod hammer;
 pub mod lab;
 pub mod output;
+pub mod random;
 pub mod report;
 #[cfg(test)]
 mod testing;

@@ -5,16 +5,11 @@ use crate::dynamics::Mode;
 use faer::Mat;
 use std::f64::consts::PI;
 
-/// A deterministic stream of numbers in [−½, ½) (a 64-bit LCG, Knuth's
-/// MMIX constants), so tests draw "random" systems reproducibly.
+/// A deterministic stream of numbers in [−½, ½) (the crate's one
+/// generator), so tests draw "random" systems reproducibly.
 pub fn uniform(seed: u64) -> impl FnMut() -> f64 {
-    let mut state = seed;
-    move || {
-        state = state
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-    }
+    let mut stream = crate::random::SplitMix64(seed);
+    move || stream.uniform() - 0.5
 }
 
 /// Verified static designs for `gammas` on [`six_mode_loop`]`(3.0)`, at

@@ -12,7 +12,6 @@
 use crate::beam::banded::SymBanded;
 use crate::beam::fem::{self, FemModel};
 use crate::beam::modal;
-use crate::dynamics::ModalLoop;
 use crate::error::{Error, Result, plausible};
 use serde::{Deserialize, Serialize};
 
@@ -326,7 +325,7 @@ impl<'a> Beam<'a> {
 
     /// [`Beam::flexible_modes`], followed with `rigid` by the rigid-body
     /// modes the supports admit, at ω = 0 exactly.
-    fn kept_modes(&self, rigid: bool) -> (Vec<f64>, faer::Mat<f64>) {
+    pub fn kept_modes(&self, rigid: bool) -> (Vec<f64>, faer::Mat<f64>) {
         let (omega2, shapes) = match self.bonded {
             Some(b) => (&b.eigenvalues, &b.shapes),
             None => (&self.modes.eigenvalues, &self.modes.shapes),
@@ -350,27 +349,6 @@ impl<'a> Beam<'a> {
             })
             .collect();
         (omega, columns)
-    }
-
-    /// The collocated loop of [`Beam::flexible_modes`] under every pair,
-    /// undamped (whoever uses it supplies the damping: the fit, the
-    /// design's Rayleigh coefficients, the virtual lab's truth).
-    pub fn collocated_loop(&self) -> Result<ModalLoop> {
-        let (omega, shapes) = self.flexible_modes();
-        let b0 = forcing(self.model, self.piezo)?;
-        ModalLoop::of_shapes(&omega, shapes.as_ref(), b0.as_ref(), |_| 0.0)
-    }
-
-    /// The damping fit's loop: [`Beam::collocated_loop`]'s flexible modes
-    /// followed by the rigid-body modes the supports admit (ω = 0; the
-    /// pairs, which act on curvature, do not move them), and every mode's
-    /// mass-normalised shape as a column in the same order, for the point
-    /// paths of hammer tests.
-    pub fn fit_loop(&self) -> Result<(ModalLoop, faer::Mat<f64>)> {
-        let (omega, shapes) = self.kept_modes(true);
-        let b0 = forcing(self.model, self.piezo)?;
-        let plant = ModalLoop::of_shapes(&omega, shapes.as_ref(), b0.as_ref(), |_| 0.0)?;
-        Ok((plant, shapes))
     }
 }
 
@@ -494,7 +472,7 @@ mod tests {
         }
         // The pairs stiffen the root more than they load it.
         assert!(w_with[0] > w_bare[0]);
-        let l = with.collocated_loop().unwrap();
+        let l = crate::dynamics::ModalLoop::collocated(&with).unwrap();
         assert_eq!(l.frequencies(), w_with);
     }
 

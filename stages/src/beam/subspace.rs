@@ -25,7 +25,7 @@
 use crate::beam::banded::{BandedCholesky, SymBanded, accurate_residual};
 use crate::beam::modal::{Eigenpairs, dense_eigenpairs};
 use crate::error::{Error, Result};
-use crate::lab::random::SplitMix64;
+use crate::random::SplitMix64;
 use faer::{Mat, Side};
 
 /// Tolerance on the backward error `‖A⁻¹M x − θ x‖_M / θ` of a Ritz pair

@@ -19,6 +19,15 @@ use faer::c64;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
+/// What [`ModalDamping::Fitted`] takes its modes from: the damping fit
+/// (`fitting::damping::Params`, a floor above the dynamics, which the
+/// dynamics therefore know only by this).
+pub trait FittedModes {
+    /// The fitted modes of a model whose undamped frequencies are `omega`
+    /// (rad/s, lowest first), one for each.
+    fn fitted_modes(&self, omega: &[f64]) -> Vec<Mode>;
+}
+
 /// `D = α1·M + α2·K`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -31,13 +40,6 @@ pub struct RayleighDamping {
 
 impl RayleighDamping {
     /// The Rayleigh coefficients of a damping fit.
-    pub fn of(fit: &crate::fitting::damping::Params) -> Self {
-        RayleighDamping {
-            alpha1_per_s: fit.alpha1_per_s,
-            alpha2_s: fit.alpha2_s,
-        }
-    }
-
     /// Refuses negative or non-finite coefficients (they would make `D`
     /// indefinite and the model unstable), naming `key`.
     pub fn validate(&self, key: &str) -> Result<()> {
@@ -110,7 +112,7 @@ impl ModalDamping {
         &self,
         key: &str,
         omega: &[f64],
-        fit: Option<&crate::fitting::damping::Params>,
+        fit: Option<&dyn FittedModes>,
     ) -> Result<Vec<Mode>> {
         self.validate(key)?;
         let with = |zeta: &dyn Fn(usize, f64) -> f64| -> Vec<Mode> {

@@ -13,8 +13,10 @@
 //! and a sensor at `x_s` one more output row, so point-force FRFs extend
 //! this type with an output matrix rather than copying it.
 
+use crate::beam::piezo::{self, Beam};
 use crate::dynamics::Mode;
 use crate::error::{Error, Result};
+use crate::formats::hammer::Measures;
 use faer::linalg::solvers::Solve;
 use faer::{Mat, MatRef, c64};
 use serde::{Deserialize, Serialize};
@@ -32,6 +34,27 @@ pub struct ModalLoop {
 }
 
 impl ModalLoop {
+    /// The collocated loop of [`Beam::flexible_modes`] under every pair,
+    /// undamped (whoever uses it supplies the damping: the fit, the
+    /// design's Rayleigh coefficients, the virtual lab's truth).
+    pub fn collocated(beam: &Beam) -> Result<ModalLoop> {
+        let (omega, shapes) = beam.flexible_modes();
+        let b0 = piezo::forcing(beam.model, beam.piezo)?;
+        ModalLoop::of_shapes(&omega, shapes.as_ref(), b0.as_ref(), |_| 0.0)
+    }
+
+    /// The damping fit's loop: [`ModalLoop::collocated`]'s flexible modes
+    /// followed by the rigid-body modes the supports admit (ω = 0; the
+    /// pairs, which act on curvature, do not move them), and every mode's
+    /// mass-normalised shape as a column in the same order, for the point
+    /// paths of hammer tests.
+    pub fn for_fit(beam: &Beam) -> Result<(ModalLoop, Mat<f64>)> {
+        let (omega, shapes) = beam.kept_modes(true);
+        let b0 = piezo::forcing(beam.model, beam.piezo)?;
+        let plant = ModalLoop::of_shapes(&omega, shapes.as_ref(), b0.as_ref(), |_| 0.0)?;
+        Ok((plant, shapes))
+    }
+
     /// The loop of mass-normalised shapes `X` (a column per mode, undamped
     /// frequencies `omega` in rad/s) under the pairs' forcing `B0` (a column
     /// per pair): inputs `B = XᵀB0`, mode `i` damped by `zeta(ωᵢ)`. The one
@@ -227,6 +250,32 @@ pub enum Motion {
 }
 
 impl Motion {
+    /// The point motion a lab file's column measures; none for the pair's
+    /// sensor.
+    pub fn of(measures: Measures) -> Option<Motion> {
+        match measures {
+            Measures::Displacement => Some(Motion::Displacement),
+            Measures::Velocity => Some(Motion::Velocity),
+            Measures::Acceleration => Some(Motion::Acceleration),
+            _ => None,
+        }
+    }
+
+    /// What a point sensor reading `measures` reads, and where (`at_m`, or
+    /// the tip of a beam `length_m` long): the path of a hammer FRF the
+    /// damping fit can model. None for the pair's sensor.
+    pub fn point_sensor(
+        measures: Measures,
+        at_m: Option<f64>,
+        length_m: f64,
+    ) -> Option<(Motion, f64)> {
+        match measures {
+            Measures::TipDisplacement => Some((Motion::Displacement, length_m)),
+            Measures::TipVelocity => Some((Motion::Velocity, length_m)),
+            m => Some((Motion::of(m)?, at_m?)),
+        }
+    }
+
     /// `k` of the `sᵏ` that turns a receptance into this motion's FRF.
     pub fn power(self) -> i32 {
         match self {

@@ -17,6 +17,7 @@
 //! there is no shape to compare, and pairs are by frequency alone.
 
 use crate::beam::piezo::Beam;
+use crate::dynamics::{FittedModes, ModalLoop};
 use crate::error::{Error, Result};
 use crate::fitting::assignment;
 use crate::fitting::damping::Params;
@@ -72,7 +73,7 @@ struct ModelModes {
 }
 
 fn model_modes(beam: &Beam, fit: &Params, impact_m: &[f64]) -> Result<ModelModes> {
-    let (plant, shapes) = beam.fit_loop()?;
+    let (plant, shapes) = ModalLoop::for_fit(beam)?;
     let model = beam.model;
     // The fit's own modes (the same model, pairs and order, so its
     // stiffness factors index them alike); the rigid ones follow.

@@ -36,7 +36,7 @@
 //! kept for hammer paths, undamped: a Rayleigh `α1` on them would be a real
 //! pole at `−α1`, which a suspended specimen's mass line does not show.
 
-use crate::dynamics::{ModalLoop, Mode, PointPath, SensorChain, jw};
+use crate::dynamics::{FittedModes, ModalLoop, Mode, PointPath, RayleighDamping, SensorChain, jw};
 use crate::error::{Error, Result};
 use crate::fitting::assignment::{self, Assignment};
 use crate::formats::response::FrequencyResponse;
@@ -350,12 +350,22 @@ impl Params {
             .map_or(self.stiffness_scale, |m| m.1)
     }
 
+    /// The fitted Rayleigh coefficients.
+    pub fn rayleigh(&self) -> RayleighDamping {
+        RayleighDamping {
+            alpha1_per_s: self.alpha1_per_s,
+            alpha2_s: self.alpha2_s,
+        }
+    }
+}
+
+impl FittedModes for Params {
     /// The fitted modes of a model whose undamped frequencies are `omega`
     /// (rad/s): each frequency moved by its stiffness factor `k`, to
     /// `√k·ωᵢ`, and damped by the Rayleigh coefficients, whose modal
     /// damping `α1 + α2·k·ωᵢ²` gives `ζᵢ = (α1 + α2·k·ωᵢ²)/(2√k·ωᵢ)`. A
     /// rigid-body mode (ω = 0) stays undamped, as the fit has it.
-    pub fn fitted_modes(&self, omega: &[f64]) -> Vec<Mode> {
+    fn fitted_modes(&self, omega: &[f64]) -> Vec<Mode> {
         omega
             .iter()
             .enumerate()
@@ -368,9 +378,11 @@ impl Params {
                 }
                 let k = self.factor(i);
                 let fitted = k.sqrt() * w;
+                // ζ(√k·ωᵢ) of the fitted coefficients: the same as
+                // (α1 + α2·k·ωᵢ²)/(2√k·ωᵢ).
                 Mode {
                     omega: fitted,
-                    zeta: (self.alpha1_per_s + self.alpha2_s * k * w * w) / (2.0 * fitted),
+                    zeta: self.rayleigh().ratio(fitted),
                 }
             })
             .collect()
@@ -1624,7 +1636,7 @@ mod tests {
 
     /// The collocated loop of `m` with its pairs bonded.
     fn bonded_loop(m: &fem::FemModel) -> ModalLoop {
-        on_bonded(m, |b| b.collocated_loop().unwrap())
+        on_bonded(m, |b| ModalLoop::collocated(b).unwrap())
     }
 
     fn loop_model() -> ModalLoop {
@@ -2050,7 +2062,7 @@ mod tests {
             ..BeamConfig::paper(20)
         })
         .unwrap();
-        let (plant, shapes) = on_bonded(&m, |b| b.fit_loop().unwrap());
+        let (plant, shapes) = on_bonded(&m, |b| ModalLoop::for_fit(b).unwrap());
         (m, plant, shapes)
     }
 

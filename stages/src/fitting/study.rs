@@ -7,7 +7,7 @@
 use crate::beam::fem::{self, FemModel};
 use crate::beam::modal;
 use crate::beam::piezo::{Beam, BondedModes};
-use crate::dynamics::{PointPath, SensorChain};
+use crate::dynamics::{ModalLoop, Motion, PointPath, SensorChain};
 use crate::error::Result;
 use crate::fitting::damping::{
     self, DampingConfig, DampingFit, Matching, Measured, MeshCheck, Path, Peak,
@@ -59,7 +59,7 @@ fn anything_to_fit(
     responses.iter().any(open_loop)
         || hammer
             .iter()
-            .any(|h| h.measures.point_sensor(h.at_m, length).is_some())
+            .any(|h| Motion::point_sensor(h.measures, h.at_m, length).is_some())
 }
 
 /// What the fit needs besides the beam and the measurements.
@@ -76,7 +76,7 @@ struct Data<'a> {
 
 /// The fit on the modes of `beam`.
 fn fit_on(beam: &Beam, rig: &Rig, data: &Data) -> Result<DampingFit> {
-    let (plant, shapes) = beam.fit_loop()?;
+    let (plant, shapes) = ModalLoop::for_fit(beam)?;
     let measured = measurements(beam.model, shapes.as_ref(), data);
     damping::fit(&plant, rig.chain, &measured, rig.cfg)
 }
@@ -92,7 +92,7 @@ fn measurements<'a>(
 ) -> Vec<Measured<'a>> {
     let length = model.beam.config.length_m;
     let points = data.hammer.iter().filter_map(|h| {
-        let (motion, at_m) = h.measures.point_sensor(h.at_m, length)?;
+        let (motion, at_m) = Motion::point_sensor(h.measures, h.at_m, length)?;
         let path = PointPath {
             force: model.field_at(shapes, h.impact_m),
             sensor: model.field_at(shapes, at_m),

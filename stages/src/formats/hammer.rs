@@ -172,31 +172,14 @@ impl Measures {
         }
     }
 
-    /// The point motion this measures, for a point sensor.
-    /// What a point sensor reading this reads, and where (`at_m`, or the
-    /// tip of a beam `length_m` long): the path of a hammer FRF the damping
-    /// fit can model. None for the pair's sensor.
-    pub fn point_sensor(
-        self,
-        at_m: Option<f64>,
-        length_m: f64,
-    ) -> Option<(crate::dynamics::Motion, f64)> {
-        use crate::dynamics::Motion;
-        match self {
-            Measures::TipDisplacement => Some((Motion::Displacement, length_m)),
-            Measures::TipVelocity => Some((Motion::Velocity, length_m)),
-            m => Some((m.motion()?, at_m?)),
-        }
-    }
-
-    pub fn motion(self) -> Option<crate::dynamics::Motion> {
-        use crate::dynamics::Motion;
-        match self {
-            Measures::Displacement => Some(Motion::Displacement),
-            Measures::Velocity => Some(Motion::Velocity),
-            Measures::Acceleration => Some(Motion::Acceleration),
-            _ => None,
-        }
+    /// Whether this is a point sensor's motion (a displacement, a velocity
+    /// or an acceleration somewhere along the beam), which must say where
+    /// it is.
+    pub fn is_point_motion(self) -> bool {
+        matches!(
+            self,
+            Measures::Displacement | Measures::Velocity | Measures::Acceleration
+        )
     }
 }
 
@@ -1101,22 +1084,22 @@ fn validate_entry(h: &HammerConfig, key: &str, length_m: f64) -> Result<()> {
 pub fn validate_columns(columns: &[ResponseColumn], key: &str, length_m: f64) -> Result<()> {
     for (j, c) in columns.iter().enumerate() {
         let key = format!("{key}.responses[{j}].at_m");
-        match (c.measures.motion(), c.at_m) {
-            (Some(_), None) => {
+        match (c.measures.is_point_motion(), c.at_m) {
+            (true, None) => {
                 return Err(Error::invalid(
                     &key,
                     "absent",
                     format!("where the {:?} sensor sits, 0 to {length_m} m", c.measures),
                 ));
             }
-            (Some(_), Some(x)) if !(0.0..=length_m).contains(&x) => {
+            (true, Some(x)) if !(0.0..=length_m).contains(&x) => {
                 return Err(Error::invalid(
                     &key,
                     x,
                     format!("a point on the beam, 0 to {length_m} m"),
                 ));
             }
-            (None, Some(x)) => {
+            (false, Some(x)) => {
                 return Err(Error::invalid(
                     &key,
                     x,

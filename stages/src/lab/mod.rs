@@ -1,5 +1,3 @@
-//! The virtual lab that writes the shipped synthetic raw data, and its
-//! random numbers.
+//! The virtual lab that writes the shipped synthetic raw data.
 
-pub mod random;
 pub mod virtual_lab;

@@ -39,6 +39,7 @@ use crate::formats::hammer::{
 use crate::formats::response::{self, ResponseValues, Role};
 use crate::formats::{sdf, uff};
 use crate::output::table::{Channel, Recording, encode_mcap};
+use crate::random::SplitMix64;
 use faer::c64;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
@@ -276,41 +277,6 @@ pub struct VirtualLab {
     pub hammer_point: Vec<HammerPoint>,
     pub response: Vec<response::ResponseConfig>,
     pub design: DesignedGain,
-}
-
-/// SplitMix64 (Steele, Lea, Flood, *Fast splittable pseudorandom number
-/// generators*, OOPSLA 2014): tiny, fast and fully specified, so a seed
-/// gives the same stream on every platform and every version.
-struct Noise(u64);
-
-impl Noise {
-    /// The stream of `file` under `seed`: the seed mixed with the name's
-    /// FNV-1a hash.
-    fn for_file(seed: u64, file: &str) -> Self {
-        let fnv = file.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
-            (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
-        });
-        Noise(seed ^ fnv)
-    }
-
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform on (0, 1].
-    fn uniform(&mut self) -> f64 {
-        ((self.next_u64() >> 11) + 1) as f64 * (1.0 / (1u64 << 53) as f64)
-    }
-
-    /// Standard normal, by Box–Muller.
-    fn normal(&mut self) -> f64 {
-        let (u1, u2) = (self.uniform(), self.uniform());
-        (-2.0 * u1.ln()).sqrt() * (2.0 * PI * u2).cos()
-    }
 }
 
 /// The lab's beam: its collocated loop (frequency and damping of each
@@ -654,7 +620,7 @@ pub fn generate(truth: &Truth, nominal: &Nominal) -> Result<VirtualLab> {
     let mut files = Vec::new();
     let mut hammer = Vec::new();
     for h in &truth.hammer {
-        let mut noise = Noise::for_file(truth.seed, &h.file);
+        let mut noise = SplitMix64::named(truth.seed, &h.file);
         let cfg = HammerConfig {
             responses: vec![ResponseColumn {
                 column: "sensor_V".into(),
@@ -697,7 +663,7 @@ pub fn generate(truth: &Truth, nominal: &Nominal) -> Result<VirtualLab> {
 
     let mut responses = Vec::new();
     for m in &truth.response {
-        let mut noise = Noise::for_file(truth.seed, &m.file);
+        let mut noise = SplitMix64::named(truth.seed, &m.file);
         let freq = m.grid.frequencies();
         let window = m.exponential_window_s.map(|tau| 1.0 / tau);
         let values: Vec<c64> = freq
@@ -712,8 +678,10 @@ pub fn generate(truth: &Truth, nominal: &Nominal) -> Result<VirtualLab> {
                     Role::OpenLoop => open,
                     Role::ClosedLoop => open / (open * design.gain + 1.0),
                 };
-                let mult = c64::new(noise.normal(), noise.normal()) * (m.noise / 2f64.sqrt());
-                let add = c64::new(noise.normal(), noise.normal()) * (m.floor / 2f64.sqrt());
+                let mult = c64::new(noise.normal_positive(), noise.normal_positive())
+                    * (m.noise / 2f64.sqrt());
+                let add = c64::new(noise.normal_positive(), noise.normal_positive())
+                    * (m.floor / 2f64.sqrt());
                 // The analyzer keeps single precision.
                 let v = h * (mult + 1.0) + add;
                 c64::new(f64::from(v.re as f32), f64::from(v.im as f32))
@@ -846,7 +814,7 @@ fn roving_point(
     p: &RovingPoint,
     seed: u64,
 ) -> Result<(HammerPoint, Files)> {
-    let mut noise = Noise::for_file(seed, &p.file);
+    let mut noise = SplitMix64::named(seed, &p.file);
     let dt = 1.0 / r.sample_rate_hz;
     let n = (r.duration_s * r.sample_rate_hz).round() as usize;
     let weights: Vec<f64> = path
@@ -892,11 +860,16 @@ fn roving_point(
         let (clean, accel) = (sampled(&fine), sampled(&accel));
         let force: Vec<f64> = clean
             .iter()
-            .map(|f| adc(f + r.force_noise_n * noise.normal(), FORCE_RANGE_N))
+            .map(|f| adc(f + r.force_noise_n * noise.normal_positive(), FORCE_RANGE_N))
             .collect();
         let accel: Vec<f64> = accel
             .iter()
-            .map(|a| adc(a + r.accel_noise_m_s2 * noise.normal(), r.accel_range_m_s2))
+            .map(|a| {
+                adc(
+                    a + r.accel_noise_m_s2 * noise.normal_positive(),
+                    r.accel_range_m_s2,
+                )
+            })
             .collect();
         hits.push((force, accel));
     }
@@ -1004,7 +977,12 @@ fn contact_force(t: f64, pulse_s: f64, peak: f64) -> f64 {
 
 /// A hammer record: the pulse (with its second hit) and the sensor's
 /// response to it, each with its channel noise.
-fn hammer_record(plant: &Plant, h: &HammerTest, sensor: f64, noise: &mut Noise) -> HammerRecord {
+fn hammer_record(
+    plant: &Plant,
+    h: &HammerTest,
+    sensor: f64,
+    noise: &mut SplitMix64,
+) -> HammerRecord {
     let dt = 1.0 / h.sample_rate_hz;
     let n = (h.duration_s * h.sample_rate_hz).round() as usize;
     let time_s: Vec<f64> = (0..n).map(|k| k as f64 * dt).collect();
@@ -1034,11 +1012,16 @@ fn hammer_record(plant: &Plant, h: &HammerTest, sensor: f64, noise: &mut Noise) 
     }
     let force_n = clean
         .iter()
-        .map(|f| adc(f + h.force_noise_n * noise.normal(), FORCE_RANGE_N))
+        .map(|f| adc(f + h.force_noise_n * noise.normal_positive(), FORCE_RANGE_N))
         .collect();
     let sensor_v = response
         .iter()
-        .map(|v| adc(v + h.sensor_noise_v * noise.normal(), SENSOR_RANGE_V))
+        .map(|v| {
+            adc(
+                v + h.sensor_noise_v * noise.normal_positive(),
+                SENSOR_RANGE_V,
+            )
+        })
         .collect();
     HammerRecord {
         file: h.file.clone(),
@@ -1462,7 +1445,7 @@ mod tests {
         let eigen = piezo::bonded_modes(&model, &t.piezo, usize::MAX).unwrap();
         let plant = Plant::new(model, eigen, 3, &b0, &t.damping, &t.piezo).unwrap();
         let sensor = t.instrument.sensor_v_per_rad / plant.moment_per_volt;
-        let rec = hammer_record(&plant, &h, sensor, &mut Noise(0));
+        let rec = hammer_record(&plant, &h, sensor, &mut SplitMix64(0));
         let dt = 1.0 / h.sample_rate_hz;
         let area: f64 = rec
             .force_n
@@ -1550,8 +1533,8 @@ mod tests {
 
     #[test]
     fn noise_streams_are_standard_normal() {
-        let mut n = Noise::for_file(1, "a");
-        let x: Vec<f64> = (0..100_000).map(|_| n.normal()).collect();
+        let mut n = SplitMix64::named(1, "a");
+        let x: Vec<f64> = (0..100_000).map(|_| n.normal_positive()).collect();
         let mean = x.iter().sum::<f64>() / x.len() as f64;
         let var = x.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / x.len() as f64;
         // Five standard errors: 0.016 on the mean, 0.022 on the variance.
@@ -1560,8 +1543,8 @@ mod tests {
             "{mean} {var}"
         );
         assert_ne!(
-            Noise::for_file(1, "a").next_u64(),
-            Noise::for_file(1, "b").next_u64()
+            SplitMix64::named(1, "a").next_u64(),
+            SplitMix64::named(1, "b").next_u64()
         );
     }
 

@@ -5,6 +5,5 @@ pub mod figure;
 pub(crate) mod html;
 pub mod names;
 pub(crate) mod serde_mat;
-pub mod sweep;
 pub mod table;
 pub mod vector;

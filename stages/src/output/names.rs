@@ -2,8 +2,6 @@
 //! registry writes files by these names and the report finds the stages'
 //! figures by them, so the two cannot drift apart.
 
-use crate::control::hinf::closed_loop::gamma_label;
-
 /// The stem under which the results of the lab file `file` are published:
 /// its path with every character but ASCII letters, digits and `-` folded
 /// to `_`, extension included, so `hammer/tip impact.csv` becomes
@@ -52,6 +50,24 @@ pub const DYNAMIC_COMPARISON: &str = "dynamic_comparison";
 pub const STABILISATION: &str = "stabilisation";
 /// `identification`: the synthesised FRFs over the measured ones.
 pub const SYNTHESIS: &str = "synthesis";
+
+/// A file-name-safe label of `γ`: `0.1` → `0p1`, `1.4239e-6` →
+/// `1p4239e-6`. Six decimals, or seven significant figures below 1e-3,
+/// where six decimals would give a loop in the model's own units (γ of
+/// order 1e-6) one label for every design, and from 1e7 up.
+pub fn gamma_label(gamma: f64) -> String {
+    let trim = |s: &str| s.trim_end_matches('0').trim_end_matches('.').to_owned();
+    // Scientific outside 1e-3..1e7, so that a label (a file name) stays
+    // short at any γ the config accepts: 1e308 is `1e308`, not 309 digits.
+    let text = if gamma != 0.0 && !(1e-3..1e7).contains(&gamma.abs()) {
+        let scientific = format!("{gamma:.6e}");
+        let (mantissa, exponent) = scientific.split_once('e').unwrap_or((&scientific, "0"));
+        format!("{}e{exponent}", trim(mantissa))
+    } else {
+        trim(&format!("{gamma:.6}"))
+    };
+    text.replace('.', "p")
+}
 
 /// `frf`: a measurement point's table, UFF file and figure.
 pub fn frf(point: &str) -> String {
@@ -115,6 +131,19 @@ pub fn safe_gain_name(kind: &str, labels: &[String]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn gamma_labels_are_short_distinct_file_names() {
+        assert_eq!(gamma_label(0.1), "0p1");
+        assert_eq!(gamma_label(10.0), "10");
+        assert_eq!(gamma_label(0.0), "0");
+        assert_eq!(gamma_label(1.4239e-6), "1p4239e-6");
+        // A γ far above any open-loop norm still names a short file.
+        assert_eq!(gamma_label(1e308), "1e308");
+        assert_eq!(gamma_label(2.5e7), "2p5e7");
+        assert_eq!(gamma_label(1e6), "1000000");
+        assert_ne!(gamma_label(1.4239e-6), gamma_label(1.1391e-6));
+    }
 
     #[test]
     fn output_stems_keep_the_extension() {

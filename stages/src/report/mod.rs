@@ -20,15 +20,16 @@ use crate::control::hinf::dynamic::{
 use crate::control::hinf::summary::margins;
 use crate::control::hinf::target::TargetCheck;
 use crate::control::placement::Placement;
+use crate::control::validate::Validations;
 use crate::dynamics::duhamel::SimulationSummary;
 use crate::error::{Error, Result};
 use crate::fitting::damping::DampingFit;
-use crate::fitting::validate::Validations;
 use crate::output::names;
 use serde::{Deserialize, Serialize};
 
 mod glance;
 mod page;
+pub mod sweep;
 
 use glance::Glance;
 use std::collections::BTreeMap;

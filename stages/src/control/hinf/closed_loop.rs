@@ -9,6 +9,7 @@ use crate::dynamics::ModalLoop;
 use crate::dynamics::SensorChain;
 use crate::error::{Error, Result};
 use crate::output::figure::{Axis, LineChart, Series};
+use crate::output::names::gamma_label;
 use crate::output::names::{CHAIN_SAFE, safe_gain_name};
 use crate::output::table::{Table, Values};
 use faer::{Mat, MatRef};
@@ -329,24 +330,6 @@ fn chain_safe_designs(
     Ok(())
 }
 
-/// A file-name-safe label of `γ`: `0.1` → `0p1`, `1.4239e-6` →
-/// `1p4239e-6`. Six decimals, or seven significant figures below 1e-3,
-/// where six decimals would give a loop in the model's own units (γ of
-/// order 1e-6) one label for every design, and from 1e7 up.
-pub fn gamma_label(gamma: f64) -> String {
-    let trim = |s: &str| s.trim_end_matches('0').trim_end_matches('.').to_owned();
-    // Scientific outside 1e-3..1e7, so that a label (a file name) stays
-    // short at any γ the config accepts: 1e308 is `1e308`, not 309 digits.
-    let text = if gamma != 0.0 && !(1e-3..1e7).contains(&gamma.abs()) {
-        let scientific = format!("{gamma:.6e}");
-        let (mantissa, exponent) = scientific.split_once('e').unwrap_or((&scientific, "0"));
-        format!("{}e{exponent}", trim(mantissa))
-    } else {
-        trim(&format!("{gamma:.6}"))
-    };
-    text.replace('.', "p")
-}
-
 impl ClosedLoops {
     /// The chain-safe rescalings of `gains`' designs, one per distinct gain
     /// (one pair's designs all rescale to the same gain), named by the
@@ -531,15 +514,6 @@ mod tests {
             assert!(d.chain.as_ref().unwrap().stable);
         }
         assert_eq!(c.table().columns.len(), 2 + 1 + 2 * c.designs.len());
-        assert_eq!(gamma_label(0.1), "0p1");
-        assert_eq!(gamma_label(10.0), "10");
-        assert_eq!(gamma_label(0.0), "0");
-        assert_eq!(gamma_label(1.4239e-6), "1p4239e-6");
-        // A γ far above any open-loop norm still names a short file.
-        assert_eq!(gamma_label(1e308), "1e308");
-        assert_eq!(gamma_label(2.5e7), "2p5e7");
-        assert_eq!(gamma_label(1e6), "1000000");
-        assert_ne!(gamma_label(1.4239e-6), gamma_label(1.1391e-6));
         let e = closed_loops(
             &g,
             &chain,

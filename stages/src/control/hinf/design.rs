@@ -11,7 +11,7 @@
 use super::norm::{self, Norm};
 use super::{hinf_bound, modal_closed_loop_bound, modal_static_gain};
 use crate::dynamics::SensorChain;
-use crate::dynamics::{ModalDamping, ModalLoop};
+use crate::dynamics::{FittedModes, ModalDamping, ModalLoop};
 use crate::error::{Error, Result};
 use crate::fitting::damping::Params;
 use crate::output::table::{Table, Values};
@@ -141,9 +141,11 @@ pub fn design_loop(
     chain: &SensorChain,
 ) -> Result<(ModalLoop, f64)> {
     cfg.validate()?;
-    let modes = cfg
-        .damping
-        .modes("model.damping", &undamped.frequencies(), fit)?;
+    let modes = cfg.damping.modes(
+        "model.damping",
+        &undamped.frequencies(),
+        fit.map(|f| f as &dyn FittedModes),
+    )?;
     if let Some((i, m)) = modes.iter().enumerate().find(|(_, m)| m.zeta <= 0.0) {
         return Err(Error::invalid(
             "model.damping",
@@ -183,7 +185,7 @@ pub fn nominal_loop(
         piezo,
         bonded: None,
     };
-    let undamped = beam.collocated_loop()?;
+    let undamped = ModalLoop::collocated(&beam)?;
     let modes = undamped
         .frequencies()
         .iter()

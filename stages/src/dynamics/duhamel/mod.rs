@@ -22,9 +22,8 @@ pub use kernel::{RampStep, modal_response, superposed_response};
 
 use crate::beam::fem::FemModel;
 use crate::beam::piezo::PiezoConfig;
-use crate::dynamics::{ModalDamping, Mode, Motion};
+use crate::dynamics::{FittedModes, ModalDamping, Mode, Motion};
 use crate::error::{Error, Result};
-use crate::fitting::damping::Params;
 use crate::formats::hammer::{self, HammerRecord, Measures};
 use crate::output::figure::{Axis, LineChart, Series};
 use crate::output::table::{Table, Values};
@@ -120,7 +119,11 @@ impl Default for DuhamelConfig {
 /// The damped modes to simulate: the lowest `cfg.modes` of `omega` (the
 /// model's flexible frequencies, rad/s) with the damping `cfg` asks for;
 /// `fit` is the damping stage's result, needed for [`ModalDamping::Fitted`].
-pub fn damped_modes(omega: &[f64], cfg: &DuhamelConfig, fit: Option<&Params>) -> Result<Vec<Mode>> {
+pub fn damped_modes(
+    omega: &[f64],
+    cfg: &DuhamelConfig,
+    fit: Option<&dyn FittedModes>,
+) -> Result<Vec<Mode>> {
     let count = cfg.modes.unwrap_or(omega.len());
     if count == 0 || count > omega.len() {
         return Err(Error::invalid(
@@ -307,7 +310,7 @@ fn simulate_signals(
     );
     let points = columns
         .iter()
-        .map(|c| match (c.measures.motion(), c.at_m) {
+        .map(|c| match (Motion::of(c.measures), c.at_m) {
             (Some(motion), Some(x)) => {
                 point_motion(&hm.modes, &weights(&hm.at(x)), motion, h, force)
             }
@@ -806,7 +809,7 @@ impl Simulation {
 pub fn simulate_records(
     beam: &crate::beam::piezo::Beam,
     cfg: &DuhamelConfig,
-    fit: Option<&Params>,
+    fit: Option<&dyn FittedModes>,
     records: &[HammerRecord],
 ) -> Result<Vec<Simulation>> {
     cfg.validate()?;
@@ -934,6 +937,7 @@ impl Simulation {
 mod tests {
     use super::*;
     use crate::dynamics::RayleighDamping;
+    use crate::fitting::damping::Params;
 
     #[test]
     fn a_point_acceleration_is_the_derivative_of_its_velocity() {

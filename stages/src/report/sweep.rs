@@ -5,10 +5,12 @@
 //!
 //! Pure: the engine runs the points and writes the files.
 
-use super::figure::{self, Axis, Figure, LineChart, Series};
-use super::html::escape;
-use super::table::{Table, Values};
 use crate::Result;
+use crate::control::hinf::uncertainty::quantile;
+use crate::output::figure::{self, Axis, Figure, LineChart, Series};
+use crate::output::html::escape;
+use crate::output::names::output_stem;
+use crate::output::table::{Table, Values};
 use serde_json::Value;
 
 /// One output of a point: a name (a column of the table) and its value,
@@ -330,7 +332,7 @@ fn spread(values: &mut [f64]) -> Option<[f64; 5]> {
     let n = values.len() as f64;
     let mean = values.iter().sum::<f64>() / n;
     let sd = (values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n).sqrt();
-    let median = crate::control::hinf::uncertainty::quantile(values, 0.5)?;
+    let median = quantile(values, 0.5)?;
     Some([values[0], median, values[values.len() - 1], mean, sd])
 }
 
@@ -357,11 +359,7 @@ pub fn report(input: &ReportInput, points: &[Point]) -> Result<SweepReport> {
     for k in 0..input.keys.len() {
         for name in PLOTTED {
             if let Some(c) = chart(input, points, k, name) {
-                let stem = format!(
-                    "{}_vs_{}",
-                    super::names::output_stem(name),
-                    super::names::output_stem(input.keys[k])
-                );
+                let stem = format!("{}_vs_{}", output_stem(name), output_stem(input.keys[k]));
                 figures.push(figure::render(&stem, &c)?);
             }
         }

@@ -1,7 +1,9 @@
 //! Deterministic pseudo-random numbers (SplitMix64: Steele, Lea & Flood,
 //! *Fast splittable pseudorandom number generators*, OOPSLA 2014), so that
-//! what uses them (a solver's start vectors, a benchmark's synthetic
-//! record) depends on nothing but its inputs and a seed.
+//! what uses them (a solver's start vectors, the Monte Carlo's draws, the
+//! virtual lab's noise, a benchmark's synthetic record, the tests' random
+//! systems) depends on nothing but its inputs and a seed. The one
+//! generator of the crate, on its ground floor.
 
 /// A SplitMix64 stream from a seed.
 #[derive(Debug, Clone)]
@@ -17,6 +19,15 @@ impl SplitMix64 {
         SplitMix64(mix.next_u64())
     }
 
+    /// The stream named `name` under `seed`: the seed mixed with the
+    /// name's FNV-1a hash (the virtual lab's noise, one stream a file).
+    pub fn named(seed: u64, name: &str) -> SplitMix64 {
+        let fnv = name.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+            (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
+        });
+        SplitMix64(seed ^ fnv)
+    }
+
     pub fn next_u64(&mut self) -> u64 {
         self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
         let mut z = self.0;
@@ -30,6 +41,11 @@ impl SplitMix64 {
         (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
     }
 
+    /// Uniform on (0, 1], 53 bits: safe under a logarithm.
+    pub fn uniform_positive(&mut self) -> f64 {
+        ((self.next_u64() >> 11) + 1) as f64 / (1u64 << 53) as f64
+    }
+
     /// Uniform in [−1, 1).
     pub fn symmetric(&mut self) -> f64 {
         self.uniform() * 2.0 - 1.0
@@ -40,8 +56,21 @@ impl SplitMix64 {
     pub fn normal(&mut self) -> f64 {
         let u = 1.0 - self.uniform();
         let v = self.uniform();
-        (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+        box_muller(u, v)
     }
+
+    /// Standard normal, by Box–Muller with both draws on (0, 1] (the
+    /// virtual lab's noise, whose shipped files were drawn this way).
+    pub fn normal_positive(&mut self) -> f64 {
+        let (u, v) = (self.uniform_positive(), self.uniform_positive());
+        box_muller(u, v)
+    }
+}
+
+/// Box–Muller's cosine branch: a standard normal from `u` on (0, 1] and
+/// `v` on [0, 1].
+fn box_muller(u: f64, v: f64) -> f64 {
+    (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
 }
 
 #[cfg(test)]
