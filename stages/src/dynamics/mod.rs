@@ -39,7 +39,6 @@ pub struct RayleighDamping {
 }
 
 impl RayleighDamping {
-    /// The Rayleigh coefficients of a damping fit.
     /// Refuses negative or non-finite coefficients (they would make `D`
     /// indefinite and the model unstable), naming `key`.
     pub fn validate(&self, key: &str) -> Result<()> {
