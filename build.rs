@@ -32,8 +32,7 @@ fn write_stage_sources() {
         "/// Each stage's name and the hash of the code it runs (`pipeline/sources.rs`),\n\
          /// written by `build.rs`.\npub const STAGE_SOURCES: &[(&str, u64)] = &[\n",
     );
-    for stage in tree.stages() {
-        let hash = tree.hash(&tree.reach(&stage));
+    for (stage, hash) in tree.hashes() {
         table.push_str(&format!("    (\"{stage}\", 0x{hash:016x}),\n"));
     }
     table.push_str("];\n");

@@ -24,6 +24,8 @@ use std::path::Path;
 /// Source files by path from the workspace root (`/`-separated).
 pub struct Tree {
     files: BTreeMap<String, String>,
+    /// Each file's [`fnv1a`] digest, taken once.
+    digests: BTreeMap<String, u64>,
 }
 
 /// Where the stages' run files are.
@@ -47,13 +49,15 @@ impl Tree {
                 std::fs::read_to_string(root.join(file))?,
             );
         }
-        Ok(Tree { files })
+        Ok(Tree::from_files(files))
     }
 
     pub fn from_files(files: impl IntoIterator<Item = (String, String)>) -> Tree {
-        Tree {
-            files: files.into_iter().collect(),
-        }
+        let files: BTreeMap<String, String> = files.into_iter().collect();
+        let digests = (files.iter())
+            .map(|(f, text)| (f.clone(), fnv1a(FNV_OFFSET, text.as_bytes())))
+            .collect();
+        Tree { files, digests }
     }
 
     /// The stages with a run file, by name.
@@ -68,6 +72,26 @@ impl Tree {
 
     /// The files `stage`'s code reaches (module notes).
     pub fn reach(&self, stage: &str) -> BTreeSet<String> {
+        self.reach_with(stage, &mut BTreeMap::new())
+    }
+
+    /// Each stage's code hash, each file's imports read once for all.
+    pub fn hashes(&self) -> BTreeMap<String, u64> {
+        let mut imports = BTreeMap::new();
+        (self.stages().into_iter())
+            .map(|s| {
+                let hash = self.hash(&self.reach_with(&s, &mut imports));
+                (s, hash)
+            })
+            .collect()
+    }
+
+    /// [`Tree::reach`], with the files' imports as far as read.
+    fn reach_with(
+        &self,
+        stage: &str,
+        imports: &mut BTreeMap<String, Vec<String>>,
+    ) -> BTreeSet<String> {
         let run = format!("{RUN}/{stage}.rs");
         let mut reached: BTreeSet<String> = SHARED.iter().map(|s| (*s).to_owned()).collect();
         let mut todo = Vec::new();
@@ -85,23 +109,23 @@ impl Tree {
         }
         while let Some(file) = todo.pop() {
             if self.files.contains_key(&file) && reached.insert(file.clone()) {
-                todo.extend(self.imports(&file));
+                let next = imports
+                    .entry(file.clone())
+                    .or_insert_with(|| self.imports(&file));
+                todo.extend(next.iter().cloned());
             }
         }
         reached
     }
 
-    /// FNV-1a (64 bits) over each file's path and bytes, in order: a
+    /// FNV-1a (64 bits) over each file's path and digest, in order: a
     /// fingerprint of a change, not a defence against forgery.
     pub fn hash(&self, files: &BTreeSet<String>) -> u64 {
-        let mut h = 0xcbf2_9ce4_8422_2325u64;
-        for f in files {
-            let text = self.files.get(f).map_or("", String::as_str);
-            for b in f.bytes().chain([0]).chain(text.bytes()).chain([0]) {
-                h = (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3);
-            }
-        }
-        h
+        files.iter().fold(FNV_OFFSET, |h, f| {
+            let digest = self.digests.get(f).copied().unwrap_or(0);
+            let h = fnv1a(h, f.as_bytes());
+            fnv1a(h, &digest.to_le_bytes())
+        })
     }
 
     /// The files of the `stages` modules a run file names: `stages::`
@@ -168,6 +192,15 @@ impl Tree {
         );
         files
     }
+}
+
+const FNV_OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+
+/// FNV-1a over `bytes`, continuing from `h`.
+fn fnv1a(h: u64, bytes: &[u8]) -> u64 {
+    bytes.iter().fold(h, |h, &b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
+    })
 }
 
 fn read_dir(root: &Path, dir: &Path, files: &mut BTreeMap<String, String>) -> std::io::Result<()> {
