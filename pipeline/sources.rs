@@ -16,7 +16,9 @@
 //! serve a stale result.
 //!
 //! Compiled twice: by `build.rs`, which hashes the tree and writes the
-//! table the engine reads, and into the library, for its tests.
+//! table the engine reads, and into the library, for its tests. The same
+//! reader of imports checks the `stages` crate's floors (the test
+//! `floors_every_import_across_folders_points_down`).
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
@@ -126,6 +128,34 @@ impl Tree {
             let h = fnv1a(h, f.as_bytes());
             fnv1a(h, &digest.to_le_bytes())
         })
+    }
+
+    /// The `stages` crate's folder graph: each folder (or top-level file)
+    /// and the other folders its files' non-test code imports from, with
+    /// the importing file. `testing` is compiled only for the tests, so
+    /// whatever reaches it is test code (a `tests.rs` of its own); an
+    /// unknown root path (`lib.rs`) is no folder.
+    #[cfg(test)]
+    fn folder_graph(&self) -> BTreeMap<String, BTreeSet<(String, String)>> {
+        let folder = |file: &str| {
+            let rel = file.strip_prefix(&format!("{CRATE}/"))?;
+            Some(rel.split('/').next()?.trim_end_matches(".rs").to_owned())
+        };
+        let mut edges: BTreeMap<String, BTreeSet<(String, String)>> = BTreeMap::new();
+        for file in self.files.keys().filter(|f| f.ends_with(".rs")) {
+            let Some(from) = folder(file).filter(|f| f != "testing" && f != "lib") else {
+                continue;
+            };
+            for to in self.imports(file).iter().filter_map(|f| folder(f)) {
+                if to != from && to != "testing" && to != "lib" {
+                    edges
+                        .entry(from.clone())
+                        .or_default()
+                        .insert((to, file.clone()));
+                }
+            }
+        }
+        edges
     }
 
     /// The files of the `stages` modules a run file names: `stages::`
@@ -474,6 +504,78 @@ mod tests {
             .map(|(s, h)| ((*s).to_owned(), *h))
             .collect();
         assert_eq!(built, before);
+    }
+
+    /// The folders (and top-level files) of `stages/src` from the ground
+    /// up: an import may reach only a folder lower in this list, or its
+    /// own, so no circle spans folders and `output/` knows no science.
+    const FLOORS: &[&str] = &[
+        "error",
+        "tolerance",
+        "random",
+        "output",
+        "formats",
+        "beam",
+        "dynamics",
+        "hammer",
+        "lab",
+        "fitting",
+        "control",
+        "report",
+    ];
+
+    /// Each import across folders that does not point down [`FLOORS`].
+    fn upward(tree: &Tree) -> Vec<String> {
+        let floor = |f: &str| FLOORS.iter().position(|x| *x == f);
+        let mut upward = Vec::new();
+        for (from, to) in tree.folder_graph() {
+            let targets: BTreeSet<&str> = to.iter().map(|(t, _)| t.as_str()).collect();
+            println!(
+                "{from} -> {}",
+                targets.into_iter().collect::<Vec<_>>().join(", ")
+            );
+            let Some(here) = floor(&from) else {
+                upward.push(format!("{from}: not a floor of FLOORS"));
+                continue;
+            };
+            for (target, file) in to {
+                match floor(&target) {
+                    Some(there) if there < here => {}
+                    Some(_) => upward.push(format!("{file} -> {target}")),
+                    None => upward.push(format!("{file} -> {target}: not a floor of FLOORS")),
+                }
+            }
+        }
+        upward
+    }
+
+    /// `cargo test -p pipeline --lib floors -- --nocapture` prints the
+    /// folder graph (`docs/architecture.md`).
+    #[test]
+    fn floors_every_import_across_folders_points_down() {
+        let upward = upward(&tree());
+        assert!(
+            upward.is_empty(),
+            "imports that do not point down the floors:\n{}",
+            upward.join("\n")
+        );
+    }
+
+    /// The check itself: an arrow up out of `output/`, in a tree made for
+    /// it, is seen, and an import inside a folder or down is not.
+    #[test]
+    fn floors_an_arrow_up_is_seen() {
+        let file = |path: &str, text: &str| (format!("{CRATE}/{path}"), text.to_owned());
+        let tree = Tree::from_files([
+            file(
+                "output/table.rs",
+                "use crate::control::design::Gains;\nuse super::figure;",
+            ),
+            file("output/figure.rs", "use crate::Result;"),
+            file("control/design.rs", "use crate::output::table::Table;"),
+            file("error.rs", ""),
+        ]);
+        assert_eq!(upward(&tree), ["stages/src/output/table.rs -> control"]);
     }
 
     #[test]
