@@ -3,9 +3,9 @@
 //! freshness checks in process, and the whole binary as a user runs it.
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use pipeline::STAGES;
 use pipeline::config::LoadedConfig;
 use pipeline::engine::{Engine, RunOptions};
-use pipeline::registry::STAGES;
 use std::path::Path;
 use std::process::Command;
 

@@ -6,9 +6,9 @@
 //! sample: the stage's fixed cost (the nominal loop and the cache).
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use pipeline::STAGES;
 use pipeline::config::LoadedConfig;
 use pipeline::engine::{Engine, RunOptions};
-use pipeline::registry::STAGES;
 use std::path::Path;
 
 fn engine_with(samples: usize, results: &Path) -> (LoadedConfig, std::path::PathBuf) {

@@ -3,7 +3,7 @@
 use crate::config::LoadedConfig;
 use crate::engine::{Engine, Outcome, RunOptions, StageReport};
 use crate::error::{Error, Result};
-use crate::registry::STAGES;
+use crate::run::STAGES;
 use crate::stage::Stage;
 use clap::{Parser, Subcommand};
 use std::io::Write;

@@ -36,6 +36,14 @@ pub enum Reason {
         from: u32,
         to: u32,
     },
+    /// The code the stage runs changed (`pipeline/sources.rs`).
+    CodeChanged,
+    /// Nothing it reads changed but the run it prints (the config's hash,
+    /// a stage's computation): a stage with [`Stage::prints_run`].
+    RunPrinted,
+    /// Nothing recorded changed, yet the key did: the engine's recipe for
+    /// keys itself (a new release).
+    KeyRecipe,
     ParamsChanged(Vec<String>),
     RawChanged(String),
     RawAdded(String),
@@ -67,6 +75,9 @@ impl fmt::Display for Reason {
             Reason::NeverRun => write!(f, "never run"),
             Reason::ManifestUnreadable(m) => write!(f, "its manifest is unreadable ({m})"),
             Reason::VersionChanged { from, to } => write!(f, "stage version {from} → {to}"),
+            Reason::CodeChanged => write!(f, "its code changed"),
+            Reason::RunPrinted => write!(f, "the run it prints changed"),
+            Reason::KeyRecipe => write!(f, "the engine's cache key changed"),
             Reason::ParamsChanged(keys) => write!(f, "param changed: {}", keys.join(", ")),
             Reason::RawChanged(p) => write!(f, "raw file changed: {p}"),
             Reason::RawAdded(p) => write!(f, "raw file added: {p}"),
@@ -616,6 +627,9 @@ impl<'a> Engine<'a> {
                 to: stage.version,
             });
         }
+        if manifest.code != code_hash(stage.name) {
+            reasons.push(Reason::CodeChanged);
+        }
         let keys = changed_keys(&manifest.params, &inputs.params);
         if !keys.is_empty() {
             reasons.push(Reason::ParamsChanged(keys));
@@ -644,11 +658,11 @@ impl<'a> Engine<'a> {
             }
         }
         if reasons.is_empty() {
-            // Same inputs by every measure but a different key: the key's
-            // recipe itself changed.
-            reasons.push(Reason::VersionChanged {
-                from: manifest.version,
-                to: stage.version,
+            // Same inputs by every measure but a different key: what the
+            // stage prints of the run, or else the key's recipe itself.
+            reasons.push(match inputs.run {
+                Some(_) => Reason::RunPrinted,
+                None => Reason::KeyRecipe,
             });
         }
         reasons
@@ -1030,6 +1044,7 @@ impl<'a> Engine<'a> {
         let manifest = Manifest {
             stage: stage.name.to_owned(),
             version: stage.version,
+            code: code_hash(stage.name),
             key: inputs.key(stage),
             params: inputs.params,
             upstream_files,
@@ -1227,9 +1242,6 @@ mod tests {
         }
         Ok(Produced::new(&(ARRIVED.load(Ordering::SeqCst) >= 2)))
     }
-    fn one(_: &Context) -> Result<Produced> {
-        Ok(Produced::new(&1))
-    }
 
     static FOLLOWED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
@@ -1313,42 +1325,65 @@ mod tests {
         assert_eq!(*STARTED.lock().unwrap(), ["b", "c", "a", "d"]);
     }
 
-    fn two(_: &Context) -> Result<Produced> {
-        Ok(Produced::new(&2))
-    }
-    fn pair(ctx: &Context) -> Result<Produced> {
-        use crate::stage::Upstream;
-        let (z, a) = (
-            ctx.get(Upstream::<i32>::new("z"))?,
-            ctx.get(Upstream::<i32>::new("a"))?,
-        );
-        Ok(Produced::new(&(z, a)))
+    /// Toy stages declared as the real ones are: `z` and `a` publish
+    /// numbers, `both` reads them, `elements` reads one config key.
+    mod declared {
+        use super::*;
+        use crate::stage::{Named, StageDef, params};
+
+        pub(super) struct Z;
+        pub(super) struct A;
+        pub(super) struct Both;
+        pub(super) struct Elements;
+
+        params! {
+            struct Mesh {
+                elements: usize = "beam.elements",
+            }
+        }
+
+        macro_rules! toy {
+            ($stage:ident = $name:literal, $value:ty, $params:ty, $inputs:ty, $run:expr) => {
+                impl Named for $stage {
+                    const NAME: &'static str = $name;
+                }
+                impl StageDef for $stage {
+                    const VERSION: u32 = 1;
+                    const ABOUT: &'static str = "";
+                    type Value = $value;
+                    type Params = $params;
+                    type Inputs = $inputs;
+                    fn run(
+                        _: &Context,
+                        params: $params,
+                        inputs: <$inputs as crate::stage::Inputs>::Values,
+                    ) -> Result<Produced> {
+                        let run: fn($params, <$inputs as crate::stage::Inputs>::Values) -> $value =
+                            $run;
+                        Ok(Produced::new(&run(params, inputs)))
+                    }
+                }
+            };
+        }
+
+        toy!(Z = "z", i32, (), (), |(), ()| 2);
+        toy!(A = "a", i32, (), (), |(), ()| 1);
+        toy!(Both = "both", (i32, i32), (), (Z, A), |(), inputs| inputs);
+        toy!(Elements = "elements", usize, Mesh, (), |m: Mesh, ()| m
+            .elements);
     }
 
-    /// Reads `beam.elements` whether declared or not.
-    fn elements(ctx: &Context) -> Result<Produced> {
-        Ok(Produced::new(&ctx.param::<usize>("beam.elements")?))
-    }
-
-    /// A key a stage forgot to declare would be a silently stale cache: it
-    /// is an error instead, and a declared key reads the hashed value.
+    /// A stage reads the config it declares as it was hashed, and its key
+    /// holds exactly the keys its params name.
     #[test]
-    fn a_stage_reads_only_the_config_it_declares() {
-        let stages = [
-            Stage::new("declared", 1, elements).params(&["beam.elements"]),
-            Stage::new("undeclared", 1, elements).params(&["beam.length_m"]),
-        ];
+    fn a_stage_reads_the_config_it_declares_as_hashed() {
+        let stages = [Stage::of::<declared::Elements>()];
+        assert_eq!(stages[0].params, ["beam.elements"]);
         let dir = tempfile::tempdir().unwrap();
         let config = beam_config();
         let engine = toy_engine(&stages, &config, dir.path());
-        let e = engine.run(&RunOptions::default(), &|_| {}).unwrap_err();
-        assert!(
-            e.to_string().contains(
-                "stage `undeclared` reads config `beam.elements`, which its params do not declare"
-            ),
-            "{e}"
-        );
-        let value = engine.store.manifest("declared").unwrap().unwrap().value;
+        engine.run(&RunOptions::default(), &|_| {}).unwrap();
+        let value = engine.store.manifest("elements").unwrap().unwrap().value;
         let elements: usize = serde_json::from_slice(&engine.store.get(&value).unwrap()).unwrap();
         assert_eq!(elements, 20);
     }
@@ -1403,18 +1438,9 @@ mod tests {
                 run: meet,
                 ..toy("right", &[])
             },
-            Stage {
-                run: two,
-                ..toy("z", &[])
-            },
-            Stage {
-                run: one,
-                ..toy("a", &[])
-            },
-            Stage {
-                run: pair,
-                ..toy("both", &["z", "a"])
-            },
+            Stage::of::<declared::Z>(),
+            Stage::of::<declared::A>(),
+            Stage::of::<declared::Both>(),
         ];
         let dir = tempfile::tempdir().unwrap();
         let config = beam_config();

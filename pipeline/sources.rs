@@ -7,7 +7,7 @@
 //! A stage's code is its file under `pipeline/run/`, the engine's
 //! packaging of what a stage publishes (`pipeline/artifact.rs`) and every
 //! file of the `stages` crate it reaches: the modules the run file names
-//! (through the prelude of `pipeline/run/mod.rs` or a `stages::` path),
+//! (through the prelude, `pipeline/run/prelude.rs`, or a `stages::` path),
 //! then, file by file, every module a `crate::` or `super::` path names
 //! outside the tests, each module's own submodules (a re-export in a
 //! `mod.rs` reaches them without a path) and the files `include_str!`
@@ -33,7 +33,10 @@ pub struct Tree {
 /// Where the stages' run files are.
 const RUN: &str = "pipeline/run";
 /// What every stage's code includes besides its run file.
-const SHARED: &[&str] = &["pipeline/run/mod.rs", "pipeline/artifact.rs"];
+///
+/// The stage table (`pipeline/run/mod.rs`) is not: a row added for a new
+/// stage changes no other stage's code.
+const SHARED: &[&str] = &["pipeline/run/prelude.rs", "pipeline/artifact.rs"];
 /// The `stages` crate's source.
 const CRATE: &str = "stages/src";
 
@@ -67,7 +70,7 @@ impl Tree {
         let prefix = format!("{RUN}/");
         (self.files.keys())
             .filter_map(|f| f.strip_prefix(&prefix)?.strip_suffix(".rs"))
-            .filter(|s| *s != "mod")
+            .filter(|s| *s != "mod" && *s != "prelude")
             .map(str::to_owned)
             .collect()
     }
@@ -100,8 +103,11 @@ impl Tree {
         if let Some(text) = self.files.get(&run) {
             reached.insert(run.clone());
             todo.extend(self.named_files(text));
-            // A helper of another stage's file (`use super::hammer::…`).
-            for module in paths(before_tests(text), "super::") {
+            // A helper of another stage's file (`use super::hammer::…`);
+            // the prelude's names count only where they are used, and an
+            // upstream stage's type (`super::Model`) names no file.
+            let helpers = paths(before_tests(text), "super::");
+            for module in helpers.iter().filter(|m| m[0] != "prelude") {
                 let file = format!("{RUN}/{}.rs", module[0]);
                 if let Some(helper) = self.files.get(&file) {
                     reached.insert(file.clone());
@@ -433,10 +439,10 @@ mod tests {
     }
 
     #[test]
-    fn every_stage_of_the_registry_has_its_code_hashed() {
+    fn every_stage_of_the_table_has_its_code_hashed() {
         let tree = tree();
         let stages = tree.stages();
-        for s in crate::registry::STAGES {
+        for s in crate::run::STAGES {
             assert!(
                 stages.iter().any(|n| n == s.name),
                 "{} has no run file",
@@ -473,9 +479,15 @@ mod tests {
             !fem.contains("stages/src/control/hinf/target.rs"),
             "{fem:?}"
         );
-        // A helper in another stage's run file is part of the stage's code.
+        // A helper in another stage's run file is part of the stage's code;
+        // the upstream stages it reads are not (their values are in its
+        // key), nor the table of stages.
         let duhamel = tree.reach("duhamel");
         assert!(duhamel.contains("pipeline/run/hammer.rs"), "{duhamel:?}");
+        for upstream in ["fem", "modal", "bonded", "damping", "mod"] {
+            let file = format!("pipeline/run/{upstream}.rs");
+            assert!(!duhamel.contains(&file), "{file} in {duhamel:?}");
+        }
     }
 
     /// The regression the key's code hash exists for: the report's page
@@ -498,6 +510,11 @@ mod tests {
         let design = edited("stages/src/control/hinf/design.rs");
         assert_ne!(after(&design, "gains"), before["gains"]);
         assert_eq!(after(&design, "fem"), before["fem"]);
+        // A row added to the table changes no stage's code.
+        let table = edited("pipeline/run/mod.rs");
+        for stage in before.keys() {
+            assert_eq!(after(&table, stage), before[stage], "{stage}");
+        }
         // The table the engine keys with is this tree's.
         let built: BTreeMap<String, u64> = crate::engine::STAGE_SOURCES
             .iter()

@@ -1,11 +1,13 @@
-//! What the engine and a stage's `run` function share: the declaration of a
-//! stage ([`Stage`]) and what a running stage can see ([`Context`]).
+//! What the engine and a stage share: a stage's declaration ([`StageDef`],
+//! one per file under `pipeline/run/`), the engine's row for it
+//! ([`Stage`]) and what a running stage can see ([`Context`]).
 //!
-//! A stage reads only what it declares: its config slices through
-//! [`Context::param`] (from the bytes hashed into its cache key, so a key it
-//! forgot to declare is an error, not a silently stale cache), its upstream
-//! results through typed [`Upstream`] keys, its raw files through
-//! [`Context::raw`] and upstream files through [`Context::file`].
+//! A stage reads only what it declares, and declares each thing once: its
+//! config slices are the fields of its [`Params`] (read from the bytes
+//! hashed into its cache key, so config its key does not see cannot be
+//! read), its upstream results the members of its [`Inputs`] (decoded
+//! before it runs, typed by the upstream stage's `Value`), its raw files
+//! through [`Context::raw`] and upstream files through [`Context::file`].
 
 use crate::artifact::Produced;
 use crate::config::Config;
@@ -13,7 +15,6 @@ use crate::error::{Error, Result};
 use serde::de::DeserializeOwned;
 use stages::output::figure::{Figure, LineChart};
 use std::collections::BTreeMap;
-use std::marker::PhantomData;
 
 /// A raw file a stage reads: its path under the raw-data directory and the
 /// config key that names it (for error messages).
@@ -107,21 +108,175 @@ impl Stage {
     }
 }
 
-/// The result of upstream stage `name`, of type `T`: declared once, so the
-/// declaration table and the `run` functions cannot disagree on a name or a
-/// type.
-pub struct Upstream<T> {
-    pub name: &'static str,
-    value: PhantomData<fn() -> T>,
+/// A stage's name, which is its file's under `pipeline/run/`: given by
+/// the table there ([`crate::run::STAGES`]), so it is written once.
+pub trait Named {
+    const NAME: &'static str;
 }
 
-impl<T> Upstream<T> {
-    pub const fn new(name: &'static str) -> Self {
-        Upstream {
-            name,
-            value: PhantomData,
+/// One stage, declared once, in its own file under `pipeline/run/`: its
+/// config slices are the fields of its [`Params`] and its upstream stages
+/// the members of its [`Inputs`], so the lists the engine hashes and
+/// schedules by and what `run` reads cannot disagree. `run` gets them
+/// decoded and packages what the `stages` crate computes from them.
+pub trait StageDef: Named + 'static {
+    /// Raise it when the stage's results change for the same inputs and
+    /// code (the code itself is in the key: `pipeline/sources.rs`).
+    const VERSION: u32;
+    /// One line for `pipeline stages` and the docs.
+    const ABOUT: &'static str;
+    /// What downstream stages read of this one.
+    type Value: DeserializeOwned;
+    /// The config slices it reads, declared with [`params!`](crate::stage::params).
+    type Params: Params;
+    /// The upstream stages whose values it reads: a tuple of their types.
+    type Inputs: Inputs;
+    /// Upstream stages whose published files (not only their values) it
+    /// reads through [`Context::file`].
+    const READS_FILES: &'static [&'static str] = &[];
+    /// Whether it prints the run itself ([`Stage::prints_run`]).
+    const PRINTS_RUN: bool = false;
+
+    /// The raw files it reads under the raw-data directory.
+    fn raw_inputs(_config: &Config) -> Vec<RawInput> {
+        Vec::new()
+    }
+
+    fn run(
+        ctx: &Context,
+        params: Self::Params,
+        inputs: <Self::Inputs as Inputs>::Values,
+    ) -> Result<Produced>;
+}
+
+/// The config slices a stage reads: [`params!`](crate::stage::params)
+/// writes the struct, its keys and its reading from one list.
+pub trait Params: Sized {
+    const KEYS: &'static [&'static str];
+    fn read(config: &ConfigSlices<'_>) -> Result<Self>;
+}
+
+impl Params for () {
+    const KEYS: &'static [&'static str] = &[];
+    fn read(_: &ConfigSlices<'_>) -> Result<Self> {
+        Ok(())
+    }
+}
+
+/// A stage's config struct, each field with its type and the config key
+/// (a section, `beam`, or a dotted key, `beam.length_m`) it is read from.
+macro_rules! params {
+    ($(#[$meta:meta])* struct $name:ident {
+        $($(#[$field_meta:meta])* $field:ident: $ty:ty = $key:literal,)*
+    }) => {
+        $(#[$meta])*
+        pub(crate) struct $name {
+            $($(#[$field_meta])* pub(crate) $field: $ty,)*
+        }
+
+        impl $crate::stage::Params for $name {
+            const KEYS: &'static [&'static str] = &[$($key),*];
+            fn read(config: &$crate::stage::ConfigSlices<'_>) -> $crate::error::Result<Self> {
+                Ok($name { $($field: config.get($key)?,)* })
+            }
+        }
+    };
+}
+pub(crate) use params;
+
+/// The declared config slices of a running stage, in the canonical form
+/// hashed into its key; only the engine makes one.
+pub struct ConfigSlices<'a> {
+    stage: &'static str,
+    params: &'a serde_json::Value,
+}
+
+impl ConfigSlices<'_> {
+    /// The slice `key`, deserialised from exactly the value that was
+    /// hashed: a stage cannot read config its cache key does not see.
+    pub fn get<T: DeserializeOwned>(&self, key: &str) -> Result<T> {
+        let value = self.params.get(key).ok_or_else(|| {
+            Error::Declaration(format!(
+                "stage `{}` reads config `{key}`, which its params do not declare",
+                self.stage
+            ))
+        })?;
+        T::deserialize(value).map_err(|e| Error::Artifact {
+            stage: self.stage,
+            message: format!("cannot read config `{key}`: {e}"),
+        })
+    }
+}
+
+/// The upstream stages a stage reads, as a tuple of their types: their
+/// names are its upstream list, their values what its `run` gets.
+pub trait Inputs {
+    const NAMES: &'static [&'static str];
+    type Values;
+    fn load(ctx: &Context) -> Result<Self::Values>;
+}
+
+impl Inputs for () {
+    const NAMES: &'static [&'static str] = &[];
+    type Values = ();
+    fn load(_: &Context) -> Result<()> {
+        Ok(())
+    }
+}
+
+macro_rules! tuple_inputs {
+    ($($stage:ident),+) => {
+        impl<$($stage: StageDef),+> Inputs for ($($stage,)+) {
+            const NAMES: &'static [&'static str] = &[$($stage::NAME),+];
+            type Values = ($($stage::Value,)+);
+            fn load(ctx: &Context) -> Result<Self::Values> {
+                Ok(($(ctx.upstream_value::<$stage>()?,)+))
+            }
+        }
+    };
+}
+
+tuple_inputs!(A);
+tuple_inputs!(A, B);
+tuple_inputs!(A, B, C);
+tuple_inputs!(A, B, C, D);
+tuple_inputs!(A, B, C, D, E);
+tuple_inputs!(A, B, C, D, E, F);
+tuple_inputs!(A, B, C, D, E, F, G);
+tuple_inputs!(A, B, C, D, E, F, G, H);
+tuple_inputs!(A, B, C, D, E, F, G, H, I);
+tuple_inputs!(A, B, C, D, E, F, G, H, I, J);
+tuple_inputs!(A, B, C, D, E, F, G, H, I, J, K);
+tuple_inputs!(A, B, C, D, E, F, G, H, I, J, K, L);
+tuple_inputs!(A, B, C, D, E, F, G, H, I, J, K, L, M);
+tuple_inputs!(A, B, C, D, E, F, G, H, I, J, K, L, M, N);
+
+impl Stage {
+    /// The engine's row for stage `S`: its lists from its types.
+    pub const fn of<S: StageDef>() -> Stage {
+        Stage {
+            name: S::NAME,
+            version: S::VERSION,
+            about: S::ABOUT,
+            upstream: <S::Inputs as Inputs>::NAMES,
+            reads_files: S::READS_FILES,
+            params: <S::Params as Params>::KEYS,
+            prints_run: S::PRINTS_RUN,
+            raw_inputs: S::raw_inputs,
+            run: run_declared::<S>,
         }
     }
+}
+
+/// Reads what `S` declares, then runs it.
+fn run_declared<S: StageDef>(ctx: &Context) -> Result<Produced> {
+    let config = ConfigSlices {
+        stage: ctx.stage,
+        params: &ctx.params,
+    };
+    let params = S::Params::read(&config)?;
+    let inputs = S::Inputs::load(ctx)?;
+    S::run(ctx, params, inputs)
 }
 
 /// What a running stage can see: the config slices it declares (its
@@ -149,25 +304,10 @@ pub struct Context<'a> {
 }
 
 impl Context<'_> {
-    /// The config slice `key` (a section, `beam`, or a dotted key,
-    /// `beam.length_m`), deserialised from exactly the canonical value that
-    /// was hashed: a stage cannot read config its cache key does not see.
-    pub fn param<T: DeserializeOwned>(&self, key: &str) -> Result<T> {
-        let value = self.params.get(key).ok_or_else(|| {
-            Error::Declaration(format!(
-                "stage `{}` reads config `{key}`, which its params do not declare",
-                self.stage
-            ))
-        })?;
-        T::deserialize(value).map_err(|e| Error::Artifact {
-            stage: self.stage,
-            message: format!("cannot read config `{key}`: {e}"),
-        })
-    }
-
-    /// The typed result of an upstream stage.
-    pub fn get<T: DeserializeOwned>(&self, key: Upstream<T>) -> Result<T> {
-        let name = key.name;
+    /// The value of upstream stage `S`, decoded (its bytes dropped once
+    /// read, so a large upstream value is not held twice).
+    fn upstream_value<S: StageDef>(&self) -> Result<S::Value> {
+        let name = S::NAME;
         let hash = self.upstream.get(name).ok_or_else(|| {
             Error::Declaration(format!(
                 "stage `{}` reads `{name}`, which it does not declare upstream",
@@ -291,4 +431,36 @@ impl Context<'_> {
 /// A stage that reads no raw file.
 pub fn no_raw(_: &Config) -> Vec<RawInput> {
     Vec::new()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The engine hands a stage only its declared slices: a key outside
+    /// them (which `params!` cannot produce, but a hand-written `Params`
+    /// could) is an error naming the stage and the key, not a stale cache.
+    #[test]
+    fn a_slice_the_params_do_not_declare_is_an_error_naming_it() {
+        let params = serde_json::json!({ "beam.length_m": 0.3 });
+        let config = ConfigSlices {
+            stage: "placement",
+            params: &params,
+        };
+        assert_eq!(config.get::<f64>("beam.length_m").unwrap(), 0.3);
+        let e = config
+            .get::<usize>("beam.elements")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "stage declarations: stage `placement` reads config `beam.elements`, which its \
+             params do not declare"
+        );
+        let e = config
+            .get::<String>("beam.length_m")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("cannot read config `beam.length_m`"), "{e}");
+    }
 }

@@ -84,6 +84,10 @@ pub struct OutputRecord {
 pub struct Manifest {
     pub stage: String,
     pub version: u32,
+    /// The hash of the code the stage ran (`pipeline/sources.rs`), when
+    /// the stage has a file of its own.
+    #[serde(default)]
+    pub code: Option<String>,
     /// The cache key: hash of everything below but the outputs and timings.
     pub key: Hash,
     /// The stage's config sections, canonical.

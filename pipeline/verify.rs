@@ -14,7 +14,7 @@
 use crate::config::LoadedConfig;
 use crate::engine::{Engine, RunOptions};
 use crate::error::{Error, Result};
-use crate::registry::STAGES;
+use crate::run::STAGES;
 use polars::prelude::*;
 use serde_json::{Map, Value, json};
 use std::collections::BTreeMap;

@@ -1,32 +1,53 @@
-//! The `correlation` stage's orchestration: what it reads through its
-//! [`Context`], the `stages` call and what it publishes.
+//! The identified modes against the model's.
 
 use super::prelude::*;
+use super::{Bonded, Damping, Fem, Modal, ModalId};
+
+pub(crate) struct Correlation;
+
+params! {
+    struct Params {
+        piezo: piezo::PiezoConfig = "piezo",
+    }
+}
 
 /// The identified modes against the model's: pairs, MAC and the fit's
 /// frequencies and ratios beside them.
-pub(crate) fn run_correlation(ctx: &Context) -> Result<Produced> {
-    let Some(id) = ctx.get(MODAL_ID)? else {
-        let none = serde_json::json!({ "points": [], "pairs": [] });
-        return Ok(ctx.produce(&None::<Correlation>).json("summary", &none));
-    };
-    let (model, modes, bonded) = (ctx.get(FEM)?, ctx.get(MODAL)?, ctx.get(BONDED)?);
-    let Some(fit) = ctx.get(DAMPING)? else {
-        return Err(ctx.error(
-            "the hammer FRFs were identified, but the damping stage fitted nothing to \
-             compare them with: the points need a point sensor (`measures` and `at_m`)"
-                .to_owned(),
-        ));
-    };
-    let piezo = ctx.param("piezo")?;
-    let beam = piezo::Beam::new(&model, &modes, &piezo, bonded.as_ref());
-    let c = ctx.check(correlation::correlate(&id, &beam, &fit.params))?;
-    let mut produced = ctx.produce(&Some(&c)).json("summary", &c);
-    produced = produced.warnings(c.warnings());
-    produced = produced.tables(&[c.pairs_table(), c.mac_table()])?;
-    if let Some(chart) = c.mac_chart() {
-        let figure = ctx.check(stages::output::figure::render_matrix(names::MAC, &chart))?;
-        produced = produced.figure(figure);
+impl StageDef for Correlation {
+    const VERSION: u32 = 3;
+    const ABOUT: &'static str = "identified modes against the model's: pairs by frequency and \
+        MAC over the points, with the fit's frequencies and ratios";
+    type Value = Option<correlation::Correlation>;
+    type Params = Params;
+    type Inputs = (ModalId, Fem, Modal, Bonded, Damping);
+
+    fn run(
+        ctx: &Context,
+        p: Params,
+        (id, model, modes, bonded, fit): <Self::Inputs as Inputs>::Values,
+    ) -> Result<Produced> {
+        let Some(id) = id else {
+            let none = serde_json::json!({ "points": [], "pairs": [] });
+            return Ok(ctx
+                .produce(&None::<correlation::Correlation>)
+                .json("summary", &none));
+        };
+        let Some(fit) = fit else {
+            return Err(ctx.error(
+                "the hammer FRFs were identified, but the damping stage fitted nothing to \
+                 compare them with: the points need a point sensor (`measures` and `at_m`)"
+                    .to_owned(),
+            ));
+        };
+        let beam = piezo::Beam::new(&model, &modes, &p.piezo, bonded.as_ref());
+        let c = ctx.check(correlation::correlate(&id, &beam, &fit.params))?;
+        let mut produced = ctx.produce(&Some(&c)).json("summary", &c);
+        produced = produced.warnings(c.warnings());
+        produced = produced.tables(&[c.pairs_table(), c.mac_table()])?;
+        if let Some(chart) = c.mac_chart() {
+            let figure = ctx.check(stages::output::figure::render_matrix(names::MAC, &chart))?;
+            produced = produced.figure(figure);
+        }
+        Ok(produced)
     }
-    Ok(produced)
 }

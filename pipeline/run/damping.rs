@@ -1,25 +1,45 @@
-//! The `damping` stage's orchestration: what it reads through its
-//! [`Context`], the `stages` call and what it publishes.
+//! The Rayleigh damping fit (paper §7).
 
 use super::prelude::*;
+use super::{Bonded, Fem, Frf, Modal, Response};
 
-pub(crate) fn run_damping(ctx: &Context) -> Result<Produced> {
-    let (model, modes, responses) = (ctx.get(FEM)?, ctx.get(MODAL)?, ctx.get(RESPONSE)?);
-    let (piezo, chain) = (ctx.param("piezo")?, ctx.param("sensor_chain")?);
-    let (cfg, bonded) = (ctx.param("damping")?, ctx.get(BONDED)?);
-    let hammer: Vec<_> = ctx.get(FRF)?.into_iter().flat_map(|p| p.frfs).collect();
-    let rig = study::Rig {
-        chain: &chain,
-        cfg: &cfg,
-    };
-    let beam = piezo::Beam::new(&model, &modes, &piezo, bonded.as_ref());
-    let Some(fit) = ctx.check(study::fit(&beam, &rig, &responses, &hammer))? else {
-        let none = serde_json::json!({ "fitted": false });
-        return Ok(ctx.produce(&None::<DampingFit>).json("summary", &none));
-    };
-    let figures = ctx.figures_of(fit.figures())?;
-    let produced = ctx.produce(&Some(&fit)).json("summary", &fit.summary());
-    let produced = produced.warnings(fit.warnings());
-    let produced = produced.tables(&damping::fit_tables(&fit, names::fit))?;
-    Ok(produced.figures(figures))
+pub(crate) struct Damping;
+
+params! {
+    struct Params {
+        cfg: damping::DampingConfig = "damping",
+        piezo: piezo::PiezoConfig = "piezo",
+        chain: SensorChain = "sensor_chain",
+    }
+}
+
+impl StageDef for Damping {
+    const VERSION: u32 = 11;
+    const ABOUT: &'static str =
+        "Rayleigh damping fitted to the measured open loop and hammer FRFs, Figure 7-1 (paper §7)";
+    type Value = Option<DampingFit>;
+    type Params = Params;
+    type Inputs = (Fem, Modal, Bonded, Response, Frf);
+
+    fn run(
+        ctx: &Context,
+        p: Params,
+        (model, modes, bonded, responses, points): <Self::Inputs as Inputs>::Values,
+    ) -> Result<Produced> {
+        let hammer: Vec<_> = points.into_iter().flat_map(|p| p.frfs).collect();
+        let rig = study::Rig {
+            chain: &p.chain,
+            cfg: &p.cfg,
+        };
+        let beam = piezo::Beam::new(&model, &modes, &p.piezo, bonded.as_ref());
+        let Some(fit) = ctx.check(study::fit(&beam, &rig, &responses, &hammer))? else {
+            let none = serde_json::json!({ "fitted": false });
+            return Ok(ctx.produce(&None::<DampingFit>).json("summary", &none));
+        };
+        let figures = ctx.figures_of(fit.figures())?;
+        let produced = ctx.produce(&Some(&fit)).json("summary", &fit.summary());
+        let produced = produced.warnings(fit.warnings());
+        let produced = produced.tables(&damping::fit_tables(&fit, names::fit))?;
+        Ok(produced.figures(figures))
+    }
 }

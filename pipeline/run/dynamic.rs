@@ -1,33 +1,61 @@
-//! The `dynamic` stage's orchestration: what it reads through its
-//! [`Context`], the `stages` call and what it publishes.
+//! The observer-based H∞ controller against the static gain (paper §8.3).
 
+use super::Model;
 use super::prelude::*;
 
-pub(crate) fn run_dynamic(ctx: &Context) -> Result<Produced> {
-    let cfg: dynamic::DynamicConfig = ctx.param("dynamic")?;
-    if !cfg.enabled {
-        let disabled = serde_json::json!({ "enabled": false });
-        return Ok(ctx
-            .produce(&None::<DynamicStudy>)
-            .json("summary", &disabled));
+pub(crate) struct Dynamic;
+
+params! {
+    struct Params {
+        cfg: dynamic::DynamicConfig = "dynamic",
+        loops: closed_loop::ClosedLoopConfig = "closed_loop",
+        chain: SensorChain = "sensor_chain",
+        /// The target's hold and delay, which the design through the chain takes.
+        target: ExportConfig = "export",
     }
-    let ((l, _scale), loops) = (ctx.get(MODEL)?, ctx.param("closed_loop")?);
-    let (chain, target): (_, ExportConfig) = (ctx.param("sensor_chain")?, ctx.param("export")?);
-    // The design through the chain takes the target's hold and delay too.
-    let hold = ctx.check(Hold::new(target.sample_rate_hz, target.delay_samples))?;
-    let study = ctx.check(dynamic::study(&l, &cfg, &loops, (&chain, Some(&hold))))?;
-    let cmp = &study.comparison;
-    let about = "the dynamic H-infinity controllers: x' = AK x + BK y, u = CK x, loop units \
-                 (beam-hinf pipeline)";
-    let mat = ctx.check(export::mat(about, &cmp.matrices()))?;
-    let mut figures = vec![(names::DYNAMIC_COMPARISON.to_owned(), vec![cmp.chart()])];
-    let trade_offs = cmp.trade_off_charts();
-    if !trade_offs.is_empty() {
-        figures.push((names::DYNAMIC_TRADE_OFF.to_owned(), trade_offs));
+}
+
+impl StageDef for Dynamic {
+    const VERSION: u32 = 13;
+    const ABOUT: &'static str = "the observer-based H∞ controller (DGKF) against the static \
+        gain, Figure 8-4 (paper §8.3)";
+    type Value = Option<DynamicStudy>;
+    type Params = Params;
+    type Inputs = (Model,);
+
+    fn run(ctx: &Context, p: Params, (l,): (design::DesignLoop,)) -> Result<Produced> {
+        if !p.cfg.enabled {
+            let disabled = serde_json::json!({ "enabled": false });
+            return Ok(ctx
+                .produce(&None::<DynamicStudy>)
+                .json("summary", &disabled));
+        }
+        let hold = ctx.check(Hold::new(p.target.sample_rate_hz, p.target.delay_samples))?;
+        let chain = (&p.chain, Some(&hold));
+        let study = ctx.check(dynamic::study(&l.plant, &p.cfg, &p.loops, chain))?;
+        let cmp = &study.comparison;
+        let about = "the dynamic H-infinity controllers: x' = AK x + BK y, u = CK x, loop \
+                     units (beam-hinf pipeline)";
+        let mat = ctx.check(export::mat(about, &cmp.matrices()))?;
+        let mut figures = vec![(names::DYNAMIC_COMPARISON.to_owned(), vec![cmp.chart()])];
+        let trade_offs = cmp.trade_off_charts();
+        if !trade_offs.is_empty() {
+            figures.push((names::DYNAMIC_TRADE_OFF.to_owned(), trade_offs));
+        }
+        let produced = ctx.produce(&Some(&study)).warnings(warnings(&study));
+        let produced = produced
+            .table(&cmp.table())?
+            .json("summary", &study.summary());
+        Ok(produced
+            .file("controller.mat", mat)
+            .figures(ctx.figures_of(figures)?))
     }
-    // The paper's case is handed out too (its controllers, on the target
-    // by the export stage): its warnings are the study's.
-    let mut warnings = cmp.warnings();
+}
+
+/// The comparison's warnings and the paper's case's (its controllers go
+/// to the target too, by the export stage).
+fn warnings(study: &DynamicStudy) -> Vec<String> {
+    let mut warnings = study.comparison.warnings();
     if let Some(PaperCase::Designed(paper)) = &study.paper {
         let case = format!(
             "the paper's case (γ = {}, ρ = ε = {} of the open loop's norm)",
@@ -36,11 +64,5 @@ pub(crate) fn run_dynamic(ctx: &Context) -> Result<Produced> {
         );
         warnings.extend(paper.warnings().into_iter().map(|w| format!("{case}: {w}")));
     }
-    let produced = ctx.produce(&Some(&study)).warnings(warnings);
-    let produced = produced
-        .table(&cmp.table())?
-        .json("summary", &study.summary());
-    Ok(produced
-        .file("controller.mat", mat)
-        .figures(ctx.figures_of(figures)?))
+    warnings
 }

@@ -1,10 +1,25 @@
-//! The `fem` stage's orchestration: what it reads through its
-//! [`Context`], the `stages` call and what it publishes.
+//! The beam's finite-element model (paper §2).
 
 use super::prelude::*;
 
-pub(crate) fn run_fem(ctx: &Context) -> Result<Produced> {
-    let section: fem::BeamSection = ctx.param("beam")?;
-    let model = ctx.check(section.model().and_then(|beam| fem::run(&beam)))?;
-    Ok(ctx.produce(&model).json("summary", &model.summary()))
+pub(crate) struct Fem;
+
+params! {
+    struct Params {
+        section: fem::BeamSection = "beam",
+    }
+}
+
+impl StageDef for Fem {
+    const VERSION: u32 = 1;
+    const ABOUT: &'static str =
+        "cubic B-spline Galerkin model: mass and stiffness matrices (paper §2)";
+    type Value = fem::FemModel;
+    type Params = Params;
+    type Inputs = ();
+
+    fn run(ctx: &Context, p: Params, (): ()) -> Result<Produced> {
+        let model = ctx.check(p.section.model().and_then(|beam| fem::run(&beam)))?;
+        Ok(ctx.produce(&model).json("summary", &model.summary()))
+    }
 }

@@ -1,15 +1,31 @@
-//! The `modal` stage's orchestration: what it reads through its
-//! [`Context`], the `stages` call and what it publishes.
+//! The beam's modes (paper §3).
 
+use super::Fem;
 use super::prelude::*;
 
-pub(crate) fn run_modal(ctx: &Context) -> Result<Produced> {
-    let (model, cfg) = (ctx.get(FEM)?, ctx.param::<modal::ModalConfig>("modal")?);
-    let modes = ctx.check(modal::run(&model, &cfg))?;
-    let shapes = modal::mode_shape_table(&model, &modes, cfg.figure_modes);
-    let chart = modal::mode_shape_chart(&modes, &shapes);
-    let fig = ctx.figure(names::MODE_SHAPES, &[chart])?;
-    let tables = [modal::frequency_table(&model, &modes), shapes];
-    let produced = ctx.produce(&modes).json("summary", &modes.summary());
-    Ok(produced.tables(&tables)?.figure(fig))
+pub(crate) struct Modal;
+
+params! {
+    struct Params {
+        cfg: modal::ModalConfig = "modal",
+    }
+}
+
+impl StageDef for Modal {
+    const VERSION: u32 = 4;
+    const ABOUT: &'static str =
+        "natural frequencies and mode shapes, Table I and Figure 2-4 (paper §3)";
+    type Value = modal::ModalAnalysis;
+    type Params = Params;
+    type Inputs = (Fem,);
+
+    fn run(ctx: &Context, Params { cfg }: Params, (model,): (fem::FemModel,)) -> Result<Produced> {
+        let modes = ctx.check(modal::run(&model, &cfg))?;
+        let shapes = modal::mode_shape_table(&model, &modes, cfg.figure_modes);
+        let chart = modal::mode_shape_chart(&modes, &shapes);
+        let fig = ctx.figure(names::MODE_SHAPES, &[chart])?;
+        let tables = [modal::frequency_table(&model, &modes), shapes];
+        let produced = ctx.produce(&modes).json("summary", &modes.summary());
+        Ok(produced.tables(&tables)?.figure(fig))
+    }
 }

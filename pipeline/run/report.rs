@@ -1,31 +1,87 @@
-//! The `report` stage's orchestration: what it reads through its
-//! [`Context`], the `stages` call and what it publishes.
+//! The validation report: one self-contained page and its Markdown twin.
 
 use super::prelude::*;
+use super::{
+    ClosedLoop, Correlation, Damping, Duhamel, Dynamic, Export, Fem, Frf, Gains, Modal, ModalId,
+    Placement, Uncertainty, Validate,
+};
 
-pub(crate) fn run_report(ctx: &Context) -> Result<Produced> {
-    let model_cfg: design::ModelConfig = ctx.param("model")?;
-    let r = ctx.check(report::build(&report::ReportInput {
-        config_hash: &ctx.config_hash,
-        model: &ctx.get(FEM)?,
-        modes: &ctx.get(MODAL)?,
-        placement: &ctx.get(PLACEMENT)?,
-        simulations: &ctx.get(DUHAMEL)?,
-        figures: &ctx.figures()?,
-        fit: ctx.get(DAMPING)?.as_ref(),
-        damping: &model_cfg.damping,
-        model_gain: model_cfg.gain.unwrap_or(1.0),
-        gains: &ctx.get(GAINS)?,
-        loops: &ctx.get(CLOSED_LOOP)?,
-        validations: &ctx.get(VALIDATE)?,
-        uncertainty: ctx.get(UNCERTAINTY)?.as_ref(),
-        export: &ctx.get(EXPORT)?,
-        dynamic: ctx.get(DYNAMIC)?.as_ref(),
-        hammer_frfs: &ctx.get(FRF)?,
-        identified: ctx.get(MODAL_ID)?.as_ref(),
-        correlation: ctx.get(CORRELATION)?.as_ref(),
-        provenance: ctx.provenance().to_vec(),
-    }))?;
-    let count = r.figures.len();
-    Ok(ctx.produce(&count).files(r.files()))
+pub(crate) struct Report;
+
+params! {
+    struct Params {
+        model: design::ModelConfig = "model",
+    }
+}
+
+impl StageDef for Report {
+    const VERSION: u32 = 19;
+    const ABOUT: &'static str =
+        "the validation report: one self-contained HTML page and its Markdown twin";
+    /// How many figures it shows.
+    type Value = usize;
+    type Params = Params;
+    type Inputs = (
+        Fem,
+        Modal,
+        Placement,
+        Duhamel,
+        Frf,
+        ModalId,
+        Correlation,
+        Damping,
+        Gains,
+        ClosedLoop,
+        Dynamic,
+        Validate,
+        Uncertainty,
+        Export,
+    );
+    /// Every figure the report shows, as the stages rendered it.
+    const READS_FILES: &'static [&'static str] = <(
+        Modal,
+        Placement,
+        Duhamel,
+        Frf,
+        ModalId,
+        Correlation,
+        Damping,
+        ClosedLoop,
+        Dynamic,
+        Validate,
+        Uncertainty,
+    ) as Inputs>::NAMES;
+    const PRINTS_RUN: bool = true;
+
+    fn run(ctx: &Context, p: Params, inputs: <Self::Inputs as Inputs>::Values) -> Result<Produced> {
+        let (model, modes, placement, simulations, hammer_frfs, identified, correlation) = (
+            inputs.0, inputs.1, inputs.2, inputs.3, inputs.4, inputs.5, inputs.6,
+        );
+        let (fit, gains, loops, dynamic, validations, uncertainty, export) = (
+            inputs.7, inputs.8, inputs.9, inputs.10, inputs.11, inputs.12, inputs.13,
+        );
+        let r = ctx.check(report::build(&report::ReportInput {
+            config_hash: &ctx.config_hash,
+            model: &model,
+            modes: &modes,
+            placement: &placement,
+            simulations: &simulations,
+            figures: &ctx.figures()?,
+            fit: fit.as_ref(),
+            damping: &p.model.damping,
+            model_gain: p.model.gain.unwrap_or(1.0),
+            gains: &gains,
+            loops: &loops,
+            validations: &validations,
+            uncertainty: uncertainty.as_ref(),
+            export: &export,
+            dynamic: dynamic.as_ref(),
+            hammer_frfs: &hammer_frfs,
+            identified: identified.as_ref(),
+            correlation: correlation.as_ref(),
+            provenance: ctx.provenance().to_vec(),
+        }))?;
+        let count = r.figures.len();
+        Ok(ctx.produce(&count).files(r.files()))
+    }
 }

@@ -29,7 +29,7 @@ pub mod plan;
 
 use crate::engine::{Engine, Outcome, RunOptions};
 use crate::error::{Error, Result};
-use crate::registry::STAGES;
+use crate::run::STAGES;
 use crate::store::{Hash, Store};
 use plan::Plan;
 use serde::{Deserialize, Serialize};

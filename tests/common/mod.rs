@@ -141,7 +141,7 @@ pub fn computed(stdout: &str) -> Vec<String> {
 
 /// Every stage in declaration order: the order `run all` reports them in.
 pub fn stages() -> Vec<&'static str> {
-    pipeline::registry::STAGES.iter().map(|s| s.name).collect()
+    pipeline::STAGES.iter().map(|s| s.name).collect()
 }
 
 /// [`stages`] without `skip`, in order.

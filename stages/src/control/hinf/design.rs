@@ -129,6 +129,16 @@ impl ModelConfig {
     }
 }
 
+/// The loop every design is made on, in loop units, and the factor from
+/// them to the measured units (`scale`: instrument gain × differentiator
+/// gain; a gain in loop units is `scale` times the measured one, since the
+/// loop is quadratic in its inputs).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct DesignLoop {
+    pub plant: ModalLoop,
+    pub scale: f64,
+}
+
 /// The design loop in loop units: `undamped` (the model's loop under
 /// every pair, undamped modes) damped as `cfg` says, its inputs scaled by
 /// `√(loop scale)` (the loop is quadratic in them). Fitted, the loop takes
@@ -139,7 +149,7 @@ pub fn design_loop(
     cfg: &ModelConfig,
     fit: Option<&Params>,
     chain: &SensorChain,
-) -> Result<(ModalLoop, f64)> {
+) -> Result<DesignLoop> {
     cfg.validate()?;
     let modes = cfg.damping.modes(
         "model.damping",
@@ -165,7 +175,8 @@ pub fn design_loop(
             format!("instrument gain {gain} × differentiator gain {k}: expected a positive scale"),
         ));
     }
-    Ok((undamped.with_modes(modes)?.scaled(scale.sqrt())?, scale))
+    let plant = undamped.with_modes(modes)?.scaled(scale.sqrt())?;
+    Ok(DesignLoop { plant, scale })
 }
 
 /// The paper's loop on a bare beam of `beam` with stated Rayleigh damping
@@ -387,7 +398,7 @@ mod tests {
             gain: Some(4.0),
         };
         let chain = SensorChain::paper();
-        let (l, scale) = design_loop(&undamped, &cfg, None, &chain).unwrap();
+        let DesignLoop { plant: l, scale } = design_loop(&undamped, &cfg, None, &chain).unwrap();
         assert_eq!(scale, 4.0 * 0.01);
         for (i, (m, u)) in l.modes.iter().zip(&undamped.modes).enumerate() {
             assert_eq!(m.omega, u.omega);

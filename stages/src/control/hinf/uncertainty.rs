@@ -239,7 +239,7 @@ pub fn propagate(
     let lag = Lag::of(chain).unwrap_or_default();
     let fitted_loop =
         |p: &Params| design::design_loop(plant, &ModelConfig::default(), Some(p), chain);
-    let nominal_loop = fitted_loop(params)?.0;
+    let nominal_loop = fitted_loop(params)?.plant;
     // Each design's feedback prepared once, on the nominal loop.
     let closed: Vec<LoopThrough> = candidates
         .iter()
@@ -251,7 +251,7 @@ pub fn propagate(
     };
     let sampled: Vec<Vec<Option<f64>>> = (0..cfg.samples)
         .into_par_iter()
-        .map(|i| on(&fitted_loop(&sample(params, sigma, &mut stream(cfg.seed, i))?)?.0))
+        .map(|i| on(&fitted_loop(&sample(params, sigma, &mut stream(cfg.seed, i))?)?.plant))
         .collect::<Result<_>>()?;
     let designs = candidates
         .iter()
