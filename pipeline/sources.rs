@@ -530,6 +530,7 @@ mod tests {
         "error",
         "tolerance",
         "random",
+        "search",
         "output",
         "formats",
         "beam",

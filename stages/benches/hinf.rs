@@ -19,12 +19,13 @@ use stages::beam::fem::{self, BeamConfig};
 use stages::beam::modal::{self, ModalConfig};
 use stages::beam::piezo::PiezoConfig;
 use stages::control::hinf::cases::{self, DAMPING, DesignCase, NormCase, TABLE_III_ELEMENTS};
-use stages::control::hinf::chain::{self, Lag, Required};
+use stages::control::hinf::chain::{self, Required};
 use stages::control::hinf::discrete;
 use stages::control::hinf::feedback::Feedback;
 use stages::control::hinf::target::{self, OnTarget, SampledPlant};
 use stages::control::hinf::{self, norm};
 use stages::control::placement::{self, PlacementConfig};
+use stages::dynamics::Lag;
 use stages::dynamics::{ModalDamping, SensorChain};
 use std::hint::black_box;
 

@@ -37,6 +37,7 @@ pub mod lab;
 pub mod output;
 pub mod random;
 pub mod report;
+pub mod search;
 #[cfg(test)]
 mod testing;
 

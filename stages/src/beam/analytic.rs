@@ -45,22 +45,10 @@ pub fn beta_l(root: Support, tip: Support, count: usize) -> Vec<f64> {
         if flo == 0.0 {
             out.push(lo);
         } else if flo * fhi < 0.0 {
-            let (mut a, mut b, mut fa) = (lo, hi, flo);
-            for _ in 0..200 {
-                let m = 0.5 * (a + b);
-                let fm = f(m);
-                if fm == 0.0 || b - a < 1e-15 * m {
-                    a = m;
-                    b = m;
-                    break;
-                }
-                if fa * fm < 0.0 {
-                    b = m;
-                } else {
-                    a = m;
-                    fa = fm;
-                }
-            }
+            // The root where `f` leaves the sign it has at `lo`.
+            let turned = |m: f64| Ok::<_, std::convert::Infallible>(f(m) * flo <= 0.0);
+            let done = |a: f64, b: f64| b - a < 1e-15 * 0.5 * (a + b);
+            let Ok((a, b)) = crate::search::bisect(turned, (lo, hi), done, 200);
             out.push(0.5 * (a + b));
         }
         lo = hi;

@@ -10,7 +10,8 @@
 //! for. Open loops give the baseline: the fitted model against its own
 //! data (the paper's 5.03 dB).
 
-use crate::control::hinf::chain::{self, Lag};
+use crate::control::hinf::chain;
+use crate::dynamics::Lag;
 use crate::dynamics::ModalLoop;
 use crate::dynamics::SensorChain;
 use crate::error::{Error, Result};

@@ -210,10 +210,14 @@ impl Butterworth {
             .collect()
     }
 
-    /// `Πₖ ω_c/(s − pₖ)` over [`Butterworth::poles`] (unit gain at DC).
+    /// `Πₖ ω_c/(s − pₖ)` over [`Butterworth::poles`] (unit gain at DC):
+    /// the chain with this filter alone, through its [`Lag`].
     pub fn response(&self, s: c64) -> c64 {
-        let wc = 2.0 * PI * self.cutoff_hz;
-        self.poles().iter().map(|&p| (s - p).inv() * wc).product()
+        let alone = SensorChain {
+            differentiator: None,
+            anti_alias: Some(*self),
+        };
+        alone.response(s)
     }
 
     /// `signal`, sampled every `h` seconds, through this filter made
@@ -320,16 +324,83 @@ impl SensorChain {
         Ok(())
     }
 
-    /// The chain's transfer function at `s`.
+    /// The chain's transfer function at `s`: its ideal differentiator
+    /// `k·s` (1 without one) through its [`Lag`].
     pub fn response(&self, s: c64) -> c64 {
-        let mut h = c64::new(1.0, 0.0);
-        if let Some(d) = self.differentiator {
-            h *= s * d.gain_s / (s / (2.0 * PI * d.corner_hz) + 1.0);
+        let ideal = self
+            .differentiator
+            .map_or(c64::new(1.0, 0.0), |d| s * d.gain_s);
+        Lag::of(self).unwrap_or_default().through(ideal, s)
+    }
+}
+
+/// The chain over its ideal differentiator: the lag
+/// `F(s) = 1/(1 + s/ω_c) · B(s)` that the design (which took `k·s`) did
+/// not see, with `F(0) = 1`. As an all-pole function it is
+/// `Πⱼ (−qⱼ)/(s − qⱼ)` over the differentiator's corner `−ω_c` and the
+/// Butterworth filter's poles. No poles: `F = 1`.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Lag {
+    /// The differentiator's corner `ω_c`, rad/s.
+    corner: Option<f64>,
+    /// The filter's cutoff `ω_b`, rad/s, and its poles.
+    filter: Option<(f64, Vec<c64>)>,
+    /// Every pole: the corner's, then the filter's.
+    poles: Vec<c64>,
+}
+
+impl Lag {
+    /// The chain's lag; `None` when it has neither a corner nor a filter.
+    pub fn of(chain: &SensorChain) -> Option<Lag> {
+        let corner = chain.differentiator.map(|d| 2.0 * PI * d.corner_hz);
+        let filter = chain
+            .anti_alias
+            .map(|f| (2.0 * PI * f.cutoff_hz, f.poles()));
+        let mut poles: Vec<c64> = corner.iter().map(|&w| c64::new(-w, 0.0)).collect();
+        if let Some((_, p)) = &filter {
+            poles.extend(p);
         }
-        if let Some(f) = self.anti_alias {
-            h *= f.response(s);
+        (!poles.is_empty()).then_some(Lag {
+            corner,
+            filter,
+            poles,
+        })
+    }
+
+    /// `F = 1`.
+    pub fn none() -> Lag {
+        Lag::default()
+    }
+
+    pub fn poles(&self) -> &[c64] {
+        &self.poles
+    }
+
+    /// `x·F(s)`: a signal `x` at `s` through the lag, factor by factor,
+    /// the corner's `1/(1 + s/ω_c)` then each filter pole's `ω_b/(s − p)`
+    /// (the one evaluation of the chain: [`SensorChain::response`] is the
+    /// ideal differentiator's `k·s` through it).
+    pub fn through(&self, x: c64, s: c64) -> c64 {
+        let mut h = x;
+        if let Some(w) = self.corner {
+            h /= s / w + 1.0;
+        }
+        if let Some((w, poles)) = &self.filter {
+            h *= poles.iter().map(|&p| (s - p).inv() * *w).product::<c64>();
         }
         h
+    }
+
+    /// `F(s)`: the chain over its ideal differentiator.
+    pub fn value(&self, s: c64) -> c64 {
+        self.through(c64::new(1.0, 0.0), s)
+    }
+
+    /// `F(s)` and `F'(s) = −F(s)·Σⱼ 1/(s − qⱼ)`.
+    pub fn value_and_derivative(&self, s: c64) -> (c64, c64) {
+        let f = self.value(s);
+        let log: c64 = self.poles.iter().map(|&q| (s - q).inv()).sum();
+        (f, -f * log)
     }
 }
 

@@ -534,17 +534,11 @@ fn designed_gain(plant: &Plant, loop_gain: f64, reduction: f64) -> Result<Design
         let best = (0..=400)
             .max_by(|&a, &b| t(grid(a)).total_cmp(&t(grid(b))))
             .unwrap_or(0);
-        let (mut a, mut b) = (grid(best.saturating_sub(1)), grid((best + 1).min(400)));
-        let g = (5f64.sqrt() - 1.0) / 2.0;
-        for _ in 0..80 {
-            let (c, d) = (b - g * (b - a), a + g * (b - a));
-            if t(c) > t(d) {
-                b = d;
-            } else {
-                a = c;
-            }
-        }
-        norm = norm.max(t(0.5 * (a + b)));
+        let bracket = (grid(best.saturating_sub(1)), grid((best + 1).min(400)));
+        let at = |w: f64| Ok::<_, std::convert::Infallible>(t(w));
+        let done = |a: f64, b: f64| b - a <= 4.0 * f64::EPSILON * (0.5 * (a + b)).abs();
+        let Ok(peak) = crate::search::golden_max(at, bracket, done, 80);
+        norm = norm.max(t(peak.midpoint()));
     }
     if !(norm.is_finite() && norm > 0.0 && bound.is_finite()) {
         return Err(Error::numerical(

@@ -14,62 +14,23 @@
 
 use super::feedback::{Feedback, LoopThrough};
 use super::norm::{self, Norm};
+use crate::dynamics::Lag;
 use crate::dynamics::ModalLoop;
-use crate::dynamics::SensorChain;
 use crate::error::Result;
+use crate::search::{self, End, RegulaFalsi};
 use faer::{Mat, MatRef, c64};
 use serde::{Deserialize, Serialize};
-use std::f64::consts::PI;
 
-/// The chain's lag as an all-pole function `F(s) = Πⱼ (−qⱼ)/(s − qⱼ)`
-/// (`F(0) = 1`): the differentiator's corner `−ω_c` and the Butterworth
-/// filter's poles `ω_b·exp(jπ(2k + n − 1)/(2n))`. No poles: `F = 1`, the
-/// ideal differentiator the design assumed.
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct Lag {
-    poles: Vec<c64>,
-}
-
+/// What the norm's certificates need of the chain's lag
+/// ([`crate::dynamics::Lag`]): bounds on a segment of the axis, a state
+/// space and its fastest pole.
 impl Lag {
-    /// The chain's lag; `None` when it has neither a corner nor a filter.
-    pub fn of(chain: &SensorChain) -> Option<Lag> {
-        let mut poles = Vec::new();
-        if let Some(d) = chain.differentiator {
-            poles.push(c64::new(-2.0 * PI * d.corner_hz, 0.0));
-        }
-        if let Some(f) = chain.anti_alias {
-            poles.extend(f.poles());
-        }
-        (!poles.is_empty()).then_some(Lag { poles })
-    }
-
-    /// `F = 1`.
-    pub fn none() -> Lag {
-        Lag::default()
-    }
-
-    pub fn poles(&self) -> &[c64] {
-        &self.poles
-    }
-
-    /// `F(s)`: the chain over its ideal differentiator.
-    pub fn value(&self, s: c64) -> c64 {
-        self.poles.iter().map(|&q| -q / (s - q)).product()
-    }
-
-    /// `F(s)` and `F'(s) = −F(s)·Σⱼ 1/(s − qⱼ)`.
-    pub fn value_and_derivative(&self, s: c64) -> (c64, c64) {
-        let f = self.value(s);
-        let log: c64 = self.poles.iter().map(|&q| (s - q).inv()).sum();
-        (f, -f * log)
-    }
-
     /// `sup|F⁽ᵏ⁾|` on `j[lo, hi]`, `k = 0, 1, 2`, from each pole's
     /// distance `dⱼ` to the segment: `|F| ≤ Π|qⱼ|/dⱼ`, `|F'| ≤ |F|·Σ1/dⱼ`,
     /// `|F''| ≤ |F|·((Σ1/dⱼ)² + Σ1/dⱼ²)`.
     pub fn bounds(&self, lo: f64, hi: f64) -> [f64; 3] {
         let (mut f, mut s1, mut s2) = (1.0, 0.0, 0.0);
-        for &q in &self.poles {
+        for &q in self.poles() {
             let d = norm::distance_to_axis_segment(q, lo, hi);
             f *= q.norm() / d;
             s1 += 1.0 / d;
@@ -142,7 +103,7 @@ impl Lag {
 
     /// `maxⱼ |qⱼ|` (0 without poles).
     pub fn largest_pole(&self) -> f64 {
-        norm::largest_modulus(&self.poles)
+        norm::largest_modulus(self.poles())
     }
 }
 
@@ -206,16 +167,9 @@ pub const MARGIN_SEARCH: f64 = 1000.0;
 /// bracketed, then bisected to 1e-4 relative (stable at `lo`, unstable at
 /// `hi`); none when it stays stable up to [`MARGIN_SEARCH`].
 pub fn margin(stable: bool, unstable_at: impl Fn(f64) -> Result<bool>) -> Result<Option<f64>> {
-    let bisect = |mut lo: f64, mut hi: f64| -> Result<f64> {
-        while hi - lo > 1e-4 * hi {
-            let mid = 0.5 * (lo + hi);
-            if unstable_at(mid)? {
-                hi = mid;
-            } else {
-                lo = mid;
-            }
-        }
-        Ok(hi)
+    let bisect = |lo: f64, hi: f64| -> Result<f64> {
+        let done = |lo: f64, hi: f64| hi - lo <= 1e-4 * hi;
+        Ok(search::bisect(&unstable_at, (lo, hi), done, 1100)?.1)
     };
     if !stable {
         return Ok(Some(bisect(0.0, 1.0)?));
@@ -321,52 +275,24 @@ fn critical_gains(closed: &impl Nyquist) -> Result<Vec<f64>> {
 /// ulps of `b`, at most 1100 steps (which reach the subnormals from any
 /// double: a crossing at 0, as on the unit circle at `z = 1`, would
 /// otherwise halve forever there, where an ulp is no longer small beside
-/// the number). Found by the Illinois variant of regula falsi (Dowell and Jarratt, BIT 11, 1971)
-/// where the loop's functions are smooth, and by halving where three
-/// steps since the bracket last halved have not halved it again (or the
-/// chord leaves it): about a dozen steps on a smooth simple crossing,
-/// where bisection takes some 50, and at most about three times
-/// bisection's steps (a triple root) where the chord does not help.
+/// the number). Found by [`RegulaFalsi`] (Illinois), which halves where
+/// three probes in a row have not halved the bracket (or the chord leaves
+/// it): about a dozen steps on a smooth simple crossing, where bisection
+/// takes some 50, and at most about four times bisection's steps (a
+/// triple root) where the chord does not help.
 fn sign_change(ends: [(f64, f64); 2], mut g: impl FnMut(f64) -> f64) -> f64 {
-    let [(mut a, mut ga), (mut b, mut gb)] = ends;
-    // Which end the last step moved (`true`: `a`); the bracket's width
-    // when last halved, and the steps since.
-    let (mut moved_a, mut halved, mut stalls) = (None, b - a, 0);
+    let [(a, ga), (b, gb)] = ends;
+    let mut bracket = RegulaFalsi::new((a, Some(ga)), (b, Some(gb)), 3);
     for _ in 0..1100 {
-        if b - a <= 4.0 * f64::EPSILON * b.abs() {
+        if bracket.width() <= 4.0 * f64::EPSILON * bracket.hi.abs() || bracket.exhausted() {
             break;
         }
-        let mid = 0.5 * (a + b);
-        if mid <= a || mid >= b {
-            break;
-        }
-        let chord = a + ga / (ga - gb) * (b - a);
-        let x = if stalls < 3 && chord > a && chord < b {
-            chord
-        } else {
-            mid
-        };
+        let x = bracket.next(0.0);
         let gx = g(x);
-        if gx > 0.0 {
-            (a, ga) = (x, gx);
-            if moved_a == Some(true) {
-                gb *= 0.5;
-            }
-            moved_a = Some(true);
-        } else {
-            (b, gb) = (x, gx);
-            if moved_a == Some(false) {
-                ga *= 0.5;
-            }
-            moved_a = Some(false);
-        }
-        if b - a <= 0.5 * halved {
-            (halved, stalls) = (b - a, 0);
-        } else {
-            stalls += 1;
-        }
+        let end = if gx > 0.0 { End::Lo } else { End::Hi };
+        bracket.record(x, Some(gx), end);
     }
-    0.5 * (a + b)
+    0.5 * (bracket.lo + bracket.hi)
 }
 
 /// The characteristic loci of the loop gain at `ω`: the eigenvalues of
@@ -491,25 +417,14 @@ fn least_norm_scale(norm_at: impl Fn(f64) -> Result<f64>, top: f64) -> Result<f6
     let best = (0..SCALE_GRID)
         .min_by(|&a, &b| values[a].total_cmp(&values[b]))
         .unwrap_or(SCALE_GRID - 1);
-    let (mut a, mut b) = (
+    let (a, b) = (
         grid[best.saturating_sub(1)],
         grid[(best + 1).min(SCALE_GRID - 1)],
     );
-    let phi = 0.5 * (5f64.sqrt() - 1.0);
-    let (mut c, mut d) = (b - phi * (b - a), a + phi * (b - a));
-    let (mut fc, mut fd) = (norm_at(c.exp())?, norm_at(d.exp())?);
-    while b - a > 1e-3 {
-        if fc <= fd {
-            (b, d, fd) = (d, c, fc);
-            c = b - phi * (b - a);
-            fc = norm_at(c.exp())?;
-        } else {
-            (a, c, fc) = (c, d, fd);
-            d = a + phi * (b - a);
-            fd = norm_at(d.exp())?;
-        }
-    }
-    let refined = if fc <= fd { (fc, c) } else { (fd, d) };
+    // Golden section on the norm's negative: the least norm is its peak.
+    let negated = |x: f64| norm_at(x.exp()).map(|v| -v);
+    let peak = search::golden_max(negated, (a, b), |a, b| b - a <= 1e-3, 200)?;
+    let refined = (-peak.value, peak.x);
     let (_, x) = [(values[best], grid[best]), refined]
         .into_iter()
         .min_by(|p, q| p.0.total_cmp(&q.0))
@@ -778,6 +693,8 @@ impl TradeOff {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::dynamics::SensorChain;
+    use std::f64::consts::PI;
 
     /// A sign change at 0 (the unit circle's `z = 1`, where the loop gain
     /// is real) halved into the subnormals, where an ulp is the whole

@@ -2,9 +2,10 @@
 //! open loop (Figures 8-1..8-3 and 9-8), ideal and through the real
 //! sensor chain, with the chain check of each gain.
 
-use super::chain::{self, ChainCheck, ChainSafe, Lag};
+use super::chain::{self, ChainCheck, ChainSafe};
 use super::design::Gains;
 use super::feedback::Feedback;
+use crate::dynamics::Lag;
 use crate::dynamics::ModalLoop;
 use crate::dynamics::SensorChain;
 use crate::error::{Error, Result};

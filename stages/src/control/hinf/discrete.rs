@@ -36,13 +36,14 @@
 //! `(ωT)²/12` of itself, which against a damping ratio `ζ` is a shift of
 //! `(ωT)²/(12ζ)` half-bandwidths.
 
-use super::chain::{self, Lag, Required};
+use super::chain::{self, Required};
 use super::closed_loop::ClosedLoops;
 use super::design::Gains;
 use super::dynamic::{Controller, DynamicStudy, PaperCase};
 use super::feedback::{Feedback, LoopThrough, ModalController};
 use super::target::{self, OnTarget, SampledPlant, SampledPlantDetail, TargetCheck};
 use super::uncertainty::{self, Candidate};
+use crate::dynamics::Lag;
 use crate::dynamics::ModalLoop;
 use crate::dynamics::SensorChain;
 use crate::error::{Error, Result};
@@ -341,11 +342,9 @@ pub fn prewarp_frequency(l: &ModalLoop, k: &Controller, lag: &Lag) -> Result<f64
         let here = gain(w);
         if previous.1 >= 1.0 && here < 1.0 {
             // Bisect the crossing to 1e-9 relative.
-            let (mut lo, mut hi) = (previous.0, w);
-            while hi - lo > 1e-9 * hi {
-                let mid = 0.5 * (lo + hi);
-                if gain(mid) >= 1.0 { lo = mid } else { hi = mid }
-            }
+            let below_one = |x: f64| Ok::<_, std::convert::Infallible>(gain(x) < 1.0);
+            let done = |lo: f64, hi: f64| hi - lo <= 1e-9 * hi;
+            let Ok((lo, hi)) = crate::search::bisect(below_one, (previous.0, w), done, 200);
             highest = Some(0.5 * (lo + hi));
         }
         previous = (w, here);

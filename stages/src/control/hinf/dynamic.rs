@@ -37,7 +37,7 @@
 //!   undamped mode the pairs cannot reach is refused by name. Each Riccati
 //!   solution is checked ([`crate::control::riccati`]).
 
-use super::chain::{self, ChainCheck, Lag};
+use super::chain::{self, ChainCheck};
 use super::closed_loop::{ClosedLoopConfig, db, grid, sigma};
 use super::design::Request;
 use super::feedback::{Feedback, LoopThrough};
@@ -45,11 +45,13 @@ use super::hold::{HeldFor, Hold};
 use super::modal_static_gain;
 use super::norm::{self, Norm};
 use crate::control::riccati::{care, care_unless};
+use crate::dynamics::Lag;
 use crate::dynamics::ModalLoop;
 use crate::dynamics::SensorChain;
 use crate::error::{Error, Result};
 use crate::output::figure::{Axis, LineChart, Series};
 use crate::output::table::{Table, Values};
+use crate::search::{End, RegulaFalsi};
 use faer::linalg::solvers::DenseSolveCore;
 use faer::{Mat, Side, c64};
 use serde::{Deserialize, Serialize};
@@ -361,85 +363,31 @@ fn semidefinite(m: Mat<f64>, what: &str, gamma: f64) -> Result<Mat<f64>> {
 /// The γ-iteration's bracket: `lo` infeasible (0 at first), `hi`
 /// feasible, with `ln(ρ(XY)/γ²)` at each end where it is known. That
 /// logarithm falls through zero at the optimum when the coupling
-/// condition is the one that binds, so the next γ is the Illinois
-/// variant of regula falsi on it (Dowell and Jarratt, BIT 11, 1971),
-/// kept half a tolerance inside the bracket; without a value at `lo` (no
-/// `X` or `Y` there), or when two steps in a row failed to halve the
-/// bracket, it is the midpoint. Each step still closes the bracket on the
-/// side the probe falls, so it ends as bisection would, in fewer steps.
-#[derive(Debug, Clone, PartialEq)]
-struct Bracket {
-    lo: f64,
-    lo_log: Option<f64>,
-    hi: f64,
-    hi_log: f64,
-    /// Which end the last probe moved (`true`: `hi`), for Illinois.
-    moved_hi: Option<bool>,
-    stalls: usize,
+/// condition is the one that binds, so the next γ is regula falsi's
+/// ([`RegulaFalsi`]) on it, kept half a tolerance inside the bracket;
+/// without a value at `lo` (no `X` or `Y` there), or when two steps in a
+/// row failed to halve the bracket, it is the midpoint. Each step still
+/// closes the bracket on the side the probe falls, so it ends as
+/// bisection would, in fewer steps.
+fn gamma_bracket(hi: f64, hi_ratio: f64) -> RegulaFalsi {
+    RegulaFalsi::new((0.0, None), (hi, Some(hi_ratio.ln())), 2)
 }
 
-impl Bracket {
-    fn new(hi: f64, hi_ratio: f64) -> Self {
-        Bracket {
-            lo: 0.0,
-            lo_log: None,
-            hi,
-            hi_log: hi_ratio.ln(),
-            moved_hi: None,
-            stalls: 0,
-        }
-    }
+/// Within `tolerance` of `hi`, or down to adjacent numbers: a tolerance
+/// finer than `f64` resolves ends there, where no probe fits between.
+fn closed(bracket: &RegulaFalsi, tolerance: f64) -> bool {
+    bracket.width() <= tolerance * bracket.hi || bracket.exhausted()
+}
 
-    /// Within `tolerance` of `hi`, or down to adjacent numbers: a tolerance
-    /// finer than `f64` resolves ends there, where no probe fits between.
-    fn closed(&self, tolerance: f64) -> bool {
-        let mid = 0.5 * (self.lo + self.hi);
-        self.hi - self.lo <= tolerance * self.hi || mid <= self.lo || mid >= self.hi
-    }
+/// The next γ, half a tolerance inside the bracket.
+fn next_gamma(bracket: &RegulaFalsi, tolerance: f64) -> f64 {
+    bracket.next(0.5 * tolerance * bracket.hi)
+}
 
-    fn next(&self, tolerance: f64) -> f64 {
-        let (width, mid) = (self.hi - self.lo, 0.5 * (self.lo + self.hi));
-        let margin = 0.5 * tolerance * self.hi;
-        match self.lo_log {
-            Some(lo_log) if lo_log.is_finite() && self.hi_log.is_finite() && self.stalls < 2 => {
-                if 2.0 * margin >= width {
-                    return mid;
-                }
-                let t = lo_log / (lo_log - self.hi_log);
-                let at = (self.lo + t * width).clamp(self.lo + margin, self.hi - margin);
-                // No chord (a NaN `t`), or a margin below the ends' spacing.
-                if at > self.lo && at < self.hi {
-                    at
-                } else {
-                    mid
-                }
-            }
-            _ => mid,
-        }
-    }
-
-    fn record(&mut self, gamma: f64, feasible: bool, ratio: Option<f64>) {
-        let before = self.hi - self.lo;
-        let again = self.moved_hi == Some(feasible);
-        if feasible {
-            (self.hi, self.hi_log) = (gamma, ratio.map_or(f64::NEG_INFINITY, f64::ln));
-            if again {
-                self.lo_log = self.lo_log.map(|v| 0.5 * v);
-            }
-        } else {
-            (self.lo, self.lo_log) = (gamma, ratio.map(f64::ln));
-            if again {
-                self.hi_log *= 0.5;
-            }
-        }
-        self.moved_hi = Some(feasible);
-        let halved = self.hi - self.lo <= 0.5 * before;
-        self.stalls = if halved || self.stalls >= 2 {
-            0
-        } else {
-            self.stalls + 1
-        };
-    }
+/// A probe of `gamma` into the bracket: a feasible one is its new `hi`.
+fn record(bracket: &mut RegulaFalsi, gamma: f64, feasible: bool, ratio: Option<f64>) {
+    let end = if feasible { End::Hi } else { End::Lo };
+    bracket.record(gamma, ratio.map(f64::ln), end);
 }
 
 /// The γ-iteration's result: the optimum and the controller designed a
@@ -564,9 +512,9 @@ fn gamma_iteration(
             first_feasible(plant, from)?
         }
     };
-    let mut bracket = Bracket::new(hi, ratio);
+    let mut bracket = gamma_bracket(hi, ratio);
     match (below, near) {
-        (Some((gamma, ratio)), _) => bracket.record(gamma, false, ratio),
+        (Some((gamma, ratio)), _) => record(&mut bracket, gamma, false, ratio),
         (None, Some([_, under])) => {
             if let Some(k) = probe_into(plant, &mut bracket, under)? {
                 best = k;
@@ -585,8 +533,8 @@ fn gamma_iteration(
         }
         (None, None) => {}
     }
-    while !bracket.closed(tolerance) {
-        let gamma = bracket.next(tolerance);
+    while !closed(&bracket, tolerance) {
+        let gamma = next_gamma(&bracket, tolerance);
         if let Some(k) = probe_into(plant, &mut bracket, gamma)? {
             best = k;
         }
@@ -611,14 +559,14 @@ fn first_feasible(plant: &Plant, from: f64) -> Result<(f64, Controller, f64)> {
 
 /// Probes `gamma` and records it in `bracket`; the controller when
 /// feasible.
-fn probe_into(plant: &Plant, bracket: &mut Bracket, gamma: f64) -> Result<Option<Controller>> {
+fn probe_into(plant: &Plant, bracket: &mut RegulaFalsi, gamma: f64) -> Result<Option<Controller>> {
     Ok(match plant.probe(gamma)? {
         Probe::Feasible(k, ratio) => {
-            bracket.record(gamma, true, Some(ratio));
+            record(bracket, gamma, true, Some(ratio));
             Some(k)
         }
         Probe::Infeasible(_, ratio) => {
-            bracket.record(gamma, false, ratio);
+            record(bracket, gamma, false, ratio);
             None
         }
     })
@@ -1596,16 +1544,16 @@ mod tests {
         hi: f64,
         tolerance: f64,
         ratio: impl Fn(f64) -> Option<f64>,
-    ) -> (Bracket, usize) {
-        let mut bracket = Bracket::new(hi, ratio(hi).unwrap());
+    ) -> (RegulaFalsi, usize) {
+        let mut bracket = gamma_bracket(hi, ratio(hi).unwrap());
         let mut probes = 0;
-        while !bracket.closed(tolerance) {
-            let gamma = bracket.next(tolerance);
+        while !closed(&bracket, tolerance) {
+            let gamma = next_gamma(&bracket, tolerance);
             assert!(
                 bracket.lo < gamma && gamma < bracket.hi,
                 "{gamma} outside {bracket:?}"
             );
-            bracket.record(gamma, gamma > star, ratio(gamma));
+            record(&mut bracket, gamma, gamma > star, ratio(gamma));
             probes += 1;
             assert!(probes < 200, "no end: {bracket:?}");
         }
@@ -1620,7 +1568,10 @@ mod tests {
         for (star, power) in [(1.845, 3.0), (1.845, 1.0), (0.02, 6.0), (13.9, 2.0)] {
             let ratio = |g: f64| Some((star / g).powf(power));
             let (b, probes) = close_in(star, 14.0, tolerance, ratio);
-            assert!(b.lo <= star && star < b.hi && b.closed(tolerance), "{b:?}");
+            assert!(
+                b.lo <= star && star < b.hi && closed(&b, tolerance),
+                "{b:?}"
+            );
             let bisection = ((14.0 / star) / tolerance).log2().ceil() as usize;
             assert!(probes < bisection, "{probes} probes, bisection {bisection}");
         }
@@ -1645,20 +1596,26 @@ mod tests {
         let (star, hi, tolerance) = (2.0, 16.0, 1e-4);
         let ratio = |g: f64| (g > star).then_some(0.5 * (star / g).powi(2));
         let (b, probes) = close_in(star, hi, tolerance, ratio);
-        assert!(b.lo <= star && star < b.hi && b.closed(tolerance), "{b:?}");
+        assert!(
+            b.lo <= star && star < b.hi && closed(&b, tolerance),
+            "{b:?}"
+        );
         assert!(probes <= ((hi / star) / tolerance).log2().ceil() as usize + 1);
         // Ends whose logarithms meet (a ratio of exactly 1 below, a
         // feasible end halved to −0 above) give no chord: the midpoint.
-        let mut flat = Bracket::new(4.0, 0.5);
-        flat.record(1.0, false, Some(1.0));
-        flat.hi_log = -0.0;
-        assert_eq!(flat.next(1e-3), 2.5);
+        let mut flat = gamma_bracket(4.0, 0.5);
+        record(&mut flat, 1.0, false, Some(1.0));
+        flat.hi_value = Some(-0.0);
+        assert_eq!(next_gamma(&flat, 1e-3), 2.5);
         // A coupling that is zero (X or Y vanishes) has no logarithm
         // either; the bracket still closes.
         let (b, _) = close_in(star, hi, tolerance, |g| {
             Some(if g > star { 0.0 } else { 2.0 })
         });
-        assert!(b.lo <= star && star < b.hi && b.closed(tolerance), "{b:?}");
+        assert!(
+            b.lo <= star && star < b.hi && closed(&b, tolerance),
+            "{b:?}"
+        );
     }
 
     #[test]

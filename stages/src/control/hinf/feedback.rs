@@ -44,9 +44,9 @@
 //! count is exact, not a tolerance; the dense eigenvalues of the tests
 //! check it.
 
-use super::chain::Lag;
 use super::dynamic::Controller;
 use super::norm::{self, IntervalBound, Norm, Reduced};
+use crate::dynamics::Lag;
 use crate::dynamics::ModalLoop;
 use crate::error::{Error, Result};
 use faer::linalg::solvers::Solve;

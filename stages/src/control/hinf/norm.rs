@@ -1249,25 +1249,9 @@ pub(crate) fn certify(bounds: &impl IntervalBound) -> Result<Norm> {
 /// keeps one of its two probes for the next, so a step costs one
 /// evaluation; the search ends when the bracket is down to the resolution
 /// of its midpoint, or after 60 steps (a bracket 3·10⁻¹³ of its width).
-fn golden_section_max(f: &impl Fn(f64) -> Result<f64>, mut a: f64, mut b: f64) -> Result<f64> {
-    let ratio = (5f64.sqrt() - 1.0) / 2.0;
-    let (mut c, mut d) = (b - ratio * (b - a), a + ratio * (b - a));
-    let (mut fc, mut fd) = (f(c)?, f(d)?);
-    for _ in 0..60 {
-        if b - a <= 4.0 * f64::EPSILON * (0.5 * (a + b)).abs() {
-            break;
-        }
-        if fc > fd {
-            (b, d, fd) = (d, c, fc);
-            c = b - ratio * (b - a);
-            fc = f(c)?;
-        } else {
-            (a, c, fc) = (c, d, fd);
-            d = a + ratio * (b - a);
-            fd = f(d)?;
-        }
-    }
-    Ok(0.5 * (a + b))
+fn golden_section_max(f: &impl Fn(f64) -> Result<f64>, a: f64, b: f64) -> Result<f64> {
+    let done = |a: f64, b: f64| b - a <= 4.0 * f64::EPSILON * (0.5 * (a + b)).abs();
+    Ok(crate::search::golden_max(f, (a, b), done, 60)?.midpoint())
 }
 
 #[cfg(test)]

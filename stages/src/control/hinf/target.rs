@@ -64,8 +64,9 @@
 //! the converters' quantisation and the arithmetic of the target (the
 //! coefficients are checked as doubles).
 
-use super::chain::{self, Lag, Nyquist, Required};
+use super::chain::{self, Nyquist, Required};
 use super::discrete::DiscreteController;
+use crate::dynamics::Lag;
 use crate::dynamics::ModalLoop;
 use crate::dynamics::exponential::expm;
 use crate::error::{Error, Result};
@@ -830,22 +831,9 @@ impl SampledLoop<'_> {
 /// The largest value of `f` on `[lo, hi]` by golden section to `1e-10`
 /// of the interval's place (`f` unimodal there), with its argument.
 fn golden_max(f: impl Fn(f64) -> Result<f64>, lo: f64, hi: f64) -> Result<(f64, f64)> {
-    let phi = 0.5 * (5f64.sqrt() - 1.0);
-    let (mut a, mut b) = (lo, hi);
-    let (mut c, mut d) = (b - phi * (b - a), a + phi * (b - a));
-    let (mut fc, mut fd) = (f(c)?, f(d)?);
-    while b - a > 1e-10 * b.max(1e-300) {
-        if fc >= fd {
-            (b, d, fd) = (d, c, fc);
-            c = b - phi * (b - a);
-            fc = f(c)?;
-        } else {
-            (a, c, fc) = (c, d, fd);
-            d = a + phi * (b - a);
-            fd = f(d)?;
-        }
-    }
-    Ok(if fc >= fd { (fc, c) } else { (fd, d) })
+    let done = |a: f64, b: f64| b - a <= 1e-10 * b.max(1e-300);
+    let peak = crate::search::golden_max(f, (lo, hi), done, 200)?;
+    Ok((peak.value, peak.x))
 }
 
 impl Nyquist for SampledLoop<'_> {

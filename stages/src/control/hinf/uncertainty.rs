@@ -17,10 +17,10 @@
 //! `uncertainty.min_probability` of the samples is flagged: it is stable
 //! on the nominal model only.
 
-use super::chain::Lag;
 use super::design::{self, ModelConfig};
 use super::dynamic::Controller;
 use super::feedback::{Feedback, LoopThrough};
+use crate::dynamics::Lag;
 use crate::dynamics::{ModalLoop, SensorChain};
 use crate::error::{Error, Result};
 use crate::fitting::damping::Params;
@@ -397,15 +397,8 @@ mod tests {
 
     /// The standard normal's `q`-quantile, by bisection on [`normal_cdf`].
     fn normal_quantile(q: f64) -> f64 {
-        let (mut lo, mut hi) = (-8.0, 8.0);
-        for _ in 0..100 {
-            let mid = 0.5 * (lo + hi);
-            if normal_cdf(mid) < q {
-                lo = mid;
-            } else {
-                hi = mid;
-            }
-        }
+        let above = |x: f64| Ok::<_, std::convert::Infallible>(normal_cdf(x) >= q);
+        let Ok((lo, hi)) = crate::search::bisect(above, (-8.0, 8.0), |_, _| false, 100);
         0.5 * (lo + hi)
     }
 
