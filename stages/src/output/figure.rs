@@ -7,6 +7,7 @@
 //! depends on the time or the machine: two renders are byte-identical.
 
 use crate::error::{Error, Result};
+use crate::output::number::Number;
 use crate::output::vector::Vector;
 use plotters::coord::Shift;
 use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
@@ -468,11 +469,9 @@ fn format_tick(v: f64, span: f64) -> String {
     let a = v.abs();
     if a == 0.0 || a <= 1e-9 * span.abs() {
         "0".into()
-    } else if (1e-3..1e4).contains(&a) {
-        let s = format!("{v:.3}");
-        s.trim_end_matches('0').trim_end_matches('.').to_owned()
     } else {
-        format!("{v:.1e}")
+        const TICK: Number = Number::decimals(3).plain_in(1e-3, 1e4, 1);
+        TICK.format(v)
     }
 }
 

@@ -1,6 +1,8 @@
 //! The names the stages' files are published under, in one place: the
-//! registry writes files by these names and the report finds the stages'
+//! stages write files by these names and the report finds the stages'
 //! figures by them, so the two cannot drift apart.
+
+use super::number::{Number, Trim};
 
 /// The stem under which the results of the lab file `file` are published:
 /// its path with every character but ASCII letters, digits and `-` folded
@@ -56,17 +58,10 @@ pub const SYNTHESIS: &str = "synthesis";
 /// where six decimals would give a loop in the model's own units (γ of
 /// order 1e-6) one label for every design, and from 1e7 up.
 pub fn gamma_label(gamma: f64) -> String {
-    let trim = |s: &str| s.trim_end_matches('0').trim_end_matches('.').to_owned();
     // Scientific outside 1e-3..1e7, so that a label (a file name) stays
     // short at any γ the config accepts: 1e308 is `1e308`, not 309 digits.
-    let text = if gamma != 0.0 && !(1e-3..1e7).contains(&gamma.abs()) {
-        let scientific = format!("{gamma:.6e}");
-        let (mantissa, exponent) = scientific.split_once('e').unwrap_or((&scientific, "0"));
-        format!("{}e{exponent}", trim(mantissa))
-    } else {
-        trim(&format!("{gamma:.6}"))
-    };
-    text.replace('.', "p")
+    const GAMMA: Number = Number::decimals(6).plain_in(1e-3, 1e7, 6).trim(Trim::Both);
+    GAMMA.format(gamma).replace('.', "p")
 }
 
 /// `frf`: a measurement point's table, UFF file and figure.

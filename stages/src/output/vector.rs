@@ -14,6 +14,7 @@
 //! reference; consecutive strokes of one style are one path. Both keep the
 //! files small enough to inline in the report.
 
+use crate::output::number::Number;
 use ab_glyph::{Font, FontRef, GlyphId, OutlineCurve, ScaleFont};
 use plotters_backend::text_anchor::{HPos, VPos};
 use plotters_backend::{
@@ -392,13 +393,7 @@ fn without_inner_points(points: impl Iterator<Item = (f64, f64)>) -> Vec<(f64, f
 
 /// A number for a file: at most `digits` decimals, no trailing zeros.
 fn num(out: &mut String, v: f64, digits: usize) {
-    let s = format!("{v:.digits$}");
-    let s = if s.contains('.') {
-        s.trim_end_matches('0').trim_end_matches('.')
-    } else {
-        &s
-    };
-    out.push_str(if s == "-0" { "0" } else { s });
+    out.push_str(&Number::decimals(digits).format(v));
 }
 
 fn hex(rgb: (u8, u8, u8)) -> String {

@@ -25,6 +25,7 @@ use crate::dynamics::duhamel::SimulationSummary;
 use crate::error::{Error, Result};
 use crate::fitting::damping::DampingFit;
 use crate::output::names;
+use crate::output::number::Number;
 use serde::{Deserialize, Serialize};
 
 mod glance;
@@ -180,17 +181,11 @@ fn chain_text(check: Option<&ChainCheck>) -> String {
     })
 }
 
+/// A number in the report's text: six decimals trimmed, scientific
+/// outside `[1e-3, 1e5)`.
 fn g(v: f64) -> String {
-    if v == 0.0 {
-        "0".into()
-    } else if (1e-3..1e5).contains(&v.abs()) {
-        format!("{v:.6}")
-            .trim_end_matches('0')
-            .trim_end_matches('.')
-            .to_owned()
-    } else {
-        format!("{v:.6e}")
-    }
+    const REPORT: Number = Number::decimals(6).plain_in(1e-3, 1e5, 6);
+    REPORT.format(v)
 }
 
 struct Builder<'a> {

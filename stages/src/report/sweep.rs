@@ -10,6 +10,7 @@ use crate::control::hinf::uncertainty::quantile;
 use crate::output::figure::{self, Axis, Figure, LineChart, Series};
 use crate::output::html::escape;
 use crate::output::names::output_stem;
+use crate::output::number::{Digits, Number, Trim};
 use crate::output::table::{Table, Values};
 use serde_json::Value;
 
@@ -339,17 +340,11 @@ fn spread(values: &mut [f64]) -> Option<[f64; 5]> {
 /// Seven significant figures, in scientific notation outside
 /// [1e-3, 1e6) (a Rayleigh α2 of 2e-6 s is not `0.000002`).
 fn fmt(x: f64) -> String {
-    if x == 0.0 || (1e-3..1e6).contains(&x.abs()) {
-        let magnitude = if x == 0.0 {
-            0
-        } else {
-            x.abs().log10().floor() as i32
-        };
-        let decimals = (6 - magnitude).max(0) as usize;
-        format!("{x:.decimals$}")
-    } else {
-        format!("{x:.6e}")
-    }
+    const SWEEP: Number = Number::decimals(0)
+        .digits(Digits::Significant(7))
+        .plain_in(1e-3, 1e6, 6)
+        .trim(Trim::Keep);
+    SWEEP.format(x)
 }
 
 /// The report page: the counts, the best point, each output's spread, the

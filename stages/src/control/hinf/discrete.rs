@@ -48,6 +48,7 @@ use crate::dynamics::ModalLoop;
 use crate::dynamics::SensorChain;
 use crate::error::{Error, Result};
 use crate::output::names::{CHAIN_SAFE, TARGET_SAFE, safe_gain_name};
+use crate::output::number::Number;
 use faer::{Mat, c64};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -836,7 +837,7 @@ fn ident(prefix: &str, i: usize) -> String {
 
 fn c_number(v: f64) -> String {
     // 17 significant digits: a double read back is the same double.
-    format!("{v:.16e}")
+    Number::scientific(16).format(v)
 }
 
 fn c_row(values: impl Iterator<Item = f64>) -> String {

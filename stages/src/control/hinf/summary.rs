@@ -12,6 +12,7 @@ use super::hinf_bound;
 use crate::dynamics::ModalLoop;
 use crate::error::Result;
 use crate::formats::export::rows;
+use crate::output::number::{Digits, Number, Trim};
 use faer::Mat;
 use serde::Serialize;
 
@@ -149,9 +150,9 @@ impl ClosedLoops {
                     Some(safe) => format!(
                         "{warning}; scaled by {} it keeps {} through the chain with a true \
                          norm of {} there (`closed_loop[].chain_safe` in results/summary.json)",
-                        significant(safe.scale, 3),
+                        significant(3).format(safe.scale),
                         margins(safe.gain_margin, safe.phase_margin_deg),
-                        significant(safe.true_norm.value, 4)
+                        significant(4).format(safe.true_norm.value)
                     ),
                     None => warning,
                 })
@@ -170,43 +171,36 @@ pub fn margins(gain: Option<f64>, phase_deg: Option<f64>) -> String {
     format!("gain margin {gain}, phase margin {phase}")
 }
 
-/// A decimal without trailing zeros: "1.00" → "1", "2.50" → "2.5".
-fn trimmed(mut s: String) -> String {
-    if s.contains('.') {
-        s.truncate(s.trim_end_matches('0').trim_end_matches('.').len());
-    }
-    s
-}
-
 /// A γ in a label: four decimals, or four figures for a loop in the
 /// model's own units (γ of order 1e-7), where decimals would print zeros.
+const SHORT: Number = Number::decimals(4)
+    .plain_in(1e-3, f64::INFINITY, 3)
+    .trim(Trim::Keep);
+
 pub fn short(x: f64) -> String {
-    if x != 0.0 && x.abs() < 1e-3 {
-        format!("{x:.3e}")
-    } else {
-        format!("{x:.4}")
-    }
+    SHORT.format(x)
 }
 
 impl Design {
     /// What the design was asked as: `γ = 1.0000`, `20 % reduction (γ = 11.2079)`.
     pub fn label(&self) -> String {
         match self.request {
-            Request::Gamma(_) => format!("γ = {}", trimmed(short(self.gamma))),
+            Request::Gamma(_) => format!("γ = {}", SHORT.trim(Trim::Plain).format(self.gamma)),
             Request::Reduction(x) => format!(
                 "{} % reduction (γ = {})",
-                trimmed(significant(100.0 * x, 3)),
-                trimmed(short(self.gamma))
+                significant(3).trim(Trim::Plain).format(100.0 * x),
+                SHORT.trim(Trim::Plain).format(self.gamma)
             ),
         }
     }
 }
 
-/// `x` to `digits` significant figures: the chain-safe search finds its
-/// scale to a thousandth, so more figures would be noise.
-fn significant(x: f64, digits: i32) -> String {
-    let decimals = (digits - 1 - x.abs().log10().floor() as i32).max(0);
-    format!("{x:.*}", decimals as usize)
+/// `digits` significant figures: the chain-safe search finds its scale
+/// to a thousandth, so more figures would be noise.
+fn significant(digits: usize) -> Number {
+    Number::decimals(0)
+        .digits(Digits::Significant(digits))
+        .trim(Trim::Keep)
 }
 
 impl ChainCheck {
@@ -396,7 +390,9 @@ impl ControllerComparison {
         format!(
             "γ = {}, {} % above γ* = {}",
             short(self.optimal.controller.gamma),
-            trimmed(significant(100.0 * self.optimal_margin, 3)),
+            significant(3)
+                .trim(Trim::Plain)
+                .format(100.0 * self.optimal_margin),
             short(self.gamma_star)
         )
     }
