@@ -8,7 +8,7 @@ use faer::c64;
 use stages::beam::fem::{self, BeamConfig};
 use stages::beam::modal::{self, ModalConfig};
 use stages::beam::piezo::{self, PiezoConfig};
-use stages::dynamics::{ModalLoop, Mode, SensorChain};
+use stages::dynamics::{ModalLoop, Mode, RayleighDamping, SensorChain};
 use stages::fitting::damping::{self, DampingConfig, Objective, Params};
 use stages::formats::response::{FrequencyResponse, Role};
 use std::hint::black_box;
@@ -30,8 +30,10 @@ fn model() -> ModalLoop {
 /// 1601 log-spaced lines, 5 Hz to 5 kHz, with 1 % complex noise.
 fn trace(model: &ModalLoop, chain: &SensorChain) -> FrequencyResponse {
     let p = Params {
-        alpha1_per_s: 1.5,
-        alpha2_s: 2.0e-6,
+        rayleigh: RayleighDamping {
+            alpha1_per_s: 1.5,
+            alpha2_s: 2.0e-6,
+        },
         gain: 150.0,
         point_gain: None,
         stiffness_scale: 1.04,

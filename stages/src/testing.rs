@@ -60,14 +60,17 @@ pub fn beam_like(n: usize, p: usize, zeta: f64, seed: u64) -> ModalLoop {
 /// 7th is over-damped, their slow poles crowding `−1/α2` (at 120 modes,
 /// two lie 1.2e-7 apart, relative to their size).
 pub fn rayleigh_beam(n: usize, p: usize) -> ModalLoop {
-    let (alpha1, alpha2) = (2.0, 5e-4);
+    let damping = crate::dynamics::RayleighDamping {
+        alpha1_per_s: 2.0,
+        alpha2_s: 5e-4,
+    };
     let mut next = crate::testing::uniform(7);
     let modes: Vec<Mode> = (1..=n)
         .map(|i| {
             let omega = 2.0 * std::f64::consts::PI * 12.0 * (i * i) as f64;
             Mode {
                 omega,
-                zeta: (alpha1 + alpha2 * omega * omega) / (2.0 * omega),
+                zeta: damping.ratio(omega),
             }
         })
         .collect();

@@ -262,6 +262,7 @@ mod tests {
     use crate::beam::modal::ModalAnalysis;
     use crate::beam::modal::{self, ModalConfig};
     use crate::beam::piezo::{BondedModes, PiezoConfig};
+    use crate::dynamics::RayleighDamping;
     use crate::fitting::identification::IdentifiedMode;
     use crate::fitting::identification::measured::ModeRow;
     use faer::c64;
@@ -315,8 +316,10 @@ mod tests {
 
     fn params() -> Params {
         Params {
-            alpha1_per_s: 1.5,
-            alpha2_s: 2e-6,
+            rayleigh: RayleighDamping {
+                alpha1_per_s: 1.5,
+                alpha2_s: 2e-6,
+            },
             gain: 1.0,
             point_gain: Some(1.0),
             stiffness_scale: 1.02,

@@ -167,10 +167,10 @@ impl Default for DampingConfig {
 /// The fitted quantities.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Params {
-    /// 1/s.
-    pub alpha1_per_s: f64,
-    /// s.
-    pub alpha2_s: f64,
+    /// The Rayleigh coefficients (`alpha1_per_s`, `alpha2_s` in the
+    /// published JSON, beside the other fields).
+    #[serde(flatten)]
+    pub rayleigh: RayleighDamping,
     /// Instrument gain `g` of the loop, measured units per model unit; 1
     /// (the model's own coupling, not fitted) when no loop FRF is fitted.
     pub gain: f64,
@@ -288,7 +288,7 @@ impl Layout {
 impl Params {
     /// The parameter vector laid out as `layout` says.
     fn to_log(&self, layout: Layout) -> Vec<f64> {
-        let mut x = vec![self.alpha1_per_s.ln(), self.alpha2_s.ln()];
+        let mut x = vec![self.rayleigh.alpha1_per_s.ln(), self.rayleigh.alpha2_s.ln()];
         if layout.gains[0] {
             x.push(self.gain.ln());
         }
@@ -326,8 +326,10 @@ impl Params {
             _ => 1.0,
         };
         Params {
-            alpha1_per_s: x[Layout::ALPHA1].exp(),
-            alpha2_s: x[Layout::ALPHA2].exp(),
+            rayleigh: RayleighDamping {
+                alpha1_per_s: x[Layout::ALPHA1].exp(),
+                alpha2_s: x[Layout::ALPHA2].exp(),
+            },
             gain: layout.gain(Kind::Loop).map_or(like.gain, |i| x[i].exp()),
             point_gain: match layout.gain(Kind::Point(0)) {
                 Some(i) => Some(x[i].exp()),
@@ -352,10 +354,7 @@ impl Params {
 
     /// The fitted Rayleigh coefficients.
     pub fn rayleigh(&self) -> RayleighDamping {
-        RayleighDamping {
-            alpha1_per_s: self.alpha1_per_s,
-            alpha2_s: self.alpha2_s,
-        }
+        self.rayleigh
     }
 }
 
@@ -456,14 +455,14 @@ fn response_and_gradient(
             continue;
         }
         let k = p.factor(i);
-        let c = p.alpha1_per_s + p.alpha2_s * k * w2;
+        let c = p.rayleigh.alpha1_per_s + p.rayleigh.alpha2_s * k * w2;
         let r = (s * s + s * c + k * w2).inv();
         let rr = r * r * b;
         sum += r * b;
         // ∂r/∂c = −r²s; ∂r/∂(ln k) = −r²(1 + α2s)·kω².
-        d1 -= rr * s * p.alpha1_per_s;
-        d2 -= rr * s * (p.alpha2_s * k * w2);
-        let dlnk = -(rr * (s * p.alpha2_s + 1.0) * (k * w2));
+        d1 -= rr * s * p.rayleigh.alpha1_per_s;
+        d2 -= rr * s * (p.rayleigh.alpha2_s * k * w2);
+        let dlnk = -(rr * (s * p.rayleigh.alpha2_s + 1.0) * (k * w2));
         match f {
             Frequencies::PerMode => match p.mode_scales.iter().position(|m| m.0 == i) {
                 Some(j) => dk[j] += dlnk,
@@ -568,8 +567,8 @@ impl MeshCheck {
             elements,
             rms_db: fit.rms_db,
             rms_db_band: fit.rms_db_band,
-            alpha1_per_s: fit.params.alpha1_per_s,
-            alpha2_s: fit.params.alpha2_s,
+            alpha1_per_s: fit.params.rayleigh.alpha1_per_s,
+            alpha2_s: fit.params.rayleigh.alpha2_s,
         }
     }
 }
@@ -617,8 +616,11 @@ impl DampingFit {
     pub fn undetermined(&self) -> Vec<(String, f64)> {
         let (p, s) = (&self.params, &self.sigma);
         let mut out: Vec<(String, f64)> = [
-            ("α1".to_owned(), s.alpha1_per_s / p.alpha1_per_s),
-            ("α2".to_owned(), s.alpha2_s / p.alpha2_s),
+            (
+                "α1".to_owned(),
+                s.rayleigh.alpha1_per_s / p.rayleigh.alpha1_per_s,
+            ),
+            ("α2".to_owned(), s.rayleigh.alpha2_s / p.rayleigh.alpha2_s),
             ("the gain".to_owned(), s.gain / p.gain),
             (
                 "the hammer gain".to_owned(),
@@ -1114,8 +1116,10 @@ fn start(
         a2 = 0.1 * zeta0 * 2.0 / w0;
     }
     let mut p = Params {
-        alpha1_per_s: a1,
-        alpha2_s: a2,
+        rayleigh: RayleighDamping {
+            alpha1_per_s: a1,
+            alpha2_s: a2,
+        },
         gain: 1.0,
         point_gain: traces.iter().any(|t| t.kind != Kind::Loop).then_some(1.0),
         stiffness_scale: kappa,
@@ -1422,8 +1426,10 @@ fn uncertainties(
         _ => 0.0,
     };
     let sigma = Params {
-        alpha1_per_s: params.alpha1_per_s * sd(Layout::ALPHA1),
-        alpha2_s: params.alpha2_s * sd(Layout::ALPHA2),
+        rayleigh: RayleighDamping {
+            alpha1_per_s: params.rayleigh.alpha1_per_s * sd(Layout::ALPHA1),
+            alpha2_s: params.rayleigh.alpha2_s * sd(Layout::ALPHA2),
+        },
         gain: layout.gain(Kind::Loop).map_or(0.0, |i| params.gain * sd(i)),
         point_gain: layout
             .gain(Kind::Point(0))
@@ -1478,7 +1484,7 @@ fn trace_fits(
 /// half-power damping ratio (the exponential window's share removed) and
 /// the fitted Rayleigh ratio of that mode.
 fn fitted_peaks(plant: &ModalLoop, traces: &[Trace], params: &Params) -> Vec<Peak> {
-    let rayleigh = |w: f64| params.alpha1_per_s / (2.0 * w) + params.alpha2_s * w / 2.0;
+    let rayleigh = |w: f64| params.rayleigh.ratio(w);
     let fitted = |i: usize| plant.modes[i].omega * params.factor(i).sqrt();
     let mut peaks = Vec::new();
     for t in traces {
@@ -1547,7 +1553,7 @@ pub fn magnitude_charts(fit: &DampingFit) -> Vec<LineChart> {
     let mut charts = vec![LineChart {
         title: format!(
             "Open loop: measured and fitted (α1 = {:.4} 1/s, α2 = {:.3e} s, RMS {:.2} dB)",
-            fit.params.alpha1_per_s, fit.params.alpha2_s, fit.rms_db
+            fit.params.rayleigh.alpha1_per_s, fit.params.rayleigh.alpha2_s, fit.rms_db
         ),
         x_label: "frequency (Hz)".into(),
         y_label: "magnitude (dB)".into(),
@@ -1587,10 +1593,7 @@ pub fn ratio_chart(fit: &DampingFit) -> LineChart {
         .map(|k| {
             let f = lo * 0.7 * (hi * 1.4 / (lo * 0.7)).powf(k as f64 / 200.0);
             let w = 2.0 * PI * f;
-            (
-                f,
-                fit.params.alpha1_per_s / (2.0 * w) + fit.params.alpha2_s * w / 2.0,
-            )
+            (f, fit.params.rayleigh.ratio(w))
         })
         .collect();
     let mut series = vec![Series::line("Rayleigh fit ζ(ω) = α1/(2ω) + α2·ω/2", line)];
@@ -1645,8 +1648,10 @@ mod tests {
 
     fn truth() -> Params {
         Params {
-            alpha1_per_s: 1.5,
-            alpha2_s: 2.0e-6,
+            rayleigh: RayleighDamping {
+                alpha1_per_s: 1.5,
+                alpha2_s: 2.0e-6,
+            },
             gain: 150.0,
             point_gain: None,
             stiffness_scale: 1.04,
@@ -1868,9 +1873,9 @@ mod tests {
         );
         let off = |f: &DampingFit| {
             let p = truth();
-            (f.params.alpha1_per_s / p.alpha1_per_s - 1.0)
+            (f.params.rayleigh.alpha1_per_s / p.rayleigh.alpha1_per_s - 1.0)
                 .abs()
-                .max((f.params.alpha2_s / p.alpha2_s - 1.0).abs())
+                .max((f.params.rayleigh.alpha2_s / p.rayleigh.alpha2_s - 1.0).abs())
         };
         assert!(
             off(&with) < 0.1 && off(&without) > 0.3,
@@ -1901,12 +1906,12 @@ mod tests {
         .unwrap();
         let rel = |a: f64, b: f64| (a / b - 1.0).abs();
         assert!(
-            rel(fit.params.alpha1_per_s, p.alpha1_per_s) < 1e-6,
+            rel(fit.params.rayleigh.alpha1_per_s, p.rayleigh.alpha1_per_s) < 1e-6,
             "{:?}",
             fit.params
         );
         assert!(
-            rel(fit.params.alpha2_s, p.alpha2_s) < 1e-6,
+            rel(fit.params.rayleigh.alpha2_s, p.rayleigh.alpha2_s) < 1e-6,
             "{:?}",
             fit.params
         );
@@ -1937,11 +1942,15 @@ mod tests {
                 &cfg,
             )
             .unwrap();
-            let ok = (fit.params.alpha1_per_s - p.alpha1_per_s).abs()
-                <= 2.0 * fit.sigma.alpha1_per_s
-                && (fit.params.alpha2_s - p.alpha2_s).abs() <= 2.0 * fit.sigma.alpha2_s;
+            let ok = (fit.params.rayleigh.alpha1_per_s - p.rayleigh.alpha1_per_s).abs()
+                <= 2.0 * fit.sigma.rayleigh.alpha1_per_s
+                && (fit.params.rayleigh.alpha2_s - p.rayleigh.alpha2_s).abs()
+                    <= 2.0 * fit.sigma.rayleigh.alpha2_s;
             inside += usize::from(ok);
-            assert!(fit.sigma.alpha1_per_s > 0.0 && fit.sigma.alpha1_per_s < 0.2 * p.alpha1_per_s);
+            assert!(
+                fit.sigma.rayleigh.alpha1_per_s > 0.0
+                    && fit.sigma.rayleigh.alpha1_per_s < 0.2 * p.rayleigh.alpha1_per_s
+            );
         }
         // Each of α1, α2 lies within 2σ with probability 0.95: both, in at
         // least four of five runs.
@@ -1972,8 +1981,16 @@ mod tests {
                 let f = fit(&model, &chain(), &[Measured::through_loop(&trace)], &cfg).unwrap();
                 let (fitted, sigma) = (&f.params, &f.sigma);
                 for (found, truth, sd) in [
-                    (fitted.alpha1_per_s, p.alpha1_per_s, sigma.alpha1_per_s),
-                    (fitted.alpha2_s, p.alpha2_s, sigma.alpha2_s),
+                    (
+                        fitted.rayleigh.alpha1_per_s,
+                        p.rayleigh.alpha1_per_s,
+                        sigma.rayleigh.alpha1_per_s,
+                    ),
+                    (
+                        fitted.rayleigh.alpha2_s,
+                        p.rayleigh.alpha2_s,
+                        sigma.rayleigh.alpha2_s,
+                    ),
                     (fitted.gain, p.gain, sigma.gain),
                     (
                         fitted.stiffness_scale,
@@ -2134,10 +2151,13 @@ mod tests {
                 fit.rms_db
             );
             assert!(
-                rel(p.alpha1_per_s, rig.alpha1_per_s) < 1e-6,
+                rel(p.rayleigh.alpha1_per_s, rig.rayleigh.alpha1_per_s) < 1e-6,
                 "{root:?}: {p:?}"
             );
-            assert!(rel(p.alpha2_s, rig.alpha2_s) < 1e-6, "{root:?}: {p:?}");
+            assert!(
+                rel(p.rayleigh.alpha2_s, rig.rayleigh.alpha2_s) < 1e-6,
+                "{root:?}: {p:?}"
+            );
             assert!(rel(p.point_gain.unwrap(), 0.97) < 1e-6, "{root:?}: {p:?}");
             for &(i, nu) in &p.mode_scales {
                 assert!(
@@ -2174,8 +2194,14 @@ mod tests {
         let (p, s) = (&fit.params, &fit.sigma);
         let rel = |a: f64, b: f64| (a / b - 1.0).abs();
         assert!(fit.converged && fit.rms_db < 1e-6, "{} dB", fit.rms_db);
-        assert!(rel(p.alpha1_per_s, rig.alpha1_per_s) < 1e-6, "{p:?}");
-        assert!(rel(p.alpha2_s, rig.alpha2_s) < 1e-6, "{p:?}");
+        assert!(
+            rel(p.rayleigh.alpha1_per_s, rig.rayleigh.alpha1_per_s) < 1e-6,
+            "{p:?}"
+        );
+        assert!(
+            rel(p.rayleigh.alpha2_s, rig.rayleigh.alpha2_s) < 1e-6,
+            "{p:?}"
+        );
         assert!(rel(p.gain, rig.gain) < 1e-6 && rel(p.point_gain.unwrap(), 1.02) < 1e-6);
         assert!(s.gain > 0.0 && s.point_gain.is_some());
         assert_eq!(fit.files, ["open.dat", "p2: accel"]);

@@ -186,10 +186,10 @@ impl DampingFit {
         let (p, s) = (&self.params, &self.sigma);
         let (residual, residual_sigma) = self.relative_residual();
         FitSummary {
-            alpha1_per_s: p.alpha1_per_s,
-            alpha1_sigma: s.alpha1_per_s,
-            alpha2_s: p.alpha2_s,
-            alpha2_sigma: s.alpha2_s,
+            alpha1_per_s: p.rayleigh.alpha1_per_s,
+            alpha1_sigma: s.rayleigh.alpha1_per_s,
+            alpha2_s: p.rayleigh.alpha2_s,
+            alpha2_sigma: s.rayleigh.alpha2_s,
             gain: p.gain,
             gain_sigma: s.gain,
             hammer_gain: p.point_gain,
@@ -305,10 +305,10 @@ impl DampingFit {
             if self.iterations == 1 { "" } else { "s" },
             self.rms_db,
             self.bins,
-            p.alpha1_per_s,
-            s.alpha1_per_s,
-            p.alpha2_s,
-            s.alpha2_s,
+            p.rayleigh.alpha1_per_s,
+            s.rayleigh.alpha1_per_s,
+            p.rayleigh.alpha2_s,
+            s.rayleigh.alpha2_s,
         )
     }
 }

@@ -627,7 +627,7 @@ fn damping_fit(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
     };
     b.text(format!(
         "α1 = {} ± {} 1/s, α2 = {} ± {} s, instrument gain {} ± {}, stiffness scale {} ± {}; RMS error {:.3} dB on the {} fitted bins ({:.3} dB over the band; the paper: 5.03 dB), {} iterations{}.",
-        g(f.params.alpha1_per_s), g(f.sigma.alpha1_per_s), g(f.params.alpha2_s), g(f.sigma.alpha2_s),
+        g(f.params.rayleigh.alpha1_per_s), g(f.sigma.rayleigh.alpha1_per_s), g(f.params.rayleigh.alpha2_s), g(f.sigma.rayleigh.alpha2_s),
         g(f.params.gain), g(f.sigma.gain), g(f.params.stiffness_scale), g(f.sigma.stiffness_scale),
         f.rms_db, f.bins, f.rms_db_band, f.iterations, if f.converged { "" } else { " (not converged)" }
     ));

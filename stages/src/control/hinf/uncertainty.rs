@@ -182,8 +182,12 @@ fn lognormal(p: f64, sigma: f64, rng: &mut SplitMix64) -> f64 {
 pub fn sample(params: &Params, sigma: &Params, rng: &mut SplitMix64) -> Result<Params> {
     let mut p = params.clone();
     let mut draws = vec![
-        ("α1", &mut p.alpha1_per_s, sigma.alpha1_per_s),
-        ("α2", &mut p.alpha2_s, sigma.alpha2_s),
+        (
+            "α1",
+            &mut p.rayleigh.alpha1_per_s,
+            sigma.rayleigh.alpha1_per_s,
+        ),
+        ("α2", &mut p.rayleigh.alpha2_s, sigma.rayleigh.alpha2_s),
         ("the instrument gain", &mut p.gain, sigma.gain),
         (
             "the stiffness scale",
@@ -382,7 +386,7 @@ impl Uncertainty {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dynamics::Mode;
+    use crate::dynamics::{Mode, RayleighDamping};
 
     /// `Φ(x)` by its Taylor series `½ + φ(x)·Σ x^(2k+1)/(2k+1)!!`, which
     /// converges for every `x` (to 1e-16 within 80 terms for |x| < 4).
@@ -415,8 +419,10 @@ mod tests {
 
     fn fitted(alpha1: f64, relative_sigma: f64) -> (Params, Params) {
         let params = Params {
-            alpha1_per_s: alpha1,
-            alpha2_s: 0.0,
+            rayleigh: RayleighDamping {
+                alpha1_per_s: alpha1,
+                alpha2_s: 0.0,
+            },
             gain: 1.0,
             point_gain: None,
             stiffness_scale: 1.0,
@@ -424,7 +430,10 @@ mod tests {
             residual: 0.0,
         };
         let sigma = Params {
-            alpha1_per_s: relative_sigma * alpha1,
+            rayleigh: RayleighDamping {
+                alpha1_per_s: relative_sigma * alpha1,
+                ..params.rayleigh
+            },
             gain: 0.0,
             stiffness_scale: 0.0,
             ..params.clone()
@@ -452,7 +461,7 @@ mod tests {
             "{e}"
         );
         for d in drawn.iter().flatten() {
-            assert!(d.alpha1_per_s.is_finite() && d.alpha1_per_s > 0.0);
+            assert!(d.rayleigh.alpha1_per_s.is_finite() && d.rayleigh.alpha1_per_s > 0.0);
         }
         let (params, sigma) = fitted(1.5, 0.1);
         assert!((0..1000).all(|_| sample(&params, &sigma, &mut rng).is_ok()));

@@ -1275,8 +1275,10 @@ mod tests {
     fn fitted_modes_are_the_fits_frequencies_and_rayleigh_ratios() {
         let b = beam();
         let p = Params {
-            alpha1_per_s: 1.5,
-            alpha2_s: 2e-6,
+            rayleigh: RayleighDamping {
+                alpha1_per_s: 1.5,
+                alpha2_s: 2e-6,
+            },
             gain: 1.0,
             point_gain: None,
             stiffness_scale: 1.04,
