@@ -7,16 +7,14 @@
 //! elements, and the dynamic (DGKF) controller for the same γ with the
 //! default `[dynamic]` settings: its design on the truncated model, the
 //! γ-iteration, and its true norm on the full model. The cases, with the
-//! config's patches, are `stages::control::hinf::cases`; each time is the median of
+//! config's patches, are `stages::control::cases`; each time is the median of
 //! repeated runs. The criterion benchmarks (`cargo bench -p stages --bench
 //! hinf`) time the same cases with statistics.
 
 use crate::error::{Error, Result};
 use crate::progress::format_seconds as seconds;
 use stages::beam::piezo::PiezoConfig;
-use stages::control::hinf::cases::{
-    self, DesignCase, NormCase, TABLE_II_ELEMENTS, TABLE_III_ELEMENTS,
-};
+use stages::control::cases::{self, DesignCase, NormCase, TABLE_II_ELEMENTS, TABLE_III_ELEMENTS};
 use std::io::Write;
 use std::time::Instant;
 

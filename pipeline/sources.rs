@@ -136,24 +136,26 @@ impl Tree {
         })
     }
 
-    /// The `stages` crate's folder graph: each folder (or top-level file)
-    /// and the other folders its files' non-test code imports from, with
-    /// the importing file. `testing` is compiled only for the tests, so
-    /// whatever reaches it is test code (a `tests.rs` of its own); an
-    /// unknown root path (`lib.rs`) is no folder.
+    /// The folder graph under `root` (`stages/src`, or a folder of it such
+    /// as `stages/src/control`): each folder (or file) directly below it
+    /// and the others its files' non-test code imports from, with the
+    /// importing file. `testing` is compiled only for the tests, so
+    /// whatever reaches it is test code (a `tests.rs` of its own); the
+    /// root's own file (`lib.rs`, `mod.rs`) is no folder.
     #[cfg(test)]
-    fn folder_graph(&self) -> BTreeMap<String, BTreeSet<(String, String)>> {
+    fn folder_graph(&self, root: &str) -> BTreeMap<String, BTreeSet<(String, String)>> {
         let folder = |file: &str| {
-            let rel = file.strip_prefix(&format!("{CRATE}/"))?;
-            Some(rel.split('/').next()?.trim_end_matches(".rs").to_owned())
+            let rel = file.strip_prefix(&format!("{root}/"))?;
+            let unit = rel.split('/').next()?.trim_end_matches(".rs");
+            (!matches!(unit, "testing" | "lib" | "mod")).then(|| unit.to_owned())
         };
         let mut edges: BTreeMap<String, BTreeSet<(String, String)>> = BTreeMap::new();
         for file in self.files.keys().filter(|f| f.ends_with(".rs")) {
-            let Some(from) = folder(file).filter(|f| f != "testing" && f != "lib") else {
+            let Some(from) = folder(file).filter(|_| !self.test_only(file)) else {
                 continue;
             };
             for to in self.imports(file).iter().filter_map(|f| folder(f)) {
-                if to != from && to != "testing" && to != "lib" {
+                if to != from {
                     edges
                         .entry(from.clone())
                         .or_default()
@@ -162,6 +164,29 @@ impl Tree {
             }
         }
         edges
+    }
+
+    /// Whether `file` is a module its parent compiles for the tests only
+    /// (`#[cfg(test)] mod dense;`).
+    #[cfg(test)]
+    fn test_only(&self, file: &str) -> bool {
+        let Some((dir, name)) = file.rsplit_once('/') else {
+            return false;
+        };
+        let stem = name.trim_end_matches(".rs");
+        let parent = if stem == "mod" {
+            return false;
+        } else {
+            format!("{dir}/mod.rs")
+        };
+        let Some(text) = self.files.get(&parent) else {
+            return false;
+        };
+        let lines: Vec<&str> = text.lines().map(str::trim).collect();
+        lines.windows(2).any(|w| {
+            w[0] == "#[cfg(test)]"
+                && (w[1] == format!("mod {stem};") || w[1] == format!("pub(crate) mod {stem};"))
+        })
     }
 
     /// The files of the `stages` modules a run file names: `stages::`
@@ -205,7 +230,8 @@ impl Tree {
             return Vec::new();
         };
         let module = module_of(file);
-        let code = before_tests(text);
+        let code = without_comments(before_tests(text));
+        let code = code.as_str();
         let mut modules = paths(code, "crate::");
         for relative in paths(code, "super::") {
             modules.push(resolve_super(&module, &relative));
@@ -267,6 +293,18 @@ fn before_tests(text: &str) -> &str {
         Some(i) => &text[..i],
         None => text,
     }
+}
+
+/// `code` without its line comments: a doc's link to a module (`[`x`]`)
+/// is no import. A `//` inside a string literal (a URL) cuts the rest of
+/// its line too, which can only drop a path, never invent one.
+fn without_comments(code: &str) -> String {
+    let mut out = String::with_capacity(code.len());
+    for line in code.lines() {
+        out.push_str(line.split_once("//").map_or(line, |(kept, _)| kept));
+        out.push('\n');
+    }
+    out
 }
 
 /// The module path of a file of the crate (`["control", "hinf", "target"]`).
@@ -475,10 +513,7 @@ mod tests {
         }
         let fem = tree.reach("fem");
         assert!(fem.contains("stages/src/beam/fem.rs"), "{fem:?}");
-        assert!(
-            !fem.contains("stages/src/control/hinf/target.rs"),
-            "{fem:?}"
-        );
+        assert!(!fem.contains("stages/src/control/target/mod.rs"), "{fem:?}");
         // A helper in another stage's run file is part of the stage's code;
         // the upstream stages it reads are not (their values are in its
         // key), nor the table of stages.
@@ -542,25 +577,42 @@ mod tests {
         "report",
     ];
 
-    /// Each import across folders that does not point down [`FLOORS`].
-    fn upward(tree: &Tree) -> Vec<String> {
-        let floor = |f: &str| FLOORS.iter().position(|x| *x == f);
+    /// The folders of `control/`, from the ground up: the norms, the loop
+    /// through the real chain, the paper's static design, the dynamic
+    /// controller, the Monte Carlo, the target, and what only reads them.
+    const CONTROL_FLOORS: &[&str] = &[
+        "riccati",
+        "norm",
+        "chain",
+        "hinf",
+        "dynamic",
+        "uncertainty",
+        "target",
+        "placement",
+        "validate",
+        "cases",
+    ];
+
+    /// Each import across the folders under `root` that does not point
+    /// down `floors`.
+    fn upward(tree: &Tree, root: &str, floors: &[&str]) -> Vec<String> {
+        let floor = |f: &str| floors.iter().position(|x| *x == f);
         let mut upward = Vec::new();
-        for (from, to) in tree.folder_graph() {
+        for (from, to) in tree.folder_graph(root) {
             let targets: BTreeSet<&str> = to.iter().map(|(t, _)| t.as_str()).collect();
             println!(
                 "{from} -> {}",
                 targets.into_iter().collect::<Vec<_>>().join(", ")
             );
             let Some(here) = floor(&from) else {
-                upward.push(format!("{from}: not a floor of FLOORS"));
+                upward.push(format!("{from}: not a floor of {root}"));
                 continue;
             };
             for (target, file) in to {
                 match floor(&target) {
                     Some(there) if there < here => {}
                     Some(_) => upward.push(format!("{file} -> {target}")),
-                    None => upward.push(format!("{file} -> {target}: not a floor of FLOORS")),
+                    None => upward.push(format!("{file} -> {target}: not a floor of {root}")),
                 }
             }
         }
@@ -568,15 +620,19 @@ mod tests {
     }
 
     /// `cargo test -p pipeline --lib floors -- --nocapture` prints the
-    /// folder graph (`docs/architecture.md`).
+    /// folder graphs (`docs/architecture.md`).
     #[test]
     fn floors_every_import_across_folders_points_down() {
-        let upward = upward(&tree());
-        assert!(
-            upward.is_empty(),
-            "imports that do not point down the floors:\n{}",
-            upward.join("\n")
-        );
+        let tree = tree();
+        for (root, floors) in [(CRATE, FLOORS), ("stages/src/control", CONTROL_FLOORS)] {
+            println!("{root}:");
+            let upward = upward(&tree, root, floors);
+            assert!(
+                upward.is_empty(),
+                "imports that do not point down the floors of {root}:\n{}",
+                upward.join("\n")
+            );
+        }
     }
 
     /// The check itself: an arrow up out of `output/`, in a tree made for
@@ -593,7 +649,8 @@ mod tests {
             file("control/design.rs", "use crate::output::table::Table;"),
             file("error.rs", ""),
         ]);
-        assert_eq!(upward(&tree), ["stages/src/output/table.rs -> control"]);
+        let up = upward(&tree, CRATE, FLOORS);
+        assert_eq!(up, ["stages/src/output/table.rs -> control"]);
     }
 
     #[test]

@@ -12,19 +12,20 @@
 //! search on the sampled loop) in the same run; and one design checked
 //! on the real-time target at 20 and 120 elements (goal: under 5 ms at
 //! 120) beside the continuous chain check of it. The cases are
-//! `stages::control::hinf::cases`, the ones `pipeline bench` times.
+//! `stages::control::cases`, the ones `pipeline bench` times.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use stages::beam::fem::{self, BeamConfig};
 use stages::beam::modal::{self, ModalConfig};
 use stages::beam::piezo::PiezoConfig;
-use stages::control::hinf::cases::{self, DAMPING, DesignCase, NormCase, TABLE_III_ELEMENTS};
-use stages::control::hinf::chain::{self, Required};
-use stages::control::hinf::discrete;
-use stages::control::hinf::feedback::Feedback;
-use stages::control::hinf::target::{self, OnTarget, SampledPlant};
-use stages::control::hinf::{self, norm};
+use stages::control::cases::{self, DAMPING, DesignCase, NormCase, TABLE_III_ELEMENTS};
+use stages::control::chain::feedback::Feedback;
+use stages::control::chain::{self, Required};
+use stages::control::hinf;
+use stages::control::norm;
 use stages::control::placement::{self, PlacementConfig};
+use stages::control::target::discrete;
+use stages::control::target::{self, OnTarget, SampledPlant};
 use stages::dynamics::Lag;
 use stages::dynamics::{ModalDamping, SensorChain};
 use std::hint::black_box;

@@ -4,7 +4,13 @@
 //! the model's loop through the chain, so it sits above both the fit and
 //! the design).
 
+pub mod cases;
+pub mod chain;
+pub mod dynamic;
 pub mod hinf;
+pub mod norm;
 pub mod placement;
 pub mod riccati;
+pub mod target;
+pub mod uncertainty;
 pub mod validate;

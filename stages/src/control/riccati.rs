@@ -14,7 +14,7 @@
 //! imaginary axis (no stabilizing solution, or a γ too small in H∞
 //! synthesis) is refused with an error, and every solution is checked for
 //! symmetry, its relative residual and the stability of `A − RX`.
-//! The dynamic H∞ synthesis ([`crate::control::hinf::dynamic`]) solves two of
+//! The dynamic H∞ synthesis ([`crate::control::dynamic`]) solves two of
 //! these per γ.
 
 use crate::error::{Error, Result};

@@ -10,7 +10,7 @@
 //! for. Open loops give the baseline: the fitted model against its own
 //! data (the paper's 5.03 dB).
 
-use crate::control::hinf::chain;
+use crate::control::chain;
 use crate::dynamics::Lag;
 use crate::dynamics::ModalLoop;
 use crate::dynamics::SensorChain;

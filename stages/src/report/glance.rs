@@ -8,9 +8,9 @@
 //! figure that has the detail.
 
 use super::{Builder, ReportInput, anchor, chain_text, g, gain_entries};
-use crate::control::hinf::chain::Required;
+use crate::control::chain::Required;
 use crate::control::hinf::design::Request;
-use crate::control::hinf::target::TargetCheck;
+use crate::control::target::TargetCheck;
 use crate::output::names;
 use crate::output::names::{CHAIN_SAFE, TARGET_SAFE, safe_gain_name};
 

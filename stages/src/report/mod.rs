@@ -11,15 +11,15 @@
 
 use crate::beam::fem::FemModel;
 use crate::beam::modal::{ModalAnalysis, PAPER_TABLE_I};
-use crate::control::hinf::chain::ChainCheck;
-use crate::control::hinf::closed_loop::ClosedLoops;
-use crate::control::hinf::design::{Design, Gains, Request};
-use crate::control::hinf::dynamic::{
+use crate::control::chain::ChainCheck;
+use crate::control::dynamic::{
     self, ControllerComparison, DesignOrder, DynamicDesign, DynamicStudy, PaperCase,
 };
+use crate::control::hinf::closed_loop::ClosedLoops;
+use crate::control::hinf::design::{Design, Gains, Request};
 use crate::control::hinf::summary::margins;
-use crate::control::hinf::target::TargetCheck;
 use crate::control::placement::Placement;
+use crate::control::target::TargetCheck;
 use crate::control::validate::Validations;
 use crate::dynamics::duhamel::SimulationSummary;
 use crate::error::{Error, Result};
@@ -67,9 +67,9 @@ pub struct ReportInput<'a> {
     pub loops: &'a ClosedLoops,
     pub validations: &'a Validations,
     /// Every design for a real-time target.
-    pub export: &'a crate::control::hinf::discrete::ExportSummary,
+    pub export: &'a crate::control::target::discrete::ExportSummary,
     /// Every design on loops sampled from the fit's uncertainties.
-    pub uncertainty: Option<&'a crate::control::hinf::uncertainty::Uncertainty>,
+    pub uncertainty: Option<&'a crate::control::uncertainty::Uncertainty>,
     /// The dynamic comparison controller, unless `dynamic.enabled` is off.
     pub dynamic: Option<&'a DynamicStudy>,
     /// Every `[[hammer_point]]`'s FRFs.

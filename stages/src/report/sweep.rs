@@ -6,7 +6,7 @@
 //! Pure: the engine runs the points and writes the files.
 
 use crate::Result;
-use crate::control::hinf::uncertainty::quantile;
+use crate::control::uncertainty::quantile;
 use crate::output::figure::{self, Axis, Figure, LineChart, Series};
 use crate::output::html::escape;
 use crate::output::names::output_stem;

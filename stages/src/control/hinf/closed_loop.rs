@@ -2,9 +2,9 @@
 //! open loop (Figures 8-1..8-3 and 9-8), ideal and through the real
 //! sensor chain, with the chain check of each gain.
 
-use super::chain::{self, ChainCheck, ChainSafe};
-use super::design::Gains;
-use super::feedback::Feedback;
+use crate::control::chain::feedback::Feedback;
+use crate::control::chain::{self, ChainCheck, ChainSafe};
+use crate::control::hinf::design::Gains;
 use crate::dynamics::Lag;
 use crate::dynamics::ModalLoop;
 use crate::dynamics::SensorChain;
@@ -283,7 +283,7 @@ pub fn closed_loops(
 /// own scale.
 fn chain_safe_designs(
     l: &ModalLoop,
-    gains: &[super::design::Design],
+    gains: &[crate::control::hinf::design::Design],
     out: &mut [DesignResponse],
     lag: &Lag,
     required: chain::Required,

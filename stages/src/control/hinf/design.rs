@@ -8,8 +8,8 @@
 //! So `γ` values, the gains and the norms are all in those units, and a
 //! gain is what the lab sets on its controller.
 
-use super::norm::{self, Norm};
 use super::{hinf_bound, modal_closed_loop_bound, modal_static_gain};
+use crate::control::norm::{self, Norm};
 use crate::dynamics::SensorChain;
 use crate::dynamics::{FittedModes, ModalDamping, ModalLoop};
 use crate::error::{Error, Result};

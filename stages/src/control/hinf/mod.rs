@@ -1,6 +1,6 @@
 //! Static H∞ control of an externally symmetric second-order system (paper
 //! §8): the analytical bound, the gains it prescribes, and the true norm
-//! that certifies them ([`norm`]).
+//! that certifies them ([`crate::control::norm`]).
 //!
 //! The loop is `M q̈ + D q̇ + K q = B0 u`, `y = B0ᵀ q̇` (collocated pairs, a
 //! differentiated sensor), so `T(s) = B0ᵀ s (M s² + D s + K)⁻¹ B0` (8.5).
@@ -22,21 +22,9 @@
 //! gain is its positive semidefinite part, the smallest dissipative gain
 //! that meets the bound. For `γ ≥ γ0` that is `G = 0`.
 
-pub mod cases;
-pub mod chain;
 pub mod closed_loop;
-#[cfg(test)]
-pub(crate) mod dense;
 pub mod design;
-pub mod discrete;
-pub mod dynamic;
-mod far_modes;
-pub mod feedback;
-pub mod hold;
-pub mod norm;
 pub mod summary;
-pub mod target;
-pub mod uncertainty;
 
 use crate::dynamics::ModalLoop;
 use crate::error::{Error, Result};

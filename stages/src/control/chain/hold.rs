@@ -6,7 +6,7 @@
 //! frequency the loop on the target sees `e^{−sτ}`, `τ = (d + ½)T`, beside
 //! the loop the continuous design assumed (the hold's magnitude droop,
 //! `sinc(ωT/2)`, 0.98 at a tenth of the sample rate, is left to the exact
-//! check on the target, `super::target`). A design takes the delay as its
+//! check on the target, `crate::control::target`). A design takes the delay as its
 //! Padé `(n, n)` approximant `D(−sτ)/D(sτ)`, `D(x) = Σₖ cₖ xᵏ`,
 //! `cₖ = (2n − k)! n! / ((2n)! k! (n − k)!)` (Baker & Graves-Morris,
 //! *Padé Approximants*, 1996, §1.2): an all-pass of unit modulus on the

@@ -41,10 +41,10 @@
 //! across it (so the chord between its ends keeps away from 0 and the
 //! principal difference of the arguments is the true one). This is a
 //! resolved grid, not an interval bound as the continuous loop's count is
-//! (`super::feedback`); the dense closed-loop eigenvalues of the tests are
+//! (`crate::control::chain::feedback`); the dense closed-loop eigenvalues of the tests are
 //! its check.
 //!
-//! **Margins and norm.** The gain and phase margins are `super::chain`'s
+//! **Margins and norm.** The gain and phase margins are `crate::control::chain`'s
 //! searches on the circle (a scale, and a common phase lag, on the
 //! feedback's output). The norm is the largest `σ(P_d(I + L)⁻¹)` on the
 //! grid, refined by golden section about its peaks: the discrete H∞ norm
@@ -64,8 +64,10 @@
 //! the converters' quantisation and the arithmetic of the target (the
 //! coefficients are checked as doubles).
 
-use super::chain::{self, Nyquist, Required};
-use super::discrete::DiscreteController;
+pub mod discrete;
+
+use crate::control::chain::{self, Nyquist, Required};
+use crate::control::target::discrete::DiscreteController;
 use crate::dynamics::Lag;
 use crate::dynamics::ModalLoop;
 use crate::dynamics::exponential::expm;
@@ -798,7 +800,7 @@ impl SampledLoop<'_> {
         }
         // H = P M⁻¹ = (M⁻ᵀ Pᵀ)ᵀ.
         let h = m.transpose().partial_piv_lu().solve(p.transpose());
-        super::norm::sigma_max(h.as_ref())
+        crate::control::norm::sigma_max(h.as_ref())
     }
 
     /// The largest `σ` on the grid, refined by golden section between the
@@ -1016,9 +1018,9 @@ pub fn target_safe(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::control::hinf::dense;
-    use crate::control::hinf::discrete::{prewarp_frequency, tustin};
-    use crate::control::hinf::dynamic;
+    use crate::control::dynamic;
+    use crate::control::norm::dense;
+    use crate::control::target::discrete::{prewarp_frequency, tustin};
     use crate::dynamics::{Butterworth, Differentiator, Mode, SensorChain};
 
     const FS: f64 = 20_000.0;

@@ -8,12 +8,15 @@
 //! stability, its true norm certified, and the gain margin (how far `G` can
 //! be scaled before the loop goes unstable) reported, so a user sees before
 //! the experiment whether the gain is safe. The certificates are
-//! [`super::feedback`]'s, on the full model, `O(modes)` per frequency
+//! [`crate::control::chain::feedback`]'s, on the full model, `O(modes)` per frequency
 //! interval; `hinf::dense` (tests only) is the dense arbiter they are
 //! checked against.
 
-use super::feedback::{Feedback, LoopThrough};
-use super::norm::{self, Norm};
+pub mod feedback;
+pub mod hold;
+
+use crate::control::chain::feedback::{Feedback, LoopThrough};
+use crate::control::norm::{self, Norm};
 use crate::dynamics::Lag;
 use crate::dynamics::ModalLoop;
 use crate::error::Result;
@@ -112,7 +115,7 @@ impl Lag {
 pub struct ChainCheck {
     pub stable: bool,
     /// Closed-loop poles in the right half plane, counted by the argument
-    /// principle ([`super::feedback`]).
+    /// principle ([`crate::control::chain::feedback`]).
     pub unstable_poles: usize,
     /// The true norm through the chain, where stable.
     pub true_norm: Option<Norm>,
@@ -128,7 +131,7 @@ pub struct ChainCheck {
 
 /// A loop whose stability and margins are read off its loop gain along a
 /// frequency line: the continuous loop on `jω` ([`LoopThrough`], `x = ω`),
-/// the sampled one on the unit circle (`super::target`, `x = ωT`). The
+/// the sampled one on the unit circle (`crate::control::target`, `x = ωT`). The
 /// margin searches below take either.
 pub(crate) trait Nyquist {
     fn pairs(&self) -> usize;
@@ -786,7 +789,7 @@ mod tests {
             }
         }
     }
-    use crate::control::hinf::dense;
+    use crate::control::norm::dense;
     use crate::dynamics::{Butterworth, Differentiator};
 
     fn chain() -> SensorChain {

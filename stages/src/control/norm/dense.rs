@@ -1,10 +1,10 @@
 //! The dense state-space realizations the certified loops of
-//! [`super::feedback`] are checked against in tests: every matrix of the
+//! [`crate::control::chain::feedback`] are checked against in tests: every matrix of the
 //! model formed, poles by dense eigenvalues, norms by the reference
 //! method. Slow on fine meshes, which is why the stages do not use them.
 
-use super::dynamic::Controller;
-use super::norm;
+use crate::control::chain::feedback::Controller;
+use crate::control::norm;
 use crate::dynamics::ModalLoop;
 use crate::dynamics::SensorChain;
 use faer::{Mat, MatRef, c64};
@@ -198,7 +198,7 @@ pub fn held(a: &Mat<f64>, b: &Mat<f64>, period: f64) -> (Mat<f64>, Mat<f64>) {
 /// `s₁, s₂`: `y = b₀x + s₁`, `s₁⁺ = (b₁ − a₁b₀)x − a₁s₁ + s₂`,
 /// `s₂⁺ = (b₂ − a₂b₀)x − a₂s₁`), channel `(i, j)`'s reading `y_j` and
 /// adding to `u_i`.
-pub fn sections(k: &super::discrete::DiscreteController) -> [Mat<f64>; 4] {
+pub fn sections(k: &crate::control::target::discrete::DiscreteController) -> [Mat<f64>; 4] {
     let p = k.pairs;
     let all: Vec<(usize, usize, [f64; 6])> = (0..p)
         .flat_map(|i| (0..p).flat_map(move |j| k.sections[i][j].iter().map(move |s| (i, j, *s))))

@@ -44,13 +44,13 @@
 //! count is exact, not a tolerance; the dense eigenvalues of the tests
 //! check it.
 
-use super::dynamic::Controller;
-use super::norm::{self, IntervalBound, Norm, Reduced};
+use crate::control::norm::{self, IntervalBound, Norm, Reduced};
 use crate::dynamics::Lag;
 use crate::dynamics::ModalLoop;
 use crate::error::{Error, Result};
 use faer::linalg::solvers::Solve;
 use faer::{Mat, MatRef, c64};
+use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 use std::sync::Arc;
 
@@ -613,10 +613,35 @@ impl IntervalBound for LoopThrough {
     }
 }
 
+/// A controller `ẋ_K = A_K x_K + B_K y`, `u = C_K x_K`, in the plant's
+/// units: `u` adds to the actuator's input, `y` is the sensor signal.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Controller {
+    /// The γ it was synthesized for.
+    pub gamma: f64,
+    #[serde(with = "crate::output::serde_mat")]
+    pub a: Mat<f64>,
+    #[serde(with = "crate::output::serde_mat")]
+    pub b: Mat<f64>,
+    #[serde(with = "crate::output::serde_mat")]
+    pub c: Mat<f64>,
+    /// The 2-norm condition number of `I − YX/γ²`, which the central
+    /// formula inverts: it grows without bound as `γ` comes down to `γ*`,
+    /// where `ρ(XY) → γ²`, and says how many digits the controller lost.
+    pub conditioning: f64,
+}
+
+impl Controller {
+    /// `K(jω) = C_K (jωI − A_K)⁻¹ B_K`.
+    pub fn at(&self, omega: f64) -> Mat<c64> {
+        norm::transfer(self.a.as_ref(), self.b.as_ref(), self.c.as_ref(), omega)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::control::hinf::dense;
+    use crate::control::norm::dense;
     use crate::dynamics::SensorChain;
     use crate::testing::{beam_like, rayleigh_beam, six_mode_loop};
 
@@ -836,8 +861,8 @@ mod tests {
         let (lag, siso) = paper_lag();
         let l = six_mode_loop(30.0);
         let g = Mat::from_fn(1, 1, |_, _| 0.01);
-        let check = super::super::chain::check(&l, Feedback::Gain(g.as_ref()), &lag).unwrap();
-        let dense_margin = super::super::chain::margin(true, |k| {
+        let check = crate::control::chain::check(&l, Feedback::Gain(g.as_ref()), &lag).unwrap();
+        let dense_margin = crate::control::chain::margin(true, |k| {
             let gk = Mat::from_fn(1, 1, |_, _| 0.01 * k);
             let (a, _, _) = dense::through_lag(&l, gk.as_ref(), &siso);
             Ok(dense::unstable(a.as_ref()).0 > 0)

@@ -22,7 +22,7 @@
 //! keep each pole's accuracy on its own, where a cascade of a high-order
 //! polynomial would not.
 //!
-//! Every design is then checked on the target itself (`super::target`):
+//! Every design is then checked on the target itself (`crate::control::target`):
 //! the whole modal plant and the chain sampled by the zero-order hold,
 //! `export.delay_samples` samples of computation delay, and the discrete
 //! controller with exactly the coefficients the header holds. (An earlier
@@ -36,13 +36,14 @@
 //! `(ωT)²/12` of itself, which against a damping ratio `ζ` is a shift of
 //! `(ωT)²/(12ζ)` half-bandwidths.
 
-use super::chain::{self, Required};
-use super::closed_loop::ClosedLoops;
-use super::design::Gains;
-use super::dynamic::{Controller, DynamicStudy, PaperCase};
-use super::feedback::{Feedback, LoopThrough, ModalController};
-use super::target::{self, OnTarget, SampledPlant, SampledPlantDetail, TargetCheck};
-use super::uncertainty::{self, Candidate};
+use crate::control::chain::feedback::Controller;
+use crate::control::chain::feedback::{Feedback, LoopThrough, ModalController};
+use crate::control::chain::{self, Required};
+use crate::control::dynamic::{DynamicStudy, PaperCase};
+use crate::control::hinf::closed_loop::ClosedLoops;
+use crate::control::hinf::design::Gains;
+use crate::control::target::{self, OnTarget, SampledPlant, SampledPlantDetail, TargetCheck};
+use crate::control::uncertainty::{self, Candidate};
 use crate::dynamics::Lag;
 use crate::dynamics::ModalLoop;
 use crate::dynamics::SensorChain;
@@ -328,7 +329,7 @@ pub fn prewarp_frequency(l: &ModalLoop, k: &Controller, lag: &Lag) -> Result<f64
         let t = l.open_loop_at(c64::new(0.0, w));
         let f = lag.value(c64::new(0.0, w));
         let kt = form.on_axis(w) * Mat::from_fn(t.nrows(), t.ncols(), |a, b| t[(a, b)] * f);
-        super::closed_loop::sigma(kt.as_ref()).unwrap_or(0.0)
+        crate::control::hinf::closed_loop::sigma(kt.as_ref()).unwrap_or(0.0)
     };
     let mut highest = None;
     let Some(&first) = grid.first() else {
@@ -392,7 +393,9 @@ pub fn sampled(
     let low: Vec<f64> = (1..=400).map(|i| wc / 10.0 * i as f64 / 400.0).collect();
     let controller = tustin_per_section(k, fs, wc, &low)?;
     let form = ModalController::new(k)?;
-    let size = |m: &Mat<c64>| super::closed_loop::sigma(m.as_ref()).unwrap_or(f64::INFINITY);
+    let size = |m: &Mat<c64>| {
+        crate::control::hinf::closed_loop::sigma(m.as_ref()).unwrap_or(f64::INFINITY)
+    };
     let difference = |w: f64| {
         let (kd, kc) = (controller.at(w), form.on_axis(w));
         size(&Mat::from_fn(kd.nrows(), kd.ncols(), |a, b| {

@@ -5,7 +5,7 @@
 //! A 3000-element beam has 3000 modes, of which a few dozen resonate below
 //! the sensor chain's band; the rest (over-damped under Rayleigh damping,
 //! or far above the band) are smooth there. Each branch-and-bound interval
-//! of [`super::feedback`] and [`super::norm`] nevertheless summed every
+//! of [`crate::control::chain::feedback`] and [`crate::control::norm`] nevertheless summed every
 //! mode, twice (the value and slope at its centre, and the bounds of the
 //! derivatives), which made the interval bounds 85 % of a fine mesh's Monte
 //! Carlo.
@@ -180,8 +180,8 @@ fn series(w: f64, z: f64) -> [f64; TERMS] {
 
 #[cfg(test)]
 mod tests {
-    use super::super::norm::{self, Reduced, distance_to_axis_segment, modulus};
     use super::*;
+    use crate::control::norm::{self, Reduced, distance_to_axis_segment, modulus};
     use crate::testing::rayleigh_beam;
 
     /// `T(s)`, `T'(s)` and `Σᵢ‖bᵢ‖²(|tᵢ| + |tᵢ'|)` mode by mode: the reference.

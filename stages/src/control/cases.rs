@@ -12,11 +12,12 @@
 //! norm at each of [`TABLE_III_ELEMENTS`], statically (the gain and its
 //! certified norm) and dynamically with the given `[dynamic]` settings.
 
-use super::dynamic::{self, Controller, DynamicConfig, DynamicDesign, Optimum, Truncation};
-use super::norm::{self, Norm};
-use super::{design, hinf_bound, static_gain};
 use crate::beam::fem::BeamConfig;
 use crate::beam::piezo::PiezoConfig;
+use crate::control::chain::feedback::Controller;
+use crate::control::dynamic::{self, DynamicConfig, DynamicDesign, Optimum, Truncation};
+use crate::control::hinf::{design, hinf_bound, static_gain};
+use crate::control::norm::{self, Norm};
 use crate::dynamics::ModalLoop;
 use crate::dynamics::RayleighDamping;
 use crate::error::Result;

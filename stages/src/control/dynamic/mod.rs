@@ -37,13 +37,15 @@
 //!   undamped mode the pairs cannot reach is refused by name. Each Riccati
 //!   solution is checked ([`crate::control::riccati`]).
 
-use super::chain::{self, ChainCheck};
-use super::closed_loop::{ClosedLoopConfig, db, grid, sigma};
-use super::design::Request;
-use super::feedback::{Feedback, LoopThrough};
-use super::hold::{HeldFor, Hold};
-use super::modal_static_gain;
-use super::norm::{self, Norm};
+pub mod summary;
+
+use crate::control::chain::feedback::{Controller, Feedback, LoopThrough};
+use crate::control::chain::hold::{HeldFor, Hold};
+use crate::control::chain::{self, ChainCheck};
+use crate::control::hinf::closed_loop::{ClosedLoopConfig, db, grid, sigma};
+use crate::control::hinf::design::Request;
+use crate::control::hinf::modal_static_gain;
+use crate::control::norm::{self, Norm};
 use crate::control::riccati::{care, care_unless};
 use crate::dynamics::Lag;
 use crate::dynamics::ModalLoop;
@@ -53,35 +55,10 @@ use crate::output::figure::{Axis, LineChart, Series};
 use crate::output::table::{Table, Values};
 use crate::search::{End, RegulaFalsi};
 use faer::linalg::solvers::DenseSolveCore;
-use faer::{Mat, Side, c64};
+use faer::{Mat, Side};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 use std::sync::atomic::{AtomicBool, Ordering};
-
-/// A controller `ẋ_K = A_K x_K + B_K y`, `u = C_K x_K`, in the plant's
-/// units: `u` adds to the actuator's input, `y` is the sensor signal.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Controller {
-    /// The γ it was synthesized for.
-    pub gamma: f64,
-    #[serde(with = "crate::output::serde_mat")]
-    pub a: Mat<f64>,
-    #[serde(with = "crate::output::serde_mat")]
-    pub b: Mat<f64>,
-    #[serde(with = "crate::output::serde_mat")]
-    pub c: Mat<f64>,
-    /// The 2-norm condition number of `I − YX/γ²`, which the central
-    /// formula inverts: it grows without bound as `γ` comes down to `γ*`,
-    /// where `ρ(XY) → γ²`, and says how many digits the controller lost.
-    pub conditioning: f64,
-}
-
-impl Controller {
-    /// `K(jω) = C_K (jωI − A_K)⁻¹ B_K`.
-    pub fn at(&self, omega: f64) -> Mat<c64> {
-        norm::transfer(self.a.as_ref(), self.b.as_ref(), self.c.as_ref(), omega)
-    }
-}
 
 fn stack(blocks: &[&[&Mat<f64>]]) -> Mat<f64> {
     let rows: Vec<usize> = blocks.iter().map(|r| r[0].nrows()).collect();
@@ -164,7 +141,7 @@ impl Plant {
     /// and the performance output the signal after the chain, as the lab
     /// measures it and as every "through the chain" norm is taken. With
     /// a `hold`, the target's hold and computation delay as its all-pass
-    /// (`super::hold`) follow the chain on the measured output only (the
+    /// (`crate::control::chain::hold`) follow the chain on the measured output only (the
     /// controller reads the signal late; the performance is the signal
     /// itself), their states last.
     fn through(l: &ModalLoop, lag: &Lag, hold: Option<&Hold>, rho: f64, eps: f64) -> Result<Self> {
@@ -583,7 +560,7 @@ pub struct ChainAware {
     pub controller: Controller,
     pub through_chain: ChainCheck,
     /// The target whose hold and computation delay the design took
-    /// (`super::hold`), where `[export]` names one.
+    /// (`crate::control::chain::hold`), where `[export]` names one.
     #[serde(default)]
     pub held_for: Option<HeldFor>,
 }
@@ -918,7 +895,7 @@ pub fn truncate(l: &ModalLoop, modes: usize) -> Result<(ModalLoop, Truncation)> 
 pub struct DynamicDesign {
     pub controller: Controller,
     /// The full model's closed loop from the actuator disturbance to the
-    /// differentiated sensor, certified there ([`super::feedback`]).
+    /// differentiated sensor, certified there ([`crate::control::chain::feedback`]).
     pub true_norm: Norm,
     /// `‖K(I − G_r K)⁻¹‖∞ ‖G − G_r‖∞`: below 1, the small-gain theorem
     /// rules out any destabilising spillover into the dropped modes.
@@ -939,7 +916,7 @@ pub fn spillover_product(design: &ModalLoop, t: &Truncation, k: &Controller) -> 
 /// `‖K(I − G_r K)⁻¹‖∞`: from a disturbance at the design model's output
 /// to the controller's output, the channel the dropped modes close.
 /// Certified on the modal design model like every closed loop of
-/// [`super::feedback`] (`O(modes)` per interval; the dense level-set
+/// [`crate::control::chain::feedback`] (`O(modes)` per interval; the dense level-set
 /// iteration on its `4·modes` states, [`spillover_gain_dense`], took most
 /// of a fine mesh's design and is the tests' reference).
 pub fn spillover_gain(design: &ModalLoop, k: &Controller) -> Result<f64> {
@@ -960,7 +937,7 @@ fn spillover_gain_dense(design: &ModalLoop, k: &Controller) -> Result<f64> {
 }
 
 /// Closes `k` around the full model `l` and certifies it there
-/// ([`super::feedback`]: the argument principle for stability, branch and
+/// ([`crate::control::chain::feedback`]: the argument principle for stability, branch and
 /// bound for the norm, `O(modes)` per frequency interval), and through
 /// the chain's lag `lag` when given. `spillover` is its small-gain product
 /// ([`spillover_product`]), said if the full model fails.
@@ -1395,6 +1372,7 @@ impl ControllerComparison {
 mod tests {
     use super::*;
     use crate::dynamics::Mode;
+    use faer::c64;
 
     fn loop_() -> ModalLoop {
         let modes = (1..=4)
@@ -1519,7 +1497,7 @@ mod tests {
             }
         }
         let k = found.expect("some γ is feasible");
-        let (a, b, c) = crate::control::hinf::dense::closed_loop(&l, &k);
+        let (a, b, c) = crate::control::norm::dense::closed_loop(&l, &k);
         let n = norm::reference_norm(a.as_ref(), b.as_ref(), c.as_ref()).unwrap();
         assert!(n.value < k.gamma);
         // Far below the open loop's norm nothing can be done with this
@@ -1763,7 +1741,7 @@ mod tests {
         let (design, _) = truncate(&l, 4).unwrap();
         let open = norm::fast_norm(&l, l.no_gain().as_ref()).unwrap().value;
         let k = synthesize(&design, 0.1 * open, 0.1 * open, 0.5 * open).unwrap();
-        let (a, b, c) = crate::control::hinf::dense::closed_loop(&l, &k);
+        let (a, b, c) = crate::control::norm::dense::closed_loop(&l, &k);
         let closed = LoopThrough::new(&l, &Lag::none(), Feedback::Controller(&k)).unwrap();
         for k_ in 0..50 {
             let w = 10f64.powf(1.0 + 3.5 * k_ as f64 / 49.0);
@@ -2029,7 +2007,7 @@ mod tests {
         let open = norm::fast_norm(&l, l.no_gain().as_ref()).unwrap().value;
         let (rho, eps, gamma) = (0.1 * open, 0.1 * open, 0.5 * open);
         let full = synthesize(&l, rho, eps, gamma).unwrap();
-        let (a, b, c) = crate::control::hinf::dense::closed_loop(&l, &full);
+        let (a, b, c) = crate::control::norm::dense::closed_loop(&l, &full);
         let full_norm = norm::reference_norm(a.as_ref(), b.as_ref(), c.as_ref())
             .unwrap()
             .value;

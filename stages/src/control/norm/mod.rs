@@ -33,7 +33,11 @@
 //! (collocated dissipative feedback) rather than from the poles. The dense
 //! eigenvalues are left only for a gain that is not dissipative.
 
-use super::far_modes::FarModes;
+#[cfg(test)]
+pub(crate) mod dense;
+mod far_modes;
+
+use crate::control::norm::far_modes::FarModes;
 use crate::dynamics::ModalLoop;
 use crate::error::{Error, Result};
 use faer::linalg::solvers::Solve;
@@ -391,7 +395,7 @@ impl Reduced {
     }
 
     /// Every mode the pairs move at all: nothing is left out, so nothing
-    /// needs accounting for (the loops of [`super::feedback`], where a
+    /// needs accounting for (the loops of [`crate::control::chain::feedback`], where a
     /// left-out mode's effect is not simply additive).
     pub(crate) fn exact(l: &ModalLoop) -> Result<Self> {
         Self::keeping(l, 0.0)
@@ -1372,12 +1376,13 @@ mod tests {
         .enumerate()
         {
             let l = crate::testing::beam_like(n, p, zeta, seed as u64 + 1);
-            let gamma0 = super::super::hinf_bound(l.bound_matrix().unwrap().as_ref()).unwrap();
+            let gamma0 =
+                crate::control::hinf::hinf_bound(l.bound_matrix().unwrap().as_ref()).unwrap();
             for fraction in [1.0, 0.5, 0.1] {
                 let g = if fraction == 1.0 {
                     Mat::zeros(p, p)
                 } else {
-                    super::super::static_gain(
+                    crate::control::hinf::static_gain(
                         l.damping().as_ref(),
                         l.input.as_ref(),
                         fraction * gamma0,
@@ -1406,11 +1411,11 @@ mod tests {
     }
 
     fn gains_for(l: &ModalLoop) -> Vec<Mat<f64>> {
-        let gamma0 = super::super::hinf_bound(l.bound_matrix().unwrap().as_ref()).unwrap();
+        let gamma0 = crate::control::hinf::hinf_bound(l.bound_matrix().unwrap().as_ref()).unwrap();
         let mut gains = vec![l.no_gain()];
         for fraction in [0.5, 0.1, 0.02] {
             gains.push(
-                super::super::static_gain(
+                crate::control::hinf::static_gain(
                     l.damping().as_ref(),
                     l.input.as_ref(),
                     fraction * gamma0,

@@ -17,9 +17,9 @@
 //! `uncertainty.min_probability` of the samples is flagged: it is stable
 //! on the nominal model only.
 
-use super::design::{self, ModelConfig};
-use super::dynamic::Controller;
-use super::feedback::{Feedback, LoopThrough};
+use crate::control::chain::feedback::Controller;
+use crate::control::chain::feedback::{Feedback, LoopThrough};
+use crate::control::hinf::design::{self, ModelConfig};
 use crate::dynamics::Lag;
 use crate::dynamics::{ModalLoop, SensorChain};
 use crate::error::{Error, Result};
@@ -100,9 +100,9 @@ impl UncertaintyConfig {
 /// the dynamic controllers. The `uncertainty` and `export` stages take
 /// the same list.
 pub fn applicable<'a>(
-    gains: &'a super::design::Gains,
+    gains: &'a crate::control::hinf::design::Gains,
     chain_safe: &'a [(String, Mat<f64>)],
-    dynamic: Option<&'a super::dynamic::ControllerComparison>,
+    dynamic: Option<&'a crate::control::dynamic::ControllerComparison>,
 ) -> Vec<Candidate<'a>> {
     let fed_back = gains.designs.iter().filter(|d| d.feedback_needed);
     let statics = fed_back.map(|d| Candidate::Gain(format!("static, {}", d.label()), &d.gain));
