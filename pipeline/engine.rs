@@ -1201,16 +1201,30 @@ pub(crate) fn check_apart(raw_dir: &Path, results: &Path) -> std::result::Result
     }
     for dir in written {
         let Ok(target) = resolve(&dir) else { continue };
-        if let Some(how) = overlap(&target) {
-            return Err(format!(
-                "the results directory {} ({}) {how} the raw-data directory {} ({}), \
-                 which the pipeline never writes to; choose results outside it",
+        let Some(how) = overlap(&target) else {
+            continue;
+        };
+        // A link inside the results (`results/hammer`) is named as itself,
+        // not as the results directory it is in.
+        let raw_named = format!(
+            "the raw-data directory {} ({})",
+            raw_dir.display(),
+            raw.display()
+        );
+        return Err(match dir.strip_prefix(&res) {
+            Ok(inner) if !inner.as_os_str().is_empty() => format!(
+                "{} links to {}, which {how} {raw_named}, where the pipeline never writes; \
+                 remove the link",
+                results.join(inner).display(),
+                target.display(),
+            ),
+            _ => format!(
+                "the results directory {} ({}) {how} {raw_named}, which the pipeline never \
+                 writes to; choose results outside it",
                 results.display(),
                 target.display(),
-                raw_dir.display(),
-                raw.display()
-            ));
-        }
+            ),
+        });
     }
     Ok(())
 }

@@ -586,6 +586,7 @@ mod tests {
         "chain",
         "hinf",
         "dynamic",
+        "designs",
         "uncertainty",
         "target",
         "placement",

@@ -350,7 +350,7 @@ fn a_config_with_no_lab_files_designs_on_assumed_damping() {
     let open = rows[0]["gamma"].as_f64().unwrap() / 0.8;
     for (row, reduction) in rows.iter().zip([0.2, 0.5, 0.8]) {
         let gamma = row["gamma"].as_f64().unwrap();
-        assert!((gamma / ((1.0 - reduction) * open) - 1.0).abs() < 1e-12);
+        stages::assert_close!(gamma, (1.0 - reduction) * open, rel = 1e-12);
         assert!(row["true_norm"].as_f64().unwrap() <= gamma);
     }
     assert!(

@@ -99,33 +99,27 @@ fn convert_writes_csv_and_parquet_and_refuses_raw_data() {
         "wrote 250 rows to out/t.csv\n"
     );
 
-    let r = p.run(&["convert", &sdf, "raw_data/trace.csv"]);
-    assert!(
-        r.stderr.contains("inside the raw-data directory"),
-        "{}",
-        r.stderr
-    );
+    // Into the raw data; a frequency response to MCAP (it has no
+    // timeline); an unknown form; a trace the file does not have.
+    let refused: Vec<String> = [
+        vec!["convert", &sdf, "raw_data/trace.csv"],
+        vec!["convert", &sdf, "out/trace.mcap"],
+        vec!["convert", &sdf, "out/trace.xlsx"],
+        vec!["convert", &sdf, "out/x.csv", "--trace", "2"],
+    ]
+    .iter()
+    .map(|args| {
+        format!(
+            "$ pipeline {}\n{}",
+            args.join(" "),
+            p.run(args).transcript()
+        )
+    })
+    .collect();
+    p.snapshots()
+        .bind(|| insta::assert_snapshot!("conversions_refused", refused.join("\n")));
     assert!(!p.path("raw_data/trace.csv").exists());
-    // A frequency response has no timeline, so no MCAP form.
-    let r = p.run(&["convert", &sdf, "out/trace.mcap"]);
-    assert!(
-        r.status == 1 && r.stderr.contains("holds no time record"),
-        "{}",
-        r.stderr
-    );
     assert!(!p.path("out/trace.mcap").exists());
-    let r = p.run(&["convert", &sdf, "out/trace.xlsx"]);
-    assert!(
-        r.stderr.contains("must end .csv, .parquet or .mcap"),
-        "{}",
-        r.stderr
-    );
-    let r = p.run(&["convert", &sdf, "out/x.csv", "--trace", "2"]);
-    assert!(
-        r.stderr.contains("--trace 2: the file has 1"),
-        "{}",
-        r.stderr
-    );
     p.write("bad.DAT", "not an SDF file");
     let r = p.run(&["inspect", "bad.DAT"]);
     assert_eq!(r.status, 1);

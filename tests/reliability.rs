@@ -212,23 +212,25 @@ fn results_overlapping_the_raw_data_are_refused_by_every_route() {
     let p = Project::new();
     std::os::unix::fs::symlink(p.path("raw_data"), p.path("link")).unwrap();
     std::os::unix::fs::symlink(p.path("raw_data"), p.path("raw_data/inner")).unwrap();
-    for results in ["sub/../raw_data/r", "link/r", "link", "raw_data/inner/r"] {
-        let r = fails(&p, &["--results", results, "run", "fem"]);
-        assert!(
-            r.stderr.contains("the raw-data directory"),
-            "{results}: {}",
-            r.stderr
-        );
-    }
+    let routes = ["sub/../raw_data/r", "link/r", "link", "raw_data/inner/r"];
+    let refused: Vec<String> = (routes.iter())
+        .map(|results| {
+            let r = fails(&p, &["--results", results, "run", "fem"]);
+            format!("$ pipeline --results {results} run fem\n{}", r.transcript())
+        })
+        .collect();
+    p.snapshots()
+        .bind(|| insta::assert_snapshot!("results_inside_the_raw_data", refused.join("\n")));
     // A stage's directory inside the results that links into the raw data.
     std::fs::create_dir_all(p.path("results")).unwrap();
     std::os::unix::fs::symlink(p.path("raw_data/hammer"), p.path("results/hammer")).unwrap();
     let r = fails(&p, &["run", "hammer"]);
-    assert!(
-        r.stderr.contains("is inside the raw-data directory"),
-        "{}",
-        r.stderr
-    );
+    p.snapshots().bind(|| {
+        insta::assert_snapshot!(
+            "a_stage_directory_linking_into_the_raw_data",
+            r.transcript()
+        );
+    });
     std::fs::remove_file(p.path("results/hammer")).unwrap();
     // The raw data inside the results, the other way round.
     let r = fails(
@@ -242,11 +244,8 @@ fn results_overlapping_the_raw_data_are_refused_by_every_route() {
             "fem",
         ],
     );
-    assert!(
-        r.stderr.contains("contains the raw-data directory"),
-        "{}",
-        r.stderr
-    );
+    p.snapshots()
+        .bind(|| insta::assert_snapshot!("the_raw_data_inside_the_results", r.transcript()));
     let raw: Vec<_> = walk(&p.path("raw_data"));
     assert!(
         raw.iter()
@@ -292,14 +291,12 @@ fn unknown_and_repeated_csv_columns_are_refused_with_the_columns_understood() {
         &csv.replacen("time_s,force_N,sensor_V", "time_s,force_N,force_N", 1),
     );
     let r = fails(&p, &["run", "hammer"]);
-    assert!(r.stderr.contains("with `force_N` twice"), "{}", r.stderr);
+    p.snapshots()
+        .bind(|| insta::assert_snapshot!("a_column_named_twice", r.transcript()));
     p.write("raw_data/hammer/tip_impact.csv", "");
     let r = fails(&p, &["run", "hammer"]);
-    assert!(
-        r.stderr.contains("found no header (an empty file), expected a column `time_s` (the columns time_s, force_N, sensor_V)"),
-        "{}",
-        r.stderr
-    );
+    p.snapshots()
+        .bind(|| insta::assert_snapshot!("an_empty_record", r.transcript()));
 }
 
 #[test]
@@ -350,41 +347,19 @@ fn config_values_are_checked_when_the_config_is_read_by_every_command() {
 fn a_fit_that_did_not_converge_warns_and_fails_under_strict() {
     let p = Project::new();
     p.edit_config("[damping]", "[damping]\nmax_iterations = 1");
+    // The warning says why the fit stopped: here the cap, not the data
+    // (which name the parameters they leave undetermined when they are the
+    // reason: the unit test `parameters_the_peaks_do_not_determine_are_named`).
     let r = p.run(&["run", "damping"]);
     assert_eq!(r.status, 0, "{}", r.stderr);
-    assert!(
-        r.stderr.contains(
-            "warning: stage `damping`: the damping fit did not converge in 1 iteration ("
-        ),
-        "{}",
-        r.stderr
-    );
-    // And says why it stopped: here the cap, not the data (which name the
-    // parameters they leave undetermined when they are the reason: the
-    // unit test `parameters_the_peaks_do_not_determine_are_named`).
-    assert!(
-        r.stderr.contains(
-            "every parameter is determined by the data, so the cap stopped it: \
-             raise damping.max_iterations"
-        ),
-        "{}",
-        r.stderr
-    );
-    // The cached result warns again, and --strict makes it an error.
-    let r = fails(&p, &["run", "damping", "--strict"]);
-    assert!(r.stdout.contains("damping      fresh"), "{}", r.stdout);
-    assert!(
-        r.stderr.contains("warning: stage `damping`"),
-        "{}",
-        r.stderr
-    );
-    // With the two hits the roving test's FRFs leave out (the frf stage is
+    p.snapshots()
+        .bind(|| insta::assert_snapshot!("a_fit_that_did_not_converge", r.transcript()));
+    // The cached result warns again, and --strict makes it an error (with
+    // the two hits the roving test's FRFs leave out: the frf stage is
     // upstream of the fit, for its hammer FRFs).
-    assert!(
-        r.stderr.contains("error: --strict: 3 warnings (above)"),
-        "{}",
-        r.stderr
-    );
+    let r = fails(&p, &["run", "damping", "--strict"]);
+    p.snapshots()
+        .bind(|| insta::assert_snapshot!("a_fit_that_did_not_converge_strict", r.transcript()));
 }
 
 #[test]
@@ -403,19 +378,11 @@ fn inspect_applies_the_checks_run_applies() {
     let mut lines: Vec<&str> = csv.lines().collect();
     lines.swap(5, 6);
     p.write("bad_time.csv", &(lines.join("\n") + "\n"));
-    let r = fails(&p, &["inspect", "bad_time.csv"]);
-    assert!(r.stderr.contains("line 7, column time_s"), "{}", r.stderr);
-    assert!(
-        r.stderr.contains("strictly increasing time"),
-        "{}",
-        r.stderr
-    );
-    let r = fails(&p, &["convert", "bad_time.csv", "out.csv"]);
-    assert!(
-        r.stderr.starts_with("error: `pipeline convert`: "),
-        "{}",
-        r.stderr
-    );
+    let inspect = fails(&p, &["inspect", "bad_time.csv"]);
+    let convert = fails(&p, &["convert", "bad_time.csv", "out.csv"]);
+    let both = format!("{}\n{}", inspect.transcript(), convert.transcript());
+    p.snapshots()
+        .bind(|| insta::assert_snapshot!("a_time_that_goes_back", both));
     let ok = p.ok(&["inspect", "raw_data/hammer/tip_impact.csv"]);
     assert!(ok.starts_with("hammer record: 12800 samples"), "{ok}");
 }
@@ -424,7 +391,8 @@ fn inspect_applies_the_checks_run_applies() {
 fn inspect_and_convert_read_the_hp_ascii_export() {
     let p = Project::new();
     let r = fails(&p, &["inspect", "raw_data/analyzer/OLMAG.TXT"]);
-    assert!(r.stderr.contains("--holds"), "{}", r.stderr);
+    p.snapshots()
+        .bind(|| insta::assert_snapshot!("hp_ascii_without_holds", r.transcript()));
     for file in ["raw_data/analyzer/OLMAG.TXT", "raw_data/analyzer/OLMAG.X"] {
         let out = p.ok(&["inspect", file, "--holds", "db_magnitude"]);
         assert!(
@@ -447,12 +415,8 @@ fn inspect_and_convert_read_the_hp_ascii_export() {
         "--holds",
         "decibels",
     ]);
-    assert_eq!(r.status, 2, "{}", r.stderr);
-    assert!(
-        r.stderr.contains("expected one of db_magnitude"),
-        "{}",
-        r.stderr
-    );
+    p.snapshots()
+        .bind(|| insta::assert_snapshot!("hp_ascii_holding_an_unknown_quantity", r.transcript()));
 }
 
 #[test]
@@ -802,7 +766,12 @@ fn links_below_the_results_directory_carry_no_write_into_the_raw_data() {
         .unwrap();
     p.write("configs/sweeps/small.toml", SMALL_SWEEP);
     let r = fails(&p, &["sweep", "configs/sweeps/small.toml"]);
-    assert!(r.stderr.contains("remove the link"), "{}", r.stderr);
+    p.snapshots().bind(|| {
+        insta::assert_snapshot!(
+            "a_sweep_directory_linking_into_the_raw_data",
+            r.transcript()
+        );
+    });
     // A stage's subdirectory, the report's figures, linked likewise; the
     // stages before it run and publish as usual.
     std::fs::remove_file(p.path("results/sweeps/small")).unwrap();
@@ -846,7 +815,8 @@ fn lab_files_are_read_only_from_inside_the_raw_data() {
     }
     // inspect and convert read what the user names, but not a device.
     let r = fails(&p, &["inspect", "/dev/zero"]);
-    assert!(r.stderr.contains("not a regular file"), "{}", r.stderr);
+    p.snapshots()
+        .bind(|| insta::assert_snapshot!("inspect_a_device", r.transcript()));
     // A link inside it that leads out, and a FIFO: refused when read,
     // without reading them (the FIFO would block, /dev/zero never end).
     std::os::unix::fs::symlink("/etc/passwd", p.path("raw_data/analyzer/passwd.csv")).unwrap();
@@ -933,11 +903,8 @@ fn values_the_config_accepts_do_not_fail_later() {
     let q = Project::new();
     q.edit_config("sample_rate_hz = 20000.0", "sample_rate_hz = 1e308");
     let r = fails(&q, &["status"]);
-    assert!(
-        r.stderr.contains("export.sample_rate_hz") && r.stderr.contains("1e7"),
-        "{}",
-        r.stderr
-    );
+    q.snapshots()
+        .bind(|| insta::assert_snapshot!("an_absurd_sample_rate", r.transcript()));
     // A negative frequency in a response file: refused naming the point.
     let q = Project::new();
     q.write(
@@ -949,11 +916,8 @@ fn values_the_config_accepts_do_not_fail_later() {
         "[[response]]\nfile = \"analyzer/negative.csv\"\nrole = \"open_loop\"",
     );
     let r = fails(&q, &["run", "response"]);
-    assert!(
-        r.stderr.contains("point 0") && r.stderr.contains("-5 Hz"),
-        "{}",
-        r.stderr
-    );
+    q.snapshots()
+        .bind(|| insta::assert_snapshot!("a_negative_frequency", r.transcript()));
 }
 
 #[test]

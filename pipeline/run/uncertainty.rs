@@ -46,7 +46,7 @@ impl StageDef for Uncertainty {
         }
         let chain_safe = loops.chain_safe_gains(&gains);
         let comparison = dynamic.as_ref().map(|d| &d.comparison);
-        let candidates = uncertainty::applicable(&gains, &chain_safe, comparison);
+        let candidates = designs::applicable(&gains, &chain_safe, comparison);
         let fitted = (&fit.params, &fit.sigma);
         let u = uncertainty::propagate(&fit.plant, fitted, &p.chain, &candidates, &p.cfg);
         let u = ctx.check(u)?;

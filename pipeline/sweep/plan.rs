@@ -557,8 +557,8 @@ seed = 3
         let sd = (draws.iter().map(|d| (d.0 - mean).powi(2)).sum::<f64>() / n).sqrt();
         let (t, s) = (0.0015494, 0.0015494 * 0.01);
         // Four standard errors of the mean and of the standard deviation.
-        assert!((mean - t).abs() < 4.0 * s / n.sqrt(), "{mean}");
-        assert!((sd - s).abs() < 4.0 * s / (2.0 * n).sqrt(), "{sd}");
+        stages::assert_close!(mean, t, abs = 4.0 * s / n.sqrt());
+        stages::assert_close!(sd, s, abs = 4.0 * s / (2.0 * n).sqrt());
         let (lo, hi) = (6.89e10 * 0.98, 6.89e10 * 1.02);
         assert!(draws.iter().all(|d| (lo..hi).contains(&d.1)));
     }
@@ -657,6 +657,6 @@ seed = 3
         })
         .unwrap();
         let x: Vec<f64> = v.iter().map(|v| v.as_float().unwrap()).collect();
-        assert!((x[1] - 1.0).abs() < 4.0 * f64::EPSILON, "{x:?}");
+        stages::assert_close!(x[1], 1.0, abs = 4.0 * f64::EPSILON);
     }
 }

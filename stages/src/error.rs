@@ -43,7 +43,7 @@ impl Error {
     pub fn invalid(key: &str, found: impl fmt::Display, expected: impl Into<String>) -> Self {
         Error::InvalidParameter {
             key: key.to_owned(),
-            found: found.to_string(),
+            found: readable_number(found.to_string()),
             expected: expected.into(),
         }
     }
@@ -162,5 +162,36 @@ where
             .find(|(word, _)| *word == w)
             .map(|&(_, value)| value)
             .ok_or_else(|| serde::de::Error::custom(format!("{w:?}: expected {expected}"))),
+    }
+}
+
+/// A number as a reader can take it in: `f64`'s `Display` writes `1e308`
+/// as its 309 digits, so a long plain number is written in scientific
+/// notation; anything else is kept as it is.
+fn readable_number(text: String) -> String {
+    if text.len() <= 21
+        || !text
+            .bytes()
+            .all(|b| b.is_ascii_digit() || b"-.".contains(&b))
+    {
+        return text;
+    }
+    text.parse::<f64>().map_or(text, |x| format!("{x:e}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Found by a careless config: `export.sample_rate_hz = 1e308` was
+    /// refused with its 309 digits.
+    #[test]
+    fn a_huge_number_in_an_error_is_written_as_scientific_not_309_digits() {
+        let e = Error::invalid("export.sample_rate_hz", 1e308, "at most 1e7 Hz").to_string();
+        assert!(e.contains("= 1e308"), "{e}");
+        let e = Error::invalid("beam.elements", 20, "a count").to_string();
+        assert!(e.contains("= 20"), "{e}");
+        let e = Error::invalid("modal.modes", "many", "a count").to_string();
+        assert!(e.contains("many"), "{e}");
     }
 }

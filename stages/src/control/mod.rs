@@ -6,6 +6,7 @@
 
 pub mod cases;
 pub mod chain;
+pub mod designs;
 pub mod dynamic;
 pub mod hinf;
 pub mod norm;

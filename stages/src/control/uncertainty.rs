@@ -17,8 +17,8 @@
 //! `uncertainty.min_probability` of the samples is flagged: it is stable
 //! on the nominal model only.
 
-use crate::control::chain::feedback::Controller;
-use crate::control::chain::feedback::{Feedback, LoopThrough};
+use crate::control::chain::feedback::LoopThrough;
+use crate::control::designs::Candidate;
 use crate::control::hinf::design::{self, ModelConfig};
 use crate::dynamics::Lag;
 use crate::dynamics::{ModalLoop, SensorChain};
@@ -27,7 +27,6 @@ use crate::fitting::damping::Params;
 use crate::output::figure::{Axis, LineChart, Series};
 use crate::output::table::{Table, Values};
 use crate::random::SplitMix64;
-use faer::Mat;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -92,46 +91,6 @@ impl UncertaintyConfig {
             ));
         }
         Ok(())
-    }
-}
-
-/// Every design a lab may apply, named: each static gain that feeds
-/// back, the chain-safe rescalings (`ClosedLoops::chain_safe_gains`) and
-/// the dynamic controllers. The `uncertainty` and `export` stages take
-/// the same list.
-pub fn applicable<'a>(
-    gains: &'a crate::control::hinf::design::Gains,
-    chain_safe: &'a [(String, Mat<f64>)],
-    dynamic: Option<&'a crate::control::dynamic::ControllerComparison>,
-) -> Vec<Candidate<'a>> {
-    let fed_back = gains.designs.iter().filter(|d| d.feedback_needed);
-    let statics = fed_back.map(|d| Candidate::Gain(format!("static, {}", d.label()), &d.gain));
-    let safe = chain_safe
-        .iter()
-        .map(|(n, g)| Candidate::Gain(n.clone(), g));
-    let controllers = dynamic.into_iter().flat_map(|c| c.controllers());
-    let dynamic = controllers.map(|(n, k)| Candidate::Controller(n.to_owned(), k));
-    statics.chain(safe).chain(dynamic).collect()
-}
-
-/// One design a lab may apply: what it is called and its feedback.
-pub enum Candidate<'a> {
-    Gain(String, &'a Mat<f64>),
-    Controller(String, &'a Controller),
-}
-
-impl Candidate<'_> {
-    fn name(&self) -> &str {
-        match self {
-            Candidate::Gain(n, _) | Candidate::Controller(n, _) => n,
-        }
-    }
-
-    fn feedback(&self) -> Feedback<'_> {
-        match self {
-            Candidate::Gain(_, g) => Feedback::Gain(g.as_ref()),
-            Candidate::Controller(_, k) => Feedback::Controller(k),
-        }
     }
 }
 
@@ -387,6 +346,7 @@ impl Uncertainty {
 mod tests {
     use super::*;
     use crate::dynamics::{Mode, RayleighDamping};
+    use faer::Mat;
 
     /// `Φ(x)` by its Taylor series `½ + φ(x)·Σ x^(2k+1)/(2k+1)!!`, which
     /// converges for every `x` (to 1e-16 within 80 terms for |x| < 4).

@@ -4,6 +4,7 @@
 
 pub mod budget;
 pub mod bytes;
+pub mod c_header;
 pub mod csv;
 pub mod export;
 pub mod hammer;

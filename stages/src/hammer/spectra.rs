@@ -256,7 +256,9 @@ mod tests {
                 crate::assert_close!((h[k] - exact).norm(), 0.0, abs = 1e-12, "{estimator:?}");
             }
         }
-        assert!(g.coherence()[1..].iter().all(|&c| (c - 1.0).abs() < 1e-12));
+        for &c in &g.coherence()[1..] {
+            crate::assert_close!(c, 1.0, abs = 1e-12);
+        }
     }
 
     #[test]

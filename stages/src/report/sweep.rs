@@ -504,7 +504,7 @@ mod tests {
         assert_eq!(get(&h, "best_norm_through_chain"), Some(2.98));
         assert_eq!(get(&h, "validation.rms_db_max"), Some(3.6));
         let e = get(&h, "validation.reduction_error_max").unwrap();
-        assert!((e - 0.01).abs() < 4.0 * f64::EPSILON, "{e}");
+        crate::assert_close!(e, 0.01, abs = 4.0 * f64::EPSILON);
         assert_eq!(get(&h, "dynamic.gamma_star"), None);
         // Unstable through the chain: no norm there, and not the best.
         let h = headline(&summary(false));

@@ -977,7 +977,7 @@ mod tests {
             match (got, want) {
                 (Some(a), Some(b)) => {
                     crossed += 1;
-                    assert!((a - b).abs() <= 1e-3, "gain {k}: {a}° vs {b}°");
+                    crate::assert_close!(a, b, abs = 1e-3, "gain {k}: {a}° vs {b}°");
                 }
                 (a, b) => assert_eq!(a, b, "gain {k}"),
             }

@@ -1641,7 +1641,7 @@ mod tests {
         for guess in [cold, 0.1 * cold, 10.0 * cold] {
             let warm = optimal_near(&l, [rho, eps, tol, 0.0], Some(guess)).unwrap();
             let star = warm.gamma_star;
-            assert!((star - cold).abs() <= tol * cold, "{star} vs {cold}");
+            crate::assert_close!(star, cold, rel = tol);
             assert!(synthesize(&l, rho, eps, star).is_ok());
             assert!(synthesize(&l, rho, eps, star * (1.0 - tol)).is_err());
         }
@@ -1670,9 +1670,9 @@ mod tests {
             assert!(norm_of(&o.controller) < o.controller.gamma);
         }
         let star = fine.gamma_star;
-        assert!((coarse.gamma_star - star).abs() <= 1e-3 * star);
+        crate::assert_close!(coarse.gamma_star, star, rel = 1e-3);
         let (nc, nf) = (norm_of(&coarse.controller), norm_of(&fine.controller));
-        assert!((nc - nf).abs() <= 1e-3 * nf, "{nc} vs {nf}");
+        crate::assert_close!(nc, nf, rel = 1e-3);
         assert!(
             edge.controller.conditioning > 10.0 * fine.controller.conditioning,
             "{} vs {}",

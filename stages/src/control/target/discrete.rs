@@ -39,17 +39,17 @@
 use crate::control::chain::feedback::Controller;
 use crate::control::chain::feedback::{Feedback, LoopThrough, ModalController};
 use crate::control::chain::{self, Required};
+use crate::control::designs::{self, Candidate};
 use crate::control::dynamic::{DynamicStudy, PaperCase};
 use crate::control::hinf::closed_loop::ClosedLoops;
 use crate::control::hinf::design::Gains;
 use crate::control::target::{self, OnTarget, SampledPlant, SampledPlantDetail, TargetCheck};
-use crate::control::uncertainty::{self, Candidate};
 use crate::dynamics::Lag;
 use crate::dynamics::ModalLoop;
 use crate::dynamics::SensorChain;
 use crate::error::{Error, Result};
+use crate::formats::c_header;
 use crate::output::names::{CHAIN_SAFE, TARGET_SAFE, safe_gain_name};
-use crate::output::number::Number;
 use faer::{Mat, c64};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -657,9 +657,12 @@ mod tests {
             "{h}"
         );
         assert!(h.trim_end().ends_with("#endif"));
-        let first = s.controller.sections[0][0][0][1];
-        assert_eq!(c_number(first).parse::<f64>().unwrap(), first);
-        assert_eq!(c_number(g[(0, 0)]).parse::<f64>().unwrap(), g[(0, 0)]);
+        // Every number read back is the same double.
+        let exact = crate::output::number::Number::scientific(16);
+        for x in [s.controller.sections[0][0][0][1], g[(0, 0)]] {
+            assert!(h.contains(&exact.format(x)), "{x:e} not in {h}");
+            assert_eq!(exact.format(x).parse::<f64>().unwrap(), x);
+        }
     }
 
     #[test]
@@ -736,7 +739,7 @@ pub fn export(i: &ExportInputs<'_>) -> Result<Exported> {
     let chain_safe = i.loops.chain_safe_gains(i.gains);
     let comparison = i.dynamic.map(|d| &d.comparison);
     let (mut gains, mut controllers) = (Vec::new(), Vec::new());
-    for c in uncertainty::applicable(i.gains, &chain_safe, comparison) {
+    for c in designs::applicable(i.gains, &chain_safe, comparison) {
         match c {
             Candidate::Gain(name, g) => gains.push((name, g.clone())),
             Candidate::Controller(name, k) => controllers.push((name, k)),
@@ -833,27 +836,10 @@ impl<'a> ExportDetail<'a> {
     }
 }
 
-/// A C identifier from a design's place in the export: `static_2`.
-fn ident(prefix: &str, i: usize) -> String {
-    format!("beam_hinf_{prefix}_{i}")
-}
-
-fn c_number(v: f64) -> String {
-    // 17 significant digits: a double read back is the same double.
-    Number::scientific(16).format(v)
-}
-
-fn c_row(values: impl Iterator<Item = f64>) -> String {
-    let v: Vec<String> = values.map(c_number).collect();
-    format!("{{{}}}", v.join(", "))
-}
-
-/// A C99 header with every design (`static const double` arrays, no
-/// code), for a DSP board or a microcontroller's control loop: static
-/// gains `G[i][j]` (`u = −G y`) and, per dynamic controller, its
-/// feedthrough `D[i][j]` and each channel's parallel sections
-/// `[b0, b1, b2, 1, a1, a2]` (`u = K_d(z) y`). `about` opens the header's
-/// comment.
+/// A C99 header with every design, for a DSP board or a
+/// microcontroller's control loop ([`crate::formats::c_header`]): the
+/// static `gains` and the `sampled` controllers' sections. `about` opens
+/// the header's comment.
 pub fn c_header(
     about: &str,
     fs: f64,
@@ -861,61 +847,22 @@ pub fn c_header(
     gains: &[(String, Mat<f64>)],
     sampled: &[(String, SampledCheck)],
 ) -> String {
-    let mut h = format!(
-        "/* {about}\n * y: sensor volts through the differentiator, u: drive volts, one per pair.\n \
-         * Sections are [b0, b1, b2, 1, a1, a2] of (b0 + b1 z^-1 + b2 z^-2)/(1 + a1 z^-1 + a2 z^-2),\n \
-         * in parallel: u_i = sum_j (D[i][j] y_j + sum of channel (i, j)'s sections applied to y_j). */\n\
-         #ifndef BEAM_HINF_CONTROLLERS_H\n#define BEAM_HINF_CONTROLLERS_H\n\n\
-         #define BEAM_HINF_SAMPLE_RATE_HZ {}\n#define BEAM_HINF_PAIRS {pairs}\n",
-        c_number(fs)
-    );
-    for (i, (name, g)) in gains.iter().enumerate() {
-        let rows: Vec<String> = (0..g.nrows())
-            .map(|r| c_row((0..g.ncols()).map(|c| g[(r, c)])))
-            .collect();
-        h += &format!(
-            "\n/* {name}: u = -G y */\nstatic const double {}[{pairs}][{pairs}] = {{{}}};\n",
-            ident("static", i),
-            rows.join(", ")
-        );
-    }
-    for (i, (name, s)) in sampled.iter().enumerate() {
-        h += &c_controller(&ident("dynamic", i), name, &s.controller);
-    }
-    h + "\n#endif\n"
-}
-
-/// One discrete controller's arrays: its feedthrough, then each
-/// channel's section count and sections (one zero row when it has none:
-/// C has no empty arrays).
-fn c_controller(id: &str, name: &str, k: &DiscreteController) -> String {
-    let p = k.pairs;
-    let rows: Vec<String> = k
-        .feedthrough
-        .iter()
-        .map(|r| c_row(r.iter().copied()))
+    let controllers = (sampled.iter())
+        .map(|(name, s)| c_header::Controller {
+            name,
+            prewarp_hz: s.controller.prewarp_hz,
+            pairs: s.controller.pairs,
+            feedthrough: &s.controller.feedthrough,
+            sections: &s.controller.sections,
+        })
         .collect();
-    let mut h = format!(
-        "\n/* {name}: u = K(z) y, Tustin per section (each prewarped at its pole or at the {:.3} Hz crossover) */\nstatic const double {id}_d[{p}][{p}] = {{{}}};\n",
-        k.prewarp_hz,
-        rows.join(", ")
-    );
-    for (i, row) in k.sections.iter().enumerate() {
-        for (j, channel) in row.iter().enumerate() {
-            let mut sos: Vec<String> = channel.iter().map(|s| c_row(s.iter().copied())).collect();
-            if sos.is_empty() {
-                sos.push(c_row([0.0; 6].into_iter()));
-            }
-            h += &format!(
-                "#define {}_SECTIONS_{i}_{j} {}\nstatic const double {id}_sos_{i}_{j}[{}][6] = {{\n  {}\n}};\n",
-                id.to_uppercase(),
-                channel.len(),
-                sos.len(),
-                sos.join(",\n  ")
-            );
-        }
-    }
-    h
+    c_header::write(&c_header::Header {
+        about,
+        sample_rate_hz: fs,
+        pairs,
+        gains: gains.iter().map(|(n, g)| (n.as_str(), g)).collect(),
+        controllers,
+    })
 }
 
 /// A dynamic controller's line in the `export` stage's summary.
