@@ -559,7 +559,9 @@ mod tests {
         }
         let (model, modes) = modal(24, Support::Clamped, Support::Free, Solver::Dense);
         let exact = analytic::natural_frequencies(&model.beam, 5);
-        assert!((0..5).all(|i| rel(modes.omega[i], exact[i]) < 1e-4));
+        for i in 0..5 {
+            crate::assert_close!(modes.omega[i], exact[i], rel = 1e-4);
+        }
         check_against_theory(&model, &modes, 5);
     }
 
@@ -770,8 +772,8 @@ mod tests {
         for i in 0..5 {
             let (m, k) = modes.unit_peak_modal_mass(&model, i);
             let bound = (beta_l[i] / 40.0).powi(4) / 250.0;
-            assert!(rel(m, quarter) < bound, "mode {}: {m} vs {quarter}", i + 1);
-            assert!(rel(k / m, modes.eigenvalues[i]) < 1e-14);
+            crate::assert_close!(m, quarter, rel = bound, "mode {}", i + 1);
+            crate::assert_close!(k / m, modes.eigenvalues[i], rel = 1e-14);
             // The tip is the peak, and it is positive by the sign convention.
             assert!(modes.shape_at(&model, i, 0.330).value > 0.0);
         }

@@ -1915,7 +1915,7 @@ mod tests {
             "{:?}",
             fit.params
         );
-        assert!(rel(fit.params.gain, p.gain) < 1e-6, "{:?}", fit.params);
+        crate::assert_close!(fit.params.gain, p.gain, rel = 1e-6, "{:?}", fit.params);
         assert!(
             rel(fit.params.stiffness_scale, p.stiffness_scale) < 1e-6,
             "{:?}",
@@ -2158,7 +2158,7 @@ mod tests {
                 rel(p.rayleigh.alpha2_s, rig.rayleigh.alpha2_s) < 1e-6,
                 "{root:?}: {p:?}"
             );
-            assert!(rel(p.point_gain.unwrap(), 0.97) < 1e-6, "{root:?}: {p:?}");
+            crate::assert_close!(p.point_gain.unwrap(), 0.97, rel = 1e-6, "{root:?}: {p:?}");
             for &(i, nu) in &p.mode_scales {
                 assert!(
                     rel(nu, rig.stiffness_scale) < 1e-6,
@@ -2202,7 +2202,8 @@ mod tests {
             rel(p.rayleigh.alpha2_s, rig.rayleigh.alpha2_s) < 1e-6,
             "{p:?}"
         );
-        assert!(rel(p.gain, rig.gain) < 1e-6 && rel(p.point_gain.unwrap(), 1.02) < 1e-6);
+        crate::assert_close!(p.gain, rig.gain, rel = 1e-6);
+        crate::assert_close!(p.point_gain.unwrap(), 1.02, rel = 1e-6);
         assert!(s.gain > 0.0 && s.point_gain.is_some());
         assert_eq!(fit.files, ["open.dat", "p2: accel"]);
     }
