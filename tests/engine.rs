@@ -366,12 +366,8 @@ fn tree(dir: &std::path::Path) -> Vec<(std::path::PathBuf, Vec<u8>)> {
 fn results_inside_raw_data_are_refused() {
     let p = Project::new();
     let r = p.run(&["--results", "raw_data/out", "run", "all"]);
-    assert_eq!(r.status, 1);
-    assert!(
-        r.stderr.contains("inside the raw-data directory"),
-        "{}",
-        r.stderr
-    );
+    p.snapshots()
+        .bind(|| insta::assert_snapshot!("results_inside_raw_data", r.transcript()));
     assert!(!p.path("raw_data/out").exists());
 }
 
@@ -392,15 +388,12 @@ fn bad_input_at_every_entry_point_is_named() {
         r.stderr
     );
     p.write("configs/broken.toml", "[beam\nlength_m = 1");
-    let r = p.run(&["--config", "configs/broken.toml", "status"]);
-    assert!(
-        r.stderr.contains("configs/broken.toml") && r.stderr.contains("line 1"),
-        "{}",
-        r.stderr
-    );
+    let broken = p.run(&["--config", "configs/broken.toml", "status"]);
     p.edit_config("[modal]", "[modal]\nsolvr = \"dense\"");
-    let r = p.run(&["status"]);
-    assert!(r.stderr.contains("unknown field `solvr`"), "{}", r.stderr);
+    let typo = p.run(&["status"]);
+    let both = format!("{}\n{}", broken.transcript(), typo.transcript());
+    p.snapshots()
+        .bind(|| insta::assert_snapshot!("a_broken_config_and_a_typo", both));
 }
 
 #[test]
@@ -547,8 +540,8 @@ fn histories_are_published_in_parquet_and_mcap_and_convert_to_the_csv_asked_for(
         "results/duhamel/sim_hammer_tip_csv.parquet",
         "x.mcap",
     ]);
-    assert_eq!(r.status, 1);
-    assert!(r.stderr.contains("converts to .csv only"), "{}", r.stderr);
+    p.snapshots()
+        .bind(|| insta::assert_snapshot!("a_published_table_to_mcap", r.transcript()));
 }
 
 #[test]
@@ -616,23 +609,16 @@ fn a_missing_raw_file_is_named() {
         "{status}"
     );
     let r = p.run(&["run", "hammer"]);
-    assert_eq!(r.status, 1);
-    assert!(
-        r.stderr.contains("stage `hammer`: raw file") && r.stderr.contains("hammer[3].file"),
-        "{}",
-        r.stderr
-    );
+    p.snapshots()
+        .bind(|| insta::assert_snapshot!("a_missing_raw_file", r.transcript()));
     // Bad data in a raw file: the file, line and column.
     p.write(
         "raw_data/hammer/tip.csv",
         &hammer_csv(120.0).replacen("0.0003,", "0.0002,", 1),
     );
     let r = p.run(&["run", "hammer"]);
-    assert!(
-        r.stderr.contains("hammer/tip.csv, line 5, column time_s"),
-        "{}",
-        r.stderr
-    );
+    p.snapshots()
+        .bind(|| insta::assert_snapshot!("bad_data_in_a_raw_file", r.transcript()));
 }
 
 #[test]
@@ -682,5 +668,6 @@ fn analyzer_files_of_every_format_are_ingested() {
     // A closed-loop entry without its gain is an inventory error.
     p.edit_config("gain = 0.055268\n", "");
     let r = p.run(&["run", "response"]);
-    assert!(r.stderr.contains("`response[10].gain`"), "{}", r.stderr);
+    p.snapshots()
+        .bind(|| insta::assert_snapshot!("a_closed_loop_without_its_gain", r.transcript()));
 }
