@@ -174,12 +174,11 @@ impl Tree {
             return false;
         };
         let stem = name.trim_end_matches(".rs");
-        let parent = if stem == "mod" {
-            return false;
-        } else {
-            format!("{dir}/mod.rs")
-        };
-        let Some(text) = self.files.get(&parent) else {
+        let Some(text) = self
+            .files
+            .get(&format!("{dir}/mod.rs"))
+            .filter(|_| stem != "mod")
+        else {
             return false;
         };
         let lines: Vec<&str> = text.lines().map(str::trim).collect();

@@ -57,8 +57,9 @@ pub struct Stage {
 }
 
 impl Stage {
-    /// A stage with no upstream, params, raw files or files read; the
-    /// methods below declare them.
+    /// A stage with no upstream, params, raw files or files read, for the
+    /// engine's own tests (the pipeline's stages are [`Stage::of`] their
+    /// [`StageDef`]); `upstream` and `prints_run` add to it.
     pub const fn new(
         name: &'static str,
         version: u32,
@@ -77,33 +78,13 @@ impl Stage {
         }
     }
 
-    pub const fn about(mut self, about: &'static str) -> Self {
-        self.about = about;
-        self
-    }
-
     pub const fn upstream(mut self, upstream: &'static [&'static str]) -> Self {
         self.upstream = upstream;
         self
     }
 
-    pub const fn reads_files(mut self, stages: &'static [&'static str]) -> Self {
-        self.reads_files = stages;
-        self
-    }
-
     pub const fn prints_run(mut self) -> Self {
         self.prints_run = true;
-        self
-    }
-
-    pub const fn params(mut self, params: &'static [&'static str]) -> Self {
-        self.params = params;
-        self
-    }
-
-    pub const fn raw_inputs(mut self, raw_inputs: fn(&Config) -> Vec<RawInput>) -> Self {
-        self.raw_inputs = raw_inputs;
         self
     }
 }
