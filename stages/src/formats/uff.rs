@@ -10,6 +10,7 @@
 //! Every problem is an error naming the file, the line and what was expected.
 
 use crate::error::{Error, Result};
+use crate::formats::hammer::Measures;
 use serde::{Deserialize, Serialize};
 
 /// One axis of a function: lines 8–11 of the header.
@@ -23,6 +24,48 @@ pub struct AxisInfo {
     pub exponents: [i32; 3],
     pub label: String,
     pub units: String,
+}
+
+impl AxisInfo {
+    /// The axis of a measured `quantity`: its specific data type (8
+    /// displacement, 11 velocity, 12 acceleration, 1 general for a
+    /// sensor's voltage) and length exponent, as the I-DEAS description
+    /// codes them.
+    pub fn measured(quantity: Measures, label: &str, units: &str) -> AxisInfo {
+        let data_type = match quantity {
+            Measures::TipDisplacement | Measures::Displacement => 8,
+            Measures::TipVelocity | Measures::Velocity => 11,
+            Measures::Acceleration => 12,
+            Measures::Sensor | Measures::SensorRate => 1,
+        };
+        let length = i32::from(data_type != 1);
+        AxisInfo {
+            data_type,
+            exponents: [length, 0, 0],
+            label: label.into(),
+            units: units.into(),
+        }
+    }
+
+    /// An excitation force (specific data type 13) in newtons.
+    pub fn force() -> AxisInfo {
+        AxisInfo {
+            data_type: 13,
+            exponents: [0, 1, 0],
+            label: "Force".into(),
+            units: "N".into(),
+        }
+    }
+
+    /// A plain axis: `data_type` 17 time, 18 frequency, 1 general.
+    pub fn plain(data_type: i32, label: &str, units: &str) -> AxisInfo {
+        AxisInfo {
+            data_type,
+            exponents: [0; 3],
+            label: label.into(),
+            units: units.into(),
+        }
+    }
 }
 
 /// A dataset 58 function.
@@ -591,85 +634,185 @@ fn ascii_values(
     Ok(values)
 }
 
-/// `v` in Fortran's `Ew.d` style (`-1.234560000000E+03`), right-aligned
-/// in `width` characters.
-fn fortran_e(v: f64, width: usize, digits: usize) -> String {
-    let s = format!("{v:.digits$E}");
-    let (mantissa, exponent) = s.split_once('E').expect("scientific format");
-    let e: i32 = exponent.parse().expect("an integer exponent");
-    let sign = if e < 0 { '-' } else { '+' };
-    format!("{:>width$}", format!("{mantissa}E{sign}{:02}", e.abs()))
+/// `v` in a Fortran `Ew.d` field of `width` characters
+/// (`  -1.23456789012E+03`), with as many digits as the field holds
+/// behind one leading blank: `width − 7` decimals, one fewer for a
+/// negative value or a three-digit exponent. Readers of fixed-width
+/// fields (pyuff, Fortran's `E13.5` read, which honours the written
+/// point) and readers that split on blanks both read it.
+fn fortran_e(v: f64, width: usize) -> String {
+    let mut digits = width - 7 - usize::from(v.is_sign_negative());
+    loop {
+        let s = format!("{v:.digits$E}");
+        let (mantissa, exponent) = s.split_once('E').expect("scientific format");
+        let e: i32 = exponent.parse().expect("an integer exponent");
+        let sign = if e < 0 { '-' } else { '+' };
+        let field = format!("{mantissa}E{sign}{:02}", e.abs());
+        if field.len() < width || digits == 0 {
+            return format!("{field:>width$}");
+        }
+        digits -= 1;
+    }
+}
+
+/// The dataset's data block in its fields (I-DEAS dataset 58, record 12):
+/// single precision `E13.5`, six to a line; double precision even
+/// `E20.12`, four to a line; double uneven, the abscissa `E13.5` before
+/// its ordinate `E20.12` (real: two points a line; complex: one).
+fn ascii_data(out: &mut String, f: &Function, double: bool) {
+    let n = f.x.len();
+    let point = |k: usize| -> Vec<(f64, usize)> {
+        let wide = if double { 20 } else { 13 };
+        let mut p = Vec::with_capacity(3);
+        if !f.even {
+            p.push((f.x[k], 13));
+        }
+        p.push((f.re[k], wide));
+        if let Some(im) = &f.im {
+            p.push((im[k], wide));
+        }
+        p
+    };
+    let fields: Vec<(f64, usize)> = (0..n).flat_map(point).collect();
+    let per_line = match (double, f.even, f.im.is_some()) {
+        (false, _, _) => 6,
+        (true, true, _) => 4,
+        (true, false, false) => 4,
+        (true, false, true) => 3,
+    };
+    for line in fields.chunks(per_line) {
+        for (v, w) in line {
+            out.push_str(&fortran_e(*v, *w));
+        }
+        out.push('\n');
+    }
+}
+
+/// Why `f` cannot be written, if it cannot.
+fn check_writable(f: &Function) -> std::result::Result<(), (String, &'static str)> {
+    let complex = match f.ordinate_type {
+        2 | 4 => false,
+        5 | 6 => true,
+        t => return Err((format!("ordinate type {t}"), "2, 4, 5 or 6")),
+    };
+    let n = f.x.len();
+    if n == 0 || f.re.len() != n || f.im.as_ref().map(Vec::len) != complex.then_some(n) {
+        return Err((
+            format!("{n} abscissas, {} values", f.re.len()),
+            "as many values (and imaginary parts, for complex types) as abscissas",
+        ));
+    }
+    if f.even {
+        let (x_min, dx) = even_step(&f.x);
+        let scale = f.x.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        if let Some(k) = (0..n).find(|&k| {
+            let d = (x_min + k as f64 * dx - f.x[k]).abs();
+            d.is_nan() || d > 1e-9 * scale
+        }) {
+            return Err((
+                format!("x[{k}] = {} off the even grid", f.x[k]),
+                "evenly spaced abscissas, or `even: false`",
+            ));
+        }
+    }
+    let values = f.x.iter().chain(&f.re).chain(f.im.iter().flatten());
+    if let Some(v) = values.into_iter().find(|v| !v.is_finite()) {
+        return Err((v.to_string(), "finite values"));
+    }
+    Ok(())
+}
+
+/// The first abscissa and the step of an even grid.
+fn even_step(x: &[f64]) -> (f64, f64) {
+    let n = x.len();
+    let dx = if n > 1 {
+        (x[n - 1] - x[0]) / (n - 1) as f64
+    } else {
+        0.0
+    };
+    (x[0], dx)
+}
+
+/// Records 1–11 of function `i`: the ID lines, the function's
+/// identification (`2(I5,I10),2(1X,10A1,I10,I4)`), its data
+/// characteristics (`3I10,3E13.5`) and the four axes
+/// (`I10,3I5,2(1X,20A1)`).
+fn header_records(out: &mut String, f: &Function, i: usize) {
+    for k in 0..5 {
+        let id = f.ids.get(k).map(String::as_str).filter(|s| !s.is_empty());
+        out.push_str(id.unwrap_or("NONE"));
+        out.push('\n');
+    }
+    let (r, q) = (&f.response, &f.reference);
+    out.push_str(&format!(
+        "{:5}{:10}{:5}{:10} {:<10.10}{:10}{:4} {:<10.10}{:10}{:4}\n",
+        f.function_type,
+        i + 1,
+        0,
+        0,
+        r.0,
+        r.1,
+        r.2,
+        q.0,
+        q.1,
+        q.2
+    ));
+    let (x_min, dx) = if f.even { even_step(&f.x) } else { (0.0, 0.0) };
+    out.push_str(&format!(
+        "{:10}{:10}{:10}{}{}{}\n",
+        f.ordinate_type,
+        f.x.len(),
+        i32::from(f.even),
+        fortran_e(x_min, 13),
+        fortran_e(dx, 13),
+        fortran_e(0.0, 13)
+    ));
+    let none = AxisInfo {
+        data_type: 0,
+        exponents: [0; 3],
+        label: "NONE".into(),
+        units: "NONE".into(),
+    };
+    for a in [&f.abscissa, &f.numerator, &f.denominator, &none] {
+        out.push_str(&format!(
+            "{:10}{:5}{:5}{:5} {:<20.20} {:<20.20}\n",
+            a.data_type, a.exponents[0], a.exponents[1], a.exponents[2], a.label, a.units
+        ));
+    }
 }
 
 /// Encodes functions as UFF dataset 58 (ASCII) or, where
-/// [`Function::binary`] says so, 58b (little-endian IEEE), one dataset each.
-///
-/// ASCII data use the dataset's fields: `E13.5`, six to a line, for single
-/// precision and `E20.12`, four to a line, for double. The abscissa minimum
-/// and step on header line 7 are written as `E20.12` rather than the
-/// description's `E13.5`, so that a step such as 0.390625 Hz survives a
-/// round trip; readers split the line on blanks, so wider fields are safe.
-/// Reading the bytes back with [`read`] gives the functions again, to the
-/// precision of the text fields for ASCII and exactly for binary.
+/// [`Function::binary`] says so, 58b (little-endian IEEE), one dataset
+/// each, every record in the fields of the I-DEAS description, so that
+/// readers of fixed-width fields (pyuff, the field's Fortran readers)
+/// read them. Every field holds as many digits as its width allows
+/// ([`fortran_e`]): ASCII single-precision values and abscissas (record 7
+/// and an uneven grid's `x`, `E13.5`) keep 6 to 7 significant digits,
+/// double-precision values (`E20.12`) 13 to 14; binary values are exact
+/// at their width. Reading the bytes back with [`read`] gives the
+/// functions again to that precision.
 pub fn write(functions: &[Function]) -> Result<Vec<u8>> {
-    let mut out = String::new();
     let mut bytes = Vec::new();
     for (i, f) in functions.iter().enumerate() {
-        let bad = |found: String, expected: &str| {
+        check_writable(f).map_err(|(found, expected)| {
             Error::data("UFF output", format!("function {i}"), found, expected)
-        };
-        let complex = match f.ordinate_type {
-            2 | 4 => false,
-            5 | 6 => true,
-            t => return Err(bad(format!("ordinate type {t}"), "2, 4, 5 or 6")),
-        };
+        })?;
         let double = matches!(f.ordinate_type, 4 | 6);
-        let n = f.x.len();
-        if n == 0 || f.re.len() != n || f.im.as_ref().map(Vec::len) != complex.then_some(n) {
-            return Err(bad(
-                format!("{n} abscissas, {} values", f.re.len()),
-                "as many values (and imaginary parts, for complex types) as abscissas",
-            ));
-        }
-        let (x_min, dx) = (
-            f.x[0],
-            if n > 1 {
-                (f.x[n - 1] - f.x[0]) / (n - 1) as f64
-            } else {
-                0.0
-            },
-        );
-        if f.even {
-            let scale = f.x.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-            if let Some(k) = (0..n).find(|&k| {
-                let d = (x_min + k as f64 * dx - f.x[k]).abs();
-                d.is_nan() || d > 1e-9 * scale
-            }) {
-                return Err(bad(
-                    format!("x[{k}] = {} off the even grid", f.x[k]),
-                    "evenly spaced abscissas, or `even: false`",
-                ));
-            }
-        }
-        let mut values = Vec::with_capacity(n * 3);
-        for k in 0..n {
-            if !f.even {
-                values.push(f.x[k]);
-            }
-            values.push(f.re[k]);
-            if let Some(im) = &f.im {
-                values.push(im[k]);
-            }
-        }
-        if let Some(v) = values.iter().find(|v| !v.is_finite()) {
-            return Err(bad(v.to_string(), "finite values"));
-        }
-        let width = if double { 8 } else { 4 };
-        out.push_str("    -1\n");
+        let mut out = String::from("    -1\n");
         if f.binary {
+            let values: Vec<f64> = (0..f.x.len())
+                .flat_map(|k| {
+                    let x = (!f.even).then_some(f.x[k]);
+                    let im = f.im.as_ref().map(|im| im[k]);
+                    x.into_iter().chain([f.re[k]]).chain(im)
+                })
+                .collect();
+            let width = if double { 8 } else { 4 };
+            // I6,1A1,I6,I6,I12,I12,I6,I6,I12,I12: byte order 1 (little
+            // endian), IEEE floats, 11 ASCII header lines, the bytes.
             out.push_str(&format!(
-                "{:>6}{:6}{:6}{:12}{:12}{:6}{:6}{:12}{:12}\n",
-                "58b",
+                "{:6}b{:6}{:6}{:12}{:12}{:6}{:6}{:12}{:12}\n",
+                58,
                 1,
                 2,
                 11,
@@ -679,51 +822,8 @@ pub fn write(functions: &[Function]) -> Result<Vec<u8>> {
                 0,
                 0
             ));
-        } else {
-            out.push_str("    58\n");
-        }
-        for k in 0..5 {
-            let id = f.ids.get(k).map(String::as_str).filter(|s| !s.is_empty());
-            out.push_str(id.unwrap_or("NONE"));
-            out.push('\n');
-        }
-        let (r, q) = (&f.response, &f.reference);
-        out.push_str(&format!(
-            "{:5}{:10}{:5}{:10} {:<10.10}{:10}{:4} {:<10.10}{:10}{:4}\n",
-            f.function_type,
-            i + 1,
-            0,
-            0,
-            r.0,
-            r.1,
-            r.2,
-            q.0,
-            q.1,
-            q.2
-        ));
-        out.push_str(&format!(
-            "{:10}{:10}{:10}{}{}{}\n",
-            f.ordinate_type,
-            n,
-            i32::from(f.even),
-            fortran_e(x_min, 20, 11),
-            fortran_e(dx, 20, 11),
-            fortran_e(0.0, 20, 11)
-        ));
-        let none = AxisInfo {
-            data_type: 0,
-            exponents: [0; 3],
-            label: "NONE".into(),
-            units: "NONE".into(),
-        };
-        for a in [&f.abscissa, &f.numerator, &f.denominator, &none] {
-            out.push_str(&format!(
-                "{:10}{:5}{:5}{:5} {:<20.20} {:<20.20}\n",
-                a.data_type, a.exponents[0], a.exponents[1], a.exponents[2], a.label, a.units
-            ));
-        }
-        if f.binary {
-            bytes.extend(std::mem::take(&mut out).into_bytes());
+            header_records(&mut out, f, i);
+            bytes.extend(out.into_bytes());
             for v in &values {
                 if double {
                     bytes.extend(v.to_le_bytes());
@@ -731,18 +831,15 @@ pub fn write(functions: &[Function]) -> Result<Vec<u8>> {
                     bytes.extend((*v as f32).to_le_bytes());
                 }
             }
+            bytes.extend(b"    -1\n");
         } else {
-            let (per_line, w, d) = if double { (4, 20, 12) } else { (6, 13, 5) };
-            for line in values.chunks(per_line) {
-                for v in line {
-                    out.push_str(&fortran_e(*v, w, d - 1));
-                }
-                out.push('\n');
-            }
+            out.push_str("    58\n");
+            header_records(&mut out, f, i);
+            ascii_data(&mut out, f, double);
+            out.push_str("    -1\n");
+            bytes.extend(out.into_bytes());
         }
-        out.push_str("    -1\n");
     }
-    bytes.extend(out.into_bytes());
     Ok(bytes)
 }
 
@@ -933,28 +1030,31 @@ mod tests {
                 (&a.abscissa, &a.numerator, &a.denominator),
                 (&b.abscissa, &b.numerator, &b.denominator)
             );
-            // Binary is exact at the stated width; ASCII to its digits.
+            // Binary is exact at the stated width; ASCII to its fields'
+            // digits: 13 significant in `E20.12`, 6 in `E13.5` (one more
+            // when positive). The abscissa is `E13.5` in ASCII and in
+            // record 7: an even grid's start and step to 7 digits put
+            // every line within 1e-6 of the largest abscissa.
             let tol = match (b.binary, matches!(b.ordinate_type, 4 | 6)) {
                 (true, true) => 0.0,
                 (true, false) => 6e-8,
-                (false, true) => 5e-12,
-                (false, false) => 5e-5,
+                (false, true) => 5e-13,
+                (false, false) => 5e-6,
             };
-            let close = |p: &[f64], q: &[f64]| {
-                let scale = q.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let within = |p: &[f64], q: &[f64], rel: f64, abs: f64| {
                 p.len() == q.len()
-                    && p.iter().zip(q).all(|(u, v)| {
-                        (u - v).abs()
-                            <= tol * v.abs().max(1e-300)
-                                + 1e-12 * scale * f64::from(u8::from(b.even))
-                    })
+                    && p.iter()
+                        .zip(q)
+                        .all(|(u, v)| (u - v).abs() <= rel * v.abs() + abs)
             };
-            assert!(
-                close(&a.x, &b.x),
-                "x, type {} binary {}",
-                b.ordinate_type,
-                b.binary
-            );
+            let top = b.x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let x_ok = match (b.even, b.binary) {
+                (true, _) => within(&a.x, &b.x, 0.0, 1e-6 * top),
+                (false, true) => within(&a.x, &b.x, tol, 0.0),
+                (false, false) => within(&a.x, &b.x, 5e-6, 0.0),
+            };
+            let close = |p: &[f64], q: &[f64]| within(p, q, tol, 1e-300);
+            assert!(x_ok, "x, type {} binary {}", b.ordinate_type, b.binary);
             assert!(
                 close(&a.re, &b.re),
                 "re, type {} binary {}",
@@ -974,7 +1074,9 @@ mod tests {
                 .to_string()
                 .contains("function 0")
         );
-        assert_eq!(fortran_e(-1234.56, 20, 11), "  -1.23456000000E+03");
+        assert_eq!(fortran_e(-1234.56, 20), " -1.234560000000E+03");
+        assert_eq!(fortran_e(0.390625, 13), " 3.906250E-01");
+        assert_eq!(fortran_e(-1e-300, 13), " -1.0000E-300");
     }
 
     proptest! {

@@ -51,12 +51,6 @@ pub fn table(p: &PointFrfs) -> Table {
 
 /// Every FRF of the point and its coherence as UFF 58 functions.
 pub fn uff_functions(p: &PointFrfs) -> Vec<uff::Function> {
-    let axis = |data_type: i32, label: &str, units: &str| uff::AxisInfo {
-        data_type,
-        exponents: [0; 3],
-        label: label.into(),
-        units: units.into(),
-    };
     let mut out = Vec::new();
     for f in &p.frfs {
         let (re, im) = re_im(&f.response.values);
@@ -80,25 +74,45 @@ pub fn uff_functions(p: &PointFrfs) -> Vec<uff::Function> {
                         ids: Vec<String>,
                         im: Option<Vec<f64>>,
                         re: &[f64],
-                        units: &str| uff::Function {
-            ids,
-            function_type,
-            response: (f.channel.clone(), 2, 1),
-            reference: (p.point.clone(), 1, 1),
-            ordinate_type,
-            even: true,
-            abscissa: axis(18, "Frequency", "Hz"),
-            numerator: axis(0, &f.channel, units),
-            denominator: axis(13, "Force", "N"),
-            x: f.response.freq_hz.clone(),
-            re: re.to_vec(),
-            im,
-            binary: false,
-            si_factors: None,
-            line: 0,
+                        axes: [uff::AxisInfo; 2]| {
+            let [numerator, denominator] = axes;
+            uff::Function {
+                ids,
+                function_type,
+                response: (f.channel.clone(), 2, 1),
+                reference: (p.point.clone(), 1, 1),
+                ordinate_type,
+                even: true,
+                abscissa: uff::AxisInfo::plain(18, "Frequency", "Hz"),
+                numerator,
+                denominator,
+                x: f.response.freq_hz.clone(),
+                re: re.to_vec(),
+                im,
+                binary: false,
+                si_factors: None,
+                line: 0,
+            }
         };
-        out.push(function(4, 6, ids("FRF"), Some(im), &re, &unit));
-        out.push(function(6, 4, ids("coherence"), None, &f.coherence, ""));
+        // The FRF's quantity is the response's unit over the force's
+        // (`… / N`, see `hammer::estimate`); the numerator axis is the
+        // response's alone.
+        let response_unit = unit.strip_suffix(" / N").unwrap_or(&unit);
+        let response = uff::AxisInfo::measured(f.measures, &f.channel, response_unit);
+        let frf = [response, uff::AxisInfo::force()];
+        out.push(function(4, 6, ids("FRF"), Some(im), &re, frf));
+        let coherence = [
+            uff::AxisInfo::plain(1, "Coherence", ""),
+            uff::AxisInfo::plain(1, "NONE", ""),
+        ];
+        out.push(function(
+            6,
+            4,
+            ids("coherence"),
+            None,
+            &f.coherence,
+            coherence,
+        ));
     }
     out
 }

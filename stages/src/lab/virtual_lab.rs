@@ -1146,12 +1146,7 @@ fn sdf_file(m: &Measurement, freq: &[f64], values: &[c64]) -> Result<Vec<u8>> {
 /// A dataset 58 frequency response function: sensor over drive.
 fn uff_function(m: &Measurement, freq: &[f64], values: &[c64]) -> uff::Function {
     let binary = m.format == LabFormat::UffBinary;
-    let axis = |data_type: i32, label: &str, units: &str| uff::AxisInfo {
-        data_type,
-        exponents: [0; 3],
-        label: label.into(),
-        units: units.into(),
-    };
+    let axis = uff::AxisInfo::plain;
     uff::Function {
         ids: vec![
             format!("virtual lab {}", m.file),
@@ -1166,8 +1161,8 @@ fn uff_function(m: &Measurement, freq: &[f64], values: &[c64]) -> uff::Function 
         ordinate_type: if binary { 5 } else { 6 },
         even: matches!(m.grid, Grid::Fft { .. }),
         abscissa: axis(18, "Frequency", "Hz"),
-        numerator: axis(0, "PZT sensor", "V"),
-        denominator: axis(0, "Drive", "V"),
+        numerator: axis(1, "PZT sensor", "V"),
+        denominator: axis(1, "Drive", "V"),
         x: freq.to_vec(),
         re: values.iter().map(|v| v.re).collect(),
         im: Some(values.iter().map(|v| v.im).collect()),
