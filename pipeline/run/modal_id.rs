@@ -12,7 +12,7 @@ params! {
 }
 
 impl StageDef for ModalId {
-    const VERSION: u32 = 5;
+    const VERSION: u32 = 6;
     const ABOUT: &'static str =
         "modes of the hammer FRFs without a beam model: pLSCF stabilisation diagram, LSFD";
     type Value = Option<IdentificationSummary>;
@@ -27,7 +27,7 @@ impl StageDef for ModalId {
                 .json("summary", &none));
         }
         let (found, frfs) = ctx.check(ident::measured::identify_points(&points, &cfg))?;
-        let summary = found.summary(&points, &cfg);
+        let summary = found.summary(&points);
         let tables = [found.modes_table(&points), found.diagram_table()];
         let figures = vec![
             (names::STABILISATION.to_owned(), found.stabilisation_charts(&frfs)),

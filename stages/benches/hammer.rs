@@ -120,7 +120,7 @@ fn benches(c: &mut Criterion) {
     });
     let m = frfs();
     let id = IdentificationConfig {
-        max_order: 60,
+        max_order: identification::ModelOrder::Fixed(60),
         ..IdentificationConfig::default()
     };
     c.bench_function("plscf_order_60_4000_lines", |b| {

@@ -361,6 +361,8 @@ mod tests {
             window_decay_per_s: 0.0,
             modes,
             at_band_edges: Vec::new(),
+            unexplained_peaks: Vec::new(),
+            synthesis_error: Vec::new(),
         }
     }
 

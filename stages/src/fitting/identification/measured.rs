@@ -9,6 +9,7 @@
 //! a row per point and a column per response channel; with several
 //! channels the estimate is polyreference.
 
+use super::peaks::Peak;
 use super::{FrfMatrix, Identification, IdentificationConfig, IdentifiedMode, Stability, identify};
 use crate::error::{Error, Result};
 use crate::formats::response::ResponseValues;
@@ -135,7 +136,19 @@ pub struct IdentificationSummary {
     /// Stable poles left out because the band cuts off their resonance.
     #[serde(default)]
     pub at_band_edges: Vec<EdgePole>,
+    /// Significant peaks of the FRFs' sum that no mode explains.
+    #[serde(default)]
+    pub unexplained_peaks: Vec<Peak>,
+    /// The synthesised FRFs' RMS error at every point, relative to the
+    /// measured ones' (`‖H − Ĥ‖/‖H‖` over the band).
+    #[serde(default)]
+    pub synthesis_error: Vec<f64>,
 }
+
+/// A point's synthesis error above which the modes do not explain its
+/// FRFs: a fifth of their RMS. Hammer FRFs with a few per cent of noise
+/// synthesise to a few per cent.
+pub const SYNTHESIS_WARNING: f64 = 0.2;
 
 /// A stable pole at the band's edge, not taken for a mode.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
@@ -146,8 +159,41 @@ pub struct EdgePole {
 }
 
 impl IdentificationSummary {
-    /// One warning per stable pole left out at the band's edges.
+    /// One warning per stable pole left out at the band's edges, per
+    /// unexplained peak and per point whose synthesis is poor.
     pub fn warnings(&self) -> Vec<String> {
+        let mut w = self.edge_warnings();
+        w.extend(self.unexplained_peaks.iter().map(|p| {
+            format!(
+                "the FRFs' sum has a peak at {:.2} Hz ({:.1} dB above its valleys) that no \
+                 identified mode explains at model orders up to {}: look at the stabilisation \
+                 diagram there; raise modal_id.max_order (\"auto\" raises it up to {}) or \
+                 loosen modal_id.stability",
+                p.frequency_hz,
+                p.prominence_db,
+                self.max_order,
+                super::MAX_ORDER
+            )
+        }));
+        w.extend(
+            self.points
+                .iter()
+                .zip(&self.synthesis_error)
+                .filter(|(_, e)| **e > SYNTHESIS_WARNING)
+                .map(|(p, e)| {
+                    format!(
+                        "{p}: the identified modes synthesise its FRFs to {:.0} % RMS error over \
+                         the band (above {:.0} %): a mode is missing there, or the FRFs are \
+                         noisy (see synthesis and the coherence)",
+                        100.0 * e,
+                        100.0 * SYNTHESIS_WARNING
+                    )
+                }),
+        );
+        w
+    }
+
+    fn edge_warnings(&self) -> Vec<String> {
         let [lo, hi] = self.band_hz;
         self.at_band_edges
             .iter()
@@ -165,17 +211,13 @@ impl IdentificationSummary {
 }
 
 impl Identification {
-    pub fn summary(
-        &self,
-        points: &[PointFrfs],
-        cfg: &IdentificationConfig,
-    ) -> IdentificationSummary {
+    pub fn summary(&self, points: &[PointFrfs]) -> IdentificationSummary {
         IdentificationSummary {
             points: points.iter().map(|p| p.point.clone()).collect(),
             impact_m: points.iter().map(|p| p.impact_m).collect(),
             channels: self.fit.inputs,
             band_hz: self.band_hz,
-            max_order: cfg.max_order,
+            max_order: self.max_order,
             window_decay_per_s: self.shift_per_s,
             modes: self
                 .modes
@@ -194,6 +236,8 @@ impl Identification {
                     damping_ratio: p.damping_ratio(),
                 })
                 .collect(),
+            unexplained_peaks: self.unexplained.clone(),
+            synthesis_error: self.synthesis_error.clone(),
         }
     }
 

@@ -12,6 +12,7 @@
 
 pub mod lsfd;
 pub mod measured;
+pub mod peaks;
 pub mod plscf;
 pub mod stabilisation;
 
@@ -28,34 +29,74 @@ pub struct IdentificationConfig {
     /// The band fitted, Hz; by default every line above 0 Hz.
     #[serde(default)]
     pub band_hz: Option<[f64; 2]>,
-    /// The highest model order of the diagram (orders 1 … this).
-    #[serde(default = "default_max_order")]
-    pub max_order: usize,
+    /// The highest model order of the diagram (orders 1 … this), or
+    /// `"auto"`: raised until every significant peak is explained.
+    #[serde(default)]
+    pub max_order: ModelOrder,
     #[serde(default)]
     pub stability: StabilityCriteria,
-}
-
-fn default_max_order() -> usize {
-    40
 }
 
 impl Default for IdentificationConfig {
     fn default() -> Self {
         IdentificationConfig {
             band_hz: None,
-            max_order: default_max_order(),
+            max_order: ModelOrder::Auto,
             stability: StabilityCriteria::default(),
         }
     }
 }
 
+/// The diagram's highest model order: an integer, or `"auto"`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ModelOrder {
+    /// Orders up to this one.
+    Fixed(usize),
+    /// From [`AUTO_START`], doubled while a significant peak of the FRFs
+    /// ([`peaks::significant`]) is neither a mode nor an edge pole, up to
+    /// [`MAX_ORDER`] or what the band's lines support.
+    #[default]
+    Auto,
+}
+
+impl Serialize for ModelOrder {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        match self {
+            ModelOrder::Fixed(n) => s.serialize_u64(*n as u64),
+            ModelOrder::Auto => s.serialize_str("auto"),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for ModelOrder {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Raw {
+            Order(u64),
+            Word(String),
+        }
+        let bad = || serde::de::Error::custom("expected \"auto\" or a model order (an integer)");
+        match Raw::deserialize(d).map_err(|_| bad())? {
+            Raw::Order(n) => usize::try_from(n).map(ModelOrder::Fixed).map_err(|_| bad()),
+            Raw::Word(w) if w == "auto" => Ok(ModelOrder::Auto),
+            Raw::Word(_) => Err(bad()),
+        }
+    }
+}
+
+/// Where an automatic order starts: enough for a dozen modes in clean
+/// data; noisy FRFs with many modes need the doublings after it.
+pub const AUTO_START: usize = 40;
 /// Largest model order the config accepts: the normal equations grow as
 /// its square and the companion matrix as its square too.
 pub const MAX_ORDER: usize = 200;
 
 impl IdentificationConfig {
     pub fn validate(&self) -> Result<()> {
-        crate::error::count_in("modal_id.max_order", self.max_order, 2..=MAX_ORDER)?;
+        if let ModelOrder::Fixed(n) = self.max_order {
+            crate::error::count_in("modal_id.max_order", n, 2..=MAX_ORDER)?;
+        }
         if let Some([lo, hi]) = self.band_hz
             && !(lo.is_finite() && hi.is_finite() && lo >= 0.0 && hi > lo)
         {
@@ -133,11 +174,20 @@ pub struct Identification {
     /// their resonance (see [`stabilisation::resonance_inside`]); `fit`
     /// holds them after the modes.
     pub at_band_edges: Vec<plscf::Pole>,
+    /// The diagram's highest order.
+    pub max_order: usize,
+    /// Significant peaks of the summed FRF no mode or edge pole explains.
+    pub unexplained: Vec<peaks::Peak>,
+    /// `‖H − Ĥ‖/‖H‖` at every output ([`Identification::synthesis_error`]).
+    pub synthesis_error: Vec<f64>,
 }
 
 /// Identifies the modes of `frfs` (their power of `s` is `power`: 0
 /// receptance, 1 mobility, 2 accelerance), measured under an exponential
-/// window of `window_s` if any.
+/// window of `window_s` if any. With `max_order = "auto"` the order is
+/// doubled from [`AUTO_START`] while a significant peak is unexplained
+/// ([`Identification::unexplained`]); a fixed order is used as given,
+/// and what it leaves unexplained is named all the same.
 pub fn identify(
     frfs: &FrfMatrix,
     power: i32,
@@ -148,21 +198,45 @@ pub fn identify(
     let band = in_band(frfs, cfg.band_hz)?;
     // Order n fits n + 1 coefficients per input to every line: fewer lines
     // than that leave the equations without a solution.
-    if band.freq_hz.len() < 2 * (cfg.max_order + 1) {
-        return Err(Error::invalid(
-            "modal_id.max_order",
-            cfg.max_order,
-            format!(
-                "an order the band's {} lines can support: at most {}",
-                band.freq_hz.len(),
-                band.freq_hz.len() / 2 - 1
-            ),
-        ));
-    }
+    let supported = band.freq_hz.len() / 2 - 1;
+    let (mut order, cap) = match cfg.max_order {
+        ModelOrder::Fixed(n) if n > supported => {
+            return Err(Error::invalid(
+                "modal_id.max_order",
+                n,
+                format!(
+                    "an order the band's {} lines can support: at most {supported}",
+                    band.freq_hz.len(),
+                ),
+            ));
+        }
+        ModelOrder::Fixed(n) => (n, n),
+        ModelOrder::Auto => (AUTO_START.min(supported), MAX_ORDER.min(supported)),
+    };
     let shift = window_s.map_or(0.0, |tau| 1.0 / tau);
-    let sums = plscf::LagSums::new(&band, cfg.max_order)?;
-    let mut orders = Vec::with_capacity(cfg.max_order);
-    for n in 1..=cfg.max_order {
+    let peaks = peaks::significant(&band);
+    loop {
+        let mut found = at_order(&band, power, shift, order, cfg)?;
+        found.unexplained = found.unexplained(&peaks);
+        if found.unexplained.is_empty() || order >= cap {
+            found.synthesis_error = found.synthesis_error(&band);
+            return Ok(found);
+        }
+        order = (2 * order).min(cap);
+    }
+}
+
+/// Identification over orders `1 … max_order` of the lines `band`.
+fn at_order(
+    band: &FrfMatrix,
+    power: i32,
+    shift: f64,
+    max_order: usize,
+    cfg: &IdentificationConfig,
+) -> Result<Identification> {
+    let sums = plscf::LagSums::new(band, max_order)?;
+    let mut orders = Vec::with_capacity(max_order);
+    for n in 1..=max_order {
         let mut poles = sums.poles(n)?;
         for p in &mut poles {
             p.lambda += shift;
@@ -177,7 +251,7 @@ pub fn identify(
     let f = &band.freq_hz;
     let band_hz = [f[0], f[f.len() - 1]];
     let (physical, at_edges): (Vec<_>, Vec<_>) =
-        stabilisation::select(&orders, &labels, &cfg.stability)
+        stabilisation::select(&orders, &labels, &cfg.stability, shift)
             .into_iter()
             .partition(|p| stabilisation::resonance_inside(p, band_hz, shift));
     // The edge poles stay in the least-squares fit, as the computational
@@ -185,7 +259,7 @@ pub fn identify(
     // constant residuals cannot, and without them it leaks into the
     // modes' constants.
     let lambdas: Vec<c64> = physical.iter().chain(&at_edges).map(|p| p.lambda).collect();
-    let fit = lsfd::fit(&band, &lambdas, power, shift)?;
+    let fit = lsfd::fit(band, &lambdas, power, shift)?;
     let modes = (0..physical.len())
         .map(|i| {
             let a: Vec<c64> = (0..band.outputs)
@@ -206,7 +280,52 @@ pub fn identify(
         band_hz,
         shift_per_s: shift,
         at_band_edges: at_edges,
+        max_order,
+        unexplained: Vec::new(),
+        synthesis_error: Vec::new(),
     })
+}
+
+impl Identification {
+    /// The `peaks` no pole of the fit explains: none lies within its
+    /// resonance's half-power bandwidth as the FRFs show it (window
+    /// included), or a line and a half where the lines are coarser.
+    pub fn unexplained(&self, peaks: &[peaks::Peak]) -> Vec<peaks::Peak> {
+        let to_hz = 1.0 / (2.0 * std::f64::consts::PI);
+        peaks
+            .iter()
+            .filter(|p| {
+                !self.fit.poles.iter().any(|l| {
+                    let bandwidth = 2.0 * (-l.re + self.shift_per_s) * to_hz;
+                    let reach = bandwidth.max(1.5 * p.line_spacing_hz);
+                    (l.norm() * to_hz - p.frequency_hz).abs() <= reach
+                })
+            })
+            .copied()
+            .collect()
+    }
+
+    /// The synthesised FRFs' error at every output, relative to the
+    /// measured ones: `‖H − Ĥ‖/‖H‖` over the band's lines and the inputs.
+    pub fn synthesis_error(&self, band: &FrfMatrix) -> Vec<f64> {
+        (0..band.outputs)
+            .map(|o| {
+                let (mut error, mut size) = (0.0, 0.0);
+                for (k, &f) in band.freq_hz.iter().enumerate() {
+                    for j in 0..band.inputs {
+                        let h = band.at(k, o, j);
+                        error += (h - self.fit.synthesise(o, j, f, self.shift_per_s)).norm_sqr();
+                        size += h.norm_sqr();
+                    }
+                }
+                if size > 0.0 {
+                    (error / size).sqrt()
+                } else {
+                    0.0
+                }
+            })
+            .collect()
+    }
 }
 
 fn diagram(orders: &[(usize, Vec<plscf::Pole>)], labels: &[Vec<Stability>]) -> Vec<DiagramPole> {

@@ -5,7 +5,8 @@
 //! ratio within the damping tolerance, and their shapes' MAC above the
 //! shape threshold (the diagram's usual letters: `f`, `d`, `s`).
 //! Physical poles recur at every order; numerical ones wander. Stable
-//! poles are therefore clustered by frequency, and a cluster that holds
+//! poles are therefore clustered by frequency, at the resolution of the
+//! modes' own half-power bands ([`select`]), and a cluster that holds
 //! poles from enough orders is a mode: its representative is the member
 //! of median frequency (a pole some order actually computed, so its
 //! frequency, damping and shape belong together). A mode is kept only
@@ -130,11 +131,69 @@ fn stability(pole: &Pole, previous: &[Pole], cfg: &StabilityCriteria) -> Stabili
 
 /// The physical poles: the median member of every cluster of stable
 /// poles that recurs in at least `cluster_share` of the orders, ascending.
+///
+/// What tells two modes apart is their resonances, not a fixed fraction
+/// of frequency: the FRFs resolve two poles whose distance exceeds their
+/// half-power half-width `σ/2π` (`σ` the decay the data show, the window's
+/// `decay_per_s` included), which for a lightly damped mode is far below
+/// the stability tolerance (ζ = 0.1 %: a thousandth of its frequency). So
+/// the stable poles, sorted by frequency, are split wherever a gap exceeds
+/// the half-width of the poles beside it (and the frequency tolerance);
+/// a piece is the same mode as its neighbour only when their frequencies
+/// lie within each other's half-power band and their shapes agree
+/// (MAC ≥ `mac`), which pools the orders of a mode whose poles scatter
+/// more than usual without ever joining two modes a MAC tells apart.
 pub fn select(
     orders: &[(usize, Vec<Pole>)],
     labels: &[Vec<Stability>],
     cfg: &StabilityCriteria,
+    decay_per_s: f64,
 ) -> Vec<Pole> {
+    let stable = stable_poles(orders, labels, cfg);
+    let half_width = |p: &Pole| (-p.lambda.re + decay_per_s) / (2.0 * std::f64::consts::PI);
+    let mut pieces: Vec<Vec<(usize, &Pole)>> = Vec::new();
+    for (order, pole) in stable {
+        let joins = pieces.last().and_then(|c| c.last()).is_some_and(|(_, q)| {
+            let gap = pole.frequency_hz() - q.frequency_hz();
+            gap <= cfg.frequency * q.frequency_hz() && gap <= half_width(q).max(half_width(pole))
+        });
+        match pieces.last_mut() {
+            Some(piece) if joins => piece.push((order, pole)),
+            _ => pieces.push(vec![(order, pole)]),
+        }
+    }
+    let mut clusters: Vec<Vec<(usize, &Pole)>> = Vec::new();
+    for piece in pieces {
+        let same_mode = clusters.last().is_some_and(|c| {
+            let (a, b) = (median(c), median(&piece));
+            let gap = b.frequency_hz() - a.frequency_hz();
+            gap <= half_width(a).max(half_width(b)) && mac(&a.shape, &b.shape) >= cfg.mac
+        });
+        match clusters.last_mut() {
+            Some(c) if same_mode => c.extend(piece),
+            _ => clusters.push(piece),
+        }
+    }
+    let needed = ((cfg.cluster_share * orders.len() as f64).ceil() as usize).max(2);
+    clusters
+        .iter()
+        .filter(|c| {
+            let mut seen: Vec<usize> = c.iter().map(|(o, _)| *o).collect();
+            seen.sort_unstable();
+            seen.dedup();
+            seen.len() >= needed
+        })
+        .map(|c| median(c).clone())
+        .collect()
+}
+
+/// The stable poles no more damped than `max_damping_ratio`, with their
+/// orders, by ascending frequency.
+fn stable_poles<'a>(
+    orders: &'a [(usize, Vec<Pole>)],
+    labels: &[Vec<Stability>],
+    cfg: &StabilityCriteria,
+) -> Vec<(usize, &'a Pole)> {
     let mut stable: Vec<(usize, &Pole)> = orders
         .iter()
         .zip(labels)
@@ -149,33 +208,13 @@ pub fn select(
         })
         .collect();
     stable.sort_by(|a, b| a.1.frequency_hz().total_cmp(&b.1.frequency_hz()));
-    let needed = ((cfg.cluster_share * orders.len() as f64).ceil() as usize).max(2);
-    let mut modes = Vec::new();
-    let mut start = 0;
-    while start < stable.len() {
-        // A cluster grows while the next pole is within the frequency
-        // tolerance of the cluster's first.
-        let f0 = stable[start].1.frequency_hz();
-        let mut end = start + 1;
-        while end < stable.len() && stable[end].1.frequency_hz() - f0 <= cfg.frequency * f0 {
-            end += 1;
-        }
-        let cluster = &stable[start..end];
-        let mut orders_seen: Vec<usize> = cluster.iter().map(|(o, _)| *o).collect();
-        orders_seen.sort_unstable();
-        orders_seen.dedup();
-        // A mode whose poles spread over more than one tolerance would
-        // split into neighbouring clusters: the second is the same mode.
-        let repeats = modes.last().is_some_and(|m: &Pole| {
-            cluster[cluster.len() / 2].1.frequency_hz() - m.frequency_hz()
-                <= 2.0 * cfg.frequency * m.frequency_hz()
-        });
-        if orders_seen.len() >= needed && !repeats {
-            modes.push(cluster[cluster.len() / 2].1.clone());
-        }
-        start = end;
-    }
-    modes
+    stable
+}
+
+/// The member of median frequency: a pole some order computed, so that
+/// its frequency, damping and shape belong together.
+fn median<'a>(cluster: &[(usize, &'a Pole)]) -> &'a Pole {
+    cluster[cluster.len() / 2].1
 }
 
 /// Whether the band `[lo, hi]` Hz holds `pole`'s resonance: its

@@ -21,25 +21,34 @@ fn truth(above: bool) -> Truth {
 /// ratio), if given.
 fn truth_with(fifth: Option<(f64, f64)>) -> Truth {
     let mut table = vec![
-        (38.0, 0.012),
-        (241.0, 0.008),
-        (672.0, 0.006),
-        (1318.0, 0.01),
+        (38.0, 0.012, 1.0),
+        (241.0, 0.008, 1.0),
+        (672.0, 0.006, 1.0),
+        (1318.0, 0.01, 1.0),
     ];
-    table.extend(fifth);
+    table.extend(fifth.map(|(f, z)| (f, z, 1.0)));
+    truth_of(&table)
+}
+
+/// Modes of `(frequency Hz, damping ratio, amplitude)`, mode `i` with the
+/// `i`-th shape times its amplitude (its modal constants scale as the
+/// amplitude's square).
+fn truth_of(table: &[(f64, f64, f64)]) -> Truth {
     let modes: Vec<Mode> = table
         .iter()
-        .map(|&(hz, zeta)| Mode {
+        .map(|&(hz, zeta, _)| Mode {
             omega: 2.0 * PI * hz,
             zeta,
         })
         .collect();
-    let shapes = (0..modes.len())
-        .map(|i| {
+    let shapes = table
+        .iter()
+        .enumerate()
+        .map(|(i, &(_, _, amplitude))| {
             (0..POINTS)
                 .map(|o| {
                     let x = (o as f64 + 1.0) / POINTS as f64;
-                    (((2 * i + 1) as f64) * PI * x / 2.0).sin() + 0.2 * x
+                    amplitude * ((((2 * i + 1) as f64) * PI * x / 2.0).sin() + 0.2 * x)
                 })
                 .collect()
         })
@@ -83,7 +92,15 @@ impl Truth {
 }
 
 fn check(found: &Identification, truth: &Truth, freq_rel: f64, zeta_rel: f64, mac_min: f64) {
-    assert_eq!(found.modes.len(), 4, "{:?}", found.modes);
+    // The modes in the band: below the last line, 2 kHz.
+    let n = truth
+        .beam
+        .modes
+        .iter()
+        .filter(|m| m.omega < 2.0 * PI * 2000.0)
+        .count();
+    let got: Vec<f64> = found.modes.iter().map(|m| m.frequency_hz).collect();
+    assert_eq!(found.modes.len(), n, "{got:?}");
     for (m, want) in found.modes.iter().zip(&truth.beam.modes) {
         let f = want.omega / (2.0 * PI);
         crate::assert_close!(m.frequency_hz, f, rel = freq_rel, "{f} Hz");
@@ -255,7 +272,7 @@ fn a_careless_config_is_refused_by_key() {
     for (cfg, key) in [
         (
             IdentificationConfig {
-                max_order: 100_000,
+                max_order: ModelOrder::Fixed(100_000),
                 ..IdentificationConfig::default()
             },
             "modal_id.max_order",
@@ -288,9 +305,11 @@ fn a_careless_config_is_refused_by_key() {
         let e = identify(&data, 2, None, &cfg).unwrap_err().to_string();
         assert!(e.contains(key), "{e}");
     }
-    // A band too narrow for the order asked.
+    // A band too narrow for the order asked (an automatic order stays
+    // within what the lines support).
     let narrow = IdentificationConfig {
         band_hz: Some([100.0, 110.0]),
+        max_order: ModelOrder::Fixed(40),
         ..IdentificationConfig::default()
     };
     let e = identify(&data, 2, None, &narrow).unwrap_err().to_string();
@@ -312,4 +331,138 @@ fn mac_is_one_for_scaled_shapes_and_zero_for_orthogonal_ones() {
     let c = [c64::new(2.0, 0.0), c64::new(1.0, 0.0)];
     crate::assert_close!(mac(&a, &c), 0.0, abs = 1e-15);
     assert_eq!(mac(&a, &[c64::new(0.0, 0.0); 2]), 0.0);
+}
+
+/// Identification with the default `[modal_id]` of `table`'s modes from
+/// accelerances with `noise`.
+fn identify_default(table: &[(f64, f64, f64)], noise: f64) -> (Truth, Identification) {
+    let t = truth_of(table);
+    let found = identify(
+        &t.frfs(0.0, noise, 7),
+        2,
+        None,
+        &IdentificationConfig::default(),
+    )
+    .unwrap();
+    (t, found)
+}
+
+#[test]
+fn two_modes_half_a_percent_apart_are_two_modes() {
+    // 672 and 675.4 Hz at ζ = 0.1 %: 0.5 % apart, five half-power
+    // half-widths (0.67 Hz each), inside the 1 % stability tolerance that
+    // used to join them. From exact data and under 1 % noise.
+    let table = [
+        (38.0, 0.012, 1.0),
+        (241.0, 0.008, 1.0),
+        (672.0, 0.001, 1.0),
+        (675.4, 0.001, 1.0),
+        (1318.0, 0.01, 1.0),
+    ];
+    let (t, found) = identify_default(&table, 0.0);
+    check(&found, &t, 1e-6, 1e-3, 1.0 - 1e-4);
+    let (t, found) = identify_default(&table, 0.01);
+    check(&found, &t, 1e-4, 0.05, 0.99);
+}
+
+#[test]
+fn a_weak_mode_beside_a_strong_one_is_found() {
+    // 700 Hz with a fifth of the shape beside 672 Hz: its modal constants
+    // are 1/25 of the strong mode's, its peak 26 dB under it, and it sits
+    // 4 % above it, on the strong mode's flank.
+    let table = [
+        (38.0, 0.012, 1.0),
+        (241.0, 0.008, 1.0),
+        (672.0, 0.004, 1.0),
+        (700.0, 0.004, 0.2),
+        (1318.0, 0.01, 1.0),
+    ];
+    let (t, found) = identify_default(&table, 0.0);
+    check(&found, &t, 1e-6, 1e-3, 1.0 - 1e-4);
+    let (t, found) = identify_default(&table, 0.005);
+    check(&found, &t, 1e-3, 0.1, 0.98);
+}
+
+#[test]
+fn a_strong_mode_near_the_band_edge_is_found() {
+    // 1960 Hz, ζ = 0.3 %: its half-power band (1954 to 1966 Hz) ends 34 Hz
+    // below the last line, so it is a mode, not an edge effect.
+    let table = [
+        (38.0, 0.012, 1.0),
+        (241.0, 0.008, 1.0),
+        (672.0, 0.006, 1.0),
+        (1318.0, 0.01, 1.0),
+        (1960.0, 0.003, 2.0),
+    ];
+    let (t, found) = identify_default(&table, 0.0);
+    assert!(found.at_band_edges.is_empty(), "{:?}", found.at_band_edges);
+    check(&found, &t, 1e-5, 1e-2, 1.0 - 1e-3);
+    let (t, found) = identify_default(&table, 0.01);
+    check(&found, &t, 1e-3, 0.1, 0.98);
+}
+
+/// Eleven modes to 1964 Hz, two of them 0.5 % apart, amplitudes from 0.5
+/// to 1.7: more than order 40 resolves once there is noise.
+fn eleven_modes() -> Vec<(f64, f64, f64)> {
+    [
+        (110.0, 0.01),
+        (250.0, 0.004),
+        (405.0, 0.003),
+        (450.0, 0.002),
+        (810.0, 0.002),
+        (900.0, 0.003),
+        (1320.0, 0.002),
+        (1517.0, 0.002),
+        (1834.0, 0.0015),
+        (1844.0, 0.0015),
+        (1964.0, 0.002),
+    ]
+    .iter()
+    .enumerate()
+    .map(|(i, &(f, z))| (f, z, 0.5 + 0.3 * ((i * 7) % 5) as f64))
+    .collect()
+}
+
+#[test]
+fn the_automatic_order_rises_until_every_peak_is_a_mode() {
+    // Under 2 % and 5 % noise, order 40 misses some of them (110, 1834,
+    // 1844 and 1964 Hz at 2 %) and names the peaks it leaves; the default
+    // doubles the order until every peak is a mode (80 here). Errors
+    // measured: frequency 1.1e-6, 2.1e-5, 8.5e-5; damping 2.2e-3, 0.033,
+    // 0.11; MAC 1 − 1e-9, 0.9997, 0.975 (the 110 Hz mode, weakest there).
+    for (noise, f_rel, zeta_rel, mac_min) in [
+        (0.0, 1e-5, 5e-3, 1.0 - 1e-6),
+        (0.02, 1e-4, 0.05, 0.999),
+        (0.05, 2e-4, 0.15, 0.97),
+    ] {
+        let (t, found) = identify_default(&eleven_modes(), noise);
+        assert!(
+            found.unexplained.is_empty(),
+            "{noise}: {:?}",
+            found.unexplained
+        );
+        check(&found, &t, f_rel, zeta_rel, mac_min);
+        // The synthesis is as good as the noise allows: under 1e-4 of the
+        // FRFs from exact data (4.4e-5 here), under twice the noise else.
+        for e in &found.synthesis_error {
+            assert!(*e < 2.0 * noise + 1e-4, "{noise}: synthesis error {e}");
+        }
+    }
+    let t = truth_of(&eleven_modes());
+    let fixed = IdentificationConfig {
+        max_order: ModelOrder::Fixed(40),
+        ..IdentificationConfig::default()
+    };
+    let data = t.frfs(0.0, 0.02, 7);
+    let found = identify(&data, 2, None, &fixed).unwrap();
+    // Every significant peak of the sum order 40 leaves without a mode is
+    // named; the missed modes are among them, but for 1834 Hz, whose peak
+    // on the flank of the stronger 1844 Hz mode is under 6 dB prominent.
+    let named: Vec<f64> = found.unexplained.iter().map(|p| p.frequency_hz).collect();
+    assert_eq!(named, [110.0, 1844.0, 1963.5]);
+    for p in peaks::significant(&data) {
+        let f = p.frequency_hz;
+        let moded = found.modes.iter().any(|m| (m.frequency_hz - f).abs() < 1.0);
+        assert!(moded != named.contains(&f), "{f} Hz");
+    }
 }
