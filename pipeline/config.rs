@@ -27,6 +27,7 @@ use stages::fitting::identification::IdentificationConfig;
 use stages::formats::hammer::{HammerConfig, HammerPoint};
 use stages::formats::response::ResponseConfig;
 use stages::hammer::FrfConfig;
+use stages::hammer::analyzer::AnalyzerPoint;
 use stages::output::names::output_stem;
 use std::path::{Path, PathBuf};
 
@@ -53,6 +54,11 @@ pub struct Config {
     /// `[[hammer_point]]` each: every hit at one place.
     #[serde(default)]
     pub hammer_point: Vec<HammerPoint>,
+    /// Modal tests an analyzer measured (stage `frf`), one
+    /// `[[analyzer_point]]` per FRF: the points of a roving-hammer or
+    /// roving-sensor test, read from the analyzer's files.
+    #[serde(default)]
+    pub analyzer_point: Vec<AnalyzerPoint>,
     /// How hammer records become FRFs (stage `frf`).
     #[serde(default)]
     pub frf: FrfConfig,
@@ -108,6 +114,19 @@ impl Config {
         out
     }
 
+    /// The analyzer files of the `[[analyzer_point]]` entries.
+    pub fn analyzer_point_files(&self) -> Vec<RawInput> {
+        let files = |(i, p): (usize, &AnalyzerPoint)| {
+            let each = move |f: String| RawInput::new(i, "analyzer_point", &f);
+            p.files().into_iter().map(each)
+        };
+        self.analyzer_point
+            .iter()
+            .enumerate()
+            .flat_map(files)
+            .collect()
+    }
+
     /// The analyzer files of the `[[response]]` entries (an entry may name
     /// several, one per trace).
     pub fn response_files(&self) -> Vec<RawInput> {
@@ -131,6 +150,7 @@ impl Config {
             self.sensor_chain.validate("sensor_chain")?;
             stages::formats::hammer::validate(&self.hammer, length_m)?;
             stages::formats::hammer::validate_points(&self.hammer_point, length_m)?;
+            stages::hammer::analyzer::validate(&self.analyzer_point, length_m)?;
             self.frf.validate()?;
             self.modal_id.validate()?;
             for (i, r) in self.response.iter().enumerate() {
@@ -154,6 +174,7 @@ impl Config {
         unique_stems(self.hammer.iter().map(|h| &h.file), "hammer")?;
         unique_stems(self.response.iter().map(|r| &r.file), "response")?;
         unique_stems(self.hammer_point.iter().map(|p| &p.name), "hammer_point")?;
+        self.check_point_names()?;
         for (i, p) in self.hammer_point.iter().enumerate() {
             unique_stems(
                 p.responses.iter().map(|c| &c.column),
@@ -177,6 +198,7 @@ impl Config {
         let files = self.hammer_files().into_iter();
         let files = files
             .chain(self.hammer_point_files())
+            .chain(self.analyzer_point_files())
             .chain(self.response_files());
         for r in files {
             let path = std::path::Path::new(&r.path);
@@ -247,6 +269,40 @@ fn unique_stems<'a>(
         }
     }
     Ok(())
+}
+
+impl Config {
+    /// Every point of the `frf` stage publishes under its name's stem:
+    /// an analyzer point's name (shared by its channels) may be neither a
+    /// hammer point's nor another analyzer point's that differs only in
+    /// punctuation.
+    fn check_point_names(&self) -> std::result::Result<(), String> {
+        let mut seen: std::collections::BTreeMap<String, (String, &str)> = Default::default();
+        for (i, p) in self.hammer_point.iter().enumerate() {
+            seen.insert(
+                output_stem(&p.name),
+                (format!("hammer_point[{i}]"), &p.name),
+            );
+        }
+        for (i, p) in self.analyzer_point.iter().enumerate() {
+            let stem = output_stem(&p.name);
+            match seen.get(&stem) {
+                Some((key, name)) if !(key.starts_with("analyzer") && *name == p.name) => {
+                    return Err(format!(
+                        "`{key}` {name:?} and `analyzer_point[{i}]` {:?} would both publish \
+                         their FRFs as `{stem}`: expected another name (an analyzer point's \
+                         channels share its name exactly)",
+                        p.name
+                    ));
+                }
+                Some(_) => {}
+                None => {
+                    seen.insert(stem, (format!("analyzer_point[{i}]"), &p.name));
+                }
+            }
+        }
+        Ok(())
+    }
 }
 
 /// A parsed config and where it came from.

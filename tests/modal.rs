@@ -132,3 +132,146 @@ fn bad_parameters_are_refused_by_key_and_value() {
         &["`modal.modes` = 30", "21 degrees of freedom"],
     );
 }
+
+/// A clamped-free Euler–Bernoulli mode of the shipped beam: `βL`, its
+/// angular frequency and its mass-normalised shape at `x`.
+struct CantileverMode {
+    beta: f64,
+    omega: f64,
+    sigma: f64,
+    scale: f64,
+}
+
+impl CantileverMode {
+    /// Mode `i` (0-based) of the shipped aluminium beam (`[beam]`).
+    fn of(i: usize) -> CantileverMode {
+        let (l, e, w, t, rho): (f64, f64, f64, f64, f64) =
+            (0.330, 6.89e10, 0.0508, 0.0015494, 2730.0);
+        let beta_l: f64 = [
+            1.875104068711961,
+            4.694091132974175,
+            7.854757438237613,
+            10.99554073487547,
+        ][i];
+        let (ei, rho_a) = (e * w * t.powi(3) / 12.0, rho * w * t);
+        let beta = beta_l / l;
+        let sigma = (beta_l.cosh() + beta_l.cos()) / (beta_l.sinh() + beta_l.sin());
+        // ψ with ∫₀ᴸψ² = L, so φ = ψ/√(ρAL) has ∫ρAφ² = 1.
+        CantileverMode {
+            beta,
+            omega: beta * beta * (ei / rho_a).sqrt(),
+            sigma,
+            scale: 1.0 / (rho_a * l).sqrt(),
+        }
+    }
+
+    fn shape(&self, x: f64) -> f64 {
+        let b = self.beta * x;
+        self.scale * (b.cosh() - b.cos() - self.sigma * (b.sinh() - b.sin()))
+    }
+}
+
+/// The accelerance between a force at `force_m` and an accelerometer at
+/// `sensor_m` of the first four cantilever modes, each damped `zeta`.
+fn accelerance(force_m: f64, sensor_m: f64, zeta: f64, freq_hz: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    let modes: Vec<CantileverMode> = (0..4).map(CantileverMode::of).collect();
+    let h: Vec<(f64, f64)> = freq_hz
+        .iter()
+        .map(|&f| {
+            let w = 2.0 * std::f64::consts::PI * f;
+            modes.iter().fold((0.0, 0.0), |(re, im), m| {
+                // −ω² φφ / (ωᵢ² − ω² + 2jζωᵢω)
+                let a = -w * w * m.shape(force_m) * m.shape(sensor_m);
+                let (dr, di) = (m.omega * m.omega - w * w, 2.0 * zeta * m.omega * w);
+                let d = dr * dr + di * di;
+                (re + a * dr / d, im - a * di / d)
+            })
+        })
+        .collect();
+    (
+        h.iter().map(|v| v.0).collect(),
+        h.iter().map(|v| v.1).collect(),
+    )
+}
+
+#[test]
+fn an_analyzers_uff_frf_set_is_identified_and_correlated_with_the_model() {
+    // A roving-accelerometer test on the shipped beam, saved by the
+    // analyzer as one UFF file of four datasets 58 (accelerances, force
+    // at the tip, accelerometer at four places). Its FRFs are the
+    // Euler–Bernoulli cantilever's four lowest modes in closed form, at
+    // ζ = 0.5 %, so the identification must give their frequencies and
+    // the correlation pair them with the model's modes 1 to 4.
+    use stages::formats::uff::{AxisInfo, Function};
+    let p = Project::new();
+    let freq_hz: Vec<f64> = (1..=2400).map(|k| 0.25 * k as f64).collect();
+    let sensors = [0.08, 0.16, 0.24, 0.32];
+    let functions: Vec<Function> = sensors
+        .iter()
+        .enumerate()
+        .map(|(i, &at)| {
+            let (re, im) = accelerance(0.32, at, 0.005, &freq_hz);
+            Function {
+                ids: vec![format!("accelerometer at {at} m")],
+                function_type: 4,
+                response: ("BEAM".into(), i as i32 + 1, 3),
+                reference: ("BEAM".into(), 4, 3),
+                ordinate_type: 6,
+                even: true,
+                abscissa: AxisInfo::plain(18, "Frequency", "Hz"),
+                numerator: AxisInfo::measured(
+                    stages::formats::hammer::Measures::Acceleration,
+                    "Acceleration",
+                    "m/s^2",
+                ),
+                denominator: AxisInfo::force(),
+                x: freq_hz.clone(),
+                re,
+                im: Some(im),
+                binary: false,
+                si_factors: None,
+                line: 0,
+            }
+        })
+        .collect();
+    std::fs::create_dir_all(p.path("raw_data/modal")).unwrap();
+    std::fs::write(
+        p.path("raw_data/modal/roving_accelerometer.uff"),
+        stages::formats::uff::write(&functions).unwrap(),
+    )
+    .unwrap();
+    let mut config = p.read("configs/assumed_damping.toml");
+    config.push_str("\n[modal_id]\nband_hz = [2.0, 600.0]\n");
+    for (i, at) in sensors.iter().enumerate() {
+        config.push_str(&format!(
+            "\n[[analyzer_point]]\nname = \"a{}\"\nfile = \"modal/roving_accelerometer.uff\"\n\
+             trace = {i}\nexcitation_m = 0.32\nresponse_m = {at}\nmeasures = \"acceleration\"\n\
+             quantity = \"m/s^2 / N\"\n",
+            i + 1
+        ));
+    }
+    p.write("configs/analyzer.toml", &config);
+    p.ok(&["--config", "configs/analyzer.toml", "run", "correlation"]);
+    let id: serde_json::Value =
+        serde_json::from_str(&p.read("results/modal_id/summary.json")).unwrap();
+    assert_eq!(id["roving"], "sensor");
+    assert_eq!(id["positions_m"], serde_json::json!(sensors));
+    let modes = id["modes"].as_array().unwrap();
+    assert_eq!(modes.len(), 4, "{modes:?}");
+    for (i, m) in modes.iter().enumerate() {
+        let want = CantileverMode::of(i).omega / (2.0 * std::f64::consts::PI);
+        let (f, zeta) = (
+            m["frequency_hz"].as_f64().unwrap(),
+            m["damping_ratio"].as_f64().unwrap(),
+        );
+        stages::assert_close!(f, want, rel = 1e-6, "mode {}", i + 1);
+        stages::assert_close!(zeta, 0.005, rel = 1e-4, "mode {}", i + 1);
+    }
+    let c: serde_json::Value =
+        serde_json::from_str(&p.read("results/correlation/summary.json")).unwrap();
+    for (i, pair) in c["pairs"].as_array().unwrap().iter().enumerate() {
+        assert_eq!(pair["model_mode"], i + 1, "{pair}");
+        let mac = pair["mac"].as_f64().unwrap();
+        assert!(mac > 0.99, "mode {}: MAC {mac}", i + 1);
+    }
+}

@@ -14,7 +14,7 @@ params! {
 /// The identified modes against the model's: pairs, MAC and the fit's
 /// frequencies and ratios beside them.
 impl StageDef for Correlation {
-    const VERSION: u32 = 3;
+    const VERSION: u32 = 4;
     const ABOUT: &'static str = "identified modes against the model's: pairs by frequency and \
         MAC over the points, with the fit's frequencies and ratios";
     type Value = Option<correlation::Correlation>;
@@ -32,15 +32,8 @@ impl StageDef for Correlation {
                 .produce(&None::<correlation::Correlation>)
                 .json("summary", &none));
         };
-        let Some(fit) = fit else {
-            return Err(ctx.error(
-                "the hammer FRFs were identified, but the damping stage fitted nothing to \
-                 compare them with: the points need a point sensor (`measures` and `at_m`)"
-                    .to_owned(),
-            ));
-        };
         let beam = piezo::Beam::new(&model, &modes, &p.piezo, bonded.as_ref());
-        let c = ctx.check(correlation::correlate(&id, &beam, &fit.params))?;
+        let c = ctx.check(correlation::correlate(&id, &beam, fit.as_ref().map(|f| &f.params)))?;
         let mut produced = ctx.produce(&Some(&c)).json("summary", &c);
         produced = produced.warnings(c.warnings());
         produced = produced.tables(&[c.pairs_table(), c.mac_table()])?;

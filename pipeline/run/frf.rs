@@ -7,23 +7,27 @@ pub(crate) struct Frf;
 params! {
     struct Params {
         points: Vec<hammer::HammerPoint> = "hammer_point",
+        analyzer: Vec<impact_test::analyzer::AnalyzerPoint> = "analyzer_point",
         cfg: impact_test::FrfConfig = "frf",
         impact: ImpactConfig = "duhamel.impact",
         length_m: f64 = "beam.length_m",
     }
 }
 
-/// Every `[[hammer_point]]`'s FRFs, from all of its hits.
+/// Every `[[hammer_point]]`'s FRFs, from all of its hits, then every
+/// `[[analyzer_point]]`'s, read from the analyzer's files.
 impl StageDef for Frf {
-    const VERSION: u32 = 5;
+    const VERSION: u32 = 6;
     const ABOUT: &'static str =
-        "FRFs (H1, H2 or Hv) and coherence from impact-hammer records, every hit screened";
+        "FRFs of the modal test: from hammer records (H1, H2 or Hv, every hit screened) or an analyzer";
     type Value = Vec<PointFrfs>;
     type Params = Params;
     type Inputs = ();
 
     fn raw_inputs(config: &Config) -> Vec<RawInput> {
-        config.hammer_point_files()
+        let mut files = config.hammer_point_files();
+        files.extend(config.analyzer_point_files());
+        files
     }
 
     fn run(ctx: &Context, p: Params, (): ()) -> Result<Produced> {
@@ -37,8 +41,13 @@ impl StageDef for Frf {
             }
             recorded.push((point.name.clone(), hits));
         }
-        let (estimates, auto_tau) =
-            ctx.check(impact_test::estimate_points(&recorded, &p.cfg, &p.impact))?;
+        let (mut estimates, auto_tau) = if recorded.is_empty() {
+            (Vec::new(), None)
+        } else {
+            ctx.check(impact_test::estimate_points(&recorded, &p.cfg, &p.impact))?
+        };
+        let raw = |f: &str| ctx.raw(f).to_vec();
+        estimates.extend(ctx.check(impact_test::analyzer::points(&p.analyzer, &raw))?);
         let summary: Vec<_> = estimates.iter().map(PointFrfs::summary).collect();
         let tables: Vec<_> = estimates.iter().map(impact_test::output::table).collect();
         let mut produced = ctx

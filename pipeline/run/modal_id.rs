@@ -1,4 +1,4 @@
-//! The modes of the hammer FRFs, without a beam model.
+//! The modes of the modal test's FRFs (hammer or analyzer), without a beam model.
 
 use super::Frf;
 use super::prelude::*;
@@ -14,7 +14,7 @@ params! {
 impl StageDef for ModalId {
     const VERSION: u32 = 6;
     const ABOUT: &'static str =
-        "modes of the hammer FRFs without a beam model: pLSCF stabilisation diagram, LSFD";
+        "modes of the modal test's FRFs without a beam model: pLSCF stabilisation diagram, LSFD";
     type Value = Option<IdentificationSummary>;
     type Params = Params;
     type Inputs = (Frf,);
@@ -27,7 +27,7 @@ impl StageDef for ModalId {
                 .json("summary", &none));
         }
         let (found, frfs) = ctx.check(ident::measured::identify_points(&points, &cfg))?;
-        let summary = found.summary(&points);
+        let summary = ctx.check(found.summary(&points))?;
         let tables = [found.modes_table(&points), found.diagram_table()];
         let figures = vec![
             (names::STABILISATION.to_owned(), found.stabilisation_charts(&frfs)),

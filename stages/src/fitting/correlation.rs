@@ -62,32 +62,42 @@ pub struct Correlation {
     pub pairs: Vec<ModePair>,
 }
 
-/// The model's side: every flexible mode's fitted frequency and ratio and
+/// The model's side: every flexible mode's frequency, as the Galerkin
+/// model and (with a damping fit) as the fit has it with its ratio, and
 /// its shape at the points.
 struct ModelModes {
     model_hz: Vec<f64>,
-    fitted_hz: Vec<f64>,
-    fitted_zeta: Vec<f64>,
+    fitted_hz: Option<Vec<f64>>,
+    fitted_zeta: Option<Vec<f64>>,
     /// Per mode, its values at the points.
     shapes: Vec<Vec<f64>>,
 }
 
-fn model_modes(beam: &Beam, fit: &Params, impact_m: &[f64]) -> Result<ModelModes> {
+impl ModelModes {
+    /// The frequencies modes are paired by: the fit's, else the model's.
+    fn pairing_hz(&self) -> &[f64] {
+        self.fitted_hz.as_deref().unwrap_or(&self.model_hz)
+    }
+}
+
+fn model_modes(beam: &Beam, fit: Option<&Params>, positions_m: &[f64]) -> Result<ModelModes> {
     let (plant, shapes) = ModalLoop::for_fit(beam)?;
     let model = beam.model;
     // The fit's own modes (the same model, pairs and order, so its
     // stiffness factors index them alike); the rigid ones follow.
     let flexible = plant.modes.iter().take_while(|m| m.omega > 0.0).count();
     let omega: Vec<f64> = plant.modes[..flexible].iter().map(|m| m.omega).collect();
-    let fitted = fit.fitted_modes(&omega);
-    let at: Vec<Vec<f64>> = impact_m
+    let fitted = fit.map(|f| f.fitted_modes(&omega));
+    let at: Vec<Vec<f64>> = positions_m
         .iter()
         .map(|&x| model.field_at(shapes.as_ref(), x))
         .collect();
     Ok(ModelModes {
         model_hz: omega.iter().map(|w| w / TAU).collect(),
-        fitted_hz: fitted.iter().map(|m| m.omega / TAU).collect(),
-        fitted_zeta: fitted.iter().map(|m| m.zeta).collect(),
+        fitted_hz: fitted
+            .as_ref()
+            .map(|f| f.iter().map(|m| m.omega / TAU).collect()),
+        fitted_zeta: fitted.as_ref().map(|f| f.iter().map(|m| m.zeta).collect()),
         shapes: (0..flexible)
             .map(|i| at.iter().map(|row| row[i]).collect())
             .collect(),
@@ -109,22 +119,28 @@ pub fn mac(psi: &[faer::c64], phi: &[f64]) -> f64 {
 }
 
 /// The identified modes of `id` against the modes of `beam` as the damping
-/// fit's parameters `fit` have them.
-pub fn correlate(id: &IdentificationSummary, beam: &Beam, fit: &Params) -> Result<Correlation> {
-    if id.impact_m.len() != id.points.len() {
+/// fit's parameters `fit` have them, or as the model has them where
+/// nothing was fitted (an analyzer's modal test on its own).
+pub fn correlate(
+    id: &IdentificationSummary,
+    beam: &Beam,
+    fit: Option<&Params>,
+) -> Result<Correlation> {
+    if id.positions_m.len() != id.points.len() {
         return Err(Error::numerical(
             "correlation",
             format!(
                 "{} points with {} positions",
                 id.points.len(),
-                id.impact_m.len()
+                id.positions_m.len()
             ),
         ));
     }
-    let m = model_modes(beam, fit, &id.impact_m)?;
+    let m = model_modes(beam, fit, &id.positions_m)?;
     let top = assignment::REACH * id.band_hz[1];
-    let compared: Vec<usize> = (0..m.fitted_hz.len())
-        .filter(|&i| m.fitted_hz[i] <= top)
+    let pairing_hz = m.pairing_hz();
+    let compared: Vec<usize> = (0..pairing_hz.len())
+        .filter(|&i| pairing_hz[i] <= top)
         .collect();
     let shaped = id.points.len() >= 2;
     let macs: Vec<Vec<f64>> = id
@@ -141,9 +157,9 @@ pub fn correlate(id: &IdentificationSummary, beam: &Beam, fit: &Params) -> Resul
         .zip(&macs)
         .map(|(row, row_macs)| {
             let near = |&(_, &i): &(usize, &usize)| {
-                (m.fitted_hz[i] / row.found.frequency_hz).ln().abs() <= assignment::REACH.ln()
+                (pairing_hz[i] / row.found.frequency_hz).ln().abs() <= assignment::REACH.ln()
             };
-            let distance = |i: usize| (m.fitted_hz[i] / row.found.frequency_hz).ln().abs();
+            let distance = |i: usize| (pairing_hz[i] / row.found.frequency_hz).ln().abs();
             // Best shape among the near ones; by frequency with one point.
             let best = compared.iter().enumerate().filter(near).max_by(|a, b| {
                 if shaped {
@@ -159,8 +175,8 @@ pub fn correlate(id: &IdentificationSummary, beam: &Beam, fit: &Params) -> Resul
                 model_mode: best.map(|(_, &i)| i + 1),
                 mac: best.filter(|_| shaped).map(|(j, _)| row_macs[j]),
                 model_hz: best.map(|(_, &i)| m.model_hz[i]),
-                fitted_hz: best.map(|(_, &i)| m.fitted_hz[i]),
-                fitted_zeta: best.map(|(_, &i)| m.fitted_zeta[i]),
+                fitted_hz: best.and_then(|(_, &i)| Some(m.fitted_hz.as_ref()?[i])),
+                fitted_zeta: best.and_then(|(_, &i)| Some(m.fitted_zeta.as_ref()?[i])),
             }
         })
         .collect();
@@ -181,15 +197,20 @@ impl Correlation {
             .filter_map(|p| match (p.model_mode, p.mac) {
                 (None, _) => Some(format!(
                     "the identified mode at {:.4} Hz has no model mode within 25 % of it in \
-                     fitted frequency (modal.modes, or a mode the model does not have)",
+                     frequency (modal.modes, or a mode the model does not have)",
                     p.frequency_hz
                 )),
                 (Some(i), Some(mac)) if mac < MAC_AGREES => Some(format!(
-                    "the identified mode at {:.4} Hz and model mode {i} ({:.4} Hz fitted) \
+                    "the identified mode at {:.4} Hz and model mode {i} ({:.4} Hz {}) \
                      are paired, but their shapes over the points disagree (MAC {mac:.3} < \
                      {MAC_AGREES}): a point's position, the model or the identification is off",
                     p.frequency_hz,
-                    p.fitted_hz.unwrap_or(f64::NAN),
+                    p.fitted_hz.or(p.model_hz).unwrap_or(0.0),
+                    if p.fitted_hz.is_some() {
+                        "fitted"
+                    } else {
+                        "in the model"
+                    },
                 )),
                 _ => None,
             })
@@ -333,8 +354,8 @@ mod tests {
     /// constants `c·φ(x_p)φ(x_s)` with an arbitrary complex `c`.
     fn identified(r: &Rig, chosen: &[usize], points: &[f64]) -> IdentificationSummary {
         let beam = r.beam();
-        let m = model_modes(&beam, &params(), points).unwrap();
-        let sensor = model_modes(&beam, &params(), &[0.30]).unwrap();
+        let m = model_modes(&beam, Some(&params()), points).unwrap();
+        let sensor = model_modes(&beam, Some(&params()), &[0.30]).unwrap();
         let modes = chosen
             .iter()
             .enumerate()
@@ -344,8 +365,8 @@ mod tests {
                 ModeRow {
                     mode: j + 1,
                     found: IdentifiedMode {
-                        frequency_hz: 1.005 * m.fitted_hz[i],
-                        damping_ratio: m.fitted_zeta[i],
+                        frequency_hz: 1.005 * m.pairing_hz()[i],
+                        damping_ratio: m.fitted_zeta.as_ref().unwrap()[i],
                         constants_re: constants.iter().map(|z| z.re).collect(),
                         constants_im: constants.iter().map(|z| z.im).collect(),
                     },
@@ -354,7 +375,8 @@ mod tests {
             .collect();
         IdentificationSummary {
             points: (1..=points.len()).map(|k| format!("p{k}")).collect(),
-            impact_m: points.to_vec(),
+            roving: crate::fitting::identification::measured::Roving::Hammer,
+            positions_m: points.to_vec(),
             channels: 1,
             band_hz: [5.0, 600.0],
             max_order: 40,
@@ -367,7 +389,7 @@ mod tests {
     }
 
     fn correlated(r: &Rig, id: &IdentificationSummary) -> Correlation {
-        correlate(id, &r.beam(), &params()).unwrap()
+        correlate(id, &r.beam(), Some(&params())).unwrap()
     }
 
     #[test]
@@ -412,7 +434,7 @@ mod tests {
         // the summary says: paired by frequency still, the MAC says no.
         let r = rig();
         let mut id = identified(&r, &[1, 2, 3], &[0.05, 0.11, 0.20, 0.27]);
-        id.impact_m = vec![0.08, 0.16, 0.24, 0.32];
+        id.positions_m = vec![0.08, 0.16, 0.24, 0.32];
         let c = correlated(&r, &id);
         let w = c.warnings();
         assert!(

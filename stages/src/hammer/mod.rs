@@ -17,6 +17,7 @@
 //! ([`FrequencyResponse::exponential_window_s`]) so that identification and
 //! the damping fit take it back out (`λ = λ_w + 1/τ`).
 
+pub mod analyzer;
 pub mod output;
 pub mod screening;
 pub mod spectra;
@@ -147,10 +148,12 @@ pub struct HammerFrf {
     /// The estimate as a frequency response like an analyzer's: its
     /// `file` names the point and channel, its `quantity` the units.
     pub response: FrequencyResponse,
-    pub estimator: Estimator,
-    /// `γ²` at every line.
+    /// How it was estimated from hammer records; none for an FRF an
+    /// analyzer measured ([`analyzer`]).
+    pub estimator: Option<Estimator>,
+    /// `γ²` at every line; empty where the analyzer's file holds none.
     pub coherence: Vec<f64>,
-    /// Hits averaged.
+    /// Hits averaged (0 for an analyzer's FRF: its file does not say).
     pub averages: usize,
     pub impact_m: f64,
     pub channel: String,
@@ -269,7 +272,7 @@ pub fn estimate(
                     &g.estimate(cfg.estimator),
                 )
             },
-            estimator: cfg.estimator,
+            estimator: Some(cfg.estimator),
             coherence: g.coherence(),
             averages: g.averages,
             impact_m: first.impact_m,

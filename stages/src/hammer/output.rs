@@ -37,16 +37,29 @@ pub fn table(p: &PointFrfs) -> Table {
         let (re, im) = re_im(&f.response.values);
         let unit = f.response.quantity.as_deref();
         let name = output_stem(&f.channel);
-        t = t
-            .with(&format!("{name}_re"), unit, Values::F64(re))
-            .with(&format!("{name}_im"), unit, Values::F64(im))
-            .with(
+        t = t.with(&format!("{name}_re"), unit, Values::F64(re)).with(
+            &format!("{name}_im"),
+            unit,
+            Values::F64(im),
+        );
+        if !f.coherence.is_empty() {
+            t = t.with(
                 &format!("{name}_coherence"),
                 None,
                 Values::F64(f.coherence.clone()),
             );
+        }
     }
     t
+}
+
+/// How an FRF came about, for its UFF ID line: `H1 of 5 hits, force at
+/// 0.08 m`, or `analyzer FRF, force at 0.08 m`.
+fn provenance(f: &super::HammerFrf, impact_m: f64) -> String {
+    match f.estimator {
+        Some(e) => format!("{} of {} hits, force at {impact_m} m", e.name(), f.averages),
+        None => format!("analyzer FRF, force at {impact_m} m"),
+    }
 }
 
 /// Every FRF of the point and its coherence as UFF 58 functions.
@@ -58,12 +71,7 @@ pub fn uff_functions(p: &PointFrfs) -> Vec<uff::Function> {
         let ids = |what: &str| {
             vec![
                 format!("{}: {} {what}", p.point, f.channel),
-                format!(
-                    "{} of {} hits, force at {} m",
-                    f.estimator.name(),
-                    f.averages,
-                    p.impact_m
-                ),
+                provenance(f, p.impact_m),
                 "NONE".into(),
                 "NONE".into(),
                 "NONE".into(),
@@ -101,6 +109,9 @@ pub fn uff_functions(p: &PointFrfs) -> Vec<uff::Function> {
         let response = uff::AxisInfo::measured(f.measures, &f.channel, response_unit);
         let frf = [response, uff::AxisInfo::force()];
         out.push(function(4, 6, ids("FRF"), Some(im), &re, frf));
+        if f.coherence.is_empty() {
+            continue;
+        }
         let coherence = [
             uff::AxisInfo::plain(1, "Coherence", ""),
             uff::AxisInfo::plain(1, "NONE", ""),
@@ -151,6 +162,7 @@ pub fn charts(p: &PointFrfs) -> Vec<LineChart> {
     let coherence: Vec<Series> = p
         .frfs
         .iter()
+        .filter(|f| !f.coherence.is_empty())
         .map(|f| {
             let points = (1..f.coherence.len())
                 .map(|k| (f.response.freq_hz[k], f.coherence[k]))
@@ -158,7 +170,7 @@ pub fn charts(p: &PointFrfs) -> Vec<LineChart> {
             Series::line(&f.channel, points)
         })
         .collect();
-    vec![
+    let mut charts = vec![
         chart(
             "magnitude",
             &format!("|H| (dB re 1 {unit})"),
@@ -169,8 +181,11 @@ pub fn charts(p: &PointFrfs) -> Vec<LineChart> {
             "phase (deg)",
             per_frf(&|r, i, _| i.atan2(r).to_degrees()),
         ),
-        chart("coherence", "γ²", coherence),
-    ]
+    ];
+    if !coherence.is_empty() {
+        charts.push(chart("coherence", "γ²", coherence));
+    }
+    charts
 }
 
 /// What the summary says of a point.
@@ -197,6 +212,7 @@ impl PointFrfs {
         let coherence = self
             .frfs
             .iter()
+            .filter(|f| !f.coherence.is_empty())
             .map(|f| {
                 let mut c: Vec<f64> = f.coherence[1..].to_vec();
                 c.sort_by(f64::total_cmp);

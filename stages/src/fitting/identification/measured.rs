@@ -112,6 +112,52 @@ pub fn identify_points(
     Ok((identify(&m, power, window, &cfg)?, m))
 }
 
+/// What moved between the points of a modal test.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Roving {
+    /// The force moved, the sensors stayed (or there is one point).
+    Hammer,
+    /// The sensor moved, the force stayed.
+    Sensor,
+}
+
+/// What moved between `points`, and where each point is. By reciprocity
+/// a row's modal constants are `φ(x_row)φ(x_fixed)` either way, so the
+/// identification is the same; the correlation needs the moving end's
+/// places. A test where both moved has no common reference, and is
+/// refused with both positions named.
+pub fn positions(points: &[PointFrfs]) -> Result<(Roving, Vec<f64>)> {
+    let sensors = |p: &PointFrfs| -> Vec<Option<f64>> { p.frfs.iter().map(|f| f.at_m).collect() };
+    let first = &points[0];
+    let impacts: Vec<f64> = points.iter().map(|p| p.impact_m).collect();
+    if points.iter().all(|p| sensors(p) == sensors(first)) {
+        return Ok((Roving::Hammer, impacts));
+    }
+    let single_sensor = |p: &PointFrfs| match p.frfs.as_slice() {
+        [f] => f.at_m,
+        _ => None,
+    };
+    let sensor_m: Option<Vec<f64>> = points.iter().map(single_sensor).collect();
+    match sensor_m {
+        Some(at) if impacts.iter().all(|&x| x == impacts[0]) => Ok((Roving::Sensor, at)),
+        _ => Err(Error::data(
+            points
+                .iter()
+                .find(|p| sensors(p) != sensors(first))
+                .map_or(first.point.as_str(), |p| p.point.as_str()),
+            "its excitation and response positions",
+            format!(
+                "excitation at {:?} m, responses at {:?} m against the first point's",
+                impacts,
+                points.iter().map(sensors).collect::<Vec<_>>()
+            ),
+            "a roving-hammer test (responses where the first point's are) or a roving-sensor \
+             test (one sensor, the force at one place)",
+        )),
+    }
+}
+
 /// One identified mode as the summary and table give it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct ModeRow {
@@ -125,8 +171,11 @@ pub struct ModeRow {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct IdentificationSummary {
     pub points: Vec<String>,
-    /// Where each point was struck, m from the root.
-    pub impact_m: Vec<f64>,
+    /// What moved from point to point.
+    pub roving: Roving,
+    /// Where each point is, m from the root: where the hammer struck in a
+    /// roving-hammer test, where the sensor sat in a roving-sensor test.
+    pub positions_m: Vec<f64>,
     pub channels: usize,
     pub band_hz: [f64; 2],
     pub max_order: usize,
@@ -211,10 +260,12 @@ impl IdentificationSummary {
 }
 
 impl Identification {
-    pub fn summary(&self, points: &[PointFrfs]) -> IdentificationSummary {
-        IdentificationSummary {
+    pub fn summary(&self, points: &[PointFrfs]) -> Result<IdentificationSummary> {
+        let (roving, positions_m) = positions(points)?;
+        Ok(IdentificationSummary {
             points: points.iter().map(|p| p.point.clone()).collect(),
-            impact_m: points.iter().map(|p| p.impact_m).collect(),
+            roving,
+            positions_m,
             channels: self.fit.inputs,
             band_hz: self.band_hz,
             max_order: self.max_order,
@@ -238,7 +289,7 @@ impl Identification {
                 .collect(),
             unexplained_peaks: self.unexplained.clone(),
             synthesis_error: self.synthesis_error.clone(),
-        }
+        })
     }
 
     /// `mode`, `frequency_hz`, `damping_ratio` and the modal constant at
