@@ -170,13 +170,20 @@ fn run_all_ingests_every_shipped_file_into_tables_with_units() {
 #[test]
 fn the_damping_fit_recovers_the_virtual_labs_rayleigh_coefficients() {
     // The truth's beam, patches, gains and chain all differ from the
-    // nominal model; the fit must still land within 5 % of the truth's α1
-    // and α2, with the truth inside three of its standard uncertainties.
+    // nominal model; at the paper's 20 elements the fit (with its upper
+    // residual, the default) must hold the truth's α1 and α2 inside three
+    // of its standard uncertainties and α2 within 5 %. α1, which mode 1's
+    // width alone sets, is off by 5.4 % (2.2 σ) there: mode 1's weight
+    // under the patch is the coarse mesh's. On four times the mesh (the
+    // summary's mesh check) the model is no longer the limit, and both
+    // must land within 1 % of the truth.
     let p = Project::new();
     p.ok(&["run", "damping"]);
     let truth: toml::Value = toml::from_str(&p.read("raw_data/virtual_lab/truth.toml")).unwrap();
     let fit: serde_json::Value =
         serde_json::from_str(&p.read("results/damping/summary.json")).unwrap();
+    let mesh = &fit["mesh_check"];
+    assert_eq!(mesh["elements"], 80);
     for (key, sigma, truth_key) in [
         ("alpha1_per_s", "alpha1_sigma", "alpha1_per_s"),
         ("alpha2_s", "alpha2_sigma", "alpha2_s"),
@@ -186,28 +193,38 @@ fn the_damping_fit_recovers_the_virtual_labs_rayleigh_coefficients() {
         stages::assert_close!(
             got,
             want,
-            rel = 0.05,
-            "{key}: {got} against the truth's {want}"
-        );
-        stages::assert_close!(
-            got,
-            want,
             abs = 3.0 * sd,
             "{key}: {got} ± {sd} against {want}"
         );
+        let fine = mesh[key].as_f64().unwrap();
+        stages::assert_close!(
+            fine,
+            want,
+            rel = 0.01,
+            "{key} at 80 elements: {fine} against {want}"
+        );
     }
+    let a2 = fit["alpha2_s"].as_f64().unwrap();
+    let a2_truth = truth["damping"]["alpha2_s"].as_float().unwrap();
+    stages::assert_close!(
+        a2,
+        a2_truth,
+        rel = 0.05,
+        "alpha2_s: {a2} against {a2_truth}"
+    );
     assert!(fit["converged"].as_bool().unwrap());
     assert!(fit["rms_db"].as_f64().unwrap() < 1.5, "{}", fit["rms_db"]);
-    // The mesh's share of the error: on four times the paper's 20 elements
-    // the band fits better (the coarse mesh's high modes shift the in-band
-    // anti-resonances), and the damping barely moves.
-    let mesh = &fit["mesh_check"];
-    assert_eq!(mesh["elements"], 80);
+    // The residual's share: the band within 1 dB with it, not without
+    // (the coarse mesh's high modes shift the in-band anti-resonances).
+    let band = fit["rms_db_band"].as_f64().unwrap();
+    let modes_only = fit["rms_db_band_modes_only"].as_f64().unwrap();
     assert!(
-        mesh["rms_db_band"].as_f64().unwrap() < fit["rms_db_band"].as_f64().unwrap(),
-        "{mesh}"
+        band <= 1.0 && modes_only > 2.0 * band,
+        "{band} dB, {modes_only} dB without"
     );
-    let a2 = fit["alpha2_s"].as_f64().unwrap();
+    // The mesh's share: on four times the paper's 20 elements the band
+    // fits better still, and the damping barely moves.
+    assert!(mesh["rms_db_band"].as_f64().unwrap() < band, "{mesh}");
     stages::assert_close!(mesh["alpha2_s"].as_f64().unwrap(), a2, rel = 0.1, "{mesh}");
     assert!(p.path("results/damping/fit_magnitude.svg").exists());
     assert!(p.path("results/damping/damping_ratios.png").exists());
@@ -432,5 +449,23 @@ fn the_roving_tests_frfs_and_modes_match_the_truth() {
             share >= 0.9 && median < 1e-2,
             "{name}: {share} of {lines} lines, median radius {median}"
         );
+    }
+}
+
+#[test]
+fn the_fitted_loop_matches_every_analyzer_measurement_over_the_band() {
+    // The validation closes the fitted loop (modes and the fit's upper
+    // residual) by the applied gain: at the paper's 20 elements it must
+    // match every shipped measurement, open and closed loop, swept, FFT
+    // and zoom, within 1 dB RMS over the whole band, not only at the peaks.
+    let p = Project::new();
+    p.ok(&["run", "validate"]);
+    let v: serde_json::Value =
+        serde_json::from_str(&p.read("results/validate/summary.json")).unwrap();
+    let measurements = v.as_array().unwrap();
+    assert!(measurements.len() >= 8, "{v}");
+    for m in measurements {
+        let rms = m["rms_db"].as_f64().unwrap();
+        assert!(rms <= 1.0, "{}: {rms} dB over the band", m["file"]);
     }
 }

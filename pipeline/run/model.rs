@@ -14,7 +14,7 @@ params! {
 }
 
 impl StageDef for Model {
-    const VERSION: u32 = 4;
+    const VERSION: u32 = 5;
     const ABOUT: &'static str = "the damped loop, fitted or on assumed damping, in modal \
         coordinates, exported as .npy and .mat (paper §8)";
     type Value = design::DesignLoop;

@@ -13,7 +13,7 @@ params! {
 }
 
 impl StageDef for Validate {
-    const VERSION: u32 = 3;
+    const VERSION: u32 = 4;
     const ABOUT: &'static str = "the model closed by the applied gain against every measured \
         response, Figures 9-7 and 9-8 (paper §9)";
     type Value = validate::Validations;
@@ -26,7 +26,7 @@ impl StageDef for Validate {
         (l, responses): <Self::Inputs as Inputs>::Values,
     ) -> Result<Produced> {
         let applied = p.reductions.first().copied();
-        let v = ctx.check(validate::validate(&l.plant, &p.chain, &responses, applied))?;
+        let v = ctx.check(validate::validate(&l, &p.chain, &responses, applied))?;
         let each = v
             .measurements
             .iter()

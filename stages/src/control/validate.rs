@@ -1,5 +1,6 @@
-//! The `validate` stage (paper §9): the fitted model, closed by the gain
-//! the lab actually applied and through the same sensor chain, against each
+//! The `validate` stage (paper §9): the fitted model (its modes and the
+//! damping fit's upper residual beside them), closed by the gain the lab
+//! actually applied and through the same sensor chain, against each
 //! measured frequency response, bin by bin on the measured grid.
 //!
 //! For every measurement: the RMS dB error over the band and at the
@@ -10,7 +11,7 @@
 //! for. Open loops give the baseline: the fitted model against its own
 //! data (the paper's 5.03 dB).
 
-use crate::control::chain;
+use crate::control::hinf::design::DesignLoop;
 use crate::dynamics::Lag;
 use crate::dynamics::ModalLoop;
 use crate::dynamics::SensorChain;
@@ -19,7 +20,7 @@ use crate::fitting::damping::find_peaks;
 use crate::formats::response::{FrequencyResponse, Role};
 use crate::output::figure::{Axis, LineChart, Series};
 use crate::output::table::{Table, Values};
-use faer::{Mat, c64};
+use faer::c64;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
@@ -120,14 +121,23 @@ fn rms(v: impl Iterator<Item = f64>) -> f64 {
     if n == 0 { 0.0 } else { (sum / n as f64).sqrt() }
 }
 
-fn model_db(l: &ModalLoop, gain: f64, lag: &Lag, r: &FrequencyResponse, freq: &[f64]) -> Vec<f64> {
+/// The first pair's fitted loop closed by `gain` on `freq`, dB: the modal
+/// sum and the fit's upper residual `residual` beside it, through the chain
+/// (`s` and `lag`), `T/(1 + gT)`.
+fn model_db(
+    (l, residual): (&ModalLoop, f64),
+    gain: f64,
+    lag: &Lag,
+    r: &FrequencyResponse,
+    freq: &[f64],
+) -> Vec<f64> {
     let decay = r.exponential_window_s.map_or(0.0, |t| 1.0 / t);
-    let g = Mat::from_fn(l.pairs(), l.pairs(), |a, b| if a == b { gain } else { 0.0 });
     freq.iter()
         .map(|&f| {
             let s = c64::new(decay, 2.0 * PI * f);
-            let t = chain::closed_loop_through_at(l, g.as_ref(), lag, s);
-            20.0 * t[(0, 0)].norm().log10()
+            let t = s * (l.receptance(s, 0, 0) + residual) * lag.value(s);
+            let closed = t / (t * gain + 1.0);
+            20.0 * closed.norm().log10()
         })
         .collect()
 }
@@ -140,18 +150,16 @@ fn same_grid(a: &FrequencyResponse, b: &FrequencyResponse) -> bool {
             .all(|(x, y)| (x - y).abs() <= 1e-9 * x.abs().max(1.0))
 }
 
-/// Runs the `validate` stage: the first pair's loop `l` (loop units)
-/// against every measurement in `responses`.
+/// Runs the `validate` stage: the first pair's fitted loop `l` (loop
+/// units, with the damping fit's upper residual) against every
+/// measurement in `responses`.
 pub fn validate(
-    l: &ModalLoop,
+    l: &DesignLoop,
     chain_cfg: &SensorChain,
     responses: &[FrequencyResponse],
     reduction_asked: Option<f64>,
 ) -> Result<Validations> {
-    let first = ModalLoop::new(
-        l.modes.clone(),
-        Mat::from_fn(l.modes.len(), 1, |i, _| l.input[(i, 0)]),
-    )?;
+    let first = (&l.plant, l.upper_residual);
     // The chain's lag, computed once for every bin of every measurement.
     let lag = Lag::of(chain_cfg).unwrap_or_default();
     let mut out = Vec::new();
@@ -188,11 +196,11 @@ pub fn validate(
                 )
             })?,
         };
-        let model = model_db(&first, gain, &lag, r, &freq);
+        let model = model_db(first, gain, &lag, r, &freq);
         let model_open = if gain == 0.0 {
             model.clone()
         } else {
-            model_db(&first, 0.0, &lag, r, &freq)
+            model_db(first, 0.0, &lag, r, &freq)
         };
         let peaks_at = find_peaks(&measured_db, PROMINENCE_DB);
         let rms_db = rms(measured_db.iter().zip(&model).map(|(m, c)| m - c));
@@ -334,6 +342,18 @@ impl Validation {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::control::chain;
+    use crate::dynamics::Mode;
+    use faer::Mat;
+
+    /// `l` as the validation's loop: loop units, no residual.
+    fn fitted(l: &ModalLoop) -> DesignLoop {
+        DesignLoop {
+            plant: l.clone(),
+            scale: 1.0,
+            upper_residual: 0.0,
+        }
+    }
 
     fn chain() -> SensorChain {
         SensorChain::paper()
@@ -374,7 +394,7 @@ mod tests {
             measured(&l, Role::OpenLoop, 0.0, 1.0),
             measured(&l, Role::ClosedLoop, g, 1.0),
         ];
-        let v = validate(&l, &chain(), &data, Some(0.2)).unwrap();
+        let v = validate(&fitted(&l), &chain(), &data, Some(0.2)).unwrap();
         for m in &v.measurements {
             assert!(m.rms_db < 1e-9, "{}: {}", m.file, m.rms_db);
         }
@@ -392,7 +412,7 @@ mod tests {
         crate::assert_close!(m, p, abs = 1e-9);
         // A measurement 2× the model: 6.02 dB everywhere.
         let off = [measured(&l, Role::OpenLoop, 0.0, 2.0)];
-        let v = validate(&l, &chain(), &off, None).unwrap();
+        let v = validate(&fitted(&l), &chain(), &off, None).unwrap();
         crate::assert_close!(v.measurements[0].rms_db, 20.0 * 2f64.log10(), abs = 1e-9);
     }
 
@@ -401,7 +421,57 @@ mod tests {
         let l = loop_();
         let mut r = measured(&l, Role::ClosedLoop, 0.002, 1.0);
         r.gain = None;
-        let e = validate(&l, &chain(), &[r], None).unwrap_err().to_string();
+        let e = validate(&fitted(&l), &chain(), &[r], None)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("response.gain"), "{e}");
+    }
+
+    #[test]
+    fn the_validation_closes_the_loop_with_the_fits_upper_residual() {
+        // The lab's loop has a seventh mode far above the band (1000 times
+        // its top), whose in-band share is its static compliance R = b²/ω²
+        // (0.3 of the six modes') to a relative w²/ω² ≤ 1e-6. The fitted loop has six modes and R
+        // beside them: the validation must match the lab's open and closed
+        // loops to that order, where the modes alone miss the band.
+        let six = loop_();
+        let static_compliance: f64 = (0..6)
+            .map(|i| (six.input[(i, 0)] / six.modes[i].omega).powi(2))
+            .sum();
+        let (omega, r) = (2.0 * PI * 5e6, 0.3 * static_compliance);
+        let mut modes = six.modes.clone();
+        modes.push(Mode { omega, zeta: 0.01 });
+        let lab = ModalLoop::new(
+            modes,
+            Mat::from_fn(7, 1, |i, _| {
+                if i < 6 {
+                    six.input[(i, 0)]
+                } else {
+                    omega * r.sqrt()
+                }
+            }),
+        )
+        .unwrap();
+        let data = [
+            measured(&lab, Role::OpenLoop, 0.0, 1.0),
+            measured(&lab, Role::ClosedLoop, 0.002, 1.0),
+        ];
+        let with = DesignLoop {
+            upper_residual: r,
+            ..fitted(&six)
+        };
+        let v = validate(&with, &chain(), &data, None).unwrap();
+        for m in &v.measurements {
+            assert!(
+                m.rms_db < 1e-4,
+                "{}: {} dB with the residual",
+                m.file,
+                m.rms_db
+            );
+        }
+        let v = validate(&fitted(&six), &chain(), &data, None).unwrap();
+        for m in &v.measurements {
+            assert!(m.rms_db > 1.0, "{}: {} dB without", m.file, m.rms_db);
+        }
     }
 }

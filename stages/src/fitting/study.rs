@@ -171,6 +171,9 @@ pub struct FitSummary<'a> {
     pub upper_residual_sigma: f64,
     pub rms_db: f64,
     pub rms_db_band: f64,
+    /// The band's RMS error with the upper residual set to zero at the
+    /// fitted parameters (null when none is fitted): what it absorbs.
+    pub rms_db_band_modes_only: Option<f64>,
     pub bins: usize,
     pub iterations: u64,
     pub converged: bool,
@@ -200,6 +203,7 @@ impl DampingFit {
             upper_residual_sigma: residual_sigma,
             rms_db: self.rms_db,
             rms_db_band: self.rms_db_band,
+            rms_db_band_modes_only: self.rms_db_band_modes_only,
             bins: self.bins,
             iterations: self.iterations,
             converged: self.converged,

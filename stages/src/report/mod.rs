@@ -637,11 +637,11 @@ fn damping_fit(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
             g(gh), g(sigma),
         ));
     }
-    if f.params.residual != 0.0 {
+    if let Some(modes_only) = f.rms_db_band_modes_only {
         let (r, sigma) = f.relative_residual();
         b.text(format!(
-            "Upper residual (damping.upper_residual, as in LSFD): R = {} ± {} of the model's static compliance, standing in for what the modes above the band get wrong; the design model keeps the modes only.",
-            g(r), g(sigma),
+            "Upper residual (damping.upper_residual, as in LSFD): R = {} ± {} of the model's static compliance. It absorbs what the model's modes above the band get wrong (a collocated loop's modal sum converges slowly, and a coarse mesh's high modes move the in-band anti-resonances): with it set to zero at the fitted parameters the band's RMS error would be {:.3} dB instead of {:.3} dB. The design keeps the modes only; the validation below closes the loop with the residual.",
+            g(r), g(sigma), modes_only, f.rms_db_band,
         ));
     }
     if let Some(mc) = &f.mesh_check {

@@ -137,6 +137,14 @@ impl ModelConfig {
 pub struct DesignLoop {
     pub plant: ModalLoop,
     pub scale: f64,
+    /// The damping fit's upper residual on the first pair's loop, in loop
+    /// units (0 on assumed damping or when none is fitted): the constant
+    /// beside the modal sum that stands in for the modes above the band.
+    /// The designs leave it out (through an ideal differentiator it is a
+    /// term `sR`, of infinite H∞ norm); the validation, which compares the
+    /// fitted loop with the lab's, closes the loop with it.
+    #[serde(default)]
+    pub upper_residual: f64,
 }
 
 /// The design loop in loop units: `undamped` (the model's loop under
@@ -176,7 +184,17 @@ pub fn design_loop(
         ));
     }
     let plant = undamped.with_modes(modes)?.scaled(scale.sqrt())?;
-    Ok(DesignLoop { plant, scale })
+    // The fit's residual is in the modal sum's units, which the loop
+    // scales by `scale` as it does every mode's weight.
+    let upper_residual = match (&cfg.damping, fit) {
+        (ModalDamping::Fitted, Some(f)) => f.residual * scale,
+        _ => 0.0,
+    };
+    Ok(DesignLoop {
+        plant,
+        scale,
+        upper_residual,
+    })
 }
 
 /// The paper's loop on a bare beam of `beam` with stated Rayleigh damping
@@ -398,7 +416,9 @@ mod tests {
             gain: Some(4.0),
         };
         let chain = SensorChain::paper();
-        let DesignLoop { plant: l, scale } = design_loop(&undamped, &cfg, None, &chain).unwrap();
+        let DesignLoop {
+            plant: l, scale, ..
+        } = design_loop(&undamped, &cfg, None, &chain).unwrap();
         assert_eq!(scale, 4.0 * 0.01);
         for (i, (m, u)) in l.modes.iter().zip(&undamped.modes).enumerate() {
             assert_eq!(m.omega, u.omega);
