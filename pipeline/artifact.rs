@@ -247,20 +247,58 @@ fn write_csv(df: &mut DataFrame, w: &mut dyn Write) -> PolarsResult<()> {
     CsvWriter::new(w).include_header(true).finish(df)
 }
 
-/// Parquet with the units as file metadata `units` (a JSON object column →
-/// unit), so they travel with the numbers.
+/// Parquet with each column's unit in its Arrow field's metadata (`unit`,
+/// where pyarrow and polars' readers show it) and all of them as the file
+/// metadata `units` (a JSON object column → unit), so they travel with the
+/// numbers. Written by polars' Parquet writer, as `ParquetWriter` would with
+/// its defaults (Zstandard, statistics, a row group per chunk), from an
+/// Arrow schema that carries the units.
 fn write_parquet(table: &Table, df: &mut DataFrame, w: &mut dyn Write) -> PolarsResult<()> {
+    use polars_parquet::write::{
+        CompressionOptions, FileWriter, KeyValue, RowGroupIterator, StatisticsOptions, Version,
+        WriteOptions, schema_to_metadata_key,
+    };
+    df.rechunk_mut();
+    let unit_of = |name: &str| {
+        table
+            .columns
+            .iter()
+            .find(|c| c.name == name)
+            .and_then(|c| c.unit.clone())
+    };
+    let mut schema = df.schema().to_arrow(CompatLevel::newest());
+    for field in schema.iter_values_mut() {
+        if let Some(unit) = unit_of(field.name.as_str()) {
+            let metadata = [(PlSmallStr::from("unit"), PlSmallStr::from(unit))];
+            field.metadata = Some(Arc::new(metadata.into_iter().collect()));
+        }
+    }
     let units: serde_json::Map<String, serde_json::Value> = table
         .columns
         .iter()
         .filter_map(|c| Some((c.name.clone(), c.unit.clone()?.into())))
         .collect();
-    ParquetWriter::new(w)
-        .with_key_value_metadata(Some(KeyValueMetadata::from_static(vec![(
-            "units".to_owned(),
-            serde_json::Value::Object(units).to_string(),
-        )])))
-        .finish(df)?;
+    let options = WriteOptions {
+        statistics: StatisticsOptions::default(),
+        compression: CompressionOptions::Zstd(None),
+        version: Version::V1,
+        data_page_size: None,
+    };
+    let encodings = polars::io::parquet::write::get_encodings(&schema);
+    let batches = df.iter_chunks(CompatLevel::newest(), false).map(Ok);
+    let groups = RowGroupIterator::try_new(batches, &schema, options, encodings)?;
+    let mut writer = FileWriter::try_new(w, schema.clone(), options)?;
+    for group in groups {
+        writer.write(u64::MAX, group?)?;
+    }
+    let metadata = vec![
+        schema_to_metadata_key(&schema),
+        KeyValue {
+            key: "units".to_owned(),
+            value: Some(serde_json::Value::Object(units).to_string()),
+        },
+    ];
+    writer.end(Some(metadata))?;
     Ok(())
 }
 
@@ -285,6 +323,45 @@ pub fn parquet_to_csv(parquet: &[u8]) -> PolarsResult<Vec<u8>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn parquet_columns_carry_their_units_in_their_fields() {
+        let table = Table::new("t")
+            .with("freq_hz", Some("Hz"), Values::F64(vec![1.0, 2.0, 1e-300]))
+            .with("gain", None, Values::F64(vec![0.5, -0.25, f64::MAX]))
+            .with("tip_m", Some("m"), Values::F32(vec![1.5e-5, -2.0, 0.0]));
+        let (_, parquet) = encode_table(&table).unwrap();
+        let meta = polars_parquet::read::read_metadata(&mut Cursor::new(&parquet)).unwrap();
+        let schema = polars_parquet::read::infer_schema(&meta).unwrap();
+        let unit = |name: &str| {
+            let field = schema.get(name).unwrap();
+            field
+                .metadata
+                .as_ref()
+                .and_then(|m| m.get("unit"))
+                .map(|u| u.to_string())
+        };
+        assert_eq!(unit("freq_hz").as_deref(), Some("Hz"));
+        assert_eq!(unit("gain"), None);
+        assert_eq!(unit("tip_m").as_deref(), Some("m"));
+        let units = meta.key_value_metadata().as_ref().unwrap();
+        let units = units.iter().find(|kv| kv.key == "units").unwrap();
+        assert_eq!(
+            units.value.as_deref(),
+            Some(r#"{"freq_hz":"Hz","tip_m":"m"}"#)
+        );
+        // And the values as written, bit for bit, through polars' reader.
+        let df = ParquetReader::new(Cursor::new(&parquet)).finish().unwrap();
+        let column = |name: &str| df.column(name).unwrap().as_materialized_series().clone();
+        let freq: Vec<f64> = column("freq_hz")
+            .f64()
+            .unwrap()
+            .into_no_null_iter()
+            .collect();
+        assert_eq!(freq, [1.0, 2.0, 1e-300]);
+        let tip: Vec<f32> = column("tip_m").f32().unwrap().into_no_null_iter().collect();
+        assert_eq!(tip, [1.5e-5, -2.0, 0.0]);
+    }
 
     #[test]
     fn two_outputs_of_one_name_are_refused_not_overwritten() {

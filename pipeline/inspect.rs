@@ -354,6 +354,13 @@ pub fn inspect(path: &Path, how: ReadAs) -> Result<String> {
                         }
                     );
                 }
+                for c in &seg.skipped {
+                    let _ = writeln!(
+                        s,
+                        "  {:?}: skipped, its field is empty from line {}",
+                        c.name, c.line
+                    );
+                }
             }
         }
         Contents::Tdms(f) => describe_tdms(&mut s, &f),

@@ -275,3 +275,97 @@ fn an_analyzers_uff_frf_set_is_identified_and_correlated_with_the_model() {
         assert!(mac > 0.99, "mode {}: MAC {mac}", i + 1);
     }
 }
+
+/// The FRF table of `point`: (re, im) per line.
+fn frf_lines(p: &Project, point: &str) -> Vec<(f64, f64)> {
+    let text = p.read(&format!("results/frf/frf_{point}.csv"));
+    text.lines()
+        .skip(1)
+        .map(|l| {
+            let v: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+            (v[1], v[2])
+        })
+        .collect()
+}
+
+#[test]
+fn a_hammer_recorded_negative_and_in_g_gives_the_frfs_it_would_in_newtons() {
+    // p2's five hits rewritten as an acquisition set up with the hammer's
+    // channel in g and the other sign records them: pulses near -2 g.
+    // Declared with its sensitivity the FRFs are those of the record in
+    // N (the sign folded into a negative sensitivity, or kept, when the
+    // FRFs change sign); every hit screened as before, none a double hit.
+    let p = Project::new();
+    p.ok(&["run", "frf"]);
+    let newtons = frf_lines(&p, "p2");
+    let screened = |p: &Project| -> Vec<(bool, f64)> {
+        let s: serde_json::Value =
+            serde_json::from_str(&p.read("results/frf/summary.json")).unwrap();
+        s[1]["screening"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|h| {
+                (
+                    h["accepted"].as_bool().unwrap(),
+                    h["peak_n"].as_f64().unwrap(),
+                )
+            })
+            .collect()
+    };
+    let before = screened(&p);
+    const N_PER_G: f64 = 9.7;
+    for k in 1..=5 {
+        let file = format!("raw_data/roving/p2_hit{k}.csv");
+        let text = p.read(&file);
+        let mut out = String::new();
+        for (i, line) in text.lines().enumerate() {
+            if i == 0 {
+                out.push_str(line);
+            } else {
+                let f: Vec<&str> = line.split(',').collect();
+                let g = -f[1].parse::<f64>().unwrap() / N_PER_G;
+                out.push_str(&format!("{},{g},{}", f[0], f[2]));
+            }
+            out.push('\n');
+        }
+        p.make_writable(&p.path(&file));
+        p.write(&file, &out);
+    }
+    let entry = r#"files = ["roving/p2_hit1.csv""#;
+    p.edit_config(
+        entry,
+        &format!(
+            "force_unit = \"g\"\nforce_n_per_unit = {}\n{entry}",
+            -N_PER_G
+        ),
+    );
+    p.ok(&["run", "frf"]);
+    // Each force sample is rounded twice (to g and back), so the lines
+    // agree to a few ε of the largest, not bit for bit.
+    let largest = newtons.iter().map(|(r, i)| r.hypot(*i)).fold(0.0, f64::max);
+    let close = |a: &[(f64, f64)], sign: f64| {
+        for ((r, i), (r0, i0)) in a.iter().zip(&newtons) {
+            stages::assert_close!(*r, sign * r0, abs = 64.0 * f64::EPSILON * largest);
+            stages::assert_close!(*i, sign * i0, abs = 64.0 * f64::EPSILON * largest);
+        }
+    };
+    close(&frf_lines(&p, "p2"), 1.0);
+    assert_eq!(
+        screened(&p).iter().map(|h| h.0).collect::<Vec<_>>(),
+        before.iter().map(|h| h.0).collect::<Vec<_>>()
+    );
+    // A positive sensitivity keeps the record's sign: the pulses are
+    // negative, said so by their peaks, and the FRFs change sign.
+    p.edit_config(
+        &format!("force_n_per_unit = {}", -N_PER_G),
+        &format!("force_n_per_unit = {N_PER_G}"),
+    );
+    p.ok(&["run", "frf"]);
+    close(&frf_lines(&p, "p2"), -1.0);
+    let negative = screened(&p);
+    for ((accepted, peak), (was, peak0)) in negative.iter().zip(&before) {
+        assert_eq!(accepted, was);
+        stages::assert_close!(*peak, -peak0, rel = 1e-12);
+    }
+}

@@ -178,12 +178,18 @@ pub fn validate(
         };
         let freq = positive(r, &r.freq_hz);
         let measured_db = positive(r, &measured_db);
-        if let Some((k, _)) = measured_db.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        // A zero magnitude (−∞ dB, below the instrument's floor) is data
+        // the tables carry, but no dB error can be taken to it: the RMS
+        // leaves such bins out. NaN or +∞ never come from a reader.
+        if let Some(k) = measured_db
+            .iter()
+            .position(|v| v.is_nan() || *v == f64::INFINITY)
+        {
             return Err(Error::data(
                 &r.file,
                 format!("point {k}"),
-                "a zero or non-finite magnitude",
-                "a finite magnitude at every measured frequency",
+                format!("magnitude {} dB", measured_db[k]),
+                "a finite magnitude, or −∞ dB for a zero one",
             ));
         }
         let gain = match r.role {
@@ -203,8 +209,10 @@ pub fn validate(
             model_db(first, 0.0, &lag, r, &freq)
         };
         let peaks_at = find_peaks(&measured_db, PROMINENCE_DB);
-        let rms_db = rms(measured_db.iter().zip(&model).map(|(m, c)| m - c));
-        let rms_db_peaks = rms(peaks_at.iter().map(|&k| measured_db[k] - model[k]));
+        let error = |k: usize| measured_db[k] - model[k];
+        let compared = (0..freq.len()).filter(|&k| measured_db[k].is_finite());
+        let rms_db = rms(compared.map(error));
+        let rms_db_peaks = rms(peaks_at.iter().map(|&k| error(k)));
         let mut v = Validation {
             file: r.file.clone(),
             role: r.role,
@@ -344,6 +352,7 @@ mod tests {
     use super::*;
     use crate::control::chain;
     use crate::dynamics::Mode;
+    use crate::formats::response::ResponseValues;
     use faer::Mat;
 
     /// `l` as the validation's loop: loop units, no residual.
@@ -473,5 +482,18 @@ mod tests {
         for m in &v.measurements {
             assert!(m.rms_db > 1.0, "{}: {} dB without", m.file, m.rms_db);
         }
+    }
+
+    #[test]
+    fn a_zero_magnitude_bin_is_carried_and_left_out_of_the_error() {
+        let l = loop_();
+        let mut r = measured(&l, Role::OpenLoop, 0.0, 1.0);
+        if let ResponseValues::Complex { re, im } = &mut r.values {
+            (re[100], im[100]) = (0.0, 0.0);
+        }
+        let v = validate(&fitted(&l), &chain(), &[r], None).unwrap();
+        let m = &v.measurements[0];
+        assert_eq!(m.measured_db[100], f64::NEG_INFINITY);
+        assert!(m.rms_db < 1e-9, "{}", m.rms_db);
     }
 }

@@ -744,17 +744,22 @@ fn prepare(m: &Measured, plant: &ModalLoop, cfg: &DampingConfig) -> Result<Trace
         )
     })?;
     let (lo, hi) = cfg.band_hz.map_or((f64::MIN, f64::MAX), |[a, b]| (a, b));
-    let keep: Vec<usize> = (0..db.len())
-        .filter(|&k| r.freq_hz[k] > 0.0 && (lo..=hi).contains(&r.freq_hz[k]))
-        .collect();
-    if let Some(&k) = keep.iter().find(|&&k| !db[k].is_finite()) {
+    let in_band = |k: usize| r.freq_hz[k] > 0.0 && (lo..=hi).contains(&r.freq_hz[k]);
+    if let Some(k) =
+        (0..db.len()).find(|&k| in_band(k) && (db[k].is_nan() || db[k] == f64::INFINITY))
+    {
         return Err(Error::data(
             &file,
             format!("point {k}"),
             format!("magnitude {} dB at {} Hz", db[k], r.freq_hz[k]),
-            "a finite, non-zero magnitude",
+            "a finite magnitude, or −∞ dB for a zero one",
         ));
     }
+    // A zero magnitude (−∞ dB) is below the instrument's floor: no dB
+    // error can be taken to it, so the fit leaves its bins out.
+    let keep: Vec<usize> = (0..db.len())
+        .filter(|&k| in_band(k) && db[k].is_finite())
+        .collect();
     let freq_hz: Vec<f64> = keep.iter().map(|&k| r.freq_hz[k]).collect();
     let db: Vec<f64> = keep.iter().map(|&k| db[k]).collect();
     let phase_deg = r.phase_deg().map(|p| keep.iter().map(|&k| p[k]).collect());

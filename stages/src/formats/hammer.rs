@@ -10,6 +10,7 @@
 
 use crate::error::{Error, Result};
 use crate::formats::budget::Budget;
+use crate::formats::units;
 use crate::output::table::{Table, Values};
 use polars::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -26,9 +27,16 @@ pub struct HammerConfig {
     /// Name of the time column (seconds).
     #[serde(default = "default_time")]
     pub time_column: String,
-    /// Name of the force column (newtons).
+    /// Name of the force column.
     #[serde(default = "default_force")]
     pub force_column: String,
+    /// The force column's unit ([`crate::formats::units::force_factor`]).
+    #[serde(default = "default_force_unit")]
+    pub force_unit: String,
+    /// The hammer's sensitivity, N per recorded unit, for a force recorded
+    /// in a unit that is not a force (V, mV, g).
+    #[serde(default)]
+    pub force_n_per_unit: Option<f64>,
     /// Response columns recorded with the force, with their units.
     #[serde(default)]
     pub responses: Vec<ResponseColumn>,
@@ -47,6 +55,8 @@ impl HammerConfig {
             impact_m,
             time_column: default_time(),
             force_column: default_force(),
+            force_unit: default_force_unit(),
+            force_n_per_unit: None,
             responses: Vec::new(),
             time_tolerance: default_time_tolerance(),
         }
@@ -70,6 +80,10 @@ pub struct HammerPoint {
     pub time_column: String,
     #[serde(default = "default_force")]
     pub force_column: String,
+    #[serde(default = "default_force_unit")]
+    pub force_unit: String,
+    #[serde(default)]
+    pub force_n_per_unit: Option<f64>,
     /// The responses recorded with the force (point sensors, usually).
     pub responses: Vec<ResponseColumn>,
     #[serde(default = "default_time_tolerance")]
@@ -84,6 +98,8 @@ impl HammerPoint {
             impact_m: self.impact_m,
             time_column: self.time_column.clone(),
             force_column: self.force_column.clone(),
+            force_unit: self.force_unit.clone(),
+            force_n_per_unit: self.force_n_per_unit,
             responses: self.responses.clone(),
             time_tolerance: self.time_tolerance,
         }
@@ -185,6 +201,9 @@ impl Measures {
 
 fn default_time() -> String {
     "time_s".into()
+}
+fn default_force_unit() -> String {
+    "N".into()
 }
 fn default_force() -> String {
     "force_N".into()
@@ -414,6 +433,7 @@ fn assemble(
             ));
         }
     }
+    let (force_n, responses) = in_si_units(cfg, force_n, responses)?;
     Ok(HammerRecord {
         file: cfg.file.clone(),
         impact_m: cfg.impact_m,
@@ -423,6 +443,31 @@ fn assemble(
         force_n,
         responses,
     })
+}
+
+/// The force in N and every response in the SI unit of what it measures,
+/// from the units the entry declares ([`units`]).
+fn in_si_units(
+    cfg: &HammerConfig,
+    mut force: Vec<f64>,
+    mut responses: Vec<Signal>,
+) -> Result<(Vec<f64>, Vec<Signal>)> {
+    let key = format!("the entry of {}", cfg.file);
+    let to_n = units::force_factor(&cfg.force_unit, cfg.force_n_per_unit, &key)?;
+    if to_n != 1.0 {
+        force.iter_mut().for_each(|f| *f *= to_n);
+    }
+    // An empty unit is a column read as recorded (`pipeline inspect`);
+    // a config entry always declares one (`validate_entry`).
+    for s in responses.iter_mut().filter(|s| !s.unit.is_empty()) {
+        let (factor, si) =
+            units::response_factor(&s.unit, s.measures, &format!("{key}: {}", s.name))?;
+        if factor != 1.0 {
+            s.values.iter_mut().for_each(|v| *v *= factor);
+        }
+        s.unit = si.to_owned();
+    }
+    Ok((force, responses))
 }
 
 /// One topic of an MCAP recording: its samples as (log time ns, value).
@@ -771,17 +816,24 @@ fn read_lvm(cfg: &HammerConfig, bytes: &[u8]) -> Result<Vec<HammerRecord>> {
         let place = format!("the segment at line {}", seg.line);
         let names: Vec<&str> = seg.channels.iter().map(|c| c.name.as_str()).collect();
         let find = |column: &str| {
+            let missing = || match seg.skipped.iter().find(|s| s.name == column) {
+                Some(s) => Error::data(
+                    &cfg.file,
+                    format!("line {}, channel {column:?}", s.line),
+                    "an empty field (the channel is skipped)",
+                    "a value in every row of the channels the entry reads",
+                ),
+                None => Error::data(
+                    &cfg.file,
+                    place.clone(),
+                    format!("channels {}", crate::formats::csv::names(&names)),
+                    format!("a channel `{column}`"),
+                ),
+            };
             seg.channels
                 .iter()
                 .find(|c| c.name == column)
-                .ok_or_else(|| {
-                    Error::data(
-                        &cfg.file,
-                        place.clone(),
-                        format!("channels {}", crate::formats::csv::names(&names)),
-                        format!("a channel `{column}`"),
-                    )
-                })
+                .ok_or_else(missing)
         };
         let force = find(&cfg.force_column)?;
         let time_s = match &force.x {
@@ -1076,6 +1128,10 @@ fn validate_entry(h: &HammerConfig, key: &str, length_m: f64) -> Result<()> {
             "a fraction between 0 and 0.5",
         ));
     }
+    units::force_factor(&h.force_unit, h.force_n_per_unit, key)?;
+    for (j, c) in h.responses.iter().enumerate() {
+        units::response_factor(&c.unit, c.measures, &format!("{key}.responses[{j}]"))?;
+    }
     validate_columns(&h.responses, key, length_m)
 }
 
@@ -1140,6 +1196,62 @@ mod tests {
             s.push_str(&format!("{t},{f},{v}\n"));
         }
         s
+    }
+
+    #[test]
+    fn declared_units_are_converted_to_si_and_unknown_ones_refused() {
+        // A force in lbf and an accelerometer in g, as an acquisition
+        // set up in US units records them.
+        let text = csv(&good());
+        let plain = read_csv(&cfg(), text.as_bytes()).unwrap();
+        let us = HammerConfig {
+            force_unit: "lbf".into(),
+            responses: vec![ResponseColumn {
+                column: "sensor_V".into(),
+                unit: "g".into(),
+                measures: Measures::Acceleration,
+                at_m: Some(0.3),
+            }],
+            ..cfg()
+        };
+        let r = read_csv(&us, text.as_bytes()).unwrap();
+        for (a, b) in r.force_n.iter().zip(&plain.force_n) {
+            assert_eq!(*a, b * 4.448_221_615_260_5);
+        }
+        let accel = &r.responses[0];
+        assert_eq!(accel.unit, "m/s^2");
+        for (a, b) in accel.values.iter().zip(&plain.responses[0].values) {
+            assert_eq!(*a, b * 9.80665);
+        }
+        // A hammer channel in g needs its sensitivity; a unit no one
+        // knows is refused at the config, naming the key.
+        let in_g = HammerConfig {
+            force_unit: "g".into(),
+            force_n_per_unit: Some(9.7),
+            ..cfg()
+        };
+        let r = read_csv(&in_g, text.as_bytes()).unwrap();
+        assert_eq!(r.force_n[3], plain.force_n[3] * 9.7);
+        let e = validate(
+            &[HammerConfig {
+                force_n_per_unit: None,
+                ..in_g
+            }],
+            0.33,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("hammer[0].force_n_per_unit") && e.contains("N per g"),
+            "{e}"
+        );
+        let mut volts = cfg();
+        volts.responses[0].unit = "Volt".into();
+        let e = validate(&[volts], 0.33).unwrap_err().to_string();
+        assert!(
+            e.contains("hammer[0].responses[0].unit") && e.contains("mV"),
+            "{e}"
+        );
     }
 
     fn good() -> Vec<(f64, f64, f64)> {

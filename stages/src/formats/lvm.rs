@@ -43,6 +43,20 @@ pub struct LvmSegment {
     /// The line of the file its data start on, from 1.
     pub line: usize,
     pub channels: Vec<LvmChannel>,
+    /// Channels with an empty field in some row (LabVIEW leaves a channel's
+    /// cells empty where it logged nothing): left out of `channels`, never
+    /// filled with NaN, and named here so that a reader that needs one can
+    /// say why it is missing.
+    #[serde(default)]
+    pub skipped: Vec<SkippedChannel>,
+}
+
+/// A channel left out of its segment for an empty field.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SkippedChannel {
+    pub name: String,
+    /// The first line, from 1, where its field is empty.
+    pub line: usize,
 }
 
 /// A parsed `.lvm` file.
@@ -376,6 +390,9 @@ fn segment_data(
     };
     let mut values = vec![Vec::new(); n];
     let mut xs = vec![Vec::new(); n];
+    // The first line each channel has an empty field on, if any.
+    let mut empty_at: Vec<Option<usize>> = vec![None; n];
+    let mut rows = 0;
     let mut at = start;
     while at < lines.len() && !lines[at].trim().is_empty() {
         let f = fields(lines[at], layout);
@@ -384,27 +401,38 @@ fn segment_data(
         }
         budget.pushed(per_row, || format!("line {}", at + 1))?;
         for c in 0..n {
+            if empty_at[c].is_some() {
+                continue;
+            }
             let col = value_column(c, layout);
+            let x_col = match layout.x_columns {
+                XColumns::No => None,
+                XColumns::One => Some(0),
+                XColumns::Multi => Some(col - 1),
+            };
+            let empty = |col: usize| f.get(col).is_none_or(|v| v.trim().is_empty());
+            if empty(col) || x_col.is_some_and(empty) {
+                empty_at[c] = Some(at + 1);
+                continue;
+            }
             let parse = |col: usize| {
-                f.get(col).and_then(|v| number(v, layout)).ok_or_else(|| {
+                number(f[col], layout).ok_or_else(|| {
                     Error::data(
                         file,
                         format!("line {}, column {}", at + 1, col + 1),
-                        format!("{:?}", truncate(f.get(col).unwrap_or(&""))),
+                        format!("{:?}", truncate(f[col])),
                         format!("a number for channel {:?}", h.names[c]),
                     )
                 })
             };
             values[c].push(parse(col)?);
-            match layout.x_columns {
-                XColumns::No => {}
-                XColumns::One => xs[c].push(parse(0)?),
-                XColumns::Multi => xs[c].push(parse(col - 1)?),
+            if let Some(x) = x_col {
+                xs[c].push(parse(x)?);
             }
         }
+        rows += 1;
         at += 1;
     }
-    let rows = values.first().map_or(0, Vec::len);
     // Without a header per segment, later segments append rows under the
     // first header, whose count is then only the first write's.
     let declared = h.samples.iter().flatten().find(|&&s| s != rows);
@@ -417,6 +445,7 @@ fn segment_data(
         ));
     }
     let channels = (0..n)
+        .filter(|&c| empty_at[c].is_none())
         .map(|c| LvmChannel {
             name: h.names[c].clone(),
             unit: h.units.get(c).cloned().unwrap_or_default(),
@@ -426,10 +455,19 @@ fn segment_data(
             values: std::mem::take(&mut values[c]),
         })
         .collect();
+    let skipped = (0..n)
+        .filter_map(|c| {
+            empty_at[c].map(|line| SkippedChannel {
+                name: h.names[c].clone(),
+                line,
+            })
+        })
+        .collect();
     Ok((
         LvmSegment {
             line: start + 1,
             channels,
+            skipped,
         },
         at,
     ))
@@ -657,6 +695,40 @@ mod tests {
     }
 
     #[test]
+    fn a_channel_with_empty_fields_is_skipped_and_named() {
+        // The real impact test with the response's field emptied on its
+        // third data row, as LabVIEW leaves a channel it logged nothing on.
+        let text = String::from_utf8_lossy(SHORT).into_owned();
+        let mut lines: Vec<String> = text.lines().map(str::to_owned).collect();
+        let first_data = lines
+            .iter()
+            .enumerate()
+            .skip_while(|(_, l)| !l.contains(END))
+            .skip(1)
+            .find(|(_, l)| {
+                let f: Vec<&str> = l.split('\t').collect();
+                f.len() > 2 && f[0].trim().is_empty() && !f[1].trim().is_empty()
+            })
+            .map(|(i, _)| i)
+            .unwrap();
+        let row = first_data + 2;
+        let mut f: Vec<String> = lines[row].split('\t').map(str::to_owned).collect();
+        f[2].clear();
+        lines[row] = f.join("\t");
+        let edited = lines.join("\r\n");
+        let seg = &read("s.lvm", edited.as_bytes()).unwrap().segments[0];
+        let whole = &read("short.lvm", SHORT).unwrap().segments[0];
+        assert_eq!(seg.channels, whole.channels[..1]);
+        assert_eq!(
+            seg.skipped,
+            [SkippedChannel {
+                name: whole.channels[1].name.clone(),
+                line: row + 1
+            }]
+        );
+    }
+
+    #[test]
     fn written_segments_read_back_exactly_with_either_decimal_separator() {
         let segment = |k: usize| LvmSegment {
             line: 0,
@@ -680,6 +752,7 @@ mod tests {
                     values: (0..50).map(|i| -(i as f64).powi(3) * 1e-7).collect(),
                 },
             ],
+            skipped: Vec::new(),
         };
         let segments = vec![segment(0), segment(1), segment(2)];
         for comma in [false, true] {

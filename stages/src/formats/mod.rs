@@ -15,3 +15,4 @@ pub mod response;
 pub mod sdf;
 pub mod tdms;
 pub mod uff;
+pub mod units;

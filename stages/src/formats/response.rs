@@ -89,6 +89,12 @@ impl RealTrace {
         (Self::COLUMNS[i], unit)
     }
 
+    /// Its config name (`db_magnitude`, …).
+    pub fn name(self) -> &'static str {
+        let i = Self::ALL.iter().position(|t| *t == self).unwrap_or(0);
+        Self::NAMES[i]
+    }
+
     /// The trace named `name` (`db_magnitude`, …), as the config spells it.
     pub fn from_name(name: &str) -> Option<RealTrace> {
         Self::NAMES
@@ -388,6 +394,84 @@ fn values_of(
     })
 }
 
+/// Refuses what no measurement of a real trace can be. A magnitude or
+/// power of zero is a measurement (below the instrument's floor): its dB
+/// is −∞, which the tables carry and the comparisons leave out; a
+/// negative one, or a NaN or infinity anywhere but a dB trace's −∞, is a
+/// damaged file or a wrong `response.holds`.
+fn check_real_values(file: &str, values: &ResponseValues) -> Result<()> {
+    let ResponseValues::Real { holds, values: v } = values else {
+        return Ok(());
+    };
+    let (bad, expected): (fn(f64) -> bool, &str) = match holds {
+        RealTrace::Magnitude | RealTrace::Power => (
+            |x| !(x.is_finite() && x >= 0.0),
+            "a value of zero or more (its dB is its logarithm)",
+        ),
+        RealTrace::DbMagnitude => (
+            |x| x.is_nan() || x == f64::INFINITY,
+            "a finite dB value, or -inf for a zero magnitude",
+        ),
+        _ => (|x| !x.is_finite(), "a finite value"),
+    };
+    match v.iter().position(|&x| bad(x)) {
+        Some(k) => Err(Error::data(
+            file,
+            format!("point {k}"),
+            format!("{} {}", holds.column().0, v[k]),
+            expected,
+        )),
+        None => Ok(()),
+    }
+}
+
+/// What an SDF trace's header says a real trace holds: an auto-power
+/// spectrum (data type 2, or a vector of one channel to the power 2, in
+/// 48ths 96) is a power, a linear spectrum (1) a magnitude; None for the
+/// others, which `response.holds` must name.
+fn sdf_holds(data_type: i16, powers: [i16; 2]) -> Option<RealTrace> {
+    match (data_type, powers) {
+        (2, _) | (_, [96, 0]) => Some(RealTrace::Power),
+        (1, _) => Some(RealTrace::Magnitude),
+        _ => None,
+    }
+}
+
+/// An SDF trace's values: complex where the file has imaginary parts,
+/// else what its header says it holds (`response.holds`, if given, must
+/// agree), else what `response.holds` says.
+fn sdf_values(
+    cfg: &ResponseConfig,
+    data_type: i16,
+    powers: [i16; 2],
+    re: Vec<f64>,
+    im: Option<Vec<f64>>,
+) -> Result<ResponseValues> {
+    let Some(header) = im.is_none().then(|| sdf_holds(data_type, powers)).flatten() else {
+        return values_of(cfg, re, im, "SDF trace");
+    };
+    match cfg.holds {
+        Some(said) if said != header => Err(Error::invalid(
+            "response.holds",
+            format!(
+                "{} for {:?}, whose trace {} the header says holds {} (data type {data_type})",
+                said.name(),
+                cfg.file,
+                cfg.trace,
+                header.name()
+            ),
+            format!(
+                "{} or no response.holds (the header says it)",
+                header.name()
+            ),
+        )),
+        _ => Ok(ResponseValues::Real {
+            holds: header,
+            values: re,
+        }),
+    }
+}
+
 /// Reads one numeric column per line (HP ASCII `.TXT` and `.X`).
 fn column_file(file: &str, bytes: &[u8]) -> Result<Vec<f64>> {
     let text = crate::formats::csv::as_text(file, bytes)?;
@@ -403,7 +487,9 @@ fn column_file(file: &str, bytes: &[u8]) -> Result<Vec<f64>> {
                     "a number",
                 )
             })?;
-            if v.is_finite() {
+            // −∞ may be a displayed dB of a zero magnitude; what the
+            // trace holds decides (`check_real_values`).
+            if v.is_finite() || v == f64::NEG_INFINITY {
                 Ok(v)
             } else {
                 Err(Error::data(
@@ -490,7 +576,8 @@ fn csv_response(file: &str, bytes: &[u8]) -> Result<(Vec<f64>, ResponseValues)> 
         ca.iter()
             .enumerate()
             .map(|(row, v)| match v {
-                Some(x) if x.is_finite() => Ok(x),
+                // A dB column's −∞ is a zero magnitude, a measurement.
+                Some(x) if x.is_finite() || (name == "mag_db" && x == f64::NEG_INFINITY) => Ok(x),
                 Some(x) => Err(Error::data(
                     file,
                     format!("line {}, column {name}", row + 2),
@@ -632,7 +719,7 @@ pub fn read(cfg: &ResponseConfig, raw: &dyn Fn(&str) -> Vec<u8>) -> Result<Frequ
                     "a frequency-domain trace",
                 ));
             }
-            let values = values_of(cfg, t.re, t.im, "SDF trace")?;
+            let values = sdf_values(cfg, t.data_type, t.vector.powers, t.re, t.im)?;
             (t.x, values, t.exponential_window_s)
         }
         Format::Uff => {
@@ -690,20 +777,7 @@ pub fn read(cfg: &ResponseConfig, raw: &dyn Fn(&str) -> Vec<u8>) -> Result<Frequ
             "at least one frequency",
         ));
     }
-    if let ResponseValues::Real {
-        holds: holds @ (RealTrace::Magnitude | RealTrace::Power),
-        values: v,
-    } = &values
-        && let Some(k) = v.iter().position(|x| !x.is_finite() || *x <= 0.0)
-    {
-        // Its dB is its logarithm: zero or less would be a silent -inf or NaN.
-        return Err(Error::data(
-            file,
-            format!("point {k}"),
-            format!("{} {}", holds.column().0, v[k]),
-            "a positive value",
-        ));
-    }
+    check_real_values(file, &values)?;
     // A frequency response is measured at 0 Hz or above; a negative or
     // non-finite line is a column mix-up or a damaged file, never data.
     if let Some(k) = freq_hz.iter().position(|f| !(f.is_finite() && *f >= 0.0)) {
@@ -950,7 +1024,33 @@ mod tests {
         .to_string();
         assert_eq!(
             e,
-            "p.csv, point 1: found power -0.000000001, expected a positive value"
+            "p.csv, point 1: found power -0.000000001, expected a value of zero or more (its dB is its logarithm)"
+        );
+        // A zero power is a measurement below the floor: −∞ dB, carried.
+        let zero = read(
+            &cfg("z.csv"),
+            &from(&[("z.csv", b"freq_hz,power\n1,4\n2,0\n")]),
+        )
+        .unwrap();
+        assert_eq!(
+            zero.magnitude_db().unwrap(),
+            [10.0 * 4f64.log10(), f64::NEG_INFINITY]
+        );
+        let db = read(
+            &cfg("d.csv"),
+            &from(&[("d.csv", b"freq_hz,mag_db\n1,-3\n2,-inf\n")]),
+        )
+        .unwrap();
+        assert_eq!(db.magnitude_db().unwrap(), [-3.0, f64::NEG_INFINITY]);
+        let e = read(
+            &cfg("n.csv"),
+            &from(&[("n.csv", b"freq_hz,mag_db\n1,NaN\n")]),
+        )
+        .unwrap_err()
+        .to_string();
+        assert_eq!(
+            e,
+            "n.csv, line 2, column mag_db: found NaN, expected a finite number"
         );
 
         let (txt, x) = write_hp_ascii(&f, &re).unwrap();
@@ -1102,5 +1202,46 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("3 values against 2 in T.X"), "{e}");
+    }
+
+    #[test]
+    fn an_sdf_power_spectrum_holds_what_its_header_says() {
+        // The real 35665A file's trace made an auto-power spectrum (data
+        // type 2, channel 1 to the power 2), with a zero line: read without
+        // response.holds as a power, its zero as −∞ dB.
+        let real = include_bytes!("../../../tests/data/external/HP35665A.DAT");
+        let mut f = sdf::read("HP35665A.DAT", real).unwrap();
+        let t = &mut f.traces[0];
+        let im = t.im.take().unwrap();
+        t.re = t.re.iter().zip(&im).map(|(r, i)| r * r + i * i).collect();
+        t.re[5] = 0.0;
+        (t.data_type, t.vector) = (
+            2,
+            sdf::VectorHeader {
+                channels: [0, -1],
+                powers: [96, 0],
+            },
+        );
+        let bytes = sdf::write(&f, sdf::Abscissa::Stored, false).unwrap();
+        let files = from(&[("P.DAT", bytes.as_slice())]);
+        let r = read(&cfg("P.DAT"), &files).unwrap();
+        let ResponseValues::Real { holds, values } = &r.values else {
+            panic!("a real trace")
+        };
+        assert_eq!(*holds, RealTrace::Power);
+        let db = r.magnitude_db().unwrap();
+        assert_eq!(db[5], f64::NEG_INFINITY);
+        assert!(db.iter().enumerate().all(|(k, v)| k == 5 || v.is_finite()));
+        assert_eq!(values.len(), f.traces[0].re.len());
+        // A config that says otherwise is refused, naming the header's.
+        let mut said = cfg("P.DAT");
+        said.holds = Some(RealTrace::Magnitude);
+        let e = read(&said, &files).unwrap_err().to_string();
+        assert!(
+            e.contains("response.holds") && e.contains("holds power"),
+            "{e}"
+        );
+        said.holds = Some(RealTrace::Power);
+        assert!(read(&said, &files).is_ok());
     }
 }

@@ -1,9 +1,10 @@
 //! NI TDMS files, read after NI's *TDMS File Format Internal Structure*.
 //!
 //! A file is a run of segments. Each has a 28-byte lead-in (`TDSm`, a
-//! table-of-contents mask, the version, the offsets of the next segment
-//! and of the raw data, always little-endian), then meta data in the byte
-//! order the mask says, then raw data. Meta data are incremental: a segment
+//! table-of-contents mask, always little-endian, then the version and the
+//! offsets of the next segment and of the raw data in the byte order the
+//! mask's `kTocBigEndian` says, as npTDMS reads them), then meta data and
+//! raw data in that same order. Meta data are incremental: a segment
 //! without `kTocNewObjList` keeps the previous segment's object list and
 //! only adds objects or changes some of their properties or raw-data
 //! indices; an index of `0` means "as in the previous segment" and
@@ -375,7 +376,12 @@ fn segment(c: &mut ByteCursor, state: &mut State, budget: &Budget) -> Result<()>
             "\"TDSm\", the tag of a TDMS segment",
         ));
     }
+    // The mask is little-endian in every segment; the rest of the
+    // segment, the lead-in's version and offsets included, is in the byte
+    // order it names (a big-endian writer's 4713 reads as 1762787328
+    // otherwise).
     let toc = c.u32()?;
+    c.big_endian = toc & TOC_BIG_ENDIAN != 0;
     let version = c.u32()?;
     if version != 4712 && version != 4713 {
         return Err(Error::data(
@@ -404,7 +410,6 @@ fn segment(c: &mut ByteCursor, state: &mut State, budget: &Budget) -> Result<()>
         ));
     }
     let raw_start = body + raw as usize;
-    c.big_endian = toc & TOC_BIG_ENDIAN != 0;
     if toc & TOC_DAQMX_RAW != 0 {
         return Err(daqmx(c, start));
     }
@@ -1106,14 +1111,14 @@ mod tests {
             let raw = &self.raw[..self.raw.len() - truncate_raw];
             let mut out = b"TDSm".to_vec();
             out.extend(self.toc.to_le_bytes());
-            out.extend(4713u32.to_le_bytes());
+            out.extend(self.u32(4713));
             let next = if unfinished {
                 u64::MAX
             } else {
                 (meta.len() + raw.len()) as u64
             };
-            out.extend(next.to_le_bytes());
-            out.extend((meta.len() as u64).to_le_bytes());
+            out.extend(self.u64(next));
+            out.extend(self.u64(meta.len() as u64));
             out.extend(meta);
             out.extend(raw);
             out
@@ -1121,6 +1126,52 @@ mod tests {
     }
 
     const META_RAW_NEW: u32 = TOC_META_DATA | TOC_RAW_DATA | TOC_NEW_OBJ_LIST;
+
+    /// Hex bytes with whitespace and `#` comments to the line's end.
+    fn hex(text: &str) -> Vec<u8> {
+        let digits: String = text
+            .lines()
+            .flat_map(|l| l.split('#').next().unwrap_or("").split_whitespace())
+            .collect();
+        (0..digits.len())
+            .step_by(2)
+            .map(|i| u8::from_str_radix(&digits[i..i + 2], 16).unwrap())
+            .collect()
+    }
+
+    #[test]
+    fn a_big_endian_segment_written_by_hand_from_the_specification_reads() {
+        // One segment laid out byte by byte from NI's document, not by
+        // the test writer above: the mask little-endian, every other
+        // number (the lead-in's version and offsets too) big-endian.
+        let bytes = hex("
+            54 44 53 6D                 # TDSm
+            4E 00 00 00                 # mask: meta, new list, raw, big-endian
+            00 00 12 69                 # version 4713
+            00 00 00 00 00 00 00 68     # next segment: 80 + 24 bytes on
+            00 00 00 00 00 00 00 50     # raw data: 80 bytes on
+            00 00 00 02                 # two objects
+            00 00 00 04 2F 27 67 27     # /'g'
+            FF FF FF FF 00 00 00 00     # no raw data, no properties
+            00 00 00 08 2F 27 67 27 2F 27 76 27     # /'g'/'v'
+            00 00 00 14 00 00 00 0A 00 00 00 01     # index of 20 bytes: f64, 1-D
+            00 00 00 00 00 00 00 03     # three values
+            00 00 00 01                 # one property
+            00 00 00 0B 75 6E 69 74 5F 73 74 72 69 6E 67     # unit_string
+            00 00 00 20 00 00 00 01 4E  # a string: N
+            3F F8 00 00 00 00 00 00     # 1.5
+            C0 00 00 00 00 00 00 00     # -2
+            3F D0 00 00 00 00 00 00     # 0.25
+        ");
+        let f = read("big.tdms", &bytes).unwrap();
+        let ch = &f.groups[0].channels[0];
+        assert_eq!((f.groups[0].name.as_str(), ch.name.as_str()), ("g", "v"));
+        assert_eq!(real(ch), [1.5, -2.0, 0.25]);
+        assert_eq!(
+            ch.property("unit_string"),
+            Some(&PropertyValue::Text("N".into()))
+        );
+    }
 
     #[test]
     fn big_endian_and_interleaved_doubles_read_in_sample_order() {

@@ -59,7 +59,8 @@ pub struct HitScreening {
     pub accepted: bool,
     /// Every reason that applies; empty when accepted.
     pub rejections: Vec<Rejection>,
-    /// The pulse's peak and the force's noise, N (0 without an impact).
+    /// The pulse's peak with its sign (negative for a hammer whose pulses
+    /// go negative) and the force's noise, N (0 without an impact).
     pub peak_n: f64,
     pub noise_n: f64,
     /// Response channels whose windowed record has not decayed by its end
@@ -88,7 +89,9 @@ pub fn screen(
 ) -> Screened {
     let mut rejections = Vec::new();
     let found = impact::find_impact(record, force, impact_cfg);
-    let (peak_n, noise_n) = found.as_ref().map_or((0.0, 0.0), |i| (i.peak_n, i.noise_n));
+    let (peak_n, noise_n) = found
+        .as_ref()
+        .map_or((0.0, 0.0), |i| (i.signed_peak_n(), i.noise_n));
     match &found {
         Err(e) => rejections.push(Rejection::NoImpact {
             detail: e.to_string(),

@@ -634,13 +634,11 @@ pub fn generate(truth: &Truth, nominal: &Nominal) -> Result<VirtualLab> {
                         name: "force_N".into(),
                         unit: "N".into(),
                         values: record.force_n.clone(),
-                        single: false,
                     },
                     Channel {
                         name: "sensor_V".into(),
                         unit: "V".into(),
                         values: record.responses[0].values.clone(),
-                        single: false,
                     },
                 ],
             };
@@ -879,6 +877,8 @@ fn roving_point(
         files,
         time_column: "time_s".into(),
         force_column: "force_N".into(),
+        force_unit: "N".into(),
+        force_n_per_unit: None,
         responses: vec![response.clone()],
         time_tolerance: 0.01,
     };
@@ -896,6 +896,7 @@ fn roving_point(
             .map(|(f, a)| crate::formats::lvm::LvmSegment {
                 line: 0,
                 channels: vec![channel("force_N", "N", f), channel(ACCEL, "m/s^2", a)],
+                skipped: Vec::new(),
             })
             .collect();
         // Seven significant digits, as an acquisition prints them.

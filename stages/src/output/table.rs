@@ -105,11 +105,10 @@ impl Table {
 pub struct Channel {
     pub name: String,
     pub unit: String,
+    /// The values as doubles (a single-precision column's exactly
+    /// widened), each written in full double precision: a reader gets the
+    /// same `f64` from the MCAP as from the Parquet beside it.
     pub values: Vec<f64>,
-    /// The values were computed in single precision: each is written as
-    /// the shortest decimal that reads back to the same `f32`, not to the
-    /// same `f64` (nine digits at most instead of seventeen).
-    pub single: bool,
 }
 
 /// Time series sampled together, for the engine to write as an MCAP
@@ -137,16 +136,15 @@ impl Recording {
         let channels = rest
             .iter()
             .map(|c| {
-                let (values, single) = match &c.values {
-                    Values::F64(v) => (v.clone(), false),
-                    Values::F32(v) => (v.iter().map(|&x| f64::from(x)).collect(), true),
+                let values = match &c.values {
+                    Values::F64(v) => v.clone(),
+                    Values::F32(v) => v.iter().map(|&x| f64::from(x)).collect(),
                     _ => return None,
                 };
                 Some(Channel {
                     name: c.name.clone(),
                     unit: c.unit.clone().unwrap_or_default(),
                     values,
-                    single,
                 })
             })
             .collect::<Option<Vec<_>>>()?;
@@ -162,15 +160,12 @@ impl Recording {
 pub const MCAP_TOPIC: &str = "/samples";
 
 /// A JSON number in the shortest form that reads back to the same `f64`
-/// (`120.0`, `-0.325`, `1.5e-7`), or with `single` to the same `f32`, as
-/// JSON allows it (ryu's shortest round trip; the value is finite).
-fn json_number(out: &mut String, v: f64, single: bool) {
+/// (`120.0`, `-0.325`, `1.5e-7`), as JSON allows it (ryu's shortest round
+/// trip; the value is finite). Never the shortest `f32` form: that reads
+/// back as a different double, 1e-8 off the Parquet's value.
+fn json_number(out: &mut String, v: f64) {
     let mut buffer = ryu::Buffer::new();
-    out.push_str(if single {
-        buffer.format_finite(v as f32)
-    } else {
-        buffer.format_finite(v)
-    });
+    out.push_str(buffer.format_finite(v));
 }
 
 /// An MCAP file of one channel, topic [`MCAP_TOPIC`], with one JSON message
@@ -246,8 +241,7 @@ pub fn write_mcap<W: std::io::Write + std::io::Seek>(
         data.push('{');
         for (k, (c, key)) in rec.channels.iter().zip(&keys).enumerate() {
             let v = c.values[i];
-            // A single-precision channel's value must be finite as f32 too.
-            if !v.is_finite() || (c.single && !(v as f32).is_finite()) {
+            if !v.is_finite() {
                 return Err(mcap::McapError::Io(std::io::Error::new(
                     std::io::ErrorKind::InvalidData,
                     format!("{} = {v} at sample {i} has no JSON form", c.name),
@@ -258,7 +252,7 @@ pub fn write_mcap<W: std::io::Write + std::io::Seek>(
             }
             data.push_str(key);
             data.push(':');
-            json_number(&mut data, v, c.single);
+            json_number(&mut data, v);
         }
         data.push('}');
         let ns = ((t - offset) * 1e9).round() as u64;
@@ -298,13 +292,11 @@ mod tests {
                     name: "force_N".into(),
                     unit: "N".into(),
                     values: vec![0.5, 120.0, -3.25],
-                    single: false,
                 },
                 Channel {
                     name: "sensor_V".into(),
                     unit: "V".into(),
                     values: vec![0.0, 1e-3, f64::from(2e-3f32)],
-                    single: true,
                 },
             ],
         };
@@ -334,7 +326,7 @@ mod tests {
             seen[2],
             (
                 2_000_000,
-                serde_json::json!({"force_N": -3.25, "sensor_V": 2e-3})
+                serde_json::json!({"force_N": -3.25, "sensor_V": f64::from(2e-3f32)})
             )
         );
         // Chunks are compressed.

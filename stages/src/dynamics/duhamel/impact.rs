@@ -137,6 +137,22 @@ pub struct Impact {
     pub hits_end: usize,
     /// Whether the peak sits on a run of equal samples: a clipped channel.
     pub overloaded: bool,
+    /// The pulses go negative (a hammer wired or calibrated with the
+    /// other sign): the fields above are then of the negated record, so
+    /// that `peak_n` is the pulse's size; the record itself is unchanged.
+    #[serde(default)]
+    pub negative: bool,
+}
+
+impl Impact {
+    /// The pulse's peak with its sign, N.
+    pub fn signed_peak_n(&self) -> f64 {
+        if self.negative {
+            -self.peak_n
+        } else {
+            self.peak_n
+        }
+    }
 }
 
 /// Finds the main impact in a force record; `file` names it in errors.
@@ -154,6 +170,22 @@ pub fn find_impact(file: &str, force: &[f64], cfg: &ImpactConfig) -> Result<Impa
     };
     let centre = median(force.to_vec());
     let noise_n = 1.4826 * median(force.iter().map(|f| (f - centre).abs()).collect());
+    // Pulses of either sign: the one that departs furthest from the
+    // record's centre sets it. A negative record is searched negated, so
+    // that its pulses are not read as the noise between two maxima.
+    let (lo, hi) = force
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+            (a.min(v), b.max(v))
+        });
+    let negative = centre - lo > hi - centre;
+    let negated: Vec<f64>;
+    let force = if negative {
+        negated = force.iter().map(|f| -f).collect();
+        negated.as_slice()
+    } else {
+        force
+    };
     let Some((peak_index, &peak_n)) = force.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1))
     else {
         return Err(Error::data(
@@ -211,6 +243,7 @@ pub fn find_impact(file: &str, force: &[f64], cfg: &ImpactConfig) -> Result<Impa
         second_hits,
         hits_end,
         overloaded: rail_samples(force, cfg.clip_run)[peak_index],
+        negative,
     })
 }
 
@@ -339,6 +372,27 @@ mod tests {
                 .to_string()
                 .contains("duhamel.impact.onset_fraction")
         );
+    }
+
+    #[test]
+    fn negative_pulses_are_one_impact_not_a_double_hit() {
+        // A record whose hammer channel has the other sign: the same pulse
+        // and bounce found as on the positive record, the sign stated.
+        let cfg = ImpactConfig::default();
+        for second in [None, Some((640, 30.0))] {
+            let up = record(120.0, second);
+            let down: Vec<f64> = up.iter().map(|f| -f).collect();
+            let (p, n) = (
+                find_impact("h.csv", &up, &cfg).unwrap(),
+                find_impact("h.csv", &down, &cfg).unwrap(),
+            );
+            assert!(!p.negative && n.negative, "{n:?}");
+            assert_eq!(
+                (n.onset, n.end, n.peak_index, &n.second_hits),
+                (p.onset, p.end, p.peak_index, &p.second_hits)
+            );
+            assert_eq!(n.signed_peak_n(), -p.peak_n);
+        }
     }
 
     #[test]

@@ -541,7 +541,7 @@ impl Simulation {
             samples: self.time_s.len(),
             onset_s: t(i.onset),
             pulse_s: t(i.end) - t(i.onset),
-            peak_force_n: i.peak_n,
+            peak_force_n: i.signed_peak_n(),
             force_noise_n: i.noise_n,
             second_hits: i.second_hits.iter().map(|&(k, p)| (t(k), p)).collect(),
             overloaded: i.overloaded,
@@ -667,7 +667,7 @@ impl Simulation {
                 title: format!(
                     "Hammer force, {} ({:.0} N peak{}{})",
                     self.stem(),
-                    i.peak_n,
+                    i.signed_peak_n(),
                     match i.second_hits.len() {
                         0 => String::new(),
                         n => format!(", {n} second hit{}", if n > 1 { "s" } else { "" }),
@@ -1196,7 +1196,23 @@ mod tests {
         assert!(t.columns.iter().any(|c| c.name == "sensor_V_simulated"));
         let rec = Recording::of_time_table(&t).expect("a time table");
         assert_eq!(rec.channels.len(), t.columns.len() - 1);
-        assert!(rec.channels.iter().any(|c| c.single), "simulated in f32");
+        // A simulated column is kept in f32; its recording carries the
+        // same values, exactly widened, not their shortest f32 decimals.
+        let simulated = t
+            .columns
+            .iter()
+            .position(|c| matches!(c.values, Values::F32(_)));
+        let k = simulated.expect("simulated in f32");
+        let Values::F32(v) = &t.columns[k].values else {
+            unreachable!()
+        };
+        assert!(
+            rec.channels[k - 1]
+                .values
+                .iter()
+                .zip(v)
+                .all(|(a, b)| *a == f64::from(*b))
+        );
     }
 
     #[test]
