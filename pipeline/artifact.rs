@@ -153,13 +153,16 @@ impl Produced {
     }
 
     /// Adds `<name>.png` and `<name>.svg` (screen), `<name>.print.png` and
-    /// `<name>.pdf` (print), and `<name>.chart.json` (the curves, for the
-    /// report's interactive figures) when the figure has curves.
+    /// `<name>.pdf` (print) when they were drawn, and `<name>.chart.json`
+    /// (the curves, for the report's interactive figures) when the figure
+    /// has curves.
     pub fn figure(mut self, figure: Figure) -> Self {
         self.push(format!("{}.png", figure.name), figure.png);
         self.push(format!("{}.svg", figure.name), figure.svg.into_bytes());
-        self.push(format!("{}.print.png", figure.name), figure.print_png);
-        self.push(format!("{}.pdf", figure.name), figure.pdf);
+        if let Some(print) = figure.print {
+            self.push(format!("{}.print.png", figure.name), print.png);
+            self.push(format!("{}.pdf", figure.name), print.pdf);
+        }
         if let Some(chart) = figure.chart {
             self.push(format!("{}.chart.json", figure.name), chart.into_bytes());
         }

@@ -28,6 +28,7 @@ use stages::formats::hammer::{HammerConfig, HammerPoint};
 use stages::formats::response::ResponseConfig;
 use stages::hammer::FrfConfig;
 use stages::hammer::analyzer::AnalyzerPoint;
+use stages::output::figure::Forms;
 use stages::output::names::output_stem;
 use std::path::{Path, PathBuf};
 
@@ -96,6 +97,30 @@ pub struct Config {
     /// The designs for a real-time target (stage `export`).
     #[serde(default)]
     pub export: ExportConfig,
+    /// Which forms of their figures the stages draw.
+    #[serde(default)]
+    pub figures: FigureConfig,
+}
+
+/// The `[figures]` section.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FigureConfig {
+    /// Also draw every figure's print forms (PNG at 300 dpi and PDF),
+    /// which the report then links; the screen's (SVG, PNG and the
+    /// curves the report shows) are always drawn.
+    #[serde(default)]
+    pub print: bool,
+}
+
+impl FigureConfig {
+    pub fn forms(self) -> Forms {
+        if self.print {
+            Forms::ScreenAndPrint
+        } else {
+            Forms::Screen
+        }
+    }
 }
 
 impl Config {

@@ -19,6 +19,7 @@ use crate::store::{
     Hash, Manifest, ObjectProblem, OutputRecord, PublishProblem, Store, hash_bytes,
 };
 use serde::Serialize;
+use stages::output::figure::Forms;
 use std::collections::{BTreeMap, BTreeSet};
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -237,6 +238,8 @@ struct Inputs {
     /// For a stage that prints the run ([`Stage::prints_run`]): the
     /// config's hash and the run's provenance, as it will print them.
     run: Option<serde_json::Value>,
+    /// The forms of their figures the stages draw (`[figures]`).
+    forms: Forms,
 }
 
 /// Why a raw file that is not there cannot be read.
@@ -276,6 +279,11 @@ impl Inputs {
             // What the report prints of the run: the config's hash and
             // each stage's computation.
             doc["run"] = run.clone();
+        }
+        if self.forms != Forms::Screen {
+            // Only then, so that the default's keys stay as they were;
+            // asking for print forms recomputes every stage once.
+            doc["figures"] = serde_json::to_value(self.forms).expect("a name");
         }
         if self.files.is_empty() {
             // Keys of stages that read no upstream files stay as they were.
@@ -480,6 +488,7 @@ impl<'a> Engine<'a> {
             raw: BTreeMap::new(),
             missing: Vec::new(),
             run,
+            forms: self.config.config.figures.forms(),
         };
         // Hashed by fingerprint: a fresh stage's raw files are not read.
         for r in (stage.raw_inputs)(&self.config.config) {
@@ -1013,6 +1022,7 @@ impl<'a> Engine<'a> {
             store: &self.store,
             raw: self.raw_bytes(stage, &inputs)?,
             provenance,
+            forms: inputs.forms,
         };
         let spinner = self
             .publish

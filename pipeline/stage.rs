@@ -282,6 +282,8 @@ pub struct Context<'a> {
     /// Every stage's last computation as its manifest records it, in
     /// declaration order (for the report's provenance).
     pub(crate) provenance: Vec<stages::report::Provenance>,
+    /// The forms of its figures the stage draws (`[figures]`).
+    pub(crate) forms: stages::output::figure::Forms,
 }
 
 impl Context<'_> {
@@ -350,7 +352,7 @@ impl Context<'_> {
 
     /// The figures of the stages in `reads_files`, as they published
     /// them: each `<name>.svg` with its `.chart.json` (when it has
-    /// curves), `.print.png` and `.pdf`.
+    /// curves), and its `.print.png` and `.pdf` when they were drawn.
     pub fn figures(&self) -> Result<stages::report::StageFigures> {
         let mut figures = stages::report::StageFigures::default();
         let text = |stage: &str, file: &str| {
@@ -365,11 +367,18 @@ impl Context<'_> {
             };
             let chart = format!("{name}.chart.json");
             let has = |f: &str| self.files.contains_key(&(stage.clone(), f.to_owned()));
+            let (png, pdf) = (format!("{name}.print.png"), format!("{name}.pdf"));
+            let print = match has(&png) && has(&pdf) {
+                true => Some(stages::output::figure::PrintForms {
+                    png: self.file(stage, &png)?,
+                    pdf: self.file(stage, &pdf)?,
+                }),
+                false => None,
+            };
             let figure = stages::report::StageFigure {
                 svg: text(stage, file)?,
                 chart: has(&chart).then(|| text(stage, &chart)).transpose()?,
-                print_png: self.file(stage, &format!("{name}.print.png"))?,
-                pdf: self.file(stage, &format!("{name}.pdf"))?,
+                print,
             };
             figures.insert(stage, name, figure);
         }
@@ -378,7 +387,9 @@ impl Context<'_> {
 
     /// `panels` rendered one above the other as the figure `name`.
     pub fn figure(&self, name: &str, panels: &[LineChart]) -> Result<Figure> {
-        self.check(stages::output::figure::render_panels(name, panels))
+        self.check(stages::output::figure::render_panels(
+            name, panels, self.forms,
+        ))
     }
 
     /// Every `(name, panels)` of `figures` rendered as [`Context::figure`]
@@ -390,6 +401,12 @@ impl Context<'_> {
             .into_par_iter()
             .map(|(name, panels)| self.figure(&name, &panels))
             .collect()
+    }
+
+    /// The forms of its figures the stage draws, for a figure it renders
+    /// itself (a matrix).
+    pub fn forms(&self) -> stages::output::figure::Forms {
+        self.forms
     }
 
     /// An error of this stage about its artifacts.

@@ -49,19 +49,32 @@ fn run_modal_writes_table_i_and_the_mode_shape_figure() {
         !svg.contains("<text") && svg.contains("<use href=\"#g"),
         "text as outlines"
     );
+    assert!(p.path("results/modal/frequencies.parquet").exists());
+    assert!(p.path("results/modal/mode_shapes.csv").exists());
+    // The print forms only when asked for: drawn then, and the report
+    // links them.
+    assert!(!p.path("results/modal/mode_shapes.pdf").exists());
+    assert!(!p.path("results/modal/mode_shapes.print.png").exists());
+    p.edit_config("[figures]\nprint = false", "[figures]\nprint = true");
+    p.ok(&["run", "modal"]);
     assert!(
         p.read_bytes("results/modal/mode_shapes.pdf")
             .starts_with(b"%PDF-")
     );
     let print = p.read_bytes("results/modal/mode_shapes.print.png");
     assert!(print.starts_with(b"\x89PNG\r\n\x1a\n"));
-    assert!(p.path("results/modal/frequencies.parquet").exists());
-    assert!(p.path("results/modal/mode_shapes.csv").exists());
+    assert_eq!(
+        std::fs::read(p.path("results/modal/mode_shapes.png")).unwrap(),
+        png
+    );
 }
 
 #[test]
 fn figures_are_byte_identical_across_runs() {
     let (a, b) = (Project::new(), Project::new());
+    for p in [&a, &b] {
+        p.edit_config("[figures]\nprint = false", "[figures]\nprint = true");
+    }
     a.ok(&["run", "modal"]);
     b.ok(&["run", "modal"]);
     for f in [

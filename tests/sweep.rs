@@ -81,17 +81,19 @@ fn a_sweep_shares_stages_between_points_and_a_rerun_computes_nothing() {
         p.read("results/sweeps/grid/index.html")
             .contains("6 points, 6 done")
     );
-    // Its figures in every form, as a stage publishes them.
+    // Its figures in the forms a stage publishes: the screen's, as the
+    // base config asks no print forms.
     let figures: Vec<String> = std::fs::read_dir(p.path("results/sweeps/grid/figures"))
         .unwrap()
         .map(|e| e.unwrap().file_name().into_string().unwrap())
         .collect();
-    for extension in [".svg", ".png", ".print.png", ".pdf"] {
+    for extension in [".svg", ".png"] {
         assert!(
             figures.iter().any(|f| f.ends_with(extension)),
             "{figures:?}"
         );
     }
+    assert!(!figures.iter().any(|f| f.ends_with(".pdf")), "{figures:?}");
 }
 
 #[test]

@@ -38,7 +38,11 @@ impl StageDef for Correlation {
         produced = produced.warnings(c.warnings());
         produced = produced.tables(&[c.pairs_table(), c.mac_table()])?;
         if let Some(chart) = c.mac_chart() {
-            let figure = ctx.check(stages::output::figure::render_matrix(names::MAC, &chart))?;
+            let figure = ctx.check(stages::output::figure::render_matrix(
+                names::MAC,
+                &chart,
+                ctx.forms(),
+            ))?;
             produced = produced.figure(figure);
         }
         Ok(produced)

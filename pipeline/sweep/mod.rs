@@ -420,6 +420,7 @@ impl<'p> Sweep<'p> {
             keys: &keys,
             monte_carlo: self.plan.is_monte_carlo(),
             missing: &[],
+            forms: self.plan.figure_forms(),
         };
         let report = output::report(&input, points).map_err(|source| Error::Stage {
             stage: "sweep",
@@ -430,12 +431,10 @@ impl<'p> Sweep<'p> {
         self.store.fence().remove_dir_all(&figures)?;
         // Every form the figure was drawn in, as a stage publishes it.
         for f in &report.figures {
-            let forms: [(&str, &[u8]); 4] = [
-                ("svg", f.svg.as_bytes()),
-                ("png", &f.png),
-                ("print.png", &f.print_png),
-                ("pdf", &f.pdf),
-            ];
+            let mut forms: Vec<(&str, &[u8])> = vec![("svg", f.svg.as_bytes()), ("png", &f.png)];
+            if let Some(print) = &f.print {
+                forms.extend([("print.png", &print.png[..]), ("pdf", &print.pdf[..])]);
+            }
             for (extension, bytes) in forms {
                 self.store
                     .write(&figures.join(format!("{}.{extension}", f.name)), bytes)?;

@@ -143,6 +143,18 @@ fn invalid(file: &Path, message: String) -> Error {
 }
 
 impl Plan {
+    /// The forms the base config's `[figures]` asks figures to be drawn
+    /// in, for the sweep's own report.
+    pub fn figure_forms(&self) -> stages::output::figure::Forms {
+        let print = self
+            .base
+            .get("figures")
+            .and_then(|f| f.get("print"))
+            .and_then(toml::Value::as_bool)
+            .unwrap_or(false);
+        crate::config::FigureConfig { print }.forms()
+    }
+
     /// Reads the sweep file `path`; its base config is `base` unless the
     /// file names one (relative to itself).
     pub fn load(path: &Path, base: &Path) -> Result<Plan> {

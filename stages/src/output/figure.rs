@@ -154,6 +154,27 @@ pub struct LineChart {
     pub series: Vec<Series>,
 }
 
+/// Which forms of a figure are drawn. The screen's (SVG, PNG and the
+/// curves, what the report shows) always; the print layout's (PNG at
+/// 300 dpi and PDF) only when asked: they are two thirds of a figure's
+/// drawing time and of its bytes.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Forms {
+    #[default]
+    Screen,
+    ScreenAndPrint,
+}
+
+/// A figure's print forms.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PrintForms {
+    /// The [`PRINT`] layout at 300 dpi.
+    pub png: Vec<u8>,
+    /// The print layout as a vector PDF a LaTeX document can include.
+    pub pdf: Vec<u8>,
+}
+
 /// A rendered figure; `name` is the file stem the engine writes it under.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Figure {
@@ -162,10 +183,8 @@ pub struct Figure {
     pub svg: String,
     /// The same picture as [`Figure::svg`], in pixels.
     pub png: Vec<u8>,
-    /// For print: the [`PRINT`] layout at 300 dpi.
-    pub print_png: Vec<u8>,
-    /// The print layout as a vector PDF a LaTeX document can include.
-    pub pdf: Vec<u8>,
+    /// For print, when [`Forms::ScreenAndPrint`] asked for it.
+    pub print: Option<PrintForms>,
     /// The curves as drawn, for the report's interactive figures (JSON,
     /// see [`chart_json`]); none for a matrix.
     pub chart: Option<String>,
@@ -561,7 +580,7 @@ fn draw_matrix<DB: DrawingBackend>(
 }
 
 /// Renders a matrix chart in every form a [`Figure`] holds.
-pub fn render_matrix(name: &str, chart: &MatrixChart) -> Result<Figure> {
+pub fn render_matrix(name: &str, chart: &MatrixChart, forms: Forms) -> Result<Figure> {
     let well_formed = !chart.columns.is_empty()
         && chart.values.len() == chart.rows.len()
         && chart
@@ -574,7 +593,7 @@ pub fn render_matrix(name: &str, chart: &MatrixChart) -> Result<Figure> {
             "a matrix without cells, or one whose values do not match its labels",
         ));
     }
-    let mut figure = render_forms(name, 1, &mut |target| match target {
+    let mut figure = render_forms(name, 1, forms, &mut |target| match target {
         Target::Vector(root, l) => draw_matrix(&root, chart, l)
             .and_then(|()| root.present())
             .map_err(draw_error),
@@ -586,21 +605,21 @@ pub fn render_matrix(name: &str, chart: &MatrixChart) -> Result<Figure> {
     Ok(figure)
 }
 
-/// Renders `chart` in every form a [`Figure`] holds.
-pub fn render(name: &str, chart: &LineChart) -> Result<Figure> {
-    render_panels(name, std::slice::from_ref(chart))
+/// Renders `chart` in the `forms` asked for.
+pub fn render(name: &str, chart: &LineChart, forms: Forms) -> Result<Figure> {
+    render_panels(name, std::slice::from_ref(chart), forms)
 }
 
 /// Renders `charts` one above the other (magnitude over phase, say) into
 /// one figure, each panel as tall as two thirds of a single chart.
-pub fn render_panels(name: &str, charts: &[LineChart]) -> Result<Figure> {
+pub fn render_panels(name: &str, charts: &[LineChart], forms: Forms) -> Result<Figure> {
     if charts.is_empty() {
         return Err(Error::numerical(
             format!("figure {name}"),
             "no panels to draw",
         ));
     }
-    let mut figure = render_forms(name, charts.len(), &mut |target| match target {
+    let mut figure = render_forms(name, charts.len(), forms, &mut |target| match target {
         Target::Vector(root, l) => render_into(root, charts, l),
         Target::Bitmap(root, l) => render_into(root, charts, l),
     })?;
@@ -690,11 +709,13 @@ enum Target<'a, 'b> {
     Bitmap(DrawingArea<BitMapBackend<'b>, Shift>, Layout),
 }
 
-/// The four forms of one figure of `panels` panels: SVG and PNG of the
-/// screen layout, PNG and PDF of the print layout.
+/// The forms of one figure of `panels` panels: SVG and PNG of the screen
+/// layout, and with [`Forms::ScreenAndPrint`] PNG and PDF of the print
+/// layout.
 fn render_forms(
     name: &str,
     panels: usize,
+    forms: Forms,
     paint: &mut dyn FnMut(Target<'_, '_>) -> Result<()>,
 ) -> Result<Figure> {
     register_font()?;
@@ -717,12 +738,18 @@ fn render_forms(
             encode_png(&rgb, w, h)
         };
     let (screen, print) = (stacked(SIZE, panels), stacked(PRINT, panels));
+    let print = match forms {
+        Forms::Screen => None,
+        Forms::ScreenAndPrint => Some(PrintForms {
+            png: bitmap(print, Layout::PRINT, paint)?,
+            pdf: vector(print, Layout::PRINT, paint)?.pdf(PRINT_WIDTH_PT),
+        }),
+    };
     Ok(Figure {
         name: name.to_owned(),
         svg: vector(screen, Layout::SCREEN, paint)?.svg(),
         png: bitmap(screen, Layout::SCREEN, paint)?,
-        print_png: bitmap(print, Layout::PRINT, paint)?,
-        pdf: vector(print, Layout::PRINT, paint)?.pdf(PRINT_WIDTH_PT),
+        print,
         chart: None,
     })
 }
@@ -809,19 +836,19 @@ mod tests {
 
     #[test]
     fn renders_deterministically() {
-        let a = render("a", &sine_chart(Axis::Linear)).unwrap();
-        let b = render("a", &sine_chart(Axis::Linear)).unwrap();
+        let a = render("a", &sine_chart(Axis::Linear), Forms::Screen).unwrap();
+        let b = render("a", &sine_chart(Axis::Linear), Forms::Screen).unwrap();
         assert_eq!(a, b);
         assert!(a.png.starts_with(b"\x89PNG\r\n\x1a\n"));
         assert!(a.svg.starts_with("<svg") && a.svg.contains("<use href=\"#g"));
-        assert!(render("l", &sine_chart(Axis::Log)).is_ok());
+        assert!(render("l", &sine_chart(Axis::Log), Forms::Screen).is_ok());
     }
 
     #[test]
     fn text_is_drawn_with_the_embedded_font() {
         // With no font the bitmap would hold no text pixels in the title area;
         // with one, the caption darkens some of them.
-        let fig = render("a", &sine_chart(Axis::Linear)).unwrap();
+        let fig = render("a", &sine_chart(Axis::Linear), Forms::Screen).unwrap();
         let img = image::load_from_memory(&fig.png).unwrap().to_rgb8();
         let dark = (0..img.width())
             .flat_map(|x| (0..40).map(move |y| (x, y)))
@@ -836,7 +863,7 @@ mod tests {
         phase
             .series
             .push(Series::markers("estimates", vec![(2.0, 0.5), (20.0, -0.5)]));
-        let fig = render_panels("two", &[sine_chart(Axis::Log), phase]).unwrap();
+        let fig = render_panels("two", &[sine_chart(Axis::Log), phase], Forms::Screen).unwrap();
         let img = image::load_from_memory(&fig.png).unwrap();
         assert_eq!((img.width(), img.height()), (SIZE.0, SIZE.1 * 2 / 3 * 2));
         assert_eq!(
@@ -849,7 +876,7 @@ mod tests {
         assert!(fig.svg.trim_end().ends_with("</svg>"));
         // Two markers and the legend's: three circles.
         assert_eq!(fig.svg.matches("<circle").count(), 3);
-        assert!(render_panels("none", &[]).is_err());
+        assert!(render_panels("none", &[], Forms::Screen).is_err());
     }
 
     #[test]
@@ -986,11 +1013,20 @@ mod tests {
     }
 
     #[test]
-    fn every_form_of_a_figure_is_drawn() {
-        let f = render_panels("two", &[sine_chart(Axis::Log), sine_chart(Axis::Linear)]).unwrap();
-        let print = image::load_from_memory(&f.print_png).unwrap();
+    fn every_form_of_a_figure_is_drawn_and_only_those_asked_for() {
+        let charts = [sine_chart(Axis::Log), sine_chart(Axis::Linear)];
+        let f = render_panels("two", &charts, Forms::ScreenAndPrint).unwrap();
+        let forms = f.print.as_ref().expect("print forms asked for");
+        let print = image::load_from_memory(&forms.png).unwrap();
         assert_eq!((print.width(), print.height()), stacked(PRINT, 2));
-        assert!(f.pdf.starts_with(b"%PDF-1.4") && f.pdf.ends_with(b"%%EOF\n"));
+        assert!(forms.pdf.starts_with(b"%PDF-1.4") && forms.pdf.ends_with(b"%%EOF\n"));
+        // The screen forms do not depend on whether print was asked for.
+        let screen = render_panels("two", &charts, Forms::Screen).unwrap();
+        assert_eq!(screen.print, None);
+        assert_eq!(
+            (&screen.svg, &screen.png, &screen.chart),
+            (&f.svg, &f.png, &f.chart)
+        );
         assert!(
             !f.svg.contains("<text"),
             "text is outlines, not the viewer's fonts"
@@ -1003,16 +1039,16 @@ mod tests {
         let mut c = sine_chart(Axis::Log);
         c.series[0].points.push((0.0, 1.0));
         assert!(
-            render("x", &c)
+            render("x", &c, Forms::Screen)
                 .unwrap_err()
                 .to_string()
                 .contains("cannot be drawn")
         );
         c.series[0].points = vec![(1.0, f64::NAN)];
-        assert!(render("x", &c).is_err());
+        assert!(render("x", &c, Forms::Screen).is_err());
         c.series.clear();
         assert!(
-            render("x", &c)
+            render("x", &c, Forms::Screen)
                 .unwrap_err()
                 .to_string()
                 .contains("no points")

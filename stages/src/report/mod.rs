@@ -91,14 +91,13 @@ enum Block {
 }
 
 /// One figure as a stage published it: the screen SVG, the curves when
-/// it has any, and the print forms.
+/// it has any, and the print forms when they were drawn (`[figures]`).
 #[derive(Debug, Clone, Default)]
 pub struct StageFigure {
     pub svg: String,
     /// The curves as JSON ([`crate::output::figure::chart_json`]).
     pub chart: Option<String>,
-    pub print_png: Vec<u8>,
-    pub pdf: Vec<u8>,
+    pub print: Option<crate::output::figure::PrintForms>,
 }
 
 /// The figures the stages published, by stage and name (without the
@@ -130,7 +129,8 @@ impl StageFigures {
 }
 
 /// A figure as the report shows it: its number, caption and anchor, and
-/// its files under `figures/` (`<file>.svg`, `.print.png`, `.pdf`).
+/// its files under `figures/` (`<file>.svg`, and `.print.png` and `.pdf`
+/// when the stages drew them).
 pub struct ReportFigure {
     pub file: String,
     /// "Figure 8-1" where the paper has the figure, a letter after it
@@ -162,8 +162,10 @@ impl Report {
         for f in self.figures {
             let stem = format!("figures/{}", f.file);
             files.push((format!("{stem}.svg"), f.forms.svg.into_bytes()));
-            files.push((format!("{stem}.print.png"), f.forms.print_png));
-            files.push((format!("{stem}.pdf"), f.forms.pdf));
+            if let Some(print) = f.forms.print {
+                files.push((format!("{stem}.print.png"), print.png));
+                files.push((format!("{stem}.pdf"), print.pdf));
+            }
         }
         files
     }

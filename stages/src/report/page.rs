@@ -156,8 +156,15 @@ fn figure_html(out: &mut String, f: &ReportFigure) {
             base64(&zlib(chart.as_bytes()))
         ));
     }
+    let print = match f.forms.print {
+        Some(_) => format!(
+            "<a href=\"figures/{file}.pdf\">PDF</a> · <a href=\"figures/{file}.print.png\">PNG, 300 dpi</a> · ",
+            file = f.file
+        ),
+        None => String::new(),
+    };
     out.push_str(&format!(
-        "<figcaption><a class=\"number\" href=\"#{}\">{}</a>: {} <span class=\"files\"><a href=\"figures/{file}.pdf\">PDF</a> · <a href=\"figures/{file}.print.png\">PNG, 300 dpi</a> · <a href=\"figures/{file}.svg\">SVG</a></span></figcaption></figure>\n",
+        "<figcaption><a class=\"number\" href=\"#{}\">{}</a>: {} <span class=\"files\">{print}<a href=\"figures/{file}.svg\">SVG</a></span></figcaption></figure>\n",
         f.anchor,
         escape(&f.number),
         escape(&f.caption),
@@ -267,14 +274,20 @@ pub(crate) fn markdown(b: &Builder) -> String {
             }
             Block::Figure(i) => {
                 let f = &b.figures[*i];
+                let print = match f.forms.print {
+                    Some(_) => format!(
+                        " ([PDF](figures/{file}.pdf), [PNG, 300 dpi](figures/{file}.print.png))",
+                        file = f.file
+                    ),
+                    None => String::new(),
+                };
                 out.push_str(&format!(
-                    "![{}: {}](figures/{}.svg)\n\n*{}: {}* ([PDF](figures/{file}.pdf), [PNG, 300 dpi](figures/{file}.print.png))\n\n",
+                    "![{}: {}](figures/{}.svg)\n\n*{}: {}*{print}\n\n",
                     md(&f.number),
                     md(&f.caption),
                     f.file,
                     md(&f.number),
                     md(&f.caption),
-                    file = f.file
                 ));
             }
         }

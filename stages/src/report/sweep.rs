@@ -257,6 +257,8 @@ pub struct ReportInput<'a> {
     pub monte_carlo: bool,
     /// Points of the plan that no shard has recorded.
     pub missing: &'a [usize],
+    /// The forms its figures are drawn in.
+    pub forms: figure::Forms,
 }
 
 /// The report page and its figures.
@@ -355,7 +357,7 @@ pub fn report(input: &ReportInput, points: &[Point]) -> Result<SweepReport> {
         for name in PLOTTED {
             if let Some(c) = chart(input, points, k, name) {
                 let stem = format!("{}_vs_{}", output_stem(name), output_stem(input.keys[k]));
-                figures.push(figure::render(&stem, &c)?);
+                figures.push(figure::render(&stem, &c, input.forms)?);
             }
         }
     }
@@ -554,6 +556,7 @@ mod tests {
             keys: &["beam.elements", "gains.gammas"],
             monte_carlo: false,
             missing: &[2],
+            forms: figure::Forms::Screen,
         };
         let r = report(&input, &points).unwrap();
         assert!(r.html.contains("Point 0 has the lowest"), "{}", r.html);
