@@ -14,40 +14,10 @@ use common::Project;
 use serde_json::Value;
 use stages::formats::uff::{self, AxisInfo, Function};
 use std::path::{Path, PathBuf};
-use std::process::Command;
-
-/// The virtual environment's Python: `PYUFF_PYTHON`, as `scripts/test`
-/// sets it, or where `scripts/test` makes it.
-fn pyuff_python() -> PathBuf {
-    let path = std::env::var_os("PYUFF_PYTHON").map_or_else(
-        || Path::new(env!("CARGO_MANIFEST_DIR")).join("target/pyuff/bin/python"),
-        PathBuf::from,
-    );
-    assert!(
-        path.exists(),
-        "{}: pyuff's Python is needed for this test; scripts/test installs it",
-        path.display()
-    );
-    path
-}
 
 /// pyuff's reading of `files`: file → its datasets 58.
 fn read_with_pyuff(files: &[PathBuf]) -> serde_json::Map<String, Value> {
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/pyuff/read.py");
-    let out = Command::new(pyuff_python())
-        .arg(script)
-        .args(files)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "pyuff failed:\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    match serde_json::from_slice(&out.stdout).unwrap() {
-        Value::Object(m) => m,
-        v => panic!("not a map of files: {v}"),
-    }
+    common::run_field_reader("pyuff/read.py", files)
 }
 
 fn floats(v: &Value) -> Vec<f64> {

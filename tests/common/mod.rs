@@ -28,6 +28,47 @@ fn copy_tree(from: &Path, to: &Path) {
     }
 }
 
+/// The Python of the field's readers (pyuff, pyarrow): `FIELD_PYTHON`,
+/// as `scripts/test` sets it, or where `scripts/test` makes it.
+pub fn field_python() -> PathBuf {
+    let path = std::env::var_os("FIELD_PYTHON").map_or_else(
+        || Path::new(env!("CARGO_MANIFEST_DIR")).join("target/field_readers/bin/python"),
+        PathBuf::from,
+    );
+    assert!(
+        path.exists(),
+        "{}: the field readers' Python is needed for this test; scripts/test installs it",
+        path.display()
+    );
+    path
+}
+
+/// What `script` (under `tests/`) prints as JSON when the field readers'
+/// Python runs it on `files`.
+pub fn run_field_reader(
+    script: &str,
+    files: &[PathBuf],
+) -> serde_json::Map<String, serde_json::Value> {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests")
+        .join(script);
+    let out = Command::new(field_python())
+        .arg(&script)
+        .args(files)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{} failed:\n{}",
+        script.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    match serde_json::from_slice(&out.stdout).unwrap() {
+        serde_json::Value::Object(m) => m,
+        v => panic!("not a map of files: {v}"),
+    }
+}
+
 impl Project {
     /// A scratch project with the shipped config and raw data.
     pub fn new() -> Project {
