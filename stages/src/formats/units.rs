@@ -19,9 +19,11 @@ const G: f64 = 9.80665;
 /// One inch, m (exact by definition).
 const INCH: f64 = 0.0254;
 
-/// The force units, with their factors to N.
+/// The force units, with their factors to N (`Newtons` as NI's DAQmx
+/// and LabVIEW label a force channel).
 const FORCE: &[(&str, f64)] = &[
     ("N", 1.0),
+    ("Newtons", 1.0),
     ("kN", 1e3),
     ("mN", 1e-3),
     ("lbf", 0.453_592_37 * G),
@@ -29,13 +31,14 @@ const FORCE: &[(&str, f64)] = &[
 
 /// Units a force channel may be recorded in that are not forces: they
 /// need the hammer's sensitivity.
-const NOT_FORCE: &[&str] = &["V", "mV", "g", "m/s^2"];
+const NOT_FORCE: &[&str] = &["V", "Volts", "mV", "g", "m/s^2"];
 
 /// The units of each measured quantity, with their factors to its SI unit
 /// (the first, factor 1).
 fn units_of(measures: Measures) -> &'static [(&'static str, f64)] {
     match measures {
-        Measures::Sensor | Measures::SensorRate => &[("V", 1.0), ("mV", 1e-3)],
+        // `Volts` is LabVIEW's default label of a voltage channel.
+        Measures::Sensor | Measures::SensorRate => &[("V", 1.0), ("Volts", 1.0), ("mV", 1e-3)],
         Measures::TipDisplacement | Measures::Displacement => &[
             ("m", 1.0),
             ("mm", 1e-3),
@@ -153,6 +156,11 @@ mod tests {
             response_factor("V", Measures::Sensor, "c").unwrap(),
             (1.0, "V")
         );
+        assert_eq!(
+            response_factor("Volts", Measures::Sensor, "c").unwrap(),
+            (1.0, "V")
+        );
+        assert_eq!(force_factor("Newtons", None, "h").unwrap(), 1.0);
         let e = response_factor("g", Measures::Velocity, "hammer[0].responses[1]")
             .unwrap_err()
             .to_string();
