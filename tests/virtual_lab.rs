@@ -214,6 +214,22 @@ fn the_damping_fit_recovers_the_virtual_labs_rayleigh_coefficients() {
     );
     assert!(fit["converged"].as_bool().unwrap());
     assert!(fit["rms_db"].as_f64().unwrap() < 1.5, "{}", fit["rms_db"]);
+    // Every σ the Monte Carlo draws is published: the per-mode stiffness
+    // factors' too, one for each mode a peak was matched to.
+    let modes = fit["mode_stiffness"].as_array().unwrap();
+    let matched = fit["matching"]["modes"].as_array().unwrap();
+    assert_eq!(
+        modes.len(),
+        matched.iter().filter(|m| !m.is_null()).count(),
+        "{modes:?}"
+    );
+    for m in modes {
+        let (f, s) = (m["factor"].as_f64().unwrap(), m["sigma"].as_f64().unwrap());
+        assert!(
+            m["mode"].as_u64().unwrap() >= 1 && f > 0.0 && s > 0.0 && s < f,
+            "{m}"
+        );
+    }
     // The residual's share: the band within 1 dB with it, not without
     // (the coarse mesh's high modes shift the in-band anti-resonances).
     let band = fit["rms_db_band"].as_f64().unwrap();

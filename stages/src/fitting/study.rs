@@ -149,6 +149,16 @@ fn finer_mesh_fit(beam: &Beam, rig: &Rig, data: &Data) -> Result<Option<MeshChec
     Ok(Some(MeshCheck::of(&fit, elements)))
 }
 
+/// One mode's fitted stiffness factor (its frequency is `√factor` times
+/// the model's) and its standard uncertainty.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, schemars::JsonSchema)]
+pub struct ModeStiffness {
+    /// The model's mode, from 1.
+    pub mode: usize,
+    pub factor: f64,
+    pub sigma: f64,
+}
+
 /// Headline numbers of the damping fit, for users and the report.
 #[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct FitSummary<'a> {
@@ -165,6 +175,10 @@ pub struct FitSummary<'a> {
     pub hammer_gain_sigma: Option<f64>,
     pub stiffness_scale: f64,
     pub stiffness_scale_sigma: f64,
+    /// Each fitted mode's own stiffness factor with its standard
+    /// uncertainty (`damping.frequencies = "per_mode"`; the other modes
+    /// take their geometric mean): every σ the Monte Carlo draws.
+    pub mode_stiffness: Vec<ModeStiffness>,
     /// The upper residual, relative to the model's static compliance (0
     /// when `damping.upper_residual` is off).
     pub upper_residual: f64,
@@ -199,6 +213,16 @@ impl DampingFit {
             hammer_gain_sigma: s.point_gain,
             stiffness_scale: p.stiffness_scale,
             stiffness_scale_sigma: s.stiffness_scale,
+            mode_stiffness: p
+                .mode_scales
+                .iter()
+                .zip(&s.mode_scales)
+                .map(|(&(mode, factor), &(_, sigma))| ModeStiffness {
+                    mode: mode + 1,
+                    factor,
+                    sigma,
+                })
+                .collect(),
             upper_residual: residual,
             upper_residual_sigma: residual_sigma,
             rms_db: self.rms_db,
