@@ -382,3 +382,38 @@ fn a_hammer_recorded_negative_and_in_g_gives_the_frfs_it_would_in_newtons() {
         stages::assert_close!(*peak, -peak0, rel = 1e-12);
     }
 }
+
+#[test]
+fn a_study_with_only_analyzer_responses_is_told_why_nothing_was_identified() {
+    // The loop's [[response]] measurements are not a modal test: modal_id
+    // publishes nothing, and says why and what to write instead.
+    let p = Project::new();
+    let text = p.read("configs/default.toml");
+    let responses: String = text
+        .split("\n[[")
+        .filter(|t| t.starts_with("response]]"))
+        .map(|t| format!("\n[[{}\n", t.split("\n\n").next().unwrap()))
+        .collect();
+    p.write(
+        "configs/config_of_responses.toml",
+        &format!("[beam]\nlength_m = 0.33\n{responses}"),
+    );
+    let r = p.run(&[
+        "--config",
+        "configs/config_of_responses.toml",
+        "run",
+        "modal_id",
+    ]);
+    assert_eq!(r.status, 0, "{}", r.stderr);
+    assert!(
+        r.stderr
+            .contains("warning: stage `modal_id`: no modal test to identify")
+            && r.stderr.contains("the 8 [[response]] entries")
+            && r.stderr.contains("[[analyzer_point]]"),
+        "{}",
+        r.stderr
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&p.read("results/modal_id/summary.json")).unwrap();
+    assert_eq!(summary, serde_json::json!({ "points": [], "modes": [] }));
+}
