@@ -253,9 +253,9 @@ fn write_csv(df: &mut DataFrame, w: &mut dyn Write) -> PolarsResult<()> {
 /// Parquet with each column's unit in its Arrow field's metadata (`unit`,
 /// where pyarrow and polars' readers show it) and all of them as the file
 /// metadata `units` (a JSON object column → unit), so they travel with the
-/// numbers. Written by polars' Parquet writer, as `ParquetWriter` would with
-/// its defaults (Zstandard, statistics, a row group per chunk), from an
-/// Arrow schema that carries the units.
+/// numbers. Written by polars' Parquet writer with `ParquetWriter`'s
+/// defaults (Zstandard, statistics), in one row group, from an Arrow
+/// schema that carries the units.
 fn write_parquet(table: &Table, df: &mut DataFrame, w: &mut dyn Write) -> PolarsResult<()> {
     use polars_parquet::write::{
         CompressionOptions, FileWriter, KeyValue, RowGroupIterator, StatisticsOptions, Version,
