@@ -309,6 +309,9 @@ pub struct Engine<'a> {
     publish: bool,
     /// How many stages may run at once ([`Engine::run`]).
     stages_at_once: usize,
+    /// The forms the stages draw their figures in: the config's
+    /// `[figures]`, or none at a sweep's point that runs no report.
+    forms: Forms,
 }
 
 /// One stage per core, and two on a single core: more would not finish
@@ -358,17 +361,21 @@ impl<'a> Engine<'a> {
             order,
             publish: true,
             stages_at_once: stages_at_once(),
+            forms: config.config.figures.forms(),
         })
     }
 
     /// An engine for one point of a sweep: it reads and fills `store`'s
     /// cache (shared with the sweep's other points and shards) and
-    /// publishes nothing. The caller has checked the directories apart.
+    /// publishes nothing; its stages draw figures only with `figures`
+    /// (a point that runs the report, which shows them). The caller has
+    /// checked the directories apart.
     pub fn for_sweep_point(
         stages: &'a [Stage],
         config: &'a LoadedConfig,
         raw_dir: &Path,
         store: Store,
+        figures: bool,
     ) -> Result<Self> {
         Ok(Engine {
             stages,
@@ -379,6 +386,10 @@ impl<'a> Engine<'a> {
             order: topological_order(stages)?,
             publish: false,
             stages_at_once: stages_at_once(),
+            forms: match figures {
+                true => config.config.figures.forms(),
+                false => Forms::Nothing,
+            },
         })
     }
 
@@ -488,7 +499,7 @@ impl<'a> Engine<'a> {
             raw: BTreeMap::new(),
             missing: Vec::new(),
             run,
-            forms: self.config.config.figures.forms(),
+            forms: self.forms,
         };
         // Hashed by fingerprint: a fresh stage's raw files are not read.
         for r in (stage.raw_inputs)(&self.config.config) {

@@ -386,17 +386,20 @@ impl Context<'_> {
     }
 
     /// `panels` rendered one above the other as the figure `name`.
-    pub fn figure(&self, name: &str, panels: &[LineChart]) -> Result<Figure> {
+    fn figure(&self, name: &str, panels: &[LineChart]) -> Result<Figure> {
         self.check(stages::output::figure::render_panels(
             name, panels, self.forms,
         ))
     }
 
-    /// Every `(name, panels)` of `figures` rendered as [`Context::figure`]
-    /// does, in parallel: rendering is most of a figure-heavy stage's time,
+    /// Every `(name, panels)` of `figures` rendered in the forms the run
+    /// asks for (none with `Forms::Nothing`, a sweep's point), in parallel: rendering is most of a figure-heavy stage's time,
     /// and the stage is often the last one running.
     pub fn figures_of(&self, figures: Vec<(String, Vec<LineChart>)>) -> Result<Vec<Figure>> {
         use rayon::prelude::*;
+        if self.forms == stages::output::figure::Forms::Nothing {
+            return Ok(Vec::new());
+        }
         figures
             .into_par_iter()
             .map(|(name, panels)| self.figure(&name, &panels))
@@ -404,7 +407,7 @@ impl Context<'_> {
     }
 
     /// The forms of its figures the stage draws, for a figure it renders
-    /// itself (a matrix).
+    /// itself (a matrix): none at all with `Forms::Nothing`.
     pub fn forms(&self) -> stages::output::figure::Forms {
         self.forms
     }

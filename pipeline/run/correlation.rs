@@ -37,7 +37,9 @@ impl StageDef for Correlation {
         let mut produced = ctx.produce(&Some(&c)).json("summary", &c);
         produced = produced.warnings(c.warnings());
         produced = produced.tables(&[c.pairs_table(), c.mac_table()])?;
-        if let Some(chart) = c.mac_chart() {
+        if let Some(chart) = c.mac_chart()
+            && ctx.forms() != stages::output::figure::Forms::Nothing
+        {
             let figure = ctx.check(stages::output::figure::render_matrix(
                 names::MAC,
                 &chart,

@@ -23,9 +23,9 @@ impl StageDef for Modal {
         let modes = ctx.check(modal::run(&model, &cfg))?;
         let shapes = modal::mode_shape_table(&model, &modes, cfg.figure_modes);
         let chart = modal::mode_shape_chart(&modes, &shapes);
-        let fig = ctx.figure(names::MODE_SHAPES, &[chart])?;
+        let figures = ctx.figures_of(vec![(names::MODE_SHAPES.to_owned(), vec![chart])])?;
         let tables = [modal::frequency_table(&model, &modes), shapes];
         let produced = ctx.produce(&modes).json("summary", &modes.summary());
-        Ok(produced.tables(&tables)?.figure(fig))
+        Ok(produced.tables(&tables)?.figures(figures))
     }
 }

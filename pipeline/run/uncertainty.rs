@@ -50,9 +50,9 @@ impl StageDef for Uncertainty {
         let fitted = (&fit.params, &fit.sigma);
         let u = uncertainty::propagate(&fit.plant, fitted, &p.chain, &candidates, &p.cfg);
         let u = ctx.check(u)?;
-        let figure = ctx.figure(names::UNCERTAINTY, &[u.chart()])?;
+        let figures = ctx.figures_of(vec![(names::UNCERTAINTY.to_owned(), vec![u.chart()])])?;
         let produced = ctx.produce(&Some(&u)).warnings(u.warnings());
         let produced = produced.table(&u.table())?.json("summary", &u);
-        Ok(produced.figure(figure))
+        Ok(produced.figures(figures))
     }
 }

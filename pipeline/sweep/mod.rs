@@ -222,7 +222,10 @@ impl<'p> Sweep<'p> {
     /// an error here is the cache's or the record's.
     fn run_point(&self, i: usize, targets: &[String]) -> Result<(Record, bool)> {
         let config = self.plan.config(i)?;
-        let engine = Engine::for_sweep_point(STAGES, &config, &self.raw, self.store.clone())?;
+        // A point draws figures only for a report of its own.
+        let figures = targets.iter().any(|t| t == "report" || t == "all");
+        let engine =
+            Engine::for_sweep_point(STAGES, &config, &self.raw, self.store.clone(), figures)?;
         let opts = RunOptions {
             targets: targets.to_vec(),
             ..RunOptions::default()

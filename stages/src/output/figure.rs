@@ -155,12 +155,14 @@ pub struct LineChart {
 }
 
 /// Which forms of a figure are drawn. The screen's (SVG, PNG and the
-/// curves, what the report shows) always; the print layout's (PNG at
+/// curves, what the report shows) by default; the print layout's (PNG at
 /// 300 dpi and PDF) only when asked: they are two thirds of a figure's
-/// drawing time and of its bytes.
+/// drawing time and of its bytes. `Nothing`: no figure at all (a sweep's
+/// point, whose figures no one reads).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Forms {
+    Nothing,
     #[default]
     Screen,
     ScreenAndPrint,
@@ -739,7 +741,7 @@ fn render_forms(
         };
     let (screen, print) = (stacked(SIZE, panels), stacked(PRINT, panels));
     let print = match forms {
-        Forms::Screen => None,
+        Forms::Nothing | Forms::Screen => None,
         Forms::ScreenAndPrint => Some(PrintForms {
             png: bitmap(print, Layout::PRINT, paint)?,
             pdf: vector(print, Layout::PRINT, paint)?.pdf(PRINT_WIDTH_PT),
