@@ -303,11 +303,13 @@ impl Validation {
 
     /// Figures 9-7 and 9-8: measured and computed, open and closed, on one axis.
     pub fn chart(&self) -> LineChart {
+        // A zero magnitude's −∞ dB has no place on the axis: a gap.
         let line = |v: &[f64]| {
             self.freq_hz
                 .iter()
                 .copied()
                 .zip(v.iter().copied())
+                .filter(|(_, db)| db.is_finite())
                 .collect()
         };
         let mut series = Vec::new();
@@ -485,7 +487,7 @@ mod tests {
     }
 
     #[test]
-    fn a_zero_magnitude_bin_is_carried_and_left_out_of_the_error() {
+    fn a_zero_magnitude_bin_is_carried_and_left_out_of_the_error_and_the_figure() {
         let l = loop_();
         let mut r = measured(&l, Role::OpenLoop, 0.0, 1.0);
         if let ResponseValues::Complex { re, im } = &mut r.values {
@@ -495,5 +497,10 @@ mod tests {
         let m = &v.measurements[0];
         assert_eq!(m.measured_db[100], f64::NEG_INFINITY);
         assert!(m.rms_db < 1e-9, "{}", m.rms_db);
+        // Its figure draws, with a gap at the zero.
+        let chart = m.chart();
+        assert_eq!(chart.series[0].points.len(), m.freq_hz.len() - 1);
+        let forms = crate::output::figure::Forms::Screen;
+        crate::output::figure::render("v", &chart, forms).unwrap();
     }
 }
