@@ -17,9 +17,10 @@
 //! `uncertainty.min_probability` of the samples is flagged: it is stable
 //! on the nominal model only.
 
-use crate::control::chain::feedback::LoopThrough;
+use crate::control::chain::feedback::{LoopThrough, OpenPlant};
 use crate::control::designs::Candidate;
 use crate::control::hinf::design::{self, ModelConfig};
+use crate::control::norm::{Norm, Resolution};
 use crate::dynamics::Lag;
 use crate::dynamics::{ModalLoop, SensorChain};
 use crate::error::{Error, Result};
@@ -180,12 +181,21 @@ fn stream(seed: u64, i: usize) -> SplitMix64 {
     SplitMix64::stream(seed, i as u64)
 }
 
-/// Stability of a loop through the chain and, where stable, its true norm.
-fn stable_norm(closed: &LoopThrough) -> Result<Option<f64>> {
+/// The relative resolution of each sampled loop's certified norm: finer
+/// than the four figures the report gives its percentiles, and far finer
+/// than their sampling error (a 95th percentile of 200 samples is uncertain
+/// by about ±1.5 percentile points). A peak's intervals shrink as the
+/// square root of the tolerance, so this costs a thirtieth of the
+/// [`crate::control::norm::TOLERANCE`] the nominal loops are certified to.
+pub const SAMPLE_RESOLUTION: f64 = 1e-4;
+
+/// Stability of a loop through the chain and, where stable, its true norm
+/// to `resolution`.
+fn stable_norm(closed: &LoopThrough, resolution: Resolution) -> Result<Option<Norm>> {
     if closed.unstable_poles()? > 0 {
         return Ok(None);
     }
-    Ok(Some(closed.norm()?.value))
+    closed.norm_to(resolution).map(Some)
 }
 
 /// Each candidate on the nominal loop of `params` and on `cfg.samples`
@@ -208,9 +218,24 @@ pub fn propagate(
         .iter()
         .map(|c| LoopThrough::new(&nominal_loop, &lag, c.feedback()))
         .collect::<Result<_>>()?;
-    let nominal: Vec<Option<f64>> = closed.iter().map(stable_norm).collect::<Result<_>>()?;
+    let nominal: Vec<Option<Norm>> = closed
+        .iter()
+        .map(|c| stable_norm(c, Resolution::FULL))
+        .collect::<Result<_>>()?;
+    // Every design around one sampled plant, each norm started from where
+    // the design's nominal loop peaks.
     let on = |l: &ModalLoop| -> Result<Vec<Option<f64>>> {
-        closed.iter().map(|c| stable_norm(&c.around(l)?)).collect()
+        let plant = OpenPlant::new(l)?;
+        let designs = closed.iter().zip(&nominal);
+        designs
+            .map(|(c, n)| {
+                let resolution = Resolution {
+                    tolerance: SAMPLE_RESOLUTION,
+                    near: n.map(|n| n.peak_rad_s),
+                };
+                Ok(stable_norm(&c.around(&plant), resolution)?.map(|n| n.value))
+            })
+            .collect()
     };
     let sampled: Vec<Vec<Option<f64>>> = (0..cfg.samples)
         .into_par_iter()
@@ -219,7 +244,10 @@ pub fn propagate(
     let designs = candidates
         .iter()
         .enumerate()
-        .map(|(j, c)| spread(c.name(), nominal[j], sampled.iter().map(|s| s[j]), cfg))
+        .map(|(j, c)| {
+            let at_nominal = nominal[j].map(|n| n.value);
+            spread(c.name(), at_nominal, sampled.iter().map(|s| s[j]), cfg)
+        })
         .collect();
     Ok(Uncertainty {
         samples: cfg.samples,

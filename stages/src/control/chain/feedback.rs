@@ -44,6 +44,7 @@
 //! count is exact, not a tolerance; the dense eigenvalues of the tests
 //! check it.
 
+use crate::control::norm::small::Square;
 use crate::control::norm::{self, IntervalBound, Norm, Reduced};
 use crate::dynamics::Lag;
 use crate::dynamics::ModalLoop;
@@ -70,7 +71,8 @@ pub enum Feedback<'a> {
 #[derive(Debug, Clone)]
 enum Compensator {
     Gain {
-        gain: Mat<f64>,
+        /// Row-major.
+        gain: Vec<f64>,
         norm: f64,
     },
     Controller {
@@ -166,7 +168,9 @@ impl Compensator {
     fn new(feedback: Feedback<'_>) -> Result<Self> {
         Ok(match feedback {
             Feedback::Gain(g) => Compensator::Gain {
-                gain: g.to_owned(),
+                gain: (0..g.nrows() * g.ncols())
+                    .map(|e| g[(e / g.ncols(), e % g.ncols())])
+                    .collect(),
                 norm: norm::sigma_max(complex(g).as_ref())?,
             },
             Feedback::Controller(k) => {
@@ -183,23 +187,25 @@ impl Compensator {
 
     /// `K̃(s)`, `dK̃/ds` and `sup‖K̃⁽ᵏ⁾‖` on `[s − jh, s + jh]`, `k = 0..2`:
     /// `K̃ = −K` for a controller, with `‖K⁽ᵏ⁾‖ ≤ k!Σⱼ‖Rⱼ‖/dⱼᵏ⁺¹`.
-    fn at(&self, s: c64, h: f64, scale: f64) -> (Mat<c64>, Mat<c64>, [f64; 3]) {
+    fn at(&self, s: c64, h: f64, scale: f64) -> (Square, Square, [f64; 3]) {
         match self {
             Compensator::Gain { gain, norm } => {
-                let p = gain.nrows();
-                let k = Mat::from_fn(p, p, |i, j| c64::new(scale * gain[(i, j)], 0.0));
-                (k, Mat::zeros(p, p), [scale * norm, 0.0, 0.0])
+                let p = gain.len().isqrt();
+                let k = Square::real(gain, p, scale);
+                (k, Square::zeros(p), [scale * norm, 0.0, 0.0])
             }
             Compensator::Controller { form, sizes } => {
                 let (poles, residues, p) = (&form.poles, &form.residues, form.p);
-                let (mut k, mut dk) = (Mat::<c64>::zeros(p, p), Mat::<c64>::zeros(p, p));
+                let (mut k, mut dk) = (Square::zeros(p), Square::zeros(p));
                 let mut bounds = [0.0; 3];
                 let (lo, hi) = ((s.im - h).max(0.0), s.im + h);
                 for ((&q, r), &size) in poles.iter().zip(residues).zip(sizes) {
                     let inv = (s - q).inv();
-                    for e in 0..p * p {
-                        k[(e / p, e % p)] -= r[e] * inv * scale;
-                        dk[(e / p, e % p)] += r[e] * inv * inv * scale;
+                    let (value, slope) = (inv * scale, inv * inv * scale);
+                    let entries = k.entries_mut().iter_mut().zip(dk.entries_mut());
+                    for ((k, dk), &r) in entries.zip(r) {
+                        *k -= r * value;
+                        *dk += r * slope;
                     }
                     let d = norm::distance_to_axis_segment(q, lo, hi);
                     bounds[0] += scale * size / d;
@@ -264,27 +270,18 @@ struct Piece {
     q: f64,
 }
 
-fn plus_identity(mut m: Mat<c64>) -> Mat<c64> {
-    for i in 0..m.nrows() {
-        m[(i, i)] += 1.0;
-    }
-    m
+/// A modal plant with what every loop closed around it needs, prepared
+/// once: a Monte Carlo sample's designs share one ([`LoopThrough::around`]).
+#[derive(Debug, Clone)]
+pub struct OpenPlant {
+    plant: Arc<Reduced>,
+    poles: Arc<Vec<c64>>,
 }
 
-impl LoopThrough {
-    /// `l` behind `lag`, closed by `feedback`.
-    pub fn new(l: &ModalLoop, lag: &Lag, feedback: Feedback<'_>) -> Result<Self> {
-        Self::closing(l, lag.clone(), Compensator::new(feedback)?)
-    }
-
-    /// The same lag and feedback around another plant (a Monte Carlo's
-    /// sampled loops): the controller's modal form, an eigendecomposition
-    /// checked against its resolvent, is not computed again.
-    pub fn around(&self, l: &ModalLoop) -> Result<Self> {
-        Ok(Self::closing(l, self.lag.clone(), self.feedback.clone())?.scaled(self.scale))
-    }
-
-    fn closing(l: &ModalLoop, lag: Lag, feedback: Compensator) -> Result<Self> {
+impl OpenPlant {
+    /// `l`'s modes the pairs move; an error when they move none, or one
+    /// of them is undamped (a pole on the imaginary axis).
+    pub fn new(l: &ModalLoop) -> Result<Self> {
         let plant = Reduced::exact(l)?;
         if plant.omega.is_empty() {
             return Err(Error::numerical(
@@ -303,9 +300,36 @@ impl LoopThrough {
                 "an undamped mode the pairs move: a pole on the imaginary axis",
             ));
         }
-        Ok(LoopThrough {
-            plant_poles: Arc::new(norm::open_loop_poles(&plant)),
+        Ok(OpenPlant {
+            poles: Arc::new(norm::open_loop_poles(&plant)),
             plant: Arc::new(plant),
+        })
+    }
+}
+
+impl LoopThrough {
+    /// `l` behind `lag`, closed by `feedback`.
+    pub fn new(l: &ModalLoop, lag: &Lag, feedback: Feedback<'_>) -> Result<Self> {
+        Self::closing(l, lag.clone(), Compensator::new(feedback)?)
+    }
+
+    /// The same lag and feedback around another plant (a Monte Carlo's
+    /// sampled loops): the controller's modal form, an eigendecomposition
+    /// checked against its resolvent, is not computed again, nor the
+    /// plant's modal sums for each design closed around it.
+    pub fn around(&self, plant: &OpenPlant) -> Self {
+        LoopThrough {
+            plant: Arc::clone(&plant.plant),
+            plant_poles: Arc::clone(&plant.poles),
+            ..self.clone()
+        }
+    }
+
+    fn closing(l: &ModalLoop, lag: Lag, feedback: Compensator) -> Result<Self> {
+        let open = OpenPlant::new(l)?;
+        Ok(LoopThrough {
+            plant: open.plant,
+            plant_poles: open.poles,
             lag,
             feedback,
             scale: 1.0,
@@ -341,7 +365,7 @@ impl LoopThrough {
         let s = c64::new(0.0, omega);
         let (t, _) = self.plant_at(s);
         let (k, _, _) = self.feedback.at(s, 0.0, self.scale);
-        &k * &t
+        (&k * &t).to_mat()
     }
 
     /// Frequencies that resolve the loop gain's phase: a logarithmic grid up
@@ -380,58 +404,58 @@ impl LoopThrough {
     }
 
     /// `T̃(s)` and `dT̃/ds`.
-    fn plant_at(&self, s: c64) -> (Mat<c64>, Mat<c64>) {
-        let p = self.pairs();
+    fn plant_at(&self, s: c64) -> (Square, Square) {
         let (t, dt) = self.plant.t_and_derivative(s);
         let (f, df) = self.lag.value_and_derivative(s);
-        let (t, dt) = (norm::square(&t, p), norm::square(&dt, p));
-        let lagged = faer::Scale(f) * &t;
-        let slope = faer::Scale(f) * &dt + faer::Scale(df) * &t;
-        (lagged, slope)
+        let slope = &dt.scaled(f) + &t.scaled(df);
+        (t.scaled(f), slope)
     }
 
-    /// `H(jω)`, exactly.
-    pub fn response(&self, omega: f64) -> Mat<c64> {
+    /// `H(jω)`, exactly (infinite where `I + K̃T̃` is singular: a
+    /// closed-loop pole at `jω`).
+    pub(crate) fn response(&self, omega: f64) -> Square {
         let s = c64::new(0.0, omega);
         let (t, _) = self.plant_at(s);
         let (k, _, _) = self.feedback.at(s, 0.0, self.scale);
-        let m = plus_identity(&k * &t);
+        let p = t.size();
+        let Some(n) = (&k * &t).plus_identity().inverse_and_determinant().0 else {
+            return Square::identity(p).scaled(c64::new(f64::INFINITY, 0.0));
+        };
         match self.channel {
-            // H = T̃ M⁻¹ = (M⁻ᵀ T̃ᵀ)ᵀ.
-            Channel::Plant => m
-                .transpose()
-                .partial_piv_lu()
-                .solve(t.transpose())
-                .transpose()
-                .to_owned(),
-            Channel::Feedback => m.partial_piv_lu().solve(&k),
+            Channel::Plant => &t * &n,
+            Channel::Feedback => &n * &k,
         }
     }
 
     fn piece(&self, c: f64, h: f64) -> Result<Piece> {
-        let p = self.pairs();
         let s = c64::new(0.0, c);
         let (t, dt) = self.plant_at(s);
         let (k, dk, [k0, k1, k2]) = self.feedback.at(s, h, self.scale);
-        let m = plus_identity(&k * &t);
-        let det = m.as_ref().determinant();
-        let n = m.partial_piv_lu().solve(Mat::<c64>::identity(p, p));
-        let n0 = norm::sigma_frobenius(n.as_ref());
-        let dm = &dk * &t + &k * &dt;
+        let (inverse, det) = (&k * &t).plus_identity().inverse_and_determinant();
+        let Some(n) = inverse else {
+            return Ok(Piece {
+                sigma: f64::INFINITY,
+                upper: f64::INFINITY,
+                det,
+                q: f64::INFINITY,
+            });
+        };
+        let n0 = n.frobenius();
+        let dm = &(&dk * &t) + &(&k * &dt);
         // N' = −N M' N.
         let (closed, slope) = match self.channel {
             Channel::Plant => {
                 let closed = &t * &n;
-                let slope = &dt * &n - &closed * &dm * &n;
+                let slope = &(&dt * &n) - &(&(&closed * &dm) * &n);
                 (closed, slope)
             }
             Channel::Feedback => {
                 let closed = &n * &k;
-                let slope = &n * &dk - &n * &dm * &closed;
+                let slope = &(&n * &dk) - &(&(&n * &dm) * &closed);
                 (closed, slope)
             }
         };
-        let sigma = norm::sigma_max(closed.as_ref())?;
+        let sigma = closed.sigma_max()?;
         let (lo, hi) = ((c - h).max(0.0), c + h);
         let [p0, p1, p2] = norm::mode_bounds(&self.plant, &self.plant_poles, lo, hi);
         let [f0, f1, f2] = self.lag.bounds(lo, hi);
@@ -442,7 +466,7 @@ impl LoopThrough {
         );
         let (m1, m2) = (k1 * t0 + k0 * t1, k2 * t0 + 2.0 * k1 * t1 + k0 * t2);
         let q = h * n0 * m1;
-        if q.is_nan() || q >= 1.0 || !n0.is_finite() || det.norm() == 0.0 {
+        if q.is_nan() || q >= 1.0 || !n0.is_finite() || det == c64::new(0.0, 0.0) {
             return Ok(Piece {
                 sigma,
                 upper: f64::INFINITY,
@@ -459,8 +483,8 @@ impl LoopThrough {
             Channel::Feedback => n2 * k0 + 2.0 * n1 * k1 + nb * k2,
         };
         // d/dω = j d/ds.
-        let step = faer::Scale(c64::new(0.0, h)) * &slope;
-        let upper = norm::at_the_ends(&closed, &step)? + 0.5 * h * h * curvature;
+        let step = slope.scaled(c64::new(0.0, h));
+        let upper = closed.sigma_at_the_ends(&step)? + 0.5 * h * h * curvature;
         Ok(Piece {
             sigma,
             upper,
@@ -584,11 +608,16 @@ impl LoopThrough {
     pub fn norm(&self) -> Result<Norm> {
         norm::certify(self)
     }
+
+    /// The same, certified to `resolution`.
+    pub(crate) fn norm_to(&self, resolution: norm::Resolution) -> Result<Norm> {
+        norm::certify_to(self, resolution)
+    }
 }
 
 impl IntervalBound for LoopThrough {
     fn sigma(&self, omega: f64) -> Result<f64> {
-        norm::sigma_max(self.response(omega).as_ref())
+        self.response(omega).sigma_max()
     }
 
     fn bound(&self, c: f64, h: f64) -> Result<(f64, f64)> {
@@ -701,6 +730,20 @@ mod tests {
                     && reference.value <= fast.upper * (1.0 + 1e-12)
                     && fast.upper <= fast.value * (1.0 + 2.0 * norm::TOLERANCE),
                 "{what}: {fast:?} vs {reference:?}"
+            );
+            // The Monte Carlo's coarser certificate, started from the
+            // peak: the reference still inside, the interval as wide as
+            // asked.
+            let resolution = norm::Resolution {
+                tolerance: crate::control::uncertainty::SAMPLE_RESOLUTION,
+                near: Some(fast.peak_rad_s),
+            };
+            let coarse = certified.norm_to(resolution).unwrap();
+            assert!(
+                coarse.value <= reference.upper * (1.0 + 1e-12)
+                    && reference.value <= coarse.upper * (1.0 + 1e-12)
+                    && coarse.upper <= coarse.value * (1.0 + 2.0 * resolution.tolerance),
+                "{what}: {coarse:?} vs {reference:?}"
             );
         }
         unstable

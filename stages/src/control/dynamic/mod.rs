@@ -42,7 +42,7 @@ pub mod summary;
 use crate::control::chain::feedback::{Controller, Feedback, LoopThrough};
 use crate::control::chain::hold::{HeldFor, Hold};
 use crate::control::chain::{self, ChainCheck};
-use crate::control::hinf::closed_loop::{ClosedLoopConfig, db, grid, sigma};
+use crate::control::hinf::closed_loop::{ClosedLoopConfig, db, grid};
 use crate::control::hinf::design::Request;
 use crate::control::hinf::modal_static_gain;
 use crate::control::norm::{self, Norm};
@@ -1132,7 +1132,7 @@ pub fn compare(
     let curve = |k: &Controller| -> Result<Vec<f64>> {
         let closed = LoopThrough::new(l, &Lag::none(), Feedback::Controller(k))?;
         freq.iter()
-            .map(|&f| Ok(20.0 * sigma(closed.response(2.0 * PI * f).as_ref())?.log10()))
+            .map(|&f| Ok(20.0 * closed.response(2.0 * PI * f).sigma_max()?.log10()))
             .collect()
     };
     Ok(ControllerComparison {
@@ -1696,7 +1696,10 @@ mod tests {
 
     /// σmax of a realization at `omega`, by a complex solve.
     fn sigma_at(a: &Mat<f64>, b: &Mat<f64>, c: &Mat<f64>, omega: f64) -> f64 {
-        sigma(norm::transfer(a.as_ref(), b.as_ref(), c.as_ref(), omega).as_ref()).unwrap()
+        crate::control::hinf::closed_loop::sigma(
+            norm::transfer(a.as_ref(), b.as_ref(), c.as_ref(), omega).as_ref(),
+        )
+        .unwrap()
     }
 
     #[test]
@@ -1745,7 +1748,7 @@ mod tests {
         let closed = LoopThrough::new(&l, &Lag::none(), Feedback::Controller(&k)).unwrap();
         for k_ in 0..50 {
             let w = 10f64.powf(1.0 + 3.5 * k_ as f64 / 49.0);
-            let fast = sigma(closed.response(w).as_ref()).unwrap();
+            let fast = closed.response(w).sigma_max().unwrap();
             let slow = sigma_at(&a, &b, &c, w);
             crate::assert_close!(fast, slow, rel = 1e-10, "{w}: {fast} vs {slow}");
         }

@@ -246,14 +246,14 @@ mod tests {
                 for e in 0..4 {
                     let n = r.omega.len();
                     crate::assert_close!(
-                        (t[e] - want[e]).norm(),
+                        (t[(e / 2, e % 2)] - want[e]).norm(),
                         0.0,
                         eps_n = n,
                         scale = size,
                         "T at {s}"
                     );
                     crate::assert_close!(
-                        (dt[e] - want_dt[e]).norm(),
+                        (dt[(e / 2, e % 2)] - want_dt[e]).norm(),
                         0.0,
                         eps_n = n,
                         scale = size,

@@ -36,8 +36,10 @@
 #[cfg(test)]
 pub(crate) mod dense;
 mod far_modes;
+pub(crate) mod small;
 
 use crate::control::norm::far_modes::FarModes;
+use crate::control::norm::small::Square;
 use crate::dynamics::ModalLoop;
 use crate::error::{Error, Result};
 use faer::linalg::solvers::Solve;
@@ -59,6 +61,24 @@ pub struct Norm {
 
 /// The relative width of `[value, upper]` both methods aim for.
 pub const TOLERANCE: f64 = 1e-7;
+
+/// How finely [`certify_to`] resolves a norm, and where it looks first.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Resolution {
+    /// The relative width of `[value, upper]`.
+    pub tolerance: f64,
+    /// Where a loop like this one peaks (a Monte Carlo's nominal loop):
+    /// a first lower value from there, if it beats the resonances'.
+    pub near: Option<f64>,
+}
+
+impl Resolution {
+    /// [`TOLERANCE`], from the loop's resonances alone.
+    pub const FULL: Resolution = Resolution {
+        tolerance: TOLERANCE,
+        near: None,
+    };
+}
 
 pub(crate) fn sigma_max(t: MatRef<'_, c64>) -> Result<f64> {
     if t.nrows() == 1 && t.ncols() == 1 {
@@ -354,7 +374,7 @@ fn polished(sigma: &impl Fn(f64) -> Result<f64>, w: f64, width: f64) -> Result<(
     if !(width.is_finite() && width > 0.0) {
         return Ok((at, w));
     }
-    let best = golden_section_max(sigma, (w - width).max(0.0), w + width)?;
+    let best = golden_section_max(sigma, (w - width).max(0.0), w + width, 0.0)?;
     let there = sigma(best)?;
     Ok(if there > at { (there, best) } else { (at, w) })
 }
@@ -444,15 +464,12 @@ impl Reduced {
         self.b.iter().flatten().map(|v| v * v).sum()
     }
 
-    /// `T(s)` and `T'(s)`, row-major `p×p`.
-    pub(crate) fn t_and_derivative(&self, s: c64) -> (Vec<c64>, Vec<c64>) {
+    /// `T(s)` and `T'(s)`.
+    pub(crate) fn t_and_derivative(&self, s: c64) -> (Square, Square) {
         let p = self.p;
-        let (mut t, mut dt) = (
-            vec![c64::new(0.0, 0.0); p * p],
-            vec![c64::new(0.0, 0.0); p * p],
-        );
+        let (mut t, mut dt) = (Square::zeros(p), Square::zeros(p));
         // The modes near `s` one by one, those far above it by their series.
-        let split = self.far.split(s.norm());
+        let split = self.far.split(modulus(s.re, s.im));
         for &i in &self.far.order[..split] {
             let (w, z, b) = (self.omega[i], self.zeta[i], &self.b[i]);
             let q = s * s + s * (2.0 * z * w) + w * w;
@@ -461,12 +478,13 @@ impl Reduced {
             for a in 0..p {
                 for c in 0..p {
                     let bb = b[a] * b[c];
-                    t[a * p + c] += f * bb;
-                    dt[a * p + c] += df * bb;
+                    t[(a, c)] += f * bb;
+                    dt[(a, c)] += df * bb;
                 }
             }
         }
-        self.far.add_value(split, s, &mut t, &mut dt);
+        self.far
+            .add_value(split, s, t.entries_mut(), dt.entries_mut());
         (t, dt)
     }
 }
@@ -524,8 +542,8 @@ fn log_derivative(r: &Reduced, g: &[f64], s: c64) -> Option<c64> {
     for a in 0..p {
         for c in 0..p {
             for k in 0..p {
-                m[a * p + c] += t[k * p + c] * g[a * p + k];
-                gdt[a * p + c] += dt[k * p + c] * g[a * p + k];
+                m[a * p + c] += t[(k, c)] * g[a * p + k];
+                gdt[a * p + c] += dt[(k, c)] * g[a * p + k];
             }
         }
         m[a * p + a] += 1.0;
@@ -826,7 +844,7 @@ fn null_vector(r: &Reduced, g: &[f64], pk: c64) -> Result<Vec<c64>> {
     }
     let (t, _) = r.t_and_derivative(pk);
     let m = Mat::from_fn(p, p, |a, c| {
-        let mut v: c64 = (0..p).map(|k| t[k * p + c] * g[a * p + k]).sum();
+        let mut v: c64 = (0..p).map(|k| t[(k, c)] * g[a * p + k]).sum();
         if a == c {
             v += 1.0;
         }
@@ -1035,31 +1053,26 @@ pub(crate) fn doubling(start: f64, holds: impl Fn(f64) -> bool) -> Result<f64> {
 /// Each interval costs one pass over the modes.
 struct OpenLoopBound<'a> {
     r: &'a Reduced,
-    g: &'a [f64],
     /// `Σᵢ‖bᵢ‖²`.
     total: f64,
     /// `G` and `‖G‖₂`.
     gain: Mat<f64>,
+    gain_square: Square,
     gain_norm: f64,
     /// The open-loop poles, two per mode.
     poles: Vec<c64>,
 }
 
-/// A row-major `p×p` complex matrix as a faer one.
-pub(crate) fn square(v: &[c64], p: usize) -> Mat<c64> {
-    Mat::from_fn(p, p, |a, b| v[a * p + b])
-}
-
 impl<'a> OpenLoopBound<'a> {
-    fn new(r: &'a Reduced, g: &'a [f64]) -> Result<Self> {
+    fn new(r: &'a Reduced, g: &[f64]) -> Result<Self> {
         let p = r.p;
         let total = r.input_energy();
         let gm = Mat::from_fn(p, p, |a, b| c64::new(g[a * p + b], 0.0));
         Ok(OpenLoopBound {
             r,
-            g,
             total,
             gain: Mat::from_fn(p, p, |a, b| g[a * p + b]),
+            gain_square: Square::real(g, p, 1.0),
             gain_norm: sigma_max(gm.as_ref())?,
             poles: open_loop_poles(r),
         })
@@ -1102,34 +1115,28 @@ impl IntervalBound for OpenLoopBound<'_> {
     }
 
     fn bound(&self, c: f64, h: f64) -> Result<(f64, f64)> {
-        let (r, p) = (self.r, self.r.p);
-        let (t, dt) = r.t_and_derivative(c64::new(0.0, c));
-        let t0 = square(&t, p);
+        let (t0, dt) = self.r.t_and_derivative(c64::new(0.0, c));
         // d/dω = j d/ds.
-        let slope = Mat::from_fn(p, p, |a, b| dt[a * p + b] * c64::new(0.0, 1.0));
-        let g = Mat::from_fn(p, p, |a, b| c64::new(self.g[a * p + b], 0.0));
-        let mut m0 = &g * &t0;
-        for a in 0..p {
-            m0[(a, a)] += 1.0;
-        }
-        let m0_inv = m0.partial_piv_lu().solve(Mat::<c64>::identity(p, p));
+        let slope = dt.scaled(c64::new(0.0, 1.0));
+        let g = &self.gain_square;
+        let Some(m0_inv) = (g * &t0).plus_identity().inverse_and_determinant().0 else {
+            // A closed-loop pole at jc itself.
+            return Ok((f64::INFINITY, f64::INFINITY));
+        };
         let closed = &t0 * &m0_inv;
-        let mut projector = -(&closed * &g);
-        for a in 0..p {
-            projector[(a, a)] += 1.0;
-        }
-        let at = sigma_max(closed.as_ref())?;
+        let projector = &Square::identity(self.r.p) - &(&closed * g);
+        let at = closed.sigma_max()?;
         let curvature = self.curvature(c - h, c + h);
-        let delta = h * sigma_frobenius(slope.as_ref()) + 0.5 * h * h * curvature;
-        let inv_g = sigma_max((&m0_inv * &g).as_ref())?;
+        let delta = h * slope.frobenius() + 0.5 * h * h * curvature;
+        let inv_g = (&m0_inv * g).sigma_max()?;
         let q = delta * inv_g;
         if q.is_nan() || q >= 1.0 {
             return Ok((at, f64::INFINITY));
         }
-        let step = faer::Scale(c64::new(h, 0.0)) * (&projector * &slope * &m0_inv);
-        let linear = at_the_ends(&closed, &step)?;
-        let remainder = sigma_max(projector.as_ref())?
-            * sigma_max(m0_inv.as_ref())?
+        let step = (&(&projector * &slope) * &m0_inv).scaled(c64::new(h, 0.0));
+        let linear = closed.sigma_at_the_ends(&step)?;
+        let remainder = projector.sigma_max()?
+            * m0_inv.sigma_max()?
             * (0.5 * h * h * curvature + delta * delta * inv_g / (1.0 - q));
         Ok((at, linear + remainder))
     }
@@ -1163,11 +1170,20 @@ pub(crate) fn sigma_frobenius(m: MatRef<'_, c64>) -> f64 {
 /// loop before it gives up with a reason.
 const EVALUATIONS_PER_RESONANCE: usize = 20_000;
 
-/// Branch and bound over `[0, ∞)` with `bounds`, after good lower values
-/// from the resonances (the best one polished by golden section): the
-/// largest `σ` found is the norm once every interval's upper limit is
-/// within [`TOLERANCE`] of it, so no peak can be missed.
+/// [`certify_to`] at [`Resolution::FULL`].
 pub(crate) fn certify(bounds: &impl IntervalBound) -> Result<Norm> {
+    certify_to(bounds, Resolution::FULL)
+}
+
+/// Branch and bound over `[0, ∞)` with `bounds`, after good lower values
+/// from the resonances and `resolution.near` (the best one polished by
+/// golden section to what the tolerance needs): the largest `σ` found is
+/// the norm once every interval's upper limit is within
+/// `resolution.tolerance` of it, so no peak can be missed. A peak needs
+/// intervals `√tolerance` of its width (the bounds are quadratic in it),
+/// so a coarser tolerance costs fewer of them.
+pub(crate) fn certify_to(bounds: &impl IntervalBound, resolution: Resolution) -> Result<Norm> {
+    let tolerance = resolution.tolerance;
     let evaluations = std::cell::Cell::new(0usize);
     let sigma = |w: f64| {
         evaluations.set(evaluations.get() + 1);
@@ -1176,7 +1192,8 @@ pub(crate) fn certify(bounds: &impl IntervalBound) -> Result<Norm> {
     let mut resonances = bounds.resonances();
     resonances.sort_by(|a, b| a.0.total_cmp(&b.0));
     let (mut best, mut peak) = (0.0f64, 0.0);
-    for &(w, _) in &resonances {
+    let seeds = resonances.iter().map(|r| r.0).chain(resolution.near);
+    for w in seeds.filter(|w| w.is_finite() && *w >= 0.0) {
         let s = sigma(w)?;
         if s > best {
             (best, peak) = (s, w);
@@ -1188,12 +1205,12 @@ pub(crate) fn certify(bounds: &impl IntervalBound) -> Result<Norm> {
         .map_or(1e-12, |r| r.1)
         .max(1e-12 * peak.max(1.0));
     let (a, b) = ((peak - 4.0 * width).max(0.0), peak + 4.0 * width);
-    let w = golden_section_max(&sigma, a, b)?;
+    let w = golden_section_max(&sigma, a, b, tolerance)?;
     let s = sigma(w)?;
     if s > best {
         (best, peak) = (s, w);
     }
-    let tail = bounds.tail(best * (1.0 + TOLERANCE))?;
+    let tail = bounds.tail(best * (1.0 + tolerance))?;
     let mut breaks: Vec<f64> = resonances
         .iter()
         .map(|r| r.0)
@@ -1221,7 +1238,7 @@ pub(crate) fn certify(bounds: &impl IntervalBound) -> Result<Norm> {
         if at_c > best {
             (best, peak) = (at_c, c);
         }
-        if u <= best * (1.0 + TOLERANCE) {
+        if u <= best * (1.0 + tolerance) {
             upper = upper.max(u);
         } else {
             stack.push((a, c));
@@ -1252,9 +1269,20 @@ pub(crate) fn certify(bounds: &impl IntervalBound) -> Result<Norm> {
 /// there; a wrong guess only costs a lower starting value). Each step
 /// keeps one of its two probes for the next, so a step costs one
 /// evaluation; the search ends when the bracket is down to the resolution
-/// of its midpoint, or after 60 steps (a bracket 3·10⁻¹³ of its width).
-fn golden_section_max(f: &impl Fn(f64) -> Result<f64>, a: f64, b: f64) -> Result<f64> {
-    let done = |a: f64, b: f64| b - a <= 4.0 * f64::EPSILON * (0.5 * (a + b)).abs();
+/// of its midpoint or to `tolerance` of its first width (near a smooth
+/// peak `σ` then lies within about `tolerance²` of the top, far inside
+/// the certificate's `tolerance`), or after 60 steps (a bracket 3·10⁻¹³
+/// of its width).
+fn golden_section_max(
+    f: &impl Fn(f64) -> Result<f64>,
+    a: f64,
+    b: f64,
+    tolerance: f64,
+) -> Result<f64> {
+    let width = b - a;
+    let done = |a: f64, b: f64| {
+        b - a <= (4.0 * f64::EPSILON * (0.5 * (a + b)).abs()).max(tolerance * width)
+    };
     Ok(crate::search::golden_max(f, (a, b), done, 60)?.midpoint())
 }
 
@@ -1273,7 +1301,7 @@ mod tests {
                 Ok(1.0 / ((1.0 - x * x).powi(2) + (2.0 * zeta * x).powi(2)).sqrt())
             };
             let want = (1.0 - 2.0 * zeta * zeta).sqrt();
-            let got = golden_section_max(&f, want - 3.0 * zeta, want + 2.0 * zeta).unwrap();
+            let got = golden_section_max(&f, want - 3.0 * zeta, want + 2.0 * zeta, 0.0).unwrap();
             crate::assert_close!(got, want, abs = 4.0 * f64::EPSILON.sqrt() * zeta);
             assert!(calls.get() <= 62, "{} evaluations", calls.get());
         }
