@@ -14,7 +14,7 @@ params! {
 }
 
 impl StageDef for Damping {
-    const VERSION: u32 = 12;
+    const VERSION: u32 = 13;
     const ABOUT: &'static str =
         "Rayleigh damping fitted to the measured open loop and hammer FRFs, Figure 7-1 (paper §7)";
     type Value = Option<DampingFit>;

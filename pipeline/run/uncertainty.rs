@@ -18,7 +18,7 @@ params! {
 /// and the dynamic controllers. Nothing to sample without a fit the
 /// design uses, or with `uncertainty.samples = 0`.
 impl StageDef for Uncertainty {
-    const VERSION: u32 = 4;
+    const VERSION: u32 = 5;
     const ABOUT: &'static str = "every design on loops sampled from the fit's uncertainties: \
         P(stable) and the norm's spread through the chain";
     type Value = Option<uncertainty::Uncertainty>;
@@ -47,7 +47,7 @@ impl StageDef for Uncertainty {
         let chain_safe = loops.chain_safe_gains(&gains);
         let comparison = dynamic.as_ref().map(|d| &d.comparison);
         let candidates = designs::applicable(&gains, &chain_safe, comparison);
-        let fitted = (&fit.params, &fit.sigma);
+        let fitted = (&fit.params, &fit.estimate);
         let u = uncertainty::propagate(&fit.plant, fitted, &p.chain, &candidates, &p.cfg);
         let u = ctx.check(u)?;
         let figures = ctx.figures_of(vec![(names::UNCERTAINTY.to_owned(), vec![u.chart()])])?;

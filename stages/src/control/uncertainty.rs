@@ -3,15 +3,16 @@
 //! seeded, in parallel), through the real sensor chain: how likely each is
 //! to stay stable, and how its true norm spreads.
 //!
-//! The fit estimates its parameters in logarithms and reports `σ = p̂·s`,
-//! `s` the standard deviation of `ln p` from the Jacobian at the optimum.
-//! So each fitted parameter (α1, α2, the instrument gain, the stiffness
-//! scale and each per-mode stiffness factor) is drawn lognormal,
-//! `ln p ~ N(ln p̂, (σ/p̂)²)`, which keeps it positive as the fit does. The
-//! draws are independent: the fit reports standard uncertainties, not
-//! their covariance, so correlations between the coefficients (α1 and α2
-//! trade off on a narrow band) are not propagated, which widens the
-//! spread rather than narrows it.
+//! The fit estimates its parameters in logarithms, `x = (ln α1, ln α2,
+//! ln g, …, ln νⱼ or ln κ, R/R₀)`, and publishes the estimate `x̂` with
+//! its covariance `Σ = s²(JᵀJ)⁻¹` ([`crate::fitting::damping::Estimate`],
+//! in the damping summary). Each sample is `x = x̂ + Lz`, `LLᵀ = Σ`,
+//! `z` standard normal: the parameters jointly lognormal, positive as the
+//! fit keeps them, with their correlations (α1 and α2 trade off on a
+//! narrow band; the modes' stiffness factors move the geometric mean the
+//! other modes take). Drawing each σ independently, as this stage did
+//! before issue 40, widened the spread and drew κ apart from the factors
+//! it is the mean of.
 //!
 //! A design that is stable on the nominal loop but in fewer than
 //! `uncertainty.min_probability` of the samples is flagged: it is stable
@@ -24,7 +25,7 @@ use crate::control::norm::{Norm, Resolution};
 use crate::dynamics::Lag;
 use crate::dynamics::{ModalLoop, SensorChain};
 use crate::error::{Error, Result};
-use crate::fitting::damping::Params;
+use crate::fitting::damping::{Estimate, Params};
 use crate::output::figure::{Axis, LineChart, Series};
 use crate::output::table::{Table, Values};
 use crate::random::SplitMix64;
@@ -122,57 +123,57 @@ pub struct Spread {
 pub struct Uncertainty {
     pub samples: usize,
     pub seed: u64,
+    /// The relative width each sampled loop's norm is certified to
+    /// ([`SAMPLE_RESOLUTION`]; the nominal loops' to
+    /// [`crate::control::norm::TOLERANCE`]).
+    pub resolution: f64,
     pub min_probability: f64,
     pub designs: Vec<Spread>,
 }
 
-/// `p` drawn lognormal about itself with standard uncertainty `sigma`;
-/// unchanged when either is not positive (a parameter not fitted).
-fn lognormal(p: f64, sigma: f64, rng: &mut SplitMix64) -> f64 {
-    if p > 0.0 && sigma > 0.0 {
-        p * (sigma / p * rng.normal()).exp()
-    } else {
-        p
-    }
+/// The fit's estimate with its covariance factored once.
+pub struct Draws<'a> {
+    estimate: &'a Estimate,
+    factor: Vec<Vec<f64>>,
 }
 
-/// One sample of the fit's parameters; an error when one comes out beyond
-/// the floating-point range, infinite or zero (an uncertainty hundreds of
-/// times its value: a fit that identifies nothing of that parameter).
-pub fn sample(params: &Params, sigma: &Params, rng: &mut SplitMix64) -> Result<Params> {
-    let mut p = params.clone();
-    let mut draws = vec![
-        (
-            "α1",
-            &mut p.rayleigh.alpha1_per_s,
-            sigma.rayleigh.alpha1_per_s,
-        ),
-        ("α2", &mut p.rayleigh.alpha2_s, sigma.rayleigh.alpha2_s),
-        ("the instrument gain", &mut p.gain, sigma.gain),
-        (
-            "the stiffness scale",
-            &mut p.stiffness_scale,
-            sigma.stiffness_scale,
-        ),
-    ];
-    let modes = p.mode_scales.iter_mut().zip(&sigma.mode_scales);
-    draws.extend(modes.map(|(m, s)| ("a mode's stiffness factor", &mut m.1, s.1)));
-    for (name, value, sd) in draws {
-        let drawn = lognormal(*value, sd, rng);
-        // A lognormal draw of a positive value is positive and finite
-        // unless its exponent left the floating-point range either way.
-        let drawn_from_positive = *value > 0.0 && sd > 0.0;
-        if !drawn.is_finite() || (drawn_from_positive && drawn <= 0.0) {
+impl<'a> Draws<'a> {
+    pub fn new(estimate: &'a Estimate) -> Result<Self> {
+        Ok(Draws {
+            estimate,
+            factor: estimate.factor()?,
+        })
+    }
+
+    /// One sample of the fit's parameters, `x̂ + Lz`; an error when an
+    /// entry comes out beyond the floating-point range of its exponential
+    /// (an uncertainty hundreds of times its value: a fit that identifies
+    /// nothing of that parameter), naming it.
+    pub fn sample(&self, rng: &mut SplitMix64) -> Result<Params> {
+        let (e, l) = (self.estimate, &self.factor);
+        let z: Vec<f64> = (0..l.len()).map(|_| rng.normal()).collect();
+        let mut x = e.values.clone();
+        for (i, xi) in x.iter_mut().enumerate() {
+            *xi += (0..=i).map(|k| l[i][k] * z[k]).sum::<f64>();
+        }
+        // A logarithm's exponential leaves the range beyond ±709; R/R₀
+        // enters linearly but is held to the same range.
+        const RANGE: f64 = 700.0;
+        let out_of_range =
+            |i: &usize| x[*i] != e.values[*i] && (x[*i].is_nan() || x[*i].abs() >= RANGE);
+        if let Some(i) = (0..x.len()).find(out_of_range) {
+            let sd = e.covariance[i][i].max(0.0).sqrt();
             return Err(Error::numerical(
                 "uncertainty",
                 format!(
-                    "{name} = {value:e} with standard uncertainty {sd:e} was drawn as {drawn}:                      the fit leaves it unidentified, so no loop can be sampled from it"
+                    "{} = {:e} with standard deviation {sd:e} was drawn as {:e}: the fit leaves it \
+                     unidentified, so no loop can be sampled from it",
+                    e.parameters[i], e.values[i], x[i]
                 ),
             ));
         }
-        *value = drawn;
+        Ok(e.params_at(&x))
     }
-    Ok(p)
 }
 
 /// The stream of sample `i`: its own seed, so that a sample does not
@@ -199,16 +200,17 @@ fn stable_norm(closed: &LoopThrough, resolution: Resolution) -> Result<Option<No
 }
 
 /// Each candidate on the nominal loop of `params` and on `cfg.samples`
-/// loops drawn from `sigma`; `plant` is the fit's undamped loop.
+/// loops drawn from `estimate`; `plant` is the fit's undamped loop.
 pub fn propagate(
     plant: &ModalLoop,
-    fitted: (&Params, &Params),
+    fitted: (&Params, &Estimate),
     chain: &SensorChain,
     candidates: &[Candidate<'_>],
     cfg: &UncertaintyConfig,
 ) -> Result<Uncertainty> {
     cfg.validate()?;
-    let (params, sigma) = fitted;
+    let (params, estimate) = fitted;
+    let draws = Draws::new(estimate)?;
     let lag = Lag::of(chain).unwrap_or_default();
     let fitted_loop =
         |p: &Params| design::design_loop(plant, &ModelConfig::default(), Some(p), chain);
@@ -239,7 +241,7 @@ pub fn propagate(
     };
     let sampled: Vec<Vec<Option<f64>>> = (0..cfg.samples)
         .into_par_iter()
-        .map(|i| on(&fitted_loop(&sample(params, sigma, &mut stream(cfg.seed, i))?)?.plant))
+        .map(|i| on(&fitted_loop(&draws.sample(&mut stream(cfg.seed, i))?)?.plant))
         .collect::<Result<_>>()?;
     let designs = candidates
         .iter()
@@ -252,6 +254,7 @@ pub fn propagate(
     Ok(Uncertainty {
         samples: cfg.samples,
         seed: cfg.seed,
+        resolution: SAMPLE_RESOLUTION,
         min_probability: cfg.min_probability,
         designs,
     })
@@ -405,7 +408,7 @@ mod tests {
         ModalLoop::new(vec![mode], Mat::from_fn(1, 1, |_, _| b)).unwrap()
     }
 
-    fn fitted(alpha1: f64, relative_sigma: f64) -> (Params, Params) {
+    fn fitted(alpha1: f64, sd_of_ln: f64) -> (Params, Estimate) {
         let params = Params {
             rayleigh: RayleighDamping {
                 alpha1_per_s: alpha1,
@@ -417,16 +420,8 @@ mod tests {
             mode_scales: Vec::new(),
             residual: 0.0,
         };
-        let sigma = Params {
-            rayleigh: RayleighDamping {
-                alpha1_per_s: relative_sigma * alpha1,
-                ..params.rayleigh
-            },
-            gain: 0.0,
-            stiffness_scale: 0.0,
-            ..params.clone()
-        };
-        (params, sigma)
+        let estimate = Estimate::alpha1_only(&params, sd_of_ln);
+        (params, estimate)
     }
 
     /// Found by a sweep over the pair's length: a fit that identifies
@@ -435,24 +430,62 @@ mod tests {
     /// refused instead, naming the parameter.
     #[test]
     fn an_unidentified_parameter_is_named_not_drawn_as_infinity() {
-        let (params, sigma) = fitted(1.5, 1e3);
+        let (_, estimate) = fitted(1.5, 1e3);
+        let draws = Draws::new(&estimate).unwrap();
         let mut rng = SplitMix64(1);
-        let drawn: Vec<Result<Params>> =
-            (0..64).map(|_| sample(&params, &sigma, &mut rng)).collect();
+        let drawn: Vec<Result<Params>> = (0..64).map(|_| draws.sample(&mut rng)).collect();
         let e = drawn
             .iter()
             .find_map(|d| d.as_ref().err())
             .expect("an overflow in 64 draws");
-        assert!(
-            e.to_string()
-                .contains("α1 = 1.5e0 with standard uncertainty 1.5e3"),
-            "{e}"
-        );
+        let named = format!("ln α1 = {:e} with standard deviation 1e3", 1.5f64.ln());
+        assert!(e.to_string().contains(&named), "{e}");
         for d in drawn.iter().flatten() {
             assert!(d.rayleigh.alpha1_per_s.is_finite() && d.rayleigh.alpha1_per_s > 0.0);
         }
-        let (params, sigma) = fitted(1.5, 0.1);
-        assert!((0..1000).all(|_| sample(&params, &sigma, &mut rng).is_ok()));
+        let (_, estimate) = fitted(1.5, 0.1);
+        let draws = Draws::new(&estimate).unwrap();
+        assert!((0..1000).all(|_| draws.sample(&mut rng).is_ok()));
+    }
+
+    /// Issue 40: the draws have the estimate's covariance. On a 2×2
+    /// covariance with correlation −0.8, 20,000 draws of `(ln α1, ln α2)`
+    /// give back each variance within four of its standard errors
+    /// (`σ²√(2/n)`) and the correlation within four of its
+    /// (`(1 − ρ²)/√n`); independent draws would give ρ ≈ 0.
+    #[test]
+    fn the_draws_have_the_fits_correlations() {
+        let (params, mut estimate) = fitted(6.0, 0.2);
+        estimate.values[1] = 1e-6f64.ln();
+        let (s1, s2, rho) = (0.2, 0.3, -0.8);
+        estimate.covariance = vec![vec![s1 * s1, rho * s1 * s2], vec![rho * s1 * s2, s2 * s2]];
+        let draws = Draws::new(&estimate).unwrap();
+        let n = 20_000;
+        let x: Vec<(f64, f64)> = (0..n)
+            .map(|i| {
+                let p = draws.sample(&mut stream(5, i)).unwrap();
+                (p.rayleigh.alpha1_per_s.ln(), p.rayleigh.alpha2_s.ln())
+            })
+            .collect();
+        let mean = |f: &dyn Fn(&(f64, f64)) -> f64| x.iter().map(f).sum::<f64>() / n as f64;
+        let (m1, m2) = (mean(&|v| v.0), mean(&|v| v.1));
+        let v1 = mean(&|v| (v.0 - m1).powi(2));
+        let v2 = mean(&|v| (v.1 - m2).powi(2));
+        let c = mean(&|v| (v.0 - m1) * (v.1 - m2));
+        let se = (2.0 / n as f64).sqrt();
+        crate::assert_close!(v1, s1 * s1, abs = 4.0 * se * s1 * s1);
+        crate::assert_close!(v2, s2 * s2, abs = 4.0 * se * s2 * s2);
+        let found = c / (v1 * v2).sqrt();
+        crate::assert_close!(
+            found,
+            rho,
+            abs = 4.0 * (1.0 - rho * rho) / (n as f64).sqrt()
+        );
+        crate::assert_close!(
+            m1,
+            params.rayleigh.alpha1_per_s.ln(),
+            abs = 4.0 * s1 / (n as f64).sqrt()
+        );
     }
 
     /// Issue 18: the Monte Carlo against the one-mode loop's closed forms.
@@ -466,7 +499,7 @@ mod tests {
     fn the_monte_carlo_matches_the_one_mode_closed_forms() {
         let (b, mu, s, n) = (2.0, 6.0, 0.5, 4000);
         let plant = one_mode(b);
-        let (params, sigma) = fitted(mu, s);
+        let (params, estimate) = fitted(mu, s);
         let chain = SensorChain {
             differentiator: None,
             anti_alias: None,
@@ -484,7 +517,7 @@ mod tests {
             seed: 7,
             min_probability: 0.95,
         };
-        let u = propagate(&plant, (&params, &sigma), &chain, &candidates, &cfg).unwrap();
+        let u = propagate(&plant, (&params, &estimate), &chain, &candidates, &cfg).unwrap();
         let norm = |alpha1: f64, g: f64| b * b / (alpha1 + g * b * b);
         let phi = |z: f64| (-z * z / 2.0).exp() / std::f64::consts::TAU.sqrt();
         for (d, g) in u.designs.iter().zip([1.5, -mu / (2.0 * b * b)]) {
@@ -526,7 +559,7 @@ mod tests {
     #[test]
     fn the_samples_depend_on_the_seed_alone() {
         let plant = one_mode(2.0);
-        let (params, sigma) = fitted(6.0, 0.5);
+        let (params, estimate) = fitted(6.0, 0.5);
         let chain = SensorChain::paper();
         let g = Mat::from_fn(1, 1, |_, _| 1.5);
         let run = |seed: u64, threads: usize| {
@@ -541,7 +574,7 @@ mod tests {
                 .unwrap();
             let candidates = [Candidate::Gain("G".into(), &g)];
             pool.install(|| {
-                propagate(&plant, (&params, &sigma), &chain, &candidates, &cfg).unwrap()
+                propagate(&plant, (&params, &estimate), &chain, &candidates, &cfg).unwrap()
             })
         };
         assert_eq!(run(3, 1), run(3, 2));

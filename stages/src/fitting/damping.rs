@@ -238,7 +238,7 @@ enum Kind {
 /// then the stiffness (`ln νⱼ` per mode, `ln κ`, or nothing), then the
 /// residual `R/R₀` when it is fitted (`R₀` the model's static compliance,
 /// so the entry is of order one; `R` may have either sign).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 struct Layout {
     /// The loop gain and the hammer gain: each fitted when a trace of its
     /// kind is (the other is not determined by the data).
@@ -284,6 +284,114 @@ impl Layout {
 
     fn len(&self) -> usize {
         self.stiffness().end + usize::from(self.residual_scale.is_some())
+    }
+
+    /// What each entry of the parameter vector is, with the modes of
+    /// `like` (numbered from 1).
+    fn names(&self, like: &Params) -> Vec<String> {
+        let mut names = vec!["ln α1".to_owned(), "ln α2".to_owned()];
+        if self.gains[0] {
+            names.push("ln g (the loop gain)".to_owned());
+        }
+        if self.gains[1] {
+            names.push("ln g_h (the hammer gain)".to_owned());
+        }
+        match self.frequencies {
+            Frequencies::PerMode => names.extend(
+                like.mode_scales
+                    .iter()
+                    .map(|m| format!("ln ν{} (mode {}'s stiffness factor)", m.0 + 1, m.0 + 1)),
+            ),
+            Frequencies::Scale => names.push("ln κ (the stiffness scale)".to_owned()),
+            Frequencies::Fixed => {}
+        }
+        if self.residual_scale.is_some() {
+            names.push("R/R₀ (the upper residual over the static compliance)".to_owned());
+        }
+        names
+    }
+}
+
+/// The fit's estimate as it was made: the parameter vector of
+/// logarithms (and `R/R₀`) at the optimum and its covariance
+/// `s²(JᵀJ)⁻¹`. The standard uncertainties are its diagonal; the
+/// Monte Carlo draws from the whole of it, so that the coefficients'
+/// correlations (α1 against α2 on a narrow band; κ, the geometric mean of
+/// the νⱼ, with them) are kept, and the damping summary publishes it so
+/// that others can draw the same loops.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Estimate {
+    /// What each entry is.
+    pub parameters: Vec<String>,
+    pub values: Vec<f64>,
+    /// Symmetric, row by row.
+    pub covariance: Vec<Vec<f64>>,
+    layout: Layout,
+    /// The fitted parameters the entries map back onto (their modes,
+    /// and what is not fitted).
+    like: Params,
+}
+
+impl Estimate {
+    /// The parameters at the vector `x` (in the order of
+    /// [`Estimate::parameters`]).
+    pub fn params_at(&self, x: &[f64]) -> Params {
+        Params::from_log(x, self.layout, &self.like)
+    }
+
+    /// A lower-triangular `L` with `LLᵀ` the covariance, by Cholesky's
+    /// factorisation with each pivot at or below `n·ε` of the diagonal's
+    /// largest taken as zero (a parameter the data fix exactly, or a
+    /// covariance positive semi-definite by rounding); an error when a
+    /// pivot is clearly negative: no distribution has that covariance.
+    pub fn factor(&self) -> Result<Vec<Vec<f64>>> {
+        let c = &self.covariance;
+        let n = c.len();
+        let largest = (0..n).map(|i| c[i][i].abs()).fold(0.0, f64::max);
+        let floor = (n as f64) * f64::EPSILON * largest;
+        let mut l = vec![vec![0.0; n]; n];
+        for j in 0..n {
+            let pivot = c[j][j] - (0..j).map(|k| l[j][k] * l[j][k]).sum::<f64>();
+            if pivot < -floor.max(f64::MIN_POSITIVE) || pivot.is_nan() {
+                return Err(Error::numerical(
+                    "the damping fit's covariance",
+                    format!(
+                        "not positive semi-definite: the pivot of {} is {pivot:e}",
+                        self.parameters[j]
+                    ),
+                ));
+            }
+            if pivot <= floor {
+                continue;
+            }
+            let d = pivot.sqrt();
+            l[j][j] = d;
+            for i in j + 1..n {
+                let off = c[i][j] - (0..j).map(|k| l[i][k] * l[j][k]).sum::<f64>();
+                l[i][j] = off / d;
+            }
+        }
+        Ok(l)
+    }
+
+    /// An estimate of α1 alone (every other parameter fixed at `like`'s),
+    /// `ln α1` with standard deviation `sd`: the closed-form cases of the
+    /// Monte Carlo's tests.
+    #[cfg(test)]
+    pub(crate) fn alpha1_only(like: &Params, sd: f64) -> Estimate {
+        let layout = Layout {
+            gains: [false; 2],
+            frequencies: Frequencies::Fixed,
+            mode_factors: 0,
+            residual_scale: None,
+        };
+        Estimate {
+            parameters: layout.names(like),
+            values: like.to_log(layout),
+            covariance: vec![vec![sd * sd, 0.0], vec![0.0, 0.0]],
+            layout,
+            like: like.clone(),
+        }
     }
 }
 
@@ -581,6 +689,8 @@ pub struct DampingFit {
     pub params: Params,
     /// Standard uncertainties, from the Jacobian at the optimum.
     pub sigma: Params,
+    /// The estimate with its covariance, which the σ's summarise.
+    pub estimate: Estimate,
     /// RMS dB error on the bins fitted.
     pub rms_db: f64,
     /// RMS dB error over every bin of the band, for comparison.
@@ -1251,7 +1361,14 @@ pub fn fit(
     }
     let minimum = minimise(problem, initial.to_log(layout), cfg.max_iterations)?;
     let params = Params::from_log(&minimum.x, layout, &initial);
-    let (sigma, rms_db) = uncertainties(&problem, &minimum.x, &params, m)?;
+    let (sigma, covariance, rms_db) = uncertainties(&problem, &minimum.x, &params, m)?;
+    let estimate = Estimate {
+        parameters: layout.names(&params),
+        values: minimum.x.clone(),
+        covariance,
+        layout,
+        like: params.clone(),
+    };
     let comparisons = trace_fits(plant, chain, &traces, &params);
     let rms_db_band = band_rms(&comparisons);
     let rms_db_band_modes_only = layout.residual_scale.map(|_| {
@@ -1266,6 +1383,7 @@ pub fn fit(
         peaks: fitted_peaks(plant, &traces, &params),
         params,
         sigma,
+        estimate,
         rms_db,
         rms_db_band,
         rms_db_band_modes_only,
@@ -1403,14 +1521,14 @@ fn minimise(problem: Problem<'_>, x0: Vec<f64>, max_iterations: u64) -> Result<M
 
 /// The standard deviations of the fitted quantities at the optimum `best`
 /// (`params` its physical values) from the covariance of the log
-/// parameters, s²(JᵀJ)⁻¹ with s² = SSR/(m − p), and the RMS error in dB
-/// over the `m` fitted bins.
+/// parameters, s²(JᵀJ)⁻¹ with s² = SSR/(m − p), that covariance, and the
+/// RMS error in dB over the `m` fitted bins.
 fn uncertainties(
     problem: &Problem<'_>,
     best: &[f64],
     params: &Params,
     m: usize,
-) -> Result<(Params, f64)> {
+) -> Result<(Params, Vec<Vec<f64>>, f64)> {
     let layout = problem.layout;
     let p_count = layout.len();
     let (r, j) = problem.residuals(best);
@@ -1470,7 +1588,10 @@ fn uncertainties(
             _ => 0.0,
         },
     };
-    Ok((sigma, rms_db))
+    let covariance = (0..p_count)
+        .map(|a| (0..p_count).map(|b| s2 * cov[(a, b)]).collect())
+        .collect();
+    Ok((sigma, covariance, rms_db))
 }
 
 /// The fitted model beside each measurement over every bin of its band,
@@ -1979,6 +2100,78 @@ mod tests {
         // Each of α1, α2 lies within 2σ with probability 0.95: both, in at
         // least four of five runs.
         assert!(inside >= 4, "{inside} of 5");
+    }
+
+    /// Issue 40: the estimate the σ's summarise. Its covariance's diagonal
+    /// gives each σ back (relative, as the logarithm's deviation), its
+    /// factor reconstructs it to rounding, the vector maps back onto the
+    /// fitted parameters, and on a band of measurements α1 and α2 are
+    /// correlated: what drawing them independently lost.
+    #[test]
+    fn the_estimate_carries_the_sigmas_with_their_correlations() {
+        let model = loop_model();
+        let data = measured(&model, &truth(), 0.01, 3);
+        let cfg = DampingConfig::default();
+        let fit = fit(&model, &chain(), &[Measured::through_loop(&data)], &cfg).unwrap();
+        let (e, p, s) = (&fit.estimate, &fit.params, &fit.sigma);
+        let n = e.values.len();
+        assert_eq!((e.parameters.len(), e.covariance.len()), (n, n));
+        assert_eq!(&e.parameters[..2], ["ln α1", "ln α2"]);
+        let sd = |i: usize| e.covariance[i][i].sqrt();
+        let alpha1 = s.rayleigh.alpha1_per_s / p.rayleigh.alpha1_per_s;
+        crate::assert_close!(sd(0), alpha1, eps_n = 4, scale = alpha1);
+        let alpha2 = s.rayleigh.alpha2_s / p.rayleigh.alpha2_s;
+        crate::assert_close!(sd(1), alpha2, eps_n = 4, scale = alpha2);
+        let first_factor = e
+            .parameters
+            .iter()
+            .position(|n| n.starts_with("ln ν"))
+            .unwrap();
+        for (j, (m, sigma)) in p.mode_scales.iter().zip(&s.mode_scales).enumerate() {
+            let relative = sigma.1 / m.1;
+            crate::assert_close!(sd(first_factor + j), relative, eps_n = 4, scale = relative);
+        }
+        let l = e.factor().unwrap();
+        let largest = (0..n).map(|i| e.covariance[i][i]).fold(0.0, f64::max);
+        for i in 0..n {
+            for j in 0..n {
+                let llt: f64 = (0..n).map(|k| l[i][k] * l[j][k]).sum();
+                let off = (llt - e.covariance[i][j]).abs();
+                crate::assert_close!(off, 0.0, eps_n = 4 * n, scale = largest);
+            }
+        }
+        let back = e.params_at(&e.values);
+        crate::assert_close!(
+            back.rayleigh.alpha1_per_s,
+            p.rayleigh.alpha1_per_s,
+            eps_n = 4,
+            scale = p.rayleigh.alpha1_per_s
+        );
+        crate::assert_close!(
+            back.stiffness_scale,
+            p.stiffness_scale,
+            eps_n = 4 * n,
+            scale = 1.0
+        );
+        let correlation = e.covariance[0][1] / (sd(0) * sd(1));
+        assert!(correlation.abs() > 0.1, "α1–α2 correlation {correlation}");
+    }
+
+    #[test]
+    fn a_covariance_that_is_not_positive_semi_definite_is_refused_by_name() {
+        let like = truth();
+        let mut e = Estimate::alpha1_only(&like, 0.1);
+        assert_eq!(
+            e.factor().unwrap()[1],
+            [0.0, 0.0],
+            "a fixed entry has a zero row"
+        );
+        e.covariance = vec![vec![1.0, 2.0], vec![2.0, 1.0]];
+        let err = e.factor().unwrap_err().to_string();
+        assert!(
+            err.contains("not positive semi-definite") && err.contains("ln α2"),
+            "{err}"
+        );
     }
 
     /// Issue 18: the fit's standard uncertainties are honest before the

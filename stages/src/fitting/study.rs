@@ -159,6 +159,18 @@ pub struct ModeStiffness {
     pub sigma: f64,
 }
 
+/// The fit's estimate as the summary publishes it: the parameter vector
+/// (logarithms, and `R/R₀`) at the optimum with its covariance
+/// `s²(JᵀJ)⁻¹`, from which the `uncertainty` stage draws its loops.
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
+pub struct EstimateSummary<'a> {
+    /// What each entry is.
+    pub parameters: &'a [String],
+    pub values: &'a [f64],
+    /// Symmetric, row by row.
+    pub covariance: &'a [Vec<f64>],
+}
+
 /// Headline numbers of the damping fit, for users and the report.
 #[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct FitSummary<'a> {
@@ -183,6 +195,8 @@ pub struct FitSummary<'a> {
     /// when `damping.upper_residual` is off).
     pub upper_residual: f64,
     pub upper_residual_sigma: f64,
+    /// The estimate the σ's above summarise, with their correlations.
+    pub estimate: EstimateSummary<'a>,
     pub rms_db: f64,
     pub rms_db_band: f64,
     /// The band's RMS error with the upper residual set to zero at the
@@ -225,6 +239,11 @@ impl DampingFit {
                 .collect(),
             upper_residual: residual,
             upper_residual_sigma: residual_sigma,
+            estimate: EstimateSummary {
+                parameters: &self.estimate.parameters,
+                values: &self.estimate.values,
+                covariance: &self.estimate.covariance,
+            },
             rms_db: self.rms_db,
             rms_db_band: self.rms_db_band,
             rms_db_band_modes_only: self.rms_db_band_modes_only,

@@ -1021,8 +1021,11 @@ fn uncertainty(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
     };
     b.heading("uncertainty", "Under the fit's uncertainty");
     b.text(format!(
-        "Each design applied unchanged to {} loops drawn from the damping fit's standard uncertainties (α1, α2, the instrument gain and the frequency factors, each lognormal and independent; seed {}), through the sensor chain. A design stable on the nominal loop but in fewer than {} % of the samples is stable on the nominal model only.",
-        u.samples, u.seed, g(100.0 * u.min_probability)
+        "Each design applied unchanged to {} loops drawn from the damping fit's estimate (α1, α2, the instrument gain and the frequency factors, jointly lognormal with the fit's covariance s²(JᵀJ)⁻¹, which the damping summary publishes; seed {}), through the sensor chain; each sampled loop's norm is certified to {} relative (the nominal ones to 1e-7). A design stable on the nominal loop but in fewer than {} % of the samples is stable on the nominal model only.",
+        u.samples,
+        u.seed,
+        u.resolution,
+        g(100.0 * u.min_probability)
     ));
     let opt = |v: Option<f64>| v.map_or("—".to_owned(), g);
     b.table(
