@@ -322,40 +322,70 @@ fn loci(closed: &impl Nyquist, omega: f64) -> Result<Vec<c64>> {
 /// of its crossings of 1 is bracketed on [`LoopThrough::phase_grid`]
 /// (which goes on until `‖K̃T̃‖` stays below ½) and bisected.
 pub(crate) fn phase_margin(closed: &impl Nyquist) -> Result<Option<f64>> {
-    let grid = closed.phase_grid(0.5)?;
-    let outside = |l: &[c64], i: usize| l[i].norm() >= 1.0;
-    let mut least: Option<f64> = None;
-    let mut previous = (grid[0], loci(closed, grid[0])?);
-    for &w in &grid[1..] {
-        let here = loci(closed, w)?;
-        for i in 0..here.len() {
-            if outside(&previous.1, i) == outside(&here, i) {
-                continue;
-            }
-            // `|λᵢ| − 1`, positive on the side of `previous`.
-            let side = if outside(&previous.1, i) { 1.0 } else { -1.0 };
-            let mut failed = None;
-            let ends = [
-                (previous.0, side * (previous.1[i].norm() - 1.0)),
-                (w, side * (here[i].norm() - 1.0)),
-            ];
-            let at = sign_change(ends, |x| match loci(closed, x) {
-                Ok(l) => side * (l[i].norm() - 1.0),
-                Err(e) => {
-                    failed = Some(e);
-                    1.0
-                }
-            });
-            if let Some(e) = failed {
-                return Err(e);
-            }
-            let lambda = loci(closed, at)?[i];
-            let margin = 180.0 - lambda.arg().abs().to_degrees();
-            least = Some(least.map_or(margin, |m: f64| m.min(margin)));
-        }
-        previous = (w, here);
+    GridLoci::new(closed, 1.0)?.phase_margin(closed, 1.0)
+}
+
+/// The characteristic loci of a loop gain on its phase grid, evaluated
+/// once for every scale of the feedback up to a largest: the loop gain at
+/// scale `k` is `k` times the unscaled one, so its loci are `kλᵢ` in the
+/// same order of modulus, and a trade-off's or a safe search's scales
+/// share one pass over the grid instead of one each.
+pub(crate) struct GridLoci {
+    grid: Vec<f64>,
+    loci: Vec<Vec<c64>>,
+}
+
+impl GridLoci {
+    /// The loci of `closed`'s loop gain on a grid that resolves its phase
+    /// for every scale up to `largest` (past its end `largest·‖K̃T̃‖`
+    /// stays below ½).
+    pub(crate) fn new(closed: &impl Nyquist, largest: f64) -> Result<Self> {
+        let grid = closed.phase_grid(0.5 / largest.max(f64::MIN_POSITIVE))?;
+        let loci = grid
+            .iter()
+            .map(|&w| loci(closed, w))
+            .collect::<Result<_>>()?;
+        Ok(GridLoci { grid, loci })
     }
-    Ok(least)
+
+    /// The phase margin of `closed` with its feedback scaled by `scale`
+    /// (at most the largest this grid was made for).
+    pub(crate) fn phase_margin(&self, closed: &impl Nyquist, scale: f64) -> Result<Option<f64>> {
+        let outside = |l: &[c64], i: usize| scale * l[i].norm() >= 1.0;
+        let scaled = |x: f64| -> Result<Vec<c64>> {
+            Ok(loci(closed, x)?.into_iter().map(|v| v * scale).collect())
+        };
+        let mut least: Option<f64> = None;
+        let points = self.grid.iter().zip(&self.loci);
+        for ((&w0, before), (&w, here)) in points.clone().zip(points.skip(1)) {
+            for i in 0..here.len() {
+                if outside(before, i) == outside(here, i) {
+                    continue;
+                }
+                // `|kλᵢ| − 1`, positive on the side of the point before.
+                let side = if outside(before, i) { 1.0 } else { -1.0 };
+                let mut failed = None;
+                let ends = [
+                    (w0, side * (scale * before[i].norm() - 1.0)),
+                    (w, side * (scale * here[i].norm() - 1.0)),
+                ];
+                let at = sign_change(ends, |x| match scaled(x) {
+                    Ok(l) => side * (l[i].norm() - 1.0),
+                    Err(e) => {
+                        failed = Some(e);
+                        1.0
+                    }
+                });
+                if let Some(e) = failed {
+                    return Err(e);
+                }
+                let lambda = scaled(at)?[i];
+                let margin = 180.0 - lambda.arg().abs().to_degrees();
+                least = Some(least.map_or(margin, |m: f64| m.min(margin)));
+            }
+        }
+        Ok(least)
+    }
 }
 
 /// Stability, true norm, gain and phase margins of `l` behind `lag`,
@@ -498,9 +528,10 @@ pub fn chain_safe(
         return Ok(None);
     };
     let closed = LoopThrough::new(l, lag, Feedback::Gain(gain))?;
+    let loci = GridLoci::new(&closed, top)?;
     let norm_at = |k: f64| -> Result<f64> {
         let at = closed.scaled(k);
-        if at.unstable_poles()? > 0 || !required.hold(None, phase_margin(&at)?) {
+        if at.unstable_poles()? > 0 || !required.hold(None, loci.phase_margin(&closed, k)?) {
             return Ok(f64::INFINITY);
         }
         Ok(at.norm()?.value)
@@ -604,12 +635,13 @@ pub fn trade_off(
         unstable_at: designed.gain_margin,
         ..TradeOff::default()
     };
+    let loci = GridLoci::new(&closed, top)?;
     for &k in &scale {
         let at = closed.scaled(k);
         let (norm, phase) = if at.unstable_poles()? > 0 {
             (None, None)
         } else {
-            (Some(at.norm()?.value), phase_margin(&at)?)
+            (Some(at.norm()?.value), loci.phase_margin(&closed, k)?)
         };
         out.norm.push(norm);
         out.phase_margin_deg.push(phase);

@@ -994,12 +994,14 @@ pub fn target_safe(
         return Ok(None);
     };
     let grid = LoopGrid::new(plant, OnTarget::Gain(gain), delay);
+    let unscaled = SampledLoop::new(plant, OnTarget::Gain(gain), &grid, delay);
+    let loci = chain::GridLoci::new(&unscaled, top)?;
     let norm_at = |k: f64| -> Result<f64> {
         let at = SampledLoop {
             scale: k,
             ..SampledLoop::new(plant, OnTarget::Gain(gain), &grid, delay)
         };
-        if at.unstable_poles()? > 0 || !required.hold(None, chain::phase_margin(&at)?) {
+        if at.unstable_poles()? > 0 || !required.hold(None, loci.phase_margin(&unscaled, k)?) {
             return Ok(f64::INFINITY);
         }
         Ok(at.norm()?.0)
