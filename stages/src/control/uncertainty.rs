@@ -190,15 +190,6 @@ fn stream(seed: u64, i: usize) -> SplitMix64 {
 /// [`crate::control::norm::TOLERANCE`] the nominal loops are certified to.
 pub const SAMPLE_RESOLUTION: f64 = 1e-4;
 
-/// Stability of a loop through the chain and, where stable, its true norm
-/// to `resolution`.
-fn stable_norm(closed: &LoopThrough, resolution: Resolution) -> Result<Option<Norm>> {
-    if closed.unstable_poles()? > 0 {
-        return Ok(None);
-    }
-    closed.norm_to(resolution).map(Some)
-}
-
 /// Each candidate on the nominal loop of `params` and on `cfg.samples`
 /// loops drawn from `estimate`; `plant` is the fit's undamped loop.
 pub fn propagate(
@@ -222,7 +213,7 @@ pub fn propagate(
         .collect::<Result<_>>()?;
     let nominal: Vec<Option<Norm>> = closed
         .iter()
-        .map(|c| stable_norm(c, Resolution::FULL))
+        .map(|c| c.stable_norm(Resolution::FULL))
         .collect::<Result<_>>()?;
     // Every design around one sampled plant, each norm started from where
     // the design's nominal loop peaks.
@@ -235,7 +226,7 @@ pub fn propagate(
                     tolerance: SAMPLE_RESOLUTION,
                     near: n.map(|n| n.peak_rad_s),
                 };
-                Ok(stable_norm(&c.around(&plant), resolution)?.map(|n| n.value))
+                Ok(c.around(&plant).stable_norm(resolution)?.map(|n| n.value))
             })
             .collect()
     };

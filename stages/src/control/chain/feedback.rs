@@ -523,6 +523,33 @@ impl LoopThrough {
     /// principle (see the module notes); an error when a pole sits on the
     /// imaginary axis or the controller has one there.
     pub fn unstable_poles(&self) -> Result<usize> {
+        let open_unstable = self.open_unstable()?;
+        let change = self.argument_change(self.quiet_from()?)?;
+        Self::counted(open_unstable, change)
+    }
+
+    /// The closed loop's stability and, when it is stable, its certified
+    /// norm to `resolution`, in one pass of intervals
+    /// ([`norm::certify_counting`]): what [`Self::unstable_poles`] and
+    /// [`Self::norm`] give one after the other, for a third fewer
+    /// intervals. A loop whose norm's bounds do not close is counted on
+    /// its own, so that an unstable loop is told unstable, not refused.
+    pub(crate) fn stable_norm(&self, resolution: norm::Resolution) -> Result<Option<Norm>> {
+        let open_unstable = self.open_unstable()?;
+        let mut winding = norm::Winding::new(self.quiet_from()?, self.pairs());
+        match norm::certify_counting(self, resolution, Some(&mut winding)) {
+            Ok(n) => Ok((Self::counted(open_unstable, winding.change())? == 0).then_some(n)),
+            Err(e) if self.unstable_poles()? > 0 => {
+                drop(e);
+                Ok(None)
+            }
+            Err(e) => Err(e),
+        }
+    }
+
+    /// The controller's poles in the right half plane; an error when one
+    /// sits on the imaginary axis.
+    fn open_unstable(&self) -> Result<usize> {
         let poles = self.feedback.poles();
         if let Some(q) = poles.iter().find(|q| q.re.abs() <= 1e-12 * q.norm()) {
             return Err(Error::numerical(
@@ -530,14 +557,22 @@ impl LoopThrough {
                 format!("the controller has a pole on the imaginary axis ({q:.4e})"),
             ));
         }
-        let open_unstable = poles.iter().filter(|q| q.re > 0.0).count();
-        let p = self.pairs();
-        let quiet = (0.45 * PI / p as f64).sin();
-        let top = norm::doubling(self.settled(), |w| {
+        Ok(poles.iter().filter(|q| q.re > 0.0).count())
+    }
+
+    /// A frequency from which on `‖K̃T̃‖ ≤ sin(0.45π/p)`: `det M` keeps
+    /// within `0.45π` of argument zero there.
+    fn quiet_from(&self) -> Result<f64> {
+        let quiet = (0.45 * PI / self.pairs() as f64).sin();
+        norm::doubling(self.settled(), |w| {
             let (t, k) = self.beyond(w);
             k * t <= quiet
-        })?;
-        let change = self.argument_change(top)?;
+        })
+    }
+
+    /// `Z = P − Δarg/π` from the open loop's `P` and the change over
+    /// `[0, ∞)`; an error when the change is not a whole number of turns.
+    fn counted(open_unstable: usize, change: f64) -> Result<usize> {
         let turns = change / (2.0 * PI);
         let whole = turns.round();
         if (turns - whole).abs() > 0.25 {
@@ -608,11 +643,6 @@ impl LoopThrough {
     pub fn norm(&self) -> Result<Norm> {
         norm::certify(self)
     }
-
-    /// The same, certified to `resolution`.
-    pub(crate) fn norm_to(&self, resolution: norm::Resolution) -> Result<Norm> {
-        norm::certify_to(self, resolution)
-    }
 }
 
 impl IntervalBound for LoopThrough {
@@ -623,6 +653,15 @@ impl IntervalBound for LoopThrough {
     fn bound(&self, c: f64, h: f64) -> Result<(f64, f64)> {
         let piece = self.piece(c, h)?;
         Ok((piece.sigma, piece.upper))
+    }
+
+    fn bound_and_det(&self, c: f64, h: f64) -> Result<(f64, f64, Option<norm::Det>)> {
+        let piece = self.piece(c, h)?;
+        let det = norm::Det {
+            value: piece.det,
+            q: piece.q,
+        };
+        Ok((piece.sigma, piece.upper, Some(det)))
     }
 
     fn resonances(&self) -> Vec<(f64, f64)> {
@@ -723,6 +762,9 @@ mod tests {
         );
         let counted = certified.unstable_poles().unwrap();
         assert_eq!(counted, unstable, "{what}: rightmost pole {rightmost}");
+        // The count taken on the norm's intervals says the same.
+        let together = certified.stable_norm(norm::Resolution::FULL).unwrap();
+        assert_eq!(together.is_none(), unstable > 0, "{what}: {together:?}");
         if unstable == 0 {
             let (fast, reference) = (certified.norm().unwrap(), dense::reference(&a, &b, &c));
             assert!(
@@ -738,7 +780,7 @@ mod tests {
                 tolerance: crate::control::uncertainty::SAMPLE_RESOLUTION,
                 near: Some(fast.peak_rad_s),
             };
-            let coarse = certified.norm_to(resolution).unwrap();
+            let coarse = certified.stable_norm(resolution).unwrap().expect("stable");
             assert!(
                 coarse.value <= reference.upper * (1.0 + 1e-12)
                     && reference.value <= coarse.upper * (1.0 + 1e-12)

@@ -45,6 +45,7 @@ use crate::error::{Error, Result};
 use faer::linalg::solvers::Solve;
 use faer::{Mat, MatRef, c64};
 use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
 
 /// An H∞ norm and where it peaks.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
@@ -870,6 +871,64 @@ pub(crate) trait IntervalBound {
     fn resonances(&self) -> Vec<(f64, f64)>;
     /// A frequency above which `σ` stays below `level`.
     fn tail(&self, level: f64) -> Result<f64>;
+    /// [`IntervalBound::bound`] with, for a count by the argument
+    /// principle on the same intervals ([`Winding`]), `det M(jc)` and the
+    /// `q` that holds `det M`'s argument on the interval to within
+    /// `p·asin q` of the centre's; none for a bound that counts nothing.
+    fn bound_and_det(&self, c: f64, h: f64) -> Result<(f64, f64, Option<Det>)> {
+        let (sigma, upper) = self.bound(c, h)?;
+        Ok((sigma, upper, None))
+    }
+}
+
+/// `det M(jc)` at an interval's centre, and the `q` that holds `det M`'s
+/// argument on the interval to within `p·asin q` of `arg det M(jc)`.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Det {
+    pub value: c64,
+    pub q: f64,
+}
+
+/// The argument principle's count, taken on a certificate's intervals
+/// ([`certify_counting`]) instead of a pass of its own: on `[0, top)` an
+/// interval is a leaf only when `det M` keeps within `p·asin q < 0.45π`
+/// of its centre's argument, so consecutive leaves' arguments differ by
+/// less than `π` and their principal differences add up to the change.
+/// The leaves come from the top of the line down.
+#[derive(Debug, Clone)]
+pub(crate) struct Winding {
+    /// Above it `det M` stays within `0.45π` of argument zero.
+    pub top: f64,
+    pairs: f64,
+    previous: c64,
+    change: f64,
+}
+
+impl Winding {
+    pub(crate) fn new(top: f64, pairs: usize) -> Self {
+        Winding {
+            top,
+            pairs: pairs as f64,
+            previous: c64::new(1.0, 0.0),
+            change: 0.0,
+        }
+    }
+
+    /// Whether an interval whose `det M` keeps within `p·asin q` of its
+    /// centre's argument is fine enough.
+    fn holds(&self, q: f64) -> bool {
+        q < 1.0 && self.pairs * q.asin() < 0.45 * PI
+    }
+
+    fn take(&mut self, det: c64) {
+        self.change += (self.previous / det).arg();
+        self.previous = det;
+    }
+
+    /// `Δarg det M(jω)` over `[0, top]` (`M(0) = I`).
+    pub(crate) fn change(&self) -> f64 {
+        self.change + self.previous.arg()
+    }
 }
 
 /// The closed loop by its poles and residues. On `[c − h, c + h]`,
@@ -1183,6 +1242,20 @@ pub(crate) fn certify(bounds: &impl IntervalBound) -> Result<Norm> {
 /// intervals `√tolerance` of its width (the bounds are quadratic in it),
 /// so a coarser tolerance costs fewer of them.
 pub(crate) fn certify_to(bounds: &impl IntervalBound, resolution: Resolution) -> Result<Norm> {
+    certify_counting(bounds, resolution, None)
+}
+
+/// [`certify_to`], counting `winding` on the same intervals: each is split
+/// until both the norm's bound and, below `winding.top`, the argument's
+/// hold, so a loop's stability and its norm cost one pass over the line
+/// (the `uncertainty` stage's loops; issue 40). The norm is that of the
+/// loop as given whatever the count says; stable or not is the caller's
+/// to conclude from [`Winding::change`].
+pub(crate) fn certify_counting(
+    bounds: &impl IntervalBound,
+    resolution: Resolution,
+    mut winding: Option<&mut Winding>,
+) -> Result<Norm> {
     let tolerance = resolution.tolerance;
     let evaluations = std::cell::Cell::new(0usize);
     let sigma = |w: f64| {
@@ -1211,35 +1284,63 @@ pub(crate) fn certify_to(bounds: &impl IntervalBound, resolution: Resolution) ->
         (best, peak) = (s, w);
     }
     let tail = bounds.tail(best * (1.0 + tolerance))?;
+    let reach = winding.as_ref().map_or(0.0, |w| w.top);
+    let end = tail.max(reach);
     let mut breaks: Vec<f64> = resonances
         .iter()
         .map(|r| r.0)
-        .filter(|&w| w < tail)
+        .filter(|&w| w > 0.0 && w < end)
         .collect();
     breaks.sort_by(f64::total_cmp);
     let mut upper = best;
     let mut edges = vec![0.0];
-    edges.extend(octaves(breaks.last().copied(), tail));
+    edges.extend(octaves(breaks.last().copied(), end));
     edges.extend(breaks);
-    edges.push(tail);
+    edges.extend([tail, end]);
+    if reach > 0.0 {
+        edges.push(reach);
+    }
     edges.sort_by(f64::total_cmp);
+    edges.dedup();
     let mut stack: Vec<(f64, f64)> = edges.windows(2).map(|e| (e[0], e[1])).collect();
     // A loop whose bounds close needs a few dozen intervals a resonance
     // (`√tolerance` of its width, halved): far more says they will not,
     // and is said at once instead of after minutes.
     let limit = EVALUATIONS_PER_RESONANCE * (resonances.len() + 10);
     while let Some((a, b)) = stack.pop() {
-        if b - a <= 1e-15 * b {
+        let counting = winding.is_some() && a < reach;
+        // Below the resolution of its end: nothing left to bound there.
+        let tiny = b - a <= 1e-15 * b;
+        if tiny && !counting {
             continue;
         }
         let (c, h) = (0.5 * (a + b), 0.5 * (b - a));
-        let (at_c, u) = bounds.bound(c, h)?;
+        let (at_c, u, det) = bounds.bound_and_det(c, h)?;
         evaluations.set(evaluations.get() + 1);
         if at_c > best {
             (best, peak) = (at_c, c);
         }
-        if u <= best * (1.0 + tolerance) {
-            upper = upper.max(u);
+        let bounded = a >= tail || tiny || u <= best * (1.0 + tolerance);
+        let wound = match (&winding, det) {
+            (Some(w), Some(d)) if counting => w.holds(d.q),
+            _ => true,
+        };
+        if bounded && wound {
+            if a < tail && !tiny {
+                upper = upper.max(u);
+            }
+            if let (Some(w), Some(d), true) = (winding.as_deref_mut(), det, counting) {
+                w.take(d.value);
+            }
+        } else if !wound && h <= 1e-13 * c {
+            return Err(Error::numerical(
+                "the loop's stability",
+                format!(
+                    "det(I + K̃T̃) vanishes near {:.6} Hz: a closed-loop pole on the imaginary \
+                     axis (the loop is on the edge of stability)",
+                    c / (2.0 * PI)
+                ),
+            ));
         } else {
             stack.push((a, c));
             stack.push((c, b));
