@@ -1150,22 +1150,50 @@ impl<'a> OpenLoopBound<'a> {
 /// per mode as [`open_loop_poles`] gives them). One pass over the modes
 /// near the segment; those far above it come from [`FarModes`]' sums.
 pub(crate) fn mode_bounds(r: &Reduced, poles: &[c64], lo: f64, hi: f64) -> [f64; 3] {
-    let far = |q: c64| modulus(q.re, q.im - lo).max(modulus(q.re, q.im - hi));
     // The modes near the segment one by one, those far above it at once.
     let split = r.far.split(hi);
     let mut sums = r.far.bounds(split, hi);
     for &i in &r.far.order[..split] {
         let (w, z, b) = (r.omega[i], r.zeta[i], &r.b[i]);
         let (p1, p2) = (poles[2 * i], poles[2 * i + 1]);
-        let near = distance_to_axis_segment(p1, lo, hi) * distance_to_axis_segment(p2, lo, hi);
+        let (near, far) = nearest_and_farthest(p1, p2, lo, hi);
         let b2: f64 = b.iter().map(|v| v * v).sum();
-        let second = hi * far(p1) * far(p2) + (w * w + hi * hi) * (2.0 * hi + 2.0 * z * w);
+        let second = hi * far + (w * w + hi * hi) * (2.0 * hi + 2.0 * z * w);
         let inv = 1.0 / near;
         sums[0] += b2 * hi * inv;
         sums[1] += b2 * (w * w + hi * hi) * inv * inv;
         sums[2] += b2 * 2.0 * second * inv * inv * inv;
     }
     sums
+}
+
+/// The products of two poles' nearest and of their farthest distances to
+/// the segment `j[lo, hi]`: bounds of `|Δᵢ(jω)|` there. Each product is
+/// one square root of the product of squares (two where six moduli were
+/// taken: a fifth of the Monte Carlo's time), by [`modulus`] one factor
+/// at a time where the squares would leave the floating-point range.
+fn nearest_and_farthest(p1: c64, p2: c64, lo: f64, hi: f64) -> (f64, f64) {
+    let gap = |q: c64| {
+        if q.im < lo {
+            lo - q.im
+        } else if q.im > hi {
+            q.im - hi
+        } else {
+            0.0
+        }
+    };
+    let near2 = |q: c64| q.re * q.re + gap(q) * gap(q);
+    let far2 = |q: c64| q.re * q.re + (q.im - lo).abs().max((q.im - hi).abs()).powi(2);
+    let (near, far) = (near2(p1) * near2(p2), far2(p1) * far2(p2));
+    let representable = |x: f64| (1e-290..=1e290).contains(&x);
+    if representable(near) && representable(far) {
+        return (near.sqrt(), far.sqrt());
+    }
+    let far_one = |q: c64| modulus(q.re, q.im - lo).max(modulus(q.re, q.im - hi));
+    (
+        distance_to_axis_segment(p1, lo, hi) * distance_to_axis_segment(p2, lo, hi),
+        far_one(p1) * far_one(p2),
+    )
 }
 
 impl IntervalBound for OpenLoopBound<'_> {
@@ -1390,6 +1418,37 @@ fn golden_section_max(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The one-root products against the moduli taken one at a time, for
+    /// a resonant pair, an over-damped pair, a segment through a pole's
+    /// height, and poles whose squares leave the range (the fallback).
+    #[test]
+    fn nearest_and_farthest_are_the_products_of_the_distances() {
+        let far_one =
+            |q: c64, lo: f64, hi: f64| modulus(q.re, q.im - lo).max(modulus(q.re, q.im - hi));
+        let pair = |re: f64, im: f64| (c64::new(re, im), c64::new(re, -im));
+        let cases = [
+            (pair(-0.5, 300.0), 250.0, 290.0),
+            (pair(-0.5, 300.0), 299.0, 301.0),
+            ((c64::new(-1e3, 0.0), c64::new(-1e5, 0.0)), 0.0, 10.0),
+            (pair(-1e-150, 1e-150), 0.0, 1e-150),
+            (pair(-1e150, 1e150), 1e149, 2e149),
+        ];
+        for ((p1, p2), lo, hi) in cases {
+            let (near, far) = nearest_and_farthest(p1, p2, lo, hi);
+            let want_near =
+                distance_to_axis_segment(p1, lo, hi) * distance_to_axis_segment(p2, lo, hi);
+            let want_far = far_one(p1, lo, hi) * far_one(p2, lo, hi);
+            crate::assert_close!(
+                near,
+                want_near,
+                eps_n = 4,
+                scale = want_near,
+                "{p1} {lo} {hi}"
+            );
+            crate::assert_close!(far, want_far, eps_n = 4, scale = want_far, "{p1} {lo} {hi}");
+        }
+    }
 
     #[test]
     fn golden_section_finds_a_resonance_peak_with_one_evaluation_per_step() {
