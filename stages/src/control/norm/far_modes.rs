@@ -19,7 +19,8 @@
 //! (`|uⱼ| ≤ θ = 1/R`), `|cᵢₖ sᵏ| ≤ (k + 1)θᵏ/ωᵢ²`, so the terms from
 //! [`TERMS`] on are below `θᴷ(K + 1)/(1 − θ)²` of the modes' own size:
 //! 1.5e-20 with `R = 8`, `K = 24`, beneath rounding. The slope `T'`
-//! follows from the same moments.
+//! follows from the same moments. Nearer `s = 0` the ratio is smaller
+//! than `1/R` and fewer terms reach the same remainder (`terms_for`).
 //!
 //! **The bounds.** On a segment `j[lo, hi]` with `hi ≤ ρᵢ/R` every pole is
 //! at least `(1 − θ)|pᵢⱼ|` from it and at most `(1 + θ)|pᵢⱼ|`, so the
@@ -38,6 +39,26 @@ pub(crate) const REACH: f64 = 8.0;
 /// Terms of the power series kept (see the module notes for the
 /// remainder).
 pub(crate) const TERMS: usize = 24;
+
+/// The terms the series needs at `θ = |s|/ρ` of the nearest far mode: the
+/// fewest `K` whose remainder in the slope, `θᴷ(K + 1)²/(1 − θ)³` of the
+/// modes' size, is below 1e-19, at most [`TERMS`] (which the farthest
+/// point, `θ = 1/R`, takes). Near `s = 0`, where most of a loop's far
+/// modes are evaluated, a few terms do.
+fn terms_for(theta: f64) -> usize {
+    if theta.is_nan() || theta <= 0.0 {
+        return 1;
+    }
+    let scale = (1.0 - theta.min(0.5)).powi(3);
+    let mut power = 1.0;
+    for k in 1..TERMS {
+        power *= theta;
+        if power * ((k + 1) * (k + 1)) as f64 <= 1e-19 * scale {
+            return k;
+        }
+    }
+    TERMS
+}
 
 /// The suffix sums the far modes are evaluated and bounded from.
 #[derive(Debug, Clone, Default)]
@@ -130,10 +151,14 @@ impl FarModes {
         let p = self.p;
         let block = TERMS * p * p;
         let m = &self.moments[split * block..(split + 1) * block];
+        let terms = self
+            .reach
+            .get(split)
+            .map_or(0, |&nearest| terms_for(s.norm() / nearest));
         // T = s Σ Mₖ sᵏ, T' = Σ (k + 1) Mₖ sᵏ, by Horner from the top.
         for e in 0..p * p {
             let (mut value, mut slope) = (c64::new(0.0, 0.0), c64::new(0.0, 0.0));
-            for k in (0..TERMS).rev() {
+            for k in (0..terms).rev() {
                 let mk = m[k * p * p + e];
                 value = value * s + mk;
                 slope = slope * s + mk * (k + 1) as f64;
@@ -225,6 +250,26 @@ mod tests {
         // 600 modes to 4.3 GHz, 593 of them over-damped: most are far
         // from any frequency below a few kHz.
         Reduced::exact(&rayleigh_beam(600, 2)).unwrap()
+    }
+
+    /// The series' length: the remainder criterion holds at the count
+    /// chosen, it grows with `θ`, and the farthest point takes them all.
+    #[test]
+    fn the_series_takes_the_terms_its_remainder_needs() {
+        let mut previous = 0;
+        for k in 0..=60 {
+            let theta = 10f64.powf(-12.0 + 0.2 * k as f64).min(1.0 / REACH);
+            let terms = terms_for(theta);
+            assert!(terms >= previous && terms <= TERMS, "θ = {theta}: {terms}");
+            let remainder = theta.powi(terms as i32) * ((terms + 1) * (terms + 1)) as f64;
+            assert!(
+                terms == TERMS || remainder <= 1e-19 * (1.0 - theta).powi(3),
+                "θ = {theta}"
+            );
+            previous = terms;
+        }
+        assert_eq!(terms_for(1.0 / REACH), TERMS);
+        assert_eq!(terms_for(0.0), 1);
     }
 
     #[test]
