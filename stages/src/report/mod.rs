@@ -1021,10 +1021,11 @@ fn uncertainty(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
     };
     b.heading("uncertainty", "Under the fit's uncertainty");
     b.text(format!(
-        "Each design applied unchanged to {} loops drawn from the damping fit's estimate (α1, α2, the instrument gain and the frequency factors, jointly lognormal with the fit's covariance s²(JᵀJ)⁻¹, which the damping summary publishes; seed {}), through the sensor chain; each sampled loop's norm is certified to {} relative (the nominal ones to 1e-7). A design stable on the nominal loop but in fewer than {} % of the samples is stable on the nominal model only.",
+        "Each design applied unchanged to {} loops drawn from the damping fit's estimate (α1, α2, the instrument gain and the frequency factors, jointly lognormal with the fit's covariance s²(JᵀJ)⁻¹, which the damping summary publishes; seed {}), through the sensor chain; each sampled loop's norm is certified to {:e} relative (the nominal ones to {:e}). A design stable on the nominal loop but in fewer than {} % of the samples is stable on the nominal model only.",
         u.samples,
         u.seed,
         u.resolution,
+        crate::control::norm::TOLERANCE,
         g(100.0 * u.min_probability)
     ));
     let opt = |v: Option<f64>| v.map_or("—".to_owned(), g);
