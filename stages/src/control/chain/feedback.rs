@@ -419,7 +419,7 @@ impl LoopThrough {
         let (k, _, _) = self.feedback.at(s, 0.0, self.scale);
         let p = t.size();
         let Some(n) = (&k * &t).plus_identity().inverse_and_determinant().0 else {
-            return Square::identity(p).scaled(c64::new(f64::INFINITY, 0.0));
+            return Square::infinite(p);
         };
         match self.channel {
             Channel::Plant => &t * &n,

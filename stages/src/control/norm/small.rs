@@ -70,6 +70,16 @@ impl Square {
         m
     }
 
+    /// `∞·I`: what a transfer is at one of its poles (every σ infinite,
+    /// none NaN, as `∞·I` formed by scaling would make of the zeros).
+    pub(crate) fn infinite(p: usize) -> Self {
+        let mut m = Self::zeros(p);
+        for i in 0..p {
+            m[(i, i)] = c64::new(f64::INFINITY, 0.0);
+        }
+        m
+    }
+
     /// The real matrix `g` (row-major `p×p`) scaled by `scale`.
     pub(crate) fn real(g: &[f64], p: usize, scale: f64) -> Self {
         let mut out = Self::zeros(p);
@@ -81,6 +91,11 @@ impl Square {
 
     pub(crate) fn size(&self) -> usize {
         self.p
+    }
+
+    #[cfg(test)]
+    fn entries(&self) -> &[c64] {
+        &self.e[..self.p * self.p]
     }
 
     pub(crate) fn entries_mut(&mut self) -> &mut [c64] {
@@ -310,6 +325,20 @@ mod tests {
         // Equal singular values: the discriminant is zero, not negative.
         let u = Square::identity(2).scaled(c64::new(0.0, 3.0));
         assert_eq!(u.sigma_max().unwrap(), 3.0);
+    }
+
+    /// A transfer at its pole is infinite, not NaN, for any number of
+    /// pairs (scaling the identity by ∞ made NaN of its zeros).
+    #[test]
+    fn a_transfer_at_its_pole_is_infinite_not_nan() {
+        for p in 1..=4 {
+            let m = Square::infinite(p);
+            assert!(m.entries().iter().all(|v| !v.re.is_nan() && !v.im.is_nan()));
+            assert_eq!(m.frobenius(), f64::INFINITY);
+            if p <= 2 {
+                assert_eq!(m.sigma_max().unwrap(), f64::INFINITY, "p = {p}");
+            }
+        }
     }
 
     #[test]
