@@ -63,7 +63,7 @@ pub struct Norm {
 /// The relative width of `[value, upper]` both methods aim for.
 pub const TOLERANCE: f64 = 1e-7;
 
-/// How finely [`certify_to`] resolves a norm, and where it looks first.
+/// How finely [`certify_counting`] resolves a norm, and where it looks first.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct Resolution {
     /// The relative width of `[value, upper]`.
@@ -1257,9 +1257,9 @@ pub(crate) fn sigma_frobenius(m: MatRef<'_, c64>) -> f64 {
 /// loop before it gives up with a reason.
 const EVALUATIONS_PER_RESONANCE: usize = 20_000;
 
-/// [`certify_to`] at [`Resolution::FULL`].
+/// [`certify_counting`] at [`Resolution::FULL`], counting nothing.
 pub(crate) fn certify(bounds: &impl IntervalBound) -> Result<Norm> {
-    certify_to(bounds, Resolution::FULL)
+    certify_counting(bounds, Resolution::FULL, None)
 }
 
 /// Branch and bound over `[0, ∞)` with `bounds`, after good lower values
@@ -1269,16 +1269,13 @@ pub(crate) fn certify(bounds: &impl IntervalBound) -> Result<Norm> {
 /// `resolution.tolerance` of it, so no peak can be missed. A peak needs
 /// intervals `√tolerance` of its width (the bounds are quadratic in it),
 /// so a coarser tolerance costs fewer of them.
-pub(crate) fn certify_to(bounds: &impl IntervalBound, resolution: Resolution) -> Result<Norm> {
-    certify_counting(bounds, resolution, None)
-}
-
-/// [`certify_to`], counting `winding` on the same intervals: each is split
-/// until both the norm's bound and, below `winding.top`, the argument's
-/// hold, so a loop's stability and its norm cost one pass over the line
-/// (the `uncertainty` stage's loops; issue 40). The norm is that of the
-/// loop as given whatever the count says; stable or not is the caller's
-/// to conclude from [`Winding::change`].
+///
+/// With a `winding`, the argument principle is counted on the same
+/// intervals: each is split until both the norm's bound and, below
+/// `winding.top`, the argument's hold, so a loop's stability and its norm
+/// cost one pass over the line (the `uncertainty` stage's loops; issue
+/// 40). The norm is that of the loop as given whatever the count says;
+/// stable or not is the caller's to conclude from [`Winding::change`].
 pub(crate) fn certify_counting(
     bounds: &impl IntervalBound,
     resolution: Resolution,

@@ -241,25 +241,28 @@ impl Mul for &Square {
     }
 }
 
+impl Square {
+    /// `f` applied entry by entry to `self` and `other`.
+    fn entrywise(&self, other: &Square, f: impl Fn(c64, c64) -> c64) -> Square {
+        let mut out = self.clone();
+        for (v, &b) in out.e.iter_mut().zip(other.e.iter()) {
+            *v = f(*v, b);
+        }
+        out
+    }
+}
+
 impl Add for &Square {
     type Output = Square;
     fn add(self, other: &Square) -> Square {
-        let mut out = self.clone();
-        for (v, b) in out.e.iter_mut().zip(other.e.iter()) {
-            *v += b;
-        }
-        out
+        self.entrywise(other, |a, b| a + b)
     }
 }
 
 impl Sub for &Square {
     type Output = Square;
     fn sub(self, other: &Square) -> Square {
-        let mut out = self.clone();
-        for (v, b) in out.e.iter_mut().zip(other.e.iter()) {
-            *v -= b;
-        }
-        out
+        self.entrywise(other, |a, b| a - b)
     }
 }
 
