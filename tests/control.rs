@@ -171,6 +171,35 @@ fn a_second_pair_gives_a_two_by_two_gain() {
     assert_eq!(pairs, 2);
 }
 
+/// At the paper's Table II mesh the fit used to release the upper
+/// residual with the modes: it cancelled mode 12, whose factor ran off
+/// the band to e³², and the loops' realization reached ‖A‖ ≈ 1e17 (the
+/// reference norm lost four digits, a spurious unstable pole, the Monte
+/// Carlo's winding failed at 0 Hz).
+#[test]
+fn the_papers_120_element_mesh_fits_its_modes_and_runs_the_monte_carlo() {
+    let p = Project::new();
+    p.edit_config("elements = 20", "elements = 120");
+    p.ok(&["run", "uncertainty"]);
+    let fit: serde_json::Value =
+        serde_json::from_str(&p.read("results/damping/summary.json")).unwrap();
+    assert!(
+        fit["rms_db_band"].as_f64().unwrap() < 0.5,
+        "{}",
+        fit["rms_db_band"]
+    );
+    for m in fit["mode_stiffness"].as_array().unwrap() {
+        let factor = m["factor"].as_f64().unwrap();
+        assert!((factor - 1.0).abs() < 0.05, "{m}");
+    }
+    let gains: serde_json::Value =
+        serde_json::from_str(&p.read("results/gains/gains.json")).unwrap();
+    for d in gains["designs"].as_array().unwrap() {
+        let (fast, reference) = (d["true_norm"].as_f64().unwrap(), &d["reference_norm"]);
+        stages::assert_close!(fast, reference.as_f64().unwrap(), rel = 1e-6);
+    }
+}
+
 #[test]
 fn bench_prints_tables_ii_and_iii_with_agreeing_norms() {
     let p = Project::new();

@@ -1359,8 +1359,11 @@ pub fn fit(
             ),
         ));
     }
-    let minimum = minimise(problem, initial.to_log(layout), cfg.max_iterations)?;
+    let minimum = minimise_staged(problem, &initial, cfg.max_iterations)?;
     let params = Params::from_log(&minimum.x, layout, &initial);
+    if cfg.peak_modes.is_none() {
+        stayed_at_peaks(plant, &initial, &params)?;
+    }
     let (sigma, covariance, rms_db) = uncertainties(&problem, &minimum.x, &params, m)?;
     let estimate = Estimate {
         parameters: layout.names(&params),
@@ -1516,6 +1519,71 @@ fn minimise(problem: Problem<'_>, x0: Vec<f64>, max_iterations: u64) -> Result<M
         x,
         iterations,
         converged,
+    })
+}
+
+/// Each per-mode factor starts where its mode sits under its peak; a
+/// fitted one that moved the mode beyond [`assignment::REACH`] of that
+/// peak has left the data (the cost no longer depends on it there) and
+/// would carry an arbitrary mode into every design downstream. Checked
+/// on the fit's own matching: peaks pinned by `damping.peak_modes` are
+/// fitted as told, and a mode they leave uncovered is named in
+/// `matching.passed_over`.
+fn stayed_at_peaks(plant: &ModalLoop, initial: &Params, fitted: &Params) -> Result<()> {
+    let hz = |i: usize, nu: f64| nu.sqrt() * plant.modes[i].omega / (2.0 * PI);
+    for (&(i, start), &(_, nu)) in initial.mode_scales.iter().zip(&fitted.mode_scales) {
+        if (nu / start).ln().abs() > 2.0 * assignment::REACH.ln() {
+            return Err(Error::numerical(
+                "damping fit",
+                format!(
+                    "mode {} left its peak at {:.1} Hz for {:.4e} Hz (stiffness factor {:.4e}): \
+                     the fit found no minimum near the data; pin the peaks' modes \
+                     (damping.peak_modes) or fit without the upper residual \
+                     (damping.upper_residual = false)",
+                    i + 1,
+                    hz(i, start),
+                    hz(i, nu),
+                    nu
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The fit from `initial`, in two stages when the upper residual is
+/// fitted: the modes alone first, then the residual released from their
+/// optimum. Released from the start, the residual (which may take either
+/// sign) can cancel a weak mode near the band's top while that mode's
+/// factor runs off the band, where the cost no longer depends on it: a
+/// minimum 5 dB off the data whose runaway factor the Monte Carlo cannot
+/// draw from (60 and 120 elements of the shipped study did).
+fn minimise_staged(problem: Problem<'_>, initial: &Params, max_iterations: u64) -> Result<Minimum> {
+    let layout = problem.layout;
+    if layout.residual_scale.is_none() {
+        return minimise(problem, initial.to_log(layout), max_iterations);
+    }
+    let modes_only = Layout {
+        residual_scale: None,
+        ..layout
+    };
+    let last = LastEvaluation::default();
+    let first = minimise(
+        Problem {
+            layout: modes_only,
+            last: &last,
+            ..problem
+        },
+        initial.to_log(modes_only),
+        max_iterations,
+    )?;
+    let mut x0 = first.x;
+    x0.push(initial.residual / layout.residual_scale.unwrap_or(1.0));
+    let left = max_iterations.saturating_sub(first.iterations).max(1);
+    let second = minimise(problem, x0, left)?;
+    Ok(Minimum {
+        iterations: first.iterations + second.iterations,
+        ..second
     })
 }
 
@@ -2155,6 +2223,38 @@ mod tests {
         );
         let correlation = e.covariance[0][1] / (sd(0) * sd(1));
         assert!(correlation.abs() > 0.1, "α1–α2 correlation {correlation}");
+    }
+
+    /// A per-mode factor that carried its mode off its peak (how the
+    /// 120-element fit failed before the residual waited for the modes)
+    /// is refused by the mode's number and both frequencies; one that kept
+    /// it within reach passes.
+    #[test]
+    fn a_mode_whose_factor_left_its_peak_is_refused_by_name() {
+        let plant = loop_model();
+        let start = Params {
+            mode_scales: vec![(11, 1.02)],
+            ..truth()
+        };
+        let near = Params {
+            mode_scales: vec![(11, 1.02 * assignment::REACH.powf(1.9))],
+            ..truth()
+        };
+        assert!(stayed_at_peaks(&plant, &start, &near).is_ok());
+        let away = Params {
+            mode_scales: vec![(11, 31.9f64.exp())],
+            ..truth()
+        };
+        let err = stayed_at_peaks(&plant, &start, &away)
+            .unwrap_err()
+            .to_string();
+        let peak = 1.02f64.sqrt() * plant.modes[11].omega / (2.0 * PI);
+        assert!(
+            err.contains("mode 12 left its peak")
+                && err.contains(&format!("{peak:.1} Hz"))
+                && err.contains("damping.peak_modes"),
+            "{err}"
+        );
     }
 
     #[test]
