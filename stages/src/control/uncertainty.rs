@@ -190,6 +190,39 @@ fn stream(seed: u64, i: usize) -> SplitMix64 {
 /// [`crate::control::norm::TOLERANCE`] the nominal loops are certified to.
 pub const SAMPLE_RESOLUTION: f64 = 1e-4;
 
+/// Where a design's sampled certificates start: its nominal loop's peak
+/// and the leaves of its nominal certificate at [`SAMPLE_RESOLUTION`].
+/// A sample's loop is the nominal one moved by a fraction of a percent,
+/// so its certificate settles on nearly the same intervals; started from
+/// them it evaluates each about once instead of bisecting down to it.
+struct SampleStart {
+    near: Option<f64>,
+    leaves: Vec<f64>,
+}
+
+impl SampleStart {
+    fn resolution(&self) -> Resolution<'_> {
+        Resolution {
+            tolerance: SAMPLE_RESOLUTION,
+            near: self.near,
+            start: &self.leaves,
+        }
+    }
+}
+
+fn sample_start(nominal: &LoopThrough, norm: Option<&Norm>) -> Result<SampleStart> {
+    let mut start = SampleStart {
+        near: norm.map(|n| n.peak_rad_s),
+        leaves: Vec::new(),
+    };
+    if norm.is_some() {
+        let mut leaves = Vec::new();
+        nominal.stable_norm(start.resolution(), Some(&mut leaves))?;
+        start.leaves = leaves;
+    }
+    Ok(start)
+}
+
 /// Each candidate on the nominal loop of `params` and on `cfg.samples`
 /// loops drawn from `estimate`; `plant` is the fit's undamped loop.
 pub fn propagate(
@@ -213,20 +246,34 @@ pub fn propagate(
         .collect::<Result<_>>()?;
     let nominal: Vec<Option<Norm>> = closed
         .iter()
-        .map(|c| c.stable_norm(Resolution::FULL))
+        .map(|c| c.stable_norm(Resolution::FULL, None))
         .collect::<Result<_>>()?;
-    // Every design around one sampled plant, each norm started from where
-    // the design's nominal loop peaks.
+    let starts = closed
+        .iter()
+        .zip(&nominal)
+        .map(|(c, n)| sample_start(c, n.as_ref()))
+        .collect::<Result<Vec<_>>>()?;
+    let closed: Vec<LoopThrough> = closed
+        .iter()
+        .zip(&starts)
+        .map(|(c, start)| c.remembering(&start.leaves))
+        .collect();
+    // Every design around one sampled plant, each norm started from the
+    // design's nominal certificate at the samples' resolution.
     let on = |l: &ModalLoop| -> Result<Vec<Option<f64>>> {
         let plant = OpenPlant::new(l)?;
-        let designs = closed.iter().zip(&nominal);
+        let designs = closed.iter().zip(&starts);
         designs
-            .map(|(c, n)| {
-                let resolution = Resolution {
-                    tolerance: SAMPLE_RESOLUTION,
-                    near: n.map(|n| n.peak_rad_s),
-                };
-                Ok(c.around(&plant).stable_norm(resolution)?.map(|n| n.value))
+            .map(|(c, start)| {
+                let sampled = c.around(&plant);
+                // A design unstable on the nominal loop is counted first:
+                // most of its samples are unstable too, and a count costs
+                // half a certificate, whose norm they would throw away.
+                if start.near.is_none() && sampled.unstable_poles()? > 0 {
+                    return Ok(None);
+                }
+                let norm = sampled.stable_norm(start.resolution(), None)?;
+                Ok(norm.map(|n| n.value))
             })
             .collect()
     };

@@ -245,6 +245,28 @@ pub struct LoopThrough {
     feedback: Compensator,
     scale: f64,
     channel: Channel,
+    /// The feedback's values on a like loop's intervals, when remembered.
+    remembered: Option<Arc<Remembered>>,
+}
+
+/// A controller's `K̃`, `dK̃/ds` and bounds on the intervals of a like
+/// loop's certificate ([`LoopThrough::remembering`]), by centre: the
+/// Monte Carlo's samples close the same controller at the same scale and
+/// start their certificates from those intervals, so each is computed
+/// once instead of once a sample (a dynamic controller's 40 poles per
+/// interval were a sixth of the stage).
+#[derive(Debug)]
+struct Remembered {
+    /// `(c, h)` of each interval, ascending in `c`.
+    at: Vec<(f64, f64)>,
+    values: Vec<(Square, Square, [f64; 3])>,
+}
+
+impl Remembered {
+    fn get(&self, c: f64, h: f64) -> Option<&(Square, Square, [f64; 3])> {
+        let k = self.at.binary_search_by(|x| x.0.total_cmp(&c)).ok()?;
+        (self.at[k].1 == h).then(|| &self.values[k])
+    }
 }
 
 /// Which transfer of the closed loop the norm and the response are of.
@@ -334,7 +356,41 @@ impl LoopThrough {
             feedback,
             scale: 1.0,
             channel: Channel::Plant,
+            remembered: None,
         })
+    }
+
+    /// The same loop, remembering its controller's values on the
+    /// intervals between `edges` (a certificate's [`norm::certify_counting`]
+    /// leaves, which samples start from): a gain is remembered by nothing,
+    /// its values cost nothing.
+    pub(crate) fn remembering(&self, edges: &[f64]) -> Self {
+        let mut out = self.clone();
+        if let Compensator::Gain { .. } = self.feedback {
+            return out;
+        }
+        let mut edges = edges.to_vec();
+        edges.sort_by(f64::total_cmp);
+        edges.dedup();
+        // The centres and half-widths as the branch and bound forms them.
+        let at: Vec<(f64, f64)> = edges
+            .windows(2)
+            .map(|e| (0.5 * (e[0] + e[1]), 0.5 * (e[1] - e[0])))
+            .collect();
+        let values = at
+            .iter()
+            .map(|&(c, h)| self.feedback.at(c64::new(0.0, c), h, self.scale))
+            .collect();
+        out.remembered = Some(Arc::new(Remembered { at, values }));
+        out
+    }
+
+    /// [`Compensator::at`] on the axis, remembered or computed.
+    fn feedback_on(&self, c: f64, h: f64) -> (Square, Square, [f64; 3]) {
+        match self.remembered.as_ref().and_then(|r| r.get(c, h)) {
+            Some(v) => v.clone(),
+            None => self.feedback.at(c64::new(0.0, c), h, self.scale),
+        }
     }
 
     /// The same loop seen from a disturbance at the measured signal to the
@@ -351,6 +407,7 @@ impl LoopThrough {
     pub fn scaled(&self, scale: f64) -> Self {
         LoopThrough {
             scale,
+            remembered: None,
             ..self.clone()
         }
     }
@@ -430,7 +487,7 @@ impl LoopThrough {
     fn piece(&self, c: f64, h: f64) -> Result<Piece> {
         let s = c64::new(0.0, c);
         let (t, dt) = self.plant_at(s);
-        let (k, dk, [k0, k1, k2]) = self.feedback.at(s, h, self.scale);
+        let (k, dk, [k0, k1, k2]) = self.feedback_on(c, h);
         let (inverse, det) = (&k * &t).plus_identity().inverse_and_determinant();
         let Some(n) = inverse else {
             return Ok(Piece {
@@ -534,10 +591,14 @@ impl LoopThrough {
     /// [`Self::norm`] give one after the other, for a third fewer
     /// intervals. A loop whose norm's bounds do not close is counted on
     /// its own, so that an unstable loop is told unstable, not refused.
-    pub(crate) fn stable_norm(&self, resolution: norm::Resolution) -> Result<Option<Norm>> {
+    pub(crate) fn stable_norm(
+        &self,
+        resolution: norm::Resolution<'_>,
+        leaves: Option<&mut Vec<f64>>,
+    ) -> Result<Option<Norm>> {
         let open_unstable = self.open_unstable()?;
         let mut winding = norm::Winding::new(self.quiet_from()?, self.pairs());
-        match norm::certify_counting(self, resolution, Some(&mut winding)) {
+        match norm::certify_counting(self, resolution, Some(&mut winding), leaves) {
             Ok(n) => Ok((Self::counted(open_unstable, winding.change())? == 0).then_some(n)),
             Err(e) if self.unstable_poles()? > 0 => {
                 drop(e);
@@ -763,7 +824,7 @@ mod tests {
         let counted = certified.unstable_poles().unwrap();
         assert_eq!(counted, unstable, "{what}: rightmost pole {rightmost}");
         // The count taken on the norm's intervals says the same.
-        let together = certified.stable_norm(norm::Resolution::FULL).unwrap();
+        let together = certified.stable_norm(norm::Resolution::FULL, None).unwrap();
         assert_eq!(together.is_none(), unstable > 0, "{what}: {together:?}");
         if unstable == 0 {
             let (fast, reference) = (certified.norm().unwrap(), dense::reference(&a, &b, &c));
@@ -779,8 +840,12 @@ mod tests {
             let resolution = norm::Resolution {
                 tolerance: crate::control::uncertainty::SAMPLE_RESOLUTION,
                 near: Some(fast.peak_rad_s),
+                start: &[],
             };
-            let coarse = certified.stable_norm(resolution).unwrap().expect("stable");
+            let coarse = certified
+                .stable_norm(resolution, None)
+                .unwrap()
+                .expect("stable");
             assert!(
                 coarse.value <= reference.upper * (1.0 + 1e-12)
                     && reference.value <= coarse.upper * (1.0 + 1e-12)
@@ -923,6 +988,75 @@ mod tests {
             );
         }
         assert!(unstable > 0, "the cases include unstable loops");
+    }
+
+    /// The Monte Carlo's sampled certificates (issue 40): a loop moved off
+    /// the nominal one, certified from the nominal certificate's leaves
+    /// with the controller's values remembered there, keeps the dense
+    /// reference inside its interval as wide as asked; remembering changes
+    /// not a bit of it, and the start saves evaluations.
+    #[test]
+    fn a_sample_started_from_the_nominal_leaves_keeps_the_reference_inside() {
+        let (lag, siso) = paper_lag();
+        let tolerance = crate::control::uncertainty::SAMPLE_RESOLUTION;
+        let resolution = |start| norm::Resolution {
+            tolerance,
+            near: None,
+            start,
+        };
+        let k = controller(-50.0, -200.0, 2000.0, 300.0);
+        let nominal =
+            LoopThrough::new(&six_mode_loop(3.0), &lag, Feedback::Controller(&k)).unwrap();
+        let mut leaves = Vec::new();
+        let first = nominal
+            .stable_norm(resolution(&[]), Some(&mut leaves))
+            .unwrap()
+            .unwrap();
+        assert!(leaves.len() > 20, "{} leaves", leaves.len());
+        let remembered = nominal.remembering(&leaves);
+        let memo = remembered
+            .remembered
+            .as_deref()
+            .expect("a controller is remembered");
+        let (c, h) = memo.at[memo.at.len() / 2];
+        assert_eq!(memo.get(c, h), Some(&nominal.feedback_on(c, h)));
+        assert!(memo.get(c, 0.5 * h).is_none() && memo.get(c + h, h).is_none());
+        for moved in [0.99, 1.003, 1.02] {
+            let mut l = six_mode_loop(3.0 * moved);
+            for m in &mut l.modes {
+                m.omega *= moved.sqrt();
+                m.zeta *= moved;
+            }
+            let plant = OpenPlant::new(&l).unwrap();
+            let cold = nominal
+                .around(&plant)
+                .stable_norm(resolution(&[]), None)
+                .unwrap()
+                .unwrap();
+            let started = nominal
+                .around(&plant)
+                .stable_norm(resolution(&leaves), None)
+                .unwrap()
+                .unwrap();
+            let warm = remembered
+                .around(&plant)
+                .stable_norm(resolution(&leaves), None)
+                .unwrap()
+                .unwrap();
+            assert_eq!(warm, started, "moved by {moved}");
+            assert!(
+                started.evaluations < cold.evaluations,
+                "{started:?} vs {cold:?}"
+            );
+            let (a, b, c) = dense_loop(&l, Some(&siso), Feedback::Controller(&k));
+            let reference = dense::reference(&a, &b, &c);
+            assert!(
+                started.value <= reference.upper * (1.0 + 1e-12)
+                    && reference.value <= started.upper * (1.0 + 1e-12)
+                    && started.upper <= started.value * (1.0 + 2.0 * tolerance),
+                "moved by {moved}: {started:?} vs {reference:?} (nominal {first:?})"
+            );
+        }
     }
 
     /// The reference once stopped at the pole's frequency, 4e-6 below this

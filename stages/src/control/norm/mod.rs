@@ -65,19 +65,26 @@ pub const TOLERANCE: f64 = 1e-7;
 
 /// How finely [`certify_counting`] resolves a norm, and where it looks first.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub(crate) struct Resolution {
+pub(crate) struct Resolution<'a> {
     /// The relative width of `[value, upper]`.
     pub tolerance: f64,
     /// Where a loop like this one peaks (a Monte Carlo's nominal loop):
     /// a first lower value from there, if it beats the resonances'.
     pub near: Option<f64>,
+    /// The edges of a like loop's certificate at this tolerance (its
+    /// leaves, [`certify_counting`]'s `leaves`): the branch and bound
+    /// starts from them beside its own, instead of bisecting down to them
+    /// again. Any edges give a certificate to the same tolerance; a like
+    /// loop's save it about half its evaluations.
+    pub start: &'a [f64],
 }
 
-impl Resolution {
+impl Resolution<'_> {
     /// [`TOLERANCE`], from the loop's resonances alone.
-    pub const FULL: Resolution = Resolution {
+    pub const FULL: Resolution<'static> = Resolution {
         tolerance: TOLERANCE,
         near: None,
+        start: &[],
     };
 }
 
@@ -1259,7 +1266,7 @@ const EVALUATIONS_PER_RESONANCE: usize = 20_000;
 
 /// [`certify_counting`] at [`Resolution::FULL`], counting nothing.
 pub(crate) fn certify(bounds: &impl IntervalBound) -> Result<Norm> {
-    certify_counting(bounds, Resolution::FULL, None)
+    certify_counting(bounds, Resolution::FULL, None, None)
 }
 
 /// Branch and bound over `[0, ∞)` with `bounds`, after good lower values
@@ -1276,10 +1283,13 @@ pub(crate) fn certify(bounds: &impl IntervalBound) -> Result<Norm> {
 /// cost one pass over the line (the `uncertainty` stage's loops; issue
 /// 40). The norm is that of the loop as given whatever the count says;
 /// stable or not is the caller's to conclude from [`Winding::change`].
+/// With `leaves`, the ends of the intervals it settled on are pushed
+/// there (a like loop's [`Resolution::start`]).
 pub(crate) fn certify_counting(
     bounds: &impl IntervalBound,
-    resolution: Resolution,
+    resolution: Resolution<'_>,
     mut winding: Option<&mut Winding>,
+    mut leaves: Option<&mut Vec<f64>>,
 ) -> Result<Norm> {
     let tolerance = resolution.tolerance;
     let evaluations = std::cell::Cell::new(0usize);
@@ -1325,6 +1335,13 @@ pub(crate) fn certify_counting(
     if reach > 0.0 {
         edges.push(reach);
     }
+    edges.extend(
+        resolution
+            .start
+            .iter()
+            .copied()
+            .filter(|&w| w > 0.0 && w < end),
+    );
     edges.sort_by(f64::total_cmp);
     edges.dedup();
     let mut stack: Vec<(f64, f64)> = edges.windows(2).map(|e| (e[0], e[1])).collect();
@@ -1356,6 +1373,9 @@ pub(crate) fn certify_counting(
             }
             if let (Some(w), Some(d), true) = (winding.as_deref_mut(), det, counting) {
                 w.take(d.value);
+            }
+            if let Some(leaves) = leaves.as_deref_mut() {
+                leaves.extend([a, b]);
             }
         } else if !wound && h <= 1e-13 * c {
             return Err(Error::numerical(
