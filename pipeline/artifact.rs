@@ -153,7 +153,7 @@ impl Produced {
     }
 
     /// Adds `<name>.png` and `<name>.svg` (screen), `<name>.print.png` and
-    /// `<name>.pdf` (print) when they were drawn, and `<name>.chart.json`
+    /// `<name>.pdf` (print) when they were drawn, and `<name>.chart.json.gz`
     /// (the curves, for the report's interactive figures) when the figure
     /// has curves.
     pub fn figure(mut self, figure: Figure) -> Self {
@@ -164,7 +164,7 @@ impl Produced {
             self.push(format!("{}.pdf", figure.name), print.pdf);
         }
         if let Some(chart) = figure.chart {
-            self.push(format!("{}.chart.json", figure.name), chart.into_bytes());
+            self.push(format!("{}.chart.json.gz", figure.name), chart);
         }
         self
     }

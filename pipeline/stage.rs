@@ -351,7 +351,7 @@ impl Context<'_> {
     }
 
     /// The figures of the stages in `reads_files`, as they published
-    /// them: each `<name>.svg` with its `.chart.json` (when it has
+    /// them: each `<name>.svg` with its `.chart.json.gz` (when it has
     /// curves), and its `.print.png` and `.pdf` when they were drawn.
     pub fn figures(&self) -> Result<stages::report::StageFigures> {
         let mut figures = stages::report::StageFigures::default();
@@ -365,7 +365,7 @@ impl Context<'_> {
             let Some(name) = file.strip_suffix(".svg") else {
                 continue;
             };
-            let chart = format!("{name}.chart.json");
+            let chart = format!("{name}.chart.json.gz");
             let has = |f: &str| self.files.contains_key(&(stage.clone(), f.to_owned()));
             let (png, pdf) = (format!("{name}.print.png"), format!("{name}.pdf"));
             let print = match has(&png) && has(&pdf) {
@@ -377,7 +377,7 @@ impl Context<'_> {
             };
             let figure = stages::report::StageFigure {
                 svg: text(stage, file)?,
-                chart: has(&chart).then(|| text(stage, &chart)).transpose()?,
+                chart: has(&chart).then(|| self.file(stage, &chart)).transpose()?,
                 print,
             };
             figures.insert(stage, name, figure);

@@ -2,7 +2,7 @@
 //! the committed reference (`results/reference/reference.json`).
 //!
 //! It runs every stage twice into scratch results directories. The two
-//! runs' figures (every `.png`, `.svg`, `.pdf` and `.chart.json`) must be byte-identical: the
+//! runs' figures (every `.png`, `.svg`, `.pdf` and `.chart.json.gz`) must be byte-identical: the
 //! rendering is deterministic, the font embedded, no time in the bytes.
 //! The first run's `summary.json` and the data behind every figure (each
 //! numeric column of every published CSV table, as its row count, minimum,
@@ -240,7 +240,7 @@ pub fn run(
         let figures: Vec<String> = files(&a)?
             .into_iter()
             .filter(|f| {
-                [".png", ".svg", ".pdf", ".chart.json"]
+                [".png", ".svg", ".pdf", ".chart.json.gz"]
                     .iter()
                     .any(|e| f.ends_with(e))
             })

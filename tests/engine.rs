@@ -581,8 +581,8 @@ fn records_longer_than_the_limit_publish_their_histories_in_parquet_only() {
             .filter(|n| {
                 let history = n.starts_with(&format!("sim_{stem}."))
                     || n.starts_with(&format!("modes_{stem}."));
-                // A figure's forms: .png, .print.png, .svg, .pdf, .chart.json.
-                let figure = [".png", ".svg", ".pdf", ".chart.json"]
+                // A figure's forms: .png, .print.png, .svg, .pdf, .chart.json.gz.
+                let figure = [".png", ".svg", ".pdf", ".chart.json.gz"]
                     .iter()
                     .any(|e| n.ends_with(e));
                 history && !figure

@@ -39,7 +39,9 @@ fn run_modal_writes_table_i_and_the_mode_shape_figure() {
     stages::assert_close!(rows[0][3], 72.5478, abs = 1e-3);
     let png = std::fs::read(p.path("results/modal/mode_shapes.png")).unwrap();
     assert!(png.starts_with(b"\x89PNG\r\n\x1a\n"));
-    let curves = p.read("results/modal/mode_shapes.chart.json");
+    let curves =
+        stages::output::figure::gunzip(&p.read_bytes("results/modal/mode_shapes.chart.json.gz"))
+            .expect("the curves are a gzip member");
     assert!(
         curves.contains("mode 4 (397.1 Hz)"),
         "the legend names the modes"
@@ -82,7 +84,7 @@ fn figures_are_byte_identical_across_runs() {
         "mode_shapes.svg",
         "mode_shapes.print.png",
         "mode_shapes.pdf",
-        "mode_shapes.chart.json",
+        "mode_shapes.chart.json.gz",
         "frequencies.parquet",
         "frequencies.csv",
     ] {

@@ -187,9 +187,10 @@ pub struct Figure {
     pub png: Vec<u8>,
     /// For print, when [`Forms::ScreenAndPrint`] asked for it.
     pub print: Option<PrintForms>,
-    /// The curves as drawn, for the report's interactive figures (JSON,
-    /// see [`chart_json`]); none for a matrix.
-    pub chart: Option<String>,
+    /// The curves as drawn, for the report's interactive figures: their
+    /// JSON ([`chart_json`]) as a gzip member ([`gzip`]), which is how it
+    /// is published and inlined; none for a matrix.
+    pub chart: Option<Vec<u8>>,
 }
 
 /// Pixel size of every figure on screen.
@@ -625,8 +626,35 @@ pub fn render_panels(name: &str, charts: &[LineChart], forms: Forms) -> Result<F
         Target::Vector(root, l) => render_into(root, charts, l),
         Target::Bitmap(root, l) => render_into(root, charts, l),
     })?;
-    figure.chart = Some(chart_json(charts));
+    figure.chart = Some(gzip(chart_json(charts).as_bytes()));
     Ok(figure)
+}
+
+/// `data` as one gzip member (RFC 1952) at deflate's best compression,
+/// with no file name and a zero time, so that the same data gives the
+/// same bytes. The curves' JSON is two thirds digits and deflates to a
+/// third: the stages publish it so (`<name>.chart.json.gz`, 2.4 MB of
+/// JSON on the shipped study in 0.75 MB, which `zcat` or any gzip reader
+/// opens), the report inlines those bytes as they are and the browser
+/// inflates them with its own `DecompressionStream`. Compressed where the
+/// figure is drawn, in parallel with the other figures, instead of in the
+/// report on the run's critical path.
+pub fn gzip(data: &[u8]) -> Vec<u8> {
+    use std::io::Write as _;
+    let mut z = flate2::GzBuilder::new()
+        .mtime(0)
+        .write(Vec::new(), flate2::Compression::best());
+    // Writing to a Vec cannot fail.
+    let _ = z.write_all(data);
+    z.finish().unwrap_or_default()
+}
+
+/// The JSON of a [`Figure::chart`] (a gzip member): for tests and readers.
+pub fn gunzip(member: &[u8]) -> std::io::Result<String> {
+    use std::io::Read as _;
+    let mut out = String::new();
+    flate2::read::GzDecoder::new(member).read_to_string(&mut out)?;
+    Ok(out)
 }
 
 /// The curves of `charts` as the figure draws them, for a browser to
@@ -859,6 +887,25 @@ mod tests {
         assert!(dark > 20, "{dark} dark pixels in the caption band");
     }
 
+    /// The curves' published form: a gzip member (RFC 1952: magic 1f 8b,
+    /// deflate, no flags, a zero time) that inflates to the JSON, smaller
+    /// than it even for one short curve, the same bytes for the same curves.
+    #[test]
+    fn chart_data_is_a_reproducible_gzip_member_of_the_json() {
+        let json = chart_json(&[sine_chart(Axis::Log)]);
+        let member = gzip(json.as_bytes());
+        assert_eq!(&member[..8], &[0x1f, 0x8b, 8, 0, 0, 0, 0, 0]);
+        assert!(
+            member.len() < json.len() * 3 / 5,
+            "{} of {}",
+            member.len(),
+            json.len()
+        );
+        assert_eq!(gunzip(&member).unwrap(), json);
+        assert_eq!(gzip(json.as_bytes()), member);
+        assert!(gunzip(&member[..member.len() - 4]).is_err(), "a cut member");
+    }
+
     #[test]
     fn panels_stack_and_markers_draw() {
         let mut phase = sine_chart(Axis::Log);
@@ -869,7 +916,10 @@ mod tests {
         let img = image::load_from_memory(&fig.png).unwrap();
         assert_eq!((img.width(), img.height()), (SIZE.0, SIZE.1 * 2 / 3 * 2));
         assert_eq!(
-            fig.chart.unwrap().matches("estimates").count(),
+            gunzip(&fig.chart.unwrap())
+                .unwrap()
+                .matches("estimates")
+                .count(),
             1,
             "one series"
         );

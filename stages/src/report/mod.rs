@@ -95,8 +95,9 @@ enum Block {
 #[derive(Debug, Clone, Default)]
 pub struct StageFigure {
     pub svg: String,
-    /// The curves as JSON ([`crate::output::figure::chart_json`]).
-    pub chart: Option<String>,
+    /// The curves as a gzip member of their JSON
+    /// ([`crate::output::figure::gzip`]).
+    pub chart: Option<Vec<u8>>,
     pub print: Option<crate::output::figure::PrintForms>,
 }
 

@@ -321,10 +321,10 @@
     this.draw();
   };
 
-  // The curves beside a picture: Base64 of their zlib-compressed JSON.
+  // The curves beside a picture: Base64 of their JSON as a gzip member.
   function curves(script) {
     var bytes = Uint8Array.from(atob(script.textContent.trim()), function (c) { return c.charCodeAt(0); });
-    var stream = new Blob([bytes]).stream().pipeThrough(new DecompressionStream('deflate'));
+    var stream = new Blob([bytes]).stream().pipeThrough(new DecompressionStream('gzip'));
     return new Response(stream).text().then(JSON.parse);
   }
 

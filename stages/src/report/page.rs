@@ -42,17 +42,6 @@ fn svg_data_uri(svg: &str) -> String {
     out
 }
 
-/// `data` as a zlib stream (RFC 1950): the curves' JSON is two thirds
-/// digits, and deflated to a third it keeps the page under its 3 MB. The
-/// browser inflates it with its own `DecompressionStream`.
-fn zlib(data: &[u8]) -> Vec<u8> {
-    use std::io::Write as _;
-    let mut z = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::new(9));
-    // Writing to a Vec cannot fail.
-    let _ = z.write_all(data);
-    z.finish().unwrap_or_default()
-}
-
 /// The sections in order, each with its figures: the table of contents.
 fn contents(b: &Builder) -> String {
     let mut out = String::from(
@@ -152,8 +141,8 @@ fn figure_html(out: &mut String, f: &ReportFigure) {
     ));
     if let Some(chart) = &f.forms.chart {
         out.push_str(&format!(
-            "<script type=\"application/zlib+base64\" class=\"chart-data\">{}</script>",
-            base64(&zlib(chart.as_bytes()))
+            "<script type=\"application/gzip+base64\" class=\"chart-data\">{}</script>",
+            base64(chart)
         ));
     }
     let print = match f.forms.print {
@@ -308,19 +297,6 @@ mod tests {
             "data:image/svg+xml,<svg a=%221%22>%0A<text>50 %25 %26amp; %232 γ</text></svg>"
         );
         assert!(!uri.contains('"') && !uri.contains('&') && !uri.contains('#'));
-    }
-
-    #[test]
-    fn chart_data_inflates_to_the_json() {
-        use std::io::Read as _;
-        let json = r#"{"panels":[],"xs":[[1,2,3]]}"#.repeat(50);
-        let z = zlib(json.as_bytes());
-        assert!(z.len() < json.len() / 4);
-        let mut back = String::new();
-        flate2::read::ZlibDecoder::new(&z[..])
-            .read_to_string(&mut back)
-            .unwrap();
-        assert_eq!(back, json);
     }
 
     #[test]
