@@ -1579,7 +1579,15 @@ fn minimise_staged(problem: Problem<'_>, initial: &Params, max_iterations: u64) 
     )?;
     let mut x0 = first.x;
     x0.push(initial.residual / layout.residual_scale.unwrap_or(1.0));
-    let left = max_iterations.saturating_sub(first.iterations).max(1);
+    let left = max_iterations.saturating_sub(first.iterations);
+    if left == 0 {
+        // The cap is the whole fit's: its last iterate, not an optimum.
+        return Ok(Minimum {
+            x: x0,
+            iterations: first.iterations,
+            converged: false,
+        });
+    }
     let second = minimise(problem, x0, left)?;
     Ok(Minimum {
         iterations: first.iterations + second.iterations,
@@ -2223,6 +2231,29 @@ mod tests {
         );
         let correlation = e.covariance[0][1] / (sd(0) * sd(1));
         assert!(correlation.abs() > 0.1, "α1–α2 correlation {correlation}");
+    }
+
+    /// `damping.max_iterations` caps the whole fit, both of its stages:
+    /// at 1 the modes-only stage takes it and the residual's is not run.
+    #[test]
+    fn the_iteration_cap_holds_across_the_fits_two_stages() {
+        let model = loop_model();
+        let trace = measured(&model, &truth(), 0.01, 3);
+        for cap in [1, 2, 9] {
+            let cfg = DampingConfig {
+                max_iterations: cap,
+                ..DampingConfig::default()
+            };
+            assert!(cfg.upper_residual);
+            let fit =
+                super::fit(&model, &chain(), &[Measured::through_loop(&trace)], &cfg).unwrap();
+            assert!(
+                fit.iterations <= cap,
+                "{} iterations for a cap of {cap}",
+                fit.iterations
+            );
+            assert!(!fit.converged);
+        }
     }
 
     /// A per-mode factor that carried its mode off its peak (how the
