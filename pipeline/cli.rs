@@ -207,16 +207,17 @@ pub fn main() -> ExitCode {
 }
 
 fn describe(report: &StageReport) -> String {
+    let w = crate::run::name_width();
     match &report.outcome {
         Outcome::Fresh { repaired, recalled } if repaired.is_empty() && !recalled => {
-            format!("{:<12} fresh", report.stage)
+            format!("{:<w$} fresh", report.stage)
         }
         Outcome::Fresh { recalled: true, .. } => format!(
-            "{:<12} fresh; cached by an earlier run with these inputs",
+            "{:<w$} fresh; cached by an earlier run with these inputs",
             report.stage
         ),
         Outcome::Fresh { repaired, .. } => format!(
-            "{:<12} fresh; restored results/{}/ from the cache ({})",
+            "{:<w$} fresh; restored results/{}/ from the cache ({})",
             report.stage,
             report.stage,
             crate::engine::listing(repaired)
@@ -224,7 +225,7 @@ fn describe(report: &StageReport) -> String {
         Outcome::Computed { seconds, reasons } => {
             let why: Vec<String> = reasons.iter().map(ToString::to_string).collect();
             format!(
-                "{:<12} computed in {:>9}  ({})",
+                "{:<w$} computed in {:>9}  ({})",
                 report.stage,
                 crate::progress::format_seconds(*seconds),
                 why.join("; ")
@@ -534,11 +535,12 @@ fn status(engine: &Engine, json: bool, verify: bool, out: &mut dyn Write) -> Res
     if json {
         return writeln!(out, "{}", to_json(&status)).map_err(io);
     }
+    let w = crate::run::name_width();
     for s in status {
         if s.fresh {
-            writeln!(out, "{:<12} fresh", s.stage).map_err(io)?;
+            writeln!(out, "{:<w$} fresh", s.stage).map_err(io)?;
         } else {
-            writeln!(out, "{:<12} stale: {}", s.stage, s.reasons.join("; ")).map_err(io)?;
+            writeln!(out, "{:<w$} stale: {}", s.stage, s.reasons.join("; ")).map_err(io)?;
         }
     }
     Ok(())
@@ -587,12 +589,13 @@ fn list(stages: &[Stage], json: bool, out: &mut dyn Write) -> Result<()> {
     if json {
         writeln!(out, "{}", to_json(&listed)).map_err(io)?;
     } else {
+        let w = crate::run::name_width();
         for l in listed {
-            writeln!(out, "{:<12} {}", l.name, l.about).map_err(io)?;
+            writeln!(out, "{:<w$} {}", l.name, l.about).map_err(io)?;
             let params: Vec<String> = l.params.iter().map(|p| format!("[{p}]")).collect();
             writeln!(
                 out,
-                "{:<12} upstream: {}; params: {}",
+                "{:<w$} upstream: {}; params: {}",
                 "",
                 if l.upstream.is_empty() {
                     "-".into()

@@ -2,7 +2,7 @@
 //! driven through the built binary.
 
 mod common;
-use common::{Project, computed, outcomes, stages, stages_except};
+use common::{Project, computed, has_line, outcomes, stages, stages_except};
 use std::time::{Duration, Instant};
 
 #[test]
@@ -63,11 +63,11 @@ fn a_param_edit_recomputes_exactly_its_dependents_and_status_says_why() {
     p.edit_config("elements = 20", "elements = 24");
     let status = p.ok(&["status"]);
     assert!(
-        status.contains("fem          stale: param changed: beam.elements"),
+        has_line(&status, "fem", "stale: param changed: beam.elements"),
         "{status}"
     );
     assert!(
-        status.contains("modal        stale: upstream stage is stale: fem"),
+        has_line(&status, "modal", "stale: upstream stage is stale: fem"),
         "{status}"
     );
     let run = p.ok(&["run", "all"]);
@@ -85,12 +85,28 @@ fn a_config_changed_back_recomputes_nothing() {
     let p = Project::new();
     p.ok(&["run", "all"]);
     p.edit_config("gammas = [10.0, 1.0, 0.1, 1.5]", "gammas = [10.0]");
-    assert!(!computed(&p.ok(&["run", "all"])).is_empty());
+    // The static gains change, the dynamic controllers and their Monte
+    // Carlo do not: a γ sweep's point samples only the gains.
+    let recomputed = computed(&p.ok(&["run", "all"]));
+    for (stage, again) in [
+        ("gains", true),
+        ("uncertainty", true),
+        ("dynamic", false),
+        ("dynamic_uncertainty", false),
+    ] {
+        assert_eq!(
+            recomputed.iter().any(|s| s == stage),
+            again,
+            "{stage}: {recomputed:?}"
+        );
+    }
     p.edit_config("gammas = [10.0]", "gammas = [10.0, 1.0, 0.1, 1.5]");
     let status = p.ok(&["status"]);
     assert!(
-        status.contains(
-            "gains        stale: cached by an earlier run with these inputs; `pipeline run` \
+        has_line(
+            &status,
+            "gains",
+            "stale: cached by an earlier run with these inputs; `pipeline run` \
              publishes it"
         ),
         "{status}"
@@ -98,7 +114,11 @@ fn a_config_changed_back_recomputes_nothing() {
     let run = p.ok(&["run", "all"]);
     assert!(computed(&run).is_empty(), "{run}");
     assert!(
-        run.contains("gains        fresh; cached by an earlier run with these inputs"),
+        has_line(
+            &run,
+            "gains",
+            "fresh; cached by an earlier run with these inputs"
+        ),
         "{run}"
     );
     let summary: serde_json::Value = serde_json::from_str(&p.read("results/summary.json")).unwrap();
@@ -152,6 +172,7 @@ fn run_one_stage_runs_what_is_stale_upstream_and_force_and_downstream() {
             ("gains".into(), "computed".into()),
             ("closed_loop".into(), "computed".into()),
             ("dynamic".into(), "computed".into()),
+            ("dynamic_uncertainty".into(), "computed".into()),
             ("uncertainty".into(), "computed".into()),
             ("export".into(), "computed".into()),
             ("placement".into(), "computed".into()),
@@ -175,7 +196,11 @@ fn corrupted_cache_files_are_detected_and_recomputed() {
     std::fs::write(&object, &bytes[..bytes.len() / 2]).unwrap();
     let status = p.ok(&["status"]);
     assert!(
-        status.contains("modal        stale: cache damaged: result does not match its hash"),
+        has_line(
+            &status,
+            "modal",
+            "stale: cache damaged: result does not match its hash"
+        ),
         "{status}"
     );
     assert_eq!(computed(&p.ok(&["run", "all"])), ["modal"]);
@@ -205,7 +230,11 @@ fn corrupted_cache_files_are_detected_and_recomputed() {
     p.write("results/.cache/manifests/fem.json", "{ not json");
     let status = p.ok(&["status"]);
     assert!(
-        status.contains("fem          stale: cached by an earlier run with these inputs"),
+        has_line(
+            &status,
+            "fem",
+            "stale: cached by an earlier run with these inputs"
+        ),
         "{status}"
     );
     assert!(computed(&p.ok(&["run", "all"])).is_empty());
@@ -216,7 +245,7 @@ fn corrupted_cache_files_are_detected_and_recomputed() {
     p.write("results/.cache/manifests/fem.json", "{ not json");
     let status = p.ok(&["status"]);
     assert!(
-        status.contains("fem          stale: its manifest is unreadable"),
+        has_line(&status, "fem", "stale: its manifest is unreadable"),
         "{status}"
     );
     assert_eq!(computed(&p.ok(&["run", "all"])), ["fem"]);
@@ -242,10 +271,14 @@ fn status_verify_finds_damage_a_stat_cannot_see() {
     std::fs::write(&object, &bytes).unwrap();
     let file = std::fs::File::options().write(true).open(&object).unwrap();
     file.set_modified(when).unwrap();
-    assert!(!p.ok(&["status"]).contains("modal        stale"));
+    assert!(!has_line(&p.ok(&["status"]), "modal", "stale"));
     let thorough = p.ok(&["status", "--verify"]);
     assert!(
-        thorough.contains("modal        stale: cache damaged: result does not match its hash"),
+        has_line(
+            &thorough,
+            "modal",
+            "stale: cache damaged: result does not match its hash"
+        ),
         "{thorough}"
     );
 }
@@ -280,7 +313,7 @@ fn a_run_killed_mid_stage_leaves_nothing_trusted() {
     );
     let status = p.ok(&["status"]);
     assert!(
-        status.contains("fem          fresh") && status.contains("modal        stale: never run"),
+        has_line(&status, "fem", "fresh") && has_line(&status, "modal", "stale: never run"),
         "{status}"
     );
     // fem is trusted; modal (and whatever else had not finished) runs again.
@@ -378,7 +411,7 @@ fn bad_input_at_every_entry_point_is_named() {
     assert_eq!(r.status, 1);
     assert_eq!(
         r.stderr,
-        "error: unknown stage `modl`: expected `all` or one of fem, modal, bonded, hammer, response, frf, modal_id, damping, correlation, duhamel, model, gains, closed_loop, dynamic, uncertainty, export, placement, validate, report\n"
+        "error: unknown stage `modl`: expected `all` or one of fem, modal, bonded, hammer, response, frf, modal_id, damping, correlation, duhamel, model, gains, closed_loop, dynamic, dynamic_uncertainty, uncertainty, export, placement, validate, report\n"
     );
     let r = p.run(&["--config", "configs/missing.toml", "run", "all"]);
     assert!(
@@ -465,10 +498,10 @@ fn raw_files_are_judged_by_their_bytes() {
     p.write("raw_data/hammer/tip.csv", &hammer_csv(150.0));
     let status = p.ok(&["status"]);
     assert!(
-        status.contains("hammer       stale: raw file changed: hammer/tip.csv"),
+        has_line(&status, "hammer", "stale: raw file changed: hammer/tip.csv"),
         "{status}"
     );
-    assert!(status.contains("modal        fresh"), "{status}");
+    assert!(has_line(&status, "modal", "fresh"), "{status}");
     assert_eq!(
         computed(&p.ok(&["run", "all"])),
         ["hammer", "duhamel", "report"]

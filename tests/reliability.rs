@@ -3,7 +3,7 @@
 //! test is named after what it protects.
 
 mod common;
-use common::{Project, computed};
+use common::{Project, computed, has_line};
 
 /// The default config with `entry` appended (a `[[hammer]]` or `[[response]]`).
 fn with_entry(p: &Project, entry: &str) {
@@ -116,8 +116,10 @@ fn a_published_copy_edited_in_place_is_cache_damage_and_the_stage_reruns() {
     drop(f);
     let status = p.ok(&["status"]);
     assert!(
-        status.contains(
-            "modal        stale: cache damaged: modal/frequencies.csv does not match its hash \
+        has_line(
+            &status,
+            "modal",
+            "stale: cache damaged: modal/frequencies.csv does not match its hash \
              (edited in place? it is linked to results/)"
         ),
         "{status}"
@@ -182,7 +184,7 @@ fn clean_removes_the_temporary_files_of_a_killed_run() {
     let status = p.ok(&["status"]);
     // The one in results/hammer/ is on hammer's line, as a stray file.
     assert!(
-        status.contains("cache        stale: 5 temporary file(s)"),
+        has_line(&status, "cache", "stale: 5 temporary file(s)"),
         "{status}"
     );
     let out = p.ok(&["clean"]);
@@ -496,7 +498,8 @@ fn a_failed_stage_leaves_the_results_that_stand_and_names_what_did_not_run() {
     assert!(
         r.stdout.contains(
             "not run: damping, correlation, duhamel, model, gains, closed_loop, dynamic, \
-             uncertainty, export, placement, validate, report (see the error below)"
+             dynamic_uncertainty, uncertainty, export, placement, validate, report (see the \
+             error below)"
         ),
         "{}",
         r.stdout

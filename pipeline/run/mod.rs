@@ -43,9 +43,16 @@ table! {
     gains::Gains,
     closed_loop::ClosedLoop,
     dynamic::Dynamic,
+    dynamic_uncertainty::DynamicUncertainty,
     uncertainty::Uncertainty,
     export::Export,
     placement::Placement,
     validate::Validate,
     report::Report,
+}
+
+/// The longest stage name: the column every stage's line in `run`,
+/// `status` and `list` is padded to.
+pub(crate) fn name_width() -> usize {
+    STAGES.iter().map(|s| s.name.len()).max().unwrap_or(0)
 }

@@ -1,7 +1,7 @@
 //! Every design on loops sampled from the fit's uncertainties.
 
 use super::prelude::*;
-use super::{ClosedLoop, Damping, Dynamic, Gains};
+use super::{ClosedLoop, Damping, DynamicUncertainty, Gains};
 
 pub(crate) struct Uncertainty;
 
@@ -14,26 +14,26 @@ params! {
 }
 
 /// Every design applied to loops sampled from the fit's uncertainties:
-/// the static gains, their chain-safe rescalings (one per distinct gain)
-/// and the dynamic controllers. Nothing to sample without a fit the
-/// design uses, or with `uncertainty.samples = 0`.
+/// the static gains and their chain-safe rescalings (one per distinct
+/// gain) sampled here, the dynamic controllers by `dynamic_uncertainty`
+/// on the same draws, published together. Nothing to sample without a
+/// fit the design uses, or with `uncertainty.samples = 0`.
 impl StageDef for Uncertainty {
-    const VERSION: u32 = 5;
+    const VERSION: u32 = 6;
     const ABOUT: &'static str = "every design on loops sampled from the fit's uncertainties: \
         P(stable) and the norm's spread through the chain";
     type Value = Option<uncertainty::Uncertainty>;
     type Params = Params;
-    type Inputs = (Damping, Gains, ClosedLoop, Dynamic);
+    type Inputs = (Damping, Gains, ClosedLoop, DynamicUncertainty);
 
     fn run(
         ctx: &Context,
         p: Params,
-        (fit, gains, loops, dynamic): <Self::Inputs as Inputs>::Values,
+        (fit, gains, loops, controllers): <Self::Inputs as Inputs>::Values,
     ) -> Result<Produced> {
         let none = serde_json::json!({ "sampled": false });
         let nothing = || ctx.produce(&None::<uncertainty::Uncertainty>).json("summary", &none);
-        let fitted = p.model.damping == ModalDamping::Fitted && p.cfg.samples > 0;
-        let Some(fit) = fit.filter(|_| fitted) else {
+        let Some(fit) = sampled_fit(&p.model, &p.cfg, fit.as_ref()) else {
             return Ok(nothing());
         };
         if !fit.converged {
@@ -45,14 +45,28 @@ impl StageDef for Uncertainty {
             ));
         }
         let chain_safe = loops.chain_safe_gains(&gains);
-        let comparison = dynamic.as_ref().map(|d| &d.comparison);
-        let candidates = designs::applicable(&gains, &chain_safe, comparison);
+        let candidates = designs::applicable_gains(&gains, &chain_safe);
         let fitted = (&fit.params, &fit.estimate);
         let u = uncertainty::propagate(&fit.plant, fitted, &p.chain, &candidates, &p.cfg);
-        let u = ctx.check(u)?;
+        let u = match controllers {
+            Some(more) => ctx.check(u.and_then(|u| u.followed_by(more)))?,
+            None => ctx.check(u)?,
+        };
         let figures = ctx.figures_of(vec![(names::UNCERTAINTY.to_owned(), vec![u.chart()])])?;
         let produced = ctx.produce(&Some(&u)).warnings(u.warnings());
         let produced = produced.table(&u.table())?.json("summary", &u);
         Ok(produced.figures(figures))
     }
+}
+
+/// The fit the Monte Carlo draws from: the one the design uses, when
+/// `uncertainty.samples` asks for any (whether it converged is the
+/// caller's to check).
+pub(super) fn sampled_fit<'f>(
+    model: &design::ModelConfig,
+    cfg: &UncertaintyConfig,
+    fit: Option<&'f DampingFit>,
+) -> Option<&'f DampingFit> {
+    let fitted = model.damping == ModalDamping::Fitted && cfg.samples > 0;
+    fit.filter(|_| fitted)
 }

@@ -160,6 +160,16 @@ impl Project {
 }
 
 /// Stage lines of a run, as (stage, "fresh" | "computed").
+/// Whether `out` has a line of `stage` followed, past the column's
+/// padding (the longest stage name's, which a test should not know), by
+/// `rest`.
+pub fn has_line(out: &str, stage: &str, rest: &str) -> bool {
+    out.lines().any(|l| {
+        l.strip_prefix(stage)
+            .is_some_and(|t| t.starts_with(' ') && t.trim_start().starts_with(rest))
+    })
+}
+
 pub fn outcomes(stdout: &str) -> Vec<(String, String)> {
     stdout
         .lines()

@@ -49,7 +49,7 @@ pub struct UncertaintyConfig {
 }
 
 /// 200: the 95th percentile within about ±1.5 percentile points (its
-/// binomial standard error), at about 3 s on the shipped study; the
+/// binomial standard error), at about 0.2 s on the shipped study; the
 /// benchmark times 1000.
 fn default_samples() -> usize {
     200
@@ -129,6 +129,29 @@ pub struct Uncertainty {
     pub resolution: f64,
     pub min_probability: f64,
     pub designs: Vec<Spread>,
+}
+
+impl Uncertainty {
+    /// These designs followed by `more`'s, sampled on the same loops (the
+    /// same draws, seed and resolution): how the static gains' Monte Carlo
+    /// and the dynamic controllers', two stages, become one table. Two
+    /// runs of different draws are refused, not mixed.
+    pub fn followed_by(mut self, more: Uncertainty) -> Result<Uncertainty> {
+        let draws = |u: &Uncertainty| (u.samples, u.seed, u.resolution, u.min_probability);
+        if draws(&self) != draws(&more) {
+            return Err(Error::numerical(
+                "the Monte Carlo",
+                format!(
+                    "the static gains were sampled as (samples, seed, resolution, min \
+                     probability) = {:?}, the controllers as {:?}",
+                    draws(&self),
+                    draws(&more)
+                ),
+            ));
+        }
+        self.designs.extend(more.designs);
+        Ok(self)
+    }
 }
 
 /// The fit's estimate with its covariance factored once.
@@ -617,6 +640,32 @@ mod tests {
         };
         assert_eq!(run(3, 1), run(3, 2));
         assert_ne!(run(3, 1), run(4, 1));
+    }
+
+    /// The static gains' table and the controllers' join only when drawn
+    /// alike; otherwise the mismatch is named, not published as one.
+    #[test]
+    fn two_monte_carlos_join_only_on_the_same_draws() {
+        let run = |seed, name: &str| Uncertainty {
+            samples: 10,
+            seed,
+            resolution: SAMPLE_RESOLUTION,
+            min_probability: 0.95,
+            designs: vec![spread(
+                name,
+                Some(1.0),
+                [Some(1.0), None].into_iter(),
+                &UncertaintyConfig::default(),
+            )],
+        };
+        let joined = run(1, "static").followed_by(run(1, "dynamic")).unwrap();
+        let names: Vec<&str> = joined.designs.iter().map(|d| d.design.as_str()).collect();
+        assert_eq!(names, ["static", "dynamic"]);
+        let err = run(1, "static")
+            .followed_by(run(2, "dynamic"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("the controllers as (10, 2,"), "{err}");
     }
 
     #[test]
