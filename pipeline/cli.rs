@@ -7,7 +7,7 @@ use crate::run::STAGES;
 use crate::stage::Stage;
 use clap::{Parser, Subcommand};
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 
@@ -51,7 +51,8 @@ pub enum Command {
         #[arg(long)]
         strict: bool,
     },
-    /// Show each stage as fresh or stale, and why.
+    /// Show each stage as fresh or stale, and why, and the lab files
+    /// under the raw data that no config entry reads.
     Status {
         #[arg(long)]
         json: bool,
@@ -532,7 +533,18 @@ fn status(engine: &Engine, json: bool, verify: bool, out: &mut dyn Write) -> Res
             )],
         });
     }
+    let unread = engine.unread_lab_files();
     if json {
+        if !unread.is_empty() {
+            status.push(crate::engine::StageStatus {
+                stage: "raw_data",
+                fresh: false,
+                reasons: unread
+                    .iter()
+                    .map(|f| format!("{f}: a lab file no config entry reads"))
+                    .collect(),
+            });
+        }
         return writeln!(out, "{}", to_json(&status)).map_err(io);
     }
     let w = crate::run::name_width();
@@ -542,6 +554,27 @@ fn status(engine: &Engine, json: bool, verify: bool, out: &mut dyn Write) -> Res
         } else {
             writeln!(out, "{:<w$} stale: {}", s.stage, s.reasons.join("; ")).map_err(io)?;
         }
+    }
+    unread_lab_files(engine.raw_dir(), &unread, out)
+}
+
+/// The lab files no config entry reads, as `git status` lists untracked
+/// files, with the command that shows what each holds and the reader's
+/// keys to read it with.
+fn unread_lab_files(raw: &Path, unread: &[String], out: &mut dyn Write) -> Result<()> {
+    if unread.is_empty() {
+        return Ok(());
+    }
+    let io = |e| Error::io("standard output", "write to", e);
+    writeln!(
+        out,
+        "\nlab files no config entry reads (a `[[response]]`, `[[hammer]]` or \
+         `[[hammer_point]]` entry reads one: docs/config.md):"
+    )
+    .map_err(io)?;
+    for f in unread {
+        let path = raw.join(f);
+        writeln!(out, "  {f}  (`pipeline inspect {}`)", path.display()).map_err(io)?;
     }
     Ok(())
 }

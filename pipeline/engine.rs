@@ -338,6 +338,23 @@ struct Judgement {
 pub type Observer<'a> = &'a (dyn Fn(&StageReport) + Sync);
 
 impl<'a> Engine<'a> {
+    /// The raw-data directory, as given.
+    pub fn raw_dir(&self) -> &Path {
+        &self.raw_dir
+    }
+
+    /// The lab files under the raw-data directory that no stage's config
+    /// entry reads, relative to it ([`crate::lab_files`]).
+    pub fn unread_lab_files(&self) -> Vec<String> {
+        let read: BTreeSet<PathBuf> = self
+            .stages
+            .iter()
+            .flat_map(|s| (s.raw_inputs)(&self.config.config))
+            .filter_map(|r| self.raw_dir.join(&r.path).canonicalize().ok())
+            .collect();
+        crate::lab_files::unread(&self.raw_dir, &read)
+    }
+
     /// An engine over `stages`, reading raw files under `raw_dir` and keeping
     /// results under `results`. Refuses a results directory inside the raw
     /// data: nothing may ever be written there.

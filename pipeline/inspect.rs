@@ -91,6 +91,13 @@ fn read_bytes(path: &Path) -> Result<Vec<u8>> {
     std::fs::read(path).map_err(|e| Error::io(path, "read", e))
 }
 
+/// The extensions the readers take ([`format_of`]): what makes a file
+/// under the raw data a lab file (`pipeline status` lists those no config
+/// entry reads).
+pub const LAB_EXTENSIONS: &[&str] = &[
+    "dat", "sdf", "uff", "unv", "txt", "x", "mcap", "lvm", "tdms", "mat", "csv",
+];
+
 /// The format `--format` names, or the one the extension (and a CSV's
 /// header) implies; `command` (`inspect`, `convert`) says what else the
 /// command reads when the extension is none of the lab's.
@@ -805,4 +812,21 @@ pub fn convert(input: &Path, output: &Path, how: ReadAs, raw_dir: &Path) -> Resu
         table.height(),
         output.display()
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The list `status` judges lab files by is the readers' own: every
+    /// extension in it has a format, and one outside it has none.
+    #[test]
+    fn every_lab_extension_has_a_reader() {
+        for ext in LAB_EXTENSIONS {
+            let path = std::path::PathBuf::from(format!("x.{ext}"));
+            let found = format_of("inspect", &path, b"time_s,force_N\n", None);
+            assert!(found.is_ok(), "{ext}: {found:?}");
+        }
+        assert!(format_of("inspect", Path::new("x.md"), b"", None).is_err());
+    }
 }

@@ -13,6 +13,7 @@ pub mod engine;
 mod error;
 pub mod fence;
 pub mod inspect;
+mod lab_files;
 mod progress;
 mod run;
 pub use run::STAGES;

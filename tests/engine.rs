@@ -704,3 +704,39 @@ fn analyzer_files_of_every_format_are_ingested() {
     p.snapshots()
         .bind(|| insta::assert_snapshot!("a_closed_loop_without_its_gain", r.transcript()));
 }
+
+/// Issue 41, in part: a measurement copied into the raw data is named by
+/// `status` (text and JSON) until an entry reads it; the shipped study's
+/// every lab file is read.
+#[test]
+fn status_lists_the_lab_files_no_entry_reads() {
+    let p = Project::new();
+    let block = "lab files no config entry reads";
+    assert!(!p.ok(&["status"]).contains(block));
+    let from =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/external/HP35665A.DAT");
+    std::fs::copy(from, p.path("raw_data/analyzer/second.DAT")).unwrap();
+    let status = p.ok(&["status"]);
+    let listed = "  analyzer/second.DAT  (`pipeline inspect raw_data/analyzer/second.DAT`)";
+    assert!(
+        status.contains(block) && status.contains(listed),
+        "{status}"
+    );
+    let json: serde_json::Value = serde_json::from_str(&p.ok(&["status", "--json"])).unwrap();
+    let raw = json
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["stage"] == "raw_data")
+        .unwrap();
+    assert_eq!(
+        raw["reasons"],
+        serde_json::json!(["analyzer/second.DAT: a lab file no config entry reads"])
+    );
+    // An entry that reads it takes it off the list.
+    p.edit_config(
+        "[[response]]\nfile = \"analyzer/open_loop_swept.dat\"",
+        "[[response]]\nfile = \"analyzer/second.DAT\"\nrole = \"open_loop\"\n\n[[response]]\nfile = \"analyzer/open_loop_swept.dat\"",
+    );
+    assert!(!p.ok(&["status"]).contains(block));
+}
