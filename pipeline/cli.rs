@@ -559,8 +559,9 @@ fn status(engine: &Engine, json: bool, verify: bool, out: &mut dyn Write) -> Res
 }
 
 /// The lab files no config entry reads, as `git status` lists untracked
-/// files, with the command that shows what each holds and the reader's
-/// keys to read it with.
+/// files: each with the command that shows what it holds, under a line
+/// that names the entries which read lab files and where they are
+/// described.
 fn unread_lab_files(raw: &Path, unread: &[String], out: &mut dyn Write) -> Result<()> {
     if unread.is_empty() {
         return Ok(());
