@@ -1,25 +1,18 @@
 //! The dynamic controllers on loops sampled from the fit's uncertainties.
 
 use super::prelude::*;
-use super::uncertainty::sampled_fit;
+use super::uncertainty::{Params, sampled_fit};
 use super::{Damping, Dynamic};
 
 pub(crate) struct DynamicUncertainty;
-
-params! {
-    struct Params {
-        cfg: UncertaintyConfig = "uncertainty",
-        model: design::ModelConfig = "model",
-        chain: SensorChain = "sensor_chain",
-    }
-}
 
 /// The Monte Carlo of the dynamic controllers, a stage apart from the
 /// static gains' (`uncertainty`, which publishes both in one table): the
 /// controllers depend on the design model, not on `gains`, so a sweep of
 /// `gains.gammas` samples them once instead of once a point (they were
 /// half the Monte Carlo's time). The same draws as `uncertainty`'s: the
-/// `i`-th loop of both comes from the seed's `i`-th stream.
+/// `i`-th loop of both comes from the seed's `i`-th stream, and both read
+/// the same config slices (`uncertainty`'s [`Params`]).
 impl StageDef for DynamicUncertainty {
     const VERSION: u32 = 1;
     const ABOUT: &'static str = "the dynamic controllers on loops sampled from the fit's \
@@ -36,7 +29,7 @@ impl StageDef for DynamicUncertainty {
         let candidates = designs::applicable_controllers(dynamic.as_ref().map(|d| &d.comparison));
         // A fit that did not converge is sampled by neither stage
         // (`uncertainty` says why).
-        let fit = sampled_fit(&p.model, &p.cfg, fit.as_ref()).filter(|f| f.converged);
+        let fit = sampled_fit(&p, fit.as_ref()).filter(|f| f.converged);
         let (Some(fit), false) = (fit, candidates.is_empty()) else {
             return Ok(ctx.produce(&None::<uncertainty::Uncertainty>));
         };

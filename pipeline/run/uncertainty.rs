@@ -6,6 +6,8 @@ use super::{ClosedLoop, Damping, DynamicUncertainty, Gains};
 pub(crate) struct Uncertainty;
 
 params! {
+    /// Also `dynamic_uncertainty`'s: the two halves of one Monte Carlo
+    /// read the same slices.
     struct Params {
         cfg: UncertaintyConfig = "uncertainty",
         model: design::ModelConfig = "model",
@@ -33,7 +35,7 @@ impl StageDef for Uncertainty {
     ) -> Result<Produced> {
         let none = serde_json::json!({ "sampled": false });
         let nothing = || ctx.produce(&None::<uncertainty::Uncertainty>).json("summary", &none);
-        let Some(fit) = sampled_fit(&p.model, &p.cfg, fit.as_ref()) else {
+        let Some(fit) = sampled_fit(&p, fit.as_ref()) else {
             return Ok(nothing());
         };
         if !fit.converged {
@@ -62,11 +64,7 @@ impl StageDef for Uncertainty {
 /// The fit the Monte Carlo draws from: the one the design uses, when
 /// `uncertainty.samples` asks for any (whether it converged is the
 /// caller's to check).
-pub(super) fn sampled_fit<'f>(
-    model: &design::ModelConfig,
-    cfg: &UncertaintyConfig,
-    fit: Option<&'f DampingFit>,
-) -> Option<&'f DampingFit> {
-    let fitted = model.damping == ModalDamping::Fitted && cfg.samples > 0;
+pub(super) fn sampled_fit<'f>(p: &Params, fit: Option<&'f DampingFit>) -> Option<&'f DampingFit> {
+    let fitted = p.model.damping == ModalDamping::Fitted && p.cfg.samples > 0;
     fit.filter(|_| fitted)
 }
