@@ -125,7 +125,13 @@ fn the_report_renders_in_a_browser_with_every_figure_and_no_console_error() {
     let status = body_attribute(&dom, "data-figures");
     assert!(status.starts_with("ok "), "{status}");
     let shown: usize = status[3..].parse().unwrap();
-    assert_eq!(shown, html.matches("<img ").count());
+    // One picture a figure (the `<noscript>` copies are not images).
+    assert_eq!(shown, html.matches("<figure id=").count());
+    assert_eq!(
+        html.matches("class=\"picture\"").count(),
+        html.matches("class=\"chart-data\"").count(),
+        "every figure with curves carries its picture deflated"
+    );
     assert!(shown >= 20, "{status}");
     // Every figure with curves became a chart.
     let charts = body_attribute(&dom, "data-charts");
@@ -178,10 +184,14 @@ fn the_browser_check_catches_a_broken_figure_and_a_console_error() {
             1,
         )
         .replacen("<script>", "<script>console.error('deliberate');\n", 1);
+    // And a picture stored deflated whose member is not gzip.
+    let at = bad.find("class=\"picture\"").unwrap();
+    let member = at + bad[at..].find('>').unwrap() + 1;
+    let bad = format!("{}AAAA{}", &bad[..member], &bad[member..]);
     std::fs::write(&page, bad).unwrap();
     let (dom, log) = render(&page);
     assert!(
-        dom.contains("data-figures=\"broken 1 of"),
+        dom.contains("data-figures=\"broken 2 of"),
         "{}",
         &dom[..dom.len().min(300)]
     );

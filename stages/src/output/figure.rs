@@ -640,10 +640,15 @@ pub fn render_panels(name: &str, charts: &[LineChart], forms: Forms) -> Result<F
 /// figure is drawn, in parallel with the other figures, instead of in the
 /// report on the run's critical path.
 pub fn gzip(data: &[u8]) -> Vec<u8> {
+    gzip_at(data, 9)
+}
+
+/// [`gzip`] at deflate level `level` (1 fastest … 9 best).
+pub fn gzip_at(data: &[u8], level: u32) -> Vec<u8> {
     use std::io::Write as _;
     let mut z = flate2::GzBuilder::new()
         .mtime(0)
-        .write(Vec::new(), flate2::Compression::best());
+        .write(Vec::new(), flate2::Compression::new(level.min(9)));
     // Writing to a Vec cannot fail.
     let _ = z.write_all(data);
     z.finish().unwrap_or_default()
@@ -784,23 +789,27 @@ fn render_forms(
     })
 }
 
+/// The deflate level of [`encode_png`].
+const PNG_LEVEL: u32 = 6;
+
 /// An 8-bit RGB PNG of `rgb` (rows top to bottom), as the PNG
 /// specification (ISO/IEC 15948, W3C PNG 2nd ed.) lays it out: the
 /// signature, `IHDR`, one `IDAT` holding the zlib stream of the scanlines,
 /// `IEND`, each chunk with its CRC-32. Every scanline takes the `Up`
 /// filter: a figure is mostly rows like the one above, so the differences
-/// are runs of zeros, and zlib's fast match search (level 2) then gives
-/// files less than half the size of the `png` crate's fast mode. On the
-/// shipped study's 31 figures level 2 does half the work of level 3 for
-/// files 3 % larger (45 kB in all); level 6 is a further fifth smaller
-/// but three times slower than level 3.
+/// are runs of zeros, and zlib's match search then gives files less than
+/// half the size of the `png` crate's fast mode. Level 6: on the shipped
+/// study's 42 figures it makes them a fifth smaller than level 2 (2.04 →
+/// 1.6 MB, which `results/`'s 15 MB budget needed) for about 4 ms more a
+/// figure, drawn in parallel off the run's critical path
+/// (docs/benchmarks.md).
 fn encode_png(rgb: &[u8], width: u32, height: u32) -> Result<Vec<u8>> {
     use std::io::Write as _;
     let stride = 3 * width as usize;
     if rgb.len() != stride * height as usize {
         return Err(Error::numerical("PNG encoding", "buffer size mismatch"));
     }
-    let mut z = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::new(2));
+    let mut z = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::new(PNG_LEVEL));
     let mut line = vec![0u8; stride + 1];
     line[0] = 2; // Up
     let mut above: &[u8] = &vec![0u8; stride];

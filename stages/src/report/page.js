@@ -321,11 +321,37 @@
     this.draw();
   };
 
-  // The curves beside a picture: Base64 of their JSON as a gzip member.
-  function curves(script) {
+  // A gzip member inlined as Base64, inflated by the browser.
+  function inflated(script) {
     var bytes = Uint8Array.from(atob(script.textContent.trim()), function (c) { return c.charCodeAt(0); });
-    var stream = new Blob([bytes]).stream().pipeThrough(new DecompressionStream('gzip'));
-    return new Response(stream).text().then(JSON.parse);
+    return new Response(new Blob([bytes]).stream().pipeThrough(new DecompressionStream('gzip')));
+  }
+
+  // The curves beside a picture: their JSON.
+  function curves(script) {
+    return inflated(script).text().then(JSON.parse);
+  }
+
+  // Every picture stored deflated (the figures with curves) as an image
+  // before its member; without DecompressionStream, the file beside the
+  // page. The images exist when this returns, their pictures when the
+  // promise settles.
+  function pictures() {
+    var stored = document.querySelectorAll('script.picture');
+    return Promise.all(Array.prototype.map.call(stored, function (script) {
+      var img = document.createElement('img');
+      img.alt = script.getAttribute('data-alt');
+      script.parentNode.insertBefore(img, script);
+      var shown = typeof DecompressionStream === 'undefined'
+        ? Promise.resolve(script.getAttribute('data-file'))
+        : inflated(script).text().then(function (svg) {
+          return URL.createObjectURL(new Blob([svg], { type: 'image/svg+xml' }));
+        });
+      return shown.then(function (url) {
+        img.src = url;
+        return img.decode();
+      }).catch(function () { /* the figures check reports it */ });
+    }));
   }
 
   function interactive() {
@@ -364,6 +390,7 @@
       : 'ok ' + imgs.length);
   }
 
+  var drawn = pictures();
   interactive();
-  window.addEventListener('load', check);
+  window.addEventListener('load', function () { drawn.then(check); });
 })();

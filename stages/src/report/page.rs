@@ -2,17 +2,20 @@
 //! its Markdown twin.
 //!
 //! The page is one file that needs no network: its style and script are
-//! inlined ([`STYLE`], [`SCRIPT`]), every figure is its SVG as a `data:`
-//! URL, and each figure with curves carries them as JSON beside it. With
-//! scripts on, the script draws those curves as an interactive chart
-//! (zoom, pan, hover readout, traces toggled from the legend, reset) in
-//! place of the picture; with scripts off, or for the Markdown twin, the
-//! SVG is the figure. A table of contents stays in view on a wide screen;
+//! inlined ([`STYLE`], [`SCRIPT`]), every figure's SVG is inlined (a line
+//! chart's as a gzip member the script inflates, the matrix's as a
+//! `data:` URL), and each figure with curves carries them as JSON beside
+//! it. With scripts on, the script draws those curves as an interactive
+//! chart (zoom, pan, hover readout, traces toggled from the legend, reset)
+//! in place of the picture, which stays for printing; with scripts off
+//! the page shows `figures/<file>.svg` beside it, as the Markdown twin
+//! does. A table of contents stays in view on a wide screen;
 //! every section and figure has an anchor (`#closed-loop-gamma-1`).
 
 use super::glance::Glance;
 use super::{Block, Builder, ReportFigure};
 use crate::output::base64::encode as base64;
+use crate::output::figure::gzip_at;
 use crate::output::html::escape;
 
 /// The page's style sheet.
@@ -131,14 +134,46 @@ fn glance_html(out: &mut String, g: &Glance) {
     out.push_str("</section>\n");
 }
 
-fn figure_html(out: &mut String, f: &ReportFigure) {
-    let label = format!("{}: {}", f.number, f.caption);
-    out.push_str(&format!(
-        "<figure id=\"{}\"><img alt=\"{}\" src=\"{}\">",
-        f.anchor,
-        escape(&label),
-        svg_data_uri(&f.forms.svg)
-    ));
+/// Deflate level of the pictures inlined as gzip: level 9 takes twice
+/// the time for 2 % less on the shipped study's SVGs.
+const PICTURE_LEVEL: u32 = 6;
+
+/// The inlined form of each figure's picture, in the page's order: a
+/// figure with curves (every line chart) carries its SVG as Base64 of a
+/// gzip member, which the script inflates into the `<img>` (the SVG is a
+/// fifth of that size deflated, and it is the same file as
+/// `figures/<file>.svg`: inlined as text it was two thirds of the page);
+/// a matrix keeps its SVG as a `data:` URL. Deflated in parallel.
+fn pictures(b: &Builder) -> Vec<Picture> {
+    use rayon::prelude::*;
+    b.figures
+        .par_iter()
+        .map(|f| match f.forms.chart {
+            Some(_) => Picture::Deflated(base64(&gzip_at(f.forms.svg.as_bytes(), PICTURE_LEVEL))),
+            None => Picture::DataUri(svg_data_uri(&f.forms.svg)),
+        })
+        .collect()
+}
+
+enum Picture {
+    DataUri(String),
+    Deflated(String),
+}
+
+fn figure_html(out: &mut String, f: &ReportFigure, picture: &Picture) {
+    let label = escape(&format!("{}: {}", f.number, f.caption));
+    out.push_str(&format!("<figure id=\"{}\">", f.anchor));
+    match picture {
+        Picture::DataUri(uri) => out.push_str(&format!("<img alt=\"{label}\" src=\"{uri}\">")),
+        // The script makes the image from the member; without scripts
+        // the file beside the page stands in.
+        Picture::Deflated(member) => out.push_str(&format!(
+            "<script type=\"application/gzip+base64\" class=\"picture\" data-alt=\"{label}\" \
+             data-file=\"figures/{file}.svg\">{member}</script>\
+             <noscript><img alt=\"{label}\" src=\"figures/{file}.svg\"></noscript>",
+            file = f.file
+        )),
+    }
     if let Some(chart) = &f.forms.chart {
         out.push_str(&format!(
             "<script type=\"application/gzip+base64\" class=\"chart-data\">{}</script>",
@@ -167,6 +202,7 @@ pub(crate) fn html(b: &Builder) -> String {
     );
     out.push_str(&contents(b));
     out.push_str("<main>\n");
+    let pictures = pictures(b);
     let mut open = false;
     for block in &b.blocks {
         match block {
@@ -183,7 +219,7 @@ pub(crate) fn html(b: &Builder) -> String {
             }
             Block::Text(s) => out.push_str(&format!("<p>{}</p>\n", escape(s))),
             Block::Table(head, rows) => table_html(&mut out, head, rows),
-            Block::Figure(i) => figure_html(&mut out, &b.figures[*i]),
+            Block::Figure(i) => figure_html(&mut out, &b.figures[*i], &pictures[*i]),
         }
     }
     if open {
