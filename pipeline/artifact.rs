@@ -35,7 +35,13 @@ pub struct Produced {
     /// (a fit that did not converge, a design unstable through the real
     /// chain); `run --strict` makes them errors.
     pub(crate) warnings: Vec<String>,
+    /// Keep only `summary.json` of the files ([`Produced::summary_only`]).
+    summary_only: bool,
 }
+
+/// Each stage's summary, the file `results/summary.json` and a sweep
+/// point's record gather.
+pub const SUMMARY_FILE: &str = "summary.json";
 
 /// Where an encoder writes: a file or memory, either of which it may seek in.
 trait WriteSeek: Write + Seek {}
@@ -81,6 +87,21 @@ impl Produced {
         }
     }
 
+    /// Keeps the value and `summary.json` and drops every other file
+    /// unencoded: a sweep point that draws no figures, whose record reads
+    /// only the summaries and whose stages read no upstream file. Its keys
+    /// are not a run's (they name the forms drawn, none), so no run ever
+    /// publishes from what it stored.
+    pub(crate) fn summary_only(mut self) -> Self {
+        self.summary_only = true;
+        self
+    }
+
+    /// Whether `name` is a file this result keeps.
+    fn keeps(&self, name: &str) -> bool {
+        !self.summary_only || name == SUMMARY_FILE
+    }
+
     fn fail(&mut self, e: Error) {
         self.failure.get_or_insert(e);
     }
@@ -90,6 +111,9 @@ impl Produced {
     fn push(&mut self, name: String, bytes: Vec<u8>) {
         if !self.names.insert(name.clone()) {
             self.fail(duplicate(&name));
+            return;
+        }
+        if !self.keeps(&name) {
             return;
         }
         match &self.store {
@@ -117,6 +141,9 @@ impl Produced {
             self.fail(duplicate(&name));
             return Ok(());
         }
+        if !self.keeps(&name) {
+            return Ok(());
+        }
         match self.store.clone() {
             None => {
                 let mut bytes = Cursor::new(Vec::new());
@@ -134,6 +161,9 @@ impl Produced {
     /// Adds `<name>.csv` and `<name>.parquet`, encoded one after the other,
     /// each straight into the store.
     pub fn table(mut self, table: &Table) -> Result<Self> {
+        if self.summary_only {
+            return Ok(self);
+        }
         let failed = |e| encoding(&table.name, e);
         let mut df = to_frame(table).map_err(failed)?;
         self.push_written(format!("{}.csv", table.name), |w| {
@@ -144,6 +174,9 @@ impl Produced {
 
     /// Adds `<name>.parquet` alone: a table too long to be useful as CSV.
     pub fn parquet(mut self, table: &Table) -> Result<Self> {
+        if self.summary_only {
+            return Ok(self);
+        }
         let failed = |e| encoding(&table.name, e);
         let mut df = to_frame(table).map_err(failed)?;
         self.push_written(format!("{}.parquet", table.name), |w| {

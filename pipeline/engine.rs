@@ -959,7 +959,11 @@ impl<'a> Engine<'a> {
             let Some(m) = by_stage.get(stage.name) else {
                 continue;
             };
-            let Some(o) = m.outputs.iter().find(|o| o.name == "summary.json") else {
+            let Some(o) = m
+                .outputs
+                .iter()
+                .find(|o| o.name == crate::artifact::SUMMARY_FILE)
+            else {
                 continue;
             };
             let Ok(bytes) = self.store.get(&o.hash) else {

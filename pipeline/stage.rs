@@ -231,6 +231,7 @@ tuple_inputs!(A, B, C, D, E, F, G, H, I, J, K);
 tuple_inputs!(A, B, C, D, E, F, G, H, I, J, K, L);
 tuple_inputs!(A, B, C, D, E, F, G, H, I, J, K, L, M);
 tuple_inputs!(A, B, C, D, E, F, G, H, I, J, K, L, M, N);
+tuple_inputs!(A, B, C, D, E, F, G, H, I, J, K, L, M, N, O);
 
 impl Stage {
     /// The engine's row for stage `S`: its lists from its types.
@@ -342,7 +343,11 @@ impl Context<'_> {
     /// The stage's output, starting from its typed value: files added to it
     /// go to the artifact store as they are added.
     pub fn produce<T: serde::Serialize>(&self, value: &T) -> Produced {
-        Produced::streaming(value, self.store.clone())
+        let produced = Produced::streaming(value, self.store.clone());
+        match self.forms {
+            stages::output::figure::Forms::Nothing => produced.summary_only(),
+            _ => produced,
+        }
     }
 
     /// Where every stage's current result came from.

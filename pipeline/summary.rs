@@ -8,6 +8,7 @@ use stages::beam::fem::ModelSummary;
 use stages::beam::modal::ModalSummary;
 use stages::beam::piezo::BondedSummary;
 use stages::control::dynamic::summary::StudySummary;
+use stages::control::hinf::chain_safe::ChainSafeDesigns;
 use stages::control::hinf::design::GainRow;
 use stages::control::hinf::summary::{ClosedLoopCheck, LoopExport};
 use stages::control::target::discrete::ExportSummary;
@@ -20,7 +21,9 @@ use stages::hammer::output::PointSummary;
 
 /// The version of `results/summary.json`'s layout (README, "Summary").
 /// Raise it when a key is renamed or removed; adding keys keeps it.
-pub const SUMMARY_SCHEMA: u32 = 1;
+/// 2: `closed_loop[].chain_safe` moved to the `chain_safe` stage
+/// (`chain_safe.designs[].chain_safe`).
+pub const SUMMARY_SCHEMA: u32 = 2;
 
 /// `results/summary.json`: the layout's version, then the summary of each
 /// stage that writes one, under the stage's name; a stage that has not
@@ -51,10 +54,12 @@ struct SummaryFile {
     /// One row per design.
     #[serde(default)]
     gains: Option<Vec<GainRow>>,
-    /// One entry per design: its loop through the sensor chain and its
-    /// chain-safe rescaling.
+    /// One entry per design: its loop through the sensor chain.
     #[serde(default)]
     closed_loop: Option<Vec<ClosedLoopCheck<'static>>>,
+    /// Each design's rescaling for the chain.
+    #[serde(default)]
+    chain_safe: Option<ChainSafeDesigns>,
     #[serde(default)]
     dynamic: Option<DynamicEntry>,
     /// One entry per measurement.

@@ -83,7 +83,7 @@ fn designs_sit_under_their_bounds_and_the_exported_model_reproduces_them() {
     stages::assert_close!(gamma0, bound, rel = 1e-12, "{gamma0} vs {bound}");
     let listed = summary["model"]["open_loop_bound"].as_f64().unwrap();
     stages::assert_close!(listed, bound, rel = 1e-12, "{listed} vs {bound}");
-    assert_eq!(summary["schema"], 1);
+    assert_eq!(summary["schema"], 2);
     let mat = std::fs::read(p.path("results/model/model.mat")).unwrap();
     assert!(mat.starts_with(b"MATLAB 5.0 MAT-file"));
 
@@ -93,7 +93,12 @@ fn designs_sit_under_their_bounds_and_the_exported_model_reproduces_them() {
     let checks: serde_json::Value =
         serde_json::from_str(&p.read("results/closed_loop/summary.json")).unwrap();
     assert_eq!(checks, summary["closed_loop"]);
-    for c in checks.as_array().unwrap() {
+    let rescaled: serde_json::Value =
+        serde_json::from_str(&p.read("results/chain_safe/summary.json")).unwrap();
+    assert_eq!(rescaled, summary["chain_safe"]);
+    let rescaled = rescaled["designs"].as_array().unwrap();
+    assert_eq!(rescaled.len(), checks.as_array().unwrap().len());
+    for (c, r) in checks.as_array().unwrap().iter().zip(rescaled) {
         let chain = &c["through_chain"];
         let stable = chain["stable"].as_bool().unwrap();
         assert_eq!(stable, chain["true_norm"].is_object(), "{c}");
@@ -101,7 +106,7 @@ fn designs_sit_under_their_bounds_and_the_exported_model_reproduces_them() {
             stable || chain["gain_margin"].as_f64().unwrap() < 1.0,
             "{c}"
         );
-        let safe = &c["chain_safe"];
+        let safe = &r["chain_safe"];
         assert!(
             safe["gain_margin"]
                 .as_f64()
@@ -120,7 +125,7 @@ fn designs_sit_under_their_bounds_and_the_exported_model_reproduces_them() {
         "results/closed_loop/closed_loop_gamma_0p1.png",
         "results/closed_loop/closed_loops.svg",
         "results/closed_loop/responses.parquet",
-        "results/closed_loop/chain_trade_off.svg",
+        "results/chain_safe/chain_trade_off.svg",
         "results/placement/gramian_trace.png",
         "results/placement/placement_measures.svg",
         "results/placement/placement.csv",

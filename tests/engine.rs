@@ -171,6 +171,7 @@ fn run_one_stage_runs_what_is_stale_upstream_and_force_and_downstream() {
             ("model".into(), "computed".into()),
             ("gains".into(), "computed".into()),
             ("closed_loop".into(), "computed".into()),
+            ("chain_safe".into(), "computed".into()),
             ("dynamic".into(), "computed".into()),
             ("dynamic_uncertainty".into(), "computed".into()),
             ("uncertainty".into(), "computed".into()),
@@ -411,7 +412,7 @@ fn bad_input_at_every_entry_point_is_named() {
     assert_eq!(r.status, 1);
     assert_eq!(
         r.stderr,
-        "error: unknown stage `modl`: expected `all` or one of fem, modal, bonded, hammer, response, frf, modal_id, damping, correlation, duhamel, model, gains, closed_loop, dynamic, dynamic_uncertainty, uncertainty, export, placement, validate, report\n"
+        "error: unknown stage `modl`: expected `all` or one of fem, modal, bonded, hammer, response, frf, modal_id, damping, correlation, duhamel, model, gains, closed_loop, chain_safe, dynamic, dynamic_uncertainty, uncertainty, export, placement, validate, report\n"
     );
     let r = p.run(&["--config", "configs/missing.toml", "run", "all"]);
     assert!(

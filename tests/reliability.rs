@@ -497,8 +497,8 @@ fn a_failed_stage_leaves_the_results_that_stand_and_names_what_did_not_run() {
     }
     assert!(
         r.stdout.contains(
-            "not run: damping, correlation, duhamel, model, gains, closed_loop, dynamic, \
-             dynamic_uncertainty, uncertainty, export, placement, validate, report (see the \
+            "not run: damping, correlation, duhamel, model, gains, closed_loop, chain_safe, \
+             dynamic, dynamic_uncertainty, uncertainty, export, placement, validate, report (see the \
              error below)"
         ),
         "{}",

@@ -1,7 +1,7 @@
 //! Every design for a real-time target.
 
 use super::prelude::*;
-use super::{ClosedLoop, Dynamic, Gains, Model};
+use super::{ChainSafe, Dynamic, Gains, Model};
 
 pub(crate) struct Export;
 
@@ -15,24 +15,24 @@ params! {
 
 /// Every design for a real-time target (`discrete::export`).
 impl StageDef for Export {
-    const VERSION: u32 = 5;
+    const VERSION: u32 = 6;
     const ABOUT: &'static str = "every design for a real-time target, each checked on the \
         sampled loop it runs in: gains (with the chain-safe one rescaled to keep its margins \
         there), and the dynamic controllers by Tustin's rule as second-order sections, in a C \
         header and JSON";
     type Value = discrete::ExportSummary;
     type Params = Params;
-    type Inputs = (Model, Gains, ClosedLoop, Dynamic);
+    type Inputs = (Model, Gains, ChainSafe, Dynamic);
 
     fn run(
         ctx: &Context,
         p: Params,
-        (l, gains, loops, dynamic): <Self::Inputs as Inputs>::Values,
+        (l, gains, safe, dynamic): <Self::Inputs as Inputs>::Values,
     ) -> Result<Produced> {
         let exported = ctx.check(discrete::export(&discrete::ExportInputs {
             l: &l.plant,
             gains: &gains,
-            loops: &loops,
+            safe: &safe,
             dynamic: dynamic.as_ref(),
             chain: &p.chain,
             cfg: &p.cfg,

@@ -42,6 +42,7 @@ table! {
     model::Model,
     gains::Gains,
     closed_loop::ClosedLoop,
+    chain_safe::ChainSafe,
     dynamic::Dynamic,
     dynamic_uncertainty::DynamicUncertainty,
     uncertainty::Uncertainty,

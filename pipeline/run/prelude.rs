@@ -11,6 +11,7 @@ pub(crate) use stages::beam::piezo;
 pub(crate) use stages::control::chain::hold::Hold;
 pub(crate) use stages::control::designs;
 pub(crate) use stages::control::dynamic::{self, DynamicStudy, PaperCase};
+pub(crate) use stages::control::hinf::chain_safe;
 pub(crate) use stages::control::hinf::closed_loop;
 pub(crate) use stages::control::hinf::design;
 pub(crate) use stages::control::hinf::summary::LoopExport;

@@ -2,7 +2,7 @@
 
 use super::prelude::*;
 use super::{
-    ClosedLoop, Correlation, Damping, Duhamel, Dynamic, Export, Fem, Frf, Gains, Modal, ModalId,
+    ChainSafe, ClosedLoop, Correlation, Damping, Duhamel, Dynamic, Export, Fem, Frf, Gains, Modal, ModalId,
     Placement, Uncertainty, Validate,
 };
 
@@ -15,7 +15,7 @@ params! {
 }
 
 impl StageDef for Report {
-    const VERSION: u32 = 19;
+    const VERSION: u32 = 20;
     const ABOUT: &'static str =
         "the validation report: one self-contained HTML page and its Markdown twin";
     /// How many figures it shows.
@@ -32,6 +32,7 @@ impl StageDef for Report {
         Damping,
         Gains,
         ClosedLoop,
+        ChainSafe,
         Dynamic,
         Validate,
         Uncertainty,
@@ -47,6 +48,7 @@ impl StageDef for Report {
         Correlation,
         Damping,
         ClosedLoop,
+        ChainSafe,
         Dynamic,
         Validate,
         Uncertainty,
@@ -57,8 +59,8 @@ impl StageDef for Report {
         let (model, modes, placement, simulations, hammer_frfs, identified, correlation) = (
             inputs.0, inputs.1, inputs.2, inputs.3, inputs.4, inputs.5, inputs.6,
         );
-        let (fit, gains, loops, dynamic, validations, uncertainty, export) = (
-            inputs.7, inputs.8, inputs.9, inputs.10, inputs.11, inputs.12, inputs.13,
+        let (fit, gains, loops, safe, dynamic, validations, uncertainty, export) = (
+            inputs.7, inputs.8, inputs.9, inputs.10, inputs.11, inputs.12, inputs.13, inputs.14,
         );
         let r = ctx.check(report::build(&report::ReportInput {
             config_hash: &ctx.config_hash,
@@ -72,6 +74,7 @@ impl StageDef for Report {
             model_gain: p.model.gain.unwrap_or(1.0),
             gains: &gains,
             loops: &loops,
+            safe: &safe,
             validations: &validations,
             uncertainty: uncertainty.as_ref(),
             export: &export,

@@ -1,7 +1,7 @@
 //! Every design on loops sampled from the fit's uncertainties.
 
 use super::prelude::*;
-use super::{ClosedLoop, Damping, DynamicUncertainty, Gains};
+use super::{ChainSafe, Damping, DynamicUncertainty, Gains};
 
 pub(crate) struct Uncertainty;
 
@@ -21,17 +21,17 @@ params! {
 /// on the same draws, published together. Nothing to sample without a
 /// fit the design uses, or with `uncertainty.samples = 0`.
 impl StageDef for Uncertainty {
-    const VERSION: u32 = 6;
+    const VERSION: u32 = 7;
     const ABOUT: &'static str = "every design on loops sampled from the fit's uncertainties: \
         P(stable) and the norm's spread through the chain";
     type Value = Option<uncertainty::Uncertainty>;
     type Params = Params;
-    type Inputs = (Damping, Gains, ClosedLoop, DynamicUncertainty);
+    type Inputs = (Damping, Gains, ChainSafe, DynamicUncertainty);
 
     fn run(
         ctx: &Context,
         p: Params,
-        (fit, gains, loops, controllers): <Self::Inputs as Inputs>::Values,
+        (fit, gains, safe, controllers): <Self::Inputs as Inputs>::Values,
     ) -> Result<Produced> {
         let none = serde_json::json!({ "sampled": false });
         let nothing = || ctx.produce(&None::<uncertainty::Uncertainty>).json("summary", &none);
@@ -46,7 +46,7 @@ impl StageDef for Uncertainty {
                  no loops sampled (see the damping stage's warning)",
             ));
         }
-        let chain_safe = loops.chain_safe_gains(&gains);
+        let chain_safe = safe.chain_safe_gains(&gains);
         let candidates = designs::applicable_gains(&gains, &chain_safe);
         let fitted = (&fit.params, &fit.estimate);
         let u = uncertainty::propagate(&fit.plant, fitted, &p.chain, &candidates, &p.cfg);

@@ -17,6 +17,9 @@
 //! "beam.youngs_modulus_pa" = { uniform = { relative = 0.02 } }
 //! ```
 //!
+//! A point does not cross-check its norms by the reference method unless
+//! the base config or the sweep sets `gains.verify` (`unverified_unless_asked`).
+//!
 //! A key is a dotted path into the config, with `[i]` for an entry of a
 //! list (`piezo.pairs[1].start_m`; index one past the end adds an entry).
 //! Keys are taken in name order. Point `i` is the base config with its keys
@@ -291,6 +294,7 @@ impl Plan {
     pub fn config(&self, i: usize) -> Result<LoadedConfig> {
         let values = self.values(i);
         let mut table = self.base.clone();
+        unverified_unless_asked(&mut table);
         let described = describe(&values);
         let fail =
             |message: String| invalid(&self.file, format!("point {i} ({described}): {message}"));
@@ -302,6 +306,21 @@ impl Plan {
             Error::Config { message, .. } => fail(message),
             e => e,
         })
+    }
+}
+
+/// `gains.verify = false` where the base config leaves it to the default
+/// (a point's own keys are set after, so a sweep over it decides): a
+/// point's norms are certified by the fast method alone. The reference
+/// method's cross-check (a Hamiltonian eigenvalue iteration per norm) is a
+/// test of the fast one that `run` and `verify` keep making; no headline
+/// column reads it, and it was a third of a two-stage γ point.
+fn unverified_unless_asked(table: &mut toml::Table) {
+    let gains = table
+        .entry("gains")
+        .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+    if let toml::Value::Table(gains) = gains {
+        gains.entry("verify").or_insert(toml::Value::Boolean(false));
     }
 }
 
@@ -573,6 +592,18 @@ seed = 3
         stages::assert_close!(sd, s, abs = 4.0 * s / (2.0 * n).sqrt());
         let (lo, hi) = (6.89e10 * 0.98, 6.89e10 * 1.02);
         assert!(draws.iter().all(|d| (lo..hi).contains(&d.1)));
+    }
+
+    #[test]
+    fn points_skip_the_reference_check_unless_the_base_or_the_sweep_asks() {
+        let swept = |sweep: &str| plan(sweep).unwrap().config(0).unwrap().config.gains.verify;
+        assert_eq!(swept("[grid]\n\"gains.gammas\" = [[2.0]]\n"), Some(false));
+        assert_eq!(swept("[grid]\n\"gains.verify\" = [true]\n"), Some(true));
+        let file: SweepFile = toml::from_str("[grid]\n\"gains.gammas\" = [[2.0]]\n").unwrap();
+        let asked = format!("{}\n[gains]\nverify = true\n", base());
+        let base: toml::Table = toml::from_str(&asked).unwrap();
+        let p = Plan::build(Path::new("s.toml"), "s", "base.toml".into(), base, file).unwrap();
+        assert_eq!(p.config(0).unwrap().config.gains.verify, Some(true));
     }
 
     #[test]

@@ -144,10 +144,16 @@ fn validation_fact(r: &ReportInput, facts: &mut Vec<Fact>) {
 fn designs(r: &ReportInput, b: &Builder<'_>) -> Vec<(Vec<String>, String)> {
     let open = r.gains.open_loop_norm.value;
     let reduction = |norm: f64| format!("{:.1} %", 100.0 * (1.0 - norm / open));
-    let target = |design: &str| target_text(r.export.on_target(design), &r.loops.required);
+    let target = |design: &str| target_text(r.export.on_target(design), &r.safe.required);
     let mut rows = Vec::new();
     let mut safe: Vec<(String, Vec<(String, String)>, _, _)> = Vec::new();
-    for (d, l) in r.gains.designs.iter().zip(&r.loops.designs) {
+    let each = r
+        .gains
+        .designs
+        .iter()
+        .zip(&r.loops.designs)
+        .zip(&r.safe.designs);
+    for ((d, l), rescaled) in each {
         let name = match d.request {
             Request::Gamma(_) => format!("static, γ = {}", g(d.gamma)),
             Request::Reduction(x) => {
@@ -176,7 +182,7 @@ fn designs(r: &ReportInput, b: &Builder<'_>) -> Vec<(Vec<String>, String)> {
             ],
             href,
         ));
-        if let Some(s) = l.chain_safe.as_ref().filter(|_| d.feedback_needed) {
+        if let Some(s) = rescaled.chain_safe.as_ref().filter(|_| d.feedback_needed) {
             let gain = gain_entries(d, s.scale);
             match safe.iter_mut().find(|(g, _, _, _)| *g == gain) {
                 Some((_, from, _, _)) => from.push((g(d.gamma), d.label())),
@@ -187,7 +193,7 @@ fn designs(r: &ReportInput, b: &Builder<'_>) -> Vec<(Vec<String>, String)> {
     for (gain, from, s, d) in safe {
         let (gammas, labels): (Vec<_>, Vec<_>) = from.into_iter().unzip();
         // The export's names for it and its rescaling on the target
-        // (`ClosedLoops::chain_safe_gains`, `discrete::gains_on_target`).
+        // (`ChainSafeDesigns::chain_safe_gains`, `discrete::gains_on_target`).
         let exported = safe_gain_name(CHAIN_SAFE, &labels);
         let on_target = safe_gain_name(TARGET_SAFE, &labels);
         let rescaled = r.export.gains.iter().find(|t| t.design == on_target);
@@ -215,7 +221,7 @@ fn designs(r: &ReportInput, b: &Builder<'_>) -> Vec<(Vec<String>, String)> {
                     "—".into(),
                     "—".into(),
                     "—".into(),
-                    target_text(Some(check), &r.loops.required),
+                    target_text(Some(check), &r.safe.required),
                 ],
                 "#real-time".into(),
             ));

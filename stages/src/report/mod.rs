@@ -65,6 +65,8 @@ pub struct ReportInput<'a> {
     pub model_gain: f64,
     pub gains: &'a Gains,
     pub loops: &'a ClosedLoops,
+    /// The designs rescaled for the chain.
+    pub safe: &'a crate::control::hinf::chain_safe::ChainSafeDesigns,
     pub validations: &'a Validations,
     /// Every design for a real-time target.
     pub export: &'a crate::control::target::discrete::ExportSummary,
@@ -763,9 +765,9 @@ fn static_gains(b: &mut Builder<'_>, r: &ReportInput) -> Result<()> {
     chain_safe_table(b, r);
     // One trade-off figure per gain direction, numbered from the first.
     let mut i = 0;
-    while b.published.has("closed_loop", &names::trade_off(i)) {
+    while b.published.has("chain_safe", &names::trade_off(i)) {
         b.figure(
-            "closed_loop",
+            "chain_safe",
             &names::trade_off(i),
             None,
             "The static gain through the sensor chain: true norm against the gain applied, with the margin limits and the chain-safe choice",
@@ -811,18 +813,18 @@ fn gain_entries(d: &Design, scale: f64) -> String {
 /// What each design's direction achieves through the real chain: the
 /// rescaled gain of least true norm there that keeps the required margins.
 fn chain_safe_table(b: &mut Builder<'_>, r: &ReportInput) {
-    let searched = r.loops.designs.iter().any(|d| d.chain_safe.is_some());
-    let Some(open_norm) = r.loops.open_through_chain_norm.filter(|_| searched) else {
+    let searched = r.safe.designs.iter().any(|d| d.chain_safe.is_some());
+    let Some(open_norm) = r.safe.open_through_chain_norm.filter(|_| searched) else {
         return;
     };
-    let req = r.loops.required;
+    let req = r.safe.required;
     b.text(format!(
         "Through the sensor chain (open loop's true norm there {}), each design's gain rescaled to the least true norm that keeps a gain margin of {} and a phase margin of {}°: what a lab can apply.",
         g(open_norm),
         g(req.gain),
         g(req.phase_deg)
     ));
-    let row = |(d, l): (&Design, &crate::control::hinf::closed_loop::DesignResponse)| {
+    let row = |(d, l): (&Design, &crate::control::hinf::chain_safe::SafeDesign)| {
         let asked = match d.request {
             Request::Gamma(_) => format!("γ = {}", g(d.gamma)),
             Request::Reduction(x) => format!("{:.0} % reduction (γ = {})", 100.0 * x, g(d.gamma)),
@@ -863,7 +865,7 @@ fn chain_safe_table(b: &mut Builder<'_>, r: &ReportInput) {
         r.gains
             .designs
             .iter()
-            .zip(&r.loops.designs)
+            .zip(&r.safe.designs)
             .map(row)
             .collect(),
     );

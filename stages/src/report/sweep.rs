@@ -74,6 +74,7 @@ pub fn headline(summary: &Value) -> Headline {
     }
     let gains = summary.get("gains").and_then(Value::as_array);
     let loops = summary.get("closed_loop").and_then(Value::as_array);
+    let rescaled = path(summary, &["chain_safe", "designs"]).and_then(Value::as_array);
     let mut stable_norms = Vec::new();
     let mut chain_safe = None;
     for (k, design) in gains.into_iter().flatten().enumerate() {
@@ -89,7 +90,9 @@ pub fn headline(summary: &Value) -> Headline {
         let norm = norm.filter(|_| stable == Some(true));
         put(&name("norm_through_chain"), norm);
         stable_norms.extend(norm);
-        let safe = closed.and_then(|c| c.get("chain_safe"));
+        let safe = rescaled
+            .and_then(|r| r.get(k))
+            .and_then(|r| r.get("chain_safe"));
         if chain_safe.is_none()
             && let Some(safe) = safe.filter(|s| !s.is_null())
         {
@@ -483,8 +486,8 @@ mod tests {
             "modal": {"freq_hz": [11.5, 72.4]},
             "model": {"open_loop_bound": 44.8},
             "gains": [{"gamma": 10.0, "gain": 0.08, "true_norm": 6.7}],
-            "closed_loop": [{"through_chain": {"stable": stable, "true_norm": {"value": 6.73}},
-                             "chain_safe": {"scale": 2.0, "true_norm": {"value": 2.98}}}],
+            "closed_loop": [{"through_chain": {"stable": stable, "true_norm": {"value": 6.73}}}],
+            "chain_safe": {"designs": [{"chain_safe": {"scale": 2.0, "true_norm": {"value": 2.98}}}]},
             "validate": [{"rms_db": 3.6}, {"rms_db": 0.5, "hinf_reduction_measured": 0.40,
                           "hinf_reduction_predicted": 0.41}],
         })

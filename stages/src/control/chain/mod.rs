@@ -486,7 +486,7 @@ pub struct ChainSafe {
 }
 
 /// The margins a chain-safe design keeps through the chain.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Required {
     /// A factor above 1 (2 = 6 dB).
     pub gain: f64,

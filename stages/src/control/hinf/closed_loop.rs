@@ -3,7 +3,7 @@
 //! sensor chain, with the chain check of each gain.
 
 use crate::control::chain::feedback::Feedback;
-use crate::control::chain::{self, ChainCheck, ChainSafe};
+use crate::control::chain::{self, ChainCheck};
 use crate::control::hinf::design::Gains;
 use crate::dynamics::Lag;
 use crate::dynamics::ModalLoop;
@@ -11,7 +11,6 @@ use crate::dynamics::SensorChain;
 use crate::error::{Error, Result};
 use crate::output::figure::{Axis, LineChart, Series};
 use crate::output::names::gamma_label;
-use crate::output::names::{CHAIN_SAFE, safe_gain_name};
 use crate::output::table::{Table, Values};
 use faer::{Mat, MatRef};
 use rayon::prelude::*;
@@ -84,14 +83,6 @@ pub struct DesignResponse {
     #[serde(skip_serializing, default)]
     pub through_chain_db: Option<Vec<f64>>,
     pub chain: Option<ChainCheck>,
-    /// The gain rescaled to keep `closed_loop.required_gain_margin`
-    /// through the chain at the least true norm there.
-    #[serde(default)]
-    pub chain_safe: Option<ChainSafe>,
-    /// The norm through the chain along this gain's direction, for the
-    /// first design of each direction (the figure's curve).
-    #[serde(skip)]
-    pub trade_off: Option<chain::TradeOff>,
 }
 
 /// The result of the `closed_loop` stage.
@@ -108,8 +99,6 @@ pub struct ClosedLoops {
     #[serde(skip_serializing, default)]
     pub open_through_chain_db: Option<Vec<f64>>,
     pub designs: Vec<DesignResponse>,
-    /// The margins the chain-safe designs keep.
-    pub required: chain::Required,
     /// The open loop's certified true norm through the chain, where the
     /// config has one and that loop is stable.
     pub open_through_chain_norm: Option<f64>,
@@ -209,11 +198,21 @@ pub fn grid(l: &ModalLoop, cfg: &ClosedLoopConfig, peaks_hz: &[f64]) -> Result<V
     Ok(freq)
 }
 
+/// What the `closed_loop` stage computes besides every design's checks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Responses {
+    /// The frequency responses on the stage's grid: its table and figures.
+    Computed,
+    /// None (a sweep point, which publishes neither): every curve empty.
+    ChecksOnly,
+}
+
 /// Runs the `closed_loop` stage.
 pub fn closed_loops(
     g: &Gains,
     chain_cfg: &SensorChain,
     cfg: &ClosedLoopConfig,
+    responses: Responses,
 ) -> Result<ClosedLoops> {
     let l = &g.loop_;
     let peaks: Vec<f64> = g
@@ -221,7 +220,11 @@ pub fn closed_loops(
         .iter()
         .map(|d| d.true_norm.peak_rad_s / (2.0 * PI))
         .collect();
-    let freq = grid(l, cfg, &peaks)?;
+    let freq = match responses {
+        Responses::Computed => grid(l, cfg, &peaks)?,
+        Responses::ChecksOnly => cfg.validate().map(|()| Vec::new())?,
+    };
+    let drawn = responses == Responses::Computed;
     let p = l.pairs();
     let zero = Mat::<f64>::zeros(p, p);
     let lag = Lag::of(chain_cfg);
@@ -243,7 +246,9 @@ pub fn closed_loops(
             // An unstable loop has no steady state: its frequency response
             // through the chain is not drawn, as if one existed.
             let through_chain_db = match (&lag, &chain) {
-                (Some(f), Some(c)) if c.stable => Some(chain_db(l, d.gain.as_ref(), f, &freq)?),
+                (Some(f), Some(c)) if c.stable && drawn => {
+                    Some(chain_db(l, d.gain.as_ref(), f, &freq)?)
+                }
                 _ => None,
             };
             Ok(DesignResponse {
@@ -254,109 +259,23 @@ pub fn closed_loops(
                 db: db(l, d.gain.as_ref(), &freq)?,
                 through_chain_db,
                 chain,
-                chain_safe: None,
-                trade_off: None,
             })
         })
         .collect::<Result<Vec<_>>>()?;
-    let mut designs = designs;
-    if let (Some(f), Some(open)) = (&lag, open_norm) {
-        chain_safe_designs(l, &g.designs, &mut designs, f, cfg.required(), open)?;
-    }
     Ok(ClosedLoops {
         open_db: db(l, zero.as_ref(), &freq)?,
         open_through_chain_db: lag
             .as_ref()
+            .filter(|_| drawn)
             .map(|f| chain_db(l, zero.as_ref(), f, &freq))
             .transpose()?,
         freq_hz: freq,
         designs,
-        required: cfg.required(),
         open_through_chain_norm: open_norm,
     })
 }
 
-/// Each design's chain-safe rescaling and trade-off. Gains along one
-/// direction (every design of a one-pair loop) have one: the search runs
-/// over the same physical gains for each, so it runs once per direction,
-/// the directions in parallel, and the others take its result with their
-/// own scale.
-fn chain_safe_designs(
-    l: &ModalLoop,
-    gains: &[crate::control::hinf::design::Design],
-    out: &mut [DesignResponse],
-    lag: &Lag,
-    required: chain::Required,
-    open: f64,
-) -> Result<()> {
-    let unit = |g: &Mat<f64>| {
-        let n = g.norm_l2();
-        (n, Mat::from_fn(g.nrows(), g.ncols(), |i, j| g[(i, j)] / n))
-    };
-    let units: Vec<(f64, Mat<f64>)> = gains.iter().map(|d| unit(&d.gain)).collect();
-    let searched = |i: usize| {
-        let size = units[i].0;
-        out[i].chain.is_some() && size != 0.0 && size.is_finite()
-    };
-    // The first searched design along each design's direction.
-    let first: Vec<Option<usize>> = (0..gains.len())
-        .map(|i| {
-            let same = |j: &usize| (&units[*j].1 - &units[i].1).norm_max() <= 1e-12;
-            searched(i)
-                .then(|| (0..=i).filter(|&j| searched(j)).find(same))
-                .flatten()
-        })
-        .collect();
-    let leaders: Vec<usize> = (0..gains.len()).filter(|&i| first[i] == Some(i)).collect();
-    let found = leaders
-        .par_iter()
-        .map(|&i| {
-            let (g, c) = (gains[i].gain.as_ref(), out[i].chain.as_ref());
-            let c = c.ok_or_else(|| Error::numerical("the chain-safe search", "no chain check"))?;
-            let safe = chain::chain_safe(l, g, lag, c, required, open)?;
-            Ok((i, safe, chain::trade_off(l, Feedback::Gain(g), lag, c)?))
-        })
-        .collect::<Result<Vec<_>>>()?;
-    for (i, safe, trade_off) in found {
-        out[i].trade_off = trade_off;
-        for (k, r) in out.iter_mut().enumerate() {
-            if first[k] == Some(i) {
-                r.chain_safe = safe.clone().map(|s| ChainSafe {
-                    scale: s.scale * units[i].0 / units[k].0,
-                    ..s
-                });
-            }
-        }
-    }
-    Ok(())
-}
-
 impl ClosedLoops {
-    /// The chain-safe rescalings of `gains`' designs, one per distinct gain
-    /// (one pair's designs all rescale to the same gain), named by the
-    /// designs they serve.
-    pub fn chain_safe_gains(&self, gains: &Gains) -> Vec<(String, Mat<f64>)> {
-        let named = self.chain_safe_labelled(gains).into_iter();
-        named
-            .map(|(labels, g)| (safe_gain_name(CHAIN_SAFE, &labels), g))
-            .collect()
-    }
-
-    /// The same, each with the labels of the designs it serves.
-    pub fn chain_safe_labelled(&self, gains: &Gains) -> Vec<(Vec<String>, Mat<f64>)> {
-        let mut distinct: Vec<(Vec<String>, Mat<f64>)> = Vec::new();
-        for (d, l) in gains.designs.iter().zip(&self.designs) {
-            let Some(safe) = &l.chain_safe else { continue };
-            let g = &d.gain * faer::Scale(safe.scale);
-            let same = |h: &Mat<f64>| (h - &g).norm_max() <= 1e-12 * g.norm_max();
-            match distinct.iter_mut().find(|(_, h)| same(h)) {
-                Some((names, _)) => names.push(d.label()),
-                None => distinct.push((vec![d.label()], g)),
-            }
-        }
-        distinct
-    }
-
     /// `freq_hz, open_loop_db[, open_loop_chain_db], gamma_<γ>_db[, …_chain_db]`.
     pub fn table(&self) -> Table {
         let mut t = Table::new("responses")
@@ -435,43 +354,6 @@ impl ClosedLoops {
         }
     }
 
-    /// The norm through the chain against the gain applied, one figure
-    /// per gain direction (one for a single pair: every design lies on
-    /// it), with the margin limits and the chain-safe choice.
-    pub fn trade_off_charts(&self) -> Vec<(String, Vec<LineChart>)> {
-        let Some(open) = self.open_through_chain_norm else {
-            return Vec::new();
-        };
-        let each: Vec<_> = self
-            .designs
-            .iter()
-            .filter(|d| d.trade_off.is_some())
-            .collect();
-        let several = each.len() > 1;
-        each.into_iter()
-            .enumerate()
-            .filter_map(|(i, d)| {
-                let t = d.trade_off.as_ref()?;
-                let direction = if several {
-                    format!(" (the direction of γ = {})", d.gamma)
-                } else {
-                    String::new()
-                };
-                let marks = chain::TradeOffMarks {
-                    title: format!(
-                        "Static gain through the sensor chain: true norm against the gain{direction}"
-                    ),
-                    x_label: "gain applied, ‖G‖ (loop units)",
-                    unit: d.gain_norm,
-                    required: self.required,
-                    open_norm: open,
-                    chosen: d.chain_safe.as_ref().map(|s| (s.scale, s.true_norm.value)),
-                };
-                Some((crate::output::names::trade_off(i), vec![t.chart(&marks)]))
-            })
-            .collect()
-    }
-
     /// Every design at once.
     pub fn overview(&self) -> LineChart {
         let mut series = vec![Series::line("open loop", self.line(&self.open_db))];
@@ -507,7 +389,13 @@ mod tests {
         )
         .unwrap();
         let chain = SensorChain::paper();
-        let c = closed_loops(&g, &chain, &ClosedLoopConfig::default()).unwrap();
+        let c = closed_loops(
+            &g,
+            &chain,
+            &ClosedLoopConfig::default(),
+            Responses::Computed,
+        )
+        .unwrap();
         for d in &c.designs {
             let top = d.db.iter().fold(f64::MIN, |a, &v| a.max(v));
             // The grid holds the peak frequency, so its top is the norm.
@@ -523,10 +411,32 @@ mod tests {
                 points: 100,
                 ..ClosedLoopConfig::default()
             },
+            Responses::Computed,
         )
         .unwrap_err()
         .to_string();
         assert!(e.contains("closed_loop.band_hz"), "{e}");
+    }
+
+    #[test]
+    fn checks_only_are_the_checks_of_the_computed_responses() {
+        // A sweep point's stage: the same checks, no curve.
+        let g = crate::testing::six_mode_designs(&[50.0, 0.5, 1e-3]);
+        let (chain, cfg) = (SensorChain::paper(), ClosedLoopConfig::default());
+        let full = closed_loops(&g, &chain, &cfg, Responses::Computed).unwrap();
+        let checks = closed_loops(&g, &chain, &cfg, Responses::ChecksOnly).unwrap();
+        assert_eq!(checks.checks(), full.checks());
+        assert_eq!(checks.open_through_chain_norm, full.open_through_chain_norm);
+        assert!(checks.freq_hz.is_empty() && checks.open_through_chain_db.is_none());
+        assert!(
+            checks
+                .designs
+                .iter()
+                .all(|d| d.db.is_empty() && d.through_chain_db.is_none())
+        );
+        let bad = ClosedLoopConfig { points: 3, ..cfg };
+        let e = closed_loops(&g, &chain, &bad, Responses::ChecksOnly).unwrap_err();
+        assert!(e.to_string().contains("closed_loop.points"), "{e}");
     }
 
     #[test]
@@ -535,7 +445,13 @@ mod tests {
         // figure says so and draws no steady-state response through it,
         // while a stable design beside it keeps its curve.
         let g = crate::testing::six_mode_designs(&[50.0, 1e-3]);
-        let c = closed_loops(&g, &SensorChain::paper(), &ClosedLoopConfig::default()).unwrap();
+        let c = closed_loops(
+            &g,
+            &SensorChain::paper(),
+            &ClosedLoopConfig::default(),
+            Responses::Computed,
+        )
+        .unwrap();
         let [stable, unstable] = [0, 1].map(|i| &c.designs[i]);
         assert!(stable.chain.as_ref().unwrap().stable && stable.through_chain_db.is_some());
         assert!(
@@ -559,24 +475,5 @@ mod tests {
                 .any(|s| s.label.contains("through the sensor chain"))
         );
         assert_eq!(c.table().columns.len(), 2 + 1 + 2 + 1);
-        // γ = 50 needs no feedback: nothing to rescale, no curve.
-        assert!(stable.chain_safe.is_none() && stable.trade_off.is_none());
-        assert!(unstable.chain_safe.is_some() && unstable.trade_off.is_some());
-    }
-
-    #[test]
-    fn designs_along_one_direction_share_one_search_and_one_curve() {
-        // Two nonzero one-pair gains: both land on one physical gain, and
-        // the first design's trade-off curve is the one drawn.
-        let g = crate::testing::six_mode_designs(&[0.5, 1e-3]);
-        let c = closed_loops(&g, &SensorChain::paper(), &ClosedLoopConfig::default()).unwrap();
-        let applied: Vec<f64> = c
-            .designs
-            .iter()
-            .map(|d| d.chain_safe.as_ref().unwrap().scale * d.gain_norm)
-            .collect();
-        crate::assert_close!(applied[0], applied[1], rel = 1e-12);
-        assert!(c.designs[0].trade_off.is_some() && c.designs[1].trade_off.is_none());
-        assert_eq!(c.trade_off_charts().len(), 1);
     }
 }

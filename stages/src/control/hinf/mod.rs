@@ -22,6 +22,7 @@
 //! gain is its positive semidefinite part, the smallest dissipative gain
 //! that meets the bound. For `γ ≥ γ0` that is `G = 0`.
 
+pub mod chain_safe;
 pub mod closed_loop;
 pub mod design;
 pub mod summary;

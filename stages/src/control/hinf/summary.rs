@@ -3,7 +3,7 @@
 //! `model` (the exported loop), `gains` and `closed_loop`; the `dynamic`
 //! stage's are in `control::dynamic::summary`.
 
-use crate::control::chain::{ChainCheck, ChainSafe};
+use crate::control::chain::ChainCheck;
 use crate::control::hinf::closed_loop::ClosedLoops;
 use crate::control::hinf::design::{Design, Gains, Request};
 use crate::control::hinf::hinf_bound;
@@ -117,8 +117,6 @@ pub struct ClosedLoopCheck<'a> {
     pub bound: f64,
     pub true_norm: f64,
     pub through_chain: Option<&'a ChainCheck>,
-    /// The gain rescaled for the chain's required margin.
-    pub chain_safe: Option<&'a ChainSafe>,
 }
 
 impl ClosedLoops {
@@ -130,7 +128,6 @@ impl ClosedLoops {
                 bound: d.bound,
                 true_norm: d.true_norm,
                 through_chain: d.chain.as_ref(),
-                chain_safe: d.chain_safe.as_ref(),
             })
             .collect()
     }
@@ -141,18 +138,7 @@ impl ClosedLoops {
             .iter()
             .filter_map(|d| {
                 let chain = d.chain.as_ref().filter(|c| !c.stable)?;
-                let warning =
-                    chain.unstable_warning(&format!("the static gain for γ = {}", d.gamma));
-                Some(match &d.chain_safe {
-                    Some(safe) => format!(
-                        "{warning}; scaled by {} it keeps {} through the chain with a true \
-                         norm of {} there (`closed_loop[].chain_safe` in results/summary.json)",
-                        significant(3).format(safe.scale),
-                        margins(safe.gain_margin, safe.phase_margin_deg),
-                        significant(4).format(safe.true_norm.value)
-                    ),
-                    None => warning,
-                })
+                Some(chain.unstable_warning(&format!("the static gain for γ = {}", d.gamma)))
             })
             .collect()
     }

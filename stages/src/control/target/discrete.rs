@@ -41,7 +41,7 @@ use crate::control::chain::feedback::{Feedback, LoopThrough, ModalController};
 use crate::control::chain::{self, Required};
 use crate::control::designs::{self, Candidate};
 use crate::control::dynamic::{DynamicStudy, PaperCase};
-use crate::control::hinf::closed_loop::ClosedLoops;
+use crate::control::hinf::chain_safe::ChainSafeDesigns;
 use crate::control::hinf::design::Gains;
 use crate::control::target::{self, OnTarget, SampledPlant, SampledPlantDetail, TargetCheck};
 use crate::dynamics::Lag;
@@ -688,7 +688,7 @@ mod tests {
 pub struct ExportInputs<'a> {
     pub l: &'a ModalLoop,
     pub gains: &'a Gains,
-    pub loops: &'a ClosedLoops,
+    pub safe: &'a ChainSafeDesigns,
     pub dynamic: Option<&'a DynamicStudy>,
     pub chain: &'a SensorChain,
     pub cfg: &'a ExportConfig,
@@ -736,7 +736,7 @@ impl Exported {
 /// and the chain-safe gains rescaled for it.
 pub fn export(i: &ExportInputs<'_>) -> Result<Exported> {
     let (l, cfg) = (i.l, i.cfg);
-    let chain_safe = i.loops.chain_safe_gains(i.gains);
+    let chain_safe = i.safe.chain_safe_gains(i.gains);
     let comparison = i.dynamic.map(|d| &d.comparison);
     let (mut gains, mut controllers) = (Vec::new(), Vec::new());
     for c in designs::applicable(i.gains, &chain_safe, comparison) {
@@ -751,7 +751,7 @@ pub fn export(i: &ExportInputs<'_>) -> Result<Exported> {
     }
     let lag = Lag::of(i.chain).unwrap_or_default();
     let plant = SampledPlant::new(l, &lag, cfg.sample_rate_hz)?;
-    let labelled = i.loops.chain_safe_labelled(i.gains);
+    let labelled = i.safe.chain_safe_labelled(i.gains);
     let (on_target, sampled) = rayon::join(
         || gains_on_target(&plant, gains, &labelled, cfg, i.required),
         || {
