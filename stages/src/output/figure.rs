@@ -790,19 +790,18 @@ fn render_forms(
 }
 
 /// The deflate level of [`encode_png`].
-const PNG_LEVEL: u32 = 6;
+const PNG_LEVEL: u32 = 2;
 
 /// An 8-bit RGB PNG of `rgb` (rows top to bottom), as the PNG
 /// specification (ISO/IEC 15948, W3C PNG 2nd ed.) lays it out: the
 /// signature, `IHDR`, one `IDAT` holding the zlib stream of the scanlines,
 /// `IEND`, each chunk with its CRC-32. Every scanline takes the `Up`
 /// filter: a figure is mostly rows like the one above, so the differences
-/// are runs of zeros, and zlib's match search then gives files less than
-/// half the size of the `png` crate's fast mode. Level 6: on the shipped
-/// study's 42 figures it makes them a fifth smaller than level 2 (2.04 →
-/// 1.6 MB, which `results/`'s 15 MB budget needed) for about 4 ms more a
-/// figure, drawn in parallel off the run's critical path
-/// (docs/benchmarks.md).
+/// are runs of zeros, and zlib's fast match search (level 2) then gives
+/// files less than half the size of the `png` crate's fast mode. Level 6
+/// makes the shipped study's 42 figures a tenth smaller (2.04 → 1.84 MB)
+/// but made `duhamel`, whose twelve figures lie on the cold run's
+/// critical path, 150 ms slower (docs/benchmarks.md).
 fn encode_png(rgb: &[u8], width: u32, height: u32) -> Result<Vec<u8>> {
     use std::io::Write as _;
     let stride = 3 * width as usize;

@@ -532,7 +532,11 @@ impl Vector {
     }
 }
 
-/// `M x y l dx dy …`: relative steps are shorter, and a chart's are small.
+/// `M x y` then relative steps (SVG 1.1, §8.3): `h dx` along a row, `v dy`
+/// along a column, `l dx dy` otherwise, a command letter only where it
+/// changes and a space only between two numbers where no minus sign
+/// parts them. A curve drawn to the pixel is mostly unit steps along a
+/// row or a column: `v-1h2` where `l0 -1 2 0` was written, the same path.
 fn polyline(out: &mut String, points: &[(f64, f64)], closed: bool) {
     let Some(&(x0, y0)) = points.first() else {
         return;
@@ -541,12 +545,30 @@ fn polyline(out: &mut String, points: &[(f64, f64)], closed: bool) {
     num(out, x0, 2);
     out.push(' ');
     num(out, y0, 2);
+    let mut command = 'M';
     let mut last = (x0, y0);
-    for (k, &(x, y)) in points[1..].iter().enumerate() {
-        out.push(if k == 0 { 'l' } else { ' ' });
-        num(out, x - last.0, 2);
-        out.push(' ');
-        num(out, y - last.1, 2);
+    let mut text = String::new();
+    for &(x, y) in &points[1..] {
+        let (dx, dy) = (x - last.0, y - last.1);
+        let (next, args): (char, &[f64]) = match (dx == 0.0, dy == 0.0) {
+            (false, true) => ('h', &[dx]),
+            (true, false) => ('v', &[dy]),
+            _ => ('l', &[dx, dy]),
+        };
+        let mut after_command = next != command;
+        if after_command {
+            out.push(next);
+            command = next;
+        }
+        for &a in args {
+            text.clear();
+            num(&mut text, a, 2);
+            if !after_command && !text.starts_with('-') {
+                out.push(' ');
+            }
+            out.push_str(&text);
+            after_command = false;
+        }
         last = (x, y);
     }
     if closed {
@@ -894,6 +916,74 @@ mod tests {
                 "case {case}: outline {o:?} against ink {ink:?}"
             );
         }
+    }
+
+    /// The absolute points of a path `polyline` wrote, read back by the
+    /// SVG grammar it uses (`M`, then `h`, `v`, `l` relative, `z`).
+    fn read_polyline(d: &str) -> Vec<(f64, f64)> {
+        let mut tokens: Vec<String> = Vec::new();
+        for c in d.chars() {
+            match c {
+                'M' | 'h' | 'v' | 'l' | 'z' => tokens.push(c.to_string()),
+                ' ' => tokens.push(String::new()),
+                '-' => tokens.push("-".into()),
+                c => match tokens.last_mut() {
+                    Some(t) if !t.chars().all(|c| c.is_ascii_alphabetic()) || t.is_empty() => {
+                        t.push(c)
+                    }
+                    _ => tokens.push(c.to_string()),
+                },
+            }
+        }
+        let (mut at, mut out, mut command) = ((0.0, 0.0), Vec::new(), ' ');
+        let mut numbers: Vec<f64> = Vec::new();
+        let mut flush = |command: char, numbers: &mut Vec<f64>, at: &mut (f64, f64)| {
+            let step = match command {
+                'M' | 'l' => 2,
+                _ => 1,
+            };
+            for chunk in numbers.chunks(step) {
+                *at = match (command, chunk) {
+                    ('M', [x, y]) => (*x, *y),
+                    ('l', [x, y]) => (at.0 + x, at.1 + y),
+                    ('h', [x]) => (at.0 + x, at.1),
+                    ('v', [y]) => (at.0, at.1 + y),
+                    other => panic!("unreadable {other:?} in {d}"),
+                };
+                out.push(*at);
+            }
+            numbers.clear();
+        };
+        for t in tokens.into_iter().filter(|t| !t.is_empty()) {
+            match t.as_str() {
+                "M" | "h" | "v" | "l" | "z" => {
+                    flush(command, &mut numbers, &mut at);
+                    command = t.chars().next().unwrap();
+                }
+                n => numbers.push(n.parse().unwrap_or_else(|_| panic!("{n:?} in {d}"))),
+            }
+        }
+        flush(command, &mut numbers, &mut at);
+        out
+    }
+
+    #[test]
+    fn polylines_read_back_to_their_points_with_the_shortest_commands() {
+        let p = [
+            (88.5, 492.5),
+            (88.5, 491.5),
+            (90.5, 491.5),
+            (90.5, 490.5),
+            (92.5, 490.5),
+            (93.5, 489.5),
+            (94.5, 491.25),
+            (94.5, 495.0),
+            (90.0, 495.0),
+        ];
+        let mut d = String::new();
+        polyline(&mut d, &p, false);
+        assert_eq!(d, "M88.5 492.5v-1h2v-1h2l1-1 1 1.75v3.75h-4.5");
+        assert_eq!(read_polyline(&d), p);
     }
 
     #[test]
