@@ -5,11 +5,19 @@
 # installs python-control into a scratch virtual environment under target/.
 #
 #   benches/python_loop/run.sh [POINTS]     (default 40)
+#
+# The study under target/ is kept from one run to the next, each run's
+# points new to its cache (their γ offset by the run's count): deleting a
+# study of thousands of cache files just before measuring made every file
+# the sweep then created slow to allocate (ext4 steps over inodes freed in
+# the last minutes), a third of a two-stage point.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 points="${1:-40}"
 work="target/bench-python-loop"
-rm -rf "$work/study" && mkdir -p "$work/study"
+mkdir -p "$work/study"
+run=$(( $(cat "$work/study/runs" 2>/dev/null || echo 0) + 1 ))
+echo "$run" > "$work/study/runs"
 cargo build --release --quiet
 bin="$PWD/target/release/pipeline"
 cp -r configs raw_data "$work/study/"
@@ -33,6 +41,6 @@ PY
     t1=$(date +%s.%N)
     python3 -c "print(f'pipeline sweep, $4: $points points in {$t1 - $t0:.2f} s: {$points / ($t1 - $t0):.1f} points/s')"
 }
-sweep short 'stages = ["gains", "closed_loop"]' 0.001 'stages = ["gains", "closed_loop"]'
-sweep every '' 0.002 'every stage but the report'
+sweep short 'stages = ["gains", "closed_loop"]' "$(awk "BEGIN { print 1e-4 * (2 * $run) }")" 'stages = ["gains", "closed_loop"]'
+sweep every '' "$(awk "BEGIN { print 1e-4 * (2 * $run + 1) }")" 'every stage but the report'
 ../venv/bin/python ../../../benches/python_loop/sweep_points.py results "$points"
