@@ -919,52 +919,51 @@ mod tests {
     }
 
     /// The absolute points of a path `polyline` wrote, read back by the
-    /// SVG grammar it uses (`M`, then `h`, `v`, `l` relative, `z`).
+    /// SVG grammar it uses: `M x y`, then `h`, `v` and `l` relative steps,
+    /// a number ending at a space, a minus sign or a command letter.
     fn read_polyline(d: &str) -> Vec<(f64, f64)> {
-        let mut tokens: Vec<String> = Vec::new();
+        let mut items: Vec<(char, Vec<f64>)> = Vec::new();
+        let mut number = String::new();
+        let end_number = |number: &mut String, items: &mut Vec<(char, Vec<f64>)>| {
+            if !number.is_empty() {
+                let v = number
+                    .parse()
+                    .unwrap_or_else(|_| panic!("{number:?} in {d}"));
+                items.last_mut().expect("a command first").1.push(v);
+                number.clear();
+            }
+        };
         for c in d.chars() {
             match c {
-                'M' | 'h' | 'v' | 'l' | 'z' => tokens.push(c.to_string()),
-                ' ' => tokens.push(String::new()),
-                '-' => tokens.push("-".into()),
-                c => match tokens.last_mut() {
-                    Some(t) if !t.chars().all(|c| c.is_ascii_alphabetic()) || t.is_empty() => {
-                        t.push(c)
-                    }
-                    _ => tokens.push(c.to_string()),
-                },
+                'M' | 'h' | 'v' | 'l' => {
+                    end_number(&mut number, &mut items);
+                    items.push((c, Vec::new()));
+                }
+                ' ' => end_number(&mut number, &mut items),
+                '-' => {
+                    end_number(&mut number, &mut items);
+                    number.push(c);
+                }
+                c => number.push(c),
             }
         }
-        let (mut at, mut out, mut command) = ((0.0, 0.0), Vec::new(), ' ');
-        let mut numbers: Vec<f64> = Vec::new();
-        let mut flush = |command: char, numbers: &mut Vec<f64>, at: &mut (f64, f64)| {
-            let step = match command {
-                'M' | 'l' => 2,
-                _ => 1,
-            };
+        end_number(&mut number, &mut items);
+        let mut at = (0.0, 0.0);
+        let mut points = Vec::new();
+        for (command, numbers) in items {
+            let step = if matches!(command, 'M' | 'l') { 2 } else { 1 };
             for chunk in numbers.chunks(step) {
-                *at = match (command, chunk) {
+                at = match (command, chunk) {
                     ('M', [x, y]) => (*x, *y),
                     ('l', [x, y]) => (at.0 + x, at.1 + y),
                     ('h', [x]) => (at.0 + x, at.1),
                     ('v', [y]) => (at.0, at.1 + y),
                     other => panic!("unreadable {other:?} in {d}"),
                 };
-                out.push(*at);
-            }
-            numbers.clear();
-        };
-        for t in tokens.into_iter().filter(|t| !t.is_empty()) {
-            match t.as_str() {
-                "M" | "h" | "v" | "l" | "z" => {
-                    flush(command, &mut numbers, &mut at);
-                    command = t.chars().next().unwrap();
-                }
-                n => numbers.push(n.parse().unwrap_or_else(|_| panic!("{n:?} in {d}"))),
+                points.push(at);
             }
         }
-        flush(command, &mut numbers, &mut at);
-        out
+        points
     }
 
     #[test]
