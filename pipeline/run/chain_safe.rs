@@ -1,17 +1,14 @@
 //! Every static design rescaled for the real sensor chain.
 
+use super::closed_loop::Params;
 use super::prelude::*;
 use super::{ClosedLoop, Gains};
 
 pub(crate) struct ChainSafe;
 
-params! {
-    struct Params {
-        cfg: closed_loop::ClosedLoopConfig = "closed_loop",
-        chain: SensorChain = "sensor_chain",
-    }
-}
-
+/// The rescaling of the designs `closed_loop` checked: the same config
+/// slices (`closed_loop`'s [`Params`]), so that the margins it keeps and
+/// the chain it searches through are those the checks used.
 impl StageDef for ChainSafe {
     const VERSION: u32 = 1;
     const ABOUT: &'static str = "every static design rescaled to keep the required margins \

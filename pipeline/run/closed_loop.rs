@@ -6,6 +6,7 @@ use super::prelude::*;
 pub(crate) struct ClosedLoop;
 
 params! {
+    /// Also `chain_safe`'s: it rescales the designs this stage checks.
     struct Params {
         cfg: closed_loop::ClosedLoopConfig = "closed_loop",
         chain: SensorChain = "sensor_chain",
