@@ -18,7 +18,7 @@
 //! `uncertainty.min_probability` of the samples is flagged: it is stable
 //! on the nominal model only.
 
-use crate::control::chain::feedback::{LoopThrough, OpenPlant};
+use crate::control::chain::feedback::{LoopThrough, OpenPlant, intervals_between};
 use crate::control::designs::Candidate;
 use crate::control::hinf::design::{self, ModelConfig};
 use crate::control::norm::{Norm, Resolution};
@@ -246,6 +246,18 @@ fn sample_start(nominal: &LoopThrough, norm: Option<&Norm>) -> Result<SampleStar
     Ok(start)
 }
 
+/// The intervals the designs' sampled certificates start from, each
+/// once: the union of their nominal leaves'.
+fn shared_intervals(starts: &[SampleStart]) -> Vec<(f64, f64)> {
+    let mut all: Vec<(f64, f64)> = starts
+        .iter()
+        .flat_map(|s| intervals_between(&s.leaves))
+        .collect();
+    all.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.total_cmp(&y.1)));
+    all.dedup();
+    all
+}
+
 /// Each candidate on the nominal loop of `params` and on `cfg.samples`
 /// loops drawn from `estimate`; `plant` is the fit's undamped loop.
 pub fn propagate(
@@ -281,10 +293,12 @@ pub fn propagate(
         .zip(&starts)
         .map(|(c, start)| c.remembering(&start.leaves))
         .collect();
+    let shared = shared_intervals(&starts);
     // Every design around one sampled plant, each norm started from the
-    // design's nominal certificate at the samples' resolution.
+    // design's nominal certificate at the samples' resolution, the plant's
+    // values on those intervals computed once for all of them.
     let on = |l: &ModalLoop| -> Result<Vec<Option<f64>>> {
-        let plant = OpenPlant::new(l)?;
+        let plant = OpenPlant::new(l)?.tabulating(shared.clone());
         let designs = closed.iter().zip(&starts);
         designs
             .map(|(c, start)| {

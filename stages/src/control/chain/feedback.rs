@@ -44,7 +44,7 @@
 //! count is exact, not a tolerance; the dense eigenvalues of the tests
 //! check it.
 
-use crate::control::norm::small::Square;
+use crate::control::norm::small::{Block, Square};
 use crate::control::norm::{self, IntervalBound, Norm, Reduced};
 use crate::dynamics::Lag;
 use crate::dynamics::ModalLoop;
@@ -53,6 +53,7 @@ use faer::linalg::solvers::Solve;
 use faer::{Mat, MatRef, c64};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
+use std::ops::{Add, Mul, Sub};
 use std::sync::Arc;
 
 /// What closes the loop.
@@ -238,35 +239,70 @@ impl Compensator {
 /// scaled by `scale` (1 as designed; the gain margin varies it).
 #[derive(Debug, Clone)]
 pub struct LoopThrough {
-    /// Shared by the scaled copies of the gain-margin search.
-    plant: Arc<Reduced>,
-    plant_poles: Arc<Vec<c64>>,
+    /// Shared by the scaled copies of the gain-margin search and by the
+    /// designs closed around one Monte Carlo sample.
+    open: OpenPlant,
     lag: Lag,
     feedback: Compensator,
     scale: f64,
     channel: Channel,
-    /// The feedback's values on a like loop's intervals, when remembered.
-    remembered: Option<Arc<Remembered>>,
+    /// The feedback's values on a like loop's intervals, when remembered
+    /// ([`LoopThrough::remembering`]): the Monte Carlo's samples close the
+    /// same controller at the same scale and start their certificates from
+    /// those intervals, so each is computed once instead of once a sample
+    /// (a dynamic controller's 40 poles per interval were a sixth of the
+    /// stage).
+    remembered: Option<Arc<Tabulated<Values>>>,
 }
 
-/// A controller's `K̃`, `dK̃/ds` and bounds on the intervals of a like
-/// loop's certificate ([`LoopThrough::remembering`]), by centre: the
-/// Monte Carlo's samples close the same controller at the same scale and
-/// start their certificates from those intervals, so each is computed
-/// once instead of once a sample (a dynamic controller's 40 poles per
-/// interval were a sixth of the stage).
+/// A transfer's value, its `d/ds` at an interval's centre, and
+/// `sup‖X⁽ᵏ⁾‖`, `k = 0..2`, on the interval.
+type Values = (Square, Square, [f64; 3]);
+
+/// Values computed once on given intervals and found again by the
+/// interval, `(c, h)` exactly as the branch and bound forms them
+/// ([`intervals_between`]): what every certificate started from the same
+/// leaves would otherwise compute again.
 #[derive(Debug)]
-struct Remembered {
-    /// `(c, h)` of each interval, ascending in `c`.
+struct Tabulated<V> {
+    /// Ascending, distinct.
     at: Vec<(f64, f64)>,
-    values: Vec<(Square, Square, [f64; 3])>,
+    /// The centres alone, for the search.
+    centres: Vec<f64>,
+    values: Vec<V>,
 }
 
-impl Remembered {
-    fn get(&self, c: f64, h: f64) -> Option<&(Square, Square, [f64; 3])> {
-        let k = self.at.binary_search_by(|x| x.0.total_cmp(&c)).ok()?;
-        (self.at[k].1 == h).then(|| &self.values[k])
+impl<V> Tabulated<V> {
+    /// `value` on each of `at` (ascending and distinct).
+    fn over(at: Vec<(f64, f64)>, value: impl Fn(f64, f64) -> V) -> Self {
+        let values = at.iter().map(|&(c, h)| value(c, h)).collect();
+        let centres = at.iter().map(|x| x.0).collect();
+        Tabulated {
+            at,
+            centres,
+            values,
+        }
     }
+
+    fn get(&self, c: f64, h: f64) -> Option<&V> {
+        let first = self.centres.partition_point(|&x| x < c);
+        let mut same = self.at[first..].iter().take_while(|x| x.0 == c);
+        let k = same.position(|x| x.1 == h)?;
+        Some(&self.values[first + k])
+    }
+}
+
+/// The intervals between `edges` (a certificate's leaves, in any order)
+/// as `(c, h)`, the centre and half-width the branch and bound forms,
+/// ascending.
+pub(crate) fn intervals_between(edges: &[f64]) -> Vec<(f64, f64)> {
+    let mut edges = edges.to_vec();
+    edges.sort_by(f64::total_cmp);
+    edges.dedup();
+    edges
+        .windows(2)
+        .map(|e| (0.5 * (e[0] + e[1]), 0.5 * (e[1] - e[0])))
+        .collect()
 }
 
 /// Which transfer of the closed loop the norm and the response are of.
@@ -298,6 +334,9 @@ struct Piece {
 pub struct OpenPlant {
     plant: Arc<Reduced>,
     poles: Arc<Vec<c64>>,
+    /// `T`, `dT/ds` and [`norm::mode_bounds`] on the intervals its loops'
+    /// certificates start from, when tabulated ([`Self::tabulating`]).
+    tabulated: Option<Arc<Tabulated<Values>>>,
 }
 
 impl OpenPlant {
@@ -325,7 +364,36 @@ impl OpenPlant {
         Ok(OpenPlant {
             poles: Arc::new(norm::open_loop_poles(&plant)),
             plant: Arc::new(plant),
+            tabulated: None,
         })
+    }
+
+    /// The same plant with its values on `intervals` (ascending and
+    /// distinct `(c, h)`, [`intervals_between`]) computed once: a Monte
+    /// Carlo sample's designs start their certificates from their nominal
+    /// leaves, and the static gains' leaves coincide on half their
+    /// intervals, where each design computed the plant's modal sums again.
+    pub fn tabulating(self, intervals: Vec<(f64, f64)>) -> Self {
+        let tabulated = Tabulated::over(intervals, |c, h| self.values(c, h));
+        OpenPlant {
+            tabulated: Some(Arc::new(tabulated)),
+            ..self
+        }
+    }
+
+    /// `T(jc)`, `dT/ds` there and `sup‖T⁽ᵏ⁾‖` on `j[c − h, c + h]`.
+    fn values(&self, c: f64, h: f64) -> Values {
+        let (t, dt) = self.plant.t_and_derivative(c64::new(0.0, c));
+        let (lo, hi) = ((c - h).max(0.0), c + h);
+        (t, dt, norm::mode_bounds(&self.plant, &self.poles, lo, hi))
+    }
+
+    /// [`Self::values`], tabulated or computed.
+    fn on(&self, c: f64, h: f64) -> Values {
+        match self.tabulated.as_ref().and_then(|t| t.get(c, h)) {
+            Some(v) => v.clone(),
+            None => self.values(c, h),
+        }
     }
 }
 
@@ -341,17 +409,14 @@ impl LoopThrough {
     /// plant's modal sums for each design closed around it.
     pub fn around(&self, plant: &OpenPlant) -> Self {
         LoopThrough {
-            plant: Arc::clone(&plant.plant),
-            plant_poles: Arc::clone(&plant.poles),
+            open: plant.clone(),
             ..self.clone()
         }
     }
 
     fn closing(l: &ModalLoop, lag: Lag, feedback: Compensator) -> Result<Self> {
-        let open = OpenPlant::new(l)?;
         Ok(LoopThrough {
-            plant: open.plant,
-            plant_poles: open.poles,
+            open: OpenPlant::new(l)?,
             lag,
             feedback,
             scale: 1.0,
@@ -369,24 +434,15 @@ impl LoopThrough {
         if let Compensator::Gain { .. } = self.feedback {
             return out;
         }
-        let mut edges = edges.to_vec();
-        edges.sort_by(f64::total_cmp);
-        edges.dedup();
-        // The centres and half-widths as the branch and bound forms them.
-        let at: Vec<(f64, f64)> = edges
-            .windows(2)
-            .map(|e| (0.5 * (e[0] + e[1]), 0.5 * (e[1] - e[0])))
-            .collect();
-        let values = at
-            .iter()
-            .map(|&(c, h)| self.feedback.at(c64::new(0.0, c), h, self.scale))
-            .collect();
-        out.remembered = Some(Arc::new(Remembered { at, values }));
+        let remembered = Tabulated::over(intervals_between(edges), |c, h| {
+            self.feedback.at(c64::new(0.0, c), h, self.scale)
+        });
+        out.remembered = Some(Arc::new(remembered));
         out
     }
 
     /// [`Compensator::at`] on the axis, remembered or computed.
-    fn feedback_on(&self, c: f64, h: f64) -> (Square, Square, [f64; 3]) {
+    fn feedback_on(&self, c: f64, h: f64) -> Values {
         match self.remembered.as_ref().and_then(|r| r.get(c, h)) {
             Some(v) => v.clone(),
             None => self.feedback.at(c64::new(0.0, c), h, self.scale),
@@ -413,7 +469,7 @@ impl LoopThrough {
     }
 
     pub(crate) fn pairs(&self) -> usize {
-        self.plant.p
+        self.open.plant.p
     }
 
     /// `K̃(jω)T̃(jω)`, the loop gain at the feedback's scale: the loop goes
@@ -462,7 +518,12 @@ impl LoopThrough {
 
     /// `T̃(s)` and `dT̃/ds`.
     fn plant_at(&self, s: c64) -> (Square, Square) {
-        let (t, dt) = self.plant.t_and_derivative(s);
+        let (t, dt) = self.open.plant.t_and_derivative(s);
+        self.behind_the_lag(s, t, dt)
+    }
+
+    /// `T̃ = F·T` and `dT̃/ds = F·T' + F'·T` from `T` and `T'` at `s`.
+    fn behind_the_lag(&self, s: c64, t: Square, dt: Square) -> (Square, Square) {
         let (f, df) = self.lag.value_and_derivative(s);
         let slope = &dt.scaled(f) + &t.scaled(df);
         (t.scaled(f), slope)
@@ -486,8 +547,29 @@ impl LoopThrough {
 
     fn piece(&self, c: f64, h: f64) -> Result<Piece> {
         let s = c64::new(0.0, c);
-        let (t, dt) = self.plant_at(s);
-        let (k, dk, [k0, k1, k2]) = self.feedback_on(c, h);
+        let (t, dt, plant) = self.open.on(c, h);
+        let (t, dt) = self.behind_the_lag(s, t, dt);
+        let (k, dk, feedback) = self.feedback_on(c, h);
+        let bounds = (plant, feedback);
+        if t.size() == 1 {
+            let one = [t.scalar(), dt.scalar(), k.scalar(), dk.scalar()];
+            return self.piece_of(c, h, one, bounds);
+        }
+        self.piece_of(c, h, [t, dt, k, dk], bounds)
+    }
+
+    /// [`Self::piece`] from `T̃`, `dT̃/ds`, `K̃`, `dK̃/ds` at `jc` and the
+    /// plant's and the feedback's `sup‖·⁽ᵏ⁾‖` on the interval.
+    fn piece_of<B: Block>(
+        &self,
+        c: f64,
+        h: f64,
+        [t, dt, k, dk]: [B; 4],
+        ([p0, p1, p2], [k0, k1, k2]): ([f64; 3], [f64; 3]),
+    ) -> Result<Piece>
+    where
+        for<'a> &'a B: Mul<&'a B, Output = B> + Add<&'a B, Output = B> + Sub<&'a B, Output = B>,
+    {
         let (inverse, det) = (&k * &t).plus_identity().inverse_and_determinant();
         let Some(n) = inverse else {
             return Ok(Piece {
@@ -514,7 +596,6 @@ impl LoopThrough {
         };
         let sigma = closed.sigma_max()?;
         let (lo, hi) = ((c - h).max(0.0), c + h);
-        let [p0, p1, p2] = norm::mode_bounds(&self.plant, &self.plant_poles, lo, hi);
         let [f0, f1, f2] = self.lag.bounds(lo, hi);
         let (t0, t1, t2) = (
             f0 * p0,
@@ -554,7 +635,7 @@ impl LoopThrough {
     /// the plant and the controller at least `ω/2` from `jω`
     /// ([`norm::clear_of`]), and above twice the lag's largest pole.
     fn settled(&self) -> f64 {
-        norm::clear_of(&self.plant_poles)
+        norm::clear_of(&self.open.poles)
             .max(2.0 * self.lag.largest_pole())
             .max(norm::clear_of(self.feedback.poles()))
     }
@@ -563,14 +644,14 @@ impl LoopThrough {
     /// there `|tᵢ| ≤ 4/ω` and `|F| ≤ 1`.
     fn beyond(&self, w: f64) -> (f64, f64) {
         (
-            4.0 * self.plant.input_energy() / w,
+            4.0 * self.open.plant.input_energy() / w,
             self.feedback.beyond(w, self.scale),
         )
     }
 
     /// The resonances of the plant, the lag and the controller.
     fn seeds(&self) -> Vec<(f64, f64)> {
-        let mut all = norm::resonances_of(&self.plant_poles);
+        let mut all = norm::resonances_of(&self.open.poles);
         all.extend(norm::resonances_of(self.lag.poles()));
         all.extend(norm::resonances_of(self.feedback.poles()));
         all
@@ -1056,6 +1137,92 @@ mod tests {
                     && started.upper <= started.value * (1.0 + 2.0 * tolerance),
                 "moved by {moved}: {started:?} vs {reference:?} (nominal {first:?})"
             );
+        }
+    }
+
+    /// The one-pair loop's pieces in complex numbers (issue 40) against
+    /// the same algebra on `1×1` matrices, on intervals from a resonance's
+    /// flank to far above it, for a gain and an unstable controller, both
+    /// channels: every value to a few roundings.
+    #[test]
+    fn one_pair_pieces_in_complex_numbers_are_the_matrix_pieces() {
+        let (lag, _) = paper_lag();
+        let l = six_mode_loop(3.0);
+        let g = Mat::from_fn(1, 1, |_, _| 0.05);
+        let k = controller(-50.0, 20.0, 2000.0, 300.0);
+        for feedback in [Feedback::Gain(g.as_ref()), Feedback::Controller(&k)] {
+            let plant = LoopThrough::new(&l, &lag, feedback).unwrap();
+            for channel in [plant.clone(), plant.feedback_channel()] {
+                for (c, h) in [(1.0, 0.5), (95.0, 0.01), (100.0, 3.0), (4e4, 1e3)] {
+                    let s = c64::new(0.0, c);
+                    let (t, dt, bp) = channel.open.on(c, h);
+                    let (t, dt) = channel.behind_the_lag(s, t, dt);
+                    let (k, dk, bk) = channel.feedback_on(c, h);
+                    let one = [t.scalar(), dt.scalar(), k.scalar(), dk.scalar()];
+                    let scalar = channel.piece_of(c, h, one, (bp, bk)).unwrap();
+                    let matrix = channel.piece_of(c, h, [t, dt, k, dk], (bp, bk)).unwrap();
+                    let what = format!("{c} ± {h}");
+                    for (got, want) in [
+                        (scalar.sigma, matrix.sigma),
+                        (scalar.upper, matrix.upper),
+                        (scalar.q, matrix.q),
+                        (scalar.det.re, matrix.det.re),
+                        (scalar.det.im, matrix.det.im),
+                    ] {
+                        let scale = want.abs().max(matrix.det.norm());
+                        crate::assert_close!(got, want, eps_n = 8, scale = scale, "{what}");
+                    }
+                }
+            }
+        }
+    }
+
+    /// A sample's plant tabulated on its designs' shared intervals gives
+    /// each design the certificate it computes alone, to the bit, and the
+    /// intervals no design starts from are computed as before.
+    #[test]
+    fn a_tabulated_plant_gives_each_design_its_own_certificate() {
+        let (lag, _) = paper_lag();
+        let tolerance = crate::control::uncertainty::SAMPLE_RESOLUTION;
+        let nominal = six_mode_loop(3.0);
+        let gains = [0.01, 0.05].map(|k| Mat::from_fn(1, 1, |_, _| k));
+        let designs: Vec<LoopThrough> = gains
+            .iter()
+            .map(|g| LoopThrough::new(&nominal, &lag, Feedback::Gain(g.as_ref())).unwrap())
+            .collect();
+        let starts: Vec<Vec<f64>> = designs
+            .iter()
+            .map(|d| {
+                let mut leaves = Vec::new();
+                let resolution = norm::Resolution {
+                    tolerance,
+                    near: None,
+                    start: &[],
+                };
+                d.stable_norm(resolution, Some(&mut leaves)).unwrap();
+                leaves
+            })
+            .collect();
+        let mut shared: Vec<(f64, f64)> =
+            starts.iter().flat_map(|e| intervals_between(e)).collect();
+        shared.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.total_cmp(&y.1)));
+        shared.dedup();
+        let mut moved = six_mode_loop(3.1);
+        for m in &mut moved.modes {
+            m.omega *= 1.002;
+        }
+        let alone = OpenPlant::new(&moved).unwrap();
+        let tabulated = alone.clone().tabulating(shared);
+        for (d, start) in designs.iter().zip(&starts) {
+            let resolution = norm::Resolution {
+                tolerance,
+                near: None,
+                start,
+            };
+            let by_itself = d.around(&alone).stable_norm(resolution, None).unwrap();
+            let from_the_table = d.around(&tabulated).stable_norm(resolution, None).unwrap();
+            assert!(by_itself.is_some());
+            assert_eq!(from_the_table, by_itself);
         }
     }
 

@@ -35,7 +35,7 @@ impl Lag {
         let (mut f, mut s1, mut s2) = (1.0, 0.0, 0.0);
         for &q in self.poles() {
             let d = norm::distance_to_axis_segment(q, lo, hi);
-            f *= q.norm() / d;
+            f *= norm::modulus(q.re, q.im) / d;
             s1 += 1.0 / d;
             s2 += 1.0 / (d * d);
         }

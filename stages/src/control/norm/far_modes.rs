@@ -151,10 +151,9 @@ impl FarModes {
         let p = self.p;
         let block = TERMS * p * p;
         let m = &self.moments[split * block..(split + 1) * block];
-        let terms = self
-            .reach
-            .get(split)
-            .map_or(0, |&nearest| terms_for(s.norm() / nearest));
+        let terms = self.reach.get(split).map_or(0, |&nearest| {
+            terms_for(super::modulus(s.re, s.im) / nearest)
+        });
         // T = s Σ Mₖ sᵏ, T' = Σ (k + 1) Mₖ sᵏ, by Horner from the top.
         for e in 0..p * p {
             let (mut value, mut slope) = (c64::new(0.0, 0.0), c64::new(0.0, 0.0));

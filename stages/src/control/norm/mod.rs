@@ -39,7 +39,7 @@ mod far_modes;
 pub(crate) mod small;
 
 use crate::control::norm::far_modes::FarModes;
-use crate::control::norm::small::Square;
+use crate::control::norm::small::{Block, Square};
 use crate::dynamics::ModalLoop;
 use crate::error::{Error, Result};
 use faer::linalg::solvers::Solve;
@@ -408,6 +408,8 @@ pub(crate) struct Reduced {
     pub(crate) zeta: Vec<f64>,
     /// A row per kept mode.
     pub(crate) b: Vec<Vec<f64>>,
+    /// `‖bᵢ‖²` per kept mode.
+    energy: Vec<f64>,
     pub(crate) p: usize,
     /// The kept modes as a loop of their own.
     kept: ModalLoop,
@@ -456,10 +458,12 @@ impl Reduced {
             .map(|&i| (0..p).map(|a| l.input[(i, a)]).collect())
             .collect();
         let far = FarModes::new(&omega, &zeta, &b, &poles_of(&omega, &zeta), p);
+        let energy = b.iter().map(|b| b.iter().map(|v| v * v).sum()).collect();
         Ok(Reduced {
             omega,
             zeta,
             b,
+            energy,
             p,
             kept,
             dropped: left.iter().map(|&i| share(i)).sum(),
@@ -1161,10 +1165,9 @@ pub(crate) fn mode_bounds(r: &Reduced, poles: &[c64], lo: f64, hi: f64) -> [f64;
     let split = r.far.split(hi);
     let mut sums = r.far.bounds(split, hi);
     for &i in &r.far.order[..split] {
-        let (w, z, b) = (r.omega[i], r.zeta[i], &r.b[i]);
+        let (w, z, b2) = (r.omega[i], r.zeta[i], r.energy[i]);
         let (p1, p2) = (poles[2 * i], poles[2 * i + 1]);
         let (near, far) = nearest_and_farthest(p1, p2, lo, hi);
-        let b2: f64 = b.iter().map(|v| v * v).sum();
         let second = hi * far + (w * w + hi * hi) * (2.0 * hi + 2.0 * z * w);
         let inv = 1.0 / near;
         sums[0] += b2 * hi * inv;
@@ -1299,51 +1302,11 @@ pub(crate) fn certify_counting(
     };
     let mut resonances = bounds.resonances();
     resonances.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let (mut best, mut peak) = (0.0f64, 0.0);
-    let seeds = resonances.iter().map(|r| r.0).chain(resolution.near);
-    for w in seeds.filter(|w| w.is_finite() && *w >= 0.0) {
-        let s = sigma(w)?;
-        if s > best {
-            (best, peak) = (s, w);
-        }
-    }
-    let width = resonances
-        .iter()
-        .min_by(|a, b| (a.0 - peak).abs().total_cmp(&(b.0 - peak).abs()))
-        .map_or(1e-12, |r| r.1)
-        .max(1e-12 * peak.max(1.0));
-    let (a, b) = ((peak - 4.0 * width).max(0.0), peak + 4.0 * width);
-    let w = golden_section_max(&sigma, a, b, tolerance)?;
-    let s = sigma(w)?;
-    if s > best {
-        (best, peak) = (s, w);
-    }
+    let (mut best, mut peak) = first_value(&sigma, &resonances, resolution)?;
     let tail = bounds.tail(best * (1.0 + tolerance))?;
     let reach = winding.as_ref().map_or(0.0, |w| w.top);
-    let end = tail.max(reach);
-    let mut breaks: Vec<f64> = resonances
-        .iter()
-        .map(|r| r.0)
-        .filter(|&w| w > 0.0 && w < end)
-        .collect();
-    breaks.sort_by(f64::total_cmp);
     let mut upper = best;
-    let mut edges = vec![0.0];
-    edges.extend(octaves(breaks.last().copied(), end));
-    edges.extend(breaks);
-    edges.extend([tail, end]);
-    if reach > 0.0 {
-        edges.push(reach);
-    }
-    edges.extend(
-        resolution
-            .start
-            .iter()
-            .copied()
-            .filter(|&w| w > 0.0 && w < end),
-    );
-    edges.sort_by(f64::total_cmp);
-    edges.dedup();
+    let edges = first_edges(&resonances, resolution.start, tail, reach);
     let mut stack: Vec<(f64, f64)> = edges.windows(2).map(|e| (e[0], e[1])).collect();
     // A loop whose bounds close needs a few dozen intervals a resonance
     // (`√tolerance` of its width, halved): far more says they will not,
@@ -1409,6 +1372,68 @@ pub(crate) fn certify_counting(
         peak_rad_s: peak,
         evaluations: evaluations.get(),
     })
+}
+
+/// The largest `σ` found before the branch and bound, and where: at the
+/// resonances and `resolution.near`, the best polished by golden section.
+/// A like loop's certificate to start from ([`Resolution::start`]) has
+/// its peak in `near`: the resonances are not evaluated then (a sample
+/// whose peak moved to another resonance only starts from a lower value,
+/// which its intervals then raise; the resonances were about twenty of a
+/// sample's three hundred evaluations).
+fn first_value(
+    sigma: &impl Fn(f64) -> Result<f64>,
+    resonances: &[(f64, f64)],
+    resolution: Resolution<'_>,
+) -> Result<(f64, f64)> {
+    let (mut best, mut peak) = (0.0f64, 0.0);
+    let started = !resolution.start.is_empty() && resolution.near.is_some();
+    let at_resonances = resonances.iter().map(|r| r.0).filter(|_| !started);
+    let seeds = at_resonances.chain(resolution.near);
+    for w in seeds.filter(|w| w.is_finite() && *w >= 0.0) {
+        let s = sigma(w)?;
+        if s > best {
+            (best, peak) = (s, w);
+        }
+    }
+    let width = resonances
+        .iter()
+        .min_by(|a, b| (a.0 - peak).abs().total_cmp(&(b.0 - peak).abs()))
+        .map_or(1e-12, |r| r.1)
+        .max(1e-12 * peak.max(1.0));
+    let (a, b) = ((peak - 4.0 * width).max(0.0), peak + 4.0 * width);
+    let w = golden_section_max(sigma, a, b, resolution.tolerance)?;
+    let s = sigma(w)?;
+    if s > best {
+        (best, peak) = (s, w);
+    }
+    Ok((best, peak))
+}
+
+/// The intervals the branch and bound starts from, as their edges: `0`,
+/// the tail and the winding's reach, and between them the resonances and
+/// octaves above the highest, or a like loop's leaves (`start`) instead.
+/// Any edges give the same certificate; the leaves are the ones a like
+/// loop settled on, and the sample's own resonances and octaves would
+/// only cut them into more intervals to evaluate.
+fn first_edges(resonances: &[(f64, f64)], start: &[f64], tail: f64, reach: f64) -> Vec<f64> {
+    let end = tail.max(reach);
+    let inside = |w: &f64| *w > 0.0 && *w < end;
+    let mut edges = vec![0.0, tail, end];
+    if reach > 0.0 {
+        edges.push(reach);
+    }
+    if start.is_empty() {
+        let mut breaks: Vec<f64> = resonances.iter().map(|r| r.0).filter(inside).collect();
+        breaks.sort_by(f64::total_cmp);
+        edges.extend(octaves(breaks.last().copied(), end));
+        edges.extend(breaks);
+    } else {
+        edges.extend(start.iter().copied().filter(inside));
+    }
+    edges.sort_by(f64::total_cmp);
+    edges.dedup();
+    edges
 }
 
 /// Where `f` peaks on `[a, b]` by golden section (`f` is taken unimodal

@@ -106,7 +106,7 @@ impl Square {
     /// Every entry times `f`.
     pub(crate) fn scaled(&self, f: c64) -> Self {
         let mut out = self.clone();
-        for v in out.e.iter_mut() {
+        for v in out.entries_mut() {
             *v *= f;
         }
         out
@@ -122,7 +122,11 @@ impl Square {
 
     /// The Frobenius norm, an upper limit of `σmax`.
     pub(crate) fn frobenius(&self) -> f64 {
-        self.e.iter().map(|v| v.norm_sqr()).sum::<f64>().sqrt()
+        self.e[..self.p * self.p]
+            .iter()
+            .map(|v| v.norm_sqr())
+            .sum::<f64>()
+            .sqrt()
     }
 
     /// `(M⁻¹, det M)` by Gauss–Jordan elimination with partial pivoting;
@@ -196,12 +200,6 @@ impl Square {
         }
     }
 
-    /// `max σ(self ± step)`: the largest `σ` of the affine `self + t·step`
-    /// on `t ∈ [−1, 1]` (`σ` of an affine function is convex).
-    pub(crate) fn sigma_at_the_ends(&self, step: &Square) -> Result<f64> {
-        Ok((self + step).sigma_max()?.max((self - step).sigma_max()?))
-    }
-
     pub(crate) fn to_mat(&self) -> Mat<c64> {
         Mat::from_fn(self.p, self.p, |i, j| self[(i, j)])
     }
@@ -245,7 +243,7 @@ impl Square {
     /// `f` applied entry by entry to `self` and `other`.
     fn entrywise(&self, other: &Square, f: impl Fn(c64, c64) -> c64) -> Square {
         let mut out = self.clone();
-        for (v, &b) in out.e.iter_mut().zip(other.e.iter()) {
+        for (v, &b) in out.entries_mut().iter_mut().zip(other.e.iter()) {
             *v = f(*v, b);
         }
         out
@@ -263,6 +261,72 @@ impl Sub for &Square {
     type Output = Square;
     fn sub(self, other: &Square) -> Square {
         self.entrywise(other, |a, b| a - b)
+    }
+}
+
+/// The algebra of a loop's transfers at one frequency, for the matrices of
+/// any number of pairs ([`Square`]) and for one pair's complex numbers:
+/// the interval bounds are written once over it, and the loops of one
+/// pair (the common bench, one collocated patch pair) skip the matrices'
+/// loops and moves (a sixth of the Monte Carlo's time, issue 40).
+pub(crate) trait Block: Sized
+where
+    for<'a> &'a Self:
+        Mul<&'a Self, Output = Self> + Add<&'a Self, Output = Self> + Sub<&'a Self, Output = Self>,
+{
+    fn scaled(&self, f: c64) -> Self;
+    fn plus_identity(self) -> Self;
+    fn inverse_and_determinant(&self) -> (Option<Self>, c64);
+    fn frobenius(&self) -> f64;
+    fn sigma_max(&self) -> Result<f64>;
+    /// `max σ(self ± step)`: the largest `σ` of the affine `self + t·step`
+    /// on `t ∈ [−1, 1]` (`σ` of an affine function is convex).
+    fn sigma_at_the_ends(&self, step: &Self) -> Result<f64> {
+        Ok((self + step).sigma_max()?.max((self - step).sigma_max()?))
+    }
+}
+
+impl Block for Square {
+    fn scaled(&self, f: c64) -> Self {
+        Square::scaled(self, f)
+    }
+    fn plus_identity(self) -> Self {
+        Square::plus_identity(self)
+    }
+    fn inverse_and_determinant(&self) -> (Option<Self>, c64) {
+        Square::inverse_and_determinant(self)
+    }
+    fn frobenius(&self) -> f64 {
+        Square::frobenius(self)
+    }
+    fn sigma_max(&self) -> Result<f64> {
+        Square::sigma_max(self)
+    }
+}
+
+impl Block for c64 {
+    fn scaled(&self, f: c64) -> Self {
+        self * f
+    }
+    fn plus_identity(self) -> Self {
+        self + ONE
+    }
+    fn inverse_and_determinant(&self) -> (Option<Self>, c64) {
+        ((*self != ZERO).then(|| self.inv()), *self)
+    }
+    fn frobenius(&self) -> f64 {
+        super::modulus(self.re, self.im)
+    }
+    fn sigma_max(&self) -> Result<f64> {
+        Ok(super::modulus(self.re, self.im))
+    }
+}
+
+impl Square {
+    /// The one entry of a `1×1` matrix.
+    pub(crate) fn scalar(&self) -> c64 {
+        debug_assert_eq!(self.p, 1);
+        self.e[0]
     }
 }
 
