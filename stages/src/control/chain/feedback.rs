@@ -208,10 +208,12 @@ impl Compensator {
                         *k -= r * value;
                         *dk += r * slope;
                     }
-                    let d = norm::distance_to_axis_segment(q, lo, hi);
-                    bounds[0] += scale * size / d;
-                    bounds[1] += scale * size / (d * d);
-                    bounds[2] += 2.0 * scale * size / (d * d * d);
+                    // One division a pole: `size/dᵏ⁺¹` by powers of `1/d`.
+                    let inv_d = 1.0 / norm::distance_to_axis_segment(q, lo, hi);
+                    let first = scale * size * inv_d;
+                    bounds[0] += first;
+                    bounds[1] += first * inv_d;
+                    bounds[2] += 2.0 * first * inv_d * inv_d;
                 }
                 (k, dk, bounds)
             }
