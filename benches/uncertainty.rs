@@ -38,6 +38,7 @@ fn benches(c: &mut Criterion) {
             targets: vec!["uncertainty".into()],
             force: true,
             downstream: false,
+            stop: None,
         };
         g.bench_function(format!("{samples}_samples"), |b| {
             b.iter(|| engine.run(&forced, &|_| {}).unwrap());

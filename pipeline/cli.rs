@@ -85,6 +85,36 @@ pub enum Command {
         #[command(flatten)]
         how: ReadArgs,
     },
+    /// Append the config entry that reads each lab file ([[response]],
+    /// [[hammer]], or with --point one [[hammer_point]] of them all),
+    /// keeping the config's comments and layout; each entry is read back
+    /// by the stages' readers first.
+    Add {
+        /// Lab files under the raw-data directory (as paths, or relative
+        /// to it).
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+        #[command(flatten)]
+        told: AddArgs,
+        /// Print the entries; change nothing.
+        #[arg(long)]
+        dry_run: bool,
+    },
+    /// Run what is stale whenever the config or a lab file changes, and
+    /// serve the report on a local port, reloading after each run
+    /// (Ctrl-C stops between stages).
+    Watch {
+        /// The report's port on 127.0.0.1 (0: a free one, printed).
+        #[arg(long, default_value_t = 8765)]
+        port: u16,
+        /// How often the files are looked at, ms.
+        #[arg(long, default_value_t = 250, value_parser = clap::value_parser!(u64).range(10..=60_000))]
+        poll_ms: u64,
+        /// How long the files must keep still before a change is taken, ms
+        /// (a file being written is waited for).
+        #[arg(long, default_value_t = 500, value_parser = clap::value_parser!(u64).range(0..=600_000))]
+        settle_ms: u64,
+    },
     /// Write the virtual lab's synthetic files into the raw-data directory.
     Synth {
         /// The truth, by default `virtual_lab/truth.toml` in the raw-data
@@ -160,6 +190,92 @@ pub enum Command {
         #[command(flatten)]
         how: ReadArgs,
     },
+}
+
+/// What `add` cannot read from a lab file.
+#[derive(Debug, clap::Args)]
+pub struct AddArgs {
+    /// A response's role: open_loop or closed_loop.
+    #[arg(long, value_parser = parse_snake::<stages::formats::response::Role>)]
+    role: Option<stages::formats::response::Role>,
+    /// The gain applied during a closed-loop response.
+    #[arg(long)]
+    gain: Option<f64>,
+    /// The struck point the files are hits of: one [[hammer_point]].
+    #[arg(long)]
+    point: Option<String>,
+    /// Where the hammer struck, m from the root.
+    #[arg(long)]
+    impact: Option<f64>,
+    /// A record's response column (repeat for several; by default the one
+    /// channel beside time and force).
+    #[arg(long)]
+    column: Vec<String>,
+    /// What the response columns measure: sensor, sensor_rate,
+    /// tip_displacement, tip_velocity, displacement, velocity, acceleration.
+    #[arg(long, value_parser = parse_snake::<stages::formats::hammer::Measures>)]
+    measures: Option<stages::formats::hammer::Measures>,
+    /// The response columns' unit (by default the SI unit of what they
+    /// measure).
+    #[arg(long)]
+    unit: Option<String>,
+    /// Where a point sensor sits, m from the root.
+    #[arg(long)]
+    at: Option<f64>,
+    /// A record's time column, when not `time_s`.
+    #[arg(long)]
+    time_column: Option<String>,
+    /// A record's force column, when not `force_N`.
+    #[arg(long)]
+    force_column: Option<String>,
+    /// Which trace (SDF) or dataset (UFF) of a response, from 0.
+    #[arg(long)]
+    trace: Option<usize>,
+    /// What a real-valued response trace holds: db_magnitude, magnitude,
+    /// power, phase_deg, real or imaginary.
+    #[arg(long, value_parser = parse_holds)]
+    holds: Option<stages::formats::response::RealTrace>,
+    /// A MAT-file response's variables: FREQUENCIES,RESPONSE.
+    #[arg(long, value_parser = parse_variables)]
+    variables: Option<(String, String)>,
+    /// What a response measures, as text ("sensor V / drive V").
+    #[arg(long)]
+    quantity: Option<String>,
+}
+
+impl AddArgs {
+    fn told(&self) -> crate::add::Told {
+        crate::add::Told {
+            role: self.role,
+            gain: self.gain,
+            point: self.point.clone(),
+            impact_m: self.impact,
+            columns: self.column.clone(),
+            unit: self.unit.clone(),
+            measures: self.measures,
+            at_m: self.at,
+            trace: self.trace,
+            holds: self.holds,
+            quantity: self.quantity.clone(),
+            variables: self.variables.clone(),
+            time_column: self.time_column.clone(),
+            force_column: self.force_column.clone(),
+        }
+    }
+}
+
+/// A config enum by its name in the config (`closed_loop`).
+fn parse_snake<T: serde::de::DeserializeOwned>(s: &str) -> std::result::Result<T, String> {
+    serde_json::from_value(serde_json::Value::String(s.to_owned())).map_err(|e| e.to_string())
+}
+
+fn parse_variables(s: &str) -> std::result::Result<(String, String), String> {
+    match s.split_once(',') {
+        Some((f, r)) if !f.trim().is_empty() && !r.trim().is_empty() => {
+            Ok((f.trim().to_owned(), r.trim().to_owned()))
+        }
+        _ => Err("expected FREQUENCIES,RESPONSE: two variable names".into()),
+    }
 }
 
 /// How `inspect` and `convert` read a lab file.
@@ -296,6 +412,7 @@ pub fn run(cli: &Cli, out: &mut dyn Write) -> Result<()> {
                 targets: stages.clone(),
                 force: *force,
                 downstream: *downstream,
+                stop: None,
             };
             with_engine(cli, |e| run_stages(e, &opts, *strict, out))
         }
@@ -326,6 +443,28 @@ pub fn run(cli: &Cli, out: &mut dyn Write) -> Result<()> {
             };
             crate::sweep::command(file, &cli.config, &cli.raw, &cli.results, &opts, out)
         }
+        Command::Watch {
+            port,
+            poll_ms,
+            settle_ms,
+        } => {
+            let study = crate::watch::Study {
+                config: &cli.config,
+                raw: &cli.raw,
+                results: &cli.results,
+            };
+            let opts = crate::watch::WatchOptions {
+                port: *port,
+                poll: std::time::Duration::from_millis(*poll_ms),
+                settle: std::time::Duration::from_millis(*settle_ms),
+            };
+            crate::watch::watch(&study, &opts, out)
+        }
+        Command::Add {
+            files,
+            told,
+            dry_run,
+        } => add(cli, files, &told.told(), *dry_run, out),
         Command::Status { json, verify } => with_engine(cli, |e| status(e, *json, *verify, out)),
         Command::Clean => with_engine(cli, |e| clean(e, out)),
     }
@@ -541,7 +680,12 @@ fn status(engine: &Engine, json: bool, verify: bool, out: &mut dyn Write) -> Res
                 fresh: false,
                 reasons: unread
                     .iter()
-                    .map(|f| format!("{f}: a lab file no config entry reads"))
+                    .map(|f| {
+                        format!(
+                            "{f}: a lab file no config entry reads; `{}` adds one",
+                            add_command(engine.raw_dir(), f)
+                        )
+                    })
                     .collect(),
             });
         }
@@ -558,9 +702,20 @@ fn status(engine: &Engine, json: bool, verify: bool, out: &mut dyn Write) -> Res
     unread_lab_files(engine.raw_dir(), &unread, out)
 }
 
+/// The command that adds an entry for the unread lab file `f` (relative
+/// to `raw`), with the flags its kind needs.
+fn add_command(raw: &Path, f: &str) -> String {
+    let path = raw.join(f);
+    format!(
+        "pipeline add {} {}",
+        path.display(),
+        crate::add::needs(&path)
+    )
+}
+
 /// The lab files no config entry reads, as `git status` lists untracked
-/// files: each with the command that shows what it holds, under a line
-/// that names the entries which read lab files and where they are
+/// files: each with the command that adds the entry reading it, under a
+/// line that names the entries which read lab files and where they are
 /// described.
 fn unread_lab_files(raw: &Path, unread: &[String], out: &mut dyn Write) -> Result<()> {
     if unread.is_empty() {
@@ -569,15 +724,32 @@ fn unread_lab_files(raw: &Path, unread: &[String], out: &mut dyn Write) -> Resul
     let io = |e| Error::io("standard output", "write to", e);
     writeln!(
         out,
-        "\nlab files no config entry reads (a `[[response]]`, `[[hammer]]` or \
-         `[[hammer_point]]` entry reads one: docs/config.md):"
+        "\nlab files no config entry reads (`pipeline inspect FILE` shows one; `pipeline \
+         add` appends the entry that reads it: docs/bench.md):"
     )
     .map_err(io)?;
     for f in unread {
-        let path = raw.join(f);
-        writeln!(out, "  {f}  (`pipeline inspect {}`)", path.display()).map_err(io)?;
+        writeln!(out, "  {f}\n      {}", add_command(raw, f)).map_err(io)?;
     }
     Ok(())
+}
+
+/// `pipeline add`: the entries printed, and unless `dry_run` appended to
+/// the config.
+fn add(
+    cli: &Cli,
+    files: &[PathBuf],
+    told: &crate::add::Told,
+    dry_run: bool,
+    out: &mut dyn Write,
+) -> Result<()> {
+    let added = crate::add::add(&cli.config, &cli.raw, files, told)?;
+    if dry_run {
+        return write!(out, "{}", added.entries).map_err(io);
+    }
+    crate::add::replace_config(&cli.config, &added.config)?;
+    writeln!(out, "added to {}:\n", cli.config.display()).map_err(io)?;
+    write!(out, "{}", added.entries).map_err(io)
 }
 
 /// `pipeline clean`: the cache's unreferenced files, under the lock.

@@ -171,6 +171,11 @@ pub struct RunOptions {
     pub force: bool,
     /// Also refresh everything downstream of the named stages.
     pub downstream: bool,
+    /// Set to stop the run (`pipeline watch`, on a new change or Ctrl-C):
+    /// no stage starts after it, those running finish and keep their
+    /// results (each publishes whole or not at all), the summary is not
+    /// rewritten, and the run ends in [`Error::Stopped`].
+    pub stop: Option<Arc<std::sync::atomic::AtomicBool>>,
 }
 
 /// Stage indices in an order where every stage follows its upstream ones.
@@ -835,7 +840,12 @@ impl<'a> Engine<'a> {
                 // one still run (the hammer FRFs and their identification
                 // when the model cannot be built); those that do stay
                 // pending, as their upstream never arrives.
-                while running < self.stages_at_once {
+                let stopped = || {
+                    opts.stop
+                        .as_ref()
+                        .is_some_and(|s| s.load(std::sync::atomic::Ordering::SeqCst))
+                };
+                while running < self.stages_at_once && !stopped() {
                     let ready = pending
                         .iter()
                         .enumerate()
@@ -881,6 +891,16 @@ impl<'a> Engine<'a> {
         let position = |i: usize| self.order.iter().position(|&j| j == i);
         if let Some((_, e)) = failures.into_iter().min_by_key(|(i, _)| position(*i)) {
             return Err(e);
+        }
+        let stopped = opts
+            .stop
+            .as_ref()
+            .is_some_and(|s| s.load(std::sync::atomic::Ordering::SeqCst));
+        if stopped && !pending.is_empty() {
+            return Err(Error::Stopped {
+                finished: reports.len(),
+                left: pending.len(),
+            });
         }
         if let Some(&i) = pending.first() {
             return Err(Error::Declaration(format!(
@@ -1455,6 +1475,41 @@ mod tests {
         LoadedConfig::parse(Path::new("toy.toml"), &text).unwrap()
     }
 
+    /// Issue 41 (`pipeline watch`): a run stopped by a change starts no
+    /// stage after the stop, keeps what finished, leaves the summary as it
+    /// was, and says how many stages it left; the next run does the rest.
+    #[test]
+    fn a_stopped_run_starts_no_stage_and_leaves_the_summary() {
+        let stages = [toy("first", &[]), toy("second", &["first"])];
+        let dir = tempfile::tempdir().unwrap();
+        let config = beam_config();
+        let engine = toy_engine(&stages, &config, dir.path());
+        let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let opts = RunOptions {
+            stop: Some(Arc::clone(&stop)),
+            ..RunOptions::default()
+        };
+        // Stopped as the first stage finishes.
+        let observe = |_: &StageReport| stop.store(true, std::sync::atomic::Ordering::SeqCst);
+        match engine.run(&opts, &observe) {
+            Err(Error::Stopped { finished, left }) => assert_eq!((finished, left), (1, 1)),
+            other => panic!("{other:?}"),
+        }
+        assert!(!dir.path().join("results/summary.json").exists());
+        stop.store(false, std::sync::atomic::Ordering::SeqCst);
+        let reports = engine.run(&opts, &|_| {}).unwrap();
+        let outcomes: Vec<bool> = reports
+            .iter()
+            .map(|r| matches!(r.outcome, Outcome::Fresh { .. }))
+            .collect();
+        assert_eq!(
+            outcomes,
+            [true, false],
+            "the first kept, the second run now"
+        );
+        assert!(dir.path().join("results/summary.json").exists());
+    }
+
     /// The report prints the config's hash and every stage's computation:
     /// a config change that leaves every upstream result as it was (here a
     /// section no stage reads) must still make it stale, where it once
@@ -1551,6 +1606,7 @@ mod tests {
             targets: vec!["maker".into()],
             force: true,
             downstream: true,
+            stop: None,
         };
         let reports = engine.run(&forced, &|_| {}).unwrap();
         let outcome = |name: &str| {

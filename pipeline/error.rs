@@ -55,6 +55,9 @@ pub enum Error {
     },
     /// `run --strict` and the stages warned (each `` `stage`: warning ``).
     Strict(Vec<String>),
+    /// A run stopped before every stage ran (`pipeline watch`: a new change
+    /// or Ctrl-C): `finished` stages kept their results, `left` did not run.
+    Stopped { finished: usize, left: usize },
 }
 
 impl Error {
@@ -98,6 +101,10 @@ impl fmt::Display for Error {
                 source,
             } => write!(f, "cannot {action} {}: {source}", path.display()),
             Error::Declaration(message) => write!(f, "stage declarations: {message}"),
+            Error::Stopped { finished, left } => write!(
+                f,
+                "the run was stopped: {finished} stage(s) finished and kept, {left} not run"
+            ),
             Error::Strict(warnings) => write!(
                 f,
                 "--strict: {} warning{} (above): {}",

@@ -79,7 +79,7 @@ fn extension(path: &Path) -> String {
 
 /// A lab file's bytes; a device, FIFO or directory is refused before it is
 /// opened (`/dev/zero` never ends, a FIFO blocks).
-fn read_bytes(path: &Path) -> Result<Vec<u8>> {
+pub(crate) fn read_bytes(path: &Path) -> Result<Vec<u8>> {
     let kind = std::fs::metadata(path).map_err(|e| Error::io(path, "read", e))?;
     if !kind.is_file() {
         return Err(Error::Input {
@@ -101,7 +101,7 @@ pub const LAB_EXTENSIONS: &[&str] = &[
 /// The format `--format` names, or the one the extension (and a CSV's
 /// header) implies; `command` (`inspect`, `convert`) says what else the
 /// command reads when the extension is none of the lab's.
-fn format_of(
+pub(crate) fn format_of(
     command: &str,
     path: &Path,
     bytes: &[u8],
@@ -150,7 +150,7 @@ fn format_of(
 
 /// The HP ASCII export's two files: the `.TXT` of values and its `.X`
 /// twin of abscissas, from either one's path.
-fn hp_ascii_pair(path: &Path) -> Result<(std::path::PathBuf, std::path::PathBuf)> {
+pub(crate) fn hp_ascii_pair(path: &Path) -> Result<(std::path::PathBuf, std::path::PathBuf)> {
     let name = name_of(path);
     let pair = if extension(path) == "x" {
         let stem = path.with_extension("");

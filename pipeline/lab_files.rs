@@ -24,7 +24,19 @@ pub fn unread(root: &Path, read: &BTreeSet<PathBuf>) -> Vec<String> {
         return Vec::new();
     };
     let mut found = Vec::new();
-    let mut pending = vec![(root.clone(), 0usize)];
+    walk(&root, |path, _| {
+        if is_lab_file(path) && !read.contains(path) {
+            found.push(relative(&root, path));
+        }
+    });
+    found.sort();
+    found
+}
+
+/// Each regular file under `root` (canonical) with its metadata: the
+/// bounded walk that follows no link and skips hidden entries.
+pub fn walk(root: &Path, mut visit: impl FnMut(&Path, &std::fs::Metadata)) {
+    let mut pending = vec![(root.to_owned(), 0usize)];
     let mut seen = 0usize;
     while let Some((dir, depth)) = pending.pop() {
         let Ok(entries) = std::fs::read_dir(&dir) else {
@@ -33,7 +45,7 @@ pub fn unread(root: &Path, read: &BTreeSet<PathBuf>) -> Vec<String> {
         for entry in entries.flatten() {
             seen += 1;
             if seen > MAX_ENTRIES {
-                break;
+                return;
             }
             let path = entry.path();
             let hidden = entry.file_name().to_string_lossy().starts_with('.');
@@ -45,13 +57,11 @@ pub fn unread(root: &Path, read: &BTreeSet<PathBuf>) -> Vec<String> {
                 continue;
             } else if kind.is_dir() && depth < MAX_DEPTH {
                 pending.push((path, depth + 1));
-            } else if kind.is_file() && is_lab_file(&path) && !read.contains(&path) {
-                found.push(relative(&root, &path));
+            } else if let (true, Ok(meta)) = (kind.is_file(), entry.metadata()) {
+                visit(&path, &meta);
             }
         }
     }
-    found.sort();
-    found
 }
 
 fn is_lab_file(path: &Path) -> bool {
@@ -61,7 +71,7 @@ fn is_lab_file(path: &Path) -> bool {
         .any(|l| l.eq_ignore_ascii_case(ext))
 }
 
-fn relative(root: &Path, path: &Path) -> String {
+pub fn relative(root: &Path, path: &Path) -> String {
     let rel = path.strip_prefix(root).unwrap_or(path);
     let parts: Vec<String> = rel
         .components()

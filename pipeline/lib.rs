@@ -5,6 +5,7 @@
 //! owns every file the pipeline reads or writes. See `docs/architecture.md`
 //! for the picture.
 
+pub mod add;
 pub mod artifact;
 pub mod bench;
 pub mod cli;
@@ -17,6 +18,7 @@ mod lab_files;
 mod progress;
 mod run;
 pub use run::STAGES;
+pub mod serve;
 pub mod sources;
 pub mod stage;
 pub mod store;
@@ -24,5 +26,6 @@ pub mod summary;
 pub mod sweep;
 pub mod synth;
 pub mod verify;
+pub mod watch;
 
 pub use error::{Error, Result};

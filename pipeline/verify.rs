@@ -130,8 +130,7 @@ fn run_all(config: &LoadedConfig, raw: &Path, results: &Path) -> Result<()> {
     let engine = Engine::new(STAGES, config, raw, results)?;
     let opts = RunOptions {
         targets: Vec::new(),
-        force: false,
-        downstream: false,
+        ..RunOptions::default()
     };
     engine.run(&opts, &|_| {})?;
     Ok(())

@@ -718,7 +718,8 @@ fn status_lists_the_lab_files_no_entry_reads() {
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/external/HP35665A.DAT");
     std::fs::copy(from, p.path("raw_data/analyzer/second.DAT")).unwrap();
     let status = p.ok(&["status"]);
-    let listed = "  analyzer/second.DAT  (`pipeline inspect raw_data/analyzer/second.DAT`)";
+    let listed =
+        "  analyzer/second.DAT\n      pipeline add raw_data/analyzer/second.DAT --role open_loop";
     assert!(
         status.contains(block) && status.contains(listed),
         "{status}"
@@ -732,7 +733,11 @@ fn status_lists_the_lab_files_no_entry_reads() {
         .unwrap();
     assert_eq!(
         raw["reasons"],
-        serde_json::json!(["analyzer/second.DAT: a lab file no config entry reads"])
+        serde_json::json!([
+            "analyzer/second.DAT: a lab file no config entry reads; `pipeline add \
+             raw_data/analyzer/second.DAT --role open_loop  (or --role closed_loop --gain <g>)` \
+             adds one"
+        ])
     );
     // An entry that reads it takes it off the list.
     p.edit_config(

@@ -680,6 +680,45 @@ pub fn read(cfg: &HammerConfig, bytes: &[u8]) -> Result<HammerRecord> {
     }
 }
 
+/// The names an entry may give a record's columns by: a CSV's header, an
+/// MCAP recording's topics (without their `/`), the channels of a
+/// LabVIEW file's first segment and of a TDMS file's first group that
+/// holds `cfg.force_column` (of its first group if none does), a
+/// MAT-file's variables. What `pipeline add` offers as the record's
+/// responses, beside its time and force.
+pub fn channels(cfg: &HammerConfig, bytes: &[u8]) -> Result<Vec<String>> {
+    let file = cfg.file.as_str();
+    let name = file.to_ascii_lowercase();
+    Ok(if name.ends_with(".mcap") {
+        let topics = mcap_topics(file, bytes)?;
+        let bare = |t: &String| t.strip_prefix('/').unwrap_or(t).to_owned();
+        topics.keys().map(bare).collect()
+    } else if name.ends_with(".lvm") {
+        let parsed = crate::formats::lvm::read(file, bytes)?;
+        let first = parsed.segments.first();
+        first.map_or_else(Vec::new, |s| {
+            s.channels.iter().map(|c| c.name.clone()).collect()
+        })
+    } else if name.ends_with(".tdms") {
+        let parsed = crate::formats::tdms::read(file, bytes)?;
+        let holds_force = |g: &&crate::formats::tdms::TdmsGroup| {
+            g.channels.iter().any(|c| c.name == cfg.force_column)
+        };
+        let group = parsed
+            .groups
+            .iter()
+            .find(holds_force)
+            .or(parsed.groups.first());
+        group.map_or_else(Vec::new, |g| {
+            g.channels.iter().map(|c| c.name.clone()).collect()
+        })
+    } else if name.ends_with(".mat") {
+        crate::formats::mat::read(file, bytes)?.names()
+    } else {
+        crate::formats::csv::header(crate::formats::csv::as_text(file, bytes)?)
+    })
+}
+
 /// Every hit in a record file: one for CSV and MCAP, one per segment of a
 /// LabVIEW measurement file (a triggered acquisition writes a segment a
 /// hit), one per group of a TDMS file that holds the force channel, one

@@ -35,6 +35,13 @@ const NOT_FORCE: &[&str] = &["V", "Volts", "mV", "g", "m/s^2"];
 
 /// The units of each measured quantity, with their factors to its SI unit
 /// (the first, factor 1).
+/// The SI unit of what a response column `measures` (`V` for the sensor,
+/// `m/s^2` for an acceleration): the unit `pipeline add` writes when it is
+/// told none.
+pub fn si_unit(measures: Measures) -> &'static str {
+    units_of(measures)[0].0
+}
+
 fn units_of(measures: Measures) -> &'static [(&'static str, f64)] {
     match measures {
         // `Volts` is LabVIEW's default label of a voltage channel.
