@@ -32,17 +32,16 @@ fn entry_of(stdout: &str) -> String {
 #[test]
 fn added_entries_are_read_by_the_next_run_and_the_config_keeps_its_lines() {
     let p = Project::new();
-    let copy = |from: &str, to: &str| std::fs::copy(p.path(from), p.path(to)).unwrap();
-    copy(
+    p.copy(
         "raw_data/analyzer/closed_loop_swept.dat",
         "raw_data/analyzer/closed_2.dat",
     );
-    copy(
+    p.copy(
         "raw_data/analyzer/open_loop_fft.uff",
         "raw_data/analyzer/open_2.uff",
     );
-    copy("raw_data/roving/p3.tdms", "raw_data/roving/p5.tdms");
-    copy(
+    p.copy("raw_data/roving/p3.tdms", "raw_data/roving/p5.tdms");
+    p.copy(
         "raw_data/hammer/tip_impact.csv",
         "raw_data/hammer/tip_2.csv",
     );
@@ -128,13 +127,12 @@ fn added_entries_are_read_by_the_next_run_and_the_config_keeps_its_lines() {
 #[test]
 fn files_add_cannot_place_are_refused_with_the_reason() {
     let p = Project::new();
-    let copy = |from: &str, to: &str| std::fs::copy(p.path(from), p.path(to)).unwrap();
-    copy(
+    p.copy(
         "raw_data/analyzer/closed_loop_swept.dat",
         "raw_data/analyzer/closed_2.dat",
     );
-    copy("raw_data/roving/p1.lvm", "raw_data/roving/p6.lvm");
-    copy("raw_data/hammer/tip_impact.csv", "outside.csv");
+    p.copy("raw_data/roving/p1.lvm", "raw_data/roving/p6.lvm");
+    p.copy("raw_data/hammer/tip_impact.csv", "outside.csv");
     // A record with two channels beside the force: which is the response?
     let two: String = p
         .read("raw_data/hammer/tip_impact.csv")
@@ -150,45 +148,35 @@ fn files_add_cannot_place_are_refused_with_the_reason() {
         .collect();
     p.write("raw_data/hammer/two_channels.csv", &two);
     let before = p.read("configs/default.toml");
-    let cases: [&[&str]; 7] = [
-        &["add", "raw_data/analyzer/closed_2.dat"],
-        &[
+    let transcripts = p.transcripts(&[
+        vec!["add", "raw_data/analyzer/closed_2.dat"],
+        vec![
             "add",
             "raw_data/analyzer/closed_2.dat",
             "--role",
             "closed_loop",
         ],
-        &["add", "raw_data/roving/p6.lvm", "--impact", "0.08"],
-        &["add", "outside.csv", "--impact", "0.3"],
-        &[
+        vec!["add", "raw_data/roving/p6.lvm", "--impact", "0.08"],
+        vec!["add", "outside.csv", "--impact", "0.3"],
+        vec![
             "add",
             "raw_data/analyzer/open_loop_swept.dat",
             "--role",
             "open_loop",
         ],
-        &["add", "raw_data/hammer/two_channels.csv", "--impact", "0.3"],
-        &[
+        vec!["add", "raw_data/hammer/two_channels.csv", "--impact", "0.3"],
+        vec![
             "add",
             "raw_data/hammer/tip_impact_missing.csv",
             "--impact",
             "0.3",
         ],
-    ];
-    let transcripts: Vec<String> = cases
-        .iter()
-        .map(|args| {
-            format!(
-                "$ pipeline {}\n{}",
-                args.join(" "),
-                p.run(args).transcript()
-            )
-        })
-        .collect();
+    ]);
     assert_eq!(
         p.read("configs/default.toml"),
         before,
         "a refused add wrote"
     );
     p.snapshots()
-        .bind(|| insta::assert_snapshot!("refusals", transcripts.join("\n")));
+        .bind(|| insta::assert_snapshot!("refusals", transcripts));
 }

@@ -101,23 +101,14 @@ fn convert_writes_csv_and_parquet_and_refuses_raw_data() {
 
     // Into the raw data; a frequency response to MCAP (it has no
     // timeline); an unknown form; a trace the file does not have.
-    let refused: Vec<String> = [
+    let refused = p.transcripts(&[
         vec!["convert", &sdf, "raw_data/trace.csv"],
         vec!["convert", &sdf, "out/trace.mcap"],
         vec!["convert", &sdf, "out/trace.xlsx"],
         vec!["convert", &sdf, "out/x.csv", "--trace", "2"],
-    ]
-    .iter()
-    .map(|args| {
-        format!(
-            "$ pipeline {}\n{}",
-            args.join(" "),
-            p.run(args).transcript()
-        )
-    })
-    .collect();
+    ]);
     p.snapshots()
-        .bind(|| insta::assert_snapshot!("conversions_refused", refused.join("\n")));
+        .bind(|| insta::assert_snapshot!("conversions_refused", refused));
     assert!(!p.path("raw_data/trace.csv").exists());
     assert!(!p.path("out/trace.mcap").exists());
     p.write("bad.DAT", "not an SDF file");

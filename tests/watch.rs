@@ -16,6 +16,9 @@ use std::time::{Duration, Instant};
 /// debug build's runs take seconds.
 const STEP: Duration = Duration::from_secs(180);
 
+/// How soon a change must be taken: the stated time of issue 41.
+const NOTICED: Duration = Duration::from_secs(10);
+
 /// `pipeline watch` in `p`, its standard output as lines on a channel.
 struct Watching {
     child: Child,
@@ -57,7 +60,12 @@ impl Watching {
 
     /// The next line that starts with `prefix` (every line read is kept).
     fn until(&mut self, prefix: &str) -> String {
-        let deadline = Instant::now() + STEP;
+        self.within(prefix, STEP)
+    }
+
+    /// [`Self::until`], given up after `time`.
+    fn within(&mut self, prefix: &str, time: Duration) -> String {
+        let deadline = Instant::now() + time;
         loop {
             let left = deadline.saturating_duration_since(Instant::now());
             match self.lines.recv_timeout(left) {
@@ -126,7 +134,9 @@ fn a_measurement_added_under_watch_reaches_the_open_page() {
         "--gain",
         "0.04",
     ]);
-    let changed = watch.until("changed:");
+    // Taken within the poll and the settling time (250 ms here) and the
+    // walk of the raw data; ten seconds leave a loaded machine its due.
+    let changed = watch.within("changed:", NOTICED);
     assert!(
         changed.contains("closed_2.dat (new)") && changed.contains("default.toml"),
         "{changed}"

@@ -147,6 +147,28 @@ impl Project {
         }
     }
 
+    /// Copies the project's file `from` to `to` (both relative to it).
+    pub fn copy(&self, from: &str, to: &str) {
+        std::fs::copy(self.path(from), self.path(to)).unwrap_or_else(|e| panic!("{from}: {e}"));
+    }
+
+    /// Each command run in turn, as a user saw it (`$ pipeline …` and
+    /// its transcript), for one snapshot.
+    pub fn transcripts<S: AsRef<str>>(&self, commands: &[Vec<S>]) -> String {
+        let runs: Vec<String> = commands
+            .iter()
+            .map(|args| {
+                let args: Vec<&str> = args.iter().map(AsRef::as_ref).collect();
+                format!(
+                    "$ pipeline {}\n{}",
+                    args.join(" "),
+                    self.run(&args).transcript()
+                )
+            })
+            .collect();
+        runs.join("\n")
+    }
+
     /// Runs and insists on success.
     pub fn ok(&self, args: &[&str]) -> String {
         let r = self.run(args);
