@@ -270,6 +270,11 @@ impl Inputs {
     }
 
     fn key(&self, stage: &Stage) -> Hash {
+        self.key_drawing(stage, self.forms)
+    }
+
+    /// The key of the same computation drawing `forms`.
+    fn key_drawing(&self, stage: &Stage, forms: Forms) -> Hash {
         let mut doc = serde_json::json!({
             "stage": stage.name,
             "version": stage.version,
@@ -285,10 +290,10 @@ impl Inputs {
             // each stage's computation.
             doc["run"] = run.clone();
         }
-        if self.forms != Forms::Screen {
+        if forms != Forms::Screen {
             // Only then, so that the default's keys stay as they were;
             // asking for print forms recomputes every stage once.
-            doc["figures"] = serde_json::to_value(self.forms).expect("a name");
+            doc["figures"] = serde_json::to_value(forms).expect("a name");
         }
         if self.files.is_empty() {
             // Keys of stages that read no upstream files stay as they were.
@@ -568,6 +573,27 @@ impl<'a> Engine<'a> {
     /// when the manifest it last published has their key, or when the cache
     /// holds a computation under that key (an earlier run's, a sweep
     /// point's), its objects intact.
+    /// An undamaged computation of `key` in the cache; for a computation
+    /// that draws nothing (a sweep's point), also the same computation as
+    /// the config's run drew it: its value and summary are the same, and
+    /// the point keeps only those. The first sweep after a run then takes
+    /// the upstream stages it did not change from that run instead of
+    /// computing them again without figures (at 120 elements, half the
+    /// first sweep's time; issue 40).
+    fn recall_drawn(&self, stage: &Stage, inputs: &Inputs, key: &Hash) -> Option<Manifest> {
+        let undamaged = |m: &Manifest| self.damage(stage, m).is_empty();
+        if let Some(m) = self.store.recall(key).filter(undamaged) {
+            return Some(m);
+        }
+        let drawn = self.config.config.figures.forms();
+        if inputs.forms != Forms::Nothing || drawn == Forms::Nothing {
+            return None;
+        }
+        self.store
+            .recall(&inputs.key_drawing(stage, drawn))
+            .filter(undamaged)
+    }
+
     fn staleness(&self, stage: &Stage, inputs: &Inputs) -> Judgement {
         let mut reasons: Vec<Reason> = inputs
             .missing
@@ -595,9 +621,7 @@ impl<'a> Engine<'a> {
                 recalled: false,
             };
         }
-        if let Some(m) = self.store.recall(&key)
-            && self.damage(stage, &m).is_empty()
-        {
+        if let Some(m) = self.recall_drawn(stage, inputs, &key) {
             return Judgement {
                 reasons,
                 manifest: Some(m),

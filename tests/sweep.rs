@@ -96,6 +96,28 @@ fn a_sweep_shares_stages_between_points_and_a_rerun_computes_nothing() {
     assert!(!figures.iter().any(|f| f.ends_with(".pdf")), "{figures:?}");
 }
 
+/// Issue 40: the first sweep after a run takes the stages its keys do not
+/// change from that run (drawn there; the same values and summaries)
+/// instead of computing them again without figures: only the point's own
+/// `gains` is new to the cache.
+#[test]
+fn a_sweep_after_a_run_computes_only_what_its_keys_change() {
+    let p = project_with(
+        r#"
+base = "../assumed_damping.toml"
+stages = ["gains"]
+
+[grid]
+"gains.reductions" = [[0.3]]
+"#,
+    );
+    p.ok(&["--config", "configs/assumed_damping.toml", "run", "gains"]);
+    let before = keys_in_cache(&p, "results");
+    let out = p.ok(&["sweep", "configs/sweeps/grid.toml"]);
+    assert!(out.contains("1 computed, 0 cached, 0 failed"), "{out}");
+    assert_eq!(keys_in_cache(&p, "results"), before + 1, "{out}");
+}
+
 #[test]
 fn shards_run_at_once_on_one_cache_and_gather_the_local_runs_table() {
     let p = project_with(GRID);
