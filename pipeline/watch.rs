@@ -124,12 +124,17 @@ fn run_while_watching(
     let started = Instant::now();
     let (result, changed) = std::thread::scope(|s| {
         let run = s.spawn(|| run_once(study, &stop));
-        let mut changed = false;
+        let (mut changed, mut looked) = (false, Instant::now());
+        // The run's end is looked for often, the files every poll (a walk
+        // of the raw data).
         while !run.is_finished() {
-            std::thread::sleep(opts.poll.min(Duration::from_millis(50)));
-            if !changed && files.moved(study) {
-                changed = true;
-                stop.store(true, Ordering::SeqCst);
+            std::thread::sleep(opts.poll.min(Duration::from_millis(20)));
+            if !changed && looked.elapsed() >= opts.poll {
+                looked = Instant::now();
+                if files.moved(study) {
+                    changed = true;
+                    stop.store(true, Ordering::SeqCst);
+                }
             }
             if quit.load(Ordering::SeqCst) {
                 stop.store(true, Ordering::SeqCst);
