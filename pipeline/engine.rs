@@ -178,6 +178,13 @@ pub struct RunOptions {
     pub stop: Option<Arc<std::sync::atomic::AtomicBool>>,
 }
 
+impl RunOptions {
+    /// Whether [`RunOptions::stop`] is set.
+    fn stop_asked(&self) -> bool {
+        (self.stop.as_ref()).is_some_and(|s| s.load(std::sync::atomic::Ordering::SeqCst))
+    }
+}
+
 /// Stage indices in an order where every stage follows its upstream ones.
 /// Unknown upstream names, duplicates and cycles are errors naming the stages.
 pub fn topological_order(stages: &[Stage]) -> Result<Vec<usize>> {
@@ -569,10 +576,6 @@ impl<'a> Engine<'a> {
         Ok(out)
     }
 
-    /// Whether `stage` with these inputs is fresh, and if not, why: fresh
-    /// when the manifest it last published has their key, or when the cache
-    /// holds a computation under that key (an earlier run's, a sweep
-    /// point's), its objects intact.
     /// An undamaged computation of `key` in the cache; for a computation
     /// that draws nothing (a sweep's point), also the same computation as
     /// the config's run drew it: its value and summary are the same, and
@@ -594,6 +597,10 @@ impl<'a> Engine<'a> {
             .filter(undamaged)
     }
 
+    /// Whether `stage` with these inputs is fresh, and if not, why: fresh
+    /// when the manifest it last published has their key, or when the cache
+    /// holds a computation under that key (an earlier run's, a sweep
+    /// point's), its objects intact.
     fn staleness(&self, stage: &Stage, inputs: &Inputs) -> Judgement {
         let mut reasons: Vec<Reason> = inputs
             .missing
@@ -864,12 +871,7 @@ impl<'a> Engine<'a> {
                 // one still run (the hammer FRFs and their identification
                 // when the model cannot be built); those that do stay
                 // pending, as their upstream never arrives.
-                let stopped = || {
-                    opts.stop
-                        .as_ref()
-                        .is_some_and(|s| s.load(std::sync::atomic::Ordering::SeqCst))
-                };
-                while running < self.stages_at_once && !stopped() {
+                while running < self.stages_at_once && !opts.stop_asked() {
                     let ready = pending
                         .iter()
                         .enumerate()
@@ -916,11 +918,7 @@ impl<'a> Engine<'a> {
         if let Some((_, e)) = failures.into_iter().min_by_key(|(i, _)| position(*i)) {
             return Err(e);
         }
-        let stopped = opts
-            .stop
-            .as_ref()
-            .is_some_and(|s| s.load(std::sync::atomic::Ordering::SeqCst));
-        if stopped && !pending.is_empty() {
+        if opts.stop_asked() && !pending.is_empty() {
             return Err(Error::Stopped {
                 finished: reports.len(),
                 left: pending.len(),
