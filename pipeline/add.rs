@@ -63,27 +63,21 @@ pub struct Told {
 
 /// The flags `add` needs for the lab file at `path`, by its extension (and
 /// a CSV's header): what `pipeline status` suggests beside an unread file.
+/// Classified as `add` classifies it ([`crate::inspect::format_of`]) from
+/// its first 64 KiB, which hold a CSV's header.
 pub fn needs(path: &Path) -> &'static str {
-    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
-    match ext.to_ascii_lowercase().as_str() {
-        "dat" | "sdf" | "uff" | "unv" | "txt" | "x" => RESPONSE_FLAGS,
-        "csv" if csv_is_response(path) => RESPONSE_FLAGS,
-        "mat" => "--impact <m>  (a hammer record; a response: --role <…> --variables <f,h>)",
-        _ => "--impact <m>  (or --point <name> --impact <m> for a roving point's hits)",
-    }
-}
-
-const RESPONSE_FLAGS: &str = "--role open_loop  (or --role closed_loop --gain <g>)";
-
-/// Whether a CSV's header, in its first 64 KiB, names `freq_hz`.
-fn csv_is_response(path: &Path) -> bool {
     use std::io::Read as _;
     let mut head = Vec::new();
-    let read = std::fs::File::open(path).and_then(|f| f.take(1 << 16).read_to_end(&mut head));
-    read.is_ok()
-        && stages::formats::csv::header(&String::from_utf8_lossy(&head))
-            .iter()
-            .any(|c| c == "freq_hz")
+    let _ = std::fs::File::open(path).and_then(|f| f.take(1 << 16).read_to_end(&mut head));
+    match crate::inspect::format_of("add", path, &head, None) {
+        Ok(LabFormat::Sdf | LabFormat::Uff | LabFormat::HpAscii | LabFormat::ResponseCsv) => {
+            "--role open_loop  (or --role closed_loop --gain <g>)"
+        }
+        Ok(LabFormat::Mat) => {
+            "--impact <m>  (a hammer record; a response: --role <…> --variables <f,h>)"
+        }
+        _ => "--impact <m>  (or --point <name> --impact <m> for a roving point's hits)",
+    }
 }
 
 /// An entry `add` appends.
@@ -105,16 +99,16 @@ pub struct Added {
 /// appended to the config at `config_path`, checked as a run would check
 /// them. Nothing is written.
 pub fn add(config_path: &Path, raw: &Path, files: &[PathBuf], told: &Told) -> Result<Added> {
-    let loaded = LoadedConfig::load(config_path)?;
     let text = std::fs::read_to_string(config_path).map_err(|e| Error::Config {
         file: config_path.to_owned(),
         message: format!("cannot read it: {e}"),
     })?;
+    let loaded = LoadedConfig::parse(config_path, &text)?;
     let lab = files
         .iter()
         .map(|f| LabFile::locate(raw, f))
         .collect::<Result<Vec<_>>>()?;
-    let read = already_read(&loaded, raw);
+    let read = crate::lab_files::read_by(crate::STAGES, &loaded.config, raw);
     if let Some(f) = lab.iter().find(|f| read.contains(&f.canonical)) {
         return Err(f.refused("a config entry reads it already"));
     }
@@ -228,15 +222,6 @@ impl LabFile {
             source: e,
         }
     }
-}
-
-/// The canonical paths of the lab files the config's entries read.
-fn already_read(loaded: &LoadedConfig, raw: &Path) -> std::collections::BTreeSet<PathBuf> {
-    crate::STAGES
-        .iter()
-        .flat_map(|s| (s.raw_inputs)(&loaded.config))
-        .filter_map(|r| raw.join(&r.path).canonicalize().ok())
-        .collect()
 }
 
 /// The entry one file needs on its own: a response or a hammer record.

@@ -363,12 +363,7 @@ impl<'a> Engine<'a> {
     /// The lab files under the raw-data directory that no stage's config
     /// entry reads, relative to it ([`crate::lab_files`]).
     pub fn unread_lab_files(&self) -> Vec<String> {
-        let read: BTreeSet<PathBuf> = self
-            .stages
-            .iter()
-            .flat_map(|s| (s.raw_inputs)(&self.config.config))
-            .filter_map(|r| self.raw_dir.join(&r.path).canonicalize().ok())
-            .collect();
+        let read = crate::lab_files::read_by(self.stages, &self.config.config, &self.raw_dir);
         crate::lab_files::unread(&self.raw_dir, &read)
     }
 

@@ -33,6 +33,21 @@ pub fn unread(root: &Path, read: &BTreeSet<PathBuf>) -> Vec<String> {
     found
 }
 
+/// The canonical paths of the lab files `stages` read under `raw` with
+/// `config` (their declared raw inputs): what `status` leaves off its
+/// list and `add` refuses to add again.
+pub fn read_by(
+    stages: &[crate::stage::Stage],
+    config: &crate::config::Config,
+    raw: &Path,
+) -> BTreeSet<PathBuf> {
+    stages
+        .iter()
+        .flat_map(|s| (s.raw_inputs)(config))
+        .filter_map(|r| raw.join(&r.path).canonicalize().ok())
+        .collect()
+}
+
 /// Each regular file under `root` (canonical) with its metadata: the
 /// bounded walk that follows no link and skips hidden entries.
 pub fn walk(root: &Path, mut visit: impl FnMut(&Path, &std::fs::Metadata)) {

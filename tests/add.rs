@@ -54,29 +54,22 @@ fn added_entries_are_read_by_the_next_run_and_the_config_keeps_its_lines() {
         "{status}"
     );
     let before = p.read("configs/default.toml");
-    let dry = p.ok(&[
+    let closed = [
         "add",
         "raw_data/analyzer/closed_2.dat",
         "--role",
         "closed_loop",
         "--gain",
         "0.05",
-        "--dry-run",
-    ]);
+    ];
+    let dry = p.ok(&[&closed[..], &["--dry-run"]].concat());
     assert_eq!(p.read("configs/default.toml"), before, "--dry-run wrote");
     assert_eq!(
         dry,
         "[[response]]\nfile = \"analyzer/closed_2.dat\"\nrole = \"closed_loop\"\ngain = 0.05\n"
     );
     let added = [
-        &[
-            "add",
-            "raw_data/analyzer/closed_2.dat",
-            "--role",
-            "closed_loop",
-            "--gain",
-            "0.05",
-        ][..],
+        &closed[..],
         &[
             "add",
             "analyzer/open_2.uff",
